@@ -1,0 +1,41 @@
+# fm2plan — the README's two set-up commands are `make demo` and `make test`.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+PIP    := $(PY) -m pip
+MISSION ?= configs/mount_washington.yaml
+
+.PHONY: demo test bench golden install dev clean
+
+$(PY):
+	$(PYTHON) -m venv $(VENV)
+	$(PIP) install --quiet --upgrade pip
+
+# Stamps: reinstall only when pyproject.toml changes.
+$(VENV)/.installed: pyproject.toml | $(PY)
+	$(PIP) install --quiet -e .
+	touch $@
+
+$(VENV)/.installed-dev: pyproject.toml | $(PY)
+	$(PIP) install --quiet -e '.[dev]'
+	touch $@ $(VENV)/.installed
+
+install: $(VENV)/.installed
+dev: $(VENV)/.installed-dev
+
+demo: $(VENV)/.installed
+	$(VENV)/bin/fm2plan run $(MISSION) --overwrite
+	@echo "outputs: $$($(VENV)/bin/fm2plan validate $(MISSION) --print-output-dir)"
+
+test: $(VENV)/.installed-dev
+	$(PY) -m pytest -q
+
+bench: $(VENV)/.installed-dev
+	$(PY) benchmarks/bench_fmm.py
+	@if [ -f benchmarks/bench_pipeline.py ]; then $(PY) benchmarks/bench_pipeline.py; fi
+
+golden: $(VENV)/.installed-dev
+	$(PY) -m tests.golden --regenerate
+
+clean:
+	rm -rf $(VENV) build *.egg-info out .pytest_cache

@@ -1,0 +1,3 @@
+from fm2plan.cli import main
+
+main()

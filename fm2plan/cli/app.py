@@ -1,0 +1,68 @@
+"""Typer application and the error boundary: library errors -> one line on stderr, exit 1."""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+
+from ..errors import Fm2planError
+
+app = typer.Typer(
+    name="fm2plan",
+    help="Plan search-and-rescue coverage flights for UAV formations over real terrain (FM²).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+_state = {"debug": False}
+
+
+@app.callback()
+def _root(debug: bool = typer.Option(False, "--debug", help="Show tracebacks on errors.")):
+    _state["debug"] = debug
+
+
+@app.command()
+def validate(
+    mission: str = typer.Argument(..., help="Mission YAML file."),
+    print_output_dir: bool = typer.Option(False, "--print-output-dir",
+                                          help="Print only the resolved output folder."),
+):
+    """Check a mission file and print a summary (exit 1 with the field named if it is invalid)."""
+    from ..mission import load_mission
+
+    m = load_mission(mission)
+    if print_output_dir:
+        typer.echo(str(m.output.dir))
+        return
+    src = m.terrain.dem if m.terrain.dem is not None else f"flat {m.terrain.flat:g} m"
+    typer.echo(f"mission {m.name}: ok")
+    typer.echo(f"  terrain: {src}, cell {m.terrain.cell_m:g} m, z cell {m.terrain.cell_z_m:g} m")
+    typer.echo(f"  lane: {m.lane_m:.1f} m, flight {m.flight.height_agl_m:g} m AGL")
+    typer.echo(f"  formation: {m.formation.shape} ({len(m.offsets)} followers)")
+    typer.echo(f"  output: {m.output.dir}")
+
+
+def main() -> None:
+    """Console-script entry point."""
+    try:
+        app(standalone_mode=False)
+    except Fm2planError as e:
+        if _state["debug"]:
+            raise
+        typer.echo(f"error: {e}", err=True)
+        sys.exit(1)
+    except typer.Abort:
+        typer.echo("aborted", err=True)
+        sys.exit(1)
+    except Exception as e:  # click usage errors
+        import click
+
+        if isinstance(e, click.exceptions.Exit):
+            sys.exit(e.exit_code)
+        if isinstance(e, click.ClickException):
+            e.show()
+            sys.exit(e.exit_code)
+        raise

@@ -1,0 +1,51 @@
+"""Exceptions raised by the fm2plan library.
+
+The library raises only subclasses of :class:`Fm2planError`; the command line
+catches them, prints one line ``error: <what> (<where>)`` and exits 1.
+"""
+
+from __future__ import annotations
+
+
+class Fm2planError(Exception):
+    """Base class of every error fm2plan raises on purpose.
+
+    Parameters
+    ----------
+    message : str
+        What went wrong, in one line.
+    where : str, optional
+        The field, file or stage it concerns (``flight.height_agl_m``,
+        ``dem/mount_washington.tif``).
+    """
+
+    def __init__(self, message: str, where: str | None = None):
+        super().__init__(message)
+        self.message = message
+        self.where = where
+
+    def __str__(self) -> str:
+        if self.where:
+            return f"{self.message} ({self.where})"
+        return self.message
+
+
+class MissionError(Fm2planError):
+    """The mission file is malformed: a field is missing, unknown or out of range."""
+
+    def __str__(self) -> str:  # the field first reads best: "flight.height_agl_m: must be > 0"
+        if self.where:
+            return f"{self.where}: {self.message}"
+        return self.message
+
+
+class InputError(Fm2planError):
+    """An input file (DEM, probability raster, samples, stage output) cannot be used."""
+
+
+class InfeasibleError(Fm2planError):
+    """The planner cannot produce a path: goal unreachable, start inside an obstacle, ..."""
+
+
+class OutputError(Fm2planError):
+    """An output cannot be written (exists without ``--overwrite``, folder not writable)."""

@@ -1,0 +1,489 @@
+"""Mission file: YAML -> validated, typed :class:`Mission`.
+
+One dataclass per section; each key equals the keyword of the function it feeds (STYLE rule 5).
+Relative paths are resolved against the folder of the YAML file. Every error is a
+:class:`~fm2plan.errors.MissionError` naming the field (``flight.height_agl_m: must be > 0``), and
+unknown keys are errors, so a typo is never silently ignored.
+
+This module imports yaml and the standard library only (it is on the ``--help`` path).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .errors import MissionError
+
+SHAPES = ("leader-only", "line", "triangle", "pyramid", "custom")
+FORMATS = ("geojson", "csv", "plan", "waypoints", "gpx", "png")
+
+
+@dataclass(frozen=True)
+class TerrainConfig:
+    dem: Path | None = None       # GeoTIFF, any CRS
+    flat: float | None = None     # altitude of a flat surface (sea: 0.0), metres
+    cell_m: float = 15.0          # planning cell in x and y, metres
+    cell_z_m: float = 15.0        # vertical cell of the smoothing grid, metres
+    crs: str | None = None        # planning CRS override (default: DEM's if metric, else local UTM)
+    margin_m: float = 1000.0      # flat surface: margin around the probability input, metres
+
+
+@dataclass(frozen=True)
+class GaussianSpec:
+    mean: tuple[float, float]         # in probability.gaussians.crs (lon, lat by default)
+    sigma_m: tuple[float, float]      # major, minor standard deviations, metres
+    angle_deg: float = 0.0            # major axis, degrees counter-clockwise from east
+    weight: float = 1.0
+
+
+@dataclass(frozen=True)
+class ProbabilityConfig:
+    raster: Path | None = None
+    gaussians: tuple[GaussianSpec, ...] | None = None
+    gaussians_crs: str = "EPSG:4326"
+    samples: Path | None = None
+    samples_crs: str = "EPSG:4326"
+    components: int | str = "auto"    # "auto" (BIC) or a fixed number
+    max_components: int = 8
+    n_samples: int = 20000            # raster input: weighted draws fed to the EM fit
+
+
+@dataclass(frozen=True)
+class AreaConfig:
+    mass: float | None = 0.9
+    density: float | None = None
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    fov_deg: float
+    overlap: float = 0.2
+
+
+@dataclass(frozen=True)
+class CoverageConfig:
+    spacing_m: float | None = 150.0
+    sensor: SensorConfig | None = None
+    start: tuple[float, float] | None = None   # lon, lat
+
+
+@dataclass(frozen=True)
+class FlightConfig:
+    height_agl_m: float = 60.0
+    min_agl_m: float = 30.0
+    max_speed_mps: float = 12.0
+
+
+@dataclass(frozen=True)
+class SmoothingConfig:
+    tube_radius_m: float = 45.0
+    saturation_m: float = 30.0
+
+
+@dataclass(frozen=True)
+class FormationConfig:
+    shape: str = "leader-only"
+    spacing_m: float = 100.0
+    offsets_m: tuple[tuple[float, float, float], ...] | None = None   # [back, right, up]
+    min_separation_m: float = 50.0
+    cycle_s: float = 5.0              # replanning cycle, seconds of flight
+    window_m: float | None = None     # local FM² window half-width (default from spacing)
+
+
+@dataclass(frozen=True)
+class OutputConfig:
+    dir: Path
+    formats: tuple[str, ...] = FORMATS
+
+
+@dataclass(frozen=True)
+class Mission:
+    name: str
+    seed: int
+    terrain: TerrainConfig
+    probability: ProbabilityConfig
+    area: AreaConfig
+    coverage: CoverageConfig
+    flight: FlightConfig
+    smoothing: SmoothingConfig
+    formation: FormationConfig
+    output: OutputConfig
+    source: Path | None = None        # the YAML file it was read from
+
+    @property
+    def lane_m(self) -> float:
+        """Track spacing: ``coverage.spacing_m`` or the sensor footprint × (1 − overlap)."""
+        c = self.coverage
+        if c.sensor is not None:
+            footprint = 2.0 * self.flight.height_agl_m * math.tan(math.radians(c.sensor.fov_deg) / 2)
+            return footprint * (1.0 - c.sensor.overlap)
+        assert c.spacing_m is not None
+        return c.spacing_m
+
+    @property
+    def offsets(self) -> tuple[tuple[float, float, float], ...]:
+        """Follower offsets [back, right, up] in the leader's frame, metres."""
+        f = self.formation
+        s = f.spacing_m
+        if f.shape == "custom":
+            return f.offsets_m or ()
+        if f.shape == "leader-only":
+            return ()
+        if f.shape == "line":
+            return ((s, 0.0, 0.0), (2 * s, 0.0, 0.0))
+        if f.shape == "triangle":
+            half = s * math.sin(math.radians(30.0)) * 1.0
+            back = s * math.cos(math.radians(30.0))
+            return ((back, -half, 0.0), (back, half, 0.0))
+        # pyramid: four followers in a square behind and below the leader (paper Fig. 23)
+        h = s / 2
+        return ((h, -h, -h), (h, h, -h), (s + h, -h, -h), (s + h, h, -h))
+
+
+# ---------------------------------------------------------------------------------------------
+# reading
+
+
+class _Section:
+    """Pops keys from one mapping, naming the field in every error; unknown keys are errors."""
+
+    def __init__(self, data: Any, where: str):
+        if data is None:
+            data = {}
+        if not isinstance(data, dict):
+            raise MissionError("must be a mapping", where or "mission")
+        self.data = dict(data)
+        self.where = where
+
+    def path(self, key: str) -> str:
+        return f"{self.where}.{key}" if self.where else key
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def raw(self, key: str, default: Any = None) -> Any:
+        return self.data.pop(key, default)
+
+    def number(self, key: str, default: Any = None, *, gt: float | None = None,
+               ge: float | None = None, lt: float | None = None, le: float | None = None,
+               required: bool = False) -> float | None:
+        if key not in self.data:
+            if required:
+                raise MissionError("is required", self.path(key))
+            return default
+        v = self.data.pop(key)
+        return _number(v, self.path(key), gt=gt, ge=ge, lt=lt, le=le)
+
+    def integer(self, key: str, default: Any = None, *, ge: int | None = None) -> int | None:
+        if key not in self.data:
+            return default
+        v = self.data.pop(key)
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise MissionError("must be an integer", self.path(key))
+        if ge is not None and v < ge:
+            raise MissionError(f"must be >= {ge}", self.path(key))
+        return v
+
+    def string(self, key: str, default: Any = None, *, required: bool = False) -> str | None:
+        if key not in self.data:
+            if required:
+                raise MissionError("is required", self.path(key))
+            return default
+        v = self.data.pop(key)
+        if not isinstance(v, str) or not v.strip():
+            raise MissionError("must be a non-empty string", self.path(key))
+        return v
+
+    def section(self, key: str) -> "_Section":
+        return _Section(self.data.pop(key, None), self.path(key))
+
+    def done(self) -> None:
+        if self.data:
+            key = sorted(map(str, self.data))[0]
+            raise MissionError("unknown key", self.path(key))
+
+
+def _number(v: Any, where: str, *, gt=None, ge=None, lt=None, le=None) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise MissionError("must be a number", where)
+    v = float(v)
+    if not math.isfinite(v):
+        raise MissionError("must be finite", where)
+    if gt is not None and not v > gt:
+        raise MissionError(f"must be > {gt:g}", where)
+    if ge is not None and not v >= ge:
+        raise MissionError(f"must be >= {ge:g}", where)
+    if lt is not None and not v < lt:
+        raise MissionError(f"must be < {lt:g}", where)
+    if le is not None and not v <= le:
+        raise MissionError(f"must be <= {le:g}", where)
+    return v
+
+
+def _pair(v: Any, where: str, *, gt: float | None = None) -> tuple[float, float]:
+    if not isinstance(v, (list, tuple)) or len(v) != 2:
+        raise MissionError("must be a list of two numbers", where)
+    return (_number(v[0], f"{where}[0]", gt=gt), _number(v[1], f"{where}[1]", gt=gt))
+
+
+def _lonlat(v: Any, where: str) -> tuple[float, float]:
+    lon, lat = _pair(v, where)
+    if not -90.0 <= lat <= 90.0:
+        raise MissionError("latitude must be within [-90, 90]", where)
+    if not -180.0 <= lon <= 360.0:
+        raise MissionError("longitude must be within [-180, 360]", where)
+    return lon, lat
+
+
+def _file(base: Path, v: Any, where: str) -> Path:
+    if not isinstance(v, str) or not v.strip():
+        raise MissionError("must be a file path", where)
+    p = Path(v).expanduser()
+    if not p.is_absolute():
+        p = base / p
+    p = Path(_normpath(p))
+    if not p.is_file():
+        raise MissionError(f"file not found: {p}", where)
+    return p
+
+
+def _normpath(p: Path) -> str:
+    import os
+
+    return os.path.normpath(str(p))
+
+
+def _crs_string(v: Any, where: str) -> str:
+    if not isinstance(v, (str, int)) or isinstance(v, bool):
+        raise MissionError("must be a CRS string such as EPSG:4326", where)
+    s = f"EPSG:{v}" if isinstance(v, int) else v.strip()
+    if not s:
+        raise MissionError("must be a CRS string such as EPSG:4326", where)
+    return s
+
+
+def _exactly_one(sec: _Section, keys: tuple[str, ...]) -> str:
+    present = [k for k in keys if sec.has(k)]
+    if len(present) != 1:
+        names = " | ".join(keys)
+        got = ", ".join(present) if present else "none"
+        raise MissionError(f"needs exactly one of {names} (got {got})", sec.where)
+    return present[0]
+
+
+def _terrain(sec: _Section, base: Path) -> TerrainConfig:
+    kind = _exactly_one(sec, ("dem", "flat"))
+    dem = _file(base, sec.raw("dem"), sec.path("dem")) if kind == "dem" else None
+    flat = sec.number("flat") if kind == "flat" else None
+    cell = sec.number("cell_m", 15.0, gt=0)
+    cell_z = sec.number("cell_z_m", cell, gt=0)
+    crs = sec.raw("crs")
+    if crs is not None:
+        crs = _crs_string(crs, sec.path("crs"))
+    margin = sec.number("margin_m", 1000.0, ge=0)
+    sec.done()
+    return TerrainConfig(dem=dem, flat=flat, cell_m=cell, cell_z_m=cell_z, crs=crs, margin_m=margin)
+
+
+def _gaussians(v: Any, where: str) -> tuple[tuple[GaussianSpec, ...], str]:
+    sec = _Section(v, where)
+    crs = _crs_string(sec.raw("crs", "EPSG:4326"), sec.path("crs"))
+    comps = sec.raw("components")
+    if not isinstance(comps, list) or not comps:
+        raise MissionError("must be a non-empty list", sec.path("components"))
+    out = []
+    for i, c in enumerate(comps):
+        cs = _Section(c, f"{sec.path('components')}[{i}]")
+        if not cs.has("mean"):
+            raise MissionError("is required", cs.path("mean"))
+        mean = _pair(cs.raw("mean"), cs.path("mean"))
+        if crs.upper() in ("EPSG:4326", "OGC:CRS84"):
+            mean = _lonlat(mean, cs.path("mean"))
+        if not cs.has("sigma_m"):
+            raise MissionError("is required", cs.path("sigma_m"))
+        sigma = _pair(cs.raw("sigma_m"), cs.path("sigma_m"), gt=0)
+        if sigma[1] > sigma[0]:
+            raise MissionError("major (first) must be >= minor (second)", cs.path("sigma_m"))
+        angle = cs.number("angle_deg", 0.0)
+        weight = cs.number("weight", 1.0, gt=0)
+        cs.done()
+        out.append(GaussianSpec(mean=mean, sigma_m=sigma, angle_deg=angle, weight=weight))
+    sec.done()
+    return tuple(out), crs
+
+
+def _probability(sec: _Section, base: Path) -> ProbabilityConfig:
+    kind = _exactly_one(sec, ("raster", "gaussians", "samples"))
+    raster = _file(base, sec.raw("raster"), sec.path("raster")) if kind == "raster" else None
+    gaussians, gcrs = (None, "EPSG:4326")
+    if kind == "gaussians":
+        gaussians, gcrs = _gaussians(sec.raw("gaussians"), sec.path("gaussians"))
+    samples = _file(base, sec.raw("samples"), sec.path("samples")) if kind == "samples" else None
+    scrs = _crs_string(sec.raw("crs", "EPSG:4326"), sec.path("crs")) if kind == "samples" else "EPSG:4326"
+    comps = sec.raw("components", "auto")
+    if comps != "auto":
+        if isinstance(comps, bool) or not isinstance(comps, int) or comps < 1:
+            raise MissionError("must be 'auto' or an integer >= 1", sec.path("components"))
+    max_comps = sec.integer("max_components", 8, ge=1)
+    if isinstance(comps, int) and comps > max_comps:
+        raise MissionError(f"must be <= max_components ({max_comps})", sec.path("components"))
+    n = sec.integer("n_samples", 20000, ge=100)
+    sec.done()
+    return ProbabilityConfig(raster=raster, gaussians=gaussians, gaussians_crs=gcrs,
+                             samples=samples, samples_crs=scrs, components=comps,
+                             max_components=max_comps, n_samples=n)
+
+
+def _area(sec: _Section) -> AreaConfig:
+    if not sec.data:
+        return AreaConfig()
+    kind = _exactly_one(sec, ("mass", "density"))
+    mass = sec.number("mass", gt=0, lt=1) if kind == "mass" else None
+    density = sec.number("density", gt=0) if kind == "density" else None
+    sec.done()
+    return AreaConfig(mass=mass, density=density)
+
+
+def _coverage(sec: _Section) -> CoverageConfig:
+    if sec.has("spacing_m") and sec.has("sensor"):
+        raise MissionError("needs exactly one of spacing_m | sensor (got spacing_m, sensor)",
+                           sec.where)
+    sensor = None
+    spacing = None
+    if sec.has("sensor"):
+        ss = sec.section("sensor")
+        fov = ss.number("fov_deg", gt=0, lt=180, required=True)
+        overlap = ss.number("overlap", 0.2, ge=0, lt=1)
+        ss.done()
+        sensor = SensorConfig(fov_deg=fov, overlap=overlap)
+    else:
+        spacing = sec.number("spacing_m", 150.0, gt=0)
+    start = sec.raw("start")
+    if start is not None:
+        start = _lonlat(start, sec.path("start"))
+    sec.done()
+    return CoverageConfig(spacing_m=spacing, sensor=sensor, start=start)
+
+
+def _flight(sec: _Section) -> FlightConfig:
+    h = sec.number("height_agl_m", 60.0, gt=0)
+    m = sec.number("min_agl_m", min(30.0, h / 2), gt=0)
+    if m >= h:
+        raise MissionError(f"must be < flight.height_agl_m ({h:g})", sec.path("min_agl_m"))
+    v = sec.number("max_speed_mps", 12.0, gt=0)
+    sec.done()
+    return FlightConfig(height_agl_m=h, min_agl_m=m, max_speed_mps=v)
+
+
+def _smoothing(sec: _Section) -> SmoothingConfig:
+    r = sec.number("tube_radius_m", 45.0, gt=0)
+    s = sec.number("saturation_m", 30.0, gt=0)
+    sec.done()
+    return SmoothingConfig(tube_radius_m=r, saturation_m=s)
+
+
+def _formation(sec: _Section) -> FormationConfig:
+    shape = sec.string("shape", "leader-only")
+    if shape not in SHAPES:
+        raise MissionError(f"must be one of {', '.join(SHAPES)} (got {shape!r})", sec.path("shape"))
+    spacing = sec.number("spacing_m", 100.0, gt=0)
+    offsets = None
+    if sec.has("offsets_m"):
+        raw = sec.raw("offsets_m")
+        where = sec.path("offsets_m")
+        if shape != "custom":
+            raise MissionError("is only used with shape: custom", where)
+        if not isinstance(raw, list) or not raw:
+            raise MissionError("must be a non-empty list of [back, right, up]", where)
+        rows = []
+        for i, o in enumerate(raw):
+            if not isinstance(o, (list, tuple)) or len(o) != 3:
+                raise MissionError("must be [back, right, up] in metres", f"{where}[{i}]")
+            rows.append(tuple(_number(v, f"{where}[{i}][{j}]") for j, v in enumerate(o)))
+        offsets = tuple(rows)
+    elif shape == "custom":
+        raise MissionError("is required with shape: custom", sec.path("offsets_m"))
+    sep = sec.number("min_separation_m", 50.0, gt=0)
+    cycle = sec.number("cycle_s", 5.0, gt=0)
+    window = sec.number("window_m", None, gt=0)
+    sec.done()
+    return FormationConfig(shape=shape, spacing_m=spacing, offsets_m=offsets, min_separation_m=sep,
+                           cycle_s=cycle, window_m=window)
+
+
+def _output(sec: _Section, base: Path, name: str) -> OutputConfig:
+    d = sec.raw("dir", f"out/{name}")
+    if not isinstance(d, str) or not d.strip():
+        raise MissionError("must be a folder path", sec.path("dir"))
+    p = Path(d).expanduser()
+    if not p.is_absolute():
+        p = Path(_normpath(base / p))
+    formats = sec.raw("formats", list(FORMATS))
+    if not isinstance(formats, list) or not all(isinstance(f, str) for f in formats):
+        raise MissionError(f"must be a list drawn from {', '.join(FORMATS)}", sec.path("formats"))
+    for f in formats:
+        if f not in FORMATS:
+            raise MissionError(f"unknown format {f!r} (known: {', '.join(FORMATS)})",
+                               sec.path("formats"))
+    sec.done()
+    return OutputConfig(dir=p, formats=tuple(dict.fromkeys(formats)))
+
+
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
+
+
+def parse_mission(data: Any, base: Path, source: Path | None = None) -> Mission:
+    """Validate a mission given as a mapping; relative paths resolve against ``base``."""
+    top = _Section(data, "")
+    name = top.string("name", required=True)
+    if not _NAME.match(name):
+        raise MissionError("must be letters, digits, '.', '_' or '-' (it names output files)", "name")
+    seed = top.integer("seed", 0, ge=0)
+    if not top.has("terrain"):
+        raise MissionError("is required", "terrain")
+    if not top.has("probability"):
+        raise MissionError("is required", "probability")
+    terrain = _terrain(top.section("terrain"), base)
+    probability = _probability(top.section("probability"), base)
+    area = _area(top.section("area"))
+    coverage = _coverage(top.section("coverage"))
+    flight = _flight(top.section("flight"))
+    smoothing = _smoothing(top.section("smoothing"))
+    formation = _formation(top.section("formation"))
+    output = _output(top.section("output"), base, name)
+    top.done()
+    return Mission(name=name, seed=seed, terrain=terrain, probability=probability, area=area,
+                   coverage=coverage, flight=flight, smoothing=smoothing, formation=formation,
+                   output=output, source=source)
+
+
+def load_mission(path: str | Path) -> Mission:
+    """Read and validate a mission YAML file.
+
+    Raises
+    ------
+    MissionError
+        The file is missing, is not YAML, or a field is malformed (the message names it).
+    """
+    import yaml
+
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise MissionError("mission file not found", str(p)) from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise MissionError(f"cannot read mission file: {e}", str(p)) from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        at = f" at line {mark.line + 1}" if mark is not None else ""
+        raise MissionError(f"not valid YAML{at}", str(p)) from None
+    if not isinstance(data, dict):
+        raise MissionError("must be a YAML mapping of sections", str(p))
+    return parse_mission(data, p.resolve().parent, source=p.resolve())

@@ -1,0 +1,258 @@
+"""Typed values passed between stages (STYLE rule 4).
+
+Every value here lives in one **metric planning frame**: a projected CRS in metres (the DEM's own if
+it is projected, else the local UTM zone). Conversion to and from lon/lat happens only at the edges
+(``terrain.py`` provides it, ``io/`` uses it).
+
+Array convention
+----------------
+Every gridded array is indexed ``[ix, iy]`` (or ``[ix, iy, iz]``): axis 0 runs east (x), axis 1
+north (y), axis 2 up (z). Cell ``(ix, iy)`` has its centre at ``(x0 + ix*cell, y0 + iy*cell)``,
+so ``(x0, y0)`` is the centre of the south-west cell. With this convention the metric coordinates
+used by :mod:`fm2plan.fm2` (cell index × spacing) are just ``(x - x0, y - y0, z - z0)``.
+
+This module imports numpy only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+TRANSECT = 0
+TRANSIT = 1
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A regular metric grid in the planning CRS.
+
+    Parameters
+    ----------
+    crs : str
+        The planning CRS as WKT or an authority string (``EPSG:32619``).
+    x0, y0 : float
+        Centre of the south-west cell ``[0, 0]``, metres.
+    cell : float
+        Cell size in x and y, metres.
+    nx, ny : int
+        Number of cells along x (east) and y (north).
+    """
+
+    crs: str
+    x0: float
+    y0: float
+    cell: float
+    nx: int
+    ny: int
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (self.nx, self.ny)
+
+    @property
+    def xs(self) -> np.ndarray:
+        """Cell-centre x coordinates, shape (nx,), metres."""
+        return self.x0 + self.cell * np.arange(self.nx)
+
+    @property
+    def ys(self) -> np.ndarray:
+        """Cell-centre y coordinates, shape (ny,), metres."""
+        return self.y0 + self.cell * np.arange(self.ny)
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """Outer edges ``(xmin, ymin, xmax, ymax)``, metres."""
+        h = 0.5 * self.cell
+        return (self.x0 - h, self.y0 - h, self.x0 + (self.nx - 1) * self.cell + h,
+                self.y0 + (self.ny - 1) * self.cell + h)
+
+    @property
+    def cell_area(self) -> float:
+        return self.cell * self.cell
+
+    def xy_to_ij(self, x, y) -> tuple[np.ndarray, np.ndarray]:
+        """Fractional cell indices of metric points (no rounding, no bounds check)."""
+        return ((np.asarray(x, float) - self.x0) / self.cell,
+                (np.asarray(y, float) - self.y0) / self.cell)
+
+    def ij_to_xy(self, i, j) -> tuple[np.ndarray, np.ndarray]:
+        """Metric coordinates of (fractional) cell indices."""
+        return (self.x0 + np.asarray(i, float) * self.cell,
+                self.y0 + np.asarray(j, float) * self.cell)
+
+    def contains(self, x, y) -> np.ndarray:
+        """True where metric points lie inside the grid's outer edges."""
+        xmin, ymin, xmax, ymax = self.bounds
+        x = np.asarray(x, float)
+        y = np.asarray(y, float)
+        return (x >= xmin) & (x <= xmax) & (y >= ymin) & (y <= ymax)
+
+    def mesh(self) -> tuple[np.ndarray, np.ndarray]:
+        """Cell-centre coordinates as two (nx, ny) arrays."""
+        return np.meshgrid(self.xs, self.ys, indexing="ij")
+
+
+@dataclass(frozen=True)
+class Mixture:
+    """A 2D Gaussian mixture in the metric planning frame (output of ``fit``).
+
+    Parameters
+    ----------
+    weights : ndarray, shape (k,), float64
+        Mixing weights, summing to 1.
+    means : ndarray, shape (k, 2), float64
+        Component means (x, y), metres.
+    covariances : ndarray, shape (k, 2, 2), float64
+        Component covariances, m².
+    """
+
+    weights: np.ndarray
+    means: np.ndarray
+    covariances: np.ndarray
+    bic: float | None = None
+
+    @property
+    def k(self) -> int:
+        return int(self.weights.shape[0])
+
+    def density(self, x, y) -> np.ndarray:
+        """Mixture probability density at metric points, per m² (same shape as ``x``)."""
+        x = np.asarray(x, float)
+        y = np.asarray(y, float)
+        out = np.zeros(np.broadcast(x, y).shape)
+        for w, mu, cov in zip(self.weights, self.means, self.covariances):
+            inv = np.linalg.inv(cov)
+            det = np.linalg.det(cov)
+            dx = x - mu[0]
+            dy = y - mu[1]
+            q = inv[0, 0] * dx * dx + 2.0 * inv[0, 1] * dx * dy + inv[1, 1] * dy * dy
+            out += w * np.exp(-0.5 * q) / (2.0 * np.pi * np.sqrt(det))
+        return out
+
+
+@dataclass(frozen=True)
+class Zone:
+    """One connected region of the search area (output of ``skeleton``).
+
+    Parameters
+    ----------
+    label : int
+        1-based label in :attr:`Zones.labels`.
+    area_m2 : float
+        Area of the zone, m².
+    poa : float
+        Probability of area: the probability mass inside the zone (0..1).
+    axis : ndarray, shape (n, 2), float64
+        Medial axis (pruned to its main curve) as a metric polyline.
+    outline : ndarray, shape (m, 2), float64
+        Outer boundary as a closed metric ring (first point == last), counter-clockwise.
+    """
+
+    label: int
+    area_m2: float
+    poa: float
+    axis: np.ndarray
+    outline: np.ndarray
+
+
+@dataclass(frozen=True)
+class Zones:
+    """The search zones on the planning grid.
+
+    Parameters
+    ----------
+    grid : Grid
+        The planning grid.
+    labels : ndarray, shape (nx, ny), int32
+        0 outside every zone, else the zone's label.
+    level : float
+        Density threshold that defines the zones, per m².
+    zones : list of Zone
+    """
+
+    grid: Grid
+    labels: np.ndarray
+    level: float
+    zones: list[Zone] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class Path2D:
+    """The lawnmower path on the ground (output of ``zigzag``).
+
+    Parameters
+    ----------
+    xy : ndarray, shape (n, 2), float64
+        Vertices, metres.
+    kind : ndarray, shape (n,), int8
+        ``TRANSECT`` (0) where the segment that *starts* at this vertex sweeps a zone,
+        ``TRANSIT`` (1) where it links transects or zones.
+    zone : ndarray, shape (n,), int32
+        Label of the zone the vertex belongs to (0 on transits between zones).
+    spacing_m : float
+        Track spacing used, metres.
+    """
+
+    xy: np.ndarray
+    kind: np.ndarray
+    zone: np.ndarray
+    spacing_m: float
+
+
+@dataclass(frozen=True)
+class Path3D:
+    """A 3D flight path (output of ``smooth``), metric (x, y, z); z is altitude in the DEM's datum.
+
+    Parameters
+    ----------
+    xyz : ndarray, shape (n, 3), float64
+    agl : ndarray, shape (n,), float64
+        Height above ground at each point, metres.
+    ideal : ndarray, shape (m, 3), float64
+        The lifted zigzag before smoothing (for profiles and comparison).
+    nz : int
+        Vertical levels of the smoothing grid.
+    """
+
+    xyz: np.ndarray
+    agl: np.ndarray
+    ideal: np.ndarray
+    nz: int = 0
+
+
+@dataclass(frozen=True)
+class Track:
+    """One UAV's time-synchronised trajectory (output of ``formation``).
+
+    Parameters
+    ----------
+    uav : str
+        ``leader``, ``follower-1``, ...
+    t : ndarray, shape (n,), float64
+        Time since launch, seconds.
+    xyz : ndarray, shape (n, 3), float64
+        Metric position, metres (z: altitude in the DEM's datum).
+    agl : ndarray, shape (n,), float64
+        Height above ground, metres.
+    rel_speed : ndarray, shape (n,), float64
+        Recommended relative speed (W at the UAV), 0..1.
+    speed_mps : ndarray, shape (n,), float64
+        ``rel_speed * flight.max_speed_mps``.
+    """
+
+    uav: str
+    t: np.ndarray
+    xyz: np.ndarray
+    agl: np.ndarray
+    rel_speed: np.ndarray
+    speed_mps: np.ndarray
+
+
+@dataclass(frozen=True)
+class Formation:
+    """All UAVs' tracks, on a common time base."""
+
+    tracks: list[Track]
+    min_separation_m: float = float("nan")
