@@ -31,12 +31,19 @@ class Fm2planError(Exception):
 
 
 class MissionError(Fm2planError):
-    """The mission file is malformed: a field is missing, unknown or out of range."""
+    """The mission file is malformed: a field is missing, unknown or out of range.
 
-    def __str__(self) -> str:  # the field first reads best: "flight.height_agl_m: must be > 0"
-        if self.where:
-            return f"{self.where}: {self.message}"
-        return self.message
+    ``where`` is the dotted field (``flight.height_agl_m``); ``file`` the mission file, once known.
+    The field comes first: ``flight.height_agl_m: must be > 0 (mission.yaml)``.
+    """
+
+    def __init__(self, message: str, where: str | None = None, file: str | None = None):
+        super().__init__(message, where)
+        self.file = file
+
+    def __str__(self) -> str:
+        text = f"{self.where}: {self.message}" if self.where else self.message
+        return f"{text} ({self.file})" if self.file else text
 
 
 class InputError(Fm2planError):

@@ -475,15 +475,19 @@ def load_mission(path: str | Path) -> Mission:
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise MissionError("mission file not found", str(p)) from None
+        raise MissionError("mission file not found", file=str(p)) from None
     except (OSError, UnicodeDecodeError) as e:
-        raise MissionError(f"cannot read mission file: {e}", str(p)) from None
+        raise MissionError(f"cannot read mission file: {e}", file=str(p)) from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         at = f" at line {mark.line + 1}" if mark is not None else ""
-        raise MissionError(f"not valid YAML{at}", str(p)) from None
+        raise MissionError(f"not valid YAML{at}", file=str(p)) from None
     if not isinstance(data, dict):
-        raise MissionError("must be a YAML mapping of sections", str(p))
-    return parse_mission(data, p.resolve().parent, source=p.resolve())
+        raise MissionError("must be a YAML mapping of sections", file=str(p))
+    try:
+        return parse_mission(data, p.resolve().parent, source=p.resolve())
+    except MissionError as e:
+        e.file = str(p)
+        raise

@@ -45,24 +45,20 @@ def validate(
     typer.echo(f"  output: {m.output.dir}")
 
 
+# the subcommands register themselves on `app` (imports are light: typer only)
+from . import run as _run  # noqa: E402,F401
+from . import stages as _stages  # noqa: E402,F401
+
+
 def main() -> None:
-    """Console-script entry point."""
+    """Console-script entry point: usage errors exit 2 (click), library errors exit 1."""
     try:
-        app(standalone_mode=False)
+        app()   # standalone mode: click prints usage errors and exits 2
     except Fm2planError as e:
         if _state["debug"]:
             raise
         typer.echo(f"error: {e}", err=True)
         sys.exit(1)
-    except typer.Abort:
-        typer.echo("aborted", err=True)
-        sys.exit(1)
-    except Exception as e:  # click usage errors
-        import click
-
-        if isinstance(e, click.exceptions.Exit):
-            sys.exit(e.exit_code)
-        if isinstance(e, click.ClickException):
-            e.show()
-            sys.exit(e.exit_code)
-        raise
+    except KeyboardInterrupt:
+        typer.echo("interrupted", err=True)
+        sys.exit(130)

@@ -1,0 +1,51 @@
+"""Options shared by the subcommands (as rasterio's ``rio/options.py``)."""
+
+from __future__ import annotations
+
+import logging
+import sys
+
+import typer
+
+MISSION = typer.Argument(..., help="Mission YAML file.", metavar="MISSION")
+OUTPUT = typer.Option("-", "--output", "-o", help="Output file, or - for stdout.", metavar="FILE")
+OVERWRITE = typer.Option(False, "--overwrite", help="Replace existing output files.")
+VERBOSE = typer.Option(False, "--verbose", "-v", help="Log details and per-stage timings.")
+QUIET = typer.Option(False, "--quiet", "-q", help="Only errors on stderr.")
+
+
+def setup_logging(verbose: bool, quiet: bool) -> None:
+    level = logging.DEBUG if verbose else logging.ERROR if quiet else logging.WARNING
+    logging.basicConfig(level=level, stream=sys.stderr, format="%(levelname)s %(name)s: %(message)s",
+                        force=True)
+    if verbose:
+        logging.getLogger("fm2plan").setLevel(logging.INFO)
+    logging.getLogger("numba").setLevel(logging.WARNING)
+    logging.getLogger("matplotlib").setLevel(logging.WARNING)
+    logging.getLogger("rasterio").setLevel(logging.WARNING)
+
+
+class Progress:
+    """Stage progress on stderr: one rewritten line on a terminal, plain lines otherwise."""
+
+    def __init__(self, stages: tuple[str, ...], *, quiet: bool = False):
+        self.stages = stages
+        self.quiet = quiet
+        self.tty = sys.stderr.isatty()
+        self.n = 0
+
+    def __call__(self, name: str) -> None:
+        if self.quiet:
+            return
+        self.n += 1
+        msg = f"[{self.n}/{len(self.stages)}] {name}"
+        if self.tty:
+            bar = "#" * self.n + "." * (len(self.stages) - self.n)
+            sys.stderr.write(f"\r{bar} {msg:<30}")
+            sys.stderr.flush()
+        else:
+            sys.stderr.write(msg + "\n")
+
+    def done(self) -> None:
+        if self.tty and not self.quiet and self.n:
+            sys.stderr.write("\n")

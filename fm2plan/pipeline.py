@@ -1,0 +1,211 @@
+"""Run the stages of a mission in order (no file output).
+
+Each ``*_stage`` function takes the mission, the shared :class:`Inputs` and the previous stage's
+typed value, and returns the next one; :func:`run` chains them. The CLI's stage subcommands call the
+same functions, so a shell pipeline of subcommands and ``fm2plan run`` compute the same values.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .errors import InputError
+from .mission import Mission
+from .model import Formation, Grid, Mixture, Path2D, Path3D, Zones
+
+log = logging.getLogger(__name__)
+
+STAGES = ("fit", "skeleton", "zigzag", "smooth", "formation")
+
+
+@dataclass(frozen=True)
+class Inputs:
+    """What the stages read from the mission's files, once.
+
+    Parameters
+    ----------
+    terrain : Terrain
+        Heights on the planning grid.
+    prob : ndarray, shape (nx, ny), float64, or None
+        Probability mass per cell from a probability raster (sums to 1), else None.
+    samples : ndarray, shape (n, 2), float64, or None
+        Metric sample points from a samples file, else None.
+    """
+
+    terrain: object
+    prob: np.ndarray | None = None
+    samples: np.ndarray | None = None
+
+    @property
+    def grid(self) -> Grid:
+        return self.terrain.grid
+
+
+@dataclass
+class Result:
+    """Every stage's value and the time it took, seconds."""
+
+    inputs: Inputs
+    mixture: Mixture | None = None
+    zones: Zones | None = None
+    zigzag: Path2D | None = None
+    leader: Path3D | None = None
+    formation: Formation | None = None
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def prob(self) -> np.ndarray:
+        """Probability mass per cell: the raster's if one was given, else the mixture's."""
+        if self.inputs.prob is not None:
+            return self.inputs.prob
+        from .stages.fit import mixture_grid
+
+        return mixture_grid(self.mixture, self.inputs.grid)
+
+
+def load_inputs(mission: Mission) -> Inputs:
+    """Read the DEM (or make the flat surface) and the probability input onto the planning grid."""
+    from . import terrain as T
+
+    p = mission.probability
+    extent = None
+    if mission.terrain.dem is None:
+        extent = T.probability_extent_lonlat(p)
+    terrain = T.load_terrain(mission.terrain, extent_lonlat=extent)
+    prob = samples = None
+    if p.raster is not None:
+        prob = T.read_probability_raster(p.raster, terrain.grid)
+    elif p.samples is not None:
+        samples = T.read_samples(p.samples, p.samples_crs, terrain)
+    return Inputs(terrain=terrain, prob=prob, samples=samples)
+
+
+def _gaussian_params(mission: Mission, inputs: Inputs):
+    """Means in the planning frame; major-axis angles corrected for grid convergence."""
+    terrain = inputs.terrain
+    p = mission.probability
+    comps = p.gaussians
+    mx, my = [], []
+    angles = []
+    for g in comps:
+        if p.gaussians_crs.upper() in ("EPSG:4326", "OGC:CRS84"):
+            lon, lat = g.mean
+            x, y = terrain.from_lonlat(lon, lat)
+            # direction of the major axis in the grid: project a 1 km step taken along the true bearing
+            a = math.radians(g.angle_deg)
+            dlat = 1000.0 * math.sin(a) / 111_320.0
+            dlon = 1000.0 * math.cos(a) / (111_320.0 * max(math.cos(math.radians(lat)), 1e-6))
+            x2, y2 = terrain.from_lonlat(lon + dlon, lat + dlat)
+            angles.append(math.degrees(math.atan2(float(y2[0] - y[0]), float(x2[0] - x[0]))))
+        else:
+            from rasterio.warp import transform
+
+            xs, ys = transform(p.gaussians_crs, terrain.grid.crs, [g.mean[0]], [g.mean[1]])
+            x, y = np.array(xs), np.array(ys)
+            angles.append(g.angle_deg)
+        mx.append(float(x[0]))
+        my.append(float(y[0]))
+    means = np.column_stack([mx, my])
+    sigma = np.array([g.sigma_m for g in comps], float)
+    weights = np.array([g.weight for g in comps], float)
+    return means, sigma, np.array(angles), weights
+
+
+def fit_stage(mission: Mission, inputs: Inputs) -> Mixture:
+    """Probability input -> Gaussian mixture in the planning frame."""
+    from .stages import fit
+
+    p = mission.probability
+    if p.gaussians is not None:
+        means, sigma, angles, weights = _gaussian_params(mission, inputs)
+        return fit.from_gaussians(means, sigma, angles, weights)
+    if inputs.samples is not None:
+        return fit.fit_samples(inputs.samples, components=p.components,
+                               max_components=p.max_components, seed=mission.seed)
+    if inputs.prob is None:
+        raise InputError("no probability input", "probability")
+    return fit.fit_raster(inputs.prob, inputs.grid, components=p.components,
+                          max_components=p.max_components, n_samples=p.n_samples, seed=mission.seed)
+
+
+def skeleton_stage(mission: Mission, inputs: Inputs, mixture: Mixture) -> Zones:
+    """Mixture -> zones above the probability level and their medial axes."""
+    from .stages.skeleton import skeleton
+
+    a = mission.area
+    return skeleton(mixture, inputs.grid, mass=a.mass, density=a.density)
+
+
+def zigzag_stage(mission: Mission, inputs: Inputs, zones: Zones) -> Path2D:
+    """Zones -> lawnmower path of least length."""
+    from .stages.zigzag import zigzag
+
+    start = None
+    if mission.coverage.start is not None:
+        x, y = inputs.terrain.from_lonlat(*mission.coverage.start)
+        start = (float(x[0]), float(y[0]))
+    return zigzag(zones, spacing_m=mission.lane_m, start_xy=start)
+
+
+def smooth_stage(mission: Mission, inputs: Inputs, path: Path2D) -> Path3D:
+    """Zigzag -> smooth, safe 3D leader path over the terrain."""
+    from .stages.smooth import smooth
+
+    f, s = mission.flight, mission.smoothing
+    return smooth(path, inputs.terrain, height_agl_m=f.height_agl_m, min_agl_m=f.min_agl_m,
+                  cell_z_m=mission.terrain.cell_z_m, tube_radius_m=s.tube_radius_m,
+                  saturation_m=s.saturation_m)
+
+
+def formation_stage(mission: Mission, inputs: Inputs, leader: Path3D) -> Formation:
+    """Leader path -> time-synchronised tracks of the whole formation."""
+    from .stages.formation import formation
+
+    f, fo = mission.flight, mission.formation
+    return formation(leader, inputs.terrain, offsets=mission.offsets,
+                     max_speed_mps=f.max_speed_mps, min_separation_m=fo.min_separation_m,
+                     min_agl_m=f.min_agl_m, height_agl_m=f.height_agl_m, cycle_s=fo.cycle_s,
+                     window_m=fo.window_m, cell_z_m=mission.terrain.cell_z_m,
+                     saturation_m=mission.smoothing.saturation_m)
+
+
+def run(mission: Mission, *, until: str = "formation",
+        progress: Callable[[str], None] | None = None) -> Result:
+    """Run the stages in order up to and including ``until``.
+
+    Parameters
+    ----------
+    mission : Mission
+    until : {"fit", "skeleton", "zigzag", "smooth", "formation"}
+    progress : callable, optional
+        Called with each stage's name as it starts.
+    """
+    if until not in STAGES:
+        raise ValueError(f"until must be one of {STAGES}")
+    t0 = time.perf_counter()
+    inputs = load_inputs(mission)
+    result = Result(inputs=inputs)
+    result.timings_s["inputs"] = time.perf_counter() - t0
+    steps = [
+        ("fit", lambda: fit_stage(mission, inputs), "mixture"),
+        ("skeleton", lambda: skeleton_stage(mission, inputs, result.mixture), "zones"),
+        ("zigzag", lambda: zigzag_stage(mission, inputs, result.zones), "zigzag"),
+        ("smooth", lambda: smooth_stage(mission, inputs, result.zigzag), "leader"),
+        ("formation", lambda: formation_stage(mission, inputs, result.leader), "formation"),
+    ]
+    for name, fn, attr in steps:
+        if progress is not None:
+            progress(name)
+        t = time.perf_counter()
+        setattr(result, attr, fn())
+        result.timings_s[name] = time.perf_counter() - t
+        log.info("%s: %.2f s", name, result.timings_s[name])
+        if name == until:
+            break
+    return result
