@@ -17,11 +17,12 @@ def run(mission: str = opt.MISSION,
         overwrite: bool = opt.OVERWRITE, verbose: bool = opt.VERBOSE, quiet: bool = opt.QUIET):
     """Plan the whole mission: fit, skeleton, zigzag, smooth, formation; write all outputs."""
     opt.setup_logging(verbose, quiet)
-    from .. import pipeline
-    from ..io import outputs
     from ..mission import load_mission
 
     m = load_mission(mission)
+    from .. import pipeline
+    from ..io import outputs
+
     out_dir = Path(out) if out is not None else m.output.dir
     names = outputs.planned_files(m)
     outputs.check_outputs(out_dir, names, overwrite=overwrite)
