@@ -7,11 +7,14 @@ interpolation and converts metric x/y to lon/lat and back.
 
 from __future__ import annotations
 
+import logging
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from .errors import InputError
 from .model import Grid
 
 
@@ -94,3 +97,598 @@ class Terrain:
         if h.shape != grid.shape:
             raise ValueError(f"height shape {h.shape} != grid shape {grid.shape}")
         return cls(grid=grid, height=h, vertical_datum=vertical_datum, source=source)
+
+
+# ---------------------------------------------------------------------------------------------
+# reading DEMs and probability rasters
+#
+# rasterio is imported inside the functions: this module is importable without it being loaded
+# (the ``fm2plan --help`` path stays fast).
+
+log = logging.getLogger(__name__)
+
+#: A nodata hole (8-connected, counted in planning-grid cells) up to this size is filled from its
+#: neighbours; a larger one inside the mission area is an error.
+MAX_HOLE_CELLS = 64
+
+_DENSIFY = 64          # points per edge when a raster footprint is transformed to another CRS
+
+
+def utm_crs_for(lon: float, lat: float) -> str:
+    """The UTM zone (WGS 84) that contains a point, as an EPSG string.
+
+    Parameters
+    ----------
+    lon, lat : float, degrees
+        Longitude (−180..180 or 0..360) and latitude.
+
+    Returns
+    -------
+    str
+        ``"EPSG:326zz"`` north of the equator, ``"EPSG:327zz"`` south of it (zz = zone 01..60).
+
+    Notes
+    -----
+    Zones are the regular 6° bands ``zone = floor((lon + 180) / 6) + 1``; the Norway and Svalbard
+    exceptions are not applied (any zone is a valid metric frame, these are merely less local).
+    """
+    lon = float(lon)
+    lat = float(lat)
+    if not (math.isfinite(lon) and math.isfinite(lat)):
+        raise InputError(f"cannot choose a UTM zone for lon={lon}, lat={lat}")
+    lon = (lon + 180.0) % 360.0 - 180.0
+    zone = min(int(math.floor((lon + 180.0) / 6.0)) + 1, 60)
+    return f"EPSG:{32600 + zone if lat >= 0.0 else 32700 + zone}"
+
+
+def load_terrain(cfg, *, extent_lonlat=None) -> Terrain:
+    """Read the mission's terrain onto its metric planning grid.
+
+    Parameters
+    ----------
+    cfg : fm2plan.mission.TerrainConfig
+        ``dem`` (a GeoTIFF in any CRS) or ``flat`` (a constant altitude, metres), ``cell_m``,
+        ``crs`` (planning CRS override) and ``margin_m``.
+    extent_lonlat : tuple of 4 float, optional
+        ``(lon_min, lat_min, lon_max, lat_max)`` of the mission area, degrees (see
+        :func:`probability_extent_lonlat`). Required for a flat surface. With a DEM the planning
+        grid is clipped to this extent plus ``cfg.margin_m`` (never beyond the DEM), and only
+        holes inside that area are errors.
+
+    Returns
+    -------
+    Terrain
+        ``height`` is (nx, ny) float64, metres, indexed ``[ix, iy]`` (x east, y north), cell
+        ``(ix, iy)`` centred at ``(x0 + ix*cell, y0 + iy*cell)``.
+
+    Raises
+    ------
+    InputError
+        The DEM is missing or unreadable, has no CRS, does not overlap the mission area, or the
+        area touches a nodata hole larger than :data:`MAX_HOLE_CELLS` cells.
+
+    Notes
+    -----
+    1. Planning CRS: ``cfg.crs`` if given; else the DEM's own CRS if it is projected in metres;
+       else the UTM zone of the DEM's centre (:func:`utm_crs_for`).
+    2. Grid: the largest axis-aligned rectangle of whole cells inside the DEM footprint (the
+       region between its outermost pixel centres, densified and transformed to the planning
+       CRS). A projected DEM read in its own CRS keeps its own pixel edges as grid origin, so a
+       DEM whose pixel size equals ``cell_m`` is copied without resampling.
+    3. The DEM is reprojected once with bilinear resampling (``rasterio.warp.reproject``);
+       nodata and NaN cells are excluded from the interpolation.
+    4. Holes left on the grid (cells with no valid source pixel) are labelled as 8-connected
+       regions. Regions of at most :data:`MAX_HOLE_CELLS` cells are filled by iterative
+       neighbour averaging (each pass sets every empty cell that has valid 8-neighbours to
+       their mean, until none is left); a larger one inside the mission area raises
+       InputError, one outside it is filled the same way with a warning.
+    5. Rows of a north-up raster run south; the result is flipped to ``[ix, iy]``.
+    """
+    if cfg.flat is not None:
+        return _flat_terrain(cfg, extent_lonlat)
+    if cfg.dem is None:
+        raise InputError("terrain needs a DEM file or a flat altitude", "terrain")
+    path = Path(cfg.dem)
+    arr, transform, src_crs = _read_band(path, what="DEM")
+    arr = np.where(np.isfinite(arr), arr, np.nan)
+    if np.isnan(arr).all():
+        raise InputError("DEM holds only nodata", str(path))
+
+    cell = float(cfg.cell_m)
+    dst_crs = _planning_crs(cfg.crs, src_crs, transform, arr.shape, path)
+    same = _same_crs(src_crs, dst_crs) and transform.b == 0 and transform.d == 0
+    if same:
+        # pixel edges of the DEM itself: an aligned copy when its pixel size is cell_m
+        xmin, ymin, xmax, ymax = _edges(transform, arr.shape)
+    else:
+        xmin, ymin, xmax, ymax = _inner_bounds(transform, arr.shape, src_crs, dst_crs)
+    area = None
+    if extent_lonlat is not None:
+        area = _extent_in(extent_lonlat, dst_crs, float(cfg.margin_m))
+        cxmin, cymin, cxmax, cymax = area
+        if cxmin >= xmax or cxmax <= xmin or cymin >= ymax or cymax <= ymin:
+            raise InputError("the mission area does not overlap the DEM", str(path))
+        if same:   # clip on whole DEM pixels so the grid stays aligned with them
+            px = abs(transform.a)
+            xmin = xmin + max(0.0, math.floor((cxmin - xmin) / px)) * px
+            ymin = ymin + max(0.0, math.floor((cymin - ymin) / px)) * px
+            xmax = xmax - max(0.0, math.floor((xmax - cxmax) / px)) * px
+            ymax = ymax - max(0.0, math.floor((ymax - cymax) / px)) * px
+        else:
+            xmin, ymin = max(xmin, cxmin), max(ymin, cymin)
+            xmax, ymax = min(xmax, cxmax), min(ymax, cymax)
+    nx = int(math.floor((xmax - xmin) / cell + 1e-6))
+    ny = int(math.floor((ymax - ymin) / cell + 1e-6))
+    if nx < 2 or ny < 2:
+        raise InputError(f"DEM covers fewer than 2x2 cells of {cell:g} m on the planning grid",
+                         str(path))
+    if not same:   # centre the whole cells in the available rectangle
+        xmin += 0.5 * ((xmax - xmin) - nx * cell)
+        ymin += 0.5 * ((ymax - ymin) - ny * cell)
+    grid = Grid(crs=dst_crs, x0=xmin + 0.5 * cell, y0=ymin + 0.5 * cell, cell=cell, nx=nx, ny=ny)
+    height = _warp_to_grid(arr, transform, src_crs, grid, resampling="bilinear", fill=np.nan)
+    height = _fill_holes(height, grid, area, path)
+    log.info("terrain %s: %dx%d cells of %g m in %s, heights %.0f..%.0f m", path.name, nx, ny,
+             cell, dst_crs, float(height.min()), float(height.max()))
+    return Terrain(grid=grid, height=height, vertical_datum="DEM vertical datum", source=path)
+
+
+def read_probability_raster(path, grid) -> np.ndarray:
+    """Read a probability-of-containment raster onto the planning grid.
+
+    Parameters
+    ----------
+    path : str or Path
+        GeoTIFF, any CRS (including 0–360 longitudes), any scale (probabilities, percent,
+        0–255, counts); band 1 is used.
+    grid : Grid
+        The planning grid.
+
+    Returns
+    -------
+    ndarray, shape (nx, ny), float64
+        Probability mass per planning cell, ``[ix, iy]``, non-negative, summing to 1.
+
+    Raises
+    ------
+    InputError
+        Missing or unreadable file, no CRS, no overlap with the grid, or no positive mass on it.
+
+    Notes
+    -----
+    1. Nodata, NaN and negative values become 0.
+    2. Values are taken as probability *per source pixel*. For a geographic raster, pixel area
+       shrinks with cos(latitude), so values are divided by cos(latitude) first to get a
+       quantity proportional to density.
+    3. Reprojection onto the grid: ``average`` when the source pixels are less than half a
+       planning cell (downsampling), else ``bilinear``; outside the raster the grid gets 0.
+    4. Normalised to sum 1 on the grid (mass outside the grid is dropped; the dropped share is
+       logged when it is over 1%).
+    """
+    path = Path(path)
+    arr, transform, src_crs = _read_band(path, what="probability raster")
+    arr = np.where(np.isfinite(arr) & (arr > 0), arr, 0.0)
+    if not (arr > 0).any():
+        raise InputError("probability raster has no positive value", str(path))
+    rows = arr.shape[0]
+    if src_crs.is_geographic:
+        lat = transform.f + transform.e * (np.arange(rows) + 0.5)
+        coslat = np.cos(np.radians(np.clip(lat, -89.9, 89.9)))
+        arr = arr / coslat[:, None]
+    px_m = _pixel_size_m(transform, arr.shape, src_crs)
+    gxmin, gymin, gxmax, gymax = grid.bounds
+    sxmin, symin, sxmax, symax = _outer_bounds(transform, arr.shape, src_crs, grid.crs)
+    if sxmin >= gxmax or sxmax <= gxmin or symin >= gymax or symax <= gymin:
+        raise InputError("probability raster does not overlap the planning grid", str(path))
+    method = "average" if px_m < 0.5 * grid.cell else "bilinear"
+    prob = _warp_to_grid(arr, transform, src_crs, grid, resampling=method, fill=0.0)
+    prob = np.where(np.isfinite(prob) & (prob > 0), prob, 0.0)
+    total = prob.sum()
+    if not total > 0:
+        raise InputError("probability raster has no positive mass on the planning grid", str(path))
+    # share of the raster's own mass that fell outside the grid (in density × area units)
+    src_mass = arr.sum() * px_m * px_m
+    kept = total * grid.cell_area
+    if src_mass > 0 and kept < 0.99 * src_mass:
+        log.warning("%s: about %.0f%% of the probability lies outside the planning grid",
+                    path.name, 100.0 * (1.0 - kept / src_mass))
+    return prob / total
+
+
+def read_samples(path, crs, terrain, *, return_weights: bool = False):
+    """Read probability samples (e.g. drift-model particles) as metric points.
+
+    Parameters
+    ----------
+    path : str or Path
+        CSV with a header row. Columns ``lon,lat`` (degrees; in ``crs`` if it is geographic,
+        else EPSG:4326) or ``x,y`` (in ``crs``), optionally ``weight`` (> 0). Other columns are
+        ignored; blank lines and lines starting with ``#`` are skipped.
+    crs : str
+        CRS of ``x,y`` columns (``probability.samples_crs``).
+    terrain : Terrain
+        Its planning CRS is the target frame.
+    return_weights : bool
+        Also return the weights (ones when there is no ``weight`` column).
+
+    Returns
+    -------
+    xy : ndarray, shape (n, 2), float64
+        Points in the planning CRS, metres.
+    weights : ndarray, shape (n,), float64
+        Only with ``return_weights``.
+
+    Raises
+    ------
+    InputError
+        Missing/unreadable file, no usable header, or a bad row (file and line are named).
+    """
+    a, b, w, kind = _read_sample_table(Path(path))
+    src = _samples_crs(kind, crs)
+    from rasterio.warp import transform as _tx
+
+    if kind == "lonlat":
+        a = np.where(a > 180.0, a - 360.0, a)
+    x, y = _tx(src, terrain.grid.crs, a.tolist(), b.tolist())
+    xy = np.column_stack([np.asarray(x, float), np.asarray(y, float)])
+    if not np.isfinite(xy).all():
+        raise InputError(f"samples cannot be transformed to {terrain.grid.crs}", str(path))
+    outside = int((~terrain.grid.contains(xy[:, 0], xy[:, 1])).sum())
+    if outside:
+        log.warning("%s: %d of %d samples lie outside the planning grid", Path(path).name,
+                    outside, len(xy))
+    return (xy, w) if return_weights else xy
+
+
+def probability_extent_lonlat(prob_cfg) -> tuple[float, float, float, float]:
+    """Lon/lat box of a probability input (sizes a flat-surface grid).
+
+    Parameters
+    ----------
+    prob_cfg : fm2plan.mission.ProbabilityConfig
+
+    Returns
+    -------
+    (lon_min, lat_min, lon_max, lat_max) : tuple of float, degrees
+        Raster: its bounds (densified edges). Samples: their bounding box. Gaussians: each mean
+        ± 4 major sigmas (metres turned to degrees at the mean: 1° latitude = 111 320 m,
+        1° longitude = 111 320·cos(lat) m). Longitudes are −180..180 unless the input's lie
+        beyond 180 (0–360 inputs keep their convention).
+    """
+    from rasterio.warp import transform as _tx
+
+    if prob_cfg.raster is not None:
+        path = Path(prob_cfg.raster)
+        with _open(path, "probability raster") as src:
+            if src.crs is None:
+                raise InputError("probability raster has no CRS", str(path))
+            lon, lat = _edge_points(src.transform, (src.height, src.width), src.crs,
+                                    "EPSG:4326", centres=False)
+            if src.crs.is_geographic and src.bounds.right > 180.0:
+                lon = np.where(lon < 0.0, lon + 360.0, lon)
+        return _box(lon, lat)
+    if prob_cfg.samples is not None:
+        a, b, _, kind = _read_sample_table(Path(prob_cfg.samples))
+        src = _samples_crs(kind, prob_cfg.samples_crs)
+        if kind == "lonlat" and _is_geographic(src):
+            return _box(a, b)
+        lon, lat = _tx(src, "EPSG:4326", a.tolist(), b.tolist())
+        return _box(np.asarray(lon), np.asarray(lat))
+    if prob_cfg.gaussians:
+        lons, lats = [], []
+        crs = prob_cfg.gaussians_crs
+        for g in prob_cfg.gaussians:
+            mx, my = g.mean
+            if not _is_geographic(crs):
+                (mx,), (my,) = _tx(crs, "EPSG:4326", [mx], [my])
+            r = 4.0 * max(g.sigma_m)
+            dlat = r / 111320.0
+            dlon = r / (111320.0 * max(math.cos(math.radians(my)), 1e-3))
+            lons += [mx - dlon, mx + dlon]
+            lats += [my - dlat, my + dlat]
+        return _box(np.asarray(lons), np.clip(np.asarray(lats), -90.0, 90.0))
+    raise InputError("probability needs a raster, gaussians or samples", "probability")
+
+
+# ---------------------------------------------------------------------------------------------
+# helpers
+
+
+def _open(path: Path, what: str):
+    import rasterio
+    from rasterio.errors import RasterioIOError
+
+    if not path.is_file():
+        raise InputError(f"{what} not found", str(path))
+    try:
+        return rasterio.open(path)
+    except (RasterioIOError, OSError) as e:
+        raise InputError(f"cannot read {what}: {str(e).splitlines()[0]}", str(path)) from None
+
+
+def _read_band(path: Path, *, what: str):
+    """Band 1 as float64 (row, col) with nodata as NaN, its transform and CRS."""
+    from rasterio.errors import RasterioError
+
+    with _open(path, what) as src:
+        if src.crs is None:
+            raise InputError(f"{what} has no CRS (georeference it, e.g. gdal_edit.py -a_srs)",
+                             str(path))
+        try:
+            band = src.read(1, masked=True)
+        except (RasterioError, OSError) as e:
+            raise InputError(f"cannot read {what}: {str(e).splitlines()[0]}", str(path)) from None
+        arr = np.ma.filled(band.astype(np.float64), np.nan)
+        return arr, src.transform, src.crs
+
+
+def _is_geographic(crs) -> bool:
+    from rasterio.crs import CRS
+
+    try:
+        return bool(CRS.from_user_input(crs).is_geographic)
+    except Exception:  # noqa: BLE001 - rasterio raises several kinds for unknown CRS strings
+        raise InputError(f"unknown CRS {crs!r}") from None
+
+
+def _same_crs(a, b) -> bool:
+    from rasterio.crs import CRS
+
+    return CRS.from_user_input(a) == CRS.from_user_input(b)
+
+
+def _crs_string(crs) -> str:
+    """An authority string when the CRS has one (``EPSG:32619``), else WKT."""
+    epsg = crs.to_epsg()
+    return f"EPSG:{epsg}" if epsg else crs.to_wkt()
+
+
+def _planning_crs(override, src_crs, transform, shape, path: Path) -> str:
+    from rasterio.crs import CRS
+
+    if override:
+        try:
+            c = CRS.from_user_input(override)
+        except Exception:  # noqa: BLE001
+            raise InputError(f"unknown CRS {override!r}", "terrain.crs") from None
+        if not c.is_projected:
+            raise InputError("planning CRS must be projected in metres", "terrain.crs")
+        return override
+    if src_crs.is_projected:
+        units = (src_crs.linear_units or "").lower()
+        if units in ("metre", "meter", "m", "metres", "meters"):
+            return _crs_string(src_crs)
+    lon, lat = _centre_lonlat(transform, shape, src_crs)
+    return utm_crs_for(lon, lat)
+
+
+def _centre_lonlat(transform, shape, crs) -> tuple[float, float]:
+    from rasterio.warp import transform as _tx
+
+    rows, cols = shape
+    cx, cy = transform * (cols / 2.0, rows / 2.0)
+    if crs.is_geographic:
+        return float(cx), float(cy)
+    (lon,), (lat,) = _tx(crs, "EPSG:4326", [cx], [cy])
+    return float(lon), float(lat)
+
+
+def _edges(transform, shape) -> tuple[float, float, float, float]:
+    rows, cols = shape
+    x0, y0 = transform * (0, 0)
+    x1, y1 = transform * (cols, rows)
+    return min(x0, x1), min(y0, y1), max(x0, x1), max(y0, y1)
+
+
+def _edge_points(transform, shape, src_crs, dst_crs, *, centres: bool):
+    """The raster outline (pixel edges or outermost pixel centres) transformed, densified."""
+    from rasterio.warp import transform as _tx
+
+    rows, cols = shape
+    h = 0.5 if centres else 0.0
+    t = np.linspace(0.0, 1.0, _DENSIFY)
+    c0, c1 = h, cols - h
+    r0, r1 = h, rows - h
+    cs = np.concatenate([c0 + 0 * t, c1 + 0 * t, c0 + (c1 - c0) * t, c0 + (c1 - c0) * t])
+    rs = np.concatenate([r0 + (r1 - r0) * t, r0 + (r1 - r0) * t, r0 + 0 * t, r1 + 0 * t])
+    xs, ys = transform * (cs, rs)
+    x, y = _tx(src_crs, dst_crs, np.asarray(xs).tolist(), np.asarray(ys).tolist())
+    return np.asarray(x, float), np.asarray(y, float)
+
+
+def _inner_bounds(transform, shape, src_crs, dst_crs):
+    """Axis-aligned rectangle inside the footprint of the outermost pixel centres."""
+    x, y = _edge_points(transform, shape, src_crs, dst_crs, centres=True)
+    if not (np.isfinite(x).all() and np.isfinite(y).all()):
+        raise InputError(f"raster footprint cannot be transformed to {dst_crs}")
+    n = _DENSIFY
+    left, right, top_or_bottom_a, top_or_bottom_b = x[:n], x[n:2 * n], y[2 * n:3 * n], y[3 * n:]
+    # rows r0 / r1: which is north depends on the sign of transform.e
+    ya, yb = top_or_bottom_a, top_or_bottom_b
+    if ya.mean() > yb.mean():
+        top, bottom = ya, yb
+    else:
+        top, bottom = yb, ya
+    if left.mean() > right.mean():
+        left, right = right, left
+    return float(left.max()), float(bottom.max()), float(right.min()), float(top.min())
+
+
+def _outer_bounds(transform, shape, src_crs, dst_crs):
+    x, y = _edge_points(transform, shape, src_crs, dst_crs, centres=False)
+    ok = np.isfinite(x) & np.isfinite(y)
+    if not ok.any():
+        return (math.inf, math.inf, -math.inf, -math.inf)
+    return float(x[ok].min()), float(y[ok].min()), float(x[ok].max()), float(y[ok].max())
+
+
+def _pixel_size_m(transform, shape, crs) -> float:
+    """Geometric-mean pixel size in metres (at the raster centre for geographic rasters)."""
+    px = math.hypot(transform.a, transform.d)
+    py = math.hypot(transform.b, transform.e)
+    if crs.is_geographic:
+        _, lat = _centre_lonlat(transform, shape, crs)
+        return math.sqrt(px * 111320.0 * math.cos(math.radians(lat)) * py * 111320.0)
+    return math.sqrt(px * py)
+
+
+def _extent_in(extent_lonlat, dst_crs, margin_m: float):
+    lon_min, lat_min, lon_max, lat_max = (float(v) for v in extent_lonlat)
+    if not (lon_max > lon_min and lat_max > lat_min):
+        raise InputError(f"empty mission extent {tuple(extent_lonlat)}")
+    from rasterio.transform import from_bounds
+
+    # a 1-pixel "raster" over the box, to reuse the densified outline
+    t = from_bounds(lon_min, lat_min, lon_max, lat_max, 1, 1)
+    from rasterio.crs import CRS
+
+    x, y = _edge_points(t, (1, 1), CRS.from_epsg(4326), dst_crs, centres=False)
+    return (float(x.min()) - margin_m, float(y.min()) - margin_m, float(x.max()) + margin_m,
+            float(y.max()) + margin_m)
+
+
+def _warp_to_grid(arr, transform, src_crs, grid, *, resampling: str, fill: float) -> np.ndarray:
+    """Reproject a (row, col) array onto ``grid``; returns (nx, ny) float64, ``[ix, iy]``."""
+    from rasterio.enums import Resampling
+    from rasterio.transform import from_origin
+    from rasterio.warp import reproject
+
+    xmin, _, _, ymax = grid.bounds
+    dst = np.full((grid.ny, grid.nx), fill, dtype=np.float64)
+    reproject(source=np.ascontiguousarray(arr, dtype=np.float64), destination=dst,
+              src_transform=transform, src_crs=src_crs,
+              dst_transform=from_origin(xmin, ymax, grid.cell, grid.cell), dst_crs=grid.crs,
+              src_nodata=np.nan, dst_nodata=fill if np.isnan(fill) else None,
+              resampling=getattr(Resampling, resampling))
+    # dst row 0 is the northern row: flip rows so the second axis runs north, then transpose
+    return np.ascontiguousarray(dst[::-1, :].T)
+
+
+def _fill_holes(height: np.ndarray, grid, area, path: Path) -> np.ndarray:
+    """Fill NaN holes by iterative neighbour mean; large holes in ``area`` raise InputError."""
+    hole = np.isnan(height)
+    if not hole.any():
+        return height
+    from scipy import ndimage
+
+    labels, n = ndimage.label(hole, structure=np.ones((3, 3), bool))
+    sizes = np.bincount(labels.ravel(), minlength=n + 1)
+    big = [k for k in range(1, n + 1) if sizes[k] > MAX_HOLE_CELLS]
+    if big:
+        if area is None:
+            inside = big
+        else:
+            xx, yy = grid.mesh()
+            in_area = ((xx >= area[0]) & (xx <= area[2]) & (yy >= area[1]) & (yy <= area[3]))
+            inside = [k for k in big if (in_area & (labels == k)).any()]
+        if inside:
+            k = max(inside, key=lambda k: sizes[k])
+            ii, jj = np.nonzero(labels == k)
+            x, y = grid.ij_to_xy(ii.mean(), jj.mean())
+            raise InputError(f"DEM has a nodata hole of {sizes[k]} cells (> {MAX_HOLE_CELLS}) "
+                             f"around x={float(x):.0f}, y={float(y):.0f} in the mission area",
+                             str(path))
+        log.warning("%s: filling %d large nodata hole(s) outside the mission area", path.name,
+                    len(big))
+    log.info("%s: filling %d nodata cell(s) from their neighbours", path.name, int(hole.sum()))
+    h = np.where(hole, 0.0, height)
+    valid = (~hole).astype(np.float64)
+    kernel = np.ones((3, 3))
+    while True:
+        todo = valid == 0
+        if not todo.any():
+            break
+        s = ndimage.convolve(h * valid, kernel, mode="constant")
+        c = ndimage.convolve(valid, kernel, mode="constant")
+        upd = todo & (c > 0)
+        if not upd.any():   # cannot happen unless everything is empty (checked before)
+            raise InputError("DEM holds only nodata on the planning grid", str(path))
+        h[upd] = s[upd] / c[upd]
+        valid[upd] = 1.0
+    return h
+
+
+def _flat_terrain(cfg, extent_lonlat) -> Terrain:
+    if extent_lonlat is None:
+        raise InputError("a flat surface needs the extent of the probability input",
+                         "terrain.flat")
+    lon_min, lat_min, lon_max, lat_max = (float(v) for v in extent_lonlat)
+    crs = cfg.crs or utm_crs_for(0.5 * (lon_min + lon_max), 0.5 * (lat_min + lat_max))
+    xmin, ymin, xmax, ymax = _extent_in(extent_lonlat, crs, float(cfg.margin_m))
+    cell = float(cfg.cell_m)
+    nx = max(2, int(math.ceil((xmax - xmin) / cell)))
+    ny = max(2, int(math.ceil((ymax - ymin) / cell)))
+    # centre the whole cells on the box
+    x0 = 0.5 * (xmin + xmax) - 0.5 * (nx - 1) * cell
+    y0 = 0.5 * (ymin + ymax) - 0.5 * (ny - 1) * cell
+    grid = Grid(crs=crs, x0=x0, y0=y0, cell=cell, nx=nx, ny=ny)
+    if nx * ny > 4_000_000:
+        log.warning("flat grid of %dx%d cells is large; consider a larger terrain.cell_m", nx, ny)
+    height = np.full(grid.shape, float(cfg.flat), dtype=np.float64)
+    return Terrain(grid=grid, height=height, vertical_datum="mean sea level (flat surface)",
+                   source=None)
+
+
+def _read_sample_table(path: Path):
+    """CSV -> (a, b, weights, kind) with kind ``lonlat`` or ``xy``."""
+    import csv
+
+    if not path.is_file():
+        raise InputError("samples file not found", str(path))
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"cannot read samples: {e}", str(path)) from None
+    rows = [(i + 1, r) for i, r in enumerate(csv.reader(text.splitlines()))]
+    rows = [(n, r) for n, r in rows if r and any(c.strip() for c in r)
+            and not r[0].lstrip().startswith("#")]
+    if not rows:
+        raise InputError("samples file is empty", str(path))
+    hline, header = rows[0]
+    names = [c.strip().lower() for c in header]
+    if "lon" in names and "lat" in names:
+        kind, ka, kb = "lonlat", names.index("lon"), names.index("lat")
+    elif "x" in names and "y" in names:
+        kind, ka, kb = "xy", names.index("x"), names.index("y")
+    else:
+        raise InputError(f"line {hline}: header needs columns lon,lat or x,y (got "
+                         f"{','.join(names)})", str(path))
+    kw = names.index("weight") if "weight" in names else None
+    a, b, w = [], [], []
+    for n, r in rows[1:]:
+        try:
+            va = float(r[ka])
+            vb = float(r[kb])
+            vw = float(r[kw]) if kw is not None else 1.0
+        except (IndexError, ValueError):
+            raise InputError(f"line {n}: expected numbers in columns "
+                             f"{names[ka]},{names[kb]}{',weight' if kw is not None else ''}",
+                             str(path)) from None
+        if not (math.isfinite(va) and math.isfinite(vb) and math.isfinite(vw)):
+            raise InputError(f"line {n}: values must be finite", str(path))
+        if kind == "lonlat" and not (-90.0 <= vb <= 90.0 and -180.0 <= va <= 360.0):
+            raise InputError(f"line {n}: lon/lat out of range ({va}, {vb})", str(path))
+        if vw <= 0:
+            raise InputError(f"line {n}: weight must be > 0", str(path))
+        a.append(va)
+        b.append(vb)
+        w.append(vw)
+    if not a:
+        raise InputError("samples file has a header but no rows", str(path))
+    return np.asarray(a), np.asarray(b), np.asarray(w), kind
+
+
+def _samples_crs(kind: str, crs) -> str:
+    if kind == "lonlat":
+        return crs if crs and _is_geographic(crs) else "EPSG:4326"
+    return crs
+
+
+def _box(lon, lat) -> tuple[float, float, float, float]:
+    lon = np.asarray(lon, float)
+    lat = np.asarray(lat, float)
+    ok = np.isfinite(lon) & np.isfinite(lat)
+    if not ok.any():
+        raise InputError("probability input has no finite coordinates")
+    return (float(lon[ok].min()), float(lat[ok].min()), float(lon[ok].max()),
+            float(lat[ok].max()))
