@@ -350,9 +350,9 @@ def probability_extent_lonlat(prob_cfg) -> tuple[float, float, float, float]:
     Returns
     -------
     (lon_min, lat_min, lon_max, lat_max) : tuple of float, degrees
-        Raster: its bounds (densified edges). Samples: their bounding box. Gaussians: each mean
-        ± 4 major sigmas (metres turned to degrees at the mean: 1° latitude = 111 320 m,
-        1° longitude = 111 320·cos(lat) m). Longitudes are −180..180 unless the input's lie
+        Raster: its bounds (densified edges). Samples: their bounding box. Gaussians: the bounding
+        boxes of each component's 4-sigma ellipse (metres turned to degrees at the mean:
+        1° latitude = 111 320 m, 1° longitude = 111 320·cos(lat) m). Longitudes are −180..180 unless the input's lie
         beyond 180 (0–360 inputs keep their convention).
     """
     from rasterio.warp import transform as _tx
@@ -381,9 +381,13 @@ def probability_extent_lonlat(prob_cfg) -> tuple[float, float, float, float]:
             mx, my = g.mean
             if not _is_geographic(crs):
                 (mx,), (my,) = _tx(crs, "EPSG:4326", [mx], [my])
-            r = 4.0 * max(g.sigma_m)
-            dlat = r / 111320.0
-            dlon = r / (111320.0 * max(math.cos(math.radians(my)), 1e-3))
+            # half-sizes of the 4-sigma ellipse's bounding box, metres (east, north)
+            s1, s2 = g.sigma_m
+            a = math.radians(g.angle_deg)
+            rx = 4.0 * math.hypot(s1 * math.cos(a), s2 * math.sin(a))
+            ry = 4.0 * math.hypot(s1 * math.sin(a), s2 * math.cos(a))
+            dlat = ry / 111320.0
+            dlon = rx / (111320.0 * max(math.cos(math.radians(my)), 1e-3))
             lons += [mx - dlon, mx + dlon]
             lats += [my - dlat, my + dlat]
         return _box(np.asarray(lons), np.clip(np.asarray(lats), -90.0, 90.0))

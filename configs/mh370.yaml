@@ -1,0 +1,51 @@
+# MH370-like maritime search (paper Figs. 17-18 and 23): a long curved zone of overlapping
+# Gaussians along the "7th arc" in the southern Indian Ocean, over a flat sea surface.
+#
+# The components are ILLUSTRATIVE, not an official search area: their means lie on the small circle
+# of radius ~4 924 km around the Inmarsat-3F1 sub-satellite point (0°, 64.5°E) through 35.6°S
+# 92.8°E, every 100 km, bowed up to 35 km towards the satellite in the middle; each major axis
+# follows the curve (angle_deg counter-clockwise from east). Seven components, ~600 km of arc.
+name: mh370
+seed: 370
+
+terrain:
+  flat: 0.0                          # sea surface, metres; no DEM needed
+  cell_m: 1500                       # coarse planning cells: the grid is ~545 x 500 cells
+  cell_z_m: 100
+  margin_m: 20000                    # around the probability input's extent (means ± 4 sigma)
+
+probability:
+  gaussians:
+    crs: EPSG:4326
+    components:
+      - {mean: [90.254, -37.357], sigma_m: [50000, 18000], angle_deg: 50.3, weight: 0.08}
+      - {mean: [90.987, -36.654], sigma_m: [50000, 18000], angle_deg: 48.7, weight: 0.12}
+      - {mean: [91.747, -35.992], sigma_m: [50000, 18000], angle_deg: 45.7, weight: 0.17}
+      - {mean: [92.538, -35.369], sigma_m: [50000, 18000], angle_deg: 42.6, weight: 0.22}
+      - {mean: [93.362, -34.780], sigma_m: [50000, 18000], angle_deg: 39.6, weight: 0.18}
+      - {mean: [94.224, -34.225], sigma_m: [50000, 18000], angle_deg: 36.6, weight: 0.13}
+      - {mean: [95.126, -33.698], sigma_m: [50000, 18000], angle_deg: 35.0, weight: 0.10}
+  components: auto
+  max_components: 8
+
+area: {mass: 0.85}
+
+coverage:
+  spacing_m: 8000                    # 8 km lanes keep the path a manageable size at this scale
+  start: [92.0, -34.5]               # arrival point of the search group (inside the arc)
+
+# The leader with four followers in a pyramid below it (paper Fig. 23). The followers fly
+# spacing_m/2 = 500 m below the leader, so the leader keeps 800 m above the sea.
+flight: {height_agl_m: 800, min_agl_m: 150, max_speed_mps: 15}
+
+smoothing: {tube_radius_m: 3000, saturation_m: 2000}
+
+formation:
+  shape: pyramid
+  spacing_m: 1000
+  min_separation_m: 300
+  cycle_s: 60
+
+output:
+  dir: ../out/mh370
+  formats: [geojson, csv, plan, waypoints, gpx, png]
