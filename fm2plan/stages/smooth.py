@@ -1,0 +1,581 @@
+"""smooth: the zigzag lifted over the terrain and smoothed with FM² inside a tube (paper §3.1 steps 7–12).
+
+The 2D lawnmower path is lifted to ``ground + height_agl_m`` (step 7), dilated into a 3D tube
+(step 8) from which the voxels too close to the ground are removed, and FM² is run *inside the
+tube only*: the saturated distance to the tube wall is the velocity ``W`` (step 9), a second wave
+from the end point at speed ``W`` stops once it reaches the start (step 10), and gradient descent
+on it gives the smooth 3D path (step 11).
+
+Frames
+------
+x/y are the metric planning frame of ``terrain.grid``; the smoothing grid shares its cells in x/y
+and has ``cell_z_m`` levels in z on one lattice ``z0 + k * cell_z_m`` chosen from the terrain under
+the path (``Path3D.nz`` levels, so any relief fits). Every FM² computation is done on a small crop
+of that lattice (a *region*: index offsets plus a shape) around one piece of the tube, so the cost
+follows the tube, never the map.
+
+Pieces
+------
+A long zigzag is planned in consecutive pieces of at most ``_PIECE_CELLS`` cells of path, joined
+at points chosen on straight stretches (away from every corner by more than the tube radius). Each
+piece has its own tube (the piece's path plus an overlap on both sides, so the tube is not capped
+at the joins) and its own bounding region; the end point of one piece is the start point of the
+next, so the path is continuous and, the tube being straight there, its direction too. Why: the
+bounding box of a whole zigzag is the whole search area times the whole relief (tens of millions
+of voxels at the paper's scale with 1,000 m of relief), while the pieces' boxes add up to a few
+times the tube; it also keeps transits that pass near other parts of the path from merging tubes.
+
+This module imports numpy at import time; scipy and the FM² kernels load on first use.
+
+References
+----------
+.. [1] J. A. Sethian, "A fast marching level set method for monotonically advancing fronts",
+   PNAS 93(4), 1591–1595, 1996.
+.. [2] Fast Marching Techniques for Teaming UAV's Applications in Complex Terrain (the paper),
+   §3.1 steps 7–12, Figs 10–13.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from fm2plan.errors import InfeasibleError, InputError, MissionError
+from fm2plan.model import Path2D, Path3D
+from fm2plan.terrain import Terrain
+
+log = logging.getLogger(__name__)
+
+__all__ = ["smooth"]
+
+# Largest tube radius, as a fraction of the track spacing, that keeps adjacent transects apart.
+_MAX_RADIUS_FRACTION = 0.45
+# Path length of one FM² piece, in cells (see the module notes).
+_PIECE_CELLS = 160
+# Densification step of the 2D path, in cells.
+_DENSIFY_CELLS = 0.5
+# A vertex turning by more than this is a corner (joins between pieces keep away from corners).
+_CORNER_DEG = 10.0
+
+
+@dataclass(frozen=True)
+class _Region:
+    """A box of the smoothing lattice: voxel (a, b, c) of the box is lattice voxel (i0+a, j0+b, k0+c).
+
+    Lattice voxel (i, j, k) has its centre at ``(grid.x0 + i*cell, grid.y0 + j*cell, z0 + k*cell_z)``.
+    """
+
+    i0: int
+    j0: int
+    k0: int
+    shape: tuple[int, int, int]
+
+    @property
+    def size(self) -> int:
+        return int(np.prod(self.shape))
+
+
+# ----------------------------------------------------------------------------------------------
+# public verb
+
+
+def smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: float,
+           cell_z_m: float, tube_radius_m: float, saturation_m: float) -> Path3D:
+    """Smooth, safe 3D path over the terrain from a 2D lawnmower path (FM² in a tube).
+
+    Parameters
+    ----------
+    path : Path2D
+        The zigzag (metric x/y vertices in the planning frame of ``terrain.grid``).
+    terrain : Terrain
+        Ground heights on the planning grid.
+    height_agl_m : float, metres
+        Desired height above ground (``flight.height_agl_m``).
+    min_agl_m : float, metres
+        Minimum height above ground, ``0 < min_agl_m < height_agl_m`` (``flight.min_agl_m``).
+    cell_z_m : float, metres
+        Vertical cell of the smoothing grid (``terrain.cell_z_m``).
+    tube_radius_m : float, metres
+        Radius of the tube around the lifted path (``smoothing.tube_radius_m``); reduced, with a
+        warning, to ``0.45 × path.spacing_m`` (and to what keeps one wall voxel between adjacent
+        transects) so the smoothed path cannot short-cut between transects.
+    saturation_m : float, metres
+        Distance to the tube wall at which the FM² velocity saturates (``smoothing.saturation_m``).
+
+    Returns
+    -------
+    Path3D
+        ``xyz`` (n, 3) float64 metres, resampled about every cell, from the zigzag's first vertex
+        to its last; ``agl`` (n,) its height above the bilinear DEM, never below ``min_agl_m``;
+        ``ideal`` (m, 3) the lifted zigzag (every half cell); ``nz`` the levels of the smoothing
+        lattice.
+
+    Raises
+    ------
+    MissionError
+        A parameter is out of range (named by its mission key).
+    InputError
+        The path is malformed or leaves the terrain grid.
+    InfeasibleError
+        The tube is cut by the terrain so that its ends are not connected.
+
+    Notes
+    -----
+    1. Densify the zigzag to half-cell steps and lift it: ``z = DEM(x, y) + height_agl_m``
+       (bilinear), the *ideal* path (paper step 7).
+    2. Tube radius ``r`` (capped, see above); vertical semi-axis ``rz = min(r, height_agl_m -
+       min_agl_m)`` but at least 1.5 ``cell_z_m``, so the part of the tube that is free of the
+       ground is centred on the desired height over flat ground.
+    3. A lattice in z from the lowest ideal point minus ``rz`` to the highest plus ``rz`` (plus a
+       cell of margin each side): ``nz`` levels.
+    4. Cut the path into pieces (module notes). For each piece, in its own bounding region:
+       a. tube = the ideal voxels dilated by the ellipsoid of semi-axes ``(r, r, rz)`` (a sparse
+          binary dilation: ideal voxels ⊕ ellipsoid offsets), made face-connected along the path;
+       b. obstacles = voxels below ``max(ground over the 3×3 cells around) + min_agl_m`` (the
+          3×3 maximum bounds the bilinear ground anywhere within the cell);
+       c. ``W`` = :func:`fm2plan.fm2.velocity_map` of the free voxels with the tube as mask (the
+          tube wall and the ground are the obstacles), ``D`` = :func:`fm2plan.fm2.arrival_map`
+          from the piece's end point with ``stop_at`` its start, and the geodesic
+          (:func:`fm2plan.fm2.geodesic`) from start to end.
+       Joins, start and end are put at the middle of the free part of the tube's column (so a
+       start below the minimum height is raised).
+    5. Concatenate, resample every cell (3D arc length), compute ``agl`` from the DEM and raise
+       the rare point that descends below ``min_agl_m`` between voxel centres (logged).
+
+    References
+    ----------
+    Paper §3.1 steps 7–12; Sethian 1996 for the Fast Marching waves.
+    """
+    out, _ = _smooth(path, terrain, height_agl_m=height_agl_m, min_agl_m=min_agl_m,
+                     cell_z_m=cell_z_m, tube_radius_m=tube_radius_m, saturation_m=saturation_m)
+    return out
+
+
+def _smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: float,
+            cell_z_m: float, tube_radius_m: float, saturation_m: float,
+            piece_cells: float = _PIECE_CELLS) -> tuple[Path3D, dict]:
+    """:func:`smooth` plus a dict of diagnostics (radius used, regions, voxel counts, raises)."""
+    t0 = time.perf_counter()
+    _check_params(height_agl_m, min_agl_m, cell_z_m, tube_radius_m, saturation_m)
+    grid = terrain.grid
+    cell = float(grid.cell)
+    cz = float(cell_z_m)
+    H = float(height_agl_m)
+    Hmin = float(min_agl_m)
+    xy = _check_path(path, terrain)
+
+    # 1. densify and lift
+    dense, corner_dist, s = _densify(xy, _DENSIFY_CELLS * cell)
+    ground = terrain.height_at(dense[:, 0], dense[:, 1])
+    ideal = np.column_stack([dense, ground + H])
+
+    # 2. tube radii
+    r = _tube_radius(float(tube_radius_m), float(path.spacing_m), cell)
+    rz = max(min(r, H - Hmin), 1.5 * cz)
+
+    # 3. the z lattice (every piece crops it)
+    z0 = cz * math.floor((ideal[:, 2].min() - rz - cz) / cz)
+    nz = int(math.ceil((ideal[:, 2].max() + rz + cz - z0) / cz)) + 1
+    log.info("smooth: lattice %d×%d cells of %g m, nz=%d levels of %g m from z=%g m",
+             grid.nx, grid.ny, cell, nz, cz, z0)
+
+    # 4. pieces
+    ext = r + 2.0 * max(cell, cz)
+    breaks = _breaks(s, corner_dist, piece_cells * cell, 2.0 * ext)
+    hmax3 = _HeightMax3(terrain)
+    info = {"tube_radius_m": r, "tube_radius_z_m": rz, "nz": nz, "z0": z0, "pieces": len(breaks) - 1,
+            "regions": [], "tube_voxels": 0, "region_voxels": 0}
+    pieces = []
+    start = _column_point(ideal[0], terrain, hmax3, H, Hmin, rz)
+    last = len(s) - 1
+    for a, b in zip(breaks[:-1], breaks[1:]):
+        # plan past the join (overshoot) and cut there, so the path is not pinned at the join
+        gi = last if b == last else min(int(np.searchsorted(s, s[b] + ext)), last)
+        lo = int(np.searchsorted(s, s[a] - ext, side="left"))
+        hi = int(np.searchsorted(s, s[gi] + ext, side="right"))
+        goal = _column_point(ideal[gi], terrain, hmax3, H, Hmin, rz)
+        pts, reg, ntube = _plan_piece(ideal[lo:hi], start, goal, terrain, hmax3, z0=z0, nz=nz,
+                                      cz=cz, r=r, rz=rz, min_agl_m=Hmin, saturation_m=float(saturation_m))
+        if b != last:
+            pts = _cut_at(pts, ideal[b], ideal[b + 1] - ideal[b - 1], ext)
+        info["regions"].append(reg)
+        info["tube_voxels"] += ntube
+        info["region_voxels"] += reg.size
+        pieces.append(pts if not pieces else pts[1:])
+        start = pts[-1]
+
+    # 5. resample, AGL, safety raise
+    xyz = np.vstack(pieces)
+    xyz = _resample(xyz, min(cell, cz))
+    h = terrain.height_at(xyz[:, 0], xyz[:, 1])
+    agl = xyz[:, 2] - h
+    low = agl < Hmin
+    info["raised_points"] = int(low.sum())
+    info["max_raise_m"] = float((Hmin - agl[low]).max()) if low.any() else 0.0
+    if low.any():
+        log.info("smooth: raised %d of %d points to min_agl_m (at most %.2f m)",
+                 int(low.sum()), len(xyz), info["max_raise_m"])
+        xyz[low, 2] = h[low] + Hmin
+        agl = xyz[:, 2] - h
+    info["seconds"] = time.perf_counter() - t0
+    log.info("smooth: %d pieces, %d tube voxels in %d region voxels (largest %s), %d points, %.2f s",
+             info["pieces"], info["tube_voxels"], info["region_voxels"],
+             max(info["regions"], key=lambda g: g.size).shape, len(xyz), info["seconds"])
+    return Path3D(xyz=xyz, agl=agl, ideal=ideal, nz=nz), info
+
+
+# ----------------------------------------------------------------------------------------------
+# validation
+
+
+def _check_params(height_agl_m, min_agl_m, cell_z_m, tube_radius_m, saturation_m) -> None:
+    for name, key, v in (("height_agl_m", "flight.height_agl_m", height_agl_m),
+                         ("min_agl_m", "flight.min_agl_m", min_agl_m),
+                         ("cell_z_m", "terrain.cell_z_m", cell_z_m),
+                         ("tube_radius_m", "smoothing.tube_radius_m", tube_radius_m),
+                         ("saturation_m", "smoothing.saturation_m", saturation_m)):
+        if not (isinstance(v, (int, float, np.floating, np.integer)) and math.isfinite(v) and v > 0):
+            raise MissionError(f"must be a number > 0, got {v!r}", key)
+    if min_agl_m >= height_agl_m:
+        raise MissionError(f"must be < flight.height_agl_m ({height_agl_m:g})", "flight.min_agl_m")
+
+
+def _check_path(path: Path2D, terrain: Terrain) -> np.ndarray:
+    xy = np.asarray(path.xy, dtype=float)
+    if xy.ndim != 2 or xy.shape[1] != 2 or len(xy) < 2:
+        raise InputError(f"zigzag path must be an (n >= 2, 2) array of vertices, got shape {xy.shape}",
+                         "smooth")
+    if not np.all(np.isfinite(xy)):
+        raise InputError("zigzag path has non-finite vertices", "smooth")
+    keep = np.concatenate([[True], np.any(np.diff(xy, axis=0) != 0, axis=1)])
+    xy = xy[keep]
+    if len(xy) < 2:
+        raise InputError("zigzag path has zero length", "smooth")
+    inside = terrain.grid.contains(xy[:, 0], xy[:, 1])
+    if not inside.all():
+        k = int(np.flatnonzero(~inside)[0])
+        raise InputError(f"zigzag vertex {k} ({xy[k, 0]:.1f}, {xy[k, 1]:.1f}) m lies outside the "
+                         "terrain grid", "smooth")
+    if not np.all(np.isfinite(terrain.height)):
+        raise InputError("terrain heights are not all finite", "smooth")
+    return xy
+
+
+def _tube_radius(radius_m: float, spacing_m: float, cell: float) -> float:
+    """The tube radius actually used: short enough to keep adjacent transects in separate tubes.
+
+    Two transects ``spacing_m`` apart must leave at least one voxel outside both tubes between
+    them (tube voxels lie within ``r + cell/√2`` of their transect, and face neighbours are one
+    cell apart): ``r <= (spacing - 2.5 cell) / 2``, and at most ``0.45 spacing``.
+    """
+    if not (math.isfinite(spacing_m) and spacing_m > 0):
+        return radius_m
+    cap = min(_MAX_RADIUS_FRACTION * spacing_m, 0.5 * (spacing_m - 2.5 * cell))
+    if radius_m <= cap:
+        return radius_m
+    r = max(cap, 0.0)
+    if r < cell:
+        log.warning("smooth: lanes %.4g m apart are too close for a tube at %.4g m cells; the tube "
+                    "is reduced to the path's own voxels (radius %.4g m, was %.4g m)",
+                    spacing_m, cell, r, radius_m)
+    else:
+        log.warning("smooth: tube radius reduced from %.4g m to %.4g m so that adjacent transects "
+                    "%.4g m apart stay in separate tubes", radius_m, r, spacing_m)
+    return r
+
+
+# ----------------------------------------------------------------------------------------------
+# geometry helpers
+
+
+def _densify(xy: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points every ``step`` metres or less along a polyline, every vertex kept.
+
+    Returns
+    -------
+    dense : (m, 2) float64, metres
+    corner_dist : (m,) float64, metres
+        Arc length to the nearest corner vertex (turn > ``_CORNER_DEG``; the two ends count).
+    s : (m,) float64, metres
+        Arc length from the first point.
+    """
+    seg = np.diff(xy, axis=0)
+    seglen = np.hypot(seg[:, 0], seg[:, 1])
+    nsub = np.maximum(np.ceil(seglen / step).astype(np.intp), 1)
+    parts = []
+    for p, d, n in zip(xy[:-1], seg, nsub):
+        t = np.arange(n)[:, None] / n
+        parts.append(p + t * d)
+    parts.append(xy[-1:])
+    dense = np.vstack(parts)
+    sv = np.concatenate([[0.0], np.cumsum(seglen)])          # arc length at the vertices
+    d = np.diff(dense, axis=0)
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(d[:, 0], d[:, 1]))])
+    # corner vertices
+    u = seg / seglen[:, None]
+    cosang = np.clip(np.einsum("ij,ij->i", u[:-1], u[1:]), -1.0, 1.0)
+    turn = np.degrees(np.arccos(cosang))
+    corner = np.concatenate([[True], turn > _CORNER_DEG, [True]])
+    sc = sv[corner]
+    k = np.clip(np.searchsorted(sc, s), 1, len(sc) - 1)
+    corner_dist = np.minimum(np.abs(s - sc[k - 1]), np.abs(sc[k] - s))
+    return dense, corner_dist, s
+
+
+def _breaks(s: np.ndarray, corner_dist: np.ndarray, max_len: float, min_clear: float) -> list[int]:
+    """Indices of the joins between pieces (first and last point included).
+
+    A join lies at least ``min_clear`` metres of path from every corner; pieces are at most
+    ``max_len`` long where such points exist, and never shorter than ``max_len / 4``.
+    """
+    n = len(s)
+    cand = np.flatnonzero(corner_dist >= min_clear)
+    out = [0]
+    min_len = 0.25 * max_len
+    while s[-1] - s[out[-1]] > max_len:
+        cur = s[out[-1]]
+        sc = s[cand]
+        ok = cand[(sc > cur + min_len) & (sc <= cur + max_len)]
+        if ok.size:
+            nxt = int(ok[-1])
+        else:
+            later = cand[sc > cur + max_len]
+            if not later.size:
+                break
+            nxt = int(later[0])
+        if s[-1] - s[nxt] < min_len:
+            break
+        out.append(nxt)
+    out.append(n - 1)
+    return out
+
+
+def _cut_at(pts: np.ndarray, join: np.ndarray, tangent: np.ndarray, near: float) -> np.ndarray:
+    """``pts`` up to where it crosses the vertical plane through ``join`` normal to ``tangent``.
+
+    Only crossings (from behind to ahead) within ``near`` metres of the join count; of those the
+    nearest. The crossing point, interpolated, ends the returned polyline.
+    """
+    t = np.asarray(tangent[:2], float)
+    t = t / np.hypot(t[0], t[1])
+    proj = (pts[:, :2] - join[:2]) @ t
+    k = np.flatnonzero((proj[:-1] < 0) & (proj[1:] >= 0)) + 1
+    if k.size:
+        w = proj[k] / (proj[k] - proj[k - 1])            # weight of the point behind
+        c = w[:, None] * pts[k - 1] + (1.0 - w[:, None]) * pts[k]
+        d = np.hypot(c[:, 0] - join[0], c[:, 1] - join[1])
+        best = int(np.argmin(d))
+        if d[best] <= near:
+            return np.vstack([pts[:k[best]], c[best]])
+    q = int(np.argmin(np.hypot(pts[:, 0] - join[0], pts[:, 1] - join[1])))
+    log.debug("smooth: no crossing at the join (%.0f, %.0f) m; cut at the nearest point",
+              join[0], join[1])
+    return pts[:max(q, 1) + 1]
+
+
+def _resample(p: np.ndarray, step: float) -> np.ndarray:
+    """Points at equal 3D arc-length spacing of about ``step`` metres (both ends kept)."""
+    d = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    keep = np.concatenate([[True], d > 1e-9])
+    p = p[keep]
+    if len(p) < 2:
+        return p.copy()
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+    n = max(int(math.ceil(s[-1] / step - 1e-9)), 1)
+    t = np.linspace(0.0, s[-1], n + 1)
+    return np.column_stack([np.interp(t, s, p[:, k]) for k in range(3)])
+
+
+class _HeightMax3:
+    """Ground maximum over the 3×3 cells around each cell, computed lazily on crops."""
+
+    def __init__(self, terrain: Terrain):
+        self.h = terrain.height
+
+    def crop(self, i0: int, i1: int, j0: int, j1: int) -> np.ndarray:
+        """(i1-i0, j1-j0) array of the 3×3 maximum for cells [i0:i1, j0:j1]."""
+        from scipy import ndimage
+
+        nx, ny = self.h.shape
+        a0, a1 = max(i0 - 1, 0), min(i1 + 1, nx)
+        b0, b1 = max(j0 - 1, 0), min(j1 + 1, ny)
+        m = ndimage.maximum_filter(self.h[a0:a1, b0:b1], size=3, mode="nearest")
+        return m[i0 - a0:i0 - a0 + (i1 - i0), j0 - b0:j0 - b0 + (j1 - j0)]
+
+    def at(self, i: int, j: int) -> float:
+        nx, ny = self.h.shape
+        return float(self.h[max(i - 1, 0):i + 2, max(j - 1, 0):j + 2].max())
+
+
+def _column_point(p: np.ndarray, terrain: Terrain, hmax3: _HeightMax3, H: float, Hmin: float,
+                  rz: float) -> np.ndarray:
+    """A start/end/join point: (x, y) of ``p``, z at the middle of the free part of its tube column.
+
+    The tube spans ``ground + H ± rz``; the free part starts at ``max(3×3 ground) + Hmin``, so a
+    point the terrain pushes below the minimum height is raised.
+    """
+    g = terrain.grid
+    i = int(np.clip(round((p[0] - g.x0) / g.cell), 0, g.nx - 1))
+    j = int(np.clip(round((p[1] - g.y0) / g.cell), 0, g.ny - 1))
+    lo = max(p[2] - rz, hmax3.at(i, j) + Hmin)
+    hi = p[2] + rz
+    z = 0.5 * (lo + hi) if hi > lo else lo
+    return np.array([p[0], p[1], z])
+
+
+# ----------------------------------------------------------------------------------------------
+# the tube and one FM² piece
+
+
+def _ellipsoid_offsets(r: float, rz: float, cell: float, cz: float) -> np.ndarray:
+    """(m, 3) int offsets (di, dj, dk) of the voxels within the ellipsoid of semi-axes (r, r, rz)."""
+    ni = int(math.floor(r / cell + 1e-9))
+    nk = int(math.floor(rz / cz + 1e-9))
+    di, dj, dk = np.meshgrid(np.arange(-ni, ni + 1), np.arange(-ni, ni + 1), np.arange(-nk, nk + 1),
+                             indexing="ij")
+    q = np.zeros(di.shape)
+    if r > 0:
+        q += ((di * cell) ** 2 + (dj * cell) ** 2) / (r * r)
+    if rz > 0:
+        q += (dk * cz) ** 2 / (rz * rz)
+    inside = q <= 1.0 + 1e-9
+    return np.column_stack([di[inside], dj[inside], dk[inside]]).astype(np.intp)
+
+
+def _path_voxels(centre: np.ndarray, terrain: Terrain, z0: float, cz: float) -> np.ndarray:
+    """Lattice voxels (i, j, k) nearest to the points, made face-connected in path order.
+
+    Where two consecutive voxels differ along several axes, the voxels in between are added
+    (up first, then x, then y, then down), so a chain of them is 6-connected as the FMM needs.
+    """
+    g = terrain.grid
+    v = np.column_stack([np.rint((centre[:, 0] - g.x0) / g.cell), np.rint((centre[:, 1] - g.y0) / g.cell),
+                         np.rint((centre[:, 2] - z0) / cz)]).astype(np.intp)
+    v[:, 0] = np.clip(v[:, 0], 0, g.nx - 1)
+    v[:, 1] = np.clip(v[:, 1], 0, g.ny - 1)
+    keep = np.concatenate([[True], np.any(np.diff(v, axis=0) != 0, axis=1)])
+    v = v[keep]
+    jumps = np.flatnonzero(np.abs(np.diff(v, axis=0)).sum(axis=1) > 1)
+    if not jumps.size:
+        return v
+    extra = []
+    for q in jumps:
+        a = v[q].copy()
+        b = v[q + 1]
+        while a[2] < b[2]:
+            a[2] += 1
+            extra.append(a.copy())
+        for ax in (0, 1):
+            while a[ax] != b[ax]:
+                a[ax] += 1 if b[ax] > a[ax] else -1
+                extra.append(a.copy())
+        while a[2] > b[2]:
+            a[2] -= 1
+            extra.append(a.copy())
+    return np.vstack([v, np.asarray(extra, dtype=np.intp).reshape(-1, 3)])
+
+
+def _tube_region(centre: np.ndarray, terrain: Terrain, *, z0: float, nz: int, cz: float,
+                 r: float, rz: float) -> _Region:
+    """Bounding region of the tube around ``centre`` points (metric x, y, z), plus one voxel.
+
+    Parameters
+    ----------
+    centre : (m, 3) float64, metres
+    terrain : Terrain
+    z0, nz, cz : the z lattice (origin metres, levels, cell metres)
+    r, rz : float, metres
+        Horizontal and vertical semi-axes of the tube.
+
+    Returns
+    -------
+    _Region
+        Index offsets into the lattice and the shape, clipped to ``terrain.grid`` × ``nz``. Its
+        size follows the tube's extent, not the map's.
+    """
+    g = terrain.grid
+    ri = int(math.floor(r / g.cell + 1e-9)) + 2
+    rk = int(math.floor(rz / cz + 1e-9)) + 2
+    fi = (centre[:, 0] - g.x0) / g.cell
+    fj = (centre[:, 1] - g.y0) / g.cell
+    fk = (centre[:, 2] - z0) / cz
+    i0 = max(int(math.floor(fi.min())) - ri, 0)
+    i1 = min(int(math.ceil(fi.max())) + ri, g.nx - 1)
+    j0 = max(int(math.floor(fj.min())) - ri, 0)
+    j1 = min(int(math.ceil(fj.max())) + ri, g.ny - 1)
+    k0 = max(int(math.floor(fk.min())) - rk, 0)
+    k1 = min(int(math.ceil(fk.max())) + rk, nz - 1)
+    return _Region(i0, j0, k0, (i1 - i0 + 1, j1 - j0 + 1, k1 - k0 + 1))
+
+
+def _tube_and_free(centre: np.ndarray, terrain: Terrain, hmax3: _HeightMax3, reg: _Region, *,
+                   z0: float, cz: float, r: float, rz: float, min_agl_m: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Boolean tube and ground-free voxels of a region, both of shape ``reg.shape``.
+
+    The tube is the sparse dilation of the path voxels by the ellipsoid (work ∝ tube voxels);
+    a voxel is free of the ground when its centre is at least ``min_agl_m`` above the highest
+    ground of the 3×3 cells around its column.
+    """
+    g = terrain.grid
+    vox = _path_voxels(centre, terrain, z0, cz)
+    off = _ellipsoid_offsets(r, rz, g.cell, cz)
+    # also the face neighbours of the path voxels stay in the tube when the radius is tiny
+    idx = (vox[:, None, :] - np.array([reg.i0, reg.j0, reg.k0])[None, None, :] + off[None, :, :]).reshape(-1, 3)
+    inside = np.all((idx >= 0) & (idx < np.array(reg.shape)), axis=1)
+    idx = idx[inside]
+    tube = np.zeros(reg.shape, dtype=bool)
+    tube[idx[:, 0], idx[:, 1], idx[:, 2]] = True
+    m3 = hmax3.crop(reg.i0, reg.i0 + reg.shape[0], reg.j0, reg.j0 + reg.shape[1])
+    zk = z0 + cz * (reg.k0 + np.arange(reg.shape[2]))
+    free = zk[None, None, :] >= (m3 + min_agl_m)[:, :, None]
+    return tube, free
+
+
+def _plan_piece(centre: np.ndarray, start: np.ndarray, goal: np.ndarray, terrain: Terrain,
+                hmax3: _HeightMax3, *, z0: float, nz: int, cz: float, r: float, rz: float,
+                min_agl_m: float, saturation_m: float) -> tuple[np.ndarray, _Region, int]:
+    """FM² geodesic from ``start`` to ``goal`` inside the tube around ``centre`` (metric xyz)."""
+    from fm2plan import fm2
+
+    g = terrain.grid
+    reg = _tube_region(np.vstack([centre, start, goal]), terrain, z0=z0, nz=nz, cz=cz, r=r, rz=rz)
+    tube, free = _tube_and_free(centre, terrain, hmax3, reg, z0=z0, cz=cz, r=r, rz=rz,
+                                min_agl_m=min_agl_m)
+    usable = tube & free
+    origin = np.array([g.x0 + reg.i0 * g.cell, g.y0 + reg.j0 * g.cell, z0 + reg.k0 * cz])
+    h = np.array([g.cell, g.cell, cz])
+    s_loc = _snap_free(start - origin, usable, h)
+    g_loc = _snap_free(goal - origin, usable, h)
+    W = fm2.velocity_map(free, spacing=h, saturation_m=saturation_m, mask=tube)
+    D = fm2.arrival_map(W, g_loc, spacing=h, mask=usable, stop_at=s_loc)
+    si = tuple(np.clip(np.rint(s_loc / h).astype(int), 0, np.array(reg.shape) - 1))
+    if not np.isfinite(D[si]):
+        raise InfeasibleError(
+            f"the tube is cut by the terrain between ({start[0]:.0f}, {start[1]:.0f}) m and "
+            f"({goal[0]:.0f}, {goal[1]:.0f}) m; increase smoothing.tube_radius_m or "
+            "flight.height_agl_m, or lower flight.min_agl_m", "smooth")
+    pts = fm2.geodesic(D, s_loc, g_loc, spacing=h, step=0.5)
+    pts = pts + origin
+    # exact joins: the first point is the start the caller gave (continuity between pieces)
+    if np.any(np.abs(s_loc + origin - start) > 1e-9):
+        pts = np.vstack([start, pts])
+    return pts, reg, int(usable.sum())
+
+
+def _snap_free(p: np.ndarray, usable: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """``p`` (region metres) unchanged if its nearest voxel is usable, else the nearest usable voxel centre."""
+    c = np.clip(np.rint(p / h).astype(int), 0, np.array(usable.shape) - 1)
+    if usable[tuple(c)]:
+        return p
+    cells = np.argwhere(usable)
+    if not len(cells):
+        raise InfeasibleError("the tube has no voxel above the minimum height", "smooth")
+    d = np.linalg.norm((cells - p / h) * h, axis=1)
+    q = cells[int(np.argmin(d))] * h
+    log.debug("smooth: point moved %.1f m to the nearest free tube voxel", float(d.min()))
+    return q.astype(float)
