@@ -1,0 +1,378 @@
+"""Stage ``skeleton``: Gaussian mixture → search zones with their medial axes.
+
+Paper §3.1 steps 2–3: the zones are the cells where the mixture density reaches a level; each
+connected zone gets its medial axis (the skeleton of the zone, pruned to its main curve). For an
+isolated Gaussian the axis is the ellipse's major axis; for overlapping Gaussians it is a curve.
+
+Everything is in the metric planning frame on the planning grid (``[ix, iy]``, axis 0 east).
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from ..errors import InputError
+from ..model import Grid, Mixture, Zone, Zones
+
+log = logging.getLogger(__name__)
+
+__all__ = ["skeleton"]
+
+MIN_ZONE_CELLS = 4        # connected components smaller than this are specks and are dropped
+CONNECTIVITY = 8          # zones are 8-connected components of the level set
+_SMOOTH_SIGMA_CELLS = 2.0  # Gaussian smoothing of the axis polyline, in cells of arc length
+
+
+def skeleton(mixture: Mixture, grid: Grid, *, mass: float | None = None,
+             density: float | None = None) -> Zones:
+    """Search zones (density level set) and their medial axes.
+
+    Parameters
+    ----------
+    mixture : Mixture
+        The fitted probability model, metric.
+    grid : Grid
+        The planning grid the zones are rasterised on.
+    mass : float, optional
+        Probability mass in (0, 1) of the highest-density region to cover.
+    density : float, optional
+        Density level, per m². Exactly one of ``mass`` and ``density`` is given.
+
+    Returns
+    -------
+    Zones
+        ``labels`` (nx, ny) int32 (0 outside, 1..n inside, zones sorted by decreasing POA),
+        ``level`` (per m²) and one :class:`Zone` per label with ``area_m2`` (cells × cell area),
+        ``poa`` (the zone's share of the mixture's mass *on the grid*), ``outline`` (closed CCW
+        metric ring of the cell mask) and ``axis`` (metric polyline from zone edge to zone edge).
+
+    Raises
+    ------
+    InputError
+        Neither or both of ``mass``/``density``, a value out of range, or no zone at that level.
+
+    Notes
+    -----
+    1. Density ``f`` at the cell centres; cell masses ``m = f * cell²`` renormalised to sum 1 over
+       the grid (so ``mass`` is relative to the part of the mixture the grid holds).
+    2. Level: ``density`` as given, or for ``mass`` the highest-density region — sort the cell
+       masses in decreasing order, cumulate, and take the density of the first cell at which the
+       cumulative mass reaches ``mass``.
+    3. Zones: 8-connected components of ``f >= level``; components of fewer than
+       ``MIN_ZONE_CELLS`` (4) cells are dropped; the rest are relabelled by decreasing POA.
+    4. Outline: ``skimage.measure.find_contours`` of the zero-padded zone mask at 0.5, the longest
+       ring (the outer boundary), oriented counter-clockwise.
+    5. Medial axis: ``skimage.morphology.medial_axis`` of the zone mask (with the distance to the
+       boundary ``r``), then the longest geodesic path in its 8-neighbour pixel graph (two Dijkstra
+       sweeps: farthest pixel from an arbitrary one, then farthest from that) — this prunes every
+       spur. Each end is trimmed while ``r`` grows faster than half the arc length over 3 cells
+       (a branch running straight to the boundary, e.g. a corner spur at a tip). The path is resampled at one cell, smoothed with a Gaussian of ``max(2, median r / 2)`` cells of arc length
+       (light next to the zone's width: it removes the pixel staircase, not the bends),
+       and each end is extended along its end tangent (principal direction of the last
+       ``max(5, 2 r)`` cells) to the zone edge,
+       found by bisection on the bilinear interpolation of the zone indicator at 0.5 (the same
+       sub-cell boundary as the outline). Zones too round for a skeleton curve (nothing left after
+       trimming) get the principal axis of their cells through the centroid instead.
+
+    For an isolated Gaussian the level set is an ellipse with semi-axes ``σ₁√q, σ₂√q``,
+    ``q = -2 ln(2π σ₁ σ₂ level / w)``; the axis is its major diameter, length ``2 σ₁ √q`` up to
+    the half-cell raster boundary.
+
+    References
+    ----------
+    Paper §3.1 steps 2–3 (Voronoi/skeleton of the zones).
+    """
+    from scipy import ndimage
+
+    if (mass is None) == (density is None):
+        raise InputError("give exactly one of mass or density", "area")
+    X, Y = grid.mesh()
+    f = mixture.density(X, Y)
+    if not np.all(np.isfinite(f)):
+        raise InputError("mixture density is not finite on the grid", "probability")
+    m = f * grid.cell_area
+    total = m.sum()
+    if not total > 0:
+        raise InputError("the mixture has no mass on the planning grid", "probability")
+    mn = m / total
+
+    if density is not None:
+        level = float(density)
+        if not level > 0:
+            raise InputError("density level must be > 0", "area.density")
+    else:
+        mass = float(mass)
+        if not 0 < mass < 1:
+            raise InputError("mass must be in (0, 1)", "area.mass")
+        order = np.argsort(-mn, axis=None, kind="stable")
+        cum = np.cumsum(mn.ravel()[order])
+        n_in = int(np.searchsorted(cum, mass, side="left")) + 1
+        n_in = min(n_in, cum.size)
+        level = float(f.ravel()[order[n_in - 1]])
+    mask = f >= level
+
+    structure = np.ones((3, 3), bool) if CONNECTIVITY == 8 else None
+    lab, n = ndimage.label(mask, structure=structure)
+    if n == 0:
+        raise InputError(f"no cell reaches the density level {level:.3g} /m²", "area")
+    idx = np.arange(1, n + 1)
+    sizes = ndimage.sum_labels(np.ones_like(f), lab, idx)
+    poas = ndimage.sum_labels(mn, lab, idx)
+    keep = [(float(poas[i]), int(idx[i])) for i in range(n) if sizes[i] >= MIN_ZONE_CELLS]
+    if not keep:
+        raise InputError(f"only specks (< {MIN_ZONE_CELLS} cells) reach the density level "
+                         f"{level:.3g} /m²", "area")
+    keep.sort(key=lambda t: (-t[0], t[1]))
+    labels = np.zeros(grid.shape, np.int32)
+    remap = np.zeros(n + 1, np.int32)
+    for new, (_, old) in enumerate(keep, start=1):
+        remap[old] = new
+    labels = remap[lab].astype(np.int32)
+    dropped = n - len(keep)
+    if dropped:
+        log.info("skeleton: dropped %d speck(s) below %d cells", dropped, MIN_ZONE_CELLS)
+
+    zones = []
+    for new, (poa, _) in enumerate(keep, start=1):
+        zmask = labels == new
+        area = float(zmask.sum()) * grid.cell_area
+        outline = _outline(zmask, grid)
+        axis = _axis(zmask, grid)
+        zones.append(Zone(label=new, area_m2=area, poa=poa, axis=axis, outline=outline))
+        log.debug("skeleton: zone %d area %.0f m² poa %.3f axis %d pts", new, area, poa, len(axis))
+    log.info("skeleton: level %.3g /m², %d zone(s), POA %.3f", level, len(zones),
+             sum(z.poa for z in zones))
+    return Zones(grid=grid, labels=labels, level=level, zones=zones)
+
+
+# --------------------------------------------------------------------------------------------
+
+def _crop(zmask: np.ndarray, pad: int = 2):
+    """Bounding box of a mask with ``pad`` cells of zeros around it; returns (sub, i0, j0)."""
+    ii, jj = np.nonzero(zmask)
+    i0, i1 = ii.min(), ii.max() + 1
+    j0, j1 = jj.min(), jj.max() + 1
+    sub = np.zeros((i1 - i0 + 2 * pad, j1 - j0 + 2 * pad), bool)
+    sub[pad:-pad, pad:-pad] = zmask[i0:i1, j0:j1]
+    return sub, i0 - pad, j0 - pad
+
+
+def _outline(zmask: np.ndarray, grid: Grid) -> np.ndarray:
+    """Outer boundary of a cell mask as a closed CCW metric ring (contour of the mask at 0.5)."""
+    from skimage.measure import find_contours
+
+    sub, i0, j0 = _crop(zmask)
+    rings = find_contours(sub.astype(float), 0.5)
+    ring = max(rings, key=lambda r: _ring_area(r) if len(r) > 2 else 0.0)
+    if _ring_area(ring) < 0:
+        ring = ring[::-1]
+    if not np.array_equal(ring[0], ring[-1]):
+        ring = np.vstack([ring, ring[:1]])
+    x, y = grid.ij_to_xy(ring[:, 0] + i0, ring[:, 1] + j0)
+    return np.column_stack([x, y])
+
+
+def _ring_area(r: np.ndarray) -> float:
+    """Signed (shoelace) area of a ring in (x, y) = (axis 0, axis 1) order; > 0 when CCW."""
+    x, y = r[:, 0], r[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def _bilinear(a: np.ndarray, fi, fj, outside: float) -> np.ndarray:
+    """Bilinear interpolation of ``a`` at fractional indices; ``outside`` beyond the cell edges."""
+    nx, ny = a.shape
+    fi = np.asarray(fi, float)
+    fj = np.asarray(fj, float)
+    out_of = (fi < -0.5) | (fi > nx - 0.5) | (fj < -0.5) | (fj > ny - 0.5)
+    ci = np.clip(fi, 0.0, nx - 1.0)
+    cj = np.clip(fj, 0.0, ny - 1.0)
+    i0 = np.minimum(np.floor(ci).astype(np.intp), max(nx - 2, 0))
+    j0 = np.minimum(np.floor(cj).astype(np.intp), max(ny - 2, 0))
+    i1 = np.minimum(i0 + 1, nx - 1)
+    j1 = np.minimum(j0 + 1, ny - 1)
+    u = ci - i0
+    v = cj - j0
+    val = ((1 - u) * (1 - v) * a[i0, j0] + u * (1 - v) * a[i1, j0]
+           + (1 - u) * v * a[i0, j1] + u * v * a[i1, j1])
+    return np.where(out_of, outside, val)
+
+
+def _march(ind: np.ndarray, p_ij: np.ndarray, d_ij: np.ndarray, max_len: float) -> np.ndarray:
+    """Distance (in cells) from each start point along its unit direction to where the bilinear
+    indicator ``ind`` first drops below 0.5 (step 1/4 cell, then 40 bisection steps).
+
+    p_ij, d_ij : (m, 2) fractional indices and unit directions. Returns (m,) lengths ≥ 0.
+    """
+    h = 0.25
+    ts = np.arange(0.0, max_len + h, h)
+    pts_i = p_ij[:, None, 0] + ts[None, :] * d_ij[:, None, 0]
+    pts_j = p_ij[:, None, 1] + ts[None, :] * d_ij[:, None, 1]
+    inside = _bilinear(ind, pts_i, pts_j, 0.0) >= 0.5
+    inside[:, -1] = False
+    first_out = np.argmax(~inside, axis=1)
+    lo = ts[np.maximum(first_out - 1, 0)]
+    hi = ts[first_out]
+    start_out = first_out == 0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        ok = _bilinear(ind, p_ij[:, 0] + mid * d_ij[:, 0], p_ij[:, 1] + mid * d_ij[:, 1], 0.0) >= 0.5
+        lo = np.where(ok, mid, lo)
+        hi = np.where(ok, hi, mid)
+    return np.where(start_out, 0.0, lo)
+
+
+def _resample(poly: np.ndarray, step: float) -> np.ndarray:
+    """Polyline resampled at (about) ``step`` arc length, ends kept."""
+    seg = np.linalg.norm(np.diff(poly, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    if s[-1] <= 0:
+        return poly[:1].copy()
+    n = max(2, int(np.ceil(s[-1] / step)) + 1)
+    t = np.linspace(0.0, s[-1], n)
+    return np.column_stack([np.interp(t, s, poly[:, 0]), np.interp(t, s, poly[:, 1])])
+
+
+def _longest_path(skel: np.ndarray):
+    """Pixels (k, 2) of the longest geodesic path in an 8-connected skeleton (two Dijkstras)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    pix = np.argwhere(skel)
+    k = len(pix)
+    if k < 2:
+        return pix
+    index = -np.ones(skel.shape, np.int64)
+    index[pix[:, 0], pix[:, 1]] = np.arange(k)
+    rows, cols, wts = [], [], []
+    for di, dj in ((1, 0), (0, 1), (1, 1), (1, -1)):
+        a = pix
+        b = pix + (di, dj)
+        ok = (b[:, 0] >= 0) & (b[:, 0] < skel.shape[0]) & (b[:, 1] >= 0) & (b[:, 1] < skel.shape[1])
+        a, b = a[ok], b[ok]
+        nb = index[b[:, 0], b[:, 1]]
+        ok = nb >= 0
+        rows.append(index[a[ok, 0], a[ok, 1]])
+        cols.append(nb[ok])
+        wts.append(np.full(int(ok.sum()), np.hypot(di, dj)))
+    g = coo_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))),
+                   shape=(k, k)).tocsr()
+    d0 = dijkstra(g, directed=False, indices=0)
+    # largest connected piece: restart from the farthest reachable pixel of the biggest component
+    from scipy.sparse.csgraph import connected_components
+    ncomp, comp = connected_components(g, directed=False)
+    if ncomp > 1:
+        big = np.bincount(comp).argmax()
+        start = int(np.flatnonzero(comp == big)[0])
+        d0 = dijkstra(g, directed=False, indices=start)
+    d0 = np.where(np.isfinite(d0), d0, -1.0)
+    a = int(np.argmax(d0))
+    d1, pred = dijkstra(g, directed=False, indices=a, return_predecessors=True)
+    d1 = np.where(np.isfinite(d1), d1, -1.0)
+    b = int(np.argmax(d1))
+    path = [b]
+    while path[-1] != a:
+        path.append(int(pred[path[-1]]))
+    return pix[np.array(path[::-1])]
+
+
+def _principal_axis(sub: np.ndarray, ind: np.ndarray, i0: int, j0: int) -> np.ndarray:
+    """Centroid ± principal direction of the zone's cells, marched to the edge (fractional ij)."""
+    ij = np.argwhere(sub).astype(float)
+    c = ij.mean(axis=0)
+    if len(ij) > 1:
+        w, v = np.linalg.eigh(np.cov(ij.T))
+        d = v[:, np.argmax(w)]
+    else:
+        d = np.array([1.0, 0.0])
+    # the centroid of a non-convex zone may fall outside it: use the nearest zone cell then
+    if _bilinear(ind, c[0:1], c[1:2], 0.0)[0] < 0.5:
+        c = ij[np.argmin(((ij - c) ** 2).sum(axis=1))]
+    dirs = np.array([d, -d])
+    lens = _march(ind, np.array([c, c]), dirs, float(sum(sub.shape)))
+    return np.array([c + lens[1] * dirs[1], c + lens[0] * dirs[0]])
+
+
+def _axis(zmask: np.ndarray, grid: Grid) -> np.ndarray:
+    """Medial axis of one zone as a metric polyline from edge to edge (see skeleton Notes 5)."""
+    from scipy.ndimage import gaussian_filter1d
+    from skimage.morphology import medial_axis
+
+    sub, i0, j0 = _crop(zmask)
+    ind = sub.astype(float)
+    skel, dist = medial_axis(sub, return_distance=True, rng=0)
+    path = _longest_path(skel).astype(float)       # fractional (sub-grid) indices, cells
+    ij = None
+    if len(path) >= 3:
+        r = dist[path[:, 0].astype(int), path[:, 1].astype(int)]
+        lo, hi = _trim_spurs(path, r)
+        if hi - lo >= 2:
+            core = _resample(path[lo:hi + 1], 1.0)
+            sigma = max(_SMOOTH_SIGMA_CELLS, 0.5 * float(np.median(r[lo:hi + 1])))
+            if len(core) >= 5:
+                core = np.column_stack([gaussian_filter1d(core[:, 0], sigma, mode="nearest"),
+                                        gaussian_filter1d(core[:, 1], sigma, mode="nearest")])
+            ij = _extend(core, ind, sub, float(r[lo]), float(r[hi]))
+    if ij is None:
+        ij = _principal_axis(sub, ind, i0, j0)
+    x, y = grid.ij_to_xy(ij[:, 0] + i0, ij[:, 1] + j0)
+    return np.column_stack([x, y])
+
+
+def _trim_spurs(path: np.ndarray, r: np.ndarray) -> tuple[int, int]:
+    """Indices ``lo, hi`` of the path without its end branches that run straight to the boundary.
+
+    Walking in from an end, the inscribed radius ``r`` grows at rate ``|dr/ds| ≈ 1`` along a branch
+    that heads for the boundary (a spur, or the last stretch of an ellipse's axis, which is straight
+    anyway); along the ridge it grows slowly. Trim while the slope over 3 cells exceeds 1/2.
+    """
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    n = len(path)
+    lo = 0
+    while lo < n - 1:
+        j = int(np.searchsorted(s, s[lo] + 3.0))
+        if j >= n or (r[j] - r[lo]) <= 0.5 * (s[j] - s[lo]):
+            break
+        lo += 1
+    hi = n - 1
+    while hi > lo:
+        j = int(np.searchsorted(s, s[hi] - 3.0, side="right")) - 1
+        if j < 0 or (r[j] - r[hi]) <= 0.5 * (s[hi] - s[j]):
+            break
+        hi -= 1
+    return lo, hi
+
+
+def _end_direction(core: np.ndarray, s: np.ndarray, back: float, at_end: bool) -> np.ndarray:
+    """Outward unit tangent at one end: principal direction of the points within ``back``."""
+    sel = (s >= s[-1] - back) if at_end else (s <= back)
+    pts = core[sel]
+    if len(pts) < 2:
+        pts = core[-2:] if at_end else core[:2]
+    c = pts - pts.mean(axis=0)
+    w, v = np.linalg.eigh(c.T @ c)
+    d = v[:, np.argmax(w)]
+    out = (pts[-1] - pts[0]) if at_end else (pts[0] - pts[-1])
+    if d @ out < 0:
+        d = -d
+    return d / np.linalg.norm(d)
+
+
+def _extend(core: np.ndarray, ind: np.ndarray, sub: np.ndarray, r0: float,
+            r1: float) -> np.ndarray | None:
+    """Extend both ends of a polyline (fractional ij) along their end tangents to the zone edge.
+
+    The tangent is the principal direction of the last ``max(5, 2 r_end)`` cells (at most a third
+    of the polyline), ``r_end`` the inscribed radius at that end.
+    """
+    seg = np.linalg.norm(np.diff(core, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    L = s[-1]
+    if L <= 0:
+        return None
+    d0 = _end_direction(core, s, min(max(5.0, 2.0 * r0), L / 3.0), at_end=False)
+    d1 = _end_direction(core, s, min(max(5.0, 2.0 * r1), L / 3.0), at_end=True)
+    lens = _march(ind, np.array([core[0], core[-1]]), np.array([d0, d1]), float(sum(sub.shape)))
+    return np.vstack([core[0] + lens[0] * d0, core, core[-1] + lens[1] * d1])

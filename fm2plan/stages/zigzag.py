@@ -1,0 +1,420 @@
+"""Stage ``zigzag``: zones with medial axes → one lawnmower path on the ground.
+
+Paper §3.1 steps 4–6: points at equal arc-length steps along each medial axis, transects
+perpendicular to the axis through them ending where the zone ends, transect ends joined
+alternately into a zigzag, and the zones visited in the order (and with the entry end and
+direction) that minimises the total length.
+
+All geometry is metric, on the planning grid of the zones (``[ix, iy]``, axis 0 east).
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+
+import numpy as np
+
+from ..errors import InputError
+from ..model import TRANSECT, TRANSIT, Path2D, Zones
+
+log = logging.getLogger(__name__)
+
+__all__ = ["zigzag"]
+
+EXACT_MAX_ZONES = 8      # exact (Held–Karp) zone order up to this many zones, greedy + 2-opt beyond
+GAP_TOLERANCE = 1.25     # insert transects where neighbours are farther apart than this × spacing
+_TRIM_MARGIN = 0.05      # crossing transects are cut this many cells short of their crossing
+
+
+def zigzag(zones: Zones, *, spacing_m: float, start_xy=None) -> Path2D:
+    """Boustrophedon coverage path over every zone, in the order of least total length.
+
+    Parameters
+    ----------
+    zones : Zones
+        Zones with medial axes (output of ``skeleton``).
+    spacing_m : float
+        Track spacing (lane width), metres, > 0.
+    start_xy : array_like, shape (2,), float, metres, optional
+        Launch point: the path starts at the transect end nearest to it.
+
+    Returns
+    -------
+    Path2D
+        ``xy`` (n, 2) metres; ``kind[i]`` and ``zone[i]`` describe the segment
+        ``xy[i] → xy[i+1]``: ``TRANSECT`` with the zone's label along a transect, ``TRANSIT`` with
+        the zone's label on the link between two transects of a zone, ``TRANSIT`` with label 0
+        between zones. The last vertex repeats the tags of the last segment.
+
+    Raises
+    ------
+    InputError
+        Non-positive spacing, a bad ``start_xy``, or no zone with a usable transect.
+
+    Notes
+    -----
+    Per zone:
+
+    1. Stations at equal arc-length steps ``spacing`` along the axis, centred: ``n = ceil(L/s)``
+       stations with the first and last at ``(L - (n-1) s)/2`` (≤ s/2) from the axis ends.
+    2. Transect through each station along the local normal of the axis; each arm ends where the
+       zone ends: march at 1/4 cell along the normal on the bilinear interpolation of the zone's
+       indicator (``labels == label``) and bisect its 0.5 crossing (sub-cell, the same boundary
+       as the zone outline). A station outside its zone gives no transect.
+    3. On a curved axis the transects fan out on the convex side: where two neighbours are
+       farther apart than ``1.25 s`` (greatest distance of an end of one from the other's line)
+       extra stations are inserted evenly between them (a deviation from strictly equal steps
+       that keeps the lane gap ≤ s; straight axes are unaffected).
+    4. Transects that cross (concave side) are both cut 0.05 cell short of the crossing, until
+       no two cross.
+    5. The ends are joined alternately (boustrophedon). A zone can be flown in four ways:
+       from either end of the axis, starting on either side; each has an entry, an exit and a
+       length.
+
+    Order: the zones, their direction and entry side minimise transects + links + straight
+    transits between zones — exactly by dynamic programming over subsets (Held–Karp) for up to
+    8 zones, by greedy nearest neighbour and 2-opt of the order (with exact variant choice for a
+    given order) beyond. With ``start_xy`` the first zone and way are fixed to the entry nearest
+    to it and the rest is optimised as above.
+
+    References
+    ----------
+    Paper §3.1 steps 4–6.
+    """
+    spacing = float(spacing_m)
+    if not (np.isfinite(spacing) and spacing > 0):
+        raise InputError("spacing must be > 0", "coverage.spacing_m")
+    start = None
+    if start_xy is not None:
+        start = np.asarray(start_xy, dtype=float).reshape(-1)
+        if start.shape != (2,) or not np.all(np.isfinite(start)):
+            raise InputError("start must be a finite (x, y) point", "coverage.start")
+
+    grid = zones.grid
+    ways = []          # per zone: list of 4 (vertices (m,2), kinds (m,)) variants
+    labels_used = []
+    for z in zones.zones:
+        tr = _zone_transects(zones.labels == z.label, z.axis, grid, spacing)
+        if len(tr) == 0:
+            log.warning("zigzag: zone %d has no transect (axis outside the zone?)", z.label)
+            continue
+        ways.append(_variants(tr))
+        labels_used.append(z.label)
+        log.debug("zigzag: zone %d, %d transects", z.label, len(tr))
+    if not ways:
+        raise InputError("no zone has a usable transect", "zigzag")
+
+    k = len(ways)
+    entry = np.array([[w[0][0] for w in zw] for zw in ways])          # (k, 4, 2)
+    exit_ = np.array([[w[0][-1] for w in zw] for zw in ways])         # (k, 4, 2)
+    inner = np.array([[_length(w[0]) for w in zw] for zw in ways])    # (k, 4)
+    hop = np.linalg.norm(exit_[:, :, None, None, :] - entry[None, None, :, :, :], axis=-1)
+    first = None
+    if start is not None:
+        d = np.linalg.norm(entry - start, axis=-1)
+        first = tuple(int(v) for v in np.unravel_index(np.argmin(d), d.shape))
+    if k <= EXACT_MAX_ZONES:
+        seq = _order_exact(inner, hop, first)
+    else:
+        seq = _order_heuristic(inner, hop, first)
+
+    xy, kind, zone = [], [], []
+    for n, (zi, v) in enumerate(seq):
+        verts, kinds = ways[zi][v]
+        lab = labels_used[zi]
+        kk = kinds.copy()
+        zz = np.full(len(verts), lab, np.int32)
+        if n < len(seq) - 1:
+            kk[-1] = TRANSIT
+            zz[-1] = 0
+        else:
+            kk[-1] = kk[-2] if len(kk) > 1 else TRANSECT
+        xy.append(verts)
+        kind.append(kk)
+        zone.append(zz)
+    xy = np.vstack(xy)
+    kind = np.concatenate(kind).astype(np.int8)
+    zone = np.concatenate(zone).astype(np.int32)
+    total = _length(xy)
+    log.info("zigzag: %d zone(s), %d vertices, %.0f m (%.0f m of transects)", k, len(xy), total,
+             _length_kind(xy, kind, TRANSECT))
+    return Path2D(xy=xy, kind=kind, zone=zone, spacing_m=spacing)
+
+
+# ----------------------------------------------------------------------------------- geometry
+
+def _length(p: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0
+
+
+def _length_kind(xy, kind, which) -> float:
+    seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
+    return float(seg[kind[:-1] == which].sum())
+
+
+def _bilinear(a: np.ndarray, fi, fj, outside: float) -> np.ndarray:
+    """Bilinear interpolation of ``a`` at fractional indices; ``outside`` beyond the cell edges."""
+    nx, ny = a.shape
+    fi = np.asarray(fi, float)
+    fj = np.asarray(fj, float)
+    out_of = (fi < -0.5) | (fi > nx - 0.5) | (fj < -0.5) | (fj > ny - 0.5)
+    ci = np.clip(fi, 0.0, nx - 1.0)
+    cj = np.clip(fj, 0.0, ny - 1.0)
+    i0 = np.minimum(np.floor(ci).astype(np.intp), max(nx - 2, 0))
+    j0 = np.minimum(np.floor(cj).astype(np.intp), max(ny - 2, 0))
+    i1 = np.minimum(i0 + 1, nx - 1)
+    j1 = np.minimum(j0 + 1, ny - 1)
+    u = ci - i0
+    v = cj - j0
+    val = ((1 - u) * (1 - v) * a[i0, j0] + u * (1 - v) * a[i1, j0]
+           + (1 - u) * v * a[i0, j1] + u * v * a[i1, j1])
+    return np.where(out_of, outside, val)
+
+
+def _march(ind: np.ndarray, p_ij: np.ndarray, d_ij: np.ndarray, max_len: float) -> np.ndarray:
+    """Distance (cells) from each point along its unit direction to where the bilinear indicator
+    first drops below 0.5: steps of 1/4 cell, then 40 bisections. 0 if the point is outside."""
+    h = 0.25
+    ts = np.arange(0.0, max_len + h, h)
+    out = np.zeros(len(p_ij))
+    for a in range(0, len(p_ij), 256):                       # chunks bound the memory
+        p = p_ij[a:a + 256]
+        d = d_ij[a:a + 256]
+        inside = _bilinear(ind, p[:, None, 0] + ts * d[:, None, 0],
+                           p[:, None, 1] + ts * d[:, None, 1], 0.0) >= 0.5
+        inside[:, -1] = False
+        first_out = np.argmax(~inside, axis=1)
+        lo = ts[np.maximum(first_out - 1, 0)]
+        hi = ts[first_out]
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            ok = _bilinear(ind, p[:, 0] + mid * d[:, 0], p[:, 1] + mid * d[:, 1], 0.0) >= 0.5
+            lo = np.where(ok, mid, lo)
+            hi = np.where(ok, hi, mid)
+        out[a:a + 256] = np.where(first_out == 0, 0.0, lo)
+    return out
+
+
+def _stations(axis: np.ndarray, s_at: np.ndarray, h: float):
+    """Points and unit left normals of a polyline at arc lengths ``s_at`` (tangent over ±h)."""
+    seg = np.linalg.norm(np.diff(axis, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    L = s[-1]
+
+    def at(t):
+        t = np.clip(t, 0.0, L)
+        return np.column_stack([np.interp(t, s, axis[:, 0]), np.interp(t, s, axis[:, 1])])
+
+    c = at(s_at)
+    tan = at(s_at + h) - at(s_at - h)
+    nrm = np.linalg.norm(tan, axis=1, keepdims=True)
+    tan = np.where(nrm > 0, tan / np.where(nrm > 0, nrm, 1.0), np.array([1.0, 0.0]))
+    normal = np.column_stack([-tan[:, 1], tan[:, 0]])
+    return c, normal
+
+
+def _line_dist(p: np.ndarray, c: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """Distance of points p from the lines through c along unit n (all (m, 2))."""
+    return np.abs((p[:, 0] - c[:, 0]) * n[:, 1] - (p[:, 1] - c[:, 1]) * n[:, 0])
+
+
+def _zone_transects(zmask: np.ndarray, axis_xy: np.ndarray, grid, spacing: float) -> np.ndarray:
+    """Transects of one zone as an (n, 2, 2) array of metric end pairs (left end, right end),
+    in order along the axis (Notes steps 1–4 of :func:`zigzag`)."""
+    ii, jj = np.nonzero(zmask)
+    if len(ii) == 0 or len(axis_xy) == 0:
+        return np.zeros((0, 2, 2))
+    pad = 2
+    i0, j0 = ii.min() - pad, jj.min() - pad
+    ind = np.zeros((ii.max() - i0 + 1 + pad, jj.max() - j0 + 1 + pad))
+    ind[ii - i0, jj - j0] = 1.0
+    cell = grid.cell
+    ax = np.column_stack([(axis_xy[:, 0] - grid.x0) / cell - i0, (axis_xy[:, 1] - grid.y0) / cell - j0])
+    sp = spacing / cell
+    max_len = float(ind.shape[0] + ind.shape[1])
+    L = _length(ax)
+    if L <= 0:
+        ax = np.vstack([ax[:1], ax[:1] + [1e-6, 0.0]])
+        L = 1e-6
+    n = max(1, int(np.ceil(L / sp - 1e-9)))
+    st = (L - (n - 1) * sp) / 2.0 + sp * np.arange(n)
+    h = max(0.5, min(max(sp, L / 6.0), L / 4.0))
+
+    def build(st):
+        c, nr = _stations(ax, st, h)
+        arms = np.column_stack([_march(ind, c, nr, max_len), _march(ind, c, -nr, max_len)])
+        return c, nr, arms
+
+    c, nr, arms = build(st)
+    for _ in range(3):                                      # step 3: fill fan-out gaps
+        if len(st) < 2:
+            break
+        a_end = c + arms[:, :1] * nr
+        b_end = c - arms[:, 1:] * nr
+        g = np.max(np.column_stack([
+            _line_dist(a_end[:-1], c[1:], nr[1:]), _line_dist(b_end[:-1], c[1:], nr[1:]),
+            _line_dist(a_end[1:], c[:-1], nr[:-1]), _line_dist(b_end[1:], c[:-1], nr[:-1])]), axis=1)
+        extra = np.ceil(g / sp - 1e-9).astype(int) - 1
+        extra[g <= GAP_TOLERANCE * sp] = 0
+        if not np.any(extra > 0):
+            break
+        new = [st[i] + (st[i + 1] - st[i]) * np.arange(1, e + 1) / (e + 1)
+               for i, e in enumerate(extra) if e > 0]
+        st = np.sort(np.concatenate([st] + new))
+        c, nr, arms = build(st)
+
+    keep = arms.sum(axis=1) > 1e-9
+    c, nr, arms = c[keep], nr[keep], arms[keep]
+    arms = _trim_crossings(c, nr, arms)
+    keep = arms.sum(axis=1) > 1e-9
+    c, nr, arms = c[keep], nr[keep], arms[keep]
+    a_end = c + arms[:, :1] * nr
+    b_end = c - arms[:, 1:] * nr
+    ends = np.stack([a_end, b_end], axis=1)                   # (n, 2, 2) in sub-grid cells
+    x = grid.x0 + (ends[..., 0] + i0) * cell
+    y = grid.y0 + (ends[..., 1] + j0) * cell
+    return np.stack([x, y], axis=-1)
+
+
+def _trim_crossings(c: np.ndarray, nr: np.ndarray, arms: np.ndarray) -> np.ndarray:
+    """Shorten arms until no two transects cross (Notes step 4). arms (n, 2): left, right."""
+    arms = arms.copy()
+    n = len(c)
+    if n < 2:
+        return arms
+    iu, ju = np.triu_indices(n, 1)
+    for _ in range(4 * n):
+        # c_i + t n_i = c_j + u n_j  ->  [n_i, -n_j] [t, u]^T = c_j - c_i
+        ni, nj = nr[iu], nr[ju]
+        det = -(ni[:, 0] * nj[:, 1] - ni[:, 1] * nj[:, 0])
+        ok = np.abs(det) > 1e-12
+        dc = c[ju] - c[iu]
+        safe = np.where(ok, det, 1.0)
+        t = (dc[:, 0] * -nj[:, 1] - dc[:, 1] * -nj[:, 0]) / safe
+        u = (ni[:, 0] * dc[:, 1] - ni[:, 1] * dc[:, 0]) / safe
+        hit = ok & (t < arms[iu, 0]) & (t > -arms[iu, 1]) & (u < arms[ju, 0]) & (u > -arms[ju, 1])
+        if not np.any(hit):
+            break
+        for p in np.flatnonzero(hit):
+            i, j, ti, uj = iu[p], ju[p], t[p], u[p]
+            # re-check with the arms as already trimmed in this sweep
+            if not (-arms[i, 1] < ti < arms[i, 0] and -arms[j, 1] < uj < arms[j, 0]):
+                continue
+            side_i = 0 if ti >= 0 else 1
+            side_j = 0 if uj >= 0 else 1
+            arms[i, side_i] = max(abs(ti) - _TRIM_MARGIN, 0.0)
+            arms[j, side_j] = max(abs(uj) - _TRIM_MARGIN, 0.0)
+    return arms
+
+
+def _variants(tr: np.ndarray):
+    """The four ways to fly a zone's transects (n, 2, 2) as (vertices (2n, 2), kinds (2n,)).
+
+    Way ``2*rev + side``: transects in axis order (rev=0) or reversed, the first one entered at
+    its left (side=0) or right end; the ends are joined alternately.
+    """
+    out = []
+    for rev in (0, 1):
+        seq = tr[::-1] if rev else tr
+        for side in (0, 1):
+            verts = []
+            for m, t in enumerate(seq):
+                a, b = (t[0], t[1]) if (m + side) % 2 == 0 else (t[1], t[0])
+                verts += [a, b]
+            kinds = np.tile(np.array([TRANSECT, TRANSIT], np.int8), len(seq))
+            out.append((np.array(verts), kinds))
+    return out
+
+
+# -------------------------------------------------------------------------------------- order
+
+def _order_exact(inner: np.ndarray, hop: np.ndarray, first):
+    """Held–Karp over (visited set, last zone, last way). inner (k, 4); hop (k, 4, k, 4).
+
+    Returns the optimal sequence of (zone, way)."""
+    k, V = inner.shape
+    full = (1 << k) - 1
+    dp = np.full((1 << k, k, V), np.inf)
+    arg = np.full((1 << k, k, V, 2), -1, np.int64)
+    if first is None:
+        for z in range(k):
+            dp[1 << z, z, :] = inner[z]
+    else:
+        dp[1 << first[0], first[0], first[1]] = inner[first[0], first[1]]
+    for mask in range(1, full + 1):
+        cur = dp[mask]
+        if not np.isfinite(cur).any():
+            continue
+        cand = cur[:, :, None, None] + hop + inner[None, None, :, :]      # (k, V, k, V)
+        flat = cand.reshape(k * V, k, V)
+        best = flat.argmin(axis=0)
+        val = flat.min(axis=0)
+        for z2 in range(k):
+            if mask >> z2 & 1:
+                continue
+            m2 = mask | (1 << z2)
+            better = val[z2] < dp[m2, z2]
+            if np.any(better):
+                dp[m2, z2] = np.where(better, val[z2], dp[m2, z2])
+                bz, bv = np.divmod(best[z2], V)
+                arg[m2, z2, better, 0] = bz[better]
+                arg[m2, z2, better, 1] = bv[better]
+    z, v = np.unravel_index(np.argmin(dp[full]), (k, V))
+    seq = [(int(z), int(v))]
+    mask = full
+    while True:
+        pz, pv = arg[mask, seq[-1][0], seq[-1][1]]
+        if pz < 0:
+            break
+        mask &= ~(1 << seq[-1][0])
+        seq.append((int(pz), int(pv)))
+    return seq[::-1]
+
+
+def _chain(order, inner, hop, first):
+    """Best ways for a fixed zone order (DP along the chain); returns (cost, [(zone, way)])."""
+    V = inner.shape[1]
+    z0 = order[0]
+    cost = inner[z0].copy()
+    if first is not None:
+        cost = np.where(np.arange(V) == first[1], cost, np.inf)
+    back = []
+    for a, b in zip(order[:-1], order[1:]):
+        cand = cost[:, None] + hop[a, :, b, :] + inner[b][None, :]
+        back.append(cand.argmin(axis=0))
+        cost = cand.min(axis=0)
+    v = int(np.argmin(cost))
+    total = float(cost[v])
+    ways = [v]
+    for bk in reversed(back):
+        ways.append(int(bk[ways[-1]]))
+    ways = ways[::-1]
+    return total, list(zip(order, ways))
+
+
+def _order_heuristic(inner: np.ndarray, hop: np.ndarray, first):
+    """Greedy nearest-neighbour order, then 2-opt on the order (ways chosen exactly per order)."""
+    k, V = inner.shape
+    if first is not None:
+        z, v = first
+    else:
+        z, v = 0, 0
+    order = [z]
+    left = set(range(k)) - {z}
+    while left:
+        nxt = min(left, key=lambda b: hop[order[-1], v, b, :].min())
+        v = int(hop[order[-1], v, nxt, :].argmin())
+        order.append(nxt)
+        left.discard(nxt)
+    best, seq = _chain(order, inner, hop, first)
+    lo = 1 if first is not None else 0
+    improved = True
+    while improved:
+        improved = False
+        for i, j in itertools.combinations(range(lo, k), 2):
+            cand = order[:i] + order[i:j + 1][::-1] + order[j + 1:]
+            cost, cseq = _chain(cand, inner, hop, first)
+            if cost < best - 1e-9:
+                best, seq, order, improved = cost, cseq, cand, True
+    return seq
