@@ -1,0 +1,151 @@
+"""Atomic output files: write to a temporary file in the target's folder, then rename into place.
+
+An error while writing leaves neither a half-written output nor a stray temporary file, and an
+existing output is never replaced unless ``overwrite=True`` (the CLI's ``--overwrite``). The CLI
+should call :func:`check_writable` on every planned output *before* any planning work starts, so a
+long run never fails at the very end because ``mission.png`` already exists.
+
+This module imports the standard library only.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+
+from ..errors import OutputError
+
+__all__ = ["atomic_path", "check_writable", "write_bytes", "write_text"]
+
+
+def _exists_error(path: Path) -> OutputError:
+    return OutputError(f"output file {path.name} exists; use --overwrite to replace it", str(path))
+
+
+def _file_mode() -> int:
+    """``0o666`` minus the process umask: the mode a plain ``open(path, "w")`` would give."""
+    old = os.umask(0)
+    os.umask(old)
+    return 0o666 & ~old
+
+
+def check_writable(paths: Iterable[str | os.PathLike], *, overwrite: bool) -> None:
+    """Fail early if any of ``paths`` cannot be written.
+
+    Parameters
+    ----------
+    paths : iterable of path-like
+        Every output the run will write.
+    overwrite : bool
+        Whether existing files may be replaced.
+
+    Raises
+    ------
+    OutputError
+        A path exists and ``overwrite`` is False (all such files are named, at most five), a path
+        is an existing folder, or the nearest existing parent folder is not writable.
+    """
+    existing = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            raise OutputError("output path is a folder", str(p))
+        if p.exists() and not overwrite:
+            existing.append(p)
+        parent = p.parent
+        while not parent.exists() and parent != parent.parent:
+            parent = parent.parent
+        if not parent.is_dir():
+            raise OutputError("output folder is not a folder", str(parent))
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise OutputError("output folder is not writable", str(parent))
+    if len(existing) == 1:
+        raise _exists_error(existing[0])
+    if existing:
+        names = ", ".join(p.name for p in existing[:5]) + (", ..." if len(existing) > 5 else "")
+        raise OutputError(f"{len(existing)} output files exist ({names}); use --overwrite to "
+                          "replace them", str(existing[0].parent))
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike, *, overwrite: bool = False) -> Iterator[Path]:
+    """Yield a temporary path next to ``path``; rename it into place when the block succeeds.
+
+    Parameters
+    ----------
+    path : path-like
+        The final output file. Missing parent folders are created.
+    overwrite : bool, default False
+        Replace an existing ``path``.
+
+    Yields
+    ------
+    Path
+        An (empty, existing) temporary file in the same folder, named ``.<name>.<random>.tmp``.
+        Write it completely inside the ``with`` block. Its suffix is not the target's, so
+        writers that infer a format from the suffix must be told it (``savefig(format="png")``).
+
+    Raises
+    ------
+    OutputError
+        ``path`` exists and ``overwrite`` is False (checked before and again at the rename), or the
+        folder cannot be written.
+
+    Notes
+    -----
+    1. The temporary file is created in the target's folder, so the final rename stays on one
+       file system and is atomic (POSIX ``rename``).
+    2. Without ``overwrite`` the temporary file is *hard-linked* to the target name, which fails
+       if the target appeared meanwhile (no race); file systems without hard links fall back to
+       a checked ``os.replace``.
+    3. On any exception inside the block the temporary file is removed and the exception
+       propagates; the target is untouched.
+    """
+    target = Path(path)
+    if target.is_dir():
+        raise OutputError("output path is a folder", str(target))
+    if target.exists() and not overwrite:
+        raise _exists_error(target)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp",
+                                        dir=target.parent)
+    except OSError as e:
+        raise OutputError(f"cannot write output folder: {e.strerror or e}",
+                          str(target.parent)) from None
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        yield tmp
+        os.chmod(tmp, _file_mode())
+        if overwrite:
+            os.replace(tmp, target)
+        else:
+            try:
+                os.link(tmp, target)
+            except FileExistsError:
+                raise _exists_error(target) from None
+            except OSError:  # no hard links here (some network / FAT file systems)
+                if target.exists():
+                    raise _exists_error(target) from None
+                os.replace(tmp, target)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+
+
+def write_bytes(path: str | os.PathLike, data: bytes, *, overwrite: bool = False) -> Path:
+    """Write ``data`` to ``path`` atomically (see :func:`atomic_path`); return the path."""
+    with atomic_path(path, overwrite=overwrite) as tmp:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+    return Path(path)
+
+
+def write_text(path: str | os.PathLike, text: str, *, overwrite: bool = False) -> Path:
+    """Write ``text`` (UTF-8, ``\\n`` line ends kept as given) to ``path`` atomically."""
+    return write_bytes(path, text.encode("utf-8"), overwrite=overwrite)

@@ -1,0 +1,196 @@
+"""``mission.geojson``: the mission as an RFC 7946 FeatureCollection in lon/lat.
+
+Positions are ``[lon, lat]`` (WGS 84, EPSG:4326, longitude first; RFC 7946 has no ``crs`` member)
+rounded to 7 decimals (~1 cm); trajectory positions carry a third value, the altitude in the DEM's
+vertical datum, rounded to 2 decimals (cm). The datum is named in ``properties.altitude_datum`` of
+the collection (a foreign member) and of every trajectory feature. Polygons follow the right-hand
+rule (exterior ring counter-clockwise in lon/lat).
+
+Every feature has ``properties.kind`` ∈ {``zone``, ``medial_axis``, ``zigzag``, ``trajectory``};
+trajectories also carry ``properties.uav`` (``leader``, ``follower-1``, ...).
+
+This module imports numpy and the standard library; the lon/lat conversion is
+:meth:`fm2plan.terrain.Terrain.to_lonlat`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+import numpy as np
+
+from ..model import Formation, Path2D, Path3D, Track, Zones
+
+__all__ = ["DEG_DECIMALS", "ALT_DECIMALS", "dumps", "lonlat_positions",
+           "mission_feature_collection", "ring_signed_area", "trajectory_feature"]
+
+DEG_DECIMALS = 7
+ALT_DECIMALS = 2
+
+
+def _num(v: Any) -> Any:
+    """A JSON-safe scalar: numpy scalars to Python, non-finite floats to None."""
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        v = float(v)
+        return v if math.isfinite(v) else None
+    return v
+
+
+def lonlat_positions(terrain, xy, z=None) -> list[list[float]]:
+    """Metric points -> rounded GeoJSON positions.
+
+    Parameters
+    ----------
+    terrain : Terrain
+        Provides :meth:`to_lonlat` for the planning CRS.
+    xy : array_like, shape (n, 2) or (n, 3), float, metres
+        Planning-CRS points (a third column is ignored; pass ``z`` for altitudes).
+    z : array_like, shape (n,), float, metres, optional
+        Altitudes in the DEM's datum, appended as the third coordinate.
+
+    Returns
+    -------
+    list of [lon, lat] or [lon, lat, alt], degrees (7 decimals) and metres (2 decimals).
+    """
+    p = np.asarray(xy, dtype=np.float64)
+    if len(p) == 0:
+        return []
+    lon, lat = terrain.to_lonlat(p[:, 0], p[:, 1])
+    lon = np.round(np.asarray(lon, float), DEG_DECIMALS)
+    lat = np.round(np.asarray(lat, float), DEG_DECIMALS)
+    if z is None:
+        return [[float(a), float(b)] for a, b in zip(lon, lat)]
+    alt = np.round(np.asarray(z, dtype=np.float64), ALT_DECIMALS)
+    return [[float(a), float(b), float(c)] for a, b, c in zip(lon, lat, alt)]
+
+
+def ring_signed_area(ring) -> float:
+    """Shoelace signed area of a ring given as positions (first two values used); > 0 is CCW."""
+    r = np.asarray([q[:2] for q in ring], dtype=np.float64)
+    if len(r) < 3:
+        return 0.0
+    x, y = r[:, 0], r[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def _ring(terrain, outline) -> list[list[float]]:
+    ring = lonlat_positions(terrain, outline)
+    if ring and ring[0] != ring[-1]:
+        ring.append(list(ring[0]))
+    if ring_signed_area(ring) < 0:
+        ring.reverse()
+    return ring
+
+
+def trajectory_feature(terrain, uav: str, xyz, *, t=None, agl=None, extra=None) -> dict:
+    """One ``kind: trajectory`` LineString feature with 3D positions.
+
+    Parameters
+    ----------
+    terrain : Terrain
+    uav : str
+        ``leader``, ``follower-1``, ...
+    xyz : array_like, shape (n, 3), float, metres
+        Metric path; z is the altitude in the DEM's datum.
+    t : array_like, shape (n,), float, seconds, optional
+        Time stamps; the feature then carries ``duration_s``.
+    agl : array_like, shape (n,), float, metres, optional
+        Heights above ground; the feature then carries ``min_agl_m`` and ``max_agl_m``.
+    extra : dict, optional
+        More properties.
+    """
+    xyz = np.asarray(xyz, dtype=np.float64)
+    props: dict[str, Any] = {"kind": "trajectory", "uav": uav,
+                             "altitude_datum": terrain.vertical_datum, "points": int(len(xyz))}
+    if t is not None and len(t):
+        props["duration_s"] = _num(round(float(t[-1] - t[0]), 3))
+    if agl is not None and len(agl):
+        props["min_agl_m"] = _num(round(float(np.min(agl)), 2))
+        props["max_agl_m"] = _num(round(float(np.max(agl)), 2))
+    props.update({k: _num(v) for k, v in (extra or {}).items()})
+    return {"type": "Feature",
+            "geometry": {"type": "LineString",
+                         "coordinates": lonlat_positions(terrain, xyz[:, :2], xyz[:, 2])},
+            "properties": props}
+
+
+def _track_feature(terrain, tr: Track) -> dict:
+    return trajectory_feature(terrain, tr.uav, tr.xyz, t=tr.t, agl=tr.agl)
+
+
+def mission_feature_collection(terrain, *, zones: Zones | None = None,
+                               zigzag: Path2D | None = None, formation: Formation | None = None,
+                               leader: Path3D | None = None, name: str = "") -> dict:
+    """The mission as a GeoJSON FeatureCollection (RFC 7946).
+
+    Parameters
+    ----------
+    terrain : Terrain
+        Planning grid, CRS (for :meth:`to_lonlat`) and ``vertical_datum``.
+    zones : Zones, optional
+        One ``kind: zone`` Polygon (properties ``label``, ``area_m2``, ``poa``) and one
+        ``kind: medial_axis`` LineString (``label``) per zone.
+    zigzag : Path2D, optional
+        One ``kind: zigzag`` LineString on the ground (2D positions; ``spacing_m``).
+    formation : Formation, optional
+        One ``kind: trajectory`` LineString per track (3D positions; ``uav``, ``altitude_datum``,
+        ``duration_s``, ``min_agl_m``, ``max_agl_m``).
+    leader : Path3D, optional
+        The smoothed leader path: written as the ``uav: leader`` trajectory only when
+        ``formation`` has no ``leader`` track (e.g. after the ``smooth`` stage).
+    name : str
+        Mission name, a collection-level ``properties.name``.
+
+    Returns
+    -------
+    dict
+        ``{"type": "FeatureCollection", "properties": {...}, "features": [...]}``. Features come in
+        the order zones, medial axes, zigzag, trajectories. The collection-level ``properties``
+        (a foreign member) holds ``name``, ``altitude_datum`` and ``planning_crs``.
+    """
+    features: list[dict] = []
+    if zones is not None:
+        for z in zones.zones:
+            features.append({"type": "Feature",
+                             "geometry": {"type": "Polygon", "coordinates": [_ring(terrain, z.outline)]},
+                             "properties": {"kind": "zone", "label": int(z.label),
+                                            "area_m2": _num(round(float(z.area_m2), 1)),
+                                            "poa": _num(float(z.poa))}})
+        for z in zones.zones:
+            if len(z.axis) < 2:
+                continue
+            features.append({"type": "Feature",
+                             "geometry": {"type": "LineString",
+                                          "coordinates": lonlat_positions(terrain, z.axis)},
+                             "properties": {"kind": "medial_axis", "label": int(z.label)}})
+    if zigzag is not None and len(zigzag.xy) >= 2:
+        features.append({"type": "Feature",
+                         "geometry": {"type": "LineString",
+                                      "coordinates": lonlat_positions(terrain, zigzag.xy)},
+                         "properties": {"kind": "zigzag", "spacing_m": _num(zigzag.spacing_m),
+                                        "points": int(len(zigzag.xy))}})
+    tracks = list(formation.tracks) if formation is not None else []
+    if leader is not None and not any(tr.uav == "leader" for tr in tracks):
+        features.append(trajectory_feature(terrain, "leader", leader.xyz, agl=leader.agl))
+    for tr in tracks:
+        features.append(_track_feature(terrain, tr))
+    props = {"name": name, "altitude_datum": terrain.vertical_datum,
+             "planning_crs": terrain.grid.crs, "generator": "fm2plan"}
+    if formation is not None:
+        props["min_separation_m"] = _num(formation.min_separation_m)
+    return {"type": "FeatureCollection", "properties": props, "features": features}
+
+
+def dumps(fc: dict, *, indent: int | None = None) -> str:
+    """Serialise GeoJSON (or any fm2plan JSON) deterministically, ending with a newline.
+
+    Keys keep their insertion order, non-ASCII is kept as UTF-8, and NaN/inf are refused
+    (``ValueError``) because RFC 8259 JSON has no such values.
+    """
+    sep = (",", ":") if indent is None else (",", ": ")
+    return json.dumps(fc, indent=indent, separators=sep, ensure_ascii=False,
+                      allow_nan=False) + "\n"

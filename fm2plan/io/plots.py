@@ -1,0 +1,252 @@
+"""PNG figures like the paper's: mission map (Fig. 9), path over terrain in 3D (Fig. 12), height
+profile (Fig. 13), inter-UAV distances (Fig. 20), relative and real speeds (Figs 21–22).
+
+Matplotlib is imported inside the functions (it is slow to import and not on the ``--help``
+path). Figures are drawn on a bare :class:`matplotlib.figure.Figure` with the Agg canvas, which is
+headless and leaves pyplot's global state (and any backend the caller chose) untouched; this is
+the Agg backend without ``matplotlib.use``. Output is byte-for-byte reproducible: fixed size and
+dpi, no ``Software`` metadata, no timestamps. Files are written through
+:func:`fm2plan.io.atomic.atomic_path`.
+
+Plots are in the metric planning frame (x east, y north, km), the frame the planner works in.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+
+from ..model import Formation, Path2D, Path3D, Zones
+from .atomic import atomic_path
+
+__all__ = ["plot_3d", "plot_distances", "plot_mission", "plot_profile", "plot_speeds"]
+
+DPI = 110
+_COLORS = ("#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf")
+
+
+def _figure(size=(8.0, 6.0)):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=size, dpi=DPI)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig, path, overwrite: bool) -> None:
+    with atomic_path(path, overwrite=overwrite) as tmp:
+        fig.savefig(tmp, format="png", dpi=DPI, metadata={"Software": None})
+
+
+def _km(v):
+    return np.asarray(v, dtype=np.float64) / 1000.0
+
+
+def plot_mission(path_png: str | os.PathLike, terrain, prob=None, zones: Zones | None = None,
+                 zigzag: Path2D | None = None, formation: Formation | None = None, *,
+                 leader: Path3D | None = None, title: str = "",
+                 overwrite: bool = False) -> None:
+    """Map of the mission (paper Fig. 9): probability, zones, medial axes, zigzag, tracks.
+
+    Parameters
+    ----------
+    path_png : path-like
+        Output PNG (``mission.png``).
+    terrain : Terrain
+        Planning grid; its heights are drawn as grey contours.
+    prob : array_like, shape (nx, ny), optional
+        Probability (mass or density) on the planning grid, drawn as a colour map.
+    zones : Zones, optional
+        Outlines (black) and medial axes (dashed).
+    zigzag : Path2D, optional
+        The lawnmower path (thin white-edged line).
+    formation : Formation, optional
+        One coloured ground track per UAV.
+    leader : Path3D, optional
+        The smoothed path, drawn when there is no formation.
+    title : str
+    overwrite : bool
+    """
+    g = terrain.grid
+    xmin, ymin, xmax, ymax = g.bounds
+    extent = (xmin / 1e3, xmax / 1e3, ymin / 1e3, ymax / 1e3)
+    fig = _figure((8.0, 7.0))
+    ax = fig.add_subplot(1, 1, 1)
+    if prob is not None:
+        p = np.asarray(prob, dtype=np.float64)
+        im = ax.imshow(p.T, origin="lower", extent=extent, cmap="viridis",
+                       interpolation="nearest")
+        fig.colorbar(im, ax=ax, shrink=0.8, label="probability")
+    h = np.asarray(terrain.height)
+    if h.size and np.ptp(h) > 0 and min(h.shape) >= 2:
+        ax.contour(_km(g.xs), _km(g.ys), h.T, levels=10, colors="0.5", linewidths=0.5)
+    if zones is not None:
+        for k, z in enumerate(zones.zones):
+            o = np.asarray(z.outline)
+            ax.plot(_km(o[:, 0]), _km(o[:, 1]), color="k", lw=1.2,
+                    label="zone" if k == 0 else None)
+            a = np.asarray(z.axis)
+            if len(a) >= 2:
+                ax.plot(_km(a[:, 0]), _km(a[:, 1]), color="w", ls="--", lw=1.2,
+                        label="medial axis" if k == 0 else None)
+    if zigzag is not None and len(zigzag.xy):
+        ax.plot(_km(zigzag.xy[:, 0]), _km(zigzag.xy[:, 1]), color="#ffbf00", lw=0.8,
+                label="zigzag")
+    tracks: list[Any] = list(formation.tracks) if formation is not None else []
+    if not tracks and leader is not None:
+        tracks = [leader]
+    for k, tr in enumerate(tracks):
+        xyz = np.asarray(tr.xyz)
+        ax.plot(_km(xyz[:, 0]), _km(xyz[:, 1]), color=_COLORS[k % len(_COLORS)], lw=1.0,
+                label=getattr(tr, "uav", "leader"))
+    ax.set_xlim(extent[0], extent[1])
+    ax.set_ylim(extent[2], extent[3])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (km, planning CRS)")
+    ax.set_ylabel("y (km)")
+    ax.set_title(title or "mission")
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper right", fontsize=8, framealpha=0.8)
+    _save(fig, path_png, overwrite)
+
+
+def plot_3d(path_png: str | os.PathLike, terrain, formation: Formation | None = None, *,
+            leader: Path3D | None = None, max_mesh: int = 60, title: str = "",
+            overwrite: bool = False) -> None:
+    """Path(s) over the terrain surface in 3D (paper Fig. 12).
+
+    Parameters
+    ----------
+    path_png : path-like
+    terrain : Terrain
+        Drawn as a surface subsampled to at most ``max_mesh`` × ``max_mesh`` vertices.
+    formation : Formation, optional
+    leader : Path3D, optional
+        Drawn (with its ideal lifted zigzag, dotted) when there is no formation.
+    """
+    import mpl_toolkits.mplot3d  # noqa: F401  (registers the 3d projection)
+
+    g = terrain.grid
+    fig = _figure((8.0, 6.5))
+    ax = fig.add_subplot(1, 1, 1, projection="3d")
+    sx = max(1, int(np.ceil(g.nx / max_mesh)))
+    sy = max(1, int(np.ceil(g.ny / max_mesh)))
+    X, Y = g.mesh()
+    ax.plot_surface(_km(X[::sx, ::sy]), _km(Y[::sx, ::sy]), np.asarray(terrain.height)[::sx, ::sy],
+                    cmap="terrain", linewidth=0, antialiased=False, alpha=0.7)
+    tracks: list[Any] = list(formation.tracks) if formation is not None else []
+    if not tracks and leader is not None:
+        tracks = [leader]
+        ideal = np.asarray(leader.ideal)
+        if len(ideal):
+            ax.plot(_km(ideal[:, 0]), _km(ideal[:, 1]), ideal[:, 2], color="k", ls=":", lw=0.8,
+                    label="ideal")
+    for k, tr in enumerate(tracks):
+        xyz = np.asarray(tr.xyz)
+        ax.plot(_km(xyz[:, 0]), _km(xyz[:, 1]), xyz[:, 2], color=_COLORS[k % len(_COLORS)],
+                lw=1.2, label=getattr(tr, "uav", "leader"))
+    ax.set_xlabel("x (km)")
+    ax.set_ylabel("y (km)")
+    ax.set_zlabel("altitude (m)")
+    ax.view_init(elev=35, azim=-60)
+    ax.set_title(title or "path over terrain")
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper left", fontsize=8)
+    _save(fig, path_png, overwrite)
+
+
+def _along(xyz: np.ndarray) -> np.ndarray:
+    d = np.hypot(np.diff(xyz[:, 0]), np.diff(xyz[:, 1]))
+    return np.concatenate([[0.0], np.cumsum(d)])
+
+
+def plot_profile(path_png: str | os.PathLike, terrain, leader: Path3D, *,
+                 min_agl_m: float | None = None, title: str = "",
+                 overwrite: bool = False) -> None:
+    """Terrain, ideal and smooth heights along the path (paper Fig. 13).
+
+    Parameters
+    ----------
+    path_png : path-like
+    terrain : Terrain
+        Ground height under the smooth path (bilinear).
+    leader : Path3D
+        ``xyz`` (smooth path) and ``ideal`` (the lifted zigzag), each against its own horizontal
+        distance flown, km.
+    min_agl_m : float, optional
+        Draws terrain + min_agl_m dashed.
+    """
+    xyz = np.asarray(leader.xyz, dtype=np.float64)
+    s = _along(xyz)
+    ground = terrain.height_at(xyz[:, 0], xyz[:, 1])
+    fig = _figure((10.0, 4.5))
+    ax = fig.add_subplot(1, 1, 1)
+    ax.fill_between(_km(s), ground, np.nanmin(ground) - 10.0, color="#c8b48c", label="terrain")
+    if min_agl_m is not None:
+        ax.plot(_km(s), ground + min_agl_m, color="#8c564b", ls="--", lw=0.8,
+                label=f"terrain + {min_agl_m:g} m")
+    ideal = np.asarray(leader.ideal, dtype=np.float64)
+    if len(ideal):
+        ax.plot(_km(_along(ideal)), ideal[:, 2], color="#1f77b4", lw=0.8, label="ideal")
+    ax.plot(_km(s), xyz[:, 2], color="#d62728", lw=1.2, label="smooth")
+    ax.set_xlabel("distance along the path (km)")
+    ax.set_ylabel("altitude (m)")
+    ax.set_title(title or "height profile")
+    ax.legend(loc="upper right", fontsize=8)
+    _save(fig, path_png, overwrite)
+
+
+def plot_distances(path_png: str | os.PathLike, formation: Formation, *,
+                   min_separation_m: float | None = None, title: str = "",
+                   overwrite: bool = False) -> None:
+    """Distance between every pair of UAVs over time, with the minimum separation (Fig. 20).
+
+    Tracks on different time bases are interpolated onto the first track's times.
+    """
+    tracks = list(formation.tracks)
+    fig = _figure((9.0, 4.5))
+    ax = fig.add_subplot(1, 1, 1)
+    if tracks:
+        t = np.asarray(tracks[0].t, dtype=np.float64)
+        pos = [np.stack([np.interp(t, tr.t, tr.xyz[:, k]) for k in range(3)], axis=1)
+               for tr in tracks]
+        c = 0
+        for a in range(len(tracks)):
+            for b in range(a + 1, len(tracks)):
+                d = np.linalg.norm(pos[a] - pos[b], axis=1)
+                ax.plot(t, d, color=_COLORS[c % len(_COLORS)], lw=1.0,
+                        label=f"{tracks[a].uav} – {tracks[b].uav}")
+                c += 1
+    if min_separation_m is not None:
+        ax.axhline(min_separation_m, color="k", ls="--", lw=1.0,
+                   label=f"minimum {min_separation_m:g} m")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("distance (m)")
+    ax.set_ylim(bottom=0.0)
+    ax.set_title(title or "distances between UAVs")
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper right", fontsize=8)
+    _save(fig, path_png, overwrite)
+
+
+def plot_speeds(path_png: str | os.PathLike, formation: Formation, *, title: str = "",
+                overwrite: bool = False) -> None:
+    """Relative speed (FM² velocity, 0..1) and real speed (m/s) per UAV over time (Figs 21–22)."""
+    fig = _figure((9.0, 6.0))
+    ax1 = fig.add_subplot(2, 1, 1)
+    ax2 = fig.add_subplot(2, 1, 2, sharex=ax1)
+    for k, tr in enumerate(formation.tracks):
+        col = _COLORS[k % len(_COLORS)]
+        ax1.plot(tr.t, tr.rel_speed, color=col, lw=0.9, label=tr.uav)
+        ax2.plot(tr.t, tr.speed_mps, color=col, lw=0.9, label=tr.uav)
+    ax1.set_ylabel("relative speed")
+    ax1.set_ylim(0.0, 1.05)
+    ax2.set_ylabel("speed (m/s)")
+    ax2.set_xlabel("time (s)")
+    ax1.set_title(title or "relative and real speeds")
+    if ax1.get_legend_handles_labels()[0]:
+        ax1.legend(loc="lower right", fontsize=8)
+    _save(fig, path_png, overwrite)

@@ -1,0 +1,210 @@
+"""``report.json``: what was planned and how good it is, measured with :mod:`fm2plan.metrics`.
+
+The numbers are recomputed from the typed values (tracks, paths, zones, probability), never taken
+from the stages' own bookkeeping, so the report is an independent check of the plan.
+
+Keys
+----
+``name``, ``crs`` (the planning CRS: x_m/y_m of the CSVs), ``altitude_datum``;
+``grid``: ``nx``, ``ny``, ``nz``, ``cells`` (= nx·ny·max(nz, 1)), ``cell_m``, ``x0``, ``y0``;
+``uavs``: per UAV ``length_m``, ``duration_s``, ``min_agl_m``, ``max_agl_m``,
+``max_turn_deg_per_m``, ``max_climb_deg``, ``mean_speed_mps``, ``waypoints`` (if given);
+``coverage``: ``swath_m``, ``poa_area``, ``pod``, ``pos`` (leader ground track), ``zigzag``
+(the same for the raw zigzag), ``formation`` (union of all UAVs' ground tracks);
+``min_separation_m`` (smallest distance between two UAVs, null for one UAV);
+``limits`` and ``checks`` (``agl_ok``, ``separation_ok``); ``timings_s`` per stage.
+Non-finite numbers are written as null.
+
+This module imports numpy and the standard library (scipy lazily through metrics).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from .. import metrics
+from ..model import Formation, Grid, Path2D, Path3D, Zones
+
+__all__ = ["coverage_summary", "mission_report", "uav_summary"]
+
+
+def _clean(v: Any, nd: int | None = None) -> Any:
+    if isinstance(v, Mapping):
+        return {str(k): _clean(x, nd) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_clean(x, nd) for x in v]
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, (int, np.integer)):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        v = float(v)
+        if not math.isfinite(v):
+            return None
+        return round(v, nd) if nd is not None else v
+    return v
+
+
+def uav_summary(uav: str, xyz, *, t=None, agl=None, terrain=None, turn_resample_m: float = 10.0,
+                waypoints: int | None = None) -> dict:
+    """Per-UAV metrics.
+
+    Parameters
+    ----------
+    uav : str
+    xyz : array_like, shape (n, 3), float, metres
+    t : array_like, shape (n,), seconds, optional
+    agl : array_like, shape (n,), metres, optional
+        Used only when ``terrain`` is not given.
+    terrain : Terrain, optional
+        If given, AGL is recomputed as ``z - terrain.height_at(x, y)`` (independent of the stages).
+    turn_resample_m : float
+        Resampling step of the turn-rate metric, metres.
+    waypoints : int, optional
+        Number of flight-plan waypoints after thinning.
+    """
+    xyz = np.asarray(xyz, dtype=np.float64)
+    if terrain is not None:
+        agl = xyz[:, 2] - terrain.height_at(xyz[:, 0], xyz[:, 1])
+    length = metrics.path_length(xyz)
+    out: dict[str, Any] = {"uav": uav, "points": int(len(xyz)), "length_m": length,
+                           "duration_s": None, "mean_speed_mps": None}
+    if t is not None and len(t) > 1:
+        dur = float(t[-1] - t[0])
+        out["duration_s"] = dur
+        out["mean_speed_mps"] = length / dur if dur > 0 else None
+    out["min_agl_m"] = float(np.min(agl)) if agl is not None and len(agl) else None
+    out["max_agl_m"] = float(np.max(agl)) if agl is not None and len(agl) else None
+    out["max_turn_deg_per_m"] = metrics.max_turn_deg_per_m(xyz, turn_resample_m)
+    out["max_climb_deg"] = metrics.max_climb_deg(xyz)
+    if waypoints is not None:
+        out["waypoints"] = int(waypoints)
+    return out
+
+
+def coverage_summary(zones: Zones, prob, swath_m: float, *, leader=None,
+                     zigzag: Path2D | None = None, formation: Formation | None = None) -> dict:
+    """POA / POD / POS of the leader's ground track, the raw zigzag and the whole formation.
+
+    Parameters
+    ----------
+    zones : Zones
+        Grid and labels of the search zones.
+    prob : array_like, shape (nx, ny), float
+        Probability mass per cell on ``zones.grid`` (density × cell area).
+    swath_m : float
+        Sensor swath width on the ground, metres (the lane spacing when no sensor is given).
+    leader : Path3D or Track, optional
+    zigzag : Path2D, optional
+    formation : Formation, optional
+        The union of all tracks' ground tracks is scored as ``formation``.
+    """
+    g = zones.grid
+
+    def cov(xy):
+        c = metrics.swath_coverage(xy, swath_m, g, prob, zones.labels)
+        return {"poa_area": c["poa_area"], "pod": c["pod"], "pos": c["pos"]}
+
+    out: dict[str, Any] = {"swath_m": float(swath_m)}
+    lead_xyz = None
+    if leader is not None:
+        lead_xyz = leader.xyz
+    elif formation is not None and formation.tracks:
+        lead_xyz = formation.tracks[0].xyz
+    if lead_xyz is not None:
+        out.update(cov(np.asarray(lead_xyz)[:, :2]))
+    else:
+        c = cov(np.zeros((0, 2)))
+        out.update({"poa_area": c["poa_area"], "pod": None, "pos": None})
+    if zigzag is not None:
+        out["zigzag"] = cov(zigzag.xy)
+    if formation is not None and len(formation.tracks) > 1:
+        out["formation"] = cov([np.asarray(tr.xyz)[:, :2] for tr in formation.tracks])
+    return out
+
+
+def mission_report(*, crs: str, grid: Grid, nz: int = 0, formation: Formation | None = None,
+                   leader: Path3D | None = None, zigzag: Path2D | None = None,
+                   zones: Zones | None = None, coverage: Mapping | None = None, prob=None,
+                   swath_m: float | None = None, timings_s: Mapping[str, float] | None = None,
+                   min_agl_m: float | None = None, min_separation_m: float | None = None,
+                   terrain=None, waypoints: Mapping[str, int] | None = None,
+                   turn_resample_m: float | None = None, name: str = "") -> dict:
+    """The report as a JSON-ready dict (see the module docstring for the keys).
+
+    Parameters
+    ----------
+    crs : str
+        The planning CRS.
+    grid : Grid
+        The planning grid.
+    nz : int
+        Vertical levels of the 3D smoothing grid (0 if none).
+    formation : Formation, optional
+        Per-UAV metrics for every track, and the measured ``min_separation_m``.
+    leader : Path3D, optional
+        Scored as ``leader`` when ``formation`` has no track (leader-only runs without timing).
+    zigzag : Path2D, optional
+        Scored for coverage comparison.
+    zones : Zones, optional
+    coverage : mapping, optional
+        A precomputed ``coverage`` section; otherwise it is computed when ``zones``, ``prob`` and
+        ``swath_m`` are given (:func:`coverage_summary`).
+    prob : array_like, shape (nx, ny), optional
+        Probability mass per cell on ``zones.grid``.
+    swath_m : float, optional
+        Sensor swath width, metres.
+    timings_s : mapping of str to float, optional
+        Wall time per stage, seconds.
+    min_agl_m, min_separation_m : float, optional
+        The mission's limits; the report checks the measured values against them.
+    terrain : Terrain, optional
+        If given, AGL is recomputed from the terrain (independent check); also names the datum.
+    waypoints : mapping of uav to int, optional
+        Flight-plan waypoint counts after thinning.
+    turn_resample_m : float, optional
+        Resampling step of the turn-rate metric; default one planning cell.
+    name : str
+        Mission name.
+    """
+    step = float(turn_resample_m) if turn_resample_m else float(grid.cell)
+    wp = dict(waypoints or {})
+    uavs = []
+    tracks = list(formation.tracks) if formation is not None else []
+    for tr in tracks:
+        uavs.append(uav_summary(tr.uav, tr.xyz, t=tr.t, agl=tr.agl, terrain=terrain,
+                                turn_resample_m=step, waypoints=wp.get(tr.uav)))
+    if not tracks and leader is not None:
+        uavs.append(uav_summary("leader", leader.xyz, agl=leader.agl, terrain=terrain,
+                                turn_resample_m=step, waypoints=wp.get("leader")))
+    sep = metrics.min_pairwise_distance(tracks) if len(tracks) > 1 else None
+    if coverage is None and zones is not None and prob is not None and swath_m is not None:
+        coverage = coverage_summary(zones, prob, swath_m, leader=leader, zigzag=zigzag,
+                                    formation=formation)
+    min_agl = [u["min_agl_m"] for u in uavs if u["min_agl_m"] is not None]
+    checks: dict[str, Any] = {}
+    if min_agl_m is not None and min_agl:
+        checks["agl_ok"] = bool(min(min_agl) >= min_agl_m - 1e-6)
+    if min_separation_m is not None and sep is not None:
+        checks["separation_ok"] = bool(sep >= min_separation_m - 1e-6)
+    rep: dict[str, Any] = {
+        "name": name,
+        "crs": crs,
+        "altitude_datum": terrain.vertical_datum if terrain is not None else None,
+        "grid": {"nx": int(grid.nx), "ny": int(grid.ny), "nz": int(nz),
+                 "cells": int(grid.nx) * int(grid.ny) * max(int(nz), 1),
+                 "cell_m": float(grid.cell), "x0": float(grid.x0), "y0": float(grid.y0)},
+        "zones": ([{"label": int(z.label), "area_m2": float(z.area_m2), "poa": float(z.poa)}
+                   for z in zones.zones] if zones is not None else []),
+        "uavs": uavs,
+        "coverage": dict(coverage) if coverage is not None else None,
+        "min_separation_m": sep,
+        "limits": {"min_agl_m": min_agl_m, "min_separation_m": min_separation_m},
+        "checks": checks,
+        "timings_s": {str(k): round(float(v), 3) for k, v in (timings_s or {}).items()},
+    }
+    return _clean(rep)

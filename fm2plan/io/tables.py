@@ -1,0 +1,63 @@
+"""``<uav>.csv``: one row per trajectory sample.
+
+Columns (header exactly ``t_s,x_m,y_m,lon,lat,alt_m,agl_m,rel_speed,speed_mps``):
+
+========== ===================================================================== ========
+column     meaning                                                               decimals
+========== ===================================================================== ========
+t_s        time since launch, seconds                                            3
+x_m, y_m   easting / northing in the planning CRS (named in report.json), metres 3
+lon, lat   WGS 84 degrees (EPSG:4326)                                            7
+alt_m      altitude in the DEM's vertical datum, metres                          2
+agl_m      height above ground, metres                                           2
+rel_speed  recommended relative speed (FM² velocity at the UAV), 0..1            4
+speed_mps  rel_speed × max speed, metres per second                              3
+========== ===================================================================== ========
+
+This module imports numpy and the standard library.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+
+import numpy as np
+
+from ..model import Track
+
+__all__ = ["TRACK_COLUMNS", "track_csv"]
+
+TRACK_COLUMNS = ("t_s", "x_m", "y_m", "lon", "lat", "alt_m", "agl_m", "rel_speed", "speed_mps")
+_FORMATS = ("{:.3f}", "{:.3f}", "{:.3f}", "{:.7f}", "{:.7f}", "{:.2f}", "{:.2f}", "{:.4f}", "{:.3f}")
+
+
+def track_csv(track: Track, terrain) -> str:
+    """One UAV's track as CSV text (``\\n`` line ends, header first).
+
+    Parameters
+    ----------
+    track : Track
+        ``t`` (n,), ``xyz`` (n, 3), ``agl``, ``rel_speed``, ``speed_mps`` (n,), float64.
+    terrain : Terrain
+        For :meth:`to_lonlat` of the planning CRS.
+
+    Returns
+    -------
+    str
+    """
+    xyz = np.asarray(track.xyz, dtype=np.float64)
+    lon, lat = terrain.to_lonlat(xyz[:, 0], xyz[:, 1]) if len(xyz) else (np.zeros(0), np.zeros(0))
+    cols = (track.t, xyz[:, 0], xyz[:, 1], lon, lat, xyz[:, 2], track.agl, track.rel_speed,
+            track.speed_mps)
+    cols = [np.asarray(c, dtype=np.float64) for c in cols]
+    n = len(xyz)
+    for name, c in zip(TRACK_COLUMNS, cols):
+        if c.shape != (n,):
+            raise ValueError(f"track {track.uav}: column {name} has shape {c.shape}, expected ({n},)")
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(TRACK_COLUMNS)
+    for row in zip(*cols):
+        w.writerow([f.format(v) for f, v in zip(_FORMATS, row)])
+    return buf.getvalue()
