@@ -13,6 +13,12 @@ Every point (``start``, ``goal``, path points) is metric in the array's axis ord
 A point belongs to its *nearest cell* (rounding each index coordinate). Points must lie in the grid
 (within half a cell of the border cell centres).
 
+Safety
+------
+Every point of a path returned by :func:`geodesic` has a nearest cell with finite ``D``, hence
+``W > 0`` there: the descent never puts a point on an obstacle cell (or outside the mask). The
+straight pieces between points are not checked, except the last one to the goal.
+
 Connectivity
 ------------
 The FMM stencil couples face neighbours only, so two free cells touching by an edge or a corner
@@ -266,7 +272,10 @@ def geodesic(D, start, goal, *, spacing, step: float = 0.5) -> np.ndarray:
     3. On a plateau, a rejected step or when the interpolated ``D`` stops decreasing, one discrete
        step to the face neighbour with the least ``D``: FMM gives every frozen non-source cell a
        lower face neighbour (there are no local minima), so the descent always arrives.
-    4. Within one cell (max-norm) of the goal, the goal itself is appended (snap).
+    4. Within one cell (max-norm) of the goal, when the straight segment to it (sampled every
+       0.1 cell) stays on finite cells, the goal itself is appended (snap). A local minimum of
+       ``D`` within 3 cells of the goal (a source, or the exact start band of the FMM where
+       ``W`` varies) is finished the same way, on points ``step`` apart.
     5. Cap: ``4 D(start) / step_length + 20 * diagonal_cells / step + 64`` iterations
        (``D(start)`` bounds the geodesic's length since ``W <= 1``).
     """
@@ -306,7 +315,10 @@ def geodesic(D, start, goal, *, spacing, step: float = 0.5) -> np.ndarray:
     path = pts * h
     path[0] = np.asarray(start, float).reshape(-1)
     path[-1] = np.asarray(goal, float).reshape(-1)
-    log.debug("geodesic: %d points, %d iterations cap", len(path), max_iter)
+    if log.isEnabledFor(logging.DEBUG):
+        centres = int(np.all(pts == np.round(pts), axis=1).sum())
+        log.debug("geodesic: %d points (%d on cell centres: discrete fallback steps), cap %d",
+                  len(path), centres, max_iter)
     return path
 
 

@@ -58,6 +58,13 @@ def check_path(path, start, goal, free, spacing, *, max_jump_cells=1.5):
     assert jumps.max() <= max_jump_cells
 
 
+def on_centres(path, spacing=1.0):
+    """Fraction of the interior path points that sit exactly on cell centres (discrete fallback
+    steps of the descent; the continuous descent lands on sub-cell positions)."""
+    q = np.asarray(path)[1:-1] / np.asarray(spacing, float)
+    return float(np.all(np.abs(q - np.round(q)) < 1e-9, axis=1).mean())
+
+
 def path_length(path):
     return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
 
@@ -286,6 +293,8 @@ def test_clearance_gain_on_cluttered_maps(seed):
     assert c_fmm <= 1.5 and c_fm2 >= 3.0 * c_fmm, (c_fm2, c_fmm)
     # smooth: the turn between successive one-cell steps stays small
     assert max_turn_deg(path, 1.0) <= 15.0
+    # a sub-cell descent, not a cell-to-cell walk
+    assert on_centres(path) <= 0.02
 
 
 def test_smoother_than_the_fmm_only_path_in_the_maze():
@@ -298,6 +307,7 @@ def test_smoother_than_the_fmm_only_path_in_the_maze():
     assert t_fm2 <= 20.0 and t_fmm >= 3.0 * t_fm2, (t_fm2, t_fmm)
     c_fm2, c_fmm = clearance(path, free, 1.0).min(), clearance(base, free, 1.0).min()
     assert c_fmm <= 1.0 and c_fm2 >= 3.0, (c_fm2, c_fmm)
+    assert on_centres(path) <= 0.02
 
 
 def test_corridor_path_keeps_to_the_centre_line():
@@ -369,6 +379,14 @@ def test_geodesic_plateau_uses_the_discrete_fallback():
     path = fm2.geodesic(D, (25.0, 5.0), (0.0, 5.0), spacing=1.0)
     assert np.all(np.diff(path[:, 0]) <= 1e-12)
     np.testing.assert_allclose(path[-1], (0.0, 5.0))
+
+
+def test_geodesic_on_a_corrupt_map_raises_instead_of_hanging():
+    # noise has local minima everywhere: the descent must give up with InfeasibleError
+    D = np.random.default_rng(7).random((30, 20, 6)) + 1.0
+    D[25, 15, 3] = 0.0
+    with pytest.raises(InfeasibleError, match="did not arrive"):
+        fm2.geodesic(D, (2.0, 2.0, 2.0), (25.0, 15.0, 3.0), spacing=1.0)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -7,7 +7,8 @@ buffer and the iteration cap.
 Status codes returned by :func:`_descend` (shared with the wrapper):
 
 ``ARRIVED``
-    the point came within one cell (max-norm, index units) of the goal.
+    the point came within one cell (max-norm, index units) of the goal, with a straight segment
+    to it on finite cells.
 ``CAP``
     the iteration cap was reached.
 ``STUCK``
@@ -269,7 +270,8 @@ def _descend(D, h, start, goal, steplen, max_iter, out):
 
     Notes
     -----
-    Each iteration: (1) stop if within one cell (max-norm) of the goal; (2) Heun step: d1 at p,
+    Each iteration: (1) stop if within one cell (max-norm) of the goal and the straight segment
+    to it stays on finite cells; (2) Heun step: d1 at p,
     d2 at p + d1, r = p + (d1 + d2) / 2, each of metric length ``steplen`` along the normalised
     negative gradient of the interpolated node gradients; (3) accept r if its nearest node is
     finite, counting a stall when the interpolated D did not decrease below the best seen;
@@ -292,7 +294,7 @@ def _descend(D, h, start, goal, steplen, max_iter, out):
     stall = 0
     for _ in range(max_iter):
         if (abs(p[0] - goal[0]) <= 1.0 and abs(p[1] - goal[1]) <= 1.0
-                and abs(p[2] - goal[2]) <= 1.0):
+                and abs(p[2] - goal[2]) <= 1.0 and _segment_ok(D, p, goal)):
             return n, ARRIVED
         moved = False
         if stall < _STALL_MAX and _direction(D, h, p, steplen, d1, g, gn):
