@@ -252,7 +252,7 @@ def geodesic(D, start, goal, *, spacing, step: float = 0.5) -> np.ndarray:
     -------
     path : (n, ndim) float64 array, metres
         Points from exactly ``start`` to exactly ``goal``, about ``step * min(spacing)`` apart
-        (sub-cell positions, not cell centres).
+        (sub-cell positions, not cell centres); a single point when ``start == goal``.
 
     Raises
     ------

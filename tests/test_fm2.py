@@ -381,6 +381,21 @@ def test_geodesic_plateau_uses_the_discrete_fallback():
     np.testing.assert_allclose(path[-1], (0.0, 5.0))
 
 
+def test_goal_as_cells_and_degenerate_paths():
+    free = clutter_boxes((30, 25), 5, (2, 5), seed=2)
+    free[10, 12] = True
+    W = fm2.velocity_map(free, spacing=1.5, saturation_m=4.0)
+    cells = np.zeros_like(free)
+    cells[10, 12] = True
+    np.testing.assert_array_equal(fm2.arrival_map(W, cells, spacing=1.5),
+                                  fm2.arrival_map(W, (15.0, 18.0), spacing=1.5))
+    D = fm2.arrival_map(W, (15.0, 18.0), spacing=1.5)
+    one = fm2.geodesic(D, (15.0, 18.0), (15.0, 18.0), spacing=1.5)
+    np.testing.assert_array_equal(one, [[15.0, 18.0]])
+    two = fm2.geodesic(D, (15.3, 18.4), (15.0, 18.0), spacing=1.5)
+    np.testing.assert_array_equal(two, [[15.3, 18.4], [15.0, 18.0]])
+
+
 def test_geodesic_on_a_corrupt_map_raises_instead_of_hanging():
     # noise has local minima everywhere: the descent must give up with InfeasibleError
     D = np.random.default_rng(7).random((30, 20, 6)) + 1.0
@@ -431,39 +446,42 @@ def _random_case(shape, seed, density):
     return free, tuple(cells[a]), tuple(cells[b])
 
 
-def _check_random(shape, spacing, seed, density):
+def _check_random(shape, spacing, seed, density, sat_cells):
     case = _random_case(shape, seed, density)
     if case is None:
         return
     free, sc, gc = case
     h = np.broadcast_to(np.asarray(spacing, float), (len(shape),))
-    s = np.asarray(sc, float) * h
-    g = np.asarray(gc, float) * h
+    rng = np.random.default_rng(seed + 1)  # sub-cell start and goal, same nearest cells
+    s = (np.asarray(sc, float) + rng.uniform(-0.45, 0.45, len(shape))) * h
+    g = (np.asarray(gc, float) + rng.uniform(-0.45, 0.45, len(shape))) * h
     lab = ndimage.label(free)[0]
     if lab[sc] == lab[gc]:
-        path = fm2.plan(free, s, g, spacing=h, saturation_m=2.0 * h.max())
+        path = fm2.plan(free, s, g, spacing=h, saturation_m=sat_cells * h.max())
         check_path(path, s, g, free, h)
     else:
         with pytest.raises(InfeasibleError, match="unreachable"):
-            fm2.plan(free, s, g, spacing=h, saturation_m=2.0 * h.max())
+            fm2.plan(free, s, g, spacing=h, saturation_m=sat_cells * h.max())
 
 
-_HYP = settings(max_examples=40, derandomize=True, deadline=None,
+_HYP = settings(max_examples=100, derandomize=True, deadline=None,
                 suppress_health_check=[HealthCheck.too_slow])
 
 
 @_HYP
 @given(seed=st.integers(0, 2**31 - 1), density=st.floats(0.1, 0.55),
-       spacing=st.sampled_from([1.0, (1.0, 2.0), (0.5, 0.5)]))
-def test_random_maps_2d_arrive_iff_connected(seed, density, spacing):
-    _check_random((24, 18), spacing, seed, density)
+       spacing=st.sampled_from([1.0, (1.0, 2.0), (0.5, 0.5)]),
+       sat_cells=st.sampled_from([1.0, 2.0, 6.0]))
+def test_random_maps_2d_arrive_iff_connected(seed, density, spacing, sat_cells):
+    _check_random((24, 18), spacing, seed, density, sat_cells)
 
 
 @_HYP
 @given(seed=st.integers(0, 2**31 - 1), density=st.floats(0.1, 0.6),
-       spacing=st.sampled_from([1.0, (2.0, 2.0, 1.0), (1.0, 1.0, 3.0)]))
-def test_random_maps_3d_arrive_iff_connected(seed, density, spacing):
-    _check_random((10, 9, 7), spacing, seed, density)
+       spacing=st.sampled_from([1.0, (2.0, 2.0, 1.0), (1.0, 1.0, 3.0)]),
+       sat_cells=st.sampled_from([1.0, 2.0, 6.0]))
+def test_random_maps_3d_arrive_iff_connected(seed, density, spacing, sat_cells):
+    _check_random((10, 9, 7), spacing, seed, density, sat_cells)
 
 
 # ----------------------------------------------------------------------------------------------
