@@ -3,7 +3,7 @@
 #
 # The components are ILLUSTRATIVE, not an official search area: their means lie on the small circle
 # of radius ~4 924 km around the Inmarsat-3F1 sub-satellite point (0°, 64.5°E) through 35.6°S
-# 92.8°E, every 100 km, bowed up to 35 km towards the satellite in the middle; each major axis
+# 92.8°E, every 100 km, then bowed up to 45 km away from the satellite in the middle; each major axis
 # follows the curve (angle_deg counter-clockwise from east). Seven components, ~600 km of arc.
 name: mh370
 seed: 370
@@ -18,13 +18,13 @@ probability:
   gaussians:
     crs: EPSG:4326
     components:
-      - {mean: [90.254, -37.357], sigma_m: [50000, 18000], angle_deg: 50.3, weight: 0.08}
-      - {mean: [90.987, -36.654], sigma_m: [50000, 18000], angle_deg: 48.7, weight: 0.12}
-      - {mean: [91.747, -35.992], sigma_m: [50000, 18000], angle_deg: 45.7, weight: 0.17}
-      - {mean: [92.538, -35.369], sigma_m: [50000, 18000], angle_deg: 42.6, weight: 0.22}
-      - {mean: [93.362, -34.780], sigma_m: [50000, 18000], angle_deg: 39.6, weight: 0.18}
-      - {mean: [94.224, -34.225], sigma_m: [50000, 18000], angle_deg: 36.6, weight: 0.13}
-      - {mean: [95.126, -33.698], sigma_m: [50000, 18000], angle_deg: 35.0, weight: 0.10}
+      - {mean: [90.254, -37.357], sigma_m: [50000, 18000], angle_deg: 25.3, weight: 0.08}
+      - {mean: [91.308, -36.961], sigma_m: [50000, 18000], angle_deg: 28.8, weight: 0.12}
+      - {mean: [92.271, -36.472], sigma_m: [50000, 18000], angle_deg: 35.8, weight: 0.17}
+      - {mean: [93.139, -35.897], sigma_m: [50000, 18000], angle_deg: 43.0, weight: 0.22}
+      - {mean: [93.907, -35.239], sigma_m: [50000, 18000], angle_deg: 50.0, weight: 0.18}
+      - {mean: [94.570, -34.505], sigma_m: [50000, 18000], angle_deg: 56.9, weight: 0.13}
+      - {mean: [95.126, -33.698], sigma_m: [50000, 18000], angle_deg: 60.1, weight: 0.10}
   components: auto
   max_components: 8
 
@@ -32,7 +32,7 @@ area: {mass: 0.85}
 
 coverage:
   spacing_m: 8000                    # 8 km lanes keep the path a manageable size at this scale
-  start: [92.0, -34.5]               # arrival point of the search group (inside the arc)
+  start: [92.0, -35.0]               # arrival point of the search group (north of the arc)
 
 # The leader with four followers in a pyramid below it (paper Fig. 23). The followers fly
 # spacing_m/2 = 500 m below the leader, so the leader keeps 800 m above the sea.

@@ -175,13 +175,14 @@ def load_terrain(cfg, *, extent_lonlat=None) -> Terrain:
        region between its outermost pixel centres, densified and transformed to the planning
        CRS). A projected DEM read in its own CRS keeps its own pixel edges as grid origin, so a
        DEM whose pixel size equals ``cell_m`` is copied without resampling.
-    3. The DEM is reprojected once with bilinear resampling (``rasterio.warp.reproject``);
-       nodata and NaN cells are excluded from the interpolation.
-    4. Holes left on the grid (cells with no valid source pixel) are labelled as 8-connected
-       regions. Regions of at most :data:`MAX_HOLE_CELLS` cells are filled by iterative
-       neighbour averaging (each pass sets every empty cell that has valid 8-neighbours to
-       their mean, until none is left); a larger one inside the mission area raises
-       InputError, one outside it is filled the same way with a warning.
+    3. The DEM is reprojected once with bilinear resampling (``rasterio.warp.reproject``).
+       Nodata and NaN pixels are holes; a grid cell whose bilinear support touches one is a
+       hole too (found by warping the validity mask the same way).
+    4. Holes on the grid are labelled as 8-connected regions. A region larger than
+       :data:`MAX_HOLE_CELLS` cells inside the mission area (the whole grid when no extent is
+       given) raises InputError. The others are filled by harmonic interpolation: the discrete
+       Laplace equation (each hole cell = mean of its 4-neighbours) solved with the valid cells
+       as boundary values, which reproduces planes exactly and is smooth elsewhere.
     5. Rows of a north-up raster run south; the result is flipped to ``[ix, iy]``.
     """
     if cfg.flat is not None:
@@ -227,6 +228,13 @@ def load_terrain(cfg, *, extent_lonlat=None) -> Terrain:
         ymin += 0.5 * ((ymax - ymin) - ny * cell)
     grid = Grid(crs=dst_crs, x0=xmin + 0.5 * cell, y0=ymin + 0.5 * cell, cell=cell, nx=nx, ny=ny)
     height = _warp_to_grid(arr, transform, src_crs, grid, resampling="bilinear", fill=np.nan)
+    bad = np.isnan(arr)
+    if bad.any():
+        # GDAL renormalises the bilinear weights over valid pixels, which extrapolates from one
+        # side at a hole's rim; treat every cell whose support touches nodata as a hole instead
+        support = _warp_to_grid((~bad).astype(np.float64), transform, src_crs, grid,
+                                resampling="bilinear", fill=0.0)
+        height[support < 0.999] = np.nan
     height = _fill_holes(height, grid, area, path)
     log.info("terrain %s: %dx%d cells of %g m in %s, heights %.0f..%.0f m", path.name, nx, ny,
              cell, dst_crs, float(height.min()), float(height.max()))
@@ -426,6 +434,14 @@ def _read_band(path: Path, *, what: str):
         return arr, src.transform, src.crs
 
 
+def _apply(transform, col, row):
+    """Pixel (col, row) -> CRS (x, y) for scalars or arrays (affine's ``*`` is deprecated)."""
+    col = np.asarray(col, float)
+    row = np.asarray(row, float)
+    return (transform.a * col + transform.b * row + transform.c,
+            transform.d * col + transform.e * row + transform.f)
+
+
 def _is_geographic(crs) -> bool:
     from rasterio.crs import CRS
 
@@ -470,7 +486,7 @@ def _centre_lonlat(transform, shape, crs) -> tuple[float, float]:
     from rasterio.warp import transform as _tx
 
     rows, cols = shape
-    cx, cy = transform * (cols / 2.0, rows / 2.0)
+    cx, cy = _apply(transform, cols / 2.0, rows / 2.0)
     if crs.is_geographic:
         return float(cx), float(cy)
     (lon,), (lat,) = _tx(crs, "EPSG:4326", [cx], [cy])
@@ -479,8 +495,8 @@ def _centre_lonlat(transform, shape, crs) -> tuple[float, float]:
 
 def _edges(transform, shape) -> tuple[float, float, float, float]:
     rows, cols = shape
-    x0, y0 = transform * (0, 0)
-    x1, y1 = transform * (cols, rows)
+    x0, y0 = _apply(transform, 0.0, 0.0)
+    x1, y1 = _apply(transform, cols, rows)
     return min(x0, x1), min(y0, y1), max(x0, x1), max(y0, y1)
 
 
@@ -495,7 +511,7 @@ def _edge_points(transform, shape, src_crs, dst_crs, *, centres: bool):
     r0, r1 = h, rows - h
     cs = np.concatenate([c0 + 0 * t, c1 + 0 * t, c0 + (c1 - c0) * t, c0 + (c1 - c0) * t])
     rs = np.concatenate([r0 + (r1 - r0) * t, r0 + (r1 - r0) * t, r0 + 0 * t, r1 + 0 * t])
-    xs, ys = transform * (cs, rs)
+    xs, ys = _apply(transform, cs, rs)
     x, y = _tx(src_crs, dst_crs, np.asarray(xs).tolist(), np.asarray(ys).tolist())
     return np.asarray(x, float), np.asarray(y, float)
 
@@ -569,7 +585,7 @@ def _warp_to_grid(arr, transform, src_crs, grid, *, resampling: str, fill: float
 
 
 def _fill_holes(height: np.ndarray, grid, area, path: Path) -> np.ndarray:
-    """Fill NaN holes by iterative neighbour mean; large holes in ``area`` raise InputError."""
+    """Fill NaN holes harmonically; a large hole in ``area`` raises InputError."""
     hole = np.isnan(height)
     if not hole.any():
         return height
@@ -595,21 +611,44 @@ def _fill_holes(height: np.ndarray, grid, area, path: Path) -> np.ndarray:
         log.warning("%s: filling %d large nodata hole(s) outside the mission area", path.name,
                     len(big))
     log.info("%s: filling %d nodata cell(s) from their neighbours", path.name, int(hole.sum()))
-    h = np.where(hole, 0.0, height)
-    valid = (~hole).astype(np.float64)
-    kernel = np.ones((3, 3))
-    while True:
-        todo = valid == 0
-        if not todo.any():
-            break
-        s = ndimage.convolve(h * valid, kernel, mode="constant")
-        c = ndimage.convolve(valid, kernel, mode="constant")
-        upd = todo & (c > 0)
-        if not upd.any():   # cannot happen unless everything is empty (checked before)
-            raise InputError("DEM holds only nodata on the planning grid", str(path))
-        h[upd] = s[upd] / c[upd]
-        valid[upd] = 1.0
-    return h
+    return _harmonic_fill(height, hole)
+
+
+def _harmonic_fill(height: np.ndarray, hole: np.ndarray) -> np.ndarray:
+    """Solve the discrete Laplace equation on ``hole`` cells with the valid cells as boundary.
+
+    Each hole cell equals the mean of its 4-neighbours inside the grid (a sparse linear
+    system, one unknown per hole cell). Planes are reproduced exactly.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.linalg import spsolve
+
+    nx, ny = height.shape
+    ii, jj = np.nonzero(hole)
+    n = ii.size
+    index = np.full(height.shape, -1, dtype=np.int64)
+    index[ii, jj] = np.arange(n)
+    rows, cols, vals = [np.arange(n)], [np.arange(n)], []
+    diag = np.zeros(n)
+    rhs = np.zeros(n)
+    for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+        ni, nj = ii + di, jj + dj
+        inside = (ni >= 0) & (ni < nx) & (nj >= 0) & (nj < ny)
+        diag += inside
+        k = np.nonzero(inside)[0]
+        nbr = index[ni[k], nj[k]]
+        unknown = nbr >= 0
+        rows.append(k[unknown])
+        cols.append(nbr[unknown])
+        vals.append(-np.ones(int(unknown.sum())))
+        known = k[~unknown]
+        np.add.at(rhs, known, height[ni[known], nj[known]])
+    vals.insert(0, diag)
+    a = coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                   shape=(n, n)).tocsr()
+    out = height.copy()
+    out[ii, jj] = spsolve(a, rhs)
+    return out
 
 
 def _flat_terrain(cfg, extent_lonlat) -> Terrain:

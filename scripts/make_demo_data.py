@@ -184,7 +184,8 @@ def poc_raster():
     rows = int(round((north - south) / POC_RES_DEG))
     t = from_origin(west, north, POC_RES_DEG, POC_RES_DEG)
     cc, rr = np.meshgrid(np.arange(cols) + 0.5, np.arange(rows) + 0.5)
-    plon, plat = t * (cc, rr)
+    plon = t.a * cc + t.b * rr + t.c
+    plat = t.d * cc + t.e * rr + t.f
     px, py = _tx("EPSG:4326", CRS, plon.ravel().tolist(), plat.ravel().tolist())
     px = np.asarray(px).reshape(rows, cols) - cx
     py = np.asarray(py).reshape(rows, cols) - cy

@@ -57,8 +57,16 @@ def pixel_centres(transform, shape):
     """CRS coordinates (x, y) of every pixel centre, each shape (rows, cols)."""
     rows, cols = shape
     c, r = np.meshgrid(np.arange(cols) + 0.5, np.arange(rows) + 0.5)
-    x, y = transform * (c, r)
+    t = transform
+    x = t.a * c + t.b * r + t.c
+    y = t.d * c + t.e * r + t.f
     return np.asarray(x, float), np.asarray(y, float)
+
+
+def pixel_xy(transform, col, row):
+    """CRS coordinates of fractional pixel positions (col, row); (0.5, 0.5) is the NW centre."""
+    t = transform
+    return (t.a * col + t.b * row + t.c, t.d * col + t.e * row + t.f)
 
 
 def to_crs(src, dst, x, y):

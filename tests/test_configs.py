@@ -1,0 +1,109 @@
+"""Every mission in configs/ loads, and its terrain and probability input resolve."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from fm2plan.mission import load_mission
+from fm2plan.terrain import (load_terrain, probability_extent_lonlat, read_probability_raster,
+                             read_samples)
+
+CONFIGS = sorted((Path(__file__).resolve().parents[1] / "configs").glob("*.yaml"))
+
+
+def test_there_are_demo_missions():
+    names = {p.name for p in CONFIGS}
+    assert {"mount_washington.yaml", "mh370.yaml"} <= names
+
+
+@pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.stem)
+def test_config_loads_and_resolves(path):
+    m = load_mission(path)
+    ext = probability_extent_lonlat(m.probability)
+    ter = load_terrain(m.terrain, extent_lonlat=ext)
+    g = ter.grid
+    assert g.nx * g.ny <= 600 * 600, "demo grids must stay small enough to run quickly"
+    assert np.isfinite(ter.height).all()
+    p = m.probability
+    if p.raster is not None:
+        prob = read_probability_raster(p.raster, g)
+        assert prob.sum() == pytest.approx(1.0)
+        # the grid holds the search area: little probability sits on the grid's outer ring
+        ring = prob.copy()
+        ring[1:-1, 1:-1] = 0.0
+        assert ring.sum() < 1e-3
+    elif p.samples is not None:
+        xy = read_samples(p.samples, p.samples_crs, ter)
+        assert g.contains(xy[:, 0], xy[:, 1]).all()
+    else:
+        lon = [c.mean[0] for c in p.gaussians]
+        lat = [c.mean[1] for c in p.gaussians]
+        if p.gaussians_crs.upper() == "EPSG:4326":
+            x, y = ter.from_lonlat(lon, lat)
+        else:
+            x, y = np.asarray(lon), np.asarray(lat)
+        # every component's 3-sigma ellipse lies inside the grid
+        xmin, ymin, xmax, ymax = g.bounds
+        for xi, yi, c in zip(x, y, p.gaussians):
+            s1, s2 = c.sigma_m
+            a = np.radians(c.angle_deg)
+            rx = 3.0 * np.hypot(s1 * np.cos(a), s2 * np.sin(a))
+            ry = 3.0 * np.hypot(s1 * np.sin(a), s2 * np.cos(a))
+            assert xmin + rx < xi < xmax - rx and ymin + ry < yi < ymax - ry
+    if m.coverage.start is not None:
+        sx, sy = ter.from_lonlat(*m.coverage.start)
+        assert g.contains(sx, sy).all(), "the launch point lies on the planning grid"
+    # the lanes are at least two cells apart, and the followers stay above min_agl
+    assert m.lane_m >= 2 * g.cell
+    for _, _, up in m.offsets:
+        assert m.flight.height_agl_m + up > m.flight.min_agl_m
+
+
+def test_mount_washington_uses_every_contract_key():
+    """Issue 2 item 3 lists these keys; the demo mission shows each one (offsets_m needs
+    shape: custom and is shown commented out)."""
+    path = next(p for p in CONFIGS if p.name == "mount_washington.yaml")
+    data = yaml.safe_load(path.read_text())
+    expected = {
+        "": {"name", "seed", "terrain", "probability", "area", "coverage", "flight",
+             "smoothing", "formation", "output"},
+        "terrain": {"dem", "cell_m", "cell_z_m"},
+        "probability": {"raster", "components", "max_components"},
+        "area": {"mass"},
+        "coverage": {"spacing_m", "start"},
+        "flight": {"height_agl_m", "min_agl_m", "max_speed_mps"},
+        "smoothing": {"tube_radius_m", "saturation_m"},
+        "formation": {"shape", "spacing_m", "min_separation_m"},
+        "output": {"dir", "formats"},
+    }
+    for section, keys in expected.items():
+        have = set(data) if section == "" else set(data[section])
+        assert keys <= have, f"{section or 'top level'} lacks {sorted(keys - have)}"
+    assert "offsets_m:" in path.read_text()
+    m = load_mission(path)
+    assert m.formation.shape == "triangle"
+    assert m.output.dir.parts[-2:] == ("out", "mount-washington")
+    assert m.terrain.dem.name == "mount_washington.tif"
+
+
+def test_mh370_is_a_long_curved_maritime_zone():
+    m = load_mission(next(p for p in CONFIGS if p.name == "mh370.yaml"))
+    assert m.terrain.flat == 0.0 and m.terrain.dem is None
+    assert m.formation.shape == "pyramid" and len(m.offsets) == 4
+    assert all(up < 0 for _, _, up in m.offsets)          # the followers are below the leader
+    ter = load_terrain(m.terrain, extent_lonlat=probability_extent_lonlat(m.probability))
+    x, y = ter.from_lonlat([c.mean[0] for c in m.probability.gaussians],
+                           [c.mean[1] for c in m.probability.gaussians])
+    xy = np.column_stack([x, y])
+    seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
+    assert seg.sum() > 300e3                             # hundreds of km of arc
+    sig = np.array([c.sigma_m[0] for c in m.probability.gaussians])
+    assert (seg < 2.5 * sig[:-1]).all()                  # neighbours overlap
+    # curved: the means leave the chord between the end means by more than a minor sigma
+    a, b = xy[0], xy[-1]
+    d = np.abs(np.cross(b - a, xy - a)) / np.linalg.norm(b - a)
+    assert d.max() > 2 * max(c.sigma_m[1] for c in m.probability.gaussians)

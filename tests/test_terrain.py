@@ -1,0 +1,450 @@
+"""Terrain input: DEMs in any CRS onto the metric planning grid, probability rasters, samples.
+
+References are analytic: a plane h = A + B*(x - X0) + C*(y - Y0) in UTM 19N metres is written to
+GeoTIFFs in several CRSs and dtypes; bilinear reprojection of a plane is exact up to float32
+rounding and the (tiny) curvature of the CRS transformation.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rasterio.transform import from_origin
+
+from fm2plan.errors import InputError
+from fm2plan.mission import GaussianSpec, ProbabilityConfig, TerrainConfig
+from fm2plan.model import Grid
+from fm2plan.terrain import (MAX_HOLE_CELLS, Terrain, load_terrain, probability_extent_lonlat,
+                             read_probability_raster, read_samples, utm_crs_for)
+from tests.conftest import PLANE, UTM19, X0, Y0, plane
+from tests.rasters import pixel_centres, pixel_xy, to_crs
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _plane_error(terrain: Terrain, interior: int = 0) -> float:
+    xx, yy = terrain.grid.mesh()
+    err = np.abs(terrain.height - plane(xx, yy))
+    if interior:
+        err = err[interior:-interior, interior:-interior]
+    return float(err.max())
+
+
+# --- utm_crs_for -----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("lon, lat, expected", [
+    (-71.30, 44.27, "EPSG:32619"),     # Mount Washington: zone 19 (72°W..66°W)
+    (288.70, 44.27, "EPSG:32619"),     # the same in 0-360 longitudes
+    (92.80, -35.60, "EPSG:32746"),     # southern Indian Ocean: zone 46 south
+    (3.0, 0.0, "EPSG:32631"),          # equator belongs to the north
+    (-180.0, -1.0, "EPSG:32701"),
+    (179.99, 10.0, "EPSG:32660"),
+    (180.0, 10.0, "EPSG:32601"),       # 180° wraps to -180°
+])
+def test_utm_zone(lon, lat, expected):
+    assert utm_crs_for(lon, lat) == expected
+
+
+# --- DEMs --------------------------------------------------------------------------------------
+
+def test_projected_dem_same_cell_is_copied_exactly(plane_dem_utm):
+    path, t = plane_dem_utm
+    ter = load_terrain(TerrainConfig(dem=path, cell_m=15.0))
+    g = ter.grid
+    assert g.crs == UTM19
+    assert (g.nx, g.ny) == (80, 60)
+    # the SW cell centre is half a pixel inside the DEM's west and south edges
+    assert g.x0 == pytest.approx(t.c + 7.5)
+    assert g.y0 == pytest.approx(t.f - 60 * 15.0 + 7.5)
+    assert _plane_error(ter) < 1e-3
+    assert ter.source == path
+
+
+def test_projected_dem_resampled_to_coarser_cells(plane_dem_utm):
+    path, _ = plane_dem_utm
+    ter = load_terrain(TerrainConfig(dem=path, cell_m=25.0))
+    assert ter.grid.cell == 25.0
+    assert (ter.grid.nx, ter.grid.ny) == (48, 36)          # 1200 m x 900 m of 25 m cells
+    # GDAL's downsampling bilinear kernel is not exactly symmetric at non-integer ratios: allow
+    # the height of a 0.1-cell shift along the slope
+    assert _plane_error(ter, interior=1) < 0.1 * 25.0 * math.hypot(PLANE[1], PLANE[2])
+
+
+def test_height_at_metric_points_matches_plane(plane_dem_utm):
+    path, _ = plane_dem_utm
+    ter = load_terrain(TerrainConfig(dem=path, cell_m=15.0))
+    rng = np.random.default_rng(1)
+    xmin, ymin, xmax, ymax = ter.grid.bounds
+    x = rng.uniform(xmin + 10, xmax - 10, 500)
+    y = rng.uniform(ymin + 10, ymax - 10, 500)
+    np.testing.assert_allclose(ter.height_at(x, y), plane(x, y), atol=1e-3)
+
+
+def test_orientation_with_an_asymmetric_dem(write_tif):
+    """One tall peak in the north-east and a pit in the south-west land where written."""
+    t = from_origin(X0, Y0 + 40 * 10.0, 10.0, 10.0)    # 40 rows x 50 cols of 10 m
+    a = np.full((40, 50), 100.0, np.float32)
+    a[5, 40] = 900.0      # row 5 from the top (north), column 40 from the west (east)
+    a[33, 4] = -50.0      # south-west
+    ter = load_terrain(TerrainConfig(dem=write_tif("asym.tif", a, UTM19, t), cell_m=10.0))
+    i, j = np.unravel_index(np.argmax(ter.height), ter.height.shape)
+    assert (i, j) == (40, 40 - 1 - 5)
+    i, j = np.unravel_index(np.argmin(ter.height), ter.height.shape)
+    assert (i, j) == (4, 40 - 1 - 33)
+    # and in metres: the peak pixel's centre
+    px, py = pixel_xy(t, 40.5, 5.5)
+    assert ter.height_at(px, py) == pytest.approx(900.0)
+    assert ter.height_at(*pixel_xy(t, 4.5, 33.5)) == pytest.approx(-50.0)
+
+
+@pytest.mark.parametrize("lon360", [False, True])
+def test_geographic_dem_to_local_utm(plane_dem_lonlat, lon360):
+    path, t = plane_dem_lonlat(lon360=lon360)
+    ter = load_terrain(TerrainConfig(dem=path, cell_m=15.0))
+    assert ter.grid.crs == "EPSG:32619"
+    assert _plane_error(ter) < 0.01
+    # the grid lies inside the DEM's footprint
+    lon, lat = ter.to_lonlat(*ter.grid.ij_to_xy([0, ter.grid.nx - 1], [0, ter.grid.ny - 1]))
+    west = t.c - (360.0 if lon360 else 0.0)
+    assert west < lon[0] < lon[1] < west + 60 * 0.0002
+    assert t.f - 40 * 0.0002 < lat[0] < lat[1] < t.f
+    # a ~1.3 km x 0.9 km DEM gives about that many 15 m cells
+    assert 0.8 * 60 * 0.0002 * 111320 * math.cos(math.radians(44.3)) / 15 < ter.grid.nx
+
+
+def test_geographic_dem_coarser_cells_and_crs_override(plane_dem_lonlat):
+    path, _ = plane_dem_lonlat()
+    ter = load_terrain(TerrainConfig(dem=path, cell_m=30.0))
+    assert _plane_error(ter) < 0.1
+    # an explicit planning CRS (zone 18, off the DEM's zone) is honoured
+    ter18 = load_terrain(TerrainConfig(dem=path, cell_m=30.0, crs="EPSG:32618"))
+    assert ter18.grid.crs == "EPSG:32618"
+    x18, y18 = ter18.grid.mesh()
+    x19, y19 = to_crs("EPSG:32618", UTM19, x18, y18)
+    np.testing.assert_allclose(ter18.height, plane(x19, y19), atol=0.1)
+
+
+def test_int16_dem_with_small_nodata_holes_is_filled(write_tif):
+    t = from_origin(X0 - 600.0, Y0 + 450.0, 15.0, 15.0)
+    x, y = pixel_centres(t, (60, 80))
+    h = plane(x, y)
+    a = np.rint(h).astype(np.int16)
+    a[10:13, 20:23] = -32768        # a 3x3 hole
+    a[40, 60] = -32768              # a single cell
+    a[59, 0:4] = -32768             # at the southern edge
+    path = write_tif("int16.tif", a, UTM19, t, nodata=-32768, dtype="int16")
+    ter = load_terrain(TerrainConfig(dem=path, cell_m=15.0))
+    assert np.isfinite(ter.height).all()
+    xx, yy = ter.grid.mesh()
+    err = np.abs(ter.height - plane(xx, yy))
+    assert err.max() < 0.5 + 2 * 0.05 * 15.0     # integer rounding + a couple of cells of slope
+    # away from the holes the integer heights are copied as written
+    ix, iy = ter.grid.xy_to_ij(*pixel_xy(t, 40.5, 30.5))
+    assert ter.height[int(round(float(ix))), int(round(float(iy)))] == a[30, 40]
+
+
+def test_float32_nan_holes_are_filled(write_tif):
+    t = from_origin(X0, Y0, 20.0, 20.0)
+    x, y = pixel_centres(t, (30, 30))
+    a = plane(x, y).astype(np.float32)
+    a[14:17, 14:17] = np.nan
+    ter = load_terrain(TerrainConfig(dem=write_tif("nan.tif", a, UTM19, t), cell_m=20.0))
+    assert np.isfinite(ter.height).all()
+    # harmonic fill reproduces a plane exactly (up to float32 rounding)
+    assert _plane_error(ter) < 1e-3
+
+
+def test_large_hole_is_an_error_naming_the_file(write_tif):
+    t = from_origin(X0, Y0, 15.0, 15.0)
+    a = np.full((60, 60), 500.0, np.float32)
+    a[20:35, 20:35] = -9999.0                    # 225 cells > MAX_HOLE_CELLS
+    assert 15 * 15 > MAX_HOLE_CELLS
+    path = write_tif("holey.tif", a, UTM19, t, nodata=-9999.0)
+    with pytest.raises(InputError, match="nodata hole") as e:
+        load_terrain(TerrainConfig(dem=path, cell_m=15.0))
+    assert "holey.tif" in str(e.value)
+
+
+def test_large_hole_outside_the_mission_area_is_filled(write_tif):
+    t = from_origin(X0, Y0, 15.0, 15.0)
+    a = np.full((60, 60), 500.0, np.float32)
+    a[0:15, 45:60] = -9999.0                     # north-east corner
+    path = write_tif("corner.tif", a, UTM19, t, nodata=-9999.0)
+    # mission area: the south-west quarter, without margin -> the grid is clipped to it
+    lon, lat = to_crs(UTM19, "EPSG:4326", [X0 + 30, X0 + 300], [Y0 - 870, Y0 - 600])
+    ext = (lon[0], lat[0], lon[1], lat[1])
+    ter = load_terrain(TerrainConfig(dem=path, cell_m=15.0, margin_m=0.0), extent_lonlat=ext)
+    assert np.allclose(ter.height, 500.0)
+    assert ter.grid.nx < 60 and ter.grid.ny < 60
+    xmin, ymin, xmax, ymax = ter.grid.bounds
+    assert xmin <= X0 + 30 and xmax >= X0 + 300 and ymin <= Y0 - 870 and ymax >= Y0 - 600
+    # the same hole inside a whole-DEM mission area is an error
+    with pytest.raises(InputError, match="corner.tif"):
+        load_terrain(TerrainConfig(dem=path, cell_m=15.0, margin_m=0.0),
+                     extent_lonlat=(-72.0, 43.0, -70.0, 45.0))
+
+
+def test_mission_area_outside_the_dem(plane_dem_utm):
+    path, _ = plane_dem_utm
+    with pytest.raises(InputError, match="does not overlap"):
+        load_terrain(TerrainConfig(dem=path), extent_lonlat=(10.0, 10.0, 10.1, 10.1))
+
+
+def test_missing_unreadable_and_unreferenced_dems(tmp_path, write_tif):
+    with pytest.raises(InputError, match="nope.tif"):
+        load_terrain(TerrainConfig(dem=tmp_path / "nope.tif"))
+    bad = tmp_path / "bad.tif"
+    bad.write_text("not a tiff")
+    with pytest.raises(InputError, match="bad.tif"):
+        load_terrain(TerrainConfig(dem=bad))
+    import rasterio
+
+    nocrs = tmp_path / "nocrs.tif"
+    with rasterio.open(nocrs, "w", driver="GTiff", width=4, height=4, count=1,
+                       dtype="float32") as dst:
+        dst.write(np.zeros((1, 4, 4), np.float32))
+    with pytest.raises(InputError, match="no CRS"):
+        load_terrain(TerrainConfig(dem=nocrs))
+
+
+# --- flat surface ------------------------------------------------------------------------------
+
+def test_flat_surface_covers_extent_plus_margin():
+    ext = (92.0, -36.0, 93.0, -35.0)
+    ter = load_terrain(TerrainConfig(flat=0.0, cell_m=1000.0, margin_m=5000.0),
+                       extent_lonlat=ext)
+    g = ter.grid
+    assert g.crs == "EPSG:32746"
+    assert ter.source is None and "flat" in ter.vertical_datum
+    assert np.all(ter.height == 0.0) and ter.height.shape == (g.nx, g.ny)
+    # every point of the extent's outline is inside the grid by at least the margin
+    t = np.linspace(0, 1, 50)
+    lon = np.concatenate([92 + t, 92 + t, 92 + 0 * t, 93 + 0 * t])
+    lat = np.concatenate([-36 + 0 * t, -35 + 0 * t, -36 + t, -36 + t])
+    x, y = ter.from_lonlat(lon, lat)
+    xmin, ymin, xmax, ymax = g.bounds
+    assert (x - xmin).min() >= 5000 - 1e-6 and (xmax - x).min() >= 5000 - 1e-6
+    assert (y - ymin).min() >= 5000 - 1e-6 and (ymax - y).min() >= 5000 - 1e-6
+    # ... and not much more (one cell of rounding)
+    assert (x - xmin).min() < 5000 + 1000 and (ymax - y).min() < 5000 + 1000
+    # round trip lon/lat <-> metres
+    lon2, lat2 = ter.to_lonlat(x, y)
+    np.testing.assert_allclose(lon2, lon, atol=1e-9)
+    np.testing.assert_allclose(lat2, lat, atol=1e-9)
+
+
+def test_flat_surface_needs_an_extent():
+    with pytest.raises(InputError, match="extent"):
+        load_terrain(TerrainConfig(flat=12.5))
+
+
+def test_flat_surface_height_and_crs_override():
+    ter = load_terrain(TerrainConfig(flat=12.5, cell_m=200.0, crs="EPSG:32619", margin_m=0.0),
+                       extent_lonlat=(-71.35, 44.25, -71.25, 44.30))
+    assert ter.grid.crs == "EPSG:32619"
+    assert ter.height_at(ter.grid.x0 + 333.0, ter.grid.y0 + 444.0) == 12.5
+
+
+# --- probability rasters -----------------------------------------------------------------------
+
+def _utm_grid(cell=30.0, n=(200, 160)) -> Grid:
+    return Grid(crs=UTM19, x0=X0 - 3000.0 + cell / 2, y0=Y0 - 2400.0 + cell / 2, cell=cell,
+                nx=n[0], ny=n[1])
+
+
+def _gaussian_poc_lonlat(write_tif, mu, sig, name="poc.tif", scale=255, res=0.0004,
+                         dtype="uint8"):
+    """A Gaussian defined in UTM metres, sampled on an EPSG:4326 raster as mass per pixel."""
+    lon0, lat0 = to_crs(UTM19, "EPSG:4326", [X0], [Y0])
+    t = from_origin(float(lon0[0]) - 0.05, float(lat0[0]) + 0.035, res, res)
+    rows, cols = int(0.07 / res), int(0.1 / res)
+    lon, lat = pixel_centres(t, (rows, cols))
+    x, y = to_crs("EPSG:4326", UTM19, lon, lat)
+    dens = np.exp(-0.5 * (((x - mu[0]) / sig[0]) ** 2 + ((y - mu[1]) / sig[1]) ** 2))
+    v = dens * np.cos(np.radians(lat))
+    v = scale * v / v.max()
+    return write_tif(name, v, "EPSG:4326", t, dtype=dtype), t
+
+
+def test_probability_raster_reprojection_keeps_the_centroid(write_tif):
+    mu = (X0 + 400.0, Y0 - 250.0)
+    sig = (500.0, 300.0)
+    path, _ = _gaussian_poc_lonlat(write_tif, mu, sig, dtype="float32")
+    g = _utm_grid()
+    p = read_probability_raster(path, g)
+    assert p.shape == g.shape and p.dtype == np.float64
+    assert p.min() >= 0.0 and p.sum() == pytest.approx(1.0)
+    xx, yy = g.mesh()
+    cx, cy = (p * xx).sum(), (p * yy).sum()
+    assert abs(cx - mu[0]) < 0.1 * g.cell and abs(cy - mu[1]) < 0.1 * g.cell
+    # second moments too: the grid holds the same ellipse
+    assert math.sqrt((p * (xx - cx) ** 2).sum()) == pytest.approx(sig[0], rel=0.02)
+    assert math.sqrt((p * (yy - cy) ** 2).sum()) == pytest.approx(sig[1], rel=0.02)
+
+
+def test_probability_raster_scale_is_irrelevant_and_downsampling_averages(write_tif):
+    mu, sig = (X0 - 800.0, Y0 + 500.0), (400.0, 400.0)
+    p8, _ = _gaussian_poc_lonlat(write_tif, mu, sig, name="u8.tif", scale=250, dtype="uint8")
+    pf, _ = _gaussian_poc_lonlat(write_tif, mu, sig, name="pct.tif", scale=37.5,
+                                 dtype="float32")
+    coarse = _utm_grid(cell=150.0, n=(40, 32))            # pixels ~32-44 m -> 'average' path
+    a = read_probability_raster(p8, coarse)
+    b = read_probability_raster(pf, coarse)
+    assert np.abs(a - b).sum() < 0.02                     # uint8 quantisation only
+    xx, yy = coarse.mesh()
+    assert abs((b * xx).sum() - mu[0]) < 0.1 * coarse.cell
+    assert abs((b * yy).sum() - mu[1]) < 0.1 * coarse.cell
+
+
+def test_probability_raster_nodata_and_negatives_are_zero(write_tif):
+    t = from_origin(X0 - 3000.0, Y0 + 2400.0, 60.0, 60.0)
+    x, y = pixel_centres(t, (80, 100))
+    base = np.exp(-0.5 * (((x - X0) / 600) ** 2 + ((y - Y0) / 600) ** 2)).astype(np.float32)
+    dirty = base.copy()
+    dirty[:10, :] = -5.0                         # negative values in the north
+    dirty[-10:, -10:] = 1e6                      # declared nodata in the south-east
+    g = _utm_grid()
+    clean = read_probability_raster(write_tif("clean.tif", base * (np.arange(80)[:, None] >= 10)
+                                              * ~((np.arange(80)[:, None] >= 70)
+                                                  & (np.arange(100)[None, :] >= 90)),
+                                              UTM19, t), g)
+    got = read_probability_raster(write_tif("dirty.tif", dirty, UTM19, t, nodata=1e6), g)
+    np.testing.assert_allclose(got, clean, atol=1e-12)
+
+
+def test_probability_raster_errors(write_tif, tmp_path):
+    g = _utm_grid()
+    t = from_origin(0.0, 10.0, 0.01, 0.01)                # off Africa, far from the grid
+    with pytest.raises(InputError, match="does not overlap"):
+        read_probability_raster(write_tif("far.tif", np.ones((20, 20), np.float32),
+                                          "EPSG:4326", t), g)
+    t = from_origin(X0 - 3000.0, Y0 + 2400.0, 60.0, 60.0)
+    with pytest.raises(InputError, match="no positive"):
+        read_probability_raster(write_tif("zero.tif", np.zeros((20, 20), np.float32),
+                                          UTM19, t), g)
+    with pytest.raises(InputError, match="missing.tif"):
+        read_probability_raster(tmp_path / "missing.tif", g)
+
+
+# --- samples -----------------------------------------------------------------------------------
+
+def _flat_terrain() -> Terrain:
+    return Terrain.from_array(np.zeros((100, 100)), _utm_grid(cell=60.0, n=(100, 100)))
+
+
+def test_samples_lonlat_and_xy(tmp_path):
+    ter = _flat_terrain()
+    rng = np.random.default_rng(3)
+    x = X0 + rng.normal(0, 500, 50)
+    y = Y0 + rng.normal(0, 300, 50)
+    lon, lat = to_crs(UTM19, "EPSG:4326", x, y)
+    f = tmp_path / "ll.csv"
+    f.write_text("# drift particles\nid,lon,lat,weight\n" + "".join(
+        f"{i},{a:.9f},{b:.9f},{i + 1}\n" for i, (a, b) in enumerate(zip(lon, lat))))
+    xy, w = read_samples(f, "EPSG:4326", ter, return_weights=True)
+    np.testing.assert_allclose(xy, np.column_stack([x, y]), atol=0.01)
+    np.testing.assert_array_equal(w, np.arange(1, 51))
+    # 0-360 longitudes
+    f360 = tmp_path / "ll360.csv"
+    f360.write_text("lon,lat\n" + "".join(f"{a + 360:.9f},{b:.9f}\n" for a, b in zip(lon, lat)))
+    np.testing.assert_allclose(read_samples(f360, "EPSG:4326", ter), xy, atol=0.01)
+    # x,y in another metric CRS (zone 18)
+    x18, y18 = to_crs(UTM19, "EPSG:32618", x, y)
+    fxy = tmp_path / "xy.csv"
+    fxy.write_text("x,y\n" + "".join(f"{a:.4f},{b:.4f}\n" for a, b in zip(x18, y18)))
+    np.testing.assert_allclose(read_samples(fxy, "EPSG:32618", ter), xy, atol=0.01)
+
+
+@pytest.mark.parametrize("text, match", [
+    ("lon,lat\n-71.3,44.2\n-71.3,oops\n", "line 3"),
+    ("lon,lat\n-71.3\n", "line 2"),
+    ("lon,lat\n-71.3,95\n", "line 2: lon/lat out of range"),
+    ("a,b\n1,2\n", "line 1: header"),
+    ("lon,lat,weight\n-71.3,44.2,0\n", "weight must be > 0"),
+    ("lon,lat\n", "no rows"),
+])
+def test_bad_samples_name_file_and_line(tmp_path, text, match):
+    f = tmp_path / "s.csv"
+    f.write_text(text)
+    with pytest.raises(InputError, match=match) as e:
+        read_samples(f, "EPSG:4326", _flat_terrain())
+    assert "s.csv" in str(e.value)
+
+
+# --- extents -----------------------------------------------------------------------------------
+
+def test_probability_extent_of_gaussians_samples_and_raster(tmp_path, write_tif):
+    g = GaussianSpec(mean=(92.0, -35.0), sigma_m=(10000.0, 5000.0), angle_deg=0.0)
+    ext = probability_extent_lonlat(ProbabilityConfig(gaussians=(g,)))
+    dlon = 4 * 10000.0 / (111320.0 * math.cos(math.radians(35.0)))
+    dlat = 4 * 5000.0 / 111320.0
+    assert ext == pytest.approx((92 - dlon, -35 - dlat, 92 + dlon, -35 + dlat))
+    # rotated by 90 degrees, the box swaps
+    g90 = GaussianSpec(mean=(92.0, -35.0), sigma_m=(10000.0, 5000.0), angle_deg=90.0)
+    e90 = probability_extent_lonlat(ProbabilityConfig(gaussians=(g90,)))
+    assert (e90[3] - e90[1]) == pytest.approx(2 * 4 * 10000.0 / 111320.0)
+
+    f = tmp_path / "s.csv"
+    f.write_text("lon,lat\n90.5,-36\n91.25,-34.5\n90.75,-35\n")
+    assert probability_extent_lonlat(ProbabilityConfig(samples=f)) == (90.5, -36, 91.25, -34.5)
+
+    t = from_origin(-71.4, 44.3, 0.001, 0.001)
+    r = write_tif("r.tif", np.ones((50, 100), np.float32), "EPSG:4326", t)
+    assert probability_extent_lonlat(ProbabilityConfig(raster=r)) == pytest.approx(
+        (-71.4, 44.25, -71.3, 44.3))
+
+
+# --- demo data ---------------------------------------------------------------------------------
+
+def _demo_script():
+    spec = importlib.util.spec_from_file_location("make_demo_data",
+                                                  ROOT / "scripts" / "make_demo_data.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_demo_dem_is_regenerated_identically_and_is_a_massif():
+    import rasterio
+
+    mod = _demo_script()
+    with rasterio.open(ROOT / "dem" / "mount_washington.tif") as src:
+        committed = src.read(1)
+        assert src.crs.to_epsg() == 32619
+        assert (src.width, src.height) == (550, 550) and src.res == (15.0, 15.0)
+        cx, cy = src.xy(275, 275)
+    np.testing.assert_allclose(mod.massif(), committed, atol=0.11)    # 0.1 m rounding flips
+    lon, lat = to_crs(UTM19, "EPSG:4326", [cx], [cy])
+    assert abs(lat[0] - 44.27) < 0.03 and abs(lon[0] + 71.30) < 0.03
+    assert committed.max() - committed.min() > 1000.0
+    assert 1800 < committed.max() < 2000 and committed.min() < 600
+    # a real massif: the summit is a local maximum well inside, slopes vary, no spikes
+    r, c = np.unravel_index(np.argmax(committed), committed.shape)
+    assert 100 < r < 450 and 100 < c < 450
+    gy, gx = np.gradient(committed.astype(float), 15.0)
+    slope = np.degrees(np.arctan(np.hypot(gx, gy)))
+    assert np.percentile(slope, 90) > 20 and slope.max() < 80
+
+    with rasterio.open(ROOT / "configs" / "poc_mount_washington.tif") as src:
+        assert src.crs.to_epsg() == 4326
+        committed_poc = src.read(1)
+    p, _, _ = mod.poc_raster()
+    assert np.abs(p.astype(int) - committed_poc.astype(int)).max() <= 1
+
+
+def test_demo_poc_on_the_demo_grid_matches_the_three_gaussians():
+    mod = _demo_script()
+    ter = load_terrain(TerrainConfig(dem=ROOT / "dem" / "mount_washington.tif", cell_m=15.0))
+    p = read_probability_raster(ROOT / "configs" / "poc_mount_washington.tif", ter.grid)
+    xx, yy = ter.grid.mesh()
+    cx, cy = mod.dem_centre_xy()
+    ref = mod.mixture_density(xx - cx, yy - cy)
+    ref /= ref.sum()
+    assert np.abs(p - ref).sum() < 0.02
+    for g in mod.GAUSSIANS:      # each component's mass lies around its own mean
+        near = np.hypot(xx - cx - g[0], yy - cy - g[1]) < 2.5 * g[2]
+        assert p[near].sum() == pytest.approx(g[5] / sum(q[5] for q in mod.GAUSSIANS), abs=0.03)
