@@ -87,16 +87,18 @@ def ref_lonlat(x, y):
     return np.asarray(lon), np.asarray(lat)
 
 
-def seg_dist(p, a, b):
-    """Independent point-to-segment distance (scalar loop-free, one segment)."""
-    ab = b - a
-    L = float(ab @ ab)
-    t = 0.0 if L == 0 else min(1.0, max(0.0, float((p - a) @ ab) / L))
-    return float(np.linalg.norm(p - (a + t * ab)))
-
-
 def dist_to_polyline(p, poly):
-    return min(seg_dist(p, poly[k], poly[k + 1]) for k in range(len(poly) - 1))
+    """Independent distance of a point (d,) or points (n, d) to a polyline (m, d): brute force
+    over all segments, point-to-segment."""
+    p = np.atleast_2d(np.asarray(p, float))
+    a, b = poly[:-1], poly[1:]
+    ab = b - a                                              # (m-1, d)
+    L = np.einsum("ij,ij->i", ab, ab)
+    ap = p[:, None, :] - a[None, :, :]                      # (n, m-1, d)
+    t = np.where(L > 0, np.einsum("nij,ij->ni", ap, ab) / np.where(L > 0, L, 1.0), 0.0)
+    t = np.clip(t, 0.0, 1.0)
+    d = np.linalg.norm(ap - t[..., None] * ab[None], axis=2)
+    return d.min(axis=1) if len(p) > 1 else float(d.min())
 
 
 # ---------------------------------------------------------------------------------------------
@@ -296,7 +298,7 @@ def test_thinning_stays_within_tolerance(tol):
     assert res.fits and res.tolerance_m == tol
     assert idx[0] == 0 and idx[-1] == len(p) - 1 and np.all(np.diff(idx) > 0)
     thin = p[idx]
-    worst = max(dist_to_polyline(q, thin) for q in p)
+    worst = dist_to_polyline(p, thin).max()
     assert worst <= tol + 1e-9
     assert len(idx) < len(p)
 
@@ -308,12 +310,12 @@ def test_thinning_bounded_count_raises_tolerance_only_to_limit():
     res = flightplans.thin_waypoints(p, tolerance_m=0.5, max_points=k, max_tolerance_m=45.0)
     assert res.fits and len(res.indices) <= k and 0.5 < res.tolerance_m <= 45.0
     thin = p[res.indices]
-    assert max(dist_to_polyline(q, thin) for q in p) <= res.tolerance_m + 1e-9
+    assert dist_to_polyline(p, thin).max() <= res.tolerance_m + 1e-9
     # impossible within the tube: says so, and never loosens beyond the tube radius
     bad = flightplans.thin_waypoints(p, tolerance_m=0.5, max_points=3, max_tolerance_m=2.0)
     assert not bad.fits and bad.tolerance_m == 2.0 and len(bad.indices) > 3
     thin = p[bad.indices]
-    assert max(dist_to_polyline(q, thin) for q in p) <= 2.0 + 1e-9
+    assert dist_to_polyline(p, thin).max() <= 2.0 + 1e-9
     # without max_tolerance_m the tolerance is not raised at all
     same = flightplans.thin_waypoints(p, tolerance_m=0.5, max_points=k)
     assert not same.fits and same.tolerance_m == 0.5
@@ -563,3 +565,36 @@ def test_no_long_decimals_in_raw_geojson_text(scene):
     for lon, lat, alt in coords:
         assert len(lon.split(".")[1]) <= 7 and len(lat.split(".")[1]) <= 7
         assert "." not in alt or len(alt.split(".")[1]) <= 2
+
+
+# ---------------------------------------------------------------------------------------------
+# properties and import hygiene
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(2, 120), tol=st.floats(0.0, 50.0))
+def test_thinning_property(seed, n, tol):
+    rng = np.random.default_rng(seed)
+    p = np.cumsum(rng.normal(0, 20, (n, 3)), axis=0)
+    p[rng.random(n) < 0.1] = p[0]  # repeated points and returns to the start
+    res = flightplans.thin_waypoints(p, tolerance_m=tol, max_points=n)
+    idx = res.indices
+    assert res.fits and idx[0] == 0 and idx[-1] == n - 1 and np.all(np.diff(idx) > 0)
+    thin = p[idx]
+    if len(thin) == 1:
+        thin = np.vstack([thin, thin])
+    assert dist_to_polyline(p, thin).max() <= tol + 1e-9
+
+
+def test_importing_writers_loads_no_heavy_module():
+    import subprocess
+    import sys
+
+    code = ("import sys, fm2plan.io.plots, fm2plan.io.geojson, fm2plan.io.flightplans, "
+            "fm2plan.io.tables, fm2plan.io.report, fm2plan.io.stagefiles, fm2plan.io.atomic; "
+            "bad = [m for m in ('matplotlib', 'rasterio', 'scipy', 'numba') if m in sys.modules]; "
+            "print(','.join(bad))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == ""

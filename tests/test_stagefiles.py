@@ -173,3 +173,20 @@ def test_grid_mismatch_is_refused(terr):
     with pytest.raises(InputError, match="EPSG:32618"):
         sf.load_path2d(text, source="zz", grid=utm18)
     assert sf.load_path2d(text, source="zz", grid=terr.grid).xy.shape[1] == 2
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=50, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), nx=st.integers(1, 30), ny=st.integers(1, 30),
+       k=st.integers(0, 5), p=st.floats(0.0, 1.0))
+def test_labels_rle_property(seed, nx, ny, k, p):
+    rng = np.random.default_rng(seed)
+    g = Grid(crs=CRS, x0=0.0, y0=0.0, cell=10.0, nx=nx, ny=ny)
+    labels = np.where(rng.random((nx, ny)) < p, rng.integers(0, k + 1, (nx, ny)), 0)
+    labels = labels.astype(np.int32)
+    z = make_zones(make_grid())
+    zones = type(z)(grid=g, labels=labels, level=0.5, zones=[])
+    back = sf.load_zones(sf.dump_zones(zones))
+    assert back.labels.dtype == np.int32 and np.array_equal(back.labels, labels)

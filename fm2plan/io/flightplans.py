@@ -144,7 +144,7 @@ def thin_waypoints(xyz, *, tolerance_m: float, max_points: int,
        farthest from it until every vertex is within the tolerance (and the leg is clear of the
        terrain). Every original vertex is then within ``tolerance_m`` of the thinned polyline.
     2. If too many vertices remain, bisect the tolerance in ``[tolerance_m, max_tolerance_m]``
-       (24 steps) for the smallest one that keeps at most ``max_points``.
+       (to 0.1 %) for the smallest one that keeps at most ``max_points``.
     """
     p = np.asarray(xyz, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] not in (2, 3):
@@ -176,7 +176,7 @@ def thin_waypoints(xyz, *, tolerance_m: float, max_points: int,
     if len(idx_hi) > max_points:
         return Thinning(idx_hi, hi, False)
     lo, best, best_tol = tolerance_m, idx_hi, hi
-    for _ in range(24):
+    while best_tol - lo > 1e-3 * best_tol + 1e-6 and len(best) < max_points:
         mid = 0.5 * (lo + best_tol)
         cand = run(mid)
         if len(cand) <= max_points:
