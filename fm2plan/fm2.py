@@ -49,6 +49,8 @@ log = logging.getLogger(__name__)
 
 __all__ = ["velocity_map", "arrival_map", "geodesic", "plan"]
 
+_CHUNK = 1 << 16  # descent steps per kernel call (bounded output buffer)
+
 
 # ----------------------------------------------------------------------------------------------
 # validation helpers
@@ -291,7 +293,7 @@ def geodesic(D, start, goal, *, spacing, step: float = 0.5) -> np.ndarray:
     if not np.isfinite(D[_nearest_cell(g, D.shape)]):
         raise InfeasibleError(f"goal {_fmt(goal)} lies on an unreached cell of D")
 
-    from fm2plan._kernels.descent import ARRIVED, _descend
+    from fm2plan._kernels.descent import ARRIVED, CAP, _descend
 
     ndim = D.ndim
     D3 = np.ascontiguousarray(D if ndim == 3 else D[:, :, None])
@@ -303,13 +305,27 @@ def geodesic(D, start, goal, *, spacing, step: float = 0.5) -> np.ndarray:
     g3[:ndim] = g
     steplen = float(step * h.min())
     diag = math.sqrt(sum(n * n for n in D.shape))
-    max_iter = int(min(4.0 * d0 / steplen + 20.0 * diag / step + 64, 4 * D.size / step + 20.0 * diag / step + 64))
-    out = np.empty((max_iter + 2, 3))
-    n, status = _descend(D3, h3, s3, g3, steplen, max_iter, out)
+    max_iter = int(min(4.0 * d0 / steplen, 4.0 * D.size / step) + 20.0 * diag / step + 64)
+    # fixed-size buffer, the descent resumed from its last point while the cap allows: memory
+    # stays bounded whatever the cap; room is kept for a straight finish (<= 3 cells per axis)
+    reserve = int(math.ceil(3.0 * float(np.linalg.norm(h3)) / steplen)) + 2
+    rows = min(max_iter, _CHUNK) + reserve + 2
+    out = np.empty((rows, 3))
+    pieces = []
+    left = max_iter
+    p = s3
+    while True:
+        it = min(left, rows - reserve - 2)
+        n, status = _descend(D3, h3, p, g3, steplen, it, out)
+        pieces.append(out[(1 if pieces else 0):n, :ndim].copy())
+        left -= it
+        if status != CAP or left <= 0:
+            break
+        p = out[n - 1].copy()
     if status != ARRIVED:
-        why = "iteration cap reached" if status == 1 else "stuck at a minimum away from the goal"
+        why = "iteration cap reached" if status == CAP else "stuck at a minimum away from the goal"
         raise InfeasibleError(f"geodesic descent from {_fmt(start)} did not arrive at {_fmt(goal)} ({why})")
-    pts = out[:n, :ndim]
+    pts = np.concatenate(pieces) if len(pieces) > 1 else pieces[0]
     if np.any(np.abs(pts[-1] - g) > 1e-12):
         pts = np.vstack([pts, g[None, :]])
     path = pts * h

@@ -396,6 +396,17 @@ def test_goal_as_cells_and_degenerate_paths():
     np.testing.assert_array_equal(two, [[15.3, 18.4], [15.0, 18.0]])
 
 
+def test_geodesic_resumes_across_buffer_chunks(monkeypatch):
+    free, s, g = maze()
+    W = fm2.velocity_map(free, spacing=1.0, saturation_m=5.0)
+    D = fm2.arrival_map(W, g, spacing=1.0)
+    whole = fm2.geodesic(D, s, g, spacing=1.0)
+    monkeypatch.setattr(fm2, "_CHUNK", 17)
+    chunked = fm2.geodesic(D, s, g, spacing=1.0)
+    assert len(chunked) == len(whole)
+    np.testing.assert_allclose(chunked, whole, atol=1e-9)
+
+
 def test_geodesic_on_a_corrupt_map_raises_instead_of_hanging():
     # noise has local minima everywhere: the descent must give up with InfeasibleError
     D = np.random.default_rng(7).random((30, 20, 6)) + 1.0
