@@ -151,9 +151,9 @@ def load_terrain(cfg, *, extent_lonlat=None) -> Terrain:
         ``crs`` (planning CRS override) and ``margin_m``.
     extent_lonlat : tuple of 4 float, optional
         ``(lon_min, lat_min, lon_max, lat_max)`` of the mission area, degrees (see
-        :func:`probability_extent_lonlat`). Required for a flat surface. With a DEM the planning
-        grid is clipped to this extent plus ``cfg.margin_m`` (never beyond the DEM), and only
-        holes inside that area are errors.
+        :func:`probability_extent_lonlat`). Required for a flat surface. With a DEM only the
+        window covering this extent plus ``cfg.margin_m`` is read, the planning grid is clipped
+        to it (never beyond the DEM), and only holes inside that area are errors.
 
     Returns
     -------
@@ -190,22 +190,31 @@ def load_terrain(cfg, *, extent_lonlat=None) -> Terrain:
     if cfg.dem is None:
         raise InputError("terrain needs a DEM file or a flat altitude", "terrain")
     path = Path(cfg.dem)
-    arr, transform, src_crs = _read_band(path, what="DEM")
+    cell = float(cfg.cell_m)
+    plan = {}
+
+    def window_for(transform, shape, crs):
+        # the planning CRS comes from the whole DEM; with a mission area only its window is read
+        plan["crs"] = _planning_crs(cfg.crs, crs, transform, shape, path)
+        if extent_lonlat is None:
+            return None
+        plan["area"] = _extent_in(extent_lonlat, plan["crs"], float(cfg.margin_m))
+        return _window(plan["area"], plan["crs"], transform, shape, crs, path)
+
+    arr, transform, src_crs = _read_band(path, what="DEM", window_for=window_for)
+    dst_crs = plan["crs"]
     arr = np.where(np.isfinite(arr), arr, np.nan)
     if np.isnan(arr).all():
-        raise InputError("DEM holds only nodata", str(path))
-
-    cell = float(cfg.cell_m)
-    dst_crs = _planning_crs(cfg.crs, src_crs, transform, arr.shape, path)
+        raise InputError("DEM holds only nodata" + (" in the mission area" if extent_lonlat
+                                                    else ""), str(path))
     same = _same_crs(src_crs, dst_crs) and transform.b == 0 and transform.d == 0
     if same:
         # pixel edges of the DEM itself: an aligned copy when its pixel size is cell_m
         xmin, ymin, xmax, ymax = _edges(transform, arr.shape)
     else:
         xmin, ymin, xmax, ymax = _inner_bounds(transform, arr.shape, src_crs, dst_crs)
-    area = None
-    if extent_lonlat is not None:
-        area = _extent_in(extent_lonlat, dst_crs, float(cfg.margin_m))
+    area = plan.get("area")
+    if area is not None:
         cxmin, cymin, cxmax, cymax = area
         if cxmin >= xmax or cxmax <= xmin or cymin >= ymax or cymax <= ymin:
             raise InputError("the mission area does not overlap the DEM", str(path))
@@ -418,20 +427,50 @@ def _open(path: Path, what: str):
         raise InputError(f"cannot read {what}: {str(e).splitlines()[0]}", str(path)) from None
 
 
-def _read_band(path: Path, *, what: str):
-    """Band 1 as float64 (row, col) with nodata as NaN, its transform and CRS."""
+def _read_band(path: Path, *, what: str, window_for=None):
+    """Band 1 as float64 (row, col) with nodata as NaN, its transform and CRS.
+
+    ``window_for(transform, (rows, cols), crs)`` may return a rasterio Window to read only part.
+    """
     from rasterio.errors import RasterioError
 
     with _open(path, what) as src:
         if src.crs is None:
             raise InputError(f"{what} has no CRS (georeference it, e.g. gdal_edit.py -a_srs)",
                              str(path))
+        window = None
+        if window_for is not None:
+            window = window_for(src.transform, (src.height, src.width), src.crs)
         try:
-            band = src.read(1, masked=True)
+            band = src.read(1, masked=True, window=window)
         except (RasterioError, OSError) as e:
             raise InputError(f"cannot read {what}: {str(e).splitlines()[0]}", str(path)) from None
         arr = np.ma.filled(band.astype(np.float64), np.nan)
-        return arr, src.transform, src.crs
+        transform = src.transform if window is None else src.window_transform(window)
+        return arr, transform, src.crs
+
+
+def _window(area, area_crs, transform, shape, src_crs, path: Path):
+    """The source window (whole pixels, padded by 3) that covers a metric box, or InputError."""
+    from rasterio.transform import from_bounds
+    from rasterio.windows import Window
+
+    rows, cols = shape
+    x, y = _edge_points(from_bounds(*area, 1, 1), (1, 1), area_crs, src_crs, centres=False)
+    if src_crs.is_geographic and _edges(transform, shape)[2] > 180.0:
+        x = np.where(x < 0.0, x + 360.0, x)         # a 0-360 DEM
+    ok = np.isfinite(x) & np.isfinite(y)
+    if not ok.any():
+        raise InputError("the mission area cannot be located on the DEM", str(path))
+    inv = ~transform
+    c, r = _apply(inv, x[ok], y[ok])
+    c0 = max(0, int(math.floor(c.min())) - 3)
+    c1 = min(cols, int(math.ceil(c.max())) + 3)
+    r0 = max(0, int(math.floor(r.min())) - 3)
+    r1 = min(rows, int(math.ceil(r.max())) + 3)
+    if c1 - c0 < 2 or r1 - r0 < 2:
+        raise InputError("the mission area does not overlap the DEM", str(path))
+    return Window(c0, r0, c1 - c0, r1 - r0)
 
 
 def _apply(transform, col, row):

@@ -448,3 +448,25 @@ def test_demo_poc_on_the_demo_grid_matches_the_three_gaussians():
     for g in mod.GAUSSIANS:      # each component's mass lies around its own mean
         near = np.hypot(xx - cx - g[0], yy - cy - g[1]) < 2.5 * g[2]
         assert p[near].sum() == pytest.approx(g[5] / sum(q[5] for q in mod.GAUSSIANS), abs=0.03)
+
+
+@pytest.mark.parametrize("lon360", [False, True])
+def test_mission_area_reads_only_its_window(plane_dem_lonlat, lon360):
+    path, t = plane_dem_lonlat(lon360=lon360, name=f"win{lon360}.tif")
+    full = load_terrain(TerrainConfig(dem=path, cell_m=15.0))
+    # a box in the middle of the DEM, extent given in -180..180 longitudes
+    west = t.c - (360.0 if lon360 else 0.0)
+    ext = (west + 0.004, t.f - 0.005, west + 0.007, t.f - 0.003)
+    ter = load_terrain(TerrainConfig(dem=path, cell_m=15.0, margin_m=30.0), extent_lonlat=ext)
+    assert ter.grid.crs == full.grid.crs
+    assert ter.grid.nx * ter.grid.ny < 0.5 * full.grid.nx * full.grid.ny
+    assert _plane_error(ter) < 0.01
+    # the box plus its margin is on the grid
+    t_ = np.linspace(0, 1, 20)
+    lon = np.concatenate([ext[0] + 0 * t_, ext[2] + 0 * t_, ext[0] + (ext[2] - ext[0]) * t_])
+    lat = np.concatenate([ext[1] + (ext[3] - ext[1]) * t_, ext[1] + (ext[3] - ext[1]) * t_,
+                          ext[1] + 0 * t_])
+    x, y = ter.from_lonlat(lon, lat)
+    xmin, ymin, xmax, ymax = ter.grid.bounds
+    assert (x > xmin + 15).all() and (x < xmax - 15).all()
+    assert (y > ymin + 15).all() and (y < ymax - 15).all()
