@@ -1,3 +1,3 @@
-"""Numba options in one place (as stumpy's ``config.py``)."""
+"""Numba options in one place (as stumpy's ``config.py``). Use as ``@njit(**JIT)``."""
 
-JIT = dict(nopython=True, cache=True, nogil=True, fastmath=False, boundscheck=False)
+JIT = dict(cache=True, nogil=True, fastmath=False, boundscheck=False, error_model="numpy")
