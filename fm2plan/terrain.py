@@ -111,6 +111,7 @@ log = logging.getLogger(__name__)
 #: neighbours; a larger one inside the mission area is an error.
 MAX_HOLE_CELLS = 64
 
+_METRES = ("metre", "meter", "m", "metres", "meters")
 _DENSIFY = 64          # points per edge when a raster footprint is transformed to another CRS
 
 
@@ -247,7 +248,7 @@ def load_terrain(cfg, *, extent_lonlat=None) -> Terrain:
     height = _fill_holes(height, grid, area, path)
     log.info("terrain %s: %dx%d cells of %g m in %s, heights %.0f..%.0f m", path.name, nx, ny,
              cell, dst_crs, float(height.min()), float(height.max()))
-    return Terrain(grid=grid, height=height, vertical_datum="DEM vertical datum", source=path)
+    return Terrain(grid=grid, height=height, vertical_datum=_vertical_datum(src_crs), source=path)
 
 
 def read_probability_raster(path, grid) -> np.ndarray:
@@ -493,32 +494,63 @@ def _is_geographic(crs) -> bool:
 def _same_crs(a, b) -> bool:
     from rasterio.crs import CRS
 
-    return CRS.from_user_input(a) == CRS.from_user_input(b)
+    a, b = CRS.from_user_input(a), CRS.from_user_input(b)
+    return a == b or _crs_string(a) == _crs_string(b)     # compound vs its horizontal part
 
 
 def _crs_string(crs) -> str:
-    """An authority string when the CRS has one (``EPSG:32619``), else WKT."""
+    """An authority string when the CRS has one (``EPSG:32619``), else WKT.
+
+    For a compound CRS (horizontal + vertical) the horizontal part's EPSG code is used when it
+    can be found: the planning frame is 2-D.
+    """
+    import re
+
     epsg = crs.to_epsg()
-    return f"EPSG:{epsg}" if epsg else crs.to_wkt()
+    if epsg:
+        return f"EPSG:{epsg}"
+    wkt = crs.to_wkt()
+    cut = re.search(r"VERT(?:CRS|_CS)\[", wkt)
+    if cut:
+        codes = re.findall(r'(?:AUTHORITY|ID)\["EPSG",\s*"?(\d+)"?\]', wkt[:cut.start()])
+        if codes:
+            return f"EPSG:{codes[-1]}"
+    return wkt
 
 
 def _planning_crs(override, src_crs, transform, shape, path: Path) -> str:
     from rasterio.crs import CRS
 
     if override:
-        try:
-            c = CRS.from_user_input(override)
-        except Exception:  # noqa: BLE001
-            raise InputError(f"unknown CRS {override!r}", "terrain.crs") from None
-        if not c.is_projected:
-            raise InputError("planning CRS must be projected in metres", "terrain.crs")
-        return override
+        return _checked_override(override)
     if src_crs.is_projected:
         units = (src_crs.linear_units or "").lower()
-        if units in ("metre", "meter", "m", "metres", "meters"):
+        if units in _METRES:
             return _crs_string(src_crs)
     lon, lat = _centre_lonlat(transform, shape, src_crs)
     return utm_crs_for(lon, lat)
+
+
+def _checked_override(override: str) -> str:
+    from rasterio.crs import CRS
+
+    try:
+        c = CRS.from_user_input(override)
+    except Exception:  # noqa: BLE001 - rasterio raises several kinds for unknown CRS strings
+        raise InputError(f"unknown CRS {override!r}", "terrain.crs") from None
+    units = (c.linear_units or "").lower()
+    if not c.is_projected or units not in _METRES:
+        raise InputError(f"planning CRS must be projected in metres (got {override})",
+                         "terrain.crs")
+    return override
+
+
+def _vertical_datum(crs) -> str:
+    """Name of the vertical CRS of a compound CRS, else a generic label."""
+    import re
+
+    m = re.search(r'VERT(?:CRS|_CS)\["([^"]+)"', crs.to_wkt())
+    return f"{m.group(1)} (DEM's vertical CRS)" if m else "DEM vertical datum"
 
 
 def _centre_lonlat(transform, shape, crs) -> tuple[float, float]:
@@ -695,7 +727,10 @@ def _flat_terrain(cfg, extent_lonlat) -> Terrain:
         raise InputError("a flat surface needs the extent of the probability input",
                          "terrain.flat")
     lon_min, lat_min, lon_max, lat_max = (float(v) for v in extent_lonlat)
-    crs = cfg.crs or utm_crs_for(0.5 * (lon_min + lon_max), 0.5 * (lat_min + lat_max))
+    if cfg.crs:
+        crs = _checked_override(cfg.crs)
+    else:
+        crs = utm_crs_for(0.5 * (lon_min + lon_max), 0.5 * (lat_min + lat_max))
     xmin, ymin, xmax, ymax = _extent_in(extent_lonlat, crs, float(cfg.margin_m))
     cell = float(cfg.cell_m)
     nx = max(2, int(math.ceil((xmax - xmin) / cell)))

@@ -470,3 +470,14 @@ def test_mission_area_reads_only_its_window(plane_dem_lonlat, lon360):
     xmin, ymin, xmax, ymax = ter.grid.bounds
     assert (x > xmin + 15).all() and (x < xmax - 15).all()
     assert (y > ymin + 15).all() and (y < ymax - 15).all()
+
+
+def test_compound_crs_dem_keeps_heights_and_names_the_vertical_datum(write_tif):
+    t = from_origin(X0 - 600.0, Y0 + 450.0, 15.0, 15.0)
+    x, y = pixel_centres(t, (60, 80))
+    path = write_tif("navd88.tif", plane(x, y).astype(np.float32), "EPSG:32619+5703", t)
+    ter = load_terrain(TerrainConfig(dem=path, cell_m=15.0))
+    assert ter.grid.crs == "EPSG:32619"
+    assert (ter.grid.nx, ter.grid.ny) == (80, 60)
+    assert "NAVD88" in ter.vertical_datum
+    assert _plane_error(ter) < 1e-3
