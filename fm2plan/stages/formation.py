@@ -1,0 +1,667 @@
+"""Formation: followers planned cycle by cycle with FM², a deformable shape and mutual repulsion.
+
+Paper §3.2 (Figs 14–16, 19–23). The leader flies the smoothed path of the ``smooth`` stage; every
+``cycle_s`` seconds each follower gets a partial goal (the leader's position plus its offset in the
+leader's frame, shrunk toward the leader where the gray level ``W`` is low) and a partial path: FM²
+(``W`` then ``D``) in a local 3D window around it, in which the terrain and the *other* UAVs are
+obstacles. All tracks share one time base.
+
+This module imports numpy at import time only; :mod:`fm2plan.fm2` (numba kernels) loads on the
+first call with followers.
+
+Tuning constants (documented choices)
+-------------------------------------
+``CATCH_UP``
+    A follower may fly up to ``CATCH_UP * max_speed_mps`` (1.5×) to catch up after a
+    deformation or a turn; the leader never exceeds ``max_speed_mps``.
+``LEADER_W_FLOOR``
+    The leader flies at ``max_speed_mps * max(LEADER_W_FLOOR, W_terrain)`` (0.3): full speed where
+    its clearance to ``terrain + min_agl_m`` exceeds ``saturation_m``, slower below, never
+    stalling.
+``SEP_MARGIN``
+    The shape never shrinks below ``s_min = SEP_MARGIN * min_separation_m / d_min`` (1.25), where
+    ``d_min`` is the smallest distance between two UAVs of the undeformed shape (leader included).
+``W_GOAL``
+    A shrunk subgoal is accepted once its terrain gray level is at least ``W_GOAL`` (0.2).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+
+from fm2plan.errors import InfeasibleError, InputError
+from fm2plan.model import Formation, Path3D, Track
+from fm2plan.terrain import Terrain
+
+log = logging.getLogger(__name__)
+
+__all__ = ["formation", "default_window_m"]
+
+CATCH_UP = 1.5
+LEADER_W_FLOOR = 0.3
+SEP_MARGIN = 1.25
+W_GOAL = 0.2
+_S_STEP = 0.05
+_SHORTCUT = True         # skip the FMMs when the straight segment lies where W = 1 (exact)
+_SAMPLE_CELLS = 0.5      # a UAV moves at most this many cells between two samples
+_ESCAPE = np.array([(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)
+                    if (a, b, c) != (0, 0, 0)], dtype=float)
+_ESCAPE /= np.linalg.norm(_ESCAPE, axis=1)[:, None]
+
+
+# ---------------------------------------------------------------------------------------------
+# public API
+
+
+def default_window_m(*, max_speed_mps: float, cycle_s: float, min_separation_m: float,
+                     saturation_m: float, cell_m: float) -> float:
+    """Default half-width of the local FM² window, metres.
+
+    ``0.5 * CATCH_UP * max_speed_mps * cycle_s + min_separation_m``, at least 4 cells: the
+    window is centred between the UAV and its subgoal, so it holds a full cycle's flight at the
+    catch-up speed plus room for the other UAVs' obstacle balls; :func:`formation` pads it by
+    ``saturation_m`` for the gray-level ramp (demo: 0.5·18·5 + 50 = 95 m, 7 + 2 cells each side
+    of the centre cell at 15 m: a 19 × 19-cell window).
+    """
+    w = 0.5 * CATCH_UP * max_speed_mps * cycle_s + min_separation_m
+    return float(max(w, 4.0 * cell_m))
+
+
+def formation(leader: Path3D, terrain: Terrain, *, offsets, max_speed_mps: float,
+              min_separation_m: float, min_agl_m: float, height_agl_m: float, cycle_s: float,
+              window_m: float | None, cell_z_m: float, saturation_m: float) -> Formation:
+    """Time-synchronised tracks of a leader and its followers flying in a deformable formation.
+
+    Parameters
+    ----------
+    leader : Path3D
+        The smoothed leader path, ``xyz`` shape (n, 3) float64, metres (z: altitude in the DEM's
+        datum), n >= 2.
+    terrain : Terrain
+        Ground heights; the local windows use its grid cells in x and y.
+    offsets : sequence of (back, right, up), metres
+        One offset per follower in the leader's frame: ``back`` opposite the heading, ``right``
+        the heading rotated −90° in the horizontal plane, ``up`` = +z. Empty: leader only.
+    max_speed_mps : float, m/s
+        Maximum speed of the UAVs (followers may reach ``CATCH_UP`` times it to catch up).
+    min_separation_m : float, metres
+        Minimum distance between any two UAVs at every common time (hard), also the radius of
+        the obstacle ball each UAV is in the others' maps.
+    min_agl_m : float, metres
+        Minimum height above ground of every UAV at every sample (hard).
+    height_agl_m : float, metres
+        Nominal flight height above ground (only validated: the vertical reference is the
+        leader's altitude, which the smooth stage put at about this height).
+    cycle_s : float, seconds
+        Replanning cycle: every cycle each follower gets a new subgoal and FM² path.
+    window_m : float or None, metres
+        Half-width of the local FM² window in x and y; None: :func:`default_window_m`.
+    cell_z_m : float, metres
+        Vertical size of the local voxels (x and y: ``terrain.grid.cell``).
+    saturation_m : float, metres
+        Distance at which the gray level ``W`` saturates to 1 (as in the smooth stage).
+
+    Returns
+    -------
+    Formation
+        ``tracks[0]`` is ``"leader"``, then ``"follower-1"``, ...; all tracks share ``t``, shape
+        (n_t,), seconds, sampled ``ceil(CATCH_UP * max_speed_mps * cycle_s / (0.5 * cell))`` times
+        per cycle. ``rel_speed`` is the gray level ``W`` at the UAV at that time (distance to
+        ``terrain + min_agl_m`` and to the other UAVs' balls of radius ``min_separation_m``,
+        over ``saturation_m``, clipped to [0, 1]) and ``speed_mps = rel_speed * max_speed_mps``,
+        the recommended speed (paper Figs 21–22); the flown speed follows from ``xyz`` and ``t``.
+        ``min_separation_m`` is the measured minimum pairwise distance (nan with no follower).
+
+    Raises
+    ------
+    InputError
+        Malformed leader, offsets or parameters; two UAVs of the undeformed shape closer than
+        ``min_separation_m``.
+    InfeasibleError
+        No move keeps every UAV ``min_separation_m`` apart and ``min_agl_m`` above the ground
+        (the formation cannot be placed at the start, or a UAV is trapped).
+
+    Notes
+    -----
+    1. Leader timing: the path is densified to half a cell; its speed is
+       ``max_speed_mps * max(LEADER_W_FLOOR, W_terrain)`` with ``W_terrain`` the exact distance
+       to the ground columns ``z <= column + min_agl_m`` (see 4) over ``saturation_m``; it is resampled on
+       the common time base (and lifted to ``min_agl_m`` where linear resampling would dip).
+    2. Heading: the horizontal direction from the leader's position one cycle before to one cycle
+       after (a smoothed tangent, so zigzag turns rotate the shape gradually).
+    3. Subgoal of follower i for the end of the cycle: ``L + s_i R(heading) offset_i``;
+       ``s_i = clip(W(g(1)), s_min, 1)``, then decreased by 0.05 until ``W(g(s_i)) >= W_GOAL``
+       (or ``s_min``), where ``W`` is the terrain gray level at the subgoal's x, y and the
+       *leader's* altitude: the shape shrinks toward the leader near terrain (valleys, slopes)
+       and recovers when the gray level does (paper Fig. 14c–d). Its z is floored at
+       ``ground + min_agl_m + cell_z_m / 2``.
+    4. Local map of follower i (paper §3.2 steps 1–2): voxels ``cell × cell × cell_z_m`` in a
+       window of half-width ``window_m`` centred between the follower and its subgoal, padded by
+       ``saturation_m``; obstacles are the voxels with centre at or below ``column + min_agl_m``
+       (column: the 3 × 3 maximum of the cell heights, an upper bound of the bilinear ground
+       over the cell, so FM² free space is above the ground the AGL invariant checks)
+       and balls of radius ``min_separation_m`` around the other UAVs where they will be at the
+       end of the cycle (the leader's known position, the other followers' subgoals: obstacles
+       at the start of the cycle would sit on the subgoals of a line formation). A subgoal in an
+       obstacle moves to the nearest free voxel reachable from the follower.
+    5. FM² (:func:`fm2plan.fm2.velocity_map`, :func:`~fm2plan.fm2.arrival_map` from the subgoal
+       stopped at the follower, :func:`~fm2plan.fm2.geodesic`); the follower flies along the
+       geodesic at ``min(length / cycle_s, CATCH_UP * max_speed_mps)``. Shortcut: when the
+       straight segment to the subgoal keeps ``saturation_m`` from the terrain obstacle and from
+       the other UAVs' balls, ``W = 1`` along it and ``W <= 1`` everywhere, so it *is* the
+       minimum-time FM² path and the two marches are skipped (most cycles in open terrain).
+    6. Hard invariant, checked at every sample of the cycle: pairwise distance >=
+       ``min_separation_m`` and AGL >= ``min_agl_m``. If the planned cycle violates it, the
+       samples are replayed one by one; at each one the followers (in order) take the first
+       admissible (AGL, and separation from the leader and the followers that moved at this sample
+       and from the later followers where they still are, so holding stays admissible for them)
+       of: the planned point (shortened to the speed cap), the same point climbed to
+       ``min_agl_m + cell_z_m / 2``, or, of holding and 26 escape steps, the one nearest the
+       planned point. No admissible move raises InfeasibleError.
+
+    References
+    ----------
+    .. [1] J. A. Sethian, "A fast marching level set method for monotonically advancing fronts",
+       PNAS 93(4), 1591–1595, 1996.
+    .. [2] Fast Marching Techniques for Teaming UAV's Applications in Complex Terrain (the
+       paper, ``/work/shared/paper.md``), §3.2.
+    """
+    cfg = _Config.make(terrain, max_speed_mps=max_speed_mps, min_separation_m=min_separation_m,
+                       min_agl_m=min_agl_m, height_agl_m=height_agl_m, cycle_s=cycle_s,
+                       window_m=window_m, cell_z_m=cell_z_m, saturation_m=saturation_m)
+    off = _offsets(offsets, min_separation_m)
+    pts = _leader_points(leader)
+    t, lead = _leader_schedule(pts, terrain, cfg)
+    m = off.shape[0]
+    if m == 0:
+        pos = lead[None]
+        return _result(t, pos, terrain, cfg)
+    head = _headings(lead, cfg.n_sub)
+    s_min = _s_min(off, min_separation_m)
+    pos = np.empty((m + 1, t.shape[0], 3))
+    pos[0] = lead
+    pos[1:, 0] = _initial(lead[0], head[0], off, s_min, terrain, cfg)
+    n_cycles = (t.shape[0] - 1) // cfg.n_sub
+    for c in range(n_cycles):
+        k0 = c * cfg.n_sub
+        k1 = k0 + cfg.n_sub
+        goals, _ = _subgoals(lead[k1], head[k1], off, s_min, terrain, cfg)
+        planned = np.empty((m, cfg.n_sub, 3))
+        for i in range(m):
+            others = np.vstack([lead[k1][None], np.delete(goals, i, axis=0)])
+            planned[i] = _plan_cycle(pos[1 + i, k0], goals[i], others, terrain, cfg)
+        pos[1:, k0 + 1:k1 + 1] = _enforce(pos[:, k0], lead[k0 + 1:k1 + 1], planned, terrain, cfg)
+    return _result(t, pos, terrain, cfg)
+
+
+# ---------------------------------------------------------------------------------------------
+# configuration and validation
+
+
+class _Config:
+    """Validated scalars and derived sizes (plain attributes)."""
+
+    @classmethod
+    def make(cls, terrain, *, max_speed_mps, min_separation_m, min_agl_m, height_agl_m, cycle_s,
+             window_m, cell_z_m, saturation_m) -> "_Config":
+        if not isinstance(terrain, Terrain):
+            raise InputError("terrain must be a fm2plan.terrain.Terrain", "formation")
+        vals = dict(max_speed_mps=max_speed_mps, min_separation_m=min_separation_m,
+                    min_agl_m=min_agl_m, height_agl_m=height_agl_m, cycle_s=cycle_s,
+                    cell_z_m=cell_z_m, saturation_m=saturation_m)
+        for k, v in vals.items():
+            try:
+                ok = math.isfinite(float(v)) and float(v) > 0
+            except (TypeError, ValueError):
+                ok = False
+            if not ok:
+                raise InputError(f"{k} must be a finite number > 0, got {v!r}", "formation")
+        if not float(min_agl_m) < float(height_agl_m):
+            raise InputError(f"min_agl_m ({min_agl_m:g}) must be < height_agl_m "
+                             f"({height_agl_m:g})", "formation")
+        self = cls()
+        self.vmax = float(max_speed_mps)
+        self.vcap = CATCH_UP * self.vmax
+        self.sep = float(min_separation_m)
+        self.min_agl = float(min_agl_m)
+        self.height_agl = float(height_agl_m)
+        self.cycle = float(cycle_s)
+        self.cell = float(terrain.grid.cell)
+        self.cz = float(cell_z_m)
+        self.sat = float(saturation_m)
+        if window_m is None:
+            window_m = default_window_m(max_speed_mps=self.vmax, cycle_s=self.cycle,
+                                        min_separation_m=self.sep, saturation_m=self.sat,
+                                        cell_m=self.cell)
+        try:
+            w = float(window_m)
+        except (TypeError, ValueError):
+            w = float("nan")
+        if not (math.isfinite(w) and w >= 2.0 * self.cell):
+            raise InputError(f"window_m must be >= two cells ({2 * self.cell:g} m), got "
+                             f"{window_m!r}", "formation")
+        self.window = w
+        self.n_sub = max(1, math.ceil(self.vcap * self.cycle / (_SAMPLE_CELLS * min(self.cell, self.cz))))
+        self.dt = self.cycle / self.n_sub
+        # subgoals and climbs: above min_agl_m, at a gray level of about 0.5 or more
+        self.z_floor = self.min_agl + max(0.5 * self.cz, 0.5 * self.sat)
+        # column height of each cell: the highest bilinear ground over the cell's square, so a
+        # point clear of the columns is above the bilinear ground the AGL invariant checks
+        from scipy import ndimage
+
+        self.hcol = ndimage.maximum_filter(terrain.height, size=3, mode="nearest")
+        return self
+
+
+def _offsets(offsets, sep: float) -> np.ndarray:
+    try:
+        off = np.asarray(offsets if offsets is not None else (), dtype=float)
+    except (TypeError, ValueError):
+        raise InputError("offsets must be a sequence of (back, right, up) metres",
+                         "formation.offsets_m") from None
+    if off.size == 0:
+        return np.zeros((0, 3))
+    if off.ndim != 2 or off.shape[1] != 3 or not np.all(np.isfinite(off)):
+        raise InputError(f"offsets must be (back, right, up) triples, got shape {off.shape}",
+                         "formation.offsets_m")
+    d = _shape_distances(off)
+    if d.min() < sep:
+        raise InputError(f"two UAVs of the shape are {d.min():.1f} m apart, below "
+                         f"min_separation_m ({sep:g})", "formation.offsets_m")
+    return off
+
+
+def _shape_distances(off: np.ndarray) -> np.ndarray:
+    """Distances between every pair of UAVs of the undeformed shape (leader at the origin)."""
+    p = np.vstack([np.zeros((1, 3)), off])
+    d = np.linalg.norm(p[:, None] - p[None], axis=2)
+    return d[np.triu_indices(p.shape[0], 1)]
+
+
+def _s_min(off: np.ndarray, sep: float) -> float:
+    return float(min(1.0, SEP_MARGIN * sep / _shape_distances(off).min()))
+
+
+def _leader_points(leader) -> np.ndarray:
+    xyz = getattr(leader, "xyz", None)
+    try:
+        p = np.asarray(xyz, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError("leader.xyz must be an (n, 3) array", "formation") from None
+    if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] < 2 or not np.all(np.isfinite(p)):
+        raise InputError(f"leader.xyz must be (n >= 2, 3) finite metres, got shape {p.shape}",
+                         "formation")
+    keep = np.ones(p.shape[0], bool)
+    keep[1:] = np.linalg.norm(np.diff(p, axis=0), axis=1) > 1e-9
+    p = p[keep]
+    if p.shape[0] < 2:
+        raise InputError("leader path has zero length", "formation")
+    return p
+
+
+# ---------------------------------------------------------------------------------------------
+# geometry: clearance, leader timing, heading, subgoals
+
+
+def _clearance(terrain: Terrain, pts: np.ndarray, cfg, radius: float) -> np.ndarray:
+    """Distance from points to the obstacle ``z <= ground + min_agl``, capped at ``radius``.
+
+    The ground is taken as voxel columns (one per grid cell, top at ``cfg.hcol`` + ``min_agl``)
+    within ``radius`` of the point, plus the bilinear ground right below the point.
+
+    Parameters
+    ----------
+    pts : ndarray, shape (n, 3), metres
+
+    Returns
+    -------
+    ndarray, shape (n,), metres in [0, radius]; 0 inside the obstacle.
+    """
+    g = terrain.grid
+    H = cfg.hcol
+    min_agl = cfg.min_agl
+    nx, ny = H.shape
+    r = max(1, math.ceil(radius / g.cell))
+    di, dj = np.meshgrid(np.arange(-r, r + 1), np.arange(-r, r + 1), indexing="ij")
+    di = di.ravel()
+    dj = dj.ravel()
+    out = np.empty(pts.shape[0])
+    half = 0.5 * g.cell
+    for a in range(0, pts.shape[0], 8192):
+        p = pts[a:a + 8192]
+        fi, fj = g.xy_to_ij(p[:, 0], p[:, 1])
+        ii = np.clip(np.rint(fi).astype(np.intp)[:, None] + di, 0, nx - 1)
+        jj = np.clip(np.rint(fj).astype(np.intp)[:, None] + dj, 0, ny - 1)
+        dx = np.maximum(np.abs(p[:, 0:1] - (g.x0 + ii * g.cell)) - half, 0.0)
+        dy = np.maximum(np.abs(p[:, 1:2] - (g.y0 + jj * g.cell)) - half, 0.0)
+        dz = np.maximum(p[:, 2:3] - (H[ii, jj] + min_agl), 0.0)
+        d = np.sqrt(dx * dx + dy * dy + dz * dz).min(axis=1)
+        dv = np.maximum(p[:, 2] - terrain.height_at(p[:, 0], p[:, 1]) - min_agl, 0.0)
+        out[a:a + 8192] = np.minimum(np.minimum(d, dv), radius)
+    return out
+
+
+def _w_terrain(terrain, pts, cfg) -> np.ndarray:
+    return _clearance(terrain, pts, cfg, cfg.sat) / cfg.sat
+
+
+def _leader_schedule(pts: np.ndarray, terrain: Terrain, cfg) -> tuple[np.ndarray, np.ndarray]:
+    """Common time base and the leader's positions on it.
+
+    Returns
+    -------
+    t : ndarray, shape (n_cycles * n_sub + 1,), seconds
+    lead : ndarray, shape (n_t, 3), metres
+    """
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    n_in = np.maximum(1, np.ceil(seg / (0.5 * min(cfg.cell, cfg.cz))).astype(int))
+    fr = [np.arange(k) / k for k in n_in]
+    dense = np.vstack([pts[i] + f[:, None] * (pts[i + 1] - pts[i]) for i, f in enumerate(fr)]
+                      + [pts[-1:]])
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(dense, axis=0), axis=1))])
+    v = cfg.vmax * np.maximum(LEADER_W_FLOOR, _w_terrain(terrain, dense, cfg))
+    ds = np.diff(s)
+    tt = np.concatenate([[0.0], np.cumsum(ds * 0.5 * (1.0 / v[:-1] + 1.0 / v[1:]))])
+    n_cycles = max(1, math.ceil(tt[-1] / cfg.cycle - 1e-9))
+    t = np.arange(n_cycles * cfg.n_sub + 1) * cfg.dt
+    sk = np.interp(t, tt, s)
+    lead = np.column_stack([np.interp(sk, s, dense[:, a]) for a in range(3)])
+    floor = terrain.height_at(lead[:, 0], lead[:, 1]) + cfg.min_agl
+    low = lead[:, 2] < floor
+    if low.any():
+        log.warning("formation: leader lifted to min_agl_m at %d of %d samples (max %.2f m)",
+                    int(low.sum()), low.size, float((floor - lead[:, 2]).max()))
+        lead[low, 2] = floor[low] + 1e-6
+    return t, lead
+
+
+def _headings(lead: np.ndarray, n_sub: int) -> np.ndarray:
+    """Unit horizontal heading per sample, shape (n_t, 2): from one cycle before to one after."""
+    n = lead.shape[0]
+    idx = np.arange(n)
+    a = lead[np.clip(idx + n_sub, 0, n - 1), :2] - lead[np.clip(idx - n_sub, 0, n - 1), :2]
+    norm = np.linalg.norm(a, axis=1)
+    ok = norm > 1e-6
+    if not ok.any():
+        h = np.zeros((n, 2))
+        h[:, 0] = 1.0
+        return h
+    a[ok] /= norm[ok, None]
+    # carry the last good heading over stops (forward, then backward for a leading gap)
+    good = np.where(ok, idx, -1)
+    good = np.maximum.accumulate(good)
+    first = int(np.argmax(ok))
+    good[good < 0] = first
+    return a[good]
+
+
+def _frame(off: np.ndarray, head: np.ndarray) -> np.ndarray:
+    """Offsets (back, right, up) in the leader's frame -> world displacements, shape (m, 3)."""
+    hx, hy = float(head[0]), float(head[1])
+    d = np.empty_like(off)
+    d[:, 0] = -off[:, 0] * hx + off[:, 1] * hy
+    d[:, 1] = -off[:, 0] * hy - off[:, 1] * hx
+    d[:, 2] = off[:, 2]
+    return d
+
+
+def _subgoals(L: np.ndarray, head: np.ndarray, off: np.ndarray, s_min: float, terrain, cfg):
+    """Deformed subgoals of all followers for a leader position; returns (goals (m,3), s (m,))."""
+    d = _frame(off, head)
+    m = off.shape[0]
+    scales = np.arange(1.0, s_min - 1e-9, -_S_STEP)
+    if scales.size == 0 or scales[-1] > s_min + 1e-9:
+        scales = np.append(scales, s_min)
+    cand = L[None, None, :] + scales[None, :, None] * d[:, None, :]       # (m, ns, 3)
+    cand = _clip_to_grid(cand.reshape(-1, 3), terrain).reshape(m, scales.size, 3)
+    ev = cand.copy()
+    ev[..., 2] = L[2]                       # gray level at the subgoal's x, y, leader's altitude
+    w = _w_terrain(terrain, ev.reshape(-1, 3), cfg).reshape(m, scales.size)
+    s0 = np.clip(w[:, 0], s_min, 1.0)
+    s = np.full(m, s_min)
+    choice = np.full(m, scales.size - 1)
+    for i in range(m):
+        ok = np.nonzero((scales <= s0[i] + 1e-9) & (w[i] >= W_GOAL))[0]
+        if ok.size:
+            choice[i] = ok[0]
+            s[i] = scales[ok[0]]
+    goals = cand[np.arange(m), choice].copy()
+    goals[:, 2] = L[2] + s * d[:, 2]
+    floor = terrain.height_at(goals[:, 0], goals[:, 1]) + cfg.z_floor
+    goals[:, 2] = np.maximum(goals[:, 2], floor)
+    return goals, s
+
+
+def _clip_to_grid(p: np.ndarray, terrain) -> np.ndarray:
+    g = terrain.grid
+    q = p.copy()
+    q[:, 0] = np.clip(q[:, 0], g.x0, g.x0 + (g.nx - 1) * g.cell)
+    q[:, 1] = np.clip(q[:, 1], g.y0, g.y0 + (g.ny - 1) * g.cell)
+    return q
+
+
+def _initial(L, head, off, s_min, terrain, cfg) -> np.ndarray:
+    """Followers' start positions: the deformed shape around the leader's first point."""
+    goals, s = _subgoals(L, head, off, s_min, terrain, cfg)
+    for attempt in (goals, _uniform(L, head, off, float(s.min()), terrain, cfg)):
+        allp = np.vstack([L[None], attempt])
+        d = np.linalg.norm(allp[:, None] - allp[None], axis=2)[np.triu_indices(allp.shape[0], 1)]
+        agl = attempt[:, 2] - terrain.height_at(attempt[:, 0], attempt[:, 1])
+        if d.min() >= cfg.sep and agl.min() >= cfg.min_agl:
+            return attempt
+    raise InfeasibleError("cannot place the formation at the start of the leader path with "
+                          "min_separation_m and min_agl_m", "formation")
+
+
+def _uniform(L, head, off, s, terrain, cfg) -> np.ndarray:
+    g = _clip_to_grid(L[None] + s * _frame(off, head), terrain)
+    g[:, 2] = np.maximum(g[:, 2], terrain.height_at(g[:, 0], g[:, 1]) + cfg.z_floor)
+    return g
+
+
+# ---------------------------------------------------------------------------------------------
+# one follower, one cycle: local map, FM², walk along the geodesic
+
+
+def _plan_cycle(p: np.ndarray, goal: np.ndarray, others: np.ndarray, terrain, cfg) -> np.ndarray:
+    """Planned positions of one follower at the cycle's samples, shape (n_sub, 3)."""
+    from fm2plan import fm2
+
+    g = terrain.grid
+    H = cfg.hcol
+    goal = goal.copy()
+    # keep p and the goal inside the window (the goal becomes an intermediate goal)
+    reach = 2.0 * (cfg.window - 2.0 * cfg.cell)
+    dh = goal[:2] - p[:2]
+    dist_h = float(np.hypot(dh[0], dh[1]))
+    if dist_h > reach:
+        goal = p + (goal - p) * (reach / dist_h)
+    if _SHORTCUT and _open_segment(p, goal, others, terrain, cfg):
+        return _walk(np.vstack([p, goal]), min(cfg.vcap * cfg.cycle, float(np.linalg.norm(goal - p))),
+                     cfg.n_sub)
+    centre = 0.5 * (p + goal)
+    half = math.ceil(cfg.window / g.cell) + math.ceil(cfg.sat / g.cell)
+    ci, cj = g.xy_to_ij(centre[0], centre[1])
+    i0 = max(int(round(float(ci))) - half, 0)
+    i1 = min(int(round(float(ci))) + half, g.nx - 1)
+    j0 = max(int(round(float(cj))) - half, 0)
+    j1 = min(int(round(float(cj))) + half, g.ny - 1)
+    Hw = H[i0:i1 + 1, j0:j1 + 1]
+    zmin = min(p[2], goal[2])
+    zmax = max(p[2], goal[2])
+    room = cfg.sat + 2.0 * cfg.cz         # vertical: the gray-level ramp plus two levels
+    zlo = max(zmin - room, float(Hw.min()) + cfg.min_agl - cfg.cz)
+    k0 = math.floor(zlo / cfg.cz)
+    k1 = math.ceil((zmax + room) / cfg.cz)
+    xs = g.x0 + np.arange(i0, i1 + 1) * g.cell
+    ys = g.y0 + np.arange(j0, j1 + 1) * g.cell
+    zs = np.arange(k0, k1 + 1) * cfg.cz
+    free = zs[None, None, :] > (Hw[:, :, None] + cfg.min_agl)
+    for o in others:
+        dx2 = (xs - o[0]) ** 2
+        dy2 = (ys - o[1]) ** 2
+        dz2 = (zs - o[2]) ** 2
+        ball = dx2[:, None, None] + dy2[None, :, None] + dz2[None, None, :] < cfg.sep ** 2
+        free &= ~ball
+    origin = np.array([xs[0], ys[0], zs[0]])
+    h = np.array([g.cell, g.cell, cfg.cz])
+    shape = np.array(free.shape)
+    ps = np.clip(p - origin, 0.0, (shape - 1) * h)
+    gs = np.clip(goal - origin, 0.0, (shape - 1) * h)
+    pc = tuple(np.clip(np.rint(ps / h).astype(int), 0, shape - 1))
+    free[pc] = True                        # the follower's own voxel is never an obstacle
+    gc = tuple(np.clip(np.rint(gs / h).astype(int), 0, shape - 1))
+    if not free[gc]:
+        gs = _nearest_free(free, pc, gs, h)
+        if gs is None:
+            return np.repeat(p[None], cfg.n_sub, axis=0)
+    try:
+        W = fm2.velocity_map(free, spacing=h, saturation_m=cfg.sat)
+        D = fm2.arrival_map(W, gs, spacing=h, stop_at=ps)
+        path = fm2.geodesic(D, ps, gs, spacing=h) + origin
+    except InfeasibleError as e:
+        log.debug("formation: follower holds this cycle (%s)", e)
+        return np.repeat(p[None], cfg.n_sub, axis=0)
+    path[0] = p
+    return _walk(path, min(cfg.vcap * cfg.cycle, _length(path)), cfg.n_sub)
+
+
+def _open_segment(p, goal, others, terrain, cfg) -> bool:
+    """True when the segment p -> goal lies where W = 1 (terrain and the other UAVs' balls)."""
+    n = max(2, math.ceil(float(np.linalg.norm(goal - p)) / (0.5 * min(cfg.cell, cfg.cz))) + 1)
+    seg = p[None] + np.linspace(0.0, 1.0, n)[:, None] * (goal - p)[None]
+    d2 = ((seg[:, None, :] - others[None, :, :]) ** 2).sum(axis=2)
+    if d2.min() < (cfg.sep + cfg.sat) ** 2:
+        return False
+    return bool(np.all(_clearance(terrain, seg, cfg, cfg.sat) >= cfg.sat))
+
+
+def _nearest_free(free: np.ndarray, pc, target: np.ndarray, h: np.ndarray):
+    """Metric centre of the free voxel nearest ``target`` connected to voxel ``pc``, or None."""
+    from scipy import ndimage
+
+    lab, _ = ndimage.label(free)
+    comp = lab == lab[pc]
+    idx = np.argwhere(comp)
+    if idx.size == 0:
+        return None
+    c = idx * h
+    return c[np.argmin(((c - target) ** 2).sum(axis=1))].astype(float)
+
+
+def _length(path: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+
+
+def _walk(path: np.ndarray, dist: float, n: int) -> np.ndarray:
+    """Points at arc lengths ``dist * j / n``, j = 1..n, along a polyline, shape (n, 3)."""
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    q = dist * np.arange(1, n + 1) / n
+    return np.column_stack([np.interp(q, s, path[:, a]) for a in range(3)])
+
+
+# ---------------------------------------------------------------------------------------------
+# hard invariant
+
+
+def _enforce(start: np.ndarray, lead: np.ndarray, planned: np.ndarray, terrain, cfg) -> np.ndarray:
+    """Followers' positions at the cycle's samples keeping separation and AGL, shape (m, n, 3).
+
+    Parameters
+    ----------
+    start : ndarray, shape (m + 1, 3)
+        Every UAV's position at the start of the cycle (leader first).
+    lead : ndarray, shape (n, 3)
+        The leader's positions at the cycle's samples.
+    planned : ndarray, shape (m, n, 3)
+        The followers' planned positions.
+    """
+    m, n, _ = planned.shape
+    allp = np.concatenate([lead[None], planned], axis=0)            # (m+1, n, 3)
+    if _admissible_all(allp, terrain, cfg):
+        return planned
+    out = np.empty_like(planned)
+    prev = start[1:].copy()
+    step = cfg.vcap * cfg.dt
+    for k in range(n):
+        for i in range(m):
+            # the leader and the followers already moved at sample k, and the later followers
+            # where they are now (so that holding stays admissible for them)
+            fixed = np.vstack([lead[k][None], out[:i, k], prev[i + 1:]])
+            out[i, k] = _choose(prev[i], planned[i, k], fixed, step, terrain, cfg)
+        prev = out[:, k].copy()
+    return out
+
+
+def _admissible_all(allp: np.ndarray, terrain, cfg) -> bool:
+    q = allp.reshape(-1, 3)
+    agl = q[:, 2] - terrain.height_at(q[:, 0], q[:, 1])
+    if agl.min() < cfg.min_agl:
+        return False
+    u = allp.shape[0]
+    for a in range(u):
+        for b in range(a + 1, u):
+            if np.min(np.sum((allp[a] - allp[b]) ** 2, axis=1)) < cfg.sep ** 2:
+                return False
+    return True
+
+
+def _choose(prev, target, fixed, step, terrain, cfg) -> np.ndarray:
+    """First admissible move of one follower for one sample (see :func:`formation` Notes 6)."""
+    d = target - prev
+    n = float(np.linalg.norm(d))
+    first = prev + d * (step / n) if n > step else target.copy()
+    climbed = first.copy()
+    climbed[2] = max(first[2], float(terrain.height_at(first[0], first[1])) + cfg.z_floor)
+    cands = np.vstack([first[None], climbed[None]])
+    ok = _admissible(cands, fixed, terrain, cfg)
+    if ok[0]:
+        return first
+    if ok[1]:
+        return climbed
+    rest = np.vstack([prev[None], prev[None] + step * _ESCAPE])
+    ok = _admissible(rest, fixed, terrain, cfg)
+    if not ok.any():
+        raise InfeasibleError(f"a follower near ({prev[0]:.0f}, {prev[1]:.0f}, {prev[2]:.0f}) m "
+                              "has no move keeping min_separation_m and min_agl_m", "formation")
+    good = rest[ok]
+    return good[np.argmin(((good - target) ** 2).sum(axis=1))]
+
+
+def _admissible(c: np.ndarray, fixed: np.ndarray, terrain, cfg) -> np.ndarray:
+    agl = c[:, 2] - terrain.height_at(c[:, 0], c[:, 1])
+    d2 = ((c[:, None, :] - fixed[None, :, :]) ** 2).sum(axis=2).min(axis=1)
+    return (agl >= cfg.min_agl) & (d2 >= cfg.sep ** 2)
+
+
+# ---------------------------------------------------------------------------------------------
+# output
+
+
+def _result(t: np.ndarray, pos: np.ndarray, terrain, cfg) -> Formation:
+    """Tracks with AGL, gray level and recommended speed; measured minimum separation."""
+    u, n, _ = pos.shape
+    q = pos.reshape(-1, 3)
+    agl = (q[:, 2] - terrain.height_at(q[:, 0], q[:, 1])).reshape(u, n)
+    dist = _clearance(terrain, q, cfg, cfg.sat).reshape(u, n)
+    min_sep = float("nan")
+    if u > 1:
+        pair = np.full((u, n), np.inf)
+        for a in range(u):
+            for b in range(a + 1, u):
+                dab = np.linalg.norm(pos[a] - pos[b], axis=1)
+                pair[a] = np.minimum(pair[a], dab)
+                pair[b] = np.minimum(pair[b], dab)
+        min_sep = float(pair.min())
+        dist = np.minimum(dist, np.maximum(pair - cfg.sep, 0.0))
+    rel = np.clip(dist / cfg.sat, 0.0, 1.0)
+    names = ["leader"] + [f"follower-{i}" for i in range(1, u)]
+    tracks = [Track(uav=names[a], t=t.copy(), xyz=pos[a].copy(), agl=agl[a].copy(),
+                    rel_speed=rel[a].copy(), speed_mps=rel[a] * cfg.vmax) for a in range(u)]
+    if u > 1:
+        log.info("formation: %d UAVs, %d samples (%.1f s), min separation %.1f m, min AGL %.1f m",
+                 u, n, float(t[-1]), min_sep, float(agl.min()))
+    return Formation(tracks=tracks, min_separation_m=min_sep)

@@ -1,0 +1,229 @@
+"""Formation stage: invariants (separation, AGL), shape keeping, deformation in a valley.
+
+References are independent of the code under test: analytic leader timing, the analytic leader
+frame of a straight or circular path, and invariant checkers that recompute distances and heights
+from the returned tracks with ``Terrain.height_at``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from fm2plan.errors import InputError
+from fm2plan.model import Grid, Path3D
+from fm2plan.stages import formation as fmod
+from fm2plan.stages.formation import formation
+from fm2plan.terrain import Terrain
+
+CELL = 10.0
+KW = dict(max_speed_mps=10.0, min_separation_m=40.0, min_agl_m=30.0, height_agl_m=60.0,
+          cycle_s=4.0, window_m=None, cell_z_m=10.0, saturation_m=30.0)
+
+
+def _terrain(H: np.ndarray) -> Terrain:
+    return Terrain.from_array(H, Grid("EPSG:32619", 0.0, 0.0, CELL, H.shape[0], H.shape[1]))
+
+
+def _path(xy: np.ndarray, terrain: Terrain, agl: float = 60.0) -> Path3D:
+    z = terrain.height_at(xy[:, 0], xy[:, 1]) + agl
+    xyz = np.column_stack([xy, z])
+    return Path3D(xyz=xyz, agl=np.full(len(z), agl), ideal=xyz.copy())
+
+
+def _line(x0, x1, y, n=161) -> np.ndarray:
+    x = np.linspace(x0, x1, n)
+    return np.column_stack([x, np.full_like(x, y)])
+
+
+def _triangle(s: float):
+    back = s * math.cos(math.radians(30.0))
+    return ((back, -s / 2, 0.0), (back, s / 2, 0.0))
+
+
+def _pyramid(s: float):
+    h = s / 2
+    return ((h, -h, -h), (h, h, -h), (s + h, -h, -h), (s + h, h, -h))
+
+
+# --- invariant checkers (recompute from the returned tracks) ----------------------------------
+
+
+def check_formation(f, terrain: Terrain, kw=KW) -> None:
+    t = f.tracks[0].t
+    assert np.all(np.diff(t) > 0)
+    for tr in f.tracks:
+        assert np.array_equal(tr.t, t), "tracks must share one time base"
+        assert tr.xyz.shape == (t.size, 3)
+        agl = tr.xyz[:, 2] - terrain.height_at(tr.xyz[:, 0], tr.xyz[:, 1])
+        assert agl.min() >= kw["min_agl_m"] - 1e-9, f"{tr.uav} below min_agl_m: {agl.min():.2f}"
+        np.testing.assert_allclose(tr.agl, agl, atol=1e-9)
+        assert np.all((tr.rel_speed >= 0) & (tr.rel_speed <= 1))
+        np.testing.assert_allclose(tr.speed_mps, tr.rel_speed * kw["max_speed_mps"])
+        step = np.linalg.norm(np.diff(tr.xyz, axis=0), axis=1) / np.diff(t)
+        assert step.max() <= fmod.CATCH_UP * kw["max_speed_mps"] * (1 + 1e-9) + 1e-9
+    if len(f.tracks) > 1:
+        dmin = min_pairwise(f)
+        assert dmin >= kw["min_separation_m"] - 1e-9, f"separation {dmin:.2f} m"
+        assert f.min_separation_m == pytest.approx(dmin)
+
+
+def min_pairwise(f) -> float:
+    pos = np.stack([tr.xyz for tr in f.tracks])
+    d = np.inf
+    for a in range(len(pos)):
+        for b in range(a + 1, len(pos)):
+            d = min(d, float(np.linalg.norm(pos[a] - pos[b], axis=1).min()))
+    return d
+
+
+def frame_targets(lead: np.ndarray, heading: np.ndarray, off) -> np.ndarray:
+    """Undeformed positions of the followers, shape (m, n, 3), from an analytic heading (n, 2)."""
+    out = []
+    for b, r, u in off:
+        right = np.column_stack([heading[:, 1], -heading[:, 0]])
+        xy = lead[:, :2] - b * heading + r * right
+        out.append(np.column_stack([xy, lead[:, 2] + u]))
+    return np.stack(out)
+
+
+# --- tests ------------------------------------------------------------------------------------
+
+
+def test_leader_only_timing_is_analytic():
+    # flat ground, 45 m up, min_agl 30, saturation 30: W = 15/30 = 0.5 everywhere
+    terrain = _terrain(np.zeros((120, 40)))
+    leader = _path(_line(100.0, 1000.0, 200.0), terrain, agl=45.0)
+    f = formation(leader, terrain, offsets=(), **KW)
+    assert [tr.uav for tr in f.tracks] == ["leader"]
+    assert math.isnan(f.min_separation_m)
+    tr = f.tracks[0]
+    x_ref = np.minimum(100.0 + 0.5 * KW["max_speed_mps"] * tr.t, 1000.0)
+    np.testing.assert_allclose(tr.xyz[:, 0], x_ref, atol=1e-6)
+    np.testing.assert_allclose(tr.xyz[:, 1:], [[200.0, 45.0]] * len(tr.t), atol=1e-9)
+    np.testing.assert_allclose(tr.rel_speed, 0.5, atol=1e-12)
+    np.testing.assert_allclose(tr.speed_mps, 5.0, atol=1e-12)
+    assert tr.t[-1] >= 900.0 / 5.0
+    check_formation(f, terrain)
+
+
+@pytest.mark.parametrize("curved", [False, True])
+def test_open_terrain_keeps_shape(curved):
+    spacing = 100.0
+    off = _triangle(spacing)
+    terrain = _terrain(np.zeros((160, 160)))
+    if curved:  # counter-clockwise arc of radius 500 m around (800, 800)
+        a = np.linspace(-math.pi / 2, 0.35 * math.pi, 400)
+        xy = np.column_stack([800 + 500 * np.cos(a), 800 + 500 * np.sin(a)])
+    else:
+        xy = _line(200.0, 1400.0, 800.0)
+    f = formation(_path(xy, terrain), terrain, offsets=off, **KW)
+    check_formation(f, terrain)
+    lead = f.tracks[0].xyz
+    if curved:
+        r = lead[:, :2] - 800.0
+        heading = np.column_stack([-r[:, 1], r[:, 0]]) / np.linalg.norm(r, axis=1)[:, None]
+    else:
+        heading = np.tile([1.0, 0.0], (len(lead), 1))
+    ref = frame_targets(lead, heading, off)
+    got = np.stack([tr.xyz for tr in f.tracks[1:]])
+    moving = np.linalg.norm(np.diff(lead, axis=0), axis=1) > 0
+    sel = np.nonzero(moving)[0][2 * 5:]        # after a 2-cycle transient, while the leader flies
+    err = np.linalg.norm(got[:, sel] - ref[:, sel], axis=2)
+    rms = float(np.sqrt((err ** 2).mean()))
+    assert rms < 0.1 * spacing, f"RMS offset error {rms:.1f} m"
+    if not curved:
+        assert rms < 1.0
+
+
+def test_fm2_path_matches_straight_shortcut(monkeypatch):
+    """In open terrain the FM² geodesic is (to a fraction of a cell) the straight shortcut."""
+    terrain = _terrain(np.zeros((140, 60)))
+    leader = _path(_line(200.0, 900.0, 300.0, n=71), terrain)
+    off = _triangle(100.0)
+    fast = formation(leader, terrain, offsets=off, **KW)
+    monkeypatch.setattr(fmod, "_SHORTCUT", False)
+    slow = formation(leader, terrain, offsets=off, **KW)
+    check_formation(slow, terrain)
+    for a, b in zip(fast.tracks[1:], slow.tracks[1:]):
+        assert np.abs(a.xyz - b.xyz).max() < 0.5 * CELL
+
+
+def test_valley_deforms_and_recovers():
+    # a 100 m wide valley between 200 m cliffs for x in [800, 1200]; the formation is 120 m wide
+    g = Grid("EPSG:32619", 0.0, 0.0, CELL, 200, 60)
+    X, Y = g.mesh()
+    H = np.where((X >= 800) & (X <= 1200) & (np.abs(Y - 300) > 50), 200.0, 0.0)
+    terrain = Terrain.from_array(H, g)
+    spacing = 120.0
+    f = formation(_path(_line(200.0, 1800.0, 300.0), terrain), terrain,
+                  offsets=_triangle(spacing), **KW)
+    check_formation(f, terrain)
+    lead, f1, f2 = (tr.xyz for tr in f.tracks)
+    spread = np.hypot(f1[:, 0] - f2[:, 0], f1[:, 1] - f2[:, 1])
+    before = lead[:, 0] < 700
+    inside = (np.minimum(f1[:, 0], f2[:, 0]) > 820) & (lead[:, 0] < 1180)
+    after = np.minimum(f1[:, 0], f2[:, 0]) > 1200 + spacing
+    assert inside.sum() > 10 and after.sum() > 10
+    np.testing.assert_allclose(spread[before], spacing, rtol=0.02)
+    assert spread[inside].max() < 0.7 * spacing       # shrinks inside (100 m valley, walls)
+    np.testing.assert_allclose(spread[after], spacing, rtol=0.05)   # and recovers
+    # the followers stay in the valley (between the cliffs), not over them
+    for p in (f1, f2):
+        assert np.all(np.abs(p[inside, 1] - 300.0) < 50.0)
+
+
+def test_pyramid_followers_stay_below_leader():
+    terrain = _terrain(np.zeros((150, 60)))
+    leader = _path(_line(300.0, 1200.0, 300.0, n=91), terrain)
+    f = formation(leader, terrain, offsets=_pyramid(100.0), **KW)
+    check_formation(f, terrain)
+    assert len(f.tracks) == 5
+    zl = f.tracks[0].xyz[:, 2]
+    for tr in f.tracks[1:]:
+        dz = tr.xyz[:, 2] - zl
+        assert dz.max() < 0.0          # below the leader at every sample
+        assert dz.mean() < -5.0
+
+
+def _bumps(seed: int, shape=(120, 70)) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    X, Y = np.meshgrid(np.arange(shape[0]) * CELL, np.arange(shape[1]) * CELL, indexing="ij")
+    H = np.zeros(shape)
+    for _ in range(5):
+        cx, cy = rng.uniform(0, shape[0] * CELL), rng.uniform(0, shape[1] * CELL)
+        H += rng.uniform(20, 90) * np.exp(-((X - cx) ** 2 + (Y - cy) ** 2) / (2 * 120.0 ** 2))
+    return H
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), shape=st.sampled_from(["line", "triangle", "pyramid"]),
+       bend=st.floats(-0.6, 0.6))
+def test_invariants_on_random_terrain(seed, shape, bend):
+    terrain = _terrain(_bumps(seed))
+    # a curving leader path (a U-ish turn for large |bend|) at 60 m above the ground
+    a = np.linspace(0.0, 1.0, 120)
+    xy = np.column_stack([250 + 700 * a, 350 + 250 * bend * np.sin(math.pi * a * 1.5)])
+    off = {"line": ((100.0, 0.0, 0.0), (200.0, 0.0, 0.0)), "triangle": _triangle(100.0),
+           "pyramid": _pyramid(100.0)}[shape]
+    f = formation(_path(xy, terrain), terrain, offsets=off, **KW)
+    assert len(f.tracks) == 1 + len(off)
+    check_formation(f, terrain)
+
+
+def test_rejects_bad_inputs():
+    terrain = _terrain(np.zeros((60, 40)))
+    leader = _path(_line(100.0, 400.0, 200.0, n=31), terrain)
+    with pytest.raises(InputError, match="min_separation_m"):
+        formation(leader, terrain, offsets=((20.0, 0.0, 0.0),), **KW)
+    one = Path3D(xyz=leader.xyz[:1], agl=leader.agl[:1], ideal=leader.ideal[:1])
+    with pytest.raises(InputError):
+        formation(one, terrain, offsets=(), **KW)
+    with pytest.raises(InputError, match="window_m"):
+        formation(leader, terrain, offsets=_triangle(100.0), **{**KW, "window_m": 5.0})
+    with pytest.raises(InputError, match="height_agl_m"):
+        formation(leader, terrain, offsets=(), **{**KW, "min_agl_m": 70.0})
