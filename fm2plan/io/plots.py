@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from ..model import Formation, Path2D, Path3D, Zones
+from ..model import TRANSIT, Formation, Path2D, Path3D, Zones
 from .atomic import atomic_path
 
 __all__ = ["plot_3d", "plot_distances", "plot_mission", "plot_profile", "plot_speeds"]
@@ -31,7 +31,7 @@ def _figure(size=(8.0, 6.0)):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=size, dpi=DPI)
+    fig = Figure(figsize=size, dpi=DPI, layout="constrained")
     FigureCanvasAgg(fig)
     return fig
 
@@ -43,6 +43,21 @@ def _save(fig, path, overwrite: bool) -> None:
 
 def _km(v):
     return np.asarray(v, dtype=np.float64) / 1000.0
+
+
+def _plot_zigzag(ax, zigzag: Path2D) -> None:
+    """Transects solid, transits (kind TRANSIT at the segment's first vertex) dashed."""
+    from matplotlib.collections import LineCollection
+
+    xy = _km(zigzag.xy)
+    segs = np.stack([xy[:-1], xy[1:]], axis=1)
+    transit = np.asarray(zigzag.kind)[:-1] == TRANSIT
+    if (~transit).any():
+        ax.add_collection(LineCollection(segs[~transit], colors="#ffbf00", linewidths=0.9,
+                                         label="zigzag"))
+    if transit.any():
+        ax.add_collection(LineCollection(segs[transit], colors="#ffbf00", linewidths=0.7,
+                                         linestyles="dashed", label="transit"))
 
 
 def plot_mission(path_png: str | os.PathLike, terrain, prob=None, zones: Zones | None = None,
@@ -92,9 +107,8 @@ def plot_mission(path_png: str | os.PathLike, terrain, prob=None, zones: Zones |
             if len(a) >= 2:
                 ax.plot(_km(a[:, 0]), _km(a[:, 1]), color="w", ls="--", lw=1.2,
                         label="medial axis" if k == 0 else None)
-    if zigzag is not None and len(zigzag.xy):
-        ax.plot(_km(zigzag.xy[:, 0]), _km(zigzag.xy[:, 1]), color="#ffbf00", lw=0.8,
-                label="zigzag")
+    if zigzag is not None and len(zigzag.xy) >= 2:
+        _plot_zigzag(ax, zigzag)
     tracks: list[Any] = list(formation.tracks) if formation is not None else []
     if not tracks and leader is not None:
         tracks = [leader]
@@ -105,6 +119,7 @@ def plot_mission(path_png: str | os.PathLike, terrain, prob=None, zones: Zones |
     ax.set_xlim(extent[0], extent[1])
     ax.set_ylim(extent[2], extent[3])
     ax.set_aspect("equal")
+    ax.ticklabel_format(useOffset=False, style="plain")
     ax.set_xlabel("x (km, planning CRS)")
     ax.set_ylabel("y (km)")
     ax.set_title(title or "mission")
@@ -148,6 +163,8 @@ def plot_3d(path_png: str | os.PathLike, terrain, formation: Formation | None = 
         xyz = np.asarray(tr.xyz)
         ax.plot(_km(xyz[:, 0]), _km(xyz[:, 1]), xyz[:, 2], color=_COLORS[k % len(_COLORS)],
                 lw=1.2, label=getattr(tr, "uav", "leader"))
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.get_major_formatter().set_useOffset(False)
     ax.set_xlabel("x (km)")
     ax.set_ylabel("y (km)")
     ax.set_zlabel("altitude (m)")
