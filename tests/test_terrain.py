@@ -257,23 +257,25 @@ def _utm_grid(cell=30.0, n=(200, 160)) -> Grid:
 
 
 def _gaussian_poc_lonlat(write_tif, mu, sig, name="poc.tif", scale=255, res=0.0004,
-                         dtype="uint8"):
+                         dtype="uint8", lon360=False):
     """A Gaussian defined in UTM metres, sampled on an EPSG:4326 raster as mass per pixel."""
     lon0, lat0 = to_crs(UTM19, "EPSG:4326", [X0], [Y0])
-    t = from_origin(float(lon0[0]) - 0.05, float(lat0[0]) + 0.035, res, res)
+    shift = 360.0 if lon360 else 0.0
+    t = from_origin(float(lon0[0]) - 0.05 + shift, float(lat0[0]) + 0.035, res, res)
     rows, cols = int(0.07 / res), int(0.1 / res)
     lon, lat = pixel_centres(t, (rows, cols))
-    x, y = to_crs("EPSG:4326", UTM19, lon, lat)
+    x, y = to_crs("EPSG:4326", UTM19, lon - shift, lat)
     dens = np.exp(-0.5 * (((x - mu[0]) / sig[0]) ** 2 + ((y - mu[1]) / sig[1]) ** 2))
     v = dens * np.cos(np.radians(lat))
     v = scale * v / v.max()
     return write_tif(name, v, "EPSG:4326", t, dtype=dtype), t
 
 
-def test_probability_raster_reprojection_keeps_the_centroid(write_tif):
+@pytest.mark.parametrize("lon360", [False, True])
+def test_probability_raster_reprojection_keeps_the_centroid(write_tif, lon360):
     mu = (X0 + 400.0, Y0 - 250.0)
     sig = (500.0, 300.0)
-    path, _ = _gaussian_poc_lonlat(write_tif, mu, sig, dtype="float32")
+    path, _ = _gaussian_poc_lonlat(write_tif, mu, sig, dtype="float32", lon360=lon360)
     g = _utm_grid()
     p = read_probability_raster(path, g)
     assert p.shape == g.shape and p.dtype == np.float64
