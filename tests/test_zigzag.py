@@ -29,7 +29,8 @@ CASES = {
     "three": (from_gaussians([[800, 900], [3000, 1000], [1900, 3000]],
                              [[300, 100], [250, 110], [280, 90]], [10, 60, 135], [1, 1, 1]),
               0.8, 80.0),
-    "arc": (_arc(), 0.85, 80.0),
+    "arc": (_arc(), 0.85, 80.0),                      # half-width / radius ≈ 0.1
+    "wide_arc": (_arc(radial=140.0), 0.85, 80.0),     # ≈ 0.17: lanes fan out on the convex side
 }
 
 
@@ -125,8 +126,9 @@ def test_tight_bend_transects_are_trimmed_not_crossing():
     assert len(zs.zones) == 1
     path = zigzag(zs, spacing_m=80.0)
     assert transects_cross(path) == []
+    # the fan-out on the outside of the bend is filled by extra lanes
     area_frac, poa_frac = swath_coverage(path.xy, 80.0, GRID, zs.labels, mixture_grid(m, GRID))
-    assert area_frac > 0.9 and poa_frac > 0.9
+    assert area_frac >= 0.98 and poa_frac >= 0.98
 
 
 # ------------------------------------------------------------------------- order, brute force

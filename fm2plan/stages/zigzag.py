@@ -24,6 +24,7 @@ __all__ = ["zigzag"]
 
 EXACT_MAX_ZONES = 8      # exact (Held–Karp) zone order up to this many zones, greedy + 2-opt beyond
 GAP_TOLERANCE = 1.25     # insert transects where neighbours are farther apart than this × spacing
+FAN_FRACTION = 0.5       # curved axes: lane gap = spacing at this fraction of the convex-side arm
 _TRIM_MARGIN = 0.05      # crossing transects are cut this many cells short of their crossing
 
 
@@ -58,14 +59,19 @@ def zigzag(zones: Zones, *, spacing_m: float, start_xy=None) -> Path2D:
 
     1. Stations at equal arc-length steps ``spacing`` along the axis, centred: ``n = ceil(L/s)``
        stations with the first and last at ``(L - (n-1) s)/2`` (≤ s/2) from the axis ends.
+       On a curved axis (curvature κ) the transects fan out on the convex side, where lanes
+       ``u`` out from the axis are ``s (1 + κ u)`` apart. The steps are therefore equal in the
+       weighted arc length ``∫ (1 + 0.5 |κ| ℓ_convex) ds`` (ℓ_convex: the convex-side arm), so
+       the lane gap equals ``s`` half-way out on the convex side: the slivers left between
+       lanes shrink from about ``w/(4R)`` to ``w/(16R)`` of the area (half-width w, radius R)
+       for about ``w/(2R)`` more transect length. On a straight axis this is plain arc length.
     2. Transect through each station along the local normal of the axis; each arm ends where the
        zone ends: march at 1/4 cell along the normal on the bilinear interpolation of the zone's
        indicator (``labels == label``) and bisect its 0.5 crossing (sub-cell, the same boundary
        as the zone outline). A station outside its zone gives no transect.
-    3. On a curved axis the transects fan out on the convex side: where two neighbours are
-       farther apart than ``1.25 s`` (greatest distance of an end of one from the other's line)
-       extra stations are inserted evenly between them (a deviation from strictly equal steps
-       that keeps the lane gap ≤ s; straight axes are unaffected).
+    3. Safety net for sharp bends: where two neighbours are still farther apart than
+       ``1.25 s`` (greatest distance of an end of one from the other's line) extra stations are
+       inserted evenly between them (straight axes are unaffected).
     4. Transects that cross (concave side) are both cut 0.05 cell short of the crossing, until
        no two cross.
     5. The ends are joined alternately (boustrophedon). A zone can be flown in four ways:
@@ -237,14 +243,23 @@ def _zone_transects(zmask: np.ndarray, axis_xy: np.ndarray, grid, spacing: float
     if L <= 0:
         ax = np.vstack([ax[:1], ax[:1] + [1e-6, 0.0]])
         L = 1e-6
-    n = max(1, int(np.ceil(L / sp - 1e-9)))
-    st = (L - (n - 1) * sp) / 2.0 + sp * np.arange(n)
     h = max(0.5, min(max(sp, L / 6.0), L / 4.0))
 
     def build(st):
         c, nr = _stations(ax, st, h)
         arms = np.column_stack([_march(ind, c, nr, max_len), _march(ind, c, -nr, max_len)])
         return c, nr, arms
+
+    # step 1: equal steps of a fan-weighted arc length (plain arc length on a straight axis)
+    sf = np.linspace(0.0, L, max(2, int(np.ceil(L)) + 1))
+    _, nf, af = build(sf)
+    theta = np.unwrap(np.arctan2(-nf[:, 0], nf[:, 1]))         # tangent = normal turned -90°
+    kappa = np.gradient(theta, sf) if len(sf) > 2 else np.zeros_like(sf)
+    fan = 1.0 + FAN_FRACTION * np.maximum(0.0, np.maximum(kappa * af[:, 1], -kappa * af[:, 0]))
+    sigma = np.concatenate([[0.0], np.cumsum(0.5 * (fan[1:] + fan[:-1]) * np.diff(sf))])
+    total = sigma[-1]
+    n = max(1, int(np.ceil(total / sp - 1e-9)))
+    st = np.interp((total - (n - 1) * sp) / 2.0 + sp * np.arange(n), sigma, sf)
 
     c, nr, arms = build(st)
     for _ in range(3):                                      # step 3: fill fan-out gaps
