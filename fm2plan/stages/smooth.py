@@ -45,7 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fm2plan.errors import InfeasibleError, InputError, MissionError
-from fm2plan.model import Path2D, Path3D
+from fm2plan.model import TRANSECT, Path2D, Path3D
 from fm2plan.terrain import Terrain
 
 log = logging.getLogger(__name__)
@@ -58,6 +58,8 @@ _MAX_RADIUS_FRACTION = 0.45
 _PIECE_CELLS = 160
 # Densification step of the 2D path, in cells.
 _DENSIFY_CELLS = 0.5
+# Turns are moved out along the transects by this fraction of the tube radius (see _turn_margins).
+_TURN_MARGIN = 1.0
 # A vertex turning by more than this is a corner (joins between pieces keep away from corners).
 _CORNER_DEG = 10.0
 
@@ -129,14 +131,21 @@ def smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: fl
        (bilinear), the *ideal* path (paper step 7).
     2. Tube radius ``r`` (capped, see above); vertical semi-axis ``rz = min(r, height_agl_m -
        min_agl_m)`` but at least 1.5 ``cell_z_m``, so the part of the tube that is free of the
-       ground is centred on the desired height over flat ground.
-    3. A lattice in z from the lowest ideal point minus ``rz`` to the highest plus ``rz`` (plus a
-       cell of margin each side): ``nz`` levels.
+       ground is centred on the desired height over flat ground. The saturation used is at least
+       ``r``: with a smaller one ``W`` has a flat top across the tube and the path drifts
+       sideways on it, off the transects (a coverage loss). The tube's centre line is the ideal
+       path with every turn moved out by ``r`` along its transects (FM² rounds turns inside the
+       tube; without the margin the path would turn before the transect ends), raised where
+       needed to one ``cell_z_m`` above the free floor (step 4b).
+    3. A lattice in z from the lowest centre-line point minus ``rz`` to the highest plus ``rz``
+       (plus a cell of margin each side): ``nz`` levels.
     4. Cut the path into pieces (module notes). For each piece, in its own bounding region:
-       a. tube = the ideal voxels dilated by the ellipsoid of semi-axes ``(r, r, rz)`` (a sparse
-          binary dilation: ideal voxels ⊕ ellipsoid offsets), made face-connected along the path;
-       b. obstacles = voxels below ``max(ground over the 3×3 cells around) + min_agl_m`` (the
-          3×3 maximum bounds the bilinear ground anywhere within the cell);
+       a. tube = the voxels within the ellipsoid of semi-axes ``(r, r, rz)`` around some
+          centre-line point (a sparse dilation, exact in metres: the same as a distance transform with
+          sampling ``(cell, cell, cell_z × r / rz)``), plus the centre line's own voxels made
+          face-connected;
+       b. obstacles = voxels below the highest bilinear ground over their cell's footprint plus
+          ``min_agl_m``;
        c. ``W`` = :func:`fm2plan.fm2.velocity_map` of the free voxels with the tube as mask (the
           tube wall and the ground are the obstacles), ``D`` = :func:`fm2plan.fm2.arrival_map`
           from the piece's end point with ``stop_at`` its start, and the geodesic
@@ -157,7 +166,8 @@ def smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: fl
 
 def _smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: float,
             cell_z_m: float, tube_radius_m: float, saturation_m: float,
-            piece_cells: float = _PIECE_CELLS) -> tuple[Path3D, dict]:
+            piece_cells: float = _PIECE_CELLS, turn_margin: float = _TURN_MARGIN,
+            saturate_at_radius: bool = True) -> tuple[Path3D, dict]:
     """:func:`smooth` plus a dict of diagnostics (radius used, regions, voxel counts, raises)."""
     t0 = time.perf_counter()
     _check_params(height_agl_m, min_agl_m, cell_z_m, tube_radius_m, saturation_m)
@@ -166,42 +176,51 @@ def _smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: f
     cz = float(cell_z_m)
     H = float(height_agl_m)
     Hmin = float(min_agl_m)
-    xy = _check_path(path, terrain)
+    xy, kind = _check_path(path, terrain)
 
-    # 1. densify and lift
-    dense, corner_dist, s = _densify(xy, _DENSIFY_CELLS * cell)
-    ground = terrain.height_at(dense[:, 0], dense[:, 1])
-    ideal = np.column_stack([dense, ground + H])
+    # 1. densify and lift: the ideal path
+    dense0, _, _ = _densify(xy, _DENSIFY_CELLS * cell)
+    ideal = np.column_stack([dense0, terrain.height_at(dense0[:, 0], dense0[:, 1]) + H])
 
-    # 2. tube radii
+    # 2. tube radii, saturation, turn margins and the tube's centre line
     r = _tube_radius(float(tube_radius_m), float(path.spacing_m), cell)
     rz = max(min(r, H - Hmin), 1.5 * cz)
+    sat = max(float(saturation_m), r) if saturate_at_radius else float(saturation_m)
+    hmax3 = _HeightMax3(terrain)
+    margin = turn_margin * r
+    xyc = _turn_margins(xy, kind, margin, terrain.grid) if margin > 0 else xy
+    dense, corner_dist, s = _densify(xyc, _DENSIFY_CELLS * cell)
+    zc = terrain.height_at(dense[:, 0], dense[:, 1]) + H
+    ii = np.clip(np.rint((dense[:, 0] - grid.x0) / cell).astype(np.intp), 0, grid.nx - 1)
+    jj = np.clip(np.rint((dense[:, 1] - grid.y0) / cell).astype(np.intp), 0, grid.ny - 1)
+    i0, j0 = int(ii.min()), int(jj.min())
+    floor = hmax3.crop(i0, int(ii.max()) + 1, j0, int(jj.max()) + 1)[ii - i0, jj - j0]
+    centre = np.column_stack([dense, np.maximum(zc, floor + Hmin + cz)])
 
     # 3. the z lattice (every piece crops it)
-    z0 = cz * math.floor((ideal[:, 2].min() - rz - cz) / cz)
-    nz = int(math.ceil((ideal[:, 2].max() + rz + cz - z0) / cz)) + 1
+    z0 = cz * math.floor((centre[:, 2].min() - rz - cz) / cz)
+    nz = int(math.ceil((centre[:, 2].max() + rz + cz - z0) / cz)) + 1
     log.info("smooth: lattice %d×%d cells of %g m, nz=%d levels of %g m from z=%g m",
              grid.nx, grid.ny, cell, nz, cz, z0)
 
     # 4. pieces
     ext = r + 2.0 * max(cell, cz)
     breaks = _breaks(s, corner_dist, piece_cells * cell, 2.0 * ext)
-    hmax3 = _HeightMax3(terrain)
-    info = {"tube_radius_m": r, "tube_radius_z_m": rz, "nz": nz, "z0": z0, "pieces": len(breaks) - 1,
+    info = {"saturation_m": sat, "turn_margin_m": margin, "tube_radius_m": r, "tube_radius_z_m": rz, "nz": nz, "z0": z0, "pieces": len(breaks) - 1,
             "regions": [], "tube_voxels": 0, "region_voxels": 0}
     pieces = []
-    start = _column_point(ideal[0], terrain, hmax3, H, Hmin, rz)
+    start = _column_point(centre[0], terrain, hmax3, H, Hmin, rz)
     last = len(s) - 1
     for a, b in zip(breaks[:-1], breaks[1:]):
         # plan past the join (overshoot) and cut there, so the path is not pinned at the join
         gi = last if b == last else min(int(np.searchsorted(s, s[b] + ext)), last)
         lo = int(np.searchsorted(s, s[a] - ext, side="left"))
         hi = int(np.searchsorted(s, s[gi] + ext, side="right"))
-        goal = _column_point(ideal[gi], terrain, hmax3, H, Hmin, rz)
-        pts, reg, ntube = _plan_piece(ideal[lo:hi], start, goal, terrain, hmax3, z0=z0, nz=nz,
-                                      cz=cz, r=r, rz=rz, min_agl_m=Hmin, saturation_m=float(saturation_m))
+        goal = _column_point(centre[gi], terrain, hmax3, H, Hmin, rz)
+        pts, reg, ntube = _plan_piece(centre[lo:hi], start, goal, terrain, hmax3, z0=z0, nz=nz,
+                                      cz=cz, r=r, rz=rz, min_agl_m=Hmin, saturation_m=sat)
         if b != last:
-            pts = _cut_at(pts, ideal[b], ideal[b + 1] - ideal[b - 1], ext)
+            pts = _cut_at(pts, centre[b], centre[b + 1] - centre[b - 1], ext)
         info["regions"].append(reg)
         info["tube_voxels"] += ntube
         info["region_voxels"] += reg.size
@@ -244,15 +263,19 @@ def _check_params(height_agl_m, min_agl_m, cell_z_m, tube_radius_m, saturation_m
         raise MissionError(f"must be < flight.height_agl_m ({height_agl_m:g})", "flight.min_agl_m")
 
 
-def _check_path(path: Path2D, terrain: Terrain) -> np.ndarray:
+def _check_path(path: Path2D, terrain: Terrain) -> tuple[np.ndarray, np.ndarray]:
     xy = np.asarray(path.xy, dtype=float)
     if xy.ndim != 2 or xy.shape[1] != 2 or len(xy) < 2:
         raise InputError(f"zigzag path must be an (n >= 2, 2) array of vertices, got shape {xy.shape}",
                          "smooth")
     if not np.all(np.isfinite(xy)):
         raise InputError("zigzag path has non-finite vertices", "smooth")
+    kind = np.asarray(path.kind).reshape(-1)
+    if kind.shape != (len(xy),):
+        kind = np.full(len(xy), TRANSECT, np.int8)
     keep = np.concatenate([[True], np.any(np.diff(xy, axis=0) != 0, axis=1)])
     xy = xy[keep]
+    kind = kind[keep]
     if len(xy) < 2:
         raise InputError("zigzag path has zero length", "smooth")
     inside = terrain.grid.contains(xy[:, 0], xy[:, 1])
@@ -262,7 +285,7 @@ def _check_path(path: Path2D, terrain: Terrain) -> np.ndarray:
                          "terrain grid", "smooth")
     if not np.all(np.isfinite(terrain.height)):
         raise InputError("terrain heights are not all finite", "smooth")
-    return xy
+    return xy, kind
 
 
 def _tube_radius(radius_m: float, spacing_m: float, cell: float) -> float:
@@ -324,6 +347,37 @@ def _densify(xy: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray, np.nd
     k = np.clip(np.searchsorted(sc, s), 1, len(sc) - 1)
     corner_dist = np.minimum(np.abs(s - sc[k - 1]), np.abs(sc[k] - s))
     return dense, corner_dist, s
+
+
+def _turn_margins(xy: np.ndarray, kind: np.ndarray, margin: float, grid) -> np.ndarray:
+    """The zigzag with every turn moved ``margin`` metres out along its transect.
+
+    FM² rounds a turn inside the tube, so the smoothed path would turn before the end of each
+    transect and miss the sweep of its end. Every vertex where a transect meets a transit (the
+    path's first and last vertices excepted) is pushed along the transect, away from it, by
+    ``margin`` (less where that would leave the grid).
+    """
+    out = xy.copy()
+    n = len(xy)
+    xmin, ymin, xmax, ymax = grid.bounds
+    for v in range(1, n - 1):
+        before, after = kind[v - 1] == TRANSECT, kind[v] == TRANSECT
+        if before == after:
+            continue
+        a, b = (xy[v - 1], xy[v]) if before else (xy[v + 1], xy[v])   # transect a -> b (= vertex)
+        d = b - a
+        L = math.hypot(d[0], d[1])
+        if L <= 0:
+            continue
+        u = d / L
+        m = margin
+        for k, (lo_, hi_) in enumerate(((xmin, xmax), (ymin, ymax))):
+            if u[k] > 1e-12:
+                m = min(m, (hi_ - 1e-6 - b[k]) / u[k])
+            elif u[k] < -1e-12:
+                m = min(m, (lo_ + 1e-6 - b[k]) / u[k])
+        out[v] = b + max(m, 0.0) * u
+    return out
 
 
 def _breaks(s: np.ndarray, corner_dist: np.ndarray, max_len: float, min_clear: float) -> list[int]:
@@ -391,31 +445,42 @@ def _resample(p: np.ndarray, step: float) -> np.ndarray:
 
 
 class _HeightMax3:
-    """Ground maximum over the 3×3 cells around each cell, computed lazily on crops."""
+    """Highest bilinear ground over each cell's footprint (the square of side ``cell`` around it).
+
+    The bilinear surface is bilinear on each quarter of the footprint, so its maximum there is at
+    a corner of the quarter: the cell centre, the four edge midpoints (means of two heights) and
+    the four footprint corners (means of four). Computed on crops, on demand.
+    """
 
     def __init__(self, terrain: Terrain):
         self.h = terrain.height
 
     def crop(self, i0: int, i1: int, j0: int, j1: int) -> np.ndarray:
-        """(i1-i0, j1-j0) array of the 3×3 maximum for cells [i0:i1, j0:j1]."""
-        from scipy import ndimage
-
+        """(i1-i0, j1-j0) float64 array of the footprint maxima for cells [i0:i1, j0:j1], metres."""
         nx, ny = self.h.shape
-        a0, a1 = max(i0 - 1, 0), min(i1 + 1, nx)
-        b0, b1 = max(j0 - 1, 0), min(j1 + 1, ny)
-        m = ndimage.maximum_filter(self.h[a0:a1, b0:b1], size=3, mode="nearest")
-        return m[i0 - a0:i0 - a0 + (i1 - i0), j0 - b0:j0 - b0 + (j1 - j0)]
+        ii = np.clip(np.arange(i0 - 1, i1 + 1), 0, nx - 1)
+        jj = np.clip(np.arange(j0 - 1, j1 + 1), 0, ny - 1)
+        p = self.h[np.ix_(ii, jj)]                     # padded by one cell, edges repeated
+        c = p[1:-1, 1:-1]
+        m = c.copy()
+        for di, dj in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+            np.maximum(m, 0.5 * (c + p[1 + di:p.shape[0] - 1 + di, 1 + dj:p.shape[1] - 1 + dj]), out=m)
+        for di in (-1, 1):
+            for dj in (-1, 1):
+                q = 0.25 * (c + p[1 + di:p.shape[0] - 1 + di, 1:-1] + p[1:-1, 1 + dj:p.shape[1] - 1 + dj]
+                            + p[1 + di:p.shape[0] - 1 + di, 1 + dj:p.shape[1] - 1 + dj])
+                np.maximum(m, q, out=m)
+        return m
 
     def at(self, i: int, j: int) -> float:
-        nx, ny = self.h.shape
-        return float(self.h[max(i - 1, 0):i + 2, max(j - 1, 0):j + 2].max())
+        return float(self.crop(i, i + 1, j, j + 1)[0, 0])
 
 
 def _column_point(p: np.ndarray, terrain: Terrain, hmax3: _HeightMax3, H: float, Hmin: float,
                   rz: float) -> np.ndarray:
     """A start/end/join point: (x, y) of ``p``, z at the middle of the free part of its tube column.
 
-    The tube spans ``ground + H ± rz``; the free part starts at ``max(3×3 ground) + Hmin``, so a
+    The tube spans ``ground + H ± rz``; the free part starts at the footprint's highest ground + ``Hmin``, so a
     point the terrain pushes below the minimum height is raised.
     """
     g = terrain.grid
@@ -429,21 +494,6 @@ def _column_point(p: np.ndarray, terrain: Terrain, hmax3: _HeightMax3, H: float,
 
 # ----------------------------------------------------------------------------------------------
 # the tube and one FM² piece
-
-
-def _ellipsoid_offsets(r: float, rz: float, cell: float, cz: float) -> np.ndarray:
-    """(m, 3) int offsets (di, dj, dk) of the voxels within the ellipsoid of semi-axes (r, r, rz)."""
-    ni = int(math.floor(r / cell + 1e-9))
-    nk = int(math.floor(rz / cz + 1e-9))
-    di, dj, dk = np.meshgrid(np.arange(-ni, ni + 1), np.arange(-ni, ni + 1), np.arange(-nk, nk + 1),
-                             indexing="ij")
-    q = np.zeros(di.shape)
-    if r > 0:
-        q += ((di * cell) ** 2 + (dj * cell) ** 2) / (r * r)
-    if rz > 0:
-        q += (dk * cz) ** 2 / (rz * rz)
-    inside = q <= 1.0 + 1e-9
-    return np.column_stack([di[inside], dj[inside], dk[inside]]).astype(np.intp)
 
 
 def _path_voxels(centre: np.ndarray, terrain: Terrain, z0: float, cz: float) -> np.ndarray:
@@ -517,19 +567,35 @@ def _tube_and_free(centre: np.ndarray, terrain: Terrain, hmax3: _HeightMax3, reg
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Boolean tube and ground-free voxels of a region, both of shape ``reg.shape``.
 
-    The tube is the sparse dilation of the path voxels by the ellipsoid (work ∝ tube voxels);
-    a voxel is free of the ground when its centre is at least ``min_agl_m`` above the highest
-    ground of the 3×3 cells around its column.
+    The tube is the union of the ellipsoids of semi-axes ``(r, r, rz)`` centred on the points
+    themselves (not on their voxels, so the free part of the tube is not biased by rounding), plus
+    the face-connected chain of the points' nearest voxels; it is built sparsely (work ∝ tube
+    voxels). A voxel is free of the ground when its centre is at least ``min_agl_m`` above the
+    highest bilinear ground over its cell's footprint.
     """
     g = terrain.grid
-    vox = _path_voxels(centre, terrain, z0, cz)
-    off = _ellipsoid_offsets(r, rz, g.cell, cz)
-    # also the face neighbours of the path voxels stay in the tube when the radius is tiny
-    idx = (vox[:, None, :] - np.array([reg.i0, reg.j0, reg.k0])[None, None, :] + off[None, :, :]).reshape(-1, 3)
-    inside = np.all((idx >= 0) & (idx < np.array(reg.shape)), axis=1)
-    idx = idx[inside]
+    lo = np.array([reg.i0, reg.j0, reg.k0])
+    shape = np.array(reg.shape)
     tube = np.zeros(reg.shape, dtype=bool)
-    tube[idx[:, 0], idx[:, 1], idx[:, 2]] = True
+    chain = _path_voxels(centre, terrain, z0, cz) - lo
+    ok = np.all((chain >= 0) & (chain < shape), axis=1)
+    tube[tuple(chain[ok].T)] = True
+    if r > 0 and rz > 0:
+        ni = int(math.floor(r / g.cell)) + 1
+        nk = int(math.floor(rz / cz)) + 1
+        box = np.stack(np.meshgrid(np.arange(-ni, ni + 1), np.arange(-ni, ni + 1), np.arange(-nk, nk + 1),
+                                   indexing="ij"), axis=-1).reshape(-1, 3)
+        h = np.array([g.cell, g.cell, cz])
+        org = np.array([g.x0, g.y0, z0])
+        for s in range(0, len(centre), 256):            # chunks bound the memory
+            c = centre[s:s + 256]
+            v = np.rint((c - org) / h).astype(np.intp)
+            cand = v[:, None, :] + box[None, :, :]
+            d = cand * h + org - c[:, None, :]
+            q = (d[..., 0] ** 2 + d[..., 1] ** 2) / (r * r) + d[..., 2] ** 2 / (rz * rz)
+            idx = cand[q <= 1.0] - lo
+            idx = idx[np.all((idx >= 0) & (idx < shape), axis=1)]
+            tube[tuple(idx.T)] = True
     m3 = hmax3.crop(reg.i0, reg.i0 + reg.shape[0], reg.j0, reg.j0 + reg.shape[1])
     zk = z0 + cz * (reg.k0 + np.arange(reg.shape[2]))
     free = zk[None, None, :] >= (m3 + min_agl_m)[:, :, None]

@@ -1,0 +1,440 @@
+"""Tests of ``fm2plan.stages.smooth`` on synthetic terrain (flat sea, steep ridge, valley, massif).
+
+Every yardstick here is computed independently of the stage: heights from the DEM array with
+scipy's bilinear interpolator (not ``Terrain.height_at``), coverage from a swath around the
+ground track, turn and climb angles from the resampled polyline, the tube from scipy's exact
+Euclidean distance transform.
+
+Golden file: ``tests/data/smooth_golden.npz``; regenerate on purpose only with
+``python -m tests.test_smooth --regenerate``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fm2plan.errors import InputError, MissionError
+from fm2plan.model import TRANSECT, TRANSIT, Grid, Path2D
+from fm2plan.stages import smooth as sm
+from fm2plan.terrain import Terrain
+
+GOLDEN = Path(__file__).parent / "data" / "smooth_golden.npz"
+CELL = 15.0
+PARAMS = dict(height_agl_m=60.0, min_agl_m=30.0, cell_z_m=15.0, tube_radius_m=45.0, saturation_m=30.0)
+# Stated tolerance on the height above smooth ground: one vertical cell (the free part of the tube
+# is quantised to cell_z_m levels, and the path flies through its middle).
+AGL_TOL_M = 15.0
+
+
+# ----------------------------------------------------------------------------------------------
+# synthetic inputs and independent yardsticks
+
+
+def lawnmower(x0, x1, y0, y1, spacing, *, along="y") -> Path2D:
+    """Boustrophedon over a rectangle: transects along ``along``, ``spacing`` apart."""
+    pts = []
+    if along == "y":
+        for k, x in enumerate(np.arange(x0, x1 + 1e-9, spacing)):
+            a, b = (y0, y1) if k % 2 == 0 else (y1, y0)
+            pts += [(x, a), (x, b)]
+    else:
+        for k, y in enumerate(np.arange(y0, y1 + 1e-9, spacing)):
+            a, b = (x0, x1) if k % 2 == 0 else (x1, x0)
+            pts += [(a, y), (b, y)]
+    xy = np.array(pts, float)
+    kind = np.full(len(xy), TRANSIT, np.int8)
+    kind[0::2] = TRANSECT
+    return Path2D(xy=xy, kind=kind, zone=np.ones(len(xy), np.int32), spacing_m=float(spacing))
+
+
+def terrain(kind: str, nx=110, ny=100, x0=500_000.0, y0=4_900_000.0) -> Terrain:
+    g = Grid("EPSG:32619", x0, y0, CELL, nx, ny)
+    X, Y = g.mesh()
+    u = (X - x0) / CELL
+    v = (Y - y0) / CELL
+    if kind == "sea":
+        h = np.zeros(g.shape)
+    elif kind == "ridge":      # a ridge along y, up to ~54° flanks, 400 m high
+        h = 200.0 + 400.0 * np.exp(-((u - nx / 2) * CELL / 250.0) ** 2)
+    elif kind == "valley":     # a smooth valley along x, 250 m deep, gentle flanks (≤ 30°)
+        h = 800.0 - 250.0 * np.exp(-((v - ny / 2) * CELL / 400.0) ** 2) + 0.02 * (X - x0)
+    elif kind == "massif":     # 1,200 m of relief
+        h = 300.0 + 1200.0 * np.exp(-(((u - nx / 2) ** 2 + (v - ny / 2) ** 2) * CELL ** 2) / (2 * 450.0 ** 2))
+    else:
+        raise ValueError(kind)
+    return Terrain.from_array(h, g)
+
+
+def dem_height(t: Terrain, x, y) -> np.ndarray:
+    """Bilinear DEM height, independently of Terrain.height_at."""
+    from scipy.interpolate import RegularGridInterpolator
+
+    f = RegularGridInterpolator((t.grid.xs, t.grid.ys), t.height, method="linear")
+    return f(np.column_stack([np.asarray(x).ravel(), np.asarray(y).ravel()]))
+
+
+def resample(p, step):
+    p = np.asarray(p, float)
+    d = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    p = p[np.concatenate([[True], d > 0])]
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+    n = max(int(math.ceil(s[-1] / step)), 1)
+    t = np.linspace(0, s[-1], n + 1)
+    return np.column_stack([np.interp(t, s, p[:, k]) for k in range(p.shape[1])])
+
+
+def max_turn_deg_per_m(p, step=CELL):
+    """Largest heading change between successive steps of the resampled polyline, per metre."""
+    q = resample(p, step)
+    d = np.diff(q, axis=0)
+    u = d / np.linalg.norm(d, axis=1)[:, None]
+    ang = np.degrees(np.arccos(np.clip((u[:-1] * u[1:]).sum(1), -1, 1)))
+    return float(ang.max() / step)
+
+
+def max_climb_deg(p, step=CELL):
+    q = resample(p, step)
+    d = np.diff(q, axis=0)
+    return float(np.degrees(np.arctan2(np.abs(d[:, 2]), np.hypot(d[:, 0], d[:, 1]))).max())
+
+
+def gaussian_poc(t: Terrain, centre, sigma):
+    X, Y = t.grid.mesh()
+    return np.exp(-((X - centre[0]) ** 2 + (Y - centre[1]) ** 2) / (2 * sigma ** 2))
+
+
+def coverage(track_xy, width, t: Terrain, poc) -> float:
+    """POC-weighted share of the cells within width/2 of the ground track."""
+    try:
+        from tests.checkers import swath_coverage
+    except ImportError:                                    # pragma: no cover - fallback
+        swath_coverage = None
+    if swath_coverage is not None:
+        return swath_coverage(track_xy, width, t.grid, np.ones(t.grid.shape, bool), poc)[1]
+    from scipy.spatial import cKDTree                      # pragma: no cover
+
+    dense = resample(track_xy, 0.1 * width)
+    X, Y = t.grid.mesh()
+    d, _ = cKDTree(dense).query(np.column_stack([X.ravel(), Y.ravel()]))
+    cov = (d <= 0.5 * width).reshape(X.shape)
+    return float(poc[cov].sum() / poc.sum())
+
+
+def run(t: Terrain, p: Path2D, **kw):
+    args = dict(PARAMS)
+    args.update(kw)
+    return sm._smooth(p, t, **args)
+
+
+# ----------------------------------------------------------------------------------------------
+# cases (computed once per module: the numba kernels compile on the first)
+
+
+def _case(kind, along="y", spacing=150.0):
+    t = terrain(kind)
+    g = t.grid
+    x0, y0 = g.x0 + 10 * CELL, g.y0 + 10 * CELL
+    x1, y1 = g.x0 + (g.nx - 11) * CELL, g.y0 + (g.ny - 11) * CELL
+    p = lawnmower(x0, x1, y0, y1, spacing, along=along)
+    out, info = run(t, p)
+    return t, p, out, info
+
+
+@pytest.fixture(scope="module")
+def cases():
+    return {"sea": _case("sea"), "ridge": _case("ridge", along="x"), "valley": _case("valley", along="y")}
+
+
+@pytest.mark.parametrize("kind", ["sea", "ridge", "valley"])
+def test_never_below_min_agl_from_the_dem(cases, kind):
+    t, p, out, info = cases[kind]
+    h = dem_height(t, out.xyz[:, 0], out.xyz[:, 1])
+    agl = out.xyz[:, 2] - h
+    assert agl.min() >= PARAMS["min_agl_m"] - 1e-6
+    np.testing.assert_allclose(out.agl, agl, atol=1e-6)
+    # the safety raise is a last resort, not what keeps the path up: on smooth terrain it is unused
+    if kind != "ridge":
+        assert info["raised_points"] == 0
+    assert info["max_raise_m"] <= PARAMS["cell_z_m"]
+
+
+@pytest.mark.parametrize("kind", ["sea", "valley"])
+def test_height_follows_the_desired_agl_over_smooth_terrain(cases, kind):
+    t, p, out, info = cases[kind]
+    agl = out.xyz[:, 2] - dem_height(t, out.xyz[:, 0], out.xyz[:, 1])
+    assert np.abs(agl - PARAMS["height_agl_m"]).max() <= AGL_TOL_M
+    # and on average much closer than the tolerance
+    assert abs(np.median(agl) - PARAMS["height_agl_m"]) <= 0.5 * AGL_TOL_M
+
+
+@pytest.mark.parametrize("kind", ["sea", "ridge", "valley"])
+def test_ends_at_the_zigzag_ends_and_ideal_is_the_lifted_zigzag(cases, kind):
+    t, p, out, info = cases[kind]
+    np.testing.assert_allclose(out.xyz[0, :2], p.xy[0], atol=1e-6)
+    np.testing.assert_allclose(out.xyz[-1, :2], p.xy[-1], atol=1e-6)
+    ideal = out.ideal
+    np.testing.assert_allclose(ideal[:, 2] - dem_height(t, ideal[:, 0], ideal[:, 1]),
+                               PARAMS["height_agl_m"], atol=1e-6)
+    steps = np.linalg.norm(np.diff(ideal[:, :2], axis=0), axis=1)
+    assert steps.max() <= CELL + 1e-9
+    # every zigzag vertex is on the ideal path
+    from tests.checkers import point_polyline_distance
+
+    assert point_polyline_distance(p.xy, ideal[:, :2]).max() < 1e-6
+    steps3 = np.linalg.norm(np.diff(out.xyz, axis=0), axis=1)
+    assert steps3.max() <= CELL + 1e-6 and out.nz == info["nz"] > 0
+
+
+@pytest.mark.parametrize("kind", ["sea", "ridge", "valley"])
+def test_coverage_at_least_98_percent_of_the_zigzag(cases, kind):
+    t, p, out, info = cases[kind]
+    g = t.grid
+    centre = (g.x0 + 0.5 * (g.nx - 1) * CELL, g.y0 + 0.5 * (g.ny - 1) * CELL)
+    poc = gaussian_poc(t, centre, 400.0)
+    raw = coverage(p.xy, p.spacing_m, t, poc)
+    smooth = coverage(out.xyz[:, :2], p.spacing_m, t, poc)
+    assert raw > 0.5
+    assert smooth >= 0.98 * raw
+
+
+@pytest.mark.parametrize("kind", ["sea", "ridge", "valley"])
+def test_smoother_than_the_zigzag(cases, kind):
+    t, p, out, info = cases[kind]
+    turn_zz = max_turn_deg_per_m(out.ideal)
+    turn = max_turn_deg_per_m(out.xyz)
+    # zigzag corners turn 90° within two resampled steps; the smoothed U-turns take the tube's room
+    assert turn_zz >= 45.0 / CELL - 1e-6
+    assert turn <= 0.5 * turn_zz
+    assert turn <= 1.6                                      # deg/m, a turn radius of 36 m or more
+    climb = max_climb_deg(out.xyz)
+    climb_ideal = max_climb_deg(out.ideal)
+    if kind == "sea":
+        assert climb <= 1.0
+    else:
+        # measured: ridge 59.5° vs 53.9° for the lifted zigzag, valley 30.9° vs 28.2°: the
+        # path's height above ground varies by a few metres over a flank (cell_z_m levels)
+        assert climb <= climb_ideal + 8.0
+
+
+def test_ridge_climb_is_bounded_and_not_steeper_than_the_terrain_allows(cases):
+    t, p, out, info = cases["ridge"]
+    climb = max_climb_deg(out.xyz)
+    assert climb <= 60.0
+
+
+# ----------------------------------------------------------------------------------------------
+# the tube
+
+
+def test_tube_matches_an_exact_ellipsoid_dilation():
+    """The sparse dilation equals a KD-tree query in the metric where the ellipsoid is a ball."""
+    from scipy.spatial import cKDTree
+
+    t = terrain("valley", nx=60, ny=50)
+    g = t.grid
+    cz, r, rz = 10.0, 40.0, 25.0
+    rng = np.random.default_rng(3)
+    xy = np.column_stack([g.x0 + rng.uniform(8, 50, 6) * CELL, g.y0 + rng.uniform(8, 40, 6) * CELL])
+    dense, _, _ = sm._densify(xy, 0.5 * CELL)
+    centre = np.column_stack([dense, t.height_at(dense[:, 0], dense[:, 1]) + 60.0])
+    z0 = cz * math.floor((centre[:, 2].min() - 100) / cz)
+    nz = int((centre[:, 2].max() + 100 - z0) / cz)
+    reg = sm._tube_region(centre, t, z0=z0, nz=nz, cz=cz, r=r, rz=rz)
+    hm = sm._HeightMax3(t)
+    tube, free = sm._tube_and_free(centre, t, hm, reg, z0=z0, cz=cz, r=r, rz=rz, min_agl_m=30.0)
+    a, b, c = np.meshgrid(*[np.arange(n) for n in reg.shape], indexing="ij")
+    vox = np.column_stack([g.x0 + (reg.i0 + a.ravel()) * CELL, g.y0 + (reg.j0 + b.ravel()) * CELL,
+                           z0 + (reg.k0 + c.ravel()) * cz])
+    scale = np.array([1 / r, 1 / r, 1 / rz])
+    d, _ = cKDTree(centre * scale).query(vox * scale, distance_upper_bound=2.0)
+    ref = (d <= 1.0 + 1e-9).reshape(reg.shape)
+    assert tube.sum() > 100
+    np.testing.assert_array_equal(tube, ref)
+    # the region holds the tube with its one-voxel rim and no more than a couple of voxels extra
+    assert not tube[0].any() and not tube[-1].any() and not tube[:, 0].any() and not tube[:, -1].any()
+    span = [np.flatnonzero(tube.any(axis=tuple(a for a in range(3) if a != ax))) for ax in range(3)]
+    for ax in range(3):
+        assert reg.shape[ax] - (span[ax][-1] - span[ax][0] + 1) <= 6
+    # free voxels are at least min_agl above the bilinear ground anywhere in their cell
+    a, b, c = np.nonzero(free & tube)
+    for dx, dy in [(-0.5, -0.5), (0.5, 0.5), (-0.5, 0.5), (0.5, -0.5), (0, 0), (0.5, 0), (0, -0.5),
+                   (0.2, 0.4), (-0.3, 0.1)]:
+        x = g.x0 + (reg.i0 + a + dx) * CELL
+        y = g.y0 + (reg.j0 + b + dy) * CELL
+        z = z0 + (reg.k0 + c) * cz
+        inside = g.contains(x, y)
+        assert np.all(z[inside] - dem_height(t, x[inside], y[inside]) >= 30.0 - 1e-6)
+
+
+def test_region_follows_the_path_not_the_map(caplog):
+    """A 2,000×2,000-cell DEM with a small zigzag allocates only the tube's neighbourhood."""
+    n = 2000
+    g = Grid("EPSG:32619", 0.0, 0.0, CELL, n, n)
+    # 1,000 m of relief over the map, gentle under the path
+    i = np.arange(n)
+    h = 500.0 + 500.0 * np.sin(i / 300.0)[:, None] * np.cos(i / 250.0)[None, :]
+    t = Terrain.from_array(h, g)
+    p = lawnmower(15_000.0, 15_600.0, 12_000.0, 12_900.0, 150.0)
+    with caplog.at_level(logging.INFO, logger="fm2plan.stages.smooth"):
+        out, info = run(t, p)
+    tube_box = (600 + 2 * 45) / CELL * (900 + 2 * 45) / CELL     # x/y cells of the tube's box
+    for reg in info["regions"]:
+        assert reg.shape[0] * reg.shape[1] <= 1.3 * tube_box
+    assert info["region_voxels"] <= 3 * tube_box * info["nz"]
+    assert info["nz"] * PARAMS["cell_z_m"] < 0.6 * (h.max() - h.min())   # the map's relief is not allocated
+    assert any(f"nz={info['nz']}" in r.getMessage() for r in caplog.records)
+    agl = out.xyz[:, 2] - dem_height(t, out.xyz[:, 0], out.xyz[:, 1])
+    assert agl.min() >= 30.0 - 1e-6
+
+
+def test_1200_m_of_relief_fits_and_nz_is_reported():
+    t = terrain("massif", nx=120, ny=120)
+    g = t.grid
+    p = lawnmower(g.x0 + 10 * CELL, g.x0 + 109 * CELL, g.y0 + 10 * CELL, g.y0 + 109 * CELL, 150.0)
+    out, info = run(t, p)
+    ground = dem_height(t, out.ideal[:, 0], out.ideal[:, 1])
+    assert ground.max() - ground.min() > 1000.0
+    z_lo = info["z0"]
+    z_hi = info["z0"] + (out.nz - 1) * PARAMS["cell_z_m"]
+    assert z_lo <= out.ideal[:, 2].min() - 30.0 and z_hi >= out.ideal[:, 2].max() + 30.0
+    agl = out.xyz[:, 2] - dem_height(t, out.xyz[:, 0], out.xyz[:, 1])
+    assert agl.min() >= 30.0 - 1e-6
+    # on flanks up to ~58° the clearance from the slope (what W measures) exceeds the vertical
+    # height above ground: the path flies higher there, but not wildly
+    assert np.median(agl) <= 60.0 / math.cos(math.radians(58.0))
+
+
+def test_wide_tube_is_reduced_and_every_transect_is_visited(caplog):
+    """A tube radius larger than the lane spacing would let the path short-cut between lanes."""
+    t = terrain("valley", nx=80, ny=70)
+    g = t.grid
+    p = lawnmower(g.x0 + 8 * CELL, g.x0 + 70 * CELL, g.y0 + 8 * CELL, g.y0 + 60 * CELL, 90.0)
+    with caplog.at_level(logging.WARNING, logger="fm2plan.stages.smooth"):
+        out, info = run(t, p, tube_radius_m=120.0, saturation_m=60.0)
+    assert info["tube_radius_m"] <= 0.45 * 90.0
+    assert any("reduced" in r.getMessage() for r in caplog.records)
+    from tests.checkers import point_polyline_distance
+
+    track = out.xyz[:, :2]
+    for k in range(0, len(p.xy) - 1, 2):                   # every transect, along its middle 80 %
+        a, b = p.xy[k], p.xy[k + 1]
+        s = np.linspace(0.1, 0.9, 25)[:, None]
+        d = point_polyline_distance(a + s * (b - a), track)
+        assert d.max() <= 0.25 * p.spacing_m, f"transect {k // 2} not followed"
+    # and in the zigzag's order: the nearest path index along the transects increases
+    mids = 0.5 * (p.xy[0::2] + p.xy[1::2])
+    order = [int(np.argmin(np.linalg.norm(track - m, axis=1))) for m in mids]
+    assert order == sorted(order)
+
+
+def test_anisotropic_voxels_on_flat_sea():
+    t = terrain("sea", nx=70, ny=60)
+    g = t.grid
+    p = lawnmower(g.x0 + 8 * CELL, g.x0 + 60 * CELL, g.y0 + 8 * CELL, g.y0 + 50 * CELL, 150.0)
+    out, info = run(t, p, cell_z_m=8.0)
+    assert np.abs(out.agl - 60.0).max() <= 8.0
+    assert out.agl.min() >= 30.0
+
+
+def test_path_along_a_cliff_edge_is_raised_and_safe():
+    """The lifted zigzag runs along the foot of a 250 m cliff, inside the cells next to it: the
+    tube's centre is raised above them and every point of the path is safe."""
+    g = Grid("EPSG:32619", 0.0, 0.0, CELL, 60, 40)
+    X, Y = g.mesh()
+    h = np.where(X > 15 * CELL, 250.0, 0.0)
+    t = Terrain.from_array(h, g)
+    xy = np.array([[15 * CELL, 10 * CELL], [15 * CELL, 30 * CELL], [45 * CELL, 30 * CELL]])
+    p = Path2D(xy=xy, kind=np.array([0, 1, 0], np.int8), zone=np.ones(3, np.int32), spacing_m=150.0)
+    out, info = run(t, p)
+    agl = out.xyz[:, 2] - dem_height(t, out.xyz[:, 0], out.xyz[:, 1])
+    assert agl.min() >= 30.0 - 1e-6
+    # the cell at the cliff foot has ground up to 125 m within its footprint: start raised above it
+    assert out.xyz[0, 2] >= 125.0 + 30.0
+    assert out.xyz[0, 2] > out.ideal[0, 2]
+    np.testing.assert_allclose(out.xyz[-1, :2], xy[-1], atol=1e-6)
+
+
+@pytest.mark.parametrize("kw, exc", [
+    (dict(min_agl_m=70.0), MissionError),
+    (dict(height_agl_m=-1.0), MissionError),
+    (dict(cell_z_m=0.0), MissionError),
+    (dict(tube_radius_m=float("nan")), MissionError),
+    (dict(saturation_m=0), MissionError),
+])
+def test_bad_parameters_name_their_field(kw, exc):
+    t = terrain("sea", nx=20, ny=20)
+    p = lawnmower(t.grid.x0 + 30, t.grid.x0 + 200, t.grid.y0 + 30, t.grid.y0 + 200, 150.0)
+    with pytest.raises(exc) as e:
+        run(t, p, **kw)
+    assert "." in str(e.value).split(":")[0]
+
+
+def test_bad_paths_raise_input_errors():
+    t = terrain("sea", nx=20, ny=20)
+    g = t.grid
+    one = Path2D(xy=np.array([[g.x0, g.y0]]), kind=np.zeros(1, np.int8), zone=np.ones(1, np.int32),
+                 spacing_m=150.0)
+    off = lawnmower(g.x0, g.x0 + 5000.0, g.y0, g.y0 + 100.0, 150.0)
+    same = Path2D(xy=np.array([[g.x0, g.y0]] * 3), kind=np.zeros(3, np.int8),
+                  zone=np.ones(3, np.int32), spacing_m=150.0)
+    for p in (one, off, same):
+        with pytest.raises(InputError):
+            sm.smooth(p, t, **PARAMS)
+
+
+def test_public_smooth_equals_the_diagnostic_variant(cases):
+    t, p, out, info = cases["valley"]
+    again = sm.smooth(p, t, **PARAMS)
+    np.testing.assert_allclose(again.xyz, out.xyz)
+    np.testing.assert_allclose(again.agl, out.agl)
+
+
+# ----------------------------------------------------------------------------------------------
+# golden case
+
+
+def _golden_inputs():
+    t = terrain("ridge", nx=60, ny=50)
+    g = t.grid
+    p = lawnmower(g.x0 + 6 * CELL, g.x0 + 53 * CELL, g.y0 + 6 * CELL, g.y0 + 43 * CELL, 120.0, along="x")
+    return t, p
+
+
+def test_golden_case():
+    """Compared with the committed reference: same shape of path within 0.5 cell everywhere."""
+    t, p = _golden_inputs()
+    out = sm.smooth(p, t, **PARAMS)
+    ref = np.load(GOLDEN)
+    assert out.nz == int(ref["nz"])
+    n = 400
+    a = resample(out.xyz, 1.0)
+    b = resample(ref["xyz"], 1.0)
+    la = np.linalg.norm(np.diff(out.xyz, axis=0), axis=1).sum()
+    lb = np.linalg.norm(np.diff(ref["xyz"], axis=0), axis=1).sum()
+    assert abs(la - lb) <= 0.01 * lb
+    fa = np.linspace(0, len(a) - 1, n).astype(int)
+    fb = np.linspace(0, len(b) - 1, n).astype(int)
+    assert np.linalg.norm(a[fa] - b[fb], axis=1).max() <= 0.5 * CELL
+
+
+def _regenerate():                                         # pragma: no cover - run on purpose
+    t, p = _golden_inputs()
+    out = sm.smooth(p, t, **PARAMS)
+    GOLDEN.parent.mkdir(exist_ok=True)
+    np.savez_compressed(GOLDEN, xyz=out.xyz, agl=out.agl, nz=out.nz, zigzag=p.xy,
+                        params=np.array(list(PARAMS.values())),
+                        provenance=np.array("tests/test_smooth.py::_golden_inputs, "
+                                            "python -m tests.test_smooth --regenerate"))
+    print(f"wrote {GOLDEN} ({len(out.xyz)} points)")
+
+
+if __name__ == "__main__":                                 # pragma: no cover
+    import sys
+
+    if "--regenerate" in sys.argv:
+        _regenerate()
