@@ -1,0 +1,393 @@
+"""Tests of fm2plan.fmm against analytic distances, scikit-fmm, grid Dijkstra and invariants.
+
+Bounds used against the brute-force references (``tests/naive.py``), and why they hold:
+
+* **Upper bound: 4-connected (6 in 3D) Dijkstra** with edge cost ``h / F[entered cell]``. Every
+  update of the marcher is at most ``t1 + h / F`` for the frozen face neighbour ``t1`` it comes
+  from (the first-order quadratic only goes below its one-axis root when more axes join; the
+  second-order update is discarded above that step; start-band cells may be lowered by it), so
+  by induction over the Dijkstra order ``T <= D4`` exactly (up to rounding).
+* **Lower bound: free-space travel time** ``|x - s| / max(F)``: no continuous path is shorter
+  than the straight line, obstacles only lengthen it. The marcher may dip below the true value
+  by its discretisation error only (first order never does for a constant speed; second order
+  by under a quarter of a cell here), hence a small tolerance. The 8-connected Dijkstra is *not*
+  a valid bound either way (it overestimates the Euclidean length by up to 8 %, the eikonal
+  solution can be above it along axes).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from fm2plan.errors import InputError
+from fm2plan.fmm import distance, travel_time
+from tests.naive import dijkstra_grid, euclidean_distance
+
+skfmm = pytest.importorskip("skfmm")
+
+SETTINGS = dict(max_examples=40, deadline=None, derandomize=True)
+
+
+def _radius(shape, centre, spacing=1.0):
+    return euclidean_distance(shape, np.array([centre]), spacing)
+
+
+def _mean_rel_far(T, r, far=100.0):
+    sel = r > far
+    assert sel.sum() > 1000
+    return float(np.mean(np.abs(T[sel] - r[sel]) / r[sel]))
+
+
+# --- accuracy vs the analytic distance ---------------------------------------------------------
+
+
+@pytest.mark.parametrize("order, tol", [(1, 0.006), (2, 0.001)])
+def test_point_source_2d_matches_euclidean_far_field(order, tol):
+    shape, c = (301, 301), (150, 150)
+    r = _radius(shape, c)
+    T = travel_time(np.ones(shape), np.array([c]), order=order)
+    assert _mean_rel_far(T, r) <= tol
+    assert T[c] == 0.0
+
+
+@pytest.mark.parametrize("order, tol", [(1, 0.009), (2, 0.001)])
+def test_point_source_3d_matches_euclidean_far_field(order, tol):
+    # A first-order scheme cannot reach 0.6 % in 3D at 100-180 cells (scikit-fmm: 1.06 % on this
+    # grid, this code 0.82 %); the 3D order-1 bound is the one met, the order-2 one is the target.
+    shape, c = (141, 141, 41), (0, 0, 0)
+    r = _radius(shape, c)
+    T = travel_time(np.ones(shape), np.array([c]), order=order)
+    assert _mean_rel_far(T, r) <= tol
+
+
+@pytest.mark.parametrize("ndim", [2, 3])
+def test_second_order_converges_faster_on_refinement(ndim):
+    # Same physical domain (side 2 m), cells of 1/20 and 1/40 m: the error of order 2 must drop
+    # by more than that of order 1 and be smaller at each resolution.
+    errs = {}
+    for n in (21, 41) if ndim == 3 else (41, 81):
+        h = 2.0 / (n - 1)
+        shape = (n,) * ndim
+        c = (n // 2,) * ndim
+        r = _radius(shape, c, h)
+        far = r > 0.5
+        for order in (1, 2):
+            T = travel_time(np.full(shape, 2.0), np.array([c]), spacing=h, order=order)
+            errs[order, n] = np.mean(np.abs(2.0 * T[far] - r[far]))  # speed 2 -> T = r / 2
+    (n1, n2) = sorted({k[1] for k in errs})
+    for n in (n1, n2):
+        assert errs[2, n] < errs[1, n]
+    # (Not a clean factor 4: the point source is singular and the start band is a fixed number
+    # of cells, so its physical size shrinks with h.)
+    assert errs[2, n1] / errs[2, n2] > errs[1, n1] / errs[1, n2]
+
+
+def test_start_band_is_exact_around_a_point_source():
+    shape, c = (21, 21, 21), (10, 10, 10)
+    r = _radius(shape, c, (1.0, 2.0, 0.5))
+    for order in (1, 2):
+        T = travel_time(np.full(shape, 4.0), np.array([c]), spacing=(1.0, 2.0, 0.5), order=order)
+        near = (np.abs(np.indices(shape) - np.reshape(c, (3, 1, 1, 1))).max(axis=0)) <= 1
+        np.testing.assert_allclose(T[near], r[near] / 4.0, rtol=1e-12)
+
+
+def test_distance_of_a_single_obstacle_is_euclidean_and_zero_on_obstacles():
+    obst = np.zeros((101, 81), dtype=bool)
+    obst[30, 40] = True
+    obst[70:75, 10:12] = True
+    d = distance(obst, spacing=0.5, order=2)
+    exact = euclidean_distance(obst.shape, obst, 0.5)
+    assert np.all(d[obst] == 0.0)
+    far = exact > 5.0
+    assert np.mean(np.abs(d[far] - exact[far]) / exact[far]) < 0.003
+    # Never above the 4-connected distance.
+    d4 = dijkstra_grid(np.ones(obst.shape), obst, 0.5, 4)
+    assert np.all(d <= d4 + 1e-9)
+
+
+def test_distance_without_obstacles_is_inf():
+    d = distance(np.zeros((5, 6), dtype=bool))
+    assert np.all(np.isinf(d))
+
+
+# --- variable speed vs scikit-fmm and references ------------------------------------------------
+
+
+def _random_speed(shape, seed):
+    rng = np.random.default_rng(seed)
+    return rng.uniform(0.5, 2.0, size=shape)
+
+
+def _layered_speed(shape):
+    layers = np.array([1.0, 3.0, 0.5, 2.0])
+    idx = (np.arange(shape[0]) * len(layers)) // shape[0]
+    return np.broadcast_to(layers[idx].reshape((-1,) + (1,) * (len(shape) - 1)), shape).copy()
+
+
+@pytest.mark.parametrize("kind", ["layered", "random"])
+@pytest.mark.parametrize("shape", [(121, 101), (41, 37, 29)])
+def test_variable_speed_agrees_with_scikit_fmm(kind, shape):
+    speed = _layered_speed(shape) if kind == "layered" else _random_speed(shape, seed=7)
+    c = tuple(s // 3 for s in shape)
+    phi = _radius(shape, c)  # zero exactly at the source cell centre, as our point source
+    sk = {o: skfmm.travel_time(phi, speed, order=o) for o in (1, 2)}
+    scheme_gap = np.mean(np.abs(sk[1] - sk[2]))
+    for order in (1, 2):
+        T = travel_time(speed, np.array([c]), order=order)
+        assert np.all(np.isfinite(T))
+        gap = np.mean(np.abs(T - sk[order]))
+        assert gap <= scheme_gap, (order, gap, scheme_gap)
+
+
+def test_layered_plane_wave_is_exact_at_order_one():
+    shape = (40, 7)
+    speed = _layered_speed(shape)
+    src = np.zeros(shape, dtype=bool)
+    src[0, :] = True
+    T = travel_time(speed, src, spacing=0.25, order=1)
+    # Plane wave along axis 0: T[i] = sum_{k=1..i} h / F[k] (slowness of the entered cell).
+    expect = np.concatenate([[0.0], np.cumsum(0.25 / speed[1:, 0])])
+    np.testing.assert_allclose(T, np.repeat(expect[:, None], shape[1], axis=1), rtol=1e-12)
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_layered_plane_wave_is_accurate_at_both_orders_and_exact_in_layers(order):
+    # Across a jump of speed the one-cell step is exact; inside a layer the second-order
+    # stencil is exact for a linear T, so the error stays at the jumps only.
+    shape = (80, 5, 3)
+    speed = _layered_speed(shape)
+    src = np.zeros(shape, dtype=bool)
+    src[0] = True
+    T = travel_time(speed, src, order=order)
+    expect = np.concatenate([[0.0], np.cumsum(1.0 / speed[1:, 0, 0])])
+    err = np.abs(T[:, 2, 1] - expect)
+    assert err.max() <= (1e-9 if order == 1 else 0.5 / speed.min())
+    np.testing.assert_allclose(T, T[:, :1, :1] * np.ones(shape), rtol=1e-12)  # stays planar
+
+
+@pytest.mark.parametrize("order", [1, 2])
+@pytest.mark.parametrize("shape, c, spacing", [((60, 50, 20), (25, 20, 8), (1.0, 0.7, 1.9)), ((70, 45), (60, 5), (0.3, 1.0))])
+def test_monotone_along_every_axis_away_from_the_source(order, shape, c, spacing):
+    # Constant speed: on every grid line along an axis, T grows strictly away from the cell
+    # closest to the source (a variable speed can move that minimum, so it is not used here).
+    T = travel_time(np.full(shape, 1.5), np.array([c]), order=order, spacing=spacing)
+    for axis in range(len(shape)):
+        d = np.moveaxis(np.diff(T, axis=axis), axis, 0)
+        assert np.all(d[c[axis]:] > 0)
+        assert np.all(d[: c[axis]] < 0)
+
+
+@pytest.mark.parametrize("order", [1, 2])
+@pytest.mark.parametrize("seed", range(6))
+def test_between_free_space_time_and_grid_dijkstra(order, seed):
+    rng = np.random.default_rng(seed)
+    shape = (24, 19) if seed % 2 == 0 else (9, 8, 7)
+    if seed < 4:
+        speed = rng.uniform(0.3, 3.0, size=shape)
+    else:  # low and wildly varying speed: the second-order update must stay robust
+        speed = 10.0 ** rng.uniform(-4.0, 0.0, size=shape)
+    speed[rng.random(shape) < 0.2] = 0.0
+    c = tuple(int(v) for v in rng.integers(0, shape))
+    speed[c] = 1.0
+    T = travel_time(speed, np.array([c]), spacing=(0.7,) + (1.3,) * (len(shape) - 1), order=order)
+    h = (0.7,) + (1.3,) * (len(shape) - 1)
+    d4 = dijkstra_grid(speed, np.array([c]), h, 2 * len(shape))
+    assert np.array_equal(np.isinf(T), np.isinf(d4))  # same reachable set (face connectivity)
+    fin = np.isfinite(T)
+    assert np.all(T[fin] <= d4[fin] * (1 + 1e-12))
+    lower = _radius(shape, c, h) / speed.max()
+    assert np.all(T[fin] >= lower[fin] - 0.25 * min(h) / speed.max())
+
+
+# --- masks and early stop ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_all_true_mask_is_identical_and_mask_is_respected(order):
+    shape = (50, 40)
+    speed = _random_speed(shape, seed=11)
+    src = np.array([[10, 12]])
+    full = travel_time(speed, src, order=order)
+    same = travel_time(speed, src, order=order, mask=np.ones(shape, dtype=bool))
+    np.testing.assert_array_equal(full, same)
+    mask = np.zeros(shape, dtype=bool)
+    mask[5:30, 3:35] = True
+    mask[20, 3:25] = False  # a wall inside the tube
+    T = travel_time(speed, src, order=order, mask=mask)
+    assert np.all(np.isinf(T[~mask]))
+    assert np.all(np.isfinite(T[mask]))
+    # The mask acts as an obstacle outside: identical to speed 0 there.
+    blocked = np.where(mask, speed, 0.0)
+    np.testing.assert_array_equal(T, travel_time(blocked, src, order=order))
+    if order == 1:  # first order is monotone in its data: fewer cells, later arrival
+        assert np.all(T[mask] >= full[mask] - 1e-12)
+
+
+def test_distance_mask_ignores_obstacles_outside():
+    obst = np.zeros((30, 30), dtype=bool)
+    obst[5, 5] = obst[25, 25] = True
+    mask = np.zeros_like(obst)
+    mask[:15, :15] = True
+    d = distance(obst, mask=mask)
+    assert np.all(np.isinf(d[~mask]))
+    # Only the obstacle inside the mask counts: the same as the travel time from it in the mask.
+    np.testing.assert_array_equal(d, travel_time(np.ones(obst.shape), np.array([[5, 5]]), mask=mask))
+    exact = euclidean_distance(obst.shape, np.array([[5, 5]]))
+    assert np.all(d[mask] <= dijkstra_grid(np.ones(obst.shape), np.array([[5, 5]]), 1.0, 4)[mask] + 1e-12)
+    assert np.all(d[mask] >= exact[mask] - 0.25)
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_stop_at_stops_early_with_exact_stop_cells(order):
+    shape = (120, 90)
+    speed = _random_speed(shape, seed=5)
+    src = np.array([[10, 10]])
+    full = travel_time(speed, src, order=order)
+    stop = np.array([[30, 40], [45, 12]])
+    T = travel_time(speed, src, order=order, stop_at=stop)
+    assert T[30, 40] == full[30, 40] and T[45, 12] == full[45, 12]
+    t_stop = max(full[30, 40], full[45, 12])
+    fin = np.isfinite(T)
+    np.testing.assert_array_equal(T[fin], full[fin])  # what is computed is final
+    assert np.all(T[fin] <= t_stop)
+    assert np.all(np.isinf(T[full > t_stop]))
+    assert fin.sum() < 0.5 * T.size
+
+
+def test_stop_at_boolean_and_unreachable_stop_runs_to_completion():
+    speed = np.ones((20, 20))
+    speed[10, :] = 0.0
+    stop = np.zeros((20, 20), dtype=bool)
+    stop[15, 15] = True  # on the other side of a full wall
+    T = travel_time(speed, np.array([[2, 2]]), stop_at=stop)
+    assert np.all(np.isfinite(T[:10])) and np.all(np.isinf(T[10:]))
+
+
+# --- hypothesis properties -----------------------------------------------------------------------
+
+
+@st.composite
+def problems(draw, ndim=None):
+    ndim = draw(st.sampled_from([2, 3])) if ndim is None else ndim
+    side = 12 if ndim == 2 else 6
+    shape = tuple(draw(st.integers(2, side)) for _ in range(ndim))
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    speed = rng.uniform(0.2, 5.0, size=shape)
+    speed[rng.random(shape) < draw(st.sampled_from([0.0, 0.15, 0.3]))] = 0.0
+    k = draw(st.integers(1, 3))
+    src = np.stack([rng.integers(0, s, size=k) for s in shape], axis=1)
+    speed[tuple(src.T)] = rng.uniform(0.2, 5.0, size=k)
+    order = draw(st.sampled_from([1, 2]))
+    return speed, src, order
+
+
+@settings(**SETTINGS)
+@given(problems())
+def test_property_nonnegative_zero_at_sources_inf_where_unreachable(p):
+    speed, src, order = p
+    T = travel_time(speed, src, order=order)
+    assert T.dtype == np.float64 and T.shape == speed.shape
+    assert np.all(T[tuple(src.T)] == 0.0)
+    assert not np.any(np.isnan(T))
+    assert np.all(T >= 0.0)
+    assert np.all(np.isinf(T[speed == 0]))
+    d4 = dijkstra_grid(speed, src, 1.0, 2 * speed.ndim)
+    assert np.array_equal(np.isinf(T), np.isinf(d4))
+    assert np.all(T[(T > 0) & np.isfinite(T)] > 0)
+
+
+@settings(**SETTINGS)
+@given(problems())
+def test_property_triangle_inequality(p):
+    speed, src, order = p
+    a = src[:1]
+    T_a = travel_time(speed, a, order=order)
+    reach = np.argwhere(np.isfinite(T_a))
+    b = reach[len(reach) // 2][None, :]
+    T_b = travel_time(speed, b, order=order)
+    fin = np.isfinite(T_a)
+    # T_a(x) <= T_a(b) + T_b(x), up to the scheme error (a fraction of the largest cell step).
+    slack = 1.0 / speed[speed > 0].min()
+    assert np.all(T_a[fin] <= T_a[tuple(b[0])] + T_b[fin] + 0.5 * slack)
+    # Symmetry of the two-point times, up to one cell step (the update uses the slowness of
+    # the cell entered, so a -> b and b -> a differ by about |1/F_a - 1/F_b| h).
+    assert abs(T_a[tuple(b[0])] - T_b[tuple(a[0])]) <= slack + 1e-9
+
+
+@settings(**SETTINGS)
+@given(problems(), st.floats(0.1, 10.0), st.floats(0.1, 10.0))
+def test_property_spacing_scales(p, h, g):
+    speed, src, order = p
+    base = travel_time(speed, src, order=order)
+    scaled = travel_time(speed, src, order=order, spacing=h)
+    np.testing.assert_allclose(scaled, h * base, rtol=1e-9)
+    # Per-axis: stretching every axis by g equals the scalar spacing g...
+    per_axis = travel_time(speed, src, order=order, spacing=(g,) * speed.ndim)
+    np.testing.assert_allclose(per_axis, g * base, rtol=1e-9)
+    # ...and a speed scaled by g is the same as spacing divided by g.
+    np.testing.assert_allclose(travel_time(speed * g, src, order=order), base / g, rtol=1e-9)
+
+
+@settings(**SETTINGS)
+@given(problems(ndim=2), st.floats(0.2, 5.0))
+def test_property_per_axis_spacing_on_a_line(p, h1):
+    speed, src, order = p
+    # A one-cell-wide strip along axis 1: only that axis spacing matters.
+    strip = speed[:1].copy()
+    strip[:] = 1.0
+    s = np.array([[0, 0]])
+    T = travel_time(strip, s, order=order, spacing=(7.0, h1))
+    np.testing.assert_allclose(T[0], h1 * np.arange(strip.shape[1]), rtol=1e-12)
+
+
+# --- input validation ----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(speed=np.ones(5), sources=np.array([[1]])), "2D or 3D"),
+        (dict(speed=-np.ones((4, 4)), sources=np.array([[1, 1]])), "finite and >= 0"),
+        (dict(speed=np.full((4, 4), np.nan), sources=np.array([[1, 1]])), "finite and >= 0"),
+        (dict(speed=np.ones((4, 4)), sources=np.array([[4, 1]])), "outside the grid"),
+        (dict(speed=np.ones((4, 4)), sources=np.array([[1, 1, 1]])), r"shape \(n, 2\)"),
+        (dict(speed=np.ones((4, 4)), sources=np.zeros((4, 5), bool)), "differs from the grid"),
+        (dict(speed=np.ones((4, 4)), sources=np.zeros((4, 4), bool)), "no source"),
+        (dict(speed=np.ones((4, 4)), sources=np.array([[1, 1]]), order=3), "order must be 1 or 2"),
+        (dict(speed=np.ones((4, 4)), sources=np.array([[1, 1]]), spacing=(1, 2, 3)), "spacing"),
+        (dict(speed=np.ones((4, 4)), sources=np.array([[1, 1]]), spacing=0.0), "spacing"),
+        (dict(speed=np.ones((4, 4)), sources=np.array([[1, 1]]), mask=np.ones((4, 3), bool)), "mask shape"),
+        (dict(speed=np.eye(4), sources=np.array([[0, 1]])), "speed is 0"),
+        (
+            dict(speed=np.ones((4, 4)), sources=np.array([[0, 1]]), mask=np.eye(4, dtype=bool)),
+            "outside the mask",
+        ),
+        (dict(speed=np.ones((4, 4)), sources=np.array([[1, 1]]), stop_at=np.array([[9, 9]])), "outside the grid"),
+    ],
+)
+def test_input_errors(kwargs, match):
+    with pytest.raises(InputError, match=match):
+        travel_time(**kwargs)
+
+
+def test_distance_input_errors():
+    with pytest.raises(InputError, match="boolean"):
+        distance(np.zeros((3, 3)))
+    with pytest.raises(InputError, match="2D or 3D"):
+        distance(np.zeros(3, dtype=bool))
+
+
+def test_import_compiles_nothing():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, fm2plan.fmm, fm2plan;"
+        "assert 'numba' not in sys.modules, 'numba imported';"
+        "assert 'fm2plan._kernels.fmm' not in sys.modules"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
