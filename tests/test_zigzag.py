@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from fm2plan.errors import InputError
-from fm2plan.model import TRANSECT, TRANSIT, Grid
+from fm2plan.model import TRANSECT, TRANSIT, Grid, Zone, Zones
 from fm2plan.stages.fit import from_gaussians, mixture_grid
 from fm2plan.stages.skeleton import skeleton
 from fm2plan.stages.zigzag import _order_exact, _order_heuristic, zigzag
@@ -253,3 +253,30 @@ def test_bad_arguments():
         zigzag(zs, spacing_m=0.0)
     with pytest.raises(InputError):
         zigzag(zs, spacing_m=100.0, start_xy=[1.0, np.nan])
+
+
+def test_sharp_corner_transects_trimmed_so_none_cross():
+    # a hand-built L-shaped zone with a sharp-cornered axis: normals of the two legs meet
+    # inside the zone, so untrimmed transects near the corner would cross
+    labels = np.zeros(GRID.shape, np.int32)
+    labels[40:150, 40:70] = 1            # horizontal leg, 600 m thick
+    labels[120:150, 40:160] = 1          # vertical leg
+    cx, cy = GRID.ij_to_xy(np.array([40, 135, 135]), np.array([55, 55, 160]))
+    axis = np.column_stack([cx, cy])
+    axis[0, 0] -= 0.5 * CELL
+    axis[-1, 1] += 0.5 * CELL
+    zone = Zone(label=1, area_m2=float((labels == 1).sum()) * CELL ** 2, poa=1.0, axis=axis,
+                outline=np.zeros((0, 2)))
+    zs = Zones(grid=GRID, labels=labels, level=1.0, zones=[zone])
+    path = zigzag(zs, spacing_m=80.0)
+    assert transects_cross(path) == []
+    trimmed = 0
+    for a, b, _ in transect_segments(path):
+        for p, q in ((a, b), (b, a)):
+            x = p + 1.5 * CELL * (p - q) / np.linalg.norm(p - q)
+            i, j = np.rint((x - [GRID.x0, GRID.y0]) / CELL).astype(int)
+            trimmed += bool(labels[i, j] == 1)
+    assert trimmed >= 2                   # some transects were cut short of the zone edge
+    prob = labels.astype(float)
+    area_frac, _ = swath_coverage(path.xy, 80.0, GRID, labels, prob)
+    assert area_frac >= 0.95

@@ -243,7 +243,7 @@ def _zone_transects(zmask: np.ndarray, axis_xy: np.ndarray, grid, spacing: float
     if L <= 0:
         ax = np.vstack([ax[:1], ax[:1] + [1e-6, 0.0]])
         L = 1e-6
-    h = max(0.5, min(max(sp, L / 6.0), L / 4.0))
+    h = max(0.5, min(sp, L / 4.0))
 
     def build(st):
         c, nr = _stations(ax, st, h)
@@ -252,6 +252,9 @@ def _zone_transects(zmask: np.ndarray, axis_xy: np.ndarray, grid, spacing: float
 
     # step 1: equal steps of a fan-weighted arc length (plain arc length on a straight axis)
     sf = np.linspace(0.0, L, max(2, int(np.ceil(L)) + 1))
+    _, nf, af = build(sf)
+    # tangents over ±max(spacing, median half-width): the local direction at the zone's scale
+    h = max(0.5, min(max(sp, 0.5 * float(np.median(af.sum(axis=1)))), L / 4.0))
     _, nf, af = build(sf)
     theta = np.unwrap(np.arctan2(-nf[:, 0], nf[:, 1]))         # tangent = normal turned -90°
     kappa = np.gradient(theta, sf) if len(sf) > 2 else np.zeros_like(sf)
