@@ -135,9 +135,9 @@ def test_open_terrain_keeps_shape(curved):
     sel = np.nonzero(moving)[0][2 * 5:]        # after a 2-cycle transient, while the leader flies
     err = np.linalg.norm(got[:, sel] - ref[:, sel], axis=2)
     rms = float(np.sqrt((err ** 2).mean()))
-    assert rms < 0.1 * spacing, f"RMS offset error {rms:.1f} m"
-    if not curved:
-        assert rms < 1.0
+    print(f"RMS offset error ({'curved' if curved else 'straight'}): {rms:.2f} m")
+    assert rms < 0.1 * spacing, f"RMS offset error {rms:.1f} m"    # the requirement
+    assert rms < (0.03 if curved else 0.01) * spacing                # measured: 0.8 m, 0.0 m
 
 
 def test_fm2_path_matches_straight_shortcut(monkeypatch):
@@ -227,3 +227,16 @@ def test_rejects_bad_inputs():
         formation(leader, terrain, offsets=_triangle(100.0), **{**KW, "window_m": 5.0})
     with pytest.raises(InputError, match="height_agl_m"):
         formation(leader, terrain, offsets=(), **{**KW, "min_agl_m": 70.0})
+
+
+def test_column_heights_bound_the_bilinear_ground():
+    # brute force: the maximum of Terrain.height_at over each cell's square, densely sampled
+    rng = np.random.default_rng(3)
+    H = rng.normal(size=(7, 6)) * 10.0
+    terrain = _terrain(H)
+    col = fmod._column_heights(H)
+    u = np.linspace(-0.5, 0.5, 41) * CELL
+    for i in range(H.shape[0]):
+        for j in range(H.shape[1]):
+            X, Y = np.meshgrid(i * CELL + u, j * CELL + u)
+            assert col[i, j] == pytest.approx(terrain.height_at(X, Y).max(), abs=1e-9)

@@ -136,16 +136,19 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, max_speed_mps: float
        ``s_i = clip(W(g(1)), s_min, 1)``, then decreased by 0.05 until ``W(g(s_i)) >= W_GOAL``
        (or ``s_min``), where ``W`` is the terrain gray level at the subgoal's x, y and the
        *leader's* altitude: the shape shrinks toward the leader near terrain (valleys, slopes)
-       and recovers when the gray level does (paper Fig. 14c–d). Its z is floored at
-       ``ground + min_agl_m + cell_z_m / 2``.
+       and recovers when the gray level does (paper Fig. 14c–d). If the scales differ and bring
+       two subgoals (or one and the leader) closer than ``SEP_MARGIN * min_separation_m``, the
+       whole shape takes the smallest scale. Its z is floored at
+       ``ground + min_agl_m + max(cell_z_m, saturation_m) / 2`` (a gray level of about 0.5).
     4. Local map of follower i (paper §3.2 steps 1–2): voxels ``cell × cell × cell_z_m`` in a
        window of half-width ``window_m`` centred between the follower and its subgoal, padded by
        ``saturation_m``; obstacles are the voxels with centre at or below ``column + min_agl_m``
-       (column: the 3 × 3 maximum of the cell heights, an upper bound of the bilinear ground
-       over the cell, so FM² free space is above the ground the AGL invariant checks)
+       (column: the highest bilinear ground over the cell, so FM² free space is above the ground
+       the AGL invariant checks)
        and balls of radius ``min_separation_m`` around the other UAVs where they will be at the
        end of the cycle (the leader's known position, the other followers' subgoals: obstacles
-       at the start of the cycle would sit on the subgoals of a line formation). A subgoal in an
+       at the start of the cycle would sit on the subgoals of a line formation); a ball is
+       shrunk to keep 1.5 voxels from the follower itself. A subgoal in an
        obstacle moves to the nearest free voxel reachable from the follower.
     5. FM² (:func:`fm2plan.fm2.velocity_map`, :func:`~fm2plan.fm2.arrival_map` from the subgoal
        stopped at the follower, :func:`~fm2plan.fm2.geodesic`); the follower flies along the
@@ -248,12 +251,33 @@ class _Config:
         self.dt = self.cycle / self.n_sub
         # subgoals and climbs: above min_agl_m, at a gray level of about 0.5 or more
         self.z_floor = self.min_agl + max(0.5 * self.cz, 0.5 * self.sat)
-        # column height of each cell: the highest bilinear ground over the cell's square, so a
-        # point clear of the columns is above the bilinear ground the AGL invariant checks
-        from scipy import ndimage
-
-        self.hcol = ndimage.maximum_filter(terrain.height, size=3, mode="nearest")
+        self.hcol = _column_heights(terrain.height)
         return self
+
+
+def _column_heights(H: np.ndarray) -> np.ndarray:
+    """Highest bilinear ground over each cell's square, shape of ``H``, metres.
+
+    The bilinear surface restricted to a quarter of a cell is bilinear on a rectangle, so its
+    maximum is at a corner: the cell centre, an edge midpoint (mean of two cells) or a cell
+    corner (mean of four). A point clear of these columns is above the ground
+    :meth:`Terrain.height_at` gives (the one the AGL invariant checks).
+    """
+    P = np.pad(H, 1, mode="edge")
+    c = P[1:-1, 1:-1]
+    out = c.copy()
+    for di in (-1, 0, 1):
+        for dj in (-1, 0, 1):
+            if di == 0 and dj == 0:
+                continue
+            nb = P[1 + di:P.shape[0] - 1 + di, 1 + dj:P.shape[1] - 1 + dj]
+            if di == 0 or dj == 0:
+                v = 0.5 * (c + nb)
+            else:
+                v = 0.25 * (c + nb + P[1 + di:P.shape[0] - 1 + di, 1:-1]
+                            + P[1:-1, 1 + dj:P.shape[1] - 1 + dj])
+            np.maximum(out, v, out=out)
+    return out
 
 
 def _offsets(offsets, sep: float) -> np.ndarray:
@@ -428,11 +452,26 @@ def _subgoals(L: np.ndarray, head: np.ndarray, off: np.ndarray, s_min: float, te
         if ok.size:
             choice[i] = ok[0]
             s[i] = scales[ok[0]]
-    goals = cand[np.arange(m), choice].copy()
-    goals[:, 2] = L[2] + s * d[:, 2]
-    floor = terrain.height_at(goals[:, 0], goals[:, 1]) + cfg.z_floor
-    goals[:, 2] = np.maximum(goals[:, 2], floor)
+    goals = _lift(cand[np.arange(m), choice], L[2] + s * d[:, 2], terrain, cfg)
+    if m > 1 and s.min() < s.max() and _closest(L, goals) < SEP_MARGIN * cfg.sep:
+        # per-follower scales brought two subgoals together (a line: the second follower
+        # shrunk onto the first): shrink the whole shape by the smallest scale instead
+        s[:] = s.min()
+        k = int(np.argmin(np.abs(scales - s[0])))
+        goals = _lift(cand[:, k], L[2] + s * d[:, 2], terrain, cfg)
     return goals, s
+
+
+def _lift(goals: np.ndarray, z: np.ndarray, terrain, cfg) -> np.ndarray:
+    g = goals.copy()
+    g[:, 2] = np.maximum(z, terrain.height_at(g[:, 0], g[:, 1]) + cfg.z_floor)
+    return g
+
+
+def _closest(L: np.ndarray, goals: np.ndarray) -> float:
+    p = np.vstack([L[None], goals])
+    d = np.linalg.norm(p[:, None] - p[None], axis=2)
+    return float(d[np.triu_indices(p.shape[0], 1)].min())
 
 
 def _clip_to_grid(p: np.ndarray, terrain) -> np.ndarray:
@@ -501,10 +540,15 @@ def _plan_cycle(p: np.ndarray, goal: np.ndarray, others: np.ndarray, terrain, cf
     zs = np.arange(k0, k1 + 1) * cfg.cz
     free = zs[None, None, :] > (Hw[:, :, None] + cfg.min_agl)
     for o in others:
+        # a ball never swallows the follower itself (it may lie within min_separation_m of
+        # another UAV's *future* position): shrink it to keep one and a half cells of room
+        r = min(cfg.sep, float(np.linalg.norm(p - o)) - 1.5 * max(g.cell, cfg.cz))
+        if r <= 0.0:
+            continue
         dx2 = (xs - o[0]) ** 2
         dy2 = (ys - o[1]) ** 2
         dz2 = (zs - o[2]) ** 2
-        ball = dx2[:, None, None] + dy2[None, :, None] + dz2[None, None, :] < cfg.sep ** 2
+        ball = dx2[:, None, None] + dy2[None, :, None] + dz2[None, None, :] < r * r
         free &= ~ball
     origin = np.array([xs[0], ys[0], zs[0]])
     h = np.array([g.cell, g.cell, cfg.cz])
