@@ -280,3 +280,23 @@ def test_sharp_corner_transects_trimmed_so_none_cross():
     prob = labels.astype(float)
     area_frac, _ = swath_coverage(path.xy, 80.0, GRID, labels, prob)
     assert area_frac >= 0.95
+
+
+def test_chain_from_a_raster_on_a_utm_grid():
+    from fm2plan.stages.fit import fit_raster
+
+    g = Grid("EPSG:32619", 310000.0, 4890000.0, 20.0, 200, 200)
+    truth = from_gaussians([[311000, 4891000], [312800, 4892900], [313100, 4891200]],
+                           [[300, 120], [250, 200], [200, 100]], [30, -20, 80], [0.5, 0.3, 0.2])
+    raster = mixture_grid(truth, g)
+    mix = fit_raster(raster, g, components=3, n_samples=6000, seed=0)
+    zs = skeleton(mix, g, mass=0.8)
+    assert len(zs.zones) == 3
+    # the zones of the fitted mixture hold the requested mass of the *input* raster
+    assert abs(raster[zs.labels > 0].sum() / raster.sum() - 0.8) < 0.02
+    path = zigzag(zs, spacing_m=90.0, start_xy=(310000.0, 4890000.0))
+    for z in zs.zones:
+        area_frac, poa_frac = swath_coverage(path.xy, 90.0, g, zs.labels, raster, zone=z.label)
+        assert area_frac >= 0.98 and poa_frac >= 0.98
+    assert transects_cross(path) == []
+    assert np.all(g.contains(path.xy[:, 0], path.xy[:, 1]))
