@@ -332,6 +332,35 @@ def test_wide_tube_is_reduced_and_every_transect_is_visited(caplog):
     assert order == sorted(order)
 
 
+@pytest.mark.parametrize("kind, along", [("valley", "y"), ("ridge", "x")])
+def test_pieces_agree_with_one_wave_over_the_whole_tube(kind, along):
+    """Planning in pieces joined past their joins gives the path of a single FM² wave."""
+    t = terrain(kind, nx=80, ny=70)
+    g = t.grid
+    p = lawnmower(g.x0 + 8 * CELL, g.x0 + 70 * CELL, g.y0 + 8 * CELL, g.y0 + 60 * CELL, 150.0, along=along)
+    one, i1 = run(t, p, piece_cells=1e6)
+    many, i2 = run(t, p, piece_cells=40)
+    assert i1["pieces"] == 1 and i2["pieces"] >= 8
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(resample(one.xyz, 1.0)).query(many.xyz)
+    assert d.max() <= 0.5 * CELL                          # measured: 2.4 m at most
+    assert max_turn_deg_per_m(many.xyz) <= max_turn_deg_per_m(one.xyz) + 0.2
+
+
+def test_path_on_the_grid_border():
+    t = terrain("valley", nx=50, ny=40)
+    g = t.grid
+    xmin, ymin, xmax, ymax = g.bounds
+    p = lawnmower(xmin + 1.0, xmax - 1.0, ymin + 1.0, ymax - 1.0, 150.0)
+    out, info = run(t, p)
+    agl = out.xyz[:, 2] - dem_height(t, np.clip(out.xyz[:, 0], g.x0, g.xs[-1]),
+                                     np.clip(out.xyz[:, 1], g.y0, g.ys[-1]))
+    assert agl.min() >= 30.0 - 1e-6
+    assert np.all(g.contains(out.xyz[:, 0], out.xyz[:, 1]))
+    np.testing.assert_allclose(out.xyz[[0, -1], :2], p.xy[[0, -1]], atol=1e-6)
+
+
 def test_anisotropic_voxels_on_flat_sea():
     t = terrain("sea", nx=70, ny=60)
     g = t.grid

@@ -25,7 +25,16 @@ bounding box of a whole zigzag is the whole search area times the whole relief (
 of voxels at the paper's scale with 1,000 m of relief), while the pieces' boxes add up to a few
 times the tube; it also keeps transits that pass near other parts of the path from merging tubes.
 
-This module imports numpy at import time; scipy and the FM² kernels load on first use.
+Coverage
+--------
+Two choices keep the smoothed path on the transects (the search coverage): the turns of the tube's
+centre line are moved out along the transects by the tube radius (FM² rounds a turn inside the
+tube, which would otherwise start before the transect ends), and the saturation used is at least
+the tube radius (with a smaller one ``W`` has a flat top across the tube on which the path drifts
+sideways). The radius itself is capped so that adjacent transects stay in separate tubes, which is
+what prevents short-cuts between them.
+
+This module imports numpy at import time; the FM² kernels load on first use.
 
 References
 ----------
@@ -106,7 +115,8 @@ def smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: fl
         warning, to ``0.45 × path.spacing_m`` (and to what keeps one wall voxel between adjacent
         transects) so the smoothed path cannot short-cut between transects.
     saturation_m : float, metres
-        Distance to the tube wall at which the FM² velocity saturates (``smoothing.saturation_m``).
+        Distance to the tube wall at which the FM² velocity saturates (``smoothing.saturation_m``);
+        at least the tube radius is used (module notes, Coverage).
 
     Returns
     -------
@@ -643,5 +653,6 @@ def _snap_free(p: np.ndarray, usable: np.ndarray, h: np.ndarray) -> np.ndarray:
         raise InfeasibleError("the tube has no voxel above the minimum height", "smooth")
     d = np.linalg.norm((cells - p / h) * h, axis=1)
     q = cells[int(np.argmin(d))] * h
-    log.debug("smooth: point moved %.1f m to the nearest free tube voxel", float(d.min()))
+    level = logging.WARNING if d.min() > 2.0 * h.max() else logging.DEBUG
+    log.log(level, "smooth: point moved %.1f m to the nearest free tube voxel", float(d.min()))
     return q.astype(float)
