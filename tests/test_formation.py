@@ -8,6 +8,7 @@ from the returned tracks with ``Terrain.height_at``.
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -200,8 +201,21 @@ def _bumps(seed: int, shape=(120, 70)) -> np.ndarray:
     return H
 
 
-@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.integers(0, 10_000), shape=st.sampled_from(["line", "triangle", "pyramid"]),
+def _custom(seed: int, sep: float):
+    """1–3 random offsets (back, right, up), pairwise (and from the leader) at least ``sep``."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 4))
+    while True:
+        off = np.column_stack([rng.uniform(-80, 160, n), rng.uniform(-120, 120, n),
+                               rng.uniform(-40, 40, n)])
+        if fmod._shape_distances(off).min() >= sep:
+            return tuple(map(tuple, off))
+
+
+@settings(max_examples=int(os.environ.get("FM2PLAN_HYPOTHESIS_N", "8")), deadline=None,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000),
+       shape=st.sampled_from(["line", "triangle", "pyramid", "custom"]),
        bend=st.floats(-0.6, 0.6))
 def test_invariants_on_random_terrain(seed, shape, bend):
     terrain = _terrain(_bumps(seed))
@@ -209,7 +223,7 @@ def test_invariants_on_random_terrain(seed, shape, bend):
     a = np.linspace(0.0, 1.0, 120)
     xy = np.column_stack([250 + 700 * a, 350 + 250 * bend * np.sin(math.pi * a * 1.5)])
     off = {"line": ((100.0, 0.0, 0.0), (200.0, 0.0, 0.0)), "triangle": _triangle(100.0),
-           "pyramid": _pyramid(100.0)}[shape]
+           "pyramid": _pyramid(100.0)}.get(shape) or _custom(seed, KW["min_separation_m"])
     f = formation(_path(xy, terrain), terrain, offsets=off, **KW)
     assert len(f.tracks) == 1 + len(off)
     check_formation(f, terrain)

@@ -156,7 +156,10 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, max_speed_mps: float
        straight segment to the subgoal keeps ``saturation_m`` from the terrain obstacle and from
        the other UAVs' balls, ``W = 1`` along it and ``W <= 1`` everywhere, so it *is* the
        minimum-time FM² path and the two marches are skipped (most cycles in open terrain).
-    6. Hard invariant, checked at every sample of the cycle: pairwise distance >=
+    6. Start: the followers start on their subgoals for the leader's first point (else on the
+       uniformly shrunk or the undeformed shape, else one by one lifted by whole voxels until
+       clear of the UAVs already placed).
+    7. Hard invariant, checked at every sample of the cycle: pairwise distance >=
        ``min_separation_m`` and AGL >= ``min_agl_m``. If the planned cycle violates it, the
        samples are replayed one by one; at each one the followers (in order) take the first
        admissible (AGL, and separation from the leader and the followers that moved at this sample
@@ -485,14 +488,26 @@ def _clip_to_grid(p: np.ndarray, terrain) -> np.ndarray:
 def _initial(L, head, off, s_min, terrain, cfg) -> np.ndarray:
     """Followers' start positions: the deformed shape around the leader's first point."""
     goals, s = _subgoals(L, head, off, s_min, terrain, cfg)
-    for attempt in (goals, _uniform(L, head, off, float(s.min()), terrain, cfg)):
+    for attempt in (goals, _uniform(L, head, off, float(s.min()), terrain, cfg),
+                    _uniform(L, head, off, 1.0, terrain, cfg)):
         allp = np.vstack([L[None], attempt])
         d = np.linalg.norm(allp[:, None] - allp[None], axis=2)[np.triu_indices(allp.shape[0], 1)]
         agl = attempt[:, 2] - terrain.height_at(attempt[:, 0], attempt[:, 1])
         if d.min() >= cfg.sep and agl.min() >= cfg.min_agl:
             return attempt
-    raise InfeasibleError("cannot place the formation at the start of the leader path with "
-                          "min_separation_m and min_agl_m", "formation")
+    # last resort: one follower after the other, each on the undeformed shape lifted by whole
+    # voxels until it keeps min_separation_m from the UAVs already placed
+    placed = [L]
+    lifts = np.arange(0.0, 4.0 * cfg.sep + cfg.cz, cfg.cz)
+    for g in _uniform(L, head, off, 1.0, terrain, cfg):
+        cands = np.repeat(g[None], lifts.size, axis=0)
+        cands[:, 2] += lifts
+        ok = _admissible(cands, np.array(placed), terrain, cfg)
+        if not ok.any():
+            raise InfeasibleError("cannot place the formation at the start of the leader path "
+                                  "with min_separation_m and min_agl_m", "formation")
+        placed.append(cands[int(np.argmax(ok))])
+    return np.array(placed[1:])
 
 
 def _uniform(L, head, off, s, terrain, cfg) -> np.ndarray:
@@ -654,7 +669,7 @@ def _admissible_all(allp: np.ndarray, terrain, cfg) -> bool:
 
 
 def _choose(prev, target, fixed, step, terrain, cfg) -> np.ndarray:
-    """First admissible move of one follower for one sample (see :func:`formation` Notes 6)."""
+    """First admissible move of one follower for one sample (see :func:`formation` Notes 7)."""
     d = target - prev
     n = float(np.linalg.norm(d))
     first = prev + d * (step / n) if n > step else target.copy()
