@@ -175,3 +175,15 @@ def test_errors():
         skeleton(m, GRID)
     with pytest.raises(InputError):
         skeleton(m, GRID, mass=1.5)
+
+
+def test_ring_zone_gets_a_closed_axis_around_the_hole():
+    m, c, R = _arc_mixture(R=1000.0, centre=(2000.0, 2000.0), a0=0.0, a1=337.5, k=16, radial=90.0)
+    zs = skeleton(m, GRID, mass=0.85)
+    assert len(zs.zones) == 1
+    axis = zs.zones[0].axis
+    assert np.allclose(axis[0], axis[-1])
+    r = np.linalg.norm(axis - c, axis=1)
+    assert np.abs(r - R).max() < 2 * CELL
+    ang = np.degrees(np.unwrap(np.arctan2(axis[:, 1] - c[1], axis[:, 0] - c[0])))
+    assert abs(abs(ang[-1] - ang[0]) - 360.0) < 1.0          # once around

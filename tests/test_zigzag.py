@@ -31,6 +31,8 @@ CASES = {
               0.8, 80.0),
     "arc": (_arc(), 0.85, 80.0),                      # half-width / radius ≈ 0.1
     "wide_arc": (_arc(radial=140.0), 0.85, 80.0),     # ≈ 0.17: lanes fan out on the convex side
+    "ring": (_arc(R=1000.0, centre=(2000.0, 2000.0), a0=0.0, a1=337.5, k=16, radial=90.0),
+             0.85, 80.0),                              # closed axis around a hole
 }
 
 

@@ -73,7 +73,8 @@ def skeleton(mixture: Mixture, grid: Grid, *, mass: float | None = None,
        and each end is extended along its end tangent (principal direction of the last
        ``max(5, 2 r)`` cells) to the zone edge,
        found by bisection on the bilinear interpolation of the zone indicator at 0.5 (the same
-       sub-cell boundary as the outline). Zones too round for a skeleton curve (nothing left after
+       sub-cell boundary as the outline). A zone around a hole (a ring) gets its skeleton's main loop
+       instead, as a closed polyline (first point == last point), smoothed periodically. Zones too round for a skeleton curve (nothing left after
        trimming) get the principal axis of their cells through the centroid instead.
 
     For an isolated Gaussian the level set is an ellipse with semi-axes ``σ₁√q, σ₂√q``,
@@ -234,23 +235,19 @@ def _resample(poly: np.ndarray, step: float) -> np.ndarray:
     return np.column_stack([np.interp(t, s, poly[:, 0]), np.interp(t, s, poly[:, 1])])
 
 
-def _longest_path(skel: np.ndarray):
-    """Pixels (k, 2) of the longest geodesic path in an 8-connected skeleton (two Dijkstras)."""
+def _graph(skel: np.ndarray):
+    """Pixels (k, 2) of a skeleton and its 8-neighbour graph (CSR, weights 1 or √2)."""
     from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import dijkstra
 
     pix = np.argwhere(skel)
     k = len(pix)
-    if k < 2:
-        return pix
     index = -np.ones(skel.shape, np.int64)
     index[pix[:, 0], pix[:, 1]] = np.arange(k)
     rows, cols, wts = [], [], []
     for di, dj in ((1, 0), (0, 1), (1, 1), (1, -1)):
-        a = pix
         b = pix + (di, dj)
         ok = (b[:, 0] >= 0) & (b[:, 0] < skel.shape[0]) & (b[:, 1] >= 0) & (b[:, 1] < skel.shape[1])
-        a, b = a[ok], b[ok]
+        a, b = pix[ok], b[ok]
         nb = index[b[:, 0], b[:, 1]]
         ok = nb >= 0
         rows.append(index[a[ok, 0], a[ok, 1]])
@@ -258,23 +255,75 @@ def _longest_path(skel: np.ndarray):
         wts.append(np.full(int(ok.sum()), np.hypot(di, dj)))
     g = coo_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))),
                    shape=(k, k)).tocsr()
-    d0 = dijkstra(g, directed=False, indices=0)
-    # largest connected piece: restart from the farthest reachable pixel of the biggest component
-    from scipy.sparse.csgraph import connected_components
-    ncomp, comp = connected_components(g, directed=False)
-    if ncomp > 1:
-        big = np.bincount(comp).argmax()
-        start = int(np.flatnonzero(comp == big)[0])
-        d0 = dijkstra(g, directed=False, indices=start)
-    d0 = np.where(np.isfinite(d0), d0, -1.0)
-    a = int(np.argmax(d0))
-    d1, pred = dijkstra(g, directed=False, indices=a, return_predecessors=True)
-    d1 = np.where(np.isfinite(d1), d1, -1.0)
-    b = int(np.argmax(d1))
+    return pix, g + g.T
+
+
+def _walk(pred: np.ndarray, a: int, b: int) -> list[int]:
     path = [b]
     while path[-1] != a:
         path.append(int(pred[path[-1]]))
-    return pix[np.array(path[::-1])]
+    return path[::-1]
+
+
+def _longest_path(skel: np.ndarray):
+    """Pixels (k, 2) of the longest geodesic path in an 8-connected skeleton (two Dijkstras)."""
+    from scipy.sparse.csgraph import connected_components, dijkstra
+
+    if skel.sum() < 2:
+        return np.argwhere(skel)
+    pix, g = _graph(skel)
+    start = 0
+    ncomp, comp = connected_components(g, directed=False)
+    if ncomp > 1:                                   # work on the largest connected piece
+        start = int(np.flatnonzero(comp == np.bincount(comp).argmax())[0])
+    d0 = dijkstra(g, directed=False, indices=start)
+    a = int(np.argmax(np.where(np.isfinite(d0), d0, -1.0)))
+    d1, pred = dijkstra(g, directed=False, indices=a, return_predecessors=True)
+    b = int(np.argmax(np.where(np.isfinite(d1), d1, -1.0)))
+    return pix[np.array(_walk(pred, a, b))]
+
+
+def _loop_path(skel: np.ndarray):
+    """Pixels (k, 2) of the main loop of a skeleton around a hole, or None if it has no loop.
+
+    Strip the tree parts (repeatedly drop pixels with one neighbour or none), take two far-apart
+    pixels ``a, b`` of what remains, the shortest path ``a → b``, and the shortest path back
+    ``b → a`` avoiding the first one's interior: together one closed loop.
+    """
+    from scipy.sparse.csgraph import dijkstra
+
+    pix, g = _graph(skel)
+    alive = np.ones(len(pix), bool)
+    g = g.tocsr()
+    while True:
+        deg = np.asarray((g[alive][:, alive] > 0).sum(axis=1)).ravel()
+        drop = deg <= 1
+        if not drop.any():
+            break
+        idx = np.flatnonzero(alive)
+        alive[idx[drop]] = False
+        if not alive.any():
+            return None
+    idx = np.flatnonzero(alive)
+    h = g[idx][:, idx]
+    d0 = dijkstra(h, directed=False, indices=0)
+    a = int(np.argmax(np.where(np.isfinite(d0), d0, -1.0)))
+    d1, pred = dijkstra(h, directed=False, indices=a, return_predecessors=True)
+    b = int(np.argmax(np.where(np.isfinite(d1), d1, -1.0)))
+    first = _walk(pred, a, b)
+    keep = np.ones(len(idx), bool)
+    keep[first[1:-1]] = False
+    from scipy.sparse import diags
+
+    cut = diags(keep.astype(float))
+    h2 = (cut @ h @ cut).tocsr()
+    h2.eliminate_zeros()                            # explicit zeros would be 0-length edges
+    d2, pred2 = dijkstra(h2, directed=False, indices=b, return_predecessors=True)
+    if not np.isfinite(d2[a]) or d2[a] < 0.5 * d1[b]:
+        return None
+    back = _walk(pred2, b, a)
+    loop = first + back[1:]
+    return pix[idx[np.array(loop)]]
 
 
 def _principal_axis(sub: np.ndarray, ind: np.ndarray, i0: int, j0: int) -> np.ndarray:
@@ -299,11 +348,25 @@ def _axis(zmask: np.ndarray, grid: Grid) -> np.ndarray:
     from scipy.ndimage import gaussian_filter1d
     from skimage.morphology import medial_axis
 
+    from scipy.ndimage import binary_fill_holes
+
     sub, i0, j0 = _crop(zmask)
     ind = sub.astype(float)
     skel, dist = medial_axis(sub, return_distance=True, rng=0)
-    path = _longest_path(skel).astype(float)       # fractional (sub-grid) indices, cells
     ij = None
+    if (binary_fill_holes(sub) & ~sub).sum() >= MIN_ZONE_CELLS:
+        loop = _loop_path(skel)
+        if loop is not None and len(loop) >= 8:
+            # a zone around a hole: the axis is a closed loop (first point == last point)
+            r = dist[loop[:, 0], loop[:, 1]]
+            ring = _resample(loop.astype(float), 1.0)[:-1]
+            sigma = max(_SMOOTH_SIGMA_CELLS, 0.5 * float(np.median(r)))
+            ring = np.column_stack([gaussian_filter1d(ring[:, 0], sigma, mode="wrap"),
+                                    gaussian_filter1d(ring[:, 1], sigma, mode="wrap")])
+            ij = np.vstack([ring, ring[:1]])
+            x, y = grid.ij_to_xy(ij[:, 0] + i0, ij[:, 1] + j0)
+            return np.column_stack([x, y])
+    path = _longest_path(skel).astype(float)       # fractional (sub-grid) indices, cells
     if len(path) >= 3:
         r = dist[path[:, 0].astype(int), path[:, 1].astype(int)]
         lo, hi = _trim_spurs(path, r)
