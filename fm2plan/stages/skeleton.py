@@ -126,7 +126,6 @@ def skeleton(mixture: Mixture, grid: Grid, *, mass: float | None = None,
         raise InputError(f"only specks (< {MIN_ZONE_CELLS} cells) reach the density level "
                          f"{level:.3g} /m²", "area")
     keep.sort(key=lambda t: (-t[0], t[1]))
-    labels = np.zeros(grid.shape, np.int32)
     remap = np.zeros(n + 1, np.int32)
     for new, (_, old) in enumerate(keep, start=1):
         remap[old] = new

@@ -74,6 +74,9 @@ def zigzag(zones: Zones, *, spacing_m: float, start_xy=None) -> Path2D:
        inserted evenly between them (straight axes are unaffected).
     4. Transects that cross (concave side) are both cut 0.05 cell short of the crossing, until
        no two cross.
+    A closed axis (a ring zone; first point == last) is walked from its seam like an open one:
+    the centring leaves a gap ≤ s across the seam.
+
     5. The ends are joined alternately (boustrophedon). A zone can be flown in four ways:
        from either end of the axis, starting on either side; each has an entry, an exit and a
        length.
