@@ -5,18 +5,34 @@ from __future__ import annotations
 import sys
 
 import typer
+from typer.core import TyperGroup
 
 from ..errors import Fm2planError
 
+_state = {"debug": False}
+
+
+class _Fm2planGroup(TyperGroup):
+    """The error boundary: a library error becomes one line on stderr and exit code 1."""
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except Fm2planError as e:
+            if _state["debug"]:
+                raise
+            typer.echo(f"error: {e}", err=True)
+            ctx.exit(1)
+
+
 app = typer.Typer(
+    cls=_Fm2planGroup,
     name="fm2plan",
     help="Plan search-and-rescue coverage flights for UAV formations over real terrain (FM²).",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
 )
-
-_state = {"debug": False}
 
 
 @app.callback()
@@ -53,12 +69,7 @@ from . import stages as _stages  # noqa: E402,F401
 def main() -> None:
     """Console-script entry point: usage errors exit 2 (click), library errors exit 1."""
     try:
-        app()   # standalone mode: click prints usage errors and exits 2
-    except Fm2planError as e:
-        if _state["debug"]:
-            raise
-        typer.echo(f"error: {e}", err=True)
-        sys.exit(1)
+        app()
     except KeyboardInterrupt:
         typer.echo("interrupted", err=True)
         sys.exit(130)
