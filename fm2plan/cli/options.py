@@ -15,14 +15,11 @@ QUIET = typer.Option(False, "--quiet", "-q", help="Only errors on stderr.")
 
 
 def setup_logging(verbose: bool, quiet: bool) -> None:
-    level = logging.DEBUG if verbose else logging.ERROR if quiet else logging.WARNING
-    logging.basicConfig(level=level, stream=sys.stderr, format="%(levelname)s %(name)s: %(message)s",
-                        force=True)
-    if verbose:
-        logging.getLogger("fm2plan").setLevel(logging.INFO)
-    logging.getLogger("numba").setLevel(logging.WARNING)
-    logging.getLogger("matplotlib").setLevel(logging.WARNING)
-    logging.getLogger("rasterio").setLevel(logging.WARNING)
+    """fm2plan's own log at INFO with ``-v``; other libraries stay at WARNING; ``-q``: errors only."""
+    logging.basicConfig(level=logging.ERROR if quiet else logging.WARNING, stream=sys.stderr,
+                        format="%(levelname)s %(name)s: %(message)s", force=True)
+    logging.getLogger("fm2plan").setLevel(
+        logging.INFO if verbose else logging.ERROR if quiet else logging.WARNING)
 
 
 class Progress:
