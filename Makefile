@@ -32,7 +32,9 @@ test: $(VENV)/.installed-dev
 
 bench: $(VENV)/.installed-dev
 	$(PY) benchmarks/bench_fmm.py
-	@if [ -f benchmarks/bench_pipeline.py ]; then $(PY) benchmarks/bench_pipeline.py; fi
+	$(PY) benchmarks/bench_smooth.py
+	$(PY) benchmarks/bench_formation.py
+	$(PY) benchmarks/bench_pipeline.py
 
 golden: $(VENV)/.installed-dev
 	$(PY) -m tests.golden --regenerate
