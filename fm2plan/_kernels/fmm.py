@@ -24,7 +24,7 @@ import numpy as np
 from numba import njit
 
 from fm2plan._kernels.config import JIT
-from fm2plan._kernels.heap import heap_pop, heap_push, heap_reserve
+from fm2plan._kernels.heap import heap_reserve, iheap_sift_up
 
 FAR = 0
 TRIAL = 1
@@ -71,37 +71,6 @@ def init_state_masked(speed, cells, state):
 
 
 @njit(**JIT)
-def _axis(n, c, size, s, T, state, order):
-    """Upwind values along one axis for cell ``n`` at coordinate ``c`` (stride ``s``).
-
-    Returns ``(t1, t2)``: ``t1`` the smaller frozen face neighbour (``inf`` if none) and ``t2``
-    the frozen cell beyond it on the same side (``inf`` if none or if ``order == 1``).
-    """
-    t1 = INF
-    t2 = INF
-    if c > 0:
-        m = n - s
-        if (state[m] & LOW) == FROZEN:
-            t1 = T[m]
-            if order == 2 and c > 1:
-                mm = m - s
-                if (state[mm] & LOW) == FROZEN:
-                    t2 = T[mm]
-    if c < size - 1:
-        m = n + s
-        if (state[m] & LOW) == FROZEN:
-            tp = T[m]
-            if tp < t1:
-                t1 = tp
-                t2 = INF
-                if order == 2 and c < size - 2:
-                    mm = m + s
-                    if (state[mm] & LOW) == FROZEN:
-                        t2 = T[mm]
-    return t1, t2
-
-
-@njit(**JIT)
 def _solve(va, ka, vb, kb, vc, kc, rhs):
     """Solve ``sum_k k_i (t - v_i)^2 = rhs`` over the upwind axes ``v_i < t``.
 
@@ -141,69 +110,8 @@ def _solve(va, ka, vb, kb, vc, kc, rhs):
 
 
 @njit(**JIT)
-def _value(n, c0, c1, c2, tcur, T, state, speed, sstride, n0, n1, n2, s0, s1, k0, k1, k2, ndim, order):
-    """Tentative arrival time of cell ``n`` (coordinates ``c0, c1, c2``) from its frozen neighbours.
-
-    Second order uses ``(4 t1 - t2) / 3`` with coefficient ``9/4 / h^2`` on every axis where the
-    two upwind cells are frozen and ``t2 <= t1``, first order elsewhere. The second-order result is
-    kept only if it exists, is not below ``tcur`` (the value just frozen, which bounds every
-    frozen value from above: causality) and is not above ``t1 + h / F`` on any axis (the
-    first-order one-sided step); otherwise the cell falls back to the first-order update.
-    """
-    f = speed[n * sstride]
-    rhs = 1.0 / (f * f)
-    a0, b0 = _axis(n, c0, n0, s0, T, state, order)
-    a1, b1 = _axis(n, c1, n1, s1, T, state, order)
-    if ndim == 3:
-        a2, b2 = _axis(n, c2, n2, 1, T, state, order)
-    else:
-        a2 = INF
-        b2 = INF
-    if order == 2 and (b0 < INF or b1 < INF or b2 < INF):
-        v0, q0 = a0, k0
-        v1, q1 = a1, k1
-        v2, q2 = a2, k2
-        if b0 < INF and b0 <= a0:
-            v0 = (4.0 * a0 - b0) / 3.0
-            q0 = 2.25 * k0
-        if b1 < INF and b1 <= a1:
-            v1 = (4.0 * a1 - b1) / 3.0
-            q1 = 2.25 * k1
-        if b2 < INF and b2 <= a2:
-            v2 = (4.0 * a2 - b2) / 3.0
-            q2 = 2.25 * k2
-        t = _solve(v0, q0, v1, q1, v2, q2, rhs)
-        if t >= tcur:
-            # Never above the one-sided first-order step from any upwind neighbour: this keeps
-            # T below the 4-connected Dijkstra distance and guards against second-order
-            # stencils that straddle a sharp change of speed.
-            g = np.sqrt(rhs)
-            bound = min(a0 + g / np.sqrt(k0), a1 + g / np.sqrt(k1), a2 + g / np.sqrt(k2))
-            if t <= bound:
-                return t
-    return _solve(a0, k0, a1, k1, a2, k2, rhs)
-
-
-@njit(**JIT)
-def _relax(n, c0, c1, c2, tcur, T, state, speed, sstride, n0, n1, n2, s0, s1, k0, k1, k2,
-           ndim, order, keys, cells, hn):
-    st = state[n]
-    if (st & LOW) >= FROZEN:
-        return hn
-    if st & BAND:
-        order = 1
-    t = _value(n, c0, c1, c2, tcur, T, state, speed, sstride, n0, n1, n2, s0, s1, k0, k1, k2,
-               ndim, order)
-    if t < T[n]:
-        T[n] = t
-        state[n] = (st & KEEP) | TRIAL
-        hn = heap_push(keys, cells, hn, t, n)
-    return hn
-
-
-@njit(**JIT)
 def _start_band(sources, radius, T, state, speed, sstride, n0, n1, n2, h0, h1, h2, ndim,
-                keys, cells, hn):
+                keys, cells, pos, hn):
     """Give the cells near each source the straight-line time ``|d| (1/F_s + 1/F) / 2``.
 
     The band is the Chebyshev ball of the largest radius ``<= radius`` (at least 1) over which the
@@ -287,8 +195,12 @@ def _start_band(sources, radius, T, state, speed, sstride, n0, n1, n2, h0, h1, h
                         continue
                     T[n] = t
                     state[n] = (st & STOP) | BAND | TRIAL
-                    keys, cells = heap_reserve(keys, cells, hn, 1)
-                    hn = heap_push(keys, cells, hn, t, n)
+                    if (st & LOW) == TRIAL:
+                        iheap_sift_up(keys, cells, pos, pos[n], t, n)
+                    else:
+                        keys, cells = heap_reserve(keys, cells, hn, 1)
+                        iheap_sift_up(keys, cells, pos, hn, t, n)
+                        hn += 1
     return keys, cells, hn
 
 
@@ -345,28 +257,61 @@ def march(T, state, speed, sstride, shape, spacing, ndim, order, sources, radius
     k0 = 1.0 / (h0 * h0)
     k1 = 1.0 / (h1 * h1)
     k2 = 1.0 / (h2 * h2)
+    strides = np.array([s0, s1, 1], dtype=np.int64)
+    c = np.zeros(3, dtype=np.int64)
+    t1s = np.full(3, INF)
+    t2s = np.full(3, INF)
     cap = 1024
     while cap < 4 * sources.shape[0] + 64:
         cap *= 2
     keys = np.empty(cap, dtype=np.float64)
-    cells = np.empty(cap, dtype=np.int64)
+    cells = np.empty(cap, dtype=np.int32)
+    pos = np.empty(T.shape[0], dtype=np.int32)  # pages touched only where cells enter the heap
     hn = 0
     for k in range(sources.shape[0]):
         i = sources[k]
         if T[i] != 0.0:
             T[i] = 0.0
             state[i] = (state[i] & STOP) | TRIAL
-            hn = heap_push(keys, cells, hn, 0.0, i)
+            iheap_sift_up(keys, cells, pos, hn, 0.0, i)
+            hn += 1
     if radius > 0:
         keys, cells, hn = _start_band(sources, radius, T, state, speed, sstride, n0, n1, n2,
-                                      h0, h1, h2, ndim, keys, cells, hn)
+                                      h0, h1, h2, ndim, keys, cells, pos, hn)
     frozen = 0
     stopped = False
     while hn > 0:
-        tcur, i, hn = heap_pop(keys, cells, hn)
+        # --- pop the smallest entry (4-ary heap, inlined) ---
+        tcur = keys[0]
+        i = cells[0]
+        hn -= 1
+        if hn > 0:
+            key = keys[hn]
+            cell = cells[hn]
+            p = 0
+            while True:
+                child = 4 * p + 1
+                if child >= hn:
+                    break
+                best = child
+                bk = keys[child]
+                last = min(child + 4, hn)
+                for q in range(child + 1, last):
+                    if keys[q] < bk:
+                        bk = keys[q]
+                        best = q
+                if bk >= key:
+                    break
+                keys[p] = bk
+                bc = cells[best]
+                cells[p] = bc
+                pos[bc] = p
+                p = best
+            keys[p] = key
+            cells[p] = cell
+            pos[cell] = p
+        # --- freeze ---
         st = state[i]
-        if (st & LOW) == FROZEN:
-            continue
         state[i] = (st & KEEP) | FROZEN
         frozen += 1
         if nstop > 0 and (st & STOP):
@@ -377,33 +322,114 @@ def march(T, state, speed, sstride, shape, spacing, ndim, order, sources, radius
         c0 = i // s0
         rem = i - c0 * s0
         c1 = rem // s1
-        c2 = rem - c1 * s1
+        c[0] = c0
+        c[1] = c1
+        c[2] = rem - c1 * s1
         if hn + 6 > keys.shape[0]:
             keys, cells = heap_reserve(keys, cells, hn, 6)
-        if c0 > 0:
-            hn = _relax(i - s0, c0 - 1, c1, c2, tcur, T, state, speed, sstride, n0, n1, n2,
-                        s0, s1, k0, k1, k2, ndim, order, keys, cells, hn)
-        if c0 < n0 - 1:
-            hn = _relax(i + s0, c0 + 1, c1, c2, tcur, T, state, speed, sstride, n0, n1, n2,
-                        s0, s1, k0, k1, k2, ndim, order, keys, cells, hn)
-        if c1 > 0:
-            hn = _relax(i - s1, c0, c1 - 1, c2, tcur, T, state, speed, sstride, n0, n1, n2,
-                        s0, s1, k0, k1, k2, ndim, order, keys, cells, hn)
-        if c1 < n1 - 1:
-            hn = _relax(i + s1, c0, c1 + 1, c2, tcur, T, state, speed, sstride, n0, n1, n2,
-                        s0, s1, k0, k1, k2, ndim, order, keys, cells, hn)
-        if ndim == 3:
-            if c2 > 0:
-                hn = _relax(i - 1, c0, c1, c2 - 1, tcur, T, state, speed, sstride, n0, n1, n2,
-                            s0, s1, k0, k1, k2, ndim, order, keys, cells, hn)
-            if c2 < n2 - 1:
-                hn = _relax(i + 1, c0, c1, c2 + 1, tcur, T, state, speed, sstride, n0, n1, n2,
-                            s0, s1, k0, k1, k2, ndim, order, keys, cells, hn)
+        # --- recompute the face neighbours ---
+        for d in range(2 * ndim):
+            a = d >> 1
+            if d & 1:
+                if c[a] == shape[a] - 1:
+                    continue
+                n = i + strides[a]
+            else:
+                if c[a] == 0:
+                    continue
+                n = i - strides[a]
+            st = state[n]
+            low = st & LOW
+            if low >= FROZEN:
+                continue
+            o = 1 if st & BAND else order
+            two = False
+            for b in range(ndim):
+                cb = c[b]
+                if b == a:
+                    cb += 1 if d & 1 else -1
+                sb = strides[b]
+                t1 = INF
+                t2 = INF
+                if cb > 0:
+                    m = n - sb
+                    if (state[m] & LOW) == FROZEN:
+                        t1 = T[m]
+                        if o == 2 and cb > 1:
+                            m -= sb
+                            if (state[m] & LOW) == FROZEN:
+                                t2 = T[m]
+                if cb < shape[b] - 1:
+                    m = n + sb
+                    if (state[m] & LOW) == FROZEN:
+                        tp = T[m]
+                        if tp < t1:
+                            t1 = tp
+                            t2 = INF
+                            if o == 2 and cb < shape[b] - 2:
+                                m += sb
+                                if (state[m] & LOW) == FROZEN:
+                                    t2 = T[m]
+                t1s[b] = t1
+                t2s[b] = t2
+                if t2 < INF and t2 <= t1:
+                    two = True
+            f = speed[n * sstride]
+            rhs = 1.0 / (f * f)
+            a0 = t1s[0]
+            a1 = t1s[1]
+            a2 = t1s[2]
+            t = -1.0
+            if two:
+                # Second order where two upwind cells are frozen and t2 <= t1.
+                v0, q0, v1, q1, v2, q2 = a0, k0, a1, k1, a2, k2
+                if t2s[0] < INF and t2s[0] <= a0:
+                    v0 = (4.0 * a0 - t2s[0]) / 3.0
+                    q0 = 2.25 * k0
+                if t2s[1] < INF and t2s[1] <= a1:
+                    v1 = (4.0 * a1 - t2s[1]) / 3.0
+                    q1 = 2.25 * k1
+                if t2s[2] < INF and t2s[2] <= a2:
+                    v2 = (4.0 * a2 - t2s[2]) / 3.0
+                    q2 = 2.25 * k2
+                t = _solve(v0, q0, v1, q1, v2, q2, rhs)
+                # Keep it only if causal (not below the value just frozen, which bounds every
+                # frozen value) and not above the first-order one-sided step t1 + h/F on any
+                # axis: that keeps T below the 4-connected Dijkstra time and guards against
+                # stencils straddling a sharp change of speed.
+                if t < tcur:
+                    t = -1.0
+                else:
+                    g = np.sqrt(rhs)
+                    if t > a0 + g * h0 or t > a1 + g * h1 or t > a2 + g * h2:
+                        t = -1.0
+            if t < 0.0:
+                t = _solve(a0, k0, a1, k1, a2, k2, rhs)
+            if t < T[n]:
+                T[n] = t
+                if low == TRIAL:
+                    p = pos[n]
+                else:
+                    state[n] = st | TRIAL
+                    p = hn
+                    hn += 1
+                # --- sift up (inlined) ---
+                while p > 0:
+                    parent = (p - 1) >> 2
+                    pk = keys[parent]
+                    if pk <= t:
+                        break
+                    keys[p] = pk
+                    pc = cells[parent]
+                    cells[p] = pc
+                    pos[pc] = p
+                    p = parent
+                keys[p] = t
+                cells[p] = n
+                pos[n] = p
     if stopped:
         for k in range(hn):
             j = cells[k]
-            st = state[j]
-            if (st & LOW) == TRIAL:
-                T[j] = INF
-                state[j] = st & STOP
+            T[j] = INF
+            state[j] = state[j] & STOP
     return frozen

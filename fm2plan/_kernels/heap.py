@@ -83,3 +83,65 @@ def heap_reserve(keys, cells, n, extra):
     new_keys[:n] = keys[:n]
     new_cells[:n] = cells[:n]
     return new_keys, new_cells
+
+
+# --- indexed 4-ary heap with decrease-key -------------------------------------------------------
+#
+# ``pos[cell]`` is the position of ``cell`` in the heap while it is in it. ``pos`` is full-size
+# but allocated with ``np.empty`` and written only for cells that enter the heap, so the pages of
+# cells never reached (outside a mask) are never touched.
+
+
+@njit(**JIT)
+def iheap_sift_up(keys, cells, pos, p, key, cell):
+    """Move ``(key, cell)`` up from the hole at ``p`` to its place."""
+    while p > 0:
+        parent = (p - 1) >> 2
+        pk = keys[parent]
+        if pk <= key:
+            break
+        keys[p] = pk
+        pc = cells[parent]
+        cells[p] = pc
+        pos[pc] = p
+        p = parent
+    keys[p] = key
+    cells[p] = cell
+    pos[cell] = p
+
+
+@njit(**JIT)
+def iheap_pop(keys, cells, pos, n):
+    """Remove the smallest entry. Returns ``(key, cell, new_count)``; requires ``n > 0``."""
+    top_key = keys[0]
+    top_cell = cells[0]
+    n -= 1
+    if n > 0:
+        key = keys[n]
+        cell = cells[n]
+        p = 0
+        while True:
+            child = 4 * p + 1
+            if child >= n:
+                break
+            best = child
+            bk = keys[child]
+            last = child + 4
+            if last > n:
+                last = n
+            for c in range(child + 1, last):
+                ck = keys[c]
+                if ck < bk:
+                    bk = ck
+                    best = c
+            if bk >= key:
+                break
+            keys[p] = bk
+            bc = cells[best]
+            cells[p] = bc
+            pos[bc] = p
+            p = best
+        keys[p] = key
+        cells[p] = cell
+        pos[cell] = p
+    return top_key, top_cell, n
