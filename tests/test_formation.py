@@ -184,11 +184,15 @@ def test_pyramid_followers_stay_below_leader():
     f = formation(leader, terrain, offsets=_pyramid(100.0), **KW)
     check_formation(f, terrain)
     assert len(f.tracks) == 5
+    # up = -50 m puts them at 10 m AGL: floored half-way between min_agl_m and height_agl_m
+    # (45 m, 15 m below the leader); the FM² path may rise at most one voxel level (10 m) above
+    # the higher of its two ends within a cycle
+    floor = KW["min_agl_m"] + 0.5 * (KW["height_agl_m"] - KW["min_agl_m"])
     zl = f.tracks[0].xyz[:, 2]
     for tr in f.tracks[1:]:
         dz = tr.xyz[:, 2] - zl
-        assert dz.max() < 0.0          # below the leader at every sample
-        assert dz.mean() < -5.0
+        assert dz.max() <= floor + KW["cell_z_m"] - 60.0 + 1e-6     # below at every sample
+        assert tr.agl.min() >= floor - 1e-6
 
 
 def _bumps(seed: int, shape=(120, 70)) -> np.ndarray:

@@ -138,8 +138,8 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, max_speed_mps: float
        *leader's* altitude: the shape shrinks toward the leader near terrain (valleys, slopes)
        and recovers when the gray level does (paper Fig. 14c–d). If the scales differ and bring
        two subgoals (or one and the leader) closer than ``SEP_MARGIN * min_separation_m``, the
-       whole shape takes the smallest scale. Its z is floored at
-       ``ground + min_agl_m + max(cell_z_m, saturation_m) / 2`` (a gray level of about 0.5).
+       whole shape takes the smallest scale. Its z is floored at ``ground + min_agl_m + f`` with
+       ``f = max(cell_z_m / 2, min(saturation_m, height_agl_m - min_agl_m) / 2)``.
     4. Local map of follower i (paper §3.2 steps 1–2): voxels ``cell × cell × cell_z_m`` in a
        window of half-width ``window_m`` centred between the follower and its subgoal, padded by
        ``saturation_m``; obstacles are the voxels with centre at or below ``column + min_agl_m``
@@ -151,7 +151,10 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, max_speed_mps: float
        shrunk to keep 1.5 voxels from the follower itself. A subgoal in an
        obstacle moves to the nearest free voxel reachable from the follower.
     5. FM² (:func:`fm2plan.fm2.velocity_map`, :func:`~fm2plan.fm2.arrival_map` from the subgoal
-       stopped at the follower, :func:`~fm2plan.fm2.geodesic`); the follower flies along the
+       stopped at the follower and kept to the slab of voxels within one level of the
+       follower's and the subgoal's altitudes, so the path does not bulge up toward the faster
+       air each cycle (the whole window if the slab is blocked; holding if that is too),
+       :func:`~fm2plan.fm2.geodesic`); the follower flies along the
        geodesic at ``min(length / cycle_s, CATCH_UP * max_speed_mps)``. Shortcut: when the
        straight segment to the subgoal keeps ``saturation_m`` from the terrain obstacle and from
        the other UAVs' balls, ``W = 1`` along it and ``W <= 1`` everywhere, so it *is* the
@@ -164,8 +167,8 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, max_speed_mps: float
        samples are replayed one by one; at each one the followers (in order) take the first
        admissible (AGL, and separation from the leader and the followers that moved at this sample
        and from the later followers where they still are, so holding stays admissible for them)
-       of: the planned point (shortened to the speed cap), the same point climbed to
-       ``min_agl_m + cell_z_m / 2``, or, of holding and 26 escape steps, the one nearest the
+       of: the planned point (shortened to the speed cap), the same point climbed to the
+       subgoal floor of note 3, or, of holding and 26 escape steps, the one nearest the
        planned point. No admissible move raises InfeasibleError.
 
     References
@@ -252,8 +255,10 @@ class _Config:
         self.window = w
         self.n_sub = max(1, math.ceil(self.vcap * self.cycle / (_SAMPLE_CELLS * min(self.cell, self.cz))))
         self.dt = self.cycle / self.n_sub
-        # subgoals and climbs: above min_agl_m, at a gray level of about 0.5 or more
-        self.z_floor = self.min_agl + max(0.5 * self.cz, 0.5 * self.sat)
+        # subgoals and climbs stay this far above the ground: half-way between min_agl_m and
+        # height_agl_m (at most half the saturation, at least half a voxel)
+        self.z_floor = self.min_agl + max(0.5 * self.cz, min(0.5 * self.sat,
+                                                             0.5 * (self.height_agl - self.min_agl)))
         self.hcol = _column_heights(terrain.height)
         return self
 
@@ -546,7 +551,7 @@ def _plan_cycle(p: np.ndarray, goal: np.ndarray, others: np.ndarray, terrain, cf
     Hw = H[i0:i1 + 1, j0:j1 + 1]
     zmin = min(p[2], goal[2])
     zmax = max(p[2], goal[2])
-    room = cfg.sat + 2.0 * cfg.cz         # vertical: the gray-level ramp plus two levels
+    room = cfg.sat + 2.0 * cfg.cz         # vertical: the slab, the gray-level ramp around it
     zlo = max(zmin - room, float(Hw.min()) + cfg.min_agl - cfg.cz)
     k0 = math.floor(zlo / cfg.cz)
     k1 = math.ceil((zmax + room) / cfg.cz)
@@ -577,12 +582,20 @@ def _plan_cycle(p: np.ndarray, goal: np.ndarray, others: np.ndarray, terrain, cf
         gs = _nearest_free(free, pc, gs, h)
         if gs is None:
             return np.repeat(p[None], cfg.n_sub, axis=0)
-    try:
-        W = fm2.velocity_map(free, spacing=h, saturation_m=cfg.sat)
-        D = fm2.arrival_map(W, gs, spacing=h, stop_at=ps)
-        path = fm2.geodesic(D, ps, gs, spacing=h) + origin
-    except InfeasibleError as e:
-        log.debug("formation: follower holds this cycle (%s)", e)
+    W = fm2.velocity_map(free, spacing=h, saturation_m=cfg.sat)
+    # the second wave keeps to the slab between the two altitudes (one level of play): without
+    # it the path bulges toward the faster air above and back each cycle; if the slab is
+    # blocked (other UAVs' balls across a narrow passage), the whole window
+    slab = (zs >= zmin - cfg.cz - 1e-9) & (zs <= zmax + cfg.cz + 1e-9)
+    path = None
+    for mask in (np.broadcast_to(slab[None, None, :], free.shape), None):
+        try:
+            D = fm2.arrival_map(W, gs, spacing=h, stop_at=ps, mask=mask)
+            path = fm2.geodesic(D, ps, gs, spacing=h) + origin
+            break
+        except InfeasibleError as e:
+            log.debug("formation: %s (%s)", e, "slab" if mask is not None else "window")
+    if path is None:
         return np.repeat(p[None], cfg.n_sub, axis=0)
     path[0] = p
     return _walk(path, min(cfg.vcap * cfg.cycle, _length(path)), cfg.n_sub)
