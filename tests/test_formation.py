@@ -258,3 +258,25 @@ def test_column_heights_bound_the_bilinear_ground():
         for j in range(H.shape[1]):
             X, Y = np.meshgrid(i * CELL + u, j * CELL + u)
             assert col[i, j] == pytest.approx(terrain.height_at(X, Y).max(), abs=1e-9)
+
+
+def test_window_velocity_edt_matches_fm2_velocity_map():
+    # the windows' W (exact distance transform) against fm2.velocity_map (first FMM wave)
+    from fm2plan import fm2
+
+    rng = np.random.default_rng(7)
+    h = np.array([10.0, 10.0, 10.0])
+    x, y, z = np.meshgrid(*(np.arange(n) * 10.0 for n in (21, 19, 12)), indexing="ij")
+    ground = 20.0 + 15.0 * np.sin(x / 60.0) * np.cos(y / 80.0)
+    free = z > ground
+    for _ in range(2):
+        c = rng.uniform([40, 40, 60], [160, 140, 90])
+        free &= (x - c[0]) ** 2 + (y - c[1]) ** 2 + (z - c[2]) ** 2 >= 40.0 ** 2
+    w_edt = fmod._velocity(free, h, 30.0)
+    w_fmm = fm2.velocity_map(free, spacing=h, saturation_m=30.0)
+    assert np.array_equal(w_edt == 0, ~free)
+    err = np.abs(w_edt - w_fmm)[free] * 30.0           # metres
+    # the FMM's worst case is its first step off a corner, where three sources give h/sqrt(3)
+    # for an exact distance h: (1 - 1/sqrt(3)) h = 4.2 m at 10 m voxels; typical errors are small
+    assert err.max() <= (1 - 1 / math.sqrt(3)) * 10.0 + 1e-6
+    assert np.median(err) < 0.5

@@ -45,6 +45,7 @@ LEADER_W_FLOOR = 0.3
 SEP_MARGIN = 1.25
 W_GOAL = 0.2
 _S_STEP = 0.05
+_W_METHOD = "edt"        # first potential of the windows: "edt" (exact) or "fmm" (fm2)
 _SHORTCUT = True         # skip the FMMs when the straight segment lies where W = 1 (exact)
 _SAMPLE_CELLS = 0.5      # a UAV moves at most this many cells between two samples
 _ESCAPE = np.array([(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)
@@ -150,15 +151,18 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, max_speed_mps: float
        at the start of the cycle would sit on the subgoals of a line formation); a ball is
        shrunk to keep 1.5 voxels from the follower itself. A subgoal in an
        obstacle moves to the nearest free voxel reachable from the follower.
-    5. FM² (:func:`fm2plan.fm2.velocity_map`, :func:`~fm2plan.fm2.arrival_map` from the subgoal
-       stopped at the follower and kept to the slab of voxels within one level of the
+    5. FM² in the window: ``W`` is the saturated distance to the nearest obstacle voxel, as
+       :func:`fm2plan.fm2.velocity_map` defines it, computed by an exact Euclidean distance
+       transform (the paper's step 2 allows it; exact, and 10–30× cheaper than a first FMM wave
+       on these windows); ``D`` is :func:`~fm2plan.fm2.arrival_map` (Fast Marching) from the
+       subgoal, stopped at the follower and kept to the slab of voxels within one level of the
        follower's and the subgoal's altitudes, so the path does not bulge up toward the faster
-       air each cycle (the whole window if the slab is blocked; holding if that is too),
-       :func:`~fm2plan.fm2.geodesic`); the follower flies along the
-       geodesic at ``min(length / cycle_s, CATCH_UP * max_speed_mps)``. Shortcut: when the
-       straight segment to the subgoal keeps ``saturation_m`` from the terrain obstacle and from
-       the other UAVs' balls, ``W = 1`` along it and ``W <= 1`` everywhere, so it *is* the
-       minimum-time FM² path and the two marches are skipped (most cycles in open terrain).
+       air every cycle (the whole window if the slab is blocked; holding if that is too); the
+       path is :func:`~fm2plan.fm2.geodesic`. The follower flies along it at
+       ``min(length / cycle_s, CATCH_UP * max_speed_mps)``. Shortcut: when the straight
+       segment to the subgoal keeps ``saturation_m`` from the terrain obstacle and from the
+       other UAVs' balls, ``W = 1`` along it and ``W <= 1`` everywhere, so it *is* the
+       minimum-time FM² path and the marches are skipped (most cycles in open terrain).
     6. Start: the followers start on their subgoals for the leader's first point (else on the
        uniformly shrunk or the undeformed shape, else one by one lifted by whole voxels until
        clear of the UAVs already placed).
@@ -582,7 +586,7 @@ def _plan_cycle(p: np.ndarray, goal: np.ndarray, others: np.ndarray, terrain, cf
         gs = _nearest_free(free, pc, gs, h)
         if gs is None:
             return np.repeat(p[None], cfg.n_sub, axis=0)
-    W = fm2.velocity_map(free, spacing=h, saturation_m=cfg.sat)
+    W = _velocity(free, h, cfg.sat)
     # the second wave keeps to the slab between the two altitudes (one level of play): without
     # it the path bulges toward the faster air above and back each cycle; if the slab is
     # blocked (other UAVs' balls across a narrow passage), the whole window
@@ -599,6 +603,26 @@ def _plan_cycle(p: np.ndarray, goal: np.ndarray, others: np.ndarray, terrain, cf
         return np.repeat(p[None], cfg.n_sub, axis=0)
     path[0] = p
     return _walk(path, min(cfg.vcap * cfg.cycle, _length(path)), cfg.n_sub)
+
+
+def _velocity(free: np.ndarray, h: np.ndarray, sat: float) -> np.ndarray:
+    """First FM² potential ``W`` of a window: saturated distance to the nearest obstacle voxel.
+
+    ``_W_METHOD == "edt"``: the exact Euclidean distance between voxel centres
+    (:func:`scipy.ndimage.distance_transform_edt`, anisotropic sampling); ``"fmm"``:
+    :func:`fm2plan.fm2.velocity_map` (the first Fast Marching wave). Same quantity and
+    convention (0 on obstacles, ``min(d / sat, 1)`` elsewhere); the paper (§3.2 step 2) allows
+    either. The EDT is exact where the FMM approximates it, and 10–30 times cheaper on these
+    small windows.
+    """
+    if _W_METHOD == "fmm" or free.all():
+        from fm2plan import fm2
+
+        return fm2.velocity_map(free, spacing=h, saturation_m=sat)
+    from scipy import ndimage
+
+    d = ndimage.distance_transform_edt(free, sampling=h)
+    return np.minimum(d / sat, 1.0)
 
 
 def _open_segment(p, goal, others, terrain, cfg) -> bool:
