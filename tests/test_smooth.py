@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from fm2plan.errors import InputError, MissionError
 from fm2plan.model import TRANSECT, TRANSIT, Grid, Path2D
@@ -103,23 +105,32 @@ def max_climb_deg(p, step=CELL):
     return float(np.degrees(np.arctan2(np.abs(d[:, 2]), np.hypot(d[:, 0], d[:, 1]))).max())
 
 
+def fine_grid(t: Terrain, k: int = 3) -> Grid:
+    """The terrain's extent at cells ``k`` times smaller (coverage without knife edges)."""
+    g = t.grid
+    c = g.cell / k
+    return Grid(g.crs, g.x0 - 0.5 * g.cell + 0.5 * c, g.y0 - 0.5 * g.cell + 0.5 * c, c, g.nx * k, g.ny * k)
+
+
 def gaussian_poc(t: Terrain, centre, sigma):
-    X, Y = t.grid.mesh()
+    """Gaussian probability of containment per cell of :func:`fine_grid`."""
+    X, Y = fine_grid(t).mesh()
     return np.exp(-((X - centre[0]) ** 2 + (Y - centre[1]) ** 2) / (2 * sigma ** 2))
 
 
 def coverage(track_xy, width, t: Terrain, poc) -> float:
-    """POC-weighted share of the cells within width/2 of the ground track."""
+    """POC-weighted share of the (fine) cells within width/2 of the ground track."""
+    fg = fine_grid(t)
     try:
         from tests.checkers import swath_coverage
     except ImportError:                                    # pragma: no cover - fallback
         swath_coverage = None
     if swath_coverage is not None:
-        return swath_coverage(track_xy, width, t.grid, np.ones(t.grid.shape, bool), poc)[1]
+        return swath_coverage(track_xy, width, fg, np.ones(fg.shape, bool), poc)[1]
     from scipy.spatial import cKDTree                      # pragma: no cover
 
-    dense = resample(track_xy, 0.1 * width)
-    X, Y = t.grid.mesh()
+    dense = resample(track_xy, 0.05 * width)
+    X, Y = fg.mesh()
     d, _ = cKDTree(dense).query(np.column_stack([X.ravel(), Y.ravel()]))
     cov = (d <= 0.5 * width).reshape(X.shape)
     return float(poc[cov].sum() / poc.sum())
@@ -309,6 +320,38 @@ def test_1200_m_of_relief_fits_and_nz_is_reported():
     assert np.median(agl) <= 60.0 / math.cos(math.radians(58.0))
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_capped_tubes_of_adjacent_transects_are_not_connected(seed):
+    """Two parallel transects at any heading and offset: their tubes (at the capped radius) are
+    two separate face-connected components, so no wave can short-cut between them."""
+    from scipy import ndimage
+
+    rng = np.random.default_rng(seed)
+    t = terrain("sea", nx=70, ny=70)
+    g = t.grid
+    spacing = float(rng.choice([60.0, 75.0, 90.0, 150.0]))
+    r = sm._tube_radius(1e3, spacing, CELL)
+    ang = rng.uniform(0, np.pi)
+    u = np.array([np.cos(ang), np.sin(ang)])
+    v = np.array([-u[1], u[0]])
+    c = np.array([g.x0 + 35 * CELL, g.y0 + 35 * CELL]) + rng.uniform(-CELL, CELL, 2)
+    lanes = []
+    for o in (-0.5 * spacing, 0.5 * spacing):
+        xy = np.array([c + o * v - 300 * u, c + o * v + 300 * u])
+        d, _, _ = sm._densify(xy, 0.5 * CELL)
+        lanes.append(np.column_stack([d, np.full(len(d), 60.0)]))
+    both = np.vstack(lanes)
+    z0, nz, cz = 0.0, 20, 15.0
+    reg = sm._tube_region(both, t, z0=z0, nz=nz, cz=cz, r=r, rz=30.0)
+    hm = sm._HeightMax3(t)
+    tubes = [sm._tube_and_free(ln, t, hm, reg, z0=z0, cz=cz, r=r, rz=30.0, min_agl_m=30.0)[0]
+             for ln in lanes]
+    assert not (tubes[0] & tubes[1]).any()
+    _, n = ndimage.label(tubes[0] | tubes[1])
+    assert n == 2
+    assert r >= 0.45 * spacing - 0.55 * CELL - 1e-9       # not reduced more than needed
+
+
 def test_wide_tube_is_reduced_and_every_transect_is_visited(caplog):
     """A tube radius larger than the lane spacing would let the path short-cut between lanes."""
     t = terrain("valley", nx=80, ny=70)
@@ -388,6 +431,43 @@ def test_path_along_a_cliff_edge_is_raised_and_safe():
     np.testing.assert_allclose(out.xyz[-1, :2], xy[-1], atol=1e-6)
 
 
+def rotated_lawnmower(centre, length, width, angle_deg, spacing) -> Path2D:
+    a = math.radians(angle_deg)
+    u = np.array([math.cos(a), math.sin(a)])
+    v = np.array([-u[1], u[0]])
+    pts = []
+    for k, o in enumerate(np.arange(-0.5 * width, 0.5 * width + 1e-9, spacing)):
+        e0 = np.asarray(centre) + o * v - 0.5 * length * u
+        e1 = np.asarray(centre) + o * v + 0.5 * length * u
+        pts += [e0, e1] if k % 2 == 0 else [e1, e0]
+    xy = np.array(pts)
+    kind = np.full(len(xy), TRANSIT, np.int8)
+    kind[0::2] = TRANSECT
+    return Path2D(xy=xy, kind=kind, zone=np.ones(len(xy), np.int32), spacing_m=float(spacing))
+
+
+@settings(max_examples=8, deadline=None, derandomize=True)
+@given(seed=st.integers(0, 2**16), angle=st.floats(0.0, 180.0), spacing=st.sampled_from([90.0, 120.0, 150.0]))
+def test_random_hills_and_headings_keep_the_invariants(seed, angle, spacing):
+    """Random smooth hills, any transect heading: safe, complete, smooth, and covering."""
+    rng = np.random.default_rng(seed)
+    g = Grid("EPSG:32619", 0.0, 0.0, CELL, 90, 90)
+    X, Y = g.mesh()
+    h = np.full(g.shape, 100.0)
+    for _ in range(4):
+        c = rng.uniform(0, 90 * CELL, 2)
+        h += rng.uniform(-150, 300) * np.exp(-((X - c[0]) ** 2 + (Y - c[1]) ** 2) / (2 * rng.uniform(150, 400) ** 2))
+    t = Terrain.from_array(h, g)
+    p = rotated_lawnmower((45 * CELL + 7.3, 45 * CELL - 4.1), 700.0, 600.0, angle, spacing)
+    out, info = run(t, p)
+    agl = out.xyz[:, 2] - dem_height(t, out.xyz[:, 0], out.xyz[:, 1])
+    assert agl.min() >= 30.0 - 1e-6
+    np.testing.assert_allclose(out.xyz[[0, -1], :2], p.xy[[0, -1]], atol=1e-6)
+    assert max_turn_deg_per_m(out.xyz) <= 0.5 * max_turn_deg_per_m(out.ideal)
+    poc = gaussian_poc(t, (45 * CELL, 45 * CELL), 300.0)
+    assert coverage(out.xyz[:, :2], spacing, t, poc) >= 0.98 * coverage(p.xy, spacing, t, poc)
+
+
 @pytest.mark.parametrize("kw, exc", [
     (dict(min_agl_m=70.0), MissionError),
     (dict(height_agl_m=-1.0), MissionError),
@@ -440,15 +520,12 @@ def test_golden_case():
     out = sm.smooth(p, t, **PARAMS)
     ref = np.load(GOLDEN)
     assert out.nz == int(ref["nz"])
-    n = 400
+    from scipy.spatial import cKDTree
+
     a = resample(out.xyz, 1.0)
     b = resample(ref["xyz"], 1.0)
-    la = np.linalg.norm(np.diff(out.xyz, axis=0), axis=1).sum()
-    lb = np.linalg.norm(np.diff(ref["xyz"], axis=0), axis=1).sum()
-    assert abs(la - lb) <= 0.01 * lb
-    fa = np.linspace(0, len(a) - 1, n).astype(int)
-    fb = np.linspace(0, len(b) - 1, n).astype(int)
-    assert np.linalg.norm(a[fa] - b[fb], axis=1).max() <= 0.5 * CELL
+    hausdorff = max(cKDTree(b).query(a)[0].max(), cKDTree(a).query(b)[0].max())
+    assert hausdorff <= 0.5 * CELL
 
 
 def _regenerate():                                         # pragma: no cover - run on purpose

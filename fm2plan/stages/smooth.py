@@ -301,13 +301,13 @@ def _check_path(path: Path2D, terrain: Terrain) -> tuple[np.ndarray, np.ndarray]
 def _tube_radius(radius_m: float, spacing_m: float, cell: float) -> float:
     """The tube radius actually used: short enough to keep adjacent transects in separate tubes.
 
-    Two transects ``spacing_m`` apart must leave at least one voxel outside both tubes between
-    them (tube voxels lie within ``r + cell/√2`` of their transect, and face neighbours are one
-    cell apart): ``r <= (spacing - 2.5 cell) / 2``, and at most ``0.45 spacing``.
+    Two transects ``spacing_m`` apart must not have face-adjacent tube voxels: tube voxels lie
+    within ``r`` of their transect and face neighbours are one cell apart, so ``2 r + cell <
+    spacing`` is needed: ``r <= (spacing - 1.1 cell) / 2``, and at most ``0.45 spacing``.
     """
     if not (math.isfinite(spacing_m) and spacing_m > 0):
         return radius_m
-    cap = min(_MAX_RADIUS_FRACTION * spacing_m, 0.5 * (spacing_m - 2.5 * cell))
+    cap = min(_MAX_RADIUS_FRACTION * spacing_m, 0.5 * (spacing_m - 1.1 * cell))
     if radius_m <= cap:
         return radius_m
     r = max(cap, 0.0)
