@@ -118,22 +118,33 @@ def gaussian_poc(t: Terrain, centre, sigma):
     return np.exp(-((X - centre[0]) ** 2 + (Y - centre[1]) ** 2) / (2 * sigma ** 2))
 
 
-def coverage(track_xy, width, t: Terrain, poc) -> float:
-    """POC-weighted share of the (fine) cells within width/2 of the ground track."""
-    fg = fine_grid(t)
-    try:
-        from tests.checkers import swath_coverage
-    except ImportError:                                    # pragma: no cover - fallback
-        swath_coverage = None
-    if swath_coverage is not None:
-        return swath_coverage(track_xy, width, fg, np.ones(fg.shape, bool), poc)[1]
-    from scipy.spatial import cKDTree                      # pragma: no cover
+def coverage(track_xy, width, t: Terrain, poc, grid: Grid | None = None) -> float:
+    """POC-weighted share of the (fine) cells within width/2 of the ground track.
 
-    dense = resample(track_xy, 0.05 * width)
+    The distance to the track is the distance to its points resampled every metre (a KD-tree;
+    it exceeds the distance to the polyline by millimetres at the swath edge).
+    """
+    from scipy.spatial import cKDTree
+
+    fg = grid or fine_grid(t)
+    dense = resample(track_xy, 1.0)
     X, Y = fg.mesh()
-    d, _ = cKDTree(dense).query(np.column_stack([X.ravel(), Y.ravel()]))
-    cov = (d <= 0.5 * width).reshape(X.shape)
+    d, _ = cKDTree(dense).query(np.column_stack([X.ravel(), Y.ravel()]),
+                                distance_upper_bound=0.5 * width + 1.0)
+    cov = (d <= 0.5 * width + 1e-3).reshape(X.shape)
     return float(poc[cov].sum() / poc.sum())
+
+
+def test_coverage_yardstick_agrees_with_the_shared_checker(cases):
+    """Cross-check of the KD-tree coverage against ``tests/checkers.swath_coverage`` (exact)."""
+    checkers = pytest.importorskip("tests.checkers")
+    t, p, out, info = cases["sea"]
+    X, Y = t.grid.mesh()
+    poc = np.exp(-((X - X.mean()) ** 2 + (Y - Y.mean()) ** 2) / (2 * 400.0 ** 2))
+    width = p.spacing_m - 10.0                            # no cell centre on the swath edge
+    for track in (p.xy, out.xyz[:, :2]):
+        ref = checkers.swath_coverage(track, width, t.grid, np.ones(t.grid.shape, bool), poc)[1]
+        assert abs(coverage(track, width, t, poc, grid=t.grid) - ref) <= 1e-3
 
 
 def run(t: Terrain, p: Path2D, **kw):
