@@ -23,6 +23,10 @@ Tuning constants (documented choices)
     ``d_min`` is the smallest distance between two UAVs of the undeformed shape (leader included).
 ``W_GOAL``
     A shrunk subgoal is accepted once its terrain gray level is at least ``W_GOAL`` (0.2).
+``RELATIVE_W``
+    The subgoal's gray level is taken relative to the leader's own (True): a shape flying
+    along a uniform slope or low over the ground with its leader does not shrink; one whose
+    subgoal is closer to the terrain than the leader (valley walls, the uphill side) does.
 """
 
 from __future__ import annotations
@@ -44,6 +48,7 @@ CATCH_UP = 1.5
 LEADER_W_FLOOR = 0.3
 SEP_MARGIN = 1.25
 W_GOAL = 0.2
+RELATIVE_W = True
 _S_STEP = 0.05
 _W_METHOD = "edt"        # first potential of the windows: "edt" (exact) or "fmm" (fm2)
 _SHORTCUT = True         # skip the FMMs when the straight segment lies where W = 1 (exact)
@@ -136,8 +141,9 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, max_speed_mps: float
     3. Subgoal of follower i for the end of the cycle: ``L + s_i R(heading) offset_i``;
        ``s_i = clip(W(g(1)), s_min, 1)``, then decreased by 0.05 until ``W(g(s_i)) >= W_GOAL``
        (or ``s_min``), where ``W`` is the terrain gray level at the subgoal's x, y and the
-       *leader's* altitude: the shape shrinks toward the leader near terrain (valleys, slopes)
-       and recovers when the gray level does (paper Fig. 14c–d). If the scales differ and bring
+       *leader's* altitude, divided by the leader's own (``RELATIVE_W``): the shape shrinks
+       toward the leader near terrain (valleys, slopes) and recovers when the gray level does
+       (paper Fig. 14c–d). If the scales differ and bring
        two subgoals (or one and the leader) closer than ``SEP_MARGIN * min_separation_m``, the
        whole shape takes the smallest scale. Its z is floored at ``ground + min_agl_m + f`` with
        ``f = max(cell_z_m / 2, min(saturation_m, height_agl_m - min_agl_m) / 2)``.
@@ -171,8 +177,8 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, max_speed_mps: float
        samples are replayed one by one; at each one the followers (in order) take the first
        admissible (AGL, and separation from the leader and the followers that moved at this sample
        and from the later followers where they still are, so holding stays admissible for them)
-       of: the planned point (shortened to the speed cap), the same point climbed to the
-       subgoal floor of note 3, or, of holding and 26 escape steps, the one nearest the
+       of: the planned point (shortened to the speed cap), the same point climbed to
+       ``min_agl_m`` (its horizontal part shortened to stay within the speed cap), or, of holding and 26 escape steps, the one nearest the
        planned point. No admissible move raises InfeasibleError.
 
     References
@@ -453,9 +459,14 @@ def _subgoals(L: np.ndarray, head: np.ndarray, off: np.ndarray, s_min: float, te
         scales = np.append(scales, s_min)
     cand = L[None, None, :] + scales[None, :, None] * d[:, None, :]       # (m, ns, 3)
     cand = _clip_to_grid(cand.reshape(-1, 3), terrain).reshape(m, scales.size, 3)
-    ev = cand.copy()
-    ev[..., 2] = L[2]                       # gray level at the subgoal's x, y, leader's altitude
-    w = _w_terrain(terrain, ev.reshape(-1, 3), cfg).reshape(m, scales.size)
+    ev = np.vstack([L[None], cand.reshape(-1, 3)])
+    ev[:, 2] = L[2]                         # gray level at the subgoal's x, y, leader's altitude
+    w_all = _w_terrain(terrain, ev, cfg)
+    if RELATIVE_W:                          # ... relative to the leader's own gray level
+        w_ref = max(float(w_all[0]), 1e-3)
+        w = np.minimum(w_all[1:] / w_ref, 1.0).reshape(m, scales.size)
+    else:
+        w = w_all[1:].reshape(m, scales.size)
     s0 = np.clip(w[:, 0], s_min, 1.0)
     s = np.full(m, s_min)
     choice = np.full(m, scales.size - 1)
@@ -632,6 +643,9 @@ def _open_segment(p, goal, others, terrain, cfg) -> bool:
     d2 = ((seg[:, None, :] - others[None, :, :]) ** 2).sum(axis=2)
     if d2.min() < (cfg.sep + cfg.sat) ** 2:
         return False
+    # cheap necessary condition first: the vertical clearance over the bilinear ground
+    if np.any(seg[:, 2] - terrain.height_at(seg[:, 0], seg[:, 1]) < cfg.min_agl + cfg.sat):
+        return False
     return bool(np.all(_clearance(terrain, seg, cfg, cfg.sat) >= cfg.sat))
 
 
@@ -710,8 +724,15 @@ def _choose(prev, target, fixed, step, terrain, cfg) -> np.ndarray:
     d = target - prev
     n = float(np.linalg.norm(d))
     first = prev + d * (step / n) if n > step else target.copy()
-    climbed = first.copy()
-    climbed[2] = max(first[2], float(terrain.height_at(first[0], first[1])) + cfg.z_floor)
+    climbed = first.copy()    # climbed to min_agl_m, within the step (horizontal part shortened)
+    climbed[2] = max(first[2], float(terrain.height_at(first[0], first[1])) + cfg.min_agl + 1e-6)
+    dz = climbed[2] - prev[2]
+    if abs(dz) < step:
+        dxy = climbed[:2] - prev[:2]
+        nxy = float(np.hypot(dxy[0], dxy[1]))
+        room = math.sqrt(step * step - dz * dz)
+        if nxy > room:
+            climbed[:2] = prev[:2] + dxy * (room / nxy)
     cands = np.vstack([first[None], climbed[None]])
     ok = _admissible(cands, fixed, terrain, cfg)
     if ok[0]:
