@@ -220,17 +220,19 @@ def _custom(seed: int, sep: float):
           suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 10_000),
        shape=st.sampled_from(["line", "triangle", "pyramid", "custom"]),
-       bend=st.floats(-0.6, 0.6))
-def test_invariants_on_random_terrain(seed, shape, bend):
+       bend=st.floats(-0.6, 0.6), cycle_s=st.sampled_from([2.0, 4.0, 7.0]),
+       sep=st.sampled_from([30.0, 40.0]))
+def test_invariants_on_random_terrain(seed, shape, bend, cycle_s, sep):
+    kw = {**KW, "cycle_s": cycle_s, "min_separation_m": sep}
     terrain = _terrain(_bumps(seed))
     # a curving leader path (a U-ish turn for large |bend|) at 60 m above the ground
     a = np.linspace(0.0, 1.0, 120)
     xy = np.column_stack([250 + 700 * a, 350 + 250 * bend * np.sin(math.pi * a * 1.5)])
     off = {"line": ((100.0, 0.0, 0.0), (200.0, 0.0, 0.0)), "triangle": _triangle(100.0),
-           "pyramid": _pyramid(100.0)}.get(shape) or _custom(seed, KW["min_separation_m"])
-    f = formation(_path(xy, terrain), terrain, offsets=off, **KW)
+           "pyramid": _pyramid(100.0)}.get(shape) or _custom(seed, sep)
+    f = formation(_path(xy, terrain), terrain, offsets=off, **kw)
     assert len(f.tracks) == 1 + len(off)
-    check_formation(f, terrain)
+    check_formation(f, terrain, kw)
 
 
 def test_rejects_bad_inputs():
@@ -280,3 +282,29 @@ def test_window_velocity_edt_matches_fm2_velocity_map():
     # for an exact distance h: (1 - 1/sqrt(3)) h = 4.2 m at 10 m voxels; typical errors are small
     assert err.max() <= (1 - 1 / math.sqrt(3)) * 10.0 + 1e-6
     assert np.median(err) < 0.5
+
+
+def test_invariant_repair_when_planned_paths_cross():
+    # two followers planned straight through each other (and one through the ground), the
+    # leader standing still between them: the repaired samples keep every invariant
+    terrain = _terrain(np.zeros((60, 40)))
+    cfg = fmod._Config.make(terrain, **{k: v for k, v in KW.items()})
+    n = cfg.n_sub
+    lead = np.tile([300.0, 200.0, 60.0], (n, 1))
+    a0, b0 = np.array([240.0, 150.0, 60.0]), np.array([360.0, 150.0, 60.0])
+    frac = np.arange(1, n + 1)[:, None] / n
+    planned = np.stack([a0 + frac * (b0 - a0), b0 + frac * (a0 - b0)])
+    planned[1, :, 2] = np.linspace(60.0, 10.0, n)        # and the second one dives
+    out = fmod._enforce(np.vstack([lead[0], a0, b0]), lead, planned, terrain, cfg)
+    assert not np.allclose(out, planned)                 # the repair did act
+    allp = np.concatenate([np.vstack([lead[:1], a0[None], b0[None]]).reshape(3, 1, 3),
+                           np.concatenate([lead[None], out])], axis=1)     # (3, n + 1, 3)
+    for u in range(3):
+        agl = allp[u, :, 2] - terrain.height_at(allp[u, :, 0], allp[u, :, 1])
+        assert agl.min() >= KW["min_agl_m"]
+        step = np.linalg.norm(np.diff(allp[u], axis=0), axis=1)
+        assert step.max() <= cfg.vcap * cfg.dt + 1e-9
+        for v in range(u + 1, 3):
+            assert np.linalg.norm(allp[u] - allp[v], axis=1).min() >= KW["min_separation_m"]
+    # the first follower did advance toward its target
+    assert np.linalg.norm(out[0, -1] - b0) < np.linalg.norm(a0 - b0) - 0.25 * cfg.vcap * cfg.cycle
