@@ -467,7 +467,8 @@ def test_random_hills_and_headings_keep_the_invariants(seed, angle, spacing):
     h = np.full(g.shape, 100.0)
     for _ in range(4):
         c = rng.uniform(0, 90 * CELL, 2)
-        h += rng.uniform(-150, 300) * np.exp(-((X - c[0]) ** 2 + (Y - c[1]) ** 2) / (2 * rng.uniform(150, 400) ** 2))
+        s2 = 2 * rng.uniform(150, 400) ** 2
+        h += rng.uniform(-150, 300) * np.exp(-((X - c[0]) ** 2 + (Y - c[1]) ** 2) / s2)
     t = Terrain.from_array(h, g)
     p = rotated_lawnmower((45 * CELL + 7.3, 45 * CELL - 4.1), 700.0, 600.0, angle, spacing)
     out, info = run(t, p)

@@ -216,8 +216,9 @@ def _smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: f
     # 4. pieces
     ext = r + 2.0 * max(cell, cz)
     breaks = _breaks(s, corner_dist, piece_cells * cell, 2.0 * ext)
-    info = {"saturation_m": sat, "turn_margin_m": margin, "tube_radius_m": r, "tube_radius_z_m": rz, "nz": nz, "z0": z0, "pieces": len(breaks) - 1,
-            "regions": [], "tube_voxels": 0, "region_voxels": 0}
+    info = {"saturation_m": sat, "turn_margin_m": margin, "tube_radius_m": r, "tube_radius_z_m": rz,
+            "nz": nz, "z0": z0, "pieces": len(breaks) - 1, "regions": [], "tube_voxels": 0,
+            "region_voxels": 0}
     pieces = []
     start = _column_point(centre[0], terrain, hmax3, H, Hmin, rz)
     last = len(s) - 1
@@ -490,8 +491,8 @@ def _column_point(p: np.ndarray, terrain: Terrain, hmax3: _HeightMax3, H: float,
                   rz: float) -> np.ndarray:
     """A start/end/join point: (x, y) of ``p``, z at the middle of the free part of its tube column.
 
-    The tube spans ``ground + H ± rz``; the free part starts at the footprint's highest ground + ``Hmin``, so a
-    point the terrain pushes below the minimum height is raised.
+    The tube spans ``p[2] ± rz``; its free part starts at the footprint's highest ground plus
+    ``Hmin``, so a point the terrain pushes below the minimum height is raised.
     """
     g = terrain.grid
     i = int(np.clip(round((p[0] - g.x0) / g.cell), 0, g.nx - 1))
@@ -644,7 +645,7 @@ def _plan_piece(centre: np.ndarray, start: np.ndarray, goal: np.ndarray, terrain
 
 
 def _snap_free(p: np.ndarray, usable: np.ndarray, h: np.ndarray) -> np.ndarray:
-    """``p`` (region metres) unchanged if its nearest voxel is usable, else the nearest usable voxel centre."""
+    """``p`` (region metres) if its nearest voxel is usable, else the nearest usable voxel centre."""
     c = np.clip(np.rint(p / h).astype(int), 0, np.array(usable.shape) - 1)
     if usable[tuple(c)]:
         return p
