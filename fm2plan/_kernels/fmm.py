@@ -286,27 +286,43 @@ def march(T, state, speed, sstride, shape, spacing, ndim, order, sources, radius
         i = cells[0]
         hn -= 1
         if hn > 0:
+            # Bottom-up: walk the hole down along the smallest children to a leaf, then sift
+            # the last entry up from there (it is large, so it rarely climbs far).
             key = keys[hn]
             cell = cells[hn]
             p = 0
             while True:
-                child = 4 * p + 1
-                if child >= hn:
+                child = 8 * p + 1
+                if child + 7 < hn:
+                    best = child
+                    bk = keys[child]
+                    for q in range(child + 1, child + 8):
+                        x = keys[q]
+                        if x < bk:
+                            bk = x
+                            best = q
+                elif child < hn:
+                    best = child
+                    for q in range(child + 1, hn):
+                        if keys[q] < keys[best]:
+                            best = q
+                else:
                     break
-                best = child
-                bk = keys[child]
-                last = min(child + 4, hn)
-                for q in range(child + 1, last):
-                    if keys[q] < bk:
-                        bk = keys[q]
-                        best = q
-                if bk >= key:
-                    break
-                keys[p] = bk
+                keys[p] = keys[best]
                 bc = cells[best]
                 cells[p] = bc
                 pos[bc] = p
                 p = best
+            while p > 0:
+                parent = (p - 1) >> 3
+                pk = keys[parent]
+                if pk <= key:
+                    break
+                keys[p] = pk
+                pc = cells[parent]
+                cells[p] = pc
+                pos[pc] = p
+                p = parent
             keys[p] = key
             cells[p] = cell
             pos[cell] = p
@@ -415,7 +431,7 @@ def march(T, state, speed, sstride, shape, spacing, ndim, order, sources, radius
                     hn += 1
                 # --- sift up (inlined) ---
                 while p > 0:
-                    parent = (p - 1) >> 2
+                    parent = (p - 1) >> 3
                     pk = keys[parent]
                     if pk <= t:
                         break

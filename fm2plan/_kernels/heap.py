@@ -1,14 +1,20 @@
-"""A 4-ary min-heap of ``(key, cell)`` pairs kept in two flat arrays, with lazy deletion.
+"""An indexed 8-ary min-heap with decrease-key, kept in flat arrays (no Python objects).
 
-The heap is the pair ``(keys, cells)`` of preallocated arrays plus a count ``n`` that the caller
-threads through (numba functions return the new count). There is no decrease-key: a cell whose
-value drops is pushed again and the stale, larger entry is skipped when popped (the caller checks
-that the cell is already frozen). Compared with an indexed heap this needs no full-size position
-array, so memory scales with the width of the front (the live entries), not with the grid, and
-each push is a plain sift-up on a 4-ary tree (shallower than a binary one, with the four children
-of a node next to each other in memory).
+The heap is three arrays and a count ``n`` that the caller threads through:
 
-The caller guarantees capacity before pushing (see :func:`heap_reserve`).
+``keys[:n]``  float64 priorities (arrival times), heap-ordered: ``keys[p] >= keys[(p - 1) >> 3]``.
+``cells[:n]`` int32 flat cell index of each entry.
+``pos[cell]`` int32 position of ``cell`` in the heap while it is in it (TRIAL).
+
+``pos`` is full-size but allocated with ``np.empty`` and written only for cells that enter the
+heap, so the pages of cells never reached (outside a mask) are never touched. Each cell is in the
+heap at most once; a lower value is a decrease-key (sift-up from ``pos[cell]``).
+
+Eight children per node make the tree shallow (log8 of the front size levels), so a pop moves
+fewer entries (each move writes ``pos`` of a far-away cell, the costly part) at the price of more
+comparisons among keys that share one or two cache lines. The hot loop of
+:func:`fm2plan._kernels.fmm.march` inlines pop and sift-up with the same layout; the functions
+here serve the set-up code and keep the layout in one place.
 """
 
 from __future__ import annotations
@@ -18,56 +24,25 @@ from numba import njit
 
 from fm2plan._kernels.config import JIT
 
+ARITY_SHIFT = 3  # 8 children: parent = (p - 1) >> 3, first child = 8 p + 1
+
 
 @njit(**JIT)
-def heap_push(keys, cells, n, key, cell):
-    """Insert ``(key, cell)``; ``n`` is the count before the push. Returns the new count."""
-    pos = n
-    while pos > 0:
-        parent = (pos - 1) >> 2
+def iheap_sift_up(keys, cells, pos, p, key, cell):
+    """Place ``(key, cell)`` at the hole ``p`` (a new slot ``p = n`` or ``pos[cell]``) and sift up."""
+    while p > 0:
+        parent = (p - 1) >> 3
         pk = keys[parent]
         if pk <= key:
             break
-        keys[pos] = pk
-        cells[pos] = cells[parent]
-        pos = parent
-    keys[pos] = key
-    cells[pos] = cell
-    return n + 1
-
-
-@njit(**JIT)
-def heap_pop(keys, cells, n):
-    """Remove the smallest entry. Returns ``(key, cell, new_count)``; requires ``n > 0``."""
-    top_key = keys[0]
-    top_cell = cells[0]
-    n -= 1
-    if n > 0:
-        key = keys[n]
-        cell = cells[n]
-        pos = 0
-        while True:
-            child = 4 * pos + 1
-            if child >= n:
-                break
-            best = child
-            bk = keys[child]
-            last = child + 4
-            if last > n:
-                last = n
-            for c in range(child + 1, last):
-                ck = keys[c]
-                if ck < bk:
-                    bk = ck
-                    best = c
-            if bk >= key:
-                break
-            keys[pos] = bk
-            cells[pos] = cells[best]
-            pos = best
-        keys[pos] = key
-        cells[pos] = cell
-    return top_key, top_cell, n
+        keys[p] = pk
+        pc = cells[parent]
+        cells[p] = pc
+        pos[pc] = p
+        p = parent
+    keys[p] = key
+    cells[p] = cell
+    pos[cell] = p
 
 
 @njit(**JIT)
@@ -83,65 +58,3 @@ def heap_reserve(keys, cells, n, extra):
     new_keys[:n] = keys[:n]
     new_cells[:n] = cells[:n]
     return new_keys, new_cells
-
-
-# --- indexed 4-ary heap with decrease-key -------------------------------------------------------
-#
-# ``pos[cell]`` is the position of ``cell`` in the heap while it is in it. ``pos`` is full-size
-# but allocated with ``np.empty`` and written only for cells that enter the heap, so the pages of
-# cells never reached (outside a mask) are never touched.
-
-
-@njit(**JIT)
-def iheap_sift_up(keys, cells, pos, p, key, cell):
-    """Move ``(key, cell)`` up from the hole at ``p`` to its place."""
-    while p > 0:
-        parent = (p - 1) >> 2
-        pk = keys[parent]
-        if pk <= key:
-            break
-        keys[p] = pk
-        pc = cells[parent]
-        cells[p] = pc
-        pos[pc] = p
-        p = parent
-    keys[p] = key
-    cells[p] = cell
-    pos[cell] = p
-
-
-@njit(**JIT)
-def iheap_pop(keys, cells, pos, n):
-    """Remove the smallest entry. Returns ``(key, cell, new_count)``; requires ``n > 0``."""
-    top_key = keys[0]
-    top_cell = cells[0]
-    n -= 1
-    if n > 0:
-        key = keys[n]
-        cell = cells[n]
-        p = 0
-        while True:
-            child = 4 * p + 1
-            if child >= n:
-                break
-            best = child
-            bk = keys[child]
-            last = child + 4
-            if last > n:
-                last = n
-            for c in range(child + 1, last):
-                ck = keys[c]
-                if ck < bk:
-                    bk = ck
-                    best = c
-            if bk >= key:
-                break
-            keys[p] = bk
-            bc = cells[best]
-            cells[p] = bc
-            pos[bc] = p
-            p = best
-        keys[p] = key
-        cells[p] = cell
-        pos[cell] = p
-    return top_key, top_cell, n
