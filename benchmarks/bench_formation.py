@@ -77,8 +77,7 @@ def main() -> None:
     wall = time.perf_counter() - t0
     length = float(np.linalg.norm(np.diff(leader.xyz, axis=0), axis=1).sum())
     w = args.window or fmod.default_window_m(max_speed_mps=12.0, cycle_s=args.cycle,
-                                             min_separation_m=50.0, saturation_m=30.0,
-                                             cell_m=terrain.grid.cell)
+                                             min_separation_m=50.0, cell_m=terrain.grid.cell)
     agl = min(float(tr.agl.min()) for tr in f.tracks)
     print(f"formation: triangle, leader {length / 1000:.1f} km, flight {f.tracks[0].t[-1]:.0f} s, "
           f"cycle {args.cycle:g} s, window half-width {w:.0f} m, "

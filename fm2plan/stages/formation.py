@@ -1,10 +1,14 @@
 """Formation: followers planned cycle by cycle with FM², a deformable shape and mutual repulsion.
 
-Paper §3.2 (Figs 14–16, 19–23). The leader flies the smoothed path of the ``smooth`` stage; every
-``cycle_s`` seconds each follower gets a partial goal (the leader's position plus its offset in the
-leader's frame, shrunk toward the leader where the gray level ``W`` is low) and a partial path: FM²
-(``W`` then ``D``) in a local 3D window around it, in which the terrain and the *other* UAVs are
-obstacles. All tracks share one time base.
+Paper §3.2 (Figs 14–16, 19–23). The leader flies the smoothed path of the ``smooth`` stage;
+every ``cycle_s`` seconds each follower gets a partial goal (the leader's position plus its
+offset in the leader's frame, shrunk toward the leader where the gray level ``W`` is low) and a
+partial path: FM² (``W`` then ``D``) in a local 3D window around it, in which the terrain and
+the *other* UAVs are obstacles. All tracks share one time base.
+
+Cost: with the demo's 5 s cycle and the default window (95 m half-width, 19 × 19 cells of 15 m,
+about 8–12 levels of 15 m), the Mount Washington demo's 82.7 km leader path takes about 4 s
+(``benchmarks/bench_formation.py``: 30 km of synthetic hills in about 1.5 s).
 
 This module imports numpy at import time only; :mod:`fm2plan.fm2` (numba kernels) loads on the
 first call with followers.
@@ -63,7 +67,7 @@ _ESCAPE /= np.linalg.norm(_ESCAPE, axis=1)[:, None]
 
 
 def default_window_m(*, max_speed_mps: float, cycle_s: float, min_separation_m: float,
-                     saturation_m: float, cell_m: float) -> float:
+                     cell_m: float) -> float:
     """Default half-width of the local FM² window, metres.
 
     ``0.5 * CATCH_UP * max_speed_mps * cycle_s + min_separation_m``, at least 4 cells: the
@@ -114,10 +118,12 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, max_speed_mps: float
     -------
     Formation
         ``tracks[0]`` is ``"leader"``, then ``"follower-1"``, ...; all tracks share ``t``, shape
-        (n_t,), seconds, sampled ``ceil(CATCH_UP * max_speed_mps * cycle_s / (0.5 * cell))`` times
-        per cycle. ``rel_speed`` is the gray level ``W`` at the UAV at that time (distance to
-        ``terrain + min_agl_m`` and to the other UAVs' balls of radius ``min_separation_m``,
-        over ``saturation_m``, clipped to [0, 1]) and ``speed_mps = rel_speed * max_speed_mps``,
+        (n_t,), seconds, ``n_sub = ceil(CATCH_UP * max_speed_mps * cycle_s / (0.5 * h))``
+        samples per cycle with ``h = min(cell, cell_z_m)`` (a UAV moves at most half a voxel
+        between samples; demo: 12 per 5 s cycle). ``rel_speed`` is the gray level ``W`` at the
+        UAV at that time (its distance to ``terrain + min_agl_m`` and to the other UAVs' balls of
+        radius ``min_separation_m``, over ``saturation_m``, clipped to [0, 1]) and
+        ``speed_mps = rel_speed * max_speed_mps``,
         the recommended speed (paper Figs 21–22); the flown speed follows from ``xyz`` and ``t``.
         ``min_separation_m`` is the measured minimum pairwise distance (nan with no follower).
 
@@ -134,8 +140,9 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, max_speed_mps: float
     -----
     1. Leader timing: the path is densified to half a cell; its speed is
        ``max_speed_mps * max(LEADER_W_FLOOR, W_terrain)`` with ``W_terrain`` the exact distance
-       to the ground columns ``z <= column + min_agl_m`` (see 4) over ``saturation_m``; it is resampled on
-       the common time base (and lifted to ``min_agl_m`` where linear resampling would dip).
+       to the ground columns ``z <= column + min_agl_m`` (see 4) over ``saturation_m``; it is
+       resampled on the common time base (and lifted to ``min_agl_m`` where linear resampling
+       would dip).
     2. Heading: the horizontal direction from the leader's position one cycle before to one cycle
        after (a smoothed tangent, so zigzag turns rotate the shape gradually).
     3. Subgoal of follower i for the end of the cycle: ``L + s_i R(heading) offset_i``;
@@ -143,20 +150,19 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, max_speed_mps: float
        (or ``s_min``), where ``W`` is the terrain gray level at the subgoal's x, y and the
        *leader's* altitude, divided by the leader's own (``RELATIVE_W``): the shape shrinks
        toward the leader near terrain (valleys, slopes) and recovers when the gray level does
-       (paper Fig. 14c–d). If the scales differ and bring
-       two subgoals (or one and the leader) closer than ``SEP_MARGIN * min_separation_m``, the
-       whole shape takes the smallest scale. Its z is floored at ``ground + min_agl_m + f`` with
+       (paper Fig. 14c–d). If the scales differ and bring two subgoals (or one and the leader)
+       closer than ``SEP_MARGIN * min_separation_m``, the whole shape takes the smallest scale.
+       Its z is floored at ``ground + min_agl_m + f``, with
        ``f = max(cell_z_m / 2, min(saturation_m, height_agl_m - min_agl_m) / 2)``.
     4. Local map of follower i (paper §3.2 steps 1–2): voxels ``cell × cell × cell_z_m`` in a
        window of half-width ``window_m`` centred between the follower and its subgoal, padded by
        ``saturation_m``; obstacles are the voxels with centre at or below ``column + min_agl_m``
-       (column: the highest bilinear ground over the cell, so FM² free space is above the ground
-       the AGL invariant checks)
-       and balls of radius ``min_separation_m`` around the other UAVs where they will be at the
-       end of the cycle (the leader's known position, the other followers' subgoals: obstacles
-       at the start of the cycle would sit on the subgoals of a line formation); a ball is
-       shrunk to keep 1.5 voxels from the follower itself. A subgoal in an
-       obstacle moves to the nearest free voxel reachable from the follower.
+       (column: the highest bilinear ground over the cell, so FM² free space is above the
+       ground the AGL invariant checks) and balls of radius ``min_separation_m`` around the
+       other UAVs where they will be at the end of the cycle (the leader's known position, the
+       other followers' subgoals: obstacles at the start of the cycle would sit on the subgoals
+       of a line formation); a ball is shrunk to keep 1.5 voxels from the follower itself. A
+       subgoal in an obstacle moves to the nearest free voxel reachable from the follower.
     5. FM² in the window: ``W`` is the saturated distance to the nearest obstacle voxel, as
        :func:`fm2plan.fm2.velocity_map` defines it, computed by an exact Euclidean distance
        transform (the paper's step 2 allows it; exact, and 10–30× cheaper than a first FMM wave
@@ -175,11 +181,12 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, max_speed_mps: float
     7. Hard invariant, checked at every sample of the cycle: pairwise distance >=
        ``min_separation_m`` and AGL >= ``min_agl_m``. If the planned cycle violates it, the
        samples are replayed one by one; at each one the followers (in order) take the first
-       admissible (AGL, and separation from the leader and the followers that moved at this sample
-       and from the later followers where they still are, so holding stays admissible for them)
-       of: the planned point (shortened to the speed cap), the same point climbed to
-       ``min_agl_m`` (its horizontal part shortened to stay within the speed cap), or, of holding and 26 escape steps, the one nearest the
-       planned point. No admissible move raises InfeasibleError.
+       admissible move (AGL, and separation from the leader, from the followers that moved at
+       this sample and from the later followers where they still are, so that holding stays
+       admissible for them) of: the planned point (shortened to the speed cap), the same point
+       climbed to ``min_agl_m`` (its horizontal part shortened to keep the speed cap), or, of
+       holding and 26 escape steps, the one nearest the planned point. No admissible move
+       raises InfeasibleError.
 
     References
     ----------
@@ -253,8 +260,7 @@ class _Config:
         self.sat = float(saturation_m)
         if window_m is None:
             window_m = default_window_m(max_speed_mps=self.vmax, cycle_s=self.cycle,
-                                        min_separation_m=self.sep, saturation_m=self.sat,
-                                        cell_m=self.cell)
+                                        min_separation_m=self.sep, cell_m=self.cell)
         try:
             w = float(window_m)
         except (TypeError, ValueError):
@@ -263,12 +269,13 @@ class _Config:
             raise InputError(f"window_m must be >= two cells ({2 * self.cell:g} m), got "
                              f"{window_m!r}", "formation")
         self.window = w
-        self.n_sub = max(1, math.ceil(self.vcap * self.cycle / (_SAMPLE_CELLS * min(self.cell, self.cz))))
+        h = _SAMPLE_CELLS * min(self.cell, self.cz)
+        self.n_sub = max(1, math.ceil(self.vcap * self.cycle / h))
         self.dt = self.cycle / self.n_sub
         # subgoals and climbs stay this far above the ground: half-way between min_agl_m and
         # height_agl_m (at most half the saturation, at least half a voxel)
-        self.z_floor = self.min_agl + max(0.5 * self.cz, min(0.5 * self.sat,
-                                                             0.5 * (self.height_agl - self.min_agl)))
+        half = 0.5 * min(self.sat, self.height_agl - self.min_agl)
+        self.z_floor = self.min_agl + max(0.5 * self.cz, half)
         self.hcol = _column_heights(terrain.height)
         return self
 
@@ -554,8 +561,8 @@ def _plan_cycle(p: np.ndarray, goal: np.ndarray, others: np.ndarray, terrain, cf
     if dist_h > reach:
         goal = p + (goal - p) * (reach / dist_h)
     if _SHORTCUT and _open_segment(p, goal, others, terrain, cfg):
-        return _walk(np.vstack([p, goal]), min(cfg.vcap * cfg.cycle, float(np.linalg.norm(goal - p))),
-                     cfg.n_sub)
+        dist = min(cfg.vcap * cfg.cycle, float(np.linalg.norm(goal - p)))
+        return _walk(np.vstack([p, goal]), dist, cfg.n_sub)
     centre = 0.5 * (p + goal)
     half = math.ceil(cfg.window / g.cell) + math.ceil(cfg.sat / g.cell)
     ci, cj = g.xy_to_ij(centre[0], centre[1])
