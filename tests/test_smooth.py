@@ -415,6 +415,37 @@ def test_path_on_the_grid_border():
     np.testing.assert_allclose(out.xyz[[0, -1], :2], p.xy[[0, -1]], atol=1e-6)
 
 
+def test_lanes_closer_than_the_grid_resolves_are_lifted_not_smoothed(caplog):
+    """Lanes 30 m apart on 15 m cells cannot be kept apart by any tube wall: the stage says so
+    and returns the lifted zigzag (same ground track, so the same coverage), still safe."""
+    t = terrain("ridge", nx=60, ny=50)
+    g = t.grid
+    p = lawnmower(g.x0 + 8 * CELL, g.x0 + 50 * CELL, g.y0 + 8 * CELL, g.y0 + 40 * CELL, 30.0)
+    with caplog.at_level(logging.WARNING, logger="fm2plan.stages.smooth"):
+        out, info = run(t, p)
+    assert any("not smoothed" in r.getMessage() for r in caplog.records)
+    assert info["smoothed"] is False
+    from tests.checkers import point_polyline_distance
+
+    assert point_polyline_distance(out.xyz[:, :2], p.xy).max() < 1e-6
+    assert point_polyline_distance(p.xy, out.xyz[:, :2]).max() < 1e-6
+    agl = out.xyz[:, 2] - dem_height(t, out.xyz[:, 0], out.xyz[:, 1])
+    assert agl.min() >= 30.0 - 1e-6 and np.all(out.xyz[:, 2] >= out.ideal[:, 2] - 1e-9)
+
+
+def test_small_user_radius_still_smooths_safely():
+    t = terrain("valley", nx=60, ny=50)
+    g = t.grid
+    p = lawnmower(g.x0 + 8 * CELL, g.x0 + 50 * CELL, g.y0 + 8 * CELL, g.y0 + 40 * CELL, 150.0)
+    out, info = run(t, p, tube_radius_m=10.0)
+    assert info["smoothed"] and info["tube_radius_m"] == 10.0
+    agl = out.xyz[:, 2] - dem_height(t, out.xyz[:, 0], out.xyz[:, 1])
+    assert agl.min() >= 30.0 - 1e-6
+    poc = gaussian_poc(t, (g.x0 + 30 * CELL, g.y0 + 25 * CELL), 300.0)
+    assert coverage(out.xyz[:, :2], 150.0, t, poc) >= 0.98 * coverage(p.xy, 150.0, t, poc)
+    assert max_turn_deg_per_m(out.xyz) < max_turn_deg_per_m(out.ideal)
+
+
 def test_anisotropic_voxels_on_flat_sea():
     t = terrain("sea", nx=70, ny=60)
     g = t.grid

@@ -113,7 +113,9 @@ def smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: fl
     tube_radius_m : float, metres
         Radius of the tube around the lifted path (``smoothing.tube_radius_m``); reduced, with a
         warning, to ``0.45 × path.spacing_m`` (and to what keeps one wall voxel between adjacent
-        transects) so the smoothed path cannot short-cut between transects.
+        transects) so the smoothed path cannot short-cut between transects. Lanes closer than
+        3.1 cells cannot be kept apart at all: the zigzag is then lifted but not smoothed
+        (warning).
     saturation_m : float, metres
         Distance to the tube wall at which the FM² velocity saturates (``smoothing.saturation_m``);
         at least the tube radius is used (module notes, Coverage).
@@ -194,6 +196,11 @@ def _smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: f
 
     # 2. tube radii, saturation, turn margins and the tube's centre line
     r = _tube_radius(float(tube_radius_m), float(path.spacing_m), cell)
+    if r < min(cell, float(tube_radius_m)):
+        log.warning("smooth: lanes %.4g m apart are too close to keep apart in a tube of %.4g m "
+                    "cells (that needs spacing > 3.1 cells); the path is lifted but not smoothed",
+                    path.spacing_m, cell)
+        return _lifted_only(xy, terrain, ideal, H=H, Hmin=Hmin, cz=cz)
     rz = max(min(r, H - Hmin), 1.5 * cz)
     sat = max(float(saturation_m), r) if saturate_at_radius else float(saturation_m)
     hmax3 = _HeightMax3(terrain)
@@ -216,7 +223,7 @@ def _smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: f
     # 4. pieces
     ext = r + 2.0 * max(cell, cz)
     breaks = _breaks(s, corner_dist, piece_cells * cell, 2.0 * ext)
-    info = {"saturation_m": sat, "turn_margin_m": margin, "tube_radius_m": r, "tube_radius_z_m": rz,
+    info = {"smoothed": True, "saturation_m": sat, "turn_margin_m": margin, "tube_radius_m": r, "tube_radius_z_m": rz,
             "nz": nz, "z0": z0, "pieces": len(breaks) - 1, "regions": [], "tube_voxels": 0,
             "region_voxels": 0}
     pieces = []
@@ -256,6 +263,24 @@ def _smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: f
              info["pieces"], info["tube_voxels"], info["region_voxels"],
              max(info["regions"], key=lambda g: g.size).shape, len(xyz), info["seconds"])
     return Path3D(xyz=xyz, agl=agl, ideal=ideal, nz=nz), info
+
+
+def _lifted_only(xy: np.ndarray, terrain: Terrain, ideal: np.ndarray, *, H: float, Hmin: float,
+                 cz: float) -> tuple[Path3D, dict]:
+    """The lifted zigzag itself (every vertex kept), at least ``Hmin`` above its cells' footprints."""
+    g = terrain.grid
+    p = ideal.copy()
+    ii = np.clip(np.rint((p[:, 0] - g.x0) / g.cell).astype(np.intp), 0, g.nx - 1)
+    jj = np.clip(np.rint((p[:, 1] - g.y0) / g.cell).astype(np.intp), 0, g.ny - 1)
+    i0, j0 = int(ii.min()), int(jj.min())
+    floor = _HeightMax3(terrain).crop(i0, int(ii.max()) + 1, j0, int(jj.max()) + 1)[ii - i0, jj - j0]
+    p[:, 2] = np.maximum(p[:, 2], floor + Hmin)
+    agl = p[:, 2] - terrain.height_at(p[:, 0], p[:, 1])
+    z0 = cz * math.floor((p[:, 2].min() - H) / cz)
+    nz = int(math.ceil((p[:, 2].max() + H - z0) / cz)) + 1
+    info = {"smoothed": False, "nz": nz, "z0": z0, "pieces": 0, "regions": [], "tube_voxels": 0,
+            "region_voxels": 0, "raised_points": 0, "max_raise_m": 0.0, "tube_radius_m": 0.0}
+    return Path3D(xyz=p, agl=agl, ideal=ideal, nz=nz), info
 
 
 # ----------------------------------------------------------------------------------------------
@@ -312,11 +337,7 @@ def _tube_radius(radius_m: float, spacing_m: float, cell: float) -> float:
     if radius_m <= cap:
         return radius_m
     r = max(cap, 0.0)
-    if r < cell:
-        log.warning("smooth: lanes %.4g m apart are too close for a tube at %.4g m cells; the tube "
-                    "is reduced to the path's own voxels (radius %.4g m, was %.4g m)",
-                    spacing_m, cell, r, radius_m)
-    else:
+    if r >= cell:
         log.warning("smooth: tube radius reduced from %.4g m to %.4g m so that adjacent transects "
                     "%.4g m apart stay in separate tubes", radius_m, r, spacing_m)
     return r
