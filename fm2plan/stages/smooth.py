@@ -16,14 +16,17 @@ follows the tube, never the map.
 
 Pieces
 ------
-A long zigzag is planned in consecutive pieces of at most ``_PIECE_CELLS`` cells of path, joined
-at points chosen on straight stretches (away from every corner by more than the tube radius). Each
-piece has its own tube (the piece's path plus an overlap on both sides, so the tube is not capped
-at the joins) and its own bounding region; the end point of one piece is the start point of the
-next, so the path is continuous and, the tube being straight there, its direction too. Why: the
-bounding box of a whole zigzag is the whole search area times the whole relief (tens of millions
-of voxels at the paper's scale with 1,000 m of relief), while the pieces' boxes add up to a few
-times the tube; it also keeps transits that pass near other parts of the path from merging tubes.
+A long zigzag is planned in consecutive pieces of about ``_PIECE_CELLS`` cells of path, joined at
+points on straight stretches (at least two tube radii plus four cells of path from any corner).
+Each piece has its own tube (its path plus an overlap on both sides, so the tube is not capped
+at the joins) and its own bounding region; it is planned from where the previous piece ended to a
+goal *past* the join, and its geodesic is cut where it crosses the plane through the join normal
+to the path, which is where the next piece starts. The path is therefore continuous, and it is
+never pinned to the join, so its direction is continuous too (a test checks that the pieces give
+the path of one wave over the whole tube within a few metres). Why pieces: the bounding box of a
+whole zigzag is the whole search area times the whole relief (16 M voxels for the demo, more for
+denser coverage), while one piece's box stays under a million voxels at the paper's scale: peak
+memory is one piece's, and the arrival time ``D`` never spans more than one piece.
 
 Coverage
 --------
