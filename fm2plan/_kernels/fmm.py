@@ -204,7 +204,245 @@ def _start_band(sources, radius, T, state, speed, sstride, n0, n1, n2, h0, h1, h
     return keys, cells, hn
 
 
-@njit(**JIT)
+def _make_march(NDIM, ORDER):
+    """Compile-time specialisation of the march for one dimension and scheme order.
+
+    ``NDIM`` and ``ORDER`` are closure constants, frozen by numba: the loops over axes and
+    directions have constant trip counts and the unused branches fold away. Each variant is
+    compiled on first call and cached on disk like any other kernel.
+    """
+
+    @njit(**JIT)
+    def _march(T, state, speed, sstride, shape, spacing, sources, radius, nstop):
+        ndim = NDIM
+        order = ORDER
+        n0 = shape[0]
+        n1 = shape[1]
+        n2 = shape[2]
+        s0 = n1 * n2
+        s1 = n2
+        h0 = spacing[0]
+        h1 = spacing[1]
+        h2 = spacing[2]
+        k0 = 1.0 / (h0 * h0)
+        k1 = 1.0 / (h1 * h1)
+        k2 = 1.0 / (h2 * h2)
+        strides = np.array([s0, s1, 1], dtype=np.int64)
+        inv_s0 = 1.0 / s0
+        inv_s1 = 1.0 / s1
+        c = np.zeros(3, dtype=np.int64)
+        t1s = np.full(3, INF)
+        t2s = np.full(3, INF)
+        cap = 1024
+        while cap < 4 * sources.shape[0] + 64:
+            cap *= 2
+        keys = np.empty(cap, dtype=np.float64)
+        cells = np.empty(cap, dtype=np.int32)
+        pos = np.empty(T.shape[0], dtype=np.int32)  # pages touched only where cells enter the heap
+        hn = 0
+        for k in range(sources.shape[0]):
+            i = sources[k]
+            if T[i] != 0.0:
+                T[i] = 0.0
+                state[i] = (state[i] & STOP) | TRIAL
+                iheap_sift_up(keys, cells, pos, hn, 0.0, i)
+                hn += 1
+        if radius > 0:
+            keys, cells, hn = _start_band(sources, radius, T, state, speed, sstride, n0, n1, n2,
+                                          h0, h1, h2, ndim, keys, cells, pos, hn)
+        frozen = 0
+        stopped = False
+        while hn > 0:
+            # --- pop the smallest entry (4-ary heap, inlined) ---
+            tcur = keys[0]
+            i = cells[0]
+            hn -= 1
+            if hn > 0:
+                # Bottom-up: walk the hole down along the smallest children to a leaf, then sift
+                # the last entry up from there (it is large, so it rarely climbs far).
+                key = keys[hn]
+                cell = cells[hn]
+                p = 0
+                while True:
+                    child = 8 * p + 1
+                    if child + 7 < hn:
+                        best = child
+                        bk = keys[child]
+                        for q in range(child + 1, child + 8):
+                            x = keys[q]
+                            if x < bk:
+                                bk = x
+                                best = q
+                    elif child < hn:
+                        best = child
+                        for q in range(child + 1, hn):
+                            if keys[q] < keys[best]:
+                                best = q
+                    else:
+                        break
+                    keys[p] = keys[best]
+                    bc = cells[best]
+                    cells[p] = bc
+                    pos[bc] = p
+                    p = best
+                while p > 0:
+                    parent = (p - 1) >> 3
+                    pk = keys[parent]
+                    if pk <= key:
+                        break
+                    keys[p] = pk
+                    pc = cells[parent]
+                    cells[p] = pc
+                    pos[pc] = p
+                    p = parent
+                keys[p] = key
+                cells[p] = cell
+                pos[cell] = p
+            # --- freeze ---
+            st = state[i]
+            state[i] = (st & KEEP) | FROZEN
+            frozen += 1
+            if nstop > 0 and (st & STOP):
+                nstop -= 1
+                if nstop == 0:
+                    stopped = True
+                    break
+            # Coordinates by a float reciprocal (an integer division costs ~40 cycles); exact
+            # after the one-step correction since i < 2**31.
+            c0 = int(i * inv_s0)
+            if c0 * s0 > i:
+                c0 -= 1
+            elif (c0 + 1) * s0 <= i:
+                c0 += 1
+            rem = i - c0 * s0
+            if ndim == 2:
+                c1 = rem
+                c2 = 0
+            else:
+                c1 = int(rem * inv_s1)
+                if c1 * s1 > rem:
+                    c1 -= 1
+                elif (c1 + 1) * s1 <= rem:
+                    c1 += 1
+                c2 = rem - c1 * s1
+            c[0] = c0
+            c[1] = c1
+            c[2] = c2
+            if hn + 6 > keys.shape[0]:
+                keys, cells = heap_reserve(keys, cells, hn, 6)
+            # --- recompute the face neighbours ---
+            for d in range(2 * ndim):
+                a = d >> 1
+                if d & 1:
+                    if c[a] == shape[a] - 1:
+                        continue
+                    n = i + strides[a]
+                else:
+                    if c[a] == 0:
+                        continue
+                    n = i - strides[a]
+                st = state[n]
+                low = st & LOW
+                if low >= FROZEN:
+                    continue
+                o = 1 if st & BAND else order
+                two = False
+                for b in range(ndim):
+                    cb = c[b]
+                    if b == a:
+                        cb += 1 if d & 1 else -1
+                    sb = strides[b]
+                    t1 = INF
+                    t2 = INF
+                    if cb > 0:
+                        m = n - sb
+                        if (state[m] & LOW) == FROZEN:
+                            t1 = T[m]
+                            if o == 2 and cb > 1:
+                                m -= sb
+                                if (state[m] & LOW) == FROZEN:
+                                    t2 = T[m]
+                    if cb < shape[b] - 1:
+                        m = n + sb
+                        if (state[m] & LOW) == FROZEN:
+                            tp = T[m]
+                            if tp < t1:
+                                t1 = tp
+                                t2 = INF
+                                if o == 2 and cb < shape[b] - 2:
+                                    m += sb
+                                    if (state[m] & LOW) == FROZEN:
+                                        t2 = T[m]
+                    t1s[b] = t1
+                    t2s[b] = t2
+                    if t2 < INF and t2 <= t1:
+                        two = True
+                f = speed[n * sstride]
+                rhs = 1.0 / (f * f)
+                a0 = t1s[0]
+                a1 = t1s[1]
+                a2 = t1s[2]
+                t = -1.0
+                if two:
+                    # Second order where two upwind cells are frozen and t2 <= t1.
+                    v0, q0, v1, q1, v2, q2 = a0, k0, a1, k1, a2, k2
+                    if t2s[0] < INF and t2s[0] <= a0:
+                        v0 = (4.0 * a0 - t2s[0]) / 3.0
+                        q0 = 2.25 * k0
+                    if t2s[1] < INF and t2s[1] <= a1:
+                        v1 = (4.0 * a1 - t2s[1]) / 3.0
+                        q1 = 2.25 * k1
+                    if t2s[2] < INF and t2s[2] <= a2:
+                        v2 = (4.0 * a2 - t2s[2]) / 3.0
+                        q2 = 2.25 * k2
+                    t = _solve(v0, q0, v1, q1, v2, q2, rhs)
+                    # Keep it only if causal (not below the value just frozen, which bounds every
+                    # frozen value) and not above the first-order one-sided step t1 + h/F on any
+                    # axis: that keeps T below the 4-connected Dijkstra time and guards against
+                    # stencils straddling a sharp change of speed.
+                    if t < tcur:
+                        t = -1.0
+                    else:
+                        g = np.sqrt(rhs)
+                        if t > a0 + g * h0 or t > a1 + g * h1 or t > a2 + g * h2:
+                            t = -1.0
+                if t < 0.0:
+                    t = _solve(a0, k0, a1, k1, a2, k2, rhs)
+                if t < T[n]:
+                    T[n] = t
+                    if low == TRIAL:
+                        p = pos[n]
+                    else:
+                        state[n] = st | TRIAL
+                        p = hn
+                        hn += 1
+                    # --- sift up (inlined) ---
+                    while p > 0:
+                        parent = (p - 1) >> 3
+                        pk = keys[parent]
+                        if pk <= t:
+                            break
+                        keys[p] = pk
+                        pc = cells[parent]
+                        cells[p] = pc
+                        pos[pc] = p
+                        p = parent
+                    keys[p] = t
+                    cells[p] = n
+                    pos[n] = p
+        if stopped:
+            for k in range(hn):
+                j = cells[k]
+                T[j] = INF
+                state[j] = state[j] & STOP
+        return frozen
+
+    return _march
+
+
+_MARCH = {(d, o): _make_march(d, o) for d in (2, 3) for o in (1, 2)}
+
+
 def march(T, state, speed, sstride, shape, spacing, ndim, order, sources, radius, nstop):
     """Fast Marching from ``sources`` over the cells whose state is not OUT.
 
@@ -246,206 +484,4 @@ def march(T, state, speed, sstride, shape, spacing, ndim, order, sources, radius
        (:func:`_value`) and push it if its value dropped.
     4. When the march stops early, the remaining TRIAL cells go back to ``inf``.
     """
-    n0 = shape[0]
-    n1 = shape[1]
-    n2 = shape[2]
-    s0 = n1 * n2
-    s1 = n2
-    h0 = spacing[0]
-    h1 = spacing[1]
-    h2 = spacing[2]
-    k0 = 1.0 / (h0 * h0)
-    k1 = 1.0 / (h1 * h1)
-    k2 = 1.0 / (h2 * h2)
-    strides = np.array([s0, s1, 1], dtype=np.int64)
-    c = np.zeros(3, dtype=np.int64)
-    t1s = np.full(3, INF)
-    t2s = np.full(3, INF)
-    cap = 1024
-    while cap < 4 * sources.shape[0] + 64:
-        cap *= 2
-    keys = np.empty(cap, dtype=np.float64)
-    cells = np.empty(cap, dtype=np.int32)
-    pos = np.empty(T.shape[0], dtype=np.int32)  # pages touched only where cells enter the heap
-    hn = 0
-    for k in range(sources.shape[0]):
-        i = sources[k]
-        if T[i] != 0.0:
-            T[i] = 0.0
-            state[i] = (state[i] & STOP) | TRIAL
-            iheap_sift_up(keys, cells, pos, hn, 0.0, i)
-            hn += 1
-    if radius > 0:
-        keys, cells, hn = _start_band(sources, radius, T, state, speed, sstride, n0, n1, n2,
-                                      h0, h1, h2, ndim, keys, cells, pos, hn)
-    frozen = 0
-    stopped = False
-    while hn > 0:
-        # --- pop the smallest entry (4-ary heap, inlined) ---
-        tcur = keys[0]
-        i = cells[0]
-        hn -= 1
-        if hn > 0:
-            # Bottom-up: walk the hole down along the smallest children to a leaf, then sift
-            # the last entry up from there (it is large, so it rarely climbs far).
-            key = keys[hn]
-            cell = cells[hn]
-            p = 0
-            while True:
-                child = 8 * p + 1
-                if child + 7 < hn:
-                    best = child
-                    bk = keys[child]
-                    for q in range(child + 1, child + 8):
-                        x = keys[q]
-                        if x < bk:
-                            bk = x
-                            best = q
-                elif child < hn:
-                    best = child
-                    for q in range(child + 1, hn):
-                        if keys[q] < keys[best]:
-                            best = q
-                else:
-                    break
-                keys[p] = keys[best]
-                bc = cells[best]
-                cells[p] = bc
-                pos[bc] = p
-                p = best
-            while p > 0:
-                parent = (p - 1) >> 3
-                pk = keys[parent]
-                if pk <= key:
-                    break
-                keys[p] = pk
-                pc = cells[parent]
-                cells[p] = pc
-                pos[pc] = p
-                p = parent
-            keys[p] = key
-            cells[p] = cell
-            pos[cell] = p
-        # --- freeze ---
-        st = state[i]
-        state[i] = (st & KEEP) | FROZEN
-        frozen += 1
-        if nstop > 0 and (st & STOP):
-            nstop -= 1
-            if nstop == 0:
-                stopped = True
-                break
-        c0 = i // s0
-        rem = i - c0 * s0
-        c1 = rem // s1
-        c[0] = c0
-        c[1] = c1
-        c[2] = rem - c1 * s1
-        if hn + 6 > keys.shape[0]:
-            keys, cells = heap_reserve(keys, cells, hn, 6)
-        # --- recompute the face neighbours ---
-        for d in range(2 * ndim):
-            a = d >> 1
-            if d & 1:
-                if c[a] == shape[a] - 1:
-                    continue
-                n = i + strides[a]
-            else:
-                if c[a] == 0:
-                    continue
-                n = i - strides[a]
-            st = state[n]
-            low = st & LOW
-            if low >= FROZEN:
-                continue
-            o = 1 if st & BAND else order
-            two = False
-            for b in range(ndim):
-                cb = c[b]
-                if b == a:
-                    cb += 1 if d & 1 else -1
-                sb = strides[b]
-                t1 = INF
-                t2 = INF
-                if cb > 0:
-                    m = n - sb
-                    if (state[m] & LOW) == FROZEN:
-                        t1 = T[m]
-                        if o == 2 and cb > 1:
-                            m -= sb
-                            if (state[m] & LOW) == FROZEN:
-                                t2 = T[m]
-                if cb < shape[b] - 1:
-                    m = n + sb
-                    if (state[m] & LOW) == FROZEN:
-                        tp = T[m]
-                        if tp < t1:
-                            t1 = tp
-                            t2 = INF
-                            if o == 2 and cb < shape[b] - 2:
-                                m += sb
-                                if (state[m] & LOW) == FROZEN:
-                                    t2 = T[m]
-                t1s[b] = t1
-                t2s[b] = t2
-                if t2 < INF and t2 <= t1:
-                    two = True
-            f = speed[n * sstride]
-            rhs = 1.0 / (f * f)
-            a0 = t1s[0]
-            a1 = t1s[1]
-            a2 = t1s[2]
-            t = -1.0
-            if two:
-                # Second order where two upwind cells are frozen and t2 <= t1.
-                v0, q0, v1, q1, v2, q2 = a0, k0, a1, k1, a2, k2
-                if t2s[0] < INF and t2s[0] <= a0:
-                    v0 = (4.0 * a0 - t2s[0]) / 3.0
-                    q0 = 2.25 * k0
-                if t2s[1] < INF and t2s[1] <= a1:
-                    v1 = (4.0 * a1 - t2s[1]) / 3.0
-                    q1 = 2.25 * k1
-                if t2s[2] < INF and t2s[2] <= a2:
-                    v2 = (4.0 * a2 - t2s[2]) / 3.0
-                    q2 = 2.25 * k2
-                t = _solve(v0, q0, v1, q1, v2, q2, rhs)
-                # Keep it only if causal (not below the value just frozen, which bounds every
-                # frozen value) and not above the first-order one-sided step t1 + h/F on any
-                # axis: that keeps T below the 4-connected Dijkstra time and guards against
-                # stencils straddling a sharp change of speed.
-                if t < tcur:
-                    t = -1.0
-                else:
-                    g = np.sqrt(rhs)
-                    if t > a0 + g * h0 or t > a1 + g * h1 or t > a2 + g * h2:
-                        t = -1.0
-            if t < 0.0:
-                t = _solve(a0, k0, a1, k1, a2, k2, rhs)
-            if t < T[n]:
-                T[n] = t
-                if low == TRIAL:
-                    p = pos[n]
-                else:
-                    state[n] = st | TRIAL
-                    p = hn
-                    hn += 1
-                # --- sift up (inlined) ---
-                while p > 0:
-                    parent = (p - 1) >> 3
-                    pk = keys[parent]
-                    if pk <= t:
-                        break
-                    keys[p] = pk
-                    pc = cells[parent]
-                    cells[p] = pc
-                    pos[pc] = p
-                    p = parent
-                keys[p] = t
-                cells[p] = n
-                pos[n] = p
-    if stopped:
-        for k in range(hn):
-            j = cells[k]
-            T[j] = INF
-            state[j] = state[j] & STOP
-    return frozen
+    return _MARCH[ndim, order](T, state, speed, sstride, shape, spacing, sources, radius, nstop)
