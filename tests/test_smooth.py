@@ -267,7 +267,7 @@ def test_tube_matches_an_exact_ellipsoid_dilation():
     z0 = cz * math.floor((centre[:, 2].min() - 100) / cz)
     nz = int((centre[:, 2].max() + 100 - z0) / cz)
     reg = sm._tube_region(centre, t, z0=z0, nz=nz, cz=cz, r=r, rz=rz)
-    hm = sm._HeightMax3(t)
+    hm = sm._FootprintMax(t)
     tube, free = sm._tube_and_free(centre, t, hm, reg, z0=z0, cz=cz, r=r, rz=rz, min_agl_m=30.0)
     a, b, c = np.meshgrid(*[np.arange(n) for n in reg.shape], indexing="ij")
     vox = np.column_stack([g.x0 + (reg.i0 + a.ravel()) * CELL, g.y0 + (reg.j0 + b.ravel()) * CELL,
@@ -354,7 +354,7 @@ def test_capped_tubes_of_adjacent_transects_are_not_connected(seed):
     both = np.vstack(lanes)
     z0, nz, cz = 0.0, 20, 15.0
     reg = sm._tube_region(both, t, z0=z0, nz=nz, cz=cz, r=r, rz=30.0)
-    hm = sm._HeightMax3(t)
+    hm = sm._FootprintMax(t)
     tubes = [sm._tube_and_free(ln, t, hm, reg, z0=z0, cz=cz, r=r, rz=30.0, min_agl_m=30.0)[0]
              for ln in lanes]
     assert not (tubes[0] & tubes[1]).any()

@@ -206,7 +206,7 @@ def _smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: f
         return _lifted_only(xy, terrain, ideal, H=H, Hmin=Hmin, cz=cz)
     rz = max(min(r, H - Hmin), 1.5 * cz)
     sat = max(float(saturation_m), r) if saturate_at_radius else float(saturation_m)
-    hmax3 = _HeightMax3(terrain)
+    hfoot = _FootprintMax(terrain)
     margin = turn_margin * r
     xyc = _turn_margins(xy, kind, margin, terrain.grid) if margin > 0 else xy
     dense, corner_dist, s = _densify(xyc, _DENSIFY_CELLS * cell)
@@ -214,7 +214,7 @@ def _smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: f
     ii = np.clip(np.rint((dense[:, 0] - grid.x0) / cell).astype(np.intp), 0, grid.nx - 1)
     jj = np.clip(np.rint((dense[:, 1] - grid.y0) / cell).astype(np.intp), 0, grid.ny - 1)
     i0, j0 = int(ii.min()), int(jj.min())
-    floor = hmax3.crop(i0, int(ii.max()) + 1, j0, int(jj.max()) + 1)[ii - i0, jj - j0]
+    floor = hfoot.crop(i0, int(ii.max()) + 1, j0, int(jj.max()) + 1)[ii - i0, jj - j0]
     centre = np.column_stack([dense, np.maximum(zc, floor + Hmin + cz)])
 
     # 3. the z lattice (every piece crops it)
@@ -230,15 +230,15 @@ def _smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: f
             "nz": nz, "z0": z0, "pieces": len(breaks) - 1, "regions": [], "tube_voxels": 0,
             "region_voxels": 0}
     pieces = []
-    start = _column_point(centre[0], terrain, hmax3, H, Hmin, rz)
+    start = _column_point(centre[0], terrain, hfoot, H, Hmin, rz)
     last = len(s) - 1
     for a, b in zip(breaks[:-1], breaks[1:]):
         # plan past the join (overshoot) and cut there, so the path is not pinned at the join
         gi = last if b == last else min(int(np.searchsorted(s, s[b] + ext)), last)
         lo = int(np.searchsorted(s, s[a] - ext, side="left"))
         hi = int(np.searchsorted(s, s[gi] + ext, side="right"))
-        goal = _column_point(centre[gi], terrain, hmax3, H, Hmin, rz)
-        pts, reg, ntube = _plan_piece(centre[lo:hi], start, goal, terrain, hmax3, z0=z0, nz=nz,
+        goal = _column_point(centre[gi], terrain, hfoot, H, Hmin, rz)
+        pts, reg, ntube = _plan_piece(centre[lo:hi], start, goal, terrain, hfoot, z0=z0, nz=nz,
                                       cz=cz, r=r, rz=rz, min_agl_m=Hmin, saturation_m=sat)
         if b != last:
             pts = _cut_at(pts, centre[b], centre[b + 1] - centre[b - 1], ext)
@@ -276,7 +276,7 @@ def _lifted_only(xy: np.ndarray, terrain: Terrain, ideal: np.ndarray, *, H: floa
     ii = np.clip(np.rint((p[:, 0] - g.x0) / g.cell).astype(np.intp), 0, g.nx - 1)
     jj = np.clip(np.rint((p[:, 1] - g.y0) / g.cell).astype(np.intp), 0, g.ny - 1)
     i0, j0 = int(ii.min()), int(jj.min())
-    floor = _HeightMax3(terrain).crop(i0, int(ii.max()) + 1, j0, int(jj.max()) + 1)[ii - i0, jj - j0]
+    floor = _FootprintMax(terrain).crop(i0, int(ii.max()) + 1, j0, int(jj.max()) + 1)[ii - i0, jj - j0]
     p[:, 2] = np.maximum(p[:, 2], floor + Hmin)
     agl = p[:, 2] - terrain.height_at(p[:, 0], p[:, 1])
     z0 = cz * math.floor((p[:, 2].min() - H) / cz)
@@ -479,7 +479,7 @@ def _resample(p: np.ndarray, step: float) -> np.ndarray:
     return np.column_stack([np.interp(t, s, p[:, k]) for k in range(3)])
 
 
-class _HeightMax3:
+class _FootprintMax:
     """Highest bilinear ground over each cell's footprint (the square of side ``cell`` around it).
 
     The bilinear surface is bilinear on each quarter of the footprint, so its maximum there is at
@@ -511,7 +511,7 @@ class _HeightMax3:
         return float(self.crop(i, i + 1, j, j + 1)[0, 0])
 
 
-def _column_point(p: np.ndarray, terrain: Terrain, hmax3: _HeightMax3, H: float, Hmin: float,
+def _column_point(p: np.ndarray, terrain: Terrain, hfoot: _FootprintMax, H: float, Hmin: float,
                   rz: float) -> np.ndarray:
     """A start/end/join point: (x, y) of ``p``, z at the middle of the free part of its tube column.
 
@@ -521,7 +521,7 @@ def _column_point(p: np.ndarray, terrain: Terrain, hmax3: _HeightMax3, H: float,
     g = terrain.grid
     i = int(np.clip(round((p[0] - g.x0) / g.cell), 0, g.nx - 1))
     j = int(np.clip(round((p[1] - g.y0) / g.cell), 0, g.ny - 1))
-    lo = max(p[2] - rz, hmax3.at(i, j) + Hmin)
+    lo = max(p[2] - rz, hfoot.at(i, j) + Hmin)
     hi = p[2] + rz
     z = 0.5 * (lo + hi) if hi > lo else lo
     return np.array([p[0], p[1], z])
@@ -597,7 +597,7 @@ def _tube_region(centre: np.ndarray, terrain: Terrain, *, z0: float, nz: int, cz
     return _Region(i0, j0, k0, (i1 - i0 + 1, j1 - j0 + 1, k1 - k0 + 1))
 
 
-def _tube_and_free(centre: np.ndarray, terrain: Terrain, hmax3: _HeightMax3, reg: _Region, *,
+def _tube_and_free(centre: np.ndarray, terrain: Terrain, hfoot: _FootprintMax, reg: _Region, *,
                    z0: float, cz: float, r: float, rz: float, min_agl_m: float
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Boolean tube and ground-free voxels of a region, both of shape ``reg.shape``.
@@ -631,21 +631,21 @@ def _tube_and_free(centre: np.ndarray, terrain: Terrain, hmax3: _HeightMax3, reg
             idx = cand[q <= 1.0] - lo
             idx = idx[np.all((idx >= 0) & (idx < shape), axis=1)]
             tube[tuple(idx.T)] = True
-    m3 = hmax3.crop(reg.i0, reg.i0 + reg.shape[0], reg.j0, reg.j0 + reg.shape[1])
+    m3 = hfoot.crop(reg.i0, reg.i0 + reg.shape[0], reg.j0, reg.j0 + reg.shape[1])
     zk = z0 + cz * (reg.k0 + np.arange(reg.shape[2]))
     free = zk[None, None, :] >= (m3 + min_agl_m)[:, :, None]
     return tube, free
 
 
 def _plan_piece(centre: np.ndarray, start: np.ndarray, goal: np.ndarray, terrain: Terrain,
-                hmax3: _HeightMax3, *, z0: float, nz: int, cz: float, r: float, rz: float,
+                hfoot: _FootprintMax, *, z0: float, nz: int, cz: float, r: float, rz: float,
                 min_agl_m: float, saturation_m: float) -> tuple[np.ndarray, _Region, int]:
     """FM² geodesic from ``start`` to ``goal`` inside the tube around ``centre`` (metric xyz)."""
     from fm2plan import fm2
 
     g = terrain.grid
     reg = _tube_region(np.vstack([centre, start, goal]), terrain, z0=z0, nz=nz, cz=cz, r=r, rz=rz)
-    tube, free = _tube_and_free(centre, terrain, hmax3, reg, z0=z0, cz=cz, r=r, rz=rz,
+    tube, free = _tube_and_free(centre, terrain, hfoot, reg, z0=z0, cz=cz, r=r, rz=rz,
                                 min_agl_m=min_agl_m)
     usable = tube & free
     origin = np.array([g.x0 + reg.i0 * g.cell, g.y0 + reg.j0 * g.cell, z0 + reg.k0 * cz])
