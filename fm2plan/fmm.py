@@ -106,7 +106,7 @@ def travel_time(
     order = _order(order)
     flat_speed = speed.reshape(-1)
     cells = _mask_cells(mask, shape)
-    state = _states(flat_speed, cells, shape)
+    state, uniform = _states(flat_speed, cells, shape)
     src = _cells(sources, shape, "sources")
     if src.size == 0:
         raise InputError("no source cell", "sources")
@@ -119,7 +119,10 @@ def travel_time(
         )
     T = np.full(flat_speed.shape[0], np.inf)
     nstop = _mark_stops(stop_at, shape, state)
-    _run(T, state, flat_speed, 1, shape, h, order, src, nstop)
+    if uniform is not None:  # one speed everywhere: march with a scalar (same numbers)
+        _run(T, state, np.array([uniform]), 0, shape, h, order, src, nstop)
+    else:
+        _run(T, state, flat_speed, 1, shape, h, order, src, nstop)
     return T.reshape(shape)
 
 
@@ -245,19 +248,20 @@ def _mask_cells(mask, shape) -> np.ndarray | None:
     return np.flatnonzero(mask)
 
 
-def _states(flat_speed, cells, shape) -> np.ndarray:
+def _states(flat_speed, cells, shape) -> tuple[np.ndarray, float | None]:
+    """Cell states from the speed (and mask), and the speed if it is one value everywhere."""
     from fm2plan._kernels import fmm as k
 
     if cells is None:
         state = np.empty(flat_speed.shape[0], dtype=np.int8)
-        bad = k.init_state_all(flat_speed, state)
+        bad, uniform, value = k.init_state_all(flat_speed, state)
     else:
         state = np.full(flat_speed.shape[0], _OUT, dtype=np.int8)
-        bad = k.init_state_masked(flat_speed, cells.astype(np.int64, copy=False), state)
+        bad, uniform, value = k.init_state_masked(flat_speed, cells.astype(np.int64, copy=False), state)
     if bad >= 0:
         cell = tuple(int(v) for v in np.unravel_index(bad, shape))
         raise InputError(f"speed must be finite and >= 0, got {flat_speed[bad]} at cell {cell}", "speed")
-    return state
+    return state, (float(value) if uniform and value > 0 else None)
 
 
 def _cells(cells, shape, name: str) -> np.ndarray:

@@ -142,6 +142,27 @@ def test_variable_speed_agrees_with_scikit_fmm(kind, shape):
         assert gap <= scheme_gap, (order, gap, scheme_gap)
 
 
+@pytest.mark.parametrize("order", [1, 2])
+def test_uniform_speed_shortcut_gives_the_same_numbers_as_a_speed_array(order):
+    # A uniform speed is marched with one scalar; a single different value in a cell sealed off
+    # by obstacles forces the per-cell path without changing the reachable field.
+    shape = (40, 33, 9)
+    speed = np.full(shape, 2.5)
+    T_uniform = travel_time(speed, np.array([[7, 20, 4]]), order=order, spacing=(1.0, 0.5, 2.0))
+    sealed = speed.copy()
+    sealed[30:33, 1:4, 0:3] = 0.0
+    sealed[31, 2, 1] = 0.7
+    T_array = travel_time(sealed, np.array([[7, 20, 4]]), order=order, spacing=(1.0, 0.5, 2.0))
+    open_ = sealed == 2.5
+    same = travel_time(np.where(open_, 2.5, 0.0), np.array([[7, 20, 4]]), order=order, spacing=(1.0, 0.5, 2.0))
+    np.testing.assert_array_equal(T_array, same)
+    assert np.isinf(T_array[31, 2, 1])
+    # Away from the sealed block the fields agree exactly with the all-uniform one.
+    far = np.ones(shape, dtype=bool)
+    far[26:, :8, :] = False
+    np.testing.assert_array_equal(T_array[far], T_uniform[far])
+
+
 def test_layered_plane_wave_is_exact_at_order_one():
     shape = (40, 7)
     speed = _layered_speed(shape)

@@ -42,32 +42,46 @@ INF = np.inf
 def init_state_all(speed, state):
     """Fill ``state`` from ``speed`` for every cell: FAR where ``speed > 0``, OUT where ``0``.
 
-    Returns the first flat index whose speed is negative or not finite, or -1.
+    Returns ``(bad, uniform, value)``: the first flat index whose speed is negative or not finite
+    (or -1), whether all positive speeds are equal, and the first positive speed (0 if none).
+    A uniform speed lets the march read one scalar instead of the speed array.
     """
+    value = 0.0
+    uniform = True
     for i in range(speed.shape[0]):
         f = speed[i]
         if f > 0.0 and f < INF:
             state[i] = FAR
+            if value == 0.0:
+                value = f
+            elif f != value:
+                uniform = False
         elif f == 0.0:
             state[i] = OUT
         else:
-            return i
-    return -1
+            return i, False, value
+    return -1, uniform, value
 
 
 @njit(**JIT)
 def init_state_masked(speed, cells, state):
     """As :func:`init_state_all` for the listed ``cells`` only (``state`` is OUT elsewhere)."""
+    value = 0.0
+    uniform = True
     for k in range(cells.shape[0]):
         i = cells[k]
         f = speed[i]
         if f > 0.0 and f < INF:
             state[i] = FAR
+            if value == 0.0:
+                value = f
+            elif f != value:
+                uniform = False
         elif f == 0.0:
             state[i] = OUT
         else:
-            return i
-    return -1
+            return i, False, value
+    return -1, uniform, value
 
 
 @njit(**JIT)
