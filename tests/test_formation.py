@@ -95,19 +95,22 @@ def frame_targets(lead: np.ndarray, heading: np.ndarray, off) -> np.ndarray:
 # --- tests ------------------------------------------------------------------------------------
 
 
-def test_leader_only_timing_is_analytic():
-    # flat ground, 45 m up, min_agl 30, saturation 30: W = 15/30 = 0.5 everywhere
+@pytest.mark.parametrize("sat", [30.0, 100.0])
+def test_leader_only_timing_is_analytic(sat):
+    # flat ground, 45 m up, min_agl 30: clearance 15 m. The leader's speed saturates at the
+    # nominal clearance (height 60 - min 30 = 30 m) or saturation_m if lower: 15/30 = 0.5 of
+    # the maximum either way; the recommended speed is W = 15/saturation_m
     terrain = _terrain(np.zeros((120, 40)))
     leader = _path(_line(100.0, 1000.0, 200.0), terrain, agl=45.0)
-    f = formation(leader, terrain, offsets=(), **KW)
+    f = formation(leader, terrain, offsets=(), **{**KW, "saturation_m": sat})
     assert [tr.uav for tr in f.tracks] == ["leader"]
     assert math.isnan(f.min_separation_m)
     tr = f.tracks[0]
     x_ref = np.minimum(100.0 + 0.5 * KW["max_speed_mps"] * tr.t, 1000.0)
     np.testing.assert_allclose(tr.xyz[:, 0], x_ref, atol=1e-6)
     np.testing.assert_allclose(tr.xyz[:, 1:], [[200.0, 45.0]] * len(tr.t), atol=1e-9)
-    np.testing.assert_allclose(tr.rel_speed, 0.5, atol=1e-12)
-    np.testing.assert_allclose(tr.speed_mps, 5.0, atol=1e-12)
+    np.testing.assert_allclose(tr.rel_speed, 15.0 / sat, atol=1e-12)
+    np.testing.assert_allclose(tr.speed_mps, 15.0 / sat * KW["max_speed_mps"], atol=1e-12)
     assert tr.t[-1] >= 900.0 / 5.0
     check_formation(f, terrain)
 

@@ -19,9 +19,10 @@ Tuning constants (documented choices)
     A follower may fly up to ``CATCH_UP * max_speed_mps`` (1.5×) to catch up after a
     deformation or a turn; the leader never exceeds ``max_speed_mps``.
 ``LEADER_W_FLOOR``
-    The leader flies at ``max_speed_mps * max(LEADER_W_FLOOR, W_terrain)`` (0.3): full speed where
-    its clearance to ``terrain + min_agl_m`` exceeds ``saturation_m``, slower below, never
-    stalling.
+    The leader flies at ``max_speed_mps * max(LEADER_W_FLOOR, c / c_ref)`` (0.3), with ``c`` its
+    clearance to ``terrain + min_agl_m`` and ``c_ref = min(saturation_m, height_agl_m -
+    min_agl_m)``: full speed at its nominal height or where the gray level saturates, slower
+    closer to the terrain, never stalling.
 ``SEP_MARGIN``
     The shape never shrinks below ``s_min = SEP_MARGIN * min_separation_m / d_min`` (1.25), where
     ``d_min`` is the smallest distance between two UAVs of the undeformed shape (leader included).
@@ -138,11 +139,13 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, max_speed_mps: float
 
     Notes
     -----
-    1. Leader timing: the path is densified to half a cell; its speed is
-       ``max_speed_mps * max(LEADER_W_FLOOR, W_terrain)`` with ``W_terrain`` the exact distance
-       to the ground columns ``z <= column + min_agl_m`` (see 4) over ``saturation_m``; it is
-       resampled on the common time base (and lifted to ``min_agl_m`` where linear resampling
-       would dip).
+    1. Leader timing: the path is densified to half a voxel; its speed is
+       ``max_speed_mps * max(LEADER_W_FLOOR, min(1, c / c_ref))`` with ``c`` the exact distance
+       to the ground columns ``z <= column + min_agl_m`` (see 4) and ``c_ref =
+       min(saturation_m, height_agl_m - min_agl_m)`` (the gray level ``W`` where the saturation
+       is below the nominal clearance; otherwise full speed at the nominal height, not a leader
+       slowed everywhere by a wide saturation); it is resampled on the common time base (and
+       lifted to ``min_agl_m`` where linear resampling would dip).
     2. Heading: the horizontal direction from the leader's position one cycle before to one cycle
        after (a smoothed tangent, so zigzag turns rotate the shape gradually).
     3. Subgoal of follower i for the end of the cycle: ``L + s_i R(heading) offset_i``;
@@ -411,7 +414,8 @@ def _leader_schedule(pts: np.ndarray, terrain: Terrain, cfg) -> tuple[np.ndarray
     dense = np.vstack([pts[i] + f[:, None] * (pts[i + 1] - pts[i]) for i, f in enumerate(fr)]
                       + [pts[-1:]])
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(dense, axis=0), axis=1))])
-    v = cfg.vmax * np.maximum(LEADER_W_FLOOR, _w_terrain(terrain, dense, cfg))
+    ref = min(cfg.sat, cfg.height_agl - cfg.min_agl)
+    v = cfg.vmax * np.maximum(LEADER_W_FLOOR, _clearance(terrain, dense, cfg, ref) / ref)
     ds = np.diff(s)
     tt = np.concatenate([[0.0], np.cumsum(ds * 0.5 * (1.0 / v[:-1] + 1.0 / v[1:]))])
     n_cycles = max(1, math.ceil(tt[-1] / cfg.cycle - 1e-9))
