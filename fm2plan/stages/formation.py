@@ -7,8 +7,9 @@ partial path: FM² (``W`` then ``D``) in a local 3D window around it, in which t
 the *other* UAVs are obstacles. All tracks share one time base.
 
 Cost: with the demo's 5 s cycle and the default window (95 m half-width, 19 × 19 cells of 15 m,
-about 8–12 levels of 15 m), the Mount Washington demo's 82.7 km leader path takes about 4 s
-(``benchmarks/bench_formation.py``: 30 km of synthetic hills in about 1.5 s).
+about 8–12 levels of 15 m), the Mount Washington demo's 82.7 km leader path takes about 3 s
+(``benchmarks/bench_formation.py``: 30 km over synthetic hills in about 1 s; MH370's 5430 km
+with 60 s cycles about 16 s).
 
 This module imports numpy at import time only; :mod:`fm2plan.fm2` (numba kernels) loads on the
 first call with followers.
