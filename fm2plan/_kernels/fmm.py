@@ -21,7 +21,10 @@ Bit ``STOP`` (4) flags the cells of ``stop_at``.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from fm2plan._kernels.config import JIT
 from fm2plan._kernels.heap import heap_reserve, iheap_sift_up
@@ -36,6 +39,27 @@ BAND = 8  # start-band cell: only first-order updates may lower it
 KEEP = STOP | BAND  # flag bits carried across state changes
 
 INF = np.inf
+
+
+@intrinsic
+def _prefetch(typingctx, arr, idx):
+    """Hint the CPU to load the cache line of ``arr[idx]`` (LLVM ``llvm.prefetch``; no fault)."""
+    sig = types.void(arr, idx)
+
+    def codegen(context, builder, signature, args):
+        aryty = signature.args[0]
+        ary = context.make_array(aryty)(context, builder, args[0])
+        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [args[1]],
+                                       wraparound=False, boundscheck=False)
+        i8p = builder.bitcast(ptr, ir.IntType(8).as_pointer())
+        i32 = ir.IntType(32)
+        fnty = ir.FunctionType(ir.VoidType(), [i8p.type, i32, i32, i32])
+        fn = builder.module.declare_intrinsic("llvm.prefetch", [i8p.type], fnty)
+        # read, high temporal locality, data cache
+        builder.call(fn, [i8p, ir.Constant(i32, 0), ir.Constant(i32, 3), ir.Constant(i32, 1)])
+        return context.get_dummy_value()
+
+    return sig, codegen
 
 
 @njit(**JIT)
@@ -243,6 +267,7 @@ def _make_march(NDIM, ORDER):
         k2 = 1.0 / (h2 * h2)
         strides = np.array([s0, s1, 1], dtype=np.int64)
         inv_s0 = 1.0 / s0
+        ncell = T.shape[0]
         inv_s1 = 1.0 / s1
         c = np.zeros(3, dtype=np.int64)
         t1s = np.full(3, INF)
@@ -312,6 +337,23 @@ def _make_march(NDIM, ORDER):
                 keys[p] = key
                 cells[p] = cell
                 pos[cell] = p
+                # The next cell to freeze is now on top: start loading its neighbourhood
+                # (rows or planes away in memory) while this one is processed. Only a hint.
+                j = cells[0]
+                for a in range(ndim - 1):
+                    sa = strides[a]
+                    if j >= sa:
+                        _prefetch(T, j - sa)
+                        _prefetch(state, j - sa)
+                        _prefetch(pos, j - sa)
+                        if sstride:
+                            _prefetch(speed, j - sa)
+                    if j + sa < ncell:
+                        _prefetch(T, j + sa)
+                        _prefetch(state, j + sa)
+                        _prefetch(pos, j + sa)
+                        if sstride:
+                            _prefetch(speed, j + sa)
             # --- freeze ---
             st = state[i]
             state[i] = (st & KEEP) | FROZEN
