@@ -125,25 +125,25 @@ def _solve(va, ka, vb, kb, vc, kc, rhs):
             va, ka, vb, kb = vb, kb, va, ka
     if va == INF:
         return INF
-    u = np.sqrt(rhs / ka)
     db = vb - va
-    if db < u:
-        a = ka + kb
-        b = kb * db
-        cc = kb * db * db - rhs
+    if db * db * ka >= rhs:  # db >= sqrt(rhs / ka), or vb is inf: one axis only
+        return va + np.sqrt(rhs / ka)
+    a = ka + kb
+    b = kb * db
+    cc = kb * db * db - rhs
+    d = b * b - a * cc
+    if d < 0.0:
+        return -1.0
+    u = (b + np.sqrt(d)) / a
+    dc = vc - va
+    if dc < u:
+        a += kc
+        b += kc * dc
+        cc += kc * dc * dc
         d = b * b - a * cc
         if d < 0.0:
             return -1.0
         u = (b + np.sqrt(d)) / a
-        dc = vc - va
-        if dc < u:
-            a += kc
-            b += kc * dc
-            cc += kc * dc * dc
-            d = b * b - a * cc
-            if d < 0.0:
-                return -1.0
-            u = (b + np.sqrt(d)) / a
     return va + u
 
 
@@ -354,6 +354,14 @@ def _make_march(NDIM, ORDER):
                         _prefetch(pos, j + sa)
                         if sstride:
                             _prefetch(speed, j + sa)
+                    if j >= 2 * sa:
+                        _prefetch(T, j - 2 * sa)
+                        _prefetch(state, j - 2 * sa)
+                    if j + 2 * sa < ncell:
+                        _prefetch(T, j + 2 * sa)
+                        _prefetch(state, j + 2 * sa)
+                if sstride:
+                    _prefetch(speed, j)
             # --- freeze ---
             st = state[i]
             state[i] = (st & KEEP) | FROZEN
