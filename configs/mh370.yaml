@@ -31,12 +31,12 @@ probability:
 area: {mass: 0.85}
 
 coverage:
-  spacing_m: 8000                    # 8 km lanes keep the path a manageable size at this scale
+  spacing_m: 20000                   # 20 km lanes: a first sweep of the arc at this scale (~2,000 km)
   start: [92.0, -35.0]               # arrival point of the search group (north of the arc)
 
 # The leader with four followers in a pyramid below it (paper Fig. 23). The followers fly
 # spacing_m/2 = 500 m below the leader, so the leader keeps 800 m above the sea.
-flight: {height_agl_m: 800, min_agl_m: 150, max_speed_mps: 15}
+flight: {height_agl_m: 800, min_agl_m: 150, max_speed_mps: 25}
 
 smoothing: {tube_radius_m: 3000, saturation_m: 2000}
 
