@@ -86,11 +86,19 @@ def travel_time(
        started from a single cell. Band cells may only be lowered by first-order updates (the
        second-order stencil is inaccurate at the source singularity). With more than 64 sources
        the band shrinks to radius 1.
-    3. Dijkstra-like march: freeze the smallest tentative cell (4-ary heap with lazy deletion) and
-       recompute its face neighbours from their frozen neighbours by the upwind quadratic
+    3. Dijkstra-like march: freeze the smallest tentative cell (indexed 8-ary heap with
+       decrease-key) and recompute its face neighbours from their frozen neighbours by the upwind
+       quadratic
        ``sum_axes k_a (T - v_a)^2 = 1 / F^2`` (first order: ``v = t1``, ``k = 1/h^2``; second
        order: ``v = (4 t1 - t2) / 3``, ``k = 9 / (4 h^2)`` where two upwind cells are frozen and
-       ``t2 <= t1``), over the axes whose value is below the solution.
+       ``t2 <= t1``), over the axes whose value is below the solution. A second-order value
+       that is below the value just frozen (not causal) or above ``t1 + h / F`` on some axis is
+       replaced by the first-order one: this keeps order 2 robust on low and sharply varying
+       speeds and keeps ``T`` never above the 4-connected (6 in 3D) grid Dijkstra time.
+
+    Work and memory: ``T`` and the int8 states are full-size (one pass each); with a ``mask``
+    every other pass (validation, state set-up, the march) visits only the masked cells. A
+    uniform speed is detected in the state pass and marched as a scalar.
 
     References
     ----------
@@ -101,6 +109,8 @@ def travel_time(
     """
     speed = _as_speed(speed)
     shape = speed.shape
+    if speed.size >= 2**31 - 1:
+        raise InputError(f"grid of {speed.size} cells is too large (limit 2**31 - 2)", "speed")
     ndim = speed.ndim
     h = _spacing(spacing, ndim)
     order = _order(order)
@@ -171,6 +181,8 @@ def distance(
     if obstacles.dtype != bool:
         raise InputError(f"obstacles must be a boolean array, got {obstacles.dtype}", "obstacles")
     shape = obstacles.shape
+    if obstacles.size >= 2**31 - 1:
+        raise InputError(f"grid of {obstacles.size} cells is too large (limit 2**31 - 2)", "obstacles")
     h = _spacing(spacing, obstacles.ndim)
     order = _order(order)
     one = np.ones(1)

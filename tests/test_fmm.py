@@ -9,8 +9,10 @@ Bounds used against the brute-force references (``tests/naive.py``), and why the
   by induction over the Dijkstra order ``T <= D4`` exactly (up to rounding).
 * **Lower bound: free-space travel time** ``|x - s| / max(F)``: no continuous path is shorter
   than the straight line, obstacles only lengthen it. The marcher may dip below the true value
-  by its discretisation error only (first order never does for a constant speed; second order
-  by under a quarter of a cell here), hence a small tolerance. The 8-connected Dijkstra is *not*
+  by its discretisation error only (first order never does for one point source in a constant
+  speed; second order by under a quarter of a cell here), hence a small tolerance; where fronts
+  from different sources meet (shocks) the first-order update can dip by up to about
+  ``(1 - 1/sqrt(ndim)) h``, the tolerance used for many sources. The 8-connected Dijkstra is *not*
   a valid bound either way (it overestimates the Euclidean length by up to 8 %, the eikonal
   solution can be above it along axes).
 """
@@ -106,6 +108,25 @@ def test_distance_of_a_single_obstacle_is_euclidean_and_zero_on_obstacles():
     # Never above the 4-connected distance.
     d4 = dijkstra_grid(np.ones(obst.shape), obst, 0.5, 4)
     assert np.all(d <= d4 + 1e-9)
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_distance_3d_between_euclidean_and_face_dijkstra(order):
+    rng = np.random.default_rng(2)
+    obst = np.zeros((14, 12, 9), dtype=bool)
+    obst[tuple(rng.integers(0, (14, 12, 9), size=(6, 3)).T)] = True
+    obst[3:6, 2:9, 4] = True  # a plate: many sources, radius-1 start band
+    h = (1.0, 0.8, 1.5)
+    d = distance(obst, spacing=h, order=order)
+    exact = euclidean_distance(obst.shape, obst, h)
+    d6 = dijkstra_grid(np.ones(obst.shape), obst, h, 6)
+    assert np.all(d[obst] == 0.0)
+    assert np.all(d <= d6 + 1e-9)
+    # Where the fronts of two obstacles meet (a shock) the update combines neighbours reached
+    # from different obstacles as if they were one plane wave, and dips below the distance by
+    # up to about (1 - 1/sqrt(3)) h; elsewhere the scheme error is far smaller.
+    assert np.all(d >= exact - (1 - 1 / np.sqrt(3)) * max(h))
+    assert np.mean(np.abs(d - exact)[exact > 3]) / np.mean(exact[exact > 3]) < 0.02
 
 
 def test_distance_without_obstacles_is_inf():

@@ -2,11 +2,19 @@
 
 Everything works on **flat** (C-order) cell indices of a grid padded to three axes
 ``(n0, n1, n2)`` (``n2 = 1`` in 2D) with strides ``(n1*n2, n2, 1)``. Cell coordinates are
-recovered once per frozen cell (two integer divisions); the coordinates of its neighbours follow
-without further division, which is all the bounds checks need.
+recovered once per frozen cell (by a float reciprocal, corrected to be exact); the coordinates of
+its neighbours follow without division, which is all the bounds checks need.
 
-The kernels validate nothing and allocate only the heap: :mod:`fm2plan.fmm` coerces, validates
-and allocates ``T`` (float64, ``inf``) and ``state`` (int8) and calls them.
+The kernels validate nothing and allocate only the heap (an indexed 8-ary heap, see
+:mod:`fm2plan._kernels.heap`; its ``pos`` array is full-size but ``np.empty``, so only the pages
+of cells that enter the heap are touched): :mod:`fm2plan.fmm` coerces, validates and allocates
+``T`` (float64, ``inf``) and ``state`` (int8) and calls them. Flat indices must be below 2**31.
+
+Speed-ups over a textbook implementation, all exact (same numbers): one function per
+(dimension, order) with the neighbour update inlined (numba calls with array arguments are
+costly), decrease-key instead of duplicate entries, a bottom-up pop, a scalar speed when the
+speed is uniform, and a software prefetch of the neighbourhood of the next cell to freeze (the
+front of a large grid does not fit in cache; consecutive pops are far apart along it).
 
 Cell states (low two bits of ``state``) are shared with the wrapper:
 
@@ -15,7 +23,8 @@ Cell states (low two bits of ``state``) are shared with the wrapper:
 ``FROZEN``  final.
 ``OUT``     never computed or read: speed 0 (obstacle) or outside the mask.
 
-Bit ``STOP`` (4) flags the cells of ``stop_at``.
+Bit ``STOP`` (4) flags the cells of ``stop_at``, bit ``BAND`` (8) the cells of the exact start
+band (which only a first-order update may lower).
 """
 
 from __future__ import annotations
@@ -515,7 +524,7 @@ def march(T, state, speed, sstride, shape, spacing, ndim, order, sources, radius
     T : ndarray, shape (N,), float64
         Arrival times, ``inf`` on entry; written in place (seconds if speed is in m/s).
     state : ndarray, shape (N,), int8
-        FAR / OUT per cell (plus the STOP bit); written in place.
+        FAR / OUT per cell (plus the STOP bit); written in place (FROZEN where computed).
     speed : ndarray, shape (N,) or (1,), float64
         Speed per cell, read at ``speed[i * sstride]`` (``sstride = 0`` for a constant speed).
     sstride : int
@@ -542,10 +551,15 @@ def march(T, state, speed, sstride, shape, spacing, ndim, order, sources, radius
 
     Notes
     -----
-    1. Sources get ``T = 0`` and the start band its exact values; all become TRIAL in the heap.
-    2. Pop the smallest TRIAL cell (skipping stale entries of already frozen cells) and freeze it.
-    3. Recompute every non-frozen computable face neighbour from its frozen neighbours
-       (:func:`_value`) and push it if its value dropped.
-    4. When the march stops early, the remaining TRIAL cells go back to ``inf``.
+    1. Sources get ``T = 0`` and the start band its exact values (:func:`_start_band`); all
+       become TRIAL in the heap.
+    2. Pop the smallest TRIAL cell and freeze it; stop if it was the last STOP cell.
+    3. Recompute every non-frozen computable face neighbour from its frozen neighbours: per
+       axis the smaller frozen face neighbour ``t1`` (and, for order 2, the frozen cell ``t2``
+       beyond it); second order uses ``v = (4 t1 - t2) / 3`` with ``9/4`` times the coefficient
+       where ``t2 <= t1``, and is kept only if causal (``>= `` the value just frozen) and not
+       above ``t1 + h / F`` on any axis, else the first-order update is used (:func:`_solve`).
+       Push the cell, or decrease its key, if its value dropped.
+    4. When the march stops early, the remaining TRIAL cells go back to ``inf`` (FAR).
     """
     return _MARCH[ndim, order](T, state, speed, sstride, shape, spacing, sources, radius, nstop)
