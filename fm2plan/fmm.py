@@ -83,9 +83,10 @@ def travel_time(
     2. Sources get ``T = 0``; every computable cell within Chebyshev distance 3 (order 1) or 2
        (order 2) of a point source gets the straight-line time ``|d| (1/F_s + 1/F) / 2`` (exact
        for a constant speed: the *exact start band*), which removes the diagonal bias of a front
-       started from a single cell. Band cells may only be lowered by first-order updates (the
-       second-order stencil is inaccurate at the source singularity). With more than 64 sources
-       the band shrinks to radius 1.
+       started from a single cell. The radius shrinks to the largest ball over which the speed
+       equals the source speed (at least 1: the face and diagonal neighbours), and to 1 with
+       more than 64 sources. Band cells may only be lowered by first-order updates (the
+       second-order stencil is inaccurate at the source singularity).
     3. Dijkstra-like march: freeze the smallest tentative cell (indexed 8-ary heap with
        decrease-key) and recompute its face neighbours from their frozen neighbours by the upwind
        quadratic
