@@ -97,7 +97,7 @@ def travel_time(
        replaced by the first-order one: this keeps order 2 robust on low and sharply varying
        speeds and keeps ``T`` never above the 4-connected (6 in 3D) grid Dijkstra time.
 
-    Work and memory: ``T`` and the int8 states are full-size (one pass each); with a ``mask``
+    Work and memory: ``T`` and the int32 states are full-size (one pass each); with a ``mask``
     every other pass (validation, state set-up, the march) visits only the masked cells. A
     uniform speed is detected in the state pass and marched as a scalar.
 
@@ -189,10 +189,10 @@ def distance(
     one = np.ones(1)
     cells = _mask_cells(mask, shape)
     if cells is None:
-        state = np.zeros(obstacles.size, dtype=np.int8)
+        state = np.zeros(obstacles.size, dtype=np.int32)
         src = np.flatnonzero(obstacles)
     else:
-        state = np.full(obstacles.size, _OUT, dtype=np.int8)
+        state = np.full(obstacles.size, _OUT, dtype=np.int32)
         state[cells] = _FAR
         src = cells[obstacles.reshape(-1)[cells]]
     T = np.full(obstacles.size, np.inf)
@@ -211,11 +211,15 @@ def _run(T, state, flat_speed, sstride, shape, h, order, src, nstop):
     shape3[: len(shape)] = shape
     h3 = np.ones(3)
     h3[: len(shape)] = h
+    if src.size >= k.MAX_HEAP - 1024:
+        raise InputError(f"{src.size} source cells: at most {k.MAX_HEAP - 1024}", "sources")
     frozen = k.march(
         T, state, flat_speed, sstride, shape3, h3, len(shape), order,
         src.astype(np.int64, copy=False),
         _BAND_RADIUS[order] if src.size <= _POINT_SOURCES else 1, nstop,
     )
+    if frozen < 0:
+        raise InputError(f"the front outgrew {k.MAX_HEAP} cells; use a mask or a coarser grid", "speed")
     log.debug("fmm: %d of %d cells frozen (order %d)", frozen, T.size, order)
 
 
@@ -266,10 +270,10 @@ def _states(flat_speed, cells, shape) -> tuple[np.ndarray, float | None]:
     from fm2plan._kernels import fmm as k
 
     if cells is None:
-        state = np.empty(flat_speed.shape[0], dtype=np.int8)
+        state = np.empty(flat_speed.shape[0], dtype=np.int32)
         bad, uniform, value = k.init_state_all(flat_speed, state)
     else:
-        state = np.full(flat_speed.shape[0], _OUT, dtype=np.int8)
+        state = np.full(flat_speed.shape[0], _OUT, dtype=np.int32)
         bad, uniform, value = k.init_state_masked(flat_speed, cells.astype(np.int64, copy=False), state)
     if bad >= 0:
         cell = tuple(int(v) for v in np.unravel_index(bad, shape))

@@ -6,15 +6,17 @@ recovered once per frozen cell (by a float reciprocal, corrected to be exact); t
 its neighbours follow without division, which is all the bounds checks need.
 
 The kernels validate nothing and allocate only the heap (an indexed 8-ary heap, see
-:mod:`fm2plan._kernels.heap`; its ``pos`` array is full-size but ``np.empty``, so only the pages
-of cells that enter the heap are touched): :mod:`fm2plan.fmm` coerces, validates and allocates
-``T`` (float64, ``inf``) and ``state`` (int8) and calls them. Flat indices must be below 2**31.
+:mod:`fm2plan._kernels.heap`, whose position index lives in the high bits of ``state``):
+:mod:`fm2plan.fmm` coerces, validates and allocates ``T`` (float64, ``inf``) and ``state``
+(int32) and calls them. Flat indices must be below 2**31, the heap (the front) below 2**27
+entries.
 
 Speed-ups over a textbook implementation, all exact (same numbers): one function per
 (dimension, order) with the neighbour update inlined (numba calls with array arguments are
-costly), decrease-key instead of duplicate entries, a bottom-up pop, a scalar speed when the
-speed is uniform, and a software prefetch of the neighbourhood of the next cell to freeze (the
-front of a large grid does not fit in cache; consecutive pops are far apart along it).
+costly), decrease-key instead of duplicate entries, a bottom-up pop, the heap position stored in
+the state word (one cache line fewer per cell touched), a scalar speed when the speed is uniform,
+and a software prefetch of the neighbourhood of the next cell to freeze (the front of a large
+grid does not fit in cache; consecutive pops are far apart along it).
 
 Cell states (low two bits of ``state``) are shared with the wrapper:
 
@@ -24,7 +26,8 @@ Cell states (low two bits of ``state``) are shared with the wrapper:
 ``OUT``     never computed or read: speed 0 (obstacle) or outside the mask.
 
 Bit ``STOP`` (4) flags the cells of ``stop_at``, bit ``BAND`` (8) the cells of the exact start
-band (which only a first-order update may lower).
+band (which only a first-order update may lower); bits 4 and up hold the heap position of a
+TRIAL cell.
 """
 
 from __future__ import annotations
@@ -46,6 +49,8 @@ LOW = 3  # mask of the state bits
 STOP = 4
 BAND = 8  # start-band cell: only first-order updates may lower it
 KEEP = STOP | BAND  # flag bits carried across state changes
+POS_SHIFT = 4  # bits 4..30 of a TRIAL cell's state: its position in the heap
+MAX_HEAP = 1 << 27
 
 INF = np.inf
 
@@ -158,7 +163,7 @@ def _solve(va, ka, vb, kb, vc, kc, rhs):
 
 @njit(**JIT)
 def _start_band(sources, radius, T, state, speed, sstride, n0, n1, n2, h0, h1, h2, ndim,
-                keys, cells, pos, hn):
+                keys, cells, hn):
     """Give the cells near each source the straight-line time ``|d| (1/F_s + 1/F) / 2``.
 
     The band is the Chebyshev ball of the largest radius ``<= radius`` (at least 1) over which the
@@ -243,10 +248,10 @@ def _start_band(sources, radius, T, state, speed, sstride, n0, n1, n2, h0, h1, h
                     T[n] = t
                     state[n] = (st & STOP) | BAND | TRIAL
                     if (st & LOW) == TRIAL:
-                        iheap_sift_up(keys, cells, pos, pos[n], t, n)
+                        iheap_sift_up(keys, cells, state, st >> 4, t, n)
                     else:
                         keys, cells = heap_reserve(keys, cells, hn, 1)
-                        iheap_sift_up(keys, cells, pos, hn, t, n)
+                        iheap_sift_up(keys, cells, state, hn, t, n)
                         hn += 1
     return keys, cells, hn
 
@@ -286,18 +291,17 @@ def _make_march(NDIM, ORDER):
             cap *= 2
         keys = np.empty(cap, dtype=np.float64)
         cells = np.empty(cap, dtype=np.int32)
-        pos = np.empty(T.shape[0], dtype=np.int32)  # pages touched only where cells enter the heap
         hn = 0
         for k in range(sources.shape[0]):
             i = sources[k]
             if T[i] != 0.0:
                 T[i] = 0.0
                 state[i] = (state[i] & STOP) | TRIAL
-                iheap_sift_up(keys, cells, pos, hn, 0.0, i)
+                iheap_sift_up(keys, cells, state, hn, 0.0, i)
                 hn += 1
         if radius > 0:
             keys, cells, hn = _start_band(sources, radius, T, state, speed, sstride, n0, n1, n2,
-                                          h0, h1, h2, ndim, keys, cells, pos, hn)
+                                          h0, h1, h2, ndim, keys, cells, hn)
         frozen = 0
         stopped = False
         while hn > 0:
@@ -331,7 +335,7 @@ def _make_march(NDIM, ORDER):
                     keys[p] = keys[best]
                     bc = cells[best]
                     cells[p] = bc
-                    pos[bc] = p
+                    state[bc] = (state[bc] & 15) | (p << 4)
                     p = best
                 while p > 0:
                     parent = (p - 1) >> 3
@@ -341,11 +345,11 @@ def _make_march(NDIM, ORDER):
                     keys[p] = pk
                     pc = cells[parent]
                     cells[p] = pc
-                    pos[pc] = p
+                    state[pc] = (state[pc] & 15) | (p << 4)
                     p = parent
                 keys[p] = key
                 cells[p] = cell
-                pos[cell] = p
+                state[cell] = (state[cell] & 15) | (p << 4)
                 # The next cell to freeze is now on top: start loading its neighbourhood
                 # (rows or planes away in memory) while this one is processed. Only a hint.
                 j = cells[0]
@@ -354,13 +358,11 @@ def _make_march(NDIM, ORDER):
                     if j >= sa:
                         _prefetch(T, j - sa)
                         _prefetch(state, j - sa)
-                        _prefetch(pos, j - sa)
                         if sstride:
                             _prefetch(speed, j - sa)
                     if j + sa < ncell:
                         _prefetch(T, j + sa)
                         _prefetch(state, j + sa)
-                        _prefetch(pos, j + sa)
                         if sstride:
                             _prefetch(speed, j + sa)
                     if j >= 2 * sa:
@@ -402,6 +404,8 @@ def _make_march(NDIM, ORDER):
             c[1] = c1
             c[2] = c2
             if hn + 6 > keys.shape[0]:
+                if hn + 6 > MAX_HEAP:
+                    return -1
                 keys, cells = heap_reserve(keys, cells, hn, 6)
             # --- recompute the face neighbours ---
             for d in range(2 * ndim):
@@ -484,7 +488,7 @@ def _make_march(NDIM, ORDER):
                 if t < T[n]:
                     T[n] = t
                     if low == TRIAL:
-                        p = pos[n]
+                        p = state[n] >> 4
                     else:
                         state[n] = st | TRIAL
                         p = hn
@@ -498,11 +502,11 @@ def _make_march(NDIM, ORDER):
                         keys[p] = pk
                         pc = cells[parent]
                         cells[p] = pc
-                        pos[pc] = p
+                        state[pc] = (state[pc] & 15) | (p << 4)
                         p = parent
                     keys[p] = t
                     cells[p] = n
-                    pos[n] = p
+                    state[n] = (state[n] & 15) | (p << 4)
         if stopped:
             for k in range(hn):
                 j = cells[k]
@@ -523,7 +527,7 @@ def march(T, state, speed, sstride, shape, spacing, ndim, order, sources, radius
     ----------
     T : ndarray, shape (N,), float64
         Arrival times, ``inf`` on entry; written in place (seconds if speed is in m/s).
-    state : ndarray, shape (N,), int8
+    state : ndarray, shape (N,), int32
         FAR / OUT per cell (plus the STOP bit); written in place (FROZEN where computed).
     speed : ndarray, shape (N,) or (1,), float64
         Speed per cell, read at ``speed[i * sstride]`` (``sstride = 0`` for a constant speed).
@@ -547,7 +551,7 @@ def march(T, state, speed, sstride, shape, spacing, ndim, order, sources, radius
     Returns
     -------
     int
-        Number of frozen cells.
+        Number of frozen cells, or -1 if the front outgrew the heap limit (2**27 cells).
 
     Notes
     -----

@@ -1,18 +1,17 @@
 """An indexed 8-ary min-heap with decrease-key, kept in flat arrays (no Python objects).
 
-The heap is three arrays and a count ``n`` that the caller threads through:
+The heap is two arrays, a count ``n`` that the caller threads through, and the cell-state array:
 
 ``keys[:n]``  float64 priorities (arrival times), heap-ordered: ``keys[p] >= keys[(p - 1) >> 3]``.
 ``cells[:n]`` int32 flat cell index of each entry.
-``pos[cell]`` int32 position of ``cell`` in the heap while it is in it (TRIAL).
+``pos[cell] >> 4`` the position of ``cell`` in the heap while it is in it (TRIAL). ``pos`` *is*
+the int32 cell-state array of :mod:`fm2plan._kernels.fmm`: its low four bits (state and flags)
+are kept, so the state and the heap index of a cell share one cache line.
 
-``pos`` is full-size but allocated with ``np.empty`` and written only for cells that enter the
-heap, so the pages of cells never reached (outside a mask) are never touched. Each cell is in the
-heap at most once; a lower value is a decrease-key (sift-up from ``pos[cell]``).
-
-Eight children per node make the tree shallow (log8 of the front size levels), so a pop moves
-fewer entries (each move writes ``pos`` of a far-away cell, the costly part) at the price of more
-comparisons among keys that share one or two cache lines. The hot loop of
+Each cell is in the heap at most once; a lower value is a decrease-key (sift-up from its
+position). Eight children per node make the tree shallow (log8 of the front size levels), so a
+pop moves fewer entries (each move rewrites the state word of a far-away cell, the costly part)
+at the price of more comparisons among keys that share one or two cache lines. The hot loop of
 :func:`fm2plan._kernels.fmm.march` inlines pop and sift-up with the same layout; the functions
 here serve the set-up code and keep the layout in one place.
 """
@@ -38,11 +37,11 @@ def iheap_sift_up(keys, cells, pos, p, key, cell):
         keys[p] = pk
         pc = cells[parent]
         cells[p] = pc
-        pos[pc] = p
+        pos[pc] = (pos[pc] & 15) | (p << 4)
         p = parent
     keys[p] = key
     cells[p] = cell
-    pos[cell] = p
+    pos[cell] = (pos[cell] & 15) | (p << 4)
 
 
 @njit(**JIT)
