@@ -28,7 +28,7 @@ _BAND_RADIUS = {1: 3, 2: 2}
 _POINT_SOURCES = 64
 # Cell states, the same values as in ``fm2plan._kernels.fmm`` (kept here so that importing this
 # module does not import numba).
-_FAR, _OUT, _STOP = 0, 3, 4
+_OUT, _FAR, _STOP = 0, 2, 4
 
 
 def travel_time(
@@ -189,10 +189,10 @@ def distance(
     one = np.ones(1)
     cells = _mask_cells(mask, shape)
     if cells is None:
-        state = np.zeros(obstacles.size, dtype=np.int32)
+        state = np.full(obstacles.size, _FAR, dtype=np.int32)
         src = np.flatnonzero(obstacles)
     else:
-        state = np.full(obstacles.size, _OUT, dtype=np.int32)
+        state = np.zeros(obstacles.size, dtype=np.int32)  # OUT; pages untouched outside the mask
         state[cells] = _FAR
         src = cells[obstacles.reshape(-1)[cells]]
     T = np.full(obstacles.size, np.inf)
@@ -273,7 +273,7 @@ def _states(flat_speed, cells, shape) -> tuple[np.ndarray, float | None]:
         state = np.empty(flat_speed.shape[0], dtype=np.int32)
         bad, uniform, value = k.init_state_all(flat_speed, state)
     else:
-        state = np.full(flat_speed.shape[0], _OUT, dtype=np.int32)
+        state = np.zeros(flat_speed.shape[0], dtype=np.int32)  # OUT; pages untouched outside the mask
         bad, uniform, value = k.init_state_masked(flat_speed, cells.astype(np.int64, copy=False), state)
     if bad >= 0:
         cell = tuple(int(v) for v in np.unravel_index(bad, shape))

@@ -41,10 +41,10 @@ from numba.extending import intrinsic
 from fm2plan._kernels.config import JIT
 from fm2plan._kernels.heap import heap_reserve, iheap_sift_up
 
-FAR = 0
-TRIAL = 1
-FROZEN = 2
-OUT = 3
+OUT = 0  # zero, so that np.zeros (lazily zeroed pages) marks every cell outside a mask for free
+FROZEN = 1  # OUT and FROZEN below FAR: "nothing to compute" is one comparison, low < FAR
+FAR = 2
+TRIAL = 3
 LOW = 3  # mask of the state bits
 STOP = 4
 BAND = 8  # start-band cell: only first-order updates may lower it
@@ -231,7 +231,7 @@ def _start_band(sources, radius, T, state, speed, sstride, n0, n1, n2, h0, h1, h
                         continue
                     n = d0 * s0 + d1 * s1 + d2
                     st = state[n]
-                    if (st & LOW) >= FROZEN:
+                    if (st & LOW) < FAR:  # FROZEN or OUT
                         continue
                     dist = np.sqrt((o0 * h0) ** 2 + (o1 * h1) ** 2 + (o2 * h2) ** 2)
                     t = dist * 0.5 * (1.0 / speed[i * sstride] + 1.0 / speed[n * sstride])
@@ -420,7 +420,7 @@ def _make_march(NDIM, ORDER):
                     n = i - strides[a]
                 st = state[n]
                 low = st & LOW
-                if low >= FROZEN:
+                if low < FAR:  # FROZEN or OUT
                     continue
                 o = 1 if st & BAND else order
                 two = False
@@ -490,7 +490,7 @@ def _make_march(NDIM, ORDER):
                     if low == TRIAL:
                         p = state[n] >> 4
                     else:
-                        state[n] = st | TRIAL
+                        state[n] = (st & KEEP) | TRIAL
                         p = hn
                         hn += 1
                     # --- sift up (inlined) ---
@@ -511,7 +511,7 @@ def _make_march(NDIM, ORDER):
             for k in range(hn):
                 j = cells[k]
                 T[j] = INF
-                state[j] = state[j] & STOP
+                state[j] = (state[j] & STOP) | FAR
         return frozen
 
     return _march
