@@ -305,7 +305,7 @@ def _make_march(NDIM, ORDER):
         frozen = 0
         stopped = False
         while hn > 0:
-            # --- pop the smallest entry (4-ary heap, inlined) ---
+            # --- pop the smallest entry (8-ary heap, inlined) ---
             tcur = keys[0]
             i = cells[0]
             hn -= 1
