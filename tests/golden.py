@@ -22,8 +22,8 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 GOLDEN = HERE / "data" / "golden"
 # the files compared; the rest of the output set is checked for existence by the CLI tests
-FILES = ("report.json", "mission.geojson", "leader.csv", "follower-1.csv", "follower-2.csv",
-         "leader.waypoints", "leader.plan", "leader.gpx")
+FILES = ("report.json", "mission.geojson", "leader.csv", "follower-1.csv", "leader.waypoints",
+         "follower-2.plan")
 
 MISSION = """\
 name: golden

@@ -1,0 +1,165 @@
+"""CLI end to end on the golden mission: every command's exit codes, messages and outputs.
+
+Runs the real pipeline (real GeoTIFF, real fits, real FM²) with Typer's CliRunner.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from fm2plan.cli import app
+from fm2plan.io import outputs
+from fm2plan.mission import load_mission
+from tests import golden
+
+runner = CliRunner()
+
+
+def invoke(*args, input=None):
+    return runner.invoke(app, [str(a) for a in args], input=input)
+
+
+@pytest.fixture(scope="module")
+def mission(tmp_path_factory) -> Path:
+    return golden.make_mission(tmp_path_factory.mktemp("golden"))
+
+
+@pytest.fixture(scope="module")
+def run_out(mission) -> Path:
+    r = invoke("run", mission, "-q")
+    assert r.exit_code == 0, r.output
+    return mission.parent / "out"
+
+
+def _trajectories(fc: dict) -> dict[str, np.ndarray]:
+    return {f["properties"]["uav"]: np.array(f["geometry"]["coordinates"])
+            for f in fc["features"] if f["properties"]["kind"] == "trajectory"}
+
+
+def test_run_writes_the_whole_output_set(run_out, mission):
+    names = outputs.planned_files(load_mission(mission))
+    assert sorted(p.name for p in run_out.iterdir()) == sorted(names)
+    fc = json.loads((run_out / "mission.geojson").read_text())
+    kinds = {f["properties"]["kind"] for f in fc["features"]}
+    assert kinds == {"zone", "medial_axis", "zigzag", "trajectory"}
+    assert set(_trajectories(fc)) == {"leader", "follower-1", "follower-2"}
+    header = (run_out / "leader.csv").read_text().splitlines()[0]
+    assert header == "t_s,x_m,y_m,lon,lat,alt_m,agl_m,rel_speed,speed_mps"
+    assert (run_out / "leader.waypoints").read_text().startswith("QGC WPL 110")
+    assert json.loads((run_out / "leader.plan").read_text())["fileType"] == "Plan"
+    assert (run_out / "mission.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_run_output_matches_the_golden_files(run_out):
+    problems = golden.compare(run_out)
+    assert problems == [], "\n".join(problems[:10]) + "\n(make golden regenerates on purpose)"
+
+
+def test_run_report_invariants(run_out, mission):
+    m = load_mission(mission)
+    rep = json.loads((run_out / "report.json").read_text())
+    assert rep["crs"] == "EPSG:32619"
+    assert rep["min_separation_m"] >= m.formation.min_separation_m - 1e-6
+    for u in rep["uavs"]:
+        assert u["min_agl_m"] >= m.flight.min_agl_m - 1e-6
+    cov = rep["coverage"]
+    assert cov["pos"] == pytest.approx(cov["poa_area"] * cov["pod"])
+    assert cov["pod"] >= 0.9
+
+
+def test_run_refuses_to_overwrite_and_leaves_files_untouched(run_out, mission):
+    before = (run_out / "report.json").read_bytes()
+    r = invoke("run", mission, "-q")
+    assert r.exit_code == 1
+    assert "output exists" in r.stderr and "--overwrite" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert (run_out / "report.json").read_bytes() == before
+
+
+def test_run_same_mission_same_bytes(run_out, mission, tmp_path):
+    r = invoke("run", mission, "--out", tmp_path / "again", "-q")
+    assert r.exit_code == 0, r.output
+    for name in outputs.planned_files(load_mission(mission)):
+        if name == "report.json":
+            a = json.loads((run_out / name).read_text())
+            b = json.loads((tmp_path / "again" / name).read_text())
+            a.pop("timings_s"), b.pop("timings_s")
+            assert a == b
+        else:
+            assert (run_out / name).read_bytes() == (tmp_path / "again" / name).read_bytes(), name
+
+
+def test_stage_pipeline_gives_the_same_trajectories_as_run(run_out, mission):
+    r = invoke("fit", mission)
+    assert r.exit_code == 0, r.stderr
+    r = invoke("skeleton", mission, "--mixture", "-", input=r.stdout)
+    assert r.exit_code == 0, r.stderr
+    r = invoke("zigzag", mission, "--skeleton", "-", input=r.stdout)
+    assert r.exit_code == 0, r.stderr
+    r = invoke("smooth", mission, "--zigzag", "-", input=r.stdout)
+    assert r.exit_code == 0, r.stderr
+    r = invoke("formation", mission, "--leader", "-", input=r.stdout)
+    assert r.exit_code == 0, r.stderr
+    piped = _trajectories(json.loads(r.stdout))
+    ran = _trajectories(json.loads((run_out / "mission.geojson").read_text()))
+    assert set(piped) == set(ran)
+    for uav in ran:
+        np.testing.assert_array_equal(piped[uav], ran[uav])
+
+
+def test_stage_without_input_computes_upstream_itself(mission):
+    a = invoke("zigzag", mission)
+    fit = invoke("fit", mission)
+    sk = invoke("skeleton", mission, "--mixture", "-", input=fit.stdout)
+    b = invoke("zigzag", mission, "--skeleton", "-", input=sk.stdout)
+    assert a.exit_code == b.exit_code == 0
+    assert a.stdout == b.stdout
+
+
+def test_stage_output_file_and_overwrite(mission, tmp_path):
+    out = tmp_path / "mix.json"
+    r = invoke("fit", mission, "-o", out)
+    assert r.exit_code == 0 and r.stdout == ""
+    first = out.read_text()
+    assert json.loads(first)["fm2plan"]["type"] == "mixture"
+    r = invoke("fit", mission, "-o", out)
+    assert r.exit_code == 1 and "--overwrite" in r.stderr
+    assert invoke("fit", mission, "-o", out, "--overwrite").exit_code == 0
+    assert out.read_text() == first
+
+
+def test_stage_rejects_the_wrong_kind_of_file(mission, tmp_path):
+    mix = tmp_path / "mix.json"
+    invoke("fit", mission, "-o", mix)
+    r = invoke("zigzag", mission, "--skeleton", mix)
+    assert r.exit_code == 1
+    assert r.stderr.startswith("error: ") and "expected" in r.stderr and str(mix) in r.stderr
+    r = invoke("smooth", mission, "--zigzag", tmp_path / "nope.geojson")
+    assert r.exit_code == 1 and "file not found" in r.stderr
+    r = invoke("formation", mission, "--leader", "-", input="")
+    assert r.exit_code == 1 and "standard input" in r.stderr
+    r = invoke("skeleton", mission, "--mixture", "-", input="{not json")
+    assert r.exit_code == 1 and r.stderr.startswith("error: ")
+
+
+def test_validate_and_usage(mission):
+    r = invoke("validate", mission)
+    assert r.exit_code == 0 and "mission golden: ok" in r.stdout
+    assert invoke("run").exit_code == 2
+    assert invoke("fit", mission, "--bogus").exit_code == 2
+
+
+def test_failing_stage_leaves_no_output(mission, tmp_path):
+    text = mission.read_text().replace("area: {mass: 0.8}", "area: {density: 1.0}")
+    bad = mission.parent / "impossible.yaml"
+    bad.write_text(text)
+    out = tmp_path / "never"
+    r = invoke("run", bad, "--out", out, "-q")
+    assert r.exit_code == 1
+    assert r.stderr.startswith("error: ") and len(r.stderr.strip().splitlines()) == 1
+    assert not out.exists() or list(out.iterdir()) == []
