@@ -24,7 +24,7 @@ __all__ = ["travel_time", "distance"]
 # Chebyshev radius of the exact start band per scheme order for point sources (see
 # ``_kernels.fmm._start_band``), and the number of sources above which only the face and diagonal
 # neighbours (radius 1) get it (extended sources have locally flat fronts; keeps distance() cheap).
-_BAND_RADIUS = {1: 3, 2: 2}
+_BAND_RADIUS = {1: 12, 2: 2}
 _POINT_SOURCES = 64
 # Cell states, the same values as in ``fm2plan._kernels.fmm`` (kept here so that importing this
 # module does not import numba).
@@ -80,10 +80,12 @@ def travel_time(
     Notes
     -----
     1. States: FAR where ``speed > 0`` (in ``mask``), OUT elsewhere (never touched again).
-    2. Sources get ``T = 0``; every computable cell within Chebyshev distance 3 (order 1) or 2
+    2. Sources get ``T = 0``; every computable cell within Chebyshev distance 12 (order 1) or 2
        (order 2) of a point source gets the straight-line time ``|d| (1/F_s + 1/F) / 2`` (exact
        for a constant speed: the *exact start band*), which removes the diagonal bias of a front
-       started from a single cell. The radius shrinks to the largest ball over which the speed
+       started from a single cell. The first-order error grows with the log of the distance
+       over the band radius, so order 1 gets the wider band: 0.53 % instead of 0.82 % mean
+       error beyond 100 cells in 3D (scikit-fmm: 1.06 %). The radius shrinks to the largest ball over which the speed
        equals the source speed (at least 1: the face and diagonal neighbours), and to 1 with
        more than 64 sources. Band cells may only be lowered by first-order updates (the
        second-order stencil is inaccurate at the source singularity).

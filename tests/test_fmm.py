@@ -55,10 +55,10 @@ def test_point_source_2d_matches_euclidean_far_field(order, tol):
     assert T[c] == 0.0
 
 
-@pytest.mark.parametrize("order, tol", [(1, 0.009), (2, 0.001)])
+@pytest.mark.parametrize("order, tol", [(1, 0.006), (2, 0.001)])
 def test_point_source_3d_matches_euclidean_far_field(order, tol):
-    # A first-order scheme cannot reach 0.6 % in 3D at 100-180 cells (scikit-fmm: 1.06 % on this
-    # grid, this code 0.82 %); the 3D order-1 bound is the one met, the order-2 one is the target.
+    # scikit-fmm: 1.06 % at order 1 on this grid; the wide order-1 start band brings this code
+    # to about 0.53 % (0.82 % with a band of 3 cells).
     shape, c = (141, 141, 41), (0, 0, 0)
     r = _radius(shape, c)
     T = travel_time(np.ones(shape), np.array([c]), order=order)
@@ -66,9 +66,13 @@ def test_point_source_3d_matches_euclidean_far_field(order, tol):
 
 
 @pytest.mark.parametrize("ndim", [2, 3])
-def test_second_order_converges_faster_on_refinement(ndim):
+def test_second_order_converges_faster_on_refinement(ndim, monkeypatch):
     # Same physical domain (side 2 m), cells of 1/20 and 1/40 m: the error of order 2 must drop
-    # by more than that of order 1 and be smaller at each resolution.
+    # by more than that of order 1 and be smaller at each resolution. The schemes are compared
+    # with the same start band (the wide order-1 band would cover most of these small grids).
+    import fm2plan.fmm as fmm_module
+
+    monkeypatch.setitem(fmm_module._BAND_RADIUS, 1, fmm_module._BAND_RADIUS[2])
     errs = {}
     for n in (21, 41) if ndim == 3 else (41, 81):
         h = 2.0 / (n - 1)

@@ -215,6 +215,14 @@ def _start_band(sources, radius, T, state, speed, sstride, n0, n1, n2, h0, h1, h
                     rad = r - 1
                     break
         r2 = rad if ndim == 3 else 0
+        # With no OUT cell in the ball, every straight segment from the source is clear: the
+        # per-cell box check below (O(rad^ndim) each) is then skipped.
+        clear = True
+        for d0 in range(max(c0 - rad, 0), min(c0 + rad, n0 - 1) + 1):
+            for d1 in range(max(c1 - rad, 0), min(c1 + rad, n1 - 1) + 1):
+                for d2 in range(max(c2 - r2, 0), min(c2 + r2, n2 - 1) + 1):
+                    if (state[d0 * s0 + d1 * s1 + d2] & LOW) == OUT:
+                        clear = False
         for o0 in range(-rad, rad + 1):
             d0 = c0 + o0
             if d0 < 0 or d0 >= n0:
@@ -237,14 +245,15 @@ def _start_band(sources, radius, T, state, speed, sstride, n0, n1, n2, h0, h1, h
                     t = dist * 0.5 * (1.0 / speed[i * sstride] + 1.0 / speed[n * sstride])
                     if t >= T[n]:
                         continue
-                    ok = True
-                    for e0 in range(min(c0, d0), max(c0, d0) + 1):
-                        for e1 in range(min(c1, d1), max(c1, d1) + 1):
-                            for e2 in range(min(c2, d2), max(c2, d2) + 1):
-                                if (state[e0 * s0 + e1 * s1 + e2] & LOW) == OUT:
-                                    ok = False
-                    if not ok:
-                        continue
+                    if not clear:
+                        ok = True
+                        for e0 in range(min(c0, d0), max(c0, d0) + 1):
+                            for e1 in range(min(c1, d1), max(c1, d1) + 1):
+                                for e2 in range(min(c2, d2), max(c2, d2) + 1):
+                                    if (state[e0 * s0 + e1 * s1 + e2] & LOW) == OUT:
+                                        ok = False
+                        if not ok:
+                            continue
                     T[n] = t
                     state[n] = (st & STOP) | BAND | TRIAL
                     if (st & LOW) == TRIAL:
