@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .gridops import bilinear
 from .model import Grid
 
 
@@ -56,19 +57,7 @@ class Terrain:
         ndarray, float64, the broadcast shape of ``x`` and ``y``, metres.
         """
         fi, fj = self.grid.xy_to_ij(x, y)
-        fi, fj = np.broadcast_arrays(fi, fj)
-        nx, ny = self.height.shape
-        fi = np.clip(fi, 0.0, nx - 1.0)
-        fj = np.clip(fj, 0.0, ny - 1.0)
-        i0 = np.minimum(np.floor(fi).astype(np.intp), max(nx - 2, 0))
-        j0 = np.minimum(np.floor(fj).astype(np.intp), max(ny - 2, 0))
-        i1 = np.minimum(i0 + 1, nx - 1)
-        j1 = np.minimum(j0 + 1, ny - 1)
-        a = fi - i0
-        b = fj - j0
-        h = self.height
-        return ((1 - a) * (1 - b) * h[i0, j0] + a * (1 - b) * h[i1, j0]
-                + (1 - a) * b * h[i0, j1] + a * b * h[i1, j1])
+        return bilinear(self.height, fi, fj)
 
     def to_lonlat(self, x, y) -> tuple[np.ndarray, np.ndarray]:
         """Metric planning-CRS points -> (lon, lat) in degrees (EPSG:4326)."""

@@ -14,6 +14,7 @@ import logging
 import numpy as np
 
 from ..errors import InputError
+from ..gridops import bilinear, march_to_edge
 from ..model import Grid, Mixture, Zone, Zones
 
 log = logging.getLogger(__name__)
@@ -180,49 +181,6 @@ def _ring_area(r: np.ndarray) -> float:
     return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
 
 
-def _bilinear(a: np.ndarray, fi, fj, outside: float) -> np.ndarray:
-    """Bilinear interpolation of ``a`` at fractional indices; ``outside`` beyond the cell edges."""
-    nx, ny = a.shape
-    fi = np.asarray(fi, float)
-    fj = np.asarray(fj, float)
-    out_of = (fi < -0.5) | (fi > nx - 0.5) | (fj < -0.5) | (fj > ny - 0.5)
-    ci = np.clip(fi, 0.0, nx - 1.0)
-    cj = np.clip(fj, 0.0, ny - 1.0)
-    i0 = np.minimum(np.floor(ci).astype(np.intp), max(nx - 2, 0))
-    j0 = np.minimum(np.floor(cj).astype(np.intp), max(ny - 2, 0))
-    i1 = np.minimum(i0 + 1, nx - 1)
-    j1 = np.minimum(j0 + 1, ny - 1)
-    u = ci - i0
-    v = cj - j0
-    val = ((1 - u) * (1 - v) * a[i0, j0] + u * (1 - v) * a[i1, j0]
-           + (1 - u) * v * a[i0, j1] + u * v * a[i1, j1])
-    return np.where(out_of, outside, val)
-
-
-def _march(ind: np.ndarray, p_ij: np.ndarray, d_ij: np.ndarray, max_len: float) -> np.ndarray:
-    """Distance (in cells) from each start point along its unit direction to where the bilinear
-    indicator ``ind`` first drops below 0.5 (step 1/4 cell, then 40 bisection steps).
-
-    p_ij, d_ij : (m, 2) fractional indices and unit directions. Returns (m,) lengths ≥ 0.
-    """
-    h = 0.25
-    ts = np.arange(0.0, max_len + h, h)
-    pts_i = p_ij[:, None, 0] + ts[None, :] * d_ij[:, None, 0]
-    pts_j = p_ij[:, None, 1] + ts[None, :] * d_ij[:, None, 1]
-    inside = _bilinear(ind, pts_i, pts_j, 0.0) >= 0.5
-    inside[:, -1] = False
-    first_out = np.argmax(~inside, axis=1)
-    lo = ts[np.maximum(first_out - 1, 0)]
-    hi = ts[first_out]
-    start_out = first_out == 0
-    for _ in range(40):
-        mid = 0.5 * (lo + hi)
-        ok = _bilinear(ind, p_ij[:, 0] + mid * d_ij[:, 0], p_ij[:, 1] + mid * d_ij[:, 1], 0.0) >= 0.5
-        lo = np.where(ok, mid, lo)
-        hi = np.where(ok, hi, mid)
-    return np.where(start_out, 0.0, lo)
-
-
 def _resample(poly: np.ndarray, step: float) -> np.ndarray:
     """Polyline resampled at (about) ``step`` arc length, ends kept."""
     seg = np.linalg.norm(np.diff(poly, axis=0), axis=1)
@@ -335,10 +293,10 @@ def _principal_axis(sub: np.ndarray, ind: np.ndarray, i0: int, j0: int) -> np.nd
     else:
         d = np.array([1.0, 0.0])
     # the centroid of a non-convex zone may fall outside it: use the nearest zone cell then
-    if _bilinear(ind, c[0:1], c[1:2], 0.0)[0] < 0.5:
+    if bilinear(ind, c[0:1], c[1:2], 0.0)[0] < 0.5:
         c = ij[np.argmin(((ij - c) ** 2).sum(axis=1))]
     dirs = np.array([d, -d])
-    lens = _march(ind, np.array([c, c]), dirs, float(sum(sub.shape)))
+    lens = march_to_edge(ind, np.array([c, c]), dirs, float(sum(sub.shape)))
     return np.array([c + lens[1] * dirs[1], c + lens[0] * dirs[0]])
 
 
@@ -436,5 +394,5 @@ def _extend(core: np.ndarray, ind: np.ndarray, sub: np.ndarray, r0: float,
         return None
     d0 = _end_direction(core, s, min(max(5.0, 2.0 * r0), L / 3.0), at_end=False)
     d1 = _end_direction(core, s, min(max(5.0, 2.0 * r1), L / 3.0), at_end=True)
-    lens = _march(ind, np.array([core[0], core[-1]]), np.array([d0, d1]), float(sum(sub.shape)))
+    lens = march_to_edge(ind, np.array([core[0], core[-1]]), np.array([d0, d1]), float(sum(sub.shape)))
     return np.vstack([core[0] + lens[0] * d0, core, core[-1] + lens[1] * d1])

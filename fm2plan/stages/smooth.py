@@ -57,6 +57,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fm2plan.errors import InfeasibleError, InputError, MissionError
+from fm2plan.metrics import resample
 from fm2plan.model import TRANSECT, Path2D, Path3D
 from fm2plan.terrain import Terrain
 
@@ -250,7 +251,7 @@ def _smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: f
 
     # 5. resample, AGL, safety raise
     xyz = np.vstack(pieces)
-    xyz = _resample(xyz, min(cell, cz))
+    xyz = resample(xyz, min(cell, cz))
     h = terrain.height_at(xyz[:, 0], xyz[:, 1])
     agl = xyz[:, 2] - h
     low = agl < Hmin
@@ -464,19 +465,6 @@ def _cut_at(pts: np.ndarray, join: np.ndarray, tangent: np.ndarray, near: float)
     log.debug("smooth: no crossing at the join (%.0f, %.0f) m; cut at the nearest point",
               join[0], join[1])
     return pts[:max(q, 1) + 1]
-
-
-def _resample(p: np.ndarray, step: float) -> np.ndarray:
-    """Points at equal 3D arc-length spacing of about ``step`` metres (both ends kept)."""
-    d = np.linalg.norm(np.diff(p, axis=0), axis=1)
-    keep = np.concatenate([[True], d > 1e-9])
-    p = p[keep]
-    if len(p) < 2:
-        return p.copy()
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
-    n = max(int(math.ceil(s[-1] / step - 1e-9)), 1)
-    t = np.linspace(0.0, s[-1], n + 1)
-    return np.column_stack([np.interp(t, s, p[:, k]) for k in range(3)])
 
 
 class _FootprintMax:

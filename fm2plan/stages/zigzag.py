@@ -16,6 +16,7 @@ import logging
 import numpy as np
 
 from ..errors import InputError
+from ..gridops import bilinear, march_to_edge
 from ..model import TRANSECT, TRANSIT, Path2D, Zones
 
 log = logging.getLogger(__name__)
@@ -162,49 +163,6 @@ def _length_kind(xy, kind, which) -> float:
     return float(seg[kind[:-1] == which].sum())
 
 
-def _bilinear(a: np.ndarray, fi, fj, outside: float) -> np.ndarray:
-    """Bilinear interpolation of ``a`` at fractional indices; ``outside`` beyond the cell edges."""
-    nx, ny = a.shape
-    fi = np.asarray(fi, float)
-    fj = np.asarray(fj, float)
-    out_of = (fi < -0.5) | (fi > nx - 0.5) | (fj < -0.5) | (fj > ny - 0.5)
-    ci = np.clip(fi, 0.0, nx - 1.0)
-    cj = np.clip(fj, 0.0, ny - 1.0)
-    i0 = np.minimum(np.floor(ci).astype(np.intp), max(nx - 2, 0))
-    j0 = np.minimum(np.floor(cj).astype(np.intp), max(ny - 2, 0))
-    i1 = np.minimum(i0 + 1, nx - 1)
-    j1 = np.minimum(j0 + 1, ny - 1)
-    u = ci - i0
-    v = cj - j0
-    val = ((1 - u) * (1 - v) * a[i0, j0] + u * (1 - v) * a[i1, j0]
-           + (1 - u) * v * a[i0, j1] + u * v * a[i1, j1])
-    return np.where(out_of, outside, val)
-
-
-def _march(ind: np.ndarray, p_ij: np.ndarray, d_ij: np.ndarray, max_len: float) -> np.ndarray:
-    """Distance (cells) from each point along its unit direction to where the bilinear indicator
-    first drops below 0.5: steps of 1/4 cell, then 40 bisections. 0 if the point is outside."""
-    h = 0.25
-    ts = np.arange(0.0, max_len + h, h)
-    out = np.zeros(len(p_ij))
-    for a in range(0, len(p_ij), 256):                       # chunks bound the memory
-        p = p_ij[a:a + 256]
-        d = d_ij[a:a + 256]
-        inside = _bilinear(ind, p[:, None, 0] + ts * d[:, None, 0],
-                           p[:, None, 1] + ts * d[:, None, 1], 0.0) >= 0.5
-        inside[:, -1] = False
-        first_out = np.argmax(~inside, axis=1)
-        lo = ts[np.maximum(first_out - 1, 0)]
-        hi = ts[first_out]
-        for _ in range(40):
-            mid = 0.5 * (lo + hi)
-            ok = _bilinear(ind, p[:, 0] + mid * d[:, 0], p[:, 1] + mid * d[:, 1], 0.0) >= 0.5
-            lo = np.where(ok, mid, lo)
-            hi = np.where(ok, hi, mid)
-        out[a:a + 256] = np.where(first_out == 0, 0.0, lo)
-    return out
-
-
 def _stations(axis: np.ndarray, s_at: np.ndarray, h: float):
     """Points and unit left normals of a polyline at arc lengths ``s_at`` (tangent over ±h)."""
     seg = np.linalg.norm(np.diff(axis, axis=0), axis=1)
@@ -250,7 +208,7 @@ def _zone_transects(zmask: np.ndarray, axis_xy: np.ndarray, grid, spacing: float
 
     def build(st):
         c, nr = _stations(ax, st, h)
-        arms = np.column_stack([_march(ind, c, nr, max_len), _march(ind, c, -nr, max_len)])
+        arms = np.column_stack([march_to_edge(ind, c, nr, max_len), march_to_edge(ind, c, -nr, max_len)])
         return c, nr, arms
 
     # step 1: equal steps of a fan-weighted arc length (plain arc length on a straight axis)

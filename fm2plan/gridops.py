@@ -1,0 +1,87 @@
+"""Small numpy operations on gridded arrays shared by terrain and the geometry stages.
+
+Arrays follow the ``[ix, iy]`` convention of :mod:`fm2plan.model`; positions are fractional cell
+indices. This module imports numpy only.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def bilinear(a: np.ndarray, fi, fj, outside: float | None = None) -> np.ndarray:
+    """Bilinear interpolation of a 2D array at fractional cell indices.
+
+    Parameters
+    ----------
+    a : ndarray, shape (nx, ny)
+    fi, fj : array_like, float
+        Fractional indices along axes 0 and 1 (broadcastable).
+    outside : float, optional
+        Value beyond the outer cell edges (index < -0.5 or > n - 0.5). None clamps to the edge
+        cells instead.
+
+    Returns
+    -------
+    ndarray, float64, the broadcast shape of ``fi`` and ``fj``.
+    """
+    nx, ny = a.shape
+    fi, fj = np.broadcast_arrays(np.asarray(fi, float), np.asarray(fj, float))
+    ci = np.clip(fi, 0.0, nx - 1.0)
+    cj = np.clip(fj, 0.0, ny - 1.0)
+    i0 = np.minimum(np.floor(ci).astype(np.intp), max(nx - 2, 0))
+    j0 = np.minimum(np.floor(cj).astype(np.intp), max(ny - 2, 0))
+    i1 = np.minimum(i0 + 1, nx - 1)
+    j1 = np.minimum(j0 + 1, ny - 1)
+    u = ci - i0
+    v = cj - j0
+    val = ((1 - u) * (1 - v) * a[i0, j0] + u * (1 - v) * a[i1, j0]
+           + (1 - u) * v * a[i0, j1] + u * v * a[i1, j1])
+    if outside is None:
+        return val
+    out_of = (fi < -0.5) | (fi > nx - 0.5) | (fj < -0.5) | (fj > ny - 0.5)
+    return np.where(out_of, outside, val)
+
+
+def march_to_edge(ind: np.ndarray, p_ij: np.ndarray, d_ij: np.ndarray,
+                  max_len: float) -> np.ndarray:
+    """Distance along rays to where a bilinear indicator first drops below 0.5.
+
+    Parameters
+    ----------
+    ind : ndarray, shape (nx, ny), float
+        Indicator of a region (1 inside, 0 outside); 0 beyond the grid.
+    p_ij, d_ij : ndarray, shape (m, 2), float
+        Ray origins (fractional indices) and unit directions.
+    max_len : float
+        Longest ray, cells.
+
+    Returns
+    -------
+    ndarray, shape (m,), float64
+        Lengths in cells, >= 0; 0 where the origin itself is outside.
+
+    Notes
+    -----
+    Steps of 1/4 cell find the first sample outside, then 40 bisections refine the crossing.
+    Rays are processed 256 at a time to bound the memory.
+    """
+    h = 0.25
+    ts = np.arange(0.0, max_len + h, h)
+    out = np.zeros(len(p_ij))
+    for a in range(0, len(p_ij), 256):
+        p = p_ij[a:a + 256]
+        d = d_ij[a:a + 256]
+        inside = bilinear(ind, p[:, None, 0] + ts * d[:, None, 0],
+                          p[:, None, 1] + ts * d[:, None, 1], 0.0) >= 0.5
+        inside[:, -1] = False
+        first_out = np.argmax(~inside, axis=1)
+        lo = ts[np.maximum(first_out - 1, 0)]
+        hi = ts[first_out]
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            ok = bilinear(ind, p[:, 0] + mid * d[:, 0], p[:, 1] + mid * d[:, 1], 0.0) >= 0.5
+            lo = np.where(ok, mid, lo)
+            hi = np.where(ok, hi, mid)
+        out[a:a + 256] = np.where(first_out == 0, 0.0, lo)
+    return out
