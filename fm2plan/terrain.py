@@ -99,6 +99,15 @@ log = logging.getLogger(__name__)
 #: A nodata hole (8-connected, counted in planning-grid cells) up to this size is filled from its
 #: neighbours; a larger one inside the mission area is an error.
 MAX_HOLE_CELLS = 64
+# Largest planning grid accepted (a 5,000 x 5,000-cell DEM plus margin): beyond it a typo in
+# terrain.cell_m would ask for tens of GB; the error says which key to raise.
+MAX_GRID_CELLS = 30_000_000
+
+
+def _check_grid_size(nx: int, ny: int, cell: float, where: str) -> None:
+    if nx * ny > MAX_GRID_CELLS:
+        raise InputError(f"planning grid of {nx}x{ny} cells of {cell:g} m is larger than "
+                         f"{MAX_GRID_CELLS:,} cells; raise terrain.cell_m", where)
 
 _METRES = ("metre", "meter", "m", "metres", "meters")
 _DENSIFY = 64          # points per edge when a raster footprint is transformed to another CRS
@@ -222,6 +231,7 @@ def load_terrain(cfg, *, extent_lonlat=None) -> Terrain:
     if nx < 2 or ny < 2:
         raise InputError(f"DEM covers fewer than 2x2 cells of {cell:g} m on the planning grid",
                          str(path))
+    _check_grid_size(nx, ny, cell, str(path))
     if not same:   # centre the whole cells in the available rectangle
         xmin += 0.5 * ((xmax - xmin) - nx * cell)
         ymin += 0.5 * ((ymax - ymin) - ny * cell)
@@ -724,6 +734,7 @@ def _flat_terrain(cfg, extent_lonlat) -> Terrain:
     cell = float(cfg.cell_m)
     nx = max(2, int(math.ceil((xmax - xmin) / cell)))
     ny = max(2, int(math.ceil((ymax - ymin) / cell)))
+    _check_grid_size(nx, ny, cell, "terrain.cell_m")
     # centre the whole cells on the box
     x0 = 0.5 * (xmin + xmax) - 0.5 * (nx - 1) * cell
     y0 = 0.5 * (ymin + ymax) - 0.5 * (ny - 1) * cell

@@ -163,3 +163,17 @@ def test_failing_stage_leaves_no_output(mission, tmp_path):
     assert r.exit_code == 1
     assert r.stderr.startswith("error: ") and len(r.stderr.strip().splitlines()) == 1
     assert not out.exists() or list(out.iterdir()) == []
+
+
+def test_unusable_output_folder_fails_before_planning(mission, tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("mine")
+    r = invoke("run", mission, "--out", blocker / "sub", "-q")
+    assert r.exit_code == 1 and r.stderr.startswith("error: cannot create output folder")
+    r = invoke("run", mission, "--out", blocker, "-q")
+    assert r.exit_code == 1 and "output folder is a file" in r.stderr
+    assert blocker.read_text() == "mine"
+    out = tmp_path / "out"
+    (out / "report.json").mkdir(parents=True)          # a folder where a file must go
+    r = invoke("run", mission, "--out", out, "--overwrite", "-q")
+    assert r.exit_code == 1 and "in the way of output report.json" in r.stderr

@@ -483,3 +483,14 @@ def test_compound_crs_dem_keeps_heights_and_names_the_vertical_datum(write_tif):
     assert (ter.grid.nx, ter.grid.ny) == (80, 60)
     assert "NAVD88" in ter.vertical_datum
     assert _plane_error(ter) < 1e-3
+
+
+def test_oversized_planning_grid_is_refused_before_allocating(plane_dem_utm):
+    # A typo such as cell_m: 0.05 must not ask for tens of GB: the error names the key to raise.
+    extent = (-71.40, 44.20, -71.20, 44.35)                 # ~16 km x 17 km
+    with pytest.raises(InputError, match=r"larger than 30,000,000 cells; raise terrain.cell_m"):
+        load_terrain(TerrainConfig(flat=0.0, cell_m=2.0, margin_m=0.0), extent_lonlat=extent)
+    g = load_terrain(TerrainConfig(flat=0.0, cell_m=20.0, margin_m=0.0), extent_lonlat=extent).grid
+    assert g.nx * g.ny < 30_000_000
+    with pytest.raises(InputError, match=r"raise terrain.cell_m \(" ):
+        load_terrain(TerrainConfig(dem=plane_dem_utm[0], cell_m=0.05))

@@ -42,10 +42,22 @@ def planned_files(mission: Mission) -> list[str]:
 
 
 def check_outputs(out_dir: Path, names: list[str], *, overwrite: bool) -> None:
-    """Fail before any work if an output exists (without ``overwrite``) or the folder is unusable."""
+    """Fail before any work if an output exists (without ``overwrite``) or the folder is unusable.
+
+    The folder is created here (empty) so that an unwritable place is reported before planning.
+    """
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise OutputError("output folder is a file", str(out_dir))
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputError(f"cannot create output folder: {e.strerror}", str(out_dir)) from None
+    if not os.access(out_dir, os.W_OK):
+        raise OutputError("output folder is not writable", str(out_dir))
+    taken = [n for n in names if (out_dir / n).is_dir()]
+    if taken:
+        raise OutputError(f"a folder is in the way of output {taken[0]}", str(out_dir))
     if not overwrite:
         taken = [n for n in names if (out_dir / n).exists()]
         if taken:
@@ -65,10 +77,6 @@ def write_outputs(mission: Mission, result, out_dir: Path, *, overwrite: bool) -
     out_dir = Path(out_dir)
     names = planned_files(mission)
     check_outputs(out_dir, names, overwrite=overwrite)
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise OutputError(f"cannot create output folder: {e.strerror}", str(out_dir)) from None
     stage = Path(tempfile.mkdtemp(prefix=".fm2plan-", dir=out_dir))
     try:
         _render(mission, result, stage)
