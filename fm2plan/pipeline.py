@@ -150,6 +150,13 @@ def zigzag_stage(mission: Mission, inputs: Inputs, zones: Zones) -> Path2D:
     if mission.coverage.start is not None:
         x, y = inputs.terrain.from_lonlat(*mission.coverage.start)
         start = (float(x[0]), float(y[0]))
+        g = inputs.grid
+        if not bool(g.contains(*start)):
+            xmin, ymin, xmax, ymax = g.bounds
+            off = math.hypot(max(xmin - start[0], 0.0, start[0] - xmax),
+                             max(ymin - start[1], 0.0, start[1] - ymax))
+            log.warning("coverage.start is %.1f km outside the planning grid; the path still "
+                        "starts at the transect end nearest to it", off / 1000.0)
     return zigzag(zones, spacing_m=mission.lane_m, start_xy=start)
 
 
