@@ -437,3 +437,28 @@ def test_import_compiles_nothing():
         "assert 'fm2plan._kernels.fmm' not in sys.modules"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+@pytest.mark.parametrize("order", [1, 2])
+@pytest.mark.parametrize("seed", range(4))
+def test_cluttered_map_within_the_octile_band_of_grid_dijkstra(order, seed):
+    # Constant speed among random blocks. The 8-connected grid distance D8 overestimates the
+    # continuous geodesic G by at most the octile factor 1/cos(22.5°)... (= 1.0824) and never
+    # underestimates it, so G is in [D8 / 1.0824, D8]; T must lie in that band up to the
+    # scheme's error (a few %), and never above the 4-connected distance D4.
+    rng = np.random.default_rng(100 + seed)
+    speed = np.ones((60, 50))
+    for _ in range(14):
+        i, j = rng.integers(0, 55), rng.integers(0, 45)
+        speed[i:i + rng.integers(2, 9), j:j + rng.integers(2, 9)] = 0.0
+    speed[2:5, 2:5] = 1.0
+    src = np.array([[3, 3]])
+    T = travel_time(speed, src, spacing=0.5, order=order)
+    d8 = dijkstra_grid(speed, src, 0.5, 8)
+    d4 = dijkstra_grid(speed, src, 0.5, 4)
+    fin = np.isfinite(d8) & (d8 > 5.0)
+    octile = 1.0 / np.cos(np.pi / 8)
+    assert np.all(T[fin] >= d8[fin] / octile * (1 - 0.03))
+    assert np.all(T[np.isfinite(d4)] <= d4[np.isfinite(d4)] * (1 + 1e-12))
+    # and on average T sits well inside the band, near the continuous value
+    assert np.mean(T[fin] / d8[fin]) < 0.99
