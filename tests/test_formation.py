@@ -74,11 +74,17 @@ def check_formation(f, terrain: Terrain, kw=KW) -> None:
 
 
 def min_pairwise(f) -> float:
+    """Closest approach of any two UAVs at any instant (straight flight between samples)."""
     pos = np.stack([tr.xyz for tr in f.tracks])
     d = np.inf
     for a in range(len(pos)):
         for b in range(a + 1, len(pos)):
-            d = min(d, float(np.linalg.norm(pos[a] - pos[b], axis=1).min()))
+            r = pos[a] - pos[b]                      # relative position at the samples
+            r0, dr = r[:-1], np.diff(r, axis=0)      # r(s) = r0 + s dr, s in [0, 1]
+            dd = (dr * dr).sum(axis=1)
+            s = np.clip(-(r0 * dr).sum(axis=1) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+            closest = np.linalg.norm(r0 + s[:, None] * dr, axis=1)
+            d = min(d, float(closest.min()), float(np.linalg.norm(r[-1])))
     return d
 
 

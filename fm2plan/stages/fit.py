@@ -27,7 +27,7 @@ log = logging.getLogger(__name__)
 __all__ = ["fit_raster", "fit_samples", "from_gaussians", "mixture_grid"]
 
 # EM settings shared by every fit (fixed so that the same seed gives the same mixture).
-_N_INIT = 2
+_N_INIT = 1
 _MAX_ITER = 500
 _TOL = 1e-5
 _REG_COVAR = 1e-6          # in the standardised frame (unit total std), i.e. relative

@@ -43,6 +43,7 @@ import math
 import numpy as np
 
 from fm2plan.errors import InfeasibleError, InputError
+from fm2plan.metrics import min_pairwise_distance
 from fm2plan.model import Formation, Path3D, Track
 from fm2plan.terrain import Terrain
 
@@ -276,6 +277,11 @@ class _Config:
         h = _SAMPLE_CELLS * min(self.cell, self.cz)
         self.n_sub = max(1, math.ceil(self.vcap * self.cycle / h))
         self.dt = self.cycle / self.n_sub
+        # Separation is checked at the samples; between two samples two UAVs moving straight at
+        # most r = 2 vcap dt relative to each other come closer by at most r^2 / (8 sep): the
+        # samples keep that much more, so the separation holds at every instant, not only at
+        # the samples (metrics.min_pairwise_distance measures it continuously).
+        self.sep_check = self.sep + (2.0 * self.vcap * self.dt) ** 2 / (8.0 * self.sep)
         # subgoals and climbs stay this far above the ground: half-way between min_agl_m and
         # height_agl_m (at most half the saturation, at least half a voxel)
         half = 0.5 * min(self.sat, self.height_agl - self.min_agl)
@@ -471,8 +477,16 @@ def _subgoals(L: np.ndarray, head: np.ndarray, off: np.ndarray, s_min: float, te
         scales = np.append(scales, s_min)
     cand = L[None, None, :] + scales[None, :, None] * d[:, None, :]       # (m, ns, 3)
     cand = _clip_to_grid(cand.reshape(-1, 3), terrain).reshape(m, scales.size, 3)
-    ev = np.vstack([L[None], cand.reshape(-1, 3)])
-    ev[:, 2] = L[2]                         # gray level at the subgoal's x, y, leader's altitude
+    # Terrain following, bounded: a subgoal keeps the leader's height above its own ground (plus
+    # the shape's up offset), since each UAV's sensor footprint depends on its own height above
+    # ground, but strays at most height_agl_m from the rigid shape's altitude; where the ground
+    # rises more than that (a valley wall) the gray level there is low and the shape shrinks.
+    lead_agl = float(L[2] - terrain.height_at(L[0:1], L[1:2])[0])
+    ground = terrain.height_at(cand[..., 0], cand[..., 1])                # (m, ns)
+    rigid = cand[..., 2]
+    follow = ground + lead_agl + scales[None, :] * d[:, None, 2]
+    cand[..., 2] = rigid + np.clip(follow - rigid, -cfg.height_agl, cfg.height_agl)
+    ev = np.vstack([L[None], cand.reshape(-1, 3)])   # gray level at the subgoals
     w_all = _w_terrain(terrain, ev, cfg)
     if RELATIVE_W:                          # ... relative to the leader's own gray level
         w_ref = max(float(w_all[0]), 1e-3)
@@ -487,13 +501,13 @@ def _subgoals(L: np.ndarray, head: np.ndarray, off: np.ndarray, s_min: float, te
         if ok.size:
             choice[i] = ok[0]
             s[i] = scales[ok[0]]
-    goals = _lift(cand[np.arange(m), choice], L[2] + s * d[:, 2], terrain, cfg)
+    goals = _lift(cand[np.arange(m), choice], cand[np.arange(m), choice, 2], terrain, cfg)
     if m > 1 and s.min() < s.max() and _closest(L, goals) < SEP_MARGIN * cfg.sep:
         # per-follower scales brought two subgoals together (a line: the second follower
         # shrunk onto the first): shrink the whole shape by the smallest scale instead
         s[:] = s.min()
         k = int(np.argmin(np.abs(scales - s[0])))
-        goals = _lift(cand[:, k], L[2] + s * d[:, 2], terrain, cfg)
+        goals = _lift(cand[:, k], cand[:, k, 2], terrain, cfg)
     return goals, s
 
 
@@ -525,7 +539,7 @@ def _initial(L, head, off, s_min, terrain, cfg) -> np.ndarray:
         allp = np.vstack([L[None], attempt])
         d = np.linalg.norm(allp[:, None] - allp[None], axis=2)[np.triu_indices(allp.shape[0], 1)]
         agl = attempt[:, 2] - terrain.height_at(attempt[:, 0], attempt[:, 1])
-        if d.min() >= cfg.sep and agl.min() >= cfg.min_agl:
+        if d.min() >= cfg.sep_check and agl.min() >= cfg.min_agl:
             return attempt
     # last resort: one follower after the other, each on the undeformed shape lifted by whole
     # voxels until it keeps min_separation_m from the UAVs already placed
@@ -726,7 +740,7 @@ def _admissible_all(allp: np.ndarray, terrain, cfg) -> bool:
     u = allp.shape[0]
     for a in range(u):
         for b in range(a + 1, u):
-            if np.min(np.sum((allp[a] - allp[b]) ** 2, axis=1)) < cfg.sep ** 2:
+            if np.min(np.sum((allp[a] - allp[b]) ** 2, axis=1)) < cfg.sep_check ** 2:
                 return False
     return True
 
@@ -763,7 +777,7 @@ def _choose(prev, target, fixed, step, terrain, cfg) -> np.ndarray:
 def _admissible(c: np.ndarray, fixed: np.ndarray, terrain, cfg) -> np.ndarray:
     agl = c[:, 2] - terrain.height_at(c[:, 0], c[:, 1])
     d2 = ((c[:, None, :] - fixed[None, :, :]) ** 2).sum(axis=2).min(axis=1)
-    return (agl >= cfg.min_agl) & (d2 >= cfg.sep ** 2)
+    return (agl >= cfg.min_agl) & (d2 >= cfg.sep_check ** 2)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -784,12 +798,13 @@ def _result(t: np.ndarray, pos: np.ndarray, terrain, cfg) -> Formation:
                 dab = np.linalg.norm(pos[a] - pos[b], axis=1)
                 pair[a] = np.minimum(pair[a], dab)
                 pair[b] = np.minimum(pair[b], dab)
-        min_sep = float(pair.min())
         dist = np.minimum(dist, np.maximum(pair - cfg.sep, 0.0))
     rel = np.clip(dist / cfg.sat, 0.0, 1.0)
     names = ["leader"] + [f"follower-{i}" for i in range(1, u)]
     tracks = [Track(uav=names[a], t=t.copy(), xyz=pos[a].copy(), agl=agl[a].copy(),
                     rel_speed=rel[a].copy(), speed_mps=rel[a] * cfg.vmax) for a in range(u)]
+    if u > 1:   # at any instant, not only at the samples
+        min_sep = min_pairwise_distance(tracks)
     if u > 1:
         log.info("formation: %d UAVs, %d samples (%.1f s), min separation %.1f m, min AGL %.1f m",
                  u, n, float(t[-1]), min_sep, float(agl.min()))
