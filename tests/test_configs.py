@@ -12,7 +12,8 @@ from fm2plan.mission import load_mission
 from fm2plan.terrain import (load_terrain, probability_extent_lonlat, read_probability_raster,
                              read_samples)
 
-CONFIGS = sorted((Path(__file__).resolve().parents[1] / "configs").glob("*.yaml"))
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = sorted((ROOT / "configs").glob("*.yaml"))
 
 
 def test_there_are_demo_missions():
@@ -107,3 +108,33 @@ def test_mh370_is_a_long_curved_maritime_zone():
     a, b = xy[0], xy[-1]
     d = np.abs(np.cross(b - a, xy - a)) / np.linalg.norm(b - a)
     assert d.max() > 2 * max(c.sigma_m[1] for c in m.probability.gaussians)
+
+
+def test_demo_fit_recovers_the_three_gaussians_of_the_poc_raster():
+    """The Mount Washington mission's raster is made from three known Gaussians (in another
+    CRS): `fit` through the mission must find three, means within one cell, weights ±0.03."""
+    import importlib.util
+
+    from fm2plan import pipeline
+
+    spec = importlib.util.spec_from_file_location("make_demo_data",
+                                                  ROOT / "scripts" / "make_demo_data.py")
+    demo = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(demo)
+    m = load_mission(ROOT / "configs" / "mount_washington.yaml")
+    inputs = pipeline.load_inputs(m)
+    mix = pipeline.fit_stage(m, inputs)
+    assert mix.k == 3
+    cx, cy = demo.dem_centre_xy()
+    wsum = sum(g[5] for g in demo.GAUSSIANS)
+    cell = inputs.grid.cell
+    for dx, dy, s1, s2, ang, w in demo.GAUSSIANS:
+        i = int(np.argmin(np.hypot(mix.means[:, 0] - cx - dx, mix.means[:, 1] - cy - dy)))
+        assert np.hypot(mix.means[i, 0] - cx - dx, mix.means[i, 1] - cy - dy) <= cell
+        assert mix.weights[i] == pytest.approx(w / wsum, abs=0.03)
+        # and the major axis: the covariance's eigen-decomposition gives sigma and angle
+        evals, evecs = np.linalg.eigh(mix.covariances[i])
+        assert np.sqrt(evals[1]) == pytest.approx(s1, rel=0.05)
+        assert np.sqrt(evals[0]) == pytest.approx(s2, rel=0.05)
+        a = np.degrees(np.arctan2(evecs[1, 1], evecs[0, 1]))
+        assert (a - ang + 90.0) % 180.0 - 90.0 == pytest.approx(0.0, abs=2.0)
