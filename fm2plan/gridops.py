@@ -85,3 +85,44 @@ def march_to_edge(ind: np.ndarray, p_ij: np.ndarray, d_ij: np.ndarray,
             hi = np.where(ok, hi, mid)
         out[a:a + 256] = np.where(first_out == 0, 0.0, lo)
     return out
+
+
+def footprint_max(h: np.ndarray, i0: int, i1: int, j0: int, j1: int) -> np.ndarray:
+    """Highest bilinear ground over each cell's footprint, for the cells ``[i0:i1, j0:j1]``.
+
+    Parameters
+    ----------
+    h : ndarray, shape (nx, ny), float
+        Heights at cell centres, metres.
+    i0, i1, j0, j1 : int
+        The block of cells (half-open ranges, clipped to the grid by the caller).
+
+    Returns
+    -------
+    ndarray, shape (i1 - i0, j1 - j0), float64, metres.
+
+    Notes
+    -----
+    The bilinear surface is bilinear on each quarter of a cell's footprint (the square of side
+    ``cell`` around its centre), so its maximum there is at a corner of the quarter: the cell
+    centre, the four edge midpoints (means of two heights) or the four footprint corners (means
+    of four). A point above this value is above :meth:`Terrain.height_at` anywhere in the
+    footprint. The edge of the grid repeats the outer cells.
+    """
+    nx, ny = h.shape
+    ii = np.clip(np.arange(i0 - 1, i1 + 1), 0, nx - 1)
+    jj = np.clip(np.arange(j0 - 1, j1 + 1), 0, ny - 1)
+    p = np.asarray(h, dtype=np.float64)[np.ix_(ii, jj)]      # padded by one cell
+    c = p[1:-1, 1:-1]
+    m = c.copy()
+    a, b = p.shape
+
+    def nb(di, dj):
+        return p[1 + di:a - 1 + di, 1 + dj:b - 1 + dj]
+
+    for di, dj in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+        np.maximum(m, 0.5 * (c + nb(di, dj)), out=m)
+    for di in (-1, 1):
+        for dj in (-1, 1):
+            np.maximum(m, 0.25 * (c + nb(di, 0) + nb(0, dj) + nb(di, dj)), out=m)
+    return m

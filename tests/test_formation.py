@@ -263,12 +263,19 @@ def test_column_heights_bound_the_bilinear_ground():
     rng = np.random.default_rng(3)
     H = rng.normal(size=(7, 6)) * 10.0
     terrain = _terrain(H)
-    col = fmod._column_heights(H)
+    everywhere = np.array([[0.0, 0.0]])
+    col = fmod._column_heights(terrain, everywhere, reach_m=100 * CELL)
     u = np.linspace(-0.5, 0.5, 41) * CELL
     for i in range(H.shape[0]):
         for j in range(H.shape[1]):
             X, Y = np.meshgrid(i * CELL + u, j * CELL + u)
             assert col[i, j] == pytest.approx(terrain.height_at(X, Y).max(), abs=1e-9)
+    # far from the path (beyond the reach) the columns are the plain cell heights
+    big = _terrain(rng.normal(size=(60, 50)) * 10.0)
+    col = fmod._column_heights(big, np.array([[0.0, 0.0]]), reach_m=2 * CELL)
+    r = 2 + 2 + 1                                    # ceil(reach / cell) + 2, + the end cell
+    assert np.array_equal(col[r:, :], big.height[r:, :])
+    assert np.all(col[:4, :4] >= big.height[:4, :4])
 
 
 def test_window_velocity_edt_matches_fm2_velocity_map():

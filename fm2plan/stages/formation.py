@@ -43,6 +43,7 @@ import math
 import numpy as np
 
 from fm2plan.errors import InfeasibleError, InputError
+from fm2plan.gridops import footprint_max
 from fm2plan.metrics import min_pairwise_distance
 from fm2plan.model import Formation, Path3D, Track
 from fm2plan.terrain import Terrain
@@ -205,6 +206,10 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, max_speed_mps: float
                        window_m=window_m, cell_z_m=cell_z_m, saturation_m=saturation_m)
     off = _offsets(offsets, min_separation_m)
     pts = _leader_points(leader)
+    # ground columns only where the formation can fly: cost scales with the mission, not the map
+    reach = (float(np.linalg.norm(off, axis=1).max()) if off.size else 0.0) + 2.0 * cfg.window \
+        + cfg.sat + cfg.vcap * cfg.cycle
+    cfg.hcol = _column_heights(terrain, pts[:, :2], reach)
     t, lead = _leader_schedule(pts, terrain, cfg)
     m = off.shape[0]
     if m == 0:
@@ -286,32 +291,30 @@ class _Config:
         # height_agl_m (at most half the saturation, at least half a voxel)
         half = 0.5 * min(self.sat, self.height_agl - self.min_agl)
         self.z_floor = self.min_agl + max(0.5 * self.cz, half)
-        self.hcol = _column_heights(terrain.height)
+        self.hcol = None     # set by formation() for the area it flies over (_column_heights)
         return self
 
 
-def _column_heights(H: np.ndarray) -> np.ndarray:
-    """Highest bilinear ground over each cell's square, shape of ``H``, metres.
+def _column_heights(terrain: Terrain, xy: np.ndarray, reach_m: float) -> np.ndarray:
+    """Highest bilinear ground over each cell's square near a path, shape of ``terrain.height``.
 
-    The bilinear surface restricted to a quarter of a cell is bilinear on a rectangle, so its
-    maximum is at a corner: the cell centre, an edge midpoint (mean of two cells) or a cell
-    corner (mean of four). A point clear of these columns is above the ground
-    :meth:`Terrain.height_at` gives (the one the AGL invariant checks).
+    Within ``reach_m`` (plus two cells) of the bounding box of ``xy`` the value is
+    :func:`fm2plan.gridops.footprint_max`: a point clear of these columns is above the ground
+    :meth:`Terrain.height_at` gives (the one the AGL invariant checks). Farther away, where no UAV
+    of the formation can be, it is the cell-centre height (one copy, no arithmetic), so a large
+    DEM around a small mission costs little.
     """
-    P = np.pad(H, 1, mode="edge")
-    c = P[1:-1, 1:-1]
-    out = c.copy()
-    for di in (-1, 0, 1):
-        for dj in (-1, 0, 1):
-            if di == 0 and dj == 0:
-                continue
-            nb = P[1 + di:P.shape[0] - 1 + di, 1 + dj:P.shape[1] - 1 + dj]
-            if di == 0 or dj == 0:
-                v = 0.5 * (c + nb)
-            else:
-                v = 0.25 * (c + nb + P[1 + di:P.shape[0] - 1 + di, 1:-1]
-                            + P[1:-1, 1 + dj:P.shape[1] - 1 + dj])
-            np.maximum(out, v, out=out)
+    g = terrain.grid
+    H = terrain.height
+    out = np.array(H, dtype=np.float64, copy=True)
+    fi, fj = g.xy_to_ij(xy[:, 0], xy[:, 1])
+    r = math.ceil(reach_m / g.cell) + 2
+    i0 = max(int(math.floor(float(fi.min()))) - r, 0)
+    i1 = min(int(math.ceil(float(fi.max()))) + r + 1, g.nx)
+    j0 = max(int(math.floor(float(fj.min()))) - r, 0)
+    j1 = min(int(math.ceil(float(fj.max()))) + r + 1, g.ny)
+    if i0 < i1 and j0 < j1:
+        out[i0:i1, j0:j1] = footprint_max(H, i0, i1, j0, j1)
     return out
 
 

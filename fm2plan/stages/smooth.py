@@ -57,6 +57,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fm2plan.errors import InfeasibleError, InputError, MissionError
+from fm2plan.gridops import footprint_max
 from fm2plan.metrics import resample
 from fm2plan.model import TRANSECT, Path2D, Path3D
 from fm2plan.terrain import Terrain
@@ -468,32 +469,15 @@ def _cut_at(pts: np.ndarray, join: np.ndarray, tangent: np.ndarray, near: float)
 
 
 class _FootprintMax:
-    """Highest bilinear ground over each cell's footprint (the square of side ``cell`` around it).
-
-    The bilinear surface is bilinear on each quarter of the footprint, so its maximum there is at
-    a corner of the quarter: the cell centre, the four edge midpoints (means of two heights) and
-    the four footprint corners (means of four). Computed on crops, on demand.
-    """
+    """Highest bilinear ground over each cell's footprint (:func:`fm2plan.gridops.footprint_max`),
+    computed on crops, on demand."""
 
     def __init__(self, terrain: Terrain):
         self.h = terrain.height
 
     def crop(self, i0: int, i1: int, j0: int, j1: int) -> np.ndarray:
         """(i1-i0, j1-j0) float64 array of the footprint maxima for cells [i0:i1, j0:j1], metres."""
-        nx, ny = self.h.shape
-        ii = np.clip(np.arange(i0 - 1, i1 + 1), 0, nx - 1)
-        jj = np.clip(np.arange(j0 - 1, j1 + 1), 0, ny - 1)
-        p = self.h[np.ix_(ii, jj)]                     # padded by one cell, edges repeated
-        c = p[1:-1, 1:-1]
-        m = c.copy()
-        for di, dj in ((-1, 0), (1, 0), (0, -1), (0, 1)):
-            np.maximum(m, 0.5 * (c + p[1 + di:p.shape[0] - 1 + di, 1 + dj:p.shape[1] - 1 + dj]), out=m)
-        for di in (-1, 1):
-            for dj in (-1, 1):
-                q = 0.25 * (c + p[1 + di:p.shape[0] - 1 + di, 1:-1] + p[1:-1, 1 + dj:p.shape[1] - 1 + dj]
-                            + p[1 + di:p.shape[0] - 1 + di, 1 + dj:p.shape[1] - 1 + dj])
-                np.maximum(m, q, out=m)
-        return m
+        return footprint_max(self.h, i0, i1, j0, j1)
 
     def at(self, i: int, j: int) -> float:
         return float(self.crop(i, i + 1, j, j + 1)[0, 0])

@@ -1,0 +1,47 @@
+"""gridops against brute force: scipy's interpolator, dense sampling, analytic edges."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.interpolate import RegularGridInterpolator
+
+from fm2plan.gridops import bilinear, footprint_max, march_to_edge
+
+
+def test_bilinear_matches_scipy_inside_and_clamps_or_fills_outside():
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(9, 7))
+    ref = RegularGridInterpolator((np.arange(9.0), np.arange(7.0)), a)
+    fi, fj = rng.uniform(0, 8, 200), rng.uniform(0, 6, 200)
+    np.testing.assert_allclose(bilinear(a, fi, fj), ref(np.column_stack([fi, fj])), atol=1e-12)
+    # beyond the last centre: clamped to the edge cells, or the fill value past the outer edge
+    assert bilinear(a, -3.0, 2.0) == pytest.approx(a[0, 2])
+    assert bilinear(a, 8.4, 6.3) == pytest.approx(a[8, 6])
+    assert bilinear(a, 8.4, 6.3, outside=-1.0) == pytest.approx(a[8, 6])   # inside the edge
+    assert bilinear(a, 8.6, 3.0, outside=-1.0) == -1.0
+    assert bilinear(a, 3.0, -0.6, outside=-1.0) == -1.0
+
+
+def test_footprint_max_is_the_dense_maximum_over_each_cell_square():
+    rng = np.random.default_rng(1)
+    h = rng.normal(size=(8, 6)) * 5.0
+    got = footprint_max(h, 0, 8, 0, 6)
+    u = np.linspace(-0.5, 0.5, 61)
+    for i in range(8):
+        for j in range(6):
+            fi, fj = np.meshgrid(i + u, j + u)
+            assert got[i, j] == pytest.approx(bilinear(h, fi, fj).max(), abs=1e-9)
+    np.testing.assert_array_equal(footprint_max(h, 2, 5, 1, 4), got[2:5, 1:4])
+
+
+def test_march_to_edge_of_a_disc_is_the_chord():
+    n, c, r = 81, 40.0, 25.0
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    ind = ((i - c) ** 2 + (j - c) ** 2 <= r * r).astype(float)
+    ang = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+    d = np.column_stack([np.cos(ang), np.sin(ang)])
+    p = np.tile([c, c], (24, 1))
+    L = march_to_edge(ind, p, d, 60.0)
+    np.testing.assert_allclose(L, r, atol=1.0)          # the 0.5 level of a pixelated disc
+    assert march_to_edge(ind, np.array([[2.0, 2.0]]), d[:1], 60.0)[0] == 0.0   # starts outside
