@@ -1,0 +1,57 @@
+"""Cost scales with the mission, not the map: the same small search on a 550² and a 5000² DEM.
+
+Issue 6 asks that a 5,000×5,000-cell DEM cost about what its tube costs. Ten 2 km lanes 150 m
+apart near one corner of a synthetic rolling terrain (15 m cells), smoothed and flown by a
+triangle; the times (warm) should be about equal for both map sizes.
+Run: ``.venv/bin/python benchmarks/bench_bigmap.py``.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import numpy as np
+
+from fm2plan.model import TRANSECT, TRANSIT, Grid, Path2D
+from fm2plan.stages.formation import formation
+from fm2plan.stages.smooth import smooth
+from fm2plan.terrain import Terrain
+
+SMOOTH = dict(height_agl_m=60, min_agl_m=30, cell_z_m=15, tube_radius_m=45, saturation_m=30)
+FORM = dict(offsets=((86.6, -50.0, 0.0), (86.6, 50.0, 0.0)), max_speed_mps=12,
+            min_separation_m=50, min_agl_m=30, height_agl_m=60, cycle_s=5, window_m=None,
+            cell_z_m=15, saturation_m=30)
+
+
+def case(n: int) -> tuple[float, float]:
+    g = Grid("EPSG:32619", 0.0, 0.0, 15.0, n, n)
+    X, Y = g.mesh()
+    terrain = Terrain.from_array(500 + 200 * np.sin(X / 900) * np.cos(Y / 700), g)
+    pts, kind = [], []
+    for k in range(10):
+        x = 1000.0 + 150.0 * k
+        ys = (1000.0, 3000.0) if k % 2 == 0 else (3000.0, 1000.0)
+        pts += [(x, ys[0]), (x, ys[1])]
+        kind += [TRANSECT, TRANSIT]
+    path = Path2D(np.array(pts), np.array(kind, np.int8), np.ones(len(pts), np.int32), 150.0)
+    leader = smooth(path, terrain, **SMOOTH)                       # warm-up
+    formation(leader, terrain, **FORM)
+    t = time.perf_counter()
+    leader = smooth(path, terrain, **SMOOTH)
+    ts = time.perf_counter() - t
+    t = time.perf_counter()
+    formation(leader, terrain, **FORM)
+    return ts, time.perf_counter() - t
+
+
+def main() -> None:
+    logging.getLogger("fm2plan").setLevel(logging.ERROR)
+    print(f"{'DEM cells':>12} {'smooth s':>9} {'formation s':>12}")
+    for n in (550, 5000):
+        ts, tf = case(n)
+        print(f"{n:>5}x{n:<6} {ts:9.2f} {tf:12.2f}")
+
+
+if __name__ == "__main__":
+    main()
