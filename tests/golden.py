@@ -156,6 +156,10 @@ def regenerate() -> None:
         GOLDEN.mkdir(parents=True, exist_ok=True)
         for name in FILES:
             shutil.copyfile(out / name, GOLDEN / name)
+    # wall-clock timings are the one part of the output that differs from run to run
+    rep = json.loads((GOLDEN / "report.json").read_text())
+    rep["timings_s"] = {k: 0.0 for k in rep.get("timings_s", {})}
+    (GOLDEN / "report.json").write_text(json.dumps(rep, indent=2) + "\n")
     print(f"wrote {len(FILES)} files to {GOLDEN}")
     # the stage-level golden references own their regeneration
     for module in ("tests.test_fm2", "tests.test_smooth"):
