@@ -1,0 +1,68 @@
+"""The pipeline on the other kinds of input: drift samples over a flat sea, leader only; a line."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+
+from fm2plan import pipeline
+from fm2plan.metrics import min_pairwise_distance
+from fm2plan.mission import load_mission
+
+
+def _drift_mission(tmp_path, shape="leader-only", n=3000, seed=5):
+    """Drift-model particles (lon, lat) from two clouds 6 km apart off the coast, on a flat sea."""
+    rng = np.random.default_rng(seed)
+    lat0, lon0 = 43.5, -9.5
+    m_per_deg_lat = 111_320.0
+    m_per_deg_lon = m_per_deg_lat * np.cos(np.radians(lat0))
+    a = rng.normal([0.0, 0.0], [900.0, 350.0], size=(2 * n // 3, 2))
+    b = rng.normal([6000.0, 1500.0], [600.0, 300.0], size=(n // 3, 2))
+    xy = np.vstack([a, b])
+    lon = lon0 + xy[:, 0] / m_per_deg_lon
+    lat = lat0 + xy[:, 1] / m_per_deg_lat
+    lines = ["lon,lat"] + [f"{x:.6f},{y:.6f}" for x, y in zip(lon, lat)]
+    (tmp_path / "drift.csv").write_text("\n".join(lines) + "\n")
+    mission = {
+        "name": "drift", "seed": 3,
+        "terrain": {"flat": 0.0, "cell_m": 50, "cell_z_m": 20, "margin_m": 1500},
+        "probability": {"samples": "drift.csv", "components": "auto", "max_components": 4},
+        "area": {"mass": 0.8},
+        "coverage": {"spacing_m": 300},
+        "flight": {"height_agl_m": 80, "min_agl_m": 40, "max_speed_mps": 15},
+        "smoothing": {"tube_radius_m": 100, "saturation_m": 60},
+        "formation": {"shape": shape, "spacing_m": 150, "min_separation_m": 60},
+    }
+    p = tmp_path / "drift.yaml"
+    p.write_text(yaml.safe_dump(mission))
+    return load_mission(p), (lon0, lat0)
+
+
+def test_drift_samples_over_a_flat_sea_leader_only(tmp_path):
+    m, (lon0, lat0) = _drift_mission(tmp_path)
+    res = pipeline.run(m)
+    g = res.inputs.grid
+    assert g.crs == "EPSG:32629"                       # the local UTM zone of the samples
+    assert res.mixture.k == 2
+    assert sorted(np.round(res.mixture.weights, 1)) == [0.3, 0.7]
+    assert len(res.zones.zones) == 2                  # two disjoint clouds, two zones
+    # the leader flies at the flight height over the sea, never below the minimum
+    agl = res.formation.tracks[0].agl
+    assert [t.uav for t in res.formation.tracks] == ["leader"]
+    assert agl.min() >= m.flight.min_agl_m
+    assert np.median(agl) == pytest.approx(m.flight.height_agl_m, abs=m.terrain.cell_z_m)
+    # the heavier cloud is where the particles were released
+    x0, y0 = res.inputs.terrain.from_lonlat(lon0, lat0)
+    heavy = res.mixture.means[int(np.argmax(res.mixture.weights))]
+    assert np.hypot(heavy[0] - x0[0], heavy[1] - y0[0]) < 2 * g.cell
+
+
+def test_drift_mission_is_deterministic_and_a_line_keeps_separation(tmp_path):
+    m, _ = _drift_mission(tmp_path, shape="line")
+    a = pipeline.run(m)
+    b = pipeline.run(m)
+    for ta, tb in zip(a.formation.tracks, b.formation.tracks):
+        np.testing.assert_array_equal(ta.xyz, tb.xyz)
+    assert [t.uav for t in a.formation.tracks] == ["leader", "follower-1", "follower-2"]
+    assert min_pairwise_distance(a.formation.tracks) >= m.formation.min_separation_m
