@@ -213,12 +213,17 @@ def _run(T, state, flat_speed, sstride, shape, h, order, src, nstop):
     shape3[: len(shape)] = shape
     h3 = np.ones(3)
     h3[: len(shape)] = h
-    if src.size >= k.MAX_HEAP - 1024:
-        raise InputError(f"{src.size} source cells: at most {k.MAX_HEAP - 1024}", "sources")
+    radius = _BAND_RADIUS[order] if src.size <= _POINT_SOURCES else 1
+    # The heap holds at most one entry per cell; only on a grid larger than the heap limit could
+    # the sources and their start band (which are put on the heap before the march checks its
+    # size) overflow the heap positions kept in the int32 state word.
+    band = src.size * (2 * radius + 1) ** len(shape)
+    if T.size >= k.MAX_HEAP - 1024 and band >= k.MAX_HEAP - 1024:
+        raise InputError(f"{src.size} source cells on a grid of {T.size} cells: their start band "
+                         f"could exceed the front limit of {k.MAX_HEAP} cells", "sources")
     frozen = k.march(
         T, state, flat_speed, sstride, shape3, h3, len(shape), order,
-        src.astype(np.int64, copy=False),
-        _BAND_RADIUS[order] if src.size <= _POINT_SOURCES else 1, nstop,
+        src.astype(np.int64, copy=False), radius, nstop,
     )
     if frozen < 0:
         raise InputError(f"the front outgrew {k.MAX_HEAP} cells; use a mask or a coarser grid", "speed")

@@ -23,12 +23,13 @@ def bilinear(a: np.ndarray, fi, fj, outside: float | None = None) -> np.ndarray:
 
     Returns
     -------
-    ndarray, float64, the broadcast shape of ``fi`` and ``fj``.
+    ndarray, float64, the broadcast shape of ``fi`` and ``fj``; NaN at non-finite positions.
     """
     nx, ny = a.shape
     fi, fj = np.broadcast_arrays(np.asarray(fi, float), np.asarray(fj, float))
-    ci = np.clip(fi, 0.0, nx - 1.0)
-    cj = np.clip(fj, 0.0, ny - 1.0)
+    bad = ~(np.isfinite(fi) & np.isfinite(fj))
+    ci = np.clip(np.where(bad, 0.0, fi), 0.0, nx - 1.0)
+    cj = np.clip(np.where(bad, 0.0, fj), 0.0, ny - 1.0)
     i0 = np.minimum(np.floor(ci).astype(np.intp), max(nx - 2, 0))
     j0 = np.minimum(np.floor(cj).astype(np.intp), max(ny - 2, 0))
     i1 = np.minimum(i0 + 1, nx - 1)
@@ -37,6 +38,7 @@ def bilinear(a: np.ndarray, fi, fj, outside: float | None = None) -> np.ndarray:
     v = cj - j0
     val = ((1 - u) * (1 - v) * a[i0, j0] + u * (1 - v) * a[i1, j0]
            + (1 - u) * v * a[i0, j1] + u * v * a[i1, j1])
+    val = np.where(bad, np.nan, val)          # a NaN position has no height
     if outside is None:
         return val
     out_of = (fi < -0.5) | (fi > nx - 0.5) | (fj < -0.5) | (fj > ny - 0.5)
@@ -126,3 +128,13 @@ def footprint_max(h: np.ndarray, i0: int, i1: int, j0: int, j1: int) -> np.ndarr
         for dj in (-1, 1):
             np.maximum(m, 0.25 * (c + nb(di, 0) + nb(0, dj) + nb(di, dj)), out=m)
     return m
+
+
+def nearest(f) -> np.ndarray:
+    """Index of the nearest cell centre for fractional indices, halves rounded up.
+
+    The one rounding rule of the project (``fm2``'s goal/start cells and the descent kernel use
+    ``floor(f + 0.5)`` too), so that a point exactly half-way between two cells maps to the same
+    cell everywhere. No clipping.
+    """
+    return np.floor(np.asarray(f, dtype=float) + 0.5).astype(np.intp)

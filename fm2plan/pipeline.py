@@ -36,11 +36,14 @@ class Inputs:
         Probability mass per cell from a probability raster (sums to 1), else None.
     samples : ndarray, shape (n, 2), float64, or None
         Metric sample points from a samples file, else None.
+    weights : ndarray, shape (n,), float64, or None
+        The samples' ``weight`` column, if the file has one.
     """
 
     terrain: object
     prob: np.ndarray | None = None
     samples: np.ndarray | None = None
+    weights: np.ndarray | None = None
 
     @property
     def grid(self) -> Grid:
@@ -78,12 +81,12 @@ def load_inputs(mission: Mission) -> Inputs:
     if mission.terrain.dem is None:
         extent = T.probability_extent_lonlat(p)
     terrain = T.load_terrain(mission.terrain, extent_lonlat=extent)
-    prob = samples = None
+    prob = samples = weights = None
     if p.raster is not None:
         prob = T.read_probability_raster(p.raster, terrain.grid)
     elif p.samples is not None:
-        samples = T.read_samples(p.samples, p.samples_crs, terrain)
-    return Inputs(terrain=terrain, prob=prob, samples=samples)
+        samples, weights = T.read_samples(p.samples, p.samples_crs, terrain, return_weights=True)
+    return Inputs(terrain=terrain, prob=prob, samples=samples, weights=weights)
 
 
 def _gaussian_params(mission: Mission, inputs: Inputs):
@@ -126,8 +129,9 @@ def fit_stage(mission: Mission, inputs: Inputs) -> Mixture:
         means, sigma, angles, weights = _gaussian_params(mission, inputs)
         return fit.from_gaussians(means, sigma, angles, weights)
     if inputs.samples is not None:
-        return fit.fit_samples(inputs.samples, components=p.components,
-                               max_components=p.max_components, seed=mission.seed)
+        return fit.fit_samples(inputs.samples, weights=inputs.weights, components=p.components,
+                               max_components=p.max_components, seed=mission.seed,
+                               n_samples=p.n_samples)
     if inputs.prob is None:
         raise InputError("no probability input", "probability")
     return fit.fit_raster(inputs.prob, inputs.grid, components=p.components,
@@ -183,7 +187,7 @@ def formation_stage(mission: Mission, inputs: Inputs, leader: Path3D) -> Formati
 
 
 def run(mission: Mission, *, until: str = "formation",
-        progress: Callable[[str], None] | None = None) -> Result:
+        progress: Callable[[str], None] | None = None, inputs: Inputs | None = None) -> Result:
     """Run the stages in order up to and including ``until``.
 
     Parameters
@@ -192,11 +196,14 @@ def run(mission: Mission, *, until: str = "formation",
     until : {"fit", "skeleton", "zigzag", "smooth", "formation"}
     progress : callable, optional
         Called with each stage's name as it starts.
+    inputs : Inputs, optional
+        Already loaded inputs of this mission (:func:`load_inputs`).
     """
     if until not in STAGES:
         raise ValueError(f"until must be one of {STAGES}")
     t0 = time.perf_counter()
-    inputs = load_inputs(mission)
+    if inputs is None:
+        inputs = load_inputs(mission)
     result = Result(inputs=inputs)
     result.timings_s["inputs"] = time.perf_counter() - t0
     steps = [

@@ -45,3 +45,15 @@ def test_march_to_edge_of_a_disc_is_the_chord():
     L = march_to_edge(ind, p, d, 60.0)
     np.testing.assert_allclose(L, r, atol=1.0)          # the 0.5 level of a pixelated disc
     assert march_to_edge(ind, np.array([[2.0, 2.0]]), d[:1], 60.0)[0] == 0.0   # starts outside
+
+
+def test_nan_positions_give_nan_not_an_index_error():
+    a = np.arange(12.0).reshape(4, 3)
+    got = bilinear(a, np.array([1.0, np.nan, 2.0]), np.array([1.0, 1.0, np.inf]))
+    assert got[0] == a[1, 1] and np.isnan(got[1]) and np.isnan(got[2])
+
+
+def test_nearest_rounds_halves_up_like_the_descent():
+    from fm2plan.gridops import nearest
+
+    assert nearest([2.5, 3.5, -0.5, 1.49]).tolist() == [3, 4, 0, 1]

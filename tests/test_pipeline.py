@@ -66,3 +66,27 @@ def test_drift_mission_is_deterministic_and_a_line_keeps_separation(tmp_path):
         np.testing.assert_array_equal(ta.xyz, tb.xyz)
     assert [t.uav for t in a.formation.tracks] == ["leader", "follower-1", "follower-2"]
     assert min_pairwise_distance(a.formation.tracks) >= m.formation.min_separation_m
+
+
+def test_sample_weights_count(tmp_path):
+    # two equal clouds of particles, the eastern ones three times as heavy: the fitted mixture
+    # must weigh them 1:3, not 1:1
+    rng = np.random.default_rng(9)
+    lat0, lon0 = 43.5, -9.5
+    k_lon = 111_320.0 * np.cos(np.radians(lat0))
+    rows = ["lon,lat,weight"]
+    for dx, w in ((0.0, 1.0), (5000.0, 3.0)):
+        xy = rng.normal([dx, 0.0], [500.0, 250.0], size=(800, 2))
+        rows += [f"{lon0 + x / k_lon:.6f},{lat0 + y / 111_320.0:.6f},{w}" for x, y in xy]
+    (tmp_path / "w.csv").write_text("\n".join(rows) + "\n")
+    p = tmp_path / "w.yaml"
+    p.write_text(yaml.safe_dump({
+        "name": "weighted", "terrain": {"flat": 0.0, "cell_m": 50, "margin_m": 1000},
+        "probability": {"samples": "w.csv", "components": 2}}))
+    m = load_mission(p)
+    inputs = pipeline.load_inputs(m)
+    mix = pipeline.fit_stage(m, inputs)
+    x0, _ = inputs.terrain.from_lonlat(lon0, lat0)
+    east = int(np.argmax(mix.means[:, 0]))
+    assert mix.means[east, 0] - x0[0] == pytest.approx(5000.0, abs=100.0)
+    assert mix.weights[east] == pytest.approx(0.75, abs=0.03)

@@ -44,6 +44,20 @@ def _write(text: str, output: str, overwrite: bool) -> None:
     write_text(output, text if text.endswith("\n") else text + "\n", overwrite=overwrite)
 
 
+# per stage: (its input option's stage file loader, what the file holds, the function that runs it
+# on that value) and the dumper of its own output
+_UPSTREAM = {
+    "skeleton": ("load_mixture", "mixture", "skeleton_stage"),
+    "zigzag": ("load_zones", "skeleton", "zigzag_stage"),
+    "smooth": ("load_path2d", "zigzag", "smooth_stage"),
+    "formation": ("load_path3d", "leader", "formation_stage"),
+}
+_DUMP = {"fit": "dump_mixture", "skeleton": "dump_zones", "zigzag": "dump_path2d",
+         "smooth": "dump_path3d", "formation": "dump_formation"}
+_VALUE = {"fit": "mixture", "skeleton": "zones", "zigzag": "zigzag", "smooth": "leader",
+          "formation": "formation"}
+
+
 def _stage(mission_path: str, upstream: str | None, until: str, verbose: bool, quiet: bool,
            output: str, overwrite: bool):
     """Shared body: load the mission and inputs, get the upstream value, run one stage, write."""
@@ -57,29 +71,15 @@ def _stage(mission_path: str, upstream: str | None, until: str, verbose: bool, q
     if output != "-":
         check_writable([output], overwrite=overwrite)
     inputs = pipeline.load_inputs(m)
-    t = inputs.terrain
-    order = pipeline.STAGES
-    i = order.index(until)
-    if upstream is None:
-        # compute everything up to here in memory
-        if i == 0:
-            value = pipeline.fit_stage(m, inputs)
-        else:
-            res = pipeline.run(m, until=until)
-            value = {"fit": res.mixture, "skeleton": res.zones, "zigzag": res.zigzag,
-                     "smooth": res.leader, "formation": res.formation}[until]
+    if upstream is None:   # compute everything up to here in memory
+        value = getattr(pipeline.run(m, until=until, inputs=inputs), _VALUE[until])
     else:
-        loaders = {"skeleton": (sf.load_mixture, "mixture"), "zigzag": (sf.load_zones, "skeleton"),
-                   "smooth": (sf.load_path2d, "zigzag"), "formation": (sf.load_path3d, "leader")}
-        load, what = loaders[until]
+        load, what, run_one = _UPSTREAM[until]
         text, src = _read(upstream, what)
-        prev = load(text, source=src)
-        run_one = {"skeleton": pipeline.skeleton_stage, "zigzag": pipeline.zigzag_stage,
-                   "smooth": pipeline.smooth_stage, "formation": pipeline.formation_stage}[until]
-        value = run_one(m, inputs, prev)
-    dump = {"fit": sf.dump_mixture, "skeleton": sf.dump_zones, "zigzag": sf.dump_path2d,
-            "smooth": sf.dump_path3d, "formation": sf.dump_formation}[until]
-    _write(dump(value, t), output, overwrite)
+        # a stage file made for another grid or CRS is refused, not silently re-used
+        prev = getattr(sf, load)(text, source=src, grid=inputs.grid)
+        value = getattr(pipeline, run_one)(m, inputs, prev)
+    _write(getattr(sf, _DUMP[until])(value, inputs.terrain), output, overwrite)
 
 
 @app.command()

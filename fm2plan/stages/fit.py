@@ -79,7 +79,7 @@ def fit_raster(prob, grid: Grid, *, components="auto", max_components: int = 8,
        ``"auto"`` tries 1, 2, ... components and keeps the lowest BIC, stopping early after
        two sizes in a row without improvement.
 
-    The fit is deterministic: ``random_state=seed``, ``n_init=2``, k-means initialisation.
+    The fit is deterministic: ``random_state=seed``, ``n_init=1``, k-means initialisation.
     """
     p = np.asarray(prob, dtype=float)
     if p.shape != grid.shape:
@@ -99,10 +99,7 @@ def fit_raster(prob, grid: Grid, *, components="auto", max_components: int = 8,
 
     rng = np.random.default_rng(seed)
     n = int(n_samples)
-    cdf = np.cumsum(p.ravel())
-    cdf /= cdf[-1]
-    u = (rng.random() + np.arange(n)) / n
-    flat = np.minimum(np.searchsorted(cdf, u, side="right"), cdf.size - 1)
+    flat = _systematic_draw(p.ravel(), n, rng)
     ix, iy = np.unravel_index(flat, grid.shape)
     jitter = rng.random((n, 2)) - 0.5
     x, y = grid.ij_to_xy(ix + jitter[:, 0], iy + jitter[:, 1])
@@ -110,18 +107,33 @@ def fit_raster(prob, grid: Grid, *, components="auto", max_components: int = 8,
     return _fit(xy, components, max_components, seed, "probability.raster")
 
 
-def fit_samples(xy, *, components="auto", max_components: int = 8, seed: int = 0) -> Mixture:
+def _systematic_draw(mass: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """Indices of ``n`` systematic draws from the weights ``mass`` (each index ``n·p`` times to
+    within one): one uniform offset from ``rng``, then equal steps along the cumulative sum."""
+    cdf = np.cumsum(mass)
+    cdf /= cdf[-1]
+    u = (rng.random() + np.arange(n)) / n
+    return np.minimum(np.searchsorted(cdf, u, side="right"), cdf.size - 1)
+
+
+def fit_samples(xy, *, weights=None, components="auto", max_components: int = 8,
+                seed: int = 0, n_samples: int = 20000) -> Mixture:
     """Fit a Gaussian mixture to metric point samples.
 
     Parameters
     ----------
     xy : array_like, shape (n, 2), float, metres
         Points in the planning CRS (e.g. drift-model particles).
+    weights : array_like, shape (n,), float > 0, optional
+        Particle weights. Weighted points are turned into ``n_samples`` equally weighted ones by
+        systematic resampling from the seed (as rasters are), so a heavy particle counts more.
     components : int or "auto", default "auto"
         Number of components, or ``"auto"`` (BIC over ``1..max_components``).
     max_components : int, default 8
     seed : int, default 0
-        scikit-learn ``random_state``.
+        scikit-learn ``random_state`` (and the resampling of weighted points).
+    n_samples : int, default 20000
+        Number of draws for weighted points (unused without ``weights``).
 
     Returns
     -------
@@ -135,7 +147,7 @@ def fit_samples(xy, *, components="auto", max_components: int = 8, seed: int = 0
 
     Notes
     -----
-    EM as in :func:`fit_raster` step 4 (standardised frame, ``n_init=2``, k-means init, BIC).
+    EM as in :func:`fit_raster` step 4 (standardised frame, one k-means init, BIC).
     Sizes larger than ``n // 3`` are not tried.
     """
     pts = np.asarray(xy, dtype=float)
@@ -145,6 +157,13 @@ def fit_samples(xy, *, components="auto", max_components: int = 8, seed: int = 0
         raise InputError("samples have non-finite coordinates", "probability.samples")
     if pts.shape[0] < 3:
         raise InputError(f"need at least 3 samples, got {pts.shape[0]}", "probability.samples")
+    if weights is not None:
+        w = np.asarray(weights, dtype=float)
+        if w.shape != (pts.shape[0],) or not np.all(np.isfinite(w)) or np.any(w <= 0):
+            raise InputError("sample weights must be one finite number > 0 per point",
+                             "probability.samples")
+        if not np.all(w == w[0]):
+            pts = pts[_systematic_draw(w, int(n_samples), np.random.default_rng(seed))]
     return _fit(pts, components, max_components, seed, "probability.samples")
 
 

@@ -43,7 +43,7 @@ import math
 import numpy as np
 
 from fm2plan.errors import InfeasibleError, InputError
-from fm2plan.gridops import footprint_max
+from fm2plan.gridops import footprint_max, nearest
 from fm2plan.metrics import min_pairwise_distance
 from fm2plan.model import Formation, Path3D, Track
 from fm2plan.terrain import Terrain
@@ -395,8 +395,8 @@ def _clearance(terrain: Terrain, pts: np.ndarray, cfg, radius: float) -> np.ndar
     for a in range(0, pts.shape[0], 8192):
         p = pts[a:a + 8192]
         fi, fj = g.xy_to_ij(p[:, 0], p[:, 1])
-        ii = np.clip(np.rint(fi).astype(np.intp)[:, None] + di, 0, nx - 1)
-        jj = np.clip(np.rint(fj).astype(np.intp)[:, None] + dj, 0, ny - 1)
+        ii = np.clip(nearest(fi).astype(np.intp)[:, None] + di, 0, nx - 1)
+        jj = np.clip(nearest(fj).astype(np.intp)[:, None] + dj, 0, ny - 1)
         dx = np.maximum(np.abs(p[:, 0:1] - (g.x0 + ii * g.cell)) - half, 0.0)
         dy = np.maximum(np.abs(p[:, 1:2] - (g.y0 + jj * g.cell)) - half, 0.0)
         dz = np.maximum(p[:, 2:3] - (H[ii, jj] + min_agl), 0.0)
@@ -619,9 +619,9 @@ def _plan_cycle(p: np.ndarray, goal: np.ndarray, others: np.ndarray, terrain, cf
     shape = np.array(free.shape)
     ps = np.clip(p - origin, 0.0, (shape - 1) * h)
     gs = np.clip(goal - origin, 0.0, (shape - 1) * h)
-    pc = tuple(np.clip(np.rint(ps / h).astype(int), 0, shape - 1))
+    pc = tuple(np.clip(nearest(ps / h).astype(int), 0, shape - 1))
     free[pc] = True                        # the follower's own voxel is never an obstacle
-    gc = tuple(np.clip(np.rint(gs / h).astype(int), 0, shape - 1))
+    gc = tuple(np.clip(nearest(gs / h).astype(int), 0, shape - 1))
     if not free[gc]:
         gs = _nearest_free(free, pc, gs, h)
         if gs is None:

@@ -57,7 +57,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fm2plan.errors import InfeasibleError, InputError, MissionError
-from fm2plan.gridops import footprint_max
+from fm2plan.gridops import footprint_max, nearest
 from fm2plan.metrics import resample
 from fm2plan.model import TRANSECT, Path2D, Path3D
 from fm2plan.terrain import Terrain
@@ -213,8 +213,8 @@ def _smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: f
     xyc = _turn_margins(xy, kind, margin, terrain.grid) if margin > 0 else xy
     dense, corner_dist, s = _densify(xyc, _DENSIFY_CELLS * cell)
     zc = terrain.height_at(dense[:, 0], dense[:, 1]) + H
-    ii = np.clip(np.rint((dense[:, 0] - grid.x0) / cell).astype(np.intp), 0, grid.nx - 1)
-    jj = np.clip(np.rint((dense[:, 1] - grid.y0) / cell).astype(np.intp), 0, grid.ny - 1)
+    ii = np.clip(nearest((dense[:, 0] - grid.x0) / cell).astype(np.intp), 0, grid.nx - 1)
+    jj = np.clip(nearest((dense[:, 1] - grid.y0) / cell).astype(np.intp), 0, grid.ny - 1)
     i0, j0 = int(ii.min()), int(jj.min())
     floor = hfoot.crop(i0, int(ii.max()) + 1, j0, int(jj.max()) + 1)[ii - i0, jj - j0]
     centre = np.column_stack([dense, np.maximum(zc, floor + Hmin + cz)])
@@ -275,8 +275,8 @@ def _lifted_only(xy: np.ndarray, terrain: Terrain, ideal: np.ndarray, *, H: floa
     """The lifted zigzag itself (every vertex kept), at least ``Hmin`` above its cells' footprints."""
     g = terrain.grid
     p = ideal.copy()
-    ii = np.clip(np.rint((p[:, 0] - g.x0) / g.cell).astype(np.intp), 0, g.nx - 1)
-    jj = np.clip(np.rint((p[:, 1] - g.y0) / g.cell).astype(np.intp), 0, g.ny - 1)
+    ii = np.clip(nearest((p[:, 0] - g.x0) / g.cell).astype(np.intp), 0, g.nx - 1)
+    jj = np.clip(nearest((p[:, 1] - g.y0) / g.cell).astype(np.intp), 0, g.ny - 1)
     i0, j0 = int(ii.min()), int(jj.min())
     floor = _FootprintMax(terrain).crop(i0, int(ii.max()) + 1, j0, int(jj.max()) + 1)[ii - i0, jj - j0]
     p[:, 2] = np.maximum(p[:, 2], floor + Hmin)
@@ -491,8 +491,8 @@ def _column_point(p: np.ndarray, terrain: Terrain, hfoot: _FootprintMax, H: floa
     ``Hmin``, so a point the terrain pushes below the minimum height is raised.
     """
     g = terrain.grid
-    i = int(np.clip(round((p[0] - g.x0) / g.cell), 0, g.nx - 1))
-    j = int(np.clip(round((p[1] - g.y0) / g.cell), 0, g.ny - 1))
+    i = int(np.clip(nearest((p[0] - g.x0) / g.cell), 0, g.nx - 1))
+    j = int(np.clip(nearest((p[1] - g.y0) / g.cell), 0, g.ny - 1))
     lo = max(p[2] - rz, hfoot.at(i, j) + Hmin)
     hi = p[2] + rz
     z = 0.5 * (lo + hi) if hi > lo else lo
@@ -510,8 +510,8 @@ def _path_voxels(centre: np.ndarray, terrain: Terrain, z0: float, cz: float) -> 
     (up first, then x, then y, then down), so a chain of them is 6-connected as the FMM needs.
     """
     g = terrain.grid
-    v = np.column_stack([np.rint((centre[:, 0] - g.x0) / g.cell), np.rint((centre[:, 1] - g.y0) / g.cell),
-                         np.rint((centre[:, 2] - z0) / cz)]).astype(np.intp)
+    v = np.column_stack([nearest((centre[:, 0] - g.x0) / g.cell), nearest((centre[:, 1] - g.y0) / g.cell),
+                         nearest((centre[:, 2] - z0) / cz)]).astype(np.intp)
     v[:, 0] = np.clip(v[:, 0], 0, g.nx - 1)
     v[:, 1] = np.clip(v[:, 1], 0, g.ny - 1)
     keep = np.concatenate([[True], np.any(np.diff(v, axis=0) != 0, axis=1)])
@@ -596,7 +596,7 @@ def _tube_and_free(centre: np.ndarray, terrain: Terrain, hfoot: _FootprintMax, r
         org = np.array([g.x0, g.y0, z0])
         for s in range(0, len(centre), 256):            # chunks bound the memory
             c = centre[s:s + 256]
-            v = np.rint((c - org) / h).astype(np.intp)
+            v = nearest((c - org) / h).astype(np.intp)
             cand = v[:, None, :] + box[None, :, :]
             d = cand * h + org - c[:, None, :]
             q = (d[..., 0] ** 2 + d[..., 1] ** 2) / (r * r) + d[..., 2] ** 2 / (rz * rz)
@@ -626,7 +626,7 @@ def _plan_piece(centre: np.ndarray, start: np.ndarray, goal: np.ndarray, terrain
     g_loc = _snap_free(goal - origin, usable, h)
     W = fm2.velocity_map(free, spacing=h, saturation_m=saturation_m, mask=tube)
     D = fm2.arrival_map(W, g_loc, spacing=h, mask=usable, stop_at=s_loc)
-    si = tuple(np.clip(np.rint(s_loc / h).astype(int), 0, np.array(reg.shape) - 1))
+    si = tuple(np.clip(nearest(s_loc / h).astype(int), 0, np.array(reg.shape) - 1))
     if not np.isfinite(D[si]):
         raise InfeasibleError(
             f"the tube is cut by the terrain between ({start[0]:.0f}, {start[1]:.0f}) m and "
@@ -642,7 +642,7 @@ def _plan_piece(centre: np.ndarray, start: np.ndarray, goal: np.ndarray, terrain
 
 def _snap_free(p: np.ndarray, usable: np.ndarray, h: np.ndarray) -> np.ndarray:
     """``p`` (region metres) if its nearest voxel is usable, else the nearest usable voxel centre."""
-    c = np.clip(np.rint(p / h).astype(int), 0, np.array(usable.shape) - 1)
+    c = np.clip(nearest(p / h).astype(int), 0, np.array(usable.shape) - 1)
     if usable[tuple(c)]:
         return p
     cells = np.argwhere(usable)
