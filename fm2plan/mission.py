@@ -136,7 +136,7 @@ class Mission:
         if f.shape == "line":
             return ((s, 0.0, 0.0), (2 * s, 0.0, 0.0))
         if f.shape == "triangle":
-            half = s * math.sin(math.radians(30.0)) * 1.0
+            half = s * math.sin(math.radians(30.0))
             back = s * math.cos(math.radians(30.0))
             return ((back, -half, 0.0), (back, half, 0.0))
         # pyramid: four followers in a square behind and below the leader (paper Fig. 23)
@@ -456,9 +456,23 @@ def parse_mission(data: Any, base: Path, source: Path | None = None) -> Mission:
     formation = _formation(top.section("formation"))
     output = _output(top.section("output"), base, name)
     top.done()
-    return Mission(name=name, seed=seed, terrain=terrain, probability=probability, area=area,
-                   coverage=coverage, flight=flight, smoothing=smoothing, formation=formation,
-                   output=output, source=source)
+    m = Mission(name=name, seed=seed, terrain=terrain, probability=probability, area=area,
+                coverage=coverage, flight=flight, smoothing=smoothing, formation=formation,
+                output=output, source=source)
+    _check_shape_separation(m)
+    return m
+
+
+def _check_shape_separation(m: Mission) -> None:
+    """The undeformed shape must keep min_separation_m between every two UAVs (leader at 0)."""
+    pts = [(0.0, 0.0, 0.0), *m.offsets]
+    sep = m.formation.min_separation_m
+    closest = min((math.dist(a, b) for i, a in enumerate(pts) for b in pts[i + 1:]),
+                  default=math.inf)
+    if closest < sep:
+        field = "formation.offsets_m" if m.formation.shape == "custom" else "formation.spacing_m"
+        raise MissionError(f"two UAVs of the shape are {closest:g} m apart, closer than "
+                           f"formation.min_separation_m ({sep:g} m)", field)
 
 
 def load_mission(path: str | Path) -> Mission:

@@ -77,6 +77,10 @@ def load_inputs(mission: Mission) -> Inputs:
     from . import terrain as T
 
     p = mission.probability
+    if p.samples is not None:
+        T.check_crs(p.samples_crs, "probability.crs")
+    if p.gaussians is not None:
+        T.check_crs(p.gaussians_crs, "probability.gaussians.crs")
     extent = None
     if mission.terrain.dem is None:
         extent = T.probability_extent_lonlat(p)

@@ -530,13 +530,18 @@ def _planning_crs(override, src_crs, transform, shape, path: Path) -> str:
     return utm_crs_for(lon, lat)
 
 
-def _checked_override(override: str) -> str:
+def check_crs(value: str, where: str):
+    """The rasterio CRS for a mission's CRS string; InputError naming ``where`` if unknown."""
     from rasterio.crs import CRS
 
     try:
-        c = CRS.from_user_input(override)
+        return CRS.from_user_input(value)
     except Exception:  # noqa: BLE001 - rasterio raises several kinds for unknown CRS strings
-        raise InputError(f"unknown CRS {override!r}", "terrain.crs") from None
+        raise InputError(f"unknown CRS {value!r}", where) from None
+
+
+def _checked_override(override: str) -> str:
+    c = check_crs(override, "terrain.crs")
     units = (c.linear_units or "").lower()
     if not c.is_projected or units not in _METRES:
         raise InputError(f"planning CRS must be projected in metres (got {override})",

@@ -177,3 +177,31 @@ def test_unusable_output_folder_fails_before_planning(mission, tmp_path):
     (out / "report.json").mkdir(parents=True)          # a folder where a file must go
     r = invoke("run", mission, "--out", out, "--overwrite", "-q")
     assert r.exit_code == 1 and "in the way of output report.json" in r.stderr
+
+
+def test_output_to_a_fifo_or_device_is_written_not_replaced(mission, tmp_path):
+    import os
+    import stat
+    import threading
+
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    got = {}
+    reader = threading.Thread(target=lambda: got.setdefault("text", fifo.read_text()))
+    reader.start()
+    r = invoke("fit", mission, "-o", fifo, "--overwrite")
+    reader.join(timeout=60)
+    assert r.exit_code == 0, r.stderr
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode)                 # still a FIFO
+    assert '"mixture"' in got["text"]
+    assert invoke("fit", mission, "-o", "/dev/null").exit_code == 0
+    assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
+
+
+def test_stage_file_of_another_grid_is_refused(mission, tmp_path):
+    other = mission.parent / "coarser.yaml"
+    other.write_text(mission.read_text().replace("cell_m: 20", "cell_m: 25"))
+    sk = tmp_path / "zones.geojson"
+    assert invoke("skeleton", mission, "-o", sk).exit_code == 0
+    r = invoke("zigzag", other, "--skeleton", sk)
+    assert r.exit_code == 1 and r.stderr.startswith("error: ") and str(sk) in r.stderr

@@ -131,6 +131,7 @@ MALFORMED = [
     ("seed", -1, "seed: must be >= 0"),
     ("speling", 1, "speling: unknown key"),
     ("terrain", _DELETE, "terrain: is required"),
+    ("formation.spacing_m", 30, "formation.spacing_m: two UAVs of the shape are 30 m apart"),
 ]
 
 
@@ -172,3 +173,11 @@ def test_not_yaml_and_missing_file_name_the_file(tmp_path):
     p.write_text("- just\n- a list\n")
     with pytest.raises(MissionError, match="must be a YAML mapping"):
         load_mission(p)
+
+
+def test_custom_offsets_closer_than_the_separation_name_offsets(tmp_path):
+    data = _base(tmp_path)
+    data["formation"] = {"shape": "custom", "offsets_m": [[-60, -20, 0], [-60, 20, 0]],
+                         "min_separation_m": 50}
+    with pytest.raises(MissionError, match=r"^formation.offsets_m: two UAVs of the shape are 40 m"):
+        parse_mission(data, tmp_path)

@@ -90,3 +90,18 @@ def test_sample_weights_count(tmp_path):
     east = int(np.argmax(mix.means[:, 0]))
     assert mix.means[east, 0] - x0[0] == pytest.approx(5000.0, abs=100.0)
     assert mix.weights[east] == pytest.approx(0.75, abs=0.03)
+
+
+@pytest.mark.parametrize("section, where", [
+    ({"samples": "s.csv", "crs": "EPSG:999999"}, "probability.crs"),
+    ({"gaussians": {"crs": "FOO:1", "components": [{"mean": [0, 0], "sigma_m": [10, 5]}]}},
+     "probability.gaussians.crs"),
+])
+def test_unknown_crs_is_an_error_naming_the_field(tmp_path, section, where):
+    from fm2plan.errors import InputError
+
+    (tmp_path / "s.csv").write_text("x,y\n1,2\n3,4\n5,6\n")
+    p = tmp_path / "m.yaml"
+    p.write_text(yaml.safe_dump({"name": "c", "terrain": {"flat": 0.0}, "probability": section}))
+    with pytest.raises(InputError, match=rf"unknown CRS .*\({where}\)"):
+        pipeline.load_inputs(load_mission(p))

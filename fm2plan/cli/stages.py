@@ -32,12 +32,28 @@ def _read(source: str, what: str) -> tuple[str, str]:
         raise InputError(f"cannot read {what} file: {e.strerror}", source) from None
 
 
+def _special(output: str) -> bool:
+    """An existing target that is not a regular file (a FIFO, /dev/stdout, /dev/null): it is
+    written to directly, never replaced by a rename."""
+    import os
+    import stat
+
+    try:
+        return not stat.S_ISREG(os.stat(output).st_mode) and not os.path.isdir(output)
+    except OSError:
+        return False
+
+
 def _write(text: str, output: str, overwrite: bool) -> None:
     if output == "-":
         sys.stdout.write(text)
         if not text.endswith("\n"):
             sys.stdout.write("\n")
         sys.stdout.flush()
+        return
+    if _special(output):
+        with open(output, "w", encoding="utf-8") as f:
+            f.write(text if text.endswith("\n") else text + "\n")
         return
     from ..io.atomic import write_text
 
@@ -68,7 +84,7 @@ def _stage(mission_path: str, upstream: str | None, until: str, verbose: bool, q
     from ..mission import load_mission
 
     m = load_mission(mission_path)
-    if output != "-":
+    if output != "-" and not _special(output):
         check_writable([output], overwrite=overwrite)
     inputs = pipeline.load_inputs(m)
     if upstream is None:   # compute everything up to here in memory
