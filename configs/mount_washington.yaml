@@ -9,7 +9,7 @@ terrain:
   cell_m: 15                         # planning grid cell in x and y, metres
   cell_z_m: 15                       # vertical cell of the 3D smoothing grid, metres
   # crs: EPSG:32619                  # planning CRS override (default: the DEM's own, it is metric)
-  # margin_m: 1000                   # flat surfaces only: margin around the probability input
+  # margin_m: 1000                   # margin around the probability input: the DEM is read there
 
 probability:                         # exactly one of raster | gaussians | samples
   raster: poc_mount_washington.tif   # EPSG:4326, uint8 0..250: reprojected and normalised on read

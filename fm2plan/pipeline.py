@@ -11,6 +11,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Callable
 
 import numpy as np
@@ -62,9 +63,10 @@ class Result:
     formation: Formation | None = None
     timings_s: dict[str, float] = field(default_factory=dict)
 
-    @property
+    @cached_property
     def prob(self) -> np.ndarray:
-        """Probability mass per cell: the raster's if one was given, else the mixture's."""
+        """Probability mass per cell: the raster's if one was given, else the mixture's
+        (computed once, after the fit)."""
         if self.inputs.prob is not None:
             return self.inputs.prob
         from .stages.fit import mixture_grid
@@ -81,9 +83,10 @@ def load_inputs(mission: Mission) -> Inputs:
         T.check_crs(p.samples_crs, "probability.crs")
     if p.gaussians is not None:
         T.check_crs(p.gaussians_crs, "probability.gaussians.crs")
-    extent = None
-    if mission.terrain.dem is None:
-        extent = T.probability_extent_lonlat(p)
+    # the planning grid covers the probability input plus terrain.margin_m: a flat surface is
+    # made that size, a DEM is read only in that window (a large DEM around a small search
+    # area costs what the area costs, and its far-away nodata holes do not matter)
+    extent = T.probability_extent_lonlat(p)
     terrain = T.load_terrain(mission.terrain, extent_lonlat=extent)
     prob = samples = weights = None
     if p.raster is not None:

@@ -105,3 +105,37 @@ def test_unknown_crs_is_an_error_naming_the_field(tmp_path, section, where):
     p.write_text(yaml.safe_dump({"name": "c", "terrain": {"flat": 0.0}, "probability": section}))
     with pytest.raises(InputError, match=rf"unknown CRS .*\({where}\)"):
         pipeline.load_inputs(load_mission(p))
+
+
+def test_large_dem_is_read_only_around_the_search_area(tmp_path):
+    # a 12 km DEM with a big nodata hole far from a small search area: the planning grid is the
+    # area plus terrain.margin_m, and the hole does not matter
+    import rasterio
+    from rasterio.transform import from_origin
+
+    n, cell = 400, 30.0
+    west, north = 300_000.0, 4_910_000.0
+    h = np.fromfunction(lambda r, c: 400.0 + 0.02 * c * cell + 0.01 * r * cell, (n, n))
+    h[:60, :60] = -9999.0                                    # 3,600 nodata cells in a corner
+    with rasterio.open(tmp_path / "big.tif", "w", driver="GTiff", width=n, height=n, count=1,
+                       dtype="float32", crs="EPSG:32619", nodata=-9999.0,
+                       transform=from_origin(west, north, cell, cell)) as dst:
+        dst.write(h.astype(np.float32), 1)
+    from rasterio.warp import transform as warp
+
+    (lon,), (lat,) = warp("EPSG:32619", "EPSG:4326", [west + 8000.0], [north - 8000.0])
+    p = tmp_path / "m.yaml"
+    p.write_text(yaml.safe_dump({
+        "name": "big", "terrain": {"dem": "big.tif", "cell_m": 30, "margin_m": 500},
+        "probability": {"gaussians": {"components": [
+            {"mean": [lon, lat], "sigma_m": [300, 150], "angle_deg": 30}]}}}))
+    inputs = pipeline.load_inputs(load_mission(p))
+    g = inputs.grid
+    assert g.nx * g.ny < 0.1 * n * n
+    xmin, ymin, xmax, ymax = g.bounds
+    assert xmin <= west + 8000.0 - 4 * 300 and xmax >= west + 8000.0 + 4 * 300
+    assert np.all(np.isfinite(inputs.terrain.height))
+    # heights are the DEM's plane where the grid is
+    x, y = g.mesh()
+    expect = 400.0 + 0.02 * (x - west - 0.5 * cell) + 0.01 * (north - y - 0.5 * cell)
+    np.testing.assert_allclose(inputs.terrain.height, expect, atol=0.05)
