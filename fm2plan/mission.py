@@ -29,7 +29,7 @@ class TerrainConfig:
     cell_m: float = 15.0          # planning cell in x and y, metres
     cell_z_m: float = 15.0        # vertical cell of the smoothing grid, metres
     crs: str | None = None        # planning CRS override (default: DEM's if metric, else local UTM)
-    margin_m: float = 1000.0      # flat surface: margin around the probability input, metres
+    margin_m: float = 1000.0      # margin around the probability input (the grid box), metres
 
 
 @dataclass(frozen=True)
