@@ -57,20 +57,17 @@ _CHUNK = 1 << 16  # descent steps per kernel call (bounded output buffer)
 
 
 def _spacing(spacing, ndim: int) -> np.ndarray:
-    h = np.asarray(spacing, dtype=float)
-    if h.ndim == 0:
-        h = np.full(ndim, float(h))
-    if h.shape != (ndim,) or not np.all(np.isfinite(h)) or np.any(h <= 0):
-        raise InputError(f"spacing must be a positive number or {ndim} positive numbers, got {spacing!r}")
-    return h
+    from .fmm import _spacing as fmm_spacing   # one rule for both waves (fmm imports no numba)
+
+    return fmm_spacing(spacing, ndim)
 
 
 def _grid_array(a, name: str, dtype=None) -> np.ndarray:
     a = np.asarray(a) if dtype is None else np.asarray(a, dtype=dtype)
     if a.ndim not in (2, 3):
-        raise InputError(f"{name} must be a 2D or 3D array, got shape {a.shape}")
+        raise InputError(f"{name} must be a 2D or 3D array, got shape {a.shape}", name)
     if min(a.shape) < 1:
-        raise InputError(f"{name} is empty, shape {a.shape}")
+        raise InputError(f"{name} is empty, shape {a.shape}", name)
     return a
 
 
@@ -79,19 +76,22 @@ def _mask(mask, shape, name: str = "mask") -> np.ndarray | None:
         return None
     m = np.asarray(mask)
     if m.shape != tuple(shape):
-        raise InputError(f"{name} shape {m.shape} differs from the grid shape {tuple(shape)}")
-    return m.astype(bool)
+        raise InputError(f"{name} shape {m.shape} differs from the grid shape {tuple(shape)}", name)
+    if m.dtype != bool:
+        raise InputError(f"{name} must be a boolean array, got {m.dtype}", name)
+    return m
 
 
 def _index_point(point, h: np.ndarray, shape, name: str) -> np.ndarray:
     """Metric point -> fractional index coordinates; InputError when malformed or off the grid."""
     p = np.asarray(point, dtype=float).reshape(-1)
     if p.shape != (len(shape),) or not np.all(np.isfinite(p)):
-        raise InputError(f"{name} must be {len(shape)} finite metric coordinates, got {point!r}")
+        raise InputError(f"{name} must be {len(shape)} finite metric coordinates, got {point!r}",
+                         name)
     ip = p / h
     if np.any(ip < -0.5) or np.any(ip > np.asarray(shape) - 0.5):
         raise InputError(f"{name} {tuple(p.tolist())} m lies outside the grid "
-                         f"(extent {tuple(((np.asarray(shape) - 1) * h).tolist())} m)")
+                         f"(extent {tuple(((np.asarray(shape) - 1) * h).tolist())} m)", name)
     return ip
 
 
@@ -148,7 +148,7 @@ def velocity_map(free, *, spacing, saturation_m: float, mask=None) -> np.ndarray
     free = _grid_array(free, "free").astype(bool)
     h = _spacing(spacing, free.ndim)
     if not (np.isfinite(saturation_m) and saturation_m > 0):
-        raise InputError(f"saturation_m must be > 0, got {saturation_m!r}")
+        raise InputError(f"saturation_m must be > 0, got {saturation_m!r}", "saturation_m")
     m = _mask(mask, free.shape)
     ok = free if m is None else free & m
     obstacles = ~ok
@@ -206,7 +206,7 @@ def arrival_map(W, goal, *, spacing, mask=None, stop_at=None) -> np.ndarray:
     h = _spacing(spacing, W.ndim)
     m = _mask(mask, W.shape)
     if not np.all(np.isfinite(W)) or np.any(W < 0):
-        raise InputError("W must be finite and >= 0")
+        raise InputError("W must be finite and >= 0", "W")
     usable = W > 0 if m is None else (W > 0) & m
     if isinstance(goal, np.ndarray) and goal.dtype == bool:
         src = _mask(goal, W.shape, "goal")
@@ -284,7 +284,7 @@ def geodesic(D, start, goal, *, spacing, step: float = 0.5) -> np.ndarray:
     D = _grid_array(D, "D", dtype=float)
     h = _spacing(spacing, D.ndim)
     if not (np.isfinite(step) and 0 < step <= 1):
-        raise InputError(f"step must be in (0, 1] cells, got {step!r}")
+        raise InputError(f"step must be in (0, 1] cells, got {step!r}", "step")
     s = _index_point(start, h, D.shape, "start")
     g = _index_point(goal, h, D.shape, "goal")
     d0 = D[_nearest_cell(s, D.shape)]
