@@ -181,7 +181,8 @@ def smooth_stage(mission: Mission, inputs: Inputs, path: Path2D) -> Path3D:
                   saturation_m=s.saturation_m)
 
 
-def formation_stage(mission: Mission, inputs: Inputs, leader: Path3D) -> Formation:
+def formation_stage(mission: Mission, inputs: Inputs, leader: Path3D,
+                    progress: Callable[[float], None] | None = None) -> Formation:
     """Leader path -> time-synchronised tracks of the whole formation."""
     from .stages.formation import formation
 
@@ -190,7 +191,7 @@ def formation_stage(mission: Mission, inputs: Inputs, leader: Path3D) -> Formati
                      max_speed_mps=f.max_speed_mps, min_separation_m=fo.min_separation_m,
                      min_agl_m=f.min_agl_m, height_agl_m=f.height_agl_m, cycle_s=fo.cycle_s,
                      window_m=fo.window_m, cell_z_m=mission.terrain.cell_z_m,
-                     saturation_m=mission.smoothing.saturation_m)
+                     saturation_m=mission.smoothing.saturation_m, progress=progress)
 
 
 def run(mission: Mission, *, until: str = "formation",
@@ -202,7 +203,8 @@ def run(mission: Mission, *, until: str = "formation",
     mission : Mission
     until : {"fit", "skeleton", "zigzag", "smooth", "formation"}
     progress : callable, optional
-        Called with each stage's name as it starts.
+        Called with each stage's name as it starts; if it has a ``fraction`` method, the
+        formation stage (the long one) reports its progress there too (0..1).
     inputs : Inputs, optional
         Already loaded inputs of this mission (:func:`load_inputs`).
     """
@@ -218,7 +220,8 @@ def run(mission: Mission, *, until: str = "formation",
         ("skeleton", lambda: skeleton_stage(mission, inputs, result.mixture), "zones"),
         ("zigzag", lambda: zigzag_stage(mission, inputs, result.zones), "zigzag"),
         ("smooth", lambda: smooth_stage(mission, inputs, result.zigzag), "leader"),
-        ("formation", lambda: formation_stage(mission, inputs, result.leader), "formation"),
+        ("formation", lambda: formation_stage(mission, inputs, result.leader,
+                                              getattr(progress, "fraction", None)), "formation"),
     ]
     for name, fn, attr in steps:
         if progress is not None:

@@ -205,3 +205,13 @@ def test_stage_file_of_another_grid_is_refused(mission, tmp_path):
     assert invoke("skeleton", mission, "-o", sk).exit_code == 0
     r = invoke("zigzag", other, "--skeleton", sk)
     assert r.exit_code == 1 and r.stderr.startswith("error: ") and str(sk) in r.stderr
+
+
+def test_progress_lines_without_a_terminal(mission, tmp_path):
+    r = invoke("run", mission, "--out", tmp_path / "p")
+    assert r.exit_code == 0, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if not ln.startswith("WARNING")]
+    assert lines[:5] == ["[1/6] fit", "[2/6] skeleton", "[3/6] zigzag", "[4/6] smooth",
+                         "[5/6] formation"]
+    assert "[5/6] formation 50%" in lines and lines[-2] == "[6/6] outputs"
+    assert lines[-1].startswith("wrote ") and lines[-1].endswith(str(tmp_path / "p"))

@@ -30,11 +30,13 @@ class Progress:
         self.quiet = quiet
         self.tty = sys.stderr.isatty()
         self.n = 0
+        self.quarter = 0
 
     def __call__(self, name: str) -> None:
         if self.quiet:
             return
         self.n += 1
+        self.quarter = 0
         msg = f"[{self.n}/{len(self.stages)}] {name}"
         if self.tty:
             bar = "#" * self.n + "." * (len(self.stages) - self.n)
@@ -42,6 +44,21 @@ class Progress:
             sys.stderr.flush()
         else:
             sys.stderr.write(msg + "\n")
+
+    def fraction(self, f: float) -> None:
+        """Progress within the current stage: the bar's line on a terminal, quarters otherwise."""
+        if self.quiet:
+            return
+        name = self.stages[self.n - 1] if self.n else ""
+        if self.tty:
+            bar = "#" * self.n + "." * (len(self.stages) - self.n)
+            sys.stderr.write(f"\r{bar} [{self.n}/{len(self.stages)}] {name} {100 * f:3.0f}%   ")
+            sys.stderr.flush()
+        else:
+            q = int(4 * f)
+            if q > self.quarter:
+                self.quarter = q
+                sys.stderr.write(f"[{self.n}/{len(self.stages)}] {name} {25 * q}%\n")
 
     def done(self) -> None:
         if self.tty and not self.quiet and self.n:

@@ -38,6 +38,7 @@ Tuning constants (documented choices)
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 import math
 
 import numpy as np
@@ -86,7 +87,8 @@ def default_window_m(*, max_speed_mps: float, cycle_s: float, min_separation_m: 
 
 def formation(leader: Path3D, terrain: Terrain, *, offsets, max_speed_mps: float,
               min_separation_m: float, min_agl_m: float, height_agl_m: float, cycle_s: float,
-              window_m: float | None, cell_z_m: float, saturation_m: float) -> Formation:
+              window_m: float | None, cell_z_m: float, saturation_m: float,
+              progress: Callable[[float], None] | None = None) -> Formation:
     """Time-synchronised tracks of a leader and its followers flying in a deformable formation.
 
     Parameters
@@ -117,6 +119,8 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, max_speed_mps: float
         Vertical size of the local voxels (x and y: ``terrain.grid.cell``).
     saturation_m : float, metres
         Distance at which the gray level ``W`` saturates to 1 (as in the smooth stage).
+    progress : callable, optional
+        Called with the fraction of cycles done (0..1), about a hundred times.
 
     Returns
     -------
@@ -221,7 +225,10 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, max_speed_mps: float
     pos[0] = lead
     pos[1:, 0] = _initial(lead[0], head[0], off, s_min, terrain, cfg)
     n_cycles = (t.shape[0] - 1) // cfg.n_sub
+    every = max(1, n_cycles // 100)
     for c in range(n_cycles):
+        if progress is not None and c % every == 0:
+            progress(c / n_cycles)
         k0 = c * cfg.n_sub
         k1 = k0 + cfg.n_sub
         goals, _ = _subgoals(lead[k1], head[k1], off, s_min, terrain, cfg)
