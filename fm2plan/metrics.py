@@ -45,6 +45,24 @@ def path_length(xyz) -> float:
     return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
 
 
+def ring_signed_area(ring) -> float:
+    """Shoelace signed area of a closed or open ring, from its first two coordinates.
+
+    Parameters
+    ----------
+    ring : array_like, shape (n, >= 2), float, metres (or degrees)
+
+    Returns
+    -------
+    float, > 0 when counter-clockwise; 0 for fewer than three points.
+    """
+    r = np.asarray(ring, dtype=np.float64)
+    if r.ndim != 2 or len(r) < 3:
+        return 0.0
+    x, y = r[:, 0], r[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
 def resample(xyz, step_m: float) -> np.ndarray:
     """Points at equal arc-length spacing along a polyline (both ends kept).
 

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import metrics
 from ..model import Formation, Path2D, Path3D, Track, Zones
 
 __all__ = ["DEG_DECIMALS", "ALT_DECIMALS", "dumps", "lonlat_positions",
@@ -70,11 +71,7 @@ def lonlat_positions(terrain, xy, z=None) -> list[list[float]]:
 
 def ring_signed_area(ring) -> float:
     """Shoelace signed area of a ring given as positions (first two values used); > 0 is CCW."""
-    r = np.asarray([q[:2] for q in ring], dtype=np.float64)
-    if len(r) < 3:
-        return 0.0
-    x, y = r[:, 0], r[:, 1]
-    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+    return metrics.ring_signed_area([q[:2] for q in ring])
 
 
 def _ring(terrain, outline) -> list[list[float]]:

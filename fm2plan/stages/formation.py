@@ -45,7 +45,7 @@ import numpy as np
 
 from fm2plan.errors import InfeasibleError, InputError
 from fm2plan.gridops import footprint_max, nearest
-from fm2plan.metrics import min_pairwise_distance
+from fm2plan.metrics import min_pairwise_distance, path_length
 from fm2plan.model import Formation, Path3D, Track
 from fm2plan.terrain import Terrain
 
@@ -649,7 +649,7 @@ def _plan_cycle(p: np.ndarray, goal: np.ndarray, others: np.ndarray, terrain, cf
     if path is None:
         return np.repeat(p[None], cfg.n_sub, axis=0)
     path[0] = p
-    return _walk(path, min(cfg.vcap * cfg.cycle, _length(path)), cfg.n_sub)
+    return _walk(path, min(cfg.vcap * cfg.cycle, path_length(path)), cfg.n_sub)
 
 
 def _velocity(free: np.ndarray, h: np.ndarray, sat: float) -> np.ndarray:
@@ -696,10 +696,6 @@ def _nearest_free(free: np.ndarray, pc, target: np.ndarray, h: np.ndarray):
         return None
     c = idx * h
     return c[np.argmin(((c - target) ** 2).sum(axis=1))].astype(float)
-
-
-def _length(path: np.ndarray) -> float:
-    return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
 
 
 def _walk(path: np.ndarray, dist: float, n: int) -> np.ndarray:

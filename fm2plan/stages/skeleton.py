@@ -15,6 +15,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..gridops import bilinear, march_to_edge
+from ..metrics import ring_signed_area
 from ..model import Grid, Mixture, Zone, Zones
 
 log = logging.getLogger(__name__)
@@ -166,19 +167,13 @@ def _outline(zmask: np.ndarray, grid: Grid) -> np.ndarray:
 
     sub, i0, j0 = _crop(zmask)
     rings = find_contours(sub.astype(float), 0.5)
-    ring = max(rings, key=lambda r: _ring_area(r) if len(r) > 2 else 0.0)
-    if _ring_area(ring) < 0:
+    ring = max(rings, key=lambda r: ring_signed_area(r) if len(r) > 2 else 0.0)
+    if ring_signed_area(ring) < 0:
         ring = ring[::-1]
     if not np.array_equal(ring[0], ring[-1]):
         ring = np.vstack([ring, ring[:1]])
     x, y = grid.ij_to_xy(ring[:, 0] + i0, ring[:, 1] + j0)
     return np.column_stack([x, y])
-
-
-def _ring_area(r: np.ndarray) -> float:
-    """Signed (shoelace) area of a ring in (x, y) = (axis 0, axis 1) order; > 0 when CCW."""
-    x, y = r[:, 0], r[:, 1]
-    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
 
 
 def _resample(poly: np.ndarray, step: float) -> np.ndarray:

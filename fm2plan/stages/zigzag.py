@@ -17,6 +17,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..gridops import bilinear, march_to_edge
+from ..metrics import path_length
 from ..model import TRANSECT, TRANSIT, Path2D, Zones
 
 log = logging.getLogger(__name__)
@@ -118,7 +119,7 @@ def zigzag(zones: Zones, *, spacing_m: float, start_xy=None) -> Path2D:
     k = len(ways)
     entry = np.array([[w[0][0] for w in zw] for zw in ways])          # (k, 4, 2)
     exit_ = np.array([[w[0][-1] for w in zw] for zw in ways])         # (k, 4, 2)
-    inner = np.array([[_length(w[0]) for w in zw] for zw in ways])    # (k, 4)
+    inner = np.array([[path_length(w[0]) for w in zw] for zw in ways])    # (k, 4)
     hop = np.linalg.norm(exit_[:, :, None, None, :] - entry[None, None, :, :, :], axis=-1)
     first = None
     if start is not None:
@@ -146,17 +147,13 @@ def zigzag(zones: Zones, *, spacing_m: float, start_xy=None) -> Path2D:
     xy = np.vstack(xy)
     kind = np.concatenate(kind).astype(np.int8)
     zone = np.concatenate(zone).astype(np.int32)
-    total = _length(xy)
+    total = path_length(xy)
     log.info("zigzag: %d zone(s), %d vertices, %.0f m (%.0f m of transects)", k, len(xy), total,
              _length_kind(xy, kind, TRANSECT))
     return Path2D(xy=xy, kind=kind, zone=zone, spacing_m=spacing)
 
 
 # ----------------------------------------------------------------------------------- geometry
-
-def _length(p: np.ndarray) -> float:
-    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0
-
 
 def _length_kind(xy, kind, which) -> float:
     seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
@@ -200,7 +197,7 @@ def _zone_transects(zmask: np.ndarray, axis_xy: np.ndarray, grid, spacing: float
     ax = np.column_stack([(axis_xy[:, 0] - grid.x0) / cell - i0, (axis_xy[:, 1] - grid.y0) / cell - j0])
     sp = spacing / cell
     max_len = float(ind.shape[0] + ind.shape[1])
-    L = _length(ax)
+    L = path_length(ax)
     if L <= 0:
         ax = np.vstack([ax[:1], ax[:1] + [1e-6, 0.0]])
         L = 1e-6
