@@ -65,3 +65,10 @@ def test_validate_prints_a_summary(tmp_path):
     assert "mission sea: ok" in r.stdout and "pyramid (4 followers)" in r.stdout
     r = _fm2plan("validate", str(p), "--print-output-dir")
     assert r.stdout.strip() == str((tmp_path / "out" / "sea").resolve())
+
+
+def test_version():
+    from fm2plan import __version__
+
+    r = _fm2plan("--version")
+    assert r.returncode == 0 and r.stdout.strip() == f"fm2plan {__version__}"
