@@ -146,12 +146,14 @@ def plot_3d(path_png: str | os.PathLike, terrain, formation: Formation | None = 
 
     g = terrain.grid
     fig = _figure((8.0, 6.5))
-    ax = fig.add_subplot(1, 1, 1, projection="3d")
+    # tracks are drawn after the surface and stay on top: the surface is a coarse mesh, and
+    # mplot3d's per-artist depth sort would hide paths that fly 60 m above it
+    ax = fig.add_subplot(1, 1, 1, projection="3d", computed_zorder=False)
     sx = max(1, int(np.ceil(g.nx / max_mesh)))
     sy = max(1, int(np.ceil(g.ny / max_mesh)))
     X, Y = g.mesh()
     ax.plot_surface(_km(X[::sx, ::sy]), _km(Y[::sx, ::sy]), np.asarray(terrain.height)[::sx, ::sy],
-                    cmap="terrain", linewidth=0, antialiased=False, alpha=0.7)
+                    cmap="terrain", linewidth=0, antialiased=False, alpha=0.7, zorder=1)
     tracks: list[Any] = list(formation.tracks) if formation is not None else []
     if not tracks and leader is not None:
         tracks = [leader]
@@ -162,7 +164,7 @@ def plot_3d(path_png: str | os.PathLike, terrain, formation: Formation | None = 
     for k, tr in enumerate(tracks):
         xyz = np.asarray(tr.xyz)
         ax.plot(_km(xyz[:, 0]), _km(xyz[:, 1]), xyz[:, 2], color=_COLORS[k % len(_COLORS)],
-                lw=1.2, label=getattr(tr, "uav", "leader"))
+                lw=1.0, label=getattr(tr, "uav", "leader"), zorder=3 + k)
     for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
         axis.get_major_formatter().set_useOffset(False)
     ax.set_xlabel("x (km)")
