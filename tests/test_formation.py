@@ -226,7 +226,7 @@ def _custom(seed: int, sep: float):
 
 
 @settings(max_examples=int(os.environ.get("FM2PLAN_HYPOTHESIS_N", "8")), deadline=None,
-          suppress_health_check=[HealthCheck.too_slow])
+          derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 10_000),
        shape=st.sampled_from(["line", "triangle", "pyramid", "custom"]),
        bend=st.floats(-0.6, 0.6), cycle_s=st.sampled_from([2.0, 4.0, 7.0]),

@@ -573,7 +573,7 @@ def test_no_long_decimals_in_raw_geojson_text(scene):
 from hypothesis import given, settings, strategies as st  # noqa: E402
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40, deadline=None, derandomize=True)
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(2, 120), tol=st.floats(0.0, 50.0))
 def test_thinning_property(seed, n, tol):
     rng = np.random.default_rng(seed)

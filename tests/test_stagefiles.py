@@ -178,7 +178,7 @@ def test_grid_mismatch_is_refused(terr):
 from hypothesis import given, settings, strategies as st  # noqa: E402
 
 
-@settings(max_examples=50, deadline=None)
+@settings(max_examples=50, deadline=None, derandomize=True)
 @given(seed=st.integers(0, 2**32 - 1), nx=st.integers(1, 30), ny=st.integers(1, 30),
        k=st.integers(0, 5), p=st.floats(0.0, 1.0))
 def test_labels_rle_property(seed, nx, ny, k, p):
