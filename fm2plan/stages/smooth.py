@@ -213,10 +213,7 @@ def _smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: f
     xyc = _turn_margins(xy, kind, margin, terrain.grid) if margin > 0 else xy
     dense, corner_dist, s = _densify(xyc, _DENSIFY_CELLS * cell)
     zc = terrain.height_at(dense[:, 0], dense[:, 1]) + H
-    ii = np.clip(nearest((dense[:, 0] - grid.x0) / cell).astype(np.intp), 0, grid.nx - 1)
-    jj = np.clip(nearest((dense[:, 1] - grid.y0) / cell).astype(np.intp), 0, grid.ny - 1)
-    i0, j0 = int(ii.min()), int(jj.min())
-    floor = hfoot.crop(i0, int(ii.max()) + 1, j0, int(jj.max()) + 1)[ii - i0, jj - j0]
+    floor = _floor_under(terrain, dense)
     centre = np.column_stack([dense, np.maximum(zc, floor + Hmin + cz)])
 
     # 3. the z lattice (every piece crops it)
@@ -270,16 +267,22 @@ def _smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: f
     return Path3D(xyz=xyz, agl=agl, ideal=ideal, nz=nz), info
 
 
+def _floor_under(terrain: Terrain, pts: np.ndarray) -> np.ndarray:
+    """Highest bilinear ground over the footprint of each point's nearest cell, (n,) metres."""
+    g = terrain.grid
+    fi, fj = g.xy_to_ij(pts[:, 0], pts[:, 1])
+    ii = np.clip(nearest(fi), 0, g.nx - 1)
+    jj = np.clip(nearest(fj), 0, g.ny - 1)
+    i0, j0 = int(ii.min()), int(jj.min())
+    return footprint_max(terrain.height, i0, int(ii.max()) + 1, j0,
+                         int(jj.max()) + 1)[ii - i0, jj - j0]
+
+
 def _lifted_only(xy: np.ndarray, terrain: Terrain, ideal: np.ndarray, *, H: float, Hmin: float,
                  cz: float) -> tuple[Path3D, dict]:
     """The lifted zigzag itself (every vertex kept), at least ``Hmin`` above its cells' footprints."""
-    g = terrain.grid
     p = ideal.copy()
-    ii = np.clip(nearest((p[:, 0] - g.x0) / g.cell).astype(np.intp), 0, g.nx - 1)
-    jj = np.clip(nearest((p[:, 1] - g.y0) / g.cell).astype(np.intp), 0, g.ny - 1)
-    i0, j0 = int(ii.min()), int(jj.min())
-    floor = _FootprintMax(terrain).crop(i0, int(ii.max()) + 1, j0, int(jj.max()) + 1)[ii - i0, jj - j0]
-    p[:, 2] = np.maximum(p[:, 2], floor + Hmin)
+    p[:, 2] = np.maximum(p[:, 2], _floor_under(terrain, p) + Hmin)
     agl = p[:, 2] - terrain.height_at(p[:, 0], p[:, 1])
     z0 = cz * math.floor((p[:, 2].min() - H) / cz)
     nz = int(math.ceil((p[:, 2].max() + H - z0) / cz)) + 1
