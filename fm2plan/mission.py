@@ -16,9 +16,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .envelope import DEFAULTS, VEHICLES, Envelope
 from .errors import MissionError
 
 SHAPES = ("leader-only", "line", "triangle", "pyramid", "custom")
+# Physical bounds: a value beyond them is a typo or a unit mistake, never a vehicle.
+MAX_SPEED_MPS = 150.0
+MAX_HEIGHT_M = 10_000.0
+MAX_ACCEL_MPS2 = 50.0
+MAX_BANK_DEG = 80.0
 FORMATS = ("geojson", "csv", "plan", "waypoints", "gpx", "png")
 
 
@@ -30,6 +36,7 @@ class TerrainConfig:
     cell_z_m: float = 15.0        # vertical cell of the smoothing grid, metres
     crs: str | None = None        # planning CRS override (default: DEM's if metric, else local UTM)
     margin_m: float = 1000.0      # margin around the probability input (the grid box), metres
+    sea_level_m: float | None = 0.0  # heights are kept over max(DEM, sea level); None: off
 
 
 @dataclass(frozen=True)
@@ -69,13 +76,26 @@ class CoverageConfig:
     spacing_m: float | None = 150.0
     sensor: SensorConfig | None = None
     start: tuple[float, float] | None = None   # lon, lat
+    turnaround_m: float | None = None          # transects extended beyond the zone edge (None: auto)
 
 
 @dataclass(frozen=True)
 class FlightConfig:
     height_agl_m: float = 60.0
     min_agl_m: float = 30.0
+    vehicle: str = "multirotor"
     max_speed_mps: float = 12.0
+    cruise_speed_mps: float = 12.0
+    max_climb_mps: float = 3.0
+    max_descent_mps: float = 1.5
+    max_accel_mps2: float = 2.5
+    min_speed_mps: float = 0.0          # fixed-wing only
+    max_bank_deg: float | None = None   # fixed-wing only
+
+
+@dataclass(frozen=True)
+class AirspaceConfig:
+    ceiling_agl_m: float | None = None
 
 
 @dataclass(frozen=True)
@@ -112,7 +132,18 @@ class Mission:
     smoothing: SmoothingConfig
     formation: FormationConfig
     output: OutputConfig
+    airspace: AirspaceConfig = field(default_factory=AirspaceConfig)
     source: Path | None = None        # the YAML file it was read from
+
+    @property
+    def envelope(self) -> Envelope:
+        """The vehicle envelope every UAV of the mission is planned within."""
+        f = self.flight
+        return Envelope(vehicle=f.vehicle, max_speed_mps=f.max_speed_mps,
+                        cruise_speed_mps=f.cruise_speed_mps, max_climb_mps=f.max_climb_mps,
+                        max_descent_mps=f.max_descent_mps, max_accel_mps2=f.max_accel_mps2,
+                        min_speed_mps=f.min_speed_mps, max_bank_deg=f.max_bank_deg,
+                        ceiling_agl_m=self.airspace.ceiling_agl_m)
 
     @property
     def lane_m(self) -> float:
@@ -285,8 +316,14 @@ def _terrain(sec: _Section, base: Path) -> TerrainConfig:
     if crs is not None:
         crs = _crs_string(crs, sec.path("crs"))
     margin = sec.number("margin_m", 1000.0, ge=0)
+    sea = 0.0
+    if sec.has("sea_level_m"):
+        v = sec.raw("sea_level_m")
+        sea = None if v is None else _number(v, sec.path("sea_level_m"), ge=-MAX_HEIGHT_M,
+                                                le=MAX_HEIGHT_M)
     sec.done()
-    return TerrainConfig(dem=dem, flat=flat, cell_m=cell, cell_z_m=cell_z, crs=crs, margin_m=margin)
+    return TerrainConfig(dem=dem, flat=flat, cell_m=cell, cell_z_m=cell_z, crs=crs, margin_m=margin,
+                         sea_level_m=sea)
 
 
 def _gaussians(v: Any, where: str) -> tuple[tuple[GaussianSpec, ...], str]:
@@ -365,18 +402,49 @@ def _coverage(sec: _Section) -> CoverageConfig:
     start = sec.raw("start")
     if start is not None:
         start = _lonlat(start, sec.path("start"))
+    turnaround = sec.number("turnaround_m", None, ge=0, le=MAX_HEIGHT_M)
     sec.done()
-    return CoverageConfig(spacing_m=spacing, sensor=sensor, start=start)
+    return CoverageConfig(spacing_m=spacing, sensor=sensor, start=start, turnaround_m=turnaround)
 
 
 def _flight(sec: _Section) -> FlightConfig:
-    h = sec.number("height_agl_m", 60.0, gt=0)
+    h = sec.number("height_agl_m", 60.0, gt=0, le=MAX_HEIGHT_M)
     m = sec.number("min_agl_m", min(30.0, h / 2), gt=0)
     if m >= h:
         raise MissionError(f"must be < flight.height_agl_m ({h:g})", sec.path("min_agl_m"))
-    v = sec.number("max_speed_mps", 12.0, gt=0)
+    vehicle = sec.string("vehicle", "multirotor")
+    if vehicle not in VEHICLES:
+        raise MissionError(f"must be one of {', '.join(VEHICLES)} (got {vehicle!r})",
+                           sec.path("vehicle"))
+    fixed = vehicle == "fixed-wing"
+    v = sec.number("max_speed_mps", 12.0, gt=0, le=MAX_SPEED_MPS)
+    cruise = sec.number("cruise_speed_mps", v, gt=0, le=MAX_SPEED_MPS)
+    if cruise > v:
+        raise MissionError(f"must be <= flight.max_speed_mps ({v:g})", sec.path("cruise_speed_mps"))
+    climb0, descent0, accel0 = DEFAULTS[vehicle]
+    climb = sec.number("max_climb_mps", climb0, gt=0, le=MAX_SPEED_MPS)
+    descent = sec.number("max_descent_mps", descent0, gt=0, le=MAX_SPEED_MPS)
+    accel = sec.number("max_accel_mps2", accel0, gt=0, le=MAX_ACCEL_MPS2)
+    vmin, bank = 0.0, None
+    for key in ("min_speed_mps", "max_bank_deg"):
+        if sec.has(key) and not fixed:
+            raise MissionError("is only used with vehicle: fixed-wing", sec.path(key))
+    if fixed:
+        vmin = sec.number("min_speed_mps", 0.75 * cruise, gt=0)
+        if vmin >= cruise:
+            raise MissionError(f"must be < flight.cruise_speed_mps ({cruise:g})",
+                               sec.path("min_speed_mps"))
+        bank = sec.number("max_bank_deg", 30.0, gt=0, lt=MAX_BANK_DEG)
     sec.done()
-    return FlightConfig(height_agl_m=h, min_agl_m=m, max_speed_mps=v)
+    return FlightConfig(height_agl_m=h, min_agl_m=m, vehicle=vehicle, max_speed_mps=v,
+                        cruise_speed_mps=cruise, max_climb_mps=climb, max_descent_mps=descent,
+                        max_accel_mps2=accel, min_speed_mps=vmin, max_bank_deg=bank)
+
+
+def _airspace(sec: _Section) -> AirspaceConfig:
+    ceiling = sec.number("ceiling_agl_m", None, gt=0, le=MAX_HEIGHT_M)
+    sec.done()
+    return AirspaceConfig(ceiling_agl_m=ceiling)
 
 
 def _smoothing(sec: _Section) -> SmoothingConfig:
@@ -390,7 +458,7 @@ def _formation(sec: _Section) -> FormationConfig:
     shape = sec.string("shape", "leader-only")
     if shape not in SHAPES:
         raise MissionError(f"must be one of {', '.join(SHAPES)} (got {shape!r})", sec.path("shape"))
-    spacing = sec.number("spacing_m", 100.0, gt=0)
+    spacing = sec.number("spacing_m", 100.0, gt=0, le=MAX_HEIGHT_M)
     offsets = None
     if sec.has("offsets_m"):
         raw = sec.raw("offsets_m")
@@ -403,12 +471,13 @@ def _formation(sec: _Section) -> FormationConfig:
         for i, o in enumerate(raw):
             if not isinstance(o, (list, tuple)) or len(o) != 3:
                 raise MissionError("must be [back, right, up] in metres", f"{where}[{i}]")
-            rows.append(tuple(_number(v, f"{where}[{i}][{j}]") for j, v in enumerate(o)))
+            rows.append(tuple(_number(v, f"{where}[{i}][{j}]", ge=-MAX_HEIGHT_M, le=MAX_HEIGHT_M)
+                              for j, v in enumerate(o)))
         offsets = tuple(rows)
     elif shape == "custom":
         raise MissionError("is required with shape: custom", sec.path("offsets_m"))
-    sep = sec.number("min_separation_m", 50.0, gt=0)
-    cycle = sec.number("cycle_s", 5.0, gt=0)
+    sep = sec.number("min_separation_m", 50.0, gt=0, le=MAX_HEIGHT_M)
+    cycle = sec.number("cycle_s", 5.0, gt=0, le=3600)
     window = sec.number("window_m", None, gt=0)
     sec.done()
     return FormationConfig(shape=shape, spacing_m=spacing, offsets_m=offsets, min_separation_m=sep,
@@ -455,12 +524,27 @@ def parse_mission(data: Any, base: Path, source: Path | None = None) -> Mission:
     smoothing = _smoothing(top.section("smoothing"))
     formation = _formation(top.section("formation"))
     output = _output(top.section("output"), base, name)
+    airspace = _airspace(top.section("airspace"))
     top.done()
     m = Mission(name=name, seed=seed, terrain=terrain, probability=probability, area=area,
                 coverage=coverage, flight=flight, smoothing=smoothing, formation=formation,
-                output=output, source=source)
+                output=output, airspace=airspace, source=source)
     _check_shape_separation(m)
+    _check_ceiling(m)
     return m
+
+
+def _check_ceiling(m: Mission) -> None:
+    """The flight height plus the formation's vertical offsets must fit under the ceiling."""
+    c = m.airspace.ceiling_agl_m
+    if c is None:
+        return
+    ups = [o[2] for o in m.offsets]
+    top = m.flight.height_agl_m + max([0.0, *ups])
+    if top > c:
+        raise MissionError(f"flight.height_agl_m ({m.flight.height_agl_m:g}) plus the formation's "
+                           f"highest offset ({max([0.0, *ups]):g}) is {top:g} m, above the ceiling "
+                           f"({c:g} m)", "airspace.ceiling_agl_m")
 
 
 def _check_shape_separation(m: Mission) -> None:
