@@ -1,8 +1,9 @@
 """Terrain: the only module that opens rasters (rasterio).
 
 A DEM in any CRS is reprojected once onto the metric planning grid (see :mod:`fm2plan.model` for
-the ``[ix, iy]`` array convention). :class:`Terrain` gives heights at metric points by bilinear
-interpolation and converts metric x/y to lon/lat and back.
+the ``[ix, iy]`` array convention), its heights converted to metres and raised to the sea surface.
+:class:`Terrain` gives heights of that surface at metric points by bilinear interpolation and
+converts metric x/y to lon/lat and back.
 """
 
 from __future__ import annotations
@@ -21,24 +22,37 @@ from .model import Grid
 
 @dataclass(frozen=True)
 class Terrain:
-    """Ground heights on the planning grid.
+    """Surface heights on the planning grid.
 
     Parameters
     ----------
     grid : Grid
         The metric planning grid.
     height : ndarray, shape (nx, ny), float64
-        Ground altitude at cell centres, metres, in the DEM's vertical datum.
+        Altitude of the **surface** at cell centres, metres, in the DEM's vertical datum: the
+        ground, or the sea surface where the ground (seabed) lies below ``sea_level_m``. Every
+        height above ground (lift, tube, formation, ``agl_m``) is measured over it.
     vertical_datum : str
         What the altitudes are relative to (``"EGM96 geoid (DEM's datum)"``, ``"mean sea level"``).
     source : Path or None
         The DEM file, or None for a flat surface.
+    sea_level_m : float or None
+        Sea level the surface was raised to, metres in the DEM's vertical datum; None: the DEM
+        itself (inland depressions below sea level are kept).
+    sea_cells : int
+        Number of planning-grid cells raised to the sea surface.
+    vertical_unit : str
+        Unit of the file's heights before conversion to metres (``"metre"``, ``"foot"``,
+        ``"US survey foot"``, ...).
     """
 
     grid: Grid
     height: np.ndarray
     vertical_datum: str = "DEM vertical datum"
     source: Path | None = None
+    sea_level_m: float | None = None
+    sea_cells: int = 0
+    vertical_unit: str = "metre"
 
     @property
     def crs(self) -> str:
@@ -80,12 +94,53 @@ class Terrain:
 
     @classmethod
     def from_array(cls, height: np.ndarray, grid: Grid, *, vertical_datum: str = "synthetic",
-                   source: Path | None = None) -> "Terrain":
-        """Wrap an (nx, ny) height array already on ``grid`` (tests, synthetic terrain)."""
+                   source: Path | None = None, sea_level_m: float | None = None) -> "Terrain":
+        """Wrap an (nx, ny) height array already on ``grid`` (tests, synthetic terrain).
+
+        Parameters
+        ----------
+        height : array_like, shape (nx, ny), float, metres
+            Ground (or seabed) altitude at cell centres, ``[ix, iy]``.
+        grid : Grid
+        vertical_datum : str
+        source : Path, optional
+        sea_level_m : float, optional
+            Raise the surface to this sea level, metres, as :func:`load_terrain` does; None
+            (the default) keeps ``height`` as given.
+        """
         h = np.ascontiguousarray(height, dtype=np.float64)
         if h.shape != grid.shape:
             raise ValueError(f"height shape {h.shape} != grid shape {grid.shape}")
-        return cls(grid=grid, height=h, vertical_datum=vertical_datum, source=source)
+        h, n = sea_surface(h, sea_level_m)
+        return cls(grid=grid, height=h, vertical_datum=vertical_datum, source=source,
+                   sea_level_m=None if sea_level_m is None else float(sea_level_m), sea_cells=n)
+
+
+def sea_surface(height: np.ndarray, sea_level_m: float | None) -> tuple[np.ndarray, int]:
+    """The surface ``max(height, sea_level_m)`` and the number of cells raised to the sea.
+
+    Parameters
+    ----------
+    height : ndarray, any shape, float64, metres
+        Ground (seabed) altitudes.
+    sea_level_m : float or None, metres
+        In the same vertical datum as ``height``; None returns ``height`` unchanged.
+
+    Returns
+    -------
+    surface : ndarray, the shape of ``height``, float64, metres
+        A new array when any cell was raised, else ``height`` itself.
+    raised : int
+        Cells strictly below ``sea_level_m`` (a flat sea at the sea level raises none).
+    """
+    if sea_level_m is None:
+        return height, 0
+    sea = float(sea_level_m)
+    if not math.isfinite(sea):
+        raise ValueError(f"sea_level_m must be finite (got {sea_level_m!r})")
+    below = height < sea
+    n = int(np.count_nonzero(below))
+    return (np.where(below, sea, height) if n else height), n
 
 
 # ---------------------------------------------------------------------------------------------
@@ -110,6 +165,23 @@ def _check_grid_size(nx: int, ny: int, cell: float, where: str) -> None:
                          f"{MAX_GRID_CELLS:,} cells; raise terrain.cell_m", where)
 
 _METRES = ("metre", "meter", "m", "metres", "meters")
+
+#: Vertical units a DEM's heights may be in: spelling (lower case, without spaces, ``_``, ``-``,
+#: ``.`` and brackets) -> (name, metres per unit). An empty unit means metres.
+_HEIGHT_UNITS: dict[str, tuple[str, float]] = {}
+for _name, _factor, _spellings in (
+        ("metre", 1.0, ("", "m", "metre", "meter", "metres", "meters")),
+        ("foot", 0.3048, ("ft", "foot", "feet", "internationalfoot", "internationalfeet",
+                          "intlfoot", "intlfeet", "footinternational", "ftintl", "intlft")),
+        ("US survey foot", 1200.0 / 3937.0,
+         ("ussurveyfoot", "ussurveyfeet", "surveyfoot", "surveyfeet", "usfoot", "usfeet",
+          "ftus", "usft", "footus", "feetus", "footussurvey", "ussurveyft")),
+        ("decimetre", 0.1, ("dm", "decimetre", "decimeter", "decimetres", "decimeters")),
+        ("centimetre", 0.01, ("cm", "centimetre", "centimeter", "centimetres", "centimeters")),
+        ("millimetre", 0.001, ("mm", "millimetre", "millimeter", "millimetres", "millimeters"))):
+    for _s in _spellings:
+        _HEIGHT_UNITS[_s] = (_name, _factor)
+del _name, _factor, _spellings, _s
 _DENSIFY = 64          # points per edge when a raster footprint is transformed to another CRS
 
 
@@ -157,14 +229,16 @@ def load_terrain(cfg, *, extent_lonlat=None) -> Terrain:
     Returns
     -------
     Terrain
-        ``height`` is (nx, ny) float64, metres, indexed ``[ix, iy]`` (x east, y north), cell
-        ``(ix, iy)`` centred at ``(x0 + ix*cell, y0 + iy*cell)``.
+        ``height`` is the surface, (nx, ny) float64, metres, indexed ``[ix, iy]`` (x east,
+        y north), cell ``(ix, iy)`` centred at ``(x0 + ix*cell, y0 + iy*cell)``;
+        ``sea_level_m``, ``sea_cells`` and ``vertical_unit`` say how it was made.
 
     Raises
     ------
     InputError
-        The DEM is missing or unreadable, has no CRS, does not overlap the mission area, or the
-        area touches a nodata hole larger than :data:`MAX_HOLE_CELLS` cells.
+        The DEM is missing or unreadable, has no CRS, its heights are in an unknown unit, it
+        does not overlap the mission area, or the area touches a nodata hole larger than
+        :data:`MAX_HOLE_CELLS` cells.
 
     Notes
     -----
@@ -183,6 +257,17 @@ def load_terrain(cfg, *, extent_lonlat=None) -> Terrain:
        Laplace equation (each hole cell = mean of its 4-neighbours) solved with the valid cells
        as boundary values, which reproduces planes exactly and is smooth elsewhere.
     5. Rows of a north-up raster run south; the result is flipped to ``[ix, iy]``.
+    6. Vertical unit (:func:`dem_vertical_unit`): the band's unit type, else the unit of the
+       vertical part of a compound CRS, else metres. Feet (0.3048 m) and US survey feet
+       (1200/3937 m) (also dm, cm, mm) are converted to metres when the band is read; a
+       vertical CRS unit of another name is converted by the factor its WKT gives; any other
+       band unit raises InputError.
+    7. Surface: after hole filling, heights below ``cfg.sea_level_m`` (metres, in the DEM's
+       vertical datum; default 0) are raised to it, so that a coastal DEM holding bathymetry
+       gives the sea surface, not the seabed (:func:`sea_surface`). ``sea_level_m: None`` keeps
+       the DEM as it is (inland depressions below sea level, e.g. the Dead Sea). Over
+       ellipsoidal heights the sea is at the local geoid height, not at 0: set it. A flat
+       surface below the sea level is raised the same way.
     """
     if cfg.flat is not None:
         return _flat_terrain(cfg, extent_lonlat)
@@ -200,7 +285,11 @@ def load_terrain(cfg, *, extent_lonlat=None) -> Terrain:
         plan["area"] = _extent_in(extent_lonlat, plan["crs"], float(cfg.margin_m))
         return _window(plan["area"], plan["crs"], transform, shape, crs, path)
 
-    arr, transform, src_crs = _read_band(path, what="DEM", window_for=window_for)
+    arr, transform, src_crs, band_unit = _read_band(path, what="DEM", window_for=window_for)
+    unit, factor, found = _vertical_unit(band_unit, src_crs, path)
+    if factor != 1.0:
+        log.info("%s: heights in %s (%s), converted to metres", path.name, unit, found)
+        arr = arr * factor
     dst_crs = plan["crs"]
     arr = np.where(np.isfinite(arr), arr, np.nan)
     if np.isnan(arr).all():
@@ -247,7 +336,92 @@ def load_terrain(cfg, *, extent_lonlat=None) -> Terrain:
     height = _fill_holes(height, grid, area, path)
     log.info("terrain %s: %dx%d cells of %g m in %s, heights %.0f..%.0f m", path.name, nx, ny,
              cell, dst_crs, float(height.min()), float(height.max()))
-    return Terrain(grid=grid, height=height, vertical_datum=_vertical_datum(src_crs), source=path)
+    height, raised = _surface(height, cfg.sea_level_m, path.name)
+    return Terrain(grid=grid, height=height, vertical_datum=_vertical_datum(src_crs), source=path,
+                   sea_level_m=_sea(cfg), sea_cells=raised, vertical_unit=unit)
+
+
+def dem_vertical_unit(path) -> str:
+    """The unit a DEM's heights are stored in, from its header only (no band is read).
+
+    Parameters
+    ----------
+    path : str or Path
+        The DEM (GeoTIFF or any raster GDAL opens).
+
+    Returns
+    -------
+    str
+        ``"metre"``, ``"foot"``, ``"US survey foot"``, ``"decimetre"``, ``"centimetre"`` or
+        ``"millimetre"`` (or the name a compound CRS gives a unit with its own factor).
+
+    Raises
+    ------
+    InputError
+        The file is missing or unreadable, or its unit is unknown (file and unit named).
+
+    Notes
+    -----
+    The band's unit type (GDAL ``GetUnitType``; GDAL reports a GeoTIFF's vertical CRS unit
+    there too) comes first; when it is empty, the vertical part of a compound CRS (its WKT
+    ``UNIT``/``LENGTHUNIT``); when there is neither, metres.
+    """
+    path = Path(path)
+    with _open(path, "DEM") as src:
+        band_unit = src.units[0] if src.units else None
+        return _vertical_unit(band_unit, src.crs, path)[0]
+
+
+def _surface(height: np.ndarray, sea_level_m, name: str) -> tuple[np.ndarray, int]:
+    height, raised = sea_surface(height, sea_level_m)
+    if sea_level_m is not None:
+        log.info("%s: %d of %d planning cells raised to the sea surface (%g m)", name, raised,
+                 height.size, float(sea_level_m))
+    return height, raised
+
+
+def _sea(cfg) -> float | None:
+    return None if cfg.sea_level_m is None else float(cfg.sea_level_m)
+
+
+def _vertical_unit(band_unit, crs, path: Path) -> tuple[str, float, str]:
+    """(unit name, metres per unit, where it was found) of a DEM's heights, or InputError."""
+    import re
+
+    band_unit = (band_unit or "").strip()
+    if band_unit:
+        known = _HEIGHT_UNITS.get(_unit_key(band_unit))
+        if known is None:
+            raise InputError(f"DEM heights are in unknown unit {band_unit!r} (expected metres, "
+                             f"feet or US survey feet)", str(path))
+        return known[0], known[1], f"band unit {band_unit!r}"
+    wkt = crs.to_wkt() if crs is not None else ""
+    cut = re.search(r"VERT(?:CRS|ICALCRS|_CS)\[", wkt)
+    if cut:
+        m = re.search(r'(?:LENGTHUNIT|UNIT)\["([^"]*)"(?:\s*,\s*([-+0-9.eE]+))?',
+                      wkt[cut.end():])
+        if m and m.group(1).strip():
+            name = m.group(1).strip()
+            known = _HEIGHT_UNITS.get(_unit_key(name))
+            if known is not None:
+                return known[0], known[1], f"vertical CRS unit {name!r}"
+            # the CRS defines its unit by its factor: that is not an unknown unit
+            try:
+                factor = float(m.group(2)) if m.group(2) else math.nan
+            except ValueError:
+                factor = math.nan
+            if math.isfinite(factor) and factor > 0:
+                return name, factor, f"vertical CRS unit {name!r}"
+            raise InputError(f"DEM heights are in unknown unit {name!r} (vertical CRS)",
+                             str(path))
+    return "metre", 1.0, "no unit given: metres"
+
+
+def _unit_key(unit: str) -> str:
+    """``"US survey foot"``, ``"us-ft"``, ``"foot_us"`` -> ``"ussurveyfoot"``, ``"usft"``, ..."""
+    import re
+
+    return re.sub(r"[\s_\-.()]", "", unit.lower())
 
 
 def read_probability_raster(path, grid) -> np.ndarray:
@@ -269,11 +443,13 @@ def read_probability_raster(path, grid) -> np.ndarray:
     Raises
     ------
     InputError
-        Missing or unreadable file, no CRS, no overlap with the grid, or no positive mass on it.
+        Missing or unreadable file, no CRS, a negative value, no overlap with the grid, or no
+        positive mass on it.
 
     Notes
     -----
-    1. Nodata, NaN and negative values become 0.
+    1. Nodata and NaN become 0; a negative value (other than nodata) is an error: a probability
+       cannot be negative, and clipping it silently would hide a wrong file or nodata value.
     2. Values are taken as probability *per source pixel*. For a geographic raster, pixel area
        shrinks with cos(latitude), so values are divided by cos(latitude) first to get a
        quantity proportional to density.
@@ -283,7 +459,11 @@ def read_probability_raster(path, grid) -> np.ndarray:
        logged when it is over 1%).
     """
     path = Path(path)
-    arr, transform, src_crs = _read_band(path, what="probability raster")
+    arr, transform, src_crs, _ = _read_band(path, what="probability raster")
+    valid = arr[~np.isnan(arr)]
+    if valid.size and valid.min() < 0:
+        raise InputError(f"probability raster has negative values (min {float(valid.min()):g})",
+                         str(path))
     arr = np.where(np.isfinite(arr) & (arr > 0), arr, 0.0)
     if not (arr > 0).any():
         raise InputError("probability raster has no positive value", str(path))
@@ -428,7 +608,7 @@ def _open(path: Path, what: str):
 
 
 def _read_band(path: Path, *, what: str, window_for=None):
-    """Band 1 as float64 (row, col) with nodata as NaN, its transform and CRS.
+    """Band 1 as float64 (row, col) with nodata as NaN, its transform, CRS and unit type.
 
     ``window_for(transform, (rows, cols), crs)`` may return a rasterio Window to read only part.
     """
@@ -447,7 +627,7 @@ def _read_band(path: Path, *, what: str, window_for=None):
             raise InputError(f"cannot read {what}: {str(e).splitlines()[0]}", str(path)) from None
         arr = np.ma.filled(band.astype(np.float64), np.nan)
         transform = src.transform if window is None else src.window_transform(window)
-        return arr, transform, src.crs
+        return arr, transform, src.crs, (src.units[0] if src.units else None)
 
 
 def _window(area, area_crs, transform, shape, src_crs, path: Path):
@@ -747,8 +927,9 @@ def _flat_terrain(cfg, extent_lonlat) -> Terrain:
     if nx * ny > 4_000_000:
         log.warning("flat grid of %dx%d cells is large; consider a larger terrain.cell_m", nx, ny)
     height = np.full(grid.shape, float(cfg.flat), dtype=np.float64)
+    height, raised = _surface(height, cfg.sea_level_m, "flat surface")
     return Terrain(grid=grid, height=height, vertical_datum="mean sea level (flat surface)",
-                   source=None)
+                   source=None, sea_level_m=_sea(cfg), sea_cells=raised)
 
 
 def _read_sample_table(path: Path):

@@ -89,8 +89,9 @@ def test_orientation_with_an_asymmetric_dem(write_tif):
     t = from_origin(X0, Y0 + 40 * 10.0, 10.0, 10.0)    # 40 rows x 50 cols of 10 m
     a = np.full((40, 50), 100.0, np.float32)
     a[5, 40] = 900.0      # row 5 from the top (north), column 40 from the west (east)
-    a[33, 4] = -50.0      # south-west
-    ter = load_terrain(TerrainConfig(dem=write_tif("asym.tif", a, UTM19, t), cell_m=10.0))
+    a[33, 4] = -50.0      # south-west (kept: no sea surface)
+    ter = load_terrain(TerrainConfig(dem=write_tif("asym.tif", a, UTM19, t), cell_m=10.0,
+                                     sea_level_m=None))
     i, j = np.unravel_index(np.argmax(ter.height), ter.height.shape)
     assert (i, j) == (40, 40 - 1 - 5)
     i, j = np.unravel_index(np.argmin(ter.height), ter.height.shape)
@@ -302,20 +303,26 @@ def test_probability_raster_scale_is_irrelevant_and_downsampling_averages(write_
     assert abs((b * yy).sum() - mu[1]) < 0.1 * coarse.cell
 
 
-def test_probability_raster_nodata_and_negatives_are_zero(write_tif):
+def test_probability_raster_nodata_is_zero_and_negatives_are_an_error(write_tif):
     t = from_origin(X0 - 3000.0, Y0 + 2400.0, 60.0, 60.0)
     x, y = pixel_centres(t, (80, 100))
     base = np.exp(-0.5 * (((x - X0) / 600) ** 2 + ((y - Y0) / 600) ** 2)).astype(np.float32)
     dirty = base.copy()
-    dirty[:10, :] = -5.0                         # negative values in the north
-    dirty[-10:, -10:] = 1e6                      # declared nodata in the south-east
+    dirty[:10, :] = np.nan                       # NaN in the north
+    dirty[-10:, -10:] = -1.0                     # declared nodata (negative) in the south-east
     g = _utm_grid()
     clean = read_probability_raster(write_tif("clean.tif", base * (np.arange(80)[:, None] >= 10)
                                               * ~((np.arange(80)[:, None] >= 70)
                                                   & (np.arange(100)[None, :] >= 90)),
                                               UTM19, t), g)
-    got = read_probability_raster(write_tif("dirty.tif", dirty, UTM19, t, nodata=1e6), g)
+    got = read_probability_raster(write_tif("dirty.tif", dirty, UTM19, t, nodata=-1.0), g)
     np.testing.assert_allclose(got, clean, atol=1e-12)
+    # a negative value that is not nodata is refused, not clipped
+    bad = base.copy()
+    bad[40, 50] = -0.3
+    path = write_tif("negative.tif", bad, UTM19, t, nodata=-1.0)
+    with pytest.raises(InputError, match=r"negative values \(min -0\.3\) \(.*negative\.tif\)"):
+        read_probability_raster(path, g)
 
 
 def test_probability_raster_errors(write_tif, tmp_path):

@@ -66,6 +66,16 @@ def validate(
     src = m.terrain.dem if m.terrain.dem is not None else f"flat {m.terrain.flat:g} m"
     typer.echo(f"mission {m.name}: ok")
     typer.echo(f"  terrain: {src}, cell {m.terrain.cell_m:g} m, z cell {m.terrain.cell_z_m:g} m")
+    if m.terrain.dem is not None:
+        from ..terrain import dem_vertical_unit
+
+        unit = dem_vertical_unit(m.terrain.dem)        # the header only: no band is read
+        unit = "metres" if unit == "metre" else f"{unit} (converted to metres)"
+    else:
+        unit = "metres (flat)"
+    sea = m.terrain.sea_level_m
+    sea = "off" if sea is None else f"{sea:g} m"
+    typer.echo(f"  heights: {unit}, sea level {sea}")
     typer.echo(f"  lane: {m.lane_m:.1f} m, flight {m.flight.height_agl_m:g} m AGL")
     typer.echo(f"  formation: {m.formation.shape} ({len(m.offsets)} followers)")
     typer.echo(f"  output: {m.output.dir}")
