@@ -17,7 +17,7 @@ import numpy as np
 
 from .model import Grid, Track
 
-__all__ = ["max_climb_deg", "max_turn_deg_per_m", "min_pairwise_distance", "path_length",
+__all__ = ["arc_length", "points_at", "envelope_metrics", "max_climb_deg", "max_turn_deg_per_m", "min_pairwise_distance", "path_length",
            "resample", "swath_coverage", "swath_mask", "turn_rate_deg_per_m"]
 
 
@@ -43,6 +43,43 @@ def path_length(xyz) -> float:
     if len(p) < 2:
         return 0.0
     return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+
+
+def arc_length(xyz) -> np.ndarray:
+    """Cumulative arc length at every vertex of a polyline.
+
+    Parameters
+    ----------
+    xyz : array_like, shape (n, d), float, metres
+
+    Returns
+    -------
+    ndarray, shape (n,), float64, metres, starting at 0.
+    """
+    p = np.asarray(xyz, dtype=np.float64)
+    if len(p) == 0:
+        return np.zeros(0)
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+
+
+def points_at(xyz, s_query, s=None) -> np.ndarray:
+    """Points at given arc lengths along a polyline (linear between vertices, clamped at the ends).
+
+    Parameters
+    ----------
+    xyz : array_like, shape (n, d), float, metres
+    s_query : array_like, shape (m,), metres
+    s : array_like, shape (n,), optional
+        The polyline's :func:`arc_length` when already known.
+
+    Returns
+    -------
+    ndarray, shape (m, d), float64.
+    """
+    p = np.asarray(xyz, dtype=np.float64)
+    s = arc_length(p) if s is None else np.asarray(s, dtype=np.float64)
+    q = np.asarray(s_query, dtype=np.float64)
+    return np.stack([np.interp(q, s, p[:, k]) for k in range(p.shape[1])], axis=1)
 
 
 def ring_signed_area(ring) -> float:
@@ -84,10 +121,9 @@ def resample(xyz, step_m: float) -> np.ndarray:
     p = p[keep]
     if len(p) < 2:
         return p.copy()
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+    s = arc_length(p)
     n = max(int(math.ceil(s[-1] / step_m - 1e-9)), 1)
-    t = np.linspace(0.0, s[-1], n + 1)
-    return np.stack([np.interp(t, s, p[:, k]) for k in range(p.shape[1])], axis=1)
+    return points_at(p, np.linspace(0.0, s[-1], n + 1), s)
 
 
 def turn_rate_deg_per_m(xyz, resample_m: float) -> np.ndarray:
@@ -147,6 +183,52 @@ def max_climb_deg(xyz) -> float:
     if not ok.any():
         return 0.0
     return float(np.degrees(np.arctan2(vert[ok], horiz[ok])).max())
+
+
+def envelope_metrics(t, xyz) -> dict:
+    """What a timed track asks of its vehicle, measured between consecutive samples.
+
+    Parameters
+    ----------
+    t : array_like, shape (n,), seconds, strictly increasing
+    xyz : array_like, shape (n, 3), metres
+
+    Returns
+    -------
+    dict
+        ``max_speed_mps`` (3D), ``max_climb_mps``, ``max_descent_mps`` (vertical rates of the
+        segments), ``min_horizontal_speed_mps``, ``accel_p99_mps2`` and ``accel_max_mps2``
+        (``|v_{k+1} - v_k|`` over the time between the segments' mid-points), ``max_curvature_per_m``
+        and ``min_turn_radius_m`` (horizontal: heading change over the mean horizontal step, where
+        the UAV moves at least 1 cm). Values are None for fewer than 3 samples.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    p = _points(xyz)
+    out = dict.fromkeys(("max_speed_mps", "max_climb_mps", "max_descent_mps",
+                         "min_horizontal_speed_mps", "accel_p99_mps2", "accel_max_mps2",
+                         "max_curvature_per_m", "min_turn_radius_m"))
+    if len(t) < 3:
+        return out
+    dt = np.diff(t)
+    v = np.diff(p, axis=0) / dt[:, None]
+    speed = np.linalg.norm(v, axis=1)
+    vh = np.hypot(v[:, 0], v[:, 1])
+    tm = 0.5 * (t[1:] + t[:-1])
+    acc = np.linalg.norm(np.diff(v, axis=0), axis=1) / np.diff(tm)
+    out.update(max_speed_mps=float(speed.max()), max_climb_mps=float(max(v[:, 2].max(), 0.0)),
+               max_descent_mps=float(max(-v[:, 2].min(), 0.0)),
+               min_horizontal_speed_mps=float(vh.min()),
+               accel_p99_mps2=float(np.percentile(acc, 99)), accel_max_mps2=float(acc.max()))
+    step = np.hypot(np.diff(p[:, 0]), np.diff(p[:, 1]))
+    moving = (step[1:] > 0.01) & (step[:-1] > 0.01)
+    if moving.any():
+        psi = np.arctan2(np.diff(p[:, 1]), np.diff(p[:, 0]))
+        dpsi = np.abs((np.diff(psi) + np.pi) % (2.0 * np.pi) - np.pi)[moving]
+        ds = 0.5 * (step[1:] + step[:-1])[moving]
+        curv = dpsi / ds
+        out["max_curvature_per_m"] = float(curv.max())
+        out["min_turn_radius_m"] = float(1.0 / curv.max()) if curv.max() > 0 else math.inf
+    return out
 
 
 def _on_times(track: Track, t: np.ndarray) -> np.ndarray:

@@ -235,11 +235,14 @@ class Track:
     xyz : ndarray, shape (n, 3), float64
         Metric position, metres (z: altitude in the DEM's datum).
     agl : ndarray, shape (n,), float64
-        Height above ground, metres.
+        Height above the surface (max of the DEM and the sea), metres.
     rel_speed : ndarray, shape (n,), float64
-        Recommended relative speed (W at the UAV), 0..1.
+        Recommended relative speed (the gray level W at the UAV, paper Fig. 21), 0..1.
     speed_mps : ndarray, shape (n,), float64
-        ``rel_speed * flight.max_speed_mps``.
+        Planned 3D speed of the segment that starts at each sample (the last sample repeats the
+        last segment's), m/s.
+    vz_mps : ndarray, shape (n,), float64
+        Planned vertical rate of the same segment, m/s (positive up).
     """
 
     uav: str
@@ -248,11 +251,17 @@ class Track:
     agl: np.ndarray
     rel_speed: np.ndarray
     speed_mps: np.ndarray
+    vz_mps: np.ndarray
 
 
 @dataclass(frozen=True)
 class Formation:
-    """All UAVs' tracks, on a common time base."""
+    """All UAVs' tracks, on a common time base.
+
+    ``slot_error_m`` maps each follower to its distance from its (deformed) slot at every sample,
+    metres (the formation-keeping error).
+    """
 
     tracks: list[Track]
     min_separation_m: float = float("nan")
+    slot_error_m: dict[str, np.ndarray] = field(default_factory=dict)

@@ -188,7 +188,7 @@ def formation_stage(mission: Mission, inputs: Inputs, leader: Path3D,
 
     f, fo = mission.flight, mission.formation
     return formation(leader, inputs.terrain, offsets=mission.offsets,
-                     max_speed_mps=f.max_speed_mps, min_separation_m=fo.min_separation_m,
+                     envelope=mission.envelope, min_separation_m=fo.min_separation_m,
                      min_agl_m=f.min_agl_m, height_agl_m=f.height_agl_m, cycle_s=fo.cycle_s,
                      window_m=fo.window_m, cell_z_m=mission.terrain.cell_z_m,
                      saturation_m=mission.smoothing.saturation_m, progress=progress)

@@ -33,6 +33,7 @@ MAV_CMD_NAV_WAYPOINT = 16
 MAV_FRAME_GLOBAL = 0             # global WGS 84 lat/lon, altitude above mean sea level
 QGC_ALTITUDE_MODE_ABSOLUTE = 2   # QGroundControlQmlGlobal::AltitudeModeAbsolute (MAV_FRAME_GLOBAL)
 MAV_AUTOPILOT_PX4 = 12
+MAV_TYPE_FIXED_WING = 1
 MAV_TYPE_QUADROTOR = 2
 _FRAME_NOTE = ("altitudes are absolute: MAV_FRAME_GLOBAL (frame 0), metres above mean sea level "
                "in the DEM's vertical datum")

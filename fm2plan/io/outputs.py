@@ -119,8 +119,12 @@ def _render(mission: Mission, result, stage: Path) -> None:
         if "csv" in fm:
             put(f"{tr.uav}.csv", tables.track_csv(tr, terrain))
         if "plan" in fm:
-            plan = flightplans.qgc_plan(tr, terrain, indices=idx, name=mission.name,
-                                        cruise_speed_mps=mission.flight.max_speed_mps)
+            env = mission.envelope
+            plan = flightplans.qgc_plan(
+                tr, terrain, indices=idx, name=mission.name,
+                cruise_speed_mps=env.cruise_speed_mps,
+                vehicle_type=(flightplans.MAV_TYPE_FIXED_WING if env.fixed_wing
+                              else flightplans.MAV_TYPE_QUADROTOR))
             put(f"{tr.uav}.plan", geojson.dumps(plan, indent=2))
         if "waypoints" in fm:
             put(f"{tr.uav}.waypoints", flightplans.qgc_wpl(tr, terrain, indices=idx))
@@ -137,11 +141,12 @@ def _render(mission: Mission, result, stage: Path) -> None:
                            min_agl_m=mission.flight.min_agl_m, title=title)
         plots.plot_distances(stage / "distances.png", form,
                              min_separation_m=mission.formation.min_separation_m, title=title)
-        plots.plot_speeds(stage / "speeds.png", form, title=title)
+        plots.plot_speeds(stage / "speeds.png", form, envelope=mission.envelope, title=title)
     rep = report.mission_report(
         crs=terrain.grid.crs, grid=terrain.grid, nz=result.leader.nz, formation=form,
         leader=result.leader, zigzag=result.zigzag, zones=result.zones, prob=result.prob,
         swath_m=mission.lane_m, timings_s=result.timings_s, min_agl_m=mission.flight.min_agl_m,
         min_separation_m=mission.formation.min_separation_m, terrain=terrain,
-        waypoints={u: int(len(t.indices)) for u, t in thin.items()}, name=mission.name)
+        waypoints={u: int(len(t.indices)) for u, t in thin.items()}, name=mission.name,
+        envelope=mission.envelope)
     put("report.json", geojson.dumps(rep, indent=2))

@@ -236,7 +236,7 @@ def plot_distances(path_png: str | os.PathLike, formation: Formation, *,
         for a in range(len(tracks)):
             for b in range(a + 1, len(tracks)):
                 d = np.linalg.norm(pos[a] - pos[b], axis=1)
-                ax.plot(t, d, color=_COLORS[c % len(_COLORS)], lw=1.0,
+                ax.plot(*_minmax(t, d), color=_COLORS[c % len(_COLORS)], lw=1.0,
                         label=f"{tracks[a].uav} – {tracks[b].uav}")
                 c += 1
     if min_separation_m is not None:
@@ -251,21 +251,58 @@ def plot_distances(path_png: str | os.PathLike, formation: Formation, *,
     _save(fig, path_png, overwrite)
 
 
-def plot_speeds(path_png: str | os.PathLike, formation: Formation, *, title: str = "",
-                overwrite: bool = False) -> None:
-    """Relative speed (FM² velocity, 0..1) and real speed (m/s) per UAV over time (Figs 21–22)."""
-    fig = _figure((9.0, 6.0))
-    ax1 = fig.add_subplot(2, 1, 1)
-    ax2 = fig.add_subplot(2, 1, 2, sharex=ax1)
+def _minmax(t: np.ndarray, y: np.ndarray, bins: int = 1500) -> tuple[np.ndarray, np.ndarray]:
+    """A long series decimated for a line plot: each bin's minimum then maximum, in time order.
+
+    Extremes survive (a spike or a close pass is still drawn) while a plot of a 200,000-sample
+    track draws about ``2 * bins`` points.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    n = len(t)
+    if n <= 2 * bins:
+        return t, y
+    edges = np.linspace(0, n, bins + 1).astype(int)
+    lo = np.minimum.reduceat(y, edges[:-1])
+    hi = np.maximum.reduceat(y, edges[:-1])
+    tt = t[(edges[:-1] + edges[1:]) // 2]
+    return np.repeat(tt, 2), np.column_stack([lo, hi]).ravel()
+
+
+def plot_speeds(path_png: str | os.PathLike, formation: Formation, *, envelope=None,
+                title: str = "", overwrite: bool = False) -> None:
+    """Per UAV over time: relative speed (FM² gray level, Fig. 21), planned speed with its limits
+    and vertical rate with the climb and descent limits."""
+    fig = _figure((9.0, 8.0))
+    ax1 = fig.add_subplot(3, 1, 1)
+    ax2 = fig.add_subplot(3, 1, 2, sharex=ax1)
+    ax3 = fig.add_subplot(3, 1, 3, sharex=ax1)
     for k, tr in enumerate(formation.tracks):
         col = _COLORS[k % len(_COLORS)]
-        ax1.plot(tr.t, tr.rel_speed, color=col, lw=0.9, label=tr.uav)
-        ax2.plot(tr.t, tr.speed_mps, color=col, lw=0.9, label=tr.uav)
+        ax1.plot(*_minmax(tr.t, tr.rel_speed), color=col, lw=0.8, label=tr.uav)
+        ax2.plot(*_minmax(tr.t, tr.speed_mps), color=col, lw=0.8, label=tr.uav)
+        ax3.plot(*_minmax(tr.t, tr.vz_mps), color=col, lw=0.8, label=tr.uav)
+    if envelope is not None:
+        ax2.axhline(envelope.max_speed_mps, color="k", ls="--", lw=1.0,
+                    label=f"max {envelope.max_speed_mps:g} m/s")
+        if envelope.cruise_speed_mps < envelope.max_speed_mps:
+            ax2.axhline(envelope.cruise_speed_mps, color="0.4", ls=":", lw=1.0,
+                        label=f"cruise {envelope.cruise_speed_mps:g} m/s")
+        if envelope.fixed_wing:
+            ax2.axhline(envelope.min_speed_mps, color="k", ls="-.", lw=1.0,
+                        label=f"min {envelope.min_speed_mps:g} m/s")
+        ax3.axhline(envelope.max_climb_mps, color="k", ls="--", lw=1.0,
+                    label=f"climb {envelope.max_climb_mps:g} m/s")
+        ax3.axhline(-envelope.max_descent_mps, color="k", ls="-.", lw=1.0,
+                    label=f"descent {envelope.max_descent_mps:g} m/s")
     ax1.set_ylabel("relative speed")
     ax1.set_ylim(0.0, 1.05)
-    ax2.set_ylabel("speed (m/s)")
-    ax2.set_xlabel("time (s)")
-    ax1.set_title(title or "relative and real speeds")
-    if ax1.get_legend_handles_labels()[0]:
-        ax1.legend(loc="lower right", fontsize=8)
+    ax2.set_ylabel("planned speed (m/s)")
+    ax2.set_ylim(bottom=0.0)
+    ax3.set_ylabel("vertical rate (m/s)")
+    ax3.set_xlabel("time (s)")
+    ax1.set_title(title or "relative speed, planned speed and vertical rate")
+    for ax in (ax1, ax2, ax3):
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(loc="lower right", fontsize=7, ncol=2)
     _save(fig, path_png, overwrite)

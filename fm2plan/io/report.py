@@ -7,12 +7,19 @@ Keys
 ----
 ``name``, ``crs`` (the planning CRS: x_m/y_m of the CSVs), ``altitude_datum``;
 ``grid``: ``nx``, ``ny``, ``nz``, ``cells`` (= nx·ny·max(nz, 1)), ``cell_m``, ``x0``, ``y0``;
+``terrain``: ``vertical_unit`` (of the DEM file; heights are converted to metres),
+``sea_level_m`` (null: off) and ``sea_cells`` (planning cells raised to the sea surface);
+``envelope``: the vehicle limits the plan was made for (:class:`fm2plan.envelope.Envelope`);
 ``uavs``: per UAV ``length_m``, ``duration_s``, ``min_agl_m``, ``max_agl_m``,
-``max_turn_deg_per_m``, ``max_climb_deg``, ``mean_speed_mps``, ``waypoints`` (if given);
+``max_turn_deg_per_m``, ``max_climb_deg``, ``mean_speed_mps``, the envelope it uses
+(:func:`fm2plan.metrics.envelope_metrics`: ``max_speed_mps``, ``max_climb_mps``,
+``max_descent_mps``, ``accel_p99_mps2``, ``accel_max_mps2``, ``min_turn_radius_m``,
+``max_curvature_per_m``, ...), for followers ``slot_error_rms_m`` and ``slot_error_max_m``
+(distance to the deformed slot), ``waypoints`` (if given);
 ``coverage``: ``swath_m``, ``poa_area``, ``pod``, ``pos`` (leader ground track), ``zigzag``
 (the same for the raw zigzag), ``formation`` (union of all UAVs' ground tracks);
 ``min_separation_m`` (smallest distance between two UAVs, null for one UAV);
-``limits`` and ``checks`` (``agl_ok``, ``separation_ok``); ``timings_s`` per stage.
+``limits`` and ``checks`` (``agl_ok``, ``separation_ok``, ``envelope_ok``); ``timings_s`` per stage.
 Non-finite numbers are written as null.
 
 This module imports numpy and the standard library (scipy lazily through metrics).
@@ -50,7 +57,7 @@ def _clean(v: Any, nd: int | None = None) -> Any:
 
 
 def uav_summary(uav: str, xyz, *, t=None, agl=None, terrain=None, turn_resample_m: float = 10.0,
-                waypoints: int | None = None) -> dict:
+                waypoints: int | None = None, slot_error=None) -> dict:
     """Per-UAV metrics.
 
     Parameters
@@ -66,6 +73,8 @@ def uav_summary(uav: str, xyz, *, t=None, agl=None, terrain=None, turn_resample_
         Resampling step of the turn-rate metric, metres.
     waypoints : int, optional
         Number of flight-plan waypoints after thinning.
+    slot_error : array_like, shape (n,), metres, optional
+        A follower's distance to its deformed slot at every sample.
     """
     xyz = np.asarray(xyz, dtype=np.float64)
     if terrain is not None:
@@ -81,9 +90,28 @@ def uav_summary(uav: str, xyz, *, t=None, agl=None, terrain=None, turn_resample_
     out["max_agl_m"] = float(np.max(agl)) if agl is not None and len(agl) else None
     out["max_turn_deg_per_m"] = metrics.max_turn_deg_per_m(xyz, turn_resample_m)
     out["max_climb_deg"] = metrics.max_climb_deg(xyz)
+    if t is not None:
+        out.update(metrics.envelope_metrics(t, xyz))
+    if slot_error is not None and len(slot_error):
+        e = np.asarray(slot_error, dtype=np.float64)
+        out["slot_error_rms_m"] = float(np.sqrt(np.mean(e * e)))
+        out["slot_error_max_m"] = float(e.max())
     if waypoints is not None:
         out["waypoints"] = int(waypoints)
     return out
+
+
+def _within(u: Mapping, env) -> bool:
+    """True when one UAV's measured envelope (``uav_summary``) is within the limits."""
+    tol = 1.0 + 1e-6
+    ok = (u["max_speed_mps"] is None
+          or (u["max_speed_mps"] <= env.max_speed_mps * tol
+              and u["max_climb_mps"] <= env.max_climb_mps * tol
+              and u["max_descent_mps"] <= env.max_descent_mps * tol
+              and u["accel_max_mps2"] <= env.max_accel_mps2 * tol))
+    if ok and env.fixed_wing and u["min_horizontal_speed_mps"] is not None:
+        ok = u["min_horizontal_speed_mps"] >= env.min_speed_mps / tol
+    return bool(ok)
 
 
 def coverage_summary(zones: Zones, prob, swath_m: float, *, leader=None,
@@ -133,7 +161,8 @@ def mission_report(*, crs: str, grid: Grid, nz: int = 0, formation: Formation | 
                    swath_m: float | None = None, timings_s: Mapping[str, float] | None = None,
                    min_agl_m: float | None = None, min_separation_m: float | None = None,
                    terrain=None, waypoints: Mapping[str, int] | None = None,
-                   turn_resample_m: float | None = None, name: str = "") -> dict:
+                   turn_resample_m: float | None = None, name: str = "",
+                   envelope=None) -> dict:
     """The report as a JSON-ready dict (see the module docstring for the keys).
 
     Parameters
@@ -170,6 +199,8 @@ def mission_report(*, crs: str, grid: Grid, nz: int = 0, formation: Formation | 
         Resampling step of the turn-rate metric; default one planning cell.
     name : str
         Mission name.
+    envelope : Envelope, optional
+        The vehicle limits; reported, and every timed UAV is checked against them.
     """
     step = float(turn_resample_m) if turn_resample_m else float(grid.cell)
     wp = dict(waypoints or {})
@@ -177,7 +208,8 @@ def mission_report(*, crs: str, grid: Grid, nz: int = 0, formation: Formation | 
     tracks = list(formation.tracks) if formation is not None else []
     for tr in tracks:
         uavs.append(uav_summary(tr.uav, tr.xyz, t=tr.t, agl=tr.agl, terrain=terrain,
-                                turn_resample_m=step, waypoints=wp.get(tr.uav)))
+                                turn_resample_m=step, waypoints=wp.get(tr.uav),
+                                slot_error=formation.slot_error_m.get(tr.uav)))
     if not tracks and leader is not None:
         uavs.append(uav_summary("leader", leader.xyz, agl=leader.agl, terrain=terrain,
                                 turn_resample_m=step, waypoints=wp.get("leader")))
@@ -191,6 +223,8 @@ def mission_report(*, crs: str, grid: Grid, nz: int = 0, formation: Formation | 
         checks["agl_ok"] = bool(min(min_agl) >= min_agl_m - 1e-6)
     if min_separation_m is not None and sep is not None:
         checks["separation_ok"] = bool(sep >= min_separation_m - 1e-6)
+    if envelope is not None and tracks:
+        checks["envelope_ok"] = all(_within(u, envelope) for u in uavs)
     rep: dict[str, Any] = {
         "name": name,
         "crs": crs,
@@ -200,6 +234,11 @@ def mission_report(*, crs: str, grid: Grid, nz: int = 0, formation: Formation | 
                  "cell_m": float(grid.cell), "x0": float(grid.x0), "y0": float(grid.y0)},
         "zones": ([{"label": int(z.label), "area_m2": float(z.area_m2), "poa": float(z.poa)}
                    for z in zones.zones] if zones is not None else []),
+        "terrain": ({"vertical_unit": getattr(terrain, "vertical_unit", "metre"),
+                     "sea_level_m": getattr(terrain, "sea_level_m", None),
+                     "sea_cells": int(getattr(terrain, "sea_cells", 0))}
+                    if terrain is not None else None),
+        "envelope": envelope.as_dict() if envelope is not None else None,
         "uavs": uavs,
         "coverage": dict(coverage) if coverage is not None else None,
         "min_separation_m": sep,

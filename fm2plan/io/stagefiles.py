@@ -373,7 +373,7 @@ def load_path3d(text: str | bytes, *, source: str = "-", grid: Grid | None = Non
 # ---------------------------------------------------------------------------------------------
 # formation
 
-_TRACK_ARRAYS = ("t", "xyz", "agl", "rel_speed", "speed_mps")
+_TRACK_ARRAYS = ("t", "xyz", "agl", "rel_speed", "speed_mps", "vz_mps")
 
 
 def dump_formation(formation: Formation, terrain=None) -> str:
@@ -385,6 +385,7 @@ def dump_formation(formation: Formation, terrain=None) -> str:
     feats = (_gj.mission_feature_collection(terrain, formation=formation)["features"]
              if terrain is not None else [])
     payload = {"min_separation_m": _f(formation.min_separation_m),
+               "slot_error_m": {k: _arr(v) for k, v in formation.slot_error_m.items()},
                "tracks": [{"uav": tr.uav, **{k: _arr(getattr(tr, k)) for k in _TRACK_ARRAYS}}
                           for tr in formation.tracks]}
     return _document("formation", payload, feats, terrain)
@@ -400,10 +401,13 @@ def load_formation(text: str | bytes, *, source: str = "-",
             arrs = {name: _unarr(d[name], f"tracks[{k}].{name}") for name in _TRACK_ARRAYS}
             n = len(arrs["t"])
             if arrs["xyz"].shape != (n, 3) or any(arrs[a].shape != (n,) for a in
-                                                  ("agl", "rel_speed", "speed_mps")):
+                                                  ("agl", "rel_speed", "speed_mps", "vz_mps")):
                 raise ValueError(f"tracks[{k}]: arrays disagree in length")
             if not isinstance(d["uav"], str):
                 raise ValueError(f"tracks[{k}].uav must be a string")
             tracks.append(Track(uav=d["uav"], **arrs))
+        slot = {str(k): _unarr(v, f"slot_error_m.{k}", ndim=1)
+                for k, v in (h.get("slot_error_m") or {}).items()}
         return Formation(tracks=tracks,
-                         min_separation_m=_unf(h.get("min_separation_m"), "min_separation_m"))
+                         min_separation_m=_unf(h.get("min_separation_m"), "min_separation_m"),
+                         slot_error_m=slot)

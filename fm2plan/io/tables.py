@@ -1,6 +1,6 @@
 """``<uav>.csv``: one row per trajectory sample.
 
-Columns (header exactly ``t_s,x_m,y_m,lon,lat,alt_m,agl_m,rel_speed,speed_mps``):
+Columns (header exactly ``t_s,x_m,y_m,lon,lat,alt_m,agl_m,rel_speed,speed_mps,vz_mps``):
 
 ========== ===================================================================== ========
 column     meaning                                                               decimals
@@ -8,10 +8,11 @@ column     meaning                                                              
 t_s        time since launch, seconds                                            3
 x_m, y_m   easting / northing in the planning CRS (named in report.json), metres 3
 lon, lat   WGS 84 degrees (EPSG:4326)                                            7
-alt_m      altitude in the DEM's vertical datum, metres                          2
-agl_m      height above ground, metres                                           2
+alt_m      altitude in the DEM's vertical datum, metres                          3
+agl_m      height above the surface (max of the DEM and the sea), metres         2
 rel_speed  recommended relative speed (FM² velocity at the UAV), 0..1            4
-speed_mps  rel_speed × max speed, metres per second                              3
+speed_mps  planned 3D speed from this row to the next, metres per second         3
+vz_mps     planned vertical rate from this row to the next, metres per second    3
 ========== ===================================================================== ========
 
 This module imports numpy and the standard library.
@@ -28,8 +29,10 @@ from ..model import Track
 
 __all__ = ["TRACK_COLUMNS", "track_csv"]
 
-TRACK_COLUMNS = ("t_s", "x_m", "y_m", "lon", "lat", "alt_m", "agl_m", "rel_speed", "speed_mps")
-_FORMATS = ("{:.3f}", "{:.3f}", "{:.3f}", "{:.7f}", "{:.7f}", "{:.2f}", "{:.2f}", "{:.4f}", "{:.3f}")
+TRACK_COLUMNS = ("t_s", "x_m", "y_m", "lon", "lat", "alt_m", "agl_m", "rel_speed", "speed_mps",
+                 "vz_mps")
+_FORMATS = ("{:.3f}", "{:.3f}", "{:.3f}", "{:.7f}", "{:.7f}", "{:.3f}", "{:.2f}", "{:.4f}", "{:.3f}",
+            "{:.3f}")
 
 
 def track_csv(track: Track, terrain) -> str:
@@ -49,7 +52,7 @@ def track_csv(track: Track, terrain) -> str:
     xyz = np.asarray(track.xyz, dtype=np.float64)
     lon, lat = terrain.to_lonlat(xyz[:, 0], xyz[:, 1]) if len(xyz) else (np.zeros(0), np.zeros(0))
     cols = (track.t, xyz[:, 0], xyz[:, 1], lon, lat, xyz[:, 2], track.agl, track.rel_speed,
-            track.speed_mps)
+            track.speed_mps, track.vz_mps)
     cols = [np.asarray(c, dtype=np.float64) for c in cols]
     n = len(xyz)
     for name, c in zip(TRACK_COLUMNS, cols):

@@ -1,51 +1,67 @@
-"""Formation: followers planned cycle by cycle with FM², a deformable shape and mutual repulsion.
+"""Formation: followers planned cycle by cycle with FM², a deformable shape, then one flyable timing.
 
-Paper §3.2 (Figs 14–16, 19–23). The leader flies the smoothed path of the ``smooth`` stage;
-every ``cycle_s`` seconds each follower gets a partial goal (the leader's position plus its
-offset in the leader's frame, shrunk toward the leader where the gray level ``W`` is low) and a
-partial path: FM² (``W`` then ``D``) in a local 3D window around it, in which the terrain and
-the *other* UAVs are obstacles. All tracks share one time base.
+Paper §3.2 (Figs 14–16, 19–23). The leader flies the smoothed path of the ``smooth`` stage. The
+stage works in two steps, so that what it proves about the geometry survives the timing:
 
-Cost: with the demo's 5 s cycle and the default window (95 m half-width, 19 × 19 cells of 15 m,
-about 8–12 levels of 15 m), the Mount Washington demo's 82.7 km leader path takes about 3 s
-(``benchmarks/bench_formation.py``: 30 km over synthetic hills in about 1 s; MH370's 5430 km
-with 60 s cycles about 16 s).
+1. **Geometry on a common parameter.** The leader's path is cut into samples of equal arc length
+   (half a voxel); ``n_sub`` samples make a cycle (``cycle_s`` of flight at the cruise speed). Every
+   follower gets one position per sample. Its *slot* is the leader's position plus its offset in
+   the leader's frame, shrunk toward the leader where the gray level ``W`` of the terrain is low
+   (paper Fig. 14c–d), at its own height over its own ground. Where the slot is admissible the
+   follower flies it; where it is not (two slots too close, the follower pushed off it), the
+   follower's partial path for the cycle is the paper's: FM² (``W`` then ``D``) in a local 3D
+   window in which the terrain and the *other* UAVs are obstacles, toward the slot at the end of
+   the cycle; in open air that path is the straight segment, and the slot itself is the limit of
+   such segments as the cycle shrinks, which is why flying the slot is the FM² answer there. Every
+   sample is then checked (height over the surface, ceiling, and the separation between every two
+   UAVs over each whole segment between samples, exactly) and repaired move by move if needed.
+2. **Timing.** :func:`fm2plan.timing.time_optimal` gives every sample one time for all UAVs, as
+   fast as the vehicle envelope allows every UAV at once (speed, climb, descent, acceleration; a
+   fixed-wing's minimum speed and turn radius). The relative positions at every instant, hence the
+   separation, are those of step 1. The leader flies at its cruise speed scaled by its clearance
+   (``LEADER_W_FLOOR``) and slows wherever a follower (the outside UAV of a turn) needs it.
+
+A fixed-wing cannot hover or fly back to a slot, so its followers fly the leader's own track
+offset by their slot: ``back`` metres behind along the track, ``right`` across it (reduced in
+turns so that no follower's speed leaves the band between the minimum and the maximum speed) and
+``up`` above; a geometry that breaks the separation or the band is refused with an
+InfeasibleError, never written.
 
 This module imports numpy at import time only; :mod:`fm2plan.fm2` (numba kernels) loads on the
-first call with followers.
+first FM² window.
 
 Tuning constants (documented choices)
 -------------------------------------
-``CATCH_UP``
-    A follower may fly up to ``CATCH_UP * max_speed_mps`` (1.5×) to catch up after a
-    deformation or a turn; the leader never exceeds ``max_speed_mps``.
+``REACH``
+    A follower off its slot moves at most ``REACH`` times the leader's step per sample (1.5):
+    room to catch up after a deformation; the timing then slows the whole formation so that no
+    UAV exceeds ``max_speed_mps``.
 ``LEADER_W_FLOOR``
-    The leader flies at ``max_speed_mps * max(LEADER_W_FLOOR, c / c_ref)`` (0.3), with ``c`` its
-    clearance to ``terrain + min_agl_m`` and ``c_ref = min(saturation_m, height_agl_m -
-    min_agl_m)``: full speed at its nominal height or where the gray level saturates, slower
-    closer to the terrain, never stalling.
+    The leader's speed cap is ``cruise_speed_mps * max(LEADER_W_FLOOR, c / c_ref)`` (0.3), with
+    ``c`` its clearance to ``surface + min_agl_m`` and ``c_ref = min(saturation_m, height_agl_m -
+    min_agl_m)``: full speed at its nominal height or where the gray level saturates.
 ``SEP_MARGIN``
     The shape never shrinks below ``s_min = SEP_MARGIN * min_separation_m / d_min`` (1.25), where
     ``d_min`` is the smallest distance between two UAVs of the undeformed shape (leader included).
 ``W_GOAL``
-    A shrunk subgoal is accepted once its terrain gray level is at least ``W_GOAL`` (0.2).
-``RELATIVE_W``
-    The subgoal's gray level is taken relative to the leader's own (True): a shape flying
-    along a uniform slope or low over the ground with its leader does not shrink; one whose
-    subgoal is closer to the terrain than the leader (valley walls, the uphill side) does.
+    A shrunk slot is accepted once its terrain gray level, relative to the leader's own, is at
+    least ``W_GOAL`` (0.2). Relative, so that a shape flying along a uniform slope or low over the
+    ground with its leader does not shrink, and one whose slot is closer to the terrain than the
+    leader (valley walls, the uphill side) does.
 """
 
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
 import math
+from collections.abc import Callable
 
 import numpy as np
 
+from fm2plan.envelope import Envelope
 from fm2plan.errors import InfeasibleError, InputError
 from fm2plan.gridops import footprint_max, nearest
-from fm2plan.metrics import min_pairwise_distance, path_length
+from fm2plan.metrics import arc_length, min_pairwise_distance, path_length, points_at
 from fm2plan.model import Formation, Path3D, Track
 from fm2plan.terrain import Terrain
 
@@ -53,15 +69,14 @@ log = logging.getLogger(__name__)
 
 __all__ = ["formation", "default_window_m"]
 
-CATCH_UP = 1.5
+REACH = 1.5
 LEADER_W_FLOOR = 0.3
 SEP_MARGIN = 1.25
 W_GOAL = 0.2
-RELATIVE_W = True
 _S_STEP = 0.05
-_W_METHOD = "edt"        # first potential of the windows: "edt" (exact) or "fmm" (fm2)
-_SHORTCUT = True         # skip the FMMs when the straight segment lies where W = 1 (exact)
-_SAMPLE_CELLS = 0.5      # a UAV moves at most this many cells between two samples
+_SAMPLE_CELLS = 0.5      # the leader moves this many voxels between two samples
+_SLOPE_MARGIN = 0.9      # fixed-wing: path slopes kept within this fraction of rate / min speed
+_TURN_MARGIN = 0.8       # fixed-wing: track curvature kept within this fraction of the limit
 _ESCAPE = np.array([(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)
                     if (a, b, c) != (0, 0, 0)], dtype=float)
 _ESCAPE /= np.linalg.norm(_ESCAPE, axis=1)[:, None]
@@ -71,25 +86,24 @@ _ESCAPE /= np.linalg.norm(_ESCAPE, axis=1)[:, None]
 # public API
 
 
-def default_window_m(*, max_speed_mps: float, cycle_s: float, min_separation_m: float,
+def default_window_m(*, cruise_speed_mps: float, cycle_s: float, min_separation_m: float,
                      cell_m: float) -> float:
     """Default half-width of the local FM² window, metres.
 
-    ``0.5 * CATCH_UP * max_speed_mps * cycle_s + min_separation_m``, at least 4 cells: the
-    window is centred between the UAV and its subgoal, so it holds a full cycle's flight at the
-    catch-up speed plus room for the other UAVs' obstacle balls; :func:`formation` pads it by
-    ``saturation_m`` for the gray-level ramp (demo: 0.5·18·5 + 50 = 95 m, 7 + 2 cells each side
-    of the centre cell at 15 m: a 19 × 19-cell window).
+    ``0.5 * REACH * cruise_speed_mps * cycle_s + min_separation_m``, at least 4 cells: the window
+    is centred between the UAV and its slot, so it holds a full cycle's flight at the reach of a
+    follower plus room for the other UAVs' obstacle balls; :func:`formation` pads it by
+    ``saturation_m`` for the gray-level ramp (demo: 0.5·1.5·12·5 + 50 = 95 m).
     """
-    w = 0.5 * CATCH_UP * max_speed_mps * cycle_s + min_separation_m
+    w = 0.5 * REACH * cruise_speed_mps * cycle_s + min_separation_m
     return float(max(w, 4.0 * cell_m))
 
 
-def formation(leader: Path3D, terrain: Terrain, *, offsets, max_speed_mps: float,
+def formation(leader: Path3D, terrain: Terrain, *, offsets, envelope: Envelope,
               min_separation_m: float, min_agl_m: float, height_agl_m: float, cycle_s: float,
               window_m: float | None, cell_z_m: float, saturation_m: float,
               progress: Callable[[float], None] | None = None) -> Formation:
-    """Time-synchronised tracks of a leader and its followers flying in a deformable formation.
+    """Time-synchronised, flyable tracks of a leader and its followers in a deformable formation.
 
     Parameters
     ----------
@@ -97,22 +111,23 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, max_speed_mps: float
         The smoothed leader path, ``xyz`` shape (n, 3) float64, metres (z: altitude in the DEM's
         datum), n >= 2.
     terrain : Terrain
-        Ground heights; the local windows use its grid cells in x and y.
+        The surface (max of the DEM and the sea); the local windows use its grid cells in x and y.
     offsets : sequence of (back, right, up), metres
         One offset per follower in the leader's frame: ``back`` opposite the heading, ``right``
         the heading rotated −90° in the horizontal plane, ``up`` = +z. Empty: leader only.
-    max_speed_mps : float, m/s
-        Maximum speed of the UAVs (followers may reach ``CATCH_UP`` times it to catch up).
+    envelope : Envelope
+        The vehicle limits (speeds, vertical rates, acceleration, fixed-wing minimum speed and
+        bank, ceiling over the surface); every UAV's samples respect them.
     min_separation_m : float, metres
-        Minimum distance between any two UAVs at every common time (hard), also the radius of
-        the obstacle ball each UAV is in the others' maps.
+        Minimum distance between any two UAVs at every instant (hard), also the radius of the
+        obstacle ball each UAV is in the others' maps.
     min_agl_m : float, metres
-        Minimum height above ground of every UAV at every sample (hard).
+        Minimum height above the surface of every UAV at every sample (hard).
     height_agl_m : float, metres
-        Nominal flight height above ground (only validated: the vertical reference is the
-        leader's altitude, which the smooth stage put at about this height).
+        Nominal flight height above the surface (the vertical reference is the leader's altitude,
+        which the smooth stage put at about this height).
     cycle_s : float, seconds
-        Replanning cycle: every cycle each follower gets a new subgoal and FM² path.
+        Replanning cycle at cruise speed: every cycle each follower gets a new slot.
     window_m : float or None, metres
         Half-width of the local FM² window in x and y; None: :func:`default_window_m`.
     cell_z_m : float, metres
@@ -126,14 +141,14 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, max_speed_mps: float
     -------
     Formation
         ``tracks[0]`` is ``"leader"``, then ``"follower-1"``, ...; all tracks share ``t``, shape
-        (n_t,), seconds, ``n_sub = ceil(CATCH_UP * max_speed_mps * cycle_s / (0.5 * h))``
-        samples per cycle with ``h = min(cell, cell_z_m)`` (a UAV moves at most half a voxel
-        between samples; demo: 12 per 5 s cycle). ``rel_speed`` is the gray level ``W`` at the
-        UAV at that time (its distance to ``terrain + min_agl_m`` and to the other UAVs' balls of
-        radius ``min_separation_m``, over ``saturation_m``, clipped to [0, 1]) and
-        ``speed_mps = rel_speed * max_speed_mps``,
-        the recommended speed (paper Figs 21–22); the flown speed follows from ``xyz`` and ``t``.
-        ``min_separation_m`` is the measured minimum pairwise distance (nan with no follower).
+        (n_t,), seconds (:func:`fm2plan.timing.time_optimal`). ``speed_mps`` and ``vz_mps`` are
+        the planned 3D speed and vertical rate of the segment that starts at each sample (the
+        last sample repeats the last segment's); ``rel_speed`` is the gray level ``W`` at the UAV
+        (its distance to ``surface + min_agl_m`` and to the other UAVs' balls of radius
+        ``min_separation_m``, over ``saturation_m``, clipped to [0, 1]), the paper's
+        recommended relative speed (Figs 21–22). ``min_separation_m`` is the measured minimum
+        pairwise distance at any instant (nan with no follower); ``slot_error`` holds each
+        follower's distance to its slot at every sample.
 
     Raises
     ------
@@ -141,103 +156,87 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, max_speed_mps: float
         Malformed leader, offsets or parameters; two UAVs of the undeformed shape closer than
         ``min_separation_m``.
     InfeasibleError
-        No move keeps every UAV ``min_separation_m`` apart and ``min_agl_m`` above the ground
-        (the formation cannot be placed at the start, or a UAV is trapped).
+        No move keeps every UAV ``min_separation_m`` apart and ``min_agl_m`` above the surface,
+        or a fixed-wing cannot fly the geometry within its envelope.
 
     Notes
     -----
-    1. Leader timing: the path is densified to half a voxel; its speed is
-       ``max_speed_mps * max(LEADER_W_FLOOR, min(1, c / c_ref))`` with ``c`` the exact distance
-       to the ground columns ``z <= column + min_agl_m`` (see 4) and ``c_ref =
-       min(saturation_m, height_agl_m - min_agl_m)`` (the gray level ``W`` where the saturation
-       is below the nominal clearance; otherwise full speed at the nominal height, not a leader
-       slowed everywhere by a wide saturation); it is resampled on the common time base (and
-       lifted to ``min_agl_m`` where linear resampling would dip).
+    1. Leader samples: the path resampled at equal arc length ``h <= 0.5 min(cell, cell_z_m)``,
+       ``n_sub = ceil(cruise_speed_mps * cycle_s / h)`` per cycle (lifted to ``min_agl_m``
+       where linear resampling would dip). A fixed-wing's path is raised where it would climb or
+       descend more steeply than its rates allow at its minimum speed.
     2. Heading: the horizontal direction from the leader's position one cycle before to one cycle
        after (a smoothed tangent, so zigzag turns rotate the shape gradually).
-    3. Subgoal of follower i for the end of the cycle: ``L + s_i R(heading) offset_i``;
-       ``s_i = clip(W(g(1)), s_min, 1)``, then decreased by 0.05 until ``W(g(s_i)) >= W_GOAL``
-       (or ``s_min``), where ``W`` is the terrain gray level at the subgoal's x, y and the
-       *leader's* altitude, divided by the leader's own (``RELATIVE_W``): the shape shrinks
-       toward the leader near terrain (valleys, slopes) and recovers when the gray level does
-       (paper Fig. 14c–d). If the scales differ and bring two subgoals (or one and the leader)
-       closer than ``SEP_MARGIN * min_separation_m``, the whole shape takes the smallest scale.
-       Its z is floored at ``ground + min_agl_m + f``, with
-       ``f = max(cell_z_m / 2, min(saturation_m, height_agl_m - min_agl_m) / 2)``.
-    4. Local map of follower i (paper §3.2 steps 1–2): voxels ``cell × cell × cell_z_m`` in a
-       window of half-width ``window_m`` centred between the follower and its subgoal, padded by
-       ``saturation_m``; obstacles are the voxels with centre at or below ``column + min_agl_m``
-       (column: the highest bilinear ground over the cell, so FM² free space is above the
-       ground the AGL invariant checks) and balls of radius ``min_separation_m`` around the
-       other UAVs where they will be at the end of the cycle (the leader's known position, the
-       other followers' subgoals: obstacles at the start of the cycle would sit on the subgoals
-       of a line formation); a ball is shrunk to keep 1.5 voxels from the follower itself. A
-       subgoal in an obstacle moves to the nearest free voxel reachable from the follower.
-    5. FM² in the window: ``W`` is the saturated distance to the nearest obstacle voxel, as
-       :func:`fm2plan.fm2.velocity_map` defines it, computed by an exact Euclidean distance
-       transform (the paper's step 2 allows it; exact, and 10–30× cheaper than a first FMM wave
-       on these windows); ``D`` is :func:`~fm2plan.fm2.arrival_map` (Fast Marching) from the
-       subgoal, stopped at the follower and kept to the slab of voxels within one level of the
-       follower's and the subgoal's altitudes, so the path does not bulge up toward the faster
-       air every cycle (the whole window if the slab is blocked; holding if that is too); the
-       path is :func:`~fm2plan.fm2.geodesic`. The follower flies along it at
-       ``min(length / cycle_s, CATCH_UP * max_speed_mps)``. Shortcut: when the straight
-       segment to the subgoal keeps ``saturation_m`` from the terrain obstacle and from the
-       other UAVs' balls, ``W = 1`` along it and ``W <= 1`` everywhere, so it *is* the
-       minimum-time FM² path and the marches are skipped (most cycles in open terrain).
-    6. Start: the followers start on their subgoals for the leader's first point (else on the
-       uniformly shrunk or the undeformed shape, else one by one lifted by whole voxels until
-       clear of the UAVs already placed).
-    7. Hard invariant, checked at every sample of the cycle: pairwise distance >=
-       ``min_separation_m`` and AGL >= ``min_agl_m``. If the planned cycle violates it, the
-       samples are replayed one by one; at each one the followers (in order) take the first
-       admissible move (AGL, and separation from the leader, from the followers that moved at
-       this sample and from the later followers where they still are, so that holding stays
-       admissible for them) of: the planned point (shortened to the speed cap), the same point
-       climbed to ``min_agl_m`` (its horizontal part shortened to keep the speed cap), or, of
-       holding and 26 escape steps, the one nearest the planned point. No admissible move
-       raises InfeasibleError.
+    3. Scale of follower i at the end of each cycle: ``s_i = clip(W(g(1)), s_min, 1)``, then
+       decreased by 0.05 until ``W(g(s_i)) >= W_GOAL`` (or ``s_min``), where ``W`` is the terrain
+       gray level at the slot divided by the leader's own; if the scales differ and bring two
+       slots (or one and the leader) closer than ``SEP_MARGIN * min_separation_m``, the whole
+       shape takes the smallest scale. The scales are smoothed over the cycles (a running
+       minimum over the neighbouring cycles, so the shape shrinks before the obstacle, not at
+       it) and interpolated monotonically (PCHIP) to every sample.
+    4. Slot of follower i at sample k: ``L_k + s_i(k) R(heading_k) offset_i``; its z keeps the
+       leader's height over its own ground (plus ``s up_i``), at most ``height_agl_m`` from the
+       rigid shape's altitude, at least ``min_agl_m + f`` over the surface (``f = max(cell_z_m
+       / 2, min(saturation_m, height_agl_m - min_agl_m) / 2)``) and under the ceiling.
+    5. A follower on its slot at the start of a cycle flies the slot through the cycle. One off
+       it (after a repair) returns to it along the slot displaced by its offset, the offset
+       fading smoothly to zero over the cycle, when that stays clear of the terrain; otherwise
+       its path is FM² in a local window: voxels ``cell × cell × cell_z_m`` of half-width
+       ``window_m`` centred between the follower and its slot at the end of the cycle, padded by
+       ``saturation_m``; obstacles the voxels at or below ``column + min_agl_m`` (column: the
+       highest bilinear surface over the cell) and balls of radius ``min_separation_m`` around
+       the other UAVs where they will be at the end of the cycle; ``W`` = the exact saturated
+       distance to the obstacles (Euclidean distance transform; exact where a first Fast
+       Marching wave approximates it, and 10–30× cheaper on these windows), ``D`` =
+       :func:`~fm2plan.fm2.arrival_map` from the slot, kept to the slab of voxels between the
+       two altitudes (so the path does not bulge up to the faster air), the path
+       :func:`~fm2plan.fm2.geodesic`, walked at ``REACH`` leader steps per sample at most. When
+       the straight segment keeps ``saturation_m`` from every obstacle, ``W = 1`` along it and it
+       *is* the FM² path: the marches are skipped.
+    6. Hard invariant, checked over every segment between two samples: height over the surface
+       ``>= min_agl_m`` and under the ceiling at the samples, and for every two UAVs the
+       smallest distance between them while both move linearly over the segment ``>=
+       min_separation_m`` (exact, not only at the samples). If a planned cycle breaks it, the
+       samples are replayed one by one; each follower in turn takes the first admissible move
+       (against the leader's and the earlier followers' actual moves and the later followers
+       holding) of: the planned point (shortened to the reach), the same point climbed to
+       ``min_agl_m``, or, of holding and 26 escape steps, the one nearest the planned point. No
+       admissible move raises InfeasibleError.
+    7. Timing: :func:`fm2plan.timing.time_optimal` over every UAV's samples, with the leader's
+       clearance cap (``LEADER_W_FLOOR``); a multirotor starts and ends at rest.
 
     References
     ----------
     .. [1] J. A. Sethian, "A fast marching level set method for monotonically advancing fronts",
        PNAS 93(4), 1591–1595, 1996.
     .. [2] Fast Marching Techniques for Teaming UAV's Applications in Complex Terrain (the
-       paper, ``/work/shared/paper.md``), §3.2.
+       paper), §3.2.
+    .. [3] H. Pham, Q.-C. Pham, "A New Approach to Time-Optimal Path Parameterization Based on
+       Reachability Analysis", IEEE Trans. Robotics 34(3), 2018.
     """
-    cfg = _Config.make(terrain, max_speed_mps=max_speed_mps, min_separation_m=min_separation_m,
+    from fm2plan.timing import time_optimal
+
+    cfg = _Config.make(terrain, envelope=envelope, min_separation_m=min_separation_m,
                        min_agl_m=min_agl_m, height_agl_m=height_agl_m, cycle_s=cycle_s,
                        window_m=window_m, cell_z_m=cell_z_m, saturation_m=saturation_m)
     off = _offsets(offsets, min_separation_m)
     pts = _leader_points(leader)
     # ground columns only where the formation can fly: cost scales with the mission, not the map
     reach = (float(np.linalg.norm(off, axis=1).max()) if off.size else 0.0) + 2.0 * cfg.window \
-        + cfg.sat + cfg.vcap * cfg.cycle
+        + cfg.sat + cfg.reach * cfg.n_sub
     cfg.hcol = _column_heights(terrain, pts[:, :2], reach)
-    t, lead = _leader_schedule(pts, terrain, cfg)
+    lead = _leader_samples(pts, terrain, cfg)
+    cap = _leader_cap(lead, terrain, cfg)
     m = off.shape[0]
     if m == 0:
         pos = lead[None]
-        return _result(t, pos, terrain, cfg)
-    head = _headings(lead, cfg.n_sub)
-    s_min = _s_min(off, min_separation_m)
-    pos = np.empty((m + 1, t.shape[0], 3))
-    pos[0] = lead
-    pos[1:, 0] = _initial(lead[0], head[0], off, s_min, terrain, cfg)
-    n_cycles = (t.shape[0] - 1) // cfg.n_sub
-    every = max(1, n_cycles // 100)
-    for c in range(n_cycles):
-        if progress is not None and c % every == 0:
-            progress(c / n_cycles)
-        k0 = c * cfg.n_sub
-        k1 = k0 + cfg.n_sub
-        goals, _ = _subgoals(lead[k1], head[k1], off, s_min, terrain, cfg)
-        planned = np.empty((m, cfg.n_sub, 3))
-        for i in range(m):
-            others = np.vstack([lead[k1][None], np.delete(goals, i, axis=0)])
-            planned[i] = _plan_cycle(pos[1 + i, k0], goals[i], others, terrain, cfg)
-        pos[1:, k0 + 1:k1 + 1] = _enforce(pos[:, k0], lead[k0 + 1:k1 + 1], planned, terrain, cfg)
-    return _result(t, pos, terrain, cfg)
+        slot_err = np.zeros((0, lead.shape[0]))
+    elif cfg.env.fixed_wing:
+        pos, slot_err = _fixed_wing_followers(lead, off, terrain, cfg)
+    else:
+        pos, slot_err = _multirotor_followers(lead, off, terrain, cfg, progress)
+    t = time_optimal(pos, cfg.env, leader_cap=cap)
+    return _result(t, pos, slot_err, terrain, cfg)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -248,13 +247,15 @@ class _Config:
     """Validated scalars and derived sizes (plain attributes)."""
 
     @classmethod
-    def make(cls, terrain, *, max_speed_mps, min_separation_m, min_agl_m, height_agl_m, cycle_s,
+    def make(cls, terrain, *, envelope, min_separation_m, min_agl_m, height_agl_m, cycle_s,
              window_m, cell_z_m, saturation_m) -> "_Config":
         if not isinstance(terrain, Terrain):
             raise InputError("terrain must be a fm2plan.terrain.Terrain", "formation")
-        vals = dict(max_speed_mps=max_speed_mps, min_separation_m=min_separation_m,
-                    min_agl_m=min_agl_m, height_agl_m=height_agl_m, cycle_s=cycle_s,
-                    cell_z_m=cell_z_m, saturation_m=saturation_m)
+        if not isinstance(envelope, Envelope):
+            raise InputError("envelope must be a fm2plan.envelope.Envelope", "formation")
+        vals = dict(min_separation_m=min_separation_m, min_agl_m=min_agl_m,
+                    height_agl_m=height_agl_m, cycle_s=cycle_s, cell_z_m=cell_z_m,
+                    saturation_m=saturation_m)
         for k, v in vals.items():
             try:
                 ok = math.isfinite(float(v)) and float(v) > 0
@@ -266,18 +267,19 @@ class _Config:
             raise InputError(f"min_agl_m ({min_agl_m:g}) must be < height_agl_m "
                              f"({height_agl_m:g})", "formation")
         self = cls()
-        self.vmax = float(max_speed_mps)
-        self.vcap = CATCH_UP * self.vmax
+        self.env = envelope
         self.sep = float(min_separation_m)
         self.min_agl = float(min_agl_m)
         self.height_agl = float(height_agl_m)
+        self.ceiling = math.inf if envelope.ceiling_agl_m is None else float(envelope.ceiling_agl_m)
         self.cycle = float(cycle_s)
         self.cell = float(terrain.grid.cell)
         self.cz = float(cell_z_m)
         self.sat = float(saturation_m)
         if window_m is None:
-            window_m = default_window_m(max_speed_mps=self.vmax, cycle_s=self.cycle,
-                                        min_separation_m=self.sep, cell_m=self.cell)
+            window_m = default_window_m(cruise_speed_mps=envelope.cruise_speed_mps,
+                                        cycle_s=self.cycle, min_separation_m=self.sep,
+                                        cell_m=self.cell)
         try:
             w = float(window_m)
         except (TypeError, ValueError):
@@ -286,15 +288,10 @@ class _Config:
             raise InputError(f"window_m must be >= two cells ({2 * self.cell:g} m), got "
                              f"{window_m!r}", "formation")
         self.window = w
-        h = _SAMPLE_CELLS * min(self.cell, self.cz)
-        self.n_sub = max(1, math.ceil(self.vcap * self.cycle / h))
-        self.dt = self.cycle / self.n_sub
-        # Separation is checked at the samples; between two samples two UAVs moving straight at
-        # most r = 2 vcap dt relative to each other come closer by at most r^2 / (8 sep): the
-        # samples keep that much more, so the separation holds at every instant, not only at
-        # the samples (metrics.min_pairwise_distance measures it continuously).
-        self.sep_check = self.sep + (2.0 * self.vcap * self.dt) ** 2 / (8.0 * self.sep)
-        # subgoals and climbs stay this far above the ground: half-way between min_agl_m and
+        self.h = _SAMPLE_CELLS * min(self.cell, self.cz)       # leader step per sample (at most)
+        self.n_sub = max(1, math.ceil(envelope.cruise_speed_mps * self.cycle / self.h))
+        self.reach = REACH * self.h                             # a follower's repair move
+        # subgoals and climbs stay this far above the surface: half-way between min_agl_m and
         # height_agl_m (at most half the saturation, at least half a voxel)
         half = 0.5 * min(self.sat, self.height_agl - self.min_agl)
         self.z_floor = self.min_agl + max(0.5 * self.cz, half)
@@ -372,7 +369,7 @@ def _leader_points(leader) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------------
-# geometry: clearance, leader timing, heading, subgoals
+# geometry: clearance, leader samples, heading, scales, slots
 
 
 def _clearance(terrain: Terrain, pts: np.ndarray, cfg, radius: float) -> np.ndarray:
@@ -417,35 +414,98 @@ def _w_terrain(terrain, pts, cfg) -> np.ndarray:
     return _clearance(terrain, pts, cfg, cfg.sat) / cfg.sat
 
 
-def _leader_schedule(pts: np.ndarray, terrain: Terrain, cfg) -> tuple[np.ndarray, np.ndarray]:
-    """Common time base and the leader's positions on it.
+def _leader_samples(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
+    """The leader path at equal arc length, a whole number of cycles, shape (n_cycles·n_sub + 1, 3).
 
-    Returns
-    -------
-    t : ndarray, shape (n_cycles * n_sub + 1,), seconds
-    lead : ndarray, shape (n_t, 3), metres
+    A fixed-wing's path is flown by curvature-limited pursuit (:func:`_fixed_wing_track`), raised
+    where it climbs or descends more steeply than its rates allow at its minimum speed
+    (:func:`_limit_slope`) and cut at equal horizontal steps; every sample is at least
+    ``min_agl_m`` over the surface.
     """
-    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    n_in = np.maximum(1, np.ceil(seg / (0.5 * min(cfg.cell, cfg.cz))).astype(int))
-    fr = [np.arange(k) / k for k in n_in]
-    dense = np.vstack([pts[i] + f[:, None] * (pts[i + 1] - pts[i]) for i, f in enumerate(fr)]
-                      + [pts[-1:]])
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(dense, axis=0), axis=1))])
-    ref = min(cfg.sat, cfg.height_agl - cfg.min_agl)
-    v = cfg.vmax * np.maximum(LEADER_W_FLOOR, _clearance(terrain, dense, cfg, ref) / ref)
-    ds = np.diff(s)
-    tt = np.concatenate([[0.0], np.cumsum(ds * 0.5 * (1.0 / v[:-1] + 1.0 / v[1:]))])
-    n_cycles = max(1, math.ceil(tt[-1] / cfg.cycle - 1e-9))
-    t = np.arange(n_cycles * cfg.n_sub + 1) * cfg.dt
-    sk = np.interp(t, tt, s)
-    lead = np.column_stack([np.interp(sk, s, dense[:, a]) for a in range(3)])
+    if cfg.env.fixed_wing:     # equal horizontal steps: its speed band is horizontal
+        pts = _limit_slope(_fixed_wing_track(pts, terrain, cfg), cfg)
+        s = arc_length(pts[:, :2])
+    else:
+        s = arc_length(pts)
+    n_cycles = max(1, math.ceil(s[-1] / (cfg.n_sub * cfg.h) - 1e-9))
+    lead = points_at(pts, np.linspace(0.0, s[-1], n_cycles * cfg.n_sub + 1), s)
     floor = terrain.height_at(lead[:, 0], lead[:, 1]) + cfg.min_agl
     low = lead[:, 2] < floor
     if low.any():
         log.warning("formation: leader lifted to min_agl_m at %d of %d samples (max %.2f m)",
                     int(low.sum()), low.size, float((floor - lead[:, 2]).max()))
         lead[low, 2] = floor[low] + 1e-6
-    return t, lead
+    return lead
+
+
+def _fixed_wing_track(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
+    """The leader path as a fixed-wing flies it: turns no tighter than its radius at min speed.
+
+    Curvature-limited pure pursuit (:func:`fm2plan._kernels.pursuit.pursue`) of the path sampled
+    every ``h``, look-ahead one turn radius, curvature at most ``_TURN_MARGIN * a / v_min²``
+    (``a = min(max_accel_mps2, g tan(max_bank_deg))`` and ``v_min`` within the timing's margin);
+    each flown point keeps the height over the surface of the path point it pursues.
+    """
+    from fm2plan._kernels.pursuit import pursue
+    from fm2plan.timing import PLAN_MARGIN
+
+    env = cfg.env.scaled(PLAN_MARGIN)
+    a = min(env.max_accel_mps2, env.max_lateral_accel_mps2)
+    kappa = _TURN_MARGIN * a / env.min_speed_mps ** 2
+    s = arc_length(pts)
+    dense = points_at(pts, np.linspace(0.0, s[-1], max(2, math.ceil(s[-1] / cfg.h) + 1)), s)
+    n = dense.shape[0]
+    xy = np.empty((3 * n + 8, 2))
+    idx = np.empty(3 * n + 8, dtype=np.int64)
+    k = pursue(np.ascontiguousarray(dense[:, :2]), cfg.h, max(2.0 * cfg.h, 1.0 / kappa), kappa,
+               xy, idx)
+    xy, idx = xy[:k], idx[:k]
+    agl = dense[:, 2] - terrain.height_at(dense[:, 0], dense[:, 1])
+    z = terrain.height_at(xy[:, 0], xy[:, 1]) + np.maximum(agl[idx], cfg.z_floor)
+    return np.column_stack([xy, z])
+
+
+def _limit_slope(xyz: np.ndarray, cfg) -> np.ndarray:
+    """A fixed-wing's vertical profile: raised where too steep, then smoothed upward.
+
+    1. Two passes over the horizontal arc length: forward, no descent steeper than
+       ``max_descent_mps / min_speed_mps``; backward, no climb steeper than ``max_climb_mps /
+       min_speed_mps`` (both times ``_SLOPE_MARGIN``).
+    2. A running maximum over ``±w`` then a moving average over ``±w`` (``w = cruise² / a``, the
+       distance over which the vehicle can change its vertical speed): each point is at least as
+       high as before (the average of maxima over windows that all contain it), and the slope
+       changes gently enough for the acceleration limit at any speed of the band.
+    3. Step 1 again. Only raises, so the height over the surface never decreases.
+    """
+    out = _slopes(xyz, cfg)
+    env = cfg.env
+    a = min(env.max_accel_mps2, env.max_lateral_accel_mps2)
+    win = max(1, int(round(env.cruise_speed_mps ** 2 / a / cfg.h)))
+    out[:, 2] = _moving_average(_running_max(out[:, 2], win), win)
+    return _slopes(out, cfg)
+
+
+def _slopes(xyz: np.ndarray, cfg) -> np.ndarray:
+    env = cfg.env
+    up = _SLOPE_MARGIN * env.max_climb_mps / env.min_speed_mps
+    down = _SLOPE_MARGIN * env.max_descent_mps / env.min_speed_mps
+    out = xyz.copy()
+    ds = np.hypot(np.diff(xyz[:, 0]), np.diff(xyz[:, 1]))
+    z = out[:, 2]
+    for k in range(1, len(z)):
+        z[k] = max(z[k], z[k - 1] - down * ds[k - 1])
+    for k in range(len(z) - 2, -1, -1):
+        z[k] = max(z[k], z[k + 1] - up * ds[k])
+    return out
+
+
+def _leader_cap(lead: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
+    """Leader speed cap per segment, m/s: cruise × max(LEADER_W_FLOOR, clearance / c_ref)."""
+    ref = min(cfg.sat, cfg.height_agl - cfg.min_agl)
+    w = np.maximum(LEADER_W_FLOOR, _clearance(terrain, lead, cfg, ref) / ref)
+    if cfg.env.fixed_wing:
+        w = np.ones_like(w)          # a fixed-wing flies its band; the clearance is the path's
+    return cfg.env.cruise_speed_mps * np.minimum(w[:-1], w[1:])
 
 
 def _headings(lead: np.ndarray, n_sub: int) -> np.ndarray:
@@ -498,11 +558,8 @@ def _subgoals(L: np.ndarray, head: np.ndarray, off: np.ndarray, s_min: float, te
     cand[..., 2] = rigid + np.clip(follow - rigid, -cfg.height_agl, cfg.height_agl)
     ev = np.vstack([L[None], cand.reshape(-1, 3)])   # gray level at the subgoals
     w_all = _w_terrain(terrain, ev, cfg)
-    if RELATIVE_W:                          # ... relative to the leader's own gray level
-        w_ref = max(float(w_all[0]), 1e-3)
-        w = np.minimum(w_all[1:] / w_ref, 1.0).reshape(m, scales.size)
-    else:
-        w = w_all[1:].reshape(m, scales.size)
+    w_ref = max(float(w_all[0]), 1e-3)      # ... relative to the leader's own gray level
+    w = np.minimum(w_all[1:] / w_ref, 1.0).reshape(m, scales.size)
     s0 = np.clip(w[:, 0], s_min, 1.0)
     s = np.full(m, s_min)
     choice = np.full(m, scales.size - 1)
@@ -519,6 +576,53 @@ def _subgoals(L: np.ndarray, head: np.ndarray, off: np.ndarray, s_min: float, te
         k = int(np.argmin(np.abs(scales - s[0])))
         goals = _lift(cand[:, k], cand[:, k, 2], terrain, cfg)
     return goals, s
+
+
+def _scales(lead: np.ndarray, head: np.ndarray, off: np.ndarray, s_min: float, terrain,
+            cfg) -> np.ndarray:
+    """Shape scale of every follower at every sample, shape (m, K) (module Notes 3)."""
+    n = cfg.n_sub
+    ends = np.arange(0, lead.shape[0], n)
+    raw = np.array([_subgoals(lead[k], head[k], off, s_min, terrain, cfg)[1] for k in ends])
+    if raw.shape[0] > 1:
+        pad = np.vstack([raw[:1], raw, raw[-1:]])
+        raw = np.minimum(np.minimum(pad[:-2], pad[1:-1]), pad[2:])
+    if raw.shape[0] == 1:
+        return np.repeat(raw.T, lead.shape[0], axis=1)
+    from scipy.interpolate import PchipInterpolator
+
+    k = np.arange(lead.shape[0])
+    return np.clip(PchipInterpolator(ends, raw, axis=0)(k).T, s_min, 1.0)
+
+
+def _slots(lead: np.ndarray, head: np.ndarray, scale: np.ndarray, off: np.ndarray, terrain,
+           cfg) -> np.ndarray:
+    """Every follower's slot at every sample, shape (m, K, 3) (module Notes 4)."""
+    m, K = scale.shape
+    hx, hy = head[:, 0], head[:, 1]
+    out = np.empty((m, K, 3))
+    g = terrain.grid
+    lead_agl = lead[:, 2] - terrain.height_at(lead[:, 0], lead[:, 1])
+    for i in range(m):
+        b, r, u = off[i]
+        s = scale[i]
+        x = lead[:, 0] + s * (-b * hx + r * hy)
+        y = lead[:, 1] + s * (-b * hy - r * hx)
+        x = np.clip(x, g.x0, g.x0 + (g.nx - 1) * g.cell)
+        y = np.clip(y, g.y0, g.y0 + (g.ny - 1) * g.cell)
+        out[i, :, 0] = x
+        out[i, :, 1] = y
+        out[i, :, 2] = _slot_z(x, y, lead[:, 2] + s * u, lead_agl + s * u, terrain, cfg)
+    return out
+
+
+def _slot_z(x, y, rigid, agl, terrain, cfg) -> np.ndarray:
+    """Altitude of slots: ``agl`` over their own ground, within ``height_agl_m`` of the rigid
+    altitude, at least ``z_floor`` over the surface and under the ceiling."""
+    ground = terrain.height_at(x, y)
+    z = rigid + np.clip(ground + agl - rigid, -cfg.height_agl, cfg.height_agl)
+    z = np.maximum(z, ground + cfg.z_floor)
+    return np.minimum(z, ground + cfg.ceiling - 1e-3)
 
 
 def _lift(goals: np.ndarray, z: np.ndarray, terrain, cfg) -> np.ndarray:
@@ -541,15 +645,75 @@ def _clip_to_grid(p: np.ndarray, terrain) -> np.ndarray:
     return q
 
 
-def _initial(L, head, off, s_min, terrain, cfg) -> np.ndarray:
-    """Followers' start positions: the deformed shape around the leader's first point."""
-    goals, s = _subgoals(L, head, off, s_min, terrain, cfg)
-    for attempt in (goals, _uniform(L, head, off, float(s.min()), terrain, cfg),
+# ---------------------------------------------------------------------------------------------
+# multirotor followers: slots, FM² where they are not admissible, hard invariant
+
+
+def _multirotor_followers(lead, off, terrain, cfg, progress):
+    """Positions (m + 1, K, 3) of every UAV (leader first) and each follower's slot error."""
+    m = off.shape[0]
+    K = lead.shape[0]
+    n = cfg.n_sub
+    head = _headings(lead, n)
+    s_min = _s_min(off, cfg.sep)
+    slots = _slots(lead, head, _scales(lead, head, off, s_min, terrain, cfg), off, terrain, cfg)
+    pos = np.empty((m + 1, K, 3))
+    pos[0] = lead
+    pos[1:, 0] = _initial(lead[0], head[0], off, s_min, slots[:, 0], terrain, cfg)
+    n_cycles = (K - 1) // n
+    every = max(1, n_cycles // 100)
+    fade = 1.0 - _smoothstep(np.arange(1, n + 1) / n)
+    counts = {"slot": 0, "return": 0, "fm2": 0}
+    for c in range(n_cycles):
+        if progress is not None and c % every == 0:
+            progress(c / n_cycles)
+        k0 = c * n
+        k1 = k0 + n
+        planned = np.empty((m, n, 3))
+        for i in range(m):
+            p = pos[1 + i, k0]
+            dev = p - slots[i, k0]
+            seg = slots[i, k0 + 1:k1 + 1]
+            if float(np.linalg.norm(dev)) < 1e-6:
+                planned[i] = seg
+                counts["slot"] += 1
+                continue
+            back = seg + fade[:, None] * dev[None]
+            if _clear_of_terrain(np.vstack([p[None], back]), terrain, cfg):
+                planned[i] = back
+                counts["return"] += 1
+                continue
+            others = np.vstack([lead[k1][None], np.delete(slots[:, k1], i, axis=0)])
+            planned[i] = _plan_cycle(p, slots[i, k1], others, terrain, cfg)
+            counts["fm2"] += 1
+        pos[1:, k0 + 1:k1 + 1] = _enforce(pos[:, k0], lead[k0 + 1:k1 + 1], planned, terrain, cfg)
+    log.info("formation: follower cycles on the slot %d, returning %d, FM² %d", counts["slot"],
+             counts["return"], counts["fm2"])
+    return pos, np.linalg.norm(pos[1:] - slots, axis=2)
+
+
+def _smoothstep(f: np.ndarray) -> np.ndarray:
+    return f * f * (3.0 - 2.0 * f)
+
+
+def _clear_of_terrain(path: np.ndarray, terrain, cfg) -> bool:
+    """True when a polyline's samples keep ``min_agl_m`` over the surface and the ceiling."""
+    agl = path[:, 2] - terrain.height_at(path[:, 0], path[:, 1])
+    return bool(agl.min() >= cfg.min_agl and agl.max() <= cfg.ceiling)
+
+
+def _initial(L, head, off, s_min, slot0, terrain, cfg) -> np.ndarray:
+    """Followers' start positions: their slots, else the shape around the leader's first point."""
+    for attempt in (slot0, _uniform(L, head, off, s_min, terrain, cfg),
                     _uniform(L, head, off, 1.0, terrain, cfg)):
-        allp = np.vstack([L[None], attempt])
-        d = np.linalg.norm(allp[:, None] - allp[None], axis=2)[np.triu_indices(allp.shape[0], 1)]
-        agl = attempt[:, 2] - terrain.height_at(attempt[:, 0], attempt[:, 1])
-        if d.min() >= cfg.sep_check and agl.min() >= cfg.min_agl:
+        ok = True
+        placed = [L]
+        for g in attempt:
+            if not _admissible(g[None], g, np.array(placed), np.array(placed), terrain, cfg)[0]:
+                ok = False
+                break
+            placed.append(g)
+        if ok:
             return attempt
     # last resort: one follower after the other, each on the undeformed shape lifted by whole
     # voxels until it keeps min_separation_m from the UAVs already placed
@@ -558,7 +722,8 @@ def _initial(L, head, off, s_min, terrain, cfg) -> np.ndarray:
     for g in _uniform(L, head, off, 1.0, terrain, cfg):
         cands = np.repeat(g[None], lifts.size, axis=0)
         cands[:, 2] += lifts
-        ok = _admissible(cands, np.array(placed), terrain, cfg)
+        fixed = np.array(placed)
+        ok = np.array([_admissible(c[None], c, fixed, fixed, terrain, cfg)[0] for c in cands])
         if not ok.any():
             raise InfeasibleError("cannot place the formation at the start of the leader path "
                                   "with min_separation_m and min_agl_m", "formation")
@@ -570,10 +735,6 @@ def _uniform(L, head, off, s, terrain, cfg) -> np.ndarray:
     g = _clip_to_grid(L[None] + s * _frame(off, head), terrain)
     g[:, 2] = np.maximum(g[:, 2], terrain.height_at(g[:, 0], g[:, 1]) + cfg.z_floor)
     return g
-
-
-# ---------------------------------------------------------------------------------------------
-# one follower, one cycle: local map, FM², walk along the geodesic
 
 
 def _plan_cycle(p: np.ndarray, goal: np.ndarray, others: np.ndarray, terrain, cfg) -> np.ndarray:
@@ -589,8 +750,8 @@ def _plan_cycle(p: np.ndarray, goal: np.ndarray, others: np.ndarray, terrain, cf
     dist_h = float(np.hypot(dh[0], dh[1]))
     if dist_h > reach:
         goal = p + (goal - p) * (reach / dist_h)
-    if _SHORTCUT and _open_segment(p, goal, others, terrain, cfg):
-        dist = min(cfg.vcap * cfg.cycle, float(np.linalg.norm(goal - p)))
+    if _open_segment(p, goal, others, terrain, cfg):
+        dist = min(cfg.reach * cfg.n_sub, float(np.linalg.norm(goal - p)))
         return _walk(np.vstack([p, goal]), dist, cfg.n_sub)
     centre = 0.5 * (p + goal)
     half = math.ceil(cfg.window / g.cell) + math.ceil(cfg.sat / g.cell)
@@ -649,23 +810,19 @@ def _plan_cycle(p: np.ndarray, goal: np.ndarray, others: np.ndarray, terrain, cf
     if path is None:
         return np.repeat(p[None], cfg.n_sub, axis=0)
     path[0] = p
-    return _walk(path, min(cfg.vcap * cfg.cycle, path_length(path)), cfg.n_sub)
+    return _walk(path, min(cfg.reach * cfg.n_sub, path_length(path)), cfg.n_sub)
 
 
 def _velocity(free: np.ndarray, h: np.ndarray, sat: float) -> np.ndarray:
     """First FM² potential ``W`` of a window: saturated distance to the nearest obstacle voxel.
 
-    ``_W_METHOD == "edt"``: the exact Euclidean distance between voxel centres
-    (:func:`scipy.ndimage.distance_transform_edt`, anisotropic sampling); ``"fmm"``:
-    :func:`fm2plan.fm2.velocity_map` (the first Fast Marching wave). Same quantity and
-    convention (0 on obstacles, ``min(d / sat, 1)`` elsewhere); the paper (§3.2 step 2) allows
-    either. The EDT is exact where the FMM approximates it, and 10–30 times cheaper on these
-    small windows.
+    The exact Euclidean distance between voxel centres (:func:`scipy.ndimage.distance_transform_edt`,
+    anisotropic sampling), the quantity :func:`fm2plan.fm2.velocity_map` approximates with a first
+    Fast Marching wave (0 on obstacles, ``min(d / sat, 1)`` elsewhere); the paper (§3.2 step 2)
+    allows either, and on these small windows the transform is exact and 10–30 times cheaper.
     """
-    if _W_METHOD == "fmm" or free.all():
-        from fm2plan import fm2
-
-        return fm2.velocity_map(free, spacing=h, saturation_m=sat)
+    if free.all():
+        return np.ones(free.shape)
     from scipy import ndimage
 
     d = ndimage.distance_transform_edt(free, sampling=h)
@@ -700,13 +857,26 @@ def _nearest_free(free: np.ndarray, pc, target: np.ndarray, h: np.ndarray):
 
 def _walk(path: np.ndarray, dist: float, n: int) -> np.ndarray:
     """Points at arc lengths ``dist * j / n``, j = 1..n, along a polyline, shape (n, 3)."""
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
-    q = dist * np.arange(1, n + 1) / n
-    return np.column_stack([np.interp(q, s, path[:, a]) for a in range(3)])
+    return points_at(path, dist * np.arange(1, n + 1) / n)
 
 
 # ---------------------------------------------------------------------------------------------
-# hard invariant
+# hard invariant: separation over whole segments, height over the surface, ceiling
+
+
+def _segment_min_dist(a0, a1, b0, b1) -> np.ndarray:
+    """Smallest distance between pairs of points moving linearly over the same interval.
+
+    ``a0, a1`` (n, 3) start and end of the first points, ``b0, b1`` the second's (broadcast);
+    returns (n,) metres.
+    """
+    d0 = a0 - b0
+    v = (a1 - b1) - d0
+    vv = np.einsum("...i,...i->...", v, v)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        tau = np.where(vv > 0, -np.einsum("...i,...i->...", d0, v) / np.where(vv > 0, vv, 1.0), 0.0)
+    tau = np.clip(tau, 0.0, 1.0)
+    return np.linalg.norm(d0 + tau[..., None] * v, axis=-1)
 
 
 def _enforce(start: np.ndarray, lead: np.ndarray, planned: np.ndarray, terrain, cfg) -> np.ndarray:
@@ -722,37 +892,42 @@ def _enforce(start: np.ndarray, lead: np.ndarray, planned: np.ndarray, terrain, 
         The followers' planned positions.
     """
     m, n, _ = planned.shape
-    allp = np.concatenate([lead[None], planned], axis=0)            # (m+1, n, 3)
+    allp = np.concatenate([start[:, None], np.concatenate([lead[None], planned], axis=0)], axis=1)
     if _admissible_all(allp, terrain, cfg):
         return planned
     out = np.empty_like(planned)
     prev = start[1:].copy()
-    step = cfg.vcap * cfg.dt
+    prev_lead = start[0]
     for k in range(n):
         for i in range(m):
-            # the leader and the followers already moved at sample k, and the later followers
-            # where they are now (so that holding stays admissible for them)
-            fixed = np.vstack([lead[k][None], out[:i, k], prev[i + 1:]])
-            out[i, k] = _choose(prev[i], planned[i, k], fixed, step, terrain, cfg)
+            # the leader and the followers already moved at sample k (their actual moves), the
+            # later followers holding where they are (so that holding stays admissible for them)
+            frm = np.vstack([prev_lead[None], prev[:i], prev[i + 1:]])
+            to = np.vstack([lead[k][None], out[:i, k], prev[i + 1:]])
+            out[i, k] = _choose(prev[i], planned[i, k], frm, to, terrain, cfg)
         prev = out[:, k].copy()
+        prev_lead = lead[k]
     return out
 
 
 def _admissible_all(allp: np.ndarray, terrain, cfg) -> bool:
-    q = allp.reshape(-1, 3)
+    """Every UAV's samples (u, n + 1, 3), the first being the cycle's start, admissible."""
+    q = allp[:, 1:].reshape(-1, 3)
     agl = q[:, 2] - terrain.height_at(q[:, 0], q[:, 1])
-    if agl.min() < cfg.min_agl:
+    if agl.min() < cfg.min_agl or agl.max() > cfg.ceiling:
         return False
     u = allp.shape[0]
     for a in range(u):
         for b in range(a + 1, u):
-            if np.min(np.sum((allp[a] - allp[b]) ** 2, axis=1)) < cfg.sep_check ** 2:
+            d = _segment_min_dist(allp[a, :-1], allp[a, 1:], allp[b, :-1], allp[b, 1:])
+            if d.min() < cfg.sep:
                 return False
     return True
 
 
-def _choose(prev, target, fixed, step, terrain, cfg) -> np.ndarray:
-    """First admissible move of one follower for one sample (see :func:`formation` Notes 7)."""
+def _choose(prev, target, frm, to, terrain, cfg) -> np.ndarray:
+    """First admissible move of one follower for one sample (see :func:`formation` Notes 6)."""
+    step = cfg.reach
     d = target - prev
     n = float(np.linalg.norm(d))
     first = prev + d * (step / n) if n > step else target.copy()
@@ -766,13 +941,13 @@ def _choose(prev, target, fixed, step, terrain, cfg) -> np.ndarray:
         if nxy > room:
             climbed[:2] = prev[:2] + dxy * (room / nxy)
     cands = np.vstack([first[None], climbed[None]])
-    ok = _admissible(cands, fixed, terrain, cfg)
+    ok = _admissible(cands, prev, frm, to, terrain, cfg)
     if ok[0]:
         return first
     if ok[1]:
         return climbed
     rest = np.vstack([prev[None], prev[None] + step * _ESCAPE])
-    ok = _admissible(rest, fixed, terrain, cfg)
+    ok = _admissible(rest, prev, frm, to, terrain, cfg)
     if not ok.any():
         raise InfeasibleError(f"a follower near ({prev[0]:.0f}, {prev[1]:.0f}, {prev[2]:.0f}) m "
                               "has no move keeping min_separation_m and min_agl_m", "formation")
@@ -780,23 +955,103 @@ def _choose(prev, target, fixed, step, terrain, cfg) -> np.ndarray:
     return good[np.argmin(((good - target) ** 2).sum(axis=1))]
 
 
-def _admissible(c: np.ndarray, fixed: np.ndarray, terrain, cfg) -> np.ndarray:
+def _admissible(c: np.ndarray, prev: np.ndarray, frm: np.ndarray, to: np.ndarray, terrain,
+                cfg) -> np.ndarray:
+    """Moves ``prev -> c[j]`` that keep the surface, the ceiling and the separation from UAVs
+    moving ``frm -> to`` over the same interval, shape (nc,) bool."""
+    mid = 0.5 * (c + prev[None])
     agl = c[:, 2] - terrain.height_at(c[:, 0], c[:, 1])
-    d2 = ((c[:, None, :] - fixed[None, :, :]) ** 2).sum(axis=2).min(axis=1)
-    return (agl >= cfg.min_agl) & (d2 >= cfg.sep_check ** 2)
+    agl_mid = mid[:, 2] - terrain.height_at(mid[:, 0], mid[:, 1])
+    d = _segment_min_dist(prev[None, None, :], c[:, None, :], frm[None], to[None]).min(axis=1)
+    return (agl >= cfg.min_agl) & (agl_mid >= cfg.min_agl) & (agl <= cfg.ceiling) & (d >= cfg.sep)
+
+
+# ---------------------------------------------------------------------------------------------
+# fixed-wing followers: the leader's track, offset
+
+
+def _fixed_wing_followers(lead, off, terrain, cfg):
+    """Fixed-wing followers on the leader's track offset by their slot, (m + 1, K, 3) and errors.
+
+    ``back`` metres behind the leader along its track (the track extended straight before its
+    start), ``right`` across it times an attenuation that keeps the offset curve's speed within
+    the band ``[min_speed, max_speed]`` of the leader's in turns, ``up`` above; altitude as the
+    slots' (:func:`_slot_z`), slopes limited like the leader's. The geometry must then keep the
+    hard invariant as it is: a fixed-wing cannot hold or step aside.
+    """
+    env = cfg.env
+    m = off.shape[0]
+    K = lead.shape[0]
+    s_lead = arc_length(lead[:, :2])
+    # the track extended straight before its start (followers start behind the leader)
+    ext = float(np.abs(off[:, 0]).max()) + cfg.h
+    d0 = lead[1, :2] - lead[0, :2]
+    d0 /= max(float(np.linalg.norm(d0)), 1e-12)
+    pre = lead[0, :2][None] - np.linspace(ext, 0.0, 33)[:-1, None] * d0[None]
+    track = np.vstack([pre, lead[:, :2]])
+    s_track = np.concatenate([np.linspace(-ext, 0.0, 33)[:-1], s_lead])
+    heading = np.gradient(track, s_track, axis=0)
+    heading /= np.maximum(np.linalg.norm(heading, axis=1), 1e-12)[:, None]
+    psi = np.unwrap(np.arctan2(heading[:, 1], heading[:, 0]))
+    kappa = np.gradient(psi, s_track)
+    # speed band: a follower at lateral offset y on a turn of curvature k flies (1 - k y) times
+    # the leader's speed; keep |k y| within half the band left by max/min speed
+    band = math.sqrt(env.max_speed_mps / env.min_speed_mps)
+    delta = 0.5 * (1.0 - 1.0 / band)
+    win = max(3, int(round(2.0 * float(np.abs(off[:, 1]).max() + cfg.sep) / cfg.h)))
+    k_env = _running_max(np.abs(kappa), win)
+    lead_agl = lead[:, 2] - terrain.height_at(lead[:, 0], lead[:, 1])
+    pos = np.empty((m + 1, K, 3))
+    pos[0] = lead
+    for i in range(m):
+        b, r, u = off[i]
+        sq = s_lead - b
+        base = np.column_stack([np.interp(sq, s_track, track[:, a]) for a in range(2)])
+        hd = np.column_stack([np.interp(sq, s_track, heading[:, a]) for a in range(2)])
+        kk = np.interp(sq, s_track, k_env)
+        att = np.ones(K) if r == 0 else np.minimum(1.0, delta / np.maximum(kk * abs(r), 1e-12))
+        att = _moving_average(att, win)
+        lat = r * att
+        xy = base + lat[:, None] * np.column_stack([hd[:, 1], -hd[:, 0]])
+        rigid = np.interp(sq, s_lead, lead[:, 2]) + u
+        z = _slot_z(xy[:, 0], xy[:, 1], rigid, np.interp(sq, s_lead, lead_agl) + u, terrain, cfg)
+        pos[1 + i] = _limit_slope(np.column_stack([xy, z]), cfg)
+    allp = pos
+    if not _admissible_all(allp, terrain, cfg):
+        dmin = min_pairwise_distance([Track(uav=str(a), t=np.arange(K, dtype=float), xyz=pos[a],
+                                            agl=np.zeros(K), rel_speed=np.zeros(K),
+                                            speed_mps=np.zeros(K), vz_mps=np.zeros(K))
+                                      for a in range(m + 1)])
+        raise InfeasibleError(f"fixed-wing formation: flying the leader's track offset by the "
+                              f"shape, two UAVs come {dmin:.1f} m apart (min_separation_m "
+                              f"{cfg.sep:g}) or one leaves its height band; use a line "
+                              "formation, a larger spacing_m, or wider lanes", "formation")
+    rigid_slot = pos[1:].copy()
+    return pos, np.linalg.norm(pos[1:] - rigid_slot, axis=2)
+
+
+def _running_max(a: np.ndarray, win: int) -> np.ndarray:
+    from scipy.ndimage import maximum_filter1d
+
+    return maximum_filter1d(a, size=2 * win + 1, mode="nearest")
+
+
+def _moving_average(a: np.ndarray, win: int) -> np.ndarray:
+    from scipy.ndimage import uniform_filter1d
+
+    return uniform_filter1d(a, size=2 * win + 1, mode="nearest")
 
 
 # ---------------------------------------------------------------------------------------------
 # output
 
 
-def _result(t: np.ndarray, pos: np.ndarray, terrain, cfg) -> Formation:
-    """Tracks with AGL, gray level and recommended speed; measured minimum separation."""
+def _result(t: np.ndarray, pos: np.ndarray, slot_err: np.ndarray, terrain, cfg) -> Formation:
+    """Tracks with AGL, gray level and planned speeds; measured minimum separation."""
     u, n, _ = pos.shape
     q = pos.reshape(-1, 3)
     agl = (q[:, 2] - terrain.height_at(q[:, 0], q[:, 1])).reshape(u, n)
     dist = _clearance(terrain, q, cfg, cfg.sat).reshape(u, n)
-    min_sep = float("nan")
     if u > 1:
         pair = np.full((u, n), np.inf)
         for a in range(u):
@@ -806,12 +1061,15 @@ def _result(t: np.ndarray, pos: np.ndarray, terrain, cfg) -> Formation:
                 pair[b] = np.minimum(pair[b], dab)
         dist = np.minimum(dist, np.maximum(pair - cfg.sep, 0.0))
     rel = np.clip(dist / cfg.sat, 0.0, 1.0)
+    dt = np.diff(t)
+    vel = np.diff(pos, axis=1) / dt[None, :, None]
+    vel = np.concatenate([vel, vel[:, -1:]], axis=1)
     names = ["leader"] + [f"follower-{i}" for i in range(1, u)]
     tracks = [Track(uav=names[a], t=t.copy(), xyz=pos[a].copy(), agl=agl[a].copy(),
-                    rel_speed=rel[a].copy(), speed_mps=rel[a] * cfg.vmax) for a in range(u)]
-    if u > 1:   # at any instant, not only at the samples
-        min_sep = min_pairwise_distance(tracks)
-    if u > 1:
-        log.info("formation: %d UAVs, %d samples (%.1f s), min separation %.1f m, min AGL %.1f m",
-                 u, n, float(t[-1]), min_sep, float(agl.min()))
-    return Formation(tracks=tracks, min_separation_m=min_sep)
+                    rel_speed=rel[a].copy(), speed_mps=np.linalg.norm(vel[a], axis=1),
+                    vz_mps=vel[a, :, 2].copy()) for a in range(u)]
+    min_sep = min_pairwise_distance(tracks) if u > 1 else float("nan")
+    log.info("formation: %d UAVs, %d samples (%.1f s), min separation %.1f m, min AGL %.1f m",
+             u, n, float(t[-1]), min_sep, float(agl.min()))
+    return Formation(tracks=tracks, min_separation_m=min_sep,
+                     slot_error_m={names[1 + i]: slot_err[i].copy() for i in range(u - 1)})
