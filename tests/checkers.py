@@ -123,3 +123,42 @@ def transects_cross(path) -> list[tuple[int, int]]:
 def polyline_length(xy) -> float:
     xy = np.asarray(xy, float)
     return float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum()) if len(xy) > 1 else 0.0
+
+
+def envelope_violations(t, xyz, env, *, rel: float = 1e-6) -> list[str]:
+    """What a timed track breaks of a vehicle envelope, measured between consecutive samples.
+
+    Independent finite differences (speed, climb, descent, ``|Δv| / Δt_mid``; fixed-wing:
+    horizontal speed and lateral acceleration ``v_h |Δψ| / Δt_mid``), each against the limit times
+    ``1 + rel``. Returns human-readable violations (empty when the track is flyable).
+    """
+    t = np.asarray(t, float)
+    p = np.asarray(xyz, float)
+    dt = np.diff(t)
+    if np.any(dt <= 0):
+        return ["time not strictly increasing"]
+    v = np.diff(p, axis=0) / dt[:, None]
+    out = []
+    tol = 1.0 + rel
+    speed = np.linalg.norm(v, axis=1)
+    if speed.max() > env.max_speed_mps * tol:
+        out.append(f"speed {speed.max():.3f} > {env.max_speed_mps}")
+    if v[:, 2].max() > env.max_climb_mps * tol:
+        out.append(f"climb {v[:, 2].max():.3f} > {env.max_climb_mps}")
+    if -v[:, 2].min() > env.max_descent_mps * tol:
+        out.append(f"descent {-v[:, 2].min():.3f} > {env.max_descent_mps}")
+    if len(v) > 1:
+        tm = 0.5 * (t[1:] + t[:-1])
+        acc = np.linalg.norm(np.diff(v, axis=0), axis=1) / np.diff(tm)
+        if acc.max() > env.max_accel_mps2 * tol:
+            out.append(f"acceleration {acc.max():.3f} > {env.max_accel_mps2}")
+        if env.fixed_wing:
+            vh = np.hypot(v[:, 0], v[:, 1])
+            if vh.min() < env.min_speed_mps / tol:
+                out.append(f"horizontal speed {vh.min():.3f} < {env.min_speed_mps}")
+            psi = np.unwrap(np.arctan2(v[:, 1], v[:, 0]))
+            lat = 0.5 * (vh[1:] + vh[:-1]) * np.abs(np.diff(psi)) / np.diff(tm)
+            g_tan = 9.80665 * np.tan(np.radians(env.max_bank_deg))
+            if lat.max() > g_tan * tol:
+                out.append(f"lateral acceleration {lat.max():.3f} > g tan(bank) {g_tan:.3f}")
+    return out

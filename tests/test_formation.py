@@ -15,14 +15,18 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from fm2plan.errors import InputError
+from fm2plan.envelope import Envelope
+from fm2plan.errors import InfeasibleError, InputError
 from fm2plan.model import Grid, Path3D
 from fm2plan.stages import formation as fmod
 from fm2plan.stages.formation import formation
 from fm2plan.terrain import Terrain
 
+from .checkers import envelope_violations
+
 CELL = 10.0
-KW = dict(max_speed_mps=10.0, min_separation_m=40.0, min_agl_m=30.0, height_agl_m=60.0,
+ENV = Envelope(max_speed_mps=10.0, cruise_speed_mps=10.0)     # multirotor defaults 3 / 1.5 / 2.5
+KW = dict(envelope=ENV, min_separation_m=40.0, min_agl_m=30.0, height_agl_m=60.0,
           cycle_s=4.0, window_m=None, cell_z_m=10.0, saturation_m=30.0)
 
 
@@ -64,9 +68,10 @@ def check_formation(f, terrain: Terrain, kw=KW) -> None:
         assert agl.min() >= kw["min_agl_m"] - 1e-9, f"{tr.uav} below min_agl_m: {agl.min():.2f}"
         np.testing.assert_allclose(tr.agl, agl, atol=1e-9)
         assert np.all((tr.rel_speed >= 0) & (tr.rel_speed <= 1))
-        np.testing.assert_allclose(tr.speed_mps, tr.rel_speed * kw["max_speed_mps"])
         step = np.linalg.norm(np.diff(tr.xyz, axis=0), axis=1) / np.diff(t)
-        assert step.max() <= fmod.CATCH_UP * kw["max_speed_mps"] * (1 + 1e-9) + 1e-9
+        np.testing.assert_allclose(tr.speed_mps[:-1], step, rtol=1e-9)
+        np.testing.assert_allclose(tr.vz_mps[:-1], np.diff(tr.xyz[:, 2]) / np.diff(t), atol=1e-9)
+        assert envelope_violations(t, tr.xyz, kw["envelope"]) == [], tr.uav
     if len(f.tracks) > 1:
         dmin = min_pairwise(f)
         assert dmin >= kw["min_separation_m"] - 1e-9, f"separation {dmin:.2f} m"
@@ -105,19 +110,31 @@ def frame_targets(lead: np.ndarray, heading: np.ndarray, off) -> np.ndarray:
 def test_leader_only_timing_is_analytic(sat):
     # flat ground, 45 m up, min_agl 30: clearance 15 m. The leader's speed saturates at the
     # nominal clearance (height 60 - min 30 = 30 m) or saturation_m if lower: 15/30 = 0.5 of
-    # the maximum either way; the recommended speed is W = 15/saturation_m
+    # the cruise speed either way; the recommended speed is W = 15/saturation_m. From rest to
+    # rest at the acceleration limit (within the planning margin): the trapezoidal profile.
+    from fm2plan.timing import PLAN_MARGIN
+
     terrain = _terrain(np.zeros((120, 40)))
     leader = _path(_line(100.0, 1000.0, 200.0), terrain, agl=45.0)
     f = formation(leader, terrain, offsets=(), **{**KW, "saturation_m": sat})
     assert [tr.uav for tr in f.tracks] == ["leader"]
     assert math.isnan(f.min_separation_m)
     tr = f.tracks[0]
-    x_ref = np.minimum(100.0 + 0.5 * KW["max_speed_mps"] * tr.t, 1000.0)
-    np.testing.assert_allclose(tr.xyz[:, 0], x_ref, atol=1e-6)
+    v, a = 0.5 * ENV.cruise_speed_mps, PLAN_MARGIN * ENV.max_accel_mps2
+    ramp = v / a
+    T = 900.0 / v + ramp                              # trapezoid: cruise time plus one ramp
+    assert tr.t[-1] == pytest.approx(T, rel=0.01)
+    tt = np.clip(tr.t, 0.0, T)
+    x_ref = 100.0 + np.where(tt < ramp, 0.5 * a * tt ** 2,
+                             np.where(tt > T - ramp, 900.0 - 0.5 * a * (T - tt) ** 2,
+                                      0.5 * a * ramp ** 2 + v * (tt - ramp)))
+    # finite differences from rest: the first sample is flown at the speed reached over it, so the
+    # discrete profile leads the continuous one by up to one sample's length
+    np.testing.assert_allclose(tr.xyz[:, 0], x_ref, atol=float(np.diff(tr.xyz[:, 0]).max()))
     np.testing.assert_allclose(tr.xyz[:, 1:], [[200.0, 45.0]] * len(tr.t), atol=1e-9)
     np.testing.assert_allclose(tr.rel_speed, 15.0 / sat, atol=1e-12)
-    np.testing.assert_allclose(tr.speed_mps, 15.0 / sat * KW["max_speed_mps"], atol=1e-12)
-    assert tr.t[-1] >= 900.0 / 5.0
+    mid = (tr.t > ramp + 1.0) & (tr.t < T - ramp - 1.0)
+    np.testing.assert_allclose(tr.speed_mps[mid], v, rtol=1e-9)
     check_formation(f, terrain)
 
 
@@ -151,16 +168,18 @@ def test_open_terrain_keeps_shape(curved):
 
 
 def test_fm2_path_matches_straight_shortcut(monkeypatch):
-    """In open terrain the FM² geodesic is (to a fraction of a cell) the straight shortcut."""
+    """In open terrain the FM² geodesic of a cycle is (to a fraction of a cell) the straight
+    shortcut: the two branches of _plan_cycle agree."""
     terrain = _terrain(np.zeros((140, 60)))
-    leader = _path(_line(200.0, 900.0, 300.0, n=71), terrain)
-    off = _triangle(100.0)
-    fast = formation(leader, terrain, offsets=off, **KW)
-    monkeypatch.setattr(fmod, "_SHORTCUT", False)
-    slow = formation(leader, terrain, offsets=off, **KW)
-    check_formation(slow, terrain)
-    for a, b in zip(fast.tracks[1:], slow.tracks[1:]):
-        assert np.abs(a.xyz - b.xyz).max() < 0.5 * CELL
+    cfg = fmod._Config.make(terrain, **KW)
+    cfg.hcol = fmod._column_heights(terrain, np.array([[600.0, 300.0]]), 500.0)
+    p, goal = np.array([500.0, 280.0, 60.0]), np.array([545.0, 310.0, 64.0])
+    others = np.array([[700.0, 300.0, 60.0]])
+    fast = fmod._plan_cycle(p, goal, others, terrain, cfg)
+    monkeypatch.setattr(fmod, "_open_segment", lambda *a: False)
+    slow = fmod._plan_cycle(p, goal, others, terrain, cfg)
+    assert np.abs(fast - slow).max() < 0.5 * CELL
+    assert np.linalg.norm(slow[-1] - goal) < 0.5 * CELL
 
 
 def test_valley_deforms_and_recovers():
@@ -304,7 +323,7 @@ def test_invariant_repair_when_planned_paths_cross():
     # two followers planned straight through each other (and one through the ground), the
     # leader standing still between them: the repaired samples keep every invariant
     terrain = _terrain(np.zeros((60, 40)))
-    cfg = fmod._Config.make(terrain, **{k: v for k, v in KW.items()})
+    cfg = fmod._Config.make(terrain, **KW)
     n = cfg.n_sub
     lead = np.tile([300.0, 200.0, 60.0], (n, 1))
     a0, b0 = np.array([240.0, 150.0, 60.0]), np.array([360.0, 150.0, 60.0])
@@ -319,8 +338,11 @@ def test_invariant_repair_when_planned_paths_cross():
         agl = allp[u, :, 2] - terrain.height_at(allp[u, :, 0], allp[u, :, 1])
         assert agl.min() >= KW["min_agl_m"]
         step = np.linalg.norm(np.diff(allp[u], axis=0), axis=1)
-        assert step.max() <= cfg.vcap * cfg.dt + 1e-9
-        for v in range(u + 1, 3):
-            assert np.linalg.norm(allp[u] - allp[v], axis=1).min() >= KW["min_separation_m"]
+        assert step.max() <= cfg.reach + 1e-9
+    # the separation holds between the samples too (linear motion, exact closest approach)
+    tracks = [fmod.Track(uav=str(u), t=np.arange(n + 1.0), xyz=allp[u], agl=np.zeros(n + 1),
+                         rel_speed=np.zeros(n + 1), speed_mps=np.zeros(n + 1),
+                         vz_mps=np.zeros(n + 1)) for u in range(3)]
+    assert fmod.min_pairwise_distance(tracks) >= KW["min_separation_m"]
     # the first follower did advance toward its target
-    assert np.linalg.norm(out[0, -1] - b0) < np.linalg.norm(a0 - b0) - 0.25 * cfg.vcap * cfg.cycle
+    assert np.linalg.norm(out[0, -1] - b0) < np.linalg.norm(a0 - b0) - 0.25 * cfg.reach * n

@@ -31,6 +31,7 @@ INFEASIBLE_PAIR = 2        # no admissible rate for the next segment (fixed-wing
 
 _BISECT = 48
 RATIO = 2.0               # consecutive segment rates differ by at most this factor
+LOWER = 0.7               # a segment the forward pass cannot leave gets this share of its rate
 
 
 @njit(**JIT)
@@ -146,7 +147,12 @@ def time_scale(d, lo, hi, amax, rest_start, rest_end, x):
     """Rates ``x`` (J,) of every segment; returns (status, segment) with status OK on success.
 
     Consecutive rates differ by at most ``RATIO`` (row durations change smoothly; it also keeps
-    the passes on the branch where slowing down is a real deceleration, not a long row).
+    the passes on the branch where slowing down is a real deceleration, not a long row). Where
+    the forward pass cannot leave a segment at its rate (the pair limit is not monotone when the
+    UAVs' steps differ a lot), that segment's bound is lowered, the backward pass re-run from it
+    as far as it changes anything, and the forward pass resumed before the first rate it
+    invalidated; bounds only decrease, and slow enough is always admissible without a minimum
+    speed, so this ends.
     """
     U, J, _ = d.shape
     B = hi.copy()
@@ -163,10 +169,39 @@ def time_scale(d, lo, hi, amax, rest_start, rest_end, x):
             return INFEASIBLE_PAIR, j
         B[j] = r
     x[0] = B[0]
-    for j in range(J - 1):
+    j = 0
+    budget = 64 * J + 64
+    while j < J - 1:
         r = _forward_rate(d, j, x[j], max(lo[j + 1], x[j] / RATIO), min(B[j + 1], RATIO * x[j]),
                           amax)
-        if r < 0.0:
+        if r >= 0.0:
+            x[j + 1] = r
+            j += 1
+            continue
+        budget -= 1
+        if budget < 0:
             return INFEASIBLE_PAIR, j + 1
-        x[j + 1] = r
+        B[j] = LOWER * x[j]
+        if B[j] < lo[j]:
+            return INFEASIBLE_PAIR, j + 1
+        k = j
+        while k > 0:
+            nb = _backward_bound(d, k - 1, B[k], lo[k - 1], min(B[k - 1], RATIO * B[k]), amax)
+            if nb < 0.0:
+                return INFEASIBLE_PAIR, k
+            if nb >= B[k - 1]:
+                break
+            B[k - 1] = nb
+            k -= 1
+        # resume before the first chosen rate above its (new) bound
+        first = j
+        for i in range(k, j + 1):
+            if x[i] > B[i]:
+                first = i
+                break
+        if first == 0:
+            x[0] = B[0]
+            j = 0
+        else:
+            j = first - 1
     return OK, -1
