@@ -49,7 +49,7 @@ def test_run_writes_the_whole_output_set(run_out, mission):
     assert kinds == {"zone", "medial_axis", "zigzag", "trajectory"}
     assert set(_trajectories(fc)) == {"leader", "follower-1", "follower-2"}
     header = (run_out / "leader.csv").read_text().splitlines()[0]
-    assert header == "t_s,x_m,y_m,lon,lat,alt_m,agl_m,rel_speed,speed_mps"
+    assert header == "t_s,x_m,y_m,lon,lat,alt_m,agl_m,rel_speed,speed_mps,vz_mps"
     assert (run_out / "leader.waypoints").read_text().startswith("QGC WPL 110")
     assert json.loads((run_out / "leader.plan").read_text())["fileType"] == "Plan"
     assert (run_out / "mission.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -346,3 +346,38 @@ def test_invariant_repair_when_planned_paths_cross():
     assert fmod.min_pairwise_distance(tracks) >= KW["min_separation_m"]
     # the first follower did advance toward its target
     assert np.linalg.norm(out[0, -1] - b0) < np.linalg.norm(a0 - b0) - 0.25 * cfg.reach * n
+
+
+FW = Envelope(vehicle="fixed-wing", max_speed_mps=16.0, cruise_speed_mps=14.0, max_climb_mps=5.0,
+              max_descent_mps=5.0, max_accel_mps2=2.5, min_speed_mps=10.5, max_bank_deg=30.0)
+
+
+def test_fixed_wing_line_flies_the_leader_track_within_its_envelope():
+    # an S of two 250 m-radius arcs over bumps: every UAV within the band, the bank limit, the
+    # climb and descent rates, never holding still, and the separation kept at every instant
+    terrain = _terrain(_bumps(4, shape=(220, 140)))
+    a = np.linspace(0.0, math.pi, 300)
+    xy = np.vstack([np.column_stack([600 + 250 * np.cos(math.pi - a), 600 + 250 * np.sin(a)]),
+                    np.column_stack([1100 + 250 * np.cos(math.pi - a), 600 - 250 * np.sin(a)])])
+    kw = {**KW, "envelope": FW, "min_separation_m": 40.0}
+    f = formation(_path(xy, terrain), terrain, offsets=((100.0, 0.0, 0.0), (200.0, 0.0, 0.0)),
+                  **kw)
+    check_formation(f, terrain, kw)
+    for tr in f.tracks:
+        vh = np.hypot(*np.diff(tr.xyz[:, :2], axis=0).T) / np.diff(tr.t)
+        assert vh.min() >= FW.min_speed_mps - 1e-9
+    # the followers fly (a cut of) the leader's own track: within a metre of it
+    from .checkers import point_polyline_distance
+
+    for tr in f.tracks[1:]:
+        late = tr.t > 60.0
+        assert point_polyline_distance(tr.xyz[late, :2], f.tracks[0].xyz[:, :2]).max() < 1.0
+
+
+def test_fixed_wing_triangle_in_tight_turns_is_refused():
+    # lanes 120 m apart: a rigid triangle 100 m wide cannot turn there as fixed-wings
+    terrain = _terrain(np.zeros((160, 100)))
+    xy = np.vstack([_line(200.0, 1200.0, 300.0), _line(1200.0, 200.0, 420.0)])
+    with pytest.raises(InfeasibleError, match="fixed-wing formation"):
+        formation(_path(xy, terrain), terrain, offsets=_triangle(100.0),
+                  **{**KW, "envelope": FW})

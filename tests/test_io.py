@@ -54,8 +54,10 @@ def make_track(terrain: Terrain, uav="leader", n=200, dx=0.0, dy=0.0, seed=0) ->
     xyz = np.stack([x, y, z], axis=1)
     t = s * 600.0
     rel = 0.5 + 0.5 * np.cos(s * 7.0) ** 2
+    vel = np.diff(xyz, axis=0) / np.diff(t)[:, None]
+    vel = np.vstack([vel, vel[-1:]])
     return Track(uav=uav, t=t, xyz=xyz, agl=z - terrain.height_at(x, y), rel_speed=rel,
-                 speed_mps=12.0 * rel)
+                 speed_mps=np.linalg.norm(vel, axis=1), vz_mps=vel[:, 2])
 
 
 def make_zones(grid: Grid, *, clockwise=False) -> Zones:
@@ -260,7 +262,7 @@ def test_track_csv(tmp_path, scene):
     tr = form.tracks[1]
     f = atomic.write_text(tmp_path / "follower-1.csv", tables.track_csv(tr, terr))
     text = f.read_text()
-    assert text.splitlines()[0] == "t_s,x_m,y_m,lon,lat,alt_m,agl_m,rel_speed,speed_mps"
+    assert text.splitlines()[0] == "t_s,x_m,y_m,lon,lat,alt_m,agl_m,rel_speed,speed_mps,vz_mps"
     with open(f, newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == len(tr.t)
@@ -270,10 +272,11 @@ def test_track_csv(tmp_path, scene):
     assert np.max(np.abs(col["lat"] - lat)) <= 5.1e-8
     assert np.allclose(col["x_m"], tr.xyz[:, 0], atol=5e-4)
     assert np.allclose(col["y_m"], tr.xyz[:, 1], atol=5e-4)
-    assert np.allclose(col["alt_m"], tr.xyz[:, 2], atol=5e-3)
+    assert np.allclose(col["alt_m"], tr.xyz[:, 2], atol=5e-4)
     assert np.allclose(col["agl_m"], tr.agl, atol=5e-3)
     assert np.allclose(col["t_s"], tr.t, atol=5e-4)
     assert np.allclose(col["speed_mps"], tr.speed_mps, atol=5e-4)
+    assert np.allclose(col["vz_mps"], tr.vz_mps, atol=5e-4)
     assert np.allclose(col["rel_speed"], tr.rel_speed, atol=5e-5)
 
 
@@ -453,13 +456,13 @@ def test_min_pairwise_distance_catches_pass_between_samples():
     t = np.array([0.0, 10.0])
     a = np.array([[-100.0, 0, 50], [100.0, 0, 50]])
     b = np.array([[100.0, 7.0, 50], [-100.0, 7.0, 50]])
-    mk = lambda u, xyz: Track(u, t, xyz, np.zeros(2), np.ones(2), np.ones(2))  # noqa: E731
+    mk = lambda u, xyz: Track(u, t, xyz, np.zeros(2), np.ones(2), np.ones(2), np.zeros(2))  # noqa: E731
     assert metrics.min_pairwise_distance([mk("a", a), mk("b", b)]) == pytest.approx(7.0)
     assert metrics.min_pairwise_distance([mk("a", a)]) == math.inf
     # different time bases: b sampled at 0, 5, 10 (same motion)
     tb = np.array([0.0, 5.0, 10.0])
     b3 = np.array([[100.0, 7.0, 50], [0.0, 7.0, 50], [-100.0, 7.0, 50]])
-    trb = Track("b", tb, b3, np.zeros(3), np.ones(3), np.ones(3))
+    trb = Track("b", tb, b3, np.zeros(3), np.ones(3), np.ones(3), np.zeros(3))
     assert metrics.min_pairwise_distance([mk("a", a), trb]) == pytest.approx(7.0)
 
 

@@ -132,7 +132,51 @@ MALFORMED = [
     ("speling", 1, "speling: unknown key"),
     ("terrain", _DELETE, "terrain: is required"),
     ("formation.spacing_m", 30, "formation.spacing_m: two UAVs of the shape are 30 m apart"),
+    # physical bounds and the vehicle envelope (issue 11)
+    ("flight.max_speed_mps", 3e8, "flight.max_speed_mps: must be <= 150"),
+    ("flight.height_agl_m", 60000, "flight.height_agl_m: must be <= 10000"),
+    ("flight.max_accel_mps2", 80, "flight.max_accel_mps2: must be <= 50"),
+    ("flight.max_climb_mps", 0, "flight.max_climb_mps: must be > 0"),
+    ("flight.max_descent_mps", -1, "flight.max_descent_mps: must be > 0"),
+    ("flight.cruise_speed_mps", 11, "flight.cruise_speed_mps: must be <= flight.max_speed_mps"),
+    ("flight.vehicle", "blimp", "flight.vehicle: must be one of multirotor, fixed-wing"),
+    ("flight.min_speed_mps", 5, "flight.min_speed_mps: is only used with vehicle: fixed-wing"),
+    ("flight.max_bank_deg", 30, "flight.max_bank_deg: is only used with vehicle: fixed-wing"),
+    ("terrain.sea_level_m", "sea", "terrain.sea_level_m: must be a number"),
+    ("coverage.turnaround_m", -3, "coverage.turnaround_m: must be >= 0"),
+    ("airspace.ceiling_agl_m", 50, "airspace.ceiling_agl_m: flight.height_agl_m (80) plus"),
+    ("airspace.floor_m", 50, "airspace.floor_m: unknown key"),
+    ("formation.min_separation_m", 1e6, "formation.min_separation_m: must be <= 10000"),
 ]
+
+
+def test_vehicle_defaults_are_the_autopilots(tmp_path):
+    data = _base(tmp_path)
+    m = load_mission(_write(tmp_path, data))
+    e = m.envelope
+    assert (e.vehicle, e.max_climb_mps, e.max_descent_mps, e.max_accel_mps2) == \
+        ("multirotor", 3.0, 1.5, 2.5)
+    assert e.cruise_speed_mps == e.max_speed_mps == 10.0 and e.min_speed_mps == 0.0
+    data["flight"].update(vehicle="fixed-wing", max_speed_mps=16, cruise_speed_mps=12)
+    data["airspace"] = {"ceiling_agl_m": 120}
+    e = load_mission(_write(tmp_path, data)).envelope
+    assert (e.max_climb_mps, e.max_descent_mps, e.max_accel_mps2) == (5.0, 5.0, 2.5)
+    assert e.min_speed_mps == 9.0 and e.max_bank_deg == 30.0 and e.ceiling_agl_m == 120.0
+    # the minimum turn radius at the minimum speed: v^2 / min(g tan(bank), max_accel)
+    assert e.min_turn_radius_m(9.0) == pytest.approx(81.0 / 2.5)
+
+
+@pytest.mark.parametrize("key,value,expected", [
+    ("min_speed_mps", 13, "flight.min_speed_mps: must be < flight.cruise_speed_mps"),
+    ("max_bank_deg", 85, "flight.max_bank_deg: must be < 80"),
+])
+def test_fixed_wing_keys_are_validated(tmp_path, key, value, expected):
+    data = _base(tmp_path)
+    data["flight"].update(vehicle="fixed-wing", max_speed_mps=16, cruise_speed_mps=12)
+    data["flight"][key] = value
+    with pytest.raises(MissionError) as e:
+        load_mission(_write(tmp_path, data))
+    assert str(e.value).startswith(expected), str(e.value)
 
 
 @pytest.mark.parametrize("field,value,expected", MALFORMED, ids=[m[0] for m in MALFORMED])

@@ -107,7 +107,7 @@ def test_formation_roundtrip_exact_with_nan(tmp_path, terr):
     rel = tr.rel_speed.copy()
     rel[3] = np.nan
     rel[4] = np.inf
-    tracks[1] = Track(tr.uav, tr.t, tr.xyz, tr.agl, rel, tr.speed_mps)
+    tracks[1] = Track(tr.uav, tr.t, tr.xyz, tr.agl, rel, tr.speed_mps, tr.vz_mps)
     form = Formation(tracks=tracks)  # min_separation_m = nan by default
     text = sf.dump_formation(form, terr)
     json.loads(text, parse_constant=lambda c: pytest.fail(f"non-standard JSON constant {c}"))
@@ -115,7 +115,7 @@ def test_formation_roundtrip_exact_with_nan(tmp_path, terr):
     assert math.isnan(back.min_separation_m)
     assert [t.uav for t in back.tracks] == ["leader", "follower-1"]
     for a, b in zip(form.tracks, back.tracks):
-        for name in ("t", "xyz", "agl", "rel_speed", "speed_mps"):
+        for name in ("t", "xyz", "agl", "rel_speed", "speed_mps", "vz_mps"):
             assert np.array_equal(getattr(a, name), getattr(b, name), equal_nan=True), name
     doc = json.loads(text)
     kinds = [f["properties"]["kind"] for f in doc["features"]]

@@ -1016,18 +1016,22 @@ def _fixed_wing_followers(lead, off, terrain, cfg):
         rigid = np.interp(sq, s_lead, lead[:, 2]) + u
         z = _slot_z(xy[:, 0], xy[:, 1], rigid, np.interp(sq, s_lead, lead_agl) + u, terrain, cfg)
         pos[1 + i] = _limit_slope(np.column_stack([xy, z]), cfg)
-    allp = pos
-    if not _admissible_all(allp, terrain, cfg):
-        dmin = min_pairwise_distance([Track(uav=str(a), t=np.arange(K, dtype=float), xyz=pos[a],
-                                            agl=np.zeros(K), rel_speed=np.zeros(K),
-                                            speed_mps=np.zeros(K), vz_mps=np.zeros(K))
-                                      for a in range(m + 1)])
+    if not _admissible_all(pos, terrain, cfg):
+        q = pos.reshape(-1, 3)
+        agl = q[:, 2] - terrain.height_at(q[:, 0], q[:, 1])
+        if agl.max() > cfg.ceiling:
+            raise InfeasibleError(f"fixed-wing formation: a follower on the leader's offset track "
+                                  f"would fly {agl.max():.0f} m over the surface, above the "
+                                  f"ceiling ({cfg.ceiling:g} m)", "airspace.ceiling_agl_m")
+        tracks = [Track(uav=str(a), t=np.arange(K, dtype=float), xyz=pos[a], agl=np.zeros(K),
+                        rel_speed=np.zeros(K), speed_mps=np.zeros(K), vz_mps=np.zeros(K))
+                  for a in range(m + 1)]
         raise InfeasibleError(f"fixed-wing formation: flying the leader's track offset by the "
-                              f"shape, two UAVs come {dmin:.1f} m apart (min_separation_m "
-                              f"{cfg.sep:g}) or one leaves its height band; use a line "
+                              f"shape, two UAVs come {min_pairwise_distance(tracks):.1f} m apart "
+                              f"in the turns (min_separation_m {cfg.sep:g}); use a line "
                               "formation, a larger spacing_m, or wider lanes", "formation")
-    rigid_slot = pos[1:].copy()
-    return pos, np.linalg.norm(pos[1:] - rigid_slot, axis=2)
+    rigid = _slots(lead, _headings(lead, cfg.n_sub), np.ones((m, K)), off, terrain, cfg)
+    return pos, np.linalg.norm(pos[1:] - rigid, axis=2)
 
 
 def _running_max(a: np.ndarray, win: int) -> np.ndarray:
