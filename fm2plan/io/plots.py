@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import metrics
 from ..model import TRANSIT, Formation, Path2D, Path3D, Zones
 from .atomic import atomic_path
 
@@ -178,8 +179,8 @@ def plot_3d(path_png: str | os.PathLike, terrain, formation: Formation | None = 
 
 
 def _along(xyz: np.ndarray) -> np.ndarray:
-    d = np.hypot(np.diff(xyz[:, 0]), np.diff(xyz[:, 1]))
-    return np.concatenate([[0.0], np.cumsum(d)])
+    """Horizontal distance along a path, metres."""
+    return metrics.arc_length(np.asarray(xyz)[:, :2])
 
 
 def plot_profile(path_png: str | os.PathLike, terrain, leader: Path3D, *,

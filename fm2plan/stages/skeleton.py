@@ -15,7 +15,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..gridops import bilinear, march_to_edge
-from ..metrics import ring_signed_area
+from ..metrics import arc_length, points_at, ring_signed_area
 from ..model import Grid, Mixture, Zone, Zones
 
 log = logging.getLogger(__name__)
@@ -178,13 +178,11 @@ def _outline(zmask: np.ndarray, grid: Grid) -> np.ndarray:
 
 def _resample(poly: np.ndarray, step: float) -> np.ndarray:
     """Polyline resampled at (about) ``step`` arc length, ends kept."""
-    seg = np.linalg.norm(np.diff(poly, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
+    s = arc_length(poly)
     if s[-1] <= 0:
         return poly[:1].copy()
     n = max(2, int(np.ceil(s[-1] / step)) + 1)
-    t = np.linspace(0.0, s[-1], n)
-    return np.column_stack([np.interp(t, s, poly[:, 0]), np.interp(t, s, poly[:, 1])])
+    return points_at(poly, np.linspace(0.0, s[-1], n), s)
 
 
 def _graph(skel: np.ndarray):
@@ -342,8 +340,7 @@ def _trim_spurs(path: np.ndarray, r: np.ndarray) -> tuple[int, int]:
     that heads for the boundary (a spur, or the last stretch of an ellipse's axis, which is straight
     anyway); along the ridge it grows slowly. Trim while the slope over 3 cells exceeds 1/2.
     """
-    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
+    s = arc_length(path)
     n = len(path)
     lo = 0
     while lo < n - 1:
@@ -382,8 +379,7 @@ def _extend(core: np.ndarray, ind: np.ndarray, sub: np.ndarray, r0: float,
     The tangent is the principal direction of the last ``max(5, 2 r_end)`` cells (at most a third
     of the polyline), ``r_end`` the inscribed radius at that end.
     """
-    seg = np.linalg.norm(np.diff(core, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
+    s = arc_length(core)
     L = s[-1]
     if L <= 0:
         return None
