@@ -1,0 +1,377 @@
+"""Property tests over random realistic missions (issue 11, "Tests that could have caught it").
+
+Each scenario of ``tests/scenarios.py`` (seeded: the same missions in CI every run) is planned with
+``fm2plan run`` through Typer's CliRunner and its output folder measured by the independent checker
+``tests/flight_checks.py``: height over the surface from the raster itself, the vehicle envelope
+from the CSV rows, separation measured continuously, the leader's swath coverage against the
+zigzag's, no point inside the terrain. ``FM2PLAN_RANDOM_MISSIONS=40 make test`` widens the set (the
+default eight cover every terrain kind, both vehicles and every shape).
+
+The checker itself is tested first on hand-made output folders with known violations: a checker
+that cannot fail proves nothing.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import traceback
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from fm2plan.cli import app
+from fm2plan.mission import load_mission
+from tests.flight_checks import COVERAGE_RATIO, Surface, check_run, min_distance_linear
+from tests.scenarios import KINDS, SHAPES, VEHICLES, make_scenario, scenario_choice
+
+N_MISSIONS = int(os.environ.get("FM2PLAN_RANDOM_MISSIONS", "8"))
+SEEDS = list(range(N_MISSIONS))
+runner = CliRunner()
+
+
+def _checks(res: dict) -> set[str]:
+    """The names of the checks that failed (each violation starts with its check's name)."""
+    return {v.split(" ", 1)[0] for v in res["violations"]}
+
+
+# ---------------------------------------------------------------------------------------------
+# hand-made output folders: the checker must pass a good run and catch each kind of bad one
+
+CRS = "EPSG:32633"
+X0, Y0 = 500_000.0, 5_000_000.0          # lon 15°, lat ~45.1°
+
+
+def _lonlat(x, y):
+    from rasterio.warp import transform
+
+    lon, lat = transform(CRS, "EPSG:4326", np.ravel(x).tolist(), np.ravel(y).tolist())
+    return np.asarray(lon), np.asarray(lat)
+
+
+def _zigzag(lane=100.0, side=400.0, nlanes=4):
+    """Vertices of a lawnmower over the square [X0, X0+side] × [Y0, Y0+side]."""
+    pts = []
+    for k in range(nlanes):
+        x = X0 + (k + 0.5) * lane
+        ys = (Y0, Y0 + side) if k % 2 == 0 else (Y0 + side, Y0)
+        pts += [(x, ys[0]), (x, ys[1])]
+    return np.array(pts)
+
+
+def _walk(vertices, speed=10.0, dt=1.0, alt=60.0, t0=0.0):
+    """Rows (t, x, y, z) at constant speed along a polyline, every ``dt`` seconds."""
+    v = np.asarray(vertices, float)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(v, axis=0), axis=1))])
+    t = np.arange(0.0, s[-1] / speed + 1e-9, dt)
+    d = t * speed
+    x = np.interp(d, s, v[:, 0])
+    y = np.interp(d, s, v[:, 1])
+    return t + t0, x, y, np.full_like(t, alt)
+
+
+MISSION_BASE = {
+    "name": "hand-made",
+    "probability": {"gaussians": {"crs": "EPSG:4326",
+                                  "components": [{"mean": None, "sigma_m": [150, 150]}]}},
+    "coverage": {"spacing_m": 100.0},
+    "flight": {"height_agl_m": 60.0, "min_agl_m": 30.0, "max_speed_mps": 12.0,
+               "max_accel_mps2": 15.0},
+    "formation": {"shape": "custom", "spacing_m": 100.0, "offsets_m": [[80.0, 0.0, 0.0]],
+                  "min_separation_m": 40.0},
+    "output": {"dir": "out", "formats": ["geojson", "csv"]},
+}
+
+
+def _write_run(folder: Path, tracks: dict, *, terrain=None, flight=None, formation=None,
+               zigzag=None, surface_for_agl=None) -> tuple[Path, Path]:
+    """A mission YAML and an output folder as ``fm2plan run`` would write them."""
+    import yaml
+
+    folder.mkdir(parents=True, exist_ok=True)
+    m = json.loads(json.dumps(MISSION_BASE))
+    lon, lat = _lonlat([X0 + 200.0], [Y0 + 200.0])
+    m["probability"]["gaussians"]["components"][0]["mean"] = [float(lon[0]), float(lat[0])]
+    m["terrain"] = terrain or {"flat": 0.0}
+    m["flight"].update(flight or {})
+    if formation is not None:
+        m["formation"] = formation
+    mission = folder / "mission.yaml"
+    mission.write_text(yaml.safe_dump(m, sort_keys=False))
+    out = folder / "out"
+    out.mkdir(exist_ok=True)
+    zz = _zigzag() if zigzag is None else zigzag
+    ring = np.array([(X0, Y0), (X0 + 400, Y0), (X0 + 400, Y0 + 400), (X0, Y0 + 400), (X0, Y0)])
+    feats = []
+    rl = _lonlat(ring[:, 0], ring[:, 1])
+    feats.append({"type": "Feature", "properties": {"kind": "zone"}, "geometry": {
+        "type": "Polygon", "coordinates": [np.column_stack(rl).tolist()]}})
+    zl = _lonlat(zz[:, 0], zz[:, 1])
+    feats.append({"type": "Feature", "properties": {"kind": "zigzag"}, "geometry": {
+        "type": "LineString", "coordinates": np.column_stack(zl).tolist()}})
+    (out / "mission.geojson").write_text(json.dumps({"type": "FeatureCollection",
+                                                     "features": feats}))
+    (out / "report.json").write_text(json.dumps({"crs": CRS}))
+    for name, (t, x, y, z, *phase) in tracks.items():
+        lo, la = _lonlat(x, y)
+        ground = surface_for_agl(x, y) if surface_for_agl is not None else np.zeros_like(x)
+        head = "t_s,x_m,y_m,lon,lat,alt_m,agl_m,speed_mps" + (",phase" if phase else "")
+        lines = [head]
+        for k in range(len(t)):
+            row = (f"{t[k]:.3f},{x[k]:.3f},{y[k]:.3f},{lo[k]:.7f},{la[k]:.7f},{z[k]:.2f},"
+                   f"{z[k] - ground[k]:.2f},10.000")
+            lines.append(row + (f",{phase[0][k]}" if phase else ""))
+        (out / f"{name}.csv").write_text("\n".join(lines) + "\n")
+    return mission, out
+
+
+def _good_tracks():
+    """A leader flying the zigzag at 10 m/s and a follower 8 s behind it on the same path."""
+    lt, lx, ly, lz = _walk(_zigzag())
+    k = 8
+    return {"leader": (lt, lx, ly, lz), "follower-1": (lt[:-k] + k, lx[:-k], ly[:-k], lz[:-k])}
+
+
+def test_checker_passes_a_flyable_run(tmp_path):
+    mission, out = _write_run(tmp_path, _good_tracks())
+    res = check_run(mission, out)
+    assert res["violations"] == []
+    assert res["uavs"]["leader"]["max_speed_mps"] == pytest.approx(10.0, abs=0.01)
+    assert 40.0 < res["separation"]["min_m"] < 80.0
+    assert res["coverage"]["leader"] == pytest.approx(res["coverage"]["zigzag"])
+    assert res["coverage"]["zigzag"] > 0.99
+
+
+def test_checker_reports_speed_accel_agl_and_phase_exemption(tmp_path):
+    tracks = _good_tracks()
+    t, x, y, z = (a.copy() for a in tracks["leader"])
+    t[20:] -= 0.4                                   # 10 m in 0.6 s: 16.7 m/s > 12
+    x[100], y[100] = x[98], y[98]                   # a jitter: back and forth around the slot
+    z[150] = 20.0                                   # below min_agl 30 over the flat sea
+    tracks["leader"] = (t, x, y, z)
+    mission, out = _write_run(tmp_path, tracks)
+    res = check_run(mission, out)
+    assert {"speed", "accel", "agl"} <= _checks(res), res["violations"]
+    assert not any(v.startswith("speed follower-1") for v in res["violations"])
+
+    # the same low row is allowed when it is flagged as landing
+    t, x, y, z = (a.copy() for a in _good_tracks()["leader"])
+    z[-1] = 0.0
+    phase = np.array(["survey"] * len(t), dtype=object)
+    phase[-1] = "landing"
+    tracks = _good_tracks()
+    tracks["leader"] = (t, x, y, z, phase)
+    # 60 m to 0 in one second is still a descent the envelope forbids
+    mission, out = _write_run(tmp_path / "landing", tracks, flight={"max_descent_mps": 100.0})
+    res = check_run(mission, out)
+    assert "agl" not in _checks(res) and "descent" not in _checks(res), res["violations"]
+
+
+def test_checker_reports_climb_descent_and_ceiling(tmp_path):
+    tracks = _good_tracks()
+    t, x, y, z = (a.copy() for a in tracks["leader"])
+    z[50:60] = 60.0 + 4.0 * np.arange(1, 11)        # climbs 4 m/s > 3 (multirotor default)
+    z[60:] = 100.0
+    z[150:170] = 100.0 - 2.0 * np.arange(1, 21)      # descends 2 m/s > 1.5
+    z[170:] = 60.0
+    tracks["leader"] = (t, x, y, z)
+    mission, out = _write_run(tmp_path, tracks, flight={"max_accel_mps2": 50.0})
+    (tmp_path / "mission.yaml").write_text((tmp_path / "mission.yaml").read_text()
+                                           + "airspace: {ceiling_agl_m: 90}\n")
+    res = check_run(mission, out)
+    assert {"climb", "descent", "ceiling"} <= _checks(res), res["violations"]
+
+
+def test_checker_measures_separation_between_rows(tmp_path):
+    """Two UAVs cross between their rows: every row pair is 40 m apart, the minimum is 5 m."""
+    t = np.arange(0.0, 41.0, 4.0)
+    lead = (t, X0 + 10.0 * t, np.full_like(t, Y0 + 200.0), np.full_like(t, 60.0))
+    foll = (t, X0 + 440.0 - 10.0 * t, np.full_like(t, Y0 + 205.0), np.full_like(t, 60.0))
+    mission, out = _write_run(tmp_path, {"leader": lead, "follower-1": foll})
+    res = check_run(mission, out)
+    rows = np.hypot(lead[1] - foll[1], lead[2] - foll[2])
+    assert rows.min() > 40.0                       # a row-by-row check would pass
+    assert res["separation"]["min_m"] == pytest.approx(5.0, abs=0.01)
+    assert "separation" in _checks(res)
+
+
+def test_min_distance_linear_is_exact():
+    rng = np.random.default_rng(3)
+    d0 = rng.normal(0, 50, size=(200, 3))
+    d1 = rng.normal(0, 50, size=(200, 3))
+    s = np.linspace(0, 1, 20001)[None, :, None]
+    brute = np.linalg.norm(d0[:, None] + s * (d1 - d0)[:, None], axis=2).min(axis=1)
+    got = min_distance_linear(d0, d1)
+    assert np.all(got <= brute + 1e-9)
+    np.testing.assert_allclose(got, brute, atol=0.02)
+
+
+def test_checker_reports_lost_coverage(tmp_path):
+    tracks = _good_tracks()
+    half = tracks["leader"][1] < X0 + 200.0          # the leader skips the eastern two lanes
+    tracks["leader"] = tuple(a[half] for a in tracks["leader"])
+    tracks.pop("follower-1")
+    mission, out = _write_run(tmp_path, tracks, formation={"shape": "leader-only"})
+    res = check_run(mission, out)
+    assert res["coverage"]["leader"] < 0.6 < 0.99 < res["coverage"]["zigzag"]
+    assert _checks(res) == {"coverage"}, res["violations"]
+
+
+def test_checker_fixed_wing_turns_and_stall(tmp_path):
+    """A 20 m circle at 15 m/s needs 11 m/s² (> g tan 30° = 5.7) and a 20 m radius (< 39.7 m)."""
+    ang = np.arange(0.0, 2 * np.pi, 0.75)          # 15 m/s on r = 20 m: 0.75 rad/s
+    t1 = np.arange(len(ang), dtype=float)
+    cx, cy = X0 + 200.0, Y0 + 200.0
+    x = np.concatenate([cx + 20 * np.cos(ang), cx + 20 + 8.0 * np.arange(1, 11)])
+    y = np.concatenate([cy + 20 * np.sin(ang), np.full(10, cy)])
+    t = np.concatenate([t1, t1[-1] + np.arange(1, 11)])
+    mission, out = _write_run(
+        tmp_path, {"leader": (t, x, y, np.full_like(t, 60.0))}, formation={"shape": "leader-only"},
+        flight={"vehicle": "fixed-wing", "max_speed_mps": 16.0, "cruise_speed_mps": 15.0,
+                "min_speed_mps": 11.0, "max_accel_mps2": 50.0})
+    res = check_run(mission, out)
+    assert {"lateral_accel", "turn_radius", "min_speed"} <= _checks(res), res["violations"]
+    assert res["uavs"]["leader"]["min_turn_radius_m"] <= 20.01
+
+
+def test_checker_finds_terrain_between_rows_and_reads_the_surface(tmp_path):
+    """A 2-cell wall 150 m high between two rows 60 m over the ground on either side."""
+    from rasterio.transform import from_origin
+
+    from tests.rasters import write_geotiff
+
+    h = np.full((40, 40), 100.0, np.float32)       # 20 m cells from (X0 - 200, Y0 + 600)
+    h[:, 20:22] = 250.0                             # x in [X0 + 200, X0 + 240)
+    dem = write_geotiff(tmp_path / "wall.tif", h, CRS, from_origin(X0 - 200, Y0 + 600, 20, 20))
+    t = np.arange(0.0, 6.0)
+    x = X0 + 150.0 + 25.0 * t                       # 25 m steps: rows at 175 and 250 jump the wall
+    x[2:] += 30.0
+    y = np.full_like(t, Y0 + 200.0)
+    z = np.full_like(t, 160.0)
+    z[[2, 3]] = 320.0                                # over the wall the rows are high enough...
+    x[2], x[3] = X0 + 205.0, X0 + 235.0
+    z[2] = 160.0                                     # ...but this row and its segment are inside it
+    cfg = SimpleNamespace(dem=dem, flat=None, sea_level_m=0.0)
+    mission, out = _write_run(tmp_path, {"leader": (t, x, y, z)}, terrain={"dem": "wall.tif"},
+                              formation={"shape": "leader-only"},
+                              flight={"max_speed_mps": 100.0, "max_climb_mps": 150.0,
+                                      "max_descent_mps": 150.0, "max_accel_mps2": 50.0},
+                              surface_for_agl=Surface(cfg, CRS))
+    res = check_run(mission, out)
+    assert {"agl", "terrain"} <= _checks(res), res["violations"]
+
+    # bathymetry, depressions and feet: the surface the heights are kept over
+    sea = np.full((10, 10), -50.0, np.float32)
+    p = write_geotiff(tmp_path / "sea.tif", sea, CRS, from_origin(X0, Y0 + 200, 20, 20))
+    at = ([X0 + 100.0], [Y0 + 100.0])
+    assert Surface(SimpleNamespace(dem=p, flat=None, sea_level_m=0.0), CRS)(*at)[0] == 0.0
+    assert Surface(SimpleNamespace(dem=p, flat=None, sea_level_m=None), CRS)(*at)[0] == -50.0
+    import rasterio
+
+    ft = tmp_path / "feet.tif"
+    with rasterio.open(ft, "w", driver="GTiff", width=10, height=10, count=1, dtype="float32",
+                       crs=CRS, transform=from_origin(X0, Y0 + 200, 20, 20)) as dst:
+        dst.write(np.full((10, 10), 1000.0, np.float32), 1)
+        dst.set_band_unit(1, "ft")
+    assert Surface(SimpleNamespace(dem=ft, flat=None, sea_level_m=0.0), CRS)(*at)[0] == \
+        pytest.approx(304.8)
+
+
+# ---------------------------------------------------------------------------------------------
+# the generator
+
+
+def test_scenario_choice_covers_every_kind_vehicle_and_shape():
+    picks = [scenario_choice(i) for i in range(8)]
+    assert {k for k, _, _ in picks} == set(KINDS)
+    assert {v for _, v, _ in picks} == set(VEHICLES)
+    assert {s for _, _, s in picks} == set(SHAPES)
+    assert [scenario_choice(i) for i in range(40)] == [scenario_choice(i) for i in range(40)]
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.is_file()}
+
+
+def test_generator_is_deterministic(tmp_path):
+    for seed in range(5):
+        kind, vehicle, shape = scenario_choice(seed)
+        a = make_scenario(tmp_path / f"a{seed}", seed, kind=kind, vehicle=vehicle, shape=shape)
+        b = make_scenario(tmp_path / f"b{seed}", seed, kind=kind, vehicle=vehicle, shape=shape)
+        assert _files(a.parent) == _files(b.parent), seed
+    c = make_scenario(tmp_path / "c", 1, kind=scenario_choice(0)[0])
+    assert _files(c.parent) != _files((tmp_path / "a0"))
+    d = make_scenario(tmp_path / "d", 17)                  # everything drawn from the seed
+    e = make_scenario(tmp_path / "e", 17)
+    assert _files(d.parent) == _files(e.parent)
+
+
+@pytest.mark.parametrize("seed", range(max(N_MISSIONS, 10)))
+def test_generator_makes_what_it_promises(tmp_path, seed):
+    import rasterio
+
+    kind, vehicle, shape = scenario_choice(seed)
+    path = make_scenario(tmp_path, seed, kind=kind, vehicle=vehicle, shape=shape)
+    m = load_mission(path)                                   # every key is one fm2plan parses
+    f, fo = m.flight, m.formation
+    assert f.vehicle == vehicle and fo.shape == shape
+    assert 40 <= f.height_agl_m <= 120 and 0.4 < f.min_agl_m / f.height_agl_m < 0.6
+    if vehicle == "fixed-wing":
+        assert 12 <= f.cruise_speed_mps <= 18 and f.max_speed_mps >= f.cruise_speed_mps
+    assert fo.min_separation_m < 0.8 * fo.spacing_m
+    pts = [(0.0, 0.0, 0.0), *m.offsets]
+    if len(pts) > 1:
+        closest = min(math.dist(a, b) for i, a in enumerate(pts) for b in pts[i + 1:])
+        assert closest >= fo.min_separation_m
+    assert 3 <= fo.cycle_s <= 8
+    assert 4 <= m.lane_m / m.terrain.cell_m <= 10 + 1e-9
+    assert 0.5 <= m.area.mass <= 0.7
+    assert set(m.output.formats) >= {"geojson", "csv"} and m.output.dir == path.parent / "out"
+    if kind == "flat_sea":
+        assert m.terrain.flat == 0.0 and m.terrain.dem is None
+        return
+    with rasterio.open(m.terrain.dem) as src:
+        h = src.read(1).astype(float)
+        unit = src.units[0]
+        assert src.dtypes[0] == "float32" and 120 <= src.width <= 200 and 120 <= src.height <= 200
+        assert src.crs.to_string() == "EPSG:4326" or 32601 <= src.crs.to_epsg() <= 32660
+    if kind == "coast":
+        assert m.terrain.sea_level_m == 0.0
+        assert -200.0 <= h.min() < -10.0 and h.max() > 50.0
+    elif kind == "depression":
+        assert m.terrain.sea_level_m is None and h.min() < -140.0
+    else:
+        assert h.min() > 0.0
+        jump = max(np.abs(np.diff(h, axis=0)).max(), np.abs(np.diff(h, axis=1)).max())
+        assert jump * (0.3048 if kind == "feet" else 1.0) > 20.0       # the cliff
+    assert (unit or "") == ("ft" if kind == "feet" else "")
+
+
+# ---------------------------------------------------------------------------------------------
+# full runs
+
+
+def _run_output(r) -> str:
+    text = r.output
+    if r.exception is not None and not isinstance(r.exception, SystemExit):
+        text += "".join(traceback.format_exception(r.exception))
+    return text
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", SEEDS, ids=lambda s: f"{s}-" + "-".join(scenario_choice(s)))
+def test_random_mission_is_flyable_and_safe(tmp_path, seed):
+    kind, vehicle, shape = scenario_choice(seed)
+    mission = make_scenario(tmp_path / "scenario", seed, kind=kind, vehicle=vehicle, shape=shape)
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["run", str(mission), "--out", str(out), "-q"])
+    assert r.exit_code == 0, f"{mission}\n{mission.read_text()}\n{_run_output(r)}"
+    res = check_run(mission, out)
+    v = res["violations"]
+    assert v == [], f"{len(v)} violations on {mission}:\n" + "\n".join(v[:40])
+    cov = res["coverage"]
+    assert cov["leader"] >= COVERAGE_RATIO * cov["zigzag"], cov
