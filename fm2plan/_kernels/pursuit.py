@@ -14,8 +14,11 @@ from .config import JIT
 
 
 @njit(**JIT)
-def pursue(path, step, lookahead, kappa_max, out_xy, out_idx):
+def pursue(path, step, lookahead, kappa_max, kappa_rate, out_xy, out_idx):
     """Fly ``path`` (n, 2) at ``step`` metres per sample; returns the number of samples written.
+
+    The curvature changes by at most ``kappa_rate`` per metre (continuous curvature: the lateral
+    acceleration, and the speed of a UAV flying the track at an offset, change smoothly).
 
     out_xy (m, 2), out_idx (m,) int64: the flown points and their nearest path vertices. ``path``
     should be sampled at about ``step``; ``m`` bounds the samples (3 n is plenty).
@@ -29,6 +32,7 @@ def pursue(path, step, lookahead, kappa_max, out_xy, out_idx):
     hx = path[min(1, n - 1), 0] - px
     hy = path[min(1, n - 1), 1] - py
     psi = np.arctan2(hy, hx)
+    kappa = 0.0
     idx = 0
     k = 0
     out_xy[0, 0] = px
@@ -55,11 +59,10 @@ def pursue(path, step, lookahead, kappa_max, out_xy, out_idx):
             break
         alpha = np.arctan2(ty, tx) - psi
         alpha = (alpha + np.pi) % (2.0 * np.pi) - np.pi
-        kappa = 2.0 * np.sin(alpha) / max(dist, 1e-9)
-        if kappa > kappa_max:
-            kappa = kappa_max
-        elif kappa < -kappa_max:
-            kappa = -kappa_max
+        want = 2.0 * np.sin(alpha) / max(dist, 1e-9)
+        want = min(max(want, -kappa_max), kappa_max)
+        dk = kappa_rate * step
+        kappa = min(max(want, kappa - dk), kappa + dk)
         # an exact arc of that curvature over one step
         dpsi = kappa * step
         mid = psi + 0.5 * dpsi

@@ -181,9 +181,9 @@ def time_scale(d, lo, hi, amax, rest_start, rest_end, x):
         budget -= 1
         if budget < 0:
             return INFEASIBLE_PAIR, j + 1
-        B[j] = LOWER * x[j]
-        if B[j] < lo[j]:
+        if x[j] <= lo[j] * (1.0 + 1e-12):
             return INFEASIBLE_PAIR, j + 1
+        B[j] = max(LOWER * x[j], lo[j])
         k = j
         while k > 0:
             nb = _backward_bound(d, k - 1, B[k], lo[k - 1], min(B[k - 1], RATIO * B[k]), amax)

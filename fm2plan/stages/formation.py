@@ -220,6 +220,7 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, envelope: Envelope,
                        min_agl_m=min_agl_m, height_agl_m=height_agl_m, cycle_s=cycle_s,
                        window_m=window_m, cell_z_m=cell_z_m, saturation_m=saturation_m)
     off = _offsets(offsets, min_separation_m)
+    cfg.lateral = bool(off.size and np.any(off[:, 1] != 0.0))
     pts = _leader_points(leader)
     # ground columns only where the formation can fly: cost scales with the mission, not the map
     reach = (float(np.linalg.norm(off, axis=1).max()) if off.size else 0.0) + 2.0 * cfg.window \
@@ -429,12 +430,24 @@ def _leader_samples(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
         s = arc_length(pts)
     n_cycles = max(1, math.ceil(s[-1] / (cfg.n_sub * cfg.h) - 1e-9))
     lead = points_at(pts, np.linspace(0.0, s[-1], n_cycles * cfg.n_sub + 1), s)
-    floor = terrain.height_at(lead[:, 0], lead[:, 1]) + cfg.min_agl
+    ground = terrain.height_at(lead[:, 0], lead[:, 1])
+    floor = ground + cfg.min_agl
     low = lead[:, 2] < floor
     if low.any():
         log.warning("formation: leader lifted to min_agl_m at %d of %d samples (max %.2f m)",
                     int(low.sum()), low.size, float((floor - lead[:, 2]).max()))
         lead[low, 2] = floor[low] + 1e-6
+    high = lead[:, 2] > ground + cfg.ceiling - 1e-3
+    if high.any():
+        if cfg.env.fixed_wing:
+            k = int(np.argmax(lead[:, 2] - ground))
+            raise InfeasibleError(f"a fixed-wing cannot follow the terrain at ({lead[k, 0]:.0f}, "
+                                  f"{lead[k, 1]:.0f}) within its climb and descent rates under the "
+                                  f"ceiling ({cfg.ceiling:g} m over the surface)",
+                                  "airspace.ceiling_agl_m")
+        log.info("formation: leader held under the ceiling at %d of %d samples", int(high.sum()),
+                 high.size)
+        lead[high, 2] = ground[high] + cfg.ceiling - 1e-3
     return lead
 
 
@@ -451,18 +464,32 @@ def _fixed_wing_track(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
 
     env = cfg.env.scaled(PLAN_MARGIN)
     a = min(env.max_accel_mps2, env.max_lateral_accel_mps2)
-    kappa = _TURN_MARGIN * a / env.min_speed_mps ** 2
+    # the slowest the leader can fly with followers inside the band, and the outer follower's
+    # larger lateral acceleration (1 + delta times the leader's at the same turn rate)
+    delta = _band(env) if cfg.lateral else 0.0
+    kappa = _TURN_MARGIN * a * (1.0 - delta) ** 2 / ((1.0 + delta) * env.min_speed_mps ** 2)
     s = arc_length(pts)
     dense = points_at(pts, np.linspace(0.0, s[-1], max(2, math.ceil(s[-1] / cfg.h) + 1)), s)
     n = dense.shape[0]
     xy = np.empty((3 * n + 8, 2))
     idx = np.empty(3 * n + 8, dtype=np.int64)
-    k = pursue(np.ascontiguousarray(dense[:, :2]), cfg.h, max(2.0 * cfg.h, 1.0 / kappa), kappa,
-               xy, idx)
+    look = max(2.0 * cfg.h, 1.0 / kappa)
+    k = pursue(np.ascontiguousarray(dense[:, :2]), cfg.h, look, kappa, kappa / (0.5 * look), xy,
+               idx)
     xy, idx = xy[:k], idx[:k]
     agl = dense[:, 2] - terrain.height_at(dense[:, 0], dense[:, 1])
     z = terrain.height_at(xy[:, 0], xy[:, 1]) + np.maximum(agl[idx], cfg.z_floor)
     return np.column_stack([xy, z])
+
+
+def _band(env: Envelope) -> float:
+    """Fixed-wing: the share ``delta`` by which a follower's speed may differ from the leader's.
+
+    A follower at lateral offset y on a turn of curvature k flies ``1 - k y`` times the leader's
+    speed; with ``|k y| <= delta = (1 - sqrt(v_min / v_max)) / 2`` every UAV can stay within
+    ``[v_min, v_max]`` at a leader speed inside the band.
+    """
+    return 0.5 * (1.0 - math.sqrt(env.min_speed_mps / env.max_speed_mps))
 
 
 def _limit_slope(xyz: np.ndarray, cfg) -> np.ndarray:
@@ -996,10 +1023,9 @@ def _fixed_wing_followers(lead, off, terrain, cfg):
     kappa = np.gradient(psi, s_track)
     # speed band: a follower at lateral offset y on a turn of curvature k flies (1 - k y) times
     # the leader's speed; keep |k y| within half the band left by max/min speed
-    band = math.sqrt(env.max_speed_mps / env.min_speed_mps)
-    delta = 0.5 * (1.0 - 1.0 / band)
+    delta = _band(env)
     win = max(3, int(round(2.0 * float(np.abs(off[:, 1]).max() + cfg.sep) / cfg.h)))
-    k_env = _running_max(np.abs(kappa), win)
+    k_env = _running_max(np.abs(kappa), 2 * win)
     lead_agl = lead[:, 2] - terrain.height_at(lead[:, 0], lead[:, 1])
     pos = np.empty((m + 1, K, 3))
     pos[0] = lead
@@ -1010,7 +1036,7 @@ def _fixed_wing_followers(lead, off, terrain, cfg):
         hd = np.column_stack([np.interp(sq, s_track, heading[:, a]) for a in range(2)])
         kk = np.interp(sq, s_track, k_env)
         att = np.ones(K) if r == 0 else np.minimum(1.0, delta / np.maximum(kk * abs(r), 1e-12))
-        att = _moving_average(att, win)
+        att = _gaussian(att, 0.5 * win)
         lat = r * att
         xy = base + lat[:, None] * np.column_stack([hd[:, 1], -hd[:, 0]])
         rigid = np.interp(sq, s_lead, lead[:, 2]) + u
@@ -1038,6 +1064,12 @@ def _running_max(a: np.ndarray, win: int) -> np.ndarray:
     from scipy.ndimage import maximum_filter1d
 
     return maximum_filter1d(a, size=2 * win + 1, mode="nearest")
+
+
+def _gaussian(a: np.ndarray, sigma: float) -> np.ndarray:
+    from scipy.ndimage import gaussian_filter1d
+
+    return gaussian_filter1d(a, sigma, mode="nearest")
 
 
 def _moving_average(a: np.ndarray, win: int) -> np.ndarray:
