@@ -44,6 +44,11 @@ class Terrain:
     vertical_unit : str
         Unit of the file's heights before conversion to metres (``"metre"``, ``"foot"``,
         ``"US survey foot"``, ...).
+    height_lo, height_hi : ndarray, shape (nx, ny), float64, or None
+        Bounds of the DEM's own surface (bilinear between its pixel centres) over each planning
+        cell's square, when the planning grid resamples the DEM (another CRS or cell size): the
+        lowest and highest source pixel within one pixel of the cell's footprint. None: the
+        planning surface is the DEM's own (an aligned copy, a flat surface, an array).
     """
 
     grid: Grid
@@ -53,6 +58,8 @@ class Terrain:
     sea_level_m: float | None = None
     sea_cells: int = 0
     vertical_unit: str = "metre"
+    height_lo: np.ndarray | None = None
+    height_hi: np.ndarray | None = None
 
     @property
     def crs(self) -> str:
@@ -72,6 +79,27 @@ class Terrain:
         """
         fi, fj = self.grid.xy_to_ij(x, y)
         return bilinear(self.height, fi, fj)
+
+    def bounds_at(self, x, y) -> tuple[np.ndarray, np.ndarray]:
+        """Lowest and highest the surface can be at metric points, for safety margins.
+
+        The bilinear planning surface (:meth:`height_at`) and, where the grid resamples the DEM,
+        the DEM's own surface: bounded by :attr:`height_lo` / :attr:`height_hi` of the cell whose
+        square holds the point (its nearest centre, halves up).
+
+        Returns
+        -------
+        lo, hi : ndarray, float64, the broadcast shape of ``x`` and ``y``, metres.
+        """
+        h = self.height_at(x, y)
+        if self.height_lo is None:
+            return h, h
+        from .gridops import nearest
+
+        fi, fj = self.grid.xy_to_ij(x, y)
+        i = np.clip(nearest(fi), 0, self.grid.nx - 1).astype(np.intp)
+        j = np.clip(nearest(fj), 0, self.grid.ny - 1).astype(np.intp)
+        return np.minimum(h, self.height_lo[i, j]), np.maximum(h, self.height_hi[i, j])
 
     def to_lonlat(self, x, y) -> tuple[np.ndarray, np.ndarray]:
         """Metric planning-CRS points -> (lon, lat) in degrees (EPSG:4326)."""
@@ -336,9 +364,35 @@ def load_terrain(cfg, *, extent_lonlat=None) -> Terrain:
     height = _fill_holes(height, grid, area, path)
     log.info("terrain %s: %dx%d cells of %g m in %s, heights %.0f..%.0f m", path.name, nx, ny,
              cell, dst_crs, float(height.min()), float(height.max()))
+    lo = hi = None
+    if not (same and math.isclose(abs(transform.a), cell) and math.isclose(abs(transform.e), cell)):
+        lo, hi = _source_bounds(arr, transform, src_crs, grid, height)
     height, raised = _surface(height, cfg.sea_level_m, path.name)
+    if lo is not None:
+        lo, _ = sea_surface(lo, cfg.sea_level_m)
+        hi, _ = sea_surface(hi, cfg.sea_level_m)
     return Terrain(grid=grid, height=height, vertical_datum=_vertical_datum(src_crs), source=path,
-                   sea_level_m=_sea(cfg), sea_cells=raised, vertical_unit=unit)
+                   sea_level_m=_sea(cfg), sea_cells=raised, vertical_unit=unit, height_lo=lo,
+                   height_hi=hi)
+
+
+def _source_bounds(arr, transform, src_crs, grid, height) -> tuple[np.ndarray, np.ndarray]:
+    """Lowest and highest DEM pixel within one pixel of each planning cell's footprint.
+
+    The DEM's bilinear surface at a point is a mix of the four pixels around it, all within one
+    pixel of the point: a 3 × 3 minimum / maximum filter of the pixels, reprojected with GDAL's
+    ``min`` / ``max`` resampling (every source pixel touching the cell), bounds it over the cell.
+    Nodata pixels are left out (the filled holes' heights are in ``height``)."""
+    from scipy.ndimage import maximum_filter, minimum_filter
+
+    bad = np.isnan(arr)
+    hi_src = maximum_filter(np.where(bad, -np.inf, arr), size=3, mode="nearest")
+    lo_src = minimum_filter(np.where(bad, np.inf, arr), size=3, mode="nearest")
+    hi_src = np.where(np.isfinite(hi_src), hi_src, np.nan)
+    lo_src = np.where(np.isfinite(lo_src), lo_src, np.nan)
+    hi = _warp_to_grid(hi_src, transform, src_crs, grid, resampling="max", fill=np.nan)
+    lo = _warp_to_grid(lo_src, transform, src_crs, grid, resampling="min", fill=np.nan)
+    return np.fmin(lo, height), np.fmax(hi, height)
 
 
 def dem_vertical_unit(path) -> str:

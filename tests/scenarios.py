@@ -480,6 +480,7 @@ def make_scenario(folder: Path, seed: int, *, kind: str | None = None, vehicle: 
     size = n * cell
     terrain: dict = {}
     centres = None
+    step_m = 0.0           # the largest rise of the surface over two pixels (sets a fair ceiling)
     if kind == "flat_sea":
         terrain["flat"] = 0.0
     else:
@@ -504,6 +505,10 @@ def make_scenario(folder: Path, seed: int, *, kind: str | None = None, vehicle: 
             centres = [(cx + rng.uniform(-0.5, 0.5) * radius, cy + rng.uniform(-0.5, 0.5) * radius)]
             terrain["sea_level_m"] = None
         _write_tif(folder / "dem.tif", h, frame.crs, t, unit=unit)
+        hm = (h * FOOT_M if unit == "ft" else h)
+        if terrain.get("sea_level_m", 0.0) is not None:
+            hm = np.maximum(hm, 0.0)
+        step_m = float(max(np.abs(hm[2:] - hm[:-2]).max(), np.abs(hm[:, 2:] - hm[:, :-2]).max()))
         terrain = {"dem": "dem.tif", **terrain}
         if kind == "coast" and rng.random() < 0.3:
             terrain["sea_level_m"] = 0.0
@@ -548,7 +553,11 @@ def make_scenario(folder: Path, seed: int, *, kind: str | None = None, vehicle: 
     if rng.random() < 0.3:
         ups = [o[2] for o in formation.get("offsets_m", [])]
         top = flight["height_agl_m"] + max([0.0, *ups])
-        mission["airspace"] = {"ceiling_agl_m": _round(top + rng.uniform(30.0, 80.0), 0)}
+        # a ceiling a UAV can keep: the band between min_agl_m and the ceiling must hold the
+        # largest rise of the surface within a sample step or two (a cliff higher than the band
+        # is refused by the planner, rightly: no height keeps both over its edge)
+        ceiling = max(top + rng.uniform(30.0, 80.0), flight["min_agl_m"] + 1.5 * step_m + 20.0)
+        mission["airspace"] = {"ceiling_agl_m": _round(ceiling, 0)}
     path = folder / "mission.yaml"
     text = (f"# random scenario: kind={kind}, vehicle={vehicle}, shape={shape}, seed={seed} "
             f"(tests/scenarios.py)\n")

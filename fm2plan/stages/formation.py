@@ -320,6 +320,8 @@ def _column_heights(terrain: Terrain, xy: np.ndarray, reach_m: float) -> np.ndar
     j1 = min(int(math.ceil(float(fj.max()))) + r + 1, g.ny)
     if i0 < i1 and j0 < j1:
         out[i0:i1, j0:j1] = footprint_max(H, i0, i1, j0, j1)
+        if terrain.height_hi is not None:
+            out[i0:i1, j0:j1] = np.maximum(out[i0:i1, j0:j1], terrain.height_hi[i0:i1, j0:j1])
     return out
 
 
@@ -406,7 +408,7 @@ def _clearance(terrain: Terrain, pts: np.ndarray, cfg, radius: float) -> np.ndar
         dy = np.maximum(np.abs(p[:, 1:2] - (g.y0 + jj * g.cell)) - half, 0.0)
         dz = np.maximum(p[:, 2:3] - (H[ii, jj] + min_agl), 0.0)
         d = np.sqrt(dx * dx + dy * dy + dz * dz).min(axis=1)
-        dv = np.maximum(p[:, 2] - terrain.height_at(p[:, 0], p[:, 1]) - min_agl, 0.0)
+        dv = np.maximum(p[:, 2] - terrain.bounds_at(p[:, 0], p[:, 1])[1] - min_agl, 0.0)
         out[a:a + 8192] = np.minimum(np.minimum(d, dv), radius)
     return out
 
@@ -431,13 +433,22 @@ def _leader_samples(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
     n_cycles = max(1, math.ceil(s[-1] / (cfg.n_sub * cfg.h) - 1e-9))
     lead = points_at(pts, np.linspace(0.0, s[-1], n_cycles * cfg.n_sub + 1), s)
     ground = terrain.height_at(lead[:, 0], lead[:, 1])
-    floor = ground + cfg.min_agl
+    lo, hi = _sample_bounds(lead, terrain, cfg)
+    floor = np.maximum(ground, hi) + cfg.min_agl
     low = lead[:, 2] < floor
     if low.any():
-        log.warning("formation: leader lifted to min_agl_m at %d of %d samples (max %.2f m)",
-                    int(low.sum()), low.size, float((floor - lead[:, 2]).max()))
-        lead[low, 2] = floor[low] + 1e-6
-    high = lead[:, 2] > ground + cfg.ceiling - 1e-3
+        log.info("formation: leader lifted to min_agl_m at %d of %d samples (max %.2f m)",
+                 int(low.sum()), low.size, float((floor - lead[:, 2]).max()))
+        lead[low, 2] = floor[low] + 1e-3
+    top = np.minimum(ground, lo) + cfg.ceiling - 1e-3
+    clash = floor + 1e-3 > top
+    if clash.any():
+        k = int(np.argmax(clash))
+        raise InfeasibleError(f"the surface changes by {hi[k] - lo[k]:.0f} m within one step of "
+                              f"the leader near ({lead[k, 0]:.0f}, {lead[k, 1]:.0f}): no height "
+                              f"keeps min_agl_m ({cfg.min_agl:g}) and the ceiling "
+                              f"({cfg.ceiling:g} m) there", "airspace.ceiling_agl_m")
+    high = lead[:, 2] > top
     if high.any():
         if cfg.env.fixed_wing:
             k = int(np.argmax(lead[:, 2] - ground))
@@ -447,7 +458,7 @@ def _leader_samples(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
                                   "airspace.ceiling_agl_m")
         log.info("formation: leader held under the ceiling at %d of %d samples", int(high.sum()),
                  high.size)
-        lead[high, 2] = ground[high] + cfg.ceiling - 1e-3
+        lead[high, 2] = top[high]
     return lead
 
 
@@ -644,17 +655,57 @@ def _slots(lead: np.ndarray, head: np.ndarray, scale: np.ndarray, off: np.ndarra
 
 
 def _slot_z(x, y, rigid, agl, terrain, cfg) -> np.ndarray:
-    """Altitude of slots: ``agl`` over their own ground, within ``height_agl_m`` of the rigid
-    altitude, at least ``z_floor`` over the surface and under the ceiling."""
+    """Altitude of a follower's slots along its samples (x, y in sample order): ``agl`` over its
+    own ground, within ``height_agl_m`` of the rigid altitude, at least ``z_floor`` over the
+    surface, and on the segments to the neighbouring samples at least ``min_agl_m`` over and at
+    most the ceiling above the surface (:func:`_sample_bounds`; the floor wins a conflict)."""
     ground = terrain.height_at(x, y)
     z = rigid + np.clip(ground + agl - rigid, -cfg.height_agl, cfg.height_agl)
-    z = np.maximum(z, ground + cfg.z_floor)
-    return np.minimum(z, ground + cfg.ceiling - 1e-3)
+    lo, hi = _sample_bounds(np.column_stack([x, y]), terrain, cfg)
+    z = np.minimum(z, np.minimum(ground + cfg.ceiling, lo + cfg.ceiling) - 1e-3)
+    return np.maximum(z, np.maximum(ground + cfg.z_floor, hi + cfg.min_agl + 1e-3))
+
+
+def _segment_ground(xy: np.ndarray, terrain, cfg) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of the surface (:meth:`Terrain.bounds_at`) under each segment of a polyline, sampled
+    every quarter cell or closer (the segment's ends included): lo, hi, shapes (n - 1, q)."""
+    d = np.hypot(*np.diff(xy[:, :2], axis=0).T)
+    q = int(min(64, max(2, math.ceil(float(d.max(initial=0.0)) / (0.25 * cfg.cell)) + 1)))
+    f = np.linspace(0.0, 1.0, q)
+    a = xy[:-1, None, :2]
+    pts = a + f[None, :, None] * (xy[1:, None, :2] - a)
+    return terrain.bounds_at(pts[..., 0], pts[..., 1])
+
+
+def _sample_bounds(xy: np.ndarray, terrain, cfg) -> tuple[np.ndarray, np.ndarray]:
+    """Lowest and highest surface under the segments next to each sample, shapes (n,), (n,).
+
+    A sample at least ``min_agl_m`` over the highest and at most the ceiling over the lowest keeps
+    both on the whole segment to its neighbours when they do the same (z is linear there)."""
+    if len(xy) < 2:
+        return terrain.bounds_at(xy[:, 0], xy[:, 1])
+    glo, ghi = _segment_ground(xy, terrain, cfg)
+    lo_s, hi_s = glo.min(axis=1), ghi.max(axis=1)
+    lo = np.minimum(np.concatenate([lo_s[:1], lo_s]), np.concatenate([lo_s, lo_s[-1:]]))
+    hi = np.maximum(np.concatenate([hi_s[:1], hi_s]), np.concatenate([hi_s, hi_s[-1:]]))
+    return lo, hi
+
+
+def _segments_ok(p: np.ndarray, terrain, cfg) -> bool:
+    """True when a polyline (n, 3) keeps ``min_agl_m`` over the highest and the ceiling over the
+    lowest surface along its segments (sampled as :func:`_segment_ground`)."""
+    if len(p) < 2:
+        lo, hi = terrain.bounds_at(p[:, 0], p[:, 1])
+        return bool((p[:, 2] - hi).min() >= cfg.min_agl and (p[:, 2] - lo).max() <= cfg.ceiling)
+    glo, ghi = _segment_ground(p, terrain, cfg)
+    f = np.linspace(0.0, 1.0, glo.shape[1])
+    z = p[:-1, 2:3] + f[None, :] * (p[1:, 2:3] - p[:-1, 2:3])
+    return bool((z - ghi).min() >= cfg.min_agl and (z - glo).max() <= cfg.ceiling)
 
 
 def _lift(goals: np.ndarray, z: np.ndarray, terrain, cfg) -> np.ndarray:
     g = goals.copy()
-    g[:, 2] = np.maximum(z, terrain.height_at(g[:, 0], g[:, 1]) + cfg.z_floor)
+    g[:, 2] = np.maximum(z, terrain.bounds_at(g[:, 0], g[:, 1])[1] + cfg.z_floor)
     return g
 
 
@@ -706,7 +757,7 @@ def _multirotor_followers(lead, off, terrain, cfg, progress):
                 counts["slot"] += 1
                 continue
             back = seg + fade[:, None] * dev[None]
-            if _clear_of_terrain(np.vstack([p[None], back]), terrain, cfg):
+            if _segments_ok(np.vstack([p[None], back]), terrain, cfg):
                 planned[i] = back
                 counts["return"] += 1
                 continue
@@ -721,12 +772,6 @@ def _multirotor_followers(lead, off, terrain, cfg, progress):
 
 def _smoothstep(f: np.ndarray) -> np.ndarray:
     return f * f * (3.0 - 2.0 * f)
-
-
-def _clear_of_terrain(path: np.ndarray, terrain, cfg) -> bool:
-    """True when a polyline's samples keep ``min_agl_m`` over the surface and the ceiling."""
-    agl = path[:, 2] - terrain.height_at(path[:, 0], path[:, 1])
-    return bool(agl.min() >= cfg.min_agl and agl.max() <= cfg.ceiling)
 
 
 def _initial(L, head, off, s_min, slot0, terrain, cfg) -> np.ndarray:
@@ -760,7 +805,7 @@ def _initial(L, head, off, s_min, slot0, terrain, cfg) -> np.ndarray:
 
 def _uniform(L, head, off, s, terrain, cfg) -> np.ndarray:
     g = _clip_to_grid(L[None] + s * _frame(off, head), terrain)
-    g[:, 2] = np.maximum(g[:, 2], terrain.height_at(g[:, 0], g[:, 1]) + cfg.z_floor)
+    g[:, 2] = np.maximum(g[:, 2], terrain.bounds_at(g[:, 0], g[:, 1])[1] + cfg.z_floor)
     return g
 
 
@@ -938,12 +983,11 @@ def _enforce(start: np.ndarray, lead: np.ndarray, planned: np.ndarray, terrain, 
 
 
 def _admissible_all(allp: np.ndarray, terrain, cfg) -> bool:
-    """Every UAV's samples (u, n + 1, 3), the first being the cycle's start, admissible."""
-    q = allp[:, 1:].reshape(-1, 3)
-    agl = q[:, 2] - terrain.height_at(q[:, 0], q[:, 1])
-    if agl.min() < cfg.min_agl or agl.max() > cfg.ceiling:
-        return False
+    """Every UAV's samples (u, n + 1, 3), the first being the cycle's start, admissible: every
+    segment over the surface within ``min_agl_m`` and the ceiling, and apart from the others."""
     u = allp.shape[0]
+    if not all(_segments_ok(allp[a], terrain, cfg) for a in range(u)):
+        return False
     for a in range(u):
         for b in range(a + 1, u):
             d = _segment_min_dist(allp[a, :-1], allp[a, 1:], allp[b, :-1], allp[b, 1:])
@@ -959,7 +1003,7 @@ def _choose(prev, target, frm, to, terrain, cfg) -> np.ndarray:
     n = float(np.linalg.norm(d))
     first = prev + d * (step / n) if n > step else target.copy()
     climbed = first.copy()    # climbed to min_agl_m, within the step (horizontal part shortened)
-    climbed[2] = max(first[2], float(terrain.height_at(first[0], first[1])) + cfg.min_agl + 1e-6)
+    climbed[2] = max(first[2], float(terrain.bounds_at(first[0], first[1])[1]) + cfg.min_agl + 1e-6)
     dz = climbed[2] - prev[2]
     if abs(dz) < step:
         dxy = climbed[:2] - prev[:2]
@@ -986,11 +1030,12 @@ def _admissible(c: np.ndarray, prev: np.ndarray, frm: np.ndarray, to: np.ndarray
                 cfg) -> np.ndarray:
     """Moves ``prev -> c[j]`` that keep the surface, the ceiling and the separation from UAVs
     moving ``frm -> to`` over the same interval, shape (nc,) bool."""
-    mid = 0.5 * (c + prev[None])
-    agl = c[:, 2] - terrain.height_at(c[:, 0], c[:, 1])
-    agl_mid = mid[:, 2] - terrain.height_at(mid[:, 0], mid[:, 1])
+    f = np.linspace(0.0, 1.0, 5)
+    seg = prev[None, None, :] + f[None, :, None] * (c[:, None, :] - prev[None, None, :])
+    lo, hi = terrain.bounds_at(seg[..., 0], seg[..., 1])                     # (nc, 5)
     d = _segment_min_dist(prev[None, None, :], c[:, None, :], frm[None], to[None]).min(axis=1)
-    return (agl >= cfg.min_agl) & (agl_mid >= cfg.min_agl) & (agl <= cfg.ceiling) & (d >= cfg.sep)
+    return (((seg[..., 2] - hi).min(axis=1) >= cfg.min_agl)
+            & ((seg[..., 2] - lo).max(axis=1) <= cfg.ceiling) & (d >= cfg.sep))
 
 
 # ---------------------------------------------------------------------------------------------
