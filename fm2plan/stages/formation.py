@@ -426,7 +426,7 @@ def _leader_samples(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
     ``min_agl_m`` over the surface.
     """
     if cfg.env.fixed_wing:     # equal horizontal steps: its speed band is horizontal
-        pts = _limit_slope(_fixed_wing_track(pts, terrain, cfg), cfg)
+        pts = _fixed_wing_track(pts, terrain, cfg)
         s = arc_length(pts[:, :2])
     else:
         s = arc_length(pts)
@@ -440,6 +440,8 @@ def _leader_samples(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
         log.info("formation: leader lifted to min_agl_m at %d of %d samples (max %.2f m)",
                  int(low.sum()), low.size, float((floor - lead[:, 2]).max()))
         lead[low, 2] = floor[low] + 1e-3
+    if cfg.env.fixed_wing:     # its vertical profile, smoothed upward from the floors
+        lead = _limit_slope(lead, cfg)
     top = np.minimum(ground, lo) + cfg.ceiling - 1e-3
     clash = floor + 1e-3 > top
     if clash.any():
@@ -525,8 +527,12 @@ def _limit_slope(xyz: np.ndarray, cfg) -> np.ndarray:
 
 def _slopes(xyz: np.ndarray, cfg) -> np.ndarray:
     env = cfg.env
-    up = _SLOPE_MARGIN * env.max_climb_mps / env.min_speed_mps
-    down = _SLOPE_MARGIN * env.max_descent_mps / env.min_speed_mps
+    # the slowest a UAV can be made to fly: the minimum speed, or with followers inside the
+    # speed band, the minimum speed of the slowest one scaled to the fastest (1 ± delta)
+    delta = _band(env) if cfg.lateral else 0.0
+    v = env.min_speed_mps * (1.0 + delta) / (1.0 - delta)
+    up = _SLOPE_MARGIN * env.max_climb_mps / v
+    down = _SLOPE_MARGIN * env.max_descent_mps / v
     out = xyz.copy()
     ds = np.hypot(np.diff(xyz[:, 0]), np.diff(xyz[:, 1]))
     z = out[:, 2]
