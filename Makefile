@@ -34,6 +34,7 @@ bench: $(VENV)/.installed-dev
 	$(PY) benchmarks/bench_fmm.py
 	$(PY) benchmarks/bench_smooth.py
 	$(PY) benchmarks/bench_formation.py
+	$(PY) benchmarks/bench_envelope.py
 	$(PY) benchmarks/bench_bigmap.py
 	$(PY) benchmarks/bench_pipeline.py
 

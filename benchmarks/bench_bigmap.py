@@ -13,13 +13,15 @@ import time
 
 import numpy as np
 
+from fm2plan.envelope import Envelope
 from fm2plan.model import TRANSECT, TRANSIT, Grid, Path2D
 from fm2plan.stages.formation import formation
 from fm2plan.stages.smooth import smooth
 from fm2plan.terrain import Terrain
 
 SMOOTH = dict(height_agl_m=60, min_agl_m=30, cell_z_m=15, tube_radius_m=45, saturation_m=30)
-FORM = dict(offsets=((86.6, -50.0, 0.0), (86.6, 50.0, 0.0)), max_speed_mps=12,
+FORM = dict(offsets=((86.6, -50.0, 0.0), (86.6, 50.0, 0.0)),
+            envelope=Envelope(max_speed_mps=12.0, cruise_speed_mps=12.0),
             min_separation_m=50, min_agl_m=30, height_agl_m=60, cycle_s=5, window_m=None,
             cell_z_m=15, saturation_m=30)
 

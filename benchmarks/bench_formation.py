@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 
+from fm2plan.envelope import Envelope
 from fm2plan.model import Grid, Path3D
 from fm2plan.stages import formation as fmod
 from fm2plan.terrain import Terrain
@@ -67,7 +68,8 @@ def main() -> None:
     spacing = 100.0
     off = ((spacing * math.cos(math.radians(30)), -spacing / 2, 0.0),
            (spacing * math.cos(math.radians(30)), spacing / 2, 0.0))
-    kw = dict(offsets=off, max_speed_mps=12.0, min_separation_m=50.0, min_agl_m=30.0,
+    kw = dict(offsets=off, envelope=Envelope(max_speed_mps=12.0, cruise_speed_mps=12.0),
+              min_separation_m=50.0, min_agl_m=30.0,
               height_agl_m=60.0, cycle_s=args.cycle, window_m=args.window, cell_z_m=15.0,
               saturation_m=30.0)
     short = Path3D(xyz=leader.xyz[:60], agl=leader.agl[:60], ideal=leader.ideal[:60])
@@ -76,7 +78,7 @@ def main() -> None:
     f = fmod.formation(leader, terrain, **kw)
     wall = time.perf_counter() - t0
     length = float(np.linalg.norm(np.diff(leader.xyz, axis=0), axis=1).sum())
-    w = args.window or fmod.default_window_m(max_speed_mps=12.0, cycle_s=args.cycle,
+    w = args.window or fmod.default_window_m(cruise_speed_mps=12.0, cycle_s=args.cycle,
                                              min_separation_m=50.0, cell_m=terrain.grid.cell)
     agl = min(float(tr.agl.min()) for tr in f.tracks)
     print(f"formation: triangle, leader {length / 1000:.1f} km, flight {f.tracks[0].t[-1]:.0f} s, "
