@@ -375,3 +375,23 @@ def test_random_mission_is_flyable_and_safe(tmp_path, seed):
     assert v == [], f"{len(v)} violations on {mission}:\n" + "\n".join(v[:40])
     cov = res["coverage"]
     assert cov["leader"] >= COVERAGE_RATIO * cov["zigzag"], cov
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed,kind,shape", [(101, "ridged", "triangle"), (102, "flat_sea", "pyramid")])
+def test_fixed_wing_side_by_side_shapes_fly_or_are_refused(tmp_path, seed, kind, shape):
+    """A fixed-wing triangle or pyramid cannot keep its shape through a U-turn narrower than the
+    shape: the planner either flies it within every invariant or refuses it with one line that
+    says why; it never writes a plan that breaks one."""
+    mission = make_scenario(tmp_path / "scenario", seed, kind=kind, vehicle="fixed-wing",
+                            shape=shape)
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["run", str(mission), "--out", str(out), "-q"])
+    if r.exit_code != 0:
+        assert r.exit_code == 1, _run_output(r)
+        line = r.output.strip().splitlines()[-1]
+        assert line.startswith("error: fixed-wing formation") and "\n" not in line.strip(), line
+        assert not out.exists() or not any(out.iterdir())      # nothing half-written
+        return
+    res = check_run(mission, out)
+    assert res["violations"] == [], res["violations"][:20]
