@@ -155,7 +155,7 @@ def skeleton_stage(mission: Mission, inputs: Inputs, mixture: Mixture) -> Zones:
 
 def zigzag_stage(mission: Mission, inputs: Inputs, zones: Zones) -> Path2D:
     """Zones -> lawnmower path of least length."""
-    from .stages.zigzag import zigzag
+    from .stages.zigzag import default_turnaround_m, zigzag
 
     start = None
     if mission.coverage.start is not None:
@@ -168,7 +168,12 @@ def zigzag_stage(mission: Mission, inputs: Inputs, zones: Zones) -> Path2D:
                              max(ymin - start[1], 0.0, start[1] - ymax))
             log.warning("coverage.start is %.1f km outside the planning grid; the path still "
                         "starts at the transect end nearest to it", off / 1000.0)
-    return zigzag(zones, spacing_m=mission.lane_m, start_xy=start)
+    ta = mission.coverage.turnaround_m
+    if ta is None:
+        ta = default_turnaround_m(tube_radius_m=mission.smoothing.tube_radius_m,
+                                  spacing_m=mission.lane_m, cell_m=inputs.grid.cell,
+                                  envelope=mission.envelope)
+    return zigzag(zones, spacing_m=mission.lane_m, start_xy=start, turnaround_m=ta)
 
 
 def smooth_stage(mission: Mission, inputs: Inputs, path: Path2D) -> Path3D:
@@ -178,7 +183,7 @@ def smooth_stage(mission: Mission, inputs: Inputs, path: Path2D) -> Path3D:
     f, s = mission.flight, mission.smoothing
     return smooth(path, inputs.terrain, height_agl_m=f.height_agl_m, min_agl_m=f.min_agl_m,
                   cell_z_m=mission.terrain.cell_z_m, tube_radius_m=s.tube_radius_m,
-                  saturation_m=s.saturation_m)
+                  saturation_m=s.saturation_m, ceiling_agl_m=mission.airspace.ceiling_agl_m)
 
 
 def formation_stage(mission: Mission, inputs: Inputs, leader: Path3D,

@@ -23,11 +23,16 @@ from hypothesis import strategies as st
 from fm2plan.errors import InputError, MissionError
 from fm2plan.model import TRANSECT, TRANSIT, Grid, Path2D
 from fm2plan.stages import smooth as sm
+from fm2plan.stages.zigzag import default_turnaround_m
 from fm2plan.terrain import Terrain
 
 GOLDEN = Path(__file__).parent / "data" / "smooth_golden.npz"
 CELL = 15.0
 PARAMS = dict(height_agl_m=60.0, min_agl_m=30.0, cell_z_m=15.0, tube_radius_m=45.0, saturation_m=30.0)
+# The pipeline's automatic turnaround for these parameters (the lawnmowers below are extended by
+# it where coverage is measured, as the zigzag stage extends its transects).
+TURNAROUND = default_turnaround_m(tube_radius_m=PARAMS["tube_radius_m"], spacing_m=150.0,
+                                  cell_m=CELL, envelope=None)
 # Stated tolerance on the height above smooth ground: one vertical cell (the free part of the tube
 # is quantised to cell_z_m levels, and the path flies through its middle).
 AGL_TOL_M = 15.0
@@ -52,6 +57,23 @@ def lawnmower(x0, x1, y0, y1, spacing, *, along="y") -> Path2D:
     kind = np.full(len(xy), TRANSIT, np.int8)
     kind[0::2] = TRANSECT
     return Path2D(xy=xy, kind=kind, zone=np.ones(len(xy), np.int32), spacing_m=float(spacing))
+
+
+def with_turnaround(p: Path2D, by: float, *, ends: bool = True) -> Path2D:
+    """``p`` with every transect end moved ``by`` metres further along its transect (an
+    independent implementation of the zigzag's turnaround); ``ends=False`` leaves the path's
+    first and last vertices where they are."""
+    xy = p.xy.copy()
+    for i in range(len(xy) - 1):
+        if p.kind[i] != TRANSECT:
+            continue
+        a, b = p.xy[i], p.xy[i + 1]
+        u = (b - a) / np.linalg.norm(b - a)
+        if ends or i > 0:
+            xy[i] = a - by * u
+        if ends or i + 1 < len(xy) - 1:
+            xy[i + 1] = b + by * u
+    return Path2D(xy=xy, kind=p.kind, zone=p.zone, spacing_m=p.spacing_m)
 
 
 def terrain(kind: str, nx=110, ny=100, x0=500_000.0, y0=4_900_000.0) -> Terrain:
@@ -162,7 +184,7 @@ def _case(kind, along="y", spacing=150.0):
     g = t.grid
     x0, y0 = g.x0 + 10 * CELL, g.y0 + 10 * CELL
     x1, y1 = g.x0 + (g.nx - 11) * CELL, g.y0 + (g.ny - 11) * CELL
-    p = lawnmower(x0, x1, y0, y1, spacing, along=along)
+    p = with_turnaround(lawnmower(x0, x1, y0, y1, spacing, along=along), TURNAROUND)
     out, info = run(t, p)
     return t, p, out, info
 
@@ -473,6 +495,94 @@ def test_path_along_a_cliff_edge_is_raised_and_safe():
     np.testing.assert_allclose(out.xyz[-1, :2], xy[-1], atol=1e-6)
 
 
+def test_parts_of_the_path_that_touch_are_not_short_cut():
+    """Lane B runs one cell beside lane A but 1.6 km later along the path: their tubes would
+    touch (one piece, one tube, one wave: the geodesic jumped from A to B and flew 526 m of the
+    2460 m). They are narrowed to their voxel chains and planned in different pieces: the
+    leader flies both, and the loop between."""
+    from tests.checkers import point_polyline_distance
+
+    t = terrain("sea")
+    g = t.grid
+    c = CELL
+    xy = g.x0 + np.array([[20, 10], [20, 50], [45, 50], [45, 10], [21, 10], [21, 45]], float) * c
+    xy[:, 1] += g.y0 - g.x0
+    kind = np.array([TRANSECT, TRANSIT, TRANSECT, TRANSIT, TRANSECT, TRANSECT], np.int8)
+    p = Path2D(xy=xy, kind=kind, zone=np.ones(len(xy), np.int32), spacing_m=150.0)
+    out, info = run(t, p)
+    assert info["contacts"] > 0 and info["min_local_radius_m"] < CELL
+    # lanes A and B, all of each but the rounded turns (2r + cell from a corner or an end)
+    turn = np.array([0.0, 2 * PARAMS["tube_radius_m"] + CELL])
+    for a, b in ((xy[0] + turn, xy[1] - turn), (xy[4] + turn, xy[5] - turn)):
+        lane = a + np.linspace(0.0, 1.0, 200)[:, None] * (b - a)
+        assert point_polyline_distance(lane, out.xyz[:, :2]).max() <= 0.05
+    length = np.linalg.norm(np.diff(out.xyz[:, :2], axis=0), axis=1).sum()
+    assert length >= 0.95 * np.linalg.norm(np.diff(xy, axis=0), axis=1).sum()
+
+
+def test_straights_are_flown_on_the_transect_lines():
+    """In a tube of 1.5 cells the FM² geodesic alone drifts up to ~12 m off the lanes (measured);
+    away from the corners the smoothed path is put back exactly on them."""
+    t = terrain("valley")
+    g = t.grid
+    r = 1.5 * CELL
+    sp = 2 * r + 1.2 * CELL
+    centre = (g.x0 + 55 * CELL + 3.3, g.y0 + 50 * CELL - 7.1)
+    p = rotated_lawnmower(centre, 900.0, 600.0, 17.0, sp)
+    out, info = run(t, p, tube_radius_m=r)
+    assert info["tube_radius_m"] == r
+    for i in range(0, len(p.xy) - 1, 2):
+        a, b = p.xy[i], p.xy[i + 1]
+        u = (b - a) / np.linalg.norm(b - a)
+        q = out.xyz[:, :2] - a
+        along, side = q @ u, q @ np.array([-u[1], u[0]])
+        mid = (along > 0.2 * 900.0) & (along < 0.8 * 900.0) & (np.abs(side) < 0.5 * sp)
+        assert mid.sum() > 30 and np.abs(side[mid]).max() < 1e-6
+
+
+def test_ceiling_is_never_exceeded_over_a_ridge(cases):
+    """``ceiling_agl_m``: the band between the minimum height and the ceiling is the tube's free
+    part; over the 54° flanks of the ridge the path stays in it, while without the ceiling it
+    climbs above. (Voxels of 5 m: in 15 m ones a 50 m band over a flank rising 21 m per cell
+    leaves adjacent columns no level in common, and the tube is cut.)"""
+    t, p, _, _ = cases["ridge"]
+    top, fine = 80.0, dict(cell_z_m=5.0)
+    plain, _ = run(t, p, **fine)
+    assert (plain.xyz[:, 2] - dem_height(t, plain.xyz[:, 0], plain.xyz[:, 1])).max() > top
+    out, info = run(t, p, ceiling_agl_m=top, **fine)
+    agl = out.xyz[:, 2] - dem_height(t, out.xyz[:, 0], out.xyz[:, 1])
+    assert agl.max() <= top + 1e-6 and agl.min() >= PARAMS["min_agl_m"] - 1e-6
+    # the band does the work, the final clamp only trims what the voxels' centres leave over
+    assert info["max_lower_m"] <= fine["cell_z_m"]
+    np.testing.assert_allclose(out.xyz[[0, -1], :2], p.xy[[0, -1]], atol=1e-6)
+
+
+def test_a_ceiling_far_above_changes_nothing(cases):
+    t, p, plain, _ = cases["valley"]
+    out, info = run(t, p, ceiling_agl_m=1000.0)
+    np.testing.assert_allclose(out.xyz, plain.xyz)
+    assert info["lowered_points"] == 0
+
+
+def test_ceiling_that_cuts_the_tube_names_the_ceiling():
+    """Across a 250 m cliff the minimum height over the cliff's cell (125 m + 30 m above its foot)
+    is above its foot plus a 100 m ceiling: no flyable band, an error naming the ceiling."""
+    from fm2plan.errors import InfeasibleError
+
+    g = Grid("EPSG:32619", 0.0, 0.0, CELL, 60, 40)
+    X, _ = g.mesh()
+    t = Terrain.from_array(np.where(X > 30 * CELL, 250.0, 0.0), g)
+    xy = np.array([[10 * CELL, 20 * CELL], [50 * CELL, 20 * CELL]])
+    p = Path2D(xy=xy, kind=np.array([0, 0], np.int8), zone=np.ones(2, np.int32), spacing_m=150.0)
+    run(t, p)                                           # without the ceiling it climbs the cliff
+    with pytest.raises(InfeasibleError) as e:
+        run(t, p, ceiling_agl_m=100.0)
+    assert e.value.where == "airspace.ceiling_agl_m"
+    with pytest.raises(MissionError) as e:
+        run(t, p, ceiling_agl_m=PARAMS["min_agl_m"])
+    assert e.value.where == "airspace.ceiling_agl_m"
+
+
 def rotated_lawnmower(centre, length, width, angle_deg, spacing) -> Path2D:
     a = math.radians(angle_deg)
     u = np.array([math.cos(a), math.sin(a)])
@@ -502,12 +612,22 @@ def test_random_hills_and_headings_keep_the_invariants(seed, angle, spacing):
         h += rng.uniform(-150, 300) * np.exp(-((X - c[0]) ** 2 + (Y - c[1]) ** 2) / s2)
     t = Terrain.from_array(h, g)
     p = rotated_lawnmower((45 * CELL + 7.3, 45 * CELL - 4.1), 700.0, 600.0, angle, spacing)
+    p = with_turnaround(p, default_turnaround_m(tube_radius_m=PARAMS["tube_radius_m"],
+                                                spacing_m=spacing, cell_m=CELL, envelope=None))
     out, info = run(t, p)
     agl = out.xyz[:, 2] - dem_height(t, out.xyz[:, 0], out.xyz[:, 1])
     assert agl.min() >= 30.0 - 1e-6
     np.testing.assert_allclose(out.xyz[[0, -1], :2], p.xy[[0, -1]], atol=1e-6)
     assert max_turn_deg_per_m(out.xyz) <= 0.5 * max_turn_deg_per_m(out.ideal)
-    poc = gaussian_poc(t, (45 * CELL, 45 * CELL), 300.0)
+    # the search zone is the rectangle the unextended transects sweep (the turns lie beyond it)
+    u = np.array([math.cos(math.radians(angle)), math.sin(math.radians(angle))])
+    lanes = np.arange(-300.0, 300.0 + 1e-9, spacing)
+    X, Y = fine_grid(t).mesh()
+    q = np.stack([X - (45 * CELL + 7.3), Y - (45 * CELL - 4.1)], axis=-1)
+    along, across = q @ u, q @ np.array([-u[1], u[0]])
+    zone = ((np.abs(along) <= 350.0) & (across >= lanes[0] - 0.5 * spacing)
+            & (across <= lanes[-1] + 0.5 * spacing))
+    poc = gaussian_poc(t, (45 * CELL, 45 * CELL), 300.0) * zone
     assert coverage(out.xyz[:, :2], spacing, t, poc) >= 0.98 * coverage(p.xy, spacing, t, poc)
 
 
@@ -551,10 +671,12 @@ def test_public_smooth_equals_the_diagnostic_variant(cases):
 
 
 def _golden_inputs():
+    # the turns extended by the tube radius: the centre line the reference was computed from
+    # when the smooth stage still moved the turns out itself (before the zigzag's turnaround)
     t = terrain("ridge", nx=60, ny=50)
     g = t.grid
     p = lawnmower(g.x0 + 6 * CELL, g.x0 + 53 * CELL, g.y0 + 6 * CELL, g.y0 + 43 * CELL, 120.0, along="x")
-    return t, p
+    return t, with_turnaround(p, PARAMS["tube_radius_m"], ends=False)
 
 
 def test_golden_case():

@@ -17,7 +17,8 @@ follows the tube, never the map.
 Pieces
 ------
 A long zigzag is planned in consecutive pieces of about ``_PIECE_CELLS`` cells of path, joined at
-points on straight stretches (at least two tube radii plus four cells of path from any corner).
+points on straight stretches (at least two tube radii plus four cells of path from any corner;
+half that for the joins that keep two touching parts of the path apart, see Coverage).
 Each piece has its own tube (its path plus an overlap on both sides, so the tube is not capped
 at the joins) and its own bounding region; it is planned from where the previous piece ended to a
 goal *past* the join, and its geodesic is cut where it crosses the plane through the join normal
@@ -30,12 +31,27 @@ memory is one piece's, and the arrival time ``D`` never spans more than one piec
 
 Coverage
 --------
-Two choices keep the smoothed path on the transects (the search coverage): the turns of the tube's
-centre line are moved out along the transects by the tube radius (FM² rounds a turn inside the
-tube, which would otherwise start before the transect ends), and the saturation used is at least
-the tube radius (with a smaller one ``W`` has a flat top across the tube on which the path drifts
-sideways). The radius itself is capped so that adjacent transects stay in separate tubes, which is
-what prevents short-cuts between them.
+The sensor swath equals the lane spacing, so the lanes' swaths tile the zone exactly and any
+sideways offset of the path inside it, however small, leaves a sliver unseen. What keeps the
+smoothed path on the transects, each measured on random missions (``benchmarks/bench_turnaround.py``):
+
+* *No short-cut between parts of the path that come close.* The radius is capped so that adjacent
+  parallel transects stay in separate tubes, and narrowed point by point wherever any other part of
+  the path comes closer (converging lanes of a curved zone, a transit passing or crossing a zone, a
+  ring's seam: :func:`_local_radius`); where two parts are so close that their chains of voxels
+  touch, a join puts them in different pieces. Without this the geodesic jumped between touching
+  parts and skipped the lanes in between (down to 35 % of the zigzag's coverage).
+* *No sideways drift on the straights.* ``W`` is measured in the metric where the tube's ellipsoids
+  are balls (a tube flatter than wide has a flat-topped ``W``), the saturation is at least the
+  radius (a smaller one flattens it too), and the residual drift of the geodesic off the line
+  (up to a voxel: 10–20 m in tubes of 1–1.5 cells, a few metres in wider ones) is removed away
+  from the corners (:func:`_onto_the_lines`).
+* *The turns outside the zones.* The rounding of each turn is kept within ``r`` of its corner
+  and blended back onto the line by ``2r + cell``; the zigzag stage extends its transects beyond
+  the zone edges by the turnaround (``r + cell`` by default,
+  :func:`fm2plan.stages.zigzag.default_turnaround_m`) so that it happens there. This replaces the
+  turn margins this module used to add itself (the tube's centre line moved out by ``r`` at
+  every turn): one extension, and the zigzag shows what is flown.
 
 This module imports numpy at import time; the FM² kernels load on first use.
 
@@ -72,10 +88,19 @@ _MAX_RADIUS_FRACTION = 0.45
 _PIECE_CELLS = 160
 # Densification step of the 2D path, in cells.
 _DENSIFY_CELLS = 0.5
-# Turns are moved out along the transects by this fraction of the tube radius (see _turn_margins).
-_TURN_MARGIN = 1.0
 # A vertex turning by more than this is a corner (joins between pieces keep away from corners).
 _CORNER_DEG = 10.0
+# Tubes of two parts of the path this many cells (plus both radii) apart share no voxel face.
+_WALL_CELLS = 1.1
+# Parts of the path closer than this many cells have touching voxel chains whatever the radius.
+_CONTACT_CELLS = 3.1
+
+
+def _lock_band(r: float, cell: float) -> tuple[float, float]:
+    """Distances from a corner, metres, from which the smoothed path is put back on the zigzag's
+    line (not at all at the first, fully from the second): ``(r, 2r + cell)``
+    (:func:`_onto_the_lines`)."""
+    return r, 2.0 * r + cell
 
 
 @dataclass(frozen=True)
@@ -100,15 +125,21 @@ class _Region:
 
 
 def smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: float,
-           cell_z_m: float, tube_radius_m: float, saturation_m: float) -> Path3D:
+           cell_z_m: float, tube_radius_m: float, saturation_m: float,
+           ceiling_agl_m: float | None = None) -> Path3D:
     """Smooth, safe 3D path over the terrain from a 2D lawnmower path (FM² in a tube).
 
     Parameters
     ----------
     path : Path2D
-        The zigzag (metric x/y vertices in the planning frame of ``terrain.grid``).
+        The zigzag (metric x/y vertices in the planning frame of ``terrain.grid``), its transects
+        extended beyond the zones by the turnaround (:func:`fm2plan.stages.zigzag.zigzag`): the
+        smoothed path rounds its turns within ``r`` of a corner and is back on the zigzag's line
+        from ``2r + cell`` (Notes 5), so with the default turnaround ``r + cell``
+        (:func:`fm2plan.stages.zigzag.default_turnaround_m`) the turns are flown outside the
+        zones.
     terrain : Terrain
-        Ground heights on the planning grid.
+        Surface heights on the planning grid.
     height_agl_m : float, metres
         Desired height above ground (``flight.height_agl_m``).
     min_agl_m : float, metres
@@ -124,12 +155,17 @@ def smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: fl
     saturation_m : float, metres
         Distance to the tube wall at which the FM² velocity saturates (``smoothing.saturation_m``);
         at least the tube radius is used (module notes, Coverage).
+    ceiling_agl_m : float, metres, optional
+        Highest allowed height above the surface (``airspace.ceiling_agl_m``), above
+        ``min_agl_m``: voxels higher than that over the lowest surface of their cell are
+        obstacles of the tube, and the path never exceeds it.
 
     Returns
     -------
     Path3D
         ``xyz`` (n, 3) float64 metres, resampled about every cell, from the zigzag's first vertex
-        to its last; ``agl`` (n,) its height above the bilinear DEM, never below ``min_agl_m``;
+        to its last; ``agl`` (n,) its height above the bilinear DEM, never below ``min_agl_m``
+        (nor above ``ceiling_agl_m``);
         ``ideal`` (m, 3) the lifted zigzag (every half cell); ``nz`` the levels of the smoothing
         lattice.
 
@@ -140,7 +176,8 @@ def smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: fl
     InputError
         The path is malformed or leaves the terrain grid.
     InfeasibleError
-        The tube is cut by the terrain so that its ends are not connected.
+        The tube is cut by the terrain so that its ends are not connected (named
+        ``airspace.ceiling_agl_m`` when it is the ceiling that disconnects it).
 
     Notes
     -----
@@ -151,70 +188,76 @@ def smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: fl
        ground is centred on the desired height over flat ground. The saturation used is at least
        ``r``: with a smaller one ``W`` has a flat top across the tube and the path drifts
        sideways on it, off the transects (a coverage loss). The tube's centre line is the ideal
-       path with every turn moved out by ``r`` along its transects (FM² rounds turns inside the
-       tube; without the margin the path would turn before the transect ends), raised where
-       needed to one ``cell_z_m`` above the free floor (step 4b).
+       path raised where needed to one ``cell_z_m`` above the free floor (step 4b). Its radius
+       at each point is ``r`` or less where another part of the path comes close
+       (:func:`_local_radius`).
     3. A lattice in z from the lowest centre-line point minus ``rz`` to the highest plus ``rz``
        (plus a cell of margin each side): ``nz`` levels.
-    4. Cut the path into pieces (module notes). For each piece, in its own bounding region:
-       a. tube = the voxels within the ellipsoid of semi-axes ``(r, r, rz)`` around some
-          centre-line point (a sparse dilation, exact in metres: the same as a distance transform with
-          sampling ``(cell, cell, cell_z × r / rz)``), plus the centre line's own voxels made
-          face-connected;
+    4. Cut the path into pieces (module notes; parts of the path whose voxel chains touch go to
+       different pieces where a straight stretch between them allows). For each piece, in its
+       own bounding region:
+       a. tube = the voxels within the ellipsoid of semi-axes ``(r_i, r_i, rz)`` around some
+          centre-line point ``i`` (a sparse dilation, exact in metres: for one radius the same as
+          a distance transform with sampling ``(cell, cell, cell_z × r / rz)``), plus the centre
+          line's own voxels made face-connected;
        b. obstacles = voxels below the highest bilinear ground over their cell's footprint plus
-          ``min_agl_m``;
+          ``min_agl_m`` and, with a ceiling, above the lowest plus ``ceiling_agl_m``;
        c. ``W`` = :func:`fm2plan.fm2.velocity_map` of the free voxels with the tube as mask (the
-          tube wall and the ground are the obstacles), ``D`` = :func:`fm2plan.fm2.arrival_map`
-          from the piece's end point with ``stop_at`` its start, and the geodesic
-          (:func:`fm2plan.fm2.geodesic`) from start to end.
+          tube wall, the ground and the ceiling are the obstacles), its distances measured with
+          the vertical cell stretched by ``r / rz`` (the tube's ellipsoids become balls, so
+          ``W``'s ridge is the centre line, not a band across it), ``D`` =
+          :func:`fm2plan.fm2.arrival_map` from the piece's end point with ``stop_at`` its start,
+          and the geodesic (:func:`fm2plan.fm2.geodesic`) from start to end.
        Joins, start and end are put at the middle of the free part of the tube's column (so a
        start below the minimum height is raised).
-    5. Concatenate, resample every cell (3D arc length), compute ``agl`` from the DEM and raise
-       the rare point that descends below ``min_agl_m`` between voxel centres (logged).
+    5. Concatenate; put the path back on the zigzag's lines away from the corners: its sideways
+       offset is kept within ``r`` of a corner (the rounded turn), removed from ``2r + cell`` on,
+       blended in between (:func:`_onto_the_lines`): on a straight the smoothed path flies the
+       transect itself, with the heights of FM². Resample every cell (3D arc length), compute
+       ``agl`` from the DEM and raise the rare point that descends below ``min_agl_m`` between
+       voxel centres (lower any above ``ceiling_agl_m``), both logged.
 
     References
     ----------
     Paper §3.1 steps 7–12; Sethian 1996 for the Fast Marching waves.
     """
     out, _ = _smooth(path, terrain, height_agl_m=height_agl_m, min_agl_m=min_agl_m,
-                     cell_z_m=cell_z_m, tube_radius_m=tube_radius_m, saturation_m=saturation_m)
+                     cell_z_m=cell_z_m, tube_radius_m=tube_radius_m, saturation_m=saturation_m,
+                     ceiling_agl_m=ceiling_agl_m)
     return out
 
 
 def _smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: float,
             cell_z_m: float, tube_radius_m: float, saturation_m: float,
-            piece_cells: float = _PIECE_CELLS, turn_margin: float = _TURN_MARGIN,
+            ceiling_agl_m: float | None = None, piece_cells: float = _PIECE_CELLS,
             saturate_at_radius: bool = True) -> tuple[Path3D, dict]:
     """:func:`smooth` plus a dict of diagnostics (radius used, regions, voxel counts, raises)."""
     t0 = time.perf_counter()
-    _check_params(height_agl_m, min_agl_m, cell_z_m, tube_radius_m, saturation_m)
+    _check_params(height_agl_m, min_agl_m, cell_z_m, tube_radius_m, saturation_m, ceiling_agl_m)
+    top = None if ceiling_agl_m is None else float(ceiling_agl_m)
     grid = terrain.grid
     cell = float(grid.cell)
     cz = float(cell_z_m)
     H = float(height_agl_m)
     Hmin = float(min_agl_m)
-    xy, kind = _check_path(path, terrain)
+    xy, _ = _check_path(path, terrain)
 
     # 1. densify and lift: the ideal path
-    dense0, _, _ = _densify(xy, _DENSIFY_CELLS * cell)
-    ideal = np.column_stack([dense0, terrain.height_at(dense0[:, 0], dense0[:, 1]) + H])
+    dense, corner_dist, s = _densify(xy, _DENSIFY_CELLS * cell)
+    ideal = np.column_stack([dense, terrain.height_at(dense[:, 0], dense[:, 1]) + H])
 
-    # 2. tube radii, saturation, turn margins and the tube's centre line
+    # 2. tube radii, saturation and the tube's centre line
     r = _tube_radius(float(tube_radius_m), float(path.spacing_m), cell)
     if r < min(cell, float(tube_radius_m)):
         log.warning("smooth: lanes %.4g m apart are too close to keep apart in a tube of %.4g m "
                     "cells (that needs spacing > 3.1 cells); the path is lifted but not smoothed",
                     path.spacing_m, cell)
-        return _lifted_only(xy, terrain, ideal, H=H, Hmin=Hmin, cz=cz)
+        return _lifted_only(xy, terrain, ideal, H=H, Hmin=Hmin, cz=cz, top=top)
     rz = max(min(r, H - Hmin), 1.5 * cz)
     sat = max(float(saturation_m), r) if saturate_at_radius else float(saturation_m)
     hfoot = _FootprintMax(terrain)
-    margin = turn_margin * r
-    xyc = _turn_margins(xy, kind, margin, terrain.grid) if margin > 0 else xy
-    dense, corner_dist, s = _densify(xyc, _DENSIFY_CELLS * cell)
-    zc = terrain.height_at(dense[:, 0], dense[:, 1]) + H
     floor = _floor_under(terrain, dense)
-    centre = np.column_stack([dense, np.maximum(zc, floor + Hmin + cz)])
+    centre = np.column_stack([dense, np.maximum(ideal[:, 2], floor + Hmin + cz)])
 
     # 3. the z lattice (every piece crops it)
     z0 = cz * math.floor((centre[:, 2].min() - rz - cz) / cz)
@@ -222,23 +265,38 @@ def _smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: f
     log.info("smooth: lattice %d×%d cells of %g m, nz=%d levels of %g m from z=%g m",
              grid.nx, grid.ny, cell, nz, cz, z0)
 
-    # 4. pieces
+    # the tube is narrowed where other parts of the path come close (no short-cut between them)
+    rad, contacts = _local_radius(dense, s, r, cell)
+    if len(contacts):
+        log.info("smooth: tube narrowed at %d of %d centre-line points; %d pairs of points of "
+                 "different parts of the path within %.3g cells", int((rad < r).sum()), len(rad),
+                 len(contacts), _CONTACT_CELLS)
+
+    # 4. pieces (parts of the path that touch are put in different pieces)
     ext = r + 2.0 * max(cell, cz)
-    breaks = _breaks(s, corner_dist, piece_cells * cell, 2.0 * ext)
-    info = {"smoothed": True, "saturation_m": sat, "turn_margin_m": margin, "tube_radius_m": r, "tube_radius_z_m": rz,
-            "nz": nz, "z0": z0, "pieces": len(breaks) - 1, "regions": [], "tube_voxels": 0,
-            "region_voxels": 0}
+    split = [(s[i] + ext, s[j] - 2.0 * ext) for i, j in contacts]
+    breaks, unsplit = _breaks(s, corner_dist, piece_cells * cell, 2.0 * ext, split=split,
+                              split_clear=ext)
+    if unsplit:
+        log.info("smooth: %d of them without a straight stretch between (next to a shared turn)",
+                 unsplit)
+    lock = _lock_band(r, cell)
+    info = {"smoothed": True, "saturation_m": sat, "tube_radius_m": r, "tube_radius_z_m": rz,
+            "min_local_radius_m": float(rad.min()), "contacts": len(contacts),
+            "unsplit_contacts": unsplit, "lock_m": lock, "nz": nz, "z0": z0,
+            "pieces": len(breaks) - 1, "regions": [], "tube_voxels": 0, "region_voxels": 0}
     pieces = []
-    start = _column_point(centre[0], terrain, hfoot, H, Hmin, rz)
+    start = _column_point(centre[0], terrain, hfoot, H, Hmin, rz, top)
     last = len(s) - 1
     for a, b in zip(breaks[:-1], breaks[1:]):
         # plan past the join (overshoot) and cut there, so the path is not pinned at the join
         gi = last if b == last else min(int(np.searchsorted(s, s[b] + ext)), last)
         lo = int(np.searchsorted(s, s[a] - ext, side="left"))
         hi = int(np.searchsorted(s, s[gi] + ext, side="right"))
-        goal = _column_point(centre[gi], terrain, hfoot, H, Hmin, rz)
+        goal = _column_point(centre[gi], terrain, hfoot, H, Hmin, rz, top)
         pts, reg, ntube = _plan_piece(centre[lo:hi], start, goal, terrain, hfoot, z0=z0, nz=nz,
-                                      cz=cz, r=r, rz=rz, min_agl_m=Hmin, saturation_m=sat)
+                                      cz=cz, r=rad[lo:hi], rz=rz, min_agl_m=Hmin, saturation_m=sat,
+                                      ceiling_agl_m=top)
         if b != last:
             pts = _cut_at(pts, centre[b], centre[b + 1] - centre[b - 1], ext)
         info["regions"].append(reg)
@@ -247,8 +305,9 @@ def _smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: f
         pieces.append(pts if not pieces else pts[1:])
         start = pts[-1]
 
-    # 5. resample, AGL, safety raise
-    xyz = np.vstack(pieces)
+    # 5. back on the lines, resample, AGL, safety raise
+    xyz = _onto_the_lines(np.vstack(pieces), dense, s, corner_dist, *lock, reach=ext + 2.0 * r,
+                          behind=cell)
     xyz = resample(xyz, min(cell, cz))
     h = terrain.height_at(xyz[:, 0], xyz[:, 1])
     agl = xyz[:, 2] - h
@@ -260,11 +319,90 @@ def _smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: f
                  int(low.sum()), len(xyz), info["max_raise_m"])
         xyz[low, 2] = h[low] + Hmin
         agl = xyz[:, 2] - h
+    high = agl > top if top is not None else np.zeros(len(agl), bool)
+    info["lowered_points"] = int(high.sum())
+    info["max_lower_m"] = float((agl[high] - top).max()) if high.any() else 0.0
+    if high.any():
+        log.info("smooth: lowered %d of %d points to the ceiling (at most %.2f m)",
+                 int(high.sum()), len(xyz), info["max_lower_m"])
+        xyz[high, 2] = h[high] + top
+        agl = xyz[:, 2] - h
     info["seconds"] = time.perf_counter() - t0
     log.info("smooth: %d pieces, %d tube voxels in %d region voxels (largest %s), %d points, %.2f s",
              info["pieces"], info["tube_voxels"], info["region_voxels"],
              max(info["regions"], key=lambda g: g.size).shape, len(xyz), info["seconds"])
     return Path3D(xyz=xyz, agl=agl, ideal=ideal, nz=nz), info
+
+
+def _onto_the_lines(pts: np.ndarray, dense: np.ndarray, s: np.ndarray, corner_dist: np.ndarray,
+                    a: float, b: float, *, reach: float, behind: float) -> np.ndarray:
+    """The smoothed path with its sideways offset from the zigzag removed away from the corners.
+
+    Parameters
+    ----------
+    pts : (m, 3) float64, metres
+        The FM² path, from the zigzag's start to its end.
+    dense : (n, 2) float64, metres
+        The densified zigzag.
+    s, corner_dist : (n,) float64, metres
+        Its arc length, and the arc length from each point to the nearest corner
+        (:func:`_densify`).
+    a, b : float, metres
+        The offset is kept where the matched zigzag point is within ``a`` of a corner, removed
+        beyond ``b``, and scaled by a smoothstep in between.
+    reach, behind : float, metres
+        How far along the zigzag the match may move ahead from one path point to the next (a
+        turn's rounding skips its corner), and back.
+
+    Returns
+    -------
+    (m, 3) float64: every point moved along the zigzag's local normal only (its height and its
+    position along the line are kept).
+
+    Notes
+    -----
+    On a straight stretch the ground track the zigzag asks for is its line; the FM² path drifts
+    off it by up to a voxel (the geodesic follows the discrete ridge of ``W``: 10–20 m sideways
+    in tubes of 1–1.5 cells, typically 3 m and up to 10–15 m on hills in wider ones), and with a
+    sensor swath equal to the lane spacing any drift is a sliver of the zone not seen. Near a
+    corner the offset is the rounded turn, which is kept. Measured on random missions, the
+    rounding's offset falls to the drift's level 1.5–2 radii from the corner; the blend from
+    ``a = r`` to ``b = 2r + cell`` overlaps its tail, so the turns are hardly sharper (the 99th
+    percentile of the turn rate is unchanged) while a transect extended ``r + cell`` beyond its
+    zone is flown on its line, or within a few metres of it, everywhere inside the zone.
+
+    Each path point is matched to the nearest zigzag point *in path order* (among its 16
+    nearest, the nearest one within ``reach`` ahead of or ``behind`` behind the furthest match so
+    far, else the nearest one further on), so where two parts of the zigzag lie close together a
+    point is not put on the other one's line; a point without a match is left where it is.
+    """
+    from scipy.spatial import cKDTree
+
+    n = len(dense)
+    kq = min(16, n)
+    _, cand = cKDTree(dense).query(pts[:, :2], k=kq)
+    cand = cand.reshape(len(pts), kq)
+    match = np.full(len(pts), -1, np.intp)
+    prev = s[0]
+    for q in range(len(pts)):                         # candidates come nearest first
+        sc = s[cand[q]]
+        ok = np.flatnonzero((sc >= prev - behind) & (sc <= prev + reach))
+        if not ok.size:                               # the path went further on (a short-cut)
+            ok = np.flatnonzero(sc > prev)
+        if ok.size:
+            match[q] = cand[q, ok[0]]
+            prev = max(prev, s[match[q]])
+    good = match >= 0
+    k = np.where(good, match, 0)
+    t = dense[np.minimum(k + 1, n - 1)] - dense[np.maximum(k - 1, 0)]
+    t = t / np.maximum(np.hypot(t[:, 0], t[:, 1]), 1e-12)[:, None]
+    normal = np.column_stack([-t[:, 1], t[:, 0]])
+    offset = np.einsum("ij,ij->i", pts[:, :2] - dense[k], normal)
+    u = np.clip((corner_dist[k] - a) / max(b - a, 1e-9), 0.0, 1.0)
+    w = np.where(good, u * u * (3.0 - 2.0 * u), 0.0)
+    out = pts.copy()
+    out[:, :2] -= (w * offset)[:, None] * normal
+    return out
 
 
 def _floor_under(terrain: Terrain, pts: np.ndarray) -> np.ndarray:
@@ -279,10 +417,13 @@ def _floor_under(terrain: Terrain, pts: np.ndarray) -> np.ndarray:
 
 
 def _lifted_only(xy: np.ndarray, terrain: Terrain, ideal: np.ndarray, *, H: float, Hmin: float,
-                 cz: float) -> tuple[Path3D, dict]:
-    """The lifted zigzag itself (every vertex kept), at least ``Hmin`` above its cells' footprints."""
+                 cz: float, top: float | None = None) -> tuple[Path3D, dict]:
+    """The lifted zigzag itself (every vertex kept), at least ``Hmin`` above its cells' footprints
+    (and at most ``top`` above the surface)."""
     p = ideal.copy()
     p[:, 2] = np.maximum(p[:, 2], _floor_under(terrain, p) + Hmin)
+    if top is not None:
+        p[:, 2] = np.minimum(p[:, 2], terrain.height_at(p[:, 0], p[:, 1]) + top)
     agl = p[:, 2] - terrain.height_at(p[:, 0], p[:, 1])
     z0 = cz * math.floor((p[:, 2].min() - H) / cz)
     nz = int(math.ceil((p[:, 2].max() + H - z0) / cz)) + 1
@@ -295,7 +436,8 @@ def _lifted_only(xy: np.ndarray, terrain: Terrain, ideal: np.ndarray, *, H: floa
 # validation
 
 
-def _check_params(height_agl_m, min_agl_m, cell_z_m, tube_radius_m, saturation_m) -> None:
+def _check_params(height_agl_m, min_agl_m, cell_z_m, tube_radius_m, saturation_m,
+                  ceiling_agl_m=None) -> None:
     for name, key, v in (("height_agl_m", "flight.height_agl_m", height_agl_m),
                          ("min_agl_m", "flight.min_agl_m", min_agl_m),
                          ("cell_z_m", "terrain.cell_z_m", cell_z_m),
@@ -305,6 +447,12 @@ def _check_params(height_agl_m, min_agl_m, cell_z_m, tube_radius_m, saturation_m
             raise MissionError(f"must be a number > 0, got {v!r}", key)
     if min_agl_m >= height_agl_m:
         raise MissionError(f"must be < flight.height_agl_m ({height_agl_m:g})", "flight.min_agl_m")
+    if ceiling_agl_m is not None:
+        c = ceiling_agl_m
+        if not (isinstance(c, (int, float, np.floating, np.integer)) and math.isfinite(c)
+                and c > min_agl_m):
+            raise MissionError(f"must be a number > flight.min_agl_m ({min_agl_m:g}), got {c!r}",
+                               "airspace.ceiling_agl_m")
 
 
 def _check_path(path: Path2D, terrain: Terrain) -> tuple[np.ndarray, np.ndarray]:
@@ -341,7 +489,7 @@ def _tube_radius(radius_m: float, spacing_m: float, cell: float) -> float:
     """
     if not (math.isfinite(spacing_m) and spacing_m > 0):
         return radius_m
-    cap = min(_MAX_RADIUS_FRACTION * spacing_m, 0.5 * (spacing_m - 1.1 * cell))
+    cap = min(_MAX_RADIUS_FRACTION * spacing_m, 0.5 * (spacing_m - _WALL_CELLS * cell))
     if radius_m <= cap:
         return radius_m
     r = max(cap, 0.0)
@@ -389,63 +537,107 @@ def _densify(xy: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray, np.nd
     return dense, corner_dist, s
 
 
-def _turn_margins(xy: np.ndarray, kind: np.ndarray, margin: float, grid) -> np.ndarray:
-    """The zigzag with every turn moved ``margin`` metres out along its transect.
+def _local_radius(pts: np.ndarray, s: np.ndarray, r: float, cell: float
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Tube radius at every centre-line point, and the pairs of points whose chains touch.
 
-    FM² rounds a turn inside the tube, so the smoothed path would turn before the end of each
-    transect and miss the sweep of its end. Every vertex where a transect meets a transit (the
-    path's first and last vertices excepted) is pushed along the transect, away from it, by
-    ``margin`` (less where that would leave the grid).
+    Parameters
+    ----------
+    pts : (n, 2) float64, metres
+        The densified centre line (x, y).
+    s : (n,) float64, metres
+        Its arc length.
+    r : float, metres
+        The tube radius (already capped for the lane spacing by :func:`_tube_radius`).
+    cell : float, metres
+
+    Returns
+    -------
+    radius : (n,) float64, metres
+        ``min(r, (c - 1.1 cell) / 2)`` with ``c`` the point's clearance: its distance to the
+        nearest *other part* of the path (a point more than ``K = √2 (2r + 1.1 cell)`` away
+        along the path). Two such parts then never have face-adjacent tube voxels, exactly as
+        :func:`_tube_radius` keeps two parallel lanes apart, wherever they come close: converging
+        lanes of a curved zone, a transit passing a zone, a ring's seam. ``K`` is the arc length
+        within which a 90° corner's two legs stay within ``2r + 1.1 cell`` of each other, so a
+        corner alone never narrows the tube (an acute one does, near its vertex).
+    contacts : (m, 2) intp
+        Pairs ``(i, j)``, ``i < j``, of such other parts closer than 3.1 cells: their chains of
+        path voxels alone touch, so no radius keeps them apart; they must be planned in
+        different pieces (:func:`_breaks`).
     """
-    out = xy.copy()
-    n = len(xy)
-    xmin, ymin, xmax, ymax = grid.bounds
-    for v in range(1, n - 1):
-        before, after = kind[v - 1] == TRANSECT, kind[v] == TRANSECT
-        if before == after:
-            continue
-        a, b = (xy[v - 1], xy[v]) if before else (xy[v + 1], xy[v])   # transect a -> b (= vertex)
-        d = b - a
-        L = math.hypot(d[0], d[1])
-        if L <= 0:
-            continue
-        u = d / L
-        m = margin
-        for k, (lo_, hi_) in enumerate(((xmin, xmax), (ymin, ymax))):
-            if u[k] > 1e-12:
-                m = min(m, (hi_ - 1e-6 - b[k]) / u[k])
-            elif u[k] < -1e-12:
-                m = min(m, (lo_ + 1e-6 - b[k]) / u[k])
-        out[v] = b + max(m, 0.0) * u
-    return out
+    from scipy.spatial import cKDTree
+
+    n = len(pts)
+    radius = np.full(n, float(r))
+    reach = 2.0 * r + _WALL_CELLS * cell
+    near_arc = math.sqrt(2.0) * reach
+    none = np.zeros((0, 2), np.intp)
+    if n < 2 or reach <= 0:
+        return radius, none
+    pairs = cKDTree(pts).query_pairs(reach * (1.0 - 1e-9), output_type="ndarray")
+    if not len(pairs):
+        return radius, none
+    pairs = pairs[np.abs(s[pairs[:, 0]] - s[pairs[:, 1]]) > near_arc]
+    if not len(pairs):
+        return radius, none
+    d = np.hypot(*(pts[pairs[:, 0]] - pts[pairs[:, 1]]).T)
+    clear = np.full(n, np.inf)
+    np.minimum.at(clear, pairs[:, 0], d)
+    np.minimum.at(clear, pairs[:, 1], d)
+    radius = np.minimum(radius, np.maximum(0.5 * (clear - _WALL_CELLS * cell), 0.0))
+    contacts = np.sort(pairs[d < _CONTACT_CELLS * cell], axis=1)
+    return radius, contacts
 
 
-def _breaks(s: np.ndarray, corner_dist: np.ndarray, max_len: float, min_clear: float) -> list[int]:
-    """Indices of the joins between pieces (first and last point included).
+def _breaks(s: np.ndarray, corner_dist: np.ndarray, max_len: float, min_clear: float,
+            split=(), split_clear: float | None = None) -> tuple[list[int], int]:
+    """Indices of the joins between pieces (first and last point included), and how many
+    ``split`` intervals could not be given one.
 
-    A join lies at least ``min_clear`` metres of path from every corner; pieces are at most
-    ``max_len`` long where such points exist, and never shorter than ``max_len / 4``.
+    A join lies at least ``min_clear`` metres of path from every corner. Every arc-length
+    interval ``(lo, hi)`` of ``split`` holds a join where a point at least ``split_clear``
+    (default ``min_clear``) from every corner exists in it: parts of the path that touch go to
+    different pieces, with the fewest such joins (the intervals are stabbed in the order of their
+    ends, each at its latest possible point). Between those, pieces are at most ``max_len`` long
+    where such points exist, and never shorter than ``max_len / 4``.
     """
     n = len(s)
     cand = np.flatnonzero(corner_dist >= min_clear)
-    out = [0]
-    min_len = 0.25 * max_len
-    while s[-1] - s[out[-1]] > max_len:
-        cur = s[out[-1]]
-        sc = s[cand]
-        ok = cand[(sc > cur + min_len) & (sc <= cur + max_len)]
-        if ok.size:
-            nxt = int(ok[-1])
+    cand_f = np.flatnonzero(corner_dist >= (min_clear if split_clear is None else split_clear))
+    sc_f = s[cand_f]
+    forced: list[int] = []
+    missed = 0
+    for lo_s, hi_s in sorted(split, key=lambda iv: iv[1]):
+        if forced and lo_s < s[forced[-1]] < hi_s:
+            continue
+        k = int(np.searchsorted(sc_f, hi_s, side="left")) - 1
+        if k >= 0 and sc_f[k] > lo_s:
+            forced.append(int(cand_f[k]))
         else:
-            later = cand[sc > cur + max_len]
-            if not later.size:
+            missed += 1
+    forced = sorted(set(forced))
+    min_len = 0.25 * max_len
+    out = [0]
+    for end in forced + [n - 1]:
+        c = cand[cand < end]
+        sc = s[c]
+        while s[end] - s[out[-1]] > max_len:
+            cur = s[out[-1]]
+            ok = c[(sc > cur + min_len) & (sc <= cur + max_len)]
+            if ok.size:
+                nxt = int(ok[-1])
+            else:
+                later = c[sc > cur + max_len]
+                if not later.size:
+                    break
+                nxt = int(later[0])
+            if s[end] - s[nxt] < min_len:
                 break
-            nxt = int(later[0])
-        if s[-1] - s[nxt] < min_len:
-            break
-        out.append(nxt)
-    out.append(n - 1)
-    return out
+            out.append(nxt)
+        if end != out[-1]:
+            out.append(end)
+    return out, missed
 
 
 def _cut_at(pts: np.ndarray, join: np.ndarray, tangent: np.ndarray, near: float) -> np.ndarray:
@@ -477,27 +669,37 @@ class _FootprintMax:
 
     def __init__(self, terrain: Terrain):
         self.h = terrain.height
+        self._neg = None
 
     def crop(self, i0: int, i1: int, j0: int, j1: int) -> np.ndarray:
         """(i1-i0, j1-j0) float64 array of the footprint maxima for cells [i0:i1, j0:j1], metres."""
         return footprint_max(self.h, i0, i1, j0, j1)
+
+    def crop_min(self, i0: int, i1: int, j0: int, j1: int) -> np.ndarray:
+        """The footprint minima (lowest bilinear ground) for cells [i0:i1, j0:j1], metres."""
+        if self._neg is None:
+            self._neg = -np.asarray(self.h, dtype=np.float64)
+        return -footprint_max(self._neg, i0, i1, j0, j1)
 
     def at(self, i: int, j: int) -> float:
         return float(self.crop(i, i + 1, j, j + 1)[0, 0])
 
 
 def _column_point(p: np.ndarray, terrain: Terrain, hfoot: _FootprintMax, H: float, Hmin: float,
-                  rz: float) -> np.ndarray:
+                  rz: float, top: float | None = None) -> np.ndarray:
     """A start/end/join point: (x, y) of ``p``, z at the middle of the free part of its tube column.
 
     The tube spans ``p[2] ± rz``; its free part starts at the footprint's highest ground plus
-    ``Hmin``, so a point the terrain pushes below the minimum height is raised.
+    ``Hmin``, so a point the terrain pushes below the minimum height is raised, and ends at the
+    footprint's lowest ground plus ``top`` (the ceiling), if given.
     """
     g = terrain.grid
     i = int(np.clip(nearest((p[0] - g.x0) / g.cell), 0, g.nx - 1))
     j = int(np.clip(nearest((p[1] - g.y0) / g.cell), 0, g.ny - 1))
     lo = max(p[2] - rz, hfoot.at(i, j) + Hmin)
     hi = p[2] + rz
+    if top is not None:
+        hi = min(hi, float(hfoot.crop_min(i, i + 1, j, j + 1)[0, 0]) + top)
     z = 0.5 * (lo + hi) if hi > lo else lo
     return np.array([p[0], p[1], z])
 
@@ -540,7 +742,7 @@ def _path_voxels(centre: np.ndarray, terrain: Terrain, z0: float, cz: float) -> 
 
 
 def _tube_region(centre: np.ndarray, terrain: Terrain, *, z0: float, nz: int, cz: float,
-                 r: float, rz: float) -> _Region:
+                 r, rz: float) -> _Region:
     """Bounding region of the tube around ``centre`` points (metric x, y, z), plus one voxel.
 
     Parameters
@@ -548,8 +750,10 @@ def _tube_region(centre: np.ndarray, terrain: Terrain, *, z0: float, nz: int, cz
     centre : (m, 3) float64, metres
     terrain : Terrain
     z0, nz, cz : the z lattice (origin metres, levels, cell metres)
-    r, rz : float, metres
-        Horizontal and vertical semi-axes of the tube.
+    r : float or (m,) float64, metres
+        Horizontal semi-axis of the tube (its largest value sizes the region).
+    rz : float, metres
+        Vertical semi-axis of the tube.
 
     Returns
     -------
@@ -558,7 +762,7 @@ def _tube_region(centre: np.ndarray, terrain: Terrain, *, z0: float, nz: int, cz
         size follows the tube's extent, not the map's.
     """
     g = terrain.grid
-    ri = int(math.floor(r / g.cell + 1e-9)) + 2
+    ri = int(math.floor(float(np.max(r)) / g.cell + 1e-9)) + 2
     rk = int(math.floor(rz / cz + 1e-9)) + 2
     fi = (centre[:, 0] - g.x0) / g.cell
     fj = (centre[:, 1] - g.y0) / g.cell
@@ -573,15 +777,16 @@ def _tube_region(centre: np.ndarray, terrain: Terrain, *, z0: float, nz: int, cz
 
 
 def _tube_and_free(centre: np.ndarray, terrain: Terrain, hfoot: _FootprintMax, reg: _Region, *,
-                   z0: float, cz: float, r: float, rz: float, min_agl_m: float
-                   ) -> tuple[np.ndarray, np.ndarray]:
-    """Boolean tube and ground-free voxels of a region, both of shape ``reg.shape``.
+                   z0: float, cz: float, r, rz: float, min_agl_m: float,
+                   ceiling_agl_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Boolean tube and free voxels of a region, both of shape ``reg.shape``.
 
-    The tube is the union of the ellipsoids of semi-axes ``(r, r, rz)`` centred on the points
-    themselves (not on their voxels, so the free part of the tube is not biased by rounding), plus
-    the face-connected chain of the points' nearest voxels; it is built sparsely (work ∝ tube
-    voxels). A voxel is free of the ground when its centre is at least ``min_agl_m`` above the
-    highest bilinear ground over its cell's footprint.
+    The tube is the union of the ellipsoids of semi-axes ``(r_i, r_i, rz)`` (``r`` one radius, or
+    one per point: :func:`_local_radius`) centred on the points themselves (not on their voxels,
+    so the free part of the tube is not biased by rounding), plus the face-connected chain of the
+    points' nearest voxels; it is built sparsely (work ∝ tube voxels). A voxel is free when its
+    centre is at least ``min_agl_m`` above the highest bilinear ground over its cell's footprint
+    and, with ``ceiling_agl_m``, at most that above the lowest.
     """
     g = terrain.grid
     lo = np.array([reg.i0, reg.j0, reg.k0])
@@ -590,8 +795,11 @@ def _tube_and_free(centre: np.ndarray, terrain: Terrain, hfoot: _FootprintMax, r
     chain = _path_voxels(centre, terrain, z0, cz) - lo
     ok = np.all((chain >= 0) & (chain < shape), axis=1)
     tube[tuple(chain[ok].T)] = True
-    if r > 0 and rz > 0:
-        ni = int(math.floor(r / g.cell)) + 1
+    rr = np.broadcast_to(np.asarray(r, dtype=float), (len(centre),))
+    use = rr > 0
+    if use.any() and rz > 0:
+        centre, rr = centre[use], rr[use]
+        ni = int(math.floor(float(rr.max()) / g.cell)) + 1
         nk = int(math.floor(rz / cz)) + 1
         box = np.stack(np.meshgrid(np.arange(-ni, ni + 1), np.arange(-ni, ni + 1), np.arange(-nk, nk + 1),
                                    indexing="ij"), axis=-1).reshape(-1, 3)
@@ -599,48 +807,92 @@ def _tube_and_free(centre: np.ndarray, terrain: Terrain, hfoot: _FootprintMax, r
         org = np.array([g.x0, g.y0, z0])
         for s in range(0, len(centre), 256):            # chunks bound the memory
             c = centre[s:s + 256]
+            r2 = (rr[s:s + 256] ** 2)[:, None]
             v = nearest((c - org) / h).astype(np.intp)
             cand = v[:, None, :] + box[None, :, :]
             d = cand * h + org - c[:, None, :]
-            q = (d[..., 0] ** 2 + d[..., 1] ** 2) / (r * r) + d[..., 2] ** 2 / (rz * rz)
+            q = (d[..., 0] ** 2 + d[..., 1] ** 2) / r2 + d[..., 2] ** 2 / (rz * rz)
             idx = cand[q <= 1.0] - lo
             idx = idx[np.all((idx >= 0) & (idx < shape), axis=1)]
             tube[tuple(idx.T)] = True
     m3 = hfoot.crop(reg.i0, reg.i0 + reg.shape[0], reg.j0, reg.j0 + reg.shape[1])
     zk = z0 + cz * (reg.k0 + np.arange(reg.shape[2]))
     free = zk[None, None, :] >= (m3 + min_agl_m)[:, :, None]
+    if ceiling_agl_m is not None:
+        low = hfoot.crop_min(reg.i0, reg.i0 + reg.shape[0], reg.j0, reg.j0 + reg.shape[1])
+        free &= zk[None, None, :] <= (low + ceiling_agl_m)[:, :, None]
     return tube, free
 
 
 def _plan_piece(centre: np.ndarray, start: np.ndarray, goal: np.ndarray, terrain: Terrain,
-                hfoot: _FootprintMax, *, z0: float, nz: int, cz: float, r: float, rz: float,
-                min_agl_m: float, saturation_m: float) -> tuple[np.ndarray, _Region, int]:
-    """FM² geodesic from ``start`` to ``goal`` inside the tube around ``centre`` (metric xyz)."""
+                hfoot: _FootprintMax, *, z0: float, nz: int, cz: float, r, rz: float,
+                min_agl_m: float, saturation_m: float, ceiling_agl_m: float | None = None
+                ) -> tuple[np.ndarray, _Region, int]:
+    """FM² geodesic from ``start`` to ``goal`` inside the tube around ``centre`` (metric xyz).
+
+    ``r`` is the tube radius at each centre point (or one value). ``W`` is the saturated distance
+    to the obstacles (tube wall, ground, ceiling) measured with the vertical spacing stretched by
+    ``max(r) / rz``, the metric in which the tube's ellipsoids are balls: in the true metric a
+    tube flatter than it is wide has a flat-topped ``W`` (the ridge of an ellipse's distance map
+    is a segment between its foci), on which the geodesic drifts sideways off the line.
+    """
     from fm2plan import fm2
 
     g = terrain.grid
     reg = _tube_region(np.vstack([centre, start, goal]), terrain, z0=z0, nz=nz, cz=cz, r=r, rz=rz)
     tube, free = _tube_and_free(centre, terrain, hfoot, reg, z0=z0, cz=cz, r=r, rz=rz,
-                                min_agl_m=min_agl_m)
+                                min_agl_m=min_agl_m, ceiling_agl_m=ceiling_agl_m)
     usable = tube & free
     origin = np.array([g.x0 + reg.i0 * g.cell, g.y0 + reg.j0 * g.cell, z0 + reg.k0 * cz])
     h = np.array([g.cell, g.cell, cz])
+
+    def cut(s_loc=None, g_loc=None):
+        """Raise, naming the ceiling when the tube would be connected without it."""
+        by_ceiling = False
+        if ceiling_agl_m is not None:
+            from scipy import ndimage
+
+            _, free0 = _tube_and_free(centre, terrain, hfoot, reg, z0=z0, cz=cz, r=r, rz=rz,
+                                      min_agl_m=min_agl_m)
+            ok0 = tube & free0
+            if s_loc is None:
+                by_ceiling = bool(ok0.any())
+            else:
+                lab, _ = ndimage.label(ok0)
+                ends = [tuple(np.clip(nearest(p / h).astype(int), 0, np.array(reg.shape) - 1))
+                        for p in (s_loc, g_loc)]
+                by_ceiling = bool(lab[ends[0]] and lab[ends[0]] == lab[ends[1]])
+        _raise_cut(start, goal, by_ceiling)
+
+    if not usable.any():
+        cut()
     s_loc = _snap_free(start - origin, usable, h)
     g_loc = _snap_free(goal - origin, usable, h)
-    W = fm2.velocity_map(free, spacing=h, saturation_m=saturation_m, mask=tube)
+    stretch = np.array([g.cell, g.cell, cz * max(float(np.max(r)), g.cell) / rz])
+    W = fm2.velocity_map(free, spacing=stretch, saturation_m=saturation_m, mask=tube)
     D = fm2.arrival_map(W, g_loc, spacing=h, mask=usable, stop_at=s_loc)
     si = tuple(np.clip(nearest(s_loc / h).astype(int), 0, np.array(reg.shape) - 1))
     if not np.isfinite(D[si]):
-        raise InfeasibleError(
-            f"the tube is cut by the terrain between ({start[0]:.0f}, {start[1]:.0f}) m and "
-            f"({goal[0]:.0f}, {goal[1]:.0f}) m; increase smoothing.tube_radius_m or "
-            "flight.height_agl_m, or lower flight.min_agl_m", "smooth")
+        cut(s_loc, g_loc)
     pts = fm2.geodesic(D, s_loc, g_loc, spacing=h, step=0.5)
     pts = pts + origin
     # exact joins: the first point is the start the caller gave (continuity between pieces)
     if np.any(np.abs(s_loc + origin - start) > 1e-9):
         pts = np.vstack([start, pts])
     return pts, reg, int(usable.sum())
+
+
+def _raise_cut(start: np.ndarray, goal: np.ndarray, by_ceiling: bool) -> None:
+    """InfeasibleError for a tube whose ends are not connected, naming what cut it."""
+    where = f"between ({start[0]:.0f}, {start[1]:.0f}) m and ({goal[0]:.0f}, {goal[1]:.0f}) m"
+    if by_ceiling:
+        raise InfeasibleError(
+            f"no path under the ceiling {where}: the terrain rises faster than the band between "
+            "flight.min_agl_m and the ceiling allows; raise airspace.ceiling_agl_m or lower "
+            "flight.min_agl_m", "airspace.ceiling_agl_m")
+    raise InfeasibleError(
+        f"the tube is cut by the terrain {where}; increase smoothing.tube_radius_m or "
+        "flight.height_agl_m, or lower flight.min_agl_m", "smooth")
 
 
 def _snap_free(p: np.ndarray, usable: np.ndarray, h: np.ndarray) -> np.ndarray:

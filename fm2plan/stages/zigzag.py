@@ -1,7 +1,8 @@
 """Stage ``zigzag``: zones with medial axes → one lawnmower path on the ground.
 
 Paper §3.1 steps 4–6: points at equal arc-length steps along each medial axis, transects
-perpendicular to the axis through them ending where the zone ends, transect ends joined
+perpendicular to the axis through them ending where the zone ends (then extended beyond it by
+the turnaround, so that the turns are flown outside the zone), transect ends joined
 alternately into a zigzag, and the zones visited in the order (and with the entry end and
 direction) that minimises the total length.
 
@@ -22,7 +23,7 @@ from ..model import TRANSECT, TRANSIT, Path2D, Zones
 
 log = logging.getLogger(__name__)
 
-__all__ = ["zigzag"]
+__all__ = ["default_turnaround_m", "zigzag"]
 
 EXACT_MAX_ZONES = 8      # exact (Held–Karp) zone order up to this many zones, greedy + 2-opt beyond
 GAP_TOLERANCE = 1.25     # insert transects where neighbours are farther apart than this × spacing
@@ -30,7 +31,55 @@ FAN_FRACTION = 0.5       # curved axes: lane gap = spacing at this fraction of t
 _TRIM_MARGIN = 0.05      # crossing transects are cut this many cells short of their crossing
 
 
-def zigzag(zones: Zones, *, spacing_m: float, start_xy=None) -> Path2D:
+def default_turnaround_m(*, tube_radius_m: float, spacing_m: float, cell_m: float,
+                         envelope) -> float:
+    """The turnaround that keeps the smoothed turns out of the zones (``coverage.turnaround_m``
+    left automatic).
+
+    Parameters
+    ----------
+    tube_radius_m : float, metres
+        ``smoothing.tube_radius_m``.
+    spacing_m : float, metres
+        Lane spacing (the sensor swath).
+    cell_m : float, metres
+        Planning grid cell.
+    envelope : Envelope or None
+        The vehicle (:class:`fm2plan.envelope.Envelope`); None is a multirotor.
+
+    Returns
+    -------
+    float, metres: ``r + cell`` with ``r = min(tube_radius_m, spacing_m / 2)``, and for a
+    fixed-wing at least its turn radius at cruise speed,
+    ``envelope.min_turn_radius_m(envelope.cruise_speed_mps)``.
+
+    Notes
+    -----
+    The smooth stage rounds each turn inside a tube of radius at most ``r`` (it caps the radius
+    below half the spacing) and puts its path back on the zigzag's line from ``r`` of a corner
+    on (fully from ``2r + cell``): a transect extended ``r + cell`` beyond the zone edge is flown
+    on its line, or within a few metres of it, wherever it is inside the zone. Measured over
+    250 random missions (``benchmarks/bench_turnaround.py``), the smoothed leader's
+    POC-weighted swath coverage as a fraction of the zigzag's: min 99.1 %, none under 98 %
+    (with no turnaround: min 91.2 %, 39 under 98 %; with ``r`` alone two under 98 %; with
+    ``2r + cell`` the same minimum for 8 % more flying). A fixed-wing banks into its turn no
+    earlier than its turn radius before the corner (the tangent point of its arc), so its
+    transects are extended at least that far. A multirotor's turns are shaped by the tube only
+    (it slows down for them).
+
+    References
+    ----------
+    QGroundControl survey pattern, "turnaround distance" (10 m multirotor, 30 m fixed-wing by
+    default there).
+    """
+    r = min(float(tube_radius_m), 0.5 * float(spacing_m))
+    ta = max(r, 0.0) + float(cell_m)
+    if envelope is not None and envelope.fixed_wing:
+        ta = max(ta, float(envelope.min_turn_radius_m(envelope.cruise_speed_mps)))
+    return ta
+
+
+def zigzag(zones: Zones, *, spacing_m: float, start_xy=None, turnaround_m: float = 0.0) -> Path2D:
     """Boustrophedon coverage path over every zone, in the order of least total length.
 
     Parameters
@@ -41,6 +90,10 @@ def zigzag(zones: Zones, *, spacing_m: float, start_xy=None) -> Path2D:
         Track spacing (lane width), metres, > 0.
     start_xy : array_like, shape (2,), float, metres, optional
         Launch point: the path starts at the transect end nearest to it.
+    turnaround_m : float, metres, >= 0
+        Every transect end on the zone edge is extended this far beyond it, along the transect
+        (``coverage.turnaround_m``; :func:`default_turnaround_m` when the mission leaves it
+        automatic), so that the turn to the next transect is flown outside the zone.
 
     Returns
     -------
@@ -53,7 +106,8 @@ def zigzag(zones: Zones, *, spacing_m: float, start_xy=None) -> Path2D:
     Raises
     ------
     InputError
-        Non-positive spacing, a bad ``start_xy``, or no zone with a usable transect.
+        Non-positive spacing, a bad ``start_xy``, a negative ``turnaround_m``, or no zone with a
+        usable transect.
 
     Notes
     -----
@@ -79,7 +133,16 @@ def zigzag(zones: Zones, *, spacing_m: float, start_xy=None) -> Path2D:
     A closed axis (a ring zone; first point == last) is walked from its seam like an open one:
     the centring leaves a gap ≤ s across the seam.
 
-    5. The ends are joined alternately (boustrophedon). A zone can be flown in four ways:
+    5. Turnaround (QGroundControl's survey "turnaround distance"): each end on the zone edge
+       (not one cut short in step 4) is moved ``turnaround_m`` further along its transect, the
+       extension being part of the transect (``TRANSECT``). An extension stops at the planning
+       grid's outer edge and at the edge of another zone (the same sub-cell boundary as step 2),
+       and where two extensions would cross (converging lanes) both are cut 0.05 cell short of
+       the crossing. It lies outside the zone, so the transects' sweep of the zone is the same;
+       only the links between lane ends now run outside it too, where along the edge they had
+       swept the fan gaps of a curved zone (measured on 250 random missions: the zigzag's
+       POC-weighted coverage changes by -0.4 % to +1.1 %, median +0.03 %).
+    6. The ends are joined alternately (boustrophedon). A zone can be flown in four ways:
        from either end of the axis, starting on either side; each has an entry, an exit and a
        length.
 
@@ -96,6 +159,9 @@ def zigzag(zones: Zones, *, spacing_m: float, start_xy=None) -> Path2D:
     spacing = float(spacing_m)
     if not (np.isfinite(spacing) and spacing > 0):
         raise InputError("spacing must be > 0", "coverage.spacing_m")
+    turnaround = float(turnaround_m)
+    if not (np.isfinite(turnaround) and turnaround >= 0):
+        raise InputError(f"must be a number >= 0, got {turnaround_m!r}", "coverage.turnaround_m")
     start = None
     if start_xy is not None:
         start = np.asarray(start_xy, dtype=float).reshape(-1)
@@ -106,7 +172,8 @@ def zigzag(zones: Zones, *, spacing_m: float, start_xy=None) -> Path2D:
     ways = []          # per zone: list of 4 (vertices (m,2), kinds (m,)) variants
     labels_used = []
     for z in zones.zones:
-        tr = _zone_transects(zones.labels == z.label, z.axis, grid, spacing)
+        tr = _zone_transects(zones.labels == z.label, z.axis, grid, spacing,
+                             turnaround=turnaround, labels=zones.labels)
         if len(tr) == 0:
             log.warning("zigzag: zone %d has no transect (axis outside the zone?)", z.label)
             continue
@@ -148,8 +215,8 @@ def zigzag(zones: Zones, *, spacing_m: float, start_xy=None) -> Path2D:
     kind = np.concatenate(kind).astype(np.int8)
     zone = np.concatenate(zone).astype(np.int32)
     total = path_length(xy)
-    log.info("zigzag: %d zone(s), %d vertices, %.0f m (%.0f m of transects)", k, len(xy), total,
-             _length_kind(xy, kind, TRANSECT))
+    log.info("zigzag: %d zone(s), %d vertices, %.0f m (%.0f m of transects, turnaround %.4g m)",
+             k, len(xy), total, _length_kind(xy, kind, TRANSECT), turnaround)
     return Path2D(xy=xy, kind=kind, zone=zone, spacing_m=spacing)
 
 
@@ -183,9 +250,13 @@ def _line_dist(p: np.ndarray, c: np.ndarray, n: np.ndarray) -> np.ndarray:
     return np.abs((p[:, 0] - c[:, 0]) * n[:, 1] - (p[:, 1] - c[:, 1]) * n[:, 0])
 
 
-def _zone_transects(zmask: np.ndarray, axis_xy: np.ndarray, grid, spacing: float) -> np.ndarray:
+def _zone_transects(zmask: np.ndarray, axis_xy: np.ndarray, grid, spacing: float, *,
+                    turnaround: float = 0.0, labels: np.ndarray | None = None) -> np.ndarray:
     """Transects of one zone as an (n, 2, 2) array of metric end pairs (left end, right end),
-    in order along the axis (Notes steps 1–4 of :func:`zigzag`)."""
+    in order along the axis (Notes steps 1–5 of :func:`zigzag`).
+
+    ``labels`` (the zones' label raster, needed when ``turnaround`` > 0 metres) tells where the
+    other zones are: extensions stop at their edge."""
     ii, jj = np.nonzero(zmask)
     if len(ii) == 0 or len(axis_xy) == 0:
         return np.zeros((0, 2, 2))
@@ -242,9 +313,14 @@ def _zone_transects(zmask: np.ndarray, axis_xy: np.ndarray, grid, spacing: float
 
     keep = arms.sum(axis=1) > 1e-9
     c, nr, arms = c[keep], nr[keep], arms[keep]
+    raw = arms
     arms = _trim_crossings(c, nr, arms)
     keep = arms.sum(axis=1) > 1e-9
-    c, nr, arms = c[keep], nr[keep], arms[keep]
+    c, nr, arms, raw = c[keep], nr[keep], arms[keep], raw[keep]
+    if turnaround > 0:                                      # step 5
+        lab = labels[ii[0], jj[0]]
+        free = ((labels == 0) | (labels == lab)).astype(float)
+        arms = _turnaround_arms(c + [i0, j0], nr, arms, arms >= raw, turnaround / cell, free)
     a_end = c + arms[:, :1] * nr
     b_end = c - arms[:, 1:] * nr
     ends = np.stack([a_end, b_end], axis=1)                   # (n, 2, 2) in sub-grid cells
@@ -253,8 +329,34 @@ def _zone_transects(zmask: np.ndarray, axis_xy: np.ndarray, grid, spacing: float
     return np.stack([x, y], axis=-1)
 
 
-def _trim_crossings(c: np.ndarray, nr: np.ndarray, arms: np.ndarray) -> np.ndarray:
-    """Shorten arms until no two transects cross (Notes step 4). arms (n, 2): left, right."""
+def _turnaround_arms(c: np.ndarray, nr: np.ndarray, arms: np.ndarray, on_edge: np.ndarray,
+                     length: float, free: np.ndarray) -> np.ndarray:
+    """Arms lengthened by the turnaround (Notes step 5), all in cells of the whole grid.
+
+    ``c`` (n, 2) stations and ``nr`` (n, 2) unit normals in fractional grid indices, ``arms``
+    (n, 2) the left/right arm lengths, ``on_edge`` (n, 2) which arm ends lie on the zone edge,
+    ``length`` the turnaround, ``free`` (nx, ny) 1 where an extension may go (no other zone).
+    """
+    ext = np.where(on_edge, float(length), 0.0)
+    for side, sgn in ((0, 1.0), (1, -1.0)):
+        go = ext[:, side] > 0
+        if not go.any():
+            continue
+        d = sgn * nr[go]
+        ends = c[go] + arms[go, side:side + 1] * d
+        # march_to_edge stops at the grid's outer edge too (the indicator is 0 beyond it)
+        room = march_to_edge(free, ends, d, float(length) + 1.0)
+        ext[go, side] = np.minimum(ext[go, side], np.maximum(room - 1e-6, 0.0))
+    return _trim_crossings(c, nr, arms + ext, floor=arms)
+
+
+def _trim_crossings(c: np.ndarray, nr: np.ndarray, arms: np.ndarray,
+                    floor: np.ndarray | None = None) -> np.ndarray:
+    """Shorten arms until no two transects cross (Notes step 4). arms (n, 2): left, right.
+
+    With ``floor`` (n, 2) (arms known not to cross: the turnaround's, Notes step 5) an arm is
+    cut only where the crossing lies beyond its floor, and never below it.
+    """
     arms = arms.copy()
     n = len(c)
     if n < 2:
@@ -279,8 +381,13 @@ def _trim_crossings(c: np.ndarray, nr: np.ndarray, arms: np.ndarray) -> np.ndarr
                 continue
             side_i = 0 if ti >= 0 else 1
             side_j = 0 if uj >= 0 else 1
-            arms[i, side_i] = max(abs(ti) - _TRIM_MARGIN, 0.0)
-            arms[j, side_j] = max(abs(uj) - _TRIM_MARGIN, 0.0)
+            if floor is None:
+                arms[i, side_i] = max(abs(ti) - _TRIM_MARGIN, 0.0)
+                arms[j, side_j] = max(abs(uj) - _TRIM_MARGIN, 0.0)
+                continue
+            for q, tq, sq in ((i, ti, side_i), (j, uj, side_j)):
+                if abs(tq) > floor[q, sq]:
+                    arms[q, sq] = max(abs(tq) - _TRIM_MARGIN, floor[q, sq])
     return arms
 
 
