@@ -509,6 +509,7 @@ def make_scenario(folder: Path, seed: int, *, kind: str | None = None, vehicle: 
         if terrain.get("sea_level_m", 0.0) is not None:
             hm = np.maximum(hm, 0.0)
         step_m = float(max(np.abs(hm[2:] - hm[:-2]).max(), np.abs(hm[:, 2:] - hm[:, :-2]).max()))
+        dem_h, dem_px = hm, cell
         terrain = {"dem": "dem.tif", **terrain}
         if kind == "coast" and rng.random() < 0.3:
             terrain["sea_level_m"] = 0.0
@@ -557,6 +558,16 @@ def make_scenario(folder: Path, seed: int, *, kind: str | None = None, vehicle: 
         # largest rise of the surface within a sample step or two (a cliff higher than the band
         # is refused by the planner, rightly: no height keeps both over its edge)
         ceiling = max(top + rng.uniform(30.0, 80.0), flight["min_agl_m"] + 1.5 * step_m + 20.0)
+        if vehicle == "fixed-wing" and step_m > 0.0:
+            # a fixed-wing smooths its height over about v² / a: the band must hold the relief
+            # within that distance
+            from scipy.ndimage import maximum_filter, minimum_filter
+
+            v = float(flight.get("max_speed_mps", 12.0))
+            a = float(flight.get("max_accel_mps2", 2.5))
+            w = max(3, 2 * int(math.ceil(2.0 * v * v / a / dem_px)) + 1)
+            relief = float((maximum_filter(dem_h, w) - minimum_filter(dem_h, w)).max())
+            ceiling = max(ceiling, flight["min_agl_m"] + relief + 30.0)
         mission["airspace"] = {"ceiling_agl_m": _round(ceiling, 0)}
     path = folder / "mission.yaml"
     text = (f"# random scenario: kind={kind}, vehicle={vehicle}, shape={shape}, seed={seed} "

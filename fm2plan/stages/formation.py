@@ -77,6 +77,7 @@ _S_STEP = 0.05
 _SAMPLE_CELLS = 0.5      # the leader moves this many voxels between two samples
 _SLOPE_MARGIN = 0.9      # fixed-wing: path slopes kept within this fraction of rate / min speed
 _TURN_MARGIN = 0.8       # fixed-wing: track curvature kept within this fraction of the limit
+_DUBINS_MARGIN = 0.8     # fixed-wing: lane-end turns planned at this fraction of that curvature
 _ESCAPE = np.array([(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)
                     if (a, b, c) != (0, 0, 0)], dtype=float)
 _ESCAPE /= np.linalg.norm(_ESCAPE, axis=1)[:, None]
@@ -467,11 +468,21 @@ def _leader_samples(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
 def _fixed_wing_track(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
     """The leader path as a fixed-wing flies it: turns no tighter than its radius at min speed.
 
-    Curvature-limited pure pursuit (:func:`fm2plan._kernels.pursuit.pursue`) of the path sampled
-    every ``h``, look-ahead one turn radius, curvature at most ``_TURN_MARGIN * a / v_min²``
-    (``a = min(max_accel_mps2, g tan(max_bank_deg))`` and ``v_min`` within the timing's margin);
-    each flown point keeps the height over the surface of the path point it pursues.
+    1. The path, sampled every ``h``, is cut into *anchors*: runs where its curvature is at most
+       half of ``1 / R`` (flyable as they are: lanes, transits, gentle curves), ``R`` the Dubins
+       radius ``1 / (_DUBINS_MARGIN * kappa)``, ``kappa = _TURN_MARGIN * a / v_min²`` with ``a =
+       min(max_accel_mps2, g tan(max_bank_deg))`` and ``v_min`` within the timing's margin (and the
+       speed band when followers fly beside the leader).
+    2. Consecutive anchors are joined by the shortest Dubins path of radius ``R``
+       (:mod:`fm2plan.dubins`) from the end pose of one to the start pose of the next: a lane-end
+       U-turn narrower than ``2 R`` becomes a bulb turn that enters the next lane on its line,
+       outside the zone when the turnaround leaves room for it.
+    3. Curvature-limited pure pursuit (:func:`fm2plan._kernels.pursuit.pursue`) of that path with a
+       short look-ahead and a rate limit on the curvature, so the curvature is continuous.
+    Each point keeps the height over the surface of the path where it comes from (interpolated
+    along a Dubins join). A path with no anchor is pursued as it is.
     """
+    from fm2plan import dubins
     from fm2plan._kernels.pursuit import pursue
     from fm2plan.timing import PLAN_MARGIN
 
@@ -481,18 +492,73 @@ def _fixed_wing_track(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
     # larger lateral acceleration (1 + delta times the leader's at the same turn rate)
     delta = _band(env) if cfg.lateral else 0.0
     kappa = _TURN_MARGIN * a * (1.0 - delta) ** 2 / ((1.0 + delta) * env.min_speed_mps ** 2)
+    radius = 1.0 / (_DUBINS_MARGIN * kappa)
     s = arc_length(pts)
     dense = points_at(pts, np.linspace(0.0, s[-1], max(2, math.ceil(s[-1] / cfg.h) + 1)), s)
-    n = dense.shape[0]
+    agl_d = dense[:, 2] - terrain.height_at(dense[:, 0], dense[:, 1])
+    runs = _anchors(dense[:, :2], 0.5 / radius, cfg.h)
+    if runs:
+        parts, agls = [], []
+        for k, (i0, i1) in enumerate(runs):
+            if k:
+                j0, j1 = runs[k - 1][1], i0
+                word, lengths = dubins.shortest(_pose(dense, j0, -1), _pose(dense, j1, +1), radius)
+                join = dubins.sample(_pose(dense, j0, -1), word, lengths, radius, cfg.h)[1:-1, :2]
+                f = np.linspace(0.0, 1.0, len(join) + 2)[1:-1]
+                parts.append(join)
+                agls.append(agl_d[j0] + f * (agl_d[j1] - agl_d[j0]))
+            parts.append(dense[i0:i1 + 1, :2])
+            agls.append(agl_d[i0:i1 + 1])
+        path = np.vstack(parts)
+        agl_p = np.concatenate(agls)
+        look = max(2.0 * cfg.h, 0.25 * radius)
+    else:
+        path, agl_p, look = dense[:, :2], agl_d, max(2.0 * cfg.h, 1.0 / kappa)
+    keep = np.concatenate([[True], np.hypot(*np.diff(path, axis=0).T) > 1e-9])
+    path, agl_p = path[keep], agl_p[keep]
+    sp = arc_length(path)
+    q = np.linspace(0.0, sp[-1], max(2, math.ceil(sp[-1] / cfg.h) + 1))
+    path, agl_p = points_at(path, q, sp), np.interp(q, sp, agl_p)
+    n = path.shape[0]
     xy = np.empty((3 * n + 8, 2))
     idx = np.empty(3 * n + 8, dtype=np.int64)
-    look = max(2.0 * cfg.h, 1.0 / kappa)
-    k = pursue(np.ascontiguousarray(dense[:, :2]), cfg.h, look, kappa, kappa / (0.5 * look), xy,
-               idx)
+    k = pursue(np.ascontiguousarray(path), cfg.h, look, kappa, kappa / (0.5 * look), xy, idx)
     xy, idx = xy[:k], idx[:k]
-    agl = dense[:, 2] - terrain.height_at(dense[:, 0], dense[:, 1])
-    z = terrain.height_at(xy[:, 0], xy[:, 1]) + np.maximum(agl[idx], cfg.z_floor)
+    z = terrain.height_at(xy[:, 0], xy[:, 1]) + np.maximum(agl_p[idx], cfg.z_floor)
     return np.column_stack([xy, z])
+
+
+def _anchors(xy: np.ndarray, kappa_ok: float, h: float) -> list[tuple[int, int]]:
+    """Index ranges (inclusive) of the runs of a polyline (sampled every ``h``) whose curvature,
+    averaged over five samples, is at most ``kappa_ok``; runs shorter than three samples are
+    left out."""
+    if len(xy) < 5:
+        return []
+    d = np.diff(xy, axis=0)
+    psi = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
+    k = np.abs(np.diff(psi)) / h                          # at the interior vertices 1..n-2
+    k = np.concatenate([[0.0], _moving_average(k, 2), [0.0]])
+    ok = k <= kappa_ok
+    runs, i, n = [], 0, len(ok)
+    while i < n:
+        if not ok[i]:
+            i += 1
+            continue
+        j = i
+        while j + 1 < n and ok[j + 1]:
+            j += 1
+        if j - i >= 2:
+            runs.append((i, j))
+        i = j + 1
+    return runs
+
+
+def _pose(p: np.ndarray, i: int, side: int) -> tuple[float, float, float]:
+    """(x, y, heading) at sample i, the heading from the two samples on one side (-1 before,
+    +1 after) of it."""
+    j = min(max(i + 2 * side, 0), len(p) - 1)
+    a, b = (j, i) if side < 0 else (i, j)
+    return float(p[i, 0]), float(p[i, 1]), math.atan2(p[b, 1] - p[a, 1], p[b, 0] - p[a, 0])
 
 
 def _band(env: Envelope) -> float:
