@@ -74,7 +74,7 @@ import numpy as np
 
 from fm2plan.errors import InfeasibleError, InputError, MissionError
 from fm2plan.gridops import footprint_max, nearest
-from fm2plan.metrics import resample
+from fm2plan.metrics import arc_length, resample
 from fm2plan.model import TRANSECT, Path2D, Path3D
 from fm2plan.terrain import Terrain
 
@@ -523,9 +523,8 @@ def _densify(xy: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray, np.nd
         parts.append(p + t * d)
     parts.append(xy[-1:])
     dense = np.vstack(parts)
-    sv = np.concatenate([[0.0], np.cumsum(seglen)])          # arc length at the vertices
-    d = np.diff(dense, axis=0)
-    s = np.concatenate([[0.0], np.cumsum(np.hypot(d[:, 0], d[:, 1]))])
+    sv = arc_length(xy)                                        # arc length at the vertices
+    s = arc_length(dense)
     # corner vertices
     u = seg / seglen[:, None]
     cosang = np.clip(np.einsum("ij,ij->i", u[:-1], u[1:]), -1.0, 1.0)

@@ -17,8 +17,8 @@ import logging
 import numpy as np
 
 from ..errors import InputError
-from ..gridops import bilinear, march_to_edge
-from ..metrics import path_length
+from ..gridops import march_to_edge
+from ..metrics import arc_length, path_length, points_at
 from ..model import TRANSECT, TRANSIT, Path2D, Zones
 
 log = logging.getLogger(__name__)
@@ -229,13 +229,10 @@ def _length_kind(xy, kind, which) -> float:
 
 def _stations(axis: np.ndarray, s_at: np.ndarray, h: float):
     """Points and unit left normals of a polyline at arc lengths ``s_at`` (tangent over ±h)."""
-    seg = np.linalg.norm(np.diff(axis, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    L = s[-1]
+    s = arc_length(axis)
 
     def at(t):
-        t = np.clip(t, 0.0, L)
-        return np.column_stack([np.interp(t, s, axis[:, 0]), np.interp(t, s, axis[:, 1])])
+        return points_at(axis, t, s)        # clamped at the ends
 
     c = at(s_at)
     tan = at(s_at + h) - at(s_at - h)
