@@ -344,6 +344,27 @@ def test_thinning_with_terrain_never_cuts_through_a_ridge():
         assert np.all(q[:, 2] - terr.height_at(q[:, 0], q[:, 1]) >= 30.0 - 1e-6)
 
 
+def test_thinning_keeps_a_ceiling_over_a_valley():
+    # a path 50 m over a valley 200 m deep: one straight leg across would fly 250 m over its floor
+    g = Grid(crs=CRS, x0=316000.0, y0=4905000.0, cell=10.0, nx=200, ny=20)
+    X, Y = g.mesh()
+    h = 700.0 - 200.0 * np.exp(-((X - (g.x0 + 1000.0)) ** 2) / (2 * 150.0 ** 2))
+    terr = Terrain.from_array(h, g)
+    x = np.linspace(g.x0 + 5, g.x0 + 1985, 400)
+    y = np.full_like(x, g.y0 + 95.0)
+    p = np.stack([x, y, terr.height_at(x, y) + 50.0], axis=1)
+    loose = flightplans.thin_waypoints(p, tolerance_m=1e6, max_points=1000, terrain=terr,
+                                       min_agl_m=30.0)
+    assert len(loose.indices) == 2          # without a ceiling the straight leg is accepted
+    res = flightplans.thin_waypoints(p, tolerance_m=1e6, max_points=1000, terrain=terr,
+                                     min_agl_m=30.0, ceiling_agl_m=120.0)
+    thin = p[res.indices]
+    for a, b in zip(thin[:-1], thin[1:]):
+        q = a + np.linspace(0, 1, 200)[:, None] * (b - a)
+        agl = q[:, 2] - terr.height_at(q[:, 0], q[:, 1])
+        assert agl.max() <= 120.0 + 1e-6 and agl.min() >= 30.0 - 1e-6
+
+
 def test_qgc_plan(tmp_path, scene):
     g, terr, form = scene
     tr = form.tracks[0]

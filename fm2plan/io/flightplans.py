@@ -72,17 +72,19 @@ def _segment_distances(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarra
     return np.linalg.norm(p - a - t[:, None] * d, axis=1)
 
 
-def _clear(terrain, a: np.ndarray, b: np.ndarray, floor_m: float, step_m: float) -> bool:
-    """Whether the straight leg a–b stays at least ``floor_m`` above the ground."""
+def _clear(terrain, a: np.ndarray, b: np.ndarray, floor_m: float, step_m: float,
+           ceiling_m: float = math.inf) -> bool:
+    """Whether the straight leg a–b stays at least ``floor_m`` above the surface and at most
+    ``ceiling_m`` above it (:meth:`Terrain.bounds_at`: the highest and the lowest it can be)."""
     n = max(int(math.ceil(np.linalg.norm(b[:2] - a[:2]) / step_m)), 1)
     s = np.linspace(0.0, 1.0, n + 1)
     q = a[None, :] + s[:, None] * (b - a)[None, :]
-    agl = q[:, 2] - terrain.height_at(q[:, 0], q[:, 1])
-    return bool(agl.min() >= floor_m - 1e-6)
+    lo, hi = terrain.bounds_at(q[:, 0], q[:, 1])
+    return bool((q[:, 2] - hi).min() >= floor_m - 1e-6 and (q[:, 2] - lo).max() <= ceiling_m + 1e-6)
 
 
 def _douglas_peucker(p: np.ndarray, tol: float, terrain, min_agl_m: float, agl: np.ndarray | None,
-                     step_m: float) -> np.ndarray:
+                     step_m: float, ceiling_m: float = math.inf) -> np.ndarray:
     n = len(p)
     keep = np.zeros(n, dtype=bool)
     keep[0] = keep[-1] = True
@@ -96,7 +98,8 @@ def _douglas_peucker(p: np.ndarray, tol: float, terrain, min_agl_m: float, agl: 
         ok = dist[k] <= tol
         if ok and terrain is not None:
             floor = min_agl_m if agl is None else min(min_agl_m, float(agl[i:j + 1].min()))
-            ok = _clear(terrain, p[i], p[j], floor, step_m)
+            top = ceiling_m if agl is None else max(ceiling_m, float(agl[i:j + 1].max()))
+            ok = _clear(terrain, p[i], p[j], floor, step_m, top)
             if not ok and dist[k] == 0.0:
                 k = (j - i) // 2 - 1
         if ok:
@@ -110,7 +113,8 @@ def _douglas_peucker(p: np.ndarray, tol: float, terrain, min_agl_m: float, agl: 
 
 def thin_waypoints(xyz, *, tolerance_m: float, max_points: int,
                    max_tolerance_m: float | None = None, terrain=None, min_agl_m: float = 0.0,
-                   check_step_m: float | None = None) -> Thinning:
+                   check_step_m: float | None = None,
+                   ceiling_agl_m: float | None = None) -> Thinning:
     """Keep few vertices of a 3D path so that the straight legs stay close to it.
 
     Parameters
@@ -132,6 +136,9 @@ def thin_waypoints(xyz, *, tolerance_m: float, max_points: int,
         Clearance asked of the legs when ``terrain`` is given, metres.
     check_step_m : float, optional
         Sampling step of the clearance check; default half a planning cell.
+    ceiling_agl_m : float, optional
+        With ``terrain``: a leg is also refused where it rises more than this (or the highest
+        AGL of the vertices it replaces) above the surface (``airspace.ceiling_agl_m``).
 
     Returns
     -------
@@ -167,8 +174,10 @@ def thin_waypoints(xyz, *, tolerance_m: float, max_points: int,
     if terrain is not None:
         agl = p[:, 2] - terrain.height_at(p[:, 0], p[:, 1])
 
+    top = math.inf if ceiling_agl_m is None else float(ceiling_agl_m)
+
     def run(tol: float) -> np.ndarray:
-        return _douglas_peucker(p, tol, terrain, min_agl_m, agl, step)
+        return _douglas_peucker(p, tol, terrain, min_agl_m, agl, step, top)
 
     idx = run(tolerance_m)
     if len(idx) <= max_points:

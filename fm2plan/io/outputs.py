@@ -104,7 +104,7 @@ def _render(mission: Mission, result, stage: Path) -> None:
         thin[tr.uav] = flightplans.thin_waypoints(
             tr.xyz, tolerance_m=0.5 * mission.smoothing.tube_radius_m, max_points=MAX_WAYPOINTS,
             max_tolerance_m=mission.smoothing.tube_radius_m, terrain=terrain,
-            min_agl_m=mission.flight.min_agl_m)
+            min_agl_m=mission.flight.min_agl_m, ceiling_agl_m=mission.airspace.ceiling_agl_m)
 
     def put(name: str, text: str) -> None:
         (stage / name).write_text(text, encoding="utf-8")
