@@ -752,7 +752,6 @@ def _crs_string(crs) -> str:
 
 
 def _planning_crs(override, src_crs, transform, shape, path: Path) -> str:
-
     if override:
         return _checked_override(override)
     if src_crs.is_projected:
