@@ -25,6 +25,7 @@ MAX_SPEED_MPS = 150.0
 MAX_HEIGHT_M = 10_000.0
 MAX_ACCEL_MPS2 = 50.0
 MAX_BANK_DEG = 80.0
+MAX_ENDURANCE_S = 1.0e6
 FORMATS = ("geojson", "csv", "plan", "waypoints", "gpx", "png")
 
 
@@ -91,11 +92,27 @@ class FlightConfig:
     max_accel_mps2: float = 2.5
     min_speed_mps: float = 0.0          # fixed-wing only
     max_bank_deg: float | None = None   # fixed-wing only
+    endurance_s: float | None = None    # airborne time one battery allows; None: one sortie
+    reserve: float = 0.2                # share of the endurance kept in reserve
+    turnaround_s: float = 600.0         # ground time between sorties (battery swap)
 
 
 @dataclass(frozen=True)
 class AirspaceConfig:
     ceiling_agl_m: float | None = None
+    no_fly: Path | None = None        # GeoJSON (RFC 7946) of Polygon / MultiPolygon features
+    obstacles: Path | None = None     # GeoJSON of Point / LineString features with height_m
+
+
+@dataclass(frozen=True)
+class LaunchConfig:
+    at: tuple[float, float]           # lon, lat of the crew's site
+
+
+@dataclass(frozen=True)
+class LandingConfig:
+    at: tuple[float, float] | None = None     # lon, lat; None: the launch site
+    mode: str = "land"                        # "land" (NAV_LAND) or "rtl" (NAV_RETURN_TO_LAUNCH)
 
 
 @dataclass(frozen=True)
@@ -133,6 +150,8 @@ class Mission:
     formation: FormationConfig
     output: OutputConfig
     airspace: AirspaceConfig = field(default_factory=AirspaceConfig)
+    launch: LaunchConfig | None = None     # None: the plan starts and ends in the air
+    landing: LandingConfig | None = None   # with a launch: where the UAVs land (default there)
     source: Path | None = None        # the YAML file it was read from
 
     @property
@@ -435,16 +454,49 @@ def _flight(sec: _Section) -> FlightConfig:
             raise MissionError(f"must be < flight.cruise_speed_mps ({cruise:g})",
                                sec.path("min_speed_mps"))
         bank = sec.number("max_bank_deg", 30.0, gt=0, lt=MAX_BANK_DEG)
+    endurance = sec.number("endurance_s", None, gt=0, le=MAX_ENDURANCE_S)
+    reserve = sec.number("reserve", 0.2, ge=0, lt=1)
+    turnaround = sec.number("turnaround_s", 600.0, ge=0, le=MAX_ENDURANCE_S)
     sec.done()
     return FlightConfig(height_agl_m=h, min_agl_m=m, vehicle=vehicle, max_speed_mps=v,
                         cruise_speed_mps=cruise, max_climb_mps=climb, max_descent_mps=descent,
-                        max_accel_mps2=accel, min_speed_mps=vmin, max_bank_deg=bank)
+                        max_accel_mps2=accel, min_speed_mps=vmin, max_bank_deg=bank,
+                        endurance_s=endurance, reserve=reserve, turnaround_s=turnaround)
 
 
-def _airspace(sec: _Section) -> AirspaceConfig:
+def _airspace(sec: _Section, base: Path) -> AirspaceConfig:
     ceiling = sec.number("ceiling_agl_m", None, gt=0, le=MAX_HEIGHT_M)
+    no_fly = _file(base, sec.raw("no_fly"), sec.path("no_fly")) if sec.has("no_fly") else None
+    obstacles = (_file(base, sec.raw("obstacles"), sec.path("obstacles"))
+                 if sec.has("obstacles") else None)
     sec.done()
-    return AirspaceConfig(ceiling_agl_m=ceiling)
+    return AirspaceConfig(ceiling_agl_m=ceiling, no_fly=no_fly, obstacles=obstacles)
+
+
+def _launch(sec: _Section) -> LaunchConfig | None:
+    if not sec.data:
+        return None
+    if not sec.has("at"):
+        raise MissionError("is required", sec.path("at"))
+    at = _lonlat(sec.raw("at"), sec.path("at"))
+    sec.done()
+    return LaunchConfig(at=at)
+
+
+def _landing(sec: _Section, launch: LaunchConfig | None) -> LandingConfig | None:
+    if not sec.data:
+        return LandingConfig() if launch is not None else None
+    if launch is None:
+        raise MissionError("needs a launch site (launch: {at: [lon, lat]})", sec.where)
+    at = _lonlat(sec.raw("at"), sec.path("at")) if sec.has("at") else None
+    mode = sec.string("return", "land")
+    if mode not in ("land", "rtl"):
+        raise MissionError(f"must be land or rtl (got {mode!r})", sec.path("return"))
+    if mode == "rtl" and at is not None and at != launch.at:
+        raise MissionError("rtl returns to the launch site: drop landing.at or use return: land",
+                           sec.path("return"))
+    sec.done()
+    return LandingConfig(at=at, mode=mode)
 
 
 def _smoothing(sec: _Section) -> SmoothingConfig:
@@ -524,11 +576,13 @@ def parse_mission(data: Any, base: Path, source: Path | None = None) -> Mission:
     smoothing = _smoothing(top.section("smoothing"))
     formation = _formation(top.section("formation"))
     output = _output(top.section("output"), base, name)
-    airspace = _airspace(top.section("airspace"))
+    airspace = _airspace(top.section("airspace"), base)
+    launch = _launch(top.section("launch"))
+    landing = _landing(top.section("landing"), launch)
     top.done()
     m = Mission(name=name, seed=seed, terrain=terrain, probability=probability, area=area,
                 coverage=coverage, flight=flight, smoothing=smoothing, formation=formation,
-                output=output, airspace=airspace, source=source)
+                output=output, airspace=airspace, launch=launch, landing=landing, source=source)
     _check_shape_separation(m)
     _check_ceiling(m)
     return m
