@@ -170,12 +170,15 @@ class Zones:
     level : float
         Density threshold that defines the zones, per m².
     zones : list of Zone
+    excluded_poa : float
+        Probability of the level set that lies in no-fly zones: not searchable (0..1).
     """
 
     grid: Grid
     labels: np.ndarray
     level: float
     zones: list[Zone] = field(default_factory=list)
+    excluded_poa: float = 0.0
 
 
 @dataclass(frozen=True)

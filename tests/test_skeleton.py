@@ -187,3 +187,27 @@ def test_ring_zone_gets_a_closed_axis_around_the_hole():
     assert np.abs(r - R).max() < 2 * CELL
     ang = np.degrees(np.unwrap(np.arctan2(axis[:, 1] - c[1], axis[:, 0] - c[0])))
     assert abs(abs(ang[-1] - ang[0]) - 360.0) < 1.0          # once around
+
+
+def test_forbidden_cells_clip_the_zones_and_their_poa_is_reported():
+    from fm2plan.stages.fit import from_gaussians
+
+    g = Grid("EPSG:32619", 0.0, 0.0, 20.0, 120, 80)
+    mix = from_gaussians(np.array([[1200.0, 800.0]]), np.array([[400.0, 150.0]]),
+                         np.array([0.0]), np.array([1.0]))
+    free = skeleton(mix, g, mass=0.8)
+    X, Y = g.mesh()
+    band = np.abs(X - 1200.0) < 100.0                    # a no-fly strip across the middle
+    cut = skeleton(mix, g, mass=0.8, forbidden=band)
+    assert cut.level == free.level                      # the level is the whole grid's
+    assert not (cut.labels[band] > 0).any()
+    assert len(cut.zones) == 2                          # the strip splits the ellipse
+    # POA: searchable + excluded = the uncut zones' POA (brute force on the density)
+    m = mix.density(X, Y)
+    m = m / m.sum()
+    inside = free.labels > 0
+    assert cut.excluded_poa == pytest.approx(m[inside & band].sum(), rel=1e-9)
+    assert sum(z.poa for z in cut.zones) + cut.excluded_poa == pytest.approx(
+        sum(z.poa for z in free.zones), rel=1e-9)
+    with pytest.raises(InputError, match="no-fly zones cover every search zone"):
+        skeleton(mix, g, mass=0.8, forbidden=np.ones(g.shape, bool))

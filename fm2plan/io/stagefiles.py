@@ -293,7 +293,7 @@ def dump_zones(zones: Zones, terrain=None) -> str:
     feats = (_gj.mission_feature_collection(terrain, zones=zones)["features"]
              if terrain is not None else [])
     payload = {"zones_grid": _grid(zones.grid), "level": _f(zones.level),
-               "labels_rle": _rle(zones.labels),
+               "excluded_poa": _f(zones.excluded_poa), "labels_rle": _rle(zones.labels),
                "zones": [{"label": int(z.label), "area_m2": _f(z.area_m2), "poa": _f(z.poa),
                           "axis": _arr(z.axis), "outline": _arr(z.outline)} for z in zones.zones]}
     return _document("zones", payload, feats, terrain)
@@ -317,7 +317,8 @@ def load_zones(text: str | bytes, *, source: str = "-", grid: Grid | None = None
                            poa=_unf(z["poa"], f"zones[{k}]"),
                            axis=_unarr(z["axis"], f"zones[{k}].axis", ndim=2, cols=2),
                            outline=_unarr(z["outline"], f"zones[{k}].outline", ndim=2, cols=2)))
-        return Zones(grid=g, labels=labels, level=_unf(h["level"], "level"), zones=zs)
+        return Zones(grid=g, labels=labels, level=_unf(h["level"], "level"), zones=zs,
+                     excluded_poa=_unf(h.get("excluded_poa", 0.0), "excluded_poa") or 0.0)
 
 
 # ---------------------------------------------------------------------------------------------

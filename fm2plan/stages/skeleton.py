@@ -28,7 +28,7 @@ _SMOOTH_SIGMA_CELLS = 2.0  # Gaussian smoothing of the axis polyline, in cells o
 
 
 def skeleton(mixture: Mixture, grid: Grid, *, mass: float | None = None,
-             density: float | None = None) -> Zones:
+             density: float | None = None, forbidden: np.ndarray | None = None) -> Zones:
     """Search zones (density level set) and their medial axes.
 
     Parameters
@@ -41,6 +41,10 @@ def skeleton(mixture: Mixture, grid: Grid, *, mass: float | None = None,
         Probability mass in (0, 1) of the highest-density region to cover.
     density : float, optional
         Density level, per m². Exactly one of ``mass`` and ``density`` is given.
+    forbidden : ndarray, shape (nx, ny), bool, optional
+        Cells that cannot be searched (no-fly zones, grown by the room a UAV keeps): the level is
+        that of the whole grid, the zones are the level set without them, and their share of the
+        level set's probability is :attr:`Zones.excluded_poa`.
 
     Returns
     -------
@@ -115,6 +119,19 @@ def skeleton(mixture: Mixture, grid: Grid, *, mass: float | None = None,
         n_in = min(n_in, cum.size)
         level = float(f.ravel()[order[n_in - 1]])
     mask = f >= level
+    excluded = 0.0
+    if forbidden is not None:
+        forbidden = np.asarray(forbidden, dtype=bool)
+        if forbidden.shape != mask.shape:
+            raise InputError(f"forbidden mask shape {forbidden.shape} != grid {mask.shape}",
+                             "airspace.no_fly")
+        excluded = float(mn[mask & forbidden].sum())
+        if mask.any() and not (mask & ~forbidden).any():
+            raise InputError("the no-fly zones cover every search zone", "airspace.no_fly")
+        mask &= ~forbidden
+        if excluded > 0:
+            log.info("skeleton: %.3f of the probability lies in no-fly zones (not searchable)",
+                     excluded)
 
     structure = np.ones((3, 3), bool) if CONNECTIVITY == 8 else None
     lab, n = ndimage.label(mask, structure=structure)
@@ -146,7 +163,7 @@ def skeleton(mixture: Mixture, grid: Grid, *, mass: float | None = None,
         log.debug("skeleton: zone %d area %.0f m² poa %.3f axis %d pts", new, area, poa, len(axis))
     log.info("skeleton: level %.3g /m², %d zone(s), POA %.3f", level, len(zones),
              sum(z.poa for z in zones))
-    return Zones(grid=grid, labels=labels, level=level, zones=zones)
+    return Zones(grid=grid, labels=labels, level=level, zones=zones, excluded_poa=excluded)
 
 
 # --------------------------------------------------------------------------------------------
