@@ -302,3 +302,44 @@ def test_chain_from_a_raster_on_a_utm_grid():
         assert area_frac >= 0.98 and poa_frac >= 0.98
     assert transects_cross(path) == []
     assert np.all(g.contains(path.xy[:, 0], path.xy[:, 1]))
+
+
+def test_links_are_routed_around_forbidden_cells():
+    """Two zones with a no-fly block between them: the link between the zones goes around it,
+    no sample of the path in a forbidden cell, its length within the 8-connected grid Dijkstra's
+    octile band, and the transects are those of the run without the block."""
+    from fm2plan.model import TRANSECT, TRANSIT
+    from fm2plan.stages.zigzag import zigzag
+    from tests.naive import dijkstra_grid
+
+    g = Grid("EPSG:32619", 0.0, 0.0, 20.0, 150, 80)
+    mix = from_gaussians(np.array([[500.0, 800.0], [2500.0, 800.0]]),
+                         np.array([[250.0, 120.0], [250.0, 120.0]]), np.array([90.0, 90.0]),
+                         np.array([0.5, 0.5]))
+    X, Y = g.mesh()
+    block = (np.abs(X - 1500.0) < 200.0) & (Y > 200.0)
+    zones = skeleton(mix, g, mass=0.7)
+    free_path = zigzag(zones, spacing_m=100.0)
+    path = zigzag(zones, spacing_m=100.0, forbidden=block)
+    # transects unchanged
+    tr = lambda p: p.xy[:-1][p.kind[:-1] == TRANSECT]          # noqa: E731
+    np.testing.assert_allclose(tr(path), tr(free_path))
+    # never in a forbidden cell
+    xy = path.xy
+    for a, b in zip(xy[:-1], xy[1:]):
+        q = a + np.linspace(0, 1, 50)[:, None] * (b - a)
+        i = np.clip(np.floor(q[:, 0] / g.cell + 0.5).astype(int), 0, g.nx - 1)
+        j = np.clip(np.floor(q[:, 1] / g.cell + 0.5).astype(int), 0, g.ny - 1)
+        assert not block[i, j].any()
+    # the link between the zones against grid Dijkstra around the block
+    k = np.nonzero((path.kind[:-1] == TRANSIT) & (path.zone[:-1] == 0))[0]
+    a, b = path.xy[k[0]], path.xy[k[-1] + 1]
+    link = float(np.linalg.norm(np.diff(path.xy[k[0]:k[-1] + 2], axis=0), axis=1).sum())
+    src = tuple(np.round(a / g.cell).astype(int))
+    dst = tuple(np.round(b / g.cell).astype(int))
+    D = dijkstra_grid(np.where(block, 0.0, 1.0), [src], spacing=g.cell, connectivity=8)
+    ref = float(D[dst])
+    # octile distances overestimate the Euclidean shortest path by at most 8 %; FM² keeps two
+    # cells of clearance from the block, which costs a little more
+    assert 0.9 * ref <= link <= 1.15 * ref, (link, ref)
+    assert link > np.linalg.norm(b - a) + 50.0                # it did go around

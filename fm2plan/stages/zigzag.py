@@ -16,7 +16,7 @@ import logging
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InfeasibleError, InputError
 from ..gridops import march_to_edge
 from ..metrics import arc_length, path_length, points_at
 from ..model import TRANSECT, TRANSIT, Path2D, Zones
@@ -79,7 +79,8 @@ def default_turnaround_m(*, tube_radius_m: float, spacing_m: float, cell_m: floa
     return ta
 
 
-def zigzag(zones: Zones, *, spacing_m: float, start_xy=None, turnaround_m: float = 0.0) -> Path2D:
+def zigzag(zones: Zones, *, spacing_m: float, start_xy=None, turnaround_m: float = 0.0,
+           forbidden: np.ndarray | None = None) -> Path2D:
     """Boustrophedon coverage path over every zone, in the order of least total length.
 
     Parameters
@@ -94,6 +95,10 @@ def zigzag(zones: Zones, *, spacing_m: float, start_xy=None, turnaround_m: float
         Every transect end on the zone edge is extended this far beyond it, along the transect
         (``coverage.turnaround_m``; :func:`default_turnaround_m` when the mission leaves it
         automatic), so that the turn to the next transect is flown outside the zone.
+    forbidden : ndarray, shape (nx, ny), bool, optional
+        Cells no path may cross (no-fly zones grown by the room the formation keeps): the
+        turnaround extensions stop at them, and a link that would cross them is replaced by the
+        FM² path around them (:func:`fm2plan.fm2.plan` on the grid, saturation two cells).
 
     Returns
     -------
@@ -173,7 +178,7 @@ def zigzag(zones: Zones, *, spacing_m: float, start_xy=None, turnaround_m: float
     labels_used = []
     for z in zones.zones:
         tr = _zone_transects(zones.labels == z.label, z.axis, grid, spacing,
-                             turnaround=turnaround, labels=zones.labels)
+                             turnaround=turnaround, labels=zones.labels, forbidden=forbidden)
         if len(tr) == 0:
             log.warning("zigzag: zone %d has no transect (axis outside the zone?)", z.label)
             continue
@@ -214,6 +219,8 @@ def zigzag(zones: Zones, *, spacing_m: float, start_xy=None, turnaround_m: float
     xy = np.vstack(xy)
     kind = np.concatenate(kind).astype(np.int8)
     zone = np.concatenate(zone).astype(np.int32)
+    if forbidden is not None and np.any(forbidden):
+        xy, kind, zone = _route_links(xy, kind, zone, np.asarray(forbidden, bool), grid)
     total = path_length(xy)
     log.info("zigzag: %d zone(s), %d vertices, %.0f m (%.0f m of transects, turnaround %.4g m)",
              k, len(xy), total, _length_kind(xy, kind, TRANSECT), turnaround)
@@ -221,6 +228,52 @@ def zigzag(zones: Zones, *, spacing_m: float, start_xy=None, turnaround_m: float
 
 
 # ----------------------------------------------------------------------------------- geometry
+
+def _route_links(xy, kind, zone, forbidden, grid):
+    """Links (``TRANSIT`` segments) that cross forbidden cells replaced by FM² paths around them.
+
+    A segment crosses when a point of it, sampled every quarter cell, has its nearest cell
+    forbidden. The detour is :func:`fm2plan.fm2.plan` on the whole grid (free = not forbidden,
+    saturation two cells: it keeps clear of the forbidden edge), its vertices ``TRANSIT`` with the
+    link's zone label. A link end inside forbidden cells raises InfeasibleError.
+    """
+    from .. import fm2
+    from ..gridops import nearest
+
+    cell = float(grid.cell)
+    origin = np.array([grid.x0, grid.y0])
+    out_xy, out_kind, out_zone = [xy[:1]], [kind[:1]], [zone[:1]]
+    routed = 0
+    for i in range(len(xy) - 1):
+        a, b = xy[i], xy[i + 1]
+        seg_xy = b[None]
+        seg_k, seg_z = kind[i + 1:i + 2], zone[i + 1:i + 2]
+        if kind[i] == TRANSIT:
+            n = max(2, int(np.ceil(np.hypot(*(b - a)) / (0.25 * cell))) + 1)
+            q = a[None] + np.linspace(0.0, 1.0, n)[:, None] * (b - a)[None]
+            ij = np.clip(nearest((q - origin) / cell).astype(int), 0, np.array(grid.shape) - 1)
+            if forbidden[ij[:, 0], ij[:, 1]].any():
+                try:
+                    path = fm2.plan(~forbidden, a - origin, b - origin, spacing=cell,
+                                    saturation_m=2.0 * cell) + origin
+                except InfeasibleError as e:
+                    raise InfeasibleError(f"no way around the no-fly zones from ({a[0]:.0f}, "
+                                          f"{a[1]:.0f}) to ({b[0]:.0f}, {b[1]:.0f}): {e}",
+                                          "airspace.no_fly") from None
+                path = path[1:]
+                path[-1] = b
+                seg_xy = path
+                seg_k = np.concatenate([np.full(len(path) - 1, TRANSIT, np.int8), kind[i + 1:i + 2]])
+                seg_z = np.concatenate([np.full(len(path) - 1, zone[i], np.int32), zone[i + 1:i + 2]])
+                routed += 1
+        out_xy.append(seg_xy)
+        out_kind.append(seg_k)
+        out_zone.append(seg_z)
+    if routed:
+        log.info("zigzag: %d link(s) routed around the no-fly zones", routed)
+    return (np.vstack(out_xy), np.concatenate(out_kind).astype(np.int8),
+            np.concatenate(out_zone).astype(np.int32))
+
 
 def _length_kind(xy, kind, which) -> float:
     seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
@@ -248,7 +301,8 @@ def _line_dist(p: np.ndarray, c: np.ndarray, n: np.ndarray) -> np.ndarray:
 
 
 def _zone_transects(zmask: np.ndarray, axis_xy: np.ndarray, grid, spacing: float, *,
-                    turnaround: float = 0.0, labels: np.ndarray | None = None) -> np.ndarray:
+                    turnaround: float = 0.0, labels: np.ndarray | None = None,
+                    forbidden: np.ndarray | None = None) -> np.ndarray:
     """Transects of one zone as an (n, 2, 2) array of metric end pairs (left end, right end),
     in order along the axis (Notes steps 1–5 of :func:`zigzag`).
 
@@ -316,7 +370,10 @@ def _zone_transects(zmask: np.ndarray, axis_xy: np.ndarray, grid, spacing: float
     c, nr, arms, raw = c[keep], nr[keep], arms[keep], raw[keep]
     if turnaround > 0:                                      # step 5
         lab = labels[ii[0], jj[0]]
-        free = ((labels == 0) | (labels == lab)).astype(float)
+        free = (labels == 0) | (labels == lab)
+        if forbidden is not None:
+            free &= ~forbidden
+        free = free.astype(float)
         arms = _turnaround_arms(c + [i0, j0], nr, arms, arms >= raw, turnaround / cell, free)
     a_end = c + arms[:, :1] * nr
     b_end = c - arms[:, 1:] * nr
