@@ -20,7 +20,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fm2plan.errors import InputError, MissionError
+from fm2plan.errors import InfeasibleError, InputError, MissionError
 from fm2plan.model import TRANSECT, TRANSIT, Grid, Path2D
 from fm2plan.stages import smooth as sm
 from fm2plan.stages.zigzag import default_turnaround_m
@@ -709,3 +709,35 @@ if __name__ == "__main__":                                 # pragma: no cover
 
     if "--regenerate" in sys.argv:
         _regenerate()
+
+
+def test_forbidden_cells_are_never_entered():
+    """A no-fly block beside a lane: the smoothed path keeps out of it at every point; a block
+    across the lane is refused."""
+    from fm2plan.model import TRANSECT, Grid, Path2D
+    from fm2plan.stages.smooth import smooth
+    from fm2plan.terrain import Terrain
+
+    g = Grid("EPSG:32619", 0.0, 0.0, 10.0, 120, 60)
+    terrain = Terrain.from_array(np.zeros(g.shape), g)
+    xy = np.array([[100.0, 300.0], [1100.0, 300.0]])
+    path = Path2D(xy=xy, kind=np.array([TRANSECT, TRANSECT], np.int8),
+                  zone=np.array([1, 1], np.int32), spacing_m=200.0)
+    X, Y = g.mesh()
+    block = (np.abs(X - 600.0) < 100.0) & (Y >= 320.0)       # 20 m beside the lane, above it
+    kw = dict(height_agl_m=60.0, min_agl_m=30.0, cell_z_m=10.0, tube_radius_m=40.0,
+              saturation_m=30.0)
+    free = smooth(path, terrain, **kw)
+    out = smooth(path, terrain, forbidden=block, **kw)
+    def inside(p):
+        i = np.clip(np.floor(p[:, 0] / g.cell + 0.5).astype(int), 0, g.nx - 1)
+        j = np.clip(np.floor(p[:, 1] / g.cell + 0.5).astype(int), 0, g.ny - 1)
+        return block[i, j]
+    dense = lambda p: np.vstack([a + np.linspace(0, 1, 20)[:, None] * (b - a)    # noqa: E731
+                                 for a, b in zip(p[:-1], p[1:])])
+    assert not inside(dense(out.xyz)).any()
+    assert out.agl.min() >= 30.0 - 1e-9
+    assert np.abs(out.xyz[:, 1] - 300.0).max() < 20.0                    # still on the lane
+    # a block across the lane cuts the tube: refused, never flown through
+    with pytest.raises(InfeasibleError):
+        smooth(path, terrain, forbidden=np.abs(X - 600.0) < 100.0, **kw)

@@ -126,7 +126,7 @@ class _Region:
 
 def smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: float,
            cell_z_m: float, tube_radius_m: float, saturation_m: float,
-           ceiling_agl_m: float | None = None) -> Path3D:
+           ceiling_agl_m: float | None = None, forbidden: np.ndarray | None = None) -> Path3D:
     """Smooth, safe 3D path over the terrain from a 2D lawnmower path (FM² in a tube).
 
     Parameters
@@ -159,6 +159,9 @@ def smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: fl
         Highest allowed height above the surface (``airspace.ceiling_agl_m``), above
         ``min_agl_m``: voxels higher than that over the lowest surface of their cell are
         obstacles of the tube, and the path never exceeds it.
+    forbidden : ndarray, shape (nx, ny), bool, optional
+        Cells no UAV enters at any altitude (no-fly zones): their voxels are obstacles of the
+        tube (a path through them leaves its tube disconnected: InfeasibleError).
 
     Returns
     -------
@@ -223,13 +226,14 @@ def smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: fl
     """
     out, _ = _smooth(path, terrain, height_agl_m=height_agl_m, min_agl_m=min_agl_m,
                      cell_z_m=cell_z_m, tube_radius_m=tube_radius_m, saturation_m=saturation_m,
-                     ceiling_agl_m=ceiling_agl_m)
+                     ceiling_agl_m=ceiling_agl_m, forbidden=forbidden)
     return out
 
 
 def _smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: float,
             cell_z_m: float, tube_radius_m: float, saturation_m: float,
-            ceiling_agl_m: float | None = None, piece_cells: float = _PIECE_CELLS,
+            ceiling_agl_m: float | None = None, forbidden: np.ndarray | None = None,
+            piece_cells: float = _PIECE_CELLS,
             saturate_at_radius: bool = True) -> tuple[Path3D, dict]:
     """:func:`smooth` plus a dict of diagnostics (radius used, regions, voxel counts, raises)."""
     t0 = time.perf_counter()
@@ -255,7 +259,14 @@ def _smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: f
         return _lifted_only(xy, terrain, ideal, H=H, Hmin=Hmin, cz=cz, top=top)
     rz = max(min(r, H - Hmin), 1.5 * cz)
     sat = max(float(saturation_m), r) if saturate_at_radius else float(saturation_m)
-    hfoot = _FootprintMax(terrain)
+    if forbidden is not None:
+        forbidden = np.asarray(forbidden, dtype=bool)
+        if forbidden.shape != grid.shape:
+            raise InputError(f"forbidden mask shape {forbidden.shape} != grid {grid.shape}",
+                             "airspace.no_fly")
+        if not forbidden.any():
+            forbidden = None
+    hfoot = _FootprintMax(terrain, forbidden)
     floor = _floor_under(terrain, dense)
     centre = np.column_stack([dense, np.maximum(ideal[:, 2], floor + Hmin + cz)])
 
@@ -664,21 +675,32 @@ def _cut_at(pts: np.ndarray, join: np.ndarray, tangent: np.ndarray, near: float)
 
 class _FootprintMax:
     """Highest bilinear ground over each cell's footprint (:func:`fm2plan.gridops.footprint_max`),
-    computed on crops, on demand."""
+    computed on crops, on demand; with the terrain's bounds of the DEM's own surface
+    (``height_hi`` / ``height_lo``) where the planning grid resamples it, and the forbidden cells
+    (no-fly zones)."""
 
-    def __init__(self, terrain: Terrain):
+    def __init__(self, terrain: Terrain, forbidden: np.ndarray | None = None):
         self.h = terrain.height
+        self.hi = terrain.height_hi
+        self.lo = terrain.height_lo
+        self.forbidden = forbidden
         self._neg = None
 
     def crop(self, i0: int, i1: int, j0: int, j1: int) -> np.ndarray:
         """(i1-i0, j1-j0) float64 array of the footprint maxima for cells [i0:i1, j0:j1], metres."""
-        return footprint_max(self.h, i0, i1, j0, j1)
+        m = footprint_max(self.h, i0, i1, j0, j1)
+        return m if self.hi is None else np.maximum(m, self.hi[i0:i1, j0:j1])
 
     def crop_min(self, i0: int, i1: int, j0: int, j1: int) -> np.ndarray:
         """The footprint minima (lowest bilinear ground) for cells [i0:i1, j0:j1], metres."""
         if self._neg is None:
             self._neg = -np.asarray(self.h, dtype=np.float64)
-        return -footprint_max(self._neg, i0, i1, j0, j1)
+        m = -footprint_max(self._neg, i0, i1, j0, j1)
+        return m if self.lo is None else np.minimum(m, self.lo[i0:i1, j0:j1])
+
+    def blocked(self, i0: int, i1: int, j0: int, j1: int) -> np.ndarray | None:
+        """Forbidden cells [i0:i1, j0:j1] (bool), or None when there are none."""
+        return None if self.forbidden is None else self.forbidden[i0:i1, j0:j1]
 
     def at(self, i: int, j: int) -> float:
         return float(self.crop(i, i + 1, j, j + 1)[0, 0])
@@ -820,6 +842,9 @@ def _tube_and_free(centre: np.ndarray, terrain: Terrain, hfoot: _FootprintMax, r
     if ceiling_agl_m is not None:
         low = hfoot.crop_min(reg.i0, reg.i0 + reg.shape[0], reg.j0, reg.j0 + reg.shape[1])
         free &= zk[None, None, :] <= (low + ceiling_agl_m)[:, :, None]
+    nofly = hfoot.blocked(reg.i0, reg.i0 + reg.shape[0], reg.j0, reg.j0 + reg.shape[1])
+    if nofly is not None:
+        free &= ~nofly[:, :, None]
     return tube, free
 
 
