@@ -381,3 +381,27 @@ def test_fixed_wing_triangle_in_tight_turns_is_refused():
     with pytest.raises(InfeasibleError, match="fixed-wing formation"):
         formation(_path(xy, terrain), terrain, offsets=_triangle(100.0),
                   **{**KW, "envelope": FW})
+
+
+def test_no_fly_cells_are_never_entered_and_shrink_the_shape():
+    # a leader flying 40 m from a no-fly block; its triangle is 100 m wide: the follower on the
+    # block's side keeps out of it (the shape shrinks there) and every invariant holds
+    terrain = _terrain(np.zeros((200, 80)))
+    X, Y = terrain.grid.mesh()
+    block = (X > 700.0) & (X < 1100.0) & (Y > 340.0)
+    f = formation(_path(_line(200.0, 1700.0, 300.0), terrain), terrain,
+                  offsets=_triangle(100.0), forbidden=block, **KW)
+    check_formation(f, terrain)
+    g = terrain.grid
+    for tr in f.tracks:
+        p = tr.xyz
+        q = np.vstack([a + np.linspace(0, 1, 12)[:, None] * (b - a) for a, b in zip(p[:-1], p[1:])])
+        i = np.clip(np.floor((q[:, 0] - g.x0) / g.cell + 0.5).astype(int), 0, g.nx - 1)
+        j = np.clip(np.floor((q[:, 1] - g.y0) / g.cell + 0.5).astype(int), 0, g.ny - 1)
+        assert not block[i, j].any(), tr.uav
+    # without the block the left follower (y = 350) would fly through it
+    free = formation(_path(_line(200.0, 1700.0, 300.0), terrain), terrain,
+                     offsets=_triangle(100.0), **KW)
+    left = max(free.tracks[1:], key=lambda tr: tr.xyz[:, 1].mean())
+    x, y = left.xyz[:, 0], left.xyz[:, 1]
+    assert np.any((x > 720) & (x < 1080) & (y > 345))

@@ -78,6 +78,7 @@ _SAMPLE_CELLS = 0.5      # the leader moves this many voxels between two samples
 _SLOPE_MARGIN = 0.9      # fixed-wing: path slopes kept within this fraction of rate / min speed
 _TURN_MARGIN = 0.8       # fixed-wing: track curvature kept within this fraction of the limit
 _DUBINS_MARGIN = 0.8     # fixed-wing: lane-end turns planned at this fraction of that curvature
+_WALL = 1.0e7            # column height of a no-fly cell, metres (an obstacle at every altitude)
 _ESCAPE = np.array([(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)
                     if (a, b, c) != (0, 0, 0)], dtype=float)
 _ESCAPE /= np.linalg.norm(_ESCAPE, axis=1)[:, None]
@@ -103,6 +104,7 @@ def default_window_m(*, cruise_speed_mps: float, cycle_s: float, min_separation_
 def formation(leader: Path3D, terrain: Terrain, *, offsets, envelope: Envelope,
               min_separation_m: float, min_agl_m: float, height_agl_m: float, cycle_s: float,
               window_m: float | None, cell_z_m: float, saturation_m: float,
+              forbidden: np.ndarray | None = None,
               progress: Callable[[float], None] | None = None) -> Formation:
     """Time-synchronised, flyable tracks of a leader and its followers in a deformable formation.
 
@@ -135,6 +137,9 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, envelope: Envelope,
         Vertical size of the local voxels (x and y: ``terrain.grid.cell``).
     saturation_m : float, metres
         Distance at which the gray level ``W`` saturates to 1 (as in the smooth stage).
+    forbidden : ndarray, shape (nx, ny), bool, optional
+        Cells no UAV enters at any altitude (no-fly zones): walls of the FM² windows and of the
+        clearance (the shape shrinks near them), and no sample or segment may touch one.
     progress : callable, optional
         Called with the fraction of cycles done (0..1), about a hundred times.
 
@@ -222,11 +227,19 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, envelope: Envelope,
                        window_m=window_m, cell_z_m=cell_z_m, saturation_m=saturation_m)
     off = _offsets(offsets, min_separation_m)
     cfg.lateral = bool(off.size and np.any(off[:, 1] != 0.0))
+    if forbidden is not None:
+        forbidden = np.asarray(forbidden, dtype=bool)
+        if forbidden.shape != terrain.grid.shape:
+            raise InputError(f"forbidden mask shape {forbidden.shape} != grid "
+                             f"{terrain.grid.shape}", "airspace.no_fly")
+        cfg.forbidden = forbidden if forbidden.any() else None
     pts = _leader_points(leader)
     # ground columns only where the formation can fly: cost scales with the mission, not the map
     reach = (float(np.linalg.norm(off, axis=1).max()) if off.size else 0.0) + 2.0 * cfg.window \
         + cfg.sat + cfg.reach * cfg.n_sub
     cfg.hcol = _column_heights(terrain, pts[:, :2], reach)
+    if cfg.forbidden is not None:          # no-fly cells: walls as high as the sky
+        cfg.hcol[cfg.forbidden] = _WALL
     lead = _leader_samples(pts, terrain, cfg)
     cap = _leader_cap(lead, terrain, cfg)
     m = off.shape[0]
@@ -298,6 +311,8 @@ class _Config:
         half = 0.5 * min(self.sat, self.height_agl - self.min_agl)
         self.z_floor = self.min_agl + max(0.5 * self.cz, half)
         self.hcol = None     # set by formation() for the area it flies over (_column_heights)
+        self.forbidden = None
+        self.lateral = False
         return self
 
 
@@ -772,7 +787,12 @@ def _segments_ok(p: np.ndarray, terrain, cfg) -> bool:
     glo, ghi = _segment_ground(p, terrain, cfg)
     f = np.linspace(0.0, 1.0, glo.shape[1])
     z = p[:-1, 2:3] + f[None, :] * (p[1:, 2:3] - p[:-1, 2:3])
-    return bool((z - ghi).min() >= cfg.min_agl and (z - glo).max() <= cfg.ceiling)
+    if not ((z - ghi).min() >= cfg.min_agl and (z - glo).max() <= cfg.ceiling):
+        return False
+    if cfg.forbidden is not None:
+        q = p[:-1, None, :2] + f[None, :, None] * (p[1:, None, :2] - p[:-1, None, :2])
+        return not _in_forbidden(q, terrain, cfg).any()
+    return True
 
 
 def _lift(goals: np.ndarray, z: np.ndarray, terrain, cfg) -> np.ndarray:
@@ -1106,8 +1126,19 @@ def _admissible(c: np.ndarray, prev: np.ndarray, frm: np.ndarray, to: np.ndarray
     seg = prev[None, None, :] + f[None, :, None] * (c[:, None, :] - prev[None, None, :])
     lo, hi = terrain.bounds_at(seg[..., 0], seg[..., 1])                     # (nc, 5)
     d = _segment_min_dist(prev[None, None, :], c[:, None, :], frm[None], to[None]).min(axis=1)
-    return (((seg[..., 2] - hi).min(axis=1) >= cfg.min_agl)
-            & ((seg[..., 2] - lo).max(axis=1) <= cfg.ceiling) & (d >= cfg.sep))
+    ok = (((seg[..., 2] - hi).min(axis=1) >= cfg.min_agl)
+          & ((seg[..., 2] - lo).max(axis=1) <= cfg.ceiling) & (d >= cfg.sep))
+    if cfg.forbidden is not None:
+        ok &= ~_in_forbidden(seg, terrain, cfg).any(axis=1)
+    return ok
+
+
+def _in_forbidden(pts: np.ndarray, terrain, cfg) -> np.ndarray:
+    """True where points (..., >= 2) lie in a forbidden cell (their nearest cell, halves up)."""
+    g = terrain.grid
+    i = np.clip(nearest((pts[..., 0] - g.x0) / g.cell), 0, g.nx - 1).astype(np.intp)
+    j = np.clip(nearest((pts[..., 1] - g.y0) / g.cell), 0, g.ny - 1).astype(np.intp)
+    return cfg.forbidden[i, j]
 
 
 # ---------------------------------------------------------------------------------------------
