@@ -1,9 +1,10 @@
 """Mission metrics, computed from the typed values only (never from stage internals).
 
 These are the numbers in ``report.json`` and the checks the tests make on whole missions: path
-length, turn rate, climb angle, separation between UAVs, and search coverage (POA, POD, POS). They
-are written independently of the stage code on purpose, so a stage bug cannot hide itself in its
-own yardstick (STYLE rule 4: costs and metrics live apart from the algorithms).
+length, turn rate, climb angle, separation between UAVs, search coverage (POA, POD, POS) and its
+growth over mission time (POS(t), :func:`pos_curve`). They are written independently of the stage
+code on purpose, so a stage bug cannot hide itself in its own yardstick (STYLE rule 4: costs and
+metrics live apart from the algorithms).
 
 This module imports numpy (and scipy lazily).
 """
@@ -17,7 +18,8 @@ import numpy as np
 
 from .model import Grid, Track
 
-__all__ = ["arc_length", "points_at", "envelope_metrics", "max_climb_deg", "max_turn_deg_per_m", "min_pairwise_distance", "path_length",
+__all__ = ["arc_length", "detection_time", "envelope_metrics", "max_climb_deg",
+           "max_turn_deg_per_m", "min_pairwise_distance", "path_length", "points_at", "pos_curve",
            "resample", "swath_coverage", "swath_mask", "turn_rate_deg_per_m"]
 
 
@@ -385,3 +387,243 @@ def swath_coverage(path_xy, width_m: float, grid: Grid, prob, labels) -> dict:
     pod = mass_seen / poa if poa > 0 else 0.0
     return {"poa_area": poa, "pod": pod, "pos": poa * pod, "area_m2": area,
             "covered_m2": float(seen.sum()) * grid.cell_area}
+
+
+def _tracks(t, path_xy) -> list[tuple[np.ndarray, np.ndarray]]:
+    """One timed ground track or a sequence of them as ``[(t, xy), ...]`` (validated)."""
+    multi = (isinstance(path_xy, (list, tuple)) and len(path_xy) > 0
+             and np.ndim(path_xy[0]) == 2)
+    paths = list(path_xy) if multi else [path_xy]
+    times = list(t) if multi else [t]
+    if len(times) != len(paths):
+        raise ValueError(f"{len(paths)} tracks but {len(times)} time arrays")
+    out = []
+    for tk, pk in zip(times, paths):
+        p = _points(pk, "path_xy")[:, :2]
+        tk = np.asarray(tk, dtype=np.float64)
+        if tk.shape != (len(p),):
+            raise ValueError(f"t has shape {tk.shape}, expected ({len(p)},)")
+        if len(tk) > 1 and np.any(np.diff(tk) < 0):
+            raise ValueError("t must be non-decreasing")
+        out.append((tk, p))
+    return out
+
+
+def _timed_samples(t: np.ndarray, p: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`swath_mask`'s samples of one ground track and the time the track reaches each,
+    in time order: ``(xy (m, 2), t (m,))``."""
+    s = arc_length(p)                                  # non-decreasing: ties where it hovers
+    if len(p) < 2 or s[-1] <= 0:                       # a track that never moves
+        return p, t
+    q = resample(p, h)                                 # the very points swath_mask uses
+    sq = np.linspace(0.0, s[-1], len(q))               # their arc lengths (as resample spaces them)
+    # between two places the UAV leaves the first at its last repeated vertex and reaches the
+    # next at its first one; a place itself is first reached at its first vertex (in p below)
+    j = np.clip(np.searchsorted(s, sq, side="right") - 1, 0, len(s) - 2)
+    ds = s[j + 1] - s[j]
+    frac = np.clip(np.where(ds > 0, (sq - s[j]) / np.where(ds > 0, ds, 1.0), 0.0), 0.0, 1.0)
+    tq = t[j] + frac * (t[j + 1] - t[j])
+    xy = np.concatenate([q, p])
+    tt = np.concatenate([tq, t])
+    order = np.argsort(tt, kind="stable")
+    return xy[order], tt[order]
+
+
+def _first_hit_times(tree_c, c: np.ndarray, xy: np.ndarray, t: np.ndarray, radius: float,
+                     block: int, chunk: int = 16384) -> np.ndarray:
+    """Per centre, the time of the earliest sample within ``radius`` (inf if none).
+
+    ``xy``, ``t`` are time-ordered samples; ``tree_c`` is a cKDTree of the centres ``c``.
+    """
+    from scipy.spatial import cKDTree
+
+    out = np.full(len(c), np.inf)
+    n = len(xy)
+    if n == 0 or len(c) == 0:
+        return out
+    nb = -(-n // block)
+    pad = nb * block - n
+    xyb = np.concatenate([xy, np.repeat(xy[-1:], pad, axis=0)]).reshape(nb, block, 2)
+    tb = np.concatenate([t, np.repeat(t[-1:], pad)]).reshape(nb, block)
+    mid = xyb[:, block // 2]
+    rho = np.sqrt(((xyb - mid[:, None, :]) ** 2).sum(axis=2)).max(axis=1)
+    slack = 1e-6
+    pairs = tree_c.sparse_distance_matrix(cKDTree(mid), radius + float(rho.max()) + slack,
+                                          output_type="ndarray")
+    i, j = pairs["i"], pairs["j"]
+    ok = pairs["v"] <= radius + rho[j] + slack       # the block may hold a sample within radius
+    i, j = i[ok], j[ok]
+    order = np.lexsort((j, i))                       # by centre, then block (= time) order
+    i, j = i[order], j[order]
+    start = np.searchsorted(i, np.arange(len(c)), side="left")
+    end = np.searchsorted(i, np.arange(len(c)), side="right")
+    cell = np.nonzero(end > start)[0]
+    ptr, end = start[cell], end[cell]
+    r2 = radius * radius
+    xb, yb = xyb[:, :, 0], xyb[:, :, 1]
+    while len(cell):
+        found = np.zeros(len(cell), dtype=bool)
+        for a in range(0, len(cell), chunk):
+            sl = slice(a, a + chunk)
+            jb = j[ptr[sl]]
+            cs = cell[sl]
+            d2 = xb[jb] - c[cs, 0, None]                                    # (k, block)
+            d2 *= d2
+            dy = yb[jb] - c[cs, 1, None]
+            d2 += dy * dy
+            hit = d2 <= r2
+            k = hit.argmax(axis=1)
+            rows = np.arange(len(jb))
+            f = hit[rows, k]
+            found[sl] = f
+            out[cs[f]] = tb[jb[f], k[f]]
+        live = ~found
+        cell, ptr, end = cell[live], ptr[live] + 1, end[live]
+        more = ptr < end
+        cell, ptr, end = cell[more], ptr[more], end[more]
+    return out
+
+
+def detection_time(t, path_xy, width_m: float, grid: Grid, within=None) -> np.ndarray:
+    """When each cell is first seen by a sensor swath swept along one or more timed ground tracks.
+
+    Parameters
+    ----------
+    t : array_like, shape (n,), float, seconds, non-decreasing; or a sequence of such arrays
+        Time of every vertex of ``path_xy`` (a common time base for several tracks).
+    path_xy : array_like, shape (n, 2) or (n, 3), float, metres; or a sequence of such arrays
+        The ground track(s) in the planning CRS (z ignored); positions move linearly between
+        vertices. Several tracks are united (a formation: every UAV's swath counts).
+    width_m : float
+        Full swath width, metres.
+    grid : Grid
+    within : array_like of bool, shape (nx, ny), optional
+        Only these cells are tested (the others are never seen).
+
+    Returns
+    -------
+    ndarray, shape (nx, ny), float64, seconds: the first time a track passes within
+    ``width_m / 2`` of the cell centre, ``inf`` for cells never seen.
+
+    Notes
+    -----
+    "Within ``width_m / 2``" is :func:`swath_mask`'s test, so the seen cells (finite times) are
+    exactly the union of the tracks' swath masks and every coverage number agrees with
+    :func:`swath_coverage`.
+
+    1. Each track is sampled as :func:`swath_mask` samples it (every ``h = min(width_m,
+       grid.cell) / 20`` metres plus its vertices); a sample's time is interpolated along the arc
+       length (a repeated vertex, a hover, is reached at its first time).
+    2. The time-ordered samples are cut into blocks of ``B ≈ R / 2h`` consecutive samples, each
+       bounded by a circle (its middle sample, radius ρ). One KD-tree query pairs each seen cell
+       with the blocks whose circle comes within ``R = sqrt((width_m/2)² + (h/2)²)`` of its centre.
+    3. Each cell scans its candidate blocks in time order; the first block holding a sample within
+       ``R`` gives the time of its earliest such sample. Most cells stop at their first or second
+       block, so the cost is about ``cells seen × B`` distances per pass over them, not
+       ``cells × samples``; no loop over times.
+    4. Several tracks: the earliest time over the tracks.
+    """
+    from scipy.spatial import cKDTree
+
+    if width_m <= 0:
+        raise ValueError("width_m must be > 0")
+    tracks = _tracks(t, path_xy)
+    seen = np.zeros(grid.shape, dtype=bool)
+    for _, p in tracks:
+        seen |= swath_mask(p, width_m, grid, within=within)
+    out = np.full(grid.shape, np.inf)
+    ii, jj = np.nonzero(seen)
+    if len(ii) == 0:
+        return out
+    cx, cy = grid.ij_to_xy(ii, jj)
+    c = np.stack([cx, cy], axis=1)
+    tree = cKDTree(c)
+    h = min(width_m, grid.cell) / 20.0
+    radius = math.hypot(0.5 * width_m, 0.5 * h) + 1e-6    # swath_mask's radius, and rounding
+    block = int(np.clip(radius / (2.0 * h), 8, 256))
+    best = np.full(len(c), np.inf)
+    for tk, p in tracks:
+        xy, ts = _timed_samples(tk, p, h)
+        np.minimum(best, _first_hit_times(tree, c, xy, ts, radius, block), out=best)
+    out[ii, jj] = best
+    return out
+
+
+def pos_curve(t, path_xy, width_m: float, grid: Grid, prob, labels, *, sortie_bounds=None,
+              n_points: int = 500) -> dict:
+    """Cumulative probability of success POS(t) of one or more timed ground tracks.
+
+    Parameters
+    ----------
+    t : array_like, shape (n,), float, seconds; or a sequence of such arrays
+        Time of every vertex (time since launch; one time base for all tracks).
+    path_xy : array_like, shape (n, 2) or (n, 3), float, metres; or a sequence of such arrays
+        The ground track(s), planning CRS. Several tracks are united (every UAV's swath counts).
+    width_m : float
+        Full swath width on the ground, metres.
+    grid : Grid
+        The grid of ``prob`` and ``labels``.
+    prob : array_like, shape (nx, ny), float
+        Probability *mass* per cell (density × cell area), summing to at most 1 over the grid,
+        as in :func:`swath_coverage`.
+    labels : array_like, shape (nx, ny), int
+        Zone labels, 0 outside the search zones (only zone cells count, as in the coverage).
+    sortie_bounds : array_like, shape (k,), seconds, optional
+        Times that must be on the curve (sortie boundaries): added to the sample times.
+    n_points : int
+        Number of evenly spaced sample times from the first to the last vertex time (≥ 2).
+
+    Returns
+    -------
+    dict
+        ``t_s`` : ndarray, shape (m,), float64, seconds, increasing (m ≤ n_points + k);
+        ``pos`` : ndarray, shape (m,), float64, POS at those times (non-decreasing);
+        ``final_pos`` : POS at the end, equal to ``swath_coverage(...)["pos"]`` of the same
+        tracks; ``t50_s``, ``t90_s`` : the exact first times POS reaches 50 % and 90 % of
+        ``final_pos`` (None when ``final_pos`` is 0); ``poa_area`` : the zones' POA.
+
+    Notes
+    -----
+    POS(t) = Σ over the zone cells seen by time t of their probability mass: POA × POD of what
+    has been covered so far (POD = 1 inside the swath, 0 outside, as :func:`swath_coverage`).
+    It is relative to the total probability on the grid, not to the zones' POA, so it ends at
+    the report's coverage ``pos``; ``pos / poa_area`` is the POD reached so far.
+
+    1. :func:`detection_time` gives every zone cell's first-detection time.
+    2. Seen cells sorted by that time and their masses summed cumulatively give the exact step
+       function; it is sampled at the requested times and ``t50_s``/``t90_s`` are read from it
+       (binary search), not from the samples.
+    """
+    prob = np.asarray(prob, dtype=np.float64)
+    labels = np.asarray(labels)
+    if prob.shape != grid.shape or labels.shape != grid.shape:
+        raise ValueError(f"prob {prob.shape} and labels {labels.shape} must have the grid shape "
+                         f"{grid.shape}")
+    if n_points < 2:
+        raise ValueError("n_points must be >= 2")
+    tracks = _tracks(t, path_xy)
+    inside = labels > 0
+    tau = detection_time(t, path_xy, width_m, grid, within=inside)
+    seen = np.isfinite(tau)
+    order = np.argsort(tau[seen], kind="stable")
+    t_seen = tau[seen][order]
+    cum = np.cumsum(prob[seen][order])
+    final = float(cum[-1]) if len(cum) else 0.0
+    spans = [(float(tk[0]), float(tk[-1])) for tk, _ in tracks if len(tk)]
+    t0 = min((a for a, _ in spans), default=0.0)
+    t1 = max((b for _, b in spans), default=0.0)
+    ts = np.linspace(t0, t1, int(n_points))
+    if sortie_bounds is not None:
+        b = np.asarray(sortie_bounds, dtype=np.float64).ravel()
+        ts = np.concatenate([ts, b[(b >= t0) & (b <= t1)]])
+    ts = np.unique(ts)
+    pos = np.concatenate([[0.0], cum])[np.searchsorted(t_seen, ts, side="right")]
+
+    def reach(frac: float):
+        if final <= 0:
+            return None
+        k = int(np.searchsorted(cum, frac * final, side="left"))
+        return float(t_seen[min(k, len(t_seen) - 1)])
+
+    return {"t_s": ts, "pos": pos, "final_pos": final, "t50_s": reach(0.5),
+            "t90_s": reach(0.9), "poa_area": float(prob[inside].sum())}

@@ -15,7 +15,8 @@ from pathlib import Path
 from ..errors import OutputError
 from ..mission import Mission
 
-PLOTS = ("mission.png", "terrain_3d.png", "profile.png", "distances.png", "speeds.png")
+PLOTS = ("mission.png", "terrain_3d.png", "profile.png", "distances.png", "speeds.png",
+         "pos_curve.png")
 MAX_WAYPOINTS = 500
 
 
@@ -130,6 +131,7 @@ def _render(mission: Mission, result, stage: Path) -> None:
             put(f"{tr.uav}.waypoints", flightplans.qgc_wpl(tr, terrain, indices=idx))
         if "gpx" in fm:
             put(f"{tr.uav}.gpx", flightplans.gpx([tr], terrain, name=f"{mission.name} {tr.uav}"))
+    curve = report.pos_curve_summary(result.zones, result.prob, mission.lane_m, form)
     if "png" in fm:
         from . import plots
 
@@ -142,11 +144,15 @@ def _render(mission: Mission, result, stage: Path) -> None:
         plots.plot_distances(stage / "distances.png", form,
                              min_separation_m=mission.formation.min_separation_m, title=title)
         plots.plot_speeds(stage / "speeds.png", form, envelope=mission.envelope, title=title)
+        c = curve or {"t_s": [], "pos": [], "t50_s": None, "t90_s": None}
+        poa = float(result.prob[result.zones.labels > 0].sum())
+        plots.plot_pos_curve(stage / "pos_curve.png", c["t_s"], c["pos"], t50_s=c["t50_s"],
+                             t90_s=c["t90_s"], poa=poa, title=title)
     rep = report.mission_report(
         crs=terrain.grid.crs, grid=terrain.grid, nz=result.leader.nz, formation=form,
         leader=result.leader, zigzag=result.zigzag, zones=result.zones, prob=result.prob,
         swath_m=mission.lane_m, timings_s=result.timings_s, min_agl_m=mission.flight.min_agl_m,
         min_separation_m=mission.formation.min_separation_m, terrain=terrain,
         waypoints={u: int(len(t.indices)) for u, t in thin.items()}, name=mission.name,
-        envelope=mission.envelope)
+        envelope=mission.envelope, pos_curve=curve)
     put("report.json", geojson.dumps(rep, indent=2))

@@ -1,5 +1,6 @@
 """PNG figures like the paper's: mission map (Fig. 9), path over terrain in 3D (Fig. 12), height
-profile (Fig. 13), inter-UAV distances (Fig. 20), relative and real speeds (Figs 21–22).
+profile (Fig. 13), inter-UAV distances (Fig. 20), relative and real speeds (Figs 21–22); and the
+probability of success against mission time (POS(t), the SAR metric).
 
 Matplotlib is imported inside the functions (it is slow to import and not on the ``--help``
 path). Figures are drawn on a bare :class:`matplotlib.figure.Figure` with the Agg canvas, which is
@@ -22,7 +23,8 @@ from .. import metrics
 from ..model import TRANSIT, Formation, Path2D, Path3D, Zones
 from .atomic import atomic_path
 
-__all__ = ["plot_3d", "plot_distances", "plot_mission", "plot_profile", "plot_speeds"]
+__all__ = ["plot_3d", "plot_distances", "plot_mission", "plot_pos_curve", "plot_profile",
+           "plot_speeds"]
 
 DPI = 110
 _COLORS = ("#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf")
@@ -306,4 +308,89 @@ def plot_speeds(path_png: str | os.PathLike, formation: Formation, *, envelope=N
     for ax in (ax1, ax2, ax3):
         if ax.get_legend_handles_labels()[0]:
             ax.legend(loc="lower right", fontsize=7, ncol=2)
+    _save(fig, path_png, overwrite)
+
+
+def _hmm(seconds: float, _pos=None) -> str:
+    """Seconds as ``h:mm`` (negative times keep their sign)."""
+    sign = "-" if seconds < 0 else ""
+    m = round(abs(seconds) / 60.0)
+    return f"{sign}{m // 60}:{m % 60:02d}"
+
+
+def _time_step(span_s: float) -> float:
+    """A round tick step (1 min ... 12 h) giving at most about 10 ticks over ``span_s``."""
+    for step in (60, 120, 300, 600, 900, 1800, 3600, 7200, 10800, 21600, 43200):
+        if span_s / step <= 10:
+            return float(step)
+    return 86400.0 * max(1.0, np.ceil(span_s / 86400.0 / 10))
+
+
+def plot_pos_curve(path_png: str | os.PathLike, t, pos, *, sortie_bounds=None,
+                   t50_s: float | None = None, t90_s: float | None = None,
+                   poa: float | None = None, title: str = "", overwrite: bool = False) -> None:
+    """Cumulative probability of success POS(t) against mission time (``pos_curve.png``).
+
+    Parameters
+    ----------
+    path_png : path-like
+    t : array_like, shape (m,), seconds since launch, increasing
+    pos : array_like, shape (m,), POS (0..1) at ``t`` (:func:`fm2plan.metrics.pos_curve`)
+    sortie_bounds : array_like, shape (k,), seconds, optional
+        Drawn as vertical dotted lines (battery changes).
+    t50_s, t90_s : float, optional
+        Exact times to reach 50 % and 90 % of the final POS; when not given they are read from
+        the samples (the first sample at or above the level).
+    poa : float, optional
+        The zones' POA (the most the search can reach), drawn dashed.
+    title : str
+    overwrite : bool
+
+    Notes
+    -----
+    POS is drawn in percent as a step function (it only grows when a new cell is seen), with the
+    final POS and the 50 %/90 % marks; the time axis is in h:mm.
+    """
+    from matplotlib.ticker import FuncFormatter, MultipleLocator
+
+    t = np.asarray(t, dtype=np.float64).ravel()
+    pos = np.asarray(pos, dtype=np.float64).ravel()
+    if t.shape != pos.shape:
+        raise ValueError(f"t {t.shape} and pos {pos.shape} differ in shape")
+    fig = _figure((9.0, 4.5))
+    ax = fig.add_subplot(1, 1, 1)
+    ax.set_ylim(0.0, 105.0)
+    if len(t):
+        final = float(pos[-1])
+        ax.plot(t, 100.0 * pos, color=_COLORS[1], lw=1.4, drawstyle="steps-post",
+                label=f"POS (final {100.0 * final:.1f} %)")
+        ax.axhline(100.0 * final, color=_COLORS[1], ls=":", lw=0.8)
+        if poa is not None:
+            ax.axhline(100.0 * poa, color="k", ls="--", lw=0.8, label=f"POA {100.0 * poa:.1f} %")
+        marks = ((0.5, t50_s, _COLORS[2]), (0.9, t90_s, _COLORS[0]))
+        for frac, tm, col in marks:
+            if final <= 0:
+                break
+            if tm is None:
+                k = int(np.searchsorted(pos, frac * final, side="left"))
+                tm = float(t[min(k, len(t) - 1)])
+            y = 100.0 * frac * final
+            ax.plot([t[0], tm, tm], [y, y, 0.0], color=col, ls="--", lw=0.9,
+                    label=f"{100 * frac:.0f} % of final at {_hmm(tm)}")
+            ax.plot([tm], [y], "o", color=col, ms=4)
+        span = float(t[-1] - t[0])
+        ax.set_xlim(t[0], t[-1] if span > 0 else t[0] + 60.0)
+        ax.xaxis.set_major_locator(MultipleLocator(_time_step(max(span, 60.0))))
+    else:
+        ax.text(0.5, 0.5, "no timed track", transform=ax.transAxes, ha="center", va="center")
+    for k, b in enumerate(np.asarray(sortie_bounds if sortie_bounds is not None else [],
+                                     dtype=np.float64).ravel()):
+        ax.axvline(b, color="0.4", ls=":", lw=1.0, label="sortie boundary" if k == 0 else None)
+    ax.xaxis.set_major_formatter(FuncFormatter(_hmm))
+    ax.set_xlabel("mission time (h:mm)")
+    ax.set_ylabel("POS (%)")
+    ax.grid(True, color="0.9", lw=0.6)
+    ax.set_title(title or "probability of success over time")
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="lower right", fontsize=8)
     _save(fig, path_png, overwrite)

@@ -18,6 +18,11 @@ Keys
 (distance to the deformed slot), ``waypoints`` (if given);
 ``coverage``: ``swath_m``, ``poa_area``, ``pod``, ``pos`` (leader ground track), ``zigzag``
 (the same for the raw zigzag), ``formation`` (union of all UAVs' ground tracks);
+``pos_curve``: POS(t), the cumulative probability of success against mission time
+(:func:`pos_curve_summary`): ``of`` (``formation``: the union of every UAV's swath when there are
+followers, else ``leader``), ``swath_m``, ``t_s`` and ``pos`` (≤ ~500 samples), ``final_pos``
+(equal to the coverage ``pos`` of the same timed tracks: ``formation.pos``), ``t50_s`` and ``t90_s`` (first times POS
+reaches 50 % / 90 % of ``final_pos``); null without timed tracks;
 ``min_separation_m`` (smallest distance between two UAVs, null for one UAV);
 ``limits`` and ``checks`` (``agl_ok``, ``separation_ok``, ``envelope_ok``); ``timings_s`` per stage.
 Non-finite numbers are written as null.
@@ -36,7 +41,7 @@ import numpy as np
 from .. import metrics
 from ..model import Formation, Grid, Path2D, Path3D, Zones
 
-__all__ = ["coverage_summary", "mission_report", "uav_summary"]
+__all__ = ["coverage_summary", "mission_report", "pos_curve_summary", "uav_summary"]
 
 
 def _clean(v: Any, nd: int | None = None) -> Any:
@@ -155,6 +160,43 @@ def coverage_summary(zones: Zones, prob, swath_m: float, *, leader=None,
     return out
 
 
+def pos_curve_summary(zones: Zones, prob, swath_m: float, formation: Formation | None, *,
+                      sortie_bounds=None, n_points: int = 500) -> dict | None:
+    """POS(t) of the whole formation (every UAV searches), or of the leader when it flies alone.
+
+    Parameters
+    ----------
+    zones : Zones
+    prob : array_like, shape (nx, ny), float
+        Probability mass per cell on ``zones.grid``.
+    swath_m : float
+        Sensor swath width on the ground, metres.
+    formation : Formation or None
+        The timed tracks (one time base since launch).
+    sortie_bounds : array_like, shape (k,), seconds, optional
+        Sortie boundary times, sampled exactly on the curve.
+    n_points : int
+        Evenly spaced samples of the curve.
+
+    Returns
+    -------
+    dict or None
+        ``of``, ``swath_m``, ``t_s`` (rounded to ms), ``pos`` (rounded to 1e-9), ``final_pos``,
+        ``t50_s``, ``t90_s`` (:func:`fm2plan.metrics.pos_curve`); None without a timed track.
+    """
+    tracks = list(formation.tracks) if formation is not None else []
+    if not tracks:
+        return None
+    c = metrics.pos_curve([tr.t for tr in tracks], [np.asarray(tr.xyz)[:, :2] for tr in tracks],
+                          swath_m, zones.grid, prob, zones.labels, sortie_bounds=sortie_bounds,
+                          n_points=n_points)
+    return {"of": "formation" if len(tracks) > 1 else "leader",
+            "swath_m": float(swath_m),
+            "t_s": [round(float(v), 3) for v in c["t_s"]],
+            "pos": [round(float(v), 9) for v in c["pos"]],
+            "final_pos": c["final_pos"], "t50_s": c["t50_s"], "t90_s": c["t90_s"]}
+
+
 def mission_report(*, crs: str, grid: Grid, nz: int = 0, formation: Formation | None = None,
                    leader: Path3D | None = None, zigzag: Path2D | None = None,
                    zones: Zones | None = None, coverage: Mapping | None = None, prob=None,
@@ -162,7 +204,8 @@ def mission_report(*, crs: str, grid: Grid, nz: int = 0, formation: Formation | 
                    min_agl_m: float | None = None, min_separation_m: float | None = None,
                    terrain=None, waypoints: Mapping[str, int] | None = None,
                    turn_resample_m: float | None = None, name: str = "",
-                   envelope=None) -> dict:
+                   envelope=None, pos_curve: Mapping | None = None,
+                   sortie_bounds=None) -> dict:
     """The report as a JSON-ready dict (see the module docstring for the keys).
 
     Parameters
@@ -201,6 +244,12 @@ def mission_report(*, crs: str, grid: Grid, nz: int = 0, formation: Formation | 
         Mission name.
     envelope : Envelope, optional
         The vehicle limits; reported, and every timed UAV is checked against them.
+    pos_curve : mapping, optional
+        A precomputed ``pos_curve`` section (:func:`pos_curve_summary`, e.g. shared with the
+        plot); otherwise it is computed when ``zones``, ``prob``, ``swath_m`` and a timed
+        ``formation`` are given.
+    sortie_bounds : array_like, shape (k,), seconds, optional
+        Sortie boundary times, sampled exactly on the computed ``pos_curve``.
     """
     step = float(turn_resample_m) if turn_resample_m else float(grid.cell)
     wp = dict(waypoints or {})
@@ -217,6 +266,9 @@ def mission_report(*, crs: str, grid: Grid, nz: int = 0, formation: Formation | 
     if coverage is None and zones is not None and prob is not None and swath_m is not None:
         coverage = coverage_summary(zones, prob, swath_m, leader=leader, zigzag=zigzag,
                                     formation=formation)
+    if pos_curve is None and zones is not None and prob is not None and swath_m is not None:
+        pos_curve = pos_curve_summary(zones, prob, swath_m, formation,
+                                      sortie_bounds=sortie_bounds)
     min_agl = [u["min_agl_m"] for u in uavs if u["min_agl_m"] is not None]
     checks: dict[str, Any] = {}
     if min_agl_m is not None and min_agl:
@@ -241,6 +293,7 @@ def mission_report(*, crs: str, grid: Grid, nz: int = 0, formation: Formation | 
         "envelope": envelope.as_dict() if envelope is not None else None,
         "uavs": uavs,
         "coverage": dict(coverage) if coverage is not None else None,
+        "pos_curve": dict(pos_curve) if pos_curve is not None else None,
         "min_separation_m": sep,
         "limits": {"min_agl_m": min_agl_m, "min_separation_m": min_separation_m},
         "checks": checks,
