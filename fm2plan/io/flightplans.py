@@ -3,8 +3,10 @@
 
 Altitudes are **absolute**: MAVLink frame 0, ``MAV_FRAME_GLOBAL``, altitude above mean sea level,
 taken to be the DEM's vertical datum (an EGM96/EGM2008 geoid height for SRTM/Copernicus DEMs, which
-is what autopilots mean by AMSL). No takeoff, landing or return item is added: the operator adds
-them in the ground station for the actual launch site.
+is what autopilots mean by AMSL). Given a launch site (``home``), a ``takeoff`` point and a
+``landing`` (or ``rtl``), a plan is one sortie as the autopilot flies it: ``NAV_TAKEOFF`` (22),
+the ``NAV_WAYPOINT`` (16) items, then ``NAV_LAND`` (21) or ``NAV_RETURN_TO_LAUNCH`` (20); without
+them it is the waypoints only, and the operator adds take-off and landing in the ground station.
 
 An autopilot mission holds a bounded number of items (ArduPilot on small boards: a few hundred;
 PX4 and QGC more), so trajectories are thinned first with :func:`thin_waypoints` (3D
@@ -26,11 +28,21 @@ import numpy as np
 
 from ..model import Path3D, Track
 
-__all__ = ["MAV_CMD_NAV_WAYPOINT", "MAV_FRAME_GLOBAL", "QGC_ALTITUDE_MODE_ABSOLUTE", "Thinning",
-           "gpx", "qgc_plan", "qgc_wpl", "thin_waypoints"]
+__all__ = ["MAV_CMD_NAV_LAND", "MAV_CMD_NAV_RETURN_TO_LAUNCH", "MAV_CMD_NAV_TAKEOFF",
+           "MAV_CMD_NAV_WAYPOINT", "MAV_FRAME_GLOBAL", "MAV_FRAME_MISSION",
+           "QGC_ALTITUDE_MODE_ABSOLUTE", "RTL_SAME_SITE_M", "TAKEOFF_PITCH_FIXED_WING_DEG",
+           "Thinning", "gpx", "qgc_plan", "qgc_wpl", "thin_waypoints"]
 
+# MAVLink common.xml, enum MAV_CMD and MAV_FRAME
 MAV_CMD_NAV_WAYPOINT = 16
+MAV_CMD_NAV_RETURN_TO_LAUNCH = 20
+MAV_CMD_NAV_LAND = 21
+MAV_CMD_NAV_TAKEOFF = 22
 MAV_FRAME_GLOBAL = 0             # global WGS 84 lat/lon, altitude above mean sea level
+MAV_FRAME_MISSION = 2            # not a coordinate frame: the item has no position
+PRECISION_LAND_MODE_DISABLED = 0  # NAV_LAND param 2 (PRECISION_LAND_MODE)
+TAKEOFF_PITCH_FIXED_WING_DEG = 15.0  # QGC MavCmdInfoFixedWing.json, NAV_TAKEOFF param 1 default
+RTL_SAME_SITE_M = 1.0            # rtl: farthest a landing may be from home, metres
 QGC_ALTITUDE_MODE_ABSOLUTE = 2   # QGroundControlQmlGlobal::AltitudeModeAbsolute (MAV_FRAME_GLOBAL)
 MAV_AUTOPILOT_PX4 = 12
 MAV_TYPE_FIXED_WING = 1
@@ -210,16 +222,37 @@ def _selected(path, indices) -> tuple[np.ndarray, np.ndarray]:
     return xyz[idx], idx
 
 
-def _home(terrain, xyz: np.ndarray, home) -> tuple[float, float, float]:
-    """Home (lat, lon, alt): metric ``(x, y[, z])`` or the ground below the first point."""
-    if home is None:
-        x, y = float(xyz[0, 0]), float(xyz[0, 1])
-        z = float(terrain.height_at(x, y))
-    else:
-        x, y = float(home[0]), float(home[1])
-        z = float(home[2]) if len(home) > 2 else float(terrain.height_at(x, y))
+def _metric_point(p, what: str) -> tuple[float, float, float | None]:
+    """``(x, y[, z])`` as floats (z None when not given); refuses anything else."""
+    try:
+        v = [float(c) for c in p]
+    except TypeError:
+        raise ValueError(f"{what} must be (x, y) or (x, y, z) in metres") from None
+    if len(v) not in (2, 3) or not all(math.isfinite(c) for c in v):
+        raise ValueError(f"{what} must be (x, y) or (x, y, z) finite metres, got {tuple(p)!r}")
+    return v[0], v[1], (v[2] if len(v) == 3 else None)
+
+
+def _lat_lon(terrain, x: float, y: float, z: float) -> tuple[float, float, float]:
     lon, lat = terrain.to_lonlat([x], [y])
     return (round(float(lat[0]), 7), round(float(lon[0]), 7), round(z, 2))
+
+
+def _on_ground(terrain, p, what: str) -> tuple[float, float, float]:
+    """A ground point ``(x, y[, z])`` as (lat, lon, alt); z defaults to the surface there."""
+    x, y, z = _metric_point(p, what)
+    return _lat_lon(terrain, x, y, float(terrain.height_at(x, y)) if z is None else z)
+
+
+def _home(terrain, xyz: np.ndarray, home, below=None) -> tuple[float, float, float]:
+    """Home (lat, lon, alt): metric ``(x, y[, z])``, else the ground below ``below`` (the
+    take-off point) or below the first waypoint."""
+    if home is not None:
+        return _on_ground(terrain, home, "home")
+    if below is None:
+        below = xyz[0]
+    x, y = float(below[0]), float(below[1])
+    return _lat_lon(terrain, x, y, float(terrain.height_at(x, y)))
 
 
 def _lat_lon_alt(terrain, xyz: np.ndarray) -> list[tuple[float, float, float]]:
@@ -237,27 +270,122 @@ def _speed(path, fallback: float | None) -> float:
     return 5.0
 
 
-def qgc_plan(track: Track | Path3D, terrain, *, indices=None, home=None,
+class _Item(NamedTuple):
+    """One mission item, the same for the ``.plan`` and the ``.waypoints`` writer.
+
+    ``params`` are MAVLink params 1..7; ``None`` in params 1..4 is NaN ("use the autopilot's
+    default"), written ``null`` in the ``.plan`` and ``0`` in the ``.waypoints`` (see
+    :func:`qgc_wpl`). ``located``: whether the item carries a position (QGC then also writes
+    ``Altitude``/``AltitudeMode``/``AMSLAltAboveTerrain``).
+    """
+
+    command: int
+    frame: int
+    params: tuple
+    located: bool
+
+
+def _mission_items(terrain, xyz: np.ndarray, *, accept_radius_m: float, home, takeoff,
+                   landing, rtl: bool, takeoff_pitch_deg: float | None,
+                   vehicle_type: int) -> tuple[tuple[float, float, float], list[_Item]]:
+    """Home (lat, lon, alt) and the mission items: [TAKEOFF] WAYPOINT... [LAND | RTL]."""
+    items = []
+    below = None
+    if takeoff is not None:
+        x, y, z = _metric_point(takeoff, "takeoff")
+        if z is None:
+            raise ValueError("takeoff must be (x, y, z): the altitude the climb ends at, metres "
+                             "in the DEM's datum")
+        below = (x, y)
+        if takeoff_pitch_deg is None:
+            takeoff_pitch_deg = (TAKEOFF_PITCH_FIXED_WING_DEG if vehicle_type == MAV_TYPE_FIXED_WING
+                                 else 0.0)
+        lat, lon, alt = _lat_lon(terrain, x, y, z)
+        items.append(_Item(MAV_CMD_NAV_TAKEOFF, MAV_FRAME_GLOBAL,
+                           (float(takeoff_pitch_deg), 0, 0, None, lat, lon, alt), True))
+    home_lla = _home(terrain, xyz, home, below)
+    for lat, lon, alt in _lat_lon_alt(terrain, xyz):
+        items.append(_Item(MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL,
+                           (0, float(accept_radius_m), 0, None, lat, lon, alt), True))
+    if rtl:
+        if home is None and takeoff is None:
+            raise ValueError("rtl returns to the launch site: give home (or takeoff)")
+        if landing is not None:
+            hx, hy, _ = (_metric_point(home, "home") if home is not None
+                         else (below[0], below[1], None))
+            lx, ly, _ = _metric_point(landing, "landing")
+            if math.hypot(lx - hx, ly - hy) > RTL_SAME_SITE_M:
+                raise ValueError(f"rtl lands at the launch site, but landing is "
+                                 f"{math.hypot(lx - hx, ly - hy):.1f} m from home: drop rtl "
+                                 "or the landing")
+        items.append(_Item(MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_FRAME_MISSION,
+                           (0, 0, 0, 0, 0, 0, 0), False))
+    elif landing is not None:
+        lat, lon, alt = _on_ground(terrain, landing, "landing")
+        items.append(_Item(MAV_CMD_NAV_LAND, MAV_FRAME_GLOBAL,
+                           (0, PRECISION_LAND_MODE_DISABLED, 0, None, lat, lon, alt), True))
+    return home_lla, items
+
+
+def qgc_plan(track: Track | Path3D, terrain, *, indices=None, home=None, takeoff=None,
+             landing=None, rtl: bool = False, takeoff_pitch_deg: float | None = None,
              cruise_speed_mps: float | None = None, hover_speed_mps: float | None = None,
              firmware_type: int = MAV_AUTOPILOT_PX4, vehicle_type: int = MAV_TYPE_QUADROTOR,
-             accept_radius_m: float = 0.0, name: str = "") -> dict:
-    """A QGroundControl plan (``.plan`` JSON) flying the track's waypoints.
+             accept_radius_m: float = 0.0, name: str = "", sortie: int | None = None) -> dict:
+    """A QGroundControl plan (``.plan`` JSON) flying the track's waypoints, optionally from a
+    take-off to a landing (or a return to launch).
 
-    Every waypoint is a ``SimpleItem`` with ``command`` 16 (``MAV_CMD_NAV_WAYPOINT``) in
-    ``frame`` 0 (**MAV_FRAME_GLOBAL: absolute altitude above mean sea level**, the DEM's datum;
-    QGC ``AltitudeMode`` 2 = absolute) and ``params`` ``[hold_s, acceptRadius_m, passRadius_m,
-    yaw, lat, lon, alt]`` with yaw ``null`` (keep heading as the autopilot decides).
+    Items, in order, each a ``SimpleItem`` with ``autoContinue`` true and ``doJumpId`` 1, 2, ...
+    (QGC's sequence numbers; 0 is the planned home, which is not an item):
+
+    1. with ``takeoff``: ``command`` 22 ``MAV_CMD_NAV_TAKEOFF``, ``params`` ``[pitch, 0, 0,
+       null, lat, lon, alt]`` at the point the climb ends;
+    2. every waypoint: ``command`` 16 ``MAV_CMD_NAV_WAYPOINT``, ``params`` ``[hold_s,
+       acceptRadius_m, passRadius_m, yaw, lat, lon, alt]`` = ``[0, accept_radius_m, 0, null,
+       ...]``;
+    3. with ``rtl``: ``command`` 20 ``MAV_CMD_NAV_RETURN_TO_LAUNCH``, ``frame`` 2
+       (``MAV_FRAME_MISSION``), ``params`` all 0; else with ``landing``: ``command`` 21
+       ``MAV_CMD_NAV_LAND``, ``params`` ``[abort_alt, land_mode, 0, null, lat, lon, alt]`` =
+       ``[0, 0, 0, null, ...]`` with ``alt`` the ground level at the landing site.
+
+    Every located item is in ``frame`` 0 (**MAV_FRAME_GLOBAL: absolute altitude above mean sea
+    level**, the DEM's datum; QGC ``AltitudeMode`` 2 = absolute) with ``Altitude`` = param 7 and
+    ``AMSLAltAboveTerrain`` null, as the waypoints have always been. A ``null`` yaw is NaN: the
+    autopilot keeps its own heading mode. Without ``takeoff``, ``landing`` and ``rtl`` the plan
+    is the waypoints only, as before (the operator adds take-off and landing in the ground
+    station).
 
     Parameters
     ----------
     track : Track or Path3D
         The UAV's path; ``xyz`` (n, 3) metres in the planning CRS.
     terrain : Terrain
-        For lon/lat conversion, ground height at home, and the datum name.
+        For lon/lat conversion, ground heights, and the datum name.
     indices : array_like of int, optional
-        Vertices to fly (from :func:`thin_waypoints`); default all.
+        Vertices to fly (from :func:`thin_waypoints`), e.g. the airborne part of one sortie
+        (transit, survey, return); default all.
     home : (x, y) or (x, y, z), metres, optional
-        Planned home position in the planning CRS; default the ground below the first waypoint.
+        The launch site, written as ``plannedHomePosition`` ``[lat, lon, alt]`` (alt AMSL,
+        default the ground there). Default: the ground below ``takeoff``, else below the first
+        waypoint. ``home`` alone adds no item.
+    takeoff : (x, y, z), metres, optional
+        Where the take-off climb ends, z in the DEM's datum: straight above the launch site for a
+        multirotor, the climb-out point for a fixed wing (PX4 flies towards it; ArduPilot uses the
+        altitude only). Adds the ``NAV_TAKEOFF`` item first.
+    landing : (x, y) or (x, y, z), metres, optional
+        The landing site; z defaults to the ground there ("ground level in current frame",
+        MAVLink). Adds ``NAV_LAND`` last.
+    rtl : bool, default False
+        End with ``NAV_RETURN_TO_LAUNCH`` instead of ``NAV_LAND``: the vehicle lands where it was
+        armed. Needs ``home`` (or ``takeoff``); a ``landing`` given with it must be within
+        :data:`RTL_SAME_SITE_M` of home, else ``ValueError``. Put the planned return leg in
+        ``indices``: RTL itself flies straight home at the autopilot's return altitude (ArduPilot
+        ``RTL_ALT``, PX4 ``RTL_RETURN_ALT``, relative to home, not to the terrain), and a fixed-wing
+        ArduPlane loiters over home instead of landing unless it is set up to autoland.
+    takeoff_pitch_deg : float, optional
+        Param 1 of ``NAV_TAKEOFF``, the minimum climb pitch (used by ArduPlane and older PX4
+        fixed-wing; multirotors ignore it). Default 15° for ``vehicle_type`` 1 (fixed wing,
+        QGC's default), else 0.
     cruise_speed_mps, hover_speed_mps : float, optional
         Default: the track's largest ``speed_mps`` (5 m/s for a Path3D).
     firmware_type : int, default 12 (MAV_AUTOPILOT_PX4; 3 = ArduPilot)
@@ -265,31 +393,66 @@ def qgc_plan(track: Track | Path3D, terrain, *, indices=None, home=None,
     accept_radius_m : float, default 0 (autopilot default)
     name : str
         Mission name, kept in the ``fm2plan`` foreign member.
+    sortie : int, optional
+        Sortie number, kept in the ``fm2plan`` foreign member when given.
 
     Returns
     -------
     dict
         ``fileType: "Plan"``, ``version: 1``, ``groundStation: "fm2plan"``, ``mission`` (version 2),
         empty ``geoFence`` and ``rallyPoints``, and a ``fm2plan`` member stating the altitude frame
-        in words (QGC ignores unknown keys).
+        in words (QGC ignores unknown keys); its ``source_indices`` are the waypoint items'.
+
+    Raises
+    ------
+    ValueError
+        Bad ``indices``, points that are not (x, y[, z]) metres, ``takeoff`` without z, ``rtl``
+        without a launch site or with a landing elsewhere.
+
+    Notes
+    -----
+    Why frame 0 for take-off and landing too: the waypoints are absolute (heights over the DEM),
+    and one frame for the whole plan keeps ``globalPlanAltitudeMode`` 2 true and lets nothing
+    depend on the home altitude the autopilot measures at arming. QGC itself defaults a take-off
+    item to relative altitude, but loads and flies either. RTL is in ``MAV_FRAME_MISSION`` (2)
+    as QGC writes items without a position: PX4 accepts ``NAV_RETURN_TO_LAUNCH`` only in that
+    frame (MAV_MISSION_UNSUPPORTED in a global one), ArduPilot ignores the frame of items
+    without a location.
+
+    References
+    ----------
+    QGroundControl Dev Guide, "Plan File Format" (docs.qgroundcontrol.com, qgc-dev-guide/
+    file_formats/plan.html). QGroundControl ``src/MissionManager/MissionItem.cc`` (``save``:
+    ``doJumpId`` = sequence number), ``SimpleMissionItem.cc`` (``Altitude``/``AltitudeMode``
+    keys only for items with a coordinate; ``MAV_FRAME_MISSION`` for those without),
+    ``MavCmdInfoCommon.json`` / ``MavCmdInfoFixedWing.json`` (take-off pitch default 15°).
+    MAVLink ``common.xml`` ``MAV_CMD`` 16, 20, 21, 22 (params) and ``MAV_FRAME``. PX4
+    ``mavlink_mission.cpp`` ``parse_mavlink_mission_item``; ArduPilot ``AP_Mission.cpp``
+    ``mavlink_int_to_mission_cmd`` (TAKEOFF: p1 minimum pitch, "only altitude is used"; LAND: p1
+    abort altitude).
     """
     xyz, idx = _selected(track, indices)
     cruise = _speed(track, cruise_speed_mps)
     hover = _speed(track, hover_speed_mps)
+    home_lla, mission_items = _mission_items(
+        terrain, xyz, accept_radius_m=accept_radius_m, home=home, takeoff=takeoff,
+        landing=landing, rtl=rtl, takeoff_pitch_deg=takeoff_pitch_deg, vehicle_type=vehicle_type)
     items = []
-    for k, (lat, lon, alt) in enumerate(_lat_lon_alt(terrain, xyz)):
-        items.append({
-            "AMSLAltAboveTerrain": None,
-            "Altitude": alt,
-            "AltitudeMode": QGC_ALTITUDE_MODE_ABSOLUTE,
-            "autoContinue": True,
-            "command": MAV_CMD_NAV_WAYPOINT,
-            "doJumpId": k + 1,
-            "frame": MAV_FRAME_GLOBAL,
-            "params": [0, float(accept_radius_m), 0, None, lat, lon, alt],
-            "type": "SimpleItem",
-        })
+    for k, it in enumerate(mission_items):
+        d = {}
+        if it.located:
+            d.update({"AMSLAltAboveTerrain": None, "Altitude": it.params[6],
+                      "AltitudeMode": QGC_ALTITUDE_MODE_ABSOLUTE})
+        d.update({"autoContinue": True, "command": it.command, "doJumpId": k + 1,
+                  "frame": it.frame, "params": list(it.params), "type": "SimpleItem"})
+        items.append(d)
     uav = getattr(track, "uav", "leader")
+    meta = {"comment": _FRAME_NOTE, "altitude_frame": "MAV_FRAME_GLOBAL",
+            "altitudeMode": "absolute", "altitude_datum": terrain.vertical_datum,
+            "planning_crs": terrain.grid.crs, "uav": uav, "name": name}
+    if sortie is not None:
+        meta["sortie"] = int(sortie)
+    meta["source_indices"] = [int(i) for i in idx]
     return {
         "fileType": "Plan",
         "geoFence": {"circles": [], "polygons": [], "version": 2},
@@ -300,27 +463,43 @@ def qgc_plan(track: Track | Path3D, terrain, *, indices=None, home=None,
             "globalPlanAltitudeMode": QGC_ALTITUDE_MODE_ABSOLUTE,
             "hoverSpeed": hover,
             "items": items,
-            "plannedHomePosition": list(_home(terrain, xyz, home)),
+            "plannedHomePosition": list(home_lla),
             "vehicleType": int(vehicle_type),
             "version": 2,
         },
         "rallyPoints": {"points": [], "version": 2},
         "version": 1,
-        "fm2plan": {"comment": _FRAME_NOTE, "altitude_frame": "MAV_FRAME_GLOBAL",
-                    "altitudeMode": "absolute", "altitude_datum": terrain.vertical_datum,
-                    "planning_crs": terrain.grid.crs, "uav": uav, "name": name,
-                    "source_indices": [int(i) for i in idx]},
+        "fm2plan": meta,
     }
 
 
-def qgc_wpl(track: Track | Path3D, terrain, *, indices=None, home=None) -> str:
+def _wpl_param(v) -> str:
+    """Params 1..4 of a ``.waypoints`` row: NaN (``None``) as 0, integers without a point."""
+    if v is None:
+        return "0"
+    v = float(v)
+    return str(int(v)) if v.is_integer() else repr(v)
+
+
+def qgc_wpl(track: Track | Path3D, terrain, *, indices=None, home=None, takeoff=None,
+            landing=None, rtl: bool = False, takeoff_pitch_deg: float | None = None,
+            vehicle_type: int = MAV_TYPE_QUADROTOR) -> str:
     """A ``QGC WPL 110`` waypoint file (Mission Planner / ArduPilot), ``\\n`` line ends.
 
     Line 1 is the header ``QGC WPL 110``; then tab-separated rows
-    ``seq current frame command p1 p2 p3 p4 lat lon alt autocontinue``. Row 0 is home
-    (``current`` 1, the ground below the first waypoint unless ``home`` is given); rows 1..m are
-    ``MAV_CMD_NAV_WAYPOINT`` (16) in frame 0 (**MAV_FRAME_GLOBAL, absolute altitude above mean sea
-    level** in the DEM's datum). lat/lon have 7 decimals, altitudes 2.
+    ``seq current frame command p1 p2 p3 p4 lat lon alt autocontinue``. Row 0 is home as
+    Mission Planner writes it (``current`` 1, frame 0, command 16, the launch site; ArduPilot
+    replaces it with the position it arms at). Then the same items as :func:`qgc_plan`, seq 1, 2,
+    ...: with ``takeoff`` a ``MAV_CMD_NAV_TAKEOFF`` (22) row with p1 the pitch, then the
+    ``MAV_CMD_NAV_WAYPOINT`` (16) rows, then ``MAV_CMD_NAV_LAND`` (21) at the landing site or,
+    with ``rtl``, ``MAV_CMD_NAV_RETURN_TO_LAUNCH`` (20) in frame 2 (``MAV_FRAME_MISSION``) with
+    zeros. Located rows are in frame 0 (**MAV_FRAME_GLOBAL, absolute altitude above mean sea
+    level** in the DEM's datum); ``autocontinue`` 1. lat/lon have 7 decimals, altitudes 2.
+
+    A yaw (p4) the ``.plan`` leaves NaN is written 0 here, as Mission Planner writes and parses
+    it (the waypoint rows always had 0): ArduPilot stores only p1 of ``NAV_TAKEOFF`` and uses p4
+    of ``NAV_LAND`` for its sign only (deep-stall landing). A PX4 vehicle would turn to north on
+    a yaw of 0: use the ``.plan`` for PX4.
 
     Parameters
     ----------
@@ -328,19 +507,29 @@ def qgc_wpl(track: Track | Path3D, terrain, *, indices=None, home=None) -> str:
     terrain : Terrain
     indices : array_like of int, optional
         Vertices to fly (from :func:`thin_waypoints`); default all.
-    home : (x, y) or (x, y, z), metres, optional
-        Home in the planning CRS.
+    home, takeoff, landing, rtl, takeoff_pitch_deg, vehicle_type
+        As in :func:`qgc_plan` (``vehicle_type`` only picks the default take-off pitch).
+
+    References
+    ----------
+    MAVLink "File Formats", Mission Plain-Text File Format (mavlink.io/en/file_formats/);
+    pymavlink ``mavwp.MissionItemProtocol._read_waypoints_v110`` (the reader the tests use).
     """
     xyz, _ = _selected(track, indices)
+    home_lla, items = _mission_items(
+        terrain, xyz, accept_radius_m=0.0, home=home, takeoff=takeoff, landing=landing, rtl=rtl,
+        takeoff_pitch_deg=takeoff_pitch_deg, vehicle_type=vehicle_type)
     rows = ["QGC WPL 110"]
 
-    def row(seq, current, lat, lon, alt):
-        return "\t".join([str(seq), str(current), str(MAV_FRAME_GLOBAL), str(MAV_CMD_NAV_WAYPOINT),
-                          "0", "0", "0", "0", f"{lat:.7f}", f"{lon:.7f}", f"{alt:.2f}", "1"])
+    def row(seq, current, frame, command, params):
+        lat, lon, alt = params[4:]
+        return "\t".join([str(seq), str(current), str(frame), str(command),
+                          *(_wpl_param(p) for p in params[:4]),
+                          f"{lat:.7f}", f"{lon:.7f}", f"{alt:.2f}", "1"])
 
-    rows.append(row(0, 1, *_home(terrain, xyz, home)))
-    for k, (lat, lon, alt) in enumerate(_lat_lon_alt(terrain, xyz)):
-        rows.append(row(k + 1, 0, lat, lon, alt))
+    rows.append(row(0, 1, MAV_FRAME_GLOBAL, MAV_CMD_NAV_WAYPOINT, (0, 0, 0, 0, *home_lla)))
+    for k, it in enumerate(items):
+        rows.append(row(k + 1, 0, it.frame, it.command, it.params))
     return "\n".join(rows) + "\n"
 
 
@@ -362,8 +551,30 @@ def _epoch(epoch: Any) -> _dt.datetime | None:
     return epoch
 
 
-def gpx(tracks: Sequence[Track | Path3D], terrain, *, name: str, epoch=None) -> str:
-    """GPX 1.1 with one ``<trk>`` per UAV (CalTopo, IGT4SAR, QGIS).
+def _sortie_runs(labels, n: int, uav: str) -> list[tuple[int, int, int]]:
+    """``(k, start, stop)`` of each sortie k >= 1 in sample order; each must be one run."""
+    lab = np.asarray(labels)
+    if lab.shape != (n,):
+        raise ValueError(f"sorties of {uav}: {lab.shape} labels for {n} samples")
+    if not np.issubdtype(lab.dtype, np.integer):
+        if not np.all(np.isfinite(lab)) or not np.all(lab == np.round(lab)):
+            raise ValueError(f"sorties of {uav}: labels must be integers")
+        lab = lab.astype(np.int64)
+    runs = []
+    edges = np.flatnonzero(np.diff(lab)) + 1
+    for a, b in zip(np.r_[0, edges], np.r_[edges, n]):
+        k = int(lab[a])
+        if k < 1:
+            continue
+        if any(r[0] == k for r in runs):
+            raise ValueError(f"sorties of {uav}: sortie {k} is not one contiguous run of samples")
+        runs.append((k, int(a), int(b)))
+    return runs
+
+
+def gpx(tracks: Sequence[Track | Path3D], terrain, *, name: str, epoch=None,
+        sorties: Sequence[Any] | None = None) -> str:
+    """GPX 1.1 with one ``<trk>`` per UAV, or per UAV and sortie (CalTopo, IGT4SAR, QGIS).
 
     Parameters
     ----------
@@ -377,12 +588,26 @@ def gpx(tracks: Sequence[Track | Path3D], terrain, *, name: str, epoch=None) -> 
     epoch : datetime or ISO 8601 str, optional
         Launch time. Only if given, each point of a Track gets ``<time>`` = epoch + ``t`` (UTC,
         milliseconds). Never the wall clock, so the file is reproducible.
+    sorties : sequence of array_like of int, optional
+        One per track: shape (n,), the sortie number of each sample (the CSV's ``sortie``
+        column); samples numbered 0 or less are left out (e.g. ground time between sorties).
+        Each sortie k must be one contiguous run of samples and becomes its own ``<trk>`` named
+        ``<uav> sortie <k>``, in sample order. Default: one ``<trk>`` per track, as before.
 
     Returns
     -------
     str, UTF-8 XML with a declaration, ``\\n`` line ends.
+
+    Raises
+    ------
+    ValueError
+        A bad ``epoch``; ``sorties`` not one label array of the track's length per track, or a
+        sortie split in two runs.
     """
     ep = _epoch(epoch)
+    tracks = list(tracks)
+    if sorties is not None and len(sorties) != len(tracks):
+        raise ValueError(f"sorties: {len(sorties)} label arrays for {len(tracks)} tracks")
     root = ET.Element("gpx", {"version": "1.1", "creator": "fm2plan",
                               "xmlns": "http://www.topografix.com/GPX/1/1"})
     meta = ET.SubElement(root, "metadata")
@@ -391,16 +616,23 @@ def gpx(tracks: Sequence[Track | Path3D], terrain, *, name: str, epoch=None) -> 
                                         f"({terrain.vertical_datum}), metres")
     for k, tr in enumerate(tracks):
         uav = getattr(tr, "uav", "leader" if k == 0 else f"path-{k}")
-        trk = ET.SubElement(root, "trk")
-        ET.SubElement(trk, "name").text = uav
-        seg = ET.SubElement(trk, "trkseg")
         xyz = np.asarray(tr.xyz, dtype=np.float64)
         t = getattr(tr, "t", None)
-        for j, (lat, lon, alt) in enumerate(_lat_lon_alt(terrain, xyz)):
-            pt = ET.SubElement(seg, "trkpt", {"lat": f"{lat:.7f}", "lon": f"{lon:.7f}"})
-            ET.SubElement(pt, "ele").text = f"{alt:.2f}"
-            if ep is not None and t is not None:
-                ET.SubElement(pt, "time").text = _iso(ep, t[j])
+        if sorties is None:
+            runs = [(None, 0, len(xyz))]
+        else:
+            runs = _sortie_runs(sorties[k], len(xyz), uav)
+        lla = _lat_lon_alt(terrain, xyz)
+        for s, a, b in runs:
+            trk = ET.SubElement(root, "trk")
+            ET.SubElement(trk, "name").text = uav if s is None else f"{uav} sortie {s}"
+            seg = ET.SubElement(trk, "trkseg")
+            for j in range(a, b):
+                lat, lon, alt = lla[j]
+                pt = ET.SubElement(seg, "trkpt", {"lat": f"{lat:.7f}", "lon": f"{lon:.7f}"})
+                ET.SubElement(pt, "ele").text = f"{alt:.2f}"
+                if ep is not None and t is not None:
+                    ET.SubElement(pt, "time").text = _iso(ep, t[j])
     ET.indent(root, space="  ")
     body = ET.tostring(root, encoding="unicode")
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + body + "\n"
