@@ -29,9 +29,28 @@ MAX_ENDURANCE_S = 1.0e6
 FORMATS = ("geojson", "csv", "plan", "waypoints", "gpx", "png")
 
 
+class DemFiles(tuple):
+    """``terrain.dem``: the DEM file, or its tiles in order -- a tuple of :class:`~pathlib.Path`.
+
+    A tuple like any other (``dem[0]``, ``len(dem)``, ``== (path,)``) that prints as the file,
+    or as ``"4 DEM tiles: a.tif, b.tif, c.tif and 1 more in /data/dem"``.
+    """
+
+    __slots__ = ()
+
+    def __str__(self) -> str:
+        if len(self) == 1:
+            return str(self[0])
+        names = ", ".join(p.name for p in self[:3])
+        if len(self) > 3:
+            names += f" and {len(self) - 3} more"
+        folder = f" in {self[0].parent}" if len({p.parent for p in self}) == 1 else ""
+        return f"{len(self)} DEM tiles: {names}{folder}"
+
+
 @dataclass(frozen=True)
 class TerrainConfig:
-    dem: Path | None = None       # GeoTIFF, any CRS
+    dem: tuple[Path, ...] | None = None   # one DEM (GeoTIFF, VRT; any CRS) or its tiles: DemFiles
     flat: float | None = None     # altitude of a flat surface (sea: 0.0), metres
     cell_m: float = 15.0          # planning cell in x and y, metres
     cell_z_m: float = 15.0        # vertical cell of the smoothing grid, metres
@@ -301,6 +320,45 @@ def _file(base: Path, v: Any, where: str) -> Path:
     return p
 
 
+_GLOB = re.compile(r"[*?\[]")
+
+
+def _dem_files(base: Path, v: Any, where: str) -> DemFiles:
+    """``terrain.dem``: a file, a list of files, or a glob pattern (``*``, ``?``, ``[``).
+
+    Each string holding a glob character is a pattern, resolved against ``base`` (the YAML
+    folder) and expanded to the files it matches, sorted (``**`` matches sub-folders); any
+    other string is one file that must exist. A list is taken in order (each item a file or a
+    pattern), a file named twice is kept once. Errors name ``terrain.dem`` or
+    ``terrain.dem[i]``.
+    """
+    if isinstance(v, list):
+        if not v:
+            raise MissionError("must be a file path, a list of them or a glob pattern", where)
+        items = [(f"{where}[{i}]", x) for i, x in enumerate(v)]
+    else:
+        items = [(where, v)]
+    out: list[Path] = []
+    for w, x in items:
+        if isinstance(x, str) and _GLOB.search(x):
+            out += _glob_files(base, x, w)
+        else:
+            out.append(_file(base, x, w))
+    return DemFiles(dict.fromkeys(out))
+
+
+def _glob_files(base: Path, pattern: str, where: str) -> list[Path]:
+    import glob
+
+    p = Path(pattern).expanduser()
+    full = str(p) if p.is_absolute() else str(Path(glob.escape(str(base))) / p)
+    found = sorted({Path(_normpath(Path(m))) for m in glob.glob(full, recursive=True)
+                    if Path(m).is_file()}, key=str)
+    if not found:
+        raise MissionError(f"no file matches {pattern!r} (in {base})", where)
+    return found
+
+
 def _normpath(p: Path) -> str:
     import os
 
@@ -327,7 +385,7 @@ def _exactly_one(sec: _Section, keys: tuple[str, ...]) -> str:
 
 def _terrain(sec: _Section, base: Path) -> TerrainConfig:
     kind = _exactly_one(sec, ("dem", "flat"))
-    dem = _file(base, sec.raw("dem"), sec.path("dem")) if kind == "dem" else None
+    dem = _dem_files(base, sec.raw("dem"), sec.path("dem")) if kind == "dem" else None
     flat = sec.number("flat") if kind == "flat" else None
     cell = sec.number("cell_m", 15.0, gt=0)
     cell_z = sec.number("cell_z_m", cell, gt=0)

@@ -76,6 +76,7 @@ class Result:
 
 def load_inputs(mission: Mission) -> Inputs:
     """Read the DEM (or make the flat surface) and the probability input onto the planning grid."""
+    from . import probability as P
     from . import terrain as T
 
     p = mission.probability
@@ -86,13 +87,13 @@ def load_inputs(mission: Mission) -> Inputs:
     # the planning grid covers the probability input plus terrain.margin_m: a flat surface is
     # made that size, a DEM is read only in that window (a large DEM around a small search
     # area costs what the area costs, and its far-away nodata holes do not matter)
-    extent = T.probability_extent_lonlat(p)
+    extent = P.probability_extent_lonlat(p)
     terrain = T.load_terrain(mission.terrain, extent_lonlat=extent)
     prob = samples = weights = None
     if p.raster is not None:
-        prob = T.read_probability_raster(p.raster, terrain.grid)
+        prob = P.read_probability_raster(p.raster, terrain.grid)
     elif p.samples is not None:
-        samples, weights = T.read_samples(p.samples, p.samples_crs, terrain, return_weights=True)
+        samples, weights = P.read_samples(p.samples, p.samples_crs, terrain, return_weights=True)
     return Inputs(terrain=terrain, prob=prob, samples=samples, weights=weights)
 
 

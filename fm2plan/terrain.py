@@ -1,9 +1,14 @@
-"""Terrain: the only module that opens rasters (rasterio).
+"""Terrain: the DEM on the planning grid; the only module that opens rasters (rasterio).
 
-A DEM in any CRS is reprojected once onto the metric planning grid (see :mod:`fm2plan.model` for
-the ``[ix, iy]`` array convention), its heights converted to metres and raised to the sea surface.
+A DEM in any CRS -- one file, a VRT, or a list of tiles mosaicked around the mission area -- is
+reprojected once onto the metric planning grid (see :mod:`fm2plan.model` for the ``[ix, iy]``
+array convention), its heights converted to metres and raised to the sea surface.
 :class:`Terrain` gives heights of that surface at metric points by bilinear interpolation and
 converts metric x/y to lon/lat and back.
+
+Every raster the mission names is opened here (``_open`` / ``_read_band``); the other input
+modules (:mod:`fm2plan.probability`) read through these helpers and the CRS, window and warp
+helpers below, so a reader finds every ``rasterio.open`` in this file.
 """
 
 from __future__ import annotations
@@ -35,7 +40,7 @@ class Terrain:
     vertical_datum : str
         What the altitudes are relative to (``"EGM96 geoid (DEM's datum)"``, ``"mean sea level"``).
     source : Path or None
-        The DEM file, or None for a flat surface.
+        The DEM file (with tiles: the first tile read), or None for a flat surface.
     sea_level_m : float or None
         Sea level the surface was raised to, metres in the DEM's vertical datum; None: the DEM
         itself (inland depressions below sea level are kept).
@@ -49,6 +54,9 @@ class Terrain:
         cell's square, when the planning grid resamples the DEM (another CRS or cell size): the
         lowest and highest source pixel within one pixel of the cell's footprint. None: the
         planning surface is the DEM's own (an aligned copy, a flat surface, an array).
+    tiles : tuple of Path
+        The DEM files read, in mission order: the one file, or the tiles that intersect the
+        mission area (the others are not read); empty for a flat surface or an array.
     """
 
     grid: Grid
@@ -60,6 +68,7 @@ class Terrain:
     vertical_unit: str = "metre"
     height_lo: np.ndarray | None = None
     height_hi: np.ndarray | None = None
+    tiles: tuple[Path, ...] = ()
 
     @property
     def crs(self) -> str:
@@ -172,7 +181,7 @@ def sea_surface(height: np.ndarray, sea_level_m: float | None) -> tuple[np.ndarr
 
 
 # ---------------------------------------------------------------------------------------------
-# reading DEMs and probability rasters
+# reading DEMs (and, through _open / _read_band, every raster)
 #
 # rasterio is imported inside the functions: this module is importable without it being loaded
 # (the ``fm2plan --help`` path stays fast).
@@ -246,94 +255,98 @@ def load_terrain(cfg, *, extent_lonlat=None) -> Terrain:
     Parameters
     ----------
     cfg : fm2plan.mission.TerrainConfig
-        ``dem`` (a GeoTIFF in any CRS) or ``flat`` (a constant altitude, metres), ``cell_m``,
+        ``dem`` (one raster in any CRS -- a GeoTIFF, a VRT -- or a sequence of DEM tiles; a
+        single path is accepted too) or ``flat`` (a constant altitude, metres), ``cell_m``,
         ``crs`` (planning CRS override) and ``margin_m``.
     extent_lonlat : tuple of 4 float, optional
         ``(lon_min, lat_min, lon_max, lat_max)`` of the mission area, degrees (see
-        :func:`probability_extent_lonlat`). Required for a flat surface. With a DEM only the
-        window covering this extent plus ``cfg.margin_m`` is read, the planning grid is clipped
-        to it (never beyond the DEM), and only holes inside that area are errors.
+        :func:`fm2plan.probability.probability_extent_lonlat`). Required for a flat surface.
+        With a DEM only the window covering this extent plus ``cfg.margin_m`` is read (tiles
+        outside it are not read at all), the planning grid is clipped to it (never beyond the
+        DEM), and only holes inside that area are errors.
 
     Returns
     -------
     Terrain
         ``height`` is the surface, (nx, ny) float64, metres, indexed ``[ix, iy]`` (x east,
         y north), cell ``(ix, iy)`` centred at ``(x0 + ix*cell, y0 + iy*cell)``;
-        ``sea_level_m``, ``sea_cells`` and ``vertical_unit`` say how it was made.
+        ``sea_level_m``, ``sea_cells``, ``vertical_unit`` and ``tiles`` say how it was made.
 
     Raises
     ------
     InputError
-        The DEM is missing or unreadable, has no CRS, its heights are in an unknown unit, it
-        does not overlap the mission area, or the area touches a nodata hole larger than
-        :data:`MAX_HOLE_CELLS` cells.
+        A DEM file is missing or unreadable, has no CRS, its heights are in an unknown unit,
+        the DEM does not overlap the mission area, or the area touches a nodata hole (or a gap
+        between tiles) larger than :data:`MAX_HOLE_CELLS` cells.
 
     Notes
     -----
-    1. Planning CRS: ``cfg.crs`` if given; else the DEM's own CRS if it is projected in metres;
-       else the UTM zone of the DEM's centre (:func:`utm_crs_for`).
-    2. Grid: the largest axis-aligned rectangle of whole cells inside the DEM footprint (the
+    1. Planning CRS: ``cfg.crs`` if given; else the DEM's own CRS if it is projected in metres
+       (with tiles: the first tile's); else the UTM zone of the DEM's centre (with tiles: the
+       centre of all of them) (:func:`utm_crs_for`).
+    2. Tiles (:func:`_mosaic`): every tile's header is read for its footprint; the tiles whose
+       window of the mission area (plus margin, padded by 3 pixels) is empty are not read.
+       The others are mosaicked, only over that window, onto the pixel lattice of the first
+       of them (its CRS and origin) at the finest of their resolutions: a tile on that
+       lattice (same CRS, pixel size and whole-pixel offset: SRTM or Copernicus tiles, a DEM
+       cut into pieces) is copied, any other is reprojected onto it with bilinear resampling,
+       its nodata holes kept as holes. Where tiles overlap the first valid value wins (a
+       reprojected tile's outer half pixel, where bilinear support is one-sided, only fills
+       what no tile covers). Each tile's heights are converted to metres first (6.). The
+       mosaic then stands for one DEM in the steps below, so tiles cut from one file give the
+       file's surface exactly, across the seams too.
+    3. Grid: the largest axis-aligned rectangle of whole cells inside the DEM footprint (the
        region between its outermost pixel centres, densified and transformed to the planning
        CRS). A projected DEM read in its own CRS keeps its own pixel edges as grid origin, so a
        DEM whose pixel size equals ``cell_m`` is copied without resampling.
-    3. The DEM is reprojected once with bilinear resampling (``rasterio.warp.reproject``).
+    4. The DEM is reprojected once with bilinear resampling (``rasterio.warp.reproject``).
        Nodata and NaN pixels are holes; a grid cell whose bilinear support touches one is a
        hole too (found by warping the validity mask the same way).
-    4. Holes on the grid are labelled as 8-connected regions. A region larger than
+    5. Holes on the grid are labelled as 8-connected regions. A region larger than
        :data:`MAX_HOLE_CELLS` cells inside the mission area (the whole grid when no extent is
        given) raises InputError. The others are filled by harmonic interpolation: the discrete
        Laplace equation (each hole cell = mean of its 4-neighbours) solved with the valid cells
-       as boundary values, which reproduces planes exactly and is smooth elsewhere.
-    5. Rows of a north-up raster run south; the result is flipped to ``[ix, iy]``.
-    6. Vertical unit (:func:`dem_vertical_unit`): the band's unit type, else the unit of the
-       vertical part of a compound CRS, else metres. Feet (0.3048 m) and US survey feet
+       as boundary values, which reproduces planes exactly and is smooth elsewhere. Parts of
+       the mosaic that no tile covers are holes like any other.
+    6. Rows of a north-up raster run south; the result is flipped to ``[ix, iy]``.
+    7. Vertical unit (:func:`dem_vertical_unit`), per file: the band's unit type, else the unit
+       of the vertical part of a compound CRS, else metres. Feet (0.3048 m) and US survey feet
        (1200/3937 m) (also dm, cm, mm) are converted to metres when the band is read; a
        vertical CRS unit of another name is converted by the factor its WKT gives; any other
        band unit raises InputError.
-    7. Surface: after hole filling, heights below ``cfg.sea_level_m`` (metres, in the DEM's
+    8. Surface: after hole filling, heights below ``cfg.sea_level_m`` (metres, in the DEM's
        vertical datum; default 0) are raised to it, so that a coastal DEM holding bathymetry
        gives the sea surface, not the seabed (:func:`sea_surface`). ``sea_level_m: None`` keeps
        the DEM as it is (inland depressions below sea level, e.g. the Dead Sea). Over
        ellipsoidal heights the sea is at the local geoid height, not at 0: set it. A flat
        surface below the sea level is raised the same way.
+    9. Bounds (:attr:`Terrain.height_lo` / ``height_hi``), when the grid resamples the DEM or
+       a tile was reprojected: from each file's own pixels (a reprojected tile's pixels are
+       bounded before they are resampled), so they bound every tile's own bilinear surface.
     """
     if cfg.flat is not None:
         return _flat_terrain(cfg, extent_lonlat)
-    if cfg.dem is None:
+    paths = _dem_paths(cfg.dem)
+    if not paths:
         raise InputError("terrain needs a DEM file or a flat altitude", "terrain")
-    path = Path(cfg.dem)
     cell = float(cfg.cell_m)
-    plan = {}
-
-    def window_for(transform, shape, crs):
-        # the planning CRS comes from the whole DEM; with a mission area only its window is read
-        plan["crs"] = _planning_crs(cfg.crs, crs, transform, shape, path)
-        if extent_lonlat is None:
-            return None
-        plan["area"] = _extent_in(extent_lonlat, plan["crs"], float(cfg.margin_m))
-        return _window(plan["area"], plan["crs"], transform, shape, crs, path)
-
-    arr, transform, src_crs, band_unit = _read_band(path, what="DEM", window_for=window_for)
-    unit, factor, found = _vertical_unit(band_unit, src_crs, path)
-    if factor != 1.0:
-        log.info("%s: heights in %s (%s), converted to metres", path.name, unit, found)
-        arr = arr * factor
-    dst_crs = plan["crs"]
-    arr = np.where(np.isfinite(arr), arr, np.nan)
+    dem = _read_dem(paths, cfg, extent_lonlat)
+    arr, transform, src_crs, dst_crs, where = (dem.arr, dem.transform, dem.crs, dem.plan_crs,
+                                                dem.where)
     if np.isnan(arr).all():
         raise InputError("DEM holds only nodata" + (" in the mission area" if extent_lonlat
-                                                    else ""), str(path))
+                                                    else ""), where)
     same = _same_crs(src_crs, dst_crs) and transform.b == 0 and transform.d == 0
     if same:
         # pixel edges of the DEM itself: an aligned copy when its pixel size is cell_m
         xmin, ymin, xmax, ymax = _edges(transform, arr.shape)
     else:
         xmin, ymin, xmax, ymax = _inner_bounds(transform, arr.shape, src_crs, dst_crs)
-    area = plan.get("area")
+    area = dem.area
     if area is not None:
         cxmin, cymin, cxmax, cymax = area
         if cxmin >= xmax or cxmax <= xmin or cymin >= ymax or cymax <= ymin:
-            raise InputError("the mission area does not overlap the DEM", str(path))
+            raise InputError("the mission area does not overlap the DEM", where)
         if same:   # clip on whole DEM pixels so the grid stays aligned with them
             px = abs(transform.a)
             xmin = xmin + max(0.0, math.floor((cxmin - xmin) / px)) * px
@@ -347,8 +360,8 @@ def load_terrain(cfg, *, extent_lonlat=None) -> Terrain:
     ny = int(math.floor((ymax - ymin) / cell + 1e-6))
     if nx < 2 or ny < 2:
         raise InputError(f"DEM covers fewer than 2x2 cells of {cell:g} m on the planning grid",
-                         str(path))
-    _check_grid_size(nx, ny, cell, str(path))
+                         where)
+    _check_grid_size(nx, ny, cell, where)
     if not same:   # centre the whole cells in the available rectangle
         xmin += 0.5 * ((xmax - xmin) - nx * cell)
         ymin += 0.5 * ((ymax - ymin) - ny * cell)
@@ -361,58 +374,72 @@ def load_terrain(cfg, *, extent_lonlat=None) -> Terrain:
         support = _warp_to_grid((~bad).astype(np.float64), transform, src_crs, grid,
                                 resampling="bilinear", fill=0.0)
         height[support < 0.999] = np.nan
-    height = _fill_holes(height, grid, area, path)
-    log.info("terrain %s: %dx%d cells of %g m in %s, heights %.0f..%.0f m", path.name, nx, ny,
+    height = _fill_holes(height, grid, area, where, dem.name, tiled=len(dem.tiles) > 1)
+    log.info("terrain %s: %dx%d cells of %g m in %s, heights %.0f..%.0f m", dem.name, nx, ny,
              cell, dst_crs, float(height.min()), float(height.max()))
     lo = hi = None
-    if not (same and math.isclose(abs(transform.a), cell) and math.isclose(abs(transform.e), cell)):
-        lo, hi = _source_bounds(arr, transform, src_crs, grid, height)
-    height, raised = _surface(height, cfg.sea_level_m, path.name)
+    if dem.resampled or not (same and math.isclose(abs(transform.a), cell)
+                             and math.isclose(abs(transform.e), cell)):
+        lo_src, hi_src = (dem.lo_src, dem.hi_src) if dem.lo_src is not None else _pixel_bounds(arr)
+        lo, hi = _source_bounds(lo_src, hi_src, transform, src_crs, grid, height)
+    height, raised = _surface(height, cfg.sea_level_m, dem.name)
     if lo is not None:
         lo, _ = sea_surface(lo, cfg.sea_level_m)
         hi, _ = sea_surface(hi, cfg.sea_level_m)
-    return Terrain(grid=grid, height=height, vertical_datum=_vertical_datum(src_crs), source=path,
-                   sea_level_m=_sea(cfg), sea_cells=raised, vertical_unit=unit, height_lo=lo,
-                   height_hi=hi)
+    return Terrain(grid=grid, height=height, vertical_datum=_vertical_datum(src_crs),
+                   source=dem.tiles[0], sea_level_m=_sea(cfg), sea_cells=raised,
+                   vertical_unit=dem.unit, height_lo=lo, height_hi=hi, tiles=dem.tiles)
 
 
-def _source_bounds(arr, transform, src_crs, grid, height) -> tuple[np.ndarray, np.ndarray]:
-    """Lowest and highest DEM pixel within one pixel of each planning cell's footprint.
+def _pixel_bounds(arr) -> tuple[np.ndarray, np.ndarray]:
+    """Lowest and highest pixel within one pixel (3 × 3) of each pixel; NaN where all are nodata.
 
     The DEM's bilinear surface at a point is a mix of the four pixels around it, all within one
-    pixel of the point: a 3 × 3 minimum / maximum filter of the pixels, reprojected with GDAL's
-    ``min`` / ``max`` resampling (every source pixel touching the cell), bounds it over the cell.
-    Nodata pixels are left out (the filled holes' heights are in ``height``)."""
+    pixel of the point, so these bound it over each pixel's square. Nodata pixels are left out.
+    """
     from scipy.ndimage import maximum_filter, minimum_filter
 
     bad = np.isnan(arr)
-    hi_src = maximum_filter(np.where(bad, -np.inf, arr), size=3, mode="nearest")
-    lo_src = minimum_filter(np.where(bad, np.inf, arr), size=3, mode="nearest")
-    hi_src = np.where(np.isfinite(hi_src), hi_src, np.nan)
-    lo_src = np.where(np.isfinite(lo_src), lo_src, np.nan)
+    hi = maximum_filter(np.where(bad, -np.inf, arr), size=3, mode="nearest")
+    lo = minimum_filter(np.where(bad, np.inf, arr), size=3, mode="nearest")
+    return np.where(np.isfinite(lo), lo, np.nan), np.where(np.isfinite(hi), hi, np.nan)
+
+
+def _source_bounds(lo_src, hi_src, transform, src_crs, grid, height):
+    """Lowest and highest DEM pixel within one pixel of each planning cell's footprint.
+
+    ``lo_src`` / ``hi_src`` (:func:`_pixel_bounds`, or a mosaic's own) are reprojected with
+    GDAL's ``min`` / ``max`` resampling (every source pixel touching the cell), which bounds the
+    DEM's bilinear surface over the cell. The filled holes' heights are in ``height``.
+
+    Returns
+    -------
+    lo, hi : ndarray, shape (nx, ny), float64, metres
+    """
     hi = _warp_to_grid(hi_src, transform, src_crs, grid, resampling="max", fill=np.nan)
     lo = _warp_to_grid(lo_src, transform, src_crs, grid, resampling="min", fill=np.nan)
     return np.fmin(lo, height), np.fmax(hi, height)
 
 
-def dem_vertical_unit(path) -> str:
-    """The unit a DEM's heights are stored in, from its header only (no band is read).
+def dem_vertical_unit(dem) -> str:
+    """The unit a DEM's heights are stored in, from the headers only (no band is read).
 
     Parameters
     ----------
-    path : str or Path
-        The DEM (GeoTIFF or any raster GDAL opens).
+    dem : str or Path, or sequence of them
+        The DEM (GeoTIFF or any raster GDAL opens), or its tiles (every header is read).
 
     Returns
     -------
     str
         ``"metre"``, ``"foot"``, ``"US survey foot"``, ``"decimetre"``, ``"centimetre"`` or
-        ``"millimetre"`` (or the name a compound CRS gives a unit with its own factor).
+        ``"millimetre"`` (or the name a compound CRS gives a unit with its own factor); for
+        tiles in several units, those units in order, joined by ``" and "``.
 
     Raises
     ------
     InputError
-        The file is missing or unreadable, or its unit is unknown (file and unit named).
+        A file is missing or unreadable, or its unit is unknown (file and unit named).
 
     Notes
     -----
@@ -420,10 +447,359 @@ def dem_vertical_unit(path) -> str:
     there too) comes first; when it is empty, the vertical part of a compound CRS (its WKT
     ``UNIT``/``LENGTHUNIT``); when there is neither, metres.
     """
-    path = Path(path)
+    paths = _dem_paths(dem)
+    if not paths:
+        raise InputError("terrain needs a DEM file", "terrain.dem")
+    units = []
+    for path in paths:
+        with _open(path, "DEM") as src:
+            band_unit = src.units[0] if src.units else None
+            units.append(_vertical_unit(band_unit, src.crs, path)[0])
+    return " and ".join(dict.fromkeys(units))
+
+
+# ---------------------------------------------------------------------------------------------
+# one DEM file, or tiles mosaicked around the mission area
+
+#: Largest mosaic of DEM tiles (pixels at the finest tile resolution, 0.8 GB of float64).
+MAX_MOSAIC_PIXELS = 100_000_000
+
+
+@dataclass(frozen=True)
+class _Dem:
+    """A DEM read around the mission area: one file's window, or a mosaic of tiles.
+
+    ``arr`` is (rows, cols) float64 in metres with NaN for nodata, georeferenced by
+    ``transform`` / ``crs``; ``lo_src`` / ``hi_src`` (same shape) bound the tiles' own surfaces
+    per pixel when a tile was reprojected (``resampled``), else None (:func:`_pixel_bounds`).
+    """
+
+    arr: np.ndarray
+    transform: object
+    crs: object
+    plan_crs: str
+    area: tuple[float, float, float, float] | None
+    unit: str
+    tiles: tuple[Path, ...]
+    where: str                      # for errors: the file, or the tiles read
+    name: str                       # for logs
+    resampled: bool = False
+    lo_src: np.ndarray | None = None
+    hi_src: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class _Tile:
+    """A DEM tile's header: its footprint, without its pixels."""
+
+    path: Path
+    crs: object
+    transform: object
+    shape: tuple[int, int]
+
+
+def _dem_paths(dem) -> tuple[Path, ...]:
+    """``TerrainConfig.dem`` as a tuple of paths: None, one path, or a sequence of them."""
+    import os
+
+    if dem is None:
+        return ()
+    if isinstance(dem, (str, os.PathLike)):
+        return (Path(dem),)
+    return tuple(Path(p) for p in dem)
+
+
+def _read_dem(paths: tuple[Path, ...], cfg, extent_lonlat) -> _Dem:
+    """Read one DEM's window of the mission area, or mosaic the tiles that intersect it."""
+    margin = float(cfg.margin_m)
+    if len(paths) == 1:
+        path = paths[0]
+        plan = {}
+
+        def window_for(transform, shape, crs):
+            # the planning CRS comes from the whole DEM; with a mission area only its window
+            # is read
+            plan["crs"] = _planning_crs(cfg.crs, crs, transform, shape, path)
+            if extent_lonlat is None:
+                return None
+            plan["area"] = _extent_in(extent_lonlat, plan["crs"], margin)
+            return _window(plan["area"], plan["crs"], transform, shape, crs, path)
+
+        arr, transform, crs, band_unit = _read_band(path, what="DEM", window_for=window_for)
+        arr, unit = _in_metres(arr, band_unit, crs, path)
+        return _Dem(arr=arr, transform=transform, crs=crs, plan_crs=plan["crs"],
+                    area=plan.get("area"), unit=unit, tiles=(path,), where=str(path),
+                    name=path.name)
+
+    tiles = [_tile_header(p) for p in paths]
+    plan_crs = _checked_override(cfg.crs) if cfg.crs else _tiles_planning_crs(tiles)
+    area = None if extent_lonlat is None else _extent_in(extent_lonlat, plan_crs, margin)
+    hits = []
+    for t in tiles:
+        w = None if area is None else _window(area, plan_crs, t.transform, t.shape, t.crs,
+                                              t.path, required=False)
+        if area is None or w is not None:
+            hits.append((t, w))
+    if not hits:
+        raise InputError("the mission area does not overlap any DEM tile", _tiles_label(paths))
+    log.info("DEM: %d of %d tiles intersect the mission area", len(hits), len(tiles))
+    if len(hits) == 1:
+        t, w = hits[0]
+        arr, transform, crs, band_unit = _read_band(t.path, what="DEM",
+                                                    window_for=lambda *_: w)
+        arr, unit = _in_metres(arr, band_unit, crs, t.path)
+        return _Dem(arr=arr, transform=transform, crs=crs, plan_crs=plan_crs, area=area,
+                    unit=unit, tiles=(t.path,), where=str(t.path), name=t.path.name)
+    return _mosaic([t for t, _ in hits], plan_crs, area)
+
+
+def _tile_header(path: Path) -> _Tile:
     with _open(path, "DEM") as src:
-        band_unit = src.units[0] if src.units else None
-        return _vertical_unit(band_unit, src.crs, path)[0]
+        if src.crs is None:
+            raise InputError("DEM has no CRS (georeference it, e.g. gdal_edit.py -a_srs)",
+                             str(path))
+        return _Tile(path=path, crs=src.crs, transform=src.transform,
+                     shape=(src.height, src.width))
+
+
+def _in_metres(arr, band_unit, crs, path: Path) -> tuple[np.ndarray, str]:
+    """A band's heights in metres (non-finite values as NaN) and the unit they were in."""
+    unit, factor, found = _vertical_unit(band_unit, crs, path)
+    if factor != 1.0:
+        log.info("%s: heights in %s (%s), converted to metres", path.name, unit, found)
+        arr = arr * factor
+    return np.where(np.isfinite(arr), arr, np.nan), unit
+
+
+def _tiles_label(paths) -> str:
+    """``"4 DEM tiles: a.tif, b.tif, c.tif and 1 more in /data/dem"`` (for errors)."""
+    names = ", ".join(p.name for p in paths[:3])
+    if len(paths) > 3:
+        names += f" and {len(paths) - 3} more"
+    folder = f" in {paths[0].parent}" if len({p.parent for p in paths}) == 1 else ""
+    return f"{len(paths)} DEM tiles: {names}{folder}"
+
+
+def _tiles_planning_crs(tiles: list[_Tile]) -> str:
+    """As :func:`_planning_crs` for one DEM: the first tile's CRS if metric, else the UTM zone
+    of the centre of every tile's footprint (the whole DEM, not only the tiles read)."""
+    first = tiles[0]
+    if first.crs.is_projected and (first.crs.linear_units or "").lower() in _METRES:
+        return _crs_string(first.crs)
+    boxes = np.array([_footprint_in(t, first.crs) for t in tiles])
+    ok = np.isfinite(boxes).all(axis=1)
+    if not ok.any():
+        raise InputError("DEM tiles cannot be located", _tiles_label([t.path for t in tiles]))
+    b = boxes[ok]
+    cx = 0.5 * (b[:, 0].min() + b[:, 2].max())
+    cy = 0.5 * (b[:, 1].min() + b[:, 3].max())
+    lon, lat = cx, cy
+    if not first.crs.is_geographic:
+        from rasterio.warp import transform as _tx
+
+        (lon,), (lat,) = _tx(first.crs, "EPSG:4326", [cx], [cy])
+    return utm_crs_for(lon, lat)
+
+
+def _footprint_in(t: _Tile, crs) -> tuple[float, float, float, float]:
+    """A tile's pixel-edge bounding box in ``crs`` (exact in its own CRS, else densified)."""
+    if _same_crs(t.crs, crs) and t.transform.b == 0 and t.transform.d == 0:
+        return _edges(t.transform, t.shape)
+    return _outer_bounds(t.transform, t.shape, t.crs, crs)
+
+
+def _resolution_in(t: _Tile, crs) -> tuple[float, float]:
+    """A tile's pixel size (x, y) in the units of ``crs``, at the tile's centre.
+
+    In another CRS: the extents in ``crs`` of one pixel step along the tile's columns and rows
+    (so a 15 m UTM pixel is about 0.00019° of longitude by 0.00014° of latitude at 44° N).
+    """
+    if _same_crs(t.crs, crs) and t.transform.b == 0 and t.transform.d == 0:
+        return abs(t.transform.a), abs(t.transform.e)
+    from rasterio.warp import transform as _tx
+
+    rows, cols = t.shape
+    c, r = 0.5 * cols, 0.5 * rows
+    cs = np.array([c - 0.5, c + 0.5, c, c])
+    rs = np.array([r, r, r - 0.5, r + 0.5])
+    xs, ys = _apply(t.transform, cs, rs)
+    x, y = _tx(t.crs, crs, xs.tolist(), ys.tolist())
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if crs.is_geographic:                       # a pixel across the antimeridian
+        x = np.where(x - x[0] > 180.0, x - 360.0, np.where(x - x[0] < -180.0, x + 360.0, x))
+    res = (max(abs(x[1] - x[0]), abs(x[3] - x[2])), max(abs(y[1] - y[0]), abs(y[3] - y[2])))
+    if not (np.isfinite(res).all() and min(res) > 0):
+        raise InputError(f"DEM tile cannot be located in {_crs_string(crs)}", str(t.path))
+    return res
+
+
+def _mosaic(tiles: list[_Tile], plan_crs: str, area) -> _Dem:
+    """Mosaic DEM tiles over the mission area's window onto the first tile's pixel lattice.
+
+    Parameters
+    ----------
+    tiles : list of _Tile
+        The tiles that intersect the area (at least two), in mission order.
+    plan_crs : str
+        The planning CRS ``area`` is in.
+    area : tuple of 4 float or None
+        ``(xmin, ymin, xmax, ymax)`` in ``plan_crs``, metres; None: all of the tiles.
+
+    Returns
+    -------
+    _Dem
+        The mosaic in metres, NaN where no tile has a valid value.
+
+    Notes
+    -----
+    1. Lattice: the first tile's CRS and pixel origin, at the finest resolution of the tiles
+       (per axis; a tile in another CRS counts with its pixel's extent in the first one's,
+       :func:`_resolution_in`), so no tile is downsampled.
+       A virtual raster on it spans every tile's footprint; the area's window on it is taken
+       exactly as :func:`_window` takes one file's, so tiles cut from one DEM give that DEM's
+       own window, pixel for pixel.
+    2. A tile on the lattice (same CRS, north-up, same pixel size, whole-pixel offset) has its
+       overlap with the window read and copied. Any other tile has its window of the mosaic
+       read and reprojected with bilinear resampling (``rasterio.warp.reproject``); pixels
+       whose bilinear support touches its nodata are nodata (as for one DEM), and the outer
+       half pixel (support only on one side: GDAL extrapolates there) is kept apart as "rim".
+    3. In mission order, each tile fills the mosaic pixels still without a value (the first
+       valid value wins), then the rims fill what is left: a neighbour's real pixels always
+       beat a reprojected tile's extrapolated edge, and abutting tiles leave no gap.
+    4. Bounds: a reprojected tile's own pixels are bounded 3 × 3 (:func:`_pixel_bounds`)
+       before ``min`` / ``max`` resampling onto the lattice, so ``lo_src`` / ``hi_src`` bound
+       its own bilinear surface, not only the resampled one; copied pixels are bounded as
+       those of one DEM.
+    """
+    from rasterio.transform import Affine
+    from rasterio.windows import Window
+
+    ref = tiles[0]
+    ref_crs = ref.crs
+    res = np.array([_resolution_in(t, ref_crs) for t in tiles])
+    rx, ry = float(res[:, 0].min()), float(res[:, 1].min())
+    rt = ref.transform
+    if rt.b == 0 and rt.d == 0 and rt.a > 0 and rt.e < 0:
+        ox, oy = rt.c, rt.f
+    else:
+        ox, _, _, oy = _footprint_in(ref, ref_crs)
+    boxes = np.array([_footprint_in(t, ref_crs) for t in tiles])
+    boxes = boxes[np.isfinite(boxes).all(axis=1)]
+    c0 = math.floor((boxes[:, 0].min() - ox) / rx + 1e-6)
+    c1 = math.ceil((boxes[:, 2].max() - ox) / rx - 1e-6)
+    r0 = math.floor((oy - boxes[:, 3].max()) / ry + 1e-6)
+    r1 = math.ceil((oy - boxes[:, 1].min()) / ry - 1e-6)
+    vt = Affine(rx, 0.0, ox + c0 * rx, 0.0, -ry, oy - r0 * ry)
+    vshape = (r1 - r0, c1 - c0)
+    label = _tiles_label([t.path for t in tiles])
+    if area is None:
+        mt, shape = vt, vshape
+    else:
+        w = _window(area, plan_crs, vt, vshape, ref_crs, label)
+        mt = vt * Affine.translation(w.col_off, w.row_off)
+        shape = (int(w.height), int(w.width))
+    if shape[0] * shape[1] > MAX_MOSAIC_PIXELS:
+        raise InputError(f"the DEM tiles around the mission area make a mosaic of "
+                         f"{shape[1]}x{shape[0]} pixels at the finest tile resolution (more than "
+                         f"{MAX_MOSAIC_PIXELS:,}); resample the finest tiles or lower "
+                         f"terrain.margin_m", label)
+    mosaic = np.full(shape, np.nan)
+    lo_m = hi_m = rim = rim_lo = rim_hi = None
+    read, units = [], []
+    for t in tiles:
+        off = _lattice_offset(t, ref_crs, mt, rx, ry)
+        if off is not None:
+            dr, dc = off
+            a0, a1 = max(0, dr), min(shape[0], dr + t.shape[0])
+            b0, b1 = max(0, dc), min(shape[1], dc + t.shape[1])
+            if a1 <= a0 or b1 <= b0:
+                continue
+            win = Window(b0 - dc, a0 - dr, b1 - b0, a1 - a0)
+            arr, _, crs, band_unit = _read_band(t.path, what="DEM",
+                                                window_for=lambda *_, w=win: w)
+            arr, unit = _in_metres(arr, band_unit, crs, t.path)
+            dst = mosaic[a0:a1, b0:b1]
+            take = np.isnan(dst) & ~np.isnan(arr)
+            dst[take] = arr[take]
+        else:
+            win = _window(_edges(mt, shape), ref_crs, t.transform, t.shape, t.crs, t.path,
+                          required=False)
+            if win is None:
+                continue
+            arr, tt, crs, band_unit = _read_band(t.path, what="DEM",
+                                                 window_for=lambda *_, w=win: w)
+            arr, unit = _in_metres(arr, band_unit, crs, t.path)
+            vals, inner, lo_t, hi_t = _onto_lattice(arr, tt, crs, mt, shape, ref_crs)
+            if lo_m is None:
+                lo_m, hi_m, rim, rim_lo, rim_hi = (np.full(shape, np.nan) for _ in range(5))
+            take = np.isnan(mosaic) & inner
+            mosaic[take], lo_m[take], hi_m[take] = vals[take], lo_t[take], hi_t[take]
+            edge = np.isnan(rim) & ~inner & ~np.isnan(vals)
+            rim[edge], rim_lo[edge], rim_hi[edge] = vals[edge], lo_t[edge], hi_t[edge]
+        read.append(t.path)
+        units.append(unit)
+    if not read:
+        raise InputError("the mission area does not overlap any DEM tile", label)
+    resampled = lo_m is not None
+    lo_src = hi_src = None
+    if resampled:
+        gap = np.isnan(mosaic) & ~np.isnan(rim)
+        mosaic[gap], lo_m[gap], hi_m[gap] = rim[gap], rim_lo[gap], rim_hi[gap]
+        lo_src, hi_src = _pixel_bounds(mosaic)
+        lo_src, hi_src = np.fmin(lo_src, lo_m), np.fmax(hi_src, hi_m)
+    read = tuple(read)
+    log.info("DEM: %d tiles read and mosaicked (%s), %dx%d pixels", len(read),
+             ", ".join(p.name for p in read), shape[1], shape[0])
+    return _Dem(arr=mosaic, transform=mt, crs=ref_crs, plan_crs=plan_crs, area=area,
+                unit=" and ".join(dict.fromkeys(units)), tiles=read,
+                where=_tiles_label(read), name=f"{len(read)} DEM tiles", resampled=resampled,
+                lo_src=lo_src, hi_src=hi_src)
+
+
+def _lattice_offset(t: _Tile, crs, mt, rx: float, ry: float) -> tuple[int, int] | None:
+    """(row, col) of a tile's first pixel on the mosaic lattice, or None if it is off it."""
+    tr = t.transform
+    if tr.b != 0 or tr.d != 0 or not _same_crs(t.crs, crs):
+        return None
+    if not (math.isclose(tr.a, rx, rel_tol=1e-9) and math.isclose(-tr.e, ry, rel_tol=1e-9)):
+        return None
+    dc = (tr.c - mt.c) / rx
+    dr = (mt.f - tr.f) / ry
+    if abs(dc - round(dc)) > 1e-6 or abs(dr - round(dr)) > 1e-6:
+        return None
+    return round(dr), round(dc)
+
+
+def _onto_lattice(arr, transform, crs, dst_transform, shape, dst_crs):
+    """Reproject a tile's window onto the mosaic lattice (bilinear), with its rim and bounds.
+
+    Returns
+    -------
+    vals : ndarray, ``shape``, float64
+        NaN outside the tile and where the bilinear support touches nodata.
+    inner : ndarray, ``shape``, bool
+        Pixels whose bilinear support lies wholly on valid tile pixels (not the rim).
+    lo, hi : ndarray, ``shape``, float64
+        ``min`` / ``max`` resampling of the tile's 3 × 3 pixel bounds.
+    """
+    from rasterio.transform import Affine
+
+    def onto(a, resampling, fill):
+        return _reproject(a, transform, crs, dst_transform, shape, dst_crs,
+                          resampling=resampling, fill=fill)
+
+    bad = np.isnan(arr)
+    vals = onto(arr, "bilinear", np.nan)
+    ok = (~bad).astype(np.float64)
+    if bad.any():
+        vals[~(onto(ok, "bilinear", 0.0) >= 0.999)] = np.nan
+    # a ring of invalid pixels around the window: support on it means the rim
+    ring = np.pad(ok, 1, constant_values=0.0)
+    inner = _reproject(ring, transform * Affine.translation(-1, -1), crs, dst_transform, shape,
+                       dst_crs, resampling="bilinear", fill=0.0) >= 0.999
+    inner &= ~np.isnan(vals)
+    lo_t, hi_t = _pixel_bounds(arr)
+    return vals, inner, onto(lo_t, "min", np.nan), onto(hi_t, "max", np.nan)
 
 
 def _surface(height: np.ndarray, sea_level_m, name: str) -> tuple[np.ndarray, int]:
@@ -478,173 +854,6 @@ def _unit_key(unit: str) -> str:
     return re.sub(r"[\s_\-.()]", "", unit.lower())
 
 
-def read_probability_raster(path, grid) -> np.ndarray:
-    """Read a probability-of-containment raster onto the planning grid.
-
-    Parameters
-    ----------
-    path : str or Path
-        GeoTIFF, any CRS (including 0–360 longitudes), any scale (probabilities, percent,
-        0–255, counts); band 1 is used.
-    grid : Grid
-        The planning grid.
-
-    Returns
-    -------
-    ndarray, shape (nx, ny), float64
-        Probability mass per planning cell, ``[ix, iy]``, non-negative, summing to 1.
-
-    Raises
-    ------
-    InputError
-        Missing or unreadable file, no CRS, a negative value, no overlap with the grid, or no
-        positive mass on it.
-
-    Notes
-    -----
-    1. Nodata and NaN become 0; a negative value (other than nodata) is an error: a probability
-       cannot be negative, and clipping it silently would hide a wrong file or nodata value.
-    2. Values are taken as probability *per source pixel*. For a geographic raster, pixel area
-       shrinks with cos(latitude), so values are divided by cos(latitude) first to get a
-       quantity proportional to density.
-    3. Reprojection onto the grid: ``average`` when the source pixels are less than half a
-       planning cell (downsampling), else ``bilinear``; outside the raster the grid gets 0.
-    4. Normalised to sum 1 on the grid (mass outside the grid is dropped; the dropped share is
-       logged when it is over 1%).
-    """
-    path = Path(path)
-    arr, transform, src_crs, _ = _read_band(path, what="probability raster")
-    valid = arr[~np.isnan(arr)]
-    if valid.size and valid.min() < 0:
-        raise InputError(f"probability raster has negative values (min {float(valid.min()):g})",
-                         str(path))
-    arr = np.where(np.isfinite(arr) & (arr > 0), arr, 0.0)
-    if not (arr > 0).any():
-        raise InputError("probability raster has no positive value", str(path))
-    rows = arr.shape[0]
-    if src_crs.is_geographic:
-        lat = transform.f + transform.e * (np.arange(rows) + 0.5)
-        coslat = np.cos(np.radians(np.clip(lat, -89.9, 89.9)))
-        arr = arr / coslat[:, None]
-    px_m = _pixel_size_m(transform, arr.shape, src_crs)
-    gxmin, gymin, gxmax, gymax = grid.bounds
-    sxmin, symin, sxmax, symax = _outer_bounds(transform, arr.shape, src_crs, grid.crs)
-    if sxmin >= gxmax or sxmax <= gxmin or symin >= gymax or symax <= gymin:
-        raise InputError("probability raster does not overlap the planning grid", str(path))
-    method = "average" if px_m < 0.5 * grid.cell else "bilinear"
-    prob = _warp_to_grid(arr, transform, src_crs, grid, resampling=method, fill=0.0)
-    prob = np.where(np.isfinite(prob) & (prob > 0), prob, 0.0)
-    total = prob.sum()
-    if not total > 0:
-        raise InputError("probability raster has no positive mass on the planning grid", str(path))
-    # share of the raster's own mass that fell outside the grid (in density × area units)
-    src_mass = arr.sum() * px_m * px_m
-    kept = total * grid.cell_area
-    if src_mass > 0 and kept < 0.99 * src_mass:
-        log.warning("%s: about %.0f%% of the probability lies outside the planning grid",
-                    path.name, 100.0 * (1.0 - kept / src_mass))
-    return prob / total
-
-
-def read_samples(path, crs, terrain, *, return_weights: bool = False):
-    """Read probability samples (e.g. drift-model particles) as metric points.
-
-    Parameters
-    ----------
-    path : str or Path
-        CSV with a header row. Columns ``lon,lat`` (degrees; in ``crs`` if it is geographic,
-        else EPSG:4326) or ``x,y`` (in ``crs``), optionally ``weight`` (> 0). Other columns are
-        ignored; blank lines and lines starting with ``#`` are skipped.
-    crs : str
-        CRS of ``x,y`` columns (``probability.samples_crs``).
-    terrain : Terrain
-        Its planning CRS is the target frame.
-    return_weights : bool
-        Also return the weights (ones when there is no ``weight`` column).
-
-    Returns
-    -------
-    xy : ndarray, shape (n, 2), float64
-        Points in the planning CRS, metres.
-    weights : ndarray, shape (n,), float64
-        Only with ``return_weights``.
-
-    Raises
-    ------
-    InputError
-        Missing/unreadable file, no usable header, or a bad row (file and line are named).
-    """
-    a, b, w, kind = _read_sample_table(Path(path))
-    src = _samples_crs(kind, crs)
-    from rasterio.warp import transform as _tx
-
-    if kind == "lonlat":
-        a = np.where(a > 180.0, a - 360.0, a)
-    x, y = _tx(src, terrain.grid.crs, a.tolist(), b.tolist())
-    xy = np.column_stack([np.asarray(x, float), np.asarray(y, float)])
-    if not np.isfinite(xy).all():
-        raise InputError(f"samples cannot be transformed to {terrain.grid.crs}", str(path))
-    outside = int((~terrain.grid.contains(xy[:, 0], xy[:, 1])).sum())
-    if outside:
-        log.warning("%s: %d of %d samples lie outside the planning grid", Path(path).name,
-                    outside, len(xy))
-    return (xy, w) if return_weights else xy
-
-
-def probability_extent_lonlat(prob_cfg) -> tuple[float, float, float, float]:
-    """Lon/lat box of a probability input (sizes a flat-surface grid).
-
-    Parameters
-    ----------
-    prob_cfg : fm2plan.mission.ProbabilityConfig
-
-    Returns
-    -------
-    (lon_min, lat_min, lon_max, lat_max) : tuple of float, degrees
-        Raster: its bounds (densified edges). Samples: their bounding box. Gaussians: the bounding
-        boxes of each component's 4-sigma ellipse (metres turned to degrees at the mean:
-        1° latitude = 111 320 m, 1° longitude = 111 320·cos(lat) m). Longitudes are −180..180 unless the input's lie
-        beyond 180 (0–360 inputs keep their convention).
-    """
-    from rasterio.warp import transform as _tx
-
-    if prob_cfg.raster is not None:
-        path = Path(prob_cfg.raster)
-        with _open(path, "probability raster") as src:
-            if src.crs is None:
-                raise InputError("probability raster has no CRS", str(path))
-            lon, lat = _edge_points(src.transform, (src.height, src.width), src.crs,
-                                    "EPSG:4326", centres=False)
-            if src.crs.is_geographic and src.bounds.right > 180.0:
-                lon = np.where(lon < 0.0, lon + 360.0, lon)
-        return _box(lon, lat)
-    if prob_cfg.samples is not None:
-        a, b, _, kind = _read_sample_table(Path(prob_cfg.samples))
-        src = _samples_crs(kind, prob_cfg.samples_crs)
-        if kind == "lonlat" and _is_geographic(src):
-            return _box(a, b)
-        lon, lat = _tx(src, "EPSG:4326", a.tolist(), b.tolist())
-        return _box(np.asarray(lon), np.asarray(lat))
-    if prob_cfg.gaussians:
-        lons, lats = [], []
-        crs = prob_cfg.gaussians_crs
-        for g in prob_cfg.gaussians:
-            mx, my = g.mean
-            if not _is_geographic(crs):
-                (mx,), (my,) = _tx(crs, "EPSG:4326", [mx], [my])
-            # half-sizes of the 4-sigma ellipse's bounding box, metres (east, north)
-            s1, s2 = g.sigma_m
-            a = math.radians(g.angle_deg)
-            rx = 4.0 * math.hypot(s1 * math.cos(a), s2 * math.sin(a))
-            ry = 4.0 * math.hypot(s1 * math.sin(a), s2 * math.cos(a))
-            dlat = ry / 111320.0
-            dlon = rx / (111320.0 * max(math.cos(math.radians(my)), 1e-3))
-            lons += [mx - dlon, mx + dlon]
-            lats += [my - dlat, my + dlat]
-        return _box(np.asarray(lons), np.clip(np.asarray(lats), -90.0, 90.0))
-    raise InputError("probability needs a raster, gaussians or samples", "probability")
-
-
 # ---------------------------------------------------------------------------------------------
 # helpers
 
@@ -684,8 +893,25 @@ def _read_band(path: Path, *, what: str, window_for=None):
         return arr, transform, src.crs, (src.units[0] if src.units else None)
 
 
-def _window(area, area_crs, transform, shape, src_crs, path: Path):
-    """The source window (whole pixels, padded by 3) that covers a metric box, or InputError."""
+def _window(area, area_crs, transform, shape, src_crs, where, *, required: bool = True):
+    """The source window (whole pixels, padded by 3) that covers a metric box.
+
+    Parameters
+    ----------
+    area : tuple of 4 float
+        ``(xmin, ymin, xmax, ymax)`` in ``area_crs``.
+    area_crs, src_crs : CRS
+    transform, shape : the raster's affine transform and (rows, cols)
+    where : str or Path
+        Named in errors.
+    required : bool
+        True: InputError when the box misses the raster (or covers less than 2 × 2 pixels).
+        False: None when the window is empty (a DEM tile away from the mission area).
+
+    Returns
+    -------
+    rasterio.windows.Window or None
+    """
     from rasterio.transform import from_bounds
     from rasterio.windows import Window
 
@@ -695,15 +921,19 @@ def _window(area, area_crs, transform, shape, src_crs, path: Path):
         x = np.where(x < 0.0, x + 360.0, x)         # a 0-360 DEM
     ok = np.isfinite(x) & np.isfinite(y)
     if not ok.any():
-        raise InputError("the mission area cannot be located on the DEM", str(path))
+        if not required:
+            return None
+        raise InputError("the mission area cannot be located on the DEM", str(where))
     inv = ~transform
     c, r = _apply(inv, x[ok], y[ok])
     c0 = max(0, int(math.floor(c.min())) - 3)
     c1 = min(cols, int(math.ceil(c.max())) + 3)
     r0 = max(0, int(math.floor(r.min())) - 3)
     r1 = min(rows, int(math.ceil(r.max())) + 3)
-    if c1 - c0 < 2 or r1 - r0 < 2:
-        raise InputError("the mission area does not overlap the DEM", str(path))
+    if not required and (c1 <= c0 or r1 <= r0):
+        return None
+    if required and (c1 - c0 < 2 or r1 - r0 < 2):
+        raise InputError("the mission area does not overlap the DEM", str(where))
     return Window(c0, r0, c1 - c0, r1 - r0)
 
 
@@ -876,23 +1106,37 @@ def _extent_in(extent_lonlat, dst_crs, margin_m: float):
 
 def _warp_to_grid(arr, transform, src_crs, grid, *, resampling: str, fill: float) -> np.ndarray:
     """Reproject a (row, col) array onto ``grid``; returns (nx, ny) float64, ``[ix, iy]``."""
-    from rasterio.enums import Resampling
     from rasterio.transform import from_origin
-    from rasterio.warp import reproject
 
     xmin, _, _, ymax = grid.bounds
-    dst = np.full((grid.ny, grid.nx), fill, dtype=np.float64)
-    reproject(source=np.ascontiguousarray(arr, dtype=np.float64), destination=dst,
-              src_transform=transform, src_crs=src_crs,
-              dst_transform=from_origin(xmin, ymax, grid.cell, grid.cell), dst_crs=grid.crs,
-              src_nodata=np.nan, dst_nodata=fill if np.isnan(fill) else None,
-              resampling=getattr(Resampling, resampling))
+    dst = _reproject(arr, transform, src_crs, from_origin(xmin, ymax, grid.cell, grid.cell),
+                     (grid.ny, grid.nx), grid.crs, resampling=resampling, fill=fill)
     # dst row 0 is the northern row: flip rows so the second axis runs north, then transpose
     return np.ascontiguousarray(dst[::-1, :].T)
 
 
-def _fill_holes(height: np.ndarray, grid, area, path: Path) -> np.ndarray:
-    """Fill NaN holes harmonically; a large hole in ``area`` raises InputError."""
+def _reproject(arr, transform, src_crs, dst_transform, shape, dst_crs, *, resampling: str,
+               fill: float) -> np.ndarray:
+    """Reproject a (row, col) array onto a raster lattice; NaN in ``arr`` is nodata.
+
+    Returns (rows, cols) = ``shape``, float64, ``fill`` where nothing lands."""
+    from rasterio.enums import Resampling
+    from rasterio.warp import reproject
+
+    dst = np.full(shape, fill, dtype=np.float64)
+    reproject(source=np.ascontiguousarray(arr, dtype=np.float64), destination=dst,
+              src_transform=transform, src_crs=src_crs, dst_transform=dst_transform,
+              dst_crs=dst_crs, src_nodata=np.nan, dst_nodata=fill if np.isnan(fill) else None,
+              resampling=getattr(Resampling, resampling))
+    return dst
+
+
+def _fill_holes(height: np.ndarray, grid, area, where: str, name: str, *,
+                tiled: bool = False) -> np.ndarray:
+    """Fill NaN holes harmonically; a large hole in ``area`` raises InputError naming ``where``.
+
+    ``tiled``: the DEM is a mosaic, whose holes may be gaps between tiles (said in the error).
+    """
     hole = np.isnan(height)
     if not hole.any():
         return height
@@ -912,12 +1156,12 @@ def _fill_holes(height: np.ndarray, grid, area, path: Path) -> np.ndarray:
             k = max(inside, key=lambda k: sizes[k])
             ii, jj = np.nonzero(labels == k)
             x, y = grid.ij_to_xy(ii.mean(), jj.mean())
-            raise InputError(f"DEM has a nodata hole of {sizes[k]} cells (> {MAX_HOLE_CELLS}) "
-                             f"around x={float(x):.0f}, y={float(y):.0f} in the mission area",
-                             str(path))
-        log.warning("%s: filling %d large nodata hole(s) outside the mission area", path.name,
+            what = "DEM tiles leave a nodata hole (or gap)" if tiled else "DEM has a nodata hole"
+            raise InputError(f"{what} of {sizes[k]} cells (> {MAX_HOLE_CELLS}) around "
+                             f"x={float(x):.0f}, y={float(y):.0f} in the mission area", where)
+        log.warning("%s: filling %d large nodata hole(s) outside the mission area", name,
                     len(big))
-    log.info("%s: filling %d nodata cell(s) from their neighbours", path.name, int(hole.sum()))
+    log.info("%s: filling %d nodata cell(s) from their neighbours", name, int(hole.sum()))
     return _harmonic_fill(height, hole)
 
 
@@ -982,68 +1226,3 @@ def _flat_terrain(cfg, extent_lonlat) -> Terrain:
     height, raised = _surface(height, cfg.sea_level_m, "flat surface")
     return Terrain(grid=grid, height=height, vertical_datum="mean sea level (flat surface)",
                    source=None, sea_level_m=_sea(cfg), sea_cells=raised)
-
-
-def _read_sample_table(path: Path):
-    """CSV -> (a, b, weights, kind) with kind ``lonlat`` or ``xy``."""
-    import csv
-
-    if not path.is_file():
-        raise InputError("samples file not found", str(path))
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputError(f"cannot read samples: {e}", str(path)) from None
-    rows = [(i + 1, r) for i, r in enumerate(csv.reader(text.splitlines()))]
-    rows = [(n, r) for n, r in rows if r and any(c.strip() for c in r)
-            and not r[0].lstrip().startswith("#")]
-    if not rows:
-        raise InputError("samples file is empty", str(path))
-    hline, header = rows[0]
-    names = [c.strip().lower() for c in header]
-    if "lon" in names and "lat" in names:
-        kind, ka, kb = "lonlat", names.index("lon"), names.index("lat")
-    elif "x" in names and "y" in names:
-        kind, ka, kb = "xy", names.index("x"), names.index("y")
-    else:
-        raise InputError(f"line {hline}: header needs columns lon,lat or x,y (got "
-                         f"{','.join(names)})", str(path))
-    kw = names.index("weight") if "weight" in names else None
-    a, b, w = [], [], []
-    for n, r in rows[1:]:
-        try:
-            va = float(r[ka])
-            vb = float(r[kb])
-            vw = float(r[kw]) if kw is not None else 1.0
-        except (IndexError, ValueError):
-            raise InputError(f"line {n}: expected numbers in columns "
-                             f"{names[ka]},{names[kb]}{',weight' if kw is not None else ''}",
-                             str(path)) from None
-        if not (math.isfinite(va) and math.isfinite(vb) and math.isfinite(vw)):
-            raise InputError(f"line {n}: values must be finite", str(path))
-        if kind == "lonlat" and not (-90.0 <= vb <= 90.0 and -180.0 <= va <= 360.0):
-            raise InputError(f"line {n}: lon/lat out of range ({va}, {vb})", str(path))
-        if vw <= 0:
-            raise InputError(f"line {n}: weight must be > 0", str(path))
-        a.append(va)
-        b.append(vb)
-        w.append(vw)
-    if not a:
-        raise InputError("samples file has a header but no rows", str(path))
-    return np.asarray(a), np.asarray(b), np.asarray(w), kind
-
-
-def _samples_crs(kind: str, crs) -> str:
-    if kind == "lonlat":
-        return crs if crs and _is_geographic(crs) else "EPSG:4326"
-    return crs
-
-
-def _box(lon, lat) -> tuple[float, float, float, float]:
-    lon = np.asarray(lon, float)
-    lat = np.asarray(lat, float)
-    ok = np.isfinite(lon) & np.isfinite(lat)
-    if not ok.any():
-        raise InputError("probability input has no finite coordinates")
-    return (float(lon[ok].min()), float(lat[ok].min()), float(lon[ok].max()),
-            float(lat[ok].max()))

@@ -120,7 +120,9 @@ class Surface:
             return
         import rasterio
 
-        with rasterio.open(terrain.dem) as src:
+        if len(terrain.dem) != 1:
+            raise NotImplementedError("the checker reads one DEM file, not tiles")
+        with rasterio.open(terrain.dem[0]) as src:
             h = src.read(1).astype(np.float64)
             nodata = src.nodata
             unit = (src.units[0] or "").strip() if src.units else ""
@@ -763,7 +765,7 @@ def _fallback_crs(m, outdir: Path) -> str:
     if m.terrain.dem is not None:
         import rasterio
 
-        with rasterio.open(m.terrain.dem) as src:
+        with rasterio.open(m.terrain.dem[0]) as src:
             if src.crs.is_projected:
                 return src.crs.to_string()
     p = outdir / "leader.csv"

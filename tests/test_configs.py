@@ -9,8 +9,8 @@ import pytest
 import yaml
 
 from fm2plan.mission import load_mission
-from fm2plan.terrain import (load_terrain, probability_extent_lonlat, read_probability_raster,
-                             read_samples)
+from fm2plan.probability import probability_extent_lonlat, read_probability_raster, read_samples
+from fm2plan.terrain import load_terrain
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = sorted((ROOT / "configs").glob("*.yaml"))
@@ -88,7 +88,7 @@ def test_mount_washington_uses_every_contract_key():
     m = load_mission(path)
     assert m.formation.shape == "triangle"
     assert m.output.dir.parts[-2:] == ("out", "mount-washington")
-    assert m.terrain.dem.name == "mount_washington.tif"
+    assert [p.name for p in m.terrain.dem] == ["mount_washington.tif"]
 
 
 def test_mh370_is_a_long_curved_maritime_zone():

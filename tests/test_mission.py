@@ -38,7 +38,7 @@ def _write(tmp_path: Path, data: dict) -> Path:
 def test_full_mission_loads_with_values_and_resolved_paths(tmp_path):
     m = load_mission(_write(tmp_path, _base(tmp_path)))
     assert m.name == "unit-test" and m.seed == 3
-    assert m.terrain.dem == (tmp_path / "dem.tif").resolve()
+    assert m.terrain.dem == ((tmp_path / "dem.tif").resolve(),)
     assert m.probability.raster == (tmp_path / "poc.tif").resolve()
     assert m.output.dir == (tmp_path / "out").resolve()
     assert m.terrain.cell_m == 20.0 and m.terrain.cell_z_m == 10.0
@@ -58,7 +58,7 @@ def test_paths_resolve_against_the_yaml_folder_not_the_cwd(tmp_path, monkeypatch
     p.write_text(yaml.safe_dump(data))
     monkeypatch.chdir(Path("/"))
     m = load_mission(p)
-    assert m.terrain.dem == (tmp_path / "dem.tif").resolve()
+    assert m.terrain.dem == ((tmp_path / "dem.tif").resolve(),)
 
 
 def test_defaults_fill_optional_sections(tmp_path):

@@ -334,7 +334,7 @@ def test_generator_makes_what_it_promises(tmp_path, seed):
     if kind == "flat_sea":
         assert m.terrain.flat == 0.0 and m.terrain.dem is None
         return
-    with rasterio.open(m.terrain.dem) as src:
+    with rasterio.open(m.terrain.dem[0]) as src:
         h = src.read(1).astype(float)
         unit = src.units[0]
         assert src.dtypes[0] == "float32" and 120 <= src.width <= 200 and 120 <= src.height <= 200
