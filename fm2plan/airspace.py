@@ -86,6 +86,48 @@ class Airspace:
         X, Y = grid.mesh()
         return shapely.contains_xy(geom, X, Y) | shapely.intersects_xy(geom.boundary, X, Y)
 
+    def obstacle_tops(self, terrain, clearance_m: float) -> np.ndarray | None:
+        """Altitude every UAV keeps above, per planning cell, because of the obstacles.
+
+        A cell whose centre lies within ``radius_m + clearance_m`` (plus half a cell diagonal)
+        of an obstacle's axis (the point, or the wires sampled every half cell) gets
+        ``base + height_m + clearance_m``, ``base`` the surface at the obstacle; others -inf.
+        Planning treats it as raised ground: a UAV flies over the obstacle with
+        ``clearance_m`` to spare, or around it. None without obstacles.
+
+        Returns
+        -------
+        ndarray, shape (nx, ny), float64, metres (altitude in the DEM's datum), or None.
+        """
+        if not self.obstacles:
+            return None
+        g = terrain.grid
+        out = np.full(g.shape, -np.inf)
+        half_diag = 0.5 * math.sqrt(2.0) * g.cell
+        for ob in self.obstacles:
+            pts = ob.xy
+            if ob.kind == "line" and len(pts) > 1:
+                seg = np.hypot(*np.diff(pts, axis=0).T)
+                s = np.concatenate([[0.0], np.cumsum(seg)])
+                q = np.linspace(0.0, s[-1], max(2, int(math.ceil(s[-1] / (0.5 * g.cell))) + 1))
+                pts = np.column_stack([np.interp(q, s, pts[:, 0]), np.interp(q, s, pts[:, 1])])
+            r = ob.radius_m + clearance_m + half_diag
+            base = terrain.height_at(pts[:, 0], pts[:, 1])
+            top = base + ob.height_m + clearance_m
+            k = int(math.ceil(r / g.cell))
+            for (x, y), t in zip(pts, top):
+                ci, cj = int(round((x - g.x0) / g.cell)), int(round((y - g.y0) / g.cell))
+                i0, i1 = max(ci - k, 0), min(ci + k + 1, g.nx)
+                j0, j1 = max(cj - k, 0), min(cj + k + 1, g.ny)
+                if i0 >= i1 or j0 >= j1:
+                    continue
+                xs = g.x0 + g.cell * np.arange(i0, i1)
+                ys = g.y0 + g.cell * np.arange(j0, j1)
+                near = (xs[:, None] - x) ** 2 + (ys[None, :] - y) ** 2 <= r * r
+                out[i0:i1, j0:j1] = np.where(near, np.maximum(out[i0:i1, j0:j1], t),
+                                             out[i0:i1, j0:j1])
+        return out
+
     def in_no_fly(self, x, y) -> np.ndarray:
         """True where metric points lie inside (or on the edge of) a no-fly zone."""
         x = np.asarray(x, dtype=np.float64)

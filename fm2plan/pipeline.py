@@ -16,7 +16,7 @@ from typing import Callable
 
 import numpy as np
 
-from .errors import InputError
+from .errors import InfeasibleError, InputError
 from .mission import Mission
 from .model import Formation, Grid, Mixture, Path2D, Path3D, Zones
 
@@ -39,12 +39,16 @@ class Inputs:
         Metric sample points from a samples file, else None.
     weights : ndarray, shape (n,), float64, or None
         The samples' ``weight`` column, if the file has one.
+    airspace : Airspace or None
+        No-fly zones and obstacles on the planning frame (:mod:`fm2plan.airspace`), when the
+        mission names them.
     """
 
     terrain: object
     prob: np.ndarray | None = None
     samples: np.ndarray | None = None
     weights: np.ndarray | None = None
+    airspace: object | None = None
 
     @property
     def grid(self) -> Grid:
@@ -94,7 +98,35 @@ def load_inputs(mission: Mission) -> Inputs:
         prob = P.read_probability_raster(p.raster, terrain.grid)
     elif p.samples is not None:
         samples, weights = P.read_samples(p.samples, p.samples_crs, terrain, return_weights=True)
-    return Inputs(terrain=terrain, prob=prob, samples=samples, weights=weights)
+    airspace = None
+    if mission.airspace.no_fly is not None or mission.airspace.obstacles is not None:
+        from .airspace import read_airspace
+
+        airspace = read_airspace(mission.airspace, terrain)
+    return Inputs(terrain=terrain, prob=prob, samples=samples, weights=weights,
+                  airspace=airspace)
+
+
+def _no_fly(mission: Mission, inputs: Inputs, *, room: bool) -> np.ndarray | None:
+    """Cells of the no-fly zones, grown by half a cell diagonal (so a point whose nearest cell is
+    free is outside them) and, with ``room``, by the room the formation keeps around its lanes:
+    the shape's widest offset, the tube radius and a cell (zones and links keep that far)."""
+    a = inputs.airspace
+    if a is None or a.no_fly is None:
+        return None
+    g = inputs.grid
+    margin = 0.5 * math.sqrt(2.0) * g.cell
+    if room:
+        widest = max((math.hypot(o[0], o[1]) for o in mission.offsets), default=0.0)
+        margin += widest + mission.smoothing.tube_radius_m + g.cell
+    return a.no_fly_mask(g, margin_m=margin)
+
+
+def _obstacle_top(mission: Mission, inputs: Inputs) -> np.ndarray | None:
+    a = inputs.airspace
+    if a is None or not a.obstacles:
+        return None
+    return a.obstacle_tops(inputs.terrain, mission.formation.min_separation_m)
 
 
 def _gaussian_params(mission: Mission, inputs: Inputs):
@@ -151,7 +183,8 @@ def skeleton_stage(mission: Mission, inputs: Inputs, mixture: Mixture) -> Zones:
     from .stages.skeleton import skeleton
 
     a = mission.area
-    return skeleton(mixture, inputs.grid, mass=a.mass, density=a.density)
+    return skeleton(mixture, inputs.grid, mass=a.mass, density=a.density,
+                    forbidden=_no_fly(mission, inputs, room=True))
 
 
 def zigzag_stage(mission: Mission, inputs: Inputs, zones: Zones) -> Path2D:
@@ -174,7 +207,8 @@ def zigzag_stage(mission: Mission, inputs: Inputs, zones: Zones) -> Path2D:
         ta = default_turnaround_m(tube_radius_m=mission.smoothing.tube_radius_m,
                                   spacing_m=mission.lane_m, cell_m=inputs.grid.cell,
                                   envelope=mission.envelope)
-    return zigzag(zones, spacing_m=mission.lane_m, start_xy=start, turnaround_m=ta)
+    return zigzag(zones, spacing_m=mission.lane_m, start_xy=start, turnaround_m=ta,
+                  forbidden=_no_fly(mission, inputs, room=True))
 
 
 def smooth_stage(mission: Mission, inputs: Inputs, path: Path2D) -> Path3D:
@@ -184,7 +218,9 @@ def smooth_stage(mission: Mission, inputs: Inputs, path: Path2D) -> Path3D:
     f, s = mission.flight, mission.smoothing
     return smooth(path, inputs.terrain, height_agl_m=f.height_agl_m, min_agl_m=f.min_agl_m,
                   cell_z_m=mission.terrain.cell_z_m, tube_radius_m=s.tube_radius_m,
-                  saturation_m=s.saturation_m, ceiling_agl_m=mission.airspace.ceiling_agl_m)
+                  saturation_m=s.saturation_m, ceiling_agl_m=mission.airspace.ceiling_agl_m,
+                  forbidden=_no_fly(mission, inputs, room=False),
+                  obstacle_top=_obstacle_top(mission, inputs))
 
 
 def formation_stage(mission: Mission, inputs: Inputs, leader: Path3D,
@@ -193,11 +229,36 @@ def formation_stage(mission: Mission, inputs: Inputs, leader: Path3D,
     from .stages.formation import formation
 
     f, fo = mission.flight, mission.formation
-    return formation(leader, inputs.terrain, offsets=mission.offsets,
+    form = formation(leader, inputs.terrain, offsets=mission.offsets,
                      envelope=mission.envelope, min_separation_m=fo.min_separation_m,
                      min_agl_m=f.min_agl_m, height_agl_m=f.height_agl_m, cycle_s=fo.cycle_s,
                      window_m=fo.window_m, cell_z_m=mission.terrain.cell_z_m,
-                     saturation_m=mission.smoothing.saturation_m, progress=progress)
+                     saturation_m=mission.smoothing.saturation_m,
+                     forbidden=_no_fly(mission, inputs, room=False),
+                     obstacle_top=_obstacle_top(mission, inputs), progress=progress)
+    _check_airspace(form, inputs)
+    return form
+
+
+def _check_airspace(form: Formation, inputs: Inputs) -> None:
+    """Never a plan that enters a no-fly zone: every UAV's samples and the segments between them
+    (every half cell) checked against the polygons themselves."""
+    a = inputs.airspace
+    if a is None or a.no_fly is None:
+        return
+    step = 0.5 * inputs.grid.cell
+    for tr in form.tracks:
+        p = tr.xyz[:, :2]
+        d = np.hypot(*np.diff(p, axis=0).T)
+        n = int(min(64, max(2, math.ceil(float(d.max(initial=0.0)) / step) + 1)))
+        f = np.linspace(0.0, 1.0, n)
+        q = p[:-1, None, :] + f[None, :, None] * (p[1:, None, :] - p[:-1, None, :])
+        bad = a.in_no_fly(q[..., 0], q[..., 1])
+        if bad.any():
+            k = np.argwhere(bad)[0]
+            x, y = q[k[0], k[1]]
+            raise InfeasibleError(f"{tr.uav} would enter a no-fly zone near ({x:.0f}, {y:.0f}) "
+                                  f"at t = {tr.t[k[0]]:.0f} s", "airspace.no_fly")
 
 
 def run(mission: Mission, *, until: str = "formation",

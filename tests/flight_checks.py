@@ -120,9 +120,10 @@ class Surface:
             return
         import rasterio
 
-        if len(terrain.dem) != 1:
+        dems = (terrain.dem,) if isinstance(terrain.dem, (str, Path)) else tuple(terrain.dem)
+        if len(dems) != 1:
             raise NotImplementedError("the checker reads one DEM file, not tiles")
-        with rasterio.open(terrain.dem[0]) as src:
+        with rasterio.open(dems[0]) as src:
             h = src.read(1).astype(np.float64)
             nodata = src.nodata
             unit = (src.units[0] or "").strip() if src.units else ""
@@ -765,7 +766,8 @@ def _fallback_crs(m, outdir: Path) -> str:
     if m.terrain.dem is not None:
         import rasterio
 
-        with rasterio.open(m.terrain.dem[0]) as src:
+        dem = m.terrain.dem
+        with rasterio.open(dem if isinstance(dem, (str, Path)) else dem[0]) as src:
             if src.crs.is_projected:
                 return src.crs.to_string()
     p = outdir / "leader.csv"

@@ -122,3 +122,27 @@ def test_bad_no_fly_files(tmp_path):
                            "geometry": {"type": "Polygon", "coordinates": [[[0, 0], [1, 1]]]}}])
     with pytest.raises(InputError, match="at least 4"):
         read_no_fly(p, TERRAIN)
+
+
+def test_obstacle_tops_cover_the_cylinder_and_the_wires(tmp_path):
+    from fm2plan.airspace import Airspace
+
+    g = Grid(CRS, 316000.0, 4905000.0, 20.0, 80, 60)
+    X, Y = g.mesh()
+    terrain = Terrain.from_array(100.0 + 0.05 * (X - g.x0), g)      # a gentle slope
+    feats = [{"type": "Feature", "properties": {"height_m": 80, "radius_m": 25},
+              "geometry": {"type": "Point", "coordinates": _lonlat([[g.x0 + 400, g.y0 + 400]])[0]}},
+             {"type": "Feature", "properties": {"height_m": 30},
+              "geometry": {"type": "LineString",
+                           "coordinates": _lonlat([[g.x0 + 900, g.y0], [g.x0 + 900, g.y0 + 1180]])}}]
+    a = Airspace(obstacles=read_obstacles(_write(tmp_path, feats), terrain))
+    tops = a.obstacle_tops(terrain, clearance_m=40.0)
+    half = 0.5 * np.sqrt(2.0) * g.cell
+    # the mast: every cell within radius + clearance (+ half a diagonal) of its axis
+    d = np.hypot(X - (g.x0 + 400), Y - (g.y0 + 400))
+    base = 100.0 + 0.05 * 400
+    assert np.allclose(tops[d <= 25 + 40], base + 80 + 40, atol=1e-3)
+    assert np.all(np.isneginf(tops[(d > 25 + 40 + half) & (np.abs(X - (g.x0 + 900)) > 40 + half)]))
+    # the wires: a strip of clearance either side, at the line's height over its own ground
+    strip = np.abs(X - (g.x0 + 900)) <= 40
+    assert np.allclose(tops[strip], 100.0 + 0.05 * 900 + 30 + 40, atol=1e-3)

@@ -121,7 +121,8 @@ def _track_feature(terrain, tr: Track) -> dict:
 
 def mission_feature_collection(terrain, *, zones: Zones | None = None,
                                zigzag: Path2D | None = None, formation: Formation | None = None,
-                               leader: Path3D | None = None, name: str = "") -> dict:
+                               leader: Path3D | None = None, name: str = "",
+                               airspace=None) -> dict:
     """The mission as a GeoJSON FeatureCollection (RFC 7946).
 
     Parameters
@@ -141,6 +142,9 @@ def mission_feature_collection(terrain, *, zones: Zones | None = None,
         ``formation`` has no ``leader`` track (e.g. after the ``smooth`` stage).
     name : str
         Mission name, a collection-level ``properties.name``.
+    airspace : Airspace, optional
+        Its no-fly polygons as ``kind: no_fly`` Polygon features and its obstacles as
+        ``kind: obstacle`` Point / LineString features (``height_m``, ``radius_m``, ``name``).
 
     Returns
     -------
@@ -170,6 +174,22 @@ def mission_feature_collection(terrain, *, zones: Zones | None = None,
                                       "coordinates": lonlat_positions(terrain, zigzag.xy)},
                          "properties": {"kind": "zigzag", "spacing_m": _num(zigzag.spacing_m),
                                         "points": int(len(zigzag.xy))}})
+    if airspace is not None and airspace.no_fly is not None:
+        for poly in getattr(airspace.no_fly, "geoms", [airspace.no_fly]):
+            rings = [_ring(terrain, np.asarray(poly.exterior.coords))]
+            rings += [_ring(terrain, np.asarray(r.coords))[::-1] for r in poly.interiors]
+            features.append({"type": "Feature",
+                             "geometry": {"type": "Polygon", "coordinates": rings},
+                             "properties": {"kind": "no_fly",
+                                            "area_m2": _num(round(float(poly.area), 1))}})
+    for ob in (airspace.obstacles if airspace is not None else ()):
+        pos = lonlat_positions(terrain, ob.xy)
+        geom = ({"type": "Point", "coordinates": pos[0]} if ob.kind == "point"
+                else {"type": "LineString", "coordinates": pos})
+        features.append({"type": "Feature", "geometry": geom,
+                         "properties": {"kind": "obstacle", "name": ob.name,
+                                        "height_m": _num(ob.height_m),
+                                        "radius_m": _num(ob.radius_m)}})
     tracks = list(formation.tracks) if formation is not None else []
     if leader is not None and not any(tr.uav == "leader" for tr in tracks):
         features.append(trajectory_feature(terrain, "leader", leader.xyz, agl=leader.agl))

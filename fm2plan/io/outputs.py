@@ -113,7 +113,8 @@ def _render(mission: Mission, result, stage: Path) -> None:
     if "geojson" in fm:
         fc = geojson.mission_feature_collection(terrain, zones=result.zones, zigzag=result.zigzag,
                                                 formation=form, leader=result.leader,
-                                                name=mission.name)
+                                                name=mission.name,
+                                                airspace=result.inputs.airspace)
         put("mission.geojson", geojson.dumps(fc))
     for tr in tracks:
         idx = thin[tr.uav].indices

@@ -16,7 +16,8 @@ Keys
 ``max_descent_mps``, ``accel_p99_mps2``, ``accel_max_mps2``, ``min_turn_radius_m``,
 ``max_curvature_per_m``, ...), for followers ``slot_error_rms_m`` and ``slot_error_max_m``
 (distance to the deformed slot), ``waypoints`` (if given);
-``coverage``: ``swath_m``, ``poa_area``, ``pod``, ``pos`` (leader ground track), ``zigzag``
+``coverage``: ``swath_m``, ``poa_area``, ``pod``, ``pos`` (leader ground track),
+``not_searchable_poa`` (the probability of the search level that lies in no-fly zones), ``zigzag``
 (the same for the raw zigzag), ``formation`` (union of all UAVs' ground tracks);
 ``pos_curve``: POS(t), the cumulative probability of success against mission time
 (:func:`pos_curve_summary`): ``of`` (``formation``: the union of every UAV's swath when there are
@@ -292,7 +293,9 @@ def mission_report(*, crs: str, grid: Grid, nz: int = 0, formation: Formation | 
                     if terrain is not None else None),
         "envelope": envelope.as_dict() if envelope is not None else None,
         "uavs": uavs,
-        "coverage": dict(coverage) if coverage is not None else None,
+        "coverage": (dict(coverage, not_searchable_poa=float(zones.excluded_poa))
+                     if coverage is not None and zones is not None
+                     else dict(coverage) if coverage is not None else None),
         "pos_curve": dict(pos_curve) if pos_curve is not None else None,
         "min_separation_m": sep,
         "limits": {"min_agl_m": min_agl_m, "min_separation_m": min_separation_m},

@@ -104,7 +104,7 @@ def default_window_m(*, cruise_speed_mps: float, cycle_s: float, min_separation_
 def formation(leader: Path3D, terrain: Terrain, *, offsets, envelope: Envelope,
               min_separation_m: float, min_agl_m: float, height_agl_m: float, cycle_s: float,
               window_m: float | None, cell_z_m: float, saturation_m: float,
-              forbidden: np.ndarray | None = None,
+              forbidden: np.ndarray | None = None, obstacle_top: np.ndarray | None = None,
               progress: Callable[[float], None] | None = None) -> Formation:
     """Time-synchronised, flyable tracks of a leader and its followers in a deformable formation.
 
@@ -140,6 +140,9 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, envelope: Envelope,
     forbidden : ndarray, shape (nx, ny), bool, optional
         Cells no UAV enters at any altitude (no-fly zones): walls of the FM² windows and of the
         clearance (the shape shrinks near them), and no sample or segment may touch one.
+    obstacle_top : ndarray, shape (nx, ny), float64, optional
+        Altitude to keep above in each cell because of the obstacles (with their clearance;
+        -inf elsewhere): raised ground for the FM² windows, the clearance and every check.
     progress : callable, optional
         Called with the fraction of cycles done (0..1), about a hundred times.
 
@@ -233,6 +236,12 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, envelope: Envelope,
             raise InputError(f"forbidden mask shape {forbidden.shape} != grid "
                              f"{terrain.grid.shape}", "airspace.no_fly")
         cfg.forbidden = forbidden if forbidden.any() else None
+    if obstacle_top is not None:
+        obstacle_top = np.asarray(obstacle_top, dtype=np.float64)
+        if obstacle_top.shape != terrain.grid.shape:
+            raise InputError(f"obstacle_top shape {obstacle_top.shape} != grid "
+                             f"{terrain.grid.shape}", "airspace.obstacles")
+        cfg.obst = obstacle_top if np.isfinite(obstacle_top).any() else None
     pts = _leader_points(leader)
     # ground columns only where the formation can fly: cost scales with the mission, not the map
     reach = (float(np.linalg.norm(off, axis=1).max()) if off.size else 0.0) + 2.0 * cfg.window \
@@ -240,6 +249,8 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, envelope: Envelope,
     cfg.hcol = _column_heights(terrain, pts[:, :2], reach)
     if cfg.forbidden is not None:          # no-fly cells: walls as high as the sky
         cfg.hcol[cfg.forbidden] = _WALL
+    if cfg.obst is not None:               # obstacles: raised ground (their top, with clearance)
+        cfg.hcol = np.maximum(cfg.hcol, cfg.obst - cfg.min_agl)
     lead = _leader_samples(pts, terrain, cfg)
     cap = _leader_cap(lead, terrain, cfg)
     m = off.shape[0]
@@ -312,6 +323,7 @@ class _Config:
         self.z_floor = self.min_agl + max(0.5 * self.cz, half)
         self.hcol = None     # set by formation() for the area it flies over (_column_heights)
         self.forbidden = None
+        self.obst = None
         self.lateral = False
         return self
 
@@ -755,13 +767,17 @@ def _slot_z(x, y, rigid, agl, terrain, cfg) -> np.ndarray:
 
 def _segment_ground(xy: np.ndarray, terrain, cfg) -> tuple[np.ndarray, np.ndarray]:
     """Bounds of the surface (:meth:`Terrain.bounds_at`) under each segment of a polyline, sampled
-    every quarter cell or closer (the segment's ends included): lo, hi, shapes (n - 1, q)."""
+    every quarter cell or closer (the segment's ends included): lo, hi, shapes (n - 1, q); ``hi``
+    counts an obstacle as ground reaching ``min_agl_m`` below its top (with clearance)."""
     d = np.hypot(*np.diff(xy[:, :2], axis=0).T)
     q = int(min(64, max(2, math.ceil(float(d.max(initial=0.0)) / (0.25 * cfg.cell)) + 1)))
     f = np.linspace(0.0, 1.0, q)
     a = xy[:-1, None, :2]
     pts = a + f[None, :, None] * (xy[1:, None, :2] - a)
-    return terrain.bounds_at(pts[..., 0], pts[..., 1])
+    lo, hi = terrain.bounds_at(pts[..., 0], pts[..., 1])
+    if cfg.obst is not None:     # an obstacle is ground that far up (its top, with clearance)
+        hi = np.maximum(hi, _obstacle_at(pts, terrain, cfg) - cfg.min_agl)
+    return lo, hi
 
 
 def _sample_bounds(xy: np.ndarray, terrain, cfg) -> tuple[np.ndarray, np.ndarray]:
@@ -1130,7 +1146,17 @@ def _admissible(c: np.ndarray, prev: np.ndarray, frm: np.ndarray, to: np.ndarray
           & ((seg[..., 2] - lo).max(axis=1) <= cfg.ceiling) & (d >= cfg.sep))
     if cfg.forbidden is not None:
         ok &= ~_in_forbidden(seg, terrain, cfg).any(axis=1)
+    if cfg.obst is not None:
+        ok &= ~(seg[..., 2] <= _obstacle_at(seg, terrain, cfg)).any(axis=1)
     return ok
+
+
+def _obstacle_at(pts: np.ndarray, terrain, cfg) -> np.ndarray:
+    """Obstacle top (with clearance) at points (..., >= 2): their nearest cell's, -inf where none."""
+    g = terrain.grid
+    i = np.clip(nearest((pts[..., 0] - g.x0) / g.cell), 0, g.nx - 1).astype(np.intp)
+    j = np.clip(nearest((pts[..., 1] - g.y0) / g.cell), 0, g.ny - 1).astype(np.intp)
+    return cfg.obst[i, j]
 
 
 def _in_forbidden(pts: np.ndarray, terrain, cfg) -> np.ndarray:

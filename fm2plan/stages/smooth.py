@@ -126,7 +126,8 @@ class _Region:
 
 def smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: float,
            cell_z_m: float, tube_radius_m: float, saturation_m: float,
-           ceiling_agl_m: float | None = None, forbidden: np.ndarray | None = None) -> Path3D:
+           ceiling_agl_m: float | None = None, forbidden: np.ndarray | None = None,
+           obstacle_top: np.ndarray | None = None) -> Path3D:
     """Smooth, safe 3D path over the terrain from a 2D lawnmower path (FM² in a tube).
 
     Parameters
@@ -162,6 +163,10 @@ def smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: fl
     forbidden : ndarray, shape (nx, ny), bool, optional
         Cells no UAV enters at any altitude (no-fly zones): their voxels are obstacles of the
         tube (a path through them leaves its tube disconnected: InfeasibleError).
+    obstacle_top : ndarray, shape (nx, ny), float64, optional
+        Altitude to keep above in each cell because of the obstacles (masts, power lines, with
+        their clearance; -inf elsewhere: :meth:`fm2plan.airspace.Airspace.obstacle_tops`):
+        voxels at or below it are obstacles of the tube.
 
     Returns
     -------
@@ -226,14 +231,15 @@ def smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: fl
     """
     out, _ = _smooth(path, terrain, height_agl_m=height_agl_m, min_agl_m=min_agl_m,
                      cell_z_m=cell_z_m, tube_radius_m=tube_radius_m, saturation_m=saturation_m,
-                     ceiling_agl_m=ceiling_agl_m, forbidden=forbidden)
+                     ceiling_agl_m=ceiling_agl_m, forbidden=forbidden,
+                     obstacle_top=obstacle_top)
     return out
 
 
 def _smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: float,
             cell_z_m: float, tube_radius_m: float, saturation_m: float,
             ceiling_agl_m: float | None = None, forbidden: np.ndarray | None = None,
-            piece_cells: float = _PIECE_CELLS,
+            obstacle_top: np.ndarray | None = None, piece_cells: float = _PIECE_CELLS,
             saturate_at_radius: bool = True) -> tuple[Path3D, dict]:
     """:func:`smooth` plus a dict of diagnostics (radius used, regions, voxel counts, raises)."""
     t0 = time.perf_counter()
@@ -266,8 +272,10 @@ def _smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: f
                              "airspace.no_fly")
         if not forbidden.any():
             forbidden = None
-    hfoot = _FootprintMax(terrain, forbidden)
+    hfoot = _FootprintMax(terrain, forbidden, obstacle_top)
     floor = _floor_under(terrain, dense)
+    if obstacle_top is not None:
+        floor = np.maximum(floor, _over_obstacles(dense, s, obstacle_top, terrain) - Hmin)
     centre = np.column_stack([dense, np.maximum(ideal[:, 2], floor + Hmin + cz)])
 
     # 3. the z lattice (every piece crops it)
@@ -417,14 +425,35 @@ def _onto_the_lines(pts: np.ndarray, dense: np.ndarray, s: np.ndarray, corner_di
 
 
 def _floor_under(terrain: Terrain, pts: np.ndarray) -> np.ndarray:
-    """Highest bilinear ground over the footprint of each point's nearest cell, (n,) metres."""
+    """Highest ground over the footprint of each point's nearest cell, (n,) metres: the bilinear
+    planning surface's, or the DEM's own bound there (``height_hi``) when it is higher — the
+    floor the tube's free voxels keep (:class:`_FootprintMax`)."""
     g = terrain.grid
     fi, fj = g.xy_to_ij(pts[:, 0], pts[:, 1])
     ii = np.clip(nearest(fi), 0, g.nx - 1)
     jj = np.clip(nearest(fj), 0, g.ny - 1)
     i0, j0 = int(ii.min()), int(jj.min())
-    return footprint_max(terrain.height, i0, int(ii.max()) + 1, j0,
-                         int(jj.max()) + 1)[ii - i0, jj - j0]
+    crop = _FootprintMax(terrain).crop(i0, int(ii.max()) + 1, j0, int(jj.max()) + 1)
+    return crop[ii - i0, jj - j0]
+
+
+def _over_obstacles(pts: np.ndarray, s: np.ndarray, top: np.ndarray, terrain: Terrain) -> np.ndarray:
+    """Altitude the tube's centre line keeps over the obstacles along a path, (n,) metres.
+
+    Each point's obstacle top (its nearest cell's, with clearance; -inf where none), spread along
+    the path as a 45° cone (``max_k top_k - |s - s_k|``, two passes), so the centre line climbs
+    to clear a mast before reaching it and comes down after it, instead of jumping.
+    """
+    g = terrain.grid
+    i = np.clip(nearest((pts[:, 0] - g.x0) / g.cell), 0, g.nx - 1).astype(np.intp)
+    j = np.clip(nearest((pts[:, 1] - g.y0) / g.cell), 0, g.ny - 1).astype(np.intp)
+    z = top[i, j].astype(np.float64)
+    ds = np.diff(s)
+    for k in range(1, len(z)):
+        z[k] = max(z[k], z[k - 1] - ds[k - 1])
+    for k in range(len(z) - 2, -1, -1):
+        z[k] = max(z[k], z[k + 1] - ds[k])
+    return z
 
 
 def _lifted_only(xy: np.ndarray, terrain: Terrain, ideal: np.ndarray, *, H: float, Hmin: float,
@@ -679,11 +708,13 @@ class _FootprintMax:
     (``height_hi`` / ``height_lo``) where the planning grid resamples it, and the forbidden cells
     (no-fly zones)."""
 
-    def __init__(self, terrain: Terrain, forbidden: np.ndarray | None = None):
+    def __init__(self, terrain: Terrain, forbidden: np.ndarray | None = None,
+                 obstacle_top: np.ndarray | None = None):
         self.h = terrain.height
         self.hi = terrain.height_hi
         self.lo = terrain.height_lo
         self.forbidden = forbidden
+        self.top = obstacle_top
         self._neg = None
 
     def crop(self, i0: int, i1: int, j0: int, j1: int) -> np.ndarray:
@@ -701,6 +732,10 @@ class _FootprintMax:
     def blocked(self, i0: int, i1: int, j0: int, j1: int) -> np.ndarray | None:
         """Forbidden cells [i0:i1, j0:j1] (bool), or None when there are none."""
         return None if self.forbidden is None else self.forbidden[i0:i1, j0:j1]
+
+    def obstacles(self, i0: int, i1: int, j0: int, j1: int) -> np.ndarray | None:
+        """Obstacle tops of cells [i0:i1, j0:j1] (metres, -inf where none), or None."""
+        return None if self.top is None else self.top[i0:i1, j0:j1]
 
     def at(self, i: int, j: int) -> float:
         return float(self.crop(i, i + 1, j, j + 1)[0, 0])
@@ -845,6 +880,9 @@ def _tube_and_free(centre: np.ndarray, terrain: Terrain, hfoot: _FootprintMax, r
     nofly = hfoot.blocked(reg.i0, reg.i0 + reg.shape[0], reg.j0, reg.j0 + reg.shape[1])
     if nofly is not None:
         free &= ~nofly[:, :, None]
+    tops = hfoot.obstacles(reg.i0, reg.i0 + reg.shape[0], reg.j0, reg.j0 + reg.shape[1])
+    if tops is not None:
+        free &= zk[None, None, :] > tops[:, :, None]
     return tube, free
 
 

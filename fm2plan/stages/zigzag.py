@@ -233,13 +233,19 @@ def _route_links(xy, kind, zone, forbidden, grid):
     """Links (``TRANSIT`` segments) that cross forbidden cells replaced by FM² paths around them.
 
     A segment crosses when a point of it, sampled every quarter cell, has its nearest cell
-    forbidden. The detour is :func:`fm2plan.fm2.plan` on the whole grid (free = not forbidden,
+    forbidden and not on the forbidden region's edge (lane ends stop at that edge). The detour is :func:`fm2plan.fm2.plan` on the whole grid (free = not forbidden,
     saturation two cells: it keeps clear of the forbidden edge), its vertices ``TRANSIT`` with the
     link's zone label. A link end inside forbidden cells raises InfeasibleError.
     """
+    from scipy.ndimage import binary_erosion
+
     from .. import fm2
     from ..gridops import nearest
 
+    # lane ends stop on the forbidden edge (their nearest cell may be an edge cell): only the
+    # cells a cell inside the edge count as crossed; a detour keeps off every forbidden cell but
+    # its two ends' own
+    inner = binary_erosion(forbidden, iterations=1, border_value=0)
     cell = float(grid.cell)
     origin = np.array([grid.x0, grid.y0])
     out_xy, out_kind, out_zone = [xy[:1]], [kind[:1]], [zone[:1]]
@@ -252,9 +258,11 @@ def _route_links(xy, kind, zone, forbidden, grid):
             n = max(2, int(np.ceil(np.hypot(*(b - a)) / (0.25 * cell))) + 1)
             q = a[None] + np.linspace(0.0, 1.0, n)[:, None] * (b - a)[None]
             ij = np.clip(nearest((q - origin) / cell).astype(int), 0, np.array(grid.shape) - 1)
-            if forbidden[ij[:, 0], ij[:, 1]].any():
+            if inner[ij[:, 0], ij[:, 1]].any():
+                free = ~forbidden
+                free[tuple(ij[0])] = free[tuple(ij[-1])] = True
                 try:
-                    path = fm2.plan(~forbidden, a - origin, b - origin, spacing=cell,
+                    path = fm2.plan(free, a - origin, b - origin, spacing=cell,
                                     saturation_m=2.0 * cell) + origin
                 except InfeasibleError as e:
                     raise InfeasibleError(f"no way around the no-fly zones from ({a[0]:.0f}, "
