@@ -643,7 +643,19 @@ def parse_mission(data: Any, base: Path, source: Path | None = None) -> Mission:
                 output=output, airspace=airspace, launch=launch, landing=landing, source=source)
     _check_shape_separation(m)
     _check_ceiling(m)
+    _check_not_yet(m)
     return m
+
+
+def _check_not_yet(m: Mission) -> None:
+    """Keys of the launch-to-landing sorties, parsed and validated, but not planned yet: refused
+    rather than silently ignored."""
+    if m.launch is not None:
+        raise MissionError("launch-to-landing sorties are not planned yet (the plan starts and "
+                           "ends in the air over the search area); remove launch", "launch")
+    if m.flight.endurance_s is not None:
+        raise MissionError("sorties within an endurance are not planned yet; remove it",
+                           "flight.endurance_s")
 
 
 def _check_ceiling(m: Mission) -> None:

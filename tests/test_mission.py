@@ -225,3 +225,29 @@ def test_custom_offsets_closer_than_the_separation_name_offsets(tmp_path):
                          "min_separation_m": 50}
     with pytest.raises(MissionError, match=r"^formation.offsets_m: two UAVs of the shape are 40 m"):
         parse_mission(data, tmp_path)
+
+
+@pytest.mark.parametrize("key,value,field", [
+    ("launch", {"at": [-71.3, 44.27]}, "launch"),
+    ("flight.endurance_s", 1800, "flight.endurance_s"),
+])
+def test_sortie_keys_are_refused_until_sorties_are_planned(tmp_path, key, value, field):
+    data = _base(tmp_path)
+    _set(data, key, value)
+    with pytest.raises(MissionError) as e:
+        load_mission(_write(tmp_path, data))
+    assert str(e.value).startswith(f"{field}: ") and "not planned yet" in str(e.value)
+
+
+@pytest.mark.parametrize("key,value,expected", [
+    ("launch", {"at": [200, 95]}, "launch.at: latitude must be within"),
+    ("landing", {"return": "rtl"}, "landing: needs a launch site"),
+    ("flight.reserve", 1.5, "flight.reserve: must be < 1"),
+    ("airspace.no_fly", "missing.geojson", "airspace.no_fly: file not found"),
+])
+def test_sortie_and_airspace_keys_are_validated(tmp_path, key, value, expected):
+    data = _base(tmp_path)
+    _set(data, key, value)
+    with pytest.raises(MissionError) as e:
+        load_mission(_write(tmp_path, data))
+    assert str(e.value).startswith(expected), str(e.value)
