@@ -147,6 +147,13 @@ MALFORMED = [
     ("airspace.ceiling_agl_m", 50, "airspace.ceiling_agl_m: flight.height_agl_m (80) plus"),
     ("airspace.floor_m", 50, "airspace.floor_m: unknown key"),
     ("formation.min_separation_m", 1e6, "formation.min_separation_m: must be <= 10000"),
+    # sorties and airspace (issue 12): validated; sorties refused until they are planned
+    ("launch", {"at": [-71.3, 44.27]}, "launch: launch-to-landing sorties are not planned yet"),
+    ("flight.endurance_s", 1800, "flight.endurance_s: sorties within an endurance are not planned"),
+    ("launch", {"at": [200, 95]}, "launch.at: latitude must be within"),
+    ("landing", {"return": "rtl"}, "landing: needs a launch site"),
+    ("flight.reserve", 1.5, "flight.reserve: must be < 1"),
+    ("airspace.no_fly", "missing.geojson", "airspace.no_fly: file not found"),
 ]
 
 
@@ -226,28 +233,3 @@ def test_custom_offsets_closer_than_the_separation_name_offsets(tmp_path):
     with pytest.raises(MissionError, match=r"^formation.offsets_m: two UAVs of the shape are 40 m"):
         parse_mission(data, tmp_path)
 
-
-@pytest.mark.parametrize("key,value,field", [
-    ("launch", {"at": [-71.3, 44.27]}, "launch"),
-    ("flight.endurance_s", 1800, "flight.endurance_s"),
-])
-def test_sortie_keys_are_refused_until_sorties_are_planned(tmp_path, key, value, field):
-    data = _base(tmp_path)
-    _set(data, key, value)
-    with pytest.raises(MissionError) as e:
-        load_mission(_write(tmp_path, data))
-    assert str(e.value).startswith(f"{field}: ") and "not planned yet" in str(e.value)
-
-
-@pytest.mark.parametrize("key,value,expected", [
-    ("launch", {"at": [200, 95]}, "launch.at: latitude must be within"),
-    ("landing", {"return": "rtl"}, "landing: needs a launch site"),
-    ("flight.reserve", 1.5, "flight.reserve: must be < 1"),
-    ("airspace.no_fly", "missing.geojson", "airspace.no_fly: file not found"),
-])
-def test_sortie_and_airspace_keys_are_validated(tmp_path, key, value, expected):
-    data = _base(tmp_path)
-    _set(data, key, value)
-    with pytest.raises(MissionError) as e:
-        load_mission(_write(tmp_path, data))
-    assert str(e.value).startswith(expected), str(e.value)
