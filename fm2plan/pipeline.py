@@ -49,6 +49,8 @@ class Inputs:
     samples: np.ndarray | None = None
     weights: np.ndarray | None = None
     airspace: object | None = None
+    # masks derived from the inputs once (no-fly cells, obstacle tops), shared by the stages
+    derived: dict = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def grid(self) -> Grid:
@@ -114,19 +116,25 @@ def _no_fly(mission: Mission, inputs: Inputs, *, room: bool) -> np.ndarray | Non
     a = inputs.airspace
     if a is None or a.no_fly is None:
         return None
-    g = inputs.grid
-    margin = 0.5 * math.sqrt(2.0) * g.cell
-    if room:
-        widest = max((math.hypot(o[0], o[1]) for o in mission.offsets), default=0.0)
-        margin += widest + mission.smoothing.tube_radius_m + g.cell
-    return a.no_fly_mask(g, margin_m=margin)
+    key = ("no_fly", room)
+    if key not in inputs.derived:
+        g = inputs.grid
+        margin = 0.5 * math.sqrt(2.0) * g.cell
+        if room:
+            widest = max((math.hypot(o[0], o[1]) for o in mission.offsets), default=0.0)
+            margin += widest + mission.smoothing.tube_radius_m + g.cell
+        inputs.derived[key] = a.no_fly_mask(g, margin_m=margin)
+    return inputs.derived[key]
 
 
 def _obstacle_top(mission: Mission, inputs: Inputs) -> np.ndarray | None:
     a = inputs.airspace
     if a is None or not a.obstacles:
         return None
-    return a.obstacle_tops(inputs.terrain, mission.formation.min_separation_m)
+    if "obstacles" not in inputs.derived:
+        inputs.derived["obstacles"] = a.obstacle_tops(inputs.terrain,
+                                                      mission.formation.min_separation_m)
+    return inputs.derived["obstacles"]
 
 
 def _gaussian_params(mission: Mission, inputs: Inputs):
