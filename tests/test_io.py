@@ -8,6 +8,7 @@ called directly; metrics against analytic values.
 from __future__ import annotations
 
 import csv
+import io
 import datetime as dt
 import json
 import math
@@ -622,3 +623,20 @@ def test_importing_writers_loads_no_heavy_module():
             "print(','.join(bad))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""
+
+
+def test_track_csv_text_equals_a_row_by_row_writer(scene):
+    # the vectorised writer against the plain one: csv.writer, one formatted value at a time
+    g, terr, form = scene
+    tr = form.tracks[1]
+    lon, lat = terr.to_lonlat(tr.xyz[:, 0], tr.xyz[:, 1])
+    cols = (tr.t, tr.xyz[:, 0], tr.xyz[:, 1], lon, lat, tr.xyz[:, 2], tr.agl, tr.rel_speed,
+            tr.speed_mps, tr.vz_mps)
+    fmts = ("{:.3f}", "{:.3f}", "{:.3f}", "{:.7f}", "{:.7f}", "{:.3f}", "{:.2f}", "{:.4f}",
+            "{:.3f}", "{:.3f}")
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(tables.TRACK_COLUMNS)
+    for row in zip(*cols):
+        w.writerow([f.format(v) for f, v in zip(fmts, row)])
+    assert tables.track_csv(tr, terr) == buf.getvalue()

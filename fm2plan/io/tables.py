@@ -20,8 +20,6 @@ This module imports numpy and the standard library.
 
 from __future__ import annotations
 
-import csv
-import io
 
 import numpy as np
 
@@ -31,8 +29,7 @@ __all__ = ["TRACK_COLUMNS", "track_csv"]
 
 TRACK_COLUMNS = ("t_s", "x_m", "y_m", "lon", "lat", "alt_m", "agl_m", "rel_speed", "speed_mps",
                  "vz_mps")
-_FORMATS = ("{:.3f}", "{:.3f}", "{:.3f}", "{:.7f}", "{:.7f}", "{:.3f}", "{:.2f}", "{:.4f}", "{:.3f}",
-            "{:.3f}")
+_FORMATS = ("%.3f", "%.3f", "%.3f", "%.7f", "%.7f", "%.3f", "%.2f", "%.4f", "%.3f", "%.3f")
 
 
 def track_csv(track: Track, terrain) -> str:
@@ -58,9 +55,7 @@ def track_csv(track: Track, terrain) -> str:
     for name, c in zip(TRACK_COLUMNS, cols):
         if c.shape != (n,):
             raise ValueError(f"track {track.uav}: column {name} has shape {c.shape}, expected ({n},)")
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(TRACK_COLUMNS)
-    for row in zip(*cols):
-        w.writerow([f.format(v) for f, v in zip(_FORMATS, row)])
-    return buf.getvalue()
+    # one %-format of the whole table (no per-row Python loop): the same text as formatting
+    # each value with its column's format
+    row = ",".join(_FORMATS) + "\n"
+    return ",".join(TRACK_COLUMNS) + "\n" + (row * n) % tuple(np.column_stack(cols).ravel().tolist())
