@@ -18,7 +18,7 @@ import numpy as np
 
 from .model import Grid, Track
 
-__all__ = ["arc_length", "detection_time", "envelope_metrics", "max_climb_deg",
+__all__ = ["arc_length", "closest_approach", "detection_time", "envelope_metrics", "max_climb_deg",
            "max_turn_deg_per_m", "min_pairwise_distance", "path_length", "points_at", "pos_curve",
            "resample", "swath_coverage", "swath_mask", "turn_rate_deg_per_m"]
 
@@ -280,15 +280,33 @@ def min_pairwise_distance(tracks: Sequence[Track]) -> float:
             best = min(best, float(np.linalg.norm(d, axis=1).min()))
             if len(d) < 2:
                 continue
-            d0 = d[:-1]
-            v = d[1:] - d0
-            vv = np.einsum("ij,ij->i", v, v)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                tau = np.where(vv > 0, -np.einsum("ij,ij->i", d0, v) / vv, 0.0)
-            tau = np.clip(tau, 0.0, 1.0)
-            closest = d0 + tau[:, None] * v
-            best = min(best, float(np.linalg.norm(closest, axis=1).min()))
+            best = min(best, float(closest_approach(pos[a][:-1], pos[a][1:],
+                                                    pos[b][:-1], pos[b][1:]).min()))
     return best
+
+
+def closest_approach(a0, a1, b0, b1) -> np.ndarray:
+    """Smallest distance between pairs of points moving linearly over the same interval.
+
+    Parameters
+    ----------
+    a0, a1 : array_like, shape (..., d), metres
+        Start and end of the first points.
+    b0, b1 : array_like, shape (..., d), metres
+        Start and end of the second points (broadcast against the first).
+
+    Returns
+    -------
+    ndarray, the broadcast shape without its last axis, metres: ``min |d0 + τ (d1 − d0)|``
+    over τ ∈ [0, 1] with ``d = a − b``, at ``τ* = clip(−d0·v / v·v, 0, 1)``, ``v = d1 − d0``.
+    """
+    d0 = np.asarray(a0, dtype=np.float64) - b0
+    v = (np.asarray(a1, dtype=np.float64) - b1) - d0
+    vv = np.einsum("...i,...i->...", v, v)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        tau = np.where(vv > 0, -np.einsum("...i,...i->...", d0, v) / np.where(vv > 0, vv, 1.0), 0.0)
+    tau = np.clip(tau, 0.0, 1.0)
+    return np.linalg.norm(d0 + tau[..., None] * v, axis=-1)
 
 
 def swath_mask(path_xy, width_m: float, grid: Grid, within=None) -> np.ndarray:

@@ -61,7 +61,8 @@ import numpy as np
 from fm2plan.envelope import Envelope
 from fm2plan.errors import InfeasibleError, InputError
 from fm2plan.gridops import footprint_max, nearest
-from fm2plan.metrics import arc_length, min_pairwise_distance, path_length, points_at
+from fm2plan.metrics import (arc_length, closest_approach, min_pairwise_distance, path_length,
+                             points_at)
 from fm2plan.model import Formation, Path3D, Track
 from fm2plan.terrain import Terrain
 
@@ -1044,21 +1045,6 @@ def _walk(path: np.ndarray, dist: float, n: int) -> np.ndarray:
 # hard invariant: separation over whole segments, height over the surface, ceiling
 
 
-def _segment_min_dist(a0, a1, b0, b1) -> np.ndarray:
-    """Smallest distance between pairs of points moving linearly over the same interval.
-
-    ``a0, a1`` (n, 3) start and end of the first points, ``b0, b1`` the second's (broadcast);
-    returns (n,) metres.
-    """
-    d0 = a0 - b0
-    v = (a1 - b1) - d0
-    vv = np.einsum("...i,...i->...", v, v)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        tau = np.where(vv > 0, -np.einsum("...i,...i->...", d0, v) / np.where(vv > 0, vv, 1.0), 0.0)
-    tau = np.clip(tau, 0.0, 1.0)
-    return np.linalg.norm(d0 + tau[..., None] * v, axis=-1)
-
-
 def _enforce(start: np.ndarray, lead: np.ndarray, planned: np.ndarray, terrain, cfg) -> np.ndarray:
     """Followers' positions at the cycle's samples keeping separation and AGL, shape (m, n, 3).
 
@@ -1098,7 +1084,7 @@ def _admissible_all(allp: np.ndarray, terrain, cfg) -> bool:
         return False
     for a in range(u):
         for b in range(a + 1, u):
-            d = _segment_min_dist(allp[a, :-1], allp[a, 1:], allp[b, :-1], allp[b, 1:])
+            d = closest_approach(allp[a, :-1], allp[a, 1:], allp[b, :-1], allp[b, 1:])
             if d.min() < cfg.sep:
                 return False
     return True
@@ -1141,7 +1127,7 @@ def _admissible(c: np.ndarray, prev: np.ndarray, frm: np.ndarray, to: np.ndarray
     f = np.linspace(0.0, 1.0, 5)
     seg = prev[None, None, :] + f[None, :, None] * (c[:, None, :] - prev[None, None, :])
     lo, hi = terrain.bounds_at(seg[..., 0], seg[..., 1])                     # (nc, 5)
-    d = _segment_min_dist(prev[None, None, :], c[:, None, :], frm[None], to[None]).min(axis=1)
+    d = closest_approach(prev[None, None, :], c[:, None, :], frm[None], to[None]).min(axis=1)
     ok = (((seg[..., 2] - hi).min(axis=1) >= cfg.min_agl)
           & ((seg[..., 2] - lo).max(axis=1) <= cfg.ceiling) & (d >= cfg.sep))
     if cfg.forbidden is not None:
