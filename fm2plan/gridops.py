@@ -138,3 +138,30 @@ def nearest(f) -> np.ndarray:
     cell everywhere. No clipping.
     """
     return np.floor(np.asarray(f, dtype=float) + 0.5).astype(np.intp)
+
+
+def cone_lift(z, s, *, down: float, up: float) -> np.ndarray:
+    """The lowest profile at or above ``z`` that descends at most ``down`` and climbs at most
+    ``up`` per unit of ``s`` (a profile raised to its slope limits; nothing is lowered).
+
+    Parameters
+    ----------
+    z : array_like, shape (n,), float
+        Heights along a path (``-inf`` where free).
+    s : array_like, shape (n,), float, non-decreasing
+        Distance along the path.
+    down, up : float, >= 0
+        Largest descent and climb per unit of ``s``.
+
+    Returns
+    -------
+    ndarray, shape (n,), float64: ``max_j z_j - down (s - s_j)`` over ``j`` before and
+    ``- up (s_j - s)`` over ``j`` after, i.e. the upper envelope of cones of those slopes on the
+    points (two running maxima).
+    """
+    z = np.asarray(z, dtype=np.float64)
+    s = np.asarray(s, dtype=np.float64)
+    fwd = np.maximum(np.maximum.accumulate(z + down * s) - down * s, z)
+    # the maxima are exact, the shifts by ±slope·s round: never return below the input
+    return np.maximum(np.maximum.accumulate((fwd - up * s)[::-1])[::-1] + up * s, fwd)
+

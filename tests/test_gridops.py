@@ -57,3 +57,25 @@ def test_nearest_rounds_halves_up_like_the_descent():
     from fm2plan.gridops import nearest
 
     assert nearest([2.5, 3.5, -0.5, 1.49]).tolist() == [3, 4, 0, 1]
+
+
+def test_cone_lift_equals_the_two_pass_recursion():
+    from fm2plan.gridops import cone_lift
+
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        n = int(rng.integers(2, 300))
+        s = np.cumsum(rng.uniform(0.0, 3.0, n))
+        z = rng.normal(0.0, 20.0, n)
+        z[rng.uniform(size=n) < 0.3] = -np.inf
+        down, up = rng.uniform(0.05, 1.0, 2)
+        ref = z.copy()                               # brute force: the plain two passes
+        for k in range(1, n):
+            ref[k] = max(ref[k], ref[k - 1] - down * (s[k] - s[k - 1]))
+        for k in range(n - 2, -1, -1):
+            ref[k] = max(ref[k], ref[k + 1] - up * (s[k + 1] - s[k]))
+        got = cone_lift(z, s, down=down, up=up)
+        fin = np.isfinite(ref)
+        assert np.array_equal(np.isfinite(got), fin)
+        np.testing.assert_allclose(got[fin], ref[fin], rtol=0, atol=1e-9)
+        assert np.all(got[np.isfinite(z)] >= z[np.isfinite(z)])

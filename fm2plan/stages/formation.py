@@ -60,7 +60,7 @@ import numpy as np
 
 from fm2plan.envelope import Envelope
 from fm2plan.errors import InfeasibleError, InputError
-from fm2plan.gridops import footprint_max, nearest
+from fm2plan.gridops import cone_lift, footprint_max, nearest
 from fm2plan.metrics import (arc_length, closest_approach, min_pairwise_distance, path_length,
                              points_at)
 from fm2plan.model import Formation, Path3D, Track
@@ -628,12 +628,7 @@ def _slopes(xyz: np.ndarray, cfg) -> np.ndarray:
     up = _SLOPE_MARGIN * env.max_climb_mps / v
     down = _SLOPE_MARGIN * env.max_descent_mps / v
     out = xyz.copy()
-    ds = np.hypot(np.diff(xyz[:, 0]), np.diff(xyz[:, 1]))
-    z = out[:, 2]
-    for k in range(1, len(z)):
-        z[k] = max(z[k], z[k - 1] - down * ds[k - 1])
-    for k in range(len(z) - 2, -1, -1):
-        z[k] = max(z[k], z[k + 1] - up * ds[k])
+    out[:, 2] = cone_lift(xyz[:, 2], arc_length(xyz[:, :2]), down=down, up=up)
     return out
 
 

@@ -73,7 +73,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fm2plan.errors import InfeasibleError, InputError, MissionError
-from fm2plan.gridops import footprint_max, nearest
+from fm2plan.gridops import cone_lift, footprint_max, nearest
 from fm2plan.metrics import arc_length, resample
 from fm2plan.model import TRANSECT, Path2D, Path3D
 from fm2plan.terrain import Terrain
@@ -447,13 +447,7 @@ def _over_obstacles(pts: np.ndarray, s: np.ndarray, top: np.ndarray, terrain: Te
     g = terrain.grid
     i = np.clip(nearest((pts[:, 0] - g.x0) / g.cell), 0, g.nx - 1).astype(np.intp)
     j = np.clip(nearest((pts[:, 1] - g.y0) / g.cell), 0, g.ny - 1).astype(np.intp)
-    z = top[i, j].astype(np.float64)
-    ds = np.diff(s)
-    for k in range(1, len(z)):
-        z[k] = max(z[k], z[k - 1] - ds[k - 1])
-    for k in range(len(z) - 2, -1, -1):
-        z[k] = max(z[k], z[k + 1] - ds[k])
-    return z
+    return cone_lift(top[i, j], s, down=1.0, up=1.0)
 
 
 def _lifted_only(xy: np.ndarray, terrain: Terrain, ideal: np.ndarray, *, H: float, Hmin: float,
