@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .metrics import arc_length, points_at
 
 __all__ = ["Airspace", "Obstacle", "read_airspace", "read_no_fly", "read_obstacles",
            "DEFAULT_RADIUS_M"]
@@ -107,10 +108,9 @@ class Airspace:
         for ob in self.obstacles:
             pts = ob.xy
             if ob.kind == "line" and len(pts) > 1:
-                seg = np.hypot(*np.diff(pts, axis=0).T)
-                s = np.concatenate([[0.0], np.cumsum(seg)])
+                s = arc_length(pts)
                 q = np.linspace(0.0, s[-1], max(2, int(math.ceil(s[-1] / (0.5 * g.cell))) + 1))
-                pts = np.column_stack([np.interp(q, s, pts[:, 0]), np.interp(q, s, pts[:, 1])])
+                pts = points_at(pts, q, s)
             r = ob.radius_m + clearance_m + half_diag
             base = terrain.height_at(pts[:, 0], pts[:, 1])
             top = base + ob.height_m + clearance_m
