@@ -82,6 +82,15 @@ class Grid:
         return (self.x0 + np.asarray(i, float) * self.cell,
                 self.y0 + np.asarray(j, float) * self.cell)
 
+    def nearest_ij(self, x, y) -> tuple[np.ndarray, np.ndarray]:
+        """Indices (intp) of the cell whose square holds each metric point: its nearest centre,
+        halves up (:func:`fm2plan.gridops.nearest`), clipped to the grid."""
+        from .gridops import nearest
+
+        fi, fj = self.xy_to_ij(x, y)
+        return (np.clip(nearest(fi), 0, self.nx - 1).astype(np.intp),
+                np.clip(nearest(fj), 0, self.ny - 1).astype(np.intp))
+
     def contains(self, x, y) -> np.ndarray:
         """True where metric points lie inside the grid's outer edges."""
         xmin, ymin, xmax, ymax = self.bounds

@@ -103,11 +103,7 @@ class Terrain:
         h = self.height_at(x, y)
         if self.height_lo is None:
             return h, h
-        from .gridops import nearest
-
-        fi, fj = self.grid.xy_to_ij(x, y)
-        i = np.clip(nearest(fi), 0, self.grid.nx - 1).astype(np.intp)
-        j = np.clip(nearest(fj), 0, self.grid.ny - 1).astype(np.intp)
+        i, j = self.grid.nearest_ij(x, y)
         return np.minimum(h, self.height_lo[i, j]), np.maximum(h, self.height_hi[i, j])
 
     def to_lonlat(self, x, y) -> tuple[np.ndarray, np.ndarray]:

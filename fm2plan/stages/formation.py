@@ -1134,18 +1134,12 @@ def _admissible(c: np.ndarray, prev: np.ndarray, frm: np.ndarray, to: np.ndarray
 
 def _obstacle_at(pts: np.ndarray, terrain, cfg) -> np.ndarray:
     """Obstacle top (with clearance) at points (..., >= 2): their nearest cell's, -inf where none."""
-    g = terrain.grid
-    i = np.clip(nearest((pts[..., 0] - g.x0) / g.cell), 0, g.nx - 1).astype(np.intp)
-    j = np.clip(nearest((pts[..., 1] - g.y0) / g.cell), 0, g.ny - 1).astype(np.intp)
-    return cfg.obst[i, j]
+    return cfg.obst[terrain.grid.nearest_ij(pts[..., 0], pts[..., 1])]
 
 
 def _in_forbidden(pts: np.ndarray, terrain, cfg) -> np.ndarray:
     """True where points (..., >= 2) lie in a forbidden cell (their nearest cell, halves up)."""
-    g = terrain.grid
-    i = np.clip(nearest((pts[..., 0] - g.x0) / g.cell), 0, g.nx - 1).astype(np.intp)
-    j = np.clip(nearest((pts[..., 1] - g.y0) / g.cell), 0, g.ny - 1).astype(np.intp)
-    return cfg.forbidden[i, j]
+    return cfg.forbidden[terrain.grid.nearest_ij(pts[..., 0], pts[..., 1])]
 
 
 # ---------------------------------------------------------------------------------------------

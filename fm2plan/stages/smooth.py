@@ -428,10 +428,7 @@ def _floor_under(terrain: Terrain, pts: np.ndarray) -> np.ndarray:
     """Highest ground over the footprint of each point's nearest cell, (n,) metres: the bilinear
     planning surface's, or the DEM's own bound there (``height_hi``) when it is higher — the
     floor the tube's free voxels keep (:class:`_FootprintMax`)."""
-    g = terrain.grid
-    fi, fj = g.xy_to_ij(pts[:, 0], pts[:, 1])
-    ii = np.clip(nearest(fi), 0, g.nx - 1)
-    jj = np.clip(nearest(fj), 0, g.ny - 1)
+    ii, jj = terrain.grid.nearest_ij(pts[:, 0], pts[:, 1])
     i0, j0 = int(ii.min()), int(jj.min())
     crop = _FootprintMax(terrain).crop(i0, int(ii.max()) + 1, j0, int(jj.max()) + 1)
     return crop[ii - i0, jj - j0]
@@ -444,10 +441,7 @@ def _over_obstacles(pts: np.ndarray, s: np.ndarray, top: np.ndarray, terrain: Te
     the path as a 45° cone (``max_k top_k - |s - s_k|``, two passes), so the centre line climbs
     to clear a mast before reaching it and comes down after it, instead of jumping.
     """
-    g = terrain.grid
-    i = np.clip(nearest((pts[:, 0] - g.x0) / g.cell), 0, g.nx - 1).astype(np.intp)
-    j = np.clip(nearest((pts[:, 1] - g.y0) / g.cell), 0, g.ny - 1).astype(np.intp)
-    return cone_lift(top[i, j], s, down=1.0, up=1.0)
+    return cone_lift(top[terrain.grid.nearest_ij(pts[:, 0], pts[:, 1])], s, down=1.0, up=1.0)
 
 
 def _lifted_only(xy: np.ndarray, terrain: Terrain, ideal: np.ndarray, *, H: float, Hmin: float,
@@ -743,9 +737,7 @@ def _column_point(p: np.ndarray, terrain: Terrain, hfoot: _FootprintMax, H: floa
     ``Hmin``, so a point the terrain pushes below the minimum height is raised, and ends at the
     footprint's lowest ground plus ``top`` (the ceiling), if given.
     """
-    g = terrain.grid
-    i = int(np.clip(nearest((p[0] - g.x0) / g.cell), 0, g.nx - 1))
-    j = int(np.clip(nearest((p[1] - g.y0) / g.cell), 0, g.ny - 1))
+    i, j = (int(v) for v in terrain.grid.nearest_ij(p[0], p[1]))
     lo = max(p[2] - rz, hfoot.at(i, j) + Hmin)
     hi = p[2] + rz
     if top is not None:

@@ -240,7 +240,6 @@ def _route_links(xy, kind, zone, forbidden, grid):
     from scipy.ndimage import binary_erosion
 
     from .. import fm2
-    from ..gridops import nearest
 
     # lane ends stop on the forbidden edge (their nearest cell may be an edge cell): only the
     # cells a cell inside the edge count as crossed; a detour keeps off every forbidden cell but
@@ -257,7 +256,7 @@ def _route_links(xy, kind, zone, forbidden, grid):
         if kind[i] == TRANSIT:
             n = max(2, int(np.ceil(np.hypot(*(b - a)) / (0.25 * cell))) + 1)
             q = a[None] + np.linspace(0.0, 1.0, n)[:, None] * (b - a)[None]
-            ij = np.clip(nearest((q - origin) / cell).astype(int), 0, np.array(grid.shape) - 1)
+            ij = np.column_stack(grid.nearest_ij(q[:, 0], q[:, 1]))
             if inner[ij[:, 0], ij[:, 1]].any():
                 free = ~forbidden
                 free[tuple(ij[0])] = free[tuple(ij[-1])] = True
