@@ -26,7 +26,7 @@ MAX_HEIGHT_M = 10_000.0
 MAX_ACCEL_MPS2 = 50.0
 MAX_BANK_DEG = 80.0
 MAX_ENDURANCE_S = 1.0e6
-FORMATS = ("geojson", "csv", "plan", "waypoints", "gpx", "png")
+FORMATS = ("geojson", "csv", "plan", "waypoints", "gpx", "png", "html")
 
 
 class DemFiles(tuple):
@@ -638,24 +638,15 @@ def parse_mission(data: Any, base: Path, source: Path | None = None) -> Mission:
     launch = _launch(top.section("launch"))
     landing = _landing(top.section("landing"), launch)
     top.done()
+    if flight.endurance_s is not None and launch is None:
+        raise MissionError("needs a launch site (launch: {at: [lon, lat]}): sorties take off "
+                           "and land there", "flight.endurance_s")
     m = Mission(name=name, seed=seed, terrain=terrain, probability=probability, area=area,
                 coverage=coverage, flight=flight, smoothing=smoothing, formation=formation,
                 output=output, airspace=airspace, launch=launch, landing=landing, source=source)
     _check_shape_separation(m)
     _check_ceiling(m)
-    _check_not_yet(m)
     return m
-
-
-def _check_not_yet(m: Mission) -> None:
-    """Keys of the launch-to-landing sorties, parsed and validated, but not planned yet: refused
-    rather than silently ignored."""
-    if m.launch is not None:
-        raise MissionError("launch-to-landing sorties are not planned yet (the plan starts and "
-                           "ends in the air over the search area); remove launch", "launch")
-    if m.flight.endurance_s is not None:
-        raise MissionError("sorties within an endurance are not planned yet; remove it",
-                           "flight.endurance_s")
 
 
 def _check_ceiling(m: Mission) -> None:

@@ -23,6 +23,12 @@ import numpy as np
 TRANSECT = 0
 TRANSIT = 1
 
+#: Phases of a launch-to-landing timeline (:attr:`Track.phase` holds their index).
+PHASES = ("takeoff", "transit", "survey", "return", "landing", "ground")
+TAKEOFF, TRANSIT_OUT, SURVEY, RETURN, LANDING, GROUND = range(len(PHASES))
+#: Phases exempt from ``flight.min_agl_m`` (on or near the ground).
+LOW_PHASES = (TAKEOFF, LANDING, GROUND)
+
 
 @dataclass(frozen=True)
 class Grid:
@@ -255,6 +261,11 @@ class Track:
         last segment's), m/s.
     vz_mps : ndarray, shape (n,), float64
         Planned vertical rate of the same segment, m/s (positive up).
+    phase : ndarray, shape (n,), int8, or None
+        Index into :data:`PHASES` per sample, with a launch site; None: all survey (a plan that
+        starts and ends in the air).
+    sortie : ndarray, shape (n,), int32, or None
+        Sortie number (1, 2, ...) per sample, with a launch site.
     """
 
     uav: str
@@ -264,6 +275,38 @@ class Track:
     rel_speed: np.ndarray
     speed_mps: np.ndarray
     vz_mps: np.ndarray
+    phase: np.ndarray | None = None
+    sortie: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class Sortie:
+    """One flight from take-off to landing (output of the sorties planning).
+
+    Parameters
+    ----------
+    number : int
+        1, 2, ...
+    t_start_s, t_end_s : float, seconds
+        First lift-off and last touchdown of any UAV.
+    airborne_s : float, seconds
+        The longest lift-off-to-touchdown time of the sortie's UAVs (what the battery sees).
+    distance_m : float, metres
+        The leader's 3D distance from lift-off to touchdown.
+    survey : (int, int)
+        The zigzag vertices the sortie's survey flies, first and last (the next sortie resumes
+        at the last).
+    survey_t_s : (float, float), seconds
+        When the leader starts and ends the survey.
+    """
+
+    number: int
+    t_start_s: float
+    t_end_s: float
+    airborne_s: float
+    distance_m: float
+    survey: tuple[int, int]
+    survey_t_s: tuple[float, float]
 
 
 @dataclass(frozen=True)
@@ -271,9 +314,12 @@ class Formation:
     """All UAVs' tracks, on a common time base.
 
     ``slot_error_m`` maps each follower to its distance from its (deformed) slot at every sample,
-    metres (the formation-keeping error).
+    metres (the formation-keeping error). ``sorties`` is empty for a plan that starts and ends in
+    the air, else one :class:`Sortie` per flight (the tracks then carry ``phase`` and
+    ``sortie``).
     """
 
     tracks: list[Track]
     min_separation_m: float = float("nan")
     slot_error_m: dict[str, np.ndarray] = field(default_factory=dict)
+    sorties: list[Sortie] = field(default_factory=list)

@@ -94,6 +94,12 @@ def load_inputs(mission: Mission) -> Inputs:
     # made that size, a DEM is read only in that window (a large DEM around a small search
     # area costs what the area costs, and its far-away nodata holes do not matter)
     extent = P.probability_extent_lonlat(p)
+    sites = [s for s in (mission.launch and mission.launch.at,
+                         mission.landing and mission.landing.at) if s]
+    if sites:     # the grid holds the crew's sites too (a valley launch beside the area)
+        lon = [extent[0], extent[2]] + [s[0] for s in sites]
+        lat = [extent[1], extent[3]] + [s[1] for s in sites]
+        extent = (min(lon), min(lat), max(lon), max(lat))
     terrain = T.load_terrain(mission.terrain, extent_lonlat=extent)
     prob = samples = weights = None
     if p.raster is not None:
@@ -200,8 +206,9 @@ def zigzag_stage(mission: Mission, inputs: Inputs, zones: Zones) -> Path2D:
     from .stages.zigzag import default_turnaround_m, zigzag
 
     start = None
-    if mission.coverage.start is not None:
-        x, y = inputs.terrain.from_lonlat(*mission.coverage.start)
+    at = mission.coverage.start or (mission.launch.at if mission.launch else None)
+    if at is not None:
+        x, y = inputs.terrain.from_lonlat(*at)
         start = (float(x[0]), float(y[0]))
         g = inputs.grid
         if not bool(g.contains(*start)):
@@ -232,20 +239,121 @@ def smooth_stage(mission: Mission, inputs: Inputs, path: Path2D) -> Path3D:
 
 
 def formation_stage(mission: Mission, inputs: Inputs, leader: Path3D,
-                    progress: Callable[[float], None] | None = None) -> Formation:
-    """Leader path -> time-synchronised tracks of the whole formation."""
+                    progress: Callable[[float], None] | None = None, *,
+                    zigzag: Path2D | None = None) -> Formation:
+    """Leader path -> time-synchronised tracks of the whole formation.
+
+    With a launch site the survey is flown as sorties from take-off to landing
+    (:mod:`fm2plan.stages.sorties`): the zigzag is cut at lane ends, and each sortie's transit,
+    survey and return smoothed and planned as one flight (``zigzag`` is computed from the
+    mission when not given).
+    """
     from .stages.formation import formation
 
     f, fo = mission.flight, mission.formation
-    form = formation(leader, inputs.terrain, offsets=mission.offsets,
-                     envelope=mission.envelope, min_separation_m=fo.min_separation_m,
-                     min_agl_m=f.min_agl_m, height_agl_m=f.height_agl_m, cycle_s=fo.cycle_s,
-                     window_m=fo.window_m, cell_z_m=mission.terrain.cell_z_m,
-                     saturation_m=mission.smoothing.saturation_m,
-                     forbidden=_no_fly(mission, inputs, room=False),
-                     obstacle_top=_obstacle_top(mission, inputs), progress=progress)
+    kw = dict(offsets=mission.offsets, envelope=mission.envelope,
+              min_separation_m=fo.min_separation_m, min_agl_m=f.min_agl_m,
+              height_agl_m=f.height_agl_m, cycle_s=fo.cycle_s, window_m=fo.window_m,
+              cell_z_m=mission.terrain.cell_z_m, saturation_m=mission.smoothing.saturation_m,
+              forbidden=_no_fly(mission, inputs, room=False),
+              obstacle_top=_obstacle_top(mission, inputs))
+    if mission.launch is None:
+        form = formation(leader, inputs.terrain, progress=progress, **kw)
+    else:
+        if zigzag is None:
+            zigzag = run(mission, until="zigzag", inputs=inputs).zigzag
+        form = _sorties(mission, inputs, zigzag,
+                        lambda path, ends: formation(path, inputs.terrain, ends=ends, **kw),
+                        progress)
     _check_airspace(form, inputs)
     return form
+
+
+def sites(mission: Mission, inputs: Inputs, zigzag: Path2D):
+    """The launch and landing points on the planning grid, checked, and their runway headings
+    (:class:`fm2plan.stages.sorties.Sites`)."""
+    from .stages.sorties import Sites, runway_heading, STUB_CYCLES
+
+    terrain = inputs.terrain
+    g = inputs.grid
+    forbidden = _no_fly(mission, inputs, room=False)
+
+    def place(at, field):
+        x, y = terrain.from_lonlat(*at)
+        p = np.array([float(x[0]), float(y[0])])
+        if not bool(g.contains(*p)):
+            raise InputError(f"({at[0]:g}, {at[1]:g}) is outside the DEM", field)
+        a = inputs.airspace
+        if a is not None and a.no_fly is not None and bool(a.in_no_fly(p[:1], p[1:])[0]):
+            raise InputError(f"({at[0]:g}, {at[1]:g}) is inside a no-fly zone", field)
+        top = _obstacle_top(mission, inputs)
+        ground = float(terrain.height_at(p[:1], p[1:])[0])
+        if not np.isfinite(ground):
+            raise InputError(f"({at[0]:g}, {at[1]:g}) has no terrain height", field)
+        if top is not None:
+            i, j = g.nearest_ij(p[0], p[1])
+            if np.isfinite(top[i, j]) and top[i, j] > ground:
+                raise InputError(f"({at[0]:g}, {at[1]:g}) is inside an obstacle (or within "
+                                 "min_separation_m of it)", field)
+        sea = terrain.sea_level_m
+        if sea is not None and ground <= float(sea) + 1e-6:
+            raise InputError(f"({at[0]:g}, {at[1]:g}) is on the sea, not on land", field)
+        return p
+
+    launch = place(mission.launch.at, "launch.at")
+    landing = launch if mission.landing.at is None else place(mission.landing.at, "landing.at")
+    env = mission.envelope
+    off = np.asarray(mission.offsets, float).reshape(-1, 3)
+    back = float(max(off[:, 0].max(initial=0.0), 0.0)) if off.size else 0.0
+    length = back + STUB_CYCLES * env.cruise_speed_mps * mission.formation.cycle_s \
+        + 2.0 * mission.smoothing.tube_radius_m + 2.0 * g.cell
+    if env.fixed_wing:
+        length *= 3.0
+
+    def ok(pts):
+        if not bool(np.all(g.contains(pts[:, 0], pts[:, 1]))):
+            return False
+        if forbidden is None:
+            return True
+        i, j = g.nearest_ij(pts[:, 0], pts[:, 1])
+        return not bool(forbidden[i, j].any())
+
+    centre = zigzag.xy.mean(axis=0)
+    u_l = runway_heading(launch, centre, length_m=length, ok=ok)
+    u_d = u_l if landing is launch else runway_heading(landing, centre, length_m=length, ok=ok)
+    return Sites(launch=launch, landing=landing, u_launch=u_l, u_landing=u_d)
+
+
+def _sorties(mission: Mission, inputs: Inputs, zigzag: Path2D, formation_fn, progress):
+    from .stages.smooth import smooth
+    from .stages.sorties import plan_sorties
+    from .stages.zigzag import _route_links
+
+    f, s = mission.flight, mission.smoothing
+    room = _no_fly(mission, inputs, room=True)
+
+    def route(xy):
+        if room is None:
+            return xy
+        kind = np.full(len(xy), 1, np.int8)
+        return _route_links(xy, kind, np.zeros(len(xy), np.int32), room, inputs.grid)[0]
+
+    def smooth_fn(path):
+        return smooth(path, inputs.terrain, height_agl_m=f.height_agl_m, min_agl_m=f.min_agl_m,
+                      cell_z_m=mission.terrain.cell_z_m, tube_radius_m=s.tube_radius_m,
+                      saturation_m=s.saturation_m, ceiling_agl_m=mission.airspace.ceiling_agl_m,
+                      forbidden=_no_fly(mission, inputs, room=False),
+                      obstacle_top=_obstacle_top(mission, inputs))
+
+    budget = None if f.endurance_s is None else f.endurance_s * (1.0 - f.reserve)
+    return plan_sorties(zigzag, inputs.terrain, sites=sites(mission, inputs, zigzag),
+                        offsets=mission.offsets, envelope=mission.envelope,
+                        min_separation_m=mission.formation.min_separation_m,
+                        height_agl_m=f.height_agl_m, cycle_s=mission.formation.cycle_s,
+                        tube_radius_m=s.tube_radius_m, cell_z_m=mission.terrain.cell_z_m,
+                        budget_s=budget, turnaround_s=f.turnaround_s, reserve=f.reserve,
+                        smooth_fn=smooth_fn, formation_fn=formation_fn, route_fn=route,
+                        obstacle_top=_obstacle_top(mission, inputs), progress=progress)
 
 
 def _check_airspace(form: Formation, inputs: Inputs) -> None:
@@ -296,7 +404,8 @@ def run(mission: Mission, *, until: str = "formation",
         ("zigzag", lambda: zigzag_stage(mission, inputs, result.zones), "zigzag"),
         ("smooth", lambda: smooth_stage(mission, inputs, result.zigzag), "leader"),
         ("formation", lambda: formation_stage(mission, inputs, result.leader,
-                                              getattr(progress, "fraction", None)), "formation"),
+                                              getattr(progress, "fraction", None),
+                                              zigzag=result.zigzag), "formation"),
     ]
     for name, fn, attr in steps:
         if progress is not None:

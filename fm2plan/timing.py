@@ -33,7 +33,8 @@ PLAN_MARGIN = 0.98
 
 
 def time_optimal(positions, envelope: Envelope, *, leader_cap=None, rest_start: bool | None = None,
-                 rest_end: bool | None = None, margin: float = PLAN_MARGIN) -> np.ndarray:
+                 rest_end: bool | None = None, margin: float = PLAN_MARGIN,
+                 on_ground=None) -> np.ndarray:
     """Sample times of a formation's common parameter within the vehicle envelope.
 
     Parameters
@@ -50,6 +51,9 @@ def time_optimal(positions, envelope: Envelope, *, leader_cap=None, rest_start: 
         Start from / end at rest (a multirotor; default: not a fixed-wing).
     margin : float
         Plan within this fraction of every limit (:data:`PLAN_MARGIN`).
+    on_ground : array_like, shape (U, K - 1), bool, optional
+        Segments a UAV rolls on the ground or stands (take-off and landing): no minimum speed
+        there (a fixed-wing accelerates from rest and stops).
 
     Returns
     -------
@@ -79,7 +83,12 @@ def time_optimal(positions, envelope: Envelope, *, leader_cap=None, rest_start: 
     amax = env.max_accel_mps2
     if env.fixed_wing:
         amax = min(amax, env.max_lateral_accel_mps2)
-    vmin = env.min_speed_mps if env.fixed_wing else 0.0
+    vmin = np.full((p.shape[0], J), env.min_speed_mps if env.fixed_wing else 0.0)
+    if on_ground is not None:
+        g = np.asarray(on_ground, dtype=bool)
+        if g.shape != vmin.shape:
+            raise ValueError(f"on_ground must have shape {vmin.shape}, got {g.shape}")
+        vmin[g] = 0.0
     if rest_start is None:
         rest_start = not env.fixed_wing
     if rest_end is None:

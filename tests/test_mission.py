@@ -147,9 +147,10 @@ MALFORMED = [
     ("airspace.ceiling_agl_m", 50, "airspace.ceiling_agl_m: flight.height_agl_m (80) plus"),
     ("airspace.floor_m", 50, "airspace.floor_m: unknown key"),
     ("formation.min_separation_m", 1e6, "formation.min_separation_m: must be <= 10000"),
-    # sorties and airspace (issue 12): validated; sorties refused until they are planned
-    ("launch", {"at": [-71.3, 44.27]}, "launch: launch-to-landing sorties are not planned yet"),
-    ("flight.endurance_s", 1800, "flight.endurance_s: sorties within an endurance are not planned"),
+    # sorties and airspace (issue 12)
+    ("flight.endurance_s", 1800, "flight.endurance_s: needs a launch site"),
+    ("flight.endurance_s", -5, "flight.endurance_s: must be > 0"),
+    ("launch", {"where": [1, 2]}, "launch.at: is required"),
     ("launch", {"at": [200, 95]}, "launch.at: latitude must be within"),
     ("landing", {"return": "rtl"}, "landing: needs a launch site"),
     ("flight.reserve", 1.5, "flight.reserve: must be < 1"),

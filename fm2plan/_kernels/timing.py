@@ -39,7 +39,8 @@ def segment_bounds(d, cap, vmax, climb, descent, vmin, lo, hi):
     """Per-segment bounds on the rate ``x_j``.
 
     d : (U, J, 3) float64 displacements; cap : (J,) leader speed cap (m/s, inf: none);
-    vmin : 0 for none. Writes lo (J,), hi (J,).
+    vmin : (U, J) horizontal minimum speed per UAV and segment, 0 for none (a fixed-wing on
+    its take-off or landing roll has none). Writes lo (J,), hi (J,).
     """
     U, J, _ = d.shape
     for j in range(J):
@@ -56,12 +57,12 @@ def segment_bounds(d, cap, vmax, climb, descent, vmin, lo, hi):
                 h = min(h, climb / dz)
             elif dz < 0.0:
                 h = min(h, descent / -dz)
-            if vmin > 0.0:
+            if vmin[u, j] > 0.0:
                 nh = np.sqrt(dx * dx + dy * dy)
                 if nh <= 0.0:
                     l = np.inf
                 else:
-                    l = max(l, vmin / nh)
+                    l = max(l, vmin[u, j] / nh)
         lo[j] = l
         hi[j] = h
 

@@ -136,7 +136,8 @@ def mission_feature_collection(terrain, *, zones: Zones | None = None,
         One ``kind: zigzag`` LineString on the ground (2D positions; ``spacing_m``).
     formation : Formation, optional
         One ``kind: trajectory`` LineString per track (3D positions; ``uav``, ``altitude_datum``,
-        ``duration_s``, ``min_agl_m``, ``max_agl_m``).
+        ``duration_s``, ``min_agl_m``, ``max_agl_m``), or per track and sortie (with ``sortie``)
+        when the tracks have sorties.
     leader : Path3D, optional
         The smoothed leader path: written as the ``uav: leader`` trajectory only when
         ``formation`` has no ``leader`` track (e.g. after the ``smooth`` stage).
@@ -194,7 +195,13 @@ def mission_feature_collection(terrain, *, zones: Zones | None = None,
     if leader is not None and not any(tr.uav == "leader" for tr in tracks):
         features.append(trajectory_feature(terrain, "leader", leader.xyz, agl=leader.agl))
     for tr in tracks:
-        features.append(_track_feature(terrain, tr))
+        if tr.sortie is None:
+            features.append(_track_feature(terrain, tr))
+            continue
+        for k in np.unique(tr.sortie):      # one trajectory per UAV and sortie
+            r = np.flatnonzero(tr.sortie == k)
+            features.append(trajectory_feature(terrain, tr.uav, tr.xyz[r], t=tr.t[r],
+                                               agl=tr.agl[r], extra={"sortie": int(k)}))
     props = {"name": name, "altitude_datum": terrain.vertical_datum,
              "planning_crs": terrain.grid.crs, "generator": "fm2plan"}
     if formation is not None:

@@ -40,9 +40,10 @@ from typing import Any
 import numpy as np
 
 from .. import metrics
-from ..model import Formation, Grid, Path2D, Path3D, Zones
+from ..model import LOW_PHASES, SURVEY, Formation, Grid, Path2D, Path3D, Zones
 
-__all__ = ["coverage_summary", "mission_report", "pos_curve_summary", "uav_summary"]
+__all__ = ["coverage_summary", "mission_report", "pos_curve_summary", "sortie_summary",
+           "uav_summary"]
 
 
 def _clean(v: Any, nd: int | None = None) -> Any:
@@ -198,6 +199,30 @@ def pos_curve_summary(zones: Zones, prob, swath_m: float, formation: Formation |
             "final_pos": c["final_pos"], "t50_s": c["t50_s"], "t90_s": c["t90_s"]}
 
 
+def sortie_summary(formation: Formation, zones: Zones, prob, swath_m: float, *,
+                   endurance_s: float | None = None) -> list[dict]:
+    """One entry per sortie: ``number``, ``start_s`` / ``end_s`` (first lift-off, last
+    touchdown), ``airborne_s`` (the longest of its UAVs), ``battery_used`` (airborne over the
+    endurance, None without one), ``distance_m`` (the leader's), ``survey_vertices`` (the zigzag
+    vertices it surveys, first and last), ``survey_start_s`` / ``survey_end_s`` and
+    ``poa_searched`` (the probability its survey rows' swaths, every UAV's, sweep: POA × POD)."""
+    out = []
+    for s in formation.sorties:
+        xy = []
+        for tr in formation.tracks:
+            r = (tr.sortie == s.number) & (tr.phase == SURVEY)
+            if r.sum() >= 2:
+                xy.append(np.asarray(tr.xyz)[r, :2])
+        c = metrics.swath_coverage(xy, swath_m, zones.grid, prob, zones.labels) if xy else None
+        out.append({"number": s.number, "start_s": s.t_start_s, "end_s": s.t_end_s,
+                    "airborne_s": s.airborne_s,
+                    "battery_used": (s.airborne_s / endurance_s if endurance_s else None),
+                    "distance_m": s.distance_m, "survey_vertices": list(s.survey),
+                    "survey_start_s": s.survey_t_s[0], "survey_end_s": s.survey_t_s[1],
+                    "poa_searched": c["pos"] if c is not None else 0.0})
+    return out
+
+
 def mission_report(*, crs: str, grid: Grid, nz: int = 0, formation: Formation | None = None,
                    leader: Path3D | None = None, zigzag: Path2D | None = None,
                    zones: Zones | None = None, coverage: Mapping | None = None, prob=None,
@@ -206,7 +231,7 @@ def mission_report(*, crs: str, grid: Grid, nz: int = 0, formation: Formation | 
                    terrain=None, waypoints: Mapping[str, int] | None = None,
                    turn_resample_m: float | None = None, name: str = "",
                    envelope=None, pos_curve: Mapping | None = None,
-                   sortie_bounds=None) -> dict:
+                   sortie_bounds=None, endurance_s: float | None = None) -> dict:
     """The report as a JSON-ready dict (see the module docstring for the keys).
 
     Parameters
@@ -257,9 +282,18 @@ def mission_report(*, crs: str, grid: Grid, nz: int = 0, formation: Formation | 
     uavs = []
     tracks = list(formation.tracks) if formation is not None else []
     for tr in tracks:
-        uavs.append(uav_summary(tr.uav, tr.xyz, t=tr.t, agl=tr.agl, terrain=terrain,
-                                turn_resample_m=step, waypoints=wp.get(tr.uav),
-                                slot_error=formation.slot_error_m.get(tr.uav)))
+        u = uav_summary(tr.uav, tr.xyz, t=tr.t, agl=tr.agl, terrain=terrain,
+                        turn_resample_m=step, waypoints=wp.get(tr.uav),
+                        slot_error=formation.slot_error_m.get(tr.uav))
+        if tr.phase is not None:    # the height limit holds in the air, not on the ground
+            air = ~np.isin(tr.phase, LOW_PHASES)
+            agl = tr.xyz[:, 2] - terrain.height_at(tr.xyz[:, 0], tr.xyz[:, 1]) \
+                if terrain is not None else tr.agl
+            u["min_agl_m"] = float(agl[air].min()) if air.any() else None
+            if wp:
+                u["waypoints"] = {k: v for k, v in wp.items()
+                                  if k == tr.uav or k.startswith(tr.uav + "-sortie")}
+        uavs.append(u)
     if not tracks and leader is not None:
         uavs.append(uav_summary("leader", leader.xyz, agl=leader.agl, terrain=terrain,
                                 turn_resample_m=step, waypoints=wp.get("leader")))
@@ -297,6 +331,9 @@ def mission_report(*, crs: str, grid: Grid, nz: int = 0, formation: Formation | 
                      if coverage is not None and zones is not None
                      else dict(coverage) if coverage is not None else None),
         "pos_curve": dict(pos_curve) if pos_curve is not None else None,
+        "sorties": (sortie_summary(formation, zones, prob, swath_m, endurance_s=endurance_s)
+                    if formation is not None and formation.sorties and zones is not None
+                    and prob is not None and swath_m is not None else []),
         "min_separation_m": sep,
         "limits": {"min_agl_m": min_agl_m, "min_separation_m": min_separation_m},
         "checks": checks,

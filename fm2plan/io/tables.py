@@ -13,6 +13,10 @@ agl_m      height above the surface (max of the DEM and the sea), metres        
 rel_speed  recommended relative speed (FM² velocity at the UAV), 0..1            4
 speed_mps  planned 3D speed from this row to the next, metres per second         3
 vz_mps     planned vertical rate from this row to the next, metres per second    3
+sortie     with a launch site: the sortie of the row, 1, 2, ...                  -
+phase      with a launch site: takeoff, transit, survey, return, landing or       -
+           ground (``flight.min_agl_m`` holds on every row but takeoff, landing
+           and ground)
 ========== ===================================================================== ========
 
 This module imports numpy and the standard library.
@@ -23,13 +27,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model import Track
+from itertools import chain
 
-__all__ = ["TRACK_COLUMNS", "track_csv"]
+from ..model import PHASES, Track
+
+__all__ = ["TRACK_COLUMNS", "SORTIE_COLUMNS", "track_csv"]
 
 TRACK_COLUMNS = ("t_s", "x_m", "y_m", "lon", "lat", "alt_m", "agl_m", "rel_speed", "speed_mps",
                  "vz_mps")
 _FORMATS = ("%.3f", "%.3f", "%.3f", "%.7f", "%.7f", "%.3f", "%.2f", "%.4f", "%.3f", "%.3f")
+SORTIE_COLUMNS = ("sortie", "phase")
 
 
 def track_csv(track: Track, terrain) -> str:
@@ -57,5 +64,15 @@ def track_csv(track: Track, terrain) -> str:
             raise ValueError(f"track {track.uav}: column {name} has shape {c.shape}, expected ({n},)")
     # one %-format of the whole table (no per-row Python loop): the same text as formatting
     # each value with its column's format
-    row = ",".join(_FORMATS) + "\n"
-    return ",".join(TRACK_COLUMNS) + "\n" + (row * n) % tuple(np.column_stack(cols).ravel().tolist())
+    if track.phase is None:
+        row = ",".join(_FORMATS) + "\n"
+        return ",".join(TRACK_COLUMNS) + "\n" + (row * n) % tuple(
+            np.column_stack(cols).ravel().tolist())
+    sortie = np.asarray(track.sortie, dtype=np.int64)
+    phase = np.asarray(track.phase, dtype=np.int64)
+    if sortie.shape != (n,) or phase.shape != (n,):
+        raise ValueError(f"track {track.uav}: sortie/phase must have shape ({n},)")
+    lists = [c.tolist() for c in cols] + [sortie.tolist(), np.array(PHASES)[phase].tolist()]
+    row = ",".join(_FORMATS + ("%d", "%s")) + "\n"
+    return (",".join(TRACK_COLUMNS + SORTIE_COLUMNS) + "\n"
+            + (row * n) % tuple(chain.from_iterable(zip(*lists))))

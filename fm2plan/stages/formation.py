@@ -106,7 +106,8 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, envelope: Envelope,
               min_separation_m: float, min_agl_m: float, height_agl_m: float, cycle_s: float,
               window_m: float | None, cell_z_m: float, saturation_m: float,
               forbidden: np.ndarray | None = None, obstacle_top: np.ndarray | None = None,
-              progress: Callable[[float], None] | None = None) -> Formation:
+              progress: Callable[[float], None] | None = None,
+              ends: Callable | None = None) -> Formation:
     """Time-synchronised, flyable tracks of a leader and its followers in a deformable formation.
 
     Parameters
@@ -146,6 +147,12 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, envelope: Envelope,
         -inf elsewhere): raised ground for the FM² windows, the clearance and every check.
     progress : callable, optional
         Called with the fraction of cycles done (0..1), about a hundred times.
+    ends : callable, optional
+        ``ends(pos) -> (pre, post, ground_pre, ground_post)``: samples every UAV flies before
+        and after the formation's (``pos`` shape (U, K, 3); ``pre`` (U, a, 3) and ``post`` (U,
+        b, 3), the take-off and the landing, :mod:`fm2plan.stages.sorties`) and which of their
+        segments are on the ground (bool (U, a) and (U, b): no minimum speed). They are timed
+        with the rest, from rest to rest, and are part of the tracks (``slot_error`` 0 there).
 
     Returns
     -------
@@ -262,7 +269,18 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, envelope: Envelope,
         pos, slot_err = _fixed_wing_followers(lead, off, terrain, cfg)
     else:
         pos, slot_err = _multirotor_followers(lead, off, terrain, cfg, progress)
-    t = time_optimal(pos, cfg.env, leader_cap=cap)
+    if ends is None:
+        t = time_optimal(pos, cfg.env, leader_cap=cap)
+        return _result(t, pos, slot_err, terrain, cfg)
+    pre, post, g_pre, g_post = ends(pos)
+    a, b = pre.shape[1], post.shape[1]
+    ground = np.concatenate([g_pre, np.zeros((pos.shape[0], pos.shape[1] - 1), bool), g_post],
+                            axis=1)
+    pos = np.concatenate([pre, pos, post], axis=1)
+    cap = np.concatenate([np.full(a, np.inf), cap, np.full(b, np.inf)])
+    slot_err = np.pad(slot_err, ((0, 0), (a, b)))
+    t = time_optimal(pos, cfg.env, leader_cap=cap, rest_start=True, rest_end=True,
+                     on_ground=ground)
     return _result(t, pos, slot_err, terrain, cfg)
 
 
