@@ -272,7 +272,7 @@ def formation_stage(mission: Mission, inputs: Inputs, leader: Path3D,
 def sites(mission: Mission, inputs: Inputs, zigzag: Path2D):
     """The launch and landing points on the planning grid, checked, and their runway headings
     (:class:`fm2plan.stages.sorties.Sites`)."""
-    from .stages.sorties import Sites, runway_heading, STUB_CYCLES
+    from .stages.sorties import Sites, runway_heading, runway_lengths
 
     terrain = inputs.terrain
     g = inputs.grid
@@ -297,18 +297,17 @@ def sites(mission: Mission, inputs: Inputs, zigzag: Path2D):
                                  "min_separation_m of it)", field)
         sea = terrain.sea_level_m
         if sea is not None and ground <= float(sea) + 1e-6:
-            raise InputError(f"({at[0]:g}, {at[1]:g}) is on the sea, not on land", field)
+            log.warning("%s (%g, %g) is on the sea: the UAVs take off from and land on a "
+                        "vessel there", field, at[0], at[1])
         return p
 
     launch = place(mission.launch.at, "launch.at")
     landing = launch if mission.landing.at is None else place(mission.landing.at, "landing.at")
-    env = mission.envelope
-    off = np.asarray(mission.offsets, float).reshape(-1, 3)
-    back = float(max(off[:, 0].max(initial=0.0), 0.0)) if off.size else 0.0
-    length = back + STUB_CYCLES * env.cruise_speed_mps * mission.formation.cycle_s \
-        + 2.0 * mission.smoothing.tube_radius_m + 2.0 * g.cell
-    if env.fixed_wing:
-        length *= 3.0
+    stub, glide, roll = runway_lengths(
+        mission.envelope, mission.offsets, height_agl_m=mission.flight.height_agl_m,
+        cycle_s=mission.formation.cycle_s, tube_radius_m=mission.smoothing.tube_radius_m,
+        cell_m=g.cell, cell_z_m=mission.terrain.cell_z_m)
+    length = stub + glide + roll + g.cell
 
     def ok(pts):
         if not bool(np.all(g.contains(pts[:, 0], pts[:, 1]))):

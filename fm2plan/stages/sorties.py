@@ -47,11 +47,13 @@ from ..model import (GROUND, LANDING, RETURN, SURVEY, TAKEOFF, TRANSECT, TRANSIT
 
 log = logging.getLogger(__name__)
 
+#: A multirotor starts its climb (descent) when the one before it is this share of its way.
+STAGGER = 0.5
 #: Straight stub at each site, in formation cycles beyond the deepest slot and the tube's turn.
-STUB_CYCLES = 2.0
+STUB_CYCLES = 1.0
 #: A fixed-wing climbs out (and descends on approach) at most this share of the steepest slope
 #: its vertical rates allow at its minimum speed.
-GLIDE_SHARE = 0.5
+GLIDE_SHARE = 0.8
 #: Its roll is this many times the distance it needs to reach its minimum speed at full
 #: acceleration.
 ROLL_SHARE = 1.5
@@ -94,6 +96,28 @@ def runway_heading(site: np.ndarray, toward: np.ndarray, *, length_m: float, ok)
                           "zones (the formation leaves and lands along it)", "launch.at")
 
 
+def runway_lengths(env: Envelope, offsets, *, height_agl_m: float, cycle_s: float,
+                   tube_radius_m: float, cell_m: float, cell_z_m: float
+                   ) -> tuple[float, float, float]:
+    """``(stub, glide, roll)``, metres: the straight stub the formation flies at each site (the
+    deepest slot, :data:`STUB_CYCLES` cycles at the cruise speed, the tube's turn and a cell),
+    and for a fixed-wing the climb-out (approach) and the ground roll before (after) it; a
+    multirotor's glide and roll are 0. The site needs ``stub + glide + roll`` of clear straight
+    run on either side."""
+    off = np.asarray(offsets, float).reshape(-1, 3)
+    back = float(max(off[:, 0].max(initial=0.0), 0.0)) if off.size else 0.0
+    stub = back + STUB_CYCLES * env.cruise_speed_mps * cycle_s + 2.0 * tube_radius_m + cell_m
+    if not env.fixed_wing:
+        return stub, 0.0, 0.0
+    up = float(max(off[:, 2].max(initial=0.0), 0.0)) if off.size else 0.0
+    dz = height_agl_m + up + 2.0 * cell_z_m
+    vmin = env.min_speed_mps
+    slope = GLIDE_SHARE * min(env.max_climb_mps, env.max_descent_mps) / vmin
+    glide = 0.5 * math.pi * dz / slope
+    roll = ROLL_SHARE * vmin * vmin / (2.0 * 0.9 * env.max_accel_mps2)
+    return stub, glide, roll
+
+
 class _Ends:
     """The take-off and landing blocks of one sortie (``formation(..., ends=)``)."""
 
@@ -114,8 +138,11 @@ class _Ends:
     def __call__(self, pos: np.ndarray):
         U, K, _ = pos.shape
         if self.env.fixed_wing:
-            pre, gp, lift = self._runway(pos[:, 0], -self.u_from, takeoff=True)
-            post, gq, touch = self._runway(pos[:, -1], self.u_to, takeoff=False)
+            # along each UAV's own first (last) heading: no kink where the runway meets the path
+            pre, gp, lift = self._runway(pos[:, 0], -_unit(pos[:, 1, :2] - pos[:, 0, :2]),
+                                         takeoff=True)
+            post, gq, touch = self._runway(pos[:, -1], _unit(pos[:, -1, :2] - pos[:, -2, :2]),
+                                           takeoff=False)
         else:
             pre, gp, lift = self._columns(pos[:, 0], takeoff=True)
             post, gq, touch = self._columns(pos[:, -1], takeoff=False)
@@ -127,15 +154,10 @@ class _Ends:
     # ---- ground spots ----------------------------------------------------------------------
 
     def _spots(self, xy: np.ndarray) -> np.ndarray:
-        """Ground points under ``xy`` (U, 2), checked: on land, apart, clear of obstacles."""
+        """Ground points under ``xy`` (U, 2), checked: apart, clear of obstacles (on the sea they
+        are the deck of a vessel)."""
         t = self.terrain
         z = t.height_at(xy[:, 0], xy[:, 1])
-        if t.sea_level_m is not None:
-            wet = z <= float(t.sea_level_m) + 1e-6
-            if wet.any():
-                i = int(np.argmax(wet))
-                raise InfeasibleError(f"{_name(i)} would stand on the sea at ({xy[i, 0]:.0f}, "
-                                      f"{xy[i, 1]:.0f}): move the site inland", "launch.at")
         U = len(xy)
         for i in range(U):
             for j in range(i + 1, U):
@@ -160,28 +182,29 @@ class _Ends:
     # ---- multirotor: vertical columns, one UAV after the other -----------------------------
 
     def _columns(self, top: np.ndarray, *, takeoff: bool):
-        """Samples of the UAVs climbing (or descending) one by one between their ground spots and
-        ``top`` (U, 3), leader first; returns (samples (U, n, 3), on_ground (U, n), per UAV the
+        """Samples of the UAVs climbing (or descending) between their ground spots and ``top``
+        (U, 3), staggered: leader first, each next one starting when the one before is
+        :data:`STAGGER` of its way; returns (samples (U, n, 3), on_ground (U, n), per UAV the
         block index of its lift-off or touchdown sample)."""
         U = top.shape[0]
         g = self._spots(top[:, :2])
-        cur = g.copy() if takeoff else top.copy()
-        seq = [cur] if takeoff else []
-        mark = np.zeros(U, int)
-        for u in range(U):
-            z0, z1 = (g[u, 2], top[u, 2]) if takeoff else (top[u, 2], g[u, 2])
-            n = max(2, math.ceil(abs(z1 - z0) / self.h) + 1)
-            if takeoff:
-                mark[u] = len(seq) - 1           # the sample it lifts off from
-            for z in z0 + np.linspace(0.0, 1.0, n)[1:] * (z1 - z0):
-                cur = cur.copy()
-                cur[u, 2] = z
-                seq.append(cur)
-            if not takeoff:
-                mark[u] = len(seq) - 1           # the sample it touches down at
+        z0, z1 = (g[:, 2], top[:, 2]) if takeoff else (top[:, 2], g[:, 2])
+        n = np.maximum(2, np.ceil(np.abs(z1 - z0) / self.h).astype(int) + 1)   # samples a climb
+        start = np.zeros(U, int)
+        for u in range(1, U):
+            start[u] = start[u - 1] + max(1, int(math.ceil(STAGGER * (n[u - 1] - 1))))
+        end = start + n - 1                         # the sample each UAV reaches its end point
+        m = int(end.max()) + 1
+        k = np.arange(m)[None, :]
+        f = np.clip((k - start[:, None]) / (n - 1)[:, None], 0.0, 1.0)          # (U, m)
+        out = np.repeat((g if takeoff else top)[:, None, :], m, axis=1).copy()
+        out[:, :, 2] = z0[:, None] + f * (z1 - z0)[:, None]
         if takeoff:
-            seq = seq[:-1]       # all at the top: that is the formation's first sample
-        out = np.stack(seq, axis=1)
+            out = out[:, :-1]      # all at the top: that is the formation's first sample
+            mark = start           # the sample each lifts off from
+        else:
+            out = out[:, 1:]       # the formation's last sample is the block's first
+            mark = end - 1
         return out, np.zeros((U, out.shape[1]), bool), mark
 
     # ---- fixed-wing: a roll and a climb-out (an approach and a roll) along the runway ------
@@ -191,8 +214,8 @@ class _Ends:
         ``end`` back toward the roll) or from ``end`` to the stop (landing; ``u_back`` is the
         approach heading)."""
         U = end.shape[0]
-        lift_xy = end[:, :2] + self.glide * u_back[None]
-        stop_xy = lift_xy + self.roll * u_back[None]
+        lift_xy = end[:, :2] + self.glide * u_back
+        stop_xy = lift_xy + self.roll * u_back
         g_lift = self._spots(lift_xy)
         g_stop = self._spots(stop_xy)
         nr = max(2, math.ceil(self.roll / self.h) + 1)
@@ -211,7 +234,12 @@ class _Ends:
             dz = end[k, 2] - g_lift[k, 2]
             gz = g_lift[k, 2] + dz * 0.5 * (1.0 - np.cos(np.pi * fg))
             slope = 0.5 * np.pi * abs(dz) / self.glide
-            if dz <= 0 or slope * vmin > 0.95 * rate:
+            if dz <= 0:
+                raise InfeasibleError(
+                    f"{_name(k)}: the ground along the fixed-wing runway is {-dz:.0f} m above "
+                    f"the flight path where the {'climb-out' if takeoff else 'approach'} meets "
+                    "it: move the site", "launch.at")
+            if slope * vmin > 0.95 * rate:
                 raise InfeasibleError(
                     f"{_name(k)}: a fixed-wing {'climb-out' if takeoff else 'approach'} of "
                     f"{self.glide:.0f} m cannot {'climb' if takeoff else 'descend'} {dz:.0f} m "
@@ -233,6 +261,11 @@ class _Ends:
             ground[:, nseg - (nr - 1):] = True
             mark = np.full(U, nseg - 1)
         return out, ground, mark
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.maximum(n, 1e-12)
 
 
 def _length(xy: np.ndarray) -> float:
@@ -294,18 +327,10 @@ def plan_sorties(zigzag: Path2D, terrain, *, sites: Sites, offsets, envelope: En
     """
     env = envelope
     off = np.asarray(offsets, float).reshape(-1, 3)
-    back = float(max(off[:, 0].max(initial=0.0), 0.0)) if off.size else 0.0
-    cell = float(terrain.grid.cell)
-    stub = back + STUB_CYCLES * env.cruise_speed_mps * cycle_s + 2.0 * tube_radius_m + cell
-    step = 0.5 * min(cell, float(cell_z_m))
-    glide = roll = 0.0
-    if env.fixed_wing:
-        up = float(max(off[:, 2].max(initial=0.0), 0.0)) if off.size else 0.0
-        dz = height_agl_m + up + 2.0 * cell_z_m
-        vmin = env.min_speed_mps
-        slope = GLIDE_SHARE * min(env.max_climb_mps, env.max_descent_mps) / vmin
-        glide = 0.5 * math.pi * dz / slope
-        roll = ROLL_SHARE * vmin * vmin / (2.0 * 0.9 * env.max_accel_mps2)
+    step = 0.5 * min(float(terrain.grid.cell), float(cell_z_m))
+    stub, glide, roll = runway_lengths(env, off, height_agl_m=height_agl_m, cycle_s=cycle_s,
+                                       tube_radius_m=tube_radius_m, cell_m=terrain.grid.cell,
+                                       cell_z_m=cell_z_m)
     ends_gap = glide + roll
 
     V = zigzag.xy
