@@ -575,3 +575,40 @@ def make_scenario(folder: Path, seed: int, *, kind: str | None = None, vehicle: 
     text += yaml.safe_dump(mission, sort_keys=False, default_flow_style=None, width=100)
     path.write_text(text)
     return path
+
+
+def add_launch(mission_path: Path, *, endurance_s: float | None = None,
+               formats=("geojson", "csv", "plan", "waypoints", "gpx")) -> tuple[float, float]:
+    """Put a launch site on a scenario's mission (and an endurance when given); return it.
+
+    The site is the cell nearest the search zones that lies at least 150 m outside them, at
+    least 30 % of the map's width from its edges (room for a fixed-wing's runway) and, where the
+    map has land, on land: where a crew would stand. Deterministic (no draw).
+    """
+    import yaml
+    from scipy.ndimage import distance_transform_edt
+
+    from fm2plan import pipeline
+    from fm2plan.mission import load_mission
+
+    m = yaml.safe_load(Path(mission_path).read_text())
+    r = pipeline.run(load_mission(mission_path), until="skeleton")
+    t = r.inputs.terrain
+    g = r.inputs.grid
+    X, Y = g.mesh()
+    away = distance_transform_edt(r.zones.labels == 0) * g.cell
+    xmin, ymin, xmax, ymax = g.bounds
+    edge = np.minimum.reduce([X - xmin, xmax - X, Y - ymin, ymax - Y])
+    ok = (away > 150.0) & (edge > 0.3 * min(g.nx, g.ny) * g.cell)
+    if t.sea_level_m is not None and (t.height > t.sea_level_m + 1.0).any():
+        ok &= t.height > t.sea_level_m + 1.0
+    cand = np.flatnonzero(ok.ravel())
+    k = int(cand[np.argmin(away.ravel()[cand])]) if len(cand) else int(np.argmax(edge.ravel()))
+    lon, lat = t.to_lonlat(X.ravel()[k], Y.ravel()[k])
+    site = (round(float(lon[0]), 7), round(float(lat[0]), 7))
+    m["launch"] = {"at": list(site)}
+    if endurance_s is not None:
+        m["flight"]["endurance_s"] = float(endurance_s)
+    m["output"]["formats"] = list(formats)
+    Path(mission_path).write_text(yaml.safe_dump(m, sort_keys=False))
+    return site

@@ -395,3 +395,75 @@ def test_fixed_wing_side_by_side_shapes_fly_or_are_refused(tmp_path, seed, kind,
         return
     res = check_run(mission, out)
     assert res["violations"] == [], res["violations"][:20]
+
+
+SORTIE_SCENARIOS = [(201, "ridged", "multirotor", "triangle"),
+                    (202, "coast", "multirotor", "line"),
+                    (203, "depression", "multirotor", "custom"),
+                    (204, "flat_sea", "fixed-wing", "line")]
+
+
+def _airborne_by_sortie(track) -> dict[int, float]:
+    """Lift-off to touchdown of one UAV per sortie, from its rows: the first row that leaves
+    the ground phase to the first ground row after its landing."""
+    import csv
+
+    rows = list(csv.DictReader(open(track)))
+    t = np.array([float(r["t_s"]) for r in rows])
+    so = np.array([int(r["sortie"]) for r in rows])
+    ph = np.array([r["phase"] for r in rows])
+    out = {}
+    for k in np.unique(so):
+        i = np.flatnonzero(so == k)
+        air = i[ph[i] != "ground"]
+        last = air[-1] + 1 if air[-1] + 1 < len(t) and so[air[-1] + 1] == k else air[-1]
+        first = air[0] - 1 if air[0] > 0 and so[air[0] - 1] == k else air[0]
+        out[int(k)] = float(t[last] - t[first])
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed,kind,vehicle,shape", SORTIE_SCENARIOS,
+                         ids=lambda v: str(v))
+def test_random_sorties_fly_within_the_battery(tmp_path, seed, kind, vehicle, shape):
+    """Launch-to-landing sorties on random terrain: one flight first, then an endurance of about
+    60 % of it (raised to the minimum the planner states when one lane needs more): every
+    invariant of the checker holds on every row, and every UAV's lift-off-to-touchdown time of
+    every sortie, measured on its rows, is within endurance × (1 − reserve)."""
+    import re
+
+    import yaml
+
+    from tests.scenarios import add_launch
+
+    mission = make_scenario(tmp_path / "scenario", seed, kind=kind, vehicle=vehicle, shape=shape)
+    add_launch(mission)
+    out = tmp_path / "one"
+    r = runner.invoke(app, ["run", str(mission), "--out", str(out), "-q"])
+    assert r.exit_code == 0, f"{mission.read_text()}\n{_run_output(r)}"
+    one = json.loads((out / "report.json").read_text())["sorties"]
+    assert len(one) == 1
+    assert check_run(mission, out)["violations"] == []
+    endurance = math.ceil(0.6 * one[0]["airborne_s"] / 0.8)
+    m = yaml.safe_load(mission.read_text())
+    for attempt in range(2):
+        m["flight"]["endurance_s"] = endurance
+        mission.write_text(yaml.safe_dump(m, sort_keys=False))
+        out = tmp_path / f"sorties{attempt}"
+        r = runner.invoke(app, ["run", str(mission), "--out", str(out), "-q"])
+        if r.exit_code == 0:
+            break
+        line = r.output.strip().splitlines()[-1]
+        assert r.exit_code == 1 and "flight.endurance_s" in line, _run_output(r)
+        endurance = int(re.search(r"at least about (\d+) s", line).group(1)) + 10
+    assert r.exit_code == 0, _run_output(r)
+    res = check_run(mission, out)
+    assert res["violations"] == [], res["violations"][:20]
+    rep = json.loads((out / "report.json").read_text())
+    budget = endurance * 0.8
+    for uav in rep["uavs"]:
+        per = _airborne_by_sortie(out / f"{uav['uav']}.csv")
+        assert len(per) == len(rep["sorties"])
+        assert max(per.values()) <= budget + 1e-3, (uav["uav"], per, budget)
+    if attempt == 0:
+        assert len(rep["sorties"]) >= 2

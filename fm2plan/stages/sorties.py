@@ -263,6 +263,32 @@ class _Ends:
         return out, ground, mark
 
 
+def _side(u: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """The unit normal of ``u`` on the side of ``d``."""
+    n = np.array([-u[1], u[0]])
+    return n if float(n @ d) >= 0 else -n
+
+
+def _departure(start, u, stub, target, w) -> list[np.ndarray]:
+    """Vertices after ``start``: the stub's end, then, if ``target`` is behind it, a U-turn
+    onto the lane ``w`` to the target's side, flown back to abreast of the start."""
+    e = start + stub * u
+    if float((target - e) @ u) >= 0.0:
+        return [e]
+    n = _side(u, target - start)
+    return [e, e + w * n, start + w * n]
+
+
+def _arrival(end, u, stub, source, w) -> list[np.ndarray]:
+    """Vertices before ``end``: the approach's start, preceded, if ``source`` is ahead of it,
+    by the lane ``w`` to the source's side flown from abreast of the end back to it."""
+    q = end - stub * u
+    if float((source - q) @ u) <= 0.0:
+        return [q]
+    n = _side(u, source - end)
+    return [end + w * n, q + w * n, q]
+
+
 def _unit(v: np.ndarray) -> np.ndarray:
     n = np.linalg.norm(v, axis=-1, keepdims=True)
     return v / np.maximum(n, 1e-12)
@@ -332,6 +358,11 @@ def plan_sorties(zigzag: Path2D, terrain, *, sites: Sites, offsets, envelope: En
                                        tube_radius_m=tube_radius_m, cell_m=terrain.grid.cell,
                                        cell_z_m=cell_z_m)
     ends_gap = glide + roll
+    # a target behind the stub is reached by a U-turn onto a parallel lane this far to its side
+    # (as between the survey's lanes), never back along the stub itself
+    widest = float(np.abs(off[:, 1]).max(initial=0.0)) if off.size else 0.0
+    turn_w = max(float(zigzag.spacing_m), 2.0 * tube_radius_m + 2.0 * float(terrain.grid.cell),
+                 2.0 * widest + min_separation_m)
 
     V = zigzag.xy
     cuts = lane_ends(zigzag)
@@ -344,8 +375,8 @@ def plan_sorties(zigzag: Path2D, terrain, *, sites: Sites, offsets, envelope: En
         site_to, u_to = sites.landing, sites.u_landing
         start = site_from + ends_gap * u_from
         end = site_to - ends_gap * u_to
-        out = route_fn(np.vstack([start, start + stub * u_from, V[a]]))
-        back_leg = route_fn(np.vstack([V[b], end - stub * u_to, end]))
+        out = route_fn(np.vstack([start, *_departure(start, u_from, stub, V[a], turn_w), V[a]]))
+        back_leg = route_fn(np.vstack([V[b], *_arrival(end, u_to, stub, V[b], turn_w), end]))
         xy = np.vstack([out[:-1], V[a:b + 1], back_leg[1:]])
         kind = np.concatenate([np.full(len(out) - 1, TRANSIT, np.int8), zigzag.kind[a:b + 1],
                                np.full(len(back_leg) - 1, TRANSIT, np.int8)])
@@ -379,7 +410,7 @@ def plan_sorties(zigzag: Path2D, terrain, *, sites: Sites, offsets, envelope: En
                 break
             if b == later[0]:
                 raise _too_short(est, cuts, air / est.airborne(a, b, first), budget_s, reserve,
-                                 air, (a, b))
+                                 air, (a, b), lambda a_, b_, f_: _airborne(*plan(a_, b_, f_)[:2]))
             r = air / est.airborne(a, b, first)
             earlier = later[later < b]
             fits = [c for c in earlier if r * est.airborne(a, c, first) <= budget_s]
@@ -407,13 +438,28 @@ def _airborne(form: Formation, ends: _Ends) -> float:
     return float(max(t[ends.touch_down[u]] - t[ends.lift_off[u]] for u in range(len(form.tracks))))
 
 
-def _too_short(est, cuts, ratio, budget_s, reserve, planned, lane) -> InfeasibleError:
-    """The error for an endurance that cannot fly one lane, with the endurance that would."""
+#: Single-lane sorties planned (the longest estimated) to state the minimum endurance.
+CHECK_LANES = 3
+
+
+def _too_short(est, cuts, ratio, budget_s, reserve, planned, lane, plan_air) -> InfeasibleError:
+    """The error for an endurance that cannot fly one lane, with the endurance that would: the
+    longest single-lane sortie, planned for the :data:`CHECK_LANES` longest estimated lanes and
+    the failing one, estimated (scaled by the largest planned-to-estimated ratio) for the rest."""
     starts = [0] + [_next_lane(est.path, int(c)) for c in cuts[:-1]]
-    need = max(ratio * est.airborne(int(a), int(b), i == 0)
-               for i, (a, b) in enumerate(zip(starts, cuts)))
-    if planned is not None:
-        need = max(need, planned)
+    lanes = [(int(a), int(b), i == 0) for i, (a, b) in enumerate(zip(starts, cuts)) if b > a]
+    guess = np.array([est.airborne(a, b, f) for a, b, f in lanes])
+    order = np.argsort(-guess)[:CHECK_LANES]
+    worst, r = planned, ratio
+    for i in order:
+        a, b, f = lanes[int(i)]
+        if (a, b) == tuple(lane):
+            continue
+        air = plan_air(a, b, f)
+        worst = max(worst, air)
+        r = max(r, air / max(guess[i], 1e-9))
+    rest = np.delete(guess, order)
+    need = max(worst, r * float(rest.max()) if rest.size else 0.0)
     minimum = 10.0 * math.ceil(need / (1.0 - reserve) / 10.0)
     return InfeasibleError(f"{budget_s / (1.0 - reserve):.0f} s is too short for take-off, "
                            f"transit, one lane, return and landing (zigzag vertices {lane[0]}-"
