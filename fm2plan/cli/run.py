@@ -25,6 +25,8 @@ def run(mission: str = opt.MISSION,
 
     out_dir = Path(out) if out is not None else m.output.dir
     names = outputs.planned_files(m)
+    if out_dir.is_dir():      # an earlier run's sortie plans are the user's files too
+        names += [p.name for p in outputs.stale_sortie_plans(m, out_dir, names)]
     outputs.check_outputs(out_dir, names, overwrite=overwrite)
     progress = opt.Progress(pipeline.STAGES + ("outputs",), quiet=quiet)
     result = pipeline.run(m, progress=progress)

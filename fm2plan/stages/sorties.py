@@ -263,6 +263,25 @@ class _Ends:
         return out, ground, mark
 
 
+def _path2d(xy: np.ndarray, kind: np.ndarray, spacing_m: float) -> Path2D:
+    keep = np.concatenate([[True], np.hypot(*np.diff(xy, axis=0).T) > 1e-6])
+    return Path2D(xy=xy[keep], kind=kind[keep], zone=np.zeros(int(keep.sum()), np.int32),
+                  spacing_m=spacing_m)
+
+
+def _joined(paths: list[Path3D]) -> Path3D:
+    """One path from smoothed pieces that end where the next starts (the junction kept once;
+    where two ends differ in height the climb or descent between them is the join)."""
+    xyz = [paths[0].xyz]
+    agl = [paths[0].agl]
+    for p in paths[1:]:
+        same = np.linalg.norm(p.xyz[0] - xyz[-1][-1]) < 1e-6
+        xyz.append(p.xyz[1:] if same else p.xyz)
+        agl.append(p.agl[1:] if same else p.agl)
+    return Path3D(xyz=np.vstack(xyz), agl=np.concatenate(agl),
+                  ideal=np.vstack([p.ideal for p in paths]), nz=max(p.nz for p in paths))
+
+
 def _side(u: np.ndarray, d: np.ndarray) -> np.ndarray:
     """The unit normal of ``u`` on the side of ``d``."""
     n = np.array([-u[1], u[0]])
@@ -377,17 +396,14 @@ def plan_sorties(zigzag: Path2D, terrain, *, sites: Sites, offsets, envelope: En
         end = site_to - ends_gap * u_to
         out = route_fn(np.vstack([start, *_departure(start, u_from, stub, V[a], turn_w), V[a]]))
         back_leg = route_fn(np.vstack([V[b], *_arrival(end, u_to, stub, V[b], turn_w), end]))
-        xy = np.vstack([out[:-1], V[a:b + 1], back_leg[1:]])
-        kind = np.concatenate([np.full(len(out) - 1, TRANSIT, np.int8), zigzag.kind[a:b + 1],
-                               np.full(len(back_leg) - 1, TRANSIT, np.int8)])
-        kind[len(out) - 1 + (b - a)] = TRANSIT
-        zone = np.concatenate([np.zeros(len(out) - 1, np.int32), zigzag.zone[a:b + 1],
-                               np.zeros(len(back_leg) - 1, np.int32)])
-        seg = np.hypot(*np.diff(xy, axis=0).T)
-        keep = np.concatenate([[True], seg > 1e-6])
-        xy, kind, zone = xy[keep], kind[keep], zone[keep]
-        path = Path2D(xy=xy, kind=kind, zone=zone, spacing_m=zigzag.spacing_m)
-        leader = smooth_fn(path)
+        # three paths smoothed apart, so a transit crossing the survey's lanes keeps its whole
+        # tube (where parts of one path come close the tube narrows); the survey piece is the
+        # zigzag's own vertices
+        survey_kind = zigzag.kind[a:b + 1].copy()
+        survey_kind[-1] = TRANSIT
+        parts = [(out, np.full(len(out), TRANSIT, np.int8)), (V[a:b + 1], survey_kind),
+                 (back_leg, np.full(len(back_leg), TRANSIT, np.int8))]
+        leader = _joined([smooth_fn(_path2d(xy, k, zigzag.spacing_m)) for xy, k in parts])
         ends = _Ends(terrain, env, step_m=step, sep=min_separation_m, u_from=u_from, u_to=u_to,
                      glide_m=glide, roll_m=roll, obstacle_top=obstacle_top)
         form = formation_fn(leader, ends)
