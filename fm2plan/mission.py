@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -157,6 +157,13 @@ class OutputConfig:
 
 
 @dataclass(frozen=True)
+class TeamConfig:
+    name: str
+    launch: LaunchConfig | None = None          # None: the mission's launch site (if any)
+    formation: FormationConfig | None = None    # None: the mission's formation
+
+
+@dataclass(frozen=True)
 class Mission:
     name: str
     seed: int
@@ -171,7 +178,24 @@ class Mission:
     airspace: AirspaceConfig = field(default_factory=AirspaceConfig)
     launch: LaunchConfig | None = None     # None: the plan starts and ends in the air
     landing: LandingConfig | None = None   # with a launch: where the UAVs land (default there)
+    teams: tuple[TeamConfig, ...] = ()     # empty: one team (the formation above)
     source: Path | None = None        # the YAML file it was read from
+
+    def team_mission(self, k: int) -> "Mission":
+        """Team ``k`` (0-based) as a one-team mission of its own: its launch site (landing
+        there) and formation, a seed derived from the mission's and ``k`` (the same whichever
+        way the teams are planned), output in ``<dir>/team-<k+1>``."""
+        import numpy as np
+
+        t = self.teams[k]
+        launch = t.launch or self.launch
+        landing = LandingConfig(mode=self.landing.mode if self.landing else "land") \
+            if t.launch is not None else self.landing
+        seed = int(np.random.SeedSequence([self.seed, k]).generate_state(1)[0] % 2**31)
+        return replace(self, name=f"{self.name}-{t.name}", seed=seed,
+                       formation=t.formation or self.formation, launch=launch, landing=landing,
+                       output=replace(self.output, dir=self.output.dir / f"team-{k + 1}"),
+                       teams=())
 
     @property
     def envelope(self) -> Envelope:
@@ -637,16 +661,60 @@ def parse_mission(data: Any, base: Path, source: Path | None = None) -> Mission:
     airspace = _airspace(top.section("airspace"), base)
     launch = _launch(top.section("launch"))
     landing = _landing(top.section("landing"), launch)
+    teams = _teams(top.raw("teams", None) if top.has("teams") else None)
     top.done()
     if flight.endurance_s is not None and launch is None:
         raise MissionError("needs a launch site (launch: {at: [lon, lat]}): sorties take off "
                            "and land there", "flight.endurance_s")
     m = Mission(name=name, seed=seed, terrain=terrain, probability=probability, area=area,
                 coverage=coverage, flight=flight, smoothing=smoothing, formation=formation,
-                output=output, airspace=airspace, launch=launch, landing=landing, source=source)
+                output=output, airspace=airspace, launch=launch, landing=landing, teams=teams,
+                source=source)
     _check_shape_separation(m)
+    for k, t in enumerate(teams):
+        if t.formation is not None:
+            try:
+                _check_shape_separation(replace(m, formation=t.formation))
+            except MissionError as e:
+                raise MissionError(e.message, f"teams[{k}].{e.where}") from None
     _check_ceiling(m)
     return m
+
+
+MAX_TEAMS = 64
+
+
+def _teams(raw) -> tuple[TeamConfig, ...]:
+    """``teams: {count: K}`` or ``teams: [{name, launch: {at}, formation: {...}}, ...]``."""
+    if raw is None:
+        return ()
+    if isinstance(raw, dict):
+        sec = _Section(raw, "teams")
+        if not sec.has("count"):
+            raise MissionError("is required", "teams.count")
+        k = sec.integer("count", ge=1)
+        if k > MAX_TEAMS:
+            raise MissionError(f"must be <= {MAX_TEAMS}", "teams.count")
+        sec.done()
+        return tuple(TeamConfig(name=f"team-{i + 1}") for i in range(k))
+    if not isinstance(raw, list) or not raw:
+        raise MissionError("must be {count: K} or a non-empty list of teams", "teams")
+    if len(raw) > MAX_TEAMS:
+        raise MissionError(f"must hold at most {MAX_TEAMS} teams", "teams")
+    out, names = [], set()
+    for i, item in enumerate(raw):
+        sec = _Section(item, f"teams[{i}]")
+        name = sec.string("name", f"team-{i + 1}")
+        if not _NAME.match(name):
+            raise MissionError("must be letters, digits, '.', '_' or '-'", sec.path("name"))
+        if name in names:
+            raise MissionError(f"team name {name!r} is used twice", sec.path("name"))
+        names.add(name)
+        launch = _launch(sec.section("launch"))
+        formation = _formation(sec.section("formation")) if sec.has("formation") else None
+        sec.done()
+        out.append(TeamConfig(name=name, launch=launch, formation=formation))
+    return tuple(out)
 
 
 def _check_ceiling(m: Mission) -> None:

@@ -115,10 +115,12 @@ def load_inputs(mission: Mission) -> Inputs:
                   airspace=airspace)
 
 
-def _no_fly(mission: Mission, inputs: Inputs, *, room: bool) -> np.ndarray | None:
+def _no_fly(mission: Mission, inputs: Inputs, *, room: bool | str) -> np.ndarray | None:
     """Cells of the no-fly zones, grown by half a cell diagonal (so a point whose nearest cell is
     free is outside them) and, with ``room``, by the room the formation keeps around its lanes:
-    the shape's widest offset, the tube radius and a cell (zones and links keep that far)."""
+    the shape's widest offset, the tube radius and a cell (zones and links keep that far); with
+    ``room="transit"`` by the shape's widest offset and a cell (transits and the sites' runways:
+    the formation shrinks by the walls)."""
     a = inputs.airspace
     if a is None or a.no_fly is None:
         return None
@@ -126,8 +128,10 @@ def _no_fly(mission: Mission, inputs: Inputs, *, room: bool) -> np.ndarray | Non
     if key not in inputs.derived:
         g = inputs.grid
         margin = 0.5 * math.sqrt(2.0) * g.cell
-        if room:
-            widest = max((math.hypot(o[0], o[1]) for o in mission.offsets), default=0.0)
+        widest = max((math.hypot(o[0], o[1]) for o in mission.offsets), default=0.0)
+        if room == "transit":
+            margin += widest + g.cell
+        elif room:
             margin += widest + mission.smoothing.tube_radius_m + g.cell
         inputs.derived[key] = a.no_fly_mask(g, margin_m=margin)
     return inputs.derived[key]
@@ -272,11 +276,11 @@ def formation_stage(mission: Mission, inputs: Inputs, leader: Path3D,
 def sites(mission: Mission, inputs: Inputs, zigzag: Path2D):
     """The launch and landing points on the planning grid, checked, and their runway headings
     (:class:`fm2plan.stages.sorties.Sites`)."""
-    from .stages.sorties import Sites, runway_heading, runway_lengths
+    from .stages.sorties import Sites, runway_heading, runway_lengths, turn_width
 
     terrain = inputs.terrain
     g = inputs.grid
-    forbidden = _no_fly(mission, inputs, room=False)
+    forbidden = _no_fly(mission, inputs, room="transit")
 
     def place(at, field):
         x, y = terrain.from_lonlat(*at)
@@ -308,8 +312,15 @@ def sites(mission: Mission, inputs: Inputs, zigzag: Path2D):
         cycle_s=mission.formation.cycle_s, tube_radius_m=mission.smoothing.tube_radius_m,
         cell_m=g.cell, cell_z_m=mission.terrain.cell_z_m)
     length = stub + glide + roll + g.cell
+    w = turn_width(mission.offsets, spacing_m=mission.lane_m,
+                   tube_radius_m=mission.smoothing.tube_radius_m, cell_m=g.cell,
+                   min_separation_m=mission.formation.min_separation_m)
 
     def ok(pts):
+        # the run and the two lanes a U-turn may take beside it (:func:`turn_width`)
+        u = pts[-1] - pts[0]
+        n = np.array([-u[1], u[0]]) / max(float(np.hypot(*u)), 1e-9)
+        pts = np.vstack([pts, pts + w * n, pts - w * n])
         if not bool(np.all(g.contains(pts[:, 0], pts[:, 1]))):
             return False
         if forbidden is None:
@@ -329,7 +340,7 @@ def _sorties(mission: Mission, inputs: Inputs, zigzag: Path2D, formation_fn, pro
     from .stages.zigzag import _route_links
 
     f, s = mission.flight, mission.smoothing
-    room = _no_fly(mission, inputs, room=True)
+    room = _no_fly(mission, inputs, room="transit")
 
     def route(xy):
         if room is None:

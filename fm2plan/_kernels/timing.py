@@ -69,7 +69,11 @@ def segment_bounds(d, cap, vmax, climb, descent, vmin, lo, hi):
 
 @njit(**JIT)
 def pair_excess(d, j, x, y, amax):
-    """Largest ``|Δv| - amax τ`` over UAVs between segments j (rate x) and j+1 (rate y)."""
+    """Largest ``|Δv| - amax τ`` over UAVs between segments j (rate x) and j+1 (rate y).
+
+    ``τ`` is the time between the two segments' mid-points; for a UAV that stands still on one
+    of them (waiting its turn to take off, or landed) it is the half of the moving segment: from
+    rest a UAV covers at most ``amax dt² / 2`` in ``dt`` (as :func:`_rest_cap`)."""
     U = d.shape[0]
     tau = 0.5 * (1.0 / x + 1.0 / y)
     worst = -np.inf
@@ -77,7 +81,12 @@ def pair_excess(d, j, x, y, amax):
         ax = d[u, j + 1, 0] * y - d[u, j, 0] * x
         ay = d[u, j + 1, 1] * y - d[u, j, 1] * x
         az = d[u, j + 1, 2] * y - d[u, j, 2] * x
-        e = np.sqrt(ax * ax + ay * ay + az * az) - amax * tau
+        t = tau
+        if d[u, j, 0] == 0.0 and d[u, j, 1] == 0.0 and d[u, j, 2] == 0.0:
+            t = 0.5 / y
+        elif d[u, j + 1, 0] == 0.0 and d[u, j + 1, 1] == 0.0 and d[u, j + 1, 2] == 0.0:
+            t = 0.5 / x
+        e = np.sqrt(ax * ax + ay * ay + az * az) - amax * t
         if e > worst:
             worst = e
     return worst
@@ -85,13 +94,14 @@ def pair_excess(d, j, x, y, amax):
 
 @njit(**JIT)
 def _rest_cap(d, j, amax):
-    """Largest rate of segment j reachable from rest (or stopping from it) within one segment."""
+    """Largest rate of segment j reachable from rest (or stopping to rest) within one segment:
+    a UAV at rest covers at most ``amax dt² / 2`` in ``dt``, so ``x <= sqrt(amax / (2 |d|))``."""
     U = d.shape[0]
     c = np.inf
     for u in range(U):
         n = np.sqrt(d[u, j, 0] ** 2 + d[u, j, 1] ** 2 + d[u, j, 2] ** 2)
         if n > 0.0:
-            c = min(c, np.sqrt(amax / n))
+            c = min(c, np.sqrt(amax / (2.0 * n)))
     return c
 
 

@@ -118,12 +118,28 @@ def runway_lengths(env: Envelope, offsets, *, height_agl_m: float, cycle_s: floa
     return stub, glide, roll
 
 
+def turn_width(offsets, *, spacing_m: float, tube_radius_m: float, cell_m: float,
+               min_separation_m: float) -> float:
+    """A target behind a site's stub is reached by a U-turn onto a parallel lane this far to its
+    side (as between the survey's lanes), never back along the stub itself: a lane spacing, two
+    tube radii and two cells, or the shape's width and a separation."""
+    off = np.asarray(offsets, float).reshape(-1, 3)
+    widest = float(np.abs(off[:, 1]).max(initial=0.0)) if off.size else 0.0
+    return max(float(spacing_m), 2.0 * tube_radius_m + 2.0 * float(cell_m),
+               2.0 * widest + min_separation_m)
+
+
 class _Ends:
     """The take-off and landing blocks of one sortie (``formation(..., ends=)``)."""
 
     def __init__(self, terrain, env: Envelope, *, step_m: float, sep: float, u_from, u_to,
-                 glide_m: float, roll_m: float, obstacle_top=None):
+                 glide_m: float, roll_m: float, obstacle_top=None, home_from=None, home_to=None,
+                 same_site: bool = False):
         self.terrain = terrain
+        self.same_site = same_site
+        # a multirotor's ground spots, (U, 2), when an earlier sortie fixed them at that site
+        self.home_from = home_from
+        self.home_to = home_to
         self.env = env
         self.h = float(step_m)
         self.sep = float(sep)
@@ -144,8 +160,11 @@ class _Ends:
             post, gq, touch = self._runway(pos[:, -1], _unit(pos[:, -1, :2] - pos[:, -2, :2]),
                                            takeoff=False)
         else:
-            pre, gp, lift = self._columns(pos[:, 0], takeoff=True)
-            post, gq, touch = self._columns(pos[:, -1], takeoff=False)
+            pre, gp, lift = self._columns(pos[:, 0], self.home_from, takeoff=True)
+            home_to = self.home_to
+            if home_to is None and self.same_site:    # land where they took off
+                home_to = self.spots_from
+            post, gq, touch = self._columns(pos[:, -1], home_to, takeoff=False)
         self.a, self.b = pre.shape[1], post.shape[1]
         self.lift_off = lift
         self.touch_down = self.a + K + touch
@@ -181,14 +200,24 @@ class _Ends:
 
     # ---- multirotor: vertical columns, one UAV after the other -----------------------------
 
-    def _columns(self, top: np.ndarray, *, takeoff: bool):
+    def _columns(self, top: np.ndarray, home, *, takeoff: bool):
         """Samples of the UAVs climbing (or descending) between their ground spots and ``top``
         (U, 3), staggered: leader first, each next one starting when the one before is
-        :data:`STAGGER` of its way; returns (samples (U, n, 3), on_ground (U, n), per UAV the
-        block index of its lift-off or touchdown sample)."""
+        :data:`STAGGER` of its way. The spots are ``home`` (U, 2) when given, and a short move
+        at altitude joins the top of each column to ``top`` (so every sortie takes off and lands
+        at the same spots); else the footprints of ``top``. Returns (samples (U, n, 3),
+        on_ground (U, n), per UAV the block index of its lift-off or touchdown sample)."""
         U = top.shape[0]
-        g = self._spots(top[:, :2])
-        z0, z1 = (g[:, 2], top[:, 2]) if takeoff else (top[:, 2], g[:, 2])
+        xy = top[:, :2].copy() if home is None else np.asarray(home, float)
+        g = self._spots(xy)
+        if takeoff:
+            self.spots_from = xy
+        else:
+            self.spots_to = xy
+        t = self.terrain
+        lift = top[:, 2] - t.height_at(top[:, 0], top[:, 1])       # keep that height over it
+        above = np.column_stack([xy, np.maximum(top[:, 2], g[:, 2] + 0.5 * lift)])   # level
+        z0, z1 = (g[:, 2], above[:, 2]) if takeoff else (above[:, 2], g[:, 2])
         n = np.maximum(2, np.ceil(np.abs(z1 - z0) / self.h).astype(int) + 1)   # samples a climb
         start = np.zeros(U, int)
         for u in range(1, U):
@@ -197,14 +226,21 @@ class _Ends:
         m = int(end.max()) + 1
         k = np.arange(m)[None, :]
         f = np.clip((k - start[:, None]) / (n - 1)[:, None], 0.0, 1.0)          # (U, m)
-        out = np.repeat((g if takeoff else top)[:, None, :], m, axis=1).copy()
-        out[:, :, 2] = z0[:, None] + f * (z1 - z0)[:, None]
+        col = np.repeat((g if takeoff else above)[:, None, :], m, axis=1).copy()
+        col[:, :, 2] = z0[:, None] + f * (z1 - z0)[:, None]
+        shift = float(np.linalg.norm(above - top, axis=1).max())
+        move = np.zeros((U, 0, 3))
+        if shift > 1e-6:                            # all at once, a few metres at most
+            r = max(2, math.ceil(shift / self.h) + 1)
+            w = np.linspace(0.0, 1.0, r)[None, :, None]
+            a_, b_ = (above, top) if takeoff else (top, above)
+            move = a_[:, None, :] + w * (b_ - a_)[:, None, :]
         if takeoff:
-            out = out[:, :-1]      # all at the top: that is the formation's first sample
+            out = np.concatenate([col, move[:, 1:]], axis=1)[:, :-1]   # then the formation's 0
             mark = start           # the sample each lifts off from
         else:
-            out = out[:, 1:]       # the formation's last sample is the block's first
-            mark = end - 1
+            out = np.concatenate([move[:, :-1], col], axis=1)[:, 1:]   # after its last sample
+            mark = max(move.shape[1] - 1, 0) + end - 1
         return out, np.zeros((U, out.shape[1]), bool), mark
 
     # ---- fixed-wing: a roll and a climb-out (an approach and a roll) along the runway ------
@@ -377,11 +413,8 @@ def plan_sorties(zigzag: Path2D, terrain, *, sites: Sites, offsets, envelope: En
                                        tube_radius_m=tube_radius_m, cell_m=terrain.grid.cell,
                                        cell_z_m=cell_z_m)
     ends_gap = glide + roll
-    # a target behind the stub is reached by a U-turn onto a parallel lane this far to its side
-    # (as between the survey's lanes), never back along the stub itself
-    widest = float(np.abs(off[:, 1]).max(initial=0.0)) if off.size else 0.0
-    turn_w = max(float(zigzag.spacing_m), 2.0 * tube_radius_m + 2.0 * float(terrain.grid.cell),
-                 2.0 * widest + min_separation_m)
+    turn_w = turn_width(off, spacing_m=zigzag.spacing_m, tube_radius_m=tube_radius_m,
+                        cell_m=terrain.grid.cell, min_separation_m=min_separation_m)
 
     V = zigzag.xy
     cuts = lane_ends(zigzag)
@@ -404,11 +437,18 @@ def plan_sorties(zigzag: Path2D, terrain, *, sites: Sites, offsets, envelope: En
         parts = [(out, np.full(len(out), TRANSIT, np.int8)), (V[a:b + 1], survey_kind),
                  (back_leg, np.full(len(back_leg), TRANSIT, np.int8))]
         leader = _joined([smooth_fn(_path2d(xy, k, zigzag.spacing_m)) for xy, k in parts])
+        key_from = "launch" if first and not same_site else "landing"
         ends = _Ends(terrain, env, step_m=step, sep=min_separation_m, u_from=u_from, u_to=u_to,
-                     glide_m=glide, roll_m=roll, obstacle_top=obstacle_top)
+                     glide_m=glide, roll_m=roll, obstacle_top=obstacle_top,
+                     home_from=homes.get(key_from), home_to=homes.get("landing"),
+                     same_site=same_site)
         form = formation_fn(leader, ends)
+        if not env.fixed_wing:
+            ends.keys = (key_from, "landing")
         return form, ends, (_length(out), _length(back_leg), V[a], V[b])
 
+    homes: dict = {}      # a multirotor's ground spots at each site, fixed by its first sortie
+    same_site = bool(np.allclose(sites.launch, sites.landing))
     pieces = []
     a, first, ratio = 0, True, 1.0
     n_last = len(V) - 1
@@ -434,6 +474,9 @@ def plan_sorties(zigzag: Path2D, terrain, *, sites: Sites, offsets, envelope: En
             log.info("sorties: %.0f s airborne is over the %.0f s budget; ending the sortie "
                      "earlier, at zigzag vertex %d", air, budget_s, b)
         ratio = air / max(est.airborne(a, b, first), 1e-9)
+        if not env.fixed_wing:
+            homes.setdefault(ends.keys[0], ends.spots_from)
+            homes.setdefault(ends.keys[1], ends.spots_to)
         pieces.append((a, b, form, ends, marks, air))
         log.info("sortie %d: zigzag vertices %d-%d, %.0f s airborne", len(pieces), a, b, air)
         if progress is not None:
