@@ -124,15 +124,15 @@ def _no_fly(mission: Mission, inputs: Inputs, *, room: bool | str) -> np.ndarray
     a = inputs.airspace
     if a is None or a.no_fly is None:
         return None
-    key = ("no_fly", room)
+    g = inputs.grid
+    margin = 0.5 * math.sqrt(2.0) * g.cell
+    widest = max((math.hypot(o[0], o[1]) for o in mission.offsets), default=0.0)
+    if room == "transit":
+        margin += widest + g.cell
+    elif room:
+        margin += widest + mission.smoothing.tube_radius_m + g.cell
+    key = ("no_fly", round(margin, 6))      # teams with other shapes need other margins
     if key not in inputs.derived:
-        g = inputs.grid
-        margin = 0.5 * math.sqrt(2.0) * g.cell
-        widest = max((math.hypot(o[0], o[1]) for o in mission.offsets), default=0.0)
-        if room == "transit":
-            margin += widest + g.cell
-        elif room:
-            margin += widest + mission.smoothing.tube_radius_m + g.cell
         inputs.derived[key] = a.no_fly_mask(g, margin_m=margin)
     return inputs.derived[key]
 
@@ -141,10 +141,10 @@ def _obstacle_top(mission: Mission, inputs: Inputs) -> np.ndarray | None:
     a = inputs.airspace
     if a is None or not a.obstacles:
         return None
-    if "obstacles" not in inputs.derived:
-        inputs.derived["obstacles"] = a.obstacle_tops(inputs.terrain,
-                                                      mission.formation.min_separation_m)
-    return inputs.derived["obstacles"]
+    key = ("obstacles", mission.formation.min_separation_m)
+    if key not in inputs.derived:
+        inputs.derived[key] = a.obstacle_tops(inputs.terrain, mission.formation.min_separation_m)
+    return inputs.derived[key]
 
 
 def _gaussian_params(mission: Mission, inputs: Inputs):
@@ -205,8 +205,22 @@ def skeleton_stage(mission: Mission, inputs: Inputs, mixture: Mixture) -> Zones:
                     forbidden=_no_fly(mission, inputs, room=True))
 
 
-def zigzag_stage(mission: Mission, inputs: Inputs, zones: Zones) -> Path2D:
-    """Zones -> lawnmower path of least length."""
+def turnaround_m(mission: Mission, inputs: Inputs) -> float:
+    """``coverage.turnaround_m``, or its default for the tube and the vehicle."""
+    from .stages.zigzag import default_turnaround_m
+
+    ta = mission.coverage.turnaround_m
+    if ta is None:
+        ta = default_turnaround_m(tube_radius_m=mission.smoothing.tube_radius_m,
+                                  spacing_m=mission.lane_m, cell_m=inputs.grid.cell,
+                                  envelope=mission.envelope)
+    return ta
+
+
+def zigzag_stage(mission: Mission, inputs: Inputs, zones: Zones,
+                 others: np.ndarray | None = None) -> Path2D:
+    """Zones -> lawnmower path of least length (``others``: cells of other teams' sectors,
+    which the links between this sector's pieces go around)."""
     from .stages.zigzag import default_turnaround_m, zigzag
 
     start = None
@@ -221,13 +235,12 @@ def zigzag_stage(mission: Mission, inputs: Inputs, zones: Zones) -> Path2D:
                              max(ymin - start[1], 0.0, start[1] - ymax))
             log.warning("coverage.start is %.1f km outside the planning grid; the path still "
                         "starts at the transect end nearest to it", off / 1000.0)
-    ta = mission.coverage.turnaround_m
-    if ta is None:
-        ta = default_turnaround_m(tube_radius_m=mission.smoothing.tube_radius_m,
-                                  spacing_m=mission.lane_m, cell_m=inputs.grid.cell,
-                                  envelope=mission.envelope)
+    ta = turnaround_m(mission, inputs)
+    forbidden = _no_fly(mission, inputs, room=True)
+    if others is not None and others.any():
+        forbidden = others if forbidden is None else (forbidden | others)
     return zigzag(zones, spacing_m=mission.lane_m, start_xy=start, turnaround_m=ta,
-                  forbidden=_no_fly(mission, inputs, room=True))
+                  forbidden=forbidden)
 
 
 def smooth_stage(mission: Mission, inputs: Inputs, path: Path2D) -> Path3D:

@@ -1,4 +1,4 @@
-"""``fm2plan run``: every stage, every output file."""
+"""``fm2plan run``: every stage, every output file; ``fm2plan batch``: many missions."""
 
 from __future__ import annotations
 
@@ -10,20 +10,47 @@ import typer
 from . import options as opt
 from .app import app
 
+WORKERS = typer.Option(None, "--workers", min=1,
+                       help="Processes planning teams (or missions) at once (default: the CPU "
+                            "count).")
+SCHEDULER = typer.Option(None, "--scheduler", envvar="FM2PLAN_SCHEDULER",
+                         help="Address of a Dask distributed scheduler to plan on "
+                              "(tcp://host:8786; needs pip install 'fm2plan[dask]').")
+
 
 @app.command()
 def run(mission: str = opt.MISSION,
         out: Path = typer.Option(None, "--out", help="Output folder (default: output.dir)."),
+        workers: int = WORKERS, scheduler: str = SCHEDULER,
         overwrite: bool = opt.OVERWRITE, verbose: bool = opt.VERBOSE, quiet: bool = opt.QUIET):
     """Plan the whole mission: fit, skeleton, zigzag, smooth, formation; write all outputs."""
     opt.setup_logging(verbose, quiet)
     from ..mission import load_mission
 
     m = load_mission(mission)
+    out_dir = Path(out) if out is not None else m.output.dir
+    if m.teams:
+        written, timings = _run_teams(m, out_dir, workers=workers, scheduler=scheduler,
+                                      overwrite=overwrite, quiet=quiet)
+    else:
+        written, timings = _run_one(m, out_dir, scheduler=scheduler, overwrite=overwrite,
+                                    quiet=quiet)
+    if verbose:
+        for stage, seconds in timings.items():
+            typer.echo(f"  {stage:<10} {seconds:7.2f} s", err=True)
+    if not quiet:
+        typer.echo(f"wrote {len(written)} files to {out_dir}", err=True)
+    sys.stdout.flush()
+
+
+def _run_one(m, out_dir: Path, *, scheduler, overwrite: bool, quiet: bool):
     from .. import pipeline
     from ..io import outputs
 
-    out_dir = Path(out) if out is not None else m.output.dir
+    if scheduler:                 # one team: nothing to distribute, but a bad address is an error
+        from ..teams import connect
+
+        connect(scheduler).close()
     names = outputs.planned_files(m)
     if out_dir.is_dir():      # an earlier run's sortie plans are the user's files too
         names += [p.name for p in outputs.stale_sortie_plans(m, out_dir, names)]
@@ -33,9 +60,41 @@ def run(mission: str = opt.MISSION,
     progress("outputs")
     written = outputs.write_outputs(m, result, out_dir, overwrite=overwrite)
     progress.done()
-    if verbose:
-        for stage, seconds in result.timings_s.items():
-            typer.echo(f"  {stage:<10} {seconds:7.2f} s", err=True)
-    if not quiet:
-        typer.echo(f"wrote {len(written)} files to {out_dir}", err=True)
+    return written, result.timings_s
+
+
+def _run_teams(m, out_dir: Path, *, workers, scheduler, overwrite: bool, quiet: bool):
+    from ..io import team_outputs
+    from ..teams import connect, plan_teams
+
+    if scheduler:
+        connect(scheduler).close()          # fail fast, before any planning
+    team_outputs.check(m, out_dir, overwrite=overwrite)
+    progress = opt.Progress(("fit", "sectors", "teams", "deconflict", "outputs"), quiet=quiet)
+    tr = plan_teams(m, workers=workers, scheduler=scheduler, progress=progress)
+    progress("outputs")
+    written = team_outputs.write(m, tr, out_dir, overwrite=overwrite)
+    progress.done()
+    return written, tr.timings_s
+
+
+@app.command()
+def batch(missions: list[str] = typer.Argument(..., help="Mission YAML files.",
+                                               metavar="MISSION..."),
+          out: Path = typer.Option(None, "--out",
+                                   help="Folder of the outputs, one sub-folder per mission "
+                                        "(default: each mission's output.dir)."),
+          workers: int = WORKERS, scheduler: str = SCHEDULER,
+          overwrite: bool = opt.OVERWRITE, quiet: bool = opt.QUIET):
+    """Plan many missions (what-if studies) serially, in processes or on a Dask cluster, and
+    print one summary line per mission; a failing mission is reported, the others go on."""
+    opt.setup_logging(False, True)
+    from ..batch import plan_batch, summary_table
+
+    rows = plan_batch(missions, out=out, workers=workers, scheduler=scheduler,
+                      overwrite=overwrite)
+    typer.echo(summary_table(rows))
     sys.stdout.flush()
+    if any(r["status"] != "ok" for r in rows):
+        raise typer.Exit(1)
+

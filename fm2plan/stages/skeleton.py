@@ -157,8 +157,8 @@ def skeleton(mixture: Mixture, grid: Grid, *, mass: float | None = None,
     for new, (poa, _) in enumerate(keep, start=1):
         zmask = labels == new
         area = float(zmask.sum()) * grid.cell_area
-        outline = _outline(zmask, grid)
-        axis = _axis(zmask, grid)
+        outline = zone_outline(zmask, grid)
+        axis = zone_axis(zmask, grid)
         zones.append(Zone(label=new, area_m2=area, poa=poa, axis=axis, outline=outline))
         log.debug("skeleton: zone %d area %.0f m² poa %.3f axis %d pts", new, area, poa, len(axis))
     log.info("skeleton: level %.3g /m², %d zone(s), POA %.3f", level, len(zones),
@@ -178,7 +178,7 @@ def _crop(zmask: np.ndarray, pad: int = 2):
     return sub, i0 - pad, j0 - pad
 
 
-def _outline(zmask: np.ndarray, grid: Grid) -> np.ndarray:
+def zone_outline(zmask: np.ndarray, grid: Grid) -> np.ndarray:
     """Outer boundary of a cell mask as a closed CCW metric ring (contour of the mask at 0.5)."""
     from skimage.measure import find_contours
 
@@ -310,7 +310,7 @@ def _principal_axis(sub: np.ndarray, ind: np.ndarray, i0: int, j0: int) -> np.nd
     return np.array([c + lens[1] * dirs[1], c + lens[0] * dirs[0]])
 
 
-def _axis(zmask: np.ndarray, grid: Grid) -> np.ndarray:
+def zone_axis(zmask: np.ndarray, grid: Grid) -> np.ndarray:
     """Medial axis of one zone as a metric polyline from edge to edge (see skeleton Notes 5)."""
     from scipy.ndimage import gaussian_filter1d
     from skimage.morphology import medial_axis

@@ -1,0 +1,172 @@
+"""The output set of a several-team run: one folder per team, and the whole operation on top.
+
+``<out>/team-<k>/`` holds every file of a one-team run (:mod:`fm2plan.io.outputs`) for team k's
+own mission. The top level holds ``mission.geojson`` (the zones, every team's sector as
+``kind: sector`` with ``team``, ``poa``, ``estimated_s``, and every team's zigzag and
+trajectories with a ``team`` property), ``report.json`` (``teams`` and the totals) and
+``mission.png`` (sectors and tracks coloured by team). As for one team, nothing is written when
+any output exists without ``overwrite``, and each folder is written all at once.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ..mission import Mission
+from . import outputs
+
+TOP = ("mission.geojson", "report.json", "mission.png")
+
+
+def team_dirs(mission: Mission, out_dir: Path) -> list[Path]:
+    return [Path(out_dir) / f"team-{k + 1}" for k in range(len(mission.teams))]
+
+
+def check(mission: Mission, out_dir: Path, *, overwrite: bool) -> None:
+    """Fail before any work when an output exists (without ``overwrite``)."""
+    outputs.check_outputs(out_dir, list(TOP), overwrite=overwrite)
+    for k, d in enumerate(team_dirs(mission, out_dir)):
+        m = mission.team_mission(k)
+        names = outputs.planned_files(m)
+        if d.is_dir():
+            names += [p.name for p in outputs.stale_sortie_plans(m, d, names)]
+        outputs.check_outputs(d, names, overwrite=overwrite)
+
+
+def write(mission: Mission, tr, out_dir: Path, *, overwrite: bool) -> list[Path]:
+    """Every team's folder, then the top-level files. Returns the files written."""
+    out_dir = Path(out_dir)
+    check(mission, out_dir, overwrite=overwrite)
+    written = []
+    for m, r, d in zip(tr.missions, tr.results, team_dirs(mission, out_dir)):
+        written += outputs.write_outputs(m, r, d, overwrite=overwrite)
+    stage = Path(tempfile.mkdtemp(prefix=".fm2plan-", dir=out_dir))
+    try:
+        _render_top(mission, tr, stage)
+        for n in TOP:
+            os.replace(stage / n, out_dir / n)
+            written.append(out_dir / n)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return written
+
+
+def feature_collection(mission: Mission, tr) -> dict:
+    """The whole operation as one RFC 7946 FeatureCollection (module notes)."""
+    from . import geojson
+
+    terrain = tr.inputs.terrain
+    fc = geojson.mission_feature_collection(terrain, zones=tr.zones, name=mission.name,
+                                            airspace=tr.inputs.airspace)
+    feats = fc["features"]
+    for s, team in zip(tr.sectors, mission.teams):
+        for z in s.zones.zones:
+            feats.append({"type": "Feature",
+                          "geometry": {"type": "Polygon",
+                                       "coordinates": [geojson._ring(terrain, z.outline)]},
+                          "properties": {"kind": "sector", "team": team.name,
+                                         "poa": geojson._num(float(s.poa)),
+                                         "estimated_s": geojson._num(round(float(s.estimated_s),
+                                                                           1)),
+                                         "area_m2": geojson._num(round(float(s.area_m2), 1))}})
+    for r, team in zip(tr.results, mission.teams):
+        sub = geojson.mission_feature_collection(terrain, zigzag=r.zigzag, formation=r.formation)
+        for f in sub["features"]:
+            f["properties"]["team"] = team.name
+            feats.append(f)
+    fc["properties"]["teams"] = len(mission.teams)
+    fc["properties"]["min_separation_m"] = geojson._num(_min_within(tr))
+    return fc
+
+
+def _min_within(tr) -> float:
+    vals = [r.formation.min_separation_m for r in tr.results
+            if np.isfinite(r.formation.min_separation_m)]
+    return float(min(vals)) if vals else float("nan")
+
+
+def report(mission: Mission, tr) -> dict:
+    """``teams`` (per team: sector area, POA, estimated and planned duration, delay, POS, sorties)
+    and the totals: makespan, POS of the union, minimum separation within and across teams, the
+    balance of the split against a plain equal-area split."""
+    from .. import metrics
+    from . import report as rp
+
+    g = tr.inputs.grid
+    prob = tr.results[0].prob
+    teams = []
+    every = []
+    for s, r, team, d in zip(tr.sectors, tr.results, mission.teams, tr.delays_s):
+        tracks = r.formation.tracks
+        every += [np.asarray(t.xyz)[:, :2] for t in tracks]
+        c = metrics.swath_coverage([np.asarray(t.xyz)[:, :2] for t in tracks], mission.lane_m, g,
+                                   prob, tr.zones.labels)
+        t0 = float(tracks[0].t[0])
+        t1 = max(float(t.t[-1]) for t in tracks)
+        teams.append({"name": team.name, "sector_area_m2": float(s.area_m2),
+                      "poa": float(s.poa), "estimated_s": float(s.estimated_s),
+                      "start_s": t0, "end_s": t1, "duration_s": t1 - t0, "delay_s": float(d),
+                      "pos": c["pos"], "sorties": len(r.formation.sorties),
+                      "min_separation_m": r.formation.min_separation_m,
+                      "uavs": len(tracks)})
+    union = metrics.swath_coverage(every, mission.lane_m, g, prob, tr.zones.labels)
+    dur = [t["duration_s"] for t in teams]
+    est = [t["estimated_s"] for t in teams]
+    rep = {"name": mission.name, "crs": g.crs,
+           "teams": teams,
+           "makespan_s": max(t["end_s"] for t in teams),
+           "pos": union["pos"], "poa": union["poa_area"],
+           "min_separation_within_m": _min_within(tr),
+           "min_separation_across_m": tr.min_separation_across_m,
+           "balance": {"estimated": max(est) / min(est) if min(est) > 0 else None,
+                       "planned": max(dur) / min(dur) if min(dur) > 0 else None,
+                       "equal_area_estimated": tr.equal_area_balance},
+           "limits": {"min_separation_m": mission.formation.min_separation_m},
+           "timings_s": {k: round(float(v), 3) for k, v in tr.timings_s.items()}}
+    return rp._clean(rep)
+
+
+def _render_top(mission: Mission, tr, stage: Path) -> None:
+    from . import geojson
+
+    (stage / "mission.geojson").write_text(geojson.dumps(feature_collection(mission, tr)),
+                                           encoding="utf-8")
+    (stage / "report.json").write_text(geojson.dumps(report(mission, tr), indent=2),
+                                       encoding="utf-8")
+    plot_teams(stage / "mission.png", mission, tr)
+
+
+def plot_teams(path_png, mission: Mission, tr) -> None:
+    """Sectors filled and tracks drawn in each team's colour over the probability."""
+    from . import plots
+
+    terrain = tr.inputs.terrain
+    g = terrain.grid
+    xmin, ymin, xmax, ymax = g.bounds
+    fig = plots._figure((8.0, 7.0))
+    ax = fig.add_subplot(1, 1, 1)
+    prob = tr.results[0].prob
+    ax.imshow(np.asarray(prob).T, origin="lower", extent=(xmin / 1e3, xmax / 1e3, ymin / 1e3,
+                                                          ymax / 1e3), cmap="Greys", alpha=0.6)
+    import matplotlib
+
+    colours = matplotlib.colormaps["tab10"]
+    for k, (s, r, team) in enumerate(zip(tr.sectors, tr.results, mission.teams)):
+        c = colours(k % 10)
+        for z in s.zones.zones:
+            ax.fill(z.outline[:, 0] / 1e3, z.outline[:, 1] / 1e3, color=c, alpha=0.25, lw=0)
+            ax.plot(z.outline[:, 0] / 1e3, z.outline[:, 1] / 1e3, color=c, lw=1.0)
+        for i, t in enumerate(r.formation.tracks):
+            ax.plot(t.xyz[:, 0] / 1e3, t.xyz[:, 1] / 1e3, color=c, lw=0.6 if i else 0.9,
+                    label=f"{team.name} ({len(r.formation.tracks)} UAVs)" if i == 0 else None)
+    ax.set_xlabel("x (km)")
+    ax.set_ylabel("y (km)")
+    ax.set_aspect("equal")
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(f"{mission.name}: {len(mission.teams)} teams")
+    plots._save(fig, path_png, True)

@@ -1,0 +1,316 @@
+"""Several teams at once: balanced sectors, each planned as a mission of its own, deconflicted.
+
+``teams`` in the mission (:class:`fm2plan.mission.TeamConfig`) splits the search zones into one
+sector per team (:func:`fm2plan.sectors.split_sectors`, balanced on each team's estimated
+mission time). Every team is then a one-team mission (:meth:`Mission.team_mission`: its launch,
+formation and a seed derived from the mission's and its index) whose zigzag, smooth and
+formation stages (with sorties when it has a launch site) run on its sector alone. The teams are
+independent once the sectors exist, so they are planned in parallel:
+
+- serially (``workers=1``),
+- in a local process pool (``workers=N``, default the CPU count),
+- or on an existing Dask distributed cluster (``scheduler="tcp://host:8786"``): the planning
+  inputs (the DEM window on the planning grid, the probability, the airspace) are sent to the
+  workers as data (``Client.scatter``), never as paths that exist only here.
+
+Each team's plan is a pure function of its inputs, so the three ways give the same bytes.
+
+Deconfliction: every two UAVs of different teams are checked over the common timeline (the
+closest approach of two linearly moving points over every common interval, as within a
+formation). A team whose tracks come closer than ``min_separation_m`` to an earlier team's is
+delayed, by whole steps of :data:`DELAY_STEP_S`, until none does (at most
+:data:`MAX_DELAY_STEPS`; beyond that the plan is refused, never written).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .errors import Fm2planError, InfeasibleError, InputError
+from .mission import Mission
+from .model import Formation, Sortie, Track
+
+log = logging.getLogger(__name__)
+
+#: A team in conflict with an earlier one starts this much later, step by step.
+DELAY_STEP_S = 60.0
+MAX_DELAY_STEPS = 240
+
+
+@dataclass
+class TeamsResult:
+    """The plan of every team and what ties them together."""
+
+    inputs: object                       # pipeline.Inputs
+    mixture: object
+    zones: object                        # the whole search zones
+    sectors: list                        # fm2plan.sectors.Sector, one per team
+    missions: list[Mission]              # each team's own mission
+    results: list                        # pipeline.Result per team (inputs attached)
+    delays_s: list[float]                # start delay of each team
+    min_separation_across_m: float = math.inf
+    equal_area_balance: float | None = None
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def makespan_s(self) -> float:
+        return max((float(r.formation.tracks[0].t[-1]) for r in self.results), default=0.0)
+
+
+def plan_team(mission: Mission, inputs, zones, others=None):
+    """One team's zigzag, smooth and formation stages on its sector (a pure function of its
+    arguments: the worker task of every executor). Returns a ``pipeline.Result`` without its
+    inputs (the caller has them)."""
+    import time
+
+    from . import pipeline
+
+    result = pipeline.Result(inputs=None, zones=zones)
+    t = time.perf_counter()
+    result.zigzag = pipeline.zigzag_stage(mission, inputs, zones, others=others)
+    result.timings_s["zigzag"] = time.perf_counter() - t
+    t = time.perf_counter()
+    result.leader = pipeline.smooth_stage(mission, inputs, result.zigzag)
+    result.timings_s["smooth"] = time.perf_counter() - t
+    t = time.perf_counter()
+    result.formation = pipeline.formation_stage(mission, inputs, result.leader,
+                                                zigzag=result.zigzag)
+    result.timings_s["formation"] = time.perf_counter() - t
+    return result
+
+
+def _team_task(args):
+    mission, inputs, zones, others = args
+    try:
+        return plan_team(mission, inputs, zones, others)
+    except Fm2planError as e:         # carried back whole (field names, messages)
+        return e
+
+
+def run_tasks(tasks: Sequence[tuple], *, workers: int | None = None,
+              scheduler: str | None = None, shared=None) -> list:
+    """Run ``_team_task`` on every ``(mission, inputs, zones, others)`` serially, in a process
+    pool or on a Dask cluster; results in task order. ``shared`` is the inputs object, sent
+    once."""
+    if scheduler:
+        return _on_dask(tasks, scheduler, shared)
+    n = workers if workers is not None else (os.cpu_count() or 1)
+    if n <= 1 or len(tasks) <= 1:
+        return [_team_task(t) for t in tasks]
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=min(n, len(tasks))) as pool:
+        return list(pool.map(_team_task, tasks))
+
+
+def connect(scheduler: str, timeout_s: float = 10.0):
+    """A ``dask.distributed.Client`` on ``scheduler``; one-line errors when Dask is missing or
+    the scheduler does not answer within ``timeout_s``."""
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise InputError("Dask is not installed: pip install 'fm2plan[dask]'",
+                         "--scheduler") from None
+    try:
+        return Client(scheduler, timeout=f"{timeout_s:g}s")
+    except (OSError, TimeoutError, ValueError) as e:
+        raise InputError(f"no Dask scheduler answers at {scheduler} within {timeout_s:g} s "
+                         f"({type(e).__name__})", "--scheduler") from None
+
+
+def _on_dask(tasks, scheduler: str, shared):
+    client = connect(scheduler)
+    try:
+        if shared is not None:
+            fut = client.scatter(shared, broadcast=True)
+            tasks = [tuple(fut if a is shared else a for a in t) for t in tasks]
+        futures = [client.submit(_team_task_parts, *t, pure=False) for t in tasks]
+        return client.gather(futures)
+    finally:
+        client.close()
+
+
+def _team_task_parts(mission, inputs, zones, others):
+    return _team_task((mission, inputs, zones, others))
+
+
+def plan_teams(mission: Mission, *, workers: int | None = None, scheduler: str | None = None,
+               progress: Callable[[str], None] | None = None, inputs=None) -> TeamsResult:
+    """Every team's plan, deconflicted (module notes).
+
+    Raises
+    ------
+    MissionError, InputError, InfeasibleError
+        As the one-team stages, the first team's error naming its team (``teams[k]``).
+    """
+    import time
+
+    from . import pipeline
+    from .sectors import equal_area_split, split_sectors, balance
+
+    timings = {}
+    t0 = time.perf_counter()
+    if inputs is None:
+        inputs = pipeline.load_inputs(mission)
+    timings["inputs"] = time.perf_counter() - t0
+    if progress is not None:
+        progress("fit")
+    t = time.perf_counter()
+    base = pipeline.run(mission, until="skeleton", inputs=inputs)
+    timings["fit"] = base.timings_s.get("fit", 0.0)
+    timings["skeleton"] = base.timings_s.get("skeleton", 0.0)
+    if progress is not None:
+        progress("sectors")
+    t = time.perf_counter()
+    K = len(mission.teams)
+    missions = _apart([mission.team_mission(k) for k in range(K)], inputs)
+    launches = []
+    for m in missions:
+        if m.launch is None:
+            launches.append(None)
+        else:
+            x, y = inputs.terrain.from_lonlat(*m.launch.at)
+            launches.append((float(x[0]), float(y[0])))
+    widest = max((max((math.hypot(o[0], o[1]) for o in m.offsets), default=0.0)
+                  for m in missions), default=0.0)
+    gap = mission.formation.min_separation_m + 2.0 * widest
+    f = mission.flight
+    budget = None if f.endurance_s is None else f.endurance_s * (1.0 - f.reserve)
+    sectors = split_sectors(base.zones, base.prob, K, lane_m=mission.lane_m,
+                            cruise_mps=mission.envelope.cruise_speed_mps, gap_m=gap,
+                            launch_xy=launches, sortie_s=budget, turnaround_s=f.turnaround_s,
+                            lane_end_m=pipeline.turnaround_m(mission, inputs))
+    eq = balance(equal_area_split(base.zones, base.prob, K, gap_m=gap, lane_m=mission.lane_m,
+                                  cruise_mps=mission.envelope.cruise_speed_mps,
+                                  launch_xy=launches, sortie_s=budget,
+                                  turnaround_s=f.turnaround_s,
+                                  lane_end_m=pipeline.turnaround_m(mission, inputs)))
+    timings["sectors"] = time.perf_counter() - t
+    if progress is not None:
+        progress("teams")
+    t = time.perf_counter()
+    # the links between a sector's pieces go around the other teams' cells
+    cells = [s.zones.labels > 0 for s in sectors]
+    tasks = [(missions[k], inputs, sectors[k].zones,
+              np.logical_or.reduce([c for j, c in enumerate(cells) if j != k])
+              if K > 1 else None) for k in range(K)]
+    out = run_tasks(tasks, workers=workers, scheduler=scheduler, shared=inputs)
+    for k, r in enumerate(out):
+        if isinstance(r, Fm2planError):
+            where = f"teams[{k}]" + (f".{r.where}" if getattr(r, "where", None) else "")
+            raise type(r)(f"{mission.teams[k].name}: {r.message}", where) from None
+        r.inputs = inputs
+        r.mixture = base.mixture
+    timings["teams"] = time.perf_counter() - t
+    if progress is not None:
+        progress("deconflict")
+    t = time.perf_counter()
+    delays, sep = deconflict([r.formation for r in out], mission.formation.min_separation_m)
+    for r, d in zip(out, delays):
+        if d:
+            r.formation = shifted(r.formation, d)
+    timings["deconflict"] = time.perf_counter() - t
+    return TeamsResult(inputs=inputs, mixture=base.mixture, zones=base.zones, sectors=sectors,
+                       missions=missions, results=out, delays_s=delays,
+                       min_separation_across_m=sep, equal_area_balance=eq, timings_s=timings)
+
+
+def _apart(missions: list[Mission], inputs) -> list[Mission]:
+    """Teams that share a launch site stand side by side there: the j-th one of a site moves
+    ``j`` times the room of a formation (its width and two separations) east (west when the map
+    ends), so no two teams' UAVs ever stand at the same spot."""
+    from .mission import LaunchConfig
+
+    t = inputs.terrain
+    seen: dict = {}
+    out = []
+    for m in missions:
+        if m.launch is None:
+            out.append(m)
+            continue
+        j = seen.get(m.launch.at, 0)
+        seen[m.launch.at] = j + 1
+        if j == 0:
+            out.append(m)
+            continue
+        room = max((math.hypot(o[0], o[1]) for o in m.offsets), default=0.0) * 2.0 \
+            + 3.0 * m.formation.min_separation_m
+        x, y = t.from_lonlat(*m.launch.at)
+        for sign in (1.0, -1.0):
+            nx = float(x[0]) + sign * j * room
+            if bool(t.grid.contains(nx, float(y[0]))):
+                break
+        lon, lat = t.to_lonlat(nx, float(y[0]))
+        at = (round(float(lon[0]), 7), round(float(lat[0]), 7))
+        log.info("teams: %s stands %.0f m %s of the shared launch site", m.name, j * room,
+                 "east" if sign > 0 else "west")
+        out.append(replace(m, launch=LaunchConfig(at=at)))
+    return out
+
+
+def shifted(form: Formation, delay_s: float) -> Formation:
+    """The same plan starting ``delay_s`` later (every time and sortie moved)."""
+    tracks = [replace(tr, t=tr.t + delay_s) for tr in form.tracks]
+    sorties = [replace(s, t_start_s=s.t_start_s + delay_s, t_end_s=s.t_end_s + delay_s,
+                       survey_t_s=(s.survey_t_s[0] + delay_s, s.survey_t_s[1] + delay_s))
+               for s in form.sorties]
+    return replace(form, tracks=tracks, sorties=sorties)
+
+
+def cross_separation(a: Sequence[Track], b: Sequence[Track]) -> float:
+    """Smallest distance between any UAV of ``a`` and any of ``b`` at any common instant (both
+    moving linearly between their rows; inf when they share no time)."""
+    from .metrics import closest_approach
+
+    best = math.inf
+    for p in a:
+        for q in b:
+            lo, hi = max(p.t[0], q.t[0]), min(p.t[-1], q.t[-1])
+            if hi < lo:
+                continue
+            t = np.union1d(p.t[(p.t >= lo) & (p.t <= hi)], q.t[(q.t >= lo) & (q.t <= hi)])
+            t = np.union1d(t, [lo, hi])
+            P = np.column_stack([np.interp(t, p.t, p.xyz[:, i]) for i in range(3)])
+            Q = np.column_stack([np.interp(t, q.t, q.xyz[:, i]) for i in range(3)])
+            if len(t) == 1:
+                best = min(best, float(np.linalg.norm(P[0] - Q[0])))
+                continue
+            d = closest_approach(P[:-1], P[1:], Q[:-1], Q[1:])
+            best = min(best, float(np.min(d)))
+    return best
+
+
+def deconflict(forms: Sequence[Formation], min_separation_m: float
+               ) -> tuple[list[float], float]:
+    """Start delays (seconds, whole :data:`DELAY_STEP_S`) that keep every two UAVs of different
+    teams ``min_separation_m`` apart, and the smallest such distance with them.
+
+    Team 0 starts at 0; each next team takes the first delay under which it keeps clear of every
+    earlier team (already placed). A quick bounding-box test skips pairs that never come close.
+    """
+    delays: list[float] = []
+    placed: list[Formation] = []
+    worst = math.inf
+    for k, f in enumerate(forms):
+        for step in range(MAX_DELAY_STEPS + 1):
+            d = step * DELAY_STEP_S
+            g = shifted(f, d) if d else f
+            sep = min((cross_separation(g.tracks, h.tracks) for h in placed), default=math.inf)
+            if sep >= min_separation_m:
+                break
+        else:
+            raise InfeasibleError(f"team {k + 1} comes within {sep:.0f} m of another team's UAVs "
+                                  f"whatever its start delay (up to "
+                                  f"{MAX_DELAY_STEPS * DELAY_STEP_S:.0f} s)", "teams")
+        if d:
+            log.info("teams: team %d starts %.0f s later (deconfliction)", k + 1, d)
+        delays.append(d)
+        placed.append(g)
+        worst = min(worst, sep)
+    return delays, worst
