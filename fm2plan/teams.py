@@ -85,28 +85,63 @@ def plan_team(mission: Mission, inputs, zones, others=None):
     return result
 
 
+_FORKED: dict = {}
+
+
+def _forked_share(share: list[int]) -> list:
+    return [_team_task(_FORKED["tasks"][i]) for i in share]
+
+
 def _team_task(args):
+    """One team's plan with one BLAS thread: two processes on two cores would otherwise each
+    spin two (1.7x slower), and the same thread count every way keeps the same bytes."""
+    from threadpoolctl import threadpool_limits
+
     mission, inputs, zones, others = args
     try:
-        return plan_team(mission, inputs, zones, others)
+        with threadpool_limits(limits=1):
+            return plan_team(mission, inputs, zones, others)
     except Fm2planError as e:         # carried back whole (field names, messages)
         return e
 
 
 def run_tasks(tasks: Sequence[tuple], *, workers: int | None = None,
-              scheduler: str | None = None, shared=None) -> list:
-    """Run ``_team_task`` on every ``(mission, inputs, zones, others)`` serially, in a process
-    pool or on a Dask cluster; results in task order. ``shared`` is the inputs object, sent
-    once."""
+              scheduler: str | None = None, shared=None, weights=None) -> list:
+    """Run ``_team_task`` on every ``(mission, inputs, zones, others)`` serially, on ``workers``
+    cores or on a Dask cluster; results in task order. ``shared`` is the inputs object, sent
+    once to a cluster; ``weights`` (e.g. the sectors' estimated times) balance the cores.
+
+    Locally the tasks are dealt to the cores by longest estimate first (each to the least loaded
+    core); this process works one core's share itself and forked processes the others', so no
+    core waits and the workers inherit the inputs and the loaded kernels instead of unpickling
+    them."""
     if scheduler:
-        return _on_dask(tasks, scheduler, shared)
+        return _on_dask(tasks, scheduler, shared, weights)
     n = workers if workers is not None else (os.cpu_count() or 1)
-    if n <= 1 or len(tasks) <= 1:
+    n = min(n, len(tasks))
+    if n <= 1:
         return [_team_task(t) for t in tasks]
+    import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
-    with ProcessPoolExecutor(max_workers=min(n, len(tasks))) as pool:
-        return list(pool.map(_team_task, tasks))
+    shares = _deal(np.ones(len(tasks)) if weights is None else weights, n)
+    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+    out: list = [None] * len(tasks)
+    if ctx is None:
+        with ProcessPoolExecutor(max_workers=n) as pool:
+            return list(pool.map(_team_task, tasks))
+    _FORKED["tasks"] = tasks
+    try:
+        with ProcessPoolExecutor(max_workers=n - 1, mp_context=ctx) as pool:
+            futures = [pool.submit(_forked_share, share) for share in shares[1:]]
+            for i in shares[0]:
+                out[i] = _team_task(tasks[i])
+            for share, f in zip(shares[1:], futures):
+                for i, r in zip(share, f.result()):
+                    out[i] = r
+    finally:
+        _FORKED.clear()
+    return out
 
 
 def connect(scheduler: str, timeout_s: float = 10.0):
@@ -124,20 +159,42 @@ def connect(scheduler: str, timeout_s: float = 10.0):
                          f"({type(e).__name__})", "--scheduler") from None
 
 
-def _on_dask(tasks, scheduler: str, shared):
+def _on_dask(tasks, scheduler: str, shared, weights=None):
+    """The tasks on a Dask cluster: the inputs scattered once to every worker, the tasks dealt
+    in one share per worker thread by longest estimate first (few, large transfers)."""
     client = connect(scheduler)
     try:
-        if shared is not None:
-            fut = client.scatter(shared, broadcast=True)
-            tasks = [tuple(fut if a is shared else a for a in t) for t in tasks]
-        futures = [client.submit(_team_task_parts, *t, pure=False) for t in tasks]
-        return client.gather(futures)
+        n = max(1, sum(client.nthreads().values()))
+        shares = _deal(weights if weights is not None else np.ones(len(tasks)),
+                       min(n, len(tasks)))
+        fut = client.scatter(shared, broadcast=True) if shared is not None else None
+        parts = [[tuple(fut if a is shared and fut is not None else a for a in tasks[i])
+                  for i in share] for share in shares]
+        futures = [client.submit(_share_task, p, pure=False) for p in parts]
+        results = client.gather(futures)
     finally:
         client.close()
+    out: list = [None] * len(tasks)
+    for share, res in zip(shares, results):
+        for i, r in zip(share, res):
+            out[i] = r
+    return out
 
 
-def _team_task_parts(mission, inputs, zones, others):
-    return _team_task((mission, inputs, zones, others))
+def _share_task(part: list[tuple]) -> list:
+    return [_team_task(t) for t in part]
+
+
+def _deal(weights, n: int) -> list[list[int]]:
+    """Task indices dealt to ``n`` cores, longest first, each to the least loaded core."""
+    w = np.asarray(weights, float)
+    shares: list[list[int]] = [[] for _ in range(n)]
+    load = np.zeros(n)
+    for i in np.argsort(-w, kind="stable"):
+        c = int(np.argmin(load))
+        shares[c].append(int(i))
+        load[c] += w[i]
+    return shares
 
 
 def plan_teams(mission: Mission, *, workers: int | None = None, scheduler: str | None = None,
@@ -200,7 +257,8 @@ def plan_teams(mission: Mission, *, workers: int | None = None, scheduler: str |
     tasks = [(missions[k], inputs, sectors[k].zones,
               np.logical_or.reduce([c for j, c in enumerate(cells) if j != k])
               if K > 1 else None) for k in range(K)]
-    out = run_tasks(tasks, workers=workers, scheduler=scheduler, shared=inputs)
+    out = run_tasks(tasks, workers=workers, scheduler=scheduler, shared=inputs,
+                    weights=[s.estimated_s for s in sectors])
     for k, r in enumerate(out):
         if isinstance(r, Fm2planError):
             where = f"teams[{k}]" + (f".{r.where}" if getattr(r, "where", None) else "")

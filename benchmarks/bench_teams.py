@@ -1,0 +1,88 @@
+"""Several teams (issue 13): K = 4 teams on the MH370 example, serial vs 2 local worker
+processes vs a Dask LocalCluster of 2 workers, and the balance of the sectors.
+
+Goals: speed-up >= 1.7x on 2 cores (the team planning, which is what runs in parallel, best of
+``REPEATS`` runs each way; the whole run is printed too), balance (longest / shortest team) <= 1.15, beside a plain equal-area
+split. The three ways must give the same plans (checked: the tracks' bytes).
+
+Run: ``.venv/bin/python benchmarks/bench_teams.py [MISSION] [K] [LANE_M]`` (``make bench`` runs
+the example, then the same with 10 km lanes: twice the work per team).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+# The Dask workers' statistical profiler samples every thread's stack every 10 ms: for these
+# CPU-bound tasks on 2 cores it costs ~15 %. Off for the cluster the benchmark starts (set it so
+# on a planning cluster too: distributed.worker.profile.enabled: false).
+os.environ.setdefault("DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED", "False")
+ROOT = Path(__file__).resolve().parent.parent
+REPEATS = 3          # each way's best (least disturbed) run, as timeit does
+
+
+def _fingerprint(tr) -> bytes:
+    return b"".join(t.xyz.tobytes() + t.t.tobytes() for r in tr.results
+                    for t in r.formation.tracks)
+
+
+def main(argv: list[str]) -> None:
+    from dask.distributed import LocalCluster
+
+    from fm2plan import pipeline
+    from fm2plan.mission import TeamConfig, load_mission
+    from fm2plan.teams import plan_teams
+
+    path = Path(argv[0]) if argv else ROOT / "configs" / "mh370.yaml"
+    k = int(argv[1]) if len(argv) > 1 else 4
+    m = load_mission(path)
+    m = dataclasses.replace(m, teams=tuple(TeamConfig(name=f"team-{i + 1}") for i in range(k)))
+    if len(argv) > 2:          # a heavier variant: narrower lanes (more work per team)
+        m = dataclasses.replace(m, coverage=dataclasses.replace(m.coverage,
+                                                                spacing_m=float(argv[2])))
+    inputs = pipeline.load_inputs(m)
+    plan_teams(m, workers=1, inputs=inputs)            # warm-up: kernels compiled and cached
+    rows = {}
+
+    def best(label, repeats=REPEATS, **kw):
+        runs = []
+        for _ in range(repeats):
+            t = time.perf_counter()
+            tr = plan_teams(m, inputs=inputs, **kw)
+            runs.append((time.perf_counter() - t, tr))
+        rows[label] = min(runs, key=lambda r: r[1].timings_s["teams"])
+
+    best("serial", workers=1)
+    best("2 processes", workers=2)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:
+        plan_teams(m, inputs=inputs, scheduler=cluster.scheduler_address)   # workers warm
+        best("Dask LocalCluster(2)", scheduler=cluster.scheduler_address)
+    base_total, base = rows["serial"]
+    same = all(_fingerprint(v[1]) == _fingerprint(base) for v in rows.values())
+    est = np.array([s.estimated_s for s in base.sectors])
+    planned = np.array([float(r.formation.tracks[0].t[-1]) for r in base.results])
+    print(f"\nteams: {m.name}, K = {k}, {sum(len(r.formation.tracks) for r in base.results)} "
+          f"UAVs; the same plans every way: {same}")
+    print(f"  {'way':<22} {'whole run':>10} {'teams':>8} {'speed-up':>9}  goal >= 1.7x")
+    for label, (total, tr) in rows.items():
+        teams = tr.timings_s["teams"]
+        up = base.timings_s["teams"] / teams
+        print(f"  {label:<22} {total:9.2f}s {teams:7.2f}s {up:8.2f}x"
+              f"  {'met' if up >= 1.7 or label == 'serial' else 'NOT met'}")
+    print(f"  balance (longest / shortest): estimated {est.max() / est.min():.3f}, planned "
+          f"{planned.max() / planned.min():.3f} (goal <= 1.15: "
+          f"{'met' if planned.max() / planned.min() <= 1.15 else 'NOT met'}); equal-area split "
+          f"(estimated) {base.equal_area_balance:.3f}")
+    print(f"  team durations planned: {', '.join(f'{v / 3600:.2f} h' for v in planned)}; "
+          f"estimated: {', '.join(f'{v / 3600:.2f} h' for v in est)}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
