@@ -48,4 +48,4 @@ formation:
 
 output:
   dir: ../out/mh370
-  formats: [geojson, csv, plan, waypoints, gpx, png]
+  formats: [geojson, csv, plan, waypoints, gpx, png, html]

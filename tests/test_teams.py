@@ -34,7 +34,7 @@ def _two_zone_mission(folder: Path) -> Path:
     """A ridged scenario whose probability is two separated Gaussians, with two teams."""
     path = make_scenario(folder, SEED, kind="ridged", vehicle="multirotor", shape="line")
     m = yaml.safe_load(path.read_text())
-    m["output"]["formats"] = ["geojson", "csv", "plan", "waypoints", "gpx"]
+    m["output"]["formats"] = ["geojson", "csv", "plan", "waypoints", "gpx", "html"]
     return path, m
 
 
@@ -213,3 +213,21 @@ def test_batch_reports_every_mission_and_goes_on_after_a_failure(mission, tmp_pa
     name = yaml.safe_load(one.read_text())["name"]
     rep = json.loads((out / name / "report.json").read_text())
     assert f"{rep['pos_curve']['final_pos']:.3f}" in row_one
+
+
+def test_the_operation_page_shows_every_team(serial):
+    """The top-level mission.html is the viewer's page of every team's UAVs (legend by team),
+    rebuilt byte for byte by `fm2plan view` from the folder alone."""
+    from fm2plan.io import viewer
+
+    data = viewer.page_data(viewer.read_run(serial))
+    assert data["teams"] == ["team-1", "team-2"]
+    names = [u["name"] for u in data["uavs"]]
+    per_team = {t: [n for n in names if n.startswith(t + "/")] for t in data["teams"]}
+    rep = json.loads((serial / "report.json").read_text())
+    assert [len(v) for v in per_team.values()] == [t["uavs"] for t in rep["teams"]]
+    assert data["summary"]["pos"] == pytest.approx(100 * rep["pos"], abs=0.1)
+    out = serial.parent / "view.html"
+    r = runner.invoke(app, ["view", str(serial), "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    assert out.read_bytes() == (serial / "mission.html").read_bytes()

@@ -84,6 +84,7 @@ def validate(
 # the subcommands register themselves on `app` (imports are light: typer only)
 from . import run as _run  # noqa: E402,F401
 from . import stages as _stages  # noqa: E402,F401
+from . import view as _view  # noqa: E402,F401
 
 
 def main() -> None:

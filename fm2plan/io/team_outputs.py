@@ -21,6 +21,11 @@ from ..mission import Mission
 from . import outputs
 
 TOP = ("mission.geojson", "report.json", "mission.png")
+HTML = ("mission.html", "viewer.npz")      # with the html format: the whole operation's page
+
+
+def top_files(mission: Mission) -> list[str]:
+    return list(TOP) + (list(HTML) if "html" in mission.output.formats else [])
 
 
 def team_dirs(mission: Mission, out_dir: Path) -> list[Path]:
@@ -29,7 +34,7 @@ def team_dirs(mission: Mission, out_dir: Path) -> list[Path]:
 
 def check(mission: Mission, out_dir: Path, *, overwrite: bool) -> None:
     """Fail before any work when an output exists (without ``overwrite``)."""
-    outputs.check_outputs(out_dir, list(TOP), overwrite=overwrite)
+    outputs.check_outputs(out_dir, top_files(mission), overwrite=overwrite)
     for k, d in enumerate(team_dirs(mission, out_dir)):
         m = mission.team_mission(k)
         names = outputs.planned_files(m)
@@ -48,12 +53,39 @@ def write(mission: Mission, tr, out_dir: Path, *, overwrite: bool) -> list[Path]
     stage = Path(tempfile.mkdtemp(prefix=".fm2plan-", dir=out_dir))
     try:
         _render_top(mission, tr, stage)
-        for n in TOP:
+        if "html" in mission.output.formats:       # read back the team folders, as `view`
+            from . import viewer
+
+            viewer.save_surface(stage / viewer.SURFACE_FILE,
+                                viewer.surface_grid(tr.inputs.terrain, tr.results[0].prob))
+            (stage / viewer.HTML_FILE).write_text(
+                viewer.mission_html(_view_folder(stage, out_dir)), encoding="utf-8")
+        for n in top_files(mission):
             os.replace(stage / n, out_dir / n)
             written.append(out_dir / n)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
     return written
+
+
+def _view_folder(stage: Path, out_dir: Path):
+    """The operation as the viewer reads it: the staged top-level files with the written team
+    folders (read where they are)."""
+    import json
+
+    from . import viewer
+
+    report = json.loads((stage / "report.json").read_text(encoding="utf-8"))
+    links = []
+    try:
+        for k in range(len(report["teams"])):
+            link = stage / f"team-{k + 1}"
+            link.symlink_to((out_dir / f"team-{k + 1}").resolve(), target_is_directory=True)
+            links.append(link)
+        return viewer.read_run(stage)
+    finally:
+        for link in links:
+            link.unlink()
 
 
 def feature_collection(mission: Mission, tr) -> dict:

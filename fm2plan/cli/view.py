@@ -1,0 +1,32 @@
+"""``fm2plan view``: the interactive mission page of a run's output folder."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from . import options as opt
+from .app import app
+
+
+@app.command()
+def view(outdir: Path = typer.Argument(..., help="Output folder of `fm2plan run`.",
+                                       metavar="OUTDIR"),
+         output: str = typer.Option(None, "--output", "-o", metavar="FILE",
+                                    help="Page to write (default OUTDIR/mission.html; - for "
+                                         "stdout)."),
+         overwrite: bool = opt.OVERWRITE, verbose: bool = opt.VERBOSE, quiet: bool = opt.QUIET):
+    """Write the interactive mission page (one HTML file, works offline) from an output folder."""
+    opt.setup_logging(verbose, quiet)
+    from ..io import viewer
+    from ..io.atomic import check_writable
+    from .stages import _special, _write
+
+    target = output if output is not None else str(outdir / viewer.HTML_FILE)
+    if target != "-" and not _special(target):
+        check_writable([target], overwrite=overwrite)
+    html = viewer.mission_html(viewer.read_run(outdir))
+    _write(html, target, overwrite)
+    if not quiet and target != "-":
+        typer.echo(f"wrote {target} ({len(html.encode()) / 1e6:.1f} MB)", err=True)
