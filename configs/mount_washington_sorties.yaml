@@ -1,6 +1,6 @@
 # Mount Washington sorties demo (issue 12): the paper's demo search (configs/mount_washington.yaml,
 # same DEM, probability and formation) flown as a crew flies it: take-off from a site
-# on the col between the zones, transit over the massif, the survey cut into sorties that fit one battery,
+# in the valley west of the summit, transit over the massif, the survey cut into sorties that fit one battery,
 # return and landing, with a temporary flight restriction across part of the southern zone and
 # a radio mast in the western one. `make demo MISSION=configs/mount_washington_sorties.yaml`.
 name: mount-washington-sorties
@@ -23,21 +23,21 @@ coverage:
   spacing_m: 150
 
 launch:
-  at: [-71.3050, 44.2780]            # the crew's site, on the col between the zones (1,360 m)
+  at: [-71.3198, 44.2694]            # the crew's site, on the valley floor west of the summit (940 m)
 landing:
   return: land                       # land at the launch site (rtl: NAV_RETURN_TO_LAUNCH)
 
-# A DJI M30T-class quadcopter (23 m/s, climbs 6 m/s, descends 5 m/s): flown at 20 m/s at most.
-# Over this massif (1,400 m of relief) transit is limited by the vertical rates: the farthest
-# lane needs about 1,850 s of endurance with the default 20 % reserve (fm2plan says so), hence
-# 15 %; from the valley floor west of the summit (-71.3198, 44.2694; 940 m) it needs about 1,900 s.
+# An Autel EVO Max 4T-class quadcopter (23 m/s, climbs 8 m/s, descends 6 m/s, 42 min of flight),
+# planned on a 30 min battery. Over this massif (1,400 m of relief) transit is limited by the
+# vertical rates: the farthest lane (on the north-eastern ridge, 5 km over the summit) needs
+# about 1,850 s of endurance with the default 20 % reserve (fm2plan says so), hence 15 %.
 flight:
   height_agl_m: 60
   min_agl_m: 30
-  max_speed_mps: 20
-  cruise_speed_mps: 18
-  max_climb_mps: 6
-  max_descent_mps: 5
+  max_speed_mps: 22
+  cruise_speed_mps: 20
+  max_climb_mps: 8
+  max_descent_mps: 6
   endurance_s: 1800                  # airborne time one battery allows
   reserve: 0.15                      # kept in reserve: each sortie flies at most 1,530 s
   turnaround_s: 600                  # battery swap on the ground between sorties
