@@ -336,15 +336,35 @@ def swath_mask(path_xy, width_m: float, grid: Grid, within=None) -> np.ndarray:
        that, so no cell within the swath is missed and at most a sliver of width
        ``≈ h²/(4·width)`` beyond the swath edge is counted.
     """
-    from scipy.spatial import cKDTree
+    import hashlib
 
     if width_m <= 0:
         raise ValueError("width_m must be > 0")
-    out = np.zeros(grid.shape, dtype=bool)
     cand = np.ones(grid.shape, dtype=bool) if within is None else np.asarray(within, dtype=bool)
     if cand.shape != grid.shape:
         raise ValueError(f"within has shape {cand.shape}, expected {grid.shape}")
-    p = _points(path_xy, "path_xy")[:, :2]
+    p = np.ascontiguousarray(_points(path_xy, "path_xy")[:, :2])
+    # the report, the POS curve and the figures ask for the same tracks' swaths: computed once
+    key = (hashlib.blake2b(p.tobytes(), digest_size=16).digest(), p.shape, float(width_m), grid,
+           hashlib.blake2b(np.packbits(cand).tobytes(), digest_size=16).digest())
+    hit = _SWATHS.get(key)
+    if hit is not None:
+        return hit.copy()
+    out = _swath_mask(p, width_m, grid, cand)
+    if len(_SWATHS) >= _SWATH_CACHE:
+        _SWATHS.pop(next(iter(_SWATHS)))
+    _SWATHS[key] = out.copy()
+    return out
+
+
+_SWATHS: dict = {}
+_SWATH_CACHE = 8
+
+
+def _swath_mask(p: np.ndarray, width_m: float, grid: Grid, cand: np.ndarray) -> np.ndarray:
+    from scipy.spatial import cKDTree
+
+    out = np.zeros(grid.shape, dtype=bool)
     if len(p) == 0 or not cand.any():
         return out
     h = min(width_m, grid.cell) / 20.0

@@ -16,6 +16,7 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -87,7 +88,19 @@ class Terrain:
         ndarray, float64, the broadcast shape of ``x`` and ``y``, metres.
         """
         fi, fj = self.grid.xy_to_ij(x, y)
+        c = self.flat_height
+        if c is not None:        # a flat surface (the open sea): no interpolation to do
+            fi, fj = np.broadcast_arrays(fi, fj)
+            return np.where(np.isfinite(fi) & np.isfinite(fj), c, np.nan)
         return bilinear(self.height, fi, fj)
+
+    @cached_property
+    def flat_height(self) -> float | None:
+        """The surface's one altitude when it is flat everywhere (the open sea), else None."""
+        h = self.height
+        if h.size and np.isfinite(h.flat[0]) and bool(np.all(h == h.flat[0])):
+            return float(h.flat[0])
+        return None
 
     def bounds_at(self, x, y) -> tuple[np.ndarray, np.ndarray]:
         """Lowest and highest the surface can be at metric points, for safety margins.

@@ -170,6 +170,62 @@ def _flight_plans(mission: Mission, form, terrain) -> tuple[dict[str, str], dict
     return out, counts
 
 
+def _plots(mission: Mission, result, stage: Path) -> None:
+    """The PNG figures of a run (:data:`PLOTS`) into ``stage``."""
+    from . import plots, report
+
+    terrain = result.inputs.terrain
+    form = result.formation
+    bounds = [t for s in form.sorties for t in (s.t_start_s, s.t_end_s)] or None
+    curve = report.pos_curve_summary(result.zones, result.prob, mission.lane_m, form,
+                                     sortie_bounds=bounds) \
+        or {"t_s": [], "pos": [], "t50_s": None, "t90_s": None}
+    title = mission.name
+    plots.plot_mission(stage / "mission.png", terrain, result.prob, result.zones,
+                       result.zigzag, form, leader=result.leader, title=title)
+    plots.plot_3d(stage / "terrain_3d.png", terrain, form, leader=result.leader, title=title)
+    plots.plot_profile(stage / "profile.png", terrain, result.leader,
+                       min_agl_m=mission.flight.min_agl_m, title=title)
+    plots.plot_distances(stage / "distances.png", form,
+                         min_separation_m=mission.formation.min_separation_m, title=title)
+    plots.plot_speeds(stage / "speeds.png", form, envelope=mission.envelope, title=title)
+    poa = float(result.prob[result.zones.labels > 0].sum())
+    plots.plot_pos_curve(stage / "pos_curve.png", curve["t_s"], curve["pos"],
+                         t50_s=curve["t50_s"], t90_s=curve["t90_s"], poa=poa, title=title,
+                         sortie_bounds=bounds)
+
+
+def _in_parallel(fn, *args):
+    """Run ``fn(*args)`` in a forked process (drawing is GIL-bound Python: a thread would not
+    use the other core) while this one renders the rest; returns the join, which re-raises the
+    child's error in one line. Where fork is not available, runs it here."""
+    import multiprocessing as mp
+
+    if "fork" not in mp.get_all_start_methods():
+        fn(*args)
+        return lambda: None
+    ctx = mp.get_context("fork")
+    recv, send = ctx.Pipe(duplex=False)
+
+    def child():
+        try:
+            fn(*args)
+            send.send(None)
+        except BaseException as e:          # noqa: BLE001 - reported to the parent
+            send.send(f"{type(e).__name__}: {e}")
+
+    proc = ctx.Process(target=child, daemon=True)
+    proc.start()
+
+    def join():
+        err = recv.recv() if recv.poll(None) else "no answer"
+        proc.join()
+        if err is not None or proc.exitcode != 0:
+            raise OutputError(f"drawing the figures failed: {err or proc.exitcode}", "png")
+
+    return join
+
+
 def _render(mission: Mission, result, stage: Path) -> None:
     from . import flightplans, geojson, report, tables
 
@@ -177,6 +233,8 @@ def _render(mission: Mission, result, stage: Path) -> None:
     terrain = result.inputs.terrain
     form = result.formation
     tracks = list(form.tracks)
+    result.prob                  # the mixture on the grid, computed once, before the fork
+    plotting = _in_parallel(_plots, mission, result, stage) if "png" in fm else None
     plans, counts = _flight_plans(mission, form, terrain) if {"plan", "waypoints"} & set(fm) \
         else ({}, {})
 
@@ -207,23 +265,6 @@ def _render(mission: Mission, result, stage: Path) -> None:
     bounds = [t for s in form.sorties for t in (s.t_start_s, s.t_end_s)] or None
     curve = report.pos_curve_summary(result.zones, result.prob, mission.lane_m, form,
                                      sortie_bounds=bounds)
-    if "png" in fm:
-        from . import plots
-
-        title = mission.name
-        plots.plot_mission(stage / "mission.png", terrain, result.prob, result.zones,
-                           result.zigzag, form, leader=result.leader, title=title)
-        plots.plot_3d(stage / "terrain_3d.png", terrain, form, leader=result.leader, title=title)
-        plots.plot_profile(stage / "profile.png", terrain, result.leader,
-                           min_agl_m=mission.flight.min_agl_m, title=title)
-        plots.plot_distances(stage / "distances.png", form,
-                             min_separation_m=mission.formation.min_separation_m, title=title)
-        plots.plot_speeds(stage / "speeds.png", form, envelope=mission.envelope, title=title)
-        c = curve or {"t_s": [], "pos": [], "t50_s": None, "t90_s": None}
-        poa = float(result.prob[result.zones.labels > 0].sum())
-        plots.plot_pos_curve(stage / "pos_curve.png", c["t_s"], c["pos"], t50_s=c["t50_s"],
-                             t90_s=c["t90_s"], poa=poa, title=title,
-                             sortie_bounds=bounds)
     rep = report.mission_report(
         crs=terrain.grid.crs, grid=terrain.grid, nz=result.leader.nz, formation=form,
         leader=result.leader, zigzag=result.zigzag, zones=result.zones, prob=result.prob,
@@ -237,3 +278,5 @@ def _render(mission: Mission, result, stage: Path) -> None:
 
         viewer.save_surface(stage / viewer.SURFACE_FILE, viewer.surface_grid(terrain, result.prob))
         put(viewer.HTML_FILE, viewer.mission_html(viewer.read_run(stage)))
+    if plotting is not None:
+        plotting()
