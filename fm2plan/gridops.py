@@ -65,9 +65,23 @@ def march_to_edge(ind: np.ndarray, p_ij: np.ndarray, d_ij: np.ndarray,
 
     Notes
     -----
-    Steps of 1/4 cell find the first sample outside, then 40 bisections refine the crossing.
-    Rays are processed 256 at a time to bound the memory.
+    Steps of 1/4 cell find the first sample outside, then 40 bisections refine the crossing
+    (a numba kernel, :mod:`fm2plan._kernels.gridops`, stopping each ray at its exit: the same
+    bits as the array version, which samples every step of every ray).
     """
+    from ._kernels.gridops import march
+
+    h = 0.25
+    n = len(np.arange(0.0, max_len + h, h))          # the samples k h, as many as before
+    out = np.zeros(len(p_ij))
+    march(np.ascontiguousarray(ind, dtype=np.float64), np.ascontiguousarray(p_ij, dtype=float),
+          np.ascontiguousarray(d_ij, dtype=float), n, h, out)
+    return out
+
+
+def _march_to_edge_numpy(ind: np.ndarray, p_ij: np.ndarray, d_ij: np.ndarray,
+                         max_len: float) -> np.ndarray:
+    """The array version of :func:`march_to_edge` (the tests' reference)."""
     h = 0.25
     ts = np.arange(0.0, max_len + h, h)
     out = np.zeros(len(p_ij))

@@ -79,3 +79,21 @@ def test_cone_lift_equals_the_two_pass_recursion():
         assert np.array_equal(np.isfinite(got), fin)
         np.testing.assert_allclose(got[fin], ref[fin], rtol=0, atol=1e-9)
         assert np.all(got[np.isfinite(z)] >= z[np.isfinite(z)])
+
+
+def test_march_to_edge_kernel_gives_the_array_versions_bits():
+    """The numba ray march stops at each ray's exit; the array version samples every step of
+    every ray: the same lengths, bit for bit, on a random smooth indicator."""
+    from fm2plan.gridops import _march_to_edge_numpy, march_to_edge
+
+    rng = np.random.default_rng(5)
+    x, y = np.meshgrid(np.arange(60), np.arange(50), indexing="ij")
+    ind = (np.hypot(x - 30 + 4 * np.sin(y / 5), y - 25) < 18).astype(float)
+    ind[rng.random(ind.shape) < 0.02] = 0.0
+    p = rng.uniform(-3, 62, size=(700, 2))
+    a = rng.uniform(0, 2 * np.pi, 700)
+    d = np.column_stack([np.cos(a), np.sin(a)])
+    got = march_to_edge(ind, p, d, 90.0)
+    ref = _march_to_edge_numpy(ind, p, d, 90.0)
+    assert np.array_equal(got, ref)
+    assert (got > 0).sum() > 100 and (got == 0).sum() > 50
