@@ -60,3 +60,41 @@ def march(ind, p, d, n_steps, h, out):
             else:
                 hi = mid
         out[r] = lo
+
+
+@njit(**JIT)
+def dilate_ellipsoids(tube, centre, rr, lo, org, h, ni, nk, rz):
+    """Set the voxels of ``tube`` (a region starting at voxel ``lo``) whose centres lie in the
+    ellipsoid of semi-axes ``(rr[p], rr[p], rz)`` around ``centre[p]`` (the same arithmetic as
+    the array version in :func:`fm2plan.stages.smooth._tube_and_free`)."""
+    sx, sy, sz = tube.shape
+    rz2 = rz * rz
+    for p in range(centre.shape[0]):
+        cx = centre[p, 0]
+        cy = centre[p, 1]
+        cz = centre[p, 2]
+        r2 = rr[p] ** 2
+        vx = int(np.floor((cx - org[0]) / h[0] + 0.5))
+        vy = int(np.floor((cy - org[1]) / h[1] + 0.5))
+        vz = int(np.floor((cz - org[2]) / h[2] + 0.5))
+        for a in range(-ni, ni + 1):
+            i = vx + a
+            ti = i - lo[0]
+            if ti < 0 or ti >= sx:
+                continue
+            dx = i * h[0] + org[0] - cx
+            for b in range(-ni, ni + 1):
+                j = vy + b
+                tj = j - lo[1]
+                if tj < 0 or tj >= sy:
+                    continue
+                dy = j * h[1] + org[1] - cy
+                qxy = (dx ** 2 + dy ** 2) / r2
+                for c in range(-nk, nk + 1):
+                    k = vz + c
+                    tk = k - lo[2]
+                    if tk < 0 or tk >= sz:
+                        continue
+                    dz = k * h[2] + org[2] - cz
+                    if qxy + dz ** 2 / rz2 <= 1.0:
+                        tube[ti, tj, tk] = True

@@ -843,20 +843,13 @@ def _tube_and_free(centre: np.ndarray, terrain: Terrain, hfoot: _FootprintMax, r
         centre, rr = centre[use], rr[use]
         ni = int(math.floor(float(rr.max()) / g.cell)) + 1
         nk = int(math.floor(rz / cz)) + 1
-        box = np.stack(np.meshgrid(np.arange(-ni, ni + 1), np.arange(-ni, ni + 1), np.arange(-nk, nk + 1),
-                                   indexing="ij"), axis=-1).reshape(-1, 3)
+        from .._kernels.gridops import dilate_ellipsoids
+
         h = np.array([g.cell, g.cell, cz])
         org = np.array([g.x0, g.y0, z0])
-        for s in range(0, len(centre), 256):            # chunks bound the memory
-            c = centre[s:s + 256]
-            r2 = (rr[s:s + 256] ** 2)[:, None]
-            v = nearest((c - org) / h).astype(np.intp)
-            cand = v[:, None, :] + box[None, :, :]
-            d = cand * h + org - c[:, None, :]
-            q = (d[..., 0] ** 2 + d[..., 1] ** 2) / r2 + d[..., 2] ** 2 / (rz * rz)
-            idx = cand[q <= 1.0] - lo
-            idx = idx[np.all((idx >= 0) & (idx < shape), axis=1)]
-            tube[tuple(idx.T)] = True
+        dilate_ellipsoids(tube, np.ascontiguousarray(centre, dtype=np.float64),
+                          np.ascontiguousarray(rr, dtype=np.float64), lo.astype(np.int64),
+                          org, h, ni, nk, float(rz))
     m3 = hfoot.crop(reg.i0, reg.i0 + reg.shape[0], reg.j0, reg.j0 + reg.shape[1])
     zk = z0 + cz * (reg.k0 + np.arange(reg.shape[2]))
     free = zk[None, None, :] >= (m3 + min_agl_m)[:, :, None]
