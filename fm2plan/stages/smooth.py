@@ -401,16 +401,11 @@ def _onto_the_lines(pts: np.ndarray, dense: np.ndarray, s: np.ndarray, corner_di
     kq = min(16, n)
     _, cand = cKDTree(dense).query(pts[:, :2], k=kq)
     cand = cand.reshape(len(pts), kq)
-    match = np.full(len(pts), -1, np.intp)
-    prev = s[0]
-    for q in range(len(pts)):                         # candidates come nearest first
-        sc = s[cand[q]]
-        ok = np.flatnonzero((sc >= prev - behind) & (sc <= prev + reach))
-        if not ok.size:                               # the path went further on (a short-cut)
-            ok = np.flatnonzero(sc > prev)
-        if ok.size:
-            match[q] = cand[q, ok[0]]
-            prev = max(prev, s[match[q]])
+    from .._kernels.matching import match_in_order
+
+    match = np.full(len(pts), -1, np.intp)            # candidates come nearest first
+    match_in_order(np.ascontiguousarray(cand, dtype=np.intp), np.ascontiguousarray(s, float),
+                   float(s[0]), float(behind), float(reach), match)
     good = match >= 0
     k = np.where(good, match, 0)
     t = dense[np.minimum(k + 1, n - 1)] - dense[np.maximum(k - 1, 0)]
