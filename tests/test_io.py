@@ -640,3 +640,171 @@ def test_track_csv_text_equals_a_row_by_row_writer(scene):
     for row in zip(*cols):
         w.writerow([f.format(v) for f, v in zip(fmts, row)])
     assert tables.track_csv(tr, terr) == buf.getvalue()
+
+
+# ---------------------------------------------------------------------------------------------
+# the one-pass text writers against plain references (issue 15)
+
+# values whose text is easy to get wrong: ties of the binary value (0.125 at 2 decimals,
+# odd sixteenths at 3), values just below a tie (2.675, 1.0005), negative zero and tiny
+# negatives ("-0.000"), carries (9.9995, 999.9995)
+_AWKWARD = np.array([0.0, -0.0, 0.0005, 1.0005, 2.675, 0.125, -0.125, 0.0625, 0.1875, 1e-9,
+                     -1e-9, -0.0004, 0.5, 1.5, 2.5, -2.5, 9.9995, 999.9995, 123456.0625,
+                     -71.30000005, 44.00000015])
+
+
+def _awkward_column(n, rng, scale):
+    v = rng.normal(0.0, 1.0, n) * scale
+    whole = rng.random(n) < 0.1
+    v[whole] = np.round(v[whole])
+    k = rng.integers(0, n, len(_AWKWARD))
+    v[k] = _AWKWARD
+    v[rng.random(n) < 0.05] = rng.integers(-4000, 4000) / 16.0
+    return v
+
+
+@pytest.mark.parametrize("decimals", [0, 2, 3, 4, 7])
+def test_fixed_digits_equal_python_formatting(decimals):
+    rng = np.random.default_rng(decimals)
+    v = np.concatenate([_AWKWARD, rng.normal(0, 1, 20000) * 10.0 ** rng.integers(-6, 7, 20000),
+                        np.arange(-3000, 3000) / 16.0, np.arange(0, 3000) * 0.0005,
+                        np.arange(0, 3000) * 0.001])
+    v = v[np.abs(v) * 10.0 ** decimals < 1e15]
+    buf, ends = tables.text_rows([tables.fixed_digits(v, decimals), b"\n"], len(v))
+    text = buf.tobytes().decode("ascii")
+    assert text == "".join("%.*f\n" % (decimals, x) for x in v)
+    assert ends[-1] == len(text) and np.all(np.diff(ends) > 0)
+    assert tables.fixed_digits(np.array([1.0, np.nan]), decimals) is None
+    assert tables.fixed_digits(np.array([1e16]), decimals) is None
+
+
+@pytest.mark.parametrize("decimals", [2, 7])
+def test_repr_digits_equal_json_of_numpy_round(decimals):
+    rng = np.random.default_rng(10 + decimals)
+    v = np.concatenate([_AWKWARD, rng.normal(0, 1, 20000) * 10.0 ** rng.integers(-3, 6, 20000)])
+    r = np.round(v, decimals)
+    v = v[(r == 0) | (np.abs(r) >= 1e-4)]
+    buf, _ = tables.text_rows([tables.repr_digits(v, decimals), b"\n"], len(v))
+    assert buf.tobytes().decode() == "".join(repr(float(x)) + "\n" for x in np.round(v, decimals))
+    assert tables.repr_digits(np.array([1.5e-5]), 7) is None      # repr: 1.5e-05
+
+
+def _reference_csv(tr, terr) -> str:
+    """Row by row: csv.writer, one formatted value at a time (sortie and phase too)."""
+    lon, lat = terr.to_lonlat(tr.xyz[:, 0], tr.xyz[:, 1])
+    cols = [tr.t, tr.xyz[:, 0], tr.xyz[:, 1], lon, lat, tr.xyz[:, 2], tr.agl, tr.rel_speed,
+            tr.speed_mps, tr.vz_mps]
+    fmts = ["{:.3f}", "{:.3f}", "{:.3f}", "{:.7f}", "{:.7f}", "{:.3f}", "{:.2f}", "{:.4f}",
+            "{:.3f}", "{:.3f}"]
+    head = list(tables.TRACK_COLUMNS)
+    if tr.phase is not None:
+        from fm2plan.model import PHASES
+
+        cols += [tr.sortie, [PHASES[p] for p in tr.phase]]
+        fmts += ["{:d}", "{}"]
+        head += list(tables.SORTIE_COLUMNS)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(head)
+    for row in zip(*cols):
+        w.writerow([f.format(v) for f, v in zip(fmts, row)])
+    return buf.getvalue()
+
+
+@pytest.mark.parametrize("sorties", [False, True])
+def test_track_csv_awkward_values_equal_a_row_by_row_writer(scene, sorties):
+    g, terr, form = scene
+    base = form.tracks[0]
+    n = len(base.t)
+    rng = np.random.default_rng(5)
+    xyz = base.xyz.copy()
+    xyz[:, 2] = 1300.0 + _awkward_column(n, rng, 10.0)
+    extra = {}
+    if sorties:
+        extra = {"phase": rng.integers(0, 6, n).astype(np.int8),
+                 "sortie": rng.integers(0, 12, n).astype(np.int32)}
+    tr = Track(uav="x", t=np.abs(_awkward_column(n, rng, 300.0)), xyz=xyz,
+               agl=_awkward_column(n, rng, 50.0), rel_speed=np.abs(_awkward_column(n, rng, 0.5)),
+               speed_mps=_awkward_column(n, rng, 8.0), vz_mps=_awkward_column(n, rng, 1.0),
+               **extra)
+    assert tables.track_csv(tr, terr) == _reference_csv(tr, terr)
+    # non-finite values take the %-format path: the same text, "nan" included
+    bad = Track(**{**tr.__dict__, "agl": np.where(np.arange(n) == 3, np.nan, tr.agl)})
+    text = tables.track_csv(bad, terr)
+    assert text == _reference_csv(bad, terr) and ",nan," in text
+    empty = Track(**{k: (v[:0] if isinstance(v, np.ndarray) else v) for k, v in tr.__dict__.items()})
+    assert tables.track_csv(empty, terr) == _reference_csv(empty, terr)
+
+
+def test_geojson_dumps_equals_json_dumps(scene):
+    g, terr, form = scene
+    fc = geojson.mission_feature_collection(terr, zones=make_zones(g), zigzag=make_zigzag(g),
+                                            formation=form, name="t")
+
+    def ref(doc):
+        return json.dumps(doc, separators=(",", ":"), ensure_ascii=False, allow_nan=False) + "\n"
+
+    assert geojson.dumps(fc) == ref(fc)
+    assert geojson.dumps(fc, indent=2) == json.dumps(fc, indent=2, separators=(",", ": "),
+                                                     ensure_ascii=False, allow_nan=False) + "\n"
+    # negative zero and awkward altitudes; a position near lon 0 needs an exponent (1e-05)
+    xyz = form.tracks[0].xyz.copy()
+    xyz[:, 2] = _awkward_column(len(xyz), np.random.default_rng(8), 100.0)
+    f = geojson.trajectory_feature(terr, "x", xyz)
+    doc = {"type": "FeatureCollection", "features": [f]}
+    assert geojson.dumps(doc) == ref(doc) and "-0.0]" in ref(doc)
+    # the positions edited after the feature was made: the text follows the list
+    coords = f["geometry"]["coordinates"]
+    coords[5][2] = 7
+    coords[6][0] = 1.5e-05
+    coords.append([1.0, 2.0, 3.0])
+    assert geojson.dumps(doc) == ref(doc) and ",7]" in geojson.dumps(doc)
+    coords.reverse()
+    assert geojson.dumps(doc) == ref(doc)
+
+
+def _reference_gpx(tracks, terrain, *, name, epoch=None, sorties=None) -> str:
+    """The ElementTree writer, one element per point (the writer before issue 15)."""
+    ep = flightplans._epoch(epoch)
+    root = ET.Element("gpx", {"version": "1.1", "creator": "fm2plan",
+                              "xmlns": "http://www.topografix.com/GPX/1/1"})
+    meta = ET.SubElement(root, "metadata")
+    ET.SubElement(meta, "name").text = name
+    ET.SubElement(meta, "desc").text = ("ele: altitude in the DEM's vertical datum "
+                                        f"({terrain.vertical_datum}), metres")
+    for k, tr in enumerate(tracks):
+        uav = getattr(tr, "uav", "leader" if k == 0 else f"path-{k}")
+        xyz = np.asarray(tr.xyz, dtype=np.float64)
+        t = getattr(tr, "t", None)
+        runs = ([(None, 0, len(xyz))] if sorties is None
+                else flightplans._sortie_runs(sorties[k], len(xyz), uav))
+        lla = flightplans._lat_lon_alt(terrain, xyz)
+        for s, a, b in runs:
+            trk = ET.SubElement(root, "trk")
+            ET.SubElement(trk, "name").text = uav if s is None else f"{uav} sortie {s}"
+            seg = ET.SubElement(trk, "trkseg")
+            for j in range(a, b):
+                lat, lon, alt = lla[j]
+                pt = ET.SubElement(seg, "trkpt", {"lat": f"{lat:.7f}", "lon": f"{lon:.7f}"})
+                ET.SubElement(pt, "ele").text = f"{alt:.2f}"
+                if ep is not None and t is not None:
+                    ET.SubElement(pt, "time").text = flightplans._iso(ep, t[j])
+    ET.indent(root, space="  ")
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+
+
+def test_gpx_text_equals_the_element_tree_writer(scene):
+    g, terr, form = scene
+    tr = form.tracks[1]
+    xyz = tr.xyz.copy()
+    xyz[:, 2] = _awkward_column(len(xyz), np.random.default_rng(9), 100.0)
+    odd = Track(**{**tr.__dict__, "uav": "a<&>b", "xyz": xyz})
+    p3 = Path3D(xyz=xyz[:7], agl=tr.agl[:7], ideal=xyz[:7], nz=3)
+    empty = Path3D(xyz=np.zeros((0, 3)), agl=np.zeros(0), ideal=np.zeros((0, 3)), nz=1)
+    for tracks, kw in [(form.tracks, {}), ([odd, p3, empty], {}),
+                       (form.tracks, {"epoch": "2024-05-01T10:00:00.0005+02:00"}),
+                       ([odd], {"sorties": [np.repeat([0, 1, 1, 0, 3, 2], 50)[:len(xyz)]]})]:
+        assert flightplans.gpx(tracks, terr, name="n & m", **kw) == \
+            _reference_gpx(tracks, terr, name="n & m", **kw)
+    bad = Track(**{**tr.__dict__, "xyz": np.where(np.arange(len(xyz))[:, None] == 2, np.nan, xyz)})
+    assert flightplans.gpx([bad], terr, name="n") == _reference_gpx([bad], terr, name="n")

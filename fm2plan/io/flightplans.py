@@ -18,8 +18,10 @@ This module imports numpy and the standard library.
 
 from __future__ import annotations
 
+import codecs
 import datetime as _dt
 import math
+import re
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from typing import Any, NamedTuple
@@ -614,6 +616,7 @@ def gpx(tracks: Sequence[Track | Path3D], terrain, *, name: str, epoch=None,
     ET.SubElement(meta, "name").text = name
     ET.SubElement(meta, "desc").text = ("ele: altitude in the DEM's vertical datum "
                                         f"({terrain.vertical_datum}), metres")
+    segments: list[str] = []          # the <trkpt> text of each <trkseg>, in order
     for k, tr in enumerate(tracks):
         uav = getattr(tr, "uav", "leader" if k == 0 else f"path-{k}")
         xyz = np.asarray(tr.xyz, dtype=np.float64)
@@ -622,17 +625,60 @@ def gpx(tracks: Sequence[Track | Path3D], terrain, *, name: str, epoch=None,
             runs = [(None, 0, len(xyz))]
         else:
             runs = _sortie_runs(sorties[k], len(xyz), uav)
-        lla = _lat_lon_alt(terrain, xyz)
+        text, ends = _trkpts(terrain, xyz, t if ep is not None else None, ep)
         for s, a, b in runs:
             trk = ET.SubElement(root, "trk")
             ET.SubElement(trk, "name").text = uav if s is None else f"{uav} sortie {s}"
             seg = ET.SubElement(trk, "trkseg")
-            for j in range(a, b):
-                lat, lon, alt = lla[j]
-                pt = ET.SubElement(seg, "trkpt", {"lat": f"{lat:.7f}", "lon": f"{lon:.7f}"})
-                ET.SubElement(pt, "ele").text = f"{alt:.2f}"
-                if ep is not None and t is not None:
-                    ET.SubElement(pt, "time").text = _iso(ep, t[j])
+            if b > a:       # placeholder, replaced by the points after serialising
+                seg.text = f"\0{len(segments)}\0"
+                segments.append(text[ends[a - 1] if a else 0:ends[b - 1]] + "\n    ")
     ET.indent(root, space="  ")
-    body = ET.tostring(root, encoding="unicode")
-    return '<?xml version="1.0" encoding="UTF-8"?>\n' + body + "\n"
+    pieces = re.split("\0([0-9]+)\0", ET.tostring(root, encoding="unicode"))
+    if [int(i) for i in pieces[1::2]] != list(range(len(segments))):
+        raise ValueError("a track name holds NUL characters")
+    pieces[1::2] = segments
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + "".join(pieces) + "\n"
+
+
+def _trkpts(terrain, xyz: np.ndarray, t, ep) -> tuple[str, np.ndarray]:
+    """The ``<trkpt>`` elements of every sample as ElementTree indents them inside a
+    ``<trkseg>`` (each starting with its line break), and the offset just after each one.
+
+    The numbers are written in one pass (:func:`fm2plan.io.tables.text_rows`) with the digits of
+    ``f"{round(v, 7):.7f}"`` (``round`` is correctly rounded, so these are ``"%.7f" % v``'s);
+    non-finite values take the per-point path, which gives the same text.
+    """
+    from .tables import fixed_digits, text_rows
+
+    n = len(xyz)
+    if n == 0:
+        return "", np.zeros(0, np.int64)
+    lon, lat = terrain.to_lonlat(xyz[:, 0], xyz[:, 1])
+    times = None
+    if t is not None:
+        times = np.array([_iso(ep, v).encode() for v in np.asarray(t, float)[:n]])
+        times = times.view(np.uint8).reshape(n, -1)
+    digits = [fixed_digits(lat, 7), fixed_digits(lon, 7), fixed_digits(xyz[:, 2], 2)]
+    if any(d is None for d in digits):
+        return _trkpts_plain(lat, lon, xyz[:, 2], times)
+    parts = [b'\n      <trkpt lat="', digits[0], b'" lon="', digits[1], b'">\n        <ele>',
+             digits[2], b"</ele>"]
+    if times is not None:
+        parts += [b"\n        <time>", times, b"</time>"]
+    parts.append(b"\n      </trkpt>")
+    buf, ends = text_rows(parts, n)
+    return codecs.ascii_decode(buf)[0], ends
+
+
+def _trkpts_plain(lat, lon, alt, times) -> tuple[str, np.ndarray]:
+    """:func:`_trkpts` one point at a time (non-finite values: ``nan``, ``inf``)."""
+    rows = []
+    for j in range(len(lat)):
+        row = (f'\n      <trkpt lat="{round(float(lat[j]), 7):.7f}" '
+               f'lon="{round(float(lon[j]), 7):.7f}">\n        '
+               f"<ele>{round(float(alt[j]), 2):.2f}</ele>")
+        if times is not None:
+            row += "\n        <time>" + times[j].tobytes().rstrip(b"\0").decode() + "</time>"
+        rows.append(row + "\n      </trkpt>")
+    return "".join(rows), np.cumsum([len(r) for r in rows]).astype(np.int64)

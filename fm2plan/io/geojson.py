@@ -15,8 +15,12 @@ This module imports numpy and the standard library; the lon/lat conversion is
 
 from __future__ import annotations
 
+import codecs
+import gc
 import json
 import math
+import re
+from itertools import chain
 from typing import Any
 
 import numpy as np
@@ -60,13 +64,62 @@ def lonlat_positions(terrain, xy, z=None) -> list[list[float]]:
     p = np.asarray(xy, dtype=np.float64)
     if len(p) == 0:
         return []
+    return _rounded_lonlat(terrain, p, z).tolist()
+
+
+def _rounded_lonlat(terrain, p: np.ndarray, z) -> np.ndarray:
+    """(n, 2) or (n, 3) rounded lon, lat[, alt] of metric points ``p`` (n >= 1)."""
     lon, lat = terrain.to_lonlat(p[:, 0], p[:, 1])
-    lon = np.round(np.asarray(lon, float), DEG_DECIMALS)
-    lat = np.round(np.asarray(lat, float), DEG_DECIMALS)
-    if z is None:
-        return [[float(a), float(b)] for a, b in zip(lon, lat)]
-    alt = np.round(np.asarray(z, dtype=np.float64), ALT_DECIMALS)
-    return [[float(a), float(b), float(c)] for a, b, c in zip(lon, lat, alt)]
+    cols = [np.round(np.asarray(lon, float), DEG_DECIMALS),
+            np.round(np.asarray(lat, float), DEG_DECIMALS)]
+    if z is not None:
+        cols.append(np.round(np.asarray(z, dtype=np.float64), ALT_DECIMALS))
+    return np.column_stack(cols)
+
+
+class _Positions(list):
+    """A trajectory's positions: a plain list of [lon, lat, alt] that also keeps the rounded
+    array it was made from, so that :func:`dumps` writes its text in one pass
+    (:func:`fm2plan.io.tables.text_rows`) instead of one float at a time. The array is used only
+    while the list still holds exactly its numbers, as floats."""
+
+    def __init__(self, arr: np.ndarray):
+        # a million new lists set off the cyclic collector over and over (5x the time); they
+        # hold floats only, so it is paused while they are made
+        paused = gc.isenabled()
+        gc.disable()
+        try:
+            super().__init__(arr.tolist())
+        finally:
+            if paused:
+                gc.enable()
+        self._arr = arr
+
+    def _compact_json(self) -> str | None:
+        """The text ``json.dumps(self, separators=(",", ":"))`` gives, or None if the list no
+        longer matches its array (or a number needs an exponent)."""
+        from .tables import repr_digits, text_rows
+
+        arr = getattr(self, "_arr", None)
+        if arr is None or len(self) != len(arr) or len(arr) == 0:
+            return None
+        if set(map(len, self)) != {arr.shape[1]} or \
+                set(map(type, chain.from_iterable(self))) != {float}:
+            return None
+        now = np.fromiter(chain.from_iterable(self), np.float64, arr.size)
+        if not np.array_equal(now.view(np.int64), arr.reshape(-1).view(np.int64)):
+            return None
+        digits = [repr_digits(arr[:, j], d) for j, d in
+                  zip(range(arr.shape[1]), (DEG_DECIMALS, DEG_DECIMALS, ALT_DECIMALS))]
+        if any(d is None for d in digits):
+            return None
+        parts: list = [b"["]
+        for d in digits:
+            parts += [d, b","]
+        parts[-1] = b"],"
+        buf, _ = text_rows(parts, len(arr), head=b"[")
+        buf[-1] = ord("]")
+        return codecs.ascii_decode(buf)[0]
 
 
 def ring_signed_area(ring) -> float:
@@ -111,7 +164,8 @@ def trajectory_feature(terrain, uav: str, xyz, *, t=None, agl=None, extra=None) 
     props.update({k: _num(v) for k, v in (extra or {}).items()})
     return {"type": "Feature",
             "geometry": {"type": "LineString",
-                         "coordinates": lonlat_positions(terrain, xyz[:, :2], xyz[:, 2])},
+                         "coordinates": (_Positions(_rounded_lonlat(terrain, xyz, xyz[:, 2]))
+                                         if len(xyz) else [])},
             "properties": props}
 
 
@@ -216,5 +270,36 @@ def dumps(fc: dict, *, indent: int | None = None) -> str:
     (``ValueError``) because RFC 8259 JSON has no such values.
     """
     sep = (",", ":") if indent is None else (",", ": ")
-    return json.dumps(fc, indent=indent, separators=sep, ensure_ascii=False,
-                      allow_nan=False) + "\n"
+    texts: list[str] = []
+    tag = f"\0fm2plan-positions-{id(texts)}-"
+    doc = _swap_positions(fc, texts, tag) if indent is None else fc
+    out = json.dumps(doc, indent=indent, separators=sep, ensure_ascii=False,
+                     allow_nan=False) + "\n"
+    if not texts:
+        return out
+    # the placeholders are JSON strings: '"\u0000fm2plan-positions-<id>-<k>\u0000"'
+    mark = json.dumps(tag)[:-1]
+    pieces = re.split(re.escape(mark) + r"(\d+)\\u0000\"", out)
+    if len(pieces) != 2 * len(texts) + 1 or \
+            [int(k) for k in pieces[1::2]] != list(range(len(texts))):
+        return json.dumps(fc, indent=indent, separators=sep, ensure_ascii=False,
+                          allow_nan=False) + "\n"
+    pieces[1::2] = texts
+    return "".join(pieces)
+
+
+def _swap_positions(o: Any, texts: list[str], tag: str) -> Any:
+    """A copy of the dicts (and lists of dicts) of ``o`` where each trajectory's positions
+    (:class:`_Positions`) whose compact text is known is a placeholder string ``tag + k``, the
+    text being ``texts[k]``; everything else is shared, not copied."""
+    if isinstance(o, dict):
+        return {k: _swap_positions(v, texts, tag) for k, v in o.items()}
+    if isinstance(o, _Positions):
+        text = o._compact_json()
+        if text is None:
+            return o
+        texts.append(text)
+        return f"{tag}{len(texts) - 1}\0"
+    if isinstance(o, list) and o and isinstance(o[0], dict):
+        return [_swap_positions(v, texts, tag) for v in o]
+    return o

@@ -19,24 +19,36 @@ phase      with a launch site: takeoff, transit, survey, return, landing or     
            and ground)
 ========== ===================================================================== ========
 
-This module imports numpy and the standard library.
+The text is exactly that of formatting each value with its column's format (``"%.3f" % v``,
+``"%d"``, ``"%s"``), written without a per-row Python loop: :func:`fixed_digits` rounds each
+column to the integers of its last decimal as Python does, and :func:`text_rows` writes them in
+one pass of a small numba kernel (:mod:`fm2plan._kernels.text`) into one buffer. The GeoJSON and
+GPX writers use the same two functions.
+
+This module imports numpy and the standard library (numba on the first table written).
 """
 
 from __future__ import annotations
 
+import codecs
+from itertools import chain
+from typing import NamedTuple
 
 import numpy as np
 
-from itertools import chain
-
 from ..model import PHASES, Track
 
-__all__ = ["TRACK_COLUMNS", "SORTIE_COLUMNS", "track_csv"]
+__all__ = ["TRACK_COLUMNS", "SORTIE_COLUMNS", "Digits", "fixed_digits", "repr_digits",
+           "text_rows", "track_csv"]
 
 TRACK_COLUMNS = ("t_s", "x_m", "y_m", "lon", "lat", "alt_m", "agl_m", "rel_speed", "speed_mps",
                  "vz_mps")
 _FORMATS = ("%.3f", "%.3f", "%.3f", "%.7f", "%.7f", "%.3f", "%.2f", "%.4f", "%.3f", "%.3f")
+_DECIMALS = tuple(int(f[2:-1]) for f in _FORMATS)
 SORTIE_COLUMNS = ("sortie", "phase")
+# the phase names as NUL-padded bytes, one row per phase (text_rows skips the padding)
+_PHASE_BYTES = np.array([list(p.encode().ljust(max(map(len, PHASES)), b"\0")) for p in PHASES],
+                        dtype=np.uint8)
 
 
 def track_csv(track: Track, terrain) -> str:
@@ -62,17 +74,158 @@ def track_csv(track: Track, terrain) -> str:
     for name, c in zip(TRACK_COLUMNS, cols):
         if c.shape != (n,):
             raise ValueError(f"track {track.uav}: column {name} has shape {c.shape}, expected ({n},)")
-    # one %-format of the whole table (no per-row Python loop): the same text as formatting
-    # each value with its column's format
+    if track.phase is not None:
+        sortie = np.asarray(track.sortie, dtype=np.int64)
+        phase = np.asarray(track.phase, dtype=np.int64)
+        if sortie.shape != (n,) or phase.shape != (n,):
+            raise ValueError(f"track {track.uav}: sortie/phase must have shape ({n},)")
+    if n == 0:
+        return ",".join(TRACK_COLUMNS + (SORTIE_COLUMNS if track.phase is not None else ())) + "\n"
+    digits = [fixed_digits(c, d) for c, d in zip(cols, _DECIMALS)]
+    if any(d is None for d in digits):
+        return _plain_csv(track, cols, n)
+    parts: list = []
+    for d in digits:
+        parts += [d, b","]
+    header = TRACK_COLUMNS
+    if track.phase is None:
+        parts[-1] = b"\n"
+    else:
+        header += SORTIE_COLUMNS
+        parts += [Digits(np.abs(sortie), sortie < 0, 0), b",", _PHASE_BYTES[phase], b"\n"]
+    buf, _ = text_rows(parts, n, head=(",".join(header) + "\n").encode())
+    return codecs.ascii_decode(buf)[0]
+
+
+def _plain_csv(track: Track, cols: list[np.ndarray], n: int) -> str:
+    """The table by one %-format of every value: the reference text, used for non-finite values
+    or numbers too large for :func:`fixed_digits` (the fast writer gives the same text)."""
     if track.phase is None:
         row = ",".join(_FORMATS) + "\n"
         return ",".join(TRACK_COLUMNS) + "\n" + (row * n) % tuple(
             np.column_stack(cols).ravel().tolist())
-    sortie = np.asarray(track.sortie, dtype=np.int64)
-    phase = np.asarray(track.phase, dtype=np.int64)
-    if sortie.shape != (n,) or phase.shape != (n,):
-        raise ValueError(f"track {track.uav}: sortie/phase must have shape ({n},)")
-    lists = [c.tolist() for c in cols] + [sortie.tolist(), np.array(PHASES)[phase].tolist()]
+    lists = [c.tolist() for c in cols] + [np.asarray(track.sortie, dtype=np.int64).tolist(),
+                                          np.array(PHASES)[np.asarray(track.phase)].tolist()]
     row = ",".join(_FORMATS + ("%d", "%s")) + "\n"
     return (",".join(TRACK_COLUMNS + SORTIE_COLUMNS) + "\n"
             + (row * n) % tuple(chain.from_iterable(zip(*lists))))
+
+
+# ---------------------------------------------------------------------------------------------
+# numbers as text, one column at a time (also used by the GeoJSON and GPX writers)
+
+
+class Digits(NamedTuple):
+    """A column of numbers as the integers of their last decimal, for :func:`text_rows`.
+
+    Attributes
+    ----------
+    q : ndarray, shape (n,), int64
+        Magnitudes in units of ``10**-decimals`` (< 1e15).
+    neg : ndarray, shape (n,), bool
+        Write a ``-`` first (negative zero included).
+    decimals : int
+    strip : bool
+        Drop the fraction's trailing zeros, keeping one digit (``repr`` of a rounded float).
+    """
+
+    q: np.ndarray
+    neg: np.ndarray
+    decimals: int
+    strip: bool = False
+
+
+_Q_MAX = 1e15          # magnitudes below it have at most 15 digits: exact in float64 and int64
+
+
+def fixed_digits(values, decimals: int) -> Digits | None:
+    """The digits of ``"%.{decimals}f" % v`` for each value, or None if one is non-finite or too
+    large (``|v| * 10**decimals >= 1e15``).
+
+    Python rounds the exact binary value half to even. ``rint(|v| * 10**d)`` gives the same
+    integer unless the product lies within its rounding error (at most ``2**-53`` relative) of a
+    half: those rare values (ties such as 0.125 at two decimals, or 2.675, just below one) are
+    formatted by Python itself.
+    """
+    v = np.asarray(values, dtype=np.float64)
+    a = np.abs(v)
+    s = a * 10.0 ** decimals
+    if not np.all(s < _Q_MAX):
+        return None
+    r = np.rint(s)
+    q = r.astype(np.int64)
+    if s.size:
+        tol = float(s.max()) * 2.0 ** -51 + 2.0 ** -60
+        for i in np.flatnonzero(np.abs(s - r) >= 0.5 - tol).tolist():
+            q[i] = int(("%.*f" % (decimals, a[i])).replace(".", ""))
+    return Digits(q, np.signbit(v), int(decimals))
+
+
+def repr_digits(values, decimals: int) -> Digits | None:
+    """The digits of ``repr(float(np.round(v, decimals)))`` for each value (the shortest text of
+    a float, e.g. ``44.27``, ``1200.0``, ``-0.0``), or None if one needs an exponent (``1e-05``),
+    is non-finite or too large.
+
+    ``np.round(v, d)`` is ``rint(v * 10**d) / 10**d``: the float nearest to a decimal of at most
+    15 digits, whose shortest text is that decimal.
+    """
+    f = 10.0 ** decimals
+    r = np.rint(np.asarray(values, dtype=np.float64) * f)
+    a = np.abs(r)
+    if not np.all(a < _Q_MAX) or np.any((a > 0) & (a < f * 1e-4)):
+        return None
+    return Digits(a.astype(np.int64), np.signbit(r), int(decimals), True)
+
+
+def text_rows(parts, n: int, *, head: bytes = b"") -> tuple[np.ndarray, np.ndarray]:
+    """``head`` then ``n`` rows of text, each the concatenation of ``parts``, in one buffer.
+
+    Parameters
+    ----------
+    parts : sequence of bytes, Digits or ndarray
+        ``bytes``: a literal (ASCII), the same in every row; :class:`Digits`: one number per row;
+        ``ndarray`` (n, w) uint8: per-row ASCII bytes, NUL bytes skipped (padding).
+    n : int
+    head : bytes
+        ASCII text written first (a header).
+
+    Returns
+    -------
+    buf : ndarray, shape (m,), uint8
+        The text (``codecs.ascii_decode(buf)[0]``).
+    ends : ndarray, shape (n,), int64
+        Offset just after each row in ``buf``.
+    """
+    from .._kernels.text import LITERAL, NUMBER, RAW, write_rows
+
+    kind, arg, lits, lit_off, nums, raws, width = [], [], [], [0], [], [], 0
+    for p in parts:
+        if isinstance(p, (bytes, bytearray)):
+            kind.append(LITERAL), arg.append(len(lits))
+            lits.append(bytes(p)), lit_off.append(lit_off[-1] + len(p))
+            width += len(p)
+        elif isinstance(p, Digits):
+            kind.append(NUMBER), arg.append(len(nums))
+            nums.append(p)
+            top = int(p.q.max()) if n else 0
+            width += 2 + max(len(str(top)), p.decimals + 1)
+        else:
+            m = np.asarray(p, dtype=np.uint8)
+            kind.append(RAW), arg.append(len(raws))
+            raws.append(m)
+            width += m.shape[1]
+    q = np.array([d.q for d in nums], dtype=np.int64).reshape(len(nums), n)
+    neg = np.array([d.neg for d in nums], dtype=np.bool_).reshape(len(nums), n)
+    dec = np.array([d.decimals for d in nums], dtype=np.int64)
+    strip = np.array([d.strip for d in nums], dtype=np.bool_)
+    raw_w = [r.shape[1] for r in raws]
+    raw = (np.ascontiguousarray(np.hstack(raws)) if raws else np.zeros((n, 0), np.uint8))
+    raw_off = np.cumsum([0] + raw_w).astype(np.int64)
+    out = np.empty(len(head) + width * n, dtype=np.uint8)
+    out[:len(head)] = np.frombuffer(head, np.uint8)
+    ends = np.empty(n, dtype=np.int64)
+    size = write_rows(np.array(kind, np.int64), np.array(arg, np.int64),
+                      np.frombuffer(b"".join(lits) or b"\0", np.uint8),
+                      np.array(lit_off, np.int64), q, neg, dec, strip, raw, raw_off, n, out,
+                      len(head), ends)
+    return out[:size], ends
