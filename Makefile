@@ -37,6 +37,7 @@ bench: $(VENV)/.installed-dev
 	$(PY) benchmarks/bench_envelope.py
 	$(PY) benchmarks/bench_bigmap.py
 	$(PY) benchmarks/bench_pipeline.py
+	$(PY) benchmarks/bench_outputs.py
 	$(PY) benchmarks/bench_teams.py configs/mh370.yaml 4
 	$(PY) benchmarks/bench_teams.py configs/mh370.yaml 4 10000
 
