@@ -94,10 +94,13 @@ class _TimeModel:
     turnaround_s: float = 0.0
     turn_s: float = 0.0
     lane_end_m: float = 0.0
+    # seconds to fly a polyline over the terrain (vertical rates included), when given: lanes
+    # and paths are then measured by it (as the distance flown at cruise speed in that time)
+    path_seconds: object = None
 
     @classmethod
     def make(cls, lane_m, cruise_mps, sortie_s=None, turnaround_s=0.0, turn_s=0.0,
-             lane_end_m=0.0) -> _TimeModel:
+             lane_end_m=0.0, path_seconds=None) -> _TimeModel:
         lane = float(lane_m)
         if not (math.isfinite(lane) and lane > 0):
             raise InputError(f"must be > 0, got {lane_m!r}", "coverage.spacing_m")
@@ -113,7 +116,15 @@ class _TimeModel:
                                  ("lane_end_m", lane_end_m, "coverage.turnaround_m")):
             if not (math.isfinite(float(val)) and float(val) >= 0):
                 raise InputError(f"{name} must be >= 0, got {val!r}", where)
-        return cls(lane, v, sortie_s, float(turnaround_s), float(turn_s), float(lane_end_m))
+        return cls(lane, v, sortie_s, float(turnaround_s), float(turn_s), float(lane_end_m),
+                   path_seconds)
+
+    def length_m(self, xy: np.ndarray) -> float:
+        """A polyline's length, or with ``path_seconds`` the distance flown at the cruise speed
+        in the time it takes over the terrain."""
+        if self.path_seconds is None:
+            return float(path_length(xy))
+        return float(self.path_seconds(np.asarray(xy, float))) * self.cruise_mps
 
     def time_s(self, survey_m, lanes, transit_m):
         """Mission time, seconds (vectorised): ``survey_m`` flown over the zones (lanes, links,
@@ -145,13 +156,13 @@ def _path_time(path: Path2D, model: _TimeModel, launch_xy) -> float:
     if launch_xy is not None:
         p = np.asarray(launch_xy, float)
         transit = float(np.hypot(*(path.xy[0] - p)) + np.hypot(*(path.xy[-1] - p)))
-    return float(model.time_s(path_length(path.xy), lanes, transit))
+    return float(model.time_s(model.length_m(path.xy), lanes, transit))
 
 
 def estimate_time_s(zones: Zones, *, lane_m: float, cruise_mps: float,
                     launch_xy: tuple[float, float] | None = None, sortie_s: float | None = None,
                     turnaround_s: float = 0.0, turn_s: float = 0.0,
-                    lane_end_m: float = 0.0) -> float:
+                    lane_end_m: float = 0.0, path_seconds=None) -> float:
     """Estimated mission time of one team flying every zone of ``zones``.
 
     Parameters
@@ -199,7 +210,8 @@ def estimate_time_s(zones: Zones, *, lane_m: float, cruise_mps: float,
     Ground speed changes (climbs, turns slowed by the envelope) and the smoothing are not
     modelled: the estimate ranks and balances sectors, the timing stage times them.
     """
-    model = _TimeModel.make(lane_m, cruise_mps, sortie_s, turnaround_s, turn_s, lane_end_m)
+    model = _TimeModel.make(lane_m, cruise_mps, sortie_s, turnaround_s, turn_s, lane_end_m,
+                            path_seconds)
     return _path_time(_survey_path(zones, model), model, launch_xy)
 
 
@@ -365,7 +377,9 @@ def _zone_slots(zones: Zones, prob: np.ndarray, zone: Zone, model: _TimeModel) -
     # links: consecutive lanes are joined at their nearest ends (the zigzag's alternation)
     link = np.linalg.norm(ends[1:, :, None, :] - ends[:-1, None, :, :], axis=-1).min(axis=(1, 2))
     return _ZoneSlots(zone=zone, mask=mask, ii=ii, jj=jj, t=t, slot=slot, bounds=bounds,
-                      lane_len=np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1), link=link,
+                      lane_len=(np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1)
+                                if model.path_seconds is None
+                                else np.array([model.length_m(e) for e in ends])), link=link,
                       ends=ends,
                       area=np.bincount(slot, minlength=n).astype(float) * zones.grid.cell_area,
                       mass=float(prob[ii, jj].sum()), edge_xy=_boundary_xy(zones, mask))
@@ -627,7 +641,8 @@ def _better(res, than) -> bool:
 def split_sectors(zones: Zones, prob: np.ndarray, k: int, *, lane_m: float, cruise_mps: float,
                   gap_m: float, launch_xy: Sequence[tuple[float, float] | None] | None = None,
                   sortie_s: float | None = None, turnaround_s: float = 0.0,
-                  turn_s: float = 0.0, lane_end_m: float = 0.0) -> list[Sector]:
+                  turn_s: float = 0.0, lane_end_m: float = 0.0,
+                  path_seconds=None) -> list[Sector]:
     """Split the zones into ``k`` contiguous sectors balanced on the teams' mission times.
 
     Parameters
@@ -714,7 +729,8 @@ def split_sectors(zones: Zones, prob: np.ndarray, k: int, *, lane_m: float, crui
     (lanes across the medial axis).
     """
     prob = _check_inputs(zones, prob)
-    model = _TimeModel.make(lane_m, cruise_mps, sortie_s, turnaround_s, turn_s, lane_end_m)
+    model = _TimeModel.make(lane_m, cruise_mps, sortie_s, turnaround_s, turn_s, lane_end_m,
+                            path_seconds)
     k = _check_k(k, None)
     launch = _check_launch(launch_xy, k)
     slots = [_zone_slots(zones, prob, z, model) for z in zones.zones]
@@ -906,7 +922,8 @@ def equal_area_split(zones: Zones, prob: np.ndarray, k: int, *, gap_m: float,
                      lane_m: float | None = None, cruise_mps: float | None = None,
                      launch_xy: Sequence[tuple[float, float] | None] | None = None,
                      sortie_s: float | None = None, turnaround_s: float = 0.0,
-                     turn_s: float = 0.0, lane_end_m: float = 0.0) -> list[Sector]:
+                     turn_s: float = 0.0, lane_end_m: float = 0.0,
+                     path_seconds=None) -> list[Sector]:
     """The plain baseline: ``k`` sectors of equal area, cut across the medial axes.
 
     Parameters
@@ -941,7 +958,8 @@ def equal_area_split(zones: Zones, prob: np.ndarray, k: int, *, gap_m: float,
     launch = _check_launch(launch_xy, k)
     timed = lane_m is not None and cruise_mps is not None
     model = _TimeModel.make(lane_m if timed else 1.0, cruise_mps if timed else 1.0, sortie_s,
-                            turnaround_s, turn_s, lane_end_m)
+                            turnaround_s, turn_s, lane_end_m,
+                            path_seconds if timed else None)
     slots = [_cells_only(zones, prob, z) for z in zones.zones]
     dist = _zone_dist(slots)
     order = _nearest_order(dist, 0)

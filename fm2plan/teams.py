@@ -239,15 +239,24 @@ def plan_teams(mission: Mission, *, workers: int | None = None, scheduler: str |
     gap = mission.formation.min_separation_m + 2.0 * widest
     f = mission.flight
     budget = None if f.endurance_s is None else f.endurance_s * (1.0 - f.reserve)
+    from .stages.sorties import lifted_times
+
+    H, env = mission.flight.height_agl_m, mission.envelope
+
+    def path_seconds(xy):          # over the terrain: vertical rates count on a mountain
+        return float(lifted_times(xy, inputs.terrain, env, H)[-1])
+
     sectors = split_sectors(base.zones, base.prob, K, lane_m=mission.lane_m,
                             cruise_mps=mission.envelope.cruise_speed_mps, gap_m=gap,
                             launch_xy=launches, sortie_s=budget, turnaround_s=f.turnaround_s,
-                            lane_end_m=pipeline.turnaround_m(mission, inputs))
+                            lane_end_m=pipeline.turnaround_m(mission, inputs),
+                            path_seconds=path_seconds)
     eq = balance(equal_area_split(base.zones, base.prob, K, gap_m=gap, lane_m=mission.lane_m,
                                   cruise_mps=mission.envelope.cruise_speed_mps,
                                   launch_xy=launches, sortie_s=budget,
                                   turnaround_s=f.turnaround_s,
-                                  lane_end_m=pipeline.turnaround_m(mission, inputs)))
+                                  lane_end_m=pipeline.turnaround_m(mission, inputs),
+                                  path_seconds=path_seconds))
     timings["sectors"] = time.perf_counter() - t
     if progress is not None:
         progress("teams")

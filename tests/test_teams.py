@@ -231,3 +231,23 @@ def test_the_operation_page_shows_every_team(serial):
     r = runner.invoke(app, ["view", str(serial), "-o", str(out)])
     assert r.exit_code == 0, r.output
     assert out.read_bytes() == (serial / "mission.html").read_bytes()
+
+
+def test_sectors_balance_the_time_over_the_terrain_not_the_distance(tmp_path):
+    """Over steep ground the vertical rates make a lane's time; the split balances the time the
+    teams will fly (planned), not their lengths: on the mountain demo with three teams the
+    longest team plans at most 1.3x the shortest (a distance-only estimate gave 2.2x)."""
+    cfg = Path(__file__).resolve().parent.parent / "configs" / "mount_washington.yaml"
+    m = yaml.safe_load(cfg.read_text())
+    m["teams"] = {"count": 3}
+    m["output"] = {"dir": str(tmp_path / "out"), "formats": ["csv"]}
+    m["terrain"]["dem"] = str((cfg.parent / m["terrain"]["dem"]).resolve())
+    m["probability"]["raster"] = str((cfg.parent / m["probability"]["raster"]).resolve())
+    m.get("coverage", {}).pop("start", None)
+    p = tmp_path / "teams.yaml"
+    p.write_text(yaml.safe_dump(m, sort_keys=False))
+    _run(p, tmp_path / "out", "--workers", "2")
+    rep = json.loads((tmp_path / "out" / "report.json").read_text())
+    dur = [t["duration_s"] for t in rep["teams"]]
+    assert max(dur) / min(dur) <= 1.3, dur
+    assert rep["balance"]["equal_area_estimated"] > rep["balance"]["estimated"]

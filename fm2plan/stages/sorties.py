@@ -527,6 +527,34 @@ def _too_short(est, cuts, ratio, budget_s, reserve, planned, lane, plan_air) -> 
                            "flight.endurance_s")
 
 
+def lifted_times(xy: np.ndarray, terrain, env: Envelope, height_agl_m: float) -> np.ndarray:
+    """Time at each vertex of the polyline ``xy`` flown ``height_agl_m`` over the surface by one
+    UAV within ``env``'s speeds, vertical rates and acceleration (stopping at every vertex: a
+    multirotor's worst case, and a fixed-wing's without its minimum speed), seconds from the
+    first vertex. The estimates of the sorties and of the teams' sectors."""
+    from ..timing import time_optimal
+
+    env = replace(env, vehicle="multirotor", min_speed_mps=0.0)
+    xy = np.asarray(xy, float)
+    step = terrain.grid.cell
+    pts, at = [xy[:1]], [0]
+    for i in range(len(xy) - 1):
+        n = max(1, math.ceil(np.hypot(*(xy[i + 1] - xy[i])) / step))
+        f = np.arange(1, n + 1) / n
+        pts.append(xy[i][None] + f[:, None] * (xy[i + 1] - xy[i])[None])
+        at.append(at[-1] + n)
+    p = np.vstack(pts)
+    keep = np.concatenate([[True], np.hypot(*np.diff(p, axis=0).T) > 0])
+    if keep.sum() < 2:
+        return np.zeros(len(xy))
+    idx = np.cumsum(keep) - 1                     # repeated vertices share a sample
+    p = p[keep]
+    z = terrain.height_at(p[:, 0], p[:, 1]) + height_agl_m
+    cap = np.full(len(p) - 1, env.cruise_speed_mps)
+    t = time_optimal(np.column_stack([p, z])[None], env, leader_cap=cap)
+    return t[idx[np.asarray(at)]]
+
+
 class _Estimator:
     """Airborne-time estimates of candidate sorties (module notes): the lifted polylines timed
     as one UAV that stops at every corner, within the envelope's speeds and vertical rates."""
@@ -550,22 +578,7 @@ class _Estimator:
 
     def _timed(self, xy: np.ndarray) -> np.ndarray:
         """Time at each vertex of ``xy`` lifted to the flight height, seconds from the first."""
-        from ..timing import time_optimal
-
-        step = self.terrain.grid.cell
-        pts, at = [xy[:1]], [0]
-        for i in range(len(xy) - 1):
-            n = max(1, math.ceil(np.hypot(*(xy[i + 1] - xy[i])) / step))
-            f = np.arange(1, n + 1) / n
-            pts.append(xy[i][None] + f[:, None] * (xy[i + 1] - xy[i])[None])
-            at.append(at[-1] + n)
-        p = np.vstack(pts)
-        if len(p) < 2:
-            return np.zeros(len(xy))
-        z = self.terrain.height_at(p[:, 0], p[:, 1]) + self.height
-        cap = np.full(len(p) - 1, self.env.cruise_speed_mps)
-        t = time_optimal(np.column_stack([p, z])[None], self.env, leader_cap=cap)
-        return t[np.asarray(at)]
+        return lifted_times(xy, self.terrain, self.env, self.height)
 
     def _leg(self, a, b) -> float:
         key = (tuple(np.round(a, 3)), tuple(np.round(b, 3)))
