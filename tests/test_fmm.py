@@ -462,3 +462,48 @@ def test_cluttered_map_within_the_octile_band_of_grid_dijkstra(order, seed):
     assert np.all(T[np.isfinite(d4)] <= d4[np.isfinite(d4)] * (1 + 1e-12))
     # and on average T sits well inside the band, near the continuous value
     assert np.mean(T[fin] / d8[fin]) < 0.99
+
+
+# --- kernel details (issue 15: frozen-only T, one-pass state set-up) ----------------------------
+
+
+def test_first_bad_speed_is_the_one_reported():
+    # The state pass has no early exit; a second pass finds the first bad cell in flat order.
+    speed = np.ones((5, 6))
+    speed[4, 5] = np.nan
+    speed[3, 1] = -1.0
+    speed[2, 2] = np.inf
+    with pytest.raises(InputError, match=r"at cell \(2, 2\)"):
+        travel_time(speed, np.array([[0, 0]]))
+    speed[2, 2] = 0.0
+    with pytest.raises(InputError, match=r"-1\.0 at cell \(3, 1\)"):
+        travel_time(speed, np.array([[0, 0]]))
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_adjacent_sources_mask_and_stop_leave_only_final_values(order):
+    # Adjacent sources are TRIAL with T = 0 before they are popped; a neighbour must not read
+    # them as frozen early, and cells left TRIAL by stop_at must end inf, never a tentative value.
+    rng = np.random.default_rng(11)
+    shape = (30, 26, 12)
+    speed = rng.uniform(0.5, 2.0, size=shape)
+    speed[rng.random(shape) < 0.1] = 0.0
+    src = np.array([[10, 10, 5], [10, 11, 5], [11, 10, 5], [10, 10, 6]])
+    speed[tuple(src.T)] = 1.0
+    mask = np.ones(shape, dtype=bool)
+    mask[:, 20:, :] = False
+    full = travel_time(speed, src, order=order, mask=mask)
+    assert np.all(full[tuple(src.T)] == 0.0)
+    assert not np.any(np.isnan(full)) and np.all(full >= 0.0)
+    assert np.all(np.isinf(full[~mask]))
+    reached = np.flatnonzero(np.isfinite(full))
+    stop_cell = reached[np.argsort(full.reshape(-1)[reached])[reached.size // 2]]  # the median time
+    stop = np.array([np.unravel_index(stop_cell, shape)])
+    T = travel_time(speed, src, order=order, mask=mask, stop_at=stop)
+    fin = np.isfinite(T)
+    np.testing.assert_array_equal(T[fin], full[fin])
+    assert T[tuple(stop[0])] == full[tuple(stop[0])]
+    assert np.all(T[fin] <= full[tuple(stop[0])]) and fin.sum() < 0.75 * reached.size
+    # The same field with the same sources listed twice and in another order.
+    again = travel_time(speed, np.concatenate([src[::-1], src]), order=order, mask=mask)
+    np.testing.assert_array_equal(again, full)

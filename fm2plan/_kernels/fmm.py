@@ -13,10 +13,20 @@ entries.
 
 Speed-ups over a textbook implementation, all exact (same numbers): one function per
 (dimension, order) with the neighbour update inlined (numba calls with array arguments are
-costly), decrease-key instead of duplicate entries, a bottom-up pop, the heap position stored in
-the state word (one cache line fewer per cell touched), a scalar speed when the speed is uniform,
-and a software prefetch of the neighbourhood of the next cell to freeze (the front of a large
-grid does not fit in cache; consecutive pops are far apart along it).
+costly: an ``inline="always"`` helper taking arrays still pays reference counting per call and
+was 2.5x slower), decrease-key instead of duplicate entries, a bottom-up pop, the heap position
+stored in the state word (one cache line fewer per cell touched), a scalar speed when the speed
+is uniform, and a software prefetch of the neighbourhood of the next cell to freeze (the front of
+a large grid does not fit in cache; consecutive pops are far apart along it). During the march
+``T`` holds **frozen values only** (``inf`` elsewhere; a TRIAL cell's tentative value is its heap
+key): the upwind value along an axis is then ``min(T[n - s], T[n + s])`` with no look at the
+state of those cells (a third of the loads of the update), the axes are unrolled into scalars,
+and the neighbours are visited in memory order.
+
+Tried and dropped (issue 15): lazy deletion instead of decrease-key
+(3 pushes and pops per cell instead of 1: 2.4x slower), writing the heap position with narrow
+stores instead of a read-modify-write of the state word (no gain), a branch-free sorting network
+in :func:`_solve` (no gain: the selects cost what the mispredictions did).
 
 Cell states (low two bits of ``state``) are shared with the wrapper:
 
@@ -83,22 +93,31 @@ def init_state_all(speed, state):
     Returns ``(bad, uniform, value)``: the first flat index whose speed is negative or not finite
     (or -1), whether all positive speeds are equal, and the first positive speed (0 if none).
     A uniform speed lets the march read one scalar instead of the speed array.
+
+    The main pass has no early exit (selects and or-reductions only, so it vectorises); only
+    when some speed is bad does a second pass look for the first one.
     """
+    n = speed.shape[0]
     value = 0.0
-    uniform = True
-    for i in range(speed.shape[0]):
+    for i in range(n):
         f = speed[i]
-        if f > 0.0 and f < INF:
-            state[i] = FAR
-            if value == 0.0:
+        if f != 0.0:
+            if f > 0.0 and f < INF:
                 value = f
-            elif f != value:
-                uniform = False
-        elif f == 0.0:
-            state[i] = OUT
-        else:
-            return i, False, value
-    return -1, uniform, value
+            break
+    bad = False
+    mixed = False
+    for i in range(n):
+        f = speed[i]
+        state[i] = FAR if f > 0.0 else OUT
+        bad |= not (f >= 0.0 and f < INF)
+        mixed |= f != value and f != 0.0
+    if bad:
+        for i in range(n):
+            f = speed[i]
+            if not (f >= 0.0 and f < INF):
+                return i, False, value
+    return -1, not mixed, value
 
 
 @njit(**JIT)
@@ -268,15 +287,13 @@ def _start_band(sources, radius, T, state, speed, sstride, n0, n1, n2, h0, h1, h
 def _make_march(NDIM, ORDER):
     """Compile-time specialisation of the march for one dimension and scheme order.
 
-    ``NDIM`` and ``ORDER`` are closure constants, frozen by numba: the loops over axes and
-    directions have constant trip counts and the unused branches fold away. Each variant is
-    compiled on first call and cached on disk like any other kernel.
+    ``NDIM`` and ``ORDER`` are closure constants, frozen by numba: the unused branches fold
+    away. Each variant is compiled on first call and cached on disk like any other kernel.
     """
 
     @njit(**JIT)
     def _march(T, state, speed, sstride, shape, spacing, sources, radius, nstop):
         ndim = NDIM
-        order = ORDER
         n0 = shape[0]
         n1 = shape[1]
         n2 = shape[2]
@@ -288,13 +305,11 @@ def _make_march(NDIM, ORDER):
         k0 = 1.0 / (h0 * h0)
         k1 = 1.0 / (h1 * h1)
         k2 = 1.0 / (h2 * h2)
-        strides = np.array([s0, s1, 1], dtype=np.int64)
+        rhs0 = 1.0 / (speed[0] * speed[0])
+        g0 = np.sqrt(rhs0)
         inv_s0 = 1.0 / s0
-        ncell = T.shape[0]
         inv_s1 = 1.0 / s1
-        c = np.zeros(3, dtype=np.int64)
-        t1s = np.full(3, INF)
-        t2s = np.full(3, INF)
+        ncell = T.shape[0]
         cap = 1024
         while cap < 4 * sources.shape[0] + 64:
             cap *= 2
@@ -311,6 +326,10 @@ def _make_march(NDIM, ORDER):
         if radius > 0:
             keys, cells, hn = _start_band(sources, radius, T, state, speed, sstride, n0, n1, n2,
                                           h0, h1, h2, ndim, keys, cells, hn)
+        # From here on T holds frozen values only (inf elsewhere); tentative values live in the
+        # heap keys. Reading a neighbour's value then needs no look at its state.
+        for k in range(hn):
+            T[cells[k]] = INF
         frozen = 0
         stopped = False
         while hn > 0:
@@ -362,27 +381,39 @@ def _make_march(NDIM, ORDER):
                 # The next cell to freeze is now on top: start loading its neighbourhood
                 # (rows or planes away in memory) while this one is processed. Only a hint.
                 j = cells[0]
-                for a in range(ndim - 1):
-                    sa = strides[a]
-                    if j >= sa:
-                        _prefetch(T, j - sa)
-                        _prefetch(state, j - sa)
-                        if sstride:
-                            _prefetch(speed, j - sa)
-                    if j + sa < ncell:
-                        _prefetch(T, j + sa)
-                        _prefetch(state, j + sa)
-                        if sstride:
-                            _prefetch(speed, j + sa)
-                    if j >= 2 * sa:
-                        _prefetch(T, j - 2 * sa)
-                        _prefetch(state, j - 2 * sa)
-                    if j + 2 * sa < ncell:
-                        _prefetch(T, j + 2 * sa)
-                        _prefetch(state, j + 2 * sa)
+                _prefetch(state, j)
+                if ndim == 3:
+                    if j >= s1:
+                        _prefetch(T, j - s1)
+                        _prefetch(state, j - s1)
+                    if j + s1 < ncell:
+                        _prefetch(T, j + s1)
+                        _prefetch(state, j + s1)
+                if j >= s0:
+                    _prefetch(T, j - s0)
+                    _prefetch(state, j - s0)
+                if j + s0 < ncell:
+                    _prefetch(T, j + s0)
+                    _prefetch(state, j + s0)
+                if j >= 2 * s0:
+                    _prefetch(T, j - 2 * s0)
+                if j + 2 * s0 < ncell:
+                    _prefetch(T, j + 2 * s0)
+                if ndim == 3:
+                    if j >= s0 + s1:
+                        _prefetch(T, j - s0 - s1)
+                        _prefetch(T, j - s0 + s1)
+                    if j + s0 + s1 < ncell:
+                        _prefetch(T, j + s0 - s1)
+                        _prefetch(T, j + s0 + s1)
+                    if j >= 2 * s1:
+                        _prefetch(T, j - 2 * s1)
+                    if j + 2 * s1 < ncell:
+                        _prefetch(T, j + 2 * s1)
                 if sstride:
                     _prefetch(speed, j)
             # --- freeze ---
+            T[i] = tcur
             st = state[i]
             state[i] = (st & KEEP) | FROZEN
             frozen += 1
@@ -409,117 +440,157 @@ def _make_march(NDIM, ORDER):
                 elif (c1 + 1) * s1 <= rem:
                     c1 += 1
                 c2 = rem - c1 * s1
-            c[0] = c0
-            c[1] = c1
-            c[2] = c2
             if hn + 6 > keys.shape[0]:
                 if hn + 6 > MAX_HEAP:
                     return -1
                 keys, cells = heap_reserve(keys, cells, hn, 6)
-            # --- recompute the face neighbours ---
+            # --- recompute the face neighbours, in memory order (axis 0 -, 1 -, 2 -, 2 +, ...) ---
             for d in range(2 * ndim):
-                a = d >> 1
-                if d & 1:
-                    if c[a] == shape[a] - 1:
+                m0 = c0
+                m1 = c1
+                m2 = c2
+                if d == 0:
+                    if c0 == 0:
                         continue
-                    n = i + strides[a]
+                    n = i - s0
+                    m0 = c0 - 1
+                elif d == 2 * ndim - 1:
+                    if c0 == n0 - 1:
+                        continue
+                    n = i + s0
+                    m0 = c0 + 1
+                elif ndim == 2:
+                    if d == 1:
+                        if c1 == 0:
+                            continue
+                        n = i - 1
+                        m1 = c1 - 1
+                    else:
+                        if c1 == n1 - 1:
+                            continue
+                        n = i + 1
+                        m1 = c1 + 1
+                elif d == 1:
+                    if c1 == 0:
+                        continue
+                    n = i - s1
+                    m1 = c1 - 1
+                elif d == 2:
+                    if c2 == 0:
+                        continue
+                    n = i - 1
+                    m2 = c2 - 1
+                elif d == 3:
+                    if c2 == n2 - 1:
+                        continue
+                    n = i + 1
+                    m2 = c2 + 1
                 else:
-                    if c[a] == 0:
+                    if c1 == n1 - 1:
                         continue
-                    n = i - strides[a]
+                    n = i + s1
+                    m1 = c1 + 1
                 st = state[n]
                 low = st & LOW
                 if low < FAR:  # FROZEN or OUT
                     continue
-                o = 1 if st & BAND else order
-                two = False
-                for b in range(ndim):
-                    cb = c[b]
-                    if b == a:
-                        cb += 1 if d & 1 else -1
-                    sb = strides[b]
-                    t1 = INF
-                    t2 = INF
-                    if cb > 0:
-                        m = n - sb
-                        if (state[m] & LOW) == FROZEN:
-                            t1 = T[m]
-                            if o == 2 and cb > 1:
-                                m -= sb
-                                if (state[m] & LOW) == FROZEN:
-                                    t2 = T[m]
-                    if cb < shape[b] - 1:
-                        m = n + sb
-                        if (state[m] & LOW) == FROZEN:
-                            tp = T[m]
-                            if tp < t1:
-                                t1 = tp
-                                t2 = INF
-                                if o == 2 and cb < shape[b] - 2:
-                                    m += sb
-                                    if (state[m] & LOW) == FROZEN:
-                                        t2 = T[m]
-                    t1s[b] = t1
-                    t2s[b] = t2
-                    if t2 < INF and t2 <= t1:
-                        two = True
-                f = speed[n * sstride]
-                rhs = 1.0 / (f * f)
-                a0 = t1s[0]
-                a1 = t1s[1]
-                a2 = t1s[2]
-                t = -1.0
-                if two:
-                    # Second order where two upwind cells are frozen and t2 <= t1.
-                    v0, q0, v1, q1, v2, q2 = a0, k0, a1, k1, a2, k2
-                    if t2s[0] < INF and t2s[0] <= a0:
-                        v0 = (4.0 * a0 - t2s[0]) / 3.0
-                        q0 = 2.25 * k0
-                    if t2s[1] < INF and t2s[1] <= a1:
-                        v1 = (4.0 * a1 - t2s[1]) / 3.0
-                        q1 = 2.25 * k1
-                    if t2s[2] < INF and t2s[2] <= a2:
-                        v2 = (4.0 * a2 - t2s[2]) / 3.0
-                        q2 = 2.25 * k2
-                    t = _solve(v0, q0, v1, q1, v2, q2, rhs)
-                    # Keep it only if causal (not below the value just frozen, which bounds every
-                    # frozen value) and not above the first-order one-sided step t1 + h/F on any
-                    # axis: that keeps T below the 4-connected Dijkstra time and guards against
-                    # stencils straddling a sharp change of speed.
-                    if t < tcur:
-                        t = -1.0
+                o2 = ORDER == 2 and (st & BAND) == 0
+                # Per axis the smaller frozen face neighbour a (inf if none) and, for order 2,
+                # the frozen cell b beyond it (inf if none). T is inf off the frozen cells, so no
+                # state is read.
+                tm = T[n - s0] if m0 > 0 else INF
+                tp = T[n + s0] if m0 < n0 - 1 else INF
+                b0 = INF
+                if tp < tm:
+                    a0 = tp
+                    if o2 and m0 < n0 - 2:
+                        b0 = T[n + 2 * s0]
+                else:
+                    a0 = tm
+                    if o2 and m0 > 1 and tm < INF:
+                        b0 = T[n - 2 * s0]
+                tm = T[n - s1] if m1 > 0 else INF
+                tp = T[n + s1] if m1 < n1 - 1 else INF
+                b1 = INF
+                if tp < tm:
+                    a1 = tp
+                    if o2 and m1 < n1 - 2:
+                        b1 = T[n + 2 * s1]
+                else:
+                    a1 = tm
+                    if o2 and m1 > 1 and tm < INF:
+                        b1 = T[n - 2 * s1]
+                a2 = INF
+                b2 = INF
+                if ndim == 3:
+                    tm = T[n - 1] if m2 > 0 else INF
+                    tp = T[n + 1] if m2 < n2 - 1 else INF
+                    if tp < tm:
+                        a2 = tp
+                        if o2 and m2 < n2 - 2:
+                            b2 = T[n + 2]
                     else:
-                        g = np.sqrt(rhs)
-                        if t > a0 + g * h0 or t > a1 + g * h1 or t > a2 + g * h2:
+                        a2 = tm
+                        if o2 and m2 > 1 and tm < INF:
+                            b2 = T[n - 2]
+                if sstride == 0:
+                    rhs = rhs0
+                else:
+                    f = speed[n]
+                    rhs = 1.0 / (f * f)
+                t = -1.0
+                if ORDER == 2:
+                    # Second order where two upwind cells are frozen and t2 <= t1 (< inf).
+                    w0 = b0 <= a0 and a0 < INF
+                    w1 = b1 <= a1 and a1 < INF
+                    w2 = b2 <= a2 and a2 < INF
+                    if w0 or w1 or w2:
+                        v0 = (4.0 * a0 - b0) / 3.0 if w0 else a0
+                        q0 = 2.25 * k0 if w0 else k0
+                        v1 = (4.0 * a1 - b1) / 3.0 if w1 else a1
+                        q1 = 2.25 * k1 if w1 else k1
+                        v2 = (4.0 * a2 - b2) / 3.0 if w2 else a2
+                        q2 = 2.25 * k2 if w2 else k2
+                        t = _solve(v0, q0, v1, q1, v2, q2, rhs)
+                        # Keep it only if causal (not below the value just frozen, which bounds
+                        # every frozen value) and not above the first-order one-sided step
+                        # t1 + h/F on any axis: that keeps T below the 4-connected Dijkstra time
+                        # and guards against stencils straddling a sharp change of speed.
+                        if t < tcur:
                             t = -1.0
+                        else:
+                            g = g0 if sstride == 0 else np.sqrt(rhs)
+                            if t > a0 + g * h0 or t > a1 + g * h1 or t > a2 + g * h2:
+                                t = -1.0
                 if t < 0.0:
                     t = _solve(a0, k0, a1, k1, a2, k2, rhs)
-                if t < T[n]:
-                    T[n] = t
-                    if low == TRIAL:
-                        p = state[n] >> 4
-                    else:
-                        state[n] = (st & KEEP) | TRIAL
-                        p = hn
-                        hn += 1
-                    # --- sift up (inlined) ---
-                    while p > 0:
-                        parent = (p - 1) >> 3
-                        pk = keys[parent]
-                        if pk <= t:
-                            break
-                        keys[p] = pk
-                        pc = cells[parent]
-                        cells[p] = pc
-                        state[pc] = (state[pc] & 15) | (p << 4)
-                        p = parent
-                    keys[p] = t
-                    cells[p] = n
-                    state[n] = (state[n] & 15) | (p << 4)
+                if low == TRIAL:
+                    p = st >> POS_SHIFT
+                    if t >= keys[p]:
+                        continue
+                else:
+                    if t == INF:
+                        continue
+                    state[n] = (st & KEEP) | TRIAL
+                    p = hn
+                    hn += 1
+                # --- sift up (inlined) ---
+                while p > 0:
+                    parent = (p - 1) >> 3
+                    pk = keys[parent]
+                    if pk <= t:
+                        break
+                    keys[p] = pk
+                    pc = cells[parent]
+                    cells[p] = pc
+                    state[pc] = (state[pc] & 15) | (p << 4)
+                    p = parent
+                keys[p] = t
+                cells[p] = n
+                state[n] = (state[n] & 15) | (p << 4)
         if stopped:
             for k in range(hn):
                 j = cells[k]
-                T[j] = INF
                 state[j] = (state[j] & STOP) | FAR
         return frozen
 
@@ -565,14 +636,17 @@ def march(T, state, speed, sstride, shape, spacing, ndim, order, sources, radius
     Notes
     -----
     1. Sources get ``T = 0`` and the start band its exact values (:func:`_start_band`); all
-       become TRIAL in the heap.
-    2. Pop the smallest TRIAL cell and freeze it; stop if it was the last STOP cell.
+       become TRIAL in the heap, and ``T`` goes back to ``inf`` on them: from here on ``T``
+       holds frozen values only, a TRIAL cell's tentative value being its heap key.
+    2. Pop the smallest TRIAL cell and freeze it (write its ``T``); stop if it was the last
+       STOP cell.
     3. Recompute every non-frozen computable face neighbour from its frozen neighbours: per
        axis the smaller frozen face neighbour ``t1`` (and, for order 2, the frozen cell ``t2``
        beyond it); second order uses ``v = (4 t1 - t2) / 3`` with ``9/4`` times the coefficient
        where ``t2 <= t1``, and is kept only if causal (``>= `` the value just frozen) and not
        above ``t1 + h / F`` on any axis, else the first-order update is used (:func:`_solve`).
        Push the cell, or decrease its key, if its value dropped.
-    4. When the march stops early, the remaining TRIAL cells go back to ``inf`` (FAR).
+    4. When the march stops early, the remaining TRIAL cells go back to FAR (their ``T`` is
+       still ``inf``).
     """
     return _MARCH[ndim, order](T, state, speed, sstride, shape, spacing, sources, radius, nstop)
