@@ -14,6 +14,8 @@ from fm2plan.terrain import load_terrain
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = sorted((ROOT / "configs").glob("*.yaml"))
+#: The speed benchmark's big mission (issue 15): large on purpose, not run by the tests.
+BENCHMARK_CONFIGS = {"mh370_fine"}
 
 
 def test_there_are_demo_missions():
@@ -27,7 +29,10 @@ def test_config_loads_and_resolves(path):
     ext = probability_extent_lonlat(m.probability)
     ter = load_terrain(m.terrain, extent_lonlat=ext)
     g = ter.grid
-    assert g.nx * g.ny <= 600 * 600, "demo grids must stay small enough to run quickly"
+    if path.stem in BENCHMARK_CONFIGS:
+        assert g.nx * g.ny <= 2000 * 2000, "the benchmark mission's grid grew"
+    else:
+        assert g.nx * g.ny <= 600 * 600, "demo grids must stay small enough to run quickly"
     assert np.isfinite(ter.height).all()
     p = m.probability
     if p.raster is not None:
