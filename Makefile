@@ -12,12 +12,16 @@ $(PY):
 	$(PIP) install --quiet --upgrade pip
 
 # Stamps: reinstall only when pyproject.toml changes.
+# byte-compiled once: a fresh `fm2plan run` then does not recompile its modules (machines with
+# PYTHONDONTWRITEBYTECODE set never write them; 0.3-2 s of a demo run)
 $(VENV)/.installed: pyproject.toml | $(PY)
 	$(PIP) install --quiet -e .
+	$(PY) -m compileall -q fm2plan
 	touch $@
 
 $(VENV)/.installed-dev: pyproject.toml | $(PY)
 	$(PIP) install --quiet -e '.[dev]'
+	$(PY) -m compileall -q fm2plan
 	touch $@ $(VENV)/.installed
 
 install: $(VENV)/.installed
