@@ -26,8 +26,13 @@ log = logging.getLogger(__name__)
 
 __all__ = ["fit_raster", "fit_samples", "from_gaussians", "mixture_grid"]
 
-# EM settings shared by every fit (fixed so that the same seed gives the same mixture).
+# EM settings shared by every fit (fixed so that the same seed gives the same mixture). The
+# k-means++ seeding (without Lloyd iterations: EM refines it) gives the demo raster the same
+# mixture on the grid as a full k-means start (L1 distance to the raster 0.0137 both, the zones'
+# POA equal to 1e-4) in 0.44 s instead of 0.65-0.83 s. A looser tolerance (1e-4, 1e-3: 0.36,
+# 0.28 s) leaves two overlapping components 27 m off (tests/test_fit.py): kept at 1e-5.
 _N_INIT = 1
+_INIT = "k-means++"
 _MAX_ITER = 500
 _TOL = 1e-5
 _REG_COVAR = 1e-6          # in the standardised frame (unit total std), i.e. relative
@@ -267,7 +272,7 @@ def _fit(xy: np.ndarray, components, max_components: int, seed: int, where: str)
     best, best_bic, since = None, np.inf, 0
     for k in sizes:
         gm = GaussianMixture(n_components=k, covariance_type="full", random_state=seed,
-                             n_init=_N_INIT, init_params="kmeans", max_iter=_MAX_ITER, tol=_TOL,
+                             n_init=_N_INIT, init_params=_INIT, max_iter=_MAX_ITER, tol=_TOL,
                              reg_covar=_REG_COVAR)
         gm.fit(z)
         bic = float(gm.bic(z))
