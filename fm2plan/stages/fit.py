@@ -236,8 +236,13 @@ def mixture_grid(mixture: Mixture, grid: Grid) -> np.ndarray:
         ``density(cell centre) * cell_area`` (midpoint rule; accurate when every sigma spans
         several cells). Not renormalised: mass outside the grid is missing from the sum.
     """
-    X, Y = grid.mesh()
-    return mixture.density(X, Y) * grid.cell_area
+    out = np.empty(grid.shape)
+    ys = grid.ys
+    step = max(1, 2_000_000 // max(grid.ny, 1))       # rows a block: bounded temporaries
+    for i in range(0, grid.nx, step):
+        X, Y = np.meshgrid(grid.xs[i:i + step], ys, indexing="ij")
+        out[i:i + step] = mixture.density(X, Y) * grid.cell_area
+    return out
 
 
 # --------------------------------------------------------------------------------------------

@@ -95,8 +95,9 @@ def skeleton(mixture: Mixture, grid: Grid, *, mass: float | None = None,
 
     if (mass is None) == (density is None):
         raise InputError("give exactly one of mass or density", "area")
-    X, Y = grid.mesh()
-    f = mixture.density(X, Y)
+    from .fit import mixture_grid
+
+    f = mixture_grid(mixture, grid) / grid.cell_area     # density, computed by row blocks
     if not np.all(np.isfinite(f)):
         raise InputError("mixture density is not finite on the grid", "probability")
     m = f * grid.cell_area
