@@ -170,16 +170,14 @@ def _flight_plans(mission: Mission, form, terrain) -> tuple[dict[str, str], dict
     return out, counts
 
 
-def _plots(mission: Mission, result, stage: Path) -> None:
-    """The PNG figures of a run (:data:`PLOTS`) into ``stage``."""
-    from . import plots, report
+def _plots(mission: Mission, result, stage: Path, curve: dict | None, bounds) -> None:
+    """The PNG figures of a run (:data:`PLOTS`) into ``stage``; ``curve`` is the report's
+    ``pos_curve`` section, ``bounds`` the sortie boundaries."""
+    from . import plots
 
     terrain = result.inputs.terrain
     form = result.formation
-    bounds = [t for s in form.sorties for t in (s.t_start_s, s.t_end_s)] or None
-    curve = report.pos_curve_summary(result.zones, result.prob, mission.lane_m, form,
-                                     sortie_bounds=bounds) \
-        or {"t_s": [], "pos": [], "t50_s": None, "t90_s": None}
+    curve = curve or {"t_s": [], "pos": [], "t50_s": None, "t90_s": None}
     title = mission.name
     plots.plot_mission(stage / "mission.png", terrain, result.prob, result.zones,
                        result.zigzag, form, leader=result.leader, title=title)
@@ -233,8 +231,13 @@ def _render(mission: Mission, result, stage: Path) -> None:
     terrain = result.inputs.terrain
     form = result.formation
     tracks = list(form.tracks)
-    result.prob                  # the mixture on the grid, computed once, before the fork
-    plotting = _in_parallel(_plots, mission, result, stage) if "png" in fm else None
+    # the POS curve (for the report and a figure) before the fork, then the figures beside the
+    # other files
+    bounds = [t for s in form.sorties for t in (s.t_start_s, s.t_end_s)] or None
+    curve = report.pos_curve_summary(result.zones, result.prob, mission.lane_m, form,
+                                     sortie_bounds=bounds)
+    plotting = _in_parallel(_plots, mission, result, stage, curve, bounds) \
+        if "png" in fm else None
     plans, counts = _flight_plans(mission, form, terrain) if {"plan", "waypoints"} & set(fm) \
         else ({}, {})
 
@@ -262,9 +265,6 @@ def _render(mission: Mission, result, stage: Path) -> None:
         if name.endswith(".plan") and "plan" in fm or name.endswith(".waypoints") and \
                 "waypoints" in fm:
             put(name, text)
-    bounds = [t for s in form.sorties for t in (s.t_start_s, s.t_end_s)] or None
-    curve = report.pos_curve_summary(result.zones, result.prob, mission.lane_m, form,
-                                     sortie_bounds=bounds)
     rep = report.mission_report(
         crs=terrain.grid.crs, grid=terrain.grid, nz=result.leader.nz, formation=form,
         leader=result.leader, zigzag=result.zigzag, zones=result.zones, prob=result.prob,
