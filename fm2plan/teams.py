@@ -34,7 +34,7 @@ import numpy as np
 
 from .errors import Fm2planError, InfeasibleError, InputError
 from .mission import Mission
-from .model import Formation, Sortie, Track
+from .model import Formation, Track
 
 log = logging.getLogger(__name__)
 
@@ -332,24 +332,15 @@ def shifted(form: Formation, delay_s: float) -> Formation:
 
 def cross_separation(a: Sequence[Track], b: Sequence[Track]) -> float:
     """Smallest distance between any UAV of ``a`` and any of ``b`` at any common instant (both
-    moving linearly between their rows; inf when they share no time)."""
-    from .metrics import closest_approach
+    moving linearly between their rows, :func:`fm2plan.metrics.min_pairwise_distance`; inf
+    when they share no time)."""
+    from .metrics import min_pairwise_distance
 
     best = math.inf
     for p in a:
         for q in b:
-            lo, hi = max(p.t[0], q.t[0]), min(p.t[-1], q.t[-1])
-            if hi < lo:
-                continue
-            t = np.union1d(p.t[(p.t >= lo) & (p.t <= hi)], q.t[(q.t >= lo) & (q.t <= hi)])
-            t = np.union1d(t, [lo, hi])
-            P = np.column_stack([np.interp(t, p.t, p.xyz[:, i]) for i in range(3)])
-            Q = np.column_stack([np.interp(t, q.t, q.xyz[:, i]) for i in range(3)])
-            if len(t) == 1:
-                best = min(best, float(np.linalg.norm(P[0] - Q[0])))
-                continue
-            d = closest_approach(P[:-1], P[1:], Q[:-1], Q[1:])
-            best = min(best, float(np.min(d)))
+            if max(p.t[0], q.t[0]) <= min(p.t[-1], q.t[-1]):
+                best = min(best, min_pairwise_distance([p, q]))
     return best
 
 
