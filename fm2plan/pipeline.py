@@ -221,7 +221,7 @@ def zigzag_stage(mission: Mission, inputs: Inputs, zones: Zones,
                  others: np.ndarray | None = None) -> Path2D:
     """Zones -> lawnmower path of least length (``others``: cells of other teams' sectors,
     which the links between this sector's pieces go around)."""
-    from .stages.zigzag import default_turnaround_m, zigzag
+    from .stages.zigzag import zigzag
 
     start = None
     at = mission.coverage.start or (mission.launch.at if mission.launch else None)

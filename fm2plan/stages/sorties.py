@@ -561,7 +561,7 @@ class _Estimator:
 
     def __init__(self, zigzag: Path2D, terrain, env: Envelope, sites: Sites, *,
                  height_agl_m: float, stub_m: float, ends_gap_m: float, n_uav: int, route_fn):
-        self.env = replace(env, vehicle="multirotor", min_speed_mps=0.0)
+        self.env = env
         self.terrain = terrain
         self.height = float(height_agl_m)
         self.xy = zigzag.xy
@@ -594,8 +594,9 @@ class _Estimator:
         return self.fixed + legs + float(self.t_vertex[b] - self.t_vertex[a])
 
 
-def _phases(form: Formation, ends: _Ends, marks) -> np.ndarray:
-    """Phase of every sample of every UAV of one sortie, shape (U, n)."""
+def _phases(form: Formation, ends: _Ends, marks) -> tuple[np.ndarray, tuple[int, int]]:
+    """Phase of every sample of every UAV of one sortie, shape (U, n), and the samples where
+    the leader starts and ends the survey."""
     U = len(form.tracks)
     n = form.tracks[0].t.shape[0]
     ph = np.full((U, n), SURVEY, np.int8)
