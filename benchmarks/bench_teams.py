@@ -23,6 +23,13 @@ import numpy as np
 # CPU-bound tasks on 2 cores it costs ~15 %. Off for the cluster the benchmark starts (set it so
 # on a planning cluster too: distributed.worker.profile.enabled: false).
 os.environ.setdefault("DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED", "False")
+# Dask's nannies start each worker with MALLOC_TRIM_THRESHOLD_=65536 (to hand memory back to the
+# OS). Setting it at all turns off glibc's sliding mmap threshold, so every mid-size NumPy
+# temporary of the formation stage becomes a fresh mmap and its page faults: the same task runs
+# 15-30 % slower in such a worker than in a forked one. Unset for the cluster started here (on a
+# planning cluster: distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_: null; set below,
+# as an environment variable's key would be lower-cased).
+NANNY_ENV = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
 ROOT = Path(__file__).resolve().parent.parent
 REPEATS = 3          # each way's best (least disturbed) run, as timeit does
 
@@ -33,6 +40,7 @@ def _fingerprint(tr) -> bytes:
 
 
 def main(argv: list[str]) -> None:
+    import dask
     from dask.distributed import LocalCluster
 
     from fm2plan import pipeline
@@ -60,7 +68,7 @@ def main(argv: list[str]) -> None:
 
     best("serial", workers=1)
     best("2 processes", workers=2)
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+    with dask.config.set(NANNY_ENV), LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster:
         plan_teams(m, inputs=inputs, scheduler=cluster.scheduler_address)   # workers warm
         best("Dask LocalCluster(2)", scheduler=cluster.scheduler_address)

@@ -15,7 +15,7 @@ WORKERS = typer.Option(None, "--workers", min=1,
                             "count).")
 SCHEDULER = typer.Option(None, "--scheduler", envvar="FM2PLAN_SCHEDULER",
                          help="Address of a Dask distributed scheduler to plan on "
-                              "(tcp://host:8786; needs pip install 'fm2plan[dask]').")
+                              "(tcp://host:8786; needs pip install 'fm2plan\\[dask]').")
 
 
 @app.command()
