@@ -426,7 +426,8 @@ def _clearance(terrain: Terrain, pts: np.ndarray, cfg, radius: float) -> np.ndar
     """Distance from points to the obstacle ``z <= ground + min_agl``, capped at ``radius``.
 
     The ground is taken as voxel columns (one per grid cell, top at ``cfg.hcol`` + ``min_agl``)
-    within ``radius`` of the point, plus the bilinear ground right below the point.
+    within ``radius`` of the point, plus the bilinear ground right below the point
+    (:func:`fm2plan._kernels.checks.clearance`).
 
     Parameters
     ----------
@@ -436,28 +437,41 @@ def _clearance(terrain: Terrain, pts: np.ndarray, cfg, radius: float) -> np.ndar
     -------
     ndarray, shape (n,), metres in [0, radius]; 0 inside the obstacle.
     """
-    g = terrain.grid
-    H = cfg.hcol
-    min_agl = cfg.min_agl
-    nx, ny = H.shape
-    r = max(1, math.ceil(radius / g.cell))
-    di, dj = np.meshgrid(np.arange(-r, r + 1), np.arange(-r, r + 1), indexing="ij")
-    di = di.ravel()
-    dj = dj.ravel()
-    out = np.empty(pts.shape[0])
-    half = 0.5 * g.cell
-    for a in range(0, pts.shape[0], 8192):
-        p = pts[a:a + 8192]
-        fi, fj = g.xy_to_ij(p[:, 0], p[:, 1])
-        ii = np.clip(nearest(fi).astype(np.intp)[:, None] + di, 0, nx - 1)
-        jj = np.clip(nearest(fj).astype(np.intp)[:, None] + dj, 0, ny - 1)
-        dx = np.maximum(np.abs(p[:, 0:1] - (g.x0 + ii * g.cell)) - half, 0.0)
-        dy = np.maximum(np.abs(p[:, 1:2] - (g.y0 + jj * g.cell)) - half, 0.0)
-        dz = np.maximum(p[:, 2:3] - (H[ii, jj] + min_agl), 0.0)
-        d = np.sqrt(dx * dx + dy * dy + dz * dz).min(axis=1)
-        dv = np.maximum(p[:, 2] - terrain.bounds_at(p[:, 0], p[:, 1])[1] - min_agl, 0.0)
-        out[a:a + 8192] = np.minimum(np.minimum(d, dv), radius)
-    return out
+    from fm2plan._kernels.checks import clearance
+
+    k = _checks(terrain, cfg)
+    return clearance(np.ascontiguousarray(pts, dtype=np.float64), k.hcol, k.surface,
+                     float(cfg.min_agl), float(radius))
+
+
+class _CheckArgs:
+    """The arrays and flags the check kernels take, made once per configuration."""
+
+    def __init__(self, terrain: Terrain, cfg):
+        g = terrain.grid
+        flat = terrain.flat_height
+        has_lohi = terrain.height_lo is not None
+        h = np.ascontiguousarray(terrain.height, dtype=np.float64)
+        lo = np.ascontiguousarray(terrain.height_lo if has_lohi else h, dtype=np.float64)
+        hi = np.ascontiguousarray(terrain.height_hi if has_lohi else h, dtype=np.float64)
+        self.terrain = terrain
+        self.surface = (h, float("nan") if flat is None else float(flat), lo, hi, has_lohi,
+                        float(g.x0), float(g.y0), float(g.cell))
+        self.hcol_of = cfg.hcol           # the configuration's array these were made from
+        self.hcol = np.ascontiguousarray(h if cfg.hcol is None else cfg.hcol, dtype=np.float64)
+        self.has_obst = cfg.obst is not None
+        self.obst = np.ascontiguousarray(cfg.obst if self.has_obst else h, dtype=np.float64)
+        self.has_forb = cfg.forbidden is not None
+        self.forb = np.ascontiguousarray(cfg.forbidden if self.has_forb
+                                         else np.zeros((1, 1), bool), dtype=np.bool_)
+        self.scalars = (float(cfg.min_agl), float(cfg.ceiling), float(cfg.cell))
+
+
+def _checks(terrain: Terrain, cfg) -> _CheckArgs:
+    k = getattr(cfg, "_check_args", None)
+    if k is None or k.terrain is not terrain or k.hcol_of is not cfg.hcol:
+        k = cfg._check_args = _CheckArgs(terrain, cfg)
+    return k
 
 
 def _w_terrain(terrain, pts, cfg) -> np.ndarray:
@@ -810,19 +824,16 @@ def _sample_bounds(xy: np.ndarray, terrain, cfg) -> tuple[np.ndarray, np.ndarray
 
 def _segments_ok(p: np.ndarray, terrain, cfg) -> bool:
     """True when a polyline (n, 3) keeps ``min_agl_m`` over the highest and the ceiling over the
-    lowest surface along its segments (sampled as :func:`_segment_ground`)."""
+    lowest surface along its segments (sampled as :func:`_segment_ground`; one kernel,
+    :func:`fm2plan._kernels.checks.segments_ok`)."""
     if len(p) < 2:
         lo, hi = terrain.bounds_at(p[:, 0], p[:, 1])
         return bool((p[:, 2] - hi).min() >= cfg.min_agl and (p[:, 2] - lo).max() <= cfg.ceiling)
-    glo, ghi = _segment_ground(p, terrain, cfg)
-    f = np.linspace(0.0, 1.0, glo.shape[1])
-    z = p[:-1, 2:3] + f[None, :] * (p[1:, 2:3] - p[:-1, 2:3])
-    if not ((z - ghi).min() >= cfg.min_agl and (z - glo).max() <= cfg.ceiling):
-        return False
-    if cfg.forbidden is not None:
-        q = p[:-1, None, :2] + f[None, :, None] * (p[1:, None, :2] - p[:-1, None, :2])
-        return not _in_forbidden(q, terrain, cfg).any()
-    return True
+    from fm2plan._kernels.checks import segments_ok
+
+    k = _checks(terrain, cfg)
+    return bool(segments_ok(np.ascontiguousarray(p, dtype=np.float64), k.surface, k.obst,
+                            k.has_obst, k.forb, k.has_forb, *k.scalars))
 
 
 def _lift(goals: np.ndarray, z: np.ndarray, terrain, cfg) -> np.ndarray:
@@ -1091,16 +1102,18 @@ def _enforce(start: np.ndarray, lead: np.ndarray, planned: np.ndarray, terrain, 
 
 def _admissible_all(allp: np.ndarray, terrain, cfg) -> bool:
     """Every UAV's samples (u, n + 1, 3), the first being the cycle's start, admissible: every
-    segment over the surface within ``min_agl_m`` and the ceiling, and apart from the others."""
-    u = allp.shape[0]
-    if not all(_segments_ok(allp[a], terrain, cfg) for a in range(u)):
-        return False
-    for a in range(u):
-        for b in range(a + 1, u):
-            d = closest_approach(allp[a, :-1], allp[a, 1:], allp[b, :-1], allp[b, 1:])
-            if d.min() < cfg.sep:
-                return False
-    return True
+    segment over the surface within ``min_agl_m`` and the ceiling (:func:`_segments_ok`), and
+    apart from the others over whole segments (closest approach of linear moves)."""
+    from fm2plan._kernels.checks import admissible_all
+
+    if allp.shape[1] < 2:                  # one sample each: the points themselves
+        p = allp[:, 0]
+        d = np.linalg.norm(p[:, None] - p[None], axis=2)[np.triu_indices(p.shape[0], 1)]
+        return all(_segments_ok(allp[a], terrain, cfg) for a in range(allp.shape[0])) and \
+            bool(np.all(d >= cfg.sep))
+    k = _checks(terrain, cfg)
+    return bool(admissible_all(np.ascontiguousarray(allp, dtype=np.float64), k.surface, k.obst,
+                               k.has_obst, k.forb, k.has_forb, *k.scalars, float(cfg.sep)))
 
 
 def _choose(prev, target, frm, to, terrain, cfg) -> np.ndarray:

@@ -1,0 +1,220 @@
+"""The formation stage's per-cycle checks in one pass each: the surface under segments, the
+clearance of points from the ground columns, and the closest approach of UAVs moving linearly.
+
+Each kernel does the same floating-point operations, in the same order, as the NumPy code it
+replaces in :mod:`fm2plan.stages.formation` (bilinear heights as :func:`fm2plan.gridops.bilinear`,
+nearest cells as :meth:`fm2plan.model.Grid.nearest_ij`, sample fractions as ``np.linspace``), so
+the answers are the same bits; what goes is the NumPy call overhead, thousands of small
+temporaries per cycle and their allocations.
+
+The surface ``S`` is one tuple ``(height, flat, lo, hi, has_lohi, x0, y0, cell)``: ``flat`` is the
+one altitude of a flat surface or NaN; ``lo``/``hi`` the DEM's own bounds per cell when
+``has_lohi`` (else any 2D array). ``obst`` (obstacle tops with clearance, ``-inf`` where none) and
+``forb`` (no-fly cells) are read when their ``has_*`` flag is set.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .config import JIT
+
+
+@njit(**JIT)
+def _height(S, x: float, y: float) -> float:
+    height, flat, lo, hi, has_lohi, x0, y0, cell = S
+    fi = (x - x0) / cell
+    fj = (y - y0) / cell
+    if not (math.isfinite(fi) and math.isfinite(fj)):
+        return np.nan
+    if flat == flat:
+        return flat
+    nx, ny = height.shape
+    ci = min(max(fi, 0.0), nx - 1.0)
+    cj = min(max(fj, 0.0), ny - 1.0)
+    i0 = min(int(math.floor(ci)), max(nx - 2, 0))
+    j0 = min(int(math.floor(cj)), max(ny - 2, 0))
+    i1 = min(i0 + 1, nx - 1)
+    j1 = min(j0 + 1, ny - 1)
+    u = ci - i0
+    v = cj - j0
+    return ((1 - u) * (1 - v) * height[i0, j0] + u * (1 - v) * height[i1, j0]
+            + (1 - u) * v * height[i0, j1] + u * v * height[i1, j1])
+
+
+@njit(**JIT)
+def _cell(f: float, n: int) -> int:
+    """Nearest cell index, halves up, clipped to [0, n - 1] (NaN -> 0, as NumPy's cast does
+    after the clip of the grid's own code)."""
+    if not (f == f):
+        return 0
+    k = math.floor(f + 0.5)
+    if k < 0.0:
+        return 0
+    if k > n - 1:
+        return n - 1
+    return int(k)
+
+
+@njit(**JIT)
+def _bounds(S, x: float, y: float):
+    """(lo, hi) of the surface at a point, as :meth:`Terrain.bounds_at`."""
+    height, flat, lo, hi, has_lohi, x0, y0, cell = S
+    h = _height(S, x, y)
+    if not has_lohi:
+        return h, h
+    nx, ny = height.shape
+    i = _cell((x - x0) / cell, nx)
+    j = _cell((y - y0) / cell, ny)
+    a = lo[i, j]
+    b = hi[i, j]
+    # np.minimum / np.maximum: a NaN on either side gives NaN
+    if h != h or a != a:
+        lo_v = np.nan
+    else:
+        lo_v = h if h < a else a
+    if h != h or b != b:
+        hi_v = np.nan
+    else:
+        hi_v = h if h > b else b
+    return lo_v, hi_v
+
+
+@njit(**JIT)
+def segments_ok(p, S, obst, has_obst: bool, forb, has_forb: bool, min_agl: float,
+                ceiling: float, qcell: float) -> bool:
+    """``formation._segments_ok`` for a polyline ``p`` (n >= 2, 3): every segment sampled at
+    ``q`` fractions (a quarter of ``qcell`` apart or closer, 2..64) keeps ``min_agl`` over the
+    highest surface (obstacles as ground ``min_agl`` below their top), the ceiling over the
+    lowest, and out of no-fly cells."""
+    n = p.shape[0]
+    height = S[0]
+    x0 = S[5]
+    y0 = S[6]
+    cell = S[7]
+    nx, ny = height.shape
+    dmax = 0.0
+    for k in range(n - 1):
+        d = math.hypot(p[k + 1, 0] - p[k, 0], p[k + 1, 1] - p[k, 1])
+        if d > dmax or d != d:
+            dmax = d
+    q = int(min(64, max(2, math.ceil(dmax / (0.25 * qcell)) + 1)))
+    step = 1.0 / (q - 1)
+    for k in range(n - 1):
+        ax = p[k, 0]
+        ay = p[k, 1]
+        az = p[k, 2]
+        bx = p[k + 1, 0] - ax
+        by = p[k + 1, 1] - ay
+        bz = p[k + 1, 2] - az
+        for s in range(q):
+            f = 1.0 if s == q - 1 else s * step + 0.0
+            x = ax + f * bx
+            y = ay + f * by
+            z = az + f * bz
+            lo, hi = _bounds(S, x, y)
+            if has_obst or has_forb:
+                i = _cell((x - x0) / cell, nx)
+                j = _cell((y - y0) / cell, ny)
+                if has_obst:
+                    top = obst[i, j] - min_agl
+                    if top > hi or top != top:
+                        hi = top
+                if has_forb and forb[i, j]:
+                    return False
+            if not (z - hi >= min_agl) or not (z - lo <= ceiling):
+                return False
+    return True
+
+
+@njit(**JIT)
+def _approach(a0x, a0y, a0z, a1x, a1y, a1z, b0x, b0y, b0z, b1x, b1y, b1z) -> float:
+    """``metrics.closest_approach`` of one pair of linear moves."""
+    d0x = a0x - b0x
+    d0y = a0y - b0y
+    d0z = a0z - b0z
+    vx = (a1x - b1x) - d0x
+    vy = (a1y - b1y) - d0y
+    vz = (a1z - b1z) - d0z
+    # NumPy's einsum over the last axis of 3 adds (x0·y0 + x2·y2) + x1·y1: the same order here
+    vv = (vx * vx + vz * vz) + vy * vy
+    tau = 0.0
+    if vv > 0:
+        tau = -((d0x * vx + d0z * vz) + d0y * vy) / vv
+        tau = min(max(tau, 0.0), 1.0)
+    ex = d0x + tau * vx
+    ey = d0y + tau * vy
+    ez = d0z + tau * vz
+    return math.sqrt(ex * ex + ey * ey + ez * ez)
+
+
+@njit(**JIT)
+def closest_approach(a0, a1, b0, b1):
+    """Closest approach of the rows of (n, 3) start/end arrays, shape (n,)."""
+    n = a0.shape[0]
+    out = np.empty(n)
+    for k in range(n):
+        out[k] = _approach(a0[k, 0], a0[k, 1], a0[k, 2], a1[k, 0], a1[k, 1], a1[k, 2],
+                           b0[k, 0], b0[k, 1], b0[k, 2], b1[k, 0], b1[k, 1], b1[k, 2])
+    return out
+
+
+@njit(**JIT)
+def admissible_all(allp, S, obst, has_obst: bool, forb, has_forb: bool, min_agl: float,
+                   ceiling: float, qcell: float, sep: float) -> bool:
+    """``formation._admissible_all``: every UAV's samples (u, n + 1, 3) keep the surface and the
+    ceiling on every segment, and every pair stays ``sep`` apart over every segment."""
+    u, m, _ = allp.shape
+    for a in range(u):
+        if not segments_ok(allp[a], S, obst, has_obst, forb, has_forb, min_agl, ceiling, qcell):
+            return False
+    for a in range(u):
+        for b in range(a + 1, u):
+            for k in range(m - 1):
+                d = _approach(allp[a, k, 0], allp[a, k, 1], allp[a, k, 2],
+                              allp[a, k + 1, 0], allp[a, k + 1, 1], allp[a, k + 1, 2],
+                              allp[b, k, 0], allp[b, k, 1], allp[b, k, 2],
+                              allp[b, k + 1, 0], allp[b, k + 1, 1], allp[b, k + 1, 2])
+                if not (d >= sep):
+                    return False
+    return True
+
+
+@njit(**JIT)
+def clearance(pts, H, S, min_agl: float, radius: float):
+    """``formation._clearance``: distance of each point (n, 3) from the ground columns ``H`` (one
+    per cell, top at ``H + min_agl``) within ``r`` cells, and from the surface right below it,
+    capped at ``radius``, shape (n,)."""
+    x0 = S[5]
+    y0 = S[6]
+    cell = S[7]
+    nx, ny = H.shape
+    r = max(1, math.ceil(radius / cell))
+    half = 0.5 * cell
+    n = pts.shape[0]
+    out = np.empty(n)
+    for k in range(n):
+        px = pts[k, 0]
+        py = pts[k, 1]
+        pz = pts[k, 2]
+        ci = math.floor((px - x0) / cell + 0.5)
+        cj = math.floor((py - y0) / cell + 0.5)
+        best = np.inf
+        for di in range(-r, r + 1):
+            ii = int(min(max(ci + di, 0.0), nx - 1.0))
+            dx = max(abs(px - (x0 + ii * cell)) - half, 0.0)
+            for dj in range(-r, r + 1):
+                jj = int(min(max(cj + dj, 0.0), ny - 1.0))
+                dy = max(abs(py - (y0 + jj * cell)) - half, 0.0)
+                dz = max(pz - (H[ii, jj] + min_agl), 0.0)
+                d = math.sqrt(dx * dx + dy * dy + dz * dz)
+                if d < best or d != d:
+                    best = d
+        lo, hi = _bounds(S, px, py)
+        dv = max(pz - hi - min_agl, 0.0)
+        v = best if best < dv or best != best else dv
+        out[k] = v if v < radius or v != v else radius
+    return out

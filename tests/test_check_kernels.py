@@ -1,0 +1,187 @@
+"""The formation stage's check kernels (:mod:`fm2plan._kernels.checks`) against the NumPy code they
+replaced, kept here as the oracle: the same answers, bit for bit, on random surfaces with the
+DEM's own bounds, flat seas, obstacles, no-fly cells and ceilings, near every threshold."""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from fm2plan.gridops import nearest
+from fm2plan.metrics import closest_approach as np_closest_approach
+from fm2plan.model import Grid
+from fm2plan.stages import formation as fmod
+from fm2plan.terrain import Terrain
+
+CELL = 25.0
+
+
+# --- the NumPy versions (as in fm2plan 7d0dced) ----------------------------------------------
+
+def _old_clearance(terrain, pts, cfg, radius):
+    g = terrain.grid
+    H = cfg.hcol
+    nx, ny = H.shape
+    r = max(1, math.ceil(radius / g.cell))
+    di, dj = np.meshgrid(np.arange(-r, r + 1), np.arange(-r, r + 1), indexing="ij")
+    di = di.ravel()
+    dj = dj.ravel()
+    out = np.empty(pts.shape[0])
+    half = 0.5 * g.cell
+    for a in range(0, pts.shape[0], 8192):
+        p = pts[a:a + 8192]
+        fi, fj = g.xy_to_ij(p[:, 0], p[:, 1])
+        ii = np.clip(nearest(fi).astype(np.intp)[:, None] + di, 0, nx - 1)
+        jj = np.clip(nearest(fj).astype(np.intp)[:, None] + dj, 0, ny - 1)
+        dx = np.maximum(np.abs(p[:, 0:1] - (g.x0 + ii * g.cell)) - half, 0.0)
+        dy = np.maximum(np.abs(p[:, 1:2] - (g.y0 + jj * g.cell)) - half, 0.0)
+        dz = np.maximum(p[:, 2:3] - (H[ii, jj] + cfg.min_agl), 0.0)
+        d = np.sqrt(dx * dx + dy * dy + dz * dz).min(axis=1)
+        dv = np.maximum(p[:, 2] - terrain.bounds_at(p[:, 0], p[:, 1])[1] - cfg.min_agl, 0.0)
+        out[a:a + 8192] = np.minimum(np.minimum(d, dv), radius)
+    return out
+
+
+def _old_segment_ground(xy, terrain, cfg):
+    d = np.hypot(*np.diff(xy[:, :2], axis=0).T)
+    q = int(min(64, max(2, math.ceil(float(d.max(initial=0.0)) / (0.25 * cfg.cell)) + 1)))
+    f = np.linspace(0.0, 1.0, q)
+    a = xy[:-1, None, :2]
+    pts = a + f[None, :, None] * (xy[1:, None, :2] - a)
+    lo, hi = terrain.bounds_at(pts[..., 0], pts[..., 1])
+    if cfg.obst is not None:
+        hi = np.maximum(hi, cfg.obst[terrain.grid.nearest_ij(pts[..., 0], pts[..., 1])]
+                        - cfg.min_agl)
+    return lo, hi
+
+
+def _old_segments_ok(p, terrain, cfg):
+    glo, ghi = _old_segment_ground(p, terrain, cfg)
+    f = np.linspace(0.0, 1.0, glo.shape[1])
+    z = p[:-1, 2:3] + f[None, :] * (p[1:, 2:3] - p[:-1, 2:3])
+    if not ((z - ghi).min() >= cfg.min_agl and (z - glo).max() <= cfg.ceiling):
+        return False
+    if cfg.forbidden is not None:
+        q = p[:-1, None, :2] + f[None, :, None] * (p[1:, None, :2] - p[:-1, None, :2])
+        return not cfg.forbidden[terrain.grid.nearest_ij(q[..., 0], q[..., 1])].any()
+    return True
+
+
+def _old_admissible_all(allp, terrain, cfg):
+    u = allp.shape[0]
+    if not all(_old_segments_ok(allp[a], terrain, cfg) for a in range(u)):
+        return False
+    for a in range(u):
+        for b in range(a + 1, u):
+            d = np_closest_approach(allp[a, :-1], allp[a, 1:], allp[b, :-1], allp[b, 1:])
+            if d.min() < cfg.sep:
+                return False
+    return True
+
+
+# --- random surfaces ---------------------------------------------------------------------------
+
+def _surface(rng, kind: str):
+    nx, ny = 48, 40
+    grid = Grid("EPSG:32633", 1000.0, -500.0, CELL, nx, ny)
+    x = np.arange(nx)[:, None] * CELL
+    y = np.arange(ny)[None, :] * CELL
+    if kind == "flat":
+        H = np.full((nx, ny), 0.0)
+    else:
+        H = 200.0 + 80.0 * np.sin(x / 170.0) * np.cos(y / 130.0) + rng.normal(0, 6.0, (nx, ny))
+        H[20:24, :] += 120.0                   # a cliff band
+    lo = hi = None
+    if kind == "resampled":                    # the DEM's own surface around each cell
+        lo = H - rng.uniform(0.0, 15.0, H.shape)
+        hi = H + rng.uniform(0.0, 15.0, H.shape)
+    terrain = Terrain(grid=grid, height=H, height_lo=lo, height_hi=hi)
+    obst = forbidden = None
+    if kind in ("resampled", "hills"):
+        obst = np.full(H.shape, -np.inf)
+        obst[30, 10] = H[30, 10] + 100.0
+        obst[5:7, 30:33] = H[5:7, 30:33] + 60.0
+        forbidden = np.zeros(H.shape, bool)
+        forbidden[40:44, 5:12] = True
+    hcol = H + rng.uniform(0.0, 10.0, H.shape)
+    cfg = SimpleNamespace(hcol=hcol, min_agl=30.0, ceiling=120.0 if kind != "flat" else math.inf,
+                          cell=CELL, sep=40.0, obst=obst, forbidden=forbidden)
+    return terrain, cfg
+
+
+def _points(rng, terrain, n, spread=40.0):
+    g = terrain.grid
+    x = rng.uniform(g.x0 - 2 * CELL, g.x0 + (g.nx + 1) * CELL, n)
+    y = rng.uniform(g.y0 - 2 * CELL, g.y0 + (g.ny + 1) * CELL, n)
+    z = terrain.height_at(x, y) + rng.uniform(-20.0, 40.0 + spread, n) + 30.0
+    return np.column_stack([x, y, z])
+
+
+KINDS = ["hills", "resampled", "flat"]
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_clearance_is_the_numpy_clearance(kind):
+    rng = np.random.default_rng(1)
+    terrain, cfg = _surface(rng, kind)
+    pts = _points(rng, terrain, 3000)
+    for radius in (10.0, 30.0, 75.0):
+        new = fmod._clearance(terrain, pts, cfg, radius)
+        old = _old_clearance(terrain, pts, cfg, radius)
+        assert np.array_equal(new, old)
+        assert (new == 0.0).any() and ((new > 0.0) & (new < radius)).any()
+        if radius == 10.0:
+            assert (new == radius).any()                  # capped ones too
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_segments_ok_is_the_numpy_check(kind):
+    rng = np.random.default_rng(2)
+    terrain, cfg = _surface(rng, kind)
+    answers = []
+    for _ in range(400):
+        n = int(rng.integers(2, 9))
+        start = _points(rng, terrain, 1, spread=10.0)[0]
+        steps = rng.normal(0.0, rng.choice([3.0, 15.0, 60.0]), (n - 1, 3))
+        steps[:, 2] *= 0.2
+        p = np.vstack([start, start + np.cumsum(steps, axis=0)])
+        new = fmod._segments_ok(p, terrain, cfg)
+        assert new == _old_segments_ok(p, terrain, cfg), p
+        answers.append(new)
+    assert 0.1 < np.mean(answers) < 0.9          # both answers happen: the thresholds are hit
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_admissible_all_is_the_numpy_check(kind):
+    rng = np.random.default_rng(3)
+    terrain, cfg = _surface(rng, kind)
+    answers = []
+    for _ in range(300):
+        u = int(rng.integers(2, 6))
+        n = int(rng.integers(2, 7))
+        start = _points(rng, terrain, 1, spread=0.0)[0] + [0.0, 0.0, 40.0]
+        offsets = rng.normal(0.0, 45.0, (u, 1, 3))
+        offsets[..., 2] *= 0.1
+        moves = np.cumsum(rng.normal(0.0, 6.0, (u, n, 3)), axis=1)
+        allp = start + offsets + moves
+        new = fmod._admissible_all(allp, terrain, cfg)
+        assert new == _old_admissible_all(allp, terrain, cfg)
+        answers.append(new)
+    assert 0.05 < np.mean(answers) < 0.95
+
+
+def test_closest_approach_kernel_is_the_numpy_one():
+    from fm2plan._kernels.checks import closest_approach
+
+    rng = np.random.default_rng(4)
+    a0, a1, b0, b1 = rng.normal(0.0, 50.0, (4, 5000, 3))
+    b1[:100] = b0[:100] + (a1[:100] - a0[:100])           # parallel moves: v = 0
+    got = closest_approach(a0, a1, b0, b1)
+    assert np.array_equal(got, np_closest_approach(a0, a1, b0, b1))
+    # and against an independent dense sampling of the interval
+    tau = np.linspace(0.0, 1.0, 2001)[:, None, None]
+    dense = np.linalg.norm((a0 - b0) + tau * ((a1 - b1) - (a0 - b0)), axis=2).min(axis=0)
+    assert np.all(got <= dense + 1e-9) and np.all(dense - got < 0.05)
