@@ -93,13 +93,16 @@ def _forked_share(share: list[int]) -> list:
 
 
 def _team_task(args):
-    """One team's plan with one BLAS thread: two processes on two cores would otherwise each
-    spin two (1.7x slower), and the same thread count every way keeps the same bytes."""
+    """One team's plan with one BLAS thread and one thread of our own (:mod:`fm2plan.parallel`):
+    two processes on two cores would otherwise each spin two (1.7x slower), and the same thread
+    count every way keeps the same bytes."""
     from threadpoolctl import threadpool_limits
+
+    from .parallel import limited
 
     mission, inputs, zones, others = args
     try:
-        with threadpool_limits(limits=1):
+        with threadpool_limits(limits=1), limited(1):
             return plan_team(mission, inputs, zones, others)
     except Fm2planError as e:         # carried back whole (field names, messages)
         return e

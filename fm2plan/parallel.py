@@ -1,0 +1,39 @@
+"""How many threads a stage may give to independent pieces of work (the smoothing tube's pieces).
+
+The kernels release the GIL (``nogil``), so threads share the cores without copying anything.
+The default is the CPU count (at most :data:`MAX_THREADS`); ``FM2PLAN_THREADS`` overrides it, and
+:func:`limited` caps it where the cores are already taken (each team's task, as its process is one
+of several). The answer never changes what is computed, only how fast: the pieces' work is the
+same whichever thread does it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from collections.abc import Iterator
+
+__all__ = ["MAX_THREADS", "limited", "threads"]
+
+MAX_THREADS = 4
+_cap: list[int] = []
+
+
+def threads() -> int:
+    """Threads a stage may use now, >= 1."""
+    if _cap:
+        return _cap[-1]
+    env = os.environ.get("FM2PLAN_THREADS", "").strip()
+    if env.isdigit() and int(env) >= 1:
+        return int(env)
+    return max(1, min(MAX_THREADS, os.cpu_count() or 1))
+
+
+@contextlib.contextmanager
+def limited(n: int = 1) -> Iterator[None]:
+    """Within the block, :func:`threads` answers at most ``n``."""
+    _cap.append(max(1, min(int(n), threads())))
+    try:
+        yield
+    finally:
+        _cap.pop()
