@@ -185,3 +185,66 @@ def test_closest_approach_kernel_is_the_numpy_one():
     tau = np.linspace(0.0, 1.0, 2001)[:, None, None]
     dense = np.linalg.norm((a0 - b0) + tau * ((a1 - b1) - (a0 - b0)), axis=2).min(axis=0)
     assert np.all(got <= dense + 1e-9) and np.all(dense - got < 0.05)
+
+
+def _old_subgoal_scale(L, head, off, s_min, terrain, cfg):
+    """``formation._subgoals(...)[1]`` as it was (NumPy, one leader sample)."""
+    d = fmod._frame(off, head)
+    m = off.shape[0]
+    scales = np.arange(1.0, s_min - 1e-9, -fmod._S_STEP)
+    if scales.size == 0 or scales[-1] > s_min + 1e-9:
+        scales = np.append(scales, s_min)
+    cand = L[None, None, :] + scales[None, :, None] * d[:, None, :]
+    cand = fmod._clip_to_grid(cand.reshape(-1, 3), terrain).reshape(m, scales.size, 3)
+    lead_agl = float(L[2] - terrain.height_at(L[0:1], L[1:2])[0])
+    ground = terrain.height_at(cand[..., 0], cand[..., 1])
+    rigid = cand[..., 2]
+    follow = ground + lead_agl + scales[None, :] * d[:, None, 2]
+    cand[..., 2] = rigid + np.clip(follow - rigid, -cfg.height_agl, cfg.height_agl)
+    ev = np.vstack([L[None], cand.reshape(-1, 3)])
+    w_all = _old_clearance(terrain, ev, cfg, cfg.sat) / cfg.sat
+    w_ref = max(float(w_all[0]), 1e-3)
+    w = np.minimum(w_all[1:] / w_ref, 1.0).reshape(m, scales.size)
+    s0 = np.clip(w[:, 0], s_min, 1.0)
+    s = np.full(m, s_min)
+    choice = np.full(m, scales.size - 1)
+    for i in range(m):
+        ok = np.nonzero((scales <= s0[i] + 1e-9) & (w[i] >= fmod.W_GOAL))[0]
+        if ok.size:
+            choice[i] = ok[0]
+            s[i] = scales[ok[0]]
+    goals = fmod._lift(cand[np.arange(m), choice], cand[np.arange(m), choice, 2], terrain, cfg)
+    if m > 1 and s.min() < s.max() and fmod._closest(L, goals) < fmod.SEP_MARGIN * cfg.sep:
+        s[:] = s.min()
+    return s
+
+
+SHAPES = {"triangle": [(52.0, -30.0, 0.0), (52.0, 30.0, 0.0)],
+          "pyramid": [(30.0, -30.0, -30.0), (30.0, 30.0, -30.0), (90.0, -30.0, -30.0),
+                      (90.0, 30.0, -30.0)],
+          "line": [(60.0, 0.0, 0.0), (120.0, 0.0, 0.0), (180.0, 0.0, 0.0)]}
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("shape", sorted(SHAPES))
+def test_subgoal_scales_are_the_numpy_ones(kind, shape, monkeypatch):
+    rng = np.random.default_rng(5)
+    terrain, cfg = _surface(rng, kind)
+    cfg.height_agl, cfg.sat = 60.0, 45.0
+    cfg.z_floor = cfg.min_agl + 0.5 * min(cfg.sat, cfg.height_agl - cfg.min_agl)
+    off = np.array(SHAPES[shape])
+    s_min = fmod._s_min(off, cfg.sep)
+    n = 600
+    lead = _points(rng, terrain, n, spread=30.0)
+    lead[:, 2] = terrain.height_at(lead[:, 0], lead[:, 1]) + rng.uniform(40.0, 90.0, n)
+    ang = rng.uniform(0.0, 2.0 * math.pi, n)
+    head = np.column_stack([np.cos(ang), np.sin(ang)])
+    ks = np.arange(n)
+    want = np.array([_old_subgoal_scale(lead[k], head[k], off, s_min, terrain, cfg)
+                     for k in ks])
+    for threads in ("1", "2"):
+        monkeypatch.setenv("FM2PLAN_THREADS", threads)
+        got = fmod._subgoal_scales(lead, head, ks, off, s_min, terrain, cfg)
+        assert np.array_equal(got, want)
+    if kind != "flat":
+        assert (want < 1.0).any() and (want == 1.0).any()     # shrunk and whole shapes

@@ -218,3 +218,114 @@ def clearance(pts, H, S, min_agl: float, radius: float):
         v = best if best < dv or best != best else dv
         out[k] = v if v < radius or v != v else radius
     return out
+
+
+@njit(**JIT)
+def _clear1(x: float, y: float, z: float, H, S, min_agl: float, radius: float) -> float:
+    """:func:`clearance` of one point."""
+    x0 = S[5]
+    y0 = S[6]
+    cell = S[7]
+    nx, ny = H.shape
+    r = max(1, math.ceil(radius / cell))
+    half = 0.5 * cell
+    ci = math.floor((x - x0) / cell + 0.5)
+    cj = math.floor((y - y0) / cell + 0.5)
+    best = np.inf
+    for di in range(-r, r + 1):
+        ii = int(min(max(ci + di, 0.0), nx - 1.0))
+        dx = max(abs(x - (x0 + ii * cell)) - half, 0.0)
+        for dj in range(-r, r + 1):
+            jj = int(min(max(cj + dj, 0.0), ny - 1.0))
+            dy = max(abs(y - (y0 + jj * cell)) - half, 0.0)
+            dz = max(z - (H[ii, jj] + min_agl), 0.0)
+            d = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if d < best or d != d:
+                best = d
+    lo, hi = _bounds(S, x, y)
+    dv = max(z - hi - min_agl, 0.0)
+    v = best if best < dv or best != best else dv
+    return v if v < radius or v != v else radius
+
+
+@njit(**JIT)
+def subgoal_scales(lead, head, ks, off, scales, s_min: float, S, H, min_agl: float, sat: float,
+                   height_agl: float, z_floor: float, sep_limit: float, w_goal: float,
+                   xmax: float, ymax: float):
+    """``formation._subgoals(...)[1]`` at the leader samples ``ks``: each follower's shape scale,
+    shape (len(ks), m). For each sample: the candidate subgoals at every scale (clipped to the
+    grid, terrain following bounded by ``height_agl``), their gray level relative to the
+    leader's, the first scale at or under the one the slot allows whose gray level is at least
+    ``w_goal``; the smallest for all when two chosen subgoals (lifted to ``z_floor``) come closer
+    than ``sep_limit``."""
+    x0 = S[5]
+    y0 = S[6]
+    m = off.shape[0]
+    ns = scales.shape[0]
+    out = np.empty((ks.shape[0], m))
+    d = np.empty((m, 3))
+    cand = np.empty((m, ns, 3))
+    w = np.empty((m, ns))
+    goals = np.empty((m + 1, 3))
+    for q in range(ks.shape[0]):
+        k = ks[q]
+        lx = lead[k, 0]
+        ly = lead[k, 1]
+        lz = lead[k, 2]
+        hx = head[k, 0]
+        hy = head[k, 1]
+        for i in range(m):
+            d[i, 0] = -off[i, 0] * hx + off[i, 1] * hy
+            d[i, 1] = -off[i, 0] * hy - off[i, 1] * hx
+            d[i, 2] = off[i, 2]
+        lead_agl = lz - _height(S, lx, ly)
+        w_ref = _clear1(lx, ly, lz, H, S, min_agl, sat) / sat
+        if not (w_ref >= 1e-3):
+            w_ref = 1e-3 if w_ref == w_ref else w_ref
+        for i in range(m):
+            for j in range(ns):
+                x = min(max(lx + scales[j] * d[i, 0], x0), xmax)
+                y = min(max(ly + scales[j] * d[i, 1], y0), ymax)
+                rigid = lz + scales[j] * d[i, 2]
+                follow = _height(S, x, y) + lead_agl + scales[j] * d[i, 2]
+                z = rigid + min(max(follow - rigid, -height_agl), height_agl)
+                cand[i, j, 0] = x
+                cand[i, j, 1] = y
+                cand[i, j, 2] = z
+                w[i, j] = min(_clear1(x, y, z, H, S, min_agl, sat) / sat / w_ref, 1.0)
+        goals[0, 0] = lx
+        goals[0, 1] = ly
+        goals[0, 2] = lz
+        for i in range(m):
+            s0 = min(max(w[i, 0], s_min), 1.0)
+            choice = ns - 1
+            s = s_min
+            for j in range(ns):
+                if scales[j] <= s0 + 1e-9 and w[i, j] >= w_goal:
+                    choice = j
+                    s = scales[j]
+                    break
+            out[q, i] = s
+            gx = cand[i, choice, 0]
+            gy = cand[i, choice, 1]
+            blo, bhi = _bounds(S, gx, gy)
+            goals[i + 1, 0] = gx
+            goals[i + 1, 1] = gy
+            goals[i + 1, 2] = max(cand[i, choice, 2], bhi + z_floor)
+        smin = out[q, 0]
+        smax = out[q, 0]
+        for i in range(m):
+            smin = min(smin, out[q, i])
+            smax = max(smax, out[q, i])
+        if m > 1 and smin < smax:
+            closest = np.inf
+            for a in range(m + 1):
+                for b in range(a + 1, m + 1):
+                    ex = goals[a, 0] - goals[b, 0]
+                    ey = goals[a, 1] - goals[b, 1]
+                    ez = goals[a, 2] - goals[b, 2]
+                    closest = min(closest, math.sqrt(ex * ex + ey * ey + ez * ez))
+            if closest < sep_limit:
+                for i in range(m):
+                    out[q, i] = smin
+    return out

@@ -703,44 +703,46 @@ def _frame(off: np.ndarray, head: np.ndarray) -> np.ndarray:
     return d
 
 
-def _subgoals(L: np.ndarray, head: np.ndarray, off: np.ndarray, s_min: float, terrain, cfg):
-    """Deformed subgoals of all followers for a leader position; returns (goals (m,3), s (m,))."""
-    d = _frame(off, head)
-    m = off.shape[0]
+def _subgoal_scales(lead: np.ndarray, head: np.ndarray, ks: np.ndarray, off: np.ndarray,
+                    s_min: float, terrain, cfg) -> np.ndarray:
+    """Each follower's scale at the leader samples ``ks``, shape (len(ks), m): the deformed
+    subgoal's (:func:`fm2plan._kernels.checks.subgoal_scales`; the samples are independent, so
+    they are shared between :func:`fm2plan.parallel.threads`).
+
+    At each sample the candidate subgoals lie on the rays from the leader to the slots, at scales
+    from 1 down to ``s_min`` by ``_S_STEP``, clipped to the grid. A subgoal keeps the leader's
+    height above its own ground (plus the shape's up offset), since each UAV's sensor footprint
+    depends on its own height above ground, but strays at most ``height_agl_m`` from the rigid
+    shape's altitude; where the ground rises more than that (a valley wall) the gray level there
+    is low and the shape shrinks. A follower takes the largest scale, at most its slot's gray
+    level relative to the leader's, whose gray level is at least ``W_GOAL``; when per-follower
+    scales bring two subgoals within ``SEP_MARGIN`` separations (a line: the second follower
+    shrunk onto the first), all take the smallest.
+    """
+    from fm2plan._kernels.checks import subgoal_scales
+    from fm2plan.parallel import threads
+
     scales = np.arange(1.0, s_min - 1e-9, -_S_STEP)
     if scales.size == 0 or scales[-1] > s_min + 1e-9:
         scales = np.append(scales, s_min)
-    cand = L[None, None, :] + scales[None, :, None] * d[:, None, :]       # (m, ns, 3)
-    cand = _clip_to_grid(cand.reshape(-1, 3), terrain).reshape(m, scales.size, 3)
-    # Terrain following, bounded: a subgoal keeps the leader's height above its own ground (plus
-    # the shape's up offset), since each UAV's sensor footprint depends on its own height above
-    # ground, but strays at most height_agl_m from the rigid shape's altitude; where the ground
-    # rises more than that (a valley wall) the gray level there is low and the shape shrinks.
-    lead_agl = float(L[2] - terrain.height_at(L[0:1], L[1:2])[0])
-    ground = terrain.height_at(cand[..., 0], cand[..., 1])                # (m, ns)
-    rigid = cand[..., 2]
-    follow = ground + lead_agl + scales[None, :] * d[:, None, 2]
-    cand[..., 2] = rigid + np.clip(follow - rigid, -cfg.height_agl, cfg.height_agl)
-    ev = np.vstack([L[None], cand.reshape(-1, 3)])   # gray level at the subgoals
-    w_all = _w_terrain(terrain, ev, cfg)
-    w_ref = max(float(w_all[0]), 1e-3)      # ... relative to the leader's own gray level
-    w = np.minimum(w_all[1:] / w_ref, 1.0).reshape(m, scales.size)
-    s0 = np.clip(w[:, 0], s_min, 1.0)
-    s = np.full(m, s_min)
-    choice = np.full(m, scales.size - 1)
-    for i in range(m):
-        ok = np.nonzero((scales <= s0[i] + 1e-9) & (w[i] >= W_GOAL))[0]
-        if ok.size:
-            choice[i] = ok[0]
-            s[i] = scales[ok[0]]
-    goals = _lift(cand[np.arange(m), choice], cand[np.arange(m), choice, 2], terrain, cfg)
-    if m > 1 and s.min() < s.max() and _closest(L, goals) < SEP_MARGIN * cfg.sep:
-        # per-follower scales brought two subgoals together (a line: the second follower
-        # shrunk onto the first): shrink the whole shape by the smallest scale instead
-        s[:] = s.min()
-        k = int(np.argmin(np.abs(scales - s[0])))
-        goals = _lift(cand[:, k], cand[:, k, 2], terrain, cfg)
-    return goals, s
+    g = terrain.grid
+    k = _checks(terrain, cfg)
+    lead = np.ascontiguousarray(lead, dtype=np.float64)
+    head = np.ascontiguousarray(head, dtype=np.float64)
+    off = np.ascontiguousarray(off, dtype=np.float64)
+    args = (off, scales, float(s_min), k.surface, k.hcol, float(cfg.min_agl), float(cfg.sat),
+            float(cfg.height_agl), float(cfg.z_floor), float(SEP_MARGIN * cfg.sep), float(W_GOAL),
+            float(g.x0 + (g.nx - 1) * g.cell), float(g.y0 + (g.ny - 1) * g.cell))
+    ks = np.asarray(ks, dtype=np.int64)
+    n = min(threads(), max(1, ks.size // 256))
+    if n <= 1:
+        return subgoal_scales(lead, head, ks, *args)
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=n, thread_name_prefix="fm2plan-scales") as pool:
+        parts = list(pool.map(lambda part: subgoal_scales(lead, head, part, *args),
+                              np.array_split(ks, n)))
+    return np.concatenate(parts, axis=0)
 
 
 def _scales(lead: np.ndarray, head: np.ndarray, off: np.ndarray, s_min: float, terrain,
@@ -748,7 +750,7 @@ def _scales(lead: np.ndarray, head: np.ndarray, off: np.ndarray, s_min: float, t
     """Shape scale of every follower at every sample, shape (m, K) (module Notes 3)."""
     n = cfg.n_sub
     ends = np.arange(0, lead.shape[0], n)
-    raw = np.array([_subgoals(lead[k], head[k], off, s_min, terrain, cfg)[1] for k in ends])
+    raw = _subgoal_scales(lead, head, ends, off, s_min, terrain, cfg)
     if raw.shape[0] > 1:
         pad = np.vstack([raw[:1], raw, raw[-1:]])
         raw = np.minimum(np.minimum(pad[:-2], pad[1:-1]), pad[2:])
