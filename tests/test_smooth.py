@@ -424,6 +424,50 @@ def test_pieces_agree_with_one_wave_over_the_whole_tube(kind, along):
     assert max_turn_deg_per_m(many.xyz) <= max_turn_deg_per_m(one.xyz) + 0.2
 
 
+@pytest.mark.parametrize("kind", ["valley", "ridge"])
+def test_pieces_made_ahead_in_threads_give_the_same_path(kind, monkeypatch):
+    """The pieces' set-ups made ahead by other threads (``fm2plan.parallel``) change nothing: the
+    same bytes with 1, 2 and 3 threads, also when a set-up made without the start has to be made
+    again (a region that the start enlarges)."""
+    from fm2plan import parallel
+
+    t = terrain(kind, nx=80, ny=70)
+    g = t.grid
+    p = lawnmower(g.x0 + 8 * CELL, g.x0 + 70 * CELL, g.y0 + 8 * CELL, g.y0 + 60 * CELL, 150.0)
+    runs = {}
+    for n in (1, 2, 3):
+        monkeypatch.setenv("FM2PLAN_THREADS", str(n))
+        assert parallel.threads() == n
+        runs[n], info = run(t, p, piece_cells=40)
+        assert info["pieces"] >= 8
+    assert runs[1].xyz.tobytes() == runs[2].xyz.tobytes() == runs[3].xyz.tobytes()
+    made = []
+    real = sm._piece_setup
+    shift = [False]
+
+    def counted(centre, ends, *a, **kw):       # shifted: set-ups made ahead a cell off
+        import dataclasses
+
+        made.append(len(ends))
+        got = real(centre, ends, *a, **kw)
+        if len(ends) == 2 or not shift[0]:
+            return got
+        return dataclasses.replace(got, reg=dataclasses.replace(got.reg, i0=got.reg.i0 + 1))
+
+    monkeypatch.setattr(sm, "_piece_setup", counted)
+    monkeypatch.setenv("FM2PLAN_THREADS", "2")
+    run(t, p, piece_cells=40)
+    ahead, again = made.count(1), made.count(2)
+    assert ahead == info["pieces"] and again < ahead        # set-ups made ahead are used
+    made.clear()
+    shift[0] = True
+    redone, _ = run(t, p, piece_cells=40)
+    assert redone.xyz.tobytes() == runs[1].xyz.tobytes()
+    assert made.count(2) == info["pieces"]     # every one made again, with the start
+    with parallel.limited(1):
+        assert parallel.threads() == 1
+
+
 def test_path_on_the_grid_border():
     t = terrain("valley", nx=50, ny=40)
     g = t.grid

@@ -307,22 +307,26 @@ def _smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: f
     pieces = []
     start = _column_point(centre[0], terrain, hfoot, H, Hmin, rz, top)
     last = len(s) - 1
+    jobs = []
     for a, b in zip(breaks[:-1], breaks[1:]):
         # plan past the join (overshoot) and cut there, so the path is not pinned at the join
         gi = last if b == last else min(int(np.searchsorted(s, s[b] + ext)), last)
         lo = int(np.searchsorted(s, s[a] - ext, side="left"))
         hi = int(np.searchsorted(s, s[gi] + ext, side="right"))
-        goal = _column_point(centre[gi], terrain, hfoot, H, Hmin, rz, top)
-        pts, reg, ntube = _plan_piece(centre[lo:hi], start, goal, terrain, hfoot, z0=z0, nz=nz,
-                                      cz=cz, r=rad[lo:hi], rz=rz, min_agl_m=Hmin, saturation_m=sat,
-                                      ceiling_agl_m=top)
-        if b != last:
-            pts = _cut_at(pts, centre[b], centre[b + 1] - centre[b - 1], ext)
-        info["regions"].append(reg)
-        info["tube_voxels"] += ntube
-        info["region_voxels"] += reg.size
-        pieces.append(pts if not pieces else pts[1:])
-        start = pts[-1]
+        jobs.append((b, lo, hi, _column_point(centre[gi], terrain, hfoot, H, Hmin, rz, top)))
+    kw = dict(z0=z0, nz=nz, cz=cz, rz=rz, min_agl_m=Hmin, saturation_m=sat, ceiling_agl_m=top)
+    with _Ahead(jobs, lambda job: _piece_setup(centre[job[1]:job[2]], (job[3],), terrain, hfoot,
+                                               r=rad[job[1]:job[2]], **kw)) as ahead:
+        for k, (b, lo, hi, goal) in enumerate(jobs):
+            pts, reg, ntube = _plan_piece(centre[lo:hi], start, goal, terrain, hfoot,
+                                          r=rad[lo:hi], setup=ahead.get(k), **kw)
+            if b != last:
+                pts = _cut_at(pts, centre[b], centre[b + 1] - centre[b - 1], ext)
+            info["regions"].append(reg)
+            info["tube_voxels"] += ntube
+            info["region_voxels"] += reg.size
+            pieces.append(pts if not pieces else pts[1:])
+            start = pts[-1]
 
     # 5. back on the lines, resample, AGL, safety raise
     xyz = _onto_the_lines(np.vstack(pieces), dense, s, corner_dist, *lock, reach=ext + 2.0 * r,
@@ -860,25 +864,98 @@ def _tube_and_free(centre: np.ndarray, terrain: Terrain, hfoot: _FootprintMax, r
     return tube, free
 
 
+@dataclass(frozen=True)
+class _Setup:
+    """The part of a piece that does not depend on where it starts: its region, tube, free voxels
+    and the velocity ``W`` (None when no tube voxel is free)."""
+
+    reg: _Region
+    tube: np.ndarray
+    free: np.ndarray
+    usable: np.ndarray
+    W: np.ndarray | None
+
+
+def _piece_setup(centre: np.ndarray, ends, terrain: Terrain, hfoot: _FootprintMax, *, z0: float,
+                 nz: int, cz: float, r, rz: float, min_agl_m: float, saturation_m: float,
+                 ceiling_agl_m: float | None = None) -> _Setup:
+    """Region around ``centre`` and the ``ends`` (the goal, and the start once known), tube, free
+    voxels and ``W``: the saturated distance to the obstacles (tube wall, ground, ceiling)
+    measured with the vertical spacing stretched by ``max(r) / rz``, the metric in which the
+    tube's ellipsoids are balls (in the true metric a tube flatter than it is wide has a
+    flat-topped ``W``, the ridge of an ellipse's distance map being a segment between its foci,
+    on which the geodesic drifts sideways off the line)."""
+    from fm2plan import fm2
+
+    g = terrain.grid
+    reg = _tube_region(np.vstack([centre, *ends]), terrain, z0=z0, nz=nz, cz=cz, r=r, rz=rz)
+    tube, free = _tube_and_free(centre, terrain, hfoot, reg, z0=z0, cz=cz, r=r, rz=rz,
+                                min_agl_m=min_agl_m, ceiling_agl_m=ceiling_agl_m)
+    usable = tube & free
+    W = None
+    if usable.any():
+        stretch = np.array([g.cell, g.cell, cz * max(float(np.max(r)), g.cell) / rz])
+        W = fm2.velocity_map(free, spacing=stretch, saturation_m=saturation_m, mask=tube)
+    return _Setup(reg, tube, free, usable, W)
+
+
+class _Ahead:
+    """The pieces' start-independent set-ups computed ahead in threads (:mod:`fm2plan.parallel`)
+    while this one plans the current piece; ``get(k)`` is piece k's (None with one thread)."""
+
+    LOOKAHEAD = 2
+
+    def __init__(self, jobs: list, make):
+        from fm2plan.parallel import threads
+
+        self.jobs = jobs
+        self.make = make
+        self.n = threads() if len(jobs) > 1 else 1
+        self.pool = None
+        self.futures: dict = {}
+
+    def __enter__(self) -> "_Ahead":
+        if self.n > 1:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self.pool = ThreadPoolExecutor(max_workers=self.n - 1 if self.n > 2 else 1,
+                                           thread_name_prefix="fm2plan-smooth")
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.pool is not None:
+            for f in self.futures.values():
+                f.cancel()
+            self.pool.shutdown(wait=True)
+
+    def get(self, k: int) -> _Setup | None:
+        if self.pool is None:
+            return None
+        for i in range(k, min(k + 1 + self.LOOKAHEAD, len(self.jobs))):
+            if i not in self.futures:
+                self.futures[i] = self.pool.submit(self.make, self.jobs[i])
+        return self.futures.pop(k).result()
+
+
 def _plan_piece(centre: np.ndarray, start: np.ndarray, goal: np.ndarray, terrain: Terrain,
                 hfoot: _FootprintMax, *, z0: float, nz: int, cz: float, r, rz: float,
-                min_agl_m: float, saturation_m: float, ceiling_agl_m: float | None = None
-                ) -> tuple[np.ndarray, _Region, int]:
+                min_agl_m: float, saturation_m: float, ceiling_agl_m: float | None = None,
+                setup: _Setup | None = None) -> tuple[np.ndarray, _Region, int]:
     """FM² geodesic from ``start`` to ``goal`` inside the tube around ``centre`` (metric xyz).
 
-    ``r`` is the tube radius at each centre point (or one value). ``W`` is the saturated distance
-    to the obstacles (tube wall, ground, ceiling) measured with the vertical spacing stretched by
-    ``max(r) / rz``, the metric in which the tube's ellipsoids are balls: in the true metric a
-    tube flatter than it is wide has a flat-topped ``W`` (the ridge of an ellipse's distance map
-    is a segment between its foci), on which the geodesic drifts sideways off the line.
+    ``r`` is the tube radius at each centre point (or one value); ``W`` is made by
+    :func:`_piece_setup`, or taken from ``setup`` (made ahead without the start) when its region
+    is the one with the start too (it is the same computation then).
     """
     from fm2plan import fm2
 
     g = terrain.grid
+    kw = dict(z0=z0, nz=nz, cz=cz, r=r, rz=rz, min_agl_m=min_agl_m, saturation_m=saturation_m,
+              ceiling_agl_m=ceiling_agl_m)
     reg = _tube_region(np.vstack([centre, start, goal]), terrain, z0=z0, nz=nz, cz=cz, r=r, rz=rz)
-    tube, free = _tube_and_free(centre, terrain, hfoot, reg, z0=z0, cz=cz, r=r, rz=rz,
-                                min_agl_m=min_agl_m, ceiling_agl_m=ceiling_agl_m)
-    usable = tube & free
+    if setup is None or setup.reg != reg:
+        setup = _piece_setup(centre, (start, goal), terrain, hfoot, **kw)
+    tube, usable = setup.tube, setup.usable
     origin = np.array([g.x0 + reg.i0 * g.cell, g.y0 + reg.j0 * g.cell, z0 + reg.k0 * cz])
     h = np.array([g.cell, g.cell, cz])
 
@@ -900,13 +977,11 @@ def _plan_piece(centre: np.ndarray, start: np.ndarray, goal: np.ndarray, terrain
                 by_ceiling = bool(lab[ends[0]] and lab[ends[0]] == lab[ends[1]])
         _raise_cut(start, goal, by_ceiling)
 
-    if not usable.any():
+    if setup.W is None:
         cut()
     s_loc = _snap_free(start - origin, usable, h)
     g_loc = _snap_free(goal - origin, usable, h)
-    stretch = np.array([g.cell, g.cell, cz * max(float(np.max(r)), g.cell) / rz])
-    W = fm2.velocity_map(free, spacing=stretch, saturation_m=saturation_m, mask=tube)
-    D = fm2.arrival_map(W, g_loc, spacing=h, mask=usable, stop_at=s_loc)
+    D = fm2.arrival_map(setup.W, g_loc, spacing=h, mask=usable, stop_at=s_loc)
     si = tuple(np.clip(nearest(s_loc / h).astype(int), 0, np.array(reg.shape) - 1))
     if not np.isfinite(D[si]):
         cut(s_loc, g_loc)
