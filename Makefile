@@ -34,16 +34,15 @@ demo: $(VENV)/.installed
 test: $(VENV)/.installed-dev
 	$(PY) -m pytest -q
 
+# one table of every figure and its goal, written to benchmarks/results.{json,md} (~7 min;
+# BENCH_ARGS=--quick for a smoke run); bench-readme copies results.json's table into README.md
+BENCH_ARGS ?=
+.PHONY: bench-readme
 bench: $(VENV)/.installed-dev
-	$(PY) benchmarks/bench_fmm.py
-	$(PY) benchmarks/bench_smooth.py
-	$(PY) benchmarks/bench_formation.py
-	$(PY) benchmarks/bench_envelope.py
-	$(PY) benchmarks/bench_bigmap.py
-	$(PY) benchmarks/bench_pipeline.py
-	$(PY) benchmarks/bench_outputs.py
-	$(PY) benchmarks/bench_teams.py configs/mh370.yaml 4
-	$(PY) benchmarks/bench_teams.py configs/mh370.yaml 4 10000
+	$(PY) benchmarks/run_all.py $(BENCH_ARGS)
+
+bench-readme: | $(PY)
+	$(PY) benchmarks/run_all.py --readme
 
 golden: $(VENV)/.installed-dev
 	$(PY) -m tests.golden --regenerate

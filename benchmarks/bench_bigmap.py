@@ -2,7 +2,8 @@
 
 Issue 6 asks that a 5,000×5,000-cell DEM cost about what its tube costs. Ten 2 km lanes 150 m
 apart near one corner of a synthetic rolling terrain (15 m cells), smoothed and flown by a
-triangle; the times (warm) should be about equal for both map sizes.
+triangle; the times (warm) should be about equal for both map sizes (:func:`figures`: the
+larger map's over the smaller's <= :data:`GOAL_RATIO`, per stage).
 Run: ``.venv/bin/python benchmarks/bench_bigmap.py``.
 """
 
@@ -47,12 +48,36 @@ def case(n: int) -> tuple[float, float]:
     return ts, time.perf_counter() - t
 
 
-def main() -> None:
+# "About equal" as a check: the larger map may cost at most this many times the smaller's (its
+# area is 83 times larger; the timings are ~0.1-1 s, so the machine's noise is ~10-20 %).
+GOAL_RATIO = 1.5
+
+
+def measure(sizes=(550, 5000)) -> dict[int, tuple[float, float]]:
+    """Smooth and formation seconds per DEM size; printed as a table and returned."""
     logging.getLogger("fm2plan").setLevel(logging.ERROR)
     print(f"{'DEM cells':>12} {'smooth s':>9} {'formation s':>12}")
-    for n in (550, 5000):
-        ts, tf = case(n)
-        print(f"{n:>5}x{n:<6} {ts:9.2f} {tf:12.2f}")
+    out = {}
+    for n in sizes:
+        out[n] = ts, tf = case(n)
+        print(f"{n:>5}x{n:<6} {ts:9.2f} {tf:12.2f}", flush=True)
+    return out
+
+
+def figures(quick: bool = False) -> list[dict]:
+    """The larger map's seconds over the smaller's, per stage, as rows of the common table
+    (``quick``: 1500² instead of 5000²); goal: at most :data:`GOAL_RATIO`."""
+    from _figures import figure
+
+    small, big = (550, 1500) if quick else (550, 5000)
+    t = measure((small, big))
+    return [figure(f"{stage}, same search on a {big}² / {small}² DEM", t[big][k] / t[small][k], "×",
+                   goal=("<=", GOAL_RATIO), note=f"{t[big][k]:.2f} s vs {t[small][k]:.2f} s")
+            for k, stage in enumerate(("smooth", "formation"))]
+
+
+def main() -> None:
+    measure()
 
 
 if __name__ == "__main__":

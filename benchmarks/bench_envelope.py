@@ -18,7 +18,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def bench(path: Path, repeats: int = 3) -> None:
+def bench(path: Path, repeats: int = 3) -> dict:
+    """Measure one mission (warm); print its lines and return the figures."""
     from fm2plan import metrics, pipeline
     from fm2plan.mission import load_mission
     from fm2plan.stages import formation as F
@@ -57,7 +58,24 @@ def bench(path: Path, repeats: int = 3) -> None:
     print(f"  worst measured   speed {worst['max_speed_mps']:.2f} / {env.max_speed_mps:g} m/s, "
           f"climb {worst['max_climb_mps']:.2f} / {env.max_climb_mps:g}, descent "
           f"{worst['max_descent_mps']:.2f} / {env.max_descent_mps:g}, accel "
-          f"{worst['accel_max_mps2']:.2f} / {env.max_accel_mps2:g} m/s²")
+          f"{worst['accel_max_mps2']:.2f} / {env.max_accel_mps2:g} m/s²", flush=True)
+    return dict(name=m.name, uavs=len(form.tracks), samples=pos.shape[1], timing_s=best,
+                formation_s=fstage, total_s=total, duration_s=float(lead.t[-1]))
+
+
+def figures(quick: bool = False) -> list[dict]:
+    """The timing pass on both demos as rows of the common table (``quick``: 1 run); no goal."""
+    from _figures import figure
+
+    out = []
+    for p in (ROOT / "configs" / "mount_washington.yaml", ROOT / "configs" / "mh370.yaml"):
+        r = bench(p, repeats=1 if quick else 3)
+        out.append(figure(f"timing pass, {r['name']} ({r['uavs']} UAVs × {r['samples']:,} samples)",
+                          r["timing_s"], "s", digits=3,
+                          note=f"{100 * r['timing_s'] / r['formation_s']:.1f} % of the formation "
+                               f"stage, {100 * r['timing_s'] / r['total_s']:.2f} % of the run; "
+                               f"mission {r['duration_s']:,.0f} s of flight"))
+    return out
 
 
 def main(argv: list[str]) -> None:

@@ -58,19 +58,15 @@ def demo_case(km: float = 30.0, seed: int = 0):
     return terrain, Path3D(xyz=xyz, agl=np.full(len(z), 60.0), ideal=xyz.copy())
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--km", type=float, default=30.0)
-    ap.add_argument("--cycle", type=float, default=5.0)
-    ap.add_argument("--window", type=float, default=None)
-    args = ap.parse_args()
-    terrain, leader = demo_case(args.km)
+def measure(km: float = 30.0, cycle: float = 5.0, window: float | None = None) -> dict:
+    """Plan the triangle on :func:`demo_case` (warm); print the line and return its figures."""
+    terrain, leader = demo_case(km)
     spacing = 100.0
     off = ((spacing * math.cos(math.radians(30)), -spacing / 2, 0.0),
            (spacing * math.cos(math.radians(30)), spacing / 2, 0.0))
     kw = dict(offsets=off, envelope=Envelope(max_speed_mps=12.0, cruise_speed_mps=12.0),
               min_separation_m=50.0, min_agl_m=30.0,
-              height_agl_m=60.0, cycle_s=args.cycle, window_m=args.window, cell_z_m=15.0,
+              height_agl_m=60.0, cycle_s=cycle, window_m=window, cell_z_m=15.0,
               saturation_m=30.0)
     short = Path3D(xyz=leader.xyz[:60], agl=leader.agl[:60], ideal=leader.ideal[:60])
     fmod.formation(short, terrain, **kw)             # warm-up: numba cache load / compile
@@ -78,13 +74,34 @@ def main() -> None:
     f = fmod.formation(leader, terrain, **kw)
     wall = time.perf_counter() - t0
     length = float(np.linalg.norm(np.diff(leader.xyz, axis=0), axis=1).sum())
-    w = args.window or fmod.default_window_m(cruise_speed_mps=12.0, cycle_s=args.cycle,
-                                             min_separation_m=50.0, cell_m=terrain.grid.cell)
+    w = window or fmod.default_window_m(cruise_speed_mps=12.0, cycle_s=cycle,
+                                        min_separation_m=50.0, cell_m=terrain.grid.cell)
     agl = min(float(tr.agl.min()) for tr in f.tracks)
     print(f"formation: triangle, leader {length / 1000:.1f} km, flight {f.tracks[0].t[-1]:.0f} s, "
-          f"cycle {args.cycle:g} s, window half-width {w:.0f} m, "
+          f"cycle {cycle:g} s, window half-width {w:.0f} m, "
           f"{len(f.tracks[0].t)} samples/UAV: {wall:.2f} s "
-          f"(min separation {f.min_separation_m:.1f} m, min AGL {agl:.1f} m)")
+          f"(min separation {f.min_separation_m:.1f} m, min AGL {agl:.1f} m)", flush=True)
+    return dict(km=length / 1000, flight_s=float(f.tracks[0].t[-1]), samples=len(f.tracks[0].t),
+                wall_s=wall, min_separation_m=float(f.min_separation_m), min_agl_m=agl)
+
+
+def figures(quick: bool = False) -> list[dict]:
+    """The 30 km case (``quick``: 10 km) as a row of the common table; no goal."""
+    from _figures import figure
+
+    r = measure(10.0 if quick else 30.0)
+    return [figure(f"formation, triangle, {r['km']:.0f} km synthetic lawnmower, warm", r["wall_s"],
+                   "s", note=f"{r['samples']:,} samples/UAV; min separation "
+                             f"{r['min_separation_m']:.1f} m, min AGL {r['min_agl_m']:.1f} m")]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--km", type=float, default=30.0)
+    ap.add_argument("--cycle", type=float, default=5.0)
+    ap.add_argument("--window", type=float, default=None)
+    args = ap.parse_args()
+    measure(args.km, args.cycle, args.window)
 
 
 if __name__ == "__main__":

@@ -118,12 +118,12 @@ def _best(fn, repeat):
     return best, out
 
 
-def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rows", type=int, default=1_000_000)
-    ap.add_argument("--repeat", type=int, default=3)
-    args = ap.parse_args(argv)
-    terr, tr = _track(args.rows)
+def measure(rows: int = 1_000_000, repeat: int = 3, repeat_before: int | None = None,
+            what: tuple[str, ...] = ("end to end", "writing")) -> list[dict]:
+    """Time each format's writers (``repeat`` runs of the shipped one, ``repeat_before``, default
+    ``repeat``, of the one it replaced, best kept); print the table and return its rows."""
+    repeat_before = repeat if repeat_before is None else repeat_before
+    terr, tr = _track(rows)
     small = Track(**{k: (v[:50] if isinstance(v, np.ndarray) else v)
                      for k, v in tr.__dict__.items()})
     tables.track_csv(small, terr)                                  # compile / load the kernel
@@ -140,16 +140,43 @@ def main(argv=None) -> None:
         ("GeoJSON", "writing", lambda: geojson_before(ready, tr.xyz),
          lambda: geojson_after(ready, tr.xyz)),
     ]
-    print(f"{args.rows:,} rows, best of {args.repeat}; load average {os.getloadavg()[0]:.2f} "
-          f"({os.cpu_count()} cores)")
+    print(f"{rows:,} rows, best of {repeat} ({repeat_before} before); load average "
+          f"{os.getloadavg()[0]:.2f} ({os.cpu_count()} cores)")
     print(f"| {'figure':<20} | {'goal':>12} | {'before':>12} | {'measured':>12} | same text |")
     print(f"|{'-' * 22}|{'-' * 14}|{'-' * 14}|{'-' * 14}|-----------|")
-    for fmt, what, before, after in cases:
-        tb, a = _best(before, args.repeat)
-        ta, b = _best(after, args.repeat)
-        print(f"| {fmt + ' ' + what:<20} | {'>= 1.0 M/s':>12} | {args.rows / tb / 1e6:>8.2f} M/s "
-              f"| {args.rows / ta / 1e6:>8.2f} M/s | {str(a == b):<9} |", flush=True)
+    out = []
+    for fmt, kind, before, after in cases:
+        if kind not in what:
+            continue
+        tb, a = _best(before, repeat_before)
+        ta, b = _best(after, repeat)
+        out.append(dict(format=fmt, what=kind, before=rows / tb / 1e6, after=rows / ta / 1e6,
+                        same=a == b))
+        print(f"| {fmt + ' ' + kind:<20} | {'>= 1.0 M/s':>12} | {rows / tb / 1e6:>8.2f} M/s "
+              f"| {rows / ta / 1e6:>8.2f} M/s | {str(a == b):<9} |", flush=True)
     print(f"load average after: {os.getloadavg()[0]:.2f}")
+    return out
+
+
+def figures(quick: bool = False) -> list[dict]:
+    """The writers end to end as rows of the common table, goal >= 1 M rows/s each (the writers
+    replaced timed once; ``quick``: 100,000 rows, 1 run)."""
+    from _figures import figure
+
+    rows = 100_000 if quick else 1_000_000
+    return [figure(f"writer {r['format']}, {rows:,}-row track, end to end", r["after"], "M rows/s",
+                   goal=(">=", 1.0), peer=r["before"], peer_name="before issue 15",
+                   ratio=r["after"] / r["before"],
+                   note="same text as before" if r["same"] else "TEXT DIFFERS from before")
+            for r in measure(rows, 1 if quick else 3, 1, what=("end to end",))]
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rows", type=int, default=1_000_000)
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args(argv)
+    measure(args.rows, args.repeat)
 
 
 if __name__ == "__main__":

@@ -66,11 +66,13 @@ def dense_zigzag(grid) -> Path2D:
                   spacing_m=SPACING)
 
 
-def main() -> None:
+def measure(grids=((550, 15.0), (750, 11.0))) -> list[dict]:
+    """Smooth the dense zigzag on each ``(n, cell)`` grid; print a line per grid and return them."""
     dem = ROOT / "dem" / "mount_washington.tif"
     print(f"{'grid':>9} {'cell':>5} {'path km':>8} {'pieces':>6} {'nz':>4} {'tube vox':>9} "
           f"{'region vox':>10} {'largest region':>16} {'warm s':>7} {'peak MiB':>8} {'maxRSS MiB':>10}")
-    for n, cell in ((550, 15.0), (750, 11.0)):
+    rows = []
+    for n, cell in grids:
         terrain = load_terrain(TerrainConfig(dem=dem, cell_m=cell, cell_z_m=cell))
         terrain = type(terrain).from_array(terrain.height[:n, :n], type(terrain.grid)(
             terrain.grid.crs, terrain.grid.x0, terrain.grid.y0, cell, min(n, terrain.grid.nx),
@@ -93,7 +95,27 @@ def main() -> None:
               f"{dt:>7.2f} {peak:>8.1f} {rss:>10.0f}")
         print(f"          agl min {out.agl.min():.1f} m, median {np.median(out.agl):.1f} m, "
               f"raised points {info['raised_points']}, relief under the path "
-              f"{np.ptp(out.ideal[:, 2]):.0f} m")
+              f"{np.ptp(out.ideal[:, 2]):.0f} m", flush=True)
+        rows.append(dict(grid=f"{terrain.grid.nx}×{terrain.grid.ny}", cell=cell, km=length,
+                         pieces=info["pieces"], nz=info["nz"], tube_voxels=info["tube_voxels"],
+                         warm_s=dt, peak_mib=peak, max_rss_mib=rss))
+    return rows
+
+
+def figures(quick: bool = False) -> list[dict]:
+    """The warm seconds per grid as rows of the common table (``quick``: the 550×550 grid only).
+    No goal: the paper's scale, to follow over time."""
+    from _figures import figure
+
+    grids = ((550, 15.0),) if quick else ((550, 15.0), (750, 11.0))
+    return [figure(f"smooth {r['grid']} ({r['cell']:g} m), dense 75 m zigzag, warm", r["warm_s"],
+                   "s", note=f"{r['km']:.0f} km of path, {r['pieces']} pieces, nz {r['nz']}, "
+                        f"{r['tube_voxels']:,} tube voxels, peak alloc {r['peak_mib']:.0f} MiB")
+            for r in measure(grids)]
+
+
+def main() -> None:
+    measure()
 
 
 if __name__ == "__main__":

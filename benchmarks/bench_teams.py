@@ -39,7 +39,8 @@ def _fingerprint(tr) -> bytes:
                     for t in r.formation.tracks)
 
 
-def main(argv: list[str]) -> None:
+def measure(path: Path, k: int = 4, lane_m: float | None = None, repeats: int = REPEATS) -> dict:
+    """Plan ``k`` teams every way (best of ``repeats``); print the lines and return the figures."""
     import dask
     from dask.distributed import LocalCluster
 
@@ -47,18 +48,16 @@ def main(argv: list[str]) -> None:
     from fm2plan.mission import TeamConfig, load_mission
     from fm2plan.teams import plan_teams
 
-    path = Path(argv[0]) if argv else ROOT / "configs" / "mh370.yaml"
-    k = int(argv[1]) if len(argv) > 1 else 4
     m = load_mission(path)
     m = dataclasses.replace(m, teams=tuple(TeamConfig(name=f"team-{i + 1}") for i in range(k)))
-    if len(argv) > 2:          # a heavier variant: narrower lanes (more work per team)
+    if lane_m is not None:     # a heavier variant: narrower lanes (more work per team)
         m = dataclasses.replace(m, coverage=dataclasses.replace(m.coverage,
-                                                                spacing_m=float(argv[2])))
+                                                                spacing_m=float(lane_m)))
     inputs = pipeline.load_inputs(m)
     plan_teams(m, workers=1, inputs=inputs)            # warm-up: kernels compiled and cached
     rows = {}
 
-    def best(label, repeats=REPEATS, **kw):
+    def best(label, **kw):
         runs = []
         for _ in range(repeats):
             t = time.perf_counter()
@@ -89,7 +88,44 @@ def main(argv: list[str]) -> None:
           f"{'met' if planned.max() / planned.min() <= 1.15 else 'NOT met'}); equal-area split "
           f"(estimated) {base.equal_area_balance:.3f}")
     print(f"  team durations planned: {', '.join(f'{v / 3600:.2f} h' for v in planned)}; "
-          f"estimated: {', '.join(f'{v / 3600:.2f} h' for v in est)}")
+          f"estimated: {', '.join(f'{v / 3600:.2f} h' for v in est)}", flush=True)
+    return dict(name=m.name, k=k, lane_m=m.coverage.spacing_m, repeats=repeats, same=same,
+                teams_s={label: tr.timings_s["teams"] for label, (_, tr) in rows.items()},
+                balance_planned=planned.max() / planned.min(),
+                balance_estimated=est.max() / est.min(), balance_equal_area=base.equal_area_balance)
+
+
+def figures(quick: bool = False) -> list[dict]:
+    """K = 4 on MH370 (and with 10 km lanes) as rows of the common table: speed-ups >= 1.7x,
+    planned balance <= 1.15, the equal-area split's beside it (``quick``: 1 run each way, no
+    10 km variant)."""
+    from _figures import figure
+
+    out = []
+    for lane in (None,) if quick else (None, 10000.0):
+        r = measure(ROOT / "configs" / "mh370.yaml", 4, lane, 1 if quick else REPEATS)
+        case = f"teams {r['name']} K = {r['k']}"
+        if lane is not None:
+            case += f", {lane / 1000:g} km lanes"
+        serial = r["teams_s"]["serial"]
+        same = "same plans every way" if r["same"] else "PLANS DIFFER between the ways"
+        for way in ("2 processes", "Dask LocalCluster(2)"):
+            t = r["teams_s"][way]
+            out.append(figure(f"{case}: {way}", t, "s", goal=(">=", 1.7), on="ratio", peer=serial,
+                              peer_name="serial", ratio=serial / t,
+                              note=f"team planning, best of {r['repeats']}; {same}"))
+        out.append(figure(f"{case}: balance planned (longest / shortest)", r["balance_planned"], "",
+                          goal=("<=", 1.15), digits=3,
+                          note=f"estimated {r['balance_estimated']:.3f}"))
+        out.append(figure(f"{case}: balance of an equal-area split (estimated)",
+                          r["balance_equal_area"], "", digits=3))
+    return out
+
+
+def main(argv: list[str]) -> None:
+    path = Path(argv[0]) if argv else ROOT / "configs" / "mh370.yaml"
+    k = int(argv[1]) if len(argv) > 1 else 4
+    measure(path, k, float(argv[2]) if len(argv) > 2 else None)
 
 
 if __name__ == "__main__":
