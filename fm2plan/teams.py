@@ -66,7 +66,7 @@ class TeamsResult:
 def plan_team(mission: Mission, inputs, zones, others=None):
     """One team's zigzag, smooth and formation stages on its sector (a pure function of its
     arguments: the worker task of every executor). Returns a ``pipeline.Result`` without its
-    inputs (the caller has them)."""
+    inputs and zones (the caller has them)."""
     import time
 
     from . import pipeline
@@ -82,6 +82,7 @@ def plan_team(mission: Mission, inputs, zones, others=None):
     result.formation = pipeline.formation_stage(mission, inputs, result.leader,
                                                 zigzag=result.zigzag)
     result.timings_s["formation"] = time.perf_counter() - t
+    result.zones = None               # the caller has them: not sent back from a worker
     return result
 
 
@@ -277,6 +278,7 @@ def plan_teams(mission: Mission, *, workers: int | None = None, scheduler: str |
             raise type(r)(f"{mission.teams[k].name}: {r.message}", where) from None
         r.inputs = inputs
         r.mixture = base.mixture
+        r.zones = sectors[k].zones
     timings["teams"] = time.perf_counter() - t
     if progress is not None:
         progress("deconflict")
