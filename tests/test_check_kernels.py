@@ -248,3 +248,14 @@ def test_subgoal_scales_are_the_numpy_ones(kind, shape, monkeypatch):
         assert np.array_equal(got, want)
     if kind != "flat":
         assert (want < 1.0).any() and (want == 1.0).any()     # shrunk and whole shapes
+
+
+def test_clearance_of_many_points_shared_by_threads_is_the_same(monkeypatch):
+    rng = np.random.default_rng(7)
+    terrain, cfg = _surface(rng, "resampled")
+    pts = _points(rng, terrain, 50000)
+    monkeypatch.setenv("FM2PLAN_THREADS", "1")
+    one = fmod._clearance(terrain, pts, cfg, 30.0)
+    monkeypatch.setenv("FM2PLAN_THREADS", "2")
+    two = fmod._clearance(terrain, pts, cfg, 30.0)
+    assert np.array_equal(one, two) and np.array_equal(one, _old_clearance(terrain, pts, cfg, 30.0))

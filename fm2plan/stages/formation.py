@@ -438,10 +438,19 @@ def _clearance(terrain: Terrain, pts: np.ndarray, cfg, radius: float) -> np.ndar
     ndarray, shape (n,), metres in [0, radius]; 0 inside the obstacle.
     """
     from fm2plan._kernels.checks import clearance
+    from fm2plan.parallel import threads
 
     k = _checks(terrain, cfg)
-    return clearance(np.ascontiguousarray(pts, dtype=np.float64), k.hcol, k.surface,
-                     float(cfg.min_agl), float(radius))
+    pts = np.ascontiguousarray(pts, dtype=np.float64)
+    n = min(threads(), max(1, pts.shape[0] // 20000))      # many points: shared by threads
+    if n <= 1:
+        return clearance(pts, k.hcol, k.surface, float(cfg.min_agl), float(radius))
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=n, thread_name_prefix="fm2plan-clearance") as pool:
+        parts = pool.map(lambda q: clearance(q, k.hcol, k.surface, float(cfg.min_agl),
+                                             float(radius)), np.array_split(pts, n))
+        return np.concatenate(list(parts))
 
 
 class _CheckArgs:
