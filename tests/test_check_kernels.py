@@ -259,3 +259,50 @@ def test_clearance_of_many_points_shared_by_threads_is_the_same(monkeypatch):
     monkeypatch.setenv("FM2PLAN_THREADS", "2")
     two = fmod._clearance(terrain, pts, cfg, 30.0)
     assert np.array_equal(one, two) and np.array_equal(one, _old_clearance(terrain, pts, cfg, 30.0))
+
+
+def _old_column_heights(terrain, xy, reach_m, forbidden, obst, min_agl):
+    """The map-sized column heights as formation() made them before the window."""
+    from fm2plan.gridops import footprint_max
+
+    g = terrain.grid
+    H = terrain.height
+    out = np.array(H, dtype=np.float64, copy=True)
+    fi, fj = g.xy_to_ij(xy[:, 0], xy[:, 1])
+    r = math.ceil(reach_m / g.cell) + 2
+    i0 = max(int(math.floor(float(fi.min()))) - r, 0)
+    i1 = min(int(math.ceil(float(fi.max()))) + r + 1, g.nx)
+    j0 = max(int(math.floor(float(fj.min()))) - r, 0)
+    j1 = min(int(math.ceil(float(fj.max()))) + r + 1, g.ny)
+    if i0 < i1 and j0 < j1:
+        out[i0:i1, j0:j1] = footprint_max(H, i0, i1, j0, j1)
+        if terrain.height_hi is not None:
+            out[i0:i1, j0:j1] = np.maximum(out[i0:i1, j0:j1], terrain.height_hi[i0:i1, j0:j1])
+    out[forbidden] = fmod._WALL
+    return np.maximum(out, obst - min_agl)
+
+
+@pytest.mark.parametrize("kind", ["hills", "resampled"])
+def test_windowed_columns_are_the_map_sized_ones(kind):
+    """Column heights kept only over the formation's window (elsewhere read from the DEM with
+    walls and obstacles) give every crop and every clearance of the map-sized array."""
+    rng = np.random.default_rng(8)
+    terrain, cfg = _surface(rng, kind)
+    xy = np.array([[1000.0 + 10 * CELL, -500.0 + 12 * CELL], [1000.0 + 20 * CELL, -500.0 + 18 * CELL]])
+    cols = fmod._column_heights(terrain, xy, 4 * CELL, forbidden=cfg.forbidden,
+                                obstacle_top=cfg.obst, min_agl_m=cfg.min_agl)
+    full = _old_column_heights(terrain, xy, 4 * CELL, cfg.forbidden, cfg.obst, cfg.min_agl)
+    nx, ny = full.shape
+    assert cols.win.size < full.size                      # a window, not the map
+    assert np.array_equal(cols[0:nx, 0:ny], full)
+    for _ in range(50):
+        i0, i1 = np.sort(rng.integers(0, nx + 1, 2))
+        j0, j1 = np.sort(rng.integers(0, ny + 1, 2))
+        assert np.array_equal(cols[i0:i1, j0:j1], full[i0:i1, j0:j1])
+    assert cols[3, 4] == full[3, 4]
+    pts = _points(rng, terrain, 4000)                   # also far outside the window
+    cfg.hcol = full
+    want = fmod._clearance(terrain, pts, cfg, 45.0)
+    assert np.array_equal(want, _old_clearance(terrain, pts, cfg, 45.0))
+    cfg.hcol = cols
+    assert np.array_equal(fmod._clearance(terrain, pts, cfg, 45.0), want)

@@ -183,15 +183,37 @@ def admissible_all(allp, S, obst, has_obst: bool, forb, has_forb: bool, min_agl:
     return True
 
 
+WALL = 1.0e7        # a no-fly cell's column height (formation._WALL)
+
+
 @njit(**JIT)
-def clearance(pts, H, S, min_agl: float, radius: float):
-    """``formation._clearance``: distance of each point (n, 3) from the ground columns ``H`` (one
-    per cell, top at ``H + min_agl``) within ``r`` cells, and from the surface right below it,
-    capped at ``radius``, shape (n,)."""
+def _col(C, ii: int, jj: int) -> float:
+    """Column height of cell (ii, jj) from the columns ``C`` (``formation._Columns``): the window's
+    where it covers the cell, else the cell-centre height with walls and obstacles."""
+    win, wi0, wj0, base, has_forb, forb, has_obst, obst, cmin = C
+    a = ii - wi0
+    b = jj - wj0
+    if 0 <= a < win.shape[0] and 0 <= b < win.shape[1]:
+        return win[a, b]
+    v = float(base[ii, jj])
+    if has_forb and forb[ii, jj]:
+        v = WALL
+    if has_obst:
+        t = obst[ii, jj] - cmin
+        if not (v >= t):
+            v = t
+    return v
+
+
+@njit(**JIT)
+def clearance(pts, C, S, min_agl: float, radius: float):
+    """``formation._clearance``: distance of each point (n, 3) from the ground columns ``C`` (one
+    per cell, top at its height + ``min_agl``) within ``r`` cells, and from the surface right
+    below it, capped at ``radius``, shape (n,)."""
     x0 = S[5]
     y0 = S[6]
     cell = S[7]
-    nx, ny = H.shape
+    nx, ny = C[3].shape
     r = max(1, math.ceil(radius / cell))
     half = 0.5 * cell
     n = pts.shape[0]
@@ -209,7 +231,7 @@ def clearance(pts, H, S, min_agl: float, radius: float):
             for dj in range(-r, r + 1):
                 jj = int(min(max(cj + dj, 0.0), ny - 1.0))
                 dy = max(abs(py - (y0 + jj * cell)) - half, 0.0)
-                dz = max(pz - (H[ii, jj] + min_agl), 0.0)
+                dz = max(pz - (_col(C, ii, jj) + min_agl), 0.0)
                 d = math.sqrt(dx * dx + dy * dy + dz * dz)
                 if d < best or d != d:
                     best = d
@@ -221,12 +243,12 @@ def clearance(pts, H, S, min_agl: float, radius: float):
 
 
 @njit(**JIT)
-def _clear1(x: float, y: float, z: float, H, S, min_agl: float, radius: float) -> float:
+def _clear1(x: float, y: float, z: float, C, S, min_agl: float, radius: float) -> float:
     """:func:`clearance` of one point."""
     x0 = S[5]
     y0 = S[6]
     cell = S[7]
-    nx, ny = H.shape
+    nx, ny = C[3].shape
     r = max(1, math.ceil(radius / cell))
     half = 0.5 * cell
     ci = math.floor((x - x0) / cell + 0.5)
@@ -238,7 +260,7 @@ def _clear1(x: float, y: float, z: float, H, S, min_agl: float, radius: float) -
         for dj in range(-r, r + 1):
             jj = int(min(max(cj + dj, 0.0), ny - 1.0))
             dy = max(abs(y - (y0 + jj * cell)) - half, 0.0)
-            dz = max(z - (H[ii, jj] + min_agl), 0.0)
+            dz = max(z - (_col(C, ii, jj) + min_agl), 0.0)
             d = math.sqrt(dx * dx + dy * dy + dz * dz)
             if d < best or d != d:
                 best = d
@@ -249,7 +271,7 @@ def _clear1(x: float, y: float, z: float, H, S, min_agl: float, radius: float) -
 
 
 @njit(**JIT)
-def subgoal_scales(lead, head, ks, off, scales, s_min: float, S, H, min_agl: float, sat: float,
+def subgoal_scales(lead, head, ks, off, scales, s_min: float, S, C, min_agl: float, sat: float,
                    height_agl: float, z_floor: float, sep_limit: float, w_goal: float,
                    xmax: float, ymax: float):
     """``formation._subgoals(...)[1]`` at the leader samples ``ks``: each follower's shape scale,
@@ -279,7 +301,7 @@ def subgoal_scales(lead, head, ks, off, scales, s_min: float, S, H, min_agl: flo
             d[i, 1] = -off[i, 0] * hy - off[i, 1] * hx
             d[i, 2] = off[i, 2]
         lead_agl = lz - _height(S, lx, ly)
-        w_ref = _clear1(lx, ly, lz, H, S, min_agl, sat) / sat
+        w_ref = _clear1(lx, ly, lz, C, S, min_agl, sat) / sat
         if not (w_ref >= 1e-3):
             w_ref = 1e-3 if w_ref == w_ref else w_ref
         for i in range(m):
@@ -292,7 +314,7 @@ def subgoal_scales(lead, head, ks, off, scales, s_min: float, S, H, min_agl: flo
                 cand[i, j, 0] = x
                 cand[i, j, 1] = y
                 cand[i, j, 2] = z
-                w[i, j] = min(_clear1(x, y, z, H, S, min_agl, sat) / sat / w_ref, 1.0)
+                w[i, j] = min(_clear1(x, y, z, C, S, min_agl, sat) / sat / w_ref, 1.0)
         goals[0, 0] = lx
         goals[0, 1] = ly
         goals[0, 2] = lz

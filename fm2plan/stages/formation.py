@@ -254,11 +254,8 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, envelope: Envelope,
     # ground columns only where the formation can fly: cost scales with the mission, not the map
     reach = (float(np.linalg.norm(off, axis=1).max()) if off.size else 0.0) + 2.0 * cfg.window \
         + cfg.sat + cfg.reach * cfg.n_sub
-    cfg.hcol = _column_heights(terrain, pts[:, :2], reach)
-    if cfg.forbidden is not None:          # no-fly cells: walls as high as the sky
-        cfg.hcol[cfg.forbidden] = _WALL
-    if cfg.obst is not None:               # obstacles: raised ground (their top, with clearance)
-        cfg.hcol = np.maximum(cfg.hcol, cfg.obst - cfg.min_agl)
+    cfg.hcol = _column_heights(terrain, pts[:, :2], reach, forbidden=cfg.forbidden,
+                               obstacle_top=cfg.obst, min_agl_m=cfg.min_agl)
     lead = _leader_samples(pts, terrain, cfg)
     cap = _leader_cap(lead, terrain, cfg)
     m = off.shape[0]
@@ -347,29 +344,86 @@ class _Config:
         return self
 
 
-def _column_heights(terrain: Terrain, xy: np.ndarray, reach_m: float) -> np.ndarray:
-    """Highest bilinear ground over each cell's square near a path, shape of ``terrain.height``.
+class _Columns:
+    """Column heights of the cells (:func:`_column_heights`): ``win`` over the cells
+    ``[i0:i0 + win.shape[0], j0:j0 + win.shape[1]]`` where the formation can fly; elsewhere the
+    cell-centre height of ``base``. In both, a no-fly cell is a wall (:data:`_WALL`) and an
+    obstacle raised ground (its top with clearance, less ``min_agl``). Nothing map-sized is made:
+    a large DEM around a small mission costs what the mission's window costs."""
+
+    def __init__(self, win: np.ndarray, i0: int, j0: int, base: np.ndarray,
+                 forbidden: np.ndarray | None, obst: np.ndarray | None, min_agl: float):
+        self.win = np.ascontiguousarray(win, dtype=np.float64)
+        self.i0, self.j0 = int(i0), int(j0)
+        self.base = base
+        self.forbidden = forbidden
+        self.obst = obst
+        self.min_agl = float(min_agl)
+        self.shape = base.shape
+
+    @classmethod
+    def whole(cls, H: np.ndarray) -> "_Columns":
+        """Given column heights of every cell."""
+        return cls(H, 0, 0, H, None, None, 0.0)
+
+    def __getitem__(self, key):
+        """``[i0:i1, j0:j1]`` (slices with no step, or cell indices) as float64."""
+        si, sj = key
+        if not isinstance(si, slice) or not isinstance(sj, slice):
+            ai = si if isinstance(si, slice) else slice(int(si), int(si) + 1)
+            aj = sj if isinstance(sj, slice) else slice(int(sj), int(sj) + 1)
+            out = self[ai, aj]
+            return out[0 if ai is not si else slice(None), 0 if aj is not sj else slice(None)]
+        i0, i1, _ = si.indices(self.shape[0])
+        j0, j1, _ = sj.indices(self.shape[1])
+        wi1 = self.i0 + self.win.shape[0]
+        wj1 = self.j0 + self.win.shape[1]
+        if self.i0 <= i0 and i1 <= wi1 and self.j0 <= j0 and j1 <= wj1:
+            return self.win[i0 - self.i0:i1 - self.i0, j0 - self.j0:j1 - self.j0]
+        out = np.array(self.base[i0:i1, j0:j1], dtype=np.float64)
+        if self.forbidden is not None:
+            out[self.forbidden[i0:i1, j0:j1]] = _WALL
+        if self.obst is not None:
+            out = np.maximum(out, self.obst[i0:i1, j0:j1] - self.min_agl)
+        a0, a1 = max(i0, self.i0), min(i1, wi1)
+        b0, b1 = max(j0, self.j0), min(j1, wj1)
+        if a0 < a1 and b0 < b1:
+            out[a0 - i0:a1 - i0, b0 - j0:b1 - j0] = self.win[a0 - self.i0:a1 - self.i0,
+                                                             b0 - self.j0:b1 - self.j0]
+        return out
+
+
+def _column_heights(terrain: Terrain, xy: np.ndarray, reach_m: float, *,
+                    forbidden: np.ndarray | None = None, obstacle_top: np.ndarray | None = None,
+                    min_agl_m: float = 0.0) -> _Columns:
+    """Highest bilinear ground over each cell's square near a path (:class:`_Columns`).
 
     Within ``reach_m`` (plus two cells) of the bounding box of ``xy`` the value is
     :func:`fm2plan.gridops.footprint_max`: a point clear of these columns is above the ground
     :meth:`Terrain.height_at` gives (the one the AGL invariant checks). Farther away, where no UAV
-    of the formation can be, it is the cell-centre height (one copy, no arithmetic), so a large
-    DEM around a small mission costs little.
+    of the formation can be, it is the cell-centre height (read from the DEM, not copied), so a
+    large DEM around a small mission costs little. No-fly cells are walls as high as the sky,
+    obstacles raised ground (their top, with clearance).
     """
     g = terrain.grid
     H = terrain.height
-    out = np.array(H, dtype=np.float64, copy=True)
     fi, fj = g.xy_to_ij(xy[:, 0], xy[:, 1])
     r = math.ceil(reach_m / g.cell) + 2
     i0 = max(int(math.floor(float(fi.min()))) - r, 0)
     i1 = min(int(math.ceil(float(fi.max()))) + r + 1, g.nx)
     j0 = max(int(math.floor(float(fj.min()))) - r, 0)
     j1 = min(int(math.ceil(float(fj.max()))) + r + 1, g.ny)
+    i1, j1 = max(i1, i0), max(j1, j0)
+    win = np.zeros((i1 - i0, j1 - j0))
     if i0 < i1 and j0 < j1:
-        out[i0:i1, j0:j1] = footprint_max(H, i0, i1, j0, j1)
+        win = footprint_max(H, i0, i1, j0, j1)
         if terrain.height_hi is not None:
-            out[i0:i1, j0:j1] = np.maximum(out[i0:i1, j0:j1], terrain.height_hi[i0:i1, j0:j1])
-    return out
+            win = np.maximum(win, terrain.height_hi[i0:i1, j0:j1])
+        if forbidden is not None:
+            win[forbidden[i0:i1, j0:j1]] = _WALL
+        if obstacle_top is not None:
+            win = np.maximum(win, obstacle_top[i0:i1, j0:j1] - min_agl_m)
+    return _Columns(win, i0, j0, H, forbidden, obstacle_top, min_agl_m)
 
 
 def _offsets(offsets, sep: float) -> np.ndarray:
@@ -466,8 +520,18 @@ class _CheckArgs:
         self.terrain = terrain
         self.surface = (h, float("nan") if flat is None else float(flat), lo, hi, has_lohi,
                         float(g.x0), float(g.y0), float(g.cell))
-        self.hcol_of = cfg.hcol           # the configuration's array these were made from
-        self.hcol = np.ascontiguousarray(h if cfg.hcol is None else cfg.hcol, dtype=np.float64)
+        self.hcol_of = cfg.hcol           # the configuration's columns these were made from
+        cols = cfg.hcol
+        if cols is None or isinstance(cols, np.ndarray):
+            cols = _Columns.whole(np.ascontiguousarray(h if cols is None else cols,
+                                                       dtype=np.float64))
+        cf, co = cols.forbidden, cols.obst
+        self.hcol = (cols.win, cols.i0, cols.j0, cols.base, cf is not None,
+                     np.ascontiguousarray(np.zeros((1, 1), bool) if cf is None else cf,
+                                          dtype=np.bool_),
+                     co is not None,
+                     np.ascontiguousarray(cols.win if co is None else co, dtype=np.float64),
+                     float(cols.min_agl))
         self.has_obst = cfg.obst is not None
         self.obst = np.ascontiguousarray(cfg.obst if self.has_obst else h, dtype=np.float64)
         self.has_forb = cfg.forbidden is not None
@@ -958,7 +1022,7 @@ def _plan_cycle(p: np.ndarray, goal: np.ndarray, others: np.ndarray, terrain, cf
     from fm2plan import fm2
 
     g = terrain.grid
-    H = cfg.hcol
+    H = cfg.hcol if isinstance(cfg.hcol, _Columns) else _Columns.whole(cfg.hcol)
     goal = goal.copy()
     # keep p and the goal inside the window (the goal becomes an intermediate goal)
     reach = 2.0 * (cfg.window - 2.0 * cfg.cell)
