@@ -16,6 +16,7 @@ scikit-learn is imported lazily (it is not on the ``fm2plan --help`` path).
 from __future__ import annotations
 
 import logging
+import math
 
 import numpy as np
 
@@ -26,17 +27,27 @@ log = logging.getLogger(__name__)
 
 __all__ = ["fit_raster", "fit_samples", "from_gaussians", "mixture_grid"]
 
-# EM settings shared by every fit (fixed so that the same seed gives the same mixture). The
-# k-means++ seeding (without Lloyd iterations: EM refines it) gives the demo raster the same
-# mixture on the grid as a full k-means start (L1 distance to the raster 0.0137 both, the zones'
-# POA equal to 1e-4) in 0.44 s instead of 0.65-0.83 s. A looser tolerance (1e-4, 1e-3: 0.36,
-# 0.28 s) leaves two overlapping components 27 m off (tests/test_fit.py): kept at 1e-5.
+# EM settings shared by every fit (fixed so that the same seed gives the same mixture).
+# k-means++ seeding without Lloyd iterations (EM refines it); tolerance 1e-5: looser ones (1e-4,
+# 1e-3) leave two overlapping components 27 m off (tests/test_fit.py) and can stop EM on a plateau
+# thousands of BIC units short of its optimum, so they cannot decide between sizes either.
 _N_INIT = 1
 _INIT = "k-means++"
 _MAX_ITER = 500
 _TOL = 1e-5
 _REG_COVAR = 1e-6          # in the standardised frame (unit total std), i.e. relative
 _BIC_PATIENCE = 2          # "auto": stop after this many sizes in a row without a better BIC
+# Sizes are compared on a subsample of about this many points (every (n // 5000)-th, n >= 10000
+# only), their BIC scaled to all n: EM costs n x k per iteration and the rejected sizes took most
+# of the iterations (the demo: 34 of 48). The chosen size is then fitted on all the points from
+# the subsample's solution and from k-means++ seeds as before, and the more likely kept: for the
+# same size, at least as likely as the search on all the points. The demo: 0.23 s warm instead of
+# 0.49 s (the BLAS thread limit alone: 0.34 s), the same size, L1 to the raster and zones. Over
+# 27 random rasters x 3 seeds (issue 15; tests/test_fit_speed_accuracy.py keeps 10 such, with
+# the old search as its oracle) the size differed in 11 of 81 fits, 9 of them with a lower BIC;
+# L1 at most 0.0026 higher, 0.006 lower on average (the subsample's solution is a second EM
+# start, often a better one).
+_SEARCH_SAMPLES = 5000
 
 
 def fit_raster(prob, grid: Grid, *, components="auto", max_components: int = 8,
@@ -80,11 +91,18 @@ def fit_raster(prob, grid: Grid, *, components="auto", max_components: int = 8,
        ``n_samples * p`` samples to within one, far less noisy than i.i.d. draws.
     3. Jitter every sample uniformly within its cell (±cell/2 in x and y), so the samples follow the
        piecewise-constant density of the raster.
-    4. Fit by EM in a standardised frame (centred, divided by the overall std) for conditioning;
-       ``"auto"`` tries 1, 2, ... components and keeps the lowest BIC, stopping early after
-       two sizes in a row without improvement.
+    4. Fit by EM in a standardised frame (centred, divided by the overall std) for conditioning,
+       with one BLAS thread (the arrays are n x 2: more threads only spin, 1.4x slower on an
+       idle two-core machine, 7x on a busy one; and the bits cannot depend on the core count).
+    5. Choose the size on a systematic subsample (every ``n // 5000``-th sample; all of them
+       when ``n < 10000``): ``"auto"`` fits 1, 2, ... components on it by EM from k-means++
+       seeds and keeps the lowest BIC (``-2 n · mean log-likelihood + p ln n``, i.e. scaled to
+       all ``n`` samples), stopping after two sizes in a row without improvement; a fixed size
+       is fitted on it once.
+    6. Fit that size on all ``n`` samples twice — by EM from the subsample's solution and from
+       k-means++ seeds — and keep the higher likelihood (skipped when step 5 used them all).
 
-    The fit is deterministic: ``random_state=seed``, ``n_init=1``, k-means initialisation.
+    The fit is deterministic: ``random_state=seed``, ``n_init=1``, k-means++ seeding.
     """
     p = np.asarray(prob, dtype=float)
     if p.shape != grid.shape:
@@ -109,7 +127,7 @@ def fit_raster(prob, grid: Grid, *, components="auto", max_components: int = 8,
     jitter = rng.random((n, 2)) - 0.5
     x, y = grid.ij_to_xy(ix + jitter[:, 0], iy + jitter[:, 1])
     xy = np.column_stack([x, y])
-    return _fit(xy, components, max_components, seed, "probability.raster")
+    return _fit(xy, components, max_components, seed, "probability.raster", cell_order=True)
 
 
 def _systematic_draw(mass: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -152,8 +170,10 @@ def fit_samples(xy, *, weights=None, components="auto", max_components: int = 8,
 
     Notes
     -----
-    EM as in :func:`fit_raster` step 4 (standardised frame, one k-means init, BIC).
-    Sizes larger than ``n // 3`` are not tried.
+    EM as in :func:`fit_raster` steps 4-6 (standardised frame, k-means++ seeds, BIC on a
+    subsample of 10000 points or more), except that the subsample is a seeded random one: a
+    particle file may cycle through release sites, and so does a systematic resampling of it,
+    so every m-th point could be one site's. Sizes larger than ``n // 3`` are not tried.
     """
     pts = np.asarray(xy, dtype=float)
     if pts.ndim != 2 or pts.shape[1] != 2:
@@ -169,7 +189,7 @@ def fit_samples(xy, *, weights=None, components="auto", max_components: int = 8,
                              "probability.samples")
         if not np.all(w == w[0]):
             pts = pts[_systematic_draw(w, int(n_samples), np.random.default_rng(seed))]
-    return _fit(pts, components, max_components, seed, "probability.samples")
+    return _fit(pts, components, max_components, seed, "probability.samples", cell_order=False)
 
 
 def from_gaussians(means_xy, sigma_m, angle_deg, weights) -> Mixture:
@@ -247,9 +267,15 @@ def mixture_grid(mixture: Mixture, grid: Grid) -> np.ndarray:
 
 # --------------------------------------------------------------------------------------------
 
-def _fit(xy: np.ndarray, components, max_components: int, seed: int, where: str) -> Mixture:
-    """EM on metric points in a standardised frame; returns a metric Mixture (see fit_raster)."""
+def _fit(xy: np.ndarray, components, max_components: int, seed: int, where: str, *,
+         cell_order: bool) -> Mixture:
+    """EM on metric points in a standardised frame; returns a metric Mixture (see fit_raster).
+
+    ``cell_order``: the points are a systematic draw of a raster in cell order, so every m-th
+    one is a systematic draw of it too (the search subsample); otherwise that is a seeded
+    random one."""
     from sklearn.mixture import GaussianMixture
+    from threadpoolctl import threadpool_limits
 
     n = xy.shape[0]
     centre = xy.mean(axis=0)
@@ -274,21 +300,46 @@ def _fit(xy: np.ndarray, components, max_components: int, seed: int, where: str)
                              "probability.components")
         sizes = [k]
 
-    best, best_bic, since = None, np.inf, 0
-    for k in sizes:
-        gm = GaussianMixture(n_components=k, covariance_type="full", random_state=seed,
-                             n_init=_N_INIT, init_params=_INIT, max_iter=_MAX_ITER, tol=_TOL,
-                             reg_covar=_REG_COVAR)
-        gm.fit(z)
-        bic = float(gm.bic(z))
-        log.debug("fit: k=%d bic=%.1f converged=%s", k, bic, gm.converged_)
-        if bic < best_bic:
-            best, best_bic, since = gm, bic, 0
-        else:
-            since += 1
-            if since >= _BIC_PATIENCE:
-                break
-    assert best is not None
+    stride = max(1, n // _SEARCH_SAMPLES)
+    if stride == 1:
+        sub = z
+    elif cell_order:
+        sub = z[::stride]
+    else:
+        pick = np.random.default_rng(seed).choice(n, size=n // stride, replace=False)
+        sub = z[np.sort(pick)]
+
+    def em(k, **init):
+        return GaussianMixture(n_components=k, covariance_type="full", random_state=seed,
+                               n_init=_N_INIT, init_params=_INIT, max_iter=_MAX_ITER, tol=_TOL,
+                               reg_covar=_REG_COVAR, **init)
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        best, best_bic, best_score, since = None, np.inf, 0.0, 0
+        for k in sizes:
+            gm = em(k).fit(sub)
+            score = float(gm.score(sub))             # mean log-likelihood of the subsample
+            bic = _bic(score, k, n)                  # ... as a BIC of all n points
+            log.debug("fit: k=%d bic=%.1f iterations=%d converged=%s (%d of %d points)",
+                      k, bic, gm.n_iter_, gm.converged_, sub.shape[0], n)
+            if bic < best_bic:
+                best, best_bic, best_score, since = gm, bic, score, 0
+            else:
+                since += 1
+                if since >= _BIC_PATIENCE:
+                    break
+        assert best is not None
+        if stride > 1:
+            k = best.n_components
+            warm = em(k, weights_init=best.weights_, means_init=best.means_,
+                      precisions_init=best.precisions_).fit(z)
+            cold = em(k).fit(z)
+            s_warm, s_cold = float(warm.score(z)), float(cold.score(z))
+            best, best_score = (warm, s_warm) if s_warm > s_cold else (cold, s_cold)
+            log.debug("fit: k=%d on all %d points: %d iterations from the subsample's solution, "
+                      "%d from k-means++; kept %s", k, n, warm.n_iter_, cold.n_iter_,
+                      "the former" if best is warm else "the latter")
+        best_bic = _bic(best_score, best.n_components, n)
 
     # back to metres: x = centre + scale * z; densities scale by 1/scale², so the log-likelihood
     # drops by n*log(scale²) and BIC = -2 logL + p log n rises by 2 n log(scale²).
@@ -300,3 +351,10 @@ def _fit(xy: np.ndarray, components, max_components: int, seed: int, where: str)
     log.info("fit: %d component(s), BIC %.1f", len(w), bic_m)
     return Mixture(weights=w[order] / w.sum(), means=means[order], covariances=covs[order],
                    bic=float(bic_m))
+
+
+def _bic(score: float, k: int, n: int) -> float:
+    """BIC of a 2-D full-covariance mixture of ``k`` components whose mean log-likelihood on
+    ``n`` points is ``score``: ``p = 6k - 1`` free parameters (k means, k covariances, k - 1
+    weights). The operations of ``GaussianMixture.bic``, in its order (the same bits)."""
+    return float(-2 * score * n + (6 * k - 1) * math.log(n))
