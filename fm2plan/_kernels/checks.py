@@ -21,6 +21,7 @@ import numpy as np
 from numba import njit
 
 from .config import JIT
+from .gridops import bilinear1
 
 
 @njit(**JIT)
@@ -32,17 +33,7 @@ def _height(S, x: float, y: float) -> float:
         return np.nan
     if flat == flat:
         return flat
-    nx, ny = height.shape
-    ci = min(max(fi, 0.0), nx - 1.0)
-    cj = min(max(fj, 0.0), ny - 1.0)
-    i0 = min(int(math.floor(ci)), max(nx - 2, 0))
-    j0 = min(int(math.floor(cj)), max(ny - 2, 0))
-    i1 = min(i0 + 1, nx - 1)
-    j1 = min(j0 + 1, ny - 1)
-    u = ci - i0
-    v = cj - j0
-    return ((1 - u) * (1 - v) * height[i0, j0] + u * (1 - v) * height[i1, j0]
-            + (1 - u) * v * height[i0, j1] + u * v * height[i1, j1])
+    return bilinear1(height, fi, fj)
 
 
 @njit(**JIT)
@@ -206,43 +197,6 @@ def _col(C, ii: int, jj: int) -> float:
 
 
 @njit(**JIT)
-def clearance(pts, C, S, min_agl: float, radius: float):
-    """``formation._clearance``: distance of each point (n, 3) from the ground columns ``C`` (one
-    per cell, top at its height + ``min_agl``) within ``r`` cells, and from the surface right
-    below it, capped at ``radius``, shape (n,)."""
-    x0 = S[5]
-    y0 = S[6]
-    cell = S[7]
-    nx, ny = C[3].shape
-    r = max(1, math.ceil(radius / cell))
-    half = 0.5 * cell
-    n = pts.shape[0]
-    out = np.empty(n)
-    for k in range(n):
-        px = pts[k, 0]
-        py = pts[k, 1]
-        pz = pts[k, 2]
-        ci = math.floor((px - x0) / cell + 0.5)
-        cj = math.floor((py - y0) / cell + 0.5)
-        best = np.inf
-        for di in range(-r, r + 1):
-            ii = int(min(max(ci + di, 0.0), nx - 1.0))
-            dx = max(abs(px - (x0 + ii * cell)) - half, 0.0)
-            for dj in range(-r, r + 1):
-                jj = int(min(max(cj + dj, 0.0), ny - 1.0))
-                dy = max(abs(py - (y0 + jj * cell)) - half, 0.0)
-                dz = max(pz - (_col(C, ii, jj) + min_agl), 0.0)
-                d = math.sqrt(dx * dx + dy * dy + dz * dz)
-                if d < best or d != d:
-                    best = d
-        lo, hi = _bounds(S, px, py)
-        dv = max(pz - hi - min_agl, 0.0)
-        v = best if best < dv or best != best else dv
-        out[k] = v if v < radius or v != v else radius
-    return out
-
-
-@njit(**JIT)
 def _clear1(x: float, y: float, z: float, C, S, min_agl: float, radius: float) -> float:
     """:func:`clearance` of one point."""
     x0 = S[5]
@@ -268,6 +222,18 @@ def _clear1(x: float, y: float, z: float, C, S, min_agl: float, radius: float) -
     dv = max(z - hi - min_agl, 0.0)
     v = best if best < dv or best != best else dv
     return v if v < radius or v != v else radius
+
+
+@njit(**JIT)
+def clearance(pts, C, S, min_agl: float, radius: float):
+    """``formation._clearance``: distance of each point (n, 3) from the ground columns ``C`` (one
+    per cell, top at its height + ``min_agl``) within ``r`` cells, and from the surface right
+    below it, capped at ``radius``, shape (n,)."""
+    n = pts.shape[0]
+    out = np.empty(n)
+    for k in range(n):
+        out[k] = _clear1(pts[k, 0], pts[k, 1], pts[k, 2], C, S, min_agl, radius)
+    return out
 
 
 @njit(**JIT)

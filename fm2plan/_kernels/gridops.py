@@ -20,6 +20,13 @@ def _value(a, fi, fj, outside):
         return np.nan
     if fi < -0.5 or fi > nx - 0.5 or fj < -0.5 or fj > ny - 0.5:
         return outside
+    return bilinear1(a, fi, fj)
+
+
+@njit(**JIT)
+def bilinear1(a, fi: float, fj: float) -> float:
+    """:func:`fm2plan.gridops.bilinear` at one finite position, clamped at the edge cells."""
+    nx, ny = a.shape
     ci = min(max(fi, 0.0), nx - 1.0)
     cj = min(max(fj, 0.0), ny - 1.0)
     i0 = min(int(np.floor(ci)), max(nx - 2, 0))
