@@ -507,3 +507,186 @@ def test_adjacent_sources_mask_and_stop_leave_only_final_values(order):
     # The same field with the same sources listed twice and in another order.
     again = travel_time(speed, np.concatenate([src[::-1], src]), order=order, mask=mask)
     np.testing.assert_array_equal(again, full)
+
+
+# --- bit equality with a plain reference (issue 15: the kernel may get faster, never different) --
+
+
+def _reference_solve(va, ka, vb, kb, vc, kc, rhs):
+    """The upwind quadratic, with the same floating-point operations as the kernel's."""
+    import math
+
+    if vb < va:
+        va, ka, vb, kb = vb, kb, va, ka
+    if vc < vb:
+        vb, kb, vc, kc = vc, kc, vb, kb
+        if vb < va:
+            va, ka, vb, kb = vb, kb, va, ka
+    if va == np.inf:
+        return np.inf
+    db = vb - va
+    if db * db * ka >= rhs:
+        return va + math.sqrt(rhs / ka)
+    a, b, cc = ka + kb, kb * db, kb * db * db - rhs
+    d = b * b - a * cc
+    if d < 0.0:
+        return -1.0
+    u = (b + math.sqrt(d)) / a
+    dc = vc - va
+    if dc < u:
+        a, b, cc = a + kc, b + kc * dc, cc + kc * dc * dc
+        d = b * b - a * cc
+        if d < 0.0:
+            return -1.0
+        u = (b + math.sqrt(d)) / a
+    return va + u
+
+
+def _reference_travel_time(speed, sources, spacing, order, mask=None, stop_at=None):
+    """Fast Marching as documented in :func:`fm2plan.fmm.travel_time`, in plain Python.
+
+    Cell tuples, a dict of tentative values and ``heapq`` with lazy deletion instead of the
+    kernel's flat arrays and indexed 8-ary heap; the same arithmetic step for step (exact start
+    band, frozen-only ``T``, first- and second-order update and its fallbacks), so the same bits
+    wherever the order in which cells of *equal* value are frozen does not matter: one source,
+    or a random speed (many sources at one constant speed, as in ``distance``, may differ).
+    """
+    import heapq
+    import itertools
+    import math
+
+    nd = speed.ndim
+    shp = speed.shape
+    h = np.broadcast_to(np.asarray(spacing, dtype=float), (nd,)).tolist()
+    k = [1.0 / (x * x) for x in h]
+    ok = speed > 0 if mask is None else (speed > 0) & mask
+    src = list(dict.fromkeys(tuple(int(v) for v in s) for s in sources))
+    radius = (12 if order == 1 else 2) if len(src) <= 64 else 1
+    stop = set() if stop_at is None else {tuple(int(v) for v in s) for s in stop_at if ok[tuple(s)]}
+
+    def inside(c):
+        return all(0 <= c[a] < shp[a] for a in range(nd))
+
+    def shifted(c, a, by):
+        return c[:a] + (c[a] + by,) + c[a + 1:]
+
+    def box(lo, hi):
+        return tuple(slice(max(a, 0), b + 1) for a, b in zip(lo, hi))
+
+    # Sources and the exact start band (T = 0 on sources during the set-up, as in the kernel).
+    setup = np.full(shp, np.inf)
+    tentative = {}
+    for s in src:
+        setup[s] = tentative[s] = 0.0
+    band = set()
+    for s in src:
+        if not any(inside(n) and ok[n] and setup[n] != 0.0
+                   for a in range(nd) for n in (shifted(s, a, -1), shifted(s, a, 1))):
+            continue  # no computable non-source face neighbour
+        rad = radius
+        for r in range(2, radius + 1):
+            near = box([c - r for c in s], [c + r for c in s])
+            if np.any(ok[near] & (speed[near] != speed[s])):
+                rad = r - 1
+                break
+        clear = bool(np.all(ok[box([c - rad for c in s], [c + rad for c in s])]))
+        for o in itertools.product(range(-rad, rad + 1), repeat=nd):
+            n = tuple(c + d for c, d in zip(s, o))
+            if not any(o) or not inside(n) or not ok[n]:
+                continue
+            dist = math.sqrt(sum((d * x) ** 2 for d, x in zip(o, h)))
+            t = dist * 0.5 * (1.0 / speed[s] + 1.0 / speed[n])
+            if t >= setup[n]:
+                continue
+            if not clear and not np.all(ok[box(np.minimum(s, n), np.maximum(s, n))]):
+                continue
+            setup[n] = tentative[n] = t
+            band.add(n)
+    # The march: T holds frozen values only.
+    T = np.full(shp, np.inf)
+    heap = [(t, c) for c, t in tentative.items()]
+    heapq.heapify(heap)
+    left = len(stop)
+    while heap:
+        tcur, c = heapq.heappop(heap)
+        if tentative.get(c) != tcur or np.isfinite(T[c]):
+            continue
+        T[c] = tcur
+        del tentative[c]
+        if c in stop:
+            left -= 1
+            if left == 0:
+                break
+        for n in (shifted(c, a, by) for a in range(nd) for by in (-1, 1)):
+            if not inside(n) or not ok[n] or np.isfinite(T[n]):
+                continue
+            second = order == 2 and n not in band
+            t1, t2 = [np.inf] * 3, [np.inf] * 3
+            for a in range(nd):
+                m = n[a]
+                tm = T[shifted(n, a, -1)] if m > 0 else np.inf
+                tp = T[shifted(n, a, 1)] if m < shp[a] - 1 else np.inf
+                if tp < tm:
+                    t1[a] = tp
+                    if second and m < shp[a] - 2:
+                        t2[a] = T[shifted(n, a, 2)]
+                else:
+                    t1[a] = tm
+                    if second and m > 1 and tm < np.inf:
+                        t2[a] = T[shifted(n, a, -2)]
+            if nd == 2:
+                k2, h2 = 1.0, 1.0  # the kernel pads a third axis of spacing 1, never upwind
+            else:
+                k2, h2 = k[2], h[2]
+            kk, hh = k[:2] + [k2], h[:2] + [h2]
+            rhs = 1.0 / (speed[n] * speed[n])
+            t = -1.0
+            if order == 2:
+                w = [t2[a] <= t1[a] < np.inf for a in range(3)]
+                if any(w):
+                    v = [(4.0 * t1[a] - t2[a]) / 3.0 if w[a] else t1[a] for a in range(3)]
+                    q = [2.25 * kk[a] if w[a] else kk[a] for a in range(3)]
+                    t = _reference_solve(v[0], q[0], v[1], q[1], v[2], q[2], rhs)
+                    g = math.sqrt(rhs)
+                    if t < tcur or any(t > t1[a] + g * hh[a] for a in range(3)):
+                        t = -1.0
+            if t < 0.0:
+                t = _reference_solve(t1[0], kk[0], t1[1], kk[1], t1[2], kk[2], rhs)
+            if t < tentative.get(n, np.inf):
+                tentative[n] = t
+                heapq.heappush(heap, (t, n))
+    return T
+
+
+@pytest.mark.parametrize("order", [1, 2])
+@pytest.mark.parametrize("case", ["plain", "mask", "stop"])
+@pytest.mark.parametrize("shape", [(37, 29), (13, 11, 9)])
+def test_same_bits_as_a_plain_reference_with_a_random_speed(order, case, shape):
+    rng = np.random.default_rng(sum(shape) + order)
+    speed = rng.uniform(0.3, 3.0, size=shape)
+    speed[rng.random(shape) < 0.15] = 0.0
+    src = np.stack([rng.integers(0, s, size=3) for s in shape], axis=1)
+    speed[tuple(src.T)] = 1.0
+    spacing = (0.7, 1.3, 1.1)[: len(shape)]
+    mask = stop = None
+    if case == "mask":
+        mask = rng.random(shape) < 0.85
+        mask[tuple(src.T)] = True
+    if case == "stop":
+        stop = np.stack([rng.integers(0, s, size=2) for s in shape], axis=1)
+    T = travel_time(speed, src, spacing=spacing, order=order, mask=mask, stop_at=stop)
+    ref = _reference_travel_time(speed, src, spacing, order, mask, stop)
+    np.testing.assert_array_equal(T, ref)
+    if case == "stop":  # the march did stop early
+        full = travel_time(speed, src, spacing=spacing, order=order)
+        assert np.isinf(T).sum() > np.isinf(full).sum()
+
+
+@pytest.mark.parametrize("order", [1, 2])
+@pytest.mark.parametrize("shape, c, spacing", [((61, 47), (3, 40), (1.0, 0.7)),
+                                               ((25, 25, 15), (12, 12, 7), (1.0, 0.7, 1.3))])
+def test_same_bits_as_a_plain_reference_from_a_point_source(order, shape, c, spacing):
+    # A uniform speed: the scalar-speed path and the wide order-1 start band.
+    T = travel_time(np.full(shape, 1.7), np.array([c]), spacing=spacing, order=order)
+    ref = _reference_travel_time(np.full(shape, 1.7), np.array([c]), spacing, order)
+    np.testing.assert_array_equal(T, ref)

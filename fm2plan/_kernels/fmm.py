@@ -23,10 +23,26 @@ key): the upwind value along an axis is then ``min(T[n - s], T[n + s])`` with no
 state of those cells (a third of the loads of the update), the axes are unrolled into scalars,
 and the neighbours are visited in memory order.
 
+The pop is the costly part (about half the time on the 550x550x40 race): each level of its walk
+down the heap loads a line of keys and writes the state word of a cell far away in memory.
+Issue 15 made the march 20-30 % faster, still exact (the same heap, the same order of pops, the
+same numbers): the smallest of 8 children by a tournament of selects marked unpredictable (a chain
+of 7 dependent compares before, and a coin-flip branch where LLVM had made one), keys aligned so
+that 8 siblings share one cache line, a heap move *writing* the state word of a plain entry
+instead of reading and rewriting it (a store does not stall the pipeline on a cache miss; the
+few cells with flags are marked by a complemented heap entry, see :mod:`fm2plan._kernels.heap`),
+and unsigned indices in the hot loop (``_U``: no negative-index wraparound code).
+
 Tried and dropped (issue 15): lazy deletion instead of decrease-key
 (3 pushes and pops per cell instead of 1: 2.4x slower), writing the heap position with narrow
 stores instead of a read-modify-write of the state word (no gain), a branch-free sorting network
-in :func:`_solve` (no gain: the selects cost what the mispredictions did).
+in :func:`_solve` (no gain: the selects cost what the mispredictions did; again no gain, 5 %
+slower, with selects marked unpredictable). Later in issue 15, against the kernel as it is now:
+64-bit heap entries carrying the cell's flags (5 % slower: a larger heap costs more than the
+reads it saves), heap entries naming slots of a compact position array instead of cells (so
+that a move writes a small, hot array rather than a state word: 15-20 % slower, one more
+dependent load per pop and per decrease-key), and prefetching the key of a TRIAL neighbour,
+the line of heap entries of the next level or ``T`` of the next cell to freeze (no gain).
 
 Cell states (low two bits of ``state``) are shared with the wrapper:
 
@@ -49,12 +65,18 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from fm2plan._kernels.config import JIT
-from fm2plan._kernels.heap import heap_reserve, iheap_sift_up
+from fm2plan._kernels.heap import (
+    TRIAL,
+    heap_alloc,
+    heap_reserve,
+    iheap_sift_up,
+    set_pos,
+)
 
 OUT = 0  # zero, so that np.zeros (lazily zeroed pages) marks every cell outside a mask for free
 FROZEN = 1  # OUT and FROZEN below FAR: "nothing to compute" is one comparison, low < FAR
 FAR = 2
-TRIAL = 3
+# TRIAL = 3 (imported from fm2plan._kernels.heap, which writes it into the state words it moves)
 LOW = 3  # mask of the state bits
 STOP = 4
 BAND = 8  # start-band cell: only first-order updates may lower it
@@ -63,6 +85,9 @@ POS_SHIFT = 4  # bits 4..30 of a TRIAL cell's state: its position in the heap
 MAX_HEAP = 1 << 27
 
 INF = np.inf
+# Indexing with an unsigned integer skips numba's negative-index wraparound (three instructions per
+# access); the hot loop's indices are all non-negative.
+_U = np.uint64
 
 
 @intrinsic
@@ -82,6 +107,29 @@ def _prefetch(typingctx, arr, idx):
         # read, high temporal locality, data cache
         builder.call(fn, [i8p, ir.Constant(i32, 0), ir.Constant(i32, 3), ir.Constant(i32, 1)])
         return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def _pick(typingctx, a, b, ia, ib):
+    """``(b, ib)`` if ``b < a`` else ``(a, ia)``, by selects marked unpredictable (no branch).
+
+    The heap's comparisons are coin flips: a branch mispredicts half the time, and without the
+    mark LLVM turns some of these selects back into branches.
+    """
+    sig = types.Tuple((types.float64, types.int64))(types.float64, types.float64, types.int64,
+                                                     types.int64)
+
+    def codegen(context, builder, signature, args):
+        x, y, ix, iy = args
+        less = builder.fcmp_ordered("<", y, x)
+        value = builder.select(less, y, x)
+        index = builder.select(less, iy, ix)
+        mark = builder.module.add_metadata([])
+        value.set_metadata("unpredictable", mark)
+        index.set_metadata("unpredictable", mark)
+        return context.make_tuple(builder, signature.return_type, [value, index])
 
     return sig, codegen
 
@@ -274,12 +322,12 @@ def _start_band(sources, radius, T, state, speed, sstride, n0, n1, n2, h0, h1, h
                         if not ok:
                             continue
                     T[n] = t
-                    state[n] = (st & STOP) | BAND | TRIAL
+                    flags = (st & STOP) | BAND | TRIAL
                     if (st & LOW) == TRIAL:
-                        iheap_sift_up(keys, cells, state, st >> 4, t, n)
+                        iheap_sift_up(keys, cells, state, st >> POS_SHIFT, t, n, flags)
                     else:
                         keys, cells = heap_reserve(keys, cells, hn, 1)
-                        iheap_sift_up(keys, cells, state, hn, t, n)
+                        iheap_sift_up(keys, cells, state, hn, t, n, flags)
                         hn += 1
     return keys, cells, hn
 
@@ -313,15 +361,13 @@ def _make_march(NDIM, ORDER):
         cap = 1024
         while cap < 4 * sources.shape[0] + 64:
             cap *= 2
-        keys = np.empty(cap, dtype=np.float64)
-        cells = np.empty(cap, dtype=np.int32)
+        keys, cells = heap_alloc(cap)
         hn = 0
         for k in range(sources.shape[0]):
             i = sources[k]
             if T[i] != 0.0:
                 T[i] = 0.0
-                state[i] = (state[i] & STOP) | TRIAL
-                iheap_sift_up(keys, cells, state, hn, 0.0, i)
+                iheap_sift_up(keys, cells, state, hn, 0.0, i, (state[i] & STOP) | TRIAL)
                 hn += 1
         if radius > 0:
             keys, cells, hn = _start_band(sources, radius, T, state, speed, sstride, n0, n1, n2,
@@ -329,58 +375,75 @@ def _make_march(NDIM, ORDER):
         # From here on T holds frozen values only (inf elsewhere); tentative values live in the
         # heap keys. Reading a neighbour's value then needs no look at its state.
         for k in range(hn):
-            T[cells[k]] = INF
+            e = cells[k]
+            T[e ^ (e >> 31)] = INF
         frozen = 0
         stopped = False
         while hn > 0:
             # --- pop the smallest entry (8-ary heap, inlined) ---
             tcur = keys[0]
-            i = cells[0]
+            top = cells[0]
+            i = top ^ (top >> 31)  # ~top if complemented
             hn -= 1
             if hn > 0:
                 # Bottom-up: walk the hole down along the smallest children to a leaf, then sift
                 # the last entry up from there (it is large, so it rarely climbs far).
-                key = keys[hn]
-                cell = cells[hn]
+                key = keys[_U(hn)]
+                cell = cells[_U(hn)]
                 p = 0
                 while True:
                     child = 8 * p + 1
                     if child + 7 < hn:
-                        best = child
-                        bk = keys[child]
-                        for q in range(child + 1, child + 8):
-                            x = keys[q]
-                            if x < bk:
-                                bk = x
-                                best = q
+                        # Smallest of the 8 children by a tournament (depth 3 instead of a
+                        # chain of 7 dependent compares); the right one wins only if strictly
+                        # smaller, so ties go to the lowest index as in a left-to-right scan.
+                        x01, j01 = _pick(keys[_U(child)], keys[_U(child + 1)], 0, 1)
+                        x23, j23 = _pick(keys[_U(child + 2)], keys[_U(child + 3)], 2, 3)
+                        x45, j45 = _pick(keys[_U(child + 4)], keys[_U(child + 5)], 4, 5)
+                        x67, j67 = _pick(keys[_U(child + 6)], keys[_U(child + 7)], 6, 7)
+                        x03, j03 = _pick(x01, x23, j01, j23)
+                        x47, j47 = _pick(x45, x67, j45, j67)
+                        bk, j = _pick(x03, x47, j03, j47)
+                        best = child + j
                     elif child < hn:
                         best = child
                         for q in range(child + 1, hn):
-                            if keys[q] < keys[best]:
+                            if keys[_U(q)] < keys[_U(best)]:
                                 best = q
+                        bk = keys[_U(best)]
                     else:
                         break
-                    keys[p] = keys[best]
-                    bc = cells[best]
-                    cells[p] = bc
-                    state[bc] = (state[bc] & 15) | (p << 4)
+                    keys[_U(p)] = bk
+                    e = cells[_U(best)]
+                    cells[_U(p)] = e
+                    if e >= 0:  # plain: write the state word without reading it
+                        state[_U(e)] = TRIAL | (p << POS_SHIFT)
+                    else:
+                        set_pos(state, e, p)
                     p = best
                 while p > 0:
                     parent = (p - 1) >> 3
-                    pk = keys[parent]
+                    pk = keys[_U(parent)]
                     if pk <= key:
                         break
-                    keys[p] = pk
-                    pc = cells[parent]
-                    cells[p] = pc
-                    state[pc] = (state[pc] & 15) | (p << 4)
+                    keys[_U(p)] = pk
+                    e = cells[_U(parent)]
+                    cells[_U(p)] = e
+                    if e >= 0:
+                        state[_U(e)] = TRIAL | (p << POS_SHIFT)
+                    else:
+                        set_pos(state, e, p)
                     p = parent
-                keys[p] = key
-                cells[p] = cell
-                state[cell] = (state[cell] & 15) | (p << 4)
+                keys[_U(p)] = key
+                cells[_U(p)] = cell
+                if cell >= 0:
+                    state[_U(cell)] = TRIAL | (p << POS_SHIFT)
+                else:
+                    set_pos(state, cell, p)
                 # The next cell to freeze is now on top: start loading its neighbourhood
                 # (rows or planes away in memory) while this one is processed. Only a hint.
                 j = cells[0]
+                j ^= j >> 31
                 _prefetch(state, j)
                 if ndim == 3:
                     if j >= s1:
@@ -413,15 +476,18 @@ def _make_march(NDIM, ORDER):
                 if sstride:
                     _prefetch(speed, j)
             # --- freeze ---
-            T[i] = tcur
-            st = state[i]
-            state[i] = (st & KEEP) | FROZEN
+            T[_U(i)] = tcur
             frozen += 1
-            if nstop > 0 and (st & STOP):
-                nstop -= 1
-                if nstop == 0:
-                    stopped = True
-                    break
+            if top >= 0:  # plain TRIAL: no flags to keep
+                state[_U(i)] = FROZEN
+            else:
+                st = state[_U(i)]
+                state[_U(i)] = (st & KEEP) | FROZEN
+                if nstop > 0 and (st & STOP):
+                    nstop -= 1
+                    if nstop == 0:
+                        stopped = True
+                        break
             # Coordinates by a float reciprocal (an integer division costs ~40 cycles); exact
             # after the one-step correction since i < 2**31.
             c0 = int(i * inv_s0)
@@ -490,7 +556,7 @@ def _make_march(NDIM, ORDER):
                         continue
                     n = i + s1
                     m1 = c1 + 1
-                st = state[n]
+                st = state[_U(n)]
                 low = st & LOW
                 if low < FAR:  # FROZEN or OUT
                     continue
@@ -498,45 +564,45 @@ def _make_march(NDIM, ORDER):
                 # Per axis the smaller frozen face neighbour a (inf if none) and, for order 2,
                 # the frozen cell b beyond it (inf if none). T is inf off the frozen cells, so no
                 # state is read.
-                tm = T[n - s0] if m0 > 0 else INF
-                tp = T[n + s0] if m0 < n0 - 1 else INF
+                tm = T[_U(n - s0)] if m0 > 0 else INF
+                tp = T[_U(n + s0)] if m0 < n0 - 1 else INF
                 b0 = INF
                 if tp < tm:
                     a0 = tp
                     if o2 and m0 < n0 - 2:
-                        b0 = T[n + 2 * s0]
+                        b0 = T[_U(n + 2 * s0)]
                 else:
                     a0 = tm
                     if o2 and m0 > 1 and tm < INF:
-                        b0 = T[n - 2 * s0]
-                tm = T[n - s1] if m1 > 0 else INF
-                tp = T[n + s1] if m1 < n1 - 1 else INF
+                        b0 = T[_U(n - 2 * s0)]
+                tm = T[_U(n - s1)] if m1 > 0 else INF
+                tp = T[_U(n + s1)] if m1 < n1 - 1 else INF
                 b1 = INF
                 if tp < tm:
                     a1 = tp
                     if o2 and m1 < n1 - 2:
-                        b1 = T[n + 2 * s1]
+                        b1 = T[_U(n + 2 * s1)]
                 else:
                     a1 = tm
                     if o2 and m1 > 1 and tm < INF:
-                        b1 = T[n - 2 * s1]
+                        b1 = T[_U(n - 2 * s1)]
                 a2 = INF
                 b2 = INF
                 if ndim == 3:
-                    tm = T[n - 1] if m2 > 0 else INF
-                    tp = T[n + 1] if m2 < n2 - 1 else INF
+                    tm = T[_U(n - 1)] if m2 > 0 else INF
+                    tp = T[_U(n + 1)] if m2 < n2 - 1 else INF
                     if tp < tm:
                         a2 = tp
                         if o2 and m2 < n2 - 2:
-                            b2 = T[n + 2]
+                            b2 = T[_U(n + 2)]
                     else:
                         a2 = tm
                         if o2 and m2 > 1 and tm < INF:
-                            b2 = T[n - 2]
+                            b2 = T[_U(n - 2)]
                 if sstride == 0:
                     rhs = rhs0
                 else:
-                    f = speed[n]
+                    f = speed[_U(n)]
                     rhs = 1.0 / (f * f)
                 t = -1.0
                 if ORDER == 2:
@@ -566,31 +632,36 @@ def _make_march(NDIM, ORDER):
                     t = _solve(a0, k0, a1, k1, a2, k2, rhs)
                 if low == TRIAL:
                     p = st >> POS_SHIFT
-                    if t >= keys[p]:
+                    if t >= keys[_U(p)]:
                         continue
+                    flags = st & 15
                 else:
                     if t == INF:
                         continue
-                    state[n] = (st & KEEP) | TRIAL
+                    flags = (st & KEEP) | TRIAL
                     p = hn
                     hn += 1
                 # --- sift up (inlined) ---
                 while p > 0:
                     parent = (p - 1) >> 3
-                    pk = keys[parent]
+                    pk = keys[_U(parent)]
                     if pk <= t:
                         break
-                    keys[p] = pk
-                    pc = cells[parent]
-                    cells[p] = pc
-                    state[pc] = (state[pc] & 15) | (p << 4)
+                    keys[_U(p)] = pk
+                    e = cells[_U(parent)]
+                    cells[_U(p)] = e
+                    if e >= 0:
+                        state[_U(e)] = TRIAL | (p << POS_SHIFT)
+                    else:
+                        set_pos(state, e, p)
                     p = parent
-                keys[p] = t
-                cells[p] = n
-                state[n] = (state[n] & 15) | (p << 4)
+                keys[_U(p)] = t
+                cells[_U(p)] = n if flags == TRIAL else ~n
+                state[_U(n)] = flags | (p << POS_SHIFT)
         if stopped:
             for k in range(hn):
                 j = cells[k]
+                j ^= j >> 31
                 state[j] = (state[j] & STOP) | FAR
         return frozen
 
