@@ -110,7 +110,7 @@ def _team_task(args):
 
 
 def run_tasks(tasks: Sequence[tuple], *, workers: int | None = None,
-              scheduler: str | None = None, shared=None, weights=None) -> list:
+              scheduler=None, shared=None, weights=None) -> list:
     """Run ``_team_task`` on every ``(mission, inputs, zones, others)`` serially, on ``workers``
     cores or on a Dask cluster; results in task order. ``shared`` is the inputs object, sent
     once to a cluster; ``weights`` (e.g. the sectors' estimated times) balance the cores.
@@ -119,7 +119,7 @@ def run_tasks(tasks: Sequence[tuple], *, workers: int | None = None,
     core); this process works one core's share itself and forked processes the others', so no
     core waits and the workers inherit the inputs and the loaded kernels instead of unpickling
     them."""
-    if scheduler:
+    if scheduler is not None and scheduler != "":
         return _on_dask(tasks, scheduler, shared, weights)
     n = workers if workers is not None else (os.cpu_count() or 1)
     n = min(n, len(tasks))
@@ -163,10 +163,13 @@ def connect(scheduler: str, timeout_s: float = 10.0):
                          f"({type(e).__name__})", "--scheduler") from None
 
 
-def _on_dask(tasks, scheduler: str, shared, weights=None):
+def _on_dask(tasks, scheduler, shared, weights=None):
     """The tasks on a Dask cluster: the inputs scattered once to every worker, the tasks dealt
-    in one share per worker thread by longest estimate first (few, large transfers)."""
-    client = connect(scheduler)
+    in one share per worker thread by longest estimate first (few, large transfers).
+    ``scheduler`` is an address (connected to for these tasks) or a ``dask.distributed.Client``
+    of the caller's (used as it is, left open)."""
+    own = isinstance(scheduler, str)
+    client = connect(scheduler) if own else scheduler
     try:
         n = max(1, sum(client.nthreads().values()))
         shares = _deal(weights if weights is not None else np.ones(len(tasks)),
@@ -177,7 +180,8 @@ def _on_dask(tasks, scheduler: str, shared, weights=None):
         futures = [client.submit(_share_task, p, pure=False) for p in parts]
         results = client.gather(futures)
     finally:
-        client.close()
+        if own:
+            client.close()
     out: list = [None] * len(tasks)
     for share, res in zip(shares, results):
         for i, r in zip(share, res):
@@ -201,9 +205,11 @@ def _deal(weights, n: int) -> list[list[int]]:
     return shares
 
 
-def plan_teams(mission: Mission, *, workers: int | None = None, scheduler: str | None = None,
+def plan_teams(mission: Mission, *, workers: int | None = None, scheduler=None,
                progress: Callable[[str], None] | None = None, inputs=None) -> TeamsResult:
-    """Every team's plan, deconflicted (module notes).
+    """Every team's plan, deconflicted (module notes). ``scheduler``: a Dask scheduler's address,
+    or a ``dask.distributed.Client`` to plan with (kept open: a service planning many missions
+    connects once).
 
     Raises
     ------

@@ -155,7 +155,21 @@ def test_processes_and_a_dask_local_cluster_give_the_same_bytes(mission, serial,
                       dashboard_address=None) as cluster:
         out = tmp_path / "dask"
         _run(mission, out, "--scheduler", cluster.scheduler_address)
+        # a caller's own Client (a planning service connected once): used, left open
+        from dask.distributed import Client
+
+        from fm2plan.mission import load_mission
+        from fm2plan.teams import plan_teams
+
+        m = load_mission(mission)
+        with Client(cluster) as client:
+            on_client = plan_teams(m, scheduler=client)
+            assert client.status == "running"
     assert _files(out) == _files(serial)
+    here = plan_teams(m, workers=1)
+    assert [t.xyz.tobytes() + t.t.tobytes() for r in on_client.results
+            for t in r.formation.tracks] == [t.xyz.tobytes() + t.t.tobytes()
+                                             for r in here.results for t in r.formation.tracks]
 
 
 def test_bad_team_inputs_are_one_line_errors(mission, tmp_path):
