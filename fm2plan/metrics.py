@@ -30,6 +30,16 @@ def _points(xyz, name: str = "xyz") -> np.ndarray:
     return p
 
 
+def _row_norms(d: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm(d, axis=1)`` of an (n, k) array, bit for bit (``sqrt`` of the squares
+    summed left to right, as ``add.reduce`` over a short axis does), without its (n, k)
+    temporaries."""
+    out = d[:, 0] * d[:, 0]
+    for k in range(1, d.shape[1]):
+        out += d[:, k] * d[:, k]
+    return np.sqrt(out, out=out)
+
+
 def path_length(xyz) -> float:
     """Length of a polyline.
 
@@ -44,7 +54,7 @@ def path_length(xyz) -> float:
     p = _points(xyz)
     if len(p) < 2:
         return 0.0
-    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+    return float(_row_norms(np.diff(p, axis=0)).sum())
 
 
 def arc_length(xyz) -> np.ndarray:
@@ -61,7 +71,9 @@ def arc_length(xyz) -> np.ndarray:
     p = np.asarray(xyz, dtype=np.float64)
     if len(p) == 0:
         return np.zeros(0)
-    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+    if p.ndim != 2 or p.shape[1] == 0:
+        return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+    return np.concatenate([[0.0], np.cumsum(_row_norms(np.diff(p, axis=0)))])
 
 
 def points_at(xyz, s_query, s=None) -> np.ndarray:
@@ -118,12 +130,15 @@ def resample(xyz, step_m: float) -> np.ndarray:
     p = _points(xyz)
     if step_m <= 0:
         raise ValueError("step_m must be > 0")
-    seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
-    keep = np.concatenate([[True], seg > 0])
+    seg = _row_norms(np.diff(p, axis=0)) if len(p) else np.zeros(0)
+    moved = seg > 0
+    keep = np.concatenate([[True], moved])
     p = p[keep]
     if len(p) < 2:
         return p.copy()
-    s = arc_length(p)
+    # the kept points' chords are the segments that move (a repeated point's next chord starts
+    # at the same coordinates): their arc length is arc_length(p)'s, bit for bit
+    s = np.concatenate([[0.0], np.cumsum(seg[moved])])
     n = max(int(math.ceil(s[-1] / step_m - 1e-9)), 1)
     return points_at(p, np.linspace(0.0, s[-1], n + 1), s)
 
@@ -151,7 +166,7 @@ def turn_rate_deg_per_m(xyz, resample_m: float) -> np.ndarray:
     if len(q) < 3:
         return np.zeros(0)
     d = np.diff(q, axis=0)
-    h = np.linalg.norm(d, axis=1)
+    h = _row_norms(d)
     u = d / h[:, None]
     cos = np.clip(np.einsum("ij,ij->i", u[:-1], u[1:]), -1.0, 1.0)
     ang = np.arccos(cos)
@@ -213,10 +228,10 @@ def envelope_metrics(t, xyz) -> dict:
         return out
     dt = np.diff(t)
     v = np.diff(p, axis=0) / dt[:, None]
-    speed = np.linalg.norm(v, axis=1)
+    speed = _row_norms(v)
     vh = np.hypot(v[:, 0], v[:, 1])
     tm = 0.5 * (t[1:] + t[:-1])
-    acc = np.linalg.norm(np.diff(v, axis=0), axis=1) / np.diff(tm)
+    acc = _row_norms(np.diff(v, axis=0)) / np.diff(tm)
     out.update(max_speed_mps=float(speed.max()), max_climb_mps=float(max(v[:, 2].max(), 0.0)),
                max_descent_mps=float(max(-v[:, 2].min(), 0.0)),
                min_horizontal_speed_mps=float(vh.min()),
@@ -329,52 +344,124 @@ def swath_mask(path_xy, width_m: float, grid: Grid, within=None) -> np.ndarray:
     Notes
     -----
     1. The track is resampled every ``h = min(width_m, grid.cell) / 20`` metres; these samples and
-       the original vertices go into a KD-tree (scipy.spatial.cKDTree), so every segment carries
-       samples (its end points included) at most ``h`` apart.
+       the original vertices cover every segment (its end points included) at most ``h`` apart.
     2. A cell centre is inside when its nearest sample is within ``sqrt((width_m/2)² + (h/2)²)``:
        the distance to the nearest sample overestimates the distance to the polyline by at most
        that, so no cell within the swath is missed and at most a sliver of width
        ``≈ h²/(4·width)`` beyond the swath edge is counted.
+    3. A numba kernel (:func:`fm2plan._kernels.swath.swath_cells`) marks, sample by sample, the
+       run of cells within that radius in each column the sample's disc spans, with the distance
+       arithmetic of a KD-tree query (``scipy.spatial.cKDTree``, which this replaced: the same
+       cells), revisiting only the rows the previous sample did not cover.
     """
-    import hashlib
-
     if width_m <= 0:
         raise ValueError("width_m must be > 0")
-    cand = np.ones(grid.shape, dtype=bool) if within is None else np.asarray(within, dtype=bool)
-    if cand.shape != grid.shape:
-        raise ValueError(f"within has shape {cand.shape}, expected {grid.shape}")
+    cand = _candidates(within, grid)
     p = np.ascontiguousarray(_points(path_xy, "path_xy")[:, :2])
-    # the report, the POS curve and the figures ask for the same tracks' swaths: computed once
-    key = (hashlib.blake2b(p.tobytes(), digest_size=16).digest(), p.shape, float(width_m), grid,
-           hashlib.blake2b(np.packbits(cand).tobytes(), digest_size=16).digest())
-    hit = _SWATHS.get(key)
-    if hit is not None:
-        return hit.copy()
-    out = _swath_mask(p, width_m, grid, cand)
-    if len(_SWATHS) >= _SWATH_CACHE:
-        _SWATHS.pop(next(iter(_SWATHS)))
-    _SWATHS[key] = out.copy()
-    return out
+    return _cached_mask(p, width_m, grid, cand).copy()
 
 
 _SWATHS: dict = {}
 _SWATH_CACHE = 8
 
 
+def _candidates(within, grid: Grid) -> np.ndarray:
+    cand = np.ones(grid.shape, dtype=bool) if within is None else \
+        np.ascontiguousarray(within, dtype=bool)
+    if cand.shape != grid.shape:
+        raise ValueError(f"within has shape {cand.shape}, expected {grid.shape}")
+    return cand
+
+
+def _mask_key(p: np.ndarray, width_m: float, grid: Grid, cand: np.ndarray) -> tuple:
+    import hashlib
+
+    return (hashlib.blake2b(p.tobytes(), digest_size=16).digest(), p.shape, float(width_m), grid,
+            hashlib.blake2b(np.packbits(cand).tobytes(), digest_size=16).digest())
+
+
+def _remember(key: tuple, mask: np.ndarray) -> None:
+    if len(_SWATHS) >= _SWATH_CACHE:
+        _SWATHS.pop(next(iter(_SWATHS)))
+    _SWATHS[key] = mask
+
+
+def _cached_mask(p: np.ndarray, width_m: float, grid: Grid, cand: np.ndarray) -> np.ndarray:
+    """:func:`swath_mask` of the (n, 2) track ``p``, remembered: the report, the POS curve and
+    the figures ask for the same tracks' swaths. The array returned is the cache's: not to be
+    changed."""
+    key = _mask_key(p, width_m, grid, cand)
+    hit = _SWATHS.get(key)
+    if hit is None:
+        hit = _swath_mask(p, width_m, grid, cand)
+        _remember(key, hit)
+    return hit
+
+
 def _swath_mask(p: np.ndarray, width_m: float, grid: Grid, cand: np.ndarray) -> np.ndarray:
-    from scipy.spatial import cKDTree
+    from ._kernels.swath import swath_cells
 
     out = np.zeros(grid.shape, dtype=bool)
     if len(p) == 0 or not cand.any():
         return out
     h = min(width_m, grid.cell) / 20.0
-    samples = np.concatenate([resample(p, h), p]) if len(p) > 1 else p
-    ii, jj = np.nonzero(cand)
-    cx, cy = grid.ij_to_xy(ii, jj)
-    dist, _ = cKDTree(samples).query(np.stack([cx, cy], axis=1), k=1)
-    ok = dist <= math.hypot(0.5 * width_m, 0.5 * h)
-    out[ii[ok], jj[ok]] = True
+    xs, ys, _ = _samples(p, h)
+    lim = _root_limit(math.hypot(0.5 * width_m, 0.5 * h))
+    swath_cells(xs, ys, lim, float(grid.x0), float(grid.y0), float(grid.cell),
+                np.ascontiguousarray(cand), out, *_scratch(grid.nx))
     return out
+
+
+def _samples(p: np.ndarray, h: float, t: np.ndarray | None = None):
+    """The samples of the swath of the (n, 2) ground track ``p``: its :func:`resample` every
+    ``h`` then its vertices, as contiguous x and y, and with ``t`` the time the track reaches
+    each; ``(xs, ys, ts or None)``, columns made one at a time (no (m, 2) temporaries).
+
+    A resampled point's time is interpolated along the arc length: between two places the UAV
+    leaves the first at its last repeated vertex and reaches the next at its first one, and a
+    place itself is first reached at its first vertex (among the vertices). A track that never
+    moves is its vertices (its resampling is its first point again).
+    """
+    t = None if t is None else np.asarray(t, dtype=np.float64)
+    px, py = np.ascontiguousarray(p[:, 0]), np.ascontiguousarray(p[:, 1])
+    if len(p) < 2:
+        return px, py, t
+    seg = _row_norms(np.diff(p, axis=0))
+    moved = seg > 0
+    if not moved.any():
+        return px, py, t
+    keep = np.concatenate([[True], moved])
+    s_kept = np.concatenate([[0.0], np.cumsum(seg[moved])])    # resample's arc length
+    n = max(int(math.ceil(s_kept[-1] / h - 1e-9)), 1)
+    sq = np.linspace(0.0, s_kept[-1], n + 1)                    # the resampled points' own
+    xs = np.concatenate([np.interp(sq, s_kept, px[keep]), px])
+    ys = np.concatenate([np.interp(sq, s_kept, py[keep]), py])
+    if t is None:
+        return xs, ys, None
+    s = np.concatenate([[0.0], np.cumsum(seg)])        # with the hovers: ties, the same end
+    j = np.clip(np.searchsorted(s, sq, side="right") - 1, 0, len(s) - 2)
+    ds = s[j + 1] - s[j]
+    frac = np.clip(np.where(ds > 0, (sq - s[j]) / np.where(ds > 0, ds, 1.0), 0.0), 0.0, 1.0)
+    del sq, ds
+    tq = t[j] + frac * (t[j + 1] - t[j])
+    return xs, ys, np.concatenate([tq, t])
+
+
+def _root_limit(r: float) -> float:
+    """The largest float ``d2`` with ``sqrt(d2) <= r``: ``d2 <= lim`` is the test
+    ``sqrt(d2) <= r`` (a nearest-sample distance within the radius) without the root."""
+    lim = r * r
+    while math.sqrt(lim) > r:
+        lim = math.nextafter(lim, -math.inf)
+    while math.sqrt(math.nextafter(lim, math.inf)) <= r:
+        lim = math.nextafter(lim, math.inf)
+    return lim
+
+
+def _scratch(nx: int) -> tuple[np.ndarray, ...]:
+    """The swath kernels' per-column scratch (:mod:`fm2plan._kernels.swath`)."""
+    return (np.full(nx, -2, np.int64), np.zeros(nx, np.int64), np.zeros(nx, np.int64),
+            np.zeros(nx, np.int64), np.zeros(nx, np.int64), np.zeros(nx, np.float64))
 
 
 def swath_coverage(path_xy, width_m: float, grid: Grid, prob, labels) -> dict:
@@ -447,81 +534,6 @@ def _tracks(t, path_xy) -> list[tuple[np.ndarray, np.ndarray]]:
     return out
 
 
-def _timed_samples(t: np.ndarray, p: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`swath_mask`'s samples of one ground track and the time the track reaches each,
-    in time order: ``(xy (m, 2), t (m,))``."""
-    s = arc_length(p)                                  # non-decreasing: ties where it hovers
-    if len(p) < 2 or s[-1] <= 0:                       # a track that never moves
-        return p, t
-    q = resample(p, h)                                 # the very points swath_mask uses
-    sq = np.linspace(0.0, s[-1], len(q))               # their arc lengths (as resample spaces them)
-    # between two places the UAV leaves the first at its last repeated vertex and reaches the
-    # next at its first one; a place itself is first reached at its first vertex (in p below)
-    j = np.clip(np.searchsorted(s, sq, side="right") - 1, 0, len(s) - 2)
-    ds = s[j + 1] - s[j]
-    frac = np.clip(np.where(ds > 0, (sq - s[j]) / np.where(ds > 0, ds, 1.0), 0.0), 0.0, 1.0)
-    tq = t[j] + frac * (t[j + 1] - t[j])
-    xy = np.concatenate([q, p])
-    tt = np.concatenate([tq, t])
-    order = np.argsort(tt, kind="stable")
-    return xy[order], tt[order]
-
-
-def _first_hit_times(tree_c, c: np.ndarray, xy: np.ndarray, t: np.ndarray, radius: float,
-                     block: int, chunk: int = 16384) -> np.ndarray:
-    """Per centre, the time of the earliest sample within ``radius`` (inf if none).
-
-    ``xy``, ``t`` are time-ordered samples; ``tree_c`` is a cKDTree of the centres ``c``.
-    """
-    from scipy.spatial import cKDTree
-
-    out = np.full(len(c), np.inf)
-    n = len(xy)
-    if n == 0 or len(c) == 0:
-        return out
-    nb = -(-n // block)
-    pad = nb * block - n
-    xyb = np.concatenate([xy, np.repeat(xy[-1:], pad, axis=0)]).reshape(nb, block, 2)
-    tb = np.concatenate([t, np.repeat(t[-1:], pad)]).reshape(nb, block)
-    mid = xyb[:, block // 2]
-    rho = np.sqrt(((xyb - mid[:, None, :]) ** 2).sum(axis=2)).max(axis=1)
-    slack = 1e-6
-    pairs = tree_c.sparse_distance_matrix(cKDTree(mid), radius + float(rho.max()) + slack,
-                                          output_type="ndarray")
-    i, j = pairs["i"], pairs["j"]
-    ok = pairs["v"] <= radius + rho[j] + slack       # the block may hold a sample within radius
-    i, j = i[ok], j[ok]
-    order = np.lexsort((j, i))                       # by centre, then block (= time) order
-    i, j = i[order], j[order]
-    start = np.searchsorted(i, np.arange(len(c)), side="left")
-    end = np.searchsorted(i, np.arange(len(c)), side="right")
-    cell = np.nonzero(end > start)[0]
-    ptr, end = start[cell], end[cell]
-    r2 = radius * radius
-    xb, yb = xyb[:, :, 0], xyb[:, :, 1]
-    while len(cell):
-        found = np.zeros(len(cell), dtype=bool)
-        for a in range(0, len(cell), chunk):
-            sl = slice(a, a + chunk)
-            jb = j[ptr[sl]]
-            cs = cell[sl]
-            d2 = xb[jb] - c[cs, 0, None]                                    # (k, block)
-            d2 *= d2
-            dy = yb[jb] - c[cs, 1, None]
-            d2 += dy * dy
-            hit = d2 <= r2
-            k = hit.argmax(axis=1)
-            rows = np.arange(len(jb))
-            f = hit[rows, k]
-            found[sl] = f
-            out[cs[f]] = tb[jb[f], k[f]]
-        live = ~found
-        cell, ptr, end = cell[live], ptr[live] + 1, end[live]
-        more = ptr < end
-        cell, ptr, end = cell[more], ptr[more], end[more]
-    return out
-
-
 def detection_time(t, path_xy, width_m: float, grid: Grid, within=None) -> np.ndarray:
     """When each cell is first seen by a sensor swath swept along one or more timed ground tracks.
 
@@ -552,38 +564,43 @@ def detection_time(t, path_xy, width_m: float, grid: Grid, within=None) -> np.nd
     1. Each track is sampled as :func:`swath_mask` samples it (every ``h = min(width_m,
        grid.cell) / 20`` metres plus its vertices); a sample's time is interpolated along the arc
        length (a repeated vertex, a hover, is reached at its first time).
-    2. The time-ordered samples are cut into blocks of ``B ≈ R / 2h`` consecutive samples, each
-       bounded by a circle (its middle sample, radius ρ). One KD-tree query pairs each seen cell
-       with the blocks whose circle comes within ``R = sqrt((width_m/2)² + (h/2)²)`` of its centre.
-    3. Each cell scans its candidate blocks in time order; the first block holding a sample within
-       ``R`` gives the time of its earliest such sample. Most cells stop at their first or second
-       block, so the cost is about ``cells seen × B`` distances per pass over them, not
-       ``cells × samples``; no loop over times.
-    4. Several tracks: the earliest time over the tracks.
+    2. A cell's time is the earliest time of a sample within ``R = sqrt((width_m/2)² + (h/2)²)``
+       (plus 1e-6 m for rounding) of its centre, over every track: a numba kernel
+       (:func:`fm2plan._kernels.swath.swath_and_times`) visits each sample's disc of cells as
+       :func:`swath_mask` does, keeping the minimum, and makes the track's swath mask in the
+       same pass (remembered for :func:`swath_coverage`); a sample no earlier than the one
+       before it skips the cells that one already reached. The cost is about ``samples ×
+       columns of a disc``; no loop over times or cells. (It replaced a KD-tree search over
+       blocks of samples: the same times, tested.)
+    3. Cells outside the swath masks (step 1's test) are ``inf``.
     """
-    from scipy.spatial import cKDTree
+    from ._kernels.swath import first_times, swath_and_times
 
     if width_m <= 0:
         raise ValueError("width_m must be > 0")
     tracks = _tracks(t, path_xy)
+    cand = _candidates(within, grid)
     seen = np.zeros(grid.shape, dtype=bool)
-    for _, p in tracks:
-        seen |= swath_mask(p, width_m, grid, within=within)
     out = np.full(grid.shape, np.inf)
-    ii, jj = np.nonzero(seen)
-    if len(ii) == 0:
-        return out
-    cx, cy = grid.ij_to_xy(ii, jj)
-    c = np.stack([cx, cy], axis=1)
-    tree = cKDTree(c)
     h = min(width_m, grid.cell) / 20.0
-    radius = math.hypot(0.5 * width_m, 0.5 * h) + 1e-6    # swath_mask's radius, and rounding
-    block = int(np.clip(radius / (2.0 * h), 8, 256))
-    best = np.full(len(c), np.inf)
+    r_mask = math.hypot(0.5 * width_m, 0.5 * h)
+    radius = r_mask + 1e-6                          # swath_mask's radius, and rounding
+    g = (float(grid.x0), float(grid.y0), float(grid.cell))
     for tk, p in tracks:
-        xy, ts = _timed_samples(tk, p, h)
-        np.minimum(best, _first_hit_times(tree, c, xy, ts, radius, block), out=best)
-    out[ii, jj] = best
+        p = np.ascontiguousarray(p)
+        key = _mask_key(p, width_m, grid, cand)
+        mask = _SWATHS.get(key)
+        xs, ys, ts = _samples(p, h, tk)              # the samples of the mask and the times
+        if mask is not None:
+            first_times(xs, ys, ts, radius * radius, *g, cand, out, *_scratch(grid.nx))
+        else:                                          # both in one pass, the mask remembered
+            mask = np.zeros(grid.shape, dtype=bool)
+            if len(p) and cand.any():
+                swath_and_times(xs, ys, ts, _root_limit(r_mask), radius * radius, *g, cand,
+                                mask, out, *_scratch(grid.nx))
+            _remember(key, mask)
+        seen |= mask
+    out[~seen] = np.inf
     return out
 
 

@@ -33,7 +33,7 @@ from ..model import Path3D, Track
 __all__ = ["MAV_CMD_NAV_LAND", "MAV_CMD_NAV_RETURN_TO_LAUNCH", "MAV_CMD_NAV_TAKEOFF",
            "MAV_CMD_NAV_WAYPOINT", "MAV_FRAME_GLOBAL", "MAV_FRAME_MISSION",
            "QGC_ALTITUDE_MODE_ABSOLUTE", "RTL_SAME_SITE_M", "TAKEOFF_PITCH_FIXED_WING_DEG",
-           "Thinning", "gpx", "qgc_plan", "qgc_wpl", "thin_waypoints"]
+           "Thinning", "gpx", "gpx_pieces", "qgc_plan", "qgc_wpl", "thin_waypoints"]
 
 # MAVLink common.xml, enum MAV_CMD and MAV_FRAME
 MAV_CMD_NAV_WAYPOINT = 16
@@ -76,53 +76,17 @@ class Thinning(NamedTuple):
     fits: bool
 
 
-def _segment_distances(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distances of points ``p`` (k, d) to the segment ``a``–``b``."""
-    d = b - a
-    dd = float(d @ d)
-    if dd == 0.0:
-        return np.linalg.norm(p - a, axis=1)
-    t = np.clip((p - a) @ d / dd, 0.0, 1.0)
-    return np.linalg.norm(p - a - t[:, None] * d, axis=1)
-
-
-def _clear(terrain, a: np.ndarray, b: np.ndarray, floor_m: float, step_m: float,
-           ceiling_m: float = math.inf) -> bool:
-    """Whether the straight leg a–b stays at least ``floor_m`` above the surface and at most
-    ``ceiling_m`` above it (:meth:`Terrain.bounds_at`: the highest and the lowest it can be)."""
-    n = max(int(math.ceil(np.linalg.norm(b[:2] - a[:2]) / step_m)), 1)
-    s = np.linspace(0.0, 1.0, n + 1)
-    q = a[None, :] + s[:, None] * (b - a)[None, :]
-    lo, hi = terrain.bounds_at(q[:, 0], q[:, 1])
-    return bool((q[:, 2] - hi).min() >= floor_m - 1e-6 and (q[:, 2] - lo).max() <= ceiling_m + 1e-6)
-
-
-def _douglas_peucker(p: np.ndarray, tol: float, terrain, min_agl_m: float, agl: np.ndarray | None,
-                     step_m: float, ceiling_m: float = math.inf) -> np.ndarray:
-    n = len(p)
-    keep = np.zeros(n, dtype=bool)
-    keep[0] = keep[-1] = True
-    stack = [(0, n - 1)]
-    while stack:
-        i, j = stack.pop()
-        if j <= i + 1:
-            continue
-        dist = _segment_distances(p[i + 1:j], p[i], p[j])
-        k = int(np.argmax(dist))
-        ok = dist[k] <= tol
-        if ok and terrain is not None:
-            floor = min_agl_m if agl is None else min(min_agl_m, float(agl[i:j + 1].min()))
-            top = ceiling_m if agl is None else max(ceiling_m, float(agl[i:j + 1].max()))
-            ok = _clear(terrain, p[i], p[j], floor, step_m, top)
-            if not ok and dist[k] == 0.0:
-                k = (j - i) // 2 - 1
-        if ok:
-            continue
-        m = i + 1 + k
-        keep[m] = True
-        stack.append((i, m))
-        stack.append((m, j))
-    return np.flatnonzero(keep).astype(np.int64)
+def _terrain_arrays(terrain) -> tuple:
+    """What the clearance check of :func:`fm2plan._kernels.simplify.douglas_peucker` reads of a
+    :class:`~fm2plan.terrain.Terrain` (its heights, grid, flat altitude and DEM bounds)."""
+    g = terrain.grid
+    flat = terrain.flat_height
+    h = np.ascontiguousarray(terrain.height, dtype=np.float64)
+    bounded = terrain.height_lo is not None
+    lo = np.ascontiguousarray(terrain.height_lo if bounded else np.zeros((1, 1)), dtype=np.float64)
+    hi = np.ascontiguousarray(terrain.height_hi if bounded else np.zeros((1, 1)), dtype=np.float64)
+    return (h, float(g.x0), float(g.y0), float(g.cell), flat is not None,
+            float(flat) if flat is not None else 0.0, bounded, lo, hi)
 
 
 def thin_waypoints(xyz, *, tolerance_m: float, max_points: int,
@@ -165,6 +129,8 @@ def thin_waypoints(xyz, *, tolerance_m: float, max_points: int,
        line, which would accept legs that overshoot a hairpin): split the leg i–j at the vertex
        farthest from it until every vertex is within the tolerance (and the leg is clear of the
        terrain). Every original vertex is then within ``tolerance_m`` of the thinned polyline.
+       A numba kernel (:func:`fm2plan._kernels.simplify.douglas_peucker`) runs it, the clearance
+       check included (the arithmetic of :meth:`Terrain.bounds_at`).
     2. If too many vertices remain, bisect the tolerance in ``[tolerance_m, max_tolerance_m]``
        (to 0.1 %) for the smallest one that keeps at most ``max_points``.
     """
@@ -189,9 +155,20 @@ def thin_waypoints(xyz, *, tolerance_m: float, max_points: int,
         agl = p[:, 2] - terrain.height_at(p[:, 0], p[:, 1])
 
     top = math.inf if ceiling_agl_m is None else float(ceiling_agl_m)
+    from .._kernels.simplify import douglas_peucker
+
+    q = np.zeros((len(p), 3))
+    q[:, :p.shape[1]] = p                       # a 2D path: z = 0 changes no distance
+    ground = _terrain_arrays(terrain) if terrain is not None else \
+        (np.zeros((1, 1)), 0.0, 0.0, 1.0, True, 0.0, False, np.zeros((1, 1)), np.zeros((1, 1)))
+    agl_k = np.ascontiguousarray(agl if agl is not None else np.zeros(len(p)), dtype=np.float64)
+    keep = np.zeros(len(p), dtype=bool)
+    stack = np.zeros((len(p), 2), dtype=np.int64)
 
     def run(tol: float) -> np.ndarray:
-        return _douglas_peucker(p, tol, terrain, min_agl_m, agl, step, top)
+        douglas_peucker(q, float(tol), terrain is not None, agl_k, float(min_agl_m), top,
+                        float(step), *ground, keep, stack)
+        return np.flatnonzero(keep).astype(np.int64)
 
     idx = run(tolerance_m)
     if len(idx) <= max_points:
@@ -606,6 +583,14 @@ def gpx(tracks: Sequence[Track | Path3D], terrain, *, name: str, epoch=None,
         A bad ``epoch``; ``sorties`` not one label array of the track's length per track, or a
         sortie split in two runs.
     """
+    return "".join(p if isinstance(p, str) else codecs.ascii_decode(p)[0]
+                   for p in gpx_pieces(tracks, terrain, name=name, epoch=epoch, sorties=sorties))
+
+
+def gpx_pieces(tracks: Sequence[Track | Path3D], terrain, *, name: str, epoch=None,
+               sorties: Sequence[Any] | None = None):
+    """:func:`gpx`'s text as a sequence of pieces, to be written in order: ``str`` (UTF-8) or
+    ASCII bytes (``uint8`` arrays: the points, as they are written, not decoded)."""
     ep = _epoch(epoch)
     tracks = list(tracks)
     if sorties is not None and len(sorties) != len(tracks):
@@ -616,7 +601,7 @@ def gpx(tracks: Sequence[Track | Path3D], terrain, *, name: str, epoch=None,
     ET.SubElement(meta, "name").text = name
     ET.SubElement(meta, "desc").text = ("ele: altitude in the DEM's vertical datum "
                                         f"({terrain.vertical_datum}), metres")
-    segments: list[str] = []          # the <trkpt> text of each <trkseg>, in order
+    segments: list = []               # the <trkpt> text of each <trkseg>, in order
     for k, tr in enumerate(tracks):
         uav = getattr(tr, "uav", "leader" if k == 0 else f"path-{k}")
         xyz = np.asarray(tr.xyz, dtype=np.float64)
@@ -632,18 +617,23 @@ def gpx(tracks: Sequence[Track | Path3D], terrain, *, name: str, epoch=None,
             seg = ET.SubElement(trk, "trkseg")
             if b > a:       # placeholder, replaced by the points after serialising
                 seg.text = f"\0{len(segments)}\0"
-                segments.append(text[ends[a - 1] if a else 0:ends[b - 1]] + "\n    ")
+                segments.append(text[ends[a - 1] if a else 0:ends[b - 1]])
     ET.indent(root, space="  ")
     pieces = re.split("\0([0-9]+)\0", ET.tostring(root, encoding="unicode"))
     if [int(i) for i in pieces[1::2]] != list(range(len(segments))):
         raise ValueError("a track name holds NUL characters")
-    pieces[1::2] = segments
-    return '<?xml version="1.0" encoding="UTF-8"?>\n' + "".join(pieces) + "\n"
+    yield '<?xml version="1.0" encoding="UTF-8"?>\n'
+    for k in range(len(segments)):
+        yield pieces[2 * k]
+        yield segments[k]
+        yield "\n    "
+    yield pieces[-1] + "\n"
 
 
-def _trkpts(terrain, xyz: np.ndarray, t, ep) -> tuple[str, np.ndarray]:
+def _trkpts(terrain, xyz: np.ndarray, t, ep) -> tuple[np.ndarray | str, np.ndarray]:
     """The ``<trkpt>`` elements of every sample as ElementTree indents them inside a
-    ``<trkseg>`` (each starting with its line break), and the offset just after each one.
+    ``<trkseg>`` (each starting with its line break; ASCII bytes, or a str for the per-point
+    path), and the offset just after each one.
 
     The numbers are written in one pass (:func:`fm2plan.io.tables.text_rows`) with the digits of
     ``f"{round(v, 7):.7f}"`` (``round`` is correctly rounded, so these are ``"%.7f" % v``'s);
@@ -667,8 +657,7 @@ def _trkpts(terrain, xyz: np.ndarray, t, ep) -> tuple[str, np.ndarray]:
     if times is not None:
         parts += [b"\n        <time>", times, b"</time>"]
     parts.append(b"\n      </trkpt>")
-    buf, ends = text_rows(parts, n)
-    return codecs.ascii_decode(buf)[0], ends
+    return text_rows(parts, n)
 
 
 def _trkpts_plain(lat, lon, alt, times) -> tuple[str, np.ndarray]:

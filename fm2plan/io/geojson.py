@@ -9,6 +9,11 @@ rule (exterior ring counter-clockwise in lon/lat).
 Every feature has ``properties.kind`` ∈ {``zone``, ``medial_axis``, ``zigzag``, ``trajectory``};
 trajectories also carry ``properties.uav`` (``leader``, ``follower-1``, ...).
 
+Trajectories hold hundreds of thousands of positions: :func:`dumps` writes each one's text in
+one pass from its rounded array, and a collection made with ``compact=True`` keeps only the
+arrays (:class:`ArrayPositions`, no lists of floats), which :func:`dump` writes to a file piece
+by piece, each trajectory's text dropped once written.
+
 This module imports numpy and the standard library; the lon/lat conversion is
 :meth:`fm2plan.terrain.Terrain.to_lonlat`.
 """
@@ -26,9 +31,9 @@ from typing import Any
 import numpy as np
 
 from .. import metrics
-from ..model import Formation, Path2D, Path3D, Track, Zones
+from ..model import Formation, Path2D, Path3D, Zones
 
-__all__ = ["DEG_DECIMALS", "ALT_DECIMALS", "dumps", "lonlat_positions",
+__all__ = ["DEG_DECIMALS", "ALT_DECIMALS", "ArrayPositions", "dump", "dumps", "lonlat_positions",
            "mission_feature_collection", "ring_signed_area", "trajectory_feature"]
 
 DEG_DECIMALS = 7
@@ -67,14 +72,34 @@ def lonlat_positions(terrain, xy, z=None) -> list[list[float]]:
     return _rounded_lonlat(terrain, p, z).tolist()
 
 
-def _rounded_lonlat(terrain, p: np.ndarray, z) -> np.ndarray:
-    """(n, 2) or (n, 3) rounded lon, lat[, alt] of metric points ``p`` (n >= 1)."""
-    lon, lat = terrain.to_lonlat(p[:, 0], p[:, 1])
+def _rounded_lonlat(terrain, p: np.ndarray, z, lonlat=None) -> np.ndarray:
+    """(n, 2) or (n, 3) rounded lon, lat[, alt] of metric points ``p`` (n >= 1); ``lonlat``:
+    their (lon, lat) when already converted."""
+    lon, lat = terrain.to_lonlat(p[:, 0], p[:, 1]) if lonlat is None else lonlat
     cols = [np.round(np.asarray(lon, float), DEG_DECIMALS),
             np.round(np.asarray(lat, float), DEG_DECIMALS)]
     if z is not None:
         cols.append(np.round(np.asarray(z, dtype=np.float64), ALT_DECIMALS))
     return np.column_stack(cols)
+
+
+def _positions_text(arr: np.ndarray, raw: bool = False) -> str | np.ndarray | None:
+    """``json.dumps(arr.tolist(), separators=(",", ":"))`` of rounded positions (n >= 1),
+    written in one pass (:func:`fm2plan.io.tables.text_rows`; ``raw``: as ASCII bytes, a
+    ``uint8`` array); None if a number needs an exponent (or is not finite)."""
+    from .tables import repr_digits, text_rows
+
+    digits = [repr_digits(arr[:, j], d) for j, d in
+              zip(range(arr.shape[1]), (DEG_DECIMALS, DEG_DECIMALS, ALT_DECIMALS))]
+    if any(d is None for d in digits):
+        return None
+    parts: list = [b"["]
+    for d in digits:
+        parts += [d, b","]
+    parts[-1] = b"],"
+    buf, _ = text_rows(parts, len(arr), head=b"[")
+    buf[-1] = ord("]")
+    return buf if raw else codecs.ascii_decode(buf)[0]
 
 
 class _Positions(list):
@@ -95,11 +120,8 @@ class _Positions(list):
                 gc.enable()
         self._arr = arr
 
-    def _compact_json(self) -> str | None:
-        """The text ``json.dumps(self, separators=(",", ":"))`` gives, or None if the list no
-        longer matches its array (or a number needs an exponent)."""
-        from .tables import repr_digits, text_rows
-
+    def _array(self) -> np.ndarray | None:
+        """The rounded array when the list still holds exactly its numbers, else None."""
         arr = getattr(self, "_arr", None)
         if arr is None or len(self) != len(arr) or len(arr) == 0:
             return None
@@ -109,17 +131,31 @@ class _Positions(list):
         now = np.fromiter(chain.from_iterable(self), np.float64, arr.size)
         if not np.array_equal(now.view(np.int64), arr.reshape(-1).view(np.int64)):
             return None
-        digits = [repr_digits(arr[:, j], d) for j, d in
-                  zip(range(arr.shape[1]), (DEG_DECIMALS, DEG_DECIMALS, ALT_DECIMALS))]
-        if any(d is None for d in digits):
-            return None
-        parts: list = [b"["]
-        for d in digits:
-            parts += [d, b","]
-        parts[-1] = b"],"
-        buf, _ = text_rows(parts, len(arr), head=b"[")
-        buf[-1] = ord("]")
-        return codecs.ascii_decode(buf)[0]
+        return arr
+
+    def _compact_json(self) -> str | None:
+        """The text ``json.dumps(self, separators=(",", ":"))`` gives, or None if the list no
+        longer matches its array (or a number needs an exponent)."""
+        arr = self._array()
+        return None if arr is None else _positions_text(arr)
+
+
+class ArrayPositions:
+    """A trajectory's rounded positions kept as an (n, 2 or 3) array, not as lists (what
+    :func:`mission_feature_collection` makes with ``compact=True``): :func:`dumps` and
+    :func:`dump` write them as the list would be written; nothing else reads them.
+    ``tolist()`` gives the list."""
+
+    __slots__ = ("arr",)
+
+    def __init__(self, arr: np.ndarray):
+        self.arr = arr
+
+    def __len__(self) -> int:
+        return len(self.arr)
+
+    def tolist(self) -> list:
+        return self.arr.tolist()
 
 
 def ring_signed_area(ring) -> float:
@@ -153,7 +189,14 @@ def trajectory_feature(terrain, uav: str, xyz, *, t=None, agl=None, extra=None) 
     extra : dict, optional
         More properties.
     """
-    xyz = np.asarray(xyz, dtype=np.float64)
+    return _trajectory(terrain, uav, np.asarray(xyz, dtype=np.float64), t=t, agl=agl,
+                       extra=extra)
+
+
+def _trajectory(terrain, uav: str, xyz: np.ndarray, *, t=None, agl=None, extra=None,
+                lonlat=None, compact: bool = False) -> dict:
+    """:func:`trajectory_feature`; ``lonlat``: the points' (lon, lat) when already converted,
+    ``compact``: the positions as :class:`ArrayPositions`."""
     props: dict[str, Any] = {"kind": "trajectory", "uav": uav,
                              "altitude_datum": terrain.vertical_datum, "points": int(len(xyz))}
     if t is not None and len(t):
@@ -162,21 +205,18 @@ def trajectory_feature(terrain, uav: str, xyz, *, t=None, agl=None, extra=None) 
         props["min_agl_m"] = _num(round(float(np.min(agl)), 2))
         props["max_agl_m"] = _num(round(float(np.max(agl)), 2))
     props.update({k: _num(v) for k, v in (extra or {}).items()})
-    return {"type": "Feature",
-            "geometry": {"type": "LineString",
-                         "coordinates": (_Positions(_rounded_lonlat(terrain, xyz, xyz[:, 2]))
-                                         if len(xyz) else [])},
+    coords: Any = []
+    if len(xyz):
+        arr = _rounded_lonlat(terrain, xyz, xyz[:, 2], lonlat)
+        coords = ArrayPositions(arr) if compact else _Positions(arr)
+    return {"type": "Feature", "geometry": {"type": "LineString", "coordinates": coords},
             "properties": props}
-
-
-def _track_feature(terrain, tr: Track) -> dict:
-    return trajectory_feature(terrain, tr.uav, tr.xyz, t=tr.t, agl=tr.agl)
 
 
 def mission_feature_collection(terrain, *, zones: Zones | None = None,
                                zigzag: Path2D | None = None, formation: Formation | None = None,
                                leader: Path3D | None = None, name: str = "",
-                               airspace=None) -> dict:
+                               airspace=None, compact: bool = False) -> dict:
     """The mission as a GeoJSON FeatureCollection (RFC 7946).
 
     Parameters
@@ -200,6 +240,9 @@ def mission_feature_collection(terrain, *, zones: Zones | None = None,
     airspace : Airspace, optional
         Its no-fly polygons as ``kind: no_fly`` Polygon features and its obstacles as
         ``kind: obstacle`` Point / LineString features (``height_m``, ``radius_m``, ``name``).
+    compact : bool, default False
+        Keep each trajectory's positions as an :class:`ArrayPositions` (an array, not a million
+        small lists) that only :func:`dumps` / :func:`dump` write: for writing the file.
 
     Returns
     -------
@@ -247,15 +290,20 @@ def mission_feature_collection(terrain, *, zones: Zones | None = None,
                                         "radius_m": _num(ob.radius_m)}})
     tracks = list(formation.tracks) if formation is not None else []
     if leader is not None and not any(tr.uav == "leader" for tr in tracks):
-        features.append(trajectory_feature(terrain, "leader", leader.xyz, agl=leader.agl))
+        features.append(_trajectory(terrain, "leader", np.asarray(leader.xyz, np.float64),
+                                    agl=leader.agl, compact=compact))
     for tr in tracks:
+        xyz = np.asarray(tr.xyz, dtype=np.float64)
         if tr.sortie is None:
-            features.append(_track_feature(terrain, tr))
+            features.append(_trajectory(terrain, tr.uav, xyz, t=tr.t, agl=tr.agl,
+                                        compact=compact))
             continue
+        lon, lat = terrain.to_lonlat(xyz[:, 0], xyz[:, 1])    # once for all its sorties
         for k in np.unique(tr.sortie):      # one trajectory per UAV and sortie
             r = np.flatnonzero(tr.sortie == k)
-            features.append(trajectory_feature(terrain, tr.uav, tr.xyz[r], t=tr.t[r],
-                                               agl=tr.agl[r], extra={"sortie": int(k)}))
+            features.append(_trajectory(terrain, tr.uav, xyz[r], t=tr.t[r], agl=tr.agl[r],
+                                        extra={"sortie": int(k)}, lonlat=(lon[r], lat[r]),
+                                        compact=compact))
     props = {"name": name, "altitude_datum": terrain.vertical_datum,
              "planning_crs": terrain.grid.crs, "generator": "fm2plan"}
     if formation is not None:
@@ -269,37 +317,75 @@ def dumps(fc: dict, *, indent: int | None = None) -> str:
     Keys keep their insertion order, non-ASCII is kept as UTF-8, and NaN/inf are refused
     (``ValueError``) because RFC 8259 JSON has no such values.
     """
+    return "".join(_chunks(fc, indent))
+
+
+def dump(fc: dict, f) -> None:
+    """Write :func:`dumps` ``(fc)`` (compact) to the binary file ``f`` (UTF-8) piece by piece:
+    each trajectory's positions are written as soon as they are made (as bytes), and dropped."""
+    for piece in _chunks(fc, None, raw=True):
+        f.write(piece.encode("utf-8") if isinstance(piece, str) else memoryview(piece))
+
+
+def _chunks(fc: dict, indent: int | None, raw: bool = False):
+    """The pieces of :func:`dumps`' text, in order (``raw``: the positions as ASCII bytes)."""
     sep = (",", ":") if indent is None else (",", ": ")
-    texts: list[str] = []
-    tag = f"\0fm2plan-positions-{id(texts)}-"
-    doc = _swap_positions(fc, texts, tag) if indent is None else fc
+    found: list = []
+    tag = f"\0fm2plan-positions-{id(found)}-"
+    doc = _swap_positions(fc, found, tag) if indent is None else _listed(fc)
     out = json.dumps(doc, indent=indent, separators=sep, ensure_ascii=False,
                      allow_nan=False) + "\n"
-    if not texts:
-        return out
+    if not found:
+        yield out
+        return
     # the placeholders are JSON strings: '"\u0000fm2plan-positions-<id>-<k>\u0000"'
     mark = json.dumps(tag)[:-1]
     pieces = re.split(re.escape(mark) + r"(\d+)\\u0000\"", out)
-    if len(pieces) != 2 * len(texts) + 1 or \
-            [int(k) for k in pieces[1::2]] != list(range(len(texts))):
-        return json.dumps(fc, indent=indent, separators=sep, ensure_ascii=False,
-                          allow_nan=False) + "\n"
-    pieces[1::2] = texts
-    return "".join(pieces)
+    if len(pieces) != 2 * len(found) + 1 or \
+            [int(k) for k in pieces[1::2]] != list(range(len(found))):
+        yield json.dumps(_listed(fc), indent=indent, separators=sep, ensure_ascii=False,
+                         allow_nan=False) + "\n"
+        return
+    del out
+    yield pieces[0]
+    for k, arr in enumerate(found):
+        found[k] = None
+        yield _positions_text(arr, raw)
+        yield pieces[2 * k + 2]
 
 
-def _swap_positions(o: Any, texts: list[str], tag: str) -> Any:
+def _swap_positions(o: Any, found: list, tag: str) -> Any:
     """A copy of the dicts (and lists of dicts) of ``o`` where each trajectory's positions
-    (:class:`_Positions`) whose compact text is known is a placeholder string ``tag + k``, the
-    text being ``texts[k]``; everything else is shared, not copied."""
+    (:class:`_Positions`, :class:`ArrayPositions`) that can be written in one pass is a
+    placeholder string ``tag + k``, its array being ``found[k]``; everything else is shared,
+    not copied."""
     if isinstance(o, dict):
-        return {k: _swap_positions(v, texts, tag) for k, v in o.items()}
-    if isinstance(o, _Positions):
-        text = o._compact_json()
-        if text is None:
-            return o
-        texts.append(text)
-        return f"{tag}{len(texts) - 1}\0"
+        return {k: _swap_positions(v, found, tag) for k, v in o.items()}
+    if isinstance(o, (_Positions, ArrayPositions)):
+        arr = o.arr if isinstance(o, ArrayPositions) else o._array()
+        if arr is None or len(arr) == 0 or not _writable(arr):
+            return o.tolist() if isinstance(o, ArrayPositions) else o
+        found.append(arr)
+        return f"{tag}{len(found) - 1}\0"
     if isinstance(o, list) and o and isinstance(o[0], dict):
-        return [_swap_positions(v, texts, tag) for v in o]
+        return [_swap_positions(v, found, tag) for v in o]
+    return o
+
+
+def _writable(arr: np.ndarray) -> bool:
+    """Whether :func:`_positions_text` can write these positions (no exponent, all finite)."""
+    from .tables import repr_digits
+
+    return all(repr_digits(arr[:, j], d) is not None for j, d in
+               zip(range(arr.shape[1]), (DEG_DECIMALS, DEG_DECIMALS, ALT_DECIMALS)))
+
+
+def _listed(o: Any) -> Any:
+    """``o`` with every :class:`ArrayPositions` as its list (for ``json``)."""
+    if isinstance(o, dict):
+        return {k: _listed(v) for k, v in o.items()}
+    if isinstance(o, ArrayPositions):
+        return o.tolist()
+    if isinstance(o, list) and o and isinstance(o[0], dict):
+        return [_listed(v) for v in o]
     return o

@@ -3,6 +3,12 @@
 Every file is first rendered into a staging folder inside the output folder; only when all of them
 exist are they renamed into place (``os.replace``, atomic per file), so an error in any stage or
 writer leaves no half-written output and nothing of the user's is touched without ``overwrite``.
+
+The files are written one at a time, each dropped once written (the trajectories' text goes to
+disk as it is made). The figures are drawn in another process (:mod:`fm2plan.io.figures`) while
+this one writes the rest; the viewer page is made from the values the other files are written
+from (the numbers a reader parses back from them), not by reading the folder back; each track is
+converted to lon/lat once for the CSV, GPX and GeoJSON writers.
 """
 
 from __future__ import annotations
@@ -88,8 +94,21 @@ def check_outputs(out_dir: Path, names: list[str], *, overwrite: bool) -> None:
                               str(out_dir))
 
 
-def write_outputs(mission: Mission, result, out_dir: Path, *, overwrite: bool) -> list[Path]:
+def write_outputs(mission: Mission, result, out_dir: Path, *, overwrite: bool,
+                  figures=None) -> list[Path]:
     """Render every output of ``result`` and move them into ``out_dir`` together.
+
+    Parameters
+    ----------
+    mission : Mission
+    result : pipeline.Result
+    out_dir : Path
+    overwrite : bool
+    figures : fm2plan.io.figures.FigureWorker, optional
+        A warm drawing process (:func:`fm2plan.io.figures.start`, started before planning)
+        that draws the PNGs while this process writes the rest; without it they are drawn in
+        a process forked now (or here, without fork). The caller closes it (it is closed here
+        too when writing fails: nothing may draw into the staging folder once it is removed).
 
     Returns
     -------
@@ -100,8 +119,11 @@ def write_outputs(mission: Mission, result, out_dir: Path, *, overwrite: bool) -
     names = planned_files(mission, len(result.formation.sorties))
     check_outputs(out_dir, names, overwrite=overwrite)
     stage = Path(tempfile.mkdtemp(prefix=".fm2plan-", dir=out_dir))
+    drawing: list = [figures] if figures is not None else []
     try:
-        _render(mission, result, stage)
+        _render(mission, result, stage, figures, drawing)
+        for d in drawing:
+            d.wait()
         missing = [n for n in names if not (stage / n).exists()]
         if missing:
             raise OutputError(f"internal: {missing[0]} was not rendered", str(out_dir))
@@ -112,7 +134,14 @@ def write_outputs(mission: Mission, result, out_dir: Path, *, overwrite: bool) -
         for old in stale_sortie_plans(mission, out_dir, names):   # only with --overwrite
             old.unlink()
         return written
+    except BaseException:
+        for d in drawing:            # no drawing may go on into the stage once it is removed
+            d.close()
+        raise
     finally:
+        for d in drawing:
+            if d is not figures:
+                d.close()
         shutil.rmtree(stage, ignore_errors=True)
 
 
@@ -123,8 +152,9 @@ def sortie_plan_names(uav: str, n_sorties: int) -> list[str]:
     return [f"{uav}-sortie{k}" for k in range(1, n_sorties + 1)]
 
 
-def _flight_plans(mission: Mission, form, terrain) -> tuple[dict[str, str], dict[str, int]]:
-    """QGC ``.plan`` and ``.waypoints`` texts of every UAV (and sortie), and the waypoint counts.
+def _flight_plans(mission: Mission, form, terrain, put) -> dict[str, int]:
+    """Write the QGC ``.plan`` and ``.waypoints`` files of every UAV (and sortie) the formats
+    ask for with ``put(name, text)``; returns the waypoint counts.
 
     With sorties each plan flies the sortie's airborne part (transit, survey, return), thinned:
     ``NAV_TAKEOFF`` to the top of the UAV's climb (its first transit sample), the waypoints, then
@@ -134,11 +164,12 @@ def _flight_plans(mission: Mission, form, terrain) -> tuple[dict[str, str], dict
     from ..model import LOW_PHASES
     from . import flightplans, geojson
 
+    fm = mission.output.formats
     env = mission.envelope
     vtype = flightplans.MAV_TYPE_FIXED_WING if env.fixed_wing else flightplans.MAV_TYPE_QUADROTOR
     rtl = mission.landing is not None and mission.landing.mode == "rtl"
     n = max(1, len(form.sorties))
-    out, counts = {}, {}
+    counts = {}
     for tr in form.tracks:
         stems = sortie_plan_names(tr.uav, n)
         for k, stem in enumerate(stems, start=1):
@@ -160,123 +191,178 @@ def _flight_plans(mission: Mission, form, terrain) -> tuple[dict[str, str], dict
                 ceiling_agl_m=mission.airspace.ceiling_agl_m)
             idx = rows[np.asarray(th.indices, int)]
             counts[stem] = int(len(idx))
-            plan = flightplans.qgc_plan(tr, terrain, indices=idx, name=mission.name,
-                                        cruise_speed_mps=env.cruise_speed_mps, vehicle_type=vtype,
-                                        **extra)
-            out[f"{stem}.plan"] = geojson.dumps(plan, indent=2)
-            wpl = {k2: v for k2, v in extra.items() if k2 != "sortie"}
-            out[f"{stem}.waypoints"] = flightplans.qgc_wpl(tr, terrain, indices=idx,
-                                                          vehicle_type=vtype, **wpl)
-    return out, counts
+            if "plan" in fm:
+                plan = flightplans.qgc_plan(tr, terrain, indices=idx, name=mission.name,
+                                            cruise_speed_mps=env.cruise_speed_mps,
+                                            vehicle_type=vtype, **extra)
+                put(f"{stem}.plan", geojson.dumps(plan, indent=2))
+            if "waypoints" in fm:
+                wpl = {k2: v for k2, v in extra.items() if k2 != "sortie"}
+                put(f"{stem}.waypoints", flightplans.qgc_wpl(tr, terrain, indices=idx,
+                                                             vehicle_type=vtype, **wpl))
+    return counts
 
 
-def _plots(mission: Mission, result, stage: Path, curve: dict | None, bounds) -> None:
-    """The PNG figures of a run (:data:`PLOTS`) into ``stage``; ``curve`` is the report's
-    ``pos_curve`` section, ``bounds`` the sortie boundaries."""
-    from . import plots
+class _LonLatOnce:
+    """The run's terrain, converting the same points to lon/lat once: the CSV, GPX and GeoJSON
+    writers convert each track in turn, as views of its ``xyz`` columns. A conversion is kept
+    for views of an array (found again by the array, its offset, shape and strides; the array
+    is held, so its memory is not reused); other points are converted each time. Everything
+    else is the terrain's."""
 
-    terrain = result.inputs.terrain
-    form = result.formation
-    curve = curve or {"t_s": [], "pos": [], "t50_s": None, "t90_s": None}
-    title = mission.name
-    plots.plot_mission(stage / "mission.png", terrain, result.prob, result.zones,
-                       result.zigzag, form, leader=result.leader, title=title)
-    plots.plot_3d(stage / "terrain_3d.png", terrain, form, leader=result.leader, title=title)
-    plots.plot_profile(stage / "profile.png", terrain, result.leader,
-                       min_agl_m=mission.flight.min_agl_m, title=title)
-    plots.plot_distances(stage / "distances.png", form,
-                         min_separation_m=mission.formation.min_separation_m, title=title)
-    plots.plot_speeds(stage / "speeds.png", form, envelope=mission.envelope, title=title)
-    poa = float(result.prob[result.zones.labels > 0].sum())
-    plots.plot_pos_curve(stage / "pos_curve.png", curve["t_s"], curve["pos"],
-                         t50_s=curve["t50_s"], t90_s=curve["t90_s"], poa=poa, title=title,
-                         sortie_bounds=bounds)
+    def __init__(self, terrain):
+        self._terrain = terrain
+        self._done: dict = {}
 
+    def __getattr__(self, name):
+        return getattr(self._terrain, name)
 
-def _in_parallel(fn, *args):
-    """Run ``fn(*args)`` in a forked process (drawing is GIL-bound Python: a thread would not
-    use the other core) while this one renders the rest; returns the join, which re-raises the
-    child's error in one line. Where fork is not available, runs it here."""
-    import multiprocessing as mp
+    @staticmethod
+    def _key(a):
+        if not isinstance(a, np.ndarray) or a.base is None or a.dtype != np.float64:
+            return None
+        return (id(a.base), a.__array_interface__["data"][0], a.shape, a.strides)
 
-    if "fork" not in mp.get_all_start_methods():
-        fn(*args)
-        return lambda: None
-    ctx = mp.get_context("fork")
-    recv, send = ctx.Pipe(duplex=False)
+    def forget(self) -> None:
+        """Drop the conversions kept (and the arrays held)."""
+        self._done.clear()
 
-    def child():
-        try:
-            fn(*args)
-            send.send(None)
-        except BaseException as e:          # noqa: BLE001 - reported to the parent
-            send.send(f"{type(e).__name__}: {e}")
-
-    proc = ctx.Process(target=child, daemon=True)
-    proc.start()
-
-    def join():
-        err = recv.recv() if recv.poll(None) else "no answer"
-        proc.join()
-        if err is not None or proc.exitcode != 0:
-            raise OutputError(f"drawing the figures failed: {err or proc.exitcode}", "png")
-
-    return join
+    def to_lonlat(self, x, y) -> tuple[np.ndarray, np.ndarray]:
+        kx, ky = self._key(x), self._key(y)
+        if kx is None or ky is None:
+            return self._terrain.to_lonlat(x, y)
+        hit = self._done.get((kx, ky))
+        if hit is None:
+            lon, lat = self._terrain.to_lonlat(x, y)
+            hit = self._done[(kx, ky)] = (lon, lat, x.base, y.base)
+        return hit[0].copy(), hit[1].copy()
 
 
-def _render(mission: Mission, result, stage: Path) -> None:
+def _render(mission: Mission, result, stage: Path, figures, drawing: list) -> None:
+    """Every output into ``stage``, one file at a time.
+
+    The figures are drawn by ``figures`` (a warm worker) or by a process forked here, added to
+    ``drawing`` (the caller waits for them, and closes them on an error). A worker gets its data
+    first and the POS curve when it is computed: it draws the other figures meanwhile.
+    """
+    from . import figures as F
     from . import flightplans, geojson, report, tables
+
+    fm = mission.output.formats
+    html = "html" in fm
+    terrain = _LonLatOnce(result.inputs.terrain)
+    form = result.formation
+    prob = result.prob
+    bounds = [t for s in form.sorties for t in (s.t_start_s, s.t_end_s)] or None
+    later = "png" in fm and figures is not None
+    if later:
+        figures.submit(F.figure_data(mission, result, None, bounds), stage, curve_later=True)
+    curve = report.pos_curve_summary(result.zones, prob, mission.lane_m, form,
+                                     sortie_bounds=bounds)
+    if later:
+        figures.send_curve(curve)
+    elif "png" in fm:                        # forked now, with everything
+        d = F.fork_draw(F.figure_data(mission, result, curve, bounds), stage)
+        if d is not None:
+            drawing.append(d)
+
+    def put(name: str, *pieces) -> None:
+        """Write a file of pieces: str (UTF-8) or ASCII bytes (uint8 arrays)."""
+        with open(stage / name, "wb") as f:
+            for p in pieces:
+                f.write(p.encode("utf-8") if isinstance(p, str) else memoryview(p))
+
+    counts = _flight_plans(mission, form, terrain, put) if {"plan", "waypoints"} & set(fm) \
+        else {}
+    # the viewer page is made of what the folder's files hold (as `fm2plan view` reads them):
+    # from the values written here, not read back
+    features = None
+    if "geojson" in fm or html:
+        fc = geojson.mission_feature_collection(terrain, zones=result.zones, zigzag=result.zigzag,
+                                                formation=form, leader=result.leader,
+                                                name=mission.name,
+                                                airspace=result.inputs.airspace, compact=True)
+        if "geojson" in fm:
+            with open(stage / "mission.geojson", "wb") as f:
+                geojson.dump(fc, f)
+        # the viewer reads the trajectories' properties only (the CSVs are its tracks)
+        features = [{"type": f["type"], "properties": f["properties"]}
+                    if f["properties"].get("kind") == "trajectory" else f
+                    for f in fc["features"]]
+        del fc
+    def track_files():
+        for tr in form.tracks:
+            if "csv" in fm:
+                put(f"{tr.uav}.csv", tables.csv_bytes(tr, terrain))
+            if "gpx" in fm:
+                labels = None
+                if tr.sortie is not None:
+                    labels = [np.where(tr.phase == GROUND, 0, tr.sortie)]
+                put(f"{tr.uav}.gpx", *flightplans.gpx_pieces([tr], terrain,
+                                                             name=f"{mission.name} {tr.uav}",
+                                                             sorties=labels))
+        terrain.forget()
+
+    # the CSVs and GPX files (their text written by a numba kernel that releases the GIL) in a
+    # thread, while this one makes the report and the page
+    tracks = _Background(track_files)
+    try:
+        _report_and_page(mission, result, stage, put, counts, curve, features)
+    finally:
+        tracks.join()           # also on an error: nothing writes once the stage is removed
+    tracks.result()
+
+
+class _Background:
+    """``fn()`` in a thread; :meth:`result` raises its error."""
+
+    def __init__(self, fn):
+        import threading
+
+        self._error = None
+
+        def run():
+            try:
+                fn()
+            except BaseException as e:   # noqa: BLE001 - raised again by result()
+                self._error = e
+
+        self._thread = threading.Thread(target=run, name="fm2plan-outputs", daemon=True)
+        self._thread.start()
+
+    def join(self) -> None:
+        self._thread.join()
+
+    def result(self) -> None:
+        self.join()
+        if self._error is not None:
+            raise self._error
+
+
+def _report_and_page(mission: Mission, result, stage: Path, put, counts: dict, curve,
+                     features) -> None:
+    """``report.json`` and, with the html format, ``viewer.npz`` and ``mission.html``."""
+    from . import geojson, report, tables
 
     fm = mission.output.formats
     terrain = result.inputs.terrain
     form = result.formation
-    tracks = list(form.tracks)
-    # the POS curve (for the report and a figure) before the fork, then the figures beside the
-    # other files
-    bounds = [t for s in form.sorties for t in (s.t_start_s, s.t_end_s)] or None
-    curve = report.pos_curve_summary(result.zones, result.prob, mission.lane_m, form,
-                                     sortie_bounds=bounds)
-    plotting = _in_parallel(_plots, mission, result, stage, curve, bounds) \
-        if "png" in fm else None
-    plans, counts = _flight_plans(mission, form, terrain) if {"plan", "waypoints"} & set(fm) \
-        else ({}, {})
-
-    def put(name: str, text: str) -> None:
-        (stage / name).write_text(text, encoding="utf-8")
-
-    # the viewer page reads the folder's files (as `fm2plan view` does): with html, the GeoJSON
-    # and CSVs are rendered into the stage even when not asked for, and discarded with it
-    if "geojson" in fm or "html" in fm:
-        fc = geojson.mission_feature_collection(terrain, zones=result.zones, zigzag=result.zigzag,
-                                                formation=form, leader=result.leader,
-                                                name=mission.name,
-                                                airspace=result.inputs.airspace)
-        put("mission.geojson", geojson.dumps(fc))
-    for tr in tracks:
-        if "csv" in fm or "html" in fm:
-            put(f"{tr.uav}.csv", tables.track_csv(tr, terrain))
-        if "gpx" in fm:
-            labels = None
-            if tr.sortie is not None:
-                labels = [np.where(tr.phase == GROUND, 0, tr.sortie)]
-            put(f"{tr.uav}.gpx", flightplans.gpx([tr], terrain, name=f"{mission.name} {tr.uav}",
-                                                 sorties=labels))
-    for name, text in plans.items():
-        if name.endswith(".plan") and "plan" in fm or name.endswith(".waypoints") and \
-                "waypoints" in fm:
-            put(name, text)
+    prob = result.prob
     rep = report.mission_report(
         crs=terrain.grid.crs, grid=terrain.grid, nz=result.leader.nz, formation=form,
-        leader=result.leader, zigzag=result.zigzag, zones=result.zones, prob=result.prob,
+        leader=result.leader, zigzag=result.zigzag, zones=result.zones, prob=prob,
         swath_m=mission.lane_m, timings_s=result.timings_s, min_agl_m=mission.flight.min_agl_m,
         min_separation_m=mission.formation.min_separation_m, terrain=terrain,
-        waypoints=counts, name=mission.name,
-        envelope=mission.envelope, pos_curve=curve, endurance_s=mission.flight.endurance_s)
-    put("report.json", geojson.dumps(rep, indent=2))
+        waypoints=counts, name=mission.name, envelope=mission.envelope,
+        pos_curve=curve, endurance_s=mission.flight.endurance_s)
+    rep_text = geojson.dumps(rep, indent=2)
+    put("report.json", rep_text)
     if "html" in fm:
         from . import viewer
 
-        viewer.save_surface(stage / viewer.SURFACE_FILE, viewer.surface_grid(terrain, result.prob))
-        put(viewer.HTML_FILE, viewer.mission_html(viewer.read_run(stage)))
-    if plotting is not None:
-        plotting()
+        surface = viewer.surface_grid(terrain, prob)
+        viewer.save_surface(stage / viewer.SURFACE_FILE, surface)
+        tabled = {tr.uav: tables.csv_values(tr) for tr in form.tracks}
+        run = viewer.run_folder(stage, rep_text, tabled, features, surface)
+        del tabled, features
+        put(viewer.HTML_FILE, viewer.mission_html(run))

@@ -40,8 +40,22 @@ def _figure(size=(8.0, 6.0)):
 
 
 def _save(fig, path, overwrite: bool) -> None:
+    """Lay the figure out once (constrained layout), then write it with one draw, as zlib
+    level 1 (the pixels of the default level 6 in about half the time, files ~10 % larger).
+
+    ``savefig`` of a figure with a layout engine draws it twice, once to lay it out and once to
+    write it, each draw running the layout again; the layout is run here instead and the engine
+    removed, so the figure is drawn once where the layout put it."""
+    import matplotlib as mpl
+
+    engine = fig.get_layout_engine()
+    if engine is not None:
+        engine.execute(fig)
+        with mpl.rc_context({"figure.autolayout": False, "figure.constrained_layout.use": False}):
+            fig.set_layout_engine(None)
     with atomic_path(path, overwrite=overwrite) as tmp:
-        fig.savefig(tmp, format="png", dpi=DPI, metadata={"Software": None})
+        fig.savefig(tmp, format="png", dpi=DPI, metadata={"Software": None},
+                    pil_kwargs={"compress_level": 1})
 
 
 def _km(v):

@@ -23,7 +23,9 @@ The text is exactly that of formatting each value with its column's format (``"%
 ``"%d"``, ``"%s"``), written without a per-row Python loop: :func:`fixed_digits` rounds each
 column to the integers of its last decimal as Python does, and :func:`text_rows` writes them in
 one pass of a small numba kernel (:mod:`fm2plan._kernels.text`) into one buffer. The GeoJSON and
-GPX writers use the same two functions.
+GPX writers use the same two functions. :func:`csv_bytes` gives that buffer undecoded (to be
+written as it is) and :func:`csv_values` the numbers a reader parses back from the text,
+without writing it (what the viewer page is made of).
 
 This module imports numpy and the standard library (numba on the first table written).
 """
@@ -38,8 +40,8 @@ import numpy as np
 
 from ..model import PHASES, Track
 
-__all__ = ["TRACK_COLUMNS", "SORTIE_COLUMNS", "Digits", "fixed_digits", "repr_digits",
-           "text_rows", "track_csv"]
+__all__ = ["TRACK_COLUMNS", "SORTIE_COLUMNS", "Digits", "csv_bytes", "csv_values", "fixed_digits",
+           "repr_digits", "text_rows", "track_csv"]
 
 TRACK_COLUMNS = ("t_s", "x_m", "y_m", "lon", "lat", "alt_m", "agl_m", "rel_speed", "speed_mps",
                  "vz_mps")
@@ -65,6 +67,13 @@ def track_csv(track: Track, terrain) -> str:
     -------
     str
     """
+    text = csv_bytes(track, terrain)
+    return text if isinstance(text, str) else codecs.ascii_decode(text)[0]
+
+
+def csv_bytes(track: Track, terrain) -> np.ndarray | str:
+    """:func:`track_csv`'s text as ASCII bytes (an ``(m,)`` uint8 array), not decoded; a str
+    when a value is not finite (written one at a time)."""
     xyz = np.asarray(track.xyz, dtype=np.float64)
     lon, lat = terrain.to_lonlat(xyz[:, 0], xyz[:, 1]) if len(xyz) else (np.zeros(0), np.zeros(0))
     cols = (track.t, xyz[:, 0], xyz[:, 1], lon, lat, xyz[:, 2], track.agl, track.rel_speed,
@@ -93,8 +102,43 @@ def track_csv(track: Track, terrain) -> str:
     else:
         header += SORTIE_COLUMNS
         parts += [Digits(np.abs(sortie), sortie < 0, 0), b",", _PHASE_BYTES[phase], b"\n"]
-    buf, _ = text_rows(parts, n, head=(",".join(header) + "\n").encode())
-    return codecs.ascii_decode(buf)[0]
+    return text_rows(parts, n, head=(",".join(header) + "\n").encode())[0]
+
+
+def csv_values(track: Track) -> tuple[dict, np.ndarray | None]:
+    """The numbers of :func:`track_csv` but ``lon``/``lat`` as a reader parses them back from
+    the text (``float("%.3f" % v)``, what ``fm2plan view`` reads of the file), with ``sortie``
+    when there are sorties, and the ``phase`` column (or None); the text is not written.
+
+    From a column's integer digits ``q`` (:func:`fixed_digits`), ``± q / 10**d`` is the float
+    nearest the decimal the text holds (``q`` and ``10**d`` are exact and IEEE division is
+    correctly rounded): the very value ``float()`` parses.
+    """
+    xyz = np.asarray(track.xyz, dtype=np.float64)
+    source = dict(zip(TRACK_COLUMNS, (track.t, xyz[:, 0], xyz[:, 1], None, None, xyz[:, 2],
+                                      track.agl, track.rel_speed, track.speed_mps,
+                                      track.vz_mps)))
+    out = {}
+    for name, f, d in zip(TRACK_COLUMNS, _FORMATS, _DECIMALS):
+        if source[name] is not None:
+            out[name] = _parsed(np.asarray(source[name], dtype=np.float64), f, d)
+    phase = None
+    if track.phase is not None:
+        out["sortie"] = np.asarray(track.sortie, dtype=np.int64).astype(np.float64)
+        phase = np.array(PHASES)[np.asarray(track.phase, dtype=np.int64)]
+    return out, phase
+
+
+def _parsed(c: np.ndarray, fmt: str, decimals: int) -> np.ndarray:
+    """``float(fmt % v)`` for each value: from its digits (:func:`fixed_digits`), else one
+    value at a time."""
+    d = fixed_digits(c, decimals)
+    if d is None:
+        return np.array([float(fmt % v) for v in c.tolist()], dtype=np.float64)
+    v = d.q.astype(np.float64)
+    v /= 10.0 ** d.decimals
+    np.negative(v, out=v, where=d.neg)
+    return v
 
 
 def _plain_csv(track: Track, cols: list[np.ndarray], n: int) -> str:

@@ -29,13 +29,16 @@ the mission's length: tracks are thinned (:func:`thin_track`), series drawn as p
 and maxima, the slider has at most :data:`ANIM_STEPS` positions and the surface at most
 :data:`MAX_SURFACE` nodes a side. Same folder, same page bytes.
 
+``run`` makes the page from what it writes (:func:`run_folder`: the report's text, the numbers
+the CSVs hold as a reader parses them, the features), the same :class:`RunFolder` as
+:func:`read_run` of the folder, without reading it back.
+
 plotly is imported inside :func:`mission_html` only (for its plotly.js bundle).
 """
 
 from __future__ import annotations
 
 import base64
-import heapq
 import io
 import json
 import logging
@@ -51,8 +54,8 @@ from ..errors import InputError, OutputError
 from .plots import _COLORS, _minmax
 
 __all__ = ["ANIM_STEPS", "HTML_FILE", "MAX_SURFACE", "SURFACE_FILE", "RunFolder", "Surface",
-           "TrackTable", "load_surface", "mission_html", "page_data", "read_run", "save_surface",
-           "surface_grid", "thin_track"]
+           "TrackTable", "load_surface", "mission_html", "page_data", "read_run", "run_folder",
+           "save_surface", "surface_grid", "thin_track"]
 
 log = logging.getLogger(__name__)
 
@@ -264,7 +267,7 @@ def read_run(out_dir) -> RunFolder:
         except (OSError, UnicodeDecodeError) as e:
             raise InputError(f"cannot read {p.name}: {e}", str(p)) from None
         tracks.append(_track_table(uav, text, str(p)))
-    features: list[dict] = []
+    features: list[dict] | None = None
     gj = out / "mission.geojson"
     if gj.is_file():
         try:
@@ -272,7 +275,17 @@ def read_run(out_dir) -> RunFolder:
             features = [f for f in fc.get("features", []) if isinstance(f, dict)]
         except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError) as e:
             raise InputError(f"cannot read mission.geojson: {e}", str(gj)) from None
-    else:
+    sp = out / SURFACE_FILE
+    surface = load_surface(sp) if sp.is_file() else None
+    return _folder(out, report, tracks, features, surface)
+
+
+def _folder(out: Path, report: dict, tracks: list[TrackTable], features: list[dict] | None,
+            surface: Surface | None) -> RunFolder:
+    """A :class:`RunFolder` from what :func:`read_run` read (``features`` None: no
+    mission.geojson), or from what ``run`` wrote, in memory (:func:`run_folder`)."""
+    if features is None:
+        features = []
         log.warning("no mission.geojson in %s: the page has no zones, axes or zigzag", out)
     teams = {}
     for f in features:
@@ -283,19 +296,69 @@ def read_run(out_dir) -> RunFolder:
         if isinstance(u, dict) and u.get("team") is not None:
             teams.setdefault(u.get("uav"), str(u["team"]))
     tracks = [replace(t, team=teams.get(t.uav)) for t in tracks]
-    surface = None
-    sp = out / SURFACE_FILE
-    if sp.is_file():
-        surface = load_surface(sp)
+    if surface is not None:
         if surface.crs != report["crs"]:
             raise InputError(f"{SURFACE_FILE} is in {surface.crs}, the report in {report['crs']}",
-                             str(sp))
+                             str(out / SURFACE_FILE))
     else:
         log.warning("no %s in %s: the page has no surface and no probability map",
                     SURFACE_FILE, out)
     features = _metric_features(features, report["crs"])
     return RunFolder(name=str(report.get("name") or out.name), crs=report["crs"],
                      report=report, tracks=tracks, features=features, surface=surface)
+
+
+def run_folder(out_dir, report_text: str, tables: dict, features: list[dict] | None,
+               surface: Surface | None) -> RunFolder:
+    """What :func:`read_run` reads of an output folder, from what ``run`` is writing into it
+    (the folder's files need not be read back).
+
+    Parameters
+    ----------
+    out_dir : path-like
+        The folder (names the run when the report does not).
+    report_text : str
+        ``report.json``'s text.
+    tables : dict of str to (dict of str to ndarray, ndarray or None)
+        Per UAV, the numeric columns of its CSV as read back and its ``phase`` column
+        (:func:`fm2plan.io.tables.csv_values`).
+    features : list of dict or None
+        ``mission.geojson``'s features; trajectories need only their ``properties``. None:
+        no mission.geojson.
+    surface : Surface or None
+        ``viewer.npz``'s.
+
+    Returns
+    -------
+    RunFolder
+        Equal to :func:`read_run` of the written folder: the report and the features go
+        through JSON (their numbers are what a reader parses), the columns are the parsed
+        numbers already.
+    """
+    out = Path(out_dir)
+    report = json.loads(report_text)
+    uavs = [u.get("uav") for u in report.get("uavs") or [] if isinstance(u, dict)]
+    uavs = [u for u in uavs if isinstance(u, str)]
+    if not uavs:
+        raise InputError("report.json lists no UAV", str(out / "report.json"))
+    tracks = []
+    for uav in uavs:
+        if uav not in tables:
+            raise InputError(f"{uav}.csv not found (the viewer needs the csv format)", str(out))
+        values, phase = tables[uav]
+        cols = {c: np.ascontiguousarray(values[c], dtype=np.float64) for c in _NUMERIC
+                if c in values}
+        tracks.append(TrackTable(uav=uav, columns=cols, phase=phase))
+    if features is not None:
+        features = [_as_read(f) for f in features]
+    return _folder(out, report, tracks, features, surface)
+
+
+def _as_read(feature: dict) -> dict:
+    """A feature as a JSON reader gets it back (a trajectory: without its positions)."""
+    if (feature.get("properties") or {}).get("kind") == "trajectory":
+        feature = {"type": feature.get("type"), "properties": feature.get("properties")}
+    return json.loads(json.dumps(feature, allow_nan=False))
 
 
 def _read_teams(out: Path, report: dict) -> RunFolder:
@@ -437,42 +500,26 @@ def thin_track(xyz, *, max_points: int = TRACK_POINTS, tolerance_m: float = 1.0)
 
 
 def _thin(xyz, max_points: int, tolerance_m: float) -> tuple[np.ndarray, float]:
-    """:func:`thin_track` and the largest deviation of a dropped vertex from its chord, m."""
+    """:func:`thin_track` and the largest deviation of a dropped vertex from its chord, m
+    (a numba kernel, :func:`fm2plan._kernels.simplify.best_first`)."""
+    from .._kernels.simplify import best_first
+
     p = np.asarray(xyz, dtype=np.float64)
     n = len(p)
     if n <= max_points:
         return np.arange(n), 0.0
+    if p.ndim != 2 or p.shape[1] not in (2, 3):
+        raise ValueError(f"xyz must have shape (n, 3), got {p.shape}")
+    q = np.zeros((n, 3))
+    q[:, :p.shape[1]] = p                   # a 2D track: z = 0 changes no distance
     max_gap = max(2, (4 * n) // max_points)
-    tol2 = float(tolerance_m) ** 2
-    keep = [0, n - 1]
-    heap: list[tuple[float, int, int, int]] = []
-
-    def push(a: int, b: int) -> None:
-        if b - a < 2:
-            return
-        seg = p[b] - p[a]
-        q = p[a + 1:b] - p[a]
-        L2 = float(seg @ seg)
-        if L2 > 0:
-            s = np.minimum(np.maximum(q @ seg / L2, 0.0), 1.0)
-            r = q - s[:, None] * seg
-        else:
-            r = q
-        d2 = np.einsum("ij,ij->i", r, r)
-        i = int(np.argmax(d2))
-        if d2[i] > tol2:
-            heapq.heappush(heap, (-float(d2[i]), a, b, a + 1 + i))
-        elif b - a > max_gap:             # after every deviation above the tolerance
-            heapq.heappush(heap, (0.0, a, b, (a + b) // 2))
-
-    push(0, n - 1)
-    while heap and len(keep) < max_points:
-        _, a, b, m = heapq.heappop(heap)
-        keep.append(m)
-        push(a, m)
-        push(m, b)
-    worst = math.sqrt(max(-heap[0][0], 0.0)) if heap and heap[0][0] < 0 else float(tolerance_m)
-    return np.array(sorted(keep), dtype=np.intp), worst
+    keep = np.zeros(n, dtype=bool)
+    size = 2 * max_points + 4
+    key = best_first(q, int(max_points), float(tolerance_m) ** 2, max_gap, keep,
+                     np.zeros(size), np.zeros(size, np.int64), np.zeros(size, np.int64),
+                     np.zeros(size, np.int64))
+    worst = math.sqrt(-key) if key < 0 else float(tolerance_m)
+    return np.flatnonzero(keep).astype(np.intp), worst
 
 
 # ---------------------------------------------------------------------------------------------
