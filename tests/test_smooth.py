@@ -450,7 +450,9 @@ def test_pieces_made_ahead_in_threads_give_the_same_path(kind, monkeypatch):
 
         made.append(len(ends))
         got = real(centre, ends, *a, **kw)
-        if len(ends) == 2 or not shift[0]:
+        import threading
+
+        if not shift[0] or not threading.current_thread().name.startswith("fm2plan-smooth"):
             return got
         return dataclasses.replace(got, reg=dataclasses.replace(got.reg, i0=got.reg.i0 + 1))
 
@@ -458,12 +460,12 @@ def test_pieces_made_ahead_in_threads_give_the_same_path(kind, monkeypatch):
     monkeypatch.setenv("FM2PLAN_THREADS", "2")
     run(t, p, piece_cells=40)
     ahead, again = made.count(1), made.count(2)
-    assert ahead == info["pieces"] and again < ahead        # set-ups made ahead are used
+    assert ahead == info["pieces"] and again == 0           # every set-up made ahead is used
     made.clear()
     shift[0] = True
     redone, _ = run(t, p, piece_cells=40)
     assert redone.xyz.tobytes() == runs[1].xyz.tobytes()
-    assert made.count(2) == info["pieces"]     # every one made again, with the start
+    assert made.count(1) + made.count(2) == 2 * info["pieces"]   # every one made again
     with parallel.limited(1):
         assert parallel.threads() == 1
 

@@ -952,9 +952,17 @@ def _plan_piece(centre: np.ndarray, start: np.ndarray, goal: np.ndarray, terrain
     g = terrain.grid
     kw = dict(z0=z0, nz=nz, cz=cz, r=r, rz=rz, min_agl_m=min_agl_m, saturation_m=saturation_m,
               ceiling_agl_m=ceiling_agl_m)
-    reg = _tube_region(np.vstack([centre, start, goal]), terrain, z0=z0, nz=nz, cz=cz, r=r, rz=rz)
+    # the region of the tube and the goal; the start widens it only when its voxel is outside
+    # (it lies in the tube, so hardly ever): the set-up made ahead without the start is then
+    # the one needed
+    reg = _tube_region(np.vstack([centre, goal]), terrain, z0=z0, nz=nz, cz=cz, r=r, rz=rz)
+    ends = (goal,)
+    if not _holds(reg, start, terrain, z0, cz):
+        ends = (start, goal)
+        reg = _tube_region(np.vstack([centre, start, goal]), terrain, z0=z0, nz=nz, cz=cz, r=r,
+                           rz=rz)
     if setup is None or setup.reg != reg:
-        setup = _piece_setup(centre, (start, goal), terrain, hfoot, **kw)
+        setup = _piece_setup(centre, ends, terrain, hfoot, **kw)
     tube, usable = setup.tube, setup.usable
     origin = np.array([g.x0 + reg.i0 * g.cell, g.y0 + reg.j0 * g.cell, z0 + reg.k0 * cz])
     h = np.array([g.cell, g.cell, cz])
@@ -991,6 +999,15 @@ def _plan_piece(centre: np.ndarray, start: np.ndarray, goal: np.ndarray, terrain
     if np.any(np.abs(s_loc + origin - start) > 1e-9):
         pts = np.vstack([start, pts])
     return pts, reg, int(usable.sum())
+
+
+def _holds(reg: _Region, p: np.ndarray, terrain: Terrain, z0: float, cz: float) -> bool:
+    """True when the voxel nearest to metric point ``p`` is in the region."""
+    g = terrain.grid
+    i = math.floor((p[0] - g.x0) / g.cell + 0.5) - reg.i0
+    j = math.floor((p[1] - g.y0) / g.cell + 0.5) - reg.j0
+    k = math.floor((p[2] - z0) / cz + 0.5) - reg.k0
+    return 0 <= i < reg.shape[0] and 0 <= j < reg.shape[1] and 0 <= k < reg.shape[2]
 
 
 def _raise_cut(start: np.ndarray, goal: np.ndarray, by_ceiling: bool) -> None:
