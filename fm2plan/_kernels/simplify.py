@@ -23,6 +23,7 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from .config import JIT
+from .gridops import bilinear1
 
 
 @intrinsic
@@ -57,19 +58,9 @@ def _rowdot(q0, q1, q2, s0, s1, s2):
 @njit(**JIT)
 def _bilinear(a, fi, fj):
     """:func:`fm2plan.gridops.bilinear` at one position, clamped at the edge."""
-    nx, ny = a.shape
     if not (math.isfinite(fi) and math.isfinite(fj)):
         return np.nan
-    ci = min(max(fi, 0.0), nx - 1.0)
-    cj = min(max(fj, 0.0), ny - 1.0)
-    i0 = min(int(math.floor(ci)), max(nx - 2, 0))
-    j0 = min(int(math.floor(cj)), max(ny - 2, 0))
-    i1 = min(i0 + 1, nx - 1)
-    j1 = min(j0 + 1, ny - 1)
-    u = ci - i0
-    v = cj - j0
-    return ((1 - u) * (1 - v) * a[i0, j0] + u * (1 - v) * a[i1, j0]
-            + (1 - u) * v * a[i0, j1] + u * v * a[i1, j1])
+    return bilinear1(a, fi, fj)
 
 
 @njit(**JIT)
