@@ -14,6 +14,7 @@ Plots are in the metric planning frame (x east, y north, km), the frame the plan
 
 from __future__ import annotations
 
+import math
 import os
 from typing import Any
 
@@ -56,6 +57,29 @@ def _save(fig, path, overwrite: bool) -> None:
     with atomic_path(path, overwrite=overwrite) as tmp:
         fig.savefig(tmp, format="png", dpi=DPI, metadata={"Software": None},
                     pil_kwargs={"compress_level": 1})
+
+
+# A long track is drawn from its vertices a quarter of a pixel or more off their chords (RDP, the
+# viewer's kernel, :func:`fm2plan.io.viewer.thin_track`): the same line to the eye, a few thousand
+# points where a 236,000-sample track had them all (and all their copies in matplotlib's
+# transforms). Tracks of up to _DRAW_POINTS samples are drawn whole.
+_DRAW_POINTS = 20000
+_RASTER_CELLS = 1200         # rasters drawn from at most this many cells across (the map: ~800 px)
+_QUARTER_PIXELS = 4000       # a quarter pixel of a 1000-pixel axis: the data's span / 4000
+
+
+def _drawn(xyz, span_m: float, z_scale: float = 0.0) -> np.ndarray:
+    """The rows of a track (n, 3) to draw: all of a short one; of a long one those that keep it
+    within a quarter pixel (``span_m / 4000``) of itself, ``z`` counted ``z_scale`` times (0 for
+    a map, the x/y span over the z span for a 3D box)."""
+    p = np.asarray(xyz, dtype=np.float64)
+    if len(p) <= _DRAW_POINTS or not span_m > 0.0:
+        return p
+    from .viewer import thin_track
+
+    q = p.copy()
+    q[:, 2] *= z_scale
+    return p[thin_track(q, max_points=_DRAW_POINTS, tolerance_m=span_m / _QUARTER_PIXELS)]
 
 
 def _km(v):
@@ -107,14 +131,17 @@ def plot_mission(path_png: str | os.PathLike, terrain, prob=None, zones: Zones |
     extent = (xmin / 1e3, xmax / 1e3, ymin / 1e3, ymax / 1e3)
     fig = _figure((8.0, 7.0))
     ax = fig.add_subplot(1, 1, 1)
+    # a raster larger than the figure has pixels is drawn from every k-th cell (what nearest
+    # resampling shows anyway), not copied whole through matplotlib's image and contour stages
+    k = max(1, math.ceil(max(g.nx, g.ny) / _RASTER_CELLS))
     if prob is not None:
-        p = np.asarray(prob, dtype=np.float64)
+        p = np.asarray(prob, dtype=np.float64)[::k, ::k]
         im = ax.imshow(p.T, origin="lower", extent=extent, cmap="viridis",
                        interpolation="nearest")
         fig.colorbar(im, ax=ax, shrink=0.8, label="probability")
-    h = np.asarray(terrain.height)
+    h = np.asarray(terrain.height)[::k, ::k]
     if h.size and np.ptp(h) > 0 and min(h.shape) >= 2:
-        ax.contour(_km(g.xs), _km(g.ys), h.T, levels=10, colors="0.5", linewidths=0.5)
+        ax.contour(_km(g.xs[::k]), _km(g.ys[::k]), h.T, levels=10, colors="0.5", linewidths=0.5)
     if zones is not None:
         for k, z in enumerate(zones.zones):
             o = np.asarray(z.outline)
@@ -129,8 +156,9 @@ def plot_mission(path_png: str | os.PathLike, terrain, prob=None, zones: Zones |
     tracks: list[Any] = list(formation.tracks) if formation is not None else []
     if not tracks and leader is not None:
         tracks = [leader]
+    span = 1000.0 * max(extent[1] - extent[0], extent[3] - extent[2])
     for k, tr in enumerate(tracks):
-        xyz = np.asarray(tr.xyz)
+        xyz = _drawn(tr.xyz, span)
         ax.plot(_km(xyz[:, 0]), _km(xyz[:, 1]), color=_COLORS[k % len(_COLORS)], lw=1.0,
                 label=getattr(tr, "uav", "leader"))
     ax.set_xlim(extent[0], extent[1])
@@ -178,8 +206,11 @@ def plot_3d(path_png: str | os.PathLike, terrain, formation: Formation | None = 
         if len(ideal):
             ax.plot(_km(ideal[:, 0]), _km(ideal[:, 1]), ideal[:, 2], color="k", ls=":", lw=0.8,
                     label="ideal")
+    span = float(max(g.nx, g.ny) * g.cell)
+    zs = [np.asarray(terrain.height)[::sx, ::sy]] + [np.asarray(tr.xyz)[:, 2] for tr in tracks]
+    zspan = float(max(np.nanmax(z) for z in zs) - min(np.nanmin(z) for z in zs))
     for k, tr in enumerate(tracks):
-        xyz = np.asarray(tr.xyz)
+        xyz = _drawn(tr.xyz, span, span / zspan if zspan > 0 else 0.0)
         ax.plot(_km(xyz[:, 0]), _km(xyz[:, 1]), xyz[:, 2], color=_COLORS[k % len(_COLORS)],
                 lw=1.0, label=getattr(tr, "uav", "leader"), zorder=3 + k)
     for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
