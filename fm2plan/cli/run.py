@@ -96,11 +96,15 @@ def _run_teams(m, out_dir: Path, *, workers, scheduler, overwrite: bool, quiet: 
     from ..io import team_outputs
     from ..teams import connect, plan_teams
 
-    if scheduler:
-        connect(scheduler).close()          # fail fast, before any planning
-    team_outputs.check(m, out_dir, overwrite=overwrite)
-    progress = opt.Progress(("fit", "sectors", "teams", "deconflict", "outputs"), quiet=quiet)
-    tr = plan_teams(m, workers=workers, scheduler=scheduler, progress=progress)
+    client = connect(scheduler) if scheduler else None     # fail fast, before any planning
+    try:
+        team_outputs.check(m, out_dir, overwrite=overwrite)
+        progress = opt.Progress(("fit", "sectors", "teams", "deconflict", "outputs"),
+                                quiet=quiet)
+        tr = plan_teams(m, workers=workers, scheduler=client, progress=progress)
+    finally:
+        if client is not None:
+            client.close()
     progress("outputs")
     written = team_outputs.write(m, tr, out_dir, overwrite=overwrite)
     progress.done()
