@@ -13,7 +13,7 @@ import contextlib
 import os
 from collections.abc import Iterator
 
-__all__ = ["MAX_THREADS", "limited", "threads"]
+__all__ = ["MAX_THREADS", "limited", "over_rows", "threads"]
 
 MAX_THREADS = 4
 _cap: list[int] = []
@@ -37,3 +37,18 @@ def limited(n: int = 1) -> Iterator[None]:
         yield
     finally:
         _cap.pop()
+
+
+def over_rows(fn, rows, min_rows: int):
+    """``fn(rows)`` with the rows (an array, first axis) shared between :func:`threads`, at least
+    ``min_rows`` each, the parts' answers concatenated in order: for a ``nogil`` kernel whose rows
+    are independent, the same array as one call."""
+    import numpy as np
+
+    n = min(threads(), max(1, len(rows) // min_rows))
+    if n <= 1:
+        return fn(rows)
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=n, thread_name_prefix="fm2plan") as pool:
+        return np.concatenate(list(pool.map(fn, np.array_split(rows, n))), axis=0)

@@ -380,11 +380,8 @@ class _Columns:
         wj1 = self.j0 + self.win.shape[1]
         if self.i0 <= i0 and i1 <= wi1 and self.j0 <= j0 and j1 <= wj1:
             return self.win[i0 - self.i0:i1 - self.i0, j0 - self.j0:j1 - self.j0]
-        out = np.array(self.base[i0:i1, j0:j1], dtype=np.float64)
-        if self.forbidden is not None:
-            out[self.forbidden[i0:i1, j0:j1]] = _WALL
-        if self.obst is not None:
-            out = np.maximum(out, self.obst[i0:i1, j0:j1] - self.min_agl)
+        out = _walls(np.array(self.base[i0:i1, j0:j1], dtype=np.float64), self.forbidden,
+                     self.obst, self.min_agl, i0, i1, j0, j1)
         a0, a1 = max(i0, self.i0), min(i1, wi1)
         b0, b1 = max(j0, self.j0), min(j1, wj1)
         if a0 < a1 and b0 < b1:
@@ -419,11 +416,19 @@ def _column_heights(terrain: Terrain, xy: np.ndarray, reach_m: float, *,
         win = footprint_max(H, i0, i1, j0, j1)
         if terrain.height_hi is not None:
             win = np.maximum(win, terrain.height_hi[i0:i1, j0:j1])
-        if forbidden is not None:
-            win[forbidden[i0:i1, j0:j1]] = _WALL
-        if obstacle_top is not None:
-            win = np.maximum(win, obstacle_top[i0:i1, j0:j1] - min_agl_m)
+        win = _walls(win, forbidden, obstacle_top, min_agl_m, i0, i1, j0, j1)
     return _Columns(win, i0, j0, H, forbidden, obstacle_top, min_agl_m)
+
+
+def _walls(h: np.ndarray, forbidden, obst, min_agl: float, i0: int, i1: int, j0: int,
+           j1: int) -> np.ndarray:
+    """Column heights ``h`` of cells [i0:i1, j0:j1] with their no-fly cells made walls
+    (:data:`_WALL`) and their obstacles raised ground (top less ``min_agl``); ``h`` is changed."""
+    if forbidden is not None:
+        h[forbidden[i0:i1, j0:j1]] = _WALL
+    if obst is not None:
+        h = np.maximum(h, obst[i0:i1, j0:j1] - min_agl)
+    return h
 
 
 def _offsets(offsets, sep: float) -> np.ndarray:
@@ -492,19 +497,12 @@ def _clearance(terrain: Terrain, pts: np.ndarray, cfg, radius: float) -> np.ndar
     ndarray, shape (n,), metres in [0, radius]; 0 inside the obstacle.
     """
     from fm2plan._kernels.checks import clearance
-    from fm2plan.parallel import threads
+    from fm2plan.parallel import over_rows
 
     k = _checks(terrain, cfg)
     pts = np.ascontiguousarray(pts, dtype=np.float64)
-    n = min(threads(), max(1, pts.shape[0] // 20000))      # many points: shared by threads
-    if n <= 1:
-        return clearance(pts, k.hcol, k.surface, float(cfg.min_agl), float(radius))
-    from concurrent.futures import ThreadPoolExecutor
-
-    with ThreadPoolExecutor(max_workers=n, thread_name_prefix="fm2plan-clearance") as pool:
-        parts = pool.map(lambda q: clearance(q, k.hcol, k.surface, float(cfg.min_agl),
-                                             float(radius)), np.array_split(pts, n))
-        return np.concatenate(list(parts))
+    return over_rows(lambda q: clearance(q, k.hcol, k.surface, float(cfg.min_agl),
+                                         float(radius)), pts, 20000)   # many: shared by threads
 
 
 class _CheckArgs:
@@ -793,7 +791,7 @@ def _subgoal_scales(lead: np.ndarray, head: np.ndarray, ks: np.ndarray, off: np.
     shrunk onto the first), all take the smallest.
     """
     from fm2plan._kernels.checks import subgoal_scales
-    from fm2plan.parallel import threads
+    from fm2plan.parallel import over_rows
 
     scales = np.arange(1.0, s_min - 1e-9, -_S_STEP)
     if scales.size == 0 or scales[-1] > s_min + 1e-9:
@@ -807,15 +805,7 @@ def _subgoal_scales(lead: np.ndarray, head: np.ndarray, ks: np.ndarray, off: np.
             float(cfg.height_agl), float(cfg.z_floor), float(SEP_MARGIN * cfg.sep), float(W_GOAL),
             float(g.x0 + (g.nx - 1) * g.cell), float(g.y0 + (g.ny - 1) * g.cell))
     ks = np.asarray(ks, dtype=np.int64)
-    n = min(threads(), max(1, ks.size // 256))
-    if n <= 1:
-        return subgoal_scales(lead, head, ks, *args)
-    from concurrent.futures import ThreadPoolExecutor
-
-    with ThreadPoolExecutor(max_workers=n, thread_name_prefix="fm2plan-scales") as pool:
-        parts = list(pool.map(lambda part: subgoal_scales(lead, head, part, *args),
-                              np.array_split(ks, n)))
-    return np.concatenate(parts, axis=0)
+    return over_rows(lambda part: subgoal_scales(lead, head, part, *args), ks, 256)
 
 
 def _scales(lead: np.ndarray, head: np.ndarray, off: np.ndarray, s_min: float, terrain,

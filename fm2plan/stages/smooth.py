@@ -918,7 +918,7 @@ class _Ahead:
         if self.n > 1:
             from concurrent.futures import ThreadPoolExecutor
 
-            self.pool = ThreadPoolExecutor(max_workers=self.n - 1 if self.n > 2 else 1,
+            self.pool = ThreadPoolExecutor(max_workers=self.n - 1,
                                            thread_name_prefix="fm2plan-smooth")
         return self
 
