@@ -17,7 +17,11 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
+from fm2plan.parallel import one_blas_thread  # noqa: E402
+
+one_blas_thread()      # as the CLI does, before NumPy loads (fm2plan.parallel.one_blas_thread)
+
+import numpy as np  # noqa: E402
 
 # The Dask workers' statistical profiler samples every thread's stack every 10 ms: for these
 # CPU-bound tasks on 2 cores it costs ~15 %. Off for the cluster the benchmark starts (set it so
@@ -29,7 +33,10 @@ os.environ.setdefault("DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED", "False")
 # 15-30 % slower in such a worker than in a forked one. Unset for the cluster started here (on a
 # planning cluster: distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_: null; set below,
 # as an environment variable's key would be lower-cased).
-NANNY_ENV = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
+# The client fetches the results from the workers themselves (one hop instead of two through
+# the scheduler: 0.04 s less per plan here; set so where the client can reach the workers).
+DASK_SETTINGS = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+             "distributed.client.direct-to-workers": True}
 ROOT = Path(__file__).resolve().parent.parent
 REPEATS = 3          # each way's best (least disturbed) run, as timeit does
 
@@ -67,7 +74,7 @@ def measure(path: Path, k: int = 4, lane_m: float | None = None, repeats: int = 
 
     best("serial", workers=1)
     best("2 processes", workers=2)
-    with dask.config.set(NANNY_ENV), LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+    with dask.config.set(DASK_SETTINGS), LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster:
         plan_teams(m, inputs=inputs, scheduler=cluster.scheduler_address)   # workers warm
         best("Dask, a connect each", scheduler=cluster.scheduler_address)

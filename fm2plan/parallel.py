@@ -13,10 +13,22 @@ import contextlib
 import os
 from collections.abc import Iterator
 
-__all__ = ["MAX_THREADS", "limited", "over_rows", "threads"]
+__all__ = ["BLAS_THREAD_VARIABLES", "MAX_THREADS", "limited", "one_blas_thread", "over_rows",
+           "threads"]
 
 MAX_THREADS = 4
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 _cap: list[int] = []
+
+
+def one_blas_thread() -> None:
+    """BLAS on one thread unless the environment already says how many (call it before NumPy is
+    imported: the count is read once, when the library loads). fm2plan shares the cores itself
+    (threads here, a process per team) and its matrix products are small. OpenBLAS's own
+    threads would only spin beside ours: at every fork it starts them again in the parent and
+    the child, and they spun through each team process's first task (0.1 s, +35 % on MH370)."""
+    for name in BLAS_THREAD_VARIABLES:
+        os.environ.setdefault(name, "1")
 
 
 def threads() -> int:

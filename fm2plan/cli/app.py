@@ -89,6 +89,9 @@ from . import view as _view  # noqa: E402,F401
 
 def main() -> None:
     """Console-script entry point: usage errors exit 2 (click), library errors exit 1."""
+    from ..parallel import one_blas_thread
+
+    one_blas_thread()          # before any command imports NumPy
     try:
         app()
     except KeyboardInterrupt:
