@@ -1,7 +1,8 @@
 """``fm2plan run`` as a fresh process: wall time and peak memory, the way a user meets them.
 
 Each run is ``fm2plan run MISSION --out TMP --overwrite`` in a new process (imports, numba's cache
-loaded, every stage, every output file, the figures drawn in a forked process beside the others).
+loaded, every stage, every output file, the figures drawn in a forked process beside the others,
+or for a big plan in the same process after them: ``fm2plan.io.figures.BESIDE_MAX_BYTES``).
 Wall time is from the start of the process to its exit. Memory, while it runs, by polling
 ``/proc`` every 0.1 s: the parent's peak RSS (``VmHWM``, exact), the process tree's peak (the sum
 of PSS over the parent and its descendants, shared pages counted once; sampled, so a shorter peak

@@ -17,6 +17,7 @@ from typing import Callable
 import numpy as np
 
 from .errors import InfeasibleError, InputError
+from .memory import give_back
 from .mission import Mission
 from .model import Formation, Grid, Mixture, Path2D, Path3D, Zones
 
@@ -435,6 +436,7 @@ def run(mission: Mission, *, until: str = "formation",
             progress(name)
         t = time.perf_counter()
         setattr(result, attr, fn())
+        give_back()           # the stage's temporaries: out of the resident set
         result.timings_s[name] = time.perf_counter() - t
         log.info("%s: %.2f s", name, result.timings_s[name])
         if name == until:

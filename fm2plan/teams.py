@@ -343,15 +343,18 @@ def shifted(form: Formation, delay_s: float) -> Formation:
 
 def cross_separation(a: Sequence[Track], b: Sequence[Track]) -> float:
     """Smallest distance between any UAV of ``a`` and any of ``b`` at any common instant (both
-    moving linearly between their rows, :func:`fm2plan.metrics.min_pairwise_distance`; inf
-    when they share no time)."""
-    from .metrics import min_pairwise_distance
+    moving linearly between their rows: :func:`fm2plan.metrics.min_pairwise_distance` of each
+    pair, the same bits, as one kernel walking both time bases); inf when they share no time."""
+    from ._kernels.checks import pair_min_distance
 
     best = math.inf
     for p in a:
+        tp, xp = np.ascontiguousarray(p.t, np.float64), np.ascontiguousarray(p.xyz, np.float64)
         for q in b:
             if max(p.t[0], q.t[0]) <= min(p.t[-1], q.t[-1]):
-                best = min(best, min_pairwise_distance([p, q]))
+                best = min(best, pair_min_distance(tp, xp, np.ascontiguousarray(q.t, np.float64),
+                                                   np.ascontiguousarray(q.xyz, np.float64),
+                                                   best))
     return best
 
 

@@ -306,3 +306,61 @@ def test_windowed_columns_are_the_map_sized_ones(kind):
     assert np.array_equal(want, _old_clearance(terrain, pts, cfg, 45.0))
     cfg.hcol = cols
     assert np.array_equal(fmod._clearance(terrain, pts, cfg, 45.0), want)
+
+
+def _walk(rng, n, t0, dt, hold=False):
+    """A track of ``n`` rows from ``t0``: random steps in time (a repeated time with ``hold``)
+    and in space."""
+    steps = rng.uniform(0.2, 2.0, n - 1) * dt
+    if hold:
+        steps[rng.integers(0, n - 1, 3)] = 0.0          # a row repeated at the same time
+    t = t0 + np.concatenate([[0.0], np.cumsum(steps)])
+    xyz = np.cumsum(rng.normal(0.0, 15.0, (n, 3)), axis=0) + rng.normal(0.0, 50.0, 3)
+    return SimpleNamespace(t=t, xyz=xyz)
+
+
+@pytest.mark.parametrize("case", ["offset", "same", "inside", "touch", "apart", "hold"])
+def test_pair_min_distance_is_the_numpy_one(case):
+    """The deconfliction's kernel against ``metrics.min_pairwise_distance`` (union of times,
+    np.interp, closest approach), bit for bit, on time bases that overlap in every way."""
+    from fm2plan._kernels.checks import pair_min_distance
+    from fm2plan.metrics import min_pairwise_distance
+
+    rng = np.random.default_rng(["offset", "same", "inside", "touch", "apart", "hold"].index(case))
+    for _ in range(40):
+        a = _walk(rng, int(rng.integers(2, 300)), 0.0, 1.0, hold=case == "hold")
+        if case == "same":
+            b = SimpleNamespace(t=a.t.copy(), xyz=a.xyz + rng.normal(0.0, 30.0, a.xyz.shape))
+        elif case == "inside":
+            b = _walk(rng, 20, a.t[0] + 0.3 * (a.t[-1] - a.t[0]), 0.01 * (a.t[-1] - a.t[0]))
+        elif case == "touch":           # one common instant
+            b = _walk(rng, 50, a.t[-1], 1.0)
+        elif case == "apart":
+            b = _walk(rng, 50, a.t[-1] + 1.0, 1.0)
+        else:
+            b = _walk(rng, int(rng.integers(2, 300)), rng.uniform(-50.0, 50.0), 0.7,
+                      hold=case == "hold")
+        got = pair_min_distance(a.t, a.xyz, b.t, b.xyz)
+        if max(a.t[0], b.t[0]) > min(a.t[-1], b.t[-1]):
+            assert got == math.inf and case in ("apart", "offset", "hold")
+            continue
+        want = min_pairwise_distance([a, b])
+        assert got == want, (got, want)
+        assert got == pair_min_distance(b.t, b.xyz, a.t, a.xyz) or case == "same"
+        # a bound (the least distance of the pairs before) prunes windows, never the answer
+        for bound in (want * (1 + 1e-12), want, 0.5 * want, rng.uniform(0.0, 3.0) * want):
+            assert pair_min_distance(a.t, a.xyz, b.t, b.xyz, bound) == min(bound, want)
+
+
+def test_pair_min_distance_finds_a_close_pass_between_far_windows():
+    """Two tracks far apart but for one crossing: the windows away from it are skipped, the
+    crossing's is walked, and the answer is the analytic closest approach (straight passes)."""
+    from fm2plan._kernels.checks import pair_min_distance
+
+    t = np.linspace(0.0, 1000.0, 5001)
+    a = np.stack([t * 10.0, np.zeros_like(t), np.full_like(t, 100.0)], axis=1)   # along x
+    tb = np.linspace(0.0, 1000.0, 3001)
+    b = np.stack([np.full_like(tb, 6000.0), (tb - 600.0) * 10.0, np.full_like(tb, 137.0)],
+                 axis=1)                     # along y, crosses x = 6000 at t = 600 (a there)
+    assert pair_min_distance(t, a, tb, b) == pytest.approx(37.0, abs=1e-9)
+    assert pair_min_distance(t, a, tb, b, 1e4) == pytest.approx(37.0, abs=1e-9)

@@ -210,3 +210,47 @@ def test_a_run_leaves_no_process(mission, tmp_path):
     assert r.exit_code == 0, r.output
     assert (out / "mission.png").is_file() and children() == []
     assert not [p for p in out.iterdir() if p.name.startswith(".fm2plan-")]
+
+
+def test_a_big_plan_is_drawn_here_after_the_other_files(mission, tmp_path, monkeypatch):
+    """Above ``BESIDE_MAX_BYTES`` the worker is closed and the figures are drawn in this process
+    once every other file is written (one process's memory): the same PNG bytes as beside."""
+    beside = tmp_path / "beside"
+    r = runner.invoke(app, ["run", str(mission), "--out", str(beside), "-q"])
+    assert r.exit_code == 0, r.output
+    seen = []
+    real = figures.draw
+
+    def draw(data, stage, curve=None):
+        seen.append((os.getpid(), children(), sorted(p.name for p in Path(stage).iterdir())))
+        return real(data, stage, curve)
+
+    monkeypatch.setattr(figures, "BESIDE_MAX_BYTES", 0)
+    monkeypatch.setattr(figures, "draw", draw)
+    here = tmp_path / "here"
+    r = runner.invoke(app, ["run", str(mission), "--out", str(here), "-q"])
+    assert r.exit_code == 0, r.output
+    assert len(seen) == 1
+    pid, kids, present = seen[0]
+    assert pid == os.getpid() and kids == []          # here, no worker beside
+    others = {p.name for p in beside.iterdir()} - set(outputs.PLOTS)
+    assert others and others <= set(present) and not set(outputs.PLOTS) & set(present)
+    assert sorted(p.name for p in here.iterdir()) == sorted(p.name for p in beside.iterdir())
+    for name in outputs.PLOTS:
+        assert (here / name).read_bytes() == (beside / name).read_bytes(), name
+    assert children() == []
+
+
+def test_the_figure_data_size_counts_what_is_sent(data):
+    """``data_bytes`` (what decides beside or here) against the arrays ``figure_data`` holds."""
+    g = make_grid()
+    terr = make_terrain(g)
+    lead = make_track(terr, "leader", seed=1)
+    f1 = make_track(terr, "follower-1", dx=-60.0, dy=-40.0, seed=2)
+    result = SimpleNamespace(inputs=SimpleNamespace(terrain=terr),
+                             formation=Formation(tracks=[lead, f1]),
+                             leader=Path3D(xyz=lead.xyz, agl=lead.agl, ideal=lead.xyz, nz=4))
+    sent = sum(a.nbytes for tr in data["formation"].tracks
+               for a in (tr.t, tr.xyz, tr.rel_speed, tr.speed_mps, tr.vz_mps))
+    sent += data["leader"].xyz.nbytes + data["prob"].nbytes + data["terrain"].height.nbytes
+    assert figures.data_bytes(result) == sent

@@ -154,6 +154,140 @@ def closest_approach(a0, a1, b0, b1):
 
 
 @njit(**JIT)
+def _interp(t: float, ts, xs, j: int, c: int) -> float:
+    """``np.interp(t, ts, xs[:, c])`` at the bracket ``ts[j] <= t < ts[j + 1]`` found by the
+    caller (NumPy's operations: the sample itself when ``t == ts[j]``, the last of repeated
+    times; beyond the ends the end values)."""
+    n = ts.shape[0]
+    if t >= ts[n - 1]:
+        return xs[n - 1, c]
+    if t < ts[0]:
+        return xs[0, c]
+    if t == ts[j]:
+        return xs[j, c]
+    slope = (xs[j + 1, c] - xs[j, c]) / (ts[j + 1] - ts[j])
+    r = slope * (t - ts[j]) + xs[j, c]
+    if math.isnan(r):
+        r = slope * (t - ts[j + 1]) + xs[j + 1, c]
+        if math.isnan(r) and xs[j, c] == xs[j + 1, c]:
+            r = xs[j, c]
+    return r
+
+
+@njit(**JIT)
+def _next_time(ta, ia: int, tb, ib: int) -> float:
+    """The smaller of ``ta[ia]`` and ``tb[ib]`` (an exhausted array counts as +inf)."""
+    x = ta[ia] if ia < ta.shape[0] else np.inf
+    y = tb[ib] if ib < tb.shape[0] else np.inf
+    return min(x, y)
+
+
+PAIR_WINDOW = 64        # rows of the first track per window of :func:`pair_min_distance`
+
+
+@njit(**JIT)
+def _box(x, lo: int, hi: int, out) -> None:
+    """Bounds of the rows ``lo..hi`` of ``x`` (n, 3), clipped to the array, into ``out``."""
+    lo = max(lo, 0)
+    hi = min(hi, x.shape[0] - 1)
+    for c in range(3):
+        out[c] = x[lo, c]
+        out[3 + c] = x[lo, c]
+    for k in range(lo + 1, hi + 1):
+        for c in range(3):
+            v = x[k, c]
+            if v < out[c]:
+                out[c] = v
+            if v > out[3 + c]:
+                out[3 + c] = v
+
+
+@njit(**JIT)
+def _walk(ta, xa, tb, xb, ws: float, we: float, best: float) -> float:
+    """The exact part of :func:`pair_min_distance` over the union times in ``[ws, we]``: the
+    distance at each and the closest approach between consecutive ones."""
+    ja = max(np.searchsorted(ta, ws, side="right") - 1, 0)    # brackets: ta[ja] <= t
+    jb = max(np.searchsorted(tb, ws, side="right") - 1, 0)
+    ia = ja + 1                           # the next samples after ws
+    ib = jb + 1
+    have = False
+    px = py = pz = qx = qy = qz = 0.0     # the previous time's positions
+    t = ws
+    while True:
+        while ja + 1 < ta.shape[0] and ta[ja + 1] <= t:
+            ja += 1
+        while jb + 1 < tb.shape[0] and tb[jb + 1] <= t:
+            jb += 1
+        ax = _interp(t, ta, xa, ja, 0)
+        ay = _interp(t, ta, xa, ja, 1)
+        az = _interp(t, ta, xa, ja, 2)
+        bx = _interp(t, tb, xb, jb, 0)
+        by = _interp(t, tb, xb, jb, 1)
+        bz = _interp(t, tb, xb, jb, 2)
+        dx = ax - bx
+        dy = ay - by
+        dz = az - bz
+        best = min(best, math.sqrt(dx * dx + dy * dy + dz * dz))
+        if have:
+            best = min(best, _approach(px, py, pz, ax, ay, az, qx, qy, qz, bx, by, bz))
+        have = True
+        px, py, pz, qx, qy, qz = ax, ay, az, bx, by, bz
+        if t >= we:
+            return best
+        while ia < ta.shape[0] and ta[ia] <= t:
+            ia += 1
+        while ib < tb.shape[0] and tb[ib] <= t:
+            ib += 1
+        t = min(_next_time(ta, ia, tb, ib), we)
+
+
+@njit(**JIT)
+def pair_min_distance(ta, xa, tb, xb, bound: float = np.inf) -> float:
+    """``metrics.min_pairwise_distance`` of two tracks (times ``t*``, positions ``x*`` (n, 3)),
+    the same bits: both put on the union of their times within the common span
+    (``np.interp``), the distance at each time and the closest approach between consecutive
+    ones; inf when they share no time. With ``bound``: ``min(bound, that)``, faster.
+
+    The common span is cut at every :data:`PAIR_WINDOW`-th time of ``ta``. A window where the
+    two tracks' bounding boxes (of the rows around it: every interpolated position lies in
+    them) are already ``bound`` (or the least distance found so far) apart cannot hold a
+    smaller distance and is skipped; the others are walked exactly. Every union time and every
+    interval between two of them lies in a window, so the answer is the unpruned one's.
+    """
+    t0 = max(ta[0], tb[0])
+    t1 = min(ta[ta.shape[0] - 1], tb[tb.shape[0] - 1])
+    if t1 < t0:
+        return bound
+    best = bound
+    boxa = np.empty(6)
+    boxb = np.empty(6)
+    first = np.searchsorted(ta, t0, side="right")     # ta[first - 1] <= t0 < ta[first]
+    ws = t0
+    k = first
+    while True:
+        k = min(k + PAIR_WINDOW, ta.shape[0] - 1)
+        we = min(ta[k], t1)
+        if we < ws:
+            we = ws
+        la = np.searchsorted(ta, ws, side="right") - 2        # rows around the window
+        ha = np.searchsorted(ta, we, side="left") + 1
+        lb = np.searchsorted(tb, ws, side="right") - 2
+        hb = np.searchsorted(tb, we, side="left") + 1
+        _box(xa, la, ha, boxa)
+        _box(xb, lb, hb, boxb)
+        gap = 0.0
+        for c in range(3):
+            g = max(boxb[c] - boxa[3 + c], boxa[c] - boxb[3 + c], 0.0)
+            gap += g * g
+        # a margin for the rounding of interpolated positions (which may leave a box by an ulp)
+        if not (math.sqrt(gap) * (1.0 - 1e-9) - 1e-6 >= best):
+            best = _walk(ta, xa, tb, xb, ws, we, best)
+        if we >= t1:
+            return best
+        ws = we
+
+
+@njit(**JIT)
 def admissible_all(allp, S, obst, has_obst: bool, forb, has_forb: bool, min_agl: float,
                    ceiling: float, qcell: float, sep: float) -> bool:
     """``formation._admissible_all``: every UAV's samples (u, n + 1, 3) keep the surface and the

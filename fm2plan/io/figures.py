@@ -10,7 +10,9 @@ folder to write them in, then the POS curve once it is computed (the other figur
 meanwhile); the worker writes the PNGs there and answers with None or one line of error. A
 pipeline that fails (or is interrupted) closes the worker: it exits without a word and leaves no
 file. Without a worker the figures are drawn in a process forked when the plan is ready (cold),
-and without ``fork`` in this process.
+and without ``fork`` in this process. A big plan (:data:`BESIDE_MAX_BYTES`) is drawn in this
+process after the other files, the worker closed first: slower by the drawing's time, but one
+process's memory instead of two.
 
 This module imports the standard library only; matplotlib is imported by the drawing.
 """
@@ -25,11 +27,27 @@ from pathlib import Path
 
 from ..errors import OutputError
 
-__all__ = ["FigureWorker", "draw", "figure_data", "fork_draw", "start"]
+__all__ = ["BESIDE_MAX_BYTES", "FigureWorker", "data_bytes", "draw", "figure_data", "fork_draw",
+           "start"]
+
+# A plan whose figures read more than this is drawn in the planning process itself, after its
+# other files (one process, its memory bounded): a worker beside it would hold a copy of it all
+# while this process peaks writing the rest (mh370_fine: 90 MB of figure data; the worker grew
+# to 300 MB beside a 550 MB parent). The demo (7 MB) and MH370 (20 MB) are drawn beside.
+BESIDE_MAX_BYTES = 50_000_000
 
 
 def _no_curve(curve: dict | None) -> dict:
     return curve or {"t_s": [], "pos": [], "t50_s": None, "t90_s": None}
+
+
+def data_bytes(result) -> int:
+    """Bytes of the arrays :func:`figure_data` would hold: the tracks' columns drawn, the
+    leader's samples and the two rasters (heights, probability)."""
+    n = sum(len(tr.t) for tr in result.formation.tracks)
+    leader = result.leader
+    cells = result.inputs.terrain.grid.nx * result.inputs.terrain.grid.ny
+    return 8 * (7 * n + (0 if leader is None else 3 * len(leader.xyz)) + 2 * cells)
 
 
 def figure_data(mission, result, curve: dict | None, bounds) -> dict:

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import OutputError
+from ..memory import give_back
 from ..mission import Mission
 from ..model import GROUND
 
@@ -107,8 +108,10 @@ def write_outputs(mission: Mission, result, out_dir: Path, *, overwrite: bool,
     figures : fm2plan.io.figures.FigureWorker, optional
         A warm drawing process (:func:`fm2plan.io.figures.start`, started before planning)
         that draws the PNGs while this process writes the rest; without it they are drawn in
-        a process forked now (or here, without fork). The caller closes it (it is closed here
-        too when writing fails: nothing may draw into the staging folder once it is removed).
+        a process forked now (or here, without fork). A plan too big to draw beside
+        (:data:`fm2plan.io.figures.BESIDE_MAX_BYTES`) is drawn here after the other files, the
+        worker closed first. The caller closes it (it is closed here too when writing fails:
+        nothing may draw into the staging folder once it is removed).
 
     Returns
     -------
@@ -243,7 +246,8 @@ def _render(mission: Mission, result, stage: Path, figures, drawing: list) -> No
 
     The figures are drawn by ``figures`` (a warm worker) or by a process forked here, added to
     ``drawing`` (the caller waits for them, and closes them on an error). A worker gets its data
-    first and the POS curve when it is computed: it draws the other figures meanwhile.
+    first and the POS curve when it is computed: it draws the other figures meanwhile. A big
+    plan's figures are drawn here once the other files are written (the worker closed first).
     """
     from . import figures as F
     from . import flightplans, geojson, report, tables
@@ -254,6 +258,10 @@ def _render(mission: Mission, result, stage: Path, figures, drawing: list) -> No
     form = result.formation
     prob = result.prob
     bounds = [t for s in form.sorties for t in (s.t_start_s, s.t_end_s)] or None
+    here = "png" in fm and F.data_bytes(result) > F.BESIDE_MAX_BYTES
+    if here and figures is not None:
+        figures.close()                      # its memory back before this process's peak
+        figures = None
     later = "png" in fm and figures is not None
     if later:
         figures.submit(F.figure_data(mission, result, None, bounds), stage, curve_later=True)
@@ -261,7 +269,7 @@ def _render(mission: Mission, result, stage: Path, figures, drawing: list) -> No
                                      sortie_bounds=bounds)
     if later:
         figures.send_curve(curve)
-    elif "png" in fm:                        # forked now, with everything
+    elif "png" in fm and not here:           # forked now, with everything
         d = F.fork_draw(F.figure_data(mission, result, curve, bounds), stage)
         if d is not None:
             drawing.append(d)
@@ -311,6 +319,10 @@ def _render(mission: Mission, result, stage: Path, figures, drawing: list) -> No
     finally:
         tracks.join()           # also on an error: nothing writes once the stage is removed
     tracks.result()
+    if here:
+        del features
+        give_back()             # the writers' temporaries, before the figures' own
+        F.draw(F.figure_data(mission, result, curve, bounds), stage)
 
 
 class _Background:
