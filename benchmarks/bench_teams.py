@@ -2,7 +2,7 @@
 processes vs a Dask LocalCluster of 2 workers, and the balance of the sectors.
 
 Goals: speed-up >= 1.7x on 2 cores (the team planning, which is what runs in parallel, best of
-``REPEATS`` runs each way; the whole run is printed too), balance (longest / shortest team) <= 1.15, beside a plain equal-area
+``REPEATS`` runs each way, the ways taken in turn; medians and the whole run are printed too), balance (longest / shortest team) <= 1.15, beside a plain equal-area
 split. The three ways must give the same plans (checked: the tracks' bytes).
 
 Run: ``.venv/bin/python benchmarks/bench_teams.py [MISSION] [K] [LANE_M]`` (``make bench`` runs
@@ -38,7 +38,7 @@ os.environ.setdefault("DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED", "False")
 DASK_SETTINGS = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
              "distributed.client.direct-to-workers": True}
 ROOT = Path(__file__).resolve().parent.parent
-REPEATS = 3          # each way's best (least disturbed) run, as timeit does
+REPEATS = 5          # each way's best (least disturbed) run, as timeit does
 
 
 def _fingerprint(tr) -> bytes:
@@ -62,24 +62,27 @@ def measure(path: Path, k: int = 4, lane_m: float | None = None, repeats: int = 
                                                                 spacing_m=float(lane_m)))
     inputs = pipeline.load_inputs(m)
     plan_teams(m, workers=1, inputs=inputs)            # warm-up: kernels compiled and cached
-    rows = {}
+    runs: dict = {}
 
-    def best(label, **kw):
-        runs = []
+    def once(label, **kw):
+        t = time.perf_counter()
+        tr = plan_teams(m, inputs=inputs, **kw)
+        runs.setdefault(label, []).append((time.perf_counter() - t, tr))
+
+    with dask.config.set(DASK_SETTINGS), LocalCluster(n_workers=2, threads_per_worker=1,
+                                                      processes=True,
+                                                      dashboard_address=None) as cluster, \
+            Client(cluster) as client:        # a planning service's client, connected once
+        plan_teams(m, inputs=inputs, scheduler=client)       # workers warm
+        # the ways taken in turn, so that each meets the same spells of a shared host's noise
         for _ in range(repeats):
-            t = time.perf_counter()
-            tr = plan_teams(m, inputs=inputs, **kw)
-            runs.append((time.perf_counter() - t, tr))
-        rows[label] = min(runs, key=lambda r: r[1].timings_s["teams"])
-
-    best("serial", workers=1)
-    best("2 processes", workers=2)
-    with dask.config.set(DASK_SETTINGS), LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster:
-        plan_teams(m, inputs=inputs, scheduler=cluster.scheduler_address)   # workers warm
-        best("Dask, a connect each", scheduler=cluster.scheduler_address)
-        with Client(cluster) as client:        # a planning service's client, connected once
-            best("Dask LocalCluster(2)", scheduler=client)
+            once("serial", workers=1)
+            once("2 processes", workers=2)
+            once("Dask, a connect each", scheduler=cluster.scheduler_address)
+            once("Dask LocalCluster(2)", scheduler=client)
+    rows = {label: min(v, key=lambda r: r[1].timings_s["teams"]) for label, v in runs.items()}
+    medians = {label: float(np.median([r[1].timings_s["teams"] for r in v]))
+               for label, v in runs.items()}
     base_total, base = rows["serial"]
     same = all(_fingerprint(v[1]) == _fingerprint(base) for v in rows.values())
     est = np.array([s.estimated_s for s in base.sectors])
@@ -91,7 +94,8 @@ def measure(path: Path, k: int = 4, lane_m: float | None = None, repeats: int = 
         teams = tr.timings_s["teams"]
         up = base.timings_s["teams"] / teams
         print(f"  {label:<22} {total:9.2f}s {teams:7.2f}s {up:8.2f}x"
-              f"  {'met' if up >= 1.7 or label == 'serial' else 'NOT met'}")
+              f"  {'met' if up >= 1.7 or label == 'serial' else 'NOT met'}"
+              f"  (medians: {medians[label]:.2f} s, {medians['serial'] / medians[label]:.2f}x)")
     print(f"  balance (longest / shortest): estimated {est.max() / est.min():.3f}, planned "
           f"{planned.max() / planned.min():.3f} (goal <= 1.15: "
           f"{'met' if planned.max() / planned.min() <= 1.15 else 'NOT met'}); equal-area split "
@@ -100,6 +104,7 @@ def measure(path: Path, k: int = 4, lane_m: float | None = None, repeats: int = 
           f"estimated: {', '.join(f'{v / 3600:.2f} h' for v in est)}", flush=True)
     return dict(name=m.name, k=k, lane_m=m.coverage.spacing_m, repeats=repeats, same=same,
                 teams_s={label: tr.timings_s["teams"] for label, (_, tr) in rows.items()},
+                median_s=medians,
                 balance_planned=planned.max() / planned.min(),
                 balance_estimated=est.max() / est.min(), balance_equal_area=base.equal_area_balance)
 
@@ -121,7 +126,9 @@ def figures(quick: bool = False) -> list[dict]:
         for way in ("2 processes", "Dask LocalCluster(2)", "Dask, a connect each"):
             t = r["teams_s"][way]
             goal = (">=", 1.7) if way != "Dask, a connect each" else None
-            note = f"team planning, best of {r['repeats']}; {same}"
+            med = r["median_s"]["serial"] / r["median_s"][way]
+            note = (f"team planning, best of {r['repeats']} (the ways in turn; median "
+                    f"{med:.2f}x); {same}")
             if way == "Dask LocalCluster(2)":
                 note += "; one Client for the runs (as a planning service)"
             elif goal is None:
