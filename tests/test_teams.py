@@ -145,7 +145,8 @@ def test_union_coverage_equals_the_one_team_plan(mission, serial, tmp_path):
     assert union == pytest.approx(single, rel=0.01), (union, single)
 
 
-def test_processes_and_a_dask_local_cluster_give_the_same_bytes(mission, serial, tmp_path):
+def test_processes_and_a_dask_local_cluster_give_the_same_bytes(mission, serial, tmp_path,
+                                                                 monkeypatch):
     from dask.distributed import LocalCluster
 
     out = tmp_path / "procs"
@@ -162,9 +163,31 @@ def test_processes_and_a_dask_local_cluster_give_the_same_bytes(mission, serial,
         from fm2plan.teams import plan_teams
 
         m = load_mission(mission)
+        from fm2plan import pipeline
+
+        inputs = pipeline.load_inputs(m)
         with Client(cluster) as client:
-            on_client = plan_teams(m, scheduler=client)
+            on_client = plan_teams(m, scheduler=client, inputs=inputs)
             assert client.status == "running"
+            # the team tasks sent twice back to back with the same inputs (a what-if service):
+            # each sends them under a key of its own, so the first one's release loses nothing
+            # (under a key from their hash: "lost dependencies")
+            import fm2plan.teams as T
+
+            seen = {}
+            real = T.run_tasks
+
+            def keep(tasks, **kw):
+                seen["tasks"] = tasks
+                return real(tasks, **kw)
+
+            with monkeypatch.context() as mp:
+                mp.setattr(T, "run_tasks", keep)
+                plan_teams(m, workers=1, inputs=inputs)
+            want = [t.xyz.tobytes() for r in on_client.results for t in r.formation.tracks]
+            for _ in range(3):
+                got = T.run_tasks(seen["tasks"], scheduler=client, shared=inputs)
+                assert [t.xyz.tobytes() for r in got for t in r.formation.tracks] == want
     assert _files(out) == _files(serial)
     here = plan_teams(m, workers=1)
     assert [t.xyz.tobytes() + t.t.tobytes() for r in on_client.results
