@@ -2,8 +2,9 @@
 processes vs a Dask LocalCluster of 2 workers, and the balance of the sectors.
 
 Goals: speed-up >= 1.7x on 2 cores (the team planning, which is what runs in parallel, best of
-``REPEATS`` runs each way, the ways taken in turn; medians and the whole run are printed too), balance (longest / shortest team) <= 1.15, beside a plain equal-area
-split. The three ways must give the same plans (checked: the tracks' bytes).
+``REPEATS`` runs each way, the ways taken in turn; medians and the whole run are printed too),
+balance (longest / shortest team) <= 1.15, beside a plain equal-area split. The three ways must
+give the same plans (checked: the tracks' bytes).
 
 Run: ``.venv/bin/python benchmarks/bench_teams.py [MISSION] [K] [LANE_M]`` (``make bench`` runs
 the example, then the same with 10 km lanes: twice the work per team).

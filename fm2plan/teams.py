@@ -167,9 +167,9 @@ def _on_dask(tasks, scheduler, shared, weights=None):
     """The tasks on a Dask cluster: the inputs scattered once to every worker (under a key of
     their own: a key from their hash would be shared with an earlier plan's, released under
     this one), then one task per team, longest estimate first (Dask's priority), each fetched
-    as it ends while the others run. Dask places them, and a worker that runs out takes a waiting one (on a
-    busy machine this held 1.74x where one share per worker dropped to 1.62x).
-    ``scheduler`` is an address (connected to for these tasks) or a
+    as it ends while the others run. Dask places them, and a worker that runs out takes a
+    waiting one (on a busy host the medians held 1.74x where one share per worker fell to
+    1.62x). ``scheduler`` is an address (connected to for these tasks) or a
     ``dask.distributed.Client`` of the caller's (used as it is, left open)."""
     own = isinstance(scheduler, str)
     client = connect(scheduler) if own else scheduler
