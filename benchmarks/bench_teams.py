@@ -70,15 +70,17 @@ def measure(path: Path, k: int = 4, lane_m: float | None = None, repeats: int = 
         tr = plan_teams(m, inputs=inputs, **kw)
         runs.setdefault(label, []).append((time.perf_counter() - t, tr))
 
+    # the ways taken in turn, so that each meets the same spells of a shared host's noise; the
+    # local ways before the cluster starts (its idle processes would take a share of the cores)
+    for _ in range(repeats):
+        once("serial", workers=1)
+        once("2 processes", workers=2)
     with dask.config.set(DASK_SETTINGS), LocalCluster(n_workers=2, threads_per_worker=1,
                                                       processes=True,
                                                       dashboard_address=None) as cluster, \
             Client(cluster) as client:        # a planning service's client, connected once
         plan_teams(m, inputs=inputs, scheduler=client)       # workers warm
-        # the ways taken in turn, so that each meets the same spells of a shared host's noise
         for _ in range(repeats):
-            once("serial", workers=1)
-            once("2 processes", workers=2)
             once("Dask, a connect each", scheduler=cluster.scheduler_address)
             once("Dask LocalCluster(2)", scheduler=client)
     rows = {label: min(v, key=lambda r: r[1].timings_s["teams"]) for label, v in runs.items()}
