@@ -27,6 +27,9 @@ FORM = dict(offsets=((86.6, -50.0, 0.0), (86.6, 50.0, 0.0)),
             cell_z_m=15, saturation_m=30)
 
 
+REPEATS = 5
+
+
 def case(n: int) -> tuple[float, float]:
     g = Grid("EPSG:32619", 0.0, 0.0, 15.0, n, n)
     X, Y = g.mesh()
@@ -40,12 +43,15 @@ def case(n: int) -> tuple[float, float]:
     path = Path2D(np.array(pts), np.array(kind, np.int8), np.ones(len(pts), np.int32), 150.0)
     leader = smooth(path, terrain, **SMOOTH)                       # warm-up
     formation(leader, terrain, **FORM)
-    t = time.perf_counter()
-    leader = smooth(path, terrain, **SMOOTH)
-    ts = time.perf_counter() - t
-    t = time.perf_counter()
-    formation(leader, terrain, **FORM)
-    return ts, time.perf_counter() - t
+    ts, tf = [], []
+    for _ in range(REPEATS):        # runs of ~50 ms: the best of a few, as timeit does
+        t = time.perf_counter()
+        leader = smooth(path, terrain, **SMOOTH)
+        ts.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        formation(leader, terrain, **FORM)
+        tf.append(time.perf_counter() - t)
+    return min(ts), min(tf)
 
 
 # "About equal" as a check: the larger map may cost at most this many times the smaller's (its
@@ -60,7 +66,7 @@ def measure(sizes=(550, 5000)) -> dict[int, tuple[float, float]]:
     out = {}
     for n in sizes:
         out[n] = ts, tf = case(n)
-        print(f"{n:>5}x{n:<6} {ts:9.2f} {tf:12.2f}", flush=True)
+        print(f"{n:>5}x{n:<6} {ts:9.3f} {tf:12.3f}", flush=True)
     return out
 
 
@@ -72,7 +78,8 @@ def figures(quick: bool = False) -> list[dict]:
     small, big = (550, 1500) if quick else (550, 5000)
     t = measure((small, big))
     return [figure(f"{stage}, same search on a {big}² / {small}² DEM", t[big][k] / t[small][k], "×",
-                   goal=("<=", GOAL_RATIO), note=f"{t[big][k]:.2f} s vs {t[small][k]:.2f} s")
+                   goal=("<=", GOAL_RATIO),
+                   note=f"{t[big][k]:.3f} s vs {t[small][k]:.3f} s; best of {REPEATS}")
             for k, stage in enumerate(("smooth", "formation"))]
 
 

@@ -705,6 +705,23 @@ def test_bad_paths_raise_input_errors():
             sm.smooth(p, t, **PARAMS)
 
 
+def test_heights_are_checked_where_the_path_flies_not_over_the_whole_map():
+    """A hole (NaN) far from the path is never read: the same path as without it; a hole
+    under the path is an input error of the smoothing."""
+    t = terrain("valley", nx=80, ny=80)
+    g = t.grid
+    p = lawnmower(g.x0 + 5 * CELL, g.x0 + 25 * CELL, g.y0 + 5 * CELL, g.y0 + 25 * CELL, 150.0)
+    plain = sm.smooth(p, t, **PARAMS)
+    far = t.height.copy()
+    far[70:, 70:] = np.nan
+    got = sm.smooth(p, Terrain.from_array(far, g), **PARAMS)
+    assert got.xyz.tobytes() == plain.xyz.tobytes()
+    under = t.height.copy()
+    under[15, 15] = np.nan
+    with pytest.raises(InputError, match="under the path are not all finite"):
+        sm.smooth(p, Terrain.from_array(under, g), **PARAMS)
+
+
 def test_public_smooth_equals_the_diagnostic_variant(cases):
     t, p, out, info = cases["valley"]
     again = sm.smooth(p, t, **PARAMS)

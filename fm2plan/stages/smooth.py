@@ -251,6 +251,7 @@ def _smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: f
     H = float(height_agl_m)
     Hmin = float(min_agl_m)
     xy, _ = _check_path(path, terrain)
+    _check_heights(terrain, xy, float(tube_radius_m) + 4.0 * cell)
 
     # 1. densify and lift: the ideal path
     dense, corner_dist, s = _densify(xy, _DENSIFY_CELLS * cell)
@@ -502,9 +503,20 @@ def _check_path(path: Path2D, terrain: Terrain) -> tuple[np.ndarray, np.ndarray]
         k = int(np.flatnonzero(~inside)[0])
         raise InputError(f"zigzag vertex {k} ({xy[k, 0]:.1f}, {xy[k, 1]:.1f}) m lies outside the "
                          "terrain grid", "smooth")
-    if not np.all(np.isfinite(terrain.height)):
-        raise InputError("terrain heights are not all finite", "smooth")
     return xy, kind
+
+
+def _check_heights(terrain: Terrain, xy: np.ndarray, margin_m: float) -> None:
+    """The heights within ``margin_m`` of the path's bounding box (all that the smoothing reads:
+    its regions are the tube's, ``r`` plus two cells) are finite; the rest of the map is not
+    read, and a check of all of it cost as much as a small search (18 ms on 5000² cells)."""
+    g = terrain.grid
+    (i0, i1), (j0, j1) = g.nearest_ij(np.array([xy[:, 0].min() - margin_m,
+                                                xy[:, 0].max() + margin_m]),
+                                      np.array([xy[:, 1].min() - margin_m,
+                                                xy[:, 1].max() + margin_m]))
+    if not np.isfinite(terrain.height[i0:i1 + 1, j0:j1 + 1]).all():
+        raise InputError("terrain heights under the path are not all finite", "smooth")
 
 
 def _tube_radius(radius_m: float, spacing_m: float, cell: float) -> float:
