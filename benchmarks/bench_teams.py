@@ -13,7 +13,6 @@ the example, then the same with 10 km lanes: twice the work per team).
 from __future__ import annotations
 
 import dataclasses
-import os
 import sys
 import time
 from pathlib import Path
@@ -24,21 +23,28 @@ one_blas_thread()      # as the CLI does, before NumPy loads (fm2plan.parallel.o
 
 import numpy as np  # noqa: E402
 
-# The Dask workers' statistical profiler samples every thread's stack every 10 ms: for these
-# CPU-bound tasks on 2 cores it costs ~15 %. Off for the cluster the benchmark starts (set it so
-# on a planning cluster too: distributed.worker.profile.enabled: false).
-os.environ.setdefault("DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED", "False")
-# Dask's nannies start each worker with MALLOC_TRIM_THRESHOLD_=65536 (to hand memory back to the
-# OS). Setting it at all turns off glibc's sliding mmap threshold, so every mid-size NumPy
-# temporary of the formation stage becomes a fresh mmap and its page faults: the same task runs
-# 15-30 % slower in such a worker than in a forked one. Unset for the cluster started here (on a
-# planning cluster: distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_: null; set below,
-# as an environment variable's key would be lower-cased).
-# The client fetches the results from the workers themselves (one hop instead of two through
-# the scheduler: 0.04 s less per plan here; set so where the client can reach the workers).
-DASK_SETTINGS = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
-             "distributed.client.direct-to-workers": True}
 ROOT = Path(__file__).resolve().parent.parent
+DASK_YAML = ROOT / "configs" / "dask" / "planning.yaml"    # a planning cluster's settings
+
+
+def _flat(tree: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in tree.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def dask_settings() -> dict:
+    """``configs/dask/planning.yaml`` as dotted keys for ``dask.config.set`` (the profiler off, no
+    ``MALLOC_TRIM_THRESHOLD_``, slower monitor clocks, results fetched from the workers)."""
+    import yaml
+
+    return _flat(yaml.safe_load(DASK_YAML.read_text()))
+
+
 REPEATS = 5          # each way's best (least disturbed) run, as timeit does
 
 
@@ -75,7 +81,7 @@ def measure(path: Path, k: int = 4, lane_m: float | None = None, repeats: int = 
     for _ in range(repeats):
         once("serial", workers=1)
         once("2 processes", workers=2)
-    with dask.config.set(DASK_SETTINGS), LocalCluster(n_workers=2, threads_per_worker=1,
+    with dask.config.set(dask_settings()), LocalCluster(n_workers=2, threads_per_worker=1,
                                                       processes=True,
                                                       dashboard_address=None) as cluster, \
             Client(cluster) as client:        # a planning service's client, connected once
