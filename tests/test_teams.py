@@ -288,3 +288,34 @@ def test_sectors_balance_the_time_over_the_terrain_not_the_distance(tmp_path):
     dur = [t["duration_s"] for t in rep["teams"]]
     assert max(dur) / min(dur) <= 1.3, dur
     assert rep["balance"]["equal_area_estimated"] > rep["balance"]["estimated"]
+
+
+def test_the_planning_cluster_settings_are_dask_keys():
+    """``configs/dask/planning.yaml`` names settings Dask has (a misspelt key would be ignored
+    without a word) and Dask reads them from the folder (``DASK_CONFIG``)."""
+    import os
+    import subprocess
+    import sys
+
+    import dask
+    import distributed  # noqa: F401  (its defaults)
+
+    folder = Path(__file__).resolve().parent.parent / "configs" / "dask"
+
+    def flat(tree, prefix=""):
+        for k, v in tree.items():
+            if isinstance(v, dict):
+                yield from flat(v, f"{prefix}{k}.")
+            else:
+                yield f"{prefix}{k}", v
+
+    settings = dict(flat(yaml.safe_load((folder / "planning.yaml").read_text())))
+    assert settings
+    for key in settings:
+        dask.config.get(key)                  # KeyError for a key Dask does not have
+    code = ("import dask, distributed, json; print(json.dumps({k: dask.config.get(k) for k in "
+            f"{sorted(settings)!r}}}))")
+    env = {**os.environ, "DASK_CONFIG": str(folder)}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         check=True).stdout
+    assert json.loads(out) == settings
