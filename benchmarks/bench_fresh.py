@@ -143,8 +143,9 @@ def figures(quick: bool = False) -> list[dict]:
                note=f"largest process {big['largest_mb']:.0f} MB"),
         figure(f"fm2plan run {name}: process tree peak (PSS)", big["tree_mb"], "MB",
                goal=memory_goal,
-               note=f"parent + forked figures process, sampled every {POLL_S:g} s; RSS sum "
-                    f"{big['tree_rss_mb']:.0f} MB"),
+               note=f"the parent and its processes (a big plan's figures drawn in the parent "
+                    f"after the other files, its warm figures process closed first), sampled "
+                    f"every {POLL_S:g} s; RSS sum {big['tree_rss_mb']:.0f} MB"),
     ]
     return out
 

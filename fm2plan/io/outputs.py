@@ -247,7 +247,8 @@ def _render(mission: Mission, result, stage: Path, figures, drawing: list) -> No
     The figures are drawn by ``figures`` (a warm worker) or by a process forked here, added to
     ``drawing`` (the caller waits for them, and closes them on an error). A worker gets its data
     first and the POS curve when it is computed: it draws the other figures meanwhile. A big
-    plan's figures are drawn here once the other files are written (the worker closed first).
+    plan's files are written one at a time and its figures drawn here last (the worker closed
+    first): one process, its memory bounded.
     """
     from . import figures as F
     from . import flightplans, geojson, report, tables
@@ -298,6 +299,7 @@ def _render(mission: Mission, result, stage: Path, figures, drawing: list) -> No
                     if f["properties"].get("kind") == "trajectory" else f
                     for f in fc["features"]]
         del fc
+
     def track_files():
         for tr in form.tracks:
             if "csv" in fm:
@@ -311,6 +313,17 @@ def _render(mission: Mission, result, stage: Path, figures, drawing: list) -> No
                                                              sorties=labels))
         terrain.forget()
 
+    if here:
+        # a big plan: one writer at a time and the figures last, each after the one before has
+        # handed its memory back (mh370_fine: 530 MB at most, 550-576 MB with the writers in
+        # two threads; 0.3-1 s more)
+        _report_and_page(mission, result, stage, put, counts, curve, features)
+        del features
+        give_back()
+        track_files()
+        give_back()
+        F.draw(F.figure_data(mission, result, curve, bounds), stage)
+        return
     # the CSVs and GPX files (their text written by a numba kernel that releases the GIL) in a
     # thread, while this one makes the report and the page
     tracks = _Background(track_files)
@@ -319,10 +332,6 @@ def _render(mission: Mission, result, stage: Path, figures, drawing: list) -> No
     finally:
         tracks.join()           # also on an error: nothing writes once the stage is removed
     tracks.result()
-    if here:
-        del features
-        give_back()             # the writers' temporaries, before the figures' own
-        F.draw(F.figure_data(mission, result, curve, bounds), stage)
 
 
 class _Background:
