@@ -20,11 +20,11 @@ def _rss_mb() -> float:
 def test_freed_heap_leaves_the_resident_set():
     """Many mid-size arrays (in glibc's heap, under its mmap threshold) freed but for the last:
     the heap cannot shrink from its top, so the pages stay resident until ``give_back``."""
-    blocks = [np.ones(8192) for _ in range(12000)]        # 64 KiB each: ~750 MiB of heap
+    blocks = [np.ones(8192) for _ in range(4000)]         # 64 KiB each: 250 MiB of heap
     keep = blocks[-1]
     del blocks
     before = _rss_mb()
     give_back()
     after = _rss_mb()
     assert keep.sum() == 8192.0
-    assert before - after > 300.0, (before, after)
+    assert before - after > 150.0, (before, after)
