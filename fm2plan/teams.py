@@ -365,7 +365,8 @@ def deconflict(forms: Sequence[Formation], min_separation_m: float
     teams ``min_separation_m`` apart, and the smallest such distance with them.
 
     Team 0 starts at 0; each next team takes the first delay under which it keeps clear of every
-    earlier team (already placed). A quick bounding-box test skips pairs that never come close.
+    earlier team (already placed). :func:`cross_separation` skips the stretches of time where
+    two UAVs' bounding boxes are already farther apart than the least distance found.
     """
     delays: list[float] = []
     placed: list[Formation] = []

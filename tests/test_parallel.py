@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import os
 import subprocess
 import sys
@@ -33,7 +34,7 @@ def test_the_cli_loads_blas_with_one_thread():
             " if i['user_api'] == 'blas'])")
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                          check=True).stdout.strip().splitlines()[-1]
-    counts = eval(out)          # a printed list of ints
+    counts = ast.literal_eval(out)          # a printed list of ints
     assert counts and all(c == 1 for c in counts)
     code_without = "import numpy, threadpoolctl; print(max(i['num_threads'] for i in " \
                    "threadpoolctl.threadpool_info() if i['user_api'] == 'blas'))"
