@@ -26,7 +26,10 @@ def test_one_blas_thread_sets_only_what_the_user_left_unset(monkeypatch, preset)
 def test_the_cli_loads_blas_with_one_thread():
     """The entry point sets the variables before any command imports NumPy, and NumPy's BLAS
     then runs one thread (read back through threadpoolctl, in a fresh interpreter)."""
-    env = {k: v for k, v in os.environ.items() if k not in parallel.BLAS_THREAD_VARIABLES}
+    # without any thread count set (OpenBLAS also reads OMP_NUM_THREADS and GOTO_NUM_THREADS,
+    # which an in-process Dask cluster of an earlier test may have left here)
+    unset = set(parallel.BLAS_THREAD_VARIABLES) | {"OMP_NUM_THREADS", "GOTO_NUM_THREADS"}
+    env = {k: v for k, v in os.environ.items() if k not in unset}
     code = ("import sys; from fm2plan.cli import main; sys.argv = ['fm2plan', '--help']\n"
             "try:\n    main()\nexcept SystemExit:\n    pass\n"
             "import numpy, threadpoolctl\n"
