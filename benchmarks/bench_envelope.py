@@ -1,7 +1,7 @@
 """What the vehicle envelope costs: the timing pass, and what it does to the mission's duration.
 
 For each mission (default: the demo and the maritime example), warm: the whole pipeline once, then
-the time-optimal timing (:func:`fm2plan.timing.time_optimal`) alone on the formation's samples, its
+the time-optimal timing (:func:`fm2plan.numerics.timing.time_optimal`) alone on the formation's samples, its
 share of the formation stage and of the whole run, and the flight figures the envelope produces
 (duration, the leader's mean speed, the largest rates measured on the tracks against the limits).
 Run: ``.venv/bin/python benchmarks/bench_envelope.py [MISSION ...]``.
@@ -20,10 +20,11 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def bench(path: Path, repeats: int = 3) -> dict:
     """Measure one mission (warm); print its lines and return the figures."""
-    from fm2plan import metrics, pipeline
+    from fm2plan.core import metrics
+    from fm2plan.plan import team as pipeline
     from fm2plan.mission import load_mission
-    from fm2plan.stages import formation as F
-    from fm2plan.timing import time_optimal
+    from fm2plan.flight import formation as F
+    from fm2plan.numerics.timing import time_optimal
 
     m = load_mission(path)
     pipeline.run(m)                                   # warm-up (numba cache)

@@ -58,7 +58,7 @@ def race(quick: bool = False, repeat: int = 1, goal_repeat: int | None = None) -
     """
     import skfmm
 
-    from fm2plan.fmm import travel_time
+    from fm2plan.numerics.fmm import travel_time
 
     goal_repeat = repeat if goal_repeat is None else goal_repeat
     grids = [(200, 200, 20), (1000, 1000)] if quick else [(550, 550, 40), (4000, 4000)]

@@ -16,10 +16,10 @@ import time
 
 import numpy as np
 
-from fm2plan.envelope import Envelope
-from fm2plan.model import Grid, Path3D
-from fm2plan.stages import formation as fmod
-from fm2plan.terrain import Terrain
+from fm2plan.core.envelope import Envelope
+from fm2plan.core.model import Grid, Path3D
+from fm2plan.flight import formation as fmod
+from fm2plan.inputs.terrain import Terrain
 
 
 def demo_case(km: float = 30.0, seed: int = 0):

@@ -25,7 +25,8 @@ CONFIGS = ROOT / "configs"
 def bench(path: Path, repeats: int = 2, warm_up: bool = True) -> dict:
     """Run the mission ``repeats`` times (after one warm-up run unless ``warm_up`` is false: the
     kernels are then loaded by an earlier mission); print the best run's stages, return them."""
-    from fm2plan import metrics, pipeline
+    from fm2plan.core import metrics
+    from fm2plan.plan import team as pipeline
     from fm2plan.mission import load_mission
 
     m = load_mission(path)

@@ -17,9 +17,9 @@ import sys
 import time
 from pathlib import Path
 
-from fm2plan.parallel import one_blas_thread  # noqa: E402
+from fm2plan.runtime.threads import one_blas_thread  # noqa: E402
 
-one_blas_thread()      # as the CLI does, before NumPy loads (fm2plan.parallel.one_blas_thread)
+one_blas_thread()      # as the CLI does, before NumPy loads (fm2plan.runtime.threads.one_blas_thread)
 
 import numpy as np  # noqa: E402
 
@@ -58,9 +58,9 @@ def measure(path: Path, k: int = 4, lane_m: float | None = None, repeats: int = 
     import dask
     from dask.distributed import Client, LocalCluster
 
-    from fm2plan import pipeline
+    from fm2plan.plan import team as pipeline
     from fm2plan.mission import TeamConfig, load_mission
-    from fm2plan.teams import plan_teams
+    from fm2plan.plan.teams import plan_teams
 
     m = load_mission(path)
     m = dataclasses.replace(m, teams=tuple(TeamConfig(name=f"team-{i + 1}") for i in range(k)))

@@ -4,10 +4,10 @@ For seeded random missions (``tests/test_turnaround.py::random_mission``: 1–4 
 components chained into curved zones, flat or hilly terrain, 160×160 cells of 10–20 m, lane
 spacings of 3–15 cells, tube radii of 20–90 m, one in four a fixed-wing) and for the shipped
 configs, the zones, zigzag and smoothed leader are computed as the pipeline does, with the
-turnaround at 0, at the default (:func:`fm2plan.stages.zigzag.default_turnaround_m`: ``r + cell``,
+turnaround at 0, at the default (:func:`fm2plan.coverage.patterns.zigzag.default_turnaround_m`: ``r + cell``,
 for a fixed-wing at least its turn radius at cruise) and at ``2r + cell``. Printed per setting:
 the leader's POC-weighted swath coverage (swath = lane spacing,
-:func:`fm2plan.metrics.swath_coverage`) as a fraction of the zigzag's, min / 10th percentile /
+:func:`fm2plan.core.metrics.swath_coverage`) as a fraction of the zigzag's, min / 10th percentile /
 median over the missions, how many fall under 98 %, and the total length of the leaders.
 
 Run: ``.venv/bin/python benchmarks/bench_turnaround.py [N]`` (N missions, default 250; about 80 s
@@ -46,10 +46,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from fm2plan import metrics  # noqa: E402
-from fm2plan.stages import smooth as sm  # noqa: E402
-from fm2plan.stages.fit import mixture_grid  # noqa: E402
-from fm2plan.stages.zigzag import default_turnaround_m  # noqa: E402
+from fm2plan.core import metrics  # noqa: E402
+from fm2plan.flight import smooth as sm  # noqa: E402
+from fm2plan.coverage.fit import mixture_grid  # noqa: E402
+from fm2plan.coverage.patterns.zigzag import default_turnaround_m  # noqa: E402
 from tests.test_turnaround import plan, random_mission  # noqa: E402
 
 SETTINGS = {
@@ -87,10 +87,10 @@ def random_missions(n: int) -> None:
 
 
 def configs() -> None:
-    from fm2plan import pipeline
+    from fm2plan.plan import team as pipeline
     from fm2plan.mission import load_mission
-    from fm2plan.stages.smooth import smooth
-    from fm2plan.stages.zigzag import zigzag
+    from fm2plan.flight.smooth import smooth
+    from fm2plan.coverage.patterns.zigzag import zigzag
 
     print("| config | turnaround m | zigzag coverage | leader / zigzag | zigzag km | leader km |")
     print("|---|--:|--:|--:|--:|--:|")

@@ -9,9 +9,9 @@ from __future__ import annotations
 __version__ = "0.1.0"
 
 _LAZY = {
-    "travel_time": ("fm2plan.fmm", "travel_time"),
-    "distance": ("fm2plan.fmm", "distance"),
-    "plan": ("fm2plan.fm2", "plan"),
+    "travel_time": ("fm2plan.numerics.fmm", "travel_time"),
+    "distance": ("fm2plan.numerics.fmm", "distance"),
+    "plan": ("fm2plan.numerics.fm2", "plan"),
     "load_mission": ("fm2plan.mission", "load_mission"),
     "Fm2planError": ("fm2plan.errors", "Fm2planError"),
 }

@@ -16,8 +16,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from .envelope import DEFAULTS, VEHICLES, Envelope
-from .errors import MissionError
+from fm2plan.core.envelope import DEFAULTS, VEHICLES, Envelope
+from fm2plan.errors import MissionError
 
 SHAPES = ("leader-only", "line", "triangle", "pyramid", "custom")
 # Physical bounds: a value beyond them is a typo or a unit mistake, never a vehicle.

@@ -49,7 +49,7 @@ def swath_coverage(path_xy, width, grid, labels, prob, zone=None) -> tuple[float
     width : float, metres
         Full swath width; a cell counts as covered when its centre is within ``width / 2``
         (+1 mm) of the polyline.
-    grid : fm2plan.model.Grid
+    grid : fm2plan.core.model.Grid
     labels : array_like, shape (nx, ny)
         Zone labels (0 outside) or a boolean mask.
     prob : array_like, shape (nx, ny)
@@ -94,7 +94,7 @@ def segments_cross(p1, p2, q1, q2, eps=1e-9) -> bool:
 
 def transect_segments(path) -> list[tuple[np.ndarray, np.ndarray, int]]:
     """The TRANSECT segments of a Path2D as (start, end, zone) triples."""
-    from fm2plan.model import TRANSECT
+    from fm2plan.core.model import TRANSECT
 
     out = []
     for i in range(len(path.xy) - 1):

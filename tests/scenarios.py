@@ -588,7 +588,7 @@ def add_launch(mission_path: Path, *, endurance_s: float | None = None,
     import yaml
     from scipy.ndimage import distance_transform_edt
 
-    from fm2plan import pipeline
+    from fm2plan.plan import team as pipeline
     from fm2plan.mission import load_mission
 
     m = yaml.safe_load(Path(mission_path).read_text())

@@ -79,7 +79,7 @@ def sortie_scenario(folder: Path, seed: int, *, kind: str, vehicle: str, shape: 
     """
     from scipy.ndimage import distance_transform_edt
 
-    from fm2plan import pipeline
+    from fm2plan.plan import team as pipeline
     from fm2plan.mission import load_mission
     from tests.scenarios import make_scenario
 

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from rasterio.warp import transform
 
-from fm2plan.airspace import DEFAULT_RADIUS_M, read_no_fly, read_obstacles
+from fm2plan.inputs.airspace import DEFAULT_RADIUS_M, read_no_fly, read_obstacles
 from fm2plan.errors import InputError
-from fm2plan.model import Grid
-from fm2plan.terrain import Terrain
+from fm2plan.core.model import Grid
+from fm2plan.inputs.terrain import Terrain
 
 CRS = "EPSG:32619"
 G = Grid(CRS, 316000.0, 4905000.0, 20.0, 80, 60)
@@ -60,7 +60,7 @@ def test_no_fly_polygon_is_metric_and_masks_its_cells(tmp_path):
     p = _write(tmp_path, [_poly(sq, [hole]), _poly(tri)])
     geom = read_no_fly(p, TERRAIN)
     assert geom.area == pytest.approx(600 * 400 - 100 * 100 + 0.5 * 400 * 500, rel=1e-6)
-    from fm2plan.airspace import Airspace
+    from fm2plan.inputs.airspace import Airspace
 
     a = Airspace(no_fly=geom)
     X, Y = G.mesh()
@@ -125,7 +125,7 @@ def test_bad_no_fly_files(tmp_path):
 
 
 def test_obstacle_tops_cover_the_cylinder_and_the_wires(tmp_path):
-    from fm2plan.airspace import Airspace
+    from fm2plan.inputs.airspace import Airspace
 
     g = Grid(CRS, 316000.0, 4905000.0, 20.0, 80, 60)
     X, Y = g.mesh()

@@ -10,11 +10,11 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from fm2plan.gridops import nearest
-from fm2plan.metrics import closest_approach as np_closest_approach
-from fm2plan.model import Grid
-from fm2plan.stages import formation as fmod
-from fm2plan.terrain import Terrain
+from fm2plan.core.gridops import nearest
+from fm2plan.core.metrics import closest_approach as np_closest_approach
+from fm2plan.core.model import Grid
+from fm2plan.flight import formation as fmod
+from fm2plan.inputs.terrain import Terrain
 
 CELL = 25.0
 
@@ -263,7 +263,7 @@ def test_clearance_of_many_points_shared_by_threads_is_the_same(monkeypatch):
 
 def _old_column_heights(terrain, xy, reach_m, forbidden, obst, min_agl):
     """The map-sized column heights as formation() made them before the window."""
-    from fm2plan.gridops import footprint_max
+    from fm2plan.core.gridops import footprint_max
 
     g = terrain.grid
     H = terrain.height
@@ -324,7 +324,7 @@ def test_pair_min_distance_is_the_numpy_one(case):
     """The deconfliction's kernel against ``metrics.min_pairwise_distance`` (union of times,
     np.interp, closest approach), bit for bit, on time bases that overlap in every way."""
     from fm2plan._kernels.checks import pair_min_distance
-    from fm2plan.metrics import min_pairwise_distance
+    from fm2plan.core.metrics import min_pairwise_distance
 
     rng = np.random.default_rng(["offset", "same", "inside", "touch", "apart", "hold"].index(case))
     for _ in range(40):

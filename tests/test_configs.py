@@ -9,8 +9,8 @@ import pytest
 import yaml
 
 from fm2plan.mission import load_mission
-from fm2plan.probability import probability_extent_lonlat, read_probability_raster, read_samples
-from fm2plan.terrain import load_terrain
+from fm2plan.inputs.probability import probability_extent_lonlat, read_probability_raster, read_samples
+from fm2plan.inputs.terrain import load_terrain
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = sorted((ROOT / "configs").glob("*.yaml"))
@@ -120,7 +120,7 @@ def test_demo_fit_recovers_the_three_gaussians_of_the_poc_raster():
     CRS): `fit` through the mission must find three, means within one cell, weights ±0.03."""
     import importlib.util
 
-    from fm2plan import pipeline
+    from fm2plan.plan import team as pipeline
 
     spec = importlib.util.spec_from_file_location("make_demo_data",
                                                   ROOT / "scripts" / "make_demo_data.py")

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from fm2plan import dubins
+from fm2plan.numerics import dubins
 
 
 def _check(start, goal, radius):

@@ -15,10 +15,10 @@ import pytest
 from typer.testing import CliRunner
 
 from fm2plan.cli import app
-from fm2plan.envelope import Envelope
+from fm2plan.core.envelope import Envelope
 from fm2plan.errors import OutputError
 from fm2plan.io import figures, outputs
-from fm2plan.model import Formation, Path3D
+from fm2plan.core.model import Formation, Path3D
 from tests import golden
 from tests.test_io import make_grid, make_terrain, make_track, make_zigzag, make_zones
 

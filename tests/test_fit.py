@@ -7,8 +7,8 @@ import pytest
 from scipy.optimize import linear_sum_assignment
 
 from fm2plan.errors import InputError
-from fm2plan.model import Grid
-from fm2plan.stages.fit import fit_raster, fit_samples, from_gaussians, mixture_grid
+from fm2plan.core.model import Grid
+from fm2plan.coverage.fit import fit_raster, fit_samples, from_gaussians, mixture_grid
 
 CELL = 20.0
 GRID = Grid("EPSG:32619", 300000.0, 4900000.0, CELL, 200, 200)

@@ -14,9 +14,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fm2plan.model import Grid, Mixture
-from fm2plan.stages import fit as fit_mod
-from fm2plan.stages.fit import fit_raster, fit_samples, from_gaussians, mixture_grid
+from fm2plan.core.model import Grid, Mixture
+from fm2plan.coverage import fit as fit_mod
+from fm2plan.coverage.fit import fit_raster, fit_samples, from_gaussians, mixture_grid
 
 GRID = Grid("EPSG:32619", 300000.0, 4900000.0, 20.0, 200, 200)
 N_SAMPLES = 20000                 # the mission default: the search runs on 5000 of them
@@ -164,7 +164,7 @@ DEMO_L1 = 0.0136
 
 
 def test_demo_mixture_and_zones_unchanged():
-    from fm2plan import pipeline
+    from fm2plan.plan import team as pipeline
     from fm2plan.mission import load_mission
     from tests.test_configs import ROOT
 

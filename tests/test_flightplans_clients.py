@@ -21,8 +21,10 @@ import pytest
 from pymavlink import mavutil, mavwp
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fm2plan.io import atomic, flightplans, geojson
-from fm2plan.model import Track
+from fm2plan.io import flightplans, geojson
+
+from fm2plan.io import staging as atomic
+from fm2plan.core.model import Track
 from tests.test_io import make_grid, make_terrain, make_track, ref_lonlat
 
 MAV = mavutil.mavlink

@@ -1,6 +1,6 @@
-"""Tests of the Fast Marching Square planner, :mod:`fm2plan.fm2`.
+"""Tests of the Fast Marching Square planner, :mod:`fm2plan.numerics.fm2`.
 
-References used (independent of ``fm2plan.fmm``): straight lines and symmetry on open maps and
+References used (independent of ``fm2plan.numerics.fmm``): straight lines and symmetry on open maps and
 corridors; ``scipy.ndimage.label`` (face connectivity, as the FMM stencil) for feasibility;
 ``scipy.ndimage.distance_transform_edt`` / a k-d tree of obstacle centres for clearance and for
 the best achievable (bottleneck) clearance; a grid Dijkstra (``scipy.sparse.csgraph``) with
@@ -28,7 +28,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
-from fm2plan import fm2
+from fm2plan.numerics import fm2
 from fm2plan.errors import InfeasibleError, InputError
 
 GOLDEN = Path(__file__).parent / "data" / "fm2_maze_golden.npz"

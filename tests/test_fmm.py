@@ -1,4 +1,4 @@
-"""Tests of fm2plan.fmm against analytic distances, scikit-fmm, grid Dijkstra and invariants.
+"""Tests of fm2plan.numerics.fmm against analytic distances, scikit-fmm, grid Dijkstra and invariants.
 
 Bounds used against the brute-force references (``tests/naive.py``), and why they hold:
 
@@ -25,7 +25,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fm2plan.errors import InputError
-from fm2plan.fmm import distance, travel_time
+from fm2plan.numerics.fmm import distance, travel_time
 from tests.naive import dijkstra_grid, euclidean_distance
 
 skfmm = pytest.importorskip("skfmm")
@@ -70,7 +70,7 @@ def test_second_order_converges_faster_on_refinement(ndim, monkeypatch):
     # Same physical domain (side 2 m), cells of 1/20 and 1/40 m: the error of order 2 must drop
     # by more than that of order 1 and be smaller at each resolution. The schemes are compared
     # with the same start band (the wide order-1 band would cover most of these small grids).
-    import fm2plan.fmm as fmm_module
+    import fm2plan.numerics.fmm as fmm_module
 
     monkeypatch.setitem(fmm_module._BAND_RADIUS, 1, fmm_module._BAND_RADIUS[2])
     errs = {}
@@ -432,7 +432,7 @@ def test_import_compiles_nothing():
     import sys
 
     code = (
-        "import sys, fm2plan.fmm, fm2plan;"
+        "import sys, fm2plan.numerics.fmm, fm2plan;"
         "assert 'numba' not in sys.modules, 'numba imported';"
         "assert 'fm2plan._kernels.fmm' not in sys.modules"
     )
@@ -543,7 +543,7 @@ def _reference_solve(va, ka, vb, kb, vc, kc, rhs):
 
 
 def _reference_travel_time(speed, sources, spacing, order, mask=None, stop_at=None):
-    """Fast Marching as documented in :func:`fm2plan.fmm.travel_time`, in plain Python.
+    """Fast Marching as documented in :func:`fm2plan.numerics.fmm.travel_time`, in plain Python.
 
     Cell tuples, a dict of tentative values and ``heapq`` with lazy deletion instead of the
     kernel's flat arrays and indexed 8-ary heap; the same arithmetic step for step (exact start

@@ -15,12 +15,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from fm2plan.envelope import Envelope
+from fm2plan.core.envelope import Envelope
 from fm2plan.errors import InfeasibleError, InputError
-from fm2plan.model import Grid, Path3D
-from fm2plan.stages import formation as fmod
-from fm2plan.stages.formation import formation
-from fm2plan.terrain import Terrain
+from fm2plan.core.model import Grid, Path3D
+from fm2plan.flight import formation as fmod
+from fm2plan.flight.formation import formation
+from fm2plan.inputs.terrain import Terrain
 
 from .checkers import envelope_violations
 
@@ -112,7 +112,7 @@ def test_leader_only_timing_is_analytic(sat):
     # nominal clearance (height 60 - min 30 = 30 m) or saturation_m if lower: 15/30 = 0.5 of
     # the cruise speed either way; the recommended speed is W = 15/saturation_m. From rest to
     # rest at the acceleration limit (within the planning margin): the trapezoidal profile.
-    from fm2plan.timing import PLAN_MARGIN
+    from fm2plan.numerics.timing import PLAN_MARGIN
 
     terrain = _terrain(np.zeros((120, 40)))
     leader = _path(_line(100.0, 1000.0, 200.0), terrain, agl=45.0)
@@ -299,7 +299,7 @@ def test_column_heights_bound_the_bilinear_ground():
 
 def test_window_velocity_edt_matches_fm2_velocity_map():
     # the windows' W (exact distance transform) against fm2.velocity_map (first FMM wave)
-    from fm2plan import fm2
+    from fm2plan.numerics import fm2
 
     rng = np.random.default_rng(7)
     h = np.array([10.0, 10.0, 10.0])

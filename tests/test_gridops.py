@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.interpolate import RegularGridInterpolator
 
-from fm2plan.gridops import bilinear, footprint_max, march_to_edge
+from fm2plan.core.gridops import bilinear, footprint_max, march_to_edge
 
 
 def test_bilinear_matches_scipy_inside_and_clamps_or_fills_outside():
@@ -54,13 +54,13 @@ def test_nan_positions_give_nan_not_an_index_error():
 
 
 def test_nearest_rounds_halves_up_like_the_descent():
-    from fm2plan.gridops import nearest
+    from fm2plan.core.gridops import nearest
 
     assert nearest([2.5, 3.5, -0.5, 1.49]).tolist() == [3, 4, 0, 1]
 
 
 def test_cone_lift_equals_the_two_pass_recursion():
-    from fm2plan.gridops import cone_lift
+    from fm2plan.core.gridops import cone_lift
 
     rng = np.random.default_rng(2)
     for _ in range(20):
@@ -84,7 +84,7 @@ def test_cone_lift_equals_the_two_pass_recursion():
 def test_march_to_edge_kernel_gives_the_array_versions_bits():
     """The numba ray march stops at each ray's exit; the array version samples every step of
     every ray: the same lengths, bit for bit, on a random smooth indicator."""
-    from fm2plan.gridops import _march_to_edge_numpy, march_to_edge
+    from fm2plan.core.gridops import _march_to_edge_numpy, march_to_edge
 
     rng = np.random.default_rng(5)
     x, y = np.meshgrid(np.arange(60), np.arange(50), indexing="ij")

@@ -20,11 +20,12 @@ import numpy as np
 import pytest
 from rasterio.warp import transform as rio_transform
 
-from fm2plan import metrics
+from fm2plan.core import metrics
 from fm2plan.errors import OutputError
-from fm2plan.io import atomic, flightplans, geojson, report, tables
-from fm2plan.model import Formation, Grid, Path2D, Path3D, Track, Zone, Zones
-from fm2plan.terrain import Terrain
+from fm2plan.io import flightplans, geojson, report, tables
+from fm2plan.io import staging as atomic
+from fm2plan.core.model import Formation, Grid, Path2D, Path3D, Track, Zone, Zones
+from fm2plan.inputs.terrain import Terrain
 
 CRS = "EPSG:32619"  # UTM 19N (Mount Washington)
 
@@ -618,7 +619,7 @@ def test_importing_writers_loads_no_heavy_module():
     import sys
 
     code = ("import sys, fm2plan.io.plots, fm2plan.io.geojson, fm2plan.io.flightplans, "
-            "fm2plan.io.tables, fm2plan.io.report, fm2plan.io.stagefiles, fm2plan.io.atomic; "
+            "fm2plan.io.tables, fm2plan.io.report, fm2plan.io.stagefiles, fm2plan.io.staging; "
             "bad = [m for m in ('matplotlib', 'rasterio', 'scipy', 'numba') if m in sys.modules]; "
             "print(','.join(bad))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -698,7 +699,7 @@ def _reference_csv(tr, terr) -> str:
             "{:.3f}", "{:.3f}"]
     head = list(tables.TRACK_COLUMNS)
     if tr.phase is not None:
-        from fm2plan.model import PHASES
+        from fm2plan.core.model import PHASES
 
         cols += [tr.sortie, [PHASES[p] for p in tr.phase]]
         fmts += ["{:d}", "{}"]

@@ -1,4 +1,4 @@
-"""fm2plan.memory: the heap's free pages handed back to the OS between stages."""
+"""fm2plan.runtime.memory: the heap's free pages handed back to the OS between stages."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import platform
 import numpy as np
 import pytest
 
-from fm2plan.memory import give_back
+from fm2plan.runtime.memory import give_back
 
 
 def _rss_mb() -> float:

@@ -15,10 +15,10 @@ import math
 import numpy as np
 import pytest
 
-from fm2plan import metrics
+from fm2plan.core import metrics
 from fm2plan.io import flightplans, geojson, outputs, tables, viewer
-from fm2plan.model import Formation, Grid, Path3D, Track
-from fm2plan.terrain import Terrain
+from fm2plan.core.model import Formation, Grid, Path3D, Track
+from fm2plan.inputs.terrain import Terrain
 
 CRS = "EPSG:32619"
 

@@ -1,4 +1,4 @@
-"""fm2plan.parallel: BLAS kept to one thread by the CLI (its threads would spin beside ours)."""
+"""fm2plan.runtime.threads: BLAS kept to one thread by the CLI (its threads would spin beside ours)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from fm2plan import parallel
+from fm2plan.runtime import threads as parallel
 
 
 @pytest.mark.parametrize("preset", [None, "3"])

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import yaml
 
-from fm2plan import pipeline
-from fm2plan.metrics import min_pairwise_distance
+from fm2plan.plan import team as pipeline
+from fm2plan.core.metrics import min_pairwise_distance
 from fm2plan.mission import load_mission
 
 

@@ -1,7 +1,7 @@
 """POS(t): each cell's first-detection time along timed ground tracks, the cumulative probability of
 success, its report section and its plot.
 
-The reference is a brute force independent of fm2plan.metrics: every track segment densified every
+The reference is a brute force independent of fm2plan.core.metrics: every track segment densified every
 ``DELTA`` metres with linearly interpolated times, and for each cell the first sample within
 ``width / 2`` of its centre (a loop over cells, vectorised over samples).
 """
@@ -14,10 +14,10 @@ import math
 import numpy as np
 import pytest
 
-from fm2plan import metrics
+from fm2plan.core import metrics
 from fm2plan.errors import OutputError
 from fm2plan.io import outputs, plots, report
-from fm2plan.model import Formation, Grid, Track, Zones
+from fm2plan.core.model import Formation, Grid, Track, Zones
 from tests.checkers import point_polyline_distance
 
 CRS = "EPSG:32619"

@@ -1,4 +1,4 @@
-"""Sectors for several teams (fm2plan.sectors): a tiling of the zones balanced on flight time.
+"""Sectors for several teams (fm2plan.coverage.sectors): a tiling of the zones balanced on flight time.
 
 Zones come from the real stages (``pipeline.run(..., until="skeleton")``) on small missions
 written into a temporary folder: a long curved zone (a banana of Gaussians along an arc), three
@@ -16,12 +16,12 @@ import pytest
 import yaml
 from scipy import ndimage
 
-from fm2plan import pipeline
+from fm2plan.plan import team as pipeline
 from fm2plan.errors import InfeasibleError, MissionError
-from fm2plan.metrics import swath_coverage
+from fm2plan.core.metrics import swath_coverage
 from fm2plan.mission import load_mission
-from fm2plan.model import TRANSECT
-from fm2plan.sectors import (
+from fm2plan.core.model import TRANSECT
+from fm2plan.coverage.sectors import (
     balance,
     equal_area_split,
     estimate_time_s,
@@ -29,7 +29,7 @@ from fm2plan.sectors import (
     separation_strip_m,
     split_sectors,
 )
-from fm2plan.stages.zigzag import zigzag
+from fm2plan.coverage.patterns.zigzag import zigzag
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 LON0, LAT0 = 9.0, 44.0
@@ -324,7 +324,7 @@ def test_gap_wider_than_the_lanes_still_tiles_and_warns(three, caplog):
     lane = three[2]
     assert separation_strip_m(0.5 * lane, lane) == 0.0
     assert separation_strip_m(2.0 * lane, lane) == pytest.approx(lane)
-    with caplog.at_level(logging.WARNING, logger="fm2plan.sectors"):
+    with caplog.at_level(logging.WARNING, logger="fm2plan.coverage.sectors"):
         sectors = _split(three, 3, gap_m=2.0 * lane)
     check_tiling(three[0], sectors, 3)
     assert any("less than the gap" in r.getMessage() for r in caplog.records)

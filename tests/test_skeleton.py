@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from fm2plan.errors import InputError
-from fm2plan.model import Grid
-from fm2plan.stages.fit import from_gaussians, mixture_grid
-from fm2plan.stages.skeleton import skeleton
+from fm2plan.core.model import Grid
+from fm2plan.coverage.fit import from_gaussians, mixture_grid
+from fm2plan.coverage.zones import skeleton
 from tests.checkers import polyline_length
 
 CELL = 20.0
@@ -190,7 +190,7 @@ def test_ring_zone_gets_a_closed_axis_around_the_hole():
 
 
 def test_forbidden_cells_clip_the_zones_and_their_poa_is_reported():
-    from fm2plan.stages.fit import from_gaussians
+    from fm2plan.coverage.fit import from_gaussians
 
     g = Grid("EPSG:32619", 0.0, 0.0, 20.0, 120, 80)
     mix = from_gaussians(np.array([[1200.0, 800.0]]), np.array([[400.0, 150.0]]),

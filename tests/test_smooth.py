@@ -1,4 +1,4 @@
-"""Tests of ``fm2plan.stages.smooth`` on synthetic terrain (flat sea, steep ridge, valley, massif).
+"""Tests of ``fm2plan.flight.smooth`` on synthetic terrain (flat sea, steep ridge, valley, massif).
 
 Every yardstick here is computed independently of the stage: heights from the DEM array with
 scipy's bilinear interpolator (not ``Terrain.height_at``), coverage from a swath around the
@@ -21,10 +21,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fm2plan.errors import InfeasibleError, InputError, MissionError
-from fm2plan.model import TRANSECT, TRANSIT, Grid, Path2D
-from fm2plan.stages import smooth as sm
-from fm2plan.stages.zigzag import default_turnaround_m
-from fm2plan.terrain import Terrain
+from fm2plan.core.model import TRANSECT, TRANSIT, Grid, Path2D
+from fm2plan.flight import smooth as sm
+from fm2plan.coverage.patterns.zigzag import default_turnaround_m
+from fm2plan.inputs.terrain import Terrain
 
 GOLDEN = Path(__file__).parent / "data" / "smooth_golden.npz"
 CELL = 15.0
@@ -324,7 +324,7 @@ def test_region_follows_the_path_not_the_map(caplog):
     h = 500.0 + 500.0 * np.sin(i / 300.0)[:, None] * np.cos(i / 250.0)[None, :]
     t = Terrain.from_array(h, g)
     p = lawnmower(15_000.0, 15_600.0, 12_000.0, 12_900.0, 150.0)
-    with caplog.at_level(logging.INFO, logger="fm2plan.stages.smooth"):
+    with caplog.at_level(logging.INFO, logger="fm2plan.flight.smooth"):
         out, info = run(t, p)
     tube_box = (600 + 2 * 45) / CELL * (900 + 2 * 45) / CELL     # x/y cells of the tube's box
     for reg in info["regions"]:
@@ -390,7 +390,7 @@ def test_wide_tube_is_reduced_and_every_transect_is_visited(caplog):
     t = terrain("valley", nx=80, ny=70)
     g = t.grid
     p = lawnmower(g.x0 + 8 * CELL, g.x0 + 70 * CELL, g.y0 + 8 * CELL, g.y0 + 60 * CELL, 90.0)
-    with caplog.at_level(logging.WARNING, logger="fm2plan.stages.smooth"):
+    with caplog.at_level(logging.WARNING, logger="fm2plan.flight.smooth"):
         out, info = run(t, p, tube_radius_m=120.0, saturation_m=60.0)
     assert info["tube_radius_m"] <= 0.45 * 90.0
     assert any("reduced" in r.getMessage() for r in caplog.records)
@@ -426,10 +426,10 @@ def test_pieces_agree_with_one_wave_over_the_whole_tube(kind, along):
 
 @pytest.mark.parametrize("kind", ["valley", "ridge"])
 def test_pieces_made_ahead_in_threads_give_the_same_path(kind, monkeypatch):
-    """The pieces' set-ups made ahead by other threads (``fm2plan.parallel``) change nothing: the
+    """The pieces' set-ups made ahead by other threads (``fm2plan.runtime.threads``) change nothing: the
     same bytes with 1, 2 and 3 threads, also when a set-up made without the start has to be made
     again (a region that the start enlarges)."""
-    from fm2plan import parallel
+    from fm2plan.runtime import threads as parallel
 
     t = terrain(kind, nx=80, ny=70)
     g = t.grid
@@ -489,7 +489,7 @@ def test_lanes_closer_than_the_grid_resolves_are_lifted_not_smoothed(caplog):
     t = terrain("ridge", nx=60, ny=50)
     g = t.grid
     p = lawnmower(g.x0 + 8 * CELL, g.x0 + 50 * CELL, g.y0 + 8 * CELL, g.y0 + 40 * CELL, 30.0)
-    with caplog.at_level(logging.WARNING, logger="fm2plan.stages.smooth"):
+    with caplog.at_level(logging.WARNING, logger="fm2plan.flight.smooth"):
         out, info = run(t, p)
     assert any("not smoothed" in r.getMessage() for r in caplog.records)
     assert info["smoothed"] is False
@@ -777,9 +777,9 @@ if __name__ == "__main__":                                 # pragma: no cover
 def test_forbidden_cells_are_never_entered():
     """A no-fly block beside a lane: the smoothed path keeps out of it at every point; a block
     across the lane is refused."""
-    from fm2plan.model import TRANSECT, Grid, Path2D
-    from fm2plan.stages.smooth import smooth
-    from fm2plan.terrain import Terrain
+    from fm2plan.core.model import TRANSECT, Grid, Path2D
+    from fm2plan.flight.smooth import smooth
+    from fm2plan.inputs.terrain import Terrain
 
     g = Grid("EPSG:32619", 0.0, 0.0, 10.0, 120, 60)
     terrain = Terrain.from_array(np.zeros(g.shape), g)

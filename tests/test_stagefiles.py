@@ -10,8 +10,9 @@ import pytest
 from rasterio.warp import transform as rio_transform
 
 from fm2plan.errors import InputError
-from fm2plan.io import atomic, stagefiles as sf
-from fm2plan.model import Formation, Grid, Mixture, Path3D, Track
+from fm2plan.io import stagefiles as sf
+from fm2plan.io import staging as atomic
+from fm2plan.core.model import Formation, Grid, Mixture, Path3D, Track
 from tests.test_io import CRS, make_grid, make_terrain, make_track, make_zigzag, make_zones
 
 

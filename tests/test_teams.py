@@ -160,10 +160,10 @@ def test_processes_and_a_dask_local_cluster_give_the_same_bytes(mission, serial,
         from dask.distributed import Client
 
         from fm2plan.mission import load_mission
-        from fm2plan.teams import plan_teams
+        from fm2plan.plan.teams import plan_teams
 
         m = load_mission(mission)
-        from fm2plan import pipeline
+        from fm2plan.plan import team as pipeline
 
         inputs = pipeline.load_inputs(m)
         with Client(cluster) as client:
@@ -172,7 +172,7 @@ def test_processes_and_a_dask_local_cluster_give_the_same_bytes(mission, serial,
             # the team tasks sent twice back to back with the same inputs (a what-if service):
             # each sends them under a key of its own, so the first one's release loses nothing
             # (under a key from their hash: "lost dependencies")
-            import fm2plan.teams as T
+            import fm2plan.plan.teams as T
 
             seen = {}
             real = T.run_tasks

@@ -13,9 +13,9 @@ import math
 import numpy as np
 import pytest
 
-from fm2plan.envelope import Envelope
+from fm2plan.core.envelope import Envelope
 from fm2plan.errors import InfeasibleError
-from fm2plan.timing import PLAN_MARGIN, time_optimal
+from fm2plan.numerics.timing import PLAN_MARGIN, time_optimal
 
 from .checkers import envelope_violations
 

@@ -19,14 +19,14 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from fm2plan.envelope import Envelope
+from fm2plan.core.envelope import Envelope
 from fm2plan.errors import InputError
-from fm2plan.model import Grid, Zone, Zones
-from fm2plan.stages import smooth as sm
-from fm2plan.stages.fit import from_gaussians, mixture_grid
-from fm2plan.stages.skeleton import skeleton
-from fm2plan.stages.zigzag import default_turnaround_m, zigzag
-from fm2plan.terrain import Terrain
+from fm2plan.core.model import Grid, Zone, Zones
+from fm2plan.flight import smooth as sm
+from fm2plan.coverage.fit import from_gaussians, mixture_grid
+from fm2plan.coverage.zones import skeleton
+from fm2plan.coverage.patterns.zigzag import default_turnaround_m, zigzag
+from fm2plan.inputs.terrain import Terrain
 from tests.checkers import swath_coverage, transect_segments, transects_cross
 
 CELL = 20.0

@@ -104,8 +104,8 @@ def test_thin_track_keeps_the_shape_within_the_tolerance():
 
 
 def test_surface_grid_keeps_the_probability_mass_and_the_node_heights(tmp_path):
-    from fm2plan.model import Grid
-    from fm2plan.terrain import Terrain
+    from fm2plan.core.model import Grid
+    from fm2plan.inputs.terrain import Terrain
 
     g = Grid(crs="EPSG:32619", x0=316_000.0, y0=4_900_000.0, cell=15.0, nx=371, ny=263)
     X, Y = g.mesh()
@@ -487,7 +487,7 @@ def test_sortie_and_team_legend_in_chromium(browser, run_out, tmp_path):
 def test_the_demo_page_is_at_most_10_mb_and_opens(browser, tmp_path):
     from dataclasses import replace
 
-    from fm2plan import pipeline
+    from fm2plan.plan import team as pipeline
 
     m = load_mission(ROOT / "configs" / "mount_washington.yaml")
     m = replace(m, output=replace(m.output, formats=("html",)))     # the page only

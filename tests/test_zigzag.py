@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from fm2plan.errors import InputError
-from fm2plan.model import TRANSECT, TRANSIT, Grid, Zone, Zones
-from fm2plan.stages.fit import from_gaussians, mixture_grid
-from fm2plan.stages.skeleton import skeleton
-from fm2plan.stages.zigzag import _order_exact, _order_heuristic, zigzag
+from fm2plan.core.model import TRANSECT, TRANSIT, Grid, Zone, Zones
+from fm2plan.coverage.fit import from_gaussians, mixture_grid
+from fm2plan.coverage.zones import skeleton
+from fm2plan.coverage.patterns.zigzag import _order_exact, _order_heuristic, zigzag
 from tests.checkers import polyline_length, swath_coverage, transect_segments, transects_cross
 
 CELL = 20.0
@@ -285,7 +285,7 @@ def test_sharp_corner_transects_trimmed_so_none_cross():
 
 
 def test_chain_from_a_raster_on_a_utm_grid():
-    from fm2plan.stages.fit import fit_raster
+    from fm2plan.coverage.fit import fit_raster
 
     g = Grid("EPSG:32619", 310000.0, 4890000.0, 20.0, 200, 200)
     truth = from_gaussians([[311000, 4891000], [312800, 4892900], [313100, 4891200]],
@@ -308,8 +308,8 @@ def test_links_are_routed_around_forbidden_cells():
     """Two zones with a no-fly block between them: the link between the zones goes around it,
     no sample of the path in a forbidden cell, its length within the 8-connected grid Dijkstra's
     octile band, and the transects are those of the run without the block."""
-    from fm2plan.model import TRANSECT, TRANSIT
-    from fm2plan.stages.zigzag import zigzag
+    from fm2plan.core.model import TRANSECT, TRANSIT
+    from fm2plan.coverage.patterns.zigzag import zigzag
     from tests.naive import dijkstra_grid
 
     g = Grid("EPSG:32619", 0.0, 0.0, 20.0, 150, 80)

@@ -2,8 +2,8 @@
 clearance of points from the ground columns, and the closest approach of UAVs moving linearly.
 
 Each kernel does the same floating-point operations, in the same order, as the NumPy code it
-replaces in :mod:`fm2plan.stages.formation` (bilinear heights as :func:`fm2plan.gridops.bilinear`,
-nearest cells as :meth:`fm2plan.model.Grid.nearest_ij`, sample fractions as ``np.linspace``), so
+replaces in :mod:`fm2plan.flight.formation` (bilinear heights as :func:`fm2plan.core.gridops.bilinear`,
+nearest cells as :meth:`fm2plan.core.model.Grid.nearest_ij`, sample fractions as ``np.linspace``), so
 the answers are the same bits; what goes is the NumPy call overhead, thousands of small
 temporaries per cycle and their allocations.
 
@@ -20,8 +20,8 @@ import math
 import numpy as np
 from numba import njit
 
-from .config import JIT
-from .gridops import bilinear1
+from fm2plan._kernels.config import JIT
+from fm2plan._kernels.gridops import bilinear1
 
 
 @njit(**JIT)

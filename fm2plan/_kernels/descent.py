@@ -1,4 +1,4 @@
-"""Geodesic descent on an arrival-time grid (numba kernel of :func:`fm2plan.fm2.geodesic`).
+"""Geodesic descent on an arrival-time grid (numba kernel of :func:`fm2plan.numerics.fm2.geodesic`).
 
 The kernel works in fractional *index* coordinates on a 3D array; a 2D problem is passed as a
 ``(nx, ny, 1)`` array. It validates nothing and allocates nothing: the wrapper passes the output

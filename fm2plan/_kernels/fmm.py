@@ -7,7 +7,7 @@ its neighbours follow without division, which is all the bounds checks need.
 
 The kernels validate nothing and allocate only the heap (an indexed 8-ary heap, see
 :mod:`fm2plan._kernels.heap`, whose position index lives in the high bits of ``state``):
-:mod:`fm2plan.fmm` coerces, validates and allocates ``T`` (float64, ``inf``) and ``state``
+:mod:`fm2plan.numerics.fmm` coerces, validates and allocates ``T`` (float64, ``inf``) and ``state``
 (int32) and calls them. Flat indices must be below 2**31, the heap (the front) below 2**27
 entries.
 
@@ -238,7 +238,7 @@ def _start_band(sources, radius, T, state, speed, sstride, n0, n1, n2, h0, h1, h
     it is the trapezoidal approximation. A cell gets the value only if every cell of the box
     spanned by it and the source may be computed (no shortcut through obstacle corners or
     around the mask). Sources whose face neighbours are all sources or OUT (the inside of an
-    obstacle blob in :func:`fm2plan.fmm.distance`) are skipped. Band cells become TRIAL with the
+    obstacle blob in :func:`fm2plan.numerics.fmm.distance`) are skipped. Band cells become TRIAL with the
     BAND bit: the marcher may still lower them, but only with a first-order update.
     """
     s0 = n1 * n2

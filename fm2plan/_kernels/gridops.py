@@ -1,7 +1,7 @@
-"""Ray marching on a bilinear indicator (:func:`fm2plan.gridops.march_to_edge`'s kernel).
+"""Ray marching on a bilinear indicator (:func:`fm2plan.core.gridops.march_to_edge`'s kernel).
 
 The bilinear value is computed with exactly the operations, in the same order, of
-:func:`fm2plan.gridops.bilinear` (clamped indices, then ``(1-u)(1-v) a00 + u(1-v) a10 +
+:func:`fm2plan.core.gridops.bilinear` (clamped indices, then ``(1-u)(1-v) a00 + u(1-v) a10 +
 (1-u) v a01 + u v a11``), so the kernel gives the same bits as the array version.
 """
 
@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .config import JIT
+from fm2plan._kernels.config import JIT
 
 
 @njit(**JIT)
@@ -25,7 +25,7 @@ def _value(a, fi, fj, outside):
 
 @njit(**JIT)
 def bilinear1(a, fi: float, fj: float) -> float:
-    """:func:`fm2plan.gridops.bilinear` at one finite position, clamped at the edge cells."""
+    """:func:`fm2plan.core.gridops.bilinear` at one finite position, clamped at the edge cells."""
     nx, ny = a.shape
     ci = min(max(fi, 0.0), nx - 1.0)
     cj = min(max(fj, 0.0), ny - 1.0)
@@ -73,7 +73,7 @@ def march(ind, p, d, n_steps, h, out):
 def dilate_ellipsoids(tube, centre, rr, lo, org, h, ni, nk, rz):
     """Set the voxels of ``tube`` (a region starting at voxel ``lo``) whose centres lie in the
     ellipsoid of semi-axes ``(rr[p], rr[p], rz)`` around ``centre[p]`` (the same arithmetic as
-    the array version in :func:`fm2plan.stages.smooth._tube_and_free`)."""
+    the array version in :func:`fm2plan.flight.smooth._tube_and_free`)."""
     sx, sy, sz = tube.shape
     rz2 = rz * rz
     for p in range(centre.shape[0]):

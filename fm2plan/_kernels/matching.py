@@ -1,11 +1,11 @@
 """In-order matching of path points to candidate polyline points
-(:func:`fm2plan.stages.smooth._onto_the_lines`)."""
+(:func:`fm2plan.flight.smooth._onto_the_lines`)."""
 
 from __future__ import annotations
 
 from numba import njit
 
-from .config import JIT
+from fm2plan._kernels.config import JIT
 
 
 @njit(**JIT)

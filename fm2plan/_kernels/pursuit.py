@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .config import JIT
+from fm2plan._kernels.config import JIT
 
 
 @njit(**JIT)

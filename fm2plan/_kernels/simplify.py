@@ -22,8 +22,8 @@ from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from .config import JIT
-from .gridops import bilinear1
+from fm2plan._kernels.config import JIT
+from fm2plan._kernels.gridops import bilinear1
 
 
 @intrinsic
@@ -57,7 +57,7 @@ def _rowdot(q0, q1, q2, s0, s1, s2):
 
 @njit(**JIT)
 def _bilinear(a, fi, fj):
-    """:func:`fm2plan.gridops.bilinear` at one position, clamped at the edge."""
+    """:func:`fm2plan.core.gridops.bilinear` at one position, clamped at the edge."""
     if not (math.isfinite(fi) and math.isfinite(fj)):
         return np.nan
     return bilinear1(a, fi, fj)

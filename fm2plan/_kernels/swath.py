@@ -1,6 +1,6 @@
 """Sensor swaths on the planning grid: the cells within reach of a track's samples
-(:func:`fm2plan.metrics.swath_mask`) and the earliest time a sample comes within reach
-(:func:`fm2plan.metrics.detection_time`).
+(:func:`fm2plan.core.metrics.swath_mask`) and the earliest time a sample comes within reach
+(:func:`fm2plan.core.metrics.detection_time`).
 
 A cell ``[i, j]`` has its centre at ``(x0 + i cell, y0 + j cell)`` (:meth:`Grid.ij_to_xy`); it is
 within reach of a sample ``(sx, sy)`` when ``dx * dx + dy * dy <= lim``, ``dx``, ``dy`` the
@@ -32,7 +32,7 @@ import math
 
 from numba import njit
 
-from .config import JIT
+from fm2plan._kernels.config import JIT
 
 SAFETY_M = 1e-3          # taken off every slack: rounding of distances and of the track length
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .config import JIT
+from fm2plan._kernels.config import JIT
 
 LITERAL = 0
 NUMBER = 1

@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .config import JIT
+from fm2plan._kernels.config import JIT
 
 OK = 0
 INFEASIBLE_SEGMENT = 1     # lower bound above upper bound on a segment

@@ -6,6 +6,6 @@ Heavy modules (numpy, numba, rasterio, scikit-learn) are imported inside the com
 
 from __future__ import annotations
 
-from .app import app, main
+from fm2plan.cli.app import app, main
 
 __all__ = ["app", "main"]

@@ -7,7 +7,7 @@ import sys
 import typer
 from typer.core import TyperGroup
 
-from ..errors import Fm2planError
+from fm2plan.errors import Fm2planError
 
 _state = {"debug": False}
 
@@ -37,7 +37,7 @@ app = typer.Typer(
 
 def _version(value: bool) -> None:
     if value:
-        from .. import __version__
+        from fm2plan import __version__
 
         typer.echo(f"fm2plan {__version__}")
         raise typer.Exit()
@@ -57,7 +57,7 @@ def validate(
                                           help="Print only the resolved output folder."),
 ):
     """Check a mission file and print a summary (exit 1 with the field named if it is invalid)."""
-    from ..mission import load_mission
+    from fm2plan.mission import load_mission
 
     m = load_mission(mission)
     if print_output_dir:
@@ -67,7 +67,7 @@ def validate(
     typer.echo(f"mission {m.name}: ok")
     typer.echo(f"  terrain: {src}, cell {m.terrain.cell_m:g} m, z cell {m.terrain.cell_z_m:g} m")
     if m.terrain.dem is not None:
-        from ..terrain import dem_vertical_unit
+        from fm2plan.inputs.terrain import dem_vertical_unit
 
         unit = dem_vertical_unit(m.terrain.dem)        # the header only: no band is read
         unit = "metres" if unit == "metre" else f"{unit} (converted to metres)"
@@ -82,14 +82,14 @@ def validate(
 
 
 # the subcommands register themselves on `app` (imports are light: typer only)
-from . import run as _run  # noqa: E402,F401
-from . import stages as _stages  # noqa: E402,F401
-from . import view as _view  # noqa: E402,F401
+from fm2plan.cli import run as _run  # noqa: E402,F401
+from fm2plan.cli import stages as _stages  # noqa: E402,F401
+from fm2plan.cli import view as _view  # noqa: E402,F401
 
 
 def main() -> None:
     """Console-script entry point: usage errors exit 2 (click), library errors exit 1."""
-    from ..parallel import one_blas_thread
+    from fm2plan.runtime.threads import one_blas_thread
 
     one_blas_thread()          # before any command imports NumPy
     try:

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import typer
 
-from . import options as opt
-from .app import app
+from fm2plan.cli import options as opt
+from fm2plan.cli.app import app
 
 WORKERS = typer.Option(None, "--workers", min=1,
                        help="Processes planning teams (or missions) at once (default: the CPU "
@@ -25,7 +25,7 @@ def run(mission: str = opt.MISSION,
         overwrite: bool = opt.OVERWRITE, verbose: bool = opt.VERBOSE, quiet: bool = opt.QUIET):
     """Plan the whole mission: fit, skeleton, zigzag, smooth, formation; write all outputs."""
     opt.setup_logging(verbose, quiet)
-    from ..mission import load_mission
+    from fm2plan.mission import load_mission
 
     m = load_mission(mission)
     out_dir = Path(out) if out is not None else m.output.dir
@@ -44,11 +44,11 @@ def run(mission: str = opt.MISSION,
 
 
 def _run_one(m, out_dir: Path, *, scheduler, overwrite: bool, quiet: bool):
-    from .. import pipeline
-    from ..io import outputs
+    from fm2plan.plan import team as pipeline
+    from fm2plan.io import outputs
 
     if scheduler:                 # one team: nothing to distribute, but a bad address is an error
-        from ..teams import connect
+        from fm2plan.plan.teams import connect
 
         connect(scheduler).close()
     names = outputs.planned_files(m)
@@ -61,7 +61,7 @@ def _run_one(m, out_dir: Path, *, scheduler, overwrite: bool, quiet: bool):
     figures = None
     try:
         if "png" in m.output.formats:
-            from ..io import figures as F
+            from fm2plan.io import figures as F
 
             figures = F.start()
         result = pipeline.run(m, progress=progress)
@@ -93,8 +93,8 @@ def _new_folders(out_dir: Path) -> list[Path]:
 
 
 def _run_teams(m, out_dir: Path, *, workers, scheduler, overwrite: bool, quiet: bool):
-    from ..io import team_outputs
-    from ..teams import connect, plan_teams
+    from fm2plan.io import team_outputs
+    from fm2plan.plan.teams import connect, plan_teams
 
     client = connect(scheduler) if scheduler else None     # fail fast, before any planning
     try:
@@ -122,7 +122,7 @@ def batch(missions: list[str] = typer.Argument(..., help="Mission YAML files.",
     """Plan many missions (what-if studies) serially, in processes or on a Dask cluster, and
     print one summary line per mission; a failing mission is reported, the others go on."""
     opt.setup_logging(False, True)
-    from ..batch import plan_batch, summary_table
+    from fm2plan.plan.batch import plan_batch, summary_table
 
     rows = plan_batch(missions, out=out, workers=workers, scheduler=scheduler,
                       overwrite=overwrite)

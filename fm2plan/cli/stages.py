@@ -11,12 +11,12 @@ import sys
 
 import typer
 
-from . import options as opt
-from .app import app
+from fm2plan.cli import options as opt
+from fm2plan.cli.app import app
 
 
 def _read(source: str, what: str) -> tuple[str, str]:
-    from ..errors import InputError
+    from fm2plan.errors import InputError
 
     if source == "-":
         text = sys.stdin.read()
@@ -55,7 +55,7 @@ def _write(text: str, output: str, overwrite: bool) -> None:
         with open(output, "w", encoding="utf-8") as f:
             f.write(text if text.endswith("\n") else text + "\n")
         return
-    from ..io.atomic import write_text
+    from fm2plan.io.staging import write_text
 
     write_text(output, text if text.endswith("\n") else text + "\n", overwrite=overwrite)
 
@@ -78,10 +78,10 @@ def _stage(mission_path: str, upstream: str | None, until: str, verbose: bool, q
            output: str, overwrite: bool):
     """Shared body: load the mission and inputs, get the upstream value, run one stage, write."""
     opt.setup_logging(verbose, quiet)
-    from .. import pipeline
-    from ..io import stagefiles as sf
-    from ..io.atomic import check_writable
-    from ..mission import load_mission
+    from fm2plan.plan import team as pipeline
+    from fm2plan.io import stagefiles as sf
+    from fm2plan.io.staging import check_writable
+    from fm2plan.mission import load_mission
 
     m = load_mission(mission_path)
     if output != "-" and not _special(output):

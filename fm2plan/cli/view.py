@@ -6,8 +6,8 @@ from pathlib import Path
 
 import typer
 
-from . import options as opt
-from .app import app
+from fm2plan.cli import options as opt
+from fm2plan.cli.app import app
 
 
 @app.command()
@@ -19,9 +19,9 @@ def view(outdir: Path = typer.Argument(..., help="Output folder of `fm2plan run`
          overwrite: bool = opt.OVERWRITE, verbose: bool = opt.VERBOSE, quiet: bool = opt.QUIET):
     """Write the interactive mission page (one HTML file, works offline) from an output folder."""
     opt.setup_logging(verbose, quiet)
-    from ..io import viewer
-    from ..io.atomic import check_writable
-    from .stages import _special, _write
+    from fm2plan.io import viewer
+    from fm2plan.io.staging import check_writable
+    from fm2plan.cli.stages import _special, _write
 
     target = output if output is not None else str(outdir / viewer.HTML_FILE)
     if target != "-" and not _special(target):

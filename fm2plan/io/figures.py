@@ -25,7 +25,7 @@ import signal
 from dataclasses import replace
 from pathlib import Path
 
-from ..errors import OutputError
+from fm2plan.errors import OutputError
 
 __all__ = ["BESIDE_MAX_BYTES", "FigureWorker", "data_bytes", "draw", "figure_data", "fork_draw",
            "start"]
@@ -92,7 +92,7 @@ def draw(data: dict, stage: Path, curve=None) -> None:
     """The figures of :func:`figure_data` into the folder ``stage`` (:data:`PLOTS` names);
     ``curve`` (a callable giving the POS curve section, e.g. waiting for it) replaces
     ``data["curve"]``, asked for only when the other figures are drawn."""
-    from . import plots
+    from fm2plan.io import plots
 
     stage = Path(stage)
     terrain, form, leader, title = data["terrain"], data["formation"], data["leader"], data["title"]
@@ -118,7 +118,7 @@ def _warm_up() -> None:
     import mpl_toolkits.mplot3d  # noqa: F401  (the 3d projection)
     import numpy as np
 
-    from . import plots
+    from fm2plan.io import plots
 
     fig = plots._figure((2.0, 1.5))
     ax = fig.add_subplot(1, 2, 1)

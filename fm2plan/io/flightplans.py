@@ -28,7 +28,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from ..model import Path3D, Track
+from fm2plan.core.model import Path3D, Track
 
 __all__ = ["MAV_CMD_NAV_LAND", "MAV_CMD_NAV_RETURN_TO_LAUNCH", "MAV_CMD_NAV_TAKEOFF",
            "MAV_CMD_NAV_WAYPOINT", "MAV_FRAME_GLOBAL", "MAV_FRAME_MISSION",
@@ -78,7 +78,7 @@ class Thinning(NamedTuple):
 
 def _terrain_arrays(terrain) -> tuple:
     """What the clearance check of :func:`fm2plan._kernels.simplify.douglas_peucker` reads of a
-    :class:`~fm2plan.terrain.Terrain` (its heights, grid, flat altitude and DEM bounds)."""
+    :class:`~fm2plan.inputs.terrain.Terrain` (its heights, grid, flat altitude and DEM bounds)."""
     g = terrain.grid
     flat = terrain.flat_height
     h = np.ascontiguousarray(terrain.height, dtype=np.float64)
@@ -155,7 +155,7 @@ def thin_waypoints(xyz, *, tolerance_m: float, max_points: int,
         agl = p[:, 2] - terrain.height_at(p[:, 0], p[:, 1])
 
     top = math.inf if ceiling_agl_m is None else float(ceiling_agl_m)
-    from .._kernels.simplify import douglas_peucker
+    from fm2plan._kernels.simplify import douglas_peucker
 
     q = np.zeros((len(p), 3))
     q[:, :p.shape[1]] = p                       # a 2D path: z = 0 changes no distance
@@ -639,7 +639,7 @@ def _trkpts(terrain, xyz: np.ndarray, t, ep) -> tuple[np.ndarray | str, np.ndarr
     ``f"{round(v, 7):.7f}"`` (``round`` is correctly rounded, so these are ``"%.7f" % v``'s);
     non-finite values take the per-point path, which gives the same text.
     """
-    from .tables import fixed_digits, text_rows
+    from fm2plan.io.tables import fixed_digits, text_rows
 
     n = len(xyz)
     if n == 0:

@@ -15,7 +15,7 @@ arrays (:class:`ArrayPositions`, no lists of floats), which :func:`dump` writes 
 by piece, each trajectory's text dropped once written.
 
 This module imports numpy and the standard library; the lon/lat conversion is
-:meth:`fm2plan.terrain.Terrain.to_lonlat`.
+:meth:`fm2plan.inputs.terrain.Terrain.to_lonlat`.
 """
 
 from __future__ import annotations
@@ -30,8 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from .. import metrics
-from ..model import Formation, Path2D, Path3D, Zones
+from fm2plan.core import metrics
+from fm2plan.core.model import Formation, Path2D, Path3D, Zones
 
 __all__ = ["DEG_DECIMALS", "ALT_DECIMALS", "ArrayPositions", "dump", "dumps", "lonlat_positions",
            "mission_feature_collection", "ring_signed_area", "trajectory_feature"]
@@ -87,7 +87,7 @@ def _positions_text(arr: np.ndarray, raw: bool = False) -> str | np.ndarray | No
     """``json.dumps(arr.tolist(), separators=(",", ":"))`` of rounded positions (n >= 1),
     written in one pass (:func:`fm2plan.io.tables.text_rows`; ``raw``: as ASCII bytes, a
     ``uint8`` array); None if a number needs an exponent (or is not finite)."""
-    from .tables import repr_digits, text_rows
+    from fm2plan.io.tables import repr_digits, text_rows
 
     digits = [repr_digits(arr[:, j], d) for j, d in
               zip(range(arr.shape[1]), (DEG_DECIMALS, DEG_DECIMALS, ALT_DECIMALS))]
@@ -374,7 +374,7 @@ def _swap_positions(o: Any, found: list, tag: str) -> Any:
 
 def _writable(arr: np.ndarray) -> bool:
     """Whether :func:`_positions_text` can write these positions (no exponent, all finite)."""
-    from .tables import repr_digits
+    from fm2plan.io.tables import repr_digits
 
     return all(repr_digits(arr[:, j], d) is not None for j, d in
                zip(range(arr.shape[1]), (DEG_DECIMALS, DEG_DECIMALS, ALT_DECIMALS)))

@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import OutputError
-from ..memory import give_back
-from ..mission import Mission
-from ..model import GROUND
+from fm2plan.errors import OutputError
+from fm2plan.runtime.memory import give_back
+from fm2plan.mission import Mission
+from fm2plan.core.model import GROUND
 
 PLOTS = ("mission.png", "terrain_3d.png", "profile.png", "distances.png", "speeds.png",
          "pos_curve.png")
@@ -164,8 +164,8 @@ def _flight_plans(mission: Mission, form, terrain, put) -> dict[str, int]:
     ``NAV_LAND`` at its ground spot, or ``NAV_RETURN_TO_LAUNCH`` with ``landing.return: rtl``;
     home is the ground spot it takes off from.
     """
-    from ..model import LOW_PHASES
-    from . import flightplans, geojson
+    from fm2plan.core.model import LOW_PHASES
+    from fm2plan.io import flightplans, geojson
 
     fm = mission.output.formats
     env = mission.envelope
@@ -250,8 +250,8 @@ def _render(mission: Mission, result, stage: Path, figures, drawing: list) -> No
     plan's files are written one at a time and its figures drawn here last (the worker closed
     first): one process, its memory bounded.
     """
-    from . import figures as F
-    from . import flightplans, geojson, report, tables
+    from fm2plan.io import figures as F
+    from fm2plan.io import flightplans, geojson, report, tables
 
     fm = mission.output.formats
     html = "html" in fm
@@ -363,7 +363,7 @@ class _Background:
 def _report_and_page(mission: Mission, result, stage: Path, put, counts: dict, curve,
                      features) -> None:
     """``report.json`` and, with the html format, ``viewer.npz`` and ``mission.html``."""
-    from . import geojson, report, tables
+    from fm2plan.io import geojson, report, tables
 
     fm = mission.output.formats
     terrain = result.inputs.terrain
@@ -379,7 +379,7 @@ def _report_and_page(mission: Mission, result, stage: Path, put, counts: dict, c
     rep_text = geojson.dumps(rep, indent=2)
     put("report.json", rep_text)
     if "html" in fm:
-        from . import viewer
+        from fm2plan.io import viewer
 
         surface = viewer.surface_grid(terrain, prob)
         viewer.save_surface(stage / viewer.SURFACE_FILE, surface)

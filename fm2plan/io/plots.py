@@ -7,7 +7,7 @@ path). Figures are drawn on a bare :class:`matplotlib.figure.Figure` with the Ag
 headless and leaves pyplot's global state (and any backend the caller chose) untouched; this is
 the Agg backend without ``matplotlib.use``. Output is byte-for-byte reproducible: fixed size and
 dpi, no ``Software`` metadata, no timestamps. Files are written through
-:func:`fm2plan.io.atomic.atomic_path`.
+:func:`fm2plan.io.staging.atomic_path`.
 
 Plots are in the metric planning frame (x east, y north, km), the frame the planner works in.
 """
@@ -20,9 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from .. import metrics
-from ..model import TRANSIT, Formation, Path2D, Path3D, Zones
-from .atomic import atomic_path
+from fm2plan.core import metrics
+from fm2plan.core.model import TRANSIT, Formation, Path2D, Path3D, Zones
+from fm2plan.io.staging import atomic_path
 
 __all__ = ["plot_3d", "plot_distances", "plot_mission", "plot_pos_curve", "plot_profile",
            "plot_speeds"]
@@ -75,7 +75,7 @@ def _drawn(xyz, span_m: float, z_scale: float = 0.0) -> np.ndarray:
     p = np.asarray(xyz, dtype=np.float64)
     if len(p) <= _DRAW_POINTS or not span_m > 0.0:
         return p
-    from .viewer import thin_track
+    from fm2plan.io.viewer import thin_track
 
     q = p.copy()
     q[:, 2] *= z_scale
@@ -380,7 +380,7 @@ def plot_pos_curve(path_png: str | os.PathLike, t, pos, *, sortie_bounds=None,
     ----------
     path_png : path-like
     t : array_like, shape (m,), seconds since launch, increasing
-    pos : array_like, shape (m,), POS (0..1) at ``t`` (:func:`fm2plan.metrics.pos_curve`)
+    pos : array_like, shape (m,), POS (0..1) at ``t`` (:func:`fm2plan.core.metrics.pos_curve`)
     sortie_bounds : array_like, shape (k,), seconds, optional
         Drawn as vertical dotted lines (battery changes).
     t50_s, t90_s : float, optional

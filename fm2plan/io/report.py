@@ -1,4 +1,4 @@
-"""``report.json``: what was planned and how good it is, measured with :mod:`fm2plan.metrics`.
+"""``report.json``: what was planned and how good it is, measured with :mod:`fm2plan.core.metrics`.
 
 The numbers are recomputed from the typed values (tracks, paths, zones, probability), never taken
 from the stages' own bookkeeping, so the report is an independent check of the plan.
@@ -9,10 +9,10 @@ Keys
 ``grid``: ``nx``, ``ny``, ``nz``, ``cells`` (= nx·ny·max(nz, 1)), ``cell_m``, ``x0``, ``y0``;
 ``terrain``: ``vertical_unit`` (of the DEM file; heights are converted to metres),
 ``sea_level_m`` (null: off) and ``sea_cells`` (planning cells raised to the sea surface);
-``envelope``: the vehicle limits the plan was made for (:class:`fm2plan.envelope.Envelope`);
+``envelope``: the vehicle limits the plan was made for (:class:`fm2plan.core.envelope.Envelope`);
 ``uavs``: per UAV ``length_m``, ``duration_s``, ``min_agl_m``, ``max_agl_m``,
 ``max_turn_deg_per_m``, ``max_climb_deg``, ``mean_speed_mps``, the envelope it uses
-(:func:`fm2plan.metrics.envelope_metrics`: ``max_speed_mps``, ``max_climb_mps``,
+(:func:`fm2plan.core.metrics.envelope_metrics`: ``max_speed_mps``, ``max_climb_mps``,
 ``max_descent_mps``, ``accel_p99_mps2``, ``accel_max_mps2``, ``min_turn_radius_m``,
 ``max_curvature_per_m``, ...), for followers ``slot_error_rms_m`` and ``slot_error_max_m``
 (distance to the deformed slot), ``waypoints`` (if given);
@@ -39,8 +39,8 @@ from typing import Any
 
 import numpy as np
 
-from .. import metrics
-from ..model import LOW_PHASES, SURVEY, Formation, Grid, Path2D, Path3D, Zones
+from fm2plan.core import metrics
+from fm2plan.core.model import LOW_PHASES, SURVEY, Formation, Grid, Path2D, Path3D, Zones
 
 __all__ = ["coverage_summary", "mission_report", "pos_curve_summary", "sortie_summary",
            "uav_summary"]
@@ -184,7 +184,7 @@ def pos_curve_summary(zones: Zones, prob, swath_m: float, formation: Formation |
     -------
     dict or None
         ``of``, ``swath_m``, ``t_s`` (rounded to ms), ``pos`` (rounded to 1e-9), ``final_pos``,
-        ``t50_s``, ``t90_s`` (:func:`fm2plan.metrics.pos_curve`); None without a timed track.
+        ``t50_s``, ``t90_s`` (:func:`fm2plan.core.metrics.pos_curve`); None without a timed track.
     """
     tracks = list(formation.tracks) if formation is not None else []
     if not tracks:

@@ -26,9 +26,9 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputError
-from ..model import Formation, Grid, Mixture, Path2D, Path3D, Track, Zone, Zones
-from . import geojson as _gj
+from fm2plan.errors import InputError
+from fm2plan.core.model import Formation, Grid, Mixture, Path2D, Path3D, Track, Zone, Zones
+from fm2plan.io import geojson as _gj
 
 __all__ = ["FORMAT", "KINDS", "dump_formation", "dump_mixture", "dump_path2d", "dump_path3d",
            "dump_zones", "load_formation", "load_mixture", "load_path2d", "load_path3d",

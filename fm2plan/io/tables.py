@@ -38,7 +38,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..model import PHASES, Track
+from fm2plan.core.model import PHASES, Track
 
 __all__ = ["TRACK_COLUMNS", "SORTIE_COLUMNS", "Digits", "csv_bytes", "csv_values", "fixed_digits",
            "repr_digits", "text_rows", "track_csv"]
@@ -240,7 +240,7 @@ def text_rows(parts, n: int, *, head: bytes = b"") -> tuple[np.ndarray, np.ndarr
     ends : ndarray, shape (n,), int64
         Offset just after each row in ``buf``.
     """
-    from .._kernels.text import LITERAL, NUMBER, RAW, write_rows
+    from fm2plan._kernels.text import LITERAL, NUMBER, RAW, write_rows
 
     kind, arg, lits, lit_off, nums, raws, width = [], [], [], [0], [], [], 0
     for p in parts:

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..mission import Mission
-from . import outputs
+from fm2plan.mission import Mission
+from fm2plan.io import outputs
 
 TOP = ("mission.geojson", "report.json", "mission.png")
 HTML = ("mission.html", "viewer.npz")      # with the html format: the whole operation's page
@@ -54,7 +54,7 @@ def write(mission: Mission, tr, out_dir: Path, *, overwrite: bool) -> list[Path]
     try:
         _render_top(mission, tr, stage)
         if "html" in mission.output.formats:       # read back the team folders, as `view`
-            from . import viewer
+            from fm2plan.io import viewer
 
             viewer.save_surface(stage / viewer.SURFACE_FILE,
                                 viewer.surface_grid(tr.inputs.terrain, tr.results[0].prob))
@@ -73,7 +73,7 @@ def _view_folder(stage: Path, out_dir: Path):
     folders (read where they are)."""
     import json
 
-    from . import viewer
+    from fm2plan.io import viewer
 
     report = json.loads((stage / "report.json").read_text(encoding="utf-8"))
     links = []
@@ -90,7 +90,7 @@ def _view_folder(stage: Path, out_dir: Path):
 
 def feature_collection(mission: Mission, tr) -> dict:
     """The whole operation as one RFC 7946 FeatureCollection (module notes)."""
-    from . import geojson
+    from fm2plan.io import geojson
 
     terrain = tr.inputs.terrain
     fc = geojson.mission_feature_collection(terrain, zones=tr.zones, name=mission.name,
@@ -126,8 +126,8 @@ def report(mission: Mission, tr) -> dict:
     """``teams`` (per team: sector area, POA, estimated and planned duration, delay, POS, sorties)
     and the totals: makespan, POS of the union, minimum separation within and across teams, the
     balance of the split against a plain equal-area split."""
-    from .. import metrics
-    from . import report as rp
+    from fm2plan.core import metrics
+    from fm2plan.io import report as rp
 
     g = tr.inputs.grid
     prob = tr.results[0].prob
@@ -164,7 +164,7 @@ def report(mission: Mission, tr) -> dict:
 
 
 def _render_top(mission: Mission, tr, stage: Path) -> None:
-    from . import geojson
+    from fm2plan.io import geojson
 
     (stage / "mission.geojson").write_text(geojson.dumps(feature_collection(mission, tr)),
                                            encoding="utf-8")
@@ -175,7 +175,7 @@ def _render_top(mission: Mission, tr, stage: Path) -> None:
 
 def plot_teams(path_png, mission: Mission, tr) -> None:
     """Sectors filled and tracks drawn in each team's colour over the probability."""
-    from . import plots
+    from fm2plan.io import plots
 
     terrain = tr.inputs.terrain
     g = terrain.grid

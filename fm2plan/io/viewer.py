@@ -50,8 +50,8 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputError, OutputError
-from .plots import _COLORS, _minmax
+from fm2plan.errors import InputError, OutputError
+from fm2plan.io.plots import _COLORS, _minmax
 
 __all__ = ["ANIM_STEPS", "HTML_FILE", "MAX_SURFACE", "SURFACE_FILE", "RunFolder", "Surface",
            "TrackTable", "load_surface", "mission_html", "page_data", "read_run", "run_folder",
@@ -105,7 +105,7 @@ class Surface:
 
     def height_at(self, x, y) -> np.ndarray:
         """Bilinear surface altitude at metric points (clamped at the edge), metres."""
-        from ..gridops import bilinear
+        from fm2plan.core.gridops import bilinear
 
         fi = np.interp(np.asarray(x, float), self.x_m, np.arange(len(self.x_m)))
         fj = np.interp(np.asarray(y, float), self.y_m, np.arange(len(self.y_m)))
@@ -502,7 +502,7 @@ def thin_track(xyz, *, max_points: int = TRACK_POINTS, tolerance_m: float = 1.0)
 def _thin(xyz, max_points: int, tolerance_m: float) -> tuple[np.ndarray, float]:
     """:func:`thin_track` and the largest deviation of a dropped vertex from its chord, m
     (a numba kernel, :func:`fm2plan._kernels.simplify.best_first`)."""
-    from .._kernels.simplify import best_first
+    from fm2plan._kernels.simplify import best_first
 
     p = np.asarray(xyz, dtype=np.float64)
     n = len(p)
@@ -1181,7 +1181,7 @@ def mission_html(run: RunFolder) -> str:
         from plotly.offline import get_plotlyjs
     except ImportError:  # pragma: no cover - plotly is a core dependency
         raise OutputError("the html page needs plotly: pip install plotly") from None
-    from .. import __version__
+    from fm2plan import __version__
 
     data = json.dumps(page_data(run), separators=(",", ":"), allow_nan=False,
                       ensure_ascii=False)

@@ -3,8 +3,8 @@
 One input, one module (STYLE rule 11): this module reads and validates the mission's
 ``probability`` files -- a raster in any CRS and scale, or a CSV of lon/lat or x/y points with
 optional weights -- and returns them on the planning grid (or in the planning frame) of a
-:class:`fm2plan.terrain.Terrain`; :func:`probability_extent_lonlat` gives the lon/lat box that
-sizes that grid. Rasters are still opened in one place, :mod:`fm2plan.terrain` (the only module
+:class:`fm2plan.inputs.terrain.Terrain`; :func:`probability_extent_lonlat` gives the lon/lat box that
+sizes that grid. Rasters are still opened in one place, :mod:`fm2plan.inputs.terrain` (the only module
 that opens rasters): its ``_open`` and ``_read_band`` and the CRS, footprint and warp helpers are
 used here.
 """
@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
-from .terrain import (_edge_points, _is_geographic, _open, _outer_bounds, _pixel_size_m,
+from fm2plan.errors import InputError
+from fm2plan.inputs.terrain import (_edge_points, _is_geographic, _open, _outer_bounds, _pixel_size_m,
                       _read_band, _warp_to_grid)
 
 log = logging.getLogger(__name__)

@@ -9,14 +9,14 @@ formation, planned by the ``smooth`` and ``formation`` stages like the survey it
    along the site's runway heading and climbs out along it, all UAVs at once on parallel lines.
 2. **Transit** from the site to where the survey resumes: the site's straight *stub* (so the
    formation leaves and comes back with the same heading, and every UAV lands where it took off
-   from), then a route around the no-fly zones (:func:`fm2plan.stages.zigzag._route_links`), lifted
+   from), then a route around the no-fly zones (:func:`fm2plan.coverage.patterns.zigzag._route_links`), lifted
    and smoothed in 3D over the surface at the flight height with the survey lanes (FM² in a tube,
-   :func:`fm2plan.stages.smooth.smooth`).
+   :func:`fm2plan.flight.smooth.smooth`).
 3. **Survey**: the zigzag's own vertices from the sortie's first lane end to its last.
 4. **Return** to the landing site's stub and **landing**, the take-off reversed (multirotors one
    after the other, in the take-off order, so every UAV is airborne for about the same time).
 
-The formation stage times all of it in one pass (:func:`fm2plan.timing.time_optimal`, from rest
+The formation stage times all of it in one pass (:func:`fm2plan.numerics.timing.time_optimal`, from rest
 to rest), so every row of every phase keeps the envelope. Between sorties the UAVs stand
 ``turnaround_s`` on the ground (battery swap). The next sortie takes off from the landing site
 and resumes at the zigzag vertex where the last one ended, so the union of the sorties' surveys
@@ -40,9 +40,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..envelope import Envelope
-from ..errors import InfeasibleError
-from ..model import (GROUND, LANDING, RETURN, SURVEY, TAKEOFF, TRANSECT, TRANSIT, TRANSIT_OUT,
+from fm2plan.core.envelope import Envelope
+from fm2plan.errors import InfeasibleError
+from fm2plan.core.model import (GROUND, LANDING, RETURN, SURVEY, TAKEOFF, TRANSECT, TRANSIT, TRANSIT_OUT,
                      Formation, Path2D, Path3D, Sortie, Track)
 
 log = logging.getLogger(__name__)
@@ -388,7 +388,7 @@ def plan_sorties(zigzag: Path2D, terrain, *, sites: Sites, offsets, envelope: En
         The mission's reserve (for the minimum endurance an error states).
     smooth_fn, formation_fn : callable
         The ``smooth`` stage on a 2D path, and the ``formation`` stage on a 3D one with the
-        ``ends`` of :func:`fm2plan.stages.formation.formation`.
+        ``ends`` of :func:`fm2plan.flight.formation.formation`.
     route_fn : callable
         ``route_fn(xy (n, 2)) -> (m, 2)``: the same polyline with its segments routed around the
         no-fly zones.
@@ -532,7 +532,7 @@ def lifted_times(xy: np.ndarray, terrain, env: Envelope, height_agl_m: float) ->
     UAV within ``env``'s speeds, vertical rates and acceleration (stopping at every vertex: a
     multirotor's worst case, and a fixed-wing's without its minimum speed), seconds from the
     first vertex. The estimates of the sorties and of the teams' sectors."""
-    from ..timing import time_optimal
+    from fm2plan.numerics.timing import time_optimal
 
     env = replace(env, vehicle="multirotor", min_speed_mps=0.0)
     xy = np.asarray(xy, float)
@@ -624,7 +624,7 @@ def _phases(form: Formation, ends: _Ends, marks) -> tuple[np.ndarray, tuple[int,
 
 def _stitch(pieces, terrain, turnaround_s: float, env: Envelope, *, endurance_budget) -> Formation:
     """One timeline of every UAV from the sorties, ``turnaround_s`` on the ground between."""
-    from ..metrics import min_pairwise_distance
+    from fm2plan.core.metrics import min_pairwise_distance
 
     U = len(pieces[0][2].tracks)
     cols = {k: [[] for _ in range(U)] for k in ("t", "xyz", "rel", "ph", "so")}

@@ -16,7 +16,7 @@ import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
-from ..errors import OutputError
+from fm2plan.errors import OutputError
 
 __all__ = ["atomic_path", "check_writable", "write_bytes", "write_text"]
 

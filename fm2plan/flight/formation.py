@@ -15,7 +15,7 @@ stage works in two steps, so that what it proves about the geometry survives the
    such segments as the cycle shrinks, which is why flying the slot is the FM² answer there. Every
    sample is then checked (height over the surface, ceiling, and the separation between every two
    UAVs over each whole segment between samples, exactly) and repaired move by move if needed.
-2. **Timing.** :func:`fm2plan.timing.time_optimal` gives every sample one time for all UAVs, as
+2. **Timing.** :func:`fm2plan.numerics.timing.time_optimal` gives every sample one time for all UAVs, as
    fast as the vehicle envelope allows every UAV at once (speed, climb, descent, acceleration; a
    fixed-wing's minimum speed and turn radius). The relative positions at every instant, hence the
    separation, are those of step 1. The leader flies at its cruise speed scaled by its clearance
@@ -27,7 +27,7 @@ turns so that no follower's speed leaves the band between the minimum and the ma
 ``up`` above; a geometry that breaks the separation or the band is refused with an
 InfeasibleError, never written.
 
-This module imports numpy at import time only; :mod:`fm2plan.fm2` (numba kernels) loads on the
+This module imports numpy at import time only; :mod:`fm2plan.numerics.fm2` (numba kernels) loads on the
 first FM² window.
 
 Tuning constants (documented choices)
@@ -58,13 +58,13 @@ from collections.abc import Callable
 
 import numpy as np
 
-from fm2plan.envelope import Envelope
+from fm2plan.core.envelope import Envelope
 from fm2plan.errors import InfeasibleError, InputError
-from fm2plan.gridops import cone_lift, footprint_max, nearest
-from fm2plan.metrics import (arc_length, closest_approach, min_pairwise_distance, path_length,
+from fm2plan.core.gridops import cone_lift, footprint_max, nearest
+from fm2plan.core.metrics import (arc_length, closest_approach, min_pairwise_distance, path_length,
                              points_at)
-from fm2plan.model import Formation, Path3D, Track
-from fm2plan.terrain import Terrain
+from fm2plan.core.model import Formation, Path3D, Track
+from fm2plan.inputs.terrain import Terrain
 
 log = logging.getLogger(__name__)
 
@@ -150,7 +150,7 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, envelope: Envelope,
     ends : callable, optional
         ``ends(pos) -> (pre, post, ground_pre, ground_post)``: samples every UAV flies before
         and after the formation's (``pos`` shape (U, K, 3); ``pre`` (U, a, 3) and ``post`` (U,
-        b, 3), the take-off and the landing, :mod:`fm2plan.stages.sorties`) and which of their
+        b, 3), the take-off and the landing, :mod:`fm2plan.flight.sorties`) and which of their
         segments are on the ground (bool (U, a) and (U, b): no minimum speed). They are timed
         with the rest, from rest to rest, and are part of the tracks (``slot_error`` 0 there).
 
@@ -158,7 +158,7 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, envelope: Envelope,
     -------
     Formation
         ``tracks[0]`` is ``"leader"``, then ``"follower-1"``, ...; all tracks share ``t``, shape
-        (n_t,), seconds (:func:`fm2plan.timing.time_optimal`). ``speed_mps`` and ``vz_mps`` are
+        (n_t,), seconds (:func:`fm2plan.numerics.timing.time_optimal`). ``speed_mps`` and ``vz_mps`` are
         the planned 3D speed and vertical rate of the segment that starts at each sample (the
         last sample repeats the last segment's); ``rel_speed`` is the gray level ``W`` at the UAV
         (its distance to ``surface + min_agl_m`` and to the other UAVs' balls of radius
@@ -205,9 +205,9 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, envelope: Envelope,
        the other UAVs where they will be at the end of the cycle; ``W`` = the exact saturated
        distance to the obstacles (Euclidean distance transform; exact where a first Fast
        Marching wave approximates it, and 10–30× cheaper on these windows), ``D`` =
-       :func:`~fm2plan.fm2.arrival_map` from the slot, kept to the slab of voxels between the
+       :func:`~fm2plan.numerics.fm2.arrival_map` from the slot, kept to the slab of voxels between the
        two altitudes (so the path does not bulge up to the faster air), the path
-       :func:`~fm2plan.fm2.geodesic`, walked at ``REACH`` leader steps per sample at most. When
+       :func:`~fm2plan.numerics.fm2.geodesic`, walked at ``REACH`` leader steps per sample at most. When
        the straight segment keeps ``saturation_m`` from every obstacle, ``W = 1`` along it and it
        *is* the FM² path: the marches are skipped.
     6. Hard invariant, checked over every segment between two samples: height over the surface
@@ -219,7 +219,7 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, envelope: Envelope,
        holding) of: the planned point (shortened to the reach), the same point climbed to
        ``min_agl_m``, or, of holding and 26 escape steps, the one nearest the planned point. No
        admissible move raises InfeasibleError.
-    7. Timing: :func:`fm2plan.timing.time_optimal` over every UAV's samples, with the leader's
+    7. Timing: :func:`fm2plan.numerics.timing.time_optimal` over every UAV's samples, with the leader's
        clearance cap (``LEADER_W_FLOOR``); a multirotor starts and ends at rest.
 
     References
@@ -231,7 +231,7 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, envelope: Envelope,
     .. [3] H. Pham, Q.-C. Pham, "A New Approach to Time-Optimal Path Parameterization Based on
        Reachability Analysis", IEEE Trans. Robotics 34(3), 2018.
     """
-    from fm2plan.timing import time_optimal
+    from fm2plan.numerics.timing import time_optimal
 
     cfg = _Config.make(terrain, envelope=envelope, min_separation_m=min_separation_m,
                        min_agl_m=min_agl_m, height_agl_m=height_agl_m, cycle_s=cycle_s,
@@ -292,9 +292,9 @@ class _Config:
     def make(cls, terrain, *, envelope, min_separation_m, min_agl_m, height_agl_m, cycle_s,
              window_m, cell_z_m, saturation_m) -> "_Config":
         if not isinstance(terrain, Terrain):
-            raise InputError("terrain must be a fm2plan.terrain.Terrain", "formation")
+            raise InputError("terrain must be a fm2plan.inputs.terrain.Terrain", "formation")
         if not isinstance(envelope, Envelope):
-            raise InputError("envelope must be a fm2plan.envelope.Envelope", "formation")
+            raise InputError("envelope must be a fm2plan.core.envelope.Envelope", "formation")
         vals = dict(min_separation_m=min_separation_m, min_agl_m=min_agl_m,
                     height_agl_m=height_agl_m, cycle_s=cycle_s, cell_z_m=cell_z_m,
                     saturation_m=saturation_m)
@@ -396,7 +396,7 @@ def _column_heights(terrain: Terrain, xy: np.ndarray, reach_m: float, *,
     """Highest bilinear ground over each cell's square near a path (:class:`_Columns`).
 
     Within ``reach_m`` (plus two cells) of the bounding box of ``xy`` the value is
-    :func:`fm2plan.gridops.footprint_max`: a point clear of these columns is above the ground
+    :func:`fm2plan.core.gridops.footprint_max`: a point clear of these columns is above the ground
     :meth:`Terrain.height_at` gives (the one the AGL invariant checks). Farther away, where no UAV
     of the formation can be, it is the cell-centre height (read from the DEM, not copied), so a
     large DEM around a small mission costs little. No-fly cells are walls as high as the sky,
@@ -497,7 +497,7 @@ def _clearance(terrain: Terrain, pts: np.ndarray, cfg, radius: float) -> np.ndar
     ndarray, shape (n,), metres in [0, radius]; 0 inside the obstacle.
     """
     from fm2plan._kernels.checks import clearance
-    from fm2plan.parallel import over_rows
+    from fm2plan.runtime.threads import over_rows
 
     k = _checks(terrain, cfg)
     pts = np.ascontiguousarray(pts, dtype=np.float64)
@@ -605,7 +605,7 @@ def _fixed_wing_track(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
        min(max_accel_mps2, g tan(max_bank_deg))`` and ``v_min`` within the timing's margin (and the
        speed band when followers fly beside the leader).
     2. Consecutive anchors are joined by the shortest Dubins path of radius ``R``
-       (:mod:`fm2plan.dubins`) from the end pose of one to the start pose of the next: a lane-end
+       (:mod:`fm2plan.numerics.dubins`) from the end pose of one to the start pose of the next: a lane-end
        U-turn narrower than ``2 R`` becomes a bulb turn that enters the next lane on its line,
        outside the zone when the turnaround leaves room for it.
     3. Curvature-limited pure pursuit (:func:`fm2plan._kernels.pursuit.pursue`) of that path with a
@@ -613,9 +613,9 @@ def _fixed_wing_track(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
     Each point keeps the height over the surface of the path where it comes from (interpolated
     along a Dubins join). A path with no anchor is pursued as it is.
     """
-    from fm2plan import dubins
+    from fm2plan.numerics import dubins
     from fm2plan._kernels.pursuit import pursue
-    from fm2plan.timing import PLAN_MARGIN
+    from fm2plan.numerics.timing import PLAN_MARGIN
 
     env = cfg.env.scaled(PLAN_MARGIN)
     a = min(env.max_accel_mps2, env.max_lateral_accel_mps2)
@@ -778,7 +778,7 @@ def _subgoal_scales(lead: np.ndarray, head: np.ndarray, ks: np.ndarray, off: np.
                     s_min: float, terrain, cfg) -> np.ndarray:
     """Each follower's scale at the leader samples ``ks``, shape (len(ks), m): the deformed
     subgoal's (:func:`fm2plan._kernels.checks.subgoal_scales`; the samples are independent, so
-    they are shared between :func:`fm2plan.parallel.threads`).
+    they are shared between :func:`fm2plan.runtime.threads.threads`).
 
     At each sample the candidate subgoals lie on the rays from the leader to the slots, at scales
     from 1 down to ``s_min`` by ``_S_STEP``, clipped to the grid. A subgoal keeps the leader's
@@ -791,7 +791,7 @@ def _subgoal_scales(lead: np.ndarray, head: np.ndarray, ks: np.ndarray, off: np.
     shrunk onto the first), all take the smallest.
     """
     from fm2plan._kernels.checks import subgoal_scales
-    from fm2plan.parallel import over_rows
+    from fm2plan.runtime.threads import over_rows
 
     scales = np.arange(1.0, s_min - 1e-9, -_S_STEP)
     if scales.size == 0 or scales[-1] > s_min + 1e-9:
@@ -1009,7 +1009,7 @@ def _uniform(L, head, off, s, terrain, cfg) -> np.ndarray:
 
 def _plan_cycle(p: np.ndarray, goal: np.ndarray, others: np.ndarray, terrain, cfg) -> np.ndarray:
     """Planned positions of one follower at the cycle's samples, shape (n_sub, 3)."""
-    from fm2plan import fm2
+    from fm2plan.numerics import fm2
 
     g = terrain.grid
     H = cfg.hcol if isinstance(cfg.hcol, _Columns) else _Columns.whole(cfg.hcol)
@@ -1087,7 +1087,7 @@ def _velocity(free: np.ndarray, h: np.ndarray, sat: float) -> np.ndarray:
     """First FM² potential ``W`` of a window: saturated distance to the nearest obstacle voxel.
 
     The exact Euclidean distance between voxel centres (:func:`scipy.ndimage.distance_transform_edt`,
-    anisotropic sampling), the quantity :func:`fm2plan.fm2.velocity_map` approximates with a first
+    anisotropic sampling), the quantity :func:`fm2plan.numerics.fm2.velocity_map` approximates with a first
     Fast Marching wave (0 on obstacles, ``min(d / sat, 1)`` elsewhere); the paper (§3.2 step 2)
     allows either, and on these small windows the transform is exact and 10–30 times cheaper.
     """

@@ -9,7 +9,7 @@ Array convention
 Every gridded array is indexed ``[ix, iy]`` (or ``[ix, iy, iz]``): axis 0 runs east (x), axis 1
 north (y), axis 2 up (z). Cell ``(ix, iy)`` has its centre at ``(x0 + ix*cell, y0 + iy*cell)``,
 so ``(x0, y0)`` is the centre of the south-west cell. With this convention the metric coordinates
-used by :mod:`fm2plan.fm2` (cell index × spacing) are just ``(x - x0, y - y0, z - z0)``.
+used by :mod:`fm2plan.numerics.fm2` (cell index × spacing) are just ``(x - x0, y - y0, z - z0)``.
 
 This module imports numpy only.
 """
@@ -90,8 +90,8 @@ class Grid:
 
     def nearest_ij(self, x, y) -> tuple[np.ndarray, np.ndarray]:
         """Indices (intp) of the cell whose square holds each metric point: its nearest centre,
-        halves up (:func:`fm2plan.gridops.nearest`), clipped to the grid."""
-        from .gridops import nearest
+        halves up (:func:`fm2plan.core.gridops.nearest`), clipped to the grid."""
+        from fm2plan.core.gridops import nearest
 
         fi, fj = self.xy_to_ij(x, y)
         return (np.clip(nearest(fi), 0, self.nx - 1).astype(np.intp),

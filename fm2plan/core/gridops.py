@@ -1,6 +1,6 @@
 """Small numpy operations on gridded arrays shared by terrain and the geometry stages.
 
-Arrays follow the ``[ix, iy]`` convention of :mod:`fm2plan.model`; positions are fractional cell
+Arrays follow the ``[ix, iy]`` convention of :mod:`fm2plan.core.model`; positions are fractional cell
 indices. This module imports numpy only.
 """
 
@@ -69,7 +69,7 @@ def march_to_edge(ind: np.ndarray, p_ij: np.ndarray, d_ij: np.ndarray,
     (a numba kernel, :mod:`fm2plan._kernels.gridops`, stopping each ray at its exit: the same
     bits as the array version, which samples every step of every ray).
     """
-    from ._kernels.gridops import march
+    from fm2plan._kernels.gridops import march
 
     h = 0.25
     n = len(np.arange(0.0, max_len + h, h))          # the samples k h, as many as before

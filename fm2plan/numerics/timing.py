@@ -22,8 +22,8 @@ import math
 
 import numpy as np
 
-from .envelope import Envelope
-from .errors import InfeasibleError
+from fm2plan.core.envelope import Envelope
+from fm2plan.errors import InfeasibleError
 
 __all__ = ["time_optimal", "PLAN_MARGIN"]
 
@@ -66,7 +66,7 @@ def time_optimal(positions, envelope: Envelope, *, leader_cap=None, rest_start: 
         the speed band allows, or a turn is too tight at the minimum speed. The message names the
         sample and the UAV.
     """
-    from ._kernels import timing as K
+    from fm2plan._kernels import timing as K
 
     p = np.ascontiguousarray(positions, dtype=np.float64)
     if p.ndim != 3 or p.shape[2] != 3 or p.shape[1] < 2:

@@ -16,10 +16,10 @@ import logging
 
 import numpy as np
 
-from ..errors import InfeasibleError, InputError
-from ..gridops import march_to_edge
-from ..metrics import arc_length, path_length, points_at
-from ..model import TRANSECT, TRANSIT, Path2D, Zones
+from fm2plan.errors import InfeasibleError, InputError
+from fm2plan.core.gridops import march_to_edge
+from fm2plan.core.metrics import arc_length, path_length, points_at
+from fm2plan.core.model import TRANSECT, TRANSIT, Path2D, Zones
 
 log = logging.getLogger(__name__)
 
@@ -45,7 +45,7 @@ def default_turnaround_m(*, tube_radius_m: float, spacing_m: float, cell_m: floa
     cell_m : float, metres
         Planning grid cell.
     envelope : Envelope or None
-        The vehicle (:class:`fm2plan.envelope.Envelope`); None is a multirotor.
+        The vehicle (:class:`fm2plan.core.envelope.Envelope`); None is a multirotor.
 
     Returns
     -------
@@ -98,7 +98,7 @@ def zigzag(zones: Zones, *, spacing_m: float, start_xy=None, turnaround_m: float
     forbidden : ndarray, shape (nx, ny), bool, optional
         Cells no path may cross (no-fly zones grown by the room the formation keeps): the
         turnaround extensions stop at them, and a link that would cross them is replaced by the
-        FM² path around them (:func:`fm2plan.fm2.plan` on the grid, saturation two cells).
+        FM² path around them (:func:`fm2plan.numerics.fm2.plan` on the grid, saturation two cells).
 
     Returns
     -------
@@ -233,13 +233,13 @@ def _route_links(xy, kind, zone, forbidden, grid):
     """Links (``TRANSIT`` segments) that cross forbidden cells replaced by FM² paths around them.
 
     A segment crosses when a point of it, sampled every quarter cell, has its nearest cell
-    forbidden and not on the forbidden region's edge (lane ends stop at that edge). The detour is :func:`fm2plan.fm2.plan` on the whole grid (free = not forbidden,
+    forbidden and not on the forbidden region's edge (lane ends stop at that edge). The detour is :func:`fm2plan.numerics.fm2.plan` on the whole grid (free = not forbidden,
     saturation two cells: it keeps clear of the forbidden edge), its vertices ``TRANSIT`` with the
     link's zone label. A link end inside forbidden cells raises InfeasibleError.
     """
     from scipy.ndimage import binary_erosion
 
-    from .. import fm2
+    from fm2plan.numerics import fm2
 
     # lane ends stop on the forbidden edge (their nearest cell may be an edge cell): only the
     # cells a cell inside the edge count as crossed; a detour keeps off every forbidden cell but

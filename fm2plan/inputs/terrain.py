@@ -1,13 +1,13 @@
 """Terrain: the DEM on the planning grid; the only module that opens rasters (rasterio).
 
 A DEM in any CRS -- one file, a VRT, or a list of tiles mosaicked around the mission area -- is
-reprojected once onto the metric planning grid (see :mod:`fm2plan.model` for the ``[ix, iy]``
+reprojected once onto the metric planning grid (see :mod:`fm2plan.core.model` for the ``[ix, iy]``
 array convention), its heights converted to metres and raised to the sea surface.
 :class:`Terrain` gives heights of that surface at metric points by bilinear interpolation and
 converts metric x/y to lon/lat and back.
 
 Every raster the mission names is opened here (``_open`` / ``_read_band``); the other input
-modules (:mod:`fm2plan.probability`) read through these helpers and the CRS, window and warp
+modules (:mod:`fm2plan.inputs.probability`) read through these helpers and the CRS, window and warp
 helpers below, so a reader finds every ``rasterio.open`` in this file.
 """
 
@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
-from .gridops import bilinear
-from .model import Grid
+from fm2plan.errors import InputError
+from fm2plan.core.gridops import bilinear
+from fm2plan.core.model import Grid
 
 
 @dataclass(frozen=True)
@@ -269,7 +269,7 @@ def load_terrain(cfg, *, extent_lonlat=None) -> Terrain:
         ``crs`` (planning CRS override) and ``margin_m``.
     extent_lonlat : tuple of 4 float, optional
         ``(lon_min, lat_min, lon_max, lat_max)`` of the mission area, degrees (see
-        :func:`fm2plan.probability.probability_extent_lonlat`). Required for a flat surface.
+        :func:`fm2plan.inputs.probability.probability_extent_lonlat`). Required for a flat surface.
         With a DEM only the window covering this extent plus ``cfg.margin_m`` is read (tiles
         outside it are not read at all), the planning grid is clipped to it (never beyond the
         DEM), and only holes inside that area are errors.

@@ -11,13 +11,13 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from .errors import Fm2planError
+from fm2plan.errors import Fm2planError
 
 
 def _task(mission, inputs):
     """Plan one mission (several teams serially inside); the plan without its inputs."""
-    from . import pipeline
-    from .teams import plan_teams
+    from fm2plan.plan import team as pipeline
+    from fm2plan.plan.teams import plan_teams
 
     try:
         if mission.teams:
@@ -43,8 +43,8 @@ def plan_batch(paths, *, out: Path | None = None, workers: int | None = None,
     ``duration_s``, ``pos``, ``min_separation_m``, ``status``)."""
     import os
 
-    from . import pipeline
-    from .mission import load_mission
+    from fm2plan.plan import team as pipeline
+    from fm2plan.mission import load_mission
 
     rows, jobs = [], []
     for p in paths:
@@ -60,7 +60,7 @@ def plan_batch(paths, *, out: Path | None = None, workers: int | None = None,
             row["status"] = f"error: {e}"
     tasks = [(m, inputs) for _, m, _, inputs in jobs]
     if scheduler:
-        from .teams import connect
+        from fm2plan.plan.teams import connect
 
         client = connect(scheduler)
         try:
@@ -89,7 +89,7 @@ def plan_batch(paths, *, out: Path | None = None, workers: int | None = None,
 
 
 def _check(m, d, overwrite):
-    from .io import outputs, team_outputs
+    from fm2plan.io import outputs, team_outputs
 
     if m.teams:
         team_outputs.check(m, d, overwrite=overwrite)
@@ -98,7 +98,7 @@ def _check(m, d, overwrite):
 
 
 def _write(m, res, inputs, d, overwrite, row):
-    from .io import outputs, team_outputs
+    from fm2plan.io import outputs, team_outputs
 
     if m.teams:
         res.inputs = inputs

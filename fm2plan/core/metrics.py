@@ -16,7 +16,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .model import Grid, Track
+from fm2plan.core.model import Grid, Track
 
 __all__ = ["arc_length", "closest_approach", "detection_time", "envelope_metrics", "max_climb_deg",
            "max_turn_deg_per_m", "min_pairwise_distance", "path_length", "points_at", "pos_curve",
@@ -399,7 +399,7 @@ def _cached_mask(p: np.ndarray, width_m: float, grid: Grid, cand: np.ndarray) ->
 
 
 def _swath_mask(p: np.ndarray, width_m: float, grid: Grid, cand: np.ndarray) -> np.ndarray:
-    from ._kernels.swath import swath_cells
+    from fm2plan._kernels.swath import swath_cells
 
     out = np.zeros(grid.shape, dtype=bool)
     if len(p) == 0 or not cand.any():
@@ -574,7 +574,7 @@ def detection_time(t, path_xy, width_m: float, grid: Grid, within=None) -> np.nd
        blocks of samples: the same times, tested.)
     3. Cells outside the swath masks (step 1's test) are ``inf``.
     """
-    from ._kernels.swath import first_times, swath_and_times
+    from fm2plan._kernels.swath import first_times, swath_and_times
 
     if width_m <= 0:
         raise ValueError("width_m must be > 0")

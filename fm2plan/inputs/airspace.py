@@ -2,7 +2,7 @@
 
 One input, one module (STYLE rule 11): ``airspace.no_fly`` and ``airspace.obstacles`` name GeoJSON
 files (RFC 7946: WGS 84 longitude, latitude) that are read and validated here, at the edge, and
-returned as metric geometry in the planning CRS of the mission's :class:`~fm2plan.terrain.Terrain`.
+returned as metric geometry in the planning CRS of the mission's :class:`~fm2plan.inputs.terrain.Terrain`.
 
 - **No-fly zones**: Polygon and MultiPolygon features (holes allowed). No UAV ever enters them,
   at any altitude, transit included; the search zones are clipped by them.
@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
-from .metrics import arc_length, points_at
+from fm2plan.errors import InputError
+from fm2plan.core.metrics import arc_length, points_at
 
 __all__ = ["Airspace", "Obstacle", "read_airspace", "read_no_fly", "read_obstacles",
            "DEFAULT_RADIUS_M"]

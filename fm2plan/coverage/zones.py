@@ -13,10 +13,10 @@ import logging
 
 import numpy as np
 
-from ..errors import InputError
-from ..gridops import bilinear, march_to_edge
-from ..metrics import arc_length, points_at, ring_signed_area
-from ..model import Grid, Mixture, Zone, Zones
+from fm2plan.errors import InputError
+from fm2plan.core.gridops import bilinear, march_to_edge
+from fm2plan.core.metrics import arc_length, points_at, ring_signed_area
+from fm2plan.core.model import Grid, Mixture, Zone, Zones
 
 log = logging.getLogger(__name__)
 
@@ -95,7 +95,7 @@ def skeleton(mixture: Mixture, grid: Grid, *, mass: float | None = None,
 
     if (mass is None) == (density is None):
         raise InputError("give exactly one of mass or density", "area")
-    from .fit import mixture_grid
+    from fm2plan.coverage.fit import mixture_grid
 
     f = mixture_grid(mixture, grid) / grid.cell_area     # density, computed by row blocks
     if not np.all(np.isfinite(f)):

@@ -16,10 +16,10 @@ from typing import Callable
 
 import numpy as np
 
-from .errors import InfeasibleError, InputError
-from .memory import give_back
-from .mission import Mission
-from .model import Formation, Grid, Mixture, Path2D, Path3D, Zones
+from fm2plan.errors import InfeasibleError, InputError
+from fm2plan.runtime.memory import give_back
+from fm2plan.mission import Mission
+from fm2plan.core.model import Formation, Grid, Mixture, Path2D, Path3D, Zones
 
 log = logging.getLogger(__name__)
 
@@ -41,7 +41,7 @@ class Inputs:
     weights : ndarray, shape (n,), float64, or None
         The samples' ``weight`` column, if the file has one.
     airspace : Airspace or None
-        No-fly zones and obstacles on the planning frame (:mod:`fm2plan.airspace`), when the
+        No-fly zones and obstacles on the planning frame (:mod:`fm2plan.inputs.airspace`), when the
         mission names them.
     """
 
@@ -76,15 +76,15 @@ class Result:
         (computed once, after the fit)."""
         if self.inputs.prob is not None:
             return self.inputs.prob
-        from .stages.fit import mixture_grid
+        from fm2plan.coverage.fit import mixture_grid
 
         return mixture_grid(self.mixture, self.inputs.grid)
 
 
 def load_inputs(mission: Mission) -> Inputs:
     """Read the DEM (or make the flat surface) and the probability input onto the planning grid."""
-    from . import probability as P
-    from . import terrain as T
+    from fm2plan.inputs import probability as P
+    from fm2plan.inputs import terrain as T
 
     p = mission.probability
     if p.samples is not None:
@@ -109,7 +109,7 @@ def load_inputs(mission: Mission) -> Inputs:
         samples, weights = P.read_samples(p.samples, p.samples_crs, terrain, return_weights=True)
     airspace = None
     if mission.airspace.no_fly is not None or mission.airspace.obstacles is not None:
-        from .airspace import read_airspace
+        from fm2plan.inputs.airspace import read_airspace
 
         airspace = read_airspace(mission.airspace, terrain)
     return Inputs(terrain=terrain, prob=prob, samples=samples, weights=weights,
@@ -181,7 +181,7 @@ def _gaussian_params(mission: Mission, inputs: Inputs):
 
 def fit_stage(mission: Mission, inputs: Inputs) -> Mixture:
     """Probability input -> Gaussian mixture in the planning frame."""
-    from .stages import fit
+    from fm2plan.coverage import fit
 
     p = mission.probability
     if p.gaussians is not None:
@@ -199,7 +199,7 @@ def fit_stage(mission: Mission, inputs: Inputs) -> Mixture:
 
 def skeleton_stage(mission: Mission, inputs: Inputs, mixture: Mixture) -> Zones:
     """Mixture -> zones above the probability level and their medial axes."""
-    from .stages.skeleton import skeleton
+    from fm2plan.coverage.zones import skeleton
 
     a = mission.area
     return skeleton(mixture, inputs.grid, mass=a.mass, density=a.density,
@@ -208,7 +208,7 @@ def skeleton_stage(mission: Mission, inputs: Inputs, mixture: Mixture) -> Zones:
 
 def turnaround_m(mission: Mission, inputs: Inputs) -> float:
     """``coverage.turnaround_m``, or its default for the tube and the vehicle."""
-    from .stages.zigzag import default_turnaround_m
+    from fm2plan.coverage.patterns.zigzag import default_turnaround_m
 
     ta = mission.coverage.turnaround_m
     if ta is None:
@@ -222,7 +222,7 @@ def zigzag_stage(mission: Mission, inputs: Inputs, zones: Zones,
                  others: np.ndarray | None = None) -> Path2D:
     """Zones -> lawnmower path of least length (``others``: cells of other teams' sectors,
     which the links between this sector's pieces go around)."""
-    from .stages.zigzag import zigzag
+    from fm2plan.coverage.patterns.zigzag import zigzag
 
     start = None
     at = mission.coverage.start or (mission.launch.at if mission.launch else None)
@@ -246,7 +246,7 @@ def zigzag_stage(mission: Mission, inputs: Inputs, zones: Zones,
 
 def smooth_stage(mission: Mission, inputs: Inputs, path: Path2D) -> Path3D:
     """Zigzag -> smooth, safe 3D leader path over the terrain."""
-    from .stages.smooth import smooth
+    from fm2plan.flight.smooth import smooth
 
     f, s = mission.flight, mission.smoothing
     return smooth(path, inputs.terrain, height_agl_m=f.height_agl_m, min_agl_m=f.min_agl_m,
@@ -262,11 +262,11 @@ def formation_stage(mission: Mission, inputs: Inputs, leader: Path3D,
     """Leader path -> time-synchronised tracks of the whole formation.
 
     With a launch site the survey is flown as sorties from take-off to landing
-    (:mod:`fm2plan.stages.sorties`): the zigzag is cut at lane ends, and each sortie's transit,
+    (:mod:`fm2plan.flight.sorties`): the zigzag is cut at lane ends, and each sortie's transit,
     survey and return smoothed and planned as one flight (``zigzag`` is computed from the
     mission when not given).
     """
-    from .stages.formation import formation
+    from fm2plan.flight.formation import formation
 
     f, fo = mission.flight, mission.formation
     kw = dict(offsets=mission.offsets, envelope=mission.envelope,
@@ -289,8 +289,8 @@ def formation_stage(mission: Mission, inputs: Inputs, leader: Path3D,
 
 def sites(mission: Mission, inputs: Inputs, zigzag: Path2D):
     """The launch and landing points on the planning grid, checked, and their runway headings
-    (:class:`fm2plan.stages.sorties.Sites`)."""
-    from .stages.sorties import Sites, runway_heading, runway_lengths, turn_width
+    (:class:`fm2plan.flight.sorties.Sites`)."""
+    from fm2plan.flight.sorties import Sites, runway_heading, runway_lengths, turn_width
 
     terrain = inputs.terrain
     g = inputs.grid
@@ -349,9 +349,9 @@ def sites(mission: Mission, inputs: Inputs, zigzag: Path2D):
 
 
 def _sorties(mission: Mission, inputs: Inputs, zigzag: Path2D, formation_fn, progress):
-    from .stages.smooth import smooth
-    from .stages.sorties import plan_sorties
-    from .stages.zigzag import _route_links
+    from fm2plan.flight.smooth import smooth
+    from fm2plan.flight.sorties import plan_sorties
+    from fm2plan.coverage.patterns.zigzag import _route_links
 
     f, s = mission.flight, mission.smoothing
     room = _no_fly(mission, inputs, room="transit")

@@ -1,13 +1,13 @@
 """Several teams at once: the search zones split into sectors balanced on flight time (issue 13).
 
-The zones of :func:`fm2plan.stages.skeleton.skeleton` are split into ``K`` sectors, one per team.
+The zones of :func:`fm2plan.coverage.zones.skeleton` are split into ``K`` sectors, one per team.
 The sectors **tile** the zones (every zone cell belongs to exactly one sector); a sector holds one
 connected piece of every zone it flies (several whole disjoint zones, part of one, or the end of
 one and the start of the next); and the split balances the teams' *estimated mission times*
 (:func:`estimate_time_s`: the lanes, links and hops of the sector's own zigzag at cruise speed,
 turns, transit from the team's launch site, sorties), not their areas. Every sector is a
-:class:`~fm2plan.model.Zones` of its own, one zone (with its medial axis) per piece, that the
-existing stages plan as a mission of its own (:func:`fm2plan.stages.zigzag.zigzag` lays its
+:class:`~fm2plan.core.model.Zones` of its own, one zone (with its medial axis) per piece, that the
+existing stages plan as a mission of its own (:func:`fm2plan.coverage.patterns.zigzag.zigzag` lays its
 lanes perpendicular to the pieces' axes).
 
 A tiling, not a strip between sectors
@@ -38,9 +38,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InfeasibleError, InputError, MissionError
-from .metrics import arc_length, path_length, points_at
-from .model import TRANSECT, Path2D, Zone, Zones
+from fm2plan.errors import InfeasibleError, InputError, MissionError
+from fm2plan.core.metrics import arc_length, path_length, points_at
+from fm2plan.core.model import TRANSECT, Path2D, Zone, Zones
 
 log = logging.getLogger(__name__)
 
@@ -65,7 +65,7 @@ class Sector:
         0-based team index (the index into ``launch_xy``).
     zones : Zones
         The sector as zones of their own on the same grid: ``labels`` (nx, ny) int32, 0 outside
-        the sector, and one :class:`~fm2plan.model.Zone` per connected piece (part of an original
+        the sector, and one :class:`~fm2plan.core.model.Zone` per connected piece (part of an original
         zone, or a whole one) with its own medial axis, area, outline and POA.
     area_m2 : float
         Area of the sector, m².
@@ -145,7 +145,7 @@ class _TimeModel:
 def _survey_path(zones: Zones, model: _TimeModel) -> Path2D:
     """The zigzag the estimate measures: every zone of ``zones``, no start point (the transit
     out and back is symmetric in the path's direction), the lanes extended by ``lane_end_m``."""
-    from .stages.zigzag import zigzag
+    from fm2plan.coverage.patterns.zigzag import zigzag
 
     return zigzag(zones, spacing_m=model.lane_m, turnaround_m=model.lane_end_m)
 
@@ -197,7 +197,7 @@ def estimate_time_s(zones: Zones, *, lane_m: float, cruise_mps: float,
 
     Notes
     -----
-    1. Survey: the length ``S`` of the zones' own zigzag (:func:`fm2plan.stages.zigzag.zigzag`
+    1. Survey: the length ``S`` of the zones' own zigzag (:func:`fm2plan.coverage.patterns.zigzag.zigzag`
        at ``lane_m`` with ``lane_end_m``): its ``n`` lanes (about ``area / lane_m`` in all, plus
        the extensions), the links between them (about ``lane_m`` each) and the hops between
        zones, in the zigzag's order of least length. Work ``W = S / cruise + n turn_s``.
@@ -300,7 +300,7 @@ def _project(axis: np.ndarray, xy: np.ndarray, step_m: float) -> np.ndarray:
     of its nearest sample (``scipy.spatial.cKDTree``)."""
     from scipy.spatial import cKDTree
 
-    from .metrics import resample
+    from fm2plan.core.metrics import resample
 
     axis = np.asarray(axis, float)
     if len(xy) == 0 or path_length(axis) <= 0:
@@ -803,7 +803,7 @@ def _with_lanes(zones: Zones, model: _TimeModel) -> tuple[Zones, Path2D]:
     """A sector's zones and their zigzag, where every piece has a lane: a sliver piece whose
     stations all miss it (the one-team plan's lane at a zone's very tip, alone in a sector)
     gets its own medial axis from the skeleton stage instead."""
-    from .stages.skeleton import zone_axis
+    from fm2plan.coverage.zones import zone_axis
 
     try:
         path = _survey_path(zones, model)
@@ -852,7 +852,7 @@ def _make_connected(owner: np.ndarray, slots: list[_ZoneSlots]) -> None:
     the neighbouring team they touch most."""
     from scipy import ndimage
 
-    from .stages.skeleton import CONNECTIVITY
+    from fm2plan.coverage.zones import CONNECTIVITY
 
     structure = np.ones((3, 3), bool) if CONNECTIVITY == 8 else None
     for _ in range(64):
@@ -887,7 +887,7 @@ def _make_connected(owner: np.ndarray, slots: list[_ZoneSlots]) -> None:
 def _sectors(zones: Zones, prob: np.ndarray, slots: list[_ZoneSlots], owner: np.ndarray, k: int,
              axis_of) -> list[Sector]:
     """Split Notes 6: one Sector per team from the cells' owners (``estimated_s`` NaN)."""
-    from .stages.skeleton import zone_outline
+    from fm2plan.coverage.zones import zone_outline
 
     grid = zones.grid
     out = []

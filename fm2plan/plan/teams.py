@@ -1,7 +1,7 @@
 """Several teams at once: balanced sectors, each planned as a mission of its own, deconflicted.
 
 ``teams`` in the mission (:class:`fm2plan.mission.TeamConfig`) splits the search zones into one
-sector per team (:func:`fm2plan.sectors.split_sectors`, balanced on each team's estimated
+sector per team (:func:`fm2plan.coverage.sectors.split_sectors`, balanced on each team's estimated
 mission time). Every team is then a one-team mission (:meth:`Mission.team_mission`: its launch,
 formation and a seed derived from the mission's and its index) whose zigzag, smooth and
 formation stages (with sorties when it has a launch site) run on its sector alone. The teams are
@@ -32,9 +32,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .errors import Fm2planError, InfeasibleError, InputError
-from .mission import Mission
-from .model import Formation, Track
+from fm2plan.errors import Fm2planError, InfeasibleError, InputError
+from fm2plan.mission import Mission
+from fm2plan.core.model import Formation, Track
 
 log = logging.getLogger(__name__)
 
@@ -50,7 +50,7 @@ class TeamsResult:
     inputs: object                       # pipeline.Inputs
     mixture: object
     zones: object                        # the whole search zones
-    sectors: list                        # fm2plan.sectors.Sector, one per team
+    sectors: list                        # fm2plan.coverage.sectors.Sector, one per team
     missions: list[Mission]              # each team's own mission
     results: list                        # pipeline.Result per team (inputs attached)
     delays_s: list[float]                # start delay of each team
@@ -69,7 +69,7 @@ def plan_team(mission: Mission, inputs, zones, others=None):
     inputs and zones (the caller has them)."""
     import time
 
-    from . import pipeline
+    from fm2plan.plan import team as pipeline
 
     result = pipeline.Result(inputs=None, zones=zones)
     t = time.perf_counter()
@@ -94,12 +94,12 @@ def _forked_share(share: list[int]) -> list:
 
 
 def _team_task(args):
-    """One team's plan with one BLAS thread and one thread of our own (:mod:`fm2plan.parallel`):
+    """One team's plan with one BLAS thread and one thread of our own (:mod:`fm2plan.runtime.threads`):
     two processes on two cores would otherwise each spin two (1.7x slower), and the same thread
     count every way keeps the same bytes."""
     from threadpoolctl import threadpool_limits
 
-    from .parallel import limited
+    from fm2plan.runtime.threads import limited
 
     mission, inputs, zones, others = args
     try:
@@ -219,8 +219,8 @@ def plan_teams(mission: Mission, *, workers: int | None = None, scheduler=None,
     """
     import time
 
-    from . import pipeline
-    from .sectors import equal_area_split, split_sectors, balance
+    from fm2plan.plan import team as pipeline
+    from fm2plan.coverage.sectors import equal_area_split, split_sectors, balance
 
     timings = {}
     t0 = time.perf_counter()
@@ -250,7 +250,7 @@ def plan_teams(mission: Mission, *, workers: int | None = None, scheduler=None,
     gap = mission.formation.min_separation_m + 2.0 * widest
     f = mission.flight
     budget = None if f.endurance_s is None else f.endurance_s * (1.0 - f.reserve)
-    from .stages.sorties import lifted_times
+    from fm2plan.flight.sorties import lifted_times
 
     H, env = mission.flight.height_agl_m, mission.envelope
 
@@ -304,7 +304,7 @@ def _apart(missions: list[Mission], inputs) -> list[Mission]:
     """Teams that share a launch site stand side by side there: the j-th one of a site moves
     ``j`` times the room of a formation (its width and two separations) east (west when the map
     ends), so no two teams' UAVs ever stand at the same spot."""
-    from .mission import LaunchConfig
+    from fm2plan.mission import LaunchConfig
 
     t = inputs.terrain
     seen: dict = {}
@@ -344,9 +344,9 @@ def shifted(form: Formation, delay_s: float) -> Formation:
 
 def cross_separation(a: Sequence[Track], b: Sequence[Track]) -> float:
     """Smallest distance between any UAV of ``a`` and any of ``b`` at any common instant (both
-    moving linearly between their rows: :func:`fm2plan.metrics.min_pairwise_distance` of each
+    moving linearly between their rows: :func:`fm2plan.core.metrics.min_pairwise_distance` of each
     pair, the same bits, as one kernel walking both time bases); inf when they share no time."""
-    from ._kernels.checks import pair_min_distance
+    from fm2plan._kernels.checks import pair_min_distance
 
     best = math.inf
     for p in a:

@@ -57,7 +57,7 @@ _CHUNK = 1 << 16  # descent steps per kernel call (bounded output buffer)
 
 
 def _spacing(spacing, ndim: int) -> np.ndarray:
-    from .fmm import _spacing as fmm_spacing   # one rule for both waves (fmm imports no numba)
+    from fm2plan.numerics.fmm import _spacing as fmm_spacing   # one rule for both waves (fmm imports no numba)
 
     return fmm_spacing(spacing, ndim)
 
@@ -134,7 +134,7 @@ def velocity_map(free, *, spacing, saturation_m: float, mask=None) -> np.ndarray
     1. Obstacles = ``~free`` (or'ed with ``~mask``).
     2. Only obstacle cells face-adjacent to a free cell can feed the FMM update of a free cell,
        so the wave is computed on the free cells plus that obstacle rim
-       (:func:`fm2plan.fmm.distance`, second order, Sethian 1996).
+       (:func:`fm2plan.numerics.fmm.distance`, second order, Sethian 1996).
     3. Saturate: ``W = min(d / saturation_m, 1)``, ``W = 0`` on obstacles.
 
     References
@@ -143,7 +143,7 @@ def velocity_map(free, *, spacing, saturation_m: float, mask=None) -> np.ndarray
     """
     from scipy import ndimage
 
-    from fm2plan import fmm
+    from fm2plan.numerics import fmm
 
     free = _grid_array(free, "free").astype(bool)
     h = _spacing(spacing, free.ndim)
@@ -200,7 +200,7 @@ def arrival_map(W, goal, *, spacing, mask=None, stop_at=None) -> np.ndarray:
     ----------
     Paper §2 (potential D), §3.1 step 10 (stop when the wave reaches the start), Sethian 1996.
     """
-    from fm2plan import fmm
+    from fm2plan.numerics import fmm
 
     W = _grid_array(W, "W", dtype=float)
     h = _spacing(spacing, W.ndim)

@@ -20,8 +20,8 @@ import math
 
 import numpy as np
 
-from ..errors import InputError
-from ..model import Grid, Mixture
+from fm2plan.errors import InputError
+from fm2plan.core.model import Grid, Mixture
 
 log = logging.getLogger(__name__)
 

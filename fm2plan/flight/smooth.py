@@ -49,7 +49,7 @@ smoothed path on the transects, each measured on random missions (``benchmarks/b
 * *The turns outside the zones.* The rounding of each turn is kept within ``r`` of its corner
   and blended back onto the line by ``2r + cell``; the zigzag stage extends its transects beyond
   the zone edges by the turnaround (``r + cell`` by default,
-  :func:`fm2plan.stages.zigzag.default_turnaround_m`) so that it happens there. This replaces the
+  :func:`fm2plan.coverage.patterns.zigzag.default_turnaround_m`) so that it happens there. This replaces the
   turn margins this module used to add itself (the tube's centre line moved out by ``r`` at
   every turn): one extension, and the zigzag shows what is flown.
 
@@ -73,10 +73,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from fm2plan.errors import InfeasibleError, InputError, MissionError
-from fm2plan.gridops import cone_lift, footprint_max, nearest
-from fm2plan.metrics import arc_length, resample
-from fm2plan.model import TRANSECT, Path2D, Path3D
-from fm2plan.terrain import Terrain
+from fm2plan.core.gridops import cone_lift, footprint_max, nearest
+from fm2plan.core.metrics import arc_length, resample
+from fm2plan.core.model import TRANSECT, Path2D, Path3D
+from fm2plan.inputs.terrain import Terrain
 
 log = logging.getLogger(__name__)
 
@@ -134,10 +134,10 @@ def smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: fl
     ----------
     path : Path2D
         The zigzag (metric x/y vertices in the planning frame of ``terrain.grid``), its transects
-        extended beyond the zones by the turnaround (:func:`fm2plan.stages.zigzag.zigzag`): the
+        extended beyond the zones by the turnaround (:func:`fm2plan.coverage.patterns.zigzag.zigzag`): the
         smoothed path rounds its turns within ``r`` of a corner and is back on the zigzag's line
         from ``2r + cell`` (Notes 5), so with the default turnaround ``r + cell``
-        (:func:`fm2plan.stages.zigzag.default_turnaround_m`) the turns are flown outside the
+        (:func:`fm2plan.coverage.patterns.zigzag.default_turnaround_m`) the turns are flown outside the
         zones.
     terrain : Terrain
         Surface heights on the planning grid.
@@ -165,7 +165,7 @@ def smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: fl
         tube (a path through them leaves its tube disconnected: InfeasibleError).
     obstacle_top : ndarray, shape (nx, ny), float64, optional
         Altitude to keep above in each cell because of the obstacles (masts, power lines, with
-        their clearance; -inf elsewhere: :meth:`fm2plan.airspace.Airspace.obstacle_tops`):
+        their clearance; -inf elsewhere: :meth:`fm2plan.inputs.airspace.Airspace.obstacle_tops`):
         voxels at or below it are obstacles of the tube.
 
     Returns
@@ -210,12 +210,12 @@ def smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: fl
           line's own voxels made face-connected;
        b. obstacles = voxels below the highest bilinear ground over their cell's footprint plus
           ``min_agl_m`` and, with a ceiling, above the lowest plus ``ceiling_agl_m``;
-       c. ``W`` = :func:`fm2plan.fm2.velocity_map` of the free voxels with the tube as mask (the
+       c. ``W`` = :func:`fm2plan.numerics.fm2.velocity_map` of the free voxels with the tube as mask (the
           tube wall, the ground and the ceiling are the obstacles), its distances measured with
           the vertical cell stretched by ``r / rz`` (the tube's ellipsoids become balls, so
           ``W``'s ridge is the centre line, not a band across it), ``D`` =
-          :func:`fm2plan.fm2.arrival_map` from the piece's end point with ``stop_at`` its start,
-          and the geodesic (:func:`fm2plan.fm2.geodesic`) from start to end.
+          :func:`fm2plan.numerics.fm2.arrival_map` from the piece's end point with ``stop_at`` its start,
+          and the geodesic (:func:`fm2plan.numerics.fm2.geodesic`) from start to end.
        Joins, start and end are put at the middle of the free part of the tube's column (so a
        start below the minimum height is raised).
     5. Concatenate; put the path back on the zigzag's lines away from the corners: its sideways
@@ -406,7 +406,7 @@ def _onto_the_lines(pts: np.ndarray, dense: np.ndarray, s: np.ndarray, corner_di
     kq = min(16, n)
     _, cand = cKDTree(dense).query(pts[:, :2], k=kq)
     cand = cand.reshape(len(pts), kq)
-    from .._kernels.matching import match_in_order
+    from fm2plan._kernels.matching import match_in_order
 
     match = np.full(len(pts), -1, np.intp)            # candidates come nearest first
     match_in_order(np.ascontiguousarray(cand, dtype=np.intp), np.ascontiguousarray(s, float),
@@ -702,7 +702,7 @@ def _cut_at(pts: np.ndarray, join: np.ndarray, tangent: np.ndarray, near: float)
 
 
 class _FootprintMax:
-    """Highest bilinear ground over each cell's footprint (:func:`fm2plan.gridops.footprint_max`),
+    """Highest bilinear ground over each cell's footprint (:func:`fm2plan.core.gridops.footprint_max`),
     computed on crops, on demand; with the terrain's bounds of the DEM's own surface
     (``height_hi`` / ``height_lo``) where the planning grid resamples it, and the forbidden cells
     (no-fly zones)."""
@@ -854,7 +854,7 @@ def _tube_and_free(centre: np.ndarray, terrain: Terrain, hfoot: _FootprintMax, r
         centre, rr = centre[use], rr[use]
         ni = int(math.floor(float(rr.max()) / g.cell)) + 1
         nk = int(math.floor(rz / cz)) + 1
-        from .._kernels.gridops import dilate_ellipsoids
+        from fm2plan._kernels.gridops import dilate_ellipsoids
 
         h = np.array([g.cell, g.cell, cz])
         org = np.array([g.x0, g.y0, z0])
@@ -897,7 +897,7 @@ def _piece_setup(centre: np.ndarray, ends, terrain: Terrain, hfoot: _FootprintMa
     tube's ellipsoids are balls (in the true metric a tube flatter than it is wide has a
     flat-topped ``W``, the ridge of an ellipse's distance map being a segment between its foci,
     on which the geodesic drifts sideways off the line)."""
-    from fm2plan import fm2
+    from fm2plan.numerics import fm2
 
     g = terrain.grid
     reg = _tube_region(np.vstack([centre, *ends]), terrain, z0=z0, nz=nz, cz=cz, r=r, rz=rz)
@@ -912,13 +912,13 @@ def _piece_setup(centre: np.ndarray, ends, terrain: Terrain, hfoot: _FootprintMa
 
 
 class _Ahead:
-    """The pieces' start-independent set-ups computed ahead in threads (:mod:`fm2plan.parallel`)
+    """The pieces' start-independent set-ups computed ahead in threads (:mod:`fm2plan.runtime.threads`)
     while this one plans the current piece; ``get(k)`` is piece k's (None with one thread)."""
 
     LOOKAHEAD = 2
 
     def __init__(self, jobs: list, make):
-        from fm2plan.parallel import threads
+        from fm2plan.runtime.threads import threads
 
         self.jobs = jobs
         self.make = make
@@ -959,7 +959,7 @@ def _plan_piece(centre: np.ndarray, start: np.ndarray, goal: np.ndarray, terrain
     :func:`_piece_setup`, or taken from ``setup`` (made ahead without the start) when its region
     is the one with the start too (it is the same computation then).
     """
-    from fm2plan import fm2
+    from fm2plan.numerics import fm2
 
     g = terrain.grid
     kw = dict(z0=z0, nz=nz, cz=cz, r=r, rz=rz, min_agl_m=min_agl_m, saturation_m=saturation_m,
