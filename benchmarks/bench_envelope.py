@@ -20,7 +20,8 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def bench(path: Path, repeats: int = 3) -> dict:
     """Measure one mission (warm); print its lines and return the figures."""
-    from fm2plan.core import metrics
+    from fm2plan.core import geometry
+    from fm2plan.core import measures
     from fm2plan.plan import team as pipeline
     from fm2plan.mission import load_mission
     from fm2plan.flight import formation as F
@@ -48,14 +49,14 @@ def bench(path: Path, repeats: int = 3) -> dict:
         best = min(best, time.perf_counter() - t)
     fstage = res.timings_s["formation"]
     lead = form.tracks[0]
-    worst = {k: max(metrics.envelope_metrics(tr.t, tr.xyz)[k] for tr in form.tracks)
+    worst = {k: max(measures.envelope_metrics(tr.t, tr.xyz)[k] for tr in form.tracks)
              for k in ("max_speed_mps", "max_climb_mps", "max_descent_mps", "accel_max_mps2")}
     print(f"\n{m.name}: {len(form.tracks)} UAVs x {pos.shape[1]} samples, "
-          f"{metrics.path_length(lead.xyz) / 1000:.1f} km of leader path")
+          f"{geometry.path_length(lead.xyz) / 1000:.1f} km of leader path")
     print(f"  timing pass      {best:7.3f} s  = {100 * best / fstage:5.1f} % of the formation "
           f"stage ({fstage:.2f} s), {100 * best / total:5.1f} % of the run ({total:.2f} s)")
     print(f"  duration         {lead.t[-1]:9.0f} s  (leader mean speed "
-          f"{metrics.path_length(lead.xyz) / lead.t[-1]:.2f} m/s, cruise {env.cruise_speed_mps:g})")
+          f"{geometry.path_length(lead.xyz) / lead.t[-1]:.2f} m/s, cruise {env.cruise_speed_mps:g})")
     print(f"  worst measured   speed {worst['max_speed_mps']:.2f} / {env.max_speed_mps:g} m/s, "
           f"climb {worst['max_climb_mps']:.2f} / {env.max_climb_mps:g}, descent "
           f"{worst['max_descent_mps']:.2f} / {env.max_descent_mps:g}, accel "

@@ -25,7 +25,7 @@ CONFIGS = ROOT / "configs"
 def bench(path: Path, repeats: int = 2, warm_up: bool = True) -> dict:
     """Run the mission ``repeats`` times (after one warm-up run unless ``warm_up`` is false: the
     kernels are then loaded by an earlier mission); print the best run's stages, return them."""
-    from fm2plan.core import metrics
+    from fm2plan.core import geometry
     from fm2plan.plan import team as pipeline
     from fm2plan.mission import load_mission
 
@@ -43,7 +43,7 @@ def bench(path: Path, repeats: int = 2, warm_up: bool = True) -> dict:
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     g = res.inputs.grid
     uavs = len(res.formation.tracks)
-    km = metrics.path_length(res.formation.tracks[0].xyz) / 1000
+    km = geometry.path_length(res.formation.tracks[0].xyz) / 1000
     print(f"\n{m.name}: grid {g.nx}x{g.ny} cells of {g.cell:g} m, nz={res.leader.nz}, "
           f"{uavs} UAVs, zigzag {len(res.zigzag.xy)} vertices, leader {km:,.1f} km")
     for stage, s in timings.items():

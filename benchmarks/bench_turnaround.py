@@ -7,7 +7,7 @@ configs, the zones, zigzag and smoothed leader are computed as the pipeline does
 turnaround at 0, at the default (:func:`fm2plan.coverage.patterns.zigzag.default_turnaround_m`: ``r + cell``,
 for a fixed-wing at least its turn radius at cruise) and at ``2r + cell``. Printed per setting:
 the leader's POC-weighted swath coverage (swath = lane spacing,
-:func:`fm2plan.core.metrics.swath_coverage`) as a fraction of the zigzag's, min / 10th percentile /
+:func:`fm2plan.core.detection.swath_coverage`) as a fraction of the zigzag's, min / 10th percentile /
 median over the missions, how many fall under 98 %, and the total length of the leaders.
 
 Run: ``.venv/bin/python benchmarks/bench_turnaround.py [N]`` (N missions, default 250; about 80 s
@@ -46,7 +46,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from fm2plan.core import metrics  # noqa: E402
+from fm2plan.core import geometry
+
+from fm2plan.coverage import detection
 from fm2plan.flight import smooth as sm  # noqa: E402
 from fm2plan.coverage.fit import mixture_grid  # noqa: E402
 from fm2plan.coverage.patterns.zigzag import default_turnaround_m  # noqa: E402
@@ -72,11 +74,11 @@ def random_missions(n: int) -> None:
         prob = mixture_grid(ms.mixture, ms.grid)
         for name, ta in SETTINGS.items():
             zs, path, leader, _ = plan(ms, turnaround_m=ta(r, cell, default))
-            zz = metrics.swath_coverage(path.xy, ms.spacing_m, ms.grid, prob, zs.labels)["pod"]
-            lead = metrics.swath_coverage(leader.xyz[:, :2], ms.spacing_m, ms.grid, prob,
+            zz = detection.swath_coverage(path.xy, ms.spacing_m, ms.grid, prob, zs.labels)["pod"]
+            lead = detection.swath_coverage(leader.xyz[:, :2], ms.spacing_m, ms.grid, prob,
                                           zs.labels)["pod"]
             ratios[name].append(lead / zz)
-            length[name] += metrics.path_length(leader.xyz)
+            length[name] += geometry.path_length(leader.xyz)
     print(f"{n} random missions, {time.perf_counter() - t0:.0f} s")
     print("| turnaround | min | p10 | median | < 98 % | leaders' length |")
     print("|---|--:|--:|--:|--:|--:|")
@@ -114,12 +116,12 @@ def configs() -> None:
             leader = smooth(path, inputs.terrain, height_agl_m=f.height_agl_m,
                             min_agl_m=f.min_agl_m, cell_z_m=m.terrain.cell_z_m,
                             tube_radius_m=s.tube_radius_m, saturation_m=s.saturation_m)
-            zz = metrics.swath_coverage(path.xy, m.lane_m, zs.grid, prob, zs.labels)["pod"]
-            lead = metrics.swath_coverage(leader.xyz[:, :2], m.lane_m, zs.grid, prob,
+            zz = detection.swath_coverage(path.xy, m.lane_m, zs.grid, prob, zs.labels)["pod"]
+            lead = detection.swath_coverage(leader.xyz[:, :2], m.lane_m, zs.grid, prob,
                                           zs.labels)["pod"]
             print(f"| {cfg} | {ta:.0f} | {zz:.4f} | {lead / zz:.4f} | "
-                  f"{metrics.path_length(path.xy) / 1000:.1f} | "
-                  f"{metrics.path_length(leader.xyz) / 1000:.1f} |")
+                  f"{geometry.path_length(path.xy) / 1000:.1f} | "
+                  f"{geometry.path_length(leader.xyz) / 1000:.1f} |")
 
 
 if __name__ == "__main__":

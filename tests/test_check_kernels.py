@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from fm2plan.core.gridops import nearest
-from fm2plan.core.metrics import closest_approach as np_closest_approach
+from fm2plan.core.measures import closest_approach as np_closest_approach
 from fm2plan.core.model import Grid
 from fm2plan.flight import formation as fmod
 from fm2plan.inputs.terrain import Terrain
@@ -324,7 +324,7 @@ def test_pair_min_distance_is_the_numpy_one(case):
     """The deconfliction's kernel against ``metrics.min_pairwise_distance`` (union of times,
     np.interp, closest approach), bit for bit, on time bases that overlap in every way."""
     from fm2plan._kernels.checks import pair_min_distance
-    from fm2plan.core.metrics import min_pairwise_distance
+    from fm2plan.core.measures import min_pairwise_distance
 
     rng = np.random.default_rng(["offset", "same", "inside", "touch", "apart", "hold"].index(case))
     for _ in range(40):

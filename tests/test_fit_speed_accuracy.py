@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 
 from fm2plan.core.model import Grid, Mixture
-from fm2plan.coverage import fit as fit_mod
 from fm2plan.coverage.fit import fit_raster, fit_samples, from_gaussians, mixture_grid
 
 GRID = Grid("EPSG:32619", 300000.0, 4900000.0, 20.0, 200, 200)

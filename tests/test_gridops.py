@@ -84,7 +84,8 @@ def test_cone_lift_equals_the_two_pass_recursion():
 def test_march_to_edge_kernel_gives_the_array_versions_bits():
     """The numba ray march stops at each ray's exit; the array version samples every step of
     every ray: the same lengths, bit for bit, on a random smooth indicator."""
-    from fm2plan.core.gridops import _march_to_edge_numpy, march_to_edge
+    from fm2plan.core.gridops import march_to_edge
+    from tests.naive import march_to_edge as march_to_edge_numpy
 
     rng = np.random.default_rng(5)
     x, y = np.meshgrid(np.arange(60), np.arange(50), indexing="ij")
@@ -94,6 +95,6 @@ def test_march_to_edge_kernel_gives_the_array_versions_bits():
     a = rng.uniform(0, 2 * np.pi, 700)
     d = np.column_stack([np.cos(a), np.sin(a)])
     got = march_to_edge(ind, p, d, 90.0)
-    ref = _march_to_edge_numpy(ind, p, d, 90.0)
+    ref = march_to_edge_numpy(ind, p, d, 90.0)
     assert np.array_equal(got, ref)
     assert (got > 0).sum() > 100 and (got == 0).sum() > 50

@@ -20,7 +20,11 @@ import numpy as np
 import pytest
 from rasterio.warp import transform as rio_transform
 
-from fm2plan.core import metrics
+from fm2plan.core import geometry
+
+from fm2plan.core import measures
+
+from fm2plan.coverage import detection
 from fm2plan.errors import OutputError
 from fm2plan.io import flightplans, geojson, report, tables
 from fm2plan.io import staging as atomic
@@ -180,7 +184,7 @@ def scene():
     terr = make_terrain(g)
     lead = make_track(terr, "leader", seed=1)
     f1 = make_track(terr, "follower-1", dx=-60.0, dy=-40.0, seed=2)
-    form = Formation(tracks=[lead, f1], min_separation_m=metrics.min_pairwise_distance([lead, f1]))
+    form = Formation(tracks=[lead, f1], min_separation_m=measures.min_pairwise_distance([lead, f1]))
     return g, terr, form
 
 
@@ -460,19 +464,19 @@ def test_helix_length_and_climb():
     th = np.linspace(0, 2 * np.pi * turns, 20001)
     xyz = np.stack([R * np.cos(th), R * np.sin(th), c * th], axis=1)
     exact = th[-1] * math.hypot(R, c)
-    assert metrics.path_length(xyz) == pytest.approx(exact, rel=1e-6)
-    assert metrics.max_climb_deg(xyz) == pytest.approx(math.degrees(math.atan2(c, R)), abs=1e-3)
+    assert geometry.path_length(xyz) == pytest.approx(exact, rel=1e-6)
+    assert measures.max_climb_deg(xyz) == pytest.approx(math.degrees(math.atan2(c, R)), abs=1e-3)
     # 3D curvature of a helix: R / (R² + c²)
     kappa = R / (R * R + c * c)
-    assert metrics.max_turn_deg_per_m(xyz, 1.0) == pytest.approx(math.degrees(kappa), rel=1e-3)
+    assert measures.max_turn_deg_per_m(xyz, 1.0) == pytest.approx(math.degrees(kappa), rel=1e-3)
 
 
 @pytest.mark.parametrize("R", [20.0, 150.0])
 def test_turn_rate_of_circle(R):
     th = np.linspace(0, 2 * np.pi, 5000)
     xy = np.stack([R * np.cos(th), R * np.sin(th)], axis=1)
-    assert metrics.max_turn_deg_per_m(xy, 2.0) == pytest.approx(math.degrees(1 / R), rel=5e-3)
-    assert metrics.max_turn_deg_per_m(np.array([[0, 0], [100.0, 0]]), 2.0) == 0.0
+    assert measures.max_turn_deg_per_m(xy, 2.0) == pytest.approx(math.degrees(1 / R), rel=5e-3)
+    assert measures.max_turn_deg_per_m(np.array([[0, 0], [100.0, 0]]), 2.0) == 0.0
 
 
 def test_min_pairwise_distance_catches_pass_between_samples():
@@ -480,13 +484,13 @@ def test_min_pairwise_distance_catches_pass_between_samples():
     a = np.array([[-100.0, 0, 50], [100.0, 0, 50]])
     b = np.array([[100.0, 7.0, 50], [-100.0, 7.0, 50]])
     mk = lambda u, xyz: Track(u, t, xyz, np.zeros(2), np.ones(2), np.ones(2), np.zeros(2))  # noqa: E731
-    assert metrics.min_pairwise_distance([mk("a", a), mk("b", b)]) == pytest.approx(7.0)
-    assert metrics.min_pairwise_distance([mk("a", a)]) == math.inf
+    assert measures.min_pairwise_distance([mk("a", a), mk("b", b)]) == pytest.approx(7.0)
+    assert measures.min_pairwise_distance([mk("a", a)]) == math.inf
     # different time bases: b sampled at 0, 5, 10 (same motion)
     tb = np.array([0.0, 5.0, 10.0])
     b3 = np.array([[100.0, 7.0, 50], [0.0, 7.0, 50], [-100.0, 7.0, 50]])
     trb = Track("b", tb, b3, np.zeros(3), np.ones(3), np.ones(3), np.zeros(3))
-    assert metrics.min_pairwise_distance([mk("a", a), trb]) == pytest.approx(7.0)
+    assert measures.min_pairwise_distance([mk("a", a), trb]) == pytest.approx(7.0)
 
 
 def test_swath_coverage_straight_path_over_uniform_rectangle():
@@ -496,20 +500,20 @@ def test_swath_coverage_straight_path_over_uniform_rectangle():
     prob = np.zeros(g.shape)
     prob[labels > 0] = 0.8 / 4000.0
     path = np.array([[-5.0, 30.2], [130.0, 30.2]])  # crosses the whole zone
-    c = metrics.swath_coverage(path, 10.0, g, prob, labels)
+    c = detection.swath_coverage(path, 10.0, g, prob, labels)
     # swath y in [25.2, 35.2] holds centres 25.5 .. 34.5: 10 rows of 100 cells
     assert c["poa_area"] == pytest.approx(0.8)
     assert c["pod"] == pytest.approx(1000 / 4000)
     assert c["pos"] == pytest.approx(0.8 * 0.25)
     # two parallel lanes 10 m apart: POD doubles; the union never double-counts
     p2 = np.array([[-5.0, 40.2], [130.0, 40.2]])
-    c2 = metrics.swath_coverage([path, p2], 10.0, g, prob, labels)
+    c2 = detection.swath_coverage([path, p2], 10.0, g, prob, labels)
     assert c2["pod"] == pytest.approx(0.5)
-    c3 = metrics.swath_coverage([path, path], 10.0, g, prob, labels)
+    c3 = detection.swath_coverage([path, path], 10.0, g, prob, labels)
     assert c3["pod"] == pytest.approx(0.25)
     # path ending in the middle: round cap of radius 5 at x = 60.2
     p4 = np.array([[-5.0, 30.2], [60.2, 30.2]])
-    mask = metrics.swath_mask(p4, 10.0, g, within=labels > 0)
+    mask = detection.swath_mask(p4, 10.0, g, within=labels > 0)
     X, Y = g.mesh()
     d = np.where(X <= 60.2, np.abs(Y - 30.2), np.hypot(X - 60.2, Y - 30.2))
     assert np.array_equal(mask, (d <= 5.0) & (labels > 0))

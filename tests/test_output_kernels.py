@@ -15,7 +15,9 @@ import math
 import numpy as np
 import pytest
 
-from fm2plan.core import metrics
+from fm2plan.core import geometry
+
+from fm2plan.coverage import detection
 from fm2plan.io import flightplans, geojson, outputs, tables, viewer
 from fm2plan.core.model import Formation, Grid, Path3D, Track
 from fm2plan.inputs.terrain import Terrain
@@ -49,7 +51,7 @@ def old_swath_mask(p, width_m, grid, cand):
     if len(p) == 0 or not cand.any():
         return out
     h = min(width_m, grid.cell) / 20.0
-    samples = np.concatenate([metrics.resample(p, h), p]) if len(p) > 1 else p
+    samples = np.concatenate([geometry.resample(p, h), p]) if len(p) > 1 else p
     ii, jj = np.nonzero(cand)
     cx, cy = grid.ij_to_xy(ii, jj)
     dist, _ = cKDTree(samples).query(np.stack([cx, cy], axis=1), k=1)
@@ -59,10 +61,10 @@ def old_swath_mask(p, width_m, grid, cand):
 
 
 def old_timed_samples(t, p, h):
-    s = metrics.arc_length(p)
+    s = geometry.arc_length(p)
     if len(p) < 2 or s[-1] <= 0:
         return p, t
-    q = metrics.resample(p, h)
+    q = geometry.resample(p, h)
     sq = np.linspace(0.0, s[-1], len(q))
     j = np.clip(np.searchsorted(s, sq, side="right") - 1, 0, len(s) - 2)
     ds = s[j + 1] - s[j]
@@ -127,7 +129,7 @@ def old_first_hit_times(tree_c, c, xy, t, radius, block, chunk=16384):
 def old_detection_time(t, path_xy, width_m, grid, within=None):
     from scipy.spatial import cKDTree
 
-    tracks = metrics._tracks(t, path_xy)
+    tracks = detection._tracks(t, path_xy)
     cand = np.ones(grid.shape, bool) if within is None else np.asarray(within, bool)
     seen = np.zeros(grid.shape, dtype=bool)
     for _, p in tracks:
@@ -297,7 +299,7 @@ def test_swath_mask_is_the_kd_tree_mask(seed):
         p = _track(rng, g, int(rng.integers(1, 120)), repeats=k == 2)
         width = float(g.cell * rng.choice([0.3, 1.0, 2.5, 7.0]))
         cand = rng.random(g.shape) < (1.0 if k % 2 else 0.6)
-        got = metrics._swath_mask(np.ascontiguousarray(p), width, g, cand)
+        got = detection._swath_mask(np.ascontiguousarray(p), width, g, cand)
         want = old_swath_mask(np.ascontiguousarray(p), width, g, cand)
         assert np.array_equal(got, want), (seed, k)
 
@@ -317,10 +319,10 @@ def test_swath_mask_edge_cases():
     ]
     for p in cases:
         for width in (10.0, 20.0, 35.0, 400.0):     # radius exactly on centres: 20 -> 10 m
-            got = metrics._swath_mask(np.ascontiguousarray(p), width, g, everywhere)
+            got = detection._swath_mask(np.ascontiguousarray(p), width, g, everywhere)
             want = old_swath_mask(np.ascontiguousarray(p), width, g, everywhere)
             assert np.array_equal(got, want), (p, width)
-    assert not metrics._swath_mask(cases[1], 10.0, g, np.zeros(g.shape, bool)).any()
+    assert not detection._swath_mask(cases[1], 10.0, g, np.zeros(g.shape, bool)).any()
 
 
 @pytest.mark.parametrize("seed", range(10))
@@ -337,12 +339,12 @@ def test_detection_time_is_the_block_search(seed):
         xys.append(p)
     width = float(g.cell * rng.choice([0.5, 1.0, 3.0, 6.0]))
     within = rng.random(g.shape) < 0.8
-    metrics._SWATHS.clear()
-    got = metrics.detection_time(ts, xys, width, g, within=within)
+    detection._SWATHS.clear()
+    got = detection.detection_time(ts, xys, width, g, within=within)
     want = old_detection_time(ts, xys, width, g, within=within)
     assert np.array_equal(got, want)
     assert np.isfinite(got).any()
-    one = metrics.detection_time(ts[0], xys[0], width, g)
+    one = detection.detection_time(ts[0], xys[0], width, g)
     assert np.array_equal(one, old_detection_time(ts[0], xys[0], width, g))
 
 
@@ -374,21 +376,21 @@ def test_swath_kernels_on_a_lattice_of_exact_ties(seed):
         want_t = np.where(within, ts, np.inf).min(axis=2)
         want_t[~cand] = np.inf
         out = np.zeros((nx, ny), bool)
-        swath_cells(xs, ys, lim, 0.0, 0.0, 1.0, cand, out, *metrics._scratch(nx))
+        swath_cells(xs, ys, lim, 0.0, 0.0, 1.0, cand, out, *detection._scratch(nx))
         best = np.full((nx, ny), np.inf)
-        first_times(xs, ys, ts, lim, 0.0, 0.0, 1.0, cand, best, *metrics._scratch(nx))
+        first_times(xs, ys, ts, lim, 0.0, 0.0, 1.0, cand, best, *detection._scratch(nx))
         assert np.array_equal(out, want_mask) and np.array_equal(best, want_t), lim
         # both in one pass, the times reaching farther (cells between the two radii)
         for wider in (lim, lim + 0.0625, lim + 1.0, lim + 3.0):
             out = np.zeros((nx, ny), bool)
             best = np.full((nx, ny), np.inf)
             swath_and_times(xs, ys, ts, lim, wider, 0.0, 0.0, 1.0, cand, out, best,
-                            *metrics._scratch(nx))
+                            *detection._scratch(nx))
             want_w = np.where(d2 <= wider, ts, np.inf).min(axis=2)
             want_w[~cand] = np.inf
             assert np.array_equal(out, want_mask) and np.array_equal(best, want_w), wider
     for r in (5.0, 0.1, 2500.0, math.hypot(2500.0, 12.5)):
-        lim = metrics._root_limit(r)
+        lim = detection._root_limit(r)
         assert math.sqrt(lim) <= r < math.sqrt(math.nextafter(lim, math.inf))
 
 
@@ -398,7 +400,7 @@ def test_detection_time_of_a_track_going_back_in_time_order():
     g = Grid(crs=CRS, x0=0.0, y0=0.0, cell=10.0, nx=40, ny=10)
     p = np.array([[0.0, 50.0], [390.0, 50.0], [0.0, 52.0]])
     t = np.array([0.0, 100.0, 200.0])
-    got = metrics.detection_time(t, p, 30.0, g)
+    got = detection.detection_time(t, p, 30.0, g)
     assert np.array_equal(got, old_detection_time(t, p, 30.0, g))
 
 
@@ -411,17 +413,17 @@ def test_row_norms_arc_length_and_resample_are_bit_for_bit():
         if it % 3 == 0:
             p = np.repeat(p, rng.integers(1, 3, n), axis=0)
         diff = np.diff(p, axis=0)
-        assert np.array_equal(metrics._row_norms(diff), np.linalg.norm(diff, axis=1))
+        assert np.array_equal(geometry.row_norms(diff), np.linalg.norm(diff, axis=1))
         s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(diff, axis=1))])
-        assert np.array_equal(metrics.arc_length(p), s)
+        assert np.array_equal(geometry.arc_length(p), s)
         step = 10 ** rng.uniform(-1, 3)
         keep = np.concatenate([[True], np.linalg.norm(diff, axis=1) > 0])
         q = p[keep]
         if len(q) >= 2:
-            sq = metrics.arc_length(q)
+            sq = geometry.arc_length(q)
             m = max(int(math.ceil(sq[-1] / step - 1e-9)), 1)
-            want = metrics.points_at(q, np.linspace(0.0, sq[-1], m + 1), sq)
-            assert np.array_equal(metrics.resample(p, step), want)
+            want = geometry.points_at(q, np.linspace(0.0, sq[-1], m + 1), sq)
+            assert np.array_equal(geometry.resample(p, step), want)
 
 
 # ---------------------------------------------------------------------------------------------

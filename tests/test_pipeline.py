@@ -7,7 +7,7 @@ import pytest
 import yaml
 
 from fm2plan.plan import team as pipeline
-from fm2plan.core.metrics import min_pairwise_distance
+from fm2plan.core.measures import min_pairwise_distance
 from fm2plan.mission import load_mission
 
 

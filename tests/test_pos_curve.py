@@ -1,7 +1,7 @@
 """POS(t): each cell's first-detection time along timed ground tracks, the cumulative probability of
 success, its report section and its plot.
 
-The reference is a brute force independent of fm2plan.core.metrics: every track segment densified every
+The reference is a brute force independent of fm2plan.coverage.detection: every track segment densified every
 ``DELTA`` metres with linearly interpolated times, and for each cell the first sample within
 ``width / 2`` of its centre (a loop over cells, vectorised over samples).
 """
@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pytest
 
-from fm2plan.core import metrics
+from fm2plan.coverage import detection
 from fm2plan.errors import OutputError
 from fm2plan.io import outputs, plots, report
 from fm2plan.core.model import Formation, Grid, Track, Zones
@@ -76,11 +76,11 @@ def test_detection_time_matches_the_brute_force():
     g, labels, _ = gaussian_scene()
     t, xy = timed(TRACK_XY, TRACK_V, hover={1: 30.0})
     width = 37.0
-    got = metrics.detection_time(t, xy, width, g, within=labels > 0)
+    got = detection.detection_time(t, xy, width, g, within=labels > 0)
     want = brute_detection_time(t, xy, width, g, labels > 0)
     assert np.isfinite(want).sum() > 200                    # the test sees many cells
     # the seen set is swath_mask's, a superset of the exact swath by a sliver of h²/(4·width)
-    assert np.array_equal(np.isfinite(got), metrics.swath_mask(xy, width, g, labels > 0))
+    assert np.array_equal(np.isfinite(got), detection.swath_mask(xy, width, g, labels > 0))
     assert np.all(np.isfinite(got[np.isfinite(want)]))
     h = min(width, g.cell) / 20.0
     extra = np.isfinite(got) & ~np.isfinite(want)
@@ -100,7 +100,7 @@ def test_a_hover_is_seen_when_it_starts():
     g = Grid(crs=CRS, x0=0.0, y0=0.0, cell=1.0, nx=60, ny=5)
     t = np.array([0.0, 100.0, 110.0])
     xy = np.array([[0.0, 0.0], [0.0, 0.0], [50.0, 0.0]])   # waits 100 s at the start
-    tau = metrics.detection_time(t, xy, 10.0, g)
+    tau = detection.detection_time(t, xy, 10.0, g)
     assert tau[0, 0] == 0.0 and tau[5, 0] == 0.0
     # (20, 0) enters the 5 m swath at x = 15, i.e. 100 + 15 / 5 s
     assert tau[20, 0] == pytest.approx(103.0, abs=0.05 / 5.0 + 1e-9)
@@ -118,9 +118,9 @@ def test_pos_curve_is_monotone_and_ends_at_the_coverage_pos(n_tracks):
         ts.append(t)
         xys.append(xy)
     one = n_tracks == 1
-    c = metrics.pos_curve(ts[0] if one else ts, xys[0] if one else xys, 40.0, g, prob, labels,
+    c = detection.pos_curve(ts[0] if one else ts, xys[0] if one else xys, 40.0, g, prob, labels,
                           n_points=300)
-    cov = metrics.swath_coverage(xys[0] if one else xys, 40.0, g, prob, labels)
+    cov = detection.swath_coverage(xys[0] if one else xys, 40.0, g, prob, labels)
     assert c["final_pos"] == pytest.approx(cov["pos"], abs=1e-9)
     assert c["poa_area"] == pytest.approx(cov["poa_area"], abs=1e-12)
     assert 0.2 < c["final_pos"] < c["poa_area"]               # partial cover: a real test
@@ -130,7 +130,7 @@ def test_pos_curve_is_monotone_and_ends_at_the_coverage_pos(n_tracks):
     assert np.all(np.diff(pos) >= 0) and pos[0] >= 0
     assert pos[-1] == pytest.approx(c["final_pos"], abs=1e-12)
     # pos at each sample time is the mass of the cells seen by then
-    tau = metrics.detection_time(ts[0] if one else ts, xys[0] if one else xys, 40.0, g,
+    tau = detection.detection_time(ts[0] if one else ts, xys[0] if one else xys, 40.0, g,
                                  within=labels > 0)
     for k in (0, 37, 150, 299):
         assert pos[k] == pytest.approx(prob[tau <= t_s[k]].sum(), abs=1e-12)
@@ -155,7 +155,7 @@ def test_straight_track_over_a_uniform_zone_gives_a_linear_pos():
     w = 10.0
     h = min(w, g.cell) / 20.0
     R = math.hypot(0.5 * w, 0.5 * h)
-    tau = metrics.detection_time(t, xy, w, g, within=labels > 0)
+    tau = detection.detection_time(t, xy, w, g, within=labels > 0)
     # analytic: the centre (cx, cy) enters the swath's round front at x = cx - sqrt(R² - dy²)
     X, Y = g.mesh()
     dy = np.abs(Y - y0)
@@ -164,7 +164,7 @@ def test_straight_track_over_a_uniform_zone_gives_a_linear_pos():
     exact = (X - np.sqrt(np.maximum(R * R - dy * dy, 0.0)) - x_start) / v
     assert np.all(np.isinf(tau[~swept]))
     assert np.abs(tau[swept] - exact[swept]).max() <= h / v + 1e-9
-    c = metrics.pos_curve(t, xy, w, g, prob, labels, n_points=500)
+    c = detection.pos_curve(t, xy, w, g, prob, labels, n_points=500)
     assert c["final_pos"] == pytest.approx(0.8 * 0.25, abs=1e-12)
     # while the front is inside the zone POS grows linearly: 10 rows × p per metre flown, plus
     # the front's mean lead; each row is a step function within half a cell of its line
@@ -189,34 +189,34 @@ def test_the_union_of_two_tracks_is_at_least_each_alone():
     tb, b = timed([(200.0, 0.0), (220.0, 300.0), (40.0, 280.0)], [8.0, 8.0])
     tb = tb * (ta[-1] / tb[-1])                       # the same time span: the same sample times
     w = 30.0
-    both = metrics.detection_time([ta, tb], [a, b], w, g, within=labels > 0)
-    da = metrics.detection_time(ta, a, w, g, within=labels > 0)
-    db = metrics.detection_time(tb, b, w, g, within=labels > 0)
+    both = detection.detection_time([ta, tb], [a, b], w, g, within=labels > 0)
+    da = detection.detection_time(ta, a, w, g, within=labels > 0)
+    db = detection.detection_time(tb, b, w, g, within=labels > 0)
     assert np.array_equal(both, np.minimum(da, db))
-    cu = metrics.pos_curve([ta, tb], [a, b], w, g, prob, labels)
-    ca = metrics.pos_curve(ta, a, w, g, prob, labels)
-    cb = metrics.pos_curve(tb, b, w, g, prob, labels)
+    cu = detection.pos_curve([ta, tb], [a, b], w, g, prob, labels)
+    ca = detection.pos_curve(ta, a, w, g, prob, labels)
+    cb = detection.pos_curve(tb, b, w, g, prob, labels)
     np.testing.assert_allclose(cu["t_s"], ca["t_s"])
     np.testing.assert_allclose(cu["t_s"], cb["t_s"])
     assert np.all(cu["pos"] >= np.maximum(ca["pos"], cb["pos"]) - 1e-15)
     assert cu["final_pos"] > max(ca["final_pos"], cb["final_pos"])
     assert cu["final_pos"] == pytest.approx(
-        metrics.swath_coverage([a, b], w, g, prob, labels)["pos"], abs=1e-9)
+        detection.swath_coverage([a, b], w, g, prob, labels)["pos"], abs=1e-9)
 
 
 def test_sortie_bounds_are_on_the_curve_and_bad_inputs_are_refused():
     g, labels, prob = gaussian_scene()
     t, xy = timed(TRACK_XY, TRACK_V)
-    c = metrics.pos_curve(t, xy, 30.0, g, prob, labels, sortie_bounds=[33.3, 1e9], n_points=50)
+    c = detection.pos_curve(t, xy, 30.0, g, prob, labels, sortie_bounds=[33.3, 1e9], n_points=50)
     assert 33.3 in c["t_s"] and 1e9 not in c["t_s"] and len(c["t_s"]) == 51
-    empty = metrics.pos_curve(t, xy + 1e4, 30.0, g, prob, labels)
+    empty = detection.pos_curve(t, xy + 1e4, 30.0, g, prob, labels)
     assert empty["final_pos"] == 0.0 and empty["t50_s"] is None and not empty["pos"].any()
     with pytest.raises(ValueError):
-        metrics.pos_curve(t[:-1], xy, 30.0, g, prob, labels)
+        detection.pos_curve(t[:-1], xy, 30.0, g, prob, labels)
     with pytest.raises(ValueError):
-        metrics.pos_curve(t[::-1], xy, 30.0, g, prob, labels)
+        detection.pos_curve(t[::-1], xy, 30.0, g, prob, labels)
     with pytest.raises(ValueError):
-        metrics.detection_time([t, t], [xy], 30.0, g)
+        detection.detection_time([t, t], [xy], 30.0, g)
 
 
 def _track(uav, t, xy, z=500.0):
@@ -261,7 +261,7 @@ def _pixels(path):
 def test_pos_curve_png_is_written_drawn_and_deterministic(tmp_path):
     g, labels, prob = gaussian_scene()
     t, xy = timed(TRACK_XY, TRACK_V)
-    c = metrics.pos_curve(t, xy, 30.0, g, prob, labels)
+    c = detection.pos_curve(t, xy, 30.0, g, prob, labels)
     for name in ("a.png", "b.png"):
         plots.plot_pos_curve(tmp_path / name, c["t_s"], c["pos"], sortie_bounds=[60.0],
                              t50_s=c["t50_s"], t90_s=c["t90_s"], poa=c["poa_area"], title="x")

@@ -18,7 +18,7 @@ from scipy import ndimage
 
 from fm2plan.plan import team as pipeline
 from fm2plan.errors import InfeasibleError, MissionError
-from fm2plan.core.metrics import swath_coverage
+from fm2plan.coverage.detection import swath_coverage
 from fm2plan.mission import load_mission
 from fm2plan.core.model import TRANSECT
 from fm2plan.coverage.sectors import (

@@ -1,6 +1,6 @@
 """Sensor swaths on the planning grid: the cells within reach of a track's samples
-(:func:`fm2plan.core.metrics.swath_mask`) and the earliest time a sample comes within reach
-(:func:`fm2plan.core.metrics.detection_time`).
+(:func:`fm2plan.coverage.detection.swath_mask`) and the earliest time a sample comes within reach
+(:func:`fm2plan.coverage.detection.detection_time`).
 
 A cell ``[i, j]`` has its centre at ``(x0 + i cell, y0 + j cell)`` (:meth:`Grid.ij_to_xy`); it is
 within reach of a sample ``(sx, sy)`` when ``dx * dx + dy * dy <= lim``, ``dx``, ``dy`` the

@@ -79,30 +79,6 @@ def march_to_edge(ind: np.ndarray, p_ij: np.ndarray, d_ij: np.ndarray,
     return out
 
 
-def _march_to_edge_numpy(ind: np.ndarray, p_ij: np.ndarray, d_ij: np.ndarray,
-                         max_len: float) -> np.ndarray:
-    """The array version of :func:`march_to_edge` (the tests' reference)."""
-    h = 0.25
-    ts = np.arange(0.0, max_len + h, h)
-    out = np.zeros(len(p_ij))
-    for a in range(0, len(p_ij), 256):
-        p = p_ij[a:a + 256]
-        d = d_ij[a:a + 256]
-        inside = bilinear(ind, p[:, None, 0] + ts * d[:, None, 0],
-                          p[:, None, 1] + ts * d[:, None, 1], 0.0) >= 0.5
-        inside[:, -1] = False
-        first_out = np.argmax(~inside, axis=1)
-        lo = ts[np.maximum(first_out - 1, 0)]
-        hi = ts[first_out]
-        for _ in range(40):
-            mid = 0.5 * (lo + hi)
-            ok = bilinear(ind, p[:, 0] + mid * d[:, 0], p[:, 1] + mid * d[:, 1], 0.0) >= 0.5
-            lo = np.where(ok, mid, lo)
-            hi = np.where(ok, hi, mid)
-        out[a:a + 256] = np.where(first_out == 0, 0.0, lo)
-    return out
-
-
 def footprint_max(h: np.ndarray, i0: int, i1: int, j0: int, j1: int) -> np.ndarray:
     """Highest bilinear ground over each cell's footprint, for the cells ``[i0:i1, j0:j1]``.
 

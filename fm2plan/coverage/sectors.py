@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fm2plan.errors import InfeasibleError, InputError, MissionError
-from fm2plan.core.metrics import arc_length, path_length, points_at
+from fm2plan.core.geometry import arc_length, path_length, points_at
 from fm2plan.core.model import TRANSECT, Path2D, Zone, Zones
 
 log = logging.getLogger(__name__)
@@ -300,7 +300,7 @@ def _project(axis: np.ndarray, xy: np.ndarray, step_m: float) -> np.ndarray:
     of its nearest sample (``scipy.spatial.cKDTree``)."""
     from scipy.spatial import cKDTree
 
-    from fm2plan.core.metrics import resample
+    from fm2plan.core.geometry import resample
 
     axis = np.asarray(axis, float)
     if len(xy) == 0 or path_length(axis) <= 0:

@@ -15,7 +15,7 @@ import numpy as np
 
 from fm2plan.errors import InputError
 from fm2plan.core.gridops import bilinear, march_to_edge
-from fm2plan.core.metrics import arc_length, points_at, ring_signed_area
+from fm2plan.core.geometry import arc_length, points_at, ring_signed_area
 from fm2plan.core.model import Grid, Mixture, Zone, Zones
 
 log = logging.getLogger(__name__)

@@ -61,8 +61,8 @@ import numpy as np
 from fm2plan.core.envelope import Envelope
 from fm2plan.errors import InfeasibleError, InputError
 from fm2plan.core.gridops import cone_lift, footprint_max, nearest
-from fm2plan.core.metrics import (arc_length, closest_approach, min_pairwise_distance, path_length,
-                             points_at)
+from fm2plan.core.geometry import arc_length, path_length, points_at
+from fm2plan.core.measures import closest_approach, min_pairwise_distance
 from fm2plan.core.model import Formation, Path3D, Track
 from fm2plan.inputs.terrain import Terrain
 

@@ -9,7 +9,7 @@ formation, planned by the ``smooth`` and ``formation`` stages like the survey it
    along the site's runway heading and climbs out along it, all UAVs at once on parallel lines.
 2. **Transit** from the site to where the survey resumes: the site's straight *stub* (so the
    formation leaves and comes back with the same heading, and every UAV lands where it took off
-   from), then a route around the no-fly zones (:func:`fm2plan.coverage.patterns.zigzag._route_links`), lifted
+   from), then a route around the no-fly zones (:func:`fm2plan.coverage.routing.route_links`), lifted
    and smoothed in 3D over the surface at the flight height with the survey lanes (FM² in a tube,
    :func:`fm2plan.flight.smooth.smooth`).
 3. **Survey**: the zigzag's own vertices from the sortie's first lane end to its last.
@@ -624,7 +624,7 @@ def _phases(form: Formation, ends: _Ends, marks) -> tuple[np.ndarray, tuple[int,
 
 def _stitch(pieces, terrain, turnaround_s: float, env: Envelope, *, endurance_budget) -> Formation:
     """One timeline of every UAV from the sorties, ``turnaround_s`` on the ground between."""
-    from fm2plan.core.metrics import min_pairwise_distance
+    from fm2plan.core.measures import min_pairwise_distance
 
     U = len(pieces[0][2].tracks)
     cols = {k: [[] for _ in range(U)] for k in ("t", "xyz", "rel", "ph", "so")}

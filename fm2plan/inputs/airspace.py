@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from fm2plan.errors import InputError
-from fm2plan.core.metrics import arc_length, points_at
+from fm2plan.core.geometry import arc_length, points_at
 
 __all__ = ["Airspace", "Obstacle", "read_airspace", "read_no_fly", "read_obstacles",
            "DEFAULT_RADIUS_M"]

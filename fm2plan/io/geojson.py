@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from fm2plan.core import metrics
+from fm2plan.core import geometry
 from fm2plan.core.model import Formation, Path2D, Path3D, Zones
 
 __all__ = ["DEG_DECIMALS", "ALT_DECIMALS", "ArrayPositions", "dump", "dumps", "lonlat_positions",
@@ -160,7 +160,7 @@ class ArrayPositions:
 
 def ring_signed_area(ring) -> float:
     """Shoelace signed area of a ring given as positions (first two values used); > 0 is CCW."""
-    return metrics.ring_signed_area([q[:2] for q in ring])
+    return geometry.ring_signed_area([q[:2] for q in ring])
 
 
 def _ring(terrain, outline) -> list[list[float]]:

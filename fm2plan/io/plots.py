@@ -20,7 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from fm2plan.core import metrics
+from fm2plan.core import geometry
+
 from fm2plan.core.model import TRANSIT, Formation, Path2D, Path3D, Zones
 from fm2plan.io.staging import atomic_path
 
@@ -227,7 +228,7 @@ def plot_3d(path_png: str | os.PathLike, terrain, formation: Formation | None = 
 
 def _along(xyz: np.ndarray) -> np.ndarray:
     """Horizontal distance along a path, metres."""
-    return metrics.arc_length(np.asarray(xyz)[:, :2])
+    return geometry.arc_length(np.asarray(xyz)[:, :2])
 
 
 def plot_profile(path_png: str | os.PathLike, terrain, leader: Path3D, *,
@@ -380,7 +381,7 @@ def plot_pos_curve(path_png: str | os.PathLike, t, pos, *, sortie_bounds=None,
     ----------
     path_png : path-like
     t : array_like, shape (m,), seconds since launch, increasing
-    pos : array_like, shape (m,), POS (0..1) at ``t`` (:func:`fm2plan.core.metrics.pos_curve`)
+    pos : array_like, shape (m,), POS (0..1) at ``t`` (:func:`fm2plan.core.detection.pos_curve`)
     sortie_bounds : array_like, shape (k,), seconds, optional
         Drawn as vertical dotted lines (battery changes).
     t50_s, t90_s : float, optional

@@ -1,4 +1,4 @@
-"""``report.json``: what was planned and how good it is, measured with :mod:`fm2plan.core.metrics`.
+"""``report.json``: what was planned and how good it is, measured with :mod:`fm2plan.core.measures` and :mod:`fm2plan.coverage.detection`.
 
 The numbers are recomputed from the typed values (tracks, paths, zones, probability), never taken
 from the stages' own bookkeeping, so the report is an independent check of the plan.
@@ -12,7 +12,7 @@ Keys
 ``envelope``: the vehicle limits the plan was made for (:class:`fm2plan.core.envelope.Envelope`);
 ``uavs``: per UAV ``length_m``, ``duration_s``, ``min_agl_m``, ``max_agl_m``,
 ``max_turn_deg_per_m``, ``max_climb_deg``, ``mean_speed_mps``, the envelope it uses
-(:func:`fm2plan.core.metrics.envelope_metrics`: ``max_speed_mps``, ``max_climb_mps``,
+(:func:`fm2plan.core.measures.envelope_metrics`: ``max_speed_mps``, ``max_climb_mps``,
 ``max_descent_mps``, ``accel_p99_mps2``, ``accel_max_mps2``, ``min_turn_radius_m``,
 ``max_curvature_per_m``, ...), for followers ``slot_error_rms_m`` and ``slot_error_max_m``
 (distance to the deformed slot), ``waypoints`` (if given);
@@ -39,7 +39,11 @@ from typing import Any
 
 import numpy as np
 
-from fm2plan.core import metrics
+from fm2plan.core import geometry
+
+from fm2plan.core import measures
+
+from fm2plan.coverage import detection
 from fm2plan.core.model import LOW_PHASES, SURVEY, Formation, Grid, Path2D, Path3D, Zones
 
 __all__ = ["coverage_summary", "mission_report", "pos_curve_summary", "sortie_summary",
@@ -86,7 +90,7 @@ def uav_summary(uav: str, xyz, *, t=None, agl=None, terrain=None, turn_resample_
     xyz = np.asarray(xyz, dtype=np.float64)
     if terrain is not None:
         agl = xyz[:, 2] - terrain.height_at(xyz[:, 0], xyz[:, 1])
-    length = metrics.path_length(xyz)
+    length = geometry.path_length(xyz)
     out: dict[str, Any] = {"uav": uav, "points": int(len(xyz)), "length_m": length,
                            "duration_s": None, "mean_speed_mps": None}
     if t is not None and len(t) > 1:
@@ -95,10 +99,10 @@ def uav_summary(uav: str, xyz, *, t=None, agl=None, terrain=None, turn_resample_
         out["mean_speed_mps"] = length / dur if dur > 0 else None
     out["min_agl_m"] = float(np.min(agl)) if agl is not None and len(agl) else None
     out["max_agl_m"] = float(np.max(agl)) if agl is not None and len(agl) else None
-    out["max_turn_deg_per_m"] = metrics.max_turn_deg_per_m(xyz, turn_resample_m)
-    out["max_climb_deg"] = metrics.max_climb_deg(xyz)
+    out["max_turn_deg_per_m"] = measures.max_turn_deg_per_m(xyz, turn_resample_m)
+    out["max_climb_deg"] = measures.max_climb_deg(xyz)
     if t is not None:
-        out.update(metrics.envelope_metrics(t, xyz))
+        out.update(measures.envelope_metrics(t, xyz))
     if slot_error is not None and len(slot_error):
         e = np.asarray(slot_error, dtype=np.float64)
         out["slot_error_rms_m"] = float(np.sqrt(np.mean(e * e)))
@@ -141,7 +145,7 @@ def coverage_summary(zones: Zones, prob, swath_m: float, *, leader=None,
     g = zones.grid
 
     def cov(xy):
-        c = metrics.swath_coverage(xy, swath_m, g, prob, zones.labels)
+        c = detection.swath_coverage(xy, swath_m, g, prob, zones.labels)
         return {"poa_area": c["poa_area"], "pod": c["pod"], "pos": c["pos"]}
 
     out: dict[str, Any] = {"swath_m": float(swath_m)}
@@ -184,12 +188,12 @@ def pos_curve_summary(zones: Zones, prob, swath_m: float, formation: Formation |
     -------
     dict or None
         ``of``, ``swath_m``, ``t_s`` (rounded to ms), ``pos`` (rounded to 1e-9), ``final_pos``,
-        ``t50_s``, ``t90_s`` (:func:`fm2plan.core.metrics.pos_curve`); None without a timed track.
+        ``t50_s``, ``t90_s`` (:func:`fm2plan.core.detection.pos_curve`); None without a timed track.
     """
     tracks = list(formation.tracks) if formation is not None else []
     if not tracks:
         return None
-    c = metrics.pos_curve([tr.t for tr in tracks], [np.asarray(tr.xyz)[:, :2] for tr in tracks],
+    c = detection.pos_curve([tr.t for tr in tracks], [np.asarray(tr.xyz)[:, :2] for tr in tracks],
                           swath_m, zones.grid, prob, zones.labels, sortie_bounds=sortie_bounds,
                           n_points=n_points)
     return {"of": "formation" if len(tracks) > 1 else "leader",
@@ -213,7 +217,7 @@ def sortie_summary(formation: Formation, zones: Zones, prob, swath_m: float, *,
             r = (tr.sortie == s.number) & (tr.phase == SURVEY)
             if r.sum() >= 2:
                 xy.append(np.asarray(tr.xyz)[r, :2])
-        c = metrics.swath_coverage(xy, swath_m, zones.grid, prob, zones.labels) if xy else None
+        c = detection.swath_coverage(xy, swath_m, zones.grid, prob, zones.labels) if xy else None
         out.append({"number": s.number, "start_s": s.t_start_s, "end_s": s.t_end_s,
                     "airborne_s": s.airborne_s,
                     "battery_used": (s.airborne_s / endurance_s if endurance_s else None),
@@ -297,7 +301,7 @@ def mission_report(*, crs: str, grid: Grid, nz: int = 0, formation: Formation | 
     if not tracks and leader is not None:
         uavs.append(uav_summary("leader", leader.xyz, agl=leader.agl, terrain=terrain,
                                 turn_resample_m=step, waypoints=wp.get("leader")))
-    sep = metrics.min_pairwise_distance(tracks) if len(tracks) > 1 else None
+    sep = measures.min_pairwise_distance(tracks) if len(tracks) > 1 else None
     if coverage is None and zones is not None and prob is not None and swath_m is not None:
         coverage = coverage_summary(zones, prob, swath_m, leader=leader, zigzag=zigzag,
                                     formation=formation)

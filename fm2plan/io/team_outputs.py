@@ -126,7 +126,7 @@ def report(mission: Mission, tr) -> dict:
     """``teams`` (per team: sector area, POA, estimated and planned duration, delay, POS, sorties)
     and the totals: makespan, POS of the union, minimum separation within and across teams, the
     balance of the split against a plain equal-area split."""
-    from fm2plan.core import metrics
+    from fm2plan.coverage import detection
     from fm2plan.io import report as rp
 
     g = tr.inputs.grid
@@ -136,7 +136,7 @@ def report(mission: Mission, tr) -> dict:
     for s, r, team, d in zip(tr.sectors, tr.results, mission.teams, tr.delays_s):
         tracks = r.formation.tracks
         every += [np.asarray(t.xyz)[:, :2] for t in tracks]
-        c = metrics.swath_coverage([np.asarray(t.xyz)[:, :2] for t in tracks], mission.lane_m, g,
+        c = detection.swath_coverage([np.asarray(t.xyz)[:, :2] for t in tracks], mission.lane_m, g,
                                    prob, tr.zones.labels)
         t0 = float(tracks[0].t[0])
         t1 = max(float(t.t[-1]) for t in tracks)
@@ -146,7 +146,7 @@ def report(mission: Mission, tr) -> dict:
                       "pos": c["pos"], "sorties": len(r.formation.sorties),
                       "min_separation_m": r.formation.min_separation_m,
                       "uavs": len(tracks)})
-    union = metrics.swath_coverage(every, mission.lane_m, g, prob, tr.zones.labels)
+    union = detection.swath_coverage(every, mission.lane_m, g, prob, tr.zones.labels)
     dur = [t["duration_s"] for t in teams]
     est = [t["estimated_s"] for t in teams]
     rep = {"name": mission.name, "crs": g.crs,

@@ -351,7 +351,7 @@ def sites(mission: Mission, inputs: Inputs, zigzag: Path2D):
 def _sorties(mission: Mission, inputs: Inputs, zigzag: Path2D, formation_fn, progress):
     from fm2plan.flight.smooth import smooth
     from fm2plan.flight.sorties import plan_sorties
-    from fm2plan.coverage.patterns.zigzag import _route_links
+    from fm2plan.coverage.routing import route_links
 
     f, s = mission.flight, mission.smoothing
     room = _no_fly(mission, inputs, room="transit")
@@ -360,7 +360,7 @@ def _sorties(mission: Mission, inputs: Inputs, zigzag: Path2D, formation_fn, pro
         if room is None:
             return xy
         kind = np.full(len(xy), 1, np.int8)
-        return _route_links(xy, kind, np.zeros(len(xy), np.int32), room, inputs.grid)[0]
+        return route_links(xy, kind, np.zeros(len(xy), np.int32), room, inputs.grid)[0]
 
     def smooth_fn(path):
         return smooth(path, inputs.terrain, height_agl_m=f.height_agl_m, min_agl_m=f.min_agl_m,

@@ -344,7 +344,7 @@ def shifted(form: Formation, delay_s: float) -> Formation:
 
 def cross_separation(a: Sequence[Track], b: Sequence[Track]) -> float:
     """Smallest distance between any UAV of ``a`` and any of ``b`` at any common instant (both
-    moving linearly between their rows: :func:`fm2plan.core.metrics.min_pairwise_distance` of each
+    moving linearly between their rows: :func:`fm2plan.core.measures.min_pairwise_distance` of each
     pair, the same bits, as one kernel walking both time bases); inf when they share no time."""
     from fm2plan._kernels.checks import pair_min_distance
 
