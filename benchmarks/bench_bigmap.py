@@ -18,7 +18,7 @@ from fm2plan.core.envelope import Envelope
 from fm2plan.core.model import TRANSECT, TRANSIT, Grid, Path2D
 from fm2plan.flight.formation import formation
 from fm2plan.flight.smooth import smooth
-from fm2plan.inputs.terrain import Terrain
+from fm2plan.core.terrain import Terrain
 
 SMOOTH = dict(height_agl_m=60, min_agl_m=30, cell_z_m=15, tube_radius_m=45, saturation_m=30)
 FORM = dict(offsets=((86.6, -50.0, 0.0), (86.6, 50.0, 0.0)),

@@ -19,7 +19,7 @@ import numpy as np
 from fm2plan.core.envelope import Envelope
 from fm2plan.core.model import Grid, Path3D
 from fm2plan.flight import formation as fmod
-from fm2plan.inputs.terrain import Terrain
+from fm2plan.core.terrain import Terrain
 
 
 def demo_case(km: float = 30.0, seed: int = 0):

@@ -25,7 +25,7 @@ import numpy as np
 
 from fm2plan.io import flightplans, geojson, tables
 from fm2plan.core.model import PHASES, Grid, Track
-from fm2plan.inputs.terrain import Terrain
+from fm2plan.core.terrain import Terrain
 
 
 def _track(n: int) -> tuple[Terrain, Track]:

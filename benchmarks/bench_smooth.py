@@ -27,7 +27,7 @@ sys.path.insert(0, str(ROOT))
 from fm2plan.mission import TerrainConfig  # noqa: E402
 from fm2plan.core.model import TRANSECT, TRANSIT, Path2D  # noqa: E402
 from fm2plan.flight.smooth import _smooth  # noqa: E402
-from fm2plan.inputs.terrain import load_terrain  # noqa: E402
+from fm2plan.inputs.dem import load_terrain  # noqa: E402
 
 PARAMS = dict(height_agl_m=60.0, min_agl_m=30.0, tube_radius_m=30.0, saturation_m=30.0)
 SPACING = 75.0

@@ -15,7 +15,7 @@ from rasterio.warp import transform
 from fm2plan.inputs.airspace import DEFAULT_RADIUS_M, read_no_fly, read_obstacles
 from fm2plan.errors import InputError
 from fm2plan.core.model import Grid
-from fm2plan.inputs.terrain import Terrain
+from fm2plan.core.terrain import Terrain
 
 CRS = "EPSG:32619"
 G = Grid(CRS, 316000.0, 4905000.0, 20.0, 80, 60)

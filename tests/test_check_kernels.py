@@ -14,7 +14,7 @@ from fm2plan.core.gridops import nearest
 from fm2plan.core.measures import closest_approach as np_closest_approach
 from fm2plan.core.model import Grid
 from fm2plan.flight import formation as fmod
-from fm2plan.inputs.terrain import Terrain
+from fm2plan.core.terrain import Terrain
 
 CELL = 25.0
 

@@ -10,7 +10,7 @@ import yaml
 
 from fm2plan.mission import load_mission
 from fm2plan.inputs.probability import probability_extent_lonlat, read_probability_raster, read_samples
-from fm2plan.inputs.terrain import load_terrain
+from fm2plan.inputs.dem import load_terrain
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = sorted((ROOT / "configs").glob("*.yaml"))

@@ -20,7 +20,7 @@ from fm2plan.errors import InfeasibleError, InputError
 from fm2plan.core.model import Grid, Path3D
 from fm2plan.flight import formation as fmod
 from fm2plan.flight.formation import formation
-from fm2plan.inputs.terrain import Terrain
+from fm2plan.core.terrain import Terrain
 
 from .checkers import envelope_violations
 

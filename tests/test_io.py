@@ -29,7 +29,7 @@ from fm2plan.errors import OutputError
 from fm2plan.io import flightplans, geojson, report, tables
 from fm2plan.io import staging as atomic
 from fm2plan.core.model import Formation, Grid, Path2D, Path3D, Track, Zone, Zones
-from fm2plan.inputs.terrain import Terrain
+from fm2plan.core.terrain import Terrain
 
 CRS = "EPSG:32619"  # UTM 19N (Mount Washington)
 

@@ -20,7 +20,7 @@ from fm2plan.core import geometry
 from fm2plan.coverage import detection
 from fm2plan.io import flightplans, geojson, outputs, tables, viewer
 from fm2plan.core.model import Formation, Grid, Path3D, Track
-from fm2plan.inputs.terrain import Terrain
+from fm2plan.core.terrain import Terrain
 
 CRS = "EPSG:32619"
 

@@ -16,7 +16,7 @@ from fm2plan.errors import InputError
 from fm2plan.mission import GaussianSpec, ProbabilityConfig
 from fm2plan.core.model import Grid
 from fm2plan.inputs.probability import probability_extent_lonlat, read_probability_raster, read_samples
-from fm2plan.inputs.terrain import Terrain
+from fm2plan.core.terrain import Terrain
 from tests.conftest import UTM19, X0, Y0
 from tests.rasters import pixel_centres, to_crs
 

@@ -24,7 +24,7 @@ from fm2plan.errors import InfeasibleError, InputError, MissionError
 from fm2plan.core.model import TRANSECT, TRANSIT, Grid, Path2D
 from fm2plan.flight import smooth as sm
 from fm2plan.coverage.patterns.zigzag import default_turnaround_m
-from fm2plan.inputs.terrain import Terrain
+from fm2plan.core.terrain import Terrain
 
 GOLDEN = Path(__file__).parent / "data" / "smooth_golden.npz"
 CELL = 15.0
@@ -779,7 +779,7 @@ def test_forbidden_cells_are_never_entered():
     across the lane is refused."""
     from fm2plan.core.model import TRANSECT, Grid, Path2D
     from fm2plan.flight.smooth import smooth
-    from fm2plan.inputs.terrain import Terrain
+    from fm2plan.core.terrain import Terrain
 
     g = Grid("EPSG:32619", 0.0, 0.0, 10.0, 120, 60)
     terrain = Terrain.from_array(np.zeros(g.shape), g)

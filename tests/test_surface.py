@@ -23,7 +23,9 @@ from fm2plan.cli import app
 from fm2plan.errors import InputError, MissionError
 from fm2plan.mission import TerrainConfig, load_mission
 from fm2plan.core.model import Grid
-from fm2plan.inputs.terrain import Terrain, dem_vertical_unit, load_terrain, sea_surface
+from fm2plan.core.terrain import Terrain, sea_surface
+from fm2plan.inputs.dem import load_terrain
+from fm2plan.inputs.units import dem_vertical_unit
 from tests.conftest import UTM19, X0, Y0, plane
 from tests.rasters import pixel_centres, write_geotiff
 

@@ -19,7 +19,9 @@ from rasterio.transform import from_origin
 from fm2plan.errors import InputError
 from fm2plan.mission import TerrainConfig
 from fm2plan.inputs.probability import read_probability_raster
-from fm2plan.inputs.terrain import MAX_HOLE_CELLS, Terrain, load_terrain, utm_crs_for
+from fm2plan.core.terrain import Terrain
+from fm2plan.inputs.dem import MAX_HOLE_CELLS, load_terrain
+from fm2plan.inputs.raster import utm_crs_for
 from tests.conftest import PLANE, UTM19, X0, Y0, plane
 from tests.rasters import pixel_centres, pixel_xy, to_crs
 

@@ -26,7 +26,7 @@ from fm2plan.flight import smooth as sm
 from fm2plan.coverage.fit import from_gaussians, mixture_grid
 from fm2plan.coverage.zones import skeleton
 from fm2plan.coverage.patterns.zigzag import default_turnaround_m, zigzag
-from fm2plan.inputs.terrain import Terrain
+from fm2plan.core.terrain import Terrain
 from tests.checkers import swath_coverage, transect_segments, transects_cross
 
 CELL = 20.0

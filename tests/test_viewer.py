@@ -105,7 +105,7 @@ def test_thin_track_keeps_the_shape_within_the_tolerance():
 
 def test_surface_grid_keeps_the_probability_mass_and_the_node_heights(tmp_path):
     from fm2plan.core.model import Grid
-    from fm2plan.inputs.terrain import Terrain
+    from fm2plan.core.terrain import Terrain
 
     g = Grid(crs="EPSG:32619", x0=316_000.0, y0=4_900_000.0, cell=15.0, nx=371, ny=263)
     X, Y = g.mesh()

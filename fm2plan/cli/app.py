@@ -67,7 +67,7 @@ def validate(
     typer.echo(f"mission {m.name}: ok")
     typer.echo(f"  terrain: {src}, cell {m.terrain.cell_m:g} m, z cell {m.terrain.cell_z_m:g} m")
     if m.terrain.dem is not None:
-        from fm2plan.inputs.terrain import dem_vertical_unit
+        from fm2plan.inputs.units import dem_vertical_unit
 
         unit = dem_vertical_unit(m.terrain.dem)        # the header only: no band is read
         unit = "metres" if unit == "metre" else f"{unit} (converted to metres)"

@@ -64,7 +64,7 @@ from fm2plan.core.gridops import cone_lift, footprint_max, nearest
 from fm2plan.core.geometry import arc_length, path_length, points_at
 from fm2plan.core.measures import closest_approach, min_pairwise_distance
 from fm2plan.core.model import Formation, Path3D, Track
-from fm2plan.inputs.terrain import Terrain
+from fm2plan.core.terrain import Terrain
 
 log = logging.getLogger(__name__)
 

@@ -76,7 +76,7 @@ from fm2plan.errors import InfeasibleError, InputError, MissionError
 from fm2plan.core.gridops import cone_lift, footprint_max, nearest
 from fm2plan.core.geometry import arc_length, resample
 from fm2plan.core.model import TRANSECT, Path2D, Path3D
-from fm2plan.inputs.terrain import Terrain
+from fm2plan.core.terrain import Terrain
 
 log = logging.getLogger(__name__)
 

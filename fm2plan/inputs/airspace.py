@@ -2,7 +2,8 @@
 
 One input, one module (STYLE rule 11): ``airspace.no_fly`` and ``airspace.obstacles`` name GeoJSON
 files (RFC 7946: WGS 84 longitude, latitude) that are read and validated here, at the edge, and
-returned as metric geometry in the planning CRS of the mission's :class:`~fm2plan.inputs.terrain.Terrain`.
+returned as metric geometry in the planning CRS of the mission's
+:class:`~fm2plan.core.terrain.Terrain`.
 
 - **No-fly zones**: Polygon and MultiPolygon features (holes allowed). No UAV ever enters them,
   at any altitude, transit included; the search zones are clipped by them.

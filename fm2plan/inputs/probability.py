@@ -3,10 +3,10 @@
 One input, one module (STYLE rule 11): this module reads and validates the mission's
 ``probability`` files -- a raster in any CRS and scale, or a CSV of lon/lat or x/y points with
 optional weights -- and returns them on the planning grid (or in the planning frame) of a
-:class:`fm2plan.inputs.terrain.Terrain`; :func:`probability_extent_lonlat` gives the lon/lat box that
-sizes that grid. Rasters are still opened in one place, :mod:`fm2plan.inputs.terrain` (the only module
-that opens rasters): its ``_open`` and ``_read_band`` and the CRS, footprint and warp helpers are
-used here.
+:class:`fm2plan.core.terrain.Terrain`; :func:`probability_extent_lonlat` gives the lon/lat box
+that sizes that grid. Rasters are still opened in one place, :mod:`fm2plan.inputs.raster`: its
+:func:`~fm2plan.inputs.raster.open_raster` and :func:`~fm2plan.inputs.raster.read_band` and its
+CRS, footprint and warp helpers are used here.
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from fm2plan.errors import InputError
-from fm2plan.inputs.terrain import (_edge_points, _is_geographic, _open, _outer_bounds, _pixel_size_m,
-                      _read_band, _warp_to_grid)
+from fm2plan.inputs.raster import (is_geographic, open_raster, outer_bounds, outline_points,
+                                   pixel_size_m, read_band, warp_to_grid)
 
 log = logging.getLogger(__name__)
 
@@ -59,7 +59,7 @@ def read_probability_raster(path, grid) -> np.ndarray:
        logged when it is over 1%).
     """
     path = Path(path)
-    arr, transform, src_crs, _ = _read_band(path, what="probability raster")
+    arr, transform, src_crs, _ = read_band(path, what="probability raster")
     valid = arr[~np.isnan(arr)]
     if valid.size and valid.min() < 0:
         raise InputError(f"probability raster has negative values (min {float(valid.min()):g})",
@@ -72,13 +72,13 @@ def read_probability_raster(path, grid) -> np.ndarray:
         lat = transform.f + transform.e * (np.arange(rows) + 0.5)
         coslat = np.cos(np.radians(np.clip(lat, -89.9, 89.9)))
         arr = arr / coslat[:, None]
-    px_m = _pixel_size_m(transform, arr.shape, src_crs)
+    px_m = pixel_size_m(transform, arr.shape, src_crs)
     gxmin, gymin, gxmax, gymax = grid.bounds
-    sxmin, symin, sxmax, symax = _outer_bounds(transform, arr.shape, src_crs, grid.crs)
+    sxmin, symin, sxmax, symax = outer_bounds(transform, arr.shape, src_crs, grid.crs)
     if sxmin >= gxmax or sxmax <= gxmin or symin >= gymax or symax <= gymin:
         raise InputError("probability raster does not overlap the planning grid", str(path))
     method = "average" if px_m < 0.5 * grid.cell else "bilinear"
-    prob = _warp_to_grid(arr, transform, src_crs, grid, resampling=method, fill=0.0)
+    prob = warp_to_grid(arr, transform, src_crs, grid, resampling=method, fill=0.0)
     prob = np.where(np.isfinite(prob) & (prob > 0), prob, 0.0)
     total = prob.sum()
     if not total > 0:
@@ -156,18 +156,18 @@ def probability_extent_lonlat(prob_cfg) -> tuple[float, float, float, float]:
 
     if prob_cfg.raster is not None:
         path = Path(prob_cfg.raster)
-        with _open(path, "probability raster") as src:
+        with open_raster(path, "probability raster") as src:
             if src.crs is None:
                 raise InputError("probability raster has no CRS", str(path))
-            lon, lat = _edge_points(src.transform, (src.height, src.width), src.crs,
-                                    "EPSG:4326", centres=False)
+            lon, lat = outline_points(src.transform, (src.height, src.width), src.crs,
+                                      "EPSG:4326", centres=False)
             if src.crs.is_geographic and src.bounds.right > 180.0:
                 lon = np.where(lon < 0.0, lon + 360.0, lon)
         return _box(lon, lat)
     if prob_cfg.samples is not None:
         a, b, _, kind = _read_sample_table(Path(prob_cfg.samples))
         src = _samples_crs(kind, prob_cfg.samples_crs)
-        if kind == "lonlat" and _is_geographic(src):
+        if kind == "lonlat" and is_geographic(src):
             return _box(a, b)
         lon, lat = _tx(src, "EPSG:4326", a.tolist(), b.tolist())
         return _box(np.asarray(lon), np.asarray(lat))
@@ -176,7 +176,7 @@ def probability_extent_lonlat(prob_cfg) -> tuple[float, float, float, float]:
         crs = prob_cfg.gaussians_crs
         for g in prob_cfg.gaussians:
             mx, my = g.mean
-            if not _is_geographic(crs):
+            if not is_geographic(crs):
                 (mx,), (my,) = _tx(crs, "EPSG:4326", [mx], [my])
             # half-sizes of the 4-sigma ellipse's bounding box, metres (east, north)
             s1, s2 = g.sigma_m
@@ -246,7 +246,7 @@ def _read_sample_table(path: Path):
 
 def _samples_crs(kind: str, crs) -> str:
     if kind == "lonlat":
-        return crs if crs and _is_geographic(crs) else "EPSG:4326"
+        return crs if crs and is_geographic(crs) else "EPSG:4326"
     return crs
 
 

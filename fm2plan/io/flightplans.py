@@ -78,7 +78,7 @@ class Thinning(NamedTuple):
 
 def _terrain_arrays(terrain) -> tuple:
     """What the clearance check of :func:`fm2plan._kernels.simplify.douglas_peucker` reads of a
-    :class:`~fm2plan.inputs.terrain.Terrain` (its heights, grid, flat altitude and DEM bounds)."""
+    :class:`~fm2plan.core.terrain.Terrain` (its heights, grid, flat altitude and DEM bounds)."""
     g = terrain.grid
     flat = terrain.flat_height
     h = np.ascontiguousarray(terrain.height, dtype=np.float64)

@@ -15,7 +15,7 @@ arrays (:class:`ArrayPositions`, no lists of floats), which :func:`dump` writes 
 by piece, each trajectory's text dropped once written.
 
 This module imports numpy and the standard library; the lon/lat conversion is
-:meth:`fm2plan.inputs.terrain.Terrain.to_lonlat`.
+:meth:`fm2plan.core.terrain.Terrain.to_lonlat`.
 """
 
 from __future__ import annotations

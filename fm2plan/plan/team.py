@@ -84,13 +84,14 @@ class Result:
 def load_inputs(mission: Mission) -> Inputs:
     """Read the DEM (or make the flat surface) and the probability input onto the planning grid."""
     from fm2plan.inputs import probability as P
-    from fm2plan.inputs import terrain as T
+    from fm2plan.inputs.dem import load_terrain
+    from fm2plan.inputs.raster import check_crs
 
     p = mission.probability
     if p.samples is not None:
-        T.check_crs(p.samples_crs, "probability.crs")
+        check_crs(p.samples_crs, "probability.crs")
     if p.gaussians is not None:
-        T.check_crs(p.gaussians_crs, "probability.gaussians.crs")
+        check_crs(p.gaussians_crs, "probability.gaussians.crs")
     # the planning grid covers the probability input plus terrain.margin_m: a flat surface is
     # made that size, a DEM is read only in that window (a large DEM around a small search
     # area costs what the area costs, and its far-away nodata holes do not matter)
@@ -101,7 +102,7 @@ def load_inputs(mission: Mission) -> Inputs:
         lon = [extent[0], extent[2]] + [s[0] for s in sites]
         lat = [extent[1], extent[3]] + [s[1] for s in sites]
         extent = (min(lon), min(lat), max(lon), max(lat))
-    terrain = T.load_terrain(mission.terrain, extent_lonlat=extent)
+    terrain = load_terrain(mission.terrain, extent_lonlat=extent)
     prob = samples = weights = None
     if p.raster is not None:
         prob = P.read_probability_raster(p.raster, terrain.grid)
