@@ -23,12 +23,21 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["Envelope", "VEHICLES", "DEFAULTS", "G"]
+__all__ = ["Envelope", "VEHICLES", "VEHICLE_DEFAULTS", "MIN_SPEED_SHARE", "G"]
 
 G = 9.80665
 VEHICLES = ("multirotor", "fixed-wing")
-#: (max_climb_mps, max_descent_mps, max_accel_mps2) per vehicle kind
-DEFAULTS = {"multirotor": (3.0, 1.5, 2.5), "fixed-wing": (5.0, 5.0, 2.5)}
+#: Per vehicle kind, the defaults of the limits that depend on it (the table above), m/s, m/s²
+#: and degrees. The only place they are written: :class:`Envelope`'s fields and the mission's
+#: ``flight`` section (:mod:`fm2plan.mission`) read them.
+VEHICLE_DEFAULTS = {
+    "multirotor": {"max_climb_mps": 3.0, "max_descent_mps": 1.5, "max_accel_mps2": 2.5},
+    "fixed-wing": {"max_climb_mps": 5.0, "max_descent_mps": 5.0, "max_accel_mps2": 2.5,
+                   "max_bank_deg": 30.0},
+}
+#: A fixed-wing's default minimum speed, as a share of its cruise speed.
+MIN_SPEED_SHARE = 0.75
+_MULTIROTOR = VEHICLE_DEFAULTS["multirotor"]
 
 
 @dataclass(frozen=True)
@@ -56,10 +65,10 @@ class Envelope:
 
     vehicle: str = "multirotor"
     max_speed_mps: float = 12.0
-    cruise_speed_mps: float = 12.0
-    max_climb_mps: float = 3.0
-    max_descent_mps: float = 1.5
-    max_accel_mps2: float = 2.5
+    cruise_speed_mps: float = max_speed_mps
+    max_climb_mps: float = _MULTIROTOR["max_climb_mps"]
+    max_descent_mps: float = _MULTIROTOR["max_descent_mps"]
+    max_accel_mps2: float = _MULTIROTOR["max_accel_mps2"]
     min_speed_mps: float = 0.0
     max_bank_deg: float | None = None
     ceiling_agl_m: float | None = None

@@ -1,9 +1,11 @@
-"""Mission file: YAML -> validated, typed :class:`Mission`.
+"""Mission loading: YAML -> validated, typed :class:`~fm2plan.mission.schema.Mission`.
 
-One dataclass per section; each key equals the keyword of the function it feeds (STYLE rule 5).
 Relative paths are resolved against the folder of the YAML file. Every error is a
 :class:`~fm2plan.errors.MissionError` naming the field (``flight.height_agl_m: must be > 0``), and
-unknown keys are errors, so a typo is never silently ignored.
+unknown keys are errors, so a typo is never silently ignored. A key's default is read from its
+field in :mod:`fm2plan.mission.schema` (``FlightConfig.height_agl_m``); only the defaults that
+depend on another key (``min_agl_m``, ``cruise_speed_mps``, ``cell_z_m``, a fixed-wing's
+``min_speed_mps``) are computed here.
 
 This module imports yaml and the standard library only (it is on the ``--help`` path).
 """
@@ -12,233 +14,21 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from fm2plan.core.envelope import DEFAULTS, VEHICLES, Envelope
+from fm2plan.core.envelope import MIN_SPEED_SHARE, VEHICLE_DEFAULTS, VEHICLES
 from fm2plan.errors import MissionError
+from fm2plan.mission.schema import (DEFAULT_OUTPUT_DIR, DEFAULT_SEED, DEFAULT_TEAM_NAME, FORMATS,
+                                    MAX_ACCEL_MPS2, MAX_BANK_DEG, MAX_ENDURANCE_S, MAX_HEIGHT_M,
+                                    MAX_SPEED_MPS, MAX_TEAMS, SHAPES, AirspaceConfig, AreaConfig,
+                                    CoverageConfig, DemFiles, FlightConfig, FormationConfig,
+                                    GaussianSpec, LandingConfig, LaunchConfig, Mission,
+                                    OutputConfig, ProbabilityConfig, SensorConfig,
+                                    SmoothingConfig, TeamConfig, TerrainConfig)
 
-SHAPES = ("leader-only", "line", "triangle", "pyramid", "custom")
-# Physical bounds: a value beyond them is a typo or a unit mistake, never a vehicle.
-MAX_SPEED_MPS = 150.0
-MAX_HEIGHT_M = 10_000.0
-MAX_ACCEL_MPS2 = 50.0
-MAX_BANK_DEG = 80.0
-MAX_ENDURANCE_S = 1.0e6
-FORMATS = ("geojson", "csv", "plan", "waypoints", "gpx", "png", "html")
-
-
-class DemFiles(tuple):
-    """``terrain.dem``: the DEM file, or its tiles in order -- a tuple of :class:`~pathlib.Path`.
-
-    A tuple like any other (``dem[0]``, ``len(dem)``, ``== (path,)``) that prints as the file,
-    or as ``"4 DEM tiles: a.tif, b.tif, c.tif and 1 more in /data/dem"``.
-    """
-
-    __slots__ = ()
-
-    def __str__(self) -> str:
-        if len(self) == 1:
-            return str(self[0])
-        names = ", ".join(p.name for p in self[:3])
-        if len(self) > 3:
-            names += f" and {len(self) - 3} more"
-        folder = f" in {self[0].parent}" if len({p.parent for p in self}) == 1 else ""
-        return f"{len(self)} DEM tiles: {names}{folder}"
-
-
-@dataclass(frozen=True)
-class TerrainConfig:
-    dem: tuple[Path, ...] | None = None   # one DEM (GeoTIFF, VRT; any CRS) or its tiles: DemFiles
-    flat: float | None = None     # altitude of a flat surface (sea: 0.0), metres
-    cell_m: float = 15.0          # planning cell in x and y, metres
-    cell_z_m: float = 15.0        # vertical cell of the smoothing grid, metres
-    crs: str | None = None        # planning CRS override (default: DEM's if metric, else local UTM)
-    margin_m: float = 1000.0      # margin around the probability input (the grid box), metres
-    sea_level_m: float | None = 0.0  # heights are kept over max(DEM, sea level); None: off
-
-
-@dataclass(frozen=True)
-class GaussianSpec:
-    mean: tuple[float, float]         # in probability.gaussians.crs (lon, lat by default)
-    sigma_m: tuple[float, float]      # major, minor standard deviations, metres
-    angle_deg: float = 0.0            # major axis, degrees counter-clockwise from east
-    weight: float = 1.0
-
-
-@dataclass(frozen=True)
-class ProbabilityConfig:
-    raster: Path | None = None
-    gaussians: tuple[GaussianSpec, ...] | None = None
-    gaussians_crs: str = "EPSG:4326"
-    samples: Path | None = None
-    samples_crs: str = "EPSG:4326"
-    components: int | str = "auto"    # "auto" (BIC) or a fixed number
-    max_components: int = 8
-    n_samples: int = 20000            # raster input: weighted draws fed to the EM fit
-
-
-@dataclass(frozen=True)
-class AreaConfig:
-    mass: float | None = 0.9
-    density: float | None = None
-
-
-@dataclass(frozen=True)
-class SensorConfig:
-    fov_deg: float
-    overlap: float = 0.2
-
-
-@dataclass(frozen=True)
-class CoverageConfig:
-    spacing_m: float | None = 150.0
-    sensor: SensorConfig | None = None
-    start: tuple[float, float] | None = None   # lon, lat
-    turnaround_m: float | None = None          # transects extended beyond the zone edge (None: auto)
-
-
-@dataclass(frozen=True)
-class FlightConfig:
-    height_agl_m: float = 60.0
-    min_agl_m: float = 30.0
-    vehicle: str = "multirotor"
-    max_speed_mps: float = 12.0
-    cruise_speed_mps: float = 12.0
-    max_climb_mps: float = 3.0
-    max_descent_mps: float = 1.5
-    max_accel_mps2: float = 2.5
-    min_speed_mps: float = 0.0          # fixed-wing only
-    max_bank_deg: float | None = None   # fixed-wing only
-    endurance_s: float | None = None    # airborne time one battery allows; None: one sortie
-    reserve: float = 0.2                # share of the endurance kept in reserve
-    turnaround_s: float = 600.0         # ground time between sorties (battery swap)
-
-
-@dataclass(frozen=True)
-class AirspaceConfig:
-    ceiling_agl_m: float | None = None
-    no_fly: Path | None = None        # GeoJSON (RFC 7946) of Polygon / MultiPolygon features
-    obstacles: Path | None = None     # GeoJSON of Point / LineString features with height_m
-
-
-@dataclass(frozen=True)
-class LaunchConfig:
-    at: tuple[float, float]           # lon, lat of the crew's site
-
-
-@dataclass(frozen=True)
-class LandingConfig:
-    at: tuple[float, float] | None = None     # lon, lat; None: the launch site
-    mode: str = "land"                        # "land" (NAV_LAND) or "rtl" (NAV_RETURN_TO_LAUNCH)
-
-
-@dataclass(frozen=True)
-class SmoothingConfig:
-    tube_radius_m: float = 45.0
-    saturation_m: float = 30.0
-
-
-@dataclass(frozen=True)
-class FormationConfig:
-    shape: str = "leader-only"
-    spacing_m: float = 100.0
-    offsets_m: tuple[tuple[float, float, float], ...] | None = None   # [back, right, up]
-    min_separation_m: float = 50.0
-    cycle_s: float = 5.0              # replanning cycle, seconds of flight
-    window_m: float | None = None     # local FM² window half-width (default from spacing)
-
-
-@dataclass(frozen=True)
-class OutputConfig:
-    dir: Path
-    formats: tuple[str, ...] = FORMATS
-
-
-@dataclass(frozen=True)
-class TeamConfig:
-    name: str
-    launch: LaunchConfig | None = None          # None: the mission's launch site (if any)
-    formation: FormationConfig | None = None    # None: the mission's formation
-
-
-@dataclass(frozen=True)
-class Mission:
-    name: str
-    seed: int
-    terrain: TerrainConfig
-    probability: ProbabilityConfig
-    area: AreaConfig
-    coverage: CoverageConfig
-    flight: FlightConfig
-    smoothing: SmoothingConfig
-    formation: FormationConfig
-    output: OutputConfig
-    airspace: AirspaceConfig = field(default_factory=AirspaceConfig)
-    launch: LaunchConfig | None = None     # None: the plan starts and ends in the air
-    landing: LandingConfig | None = None   # with a launch: where the UAVs land (default there)
-    teams: tuple[TeamConfig, ...] = ()     # empty: one team (the formation above)
-    source: Path | None = None        # the YAML file it was read from
-
-    def team_mission(self, k: int) -> "Mission":
-        """Team ``k`` (0-based) as a one-team mission of its own: its launch site (landing
-        there) and formation, a seed derived from the mission's and ``k`` (the same whichever
-        way the teams are planned), output in ``<dir>/team-<k+1>``."""
-        import numpy as np
-
-        t = self.teams[k]
-        launch = t.launch or self.launch
-        landing = LandingConfig(mode=self.landing.mode if self.landing else "land") \
-            if t.launch is not None else self.landing
-        seed = int(np.random.SeedSequence([self.seed, k]).generate_state(1)[0] % 2**31)
-        return replace(self, name=f"{self.name}-{t.name}", seed=seed,
-                       formation=t.formation or self.formation, launch=launch, landing=landing,
-                       output=replace(self.output, dir=self.output.dir / f"team-{k + 1}"),
-                       teams=())
-
-    @property
-    def envelope(self) -> Envelope:
-        """The vehicle envelope every UAV of the mission is planned within."""
-        f = self.flight
-        return Envelope(vehicle=f.vehicle, max_speed_mps=f.max_speed_mps,
-                        cruise_speed_mps=f.cruise_speed_mps, max_climb_mps=f.max_climb_mps,
-                        max_descent_mps=f.max_descent_mps, max_accel_mps2=f.max_accel_mps2,
-                        min_speed_mps=f.min_speed_mps, max_bank_deg=f.max_bank_deg,
-                        ceiling_agl_m=self.airspace.ceiling_agl_m)
-
-    @property
-    def lane_m(self) -> float:
-        """Track spacing: ``coverage.spacing_m`` or the sensor footprint × (1 − overlap)."""
-        c = self.coverage
-        if c.sensor is not None:
-            footprint = 2.0 * self.flight.height_agl_m * math.tan(math.radians(c.sensor.fov_deg) / 2)
-            return footprint * (1.0 - c.sensor.overlap)
-        assert c.spacing_m is not None
-        return c.spacing_m
-
-    @property
-    def offsets(self) -> tuple[tuple[float, float, float], ...]:
-        """Follower offsets [back, right, up] in the leader's frame, metres."""
-        f = self.formation
-        s = f.spacing_m
-        if f.shape == "custom":
-            return f.offsets_m or ()
-        if f.shape == "leader-only":
-            return ()
-        if f.shape == "line":
-            return ((s, 0.0, 0.0), (2 * s, 0.0, 0.0))
-        if f.shape == "triangle":
-            half = s * math.sin(math.radians(30.0))
-            back = s * math.cos(math.radians(30.0))
-            return ((back, -half, 0.0), (back, half, 0.0))
-        # pyramid: four followers in a square behind and below the leader (paper Fig. 23)
-        h = s / 2
-        return ((h, -h, -h), (h, h, -h), (s + h, -h, -h), (s + h, h, -h))
-
-
-# ---------------------------------------------------------------------------------------------
-# reading
+__all__ = ["load_mission", "parse_mission"]
 
 
 class _Section:
@@ -411,13 +201,13 @@ def _terrain(sec: _Section, base: Path) -> TerrainConfig:
     kind = _exactly_one(sec, ("dem", "flat"))
     dem = _dem_files(base, sec.raw("dem"), sec.path("dem")) if kind == "dem" else None
     flat = sec.number("flat") if kind == "flat" else None
-    cell = sec.number("cell_m", 15.0, gt=0)
+    cell = sec.number("cell_m", TerrainConfig.cell_m, gt=0)
     cell_z = sec.number("cell_z_m", cell, gt=0)
     crs = sec.raw("crs")
     if crs is not None:
         crs = _crs_string(crs, sec.path("crs"))
-    margin = sec.number("margin_m", 1000.0, ge=0)
-    sea = 0.0
+    margin = sec.number("margin_m", TerrainConfig.margin_m, ge=0)
+    sea = TerrainConfig.sea_level_m
     if sec.has("sea_level_m"):
         v = sec.raw("sea_level_m")
         sea = None if v is None else _number(v, sec.path("sea_level_m"), ge=-MAX_HEIGHT_M,
@@ -429,7 +219,7 @@ def _terrain(sec: _Section, base: Path) -> TerrainConfig:
 
 def _gaussians(v: Any, where: str) -> tuple[tuple[GaussianSpec, ...], str]:
     sec = _Section(v, where)
-    crs = _crs_string(sec.raw("crs", "EPSG:4326"), sec.path("crs"))
+    crs = _crs_string(sec.raw("crs", ProbabilityConfig.gaussians_crs), sec.path("crs"))
     comps = sec.raw("components")
     if not isinstance(comps, list) or not comps:
         raise MissionError("must be a non-empty list", sec.path("components"))
@@ -446,8 +236,8 @@ def _gaussians(v: Any, where: str) -> tuple[tuple[GaussianSpec, ...], str]:
         sigma = _pair(cs.raw("sigma_m"), cs.path("sigma_m"), gt=0)
         if sigma[1] > sigma[0]:
             raise MissionError("major (first) must be >= minor (second)", cs.path("sigma_m"))
-        angle = cs.number("angle_deg", 0.0)
-        weight = cs.number("weight", 1.0, gt=0)
+        angle = cs.number("angle_deg", GaussianSpec.angle_deg)
+        weight = cs.number("weight", GaussianSpec.weight, gt=0)
         cs.done()
         out.append(GaussianSpec(mean=mean, sigma_m=sigma, angle_deg=angle, weight=weight))
     sec.done()
@@ -457,19 +247,21 @@ def _gaussians(v: Any, where: str) -> tuple[tuple[GaussianSpec, ...], str]:
 def _probability(sec: _Section, base: Path) -> ProbabilityConfig:
     kind = _exactly_one(sec, ("raster", "gaussians", "samples"))
     raster = _file(base, sec.raw("raster"), sec.path("raster")) if kind == "raster" else None
-    gaussians, gcrs = (None, "EPSG:4326")
+    gaussians, gcrs = (None, ProbabilityConfig.gaussians_crs)
     if kind == "gaussians":
         gaussians, gcrs = _gaussians(sec.raw("gaussians"), sec.path("gaussians"))
     samples = _file(base, sec.raw("samples"), sec.path("samples")) if kind == "samples" else None
-    scrs = _crs_string(sec.raw("crs", "EPSG:4326"), sec.path("crs")) if kind == "samples" else "EPSG:4326"
-    comps = sec.raw("components", "auto")
+    scrs = ProbabilityConfig.samples_crs
+    if kind == "samples":
+        scrs = _crs_string(sec.raw("crs", scrs), sec.path("crs"))
+    comps = sec.raw("components", ProbabilityConfig.components)
     if comps != "auto":
         if isinstance(comps, bool) or not isinstance(comps, int) or comps < 1:
             raise MissionError("must be 'auto' or an integer >= 1", sec.path("components"))
-    max_comps = sec.integer("max_components", 8, ge=1)
+    max_comps = sec.integer("max_components", ProbabilityConfig.max_components, ge=1)
     if isinstance(comps, int) and comps > max_comps:
         raise MissionError(f"must be <= max_components ({max_comps})", sec.path("components"))
-    n = sec.integer("n_samples", 20000, ge=100)
+    n = sec.integer("n_samples", ProbabilityConfig.n_samples, ge=100)
     sec.done()
     return ProbabilityConfig(raster=raster, gaussians=gaussians, gaussians_crs=gcrs,
                              samples=samples, samples_crs=scrs, components=comps,
@@ -495,50 +287,50 @@ def _coverage(sec: _Section) -> CoverageConfig:
     if sec.has("sensor"):
         ss = sec.section("sensor")
         fov = ss.number("fov_deg", gt=0, lt=180, required=True)
-        overlap = ss.number("overlap", 0.2, ge=0, lt=1)
+        overlap = ss.number("overlap", SensorConfig.overlap, ge=0, lt=1)
         ss.done()
         sensor = SensorConfig(fov_deg=fov, overlap=overlap)
     else:
-        spacing = sec.number("spacing_m", 150.0, gt=0)
+        spacing = sec.number("spacing_m", CoverageConfig.spacing_m, gt=0)
     start = sec.raw("start")
     if start is not None:
         start = _lonlat(start, sec.path("start"))
-    turnaround = sec.number("turnaround_m", None, ge=0, le=MAX_HEIGHT_M)
+    turnaround = sec.number("turnaround_m", CoverageConfig.turnaround_m, ge=0, le=MAX_HEIGHT_M)
     sec.done()
     return CoverageConfig(spacing_m=spacing, sensor=sensor, start=start, turnaround_m=turnaround)
 
 
 def _flight(sec: _Section) -> FlightConfig:
-    h = sec.number("height_agl_m", 60.0, gt=0, le=MAX_HEIGHT_M)
-    m = sec.number("min_agl_m", min(30.0, h / 2), gt=0)
+    h = sec.number("height_agl_m", FlightConfig.height_agl_m, gt=0, le=MAX_HEIGHT_M)
+    m = sec.number("min_agl_m", min(FlightConfig.min_agl_m, h / 2), gt=0)
     if m >= h:
         raise MissionError(f"must be < flight.height_agl_m ({h:g})", sec.path("min_agl_m"))
-    vehicle = sec.string("vehicle", "multirotor")
+    vehicle = sec.string("vehicle", FlightConfig.vehicle)
     if vehicle not in VEHICLES:
         raise MissionError(f"must be one of {', '.join(VEHICLES)} (got {vehicle!r})",
                            sec.path("vehicle"))
     fixed = vehicle == "fixed-wing"
-    v = sec.number("max_speed_mps", 12.0, gt=0, le=MAX_SPEED_MPS)
+    v = sec.number("max_speed_mps", FlightConfig.max_speed_mps, gt=0, le=MAX_SPEED_MPS)
     cruise = sec.number("cruise_speed_mps", v, gt=0, le=MAX_SPEED_MPS)
     if cruise > v:
         raise MissionError(f"must be <= flight.max_speed_mps ({v:g})", sec.path("cruise_speed_mps"))
-    climb0, descent0, accel0 = DEFAULTS[vehicle]
-    climb = sec.number("max_climb_mps", climb0, gt=0, le=MAX_SPEED_MPS)
-    descent = sec.number("max_descent_mps", descent0, gt=0, le=MAX_SPEED_MPS)
-    accel = sec.number("max_accel_mps2", accel0, gt=0, le=MAX_ACCEL_MPS2)
-    vmin, bank = 0.0, None
+    d = VEHICLE_DEFAULTS[vehicle]
+    climb = sec.number("max_climb_mps", d["max_climb_mps"], gt=0, le=MAX_SPEED_MPS)
+    descent = sec.number("max_descent_mps", d["max_descent_mps"], gt=0, le=MAX_SPEED_MPS)
+    accel = sec.number("max_accel_mps2", d["max_accel_mps2"], gt=0, le=MAX_ACCEL_MPS2)
+    vmin, bank = FlightConfig.min_speed_mps, FlightConfig.max_bank_deg
     for key in ("min_speed_mps", "max_bank_deg"):
         if sec.has(key) and not fixed:
             raise MissionError("is only used with vehicle: fixed-wing", sec.path(key))
     if fixed:
-        vmin = sec.number("min_speed_mps", 0.75 * cruise, gt=0)
+        vmin = sec.number("min_speed_mps", MIN_SPEED_SHARE * cruise, gt=0)
         if vmin >= cruise:
             raise MissionError(f"must be < flight.cruise_speed_mps ({cruise:g})",
                                sec.path("min_speed_mps"))
-        bank = sec.number("max_bank_deg", 30.0, gt=0, lt=MAX_BANK_DEG)
-    endurance = sec.number("endurance_s", None, gt=0, le=MAX_ENDURANCE_S)
-    reserve = sec.number("reserve", 0.2, ge=0, lt=1)
-    turnaround = sec.number("turnaround_s", 600.0, ge=0, le=MAX_ENDURANCE_S)
+        bank = sec.number("max_bank_deg", d["max_bank_deg"], gt=0, lt=MAX_BANK_DEG)
+    endurance = sec.number("endurance_s", FlightConfig.endurance_s, gt=0, le=MAX_ENDURANCE_S)
+    reserve = sec.number("reserve", FlightConfig.reserve, ge=0, lt=1)
+    turnaround = sec.number("turnaround_s", FlightConfig.turnaround_s, ge=0, le=MAX_ENDURANCE_S)
     sec.done()
     return FlightConfig(height_agl_m=h, min_agl_m=m, vehicle=vehicle, max_speed_mps=v,
                         cruise_speed_mps=cruise, max_climb_mps=climb, max_descent_mps=descent,
@@ -547,7 +339,7 @@ def _flight(sec: _Section) -> FlightConfig:
 
 
 def _airspace(sec: _Section, base: Path) -> AirspaceConfig:
-    ceiling = sec.number("ceiling_agl_m", None, gt=0, le=MAX_HEIGHT_M)
+    ceiling = sec.number("ceiling_agl_m", AirspaceConfig.ceiling_agl_m, gt=0, le=MAX_HEIGHT_M)
     no_fly = _file(base, sec.raw("no_fly"), sec.path("no_fly")) if sec.has("no_fly") else None
     obstacles = (_file(base, sec.raw("obstacles"), sec.path("obstacles"))
                  if sec.has("obstacles") else None)
@@ -571,7 +363,7 @@ def _landing(sec: _Section, launch: LaunchConfig | None) -> LandingConfig | None
     if launch is None:
         raise MissionError("needs a launch site (launch: {at: [lon, lat]})", sec.where)
     at = _lonlat(sec.raw("at"), sec.path("at")) if sec.has("at") else None
-    mode = sec.string("return", "land")
+    mode = sec.string("return", LandingConfig.mode)
     if mode not in ("land", "rtl"):
         raise MissionError(f"must be land or rtl (got {mode!r})", sec.path("return"))
     if mode == "rtl" and at is not None and at != launch.at:
@@ -582,17 +374,17 @@ def _landing(sec: _Section, launch: LaunchConfig | None) -> LandingConfig | None
 
 
 def _smoothing(sec: _Section) -> SmoothingConfig:
-    r = sec.number("tube_radius_m", 45.0, gt=0)
-    s = sec.number("saturation_m", 30.0, gt=0)
+    r = sec.number("tube_radius_m", SmoothingConfig.tube_radius_m, gt=0)
+    s = sec.number("saturation_m", SmoothingConfig.saturation_m, gt=0)
     sec.done()
     return SmoothingConfig(tube_radius_m=r, saturation_m=s)
 
 
 def _formation(sec: _Section) -> FormationConfig:
-    shape = sec.string("shape", "leader-only")
+    shape = sec.string("shape", FormationConfig.shape)
     if shape not in SHAPES:
         raise MissionError(f"must be one of {', '.join(SHAPES)} (got {shape!r})", sec.path("shape"))
-    spacing = sec.number("spacing_m", 100.0, gt=0, le=MAX_HEIGHT_M)
+    spacing = sec.number("spacing_m", FormationConfig.spacing_m, gt=0, le=MAX_HEIGHT_M)
     offsets = None
     if sec.has("offsets_m"):
         raw = sec.raw("offsets_m")
@@ -610,22 +402,22 @@ def _formation(sec: _Section) -> FormationConfig:
         offsets = tuple(rows)
     elif shape == "custom":
         raise MissionError("is required with shape: custom", sec.path("offsets_m"))
-    sep = sec.number("min_separation_m", 50.0, gt=0, le=MAX_HEIGHT_M)
-    cycle = sec.number("cycle_s", 5.0, gt=0, le=3600)
-    window = sec.number("window_m", None, gt=0)
+    sep = sec.number("min_separation_m", FormationConfig.min_separation_m, gt=0, le=MAX_HEIGHT_M)
+    cycle = sec.number("cycle_s", FormationConfig.cycle_s, gt=0, le=3600)
+    window = sec.number("window_m", FormationConfig.window_m, gt=0)
     sec.done()
     return FormationConfig(shape=shape, spacing_m=spacing, offsets_m=offsets, min_separation_m=sep,
                            cycle_s=cycle, window_m=window)
 
 
 def _output(sec: _Section, base: Path, name: str) -> OutputConfig:
-    d = sec.raw("dir", f"out/{name}")
+    d = sec.raw("dir", DEFAULT_OUTPUT_DIR.format(name=name))
     if not isinstance(d, str) or not d.strip():
         raise MissionError("must be a folder path", sec.path("dir"))
     p = Path(d).expanduser()
     if not p.is_absolute():
         p = Path(_normpath(base / p))
-    formats = sec.raw("formats", list(FORMATS))
+    formats = sec.raw("formats", list(OutputConfig.formats))
     if not isinstance(formats, list) or not all(isinstance(f, str) for f in formats):
         raise MissionError(f"must be a list drawn from {', '.join(FORMATS)}", sec.path("formats"))
     for f in formats:
@@ -645,7 +437,7 @@ def parse_mission(data: Any, base: Path, source: Path | None = None) -> Mission:
     name = top.string("name", required=True)
     if not _NAME.match(name):
         raise MissionError("must be letters, digits, '.', '_' or '-' (it names output files)", "name")
-    seed = top.integer("seed", 0, ge=0)
+    seed = top.integer("seed", DEFAULT_SEED, ge=0)
     if not top.has("terrain"):
         raise MissionError("is required", "terrain")
     if not top.has("probability"):
@@ -681,9 +473,6 @@ def parse_mission(data: Any, base: Path, source: Path | None = None) -> Mission:
     return m
 
 
-MAX_TEAMS = 64
-
-
 def _teams(raw) -> tuple[TeamConfig, ...]:
     """``teams: {count: K}`` or ``teams: [{name, launch: {at}, formation: {...}}, ...]``."""
     if raw is None:
@@ -696,7 +485,7 @@ def _teams(raw) -> tuple[TeamConfig, ...]:
         if k > MAX_TEAMS:
             raise MissionError(f"must be <= {MAX_TEAMS}", "teams.count")
         sec.done()
-        return tuple(TeamConfig(name=f"team-{i + 1}") for i in range(k))
+        return tuple(TeamConfig(name=DEFAULT_TEAM_NAME.format(k=i + 1)) for i in range(k))
     if not isinstance(raw, list) or not raw:
         raise MissionError("must be {count: K} or a non-empty list of teams", "teams")
     if len(raw) > MAX_TEAMS:
@@ -704,7 +493,7 @@ def _teams(raw) -> tuple[TeamConfig, ...]:
     out, names = [], set()
     for i, item in enumerate(raw):
         sec = _Section(item, f"teams[{i}]")
-        name = sec.string("name", f"team-{i + 1}")
+        name = sec.string("name", DEFAULT_TEAM_NAME.format(k=i + 1))
         if not _NAME.match(name):
             raise MissionError("must be letters, digits, '.', '_' or '-'", sec.path("name"))
         if name in names:
