@@ -2,7 +2,7 @@
 
 Every value here lives in one **metric planning frame**: a projected CRS in metres (the DEM's own if
 it is projected, else the local UTM zone). Conversion to and from lon/lat happens only at the edges
-(``terrain.py`` provides it, ``io/`` uses it).
+(:mod:`fm2plan.core.terrain` provides it, ``io/`` uses it).
 
 Array convention
 ----------------

@@ -18,9 +18,9 @@ import numpy as np
 from fm2plan.core.model import Grid
 from fm2plan.core.terrain import Terrain, sea_surface
 from fm2plan.errors import InputError
-from fm2plan.inputs.raster import (checked_planning_crs, extent_in_crs, inner_bounds,
-                                   pixel_bounds, pixel_edges, planning_crs, raster_paths,
-                                   read_band, same_crs, utm_crs_for, warp_to_grid, area_window)
+from fm2plan.inputs.raster import (area_window, checked_planning_crs, extent_in_crs,
+                                   inner_bounds, pixel_bounds, pixel_edges, planning_crs,
+                                   raster_paths, read_band, same_crs, utm_crs_for, warp_to_grid)
 from fm2plan.inputs.tiles import DemWindow, read_tiles
 from fm2plan.inputs.units import in_metres
 

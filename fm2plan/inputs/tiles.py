@@ -17,9 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from fm2plan.errors import InputError
-from fm2plan.inputs.raster import (METRE_NAMES, area_window, checked_planning_crs, crs_string,
-                                   extent_in_crs, outer_bounds, pixel_bounds, pixel_edges,
-                                   apply_affine, read_band, reproject_array, same_crs, open_raster,
+from fm2plan.inputs.raster import (METRE_NAMES, apply_affine, area_window, checked_planning_crs,
+                                   crs_string, extent_in_crs, open_raster, outer_bounds,
+                                   pixel_bounds, pixel_edges, read_band, reproject_array, same_crs,
                                    utm_crs_for)
 from fm2plan.inputs.units import in_metres
 
@@ -134,8 +134,9 @@ def _tiles_label(paths) -> str:
 
 
 def _tiles_planning_crs(tiles: list[_Tile]) -> str:
-    """As :func:`planning_crs` for one DEM: the first tile's CRS if metric, else the UTM zone
-    of the centre of every tile's footprint (the whole DEM, not only the tiles read)."""
+    """As :func:`fm2plan.inputs.raster.planning_crs` for one DEM: the first tile's CRS if
+    metric, else the UTM zone of the centre of every tile's footprint (the whole DEM, not only
+    the tiles read)."""
     first = tiles[0]
     if first.crs.is_projected and (first.crs.linear_units or "").lower() in METRE_NAMES:
         return crs_string(first.crs)
