@@ -24,7 +24,8 @@ def bench(path: Path, repeats: int = 3) -> dict:
     from fm2plan.core import measures
     from fm2plan.plan import team as pipeline
     from fm2plan.mission import load_mission
-    from fm2plan.flight import formation as F
+    from fm2plan.flight.formation.config import configure
+    from fm2plan.flight.formation.leader import leader_cap
     from fm2plan.numerics.timing import time_optimal
 
     m = load_mission(path)
@@ -35,13 +36,13 @@ def bench(path: Path, repeats: int = 3) -> dict:
     form = res.formation
     pos = np.stack([tr.xyz for tr in form.tracks])
     env = m.envelope
-    cfg = F._Config.make(res.inputs.terrain, envelope=env,
-                         min_separation_m=m.formation.min_separation_m,
-                         min_agl_m=m.flight.min_agl_m, height_agl_m=m.flight.height_agl_m,
-                         cycle_s=m.formation.cycle_s, window_m=m.formation.window_m,
-                         cell_z_m=m.terrain.cell_z_m, saturation_m=m.smoothing.saturation_m)
-    cfg.hcol = F._column_heights(res.inputs.terrain, pos[0, :, :2], 0.0)
-    cap = F._leader_cap(pos[0], res.inputs.terrain, cfg)
+    cfg = configure(res.inputs.terrain, envelope=env,
+                    min_separation_m=m.formation.min_separation_m,
+                    min_agl_m=m.flight.min_agl_m, height_agl_m=m.flight.height_agl_m,
+                    cycle_s=m.formation.cycle_s, window_m=m.formation.window_m,
+                    cell_z_m=m.terrain.cell_z_m, saturation_m=m.smoothing.saturation_m,
+                    path_xy=pos[0, :, :2])
+    cap = leader_cap(pos[0], res.inputs.terrain, cfg)
     best = np.inf
     for _ in range(repeats):
         t = time.perf_counter()

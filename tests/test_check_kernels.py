@@ -4,6 +4,7 @@ DEM's own bounds, flat seas, obstacles, no-fly cells and ceilings, near every th
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from types import SimpleNamespace
 
@@ -12,8 +13,9 @@ import pytest
 
 from fm2plan.core.gridops import nearest
 from fm2plan.core.measures import closest_approach as np_closest_approach
+from fm2plan.core.envelope import Envelope
 from fm2plan.core.model import Grid
-from fm2plan.flight import formation as fmod
+from fm2plan.flight.formation import columns, config, geometry, safety
 from fm2plan.inputs.terrain import Terrain
 
 CELL = 25.0
@@ -107,9 +109,11 @@ def _surface(rng, kind: str):
         forbidden = np.zeros(H.shape, bool)
         forbidden[40:44, 5:12] = True
     hcol = H + rng.uniform(0.0, 10.0, H.shape)
-    cfg = SimpleNamespace(hcol=hcol, min_agl=30.0, ceiling=120.0 if kind != "flat" else math.inf,
-                          cell=CELL, sep=40.0, obst=obst, forbidden=forbidden)
-    return terrain, cfg
+    env = Envelope(ceiling_agl_m=120.0 if kind != "flat" else None)
+    cfg = config.configure(terrain, envelope=env, min_separation_m=40.0, min_agl_m=30.0,
+                           height_agl_m=60.0, cycle_s=4.0, window_m=None, cell_z_m=10.0,
+                           saturation_m=45.0, forbidden=forbidden, obstacle_top=obst)
+    return terrain, dataclasses.replace(cfg, hcol=hcol)
 
 
 def _points(rng, terrain, n, spread=40.0):
@@ -129,7 +133,7 @@ def test_clearance_is_the_numpy_clearance(kind):
     terrain, cfg = _surface(rng, kind)
     pts = _points(rng, terrain, 3000)
     for radius in (10.0, 30.0, 75.0):
-        new = fmod._clearance(terrain, pts, cfg, radius)
+        new = columns.clearance(terrain, pts, cfg, radius)
         old = _old_clearance(terrain, pts, cfg, radius)
         assert np.array_equal(new, old)
         assert (new == 0.0).any() and ((new > 0.0) & (new < radius)).any()
@@ -148,7 +152,7 @@ def test_segments_ok_is_the_numpy_check(kind):
         steps = rng.normal(0.0, rng.choice([3.0, 15.0, 60.0]), (n - 1, 3))
         steps[:, 2] *= 0.2
         p = np.vstack([start, start + np.cumsum(steps, axis=0)])
-        new = fmod._segments_ok(p, terrain, cfg)
+        new = safety.segments_ok(p, terrain, cfg)
         assert new == _old_segments_ok(p, terrain, cfg), p
         answers.append(new)
     assert 0.1 < np.mean(answers) < 0.9          # both answers happen: the thresholds are hit
@@ -167,7 +171,7 @@ def test_admissible_all_is_the_numpy_check(kind):
         offsets[..., 2] *= 0.1
         moves = np.cumsum(rng.normal(0.0, 6.0, (u, n, 3)), axis=1)
         allp = start + offsets + moves
-        new = fmod._admissible_all(allp, terrain, cfg)
+        new = safety.admissible_all(allp, terrain, cfg)
         assert new == _old_admissible_all(allp, terrain, cfg)
         answers.append(new)
     assert 0.05 < np.mean(answers) < 0.95
@@ -187,15 +191,27 @@ def test_closest_approach_kernel_is_the_numpy_one():
     assert np.all(got <= dense + 1e-9) and np.all(dense - got < 0.05)
 
 
+def _old_lift(goals, z, terrain, cfg):
+    g = goals.copy()
+    g[:, 2] = np.maximum(z, terrain.bounds_at(g[:, 0], g[:, 1])[1] + cfg.z_floor)
+    return g
+
+
+def _old_closest(L, goals):
+    p = np.vstack([L[None], goals])
+    d = np.linalg.norm(p[:, None] - p[None], axis=2)
+    return float(d[np.triu_indices(p.shape[0], 1)].min())
+
+
 def _old_subgoal_scale(L, head, off, s_min, terrain, cfg):
     """``formation._subgoals(...)[1]`` as it was (NumPy, one leader sample)."""
-    d = fmod._frame(off, head)
+    d = geometry.frame_offsets(off, head)
     m = off.shape[0]
-    scales = np.arange(1.0, s_min - 1e-9, -fmod._S_STEP)
+    scales = np.arange(1.0, s_min - 1e-9, -config.S_STEP)
     if scales.size == 0 or scales[-1] > s_min + 1e-9:
         scales = np.append(scales, s_min)
     cand = L[None, None, :] + scales[None, :, None] * d[:, None, :]
-    cand = fmod._clip_to_grid(cand.reshape(-1, 3), terrain).reshape(m, scales.size, 3)
+    cand = geometry.clip_to_grid(cand.reshape(-1, 3), terrain).reshape(m, scales.size, 3)
     lead_agl = float(L[2] - terrain.height_at(L[0:1], L[1:2])[0])
     ground = terrain.height_at(cand[..., 0], cand[..., 1])
     rigid = cand[..., 2]
@@ -209,12 +225,12 @@ def _old_subgoal_scale(L, head, off, s_min, terrain, cfg):
     s = np.full(m, s_min)
     choice = np.full(m, scales.size - 1)
     for i in range(m):
-        ok = np.nonzero((scales <= s0[i] + 1e-9) & (w[i] >= fmod.W_GOAL))[0]
+        ok = np.nonzero((scales <= s0[i] + 1e-9) & (w[i] >= config.W_GOAL))[0]
         if ok.size:
             choice[i] = ok[0]
             s[i] = scales[ok[0]]
-    goals = fmod._lift(cand[np.arange(m), choice], cand[np.arange(m), choice, 2], terrain, cfg)
-    if m > 1 and s.min() < s.max() and fmod._closest(L, goals) < fmod.SEP_MARGIN * cfg.sep:
+    goals = _old_lift(cand[np.arange(m), choice], cand[np.arange(m), choice, 2], terrain, cfg)
+    if m > 1 and s.min() < s.max() and _old_closest(L, goals) < config.SEP_MARGIN * cfg.sep:
         s[:] = s.min()
     return s
 
@@ -230,10 +246,10 @@ SHAPES = {"triangle": [(52.0, -30.0, 0.0), (52.0, 30.0, 0.0)],
 def test_subgoal_scales_are_the_numpy_ones(kind, shape, monkeypatch):
     rng = np.random.default_rng(5)
     terrain, cfg = _surface(rng, kind)
-    cfg.height_agl, cfg.sat = 60.0, 45.0
-    cfg.z_floor = cfg.min_agl + 0.5 * min(cfg.sat, cfg.height_agl - cfg.min_agl)
+    assert (cfg.height_agl, cfg.sat) == (60.0, 45.0)
+    assert cfg.z_floor == cfg.min_agl + 0.5 * min(cfg.sat, cfg.height_agl - cfg.min_agl)
     off = np.array(SHAPES[shape])
-    s_min = fmod._s_min(off, cfg.sep)
+    s_min = config.min_scale(off, cfg.sep)
     n = 600
     lead = _points(rng, terrain, n, spread=30.0)
     lead[:, 2] = terrain.height_at(lead[:, 0], lead[:, 1]) + rng.uniform(40.0, 90.0, n)
@@ -244,7 +260,7 @@ def test_subgoal_scales_are_the_numpy_ones(kind, shape, monkeypatch):
                      for k in ks])
     for threads in ("1", "2"):
         monkeypatch.setenv("FM2PLAN_THREADS", threads)
-        got = fmod._subgoal_scales(lead, head, ks, off, s_min, terrain, cfg)
+        got = geometry.subgoal_scales(lead, head, ks, off, s_min, terrain, cfg)
         assert np.array_equal(got, want)
     if kind != "flat":
         assert (want < 1.0).any() and (want == 1.0).any()     # shrunk and whole shapes
@@ -255,9 +271,9 @@ def test_clearance_of_many_points_shared_by_threads_is_the_same(monkeypatch):
     terrain, cfg = _surface(rng, "resampled")
     pts = _points(rng, terrain, 50000)
     monkeypatch.setenv("FM2PLAN_THREADS", "1")
-    one = fmod._clearance(terrain, pts, cfg, 30.0)
+    one = columns.clearance(terrain, pts, cfg, 30.0)
     monkeypatch.setenv("FM2PLAN_THREADS", "2")
-    two = fmod._clearance(terrain, pts, cfg, 30.0)
+    two = columns.clearance(terrain, pts, cfg, 30.0)
     assert np.array_equal(one, two) and np.array_equal(one, _old_clearance(terrain, pts, cfg, 30.0))
 
 
@@ -278,7 +294,7 @@ def _old_column_heights(terrain, xy, reach_m, forbidden, obst, min_agl):
         out[i0:i1, j0:j1] = footprint_max(H, i0, i1, j0, j1)
         if terrain.height_hi is not None:
             out[i0:i1, j0:j1] = np.maximum(out[i0:i1, j0:j1], terrain.height_hi[i0:i1, j0:j1])
-    out[forbidden] = fmod._WALL
+    out[forbidden] = columns.WALL
     return np.maximum(out, obst - min_agl)
 
 
@@ -289,8 +305,8 @@ def test_windowed_columns_are_the_map_sized_ones(kind):
     rng = np.random.default_rng(8)
     terrain, cfg = _surface(rng, kind)
     xy = np.array([[1000.0 + 10 * CELL, -500.0 + 12 * CELL], [1000.0 + 20 * CELL, -500.0 + 18 * CELL]])
-    cols = fmod._column_heights(terrain, xy, 4 * CELL, forbidden=cfg.forbidden,
-                                obstacle_top=cfg.obst, min_agl_m=cfg.min_agl)
+    cols = columns.column_heights(terrain, xy, 4 * CELL, forbidden=cfg.forbidden,
+                                  obstacle_top=cfg.obst, min_agl_m=cfg.min_agl)
     full = _old_column_heights(terrain, xy, 4 * CELL, cfg.forbidden, cfg.obst, cfg.min_agl)
     nx, ny = full.shape
     assert cols.win.size < full.size                      # a window, not the map
@@ -301,11 +317,11 @@ def test_windowed_columns_are_the_map_sized_ones(kind):
         assert np.array_equal(cols[i0:i1, j0:j1], full[i0:i1, j0:j1])
     assert cols[3, 4] == full[3, 4]
     pts = _points(rng, terrain, 4000)                   # also far outside the window
-    cfg.hcol = full
-    want = fmod._clearance(terrain, pts, cfg, 45.0)
+    cfg = dataclasses.replace(cfg, hcol=full)
+    want = columns.clearance(terrain, pts, cfg, 45.0)
     assert np.array_equal(want, _old_clearance(terrain, pts, cfg, 45.0))
-    cfg.hcol = cols
-    assert np.array_equal(fmod._clearance(terrain, pts, cfg, 45.0), want)
+    cfg = dataclasses.replace(cfg, hcol=cols)
+    assert np.array_equal(columns.clearance(terrain, pts, cfg, 45.0), want)
 
 
 def _walk(rng, n, t0, dt, hold=False):

@@ -7,6 +7,7 @@ from the returned tracks with ``Terrain.height_at``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 
@@ -17,9 +18,10 @@ from hypothesis import strategies as st
 
 from fm2plan.core.envelope import Envelope
 from fm2plan.errors import InfeasibleError, InputError
-from fm2plan.core.model import Grid, Path3D
-from fm2plan.flight import formation as fmod
-from fm2plan.flight.formation import formation
+from fm2plan.core.measures import min_pairwise_distance
+from fm2plan.core.model import Grid, Path3D, Track
+from fm2plan.flight.formation import config, formation, multirotor, safety
+from fm2plan.flight.formation.columns import column_heights
 from fm2plan.inputs.terrain import Terrain
 
 from .checkers import envelope_violations
@@ -169,15 +171,15 @@ def test_open_terrain_keeps_shape(curved):
 
 def test_fm2_path_matches_straight_shortcut(monkeypatch):
     """In open terrain the FM² geodesic of a cycle is (to a fraction of a cell) the straight
-    shortcut: the two branches of _plan_cycle agree."""
+    shortcut: the two branches of plan_cycle agree."""
     terrain = _terrain(np.zeros((140, 60)))
-    cfg = fmod._Config.make(terrain, **KW)
-    cfg.hcol = fmod._column_heights(terrain, np.array([[600.0, 300.0]]), 500.0)
+    cfg = dataclasses.replace(config.configure(terrain, **KW),
+                              hcol=column_heights(terrain, np.array([[600.0, 300.0]]), 500.0))
     p, goal = np.array([500.0, 280.0, 60.0]), np.array([545.0, 310.0, 64.0])
     others = np.array([[700.0, 300.0, 60.0]])
-    fast = fmod._plan_cycle(p, goal, others, terrain, cfg)
-    monkeypatch.setattr(fmod, "_open_segment", lambda *a: False)
-    slow = fmod._plan_cycle(p, goal, others, terrain, cfg)
+    fast = multirotor.plan_cycle(p, goal, others, terrain, cfg)
+    monkeypatch.setattr(multirotor, "open_segment", lambda *a: False)
+    slow = multirotor.plan_cycle(p, goal, others, terrain, cfg)
     assert np.abs(fast - slow).max() < 0.5 * CELL
     assert np.linalg.norm(slow[-1] - goal) < 0.5 * CELL
 
@@ -240,7 +242,7 @@ def _custom(seed: int, sep: float):
     while True:
         off = np.column_stack([rng.uniform(-80, 160, n), rng.uniform(-120, 120, n),
                                rng.uniform(-40, 40, n)])
-        if fmod._shape_distances(off).min() >= sep:
+        if config.shape_distances(off).min() >= sep:
             return tuple(map(tuple, off))
 
 
@@ -283,7 +285,7 @@ def test_column_heights_bound_the_bilinear_ground():
     H = rng.normal(size=(7, 6)) * 10.0
     terrain = _terrain(H)
     everywhere = np.array([[0.0, 0.0]])
-    col = fmod._column_heights(terrain, everywhere, reach_m=100 * CELL)
+    col = column_heights(terrain, everywhere, reach_m=100 * CELL)
     u = np.linspace(-0.5, 0.5, 41) * CELL
     for i in range(H.shape[0]):
         for j in range(H.shape[1]):
@@ -291,7 +293,7 @@ def test_column_heights_bound_the_bilinear_ground():
             assert col[i, j] == pytest.approx(terrain.height_at(X, Y).max(), abs=1e-9)
     # far from the path (beyond the reach) the columns are the plain cell heights
     big = _terrain(rng.normal(size=(60, 50)) * 10.0)
-    col = fmod._column_heights(big, np.array([[0.0, 0.0]]), reach_m=2 * CELL)
+    col = column_heights(big, np.array([[0.0, 0.0]]), reach_m=2 * CELL)
     r = 2 + 2 + 1                                    # ceil(reach / cell) + 2, + the end cell
     assert np.array_equal(col[r:, :], big.height[r:, :])
     assert np.all(col[:4, :4] >= big.height[:4, :4])
@@ -309,7 +311,7 @@ def test_window_velocity_edt_matches_fm2_velocity_map():
     for _ in range(2):
         c = rng.uniform([40, 40, 60], [160, 140, 90])
         free &= (x - c[0]) ** 2 + (y - c[1]) ** 2 + (z - c[2]) ** 2 >= 40.0 ** 2
-    w_edt = fmod._velocity(free, h, 30.0)
+    w_edt = multirotor.window_velocity(free, h, 30.0)
     w_fmm = fm2.velocity_map(free, spacing=h, saturation_m=30.0)
     assert np.array_equal(w_edt == 0, ~free)
     err = np.abs(w_edt - w_fmm)[free] * 30.0           # metres
@@ -323,14 +325,14 @@ def test_invariant_repair_when_planned_paths_cross():
     # two followers planned straight through each other (and one through the ground), the
     # leader standing still between them: the repaired samples keep every invariant
     terrain = _terrain(np.zeros((60, 40)))
-    cfg = fmod._Config.make(terrain, **KW)
+    cfg = config.configure(terrain, **KW)
     n = cfg.n_sub
     lead = np.tile([300.0, 200.0, 60.0], (n, 1))
     a0, b0 = np.array([240.0, 150.0, 60.0]), np.array([360.0, 150.0, 60.0])
     frac = np.arange(1, n + 1)[:, None] / n
     planned = np.stack([a0 + frac * (b0 - a0), b0 + frac * (a0 - b0)])
     planned[1, :, 2] = np.linspace(60.0, 10.0, n)        # and the second one dives
-    out = fmod._enforce(np.vstack([lead[0], a0, b0]), lead, planned, terrain, cfg)
+    out = safety.enforce(np.vstack([lead[0], a0, b0]), lead, planned, terrain, cfg)
     assert not np.allclose(out, planned)                 # the repair did act
     allp = np.concatenate([np.vstack([lead[:1], a0[None], b0[None]]).reshape(3, 1, 3),
                            np.concatenate([lead[None], out])], axis=1)     # (3, n + 1, 3)
@@ -340,10 +342,10 @@ def test_invariant_repair_when_planned_paths_cross():
         step = np.linalg.norm(np.diff(allp[u], axis=0), axis=1)
         assert step.max() <= cfg.reach + 1e-9
     # the separation holds between the samples too (linear motion, exact closest approach)
-    tracks = [fmod.Track(uav=str(u), t=np.arange(n + 1.0), xyz=allp[u], agl=np.zeros(n + 1),
-                         rel_speed=np.zeros(n + 1), speed_mps=np.zeros(n + 1),
-                         vz_mps=np.zeros(n + 1)) for u in range(3)]
-    assert fmod.min_pairwise_distance(tracks) >= KW["min_separation_m"]
+    tracks = [Track(uav=str(u), t=np.arange(n + 1.0), xyz=allp[u], agl=np.zeros(n + 1),
+                    rel_speed=np.zeros(n + 1), speed_mps=np.zeros(n + 1),
+                    vz_mps=np.zeros(n + 1)) for u in range(3)]
+    assert min_pairwise_distance(tracks) >= KW["min_separation_m"]
     # the first follower did advance toward its target
     assert np.linalg.norm(out[0, -1] - b0) < np.linalg.norm(a0 - b0) - 0.25 * cfg.reach * n
 

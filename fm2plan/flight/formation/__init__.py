@@ -1,0 +1,276 @@
+"""Formation: followers planned cycle by cycle with FM², a deformable shape, then one flyable timing.
+
+Paper §3.2 (Figs 14–16, 19–23). The leader flies the smoothed path of the ``smooth`` stage. The
+stage works in two steps, so that what it proves about the geometry survives the timing:
+
+1. **Geometry on a common parameter.** The leader's path is cut into samples of equal arc length
+   (half a voxel); ``n_sub`` samples make a cycle (``cycle_s`` of flight at the cruise speed). Every
+   follower gets one position per sample. Its *slot* is the leader's position plus its offset in
+   the leader's frame, shrunk toward the leader where the gray level ``W`` of the terrain is low
+   (paper Fig. 14c–d), at its own height over its own ground. Where the slot is admissible the
+   follower flies it; where it is not (two slots too close, the follower pushed off it), the
+   follower's partial path for the cycle is the paper's: FM² (``W`` then ``D``) in a local 3D
+   window in which the terrain and the *other* UAVs are obstacles, toward the slot at the end of
+   the cycle; in open air that path is the straight segment, and the slot itself is the limit of
+   such segments as the cycle shrinks, which is why flying the slot is the FM² answer there. Every
+   sample is then checked (height over the surface, ceiling, and the separation between every two
+   UAVs over each whole segment between samples, exactly) and repaired move by move if needed.
+2. **Timing.** :func:`fm2plan.numerics.timing.time_optimal` gives every sample one time for all UAVs, as
+   fast as the vehicle envelope allows every UAV at once (speed, climb, descent, acceleration; a
+   fixed-wing's minimum speed and turn radius). The relative positions at every instant, hence the
+   separation, are those of step 1. The leader flies at its cruise speed scaled by its clearance
+   (``LEADER_W_FLOOR``) and slows wherever a follower (the outside UAV of a turn) needs it.
+
+A fixed-wing cannot hover or fly back to a slot, so its followers fly the leader's own track
+offset by their slot: ``back`` metres behind along the track, ``right`` across it (reduced in
+turns so that no follower's speed leaves the band between the minimum and the maximum speed) and
+``up`` above; a geometry that breaks the separation or the band is refused with an
+InfeasibleError, never written.
+
+Modules
+-------
+:mod:`~fm2plan.flight.formation.config`
+    the validated configuration (:class:`~fm2plan.flight.formation.config.FormationConfig`, built
+    once by :func:`~fm2plan.flight.formation.config.configure`) and the tuning constants
+    (``REACH``, ``LEADER_W_FLOOR``, ``SEP_MARGIN``, ``W_GOAL``: documented there);
+:mod:`~fm2plan.flight.formation.columns`
+    the terrain as ground columns, the gray level's clearance, the check kernels' arguments;
+:mod:`~fm2plan.flight.formation.safety`
+    the hard invariant checks and the move-by-move repair;
+:mod:`~fm2plan.flight.formation.geometry`
+    headings, shape scales, slots;
+:mod:`~fm2plan.flight.formation.leader`
+    the leader's samples and speed cap;
+:mod:`~fm2plan.flight.formation.multirotor`, :mod:`~fm2plan.flight.formation.fixed_wing`
+    the followers of each vehicle kind (and the fixed-wing leader's track).
+
+The package imports numpy at import time only; :mod:`fm2plan.numerics.fm2` (numba kernels) loads on
+the first FM² window.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+
+import numpy as np
+
+from fm2plan.core.envelope import Envelope
+from fm2plan.core.measures import min_pairwise_distance
+from fm2plan.core.model import Formation, Path3D, Track
+from fm2plan.flight.formation.columns import clearance
+from fm2plan.flight.formation.config import (LEADER_W_FLOOR, REACH, SEP_MARGIN, W_GOAL,
+                                             FormationConfig, configure, default_window_m,
+                                             leader_points)
+from fm2plan.flight.formation.fixed_wing import fixed_wing_followers
+from fm2plan.flight.formation.leader import leader_cap, leader_samples
+from fm2plan.flight.formation.multirotor import multirotor_followers
+from fm2plan.inputs.terrain import Terrain
+
+log = logging.getLogger(__name__)
+
+__all__ = ["formation", "formation_result", "default_window_m", "configure", "FormationConfig",
+           "REACH", "LEADER_W_FLOOR", "SEP_MARGIN", "W_GOAL"]
+
+
+def formation(leader: Path3D, terrain: Terrain, *, offsets, envelope: Envelope,
+              min_separation_m: float, min_agl_m: float, height_agl_m: float, cycle_s: float,
+              window_m: float | None, cell_z_m: float, saturation_m: float,
+              forbidden: np.ndarray | None = None, obstacle_top: np.ndarray | None = None,
+              progress: Callable[[float], None] | None = None,
+              ends: Callable | None = None) -> Formation:
+    """Time-synchronised, flyable tracks of a leader and its followers in a deformable formation.
+
+    Parameters
+    ----------
+    leader : Path3D
+        The smoothed leader path, ``xyz`` shape (n, 3) float64, metres (z: altitude in the DEM's
+        datum), n >= 2.
+    terrain : Terrain
+        The surface (max of the DEM and the sea); the local windows use its grid cells in x and y.
+    offsets : sequence of (back, right, up), metres
+        One offset per follower in the leader's frame: ``back`` opposite the heading, ``right``
+        the heading rotated −90° in the horizontal plane, ``up`` = +z. Empty: leader only.
+    envelope : Envelope
+        The vehicle limits (speeds, vertical rates, acceleration, fixed-wing minimum speed and
+        bank, ceiling over the surface); every UAV's samples respect them.
+    min_separation_m : float, metres
+        Minimum distance between any two UAVs at every instant (hard), also the radius of the
+        obstacle ball each UAV is in the others' maps.
+    min_agl_m : float, metres
+        Minimum height above the surface of every UAV at every sample (hard).
+    height_agl_m : float, metres
+        Nominal flight height above the surface (the vertical reference is the leader's altitude,
+        which the smooth stage put at about this height).
+    cycle_s : float, seconds
+        Replanning cycle at cruise speed: every cycle each follower gets a new slot.
+    window_m : float or None, metres
+        Half-width of the local FM² window in x and y; None: :func:`default_window_m`.
+    cell_z_m : float, metres
+        Vertical size of the local voxels (x and y: ``terrain.grid.cell``).
+    saturation_m : float, metres
+        Distance at which the gray level ``W`` saturates to 1 (as in the smooth stage).
+    forbidden : ndarray, shape (nx, ny), bool, optional
+        Cells no UAV enters at any altitude (no-fly zones): walls of the FM² windows and of the
+        clearance (the shape shrinks near them), and no sample or segment may touch one.
+    obstacle_top : ndarray, shape (nx, ny), float64, optional
+        Altitude to keep above in each cell because of the obstacles (with their clearance;
+        -inf elsewhere): raised ground for the FM² windows, the clearance and every check.
+    progress : callable, optional
+        Called with the fraction of cycles done (0..1), about a hundred times.
+    ends : callable, optional
+        ``ends(pos) -> (pre, post, ground_pre, ground_post)``: samples every UAV flies before
+        and after the formation's (``pos`` shape (U, K, 3); ``pre`` (U, a, 3) and ``post`` (U,
+        b, 3), the take-off and the landing, :mod:`fm2plan.flight.sorties`) and which of their
+        segments are on the ground (bool (U, a) and (U, b): no minimum speed). They are timed
+        with the rest, from rest to rest, and are part of the tracks (``slot_error`` 0 there).
+
+    Returns
+    -------
+    Formation
+        ``tracks[0]`` is ``"leader"``, then ``"follower-1"``, ...; all tracks share ``t``, shape
+        (n_t,), seconds (:func:`fm2plan.numerics.timing.time_optimal`). ``speed_mps`` and ``vz_mps`` are
+        the planned 3D speed and vertical rate of the segment that starts at each sample (the
+        last sample repeats the last segment's); ``rel_speed`` is the gray level ``W`` at the UAV
+        (its distance to ``surface + min_agl_m`` and to the other UAVs' balls of radius
+        ``min_separation_m``, over ``saturation_m``, clipped to [0, 1]), the paper's
+        recommended relative speed (Figs 21–22). ``min_separation_m`` is the measured minimum
+        pairwise distance at any instant (nan with no follower); ``slot_error`` holds each
+        follower's distance to its slot at every sample.
+
+    Raises
+    ------
+    InputError
+        Malformed leader, offsets or parameters; two UAVs of the undeformed shape closer than
+        ``min_separation_m``.
+    InfeasibleError
+        No move keeps every UAV ``min_separation_m`` apart and ``min_agl_m`` above the surface,
+        or a fixed-wing cannot fly the geometry within its envelope.
+
+    Notes
+    -----
+    1. Leader samples: the path resampled at equal arc length ``h <= 0.5 min(cell, cell_z_m)``,
+       ``n_sub = ceil(cruise_speed_mps * cycle_s / h)`` per cycle (lifted to ``min_agl_m``
+       where linear resampling would dip). A fixed-wing's path is raised where it would climb or
+       descend more steeply than its rates allow at its minimum speed.
+    2. Heading: the horizontal direction from the leader's position one cycle before to one cycle
+       after (a smoothed tangent, so zigzag turns rotate the shape gradually).
+    3. Scale of follower i at the end of each cycle: ``s_i = clip(W(g(1)), s_min, 1)``, then
+       decreased by 0.05 until ``W(g(s_i)) >= W_GOAL`` (or ``s_min``), where ``W`` is the terrain
+       gray level at the slot divided by the leader's own; if the scales differ and bring two
+       slots (or one and the leader) closer than ``SEP_MARGIN * min_separation_m``, the whole
+       shape takes the smallest scale. The scales are smoothed over the cycles (a running
+       minimum over the neighbouring cycles, so the shape shrinks before the obstacle, not at
+       it) and interpolated monotonically (PCHIP) to every sample.
+    4. Slot of follower i at sample k: ``L_k + s_i(k) R(heading_k) offset_i``; its z keeps the
+       leader's height over its own ground (plus ``s up_i``), at most ``height_agl_m`` from the
+       rigid shape's altitude, at least ``min_agl_m + f`` over the surface (``f = max(cell_z_m
+       / 2, min(saturation_m, height_agl_m - min_agl_m) / 2)``) and under the ceiling.
+    5. A follower on its slot at the start of a cycle flies the slot through the cycle. One off
+       it (after a repair) returns to it along the slot displaced by its offset, the offset
+       fading smoothly to zero over the cycle, when that stays clear of the terrain; otherwise
+       its path is FM² in a local window: voxels ``cell × cell × cell_z_m`` of half-width
+       ``window_m`` centred between the follower and its slot at the end of the cycle, padded by
+       ``saturation_m``; obstacles the voxels at or below ``column + min_agl_m`` (column: the
+       highest bilinear surface over the cell) and balls of radius ``min_separation_m`` around
+       the other UAVs where they will be at the end of the cycle; ``W`` = the exact saturated
+       distance to the obstacles (Euclidean distance transform; exact where a first Fast
+       Marching wave approximates it, and cheaper on these windows), ``D`` =
+       :func:`~fm2plan.numerics.fm2.arrival_map` from the slot, kept to the slab of voxels between the
+       two altitudes (so the path does not bulge up to the faster air), the path
+       :func:`~fm2plan.numerics.fm2.geodesic`, walked at ``REACH`` leader steps per sample at most. When
+       the straight segment keeps ``saturation_m`` from every obstacle, ``W = 1`` along it and it
+       *is* the FM² path: the marches are skipped.
+    6. Hard invariant, checked over every segment between two samples: height over the surface
+       ``>= min_agl_m`` and under the ceiling at the samples, and for every two UAVs the
+       smallest distance between them while both move linearly over the segment ``>=
+       min_separation_m`` (exact, not only at the samples). If a planned cycle breaks it, the
+       samples are replayed one by one; each follower in turn takes the first admissible move
+       (against the leader's and the earlier followers' actual moves and the later followers
+       holding) of: the planned point (shortened to the reach), the same point climbed to
+       ``min_agl_m``, or, of holding and 26 escape steps, the one nearest the planned point. No
+       admissible move raises InfeasibleError.
+    7. Timing: :func:`fm2plan.numerics.timing.time_optimal` over every UAV's samples, with the leader's
+       clearance cap (``LEADER_W_FLOOR``); a multirotor starts and ends at rest.
+
+    References
+    ----------
+    .. [1] J. A. Sethian, "A fast marching level set method for monotonically advancing fronts",
+       PNAS 93(4), 1591–1595, 1996.
+    .. [2] Fast Marching Techniques for Teaming UAV's Applications in Complex Terrain (the
+       paper), §3.2.
+    .. [3] H. Pham, Q.-C. Pham, "A New Approach to Time-Optimal Path Parameterization Based on
+       Reachability Analysis", IEEE Trans. Robotics 34(3), 2018.
+    """
+    from fm2plan.numerics.timing import time_optimal
+
+    pts = leader_points(leader)
+    cfg = configure(terrain, envelope=envelope, min_separation_m=min_separation_m,
+                    min_agl_m=min_agl_m, height_agl_m=height_agl_m, cycle_s=cycle_s,
+                    window_m=window_m, cell_z_m=cell_z_m, saturation_m=saturation_m,
+                    offsets=offsets, forbidden=forbidden, obstacle_top=obstacle_top,
+                    path_xy=pts[:, :2])
+    off = cfg.offsets
+    lead = leader_samples(pts, terrain, cfg)
+    cap = leader_cap(lead, terrain, cfg)
+    m = off.shape[0]
+    if m == 0:
+        pos = lead[None]
+        slot_err = np.zeros((0, lead.shape[0]))
+    elif cfg.env.fixed_wing:
+        pos, slot_err = fixed_wing_followers(lead, off, terrain, cfg)
+    else:
+        pos, slot_err = multirotor_followers(lead, off, terrain, cfg, progress)
+    if ends is None:
+        t = time_optimal(pos, cfg.env, leader_cap=cap)
+        return formation_result(t, pos, slot_err, terrain, cfg)
+    pre, post, g_pre, g_post = ends(pos)
+    a, b = pre.shape[1], post.shape[1]
+    ground = np.concatenate([g_pre, np.zeros((pos.shape[0], pos.shape[1] - 1), bool), g_post],
+                            axis=1)
+    pos = np.concatenate([pre, pos, post], axis=1)
+    cap = np.concatenate([np.full(a, np.inf), cap, np.full(b, np.inf)])
+    slot_err = np.pad(slot_err, ((0, 0), (a, b)))
+    t = time_optimal(pos, cfg.env, leader_cap=cap, rest_start=True, rest_end=True,
+                     on_ground=ground)
+    return formation_result(t, pos, slot_err, terrain, cfg)
+
+
+def formation_result(t: np.ndarray, pos: np.ndarray, slot_err: np.ndarray, terrain, cfg) -> Formation:
+    """The formation's tracks from the timed samples: AGL, gray level, planned speeds, the
+    measured minimum separation and each follower's slot error.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,), seconds
+    pos : ndarray, shape (u, n, 3), metres
+        Every UAV's samples, leader first.
+    slot_err : ndarray, shape (u - 1, n), metres
+    terrain : Terrain
+    cfg : FormationConfig
+    """
+    u, n, _ = pos.shape
+    q = pos.reshape(-1, 3)
+    agl = (q[:, 2] - terrain.height_at(q[:, 0], q[:, 1])).reshape(u, n)
+    dist = clearance(terrain, q, cfg, cfg.sat).reshape(u, n)
+    if u > 1:
+        pair = np.full((u, n), np.inf)
+        for a in range(u):
+            for b in range(a + 1, u):
+                dab = np.linalg.norm(pos[a] - pos[b], axis=1)
+                pair[a] = np.minimum(pair[a], dab)
+                pair[b] = np.minimum(pair[b], dab)
+        dist = np.minimum(dist, np.maximum(pair - cfg.sep, 0.0))
+    rel = np.clip(dist / cfg.sat, 0.0, 1.0)
+    dt = np.diff(t)
+    vel = np.diff(pos, axis=1) / dt[None, :, None]
+    vel = np.concatenate([vel, vel[:, -1:]], axis=1)
+    names = ["leader"] + [f"follower-{i}" for i in range(1, u)]
+    tracks = [Track(uav=names[a], t=t.copy(), xyz=pos[a].copy(), agl=agl[a].copy(),
+                    rel_speed=rel[a].copy(), speed_mps=np.linalg.norm(vel[a], axis=1),
+                    vz_mps=vel[a, :, 2].copy()) for a in range(u)]
+    min_sep = min_pairwise_distance(tracks) if u > 1 else float("nan")
+    log.info("formation: %d UAVs, %d samples (%.1f s), min separation %.1f m, min AGL %.1f m",
+             u, n, float(t[-1]), min_sep, float(agl.min()))
+    return Formation(tracks=tracks, min_separation_m=min_sep,
+                     slot_error_m={names[1 + i]: slot_err[i].copy() for i in range(u - 1)})

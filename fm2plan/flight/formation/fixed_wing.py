@@ -1,0 +1,269 @@
+"""Fixed-wing formations: the leader's flyable track and the followers on it, offset.
+
+A fixed-wing cannot hover or fly back to a slot: the leader's path is flown by curvature-limited
+pursuit with Dubins joins at the lane ends (:func:`fixed_wing_track`), its vertical profile
+limited to the climb and descent rates at the minimum speed (:func:`limit_slope`), and the
+followers fly that track offset by their slot (:func:`fixed_wing_followers`), the lateral offset
+reduced in turns so that every UAV's speed stays within the band between the minimum and the
+maximum speed (:func:`speed_band`). A geometry that breaks the hard invariant is refused.
+
+Tuning constants (documented choices)
+-------------------------------------
+``SLOPE_MARGIN``
+    Path slopes are kept within this fraction of rate / minimum speed (0.9).
+``TURN_MARGIN``
+    Track curvature is kept within this fraction of the vehicle's limit (0.8).
+``DUBINS_MARGIN``
+    Lane-end turns are planned at this fraction of that curvature (0.8).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fm2plan.core.envelope import Envelope
+from fm2plan.core.geometry import arc_length, points_at
+from fm2plan.core.gridops import cone_lift
+from fm2plan.core.measures import min_pairwise_distance
+from fm2plan.core.model import Track
+from fm2plan.errors import InfeasibleError
+from fm2plan.flight.formation.geometry import headings, slot_positions, slot_z
+from fm2plan.flight.formation.safety import admissible_all
+from fm2plan.inputs.terrain import Terrain
+
+__all__ = ["SLOPE_MARGIN", "TURN_MARGIN", "DUBINS_MARGIN", "fixed_wing_track", "anchors", "pose",
+           "speed_band", "limit_slope", "slope_limited", "fixed_wing_followers", "running_max",
+           "gaussian", "moving_average"]
+
+SLOPE_MARGIN = 0.9
+TURN_MARGIN = 0.8
+DUBINS_MARGIN = 0.8
+
+
+def fixed_wing_track(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
+    """The leader path as a fixed-wing flies it: turns no tighter than its radius at min speed.
+
+    1. The path, sampled every ``h``, is cut into *anchors*: runs where its curvature is at most
+       half of ``1 / R`` (flyable as they are: lanes, transits, gentle curves), ``R`` the Dubins
+       radius ``1 / (DUBINS_MARGIN * kappa)``, ``kappa = TURN_MARGIN * a / v_min²`` with ``a =
+       min(max_accel_mps2, g tan(max_bank_deg))`` and ``v_min`` within the timing's margin (and the
+       speed band when followers fly beside the leader).
+    2. Consecutive anchors are joined by the shortest Dubins path of radius ``R``
+       (:mod:`fm2plan.numerics.dubins`) from the end pose of one to the start pose of the next: a lane-end
+       U-turn narrower than ``2 R`` becomes a bulb turn that enters the next lane on its line,
+       outside the zone when the turnaround leaves room for it.
+    3. Curvature-limited pure pursuit (:func:`fm2plan._kernels.pursuit.pursue`) of that path with a
+       short look-ahead and a rate limit on the curvature, so the curvature is continuous.
+    Each point keeps the height over the surface of the path where it comes from (interpolated
+    along a Dubins join). A path with no anchor is pursued as it is.
+    """
+    from fm2plan.numerics import dubins
+    from fm2plan._kernels.pursuit import pursue
+    from fm2plan.numerics.timing import PLAN_MARGIN
+
+    env = cfg.env.scaled(PLAN_MARGIN)
+    a = min(env.max_accel_mps2, env.max_lateral_accel_mps2)
+    # the slowest the leader can fly with followers inside the band, and the outer follower's
+    # larger lateral acceleration (1 + delta times the leader's at the same turn rate)
+    delta = speed_band(env) if cfg.lateral else 0.0
+    kappa = TURN_MARGIN * a * (1.0 - delta) ** 2 / ((1.0 + delta) * env.min_speed_mps ** 2)
+    radius = 1.0 / (DUBINS_MARGIN * kappa)
+    s = arc_length(pts)
+    dense = points_at(pts, np.linspace(0.0, s[-1], max(2, math.ceil(s[-1] / cfg.h) + 1)), s)
+    agl_d = dense[:, 2] - terrain.height_at(dense[:, 0], dense[:, 1])
+    runs = anchors(dense[:, :2], 0.5 / radius, cfg.h)
+    if runs:
+        parts, agls = [], []
+        for k, (i0, i1) in enumerate(runs):
+            if k:
+                j0, j1 = runs[k - 1][1], i0
+                word, lengths = dubins.shortest(pose(dense, j0, -1), pose(dense, j1, +1), radius)
+                join = dubins.sample(pose(dense, j0, -1), word, lengths, radius, cfg.h)[1:-1, :2]
+                f = np.linspace(0.0, 1.0, len(join) + 2)[1:-1]
+                parts.append(join)
+                agls.append(agl_d[j0] + f * (agl_d[j1] - agl_d[j0]))
+            parts.append(dense[i0:i1 + 1, :2])
+            agls.append(agl_d[i0:i1 + 1])
+        path = np.vstack(parts)
+        agl_p = np.concatenate(agls)
+        look = max(2.0 * cfg.h, 0.25 * radius)
+    else:
+        path, agl_p, look = dense[:, :2], agl_d, max(2.0 * cfg.h, 1.0 / kappa)
+    keep = np.concatenate([[True], np.hypot(*np.diff(path, axis=0).T) > 1e-9])
+    path, agl_p = path[keep], agl_p[keep]
+    sp = arc_length(path)
+    q = np.linspace(0.0, sp[-1], max(2, math.ceil(sp[-1] / cfg.h) + 1))
+    path, agl_p = points_at(path, q, sp), np.interp(q, sp, agl_p)
+    n = path.shape[0]
+    xy = np.empty((3 * n + 8, 2))
+    idx = np.empty(3 * n + 8, dtype=np.int64)
+    k = pursue(np.ascontiguousarray(path), cfg.h, look, kappa, kappa / (0.5 * look), xy, idx)
+    xy, idx = xy[:k], idx[:k]
+    z = terrain.height_at(xy[:, 0], xy[:, 1]) + np.maximum(agl_p[idx], cfg.z_floor)
+    return np.column_stack([xy, z])
+
+
+def anchors(xy: np.ndarray, kappa_ok: float, h: float) -> list[tuple[int, int]]:
+    """Index ranges (inclusive) of the runs of a polyline (sampled every ``h``) whose curvature,
+    averaged over five samples, is at most ``kappa_ok``; runs shorter than three samples are
+    left out."""
+    if len(xy) < 5:
+        return []
+    d = np.diff(xy, axis=0)
+    psi = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
+    k = np.abs(np.diff(psi)) / h                          # at the interior vertices 1..n-2
+    k = np.concatenate([[0.0], moving_average(k, 2), [0.0]])
+    ok = k <= kappa_ok
+    runs, i, n = [], 0, len(ok)
+    while i < n:
+        if not ok[i]:
+            i += 1
+            continue
+        j = i
+        while j + 1 < n and ok[j + 1]:
+            j += 1
+        if j - i >= 2:
+            runs.append((i, j))
+        i = j + 1
+    return runs
+
+
+def pose(p: np.ndarray, i: int, side: int) -> tuple[float, float, float]:
+    """(x, y, heading) at sample i, the heading from the two samples on one side (-1 before,
+    +1 after) of it."""
+    j = min(max(i + 2 * side, 0), len(p) - 1)
+    a, b = (j, i) if side < 0 else (i, j)
+    return float(p[i, 0]), float(p[i, 1]), math.atan2(p[b, 1] - p[a, 1], p[b, 0] - p[a, 0])
+
+
+def speed_band(env: Envelope) -> float:
+    """Fixed-wing: the share ``delta`` by which a follower's speed may differ from the leader's.
+
+    A follower at lateral offset y on a turn of curvature k flies ``1 - k y`` times the leader's
+    speed; with ``|k y| <= delta = (1 - sqrt(v_min / v_max)) / 2`` every UAV can stay within
+    ``[v_min, v_max]`` at a leader speed inside the band.
+    """
+    return 0.5 * (1.0 - math.sqrt(env.min_speed_mps / env.max_speed_mps))
+
+
+def limit_slope(xyz: np.ndarray, cfg) -> np.ndarray:
+    """A fixed-wing's vertical profile: raised where too steep, then smoothed upward.
+
+    1. Two passes over the horizontal arc length: forward, no descent steeper than
+       ``max_descent_mps / min_speed_mps``; backward, no climb steeper than ``max_climb_mps /
+       min_speed_mps`` (both times ``SLOPE_MARGIN``).
+    2. A running maximum over ``±w`` then a moving average over ``±w`` (``w = cruise² / a``, the
+       distance over which the vehicle can change its vertical speed): each point is at least as
+       high as before (the average of maxima over windows that all contain it), and the slope
+       changes gently enough for the acceleration limit at any speed of the band.
+    3. Step 1 again. Only raises, so the height over the surface never decreases.
+    """
+    out = slope_limited(xyz, cfg)
+    env = cfg.env
+    a = min(env.max_accel_mps2, env.max_lateral_accel_mps2)
+    win = max(1, int(round(env.cruise_speed_mps ** 2 / a / cfg.h)))
+    out[:, 2] = moving_average(running_max(out[:, 2], win), win)
+    return slope_limited(out, cfg)
+
+
+def slope_limited(xyz: np.ndarray, cfg) -> np.ndarray:
+    """``xyz`` with its heights raised by one forward and one backward pass so that no descent is
+    steeper than ``SLOPE_MARGIN * max_descent_mps / v`` and no climb than ``SLOPE_MARGIN *
+    max_climb_mps / v`` over the horizontal arc length (``v`` the slowest speed a UAV can be made
+    to fly, :func:`speed_band`); a copy."""
+    env = cfg.env
+    # the slowest a UAV can be made to fly: the minimum speed, or with followers inside the
+    # speed band, the minimum speed of the slowest one scaled to the fastest (1 ± delta)
+    delta = speed_band(env) if cfg.lateral else 0.0
+    v = env.min_speed_mps * (1.0 + delta) / (1.0 - delta)
+    up = SLOPE_MARGIN * env.max_climb_mps / v
+    down = SLOPE_MARGIN * env.max_descent_mps / v
+    out = xyz.copy()
+    out[:, 2] = cone_lift(xyz[:, 2], arc_length(xyz[:, :2]), down=down, up=up)
+    return out
+
+
+def fixed_wing_followers(lead, off, terrain, cfg):
+    """Fixed-wing followers on the leader's track offset by their slot, (m + 1, K, 3) and errors.
+
+    ``back`` metres behind the leader along its track (the track extended straight before its
+    start), ``right`` across it times an attenuation that keeps the offset curve's speed within
+    the band ``[min_speed, max_speed]`` of the leader's in turns, ``up`` above; altitude as the
+    slots' (:func:`slot_z`), slopes limited like the leader's. The geometry must then keep the
+    hard invariant as it is: a fixed-wing cannot hold or step aside.
+    """
+    env = cfg.env
+    m = off.shape[0]
+    K = lead.shape[0]
+    s_lead = arc_length(lead[:, :2])
+    # the track extended straight before its start (followers start behind the leader)
+    ext = float(np.abs(off[:, 0]).max()) + cfg.h
+    d0 = lead[1, :2] - lead[0, :2]
+    d0 /= max(float(np.linalg.norm(d0)), 1e-12)
+    pre = lead[0, :2][None] - np.linspace(ext, 0.0, 33)[:-1, None] * d0[None]
+    track = np.vstack([pre, lead[:, :2]])
+    s_track = np.concatenate([np.linspace(-ext, 0.0, 33)[:-1], s_lead])
+    heading = np.gradient(track, s_track, axis=0)
+    heading /= np.maximum(np.linalg.norm(heading, axis=1), 1e-12)[:, None]
+    psi = np.unwrap(np.arctan2(heading[:, 1], heading[:, 0]))
+    kappa = np.gradient(psi, s_track)
+    # speed band: a follower at lateral offset y on a turn of curvature k flies (1 - k y) times
+    # the leader's speed; keep |k y| within half the band left by max/min speed
+    delta = speed_band(env)
+    win = max(3, int(round(2.0 * float(np.abs(off[:, 1]).max() + cfg.sep) / cfg.h)))
+    k_env = running_max(np.abs(kappa), 2 * win)
+    lead_agl = lead[:, 2] - terrain.height_at(lead[:, 0], lead[:, 1])
+    pos = np.empty((m + 1, K, 3))
+    pos[0] = lead
+    for i in range(m):
+        b, r, u = off[i]
+        sq = s_lead - b
+        base = np.column_stack([np.interp(sq, s_track, track[:, a]) for a in range(2)])
+        hd = np.column_stack([np.interp(sq, s_track, heading[:, a]) for a in range(2)])
+        kk = np.interp(sq, s_track, k_env)
+        att = np.ones(K) if r == 0 else np.minimum(1.0, delta / np.maximum(kk * abs(r), 1e-12))
+        att = gaussian(att, 0.5 * win)
+        lat = r * att
+        xy = base + lat[:, None] * np.column_stack([hd[:, 1], -hd[:, 0]])
+        rigid = np.interp(sq, s_lead, lead[:, 2]) + u
+        z = slot_z(xy[:, 0], xy[:, 1], rigid, np.interp(sq, s_lead, lead_agl) + u, terrain, cfg)
+        pos[1 + i] = limit_slope(np.column_stack([xy, z]), cfg)
+    if not admissible_all(pos, terrain, cfg):
+        q = pos.reshape(-1, 3)
+        agl = q[:, 2] - terrain.height_at(q[:, 0], q[:, 1])
+        if agl.max() > cfg.ceiling:
+            raise InfeasibleError(f"fixed-wing formation: a follower on the leader's offset track "
+                                  f"would fly {agl.max():.0f} m over the surface, above the "
+                                  f"ceiling ({cfg.ceiling:g} m)", "airspace.ceiling_agl_m")
+        tracks = [Track(uav=str(a), t=np.arange(K, dtype=float), xyz=pos[a], agl=np.zeros(K),
+                        rel_speed=np.zeros(K), speed_mps=np.zeros(K), vz_mps=np.zeros(K))
+                  for a in range(m + 1)]
+        raise InfeasibleError(f"fixed-wing formation: flying the leader's track offset by the "
+                              f"shape, two UAVs come {min_pairwise_distance(tracks):.1f} m apart "
+                              f"in the turns (min_separation_m {cfg.sep:g}); use a line "
+                              "formation, a larger spacing_m, or wider lanes", "formation")
+    rigid = slot_positions(lead, headings(lead, cfg.n_sub), np.ones((m, K)), off, terrain, cfg)
+    return pos, np.linalg.norm(pos[1:] - rigid, axis=2)
+
+
+def running_max(a: np.ndarray, win: int) -> np.ndarray:
+    """Maximum of ``a`` over ``±win`` samples (the ends repeated)."""
+    from scipy.ndimage import maximum_filter1d
+
+    return maximum_filter1d(a, size=2 * win + 1, mode="nearest")
+
+
+def gaussian(a: np.ndarray, sigma: float) -> np.ndarray:
+    """``a`` smoothed by a Gaussian of ``sigma`` samples (the ends repeated)."""
+    from scipy.ndimage import gaussian_filter1d
+
+    return gaussian_filter1d(a, sigma, mode="nearest")
+
+
+def moving_average(a: np.ndarray, win: int) -> np.ndarray:
+    """Mean of ``a`` over ``±win`` samples (the ends repeated)."""
+    from scipy.ndimage import uniform_filter1d
+
+    return uniform_filter1d(a, size=2 * win + 1, mode="nearest")

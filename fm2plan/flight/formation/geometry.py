@@ -1,0 +1,143 @@
+"""Geometry of the formation: the leader's frame, the shape's scales and the followers' slots.
+
+The heading at each leader sample is a smoothed tangent (:func:`headings`); each follower's slot
+is the leader's position plus its offset in that frame (:func:`frame_offsets`), shrunk toward the
+leader where the terrain's gray level is low (:func:`subgoal_scales`, :func:`shape_scales`), at
+its own height over its own ground (:func:`slot_z`): :func:`fm2plan.flight.formation.formation`
+Notes 2–4.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fm2plan.flight.formation.columns import check_args
+from fm2plan.flight.formation.config import S_STEP, SEP_MARGIN, W_GOAL
+from fm2plan.flight.formation.safety import sample_bounds
+
+__all__ = ["headings", "frame_offsets", "subgoal_scales", "shape_scales", "slot_positions",
+           "slot_z", "clip_to_grid"]
+
+
+def headings(lead: np.ndarray, n_sub: int) -> np.ndarray:
+    """Unit horizontal heading per sample, shape (n_t, 2): from one cycle before to one after."""
+    n = lead.shape[0]
+    idx = np.arange(n)
+    a = lead[np.clip(idx + n_sub, 0, n - 1), :2] - lead[np.clip(idx - n_sub, 0, n - 1), :2]
+    norm = np.linalg.norm(a, axis=1)
+    ok = norm > 1e-6
+    if not ok.any():
+        h = np.zeros((n, 2))
+        h[:, 0] = 1.0
+        return h
+    a[ok] /= norm[ok, None]
+    # carry the last good heading over stops (forward, then backward for a leading gap)
+    good = np.where(ok, idx, -1)
+    good = np.maximum.accumulate(good)
+    first = int(np.argmax(ok))
+    good[good < 0] = first
+    return a[good]
+
+
+def frame_offsets(off: np.ndarray, head: np.ndarray) -> np.ndarray:
+    """Offsets (back, right, up) in the leader's frame -> world displacements, shape (m, 3)."""
+    hx, hy = float(head[0]), float(head[1])
+    d = np.empty_like(off)
+    d[:, 0] = -off[:, 0] * hx + off[:, 1] * hy
+    d[:, 1] = -off[:, 0] * hy - off[:, 1] * hx
+    d[:, 2] = off[:, 2]
+    return d
+
+
+def subgoal_scales(lead: np.ndarray, head: np.ndarray, ks: np.ndarray, off: np.ndarray,
+                    s_min: float, terrain, cfg) -> np.ndarray:
+    """Each follower's scale at the leader samples ``ks``, shape (len(ks), m): the deformed
+    subgoal's (:func:`fm2plan._kernels.checks.subgoal_scales`; the samples are independent, so
+    they are shared between :func:`fm2plan.runtime.threads.threads`).
+
+    At each sample the candidate subgoals lie on the rays from the leader to the slots, at scales
+    from 1 down to ``s_min`` by ``S_STEP``, clipped to the grid. A subgoal keeps the leader's
+    height above its own ground (plus the shape's up offset), since each UAV's sensor footprint
+    depends on its own height above ground, but strays at most ``height_agl_m`` from the rigid
+    shape's altitude; where the ground rises more than that (a valley wall) the gray level there
+    is low and the shape shrinks. A follower takes the largest scale, at most its slot's gray
+    level relative to the leader's, whose gray level is at least ``W_GOAL``; when per-follower
+    scales bring two subgoals within ``SEP_MARGIN`` separations (a line: the second follower
+    shrunk onto the first), all take the smallest.
+    """
+    from fm2plan._kernels import checks as kernels
+    from fm2plan.runtime.threads import over_rows
+
+    scales = np.arange(1.0, s_min - 1e-9, -S_STEP)
+    if scales.size == 0 or scales[-1] > s_min + 1e-9:
+        scales = np.append(scales, s_min)
+    g = terrain.grid
+    k = check_args(terrain, cfg)
+    lead = np.ascontiguousarray(lead, dtype=np.float64)
+    head = np.ascontiguousarray(head, dtype=np.float64)
+    off = np.ascontiguousarray(off, dtype=np.float64)
+    args = (off, scales, float(s_min), k.surface, k.hcol, float(cfg.min_agl), float(cfg.sat),
+            float(cfg.height_agl), float(cfg.z_floor), float(SEP_MARGIN * cfg.sep), float(W_GOAL),
+            float(g.x0 + (g.nx - 1) * g.cell), float(g.y0 + (g.ny - 1) * g.cell))
+    ks = np.asarray(ks, dtype=np.int64)
+    return over_rows(lambda part: kernels.subgoal_scales(lead, head, part, *args), ks, 256)
+
+
+def shape_scales(lead: np.ndarray, head: np.ndarray, off: np.ndarray, s_min: float, terrain,
+            cfg) -> np.ndarray:
+    """Shape scale of every follower at every sample, shape (m, K) (:func:`fm2plan.flight.formation.formation` Notes 3)."""
+    n = cfg.n_sub
+    ends = np.arange(0, lead.shape[0], n)
+    raw = subgoal_scales(lead, head, ends, off, s_min, terrain, cfg)
+    if raw.shape[0] > 1:
+        pad = np.vstack([raw[:1], raw, raw[-1:]])
+        raw = np.minimum(np.minimum(pad[:-2], pad[1:-1]), pad[2:])
+    if raw.shape[0] == 1:
+        return np.repeat(raw.T, lead.shape[0], axis=1)
+    from scipy.interpolate import PchipInterpolator
+
+    k = np.arange(lead.shape[0])
+    return np.clip(PchipInterpolator(ends, raw, axis=0)(k).T, s_min, 1.0)
+
+
+def slot_positions(lead: np.ndarray, head: np.ndarray, scale: np.ndarray, off: np.ndarray, terrain,
+           cfg) -> np.ndarray:
+    """Every follower's slot at every sample, shape (m, K, 3) (:func:`fm2plan.flight.formation.formation`
+    Notes 4)."""
+    m, K = scale.shape
+    hx, hy = head[:, 0], head[:, 1]
+    out = np.empty((m, K, 3))
+    g = terrain.grid
+    lead_agl = lead[:, 2] - terrain.height_at(lead[:, 0], lead[:, 1])
+    for i in range(m):
+        b, r, u = off[i]
+        s = scale[i]
+        x = lead[:, 0] + s * (-b * hx + r * hy)
+        y = lead[:, 1] + s * (-b * hy - r * hx)
+        x = np.clip(x, g.x0, g.x0 + (g.nx - 1) * g.cell)
+        y = np.clip(y, g.y0, g.y0 + (g.ny - 1) * g.cell)
+        out[i, :, 0] = x
+        out[i, :, 1] = y
+        out[i, :, 2] = slot_z(x, y, lead[:, 2] + s * u, lead_agl + s * u, terrain, cfg)
+    return out
+
+
+def slot_z(x, y, rigid, agl, terrain, cfg) -> np.ndarray:
+    """Altitude of a follower's slots along its samples (x, y in sample order): ``agl`` over its
+    own ground, within ``height_agl_m`` of the rigid altitude, at least ``z_floor`` over the
+    surface, and on the segments to the neighbouring samples at least ``min_agl_m`` over and at
+    most the ceiling above the surface (:func:`sample_bounds`; the floor wins a conflict)."""
+    ground = terrain.height_at(x, y)
+    z = rigid + np.clip(ground + agl - rigid, -cfg.height_agl, cfg.height_agl)
+    lo, hi = sample_bounds(np.column_stack([x, y]), terrain, cfg)
+    z = np.minimum(z, np.minimum(ground + cfg.ceiling, lo + cfg.ceiling) - 1e-3)
+    return np.maximum(z, np.maximum(ground + cfg.z_floor, hi + cfg.min_agl + 1e-3))
+
+
+def clip_to_grid(p: np.ndarray, terrain) -> np.ndarray:
+    """Points (n, 3) with x and y clipped to the grid's cell centres (a copy)."""
+    g = terrain.grid
+    q = p.copy()
+    q[:, 0] = np.clip(q[:, 0], g.x0, g.x0 + (g.nx - 1) * g.cell)
+    q[:, 1] = np.clip(q[:, 1], g.y0, g.y0 + (g.ny - 1) * g.cell)
+    return q
