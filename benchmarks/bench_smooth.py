@@ -26,7 +26,7 @@ sys.path.insert(0, str(ROOT))
 
 from fm2plan.mission import TerrainConfig  # noqa: E402
 from fm2plan.core.model import TRANSECT, TRANSIT, Path2D  # noqa: E402
-from fm2plan.flight.smooth import _smooth  # noqa: E402
+from fm2plan.flight.smooth import smooth_with_info  # noqa: E402
 from fm2plan.inputs.terrain import load_terrain  # noqa: E402
 
 PARAMS = dict(height_agl_m=60.0, min_agl_m=30.0, tube_radius_m=30.0, saturation_m=30.0)
@@ -79,12 +79,12 @@ def measure(grids=((550, 15.0), (750, 11.0))) -> list[dict]:
             min(n, terrain.grid.ny)))
         path = dense_zigzag(terrain.grid)
         kw = dict(PARAMS, cell_z_m=cell)
-        _smooth(path, terrain, **kw)                                # compile / warm up
+        smooth_with_info(path, terrain, **kw)                                # compile / warm up
         t0 = time.perf_counter()
-        out, info = _smooth(path, terrain, **kw)
+        out, info = smooth_with_info(path, terrain, **kw)
         dt = time.perf_counter() - t0
         tracemalloc.start()
-        _smooth(path, terrain, **kw)
+        smooth_with_info(path, terrain, **kw)
         peak = tracemalloc.get_traced_memory()[1] / 2**20
         tracemalloc.stop()
         rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

@@ -49,7 +49,7 @@ sys.path.insert(0, str(ROOT))
 from fm2plan.core import geometry
 
 from fm2plan.coverage import detection
-from fm2plan.flight import smooth as sm  # noqa: E402
+from fm2plan.flight.smooth.lift import tube_radius  # noqa: E402
 from fm2plan.coverage.fit import mixture_grid  # noqa: E402
 from fm2plan.coverage.patterns.zigzag import default_turnaround_m  # noqa: E402
 from tests.test_turnaround import plan, random_mission  # noqa: E402
@@ -68,7 +68,7 @@ def random_missions(n: int) -> None:
     for seed in range(n):
         ms = random_mission(seed)
         cell = ms.grid.cell
-        r = sm._tube_radius(ms.tube_radius_m, ms.spacing_m, cell)
+        r = tube_radius(ms.tube_radius_m, ms.spacing_m, cell)
         default = default_turnaround_m(tube_radius_m=ms.tube_radius_m, spacing_m=ms.spacing_m,
                                        cell_m=cell, envelope=ms.envelope)
         prob = mixture_grid(ms.mixture, ms.grid)

@@ -23,6 +23,8 @@ from hypothesis import strategies as st
 from fm2plan.errors import InfeasibleError, InputError, MissionError
 from fm2plan.core.model import TRANSECT, TRANSIT, Grid, Path2D
 from fm2plan.flight import smooth as sm
+from fm2plan.flight.smooth import lift, march
+from fm2plan.flight.smooth.tube import tube_and_free, tube_region
 from fm2plan.coverage.patterns.zigzag import default_turnaround_m
 from fm2plan.inputs.terrain import Terrain
 
@@ -172,7 +174,7 @@ def test_coverage_yardstick_agrees_with_the_shared_checker(cases):
 def run(t: Terrain, p: Path2D, **kw):
     args = dict(PARAMS)
     args.update(kw)
-    return sm._smooth(p, t, **args)
+    return sm.smooth_with_info(p, t, **args)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -284,13 +286,13 @@ def test_tube_matches_an_exact_ellipsoid_dilation():
     cz, r, rz = 10.0, 40.0, 25.0
     rng = np.random.default_rng(3)
     xy = np.column_stack([g.x0 + rng.uniform(8, 50, 6) * CELL, g.y0 + rng.uniform(8, 40, 6) * CELL])
-    dense, _, _ = sm._densify(xy, 0.5 * CELL)
+    dense, _, _ = lift.densify(xy, 0.5 * CELL)
     centre = np.column_stack([dense, t.height_at(dense[:, 0], dense[:, 1]) + 60.0])
     z0 = cz * math.floor((centre[:, 2].min() - 100) / cz)
     nz = int((centre[:, 2].max() + 100 - z0) / cz)
-    reg = sm._tube_region(centre, t, z0=z0, nz=nz, cz=cz, r=r, rz=rz)
-    hm = sm._FootprintMax(t)
-    tube, free = sm._tube_and_free(centre, t, hm, reg, z0=z0, cz=cz, r=r, rz=rz, min_agl_m=30.0)
+    reg = tube_region(centre, t, z0=z0, nz=nz, cz=cz, r=r, rz=rz)
+    hm = lift.FootprintMax(t)
+    tube, free = tube_and_free(centre, t, hm, reg, z0=z0, cz=cz, r=r, rz=rz, min_agl_m=30.0)
     a, b, c = np.meshgrid(*[np.arange(n) for n in reg.shape], indexing="ij")
     vox = np.column_stack([g.x0 + (reg.i0 + a.ravel()) * CELL, g.y0 + (reg.j0 + b.ravel()) * CELL,
                            z0 + (reg.k0 + c.ravel()) * cz])
@@ -363,7 +365,7 @@ def test_capped_tubes_of_adjacent_transects_are_not_connected(seed):
     t = terrain("sea", nx=70, ny=70)
     g = t.grid
     spacing = float(rng.choice([60.0, 75.0, 90.0, 150.0]))
-    r = sm._tube_radius(1e3, spacing, CELL)
+    r = lift.tube_radius(1e3, spacing, CELL)
     ang = rng.uniform(0, np.pi)
     u = np.array([np.cos(ang), np.sin(ang)])
     v = np.array([-u[1], u[0]])
@@ -371,13 +373,13 @@ def test_capped_tubes_of_adjacent_transects_are_not_connected(seed):
     lanes = []
     for o in (-0.5 * spacing, 0.5 * spacing):
         xy = np.array([c + o * v - 300 * u, c + o * v + 300 * u])
-        d, _, _ = sm._densify(xy, 0.5 * CELL)
+        d, _, _ = lift.densify(xy, 0.5 * CELL)
         lanes.append(np.column_stack([d, np.full(len(d), 60.0)]))
     both = np.vstack(lanes)
     z0, nz, cz = 0.0, 20, 15.0
-    reg = sm._tube_region(both, t, z0=z0, nz=nz, cz=cz, r=r, rz=30.0)
-    hm = sm._FootprintMax(t)
-    tubes = [sm._tube_and_free(ln, t, hm, reg, z0=z0, cz=cz, r=r, rz=30.0, min_agl_m=30.0)[0]
+    reg = tube_region(both, t, z0=z0, nz=nz, cz=cz, r=r, rz=30.0)
+    hm = lift.FootprintMax(t)
+    tubes = [tube_and_free(ln, t, hm, reg, z0=z0, cz=cz, r=r, rz=30.0, min_agl_m=30.0)[0]
              for ln in lanes]
     assert not (tubes[0] & tubes[1]).any()
     _, n = ndimage.label(tubes[0] | tubes[1])
@@ -442,7 +444,7 @@ def test_pieces_made_ahead_in_threads_give_the_same_path(kind, monkeypatch):
         assert info["pieces"] >= 8
     assert runs[1].xyz.tobytes() == runs[2].xyz.tobytes() == runs[3].xyz.tobytes()
     made = []
-    real = sm._piece_setup
+    real = march.piece_setup
     shift = [False]
 
     def counted(centre, ends, *a, **kw):       # shifted: set-ups made ahead a cell off
@@ -456,7 +458,7 @@ def test_pieces_made_ahead_in_threads_give_the_same_path(kind, monkeypatch):
             return got
         return dataclasses.replace(got, reg=dataclasses.replace(got.reg, i0=got.reg.i0 + 1))
 
-    monkeypatch.setattr(sm, "_piece_setup", counted)
+    monkeypatch.setattr(march, "piece_setup", counted)
     monkeypatch.setenv("FM2PLAN_THREADS", "2")
     run(t, p, piece_cells=40)
     ahead, again = made.count(1), made.count(2)

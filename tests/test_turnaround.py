@@ -22,7 +22,9 @@ import pytest
 from fm2plan.core.envelope import Envelope
 from fm2plan.errors import InputError
 from fm2plan.core.model import Grid, Zone, Zones
-from fm2plan.flight import smooth as sm
+from fm2plan.flight.smooth import smooth_with_info
+from fm2plan.flight.smooth.lift import tube_radius
+from fm2plan.flight.smooth.lines import lock_band
 from fm2plan.coverage.fit import from_gaussians, mixture_grid
 from fm2plan.coverage.zones import skeleton
 from fm2plan.coverage.patterns.zigzag import default_turnaround_m, zigzag
@@ -177,8 +179,8 @@ def test_default_turnaround():
     for r in (10.0, 30.0, 45.0, 90.0, 400.0):
         for sp in (30.0, 60.0, 150.0, 300.0):
             for cell in (5.0, 15.0, 30.0):
-                used = sm._tube_radius(r, sp, cell)
-                lock_from = sm._lock_band(used, cell)[0]
+                used = tube_radius(r, sp, cell)
+                lock_from = lock_band(used, cell)[0]
                 assert default_turnaround_m(tube_radius_m=r, spacing_m=sp, cell_m=cell,
                                             envelope=None) >= lock_from + cell - 1e-9
 
@@ -254,7 +256,7 @@ def plan(ms: SimpleNamespace, turnaround_m: float | None = None):
         ta = default_turnaround_m(tube_radius_m=ms.tube_radius_m, spacing_m=ms.spacing_m,
                                   cell_m=ms.grid.cell, envelope=ms.envelope)
     path = zigzag(zs, spacing_m=ms.spacing_m, start_xy=(ms.grid.x0, ms.grid.y0), turnaround_m=ta)
-    leader, info = sm._smooth(path, ms.terrain, tube_radius_m=ms.tube_radius_m, **FLIGHT)
+    leader, info = smooth_with_info(path, ms.terrain, tube_radius_m=ms.tube_radius_m, **FLIGHT)
     return zs, path, leader, info
 
 
