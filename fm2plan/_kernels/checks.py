@@ -77,7 +77,7 @@ def _bounds(S, x: float, y: float):
 @njit(**JIT)
 def segments_ok(p, S, obst, has_obst: bool, forb, has_forb: bool, min_agl: float,
                 ceiling: float, qcell: float) -> bool:
-    """``formation._segments_ok`` for a polyline ``p`` (n >= 2, 3): every segment sampled at
+    """``safety.segments_ok`` for a polyline ``p`` (n >= 2, 3): every segment sampled at
     ``q`` fractions (a quarter of ``qcell`` apart or closer, 2..64) keeps ``min_agl`` over the
     highest surface (obstacles as ground ``min_agl`` below their top), the ceiling over the
     lowest, and out of no-fly cells."""
@@ -290,7 +290,7 @@ def pair_min_distance(ta, xa, tb, xb, bound: float = np.inf) -> float:
 @njit(**JIT)
 def admissible_all(allp, S, obst, has_obst: bool, forb, has_forb: bool, min_agl: float,
                    ceiling: float, qcell: float, sep: float) -> bool:
-    """``formation._admissible_all``: every UAV's samples (u, n + 1, 3) keep the surface and the
+    """``safety.admissible_all``: every UAV's samples (u, n + 1, 3) keep the surface and the
     ceiling on every segment, and every pair stays ``sep`` apart over every segment."""
     u, m, _ = allp.shape
     for a in range(u):
@@ -308,12 +308,12 @@ def admissible_all(allp, S, obst, has_obst: bool, forb, has_forb: bool, min_agl:
     return True
 
 
-WALL = 1.0e7        # a no-fly cell's column height (formation._WALL)
+WALL = 1.0e7        # a no-fly cell's column height (columns.WALL)
 
 
 @njit(**JIT)
 def _col(C, ii: int, jj: int) -> float:
-    """Column height of cell (ii, jj) from the columns ``C`` (``formation._Columns``): the window's
+    """Column height of cell (ii, jj) from the columns ``C`` (``columns.Columns``): the window's
     where it covers the cell, else the cell-centre height with walls and obstacles."""
     win, wi0, wj0, base, has_forb, forb, has_obst, obst, cmin = C
     a = ii - wi0
@@ -360,7 +360,7 @@ def _clear1(x: float, y: float, z: float, C, S, min_agl: float, radius: float) -
 
 @njit(**JIT)
 def clearance(pts, C, S, min_agl: float, radius: float):
-    """``formation._clearance``: distance of each point (n, 3) from the ground columns ``C`` (one
+    """``columns.clearance``: distance of each point (n, 3) from the ground columns ``C`` (one
     per cell, top at its height + ``min_agl``) within ``r`` cells, and from the surface right
     below it, capped at ``radius``, shape (n,)."""
     n = pts.shape[0]
@@ -374,7 +374,7 @@ def clearance(pts, C, S, min_agl: float, radius: float):
 def subgoal_scales(lead, head, ks, off, scales, s_min: float, S, C, min_agl: float, sat: float,
                    height_agl: float, z_floor: float, sep_limit: float, w_goal: float,
                    xmax: float, ymax: float):
-    """``formation._subgoals(...)[1]`` at the leader samples ``ks``: each follower's shape scale,
+    """``geometry.subgoal_scales`` at the leader samples ``ks``: each follower's shape scale,
     shape (len(ks), m). For each sample: the candidate subgoals at every scale (clipped to the
     grid, terrain following bounded by ``height_agl``), their gray level relative to the
     leader's, the first scale at or under the one the slot allows whose gray level is at least

@@ -73,7 +73,7 @@ def march(ind, p, d, n_steps, h, out):
 def dilate_ellipsoids(tube, centre, rr, lo, org, h, ni, nk, rz):
     """Set the voxels of ``tube`` (a region starting at voxel ``lo``) whose centres lie in the
     ellipsoid of semi-axes ``(rr[p], rr[p], rz)`` around ``centre[p]`` (the same arithmetic as
-    the array version in :func:`fm2plan.flight.smooth._tube_and_free`)."""
+    the array version in :func:`fm2plan.flight.smooth.tube.tube_and_free`)."""
     sx, sy, sz = tube.shape
     rz2 = rz * rz
     for p in range(centre.shape[0]):

@@ -1,5 +1,5 @@
 """In-order matching of path points to candidate polyline points
-(:func:`fm2plan.flight.smooth._onto_the_lines`)."""
+(:func:`fm2plan.flight.smooth.lines.onto_the_lines`)."""
 
 from __future__ import annotations
 

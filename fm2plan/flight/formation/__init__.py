@@ -69,8 +69,8 @@ from fm2plan.inputs.terrain import Terrain
 
 log = logging.getLogger(__name__)
 
-__all__ = ["formation", "formation_result", "default_window_m", "configure", "FormationConfig",
-           "REACH", "LEADER_W_FLOOR", "SEP_MARGIN", "W_GOAL"]
+__all__ = ["LEADER_W_FLOOR", "REACH", "SEP_MARGIN", "W_GOAL", "FormationConfig", "configure",
+           "default_window_m", "formation", "formation_result"]
 
 
 def formation(leader: Path3D, terrain: Terrain, *, offsets, envelope: Envelope,
@@ -236,7 +236,8 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, envelope: Envelope,
     return formation_result(t, pos, slot_err, terrain, cfg)
 
 
-def formation_result(t: np.ndarray, pos: np.ndarray, slot_err: np.ndarray, terrain, cfg) -> Formation:
+def formation_result(t: np.ndarray, pos: np.ndarray, slot_err: np.ndarray, terrain,
+                     cfg) -> Formation:
     """The formation's tracks from the timed samples: AGL, gray level, planned speeds, the
     measured minimum separation and each follower's slot error.
 

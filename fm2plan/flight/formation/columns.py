@@ -20,7 +20,7 @@ from fm2plan.inputs.terrain import Terrain
 if TYPE_CHECKING:
     from fm2plan.flight.formation.config import FormationConfig
 
-__all__ = ["WALL", "Columns", "column_heights", "walls", "CheckArgs", "check_args", "clearance"]
+__all__ = ["WALL", "CheckArgs", "Columns", "check_args", "clearance", "column_heights", "walls"]
 
 #: Column height of a no-fly cell, metres (an obstacle at every altitude).
 WALL = 1.0e7
@@ -44,7 +44,7 @@ class Columns:
         self.shape = base.shape
 
     @classmethod
-    def whole(cls, H: np.ndarray) -> "Columns":
+    def whole(cls, H: np.ndarray) -> Columns:
         """Given column heights of every cell."""
         return cls(H, 0, 0, H, None, None, 0.0)
 
@@ -63,7 +63,7 @@ class Columns:
         if self.i0 <= i0 and i1 <= wi1 and self.j0 <= j0 and j1 <= wj1:
             return self.win[i0 - self.i0:i1 - self.i0, j0 - self.j0:j1 - self.j0]
         out = walls(np.array(self.base[i0:i1, j0:j1], dtype=np.float64), self.forbidden,
-                     self.obst, self.min_agl, i0, i1, j0, j1)
+                    self.obst, self.min_agl, i0, i1, j0, j1)
         a0, a1 = max(i0, self.i0), min(i1, wi1)
         b0, b1 = max(j0, self.j0), min(j1, wj1)
         if a0 < a1 and b0 < b1:
@@ -73,8 +73,8 @@ class Columns:
 
 
 def column_heights(terrain: Terrain, xy: np.ndarray, reach_m: float, *,
-                    forbidden: np.ndarray | None = None, obstacle_top: np.ndarray | None = None,
-                    min_agl_m: float = 0.0) -> Columns:
+                   forbidden: np.ndarray | None = None, obstacle_top: np.ndarray | None = None,
+                   min_agl_m: float = 0.0) -> Columns:
     """Highest bilinear ground over each cell's square near a path (:class:`Columns`).
 
     Within ``reach_m`` (plus two cells) of the bounding box of ``xy`` the value is
@@ -103,7 +103,7 @@ def column_heights(terrain: Terrain, xy: np.ndarray, reach_m: float, *,
 
 
 def walls(h: np.ndarray, forbidden, obst, min_agl: float, i0: int, i1: int, j0: int,
-           j1: int) -> np.ndarray:
+          j1: int) -> np.ndarray:
     """Column heights ``h`` of cells [i0:i1, j0:j1] with their no-fly cells made walls
     (:data:`WALL`) and their obstacles raised ground (top less ``min_agl``); ``h`` is changed."""
     if forbidden is not None:
@@ -163,7 +163,7 @@ class CheckArgs:
                                          else np.zeros((1, 1), bool), dtype=np.bool_)
         self.scalars = (float(min_agl), float(ceiling), float(cell))
 
-    def made_for(self, terrain: Terrain, cfg: "FormationConfig") -> bool:
+    def made_for(self, terrain: Terrain, cfg: FormationConfig) -> bool:
         """True when these are the arguments of ``cfg`` over ``terrain`` (same arrays, same
         scalars)."""
         return (self.terrain is terrain and self.hcol_of is cfg.hcol and self.obst_of is cfg.obst
@@ -171,7 +171,7 @@ class CheckArgs:
                 and self.scalars == (float(cfg.min_agl), float(cfg.ceiling), float(cfg.cell)))
 
 
-def check_args(terrain: Terrain, cfg: "FormationConfig") -> CheckArgs:
+def check_args(terrain: Terrain, cfg: FormationConfig) -> CheckArgs:
     """The check kernels' arguments of a configuration: ``cfg.checks`` when they were made for
     it and ``terrain``, else new ones (a configuration changed with :func:`dataclasses.replace`)."""
     k = cfg.checks
@@ -181,7 +181,7 @@ def check_args(terrain: Terrain, cfg: "FormationConfig") -> CheckArgs:
     return k
 
 
-def clearance(terrain: Terrain, pts: np.ndarray, cfg: "FormationConfig",
+def clearance(terrain: Terrain, pts: np.ndarray, cfg: FormationConfig,
               radius: float) -> np.ndarray:
     """Distance from points to the obstacle ``z <= ground + min_agl``, capped at ``radius``.
 
@@ -202,5 +202,6 @@ def clearance(terrain: Terrain, pts: np.ndarray, cfg: "FormationConfig",
 
     k = check_args(terrain, cfg)
     pts = np.ascontiguousarray(pts, dtype=np.float64)
+    # many points: shared by threads
     return over_rows(lambda q: kernels.clearance(q, k.hcol, k.surface, float(cfg.min_agl),
-                                                 float(radius)), pts, 20000)   # many: shared by threads
+                                                 float(radius)), pts, 20000)

@@ -43,9 +43,9 @@ from fm2plan.errors import InputError
 from fm2plan.flight.formation.columns import CheckArgs, Columns, column_heights
 from fm2plan.inputs.terrain import Terrain
 
-__all__ = ["REACH", "LEADER_W_FLOOR", "SEP_MARGIN", "W_GOAL", "S_STEP", "SAMPLE_CELLS",
-           "FormationConfig", "configure", "default_window_m", "shape_offsets",
-           "shape_distances", "min_scale", "leader_points"]
+__all__ = ["LEADER_W_FLOOR", "REACH", "SAMPLE_CELLS", "SEP_MARGIN", "S_STEP", "W_GOAL",
+           "FormationConfig", "configure", "default_window_m", "leader_points", "min_scale",
+           "shape_distances", "shape_offsets"]
 
 REACH = 1.5
 LEADER_W_FLOOR = 0.3
@@ -61,8 +61,9 @@ def default_window_m(*, cruise_speed_mps: float, cycle_s: float, min_separation_
 
     ``0.5 * REACH * cruise_speed_mps * cycle_s + min_separation_m``, at least 4 cells: the window
     is centred between the UAV and its slot, so it holds a full cycle's flight at the reach of a
-    follower plus room for the other UAVs' obstacle balls; :func:`fm2plan.flight.formation.formation`
-    pads it by ``saturation_m`` for the gray-level ramp (demo: 0.5·1.5·12·5 + 50 = 95 m).
+    follower plus room for the other UAVs' obstacle balls;
+    :func:`fm2plan.flight.formation.formation` pads it by ``saturation_m`` for the gray-level
+    ramp (demo: 0.5·1.5·12·5 + 50 = 95 m).
     """
     w = 0.5 * REACH * cruise_speed_mps * cycle_s + min_separation_m
     return float(max(w, 4.0 * cell_m))
@@ -264,7 +265,8 @@ def shape_distances(off: np.ndarray) -> np.ndarray:
 
 
 def min_scale(off: np.ndarray, sep: float) -> float:
-    """Smallest scale of the shape, ``s_min = min(1, SEP_MARGIN * sep / d_min)`` (``SEP_MARGIN``)."""
+    """Smallest scale of the shape: ``s_min = min(1, SEP_MARGIN * sep / d_min)``, ``d_min`` the
+    smallest distance between two UAVs of the undeformed shape."""
     return float(min(1.0, SEP_MARGIN * sep / shape_distances(off).min()))
 
 

@@ -33,9 +33,9 @@ from fm2plan.flight.formation.geometry import headings, slot_positions, slot_z
 from fm2plan.flight.formation.safety import admissible_all
 from fm2plan.inputs.terrain import Terrain
 
-__all__ = ["SLOPE_MARGIN", "TURN_MARGIN", "DUBINS_MARGIN", "fixed_wing_track", "anchors", "pose",
-           "speed_band", "limit_slope", "slope_limited", "fixed_wing_followers", "running_max",
-           "gaussian", "moving_average"]
+__all__ = ["DUBINS_MARGIN", "SLOPE_MARGIN", "TURN_MARGIN", "anchors", "fixed_wing_followers",
+           "fixed_wing_track", "gaussian", "limit_slope", "moving_average", "pose", "running_max",
+           "slope_limited", "speed_band"]
 
 SLOPE_MARGIN = 0.9
 TURN_MARGIN = 0.8
@@ -59,8 +59,8 @@ def fixed_wing_track(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
     Each point keeps the height over the surface of the path where it comes from (interpolated
     along a Dubins join). A path with no anchor is pursued as it is.
     """
-    from fm2plan.numerics import dubins
     from fm2plan._kernels.pursuit import pursue
+    from fm2plan.numerics import dubins
     from fm2plan.numerics.timing import PLAN_MARGIN
 
     env = cfg.env.scaled(PLAN_MARGIN)

@@ -15,8 +15,8 @@ from fm2plan.flight.formation.columns import check_args
 from fm2plan.flight.formation.config import S_STEP, SEP_MARGIN, W_GOAL
 from fm2plan.flight.formation.safety import sample_bounds
 
-__all__ = ["headings", "frame_offsets", "subgoal_scales", "shape_scales", "slot_positions",
-           "slot_z", "clip_to_grid"]
+__all__ = ["clip_to_grid", "frame_offsets", "headings", "shape_scales", "slot_positions", "slot_z",
+           "subgoal_scales"]
 
 
 def headings(lead: np.ndarray, n_sub: int) -> np.ndarray:
@@ -50,7 +50,7 @@ def frame_offsets(off: np.ndarray, head: np.ndarray) -> np.ndarray:
 
 
 def subgoal_scales(lead: np.ndarray, head: np.ndarray, ks: np.ndarray, off: np.ndarray,
-                    s_min: float, terrain, cfg) -> np.ndarray:
+                   s_min: float, terrain, cfg) -> np.ndarray:
     """Each follower's scale at the leader samples ``ks``, shape (len(ks), m): the deformed
     subgoal's (:func:`fm2plan._kernels.checks.subgoal_scales`; the samples are independent, so
     they are shared between :func:`fm2plan.runtime.threads.threads`).
@@ -84,8 +84,9 @@ def subgoal_scales(lead: np.ndarray, head: np.ndarray, ks: np.ndarray, off: np.n
 
 
 def shape_scales(lead: np.ndarray, head: np.ndarray, off: np.ndarray, s_min: float, terrain,
-            cfg) -> np.ndarray:
-    """Shape scale of every follower at every sample, shape (m, K) (:func:`fm2plan.flight.formation.formation` Notes 3)."""
+                 cfg) -> np.ndarray:
+    """Shape scale of every follower at every sample, shape (m, K)
+    (:func:`fm2plan.flight.formation.formation` Notes 3)."""
     n = cfg.n_sub
     ends = np.arange(0, lead.shape[0], n)
     raw = subgoal_scales(lead, head, ends, off, s_min, terrain, cfg)
@@ -101,9 +102,9 @@ def shape_scales(lead: np.ndarray, head: np.ndarray, off: np.ndarray, s_min: flo
 
 
 def slot_positions(lead: np.ndarray, head: np.ndarray, scale: np.ndarray, off: np.ndarray, terrain,
-           cfg) -> np.ndarray:
-    """Every follower's slot at every sample, shape (m, K, 3) (:func:`fm2plan.flight.formation.formation`
-    Notes 4)."""
+                   cfg) -> np.ndarray:
+    """Every follower's slot at every sample, shape (m, K, 3)
+    (:func:`fm2plan.flight.formation.formation` Notes 4)."""
     m, K = scale.shape
     hx, hy = head[:, 0], head[:, 1]
     out = np.empty((m, K, 3))

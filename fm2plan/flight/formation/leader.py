@@ -23,16 +23,17 @@ from fm2plan.inputs.terrain import Terrain
 
 log = logging.getLogger(__package__)   # the stage's logger, one name for all its modules
 
-__all__ = ["leader_samples", "leader_cap"]
+__all__ = ["leader_cap", "leader_samples"]
 
 
 def leader_samples(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
     """The leader path at equal arc length, a whole number of cycles, shape (n_cycles·n_sub + 1, 3).
 
-    A fixed-wing's path is flown by curvature-limited pursuit (:func:`~fm2plan.flight.formation.fixed_wing.fixed_wing_track`), raised
-    where it climbs or descends more steeply than its rates allow at its minimum speed
-    (:func:`~fm2plan.flight.formation.fixed_wing.limit_slope`) and cut at equal horizontal steps; every sample is at least
-    ``min_agl_m`` over the surface.
+    A fixed-wing's path is flown by curvature-limited pursuit
+    (:func:`~fm2plan.flight.formation.fixed_wing.fixed_wing_track`), raised where it climbs or
+    descends more steeply than its rates allow at its minimum speed
+    (:func:`~fm2plan.flight.formation.fixed_wing.limit_slope`) and cut at equal horizontal steps;
+    every sample is at least ``min_agl_m`` over the surface.
     """
     if cfg.env.fixed_wing:     # equal horizontal steps: its speed band is horizontal
         pts = fixed_wing_track(pts, terrain, cfg)

@@ -22,14 +22,14 @@ from fm2plan.core.gridops import nearest
 from fm2plan.errors import InfeasibleError
 from fm2plan.flight.formation.columns import Columns, clearance
 from fm2plan.flight.formation.config import min_scale
-from fm2plan.flight.formation.geometry import (clip_to_grid, frame_offsets, headings,
-                                               shape_scales, slot_positions)
+from fm2plan.flight.formation.geometry import (clip_to_grid, frame_offsets, headings, shape_scales,
+                                               slot_positions)
 from fm2plan.flight.formation.safety import admissible, enforce, segments_ok
 
 log = logging.getLogger(__package__)   # the stage's logger, one name for all its modules
 
-__all__ = ["multirotor_followers", "smoothstep", "initial_positions", "uniform_shape",
-           "plan_cycle", "window_velocity", "open_segment", "nearest_free", "walk"]
+__all__ = ["initial_positions", "multirotor_followers", "nearest_free", "open_segment",
+           "plan_cycle", "smoothstep", "uniform_shape", "walk", "window_velocity"]
 
 
 def multirotor_followers(lead, off, terrain, cfg, progress):
@@ -39,7 +39,8 @@ def multirotor_followers(lead, off, terrain, cfg, progress):
     n = cfg.n_sub
     head = headings(lead, n)
     s_min = min_scale(off, cfg.sep)
-    slots = slot_positions(lead, head, shape_scales(lead, head, off, s_min, terrain, cfg), off, terrain, cfg)
+    slots = slot_positions(lead, head, shape_scales(lead, head, off, s_min, terrain, cfg), off,
+                           terrain, cfg)
     pos = np.empty((m + 1, K, 3))
     pos[0] = lead
     pos[1:, 0] = initial_positions(lead[0], head[0], off, s_min, slots[:, 0], terrain, cfg)
@@ -196,10 +197,11 @@ def plan_cycle(p: np.ndarray, goal: np.ndarray, others: np.ndarray, terrain, cfg
 def window_velocity(free: np.ndarray, h: np.ndarray, sat: float) -> np.ndarray:
     """First FM² potential ``W`` of a window: saturated distance to the nearest obstacle voxel.
 
-    The exact Euclidean distance between voxel centres (:func:`scipy.ndimage.distance_transform_edt`,
-    anisotropic sampling), the quantity :func:`fm2plan.numerics.fm2.velocity_map` approximates with a first
-    Fast Marching wave (0 on obstacles, ``min(d / sat, 1)`` elsewhere); the paper (§3.2 step 2)
-    allows either, and on these small windows the transform is exact and 10–30 times cheaper.
+    The exact Euclidean distance between voxel centres
+    (:func:`scipy.ndimage.distance_transform_edt`, anisotropic sampling), the quantity
+    :func:`fm2plan.numerics.fm2.velocity_map` approximates with a first Fast Marching wave (0 on
+    obstacles, ``min(d / sat, 1)`` elsewhere); the paper (§3.2 step 2) allows either, and on these
+    small windows the transform is exact and cheaper (``docs/decisions.md``).
     """
     if free.all():
         return np.ones(free.shape)

@@ -18,8 +18,8 @@ from fm2plan.core.measures import closest_approach
 from fm2plan.errors import InfeasibleError
 from fm2plan.flight.formation.columns import check_args
 
-__all__ = ["ESCAPE", "segment_ground", "sample_bounds", "segments_ok", "enforce",
-           "admissible_all", "choose_move", "admissible", "obstacle_at", "in_forbidden"]
+__all__ = ["ESCAPE", "admissible", "admissible_all", "choose_move", "enforce", "in_forbidden",
+           "obstacle_at", "sample_bounds", "segment_ground", "segments_ok"]
 
 #: The 26 unit escape steps of a follower with no admissible planned move (:func:`choose_move`).
 ESCAPE = np.array([(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)
@@ -119,8 +119,8 @@ def admissible_all(allp: np.ndarray, terrain, cfg) -> bool:
 
 
 def choose_move(prev, target, frm, to, terrain, cfg) -> np.ndarray:
-    """First admissible move of one follower for one sample (see :func:`fm2plan.flight.formation.formation`
-    Notes 6)."""
+    """First admissible move of one follower for one sample (see
+    :func:`fm2plan.flight.formation.formation` Notes 6)."""
     step = cfg.reach
     d = target - prev
     n = float(np.linalg.norm(d))
@@ -150,7 +150,7 @@ def choose_move(prev, target, frm, to, terrain, cfg) -> np.ndarray:
 
 
 def admissible(c: np.ndarray, prev: np.ndarray, frm: np.ndarray, to: np.ndarray, terrain,
-                cfg) -> np.ndarray:
+               cfg) -> np.ndarray:
     """Moves ``prev -> c[j]`` that keep the surface, the ceiling and the separation from UAVs
     moving ``frm -> to`` over the same interval, shape (nc,) bool."""
     f = np.linspace(0.0, 1.0, 5)

@@ -193,8 +193,8 @@ def smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: fl
        start below the minimum height is raised).
     5. Concatenate; put the path back on the zigzag's lines away from the corners: its sideways
        offset is kept within ``r`` of a corner (the rounded turn), removed from ``2r + cell`` on,
-       blended in between (:func:`~fm2plan.flight.smooth.lines.onto_the_lines`): on a straight the smoothed path flies the
-       transect itself, with the heights of FM². Resample every cell (3D arc length), compute
+       blended in between (:func:`~fm2plan.flight.smooth.lines.onto_the_lines`): on a straight
+       the smoothed path flies the transect itself, with the heights of FM². Resample every cell (3D arc length), compute
        ``agl`` from the DEM and raise the rare point that descends below ``min_agl_m`` between
        voxel centres (lower any above ``ceiling_agl_m``), both logged.
 
@@ -203,9 +203,9 @@ def smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: fl
     Paper §3.1 steps 7–12; Sethian 1996 for the Fast Marching waves.
     """
     out, _ = smooth_with_info(path, terrain, height_agl_m=height_agl_m, min_agl_m=min_agl_m,
-                              cell_z_m=cell_z_m, tube_radius_m=tube_radius_m, saturation_m=saturation_m,
-                     ceiling_agl_m=ceiling_agl_m, forbidden=forbidden,
-                     obstacle_top=obstacle_top)
+                              cell_z_m=cell_z_m, tube_radius_m=tube_radius_m,
+                              saturation_m=saturation_m, ceiling_agl_m=ceiling_agl_m,
+                              forbidden=forbidden, obstacle_top=obstacle_top)
     return out
 
 
@@ -290,7 +290,7 @@ ceiling_agl_m, forbidden, obstacle_top
     ext = r + 2.0 * max(cell, cz)
     split = [(s[i] + ext, s[j] - 2.0 * ext) for i, j in contacts]
     breaks, unsplit = piece_breaks(s, corner_dist, piece_cells * cell, 2.0 * ext, split=split,
-                              split_clear=ext)
+                                   split_clear=ext)
     if unsplit:
         log.info("smooth: %d of them without a straight stretch between (next to a shared turn)",
                  unsplit)
@@ -307,7 +307,7 @@ ceiling_agl_m, forbidden, obstacle_top
     info["region_voxels"] = sum(reg.size for reg in regions)
     # 5. back on the lines, resample, AGL, safety raise
     xyz = onto_the_lines(np.vstack(pieces), dense, s, corner_dist, *lock, reach=ext + 2.0 * r,
-                          behind=cell)
+                         behind=cell)
     xyz = resample(xyz, min(cell, cz))
     h = terrain.height_at(xyz[:, 0], xyz[:, 1])
     agl = xyz[:, 2] - h

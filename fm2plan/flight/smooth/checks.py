@@ -15,7 +15,7 @@ __all__ = ["check_heights", "check_params", "check_path"]
 
 
 def check_params(height_agl_m, min_agl_m, cell_z_m, tube_radius_m, saturation_m,
-                  ceiling_agl_m=None) -> None:
+                 ceiling_agl_m=None) -> None:
     """MissionError, naming the mission key, for a parameter out of range: every length a
     finite number > 0, ``min_agl_m < height_agl_m``, a ceiling above ``min_agl_m``."""
     for name, key, v in (("height_agl_m", "flight.height_agl_m", height_agl_m),

@@ -181,7 +181,7 @@ class FootprintMax:
 
 
 def column_point(p: np.ndarray, terrain: Terrain, hfoot: FootprintMax, H: float, Hmin: float,
-                  rz: float, top: float | None = None) -> np.ndarray:
+                 rz: float, top: float | None = None) -> np.ndarray:
     """A start/end/join point: (x, y) of ``p``, z at the middle of the free part of its tube column.
 
     The tube spans ``p[2] ± rz``; its free part starts at the footprint's highest ground plus
@@ -218,10 +218,11 @@ def over_obstacles(pts: np.ndarray, s: np.ndarray, top: np.ndarray, terrain: Ter
 
 
 def lifted_only(xy: np.ndarray, terrain: Terrain, ideal: np.ndarray, *, H: float, Hmin: float,
-                 cz: float, top: float | None = None) -> tuple[Path3D, dict]:
+                cz: float, top: float | None = None) -> tuple[Path3D, dict]:
     """The lifted zigzag itself (every vertex kept), at least ``Hmin`` above its cells' footprints
-    (and at most ``top`` above the surface), and the diagnostics of :func:`fm2plan.flight.smooth.smooth_with_info`
-    (``smoothed`` False): what is flown where the lanes are too close to keep apart in a tube."""
+    (and at most ``top`` above the surface), and the diagnostics of
+    :func:`fm2plan.flight.smooth.smooth_with_info` (``smoothed`` False): what is flown where the
+    lanes are too close to keep apart in a tube."""
     p = ideal.copy()
     p[:, 2] = np.maximum(p[:, 2], floor_under(terrain, p) + Hmin)
     if top is not None:

@@ -16,7 +16,7 @@ def lock_band(r: float, cell: float) -> tuple[float, float]:
 
 
 def onto_the_lines(pts: np.ndarray, dense: np.ndarray, s: np.ndarray, corner_dist: np.ndarray,
-                    a: float, b: float, *, reach: float, behind: float) -> np.ndarray:
+                   a: float, b: float, *, reach: float, behind: float) -> np.ndarray:
     """The smoothed path with its sideways offset from the zigzag removed away from the corners.
 
     Parameters

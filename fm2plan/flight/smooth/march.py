@@ -70,10 +70,10 @@ def march_pieces(centre: np.ndarray, s: np.ndarray, breaks: list[int], rad: np.n
         jobs.append((b, lo, hi, column_point(centre[gi], terrain, hfoot, H, Hmin, rz, top)))
     kw = dict(z0=z0, nz=nz, cz=cz, rz=rz, min_agl_m=Hmin, saturation_m=sat, ceiling_agl_m=top)
     with SetupsAhead(jobs, lambda job: piece_setup(centre[job[1]:job[2]], (job[3],), terrain, hfoot,
-                                               r=rad[job[1]:job[2]], **kw)) as ahead:
+                                                   r=rad[job[1]:job[2]], **kw)) as ahead:
         for k, (b, lo, hi, goal) in enumerate(jobs):
             pts, reg, ntube = plan_piece(centre[lo:hi], start, goal, terrain, hfoot,
-                                          r=rad[lo:hi], setup=ahead.get(k), **kw)
+                                         r=rad[lo:hi], setup=ahead.get(k), **kw)
             if b != last:
                 pts = cut_at(pts, centre[b], centre[b + 1] - centre[b - 1], ext)
             regions.append(reg)
@@ -85,7 +85,7 @@ def march_pieces(centre: np.ndarray, s: np.ndarray, breaks: list[int], rad: np.n
 
 
 def piece_breaks(s: np.ndarray, corner_dist: np.ndarray, max_len: float, min_clear: float,
-            split=(), split_clear: float | None = None) -> tuple[list[int], int]:
+                 split=(), split_clear: float | None = None) -> tuple[list[int], int]:
     """Indices of the joins between pieces (first and last point included), and how many
     ``split`` intervals could not be given one.
 
@@ -170,8 +170,8 @@ class PieceSetup:
 
 
 def piece_setup(centre: np.ndarray, ends, terrain: Terrain, hfoot: FootprintMax, *, z0: float,
-                 nz: int, cz: float, r, rz: float, min_agl_m: float, saturation_m: float,
-                 ceiling_agl_m: float | None = None) -> PieceSetup:
+                nz: int, cz: float, r, rz: float, min_agl_m: float, saturation_m: float,
+                ceiling_agl_m: float | None = None) -> PieceSetup:
     """Region around ``centre`` and the ``ends`` (the goal, and the start once known), tube, free
     voxels and ``W``: the saturated distance to the obstacles (tube wall, ground, ceiling)
     measured with the vertical spacing stretched by ``max(r) / rz``, the metric in which the
@@ -183,7 +183,7 @@ def piece_setup(centre: np.ndarray, ends, terrain: Terrain, hfoot: FootprintMax,
     g = terrain.grid
     reg = tube_region(np.vstack([centre, *ends]), terrain, z0=z0, nz=nz, cz=cz, r=r, rz=rz)
     tube, free = tube_and_free(centre, terrain, hfoot, reg, z0=z0, cz=cz, r=r, rz=rz,
-                                min_agl_m=min_agl_m, ceiling_agl_m=ceiling_agl_m)
+                               min_agl_m=min_agl_m, ceiling_agl_m=ceiling_agl_m)
     usable = tube & free
     W = None
     if usable.any():
@@ -207,7 +207,7 @@ class SetupsAhead:
         self.pool = None
         self.futures: dict = {}
 
-    def __enter__(self) -> "SetupsAhead":
+    def __enter__(self) -> SetupsAhead:
         if self.n > 1:
             from concurrent.futures import ThreadPoolExecutor
 
@@ -232,9 +232,9 @@ class SetupsAhead:
 
 
 def plan_piece(centre: np.ndarray, start: np.ndarray, goal: np.ndarray, terrain: Terrain,
-                hfoot: FootprintMax, *, z0: float, nz: int, cz: float, r, rz: float,
-                min_agl_m: float, saturation_m: float, ceiling_agl_m: float | None = None,
-                setup: PieceSetup | None = None) -> tuple[np.ndarray, Region, int]:
+               hfoot: FootprintMax, *, z0: float, nz: int, cz: float, r, rz: float,
+               min_agl_m: float, saturation_m: float, ceiling_agl_m: float | None = None,
+               setup: PieceSetup | None = None) -> tuple[np.ndarray, Region, int]:
     """FM² geodesic from ``start`` to ``goal`` inside the tube around ``centre`` (metric xyz).
 
     ``r`` is the tube radius at each centre point (or one value); ``W`` is made by
@@ -254,7 +254,7 @@ def plan_piece(centre: np.ndarray, start: np.ndarray, goal: np.ndarray, terrain:
     if not holds(reg, start, terrain, z0, cz):
         ends = (start, goal)
         reg = tube_region(np.vstack([centre, start, goal]), terrain, z0=z0, nz=nz, cz=cz, r=r,
-                           rz=rz)
+                          rz=rz)
     if setup is None or setup.reg != reg:
         setup = piece_setup(centre, ends, terrain, hfoot, **kw)
     tube, usable = setup.tube, setup.usable
@@ -268,7 +268,7 @@ def plan_piece(centre: np.ndarray, start: np.ndarray, goal: np.ndarray, terrain:
             from scipy import ndimage
 
             _, free0 = tube_and_free(centre, terrain, hfoot, reg, z0=z0, cz=cz, r=r, rz=rz,
-                                      min_agl_m=min_agl_m)
+                                     min_agl_m=min_agl_m)
             ok0 = tube & free0
             if s_loc is None:
                 by_ceiling = bool(ok0.any())

@@ -75,7 +75,7 @@ def path_voxels(centre: np.ndarray, terrain: Terrain, z0: float, cz: float) -> n
 
 
 def tube_region(centre: np.ndarray, terrain: Terrain, *, z0: float, nz: int, cz: float,
-                 r, rz: float) -> Region:
+                r, rz: float) -> Region:
     """Bounding region of the tube around ``centre`` points (metric x, y, z), plus one voxel.
 
     Parameters
@@ -110,8 +110,8 @@ def tube_region(centre: np.ndarray, terrain: Terrain, *, z0: float, nz: int, cz:
 
 
 def tube_and_free(centre: np.ndarray, terrain: Terrain, hfoot: FootprintMax, reg: Region, *,
-                   z0: float, cz: float, r, rz: float, min_agl_m: float,
-                   ceiling_agl_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+                  z0: float, cz: float, r, rz: float, min_agl_m: float,
+                  ceiling_agl_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Boolean tube and free voxels of a region, both of shape ``reg.shape``.
 
     The tube is the union of the ellipsoids of semi-axes ``(r_i, r_i, rz)`` (``r`` one radius, or
