@@ -305,6 +305,7 @@ ceiling_agl_m, forbidden, obstacle_top
     info["regions"] = regions
     info["tube_voxels"] = tube_voxels
     info["region_voxels"] = sum(reg.size for reg in regions)
+
     # 5. back on the lines, resample, AGL, safety raise
     xyz = onto_the_lines(np.vstack(pieces), dense, s, corner_dist, *lock, reach=ext + 2.0 * r,
                          behind=cell)
