@@ -48,7 +48,7 @@ def _run_one(m, out_dir: Path, *, scheduler, overwrite: bool, quiet: bool):
     from fm2plan.io import outputs
 
     if scheduler:                 # one team: nothing to distribute, but a bad address is an error
-        from fm2plan.plan.teams import connect
+        from fm2plan.runtime.dask import connect
 
         connect(scheduler).close()
     names = outputs.planned_files(m)
@@ -94,7 +94,8 @@ def _new_folders(out_dir: Path) -> list[Path]:
 
 def _run_teams(m, out_dir: Path, *, workers, scheduler, overwrite: bool, quiet: bool):
     from fm2plan.io import team_outputs
-    from fm2plan.plan.teams import connect, plan_teams
+    from fm2plan.plan.teams import plan_teams
+    from fm2plan.runtime.dask import connect
 
     client = connect(scheduler) if scheduler else None     # fail fast, before any planning
     try:

@@ -35,6 +35,7 @@ import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -44,7 +45,7 @@ from fm2plan.core.model import TRANSECT, Path2D, Zone, Zones
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Sector", "balance", "equal_area_split", "estimate_time_s", "path_separation_m",
+__all__ = ["PathTimer", "Sector", "balance", "equal_area_split", "estimate_time_s", "path_separation_m",
            "separation_strip_m", "split_sectors"]
 
 _EXACT_ORDERS_MAX_ZONES = 5     # every zone order up to this many zones, nearest-neighbour beyond
@@ -84,6 +85,14 @@ class Sector:
 
 # ------------------------------------------------------------------------------- time estimate
 
+class PathTimer(Protocol):
+    """What times a polyline flown over the terrain: the flight layer's one time model
+    (:class:`fm2plan.flight.time_model.TimeModel`) implements it, so the sectors are balanced
+    on the time the flights take without coverage importing flight."""
+
+    def seconds(self, xy: np.ndarray) -> float:
+        """Time to fly the polyline ``xy`` (n, 2), seconds."""
+
 @dataclass(frozen=True)
 class _TimeModel:
     """The parameters of :func:`estimate_time_s`, validated once."""
@@ -94,13 +103,13 @@ class _TimeModel:
     turnaround_s: float = 0.0
     turn_s: float = 0.0
     lane_end_m: float = 0.0
-    # seconds to fly a polyline over the terrain (vertical rates included), when given: lanes
-    # and paths are then measured by it (as the distance flown at cruise speed in that time)
-    path_seconds: object = None
+    # times a polyline over the terrain (vertical rates included), when given: lanes and paths
+    # are then measured by it (as the distance flown at cruise speed in that time)
+    path_timer: PathTimer | None = None
 
     @classmethod
     def make(cls, lane_m, cruise_mps, sortie_s=None, turnaround_s=0.0, turn_s=0.0,
-             lane_end_m=0.0, path_seconds=None) -> _TimeModel:
+             lane_end_m=0.0, path_timer=None) -> _TimeModel:
         lane = float(lane_m)
         if not (math.isfinite(lane) and lane > 0):
             raise InputError(f"must be > 0, got {lane_m!r}", "coverage.spacing_m")
@@ -117,14 +126,14 @@ class _TimeModel:
             if not (math.isfinite(float(val)) and float(val) >= 0):
                 raise InputError(f"{name} must be >= 0, got {val!r}", where)
         return cls(lane, v, sortie_s, float(turnaround_s), float(turn_s), float(lane_end_m),
-                   path_seconds)
+                   path_timer)
 
     def length_m(self, xy: np.ndarray) -> float:
-        """A polyline's length, or with ``path_seconds`` the distance flown at the cruise speed
+        """A polyline's length, or with ``path_timer`` the distance flown at the cruise speed
         in the time it takes over the terrain."""
-        if self.path_seconds is None:
+        if self.path_timer is None:
             return float(path_length(xy))
-        return float(self.path_seconds(np.asarray(xy, float))) * self.cruise_mps
+        return float(self.path_timer.seconds(np.asarray(xy, float))) * self.cruise_mps
 
     def time_s(self, survey_m, lanes, transit_m):
         """Mission time, seconds (vectorised): ``survey_m`` flown over the zones (lanes, links,
@@ -162,7 +171,7 @@ def _path_time(path: Path2D, model: _TimeModel, launch_xy) -> float:
 def estimate_time_s(zones: Zones, *, lane_m: float, cruise_mps: float,
                     launch_xy: tuple[float, float] | None = None, sortie_s: float | None = None,
                     turnaround_s: float = 0.0, turn_s: float = 0.0,
-                    lane_end_m: float = 0.0, path_seconds=None) -> float:
+                    lane_end_m: float = 0.0, path_timer=None) -> float:
     """Estimated mission time of one team flying every zone of ``zones``.
 
     Parameters
@@ -185,6 +194,9 @@ def estimate_time_s(zones: Zones, *, lane_m: float, cruise_mps: float,
         link's length at cruise speed.
     lane_end_m : float, metres
         The zigzag's turnaround (``coverage.turnaround_m``): lanes flown this far past the zone.
+    path_timer : PathTimer, optional
+        Times the lanes and the path over the terrain (vertical rates included); they are then
+        measured as the distance flown at ``cruise_mps`` in that time. None: their lengths.
 
     Returns
     -------
@@ -211,7 +223,7 @@ def estimate_time_s(zones: Zones, *, lane_m: float, cruise_mps: float,
     modelled: the estimate ranks and balances sectors, the timing stage times them.
     """
     model = _TimeModel.make(lane_m, cruise_mps, sortie_s, turnaround_s, turn_s, lane_end_m,
-                            path_seconds)
+                            path_timer)
     return _path_time(_survey_path(zones, model), model, launch_xy)
 
 
@@ -378,7 +390,7 @@ def _zone_slots(zones: Zones, prob: np.ndarray, zone: Zone, model: _TimeModel) -
     link = np.linalg.norm(ends[1:, :, None, :] - ends[:-1, None, :, :], axis=-1).min(axis=(1, 2))
     return _ZoneSlots(zone=zone, mask=mask, ii=ii, jj=jj, t=t, slot=slot, bounds=bounds,
                       lane_len=(np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1)
-                                if model.path_seconds is None
+                                if model.path_timer is None
                                 else np.array([model.length_m(e) for e in ends])), link=link,
                       ends=ends,
                       area=np.bincount(slot, minlength=n).astype(float) * zones.grid.cell_area,
@@ -642,7 +654,7 @@ def split_sectors(zones: Zones, prob: np.ndarray, k: int, *, lane_m: float, crui
                   gap_m: float, launch_xy: Sequence[tuple[float, float] | None] | None = None,
                   sortie_s: float | None = None, turnaround_s: float = 0.0,
                   turn_s: float = 0.0, lane_end_m: float = 0.0,
-                  path_seconds=None) -> list[Sector]:
+                  path_timer=None) -> list[Sector]:
     """Split the zones into ``k`` contiguous sectors balanced on the teams' mission times.
 
     Parameters
@@ -663,7 +675,7 @@ def split_sectors(zones: Zones, prob: np.ndarray, k: int, *, lane_m: float, crui
         with the lane spacing the cuts keep (module docstring; a warning when larger).
     launch_xy : sequence of k (x, y) or None, metres, optional
         Each team's launch site in the planning frame (None: that team starts in the air).
-    sortie_s, turnaround_s, turn_s, lane_end_m
+    sortie_s, turnaround_s, turn_s, lane_end_m, path_timer
         As in :func:`estimate_time_s`.
 
     Returns
@@ -730,7 +742,7 @@ def split_sectors(zones: Zones, prob: np.ndarray, k: int, *, lane_m: float, crui
     """
     prob = _check_inputs(zones, prob)
     model = _TimeModel.make(lane_m, cruise_mps, sortie_s, turnaround_s, turn_s, lane_end_m,
-                            path_seconds)
+                            path_timer)
     k = _check_k(k, None)
     launch = _check_launch(launch_xy, k)
     slots = [_zone_slots(zones, prob, z, model) for z in zones.zones]
@@ -923,7 +935,7 @@ def equal_area_split(zones: Zones, prob: np.ndarray, k: int, *, gap_m: float,
                      launch_xy: Sequence[tuple[float, float] | None] | None = None,
                      sortie_s: float | None = None, turnaround_s: float = 0.0,
                      turn_s: float = 0.0, lane_end_m: float = 0.0,
-                     path_seconds=None) -> list[Sector]:
+                     path_timer=None) -> list[Sector]:
     """The plain baseline: ``k`` sectors of equal area, cut across the medial axes.
 
     Parameters
@@ -959,7 +971,7 @@ def equal_area_split(zones: Zones, prob: np.ndarray, k: int, *, gap_m: float,
     timed = lane_m is not None and cruise_mps is not None
     model = _TimeModel.make(lane_m if timed else 1.0, cruise_mps if timed else 1.0, sortie_s,
                             turnaround_s, turn_s, lane_end_m,
-                            path_seconds if timed else None)
+                            path_timer if timed else None)
     slots = [_cells_only(zones, prob, z) for z in zones.zones]
     dist = _zone_dist(slots)
     order = _nearest_order(dist, 0)

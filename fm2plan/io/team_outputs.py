@@ -125,7 +125,7 @@ def _min_within(tr) -> float:
 def report(mission: Mission, tr) -> dict:
     """``teams`` (per team: sector area, POA, estimated and planned duration, delay, POS, sorties)
     and the totals: makespan, POS of the union, minimum separation within and across teams, the
-    balance of the split against a plain equal-area split."""
+    balance of the split (estimated and planned)."""
     from fm2plan.coverage import detection
     from fm2plan.io import report as rp
 
@@ -156,8 +156,7 @@ def report(mission: Mission, tr) -> dict:
            "min_separation_within_m": _min_within(tr),
            "min_separation_across_m": tr.min_separation_across_m,
            "balance": {"estimated": max(est) / min(est) if min(est) > 0 else None,
-                       "planned": max(dur) / min(dur) if min(dur) > 0 else None,
-                       "equal_area_estimated": tr.equal_area_balance},
+                       "planned": max(dur) / min(dur) if min(dur) > 0 else None},
            "limits": {"min_separation_m": mission.formation.min_separation_m},
            "timings_s": {k: round(float(v), 3) for k, v in tr.timings_s.items()}}
     return rp._clean(rep)

@@ -60,7 +60,7 @@ def plan_batch(paths, *, out: Path | None = None, workers: int | None = None,
             row["status"] = f"error: {e}"
     tasks = [(m, inputs) for _, m, _, inputs in jobs]
     if scheduler:
-        from fm2plan.plan.teams import connect
+        from fm2plan.runtime.dask import connect
 
         client = connect(scheduler)
         try:

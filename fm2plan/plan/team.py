@@ -19,7 +19,10 @@ import numpy as np
 from fm2plan.errors import InfeasibleError, InputError
 from fm2plan.runtime.memory import give_back
 from fm2plan.mission import Mission
+from fm2plan.core.clearance import Clearance
+from fm2plan.core.geodesy import lonlat_step
 from fm2plan.core.model import Formation, Grid, Mixture, Path2D, Path3D, Zones
+from fm2plan.plan.options import formation_options, smooth_options
 
 log = logging.getLogger(__name__)
 
@@ -50,8 +53,6 @@ class Inputs:
     samples: np.ndarray | None = None
     weights: np.ndarray | None = None
     airspace: object | None = None
-    # masks derived from the inputs once (no-fly cells, obstacle tops), shared by the stages
-    derived: dict = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def grid(self) -> Grid:
@@ -116,36 +117,29 @@ def load_inputs(mission: Mission) -> Inputs:
                   airspace=airspace)
 
 
-def _no_fly(mission: Mission, inputs: Inputs, *, room: bool | str) -> np.ndarray | None:
-    """Cells of the no-fly zones, grown by half a cell diagonal (so a point whose nearest cell is
-    free is outside them) and, with ``room``, by the room the formation keeps around its lanes:
-    the shape's widest offset, the tube radius and a cell (zones and links keep that far); with
-    ``room="transit"`` by the shape's widest offset and a cell (transits and the sites' runways:
-    the formation shrinks by the walls)."""
+def build_clearance(mission: Mission, inputs: Inputs) -> Clearance:
+    """What ``mission``'s flights keep clear of (:class:`fm2plan.core.clearance.Clearance`),
+    computed once from its inputs: the no-fly cells at each margin the stages use
+    (:func:`fm2plan.core.clearance.no_fly_margins_m`; a team's shape sets its margins) and the
+    obstacles' tops with ``min_separation_m`` to spare."""
+    from fm2plan.core.clearance import no_fly_margins_m
+
     a = inputs.airspace
-    if a is None or a.no_fly is None:
-        return None
     g = inputs.grid
-    margin = 0.5 * math.sqrt(2.0) * g.cell
-    widest = max((math.hypot(o[0], o[1]) for o in mission.offsets), default=0.0)
-    if room == "transit":
-        margin += widest + g.cell
-    elif room:
-        margin += widest + mission.smoothing.tube_radius_m + g.cell
-    key = ("no_fly", round(margin, 6))      # teams with other shapes need other margins
-    if key not in inputs.derived:
-        inputs.derived[key] = a.no_fly_mask(g, margin_m=margin)
-    return inputs.derived[key]
-
-
-def _obstacle_top(mission: Mission, inputs: Inputs) -> np.ndarray | None:
-    a = inputs.airspace
-    if a is None or not a.obstacles:
-        return None
-    key = ("obstacles", mission.formation.min_separation_m)
-    if key not in inputs.derived:
-        inputs.derived[key] = a.obstacle_tops(inputs.terrain, mission.formation.min_separation_m)
-    return inputs.derived[key]
+    t = inputs.terrain
+    zones = flight = transit = top = None
+    if a is not None and a.no_fly is not None:
+        m_zones, m_flight, m_transit = no_fly_margins_m(g.cell, mission.offsets,
+                                                        mission.smoothing.tube_radius_m)
+        zones = a.no_fly_mask(g, margin_m=m_zones)
+        flight = a.no_fly_mask(g, margin_m=m_flight)
+        transit = a.no_fly_mask(g, margin_m=m_transit)
+    if a is not None and a.obstacles:
+        top = a.obstacle_tops(t, mission.formation.min_separation_m)
+    return Clearance(min_agl_m=mission.flight.min_agl_m,
+                     ceiling_agl_m=mission.airspace.ceiling_agl_m,
+                     height_lo=t.height_lo, height_hi=t.height_hi, no_fly_zones=zones,
+                     no_fly_flight=flight, no_fly_transit=transit, obstacle_top=top)
 
 
 def _gaussian_params(mission: Mission, inputs: Inputs):
@@ -160,9 +154,7 @@ def _gaussian_params(mission: Mission, inputs: Inputs):
             lon, lat = g.mean
             x, y = terrain.from_lonlat(lon, lat)
             # direction of the major axis in the grid: project a 1 km step taken along the true bearing
-            a = math.radians(g.angle_deg)
-            dlat = 1000.0 * math.sin(a) / 111_320.0
-            dlon = 1000.0 * math.cos(a) / (111_320.0 * max(math.cos(math.radians(lat)), 1e-6))
+            dlon, dlat = lonlat_step(lat, g.angle_deg, 1000.0)
             x2, y2 = terrain.from_lonlat(lon + dlon, lat + dlat)
             angles.append(math.degrees(math.atan2(float(y2[0] - y[0]), float(x2[0] - x[0]))))
         else:
@@ -197,13 +189,17 @@ def fit_stage(mission: Mission, inputs: Inputs) -> Mixture:
                           max_components=p.max_components, n_samples=p.n_samples, seed=mission.seed)
 
 
-def skeleton_stage(mission: Mission, inputs: Inputs, mixture: Mixture) -> Zones:
-    """Mixture -> zones above the probability level and their medial axes."""
+def skeleton_stage(mission: Mission, inputs: Inputs, mixture: Mixture, *,
+                   clearance: Clearance | None = None) -> Zones:
+    """Mixture -> zones above the probability level and their medial axes (``clearance``: the
+    mission's, :func:`build_clearance`, built here when not given)."""
     from fm2plan.coverage.zones import skeleton
 
+    if clearance is None:
+        clearance = build_clearance(mission, inputs)
     a = mission.area
     return skeleton(mixture, inputs.grid, mass=a.mass, density=a.density,
-                    forbidden=_no_fly(mission, inputs, room=True))
+                    forbidden=clearance.no_fly_zones)
 
 
 def turnaround_m(mission: Mission, inputs: Inputs) -> float:
@@ -219,7 +215,8 @@ def turnaround_m(mission: Mission, inputs: Inputs) -> float:
 
 
 def zigzag_stage(mission: Mission, inputs: Inputs, zones: Zones,
-                 others: np.ndarray | None = None) -> Path2D:
+                 others: np.ndarray | None = None, *,
+                 clearance: Clearance | None = None) -> Path2D:
     """Zones -> lawnmower path of least length (``others``: cells of other teams' sectors,
     which the links between this sector's pieces go around)."""
     from fm2plan.coverage.patterns.zigzag import zigzag
@@ -237,147 +234,50 @@ def zigzag_stage(mission: Mission, inputs: Inputs, zones: Zones,
             log.warning("coverage.start is %.1f km outside the planning grid; the path still "
                         "starts at the transect end nearest to it", off / 1000.0)
     ta = turnaround_m(mission, inputs)
-    forbidden = _no_fly(mission, inputs, room=True)
+    if clearance is None:
+        clearance = build_clearance(mission, inputs)
+    forbidden = clearance.no_fly_zones
     if others is not None and others.any():
         forbidden = others if forbidden is None else (forbidden | others)
     return zigzag(zones, spacing_m=mission.lane_m, start_xy=start, turnaround_m=ta,
                   forbidden=forbidden)
 
 
-def smooth_stage(mission: Mission, inputs: Inputs, path: Path2D) -> Path3D:
+def smooth_stage(mission: Mission, inputs: Inputs, path: Path2D, *,
+                 clearance: Clearance | None = None) -> Path3D:
     """Zigzag -> smooth, safe 3D leader path over the terrain."""
     from fm2plan.flight.smooth import smooth
 
-    f, s = mission.flight, mission.smoothing
-    return smooth(path, inputs.terrain, height_agl_m=f.height_agl_m, min_agl_m=f.min_agl_m,
-                  cell_z_m=mission.terrain.cell_z_m, tube_radius_m=s.tube_radius_m,
-                  saturation_m=s.saturation_m, ceiling_agl_m=mission.airspace.ceiling_agl_m,
-                  forbidden=_no_fly(mission, inputs, room=False),
-                  obstacle_top=_obstacle_top(mission, inputs))
+    if clearance is None:
+        clearance = build_clearance(mission, inputs)
+    return smooth(path, inputs.terrain, **smooth_options(mission, clearance))
 
 
 def formation_stage(mission: Mission, inputs: Inputs, leader: Path3D,
                     progress: Callable[[float], None] | None = None, *,
-                    zigzag: Path2D | None = None) -> Formation:
+                    zigzag: Path2D | None = None,
+                    clearance: Clearance | None = None) -> Formation:
     """Leader path -> time-synchronised tracks of the whole formation.
 
     With a launch site the survey is flown as sorties from take-off to landing
-    (:mod:`fm2plan.flight.sorties`): the zigzag is cut at lane ends, and each sortie's transit,
-    survey and return smoothed and planned as one flight (``zigzag`` is computed from the
-    mission when not given).
+    (:func:`fm2plan.plan.sorties.plan_sorties`): the zigzag is cut at lane ends, and each
+    sortie's transit, survey and return smoothed and planned as one flight (``zigzag`` is
+    computed from the mission when not given).
     """
     from fm2plan.flight.formation import formation
+    from fm2plan.plan.sorties import plan_sorties
 
-    f, fo = mission.flight, mission.formation
-    kw = dict(offsets=mission.offsets, envelope=mission.envelope,
-              min_separation_m=fo.min_separation_m, min_agl_m=f.min_agl_m,
-              height_agl_m=f.height_agl_m, cycle_s=fo.cycle_s, window_m=fo.window_m,
-              cell_z_m=mission.terrain.cell_z_m, saturation_m=mission.smoothing.saturation_m,
-              forbidden=_no_fly(mission, inputs, room=False),
-              obstacle_top=_obstacle_top(mission, inputs))
+    if clearance is None:
+        clearance = build_clearance(mission, inputs)
     if mission.launch is None:
-        form = formation(leader, inputs.terrain, progress=progress, **kw)
+        form = formation(leader, inputs.terrain, progress=progress,
+                         **formation_options(mission, clearance))
     else:
         if zigzag is None:
             zigzag = run(mission, until="zigzag", inputs=inputs).zigzag
-        form = _sorties(mission, inputs, zigzag,
-                        lambda path, ends: formation(path, inputs.terrain, ends=ends, **kw),
-                        progress)
+        form = plan_sorties(mission, inputs, zigzag, clearance, progress)
     _check_airspace(form, inputs)
     return form
-
-
-def sites(mission: Mission, inputs: Inputs, zigzag: Path2D):
-    """The launch and landing points on the planning grid, checked, and their runway headings
-    (:class:`fm2plan.flight.sorties.Sites`)."""
-    from fm2plan.flight.sorties import Sites, runway_heading, runway_lengths, turn_width
-
-    terrain = inputs.terrain
-    g = inputs.grid
-    forbidden = _no_fly(mission, inputs, room="transit")
-
-    def place(at, field):
-        x, y = terrain.from_lonlat(*at)
-        p = np.array([float(x[0]), float(y[0])])
-        if not bool(g.contains(*p)):
-            raise InputError(f"({at[0]:g}, {at[1]:g}) is outside the DEM", field)
-        a = inputs.airspace
-        if a is not None and a.no_fly is not None and bool(a.in_no_fly(p[:1], p[1:])[0]):
-            raise InputError(f"({at[0]:g}, {at[1]:g}) is inside a no-fly zone", field)
-        top = _obstacle_top(mission, inputs)
-        ground = float(terrain.height_at(p[:1], p[1:])[0])
-        if not np.isfinite(ground):
-            raise InputError(f"({at[0]:g}, {at[1]:g}) has no terrain height", field)
-        if top is not None:
-            i, j = g.nearest_ij(p[0], p[1])
-            if np.isfinite(top[i, j]) and top[i, j] > ground:
-                raise InputError(f"({at[0]:g}, {at[1]:g}) is inside an obstacle (or within "
-                                 "min_separation_m of it)", field)
-        sea = terrain.sea_level_m
-        if sea is not None and ground <= float(sea) + 1e-6:
-            log.warning("%s (%g, %g) is on the sea: the UAVs take off from and land on a "
-                        "vessel there", field, at[0], at[1])
-        return p
-
-    launch = place(mission.launch.at, "launch.at")
-    landing = launch if mission.landing.at is None else place(mission.landing.at, "landing.at")
-    stub, glide, roll = runway_lengths(
-        mission.envelope, mission.offsets, height_agl_m=mission.flight.height_agl_m,
-        cycle_s=mission.formation.cycle_s, tube_radius_m=mission.smoothing.tube_radius_m,
-        cell_m=g.cell, cell_z_m=mission.terrain.cell_z_m)
-    length = stub + glide + roll + g.cell
-    w = turn_width(mission.offsets, spacing_m=mission.lane_m,
-                   tube_radius_m=mission.smoothing.tube_radius_m, cell_m=g.cell,
-                   min_separation_m=mission.formation.min_separation_m)
-
-    def ok(pts):
-        # the run and the two lanes a U-turn may take beside it (:func:`turn_width`)
-        u = pts[-1] - pts[0]
-        n = np.array([-u[1], u[0]]) / max(float(np.hypot(*u)), 1e-9)
-        pts = np.vstack([pts, pts + w * n, pts - w * n])
-        if not bool(np.all(g.contains(pts[:, 0], pts[:, 1]))):
-            return False
-        if forbidden is None:
-            return True
-        i, j = g.nearest_ij(pts[:, 0], pts[:, 1])
-        return not bool(forbidden[i, j].any())
-
-    centre = zigzag.xy.mean(axis=0)
-    u_l = runway_heading(launch, centre, length_m=length, ok=ok)
-    u_d = u_l if landing is launch else runway_heading(landing, centre, length_m=length, ok=ok)
-    return Sites(launch=launch, landing=landing, u_launch=u_l, u_landing=u_d)
-
-
-def _sorties(mission: Mission, inputs: Inputs, zigzag: Path2D, formation_fn, progress):
-    from fm2plan.flight.smooth import smooth
-    from fm2plan.flight.sorties import plan_sorties
-    from fm2plan.coverage.routing import route_links
-
-    f, s = mission.flight, mission.smoothing
-    room = _no_fly(mission, inputs, room="transit")
-
-    def route(xy):
-        if room is None:
-            return xy
-        kind = np.full(len(xy), 1, np.int8)
-        return route_links(xy, kind, np.zeros(len(xy), np.int32), room, inputs.grid)[0]
-
-    def smooth_fn(path):
-        return smooth(path, inputs.terrain, height_agl_m=f.height_agl_m, min_agl_m=f.min_agl_m,
-                      cell_z_m=mission.terrain.cell_z_m, tube_radius_m=s.tube_radius_m,
-                      saturation_m=s.saturation_m, ceiling_agl_m=mission.airspace.ceiling_agl_m,
-                      forbidden=_no_fly(mission, inputs, room=False),
-                      obstacle_top=_obstacle_top(mission, inputs))
-
-    budget = None if f.endurance_s is None else f.endurance_s * (1.0 - f.reserve)
-    return plan_sorties(zigzag, inputs.terrain, sites=sites(mission, inputs, zigzag),
-                        offsets=mission.offsets, envelope=mission.envelope,
-                        min_separation_m=mission.formation.min_separation_m,
-                        height_agl_m=f.height_agl_m, cycle_s=mission.formation.cycle_s,
-                        tube_radius_m=s.tube_radius_m, cell_z_m=mission.terrain.cell_z_m,
-                        budget_s=budget, turnaround_s=f.turnaround_s, reserve=f.reserve,
-                        smooth_fn=smooth_fn, formation_fn=formation_fn, route_fn=route,
-                        obstacle_top=_obstacle_top(mission, inputs), progress=progress)
 
 
 def _check_airspace(form: Formation, inputs: Inputs) -> None:
@@ -422,14 +322,25 @@ def run(mission: Mission, *, until: str = "formation",
         inputs = load_inputs(mission)
     result = Result(inputs=inputs)
     result.timings_s["inputs"] = time.perf_counter() - t0
+    built: list[Clearance] = []
+
+    def clr() -> Clearance:          # built once, by the first stage that needs it
+        if not built:
+            built.append(build_clearance(mission, inputs))
+        return built[0]
+
     steps = [
         ("fit", lambda: fit_stage(mission, inputs), "mixture"),
-        ("skeleton", lambda: skeleton_stage(mission, inputs, result.mixture), "zones"),
-        ("zigzag", lambda: zigzag_stage(mission, inputs, result.zones), "zigzag"),
-        ("smooth", lambda: smooth_stage(mission, inputs, result.zigzag), "leader"),
+        ("skeleton", lambda: skeleton_stage(mission, inputs, result.mixture, clearance=clr()),
+         "zones"),
+        ("zigzag", lambda: zigzag_stage(mission, inputs, result.zones, clearance=clr()),
+         "zigzag"),
+        ("smooth", lambda: smooth_stage(mission, inputs, result.zigzag, clearance=clr()),
+         "leader"),
         ("formation", lambda: formation_stage(mission, inputs, result.leader,
                                               getattr(progress, "fraction", None),
-                                              zigzag=result.zigzag), "formation"),
+                                              zigzag=result.zigzag, clearance=clr()),
+         "formation"),
     ]
     for name, fn, attr in steps:
         if progress is not None:

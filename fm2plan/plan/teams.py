@@ -26,14 +26,14 @@ from __future__ import annotations
 
 import logging
 import math
-import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from fm2plan.errors import Fm2planError, InfeasibleError, InputError
+from fm2plan.errors import Fm2planError, InfeasibleError
 from fm2plan.mission import Mission
+from fm2plan.core.clearance import widest_offset_m
 from fm2plan.core.model import Formation, Track
 
 log = logging.getLogger(__name__)
@@ -55,7 +55,6 @@ class TeamsResult:
     results: list                        # pipeline.Result per team (inputs attached)
     delays_s: list[float]                # start delay of each team
     min_separation_across_m: float = math.inf
-    equal_area_balance: float | None = None
     timings_s: dict[str, float] = field(default_factory=dict)
 
     @property
@@ -73,30 +72,26 @@ def plan_team(mission: Mission, inputs, zones, others=None):
 
     result = pipeline.Result(inputs=None, zones=zones)
     t = time.perf_counter()
-    result.zigzag = pipeline.zigzag_stage(mission, inputs, zones, others=others)
+    clearance = pipeline.build_clearance(mission, inputs)      # the team's shape: its margins
+    result.zigzag = pipeline.zigzag_stage(mission, inputs, zones, others=others,
+                                          clearance=clearance)
     result.timings_s["zigzag"] = time.perf_counter() - t
     t = time.perf_counter()
-    result.leader = pipeline.smooth_stage(mission, inputs, result.zigzag)
+    result.leader = pipeline.smooth_stage(mission, inputs, result.zigzag, clearance=clearance)
     result.timings_s["smooth"] = time.perf_counter() - t
     t = time.perf_counter()
     result.formation = pipeline.formation_stage(mission, inputs, result.leader,
-                                                zigzag=result.zigzag)
+                                                zigzag=result.zigzag, clearance=clearance)
     result.timings_s["formation"] = time.perf_counter() - t
     result.zones = None               # the caller has them: not sent back from a worker
     return result
 
 
-_FORKED: dict = {}
-
-
-def _forked_share(share: list[int]) -> list:
-    return [_team_task(_FORKED["tasks"][i]) for i in share]
-
-
 def _team_task(args):
     """One team's plan with one BLAS thread and one thread of our own (:mod:`fm2plan.runtime.threads`):
-    two processes on two cores would otherwise each spin two (1.7x slower), and the same thread
-    count every way keeps the same bytes."""
+    two processes on two cores would otherwise each spin two, and the same thread count every
+    way keeps the same bytes. An :class:`Fm2planError` is returned, not raised (carried back
+    whole, with its field name and message)."""
     from threadpoolctl import threadpool_limits
 
     from fm2plan.runtime.threads import limited
@@ -111,99 +106,18 @@ def _team_task(args):
 
 def run_tasks(tasks: Sequence[tuple], *, workers: int | None = None,
               scheduler=None, shared=None, weights=None) -> list:
-    """Run ``_team_task`` on every ``(mission, inputs, zones, others)`` serially, on ``workers``
-    cores or on a Dask cluster; results in task order. ``shared`` is the inputs object, sent
-    once to a cluster; ``weights`` (e.g. the sectors' estimated times) balance the cores.
-
-    Locally the tasks are dealt to the cores by longest estimate first (each to the least loaded
-    core); this process works one core's share itself and forked processes the others', so no
-    core waits and the workers inherit the inputs and the loaded kernels instead of unpickling
-    them."""
+    """Every team's plan (:func:`plan_team` of each ``(mission, inputs, zones, others)``)
+    serially, on ``workers`` cores (:func:`fm2plan.runtime.pool.run_tasks`) or on a Dask cluster
+    (:func:`fm2plan.runtime.dask.run_on_dask`); results in task order, an error as a value.
+    ``shared`` is the inputs object, sent once to a cluster; ``weights`` (e.g. the sectors'
+    estimated times) balance the cores."""
     if scheduler is not None and scheduler != "":
-        return _on_dask(tasks, scheduler, shared, weights)
-    n = workers if workers is not None else (os.cpu_count() or 1)
-    n = min(n, len(tasks))
-    if n <= 1:
-        return [_team_task(t) for t in tasks]
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
+        from fm2plan.runtime.dask import run_on_dask
 
-    shares = _deal(np.ones(len(tasks)) if weights is None else weights, n)
-    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-    out: list = [None] * len(tasks)
-    if ctx is None:
-        with ProcessPoolExecutor(max_workers=n) as pool:
-            return list(pool.map(_team_task, tasks))
-    _FORKED["tasks"] = tasks
-    try:
-        with ProcessPoolExecutor(max_workers=n - 1, mp_context=ctx) as pool:
-            futures = [pool.submit(_forked_share, share) for share in shares[1:]]
-            for i in shares[0]:
-                out[i] = _team_task(tasks[i])
-            for share, f in zip(shares[1:], futures):
-                for i, r in zip(share, f.result()):
-                    out[i] = r
-    finally:
-        _FORKED.clear()
-    return out
+        return run_on_dask(_team_task, tasks, scheduler, shared, weights)
+    from fm2plan.runtime.pool import run_tasks as run_local
 
-
-def connect(scheduler: str, timeout_s: float = 10.0):
-    """A ``dask.distributed.Client`` on ``scheduler``; one-line errors when Dask is missing or
-    the scheduler does not answer within ``timeout_s``."""
-    try:
-        from dask.distributed import Client
-    except ImportError:
-        raise InputError("Dask is not installed: pip install 'fm2plan[dask]'",
-                         "--scheduler") from None
-    try:
-        return Client(scheduler, timeout=f"{timeout_s:g}s")
-    except (OSError, TimeoutError, ValueError) as e:
-        raise InputError(f"no Dask scheduler answers at {scheduler} within {timeout_s:g} s "
-                         f"({type(e).__name__})", "--scheduler") from None
-
-
-def _on_dask(tasks, scheduler, shared, weights=None):
-    """The tasks on a Dask cluster: the inputs scattered once to every worker (under a key of
-    their own: a key from their hash would be shared with an earlier plan's, released under
-    this one), then one task per team, longest estimate first (Dask's priority), each fetched
-    as it ends while the others run. Dask places them, and a worker that runs out takes a
-    waiting one (on a busy host the medians held 1.74x where one share per worker fell to
-    1.62x). ``scheduler`` is an address (connected to for these tasks) or a
-    ``dask.distributed.Client`` of the caller's (used as it is, left open)."""
-    own = isinstance(scheduler, str)
-    client = connect(scheduler) if own else scheduler
-    try:
-        fut = client.scatter(shared, broadcast=True, hash=False) if shared is not None else None
-        w = np.asarray(weights if weights is not None else np.ones(len(tasks)), float)
-        rank = np.empty(len(tasks), int)
-        rank[np.argsort(-w, kind="stable")] = np.arange(len(tasks))
-        futures = [client.submit(_team_task,
-                                 tuple(fut if a is shared and fut is not None else a for a in t),
-                                 pure=False, priority=int(len(tasks) - rank[i]))
-                   for i, t in enumerate(tasks)]
-        from dask.distributed import as_completed
-
-        where = {f.key: i for i, f in enumerate(futures)}
-        out: list = [None] * len(tasks)
-        for f in as_completed(futures):       # each fetched while the others still run
-            out[where[f.key]] = f.result()
-        return out
-    finally:
-        if own:
-            client.close()
-
-
-def _deal(weights, n: int) -> list[list[int]]:
-    """Task indices dealt to ``n`` cores, longest first, each to the least loaded core."""
-    w = np.asarray(weights, float)
-    shares: list[list[int]] = [[] for _ in range(n)]
-    load = np.zeros(n)
-    for i in np.argsort(-w, kind="stable"):
-        c = int(np.argmin(load))
-        shares[c].append(int(i))
-        load[c] += w[i]
-    return shares
+    return run_local(_team_task, tasks, workers=workers, weights=weights)
 
 
 def plan_teams(mission: Mission, *, workers: int | None = None, scheduler=None,
@@ -219,8 +133,10 @@ def plan_teams(mission: Mission, *, workers: int | None = None, scheduler=None,
     """
     import time
 
+    from fm2plan.coverage.sectors import split_sectors
+    from fm2plan.flight.sorties import endurance_budget_s
+    from fm2plan.flight.time_model import TimeModel
     from fm2plan.plan import team as pipeline
-    from fm2plan.coverage.sectors import equal_area_split, split_sectors, balance
 
     timings = {}
     t0 = time.perf_counter()
@@ -245,29 +161,17 @@ def plan_teams(mission: Mission, *, workers: int | None = None, scheduler=None,
         else:
             x, y = inputs.terrain.from_lonlat(*m.launch.at)
             launches.append((float(x[0]), float(y[0])))
-    widest = max((max((math.hypot(o[0], o[1]) for o in m.offsets), default=0.0)
-                  for m in missions), default=0.0)
+    widest = max((widest_offset_m(m.offsets) for m in missions), default=0.0)
     gap = mission.formation.min_separation_m + 2.0 * widest
     f = mission.flight
-    budget = None if f.endurance_s is None else f.endurance_s * (1.0 - f.reserve)
-    from fm2plan.flight.sorties import lifted_times
-
-    H, env = mission.flight.height_agl_m, mission.envelope
-
-    def path_seconds(xy):          # over the terrain: vertical rates count on a mountain
-        return float(lifted_times(xy, inputs.terrain, env, H)[-1])
-
+    # over the terrain: vertical rates count on a mountain
+    timer = TimeModel(inputs.terrain, mission.envelope, mission.flight.height_agl_m)
     sectors = split_sectors(base.zones, base.prob, K, lane_m=mission.lane_m,
                             cruise_mps=mission.envelope.cruise_speed_mps, gap_m=gap,
-                            launch_xy=launches, sortie_s=budget, turnaround_s=f.turnaround_s,
+                            launch_xy=launches, sortie_s=endurance_budget_s(f),
+                            turnaround_s=f.turnaround_s,
                             lane_end_m=pipeline.turnaround_m(mission, inputs),
-                            path_seconds=path_seconds)
-    eq = balance(equal_area_split(base.zones, base.prob, K, gap_m=gap, lane_m=mission.lane_m,
-                                  cruise_mps=mission.envelope.cruise_speed_mps,
-                                  launch_xy=launches, sortie_s=budget,
-                                  turnaround_s=f.turnaround_s,
-                                  lane_end_m=pipeline.turnaround_m(mission, inputs),
-                                  path_seconds=path_seconds))
+                            path_timer=timer)
     timings["sectors"] = time.perf_counter() - t
     if progress is not None:
         progress("teams")
@@ -297,7 +201,7 @@ def plan_teams(mission: Mission, *, workers: int | None = None, scheduler=None,
     timings["deconflict"] = time.perf_counter() - t
     return TeamsResult(inputs=inputs, mixture=base.mixture, zones=base.zones, sectors=sectors,
                        missions=missions, results=out, delays_s=delays,
-                       min_separation_across_m=sep, equal_area_balance=eq, timings_s=timings)
+                       min_separation_across_m=sep, timings_s=timings)
 
 
 def _apart(missions: list[Mission], inputs) -> list[Mission]:
@@ -318,8 +222,7 @@ def _apart(missions: list[Mission], inputs) -> list[Mission]:
         if j == 0:
             out.append(m)
             continue
-        room = max((math.hypot(o[0], o[1]) for o in m.offsets), default=0.0) * 2.0 \
-            + 3.0 * m.formation.min_separation_m
+        room = widest_offset_m(m.offsets) * 2.0 + 3.0 * m.formation.min_separation_m
         x, y = t.from_lonlat(*m.launch.at)
         for sign in (1.0, -1.0):
             nx = float(x[0]) + sign * j * room

@@ -1,0 +1,142 @@
+"""One flight-time estimator: a polyline flown over the terrain by one UAV within the envelope.
+
+:class:`TimeModel` times a 2D polyline lifted ``height_agl_m`` over the surface, as one UAV
+that stops at every vertex (a multirotor's worst case, and a fixed-wing's without its minimum
+speed) within the envelope's speeds, vertical rates and acceleration
+(:func:`fm2plan.numerics.timing.time_optimal`). Every estimate of the planner reads it:
+
+- the teams' sectors (:func:`fm2plan.coverage.sectors.split_sectors` takes it as its
+  ``path_timer``: any object with ``seconds(xy)``, so coverage never imports flight);
+- the sorties' cut at lane ends (:class:`SortieEstimate`: the survey's vertex times, the
+  transits routed around the no-fly zones, the take-offs and landings).
+
+The formation stage times the plan itself; these estimates only rank and cut.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from fm2plan.core.envelope import Envelope
+from fm2plan.core.model import Path2D
+
+__all__ = ["SortieEstimate", "TimeModel", "lifted_times"]
+
+
+def lifted_times(xy: np.ndarray, terrain, env: Envelope, height_agl_m: float) -> np.ndarray:
+    """Time at each vertex of the polyline ``xy`` flown ``height_agl_m`` over the surface by one
+    UAV within ``env``'s speeds, vertical rates and acceleration (stopping at every vertex: a
+    multirotor's worst case, and a fixed-wing's without its minimum speed), seconds from the
+    first vertex (:class:`TimeModel`)."""
+    from fm2plan.numerics.timing import time_optimal
+
+    env = replace(env, vehicle="multirotor", min_speed_mps=0.0)
+    xy = np.asarray(xy, float)
+    step = terrain.grid.cell
+    pts, at = [xy[:1]], [0]
+    for i in range(len(xy) - 1):
+        n = max(1, math.ceil(np.hypot(*(xy[i + 1] - xy[i])) / step))
+        f = np.arange(1, n + 1) / n
+        pts.append(xy[i][None] + f[:, None] * (xy[i + 1] - xy[i])[None])
+        at.append(at[-1] + n)
+    p = np.vstack(pts)
+    keep = np.concatenate([[True], np.hypot(*np.diff(p, axis=0).T) > 0])
+    if keep.sum() < 2:
+        return np.zeros(len(xy))
+    idx = np.cumsum(keep) - 1                     # repeated vertices share a sample
+    p = p[keep]
+    z = terrain.height_at(p[:, 0], p[:, 1]) + height_agl_m
+    cap = np.full(len(p) - 1, env.cruise_speed_mps)
+    t = time_optimal(np.column_stack([p, z])[None], env, leader_cap=cap)
+    return t[idx[np.asarray(at)]]
+
+
+@dataclass(frozen=True)
+class TimeModel:
+    """Flight time of polylines over ``terrain`` at ``height_agl_m`` within ``envelope``.
+
+    Parameters
+    ----------
+    terrain : Terrain
+        The planning surface (``height_at``, ``grid.cell``: the sampling step).
+    envelope : Envelope
+    height_agl_m : float, metres
+        The flight height over the surface.
+    """
+
+    terrain: object
+    envelope: Envelope
+    height_agl_m: float
+
+    def vertex_times(self, xy: np.ndarray) -> np.ndarray:
+        """Time at each vertex of ``xy`` (n, 2), seconds from the first (:func:`lifted_times`)."""
+        return lifted_times(xy, self.terrain, self.envelope, self.height_agl_m)
+
+    def seconds(self, xy: np.ndarray) -> float:
+        """Time to fly the whole polyline ``xy`` (n, 2), seconds."""
+        return float(self.vertex_times(xy)[-1])
+
+
+class SortieEstimate:
+    """Airborne-time estimates of candidate sorties of one zigzag.
+
+    The survey from vertex ``a`` to ``b`` timed on the lifted zigzag (:class:`TimeModel`), the
+    transit out to ``a`` and back from ``b`` as the routed legs (:func:`fm2plan.flight.transit.
+    route_transit`), and a fixed part: the stubs at the cruise speed and the take-off and
+    landing at the vertical rates (one UAV after the other for a multirotor; a fixed-wing's
+    runway at its minimum speed).
+
+    Parameters
+    ----------
+    model : TimeModel
+    zigzag : Path2D
+    sites : Sites
+        Launch and landing points (:class:`fm2plan.flight.takeoff_landing.Sites`).
+    stub_m, ends_gap_m : float, metres
+        The sites' stub, and a fixed-wing's glide and roll (:func:`fm2plan.flight.
+        takeoff_landing.runway_lengths`).
+    n_uav : int
+        UAVs of the formation.
+    room : ndarray (nx, ny) bool or None
+        The cells the transits go around (None: straight).
+    grid : Grid
+    """
+
+    def __init__(self, model: TimeModel, zigzag: Path2D, sites, *, stub_m: float,
+                 ends_gap_m: float, n_uav: int, room, grid):
+        env = model.envelope
+        height_agl_m = model.height_agl_m
+        self.model = model
+        self.xy = zigzag.xy
+        self.path = zigzag
+        self.t_vertex = model.vertex_times(self.xy)
+        v = env.cruise_speed_mps
+        vertical = height_agl_m * n_uav * (1.0 / env.max_climb_mps + 1.0 / env.max_descent_mps)
+        if env.fixed_wing:
+            vertical = 2.0 * ends_gap_m / env.min_speed_mps
+        self.fixed = vertical + 2.0 * stub_m / v
+        self.sites = sites
+        self.room = room
+        self.grid = grid
+        self._legs: dict = {}
+
+    def _leg(self, a, b) -> float:
+        from fm2plan.flight.transit import route_transit
+
+        key = (tuple(np.round(a, 3)), tuple(np.round(b, 3)))
+        if key not in self._legs:
+            r = route_transit(np.vstack([a, b]), self.room, self.grid)
+            self._legs[key] = float(self.model.vertex_times(r)[-1])
+        return self._legs[key]
+
+    def airborne(self, a: int, b: int, first: bool) -> float:
+        """Estimated airborne time of the sortie surveying zigzag vertices ``a`` to ``b``
+        (``first``: from the launch site, else from the landing site), seconds."""
+        s = self.sites
+        frm = s.launch if first else s.landing
+        legs = self._leg(frm, self.xy[a]) + self._leg(self.xy[b], s.landing)
+        return self.fixed + legs + float(self.t_vertex[b] - self.t_vertex[a])
+

@@ -1,0 +1,165 @@
+"""A mission with a launch site flown as sorties: cut, planned and stitched (orchestration).
+
+The survey is cut at lane ends into flights that fit the battery (:mod:`fm2plan.flight.sorties`,
+module notes). Each sortie's transit out, survey and return are three 2D paths
+(:mod:`fm2plan.flight.transit`), smoothed apart (:func:`fm2plan.flight.smooth.smooth`), joined,
+and planned as one flight of the whole formation with its take-off and landing
+(:func:`fm2plan.flight.formation.formation` with :class:`fm2plan.flight.takeoff_landing.Ends`).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+
+import numpy as np
+
+from fm2plan.core.clearance import Clearance
+from fm2plan.core.model import TRANSIT, Formation, Path2D
+from fm2plan.flight import sorties as S
+from fm2plan.flight.sites import sortie_sites
+from fm2plan.flight.takeoff_landing import Ends, runway_lengths
+from fm2plan.flight.time_model import SortieEstimate, TimeModel
+from fm2plan.flight.transit import (arrival, departure, joined, path2d, polyline_length,
+                                    route_transit, turn_width)
+from fm2plan.plan.options import formation_options, smooth_options
+
+log = logging.getLogger(__name__)
+
+__all__ = ["plan_sorties"]
+
+
+def plan_sorties(mission, inputs, zigzag: Path2D, clearance: Clearance,
+                 progress: Callable[[float], None] | None = None) -> Formation:
+    """The whole mission, launch to last landing, as one timeline of every UAV.
+
+    Parameters
+    ----------
+    mission : Mission
+        A one-team mission with ``launch``.
+    inputs : Inputs
+        Its inputs (:func:`fm2plan.plan.team.load_inputs`).
+    zigzag : Path2D
+        The survey (``zigzag`` stage).
+    clearance : Clearance
+        Its clearance (:func:`fm2plan.plan.team.clearance`).
+    progress : callable, optional
+        Called with the share of the zigzag planned (0..1) after each sortie.
+
+    Returns
+    -------
+    Formation
+        Tracks of the whole timeline with ``phase`` and ``sortie``; ``sorties`` one per flight.
+
+    Raises
+    ------
+    InfeasibleError
+        The endurance is too short for one lane (naming ``flight.endurance_s`` and the minimum
+        endurance that would do), or a take-off or landing cannot be flown.
+    """
+    from fm2plan.flight.formation import formation
+    from fm2plan.flight.smooth import smooth
+
+    terrain = inputs.terrain
+    f = mission.flight
+    env = mission.envelope
+    min_separation_m = mission.formation.min_separation_m
+    tube_radius_m = mission.smoothing.tube_radius_m
+    cell_z_m = mission.terrain.cell_z_m
+    budget_s = S.endurance_budget_s(f)
+    room = clearance.no_fly_transit
+    obstacle_top = clearance.obstacle_top
+    smooth_kw = smooth_options(mission, clearance)
+    formation_kw = formation_options(mission, clearance)
+    sites = sortie_sites(mission, terrain, inputs.airspace, zigzag, clearance)
+
+    def route(xy):
+        return route_transit(xy, room, inputs.grid)
+
+    off = np.asarray(mission.offsets, float).reshape(-1, 3)
+    step = 0.5 * min(float(terrain.grid.cell), float(cell_z_m))
+    stub, glide, roll = runway_lengths(env, off, height_agl_m=f.height_agl_m,
+                                       cycle_s=mission.formation.cycle_s,
+                                       tube_radius_m=tube_radius_m, cell_m=terrain.grid.cell,
+                                       cell_z_m=cell_z_m)
+    ends_gap = glide + roll
+    turn_w = turn_width(off, spacing_m=zigzag.spacing_m, tube_radius_m=tube_radius_m,
+                        cell_m=terrain.grid.cell, min_separation_m=min_separation_m)
+
+    V = zigzag.xy
+    cuts = S.lane_ends(zigzag)
+    est = SortieEstimate(TimeModel(terrain, env, float(f.height_agl_m)), zigzag, sites,
+                         stub_m=stub, ends_gap_m=ends_gap, n_uav=1 + len(off), room=room,
+                         grid=inputs.grid)
+
+    def plan(a: int, b: int, first: bool):
+        site_from = sites.launch if first else sites.landing
+        u_from = sites.u_launch if first else sites.u_landing
+        site_to, u_to = sites.landing, sites.u_landing
+        start = site_from + ends_gap * u_from
+        end = site_to - ends_gap * u_to
+        out = route(np.vstack([start, *departure(start, u_from, stub, V[a], turn_w), V[a]]))
+        back_leg = route(np.vstack([V[b], *arrival(end, u_to, stub, V[b], turn_w), end]))
+        # three paths smoothed apart, so a transit crossing the survey's lanes keeps its whole
+        # tube (where parts of one path come close the tube narrows); the survey piece is the
+        # zigzag's own vertices
+        survey_kind = zigzag.kind[a:b + 1].copy()
+        survey_kind[-1] = TRANSIT
+        parts = [(out, np.full(len(out), TRANSIT, np.int8)), (V[a:b + 1], survey_kind),
+                 (back_leg, np.full(len(back_leg), TRANSIT, np.int8))]
+        leader = joined([smooth(path2d(xy, k, zigzag.spacing_m), terrain, **smooth_kw)
+                         for xy, k in parts])
+        key_from = "launch" if first and not same_site else "landing"
+        ends = Ends(terrain, env, step_m=step, sep=min_separation_m, u_from=u_from, u_to=u_to,
+                    glide_m=glide, roll_m=roll, obstacle_top=obstacle_top,
+                    home_from=homes.get(key_from), home_to=homes.get("landing"),
+                    same_site=same_site)
+        form = formation(leader, terrain, ends=ends, **formation_kw)
+        if not env.fixed_wing:
+            ends.keys = (key_from, "landing")
+        return form, ends, (polyline_length(out), polyline_length(back_leg), V[a], V[b])
+
+    def too_short(air, a, b, first):
+        lanes, guess, order = S.single_lane_sorties(est, cuts)
+        planned = {}
+        for i in order:
+            a_, b_, f_ = lanes[int(i)]
+            if (a_, b_) == (a, b):
+                continue
+            planned[int(i)] = S.airborne_s(*plan(a_, b_, f_)[:2])
+        return S.too_short(guess, order, planned, air / est.airborne(a, b, first), budget_s,
+                           f.reserve, air, (a, b))
+
+    homes: dict = {}      # a multirotor's ground spots at each site, fixed by its first sortie
+    same_site = bool(np.allclose(sites.launch, sites.landing))
+    pieces = []
+    a, first, ratio = 0, True, 1.0
+    n_last = len(V) - 1
+    while a < n_last:
+        later = cuts[cuts > a]
+        if budget_s is None:
+            b = n_last
+        else:
+            b = S.last_fit(est, a, later, first, ratio, budget_s)
+        while True:
+            form, ends, marks = plan(a, b, first)
+            air = S.airborne_s(form, ends)
+            if budget_s is None or air <= budget_s:
+                break
+            if b == later[0]:
+                raise too_short(air, a, b, first)
+            r = air / est.airborne(a, b, first)
+            b = S.last_fit(est, a, later[later < b], first, r, budget_s)
+            log.info("sorties: %.0f s airborne is over the %.0f s budget; ending the sortie "
+                     "earlier, at zigzag vertex %d", air, budget_s, b)
+        ratio = air / max(est.airborne(a, b, first), 1e-9)
+        if not env.fixed_wing:
+            homes.setdefault(ends.keys[0], ends.spots_from)
+            homes.setdefault(ends.keys[1], ends.spots_to)
+        pieces.append((a, b, form, ends, marks, air))
+        log.info("sortie %d: zigzag vertices %d-%d, %.0f s airborne", len(pieces), a, b, air)
+        if progress is not None:
+            progress(b / n_last)
+        # the next sortie resumes where the next lane starts: the link to it is its transit
+        a, first = S.next_lane(zigzag, b), False
+    return S.stitch(pieces, terrain, f.turnaround_s, env, endurance_budget=budget_s)
