@@ -58,6 +58,7 @@ def measure(path: Path, k: int = 4, lane_m: float | None = None, repeats: int = 
     import dask
     from dask.distributed import Client, LocalCluster
 
+    from equal_area import equal_area_balance
     from fm2plan.plan import team as pipeline
     from fm2plan.mission import TeamConfig, load_mission
     from fm2plan.plan.teams import plan_teams
@@ -95,6 +96,7 @@ def measure(path: Path, k: int = 4, lane_m: float | None = None, repeats: int = 
     base_total, base = rows["serial"]
     same = all(_fingerprint(v[1]) == _fingerprint(base) for v in rows.values())
     est = np.array([s.estimated_s for s in base.sectors])
+    equal_area = equal_area_balance(m, inputs, base.zones, base.results[0].prob, base.missions)
     planned = np.array([float(r.formation.tracks[0].t[-1]) for r in base.results])
     print(f"\nteams: {m.name}, K = {k}, {sum(len(r.formation.tracks) for r in base.results)} "
           f"UAVs; the same plans every way: {same}")
@@ -108,14 +110,14 @@ def measure(path: Path, k: int = 4, lane_m: float | None = None, repeats: int = 
     print(f"  balance (longest / shortest): estimated {est.max() / est.min():.3f}, planned "
           f"{planned.max() / planned.min():.3f} (goal <= 1.15: "
           f"{'met' if planned.max() / planned.min() <= 1.15 else 'NOT met'}); equal-area split "
-          f"(estimated) {base.equal_area_balance:.3f}")
+          f"(estimated) {equal_area:.3f}")
     print(f"  team durations planned: {', '.join(f'{v / 3600:.2f} h' for v in planned)}; "
           f"estimated: {', '.join(f'{v / 3600:.2f} h' for v in est)}", flush=True)
     return dict(name=m.name, k=k, lane_m=m.coverage.spacing_m, repeats=repeats, same=same,
                 teams_s={label: tr.timings_s["teams"] for label, (_, tr) in rows.items()},
                 median_s=medians,
                 balance_planned=planned.max() / planned.min(),
-                balance_estimated=est.max() / est.min(), balance_equal_area=base.equal_area_balance)
+                balance_estimated=est.max() / est.min(), balance_equal_area=equal_area)
 
 
 def figures(quick: bool = False) -> list[dict]:

@@ -21,9 +21,9 @@ from fm2plan.errors import InfeasibleError, MissionError
 from fm2plan.coverage.detection import swath_coverage
 from fm2plan.mission import load_mission
 from fm2plan.core.model import TRANSECT
+from benchmarks.equal_area import equal_area_split
 from fm2plan.coverage.sectors import (
     balance,
-    equal_area_split,
     estimate_time_s,
     path_separation_m,
     separation_strip_m,

@@ -287,7 +287,14 @@ def test_sectors_balance_the_time_over_the_terrain_not_the_distance(tmp_path):
     rep = json.loads((tmp_path / "out" / "report.json").read_text())
     dur = [t["duration_s"] for t in rep["teams"]]
     assert max(dur) / min(dur) <= 1.3, dur
-    assert rep["balance"]["equal_area_estimated"] > rep["balance"]["estimated"]
+    # and better than the plain equal-area baseline (benchmarks/equal_area.py), timed the same
+    from benchmarks.equal_area import equal_area_balance
+    from fm2plan.mission import load_mission
+    from fm2plan.plan import team as pipeline
+
+    mm = load_mission(p)
+    base = pipeline.run(mm, until="skeleton")
+    assert equal_area_balance(mm, base.inputs, base.zones, base.prob) > rep["balance"]["estimated"]
 
 
 def test_the_planning_cluster_settings_are_dask_keys():
