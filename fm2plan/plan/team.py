@@ -3,6 +3,9 @@
 Each ``*_stage`` function takes the mission, the shared :class:`Inputs` and the previous stage's
 typed value, and returns the next one; :func:`run` chains them. The CLI's stage subcommands call the
 same functions, so a shell pipeline of subcommands and ``fm2plan run`` compute the same values.
+What the flights keep clear of (the no-fly cells at each margin, the obstacles' tops) is one
+:class:`~fm2plan.core.clearance.Clearance` built once per mission (:func:`build_clearance`) and
+passed to the stages that need it.
 """
 
 from __future__ import annotations
@@ -115,6 +118,14 @@ def load_inputs(mission: Mission) -> Inputs:
         airspace = read_airspace(mission.airspace, terrain)
     return Inputs(terrain=terrain, prob=prob, samples=samples, weights=weights,
                   airspace=airspace)
+
+
+def clearance_key(mission: Mission) -> tuple:
+    """The fields of ``mission`` that :func:`build_clearance` reads (with the inputs): two
+    missions with the same key on the same inputs have the same clearance."""
+    return (tuple(tuple(float(v) for v in o) for o in mission.offsets),
+            mission.smoothing.tube_radius_m, mission.formation.min_separation_m,
+            mission.flight.min_agl_m, mission.airspace.ceiling_agl_m)
 
 
 def build_clearance(mission: Mission, inputs: Inputs) -> Clearance:
@@ -302,7 +313,8 @@ def _check_airspace(form: Formation, inputs: Inputs) -> None:
 
 
 def run(mission: Mission, *, until: str = "formation",
-        progress: Callable[[str], None] | None = None, inputs: Inputs | None = None) -> Result:
+        progress: Callable[[str], None] | None = None, inputs: Inputs | None = None,
+        clearance: Clearance | None = None) -> Result:
     """Run the stages in order up to and including ``until``.
 
     Parameters
@@ -314,6 +326,9 @@ def run(mission: Mission, *, until: str = "formation",
         formation stage (the long one) reports its progress there too (0..1).
     inputs : Inputs, optional
         Already loaded inputs of this mission (:func:`load_inputs`).
+    clearance : Clearance, optional
+        Its clearance (:func:`build_clearance`), built by the first stage that needs it when not
+        given.
     """
     if until not in STAGES:
         raise ValueError(f"until must be one of {STAGES}")
@@ -322,7 +337,7 @@ def run(mission: Mission, *, until: str = "formation",
         inputs = load_inputs(mission)
     result = Result(inputs=inputs)
     result.timings_s["inputs"] = time.perf_counter() - t0
-    built: list[Clearance] = []
+    built: list[Clearance] = [] if clearance is None else [clearance]
 
     def clr() -> Clearance:          # built once, by the first stage that needs it
         if not built:

@@ -62,17 +62,19 @@ class TeamsResult:
         return max((float(r.formation.tracks[0].t[-1]) for r in self.results), default=0.0)
 
 
-def plan_team(mission: Mission, inputs, zones, others=None):
+def plan_team(mission: Mission, inputs, zones, others=None, clearance=None):
     """One team's zigzag, smooth and formation stages on its sector (a pure function of its
-    arguments: the worker task of every executor). Returns a ``pipeline.Result`` without its
-    inputs and zones (the caller has them)."""
+    arguments: the worker task of every executor). ``clearance``: the team's
+    (:func:`fm2plan.plan.team.build_clearance`), built here when not given. Returns a
+    ``pipeline.Result`` without its inputs and zones (the caller has them)."""
     import time
 
     from fm2plan.plan import team as pipeline
 
     result = pipeline.Result(inputs=None, zones=zones)
     t = time.perf_counter()
-    clearance = pipeline.build_clearance(mission, inputs)      # the team's shape: its margins
+    if clearance is None:                 # the team's shape sets its margins
+        clearance = pipeline.build_clearance(mission, inputs)
     result.zigzag = pipeline.zigzag_stage(mission, inputs, zones, others=others,
                                           clearance=clearance)
     result.timings_s["zigzag"] = time.perf_counter() - t
@@ -96,17 +98,17 @@ def _team_task(args):
 
     from fm2plan.runtime.threads import limited
 
-    mission, inputs, zones, others = args
     try:
         with threadpool_limits(limits=1), limited(1):
-            return plan_team(mission, inputs, zones, others)
+            return plan_team(*args)
     except Fm2planError as e:         # carried back whole (field names, messages)
         return e
 
 
 def run_tasks(tasks: Sequence[tuple], *, workers: int | None = None,
               scheduler=None, shared=None, weights=None) -> list:
-    """Every team's plan (:func:`plan_team` of each ``(mission, inputs, zones, others)``)
+    """Every team's plan (:func:`plan_team` of each ``(mission, inputs, zones, others,
+    clearance)``)
     serially, on ``workers`` cores (:func:`fm2plan.runtime.pool.run_tasks`) or on a Dask cluster
     (:func:`fm2plan.runtime.dask.run_on_dask`); results in task order, an error as a value.
     ``shared`` is the inputs object, sent once to a cluster; ``weights`` (e.g. the sectors'
@@ -146,9 +148,12 @@ def plan_teams(mission: Mission, *, workers: int | None = None, scheduler=None,
     if progress is not None:
         progress("fit")
     t = time.perf_counter()
-    base = pipeline.run(mission, until="skeleton", inputs=inputs)
+    t = time.perf_counter()
+    clearance = pipeline.build_clearance(mission, inputs)
+    t_clearance = time.perf_counter() - t
+    base = pipeline.run(mission, until="skeleton", inputs=inputs, clearance=clearance)
     timings["fit"] = base.timings_s.get("fit", 0.0)
-    timings["skeleton"] = base.timings_s.get("skeleton", 0.0)
+    timings["skeleton"] = base.timings_s.get("skeleton", 0.0) + t_clearance
     if progress is not None:
         progress("sectors")
     t = time.perf_counter()
@@ -178,9 +183,20 @@ def plan_teams(mission: Mission, *, workers: int | None = None, scheduler=None,
     t = time.perf_counter()
     # the links between a sector's pieces go around the other teams' cells
     cells = [s.zones.labels > 0 for s in sectors]
+    # each team's clearance, built here once per shape for the local executors (their workers
+    # inherit it); Dask workers build their own (a clearance holds grid-sized arrays the
+    # scattered inputs do not carry)
+    clearances: list = [None] * K
+    if scheduler is None or scheduler == "":
+        built = {pipeline.clearance_key(mission): clearance}
+        for k, m in enumerate(missions):
+            key = pipeline.clearance_key(m)
+            if key not in built:
+                built[key] = pipeline.build_clearance(m, inputs)
+            clearances[k] = built[key]
     tasks = [(missions[k], inputs, sectors[k].zones,
               np.logical_or.reduce([c for j, c in enumerate(cells) if j != k])
-              if K > 1 else None) for k in range(K)]
+              if K > 1 else None, clearances[k]) for k in range(K)]
     out = run_tasks(tasks, workers=workers, scheduler=scheduler, shared=inputs,
                     weights=[s.estimated_s for s in sectors])
     for k, r in enumerate(out):
