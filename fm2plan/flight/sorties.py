@@ -115,7 +115,6 @@ def too_short(guess, order, planned_s: dict, ratio, budget_s, reserve, planned, 
                            "flight.endurance_s")
 
 
-
 def _phases(form: Formation, ends: Ends, marks) -> tuple[np.ndarray, tuple[int, int]]:
     """Phase of every sample of every UAV of one sortie, shape (U, n), and the samples where
     the leader starts and ends the survey."""
