@@ -1,11 +1,11 @@
-# fm2plan — the README's two set-up commands are `make demo` and `make test`.
+# fm2plan — the README's two set-up commands are `make demo` and `make test`; CI runs `make lint` too.
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 PIP    := $(PY) -m pip
 MISSION ?= configs/mount_washington.yaml
 
-.PHONY: demo test bench golden install dev clean
+.PHONY: demo test lint bench golden install dev clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -33,6 +33,19 @@ demo: $(VENV)/.installed
 
 test: $(VENV)/.installed-dev
 	$(PY) -m pytest -q
+
+# ruff (lint, then the format check), codespell and the import contracts of pyproject.toml
+# (docs/CONTRACTS.md); all four run, and the target fails if any of them does. Fixes:
+# `.venv/bin/ruff check --fix` and `.venv/bin/ruff format`.
+LINT_PATHS  := fm2plan tests benchmarks scripts
+SPELL_PATHS := fm2plan tests docs README.md benchmarks scripts
+lint: $(VENV)/.installed-dev
+	@status=0; \
+	echo "== ruff check"; $(VENV)/bin/ruff check --output-format concise $(LINT_PATHS) || status=1; \
+	echo "== ruff format --check"; $(VENV)/bin/ruff format --check --output-format concise $(LINT_PATHS) || status=1; \
+	echo "== codespell"; $(VENV)/bin/codespell $(SPELL_PATHS) || status=1; \
+	echo "== lint-imports"; $(VENV)/bin/lint-imports || status=1; \
+	exit $$status
 
 # one table of every figure and its goal, written to benchmarks/results.{json,md} (~7 min;
 # BENCH_ARGS=--quick for a smoke run); bench-readme copies results.json's table into README.md
