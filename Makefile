@@ -44,7 +44,7 @@ lint: $(VENV)/.installed-dev
 	echo "== ruff check"; $(VENV)/bin/ruff check --output-format concise $(LINT_PATHS) || status=1; \
 	echo "== ruff format --check"; $(VENV)/bin/ruff format --check --output-format concise $(LINT_PATHS) || status=1; \
 	echo "== codespell"; $(VENV)/bin/codespell $(SPELL_PATHS) || status=1; \
-	echo "== lint-imports"; $(VENV)/bin/lint-imports || status=1; \
+	echo "== lint-imports"; PYTHONPATH=$(CURDIR) $(VENV)/bin/lint-imports || status=1; \
 	exit $$status
 
 # one table of every figure and its goal, written to benchmarks/results.{json,md} (~7 min;
@@ -61,4 +61,4 @@ golden: $(VENV)/.installed-dev
 	$(PY) -m tests.golden --regenerate
 
 clean:
-	rm -rf $(VENV) build *.egg-info out .pytest_cache
+	rm -rf $(VENV) build *.egg-info out .pytest_cache .ruff_cache .grimp_cache .import_linter_cache
