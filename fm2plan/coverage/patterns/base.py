@@ -1,0 +1,51 @@
+"""The :class:`Pattern` protocol and the registry of patterns."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from fm2plan.core.model import Path2D, Zones
+
+__all__ = ["PATTERNS", "Pattern", "ZigzagPattern", "pattern_for"]
+
+
+class Pattern(Protocol):
+    """A route over the search zones.
+
+    ``route`` returns a :class:`~fm2plan.core.model.Path2D` whose ``kind`` marks the lanes
+    (``TRANSECT``) and the links (``TRANSIT``), on the zones' planning grid (metres).
+    """
+
+    name: str
+
+    def route(self, zones: Zones, *, lane_spacing_m: float, start_xy=None,
+              turnaround_m: float = 0.0, forbidden: np.ndarray | None = None) -> Path2D:
+        """The route over ``zones`` with lanes ``lane_spacing_m`` apart."""
+
+
+@dataclass(frozen=True)
+class ZigzagPattern:
+    """The paper's pattern (§3.1 steps 4-6): :func:`fm2plan.coverage.patterns.zigzag.zigzag`."""
+
+    name: str = "paper"
+
+    def route(self, zones: Zones, *, lane_spacing_m: float, start_xy=None,
+              turnaround_m: float = 0.0, forbidden: np.ndarray | None = None) -> Path2D:
+        from fm2plan.coverage.patterns.zigzag import zigzag
+
+        return zigzag(zones, spacing_m=lane_spacing_m, start_xy=start_xy,
+                      turnaround_m=turnaround_m, forbidden=forbidden)
+
+
+PATTERNS: dict[str, Pattern] = {"paper": ZigzagPattern()}
+
+
+def pattern_for(name: str = "paper") -> Pattern:
+    """The registered pattern called ``name`` (KeyError names the known ones)."""
+    try:
+        return PATTERNS[name]
+    except KeyError:
+        raise KeyError(f"unknown coverage pattern {name!r}; known: {', '.join(PATTERNS)}") from None

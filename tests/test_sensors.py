@@ -1,0 +1,55 @@
+"""The coverage seams: sensors (swath width, lane spacing, detection law) and patterns."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fm2plan.coverage.patterns import PATTERNS, ZigzagPattern, pattern_for
+from fm2plan.coverage.patterns.zigzag import zigzag
+from fm2plan.coverage.sensors import FootprintSensor, SwathSensor, sensor_for
+from fm2plan.coverage.zones import skeleton
+from fm2plan.mission import parse_mission
+from tests.test_zigzag import CASES, GRID
+
+BASE = {"name": "s", "terrain": {"flat": 0.0},
+        "probability": {"gaussians": {"crs": "EPSG:4326",
+                                      "components": [{"mean": [10.0, 45.0], "sigma_m": [300, 200]}]}}}
+
+
+@pytest.mark.parametrize("h, fov, overlap", [(60.0, 84.0, 0.2), (120.0, 30.0, 0.0), (35.0, 120.0, 0.5)])
+def test_footprint_sensor_against_the_pinhole_formula(h, fov, overlap):
+    s = FootprintSensor(fov_deg=fov, overlap=overlap)
+    # half the footprint subtends half the field of view at the camera
+    half = h * math.tan(math.radians(fov / 2))
+    assert s.swath_m(h) == pytest.approx(2 * half, rel=1e-12)
+    assert s.lane_spacing_m(h) == pytest.approx(2 * half * (1 - overlap), rel=1e-12)
+    pod = s.pod(np.array([0.0, half * 0.999, half * 1.001, -half * 0.5]), h)
+    assert pod.tolist() == [1.0, 1.0, 0.0, 1.0]
+
+
+def test_swath_sensor_is_the_definite_range_of_its_width():
+    s = SwathSensor(width_m=150.0)
+    assert s.swath_m(10.0) == s.lane_spacing_m(500.0) == 150.0
+    assert s.pod(np.array([74.9, 75.0, 75.1]), 60.0).tolist() == [1.0, 1.0, 0.0]
+
+
+@pytest.mark.parametrize("coverage", [{"spacing_m": 90.0}, {"sensor": {"fov_deg": 70.0}},
+                                      {"sensor": {"fov_deg": 50.0, "overlap": 0.35}}])
+def test_sensor_for_gives_the_missions_lane_bit_for_bit(tmp_path, coverage):
+    m = parse_mission({**BASE, "coverage": coverage, "flight": {"height_agl_m": 80.0}}, tmp_path)
+    assert sensor_for(m.coverage).lane_spacing_m(m.flight.height_agl_m) == m.lane_m
+
+
+def test_zigzag_pattern_is_the_zigzag_stage():
+    m, mass, sp = CASES["three"]
+    zs = skeleton(m, GRID, mass=mass)
+    a = pattern_for("paper").route(zs, lane_spacing_m=sp)
+    b = zigzag(zs, spacing_m=sp)
+    assert np.array_equal(a.xy, b.xy) and np.array_equal(a.kind, b.kind)
+    assert np.array_equal(a.zone, b.zone)
+    assert isinstance(PATTERNS["paper"], ZigzagPattern)
+    with pytest.raises(KeyError, match="known: paper"):
+        pattern_for("spiral")
