@@ -6,6 +6,9 @@ target at a lateral distance from the ground track (the detection law). The plan
 sensor, never the mission, for these figures: a new kind of sensor is one class here and one
 line in :func:`sensor_for`.
 
+Each sensor also gives its per-pass law to the detection kernel (:meth:`kernel_law`, the law's
+code of :mod:`fm2plan._kernels.pod` and its parameters).
+
 Kinds
 -----
 :class:`SwathSensor`
@@ -15,6 +18,17 @@ Kinds
     A camera of field of view ``fov_deg`` looking straight down (``coverage.sensor``): the swath
     is the footprint ``2 h tan(fov/2)`` at the height ``h`` over the ground, lanes overlap by
     ``overlap`` of it, detection is definite within the footprint.
+:class:`CameraSensor`
+    A camera of ``hfov_deg`` and ``image_px`` across: the footprint comes from the actual height
+    over the ground under it, and a target of ``target_size_m`` is detected, with probability
+    ``p_detect`` per pass, only where it spans at least ``min_px`` pixels, which bounds the slant
+    range (and so the height) of detection (NSARC UAS guidance: about 4 px to detect).
+:class:`SweepWidthSensor`
+    The IAMSAR way: a sweep width ``W`` from the tables and a detection law (Koopman):
+    ``definite`` (everything within W/2), ``inverse-cube`` (lateral range curve
+    ``1 - exp(-W² / (4π x²))``: parallel sweeps at spacing S give ``2Φ(√(π/2) W/S) - 1``) or
+    ``exponential`` (each pass detects with ``1 - e⁻¹`` within W/2: ``1 - exp(-n)`` after n
+    passes, ``1 - exp(-W/S)`` for lanes S <= W apart).
 """
 
 from __future__ import annotations
@@ -25,7 +39,14 @@ from typing import Protocol
 
 import numpy as np
 
-__all__ = ["FootprintSensor", "Sensor", "SwathSensor", "sensor_for"]
+__all__ = ["LAWS", "CameraSensor", "FootprintSensor", "Sensor", "SwathSensor", "SweepWidthSensor",
+           "sensor_for"]
+
+LAWS = ("definite", "inverse-cube", "exponential")
+# inverse cube: lateral ranges beyond the one where one pass detects with this probability are
+# not searched (the far lanes of a parallel sweep then add 0.01 to the exponent at most)
+INVERSE_CUBE_CUTOFF = 0.002
+_DEFINITE, _INVERSE_CUBE, _CAMERA, _EXPONENTIAL = 0, 1, 2, 3      # fm2plan._kernels.pod
 
 
 class Sensor(Protocol):
@@ -39,6 +60,9 @@ class Sensor(Protocol):
 
     def pod(self, lateral_m: np.ndarray, height_agl_m: float) -> np.ndarray:
         """Probability of detection in one pass at lateral distances from the ground track."""
+
+    def kernel_law(self) -> tuple[int, float, float, float, float, float]:
+        """``(law, a, b, c, p0, reach_m)`` for :func:`fm2plan._kernels.pod.passes`."""
 
 
 @dataclass(frozen=True)
@@ -61,6 +85,10 @@ class SwathSensor:
 
     def pod(self, lateral_m, height_agl_m: float) -> np.ndarray:
         return (np.abs(np.asarray(lateral_m, float)) <= 0.5 * self.width_m).astype(float)
+
+    def kernel_law(self):
+        half = 0.5 * float(self.width_m)
+        return _DEFINITE, half, 0.0, 0.0, 1.0, half
 
 
 @dataclass(frozen=True)
@@ -87,6 +115,110 @@ class FootprintSensor:
     def pod(self, lateral_m, height_agl_m: float) -> np.ndarray:
         half = 0.5 * self.swath_m(height_agl_m)
         return (np.abs(np.asarray(lateral_m, float)) <= half).astype(float)
+
+    def kernel_law(self):
+        # the footprint at the actual height over the target's ground, no pixel limit
+        return _CAMERA, 0.0, math.tan(math.radians(self.fov_deg) / 2), math.inf, 1.0, 1e7
+
+
+@dataclass(frozen=True)
+class CameraSensor:
+    """Nadir camera with a pixel criterion (module notes).
+
+    Parameters
+    ----------
+    hfov_deg : float, degrees, in (0, 180)
+        Horizontal field of view, across the track.
+    image_px : int
+        Pixels across the image.
+    target_size_m : float, metres
+        Longest edge of the target (0.5: a person seen from above).
+    min_px : float
+        Pixels the target must span to be detected (4: NSARC UAS guidance).
+    p_detect : float, in (0, 1]
+        Probability of detection of one pass with the target in view.
+    """
+
+    hfov_deg: float
+    image_px: int
+    target_size_m: float = 0.5
+    min_px: float = 4.0
+    p_detect: float = 0.8
+
+    @property
+    def max_range_m(self) -> float:
+        """Largest slant range at which the target spans ``min_px`` pixels: the pixel footprint
+        at range r is ``2 r tan(hfov/2) / image_px``, so ``r <= target image_px / (min_px 2 tan)``;
+        it is also the maximum detection height."""
+        return (self.target_size_m * self.image_px
+                / (self.min_px * 2.0 * math.tan(math.radians(self.hfov_deg) / 2)))
+
+    def swath_m(self, height_agl_m: float) -> float:
+        h = float(height_agl_m)
+        r = self.max_range_m
+        if h >= r:
+            return 0.0
+        return 2.0 * min(h * math.tan(math.radians(self.hfov_deg) / 2), math.sqrt(r * r - h * h))
+
+    def lane_spacing_m(self, height_agl_m: float) -> float:
+        return self.swath_m(height_agl_m)
+
+    def pod(self, lateral_m, height_agl_m: float) -> np.ndarray:
+        x = np.abs(np.asarray(lateral_m, float))
+        h = float(height_agl_m)
+        t = math.tan(math.radians(self.hfov_deg) / 2)
+        seen = (h > 0) & (x <= h * t) & (x * x + h * h <= self.max_range_m ** 2)
+        return np.where(seen, self.p_detect, 0.0)
+
+    def kernel_law(self):
+        r = self.max_range_m
+        return _CAMERA, 0.0, math.tan(math.radians(self.hfov_deg) / 2), r, float(self.p_detect), r
+
+
+@dataclass(frozen=True)
+class SweepWidthSensor:
+    """A sweep width and a detection law (module notes).
+
+    Parameters
+    ----------
+    sweep_width_m : float, metres, > 0
+        Koopman's sweep width W (from the IAMSAR tables for the target, sensor and weather).
+    law : {'definite', 'inverse-cube', 'exponential'}
+        The lateral range curve of one pass.
+    """
+
+    sweep_width_m: float
+    law: str = "inverse-cube"
+
+    def swath_m(self, height_agl_m: float) -> float:
+        return float(self.sweep_width_m)
+
+    def lane_spacing_m(self, height_agl_m: float) -> float:
+        return float(self.sweep_width_m)
+
+    def pod(self, lateral_m, height_agl_m: float) -> np.ndarray:
+        x = np.abs(np.asarray(lateral_m, float))
+        w = float(self.sweep_width_m)
+        if self.law == "definite":
+            return (x <= 0.5 * w).astype(float)
+        if self.law == "exponential":
+            return np.where(x <= 0.5 * w, -math.expm1(-1.0), 0.0)
+        k = w * w / (4 * math.pi)
+        with np.errstate(divide="ignore"):
+            p = -np.expm1(-k / (x * x))
+        return np.where(p >= INVERSE_CUBE_CUTOFF, p, 0.0)
+
+    def kernel_law(self):
+        w = float(self.sweep_width_m)
+        if self.law == "definite":
+            return _DEFINITE, 0.5 * w, 0.0, 0.0, 1.0, 0.5 * w
+        if self.law == "exponential":
+            return _EXPONENTIAL, 0.5 * w, 0.0, 0.0, -math.expm1(-1.0), 0.5 * w
+        if self.law != "inverse-cube":
+            raise ValueError(f"unknown detection law {self.law!r}; known: {', '.join(LAWS)}")
+        k = w * w / (4 * math.pi)
+        cut = math.sqrt(k / -math.log1p(-INVERSE_CUBE_CUTOFF))
+        return _INVERSE_CUBE, k, 0.0, cut, 1.0, cut
 
 
 def sensor_for(coverage) -> Sensor:

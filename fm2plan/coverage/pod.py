@@ -1,0 +1,188 @@
+"""Probability of detection per cell from flown tracks, and the POS over time it gives.
+
+Every pass of every UAV over every cell of the probability grid is found from the tracks
+(:func:`pass_events`): work in proportion to the track length times the cells in view of one
+sample, never to the map times the time. Passes combine independently,
+``POD = 1 - Π (1 - p_pass)`` (:meth:`Passes.pod`), and the probability of success by time ``t`` is
+``Σ_cells prob × POD_t`` (:meth:`Passes.pos_at`): the mass of the whole probability input found by
+then. The sensor gives the per-pass law (:mod:`fm2plan.coverage.sensors`); the ground under the
+cells (the surface: max(DEM, sea level)) gives the height of the UAV over the target and blocks
+the line of sight.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from fm2plan.core.model import GROUND, Grid, Track
+
+__all__ = ["Passes", "pass_events", "samples_of"]
+
+
+@dataclass(frozen=True)
+class Passes:
+    """The detection passes of a plan over a grid.
+
+    Parameters
+    ----------
+    shape : (int, int)
+        The grid's ``(nx, ny)``.
+    cell : ndarray, shape (n,), int64
+        Flat index ``i * ny + j`` of the cell each pass sees.
+    t : ndarray, shape (n,), float64, seconds
+        When the pass starts seeing the cell; sorted.
+    p : ndarray, shape (n,), float64
+        Probability of detection of that pass, in (0, 1].
+    uav : ndarray, shape (n,), int32
+        Index of the track that flew the pass.
+    """
+
+    shape: tuple[int, int]
+    cell: np.ndarray
+    t: np.ndarray
+    p: np.ndarray
+    uav: np.ndarray
+
+    def pod(self, until_s: float | None = None, uavs=None) -> np.ndarray:
+        """POD per cell, ``(nx, ny)`` float64: ``1 - Π (1 - p)`` over the passes (by ``until_s``,
+        of the tracks ``uavs``)."""
+        keep = np.ones(len(self.p), bool)
+        if until_s is not None:
+            keep &= self.t <= until_s
+        if uavs is not None:
+            keep &= np.isin(self.uav, np.asarray(uavs))
+        miss = np.zeros(self.shape[0] * self.shape[1])
+        with np.errstate(divide="ignore"):             # a certain pass: log(0)
+            np.add.at(miss, self.cell[keep], np.log1p(-np.minimum(self.p[keep], 1.0)))
+        return (-np.expm1(miss)).reshape(self.shape)
+
+    def count(self) -> np.ndarray:
+        """Passes per cell, ``(nx, ny)`` int64."""
+        return np.bincount(self.cell, minlength=self.shape[0] * self.shape[1]).reshape(self.shape)
+
+    def pos_at(self, prob: np.ndarray, times) -> np.ndarray:
+        """Probability mass of ``prob`` (``(nx, ny)``, cell masses) found by each of ``times``.
+
+        Each pass multiplies its cell's survival ``1 - POD`` by ``1 - p``; the mass found at that
+        pass is ``prob × survival_before × p``. The curve is their running sum, read at
+        ``times`` (seconds).
+        """
+        flat = np.asarray(prob, np.float64).ravel()
+        order = np.lexsort((self.t, self.cell))          # by cell, then time
+        c = self.cell[order]
+        p = np.minimum(self.p[order], 1.0)
+        lm = np.log1p(-np.minimum(p, 1.0 - 1e-15))      # a certain pass leaves 1e-15 of the cell
+        cs = np.cumsum(lm)
+        start = np.r_[True, c[1:] != c[:-1]] if len(c) else np.zeros(0, bool)
+        head = np.maximum.accumulate(np.where(start, np.arange(len(c)), 0))
+        before = cs - lm - np.where(head > 0, cs[head - 1], 0.0)   # log survival before the pass
+        gain = np.empty(len(p))
+        gain[order] = flat[c] * np.exp(before) * p
+        cum = np.cumsum(gain)                   # passes are sorted by time
+        k = np.searchsorted(self.t, np.asarray(times, np.float64), side="right")
+        return np.where(k > 0, cum[np.maximum(k - 1, 0)], 0.0)
+
+
+def samples_of(track: Track, step_m: float) -> tuple[np.ndarray, ...]:
+    """A track resampled at most ``step_m`` apart horizontally (and 1 s apart in time).
+
+    Returns
+    -------
+    x, y, z, t : ndarray, float64
+        Positions (metres) and times (seconds).
+    air : ndarray, bool
+        Whether the segment a sample lies on is airborne (both its rows off the ground phase).
+    """
+    t = np.asarray(track.t, np.float64)
+    p = np.asarray(track.xyz, np.float64)
+    if len(t) < 2:
+        return p[:, 0], p[:, 1], p[:, 2], t, np.zeros(len(t), bool)
+    on = np.ones(len(t), bool) if track.phase is None else np.asarray(track.phase) != GROUND
+    seg_air = on[:-1] & on[1:]
+    dh = np.hypot(np.diff(p[:, 0]), np.diff(p[:, 1]))
+    n = np.maximum(1, np.ceil(np.maximum(dh / step_m, np.diff(t) / 1.0))).astype(np.int64)
+    seg = np.repeat(np.arange(len(dh)), n)
+    first = np.cumsum(n) - n
+    f = (np.arange(n.sum()) - np.repeat(first, n)) / np.repeat(n, n)
+    x = p[seg, 0] + f * (p[seg + 1, 0] - p[seg, 0])
+    y = p[seg, 1] + f * (p[seg + 1, 1] - p[seg, 1])
+    z = p[seg, 2] + f * (p[seg + 1, 2] - p[seg, 2])
+    ts = t[seg] + f * (t[seg + 1] - t[seg])
+    air = seg_air[seg]
+    x, y, z, ts = (np.append(x, p[-1, 0]), np.append(y, p[-1, 1]), np.append(z, p[-1, 2]),
+                   np.append(ts, t[-1]))
+    return x, y, z, ts, np.append(air, seg_air[-1])
+
+
+def pass_events(tracks: Sequence[Track], sensor, grid: Grid, ground: np.ndarray, *,
+                step_m: float | None = None, line_of_sight: bool = True) -> Passes:
+    """Every detection pass of ``tracks`` over the cells of ``grid``.
+
+    Parameters
+    ----------
+    tracks : sequence of Track
+        The flown (or planned) tracks; samples in the ``ground`` phase do not search.
+    sensor : Sensor
+        Its :meth:`kernel_law` gives the law and its parameters (:mod:`fm2plan.coverage.sensors`).
+    grid : Grid
+        The probability grid (cell centres at ``x0 + i cell``, ``y0 + j cell``).
+    ground : ndarray, shape (nx, ny), float64, metres
+        The surface at the cell centres (the target's height; it also blocks the view).
+    step_m : float, optional
+        Track sampling step, metres; default a third of the cell and of the sensor's reach.
+    line_of_sight : bool
+        Check the view from the UAV to the target against ``ground`` (default True).
+
+    Returns
+    -------
+    Passes
+        Sorted by time.
+    """
+    from fm2plan._kernels.pod import passes as _passes
+
+    ground = np.ascontiguousarray(ground, dtype=np.float64)
+    if ground.shape != grid.shape:
+        raise ValueError(f"ground has shape {ground.shape}, the grid {grid.shape}")
+    law, a, b, c, p0, reach = sensor.kernel_law()
+    cell = float(grid.cell)
+    step = float(step_m) if step_m else max(min(cell, reach) / 3.0, 1e-3)
+    nx, ny = grid.shape
+    ncell = nx * ny
+    first = np.zeros(ncell, np.int64)
+    last = np.full(ncell, -1, np.int64)
+    best = np.zeros(ncell, np.int64)
+    best_d2 = np.zeros(ncell, np.float64)
+    prev_d2 = np.zeros(ncell, np.float64)
+    risen = np.zeros(ncell, np.int8)
+    touched = np.zeros(ncell, np.int64)
+    gmin, gmax = float(ground.min()), float(ground.max())
+    cells, times, probs, uavs = [], [], [], []
+    for u, tr in enumerate(tracks):
+        x, y, z, t, air = samples_of(tr, step)
+        cap = max(1024, 4 * len(x))
+        while True:
+            ev_c = np.empty(cap, np.int64)
+            ev_t = np.empty(cap, np.float64)
+            ev_p = np.empty(cap, np.float64)
+            counts = np.zeros(2, np.int64)
+            last[:] = -1
+            _passes(x, y, z, t, air, ground, float(grid.x0), float(grid.y0), cell, int(law),
+                    float(a), float(b), float(c), float(p0), float(reach), gmin, gmax,
+                    bool(line_of_sight), first, last, best, best_d2, prev_d2, risen, touched, ev_c, ev_t, ev_p,
+                    counts)
+            if counts[0] <= cap:
+                break
+            cap = int(counts[0])
+        n = int(counts[0])
+        cells.append(ev_c[:n])
+        times.append(ev_t[:n])
+        probs.append(ev_p[:n])
+        uavs.append(np.full(n, u, np.int32))
+    cat = (lambda v, d: np.concatenate(v) if v else np.zeros(0, d))
+    cell_a, t_a, p_a, u_a = (cat(cells, np.int64), cat(times, np.float64), cat(probs, np.float64),
+                             cat(uavs, np.int32))
+    order = np.argsort(t_a, kind="stable")
+    return Passes((nx, ny), cell_a[order], t_a[order], p_a[order], u_a[order])
