@@ -109,7 +109,7 @@ def test_kernel_matches_the_brute_force_on_random_tracks(sensor):
     want = _brute_pod(tracks, sensor, g, ground, step=1.0)
     # run boundaries can differ by a sample where a cell is at the edge of the view
     assert np.abs(got - want).max() <= 0.35
-    assert np.mean(np.abs(got - want) > 1e-9) < 0.02
+    assert np.mean(np.abs(got - want) > 1e-2) < 0.02          # the brute force samples points
     assert got.sum() == pytest.approx(want.sum(), rel=0.02)
 
 

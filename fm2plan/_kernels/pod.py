@@ -2,24 +2,27 @@
 (:func:`fm2plan.coverage.pod.pass_events`).
 
 The track is given as samples (``sx, sy, sz, st``: metres and seconds, a few per cell) with an
-``air`` flag per sample. A cell is *in view* of a sample when the sensor's geometry allows it
+``air`` flag per sample (the segment to the next sample is airborne). Distances are to the
+segment between two samples (its closest point to the cell centre), so that the sampling step
+never moves the edge of the view. A cell is *in view* of a segment when the sensor's geometry allows it
 (:data:`DEFINITE`, :data:`EXPONENTIAL`: horizontal distance ``d <= a``; :data:`INVERSE_CUBE`:
 ``d <= c``, the cut-off; :data:`CAMERA`: ``d <= h tan(hfov/2)`` (``b`` is that tangent) and
 slant range ``<= c``, with ``h`` the height of the UAV over the cell's ground). A *pass* is a
-maximal run of consecutive airborne samples that have the cell in view, split where the track
+maximal run of consecutive airborne segments that have the cell in view, split where the track
 comes back: when the distance, after rising above ``2 d_min + cell`` since the run's closest
-sample, falls again, a new pass starts (a U-turn within a wide reach is two passes). Each pass gives one
-event: the cell, the time of its first sample, and the probability of detection at its closest
-sample, ``law(d_min, h)``, when the line of sight from there to the cell's ground is clear (else
-from the first or the last sample of the run, whichever is clear and better). The line of sight
+point, falls again, a new pass starts (a U-turn within a wide reach is two passes). Each pass
+gives one event: the cell, the time its first segment starts, and the probability of detection
+at its closest point, ``law(d_min, h)``, when the line of sight from there to the cell's ground is clear (else
+from the first or the last sample of the pass, whichever is clear and better). The line of sight
 is sampled every half cell along the ray, bilinear on ``ground``, from the target up to the
 height of the highest ground (``gmax``): above it nothing can block.
 
 Nothing is validated or allocated here. Per-cell state (``nx * ny``, flat): ``last`` (int64, the
-last sample with the cell in view, -1 when none is open), ``first``, ``best`` (int64 samples)
-``best_d2``, ``prev_d2`` (float64) and ``risen`` (int8); ``touched`` (int64, the cells with an open run, ``n_touched`` of them
-in ``counts[1]``). Events go to ``ev_cell``, ``ev_t``, ``ev_p`` up to their length; ``counts[0]``
-counts them (beyond the length: the caller enlarges and calls again).
+last segment with the cell in view, -1 when none is open), ``first`` and ``best`` (int64
+segments), ``best_f`` (float64, the fraction along ``best`` of its closest point), ``best_d2``
+and ``prev_d2`` (float64), ``risen`` (int8); ``touched`` (int64, the cells with a run, as many
+as ``counts[1]``). Events go to ``ev_cell``, ``ev_t``, ``ev_p`` up to their length;
+``counts[0]`` counts them (beyond the length: the caller enlarges and calls again).
 """
 
 from __future__ import annotations
@@ -77,8 +80,15 @@ def _clear(ground, x0, y0, inv, ux, uy, uz, tx, ty, tz, gmax, step):
 
 
 @njit(**JIT)
+def _at(sx, sy, sz, k, f):
+    """The UAV's position a fraction ``f`` along segment ``k`` (samples ``k`` to ``k + 1``)."""
+    return (sx[k] + f * (sx[k + 1] - sx[k]), sy[k] + f * (sy[k + 1] - sy[k]),
+            sz[k] + f * (sz[k + 1] - sz[k]))
+
+
+@njit(**JIT)
 def _close(c, sx, sy, sz, st, ground, x0, y0, cell, ny, law, a, b, c_, p0, gmax, los,
-           first, last, best, best_d2, ev_cell, ev_t, ev_p, counts):
+           first, last, best, best_f, best_d2, ev_cell, ev_t, ev_p, counts):
     i = c // ny
     j = c - i * ny
     tx = x0 + i * cell
@@ -86,13 +96,13 @@ def _close(c, sx, sy, sz, st, ground, x0, y0, cell, ny, law, a, b, c_, p0, gmax,
     tz = ground[i, j]
     inv = 1.0 / cell
     p = 0.0
-    kb = best[c]
-    pb = law_p(law, math.sqrt(best_d2[c]), sz[kb] - tz, a, b, c_, p0)
-    if pb > 0.0 and (not los or _clear(ground, x0, y0, inv, sx[kb], sy[kb], sz[kb], tx, ty, tz,
-                                        gmax, 0.5 * cell)):
+    ux, uy, uz = _at(sx, sy, sz, best[c], best_f[c])
+    pb = law_p(law, math.sqrt(best_d2[c]), uz - tz, a, b, c_, p0)
+    if pb > 0.0 and (not los or _clear(ground, x0, y0, inv, ux, uy, uz, tx, ty, tz, gmax,
+                                        0.5 * cell)):
         p = pb
     else:
-        for k in (first[c], last[c]):
+        for k in (first[c], last[c] + 1):
             d = math.sqrt((sx[k] - tx) ** 2 + (sy[k] - ty) ** 2)
             pk = law_p(law, d, sz[k] - tz, a, b, c_, p0)
             if pk > p and (not los or _clear(ground, x0, y0, inv, sx[k], sy[k], sz[k], tx, ty,
@@ -110,36 +120,44 @@ def _close(c, sx, sy, sz, st, ground, x0, y0, cell, ny, law, a, b, c_, p0, gmax,
 
 @njit(**JIT)
 def passes(sx, sy, sz, st, air, ground, x0, y0, cell, law, a, b, c_, p0, reach, gmin, gmax, los,
-           first, last, best, best_d2, prev_d2, risen, touched, ev_cell, ev_t, ev_p, counts):
+           first, last, best, best_f, best_d2, prev_d2, risen, touched, ev_cell, ev_t, ev_p,
+           counts):
     """Every pass of one track (module notes); ``reach``: horizontal radius of view, metres."""
     nx, ny = ground.shape
     inv = 1.0 / cell
     nt = 0
-    for k in range(sx.shape[0]):
+    for k in range(sx.shape[0] - 1):
         if not air[k]:
             continue
+        ax = sx[k]
+        ay = sy[k]
+        ex = sx[k + 1] - ax
+        ey = sy[k + 1] - ay
+        L2 = ex * ex + ey * ey
         r = reach
         if law == CAMERA:
-            r = min(reach, max(sz[k] - gmin, 0.0) * b)
+            r = min(reach, max(max(sz[k], sz[k + 1]) - gmin, 0.0) * b)
         if r <= 0.0:
             continue
         r2 = r * r
-        i0 = max(int(math.ceil((sx[k] - r - x0) * inv)), 0)
-        i1 = min(int(math.floor((sx[k] + r - x0) * inv)), nx - 1)
-        j0 = max(int(math.ceil((sy[k] - r - y0) * inv)), 0)
-        j1 = min(int(math.floor((sy[k] + r - y0) * inv)), ny - 1)
+        i0 = max(int(math.ceil((min(ax, ax + ex) - r - x0) * inv)), 0)
+        i1 = min(int(math.floor((max(ax, ax + ex) + r - x0) * inv)), nx - 1)
+        j0 = max(int(math.ceil((min(ay, ay + ey) - r - y0) * inv)), 0)
+        j1 = min(int(math.floor((max(ay, ay + ey) + r - y0) * inv)), ny - 1)
         for i in range(i0, i1 + 1):
-            dx = (x0 + i * cell) - sx[k]
-            dx2 = dx * dx
-            if dx2 > r2:
-                continue
+            qx = (x0 + i * cell) - ax
             for j in range(j0, j1 + 1):
-                dy = (y0 + j * cell) - sy[k]
-                d2 = dx2 + dy * dy
+                qy = (y0 + j * cell) - ay
+                f = 0.0
+                if L2 > 0.0:
+                    f = min(max((qx * ex + qy * ey) / L2, 0.0), 1.0)
+                dx = qx - f * ex
+                dy = qy - f * ey
+                d2 = dx * dx + dy * dy
                 if d2 > r2:
                     continue
                 if law == CAMERA:
-                    h = sz[k] - ground[i, j]
+                    h = sz[k] + f * (sz[k + 1] - sz[k]) - ground[i, j]
                     if h <= 0.0 or d2 > (h * b) ** 2 or d2 + h * h > c_ * c_:
                         continue
                 c = i * ny + j
@@ -148,25 +166,27 @@ def passes(sx, sy, sz, st, air, ground, x0, y0, cell, law, a, b, c_, p0, reach, 
                     if d2 < best_d2[c]:
                         best_d2[c] = d2
                         best[c] = k
+                        best_f[c] = f
                     elif math.sqrt(d2) > 2.0 * math.sqrt(best_d2[c]) + cell:
                         risen[c] = 1
                 else:
                     if lc >= 0:
                         _close(c, sx, sy, sz, st, ground, x0, y0, cell, ny, law, a, b, c_, p0,
-                               gmax, los, first, last, best, best_d2, ev_cell, ev_t, ev_p, counts)
+                               gmax, los, first, last, best, best_f, best_d2, ev_cell, ev_t,
+                               ev_p, counts)
                     else:
                         touched[nt] = c
                         nt += 1
                     first[c] = k
                     best[c] = k
+                    best_f[c] = f
                     best_d2[c] = d2
                     risen[c] = 0
                 prev_d2[c] = d2
                 last[c] = k
-        # runs of cells not in view at this sample end at the next visit or at the end
     for q in range(nt):
         c = touched[q]
         if last[c] >= 0:
             _close(c, sx, sy, sz, st, ground, x0, y0, cell, ny, law, a, b, c_, p0, gmax, los,
-                   first, last, best, best_d2, ev_cell, ev_t, ev_p, counts)
+                   first, last, best, best_f, best_d2, ev_cell, ev_t, ev_p, counts)
     counts[1] = nt

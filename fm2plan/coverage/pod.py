@@ -154,6 +154,7 @@ def pass_events(tracks: Sequence[Track], sensor, grid: Grid, ground: np.ndarray,
     first = np.zeros(ncell, np.int64)
     last = np.full(ncell, -1, np.int64)
     best = np.zeros(ncell, np.int64)
+    best_f = np.zeros(ncell, np.float64)
     best_d2 = np.zeros(ncell, np.float64)
     prev_d2 = np.zeros(ncell, np.float64)
     risen = np.zeros(ncell, np.int8)
@@ -171,7 +172,7 @@ def pass_events(tracks: Sequence[Track], sensor, grid: Grid, ground: np.ndarray,
             last[:] = -1
             _passes(x, y, z, t, air, ground, float(grid.x0), float(grid.y0), cell, int(law),
                     float(a), float(b), float(c), float(p0), float(reach), gmin, gmax,
-                    bool(line_of_sight), first, last, best, best_d2, prev_d2, risen, touched, ev_c, ev_t, ev_p,
+                    bool(line_of_sight), first, last, best, best_f, best_d2, prev_d2, risen, touched, ev_c, ev_t, ev_p,
                     counts)
             if counts[0] <= cap:
                 break

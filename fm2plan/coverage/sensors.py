@@ -58,6 +58,10 @@ class Sensor(Protocol):
     def lane_spacing_m(self, height_agl_m: float) -> float:
         """Distance between neighbouring lanes at ``height_agl_m``."""
 
+    def sweep_width_at(self, height_agl_m: float) -> float:
+        """Koopman's sweep width at ``height_agl_m``: the effort per metre of track that the
+        limits of :mod:`fm2plan.coverage.limits` charge."""
+
     def pod(self, lateral_m: np.ndarray, height_agl_m: float) -> np.ndarray:
         """Probability of detection in one pass at lateral distances from the ground track."""
 
@@ -81,6 +85,9 @@ class SwathSensor:
         return float(self.width_m)
 
     def lane_spacing_m(self, height_agl_m: float) -> float:
+        return float(self.width_m)
+
+    def sweep_width_at(self, height_agl_m: float) -> float:
         return float(self.width_m)
 
     def pod(self, lateral_m, height_agl_m: float) -> np.ndarray:
@@ -111,6 +118,9 @@ class FootprintSensor:
 
     def lane_spacing_m(self, height_agl_m: float) -> float:
         return self.swath_m(height_agl_m) * (1.0 - self.overlap)
+
+    def sweep_width_at(self, height_agl_m: float) -> float:
+        return self.swath_m(height_agl_m)
 
     def pod(self, lateral_m, height_agl_m: float) -> np.ndarray:
         half = 0.5 * self.swath_m(height_agl_m)
@@ -163,6 +173,9 @@ class CameraSensor:
     def lane_spacing_m(self, height_agl_m: float) -> float:
         return self.swath_m(height_agl_m)
 
+    def sweep_width_at(self, height_agl_m: float) -> float:
+        return float(self.p_detect) * self.swath_m(height_agl_m)
+
     def pod(self, lateral_m, height_agl_m: float) -> np.ndarray:
         x = np.abs(np.asarray(lateral_m, float))
         h = float(height_agl_m)
@@ -194,6 +207,9 @@ class SweepWidthSensor:
         return float(self.sweep_width_m)
 
     def lane_spacing_m(self, height_agl_m: float) -> float:
+        return float(self.sweep_width_m)
+
+    def sweep_width_at(self, height_agl_m: float) -> float:
         return float(self.sweep_width_m)
 
     def pod(self, lateral_m, height_agl_m: float) -> np.ndarray:
