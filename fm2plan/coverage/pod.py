@@ -12,6 +12,7 @@ the line of sight.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -20,6 +21,8 @@ import numpy as np
 from fm2plan.core.model import GROUND, Grid, Track
 
 __all__ = ["Passes", "pass_events", "samples_of"]
+
+SHARP_COS = math.cos(math.radians(30.0))      # corners sharper than this are sampled exactly
 
 
 @dataclass(frozen=True)
@@ -87,14 +90,19 @@ class Passes:
 
 
 def samples_of(track: Track, step_m: float) -> tuple[np.ndarray, ...]:
-    """A track resampled at most ``step_m`` apart horizontally (and 1 s apart in time).
+    """A track resampled every ``step_m`` of horizontal distance, at its first and last row and
+    at its sharp corners.
+
+    Rows closer than the step are merged, longer row segments split; positions, heights and
+    times are linear in the distance along the track between rows.
 
     Returns
     -------
     x, y, z, t : ndarray, float64
         Positions (metres) and times (seconds).
     air : ndarray, bool
-        Whether the segment a sample lies on is airborne (both its rows off the ground phase).
+        Whether the segment from each sample to the next is airborne (the row segment its start
+        lies on has both rows off the ground phase).
     """
     t = np.asarray(track.t, np.float64)
     p = np.asarray(track.xyz, np.float64)
@@ -102,19 +110,24 @@ def samples_of(track: Track, step_m: float) -> tuple[np.ndarray, ...]:
         return p[:, 0], p[:, 1], p[:, 2], t, np.zeros(len(t), bool)
     on = np.ones(len(t), bool) if track.phase is None else np.asarray(track.phase) != GROUND
     seg_air = on[:-1] & on[1:]
-    dh = np.hypot(np.diff(p[:, 0]), np.diff(p[:, 1]))
-    n = np.maximum(1, np.ceil(np.maximum(dh / step_m, np.diff(t) / 1.0))).astype(np.int64)
-    seg = np.repeat(np.arange(len(dh)), n)
-    first = np.cumsum(n) - n
-    f = (np.arange(n.sum()) - np.repeat(first, n)) / np.repeat(n, n)
-    x = p[seg, 0] + f * (p[seg + 1, 0] - p[seg, 0])
-    y = p[seg, 1] + f * (p[seg + 1, 1] - p[seg, 1])
-    z = p[seg, 2] + f * (p[seg + 1, 2] - p[seg, 2])
-    ts = t[seg] + f * (t[seg + 1] - t[seg])
-    air = seg_air[seg]
-    x, y, z, ts = (np.append(x, p[-1, 0]), np.append(y, p[-1, 1]), np.append(z, p[-1, 2]),
-                   np.append(ts, t[-1]))
-    return x, y, z, ts, np.append(air, seg_air[-1])
+    # distance along the track, growing a micrometre per second where the UAV stands still
+    # (take-off, ground time): strictly increasing, so times interpolate right across them
+    s = np.r_[0.0, np.cumsum(np.hypot(np.diff(p[:, 0]), np.diff(p[:, 1])))] + 1e-6 * (t - t[0])
+    n = max(1, int(np.ceil(s[-1] / step_m)))
+    q = np.linspace(0.0, s[-1], n + 1)
+    # and every sharp corner (over 30°), which a chord between samples would cut
+    d = np.diff(p[:, :2], axis=0)
+    dot = (d[:-1] * d[1:]).sum(axis=1)
+    norm = np.hypot(*d[:-1].T) * np.hypot(*d[1:].T)
+    sharp = np.flatnonzero((norm > 0) & (dot < SHARP_COS * norm)) + 1
+    if len(sharp):
+        q = np.union1d(q, s[sharp])
+    seg = np.clip(np.searchsorted(s, q, side="right") - 1, 0, len(s) - 2)
+    x = np.interp(q, s, p[:, 0])
+    y = np.interp(q, s, p[:, 1])
+    z = np.interp(q, s, p[:, 2])
+    ts = np.interp(q, s, t)
+    return x, y, z, ts, seg_air[seg]
 
 
 def pass_events(tracks: Sequence[Track], sensor, grid: Grid, ground: np.ndarray, *,
