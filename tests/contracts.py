@@ -34,10 +34,17 @@ TEST_HOOKS: dict[str, str] = {
     "the geodesic resumes across output-buffer chunks",
     "fm2plan.numerics.fmm._BAND_RADIUS": "the start-band radius per order; a test gives order 1 the band "
     "of order 2 to compare the two schemes on the same start",
-    "fm2plan.flight.formation._open_segment": "the straight-segment shortcut of a cycle; a test turns it "
-    "off to check that both branches agree",
-    "fm2plan.flight.smooth._piece_setup": "wrapped by a test that counts (and shifts) the set-ups the "
-    "worker threads make ahead",
+    "fm2plan.coverage.detection._tracks": "the per-UAV pieces the swath kernels walk; a test feeds them "
+    "to the kernels beside an array reference",
+    "fm2plan.coverage.detection._swath_mask": "one track's swath mask without the cache; compared with "
+    "cKDTree's cells",
+    "fm2plan.coverage.detection._SWATHS": "the swath-mask cache; a test empties it to time a cold run",
+    "fm2plan.coverage.detection._scratch": "the kernels' per-column scratch arrays",
+    "fm2plan.coverage.detection._root_limit": "the squared-radius limit whose root is within a radius; "
+    "tested on its own",
+    "fm2plan.coverage.patterns.zigzag._order_exact": "Held-Karp zone order; tested against brute force",
+    "fm2plan.coverage.patterns.zigzag._order_heuristic": "greedy + 2-opt zone order; tested against the "
+    "exact one",
 }
 
 _INDEPENDENT = "|"

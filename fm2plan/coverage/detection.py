@@ -3,6 +3,9 @@
 A definite-range sensor of the lane width: a cell is detected when its centre comes within half the
 width of a ground track. Written apart from the planning code (STYLE rule 4) so that a stage bug
 cannot hide in its own yardstick.
+
+Test hooks (``tests/contracts.py``): ``_tracks``, ``_swath_mask``, ``_SWATHS``, ``_scratch`` and
+``_root_limit`` are the kernels' inputs, which the tests check against array references.
 """
 
 from __future__ import annotations

@@ -7,6 +7,9 @@ alternately into a zigzag, and the zones visited in the order (and with the entr
 direction) that minimises the total length.
 
 All geometry is metric, on the planning grid of the zones (``[ix, iy]``, axis 0 east).
+
+Test hooks (``tests/contracts.py``): the zone orders ``_order_exact`` (Held–Karp) and
+``_order_heuristic`` (greedy + 2-opt), which the tests compare with each other and brute force.
 """
 
 from __future__ import annotations

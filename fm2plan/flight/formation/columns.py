@@ -10,15 +10,12 @@ surface in the form the check kernels (:mod:`fm2plan._kernels.checks`) take.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from fm2plan.core.gridops import footprint_max
 from fm2plan.core.terrain import Terrain
 
-if TYPE_CHECKING:
-    from fm2plan.flight.formation.config import FormationConfig
 
 __all__ = ["WALL", "CheckArgs", "Columns", "check_args", "clearance", "column_heights", "walls"]
 
@@ -163,7 +160,7 @@ class CheckArgs:
                                          else np.zeros((1, 1), bool), dtype=np.bool_)
         self.scalars = (float(min_agl), float(ceiling), float(cell))
 
-    def made_for(self, terrain: Terrain, cfg: FormationConfig) -> bool:
+    def made_for(self, terrain: Terrain, cfg) -> bool:
         """True when these are the arguments of ``cfg`` over ``terrain`` (same arrays, same
         scalars)."""
         return (self.terrain is terrain and self.hcol_of is cfg.hcol and self.obst_of is cfg.obst
@@ -171,7 +168,7 @@ class CheckArgs:
                 and self.scalars == (float(cfg.min_agl), float(cfg.ceiling), float(cfg.cell)))
 
 
-def check_args(terrain: Terrain, cfg: FormationConfig) -> CheckArgs:
+def check_args(terrain: Terrain, cfg) -> CheckArgs:
     """The check kernels' arguments of a configuration: ``cfg.checks`` when they were made for
     it and ``terrain``, else new ones (a configuration changed with :func:`dataclasses.replace`)."""
     k = cfg.checks
@@ -181,7 +178,7 @@ def check_args(terrain: Terrain, cfg: FormationConfig) -> CheckArgs:
     return k
 
 
-def clearance(terrain: Terrain, pts: np.ndarray, cfg: FormationConfig,
+def clearance(terrain: Terrain, pts: np.ndarray, cfg,
               radius: float) -> np.ndarray:
     """Distance from points to the obstacle ``z <= ground + min_agl``, capped at ``radius``.
 
