@@ -66,7 +66,7 @@ def csv_before(track: Track, terrain) -> str:
                                            track.vz_mps)]
     lists = [c.tolist() for c in cols] + [track.sortie.tolist(),
                                           np.array(PHASES)[track.phase].tolist()]
-    row = ",".join(tables._FORMATS + ("%d", "%s")) + "\n"
+    row = ",".join(tables.CSV_FORMATS + ("%d", "%s")) + "\n"
     return (",".join(tables.TRACK_COLUMNS + tables.SORTIE_COLUMNS) + "\n"
             + (row * len(xyz)) % tuple(chain.from_iterable(zip(*lists))))
 
@@ -82,7 +82,7 @@ def gpx_before(tracks, terrain, *, name: str) -> str:
         trk = ET.SubElement(root, "trk")
         ET.SubElement(trk, "name").text = tr.uav
         seg = ET.SubElement(trk, "trkseg")
-        for lat, lon, alt in flightplans._lat_lon_alt(terrain, tr.xyz):
+        for lat, lon, alt in flightplans.lat_lon_alt(terrain, tr.xyz):
             pt = ET.SubElement(seg, "trkpt", {"lat": f"{lat:.7f}", "lon": f"{lon:.7f}"})
             ET.SubElement(pt, "ele").text = f"{alt:.2f}"
     ET.indent(root, space="  ")

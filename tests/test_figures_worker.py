@@ -128,19 +128,17 @@ def test_closing_a_drawing_worker_stops_it_at_once(data, tmp_path):
 
 def test_a_worker_whose_parent_goes_away_exits(tmp_path):
     w = figures.start()
-    proc = w._proc
-    w._conn.close()                                 # as when this process dies
+    proc = w.abandon()                              # as when this process dies
     proc.join(timeout=30)
     assert proc.exitcode == 0
-    w._proc = None
     assert children() == []
 
 
 def test_a_dead_worker_is_an_output_error(data, tmp_path):
     w = figures.start()
     try:
-        w._proc.kill()
-        w._proc.join()
+        w.process.kill()
+        w.process.join()
         with pytest.raises(OutputError, match="drawing the figures failed"):
             w.submit(data, tmp_path)
             w.wait()

@@ -623,7 +623,8 @@ def test_importing_writers_loads_no_heavy_module():
     import sys
 
     code = ("import sys, fm2plan.io.plots, fm2plan.io.geojson, fm2plan.io.flightplans, "
-            "fm2plan.io.tables, fm2plan.io.report, fm2plan.io.stagefiles, fm2plan.io.staging; "
+            "fm2plan.io.tables, fm2plan.io.report, fm2plan.io.stagefiles, fm2plan.io.staging, "
+            "fm2plan.io.formats, fm2plan.io.outputs, fm2plan.io.viewer, fm2plan.io.team_outputs; "
             "bad = [m for m in ('matplotlib', 'rasterio', 'scipy', 'numba') if m in sys.modules]; "
             "print(','.join(bad))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -770,7 +771,7 @@ def test_geojson_dumps_equals_json_dumps(scene):
 
 def _reference_gpx(tracks, terrain, *, name, epoch=None, sorties=None) -> str:
     """The ElementTree writer, one element per point (the writer before issue 15)."""
-    ep = flightplans._epoch(epoch)
+    ep = flightplans.parse_epoch(epoch)
     root = ET.Element("gpx", {"version": "1.1", "creator": "fm2plan",
                               "xmlns": "http://www.topografix.com/GPX/1/1"})
     meta = ET.SubElement(root, "metadata")
@@ -782,8 +783,8 @@ def _reference_gpx(tracks, terrain, *, name, epoch=None, sorties=None) -> str:
         xyz = np.asarray(tr.xyz, dtype=np.float64)
         t = getattr(tr, "t", None)
         runs = ([(None, 0, len(xyz))] if sorties is None
-                else flightplans._sortie_runs(sorties[k], len(xyz), uav))
-        lla = flightplans._lat_lon_alt(terrain, xyz)
+                else flightplans.sortie_runs(sorties[k], len(xyz), uav))
+        lla = flightplans.lat_lon_alt(terrain, xyz)
         for s, a, b in runs:
             trk = ET.SubElement(root, "trk")
             ET.SubElement(trk, "name").text = uav if s is None else f"{uav} sortie {s}"
@@ -793,7 +794,7 @@ def _reference_gpx(tracks, terrain, *, name, epoch=None, sorties=None) -> str:
                 pt = ET.SubElement(seg, "trkpt", {"lat": f"{lat:.7f}", "lon": f"{lon:.7f}"})
                 ET.SubElement(pt, "ele").text = f"{alt:.2f}"
                 if ep is not None and t is not None:
-                    ET.SubElement(pt, "time").text = flightplans._iso(ep, t[j])
+                    ET.SubElement(pt, "time").text = flightplans.iso_time(ep, t[j])
     ET.indent(root, space="  ")
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 

@@ -18,7 +18,7 @@ import pytest
 from fm2plan.core import geometry
 
 from fm2plan.coverage import detection
-from fm2plan.io import flightplans, geojson, outputs, tables, viewer
+from fm2plan.io import flightplans, geojson, outputs, tables, thinning
 from fm2plan.core.model import Formation, Grid, Path3D, Track
 from fm2plan.inputs.terrain import Terrain
 
@@ -523,10 +523,10 @@ def test_viewer_thinning_keeps_the_same_vertices(seed):
     for budget in (50, 800, 3000):
         for tol in (0.0, 1.0, 25.0):
             a, wa = old_thin(p, budget, tol)
-            b, wb = viewer._thin(p, budget, tol)
+            b, wb = thinning.thin_with_deviation(p, budget, tol)
             assert np.array_equal(a, b) and wa == wb, (budget, tol)
     a, wa = old_thin(p[:, :2], 200, 1.0)
-    b, wb = viewer._thin(p[:, :2], 200, 1.0)
+    b, wb = thinning.thin_with_deviation(p[:, :2], 200, 1.0)
     assert np.array_equal(a, b) and wa == wb
 
 
@@ -551,7 +551,7 @@ def test_viewer_thinning_ties_split_in_the_same_order():
         for budget in (3, 5, 8, 13, 19, 30, 64, 68, 400):
             for tol in (1.0, 5.0):
                 a, wa = old_thin(q, budget, tol)
-                b, wb = viewer._thin(q, budget, tol)
+                b, wb = thinning.thin_with_deviation(q, budget, tol)
                 assert np.array_equal(a, b) and wa == wb, (budget, tol)
 
 
@@ -598,7 +598,7 @@ def test_compact_geojson_is_written_as_the_lists_would_be(tmp_path):
     kw = dict(zones=make_zones(g), zigzag=make_zigzag(g), formation=form, leader=leader,
               name="x")
     lists = geojson.mission_feature_collection(terr, **kw)
-    compact = geojson.mission_feature_collection(outputs._LonLatOnce(terr), compact=True, **kw)
+    compact = geojson.mission_feature_collection(outputs.LonLatOnce(terr), compact=True, **kw)
     f = io.BytesIO()
     geojson.dump(compact, f)
     text = f.getvalue().decode("utf-8")
@@ -619,7 +619,7 @@ def test_lonlat_once_converts_a_view_once_and_others_each_time():
             calls.append(len(np.atleast_1d(x)))
             return terr.to_lonlat(x, y)
 
-    once = outputs._LonLatOnce(Counting())
+    once = outputs.LonLatOnce(Counting())
     xyz = np.random.default_rng(0).normal(size=(50, 3)) * 100 + [316_500.0, 4_905_500.0, 0.0]
     a = once.to_lonlat(xyz[:, 0], xyz[:, 1])
     b = once.to_lonlat(xyz[:, 0], xyz[:, 1])

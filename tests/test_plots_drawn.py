@@ -1,5 +1,5 @@
 """Figures of long tracks and large rasters are drawn from fewer points, within a quarter pixel:
-``plots._drawn`` against the full track (an independent point-to-polyline distance)."""
+``plots.drawn_points`` against the full track (an independent point-to-polyline distance)."""
 
 from __future__ import annotations
 
@@ -39,35 +39,35 @@ def _chord_deviation(q, keep_idx) -> float:
 def test_a_long_track_is_drawn_within_a_quarter_pixel():
     xyz = _lawnmower()
     span = float(np.ptp(xyz[:, :2], axis=0).max())
-    drawn = plots._drawn(xyz, span)
+    drawn = plots.drawn_points(xyz, span)
     assert len(drawn) < len(xyz) // 10                 # far fewer points ...
     where = {row.tobytes(): k for k, row in enumerate(xyz)}
     keep = np.array([where[row.tobytes()] for row in drawn])
     assert keep[0] == 0 and keep[-1] == len(xyz) - 1 and np.all(np.diff(keep) > 0)
     flat = xyz.copy()
     flat[:, 2] = 0.0                                   # ... on the same line to the eye
-    assert _chord_deviation(flat, keep) <= span / plots._QUARTER_PIXELS + 1e-6
+    assert _chord_deviation(flat, keep) <= span / plots.QUARTER_PIXELS + 1e-6
     # and the drawn line passes near every row (independently of the chords)
     sample = xyz[::997, :2]
-    assert point_polyline_distance(sample, drawn[:, :2]).max() <= span / plots._QUARTER_PIXELS
+    assert point_polyline_distance(sample, drawn[:, :2]).max() <= span / plots.QUARTER_PIXELS
 
 
 def test_a_3d_track_keeps_its_heights_within_a_quarter_pixel_of_the_box():
     xyz = _lawnmower()
     span = float(np.ptp(xyz[:, :2], axis=0).max())
     scale = span / float(np.ptp(xyz[:, 2]))
-    drawn = plots._drawn(xyz, span, scale)
+    drawn = plots.drawn_points(xyz, span, scale)
     assert len(drawn) < len(xyz) // 10
     where = {row.tobytes(): k for k, row in enumerate(xyz)}
     keep = np.array([where[row.tobytes()] for row in drawn])    # rows of the track, in order
     assert np.all(np.diff(keep) > 0)
     q = xyz.copy()
     q[:, 2] *= scale
-    assert _chord_deviation(q, keep) <= span / plots._QUARTER_PIXELS + 1e-6
+    assert _chord_deviation(q, keep) <= span / plots.QUARTER_PIXELS + 1e-6
     # heights count: without them (a map) fewer rows are kept
-    assert len(plots._drawn(xyz, span)) < len(drawn)
+    assert len(plots.drawn_points(xyz, span)) < len(drawn)
 
 
 def test_a_short_track_is_drawn_whole():
     xyz = _lawnmower(n_lanes=3, per_lane=1000)
-    assert np.array_equal(plots._drawn(xyz, 1e5), xyz)
+    assert np.array_equal(plots.drawn_points(xyz, 1e5), xyz)

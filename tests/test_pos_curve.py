@@ -275,7 +275,8 @@ def test_pos_curve_png_is_written_drawn_and_deterministic(tmp_path):
     assert _pixels(tmp_path / "empty.png").std() > 0.0
     with pytest.raises(OutputError):
         plots.plot_pos_curve(tmp_path / "a.png", c["t_s"], c["pos"])
-    assert plots._hmm(0) == "0:00" and plots._hmm(8940) == "2:29" and plots._hmm(3599.9) == "1:00"
+    hm = plots.hours_minutes
+    assert hm(0) == "0:00" and hm(8940) == "2:29" and hm(3599.9) == "1:00"
 
 
 def test_pos_curve_png_is_in_the_output_set():

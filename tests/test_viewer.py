@@ -22,6 +22,7 @@ from typer.testing import CliRunner
 from fm2plan.cli import app
 from fm2plan.errors import InputError
 from fm2plan.io import outputs, viewer
+from fm2plan.io.viewer.page import hms
 from fm2plan.mission import FORMATS, load_mission
 from tests import golden
 
@@ -433,7 +434,7 @@ def test_the_page_in_headless_chromium_offline(browser, run_out):
             np.testing.assert_allclose(after["map"][i], want[:2], rtol=1e-6)
             assert np.hypot(*np.subtract(after["map"][i], before["map"][i])) > 0.05  # > 50 m
         t = _decode(d["anim"]["t"])[k]
-        assert after["clock"].startswith(viewer._hms(t))
+        assert after["clock"].startswith(hms(t))
         readout = page.js("[...document.querySelectorAll('#readout tr[data-uav] td')]"
                           ".map(td => td.textContent)")
         assert readout[2] == f"{float(_decode(d['anim']['uavs'][0]['agl'])[k]):.0f}"

@@ -1,6 +1,6 @@
 """Polyline simplification: Douglas–Peucker with a terrain clearance check for the flight plans
 (:func:`fm2plan.io.flightplans.thin_waypoints`) and best-first Ramer–Douglas–Peucker under a
-point budget for the viewer's drawn tracks (:func:`fm2plan.io.viewer.thin_track`).
+point budget for the viewer's drawn tracks (:func:`fm2plan.io.thinning.thin_track`).
 
 Both replaced numpy versions whose choices (the vertex farthest from a chord, the order of the
 chords split) these kernels keep bit for bit: every distance is computed with the operations,

@@ -14,6 +14,37 @@ VERBOSE = typer.Option(False, "--verbose", "-v", help="Log details and per-stage
 QUIET = typer.Option(False, "--quiet", "-q", help="Only errors on stderr.")
 
 
+def special_file(output: str) -> bool:
+    """Whether ``output`` is an existing target that is not a regular file (a FIFO, /dev/stdout,
+    /dev/null): it is written to directly, never replaced by a rename."""
+    import os
+    import stat
+
+    try:
+        return not stat.S_ISREG(os.stat(output).st_mode) and not os.path.isdir(output)
+    except OSError:
+        return False
+
+
+def write_output(text: str, output: str, overwrite: bool) -> None:
+    """Write a command's text to ``output``: stdout for ``-``, straight into a special file
+    (:func:`special_file`), else atomically (:func:`fm2plan.io.staging.write_text`); a final
+    newline is added when missing."""
+    if output == "-":
+        sys.stdout.write(text)
+        if not text.endswith("\n"):
+            sys.stdout.write("\n")
+        sys.stdout.flush()
+        return
+    if special_file(output):
+        with open(output, "w", encoding="utf-8") as f:
+            f.write(text if text.endswith("\n") else text + "\n")
+        return
+    from fm2plan.io.staging import write_text
+
+    write_text(output, text if text.endswith("\n") else text + "\n", overwrite=overwrite)
+
+
 def setup_logging(verbose: bool, quiet: bool) -> None:
     """fm2plan's own log at INFO with ``-v``; other libraries stay at WARNING; ``-q``: errors only."""
     logging.basicConfig(level=logging.ERROR if quiet else logging.WARNING, stream=sys.stderr,

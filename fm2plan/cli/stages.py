@@ -32,34 +32,6 @@ def _read(source: str, what: str) -> tuple[str, str]:
         raise InputError(f"cannot read {what} file: {e.strerror}", source) from None
 
 
-def _special(output: str) -> bool:
-    """An existing target that is not a regular file (a FIFO, /dev/stdout, /dev/null): it is
-    written to directly, never replaced by a rename."""
-    import os
-    import stat
-
-    try:
-        return not stat.S_ISREG(os.stat(output).st_mode) and not os.path.isdir(output)
-    except OSError:
-        return False
-
-
-def _write(text: str, output: str, overwrite: bool) -> None:
-    if output == "-":
-        sys.stdout.write(text)
-        if not text.endswith("\n"):
-            sys.stdout.write("\n")
-        sys.stdout.flush()
-        return
-    if _special(output):
-        with open(output, "w", encoding="utf-8") as f:
-            f.write(text if text.endswith("\n") else text + "\n")
-        return
-    from fm2plan.io.staging import write_text
-
-    write_text(output, text if text.endswith("\n") else text + "\n", overwrite=overwrite)
-
-
 # per stage: (its input option's stage file loader, what the file holds, the function that runs it
 # on that value) and the dumper of its own output
 _UPSTREAM = {
@@ -84,7 +56,7 @@ def _stage(mission_path: str, upstream: str | None, until: str, verbose: bool, q
     from fm2plan.mission import load_mission
 
     m = load_mission(mission_path)
-    if output != "-" and not _special(output):
+    if output != "-" and not opt.special_file(output):
         check_writable([output], overwrite=overwrite)
     inputs = pipeline.load_inputs(m)
     if upstream is None:   # compute everything up to here in memory
@@ -95,7 +67,7 @@ def _stage(mission_path: str, upstream: str | None, until: str, verbose: bool, q
         # a stage file made for another grid or CRS is refused, not silently re-used
         prev = getattr(sf, load)(text, source=src, grid=inputs.grid)
         value = getattr(pipeline, run_one)(m, inputs, prev)
-    _write(getattr(sf, _DUMP[until])(value, inputs.terrain), output, overwrite)
+    opt.write_output(getattr(sf, _DUMP[until])(value, inputs.terrain), output, overwrite)
 
 
 @app.command()

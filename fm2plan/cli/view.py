@@ -21,12 +21,11 @@ def view(outdir: Path = typer.Argument(..., help="Output folder of `fm2plan run`
     opt.setup_logging(verbose, quiet)
     from fm2plan.io import viewer
     from fm2plan.io.staging import check_writable
-    from fm2plan.cli.stages import _special, _write
 
     target = output if output is not None else str(outdir / viewer.HTML_FILE)
-    if target != "-" and not _special(target):
+    if target != "-" and not opt.special_file(target):
         check_writable([target], overwrite=overwrite)
     html = viewer.mission_html(viewer.read_run(outdir))
-    _write(html, target, overwrite)
+    opt.write_output(html, target, overwrite)
     if not quiet and target != "-":
         typer.echo(f"wrote {target} ({len(html.encode()) / 1e6:.1f} MB)", err=True)

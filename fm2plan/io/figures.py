@@ -120,7 +120,7 @@ def _warm_up() -> None:
 
     from fm2plan.io import plots
 
-    fig = plots._figure((2.0, 1.5))
+    fig = plots.new_figure((2.0, 1.5))
     ax = fig.add_subplot(1, 2, 1)
     ax.plot(np.arange(3.0), np.arange(3.0), label="x")
     ax.set_title("warm-up")
@@ -202,6 +202,19 @@ class FigureWorker:
         self._proc = proc
         self._conn = conn
         self._busy = False
+
+    @property
+    def process(self):
+        """The worker process (:class:`multiprocessing.Process`); None once closed."""
+        return self._proc
+
+    def abandon(self):
+        """Close this end of the pipe and forget the worker without stopping it, as when this
+        process dies: the worker sees its pipe closed and exits by itself. Returns its process
+        (to join); :meth:`close` does nothing afterwards."""
+        proc, self._proc = self._proc, None
+        self._conn.close()
+        return proc
 
     def submit(self, data: dict, stage: Path, *, curve_later: bool = False) -> None:
         """Send the figures' data (:func:`figure_data`) and the folder to write them in; with

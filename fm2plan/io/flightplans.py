@@ -28,12 +28,14 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from fm2plan.core.model import Path3D, Track
+from fm2plan.core.model import GROUND, Path3D, Track
 
 __all__ = ["MAV_CMD_NAV_LAND", "MAV_CMD_NAV_RETURN_TO_LAUNCH", "MAV_CMD_NAV_TAKEOFF",
            "MAV_CMD_NAV_WAYPOINT", "MAV_FRAME_GLOBAL", "MAV_FRAME_MISSION",
            "QGC_ALTITUDE_MODE_ABSOLUTE", "RTL_SAME_SITE_M", "TAKEOFF_PITCH_FIXED_WING_DEG",
-           "Thinning", "gpx", "gpx_pieces", "qgc_plan", "qgc_wpl", "thin_waypoints"]
+           "Thinning", "gpx", "gpx_pieces", "iso_time", "lat_lon_alt", "parse_epoch", "qgc_plan",
+           "qgc_wpl", "sortie_runs", "thin_waypoints", "vehicle_type", "write_qgc_plan",
+           "write_qgc_wpl", "write_track_gpx"]
 
 # MAVLink common.xml, enum MAV_CMD and MAV_FRAME
 MAV_CMD_NAV_WAYPOINT = 16
@@ -234,7 +236,8 @@ def _home(terrain, xyz: np.ndarray, home, below=None) -> tuple[float, float, flo
     return _lat_lon(terrain, x, y, float(terrain.height_at(x, y)))
 
 
-def _lat_lon_alt(terrain, xyz: np.ndarray) -> list[tuple[float, float, float]]:
+def lat_lon_alt(terrain, xyz: np.ndarray) -> list[tuple[float, float, float]]:
+    """``(lat, lon, alt)`` of each metric point (n, 3), rounded to 7, 7 and 2 decimals."""
     lon, lat = terrain.to_lonlat(xyz[:, 0], xyz[:, 1])
     return [(round(float(b), 7), round(float(a), 7), round(float(z), 2))
             for a, b, z in zip(lon, lat, xyz[:, 2])]
@@ -283,7 +286,7 @@ def _mission_items(terrain, xyz: np.ndarray, *, accept_radius_m: float, home, ta
         items.append(_Item(MAV_CMD_NAV_TAKEOFF, MAV_FRAME_GLOBAL,
                            (float(takeoff_pitch_deg), 0, 0, None, lat, lon, alt), True))
     home_lla = _home(terrain, xyz, home, below)
-    for lat, lon, alt in _lat_lon_alt(terrain, xyz):
+    for lat, lon, alt in lat_lon_alt(terrain, xyz):
         items.append(_Item(MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL,
                            (0, float(accept_radius_m), 0, None, lat, lon, alt), True))
     if rtl:
@@ -512,13 +515,16 @@ def qgc_wpl(track: Track | Path3D, terrain, *, indices=None, home=None, takeoff=
     return "\n".join(rows) + "\n"
 
 
-def _iso(epoch: _dt.datetime, seconds: float) -> str:
+def iso_time(epoch: _dt.datetime, seconds: float) -> str:
+    """``epoch`` plus ``seconds`` as ISO 8601 UTC to the millisecond (``...T12:00:00.000Z``)."""
     t = epoch + _dt.timedelta(seconds=float(seconds))
     t = t.astimezone(_dt.timezone.utc)
     return t.strftime("%Y-%m-%dT%H:%M:%S.") + f"{t.microsecond // 1000:03d}Z"
 
 
-def _epoch(epoch: Any) -> _dt.datetime | None:
+def parse_epoch(epoch: Any) -> _dt.datetime | None:
+    """A GPX start time (ISO 8601 string, ``Z`` allowed, or datetime) as an aware datetime
+    (naive ones read as UTC); None stays None."""
     if epoch is None:
         return None
     if isinstance(epoch, str):
@@ -530,7 +536,7 @@ def _epoch(epoch: Any) -> _dt.datetime | None:
     return epoch
 
 
-def _sortie_runs(labels, n: int, uav: str) -> list[tuple[int, int, int]]:
+def sortie_runs(labels, n: int, uav: str) -> list[tuple[int, int, int]]:
     """``(k, start, stop)`` of each sortie k >= 1 in sample order; each must be one run."""
     lab = np.asarray(labels)
     if lab.shape != (n,):
@@ -591,7 +597,7 @@ def gpx_pieces(tracks: Sequence[Track | Path3D], terrain, *, name: str, epoch=No
                sorties: Sequence[Any] | None = None):
     """:func:`gpx`'s text as a sequence of pieces, to be written in order: ``str`` (UTF-8) or
     ASCII bytes (``uint8`` arrays: the points, as they are written, not decoded)."""
-    ep = _epoch(epoch)
+    ep = parse_epoch(epoch)
     tracks = list(tracks)
     if sorties is not None and len(sorties) != len(tracks):
         raise ValueError(f"sorties: {len(sorties)} label arrays for {len(tracks)} tracks")
@@ -609,7 +615,7 @@ def gpx_pieces(tracks: Sequence[Track | Path3D], terrain, *, name: str, epoch=No
         if sorties is None:
             runs = [(None, 0, len(xyz))]
         else:
-            runs = _sortie_runs(sorties[k], len(xyz), uav)
+            runs = sortie_runs(sorties[k], len(xyz), uav)
         text, ends = _trkpts(terrain, xyz, t if ep is not None else None, ep)
         for s, a, b in runs:
             trk = ET.SubElement(root, "trk")
@@ -647,7 +653,7 @@ def _trkpts(terrain, xyz: np.ndarray, t, ep) -> tuple[np.ndarray | str, np.ndarr
     lon, lat = terrain.to_lonlat(xyz[:, 0], xyz[:, 1])
     times = None
     if t is not None:
-        times = np.array([_iso(ep, v).encode() for v in np.asarray(t, float)[:n]])
+        times = np.array([iso_time(ep, v).encode() for v in np.asarray(t, float)[:n]])
         times = times.view(np.uint8).reshape(n, -1)
     digits = [fixed_digits(lat, 7), fixed_digits(lon, 7), fixed_digits(xyz[:, 2], 2)]
     if any(d is None for d in digits):
@@ -671,3 +677,40 @@ def _trkpts_plain(lat, lon, alt, times) -> tuple[str, np.ndarray]:
             row += "\n        <time>" + times[j].tobytes().rstrip(b"\0").decode() + "</time>"
         rows.append(row + "\n      </trkpt>")
     return "".join(rows), np.cumsum([len(r) for r in rows]).astype(np.int64)
+
+
+def vehicle_type(envelope) -> int:
+    """The MAVLink vehicle type of the flight plans: fixed wing or quadrotor."""
+    return MAV_TYPE_FIXED_WING if envelope.fixed_wing else MAV_TYPE_QUADROTOR
+
+
+def write_track_gpx(job, track: Track) -> None:
+    """The ``gpx`` format's writer (:mod:`fm2plan.io.formats`): ``<uav>.gpx`` of one track, one
+    GPX track per sortie (the ground rows labelled 0), into the job's staging folder."""
+    labels = None
+    if track.sortie is not None:
+        labels = [np.where(track.phase == GROUND, 0, track.sortie)]
+    job.put(f"{track.uav}.gpx", *gpx_pieces([track], job.terrain,
+                                            name=f"{job.mission.name} {track.uav}",
+                                            sorties=labels))
+
+
+def write_qgc_plan(job, track: Track, stem: str, indices, extra: dict) -> None:
+    """The ``plan`` format's writer (:mod:`fm2plan.io.formats`): ``<stem>.plan`` (QGC JSON,
+    :func:`qgc_plan`) of one UAV's sortie through the waypoint rows ``indices``; ``extra``:
+    ``home``, ``takeoff``, ``landing``, ``rtl``, ``sortie`` of a sortie, empty otherwise."""
+    from fm2plan.io import geojson
+
+    env = job.mission.envelope
+    plan = qgc_plan(track, job.terrain, indices=indices, name=job.mission.name,
+                    cruise_speed_mps=env.cruise_speed_mps, vehicle_type=vehicle_type(env),
+                    **extra)
+    job.put(f"{stem}.plan", geojson.dumps(plan, indent=2))
+
+
+def write_qgc_wpl(job, track: Track, stem: str, indices, extra: dict) -> None:
+    """The ``waypoints`` format's writer (:mod:`fm2plan.io.formats`): ``<stem>.waypoints``
+    (QGC WPL 110, :func:`qgc_wpl`), as :func:`write_qgc_plan` (the sortie number aside)."""
+    wpl = {k: v for k, v in extra.items() if k != "sortie"}
+    job.put(f"{stem}.waypoints", qgc_wpl(track, job.terrain, indices=indices,
+                                         vehicle_type=vehicle_type(job.mission.envelope), **wpl))

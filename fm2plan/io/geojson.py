@@ -34,13 +34,14 @@ from fm2plan.core import geometry
 from fm2plan.core.model import Formation, Path2D, Path3D, Zones
 
 __all__ = ["DEG_DECIMALS", "ALT_DECIMALS", "ArrayPositions", "dump", "dumps", "lonlat_positions",
-           "mission_feature_collection", "ring_signed_area", "trajectory_feature"]
+           "json_scalar", "mission_feature_collection", "polygon_ring", "ring_signed_area",
+           "trajectory_feature", "write_mission_file"]
 
 DEG_DECIMALS = 7
 ALT_DECIMALS = 2
 
 
-def _num(v: Any) -> Any:
+def json_scalar(v: Any) -> Any:
     """A JSON-safe scalar: numpy scalars to Python, non-finite floats to None."""
     if isinstance(v, (np.integer,)):
         return int(v)
@@ -163,7 +164,9 @@ def ring_signed_area(ring) -> float:
     return geometry.ring_signed_area([q[:2] for q in ring])
 
 
-def _ring(terrain, outline) -> list[list[float]]:
+def polygon_ring(terrain, outline) -> list[list[float]]:
+    """A polygon's metric outline (n, 2) as a closed lon/lat ring, counter-clockwise (RFC 7946
+    exterior rings; reverse it for a hole)."""
     ring = lonlat_positions(terrain, outline)
     if ring and ring[0] != ring[-1]:
         ring.append(list(ring[0]))
@@ -200,11 +203,11 @@ def _trajectory(terrain, uav: str, xyz: np.ndarray, *, t=None, agl=None, extra=N
     props: dict[str, Any] = {"kind": "trajectory", "uav": uav,
                              "altitude_datum": terrain.vertical_datum, "points": int(len(xyz))}
     if t is not None and len(t):
-        props["duration_s"] = _num(round(float(t[-1] - t[0]), 3))
+        props["duration_s"] = json_scalar(round(float(t[-1] - t[0]), 3))
     if agl is not None and len(agl):
-        props["min_agl_m"] = _num(round(float(np.min(agl)), 2))
-        props["max_agl_m"] = _num(round(float(np.max(agl)), 2))
-    props.update({k: _num(v) for k, v in (extra or {}).items()})
+        props["min_agl_m"] = json_scalar(round(float(np.min(agl)), 2))
+        props["max_agl_m"] = json_scalar(round(float(np.max(agl)), 2))
+    props.update({k: json_scalar(v) for k, v in (extra or {}).items()})
     coords: Any = []
     if len(xyz):
         arr = _rounded_lonlat(terrain, xyz, xyz[:, 2], lonlat)
@@ -255,10 +258,11 @@ def mission_feature_collection(terrain, *, zones: Zones | None = None,
     if zones is not None:
         for z in zones.zones:
             features.append({"type": "Feature",
-                             "geometry": {"type": "Polygon", "coordinates": [_ring(terrain, z.outline)]},
+                             "geometry": {"type": "Polygon",
+                                          "coordinates": [polygon_ring(terrain, z.outline)]},
                              "properties": {"kind": "zone", "label": int(z.label),
-                                            "area_m2": _num(round(float(z.area_m2), 1)),
-                                            "poa": _num(float(z.poa))}})
+                                            "area_m2": json_scalar(round(float(z.area_m2), 1)),
+                                            "poa": json_scalar(float(z.poa))}})
         for z in zones.zones:
             if len(z.axis) < 2:
                 continue
@@ -270,24 +274,25 @@ def mission_feature_collection(terrain, *, zones: Zones | None = None,
         features.append({"type": "Feature",
                          "geometry": {"type": "LineString",
                                       "coordinates": lonlat_positions(terrain, zigzag.xy)},
-                         "properties": {"kind": "zigzag", "spacing_m": _num(zigzag.spacing_m),
+                         "properties": {"kind": "zigzag",
+                                        "spacing_m": json_scalar(zigzag.spacing_m),
                                         "points": int(len(zigzag.xy))}})
     if airspace is not None and airspace.no_fly is not None:
         for poly in getattr(airspace.no_fly, "geoms", [airspace.no_fly]):
-            rings = [_ring(terrain, np.asarray(poly.exterior.coords))]
-            rings += [_ring(terrain, np.asarray(r.coords))[::-1] for r in poly.interiors]
+            rings = [polygon_ring(terrain, np.asarray(poly.exterior.coords))]
+            rings += [polygon_ring(terrain, np.asarray(r.coords))[::-1] for r in poly.interiors]
             features.append({"type": "Feature",
                              "geometry": {"type": "Polygon", "coordinates": rings},
                              "properties": {"kind": "no_fly",
-                                            "area_m2": _num(round(float(poly.area), 1))}})
+                                            "area_m2": json_scalar(round(float(poly.area), 1))}})
     for ob in (airspace.obstacles if airspace is not None else ()):
         pos = lonlat_positions(terrain, ob.xy)
         geom = ({"type": "Point", "coordinates": pos[0]} if ob.kind == "point"
                 else {"type": "LineString", "coordinates": pos})
         features.append({"type": "Feature", "geometry": geom,
                          "properties": {"kind": "obstacle", "name": ob.name,
-                                        "height_m": _num(ob.height_m),
-                                        "radius_m": _num(ob.radius_m)}})
+                                        "height_m": json_scalar(ob.height_m),
+                                        "radius_m": json_scalar(ob.radius_m)}})
     tracks = list(formation.tracks) if formation is not None else []
     if leader is not None and not any(tr.uav == "leader" for tr in tracks):
         features.append(_trajectory(terrain, "leader", np.asarray(leader.xyz, np.float64),
@@ -307,7 +312,7 @@ def mission_feature_collection(terrain, *, zones: Zones | None = None,
     props = {"name": name, "altitude_datum": terrain.vertical_datum,
              "planning_crs": terrain.grid.crs, "generator": "fm2plan"}
     if formation is not None:
-        props["min_separation_m"] = _num(formation.min_separation_m)
+        props["min_separation_m"] = json_scalar(formation.min_separation_m)
     return {"type": "FeatureCollection", "properties": props, "features": features}
 
 
@@ -389,3 +394,10 @@ def _listed(o: Any) -> Any:
     if isinstance(o, list) and o and isinstance(o[0], dict):
         return [_listed(v) for v in o]
     return o
+
+
+def write_mission_file(job, fc: dict) -> None:
+    """The ``geojson`` format's writer (:mod:`fm2plan.io.formats`): the mission's feature
+    collection as ``mission.geojson`` (:func:`dump`) into the job's staging folder."""
+    with open(job.stage / "mission.geojson", "wb") as f:
+        dump(fc, f)

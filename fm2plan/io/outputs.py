@@ -14,8 +14,6 @@ converted to lon/lat once for the CSV, GPX and GeoJSON writers.
 from __future__ import annotations
 
 import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -23,10 +21,13 @@ import numpy as np
 from fm2plan.errors import OutputError
 from fm2plan.runtime.memory import give_back
 from fm2plan.mission import Mission
-from fm2plan.core.model import GROUND
+from fm2plan.io import formats
+from fm2plan.io.formats import PLOTS, Job, sortie_plan_names
+from fm2plan.io.staging import commit, staged_folder
 
-PLOTS = ("mission.png", "terrain_3d.png", "profile.png", "distances.png", "speeds.png",
-         "pos_curve.png")
+__all__ = ["MAX_WAYPOINTS", "PLOTS", "LonLatOnce", "check_outputs", "planned_files",
+           "sortie_plan_names", "stale_sortie_plans", "uav_names", "write_outputs"]
+
 MAX_WAYPOINTS = 500
 
 
@@ -37,35 +38,20 @@ def uav_names(mission: Mission) -> list[str]:
 
 def planned_files(mission: Mission, n_sorties: int = 1) -> list[str]:
     """File names ``run`` writes for this mission's formats (report.json always); flight plans
-    per sortie when there are several (:func:`sortie_plan_names`)."""
-    fm = mission.output.formats
-    names = []
-    if "geojson" in fm:
-        names.append("mission.geojson")
-    for uav in uav_names(mission):
-        for fmt, ext in (("csv", "csv"), ("gpx", "gpx")):
-            if fmt in fm:
-                names.append(f"{uav}.{ext}")
-        for fmt in ("plan", "waypoints"):
-            if fmt in fm:
-                names.extend(f"{stem}.{fmt}" for stem in sortie_plan_names(uav, n_sorties))
-    if "png" in fm:
-        names.extend(PLOTS)
-    if "html" in fm:
-        names.extend(("mission.html", "viewer.npz"))
-    names.append("report.json")
-    return names
+    per sortie when there are several (:func:`fm2plan.io.formats.planned_files`)."""
+    return formats.planned_files(mission.output.formats, uav_names(mission), n_sorties)
 
 
 def stale_sortie_plans(mission: Mission, out_dir: Path, names: list[str]) -> list[Path]:
     """Per-sortie flight plans in ``out_dir`` from an earlier run that this one does not write
-    (``<uav>-sortie<k>.plan`` / ``.waypoints``): refused without ``--overwrite`` before planning,
+    (``<uav>-sortie<k>.plan`` / ``.waypoints``: the ``flight_plan`` formats' files): refused without ``--overwrite`` before planning,
     removed with it (a crew must never load a sortie of an older plan)."""
     keep = set(names)
     out = []
+    plans = [t for f in formats.REGISTRY if f.scope == "flight_plan" for t in f.files]
     for uav in uav_names(mission):
-        for ext in ("plan", "waypoints"):
-            out += [p for p in sorted(Path(out_dir).glob(f"{uav}-sortie*.{ext}"))
+        for t in plans:
+            out += [p for p in sorted(Path(out_dir).glob(t.format(stem=f"{uav}-sortie*")))
                     if p.name not in keep and p.is_file()]
     return out
 
@@ -121,43 +107,30 @@ def write_outputs(mission: Mission, result, out_dir: Path, *, overwrite: bool,
     out_dir = Path(out_dir)
     names = planned_files(mission, len(result.formation.sorties))
     check_outputs(out_dir, names, overwrite=overwrite)
-    stage = Path(tempfile.mkdtemp(prefix=".fm2plan-", dir=out_dir))
     drawing: list = [figures] if figures is not None else []
-    try:
-        _render(mission, result, stage, figures, drawing)
-        for d in drawing:
-            d.wait()
-        missing = [n for n in names if not (stage / n).exists()]
-        if missing:
-            raise OutputError(f"internal: {missing[0]} was not rendered", str(out_dir))
-        written = []
-        for n in names:
-            os.replace(stage / n, out_dir / n)
-            written.append(out_dir / n)
-        for old in stale_sortie_plans(mission, out_dir, names):   # only with --overwrite
-            old.unlink()
-        return written
-    except BaseException:
-        for d in drawing:            # no drawing may go on into the stage once it is removed
-            d.close()
-        raise
-    finally:
-        for d in drawing:
-            if d is not figures:
+    with staged_folder(out_dir) as stage:
+        try:
+            _render(mission, result, stage, figures, drawing)
+            for d in drawing:
+                d.wait()
+            written = commit(stage, out_dir, names)
+            for old in stale_sortie_plans(mission, out_dir, names):   # only with --overwrite
+                old.unlink()
+            return written
+        except BaseException:
+            for d in drawing:        # no drawing may go on into the stage once it is removed
                 d.close()
-        shutil.rmtree(stage, ignore_errors=True)
+            raise
+        finally:
+            for d in drawing:
+                if d is not figures:
+                    d.close()
 
 
-def sortie_plan_names(uav: str, n_sorties: int) -> list[str]:
-    """Flight-plan stems of one UAV: ``<uav>`` for one flight, ``<uav>-sortie<k>`` for more."""
-    if n_sorties <= 1:
-        return [uav]
-    return [f"{uav}-sortie{k}" for k in range(1, n_sorties + 1)]
-
-
-def _flight_plans(mission: Mission, form, terrain, put) -> dict[str, int]:
-    """Write the QGC ``.plan`` and ``.waypoints`` files of every UAV (and sortie) the formats
-    ask for with ``put(name, text)``; returns the waypoint counts.
+def _flight_plans(job: Job, writers: list) -> dict[str, int]:
+    """Write the flight plans of every UAV (and sortie) with the ``flight_plan`` formats'
+    ``writers`` (:mod:`fm2plan.io.formats`), from one thinning of the waypoints they share;
+    returns the waypoint counts.
 
     With sorties each plan flies the sortie's airborne part (transit, survey, return), thinned:
     ``NAV_TAKEOFF`` to the top of the UAV's climb (its first transit sample), the waypoints, then
@@ -165,11 +138,9 @@ def _flight_plans(mission: Mission, form, terrain, put) -> dict[str, int]:
     home is the ground spot it takes off from.
     """
     from fm2plan.core.model import LOW_PHASES
-    from fm2plan.io import flightplans, geojson
+    from fm2plan.io import flightplans
 
-    fm = mission.output.formats
-    env = mission.envelope
-    vtype = flightplans.MAV_TYPE_FIXED_WING if env.fixed_wing else flightplans.MAV_TYPE_QUADROTOR
+    mission, form, terrain = job.mission, job.result.formation, job.terrain
     rtl = mission.landing is not None and mission.landing.mode == "rtl"
     n = max(1, len(form.sorties))
     counts = {}
@@ -194,19 +165,12 @@ def _flight_plans(mission: Mission, form, terrain, put) -> dict[str, int]:
                 ceiling_agl_m=mission.airspace.ceiling_agl_m)
             idx = rows[np.asarray(th.indices, int)]
             counts[stem] = int(len(idx))
-            if "plan" in fm:
-                plan = flightplans.qgc_plan(tr, terrain, indices=idx, name=mission.name,
-                                            cruise_speed_mps=env.cruise_speed_mps,
-                                            vehicle_type=vtype, **extra)
-                put(f"{stem}.plan", geojson.dumps(plan, indent=2))
-            if "waypoints" in fm:
-                wpl = {k2: v for k2, v in extra.items() if k2 != "sortie"}
-                put(f"{stem}.waypoints", flightplans.qgc_wpl(tr, terrain, indices=idx,
-                                                             vehicle_type=vtype, **wpl))
+            for write in writers:
+                write(job, tr, stem, idx, extra)
     return counts
 
 
-class _LonLatOnce:
+class LonLatOnce:
     """The run's terrain, converting the same points to lon/lat once: the CSV, GPX and GeoJSON
     writers convert each track in turn, as views of its ``xyz`` columns. A conversion is kept
     for views of an array (found again by the array, its offset, shape and strides; the array
@@ -251,84 +215,72 @@ def _render(mission: Mission, result, stage: Path, figures, drawing: list) -> No
     first): one process, its memory bounded.
     """
     from fm2plan.io import figures as F
-    from fm2plan.io import flightplans, geojson, report, tables
+    from fm2plan.io import geojson, report
 
     fm = mission.output.formats
-    html = "html" in fm
-    terrain = _LonLatOnce(result.inputs.terrain)
+    drawn = formats.chosen(fm, "figures")       # the PNGs (one format): drawn beside the rest
+    draw = drawn[0].load() if drawn else None
+    terrain = LonLatOnce(result.inputs.terrain)
     form = result.formation
     prob = result.prob
     bounds = [t for s in form.sorties for t in (s.t_start_s, s.t_end_s)] or None
-    here = "png" in fm and F.data_bytes(result) > F.BESIDE_MAX_BYTES
+    here = bool(drawn) and F.data_bytes(result) > F.BESIDE_MAX_BYTES
     if here and figures is not None:
         figures.close()                      # its memory back before this process's peak
         figures = None
-    later = "png" in fm and figures is not None
+    later = bool(drawn) and figures is not None
     if later:
         figures.submit(F.figure_data(mission, result, None, bounds), stage, curve_later=True)
     curve = report.pos_curve_summary(result.zones, prob, mission.lane_m, form,
                                      sortie_bounds=bounds)
     if later:
         figures.send_curve(curve)
-    elif "png" in fm and not here:           # forked now, with everything
+    elif drawn and not here:                 # forked now, with everything
         d = F.fork_draw(F.figure_data(mission, result, curve, bounds), stage)
         if d is not None:
             drawing.append(d)
 
-    def put(name: str, *pieces) -> None:
-        """Write a file of pieces: str (UTF-8) or ASCII bytes (uint8 arrays)."""
-        with open(stage / name, "wb") as f:
-            for p in pieces:
-                f.write(p.encode("utf-8") if isinstance(p, str) else memoryview(p))
-
-    counts = _flight_plans(mission, form, terrain, put) if {"plan", "waypoints"} & set(fm) \
-        else {}
+    job = Job(mission, result, stage, terrain)
+    plan_writers = [f.load() for f in formats.chosen(fm, "flight_plan")]
+    counts = _flight_plans(job, plan_writers) if plan_writers else {}
     # the viewer page is made of what the folder's files hold (as `fm2plan view` reads them):
     # from the values written here, not read back
     features = None
-    if "geojson" in fm or html:
+    if any(f.features for f in formats.chosen(fm)):
         fc = geojson.mission_feature_collection(terrain, zones=result.zones, zigzag=result.zigzag,
                                                 formation=form, leader=result.leader,
                                                 name=mission.name,
                                                 airspace=result.inputs.airspace, compact=True)
-        if "geojson" in fm:
-            with open(stage / "mission.geojson", "wb") as f:
-                geojson.dump(fc, f)
+        for f in formats.chosen(fm, "features"):
+            f.load()(job, fc)
         # the viewer reads the trajectories' properties only (the CSVs are its tracks)
         features = [{"type": f["type"], "properties": f["properties"]}
                     if f["properties"].get("kind") == "trajectory" else f
                     for f in fc["features"]]
         del fc
+    track_writers = [f.load() for f in formats.chosen(fm, "track")]
 
     def track_files():
         for tr in form.tracks:
-            if "csv" in fm:
-                put(f"{tr.uav}.csv", tables.csv_bytes(tr, terrain))
-            if "gpx" in fm:
-                labels = None
-                if tr.sortie is not None:
-                    labels = [np.where(tr.phase == GROUND, 0, tr.sortie)]
-                put(f"{tr.uav}.gpx", *flightplans.gpx_pieces([tr], terrain,
-                                                             name=f"{mission.name} {tr.uav}",
-                                                             sorties=labels))
+            for write in track_writers:
+                write(job, tr)
         terrain.forget()
 
     if here:
         # a big plan: one writer at a time and the figures last, each after the one before has
-        # handed its memory back (mh370_fine: 530 MB at most, 550-576 MB with the writers in
-        # two threads; 0.3-1 s more)
-        _report_and_page(mission, result, stage, put, counts, curve, features)
+        # handed its memory back
+        _report_and_page(job, counts, curve, features)
         del features
         give_back()
         track_files()
         give_back()
-        F.draw(F.figure_data(mission, result, curve, bounds), stage)
+        draw(F.figure_data(mission, result, curve, bounds), stage)
         return
     # the CSVs and GPX files (their text written by a numba kernel that releases the GIL) in a
     # thread, while this one makes the report and the page
     tracks = _Background(track_files)
     try:
-        _report_and_page(mission, result, stage, put, counts, curve, features)
+        _report_and_page(job, counts, curve, features)
     finally:
         tracks.join()           # also on an error: nothing writes once the stage is removed
     tracks.result()
@@ -360,12 +312,12 @@ class _Background:
             raise self._error
 
 
-def _report_and_page(mission: Mission, result, stage: Path, put, counts: dict, curve,
-                     features) -> None:
-    """``report.json`` and, with the html format, ``viewer.npz`` and ``mission.html``."""
-    from fm2plan.io import geojson, report, tables
+def _report_and_page(job: Job, counts: dict, curve, features) -> None:
+    """``report.json`` and the ``page`` formats' files (with the html format ``viewer.npz`` and
+    ``mission.html``)."""
+    from fm2plan.io import geojson, report
 
-    fm = mission.output.formats
+    mission, result = job.mission, job.result
     terrain = result.inputs.terrain
     form = result.formation
     prob = result.prob
@@ -377,13 +329,6 @@ def _report_and_page(mission: Mission, result, stage: Path, put, counts: dict, c
         waypoints=counts, name=mission.name, envelope=mission.envelope,
         pos_curve=curve, endurance_s=mission.flight.endurance_s)
     rep_text = geojson.dumps(rep, indent=2)
-    put("report.json", rep_text)
-    if "html" in fm:
-        from fm2plan.io import viewer
-
-        surface = viewer.surface_grid(terrain, prob)
-        viewer.save_surface(stage / viewer.SURFACE_FILE, surface)
-        tabled = {tr.uav: tables.csv_values(tr) for tr in form.tracks}
-        run = viewer.run_folder(stage, rep_text, tabled, features, surface)
-        del tabled, features
-        put(viewer.HTML_FILE, viewer.mission_html(run))
+    job.put(formats.REPORT_FILE, rep_text)
+    for f in formats.chosen(mission.output.formats, "page"):
+        f.load()(job, rep_text, features)

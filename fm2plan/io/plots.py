@@ -24,15 +24,18 @@ from fm2plan.core import geometry
 
 from fm2plan.core.model import TRANSIT, Formation, Path2D, Path3D, Zones
 from fm2plan.io.staging import atomic_path
+from fm2plan.io.style import COLORS, minmax
 
-__all__ = ["plot_3d", "plot_distances", "plot_mission", "plot_pos_curve", "plot_profile",
-           "plot_speeds"]
+__all__ = ["DRAW_POINTS", "QUARTER_PIXELS", "drawn_points", "hours_minutes", "new_figure",
+           "plot_3d", "plot_distances", "plot_mission", "plot_pos_curve", "plot_profile",
+           "plot_speeds", "save_figure"]
 
 DPI = 110
-_COLORS = ("#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf")
 
 
-def _figure(size=(8.0, 6.0)):
+def new_figure(size=(8.0, 6.0)):
+    """A bare matplotlib figure on the Agg canvas, ``size`` inches at :data:`DPI`, with
+    constrained layout (no pyplot state); write it with :func:`save_figure`."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -41,7 +44,7 @@ def _figure(size=(8.0, 6.0)):
     return fig
 
 
-def _save(fig, path, overwrite: bool) -> None:
+def save_figure(fig, path, overwrite: bool) -> None:
     """Lay the figure out once (constrained layout), then write it with one draw, as zlib
     level 1 (the pixels of the default level 6 in about half the time, files ~10 % larger).
 
@@ -61,26 +64,26 @@ def _save(fig, path, overwrite: bool) -> None:
 
 
 # A long track is drawn from its vertices a quarter of a pixel or more off their chords (RDP, the
-# viewer's kernel, :func:`fm2plan.io.viewer.thin_track`): the same line to the eye, a few thousand
+# viewer's kernel, :func:`fm2plan.io.thinning.thin_track`): the same line to the eye, a few thousand
 # points where a 236,000-sample track had them all (and all their copies in matplotlib's
-# transforms). Tracks of up to _DRAW_POINTS samples are drawn whole.
-_DRAW_POINTS = 20000
+# transforms). Tracks of up to DRAW_POINTS samples are drawn whole.
+DRAW_POINTS = 20000
 _RASTER_CELLS = 1200         # rasters drawn from at most this many cells across (the map: ~800 px)
-_QUARTER_PIXELS = 4000       # a quarter pixel of a 1000-pixel axis: the data's span / 4000
+QUARTER_PIXELS = 4000       # a quarter pixel of a 1000-pixel axis: the data's span / 4000
 
 
-def _drawn(xyz, span_m: float, z_scale: float = 0.0) -> np.ndarray:
+def drawn_points(xyz, span_m: float, z_scale: float = 0.0) -> np.ndarray:
     """The rows of a track (n, 3) to draw: all of a short one; of a long one those that keep it
     within a quarter pixel (``span_m / 4000``) of itself, ``z`` counted ``z_scale`` times (0 for
     a map, the x/y span over the z span for a 3D box)."""
     p = np.asarray(xyz, dtype=np.float64)
-    if len(p) <= _DRAW_POINTS or not span_m > 0.0:
+    if len(p) <= DRAW_POINTS or not span_m > 0.0:
         return p
-    from fm2plan.io.viewer import thin_track
+    from fm2plan.io.thinning import thin_track
 
     q = p.copy()
     q[:, 2] *= z_scale
-    return p[thin_track(q, max_points=_DRAW_POINTS, tolerance_m=span_m / _QUARTER_PIXELS)]
+    return p[thin_track(q, max_points=DRAW_POINTS, tolerance_m=span_m / QUARTER_PIXELS)]
 
 
 def _km(v):
@@ -130,7 +133,7 @@ def plot_mission(path_png: str | os.PathLike, terrain, prob=None, zones: Zones |
     g = terrain.grid
     xmin, ymin, xmax, ymax = g.bounds
     extent = (xmin / 1e3, xmax / 1e3, ymin / 1e3, ymax / 1e3)
-    fig = _figure((8.0, 7.0))
+    fig = new_figure((8.0, 7.0))
     ax = fig.add_subplot(1, 1, 1)
     # a raster larger than the figure has pixels is drawn from every k-th cell (what nearest
     # resampling shows anyway), not copied whole through matplotlib's image and contour stages
@@ -159,8 +162,8 @@ def plot_mission(path_png: str | os.PathLike, terrain, prob=None, zones: Zones |
         tracks = [leader]
     span = 1000.0 * max(extent[1] - extent[0], extent[3] - extent[2])
     for k, tr in enumerate(tracks):
-        xyz = _drawn(tr.xyz, span)
-        ax.plot(_km(xyz[:, 0]), _km(xyz[:, 1]), color=_COLORS[k % len(_COLORS)], lw=1.0,
+        xyz = drawn_points(tr.xyz, span)
+        ax.plot(_km(xyz[:, 0]), _km(xyz[:, 1]), color=COLORS[k % len(COLORS)], lw=1.0,
                 label=getattr(tr, "uav", "leader"))
     ax.set_xlim(extent[0], extent[1])
     ax.set_ylim(extent[2], extent[3])
@@ -171,7 +174,7 @@ def plot_mission(path_png: str | os.PathLike, terrain, prob=None, zones: Zones |
     ax.set_title(title or "mission")
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="upper right", fontsize=8, framealpha=0.8)
-    _save(fig, path_png, overwrite)
+    save_figure(fig, path_png, overwrite)
 
 
 def plot_3d(path_png: str | os.PathLike, terrain, formation: Formation | None = None, *,
@@ -191,7 +194,7 @@ def plot_3d(path_png: str | os.PathLike, terrain, formation: Formation | None = 
     import mpl_toolkits.mplot3d  # noqa: F401  (registers the 3d projection)
 
     g = terrain.grid
-    fig = _figure((8.0, 6.5))
+    fig = new_figure((8.0, 6.5))
     # tracks are drawn after the surface and stay on top: the surface is a coarse mesh, and
     # mplot3d's per-artist depth sort would hide paths that fly 60 m above it
     ax = fig.add_subplot(1, 1, 1, projection="3d", computed_zorder=False)
@@ -211,8 +214,8 @@ def plot_3d(path_png: str | os.PathLike, terrain, formation: Formation | None = 
     zs = [np.asarray(terrain.height)[::sx, ::sy]] + [np.asarray(tr.xyz)[:, 2] for tr in tracks]
     zspan = float(max(np.nanmax(z) for z in zs) - min(np.nanmin(z) for z in zs))
     for k, tr in enumerate(tracks):
-        xyz = _drawn(tr.xyz, span, span / zspan if zspan > 0 else 0.0)
-        ax.plot(_km(xyz[:, 0]), _km(xyz[:, 1]), xyz[:, 2], color=_COLORS[k % len(_COLORS)],
+        xyz = drawn_points(tr.xyz, span, span / zspan if zspan > 0 else 0.0)
+        ax.plot(_km(xyz[:, 0]), _km(xyz[:, 1]), xyz[:, 2], color=COLORS[k % len(COLORS)],
                 lw=1.0, label=getattr(tr, "uav", "leader"), zorder=3 + k)
     for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
         axis.get_major_formatter().set_useOffset(False)
@@ -223,7 +226,7 @@ def plot_3d(path_png: str | os.PathLike, terrain, formation: Formation | None = 
     ax.set_title(title or "path over terrain")
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="upper left", fontsize=8)
-    _save(fig, path_png, overwrite)
+    save_figure(fig, path_png, overwrite)
 
 
 def _along(xyz: np.ndarray) -> np.ndarray:
@@ -250,7 +253,7 @@ def plot_profile(path_png: str | os.PathLike, terrain, leader: Path3D, *,
     xyz = np.asarray(leader.xyz, dtype=np.float64)
     s = _along(xyz)
     ground = terrain.height_at(xyz[:, 0], xyz[:, 1])
-    fig = _figure((10.0, 4.5))
+    fig = new_figure((10.0, 4.5))
     ax = fig.add_subplot(1, 1, 1)
     ax.fill_between(_km(s), ground, np.nanmin(ground) - 10.0, color="#c8b48c", label="terrain")
     if min_agl_m is not None:
@@ -264,7 +267,7 @@ def plot_profile(path_png: str | os.PathLike, terrain, leader: Path3D, *,
     ax.set_ylabel("altitude (m)")
     ax.set_title(title or "height profile")
     ax.legend(loc="upper right", fontsize=8)
-    _save(fig, path_png, overwrite)
+    save_figure(fig, path_png, overwrite)
 
 
 def plot_distances(path_png: str | os.PathLike, formation: Formation, *,
@@ -275,7 +278,7 @@ def plot_distances(path_png: str | os.PathLike, formation: Formation, *,
     Tracks on different time bases are interpolated onto the first track's times.
     """
     tracks = list(formation.tracks)
-    fig = _figure((9.0, 4.5))
+    fig = new_figure((9.0, 4.5))
     ax = fig.add_subplot(1, 1, 1)
     if tracks:
         t = np.asarray(tracks[0].t, dtype=np.float64)
@@ -285,7 +288,7 @@ def plot_distances(path_png: str | os.PathLike, formation: Formation, *,
         for a in range(len(tracks)):
             for b in range(a + 1, len(tracks)):
                 d = np.linalg.norm(pos[a] - pos[b], axis=1)
-                ax.plot(*_minmax(t, d), color=_COLORS[c % len(_COLORS)], lw=1.0,
+                ax.plot(*minmax(t, d), color=COLORS[c % len(COLORS)], lw=1.0,
                         label=f"{tracks[a].uav} – {tracks[b].uav}")
                 c += 1
     if min_separation_m is not None:
@@ -297,40 +300,22 @@ def plot_distances(path_png: str | os.PathLike, formation: Formation, *,
     ax.set_title(title or "distances between UAVs")
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="upper right", fontsize=8)
-    _save(fig, path_png, overwrite)
-
-
-def _minmax(t: np.ndarray, y: np.ndarray, bins: int = 1500) -> tuple[np.ndarray, np.ndarray]:
-    """A long series decimated for a line plot: each bin's minimum then maximum, in time order.
-
-    Extremes survive (a spike or a close pass is still drawn) while a plot of a 200,000-sample
-    track draws about ``2 * bins`` points.
-    """
-    t = np.asarray(t, dtype=np.float64)
-    y = np.asarray(y, dtype=np.float64)
-    n = len(t)
-    if n <= 2 * bins:
-        return t, y
-    edges = np.linspace(0, n, bins + 1).astype(int)
-    lo = np.minimum.reduceat(y, edges[:-1])
-    hi = np.maximum.reduceat(y, edges[:-1])
-    tt = t[(edges[:-1] + edges[1:]) // 2]
-    return np.repeat(tt, 2), np.column_stack([lo, hi]).ravel()
+    save_figure(fig, path_png, overwrite)
 
 
 def plot_speeds(path_png: str | os.PathLike, formation: Formation, *, envelope=None,
                 title: str = "", overwrite: bool = False) -> None:
     """Per UAV over time: relative speed (FM² gray level, Fig. 21), planned speed with its limits
     and vertical rate with the climb and descent limits."""
-    fig = _figure((9.0, 8.0))
+    fig = new_figure((9.0, 8.0))
     ax1 = fig.add_subplot(3, 1, 1)
     ax2 = fig.add_subplot(3, 1, 2, sharex=ax1)
     ax3 = fig.add_subplot(3, 1, 3, sharex=ax1)
     for k, tr in enumerate(formation.tracks):
-        col = _COLORS[k % len(_COLORS)]
-        ax1.plot(*_minmax(tr.t, tr.rel_speed), color=col, lw=0.8, label=tr.uav)
-        ax2.plot(*_minmax(tr.t, tr.speed_mps), color=col, lw=0.8, label=tr.uav)
-        ax3.plot(*_minmax(tr.t, tr.vz_mps), color=col, lw=0.8, label=tr.uav)
+        col = COLORS[k % len(COLORS)]
+        ax1.plot(*minmax(tr.t, tr.rel_speed), color=col, lw=0.8, label=tr.uav)
+        ax2.plot(*minmax(tr.t, tr.speed_mps), color=col, lw=0.8, label=tr.uav)
+        ax3.plot(*minmax(tr.t, tr.vz_mps), color=col, lw=0.8, label=tr.uav)
     if envelope is not None:
         ax2.axhline(envelope.max_speed_mps, color="k", ls="--", lw=1.0,
                     label=f"max {envelope.max_speed_mps:g} m/s")
@@ -354,11 +339,11 @@ def plot_speeds(path_png: str | os.PathLike, formation: Formation, *, envelope=N
     for ax in (ax1, ax2, ax3):
         if ax.get_legend_handles_labels()[0]:
             ax.legend(loc="lower right", fontsize=7, ncol=2)
-    _save(fig, path_png, overwrite)
+    save_figure(fig, path_png, overwrite)
 
 
-def _hmm(seconds: float, _pos=None) -> str:
-    """Seconds as ``h:mm`` (negative times keep their sign)."""
+def hours_minutes(seconds: float, _pos=None) -> str:
+    """Seconds as ``h:mm`` (negative times keep their sign); a matplotlib tick formatter."""
     sign = "-" if seconds < 0 else ""
     m = round(abs(seconds) / 60.0)
     return f"{sign}{m // 60}:{m % 60:02d}"
@@ -403,17 +388,17 @@ def plot_pos_curve(path_png: str | os.PathLike, t, pos, *, sortie_bounds=None,
     pos = np.asarray(pos, dtype=np.float64).ravel()
     if t.shape != pos.shape:
         raise ValueError(f"t {t.shape} and pos {pos.shape} differ in shape")
-    fig = _figure((9.0, 4.5))
+    fig = new_figure((9.0, 4.5))
     ax = fig.add_subplot(1, 1, 1)
     ax.set_ylim(0.0, 105.0)
     if len(t):
         final = float(pos[-1])
-        ax.plot(t, 100.0 * pos, color=_COLORS[1], lw=1.4, drawstyle="steps-post",
+        ax.plot(t, 100.0 * pos, color=COLORS[1], lw=1.4, drawstyle="steps-post",
                 label=f"POS (final {100.0 * final:.1f} %)")
-        ax.axhline(100.0 * final, color=_COLORS[1], ls=":", lw=0.8)
+        ax.axhline(100.0 * final, color=COLORS[1], ls=":", lw=0.8)
         if poa is not None:
             ax.axhline(100.0 * poa, color="k", ls="--", lw=0.8, label=f"POA {100.0 * poa:.1f} %")
-        marks = ((0.5, t50_s, _COLORS[2]), (0.9, t90_s, _COLORS[0]))
+        marks = ((0.5, t50_s, COLORS[2]), (0.9, t90_s, COLORS[0]))
         for frac, tm, col in marks:
             if final <= 0:
                 break
@@ -422,7 +407,7 @@ def plot_pos_curve(path_png: str | os.PathLike, t, pos, *, sortie_bounds=None,
                 tm = float(t[min(k, len(t) - 1)])
             y = 100.0 * frac * final
             ax.plot([t[0], tm, tm], [y, y, 0.0], color=col, ls="--", lw=0.9,
-                    label=f"{100 * frac:.0f} % of final at {_hmm(tm)}")
+                    label=f"{100 * frac:.0f} % of final at {hours_minutes(tm)}")
             ax.plot([tm], [y], "o", color=col, ms=4)
         span = float(t[-1] - t[0])
         ax.set_xlim(t[0], t[-1] if span > 0 else t[0] + 60.0)
@@ -432,11 +417,11 @@ def plot_pos_curve(path_png: str | os.PathLike, t, pos, *, sortie_bounds=None,
     for k, b in enumerate(np.asarray(sortie_bounds if sortie_bounds is not None else [],
                                      dtype=np.float64).ravel()):
         ax.axvline(b, color="0.4", ls=":", lw=1.0, label="sortie boundary" if k == 0 else None)
-    ax.xaxis.set_major_formatter(FuncFormatter(_hmm))
+    ax.xaxis.set_major_formatter(FuncFormatter(hours_minutes))
     ax.set_xlabel("mission time (h:mm)")
     ax.set_ylabel("POS (%)")
     ax.grid(True, color="0.9", lw=0.6)
     ax.set_title(title or "probability of success over time")
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="lower right", fontsize=8)
-    _save(fig, path_png, overwrite)
+    save_figure(fig, path_png, overwrite)

@@ -46,15 +46,17 @@ from fm2plan.core import measures
 from fm2plan.coverage import detection
 from fm2plan.core.model import LOW_PHASES, SURVEY, Formation, Grid, Path2D, Path3D, Zones
 
-__all__ = ["coverage_summary", "mission_report", "pos_curve_summary", "sortie_summary",
+__all__ = ["coverage_summary", "json_clean", "mission_report", "pos_curve_summary", "sortie_summary",
            "uav_summary"]
 
 
-def _clean(v: Any, nd: int | None = None) -> Any:
+def json_clean(v: Any, nd: int | None = None) -> Any:
+    """``v`` with plain Python values only, for ``json.dumps``: mappings (keys as str), lists,
+    bools, ints and floats (non-finite to None, rounded to ``nd`` decimals when given)."""
     if isinstance(v, Mapping):
-        return {str(k): _clean(x, nd) for k, x in v.items()}
+        return {str(k): json_clean(x, nd) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
-        return [_clean(x, nd) for x in v]
+        return [json_clean(x, nd) for x in v]
     if isinstance(v, (bool, np.bool_)):
         return bool(v)
     if isinstance(v, (int, np.integer)):
@@ -343,4 +345,4 @@ def mission_report(*, crs: str, grid: Grid, nz: int = 0, formation: Formation | 
         "checks": checks,
         "timings_s": {str(k): round(float(v), 3) for k, v in (timings_s or {}).items()},
     }
-    return _clean(rep)
+    return json_clean(rep)

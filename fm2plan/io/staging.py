@@ -1,4 +1,7 @@
-"""Atomic output files: write to a temporary file in the target's folder, then rename into place.
+"""Atomic outputs: a file written to a temporary file in the target's folder, then renamed into
+place (:func:`atomic_path`); a set of files rendered into a staging folder, then moved into the
+output folder together (:func:`staged_folder` and :func:`commit`, the one commit ``run`` makes
+of a team's folder and of a several-team run's top level).
 
 An error while writing leaves neither a half-written output nor a stray temporary file, and an
 existing output is never replaced unless ``overwrite=True`` (the CLI's ``--overwrite``). The CLI
@@ -12,13 +15,15 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 from fm2plan.errors import OutputError
 
-__all__ = ["atomic_path", "check_writable", "write_bytes", "write_text"]
+__all__ = ["atomic_path", "check_writable", "commit", "staged_folder", "write_bytes",
+           "write_text"]
 
 
 def _exists_error(path: Path) -> OutputError:
@@ -149,3 +154,43 @@ def write_bytes(path: str | os.PathLike, data: bytes, *, overwrite: bool = False
 def write_text(path: str | os.PathLike, text: str, *, overwrite: bool = False) -> Path:
     """Write ``text`` (UTF-8, ``\\n`` line ends kept as given) to ``path`` atomically."""
     return write_bytes(path, text.encode("utf-8"), overwrite=overwrite)
+
+
+@contextlib.contextmanager
+def staged_folder(out_dir: str | os.PathLike) -> Iterator[Path]:
+    """Yield a new staging folder inside ``out_dir`` (``.fm2plan-<random>``); remove it, with
+    whatever is left in it, when the block ends (after :func:`commit`, or on an error).
+
+    It is inside the output folder so that :func:`commit` renames within one file system.
+    """
+    stage = Path(tempfile.mkdtemp(prefix=".fm2plan-", dir=out_dir))
+    try:
+        yield stage
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+
+
+def commit(stage: str | os.PathLike, out_dir: str | os.PathLike,
+           names: Iterable[str]) -> list[Path]:
+    """Move the files ``names`` from ``stage`` into ``out_dir`` (``os.replace``, atomic per
+    file), once every one of them is there.
+
+    Returns
+    -------
+    list of Path
+        The files in ``out_dir``, in the order of ``names``.
+
+    Raises
+    ------
+    OutputError
+        A file of ``names`` was not rendered into ``stage`` (nothing is moved then).
+    """
+    stage, out_dir, names = Path(stage), Path(out_dir), list(names)
+    missing = [n for n in names if not (stage / n).exists()]
+    if missing:
+        raise OutputError(f"internal: {missing[0]} was not rendered", str(out_dir))
+    written = []
+    for n in names:
+        os.replace(stage / n, out_dir / n)
+        written.append(out_dir / n)
+    return written

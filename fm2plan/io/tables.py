@@ -40,13 +40,13 @@ import numpy as np
 
 from fm2plan.core.model import PHASES, Track
 
-__all__ = ["TRACK_COLUMNS", "SORTIE_COLUMNS", "Digits", "csv_bytes", "csv_values", "fixed_digits",
-           "repr_digits", "text_rows", "track_csv"]
+__all__ = ["CSV_FORMATS", "TRACK_COLUMNS", "SORTIE_COLUMNS", "Digits", "csv_bytes", "csv_values", "fixed_digits",
+           "repr_digits", "text_rows", "track_csv", "write_track_csv"]
 
 TRACK_COLUMNS = ("t_s", "x_m", "y_m", "lon", "lat", "alt_m", "agl_m", "rel_speed", "speed_mps",
                  "vz_mps")
-_FORMATS = ("%.3f", "%.3f", "%.3f", "%.7f", "%.7f", "%.3f", "%.2f", "%.4f", "%.3f", "%.3f")
-_DECIMALS = tuple(int(f[2:-1]) for f in _FORMATS)
+CSV_FORMATS = ("%.3f", "%.3f", "%.3f", "%.7f", "%.7f", "%.3f", "%.2f", "%.4f", "%.3f", "%.3f")
+_DECIMALS = tuple(int(f[2:-1]) for f in CSV_FORMATS)
 SORTIE_COLUMNS = ("sortie", "phase")
 # the phase names as NUL-padded bytes, one row per phase (text_rows skips the padding)
 _PHASE_BYTES = np.array([list(p.encode().ljust(max(map(len, PHASES)), b"\0")) for p in PHASES],
@@ -119,7 +119,7 @@ def csv_values(track: Track) -> tuple[dict, np.ndarray | None]:
                                       track.agl, track.rel_speed, track.speed_mps,
                                       track.vz_mps)))
     out = {}
-    for name, f, d in zip(TRACK_COLUMNS, _FORMATS, _DECIMALS):
+    for name, f, d in zip(TRACK_COLUMNS, CSV_FORMATS, _DECIMALS):
         if source[name] is not None:
             out[name] = _parsed(np.asarray(source[name], dtype=np.float64), f, d)
     phase = None
@@ -145,12 +145,12 @@ def _plain_csv(track: Track, cols: list[np.ndarray], n: int) -> str:
     """The table by one %-format of every value: the reference text, used for non-finite values
     or numbers too large for :func:`fixed_digits` (the fast writer gives the same text)."""
     if track.phase is None:
-        row = ",".join(_FORMATS) + "\n"
+        row = ",".join(CSV_FORMATS) + "\n"
         return ",".join(TRACK_COLUMNS) + "\n" + (row * n) % tuple(
             np.column_stack(cols).ravel().tolist())
     lists = [c.tolist() for c in cols] + [np.asarray(track.sortie, dtype=np.int64).tolist(),
                                           np.array(PHASES)[np.asarray(track.phase)].tolist()]
-    row = ",".join(_FORMATS + ("%d", "%s")) + "\n"
+    row = ",".join(CSV_FORMATS + ("%d", "%s")) + "\n"
     return (",".join(TRACK_COLUMNS + SORTIE_COLUMNS) + "\n"
             + (row * n) % tuple(chain.from_iterable(zip(*lists))))
 
@@ -273,3 +273,9 @@ def text_rows(parts, n: int, *, head: bytes = b"") -> tuple[np.ndarray, np.ndarr
                       np.array(lit_off, np.int64), q, neg, dec, strip, raw, raw_off, n, out,
                       len(head), ends)
     return out[:size], ends
+
+
+def write_track_csv(job, track: Track) -> None:
+    """The ``csv`` format's writer (:mod:`fm2plan.io.formats`): ``<uav>.csv`` of one track
+    (:func:`csv_bytes`) into the job's staging folder."""
+    job.put(f"{track.uav}.csv", csv_bytes(track, job.terrain))

@@ -10,21 +10,21 @@ any output exists without ``overwrite``, and each folder is written all at once.
 
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from fm2plan.mission import Mission
-from fm2plan.io import outputs
+from fm2plan.io import formats, outputs
+from fm2plan.io.staging import commit, staged_folder
 
 TOP = ("mission.geojson", "report.json", "mission.png")
-HTML = ("mission.html", "viewer.npz")      # with the html format: the whole operation's page
+HTML = formats.BY_NAME["html"].files       # with the html format: the whole operation's page
 
 
 def top_files(mission: Mission) -> list[str]:
+    """The top-level files of a several-team run: :data:`TOP`, and the page with the html
+    format."""
     return list(TOP) + (list(HTML) if "html" in mission.output.formats else [])
 
 
@@ -50,8 +50,7 @@ def write(mission: Mission, tr, out_dir: Path, *, overwrite: bool) -> list[Path]
     written = []
     for m, r, d in zip(tr.missions, tr.results, team_dirs(mission, out_dir)):
         written += outputs.write_outputs(m, r, d, overwrite=overwrite)
-    stage = Path(tempfile.mkdtemp(prefix=".fm2plan-", dir=out_dir))
-    try:
+    with staged_folder(out_dir) as stage:
         _render_top(mission, tr, stage)
         if "html" in mission.output.formats:       # read back the team folders, as `view`
             from fm2plan.io import viewer
@@ -60,11 +59,7 @@ def write(mission: Mission, tr, out_dir: Path, *, overwrite: bool) -> list[Path]
                                 viewer.surface_grid(tr.inputs.terrain, tr.results[0].prob))
             (stage / viewer.HTML_FILE).write_text(
                 viewer.mission_html(_view_folder(stage, out_dir)), encoding="utf-8")
-        for n in top_files(mission):
-            os.replace(stage / n, out_dir / n)
-            written.append(out_dir / n)
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
+        written += commit(stage, out_dir, top_files(mission))
     return written
 
 
@@ -100,19 +95,20 @@ def feature_collection(mission: Mission, tr) -> dict:
         for z in s.zones.zones:
             feats.append({"type": "Feature",
                           "geometry": {"type": "Polygon",
-                                       "coordinates": [geojson._ring(terrain, z.outline)]},
+                                       "coordinates": [geojson.polygon_ring(terrain, z.outline)]},
                           "properties": {"kind": "sector", "team": team.name,
-                                         "poa": geojson._num(float(s.poa)),
-                                         "estimated_s": geojson._num(round(float(s.estimated_s),
-                                                                           1)),
-                                         "area_m2": geojson._num(round(float(s.area_m2), 1))}})
+                                         "poa": geojson.json_scalar(float(s.poa)),
+                                         "estimated_s": geojson.json_scalar(
+                                             round(float(s.estimated_s), 1)),
+                                         "area_m2": geojson.json_scalar(
+                                             round(float(s.area_m2), 1))}})
     for r, team in zip(tr.results, mission.teams):
         sub = geojson.mission_feature_collection(terrain, zigzag=r.zigzag, formation=r.formation)
         for f in sub["features"]:
             f["properties"]["team"] = team.name
             feats.append(f)
     fc["properties"]["teams"] = len(mission.teams)
-    fc["properties"]["min_separation_m"] = geojson._num(_min_within(tr))
+    fc["properties"]["min_separation_m"] = geojson.json_scalar(_min_within(tr))
     return fc
 
 
@@ -160,7 +156,7 @@ def report(mission: Mission, tr) -> dict:
                        "equal_area_estimated": tr.equal_area_balance},
            "limits": {"min_separation_m": mission.formation.min_separation_m},
            "timings_s": {k: round(float(v), 3) for k, v in tr.timings_s.items()}}
-    return rp._clean(rep)
+    return rp.json_clean(rep)
 
 
 def _render_top(mission: Mission, tr, stage: Path) -> None:
@@ -180,7 +176,7 @@ def plot_teams(path_png, mission: Mission, tr) -> None:
     terrain = tr.inputs.terrain
     g = terrain.grid
     xmin, ymin, xmax, ymax = g.bounds
-    fig = plots._figure((8.0, 7.0))
+    fig = plots.new_figure((8.0, 7.0))
     ax = fig.add_subplot(1, 1, 1)
     prob = tr.results[0].prob
     ax.imshow(np.asarray(prob).T, origin="lower", extent=(xmin / 1e3, xmax / 1e3, ymin / 1e3,
@@ -201,4 +197,4 @@ def plot_teams(path_png, mission: Mission, tr) -> None:
     ax.set_aspect("equal")
     ax.legend(loc="best", fontsize=8)
     ax.set_title(f"{mission.name}: {len(mission.teams)} teams")
-    plots._save(fig, path_png, True)
+    plots.save_figure(fig, path_png, True)
