@@ -525,9 +525,10 @@ def test_mission_report(scene):
     zig = make_zigzag(g)
     prob = np.where(zones.labels > 0, 0.9 / 150.0, 0.0)
     rep = report.mission_report(crs=g.crs, grid=g, nz=12, formation=form, zigzag=zig,
-                                zones=zones, prob=prob, swath_m=90.0,
-                                timings_s={"fit": 1.23456, "smooth": 2.0}, min_agl_m=30.0,
-                                min_separation_m=20.0, terrain=terr, waypoints={"leader": 40})
+                                search=report.Search(zones, prob, 90.0),
+                                timings_s={"fit": 1.23456, "smooth": 2.0},
+                                limits=report.Limits(min_agl_m=30.0, min_separation_m=20.0),
+                                terrain=terr, waypoints={"leader": 40})
     text = json.dumps(rep, allow_nan=False)
     rep = json.loads(text)
     assert rep["crs"] == CRS

@@ -233,8 +233,8 @@ def test_report_pos_curve_section():
     lead = _track("leader", t, xy)
     f1 = _track("follower-1", t, xy + [0.0, -40.0])
     form = Formation(tracks=[lead, f1])
-    rep = report.mission_report(crs=CRS, grid=g, formation=form, zones=zones, prob=prob,
-                                swath_m=30.0, sortie_bounds=[100.0])
+    rep = report.mission_report(crs=CRS, grid=g, formation=form,
+                                search=report.Search(zones, prob, 30.0), sortie_bounds=[100.0])
     rep = json.loads(json.dumps(rep, allow_nan=False))
     pc = rep["pos_curve"]
     assert pc["of"] == "formation" and pc["swath_m"] == 30.0
@@ -243,7 +243,7 @@ def test_report_pos_curve_section():
     assert pc["t_s"][0] <= pc["t50_s"] < pc["t90_s"] <= pc["t_s"][-1]
     assert pc["pos"][-1] == pytest.approx(pc["final_pos"], abs=1e-9)
     alone = report.mission_report(crs=CRS, grid=g, formation=Formation(tracks=[lead]),
-                                  zones=zones, prob=prob, swath_m=30.0)
+                                  search=report.Search(zones, prob, 30.0))
     assert alone["pos_curve"]["of"] == "leader"
     assert alone["pos_curve"]["final_pos"] == pytest.approx(alone["coverage"]["pos"], abs=1e-9)
     assert pc["final_pos"] > alone["pos_curve"]["final_pos"]

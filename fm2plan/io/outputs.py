@@ -323,11 +323,13 @@ def _report_and_page(job: Job, counts: dict, curve, features) -> None:
     prob = result.prob
     rep = report.mission_report(
         crs=terrain.grid.crs, grid=terrain.grid, nz=result.leader.nz, formation=form,
-        leader=result.leader, zigzag=result.zigzag, zones=result.zones, prob=prob,
-        swath_m=mission.lane_m, timings_s=result.timings_s, min_agl_m=mission.flight.min_agl_m,
-        min_separation_m=mission.formation.min_separation_m, terrain=terrain,
-        waypoints=counts, name=mission.name, envelope=mission.envelope,
-        pos_curve=curve, endurance_s=mission.flight.endurance_s)
+        leader=result.leader, zigzag=result.zigzag,
+        search=report.Search(result.zones, prob, mission.lane_m),
+        limits=report.Limits(min_agl_m=mission.flight.min_agl_m,
+                             min_separation_m=mission.formation.min_separation_m,
+                             envelope=mission.envelope, endurance_s=mission.flight.endurance_s),
+        timings_s=result.timings_s, terrain=terrain, waypoints=counts, name=mission.name,
+        pos_curve=curve)
     rep_text = geojson.dumps(rep, indent=2)
     job.put(formats.REPORT_FILE, rep_text)
     for f in formats.chosen(mission.output.formats, "page"):

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -46,7 +47,7 @@ from fm2plan.core import measures
 from fm2plan.coverage import detection
 from fm2plan.core.model import LOW_PHASES, SURVEY, Formation, Grid, Path2D, Path3D, Zones
 
-__all__ = ["coverage_summary", "json_clean", "mission_report", "pos_curve_summary", "sortie_summary",
+__all__ = ["Limits", "Search", "coverage_summary", "json_clean", "mission_report", "pos_curve_summary", "sortie_summary",
            "uav_summary"]
 
 
@@ -229,15 +230,54 @@ def sortie_summary(formation: Formation, zones: Zones, prob, swath_m: float, *,
     return out
 
 
+@dataclass(frozen=True)
+class Search:
+    """What the coverage is scored on: the zones, the probability on their grid and the sensor's
+    swath (:func:`coverage_summary`, :func:`pos_curve_summary`, :func:`sortie_summary`).
+
+    Parameters
+    ----------
+    zones : Zones
+        Listed in the report (``zones``) whether or not the coverage is scored.
+    prob : array_like, shape (nx, ny), optional
+        Probability mass per cell on ``zones.grid``.
+    swath_m : float, optional
+        Sensor swath width, metres.
+    """
+
+    zones: Zones
+    prob: Any = None
+    swath_m: float | None = None
+
+
+@dataclass(frozen=True)
+class Limits:
+    """The mission's limits the report lists (``limits``, ``envelope``) and checks the plan
+    against (``checks``).
+
+    Parameters
+    ----------
+    min_agl_m, min_separation_m : float, optional
+        Height over the surface in the air and distance between UAVs, metres.
+    envelope : Envelope, optional
+        The vehicle limits; every timed UAV is checked against them.
+    endurance_s : float, optional
+        Flight endurance, seconds (the sorties' margins).
+    """
+
+    min_agl_m: float | None = None
+    min_separation_m: float | None = None
+    envelope: Any = None
+    endurance_s: float | None = None
+
+
 def mission_report(*, crs: str, grid: Grid, nz: int = 0, formation: Formation | None = None,
                    leader: Path3D | None = None, zigzag: Path2D | None = None,
-                   zones: Zones | None = None, coverage: Mapping | None = None, prob=None,
-                   swath_m: float | None = None, timings_s: Mapping[str, float] | None = None,
-                   min_agl_m: float | None = None, min_separation_m: float | None = None,
+                   search: Search | None = None, coverage: Mapping | None = None,
+                   limits: Limits | None = None, timings_s: Mapping[str, float] | None = None,
                    terrain=None, waypoints: Mapping[str, int] | None = None,
                    turn_resample_m: float | None = None, name: str = "",
-                   envelope=None, pos_curve: Mapping | None = None,
-                   sortie_bounds=None, endurance_s: float | None = None) -> dict:
+                   pos_curve: Mapping | None = None, sortie_bounds=None) -> dict:
     """The report as a JSON-ready dict (see the module docstring for the keys).
 
     Parameters
@@ -254,18 +294,15 @@ def mission_report(*, crs: str, grid: Grid, nz: int = 0, formation: Formation | 
         Scored as ``leader`` when ``formation`` has no track (leader-only runs without timing).
     zigzag : Path2D, optional
         Scored for coverage comparison.
-    zones : Zones, optional
+    search : Search, optional
+        The zones, the probability and the swath the coverage is scored on.
     coverage : mapping, optional
-        A precomputed ``coverage`` section; otherwise it is computed when ``zones``, ``prob`` and
-        ``swath_m`` are given (:func:`coverage_summary`).
-    prob : array_like, shape (nx, ny), optional
-        Probability mass per cell on ``zones.grid``.
-    swath_m : float, optional
-        Sensor swath width, metres.
+        A precomputed ``coverage`` section; otherwise it is computed when ``search`` has a
+        probability and a swath (:func:`coverage_summary`).
+    limits : Limits, optional
+        The mission's limits; the report checks the measured values against them.
     timings_s : mapping of str to float, optional
         Wall time per stage, seconds.
-    min_agl_m, min_separation_m : float, optional
-        The mission's limits; the report checks the measured values against them.
     terrain : Terrain, optional
         If given, AGL is recomputed from the terrain (independent check); also names the datum.
     waypoints : mapping of uav to int, optional
@@ -274,15 +311,19 @@ def mission_report(*, crs: str, grid: Grid, nz: int = 0, formation: Formation | 
         Resampling step of the turn-rate metric; default one planning cell.
     name : str
         Mission name.
-    envelope : Envelope, optional
-        The vehicle limits; reported, and every timed UAV is checked against them.
     pos_curve : mapping, optional
         A precomputed ``pos_curve`` section (:func:`pos_curve_summary`, e.g. shared with the
-        plot); otherwise it is computed when ``zones``, ``prob``, ``swath_m`` and a timed
-        ``formation`` are given.
+        plot); otherwise it is computed when ``search`` has a probability and a swath and
+        ``formation`` is timed.
     sortie_bounds : array_like, shape (k,), seconds, optional
         Sortie boundary times, sampled exactly on the computed ``pos_curve``.
     """
+    zones = search.zones if search is not None else None
+    prob = search.prob if search is not None else None
+    swath_m = search.swath_m if search is not None else None
+    limits = limits if limits is not None else Limits()
+    min_agl_m, min_separation_m = limits.min_agl_m, limits.min_separation_m
+    envelope, endurance_s = limits.envelope, limits.endurance_s
     step = float(turn_resample_m) if turn_resample_m else float(grid.cell)
     wp = dict(waypoints or {})
     uavs = []
