@@ -9,6 +9,10 @@ disk as it is made). The figures are drawn in another process (:mod:`fm2plan.io.
 this one writes the rest; the viewer page is made from the values the other files are written
 from (the numbers a reader parses back from them), not by reading the folder back; each track is
 converted to lon/lat once for the CSV, GPX and GeoJSON writers.
+
+Which files a format writes, and with which writer, is the table of :mod:`fm2plan.io.formats`;
+this module calls the writers of each scope at their place and commits the staging folder
+(:func:`fm2plan.io.staging.commit`).
 """
 
 from __future__ import annotations

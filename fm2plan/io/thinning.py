@@ -15,7 +15,7 @@ import numpy as np
 
 __all__ = ["TRACK_POINTS", "thin_track", "thin_with_deviation"]
 
-TRACK_POINTS = 3000        # vertices of one UAV's drawn track (3D view and map) ...
+TRACK_POINTS = 3000        # vertices of one UAV's track in the viewer's 3D view and map, at most
 
 
 def thin_track(xyz, *, max_points: int = TRACK_POINTS, tolerance_m: float = 1.0) -> np.ndarray:
@@ -46,8 +46,8 @@ def thin_track(xyz, *, max_points: int = TRACK_POINTS, tolerance_m: float = 1.0)
 
 
 def thin_with_deviation(xyz, max_points: int, tolerance_m: float) -> tuple[np.ndarray, float]:
-    """:func:`thin_track` and the largest deviation of a dropped vertex from its chord, m
-    (a numba kernel, :func:`fm2plan._kernels.simplify.best_first`)."""
+    """:func:`thin_track`'s indices and the largest deviation of a dropped vertex from its
+    chord, metres (what the viewer prints as the tracks' drawing accuracy)."""
     from fm2plan._kernels.simplify import best_first
 
     p = np.asarray(xyz, dtype=np.float64)

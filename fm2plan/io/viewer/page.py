@@ -23,9 +23,13 @@ from fm2plan.io.viewer.folder import RunFolder, TrackTable
 __all__ = ["ANIM_STEPS", "FLEET_BINS", "FLEET_POINTS", "SERIES_BINS", "hms", "mission_html",
            "page_data"]
 
-SERIES_BINS = 1500         # bins of one time series (each drawn as its minimum and maximum) ...
-FLEET_POINTS = 9000        # ... fewer with more UAVs: this many over all UAVs (at least 800)
-FLEET_BINS = 4500          # ... and this many bins over all UAVs or pairs (at least 300)
+# One UAV's track is drawn from at most fm2plan.io.thinning.TRACK_POINTS vertices and each of its
+# time series from SERIES_BINS bins (each drawn as its minimum and maximum); with more UAVs from
+# fewer: FLEET_POINTS vertices over all UAVs (at least 800 each) and FLEET_BINS bins over all UAVs
+# or pairs (at least 300 each).
+SERIES_BINS = 1500
+FLEET_POINTS = 9000
+FLEET_BINS = 4500
 ANIM_STEPS = 1000          # positions of the time slider
 _PHASES = ("takeoff", "transit", "survey", "return", "landing", "ground")
 _EARTH = [[0.0, "#e6e1cf"], [0.35, "#c9b98f"], [0.7, "#9c8a68"], [1.0, "#f4f1ea"]]
@@ -678,7 +682,8 @@ def mission_html(run: RunFolder) -> str:
     Parameters
     ----------
     run : RunFolder
-        From :func:`read_run`.
+        From :func:`~fm2plan.io.viewer.folder.read_run` or
+        :func:`~fm2plan.io.viewer.folder.run_folder`.
 
     Returns
     -------
