@@ -8,7 +8,7 @@ from pathlib import Path
 import typer
 
 from fm2plan.cli import options as opt
-from fm2plan.cli.app import app
+from fm2plan.cli.group import app
 
 WORKERS = typer.Option(None, "--workers", min=1,
                        help="Processes planning teams (or missions) at once (default: the CPU "

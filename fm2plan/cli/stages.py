@@ -12,7 +12,7 @@ import sys
 import typer
 
 from fm2plan.cli import options as opt
-from fm2plan.cli.app import app
+from fm2plan.cli.group import app
 
 
 def _read(source: str, what: str) -> tuple[str, str]:

@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 
 from fm2plan.cli import options as opt
-from fm2plan.cli.app import app
+from fm2plan.cli.group import app
 
 
 @app.command()

@@ -1,0 +1,38 @@
+"""``fm2plan validate``: check a mission file and print a summary."""
+
+from __future__ import annotations
+
+import typer
+
+from fm2plan.cli.group import app
+
+
+@app.command()
+def validate(
+    mission: str = typer.Argument(..., help="Mission YAML file."),
+    print_output_dir: bool = typer.Option(False, "--print-output-dir",
+                                          help="Print only the resolved output folder."),
+):
+    """Check a mission file and print a summary (exit 1 with the field named if it is invalid)."""
+    from fm2plan.mission import load_mission
+
+    m = load_mission(mission)
+    if print_output_dir:
+        typer.echo(str(m.output.dir))
+        return
+    src = m.terrain.dem if m.terrain.dem is not None else f"flat {m.terrain.flat:g} m"
+    typer.echo(f"mission {m.name}: ok")
+    typer.echo(f"  terrain: {src}, cell {m.terrain.cell_m:g} m, z cell {m.terrain.cell_z_m:g} m")
+    if m.terrain.dem is not None:
+        from fm2plan.inputs.terrain import dem_vertical_unit
+
+        unit = dem_vertical_unit(m.terrain.dem)        # the header only: no band is read
+        unit = "metres" if unit == "metre" else f"{unit} (converted to metres)"
+    else:
+        unit = "metres (flat)"
+    sea = m.terrain.sea_level_m
+    sea = "off" if sea is None else f"{sea:g} m"
+    typer.echo(f"  heights: {unit}, sea level {sea}")
+    typer.echo(f"  lane: {m.lane_m:.1f} m, flight {m.flight.height_agl_m:g} m AGL")
+    typer.echo(f"  formation: {m.formation.shape} ({len(m.offsets)} followers)")
+    typer.echo(f"  output: {m.output.dir}")
