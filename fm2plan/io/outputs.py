@@ -48,8 +48,9 @@ def planned_files(mission: Mission, n_sorties: int = 1) -> list[str]:
 
 def stale_sortie_plans(mission: Mission, out_dir: Path, names: list[str]) -> list[Path]:
     """Per-sortie flight plans in ``out_dir`` from an earlier run that this one does not write
-    (``<uav>-sortie<k>.plan`` / ``.waypoints``: the ``flight_plan`` formats' files): refused without ``--overwrite`` before planning,
-    removed with it (a crew must never load a sortie of an older plan)."""
+    (``<uav>-sortie<k>.plan`` / ``.waypoints``: the ``flight_plan`` formats' files): refused
+    without ``--overwrite`` before planning, removed with it (a crew must never load a sortie of
+    an older plan)."""
     keep = set(names)
     out = []
     plans = [t for f in formats.REGISTRY if f.scope == "flight_plan" for t in f.files]

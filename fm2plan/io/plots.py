@@ -64,12 +64,12 @@ def save_figure(fig, path, overwrite: bool) -> None:
 
 
 # A long track is drawn from its vertices a quarter of a pixel or more off their chords (RDP, the
-# viewer's kernel, :func:`fm2plan.io.thinning.thin_track`): the same line to the eye, a few thousand
-# points where a 236,000-sample track had them all (and all their copies in matplotlib's
+# viewer's kernel, :func:`fm2plan.io.thinning.thin_track`): the same line to the eye, a few
+# thousand points where a 236,000-sample track had them all (and all their copies in matplotlib's
 # transforms). Tracks of up to DRAW_POINTS samples are drawn whole.
 DRAW_POINTS = 20000
 _RASTER_CELLS = 1200         # rasters drawn from at most this many cells across (the map: ~800 px)
-QUARTER_PIXELS = 4000       # a quarter pixel of a 1000-pixel axis: the data's span / 4000
+QUARTER_PIXELS = 4000        # a quarter pixel of a 1000-pixel axis: the data's span / 4000
 
 
 def drawn_points(xyz, span_m: float, z_scale: float = 0.0) -> np.ndarray:

@@ -47,8 +47,8 @@ from fm2plan.core import measures
 from fm2plan.coverage import detection
 from fm2plan.core.model import LOW_PHASES, SURVEY, Formation, Grid, Path2D, Path3D, Zones
 
-__all__ = ["Limits", "Search", "coverage_summary", "json_clean", "mission_report", "pos_curve_summary", "sortie_summary",
-           "uav_summary"]
+__all__ = ["Limits", "Search", "coverage_summary", "json_clean", "mission_report",
+           "pos_curve_summary", "sortie_summary", "uav_summary"]
 
 
 def json_clean(v: Any, nd: int | None = None) -> Any:

@@ -40,11 +40,12 @@ import numpy as np
 
 from fm2plan.core.model import PHASES, Track
 
-__all__ = ["CSV_FORMATS", "TRACK_COLUMNS", "SORTIE_COLUMNS", "Digits", "csv_bytes", "csv_values", "fixed_digits",
-           "repr_digits", "text_rows", "track_csv", "write_track_csv"]
+__all__ = ["CSV_FORMATS", "TRACK_COLUMNS", "SORTIE_COLUMNS", "Digits", "csv_bytes", "csv_values",
+           "fixed_digits", "repr_digits", "text_rows", "track_csv", "write_track_csv"]
 
 TRACK_COLUMNS = ("t_s", "x_m", "y_m", "lon", "lat", "alt_m", "agl_m", "rel_speed", "speed_mps",
                  "vz_mps")
+# the printf format of each of TRACK_COLUMNS (the CSV's decimals)
 CSV_FORMATS = ("%.3f", "%.3f", "%.3f", "%.7f", "%.7f", "%.3f", "%.2f", "%.4f", "%.3f", "%.3f")
 _DECIMALS = tuple(int(f[2:-1]) for f in CSV_FORMATS)
 SORTIE_COLUMNS = ("sortie", "phase")
