@@ -53,7 +53,7 @@ def _fingerprint(tr) -> bytes:
                     for t in r.formation.tracks)
 
 
-def measure(path: Path, k: int = 4, lane_m: float | None = None, repeats: int = REPEATS) -> dict:
+def measure(path: Path, k: int = 4, lane_spacing_m: float | None = None, repeats: int = REPEATS) -> dict:
     """Plan ``k`` teams every way (best of ``repeats``); print the lines and return the figures."""
     import dask
     from dask.distributed import Client, LocalCluster
@@ -65,9 +65,9 @@ def measure(path: Path, k: int = 4, lane_m: float | None = None, repeats: int = 
 
     m = load_mission(path)
     m = dataclasses.replace(m, teams=tuple(TeamConfig(name=f"team-{i + 1}") for i in range(k)))
-    if lane_m is not None:     # a heavier variant: narrower lanes (more work per team)
+    if lane_spacing_m is not None:     # a heavier variant: narrower lanes (more work per team)
         m = dataclasses.replace(m, coverage=dataclasses.replace(m.coverage,
-                                                                spacing_m=float(lane_m)))
+                                                                spacing_m=float(lane_spacing_m)))
     inputs = pipeline.load_inputs(m)
     plan_teams(m, workers=1, inputs=inputs)            # warm-up: kernels compiled and cached
     runs: dict = {}
@@ -113,7 +113,7 @@ def measure(path: Path, k: int = 4, lane_m: float | None = None, repeats: int = 
           f"(estimated) {equal_area:.3f}")
     print(f"  team durations planned: {', '.join(f'{v / 3600:.2f} h' for v in planned)}; "
           f"estimated: {', '.join(f'{v / 3600:.2f} h' for v in est)}", flush=True)
-    return dict(name=m.name, k=k, lane_m=m.coverage.spacing_m, repeats=repeats, same=same,
+    return dict(name=m.name, k=k, lane_spacing_m=m.coverage.lane_spacing_m, repeats=repeats, same=same,
                 teams_s={label: tr.timings_s["teams"] for label, (_, tr) in rows.items()},
                 median_s=medians,
                 balance_planned=planned.max() / planned.min(),

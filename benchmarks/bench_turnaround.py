@@ -46,6 +46,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from fm2plan.coverage.sensors import lane_spacing_of
 from fm2plan.core import geometry
 
 from fm2plan.coverage import detection
@@ -68,14 +69,14 @@ def random_missions(n: int) -> None:
     for seed in range(n):
         ms = random_mission(seed)
         cell = ms.grid.cell
-        r = tube_radius(ms.tube_radius_m, ms.spacing_m, cell)
-        default = default_turnaround_m(tube_radius_m=ms.tube_radius_m, spacing_m=ms.spacing_m,
+        r = tube_radius(ms.tube_radius_m, ms.lane_spacing_m, cell)
+        default = default_turnaround_m(tube_radius_m=ms.tube_radius_m, lane_spacing_m=ms.lane_spacing_m,
                                        cell_m=cell, envelope=ms.envelope)
         prob = mixture_grid(ms.mixture, ms.grid)
         for name, ta in SETTINGS.items():
             zs, path, leader, _ = plan(ms, turnaround_m=ta(r, cell, default))
-            zz = detection.swath_coverage(path.xy, ms.spacing_m, ms.grid, prob, zs.labels)["pod"]
-            lead = detection.swath_coverage(leader.xyz[:, :2], ms.spacing_m, ms.grid, prob,
+            zz = detection.swath_coverage(path.xy, ms.lane_spacing_m, ms.grid, prob, zs.labels)["pod"]
+            lead = detection.swath_coverage(leader.xyz[:, :2], ms.lane_spacing_m, ms.grid, prob,
                                           zs.labels)["pod"]
             ratios[name].append(lead / zz)
             length[name] += geometry.path_length(leader.xyz)
@@ -108,16 +109,16 @@ def configs() -> None:
             start = (float(x[0]), float(y[0]))
         default = (m.coverage.turnaround_m if m.coverage.turnaround_m is not None else
                    default_turnaround_m(tube_radius_m=m.smoothing.tube_radius_m,
-                                        spacing_m=m.lane_m, cell_m=inputs.grid.cell,
+                                        lane_spacing_m=lane_spacing_of(m), cell_m=inputs.grid.cell,
                                         envelope=m.envelope))
         for ta in (0.0, default):
-            path = zigzag(zs, spacing_m=m.lane_m, start_xy=start, turnaround_m=ta)
+            path = zigzag(zs, lane_spacing_m=lane_spacing_of(m), start_xy=start, turnaround_m=ta)
             f, s = m.flight, m.smoothing
             leader = smooth(path, inputs.terrain, height_agl_m=f.height_agl_m,
                             min_agl_m=f.min_agl_m, cell_z_m=m.terrain.cell_z_m,
                             tube_radius_m=s.tube_radius_m, saturation_m=s.saturation_m)
-            zz = detection.swath_coverage(path.xy, m.lane_m, zs.grid, prob, zs.labels)["pod"]
-            lead = detection.swath_coverage(leader.xyz[:, :2], m.lane_m, zs.grid, prob,
+            zz = detection.swath_coverage(path.xy, lane_spacing_of(m), zs.grid, prob, zs.labels)["pod"]
+            lead = detection.swath_coverage(leader.xyz[:, :2], lane_spacing_of(m), zs.grid, prob,
                                           zs.labels)["pod"]
             print(f"| {cfg} | {ta:.0f} | {zz:.4f} | {lead / zz:.4f} | "
                   f"{geometry.path_length(path.xy) / 1000:.1f} | "

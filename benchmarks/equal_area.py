@@ -18,6 +18,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from fm2plan.coverage.sensors import lane_spacing_of
 from fm2plan.core.geometry import path_length
 from fm2plan.core.model import Zones
 from fm2plan.coverage.sectors import Sector, TeamTimeModel
@@ -30,7 +31,7 @@ __all__ = ["equal_area_balance", "equal_area_split"]
 
 
 def equal_area_split(zones: Zones, prob: np.ndarray, k: int, *, gap_m: float,
-                     lane_m: float | None = None, cruise_mps: float | None = None,
+                     lane_spacing_m: float | None = None, cruise_mps: float | None = None,
                      launch_xy: Sequence[tuple[float, float] | None] | None = None,
                      sortie_s: float | None = None, turnaround_s: float = 0.0,
                      turn_s: float = 0.0, lane_end_m: float = 0.0,
@@ -41,8 +42,8 @@ def equal_area_split(zones: Zones, prob: np.ndarray, k: int, *, gap_m: float,
     ----------
     zones, prob, k, gap_m
         As in :func:`fm2plan.coverage.sectors.split_sectors` (``gap_m`` is not used: the cuts fall where the area says).
-    lane_m, cruise_mps, launch_xy, sortie_s, turnaround_s, turn_s, lane_end_m, path_timer
-        Only to estimate each sector's time (:func:`fm2plan.coverage.sectors.estimate_time_s`; NaN without ``lane_m`` and
+    lane_spacing_m, cruise_mps, launch_xy, sortie_s, turnaround_s, turn_s, lane_end_m, path_timer
+        Only to estimate each sector's time (:func:`fm2plan.coverage.sectors.estimate_time_s`; NaN without ``lane_spacing_m`` and
         ``cruise_mps``) and to give each sector the team that flies it soonest.
 
     Returns
@@ -67,8 +68,8 @@ def equal_area_split(zones: Zones, prob: np.ndarray, k: int, *, gap_m: float,
     prob = check_inputs(zones, prob)
     k = check_k(k, int(np.count_nonzero(zones.labels > 0)))
     launch = check_launch(launch_xy, k)
-    timed = lane_m is not None and cruise_mps is not None
-    model = TeamTimeModel.make(lane_m if timed else 1.0, cruise_mps if timed else 1.0, sortie_s,
+    timed = lane_spacing_m is not None and cruise_mps is not None
+    model = TeamTimeModel.make(lane_spacing_m if timed else 1.0, cruise_mps if timed else 1.0, sortie_s,
                             turnaround_s, turn_s, lane_end_m,
                             path_timer if timed else None)
     slots = [cells_only(zones, prob, z) for z in zones.zones]
@@ -158,7 +159,7 @@ def equal_area_balance(mission, inputs, zones, prob, missions=None) -> float:
     gap = mission.formation.min_separation_m + 2.0 * widest
     f = mission.flight
     timer = TimeModel(inputs.terrain, mission.envelope, f.height_agl_m)
-    return balance(equal_area_split(zones, prob, K, gap_m=gap, lane_m=mission.lane_m,
+    return balance(equal_area_split(zones, prob, K, gap_m=gap, lane_spacing_m=lane_spacing_of(mission),
                                     cruise_mps=mission.envelope.cruise_speed_mps,
                                     launch_xy=launches, sortie_s=endurance_budget_s(f),
                                     turnaround_s=f.turnaround_s,

@@ -31,7 +31,7 @@ probability:
 area: {mass: 0.85}
 
 coverage:
-  spacing_m: 20000                   # 20 km lanes: a first sweep of the arc at this scale (~2,000 km)
+  lane_spacing_m: 20000                   # 20 km lanes: a first sweep of the arc at this scale (~2,000 km)
   start: [92.0, -35.0]               # arrival point of the search group (north of the arc)
 
 # The leader with four followers in a pyramid below it (paper Fig. 23). The followers fly

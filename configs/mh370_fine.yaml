@@ -33,7 +33,7 @@ probability:
 area: {mass: 0.85}
 
 coverage:
-  spacing_m: 5000                    # 5 km lanes: the fine sweep of the arc (~8,500 km of leader path)
+  lane_spacing_m: 5000                    # 5 km lanes: the fine sweep of the arc (~8,500 km of leader path)
   start: [92.0, -35.0]               # arrival point of the search group (north of the arc)
 
 # The leader with four followers in a pyramid below it (paper Fig. 23). The followers fly

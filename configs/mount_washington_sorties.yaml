@@ -20,7 +20,7 @@ probability:
 area: {mass: 0.9}
 
 coverage:
-  spacing_m: 150
+  lane_spacing_m: 150
 
 launch:
   at: [-71.3198, 44.2694]            # the crew's site, on the valley floor west of the summit (940 m)

@@ -56,6 +56,8 @@ sample histogram), never the planner's fitted mixture.
 from __future__ import annotations
 
 import json
+
+from fm2plan.coverage.sensors import lane_spacing_of
 import math
 from pathlib import Path
 
@@ -655,7 +657,7 @@ def _coverage(m, crs: str, outdir: Path, leader: dict | None, viol: list) -> dic
     from rasterio.features import rasterize
     from rasterio.transform import from_origin
 
-    lane = float(m.lane_m)
+    lane = float(lane_spacing_of(m))
     zones = []
     for f in _features(outdir, "zone"):
         for poly in _polygons_of(f["geometry"]):

@@ -83,14 +83,14 @@ def draw_targets(mission_path: Path, n: int, crs: str, seed: int = 0) -> np.ndar
 
 
 def swath_width_m(mission_path: Path) -> float:
-    """The swath of the mission's sensor: ``coverage.spacing_m`` (default 150) or the footprint."""
+    """The swath of the mission's sensor: ``coverage.lane_spacing_m`` (default 150) or the footprint."""
     m = yaml.safe_load(Path(mission_path).read_text())
     cov = m.get("coverage") or {}
     if "sensor" in cov:
         h = float((m.get("flight") or {}).get("height_agl_m", 60.0))
         s = cov["sensor"]
         return 2 * h * math.tan(math.radians(float(s["fov_deg"])) / 2) * (1 - float(s.get("overlap", 0.2)))
-    return float(cov.get("spacing_m", cov.get("lane_spacing_m", 150.0)))
+    return float(cov.get("lane_spacing_m", cov.get("spacing_m", 150.0)))
 
 
 def read_rows(csv_path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -529,7 +529,7 @@ def make_scenario(folder: Path, seed: int, *, kind: str | None = None, vehicle: 
     lane_cells = int(rng.integers(6 if vehicle == "fixed-wing" else 4, 11))
     lane = _round(lane_cells * cell_m, 0)
     formation = _formation(rng, shape, flight["height_agl_m"], flight["min_agl_m"], vehicle, lane)
-    coverage: dict = {"spacing_m": lane}
+    coverage: dict = {"lane_spacing_m": lane}
     if rng.random() < 0.4:
         c = comps[0]["mean"]
         lon, lat = frame.to_crs("EPSG:4326", np.array([c[0] + rng.uniform(-600.0, 600.0)]),

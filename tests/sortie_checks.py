@@ -74,7 +74,7 @@ def sortie_scenario(folder: Path, seed: int, *, kind: str, vehicle: str, shape: 
         ``mission`` (the YAML as a dict, without ``launch`` / ``flight.endurance_s``; its
         airspace file paths are absolute), ``launch`` ([lon, lat]), ``no_fly`` (the lon/lat
         ring or None), ``mast`` (dict ``lonlat``, ``height_m``, ``radius_m`` or None),
-        ``folder``, ``lane_m``, and for the bad-input tests ``zone_point`` (a lon/lat inside the
+        ``folder``, ``lane_spacing_m``, and for the bad-input tests ``zone_point`` (a lon/lat inside the
         no-fly polygon) and ``mast_near`` (a lon/lat 5 m from the mast).
     """
     from scipy.ndimage import distance_transform_edt
@@ -96,7 +96,7 @@ def sortie_scenario(folder: Path, seed: int, *, kind: str, vehicle: str, shape: 
     big = np.argmax(np.bincount(lab[lab > 0].ravel()))
     zx, zy = X[lab == big], Y[lab == big]
     x0, x1, y0, y1 = zx.min(), zx.max(), zy.min(), zy.max()
-    out = {"folder": folder, "lane_m": float(m["coverage"]["spacing_m"]), "no_fly": None,
+    out = {"folder": folder, "lane_spacing_m": float(m["coverage"]["lane_spacing_m"]), "no_fly": None,
            "mast": None}
     airspace = dict(m.get("airspace") or {})
     nf_xy = None

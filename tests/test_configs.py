@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import yaml
 
+from fm2plan.coverage.sensors import lane_spacing_of
 from fm2plan.mission import load_mission
 from fm2plan.inputs.probability import probability_extent_lonlat, read_probability_raster, read_samples
 from fm2plan.inputs.dem import load_terrain
@@ -64,7 +65,7 @@ def test_config_loads_and_resolves(path):
         sx, sy = ter.from_lonlat(*m.coverage.start)
         assert g.contains(sx, sy).all(), "the launch point lies on the planning grid"
     # the lanes are at least two cells apart, and the followers stay above min_agl
-    assert m.lane_m >= 2 * g.cell
+    assert lane_spacing_of(m) >= 2 * g.cell
     for _, _, up in m.offsets:
         assert m.flight.height_agl_m + up > m.flight.min_agl_m
 
@@ -80,7 +81,7 @@ def test_mount_washington_uses_every_contract_key():
         "terrain": {"dem", "cell_m", "cell_z_m"},
         "probability": {"raster", "components", "max_components"},
         "area": {"mass"},
-        "coverage": {"spacing_m", "start"},
+        "coverage": {"lane_spacing_m", "start"},
         "flight": {"height_agl_m", "min_agl_m", "max_speed_mps"},
         "smoothing": {"tube_radius_m", "saturation_m"},
         "formation": {"shape", "spacing_m", "min_separation_m"},

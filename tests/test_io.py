@@ -87,7 +87,7 @@ def make_zigzag(grid: Grid) -> Path2D:
         pts += [[a, y], [b, y]]
     xy = np.array(pts)
     kind = np.array([0, 1] * (len(pts) // 2), dtype=np.int8)
-    return Path2D(xy=xy, kind=kind, zone=np.ones(len(pts), dtype=np.int32), spacing_m=90.0)
+    return Path2D(xy=xy, kind=kind, zone=np.ones(len(pts), dtype=np.int32), lane_spacing_m=90.0)
 
 
 def ref_lonlat(x, y):

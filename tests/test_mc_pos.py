@@ -29,7 +29,7 @@ def _write_run(tmp_path, track_xy, t, width=100.0, prob="raster"):
         p = {"gaussians": {"crs": "EPSG:4326",
                            "components": [{"mean": [lon[0], lat[0]], "sigma_m": [500, 500]}]}}
     m = {"name": "mc", "terrain": {"flat": 0.0}, "probability": p,
-         "coverage": {"spacing_m": width}}
+         "coverage": {"lane_spacing_m": width}}
     (tmp_path / "m.yaml").write_text(yaml.safe_dump(m))
     out = tmp_path / "out"
     out.mkdir()

@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from fm2plan.coverage.sensors import lane_spacing_of
 from fm2plan.errors import MissionError
 from fm2plan.mission import load_mission, parse_mission
 
@@ -21,7 +22,7 @@ def _base(tmp_path: Path) -> dict:
         "terrain": {"dem": "dem.tif", "cell_m": 20, "cell_z_m": 10},
         "probability": {"raster": "poc.tif", "components": "auto", "max_components": 5},
         "area": {"mass": 0.8},
-        "coverage": {"spacing_m": 120, "start": [-71.3, 44.27]},
+        "coverage": {"lane_spacing_m": 120, "start": [-71.3, 44.27]},
         "flight": {"height_agl_m": 80, "min_agl_m": 40, "max_speed_mps": 10},
         "smoothing": {"tube_radius_m": 40, "saturation_m": 25},
         "formation": {"shape": "triangle", "spacing_m": 90, "min_separation_m": 45},
@@ -44,7 +45,7 @@ def test_full_mission_loads_with_values_and_resolved_paths(tmp_path):
     assert m.terrain.cell_m == 20.0 and m.terrain.cell_z_m == 10.0
     assert m.area.mass == 0.8 and m.area.density is None
     assert m.coverage.start == (-71.3, 44.27)
-    assert m.lane_m == 120.0
+    assert lane_spacing_of(m) == 120.0
     assert m.output.formats == ("geojson", "csv")
 
 
@@ -78,7 +79,7 @@ def test_sensor_lane_is_footprint_times_one_minus_overlap(tmp_path):
     data["coverage"] = {"sensor": {"fov_deg": 60, "overlap": 0.25}}
     m = parse_mission(data, tmp_path)
     footprint = 2 * 80 * math.tan(math.radians(30))
-    assert m.lane_m == pytest.approx(footprint * 0.75)
+    assert lane_spacing_of(m) == pytest.approx(footprint * 0.75)
 
 
 def test_shapes_give_offsets_with_the_declared_spacing(tmp_path):
@@ -119,10 +120,10 @@ MALFORMED = [
     ("probability.components", 9, "probability.components: must be <= max_components"),
     ("area.mass", 1.5, "area.mass: must be < 1"),
     ("area.density", 1e-6, "area: needs exactly one of mass | density"),
-    ("coverage.spacing_m", -1, "coverage.spacing_m: must be > 0"),
+    ("coverage.lane_spacing_m", -1, "coverage.lane_spacing_m: must be > 0"),
     ("coverage.start", [200, 95], "coverage.start: latitude must be within"),
     ("coverage.start", "here", "coverage.start: must be a list of two numbers"),
-    ("coverage.sensor", {"fov_deg": 200}, "coverage: needs exactly one of spacing_m | sensor"),
+    ("coverage.sensor", {"fov_deg": 200}, "coverage: needs exactly one of lane_spacing_m | sensor"),
     ("smoothing.tube_radius_m", 0, "smoothing.tube_radius_m: must be > 0"),
     ("formation.shape", "diamond", "formation.shape: must be one of"),
     ("formation.offsets_m", [[1, 2]], "formation.offsets_m: is only used with shape: custom"),

@@ -29,10 +29,10 @@ def _drift_mission(tmp_path, shape="leader-only", n=3000, seed=5):
         "terrain": {"flat": 0.0, "cell_m": 50, "cell_z_m": 20, "margin_m": 1500},
         "probability": {"samples": "drift.csv", "components": "auto", "max_components": 4},
         "area": {"mass": 0.8},
-        "coverage": {"spacing_m": 300},
+        "coverage": {"lane_spacing_m": 300},
         "flight": {"height_agl_m": 80, "min_agl_m": 40, "max_speed_mps": 15},
         "smoothing": {"tube_radius_m": 100, "saturation_m": 60},
-        "formation": {"shape": shape, "spacing_m": 150, "min_separation_m": 60},
+        "formation": {"shape": shape, "lane_spacing_m": 150, "min_separation_m": 60},
     }
     p = tmp_path / "drift.yaml"
     p.write_text(yaml.safe_dump(mission))

@@ -24,6 +24,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from fm2plan.coverage.sensors import lane_spacing_of
 from fm2plan.cli import app
 from fm2plan.mission import load_mission
 from tests.flight_checks import COVERAGE_RATIO, Surface, check_run, min_distance_linear
@@ -78,7 +79,7 @@ MISSION_BASE = {
     "name": "hand-made",
     "probability": {"gaussians": {"crs": "EPSG:4326",
                                   "components": [{"mean": None, "sigma_m": [150, 150]}]}},
-    "coverage": {"spacing_m": 100.0},
+    "coverage": {"lane_spacing_m": 100.0},
     "flight": {"height_agl_m": 60.0, "min_agl_m": 30.0, "max_speed_mps": 12.0,
                "max_accel_mps2": 15.0},
     "formation": {"shape": "custom", "spacing_m": 100.0, "offsets_m": [[80.0, 0.0, 0.0]],
@@ -328,7 +329,7 @@ def test_generator_makes_what_it_promises(tmp_path, seed):
         closest = min(math.dist(a, b) for i, a in enumerate(pts) for b in pts[i + 1:])
         assert closest >= fo.min_separation_m
     assert 3 <= fo.cycle_s <= 8
-    assert 4 <= m.lane_m / m.terrain.cell_m <= 10 + 1e-9
+    assert 4 <= lane_spacing_of(m) / m.terrain.cell_m <= 10 + 1e-9
     assert 0.5 <= m.area.mass <= 0.7
     assert set(m.output.formats) >= {"geojson", "csv"} and m.output.dir == path.parent / "out"
     if kind == "flat_sea":

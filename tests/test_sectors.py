@@ -16,6 +16,7 @@ import pytest
 import yaml
 from scipy import ndimage
 
+from fm2plan.coverage.sensors import lane_spacing_of
 from fm2plan.plan import team as pipeline
 from fm2plan.errors import InfeasibleError, MissionError
 from fm2plan.coverage.detection import swath_coverage
@@ -37,19 +38,19 @@ M_LAT = 111_320.0
 M_LON = M_LAT * math.cos(math.radians(LAT0))
 
 
-def _mission(folder: Path, name: str, components, *, cell_m, lane_m, mass=0.8):
+def _mission(folder: Path, name: str, components, *, cell_m, lane_spacing_m, mass=0.8):
     comps = [{"mean": [float(LON0 + x / M_LON), float(LAT0 + y / M_LAT)],
               "sigma_m": [float(v) for v in sig], "angle_deg": float(ang), "weight": float(w)}
              for (x, y), sig, ang, w in components]
     doc = {"name": name, "seed": 1,
            "terrain": {"flat": 0.0, "cell_m": cell_m, "margin_m": 1000},
            "probability": {"gaussians": {"crs": "EPSG:4326", "components": comps}},
-           "area": {"mass": mass}, "coverage": {"spacing_m": lane_m},
+           "area": {"mass": mass}, "coverage": {"lane_spacing_m": lane_spacing_m},
            "flight": {"height_agl_m": 60, "min_agl_m": 30, "max_speed_mps": 12}}
     path = folder / f"{name}.yaml"
     path.write_text(yaml.safe_dump(doc))
     res = pipeline.run(load_mission(path), until="skeleton")
-    return res.zones, res.prob, float(lane_m)
+    return res.zones, res.prob, float(lane_spacing_m)
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +61,7 @@ def banana(tmp_path_factory):
         a = math.radians(deg)
         comps.append(((6000.0 * math.cos(a), 6000.0 * math.sin(a)), (1400.0, 450.0),
                       deg + 90.0, 1.0))
-    z = _mission(tmp_path_factory.mktemp("banana"), "banana", comps, cell_m=40, lane_m=200)
+    z = _mission(tmp_path_factory.mktemp("banana"), "banana", comps, cell_m=40, lane_spacing_m=200)
     assert len(z[0].zones) == 1
     return z
 
@@ -71,7 +72,7 @@ def three(tmp_path_factory):
     comps = [((0.0, 0.0), (1300.0, 500.0), 30.0, 0.55),
              ((4500.0, 2500.0), (900.0, 350.0), -40.0, 0.28),
              ((1500.0, -3500.0), (650.0, 250.0), 80.0, 0.17)]
-    z = _mission(tmp_path_factory.mktemp("three"), "three", comps, cell_m=30, lane_m=120)
+    z = _mission(tmp_path_factory.mktemp("three"), "three", comps, cell_m=30, lane_spacing_m=120)
     assert len(z[0].zones) == 3
     return z
 
@@ -81,7 +82,7 @@ def equal3(tmp_path_factory):
     """Three disjoint zones of the same size."""
     comps = [((0.0, 0.0), (900.0, 350.0), 20.0, 1.0), ((5000.0, 0.0), (900.0, 350.0), 20.0, 1.0),
              ((2500.0, 4000.0), (900.0, 350.0), 20.0, 1.0)]
-    z = _mission(tmp_path_factory.mktemp("equal3"), "equal3", comps, cell_m=30, lane_m=120)
+    z = _mission(tmp_path_factory.mktemp("equal3"), "equal3", comps, cell_m=30, lane_spacing_m=120)
     assert len(z[0].zones) == 3
     return z
 
@@ -93,14 +94,14 @@ def demo():
     for name in ("mh370", "mount_washington"):
         m = load_mission(CONFIGS / f"{name}.yaml")
         res = pipeline.run(m, until="skeleton")
-        out[name] = (res.zones, res.prob, m.lane_m, m.flight.cruise_speed_mps)
+        out[name] = (res.zones, res.prob, lane_spacing_of(m), m.flight.cruise_speed_mps)
     return out
 
 
 def _split(z, k, **kw):
     zones, prob, lane = z
     kw.setdefault("gap_m", 0.5 * lane)
-    return split_sectors(zones, prob, k, lane_m=lane, cruise_mps=12.0, **kw)
+    return split_sectors(zones, prob, k, lane_spacing_m=lane, cruise_mps=12.0, **kw)
 
 
 def _makespan(sectors):
@@ -149,7 +150,7 @@ def test_sectors_tile_the_zones(case, k, request):
 
 def test_equal_area_split_tiles_the_zones_in_equal_areas(banana, three):
     for zones, prob, lane in (banana, three):
-        sectors = equal_area_split(zones, prob, 3, gap_m=0.0, lane_m=lane, cruise_mps=12.0)
+        sectors = equal_area_split(zones, prob, 3, gap_m=0.0, lane_spacing_m=lane, cruise_mps=12.0)
         check_tiling(zones, sectors, 3)
         areas = [s.area_m2 for s in sectors]
         assert max(areas) / min(areas) < 1.05
@@ -165,7 +166,7 @@ def test_one_team_is_the_whole_mission(three):
     assert len(s.zones.zones) == 3
     # the whole zones keep their own axes
     assert sorted(len(p.axis) for p in s.zones.zones) == sorted(len(q.axis) for q in zones.zones)
-    assert s.estimated_s == pytest.approx(estimate_time_s(zones, lane_m=lane, cruise_mps=12.0))
+    assert s.estimated_s == pytest.approx(estimate_time_s(zones, lane_spacing_m=lane, cruise_mps=12.0))
 
 
 def test_deterministic(banana):
@@ -205,7 +206,7 @@ def test_different_launch_sites_beat_the_equal_area_split(three):
     g = zones.grid
     xmin, ymin, xmax, ymax = g.bounds
     sites = [(xmin, ymin), (xmax, ymax), (xmin, ymax)]
-    kw = {"lane_m": lane, "cruise_mps": 12.0, "launch_xy": sites, "gap_m": 0.5 * lane}
+    kw = {"lane_spacing_m": lane, "cruise_mps": 12.0, "launch_xy": sites, "gap_m": 0.5 * lane}
     ours = split_sectors(zones, prob, 3, **kw)
     plain = equal_area_split(zones, prob, 3, **kw)
     check_tiling(zones, ours, 3)
@@ -215,14 +216,14 @@ def test_different_launch_sites_beat_the_equal_area_split(three):
     # the estimate of each sector is its team's: from its own launch site
     for s in ours:
         assert s.estimated_s == pytest.approx(estimate_time_s(
-            s.zones, lane_m=lane, cruise_mps=12.0, launch_xy=sites[s.team]))
+            s.zones, lane_spacing_m=lane, cruise_mps=12.0, launch_xy=sites[s.team]))
 
 
 def test_demo_missions_four_teams(demo):
     """The bench goal: balance <= 1.15 with four teams, and a shorter mission than the plain
     equal-area split, on MH370 (one arc) and Mount Washington (three zones)."""
     for name, (zones, prob, lane, v) in demo.items():
-        kw = {"lane_m": lane, "cruise_mps": v, "gap_m": lane}
+        kw = {"lane_spacing_m": lane, "cruise_mps": v, "gap_m": lane}
         ours = split_sectors(zones, prob, 4, **kw)
         plain = equal_area_split(zones, prob, 4, **kw)
         check_tiling(zones, ours, 4)
@@ -240,8 +241,8 @@ def test_sector_zigzags_cover_like_one_team(case, k, request):
     stay about one lane spacing apart."""
     zones, prob, lane = request.getfixturevalue(case)
     sectors = _split((zones, prob, lane), k)
-    paths = [zigzag(s.zones, spacing_m=lane) for s in sectors]
-    one = zigzag(zones, spacing_m=lane)
+    paths = [zigzag(s.zones, lane_spacing_m=lane) for s in sectors]
+    one = zigzag(zones, lane_spacing_m=lane)
     pod_one = swath_coverage(one.xy, lane, zones.grid, prob, zones.labels)["pod"]
     pod_union = swath_coverage([p.xy for p in paths], lane, zones.grid, prob, zones.labels)["pod"]
     assert pod_union == pytest.approx(pod_one, rel=0.01)
@@ -263,10 +264,10 @@ def test_sector_zigzags_cover_like_one_team(case, k, request):
 
 def test_estimate_is_the_zigzag_at_cruise_speed(three):
     zones, _, lane = three
-    path = zigzag(zones, spacing_m=lane, turnaround_m=30.0)
+    path = zigzag(zones, lane_spacing_m=lane, turnaround_m=30.0)
     length = float(np.linalg.norm(np.diff(path.xy, axis=0), axis=1).sum())
     n = int(np.count_nonzero(path.kind[:-1] == TRANSECT))
-    kw = {"lane_m": lane, "cruise_mps": 10.0, "lane_end_m": 30.0}
+    kw = {"lane_spacing_m": lane, "cruise_mps": 10.0, "lane_end_m": 30.0}
     assert estimate_time_s(zones, **kw) == pytest.approx(length / 10.0)
     assert estimate_time_s(zones, turn_s=4.0, **kw) == pytest.approx(length / 10.0 + 4.0 * n)
     site = (zones.grid.x0, zones.grid.y0)
@@ -286,7 +287,7 @@ def test_sorties_are_balanced_or_refused(three):
     zones, _, lane = three
     xmin, ymin, xmax, ymax = zones.grid.bounds
     sites = [(xmin, ymin), (xmax, ymax)]
-    one = estimate_time_s(zones, lane_m=lane, cruise_mps=12.0)
+    one = estimate_time_s(zones, lane_spacing_m=lane, cruise_mps=12.0)
     sectors = _split(three, 2, launch_xy=sites, sortie_s=one / 3, turnaround_s=900.0)
     check_tiling(zones, sectors, 2)
     assert balance(sectors) <= 1.15
@@ -306,7 +307,7 @@ def test_bad_team_count(three, k):
 
 def test_more_teams_than_lanes(three):
     zones, _, lane = three
-    lanes = int(np.count_nonzero(zigzag(zones, spacing_m=lane).kind[:-1] == TRANSECT))
+    lanes = int(np.count_nonzero(zigzag(zones, lane_spacing_m=lane).kind[:-1] == TRANSECT))
     sectors = _split(three, lanes)                       # one lane each still works
     check_tiling(zones, sectors, lanes)
     with pytest.raises(MissionError) as e:

@@ -9,7 +9,7 @@ import pytest
 
 from fm2plan.coverage.patterns import PATTERNS, ZigzagPattern, pattern_for
 from fm2plan.coverage.patterns.zigzag import zigzag
-from fm2plan.coverage.sensors import FootprintSensor, SwathSensor, sensor_for
+from fm2plan.coverage.sensors import FootprintSensor, SwathSensor, lane_spacing_of, sensor_for
 from fm2plan.coverage.zones import skeleton
 from fm2plan.mission import parse_mission
 from tests.test_zigzag import CASES, GRID
@@ -36,18 +36,32 @@ def test_swath_sensor_is_the_definite_range_of_its_width():
     assert s.pod(np.array([74.9, 75.0, 75.1]), 60.0).tolist() == [1.0, 1.0, 0.0]
 
 
-@pytest.mark.parametrize("coverage", [{"spacing_m": 90.0}, {"sensor": {"fov_deg": 70.0}},
+@pytest.mark.parametrize("coverage", [{"lane_spacing_m": 90.0}, {"sensor": {"fov_deg": 70.0}},
                                       {"sensor": {"fov_deg": 50.0, "overlap": 0.35}}])
-def test_sensor_for_gives_the_missions_lane_bit_for_bit(tmp_path, coverage):
+def test_the_missions_lane_spacing_comes_from_its_sensor(tmp_path, coverage):
     m = parse_mission({**BASE, "coverage": coverage, "flight": {"height_agl_m": 80.0}}, tmp_path)
-    assert sensor_for(m.coverage).lane_spacing_m(m.flight.height_agl_m) == m.lane_m
+    if "sensor" in coverage:
+        fov, overlap = coverage["sensor"]["fov_deg"], coverage["sensor"].get("overlap", 0.2)
+        want = 2 * 80.0 * math.tan(math.radians(fov / 2)) * (1 - overlap)
+    else:
+        want = coverage["lane_spacing_m"]
+    assert lane_spacing_of(m) == pytest.approx(want, rel=1e-12)
+    assert sensor_for(m.coverage).lane_spacing_m(80.0) == lane_spacing_of(m)
+
+
+def test_the_old_key_of_the_lane_spacing_is_read_with_a_warning(tmp_path, caplog):
+    m = parse_mission({**BASE, "coverage": {"spacing_m": 90.0}}, tmp_path)
+    assert lane_spacing_of(m) == 90.0
+    assert "coverage.spacing_m: deprecated, use coverage.lane_spacing_m" in caplog.text
+    with pytest.raises(Exception, match="lane_spacing_m | spacing_m"):
+        parse_mission({**BASE, "coverage": {"spacing_m": 90.0, "lane_spacing_m": 80.0}}, tmp_path)
 
 
 def test_zigzag_pattern_is_the_zigzag_stage():
     m, mass, sp = CASES["three"]
     zs = skeleton(m, GRID, mass=mass)
     a = pattern_for("paper").route(zs, lane_spacing_m=sp)
-    b = zigzag(zs, spacing_m=sp)
+    b = zigzag(zs, lane_spacing_m=sp)
     assert np.array_equal(a.xy, b.xy) and np.array_equal(a.kind, b.kind)
     assert np.array_equal(a.zone, b.zone)
     assert isinstance(PATTERNS["paper"], ZigzagPattern)

@@ -33,7 +33,7 @@ CELL = 15.0
 PARAMS = dict(height_agl_m=60.0, min_agl_m=30.0, cell_z_m=15.0, tube_radius_m=45.0, saturation_m=30.0)
 # The pipeline's automatic turnaround for these parameters (the lawnmowers below are extended by
 # it where coverage is measured, as the zigzag stage extends its transects).
-TURNAROUND = default_turnaround_m(tube_radius_m=PARAMS["tube_radius_m"], spacing_m=150.0,
+TURNAROUND = default_turnaround_m(tube_radius_m=PARAMS["tube_radius_m"], lane_spacing_m=150.0,
                                   cell_m=CELL, envelope=None)
 # Stated tolerance on the height above smooth ground: one vertical cell (the free part of the tube
 # is quantised to cell_z_m levels, and the path flies through its middle).
@@ -58,7 +58,7 @@ def lawnmower(x0, x1, y0, y1, spacing, *, along="y") -> Path2D:
     xy = np.array(pts, float)
     kind = np.full(len(xy), TRANSIT, np.int8)
     kind[0::2] = TRANSECT
-    return Path2D(xy=xy, kind=kind, zone=np.ones(len(xy), np.int32), spacing_m=float(spacing))
+    return Path2D(xy=xy, kind=kind, zone=np.ones(len(xy), np.int32), lane_spacing_m=float(spacing))
 
 
 def with_turnaround(p: Path2D, by: float, *, ends: bool = True) -> Path2D:
@@ -75,7 +75,7 @@ def with_turnaround(p: Path2D, by: float, *, ends: bool = True) -> Path2D:
             xy[i] = a - by * u
         if ends or i + 1 < len(xy) - 1:
             xy[i + 1] = b + by * u
-    return Path2D(xy=xy, kind=p.kind, zone=p.zone, spacing_m=p.spacing_m)
+    return Path2D(xy=xy, kind=p.kind, zone=p.zone, lane_spacing_m=p.lane_spacing_m)
 
 
 def terrain(kind: str, nx=110, ny=100, x0=500_000.0, y0=4_900_000.0) -> Terrain:
@@ -165,7 +165,7 @@ def test_coverage_yardstick_agrees_with_the_shared_checker(cases):
     t, p, out, info = cases["sea"]
     X, Y = t.grid.mesh()
     poc = np.exp(-((X - X.mean()) ** 2 + (Y - Y.mean()) ** 2) / (2 * 400.0 ** 2))
-    width = p.spacing_m - 10.0                            # no cell centre on the swath edge
+    width = p.lane_spacing_m - 10.0                            # no cell centre on the swath edge
     for track in (p.xy, out.xyz[:, :2]):
         ref = checkers.swath_coverage(track, width, t.grid, np.ones(t.grid.shape, bool), poc)[1]
         assert abs(coverage(track, width, t, poc, grid=t.grid) - ref) <= 1e-3
@@ -242,8 +242,8 @@ def test_coverage_at_least_98_percent_of_the_zigzag(cases, kind):
     g = t.grid
     centre = (g.x0 + 0.5 * (g.nx - 1) * CELL, g.y0 + 0.5 * (g.ny - 1) * CELL)
     poc = gaussian_poc(t, centre, 400.0)
-    raw = coverage(p.xy, p.spacing_m, t, poc)
-    smooth = coverage(out.xyz[:, :2], p.spacing_m, t, poc)
+    raw = coverage(p.xy, p.lane_spacing_m, t, poc)
+    smooth = coverage(out.xyz[:, :2], p.lane_spacing_m, t, poc)
     assert raw > 0.5
     assert smooth >= 0.98 * raw
 
@@ -403,7 +403,7 @@ def test_wide_tube_is_reduced_and_every_transect_is_visited(caplog):
         a, b = p.xy[k], p.xy[k + 1]
         s = np.linspace(0.1, 0.9, 25)[:, None]
         d = point_polyline_distance(a + s * (b - a), track)
-        assert d.max() <= 0.25 * p.spacing_m, f"transect {k // 2} not followed"
+        assert d.max() <= 0.25 * p.lane_spacing_m, f"transect {k // 2} not followed"
     # and in the zigzag's order: the nearest path index along the transects increases
     mids = 0.5 * (p.xy[0::2] + p.xy[1::2])
     order = [int(np.argmin(np.linalg.norm(track - m, axis=1))) for m in mids]
@@ -533,7 +533,7 @@ def test_path_along_a_cliff_edge_is_raised_and_safe():
     h = np.where(X > 15 * CELL, 250.0, 0.0)
     t = Terrain.from_array(h, g)
     xy = np.array([[15 * CELL, 10 * CELL], [15 * CELL, 30 * CELL], [45 * CELL, 30 * CELL]])
-    p = Path2D(xy=xy, kind=np.array([0, 1, 0], np.int8), zone=np.ones(3, np.int32), spacing_m=150.0)
+    p = Path2D(xy=xy, kind=np.array([0, 1, 0], np.int8), zone=np.ones(3, np.int32), lane_spacing_m=150.0)
     out, info = run(t, p)
     agl = out.xyz[:, 2] - dem_height(t, out.xyz[:, 0], out.xyz[:, 1])
     assert agl.min() >= 30.0 - 1e-6
@@ -556,7 +556,7 @@ def test_parts_of_the_path_that_touch_are_not_short_cut():
     xy = g.x0 + np.array([[20, 10], [20, 50], [45, 50], [45, 10], [21, 10], [21, 45]], float) * c
     xy[:, 1] += g.y0 - g.x0
     kind = np.array([TRANSECT, TRANSIT, TRANSECT, TRANSIT, TRANSECT, TRANSECT], np.int8)
-    p = Path2D(xy=xy, kind=kind, zone=np.ones(len(xy), np.int32), spacing_m=150.0)
+    p = Path2D(xy=xy, kind=kind, zone=np.ones(len(xy), np.int32), lane_spacing_m=150.0)
     out, info = run(t, p)
     assert info["contacts"] > 0 and info["min_local_radius_m"] < CELL
     # lanes A and B, all of each but the rounded turns (2r + cell from a corner or an end)
@@ -621,7 +621,7 @@ def test_ceiling_that_cuts_the_tube_names_the_ceiling():
     X, _ = g.mesh()
     t = Terrain.from_array(np.where(X > 30 * CELL, 250.0, 0.0), g)
     xy = np.array([[10 * CELL, 20 * CELL], [50 * CELL, 20 * CELL]])
-    p = Path2D(xy=xy, kind=np.array([0, 0], np.int8), zone=np.ones(2, np.int32), spacing_m=150.0)
+    p = Path2D(xy=xy, kind=np.array([0, 0], np.int8), zone=np.ones(2, np.int32), lane_spacing_m=150.0)
     run(t, p)                                           # without the ceiling it climbs the cliff
     with pytest.raises(InfeasibleError) as e:
         run(t, p, ceiling_agl_m=100.0)
@@ -643,7 +643,7 @@ def rotated_lawnmower(centre, length, width, angle_deg, spacing) -> Path2D:
     xy = np.array(pts)
     kind = np.full(len(xy), TRANSIT, np.int8)
     kind[0::2] = TRANSECT
-    return Path2D(xy=xy, kind=kind, zone=np.ones(len(xy), np.int32), spacing_m=float(spacing))
+    return Path2D(xy=xy, kind=kind, zone=np.ones(len(xy), np.int32), lane_spacing_m=float(spacing))
 
 
 @settings(max_examples=8, deadline=None, derandomize=True)
@@ -661,7 +661,7 @@ def test_random_hills_and_headings_keep_the_invariants(seed, angle, spacing):
     t = Terrain.from_array(h, g)
     p = rotated_lawnmower((45 * CELL + 7.3, 45 * CELL - 4.1), 700.0, 600.0, angle, spacing)
     p = with_turnaround(p, default_turnaround_m(tube_radius_m=PARAMS["tube_radius_m"],
-                                                spacing_m=spacing, cell_m=CELL, envelope=None))
+                                                lane_spacing_m=spacing, cell_m=CELL, envelope=None))
     out, info = run(t, p)
     agl = out.xyz[:, 2] - dem_height(t, out.xyz[:, 0], out.xyz[:, 1])
     assert agl.min() >= 30.0 - 1e-6
@@ -698,10 +698,10 @@ def test_bad_paths_raise_input_errors():
     t = terrain("sea", nx=20, ny=20)
     g = t.grid
     one = Path2D(xy=np.array([[g.x0, g.y0]]), kind=np.zeros(1, np.int8), zone=np.ones(1, np.int32),
-                 spacing_m=150.0)
+                 lane_spacing_m=150.0)
     off = lawnmower(g.x0, g.x0 + 5000.0, g.y0, g.y0 + 100.0, 150.0)
     same = Path2D(xy=np.array([[g.x0, g.y0]] * 3), kind=np.zeros(3, np.int8),
-                  zone=np.ones(3, np.int32), spacing_m=150.0)
+                  zone=np.ones(3, np.int32), lane_spacing_m=150.0)
     for p in (one, off, same):
         with pytest.raises(InputError):
             sm.smooth(p, t, **PARAMS)
@@ -787,7 +787,7 @@ def test_forbidden_cells_are_never_entered():
     terrain = Terrain.from_array(np.zeros(g.shape), g)
     xy = np.array([[100.0, 300.0], [1100.0, 300.0]])
     path = Path2D(xy=xy, kind=np.array([TRANSECT, TRANSECT], np.int8),
-                  zone=np.array([1, 1], np.int32), spacing_m=200.0)
+                  zone=np.array([1, 1], np.int32), lane_spacing_m=200.0)
     X, Y = g.mesh()
     block = (np.abs(X - 600.0) < 100.0) & (Y >= 320.0)       # 20 m beside the lane, above it
     kw = dict(height_agl_m=60.0, min_agl_m=30.0, cell_z_m=10.0, tube_radius_m=40.0,

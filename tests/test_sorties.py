@@ -35,6 +35,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from fm2plan.coverage.sensors import lane_spacing_of
 from fm2plan.cli import app
 from tests import sortie_checks as sc
 from tests.flight_checks import Surface, check_run
@@ -316,7 +317,7 @@ def _zigzag_xy(run_) -> np.ndarray:
 
 
 def test_the_sorties_survey_the_single_flights_lanes(sorties, single):
-    lane = sorties.mission.lane_m
+    lane = lane_spacing_of(sorties.mission)
     zones = sc.zone_polygons(sorties.out, sorties.crs)
     zones_single = sc.zone_polygons(single.out, single.crs)
     assert zones.symmetric_difference(zones_single).area <= 1e-3 * zones.area
@@ -343,7 +344,7 @@ def test_each_lane_is_surveyed_by_exactly_one_sortie(sorties):
     assert ranges[0][0] == 0 and ranges[-1][1] == len(V) - 1, ranges
     for (a0, b0), (a1, b1) in itertools.pairwise(ranges):
         assert a0 < b0 < a1 < b1, ranges
-    lane = sorties.mission.lane_m
+    lane = lane_spacing_of(sorties.mission)
     tracks = [MultiLineString(per) for per in _survey_lines(sorties)]
     checked = 0
     for i in range(len(V) - 1):
@@ -524,7 +525,7 @@ def _weighted_cover(run_, polylines_by_part) -> list[float]:
 
     from tests.flight_checks import _density
 
-    lane = run_.mission.lane_m
+    lane = lane_spacing_of(run_.mission)
     zones = sc.zone_polygons(run_.out, run_.crs)
     x0, y0, x1, y1 = zones.bounds
     step = lane / 10.0

@@ -84,13 +84,13 @@ def test_path2d_roundtrip_exact(tmp_path, terr):
     zz = make_zigzag(terr.grid)
     rng = np.random.default_rng(2)
     zz = type(zz)(xy=zz.xy + rng.normal(0, 1e-3, zz.xy.shape), kind=zz.kind, zone=zz.zone,
-                  spacing_m=90.00000000001)
+                  lane_spacing_m=90.00000000001)
     back = _roundtrip(tmp_path, "zz.geojson", sf.dump_path2d(zz, terr), sf.load_path2d,
                       grid=terr.grid)
     assert np.array_equal(back.xy, zz.xy) and back.xy.dtype == np.float64
     assert np.array_equal(back.kind, zz.kind) and back.kind.dtype == np.int8
     assert np.array_equal(back.zone, zz.zone) and back.zone.dtype == np.int32
-    assert back.spacing_m == zz.spacing_m
+    assert back.lane_spacing_m == zz.lane_spacing_m
 
 
 def test_path3d_roundtrip_exact(tmp_path, terr):

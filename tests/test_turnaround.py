@@ -65,8 +65,8 @@ def _label_at(zs: Zones, p) -> int:
 def test_ends_move_by_exactly_the_turnaround_along_the_transect():
     zs = _rect_zones([(20, 90, 30, 70)])
     ta = 70.0
-    plain = zigzag(zs, spacing_m=100.0)
-    ext = zigzag(zs, spacing_m=100.0, turnaround_m=ta)
+    plain = zigzag(zs, lane_spacing_m=100.0)
+    ext = zigzag(zs, lane_spacing_m=100.0, turnaround_m=ta)
     assert len(ext.xy) == len(plain.xy)
     np.testing.assert_array_equal(ext.kind, plain.kind)        # an extension is transect
     np.testing.assert_array_equal(ext.zone, plain.zone)
@@ -90,8 +90,8 @@ def test_ends_move_by_exactly_the_turnaround_along_the_transect():
 def test_extension_is_clipped_at_the_grid_edge():
     zs = _rect_zones([(20, 90, 1, 40)])                         # 1 cell from the south edge
     ta = 100.0
-    plain = zigzag(zs, spacing_m=100.0)
-    ext = zigzag(zs, spacing_m=100.0, turnaround_m=ta)
+    plain = zigzag(zs, lane_spacing_m=100.0)
+    ext = zigzag(zs, lane_spacing_m=100.0, turnaround_m=ta)
     xmin, ymin, xmax, ymax = GRID.bounds
     assert np.all(GRID.contains(ext.xy[:, 0], ext.xy[:, 1]))
     for (a0, b0, _), (a1, b1, _) in zip(transect_segments(plain), transect_segments(ext)):
@@ -107,8 +107,8 @@ def test_extension_is_clipped_at_the_grid_edge():
 
 def test_extension_stops_at_another_zone():
     zs = _rect_zones([(20, 90, 10, 40), (20, 90, 44, 80)])      # 4 cells apart in y
-    ext = zigzag(zs, spacing_m=100.0, turnaround_m=200.0)
-    plain = zigzag(zs, spacing_m=100.0)
+    ext = zigzag(zs, lane_spacing_m=100.0, turnaround_m=200.0)
+    plain = zigzag(zs, lane_spacing_m=100.0)
     assert transects_cross(ext) == []
     ends0 = {lab: [] for lab in (1, 2)}
     for a, b, lab in transect_segments(plain):
@@ -134,8 +134,8 @@ def test_converging_lanes_are_extended_without_crossing():
     means = np.array([1200.0, 1000.0]) + 450.0 * np.column_stack([np.cos(th), np.sin(th)])
     m = from_gaussians(means, [[180.0, 160.0]], np.degrees(th) + 90, np.ones(9))
     zs = skeleton(m, GRID, mass=0.85)
-    plain = zigzag(zs, spacing_m=80.0)
-    ext = zigzag(zs, spacing_m=80.0, turnaround_m=150.0)
+    plain = zigzag(zs, lane_spacing_m=80.0)
+    ext = zigzag(zs, lane_spacing_m=80.0, turnaround_m=150.0)
     assert transects_cross(plain) == [] and transects_cross(ext) == []
     # every original transect is a part of its extended one
     for (a0, b0, _), (a1, b1, _) in zip(transect_segments(plain), transect_segments(ext)):
@@ -154,25 +154,25 @@ def test_converging_lanes_are_extended_without_crossing():
 def test_bad_turnaround_names_its_key(bad):
     zs = _rect_zones([(20, 90, 30, 70)])
     with pytest.raises(InputError) as e:
-        zigzag(zs, spacing_m=100.0, turnaround_m=bad)
+        zigzag(zs, lane_spacing_m=100.0, turnaround_m=bad)
     assert e.value.where == "coverage.turnaround_m"
 
 
 def test_default_turnaround():
     mr = Envelope()
-    assert default_turnaround_m(tube_radius_m=45.0, spacing_m=150.0, cell_m=15.0,
+    assert default_turnaround_m(tube_radius_m=45.0, lane_spacing_m=150.0, cell_m=15.0,
                                 envelope=mr) == pytest.approx(60.0)
     # the tube cannot be wider than half the spacing
-    assert default_turnaround_m(tube_radius_m=90.0, spacing_m=100.0, cell_m=10.0,
+    assert default_turnaround_m(tube_radius_m=90.0, lane_spacing_m=100.0, cell_m=10.0,
                                 envelope=None) == pytest.approx(60.0)
     fw = Envelope(vehicle="fixed-wing", max_speed_mps=22.0, cruise_speed_mps=20.0,
                   min_speed_mps=15.0, max_bank_deg=30.0, max_accel_mps2=2.5)
     r_turn = 20.0 ** 2 / 2.5                                    # accel-limited: 160 m
-    assert default_turnaround_m(tube_radius_m=45.0, spacing_m=150.0, cell_m=15.0,
+    assert default_turnaround_m(tube_radius_m=45.0, lane_spacing_m=150.0, cell_m=15.0,
                                 envelope=fw) == pytest.approx(r_turn)
     slow = Envelope(vehicle="fixed-wing", max_speed_mps=8.0, cruise_speed_mps=6.0,
                     min_speed_mps=4.5, max_bank_deg=30.0)
-    assert default_turnaround_m(tube_radius_m=45.0, spacing_m=150.0, cell_m=15.0,
+    assert default_turnaround_m(tube_radius_m=45.0, lane_spacing_m=150.0, cell_m=15.0,
                                 envelope=slow) == pytest.approx(60.0)
     # the default reaches at least as far as the smooth stage starts putting its path back on
     # the lines (plus a cell), whatever radius it keeps
@@ -181,7 +181,7 @@ def test_default_turnaround():
             for cell in (5.0, 15.0, 30.0):
                 used = tube_radius(r, sp, cell)
                 lock_from = lock_band(used, cell)[0]
-                assert default_turnaround_m(tube_radius_m=r, spacing_m=sp, cell_m=cell,
+                assert default_turnaround_m(tube_radius_m=r, lane_spacing_m=sp, cell_m=cell,
                                             envelope=None) >= lock_from + cell - 1e-9
 
 
@@ -191,7 +191,7 @@ def test_default_turnaround():
 
 def random_mission(seed: int) -> SimpleNamespace:
     """A seeded random mission on a synthetic terrain: ``grid``, ``mixture``, ``terrain``,
-    ``spacing_m``, ``tube_radius_m``, ``mass``, ``envelope``, ``relief`` ("flat" | "hills").
+    ``lane_spacing_m``, ``tube_radius_m``, ``mass``, ``envelope``, ``relief`` ("flat" | "hills").
 
     1–4 Gaussian components, elongated (minor/major 0.25–1), chained along a drifting heading so
     that they merge into curved zones (or, for some, placed anywhere: several zones); 160×160
@@ -243,7 +243,7 @@ def random_mission(seed: int) -> SimpleNamespace:
     else:
         env = Envelope()
     return SimpleNamespace(seed=seed, grid=grid, mixture=mixture,
-                           terrain=Terrain.from_array(h, grid), spacing_m=spacing,
+                           terrain=Terrain.from_array(h, grid), lane_spacing_m=spacing,
                            tube_radius_m=radius, mass=mass, envelope=env, relief=relief)
 
 
@@ -253,9 +253,9 @@ def plan(ms: SimpleNamespace, turnaround_m: float | None = None):
     zs = skeleton(ms.mixture, ms.grid, mass=ms.mass)
     ta = turnaround_m
     if ta is None:
-        ta = default_turnaround_m(tube_radius_m=ms.tube_radius_m, spacing_m=ms.spacing_m,
+        ta = default_turnaround_m(tube_radius_m=ms.tube_radius_m, lane_spacing_m=ms.lane_spacing_m,
                                   cell_m=ms.grid.cell, envelope=ms.envelope)
-    path = zigzag(zs, spacing_m=ms.spacing_m, start_xy=(ms.grid.x0, ms.grid.y0), turnaround_m=ta)
+    path = zigzag(zs, lane_spacing_m=ms.lane_spacing_m, start_xy=(ms.grid.x0, ms.grid.y0), turnaround_m=ta)
     leader, info = smooth_with_info(path, ms.terrain, tube_radius_m=ms.tube_radius_m, **FLIGHT)
     return zs, path, leader, info
 
@@ -265,14 +265,14 @@ def test_leader_keeps_98_percent_of_the_zigzag_coverage(seed):
     ms = random_mission(seed)
     zs, path, leader, info = plan(ms)
     prob = mixture_grid(ms.mixture, ms.grid)
-    zz = swath_coverage(path.xy, ms.spacing_m, ms.grid, zs.labels, prob)[1]
-    lead = swath_coverage(leader.xyz[:, :2], ms.spacing_m, ms.grid, zs.labels, prob)[1]
+    zz = swath_coverage(path.xy, ms.lane_spacing_m, ms.grid, zs.labels, prob)[1]
+    lead = swath_coverage(leader.xyz[:, :2], ms.lane_spacing_m, ms.grid, zs.labels, prob)[1]
     assert zz >= 0.95
-    assert lead >= 0.98 * zz, (ms.relief, ms.spacing_m, ms.tube_radius_m, zz, lead)
+    assert lead >= 0.98 * zz, (ms.relief, ms.lane_spacing_m, ms.tube_radius_m, zz, lead)
     # the turnaround changes the zigzag's own sweep of the zones by a sliver at most (the links
     # between lane ends now run outside the zone: the fan gaps of curved zones at their edge)
-    plain = zigzag(zs, spacing_m=ms.spacing_m, start_xy=(ms.grid.x0, ms.grid.y0))
-    zz0 = swath_coverage(plain.xy, ms.spacing_m, ms.grid, zs.labels, prob)[1]
+    plain = zigzag(zs, lane_spacing_m=ms.lane_spacing_m, start_xy=(ms.grid.x0, ms.grid.y0))
+    zz0 = swath_coverage(plain.xy, ms.lane_spacing_m, ms.grid, zs.labels, prob)[1]
     assert zz >= zz0 - 0.01
     assert np.all(ms.grid.contains(path.xy[:, 0], path.xy[:, 1]))
     assert transects_cross(path) == []

@@ -45,7 +45,7 @@ def _seg_kinds(path):
 def test_swath_covers_each_zone_no_crossings_length(name):
     m, mass, sp = CASES[name]
     zs = skeleton(m, GRID, mass=mass)
-    path = zigzag(zs, spacing_m=sp)
+    path = zigzag(zs, lane_spacing_m=sp)
     prob = mixture_grid(m, GRID)
     for z in zs.zones:
         area_frac, poa_frac = swath_coverage(path.xy, sp, GRID, zs.labels, prob, zone=z.label)
@@ -63,10 +63,10 @@ def test_swath_covers_each_zone_no_crossings_length(name):
 def test_tags_and_transects_inside_their_zone():
     m, mass, sp = CASES["three"]
     zs = skeleton(m, GRID, mass=mass)
-    path = zigzag(zs, spacing_m=sp)
+    path = zigzag(zs, lane_spacing_m=sp)
     assert path.xy.shape == (len(path.kind), 2) and path.zone.shape == path.kind.shape
     assert path.kind.dtype == np.int8 and path.zone.dtype == np.int32
-    assert path.spacing_m == sp
+    assert path.lane_spacing_m == sp
     _, kind, zone = _seg_kinds(path)
     assert set(np.unique(kind)) <= {TRANSECT, TRANSIT}
     assert np.all(kind[zone == 0] == TRANSIT)                 # label 0 only between zones
@@ -93,7 +93,7 @@ def test_tags_and_transects_inside_their_zone():
 def test_straight_axis_lanes_are_parallel_at_spacing_and_end_on_the_edge():
     m, mass, sp = CASES["ellipse"]
     zs = skeleton(m, GRID, mass=mass)
-    path = zigzag(zs, spacing_m=sp)
+    path = zigzag(zs, lane_spacing_m=sp)
     segs = transect_segments(path)
     u = np.radians(30.0)
     along = np.array([np.cos(u), np.sin(u)])                  # the ellipse's major axis
@@ -126,7 +126,7 @@ def test_tight_bend_transects_are_trimmed_not_crossing():
     m = _arc(R=450.0, centre=(2000.0, 2000.0), a0=0.0, a1=200.0, k=9, radial=160.0)
     zs = skeleton(m, GRID, mass=0.85)
     assert len(zs.zones) == 1
-    path = zigzag(zs, spacing_m=80.0)
+    path = zigzag(zs, lane_spacing_m=80.0)
     assert transects_cross(path) == []
     # the fan-out on the outside of the bend is filled by extra lanes
     area_frac, poa_frac = swath_coverage(path.xy, 80.0, GRID, zs.labels, mixture_grid(m, GRID))
@@ -191,7 +191,7 @@ def test_zone_order_is_brute_force_optimum(seed, with_start):
     zs = skeleton(m, GRID, mass=0.8)
     assert len(zs.zones) == 4
     start = np.array([100.0, 3900.0]) if with_start else None
-    path = zigzag(zs, spacing_m=120.0, start_xy=start)
+    path = zigzag(zs, lane_spacing_m=120.0, start_xy=start)
     ways = [_ways(_zone_transects_from_path(path, z.label)) for z in zs.zones]
     first = None
     if with_start:
@@ -237,7 +237,7 @@ def test_many_zones_use_the_heuristic_and_visit_all():
     m = from_gaussians(means, [[150, 70]], rng.uniform(0, 180, len(means)), np.ones(len(means)))
     zs = skeleton(m, GRID, mass=0.8)
     assert len(zs.zones) == 12
-    path = zigzag(zs, spacing_m=80.0)
+    path = zigzag(zs, lane_spacing_m=80.0)
     prob = mixture_grid(m, GRID)
     _, kind, zone = _seg_kinds(path)
     assert sorted(k for k, _ in itertools.groupby(zone[zone > 0])) == list(range(1, 13))
@@ -252,9 +252,9 @@ def test_bad_arguments():
     m, mass, _ = CASES["ellipse"]
     zs = skeleton(m, GRID, mass=mass)
     with pytest.raises(InputError):
-        zigzag(zs, spacing_m=0.0)
+        zigzag(zs, lane_spacing_m=0.0)
     with pytest.raises(InputError):
-        zigzag(zs, spacing_m=100.0, start_xy=[1.0, np.nan])
+        zigzag(zs, lane_spacing_m=100.0, start_xy=[1.0, np.nan])
 
 
 def test_sharp_corner_transects_trimmed_so_none_cross():
@@ -270,7 +270,7 @@ def test_sharp_corner_transects_trimmed_so_none_cross():
     zone = Zone(label=1, area_m2=float((labels == 1).sum()) * CELL ** 2, poa=1.0, axis=axis,
                 outline=np.zeros((0, 2)))
     zs = Zones(grid=GRID, labels=labels, level=1.0, zones=[zone])
-    path = zigzag(zs, spacing_m=80.0)
+    path = zigzag(zs, lane_spacing_m=80.0)
     assert transects_cross(path) == []
     trimmed = 0
     for a, b, _ in transect_segments(path):
@@ -296,7 +296,7 @@ def test_chain_from_a_raster_on_a_utm_grid():
     assert len(zs.zones) == 3
     # the zones of the fitted mixture hold the requested mass of the *input* raster
     assert abs(raster[zs.labels > 0].sum() / raster.sum() - 0.8) < 0.02
-    path = zigzag(zs, spacing_m=90.0, start_xy=(310000.0, 4890000.0))
+    path = zigzag(zs, lane_spacing_m=90.0, start_xy=(310000.0, 4890000.0))
     for z in zs.zones:
         area_frac, poa_frac = swath_coverage(path.xy, 90.0, g, zs.labels, raster, zone=z.label)
         assert area_frac >= 0.98 and poa_frac >= 0.98
@@ -319,8 +319,8 @@ def test_links_are_routed_around_forbidden_cells():
     X, Y = g.mesh()
     block = (np.abs(X - 1500.0) < 200.0) & (Y > 200.0)
     zones = skeleton(mix, g, mass=0.7)
-    free_path = zigzag(zones, spacing_m=100.0)
-    path = zigzag(zones, spacing_m=100.0, forbidden=block)
+    free_path = zigzag(zones, lane_spacing_m=100.0)
+    path = zigzag(zones, lane_spacing_m=100.0, forbidden=block)
     # transects unchanged
     tr = lambda p: p.xy[:-1][p.kind[:-1] == TRANSECT]          # noqa: E731
     np.testing.assert_allclose(tr(path), tr(free_path))

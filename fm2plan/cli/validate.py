@@ -14,6 +14,7 @@ def validate(
                                           help="Print only the resolved output folder."),
 ):
     """Check a mission file and print a summary (exit 1 with the field named if it is invalid)."""
+    from fm2plan.coverage.sensors import lane_spacing_of
     from fm2plan.mission import load_mission
 
     m = load_mission(mission)
@@ -33,6 +34,6 @@ def validate(
     sea = m.terrain.sea_level_m
     sea = "off" if sea is None else f"{sea:g} m"
     typer.echo(f"  heights: {unit}, sea level {sea}")
-    typer.echo(f"  lane: {m.lane_m:.1f} m, flight {m.flight.height_agl_m:g} m AGL")
+    typer.echo(f"  lane: {lane_spacing_of(m):.1f} m, flight {m.flight.height_agl_m:g} m AGL")
     typer.echo(f"  formation: {m.formation.shape} ({len(m.offsets)} followers)")
     typer.echo(f"  output: {m.output.dir}")

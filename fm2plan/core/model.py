@@ -209,14 +209,14 @@ class Path2D:
         ``TRANSIT`` (1) where it links transects or zones.
     zone : ndarray, shape (n,), int32
         Label of the zone the vertex belongs to (0 on transits between zones).
-    spacing_m : float
+    lane_spacing_m : float
         Track spacing used, metres.
     """
 
     xy: np.ndarray
     kind: np.ndarray
     zone: np.ndarray
-    spacing_m: float
+    lane_spacing_m: float
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ code of :mod:`fm2plan._kernels.pod` and its parameters).
 Kinds
 -----
 :class:`SwathSensor`
-    Definite range of a fixed width (``coverage.spacing_m``): the target is seen, with certainty,
+    Definite range of a fixed width (``coverage.lane_spacing_m``): the target is seen, with certainty,
     within half the width of the track and never beyond it; lanes are one width apart.
 :class:`FootprintSensor`
     A camera of field of view ``fov_deg`` looking straight down (``coverage.sensor``): the swath
@@ -40,7 +40,7 @@ from typing import Protocol
 import numpy as np
 
 __all__ = ["LAWS", "CameraSensor", "FootprintSensor", "Sensor", "SwathSensor", "SweepWidthSensor",
-           "sensor_for"]
+           "lane_spacing_of", "sensor_for"]
 
 LAWS = ("definite", "inverse-cube", "exponential")
 # inverse cube: lateral ranges beyond the one where one pass detects with this probability are
@@ -76,7 +76,7 @@ class SwathSensor:
     Parameters
     ----------
     width_m : float, metres, > 0
-        Swept width (``coverage.spacing_m``).
+        Swept width (``coverage.lane_spacing_m``).
     """
 
     width_m: float
@@ -243,7 +243,7 @@ def sensor_for(coverage) -> Sensor:
     Parameters
     ----------
     coverage : fm2plan.mission.CoverageConfig
-        ``sensor`` (field of view and overlap) when given, else ``spacing_m``.
+        ``sensor`` (field of view and overlap) when given, else ``lane_spacing_m``.
 
     Returns
     -------
@@ -251,4 +251,15 @@ def sensor_for(coverage) -> Sensor:
     """
     if coverage.sensor is not None:
         return FootprintSensor(fov_deg=coverage.sensor.fov_deg, overlap=coverage.sensor.overlap)
-    return SwathSensor(width_m=coverage.spacing_m)
+    return SwathSensor(width_m=coverage.lane_spacing_m)
+
+
+def lane_spacing_of(mission) -> float:
+    """The mission's lane spacing, metres: ``coverage.lane_spacing_m``, or its sensor's lanes at
+    ``flight.height_agl_m`` (the footprint × (1 − overlap)).
+
+    Parameters
+    ----------
+    mission : fm2plan.mission.Mission
+    """
+    return sensor_for(mission.coverage).lane_spacing_m(mission.flight.height_agl_m)

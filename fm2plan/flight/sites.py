@@ -14,6 +14,7 @@ import logging
 
 import numpy as np
 
+from fm2plan.coverage.sensors import lane_spacing_of
 from fm2plan.core.clearance import Clearance
 from fm2plan.core.model import Path2D
 from fm2plan.errors import InputError
@@ -85,7 +86,7 @@ def sortie_sites(mission, terrain, airspace, zigzag: Path2D, clearance: Clearanc
         cycle_s=mission.formation.cycle_s, tube_radius_m=mission.smoothing.tube_radius_m,
         cell_m=g.cell, cell_z_m=mission.terrain.cell_z_m)
     length = stub + glide + roll + g.cell
-    w = turn_width(mission.offsets, spacing_m=mission.lane_m,
+    w = turn_width(mission.offsets, lane_spacing_m=lane_spacing_of(mission),
                    tube_radius_m=mission.smoothing.tube_radius_m, cell_m=g.cell,
                    min_separation_m=mission.formation.min_separation_m)
 

@@ -18,23 +18,23 @@ __all__ = ["arrival", "departure", "joined", "path2d", "polyline_length", "route
            "turn_width"]
 
 
-def turn_width(offsets, *, spacing_m: float, tube_radius_m: float, cell_m: float,
+def turn_width(offsets, *, lane_spacing_m: float, tube_radius_m: float, cell_m: float,
                min_separation_m: float) -> float:
     """A target behind a site's stub is reached by a U-turn onto a parallel lane this far to its
     side (as between the survey's lanes), never back along the stub itself: a lane spacing, two
     tube radii and two cells, or the shape's width and a separation."""
     off = np.asarray(offsets, float).reshape(-1, 3)
     widest = float(np.abs(off[:, 1]).max(initial=0.0)) if off.size else 0.0
-    return max(float(spacing_m), 2.0 * tube_radius_m + 2.0 * float(cell_m),
+    return max(float(lane_spacing_m), 2.0 * tube_radius_m + 2.0 * float(cell_m),
                2.0 * widest + min_separation_m)
 
 
-def path2d(xy: np.ndarray, kind: np.ndarray, spacing_m: float) -> Path2D:
+def path2d(xy: np.ndarray, kind: np.ndarray, lane_spacing_m: float) -> Path2D:
     """``xy`` (n, 2) with its segment kinds as a :class:`Path2D` to smooth, repeated vertices
     (closer than a micrometre) dropped."""
     keep = np.concatenate([[True], np.hypot(*np.diff(xy, axis=0).T) > 1e-6])
     return Path2D(xy=xy[keep], kind=kind[keep], zone=np.zeros(int(keep.sum()), np.int32),
-                  spacing_m=spacing_m)
+                  lane_spacing_m=lane_spacing_m)
 
 
 def joined(paths: list[Path3D]) -> Path3D:

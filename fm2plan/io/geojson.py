@@ -230,7 +230,7 @@ def mission_feature_collection(terrain, *, zones: Zones | None = None,
         One ``kind: zone`` Polygon (properties ``label``, ``area_m2``, ``poa``) and one
         ``kind: medial_axis`` LineString (``label``) per zone.
     zigzag : Path2D, optional
-        One ``kind: zigzag`` LineString on the ground (2D positions; ``spacing_m``).
+        One ``kind: zigzag`` LineString on the ground (2D positions; ``lane_spacing_m``).
     formation : Formation, optional
         One ``kind: trajectory`` LineString per track (3D positions; ``uav``, ``altitude_datum``,
         ``duration_s``, ``min_agl_m``, ``max_agl_m``), or per track and sortie (with ``sortie``)
@@ -275,7 +275,7 @@ def mission_feature_collection(terrain, *, zones: Zones | None = None,
                          "geometry": {"type": "LineString",
                                       "coordinates": lonlat_positions(terrain, zigzag.xy)},
                          "properties": {"kind": "zigzag",
-                                        "spacing_m": json_scalar(zigzag.spacing_m),
+                                        "lane_spacing_m": json_scalar(zigzag.lane_spacing_m),
                                         "points": int(len(zigzag.xy))}})
     if airspace is not None and airspace.no_fly is not None:
         for poly in getattr(airspace.no_fly, "geoms", [airspace.no_fly]):

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fm2plan.coverage.sensors import lane_spacing_of
 from fm2plan.errors import OutputError
 from fm2plan.runtime.memory import give_back
 from fm2plan.mission import Mission
@@ -236,7 +237,7 @@ def _render(mission: Mission, result, stage: Path, figures, drawing: list) -> No
     later = bool(drawn) and figures is not None
     if later:
         figures.submit(F.figure_data(mission, result, None, bounds), stage, curve_later=True)
-    curve = report.pos_curve_summary(result.zones, prob, mission.lane_m, form,
+    curve = report.pos_curve_summary(result.zones, prob, lane_spacing_of(mission), form,
                                      sortie_bounds=bounds)
     if later:
         figures.send_curve(curve)
@@ -329,7 +330,7 @@ def _report_and_page(job: Job, counts: dict, curve, features) -> None:
     rep = report.mission_report(
         crs=terrain.grid.crs, grid=terrain.grid, nz=result.leader.nz, formation=form,
         leader=result.leader, zigzag=result.zigzag,
-        search=report.Search(result.zones, prob, mission.lane_m),
+        search=report.Search(result.zones, prob, lane_spacing_of(mission)),
         limits=report.Limits(min_agl_m=mission.flight.min_agl_m,
                              min_separation_m=mission.formation.min_separation_m,
                              envelope=mission.envelope, endurance_s=mission.flight.endurance_s),

@@ -326,11 +326,11 @@ def load_zones(text: str | bytes, *, source: str = "-", grid: Grid | None = None
 
 
 def dump_path2d(path: Path2D, terrain=None) -> str:
-    """A ``zigzag`` stage file: xy (n, 2) m, kind (n,) int8, zone (n,) int32, spacing_m."""
+    """A ``zigzag`` stage file: xy (n, 2) m, kind (n,) int8, zone (n,) int32, lane_spacing_m."""
     feats = (_gj.mission_feature_collection(terrain, zigzag=path)["features"]
              if terrain is not None else [])
     payload = {"xy": _arr(path.xy), "kind": _arr(path.kind), "zone": _arr(path.zone),
-               "spacing_m": _f(path.spacing_m)}
+               "lane_spacing_m": _f(path.lane_spacing_m)}
     return _document("zigzag", payload, feats, terrain)
 
 
@@ -343,7 +343,7 @@ def load_path2d(text: str | bytes, *, source: str = "-", grid: Grid | None = Non
         zone = _unarr(h["zone"], "zone", ndim=1)
         if not (len(xy) == len(kind) == len(zone)):
             raise ValueError("xy, kind and zone differ in length")
-        return Path2D(xy=xy, kind=kind, zone=zone, spacing_m=_unf(h["spacing_m"], "spacing_m"))
+        return Path2D(xy=xy, kind=kind, zone=zone, lane_spacing_m=_unf(h["lane_spacing_m"], "lane_spacing_m"))
 
 
 # ---------------------------------------------------------------------------------------------

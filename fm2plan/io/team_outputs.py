@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fm2plan.coverage.sensors import lane_spacing_of
 from fm2plan.mission import Mission
 from fm2plan.io import formats, outputs
 from fm2plan.io.staging import commit, staged_folder
@@ -132,7 +133,7 @@ def report(mission: Mission, tr) -> dict:
     for s, r, team, d in zip(tr.sectors, tr.results, mission.teams, tr.delays_s):
         tracks = r.formation.tracks
         every += [np.asarray(t.xyz)[:, :2] for t in tracks]
-        c = detection.swath_coverage([np.asarray(t.xyz)[:, :2] for t in tracks], mission.lane_m, g,
+        c = detection.swath_coverage([np.asarray(t.xyz)[:, :2] for t in tracks], lane_spacing_of(mission), g,
                                    prob, tr.zones.labels)
         t0 = float(tracks[0].t[0])
         t1 = max(float(t.t[-1]) for t in tracks)
@@ -142,7 +143,7 @@ def report(mission: Mission, tr) -> dict:
                       "pos": c["pos"], "sorties": len(r.formation.sorties),
                       "min_separation_m": r.formation.min_separation_m,
                       "uavs": len(tracks)})
-    union = detection.swath_coverage(every, mission.lane_m, g, prob, tr.zones.labels)
+    union = detection.swath_coverage(every, lane_spacing_of(mission), g, prob, tr.zones.labels)
     dur = [t["duration_s"] for t in teams]
     est = [t["estimated_s"] for t in teams]
     rep = {"name": mission.name, "crs": g.crs,

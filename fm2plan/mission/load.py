@@ -12,6 +12,8 @@ This module imports yaml and the standard library only (it is on the ``--help`` 
 
 from __future__ import annotations
 
+import logging
+
 import math
 import re
 from dataclasses import replace
@@ -29,6 +31,9 @@ from fm2plan.mission.schema import (DEFAULT_OUTPUT_DIR, DEFAULT_SEED, DEFAULT_TE
                                     SmoothingConfig, TeamConfig, TerrainConfig)
 
 __all__ = ["load_mission", "parse_mission"]
+
+
+log = logging.getLogger(__name__)
 
 
 class _Section:
@@ -279,9 +284,16 @@ def _area(sec: _Section) -> AreaConfig:
 
 
 def _coverage(sec: _Section) -> CoverageConfig:
-    if sec.has("spacing_m") and sec.has("sensor"):
-        raise MissionError("needs exactly one of spacing_m | sensor (got spacing_m, sensor)",
-                           sec.where)
+    if sec.has("spacing_m"):                   # the key's name before the one vocabulary
+        if sec.has("lane_spacing_m"):
+            raise MissionError("needs one of lane_spacing_m | spacing_m (spacing_m is its old "
+                               "name)", sec.where)
+        log.warning("%s: deprecated, use coverage.lane_spacing_m (same meaning)",
+                    sec.path("spacing_m"))
+        sec.data["lane_spacing_m"] = sec.data.pop("spacing_m")
+    if sec.has("lane_spacing_m") and sec.has("sensor"):
+        raise MissionError("needs exactly one of lane_spacing_m | sensor (got lane_spacing_m, "
+                           "sensor)", sec.where)
     sensor = None
     spacing = None
     if sec.has("sensor"):
@@ -291,13 +303,13 @@ def _coverage(sec: _Section) -> CoverageConfig:
         ss.done()
         sensor = SensorConfig(fov_deg=fov, overlap=overlap)
     else:
-        spacing = sec.number("spacing_m", CoverageConfig.spacing_m, gt=0)
+        spacing = sec.number("lane_spacing_m", CoverageConfig.lane_spacing_m, gt=0)
     start = sec.raw("start")
     if start is not None:
         start = _lonlat(start, sec.path("start"))
     turnaround = sec.number("turnaround_m", CoverageConfig.turnaround_m, ge=0, le=MAX_HEIGHT_M)
     sec.done()
-    return CoverageConfig(spacing_m=spacing, sensor=sensor, start=start, turnaround_m=turnaround)
+    return CoverageConfig(lane_spacing_m=spacing, sensor=sensor, start=start, turnaround_m=turnaround)
 
 
 def _flight(sec: _Section) -> FlightConfig:

@@ -107,7 +107,7 @@ class SensorConfig:
 
 @dataclass(frozen=True)
 class CoverageConfig:
-    spacing_m: float | None = 150.0
+    lane_spacing_m: float | None = 150.0
     sensor: SensorConfig | None = None
     start: tuple[float, float] | None = None   # lon, lat
     turnaround_m: float | None = None          # transects extended beyond the zone edge (None: auto)
@@ -221,16 +221,6 @@ class Mission:
                         max_descent_mps=f.max_descent_mps, max_accel_mps2=f.max_accel_mps2,
                         min_speed_mps=f.min_speed_mps, max_bank_deg=f.max_bank_deg,
                         ceiling_agl_m=self.airspace.ceiling_agl_m)
-
-    @property
-    def lane_m(self) -> float:
-        """Track spacing: ``coverage.spacing_m`` or the sensor footprint × (1 − overlap)."""
-        c = self.coverage
-        if c.sensor is not None:
-            footprint = 2.0 * self.flight.height_agl_m * math.tan(math.radians(c.sensor.fov_deg) / 2)
-            return footprint * (1.0 - c.sensor.overlap)
-        assert c.spacing_m is not None
-        return c.spacing_m
 
     @property
     def offsets(self) -> tuple[tuple[float, float, float], ...]:

@@ -83,7 +83,7 @@ def plan_sorties(mission, inputs, zigzag: Path2D, clearance: Clearance,
                                        tube_radius_m=tube_radius_m, cell_m=terrain.grid.cell,
                                        cell_z_m=cell_z_m)
     ends_gap = glide + roll
-    turn_w = turn_width(off, spacing_m=zigzag.spacing_m, tube_radius_m=tube_radius_m,
+    turn_w = turn_width(off, lane_spacing_m=zigzag.lane_spacing_m, tube_radius_m=tube_radius_m,
                         cell_m=terrain.grid.cell, min_separation_m=min_separation_m)
 
     V = zigzag.xy
@@ -107,7 +107,7 @@ def plan_sorties(mission, inputs, zigzag: Path2D, clearance: Clearance,
         survey_kind[-1] = TRANSIT
         parts = [(out, np.full(len(out), TRANSIT, np.int8)), (V[a:b + 1], survey_kind),
                  (back_leg, np.full(len(back_leg), TRANSIT, np.int8))]
-        leader = joined([smooth(path2d(xy, k, zigzag.spacing_m), terrain, **smooth_kw)
+        leader = joined([smooth(path2d(xy, k, zigzag.lane_spacing_m), terrain, **smooth_kw)
                          for xy, k in parts])
         key_from = "launch" if first and not same_site else "landing"
         ends = Ends(terrain, env, step_m=step, sep=min_separation_m, u_from=u_from, u_to=u_to,

@@ -19,6 +19,7 @@ from typing import Callable
 
 import numpy as np
 
+from fm2plan.coverage.sensors import lane_spacing_of
 from fm2plan.errors import InfeasibleError, InputError
 from fm2plan.runtime.memory import give_back
 from fm2plan.mission import Mission
@@ -221,7 +222,7 @@ def turnaround_m(mission: Mission, inputs: Inputs) -> float:
     ta = mission.coverage.turnaround_m
     if ta is None:
         ta = default_turnaround_m(tube_radius_m=mission.smoothing.tube_radius_m,
-                                  spacing_m=mission.lane_m, cell_m=inputs.grid.cell,
+                                  lane_spacing_m=lane_spacing_of(mission), cell_m=inputs.grid.cell,
                                   envelope=mission.envelope)
     return ta
 
@@ -251,7 +252,7 @@ def zigzag_stage(mission: Mission, inputs: Inputs, zones: Zones,
     forbidden = clearance.no_fly_zones
     if others is not None and others.any():
         forbidden = others if forbidden is None else (forbidden | others)
-    return zigzag(zones, spacing_m=mission.lane_m, start_xy=start, turnaround_m=ta,
+    return zigzag(zones, lane_spacing_m=lane_spacing_of(mission), start_xy=start, turnaround_m=ta,
                   forbidden=forbidden)
 
 

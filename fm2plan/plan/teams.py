@@ -31,6 +31,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from fm2plan.coverage.sensors import lane_spacing_of
 from fm2plan.errors import Fm2planError, InfeasibleError
 from fm2plan.mission import Mission
 from fm2plan.core.clearance import widest_offset_m
@@ -171,7 +172,7 @@ def plan_teams(mission: Mission, *, workers: int | None = None, scheduler=None,
     f = mission.flight
     # over the terrain: vertical rates count on a mountain
     timer = TimeModel(inputs.terrain, mission.envelope, mission.flight.height_agl_m)
-    sectors = split_sectors(base.zones, base.prob, K, lane_m=mission.lane_m,
+    sectors = split_sectors(base.zones, base.prob, K, lane_spacing_m=lane_spacing_of(mission),
                             cruise_mps=mission.envelope.cruise_speed_mps, gap_m=gap,
                             launch_xy=launches, sortie_s=endurance_budget_s(f),
                             turnaround_s=f.turnaround_s,

@@ -36,7 +36,7 @@ class ZigzagPattern:
               turnaround_m: float = 0.0, forbidden: np.ndarray | None = None) -> Path2D:
         from fm2plan.coverage.patterns.zigzag import zigzag
 
-        return zigzag(zones, spacing_m=lane_spacing_m, start_xy=start_xy,
+        return zigzag(zones, lane_spacing_m=lane_spacing_m, start_xy=start_xy,
                       turnaround_m=turnaround_m, forbidden=forbidden)
 
 

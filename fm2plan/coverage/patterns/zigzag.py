@@ -35,7 +35,7 @@ FAN_FRACTION = 0.5       # curved axes: lane gap = spacing at this fraction of t
 _TRIM_MARGIN = 0.05      # crossing transects are cut this many cells short of their crossing
 
 
-def default_turnaround_m(*, tube_radius_m: float, spacing_m: float, cell_m: float,
+def default_turnaround_m(*, tube_radius_m: float, lane_spacing_m: float, cell_m: float,
                          envelope) -> float:
     """The turnaround that keeps the smoothed turns out of the zones (``coverage.turnaround_m``
     left automatic).
@@ -44,7 +44,7 @@ def default_turnaround_m(*, tube_radius_m: float, spacing_m: float, cell_m: floa
     ----------
     tube_radius_m : float, metres
         ``smoothing.tube_radius_m``.
-    spacing_m : float, metres
+    lane_spacing_m : float, metres
         Lane spacing (the sensor swath).
     cell_m : float, metres
         Planning grid cell.
@@ -53,7 +53,7 @@ def default_turnaround_m(*, tube_radius_m: float, spacing_m: float, cell_m: floa
 
     Returns
     -------
-    float, metres: ``r + cell`` with ``r = min(tube_radius_m, spacing_m / 2)``, and for a
+    float, metres: ``r + cell`` with ``r = min(tube_radius_m, lane_spacing_m / 2)``, and for a
     fixed-wing at least its turn radius at cruise speed,
     ``envelope.min_turn_radius_m(envelope.cruise_speed_mps)``.
 
@@ -76,14 +76,14 @@ def default_turnaround_m(*, tube_radius_m: float, spacing_m: float, cell_m: floa
     QGroundControl survey pattern, "turnaround distance" (10 m multirotor, 30 m fixed-wing by
     default there).
     """
-    r = min(float(tube_radius_m), 0.5 * float(spacing_m))
+    r = min(float(tube_radius_m), 0.5 * float(lane_spacing_m))
     ta = max(r, 0.0) + float(cell_m)
     if envelope is not None and envelope.fixed_wing:
         ta = max(ta, float(envelope.min_turn_radius_m(envelope.cruise_speed_mps)))
     return ta
 
 
-def zigzag(zones: Zones, *, spacing_m: float, start_xy=None, turnaround_m: float = 0.0,
+def zigzag(zones: Zones, *, lane_spacing_m: float, start_xy=None, turnaround_m: float = 0.0,
            forbidden: np.ndarray | None = None) -> Path2D:
     """Boustrophedon coverage path over every zone, in the order of least total length.
 
@@ -91,7 +91,7 @@ def zigzag(zones: Zones, *, spacing_m: float, start_xy=None, turnaround_m: float
     ----------
     zones : Zones
         Zones with medial axes (output of ``skeleton``).
-    spacing_m : float
+    lane_spacing_m : float
         Track spacing (lane width), metres, > 0.
     start_xy : array_like, shape (2,), float, metres, optional
         Launch point: the path starts at the transect end nearest to it.
@@ -165,9 +165,9 @@ def zigzag(zones: Zones, *, spacing_m: float, start_xy=None, turnaround_m: float
     ----------
     Paper §3.1 steps 4–6.
     """
-    spacing = float(spacing_m)
+    spacing = float(lane_spacing_m)
     if not (np.isfinite(spacing) and spacing > 0):
-        raise InputError("spacing must be > 0", "coverage.spacing_m")
+        raise InputError("spacing must be > 0", "coverage.lane_spacing_m")
     turnaround = float(turnaround_m)
     if not (np.isfinite(turnaround) and turnaround >= 0):
         raise InputError(f"must be a number >= 0, got {turnaround_m!r}", "coverage.turnaround_m")
@@ -228,7 +228,7 @@ def zigzag(zones: Zones, *, spacing_m: float, start_xy=None, turnaround_m: float
     total = path_length(xy)
     log.info("zigzag: %d zone(s), %d vertices, %.0f m (%.0f m of transects, turnaround %.4g m)",
              k, len(xy), total, _length_kind(xy, kind, TRANSECT), turnaround)
-    return Path2D(xy=xy, kind=kind, zone=zone, spacing_m=spacing)
+    return Path2D(xy=xy, kind=kind, zone=zone, lane_spacing_m=spacing)
 
 
 # ----------------------------------------------------------------------------------- geometry

@@ -64,7 +64,7 @@ class PathTimer(Protocol):
 class TeamTimeModel:
     """The parameters of :func:`estimate_time_s`, validated once."""
 
-    lane_m: float
+    lane_spacing_m: float
     cruise_mps: float
     sortie_s: float | None = None
     turnaround_s: float = 0.0
@@ -75,11 +75,11 @@ class TeamTimeModel:
     path_timer: PathTimer | None = None
 
     @classmethod
-    def make(cls, lane_m, cruise_mps, sortie_s=None, turnaround_s=0.0, turn_s=0.0,
+    def make(cls, lane_spacing_m, cruise_mps, sortie_s=None, turnaround_s=0.0, turn_s=0.0,
              lane_end_m=0.0, path_timer=None) -> TeamTimeModel:
-        lane = float(lane_m)
+        lane = float(lane_spacing_m)
         if not (math.isfinite(lane) and lane > 0):
-            raise InputError(f"must be > 0, got {lane_m!r}", "coverage.spacing_m")
+            raise InputError(f"must be > 0, got {lane_spacing_m!r}", "coverage.lane_spacing_m")
         v = float(cruise_mps)
         if not (math.isfinite(v) and v > 0):
             raise InputError(f"must be > 0, got {cruise_mps!r}", "flight.cruise_speed_mps")
@@ -123,7 +123,7 @@ def survey_path(zones: Zones, model: TeamTimeModel) -> Path2D:
     out and back is symmetric in the path's direction), the lanes extended by ``lane_end_m``."""
     from fm2plan.coverage.patterns.zigzag import zigzag
 
-    return zigzag(zones, spacing_m=model.lane_m, turnaround_m=model.lane_end_m)
+    return zigzag(zones, lane_spacing_m=model.lane_spacing_m, turnaround_m=model.lane_end_m)
 
 
 def path_time(path: Path2D, model: TeamTimeModel, launch_xy) -> float:
@@ -137,7 +137,7 @@ def path_time(path: Path2D, model: TeamTimeModel, launch_xy) -> float:
     return float(model.time_s(model.length_m(path.xy), lanes, transit))
 
 
-def estimate_time_s(zones: Zones, *, lane_m: float, cruise_mps: float,
+def estimate_time_s(zones: Zones, *, lane_spacing_m: float, cruise_mps: float,
                     launch_xy: tuple[float, float] | None = None, sortie_s: float | None = None,
                     turnaround_s: float = 0.0, turn_s: float = 0.0,
                     lane_end_m: float = 0.0, path_timer=None) -> float:
@@ -147,8 +147,8 @@ def estimate_time_s(zones: Zones, *, lane_m: float, cruise_mps: float,
     ----------
     zones : Zones
         The team's zones (a :class:`Sector`'s ``zones``, or a whole mission's), with axes.
-    lane_m : float, metres
-        Lane spacing (``coverage.spacing_m``).
+    lane_spacing_m : float, metres
+        Lane spacing (``coverage.lane_spacing_m``).
     cruise_mps : float, m/s
         Survey and transit speed.
     launch_xy : (float, float), metres, optional
@@ -179,8 +179,8 @@ def estimate_time_s(zones: Zones, *, lane_m: float, cruise_mps: float,
     Notes
     -----
     1. Survey: the length ``S`` of the zones' own zigzag (:func:`fm2plan.coverage.patterns.zigzag.zigzag`
-       at ``lane_m`` with ``lane_end_m``): its ``n`` lanes (about ``area / lane_m`` in all, plus
-       the extensions), the links between them (about ``lane_m`` each) and the hops between
+       at ``lane_spacing_m`` with ``lane_end_m``): its ``n`` lanes (about ``area / lane_spacing_m`` in all, plus
+       the extensions), the links between them (about ``lane_spacing_m`` each) and the hops between
        zones, in the zigzag's order of least length. Work ``W = S / cruise + n turn_s``.
     2. Transit ``τ``: from the launch site to the zigzag's first point and back from its last,
        at cruise speed (0 without a site; the same in either direction of the path).
@@ -191,7 +191,7 @@ def estimate_time_s(zones: Zones, *, lane_m: float, cruise_mps: float,
     Ground speed changes (climbs, turns slowed by the envelope) and the smoothing are not
     modelled: the estimate ranks and balances sectors, the timing stage times them.
     """
-    model = TeamTimeModel.make(lane_m, cruise_mps, sortie_s, turnaround_s, turn_s, lane_end_m,
+    model = TeamTimeModel.make(lane_spacing_m, cruise_mps, sortie_s, turnaround_s, turn_s, lane_end_m,
                             path_timer)
     return path_time(survey_path(zones, model), model, launch_xy)
 
@@ -205,14 +205,14 @@ def balance(sectors: Sequence[Sector]) -> float:
     return float(t.max()) / lo if lo > 0 else math.inf
 
 
-def separation_strip_m(gap_m: float, lane_m: float) -> float:
+def separation_strip_m(gap_m: float, lane_spacing_m: float) -> float:
     """How much closer than ``gap_m`` the lanes of two neighbouring sectors are, metres.
 
     Neighbouring sectors of :func:`split_sectors` fly their lanes next to a shared cut one lane
     spacing apart; a strip this wide between them would be needed to keep ``gap_m`` (0 when
-    ``lane_m >= gap_m``: the tiling keeps the gap by itself).
+    ``lane_spacing_m >= gap_m``: the tiling keeps the gap by itself).
     """
-    return max(0.0, float(gap_m) - float(lane_m))
+    return max(0.0, float(gap_m) - float(lane_spacing_m))
 
 
 def path_separation_m(paths, *, lanes_only: bool = False) -> float:

@@ -136,8 +136,8 @@ def zone_slots(zones: Zones, prob: np.ndarray, zone: Zone, model: TeamTimeModel)
     ends, station = ends[order], station[order]
     n = len(ends)
     mid = 0.5 * (station[1:] + station[:-1])
-    w0 = station[1] - station[0] if n > 1 else model.lane_m
-    w1 = station[-1] - station[-2] if n > 1 else model.lane_m
+    w0 = station[1] - station[0] if n > 1 else model.lane_spacing_m
+    w1 = station[-1] - station[-2] if n > 1 else model.lane_spacing_m
     bounds = np.concatenate([[station[0] - 0.5 * w0], mid, [station[-1] + 0.5 * w1]])
     slot = np.searchsorted(mid, t, side="right")
     # links: consecutive lanes are joined at their nearest ends (the zigzag's alternation)

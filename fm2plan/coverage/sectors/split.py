@@ -29,7 +29,7 @@ __all__ = ["split_sectors"]
 _AXIS_INSET = 0.25              # a cut piece's axis: this many lanes short at each end
 
 
-def split_sectors(zones: Zones, prob: np.ndarray, k: int, *, lane_m: float, cruise_mps: float,
+def split_sectors(zones: Zones, prob: np.ndarray, k: int, *, lane_spacing_m: float, cruise_mps: float,
                   gap_m: float, launch_xy: Sequence[tuple[float, float] | None] | None = None,
                   sortie_s: float | None = None, turnaround_s: float = 0.0,
                   turn_s: float = 0.0, lane_end_m: float = 0.0,
@@ -45,7 +45,7 @@ def split_sectors(zones: Zones, prob: np.ndarray, k: int, *, lane_m: float, crui
         its pieces.
     k : int
         Number of teams, 1 .. the number of lanes of the one-team plan (``teams.count``).
-    lane_m : float, metres
+    lane_spacing_m : float, metres
         Lane spacing.
     cruise_mps : float, m/s
         The teams' cruise speed.
@@ -75,7 +75,7 @@ def split_sectors(zones: Zones, prob: np.ndarray, k: int, *, lane_m: float, crui
 
     Notes
     -----
-    1. Lane slots: each zone's one-team zigzag (at ``lane_m``, with ``lane_end_m``) gives its
+    1. Lane slots: each zone's one-team zigzag (at ``lane_spacing_m``, with ``lane_end_m``) gives its
        lanes in order along the axis; slot ``m`` holds lane ``m`` and the zone cells whose
        projection on the axis (to a quarter cell; the axis continued past its ends)
        falls between the mid-points to the neighbouring stations. A sector takes whole slots,
@@ -120,7 +120,7 @@ def split_sectors(zones: Zones, prob: np.ndarray, k: int, *, lane_m: float, crui
     (lanes across the medial axis).
     """
     prob = check_inputs(zones, prob)
-    model = TeamTimeModel.make(lane_m, cruise_mps, sortie_s, turnaround_s, turn_s, lane_end_m,
+    model = TeamTimeModel.make(lane_spacing_m, cruise_mps, sortie_s, turnaround_s, turn_s, lane_end_m,
                             path_timer)
     k = check_k(k, None)
     launch = check_launch(launch_xy, k)
@@ -128,11 +128,11 @@ def split_sectors(zones: Zones, prob: np.ndarray, k: int, *, lane_m: float, crui
     n_lanes = sum(s.n for s in slots)
     k = check_k(k, n_lanes)
     gap = float(gap_m)
-    strip = separation_strip_m(gap, model.lane_m)
+    strip = separation_strip_m(gap, model.lane_spacing_m)
     if strip > 0 and k > 1:
         log.warning("sectors: neighbouring teams' lanes are %.4g m apart, %.4g m less than the "
                     "gap of %.4g m: fly the lanes next to a cut at different times, or widen "
-                    "the lanes", model.lane_m, strip, gap)
+                    "the lanes", model.lane_spacing_m, strip, gap)
     group = max(1, math.ceil(n_lanes / MAX_BINS))
     distinct = len(set(launch)) > 1
     sites = launch if distinct else [launch[0]]
@@ -177,7 +177,7 @@ def split_sectors(zones: Zones, prob: np.ndarray, k: int, *, lane_m: float, crui
         if lo == 0 and hi == s.n - 1:
             return None                                     # the whole zone: its own axis
         w = np.diff(s.bounds)
-        reach = model.lane_m * _reach_lanes(s, model.lane_m)
+        reach = model.lane_spacing_m * _reach_lanes(s, model.lane_spacing_m)
         a = s.bounds[lo] + _AXIS_INSET * w[lo] - (reach if lo > 0 else 0.0)
         b = s.bounds[hi + 1] - _AXIS_INSET * w[hi] + (reach if hi < s.n - 1 else 0.0)
         return sub_axis(s.zone.axis, a, b, extend=not s.closed)
@@ -212,8 +212,8 @@ def _with_lanes(zones: Zones, model: TeamTimeModel) -> tuple[Zones, Path2D]:
     return fixed, survey_path(fixed, model)
 
 
-def _reach_lanes(s: ZoneSlots, lane_m: float) -> int:
+def _reach_lanes(s: ZoneSlots, lane_spacing_m: float) -> int:
     """Whole lanes a cut piece's axis runs on past a cut into its neighbour (split Notes 6):
     more than the zigzag's tangent window (the larger of the lane and the zone's half-width)."""
     half = 0.5 * s.zone.area_m2 / max(path_length(s.zone.axis), 1e-9)
-    return 1 + math.ceil(max(lane_m, half) / lane_m)
+    return 1 + math.ceil(max(lane_spacing_m, half) / lane_spacing_m)

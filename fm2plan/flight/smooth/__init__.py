@@ -122,7 +122,7 @@ def smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: fl
         Vertical cell of the smoothing grid (``terrain.cell_z_m``).
     tube_radius_m : float, metres
         Radius of the tube around the lifted path (``smoothing.tube_radius_m``); reduced, with a
-        warning, to ``0.45 × path.spacing_m`` (and to what keeps one wall voxel between adjacent
+        warning, to ``0.45 × path.lane_spacing_m`` (and to what keeps one wall voxel between adjacent
         transects) so the smoothed path cannot short-cut between transects. Lanes closer than
         3.1 cells cannot be kept apart at all: the zigzag is then lifted but not smoothed
         (warning).
@@ -252,11 +252,11 @@ ceiling_agl_m, forbidden, obstacle_top
     ideal = np.column_stack([dense, terrain.height_at(dense[:, 0], dense[:, 1]) + H])
 
     # 2. tube radii, saturation and the tube's centre line
-    r = tube_radius(float(tube_radius_m), float(path.spacing_m), cell)
+    r = tube_radius(float(tube_radius_m), float(path.lane_spacing_m), cell)
     if r < min(cell, float(tube_radius_m)):
         log.warning("smooth: lanes %.4g m apart are too close to keep apart in a tube of %.4g m "
                     "cells (that needs spacing > 3.1 cells); the path is lifted but not smoothed",
-                    path.spacing_m, cell)
+                    path.lane_spacing_m, cell)
         return lifted_only(xy, terrain, ideal, H=H, Hmin=Hmin, cz=cz, top=top)
     rz = max(min(r, H - Hmin), 1.5 * cz)
     sat = max(float(saturation_m), r)

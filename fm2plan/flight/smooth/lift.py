@@ -35,22 +35,22 @@ WALL_CELLS = 1.1
 CONTACT_CELLS = 3.1
 
 
-def tube_radius(radius_m: float, spacing_m: float, cell: float) -> float:
+def tube_radius(radius_m: float, lane_spacing_m: float, cell: float) -> float:
     """The tube radius actually used: short enough to keep adjacent transects in separate tubes.
 
-    Two transects ``spacing_m`` apart must not have face-adjacent tube voxels: tube voxels lie
+    Two transects ``lane_spacing_m`` apart must not have face-adjacent tube voxels: tube voxels lie
     within ``r`` of their transect and face neighbours are one cell apart, so ``2 r + cell <
     spacing`` is needed: ``r <= (spacing - 1.1 cell) / 2``, and at most ``0.45 spacing``.
     """
-    if not (math.isfinite(spacing_m) and spacing_m > 0):
+    if not (math.isfinite(lane_spacing_m) and lane_spacing_m > 0):
         return radius_m
-    cap = min(MAX_RADIUS_FRACTION * spacing_m, 0.5 * (spacing_m - WALL_CELLS * cell))
+    cap = min(MAX_RADIUS_FRACTION * lane_spacing_m, 0.5 * (lane_spacing_m - WALL_CELLS * cell))
     if radius_m <= cap:
         return radius_m
     r = max(cap, 0.0)
     if r >= cell:
         log.warning("smooth: tube radius reduced from %.4g m to %.4g m so that adjacent transects "
-                    "%.4g m apart stay in separate tubes", radius_m, r, spacing_m)
+                    "%.4g m apart stay in separate tubes", radius_m, r, lane_spacing_m)
     return r
 
 
