@@ -25,9 +25,19 @@ OPS = {"<=": operator.le, ">=": operator.ge}
 SYMBOLS = {"<=": "≤", ">=": "≥"}
 
 
-def figure(name: str, value: float | None, unit: str = "", *, goal: tuple[str, float] | None = None,
-           on: str = "value", peer: float | None = None, peer_name: str = "",
-           ratio: float | None = None, note: str = "", digits: int | None = None) -> dict:
+def figure(
+    name: str,
+    value: float | None,
+    unit: str = "",
+    *,
+    goal: tuple[str, float] | None = None,
+    on: str = "value",
+    peer: float | None = None,
+    peer_name: str = "",
+    ratio: float | None = None,
+    note: str = "",
+    digits: int | None = None,
+) -> dict:
     """One benchmark figure as a row of the common table.
 
     Parameters
@@ -59,9 +69,21 @@ def figure(name: str, value: float | None, unit: str = "", *, goal: tuple[str, f
             text = f"{SYMBOLS[op]} {threshold:g}×"
         else:
             text = f"{SYMBOLS[op]} {threshold:g}{_unit(unit)}"
-    return dict(figure=name, value=value, unit=unit, digits=digits, goal=text, goal_op=op,
-                goal_threshold=threshold, goal_on=on if goal is not None else None, met=met,
-                peer=peer, peer_name=peer_name, ratio=ratio, note=note)
+    return dict(
+        figure=name,
+        value=value,
+        unit=unit,
+        digits=digits,
+        goal=text,
+        goal_op=op,
+        goal_threshold=threshold,
+        goal_on=on if goal is not None else None,
+        met=met,
+        peer=peer,
+        peer_name=peer_name,
+        ratio=ratio,
+        note=note,
+    )
 
 
 def _unit(unit: str) -> str:
@@ -80,8 +102,11 @@ def number(v: float | None, digits: int | None = None) -> str:
 
 def cells(row: dict) -> list[str]:
     """The row's printed cells: figure, measured, goal, met, peer / ratio, notes."""
-    measured = number(row["value"], row.get("digits")) + _unit(row["unit"]) \
-        if row["value"] is not None else "not measured"
+    measured = (
+        number(row["value"], row.get("digits")) + _unit(row["unit"])
+        if row["value"] is not None
+        else "not measured"
+    )
     met = {True: "yes", False: "NO", None: "—"}[row["met"]]
     peer = ""
     if row["peer"] is not None:
@@ -101,8 +126,7 @@ def text_table(rows: list[dict]) -> str:
     right = {1}
     lines = []
     for k, r in enumerate(table):
-        parts = [c.rjust(w) if i in right else c.ljust(w)
-                 for i, (c, w) in enumerate(zip(r, widths))]
+        parts = [c.rjust(w) if i in right else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths))]
         lines.append(" | ".join(parts + [r[-1]]).rstrip())
         if k == 0:
             lines.append("-+-".join("-" * w for w in widths) + "-+-" + "-" * 5)

@@ -16,15 +16,22 @@ import numpy as np
 
 from fm2plan.core.envelope import Envelope
 from fm2plan.core.model import TRANSECT, TRANSIT, Grid, Path2D
+from fm2plan.core.terrain import Terrain
 from fm2plan.flight.formation import formation
 from fm2plan.flight.smooth import smooth
-from fm2plan.core.terrain import Terrain
 
 SMOOTH = dict(height_agl_m=60, min_agl_m=30, cell_z_m=15, tube_radius_m=45, saturation_m=30)
-FORM = dict(offsets=((86.6, -50.0, 0.0), (86.6, 50.0, 0.0)),
-            envelope=Envelope(max_speed_mps=12.0, cruise_speed_mps=12.0),
-            min_separation_m=50, min_agl_m=30, height_agl_m=60, cycle_s=5, window_m=None,
-            cell_z_m=15, saturation_m=30)
+FORM = dict(
+    offsets=((86.6, -50.0, 0.0), (86.6, 50.0, 0.0)),
+    envelope=Envelope(max_speed_mps=12.0, cruise_speed_mps=12.0),
+    min_separation_m=50,
+    min_agl_m=30,
+    height_agl_m=60,
+    cycle_s=5,
+    window_m=None,
+    cell_z_m=15,
+    saturation_m=30,
+)
 
 
 REPEATS = 5
@@ -41,10 +48,10 @@ def case(n: int) -> tuple[float, float]:
         pts += [(x, ys[0]), (x, ys[1])]
         kind += [TRANSECT, TRANSIT]
     path = Path2D(np.array(pts), np.array(kind, np.int8), np.ones(len(pts), np.int32), 150.0)
-    leader = smooth(path, terrain, **SMOOTH)                       # warm-up
+    leader = smooth(path, terrain, **SMOOTH)  # warm-up
     formation(leader, terrain, **FORM)
     ts, tf = [], []
-    for _ in range(REPEATS):        # runs of ~50 ms: the best of a few, as timeit does
+    for _ in range(REPEATS):  # runs of ~50 ms: the best of a few, as timeit does
         t = time.perf_counter()
         leader = smooth(path, terrain, **SMOOTH)
         ts.append(time.perf_counter() - t)
@@ -77,10 +84,16 @@ def figures(quick: bool = False) -> list[dict]:
 
     small, big = (550, 1500) if quick else (550, 5000)
     t = measure((small, big))
-    return [figure(f"{stage}, same search on a {big}² / {small}² DEM", t[big][k] / t[small][k], "×",
-                   goal=("<=", GOAL_RATIO),
-                   note=f"{t[big][k]:.3f} s vs {t[small][k]:.3f} s; best of {REPEATS}")
-            for k, stage in enumerate(("smooth", "formation"))]
+    return [
+        figure(
+            f"{stage}, same search on a {big}² / {small}² DEM",
+            t[big][k] / t[small][k],
+            "×",
+            goal=("<=", GOAL_RATIO),
+            note=f"{t[big][k]:.3f} s vs {t[small][k]:.3f} s; best of {REPEATS}",
+        )
+        for k, stage in enumerate(("smooth", "formation"))
+    ]
 
 
 def main() -> None:

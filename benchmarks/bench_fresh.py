@@ -47,7 +47,7 @@ def _descendants(root: int) -> list[int]:
                 stat = f.read()
         except OSError:
             continue
-        children[int(stat[stat.rindex(")") + 2:].split()[1])].append(int(d))
+        children[int(stat[stat.rindex(")") + 2 :].split()[1])].append(int(d))
     tree, todo = [], [root]
     while todo:
         pid = todo.pop()
@@ -99,8 +99,7 @@ def run(mission: Path, out: Path, poll: bool = True) -> dict:
             raise RuntimeError(f"{' '.join(cmd)} exited {proc.returncode}: " + " / ".join(tail))
     out = dict(wall_s=wall, largest_mb=usage.ru_maxrss * 1024 / MB)
     if poll:
-        out.update(parent_mb=hwm * 1024 / MB, tree_mb=tree_pss * 1024 / MB,
-                   tree_rss_mb=tree_rss * 1024 / MB)
+        out.update(parent_mb=hwm * 1024 / MB, tree_mb=tree_pss * 1024 / MB, tree_rss_mb=tree_rss * 1024 / MB)
     return out
 
 
@@ -113,12 +112,16 @@ def measure(mission: Path, repeat: int = 1, poll: bool = True) -> dict:
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     best = dict(min(runs, key=lambda r: r["wall_s"]), walls_s=[r["wall_s"] for r in runs])
-    line = (f"fresh {mission.name}: {best['wall_s']:.2f} s (runs: "
-            f"{', '.join(f'{w:.2f}' for w in best['walls_s'])}); largest process "
-            f"{best['largest_mb']:.0f} MB")
+    line = (
+        f"fresh {mission.name}: {best['wall_s']:.2f} s (runs: "
+        f"{', '.join(f'{w:.2f}' for w in best['walls_s'])}); largest process "
+        f"{best['largest_mb']:.0f} MB"
+    )
     if poll:
-        line += (f", parent peak {best['parent_mb']:.0f} MB, tree peak {best['tree_mb']:.0f} MB "
-                 f"PSS ({best['tree_rss_mb']:.0f} MB RSS)")
+        line += (
+            f", parent peak {best['parent_mb']:.0f} MB, tree peak {best['tree_mb']:.0f} MB "
+            f"PSS ({best['tree_rss_mb']:.0f} MB RSS)"
+        )
     print(line, flush=True)
     return best
 
@@ -129,31 +132,50 @@ def figures(quick: bool = False) -> list[dict]:
     from _figures import figure
 
     demo = measure(CONFIGS / "mount_washington.yaml", 1 if quick else 3, poll=False)
-    out = [figure("fm2plan run mount_washington.yaml, fresh process", demo["wall_s"], "s",
-                  goal=("<=", 5.0), note=f"best of {len(demo['walls_s'])}: "
-                                         f"{', '.join(f'{w:.2f}' for w in demo['walls_s'])} s; "
-                                         f"largest process {demo['largest_mb']:.0f} MB")]
+    out = [
+        figure(
+            "fm2plan run mount_washington.yaml, fresh process",
+            demo["wall_s"],
+            "s",
+            goal=("<=", 5.0),
+            note=f"best of {len(demo['walls_s'])}: "
+            f"{', '.join(f'{w:.2f}' for w in demo['walls_s'])} s; "
+            f"largest process {demo['largest_mb']:.0f} MB",
+        )
+    ]
     name = "mh370.yaml" if quick else "mh370_fine.yaml"
     big = measure(CONFIGS / name)
     wall_goal, memory_goal = (None, None) if quick else (("<=", 30.0), ("<=", 600.0))
     out += [
-        figure(f"fm2plan run {name}, fresh process", big["wall_s"], "s", goal=wall_goal,
-               note="1 run"),
-        figure(f"fm2plan run {name}: parent peak RSS", big["parent_mb"], "MB", goal=memory_goal,
-               note=f"largest process {big['largest_mb']:.0f} MB"),
-        figure(f"fm2plan run {name}: process tree peak (PSS)", big["tree_mb"], "MB",
-               goal=memory_goal,
-               note=f"the parent and its processes (a big plan's figures drawn in the parent "
-                    f"after the other files, its warm figures process closed first), sampled "
-                    f"every {POLL_S:g} s; RSS sum {big['tree_rss_mb']:.0f} MB"),
+        figure(f"fm2plan run {name}, fresh process", big["wall_s"], "s", goal=wall_goal, note="1 run"),
+        figure(
+            f"fm2plan run {name}: parent peak RSS",
+            big["parent_mb"],
+            "MB",
+            goal=memory_goal,
+            note=f"largest process {big['largest_mb']:.0f} MB",
+        ),
+        figure(
+            f"fm2plan run {name}: process tree peak (PSS)",
+            big["tree_mb"],
+            "MB",
+            goal=memory_goal,
+            note=f"the parent and its processes (a big plan's figures drawn in the parent "
+            f"after the other files, its warm figures process closed first), sampled "
+            f"every {POLL_S:g} s; RSS sum {big['tree_rss_mb']:.0f} MB",
+        ),
     ]
     return out
 
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("missions", nargs="*", type=Path,
-                    default=[CONFIGS / "mount_washington.yaml", CONFIGS / "mh370_fine.yaml"])
+    ap.add_argument(
+        "missions",
+        nargs="*",
+        type=Path,
+        default=[CONFIGS / "mount_washington.yaml", CONFIGS / "mh370_fine.yaml"],
+    )
     ap.add_argument("--repeat", type=int, default=1, help="runs per mission, best kept")
     args = ap.parse_args(argv)
     for m in args.missions:

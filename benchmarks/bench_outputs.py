@@ -23,9 +23,9 @@ from itertools import chain
 
 import numpy as np
 
-from fm2plan.io import flightplans, geojson, tables
 from fm2plan.core.model import PHASES, Grid, Track
 from fm2plan.core.terrain import Terrain
+from fm2plan.io import flightplans, geojson, tables
 
 
 def _track(n: int) -> tuple[Terrain, Track]:
@@ -39,9 +39,17 @@ def _track(n: int) -> tuple[Terrain, Track]:
     z = 1300.0 + rng.normal(0.0, 20.0, n)
     sortie = (1 + np.floor(s * 12)).astype(np.int32)
     phase = rng.integers(0, len(PHASES), n).astype(np.int8)
-    tr = Track(uav="leader", t=s * 40000.0, xyz=np.column_stack([x, y, z]), agl=z - 1200.0,
-               rel_speed=rng.random(n), speed_mps=rng.random(n) * 12.0,
-               vz_mps=rng.normal(0.0, 1.5, n), phase=phase, sortie=sortie)
+    tr = Track(
+        uav="leader",
+        t=s * 40000.0,
+        xyz=np.column_stack([x, y, z]),
+        agl=z - 1200.0,
+        rel_speed=rng.random(n),
+        speed_mps=rng.random(n) * 12.0,
+        vz_mps=rng.normal(0.0, 1.5, n),
+        phase=phase,
+        sortie=sortie,
+    )
     return terr, tr
 
 
@@ -58,26 +66,43 @@ class _Ready:
 
 # ---- the writers before issue 15 --------------------------------------------------------------
 
+
 def csv_before(track: Track, terrain) -> str:
     xyz = track.xyz
     lon, lat = terrain.to_lonlat(xyz[:, 0], xyz[:, 1])
-    cols = [np.asarray(c, float) for c in (track.t, xyz[:, 0], xyz[:, 1], lon, lat, xyz[:, 2],
-                                           track.agl, track.rel_speed, track.speed_mps,
-                                           track.vz_mps)]
-    lists = [c.tolist() for c in cols] + [track.sortie.tolist(),
-                                          np.array(PHASES)[track.phase].tolist()]
+    cols = [
+        np.asarray(c, float)
+        for c in (
+            track.t,
+            xyz[:, 0],
+            xyz[:, 1],
+            lon,
+            lat,
+            xyz[:, 2],
+            track.agl,
+            track.rel_speed,
+            track.speed_mps,
+            track.vz_mps,
+        )
+    ]
+    lists = [c.tolist() for c in cols] + [track.sortie.tolist(), np.array(PHASES)[track.phase].tolist()]
     row = ",".join(tables.CSV_FORMATS + ("%d", "%s")) + "\n"
-    return (",".join(tables.TRACK_COLUMNS + tables.SORTIE_COLUMNS) + "\n"
-            + (row * len(xyz)) % tuple(chain.from_iterable(zip(*lists))))
+    return (
+        ",".join(tables.TRACK_COLUMNS + tables.SORTIE_COLUMNS)
+        + "\n"
+        + (row * len(xyz)) % tuple(chain.from_iterable(zip(*lists)))
+    )
 
 
 def gpx_before(tracks, terrain, *, name: str) -> str:
-    root = ET.Element("gpx", {"version": "1.1", "creator": "fm2plan",
-                              "xmlns": "http://www.topografix.com/GPX/1/1"})
+    root = ET.Element(
+        "gpx", {"version": "1.1", "creator": "fm2plan", "xmlns": "http://www.topografix.com/GPX/1/1"}
+    )
     meta = ET.SubElement(root, "metadata")
     ET.SubElement(meta, "name").text = name
-    ET.SubElement(meta, "desc").text = ("ele: altitude in the DEM's vertical datum "
-                                        f"({terrain.vertical_datum}), metres")
+    ET.SubElement(meta, "desc").text = (
+        f"ele: altitude in the DEM's vertical datum ({terrain.vertical_datum}), metres"
+    )
     for tr in tracks:
         trk = ET.SubElement(root, "trk")
         ET.SubElement(trk, "name").text = tr.uav
@@ -94,18 +119,25 @@ def geojson_before(terrain, xyz) -> str:
     lon, lat = np.round(lon, 7), np.round(lat, 7)
     alt = np.round(xyz[:, 2], 2)
     coords = [[float(a), float(b), float(c)] for a, b, c in zip(lon, lat, alt)]
-    fc = {"type": "FeatureCollection",
-          "features": [{"type": "Feature", "geometry": {"type": "LineString",
-                                                        "coordinates": coords},
-                        "properties": {"kind": "trajectory"}}]}
+    fc = {
+        "type": "FeatureCollection",
+        "features": [
+            {
+                "type": "Feature",
+                "geometry": {"type": "LineString", "coordinates": coords},
+                "properties": {"kind": "trajectory"},
+            }
+        ],
+    }
     return json.dumps(fc, separators=(",", ":"), ensure_ascii=False, allow_nan=False) + "\n"
 
 
 def geojson_after(terrain, xyz) -> str:
     f = geojson.trajectory_feature(terrain, "leader", xyz)
-    fc = {"type": "FeatureCollection",
-          "features": [{"type": "Feature", "geometry": f["geometry"],
-                        "properties": {"kind": "trajectory"}}]}
+    fc = {
+        "type": "FeatureCollection",
+        "features": [{"type": "Feature", "geometry": f["geometry"], "properties": {"kind": "trajectory"}}],
+    }
     return geojson.dumps(fc)
 
 
@@ -118,30 +150,41 @@ def _best(fn, repeat):
     return best, out
 
 
-def measure(rows: int = 1_000_000, repeat: int = 3, repeat_before: int | None = None,
-            what: tuple[str, ...] = ("end to end", "writing")) -> list[dict]:
+def measure(
+    rows: int = 1_000_000,
+    repeat: int = 3,
+    repeat_before: int | None = None,
+    what: tuple[str, ...] = ("end to end", "writing"),
+) -> list[dict]:
     """Time each format's writers (``repeat`` runs of the shipped one, ``repeat_before``, default
     ``repeat``, of the one it replaced, best kept); print the table and return its rows."""
     repeat_before = repeat if repeat_before is None else repeat_before
     terr, tr = _track(rows)
-    small = Track(**{k: (v[:50] if isinstance(v, np.ndarray) else v)
-                     for k, v in tr.__dict__.items()})
-    tables.track_csv(small, terr)                                  # compile / load the kernel
+    small = Track(**{k: (v[:50] if isinstance(v, np.ndarray) else v) for k, v in tr.__dict__.items()})
+    tables.track_csv(small, terr)  # compile / load the kernel
     ready = _Ready(terr, tr.xyz)
     cases = [
         ("CSV", "end to end", lambda: csv_before(tr, terr), lambda: tables.track_csv(tr, terr)),
         ("CSV", "writing", lambda: csv_before(tr, ready), lambda: tables.track_csv(tr, ready)),
-        ("GPX", "end to end", lambda: gpx_before([tr], terr, name="b"),
-         lambda: flightplans.gpx([tr], terr, name="b")),
-        ("GPX", "writing", lambda: gpx_before([tr], ready, name="b"),
-         lambda: flightplans.gpx([tr], ready, name="b")),
-        ("GeoJSON", "end to end", lambda: geojson_before(terr, tr.xyz),
-         lambda: geojson_after(terr, tr.xyz)),
-        ("GeoJSON", "writing", lambda: geojson_before(ready, tr.xyz),
-         lambda: geojson_after(ready, tr.xyz)),
+        (
+            "GPX",
+            "end to end",
+            lambda: gpx_before([tr], terr, name="b"),
+            lambda: flightplans.gpx([tr], terr, name="b"),
+        ),
+        (
+            "GPX",
+            "writing",
+            lambda: gpx_before([tr], ready, name="b"),
+            lambda: flightplans.gpx([tr], ready, name="b"),
+        ),
+        ("GeoJSON", "end to end", lambda: geojson_before(terr, tr.xyz), lambda: geojson_after(terr, tr.xyz)),
+        ("GeoJSON", "writing", lambda: geojson_before(ready, tr.xyz), lambda: geojson_after(ready, tr.xyz)),
     ]
-    print(f"{rows:,} rows, best of {repeat} ({repeat_before} before); load average "
-          f"{os.getloadavg()[0]:.2f} ({os.cpu_count()} cores)")
+    print(
+        f"{rows:,} rows, best of {repeat} ({repeat_before} before); load average "
+        f"{os.getloadavg()[0]:.2f} ({os.cpu_count()} cores)"
+    )
     print(f"| {'figure':<20} | {'goal':>12} | {'before':>12} | {'measured':>12} | same text |")
     print(f"|{'-' * 22}|{'-' * 14}|{'-' * 14}|{'-' * 14}|-----------|")
     out = []
@@ -150,10 +193,12 @@ def measure(rows: int = 1_000_000, repeat: int = 3, repeat_before: int | None = 
             continue
         tb, a = _best(before, repeat_before)
         ta, b = _best(after, repeat)
-        out.append(dict(format=fmt, what=kind, before=rows / tb / 1e6, after=rows / ta / 1e6,
-                        same=a == b))
-        print(f"| {fmt + ' ' + kind:<20} | {'>= 1.0 M/s':>12} | {rows / tb / 1e6:>8.2f} M/s "
-              f"| {rows / ta / 1e6:>8.2f} M/s | {str(a == b):<9} |", flush=True)
+        out.append(dict(format=fmt, what=kind, before=rows / tb / 1e6, after=rows / ta / 1e6, same=a == b))
+        print(
+            f"| {fmt + ' ' + kind:<20} | {'>= 1.0 M/s':>12} | {rows / tb / 1e6:>8.2f} M/s "
+            f"| {rows / ta / 1e6:>8.2f} M/s | {str(a == b):<9} |",
+            flush=True,
+        )
     print(f"load average after: {os.getloadavg()[0]:.2f}")
     return out
 
@@ -164,11 +209,19 @@ def figures(quick: bool = False) -> list[dict]:
     from _figures import figure
 
     rows = 100_000 if quick else 1_000_000
-    return [figure(f"writer {r['format']}, {rows:,}-row track, end to end", r["after"], "M rows/s",
-                   goal=(">=", 1.0), peer=r["before"], peer_name="before issue 15",
-                   ratio=r["after"] / r["before"],
-                   note="same text as before" if r["same"] else "TEXT DIFFERS from before")
-            for r in measure(rows, 1 if quick else 3, 1, what=("end to end",))]
+    return [
+        figure(
+            f"writer {r['format']}, {rows:,}-row track, end to end",
+            r["after"],
+            "M rows/s",
+            goal=(">=", 1.0),
+            peer=r["before"],
+            peer_name="before issue 15",
+            ratio=r["after"] / r["before"],
+            note="same text as before" if r["same"] else "TEXT DIFFERS from before",
+        )
+        for r in measure(rows, 1 if quick else 3, 1, what=("end to end",))
+    ]
 
 
 def main(argv=None) -> None:

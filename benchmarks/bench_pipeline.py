@@ -26,12 +26,12 @@ def bench(path: Path, repeats: int = 2, warm_up: bool = True) -> dict:
     """Run the mission ``repeats`` times (after one warm-up run unless ``warm_up`` is false: the
     kernels are then loaded by an earlier mission); print the best run's stages, return them."""
     from fm2plan.core import geometry
-    from fm2plan.plan import team as pipeline
     from fm2plan.mission import load_mission
+    from fm2plan.plan import team as pipeline
 
     m = load_mission(path)
     if warm_up:
-        pipeline.run(m)                   # warm-up: numba kernels load from the cache / compile
+        pipeline.run(m)  # warm-up: numba kernels load from the cache / compile
     best = None
     for _ in range(repeats):
         t = time.perf_counter()
@@ -44,16 +44,30 @@ def bench(path: Path, repeats: int = 2, warm_up: bool = True) -> dict:
     g = res.inputs.grid
     uavs = len(res.formation.tracks)
     km = geometry.path_length(res.formation.tracks[0].xyz) / 1000
-    print(f"\n{m.name}: grid {g.nx}x{g.ny} cells of {g.cell:g} m, nz={res.leader.nz}, "
-          f"{uavs} UAVs, zigzag {len(res.zigzag.xy)} vertices, leader {km:,.1f} km")
+    print(
+        f"\n{m.name}: grid {g.nx}x{g.ny} cells of {g.cell:g} m, nz={res.leader.nz}, "
+        f"{uavs} UAVs, zigzag {len(res.zigzag.xy)} vertices, leader {km:,.1f} km"
+    )
     for stage, s in timings.items():
         print(f"  {stage:<10} {s:7.2f} s")
-    print(f"  {'total':<10} {total:7.2f} s warm (best of {repeats}); peak RSS {peak:.0f} MiB; "
-          f"target <= 10 s: {'met' if total <= 10 else 'NOT met'}")
-    print(f"  per 100 km: formation {100 * timings['formation'] / (km * uavs):.4f} s per UAV, "
-          f"smooth {100 * timings['smooth'] / km:.4f} s", flush=True)
-    return dict(name=m.name, total_s=total, timings_s=timings, uavs=uavs, km=km,
-                grid=f"{g.nx}×{g.ny}×{res.leader.nz}", repeats=repeats)
+    print(
+        f"  {'total':<10} {total:7.2f} s warm (best of {repeats}); peak RSS {peak:.0f} MiB; "
+        f"target <= 10 s: {'met' if total <= 10 else 'NOT met'}"
+    )
+    print(
+        f"  per 100 km: formation {100 * timings['formation'] / (km * uavs):.4f} s per UAV, "
+        f"smooth {100 * timings['smooth'] / km:.4f} s",
+        flush=True,
+    )
+    return dict(
+        name=m.name,
+        total_s=total,
+        timings_s=timings,
+        uavs=uavs,
+        km=km,
+        grid=f"{g.nx}×{g.ny}×{res.leader.nz}",
+        repeats=repeats,
+    )
 
 
 def figures(quick: bool = False) -> list[dict]:
@@ -62,38 +76,68 @@ def figures(quick: bool = False) -> list[dict]:
     from _figures import figure
 
     repeats = 1 if quick else 2
-    runs = [bench(CONFIGS / "mount_washington.yaml", repeats),
-            bench(CONFIGS / "mh370.yaml", repeats)]
-    if not quick:                         # kernels loaded by the two runs above
+    runs = [bench(CONFIGS / "mount_washington.yaml", repeats), bench(CONFIGS / "mh370.yaml", repeats)]
+    if not quick:  # kernels loaded by the two runs above
         runs.append(bench(CONFIGS / "mh370_fine.yaml", 1, warm_up=False))
     out = []
     for r in runs[:2]:
         stages = ", ".join(f"{k} {v:.2f}" for k, v in r["timings_s"].items())
-        out.append(figure(f"pipeline {r['name']} ({r['grid']}, {r['uavs']} UAVs), warm, in process",
-                          r["total_s"], "s", goal=("<=", 10.0),
-                          note=f"{stages} s; best of {r['repeats']}"))
+        out.append(
+            figure(
+                f"pipeline {r['name']} ({r['grid']}, {r['uavs']} UAVs), warm, in process",
+                r["total_s"],
+                "s",
+                goal=("<=", 10.0),
+                note=f"{stages} s; best of {r['repeats']}",
+            )
+        )
     demo = runs[0]
-    out.append(figure(f"fit, {demo['name']}, warm", demo["timings_s"]["fit"], "s",
-                      goal=("<=", 0.3), digits=2))
+    out.append(
+        figure(f"fit, {demo['name']}, warm", demo["timings_s"]["fit"], "s", goal=("<=", 0.3), digits=2)
+    )
     cost = {}
     for r in runs:
         per = 100 * r["timings_s"]["formation"] / (r["km"] * r["uavs"])
         cost[r["name"]] = per
-        out.append(figure(f"formation per 100 km per UAV, {r['name']}", per, "s", digits=4,
-                          note=f"{r['timings_s']['formation']:.2f} s / ({r['km']:,.1f} km / 100 "
-                               f"× {r['uavs']} UAVs)"))
+        out.append(
+            figure(
+                f"formation per 100 km per UAV, {r['name']}",
+                per,
+                "s",
+                digits=4,
+                note=f"{r['timings_s']['formation']:.2f} s / ({r['km']:,.1f} km / 100 × {r['uavs']} UAVs)",
+            )
+        )
     for r in runs:
         per = 100 * r["timings_s"]["smooth"] / r["km"]
-        out.append(figure(f"smooth per 100 km, {r['name']}", per, "s", digits=4,
-                          note=f"{r['timings_s']['smooth']:.2f} s / ({r['km']:,.1f} km / 100)"))
+        out.append(
+            figure(
+                f"smooth per 100 km, {r['name']}",
+                per,
+                "s",
+                digits=4,
+                note=f"{r['timings_s']['smooth']:.2f} s / ({r['km']:,.1f} km / 100)",
+            )
+        )
     if "mh370" in cost and "mh370-fine" in cost:
         a, b = cost["mh370"], cost["mh370-fine"]
-        out.append(figure("formation per 100 km per UAV, mh370-fine / mh370 (linearity)",
-                          max(a, b) / min(a, b), "×", goal=("<=", 2.0),
-                          note=f"larger over smaller; {b:.4f} vs {a:.4f} s"))
-    out.append(figure("formation per 100 km per UAV, largest / smallest of the missions",
-                      max(cost.values()) / min(cost.values()), "×",
-                      note=", ".join(cost) + "; the demo plans more samples per km"))
+        out.append(
+            figure(
+                "formation per 100 km per UAV, mh370-fine / mh370 (linearity)",
+                max(a, b) / min(a, b),
+                "×",
+                goal=("<=", 2.0),
+                note=f"larger over smaller; {b:.4f} vs {a:.4f} s",
+            )
+        )
+    out.append(
+        figure(
+            "formation per 100 km per UAV, largest / smallest of the missions",
+            max(cost.values()) / min(cost.values()),
+            "×",
+            note=", ".join(cost) + "; the demo plans more samples per km",
+        )
+    )
     return out
 
 

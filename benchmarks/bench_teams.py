@@ -19,12 +19,12 @@ from pathlib import Path
 
 from fm2plan.runtime.threads import one_blas_thread  # noqa: E402
 
-one_blas_thread()      # as the CLI does, before NumPy loads (fm2plan.runtime.threads.one_blas_thread)
+one_blas_thread()  # as the CLI does, before NumPy loads (fm2plan.runtime.threads.one_blas_thread)
 
 import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
-DASK_YAML = ROOT / "configs" / "dask" / "planning.yaml"    # a planning cluster's settings
+DASK_YAML = ROOT / "configs" / "dask" / "planning.yaml"  # a planning cluster's settings
 
 
 def _flat(tree: dict, prefix: str = "") -> dict:
@@ -45,31 +45,29 @@ def dask_settings() -> dict:
     return _flat(yaml.safe_load(DASK_YAML.read_text()))
 
 
-REPEATS = 5          # each way's best (least disturbed) run, as timeit does
+REPEATS = 5  # each way's best (least disturbed) run, as timeit does
 
 
 def _fingerprint(tr) -> bytes:
-    return b"".join(t.xyz.tobytes() + t.t.tobytes() for r in tr.results
-                    for t in r.formation.tracks)
+    return b"".join(t.xyz.tobytes() + t.t.tobytes() for r in tr.results for t in r.formation.tracks)
 
 
 def measure(path: Path, k: int = 4, lane_spacing_m: float | None = None, repeats: int = REPEATS) -> dict:
     """Plan ``k`` teams every way (best of ``repeats``); print the lines and return the figures."""
     import dask
     from dask.distributed import Client, LocalCluster
-
     from equal_area import equal_area_balance
-    from fm2plan.plan import team as pipeline
+
     from fm2plan.mission import TeamConfig, load_mission
+    from fm2plan.plan import team as pipeline
     from fm2plan.plan.teams import plan_teams
 
     m = load_mission(path)
     m = dataclasses.replace(m, teams=tuple(TeamConfig(name=f"team-{i + 1}") for i in range(k)))
-    if lane_spacing_m is not None:     # a heavier variant: narrower lanes (more work per team)
-        m = dataclasses.replace(m, coverage=dataclasses.replace(m.coverage,
-                                                                spacing_m=float(lane_spacing_m)))
+    if lane_spacing_m is not None:  # a heavier variant: narrower lanes (more work per team)
+        m = dataclasses.replace(m, coverage=dataclasses.replace(m.coverage, spacing_m=float(lane_spacing_m)))
     inputs = pipeline.load_inputs(m)
-    plan_teams(m, workers=1, inputs=inputs)            # warm-up: kernels compiled and cached
+    plan_teams(m, workers=1, inputs=inputs)  # warm-up: kernels compiled and cached
     runs: dict = {}
 
     def once(label, **kw):
@@ -82,42 +80,58 @@ def measure(path: Path, k: int = 4, lane_spacing_m: float | None = None, repeats
     for _ in range(repeats):
         once("serial", workers=1)
         once("2 processes", workers=2)
-    with dask.config.set(dask_settings()), LocalCluster(n_workers=2, threads_per_worker=1,
-                                                      processes=True,
-                                                      dashboard_address=None) as cluster, \
-            Client(cluster) as client:        # a planning service's client, connected once
-        plan_teams(m, inputs=inputs, scheduler=client)       # workers warm
+    with (
+        dask.config.set(dask_settings()),
+        LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
+        Client(cluster) as client,
+    ):  # a planning service's client, connected once
+        plan_teams(m, inputs=inputs, scheduler=client)  # workers warm
         for _ in range(repeats):
             once("Dask, a connect each", scheduler=cluster.scheduler_address)
             once("Dask LocalCluster(2)", scheduler=client)
     rows = {label: min(v, key=lambda r: r[1].timings_s["teams"]) for label, v in runs.items()}
-    medians = {label: float(np.median([r[1].timings_s["teams"] for r in v]))
-               for label, v in runs.items()}
+    medians = {label: float(np.median([r[1].timings_s["teams"] for r in v])) for label, v in runs.items()}
     base_total, base = rows["serial"]
     same = all(_fingerprint(v[1]) == _fingerprint(base) for v in rows.values())
     est = np.array([s.estimated_s for s in base.sectors])
     equal_area = equal_area_balance(m, inputs, base.zones, base.results[0].prob, base.missions)
     planned = np.array([float(r.formation.tracks[0].t[-1]) for r in base.results])
-    print(f"\nteams: {m.name}, K = {k}, {sum(len(r.formation.tracks) for r in base.results)} "
-          f"UAVs; the same plans every way: {same}")
+    print(
+        f"\nteams: {m.name}, K = {k}, {sum(len(r.formation.tracks) for r in base.results)} "
+        f"UAVs; the same plans every way: {same}"
+    )
     print(f"  {'way':<22} {'whole run':>10} {'teams':>8} {'speed-up':>9}  goal >= 1.7x")
     for label, (total, tr) in rows.items():
         teams = tr.timings_s["teams"]
         up = base.timings_s["teams"] / teams
-        print(f"  {label:<22} {total:9.2f}s {teams:7.2f}s {up:8.2f}x"
-              f"  {'met' if up >= 1.7 or label == 'serial' else 'NOT met'}"
-              f"  (medians: {medians[label]:.2f} s, {medians['serial'] / medians[label]:.2f}x)")
-    print(f"  balance (longest / shortest): estimated {est.max() / est.min():.3f}, planned "
-          f"{planned.max() / planned.min():.3f} (goal <= 1.15: "
-          f"{'met' if planned.max() / planned.min() <= 1.15 else 'NOT met'}); equal-area split "
-          f"(estimated) {equal_area:.3f}")
-    print(f"  team durations planned: {', '.join(f'{v / 3600:.2f} h' for v in planned)}; "
-          f"estimated: {', '.join(f'{v / 3600:.2f} h' for v in est)}", flush=True)
-    return dict(name=m.name, k=k, lane_spacing_m=m.coverage.lane_spacing_m, repeats=repeats, same=same,
-                teams_s={label: tr.timings_s["teams"] for label, (_, tr) in rows.items()},
-                median_s=medians,
-                balance_planned=planned.max() / planned.min(),
-                balance_estimated=est.max() / est.min(), balance_equal_area=equal_area)
+        print(
+            f"  {label:<22} {total:9.2f}s {teams:7.2f}s {up:8.2f}x"
+            f"  {'met' if up >= 1.7 or label == 'serial' else 'NOT met'}"
+            f"  (medians: {medians[label]:.2f} s, {medians['serial'] / medians[label]:.2f}x)"
+        )
+    print(
+        f"  balance (longest / shortest): estimated {est.max() / est.min():.3f}, planned "
+        f"{planned.max() / planned.min():.3f} (goal <= 1.15: "
+        f"{'met' if planned.max() / planned.min() <= 1.15 else 'NOT met'}); equal-area split "
+        f"(estimated) {equal_area:.3f}"
+    )
+    print(
+        f"  team durations planned: {', '.join(f'{v / 3600:.2f} h' for v in planned)}; "
+        f"estimated: {', '.join(f'{v / 3600:.2f} h' for v in est)}",
+        flush=True,
+    )
+    return dict(
+        name=m.name,
+        k=k,
+        lane_spacing_m=m.coverage.lane_spacing_m,
+        repeats=repeats,
+        same=same,
+        teams_s={label: tr.timings_s["teams"] for label, (_, tr) in rows.items()},
+        median_s=medians,
+        balance_planned=planned.max() / planned.min(),
+        balance_estimated=est.max() / est.min(),
+        balance_equal_area=equal_area,
+    )
 
 
 def figures(quick: bool = False) -> list[dict]:
@@ -138,19 +152,39 @@ def figures(quick: bool = False) -> list[dict]:
             t = r["teams_s"][way]
             goal = (">=", 1.7) if way != "Dask, a connect each" else None
             med = r["median_s"]["serial"] / r["median_s"][way]
-            note = (f"team planning, best of {r['repeats']} (the ways in turn; median "
-                    f"{med:.2f}x); {same}")
+            note = f"team planning, best of {r['repeats']} (the ways in turn; median {med:.2f}x); {same}"
             if way == "Dask LocalCluster(2)":
                 note += "; one Client for the runs (as a planning service)"
             elif goal is None:
                 note += "; a Client connected and closed in each run (as fm2plan run)"
-            out.append(figure(f"{case}: {way}", t, "s", goal=goal, on="ratio", peer=serial,
-                              peer_name="serial", ratio=serial / t, note=note))
-        out.append(figure(f"{case}: balance planned (longest / shortest)", r["balance_planned"], "",
-                          goal=("<=", 1.15), digits=3,
-                          note=f"estimated {r['balance_estimated']:.3f}"))
-        out.append(figure(f"{case}: balance of an equal-area split (estimated)",
-                          r["balance_equal_area"], "", digits=3))
+            out.append(
+                figure(
+                    f"{case}: {way}",
+                    t,
+                    "s",
+                    goal=goal,
+                    on="ratio",
+                    peer=serial,
+                    peer_name="serial",
+                    ratio=serial / t,
+                    note=note,
+                )
+            )
+        out.append(
+            figure(
+                f"{case}: balance planned (longest / shortest)",
+                r["balance_planned"],
+                "",
+                goal=("<=", 1.15),
+                digits=3,
+                note=f"estimated {r['balance_estimated']:.3f}",
+            )
+        )
+        out.append(
+            figure(
+                f"{case}: balance of an equal-area split (estimated)", r["balance_equal_area"], "", digits=3
+            )
+        )
     return out
 
 

@@ -46,13 +46,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from fm2plan.coverage.sensors import lane_spacing_of
 from fm2plan.core import geometry
-
 from fm2plan.coverage import detection
-from fm2plan.flight.smooth.lift import tube_radius  # noqa: E402
 from fm2plan.coverage.fit import mixture_grid  # noqa: E402
 from fm2plan.coverage.patterns.zigzag import default_turnaround_m  # noqa: E402
+from fm2plan.coverage.sensors import lane_spacing_of
+from fm2plan.flight.smooth.lift import tube_radius  # noqa: E402
 from tests.test_turnaround import plan, random_mission  # noqa: E402
 
 SETTINGS = {
@@ -70,14 +69,19 @@ def random_missions(n: int) -> None:
         ms = random_mission(seed)
         cell = ms.grid.cell
         r = tube_radius(ms.tube_radius_m, ms.lane_spacing_m, cell)
-        default = default_turnaround_m(tube_radius_m=ms.tube_radius_m, lane_spacing_m=ms.lane_spacing_m,
-                                       cell_m=cell, envelope=ms.envelope)
+        default = default_turnaround_m(
+            tube_radius_m=ms.tube_radius_m,
+            lane_spacing_m=ms.lane_spacing_m,
+            cell_m=cell,
+            envelope=ms.envelope,
+        )
         prob = mixture_grid(ms.mixture, ms.grid)
         for name, ta in SETTINGS.items():
             zs, path, leader, _ = plan(ms, turnaround_m=ta(r, cell, default))
             zz = detection.swath_coverage(path.xy, ms.lane_spacing_m, ms.grid, prob, zs.labels)["pod"]
-            lead = detection.swath_coverage(leader.xyz[:, :2], ms.lane_spacing_m, ms.grid, prob,
-                                          zs.labels)["pod"]
+            lead = detection.swath_coverage(leader.xyz[:, :2], ms.lane_spacing_m, ms.grid, prob, zs.labels)[
+                "pod"
+            ]
             ratios[name].append(lead / zz)
             length[name] += geometry.path_length(leader.xyz)
     print(f"{n} random missions, {time.perf_counter() - t0:.0f} s")
@@ -85,15 +89,17 @@ def random_missions(n: int) -> None:
     print("|---|--:|--:|--:|--:|--:|")
     for name in SETTINGS:
         a = np.array(ratios[name])
-        print(f"| {name} | {a.min():.4f} | {np.percentile(a, 10):.4f} | {np.median(a):.4f} | "
-              f"{int((a < 0.98).sum())} | {length[name] / length['none']:.3f} × |")
+        print(
+            f"| {name} | {a.min():.4f} | {np.percentile(a, 10):.4f} | {np.median(a):.4f} | "
+            f"{int((a < 0.98).sum())} | {length[name] / length['none']:.3f} × |"
+        )
 
 
 def configs() -> None:
-    from fm2plan.plan import team as pipeline
-    from fm2plan.mission import load_mission
-    from fm2plan.flight.smooth import smooth
     from fm2plan.coverage.patterns.zigzag import zigzag
+    from fm2plan.flight.smooth import smooth
+    from fm2plan.mission import load_mission
+    from fm2plan.plan import team as pipeline
 
     print("| config | turnaround m | zigzag coverage | leader / zigzag | zigzag km | leader km |")
     print("|---|--:|--:|--:|--:|--:|")
@@ -107,22 +113,37 @@ def configs() -> None:
         if m.coverage.start is not None:
             x, y = inputs.terrain.from_lonlat(*m.coverage.start)
             start = (float(x[0]), float(y[0]))
-        default = (m.coverage.turnaround_m if m.coverage.turnaround_m is not None else
-                   default_turnaround_m(tube_radius_m=m.smoothing.tube_radius_m,
-                                        lane_spacing_m=lane_spacing_of(m), cell_m=inputs.grid.cell,
-                                        envelope=m.envelope))
+        default = (
+            m.coverage.turnaround_m
+            if m.coverage.turnaround_m is not None
+            else default_turnaround_m(
+                tube_radius_m=m.smoothing.tube_radius_m,
+                lane_spacing_m=lane_spacing_of(m),
+                cell_m=inputs.grid.cell,
+                envelope=m.envelope,
+            )
+        )
         for ta in (0.0, default):
             path = zigzag(zs, lane_spacing_m=lane_spacing_of(m), start_xy=start, turnaround_m=ta)
             f, s = m.flight, m.smoothing
-            leader = smooth(path, inputs.terrain, height_agl_m=f.height_agl_m,
-                            min_agl_m=f.min_agl_m, cell_z_m=m.terrain.cell_z_m,
-                            tube_radius_m=s.tube_radius_m, saturation_m=s.saturation_m)
+            leader = smooth(
+                path,
+                inputs.terrain,
+                height_agl_m=f.height_agl_m,
+                min_agl_m=f.min_agl_m,
+                cell_z_m=m.terrain.cell_z_m,
+                tube_radius_m=s.tube_radius_m,
+                saturation_m=s.saturation_m,
+            )
             zz = detection.swath_coverage(path.xy, lane_spacing_of(m), zs.grid, prob, zs.labels)["pod"]
-            lead = detection.swath_coverage(leader.xyz[:, :2], lane_spacing_of(m), zs.grid, prob,
-                                          zs.labels)["pod"]
-            print(f"| {cfg} | {ta:.0f} | {zz:.4f} | {lead / zz:.4f} | "
-                  f"{geometry.path_length(path.xy) / 1000:.1f} | "
-                  f"{geometry.path_length(leader.xyz) / 1000:.1f} |")
+            lead = detection.swath_coverage(leader.xyz[:, :2], lane_spacing_of(m), zs.grid, prob, zs.labels)[
+                "pod"
+            ]
+            print(
+                f"| {cfg} | {ta:.0f} | {zz:.4f} | {lead / zz:.4f} | "
+                f"{geometry.path_length(path.xy) / 1000:.1f} | "
+                f"{geometry.path_length(leader.xyz) / 1000:.1f} |"
+            )
 
 
 if __name__ == "__main__":

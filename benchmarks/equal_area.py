@@ -18,32 +18,53 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from fm2plan.coverage.sensors import lane_spacing_of
 from fm2plan.core.geometry import path_length
 from fm2plan.core.model import Zones
 from fm2plan.coverage.sectors import Sector, TeamTimeModel
 from fm2plan.coverage.sectors.estimate import path_time, survey_path
-from fm2plan.coverage.sectors.slots import (ZoneSlots, cell_xy, cells_only, check_inputs, check_k,
-                                            check_launch, make_connected, nearest_order,
-                                            owned_sectors, sub_axis, zone_dist)
+from fm2plan.coverage.sectors.slots import (
+    ZoneSlots,
+    cell_xy,
+    cells_only,
+    check_inputs,
+    check_k,
+    check_launch,
+    make_connected,
+    nearest_order,
+    owned_sectors,
+    sub_axis,
+    zone_dist,
+)
+from fm2plan.coverage.sensors import lane_spacing_of
 
 __all__ = ["equal_area_balance", "equal_area_split"]
 
 
-def equal_area_split(zones: Zones, prob: np.ndarray, k: int, *, gap_m: float,
-                     lane_spacing_m: float | None = None, cruise_mps: float | None = None,
-                     launch_xy: Sequence[tuple[float, float] | None] | None = None,
-                     sortie_s: float | None = None, turnaround_s: float = 0.0,
-                     turn_s: float = 0.0, lane_end_m: float = 0.0,
-                     path_timer=None) -> list[Sector]:
+def equal_area_split(
+    zones: Zones,
+    prob: np.ndarray,
+    k: int,
+    *,
+    gap_m: float,
+    lane_spacing_m: float | None = None,
+    cruise_mps: float | None = None,
+    launch_xy: Sequence[tuple[float, float] | None] | None = None,
+    sortie_s: float | None = None,
+    turnaround_s: float = 0.0,
+    turn_s: float = 0.0,
+    lane_end_m: float = 0.0,
+    path_timer=None,
+) -> list[Sector]:
     """The plain baseline: ``k`` sectors of equal area, cut across the medial axes.
 
     Parameters
     ----------
     zones, prob, k, gap_m
-        As in :func:`fm2plan.coverage.sectors.split_sectors` (``gap_m`` is not used: the cuts fall where the area says).
+        As in :func:`fm2plan.coverage.sectors.split_sectors` (``gap_m`` is not used: the cuts fall where
+        the area says).
     lane_spacing_m, cruise_mps, launch_xy, sortie_s, turnaround_s, turn_s, lane_end_m, path_timer
-        Only to estimate each sector's time (:func:`fm2plan.coverage.sectors.estimate_time_s`; NaN without ``lane_spacing_m`` and
+        Only to estimate each sector's time (:func:`fm2plan.coverage.sectors.estimate_time_s`; NaN without
+        ``lane_spacing_m`` and
         ``cruise_mps``) and to give each sector the team that flies it soonest.
 
     Returns
@@ -58,9 +79,11 @@ def equal_area_split(zones: Zones, prob: np.ndarray, k: int, *, gap_m: float,
     Notes
     -----
     The zones are laid end to end in a nearest-neighbour order (from the zone of highest POA,
-    directions as in :func:`fm2plan.coverage.sectors.split_sectors` Notes 2) and their cells sorted along it by their
+    directions as in :func:`fm2plan.coverage.sectors.split_sectors` Notes 2) and their cells sorted along
+    it by their
     projection on the axis; the sorted cells are cut into ``k`` runs of equal cell count (what
-    DARP balances). Pieces are made connected as in :func:`fm2plan.coverage.sectors.split_sectors`, and each gets the
+    DARP balances). Pieces are made connected as in :func:`fm2plan.coverage.sectors.split_sectors`, and
+    each gets the
     parent axis over its cells' projections (no lane alignment). With launch sites the sectors
     go to the teams in the assignment of least makespan (every permutation up to 7 teams, else
     the assignment of least total time): the baseline is plain in its cuts only.
@@ -69,21 +92,26 @@ def equal_area_split(zones: Zones, prob: np.ndarray, k: int, *, gap_m: float,
     k = check_k(k, int(np.count_nonzero(zones.labels > 0)))
     launch = check_launch(launch_xy, k)
     timed = lane_spacing_m is not None and cruise_mps is not None
-    model = TeamTimeModel.make(lane_spacing_m if timed else 1.0, cruise_mps if timed else 1.0, sortie_s,
-                            turnaround_s, turn_s, lane_end_m,
-                            path_timer if timed else None)
+    model = TeamTimeModel.make(
+        lane_spacing_m if timed else 1.0,
+        cruise_mps if timed else 1.0,
+        sortie_s,
+        turnaround_s,
+        turn_s,
+        lane_end_m,
+        path_timer if timed else None,
+    )
     slots = [cells_only(zones, prob, z) for z in zones.zones]
     dist = zone_dist(slots)
     order = nearest_order(dist, 0)
     keys, cells = [], []
     for c, zi in enumerate(order):
         t = slots[zi].t
-        if c > 0:       # walk each zone from the end nearer the previous zone
+        if c > 0:  # walk each zone from the end nearer the previous zone
             prev = slots[order[c - 1]]
             last_xy = cell_xy(zones, prev.mask)[np.argmax(keys[-1][:, 1])]
             xy = cell_xy(zones, slots[zi].mask)
-            if (np.hypot(*(xy[np.argmax(t)] - last_xy))
-                    < np.hypot(*(xy[np.argmin(t)] - last_xy))):
+            if np.hypot(*(xy[np.argmax(t)] - last_xy)) < np.hypot(*(xy[np.argmin(t)] - last_xy)):
                 t = -t
         keys.append(np.column_stack([np.full(len(t), c), t]))
         cells.append(np.column_stack([np.full(len(t), zi), np.arange(len(t))]))
@@ -111,14 +139,21 @@ def equal_area_split(zones: Zones, prob: np.ndarray, k: int, *, gap_m: float,
     if len(set(launch)) <= 1:
         perm = list(range(k))
     elif k <= 7:
-        perm = min(itertools.permutations(range(k)),
-                   key=lambda p: (max(T[t, p[t]] for t in range(k)), p))
+        perm = min(itertools.permutations(range(k)), key=lambda p: (max(T[t, p[t]] for t in range(k)), p))
     else:
         from scipy.optimize import linear_sum_assignment
 
         _, perm = linear_sum_assignment(np.where(np.isfinite(T), T, 1e300))
-    return [Sector(team=t, zones=base[perm[t]].zones, area_m2=base[perm[t]].area_m2,
-                   poa=base[perm[t]].poa, estimated_s=float(T[t, perm[t]])) for t in range(k)]
+    return [
+        Sector(
+            team=t,
+            zones=base[perm[t]].zones,
+            area_m2=base[perm[t]].area_m2,
+            poa=base[perm[t]].poa,
+            estimated_s=float(T[t, perm[t]]),
+        )
+        for t in range(k)
+    ]
 
 
 def equal_area_balance(mission, inputs, zones, prob, missions=None) -> float:
@@ -159,9 +194,18 @@ def equal_area_balance(mission, inputs, zones, prob, missions=None) -> float:
     gap = mission.formation.min_separation_m + 2.0 * widest
     f = mission.flight
     timer = TimeModel(inputs.terrain, mission.envelope, f.height_agl_m)
-    return balance(equal_area_split(zones, prob, K, gap_m=gap, lane_spacing_m=lane_spacing_of(mission),
-                                    cruise_mps=mission.envelope.cruise_speed_mps,
-                                    launch_xy=launches, sortie_s=endurance_budget_s(f),
-                                    turnaround_s=f.turnaround_s,
-                                    lane_end_m=pipeline.turnaround_m(mission, inputs),
-                                    path_timer=timer))
+    return balance(
+        equal_area_split(
+            zones,
+            prob,
+            K,
+            gap_m=gap,
+            lane_spacing_m=lane_spacing_of(mission),
+            cruise_mps=mission.envelope.cruise_speed_mps,
+            launch_xy=launches,
+            sortie_s=endurance_budget_s(f),
+            turnaround_s=f.turnaround_s,
+            lane_end_m=pipeline.turnaround_m(mission, inputs),
+            path_timer=timer,
+        )
+    )

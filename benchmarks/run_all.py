@@ -25,7 +25,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from importlib import import_module, metadata
 from pathlib import Path
 
@@ -33,8 +33,17 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 README = ROOT / "README.md"
 START, END = "<!-- bench:start -->", "<!-- bench:end -->"
-SCRIPTS = ("bench_fmm", "bench_smooth", "bench_formation", "bench_envelope", "bench_bigmap",
-           "bench_pipeline", "bench_outputs", "bench_teams", "bench_fresh")
+SCRIPTS = (
+    "bench_fmm",
+    "bench_smooth",
+    "bench_formation",
+    "bench_envelope",
+    "bench_bigmap",
+    "bench_pipeline",
+    "bench_outputs",
+    "bench_teams",
+    "bench_fresh",
+)
 PACKAGES = ("numba", "scikit-fmm", "numpy", "scikit-learn", "dask", "fm2plan")
 
 sys.path.insert(0, str(HERE))
@@ -53,17 +62,21 @@ def _machine(load_before: tuple[float, ...], load_after: tuple[float, ...]) -> d
     model, mem = platform.processor(), None
     try:
         with open("/proc/cpuinfo") as f:
-            model = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")),
-                         model)
+            model = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), model)
         with open("/proc/meminfo") as f:
             kib = int(next(ln for ln in f if ln.startswith("MemTotal")).split()[1])
             mem = round(kib / 2**20, 1)
     except (OSError, StopIteration):
         pass
-    return dict(cpu_count=os.cpu_count(), cpu=model, memory_gib=mem, system=platform.platform(),
-                python=platform.python_version(),
-                load_average_before=[round(x, 2) for x in load_before],
-                load_average_after=[round(x, 2) for x in load_after])
+    return dict(
+        cpu_count=os.cpu_count(),
+        cpu=model,
+        memory_gib=mem,
+        system=platform.platform(),
+        python=platform.python_version(),
+        load_average_before=[round(x, 2) for x in load_before],
+        load_average_after=[round(x, 2) for x in load_after],
+    )
 
 
 def _versions() -> dict:
@@ -74,8 +87,12 @@ def _versions() -> dict:
         except metadata.PackageNotFoundError:
             out[p] = None
     try:
-        out["commit"] = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
-                                       capture_output=True, text=True).stdout.strip() or None
+        out["commit"] = (
+            subprocess.run(
+                ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
+            ).stdout.strip()
+            or None
+        )
     except OSError:
         out["commit"] = None
     return out
@@ -84,16 +101,18 @@ def _versions() -> dict:
 def run(names: list[str], quick: bool) -> dict:
     """Run the scripts ``names`` one after the other, each in a fresh process; every result."""
     load_before, t0 = os.getloadavg(), time.perf_counter()
-    started = datetime.now(timezone.utc)
+    started = datetime.now(UTC)
     rows, scripts = [], []
     for name in names:
-        print(f"\n===== {name}{' --quick' if quick else ''} (load average "
-              f"{os.getloadavg()[0]:.2f})", flush=True)
+        print(
+            f"\n===== {name}{' --quick' if quick else ''} (load average {os.getloadavg()[0]:.2f})", flush=True
+        )
         load, t = os.getloadavg()[0], time.perf_counter()
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "figures.json"
-            cmd = [sys.executable, str(Path(__file__).resolve()), "--child", name, "--json",
-                   str(out)] + (["--quick"] if quick else [])
+            cmd = [sys.executable, str(Path(__file__).resolve()), "--child", name, "--json", str(out)] + (
+                ["--quick"] if quick else []
+            )
             rc = subprocess.call(cmd, cwd=ROOT)
             got = json.loads(out.read_text()) if rc == 0 and out.exists() else None
         seconds = time.perf_counter() - t
@@ -101,13 +120,19 @@ def run(names: list[str], quick: bool) -> dict:
             failed = figure(f"{name}: failed", None, note=f"exit status {rc}, see its output")
             got = [dict(failed, met=False, script=name)]
         rows += got
-        scripts.append(dict(script=name, seconds=round(seconds, 1),
-                            load_average_before=round(load, 2), exit_status=rc))
+        scripts.append(
+            dict(script=name, seconds=round(seconds, 1), load_average_before=round(load, 2), exit_status=rc)
+        )
         print(f"===== {name}: {seconds:.0f} s", flush=True)
-    return dict(date=started.strftime("%Y-%m-%d %H:%M UTC"), quick=quick,
-                seconds=round(time.perf_counter() - t0, 1),
-                machine=_machine(load_before, os.getloadavg()), versions=_versions(),
-                scripts=scripts, figures=rows)
+    return dict(
+        date=started.strftime("%Y-%m-%d %H:%M UTC"),
+        quick=quick,
+        seconds=round(time.perf_counter() - t0, 1),
+        machine=_machine(load_before, os.getloadavg()),
+        versions=_versions(),
+        scripts=scripts,
+        figures=rows,
+    )
 
 
 def _duration(s: float) -> str:
@@ -126,11 +151,13 @@ def _summary(res: dict) -> str:
 def _heading(res: dict) -> str:
     m, v = res["machine"], res["versions"]
     how = "`benchmarks/run_all.py --quick`" if res["quick"] else "`make bench`"
-    return (f"Measured {res['date']} by {how} ({_duration(res['seconds'])} in all) on "
-            f"{m['cpu_count']} cores ({m['cpu']}), load "
-            f"average {m['load_average_before'][0]:.2f} before and "
-            f"{m['load_average_after'][0]:.2f} after; numba {v['numba']}, scikit-fmm "
-            f"{v['scikit-fmm']}, numpy {v['numpy']}, commit {v['commit']}.")
+    return (
+        f"Measured {res['date']} by {how} ({_duration(res['seconds'])} in all) on "
+        f"{m['cpu_count']} cores ({m['cpu']}), load "
+        f"average {m['load_average_before'][0]:.2f} before and "
+        f"{m['load_average_after'][0]:.2f} after; numba {v['numba']}, scikit-fmm "
+        f"{v['scikit-fmm']}, numpy {v['numpy']}, commit {v['commit']}."
+    )
 
 
 def markdown(res: dict) -> str:
@@ -148,8 +175,10 @@ def write_readme(results: Path, readme: Path = README) -> None:
         raise SystemExit(f"{readme}: expected one {START} before one {END}")
     head, rest = text.split(START)
     _, tail = rest.split(END)
-    note = ("<!-- generated by `make bench-readme` (benchmarks/run_all.py --readme) from "
-            "benchmarks/results.json: rerun it, do not edit by hand -->")
+    note = (
+        "<!-- generated by `make bench-readme` (benchmarks/run_all.py --readme) from "
+        "benchmarks/results.json: rerun it, do not edit by hand -->"
+    )
     readme.write_text(f"{head}{START}\n{note}\n\n{markdown(res)}\n{END}{tail}")
     print(f"{readme}: table rewritten from {results} ({res['date']})")
 
@@ -157,10 +186,12 @@ def write_readme(results: Path, readme: Path = README) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="smoke run: small cases, one repeat")
-    ap.add_argument("--only", nargs="+", choices=SCRIPTS, metavar="NAME",
-                    help=f"run only these of {', '.join(SCRIPTS)}")
-    ap.add_argument("--readme", action="store_true",
-                    help="no run: rewrite README.md's table from benchmarks/results.json")
+    ap.add_argument(
+        "--only", nargs="+", choices=SCRIPTS, metavar="NAME", help=f"run only these of {', '.join(SCRIPTS)}"
+    )
+    ap.add_argument(
+        "--readme", action="store_true", help="no run: rewrite README.md's table from benchmarks/results.json"
+    )
     ap.add_argument("--child", help=argparse.SUPPRESS)
     ap.add_argument("--json", type=Path, help="results file (default benchmarks/results*.json)")
     args = ap.parse_args(argv)

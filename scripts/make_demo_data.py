@@ -28,10 +28,10 @@ from pathlib import Path
 import numpy as np
 
 SEED = 20140308
-N = 550                      # cells per side
-CELL = 15.0                  # metres
+N = 550  # cells per side
+CELL = 15.0  # metres
 CRS = "EPSG:32619"
-WEST, NORTH = 312_300.0, 4_908_600.0          # UTM 19N pixel edges (centre ~44.27°N 71.30°W)
+WEST, NORTH = 312_300.0, 4_908_600.0  # UTM 19N pixel edges (centre ~44.27°N 71.30°W)
 SUMMIT_M, FLOOR_M = 1_910.0, 480.0
 
 # Three disjoint Gaussians, metres relative to the DEM centre: (dx, dy, sigma_major, sigma_minor,
@@ -45,17 +45,18 @@ POC_RES_DEG = 0.0005
 POC_PEAK = 250
 
 
-def _octave_noise(rng: np.random.Generator, n: int, base: int, octaves: int,
-                  gain: float = 0.5, ridged: bool = False) -> np.ndarray:
+def _octave_noise(
+    rng: np.random.Generator, n: int, base: int, octaves: int, gain: float = 0.5, ridged: bool = False
+) -> np.ndarray:
     """Sum of smooth value-noise octaves on an (n, n) array, roughly in [-1, 1] (or [0, 1])."""
     from scipy import ndimage
 
     out = np.zeros((n, n))
     amp, total = 1.0, 0.0
     for k in range(octaves):
-        m = base * 2 ** k + 4
+        m = base * 2**k + 4
         coarse = rng.standard_normal((m, m))
-        t = np.linspace(1.5, m - 2.5, n)       # sample inside, away from the spline's edges
+        t = np.linspace(1.5, m - 2.5, n)  # sample inside, away from the spline's edges
         r, c = np.meshgrid(t, t, indexing="ij")
         layer = ndimage.map_coordinates(coarse, [r, c], order=3, mode="nearest")
         layer /= 1.5
@@ -96,9 +97,9 @@ def massif(seed: int = SEED) -> np.ndarray:
     from scipy import ndimage
 
     rng = np.random.default_rng(seed)
-    c = (np.arange(N) + 0.5) * CELL / 1000.0 - N * CELL / 2000.0     # km from the centre
+    c = (np.arange(N) + 0.5) * CELL / 1000.0 - N * CELL / 2000.0  # km from the centre
     x = c[None, :]
-    y = -c[:, None]                                                    # row 0 is north
+    y = -c[:, None]  # row 0 is north
     x, y = np.broadcast_arrays(x, y)
 
     # main ridge SW -> NE through the summit at the origin, a little sinuous
@@ -107,11 +108,18 @@ def massif(seed: int = SEED) -> np.ndarray:
     d, s = _ridge_distance(rx, ry, x, y)
     # the along-ridge coordinate jumps where the nearest segment changes: smooth it (300 m)
     s = ndimage.gaussian_filter(s, 20.0, mode="nearest")
-    s0 = _ridge_distance(rx, ry, np.zeros(1), np.zeros(1))[1][0]      # summit's ridge coordinate
+    s0 = _ridge_distance(rx, ry, np.zeros(1), np.zeros(1))[1][0]  # summit's ridge coordinate
     # crest height along the ridge: a col-and-peak sequence (Monroe, Washington, Clay, Jefferson,
     # Adams, Madison) over a crest that falls off towards both ends
-    peaks = ((-3.9, 330.0, 0.7), (-2.3, 520.0, 0.6), (0.0, 780.0, 0.8), (1.5, 540.0, 0.5),
-             (2.8, 640.0, 0.6), (4.0, 680.0, 0.6), (5.1, 520.0, 0.5))
+    peaks = (
+        (-3.9, 330.0, 0.7),
+        (-2.3, 520.0, 0.6),
+        (0.0, 780.0, 0.8),
+        (1.5, 540.0, 0.5),
+        (2.8, 640.0, 0.6),
+        (4.0, 680.0, 0.6),
+        (5.1, 520.0, 0.5),
+    )
     crest = 560.0 * np.exp(-(((s - s0) / 6.0) ** 2))
     for sp, amp, w in peaks:
         crest += amp * np.exp(-(((s - s0 - sp) / w) ** 2))
@@ -121,18 +129,25 @@ def massif(seed: int = SEED) -> np.ndarray:
 
     # spurs: Boott Spur (SE), Nelson Crag (E), the Ammonoosuc ridge (W), Castellated ridge (N);
     # the landscape takes the higher of the main ridge and each spur (no pile-up at the summit)
-    for ang, length, amp, w in ((-40.0, 3.6, 1050.0, 0.55), (15.0, 3.2, 900.0, 0.5),
-                                (195.0, 3.8, 1000.0, 0.6), (100.0, 2.6, 850.0, 0.45)):
+    for ang, length, amp, w in (
+        (-40.0, 3.6, 1050.0, 0.55),
+        (15.0, 3.2, 900.0, 0.5),
+        (195.0, 3.8, 1000.0, 0.6),
+        (100.0, 2.6, 850.0, 0.45),
+    ):
         a = np.radians(ang)
         ex, ey = 0.4 * np.cos(a), 0.4 * np.sin(a)
-        ds, ss = _ridge_distance(np.array([ex, length * np.cos(a)]),
-                                 np.array([ey, length * np.sin(a)]), x, y)
+        ds, ss = _ridge_distance(np.array([ex, length * np.cos(a)]), np.array([ey, length * np.sin(a)]), x, y)
         h = np.maximum(h, amp * np.exp(-ss / (0.6 * length)) * np.exp(-((ds / w) ** 1.5)))
 
     # glacial cirques and ravines: Tuckerman (SE), Huntington (E), Great Gulf (N), Ammonoosuc
-    for cx, cy, depth, r in ((1.1, -1.2, 260.0, 0.55), (1.4, 0.2, 200.0, 0.45),
-                             (0.7, 1.9, 330.0, 0.9), (-1.6, 0.5, 180.0, 0.6),
-                             (3.3, 1.9, 210.0, 0.6)):
+    for cx, cy, depth, r in (
+        (1.1, -1.2, 260.0, 0.55),
+        (1.4, 0.2, 200.0, 0.45),
+        (0.7, 1.9, 330.0, 0.9),
+        (-1.6, 0.5, 180.0, 0.6),
+        (3.3, 1.9, 210.0, 0.6),
+    ):
         h -= depth * np.exp(-(((x - cx) ** 2 + (y - cy) ** 2) / (r * r)))
 
     # valleys: Pinkham Notch (N-S, east) and the Ammonoosuc / Crawford side (west), a base tilt
@@ -145,7 +160,7 @@ def massif(seed: int = SEED) -> np.ndarray:
     frac = np.clip(h / 1100.0, 0.0, 1.0)
     rough = _octave_noise(rng, N, 5, 6, gain=0.6, ridged=True)
     smooth = _octave_noise(rng, N, 3, 4, gain=0.5)
-    h += 420.0 * frac ** 1.2 * (rough - rough.mean()) + 90.0 * smooth
+    h += 420.0 * frac**1.2 * (rough - rough.mean()) + 90.0 * smooth
 
     h = FLOOR_M + (h - h.min()) * (SUMMIT_M - FLOOR_M) / (h.max() - h.min())
     return np.round(h, 1).astype(np.float32)
@@ -174,8 +189,12 @@ def poc_raster():
 
     cx, cy = dem_centre_xy()
     half = N * CELL / 2.0
-    lon, lat = _tx(CRS, "EPSG:4326", [cx - half, cx + half, cx - half, cx + half],
-                   [cy - half, cy - half, cy + half, cy + half])
+    lon, lat = _tx(
+        CRS,
+        "EPSG:4326",
+        [cx - half, cx + half, cx - half, cx + half],
+        [cy - half, cy - half, cy + half, cy + half],
+    )
     west = np.floor(min(lon) / POC_RES_DEG) * POC_RES_DEG
     east = np.ceil(max(lon) / POC_RES_DEG) * POC_RES_DEG
     south = np.floor(min(lat) / POC_RES_DEG) * POC_RES_DEG
@@ -190,7 +209,7 @@ def poc_raster():
     px = np.asarray(px).reshape(rows, cols) - cx
     py = np.asarray(py).reshape(rows, cols) - cy
     dens = mixture_density(px, py)
-    area = np.cos(np.radians(plat))          # pixel ground area, up to a constant
+    area = np.cos(np.radians(plat))  # pixel ground area, up to a constant
     v = dens * area
     v = np.floor(POC_PEAK * v / v.max() + 0.5)
     return v.astype(np.uint8), t, "EPSG:4326"
@@ -214,25 +233,51 @@ def write_all(dem_path: Path, poc_path: Path) -> None:
     dem_path.parent.mkdir(parents=True, exist_ok=True)
     poc_path.parent.mkdir(parents=True, exist_ok=True)
     h = massif()
-    with rasterio.open(dem_path, "w", driver="GTiff", width=N, height=N, count=1,
-                       dtype="float32", crs=CRS, transform=dem_transform(), compress="deflate",
-                       predictor=3, nodata=-9999.0) as dst:
+    with rasterio.open(
+        dem_path,
+        "w",
+        driver="GTiff",
+        width=N,
+        height=N,
+        count=1,
+        dtype="float32",
+        crs=CRS,
+        transform=dem_transform(),
+        compress="deflate",
+        predictor=3,
+        nodata=-9999.0,
+    ) as dst:
         dst.write(h, 1)
-        dst.update_tags(SOURCE="synthetic massif, scripts/make_demo_data.py", SEED=str(SEED),
-                        UNITS="metres")
+        dst.update_tags(SOURCE="synthetic massif, scripts/make_demo_data.py", SEED=str(SEED), UNITS="metres")
     p, t, crs = poc_raster()
-    with rasterio.open(poc_path, "w", driver="GTiff", width=p.shape[1], height=p.shape[0],
-                       count=1, dtype="uint8", crs=crs, transform=t, compress="deflate") as dst:
+    with rasterio.open(
+        poc_path,
+        "w",
+        driver="GTiff",
+        width=p.shape[1],
+        height=p.shape[0],
+        count=1,
+        dtype="uint8",
+        crs=crs,
+        transform=t,
+        compress="deflate",
+    ) as dst:
         dst.write(p, 1)
-        dst.update_tags(SOURCE="three Gaussians, scripts/make_demo_data.py",
-                        SCALE=f"0..{POC_PEAK}, relative probability per pixel")
+        dst.update_tags(
+            SOURCE="three Gaussians, scripts/make_demo_data.py",
+            SCALE=f"0..{POC_PEAK}, relative probability per pixel",
+        )
 
 
 def main(argv=None) -> None:
     root = Path(__file__).resolve().parents[1]
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=None,
-                    help="write both files into this folder instead of dem/ and configs/")
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="write both files into this folder instead of dem/ and configs/",
+    )
     args = ap.parse_args(argv)
     if args.out is None:
         dem, poc = root / "dem" / "mount_washington.tif", root / "configs" / "poc_mount_washington.tif"

@@ -27,11 +27,11 @@ def point_polyline_distance(pts, poly) -> np.ndarray:
         return np.linalg.norm(pts - poly[0], axis=1)
     a = poly[:-1]
     b = poly[1:]
-    for s in range(0, len(a), 64):                    # chunks of segments bound the memory
-        aa = a[s:s + 64][None]                        # (1, k, 2)
-        ab = (b[s:s + 64] - a[s:s + 64])[None]
-        ap = pts[:, None, :] - aa                     # (m, k, 2)
-        den = (ab ** 2).sum(-1)
+    for s in range(0, len(a), 64):  # chunks of segments bound the memory
+        aa = a[s : s + 64][None]  # (1, k, 2)
+        ab = (b[s : s + 64] - a[s : s + 64])[None]
+        ap = pts[:, None, :] - aa  # (m, k, 2)
+        den = (ab**2).sum(-1)
         t = np.where(den > 0, (ap * ab).sum(-1) / np.where(den > 0, den, 1.0), 0.0)
         t = np.clip(t, 0.0, 1.0)
         d = np.linalg.norm(ap - t[..., None] * ab, axis=-1)
@@ -88,8 +88,7 @@ def segments_cross(p1, p2, q1, q2, eps=1e-9) -> bool:
     d4 = orient(p1, p2, q2)
     scale = max(np.linalg.norm(p2 - p1), np.linalg.norm(q2 - q1), 1.0)
     e = eps * scale * scale
-    return ((d1 > e and d2 < -e) or (d1 < -e and d2 > e)) and \
-           ((d3 > e and d4 < -e) or (d3 < -e and d4 > e))
+    return ((d1 > e and d2 < -e) or (d1 < -e and d2 > e)) and ((d3 > e and d4 < -e) or (d3 < -e and d4 > e))
 
 
 def transect_segments(path) -> list[tuple[np.ndarray, np.ndarray, int]]:
@@ -112,8 +111,12 @@ def transects_cross(path) -> list[tuple[int, int]]:
             a, b, _ = segs[i]
             c, d, _ = segs[j]
             # cheap bounding-box rejection first
-            if (max(a[0], b[0]) < min(c[0], d[0]) or max(c[0], d[0]) < min(a[0], b[0])
-                    or max(a[1], b[1]) < min(c[1], d[1]) or max(c[1], d[1]) < min(a[1], b[1])):
+            if (
+                max(a[0], b[0]) < min(c[0], d[0])
+                or max(c[0], d[0]) < min(a[0], b[0])
+                or max(a[1], b[1]) < min(c[1], d[1])
+                or max(c[1], d[1]) < min(a[1], b[1])
+            ):
                 continue
             if segments_cross(a, b, c, d):
                 bad.append((i, j))

@@ -10,7 +10,7 @@ from tests.rasters import pixel_centres, to_crs, write_geotiff
 # a plane h = A + B*(x - X0) + C*(y - Y0) in UTM 19N metres, around Mount Washington
 UTM19 = "EPSG:32619"
 X0, Y0 = 316_000.0, 4_904_000.0
-PLANE = (1000.0, 0.05, -0.03)        # A m, B m/m (rises east), C m/m (falls north)
+PLANE = (1000.0, 0.05, -0.03)  # A m, B m/m (rises east), C m/m (falls north)
 
 
 def plane(x, y, a=PLANE):
@@ -52,7 +52,6 @@ def write_tif(tmp_path):
     """Factory ``write_tif(name, array_rowcol, crs, transform, nodata=None, dtype=None)``."""
 
     def make(name, array_rowcol, crs, transform, nodata=None, dtype=None):
-        return write_geotiff(tmp_path / name, array_rowcol, crs, transform, nodata=nodata,
-                             dtype=dtype)
+        return write_geotiff(tmp_path / name, array_rowcol, crs, transform, nodata=nodata, dtype=dtype)
 
     return make

@@ -56,15 +56,22 @@ sample histogram), never the planner's fitted mixture.
 from __future__ import annotations
 
 import json
-
-from fm2plan.coverage.sensors import lane_spacing_of
 import math
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["check_run", "read_track", "min_distance_linear", "swath_mask", "Surface",
-           "COVERAGE_RATIO", "AGL_TOL_M"]
+from fm2plan.coverage.sensors import lane_spacing_of
+
+__all__ = [
+    "check_run",
+    "read_track",
+    "min_distance_linear",
+    "swath_mask",
+    "Surface",
+    "COVERAGE_RATIO",
+    "AGL_TOL_M",
+]
 
 AGL_TOL_M = 0.5
 SPEED_TOL = 1.005
@@ -72,15 +79,25 @@ ACCEL_TOL = 1.02
 MIN_SPEED_TOL = 0.995
 COVERAGE_RATIO = 0.98
 LONLAT_TOL_M = 1.0
-AGL_COLUMN_TOL_M = 10.0         # on the 90th percentile: the planner samples its own resampled grid
-PRECISION_SHARE = 0.5           # median rounding allowance > this share of max_accel: unverified
+AGL_COLUMN_TOL_M = 10.0  # on the 90th percentile: the planner samples its own resampled grid
+PRECISION_SHARE = 0.5  # median rounding allowance > this share of max_accel: unverified
 EXEMPT_PHASES = ("takeoff", "landing", "ground")
 REQUIRED = ("t_s", "x_m", "y_m", "lon", "lat", "alt_m", "agl_m")
-_FT = {"ft": 0.3048, "foot": 0.3048, "feet": 0.3048, "international foot": 0.3048,
-       "foot (international)": 0.3048, "intl foot": 0.3048,
-       "us survey foot": 1200.0 / 3937.0, "us survey feet": 1200.0 / 3937.0,
-       "us_survey_foot": 1200.0 / 3937.0, "ftus": 1200.0 / 3937.0, "us-ft": 1200.0 / 3937.0,
-       "foot_us": 1200.0 / 3937.0, "us foot": 1200.0 / 3937.0}
+_FT = {
+    "ft": 0.3048,
+    "foot": 0.3048,
+    "feet": 0.3048,
+    "international foot": 0.3048,
+    "foot (international)": 0.3048,
+    "intl foot": 0.3048,
+    "us survey foot": 1200.0 / 3937.0,
+    "us survey feet": 1200.0 / 3937.0,
+    "us_survey_foot": 1200.0 / 3937.0,
+    "ftus": 1200.0 / 3937.0,
+    "us-ft": 1200.0 / 3937.0,
+    "foot_us": 1200.0 / 3937.0,
+    "us foot": 1200.0 / 3937.0,
+}
 _METRE = ("", "m", "metre", "meter", "metres", "meters")
 
 
@@ -148,7 +165,7 @@ class Surface:
         if self.geographic:
             dx *= 111_320.0 * math.cos(math.radians(lat))
             dy *= 111_320.0
-        self.step_m = 0.5 * min(dx, dy)          # half a pixel: the segment sampling step
+        self.step_m = 0.5 * min(dx, dy)  # half a pixel: the segment sampling step
 
     def ground(self, x, y) -> np.ndarray:
         """DEM height (metres, NaN outside the DEM by more than half a pixel or on nodata)."""
@@ -159,7 +176,7 @@ class Surface:
         if self.lon360:
             X = np.where(X < 0.0, X + 360.0, X)
         a, b, c, d, e, f = self.inv.a, self.inv.b, self.inv.c, self.inv.d, self.inv.e, self.inv.f
-        col = a * X + b * Y + c - 0.5           # pixel-centre convention: centre of (0, 0) at 0.5
+        col = a * X + b * Y + c - 0.5  # pixel-centre convention: centre of (0, 0) at 0.5
         row = d * X + e * Y + f - 0.5
         rows, cols = self.h.shape
         outside = (row < -1.0) | (row > rows) | (col < -1.0) | (col > cols) | ~np.isfinite(row)
@@ -171,8 +188,9 @@ class Surface:
         c1 = np.minimum(c0 + 1, cols - 1)
         wr, wc = r - r0, q - c0
         h = self.h
-        out = ((1 - wr) * ((1 - wc) * h[r0, c0] + wc * h[r0, c1])
-               + wr * ((1 - wc) * h[r1, c0] + wc * h[r1, c1]))
+        out = (1 - wr) * ((1 - wc) * h[r0, c0] + wc * h[r0, c1]) + wr * (
+            (1 - wc) * h[r1, c0] + wc * h[r1, c1]
+        )
         return np.where(outside, np.nan, out)
 
     def __call__(self, x, y) -> np.ndarray:
@@ -198,13 +216,11 @@ def read_track(path: Path) -> dict:
     if body:
         import io
 
-        data = np.loadtxt(io.StringIO("\n".join(body)), delimiter=",", usecols=use, ndmin=2,
-                          dtype=np.float64)
+        data = np.loadtxt(io.StringIO("\n".join(body)), delimiter=",", usecols=use, ndmin=2, dtype=np.float64)
     else:
         data = np.zeros((0, len(use)))
     out = {c: data[:, k] for k, c in enumerate(REQUIRED)}
-    out["phase"] = (np.array([ln.split(",")[idx["phase"]].strip() for ln in body])
-                    if "phase" in idx else None)
+    out["phase"] = np.array([ln.split(",")[idx["phase"]].strip() for ln in body]) if "phase" in idx else None
     probe = body[:1000] + body[-1000:]
     dec = {}
     for c in REQUIRED:
@@ -285,8 +301,9 @@ def _densify(pts: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
     return a[rep] + f0 * seg[rep], a[rep] + f1 * seg[rep]
 
 
-def swath_mask(polylines, x_min: float, y_max: float, cell: float, shape, radius: float,
-               out=None) -> np.ndarray:
+def swath_mask(
+    polylines, x_min: float, y_max: float, cell: float, shape, radius: float, out=None
+) -> np.ndarray:
     """Cells of a north-up grid whose centre lies within ``radius`` of any polyline.
 
     Parameters
@@ -310,7 +327,7 @@ def swath_mask(polylines, x_min: float, y_max: float, cell: float, shape, radius
     half = int(math.ceil(radius / cell)) + 2
     dr, dc = np.meshgrid(np.arange(-half, half + 1), np.arange(-half, half + 1), indexing="ij")
     dr, dc = dr.ravel(), dc.ravel()
-    keep = (np.hypot(dr, dc) - 1.5) * cell <= radius + cell   # stencil disc (with slack)
+    keep = (np.hypot(dr, dc) - 1.5) * cell <= radius + cell  # stencil disc (with slack)
     dr, dc = dr[keep], dc[keep]
     x_max, y_min = x_min + cols * cell, y_max - rows * cell
     for pts in polylines:
@@ -321,25 +338,32 @@ def swath_mask(polylines, x_min: float, y_max: float, cell: float, shape, radius
             continue
         A, B = _densify(pts, cell)
         lo, hi = np.minimum(A, B), np.maximum(A, B)
-        near = ((hi[:, 0] >= x_min - radius) & (lo[:, 0] <= x_max + radius)
-                & (hi[:, 1] >= y_min - radius) & (lo[:, 1] <= y_max + radius))
+        near = (
+            (hi[:, 0] >= x_min - radius)
+            & (lo[:, 0] <= x_max + radius)
+            & (hi[:, 1] >= y_min - radius)
+            & (lo[:, 1] <= y_max + radius)
+        )
         A, B = A[near], B[near]
         M = 0.5 * (A + B)
         rm = np.floor((y_max - M[:, 1]) / cell).astype(np.int64)
         cm = np.floor((M[:, 0] - x_min) / cell).astype(np.int64)
         chunk = max(1, 3_000_000 // len(dr))
         for s in range(0, len(A), chunk):
-            R = rm[s:s + chunk, None] + dr[None, :]
-            C = cm[s:s + chunk, None] + dc[None, :]
+            R = rm[s : s + chunk, None] + dr[None, :]
+            C = cm[s : s + chunk, None] + dc[None, :]
             ok = (R >= 0) & (R < rows) & (C >= 0) & (C < cols)
             px = x_min + (C + 0.5) * cell
             py = y_max - (R + 0.5) * cell
-            a = A[s:s + chunk, None, :]
-            ab = B[s:s + chunk, None, :] - a
+            a = A[s : s + chunk, None, :]
+            ab = B[s : s + chunk, None, :] - a
             apx, apy = px - a[..., 0], py - a[..., 1]
-            den = (ab ** 2).sum(-1)
-            t = np.clip(np.where(den > 0, (apx * ab[..., 0] + apy * ab[..., 1])
-                                 / np.where(den > 0, den, 1.0), 0.0), 0.0, 1.0)
+            den = (ab**2).sum(-1)
+            t = np.clip(
+                np.where(den > 0, (apx * ab[..., 0] + apy * ab[..., 1]) / np.where(den > 0, den, 1.0), 0.0),
+                0.0,
+                1.0,
+            )
             d = np.hypot(apx - t * ab[..., 0], apy - t * ab[..., 1])
             hit = ok & (d <= radius + 1e-3)
             mask[R[hit], C[hit]] = True
@@ -384,8 +408,7 @@ def _check_track(uav: str, tr: dict, env, surface: Surface, m, viol: list) -> di
     surf = surface(P[:, 0], P[:, 1])
     agl = P[:, 2] - surf
     if np.isnan(surf).any():
-        viol.append(f"outside_dem {uav}: {int(np.isnan(surf).sum())} rows outside the DEM or on "
-                    f"nodata")
+        viol.append(f"outside_dem {uav}: {int(np.isnan(surf).sum())} rows outside the DEM or on nodata")
     flying = ~exempt & np.isfinite(agl)
     if flying.any():
         facts["min_agl_m"] = float(agl[flying].min())
@@ -394,9 +417,11 @@ def _check_track(uav: str, tr: dict, env, surface: Surface, m, viol: list) -> di
         low = flying & (agl < h_min - AGL_TOL_M)
         if low.any():
             k = int(np.argmin(np.where(flying, agl, np.inf)))
-            viol.append(f"agl {uav}: {int(low.sum())} rows below min_agl_m {h_min:g} m over the "
-                        f"surface (worst {agl[k]:.2f} m at t={t[k]:.2f} s, x={P[k, 0]:.1f}, "
-                        f"y={P[k, 1]:.1f})")
+            viol.append(
+                f"agl {uav}: {int(low.sum())} rows below min_agl_m {h_min:g} m over the "
+                f"surface (worst {agl[k]:.2f} m at t={t[k]:.2f} s, x={P[k, 0]:.1f}, "
+                f"y={P[k, 1]:.1f})"
+            )
     seg_agl = np.zeros(0)
     seg_t = np.zeros(0)
     if surface.flat is None and math.isfinite(surface.step_m):
@@ -411,8 +436,9 @@ def _check_track(uav: str, tr: dict, env, surface: Surface, m, viol: list) -> di
         Q, seg = Q[seg_ok], seg[seg_ok]
         s2 = surface(Q[:, 0], Q[:, 1])
         if np.isnan(s2).any():
-            viol.append(f"outside_dem {uav}: {int(np.isnan(s2).sum())} segment samples outside "
-                        f"the DEM or on nodata")
+            viol.append(
+                f"outside_dem {uav}: {int(np.isnan(s2).sum())} segment samples outside the DEM or on nodata"
+            )
         seg_agl = Q[:, 2] - s2
         seg_t = t[seg] + f[seg_ok, 0] * dt[seg]
         finite = np.isfinite(seg_agl)
@@ -422,15 +448,19 @@ def _check_track(uav: str, tr: dict, env, surface: Surface, m, viol: list) -> di
             under = seg_agl < 0.0
             if under.any():
                 k = int(np.argmin(seg_agl))
-                viol.append(f"terrain {uav}: {int(under.sum())} points between rows inside the "
-                            f"terrain (worst {seg_agl[k]:.2f} m at t={seg_t[k]:.2f} s)")
+                viol.append(
+                    f"terrain {uav}: {int(under.sum())} points between rows inside the "
+                    f"terrain (worst {seg_agl[k]:.2f} m at t={seg_t[k]:.2f} s)"
+                )
     ceiling = env.ceiling_agl_m
     if ceiling is not None:
         allh = np.concatenate([agl[np.isfinite(agl)], seg_agl])
         if allh.size and allh.max() > ceiling + AGL_TOL_M:
-            viol.append(f"ceiling {uav}: up to {allh.max():.1f} m over the surface > "
-                        f"ceiling_agl_m {ceiling:g} m ({int((allh > ceiling + AGL_TOL_M).sum())} "
-                        f"samples)")
+            viol.append(
+                f"ceiling {uav}: up to {allh.max():.1f} m over the surface > "
+                f"ceiling_agl_m {ceiling:g} m ({int((allh > ceiling + AGL_TOL_M).sum())} "
+                f"samples)"
+            )
 
     # ---- the agl_m column and the lon/lat columns against our own numbers ----
     col = tr["agl_m"] - agl
@@ -440,9 +470,11 @@ def _check_track(uav: str, tr: dict, env, surface: Surface, m, viol: list) -> di
         facts["agl_column_p90_diff_m"] = float(np.percentile(np.abs(col), 90))
         facts["agl_column_max_diff_m"] = float(np.abs(col).max())
         if facts["agl_column_p90_diff_m"] > AGL_COLUMN_TOL_M:
-            viol.append(f"agl_column {uav}: agl_m differs from the height over the surface by "
-                        f"{facts['agl_column_p90_diff_m']:.1f} m (90th percentile; max "
-                        f"{facts['agl_column_max_diff_m']:.1f} m)")
+            viol.append(
+                f"agl_column {uav}: agl_m differs from the height over the surface by "
+                f"{facts['agl_column_p90_diff_m']:.1f} m (90th percentile; max "
+                f"{facts['agl_column_max_diff_m']:.1f} m)"
+            )
     sub = np.unique(np.linspace(0, n - 1, min(n, 3000)).astype(np.int64))
     lon, lat = _warp(surface.crs, "EPSG:4326", P[sub, 0], P[sub, 1])
     dlon = (tr["lon"][sub] - lon + 180.0) % 360.0 - 180.0
@@ -454,8 +486,8 @@ def _check_track(uav: str, tr: dict, env, surface: Surface, m, viol: list) -> di
     # ---- the envelope from consecutive rows, judged on the bound the decimals allow ----
     dec = tr["decimals"]
     qt, qxy, qz = _err(dec["t_s"]), _err(dec["x_m"]), _err(dec["alt_m"])
-    e_t = 2 * qt                                    # error of a time difference
-    e_xy = 2 * math.sqrt(2) * qxy                   # of a horizontal displacement's length
+    e_t = 2 * qt  # error of a time difference
+    e_xy = 2 * math.sqrt(2) * qxy  # of a horizontal displacement's length
     e_z = 2 * qz
     e_p = math.hypot(e_xy, e_z)
     dP = np.diff(P, axis=0)
@@ -472,18 +504,24 @@ def _check_track(uav: str, tr: dict, env, surface: Surface, m, viol: list) -> di
         v_lo = np.maximum(d3 - e_p, 0.0) / (dts + e_t)
         bad = v_lo > env.max_speed_mps * SPEED_TOL
         if bad.any():
-            viol.append(f"speed {uav}: up to {np.nanmax(speed):.2f} m/s > max_speed_mps "
-                        f"{env.max_speed_mps:g} ({_first(bad, t)})")
+            viol.append(
+                f"speed {uav}: up to {np.nanmax(speed):.2f} m/s > max_speed_mps "
+                f"{env.max_speed_mps:g} ({_first(bad, t)})"
+            )
         climb_lo = (dP[:, 2] - e_z) / (dts + e_t)
         bad = climb_lo > env.max_climb_mps * SPEED_TOL
         if bad.any():
-            viol.append(f"climb {uav}: up to {np.nanmax(vz):.2f} m/s > max_climb_mps "
-                        f"{env.max_climb_mps:g} ({_first(bad, t)})")
+            viol.append(
+                f"climb {uav}: up to {np.nanmax(vz):.2f} m/s > max_climb_mps "
+                f"{env.max_climb_mps:g} ({_first(bad, t)})"
+            )
         desc_lo = (-dP[:, 2] - e_z) / (dts + e_t)
         bad = desc_lo > env.max_descent_mps * SPEED_TOL
         if bad.any():
-            viol.append(f"descent {uav}: up to {-np.nanmin(vz):.2f} m/s > max_descent_mps "
-                        f"{env.max_descent_mps:g} ({_first(bad, t)})")
+            viol.append(
+                f"descent {uav}: up to {-np.nanmin(vz):.2f} m/s > max_descent_mps "
+                f"{env.max_descent_mps:g} ({_first(bad, t)})"
+            )
         if n >= 3:
             tm = 0.5 * (t[2:] - t[:-2])
             dv_err = (e_p + speed * e_t) / np.maximum(dts - e_t, 1e-12)
@@ -496,13 +534,17 @@ def _check_track(uav: str, tr: dict, env, surface: Surface, m, viol: list) -> di
             facts["accel_allowance_mps2"] = float(np.nanmedian(allow))
             bad = acc_lo > env.max_accel_mps2 * ACCEL_TOL
             if bad.any():
-                viol.append(f"accel {uav}: up to {np.nanmax(acc):.2f} m/s² > max_accel_mps2 "
-                            f"{env.max_accel_mps2:g} ({_first(bad, t[1:])})")
+                viol.append(
+                    f"accel {uav}: up to {np.nanmax(acc):.2f} m/s² > max_accel_mps2 "
+                    f"{env.max_accel_mps2:g} ({_first(bad, t[1:])})"
+                )
             if np.nanmedian(allow) > PRECISION_SHARE * env.max_accel_mps2:
-                viol.append(f"precision {uav}: rows {np.median(dt):.3f} s apart printed with "
-                            f"{dec['t_s']}/{dec['x_m']}/{dec['alt_m']} decimals (t_s/x_m/alt_m) "
-                            f"leave {np.nanmedian(allow):.2f} m/s² of rounding on the "
-                            f"acceleration: write more decimals or rows further apart")
+                viol.append(
+                    f"precision {uav}: rows {np.median(dt):.3f} s apart printed with "
+                    f"{dec['t_s']}/{dec['x_m']}/{dec['alt_m']} decimals (t_s/x_m/alt_m) "
+                    f"leave {np.nanmedian(allow):.2f} m/s² of rounding on the "
+                    f"acceleration: write more decimals or rows further apart"
+                )
 
         # ---- fixed-wing: minimum speed, lateral acceleration, turn radius ----
         if env.fixed_wing:
@@ -512,8 +554,10 @@ def _check_track(uav: str, tr: dict, env, surface: Surface, m, viol: list) -> di
                 facts["min_hspeed_mps"] = float(np.nanmin(vh[air]))
             bad = air & (vh_hi < env.min_speed_mps * MIN_SPEED_TOL)
             if bad.any():
-                viol.append(f"min_speed {uav}: down to {np.nanmin(vh[air]):.2f} m/s < "
-                            f"min_speed_mps {env.min_speed_mps:g} ({_first(bad, t)})")
+                viol.append(
+                    f"min_speed {uav}: down to {np.nanmin(vh[air]):.2f} m/s < "
+                    f"min_speed_mps {env.min_speed_mps:g} ({_first(bad, t)})"
+                )
             lim = env.max_lateral_accel_mps2
             if n >= 3 and math.isfinite(lim):
                 w = dP[:, :2] / dts[:, None]
@@ -523,40 +567,44 @@ def _check_track(uav: str, tr: dict, env, surface: Surface, m, viol: list) -> di
                 cross = np.abs(u[:, 0] * dw[:, 1] - u[:, 1] * dw[:, 0]) / np.where(un > 0, un, 1.0)
                 dvh_err = (e_xy + vh * e_t) / np.maximum(dts - e_t, 1e-12)
                 alat = np.where(un > 0, cross / tm, 0.0)
-                alat_lo = np.where(un > 0, np.maximum(cross - dvh_err[1:] - dvh_err[:-1], 0.0)
-                                   / (tm + qt), 0.0)
+                alat_lo = np.where(
+                    un > 0, np.maximum(cross - dvh_err[1:] - dvh_err[:-1], 0.0) / (tm + qt), 0.0
+                )
                 air3 = air[1:] & air[:-1]
                 facts["lateral_accel_max_mps2"] = float(np.nanmax(np.where(air3, alat, 0.0)))
                 bad = air3 & (alat_lo > lim * ACCEL_TOL)
                 if bad.any():
-                    viol.append(f"lateral_accel {uav}: up to {np.nanmax(alat[air3]):.2f} m/s² > "
-                                f"g·tan(max_bank_deg {env.max_bank_deg:g}) = {lim:.2f} "
-                                f"({_first(bad, t[1:])})")
+                    viol.append(
+                        f"lateral_accel {uav}: up to {np.nanmax(alat[air3]):.2f} m/s² > "
+                        f"g·tan(max_bank_deg {env.max_bank_deg:g}) = {lim:.2f} "
+                        f"({_first(bad, t[1:])})"
+                    )
                 # circumradius of three consecutive rows against v² / (g tan(bank))
                 a_len, b_len = dxy[:-1], dxy[1:]
                 c_len = np.hypot(*(P[2:, :2] - P[:-2, :2]).T)
                 s1, s2 = dP[:-1, :2], dP[1:, :2]
-                theta = np.arctan2(np.abs(s1[:, 0] * s2[:, 1] - s1[:, 1] * s2[:, 0]),
-                                   (s1 * s2).sum(axis=1))
+                theta = np.arctan2(np.abs(s1[:, 0] * s2[:, 1] - s1[:, 1] * s2[:, 0]), (s1 * s2).sum(axis=1))
                 dth = e_xy / np.maximum(a_len, 1e-9) + e_xy / np.maximum(b_len, 1e-9)
-                sin_lo = np.minimum(np.sin(np.clip(theta - dth, 0.0, math.pi)),
-                                    np.sin(np.clip(theta + dth, 0.0, math.pi)))
+                sin_lo = np.minimum(
+                    np.sin(np.clip(theta - dth, 0.0, math.pi)), np.sin(np.clip(theta + dth, 0.0, math.pi))
+                )
                 sin_t = np.sin(theta)
                 radius = np.where(sin_t > 0, c_len / (2 * np.maximum(sin_t, 1e-300)), np.inf)
-                r_hi = np.where(sin_lo > 0, (c_len + e_xy) / (2 * np.maximum(sin_lo, 1e-300)),
-                                np.inf)
+                r_hi = np.where(sin_lo > 0, (c_len + e_xy) / (2 * np.maximum(sin_lo, 1e-300)), np.inf)
                 vh_lo = np.maximum(dxy - e_xy, 0.0) / (dts + e_t)
                 v_turn = np.minimum(vh_lo[:-1], vh_lo[1:])
-                need = v_turn ** 2 / (lim * ACCEL_TOL)
+                need = v_turn**2 / (lim * ACCEL_TOL)
                 turning = air3 & (a_len > 0) & (b_len > 0)
                 if turning.any():
                     facts["min_turn_radius_m"] = float(np.nanmin(np.where(turning, radius, np.inf)))
                 bad = turning & (r_hi < need)
                 if bad.any():
                     k = int(np.flatnonzero(bad)[0])
-                    viol.append(f"turn_radius {uav}: radius {radius[k]:.1f} m at "
-                                f"{vh[k]:.1f} m/s < v²/(g·tan {env.max_bank_deg:g}°) = "
-                                f"{vh[k] ** 2 / lim:.1f} m ({_first(bad, t[1:])})")
+                    viol.append(
+                        f"turn_radius {uav}: radius {radius[k]:.1f} m at "
+                        f"{vh[k]:.1f} m/s < v²/(g·tan {env.max_bank_deg:g}°) = "
+                        f"{vh[k] ** 2 / lim:.1f} m ({_first(bad, t[1:])})"
+                    )
     return facts
 
 
@@ -566,7 +614,7 @@ def _separation(tracks: dict, min_sep: float, viol: list) -> dict:
     out: dict = {"pairs": {}}
     best = math.inf
     for i, a in enumerate(names):
-        for b in names[i + 1:]:
+        for b in names[i + 1 :]:
             A, B = tracks[a], tracks[b]
             if len(A["t_s"]) < 2 or len(B["t_s"]) < 2:
                 continue
@@ -577,19 +625,23 @@ def _separation(tracks: dict, min_sep: float, viol: list) -> dict:
                 continue
             ts = np.union1d(np.concatenate([A["t_s"], B["t_s"]]), [t0, t1])
             ts = ts[(ts >= t0) & (ts <= t1)]
-            d = np.column_stack([np.interp(ts, A["t_s"], A[k]) - np.interp(ts, B["t_s"], B[k])
-                                 for k in ("x_m", "y_m", "alt_m")])
+            d = np.column_stack(
+                [
+                    np.interp(ts, A["t_s"], A[k]) - np.interp(ts, B["t_s"], B[k])
+                    for k in ("x_m", "y_m", "alt_m")
+                ]
+            )
             dist = min_distance_linear(d[:-1], d[1:]) if len(ts) > 1 else np.linalg.norm(d, axis=1)
             k = int(np.argmin(dist))
             dmin = float(dist[k])
             out["pairs"][f"{a}/{b}"] = {"min_m": dmin, "t_s": float(ts[k])}
             best = min(best, dmin)
             qa, qb = A["decimals"], B["decimals"]
-            allow = sum(math.sqrt(2 * _err(q["x_m"]) ** 2 + _err(q["alt_m"]) ** 2)
-                        for q in (qa, qb))
+            allow = sum(math.sqrt(2 * _err(q["x_m"]) ** 2 + _err(q["alt_m"]) ** 2) for q in (qa, qb))
             if dmin < min_sep - allow:
-                viol.append(f"separation {a}/{b}: {dmin:.2f} m < min_separation_m {min_sep:g} m "
-                            f"near t={ts[k]:.2f} s")
+                viol.append(
+                    f"separation {a}/{b}: {dmin:.2f} m < min_separation_m {min_sep:g} m near t={ts[k]:.2f} s"
+                )
     out["min_m"] = best if math.isfinite(best) else None
     return out
 
@@ -626,8 +678,7 @@ def _density(m, crs: str, x: np.ndarray, y: np.ndarray, lane: float) -> np.ndarr
             u = dx * math.cos(a) + dy * math.sin(a)
             w = -dx * math.sin(a) + dy * math.cos(a)
             s1, s2 = g.sigma_m
-            out += g.weight / total / (2 * math.pi * s1 * s2) * np.exp(
-                -0.5 * ((u / s1) ** 2 + (w / s2) ** 2))
+            out += g.weight / total / (2 * math.pi * s1 * s2) * np.exp(-0.5 * ((u / s1) ** 2 + (w / s2) ** 2))
         return out
     # samples: a histogram on a lane-sized lattice, smoothed by a lane
     import csv
@@ -637,11 +688,9 @@ def _density(m, crs: str, x: np.ndarray, y: np.ndarray, lane: float) -> np.ndarr
     with open(p.samples, newline="") as fh:
         rows = list(csv.DictReader(fh))
     if rows and "lon" in rows[0]:
-        sx, sy = _warp("EPSG:4326", crs, [float(r["lon"]) for r in rows],
-                       [float(r["lat"]) for r in rows])
+        sx, sy = _warp("EPSG:4326", crs, [float(r["lon"]) for r in rows], [float(r["lat"]) for r in rows])
     else:
-        sx, sy = _warp(p.samples_crs, crs, [float(r["x"]) for r in rows],
-                       [float(r["y"]) for r in rows])
+        sx, sy = _warp(p.samples_crs, crs, [float(r["x"]) for r in rows], [float(r["y"]) for r in rows])
     wts = np.array([float(r.get("weight") or 1.0) for r in rows])
     x0, y0 = min(sx.min(), x.min()) - 3 * lane, min(sy.min(), y.min()) - 3 * lane
     nx = int((max(sx.max(), x.max()) + 3 * lane - x0) // lane) + 1
@@ -683,9 +732,13 @@ def _coverage(m, crs: str, outdir: Path, leader: dict | None, viol: list) -> dic
     x_min, y_max = x_min - cell, y_max + cell
     shape = (int(math.ceil((y_max - y_min) / cell)) + 2, int(math.ceil((x_max - x_min) / cell)) + 2)
     geoms = [{"type": "Polygon", "coordinates": [r.tolist() for r in z]} for z in zones]
-    inside = rasterize([(g, 1) for g in geoms], out_shape=shape,
-                       transform=from_origin(x_min, y_max, cell, cell), fill=0,
-                       dtype="uint8").astype(bool)
+    inside = rasterize(
+        [(g, 1) for g in geoms],
+        out_shape=shape,
+        transform=from_origin(x_min, y_max, cell, cell),
+        fill=0,
+        dtype="uint8",
+    ).astype(bool)
     r, c = np.nonzero(inside)
     px = x_min + (c + 0.5) * cell
     py = y_max - (r + 0.5) * cell
@@ -695,14 +748,21 @@ def _coverage(m, crs: str, outdir: Path, leader: dict | None, viol: list) -> dic
     lead_xy = np.column_stack([leader["x_m"], leader["y_m"]])
     cov_lead = swath_mask([lead_xy], x_min, y_max, cell, shape, 0.5 * lane)[r, c]
     cov_zig = swath_mask(zig, x_min, y_max, cell, shape, 0.5 * lane)[r, c]
-    out = {"swath_m": lane, "cell_m": cell, "zone_km2": float(inside.sum() * cell * cell / 1e6),
-           "leader": float(w[cov_lead].sum() / w.sum()),
-           "zigzag": float(w[cov_zig].sum() / w.sum()),
-           "leader_area": float(cov_lead.mean()), "zigzag_area": float(cov_zig.mean())}
+    out = {
+        "swath_m": lane,
+        "cell_m": cell,
+        "zone_km2": float(inside.sum() * cell * cell / 1e6),
+        "leader": float(w[cov_lead].sum() / w.sum()),
+        "zigzag": float(w[cov_zig].sum() / w.sum()),
+        "leader_area": float(cov_lead.mean()),
+        "zigzag_area": float(cov_zig.mean()),
+    }
     out["ratio"] = out["leader"] / out["zigzag"] if out["zigzag"] > 0 else math.nan
     if out["leader"] < COVERAGE_RATIO * out["zigzag"]:
-        viol.append(f"coverage leader: its swath covers {out['leader']:.1%} of the zones' POC vs "
-                    f"the zigzag's {out['zigzag']:.1%} (< {COVERAGE_RATIO:.0%} of it)")
+        viol.append(
+            f"coverage leader: its swath covers {out['leader']:.1%} of the zones' POC vs "
+            f"the zigzag's {out['zigzag']:.1%} (< {COVERAGE_RATIO:.0%} of it)"
+        )
     return out
 
 
@@ -736,12 +796,13 @@ def check_run(mission_path: Path, outdir: Path) -> dict:
     if rep_path.exists():
         crs = json.loads(rep_path.read_text()).get("crs")
     if crs is None:
-        viol.append("missing report.json (or its crs): x_m/y_m taken in the DEM's or the flat "
-                    "mission's local UTM CRS")
+        viol.append(
+            "missing report.json (or its crs): x_m/y_m taken in the DEM's or the flat mission's local UTM CRS"
+        )
         crs = _fallback_crs(m, outdir)
     surface = Surface(m.terrain, crs)
     names = ["leader"] + [f"follower-{k + 1}" for k in range(len(m.offsets))]
-    for p in sorted(outdir.glob("*.csv")):          # any other track the run wrote is checked too
+    for p in sorted(outdir.glob("*.csv")):  # any other track the run wrote is checked too
         with p.open() as fh:
             header = fh.read(4)
         if p.stem not in names and header == "t_s,":
@@ -760,8 +821,14 @@ def check_run(mission_path: Path, outdir: Path) -> dict:
         facts[u] = _check_track(u, tracks[u], env, surface, m, viol)
     sep = _separation(tracks, m.formation.min_separation_m, viol) if len(tracks) > 1 else {}
     cov = _coverage(m, crs, outdir, tracks.get("leader"), viol)
-    return {"violations": viol, "uavs": facts, "separation": sep, "coverage": cov, "crs": crs,
-            "surface_unit": surface.unit}
+    return {
+        "violations": viol,
+        "uavs": facts,
+        "separation": sep,
+        "coverage": cov,
+        "crs": crs,
+        "surface_unit": surface.unit,
+    }
 
 
 def _fallback_crs(m, outdir: Path) -> str:

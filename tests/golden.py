@@ -22,8 +22,14 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 GOLDEN = HERE / "data" / "golden"
 # the files compared; the rest of the output set is checked for existence by the CLI tests
-FILES = ("report.json", "mission.geojson", "leader.csv", "follower-1.csv", "leader.waypoints",
-         "follower-2.plan")
+FILES = (
+    "report.json",
+    "mission.geojson",
+    "leader.csv",
+    "follower-1.csv",
+    "leader.waypoints",
+    "follower-2.plan",
+)
 
 MISSION = """\
 name: golden
@@ -55,14 +61,26 @@ def make_mission(folder: Path) -> Path:
     west, north = 316_000.0, 4_904_600.0
     x = west + cell * (np.arange(nx) + 0.5)
     y = north - cell * (np.arange(ny) + 0.5)
-    X, Y = np.meshgrid(x, y)             # rows run south
+    X, Y = np.meshgrid(x, y)  # rows run south
     u = (X - west) / (nx * cell)
     v = (north - Y) / (ny * cell)
-    h = (600.0 + 220.0 * np.exp(-((u - 0.45) ** 2 + (v - 0.35) ** 2) / 0.03)
-         - 60.0 * np.exp(-((u - 0.75) ** 2) / 0.01) + 80.0 * np.sin(3.0 * math.pi * v) * u)
-    with rasterio.open(folder / "dem.tif", "w", driver="GTiff", width=nx, height=ny, count=1,
-                       dtype="float32", crs="EPSG:32619",
-                       transform=from_origin(west, north, cell, cell)) as dst:
+    h = (
+        600.0
+        + 220.0 * np.exp(-((u - 0.45) ** 2 + (v - 0.35) ** 2) / 0.03)
+        - 60.0 * np.exp(-((u - 0.75) ** 2) / 0.01)
+        + 80.0 * np.sin(3.0 * math.pi * v) * u
+    )
+    with rasterio.open(
+        folder / "dem.tif",
+        "w",
+        driver="GTiff",
+        width=nx,
+        height=ny,
+        count=1,
+        dtype="float32",
+        crs="EPSG:32619",
+        transform=from_origin(west, north, cell, cell),
+    ) as dst:
         dst.write(h.astype(np.float32), 1)
     p = folder / "golden.yaml"
     p.write_text(MISSION)
@@ -72,8 +90,12 @@ def make_mission(folder: Path) -> Path:
 def run(folder: Path) -> Path:
     """Run the golden mission with the installed CLI in a fresh process; returns the output folder."""
     mission = make_mission(folder)
-    r = subprocess.run([sys.executable, "-m", "fm2plan", "run", str(mission), "-q", "--overwrite"],
-                       capture_output=True, text=True, timeout=600)
+    r = subprocess.run(
+        [sys.executable, "-m", "fm2plan", "run", str(mission), "-q", "--overwrite"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     if r.returncode != 0:
         raise RuntimeError(f"golden run failed ({r.returncode}): {r.stderr.strip()}")
     return folder / "out"
@@ -101,8 +123,12 @@ def _close(a, b, where: str, *, rtol: float, atol: float, problems: list[str]) -
             _close(x, y, f"{where}[{i}]", rtol=rtol, atol=atol, problems=problems)
             if len(problems) > 20:
                 return
-    elif isinstance(a, (int, float)) and isinstance(b, (int, float)) \
-            and not isinstance(a, bool) and not isinstance(b, bool):
+    elif (
+        isinstance(a, (int, float))
+        and isinstance(b, (int, float))
+        and not isinstance(a, bool)
+        and not isinstance(b, bool)
+    ):
         if not math.isclose(a, b, rel_tol=rtol, abs_tol=atol):
             problems.append(f"{where}: {a!r} != {b!r}")
     elif a != b:
@@ -131,8 +157,7 @@ def compare(out: Path, golden: Path = GOLDEN) -> list[str]:
                 i = int(np.argmax(np.abs(g - w).max(axis=1)))
                 problems.append(f"{name}: row {i + 1} differs: {g[i].tolist()} != {w[i].tolist()}")
         elif name.endswith((".json", ".geojson", ".plan")):
-            _close(json.loads(got), json.loads(want), name, rtol=1e-6, atol=1e-6,
-                   problems=problems)
+            _close(json.loads(got), json.loads(want), name, rtol=1e-6, atol=1e-6, problems=problems)
         elif name.endswith(".waypoints"):
             gl, wl = got.splitlines(), want.splitlines()
             if gl[0] != wl[0] or len(gl) != len(wl):

@@ -70,8 +70,11 @@ def draw_targets(mission_path: Path, n: int, crs: str, seed: int = 0) -> np.ndar
     with open(base / prob["samples"], newline="") as f:
         rows = list(csv.DictReader(f))
     keys = rows[0].keys()
-    wts = np.array([float(r.get("weight", 1.0) or 1.0) for r in rows]) if "weight" in keys \
+    wts = (
+        np.array([float(r.get("weight", 1.0) or 1.0) for r in rows])
+        if "weight" in keys
         else np.ones(len(rows))
+    )
     k = rng.choice(len(rows), size=n, p=wts / wts.sum())
     if "lon" in keys:
         x = np.array([float(rows[i]["lon"]) for i in k])
@@ -134,11 +137,11 @@ def detection_times(targets: np.ndarray, outdir: Path, width_m: float) -> np.nda
             # the first instant within reach: the entry point of the disc along the segment
             if L > 0:
                 along = u * L - np.sqrt(np.maximum(r * r - d * d, 0.0))
-                te = t[i] + (t[i + 1] - t[i]) * np.clip(along / L, 0.0, 1.0)
+                t_enter = t[i] + (t[i + 1] - t[i]) * np.clip(along / L, 0.0, 1.0)
             else:
-                te = np.full(len(q), t[i])
+                t_enter = np.full(len(q), t[i])
             idx = np.asarray(cand)[hit]
-            first[idx] = np.minimum(first[idx], te[hit])
+            first[idx] = np.minimum(first[idx], t_enter[hit])
     return first
 
 
@@ -149,5 +152,9 @@ def evaluate(mission_path: Path, outdir: Path, n: int = 20000, seed: int = 0) ->
     first = detection_times(targets, outdir, swath_width_m(mission_path))
     end = max(read_rows(p)[0][-1] for p in Path(outdir).glob("*.csv"))
     found = np.isfinite(first)
-    return {"pos": float(found.mean()), "first": first, "end_s": float(end),
-            "stderr": float(math.sqrt(max(found.mean() * (1 - found.mean()), 1e-12) / n))}
+    return {
+        "pos": float(found.mean()),
+        "first": first,
+        "end_s": float(end),
+        "stderr": float(math.sqrt(max(found.mean() * (1 - found.mean()), 1e-12) / n)),
+    }

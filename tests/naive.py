@@ -119,8 +119,7 @@ def euclidean_distance(shape, points, spacing=1.0):
     return best
 
 
-def march_to_edge(ind: np.ndarray, p_ij: np.ndarray, d_ij: np.ndarray,
-                  max_len: float) -> np.ndarray:
+def march_to_edge(ind: np.ndarray, p_ij: np.ndarray, d_ij: np.ndarray, max_len: float) -> np.ndarray:
     """The array version of :func:`fm2plan.core.gridops.march_to_edge` (the tests' reference)."""
     from fm2plan.core.gridops import bilinear
 
@@ -128,10 +127,11 @@ def march_to_edge(ind: np.ndarray, p_ij: np.ndarray, d_ij: np.ndarray,
     ts = np.arange(0.0, max_len + h, h)
     out = np.zeros(len(p_ij))
     for a in range(0, len(p_ij), 256):
-        p = p_ij[a:a + 256]
-        d = d_ij[a:a + 256]
-        inside = bilinear(ind, p[:, None, 0] + ts * d[:, None, 0],
-                          p[:, None, 1] + ts * d[:, None, 1], 0.0) >= 0.5
+        p = p_ij[a : a + 256]
+        d = d_ij[a : a + 256]
+        inside = (
+            bilinear(ind, p[:, None, 0] + ts * d[:, None, 0], p[:, None, 1] + ts * d[:, None, 1], 0.0) >= 0.5
+        )
         inside[:, -1] = False
         first_out = np.argmax(~inside, axis=1)
         lo = ts[np.maximum(first_out - 1, 0)]
@@ -141,5 +141,5 @@ def march_to_edge(ind: np.ndarray, p_ij: np.ndarray, d_ij: np.ndarray,
             ok = bilinear(ind, p[:, 0] + mid * d[:, 0], p[:, 1] + mid * d[:, 1], 0.0) >= 0.5
             lo = np.where(ok, mid, lo)
             hi = np.where(ok, hi, mid)
-        out[a:a + 256] = np.where(first_out == 0, 0.0, lo)
+        out[a : a + 256] = np.where(first_out == 0, 0.0, lo)
     return out

@@ -11,8 +11,9 @@ from pathlib import Path
 import numpy as np
 
 
-def write_geotiff(path, array_rowcol, crs, transform, nodata=None, dtype=None,
-                  compress: str | None = "deflate") -> Path:
+def write_geotiff(
+    path, array_rowcol, crs, transform, nodata=None, dtype=None, compress: str | None = "deflate"
+) -> Path:
     """Write a single-band GeoTIFF.
 
     Parameters
@@ -39,10 +40,18 @@ def write_geotiff(path, array_rowcol, crs, transform, nodata=None, dtype=None,
         raise ValueError("array_rowcol must be 2-D (rows, cols)")
     dtype = np.dtype(dtype or arr.dtype)
     if np.issubdtype(dtype, np.integer) and not np.issubdtype(arr.dtype, np.integer):
-        arr = np.rint(np.where(np.isnan(arr), 0, arr) if nodata is None else
-                      np.where(np.isnan(arr), nodata, arr))
-    profile = dict(driver="GTiff", width=arr.shape[1], height=arr.shape[0], count=1,
-                   dtype=dtype.name, crs=crs, transform=transform)
+        arr = np.rint(
+            np.where(np.isnan(arr), 0, arr) if nodata is None else np.where(np.isnan(arr), nodata, arr)
+        )
+    profile = dict(
+        driver="GTiff",
+        width=arr.shape[1],
+        height=arr.shape[0],
+        count=1,
+        dtype=dtype.name,
+        crs=crs,
+        transform=transform,
+    )
     if nodata is not None:
         profile["nodata"] = nodata
     if compress:

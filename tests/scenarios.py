@@ -59,10 +59,16 @@ _M_PER_DEG = 111_320.0
 
 
 #: The first eight scenarios of a test set: every kind, both vehicles, every shape.
-_TABLE = (("ridged", "multirotor", "triangle"), ("coast", "fixed-wing", "line"),
-          ("depression", "multirotor", "pyramid"), ("flat_sea", "fixed-wing", "custom"),
-          ("feet", "multirotor", "line"), ("ridged", "fixed-wing", "leader-only"),
-          ("coast", "multirotor", "custom"), ("depression", "fixed-wing", "line"))
+_TABLE = (
+    ("ridged", "multirotor", "triangle"),
+    ("coast", "fixed-wing", "line"),
+    ("depression", "multirotor", "pyramid"),
+    ("flat_sea", "fixed-wing", "custom"),
+    ("feet", "multirotor", "line"),
+    ("ridged", "fixed-wing", "leader-only"),
+    ("coast", "multirotor", "custom"),
+    ("depression", "fixed-wing", "line"),
+)
 #: Shapes a fixed-wing formation flies in the test sets: trailing ones. A rigid lateral offset
 #: larger than the turn radius times (1 − min/cruise speed) cannot be flown through a U-turn at
 #: all, so a triangle or pyramid of fixed-wings is a deformation problem of its own;
@@ -107,7 +113,7 @@ def _ridged(rng, X, Y, wavelength, octaves=5, gain=0.5):
     total = np.zeros_like(X)
     amp, norm = 1.0, 0.0
     for o in range(octaves):
-        n = _value_noise(rng, X, Y, wavelength / 2 ** o)
+        n = _value_noise(rng, X, Y, wavelength / 2**o)
         total += amp * (1.0 - np.abs(n)) ** 2
         norm += amp
         amp *= gain
@@ -133,9 +139,9 @@ def _ridged_terrain(rng, X, Y, cell, size):
     # a main ridge line, cut by a pass (a saddle) somewhere along it
     along, across = _line_frame(rng, X, Y, 0.2 * size)
     rw = rng.uniform(200.0, 450.0)
-    ridge = rng.uniform(120.0, 300.0) * np.exp(-(across / rw) ** 2)
+    ridge = rng.uniform(120.0, 300.0) * np.exp(-((across / rw) ** 2))
     u0 = rng.uniform(-0.25, 0.25) * size
-    notch = np.exp(-((along - u0) / rng.uniform(150.0, 300.0)) ** 2)
+    notch = np.exp(-(((along - u0) / rng.uniform(150.0, 300.0)) ** 2))
     h += ridge * (1.0 - rng.uniform(0.6, 0.9) * notch)
     # a meandering valley
     along, across = _line_frame(rng, X, Y, 0.25 * size)
@@ -143,7 +149,7 @@ def _ridged_terrain(rng, X, Y, cell, size):
     amp, phase = rng.uniform(50.0, 250.0), rng.uniform(0, 2 * math.pi)
     wiggle = amp * np.sin(2 * math.pi * along / lam + phase)
     vw = rng.uniform(120.0, 300.0)
-    h -= rng.uniform(60.0, 220.0) * np.exp(-((across - wiggle) / vw) ** 2)
+    h -= rng.uniform(60.0, 220.0) * np.exp(-(((across - wiggle) / vw) ** 2))
     # a cliff: a step across a straight line, narrower than a cell
     along, across = _line_frame(rng, X, Y, 0.3 * size)
     step = rng.uniform(50.0, 200.0)
@@ -160,17 +166,21 @@ def _coast_terrain(rng, X, Y, cell, size):
     off = rng.uniform(-0.1, 0.1) * size
     along = -X * math.sin(th) + Y * math.cos(th)
     d = X * math.cos(th) + Y * math.sin(th) - off
-    d = d - rng.uniform(40.0, 200.0) * np.sin(2 * math.pi * along / rng.uniform(0.4, 1.0) / size
-                                              + rng.uniform(0, 2 * math.pi))
+    d = d - rng.uniform(40.0, 200.0) * np.sin(
+        2 * math.pi * along / rng.uniform(0.4, 1.0) / size + rng.uniform(0, 2 * math.pi)
+    )
     d = d - 120.0 * _value_noise(rng, X, Y, 0.25 * size)
     land_relief = rng.uniform(150.0, 500.0)
     rough = _ridged(rng, X, Y, wavelength=rng.uniform(0.3, 0.6) * size, octaves=4)
-    land = (1.0 + rng.uniform(0.03, 0.15) * d
-            + land_relief * rough * (1.0 - np.exp(-np.maximum(d, 0.0) / 600.0)))
-    if rng.random() < 0.5:                      # a sea cliff at the shore
+    land = (
+        1.0 + rng.uniform(0.03, 0.15) * d + land_relief * rough * (1.0 - np.exp(-np.maximum(d, 0.0) / 600.0))
+    )
+    if rng.random() < 0.5:  # a sea cliff at the shore
         land = land + rng.uniform(15.0, 80.0) * 0.5 * (1.0 + np.tanh(d / (0.4 * cell)))
-    depth = np.minimum(200.0, rng.uniform(0.04, 0.2) * (-d)) * (1.0 + 0.15 * _value_noise(
-        rng, X, Y, 0.2 * size)) + 0.5
+    depth = (
+        np.minimum(200.0, rng.uniform(0.04, 0.2) * (-d)) * (1.0 + 0.15 * _value_noise(rng, X, Y, 0.2 * size))
+        + 0.5
+    )
     sea = -np.minimum(depth, 200.0)
     return np.where(d >= 0.0, land, sea), d
 
@@ -185,10 +195,10 @@ def _depression_terrain(rng, X, Y, cell, size):
     floor = rng.uniform(-430.0, -150.0)
     rim = rng.uniform(0.0, 350.0)
     r = np.hypot((X - cx) / rng.uniform(0.8, 1.0), (Y - cy) / rng.uniform(0.8, 1.0)) / radius
-    bowl = 1.0 / (1.0 + np.exp((r - 1.0) / 0.12))          # 1 on the floor, 0 beyond the rim
+    bowl = 1.0 / (1.0 + np.exp((r - 1.0) / 0.12))  # 1 on the floor, 0 beyond the rim
     hills = rng.uniform(80.0, 300.0) * _ridged(rng, X, Y, wavelength=0.4 * size, octaves=4)
     h = rim + hills * (1.0 - bowl) + (floor - rim) * bowl
-    h += 8.0 * _value_noise(rng, X, Y, 0.1 * size)          # a gently uneven floor
+    h += 8.0 * _value_noise(rng, X, Y, 0.1 * size)  # a gently uneven floor
     return h, (cx, cy, radius)
 
 
@@ -221,7 +231,7 @@ class _Frame:
 
         x = np.asarray(x, float)
         y = np.asarray(y, float)
-        if self.geographic:                   # the local plane is the lon/lat plane, scaled
+        if self.geographic:  # the local plane is the lon/lat plane, scaled
             X = self.lon0 + x / (_M_PER_DEG * math.cos(math.radians(self.lat0)))
             Y = self.lat0 + y / _M_PER_DEG
             src = "EPSG:4326"
@@ -242,8 +252,10 @@ class _Frame:
             if crs != "EPSG:4326":
                 lon, lat = transform(crs, "EPSG:4326", X.ravel().tolist(), Y.ravel().tolist())
                 X, Y = np.reshape(lon, X.shape), np.reshape(lat, X.shape)
-            return ((X - self.lon0) * _M_PER_DEG * math.cos(math.radians(self.lat0)),
-                    (Y - self.lat0) * _M_PER_DEG)
+            return (
+                (X - self.lon0) * _M_PER_DEG * math.cos(math.radians(self.lat0)),
+                (Y - self.lat0) * _M_PER_DEG,
+            )
         if crs != self.utm:
             ex, ey = transform(crs, self.utm, X.ravel().tolist(), Y.ravel().tolist())
             X, Y = np.reshape(ex, X.shape), np.reshape(ey, X.shape)
@@ -286,8 +298,7 @@ class _Frame:
 
     def _lonlat_bounds(self, cx, cy, half_w, half_h):
         xs = np.array([cx - half_w, cx + half_w, cx - half_w, cx + half_w, cx, cx])
-        ys = np.array([cy - half_h, cy - half_h, cy + half_h, cy + half_h, cy - half_h,
-                       cy + half_h])
+        ys = np.array([cy - half_h, cy - half_h, cy + half_h, cy + half_h, cy - half_h, cy + half_h])
         lon, lat = self.to_crs("EPSG:4326", xs, ys)
         return (float(lon.min()), float(lon.max())), (float(lat.min()), float(lat.max()))
 
@@ -304,9 +315,18 @@ def _write_tif(path, array, crs, transform, *, unit=None, dtype="float32"):
     import rasterio
 
     arr = np.asarray(array)
-    with rasterio.open(path, "w", driver="GTiff", width=arr.shape[1], height=arr.shape[0],
-                       count=1, dtype=dtype, crs=crs, transform=transform,
-                       compress="deflate") as dst:
+    with rasterio.open(
+        path,
+        "w",
+        driver="GTiff",
+        width=arr.shape[1],
+        height=arr.shape[0],
+        count=1,
+        dtype=dtype,
+        crs=crs,
+        transform=transform,
+        compress="deflate",
+    ) as dst:
         dst.write(arr.astype(dtype), 1)
         if unit is not None:
             dst.set_band_unit(1, unit)
@@ -325,9 +345,14 @@ def _components(rng, centres, size):
         cx, cy = centres[k % len(centres)]
         major = rng.uniform(220.0, max(230.0, min(500.0, size / 6.0)))
         minor = major * rng.uniform(0.4, 1.0)
-        out.append(dict(mean=(cx + rng.uniform(-spread, spread), cy + rng.uniform(-spread, spread)),
-                        sigma=(major, minor), angle=rng.uniform(-90.0, 90.0),
-                        weight=rng.uniform(0.5, 1.0)))
+        out.append(
+            dict(
+                mean=(cx + rng.uniform(-spread, spread), cy + rng.uniform(-spread, spread)),
+                sigma=(major, minor),
+                angle=rng.uniform(-90.0, 90.0),
+                weight=rng.uniform(0.5, 1.0),
+            )
+        )
     return out
 
 
@@ -350,9 +375,14 @@ def _probability(rng, folder, frame, comps, prefer_raster):
         items = []
         for c in comps:
             lon, lat = frame.to_crs("EPSG:4326", np.array([c["mean"][0]]), np.array([c["mean"][1]]))
-            items.append({"mean": [round(float(lon[0]), 6), round(float(lat[0]), 6)],
-                          "sigma_m": [round(c["sigma"][0], 1), round(c["sigma"][1], 1)],
-                          "angle_deg": round(c["angle"], 1), "weight": round(c["weight"], 3)})
+            items.append(
+                {
+                    "mean": [round(float(lon[0]), 6), round(float(lat[0]), 6)],
+                    "sigma_m": [round(c["sigma"][0], 1), round(c["sigma"][1], 1)],
+                    "angle_deg": round(c["angle"], 1),
+                    "weight": round(c["weight"], 3),
+                }
+            )
         return {"gaussians": {"crs": "EPSG:4326", "components": items}}
     crs = "EPSG:4326" if rng.random() < 0.4 else frame.crs
     xs = [c["mean"][0] for c in comps]
@@ -365,7 +395,7 @@ def _probability(rng, folder, frame, comps, prefer_raster):
     t, rows, cols = frame.raster_grid(crs, half_w, half_h, res, centre=(cx, cy))
     X, Y = _pixel_local(frame, crs, t, rows, cols)
     p = _density(comps, X, Y)
-    if rng.random() < 0.3:          # uint8 0..250, as many SAR tools export
+    if rng.random() < 0.3:  # uint8 0..250, as many SAR tools export
         _write_tif(folder / "poc.tif", np.rint(250.0 * p / p.max()), crs, t, dtype="uint8")
     else:
         _write_tif(folder / "poc.tif", p / p.sum(), crs, t)
@@ -382,15 +412,19 @@ def _round(v, nd=1):
 
 def _formation(rng, shape, height, min_agl, vehicle, lane):
     fixed = vehicle == "fixed-wing"
-    if shape == "pyramid":          # followers half a spacing below the leader: keep them aloft
+    if shape == "pyramid":  # followers half a spacing below the leader: keep them aloft
         spacing = rng.uniform(40.0, max(42.0, 2.0 * (height - min_agl) - 10.0))
     else:
         spacing = rng.uniform(60.0 if fixed else 40.0, 120.0)
     spacing = _round(spacing, 0)
     closest = spacing * (math.sqrt(3.0) / 2.0 if shape == "pyramid" else 1.0)
     sep = _round(min(rng.uniform(0.35, 0.75) * spacing, 0.79 * spacing, 0.95 * closest), 0)
-    f = {"shape": shape, "spacing_m": spacing, "min_separation_m": max(sep, 10.0),
-         "cycle_s": _round(rng.choice([3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 3.5, 4.5]), 1)}
+    f = {
+        "shape": shape,
+        "spacing_m": spacing,
+        "min_separation_m": max(sep, 10.0),
+        "cycle_s": _round(rng.choice([3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 3.5, 4.5]), 1),
+    }
     if shape == "custom":
         # multirotor: anywhere behind and beside the leader; fixed-wing: trailing, within a
         # quarter lane of the leader's track
@@ -401,8 +435,9 @@ def _formation(rng, shape, height, min_agl, vehicle, lane):
         for _ in range(10_000):
             if len(pts) == n + 1:
                 break
-            cand = np.array([rng.uniform(*back) * spacing, rng.uniform(-side, side),
-                             rng.uniform(-10.0, 10.0)]).round(1)
+            cand = np.array(
+                [rng.uniform(*back) * spacing, rng.uniform(-side, side), rng.uniform(-10.0, 10.0)]
+            ).round(1)
             if min(np.linalg.norm(cand - p) for p in pts) >= spacing:
                 pts.append(cand)
         f["offsets_m"] = [[float(v) for v in p] for p in pts[1:]]
@@ -412,8 +447,7 @@ def _formation(rng, shape, height, min_agl, vehicle, lane):
 def _flight(rng, vehicle, shape):
     lo = 70.0 if shape == "pyramid" else 40.0
     h = _round(rng.uniform(lo, 120.0), 0)
-    fl = {"height_agl_m": h, "min_agl_m": _round(h * rng.uniform(0.45, 0.55), 0),
-          "vehicle": vehicle}
+    fl = {"height_agl_m": h, "min_agl_m": _round(h * rng.uniform(0.45, 0.55), 0), "vehicle": vehicle}
     if vehicle == "fixed-wing":
         cruise = _round(rng.uniform(12.0, 18.0), 1)
         fl["max_speed_mps"] = _round(cruise + rng.uniform(0.0, 6.0), 1)
@@ -438,8 +472,9 @@ def _flight(rng, vehicle, shape):
     return fl
 
 
-def make_scenario(folder: Path, seed: int, *, kind: str | None = None, vehicle: str | None = None,
-                  shape: str | None = None) -> Path:
+def make_scenario(
+    folder: Path, seed: int, *, kind: str | None = None, vehicle: str | None = None, shape: str | None = None
+) -> Path:
     """Write a random terrain and mission into ``folder``; return the mission YAML path.
 
     Parameters
@@ -465,8 +500,7 @@ def make_scenario(folder: Path, seed: int, *, kind: str | None = None, vehicle: 
 
     rng = np.random.default_rng([20_111, int(seed)])
     # the three choices are always drawn, so an override leaves every other draw unchanged
-    kind_d, vehicle_d, shape_d = (str(rng.choice(KINDS)), str(rng.choice(VEHICLES)),
-                                  str(rng.choice(SHAPES)))
+    kind_d, vehicle_d, shape_d = (str(rng.choice(KINDS)), str(rng.choice(VEHICLES)), str(rng.choice(SHAPES)))
     kind, vehicle, shape = kind or kind_d, vehicle or vehicle_d, shape or shape_d
     if kind not in KINDS or vehicle not in VEHICLES or shape not in SHAPES:
         raise ValueError(f"unknown kind/vehicle/shape: {kind!r}, {vehicle!r}, {shape!r}")
@@ -480,7 +514,7 @@ def make_scenario(folder: Path, seed: int, *, kind: str | None = None, vehicle: 
     size = n * cell
     terrain: dict = {}
     centres = None
-    step_m = 0.0           # the largest rise of the surface over two pixels (sets a fair ceiling)
+    step_m = 0.0  # the largest rise of the surface over two pixels (sets a fair ceiling)
     if kind == "flat_sea":
         terrain["flat"] = 0.0
     else:
@@ -495,8 +529,7 @@ def make_scenario(folder: Path, seed: int, *, kind: str | None = None, vehicle: 
         elif kind == "coast":
             h, d = _coast_terrain(rng, X, Y, cell, size)
             # search around the shore: centres on cells close to the shoreline
-            near = np.argwhere((np.abs(d) < 150.0) & (np.abs(X) < 0.2 * size)
-                               & (np.abs(Y) < 0.2 * size))
+            near = np.argwhere((np.abs(d) < 150.0) & (np.abs(X) < 0.2 * size) & (np.abs(Y) < 0.2 * size))
             if len(near):
                 pick = near[rng.integers(0, len(near), size=2)]
                 centres = [(float(X[r, c]), float(Y[r, c])) for r, c in pick]
@@ -505,7 +538,7 @@ def make_scenario(folder: Path, seed: int, *, kind: str | None = None, vehicle: 
             centres = [(cx + rng.uniform(-0.5, 0.5) * radius, cy + rng.uniform(-0.5, 0.5) * radius)]
             terrain["sea_level_m"] = None
         _write_tif(folder / "dem.tif", h, frame.crs, t, unit=unit)
-        hm = (h * FOOT_M if unit == "ft" else h)
+        hm = h * FOOT_M if unit == "ft" else h
         if terrain.get("sea_level_m", 0.0) is not None:
             hm = np.maximum(hm, 0.0)
         step_m = float(max(np.abs(hm[2:] - hm[:-2]).max(), np.abs(hm[:, 2:] - hm[:, :-2]).max()))
@@ -532,8 +565,11 @@ def make_scenario(folder: Path, seed: int, *, kind: str | None = None, vehicle: 
     coverage: dict = {"lane_spacing_m": lane}
     if rng.random() < 0.4:
         c = comps[0]["mean"]
-        lon, lat = frame.to_crs("EPSG:4326", np.array([c[0] + rng.uniform(-600.0, 600.0)]),
-                                np.array([c[1] + rng.uniform(-600.0, 600.0)]))
+        lon, lat = frame.to_crs(
+            "EPSG:4326",
+            np.array([c[0] + rng.uniform(-600.0, 600.0)]),
+            np.array([c[1] + rng.uniform(-600.0, 600.0)]),
+        )
         coverage["start"] = [round(float(lon[0]), 6), round(float(lat[0]), 6)]
     tube = _round(max(1.5 * cell_m, rng.uniform(0.25, 0.42) * lane), 0)
     smoothing = {"tube_radius_m": tube, "saturation_m": _round(tube * rng.uniform(0.5, 0.8), 0)}
@@ -570,15 +606,21 @@ def make_scenario(folder: Path, seed: int, *, kind: str | None = None, vehicle: 
             ceiling = max(ceiling, flight["min_agl_m"] + relief + 30.0)
         mission["airspace"] = {"ceiling_agl_m": _round(ceiling, 0)}
     path = folder / "mission.yaml"
-    text = (f"# random scenario: kind={kind}, vehicle={vehicle}, shape={shape}, seed={seed} "
-            f"(tests/scenarios.py)\n")
+    text = (
+        f"# random scenario: kind={kind}, vehicle={vehicle}, shape={shape}, seed={seed} "
+        f"(tests/scenarios.py)\n"
+    )
     text += yaml.safe_dump(mission, sort_keys=False, default_flow_style=None, width=100)
     path.write_text(text)
     return path
 
 
-def add_launch(mission_path: Path, *, endurance_s: float | None = None,
-               formats=("geojson", "csv", "plan", "waypoints", "gpx")) -> tuple[float, float]:
+def add_launch(
+    mission_path: Path,
+    *,
+    endurance_s: float | None = None,
+    formats=("geojson", "csv", "plan", "waypoints", "gpx"),
+) -> tuple[float, float]:
     """Put a launch site on a scenario's mission (and an endurance when given); return it.
 
     The site is the cell nearest the search zones that lies at least 150 m outside them, at
@@ -588,8 +630,8 @@ def add_launch(mission_path: Path, *, endurance_s: float | None = None,
     import yaml
     from scipy.ndimage import distance_transform_edt
 
-    from fm2plan.plan import team as pipeline
     from fm2plan.mission import load_mission
+    from fm2plan.plan import team as pipeline
 
     m = yaml.safe_load(Path(mission_path).read_text())
     r = pipeline.run(load_mission(mission_path), until="skeleton")

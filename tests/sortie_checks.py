@@ -63,8 +63,17 @@ def lonlat_polygon(terrain, xy: np.ndarray) -> list[list[float]]:
     return ring + [ring[0]]
 
 
-def sortie_scenario(folder: Path, seed: int, *, kind: str, vehicle: str, shape: str,
-                    no_fly: bool = True, mast: bool = True, clear_m: float = 700.0) -> dict:
+def sortie_scenario(
+    folder: Path,
+    seed: int,
+    *,
+    kind: str,
+    vehicle: str,
+    shape: str,
+    no_fly: bool = True,
+    mast: bool = True,
+    clear_m: float = 700.0,
+) -> dict:
     """A random scenario with a launch site, a no-fly polygon across part of the largest zone
     and a mast inside it.
 
@@ -79,8 +88,8 @@ def sortie_scenario(folder: Path, seed: int, *, kind: str, vehicle: str, shape: 
     """
     from scipy.ndimage import distance_transform_edt
 
-    from fm2plan.plan import team as pipeline
     from fm2plan.mission import load_mission
+    from fm2plan.plan import team as pipeline
     from tests.scenarios import make_scenario
 
     folder = Path(folder)
@@ -96,8 +105,12 @@ def sortie_scenario(folder: Path, seed: int, *, kind: str, vehicle: str, shape: 
     big = np.argmax(np.bincount(lab[lab > 0].ravel()))
     zx, zy = X[lab == big], Y[lab == big]
     x0, x1, y0, y1 = zx.min(), zx.max(), zy.min(), zy.max()
-    out = {"folder": folder, "lane_spacing_m": float(m["coverage"]["lane_spacing_m"]), "no_fly": None,
-           "mast": None}
+    out = {
+        "folder": folder,
+        "lane_spacing_m": float(m["coverage"]["lane_spacing_m"]),
+        "no_fly": None,
+        "mast": None,
+    }
     airspace = dict(m.get("airspace") or {})
     nf_xy = None
     if no_fly:
@@ -107,8 +120,10 @@ def sortie_scenario(folder: Path, seed: int, *, kind: str, vehicle: str, shape: 
         nf_xy = np.array([[xa, ya], [xb, ya], [xb, yb], [xa, yb]])
         ring = lonlat_polygon(terrain, nf_xy)
         poly = {"type": "Polygon", "coordinates": [ring]}
-        _geojson(folder / "nofly.geojson", [{"type": "Feature", "geometry": poly,
-                                             "properties": {"name": "school"}}])
+        _geojson(
+            folder / "nofly.geojson",
+            [{"type": "Feature", "geometry": poly, "properties": {"name": "school"}}],
+        )
         airspace["no_fly"] = str(folder / "nofly.geojson")
         out["no_fly"] = ring
         c = nf_xy.mean(axis=0)
@@ -122,11 +137,16 @@ def sortie_scenario(folder: Path, seed: int, *, kind: str, vehicle: str, shape: 
         mast_xy = np.array([zx[k], zy[k]])
         lon, lat = terrain.to_lonlat(mast_xy[:1], mast_xy[1:])
         h = float(m["flight"]["height_agl_m"]) + 30.0
-        out["mast"] = {"lonlat": [round(float(lon[0]), 7), round(float(lat[0]), 7)],
-                       "height_m": h, "radius_m": 30.0}
+        out["mast"] = {
+            "lonlat": [round(float(lon[0]), 7), round(float(lat[0]), 7)],
+            "height_m": h,
+            "radius_m": 30.0,
+        }
         point = {"type": "Point", "coordinates": out["mast"]["lonlat"]}
-        _geojson(folder / "obstacles.geojson", [{"type": "Feature", "geometry": point,
-                                                 "properties": {"name": "mast", "height_m": h}}])
+        _geojson(
+            folder / "obstacles.geojson",
+            [{"type": "Feature", "geometry": point, "properties": {"name": "mast", "height_m": h}}],
+        )
         airspace["obstacles"] = str(folder / "obstacles.geojson")
         lon, lat = terrain.to_lonlat(mast_xy[:1] + 5.0, mast_xy[1:])
         out["mast_near"] = [float(lon[0]), float(lat[0])]
@@ -136,8 +156,7 @@ def sortie_scenario(folder: Path, seed: int, *, kind: str, vehicle: str, shape: 
     # the launch: outside every zone by 150 m, ``clear_m`` from the no-fly strip, 300 m from the
     # mast, 30 % of the map from its edges; the nearest such cell to the zones
     d = distance_transform_edt(lab == 0) * g.cell
-    edge = np.minimum.reduce([X - g.bounds[0], g.bounds[2] - X, Y - g.bounds[1],
-                              g.bounds[3] - Y])
+    edge = np.minimum.reduce([X - g.bounds[0], g.bounds[2] - X, Y - g.bounds[1], g.bounds[3] - Y])
     ok = (d > 150.0) & (edge > 0.3 * min(g.nx, g.ny) * g.cell)
     if nf_xy is not None:
         from shapely import Polygon, distance
@@ -151,7 +170,7 @@ def sortie_scenario(folder: Path, seed: int, *, kind: str, vehicle: str, shape: 
     i = np.flatnonzero(ok.ravel())
     assert len(i), "no launch site on this scenario"
     k = i[np.argmin(d.ravel()[i])]
-    lon, lat = terrain.to_lonlat(X.ravel()[k:k + 1], Y.ravel()[k:k + 1])
+    lon, lat = terrain.to_lonlat(X.ravel()[k : k + 1], Y.ravel()[k : k + 1])
     out["launch"] = [round(float(lon[0]), 7), round(float(lat[0]), 7)]
     out["mission"] = m
     return out
@@ -202,8 +221,7 @@ def phases_in_order(phases) -> bool:
     return bool(_SORTIE_RE.match(",".join(phase_runs(phases))))
 
 
-def cylinder_distance(p: np.ndarray, centre, radius: float, base: float, top: float
-                      ) -> np.ndarray:
+def cylinder_distance(p: np.ndarray, centre, radius: float, base: float, top: float) -> np.ndarray:
     """Euclidean distance from points ``p`` (n, 3) to the solid vertical cylinder of ``radius``
     around ``centre`` (x, y) between the altitudes ``base`` and ``top`` (0 inside)."""
     p = np.asarray(p, float)
@@ -228,8 +246,7 @@ def to_crs(crs: str, lon, lat) -> tuple[np.ndarray, np.ndarray]:
     """lon/lat to the report's planning CRS with rasterio.warp directly."""
     from rasterio.warp import transform
 
-    x, y = transform("EPSG:4326", crs, list(map(float, np.ravel(lon))),
-                     list(map(float, np.ravel(lat))))
+    x, y = transform("EPSG:4326", crs, list(map(float, np.ravel(lon))), list(map(float, np.ravel(lat))))
     return np.asarray(x), np.asarray(y)
 
 

@@ -16,8 +16,13 @@ from tests import golden
 
 runner = CliRunner()
 # a 300 m square over the west side of the first Gaussian, a 90 m mast near the second
-NO_FLY = [[-71.2990, 44.2645], [-71.2952, 44.2645], [-71.2952, 44.2672], [-71.2990, 44.2672],
-          [-71.2990, 44.2645]]
+NO_FLY = [
+    [-71.2990, 44.2645],
+    [-71.2952, 44.2645],
+    [-71.2952, 44.2672],
+    [-71.2990, 44.2672],
+    [-71.2990, 44.2645],
+]
 MAST = [-71.2844, 44.2590]
 
 
@@ -30,12 +35,34 @@ def _rows(path):
 def run_out(tmp_path_factory):
     folder = tmp_path_factory.mktemp("airspace")
     mission = golden.make_mission(folder)
-    (folder / "nofly.geojson").write_text(json.dumps({"type": "FeatureCollection", "features": [
-        {"type": "Feature", "properties": {"name": "hospital"},
-         "geometry": {"type": "Polygon", "coordinates": [NO_FLY]}}]}))
-    (folder / "obstacles.geojson").write_text(json.dumps({"type": "FeatureCollection", "features": [
-        {"type": "Feature", "properties": {"height_m": 90, "radius_m": 20, "name": "mast"},
-         "geometry": {"type": "Point", "coordinates": MAST}}]}))
+    (folder / "nofly.geojson").write_text(
+        json.dumps(
+            {
+                "type": "FeatureCollection",
+                "features": [
+                    {
+                        "type": "Feature",
+                        "properties": {"name": "hospital"},
+                        "geometry": {"type": "Polygon", "coordinates": [NO_FLY]},
+                    }
+                ],
+            }
+        )
+    )
+    (folder / "obstacles.geojson").write_text(
+        json.dumps(
+            {
+                "type": "FeatureCollection",
+                "features": [
+                    {
+                        "type": "Feature",
+                        "properties": {"height_m": 90, "radius_m": 20, "name": "mast"},
+                        "geometry": {"type": "Point", "coordinates": MAST},
+                    }
+                ],
+            }
+        )
+    )
     text = mission.read_text() + "airspace: {no_fly: nofly.geojson, obstacles: obstacles.geojson}\n"
     mission.write_text(text)
     out = folder / "out"
@@ -67,7 +94,7 @@ def test_every_uav_keeps_clear_of_the_mast(run_out):
     mission, out = run_out
     rep = json.loads((out / "report.json").read_text())
     (mx,), (my,) = transform("EPSG:4326", rep["crs"], [MAST[0]], [MAST[1]])
-    sep = 30.0                                             # the golden mission's min_separation_m
+    sep = 30.0  # the golden mission's min_separation_m
     import rasterio
 
     with rasterio.open(mission.parent / "dem.tif") as src:
@@ -86,7 +113,7 @@ def test_every_uav_keeps_clear_of_the_mast(run_out):
 def test_report_and_geojson_show_the_airspace(run_out):
     _, out = run_out
     rep = json.loads((out / "report.json").read_text())
-    assert rep["coverage"]["not_searchable_poa"] > 0.01       # part of a zone was cut away
+    assert rep["coverage"]["not_searchable_poa"] > 0.01  # part of a zone was cut away
     assert rep["checks"]["envelope_ok"] and rep["checks"]["separation_ok"]
     fc = json.loads((out / "mission.geojson").read_text())
     kinds = [f["properties"]["kind"] for f in fc["features"]]

@@ -11,17 +11,18 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from fm2plan.core.envelope import Envelope
 from fm2plan.core.gridops import nearest
 from fm2plan.core.measures import closest_approach as np_closest_approach
-from fm2plan.core.envelope import Envelope
 from fm2plan.core.model import Grid
-from fm2plan.flight.formation import columns, config, geometry, safety
 from fm2plan.core.terrain import Terrain
+from fm2plan.flight.formation import columns, config, geometry, safety
 
 CELL = 25.0
 
 
 # --- the NumPy versions (as in fm2plan 7d0dced) ----------------------------------------------
+
 
 def _old_clearance(terrain, pts, cfg, radius):
     g = terrain.grid
@@ -34,7 +35,7 @@ def _old_clearance(terrain, pts, cfg, radius):
     out = np.empty(pts.shape[0])
     half = 0.5 * g.cell
     for a in range(0, pts.shape[0], 8192):
-        p = pts[a:a + 8192]
+        p = pts[a : a + 8192]
         fi, fj = g.xy_to_ij(p[:, 0], p[:, 1])
         ii = np.clip(nearest(fi).astype(np.intp)[:, None] + di, 0, nx - 1)
         jj = np.clip(nearest(fj).astype(np.intp)[:, None] + dj, 0, ny - 1)
@@ -43,7 +44,7 @@ def _old_clearance(terrain, pts, cfg, radius):
         dz = np.maximum(p[:, 2:3] - (H[ii, jj] + cfg.min_agl), 0.0)
         d = np.sqrt(dx * dx + dy * dy + dz * dz).min(axis=1)
         dv = np.maximum(p[:, 2] - terrain.bounds_at(p[:, 0], p[:, 1])[1] - cfg.min_agl, 0.0)
-        out[a:a + 8192] = np.minimum(np.minimum(d, dv), radius)
+        out[a : a + 8192] = np.minimum(np.minimum(d, dv), radius)
     return out
 
 
@@ -55,8 +56,7 @@ def _old_segment_ground(xy, terrain, cfg):
     pts = a + f[None, :, None] * (xy[1:, None, :2] - a)
     lo, hi = terrain.bounds_at(pts[..., 0], pts[..., 1])
     if cfg.obst is not None:
-        hi = np.maximum(hi, cfg.obst[terrain.grid.nearest_ij(pts[..., 0], pts[..., 1])]
-                        - cfg.min_agl)
+        hi = np.maximum(hi, cfg.obst[terrain.grid.nearest_ij(pts[..., 0], pts[..., 1])] - cfg.min_agl)
     return lo, hi
 
 
@@ -86,6 +86,7 @@ def _old_admissible_all(allp, terrain, cfg):
 
 # --- random surfaces ---------------------------------------------------------------------------
 
+
 def _surface(rng, kind: str):
     nx, ny = 48, 40
     grid = Grid("EPSG:32633", 1000.0, -500.0, CELL, nx, ny)
@@ -95,9 +96,9 @@ def _surface(rng, kind: str):
         H = np.full((nx, ny), 0.0)
     else:
         H = 200.0 + 80.0 * np.sin(x / 170.0) * np.cos(y / 130.0) + rng.normal(0, 6.0, (nx, ny))
-        H[20:24, :] += 120.0                   # a cliff band
+        H[20:24, :] += 120.0  # a cliff band
     lo = hi = None
-    if kind == "resampled":                    # the DEM's own surface around each cell
+    if kind == "resampled":  # the DEM's own surface around each cell
         lo = H - rng.uniform(0.0, 15.0, H.shape)
         hi = H + rng.uniform(0.0, 15.0, H.shape)
     terrain = Terrain(grid=grid, height=H, height_lo=lo, height_hi=hi)
@@ -110,9 +111,19 @@ def _surface(rng, kind: str):
         forbidden[40:44, 5:12] = True
     hcol = H + rng.uniform(0.0, 10.0, H.shape)
     env = Envelope(ceiling_agl_m=120.0 if kind != "flat" else None)
-    cfg = config.configure(terrain, envelope=env, min_separation_m=40.0, min_agl_m=30.0,
-                           height_agl_m=60.0, cycle_s=4.0, window_m=None, cell_z_m=10.0,
-                           saturation_m=45.0, forbidden=forbidden, obstacle_top=obst)
+    cfg = config.configure(
+        terrain,
+        envelope=env,
+        min_separation_m=40.0,
+        min_agl_m=30.0,
+        height_agl_m=60.0,
+        cycle_s=4.0,
+        window_m=None,
+        cell_z_m=10.0,
+        saturation_m=45.0,
+        forbidden=forbidden,
+        obstacle_top=obst,
+    )
     return terrain, dataclasses.replace(cfg, hcol=hcol)
 
 
@@ -138,7 +149,7 @@ def test_clearance_is_the_numpy_clearance(kind):
         assert np.array_equal(new, old)
         assert (new == 0.0).any() and ((new > 0.0) & (new < radius)).any()
         if radius == 10.0:
-            assert (new == radius).any()                  # capped ones too
+            assert (new == radius).any()  # capped ones too
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -155,7 +166,7 @@ def test_segments_ok_is_the_numpy_check(kind):
         new = safety.segments_ok(p, terrain, cfg)
         assert new == _old_segments_ok(p, terrain, cfg), p
         answers.append(new)
-    assert 0.1 < np.mean(answers) < 0.9          # both answers happen: the thresholds are hit
+    assert 0.1 < np.mean(answers) < 0.9  # both answers happen: the thresholds are hit
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -182,7 +193,7 @@ def test_closest_approach_kernel_is_the_numpy_one():
 
     rng = np.random.default_rng(4)
     a0, a1, b0, b1 = rng.normal(0.0, 50.0, (4, 5000, 3))
-    b1[:100] = b0[:100] + (a1[:100] - a0[:100])           # parallel moves: v = 0
+    b1[:100] = b0[:100] + (a1[:100] - a0[:100])  # parallel moves: v = 0
     got = closest_approach(a0, a1, b0, b1)
     assert np.array_equal(got, np_closest_approach(a0, a1, b0, b1))
     # and against an independent dense sampling of the interval
@@ -235,10 +246,11 @@ def _old_subgoal_scale(L, head, off, s_min, terrain, cfg):
     return s
 
 
-SHAPES = {"triangle": [(52.0, -30.0, 0.0), (52.0, 30.0, 0.0)],
-          "pyramid": [(30.0, -30.0, -30.0), (30.0, 30.0, -30.0), (90.0, -30.0, -30.0),
-                      (90.0, 30.0, -30.0)],
-          "line": [(60.0, 0.0, 0.0), (120.0, 0.0, 0.0), (180.0, 0.0, 0.0)]}
+SHAPES = {
+    "triangle": [(52.0, -30.0, 0.0), (52.0, 30.0, 0.0)],
+    "pyramid": [(30.0, -30.0, -30.0), (30.0, 30.0, -30.0), (90.0, -30.0, -30.0), (90.0, 30.0, -30.0)],
+    "line": [(60.0, 0.0, 0.0), (120.0, 0.0, 0.0), (180.0, 0.0, 0.0)],
+}
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -256,14 +268,13 @@ def test_subgoal_scales_are_the_numpy_ones(kind, shape, monkeypatch):
     ang = rng.uniform(0.0, 2.0 * math.pi, n)
     head = np.column_stack([np.cos(ang), np.sin(ang)])
     ks = np.arange(n)
-    want = np.array([_old_subgoal_scale(lead[k], head[k], off, s_min, terrain, cfg)
-                     for k in ks])
+    want = np.array([_old_subgoal_scale(lead[k], head[k], off, s_min, terrain, cfg) for k in ks])
     for threads in ("1", "2"):
         monkeypatch.setenv("FM2PLAN_THREADS", threads)
         got = geometry.subgoal_scales(lead, head, ks, off, s_min, terrain, cfg)
         assert np.array_equal(got, want)
     if kind != "flat":
-        assert (want < 1.0).any() and (want == 1.0).any()     # shrunk and whole shapes
+        assert (want < 1.0).any() and (want == 1.0).any()  # shrunk and whole shapes
 
 
 def test_clearance_of_many_points_shared_by_threads_is_the_same(monkeypatch):
@@ -305,18 +316,19 @@ def test_windowed_columns_are_the_map_sized_ones(kind):
     rng = np.random.default_rng(8)
     terrain, cfg = _surface(rng, kind)
     xy = np.array([[1000.0 + 10 * CELL, -500.0 + 12 * CELL], [1000.0 + 20 * CELL, -500.0 + 18 * CELL]])
-    cols = columns.column_heights(terrain, xy, 4 * CELL, forbidden=cfg.forbidden,
-                                  obstacle_top=cfg.obst, min_agl_m=cfg.min_agl)
+    cols = columns.column_heights(
+        terrain, xy, 4 * CELL, forbidden=cfg.forbidden, obstacle_top=cfg.obst, min_agl_m=cfg.min_agl
+    )
     full = _old_column_heights(terrain, xy, 4 * CELL, cfg.forbidden, cfg.obst, cfg.min_agl)
     nx, ny = full.shape
-    assert cols.win.size < full.size                      # a window, not the map
+    assert cols.win.size < full.size  # a window, not the map
     assert np.array_equal(cols[0:nx, 0:ny], full)
     for _ in range(50):
         i0, i1 = np.sort(rng.integers(0, nx + 1, 2))
         j0, j1 = np.sort(rng.integers(0, ny + 1, 2))
         assert np.array_equal(cols[i0:i1, j0:j1], full[i0:i1, j0:j1])
     assert cols[3, 4] == full[3, 4]
-    pts = _points(rng, terrain, 4000)                   # also far outside the window
+    pts = _points(rng, terrain, 4000)  # also far outside the window
     cfg = dataclasses.replace(cfg, hcol=full)
     want = columns.clearance(terrain, pts, cfg, 45.0)
     assert np.array_equal(want, _old_clearance(terrain, pts, cfg, 45.0))
@@ -329,7 +341,7 @@ def _walk(rng, n, t0, dt, hold=False):
     and in space."""
     steps = rng.uniform(0.2, 2.0, n - 1) * dt
     if hold:
-        steps[rng.integers(0, n - 1, 3)] = 0.0          # a row repeated at the same time
+        steps[rng.integers(0, n - 1, 3)] = 0.0  # a row repeated at the same time
     t = t0 + np.concatenate([[0.0], np.cumsum(steps)])
     xyz = np.cumsum(rng.normal(0.0, 15.0, (n, 3)), axis=0) + rng.normal(0.0, 50.0, 3)
     return SimpleNamespace(t=t, xyz=xyz)
@@ -349,13 +361,12 @@ def test_pair_min_distance_is_the_numpy_one(case):
             b = SimpleNamespace(t=a.t.copy(), xyz=a.xyz + rng.normal(0.0, 30.0, a.xyz.shape))
         elif case == "inside":
             b = _walk(rng, 20, a.t[0] + 0.3 * (a.t[-1] - a.t[0]), 0.01 * (a.t[-1] - a.t[0]))
-        elif case == "touch":           # one common instant
+        elif case == "touch":  # one common instant
             b = _walk(rng, 50, a.t[-1], 1.0)
         elif case == "apart":
             b = _walk(rng, 50, a.t[-1] + 1.0, 1.0)
         else:
-            b = _walk(rng, int(rng.integers(2, 300)), rng.uniform(-50.0, 50.0), 0.7,
-                      hold=case == "hold")
+            b = _walk(rng, int(rng.integers(2, 300)), rng.uniform(-50.0, 50.0), 0.7, hold=case == "hold")
         got = pair_min_distance(a.t, a.xyz, b.t, b.xyz)
         if max(a.t[0], b.t[0]) > min(a.t[-1], b.t[-1]):
             assert got == math.inf and case in ("apart", "offset", "hold")
@@ -374,9 +385,10 @@ def test_pair_min_distance_finds_a_close_pass_between_far_windows():
     from fm2plan._kernels.checks import pair_min_distance
 
     t = np.linspace(0.0, 1000.0, 5001)
-    a = np.stack([t * 10.0, np.zeros_like(t), np.full_like(t, 100.0)], axis=1)   # along x
+    a = np.stack([t * 10.0, np.zeros_like(t), np.full_like(t, 100.0)], axis=1)  # along x
     tb = np.linspace(0.0, 1000.0, 3001)
-    b = np.stack([np.full_like(tb, 6000.0), (tb - 600.0) * 10.0, np.full_like(tb, 137.0)],
-                 axis=1)                     # along y, crosses x = 6000 at t = 600 (a there)
+    b = np.stack(
+        [np.full_like(tb, 6000.0), (tb - 600.0) * 10.0, np.full_like(tb, 137.0)], axis=1
+    )  # along y, crosses x = 6000 at t = 600 (a there)
     assert pair_min_distance(t, a, tb, b) == pytest.approx(37.0, abs=1e-9)
     assert pair_min_distance(t, a, tb, b, 1e4) == pytest.approx(37.0, abs=1e-9)

@@ -37,8 +37,11 @@ def run_out(mission) -> Path:
 
 
 def _trajectories(fc: dict) -> dict[str, np.ndarray]:
-    return {f["properties"]["uav"]: np.array(f["geometry"]["coordinates"])
-            for f in fc["features"] if f["properties"]["kind"] == "trajectory"}
+    return {
+        f["properties"]["uav"]: np.array(f["geometry"]["coordinates"])
+        for f in fc["features"]
+        if f["properties"]["kind"] == "trajectory"
+    }
 
 
 def test_run_writes_the_whole_output_set(run_out, mission):
@@ -174,7 +177,7 @@ def test_unusable_output_folder_fails_before_planning(mission, tmp_path):
     assert r.exit_code == 1 and "output folder is a file" in r.stderr
     assert blocker.read_text() == "mine"
     out = tmp_path / "out"
-    (out / "report.json").mkdir(parents=True)          # a folder where a file must go
+    (out / "report.json").mkdir(parents=True)  # a folder where a file must go
     r = invoke("run", mission, "--out", out, "--overwrite", "-q")
     assert r.exit_code == 1 and "in the way of output report.json" in r.stderr
 
@@ -192,7 +195,7 @@ def test_output_to_a_fifo_or_device_is_written_not_replaced(mission, tmp_path):
     r = invoke("fit", mission, "-o", fifo, "--overwrite")
     reader.join(timeout=60)
     assert r.exit_code == 0, r.stderr
-    assert stat.S_ISFIFO(os.stat(fifo).st_mode)                 # still a FIFO
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode)  # still a FIFO
     assert '"mixture"' in got["text"]
     assert invoke("fit", mission, "-o", "/dev/null").exit_code == 0
     assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
@@ -211,7 +214,6 @@ def test_progress_lines_without_a_terminal(mission, tmp_path):
     r = invoke("run", mission, "--out", tmp_path / "p")
     assert r.exit_code == 0, r.stderr
     lines = [ln for ln in r.stderr.splitlines() if not ln.startswith("WARNING")]
-    assert lines[:5] == ["[1/6] fit", "[2/6] skeleton", "[3/6] zigzag", "[4/6] smooth",
-                         "[5/6] formation"]
+    assert lines[:5] == ["[1/6] fit", "[2/6] skeleton", "[3/6] zigzag", "[4/6] smooth", "[5/6] formation"]
     assert "[5/6] formation 50%" in lines and lines[-2] == "[6/6] outputs"
     assert lines[-1].startswith("wrote ") and lines[-1].endswith(str(tmp_path / "p"))

@@ -11,18 +11,21 @@ HEAVY = ("numpy", "numba", "rasterio", "sklearn", "scipy", "matplotlib", "skimag
 
 
 def _fm2plan(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "fm2plan", *args], capture_output=True, text=True,
-                          cwd=cwd, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "fm2plan", *args], capture_output=True, text=True, cwd=cwd, timeout=120
+    )
 
 
 def test_help_imports_no_heavy_module_and_compiles_nothing():
-    code = ("import sys\n"
-            "from fm2plan.cli import app\n"
-            "try:\n"
-            "    app(['--help'])\n"
-            "except SystemExit:\n"
-            "    pass\n"
-            f"print('HEAVY:' + ','.join(m for m in {HEAVY!r} if m in sys.modules))\n")
+    code = (
+        "import sys\n"
+        "from fm2plan.cli import app\n"
+        "try:\n"
+        "    app(['--help'])\n"
+        "except SystemExit:\n"
+        "    pass\n"
+        f"print('HEAVY:' + ','.join(m for m in {HEAVY!r} if m in sys.modules))\n"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert "Usage" in out.stdout
@@ -43,8 +46,11 @@ def test_usage_errors_exit_2():
 
 def test_bad_mission_is_one_line_exit_1_without_traceback(tmp_path):
     p = tmp_path / "m.yaml"
-    p.write_text(yaml.safe_dump({"name": "x", "terrain": {"flat": 0.0, "cell_m": -3},
-                                 "probability": {"samples": "s.csv"}}))
+    p.write_text(
+        yaml.safe_dump(
+            {"name": "x", "terrain": {"flat": 0.0, "cell_m": -3}, "probability": {"samples": "s.csv"}}
+        )
+    )
     r = _fm2plan("validate", str(p))
     assert r.returncode == 1
     lines = r.stderr.strip().splitlines()
@@ -56,10 +62,18 @@ def test_bad_mission_is_one_line_exit_1_without_traceback(tmp_path):
 
 def test_validate_prints_a_summary(tmp_path):
     p = tmp_path / "m.yaml"
-    p.write_text(yaml.safe_dump({"name": "sea", "terrain": {"flat": 0.0, "cell_m": 500},
-                                 "probability": {"gaussians": {"components": [
-                                     {"mean": [100.0, -30.0], "sigma_m": [50000, 20000]}]}},
-                                 "formation": {"shape": "pyramid"}}))
+    p.write_text(
+        yaml.safe_dump(
+            {
+                "name": "sea",
+                "terrain": {"flat": 0.0, "cell_m": 500},
+                "probability": {
+                    "gaussians": {"components": [{"mean": [100.0, -30.0], "sigma_m": [50000, 20000]}]}
+                },
+                "formation": {"shape": "pyramid"},
+            }
+        )
+    )
     r = _fm2plan("validate", str(p))
     assert r.returncode == 0, r.stderr
     assert "mission sea: ok" in r.stdout and "pyramid (4 followers)" in r.stdout

@@ -9,9 +9,9 @@ import pytest
 import yaml
 
 from fm2plan.coverage.sensors import lane_spacing_of
-from fm2plan.mission import load_mission
-from fm2plan.inputs.probability import probability_extent_lonlat, read_probability_raster, read_samples
 from fm2plan.inputs.dem import load_terrain
+from fm2plan.inputs.probability import probability_extent_lonlat, read_probability_raster, read_samples
+from fm2plan.mission import load_mission
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = sorted((ROOT / "configs").glob("*.yaml"))
@@ -76,8 +76,18 @@ def test_mount_washington_uses_every_contract_key():
     path = next(p for p in CONFIGS if p.name == "mount_washington.yaml")
     data = yaml.safe_load(path.read_text())
     expected = {
-        "": {"name", "seed", "terrain", "probability", "area", "coverage", "flight",
-             "smoothing", "formation", "output"},
+        "": {
+            "name",
+            "seed",
+            "terrain",
+            "probability",
+            "area",
+            "coverage",
+            "flight",
+            "smoothing",
+            "formation",
+            "output",
+        },
         "terrain": {"dem", "cell_m", "cell_z_m"},
         "probability": {"raster", "components", "max_components"},
         "area": {"mass"},
@@ -101,15 +111,16 @@ def test_mh370_is_a_long_curved_maritime_zone():
     m = load_mission(next(p for p in CONFIGS if p.name == "mh370.yaml"))
     assert m.terrain.flat == 0.0 and m.terrain.dem is None
     assert m.formation.shape == "pyramid" and len(m.offsets) == 4
-    assert all(up < 0 for _, _, up in m.offsets)          # the followers are below the leader
+    assert all(up < 0 for _, _, up in m.offsets)  # the followers are below the leader
     ter = load_terrain(m.terrain, extent_lonlat=probability_extent_lonlat(m.probability))
-    x, y = ter.from_lonlat([c.mean[0] for c in m.probability.gaussians],
-                           [c.mean[1] for c in m.probability.gaussians])
+    x, y = ter.from_lonlat(
+        [c.mean[0] for c in m.probability.gaussians], [c.mean[1] for c in m.probability.gaussians]
+    )
     xy = np.column_stack([x, y])
     seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
-    assert seg.sum() > 300e3                             # hundreds of km of arc
+    assert seg.sum() > 300e3  # hundreds of km of arc
     sig = np.array([c.sigma_m[0] for c in m.probability.gaussians])
-    assert (seg < 2.5 * sig[:-1]).all()                  # neighbours overlap
+    assert (seg < 2.5 * sig[:-1]).all()  # neighbours overlap
     # curved: the means leave the chord between the end means by more than a minor sigma
     a, b = xy[0], xy[-1]
     d = np.abs(np.cross(b - a, xy - a)) / np.linalg.norm(b - a)
@@ -123,8 +134,7 @@ def test_demo_fit_recovers_the_three_gaussians_of_the_poc_raster():
 
     from fm2plan.plan import team as pipeline
 
-    spec = importlib.util.spec_from_file_location("make_demo_data",
-                                                  ROOT / "scripts" / "make_demo_data.py")
+    spec = importlib.util.spec_from_file_location("make_demo_data", ROOT / "scripts" / "make_demo_data.py")
     demo = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(demo)
     m = load_mission(ROOT / "configs" / "mount_washington.yaml")

@@ -16,9 +16,9 @@ from typer.testing import CliRunner
 
 from fm2plan.cli import app
 from fm2plan.core.envelope import Envelope
+from fm2plan.core.model import Formation, Path3D
 from fm2plan.errors import OutputError
 from fm2plan.io import figures, outputs
-from fm2plan.core.model import Formation, Path3D
 from tests import golden
 from tests.test_io import make_grid, make_terrain, make_track, make_zigzag, make_zones
 
@@ -44,15 +44,21 @@ def _data() -> dict:
     f1 = make_track(terr, "follower-1", dx=-60.0, dy=-40.0, seed=2)
     form = Formation(tracks=[lead, f1])
     zones = make_zones(g)
-    mission = SimpleNamespace(name="worker", flight=SimpleNamespace(min_agl_m=30.0),
-                              formation=SimpleNamespace(min_separation_m=20.0),
-                              envelope=Envelope())
-    result = SimpleNamespace(inputs=SimpleNamespace(terrain=terr), formation=form,
-                             leader=Path3D(xyz=lead.xyz, agl=lead.agl, ideal=lead.xyz, nz=4),
-                             prob=np.where(zones.labels > 0, 1.0, 0.1) / 1000.0, zones=zones,
-                             zigzag=make_zigzag(g))
-    curve = {"t_s": [0.0, 300.0, 600.0], "pos": [0.0, 0.2, 0.5], "t50_s": 300.0,
-             "t90_s": 550.0}
+    mission = SimpleNamespace(
+        name="worker",
+        flight=SimpleNamespace(min_agl_m=30.0),
+        formation=SimpleNamespace(min_separation_m=20.0),
+        envelope=Envelope(),
+    )
+    result = SimpleNamespace(
+        inputs=SimpleNamespace(terrain=terr),
+        formation=form,
+        leader=Path3D(xyz=lead.xyz, agl=lead.agl, ideal=lead.xyz, nz=4),
+        prob=np.where(zones.labels > 0, 1.0, 0.1) / 1000.0,
+        zones=zones,
+        zigzag=make_zigzag(g),
+    )
+    curve = {"t_s": [0.0, 300.0, 600.0], "pos": [0.0, 0.2, 0.5], "t50_s": 300.0, "t90_s": 550.0}
     return figures.figure_data(mission, result, curve, [0.0, 600.0])
 
 
@@ -69,7 +75,7 @@ def test_the_worker_draws_the_same_figures_as_this_process(data, tmp_path):
     with figures.start() as w:
         w.submit(data, there)
         w.wait()
-        w.submit(data, tmp_path / "again")          # a second job: the same process
+        w.submit(data, tmp_path / "again")  # a second job: the same process
         w.wait()
     assert sorted(p.name for p in there.iterdir()) == sorted(outputs.PLOTS)
     for name in outputs.PLOTS:
@@ -84,12 +90,12 @@ def test_a_drawing_error_comes_back_as_one_line(data, tmp_path):
     blocker.write_text("mine")
     w = figures.start()
     try:
-        w.submit(data, blocker)                     # a file where the folder must be
+        w.submit(data, blocker)  # a file where the folder must be
         with pytest.raises(OutputError) as e:
             w.wait()
         msg = str(e.value)
         assert msg.startswith("drawing the figures failed: ") and "\n" not in msg
-        w.submit(data, tmp_path)                    # the worker is still there
+        w.submit(data, tmp_path)  # the worker is still there
         w.wait()
     finally:
         w.close()
@@ -105,11 +111,11 @@ def test_the_curve_sent_later_draws_the_same_figures(data, tmp_path):
     figures.draw(data, here)
     later = dict(data, curve=None)
     with figures.start() as w:
-        w.submit(later, bad, curve_later=True)        # fails before it reads the curve
+        w.submit(later, bad, curve_later=True)  # fails before it reads the curve
         w.send_curve(data["curve"])
         with pytest.raises(OutputError, match="drawing the figures failed"):
             w.wait()
-        w.submit(later, there, curve_later=True)      # the pipe holds no stale curve
+        w.submit(later, there, curve_later=True)  # the pipe holds no stale curve
         w.send_curve(data["curve"])
         w.wait()
     for name in outputs.PLOTS:
@@ -123,12 +129,12 @@ def test_closing_a_drawing_worker_stops_it_at_once(data, tmp_path):
     t = time.perf_counter()
     w.close()
     assert time.perf_counter() - t < 3.0 and children() == []
-    w.close()                                       # again: nothing to do
+    w.close()  # again: nothing to do
 
 
 def test_a_worker_whose_parent_goes_away_exits(tmp_path):
     w = figures.start()
-    proc = w.abandon()                              # as when this process dies
+    proc = w.abandon()  # as when this process dies
     proc.join(timeout=30)
     assert proc.exitcode == 0
     assert children() == []
@@ -169,14 +175,13 @@ def test_a_failing_mission_leaves_no_process_and_no_folder(mission, tmp_path):
     assert len(r.stderr.strip().splitlines()) == 1
     assert not out.exists() and not out.parent.exists() and tmp_path.exists()
     assert children() == []
-    mine = tmp_path / "mine"                       # a folder that was there stays
+    mine = tmp_path / "mine"  # a folder that was there stays
     mine.mkdir()
     r = runner.invoke(app, ["run", str(bad), "--out", str(mine), "-q"])
     assert r.exit_code == 1 and mine.is_dir() and children() == []
 
 
-def test_a_failing_output_stops_the_drawing_and_leaves_no_staging(mission, tmp_path,
-                                                                   monkeypatch):
+def test_a_failing_output_stops_the_drawing_and_leaves_no_staging(mission, tmp_path, monkeypatch):
     from fm2plan.io import report
 
     def broken(*a, **k):
@@ -195,7 +200,7 @@ def test_a_failing_track_file_is_an_error_and_leaves_nothing(mission, tmp_path, 
     def broken(*a, **k):
         raise OutputError("the csv broke", "leader.csv")
 
-    monkeypatch.setattr(tables, "csv_bytes", broken)     # written in a thread of its own
+    monkeypatch.setattr(tables, "csv_bytes", broken)  # written in a thread of its own
     out = tmp_path / "out"
     r = runner.invoke(app, ["run", str(mission), "--out", str(out), "-q"])
     assert r.exit_code == 1 and "the csv broke" in r.stderr
@@ -230,7 +235,7 @@ def test_a_big_plan_is_drawn_here_after_the_other_files(mission, tmp_path, monke
     assert r.exit_code == 0, r.output
     assert len(seen) == 1
     pid, kids, present = seen[0]
-    assert pid == os.getpid() and kids == []          # here, no worker beside
+    assert pid == os.getpid() and kids == []  # here, no worker beside
     others = {p.name for p in beside.iterdir()} - set(outputs.PLOTS)
     assert others and others <= set(present) and not set(outputs.PLOTS) & set(present)
     assert sorted(p.name for p in here.iterdir()) == sorted(p.name for p in beside.iterdir())
@@ -245,10 +250,15 @@ def test_the_figure_data_size_counts_what_is_sent(data):
     terr = make_terrain(g)
     lead = make_track(terr, "leader", seed=1)
     f1 = make_track(terr, "follower-1", dx=-60.0, dy=-40.0, seed=2)
-    result = SimpleNamespace(inputs=SimpleNamespace(terrain=terr),
-                             formation=Formation(tracks=[lead, f1]),
-                             leader=Path3D(xyz=lead.xyz, agl=lead.agl, ideal=lead.xyz, nz=4))
-    sent = sum(a.nbytes for tr in data["formation"].tracks
-               for a in (tr.t, tr.xyz, tr.rel_speed, tr.speed_mps, tr.vz_mps))
+    result = SimpleNamespace(
+        inputs=SimpleNamespace(terrain=terr),
+        formation=Formation(tracks=[lead, f1]),
+        leader=Path3D(xyz=lead.xyz, agl=lead.agl, ideal=lead.xyz, nz=4),
+    )
+    sent = sum(
+        a.nbytes
+        for tr in data["formation"].tracks
+        for a in (tr.t, tr.xyz, tr.rel_speed, tr.speed_mps, tr.vz_mps)
+    )
     sent += data["leader"].xyz.nbytes + data["prob"].nbytes + data["terrain"].height.nbytes
     assert figures.data_bytes(result) == sent

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy.optimize import linear_sum_assignment
 
-from fm2plan.errors import InputError
 from fm2plan.core.model import Grid
 from fm2plan.coverage.fit import fit_raster, fit_samples, from_gaussians, mixture_grid
+from fm2plan.errors import InputError
 
 CELL = 20.0
 GRID = Grid("EPSG:32619", 300000.0, 4900000.0, CELL, 200, 200)
@@ -34,7 +34,10 @@ def _sample_mixture(m, n, rng):
 
 DISJOINT = from_gaussians(
     [[X0 + 1000, Y0 + 1000], [X0 + 2500, Y0 + 2800], [X0 + 3000, Y0 + 1200]],
-    [[300, 120], [250, 200], [200, 100]], [30, -20, 80], [0.5, 0.3, 0.2])
+    [[300, 120], [250, 200], [200, 100]],
+    [30, -20, 80],
+    [0.5, 0.3, 0.2],
+)
 
 
 def test_from_gaussians_covariance_matches_sigma_and_angle():
@@ -69,8 +72,9 @@ def test_raster_recovers_three_components():
     o = _match(m, DISJOINT)
     assert np.all(np.linalg.norm(m.means[o] - DISJOINT.means, axis=1) < CELL)
     assert np.all(np.abs(m.weights[o] - DISJOINT.weights) < 0.03)
-    assert np.allclose(m.covariances[o], DISJOINT.covariances, rtol=0.05,
-                       atol=0.02 * DISJOINT.covariances.max())
+    assert np.allclose(
+        m.covariances[o], DISJOINT.covariances, rtol=0.05, atol=0.02 * DISJOINT.covariances.max()
+    )
     assert m.bic is not None and np.isfinite(m.bic)
 
 
@@ -83,8 +87,9 @@ def test_raster_auto_selects_three_by_bic():
 
 
 def test_raster_overlapping_mixture():
-    truth = from_gaussians([[X0 + 1800, Y0 + 2000], [X0 + 2300, Y0 + 2200]],
-                           [[350, 150], [300, 200]], [10, 60], [0.6, 0.4])
+    truth = from_gaussians(
+        [[X0 + 1800, Y0 + 2000], [X0 + 2300, Y0 + 2200]], [[350, 150], [300, 200]], [10, 60], [0.6, 0.4]
+    )
     p = mixture_grid(truth, GRID)
     # the two components are not separated by a density gap: a single mode region
     m = fit_raster(p, GRID, components=2, seed=0)
@@ -152,6 +157,6 @@ def test_samples_reject_bad_input():
     with pytest.raises(InputError):
         fit_samples(np.array([[0.0, np.nan], [1, 1], [2, 2]]))
     with pytest.raises(InputError):
-        fit_samples(np.ones((50, 2)))                      # all points coincide
+        fit_samples(np.ones((50, 2)))  # all points coincide
     with pytest.raises(InputError):
         fit_samples(np.random.default_rng(0).normal(size=(6, 2)), components=5)

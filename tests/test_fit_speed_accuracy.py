@@ -10,7 +10,6 @@ oracle's, and the same size or one that BIC rates within one component's penalty
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 
@@ -18,7 +17,7 @@ from fm2plan.core.model import Grid, Mixture
 from fm2plan.coverage.fit import fit_raster, fit_samples, from_gaussians, mixture_grid
 
 GRID = Grid("EPSG:32619", 300000.0, 4900000.0, 20.0, 200, 200)
-N_SAMPLES = 20000                 # the mission default: the search runs on 5000 of them
+N_SAMPLES = 20000  # the mission default: the search runs on 5000 of them
 MAX_K = 6
 # Over 27 random rasters x 3 seeds the new L1 was at most 0.0026 above the oracle's (mean 0.006
 # below it); 0.003 is a fifth of the demo's own L1 (0.0135), the noise of a 20000-sample fit.
@@ -26,6 +25,7 @@ L1_TOL = 0.003
 
 
 # --- rasters -----------------------------------------------------------------------------------
+
 
 def _random_mixture(rng, k, *, overlap=False) -> Mixture:
     """k components in the 4 km square: sigma 80-400 m, anisotropy 1:1 to 4:1, any angle;
@@ -69,29 +69,48 @@ def _raster(name: str) -> np.ndarray:
 
 
 # name -> (components, overlapping); the seeds of the rasters and of the fits are fixed
-CASES = {"two": (2, False), "three": (3, False), "four": (4, False), "five": (5, False),
-         "six": (6, False), "overlap2": (2, True), "overlap3": (3, True), "overlap4": (4, True)}
-RASTER_SEEDS = {"two": 1, "three": 2, "four": 3, "five": 4, "six": 5, "overlap2": 6,
-                "overlap3": 7, "overlap4": 8, "banana": 0, "coast": 9}
+CASES = {
+    "two": (2, False),
+    "three": (3, False),
+    "four": (4, False),
+    "five": (5, False),
+    "six": (6, False),
+    "overlap2": (2, True),
+    "overlap3": (3, True),
+    "overlap4": (4, True),
+}
+RASTER_SEEDS = {
+    "two": 1,
+    "three": 2,
+    "four": 3,
+    "five": 4,
+    "six": 5,
+    "overlap2": 6,
+    "overlap3": 7,
+    "overlap4": 8,
+    "banana": 0,
+    "coast": 9,
+}
 FIT_SEEDS = {name: i % 3 for i, name in enumerate(RASTER_SEEDS)}
 NAMES = list(RASTER_SEEDS)
 
 # _old_fit_raster on each raster: (components, L1 to the raster, BIC in metric units)
 ORACLE = {
-    'two': (2, 0.004696, 521386.04),
-    'three': (3, 0.009273, 513423.56),
-    'four': (4, 0.006384, 536359.67),
-    'five': (5, 0.017006, 576246.9),
-    'six': (6, 0.016563, 595121.12),
-    'overlap2': (2, 0.00824, 533456.25),
-    'overlap3': (4, 0.008358, 550878.55),
-    'overlap4': (4, 0.006922, 528779.9),
-    'banana': (6, 0.057178, 597774.73),
-    'coast': (6, 0.057003, 533673.51),
+    "two": (2, 0.004696, 521386.04),
+    "three": (3, 0.009273, 513423.56),
+    "four": (4, 0.006384, 536359.67),
+    "five": (5, 0.017006, 576246.9),
+    "six": (6, 0.016563, 595121.12),
+    "overlap2": (2, 0.00824, 533456.25),
+    "overlap3": (4, 0.008358, 550878.55),
+    "overlap4": (4, 0.006922, 528779.9),
+    "banana": (6, 0.057178, 597774.73),
+    "coast": (6, 0.057003, 533673.51),
 }
 
 
 # --- the oracle: the fit before issue 15 --------------------------------------------------------
+
 
 def _old_fit_raster(prob, grid, *, max_components, n_samples, seed) -> Mixture:
     """fit_raster as it was before issue 15 (components="auto"): same draw, BIC search on all
@@ -114,9 +133,16 @@ def _old_fit_raster(prob, grid, *, max_components, n_samples, seed) -> Mixture:
     z = (xy - centre) / scale
     best, best_bic, since = None, np.inf, 0
     for k in range(1, max_components + 1):
-        gm = GaussianMixture(n_components=k, covariance_type="full", random_state=seed,
-                             n_init=1, init_params="k-means++", max_iter=500, tol=1e-5,
-                             reg_covar=1e-6).fit(z)
+        gm = GaussianMixture(
+            n_components=k,
+            covariance_type="full",
+            random_state=seed,
+            n_init=1,
+            init_params="k-means++",
+            max_iter=500,
+            tol=1e-5,
+            reg_covar=1e-6,
+        ).fit(z)
         bic = float(gm.bic(z))
         if bic < best_bic:
             best, best_bic, since = gm, bic, 0
@@ -126,9 +152,12 @@ def _old_fit_raster(prob, grid, *, max_components, n_samples, seed) -> Mixture:
                 break
     w = best.weights_
     order = np.argsort(-w, kind="stable")
-    return Mixture(weights=w[order] / w.sum(), means=(centre + scale * best.means_)[order],
-                   covariances=(scale ** 2 * best.covariances_)[order],
-                   bic=best_bic + 4.0 * n_samples * np.log(scale))
+    return Mixture(
+        weights=w[order] / w.sum(),
+        means=(centre + scale * best.means_)[order],
+        covariances=(scale**2 * best.covariances_)[order],
+        bic=best_bic + 4.0 * n_samples * np.log(scale),
+    )
 
 
 def _l1(mixture, p) -> float:
@@ -143,18 +172,20 @@ def _oracle_row(name):
 
 # --- tests --------------------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("name", NAMES)
 def test_no_worse_than_the_search_on_all_samples(name):
     k_old, l1_old, bic_old = ORACLE[name]
     p = _raster(name)
-    m = fit_raster(p, GRID, components="auto", max_components=MAX_K, n_samples=N_SAMPLES,
-                   seed=FIT_SEEDS[name])
+    m = fit_raster(
+        p, GRID, components="auto", max_components=MAX_K, n_samples=N_SAMPLES, seed=FIT_SEEDS[name]
+    )
     assert _l1(m, p) <= l1_old + L1_TOL
     if m.k == k_old:
         # the chosen size is also fitted from the oracle's own start: at least as likely
         assert m.bic <= bic_old + 1e-6 * abs(bic_old)
     else:
-        assert m.bic <= bic_old + 6 * np.log(N_SAMPLES)     # p rises by 6 a component
+        assert m.bic <= bic_old + 6 * np.log(N_SAMPLES)  # p rises by 6 a component
 
 
 # the demo's zones before issue 15 (old method): POA of each, the component count, the L1
@@ -163,8 +194,8 @@ DEMO_L1 = 0.0136
 
 
 def test_demo_mixture_and_zones_unchanged():
-    from fm2plan.plan import team as pipeline
     from fm2plan.mission import load_mission
+    from fm2plan.plan import team as pipeline
     from tests.test_configs import ROOT
 
     mission = load_mission(ROOT / "configs" / "mount_washington.yaml")
@@ -221,7 +252,7 @@ def test_oracle_table_is_the_old_method():
     here: it was 0.44-0.49 s warm on the demo, the new one 0.23 s)."""
     from threadpoolctl import threadpool_limits
 
-    with threadpool_limits(limits=1, user_api="blas"):     # the same mixtures, sooner
+    with threadpool_limits(limits=1, user_api="blas"):  # the same mixtures, sooner
         rows = {name: _oracle_row(name) for name in ORACLE_CHECKED}
     for name, (k, l1, bic) in rows.items():
         assert k == ORACLE[name][0], name
@@ -229,6 +260,6 @@ def test_oracle_table_is_the_old_method():
         assert bic == pytest.approx(ORACLE[name][2], rel=1e-7), name
 
 
-if __name__ == "__main__":                       # regenerate ORACLE (on purpose only)
+if __name__ == "__main__":  # regenerate ORACLE (on purpose only)
     for _name in NAMES:
         print(f"    {_name!r}: {_oracle_row(_name)},")

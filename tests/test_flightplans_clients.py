@@ -21,20 +21,25 @@ import pytest
 from pymavlink import mavutil, mavwp
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fm2plan.io import flightplans, geojson
-
-from fm2plan.io import staging as atomic
 from fm2plan.core.model import Track
+from fm2plan.io import flightplans, geojson
+from fm2plan.io import staging as atomic
 from tests.test_io import make_grid, make_terrain, make_track, ref_lonlat
 
 MAV = mavutil.mavlink
-CMD = {name: MAV.enums["MAV_CMD"][v].name for name, v in (
-    ("takeoff", MAV.MAV_CMD_NAV_TAKEOFF), ("waypoint", MAV.MAV_CMD_NAV_WAYPOINT),
-    ("land", MAV.MAV_CMD_NAV_LAND), ("rtl", MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH))}
+CMD = {
+    name: MAV.enums["MAV_CMD"][v].name
+    for name, v in (
+        ("takeoff", MAV.MAV_CMD_NAV_TAKEOFF),
+        ("waypoint", MAV.MAV_CMD_NAV_WAYPOINT),
+        ("land", MAV.MAV_CMD_NAV_LAND),
+        ("rtl", MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH),
+    )
+}
 GOLDEN = Path(__file__).parent / "data" / "golden"
 EPOCH = "2024-05-01T10:00:00Z"
-LAT_TOL = 5.1e-8     # 7 decimals written
-ALT_TOL = 0.0051     # 2 decimals written
+LAT_TOL = 5.1e-8  # 7 decimals written
+ALT_TOL = 0.0051  # 2 decimals written
 AGL = 60.0
 
 
@@ -79,12 +84,19 @@ def sortie_track(terrain, uav="leader", *, launch, landing=None, n_sorties=2, dy
         add(landing, z_land, "ground", 0)
     xyz = np.array(pts)
     seg = np.linalg.norm(np.diff(xyz, axis=0), axis=1)
-    dt_s = np.where(seg > 0, seg / 8.0, 30.0)              # 8 m/s in the air, 30 s on the ground
+    dt_s = np.where(seg > 0, seg / 8.0, 30.0)  # 8 m/s in the air, 30 s on the ground
     t = np.r_[0.0, np.cumsum(dt_s)]
     vel = np.diff(xyz, axis=0) / dt_s[:, None]
     vel = np.vstack([vel, vel[-1:]])
-    tr = Track(uav=uav, t=t, xyz=xyz, agl=xyz[:, 2] - terrain.height_at(xyz[:, 0], xyz[:, 1]),
-               rel_speed=np.ones(len(t)), speed_mps=np.linalg.norm(vel, axis=1), vz_mps=vel[:, 2])
+    tr = Track(
+        uav=uav,
+        t=t,
+        xyz=xyz,
+        agl=xyz[:, 2] - terrain.height_at(xyz[:, 0], xyz[:, 1]),
+        rel_speed=np.ones(len(t)),
+        speed_mps=np.linalg.norm(vel, axis=1),
+        vz_mps=vel[:, 2],
+    )
     return tr, np.array(sortie), np.array(phase)
 
 
@@ -134,8 +146,22 @@ def as_mission_item_int(w):
     mav = mavlink2.MAVLink(None)
     x, y = round(w.x * 1e7), round(w.y * 1e7)
     msg = mavlink2.MAVLink_mission_item_int_message(
-        1, 1, w.seq, w.frame, w.command, w.current, w.autocontinue,
-        w.param1, w.param2, w.param3, w.param4, x, y, w.z, 0)
+        1,
+        1,
+        w.seq,
+        w.frame,
+        w.command,
+        w.current,
+        w.autocontinue,
+        w.param1,
+        w.param2,
+        w.param3,
+        w.param4,
+        x,
+        y,
+        w.z,
+        0,
+    )
     got = mav.decode(bytearray(msg.pack(mav)))
     assert (got.seq, got.command, got.frame, got.x, got.y) == (w.seq, w.command, w.frame, x, y)
     return got.x / 1e7, got.y / 1e7, got.z
@@ -144,8 +170,13 @@ def as_mission_item_int(w):
 def qgc_item_problems(item) -> list[str]:
     """What QGroundControl's ``MissionItem::load`` (v2 JSON) would refuse in a SimpleItem."""
     bad = []
-    for key, kind in (("type", str), ("frame", int), ("command", int), ("params", list),
-                      ("autoContinue", bool)):
+    for key, kind in (
+        ("type", str),
+        ("frame", int),
+        ("command", int),
+        ("params", list),
+        ("autoContinue", bool),
+    ):
         if not isinstance(item.get(key), kind) or (kind is int and isinstance(item[key], bool)):
             bad.append(f"{key} missing or not {kind.__name__}")
     if item.get("type") != "SimpleItem":
@@ -170,8 +201,15 @@ def check_plan_document(doc, *, vehicle_type):
     assert doc["geoFence"]["version"] == 2 and doc["rallyPoints"]["version"] == 2
     m = doc["mission"]
     assert m["version"] == 2
-    for k in ("cruiseSpeed", "hoverSpeed", "firmwareType", "vehicleType", "items",
-              "plannedHomePosition", "globalPlanAltitudeMode"):
+    for k in (
+        "cruiseSpeed",
+        "hoverSpeed",
+        "firmwareType",
+        "vehicleType",
+        "items",
+        "plannedHomePosition",
+        "globalPlanAltitudeMode",
+    ):
         assert k in m, k
     assert m["firmwareType"] in MAV.enums["MAV_AUTOPILOT"]
     assert MAV.enums["MAV_AUTOPILOT"][m["firmwareType"]].name == "MAV_AUTOPILOT_PX4"
@@ -208,10 +246,10 @@ def case(request, terrain, launch, landing_elsewhere):
 @pytest.mark.parametrize("k", [1, 2])
 def test_sortie_waypoints_load_in_pymavlink(tmp_path, terrain, launch, case, k):
     ending, vtype, tr, sortie, phase, land = case
-    kw = sortie_plan_args(tr, sortie, phase, k, launch=launch, landing=land,
-                          rtl=ending == "rtl")
-    f = atomic.write_text(tmp_path / f"leader-sortie{k}.waypoints",
-                          flightplans.qgc_wpl(tr, terrain, vehicle_type=vtype, **kw))
+    kw = sortie_plan_args(tr, sortie, phase, k, launch=launch, landing=land, rtl=ending == "rtl")
+    f = atomic.write_text(
+        tmp_path / f"leader-sortie{k}.waypoints", flightplans.qgc_wpl(tr, terrain, vehicle_type=vtype, **kw)
+    )
     loader = mavwp.MAVWPLoader()
     n = loader.load(str(f))
     idx = kw["indices"]
@@ -248,8 +286,7 @@ def test_sortie_waypoints_load_in_pymavlink(tmp_path, terrain, launch, case, k):
     last = wps[-1]
     if ending == "rtl":
         assert last.frame == MAV.MAV_FRAME_MISSION
-        assert (last.param1, last.param2, last.param3, last.param4, last.x, last.y, last.z) == \
-            (0,) * 7
+        assert (last.param1, last.param2, last.param3, last.param4, last.x, last.y, last.z) == (0,) * 7
         assert not loader.is_location_wp(last)
     else:
         site = land or launch
@@ -273,8 +310,7 @@ def test_sortie_waypoints_load_in_pymavlink(tmp_path, terrain, launch, case, k):
 @pytest.mark.parametrize("k", [1, 2])
 def test_sortie_plan_matches_mavlink_and_qgc(tmp_path, terrain, launch, case, k):
     ending, vtype, tr, sortie, phase, land = case
-    kw = sortie_plan_args(tr, sortie, phase, k, launch=launch, landing=land,
-                          rtl=ending == "rtl")
+    kw = sortie_plan_args(tr, sortie, phase, k, launch=launch, landing=land, rtl=ending == "rtl")
     plan = flightplans.qgc_plan(tr, terrain, vehicle_type=vtype, name="t", sortie=k, **kw)
     f = atomic.write_text(tmp_path / f"leader-sortie{k}.plan", geojson.dumps(plan, indent=2))
     doc = json.loads(f.read_text(encoding="utf-8"))
@@ -296,7 +332,7 @@ def test_sortie_plan_matches_mavlink_and_qgc(tmp_path, terrain, launch, case, k)
     for it in located:
         assert it["frame"] == MAV.MAV_FRAME_GLOBAL
         assert it["AltitudeMode"] == 2 and it["Altitude"] == it["params"][6]
-        assert it["params"][3] is None                       # yaw NaN: autopilot's heading mode
+        assert it["params"][3] is None  # yaw NaN: autopilot's heading mode
     to = items[0]["params"]
     tx, ty, tz = kw["takeoff"]
     tlat, tlon = lat_lon(tx, ty)
@@ -328,11 +364,11 @@ def test_sortie_plan_matches_mavlink_and_qgc(tmp_path, terrain, launch, case, k)
 
 def test_plan_and_waypoints_hold_the_same_items(terrain, launch, case):
     ending, vtype, tr, sortie, phase, land = case
-    kw = sortie_plan_args(tr, sortie, phase, 1, launch=launch, landing=land,
-                          rtl=ending == "rtl")
+    kw = sortie_plan_args(tr, sortie, phase, 1, launch=launch, landing=land, rtl=ending == "rtl")
     items = flightplans.qgc_plan(tr, terrain, vehicle_type=vtype, **kw)["mission"]["items"]
-    rows = [r.split("\t") for r in
-            flightplans.qgc_wpl(tr, terrain, vehicle_type=vtype, **kw).splitlines()[2:]]
+    rows = [
+        r.split("\t") for r in flightplans.qgc_wpl(tr, terrain, vehicle_type=vtype, **kw).splitlines()[2:]
+    ]
     assert len(rows) == len(items)
     for it, r in zip(items, rows):
         assert int(r[3]) == it["command"] and int(r[2]) == it["frame"]
@@ -351,9 +387,13 @@ def test_sortie_gpx_reads_in_gpxpy(tmp_path, terrain, launch):
     with open(f, encoding="utf-8") as fh:
         doc = gpxpy.parse(fh)
     assert doc.version == "1.1" and doc.name == "t"
-    assert [t.name for t in doc.tracks] == ["leader sortie 1", "leader sortie 2",
-                                           "follower-1 sortie 1", "follower-1 sortie 2"]
-    t0 = dt.datetime(2024, 5, 1, 10, tzinfo=dt.timezone.utc)
+    assert [t.name for t in doc.tracks] == [
+        "leader sortie 1",
+        "leader sortie 2",
+        "follower-1 sortie 1",
+        "follower-1 sortie 2",
+    ]
+    t0 = dt.datetime(2024, 5, 1, 10, tzinfo=dt.UTC)
     for trk in doc.tracks:
         uav, _, k = trk.name.split(" ")
         tr, lab = (lead, labels[0]) if uav == "leader" else (fol, labels[1])
@@ -390,8 +430,7 @@ def legacy(terrain):
 def test_legacy_waypoints_load_in_pymavlink(tmp_path, terrain, legacy):
     tr, idx = legacy
     text = flightplans.qgc_wpl(tr, terrain, indices=idx)
-    assert text == flightplans.qgc_wpl(tr, terrain, indices=idx, takeoff=None, landing=None,
-                                       rtl=False)
+    assert text == flightplans.qgc_wpl(tr, terrain, indices=idx, takeoff=None, landing=None, rtl=False)
     f = atomic.write_text(tmp_path / "leader.waypoints", text)
     loader = mavwp.MAVWPLoader()
     assert loader.load(str(f)) == len(idx) + 1
@@ -410,8 +449,9 @@ def test_legacy_waypoints_load_in_pymavlink(tmp_path, terrain, legacy):
 def test_legacy_plan_and_gpx(tmp_path, terrain, legacy):
     tr, idx = legacy
     plan = flightplans.qgc_plan(tr, terrain, indices=idx)
-    assert plan == flightplans.qgc_plan(tr, terrain, indices=idx, takeoff=None, landing=None,
-                                        rtl=False, sortie=None)
+    assert plan == flightplans.qgc_plan(
+        tr, terrain, indices=idx, takeoff=None, landing=None, rtl=False, sortie=None
+    )
     m = check_plan_document(json.loads(geojson.dumps(plan)), vehicle_type=2)
     assert {it["command"] for it in m["items"]} == {MAV.MAV_CMD_NAV_WAYPOINT}
     assert "sortie" not in plan["fm2plan"]
@@ -423,12 +463,13 @@ def test_legacy_plan_and_gpx(tmp_path, terrain, legacy):
     assert len(pts) == len(tr.t)
     assert all(b.time > a.time for a, b in itertools.pairwise(pts))
     # all samples labelled sortie 1: the same points, the track renamed
-    one = gpxpy.parse(flightplans.gpx([tr], terrain, name="t", epoch=EPOCH,
-                                      sorties=[np.ones(len(tr.t), int)]))
+    one = gpxpy.parse(
+        flightplans.gpx([tr], terrain, name="t", epoch=EPOCH, sorties=[np.ones(len(tr.t), int)])
+    )
     assert one.tracks[0].name == "leader sortie 1"
-    assert [(p.latitude, p.longitude, p.elevation, p.time) for p in
-            one.tracks[0].segments[0].points] == [(p.latitude, p.longitude, p.elevation, p.time)
-                                                 for p in pts]
+    assert [(p.latitude, p.longitude, p.elevation, p.time) for p in one.tracks[0].segments[0].points] == [
+        (p.latitude, p.longitude, p.elevation, p.time) for p in pts
+    ]
 
 
 def test_golden_outputs_parse_as_real_clients_do(tmp_path):
@@ -464,6 +505,6 @@ def test_bad_sortie_arguments_are_refused(terrain, launch, landing_elsewhere):
         flightplans.gpx([tr], terrain, name="t", sorties=[sortie, sortie])
     with pytest.raises(ValueError, match="labels for"):
         flightplans.gpx([tr], terrain, name="t", sorties=[sortie[:-1]])
-    split = np.where(sortie == 2, 1, sortie)       # "sortie 1" before and after a ground stop
+    split = np.where(sortie == 2, 1, sortie)  # "sortie 1" before and after a ground stop
     with pytest.raises(ValueError, match="not one contiguous run"):
         flightplans.gpx([tr], terrain, name="t", sorties=[split])

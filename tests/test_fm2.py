@@ -28,8 +28,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
-from fm2plan.numerics import fm2
 from fm2plan.errors import InfeasibleError, InputError
+from fm2plan.numerics import fm2
 
 GOLDEN = Path(__file__).parent / "data" / "fm2_maze_golden.npz"
 
@@ -108,8 +108,12 @@ def dijkstra_length(free, s_cell, g_cell, spacing=1.0):
     (1,1), (2,1) and symmetries); a move is allowed when every cell its segment crosses,
     sampled finely, is free. Over-estimates the Euclidean shortest path by <= ~2.7 %."""
     nx, ny = free.shape
-    offs = {(a * sx, b * sy) for a, b in [(1, 0), (0, 1), (1, 1), (2, 1), (1, 2)]
-            for sx in (-1, 1) for sy in (-1, 1)}
+    offs = {
+        (a * sx, b * sy)
+        for a, b in [(1, 0), (0, 1), (1, 1), (2, 1), (1, 2)]
+        for sx in (-1, 1)
+        for sy in (-1, 1)
+    }
     ids = np.arange(nx * ny).reshape(nx, ny)
     rows, cols, w = [], [], []
     ii, jj = np.nonzero(free)
@@ -125,8 +129,9 @@ def dijkstra_length(free, s_cell, g_cell, spacing=1.0):
         rows.append(ids[si[good], sj[good]])
         cols.append(ids[ti[good], tj[good]])
         w.append(np.full(good.sum(), math.hypot(dx, dy) * spacing))
-    g = coo_matrix((np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))),
-                   shape=(nx * ny, nx * ny)).tocsr()
+    g = coo_matrix(
+        (np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))), shape=(nx * ny, nx * ny)
+    ).tocsr()
     return float(dijkstra(g, indices=ids[s_cell])[ids[g_cell]])
 
 
@@ -152,11 +157,11 @@ def maze():
     free = np.ones((64, 40), bool)
     free[0, :] = free[-1, :] = free[:, 0] = free[:, -1] = False
     for k, x in enumerate((16, 32, 48)):
-        free[x:x + 2, :] = False
+        free[x : x + 2, :] = False
         if k % 2 == 0:
-            free[x:x + 2, 30:39] = True  # gap at the top
+            free[x : x + 2, 30:39] = True  # gap at the top
         else:
-            free[x:x + 2, 1:10] = True  # gap at the bottom
+            free[x : x + 2, 1:10] = True  # gap at the bottom
     return free, (4.0, 4.0), (59.0, 35.0)
 
 
@@ -246,7 +251,7 @@ def test_length_close_to_dijkstra_on_an_open_map():
     # a few small obstacles far apart: FM² pays little length for its clearance there
     free = np.ones((90, 70), bool)
     for x, y in [(25, 20), (45, 40), (65, 50), (30, 55)]:
-        free[x - 2:x + 3, y - 2:y + 3] = False
+        free[x - 2 : x + 3, y - 2 : y + 3] = False
     s, g = (3, 4), (86, 66)
     path = fm2.plan(free, s, g, spacing=1.0, saturation_m=3.0)
     check_path(path, s, g, free, 1.0)
@@ -387,8 +392,9 @@ def test_goal_as_cells_and_degenerate_paths():
     W = fm2.velocity_map(free, spacing=1.5, saturation_m=4.0)
     cells = np.zeros_like(free)
     cells[10, 12] = True
-    np.testing.assert_array_equal(fm2.arrival_map(W, cells, spacing=1.5),
-                                  fm2.arrival_map(W, (15.0, 18.0), spacing=1.5))
+    np.testing.assert_array_equal(
+        fm2.arrival_map(W, cells, spacing=1.5), fm2.arrival_map(W, (15.0, 18.0), spacing=1.5)
+    )
     D = fm2.arrival_map(W, (15.0, 18.0), spacing=1.5)
     one = fm2.geodesic(D, (15.0, 18.0), (15.0, 18.0), spacing=1.5)
     np.testing.assert_array_equal(one, [[15.0, 18.0]])
@@ -475,22 +481,29 @@ def _check_random(shape, spacing, seed, density, sat_cells):
             fm2.plan(free, s, g, spacing=h, saturation_m=sat_cells * h.max())
 
 
-_HYP = settings(max_examples=100, derandomize=True, deadline=None,
-                suppress_health_check=[HealthCheck.too_slow])
+_HYP = settings(
+    max_examples=100, derandomize=True, deadline=None, suppress_health_check=[HealthCheck.too_slow]
+)
 
 
 @_HYP
-@given(seed=st.integers(0, 2**31 - 1), density=st.floats(0.1, 0.55),
-       spacing=st.sampled_from([1.0, (1.0, 2.0), (0.5, 0.5)]),
-       sat_cells=st.sampled_from([1.0, 2.0, 6.0]))
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    density=st.floats(0.1, 0.55),
+    spacing=st.sampled_from([1.0, (1.0, 2.0), (0.5, 0.5)]),
+    sat_cells=st.sampled_from([1.0, 2.0, 6.0]),
+)
 def test_random_maps_2d_arrive_iff_connected(seed, density, spacing, sat_cells):
     _check_random((24, 18), spacing, seed, density, sat_cells)
 
 
 @_HYP
-@given(seed=st.integers(0, 2**31 - 1), density=st.floats(0.1, 0.6),
-       spacing=st.sampled_from([1.0, (2.0, 2.0, 1.0), (1.0, 1.0, 3.0)]),
-       sat_cells=st.sampled_from([1.0, 2.0, 6.0]))
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    density=st.floats(0.1, 0.6),
+    spacing=st.sampled_from([1.0, (2.0, 2.0, 1.0), (1.0, 1.0, 3.0)]),
+    sat_cells=st.sampled_from([1.0, 2.0, 6.0]),
+)
 def test_random_maps_3d_arrive_iff_connected(seed, density, spacing, sat_cells):
     _check_random((10, 9, 7), spacing, seed, density, sat_cells)
 

@@ -17,19 +17,27 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from fm2plan.core.envelope import Envelope
-from fm2plan.errors import InfeasibleError, InputError
 from fm2plan.core.measures import min_pairwise_distance
 from fm2plan.core.model import Grid, Path3D, Track
+from fm2plan.core.terrain import Terrain
+from fm2plan.errors import InfeasibleError, InputError
 from fm2plan.flight.formation import config, formation, multirotor, safety
 from fm2plan.flight.formation.columns import column_heights
-from fm2plan.core.terrain import Terrain
 
 from .checkers import envelope_violations
 
 CELL = 10.0
-ENV = Envelope(max_speed_mps=10.0, cruise_speed_mps=10.0)     # multirotor defaults 3 / 1.5 / 2.5
-KW = dict(envelope=ENV, min_separation_m=40.0, min_agl_m=30.0, height_agl_m=60.0,
-          cycle_s=4.0, window_m=None, cell_z_m=10.0, saturation_m=30.0)
+ENV = Envelope(max_speed_mps=10.0, cruise_speed_mps=10.0)  # multirotor defaults 3 / 1.5 / 2.5
+KW = dict(
+    envelope=ENV,
+    min_separation_m=40.0,
+    min_agl_m=30.0,
+    height_agl_m=60.0,
+    cycle_s=4.0,
+    window_m=None,
+    cell_z_m=10.0,
+    saturation_m=30.0,
+)
 
 
 def _terrain(H: np.ndarray) -> Terrain:
@@ -86,8 +94,8 @@ def min_pairwise(f) -> float:
     d = np.inf
     for a in range(len(pos)):
         for b in range(a + 1, len(pos)):
-            r = pos[a] - pos[b]                      # relative position at the samples
-            r0, dr = r[:-1], np.diff(r, axis=0)      # r(s) = r0 + s dr, s in [0, 1]
+            r = pos[a] - pos[b]  # relative position at the samples
+            r0, dr = r[:-1], np.diff(r, axis=0)  # r(s) = r0 + s dr, s in [0, 1]
             dd = (dr * dr).sum(axis=1)
             s = np.clip(-(r0 * dr).sum(axis=1) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
             closest = np.linalg.norm(r0 + s[:, None] * dr, axis=1)
@@ -124,12 +132,14 @@ def test_leader_only_timing_is_analytic(sat):
     tr = f.tracks[0]
     v, a = 0.5 * ENV.cruise_speed_mps, PLAN_MARGIN * ENV.max_accel_mps2
     ramp = v / a
-    T = 900.0 / v + ramp                              # trapezoid: cruise time plus one ramp
+    T = 900.0 / v + ramp  # trapezoid: cruise time plus one ramp
     assert tr.t[-1] == pytest.approx(T, rel=0.01)
     tt = np.clip(tr.t, 0.0, T)
-    x_ref = 100.0 + np.where(tt < ramp, 0.5 * a * tt ** 2,
-                             np.where(tt > T - ramp, 900.0 - 0.5 * a * (T - tt) ** 2,
-                                      0.5 * a * ramp ** 2 + v * (tt - ramp)))
+    x_ref = 100.0 + np.where(
+        tt < ramp,
+        0.5 * a * tt**2,
+        np.where(tt > T - ramp, 900.0 - 0.5 * a * (T - tt) ** 2, 0.5 * a * ramp**2 + v * (tt - ramp)),
+    )
     # finite differences from rest: the first sample is flown at the speed reached over it, so the
     # discrete profile leads the continuous one by up to one sample's length
     np.testing.assert_allclose(tr.xyz[:, 0], x_ref, atol=float(np.diff(tr.xyz[:, 0]).max()))
@@ -161,20 +171,21 @@ def test_open_terrain_keeps_shape(curved):
     ref = frame_targets(lead, heading, off)
     got = np.stack([tr.xyz for tr in f.tracks[1:]])
     moving = np.linalg.norm(np.diff(lead, axis=0), axis=1) > 0
-    sel = np.nonzero(moving)[0][2 * 5:]        # after a 2-cycle transient, while the leader flies
+    sel = np.nonzero(moving)[0][2 * 5 :]  # after a 2-cycle transient, while the leader flies
     err = np.linalg.norm(got[:, sel] - ref[:, sel], axis=2)
-    rms = float(np.sqrt((err ** 2).mean()))
+    rms = float(np.sqrt((err**2).mean()))
     print(f"RMS offset error ({'curved' if curved else 'straight'}): {rms:.2f} m")
-    assert rms < 0.1 * spacing, f"RMS offset error {rms:.1f} m"    # the requirement
-    assert rms < (0.03 if curved else 0.01) * spacing                # measured: 0.8 m, 0.0 m
+    assert rms < 0.1 * spacing, f"RMS offset error {rms:.1f} m"  # the requirement
+    assert rms < (0.03 if curved else 0.01) * spacing  # measured: 0.8 m, 0.0 m
 
 
 def test_fm2_path_matches_straight_shortcut(monkeypatch):
     """In open terrain the FM² geodesic of a cycle is (to a fraction of a cell) the straight
     shortcut: the two branches of plan_cycle agree."""
     terrain = _terrain(np.zeros((140, 60)))
-    cfg = dataclasses.replace(config.configure(terrain, **KW),
-                              hcol=column_heights(terrain, np.array([[600.0, 300.0]]), 500.0))
+    cfg = dataclasses.replace(
+        config.configure(terrain, **KW), hcol=column_heights(terrain, np.array([[600.0, 300.0]]), 500.0)
+    )
     p, goal = np.array([500.0, 280.0, 60.0]), np.array([545.0, 310.0, 64.0])
     others = np.array([[700.0, 300.0, 60.0]])
     fast = multirotor.plan_cycle(p, goal, others, terrain, cfg)
@@ -191,8 +202,7 @@ def test_valley_deforms_and_recovers():
     H = np.where((X >= 800) & (X <= 1200) & (np.abs(Y - 300) > 50), 200.0, 0.0)
     terrain = Terrain.from_array(H, g)
     spacing = 120.0
-    f = formation(_path(_line(200.0, 1800.0, 300.0), terrain), terrain,
-                  offsets=_triangle(spacing), **KW)
+    f = formation(_path(_line(200.0, 1800.0, 300.0), terrain), terrain, offsets=_triangle(spacing), **KW)
     check_formation(f, terrain)
     lead, f1, f2 = (tr.xyz for tr in f.tracks)
     spread = np.hypot(f1[:, 0] - f2[:, 0], f1[:, 1] - f2[:, 1])
@@ -201,8 +211,8 @@ def test_valley_deforms_and_recovers():
     after = np.minimum(f1[:, 0], f2[:, 0]) > 1200 + spacing
     assert inside.sum() > 10 and after.sum() > 10
     np.testing.assert_allclose(spread[before], spacing, rtol=0.02)
-    assert spread[inside].max() < 0.7 * spacing       # shrinks inside (100 m valley, walls)
-    np.testing.assert_allclose(spread[after], spacing, rtol=0.05)   # and recovers
+    assert spread[inside].max() < 0.7 * spacing  # shrinks inside (100 m valley, walls)
+    np.testing.assert_allclose(spread[after], spacing, rtol=0.05)  # and recovers
     # the followers stay in the valley (between the cliffs), not over them
     for p in (f1, f2):
         assert np.all(np.abs(p[inside, 1] - 300.0) < 50.0)
@@ -221,7 +231,7 @@ def test_pyramid_followers_stay_below_leader():
     zl = f.tracks[0].xyz[:, 2]
     for tr in f.tracks[1:]:
         dz = tr.xyz[:, 2] - zl
-        assert dz.max() <= floor + KW["cell_z_m"] - 60.0 + 1e-6     # below at every sample
+        assert dz.max() <= floor + KW["cell_z_m"] - 60.0 + 1e-6  # below at every sample
         assert tr.agl.min() >= floor - 1e-6
 
 
@@ -231,7 +241,7 @@ def _bumps(seed: int, shape=(120, 70)) -> np.ndarray:
     H = np.zeros(shape)
     for _ in range(5):
         cx, cy = rng.uniform(0, shape[0] * CELL), rng.uniform(0, shape[1] * CELL)
-        H += rng.uniform(20, 90) * np.exp(-((X - cx) ** 2 + (Y - cy) ** 2) / (2 * 120.0 ** 2))
+        H += rng.uniform(20, 90) * np.exp(-((X - cx) ** 2 + (Y - cy) ** 2) / (2 * 120.0**2))
     return H
 
 
@@ -240,26 +250,35 @@ def _custom(seed: int, sep: float):
     rng = np.random.default_rng(seed)
     n = int(rng.integers(1, 4))
     while True:
-        off = np.column_stack([rng.uniform(-80, 160, n), rng.uniform(-120, 120, n),
-                               rng.uniform(-40, 40, n)])
+        off = np.column_stack([rng.uniform(-80, 160, n), rng.uniform(-120, 120, n), rng.uniform(-40, 40, n)])
         if config.shape_distances(off).min() >= sep:
             return tuple(map(tuple, off))
 
 
-@settings(max_examples=int(os.environ.get("FM2PLAN_HYPOTHESIS_N", "8")), deadline=None,
-          derandomize=True, suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.integers(0, 10_000),
-       shape=st.sampled_from(["line", "triangle", "pyramid", "custom"]),
-       bend=st.floats(-0.6, 0.6), cycle_s=st.sampled_from([2.0, 4.0, 7.0]),
-       sep=st.sampled_from([30.0, 40.0]))
+@settings(
+    max_examples=int(os.environ.get("FM2PLAN_HYPOTHESIS_N", "8")),
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+@given(
+    seed=st.integers(0, 10_000),
+    shape=st.sampled_from(["line", "triangle", "pyramid", "custom"]),
+    bend=st.floats(-0.6, 0.6),
+    cycle_s=st.sampled_from([2.0, 4.0, 7.0]),
+    sep=st.sampled_from([30.0, 40.0]),
+)
 def test_invariants_on_random_terrain(seed, shape, bend, cycle_s, sep):
     kw = {**KW, "cycle_s": cycle_s, "min_separation_m": sep}
     terrain = _terrain(_bumps(seed))
     # a curving leader path (a U-ish turn for large |bend|) at 60 m above the ground
     a = np.linspace(0.0, 1.0, 120)
     xy = np.column_stack([250 + 700 * a, 350 + 250 * bend * np.sin(math.pi * a * 1.5)])
-    off = {"line": ((100.0, 0.0, 0.0), (200.0, 0.0, 0.0)), "triangle": _triangle(100.0),
-           "pyramid": _pyramid(100.0)}.get(shape) or _custom(seed, sep)
+    off = {
+        "line": ((100.0, 0.0, 0.0), (200.0, 0.0, 0.0)),
+        "triangle": _triangle(100.0),
+        "pyramid": _pyramid(100.0),
+    }.get(shape) or _custom(seed, sep)
     f = formation(_path(xy, terrain), terrain, offsets=off, **kw)
     assert len(f.tracks) == 1 + len(off)
     check_formation(f, terrain, kw)
@@ -294,7 +313,7 @@ def test_column_heights_bound_the_bilinear_ground():
     # far from the path (beyond the reach) the columns are the plain cell heights
     big = _terrain(rng.normal(size=(60, 50)) * 10.0)
     col = column_heights(big, np.array([[0.0, 0.0]]), reach_m=2 * CELL)
-    r = 2 + 2 + 1                                    # ceil(reach / cell) + 2, + the end cell
+    r = 2 + 2 + 1  # ceil(reach / cell) + 2, + the end cell
     assert np.array_equal(col[r:, :], big.height[r:, :])
     assert np.all(col[:4, :4] >= big.height[:4, :4])
 
@@ -310,11 +329,11 @@ def test_window_velocity_edt_matches_fm2_velocity_map():
     free = z > ground
     for _ in range(2):
         c = rng.uniform([40, 40, 60], [160, 140, 90])
-        free &= (x - c[0]) ** 2 + (y - c[1]) ** 2 + (z - c[2]) ** 2 >= 40.0 ** 2
+        free &= (x - c[0]) ** 2 + (y - c[1]) ** 2 + (z - c[2]) ** 2 >= 40.0**2
     w_edt = multirotor.window_velocity(free, h, 30.0)
     w_fmm = fm2.velocity_map(free, spacing=h, saturation_m=30.0)
     assert np.array_equal(w_edt == 0, ~free)
-    err = np.abs(w_edt - w_fmm)[free] * 30.0           # metres
+    err = np.abs(w_edt - w_fmm)[free] * 30.0  # metres
     # the FMM's worst case is its first step off a corner, where three sources give h/sqrt(3)
     # for an exact distance h: (1 - 1/sqrt(3)) h = 4.2 m at 10 m voxels; typical errors are small
     assert err.max() <= (1 - 1 / math.sqrt(3)) * 10.0 + 1e-6
@@ -331,27 +350,46 @@ def test_invariant_repair_when_planned_paths_cross():
     a0, b0 = np.array([240.0, 150.0, 60.0]), np.array([360.0, 150.0, 60.0])
     frac = np.arange(1, n + 1)[:, None] / n
     planned = np.stack([a0 + frac * (b0 - a0), b0 + frac * (a0 - b0)])
-    planned[1, :, 2] = np.linspace(60.0, 10.0, n)        # and the second one dives
+    planned[1, :, 2] = np.linspace(60.0, 10.0, n)  # and the second one dives
     out = safety.enforce(np.vstack([lead[0], a0, b0]), lead, planned, terrain, cfg)
-    assert not np.allclose(out, planned)                 # the repair did act
-    allp = np.concatenate([np.vstack([lead[:1], a0[None], b0[None]]).reshape(3, 1, 3),
-                           np.concatenate([lead[None], out])], axis=1)     # (3, n + 1, 3)
+    assert not np.allclose(out, planned)  # the repair did act
+    allp = np.concatenate(
+        [np.vstack([lead[:1], a0[None], b0[None]]).reshape(3, 1, 3), np.concatenate([lead[None], out])],
+        axis=1,
+    )  # (3, n + 1, 3)
     for u in range(3):
         agl = allp[u, :, 2] - terrain.height_at(allp[u, :, 0], allp[u, :, 1])
         assert agl.min() >= KW["min_agl_m"]
         step = np.linalg.norm(np.diff(allp[u], axis=0), axis=1)
         assert step.max() <= cfg.reach + 1e-9
     # the separation holds between the samples too (linear motion, exact closest approach)
-    tracks = [Track(uav=str(u), t=np.arange(n + 1.0), xyz=allp[u], agl=np.zeros(n + 1),
-                    rel_speed=np.zeros(n + 1), speed_mps=np.zeros(n + 1),
-                    vz_mps=np.zeros(n + 1)) for u in range(3)]
+    tracks = [
+        Track(
+            uav=str(u),
+            t=np.arange(n + 1.0),
+            xyz=allp[u],
+            agl=np.zeros(n + 1),
+            rel_speed=np.zeros(n + 1),
+            speed_mps=np.zeros(n + 1),
+            vz_mps=np.zeros(n + 1),
+        )
+        for u in range(3)
+    ]
     assert min_pairwise_distance(tracks) >= KW["min_separation_m"]
     # the first follower did advance toward its target
     assert np.linalg.norm(out[0, -1] - b0) < np.linalg.norm(a0 - b0) - 0.25 * cfg.reach * n
 
 
-FW = Envelope(vehicle="fixed-wing", max_speed_mps=16.0, cruise_speed_mps=14.0, max_climb_mps=5.0,
-              max_descent_mps=5.0, max_accel_mps2=2.5, min_speed_mps=10.5, max_bank_deg=30.0)
+FW = Envelope(
+    vehicle="fixed-wing",
+    max_speed_mps=16.0,
+    cruise_speed_mps=14.0,
+    max_climb_mps=5.0,
+    max_descent_mps=5.0,
+    max_accel_mps2=2.5,
+    min_speed_mps=10.5,
+    max_bank_deg=30.0,
+)
 
 
 def test_fixed_wing_line_flies_the_leader_track_within_its_envelope():
@@ -359,11 +397,14 @@ def test_fixed_wing_line_flies_the_leader_track_within_its_envelope():
     # climb and descent rates, never holding still, and the separation kept at every instant
     terrain = _terrain(_bumps(4, shape=(220, 140)))
     a = np.linspace(0.0, math.pi, 300)
-    xy = np.vstack([np.column_stack([600 + 250 * np.cos(math.pi - a), 600 + 250 * np.sin(a)]),
-                    np.column_stack([1100 + 250 * np.cos(math.pi - a), 600 - 250 * np.sin(a)])])
+    xy = np.vstack(
+        [
+            np.column_stack([600 + 250 * np.cos(math.pi - a), 600 + 250 * np.sin(a)]),
+            np.column_stack([1100 + 250 * np.cos(math.pi - a), 600 - 250 * np.sin(a)]),
+        ]
+    )
     kw = {**KW, "envelope": FW, "min_separation_m": 40.0}
-    f = formation(_path(xy, terrain), terrain, offsets=((100.0, 0.0, 0.0), (200.0, 0.0, 0.0)),
-                  **kw)
+    f = formation(_path(xy, terrain), terrain, offsets=((100.0, 0.0, 0.0), (200.0, 0.0, 0.0)), **kw)
     check_formation(f, terrain, kw)
     for tr in f.tracks:
         vh = np.hypot(*np.diff(tr.xyz[:, :2], axis=0).T) / np.diff(tr.t)
@@ -381,8 +422,7 @@ def test_fixed_wing_triangle_in_tight_turns_is_refused():
     terrain = _terrain(np.zeros((160, 100)))
     xy = np.vstack([_line(200.0, 1200.0, 300.0), _line(1200.0, 200.0, 420.0)])
     with pytest.raises(InfeasibleError, match="fixed-wing formation"):
-        formation(_path(xy, terrain), terrain, offsets=_triangle(100.0),
-                  **{**KW, "envelope": FW})
+        formation(_path(xy, terrain), terrain, offsets=_triangle(100.0), **{**KW, "envelope": FW})
 
 
 def test_no_fly_cells_are_never_entered_and_shrink_the_shape():
@@ -391,8 +431,9 @@ def test_no_fly_cells_are_never_entered_and_shrink_the_shape():
     terrain = _terrain(np.zeros((200, 80)))
     X, Y = terrain.grid.mesh()
     block = (X > 700.0) & (X < 1100.0) & (Y > 340.0)
-    f = formation(_path(_line(200.0, 1700.0, 300.0), terrain), terrain,
-                  offsets=_triangle(100.0), forbidden=block, **KW)
+    f = formation(
+        _path(_line(200.0, 1700.0, 300.0), terrain), terrain, offsets=_triangle(100.0), forbidden=block, **KW
+    )
     check_formation(f, terrain)
     g = terrain.grid
     for tr in f.tracks:
@@ -402,8 +443,7 @@ def test_no_fly_cells_are_never_entered_and_shrink_the_shape():
         j = np.clip(np.floor((q[:, 1] - g.y0) / g.cell + 0.5).astype(int), 0, g.ny - 1)
         assert not block[i, j].any(), tr.uav
     # without the block the left follower (y = 350) would fly through it
-    free = formation(_path(_line(200.0, 1700.0, 300.0), terrain), terrain,
-                     offsets=_triangle(100.0), **KW)
+    free = formation(_path(_line(200.0, 1700.0, 300.0), terrain), terrain, offsets=_triangle(100.0), **KW)
     left = max(free.tracks[1:], key=lambda tr: tr.xyz[:, 1].mean())
     x, y = left.xyz[:, 0], left.xyz[:, 1]
     assert np.any((x > 720) & (x < 1080) & (y > 345))

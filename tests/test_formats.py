@@ -22,21 +22,36 @@ def test_every_format_has_a_known_scope_and_a_writer_that_loads():
         w = f.load()
         assert callable(w), f
         n = {"features": 2, "track": 2, "flight_plan": 5, "page": 3, "figures": 2}[f.scope]
-        params = [p for p in inspect.signature(w).parameters.values()
-                  if p.default is inspect.Parameter.empty]
+        params = [p for p in inspect.signature(w).parameters.values() if p.default is inspect.Parameter.empty]
         assert len(params) == n, (f.name, params)
     assert len(formats.chosen(FORMATS, "figures")) == 1
 
 
 def test_planned_files_are_grouped_by_uav_in_the_registry_order():
     names = formats.planned_files(FORMATS, ["leader", "follower-1"], 2)
-    assert names == (["mission.geojson"]
-                     + [f"{u}{s}" for u in ("leader", "follower-1")
-                        for s in (".csv", ".gpx", "-sortie1.plan", "-sortie2.plan",
-                                  "-sortie1.waypoints", "-sortie2.waypoints")]
-                     + list(formats.PLOTS) + ["mission.html", "viewer.npz", "report.json"])
+    assert names == (
+        ["mission.geojson"]
+        + [
+            f"{u}{s}"
+            for u in ("leader", "follower-1")
+            for s in (
+                ".csv",
+                ".gpx",
+                "-sortie1.plan",
+                "-sortie2.plan",
+                "-sortie1.waypoints",
+                "-sortie2.waypoints",
+            )
+        ]
+        + list(formats.PLOTS)
+        + ["mission.html", "viewer.npz", "report.json"]
+    )
     assert formats.planned_files(("html", "csv"), ["leader"]) == [
-        "leader.csv", "mission.html", "viewer.npz", "report.json"]
+        "leader.csv",
+        "mission.html",
+        "viewer.npz",
+        "report.json",
+    ]
     assert formats.planned_files((), ["leader"]) == ["report.json"]
 
 
@@ -50,4 +65,4 @@ def test_commit_moves_the_staged_files_or_nothing(tmp_path):
         assert not (out / "a.txt").exists()
         (stage / "b.txt").write_text("b")
         assert staging.commit(stage, out, ["a.txt", "b.txt"]) == [out / "a.txt", out / "b.txt"]
-    assert sorted(p.name for p in out.iterdir()) == ["a.txt", "b.txt"]   # the stage is gone
+    assert sorted(p.name for p in out.iterdir()) == ["a.txt", "b.txt"]  # the stage is gone

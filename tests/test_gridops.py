@@ -18,7 +18,7 @@ def test_bilinear_matches_scipy_inside_and_clamps_or_fills_outside():
     # beyond the last centre: clamped to the edge cells, or the fill value past the outer edge
     assert bilinear(a, -3.0, 2.0) == pytest.approx(a[0, 2])
     assert bilinear(a, 8.4, 6.3) == pytest.approx(a[8, 6])
-    assert bilinear(a, 8.4, 6.3, outside=-1.0) == pytest.approx(a[8, 6])   # inside the edge
+    assert bilinear(a, 8.4, 6.3, outside=-1.0) == pytest.approx(a[8, 6])  # inside the edge
     assert bilinear(a, 8.6, 3.0, outside=-1.0) == -1.0
     assert bilinear(a, 3.0, -0.6, outside=-1.0) == -1.0
 
@@ -43,8 +43,8 @@ def test_march_to_edge_of_a_disc_is_the_chord():
     d = np.column_stack([np.cos(ang), np.sin(ang)])
     p = np.tile([c, c], (24, 1))
     L = march_to_edge(ind, p, d, 60.0)
-    np.testing.assert_allclose(L, r, atol=1.0)          # the 0.5 level of a pixelated disc
-    assert march_to_edge(ind, np.array([[2.0, 2.0]]), d[:1], 60.0)[0] == 0.0   # starts outside
+    np.testing.assert_allclose(L, r, atol=1.0)  # the 0.5 level of a pixelated disc
+    assert march_to_edge(ind, np.array([[2.0, 2.0]]), d[:1], 60.0)[0] == 0.0  # starts outside
 
 
 def test_nan_positions_give_nan_not_an_index_error():
@@ -69,7 +69,7 @@ def test_cone_lift_equals_the_two_pass_recursion():
         z = rng.normal(0.0, 20.0, n)
         z[rng.uniform(size=n) < 0.3] = -np.inf
         down, up = rng.uniform(0.05, 1.0, 2)
-        ref = z.copy()                               # brute force: the plain two passes
+        ref = z.copy()  # brute force: the plain two passes
         for k in range(1, n):
             ref[k] = max(ref[k], ref[k - 1] - down * (s[k] - s[k - 1]))
         for k in range(n - 2, -1, -1):

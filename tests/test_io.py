@@ -8,8 +8,8 @@ called directly; metrics against analytic values.
 from __future__ import annotations
 
 import csv
-import io
 import datetime as dt
+import io
 import json
 import math
 import os
@@ -20,16 +20,13 @@ import numpy as np
 import pytest
 from rasterio.warp import transform as rio_transform
 
-from fm2plan.core import geometry
-
-from fm2plan.core import measures
-
+from fm2plan.core import geometry, measures
+from fm2plan.core.model import Formation, Grid, Path2D, Path3D, Track, Zone, Zones
+from fm2plan.core.terrain import Terrain
 from fm2plan.coverage import detection
 from fm2plan.errors import OutputError
 from fm2plan.io import flightplans, geojson, report, tables
 from fm2plan.io import staging as atomic
-from fm2plan.core.model import Formation, Grid, Path2D, Path3D, Track, Zone, Zones
-from fm2plan.core.terrain import Terrain
 
 CRS = "EPSG:32619"  # UTM 19N (Mount Washington)
 
@@ -46,7 +43,7 @@ def make_terrain(grid: Grid | None = None) -> Terrain:
     g = grid or make_grid()
     X, Y = g.mesh()
     cx, cy = g.x0 + 0.5 * g.nx * g.cell, g.y0 + 0.5 * g.ny * g.cell
-    h = 1200.0 + 300.0 * np.exp(-((X - cx) ** 2 + (Y - cy) ** 2) / (2 * 200.0 ** 2))
+    h = 1200.0 + 300.0 * np.exp(-((X - cx) ** 2 + (Y - cy) ** 2) / (2 * 200.0**2))
     return Terrain.from_array(h, g, vertical_datum="EGM96 geoid (test)")
 
 
@@ -62,8 +59,15 @@ def make_track(terrain: Terrain, uav="leader", n=200, dx=0.0, dy=0.0, seed=0) ->
     rel = 0.5 + 0.5 * np.cos(s * 7.0) ** 2
     vel = np.diff(xyz, axis=0) / np.diff(t)[:, None]
     vel = np.vstack([vel, vel[-1:]])
-    return Track(uav=uav, t=t, xyz=xyz, agl=z - terrain.height_at(x, y), rel_speed=rel,
-                 speed_mps=np.linalg.norm(vel, axis=1), vz_mps=vel[:, 2])
+    return Track(
+        uav=uav,
+        t=t,
+        xyz=xyz,
+        agl=z - terrain.height_at(x, y),
+        rel_speed=rel,
+        speed_mps=np.linalg.norm(vel, axis=1),
+        vz_mps=vel[:, 2],
+    )
 
 
 def make_zones(grid: Grid, *, clockwise=False) -> Zones:
@@ -83,7 +87,7 @@ def make_zigzag(grid: Grid) -> Path2D:
     xs = [grid.x0 + 5 * grid.cell, grid.x0 + 19 * grid.cell]
     pts = []
     for k, y in enumerate(grid.y0 + grid.cell * np.arange(5, 15, 3)):
-        a, b = (xs if k % 2 == 0 else xs[::-1])
+        a, b = xs if k % 2 == 0 else xs[::-1]
         pts += [[a, y], [b, y]]
     xy = np.array(pts)
     kind = np.array([0, 1] * (len(pts) // 2), dtype=np.int8)
@@ -100,9 +104,9 @@ def dist_to_polyline(p, poly):
     over all segments, point-to-segment."""
     p = np.atleast_2d(np.asarray(p, float))
     a, b = poly[:-1], poly[1:]
-    ab = b - a                                              # (m-1, d)
+    ab = b - a  # (m-1, d)
     L = np.einsum("ij,ij->i", ab, ab)
-    ap = p[:, None, :] - a[None, :, :]                      # (n, m-1, d)
+    ap = p[:, None, :] - a[None, :, :]  # (n, m-1, d)
     t = np.where(L > 0, np.einsum("nij,ij->ni", ap, ab) / np.where(L > 0, L, 1.0), 0.0)
     t = np.clip(t, 0.0, 1.0)
     d = np.linalg.norm(ap - t[..., None] * ab[None], axis=2)
@@ -198,16 +202,18 @@ def _decimals(v: float) -> int:
 def test_geojson_mission_file(tmp_path, scene):
     g, terr, form = scene
     zones = make_zones(g, clockwise=True)  # the writer must fix the orientation
-    fc = geojson.mission_feature_collection(terr, zones=zones, zigzag=make_zigzag(g),
-                                            formation=form, name="t1")
+    fc = geojson.mission_feature_collection(
+        terr, zones=zones, zigzag=make_zigzag(g), formation=form, name="t1"
+    )
     f = atomic.write_text(tmp_path / "mission.geojson", geojson.dumps(fc))
     doc = json.loads(f.read_text(encoding="utf-8"))
     assert doc["type"] == "FeatureCollection" and "crs" not in doc
     assert doc["properties"]["altitude_datum"] == terr.vertical_datum
     kinds = [ft["properties"]["kind"] for ft in doc["features"]]
     assert set(kinds) == {"zone", "medial_axis", "zigzag", "trajectory"}
-    assert [ft["properties"]["uav"] for ft in doc["features"]
-            if ft["properties"]["kind"] == "trajectory"] == ["leader", "follower-1"]
+    assert [
+        ft["properties"]["uav"] for ft in doc["features"] if ft["properties"]["kind"] == "trajectory"
+    ] == ["leader", "follower-1"]
     for ft in doc["features"]:
         kind = ft["properties"]["kind"]
         geom = ft["geometry"]
@@ -226,8 +232,7 @@ def test_geojson_mission_file(tmp_path, scene):
             # the ring is the outline, reversed, in lon/lat
             ol = zones.zones[0].outline[::-1]
             lon, lat = ref_lonlat(ol[:, 0], ol[:, 1])
-            assert np.allclose(ring[:, 0], lon, atol=6e-8) and np.allclose(ring[:, 1], lat,
-                                                                          atol=6e-8)
+            assert np.allclose(ring[:, 0], lon, atol=6e-8) and np.allclose(ring[:, 1], lat, atol=6e-8)
         if kind == "trajectory":
             assert ft["properties"]["altitude_datum"] == terr.vertical_datum
             tr = form.tracks[0] if ft["properties"]["uav"] == "leader" else form.tracks[1]
@@ -333,7 +338,7 @@ def test_thinning_bounded_count_raises_tolerance_only_to_limit():
 def test_thinning_with_terrain_never_cuts_through_a_ridge():
     g = Grid(crs=CRS, x0=316000.0, y0=4905000.0, cell=10.0, nx=200, ny=20)
     X, Y = g.mesh()
-    h = 500.0 + 200.0 * np.exp(-((X - (g.x0 + 1000.0)) ** 2) / (2 * 150.0 ** 2))
+    h = 500.0 + 200.0 * np.exp(-((X - (g.x0 + 1000.0)) ** 2) / (2 * 150.0**2))
     terr = Terrain.from_array(h, g)
     x = np.linspace(g.x0 + 5, g.x0 + 1985, 400)
     y = np.full_like(x, g.y0 + 95.0)
@@ -341,8 +346,7 @@ def test_thinning_with_terrain_never_cuts_through_a_ridge():
     p = np.stack([x, y, z], axis=1)
     free = flightplans.thin_waypoints(p, tolerance_m=1e6, max_points=1000)
     assert len(free.indices) == 2  # a huge tolerance alone keeps the end points only
-    res = flightplans.thin_waypoints(p, tolerance_m=1e6, max_points=1000, terrain=terr,
-                                     min_agl_m=30.0)
+    res = flightplans.thin_waypoints(p, tolerance_m=1e6, max_points=1000, terrain=terr, min_agl_m=30.0)
     thin = p[res.indices]
     for a, b in zip(thin[:-1], thin[1:]):
         s = np.linspace(0, 1, 200)[:, None]
@@ -354,16 +358,16 @@ def test_thinning_keeps_a_ceiling_over_a_valley():
     # a path 50 m over a valley 200 m deep: one straight leg across would fly 250 m over its floor
     g = Grid(crs=CRS, x0=316000.0, y0=4905000.0, cell=10.0, nx=200, ny=20)
     X, Y = g.mesh()
-    h = 700.0 - 200.0 * np.exp(-((X - (g.x0 + 1000.0)) ** 2) / (2 * 150.0 ** 2))
+    h = 700.0 - 200.0 * np.exp(-((X - (g.x0 + 1000.0)) ** 2) / (2 * 150.0**2))
     terr = Terrain.from_array(h, g)
     x = np.linspace(g.x0 + 5, g.x0 + 1985, 400)
     y = np.full_like(x, g.y0 + 95.0)
     p = np.stack([x, y, terr.height_at(x, y) + 50.0], axis=1)
-    loose = flightplans.thin_waypoints(p, tolerance_m=1e6, max_points=1000, terrain=terr,
-                                       min_agl_m=30.0)
-    assert len(loose.indices) == 2          # without a ceiling the straight leg is accepted
-    res = flightplans.thin_waypoints(p, tolerance_m=1e6, max_points=1000, terrain=terr,
-                                     min_agl_m=30.0, ceiling_agl_m=120.0)
+    loose = flightplans.thin_waypoints(p, tolerance_m=1e6, max_points=1000, terrain=terr, min_agl_m=30.0)
+    assert len(loose.indices) == 2  # without a ceiling the straight leg is accepted
+    res = flightplans.thin_waypoints(
+        p, tolerance_m=1e6, max_points=1000, terrain=terr, min_agl_m=30.0, ceiling_agl_m=120.0
+    )
     thin = p[res.indices]
     for a, b in zip(thin[:-1], thin[1:]):
         q = a + np.linspace(0, 1, 200)[:, None] * (b - a)
@@ -407,8 +411,7 @@ def test_qgc_wpl(tmp_path, scene):
     g, terr, form = scene
     tr = form.tracks[1]
     idx = np.arange(0, len(tr.t), 7)
-    f = atomic.write_text(tmp_path / "follower-1.waypoints",
-                          flightplans.qgc_wpl(tr, terr, indices=idx))
+    f = atomic.write_text(tmp_path / "follower-1.waypoints", flightplans.qgc_wpl(tr, terr, indices=idx))
     lines = f.read_text().split("\n")
     assert lines[0] == "QGC WPL 110" and lines[-1] == ""
     rows = [ln.split("\t") for ln in lines[1:-1]]
@@ -446,11 +449,11 @@ def test_gpx(tmp_path, scene):
         assert all(p.find("g:time", ns) is None for p in pts)  # no wall clock
     # with an epoch: times follow t_s
     text = flightplans.gpx(form.tracks[:1], terr, name="t", epoch="2024-05-01T10:00:00Z")
-    assert text == flightplans.gpx(form.tracks[:1], terr, name="t",
-                                   epoch=dt.datetime(2024, 5, 1, 10, tzinfo=dt.timezone.utc))
+    assert text == flightplans.gpx(
+        form.tracks[:1], terr, name="t", epoch=dt.datetime(2024, 5, 1, 10, tzinfo=dt.UTC)
+    )
     pts = ET.fromstring(text).findall("g:trk/g:trkseg/g:trkpt", ns)
-    times = [dt.datetime.fromisoformat(p.find("g:time", ns).text.replace("Z", "+00:00"))
-             for p in pts]
+    times = [dt.datetime.fromisoformat(p.find("g:time", ns).text.replace("Z", "+00:00")) for p in pts]
     secs = np.array([(t - times[0]).total_seconds() for t in times])
     assert np.allclose(secs, form.tracks[0].t - form.tracks[0].t[0], atol=1e-3)
 
@@ -524,16 +527,30 @@ def test_mission_report(scene):
     zones = make_zones(g)
     zig = make_zigzag(g)
     prob = np.where(zones.labels > 0, 0.9 / 150.0, 0.0)
-    rep = report.mission_report(crs=g.crs, grid=g, nz=12, formation=form, zigzag=zig,
-                                search=report.Search(zones, prob, 90.0),
-                                timings_s={"fit": 1.23456, "smooth": 2.0},
-                                limits=report.Limits(min_agl_m=30.0, min_separation_m=20.0),
-                                terrain=terr, waypoints={"leader": 40})
+    rep = report.mission_report(
+        crs=g.crs,
+        grid=g,
+        nz=12,
+        formation=form,
+        zigzag=zig,
+        search=report.Search(zones, prob, 90.0),
+        timings_s={"fit": 1.23456, "smooth": 2.0},
+        limits=report.Limits(min_agl_m=30.0, min_separation_m=20.0),
+        terrain=terr,
+        waypoints={"leader": 40},
+    )
     text = json.dumps(rep, allow_nan=False)
     rep = json.loads(text)
     assert rep["crs"] == CRS
-    assert rep["grid"] == {"nx": 40, "ny": 30, "nz": 12, "cells": 40 * 30 * 12, "cell_m": 30.0,
-                           "x0": g.x0, "y0": g.y0}
+    assert rep["grid"] == {
+        "nx": 40,
+        "ny": 30,
+        "nz": 12,
+        "cells": 40 * 30 * 12,
+        "cell_m": 30.0,
+        "x0": g.x0,
+        "y0": g.y0,
+    }
     lead = rep["uavs"][0]
     tr = form.tracks[0]
     seg = np.linalg.norm(np.diff(tr.xyz, axis=0), axis=1).sum()
@@ -601,7 +618,8 @@ def test_no_long_decimals_in_raw_geojson_text(scene):
 # ---------------------------------------------------------------------------------------------
 # properties and import hygiene
 
-from hypothesis import given, settings, strategies as st  # noqa: E402
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 
 @settings(max_examples=40, deadline=None, derandomize=True)
@@ -623,11 +641,13 @@ def test_importing_writers_loads_no_heavy_module():
     import subprocess
     import sys
 
-    code = ("import sys, fm2plan.io.plots, fm2plan.io.geojson, fm2plan.io.flightplans, "
-            "fm2plan.io.tables, fm2plan.io.report, fm2plan.io.stagefiles, fm2plan.io.staging, "
-            "fm2plan.io.formats, fm2plan.io.outputs, fm2plan.io.viewer, fm2plan.io.team_outputs; "
-            "bad = [m for m in ('matplotlib', 'rasterio', 'scipy', 'numba') if m in sys.modules]; "
-            "print(','.join(bad))")
+    code = (
+        "import sys, fm2plan.io.plots, fm2plan.io.geojson, fm2plan.io.flightplans, "
+        "fm2plan.io.tables, fm2plan.io.report, fm2plan.io.stagefiles, fm2plan.io.staging, "
+        "fm2plan.io.formats, fm2plan.io.outputs, fm2plan.io.viewer, fm2plan.io.team_outputs; "
+        "bad = [m for m in ('matplotlib', 'rasterio', 'scipy', 'numba') if m in sys.modules]; "
+        "print(','.join(bad))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""
 
@@ -637,10 +657,30 @@ def test_track_csv_text_equals_a_row_by_row_writer(scene):
     g, terr, form = scene
     tr = form.tracks[1]
     lon, lat = terr.to_lonlat(tr.xyz[:, 0], tr.xyz[:, 1])
-    cols = (tr.t, tr.xyz[:, 0], tr.xyz[:, 1], lon, lat, tr.xyz[:, 2], tr.agl, tr.rel_speed,
-            tr.speed_mps, tr.vz_mps)
-    fmts = ("{:.3f}", "{:.3f}", "{:.3f}", "{:.7f}", "{:.7f}", "{:.3f}", "{:.2f}", "{:.4f}",
-            "{:.3f}", "{:.3f}")
+    cols = (
+        tr.t,
+        tr.xyz[:, 0],
+        tr.xyz[:, 1],
+        lon,
+        lat,
+        tr.xyz[:, 2],
+        tr.agl,
+        tr.rel_speed,
+        tr.speed_mps,
+        tr.vz_mps,
+    )
+    fmts = (
+        "{:.3f}",
+        "{:.3f}",
+        "{:.3f}",
+        "{:.7f}",
+        "{:.7f}",
+        "{:.3f}",
+        "{:.2f}",
+        "{:.4f}",
+        "{:.3f}",
+        "{:.3f}",
+    )
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(tables.TRACK_COLUMNS)
@@ -655,9 +695,31 @@ def test_track_csv_text_equals_a_row_by_row_writer(scene):
 # values whose text is easy to get wrong: ties of the binary value (0.125 at 2 decimals,
 # odd sixteenths at 3), values just below a tie (2.675, 1.0005), negative zero and tiny
 # negatives ("-0.000"), carries (9.9995, 999.9995)
-_AWKWARD = np.array([0.0, -0.0, 0.0005, 1.0005, 2.675, 0.125, -0.125, 0.0625, 0.1875, 1e-9,
-                     -1e-9, -0.0004, 0.5, 1.5, 2.5, -2.5, 9.9995, 999.9995, 123456.0625,
-                     -71.30000005, 44.00000015])
+_AWKWARD = np.array(
+    [
+        0.0,
+        -0.0,
+        0.0005,
+        1.0005,
+        2.675,
+        0.125,
+        -0.125,
+        0.0625,
+        0.1875,
+        1e-9,
+        -1e-9,
+        -0.0004,
+        0.5,
+        1.5,
+        2.5,
+        -2.5,
+        9.9995,
+        999.9995,
+        123456.0625,
+        -71.30000005,
+        44.00000015,
+    ]
+)
 
 
 def _awkward_column(n, rng, scale):
@@ -673,10 +735,16 @@ def _awkward_column(n, rng, scale):
 @pytest.mark.parametrize("decimals", [0, 2, 3, 4, 7])
 def test_fixed_digits_equal_python_formatting(decimals):
     rng = np.random.default_rng(decimals)
-    v = np.concatenate([_AWKWARD, rng.normal(0, 1, 20000) * 10.0 ** rng.integers(-6, 7, 20000),
-                        np.arange(-3000, 3000) / 16.0, np.arange(0, 3000) * 0.0005,
-                        np.arange(0, 3000) * 0.001])
-    v = v[np.abs(v) * 10.0 ** decimals < 1e15]
+    v = np.concatenate(
+        [
+            _AWKWARD,
+            rng.normal(0, 1, 20000) * 10.0 ** rng.integers(-6, 7, 20000),
+            np.arange(-3000, 3000) / 16.0,
+            np.arange(0, 3000) * 0.0005,
+            np.arange(0, 3000) * 0.001,
+        ]
+    )
+    v = v[np.abs(v) * 10.0**decimals < 1e15]
     buf, ends = tables.text_rows([tables.fixed_digits(v, decimals), b"\n"], len(v))
     text = buf.tobytes().decode("ascii")
     assert text == "".join("%.*f\n" % (decimals, x) for x in v)
@@ -693,16 +761,36 @@ def test_repr_digits_equal_json_of_numpy_round(decimals):
     v = v[(r == 0) | (np.abs(r) >= 1e-4)]
     buf, _ = tables.text_rows([tables.repr_digits(v, decimals), b"\n"], len(v))
     assert buf.tobytes().decode() == "".join(repr(float(x)) + "\n" for x in np.round(v, decimals))
-    assert tables.repr_digits(np.array([1.5e-5]), 7) is None      # repr: 1.5e-05
+    assert tables.repr_digits(np.array([1.5e-5]), 7) is None  # repr: 1.5e-05
 
 
 def _reference_csv(tr, terr) -> str:
     """Row by row: csv.writer, one formatted value at a time (sortie and phase too)."""
     lon, lat = terr.to_lonlat(tr.xyz[:, 0], tr.xyz[:, 1])
-    cols = [tr.t, tr.xyz[:, 0], tr.xyz[:, 1], lon, lat, tr.xyz[:, 2], tr.agl, tr.rel_speed,
-            tr.speed_mps, tr.vz_mps]
-    fmts = ["{:.3f}", "{:.3f}", "{:.3f}", "{:.7f}", "{:.7f}", "{:.3f}", "{:.2f}", "{:.4f}",
-            "{:.3f}", "{:.3f}"]
+    cols = [
+        tr.t,
+        tr.xyz[:, 0],
+        tr.xyz[:, 1],
+        lon,
+        lat,
+        tr.xyz[:, 2],
+        tr.agl,
+        tr.rel_speed,
+        tr.speed_mps,
+        tr.vz_mps,
+    ]
+    fmts = [
+        "{:.3f}",
+        "{:.3f}",
+        "{:.3f}",
+        "{:.7f}",
+        "{:.7f}",
+        "{:.3f}",
+        "{:.2f}",
+        "{:.4f}",
+        "{:.3f}",
+        "{:.3f}",
+    ]
     head = list(tables.TRACK_COLUMNS)
     if tr.phase is not None:
         from fm2plan.core.model import PHASES
@@ -728,12 +816,20 @@ def test_track_csv_awkward_values_equal_a_row_by_row_writer(scene, sorties):
     xyz[:, 2] = 1300.0 + _awkward_column(n, rng, 10.0)
     extra = {}
     if sorties:
-        extra = {"phase": rng.integers(0, 6, n).astype(np.int8),
-                 "sortie": rng.integers(0, 12, n).astype(np.int32)}
-    tr = Track(uav="x", t=np.abs(_awkward_column(n, rng, 300.0)), xyz=xyz,
-               agl=_awkward_column(n, rng, 50.0), rel_speed=np.abs(_awkward_column(n, rng, 0.5)),
-               speed_mps=_awkward_column(n, rng, 8.0), vz_mps=_awkward_column(n, rng, 1.0),
-               **extra)
+        extra = {
+            "phase": rng.integers(0, 6, n).astype(np.int8),
+            "sortie": rng.integers(0, 12, n).astype(np.int32),
+        }
+    tr = Track(
+        uav="x",
+        t=np.abs(_awkward_column(n, rng, 300.0)),
+        xyz=xyz,
+        agl=_awkward_column(n, rng, 50.0),
+        rel_speed=np.abs(_awkward_column(n, rng, 0.5)),
+        speed_mps=_awkward_column(n, rng, 8.0),
+        vz_mps=_awkward_column(n, rng, 1.0),
+        **extra,
+    )
     assert tables.track_csv(tr, terr) == _reference_csv(tr, terr)
     # non-finite values take the %-format path: the same text, "nan" included
     bad = Track(**{**tr.__dict__, "agl": np.where(np.arange(n) == 3, np.nan, tr.agl)})
@@ -745,15 +841,18 @@ def test_track_csv_awkward_values_equal_a_row_by_row_writer(scene, sorties):
 
 def test_geojson_dumps_equals_json_dumps(scene):
     g, terr, form = scene
-    fc = geojson.mission_feature_collection(terr, zones=make_zones(g), zigzag=make_zigzag(g),
-                                            formation=form, name="t")
+    fc = geojson.mission_feature_collection(
+        terr, zones=make_zones(g), zigzag=make_zigzag(g), formation=form, name="t"
+    )
 
     def ref(doc):
         return json.dumps(doc, separators=(",", ":"), ensure_ascii=False, allow_nan=False) + "\n"
 
     assert geojson.dumps(fc) == ref(fc)
-    assert geojson.dumps(fc, indent=2) == json.dumps(fc, indent=2, separators=(",", ": "),
-                                                     ensure_ascii=False, allow_nan=False) + "\n"
+    assert (
+        geojson.dumps(fc, indent=2)
+        == json.dumps(fc, indent=2, separators=(",", ": "), ensure_ascii=False, allow_nan=False) + "\n"
+    )
     # negative zero and awkward altitudes; a position near lon 0 needs an exponent (1e-05)
     xyz = form.tracks[0].xyz.copy()
     xyz[:, 2] = _awkward_column(len(xyz), np.random.default_rng(8), 100.0)
@@ -773,18 +872,21 @@ def test_geojson_dumps_equals_json_dumps(scene):
 def _reference_gpx(tracks, terrain, *, name, epoch=None, sorties=None) -> str:
     """The ElementTree writer, one element per point (the writer before issue 15)."""
     ep = flightplans.parse_epoch(epoch)
-    root = ET.Element("gpx", {"version": "1.1", "creator": "fm2plan",
-                              "xmlns": "http://www.topografix.com/GPX/1/1"})
+    root = ET.Element(
+        "gpx", {"version": "1.1", "creator": "fm2plan", "xmlns": "http://www.topografix.com/GPX/1/1"}
+    )
     meta = ET.SubElement(root, "metadata")
     ET.SubElement(meta, "name").text = name
-    ET.SubElement(meta, "desc").text = ("ele: altitude in the DEM's vertical datum "
-                                        f"({terrain.vertical_datum}), metres")
+    ET.SubElement(meta, "desc").text = (
+        f"ele: altitude in the DEM's vertical datum ({terrain.vertical_datum}), metres"
+    )
     for k, tr in enumerate(tracks):
         uav = getattr(tr, "uav", "leader" if k == 0 else f"path-{k}")
         xyz = np.asarray(tr.xyz, dtype=np.float64)
         t = getattr(tr, "t", None)
-        runs = ([(None, 0, len(xyz))] if sorties is None
-                else flightplans.sortie_runs(sorties[k], len(xyz), uav))
+        runs = (
+            [(None, 0, len(xyz))] if sorties is None else flightplans.sortie_runs(sorties[k], len(xyz), uav)
+        )
         lla = flightplans.lat_lon_alt(terrain, xyz)
         for s, a, b in runs:
             trk = ET.SubElement(root, "trk")
@@ -808,10 +910,14 @@ def test_gpx_text_equals_the_element_tree_writer(scene):
     odd = Track(**{**tr.__dict__, "uav": "a<&>b", "xyz": xyz})
     p3 = Path3D(xyz=xyz[:7], agl=tr.agl[:7], ideal=xyz[:7], nz=3)
     empty = Path3D(xyz=np.zeros((0, 3)), agl=np.zeros(0), ideal=np.zeros((0, 3)), nz=1)
-    for tracks, kw in [(form.tracks, {}), ([odd, p3, empty], {}),
-                       (form.tracks, {"epoch": "2024-05-01T10:00:00.0005+02:00"}),
-                       ([odd], {"sorties": [np.repeat([0, 1, 1, 0, 3, 2], 50)[:len(xyz)]]})]:
-        assert flightplans.gpx(tracks, terr, name="n & m", **kw) == \
-            _reference_gpx(tracks, terr, name="n & m", **kw)
+    for tracks, kw in [
+        (form.tracks, {}),
+        ([odd, p3, empty], {}),
+        (form.tracks, {"epoch": "2024-05-01T10:00:00.0005+02:00"}),
+        ([odd], {"sorties": [np.repeat([0, 1, 1, 0, 3, 2], 50)[: len(xyz)]]}),
+    ]:
+        assert flightplans.gpx(tracks, terr, name="n & m", **kw) == _reference_gpx(
+            tracks, terr, name="n & m", **kw
+        )
     bad = Track(**{**tr.__dict__, "xyz": np.where(np.arange(len(xyz))[:, None] == 2, np.nan, xyz)})
     assert flightplans.gpx([bad], terr, name="n") == _reference_gpx([bad], terr, name="n")

@@ -16,7 +16,7 @@ def _normal_cells(sigma=1000.0, cell=20.0, half=8.0):
     n = int(2 * half * sigma / cell)
     c = (np.arange(n) + 0.5) * cell - half * sigma
     X, Y = np.meshgrid(c, c)
-    d = np.exp(-(X ** 2 + Y ** 2) / (2 * sigma ** 2)) / (2 * math.pi * sigma ** 2)
+    d = np.exp(-(X**2 + Y**2) / (2 * sigma**2)) / (2 * math.pi * sigma**2)
     return d * cell * cell, cell * cell
 
 
@@ -24,8 +24,8 @@ def _normal_cells(sigma=1000.0, cell=20.0, half=8.0):
 def test_definite_range_limit_of_a_circular_normal(frac):
     sigma = 1000.0
     p, a = _normal_cells(sigma)
-    A = frac * 2 * math.pi * sigma ** 2
-    want = 1 - math.exp(-A / (2 * math.pi * sigma ** 2))
+    A = frac * 2 * math.pi * sigma**2
+    want = 1 - math.exp(-A / (2 * math.pi * sigma**2))
     assert definite_range_limit(p, a, A) == pytest.approx(want, abs=2e-3)
 
 
@@ -33,8 +33,8 @@ def test_definite_range_limit_of_a_circular_normal(frac):
 def test_stone_limit_of_a_circular_normal(frac):
     sigma = 1000.0
     p, a = _normal_cells(sigma)
-    A = frac * math.pi * sigma ** 2
-    u = math.sqrt(A / (math.pi * sigma ** 2))
+    A = frac * math.pi * sigma**2
+    u = math.sqrt(A / (math.pi * sigma**2))
     want = 1 - (1 + u) * math.exp(-u)
     assert stone_limit(p, a, A) == pytest.approx(want, abs=2e-3)
 
@@ -53,7 +53,7 @@ def test_limits_against_brute_force_on_random_cells():
     rng = np.random.default_rng(3)
     for _ in range(20):
         p = rng.gamma(0.5, size=rng.integers(1, 40))
-        p /= p.sum() * rng.uniform(1.0, 2.0)            # some mass off the grid
+        p /= p.sum() * rng.uniform(1.0, 2.0)  # some mass off the grid
         a = float(rng.uniform(1.0, 100.0))
         Z = rng.uniform(0, 3 * a * len(p))
         # definite range: greedy fill, cell by cell

@@ -17,19 +17,31 @@ def _write_run(tmp_path, track_xy, t, width=100.0, prob="raster"):
     crs = "EPSG:32633"
     x0, y0 = 500_000.0, 5_000_000.0
     if prob == "raster":
-        a = np.ones((40, 40), np.float32)        # uniform over a 4 km square of 100 m pixels
-        with rasterio.open(tmp_path / "poc.tif", "w", driver="GTiff", width=40, height=40,
-                           count=1, dtype="float32", crs=crs,
-                           transform=from_origin(x0, y0 + 4000, 100, 100)) as dst:
+        a = np.ones((40, 40), np.float32)  # uniform over a 4 km square of 100 m pixels
+        with rasterio.open(
+            tmp_path / "poc.tif",
+            "w",
+            driver="GTiff",
+            width=40,
+            height=40,
+            count=1,
+            dtype="float32",
+            crs=crs,
+            transform=from_origin(x0, y0 + 4000, 100, 100),
+        ) as dst:
             dst.write(a, 1)
         p = {"raster": "poc.tif"}
     else:
         from rasterio.warp import transform
+
         lon, lat = transform(crs, "EPSG:4326", [x0 + 2000], [y0 + 2000])
-        p = {"gaussians": {"crs": "EPSG:4326",
-                           "components": [{"mean": [lon[0], lat[0]], "sigma_m": [500, 500]}]}}
-    m = {"name": "mc", "terrain": {"flat": 0.0}, "probability": p,
-         "coverage": {"lane_spacing_m": width}}
+        p = {
+            "gaussians": {
+                "crs": "EPSG:4326",
+                "components": [{"mean": [lon[0], lat[0]], "sigma_m": [500, 500]}],
+            }
+        }
+    m = {"name": "mc", "terrain": {"flat": 0.0}, "probability": p, "coverage": {"lane_spacing_m": width}}
     (tmp_path / "m.yaml").write_text(yaml.safe_dump(m))
     out = tmp_path / "out"
     out.mkdir()

@@ -14,7 +14,7 @@ from fm2plan.mission import load_mission, parse_mission
 
 
 def _base(tmp_path: Path) -> dict:
-    (tmp_path / "dem.tif").write_bytes(b"placeholder")   # existence is all the loader checks
+    (tmp_path / "dem.tif").write_bytes(b"placeholder")  # existence is all the loader checks
     (tmp_path / "poc.tif").write_bytes(b"placeholder")
     return {
         "name": "unit-test",
@@ -63,8 +63,11 @@ def test_paths_resolve_against_the_yaml_folder_not_the_cwd(tmp_path, monkeypatch
 
 
 def test_defaults_fill_optional_sections(tmp_path):
-    data = {"name": "x", "terrain": {"flat": 0.0}, "probability": {"gaussians": {"components": [
-        {"mean": [100.0, -30.0], "sigma_m": [5000, 2000]}]}}}
+    data = {
+        "name": "x",
+        "terrain": {"flat": 0.0},
+        "probability": {"gaussians": {"components": [{"mean": [100.0, -30.0], "sigma_m": [5000, 2000]}]}},
+    }
     m = parse_mission(data, tmp_path)
     assert m.terrain.flat == 0.0 and m.terrain.dem is None
     assert m.terrain.cell_z_m == m.terrain.cell_m == 15.0
@@ -86,8 +89,8 @@ def test_shapes_give_offsets_with_the_declared_spacing(tmp_path):
     data = _base(tmp_path)
     m = parse_mission(data, tmp_path)
     (b1, r1, u1), (b2, r2, u2) = m.offsets
-    assert math.hypot(b1, r1) == pytest.approx(90.0)       # leader-follower distance
-    assert abs(r1 - r2) == pytest.approx(90.0)             # equilateral triangle
+    assert math.hypot(b1, r1) == pytest.approx(90.0)  # leader-follower distance
+    assert abs(r1 - r2) == pytest.approx(90.0)  # equilateral triangle
     data["formation"] = {"shape": "pyramid", "spacing_m": 100}
     m = parse_mission(data, tmp_path)
     assert len(m.offsets) == 4 and all(up < 0 for _, _, up in m.offsets)
@@ -163,8 +166,7 @@ def test_vehicle_defaults_are_the_autopilots(tmp_path):
     data = _base(tmp_path)
     m = load_mission(_write(tmp_path, data))
     e = m.envelope
-    assert (e.vehicle, e.max_climb_mps, e.max_descent_mps, e.max_accel_mps2) == \
-        ("multirotor", 3.0, 1.5, 2.5)
+    assert (e.vehicle, e.max_climb_mps, e.max_descent_mps, e.max_accel_mps2) == ("multirotor", 3.0, 1.5, 2.5)
     assert e.cruise_speed_mps == e.max_speed_mps == 10.0 and e.min_speed_mps == 0.0
     data["flight"].update(vehicle="fixed-wing", max_speed_mps=16, cruise_speed_mps=12)
     data["airspace"] = {"ceiling_agl_m": 120}
@@ -175,10 +177,13 @@ def test_vehicle_defaults_are_the_autopilots(tmp_path):
     assert e.min_turn_radius_m(9.0) == pytest.approx(81.0 / 2.5)
 
 
-@pytest.mark.parametrize("key,value,expected", [
-    ("min_speed_mps", 13, "flight.min_speed_mps: must be < flight.cruise_speed_mps"),
-    ("max_bank_deg", 85, "flight.max_bank_deg: must be < 80"),
-])
+@pytest.mark.parametrize(
+    "key,value,expected",
+    [
+        ("min_speed_mps", 13, "flight.min_speed_mps: must be < flight.cruise_speed_mps"),
+        ("max_bank_deg", 85, "flight.max_bank_deg: must be < 80"),
+    ],
+)
 def test_fixed_wing_keys_are_validated(tmp_path, key, value, expected):
     data = _base(tmp_path)
     data["flight"].update(vehicle="fixed-wing", max_speed_mps=16, cruise_speed_mps=12)
@@ -209,9 +214,11 @@ def test_custom_shape_offsets_must_be_triples(tmp_path):
 
 def test_gaussian_component_errors_name_the_index(tmp_path):
     data = _base(tmp_path)
-    data["probability"] = {"gaussians": {"components": [
-        {"mean": [10, 20], "sigma_m": [100, 50]},
-        {"mean": [10, 20], "sigma_m": [50, 100]}]}}
+    data["probability"] = {
+        "gaussians": {
+            "components": [{"mean": [10, 20], "sigma_m": [100, 50]}, {"mean": [10, 20], "sigma_m": [50, 100]}]
+        }
+    }
     with pytest.raises(MissionError, match=r"probability.gaussians.components\[1\].sigma_m: major"):
         parse_mission(data, tmp_path)
 
@@ -230,8 +237,10 @@ def test_not_yaml_and_missing_file_name_the_file(tmp_path):
 
 def test_custom_offsets_closer_than_the_separation_name_offsets(tmp_path):
     data = _base(tmp_path)
-    data["formation"] = {"shape": "custom", "offsets_m": [[-60, -20, 0], [-60, 20, 0]],
-                         "min_separation_m": 50}
+    data["formation"] = {
+        "shape": "custom",
+        "offsets_m": [[-60, -20, 0], [-60, 20, 0]],
+        "min_separation_m": 50,
+    }
     with pytest.raises(MissionError, match=r"^formation.offsets_m: two UAVs of the shape are 40 m"):
         parse_mission(data, tmp_path)
-

@@ -16,21 +16,21 @@ from tests.test_pod import _lanes
 
 def _normal(g, sigma, cx, cy):
     X, Y = g.mesh() if hasattr(g, "mesh") else np.meshgrid(g.xs, g.ys, indexing="ij")
-    d = np.exp(-((X - cx) ** 2 + (Y - cy) ** 2) / (2 * sigma ** 2)) / (2 * math.pi * sigma ** 2)
-    return d * g.cell ** 2
+    d = np.exp(-((X - cx) ** 2 + (Y - cy) ** 2) / (2 * sigma**2)) / (2 * math.pi * sigma**2)
+    return d * g.cell**2
 
 
 def test_lawnmower_over_a_normal_against_the_limits_and_the_mass_off_the_grid():
     g = Grid("EPSG:32633", 0.0, 0.0, 20.0, 150, 150)
     sigma = 400.0
     prob = _normal(g, sigma, 1500.0, 1500.0)
-    off = 1.0 - prob.sum()                     # the tails beyond the grid
+    off = 1.0 - prob.sum()  # the tails beyond the grid
     w = 100.0
     tr = _lanes(np.arange(50.0, 3000.0, w), 0.0, 2980.0, 60.0)
     ev = pass_events([tr], SwathSensor(w), g, np.zeros(g.shape))
-    out = search_outcome(ev, prob, g.cell ** 2, [tr], w, poa_outside_grid=off)
+    out = search_outcome(ev, prob, g.cell**2, [tr], w, poa_outside_grid=off)
     # the plan never beats the limit; the lawnmower covers everything, so it ends at the grid mass
-    assert np.all(out.pos <= out.limit_definite + 1e-6)      # + the footprint at the first row
+    assert np.all(out.pos <= out.limit_definite + 1e-6)  # + the footprint at the first row
     assert np.all(out.limit_stone <= out.limit_definite + 1e-9)
     assert out.final_pos == pytest.approx(prob.sum(), rel=1e-9)
     assert out.poa_outside_grid == pytest.approx(off)
@@ -49,7 +49,7 @@ def test_half_the_probability_off_the_grid_halves_the_pos():
     w = 100.0
     tr = _lanes(np.arange(50.0, 2000.0, w), -10.0, 2010.0, 60.0)
     ev = pass_events([tr], SwathSensor(w), g, np.zeros(g.shape))
-    out = search_outcome(ev, prob, g.cell ** 2, [tr], w, poa_outside_grid=0.5)
+    out = search_outcome(ev, prob, g.cell**2, [tr], w, poa_outside_grid=0.5)
     assert out.final_pos == pytest.approx(0.5, abs=1e-9)
 
 

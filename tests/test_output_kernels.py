@@ -16,11 +16,10 @@ import numpy as np
 import pytest
 
 from fm2plan.core import geometry
-
-from fm2plan.coverage import detection
-from fm2plan.io import flightplans, geojson, outputs, tables, thinning
 from fm2plan.core.model import Formation, Grid, Path3D, Track
 from fm2plan.core.terrain import Terrain
+from fm2plan.coverage import detection
+from fm2plan.io import flightplans, geojson, outputs, tables, thinning
 
 CRS = "EPSG:32619"
 
@@ -29,19 +28,19 @@ CRS = "EPSG:32619"
 # oracles: the replaced implementations, verbatim but for names
 
 
-
 def _numpy_dot_fuses() -> bool:
     """True when numpy's 3-vector dot product rounds as ``fma(u2, v2, fma(u1, v1, u0 v0))``
     (OpenBLAS on x86-64 with FMA): the flight-plan and viewer thinning kernels reproduce that, so
     they equal the numpy versions bit for bit only there (their own results do not depend on the
     machine)."""
-    u = np.array([-1.0, 1.0 + 2.0 ** -30, 0.0])
-    v = np.array([1.0, 1.0 - 2.0 ** -30, 0.0])
-    return float(u @ v) == -(2.0 ** -60)
+    u = np.array([-1.0, 1.0 + 2.0**-30, 0.0])
+    v = np.array([1.0, 1.0 - 2.0**-30, 0.0])
+    return float(u @ v) == -(2.0**-60)
 
 
-needs_fused_dot = pytest.mark.skipif(not _numpy_dot_fuses(),
-                                     reason="numpy's dot does not fuse multiply-adds here")
+needs_fused_dot = pytest.mark.skipif(
+    not _numpy_dot_fuses(), reason="numpy's dot does not fuse multiply-adds here"
+)
 
 
 def old_swath_mask(p, width_m, grid, cand):
@@ -90,8 +89,9 @@ def old_first_hit_times(tree_c, c, xy, t, radius, block, chunk=16384):
     mid = xyb[:, block // 2]
     rho = np.sqrt(((xyb - mid[:, None, :]) ** 2).sum(axis=2)).max(axis=1)
     slack = 1e-6
-    pairs = tree_c.sparse_distance_matrix(cKDTree(mid), radius + float(rho.max()) + slack,
-                                          output_type="ndarray")
+    pairs = tree_c.sparse_distance_matrix(
+        cKDTree(mid), radius + float(rho.max()) + slack, output_type="ndarray"
+    )
     i, j = pairs["i"], pairs["j"]
     ok = pairs["v"] <= radius + rho[j] + slack
     i, j = i[ok], j[ok]
@@ -166,8 +166,7 @@ def old_clear(terrain, a, b, floor_m, step_m, ceiling_m=math.inf):
     s = np.linspace(0.0, 1.0, n + 1)
     q = a[None, :] + s[:, None] * (b - a)[None, :]
     lo, hi = terrain.bounds_at(q[:, 0], q[:, 1])
-    return bool((q[:, 2] - hi).min() >= floor_m - 1e-6
-                and (q[:, 2] - lo).max() <= ceiling_m + 1e-6)
+    return bool((q[:, 2] - hi).min() >= floor_m - 1e-6 and (q[:, 2] - lo).max() <= ceiling_m + 1e-6)
 
 
 def old_douglas_peucker(p, tol, terrain, min_agl_m, agl, step_m, ceiling_m=math.inf):
@@ -179,12 +178,12 @@ def old_douglas_peucker(p, tol, terrain, min_agl_m, agl, step_m, ceiling_m=math.
         i, j = stack.pop()
         if j <= i + 1:
             continue
-        dist = old_segment_distances(p[i + 1:j], p[i], p[j])
+        dist = old_segment_distances(p[i + 1 : j], p[i], p[j])
         k = int(np.argmax(dist))
         ok = dist[k] <= tol
         if ok and terrain is not None:
-            floor = min_agl_m if agl is None else min(min_agl_m, float(agl[i:j + 1].min()))
-            top = ceiling_m if agl is None else max(ceiling_m, float(agl[i:j + 1].max()))
+            floor = min_agl_m if agl is None else min(min_agl_m, float(agl[i : j + 1].min()))
+            top = ceiling_m if agl is None else max(ceiling_m, float(agl[i : j + 1].max()))
             ok = old_clear(terrain, p[i], p[j], floor, step_m, top)
             if not ok and dist[k] == 0.0:
                 k = (j - i) // 2 - 1
@@ -197,15 +196,28 @@ def old_douglas_peucker(p, tol, terrain, min_agl_m, agl, step_m, ceiling_m=math.
     return np.flatnonzero(keep).astype(np.int64)
 
 
-def old_thin_waypoints(xyz, *, tolerance_m, max_points, max_tolerance_m=None, terrain=None,
-                       min_agl_m=0.0, check_step_m=None, ceiling_agl_m=None):
+def old_thin_waypoints(
+    xyz,
+    *,
+    tolerance_m,
+    max_points,
+    max_tolerance_m=None,
+    terrain=None,
+    min_agl_m=0.0,
+    check_step_m=None,
+    ceiling_agl_m=None,
+):
     p = np.asarray(xyz, dtype=np.float64)
     hi = tolerance_m if max_tolerance_m is None else float(max_tolerance_m)
     if len(p) <= 2:
-        return flightplans.Thinning(np.arange(len(p), dtype=np.int64), float(tolerance_m),
-                                    len(p) <= max_points)
-    step = check_step_m if check_step_m is not None else (
-        0.5 * terrain.grid.cell if terrain is not None else 1.0)
+        return flightplans.Thinning(
+            np.arange(len(p), dtype=np.int64), float(tolerance_m), len(p) <= max_points
+        )
+    step = (
+        check_step_m
+        if check_step_m is not None
+        else (0.5 * terrain.grid.cell if terrain is not None else 1.0)
+    )
     agl = None
     if terrain is not None:
         agl = p[:, 2] - terrain.height_at(p[:, 0], p[:, 1])
@@ -245,7 +257,7 @@ def old_thin(xyz, max_points, tolerance_m):
         if b - a < 2:
             return
         seg = p[b] - p[a]
-        q = p[a + 1:b] - p[a]
+        q = p[a + 1 : b] - p[a]
         L2 = float(seg @ seg)
         if L2 > 0:
             s = np.minimum(np.maximum(q @ seg / L2, 0.0), 1.0)
@@ -275,8 +287,14 @@ def old_thin(xyz, max_points, tolerance_m):
 
 def _grid(rng, nx=None, ny=None, cell=None) -> Grid:
     cell = float(cell if cell is not None else rng.choice([7.5, 15.0, 30.0, 500.0]))
-    return Grid(crs=CRS, x0=316_000.0 + rng.uniform(-50, 50), y0=4_905_000.0 + rng.uniform(-50, 50),
-                cell=cell, nx=int(nx or rng.integers(5, 90)), ny=int(ny or rng.integers(5, 90)))
+    return Grid(
+        crs=CRS,
+        x0=316_000.0 + rng.uniform(-50, 50),
+        y0=4_905_000.0 + rng.uniform(-50, 50),
+        cell=cell,
+        nx=int(nx or rng.integers(5, 90)),
+        ny=int(ny or rng.integers(5, 90)),
+    )
 
 
 def _track(rng, g: Grid, n: int, *, repeats=False) -> np.ndarray:
@@ -284,9 +302,9 @@ def _track(rng, g: Grid, n: int, *, repeats=False) -> np.ndarray:
     span = np.array([g.nx, g.ny]) * g.cell
     start = np.array([g.x0, g.y0]) + rng.uniform(-0.1, 1.1, 2) * span
     steps = rng.normal(size=(n, 2)) * rng.uniform(0.05, 0.6) * g.cell
-    steps += rng.normal(size=2) * 0.3 * g.cell                  # a drift: lanes, not a blob
+    steps += rng.normal(size=2) * 0.3 * g.cell  # a drift: lanes, not a blob
     p = start + np.cumsum(steps, axis=0)
-    if repeats and n > 3:                                       # hovering: repeated vertices
+    if repeats and n > 3:  # hovering: repeated vertices
         p = np.repeat(p, rng.integers(1, 4, n), axis=0)
     return p
 
@@ -308,17 +326,17 @@ def test_swath_mask_edge_cases():
     g = Grid(crs=CRS, x0=0.0, y0=0.0, cell=10.0, nx=30, ny=20)
     everywhere = np.ones(g.shape, bool)
     cases = [
-        np.zeros((0, 2)),                                   # no track
-        np.array([[50.0, 50.0]]),                           # one point
-        np.array([[50.0, 50.0]] * 5),                       # a hover, never moving
-        np.array([[0.0, 0.0], [290.0, 0.0]]),               # along the first row of centres
-        np.array([[5.0, 5.0], [5.0, 185.0]]),               # between two columns
-        np.array([[-500.0, -500.0], [-400.0, -450.0]]),     # off the grid
-        np.array([[-100.0, 95.0], [400.0, 95.0]]),          # across it, beyond both ends
+        np.zeros((0, 2)),  # no track
+        np.array([[50.0, 50.0]]),  # one point
+        np.array([[50.0, 50.0]] * 5),  # a hover, never moving
+        np.array([[0.0, 0.0], [290.0, 0.0]]),  # along the first row of centres
+        np.array([[5.0, 5.0], [5.0, 185.0]]),  # between two columns
+        np.array([[-500.0, -500.0], [-400.0, -450.0]]),  # off the grid
+        np.array([[-100.0, 95.0], [400.0, 95.0]]),  # across it, beyond both ends
         np.array([[100.0, 100.0], [100.0 + 1e-9, 100.0]]),  # a tiny step
     ]
     for p in cases:
-        for width in (10.0, 20.0, 35.0, 400.0):     # radius exactly on centres: 20 -> 10 m
+        for width in (10.0, 20.0, 35.0, 400.0):  # radius exactly on centres: 20 -> 10 m
             got = detection._swath_mask(np.ascontiguousarray(p), width, g, everywhere)
             want = old_swath_mask(np.ascontiguousarray(p), width, g, everywhere)
             assert np.array_equal(got, want), (p, width)
@@ -367,7 +385,7 @@ def test_swath_kernels_on_a_lattice_of_exact_ties(seed):
             ys = rng.integers(-2, ny + 2) + np.cumsum(rng.integers(-1, 2, n) * 0.25)
         ts = np.cumsum(rng.integers(0, 3, n)).astype(float)
         if seed % 3 == 0:
-            ts[n // 2:] -= ts[n // 2] + 1.0                # times going back once
+            ts[n // 2 :] -= ts[n // 2] + 1.0  # times going back once
         cand = rng.random((nx, ny)) < 0.9
         I, J = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
         d2 = (I[..., None] - xs) ** 2 + (J[..., None] - ys) ** 2
@@ -384,8 +402,7 @@ def test_swath_kernels_on_a_lattice_of_exact_ties(seed):
         for wider in (lim, lim + 0.0625, lim + 1.0, lim + 3.0):
             out = np.zeros((nx, ny), bool)
             best = np.full((nx, ny), np.inf)
-            swath_and_times(xs, ys, ts, lim, wider, 0.0, 0.0, 1.0, cand, out, best,
-                            *detection._scratch(nx))
+            swath_and_times(xs, ys, ts, lim, wider, 0.0, 0.0, 1.0, cand, out, best, *detection._scratch(nx))
             want_w = np.where(d2 <= wider, ts, np.inf).min(axis=2)
             want_w[~cand] = np.inf
             assert np.array_equal(out, want_mask) and np.array_equal(best, want_w), wider
@@ -441,8 +458,11 @@ def _wiggly3d(rng, n):
 def _hills(bounded: bool) -> Terrain:
     g = Grid(crs=CRS, x0=315_900.0, y0=4_904_500.0, cell=20.0, nx=170, ny=60)
     X, Y = g.mesh()
-    h = (500.0 + 150.0 * np.exp(-((X - 317_200.0) ** 2) / (2 * 200.0 ** 2))
-         - 90.0 * np.exp(-((X - 318_200.0) ** 2 + (Y - 4_905_100.0) ** 2) / (2 * 300.0 ** 2)))
+    h = (
+        500.0
+        + 150.0 * np.exp(-((X - 317_200.0) ** 2) / (2 * 200.0**2))
+        - 90.0 * np.exp(-((X - 318_200.0) ** 2 + (Y - 4_905_100.0) ** 2) / (2 * 300.0**2))
+    )
     t = Terrain.from_array(h, g)
     if bounded:
         from dataclasses import replace
@@ -470,13 +490,21 @@ def test_thin_waypoints_with_terrain_keeps_the_same_vertices(bounded, ceiling):
     rng = np.random.default_rng(11)
     for n in (40, 700, 3000):
         p = _wiggly3d(rng, n)
-        for agl in (60.0 + rng.normal(0, 3, n),                  # well clear
-                    35.0 + 20.0 * np.sin(np.linspace(0, 30, n)),  # below the floor at times
-                    80.0 + 45.0 * np.sin(np.linspace(0, 9, n))):  # above the ceiling at times
+        for agl in (
+            60.0 + rng.normal(0, 3, n),  # well clear
+            35.0 + 20.0 * np.sin(np.linspace(0, 30, n)),  # below the floor at times
+            80.0 + 45.0 * np.sin(np.linspace(0, 9, n)),
+        ):  # above the ceiling at times
             p[:, 2] = terr.height_at(p[:, 0], p[:, 1]) + agl
             for tol in (0.5, 20.0, 1e6):
-                kw = dict(tolerance_m=tol, max_points=200, max_tolerance_m=max(tol, 45.0),
-                          terrain=terr, min_agl_m=33.0, ceiling_agl_m=ceiling)
+                kw = dict(
+                    tolerance_m=tol,
+                    max_points=200,
+                    max_tolerance_m=max(tol, 45.0),
+                    terrain=terr,
+                    min_agl_m=33.0,
+                    ceiling_agl_m=ceiling,
+                )
                 assert _same(old_thin_waypoints(p, **kw), flightplans.thin_waypoints(p, **kw))
     # a straight leg over a ridge: every vertex on the chord, split in the middle
     x = np.linspace(316_000.0, 318_800.0, 301)
@@ -491,15 +519,13 @@ def test_thin_waypoints_with_terrain_keeps_the_same_vertices(bounded, ceiling):
 
 
 def _same(a, b) -> bool:
-    return (np.array_equal(a.indices, b.indices) and a.tolerance_m == b.tolerance_m
-            and a.fits == b.fits)
+    return np.array_equal(a.indices, b.indices) and a.tolerance_m == b.tolerance_m and a.fits == b.fits
 
 
 @needs_fused_dot
 def test_thin_waypoints_of_a_real_track(scene_track):
     terr, tr = scene_track
-    kw = dict(tolerance_m=22.5, max_points=120, max_tolerance_m=45.0, terrain=terr,
-              min_agl_m=30.0)
+    kw = dict(tolerance_m=22.5, max_points=120, max_tolerance_m=45.0, terrain=terr, min_agl_m=30.0)
     assert _same(old_thin_waypoints(tr.xyz, **kw), flightplans.thin_waypoints(tr.xyz, **kw))
 
 
@@ -537,16 +563,21 @@ def test_viewer_thinning_ties_split_in_the_same_order():
     lanes = []
     for k in range(12):
         x = np.linspace(0.0, 1000.0, 200)
-        lanes.append(np.stack([x if k % 2 == 0 else x[::-1], np.full(200, 100.0 * k),
-                               np.zeros(200)], axis=1))
+        lanes.append(np.stack([x if k % 2 == 0 else x[::-1], np.full(200, 100.0 * k), np.zeros(200)], axis=1))
     p = np.concatenate(lanes)
-    hover = np.repeat(np.stack([np.linspace(0, 500, 50), np.zeros(50), np.full(50, 60.0)],
-                               axis=1), 40, axis=0)
-    s = np.linspace(0, 1, 300)        # a wiggle then a long hover: the budget runs out halving
+    hover = np.repeat(
+        np.stack([np.linspace(0, 500, 50), np.zeros(50), np.full(50, 60.0)], axis=1), 40, axis=0
+    )
+    s = np.linspace(0, 1, 300)  # a wiggle then a long hover: the budget runs out halving
     wiggle = np.stack([300 * s, 30 * np.sin(40 * s), np.zeros(300)], axis=1)
-    both = np.concatenate([wiggle, np.repeat(np.stack([300 + np.linspace(0, 500, 50),
-                                                       np.zeros(50), np.zeros(50)], axis=1),
-                                             60, axis=0)])
+    both = np.concatenate(
+        [
+            wiggle,
+            np.repeat(
+                np.stack([300 + np.linspace(0, 500, 50), np.zeros(50), np.zeros(50)], axis=1), 60, axis=0
+            ),
+        ]
+    )
     for q in (p, hover, np.concatenate([p, hover + 2000.0]), both):
         for budget in (3, 5, 8, 13, 19, 30, 64, 68, 400):
             for tol in (1.0, 5.0):
@@ -565,9 +596,15 @@ def test_csv_numbers_are_what_a_reader_parses():
     terr = make_terrain()
     tr = make_track(terr, n=500, seed=2)
     rng = np.random.default_rng(1)
-    tr = Track(uav=tr.uav, t=tr.t, xyz=tr.xyz, agl=tr.agl,
-               rel_speed=np.where(rng.random(500) < 0.1, -0.0, tr.rel_speed),
-               speed_mps=tr.speed_mps, vz_mps=-np.abs(rng.normal(0, 1e-4, 500)))
+    tr = Track(
+        uav=tr.uav,
+        t=tr.t,
+        xyz=tr.xyz,
+        agl=tr.agl,
+        rel_speed=np.where(rng.random(500) < 0.1, -0.0, tr.rel_speed),
+        speed_mps=tr.speed_mps,
+        vz_mps=-np.abs(rng.normal(0, 1e-4, 500)),
+    )
     raw = tables.csv_bytes(tr, terr)
     text = raw if isinstance(raw, str) else bytes(raw).decode()
     assert text == tables.track_csv(tr, terr)
@@ -579,8 +616,15 @@ def test_csv_numbers_are_what_a_reader_parses():
         if name not in ("lon", "lat"):
             assert np.array_equal(values[name].view(np.int64), want[:, k].view(np.int64)), name
     # a value that is not finite: the text is written one value at a time, as are the numbers
-    bad = Track(uav="x", t=tr.t, xyz=tr.xyz, agl=np.where(np.arange(500) == 7, np.nan, tr.agl),
-                rel_speed=tr.rel_speed, speed_mps=tr.speed_mps, vz_mps=tr.vz_mps)
+    bad = Track(
+        uav="x",
+        t=tr.t,
+        xyz=tr.xyz,
+        agl=np.where(np.arange(500) == 7, np.nan, tr.agl),
+        rel_speed=tr.rel_speed,
+        speed_mps=tr.speed_mps,
+        vz_mps=tr.vz_mps,
+    )
     text = tables.track_csv(bad, terr)
     want = np.loadtxt(text.splitlines()[1:], delimiter=",", dtype=np.float64, ndmin=2)
     got = tables.csv_values(bad)[0]["agl_m"]
@@ -592,11 +636,9 @@ def test_compact_geojson_is_written_as_the_lists_would_be(tmp_path):
 
     terr = make_terrain()
     g = terr.grid
-    form = Formation(tracks=[make_track(terr, n=400, seed=1),
-                             make_track(terr, "follower-1", n=400, seed=2)])
+    form = Formation(tracks=[make_track(terr, n=400, seed=1), make_track(terr, "follower-1", n=400, seed=2)])
     leader = Path3D(xyz=form.tracks[0].xyz, agl=form.tracks[0].agl, ideal=form.tracks[0].xyz)
-    kw = dict(zones=make_zones(g), zigzag=make_zigzag(g), formation=form, leader=leader,
-              name="x")
+    kw = dict(zones=make_zones(g), zigzag=make_zigzag(g), formation=form, leader=leader, name="x")
     lists = geojson.mission_feature_collection(terr, **kw)
     compact = geojson.mission_feature_collection(outputs.LonLatOnce(terr), compact=True, **kw)
     f = io.BytesIO()
@@ -626,8 +668,8 @@ def test_lonlat_once_converts_a_view_once_and_others_each_time():
     assert calls == [50] and all(np.array_equal(u, v) for u, v in zip(a, b))
     ref = terr.to_lonlat(xyz[:, 0], xyz[:, 1])
     assert all(np.array_equal(u, v) for u, v in zip(a, ref))
-    once.to_lonlat(xyz[:10, 0], xyz[:10, 1])             # another view: converted
-    once.to_lonlat([1.0], [2.0])                         # not an array's view: each time
+    once.to_lonlat(xyz[:10, 0], xyz[:10, 1])  # another view: converted
+    once.to_lonlat([1.0], [2.0])  # not an array's view: each time
     once.to_lonlat([1.0], [2.0])
     assert calls == [50, 10, 1, 1]
     assert once.grid is terr.grid

@@ -30,17 +30,25 @@ def test_the_cli_loads_blas_with_one_thread():
     # which an in-process Dask cluster of an earlier test may have left here)
     unset = set(parallel.BLAS_THREAD_VARIABLES) | {"OMP_NUM_THREADS", "GOTO_NUM_THREADS"}
     env = {k: v for k, v in os.environ.items() if k not in unset}
-    code = ("import sys; from fm2plan.cli import main; sys.argv = ['fm2plan', '--help']\n"
-            "try:\n    main()\nexcept SystemExit:\n    pass\n"
-            "import numpy, threadpoolctl\n"
-            "print([i['num_threads'] for i in threadpoolctl.threadpool_info()"
-            " if i['user_api'] == 'blas'])")
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                         check=True).stdout.strip().splitlines()[-1]
-    counts = ast.literal_eval(out)          # a printed list of ints
+    code = (
+        "import sys; from fm2plan.cli import main; sys.argv = ['fm2plan', '--help']\n"
+        "try:\n    main()\nexcept SystemExit:\n    pass\n"
+        "import numpy, threadpoolctl\n"
+        "print([i['num_threads'] for i in threadpoolctl.threadpool_info()"
+        " if i['user_api'] == 'blas'])"
+    )
+    out = (
+        subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+        .stdout.strip()
+        .splitlines()[-1]
+    )
+    counts = ast.literal_eval(out)  # a printed list of ints
     assert counts and all(c == 1 for c in counts)
-    code_without = "import numpy, threadpoolctl; print(max(i['num_threads'] for i in " \
-                   "threadpoolctl.threadpool_info() if i['user_api'] == 'blas'))"
-    plain = subprocess.run([sys.executable, "-c", code_without], env=env, capture_output=True,
-                           text=True, check=True).stdout.strip()
-    assert int(plain) > 1 or (os.cpu_count() or 1) == 1   # without it: a thread per core
+    code_without = (
+        "import numpy, threadpoolctl; print(max(i['num_threads'] for i in "
+        "threadpoolctl.threadpool_info() if i['user_api'] == 'blas'))"
+    )
+    plain = subprocess.run(
+        [sys.executable, "-c", code_without], env=env, capture_output=True, text=True, check=True
+    ).stdout.strip()
+    assert int(plain) > 1 or (os.cpu_count() or 1) == 1  # without it: a thread per core

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import yaml
 
-from fm2plan.plan import team as pipeline
 from fm2plan.core.measures import min_pairwise_distance
 from fm2plan.mission import load_mission
+from fm2plan.plan import team as pipeline
 
 
 def _drift_mission(tmp_path, shape="leader-only", n=3000, seed=5):
@@ -25,7 +25,8 @@ def _drift_mission(tmp_path, shape="leader-only", n=3000, seed=5):
     lines = ["lon,lat"] + [f"{x:.6f},{y:.6f}" for x, y in zip(lon, lat)]
     (tmp_path / "drift.csv").write_text("\n".join(lines) + "\n")
     mission = {
-        "name": "drift", "seed": 3,
+        "name": "drift",
+        "seed": 3,
         "terrain": {"flat": 0.0, "cell_m": 50, "cell_z_m": 20, "margin_m": 1500},
         "probability": {"samples": "drift.csv", "components": "auto", "max_components": 4},
         "area": {"mass": 0.8},
@@ -43,10 +44,10 @@ def test_drift_samples_over_a_flat_sea_leader_only(tmp_path):
     m, (lon0, lat0) = _drift_mission(tmp_path)
     res = pipeline.run(m)
     g = res.inputs.grid
-    assert g.crs == "EPSG:32629"                       # the local UTM zone of the samples
+    assert g.crs == "EPSG:32629"  # the local UTM zone of the samples
     assert res.mixture.k == 2
     assert sorted(np.round(res.mixture.weights, 1)) == [0.3, 0.7]
-    assert len(res.zones.zones) == 2                  # two disjoint clouds, two zones
+    assert len(res.zones.zones) == 2  # two disjoint clouds, two zones
     # the leader flies at the flight height over the sea, never below the minimum
     agl = res.formation.tracks[0].agl
     assert [t.uav for t in res.formation.tracks] == ["leader"]
@@ -80,9 +81,15 @@ def test_sample_weights_count(tmp_path):
         rows += [f"{lon0 + x / k_lon:.6f},{lat0 + y / 111_320.0:.6f},{w}" for x, y in xy]
     (tmp_path / "w.csv").write_text("\n".join(rows) + "\n")
     p = tmp_path / "w.yaml"
-    p.write_text(yaml.safe_dump({
-        "name": "weighted", "terrain": {"flat": 0.0, "cell_m": 50, "margin_m": 1000},
-        "probability": {"samples": "w.csv", "components": 2}}))
+    p.write_text(
+        yaml.safe_dump(
+            {
+                "name": "weighted",
+                "terrain": {"flat": 0.0, "cell_m": 50, "margin_m": 1000},
+                "probability": {"samples": "w.csv", "components": 2},
+            }
+        )
+    )
     m = load_mission(p)
     inputs = pipeline.load_inputs(m)
     mix = pipeline.fit_stage(m, inputs)
@@ -92,11 +99,16 @@ def test_sample_weights_count(tmp_path):
     assert mix.weights[east] == pytest.approx(0.75, abs=0.03)
 
 
-@pytest.mark.parametrize("section, where", [
-    ({"samples": "s.csv", "crs": "EPSG:999999"}, "probability.crs"),
-    ({"gaussians": {"crs": "FOO:1", "components": [{"mean": [0, 0], "sigma_m": [10, 5]}]}},
-     "probability.gaussians.crs"),
-])
+@pytest.mark.parametrize(
+    "section, where",
+    [
+        ({"samples": "s.csv", "crs": "EPSG:999999"}, "probability.crs"),
+        (
+            {"gaussians": {"crs": "FOO:1", "components": [{"mean": [0, 0], "sigma_m": [10, 5]}]}},
+            "probability.gaussians.crs",
+        ),
+    ],
+)
 def test_unknown_crs_is_an_error_naming_the_field(tmp_path, section, where):
     from fm2plan.errors import InputError
 
@@ -116,19 +128,37 @@ def test_large_dem_is_read_only_around_the_search_area(tmp_path):
     n, cell = 400, 30.0
     west, north = 300_000.0, 4_910_000.0
     h = np.fromfunction(lambda r, c: 400.0 + 0.02 * c * cell + 0.01 * r * cell, (n, n))
-    h[:60, :60] = -9999.0                                    # 3,600 nodata cells in a corner
-    with rasterio.open(tmp_path / "big.tif", "w", driver="GTiff", width=n, height=n, count=1,
-                       dtype="float32", crs="EPSG:32619", nodata=-9999.0,
-                       transform=from_origin(west, north, cell, cell)) as dst:
+    h[:60, :60] = -9999.0  # 3,600 nodata cells in a corner
+    with rasterio.open(
+        tmp_path / "big.tif",
+        "w",
+        driver="GTiff",
+        width=n,
+        height=n,
+        count=1,
+        dtype="float32",
+        crs="EPSG:32619",
+        nodata=-9999.0,
+        transform=from_origin(west, north, cell, cell),
+    ) as dst:
         dst.write(h.astype(np.float32), 1)
     from rasterio.warp import transform as warp
 
     (lon,), (lat,) = warp("EPSG:32619", "EPSG:4326", [west + 8000.0], [north - 8000.0])
     p = tmp_path / "m.yaml"
-    p.write_text(yaml.safe_dump({
-        "name": "big", "terrain": {"dem": "big.tif", "cell_m": 30, "margin_m": 500},
-        "probability": {"gaussians": {"components": [
-            {"mean": [lon, lat], "sigma_m": [300, 150], "angle_deg": 30}]}}}))
+    p.write_text(
+        yaml.safe_dump(
+            {
+                "name": "big",
+                "terrain": {"dem": "big.tif", "cell_m": 30, "margin_m": 500},
+                "probability": {
+                    "gaussians": {
+                        "components": [{"mean": [lon, lat], "sigma_m": [300, 150], "angle_deg": 30}]
+                    }
+                },
+            }
+        )
+    )
     inputs = pipeline.load_inputs(load_mission(p))
     g = inputs.grid
     assert g.nx * g.ny < 0.1 * n * n

@@ -17,7 +17,7 @@ def _lawnmower(n_lanes=40, per_lane=6000, spacing=5000.0, length=400000.0, seed=
         y = np.linspace(0.0, length, per_lane)
         if k % 2:
             y = y[::-1]
-        x = np.full(per_lane, k * spacing) + rng.normal(0.0, 2.0, per_lane)   # jitter
+        x = np.full(per_lane, k * spacing) + rng.normal(0.0, 2.0, per_lane)  # jitter
         z = 500.0 + 30.0 * np.sin(y / 9000.0)
         rows.append(np.column_stack([x, y, z]))
     return np.vstack(rows)
@@ -28,7 +28,7 @@ def _chord_deviation(q, keep_idx) -> float:
     worst = 0.0
     for i, j in zip(keep_idx[:-1], keep_idx[1:]):
         a, b = q[i], q[j]
-        p = q[i:j + 1]
+        p = q[i : j + 1]
         ab = b - a
         L2 = float(ab @ ab)
         t = np.clip((p - a) @ ab / L2, 0.0, 1.0) if L2 > 0 else np.zeros(len(p))
@@ -40,12 +40,12 @@ def test_a_long_track_is_drawn_within_a_quarter_pixel():
     xyz = _lawnmower()
     span = float(np.ptp(xyz[:, :2], axis=0).max())
     drawn = plots.drawn_points(xyz, span)
-    assert len(drawn) < len(xyz) // 10                 # far fewer points ...
+    assert len(drawn) < len(xyz) // 10  # far fewer points ...
     where = {row.tobytes(): k for k, row in enumerate(xyz)}
     keep = np.array([where[row.tobytes()] for row in drawn])
     assert keep[0] == 0 and keep[-1] == len(xyz) - 1 and np.all(np.diff(keep) > 0)
     flat = xyz.copy()
-    flat[:, 2] = 0.0                                   # ... on the same line to the eye
+    flat[:, 2] = 0.0  # ... on the same line to the eye
     assert _chord_deviation(flat, keep) <= span / plots.QUARTER_PIXELS + 1e-6
     # and the drawn line passes near every row (independently of the chords)
     sample = xyz[::997, :2]
@@ -59,7 +59,7 @@ def test_a_3d_track_keeps_its_heights_within_a_quarter_pixel_of_the_box():
     drawn = plots.drawn_points(xyz, span, scale)
     assert len(drawn) < len(xyz) // 10
     where = {row.tobytes(): k for k, row in enumerate(xyz)}
-    keep = np.array([where[row.tobytes()] for row in drawn])    # rows of the track, in order
+    keep = np.array([where[row.tobytes()] for row in drawn])  # rows of the track, in order
     assert np.all(np.diff(keep) > 0)
     q = xyz.copy()
     q[:, 2] *= scale

@@ -71,7 +71,7 @@ def _brute_pod(tracks, sensor, grid, ground, step=1.0):
                         elif d[k] > 2 * dmin + grid.cell:
                             risen = True
                         continue
-                    if open_:                                  # the pass ends before k
+                    if open_:  # the pass ends before k
                         miss *= 1 - pk[kmin]
                         open_ = False
                     if k < len(seen) and seen[k]:
@@ -94,9 +94,15 @@ def test_a_straight_track_over_a_uniform_square_sweeps_its_strip():
     assert ev.pos_at(prob, [1e9])[0] == pytest.approx(strip.sum() / g.nx, rel=1e-12)
 
 
-@pytest.mark.parametrize("sensor", [SwathSensor(70.0), CameraSensor(hfov_deg=60, image_px=600),
-                                    SweepWidthSensor(40.0, "inverse-cube"),
-                                    SweepWidthSensor(50.0, "exponential")])
+@pytest.mark.parametrize(
+    "sensor",
+    [
+        SwathSensor(70.0),
+        CameraSensor(hfov_deg=60, image_px=600),
+        SweepWidthSensor(40.0, "inverse-cube"),
+        SweepWidthSensor(50.0, "exponential"),
+    ],
+)
 def test_kernel_matches_the_brute_force_on_random_tracks(sensor):
     rng = np.random.default_rng(5)
     g = _grid(24)
@@ -109,7 +115,7 @@ def test_kernel_matches_the_brute_force_on_random_tracks(sensor):
     want = _brute_pod(tracks, sensor, g, ground, step=1.0)
     # run boundaries can differ by a sample where a cell is at the edge of the view
     assert np.abs(got - want).max() <= 0.35
-    assert np.mean(np.abs(got - want) > 1e-2) < 0.02          # the brute force samples points
+    assert np.mean(np.abs(got - want) > 1e-2) < 0.02  # the brute force samples points
     assert got.sum() == pytest.approx(want.sum(), rel=0.02)
 
 
@@ -119,7 +125,7 @@ def test_repeated_passes_accumulate():
     cam = CameraSensor(hfov_deg=90, image_px=2000, p_detect=0.8)
     tr = _track([(300.0, -100.0), (300.0, 700.0), (302.0, 700.0), (302.0, -100.0)], 50.0)
     pod = pass_events([tr], cam, g, ground).pod()
-    assert pod[30, 30] == pytest.approx(1 - 0.2 ** 2)
+    assert pod[30, 30] == pytest.approx(1 - 0.2**2)
     ev = pass_events([tr], cam, g, ground)
     assert ev.count()[30, 30] == 2
 
@@ -129,16 +135,16 @@ def test_camera_footprint_and_maximum_detection_height():
     ground = np.zeros(g.shape)
     cam = CameraSensor(hfov_deg=80, image_px=1000, target_size_m=0.5, min_px=4, p_detect=1.0)
     t = math.tan(math.radians(40))
-    r_max = 0.5 * 1000 / (4 * 2 * t)                 # 74.5 m: the target spans 4 px there
+    r_max = 0.5 * 1000 / (4 * 2 * t)  # 74.5 m: the target spans 4 px there
     assert cam.max_range_m == pytest.approx(r_max)
     for h in (20.0, 40.0, 60.0):
         tr = _track([(500.0, -100.0), (500.0, 1100.0)], h)
         pod = pass_events([tr], cam, g, ground).pod()
-        half = min(h * t, math.sqrt(max(r_max ** 2 - h * h, 0)))
+        half = min(h * t, math.sqrt(max(r_max**2 - h * h, 0)))
         seen = np.abs(g.xs - 500.0) <= half
         assert np.array_equal(pod[:, 50] > 0, seen), h
         assert cam.swath_m(h) == pytest.approx(2 * half)
-    tr = _track([(500.0, -100.0), (500.0, 1100.0)], r_max + 1.0)   # too high to detect
+    tr = _track([(500.0, -100.0), (500.0, 1100.0)], r_max + 1.0)  # too high to detect
     assert pass_events([tr], cam, g, ground).pod().max() == 0.0
     assert cam.swath_m(r_max + 1.0) == 0.0
 
@@ -146,28 +152,33 @@ def test_camera_footprint_and_maximum_detection_height():
 def test_a_ridge_hides_the_far_slope_from_a_low_uav():
     g = _grid(80)
     x = g.xs[:, None] + 0 * g.ys[None, :]
-    ground = np.where(np.abs(x - 400.0) < 15.0, 60.0, 0.0)          # a 60 m wall at x = 400
+    ground = np.where(np.abs(x - 400.0) < 15.0, 60.0, 0.0)  # a 60 m wall at x = 400
     cam = CameraSensor(hfov_deg=150, image_px=8000, p_detect=1.0)
-    tr = _track([(360.0, -50.0), (360.0, 850.0)], 40.0)            # 40 m up, west of the wall
+    tr = _track([(360.0, -50.0), (360.0, 850.0)], 40.0)  # 40 m up, west of the wall
     pod_los = pass_events([tr], cam, g, ground).pod()
     pod_no = pass_events([tr], cam, g, ground, line_of_sight=False).pod()
     far = (g.xs > 430.0) & (g.xs < 480.0)
     near = (g.xs > 330.0) & (g.xs < 375.0)
-    assert pod_no[far, 10:70].min() == 1.0              # in the cone
-    assert pod_los[far, 10:70].max() == 0.0             # behind the wall
+    assert pod_no[far, 10:70].min() == 1.0  # in the cone
+    assert pod_los[far, 10:70].max() == 0.0  # behind the wall
     assert pod_los[near, 10:70].min() == 1.0
 
 
-@pytest.mark.parametrize("law, want", [("inverse-cube", 2 * norm.cdf(math.sqrt(math.pi / 2)) - 1),
-                                       ("exponential", 1 - math.exp(-1.0)),
-                                       ("definite", 1.0)])
+@pytest.mark.parametrize(
+    "law, want",
+    [
+        ("inverse-cube", 2 * norm.cdf(math.sqrt(math.pi / 2)) - 1),
+        ("exponential", 1 - math.exp(-1.0)),
+        ("definite", 1.0),
+    ],
+)
 def test_parallel_sweeps_at_coverage_one_give_koopmans_pod(law, want):
     w = 40.0
     g = Grid("EPSG:32633", 0.0, 0.0, 4.0, 300, 100)
     ground = np.zeros(g.shape)
     tr = _lanes(np.arange(-400.0, 1600.0, w) + 0.5, -50.0, 450.0, 30.0)
     pod = pass_events([tr], SweepWidthSensor(w, law), g, ground).pod()
-    core = pod[75:225, 20:80]                         # away from the ends of the lanes
+    core = pod[75:225, 20:80]  # away from the ends of the lanes
     assert core.mean() == pytest.approx(want, abs=0.01)
 
 
@@ -178,7 +189,7 @@ def test_ground_phase_does_not_search_and_pos_rises_in_time():
     tr = _track(xy, 50.0, phase=[SURVEY, SURVEY, GROUND, GROUND])
     ev = pass_events([tr], SwathSensor(60.0), g, ground)
     pod = ev.pod()
-    assert pod[10, 30] == 1.0 and pod[40, 30] == 0.0     # x = 100 flown, x = 400 on the ground
+    assert pod[10, 30] == 1.0 and pod[40, 30] == 0.0  # x = 100 flown, x = 400 on the ground
     prob = np.random.default_rng(1).random(g.shape)
     prob /= prob.sum()
     times = np.linspace(0, tr.t[-1], 50)

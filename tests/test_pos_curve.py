@@ -14,10 +14,10 @@ import math
 import numpy as np
 import pytest
 
+from fm2plan.core.model import Formation, Grid, Track, Zones
 from fm2plan.coverage import detection
 from fm2plan.errors import OutputError
 from fm2plan.io import outputs, plots, report
-from fm2plan.core.model import Formation, Grid, Track, Zones
 from tests.checkers import point_polyline_distance
 
 CRS = "EPSG:32619"
@@ -62,13 +62,12 @@ def gaussian_scene(nx=40, ny=30, cell=10.0):
     X, Y = g.mesh()
     d = np.exp(-0.5 * (((X - 210.0) / 90.0) ** 2 + ((Y - 150.0) / 60.0) ** 2))
     labels = (d > 0.15).astype(np.int32)
-    prob = d / d.sum() * 0.97            # mass on the grid: 0.97 (3 % lies off the grid)
+    prob = d / d.sum() * 0.97  # mass on the grid: 0.97 (3 % lies off the grid)
     return g, labels, prob
 
 
 # a track with a hover, a slow leg, a corner and a second pass over part of the zone
-TRACK_XY = [(-20.0, 133.7), (180.3, 141.1), (260.9, 221.4), (361.2, 170.2), (222.2, 92.8),
-            (51.7, 180.6)]
+TRACK_XY = [(-20.0, 133.7), (180.3, 141.1), (260.9, 221.4), (361.2, 170.2), (222.2, 92.8), (51.7, 180.6)]
 TRACK_V = [12.0, 4.0, 9.0, 15.0, 6.0]
 
 
@@ -78,7 +77,7 @@ def test_detection_time_matches_the_brute_force():
     width = 37.0
     got = detection.detection_time(t, xy, width, g, within=labels > 0)
     want = brute_detection_time(t, xy, width, g, labels > 0)
-    assert np.isfinite(want).sum() > 200                    # the test sees many cells
+    assert np.isfinite(want).sum() > 200  # the test sees many cells
     # the seen set is swath_mask's, a superset of the exact swath by a sliver of h²/(4·width)
     assert np.array_equal(np.isfinite(got), detection.swath_mask(xy, width, g, labels > 0))
     assert np.all(np.isfinite(got[np.isfinite(want)]))
@@ -93,13 +92,13 @@ def test_detection_time_matches_the_brute_force():
     tol = (h + DELTA) / min(TRACK_V) + 1e-9
     err = np.abs(got[both] - want[both])
     assert err.max() <= tol, (err.max(), tol)
-    assert np.all(~np.isfinite(got[labels == 0]))           # outside `within`: never seen
+    assert np.all(~np.isfinite(got[labels == 0]))  # outside `within`: never seen
 
 
 def test_a_hover_is_seen_when_it_starts():
     g = Grid(crs=CRS, x0=0.0, y0=0.0, cell=1.0, nx=60, ny=5)
     t = np.array([0.0, 100.0, 110.0])
-    xy = np.array([[0.0, 0.0], [0.0, 0.0], [50.0, 0.0]])   # waits 100 s at the start
+    xy = np.array([[0.0, 0.0], [0.0, 0.0], [50.0, 0.0]])  # waits 100 s at the start
     tau = detection.detection_time(t, xy, 10.0, g)
     assert tau[0, 0] == 0.0 and tau[5, 0] == 0.0
     # (20, 0) enters the 5 m swath at x = 15, i.e. 100 + 15 / 5 s
@@ -118,20 +117,18 @@ def test_pos_curve_is_monotone_and_ends_at_the_coverage_pos(n_tracks):
         ts.append(t)
         xys.append(xy)
     one = n_tracks == 1
-    c = detection.pos_curve(ts[0] if one else ts, xys[0] if one else xys, 40.0, g, prob, labels,
-                          n_points=300)
+    c = detection.pos_curve(ts[0] if one else ts, xys[0] if one else xys, 40.0, g, prob, labels, n_points=300)
     cov = detection.swath_coverage(xys[0] if one else xys, 40.0, g, prob, labels)
     assert c["final_pos"] == pytest.approx(cov["pos"], abs=1e-9)
     assert c["poa_area"] == pytest.approx(cov["poa_area"], abs=1e-12)
-    assert 0.2 < c["final_pos"] < c["poa_area"]               # partial cover: a real test
+    assert 0.2 < c["final_pos"] < c["poa_area"]  # partial cover: a real test
     t_s, pos = c["t_s"], c["pos"]
     assert len(t_s) == 300 and np.all(np.diff(t_s) > 0)
     assert t_s[0] == min(t[0] for t in ts) and t_s[-1] == max(t[-1] for t in ts)
     assert np.all(np.diff(pos) >= 0) and pos[0] >= 0
     assert pos[-1] == pytest.approx(c["final_pos"], abs=1e-12)
     # pos at each sample time is the mass of the cells seen by then
-    tau = detection.detection_time(ts[0] if one else ts, xys[0] if one else xys, 40.0, g,
-                                 within=labels > 0)
+    tau = detection.detection_time(ts[0] if one else ts, xys[0] if one else xys, 40.0, g, within=labels > 0)
     for k in (0, 37, 150, 299):
         assert pos[k] == pytest.approx(prob[tau <= t_s[k]].sum(), abs=1e-12)
     # t50 / t90 are the exact first times the curve reaches 50 % / 90 % of its final value
@@ -145,11 +142,11 @@ def test_pos_curve_is_monotone_and_ends_at_the_coverage_pos(n_tracks):
 def test_straight_track_over_a_uniform_zone_gives_a_linear_pos():
     g = Grid(crs=CRS, x0=0.5, y0=0.5, cell=1.0, nx=120, ny=60)  # cell centres at k + 0.5
     labels = np.zeros(g.shape, dtype=np.int32)
-    labels[10:110, 10:50] = 1                                   # x in [10, 110], y in [10, 50]
+    labels[10:110, 10:50] = 1  # x in [10, 110], y in [10, 50]
     p = 0.8 / 4000.0
     prob = np.where(labels > 0, p, 0.0)
     v, y0, x_start = 8.0, 30.2, -5.0
-    x = np.linspace(x_start, 130.0, 271)                        # a vertex every 0.5 m
+    x = np.linspace(x_start, 130.0, 271)  # a vertex every 0.5 m
     t = (x - x_start) / v
     xy = np.column_stack([x, np.full_like(x, y0)])
     w = 10.0
@@ -160,7 +157,7 @@ def test_straight_track_over_a_uniform_zone_gives_a_linear_pos():
     X, Y = g.mesh()
     dy = np.abs(Y - y0)
     swept = (labels > 0) & (dy <= R)
-    assert swept.sum() == 1000                                  # 10 rows of 100 cells
+    assert swept.sum() == 1000  # 10 rows of 100 cells
     exact = (X - np.sqrt(np.maximum(R * R - dy * dy, 0.0)) - x_start) / v
     assert np.all(np.isinf(tau[~swept]))
     assert np.abs(tau[swept] - exact[swept]).max() <= h / v + 1e-9
@@ -169,7 +166,7 @@ def test_straight_track_over_a_uniform_zone_gives_a_linear_pos():
     # while the front is inside the zone POS grows linearly: 10 rows × p per metre flown, plus
     # the front's mean lead; each row is a step function within half a cell of its line
     rows = np.unique(dy[swept])
-    lead = np.sqrt(R * R - rows ** 2)
+    lead = np.sqrt(R * R - rows**2)
     xt = x_start + v * c["t_s"]
     mid = (xt > 15.0) & (xt < 100.0)
     linear = p * np.sum(xt[mid, None] + lead[None, :] - 10.0, axis=1)
@@ -187,7 +184,7 @@ def test_the_union_of_two_tracks_is_at_least_each_alone():
     g, labels, prob = gaussian_scene()
     ta, a = timed([(0.0, 120.0), (400.0, 130.0), (380.0, 180.0)], [10.0, 10.0])
     tb, b = timed([(200.0, 0.0), (220.0, 300.0), (40.0, 280.0)], [8.0, 8.0])
-    tb = tb * (ta[-1] / tb[-1])                       # the same time span: the same sample times
+    tb = tb * (ta[-1] / tb[-1])  # the same time span: the same sample times
     w = 30.0
     both = detection.detection_time([ta, tb], [a, b], w, g, within=labels > 0)
     da = detection.detection_time(ta, a, w, g, within=labels > 0)
@@ -201,7 +198,8 @@ def test_the_union_of_two_tracks_is_at_least_each_alone():
     assert np.all(cu["pos"] >= np.maximum(ca["pos"], cb["pos"]) - 1e-15)
     assert cu["final_pos"] > max(ca["final_pos"], cb["final_pos"])
     assert cu["final_pos"] == pytest.approx(
-        detection.swath_coverage([a, b], w, g, prob, labels)["pos"], abs=1e-9)
+        detection.swath_coverage([a, b], w, g, prob, labels)["pos"], abs=1e-9
+    )
 
 
 def test_sortie_bounds_are_on_the_curve_and_bad_inputs_are_refused():
@@ -222,8 +220,15 @@ def test_sortie_bounds_are_on_the_curve_and_bad_inputs_are_refused():
 def _track(uav, t, xy, z=500.0):
     n = len(t)
     xyz = np.column_stack([xy, np.full(n, z)])
-    return Track(uav=uav, t=t, xyz=xyz, agl=np.full(n, 50.0), rel_speed=np.ones(n),
-                 speed_mps=np.full(n, 10.0), vz_mps=np.zeros(n))
+    return Track(
+        uav=uav,
+        t=t,
+        xyz=xyz,
+        agl=np.full(n, 50.0),
+        rel_speed=np.ones(n),
+        speed_mps=np.full(n, 10.0),
+        vz_mps=np.zeros(n),
+    )
 
 
 def test_report_pos_curve_section():
@@ -233,8 +238,9 @@ def test_report_pos_curve_section():
     lead = _track("leader", t, xy)
     f1 = _track("follower-1", t, xy + [0.0, -40.0])
     form = Formation(tracks=[lead, f1])
-    rep = report.mission_report(crs=CRS, grid=g, formation=form,
-                                search=report.Search(zones, prob, 30.0), sortie_bounds=[100.0])
+    rep = report.mission_report(
+        crs=CRS, grid=g, formation=form, search=report.Search(zones, prob, 30.0), sortie_bounds=[100.0]
+    )
     rep = json.loads(json.dumps(rep, allow_nan=False))
     pc = rep["pos_curve"]
     assert pc["of"] == "formation" and pc["swath_m"] == 30.0
@@ -242,8 +248,9 @@ def test_report_pos_curve_section():
     assert len(pc["t_s"]) == len(pc["pos"]) <= 501 and 100.0 in pc["t_s"]
     assert pc["t_s"][0] <= pc["t50_s"] < pc["t90_s"] <= pc["t_s"][-1]
     assert pc["pos"][-1] == pytest.approx(pc["final_pos"], abs=1e-9)
-    alone = report.mission_report(crs=CRS, grid=g, formation=Formation(tracks=[lead]),
-                                  search=report.Search(zones, prob, 30.0))
+    alone = report.mission_report(
+        crs=CRS, grid=g, formation=Formation(tracks=[lead]), search=report.Search(zones, prob, 30.0)
+    )
     assert alone["pos_curve"]["of"] == "leader"
     assert alone["pos_curve"]["final_pos"] == pytest.approx(alone["coverage"]["pos"], abs=1e-9)
     assert pc["final_pos"] > alone["pos_curve"]["final_pos"]
@@ -263,15 +270,23 @@ def test_pos_curve_png_is_written_drawn_and_deterministic(tmp_path):
     t, xy = timed(TRACK_XY, TRACK_V)
     c = detection.pos_curve(t, xy, 30.0, g, prob, labels)
     for name in ("a.png", "b.png"):
-        plots.plot_pos_curve(tmp_path / name, c["t_s"], c["pos"], sortie_bounds=[60.0],
-                             t50_s=c["t50_s"], t90_s=c["t90_s"], poa=c["poa_area"], title="x")
+        plots.plot_pos_curve(
+            tmp_path / name,
+            c["t_s"],
+            c["pos"],
+            sortie_bounds=[60.0],
+            t50_s=c["t50_s"],
+            t90_s=c["t90_s"],
+            poa=c["poa_area"],
+            title="x",
+        )
     assert (tmp_path / "a.png").read_bytes() == (tmp_path / "b.png").read_bytes()
     img = _pixels(tmp_path / "a.png")
-    assert img.std() > 0.05                                 # not blank
+    assert img.std() > 0.05  # not blank
     # the curve colour (_COLORS[1], #1f77b4) is on the canvas
-    blue = np.all(np.abs(img - np.array([0x1f, 0x77, 0xb4]) / 255.0) < 0.08, axis=2)
+    blue = np.all(np.abs(img - np.array([0x1F, 0x77, 0xB4]) / 255.0) < 0.08, axis=2)
     assert blue.sum() > 200
-    plots.plot_pos_curve(tmp_path / "empty.png", [], [])     # still a valid PNG
+    plots.plot_pos_curve(tmp_path / "empty.png", [], [])  # still a valid PNG
     assert _pixels(tmp_path / "empty.png").std() > 0.0
     with pytest.raises(OutputError):
         plots.plot_pos_curve(tmp_path / "a.png", c["t_s"], c["pos"])

@@ -24,8 +24,8 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from fm2plan.coverage.sensors import lane_spacing_of
 from fm2plan.cli import app
+from fm2plan.coverage.sensors import lane_spacing_of
 from fm2plan.mission import load_mission
 from tests.flight_checks import COVERAGE_RATIO, Surface, check_run, min_distance_linear
 from tests.scenarios import KINDS, SHAPES, VEHICLES, make_scenario, scenario_choice
@@ -44,7 +44,7 @@ def _checks(res: dict) -> set[str]:
 # hand-made output folders: the checker must pass a good run and catch each kind of bad one
 
 CRS = "EPSG:32633"
-X0, Y0 = 500_000.0, 5_000_000.0          # lon 15°, lat ~45.1°
+X0, Y0 = 500_000.0, 5_000_000.0  # lon 15°, lat ~45.1°
 
 
 def _lonlat(x, y):
@@ -77,19 +77,29 @@ def _walk(vertices, speed=10.0, dt=1.0, alt=60.0, t0=0.0):
 
 MISSION_BASE = {
     "name": "hand-made",
-    "probability": {"gaussians": {"crs": "EPSG:4326",
-                                  "components": [{"mean": None, "sigma_m": [150, 150]}]}},
+    "probability": {"gaussians": {"crs": "EPSG:4326", "components": [{"mean": None, "sigma_m": [150, 150]}]}},
     "coverage": {"lane_spacing_m": 100.0},
-    "flight": {"height_agl_m": 60.0, "min_agl_m": 30.0, "max_speed_mps": 12.0,
-               "max_accel_mps2": 15.0},
-    "formation": {"shape": "custom", "spacing_m": 100.0, "offsets_m": [[80.0, 0.0, 0.0]],
-                  "min_separation_m": 40.0},
+    "flight": {"height_agl_m": 60.0, "min_agl_m": 30.0, "max_speed_mps": 12.0, "max_accel_mps2": 15.0},
+    "formation": {
+        "shape": "custom",
+        "spacing_m": 100.0,
+        "offsets_m": [[80.0, 0.0, 0.0]],
+        "min_separation_m": 40.0,
+    },
     "output": {"dir": "out", "formats": ["geojson", "csv"]},
 }
 
 
-def _write_run(folder: Path, tracks: dict, *, terrain=None, flight=None, formation=None,
-               zigzag=None, surface_for_agl=None) -> tuple[Path, Path]:
+def _write_run(
+    folder: Path,
+    tracks: dict,
+    *,
+    terrain=None,
+    flight=None,
+    formation=None,
+    zigzag=None,
+    surface_for_agl=None,
+) -> tuple[Path, Path]:
     """A mission YAML and an output folder as ``fm2plan run`` would write them."""
     import yaml
 
@@ -109,13 +119,22 @@ def _write_run(folder: Path, tracks: dict, *, terrain=None, flight=None, formati
     ring = np.array([(X0, Y0), (X0 + 400, Y0), (X0 + 400, Y0 + 400), (X0, Y0 + 400), (X0, Y0)])
     feats = []
     rl = _lonlat(ring[:, 0], ring[:, 1])
-    feats.append({"type": "Feature", "properties": {"kind": "zone"}, "geometry": {
-        "type": "Polygon", "coordinates": [np.column_stack(rl).tolist()]}})
+    feats.append(
+        {
+            "type": "Feature",
+            "properties": {"kind": "zone"},
+            "geometry": {"type": "Polygon", "coordinates": [np.column_stack(rl).tolist()]},
+        }
+    )
     zl = _lonlat(zz[:, 0], zz[:, 1])
-    feats.append({"type": "Feature", "properties": {"kind": "zigzag"}, "geometry": {
-        "type": "LineString", "coordinates": np.column_stack(zl).tolist()}})
-    (out / "mission.geojson").write_text(json.dumps({"type": "FeatureCollection",
-                                                     "features": feats}))
+    feats.append(
+        {
+            "type": "Feature",
+            "properties": {"kind": "zigzag"},
+            "geometry": {"type": "LineString", "coordinates": np.column_stack(zl).tolist()},
+        }
+    )
+    (out / "mission.geojson").write_text(json.dumps({"type": "FeatureCollection", "features": feats}))
     (out / "report.json").write_text(json.dumps({"crs": CRS}))
     for name, (t, x, y, z, *phase) in tracks.items():
         lo, la = _lonlat(x, y)
@@ -123,8 +142,10 @@ def _write_run(folder: Path, tracks: dict, *, terrain=None, flight=None, formati
         head = "t_s,x_m,y_m,lon,lat,alt_m,agl_m,speed_mps" + (",phase" if phase else "")
         lines = [head]
         for k in range(len(t)):
-            row = (f"{t[k]:.3f},{x[k]:.3f},{y[k]:.3f},{lo[k]:.7f},{la[k]:.7f},{z[k]:.2f},"
-                   f"{z[k] - ground[k]:.2f},10.000")
+            row = (
+                f"{t[k]:.3f},{x[k]:.3f},{y[k]:.3f},{lo[k]:.7f},{la[k]:.7f},{z[k]:.2f},"
+                f"{z[k] - ground[k]:.2f},10.000"
+            )
             lines.append(row + (f",{phase[0][k]}" if phase else ""))
         (out / f"{name}.csv").write_text("\n".join(lines) + "\n")
     return mission, out
@@ -150,9 +171,9 @@ def test_checker_passes_a_flyable_run(tmp_path):
 def test_checker_reports_speed_accel_agl_and_phase_exemption(tmp_path):
     tracks = _good_tracks()
     t, x, y, z = (a.copy() for a in tracks["leader"])
-    t[20:] -= 0.4                                   # 10 m in 0.6 s: 16.7 m/s > 12
-    x[100], y[100] = x[98], y[98]                   # a jitter: back and forth around the slot
-    z[150] = 20.0                                   # below min_agl 30 over the flat sea
+    t[20:] -= 0.4  # 10 m in 0.6 s: 16.7 m/s > 12
+    x[100], y[100] = x[98], y[98]  # a jitter: back and forth around the slot
+    z[150] = 20.0  # below min_agl 30 over the flat sea
     tracks["leader"] = (t, x, y, z)
     mission, out = _write_run(tmp_path, tracks)
     res = check_run(mission, out)
@@ -175,14 +196,15 @@ def test_checker_reports_speed_accel_agl_and_phase_exemption(tmp_path):
 def test_checker_reports_climb_descent_and_ceiling(tmp_path):
     tracks = _good_tracks()
     t, x, y, z = (a.copy() for a in tracks["leader"])
-    z[50:60] = 60.0 + 4.0 * np.arange(1, 11)        # climbs 4 m/s > 3 (multirotor default)
+    z[50:60] = 60.0 + 4.0 * np.arange(1, 11)  # climbs 4 m/s > 3 (multirotor default)
     z[60:] = 100.0
-    z[150:170] = 100.0 - 2.0 * np.arange(1, 21)      # descends 2 m/s > 1.5
+    z[150:170] = 100.0 - 2.0 * np.arange(1, 21)  # descends 2 m/s > 1.5
     z[170:] = 60.0
     tracks["leader"] = (t, x, y, z)
     mission, out = _write_run(tmp_path, tracks, flight={"max_accel_mps2": 50.0})
-    (tmp_path / "mission.yaml").write_text((tmp_path / "mission.yaml").read_text()
-                                           + "airspace: {ceiling_agl_m: 90}\n")
+    (tmp_path / "mission.yaml").write_text(
+        (tmp_path / "mission.yaml").read_text() + "airspace: {ceiling_agl_m: 90}\n"
+    )
     res = check_run(mission, out)
     assert {"climb", "descent", "ceiling"} <= _checks(res), res["violations"]
 
@@ -195,7 +217,7 @@ def test_checker_measures_separation_between_rows(tmp_path):
     mission, out = _write_run(tmp_path, {"leader": lead, "follower-1": foll})
     res = check_run(mission, out)
     rows = np.hypot(lead[1] - foll[1], lead[2] - foll[2])
-    assert rows.min() > 40.0                       # a row-by-row check would pass
+    assert rows.min() > 40.0  # a row-by-row check would pass
     assert res["separation"]["min_m"] == pytest.approx(5.0, abs=0.01)
     assert "separation" in _checks(res)
 
@@ -213,7 +235,7 @@ def test_min_distance_linear_is_exact():
 
 def test_checker_reports_lost_coverage(tmp_path):
     tracks = _good_tracks()
-    half = tracks["leader"][1] < X0 + 200.0          # the leader skips the eastern two lanes
+    half = tracks["leader"][1] < X0 + 200.0  # the leader skips the eastern two lanes
     tracks["leader"] = tuple(a[half] for a in tracks["leader"])
     tracks.pop("follower-1")
     mission, out = _write_run(tmp_path, tracks, formation={"shape": "leader-only"})
@@ -224,16 +246,24 @@ def test_checker_reports_lost_coverage(tmp_path):
 
 def test_checker_fixed_wing_turns_and_stall(tmp_path):
     """A 20 m circle at 15 m/s needs 11 m/s² (> g tan 30° = 5.7) and a 20 m radius (< 39.7 m)."""
-    ang = np.arange(0.0, 2 * np.pi, 0.75)          # 15 m/s on r = 20 m: 0.75 rad/s
+    ang = np.arange(0.0, 2 * np.pi, 0.75)  # 15 m/s on r = 20 m: 0.75 rad/s
     t1 = np.arange(len(ang), dtype=float)
     cx, cy = X0 + 200.0, Y0 + 200.0
     x = np.concatenate([cx + 20 * np.cos(ang), cx + 20 + 8.0 * np.arange(1, 11)])
     y = np.concatenate([cy + 20 * np.sin(ang), np.full(10, cy)])
     t = np.concatenate([t1, t1[-1] + np.arange(1, 11)])
     mission, out = _write_run(
-        tmp_path, {"leader": (t, x, y, np.full_like(t, 60.0))}, formation={"shape": "leader-only"},
-        flight={"vehicle": "fixed-wing", "max_speed_mps": 16.0, "cruise_speed_mps": 15.0,
-                "min_speed_mps": 11.0, "max_accel_mps2": 50.0})
+        tmp_path,
+        {"leader": (t, x, y, np.full_like(t, 60.0))},
+        formation={"shape": "leader-only"},
+        flight={
+            "vehicle": "fixed-wing",
+            "max_speed_mps": 16.0,
+            "cruise_speed_mps": 15.0,
+            "min_speed_mps": 11.0,
+            "max_accel_mps2": 50.0,
+        },
+    )
     res = check_run(mission, out)
     assert {"lateral_accel", "turn_radius", "min_speed"} <= _checks(res), res["violations"]
     assert res["uavs"]["leader"]["min_turn_radius_m"] <= 20.01
@@ -245,23 +275,31 @@ def test_checker_finds_terrain_between_rows_and_reads_the_surface(tmp_path):
 
     from tests.rasters import write_geotiff
 
-    h = np.full((40, 40), 100.0, np.float32)       # 20 m cells from (X0 - 200, Y0 + 600)
-    h[:, 20:22] = 250.0                             # x in [X0 + 200, X0 + 240)
+    h = np.full((40, 40), 100.0, np.float32)  # 20 m cells from (X0 - 200, Y0 + 600)
+    h[:, 20:22] = 250.0  # x in [X0 + 200, X0 + 240)
     dem = write_geotiff(tmp_path / "wall.tif", h, CRS, from_origin(X0 - 200, Y0 + 600, 20, 20))
     t = np.arange(0.0, 6.0)
-    x = X0 + 150.0 + 25.0 * t                       # 25 m steps: rows at 175 and 250 jump the wall
+    x = X0 + 150.0 + 25.0 * t  # 25 m steps: rows at 175 and 250 jump the wall
     x[2:] += 30.0
     y = np.full_like(t, Y0 + 200.0)
     z = np.full_like(t, 160.0)
-    z[[2, 3]] = 320.0                                # over the wall the rows are high enough...
+    z[[2, 3]] = 320.0  # over the wall the rows are high enough...
     x[2], x[3] = X0 + 205.0, X0 + 235.0
-    z[2] = 160.0                                     # ...but this row and its segment are inside it
+    z[2] = 160.0  # ...but this row and its segment are inside it
     cfg = SimpleNamespace(dem=dem, flat=None, sea_level_m=0.0)
-    mission, out = _write_run(tmp_path, {"leader": (t, x, y, z)}, terrain={"dem": "wall.tif"},
-                              formation={"shape": "leader-only"},
-                              flight={"max_speed_mps": 100.0, "max_climb_mps": 150.0,
-                                      "max_descent_mps": 150.0, "max_accel_mps2": 50.0},
-                              surface_for_agl=Surface(cfg, CRS))
+    mission, out = _write_run(
+        tmp_path,
+        {"leader": (t, x, y, z)},
+        terrain={"dem": "wall.tif"},
+        formation={"shape": "leader-only"},
+        flight={
+            "max_speed_mps": 100.0,
+            "max_climb_mps": 150.0,
+            "max_descent_mps": 150.0,
+            "max_accel_mps2": 50.0,
+        },
+        surface_for_agl=Surface(cfg, CRS),
+    )
     res = check_run(mission, out)
     assert {"agl", "terrain"} <= _checks(res), res["violations"]
 
@@ -274,12 +312,20 @@ def test_checker_finds_terrain_between_rows_and_reads_the_surface(tmp_path):
     import rasterio
 
     ft = tmp_path / "feet.tif"
-    with rasterio.open(ft, "w", driver="GTiff", width=10, height=10, count=1, dtype="float32",
-                       crs=CRS, transform=from_origin(X0, Y0 + 200, 20, 20)) as dst:
+    with rasterio.open(
+        ft,
+        "w",
+        driver="GTiff",
+        width=10,
+        height=10,
+        count=1,
+        dtype="float32",
+        crs=CRS,
+        transform=from_origin(X0, Y0 + 200, 20, 20),
+    ) as dst:
         dst.write(np.full((10, 10), 1000.0, np.float32), 1)
         dst.set_band_unit(1, "ft")
-    assert Surface(SimpleNamespace(dem=ft, flat=None, sea_level_m=0.0), CRS)(*at)[0] == \
-        pytest.approx(304.8)
+    assert Surface(SimpleNamespace(dem=ft, flat=None, sea_level_m=0.0), CRS)(*at)[0] == pytest.approx(304.8)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -305,8 +351,8 @@ def test_generator_is_deterministic(tmp_path):
         b = make_scenario(tmp_path / f"b{seed}", seed, kind=kind, vehicle=vehicle, shape=shape)
         assert _files(a.parent) == _files(b.parent), seed
     c = make_scenario(tmp_path / "c", 1, kind=scenario_choice(0)[0])
-    assert _files(c.parent) != _files((tmp_path / "a0"))
-    d = make_scenario(tmp_path / "d", 17)                  # everything drawn from the seed
+    assert _files(c.parent) != _files(tmp_path / "a0")
+    d = make_scenario(tmp_path / "d", 17)  # everything drawn from the seed
     e = make_scenario(tmp_path / "e", 17)
     assert _files(d.parent) == _files(e.parent)
 
@@ -317,7 +363,7 @@ def test_generator_makes_what_it_promises(tmp_path, seed):
 
     kind, vehicle, shape = scenario_choice(seed)
     path = make_scenario(tmp_path, seed, kind=kind, vehicle=vehicle, shape=shape)
-    m = load_mission(path)                                   # every key is one fm2plan parses
+    m = load_mission(path)  # every key is one fm2plan parses
     f, fo = m.flight, m.formation
     assert f.vehicle == vehicle and fo.shape == shape
     assert 40 <= f.height_agl_m <= 120 and 0.4 < f.min_agl_m / f.height_agl_m < 0.6
@@ -326,7 +372,7 @@ def test_generator_makes_what_it_promises(tmp_path, seed):
     assert fo.min_separation_m < 0.8 * fo.spacing_m
     pts = [(0.0, 0.0, 0.0), *m.offsets]
     if len(pts) > 1:
-        closest = min(math.dist(a, b) for i, a in enumerate(pts) for b in pts[i + 1:])
+        closest = min(math.dist(a, b) for i, a in enumerate(pts) for b in pts[i + 1 :])
         assert closest >= fo.min_separation_m
     assert 3 <= fo.cycle_s <= 8
     assert 4 <= lane_spacing_of(m) / m.terrain.cell_m <= 10 + 1e-9
@@ -348,7 +394,7 @@ def test_generator_makes_what_it_promises(tmp_path, seed):
     else:
         assert h.min() > 0.0
         jump = max(np.abs(np.diff(h, axis=0)).max(), np.abs(np.diff(h, axis=1)).max())
-        assert jump * (0.3048 if kind == "feet" else 1.0) > 20.0       # the cliff
+        assert jump * (0.3048 if kind == "feet" else 1.0) > 20.0  # the cliff
     assert (unit or "") == ("ft" if kind == "feet" else "")
 
 
@@ -384,24 +430,25 @@ def test_fixed_wing_side_by_side_shapes_fly_or_are_refused(tmp_path, seed, kind,
     """A fixed-wing triangle or pyramid cannot keep its shape through a U-turn narrower than the
     shape: the planner either flies it within every invariant or refuses it with one line that
     says why; it never writes a plan that breaks one."""
-    mission = make_scenario(tmp_path / "scenario", seed, kind=kind, vehicle="fixed-wing",
-                            shape=shape)
+    mission = make_scenario(tmp_path / "scenario", seed, kind=kind, vehicle="fixed-wing", shape=shape)
     out = tmp_path / "out"
     r = runner.invoke(app, ["run", str(mission), "--out", str(out), "-q"])
     if r.exit_code != 0:
         assert r.exit_code == 1, _run_output(r)
         line = r.output.strip().splitlines()[-1]
         assert line.startswith("error: fixed-wing formation") and "\n" not in line.strip(), line
-        assert not out.exists() or not any(out.iterdir())      # nothing half-written
+        assert not out.exists() or not any(out.iterdir())  # nothing half-written
         return
     res = check_run(mission, out)
     assert res["violations"] == [], res["violations"][:20]
 
 
-SORTIE_SCENARIOS = [(201, "ridged", "multirotor", "triangle"),
-                    (202, "coast", "multirotor", "line"),
-                    (203, "depression", "multirotor", "custom"),
-                    (204, "flat_sea", "fixed-wing", "line")]
+SORTIE_SCENARIOS = [
+    (201, "ridged", "multirotor", "triangle"),
+    (202, "coast", "multirotor", "line"),
+    (203, "depression", "multirotor", "custom"),
+    (204, "flat_sea", "fixed-wing", "line"),
+]
 
 
 def _airborne_by_sortie(track) -> dict[int, float]:
@@ -424,8 +471,7 @@ def _airborne_by_sortie(track) -> dict[int, float]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed,kind,vehicle,shape", SORTIE_SCENARIOS,
-                         ids=lambda v: str(v))
+@pytest.mark.parametrize("seed,kind,vehicle,shape", SORTIE_SCENARIOS, ids=lambda v: str(v))
 def test_random_sorties_fly_within_the_battery(tmp_path, seed, kind, vehicle, shape):
     """Launch-to-landing sorties on random terrain: one flight first, then an endurance of about
     60 % of it (raised to the minimum the planner states when one lane needs more): every

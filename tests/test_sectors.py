@@ -16,13 +16,10 @@ import pytest
 import yaml
 from scipy import ndimage
 
-from fm2plan.coverage.sensors import lane_spacing_of
-from fm2plan.plan import team as pipeline
-from fm2plan.errors import InfeasibleError, MissionError
-from fm2plan.coverage.detection import swath_coverage
-from fm2plan.mission import load_mission
-from fm2plan.core.model import TRANSECT
 from benchmarks.equal_area import equal_area_split
+from fm2plan.core.model import TRANSECT
+from fm2plan.coverage.detection import swath_coverage
+from fm2plan.coverage.patterns.zigzag import zigzag
 from fm2plan.coverage.sectors import (
     balance,
     estimate_time_s,
@@ -30,7 +27,10 @@ from fm2plan.coverage.sectors import (
     separation_strip_m,
     split_sectors,
 )
-from fm2plan.coverage.patterns.zigzag import zigzag
+from fm2plan.coverage.sensors import lane_spacing_of
+from fm2plan.errors import InfeasibleError, MissionError
+from fm2plan.mission import load_mission
+from fm2plan.plan import team as pipeline
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 LON0, LAT0 = 9.0, 44.0
@@ -39,14 +39,24 @@ M_LON = M_LAT * math.cos(math.radians(LAT0))
 
 
 def _mission(folder: Path, name: str, components, *, cell_m, lane_spacing_m, mass=0.8):
-    comps = [{"mean": [float(LON0 + x / M_LON), float(LAT0 + y / M_LAT)],
-              "sigma_m": [float(v) for v in sig], "angle_deg": float(ang), "weight": float(w)}
-             for (x, y), sig, ang, w in components]
-    doc = {"name": name, "seed": 1,
-           "terrain": {"flat": 0.0, "cell_m": cell_m, "margin_m": 1000},
-           "probability": {"gaussians": {"crs": "EPSG:4326", "components": comps}},
-           "area": {"mass": mass}, "coverage": {"lane_spacing_m": lane_spacing_m},
-           "flight": {"height_agl_m": 60, "min_agl_m": 30, "max_speed_mps": 12}}
+    comps = [
+        {
+            "mean": [float(LON0 + x / M_LON), float(LAT0 + y / M_LAT)],
+            "sigma_m": [float(v) for v in sig],
+            "angle_deg": float(ang),
+            "weight": float(w),
+        }
+        for (x, y), sig, ang, w in components
+    ]
+    doc = {
+        "name": name,
+        "seed": 1,
+        "terrain": {"flat": 0.0, "cell_m": cell_m, "margin_m": 1000},
+        "probability": {"gaussians": {"crs": "EPSG:4326", "components": comps}},
+        "area": {"mass": mass},
+        "coverage": {"lane_spacing_m": lane_spacing_m},
+        "flight": {"height_agl_m": 60, "min_agl_m": 30, "max_speed_mps": 12},
+    }
     path = folder / f"{name}.yaml"
     path.write_text(yaml.safe_dump(doc))
     res = pipeline.run(load_mission(path), until="skeleton")
@@ -59,8 +69,7 @@ def banana(tmp_path_factory):
     comps = []
     for deg in np.linspace(200.0, 340.0, 7):
         a = math.radians(deg)
-        comps.append(((6000.0 * math.cos(a), 6000.0 * math.sin(a)), (1400.0, 450.0),
-                      deg + 90.0, 1.0))
+        comps.append(((6000.0 * math.cos(a), 6000.0 * math.sin(a)), (1400.0, 450.0), deg + 90.0, 1.0))
     z = _mission(tmp_path_factory.mktemp("banana"), "banana", comps, cell_m=40, lane_spacing_m=200)
     assert len(z[0].zones) == 1
     return z
@@ -69,9 +78,11 @@ def banana(tmp_path_factory):
 @pytest.fixture(scope="module")
 def three(tmp_path_factory):
     """Three disjoint zones of unequal size (about 4 : 2 : 1 in area)."""
-    comps = [((0.0, 0.0), (1300.0, 500.0), 30.0, 0.55),
-             ((4500.0, 2500.0), (900.0, 350.0), -40.0, 0.28),
-             ((1500.0, -3500.0), (650.0, 250.0), 80.0, 0.17)]
+    comps = [
+        ((0.0, 0.0), (1300.0, 500.0), 30.0, 0.55),
+        ((4500.0, 2500.0), (900.0, 350.0), -40.0, 0.28),
+        ((1500.0, -3500.0), (650.0, 250.0), 80.0, 0.17),
+    ]
     z = _mission(tmp_path_factory.mktemp("three"), "three", comps, cell_m=30, lane_spacing_m=120)
     assert len(z[0].zones) == 3
     return z
@@ -80,8 +91,11 @@ def three(tmp_path_factory):
 @pytest.fixture(scope="module")
 def equal3(tmp_path_factory):
     """Three disjoint zones of the same size."""
-    comps = [((0.0, 0.0), (900.0, 350.0), 20.0, 1.0), ((5000.0, 0.0), (900.0, 350.0), 20.0, 1.0),
-             ((2500.0, 4000.0), (900.0, 350.0), 20.0, 1.0)]
+    comps = [
+        ((0.0, 0.0), (900.0, 350.0), 20.0, 1.0),
+        ((5000.0, 0.0), (900.0, 350.0), 20.0, 1.0),
+        ((2500.0, 4000.0), (900.0, 350.0), 20.0, 1.0),
+    ]
     z = _mission(tmp_path_factory.mktemp("equal3"), "equal3", comps, cell_m=30, lane_spacing_m=120)
     assert len(z[0].zones) == 3
     return z
@@ -114,8 +128,8 @@ def check_tiling(zones, sectors, k):
     assert [s.team for s in sectors] == list(range(k))
     inside = zones.labels > 0
     count = sum((s.zones.labels > 0).astype(int) for s in sectors)
-    assert count.max() == 1                                  # disjoint
-    assert np.array_equal(count == 1, inside)                # every zone cell, nothing else
+    assert count.max() == 1  # disjoint
+    assert np.array_equal(count == 1, inside)  # every zone cell, nothing else
     eight = np.ones((3, 3), bool)
     for s in sectors:
         lab = s.zones.labels
@@ -124,13 +138,13 @@ def check_tiling(zones, sectors, k):
         parents = []
         for p in s.zones.zones:
             piece = lab == p.label
-            assert ndimage.label(piece, structure=eight)[1] == 1          # connected
+            assert ndimage.label(piece, structure=eight)[1] == 1  # connected
             parent = np.unique(zones.labels[piece])
-            assert len(parent) == 1                                     # inside one zone
+            assert len(parent) == 1  # inside one zone
             parents.append(int(parent[0]))
             assert p.area_m2 == pytest.approx(piece.sum() * zones.grid.cell_area)
             assert p.axis.ndim == 2 and p.axis.shape[1] == 2 and len(p.axis) >= 2
-        assert len(set(parents)) == len(parents)                        # one piece per zone
+        assert len(set(parents)) == len(parents)  # one piece per zone
         assert s.area_m2 == pytest.approx(sum(p.area_m2 for p in s.zones.zones))
         assert s.poa == pytest.approx(sum(p.poa for p in s.zones.zones))
         assert np.isfinite(s.estimated_s) and s.estimated_s > 0
@@ -139,6 +153,7 @@ def check_tiling(zones, sectors, k):
 
 
 # ---------------------------------------------------------------------------------- invariants
+
 
 @pytest.mark.parametrize("case", ["banana", "three"])
 @pytest.mark.parametrize("k", [1, 2, 3, 4, 5])
@@ -155,7 +170,7 @@ def test_equal_area_split_tiles_the_zones_in_equal_areas(banana, three):
         areas = [s.area_m2 for s in sectors]
         assert max(areas) / min(areas) < 1.05
         untimed = equal_area_split(zones, prob, 3, gap_m=0.0)
-        assert all(math.isnan(s.estimated_s) for s in untimed)      # no time model given
+        assert all(math.isnan(s.estimated_s) for s in untimed)  # no time model given
         assert [s.area_m2 for s in untimed] == areas
 
 
@@ -178,6 +193,7 @@ def test_deterministic(banana):
 
 # ------------------------------------------------------------------------------------ balance
 
+
 @pytest.mark.parametrize("k", [2, 3, 4])
 def test_balanced_on_a_long_curved_zone(banana, k):
     sectors = _split(banana, k)
@@ -195,7 +211,7 @@ def test_disjoint_zones_go_whole_when_that_balances(equal3):
     zones = equal3[0]
     sectors = _split(equal3, 3)
     for s in sectors:
-        assert len(s.zones.zones) == 1              # one zone each, whole: no cut at all
+        assert len(s.zones.zones) == 1  # one zone each, whole: no cut at all
         parent = int(np.unique(zones.labels[s.zones.labels > 0])[0])
         assert np.array_equal(s.zones.labels > 0, zones.labels == parent)
     assert balance(sectors) < 1.1
@@ -215,8 +231,9 @@ def test_different_launch_sites_beat_the_equal_area_split(three):
     assert balance(ours) <= 1.15
     # the estimate of each sector is its team's: from its own launch site
     for s in ours:
-        assert s.estimated_s == pytest.approx(estimate_time_s(
-            s.zones, lane_spacing_m=lane, cruise_mps=12.0, launch_xy=sites[s.team]))
+        assert s.estimated_s == pytest.approx(
+            estimate_time_s(s.zones, lane_spacing_m=lane, cruise_mps=12.0, launch_xy=sites[s.team])
+        )
 
 
 def test_demo_missions_four_teams(demo):
@@ -233,6 +250,7 @@ def test_demo_missions_four_teams(demo):
 
 
 # ------------------------------------------------------------------------- the planned lanes
+
 
 @pytest.mark.parametrize("case,k", [("banana", 3), ("three", 4)])
 def test_sector_zigzags_cover_like_one_team(case, k, request):
@@ -251,8 +269,11 @@ def test_sector_zigzags_cover_like_one_team(case, k, request):
     # lanes of different teams no closer than consecutive lanes of the one-team plan
     seg = np.flatnonzero(one.kind[:-1] == TRANSECT)
     same = one.zone[seg[:-1]] == one.zone[seg[1:]]
-    closest = min(path_separation_m([one.xy[i:i + 2], one.xy[j:j + 2]])
-                  for i, j, ok in zip(seg[:-1], seg[1:], same) if ok)
+    closest = min(
+        path_separation_m([one.xy[i : i + 2], one.xy[j : j + 2]])
+        for i, j, ok in zip(seg[:-1], seg[1:], same)
+        if ok
+    )
     assert path_separation_m(paths, lanes_only=True) >= 0.95 * min(closest, lane)
     # every sector's own coverage of its own cells is complete too
     for s, p in zip(sectors, paths):
@@ -261,6 +282,7 @@ def test_sector_zigzags_cover_like_one_team(case, k, request):
 
 
 # ------------------------------------------------------------------------------- the estimate
+
 
 def test_estimate_is_the_zigzag_at_cruise_speed(three):
     zones, _, lane = three
@@ -298,6 +320,7 @@ def test_sorties_are_balanced_or_refused(three):
 
 # -------------------------------------------------------------------------------- bad inputs
 
+
 @pytest.mark.parametrize("k", [0, -2, 2.5, True, "3"])
 def test_bad_team_count(three, k):
     with pytest.raises(MissionError) as e:
@@ -308,7 +331,7 @@ def test_bad_team_count(three, k):
 def test_more_teams_than_lanes(three):
     zones, _, lane = three
     lanes = int(np.count_nonzero(zigzag(zones, lane_spacing_m=lane).kind[:-1] == TRANSECT))
-    sectors = _split(three, lanes)                       # one lane each still works
+    sectors = _split(three, lanes)  # one lane each still works
     check_tiling(zones, sectors, lanes)
     with pytest.raises(MissionError) as e:
         _split(three, lanes + 1)

@@ -14,9 +14,13 @@ from fm2plan.coverage.zones import skeleton
 from fm2plan.mission import parse_mission
 from tests.test_zigzag import CASES, GRID
 
-BASE = {"name": "s", "terrain": {"flat": 0.0},
-        "probability": {"gaussians": {"crs": "EPSG:4326",
-                                      "components": [{"mean": [10.0, 45.0], "sigma_m": [300, 200]}]}}}
+BASE = {
+    "name": "s",
+    "terrain": {"flat": 0.0},
+    "probability": {
+        "gaussians": {"crs": "EPSG:4326", "components": [{"mean": [10.0, 45.0], "sigma_m": [300, 200]}]}
+    },
+}
 
 
 @pytest.mark.parametrize("h, fov, overlap", [(60.0, 84.0, 0.2), (120.0, 30.0, 0.0), (35.0, 120.0, 0.5)])
@@ -36,8 +40,10 @@ def test_swath_sensor_is_the_definite_range_of_its_width():
     assert s.pod(np.array([74.9, 75.0, 75.1]), 60.0).tolist() == [1.0, 1.0, 0.0]
 
 
-@pytest.mark.parametrize("coverage", [{"lane_spacing_m": 90.0}, {"sensor": {"fov_deg": 70.0}},
-                                      {"sensor": {"fov_deg": 50.0, "overlap": 0.35}}])
+@pytest.mark.parametrize(
+    "coverage",
+    [{"lane_spacing_m": 90.0}, {"sensor": {"fov_deg": 70.0}}, {"sensor": {"fov_deg": 50.0, "overlap": 0.35}}],
+)
 def test_the_missions_lane_spacing_comes_from_its_sensor(tmp_path, coverage):
     m = parse_mission({**BASE, "coverage": coverage, "flight": {"height_agl_m": 80.0}}, tmp_path)
     if "sensor" in coverage:

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fm2plan.errors import InputError
 from fm2plan.core.model import Grid
 from fm2plan.coverage.fit import from_gaussians, mixture_grid
 from fm2plan.coverage.zones import skeleton
+from fm2plan.errors import InputError
 from tests.checkers import polyline_length
 
 CELL = 20.0
@@ -106,7 +106,7 @@ def test_disjoint_zones_one_axis_each():
         # the axis lies in its own zone (ends on the edge: allow the last vertex either side)
         lab = _nearest_label(zs.labels, GRID, z.axis[1:-1])
         assert np.all(lab == z.label)
-        assert abs(z.area_m2 - zmask.sum() * CELL ** 2) < 1e-6
+        assert abs(z.area_m2 - zmask.sum() * CELL**2) < 1e-6
     assert abs(sum(z.poa for z in zs.zones) - 0.8) < 0.01
 
 
@@ -155,20 +155,19 @@ def test_arc_zone_gives_curved_axis_along_the_arc():
 
 def test_specks_are_dropped():
     # a narrow spike whose level set is a cell or two, next to a big zone
-    m = from_gaussians([[1500, 1500], [3500, 3500]], [[300, 200], [6.0, 6.0]], [0, 0],
-                       [0.999, 0.001])
+    m = from_gaussians([[1500, 1500], [3500, 3500]], [[300, 200], [6.0, 6.0]], [0, 0], [0.999, 0.001])
     X, Y = GRID.mesh()
     zs = skeleton(m, GRID, density=3e-7)
     f = m.density(X, Y)
-    assert (f[170:180, 170:180] >= 3e-7).sum() in (1, 2, 3)    # the spike is above the level...
-    assert len(zs.zones) == 1                                  # ...but no zone
+    assert (f[170:180, 170:180] >= 3e-7).sum() in (1, 2, 3)  # the spike is above the level...
+    assert len(zs.zones) == 1  # ...but no zone
     assert zs.labels[170:180, 170:180].max() == 0
 
 
 def test_errors():
     m = from_gaussians([[2000, 2000]], [[300, 200]], [0], [1])
     with pytest.raises(InputError):
-        skeleton(m, GRID, density=1.0)            # above the peak density
+        skeleton(m, GRID, density=1.0)  # above the peak density
     with pytest.raises(InputError):
         skeleton(m, GRID, mass=0.5, density=1e-7)
     with pytest.raises(InputError):
@@ -186,28 +185,30 @@ def test_ring_zone_gets_a_closed_axis_around_the_hole():
     r = np.linalg.norm(axis - c, axis=1)
     assert np.abs(r - R).max() < 2 * CELL
     ang = np.degrees(np.unwrap(np.arctan2(axis[:, 1] - c[1], axis[:, 0] - c[0])))
-    assert abs(abs(ang[-1] - ang[0]) - 360.0) < 1.0          # once around
+    assert abs(abs(ang[-1] - ang[0]) - 360.0) < 1.0  # once around
 
 
 def test_forbidden_cells_clip_the_zones_and_their_poa_is_reported():
     from fm2plan.coverage.fit import from_gaussians
 
     g = Grid("EPSG:32619", 0.0, 0.0, 20.0, 120, 80)
-    mix = from_gaussians(np.array([[1200.0, 800.0]]), np.array([[400.0, 150.0]]),
-                         np.array([0.0]), np.array([1.0]))
+    mix = from_gaussians(
+        np.array([[1200.0, 800.0]]), np.array([[400.0, 150.0]]), np.array([0.0]), np.array([1.0])
+    )
     free = skeleton(mix, g, mass=0.8)
     X, Y = g.mesh()
-    band = np.abs(X - 1200.0) < 100.0                    # a no-fly strip across the middle
+    band = np.abs(X - 1200.0) < 100.0  # a no-fly strip across the middle
     cut = skeleton(mix, g, mass=0.8, forbidden=band)
-    assert cut.level == free.level                      # the level is the whole grid's
+    assert cut.level == free.level  # the level is the whole grid's
     assert not (cut.labels[band] > 0).any()
-    assert len(cut.zones) == 2                          # the strip splits the ellipse
+    assert len(cut.zones) == 2  # the strip splits the ellipse
     # POA: searchable + excluded = the uncut zones' POA (brute force on the density)
     m = mix.density(X, Y)
     m = m / m.sum()
     inside = free.labels > 0
     assert cut.excluded_poa == pytest.approx(m[inside & band].sum(), rel=1e-9)
     assert sum(z.poa for z in cut.zones) + cut.excluded_poa == pytest.approx(
-        sum(z.poa for z in free.zones), rel=1e-9)
+        sum(z.poa for z in free.zones), rel=1e-9
+    )
     with pytest.raises(InputError, match="no-fly zones cover every search zone"):
         skeleton(mix, g, mass=0.8, forbidden=np.ones(g.shape, bool))

@@ -20,21 +20,22 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fm2plan.errors import InfeasibleError, InputError, MissionError
 from fm2plan.core.model import TRANSECT, TRANSIT, Grid, Path2D
+from fm2plan.core.terrain import Terrain
+from fm2plan.coverage.patterns.zigzag import default_turnaround_m
+from fm2plan.errors import InfeasibleError, InputError, MissionError
 from fm2plan.flight import smooth as sm
 from fm2plan.flight.smooth import lift, march
 from fm2plan.flight.smooth.tube import tube_and_free, tube_region
-from fm2plan.coverage.patterns.zigzag import default_turnaround_m
-from fm2plan.core.terrain import Terrain
 
 GOLDEN = Path(__file__).parent / "data" / "smooth_golden.npz"
 CELL = 15.0
 PARAMS = dict(height_agl_m=60.0, min_agl_m=30.0, cell_z_m=15.0, tube_radius_m=45.0, saturation_m=30.0)
 # The pipeline's automatic turnaround for these parameters (the lawnmowers below are extended by
 # it where coverage is measured, as the zigzag stage extends its transects).
-TURNAROUND = default_turnaround_m(tube_radius_m=PARAMS["tube_radius_m"], lane_spacing_m=150.0,
-                                  cell_m=CELL, envelope=None)
+TURNAROUND = default_turnaround_m(
+    tube_radius_m=PARAMS["tube_radius_m"], lane_spacing_m=150.0, cell_m=CELL, envelope=None
+)
 # Stated tolerance on the height above smooth ground: one vertical cell (the free part of the tube
 # is quantised to cell_z_m levels, and the path flies through its middle).
 AGL_TOL_M = 15.0
@@ -85,12 +86,12 @@ def terrain(kind: str, nx=110, ny=100, x0=500_000.0, y0=4_900_000.0) -> Terrain:
     v = (Y - y0) / CELL
     if kind == "sea":
         h = np.zeros(g.shape)
-    elif kind == "ridge":      # a ridge along y, up to ~54° flanks, 400 m high
-        h = 200.0 + 400.0 * np.exp(-((u - nx / 2) * CELL / 250.0) ** 2)
-    elif kind == "valley":     # a smooth valley along x, 250 m deep, gentle flanks (≤ 30°)
-        h = 800.0 - 250.0 * np.exp(-((v - ny / 2) * CELL / 400.0) ** 2) + 0.02 * (X - x0)
-    elif kind == "massif":     # 1,200 m of relief
-        h = 300.0 + 1200.0 * np.exp(-(((u - nx / 2) ** 2 + (v - ny / 2) ** 2) * CELL ** 2) / (2 * 450.0 ** 2))
+    elif kind == "ridge":  # a ridge along y, up to ~54° flanks, 400 m high
+        h = 200.0 + 400.0 * np.exp(-(((u - nx / 2) * CELL / 250.0) ** 2))
+    elif kind == "valley":  # a smooth valley along x, 250 m deep, gentle flanks (≤ 30°)
+        h = 800.0 - 250.0 * np.exp(-(((v - ny / 2) * CELL / 400.0) ** 2)) + 0.02 * (X - x0)
+    elif kind == "massif":  # 1,200 m of relief
+        h = 300.0 + 1200.0 * np.exp(-(((u - nx / 2) ** 2 + (v - ny / 2) ** 2) * CELL**2) / (2 * 450.0**2))
     else:
         raise ValueError(kind)
     return Terrain.from_array(h, g)
@@ -139,7 +140,7 @@ def fine_grid(t: Terrain, k: int = 3) -> Grid:
 def gaussian_poc(t: Terrain, centre, sigma):
     """Gaussian probability of containment per cell of :func:`fine_grid`."""
     X, Y = fine_grid(t).mesh()
-    return np.exp(-((X - centre[0]) ** 2 + (Y - centre[1]) ** 2) / (2 * sigma ** 2))
+    return np.exp(-((X - centre[0]) ** 2 + (Y - centre[1]) ** 2) / (2 * sigma**2))
 
 
 def coverage(track_xy, width, t: Terrain, poc, grid: Grid | None = None) -> float:
@@ -153,8 +154,9 @@ def coverage(track_xy, width, t: Terrain, poc, grid: Grid | None = None) -> floa
     fg = grid or fine_grid(t)
     dense = resample(track_xy, 1.0)
     X, Y = fg.mesh()
-    d, _ = cKDTree(dense).query(np.column_stack([X.ravel(), Y.ravel()]),
-                                distance_upper_bound=0.5 * width + 1.0)
+    d, _ = cKDTree(dense).query(
+        np.column_stack([X.ravel(), Y.ravel()]), distance_upper_bound=0.5 * width + 1.0
+    )
     cov = (d <= 0.5 * width + 1e-3).reshape(X.shape)
     return float(poc[cov].sum() / poc.sum())
 
@@ -164,8 +166,8 @@ def test_coverage_yardstick_agrees_with_the_shared_checker(cases):
     checkers = pytest.importorskip("tests.checkers")
     t, p, out, info = cases["sea"]
     X, Y = t.grid.mesh()
-    poc = np.exp(-((X - X.mean()) ** 2 + (Y - Y.mean()) ** 2) / (2 * 400.0 ** 2))
-    width = p.lane_spacing_m - 10.0                            # no cell centre on the swath edge
+    poc = np.exp(-((X - X.mean()) ** 2 + (Y - Y.mean()) ** 2) / (2 * 400.0**2))
+    width = p.lane_spacing_m - 10.0  # no cell centre on the swath edge
     for track in (p.xy, out.xyz[:, :2]):
         ref = checkers.swath_coverage(track, width, t.grid, np.ones(t.grid.shape, bool), poc)[1]
         assert abs(coverage(track, width, t, poc, grid=t.grid) - ref) <= 1e-3
@@ -224,8 +226,9 @@ def test_ends_at_the_zigzag_ends_and_ideal_is_the_lifted_zigzag(cases, kind):
     np.testing.assert_allclose(out.xyz[0, :2], p.xy[0], atol=1e-6)
     np.testing.assert_allclose(out.xyz[-1, :2], p.xy[-1], atol=1e-6)
     ideal = out.ideal
-    np.testing.assert_allclose(ideal[:, 2] - dem_height(t, ideal[:, 0], ideal[:, 1]),
-                               PARAMS["height_agl_m"], atol=1e-6)
+    np.testing.assert_allclose(
+        ideal[:, 2] - dem_height(t, ideal[:, 0], ideal[:, 1]), PARAMS["height_agl_m"], atol=1e-6
+    )
     steps = np.linalg.norm(np.diff(ideal[:, :2], axis=0), axis=1)
     assert steps.max() <= CELL + 1e-9
     # every zigzag vertex is on the ideal path
@@ -256,7 +259,7 @@ def test_smoother_than_the_zigzag(cases, kind):
     # zigzag corners turn 90° within two resampled steps; the smoothed U-turns take the tube's room
     assert turn_zz >= 45.0 / CELL - 1e-6
     assert turn <= 0.5 * turn_zz
-    assert turn <= 1.6                                      # deg/m, a turn radius of 36 m or more
+    assert turn <= 1.6  # deg/m, a turn radius of 36 m or more
     climb = max_climb_deg(out.xyz)
     climb_ideal = max_climb_deg(out.ideal)
     if kind == "sea":
@@ -294,8 +297,13 @@ def test_tube_matches_an_exact_ellipsoid_dilation():
     hm = lift.FootprintMax(t)
     tube, free = tube_and_free(centre, t, hm, reg, z0=z0, cz=cz, r=r, rz=rz, min_agl_m=30.0)
     a, b, c = np.meshgrid(*[np.arange(n) for n in reg.shape], indexing="ij")
-    vox = np.column_stack([g.x0 + (reg.i0 + a.ravel()) * CELL, g.y0 + (reg.j0 + b.ravel()) * CELL,
-                           z0 + (reg.k0 + c.ravel()) * cz])
+    vox = np.column_stack(
+        [
+            g.x0 + (reg.i0 + a.ravel()) * CELL,
+            g.y0 + (reg.j0 + b.ravel()) * CELL,
+            z0 + (reg.k0 + c.ravel()) * cz,
+        ]
+    )
     scale = np.array([1 / r, 1 / r, 1 / rz])
     d, _ = cKDTree(centre * scale).query(vox * scale, distance_upper_bound=2.0)
     ref = (d <= 1.0 + 1e-9).reshape(reg.shape)
@@ -308,8 +316,17 @@ def test_tube_matches_an_exact_ellipsoid_dilation():
         assert reg.shape[ax] - (span[ax][-1] - span[ax][0] + 1) <= 6
     # free voxels are at least min_agl above the bilinear ground anywhere in their cell
     a, b, c = np.nonzero(free & tube)
-    for dx, dy in [(-0.5, -0.5), (0.5, 0.5), (-0.5, 0.5), (0.5, -0.5), (0, 0), (0.5, 0), (0, -0.5),
-                   (0.2, 0.4), (-0.3, 0.1)]:
+    for dx, dy in [
+        (-0.5, -0.5),
+        (0.5, 0.5),
+        (-0.5, 0.5),
+        (0.5, -0.5),
+        (0, 0),
+        (0.5, 0),
+        (0, -0.5),
+        (0.2, 0.4),
+        (-0.3, 0.1),
+    ]:
         x = g.x0 + (reg.i0 + a + dx) * CELL
         y = g.y0 + (reg.j0 + b + dy) * CELL
         z = z0 + (reg.k0 + c) * cz
@@ -328,11 +345,11 @@ def test_region_follows_the_path_not_the_map(caplog):
     p = lawnmower(15_000.0, 15_600.0, 12_000.0, 12_900.0, 150.0)
     with caplog.at_level(logging.INFO, logger="fm2plan.flight.smooth"):
         out, info = run(t, p)
-    tube_box = (600 + 2 * 45) / CELL * (900 + 2 * 45) / CELL     # x/y cells of the tube's box
+    tube_box = (600 + 2 * 45) / CELL * (900 + 2 * 45) / CELL  # x/y cells of the tube's box
     for reg in info["regions"]:
         assert reg.shape[0] * reg.shape[1] <= 1.3 * tube_box
     assert info["region_voxels"] <= 3 * tube_box * info["nz"]
-    assert info["nz"] * PARAMS["cell_z_m"] < 0.6 * (h.max() - h.min())   # the map's relief is not allocated
+    assert info["nz"] * PARAMS["cell_z_m"] < 0.6 * (h.max() - h.min())  # the map's relief is not allocated
     assert any(f"nz={info['nz']}" in r.getMessage() for r in caplog.records)
     agl = out.xyz[:, 2] - dem_height(t, out.xyz[:, 0], out.xyz[:, 1])
     assert agl.min() >= 30.0 - 1e-6
@@ -379,12 +396,11 @@ def test_capped_tubes_of_adjacent_transects_are_not_connected(seed):
     z0, nz, cz = 0.0, 20, 15.0
     reg = tube_region(both, t, z0=z0, nz=nz, cz=cz, r=r, rz=30.0)
     hm = lift.FootprintMax(t)
-    tubes = [tube_and_free(ln, t, hm, reg, z0=z0, cz=cz, r=r, rz=30.0, min_agl_m=30.0)[0]
-             for ln in lanes]
+    tubes = [tube_and_free(ln, t, hm, reg, z0=z0, cz=cz, r=r, rz=30.0, min_agl_m=30.0)[0] for ln in lanes]
     assert not (tubes[0] & tubes[1]).any()
     _, n = ndimage.label(tubes[0] | tubes[1])
     assert n == 2
-    assert r >= 0.45 * spacing - 0.55 * CELL - 1e-9       # not reduced more than needed
+    assert r >= 0.45 * spacing - 0.55 * CELL - 1e-9  # not reduced more than needed
 
 
 def test_wide_tube_is_reduced_and_every_transect_is_visited(caplog):
@@ -399,7 +415,7 @@ def test_wide_tube_is_reduced_and_every_transect_is_visited(caplog):
     from tests.checkers import point_polyline_distance
 
     track = out.xyz[:, :2]
-    for k in range(0, len(p.xy) - 1, 2):                   # every transect, along its middle 80 %
+    for k in range(0, len(p.xy) - 1, 2):  # every transect, along its middle 80 %
         a, b = p.xy[k], p.xy[k + 1]
         s = np.linspace(0.1, 0.9, 25)[:, None]
         d = point_polyline_distance(a + s * (b - a), track)
@@ -422,7 +438,7 @@ def test_pieces_agree_with_one_wave_over_the_whole_tube(kind, along):
     from scipy.spatial import cKDTree
 
     d, _ = cKDTree(resample(one.xyz, 1.0)).query(many.xyz)
-    assert d.max() <= 0.5 * CELL                          # measured: 2.4 m at most
+    assert d.max() <= 0.5 * CELL  # measured: 2.4 m at most
     assert max_turn_deg_per_m(many.xyz) <= max_turn_deg_per_m(one.xyz) + 0.2
 
 
@@ -447,7 +463,7 @@ def test_pieces_made_ahead_in_threads_give_the_same_path(kind, monkeypatch):
     real = march.piece_setup
     shift = [False]
 
-    def counted(centre, ends, *a, **kw):       # shifted: set-ups made ahead a cell off
+    def counted(centre, ends, *a, **kw):  # shifted: set-ups made ahead a cell off
         import dataclasses
 
         made.append(len(ends))
@@ -462,12 +478,12 @@ def test_pieces_made_ahead_in_threads_give_the_same_path(kind, monkeypatch):
     monkeypatch.setenv("FM2PLAN_THREADS", "2")
     run(t, p, piece_cells=40)
     ahead, again = made.count(1), made.count(2)
-    assert ahead == info["pieces"] and again == 0           # every set-up made ahead is used
+    assert ahead == info["pieces"] and again == 0  # every set-up made ahead is used
     made.clear()
     shift[0] = True
     redone, _ = run(t, p, piece_cells=40)
     assert redone.xyz.tobytes() == runs[1].xyz.tobytes()
-    assert made.count(1) + made.count(2) == 2 * info["pieces"]   # every one made again
+    assert made.count(1) + made.count(2) == 2 * info["pieces"]  # every one made again
     with parallel.limited(1):
         assert parallel.threads() == 1
 
@@ -478,8 +494,9 @@ def test_path_on_the_grid_border():
     xmin, ymin, xmax, ymax = g.bounds
     p = lawnmower(xmin + 1.0, xmax - 1.0, ymin + 1.0, ymax - 1.0, 150.0)
     out, info = run(t, p)
-    agl = out.xyz[:, 2] - dem_height(t, np.clip(out.xyz[:, 0], g.x0, g.xs[-1]),
-                                     np.clip(out.xyz[:, 1], g.y0, g.ys[-1]))
+    agl = out.xyz[:, 2] - dem_height(
+        t, np.clip(out.xyz[:, 0], g.x0, g.xs[-1]), np.clip(out.xyz[:, 1], g.y0, g.ys[-1])
+    )
     assert agl.min() >= 30.0 - 1e-6
     assert np.all(g.contains(out.xyz[:, 0], out.xyz[:, 1]))
     np.testing.assert_allclose(out.xyz[[0, -1], :2], p.xy[[0, -1]], atol=1e-6)
@@ -622,7 +639,7 @@ def test_ceiling_that_cuts_the_tube_names_the_ceiling():
     t = Terrain.from_array(np.where(X > 30 * CELL, 250.0, 0.0), g)
     xy = np.array([[10 * CELL, 20 * CELL], [50 * CELL, 20 * CELL]])
     p = Path2D(xy=xy, kind=np.array([0, 0], np.int8), zone=np.ones(2, np.int32), lane_spacing_m=150.0)
-    run(t, p)                                           # without the ceiling it climbs the cliff
+    run(t, p)  # without the ceiling it climbs the cliff
     with pytest.raises(InfeasibleError) as e:
         run(t, p, ceiling_agl_m=100.0)
     assert e.value.where == "airspace.ceiling_agl_m"
@@ -660,8 +677,12 @@ def test_random_hills_and_headings_keep_the_invariants(seed, angle, spacing):
         h += rng.uniform(-150, 300) * np.exp(-((X - c[0]) ** 2 + (Y - c[1]) ** 2) / s2)
     t = Terrain.from_array(h, g)
     p = rotated_lawnmower((45 * CELL + 7.3, 45 * CELL - 4.1), 700.0, 600.0, angle, spacing)
-    p = with_turnaround(p, default_turnaround_m(tube_radius_m=PARAMS["tube_radius_m"],
-                                                lane_spacing_m=spacing, cell_m=CELL, envelope=None))
+    p = with_turnaround(
+        p,
+        default_turnaround_m(
+            tube_radius_m=PARAMS["tube_radius_m"], lane_spacing_m=spacing, cell_m=CELL, envelope=None
+        ),
+    )
     out, info = run(t, p)
     agl = out.xyz[:, 2] - dem_height(t, out.xyz[:, 0], out.xyz[:, 1])
     assert agl.min() >= 30.0 - 1e-6
@@ -673,19 +694,25 @@ def test_random_hills_and_headings_keep_the_invariants(seed, angle, spacing):
     X, Y = fine_grid(t).mesh()
     q = np.stack([X - (45 * CELL + 7.3), Y - (45 * CELL - 4.1)], axis=-1)
     along, across = q @ u, q @ np.array([-u[1], u[0]])
-    zone = ((np.abs(along) <= 350.0) & (across >= lanes[0] - 0.5 * spacing)
-            & (across <= lanes[-1] + 0.5 * spacing))
+    zone = (
+        (np.abs(along) <= 350.0)
+        & (across >= lanes[0] - 0.5 * spacing)
+        & (across <= lanes[-1] + 0.5 * spacing)
+    )
     poc = gaussian_poc(t, (45 * CELL, 45 * CELL), 300.0) * zone
     assert coverage(out.xyz[:, :2], spacing, t, poc) >= 0.98 * coverage(p.xy, spacing, t, poc)
 
 
-@pytest.mark.parametrize("kw, exc", [
-    (dict(min_agl_m=70.0), MissionError),
-    (dict(height_agl_m=-1.0), MissionError),
-    (dict(cell_z_m=0.0), MissionError),
-    (dict(tube_radius_m=float("nan")), MissionError),
-    (dict(saturation_m=0), MissionError),
-])
+@pytest.mark.parametrize(
+    "kw, exc",
+    [
+        (dict(min_agl_m=70.0), MissionError),
+        (dict(height_agl_m=-1.0), MissionError),
+        (dict(cell_z_m=0.0), MissionError),
+        (dict(tube_radius_m=float("nan")), MissionError),
+        (dict(saturation_m=0), MissionError),
+    ],
+)
 def test_bad_parameters_name_their_field(kw, exc):
     t = terrain("sea", nx=20, ny=20)
     p = lawnmower(t.grid.x0 + 30, t.grid.x0 + 200, t.grid.y0 + 30, t.grid.y0 + 200, 150.0)
@@ -697,11 +724,19 @@ def test_bad_parameters_name_their_field(kw, exc):
 def test_bad_paths_raise_input_errors():
     t = terrain("sea", nx=20, ny=20)
     g = t.grid
-    one = Path2D(xy=np.array([[g.x0, g.y0]]), kind=np.zeros(1, np.int8), zone=np.ones(1, np.int32),
-                 lane_spacing_m=150.0)
+    one = Path2D(
+        xy=np.array([[g.x0, g.y0]]),
+        kind=np.zeros(1, np.int8),
+        zone=np.ones(1, np.int32),
+        lane_spacing_m=150.0,
+    )
     off = lawnmower(g.x0, g.x0 + 5000.0, g.y0, g.y0 + 100.0, 150.0)
-    same = Path2D(xy=np.array([[g.x0, g.y0]] * 3), kind=np.zeros(3, np.int8),
-                  zone=np.ones(3, np.int32), lane_spacing_m=150.0)
+    same = Path2D(
+        xy=np.array([[g.x0, g.y0]] * 3),
+        kind=np.zeros(3, np.int8),
+        zone=np.ones(3, np.int32),
+        lane_spacing_m=150.0,
+    )
     for p in (one, off, same):
         with pytest.raises(InputError):
             sm.smooth(p, t, **PARAMS)
@@ -758,18 +793,23 @@ def test_golden_case():
     assert hausdorff <= 0.5 * CELL
 
 
-def _regenerate():                                         # pragma: no cover - run on purpose
+def _regenerate():  # pragma: no cover - run on purpose
     t, p = _golden_inputs()
     out = sm.smooth(p, t, **PARAMS)
     GOLDEN.parent.mkdir(exist_ok=True)
-    np.savez_compressed(GOLDEN, xyz=out.xyz, agl=out.agl, nz=out.nz, zigzag=p.xy,
-                        params=np.array(list(PARAMS.values())),
-                        provenance=np.array("tests/test_smooth.py::_golden_inputs, "
-                                            "python -m tests.test_smooth --regenerate"))
+    np.savez_compressed(
+        GOLDEN,
+        xyz=out.xyz,
+        agl=out.agl,
+        nz=out.nz,
+        zigzag=p.xy,
+        params=np.array(list(PARAMS.values())),
+        provenance=np.array("tests/test_smooth.py::_golden_inputs, python -m tests.test_smooth --regenerate"),
+    )
     print(f"wrote {GOLDEN} ({len(out.xyz)} points)")
 
 
-if __name__ == "__main__":                                 # pragma: no cover
+if __name__ == "__main__":  # pragma: no cover
     import sys
 
     if "--regenerate" in sys.argv:
@@ -780,29 +820,34 @@ def test_forbidden_cells_are_never_entered():
     """A no-fly block beside a lane: the smoothed path keeps out of it at every point; a block
     across the lane is refused."""
     from fm2plan.core.model import TRANSECT, Grid, Path2D
-    from fm2plan.flight.smooth import smooth
     from fm2plan.core.terrain import Terrain
+    from fm2plan.flight.smooth import smooth
 
     g = Grid("EPSG:32619", 0.0, 0.0, 10.0, 120, 60)
     terrain = Terrain.from_array(np.zeros(g.shape), g)
     xy = np.array([[100.0, 300.0], [1100.0, 300.0]])
-    path = Path2D(xy=xy, kind=np.array([TRANSECT, TRANSECT], np.int8),
-                  zone=np.array([1, 1], np.int32), lane_spacing_m=200.0)
+    path = Path2D(
+        xy=xy,
+        kind=np.array([TRANSECT, TRANSECT], np.int8),
+        zone=np.array([1, 1], np.int32),
+        lane_spacing_m=200.0,
+    )
     X, Y = g.mesh()
-    block = (np.abs(X - 600.0) < 100.0) & (Y >= 320.0)       # 20 m beside the lane, above it
-    kw = dict(height_agl_m=60.0, min_agl_m=30.0, cell_z_m=10.0, tube_radius_m=40.0,
-              saturation_m=30.0)
-    free = smooth(path, terrain, **kw)
+    block = (np.abs(X - 600.0) < 100.0) & (Y >= 320.0)  # 20 m beside the lane, above it
+    kw = dict(height_agl_m=60.0, min_agl_m=30.0, cell_z_m=10.0, tube_radius_m=40.0, saturation_m=30.0)
     out = smooth(path, terrain, forbidden=block, **kw)
+
     def inside(p):
         i = np.clip(np.floor(p[:, 0] / g.cell + 0.5).astype(int), 0, g.nx - 1)
         j = np.clip(np.floor(p[:, 1] / g.cell + 0.5).astype(int), 0, g.ny - 1)
         return block[i, j]
-    dense = lambda p: np.vstack([a + np.linspace(0, 1, 20)[:, None] * (b - a)    # noqa: E731
-                                 for a, b in zip(p[:-1], p[1:])])
+
+    def dense(p):
+        return np.vstack([a + np.linspace(0, 1, 20)[:, None] * (b - a) for a, b in zip(p[:-1], p[1:])])
+
     assert not inside(dense(out.xyz)).any()
     assert out.agl.min() >= 30.0 - 1e-9
-    assert np.abs(out.xyz[:, 1] - 300.0).max() < 20.0                    # still on the lane
+    assert np.abs(out.xyz[:, 1] - 300.0).max() < 20.0  # still on the lane
     # a block across the lane cuts the tube: refused, never flown through
     with pytest.raises(InfeasibleError):
         smooth(path, terrain, forbidden=np.abs(X - 600.0) < 100.0, **kw)

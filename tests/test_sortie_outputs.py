@@ -12,8 +12,7 @@ runner = CliRunner()
 
 
 def test_stale_sortie_plans_are_refused_then_removed(tmp_path):
-    mission = make_scenario(tmp_path / "s", 201, kind="ridged", vehicle="multirotor",
-                            shape="leader-only")
+    mission = make_scenario(tmp_path / "s", 201, kind="ridged", vehicle="multirotor", shape="leader-only")
     add_launch(mission, formats=("geojson", "csv", "plan", "waypoints"))
     out = tmp_path / "out"
     out.mkdir()
@@ -22,7 +21,7 @@ def test_stale_sortie_plans_are_refused_then_removed(tmp_path):
     r = runner.invoke(app, ["run", str(mission), "--out", str(out), "-q"])
     assert r.exit_code == 1
     assert "leader-sortie9.plan" in r.output and "--overwrite" in r.output
-    assert sorted(p.name for p in out.iterdir()) == ["leader-sortie9.plan"]   # nothing written
+    assert sorted(p.name for p in out.iterdir()) == ["leader-sortie9.plan"]  # nothing written
     r = runner.invoke(app, ["run", str(mission), "--out", str(out), "-q", "--overwrite"])
     assert r.exit_code == 0, r.output
     assert not stale.exists()

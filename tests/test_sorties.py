@@ -35,8 +35,8 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from fm2plan.coverage.sensors import lane_spacing_of
 from fm2plan.cli import app
+from fm2plan.coverage.sensors import lane_spacing_of
 from tests import sortie_checks as sc
 from tests.flight_checks import Surface, check_run
 
@@ -46,8 +46,8 @@ SEED, KIND, SHAPE = 0, "ridged", "line"
 UAVS = ("leader", "follower-1", "follower-2")
 RESERVE = 0.25
 TURNAROUND_S = 420.0
-SHARE = 0.6              # the sorties' budget, as a share of the one sortie's airborne time
-GROUND_TOL_M = 5.0       # a ground spot against our own DEM sampling (the planner resamples it)
+SHARE = 0.6  # the sorties' budget, as a share of the one sortie's airborne time
+GROUND_TOL_M = 5.0  # a ground spot against our own DEM sampling (the planner resamples it)
 FLYING = ("transit", "survey", "return")
 
 
@@ -71,9 +71,15 @@ def _load(path: Path, out: Path) -> SimpleNamespace:
 
     rep = json.loads((out / "report.json").read_text())
     m = load_mission(path)
-    return SimpleNamespace(path=path, out=out, report=rep, crs=rep["crs"], mission=m,
-                           rows={u: sc.read_rows(out / f"{u}.csv") for u in UAVS},
-                           surface=Surface(m.terrain, rep["crs"]))
+    return SimpleNamespace(
+        path=path,
+        out=out,
+        report=rep,
+        crs=rep["crs"],
+        mission=m,
+        rows={u: sc.read_rows(out / f"{u}.csv") for u in UAVS},
+        surface=Surface(m.terrain, rep["crs"]),
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -82,8 +88,9 @@ def _load(path: Path, out: Path) -> SimpleNamespace:
 
 @pytest.fixture(scope="module")
 def scenario(tmp_path_factory):
-    return sc.sortie_scenario(tmp_path_factory.mktemp("sorties"), SEED, kind=KIND,
-                              vehicle="multirotor", shape=SHAPE)
+    return sc.sortie_scenario(
+        tmp_path_factory.mktemp("sorties"), SEED, kind=KIND, vehicle="multirotor", shape=SHAPE
+    )
 
 
 @pytest.fixture(scope="module")
@@ -120,8 +127,11 @@ def single(scenario):
 
 def _per_sortie(run_, fn):
     """``fn(uav, k, rows, idx)`` for every UAV and sortie (idx: the rows of sortie k)."""
-    return {(u, k): fn(u, k, rows, idx) for u, rows in run_.rows.items()
-            for k, idx in enumerate(sc.sorties_of(rows), start=1)}
+    return {
+        (u, k): fn(u, k, rows, idx)
+        for u, rows in run_.rows.items()
+        for k, idx in enumerate(sc.sorties_of(rows), start=1)
+    }
 
 
 def _lift_touch(rows: dict, idx: np.ndarray) -> tuple[int, int]:
@@ -153,8 +163,7 @@ def test_the_output_folder_holds_one_flight_plan_per_uav_and_sortie(sorties):
     names = {"mission.geojson", "report.json"}
     for u in UAVS:
         names |= {f"{u}.csv", f"{u}.gpx"}
-        names |= {f"{u}-sortie{k}.{ext}" for k in range(1, sorties.K + 1)
-                  for ext in ("plan", "waypoints")}
+        names |= {f"{u}-sortie{k}.{ext}" for k in range(1, sorties.K + 1) for ext in ("plan", "waypoints")}
     assert {p.name for p in sorties.out.iterdir()} == names
 
 
@@ -173,6 +182,7 @@ def test_every_uav_is_airborne_within_the_battery_budget(sorties):
     """Lift-off to touchdown on the rows, two ways: the altitudes alone, and the widest reading
     of the phases (the last ground row before the take-off to the first ground row after the
     landing); both within endurance × (1 − reserve)."""
+
     def measure(u, k, rows, idx):
         a, b = _lift_touch(rows, idx)
         ph = rows["phase"][idx]
@@ -226,10 +236,10 @@ def test_every_row_and_segment_keeps_min_separation_from_the_mast(sorties, scena
     closest = math.inf
     for u, rows in sorties.rows.items():
         p = np.column_stack([rows["x_m"], rows["y_m"], rows["alt_m"]])
-        d_rows = sc.cylinder_distance(p, (mx, my), mast["radius_m"], base,
-                                      base + mast["height_m"])
-        d_seg = sc.cylinder_distance(sc.segment_samples(p, 11), (mx, my), mast["radius_m"],
-                                     base, base + mast["height_m"])
+        d_rows = sc.cylinder_distance(p, (mx, my), mast["radius_m"], base, base + mast["height_m"])
+        d_seg = sc.cylinder_distance(
+            sc.segment_samples(p, 11), (mx, my), mast["radius_m"], base, base + mast["height_m"]
+        )
         assert d_rows.min() >= sep - 0.5, (u, d_rows.min())
         assert d_seg.min() >= sep - 1.0, (u, d_seg.min())
         closest = min(closest, d_rows.min())
@@ -352,8 +362,11 @@ def test_each_lane_is_surveyed_by_exactly_one_sortie(sorties):
             continue
         # the middle of the segment: the rounded turns cut its corners
         pts = V[i] + np.linspace(0.2, 0.8, 13)[:, None] * (V[i + 1] - V[i])
-        flown = {k for k, tr in enumerate(tracks, start=1)
-                 if np.mean([tr.distance(Point(*p)) <= 0.25 * lane for p in pts]) >= 0.8}
+        flown = {
+            k
+            for k, tr in enumerate(tracks, start=1)
+            if np.mean([tr.distance(Point(*p)) <= 0.25 * lane for p in pts]) >= 0.8
+        }
         owner = {k for k, (a, b) in enumerate(ranges, start=1) if a <= i and i + 1 <= b}
         assert flown == owner, (i, flown, owner, ranges)
         checked += 1
@@ -440,8 +453,7 @@ def test_every_gpx_loads_in_gpxpy_with_one_track_per_sortie(sorties):
             assert ele.max() > rows["alt_m"][idx].min() + sorties.mission.flight.min_agl_m
 
 
-def test_mission_geojson_holds_the_airspace_and_one_trajectory_per_uav_and_sortie(
-        sorties, scenario):
+def test_mission_geojson_holds_the_airspace_and_one_trajectory_per_uav_and_sortie(sorties, scenario):
     from shapely.geometry import Polygon, shape
 
     fc = json.loads((sorties.out / "mission.geojson").read_text())
@@ -511,9 +523,8 @@ def test_report_sorties_match_the_rows(sorties):
         # last one (the first return row, at the sortie's last zigzag vertex)
         assert s["survey_end_s"] == pytest.approx(lead["t_s"][i[-1] + 1], abs=0.01)
         a, b = _lift_touch(lead, idx)
-        p = np.column_stack([lead["x_m"], lead["y_m"], lead["alt_m"]])[a:b + 1]
-        assert s["distance_m"] == pytest.approx(np.linalg.norm(np.diff(p, axis=0), axis=1).sum(),
-                                                rel=2e-3)
+        p = np.column_stack([lead["x_m"], lead["y_m"], lead["alt_m"]])[a : b + 1]
+        assert s["distance_m"] == pytest.approx(np.linalg.norm(np.diff(p, axis=0), axis=1).sum(), rel=2e-3)
 
 
 def _weighted_cover(run_, polylines_by_part) -> list[float]:
@@ -570,7 +581,7 @@ def test_report_pos_curve_rises_while_surveying_and_not_on_the_ground(sorties):
     assert pos[-1] == pytest.approx(pc["final_pos"], rel=1e-6)
     assert np.interp(pc["t50_s"], t, pos) == pytest.approx(0.5 * pc["final_pos"], rel=0.02)
     rep = sorties.report["sorties"]
-    for s, nxt in itertools.pairwise(rep):       # every UAV on the ground: POS stands still
+    for s, nxt in itertools.pairwise(rep):  # every UAV on the ground: POS stands still
         flat = (t >= s["end_s"]) & (t <= nxt["start_s"])
         assert flat.sum() >= 1
         assert np.ptp(pos[flat]) <= 1e-9, (s["number"], pos[flat])
@@ -582,8 +593,15 @@ def test_report_pos_curve_rises_while_surveying_and_not_on_the_ground(sorties):
 
 @pytest.fixture(scope="module")
 def fixed_wing(tmp_path_factory):
-    s = sc.sortie_scenario(tmp_path_factory.mktemp("fixed_wing"), 2, kind="flat_sea",
-                           vehicle="fixed-wing", shape="line", no_fly=False, mast=False)
+    s = sc.sortie_scenario(
+        tmp_path_factory.mktemp("fixed_wing"),
+        2,
+        kind="flat_sea",
+        vehicle="fixed-wing",
+        shape="line",
+        no_fly=False,
+        mast=False,
+    )
     path, out, r = run(_launched(s), s["folder"], "one")
     assert r.exit_code == 0, r.output
     res = _load(path, out)
@@ -631,8 +649,10 @@ def _first_steps(rows: dict, idx: np.ndarray):
     a, b = _lift_touch(rows, idx) if (rows["phase"][idx] == "ground").any() else (idx[0], idx[-1])
     p = np.column_stack([rows["x_m"], rows["y_m"], rows["alt_m"]])
     t = rows["t_s"]
-    return [(float(np.linalg.norm(p[a + 1] - p[a])), float(t[a + 1] - t[a])),
-            (float(np.linalg.norm(p[b] - p[b - 1])), float(t[b] - t[b - 1]))]
+    return [
+        (float(np.linalg.norm(p[a + 1] - p[a])), float(t[a + 1] - t[a])),
+        (float(np.linalg.norm(p[b] - p[b - 1])), float(t[b] - t[b - 1])),
+    ]
 
 
 @pytest.mark.parametrize("which", ["multirotor", "fixed-wing"])
@@ -652,15 +672,15 @@ def test_take_off_starts_and_landing_ends_at_rest_within_max_accel(which, reques
 
 
 def test_a_launch_300_m_from_a_no_fly_zone_is_planned(tmp_path):
-    s = sc.sortie_scenario(tmp_path, SEED, kind=KIND, vehicle="multirotor", shape=SHAPE,
-                           clear_m=300.0)
+    s = sc.sortie_scenario(tmp_path, SEED, kind=KIND, vehicle="multirotor", shape=SHAPE, clear_m=300.0)
     _path, _out, r = run(_launched(s), tmp_path, "near")
     assert r.exit_code == 0, r.output
 
 
 def test_a_fixed_wing_departure_u_turn_stays_on_the_map(tmp_path):
-    s = sc.sortie_scenario(tmp_path, 1, kind="flat_sea", vehicle="fixed-wing", shape="line",
-                           no_fly=False, mast=False)
+    s = sc.sortie_scenario(
+        tmp_path, 1, kind="flat_sea", vehicle="fixed-wing", shape="line", no_fly=False, mast=False
+    )
     _path, _out, r = run(_launched(s), tmp_path, "uturn")
     assert r.exit_code == 0, r.output
 
@@ -710,9 +730,16 @@ def _refused(r, out: Path, field: str) -> str:
     return lines[0]
 
 
-@pytest.mark.parametrize("case", ["launch_in_no_fly", "launch_off_the_dem",
-                                  "launch_at_the_mast", "endurance_without_launch",
-                                  "no_fly_over_every_zone"])
+@pytest.mark.parametrize(
+    "case",
+    [
+        "launch_in_no_fly",
+        "launch_off_the_dem",
+        "launch_at_the_mast",
+        "endurance_without_launch",
+        "no_fly_over_every_zone",
+    ],
+)
 def test_bad_sortie_inputs_are_refused_naming_the_field(scenario, one, case):
     m, field = _bad(scenario, case)
     if case == "no_fly_over_every_zone":
@@ -723,9 +750,23 @@ def test_bad_sortie_inputs_are_refused_naming_the_field(scenario, one, case):
         x, y = np.asarray(zones.exterior.coords).T
         lon, lat = transform(one.crs, "EPSG:4326", list(x), list(y))
         p = scenario["folder"] / "nofly_all.geojson"
-        p.write_text(json.dumps({"type": "FeatureCollection", "features": [
-            {"type": "Feature", "properties": {}, "geometry": {
-                "type": "Polygon", "coordinates": [[[a, b] for a, b in zip(lon, lat)]]}}]}))
+        p.write_text(
+            json.dumps(
+                {
+                    "type": "FeatureCollection",
+                    "features": [
+                        {
+                            "type": "Feature",
+                            "properties": {},
+                            "geometry": {
+                                "type": "Polygon",
+                                "coordinates": [[[a, b] for a, b in zip(lon, lat)]],
+                            },
+                        }
+                    ],
+                }
+            )
+        )
         m["airspace"]["no_fly"] = str(p)
     _path, out, r = run(m, scenario["folder"], f"bad_{case}")
     _refused(r, out, field)

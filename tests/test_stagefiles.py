@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from rasterio.warp import transform as rio_transform
 
+from fm2plan.core.model import Formation, Grid, Mixture, Path3D, Track
 from fm2plan.errors import InputError
 from fm2plan.io import stagefiles as sf
 from fm2plan.io import staging as atomic
-from fm2plan.core.model import Formation, Grid, Mixture, Path3D, Track
 from tests.test_io import CRS, make_grid, make_terrain, make_track, make_zigzag, make_zones
 
 
@@ -39,8 +39,7 @@ def test_mixture_roundtrip_exact(tmp_path, terr):
     cov = A @ A.transpose(0, 2, 1) + 1e3 * np.eye(2)
     w = rng.random(k)
     mix = Mixture(weights=w / w.sum(), means=_awkward(rng, (k, 2)), covariances=cov, bic=-1234.5)
-    back = _roundtrip(tmp_path, "mix.json", sf.dump_mixture(mix, terr), sf.load_mixture,
-                      grid=terr.grid)
+    back = _roundtrip(tmp_path, "mix.json", sf.dump_mixture(mix, terr), sf.load_mixture, grid=terr.grid)
     for name in ("weights", "means", "covariances"):
         a, b = getattr(mix, name), getattr(back, name)
         assert a.dtype == b.dtype and np.array_equal(a, b), name
@@ -63,8 +62,7 @@ def test_zones_roundtrip_exact(tmp_path, terr):
     labels[25:30, 20:28] = 2
     labels[rng.random(g.shape) < 0.05] = 3  # many short runs
     zones = type(zones)(grid=g, labels=labels, level=1.234567890123e-7, zones=zones.zones)
-    back = _roundtrip(tmp_path, "zones.geojson", sf.dump_zones(zones, terr), sf.load_zones,
-                      grid=g)
+    back = _roundtrip(tmp_path, "zones.geojson", sf.dump_zones(zones, terr), sf.load_zones, grid=g)
     assert back.grid == g and back.level == zones.level
     assert back.labels.dtype == labels.dtype and np.array_equal(back.labels, labels)
     assert len(back.zones) == 1
@@ -83,10 +81,10 @@ def test_zones_roundtrip_exact(tmp_path, terr):
 def test_path2d_roundtrip_exact(tmp_path, terr):
     zz = make_zigzag(terr.grid)
     rng = np.random.default_rng(2)
-    zz = type(zz)(xy=zz.xy + rng.normal(0, 1e-3, zz.xy.shape), kind=zz.kind, zone=zz.zone,
-                  lane_spacing_m=90.00000000001)
-    back = _roundtrip(tmp_path, "zz.geojson", sf.dump_path2d(zz, terr), sf.load_path2d,
-                      grid=terr.grid)
+    zz = type(zz)(
+        xy=zz.xy + rng.normal(0, 1e-3, zz.xy.shape), kind=zz.kind, zone=zz.zone, lane_spacing_m=90.00000000001
+    )
+    back = _roundtrip(tmp_path, "zz.geojson", sf.dump_path2d(zz, terr), sf.load_path2d, grid=terr.grid)
     assert np.array_equal(back.xy, zz.xy) and back.xy.dtype == np.float64
     assert np.array_equal(back.kind, zz.kind) and back.kind.dtype == np.int8
     assert np.array_equal(back.zone, zz.zone) and back.zone.dtype == np.int32
@@ -134,12 +132,15 @@ def test_wrong_kind_names_file_and_stages(tmp_path, terr):
         sf.load_mixture(f.read_text(), source="-")
 
 
-@pytest.mark.parametrize("text,what", [
-    ("", "empty"),
-    ("{not json", "not JSON"),
-    ('{"type": "FeatureCollection", "features": []}', "no 'fm2plan'|without an 'fm2plan'"),
-    ('[1, 2]', "fm2plan"),
-])
+@pytest.mark.parametrize(
+    "text,what",
+    [
+        ("", "empty"),
+        ("{not json", "not JSON"),
+        ('{"type": "FeatureCollection", "features": []}', "no 'fm2plan'|without an 'fm2plan'"),
+        ("[1, 2]", "fm2plan"),
+    ],
+)
 def test_malformed_inputs(text, what):
     with pytest.raises(InputError, match=what):
         sf.load_path3d(text, source="leader.geojson")
@@ -176,12 +177,18 @@ def test_grid_mismatch_is_refused(terr):
     assert sf.load_path2d(text, source="zz", grid=terr.grid).xy.shape[1] == 2
 
 
-from hypothesis import given, settings, strategies as st  # noqa: E402
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 
 @settings(max_examples=50, deadline=None, derandomize=True)
-@given(seed=st.integers(0, 2**32 - 1), nx=st.integers(1, 30), ny=st.integers(1, 30),
-       k=st.integers(0, 5), p=st.floats(0.0, 1.0))
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    nx=st.integers(1, 30),
+    ny=st.integers(1, 30),
+    k=st.integers(0, 5),
+    p=st.floats(0.0, 1.0),
+)
 def test_labels_rle_property(seed, nx, ny, k, p):
     rng = np.random.default_rng(seed)
     g = Grid(crs=CRS, x0=0.0, y0=0.0, cell=10.0, nx=nx, ny=ny)

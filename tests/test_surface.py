@@ -20,18 +20,18 @@ from rasterio.warp import transform as warp_transform
 from typer.testing import CliRunner
 
 from fm2plan.cli import app
-from fm2plan.errors import InputError, MissionError
-from fm2plan.mission import TerrainConfig, load_mission
 from fm2plan.core.model import Grid
 from fm2plan.core.terrain import Terrain, sea_surface
+from fm2plan.errors import InputError, MissionError
 from fm2plan.inputs.dem import load_terrain
 from fm2plan.inputs.units import dem_vertical_unit
+from fm2plan.mission import TerrainConfig, load_mission
 from tests.conftest import UTM19, X0, Y0, plane
 from tests.rasters import pixel_centres, write_geotiff
 
 FOOT = 0.3048
 US_FOOT = 1200.0 / 3937.0
-T = from_origin(X0 - 600.0, Y0 + 450.0, 15.0, 15.0)        # 60 rows x 80 cols of 15 m
+T = from_origin(X0 - 600.0, Y0 + 450.0, 15.0, 15.0)  # 60 rows x 80 cols of 15 m
 SHAPE = (60, 80)
 
 
@@ -65,13 +65,14 @@ def _dem(tmp_path, name, arr, crs=UTM19, unit=None, sea=0.0) -> Terrain:
 
 # --- the sea surface -------------------------------------------------------------------------
 
+
 def test_coastal_dem_with_bathymetry_gives_the_sea_surface(tmp_path):
     dem = _coast()
     assert (dem < 0).any() and (dem == 0).any() and (dem > 0).any()
     ter = _dem(tmp_path, "coast.tif", dem)
     expected = _grid_order(np.maximum(dem, 0.0))
     np.testing.assert_array_equal(ter.height, expected)
-    assert ter.sea_cells == int((dem < 0).sum()) == 40 * 60    # the shore at 0 m is not raised
+    assert ter.sea_cells == int((dem < 0).sum()) == 40 * 60  # the shore at 0 m is not raised
     assert ter.sea_level_m == 0.0 and ter.vertical_unit == "metre"
     # a point over the sea is on the sea surface, one over land on the ground
     x_sea, x_land = X0 - 600.0 + 15.0 * 10.5, X0 - 600.0 + 15.0 * 60.5
@@ -95,8 +96,9 @@ def test_sea_surface_inside_a_mission_window(tmp_path):
     # only the window around the mission area is read; the count is of planning-grid cells
     path = _write(tmp_path / "coast.tif", _coast())
     lon, lat = warp_transform(UTM19, "EPSG:4326", [X0 - 300, X0 + 150], [Y0 - 150, Y0])
-    ter = load_terrain(TerrainConfig(dem=path, cell_m=15.0, margin_m=0.0),
-                       extent_lonlat=(lon[0], lat[0], lon[1], lat[1]))
+    ter = load_terrain(
+        TerrainConfig(dem=path, cell_m=15.0, margin_m=0.0), extent_lonlat=(lon[0], lat[0], lon[1], lat[1])
+    )
     xx, _ = ter.grid.mesh()
     ground = 3.0 * ((xx - (X0 - 600.0)) / 15.0 - 0.5 - 40)
     np.testing.assert_allclose(ter.height, np.maximum(ground, 0.0), atol=1e-9)
@@ -110,13 +112,12 @@ def test_flat_surfaces_and_from_array():
     assert (sea.height == 0.0).all() and sea.sea_cells == 0 and sea.sea_level_m == 0.0
     low = load_terrain(TerrainConfig(flat=-10.0, cell_m=50.0), extent_lonlat=extent)
     assert (low.height == 0.0).all() and low.sea_cells == low.height.size
-    kept = load_terrain(TerrainConfig(flat=-10.0, cell_m=50.0, sea_level_m=None),
-                        extent_lonlat=extent)
+    kept = load_terrain(TerrainConfig(flat=-10.0, cell_m=50.0, sea_level_m=None), extent_lonlat=extent)
     assert (kept.height == -10.0).all() and kept.sea_cells == 0
 
     g = Grid(UTM19, 0.0, 0.0, 10.0, 3, 2)
     h = np.array([[-5.0, 1.0], [2.0, -0.5], [0.0, 7.0]])
-    assert (Terrain.from_array(h, g).height == h).all()               # default: unchanged
+    assert (Terrain.from_array(h, g).height == h).all()  # default: unchanged
     t = Terrain.from_array(h, g, sea_level_m=0.0)
     np.testing.assert_array_equal(t.height, np.maximum(h, 0.0))
     assert t.sea_cells == 2 and t.sea_level_m == 0.0
@@ -128,19 +129,29 @@ def test_flat_surfaces_and_from_array():
 
 # --- vertical units ----------------------------------------------------------------------------
 
+
 def _plane_rowcol() -> np.ndarray:
     x, y = pixel_centres(T, SHAPE)
     return plane(x, y).astype(np.float32)
 
 
-@pytest.mark.parametrize("unit, factor, name", [
-    ("ft", FOOT, "foot"), ("foot", FOOT, "foot"), ("feet", FOOT, "foot"),
-    ("international foot", FOOT, "foot"),
-    ("US survey foot", US_FOOT, "US survey foot"), ("ftUS", US_FOOT, "US survey foot"),
-    ("us-ft", US_FOOT, "US survey foot"), ("foot_us", US_FOOT, "US survey foot"),
-    ("m", 1.0, "metre"), ("metre", 1.0, "metre"), ("meters", 1.0, "metre"),
-    ("cm", 0.01, "centimetre"),
-])
+@pytest.mark.parametrize(
+    "unit, factor, name",
+    [
+        ("ft", FOOT, "foot"),
+        ("foot", FOOT, "foot"),
+        ("feet", FOOT, "foot"),
+        ("international foot", FOOT, "foot"),
+        ("US survey foot", US_FOOT, "US survey foot"),
+        ("ftUS", US_FOOT, "US survey foot"),
+        ("us-ft", US_FOOT, "US survey foot"),
+        ("foot_us", US_FOOT, "US survey foot"),
+        ("m", 1.0, "metre"),
+        ("metre", 1.0, "metre"),
+        ("meters", 1.0, "metre"),
+        ("cm", 0.01, "centimetre"),
+    ],
+)
 def test_band_unit_is_converted_to_metres(tmp_path, unit, factor, name):
     a = _plane_rowcol()
     metres = _dem(tmp_path, "m.tif", a, sea=None)
@@ -150,7 +161,7 @@ def test_band_unit_is_converted_to_metres(tmp_path, unit, factor, name):
     assert dem_vertical_unit(tmp_path / "u.tif") == name
     np.testing.assert_allclose(other.height, metres.height * factor, rtol=0, atol=1e-6)
     if factor != 1.0:
-        assert np.abs(other.height - metres.height).max() > 1.0      # the test can fail
+        assert np.abs(other.height - metres.height).max() > 1.0  # the test can fail
 
 
 def test_sea_level_is_applied_in_metres_after_conversion(tmp_path):
@@ -165,18 +176,24 @@ def test_sea_level_is_applied_in_metres_after_conversion(tmp_path):
 
 def test_unknown_unit_names_the_file_and_the_unit(tmp_path):
     path = _write(tmp_path / "furlongs.tif", _plane_rowcol(), unit="furlong")
-    with pytest.raises(InputError, match=r"^DEM heights are in unknown unit 'furlong' .*"
-                                         r"\(.*furlongs\.tif\)$"):
+    with pytest.raises(
+        InputError,
+        match=r"^DEM heights are in unknown unit 'furlong' .*"
+        r"\(.*furlongs\.tif\)$",
+    ):
         load_terrain(TerrainConfig(dem=path, cell_m=15.0))
     with pytest.raises(InputError, match="unknown unit 'furlong'"):
         dem_vertical_unit(path)
 
 
-@pytest.mark.parametrize("crs, factor, name", [
-    ("EPSG:32619+6360", US_FOOT, "US survey foot"),       # NAVD88 height (ftUS)
-    ("EPSG:32619+8228", FOOT, "foot"),                    # NAVD88 height (ft)
-    ("EPSG:32619+5703", 1.0, "metre"),                    # NAVD88 height (m)
-])
+@pytest.mark.parametrize(
+    "crs, factor, name",
+    [
+        ("EPSG:32619+6360", US_FOOT, "US survey foot"),  # NAVD88 height (ftUS)
+        ("EPSG:32619+8228", FOOT, "foot"),  # NAVD88 height (ft)
+        ("EPSG:32619+5703", 1.0, "metre"),  # NAVD88 height (m)
+    ],
+)
 def test_compound_crs_vertical_unit_in_a_geotiff(tmp_path, crs, factor, name):
     a = _plane_rowcol()
     metres = _dem(tmp_path, "m.tif", a, sea=None)
@@ -198,9 +215,10 @@ def test_compound_crs_unit_without_a_band_unit(tmp_path):
         f"  <GeoTransform>{T.c}, {T.a}, 0, {T.f}, 0, {T.e}</GeoTransform>\n"
         '  <VRTRasterBand dataType="Float32" band="1"><SimpleSource>\n'
         '    <SourceFilename relativeToVRT="1">m.tif</SourceFilename><SourceBand>1</SourceBand>\n'
-        "  </SimpleSource></VRTRasterBand>\n</VRTDataset>\n")
+        "  </SimpleSource></VRTRasterBand>\n</VRTDataset>\n"
+    )
     with rasterio.open(vrt) as src:
-        assert not src.units[0] and "VERT_CS" in src.crs.to_wkt()   # the case under test
+        assert not src.units[0] and "VERT_CS" in src.crs.to_wkt()  # the case under test
     ter = load_terrain(TerrainConfig(dem=vrt, cell_m=15.0, sea_level_m=None))
     assert ter.vertical_unit == "US survey foot"
     np.testing.assert_allclose(ter.height, metres.height * US_FOOT, rtol=0, atol=1e-6)
@@ -208,12 +226,20 @@ def test_compound_crs_unit_without_a_band_unit(tmp_path):
 
 # --- validate ----------------------------------------------------------------------------------
 
+
 def _mission(tmp_path, terrain: dict) -> Path:
     p = tmp_path / "m.yaml"
-    p.write_text(yaml.safe_dump({
-        "name": "coast", "terrain": terrain,
-        "probability": {"gaussians": {"components": [
-            {"mean": [-71.30, 44.27], "sigma_m": [200, 100]}]}}}))
+    p.write_text(
+        yaml.safe_dump(
+            {
+                "name": "coast",
+                "terrain": terrain,
+                "probability": {
+                    "gaussians": {"components": [{"mean": [-71.30, 44.27], "sigma_m": [200, 100]}]}
+                },
+            }
+        )
+    )
     return p
 
 
@@ -225,13 +251,11 @@ def test_validate_prints_the_unit_read_and_the_sea_level(tmp_path):
     assert "  heights: US survey foot (converted to metres), sea level 0 m" in r.stdout.splitlines()
 
     _write(tmp_path / "m.tif", _coast())
-    r = runner.invoke(app, ["validate", str(_mission(tmp_path, {"dem": "m.tif",
-                                                                "sea_level_m": None}))])
+    r = runner.invoke(app, ["validate", str(_mission(tmp_path, {"dem": "m.tif", "sea_level_m": None}))])
     assert r.exit_code == 0, r.output
     assert "  heights: metres, sea level off" in r.stdout.splitlines()
 
-    r = runner.invoke(app, ["validate", str(_mission(tmp_path, {"flat": 0.0,
-                                                                "sea_level_m": 2.5}))])
+    r = runner.invoke(app, ["validate", str(_mission(tmp_path, {"flat": 0.0, "sea_level_m": 2.5}))])
     assert r.exit_code == 0, r.output
     assert "  heights: metres (flat), sea level 2.5 m" in r.stdout.splitlines()
 
@@ -240,10 +264,12 @@ def test_validate_prints_the_unit_read_and_the_sea_level(tmp_path):
     assert r.exit_code == 1
     assert r.stderr.strip().splitlines() == [
         f"error: DEM heights are in unknown unit 'furlong' (expected metres, feet or US survey "
-        f"feet) ({tmp_path / 'furlong.tif'})"]
+        f"feet) ({tmp_path / 'furlong.tif'})"
+    ]
 
 
 # --- the mission key ---------------------------------------------------------------------------
+
 
 def test_mission_sea_level_key(tmp_path):
     assert load_mission(_mission(tmp_path, {"flat": 0.0})).terrain.sea_level_m == 0.0

@@ -80,7 +80,7 @@ def test_team_folders_hold_a_one_team_run_each_and_pass_the_checker(mission, ser
     for k in (1, 2):
         d = serial / f"team-{k}"
         assert (d / "leader.csv").exists() and (d / "report.json").exists()
-        team_yaml = mission.with_name(f"team-{k}.yaml")       # paths resolve beside it
+        team_yaml = mission.with_name(f"team-{k}.yaml")  # paths resolve beside it
         m = yaml.safe_load(mission.read_text())
         m.pop("teams")
         m["output"]["dir"] = str(d)
@@ -99,8 +99,8 @@ def test_no_two_uavs_of_different_teams_come_close(mission, serial):
         for p in sorted((serial / f"team-{k}").glob("*.csv")):
             tracks[(k, p.stem)] = read_track(p)
     worst = math.inf
-    for (ka, a), A in tracks.items():
-        for (kb, b), B in tracks.items():
+    for (ka, _a), A in tracks.items():
+        for (kb, _b), B in tracks.items():
             if ka >= kb:
                 continue
             lo, hi = max(A["t_s"][0], B["t_s"][0]), min(A["t_s"][-1], B["t_s"][-1])
@@ -122,8 +122,7 @@ def test_sectors_in_the_geojson_are_disjoint_and_cover_the_zones(serial):
     from shapely.ops import unary_union
 
     fc = json.loads((serial / "mission.geojson").read_text())
-    zones = unary_union([shape(f["geometry"]) for f in fc["features"]
-                         if f["properties"]["kind"] == "zone"])
+    zones = unary_union([shape(f["geometry"]) for f in fc["features"] if f["properties"]["kind"] == "zone"])
     by_team: dict = {}
     for f in fc["features"]:
         if f["properties"]["kind"] == "sector":
@@ -145,15 +144,13 @@ def test_union_coverage_equals_the_one_team_plan(mission, serial, tmp_path):
     assert union == pytest.approx(single, rel=0.01), (union, single)
 
 
-def test_processes_and_a_dask_local_cluster_give_the_same_bytes(mission, serial, tmp_path,
-                                                                 monkeypatch):
+def test_processes_and_a_dask_local_cluster_give_the_same_bytes(mission, serial, tmp_path, monkeypatch):
     from dask.distributed import LocalCluster
 
     out = tmp_path / "procs"
     _run(mission, out, "--workers", "2")
     assert _files(out) == _files(serial)
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster:
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         out = tmp_path / "dask"
         _run(mission, out, "--scheduler", cluster.scheduler_address)
         # a caller's own Client (a planning service connected once): used, left open
@@ -190,19 +187,20 @@ def test_processes_and_a_dask_local_cluster_give_the_same_bytes(mission, serial,
                 assert [t.xyz.tobytes() for r in got for t in r.formation.tracks] == want
     assert _files(out) == _files(serial)
     here = plan_teams(m, workers=1)
-    assert [t.xyz.tobytes() + t.t.tobytes() for r in on_client.results
-            for t in r.formation.tracks] == [t.xyz.tobytes() + t.t.tobytes()
-                                             for r in here.results for t in r.formation.tracks]
+    assert [t.xyz.tobytes() + t.t.tobytes() for r in on_client.results for t in r.formation.tracks] == [
+        t.xyz.tobytes() + t.t.tobytes() for r in here.results for t in r.formation.tracks
+    ]
 
 
 def test_bad_team_inputs_are_one_line_errors(mission, tmp_path):
     m = yaml.safe_load(mission.read_text())
-    cases = [({"count": 500}, "teams.count"),
-             ([{"name": "a", "launch": {"at": [0.0, 0.0]}}, {"name": "b"}],
-              "teams[0].launch.at")]
+    cases = [
+        ({"count": 500}, "teams.count"),
+        ([{"name": "a", "launch": {"at": [0.0, 0.0]}}, {"name": "b"}], "teams[0].launch.at"),
+    ]
     for teams, field in cases:
         m["teams"] = teams
-        p = mission.with_name("bad-team.yaml")                # paths resolve beside it
+        p = mission.with_name("bad-team.yaml")  # paths resolve beside it
         p.write_text(yaml.safe_dump(m, sort_keys=False))
         out = tmp_path / "out"
         r = runner.invoke(app, ["run", str(p), "--out", str(out), "-q"])
@@ -214,21 +212,22 @@ def test_bad_team_inputs_are_one_line_errors(mission, tmp_path):
 
 def test_an_unreachable_scheduler_is_a_one_line_error_within_10_s(mission, tmp_path):
     t = time.monotonic()
-    r = runner.invoke(app, ["run", str(mission), "--out", str(tmp_path / "o"), "-q",
-                            "--scheduler", "tcp://127.0.0.1:9"])
+    r = runner.invoke(
+        app, ["run", str(mission), "--out", str(tmp_path / "o"), "-q", "--scheduler", "tcp://127.0.0.1:9"]
+    )
     assert time.monotonic() - t < 15.0
     assert r.exit_code == 1
     line = r.output.strip()
     assert "\n" not in line and "--scheduler" in line and "127.0.0.1:9" in line, line
 
 
-def test_without_dask_the_scheduler_option_says_how_to_install_it(mission, tmp_path,
-                                                                  monkeypatch):
+def test_without_dask_the_scheduler_option_says_how_to_install_it(mission, tmp_path, monkeypatch):
     import sys
 
     monkeypatch.setitem(sys.modules, "dask.distributed", None)
-    r = runner.invoke(app, ["run", str(mission), "--out", str(tmp_path / "o"), "-q",
-                            "--scheduler", "tcp://127.0.0.1:9"])
+    r = runner.invoke(
+        app, ["run", str(mission), "--out", str(tmp_path / "o"), "-q", "--scheduler", "tcp://127.0.0.1:9"]
+    )
     assert r.exit_code == 1
     assert "pip install 'fm2plan[dask]'" in r.output
 
@@ -319,10 +318,13 @@ def test_the_planning_cluster_settings_are_dask_keys():
     settings = dict(flat(yaml.safe_load((folder / "planning.yaml").read_text())))
     assert settings
     for key in settings:
-        dask.config.get(key)                  # KeyError for a key Dask does not have
-    code = ("import dask, distributed, json; print(json.dumps({k: dask.config.get(k) for k in "
-            f"{sorted(settings)!r}}}))")
+        dask.config.get(key)  # KeyError for a key Dask does not have
+    code = (
+        "import dask, distributed, json; print(json.dumps({k: dask.config.get(k) for k in "
+        f"{sorted(settings)!r}}}))"
+    )
     env = {**os.environ, "DASK_CONFIG": str(folder)}
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                         check=True).stdout
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+    ).stdout
     assert json.loads(out) == settings

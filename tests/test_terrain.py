@@ -16,12 +16,12 @@ import numpy as np
 import pytest
 from rasterio.transform import from_origin
 
-from fm2plan.errors import InputError
-from fm2plan.mission import TerrainConfig
-from fm2plan.inputs.probability import read_probability_raster
 from fm2plan.core.terrain import Terrain
+from fm2plan.errors import InputError
 from fm2plan.inputs.dem import MAX_HOLE_CELLS, load_terrain
+from fm2plan.inputs.probability import read_probability_raster
 from fm2plan.inputs.raster import utm_crs_for
+from fm2plan.mission import TerrainConfig
 from tests.conftest import PLANE, UTM19, X0, Y0, plane
 from tests.rasters import pixel_centres, pixel_xy, to_crs
 
@@ -38,20 +38,25 @@ def _plane_error(terrain: Terrain, interior: int = 0) -> float:
 
 # --- utm_crs_for -----------------------------------------------------------------------------
 
-@pytest.mark.parametrize("lon, lat, expected", [
-    (-71.30, 44.27, "EPSG:32619"),     # Mount Washington: zone 19 (72°W..66°W)
-    (288.70, 44.27, "EPSG:32619"),     # the same in 0-360 longitudes
-    (92.80, -35.60, "EPSG:32746"),     # southern Indian Ocean: zone 46 south
-    (3.0, 0.0, "EPSG:32631"),          # equator belongs to the north
-    (-180.0, -1.0, "EPSG:32701"),
-    (179.99, 10.0, "EPSG:32660"),
-    (180.0, 10.0, "EPSG:32601"),       # 180° wraps to -180°
-])
+
+@pytest.mark.parametrize(
+    "lon, lat, expected",
+    [
+        (-71.30, 44.27, "EPSG:32619"),  # Mount Washington: zone 19 (72°W..66°W)
+        (288.70, 44.27, "EPSG:32619"),  # the same in 0-360 longitudes
+        (92.80, -35.60, "EPSG:32746"),  # southern Indian Ocean: zone 46 south
+        (3.0, 0.0, "EPSG:32631"),  # equator belongs to the north
+        (-180.0, -1.0, "EPSG:32701"),
+        (179.99, 10.0, "EPSG:32660"),
+        (180.0, 10.0, "EPSG:32601"),  # 180° wraps to -180°
+    ],
+)
 def test_utm_zone(lon, lat, expected):
     assert utm_crs_for(lon, lat) == expected
 
 
 # --- DEMs --------------------------------------------------------------------------------------
+
 
 def test_projected_dem_same_cell_is_copied_exactly(plane_dem_utm):
     path, t = plane_dem_utm
@@ -70,7 +75,7 @@ def test_projected_dem_resampled_to_coarser_cells(plane_dem_utm):
     path, _ = plane_dem_utm
     ter = load_terrain(TerrainConfig(dem=path, cell_m=25.0))
     assert ter.grid.cell == 25.0
-    assert (ter.grid.nx, ter.grid.ny) == (48, 36)          # 1200 m x 900 m of 25 m cells
+    assert (ter.grid.nx, ter.grid.ny) == (48, 36)  # 1200 m x 900 m of 25 m cells
     # GDAL's downsampling bilinear kernel is not exactly symmetric at non-integer ratios: allow
     # the height of a 0.1-cell shift along the slope
     assert _plane_error(ter, interior=1) < 0.1 * 25.0 * math.hypot(PLANE[1], PLANE[2])
@@ -88,12 +93,11 @@ def test_height_at_metric_points_matches_plane(plane_dem_utm):
 
 def test_orientation_with_an_asymmetric_dem(write_tif):
     """One tall peak in the north-east and a pit in the south-west land where written."""
-    t = from_origin(X0, Y0 + 40 * 10.0, 10.0, 10.0)    # 40 rows x 50 cols of 10 m
+    t = from_origin(X0, Y0 + 40 * 10.0, 10.0, 10.0)  # 40 rows x 50 cols of 10 m
     a = np.full((40, 50), 100.0, np.float32)
-    a[5, 40] = 900.0      # row 5 from the top (north), column 40 from the west (east)
-    a[33, 4] = -50.0      # south-west (kept: no sea surface)
-    ter = load_terrain(TerrainConfig(dem=write_tif("asym.tif", a, UTM19, t), cell_m=10.0,
-                                     sea_level_m=None))
+    a[5, 40] = 900.0  # row 5 from the top (north), column 40 from the west (east)
+    a[33, 4] = -50.0  # south-west (kept: no sea surface)
+    ter = load_terrain(TerrainConfig(dem=write_tif("asym.tif", a, UTM19, t), cell_m=10.0, sea_level_m=None))
     i, j = np.unravel_index(np.argmax(ter.height), ter.height.shape)
     assert (i, j) == (40, 40 - 1 - 5)
     i, j = np.unravel_index(np.argmin(ter.height), ter.height.shape)
@@ -136,15 +140,15 @@ def test_int16_dem_with_small_nodata_holes_is_filled(write_tif):
     x, y = pixel_centres(t, (60, 80))
     h = plane(x, y)
     a = np.rint(h).astype(np.int16)
-    a[10:13, 20:23] = -32768        # a 3x3 hole
-    a[40, 60] = -32768              # a single cell
-    a[59, 0:4] = -32768             # at the southern edge
+    a[10:13, 20:23] = -32768  # a 3x3 hole
+    a[40, 60] = -32768  # a single cell
+    a[59, 0:4] = -32768  # at the southern edge
     path = write_tif("int16.tif", a, UTM19, t, nodata=-32768, dtype="int16")
     ter = load_terrain(TerrainConfig(dem=path, cell_m=15.0))
     assert np.isfinite(ter.height).all()
     xx, yy = ter.grid.mesh()
     err = np.abs(ter.height - plane(xx, yy))
-    assert err.max() < 0.5 + 2 * 0.05 * 15.0     # integer rounding + a couple of cells of slope
+    assert err.max() < 0.5 + 2 * 0.05 * 15.0  # integer rounding + a couple of cells of slope
     # away from the holes the integer heights are copied as written
     ix, iy = ter.grid.xy_to_ij(*pixel_xy(t, 40.5, 30.5))
     assert ter.height[int(round(float(ix))), int(round(float(iy)))] == a[30, 40]
@@ -164,7 +168,7 @@ def test_float32_nan_holes_are_filled(write_tif):
 def test_large_hole_is_an_error_naming_the_file(write_tif):
     t = from_origin(X0, Y0, 15.0, 15.0)
     a = np.full((60, 60), 500.0, np.float32)
-    a[20:35, 20:35] = -9999.0                    # 225 cells > MAX_HOLE_CELLS
+    a[20:35, 20:35] = -9999.0  # 225 cells > MAX_HOLE_CELLS
     assert 15 * 15 > MAX_HOLE_CELLS
     path = write_tif("holey.tif", a, UTM19, t, nodata=-9999.0)
     with pytest.raises(InputError, match="nodata hole") as e:
@@ -175,7 +179,7 @@ def test_large_hole_is_an_error_naming_the_file(write_tif):
 def test_large_hole_outside_the_mission_area_is_filled(write_tif):
     t = from_origin(X0, Y0, 15.0, 15.0)
     a = np.full((60, 60), 500.0, np.float32)
-    a[0:15, 45:60] = -9999.0                     # north-east corner
+    a[0:15, 45:60] = -9999.0  # north-east corner
     path = write_tif("corner.tif", a, UTM19, t, nodata=-9999.0)
     # mission area: the south-west quarter, without margin -> the grid is clipped to it
     lon, lat = to_crs(UTM19, "EPSG:4326", [X0 + 30, X0 + 300], [Y0 - 870, Y0 - 600])
@@ -187,8 +191,9 @@ def test_large_hole_outside_the_mission_area_is_filled(write_tif):
     assert xmin <= X0 + 30 and xmax >= X0 + 300 and ymin <= Y0 - 870 and ymax >= Y0 - 600
     # the same hole inside a whole-DEM mission area is an error
     with pytest.raises(InputError, match="corner.tif"):
-        load_terrain(TerrainConfig(dem=path, cell_m=15.0, margin_m=0.0),
-                     extent_lonlat=(-72.0, 43.0, -70.0, 45.0))
+        load_terrain(
+            TerrainConfig(dem=path, cell_m=15.0, margin_m=0.0), extent_lonlat=(-72.0, 43.0, -70.0, 45.0)
+        )
 
 
 def test_mission_area_outside_the_dem(plane_dem_utm):
@@ -207,8 +212,7 @@ def test_missing_unreadable_and_unreferenced_dems(tmp_path, write_tif):
     import rasterio
 
     nocrs = tmp_path / "nocrs.tif"
-    with rasterio.open(nocrs, "w", driver="GTiff", width=4, height=4, count=1,
-                       dtype="float32") as dst:
+    with rasterio.open(nocrs, "w", driver="GTiff", width=4, height=4, count=1, dtype="float32") as dst:
         dst.write(np.zeros((1, 4, 4), np.float32))
     with pytest.raises(InputError, match="no CRS"):
         load_terrain(TerrainConfig(dem=nocrs))
@@ -216,10 +220,10 @@ def test_missing_unreadable_and_unreferenced_dems(tmp_path, write_tif):
 
 # --- flat surface ------------------------------------------------------------------------------
 
+
 def test_flat_surface_covers_extent_plus_margin():
     ext = (92.0, -36.0, 93.0, -35.0)
-    ter = load_terrain(TerrainConfig(flat=0.0, cell_m=1000.0, margin_m=5000.0),
-                       extent_lonlat=ext)
+    ter = load_terrain(TerrainConfig(flat=0.0, cell_m=1000.0, margin_m=5000.0), extent_lonlat=ext)
     g = ter.grid
     assert g.crs == "EPSG:32746"
     assert ter.source is None and "flat" in ter.vertical_datum
@@ -246,17 +250,19 @@ def test_flat_surface_needs_an_extent():
 
 
 def test_flat_surface_height_and_crs_override():
-    ter = load_terrain(TerrainConfig(flat=12.5, cell_m=200.0, crs="EPSG:32619", margin_m=0.0),
-                       extent_lonlat=(-71.35, 44.25, -71.25, 44.30))
+    ter = load_terrain(
+        TerrainConfig(flat=12.5, cell_m=200.0, crs="EPSG:32619", margin_m=0.0),
+        extent_lonlat=(-71.35, 44.25, -71.25, 44.30),
+    )
     assert ter.grid.crs == "EPSG:32619"
     assert ter.height_at(ter.grid.x0 + 333.0, ter.grid.y0 + 444.0) == 12.5
 
 
 # --- demo data ---------------------------------------------------------------------------------
 
+
 def _demo_script():
-    spec = importlib.util.spec_from_file_location("make_demo_data",
-                                                  ROOT / "scripts" / "make_demo_data.py")
+    spec = importlib.util.spec_from_file_location("make_demo_data", ROOT / "scripts" / "make_demo_data.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
@@ -271,7 +277,7 @@ def test_demo_dem_is_regenerated_identically_and_is_a_massif():
         assert src.crs.to_epsg() == 32619
         assert (src.width, src.height) == (550, 550) and src.res == (15.0, 15.0)
         cx, cy = src.xy(275, 275)
-    np.testing.assert_allclose(mod.massif(), committed, atol=0.11)    # 0.1 m rounding flips
+    np.testing.assert_allclose(mod.massif(), committed, atol=0.11)  # 0.1 m rounding flips
     lon, lat = to_crs(UTM19, "EPSG:4326", [cx], [cy])
     assert abs(lat[0] - 44.27) < 0.03 and abs(lon[0] + 71.30) < 0.03
     assert committed.max() - committed.min() > 1000.0
@@ -299,7 +305,7 @@ def test_demo_poc_on_the_demo_grid_matches_the_three_gaussians():
     ref = mod.mixture_density(xx - cx, yy - cy)
     ref /= ref.sum()
     assert np.abs(p - ref).sum() < 0.02
-    for g in mod.GAUSSIANS:      # each component's mass lies around its own mean
+    for g in mod.GAUSSIANS:  # each component's mass lies around its own mean
         near = np.hypot(xx - cx - g[0], yy - cy - g[1]) < 2.5 * g[2]
         assert p[near].sum() == pytest.approx(g[5] / sum(q[5] for q in mod.GAUSSIANS), abs=0.03)
 
@@ -318,8 +324,7 @@ def test_mission_area_reads_only_its_window(plane_dem_lonlat, lon360):
     # the box plus its margin is on the grid
     t_ = np.linspace(0, 1, 20)
     lon = np.concatenate([ext[0] + 0 * t_, ext[2] + 0 * t_, ext[0] + (ext[2] - ext[0]) * t_])
-    lat = np.concatenate([ext[1] + (ext[3] - ext[1]) * t_, ext[1] + (ext[3] - ext[1]) * t_,
-                          ext[1] + 0 * t_])
+    lat = np.concatenate([ext[1] + (ext[3] - ext[1]) * t_, ext[1] + (ext[3] - ext[1]) * t_, ext[1] + 0 * t_])
     x, y = ter.from_lonlat(lon, lat)
     xmin, ymin, xmax, ymax = ter.grid.bounds
     assert (x > xmin + 15).all() and (x < xmax - 15).all()
@@ -339,10 +344,10 @@ def test_compound_crs_dem_keeps_heights_and_names_the_vertical_datum(write_tif):
 
 def test_oversized_planning_grid_is_refused_before_allocating(plane_dem_utm):
     # A typo such as cell_m: 0.05 must not ask for tens of GB: the error names the key to raise.
-    extent = (-71.40, 44.20, -71.20, 44.35)                 # ~16 km x 17 km
+    extent = (-71.40, 44.20, -71.20, 44.35)  # ~16 km x 17 km
     with pytest.raises(InputError, match=r"larger than 30,000,000 cells; raise terrain.cell_m"):
         load_terrain(TerrainConfig(flat=0.0, cell_m=2.0, margin_m=0.0), extent_lonlat=extent)
     g = load_terrain(TerrainConfig(flat=0.0, cell_m=20.0, margin_m=0.0), extent_lonlat=extent).grid
     assert g.nx * g.ny < 30_000_000
-    with pytest.raises(InputError, match=r"raise terrain.cell_m \(" ):
+    with pytest.raises(InputError, match=r"raise terrain.cell_m \("):
         load_terrain(TerrainConfig(dem=plane_dem_utm[0], cell_m=0.05))

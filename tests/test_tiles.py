@@ -28,23 +28,23 @@ from rasterio.windows import Window
 from typer.testing import CliRunner
 
 from fm2plan.cli import app
-from fm2plan.errors import InputError, MissionError
-from fm2plan.mission import TerrainConfig, load_mission
 from fm2plan.core.terrain import Terrain
+from fm2plan.errors import InputError, MissionError
 from fm2plan.inputs.dem import load_terrain
 from fm2plan.inputs.units import dem_vertical_unit
+from fm2plan.mission import TerrainConfig, load_mission
 from tests.conftest import UTM19, X0, Y0
 from tests.rasters import pixel_centres, to_crs, write_geotiff
 
 FOOT = 0.3048
-A_M = 50.0                       # hill amplitude, metres
-K = 2.0 * math.pi / 900.0        # hill wavenumber, 1/m
+A_M = 50.0  # hill amplitude, metres
+K = 2.0 * math.pi / 900.0  # hill wavenumber, 1/m
 #: Largest second directional derivative of f: the Hessian of A sin(kx) cos(ky) has the
 #: eigenvalues -A k² (sin kx cos ky ± cos kx sin ky), of magnitude <= A k².
 CURVATURE = A_M * K * K
 #: Largest slope of f: the plane's, plus A k for the hills.
 GRADIENT = math.hypot(0.05, 0.03) + A_M * K
-T = from_origin(X0 - 900.0, Y0 + 900.0, 15.0, 15.0)     # the whole DEM: 120 x 120 px of 15 m
+T = from_origin(X0 - 900.0, Y0 + 900.0, 15.0, 15.0)  # the whole DEM: 120 x 120 px of 15 m
 SHAPE = (120, 120)
 
 
@@ -91,8 +91,15 @@ def _cut(src: Path, folder: Path, rows=(0, 60, 120), cols=(0, 60, 120), stem="t"
         for i in range(len(rows) - 1):
             for j in range(len(cols) - 1):
                 w = Window(cols[j], rows[i], cols[j + 1] - cols[j], rows[i + 1] - rows[i])
-                out.append(write_geotiff(folder / f"{stem}{i}{j}.tif", s.read(1, window=w),
-                                         s.crs, s.window_transform(w), nodata=s.nodata))
+                out.append(
+                    write_geotiff(
+                        folder / f"{stem}{i}{j}.tif",
+                        s.read(1, window=w),
+                        s.crs,
+                        s.window_transform(w),
+                        nodata=s.nodata,
+                    )
+                )
     return out
 
 
@@ -124,6 +131,7 @@ def _same_surface(a: Terrain, b: Terrain, atol: float = 0.0) -> None:
 
 # --- tiles of one file --------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("cell, crs", [(15.0, None), (20.0, None), (15.0, "EPSG:32618")])
 def test_2x2_tiles_give_the_whole_file_surface_across_the_edges(tmp_path, cell, crs):
     whole = _whole(tmp_path)
@@ -132,14 +140,16 @@ def test_2x2_tiles_give_the_whole_file_surface_across_the_edges(tmp_path, cell, 
     ter = _load(tuple(tiles), cell_m=cell, crs=crs)
     # aligned (15 m in its own CRS), resampled (20 m) or reprojected (zone 18): exactly the same
     _same_surface(ter, ref)
-    assert ter.tiles == tuple(tiles) and ter.source == tiles[0]     # the area touches all four
+    assert ter.tiles == tuple(tiles) and ter.source == tiles[0]  # the area touches all four
     xx, yy = to_crs(ter.grid.crs, UTM19, *ter.grid.mesh())
-    assert xx.min() < X0 < xx.max() and yy.min() < Y0 < yy.max()     # ... across both seams
+    assert xx.min() < X0 < xx.max() and yy.min() < Y0 < yy.max()  # ... across both seams
     if cell == 15.0 and crs is None:
         np.testing.assert_array_equal(ter.height, f(xx, yy).astype(np.float32))
     # and with no mission area: the whole mosaic
-    _same_surface(load_terrain(TerrainConfig(dem=tuple(tiles), cell_m=cell, crs=crs)),
-                  load_terrain(TerrainConfig(dem=whole, cell_m=cell, crs=crs)))
+    _same_surface(
+        load_terrain(TerrainConfig(dem=tuple(tiles), cell_m=cell, crs=crs)),
+        load_terrain(TerrainConfig(dem=whole, cell_m=cell, crs=crs)),
+    )
 
 
 def test_2x2_geographic_tiles_give_the_whole_file_surface(tmp_path):
@@ -150,8 +160,13 @@ def test_2x2_geographic_tiles_give_the_whole_file_surface(tmp_path):
     x, y = to_crs("EPSG:4326", UTM19, lon, lat)
     whole = write_geotiff(tmp_path / "whole_ll.tif", f(x, y).astype(np.float32), "EPSG:4326", t)
     tiles = _cut(whole, tmp_path / "ll")
-    ext = _extent(float(lon0[0]) - 0.003, float(lon0[0]) + 0.004, float(lat0[0]) - 0.002,
-                  float(lat0[0]) + 0.003, crs="EPSG:4326")
+    ext = _extent(
+        float(lon0[0]) - 0.003,
+        float(lon0[0]) + 0.004,
+        float(lat0[0]) - 0.002,
+        float(lat0[0]) + 0.003,
+        crs="EPSG:4326",
+    )
     ref = _load(whole, extent=ext)
     ter = _load(tuple(tiles), extent=ext)
     assert ter.grid.crs == ref.grid.crs == UTM19 and len(ter.tiles) == 4
@@ -173,32 +188,43 @@ def _write_vrt(vrt: Path, tiles, t, shape) -> None:
                 f'<SimpleSource><SourceFilename relativeToVRT="1">{p.name}</SourceFilename>'
                 f'<SourceBand>1</SourceBand><SrcRect xOff="0" yOff="0" xSize="{s.width}" '
                 f'ySize="{s.height}"/><DstRect xOff="{c}" yOff="{r}" xSize="{s.width}" '
-                f'ySize="{s.height}"/></SimpleSource>')
+                f'ySize="{s.height}"/></SimpleSource>'
+            )
             wkt = s.crs.to_wkt()
     vrt.write_text(
         f'<VRTDataset rasterXSize="{shape[1]}" rasterYSize="{shape[0]}">'
         f"<SRS>{escape(wkt)}</SRS><GeoTransform>{t.c!r}, {t.a!r}, 0, {t.f!r}, 0, {t.e!r}"
         '</GeoTransform><VRTRasterBand dataType="Float32" band="1">'
-        + "".join(sources) + "</VRTRasterBand></VRTDataset>")
+        + "".join(sources)
+        + "</VRTRasterBand></VRTDataset>"
+    )
 
 
 def test_a_glob_and_a_list_give_the_same_tiles_and_surface(tmp_path):
     tiles = _cut(_whole(tmp_path), tmp_path / "tiles")
-    base = {"name": "tiles", "probability": {"gaussians": {"components": [
-        {"mean": [(ACROSS[0] + ACROSS[2]) / 2, (ACROSS[1] + ACROSS[3]) / 2],
-         "sigma_m": [60, 40]}]}}}
+    base = {
+        "name": "tiles",
+        "probability": {
+            "gaussians": {
+                "components": [
+                    {"mean": [(ACROSS[0] + ACROSS[2]) / 2, (ACROSS[1] + ACROSS[3]) / 2], "sigma_m": [60, 40]}
+                ]
+            }
+        },
+    }
     by_glob = _mission(tmp_path, base, {"dem": "tiles/t*.tif"})
-    listed = [f"tiles/{p.name}" for p in reversed(tiles)]         # a list keeps its own order
+    listed = [f"tiles/{p.name}" for p in reversed(tiles)]  # a list keeps its own order
     by_list = _mission(tmp_path, base, {"dem": listed})
     tiles = [p.resolve() for p in tiles]
-    assert by_glob.terrain.dem == tuple(tiles)                     # sorted, resolved to the YAML
+    assert by_glob.terrain.dem == tuple(tiles)  # sorted, resolved to the YAML
     assert by_list.terrain.dem == tuple(reversed(tiles))
-    mixed = _mission(tmp_path, base, {"dem": ["tiles/t1*.tif", "tiles/t00.tif", "tiles/t01.tif",
-                                              "tiles/t00.tif"]})
-    assert mixed.terrain.dem == (tiles[2], tiles[3], tiles[0], tiles[1])   # duplicates once
+    mixed = _mission(
+        tmp_path, base, {"dem": ["tiles/t1*.tif", "tiles/t00.tif", "tiles/t01.tif", "tiles/t00.tif"]}
+    )
+    assert mixed.terrain.dem == (tiles[2], tiles[3], tiles[0], tiles[1])  # duplicates once
     a = load_terrain(by_glob.terrain, extent_lonlat=ACROSS)
     b = load_terrain(by_list.terrain, extent_lonlat=ACROSS)
-    _same_surface(a, b)          # the tiles do not overlap: their order does not matter
+    _same_surface(a, b)  # the tiles do not overlap: their order does not matter
     assert set(a.tiles) == set(b.tiles) == set(tiles)
 
 
@@ -210,26 +236,30 @@ def _mission(tmp_path, base: dict, terrain: dict):
 
 # --- only the tiles around the area are read --------------------------------------------------
 
+
 def _corrupt_pixels(path: Path) -> None:
     """Overwrite every compressed block of a GeoTIFF: its header stays, its pixels are garbage."""
     with rasterio.open(path) as s:
-        blocks = [(int(s.get_tag_item(f"BLOCK_OFFSET_{j}_{i}", "TIFF", bidx=1)),
-                   int(s.get_tag_item(f"BLOCK_SIZE_{j}_{i}", "TIFF", bidx=1)))
-                  for (i, j), _ in s.block_windows(1)]
+        blocks = [
+            (
+                int(s.get_tag_item(f"BLOCK_OFFSET_{j}_{i}", "TIFF", bidx=1)),
+                int(s.get_tag_item(f"BLOCK_SIZE_{j}_{i}", "TIFF", bidx=1)),
+            )
+            for (i, j), _ in s.block_windows(1)
+        ]
     data = bytearray(path.read_bytes())
     for offset, size in blocks:
-        data[offset:offset + size] = b"\xff" * size
+        data[offset : offset + size] = b"\xff" * size
     path.write_bytes(bytes(data))
 
 
 def test_a_tile_far_from_the_area_is_not_read(tmp_path):
     tiles = _cut(_whole(tmp_path), tmp_path / "tiles")
-    t_far = from_origin(X0 + 20_000.0, Y0 + 900.0, 15.0, 15.0)           # 20 km east
-    far = write_geotiff(tmp_path / "tiles" / "far.tif", np.full((60, 60), 700.0, np.float32),
-                        UTM19, t_far)
+    t_far = from_origin(X0 + 20_000.0, Y0 + 900.0, 15.0, 15.0)  # 20 km east
+    far = write_geotiff(tmp_path / "tiles" / "far.tif", np.full((60, 60), 700.0, np.float32), UTM19, t_far)
     _corrupt_pixels(far)
     with rasterio.open(far) as s, pytest.raises(RasterioIOError):
-        s.read(1, window=Window(0, 0, 2, 2))                   # reading it would raise
+        s.read(1, window=Window(0, 0, 2, 2))  # reading it would raise
     ter = _load((*tiles, far))
     assert far not in ter.tiles and len(ter.tiles) == 4
     _same_surface(ter, _load(tuple(tiles)))
@@ -250,8 +280,7 @@ def test_an_unreadable_tile_header_is_an_error_naming_it(tmp_path):
     with pytest.raises(InputError, match=r"cannot read DEM.*bad\.tif"):
         _load((*tiles, bad))
     nocrs = tmp_path / "tiles" / "nocrs.tif"
-    with rasterio.open(nocrs, "w", driver="GTiff", width=4, height=4, count=1,
-                       dtype="float32") as dst:
+    with rasterio.open(nocrs, "w", driver="GTiff", width=4, height=4, count=1, dtype="float32") as dst:
         dst.write(np.zeros((1, 4, 4), np.float32))
     with pytest.raises(InputError, match=r"no CRS.*nocrs\.tif"):
         _load((*tiles, nocrs))
@@ -259,9 +288,9 @@ def test_an_unreadable_tile_header_is_an_error_naming_it(tmp_path):
 
 def test_a_missing_tile_is_a_gap_and_a_gap_in_the_area_is_an_error(tmp_path):
     tiles = _cut(_whole(tmp_path), tmp_path / "tiles")
-    three = (tiles[0], tiles[1], tiles[2])                         # no south-east tile
+    three = (tiles[0], tiles[1], tiles[2])  # no south-east tile
     with pytest.raises(InputError, match=r"nodata hole \(or gap\)") as e:
-        _load(three)                                               # the area covers part of it
+        _load(three)  # the area covers part of it
     assert "3 DEM tiles" in str(e.value)
     # away from the gap (the two northern tiles, across their seam) the surface is the file's
     ext = _extent(X0 - 500.0, X0 + 100.0, Y0 + 60.0, Y0 + 500.0)
@@ -278,10 +307,10 @@ def test_an_area_off_every_tile_is_an_error(tmp_path):
 
 # --- tiles in other CRSs, resolutions and units -----------------------------------------------
 
+
 def _west(tmp_path, dtype=np.float32) -> Path:
     """The whole DEM's western 64 columns (to x = X0 + 60 m): UTM 19N, 15 m."""
-    return _cut(_whole(tmp_path, dtype), tmp_path / "w", cols=(0, 64), rows=(0, 120),
-                stem="west")[0]
+    return _cut(_whole(tmp_path, dtype), tmp_path / "w", cols=(0, 64), rows=(0, 120), stem="west")[0]
 
 
 def _east_lonlat(tmp_path, unit: str | None = None, scale: float = 1.0):
@@ -338,7 +367,7 @@ def test_tiles_in_two_crss_and_resolutions_are_mosaicked(tmp_path, kind, order):
     tiles = (west, east) if order == "west first" else (east, west)
     area = _extent(X0 - 500.0, X0 + 500.0, Y0 - 500.0, Y0 + 500.0)
     ter = _load(tiles, extent=area)
-    ref = _load(_whole(tmp_path), extent=area)        # the single file: f at its pixel centres
+    ref = _load(_whole(tmp_path), extent=area)  # the single file: f at its pixel centres
     assert ter.tiles == tiles and ter.grid.crs == UTM19
     xx, yy = ter.grid.mesh()
     err = np.abs(ter.height - f(xx, yy))
@@ -349,14 +378,14 @@ def test_tiles_in_two_crss_and_resolutions_are_mosaicked(tmp_path, kind, order):
     # 0.01 m slack covers the float32 west tile.
     if order == "west first":
         bound = _resampling_bound(east_px)
-        assert ter.grid == ref.grid                  # and equal to the file's where copied
+        assert ter.grid == ref.grid  # and equal to the file's where copied
         west_only = xx < X0 - 60.0
         np.testing.assert_allclose(ter.height[west_only], ref.height[west_only], atol=1e-4)
         assert np.abs(ter.height - ref.height).max() <= bound + 0.01
     else:
         bound = _resampling_bound(east_px, east_px)
     assert err.max() <= bound + 0.01
-    assert err.max() > 1e-3                         # resampled, not a copy of the truth
+    assert err.max() > 1e-3  # resampled, not a copy of the truth
     # the bounds hold each tile's OWN bilinear surface (away from the overlap, where one wins)
     rng = np.random.default_rng(7)
     xs = rng.uniform(X0 - 480.0, X0 + 480.0, 4000)
@@ -373,8 +402,9 @@ def test_a_tile_in_feet_next_to_one_in_metres(tmp_path, east):
     if east == "same lattice":
         x, y = pixel_centres(T, SHAPE)
         feet = write_geotiff(tmp_path / "ft.tif", f(x, y) / FOOT, UTM19, T)
-        metres_tile = _cut(_whole(tmp_path, np.float64), tmp_path / "m", cols=(60, 120),
-                           rows=(0, 120), stem="e")[0]
+        metres_tile = _cut(
+            _whole(tmp_path, np.float64), tmp_path / "m", cols=(60, 120), rows=(0, 120), stem="e"
+        )[0]
         feet_tile = _cut(feet, tmp_path / "f", cols=(60, 120), rows=(0, 120), stem="e")[0]
         with rasterio.open(feet_tile, "r+") as tile:
             tile.set_band_unit(1, "ft")
@@ -397,24 +427,35 @@ def test_a_tile_in_feet_next_to_one_in_metres(tmp_path, east):
 
 # --- the mission key --------------------------------------------------------------------------
 
+
 def _yaml(tmp_path, dem) -> Path:
     p = tmp_path / "m.yaml"
-    p.write_text(yaml.safe_dump({
-        "name": "tiles", "terrain": {"dem": dem},
-        "probability": {"gaussians": {"components": [
-            {"mean": [-71.30, 44.27], "sigma_m": [200, 100]}]}}}))
+    p.write_text(
+        yaml.safe_dump(
+            {
+                "name": "tiles",
+                "terrain": {"dem": dem},
+                "probability": {
+                    "gaussians": {"components": [{"mean": [-71.30, 44.27], "sigma_m": [200, 100]}]}
+                },
+            }
+        )
+    )
     return p
 
 
-@pytest.mark.parametrize("dem, field, message", [
-    ("tiles/*.tif", "terrain.dem", "no file matches 'tiles/*.tif'"),
-    ("n4[0-5]w07?.tif", "terrain.dem", "no file matches 'n4[0-5]w07?.tif'"),
-    (["a.tif", "missing.tif"], "terrain.dem[1]", "file not found"),
-    (["a.tif", "none/*.tif"], "terrain.dem[1]", "no file matches 'none/*.tif'"),
-    (["a.tif", 3], "terrain.dem[1]", "must be a file path"),
-    ([], "terrain.dem", "must be a file path, a list of them or a glob pattern"),
-    ("missing.tif", "terrain.dem", "file not found"),
-])
+@pytest.mark.parametrize(
+    "dem, field, message",
+    [
+        ("tiles/*.tif", "terrain.dem", "no file matches 'tiles/*.tif'"),
+        ("n4[0-5]w07?.tif", "terrain.dem", "no file matches 'n4[0-5]w07?.tif'"),
+        (["a.tif", "missing.tif"], "terrain.dem[1]", "file not found"),
+        (["a.tif", "none/*.tif"], "terrain.dem[1]", "no file matches 'none/*.tif'"),
+        (["a.tif", 3], "terrain.dem[1]", "must be a file path"),
+        ([], "terrain.dem", "must be a file path, a list of them or a glob pattern"),
+        ("missing.tif", "terrain.dem", "file not found"),
+    ],
+)
 def test_bad_dem_keys_name_the_field(tmp_path, dem, field, message):
     write_geotiff(tmp_path / "a.tif", np.zeros((4, 4), np.float32), UTM19, T)
     (tmp_path / "tiles").mkdir()
@@ -440,8 +481,12 @@ def test_validate_says_how_many_tiles_and_their_units(tmp_path):
     assert r.exit_code == 0, r.output
     lines = r.stdout.splitlines()
     folder = (tmp_path / "tiles").resolve()
-    assert any(line.startswith("  terrain: 4 DEM tiles: t00.tif, t01.tif, t10.tif and 1 more in "
-                               f"{folder}, cell 15 m") for line in lines), lines
+    assert any(
+        line.startswith(
+            f"  terrain: 4 DEM tiles: t00.tif, t01.tif, t10.tif and 1 more in {folder}, cell 15 m"
+        )
+        for line in lines
+    ), lines
     assert "  heights: metre and foot (converted to metres), sea level 0 m" in lines
     shutil.rmtree(tmp_path / "tiles")
     r = CliRunner().invoke(app, ["validate", str(_yaml(tmp_path, "tiles/*.tif"))])
@@ -453,8 +498,8 @@ def test_overlapping_tiles_the_first_valid_value_wins(tmp_path, reproject):
     x, y = pixel_centres(T, SHAPE)
     h = f(x, y)
     p = h[:, :80].copy()
-    p[50:56, 50:56] = -9999.0                             # a hole inside the overlap
-    q = h[:, 40:] + 100.0                                 # distinguishable where it wins
+    p[50:56, 50:56] = -9999.0  # a hole inside the overlap
+    q = h[:, 40:] + 100.0  # distinguishable where it wins
     first = write_geotiff(tmp_path / "p.tif", p, UTM19, T, nodata=-9999.0)
     t_q = T * T.translation(40, 0)
     second = write_geotiff(tmp_path / "q.tif", q, UTM19, t_q)
@@ -462,12 +507,11 @@ def test_overlapping_tiles_the_first_valid_value_wins(tmp_path, reproject):
     cfg = {"cell_m": 15.0, "crs": crs}
     ter = load_terrain(TerrainConfig(dem=(first, second), **cfg))
     swapped = load_terrain(TerrainConfig(dem=(second, first), **cfg))
-    at = to_crs(UTM19, ter.grid.crs, x, y)                # the pixel centres on the grid
+    at = to_crs(UTM19, ter.grid.crs, x, y)  # the pixel centres on the grid
     xmin, ymin, xmax, ymax = ter.grid.bounds
-    on_grid = ((at[0] > xmin + 15) & (at[0] < xmax - 15) & (at[1] > ymin + 15)
-               & (at[1] < ymax - 15))
+    on_grid = (at[0] > xmin + 15) & (at[0] < xmax - 15) & (at[1] > ymin + 15) & (at[1] < ymax - 15)
     overlap = np.zeros(SHAPE, bool)
-    overlap[:, 45:75] = True                              # away from the overlap's edges
+    overlap[:, 45:75] = True  # away from the overlap's edges
     overlap &= on_grid
     assert overlap.sum() > 1500
     near_hole = np.zeros(SHAPE, bool)
@@ -476,7 +520,7 @@ def test_overlapping_tiles_the_first_valid_value_wins(tmp_path, reproject):
     tol = _resampling_bound((15.0, 15.0)) + _bilinear_bound((15.0, 15.0)) if reproject else 1e-6
     got = ter.height_at(*at)
     np.testing.assert_allclose(got[overlap & ~near_hole], h[overlap & ~near_hole], atol=tol)
-    assert np.all(got[51:55, 51:55] > h[51:55, 51:55] + 100.0 - tol)     # filled from q
+    assert np.all(got[51:55, 51:55] > h[51:55, 51:55] + 100.0 - tol)  # filled from q
     np.testing.assert_allclose(swapped.height_at(*at)[overlap], h[overlap] + 100.0, atol=tol)
 
 
@@ -492,8 +536,8 @@ def test_a_reprojected_tiles_edge_never_beats_a_neighbours_pixels(tmp_path):
     xx, yy = ter.grid.mesh()
     # the coarse tile's own bilinear surface spans its outermost pixel centres; beyond them,
     # within its outer half pixel, GDAL extrapolates: that rim only fills what no tile covers
-    inside = ((xx > X0 - 285.0) & (xx < X0 + 885.0) & (yy < Y0 + 885.0) & (yy > Y0 - 885.0))
+    inside = (xx > X0 - 285.0) & (xx < X0 + 885.0) & (yy < Y0 + 885.0) & (yy > Y0 - 885.0)
     expected = np.where(inside | (xx > X0 + 300.0), 500.0, 1000.0)
     np.testing.assert_array_equal(ter.height, expected)
-    assert ((xx > X0 - 300.0) & ~inside & (xx < X0 + 300.0)).sum() > 0    # the rim is there
-    assert (ter.height[xx > X0 + 885.0] == 500.0).all()                  # and fills the edge
+    assert ((xx > X0 - 300.0) & ~inside & (xx < X0 + 300.0)).sum() > 0  # the rim is there
+    assert (ter.height[xx > X0 + 885.0] == 500.0).all()  # and fills the edge

@@ -19,8 +19,9 @@ from fm2plan.numerics.timing import PLAN_MARGIN, time_optimal
 
 from .checkers import envelope_violations
 
-ENV = Envelope(max_speed_mps=10.0, cruise_speed_mps=10.0, max_climb_mps=3.0,
-               max_descent_mps=1.5, max_accel_mps2=2.0)
+ENV = Envelope(
+    max_speed_mps=10.0, cruise_speed_mps=10.0, max_climb_mps=3.0, max_descent_mps=1.5, max_accel_mps2=2.0
+)
 
 
 def _line(L: float, n: int) -> np.ndarray:
@@ -54,7 +55,7 @@ def test_circle_speed_is_the_centripetal_limit(radius):
     expect = min(math.sqrt(ENV.max_accel_mps2 * radius), ENV.max_speed_mps)
     # on a circle the tangential acceleration left vanishes as v -> sqrt(a R): the speed
     # approaches the limit from below and holds it through the middle loop
-    mid = speed[th.size // 2 - 100: th.size // 2 + 100]
+    mid = speed[th.size // 2 - 100 : th.size // 2 + 100]
     np.testing.assert_allclose(mid, expect, rtol=0.02)
     assert speed.max() <= expect * (1 + 1e-6)
     assert envelope_violations(t, p[0], ENV) == []
@@ -67,18 +68,28 @@ def test_matches_toppra_on_the_same_path():
     ss = np.linspace(0.0, 1.0, 2001)
     # three UAVs, each on its own straight line, progressing non-uniformly on the common
     # parameter: toppra's per-axis bounds are then exactly our per-UAV speed/acceleration norms
-    q = np.column_stack([400 * ss, 400 * ss + 60 * np.sin(2 * math.pi * ss), 300 * ss ** 2 + 100 * ss])
+    q = np.column_stack([400 * ss, 400 * ss + 60 * np.sin(2 * math.pi * ss), 300 * ss**2 + 100 * ss])
     vmax, amax = ENV.max_speed_mps, ENV.max_accel_mps2
     path = toppra.SplineInterpolator(ss, q)
     pcv = constraint.JointVelocityConstraint(np.tile([-vmax, vmax], (3, 1)))
     pca = constraint.JointAccelerationConstraint(np.tile([-amax, amax], (3, 1)))
-    ref = algorithm.TOPPRA([pcv, pca], path, gridpoints=np.linspace(0, 1, 1001),
-                           parametrizer="ParametrizeConstAccel").compute_trajectory(0, 0).duration
+    ref = (
+        algorithm.TOPPRA(
+            [pcv, pca], path, gridpoints=np.linspace(0, 1, 1001), parametrizer="ParametrizeConstAccel"
+        )
+        .compute_trajectory(0, 0)
+        .duration
+    )
     P = np.zeros((3, ss.size, 3))
     P[0, :, 0], P[1, :, 1], P[2, :, 0] = q[:, 0], q[:, 1], q[:, 2]
     P[2, :, 1] = 500.0
-    env = Envelope(max_speed_mps=vmax, cruise_speed_mps=vmax, max_accel_mps2=amax,
-                   max_climb_mps=100.0, max_descent_mps=100.0)
+    env = Envelope(
+        max_speed_mps=vmax,
+        cruise_speed_mps=vmax,
+        max_accel_mps2=amax,
+        max_climb_mps=100.0,
+        max_descent_mps=100.0,
+    )
     t = time_optimal(P, env, margin=1.0)
     print(f"toppra {ref:.2f} s, ours {t[-1]:.2f} s")
     assert t[-1] == pytest.approx(ref, rel=0.02)
@@ -96,8 +107,9 @@ def test_random_formations_keep_every_limit(seed):
     for u in range(4):
         for a in range(3):
             c = rng.normal(size=5) * (40.0 if a < 2 else 15.0)
-            P[u, :, a] = (300.0 * s * (a == 0) + sum(c[k] * np.sin((k + 1) * math.pi * s + u)
-                                                     for k in range(5)))
+            P[u, :, a] = 300.0 * s * (a == 0) + sum(
+                c[k] * np.sin((k + 1) * math.pi * s + u) for k in range(5)
+            )
     P[:, :, 2] += 100.0
     leader_cap = np.where(rng.uniform(size=K - 1) < 0.1, 3.0, np.inf)
     t = time_optimal(P, ENV, leader_cap=leader_cap)
@@ -114,9 +126,16 @@ def test_random_formations_keep_every_limit(seed):
 
 
 def test_fixed_wing_band_and_errors():
-    fw = Envelope(vehicle="fixed-wing", max_speed_mps=16.0, cruise_speed_mps=14.0,
-                  max_climb_mps=5.0, max_descent_mps=5.0, max_accel_mps2=2.5, min_speed_mps=10.0,
-                  max_bank_deg=30.0)
+    fw = Envelope(
+        vehicle="fixed-wing",
+        max_speed_mps=16.0,
+        cruise_speed_mps=14.0,
+        max_climb_mps=5.0,
+        max_descent_mps=5.0,
+        max_accel_mps2=2.5,
+        min_speed_mps=10.0,
+        max_bank_deg=30.0,
+    )
     # a wide circle: flown within the band and the bank limit
     th = np.linspace(0.0, 2.0 * math.pi, 2000)
     p = np.zeros((1, th.size, 3))

@@ -20,15 +20,15 @@ import numpy as np
 import pytest
 
 from fm2plan.core.envelope import Envelope
-from fm2plan.errors import InputError
 from fm2plan.core.model import Grid, Zone, Zones
+from fm2plan.core.terrain import Terrain
+from fm2plan.coverage.fit import from_gaussians, mixture_grid
+from fm2plan.coverage.patterns.zigzag import default_turnaround_m, zigzag
+from fm2plan.coverage.zones import skeleton
+from fm2plan.errors import InputError
 from fm2plan.flight.smooth import smooth_with_info
 from fm2plan.flight.smooth.lift import tube_radius
 from fm2plan.flight.smooth.lines import lock_band
-from fm2plan.coverage.fit import from_gaussians, mixture_grid
-from fm2plan.coverage.zones import skeleton
-from fm2plan.coverage.patterns.zigzag import default_turnaround_m, zigzag
-from fm2plan.core.terrain import Terrain
 from tests.checkers import swath_coverage, transect_segments, transects_cross
 
 CELL = 20.0
@@ -50,8 +50,15 @@ def _rect_zones(boxes, grid=GRID) -> Zones:
         x0, y = grid.ij_to_xy(i0 - 0.5, 0.5 * (j0 + j1 - 1))
         x1, _ = grid.ij_to_xy(i1 - 0.5, 0.0)
         axis = np.array([[x0, y], [x1, y]], float)
-        zones.append(Zone(label=lab, area_m2=(i1 - i0) * (j1 - j0) * grid.cell_area, poa=1.0,
-                          axis=axis, outline=np.zeros((0, 2))))
+        zones.append(
+            Zone(
+                label=lab,
+                area_m2=(i1 - i0) * (j1 - j0) * grid.cell_area,
+                poa=1.0,
+                axis=axis,
+                outline=np.zeros((0, 2)),
+            )
+        )
     return Zones(grid=grid, labels=labels, level=1.0, zones=zones)
 
 
@@ -68,7 +75,7 @@ def test_ends_move_by_exactly_the_turnaround_along_the_transect():
     plain = zigzag(zs, lane_spacing_m=100.0)
     ext = zigzag(zs, lane_spacing_m=100.0, turnaround_m=ta)
     assert len(ext.xy) == len(plain.xy)
-    np.testing.assert_array_equal(ext.kind, plain.kind)        # an extension is transect
+    np.testing.assert_array_equal(ext.kind, plain.kind)  # an extension is transect
     np.testing.assert_array_equal(ext.zone, plain.zone)
     segs0, segs1 = transect_segments(plain), transect_segments(ext)
     assert len(segs0) == len(segs1) >= 10
@@ -88,7 +95,7 @@ def test_ends_move_by_exactly_the_turnaround_along_the_transect():
 
 
 def test_extension_is_clipped_at_the_grid_edge():
-    zs = _rect_zones([(20, 90, 1, 40)])                         # 1 cell from the south edge
+    zs = _rect_zones([(20, 90, 1, 40)])  # 1 cell from the south edge
     ta = 100.0
     plain = zigzag(zs, lane_spacing_m=100.0)
     ext = zigzag(zs, lane_spacing_m=100.0, turnaround_m=ta)
@@ -98,15 +105,15 @@ def test_extension_is_clipped_at_the_grid_edge():
         u = (b0 - a0) / np.linalg.norm(b0 - a0)
         for p0, p1, sgn in ((a0, a1, -1.0), (b0, b1, 1.0)):
             moved = (p1 - p0) @ (sgn * u)
-            np.testing.assert_allclose(p1, p0 + moved * sgn * u, atol=1e-6)   # along the transect
-            if sgn * u[1] < 0:                                  # towards the south edge: clipped
+            np.testing.assert_allclose(p1, p0 + moved * sgn * u, atol=1e-6)  # along the transect
+            if sgn * u[1] < 0:  # towards the south edge: clipped
                 assert moved < ta and abs(p1[1] - ymin) < 1e-3
             else:
                 assert abs(moved - ta) < 1e-6
 
 
 def test_extension_stops_at_another_zone():
-    zs = _rect_zones([(20, 90, 10, 40), (20, 90, 44, 80)])      # 4 cells apart in y
+    zs = _rect_zones([(20, 90, 10, 40), (20, 90, 44, 80)])  # 4 cells apart in y
     ext = zigzag(zs, lane_spacing_m=100.0, turnaround_m=200.0)
     plain = zigzag(zs, lane_spacing_m=100.0)
     assert transects_cross(ext) == []
@@ -160,20 +167,31 @@ def test_bad_turnaround_names_its_key(bad):
 
 def test_default_turnaround():
     mr = Envelope()
-    assert default_turnaround_m(tube_radius_m=45.0, lane_spacing_m=150.0, cell_m=15.0,
-                                envelope=mr) == pytest.approx(60.0)
+    assert default_turnaround_m(
+        tube_radius_m=45.0, lane_spacing_m=150.0, cell_m=15.0, envelope=mr
+    ) == pytest.approx(60.0)
     # the tube cannot be wider than half the spacing
-    assert default_turnaround_m(tube_radius_m=90.0, lane_spacing_m=100.0, cell_m=10.0,
-                                envelope=None) == pytest.approx(60.0)
-    fw = Envelope(vehicle="fixed-wing", max_speed_mps=22.0, cruise_speed_mps=20.0,
-                  min_speed_mps=15.0, max_bank_deg=30.0, max_accel_mps2=2.5)
-    r_turn = 20.0 ** 2 / 2.5                                    # accel-limited: 160 m
-    assert default_turnaround_m(tube_radius_m=45.0, lane_spacing_m=150.0, cell_m=15.0,
-                                envelope=fw) == pytest.approx(r_turn)
-    slow = Envelope(vehicle="fixed-wing", max_speed_mps=8.0, cruise_speed_mps=6.0,
-                    min_speed_mps=4.5, max_bank_deg=30.0)
-    assert default_turnaround_m(tube_radius_m=45.0, lane_spacing_m=150.0, cell_m=15.0,
-                                envelope=slow) == pytest.approx(60.0)
+    assert default_turnaround_m(
+        tube_radius_m=90.0, lane_spacing_m=100.0, cell_m=10.0, envelope=None
+    ) == pytest.approx(60.0)
+    fw = Envelope(
+        vehicle="fixed-wing",
+        max_speed_mps=22.0,
+        cruise_speed_mps=20.0,
+        min_speed_mps=15.0,
+        max_bank_deg=30.0,
+        max_accel_mps2=2.5,
+    )
+    r_turn = 20.0**2 / 2.5  # accel-limited: 160 m
+    assert default_turnaround_m(
+        tube_radius_m=45.0, lane_spacing_m=150.0, cell_m=15.0, envelope=fw
+    ) == pytest.approx(r_turn)
+    slow = Envelope(
+        vehicle="fixed-wing", max_speed_mps=8.0, cruise_speed_mps=6.0, min_speed_mps=4.5, max_bank_deg=30.0
+    )
+    assert default_turnaround_m(
+        tube_radius_m=45.0, lane_spacing_m=150.0, cell_m=15.0, envelope=slow
+    ) == pytest.approx(60.0)
     # the default reaches at least as far as the smooth stage starts putting its path back on
     # the lines (plus a cell), whatever radius it keeps
     for r in (10.0, 30.0, 45.0, 90.0, 400.0):
@@ -181,8 +199,10 @@ def test_default_turnaround():
             for cell in (5.0, 15.0, 30.0):
                 used = tube_radius(r, sp, cell)
                 lock_from = lock_band(used, cell)[0]
-                assert default_turnaround_m(tube_radius_m=r, lane_spacing_m=sp, cell_m=cell,
-                                            envelope=None) >= lock_from + cell - 1e-9
+                assert (
+                    default_turnaround_m(tube_radius_m=r, lane_spacing_m=sp, cell_m=cell, envelope=None)
+                    >= lock_from + cell - 1e-9
+                )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -212,16 +232,16 @@ def random_mission(seed: int) -> SimpleNamespace:
         else:
             heading += rng.uniform(-50, 50)
             step = rng.uniform(0.08, 0.2) * L
-            p = means[-1] + step * np.array([math.cos(math.radians(heading)),
-                                             math.sin(math.radians(heading))])
+            p = means[-1] + step * np.array(
+                [math.cos(math.radians(heading)), math.sin(math.radians(heading))]
+            )
             if rng.random() < 0.3:
                 p = rng.uniform(0.2 * L, 0.8 * L, 2)
         means.append(np.clip(p, 0.15 * L, 0.85 * L))
         s1 = rng.uniform(0.04, 0.12) * L
         sig.append([s1, s1 * rng.uniform(0.25, 1.0)])
         ang.append(heading + rng.uniform(-20, 20))
-    mixture = from_gaussians(np.array(means), np.array(sig), np.array(ang),
-                             rng.uniform(0.5, 1.5, k))
+    mixture = from_gaussians(np.array(means), np.array(sig), np.array(ang), rng.uniform(0.5, 1.5, k))
     X, Y = grid.mesh()
     if rng.random() < 0.4:
         h, relief = np.zeros(grid.shape), "flat"
@@ -237,14 +257,28 @@ def random_mission(seed: int) -> SimpleNamespace:
     mass = float(rng.uniform(0.75, 0.92))
     if rng.random() < 0.25:
         cruise = float(rng.uniform(12.0, 20.0))
-        env = Envelope(vehicle="fixed-wing", max_speed_mps=cruise * 1.2, cruise_speed_mps=cruise,
-                       min_speed_mps=0.75 * cruise, max_bank_deg=30.0, max_climb_mps=5.0,
-                       max_descent_mps=5.0)
+        env = Envelope(
+            vehicle="fixed-wing",
+            max_speed_mps=cruise * 1.2,
+            cruise_speed_mps=cruise,
+            min_speed_mps=0.75 * cruise,
+            max_bank_deg=30.0,
+            max_climb_mps=5.0,
+            max_descent_mps=5.0,
+        )
     else:
         env = Envelope()
-    return SimpleNamespace(seed=seed, grid=grid, mixture=mixture,
-                           terrain=Terrain.from_array(h, grid), lane_spacing_m=spacing,
-                           tube_radius_m=radius, mass=mass, envelope=env, relief=relief)
+    return SimpleNamespace(
+        seed=seed,
+        grid=grid,
+        mixture=mixture,
+        terrain=Terrain.from_array(h, grid),
+        lane_spacing_m=spacing,
+        tube_radius_m=radius,
+        mass=mass,
+        envelope=env,
+        relief=relief,
+    )
 
 
 def plan(ms: SimpleNamespace, turnaround_m: float | None = None):
@@ -253,8 +287,12 @@ def plan(ms: SimpleNamespace, turnaround_m: float | None = None):
     zs = skeleton(ms.mixture, ms.grid, mass=ms.mass)
     ta = turnaround_m
     if ta is None:
-        ta = default_turnaround_m(tube_radius_m=ms.tube_radius_m, lane_spacing_m=ms.lane_spacing_m,
-                                  cell_m=ms.grid.cell, envelope=ms.envelope)
+        ta = default_turnaround_m(
+            tube_radius_m=ms.tube_radius_m,
+            lane_spacing_m=ms.lane_spacing_m,
+            cell_m=ms.grid.cell,
+            envelope=ms.envelope,
+        )
     path = zigzag(zs, lane_spacing_m=ms.lane_spacing_m, start_xy=(ms.grid.x0, ms.grid.y0), turnaround_m=ta)
     leader, info = smooth_with_info(path, ms.terrain, tube_radius_m=ms.tube_radius_m, **FLIGHT)
     return zs, path, leader, info

@@ -28,9 +28,16 @@ from tests import golden
 
 runner = CliRunner()
 ROOT = Path(__file__).resolve().parent.parent
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update",
-                 "--disable-sync"]
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
 
 
 def _mission(folder: Path, formats: str) -> Path:
@@ -67,7 +74,7 @@ def _decode(spec) -> np.ndarray:
 def _page_json(html: str) -> dict:
     start = html.index('<script id="fm2plan-data" type="application/json">')
     start = html.index(">", start) + 1
-    return json.loads(html[start:html.index("</script>", start)])
+    return json.loads(html[start : html.index("</script>", start)])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -94,14 +101,14 @@ def test_thin_track_keeps_the_shape_within_the_tolerance():
     worst = 0.0
     for a, b in zip(idx[:-1], idx[1:]):
         p, q = xyz[a], xyz[b]
-        r = xyz[a + 1:b]
+        r = xyz[a + 1 : b]
         if not len(r):
             continue
         u = np.clip((r - p) @ (q - p) / max((q - p) @ (q - p), 1e-12), 0.0, 1.0)
         worst = max(worst, float(np.linalg.norm(r - (p + u[:, None] * (q - p)), axis=1).max()))
-    assert worst < 8.0                   # the tolerance doubled at most three times from 1 m
-    assert np.diff(idx).max() <= 4 * len(xyz) // 2500     # hover finds vertices along lanes
-    assert len(viewer.thin_track(xyz[:100])) == 100         # short tracks are kept whole
+    assert worst < 8.0  # the tolerance doubled at most three times from 1 m
+    assert np.diff(idx).max() <= 4 * len(xyz) // 2500  # hover finds vertices along lanes
+    assert len(viewer.thin_track(xyz[:100])) == 100  # short tracks are kept whole
 
 
 def test_surface_grid_keeps_the_probability_mass_and_the_node_heights(tmp_path):
@@ -116,20 +123,19 @@ def test_surface_grid_keeps_the_probability_mass_and_the_node_heights(tmp_path):
     s = viewer.surface_grid(terrain, prob, max_nodes=150)
     assert max(s.height_m.shape) <= 150 and s.height_m.shape == s.prob.shape
     assert s.prob.sum() == pytest.approx(1.0, rel=1e-5)
-    k = 3                                                   # ceil(371 / 150)
+    k = 3  # ceil(371 / 150)
     np.testing.assert_allclose(s.x_m, g.xs[::k])
     np.testing.assert_allclose(s.height_m, terrain.height[::k, ::k], rtol=1e-6)
-    np.testing.assert_allclose(s.height_at([s.x_m[5]], [s.y_m[7]]), [s.height_m[5, 7]],
-                               rtol=1e-6)
+    np.testing.assert_allclose(s.height_at([s.x_m[5]], [s.y_m[7]]), [s.height_m[5, 7]], rtol=1e-6)
     a, b = tmp_path / "a.npz", tmp_path / "b.npz"
     viewer.save_surface(a, s)
-    time.sleep(1.1)                                         # a zip time stamp would differ
+    time.sleep(1.1)  # a zip time stamp would differ
     viewer.save_surface(b, s)
     assert a.read_bytes() == b.read_bytes()
     r = viewer.load_surface(a)
     assert r.crs == "EPSG:32619"
     np.testing.assert_array_equal(r.prob, s.prob)
-    with np.load(a, allow_pickle=False) as z:                # plain numpy, no pickle
+    with np.load(a, allow_pickle=False) as z:  # plain numpy, no pickle
         assert set(z.files) == {"x_m", "y_m", "height_m", "prob", "crs"}
 
 
@@ -145,7 +151,7 @@ def test_run_writes_the_page_and_view_rebuilds_the_same_bytes(run_out, tmp_path)
     assert viewer.mission_html(viewer.read_run(copy)) == page
     # self-contained: plotly.js inline, nothing fetched
     assert "<script src" not in page and "<link" not in page
-    assert "plotly.js v" in page[:page.index('id="fm2plan-data"')]
+    assert "plotly.js v" in page[: page.index('id="fm2plan-data"')]
     assert len(page.encode()) < 10e6
 
 
@@ -168,7 +174,7 @@ def test_the_page_holds_every_panel_with_consistent_colours(run_out):
     assert len(set(color.values())) == 3
     for key in ("view3d", "map", "timeline"):
         fig = d[key]
-        go.Figure(data=fig["data"], layout=fig["layout"])   # every attribute is plotly's
+        go.Figure(data=fig["data"], layout=fig["layout"])  # every attribute is plotly's
         for tr in fig["data"]:
             u = (tr.get("meta") or {}).get("uav")
             if u and tr["name"] in uavs:
@@ -181,8 +187,7 @@ def test_the_page_holds_every_panel_with_consistent_colours(run_out):
     assert max(_decode(surf["z"]).shape) <= viewer.MAX_SURFACE
     assert any(t["type"] == "heatmap" for t in d["map"]["data"])
     # hover on a track: UAV, time, altitude, height over the surface, speed
-    tr3 = [t for t in d["view3d"]["data"] if (t.get("meta") or {}).get("uav")
-           and not t["meta"].get("marker")]
+    tr3 = [t for t in d["view3d"]["data"] if (t.get("meta") or {}).get("uav") and not t["meta"].get("marker")]
     assert len(tr3) == 3
     for t in tr3:
         h = t["hovertemplate"]
@@ -191,16 +196,26 @@ def test_the_page_holds_every_panel_with_consistent_colours(run_out):
         assert len(t["customdata"]) == len(_decode(t["x"]))
         assert t["customdata"][0][0] == "0:00:00"
     panels = d["timeline"]["panels"]
-    assert panels == ["altitude (m)", "over surface (m)", "distance (m)", "speed (m/s)",
-                      "vertical (m/s)", "POS (%)"]
+    assert panels == [
+        "altitude (m)",
+        "over surface (m)",
+        "distance (m)",
+        "speed (m/s)",
+        "vertical (m/s)",
+        "POS (%)",
+    ]
     # the limits drawn: minimum separation, speed, climb and descent, minimum AGL
     texts = " ".join(a["text"] for a in d["timeline"]["layout"]["annotations"])
-    for s in ("min separation 30 m", "max 10 m/s", "climb 3 m/s", "descent 1.5 m/s",
-              "min 25 m"):
+    for s in ("min separation 30 m", "max 10 m/s", "climb 3 m/s", "descent 1.5 m/s", "min 25 m"):
         assert s in texts
     names = {t["name"] for t in d["timeline"]["data"]}
-    assert {"leader – follower-1", "leader – follower-2", "follower-1 – follower-2",
-            "closest pair", "POS"} <= names
+    assert {
+        "leader – follower-1",
+        "leader – follower-2",
+        "follower-1 – follower-2",
+        "closest pair",
+        "POS",
+    } <= names
     # the slider's table: evenly spaced times over the mission, one state per UAV
     t = _decode(d["anim"]["t"])
     assert len(t) == viewer.ANIM_STEPS and t[0] == 0.0
@@ -220,8 +235,7 @@ def _with_sorties(src: Path, dst: Path) -> Path:
         out = [lines[0] + ",sortie,phase"]
         for i, ln in enumerate(lines[1:]):
             sortie = 1 if i < n // 2 else 2
-            phase = "takeoff" if i in (0, n // 2) else "landing" if i in (n // 2 - 1, n - 1) \
-                else "survey"
+            phase = "takeoff" if i in (0, n // 2) else "landing" if i in (n // 2 - 1, n - 1) else "survey"
             out.append(f"{ln},{sortie},{phase}")
         f.write_text("\n".join(out) + "\n")
     gj = dst / "mission.geojson"
@@ -231,8 +245,13 @@ def _with_sorties(src: Path, dst: Path) -> Path:
         if p["kind"] == "trajectory":
             p["team"] = "A" if p["uav"] == "leader" else "B"
         if p["kind"] == "zone" and p["label"] == 1:
-            fc["features"].append({"type": "Feature", "geometry": feat["geometry"],
-                                   "properties": {"kind": "sector", "team": "A"}})
+            fc["features"].append(
+                {
+                    "type": "Feature",
+                    "geometry": feat["geometry"],
+                    "properties": {"kind": "sector", "team": "A"},
+                }
+            )
     gj.write_text(json.dumps(fc))
     return dst
 
@@ -243,11 +262,13 @@ def test_sorties_phases_and_teams_are_read_when_present(run_out, tmp_path):
     assert set(run.tracks[0].phase) == {"takeoff", "survey", "landing"}
     d = viewer.page_data(run)
     assert d["sorties"] == [1, 2] and d["teams"] == ["A", "B"]
-    tracks = [t for t in d["view3d"]["data"] if (t.get("meta") or {}).get("uav")
-              and not t["meta"].get("marker")]
+    tracks = [
+        t for t in d["view3d"]["data"] if (t.get("meta") or {}).get("uav") and not t["meta"].get("marker")
+    ]
     assert sorted((t["meta"]["uav"], t["meta"]["sortie"]) for t in tracks) == sorted(
-        (u, s) for u in ("leader", "follower-1", "follower-2") for s in (1, 2))
-    assert all("%{customdata[5]}" in t["hovertemplate"] for t in tracks)     # the phase
+        (u, s) for u in ("leader", "follower-1", "follower-2") for s in (1, 2)
+    )
+    assert all("%{customdata[5]}" in t["hovertemplate"] for t in tracks)  # the phase
     assert tracks[0]["customdata"][0][5] == "takeoff"
     assert any((t.get("meta") or {}).get("team") == "A" for t in d["map"]["data"])
     series = [t for t in d["timeline"]["data"] if (t.get("meta") or {}).get("sortie")]
@@ -265,8 +286,7 @@ def test_html_alone_still_views_zones_and_keeps_only_its_files(tmp_path):
     # without the CSVs the folder cannot be viewed again: one line, exit 1
     r = runner.invoke(app, ["view", str(out), "-o", str(tmp_path / "x.html")])
     assert r.exit_code == 1
-    assert r.stderr.strip() == (f"error: leader.csv not found (the viewer needs the csv format) "
-                                f"({out})")
+    assert r.stderr.strip() == (f"error: leader.csv not found (the viewer needs the csv format) ({out})")
 
 
 def test_view_of_a_bad_folder_is_one_line_exit_1_and_usage_errors_exit_2(tmp_path, run_out):
@@ -295,8 +315,7 @@ def test_a_folder_without_surface_or_geojson_gives_a_page_of_tracks(run_out, tmp
     r = runner.invoke(app, ["view", str(bare), "-q"])
     assert r.exit_code == 0, r.output
     d = _page_json((bare / "mission.html").read_text(encoding="utf-8"))
-    assert not any(t["type"] in ("surface", "heatmap") for t in d["view3d"]["data"] +
-                   d["map"]["data"])
+    assert not any(t["type"] in ("surface", "heatmap") for t in d["view3d"]["data"] + d["map"]["data"])
     assert sum(1 for t in d["map"]["data"] if (t.get("meta") or {}).get("uav")) == 6
 
 
@@ -311,9 +330,9 @@ def test_a_leader_alone_and_a_report_without_curves(run_out, tmp_path):
     d = viewer.page_data(viewer.read_run(solo))
     json.dumps(d, allow_nan=False)
     assert [u["name"] for u in d["uavs"]] == ["leader"] and len(d["anim"]["uavs"]) == 1
-    assert d["timeline"]["panels"][-1] == "vertical (m/s)"          # no POS curve
+    assert d["timeline"]["panels"][-1] == "vertical (m/s)"  # no POS curve
     assert not any(" – " in t["name"] for t in d["timeline"]["data"])
-    assert d["timeline"]["layout"]["annotations"] == []              # no limits known
+    assert d["timeline"]["layout"]["annotations"] == []  # no limits known
 
 
 # ---------------------------------------------------------------------------------------------
@@ -321,8 +340,7 @@ def test_a_leader_alone_and_a_report_without_curves(run_out, tmp_path):
 
 
 def _chromium() -> str:
-    path = os.environ.get("FM2PLAN_CHROMIUM") or shutil.which("chromium") \
-        or shutil.which("chromium-browser")
+    path = os.environ.get("FM2PLAN_CHROMIUM") or shutil.which("chromium") or shutil.which("chromium-browser")
     why = None
     if path is None:
         why = "headless Chromium not found: apt-get install chromium (or set FM2PLAN_CHROMIUM)"
@@ -357,8 +375,7 @@ class _Page:
         self.page = self.ctx.new_page()
         self.errors: list[str] = []
         self.requests: list[str] = []
-        self.page.on("console",
-                     lambda m: self.errors.append(m.text) if m.type == "error" else None)
+        self.page.on("console", lambda m: self.errors.append(m.text) if m.type == "error" else None)
         self.page.on("pageerror", lambda e: self.errors.append(str(e)))
 
         def route(r):
@@ -371,8 +388,7 @@ class _Page:
         self.page.route("**/*", route)
         self.page.goto(html.resolve().as_uri())
         self.page.wait_for_selector("body[data-ready='1']", timeout=60_000)
-        self.ready_ms = self.page.evaluate(
-            "performance.getEntriesByName('fm2plan:ready')[0].startTime")
+        self.ready_ms = self.page.evaluate("performance.getEntriesByName('fm2plan:ready')[0].startTime")
 
     def close(self):
         self.ctx.close()
@@ -390,7 +406,7 @@ class _Page:
 
 
 def _count(img: np.ndarray, hexcolor: str, tol: int = 10) -> int:
-    rgb = np.array([int(hexcolor[i:i + 2], 16) for i in (1, 3, 5)])
+    rgb = np.array([int(hexcolor[i : i + 2], 16) for i in (1, 3, 5)])
     return int((np.abs(img - rgb).max(axis=2) <= tol).sum())
 
 
@@ -424,8 +440,7 @@ def test_the_page_in_headless_chromium_offline(browser, run_out):
         assert before["k"] == 0 and before["clock"].startswith("0:00:00")
         k = 600
         page.page.locator("#slider").fill(str(k))
-        page.page.wait_for_function("fm2plan.state.k === %d && fm2plan.state.pending === null"
-                                    % k)
+        page.page.wait_for_function("fm2plan.state.k === %d && fm2plan.state.pending === null" % k)
         page.page.wait_for_timeout(100)
         after = page.js(MARKERS)
         for i, u in enumerate(d["anim"]["uavs"]):
@@ -435,8 +450,9 @@ def test_the_page_in_headless_chromium_offline(browser, run_out):
             assert np.hypot(*np.subtract(after["map"][i], before["map"][i])) > 0.05  # > 50 m
         t = _decode(d["anim"]["t"])[k]
         assert after["clock"].startswith(hms(t))
-        readout = page.js("[...document.querySelectorAll('#readout tr[data-uav] td')]"
-                          ".map(td => td.textContent)")
+        readout = page.js(
+            "[...document.querySelectorAll('#readout tr[data-uav] td')].map(td => td.textContent)"
+        )
         assert readout[2] == f"{float(_decode(d['anim']['uavs'][0]['agl'])[k]):.0f}"
         # play moves the time on, pause stops it (the key: a click waits for a quiet frame,
         # and software WebGL is slow to redraw a playing 3D view)
@@ -476,9 +492,8 @@ def test_sortie_and_team_legend_in_chromium(browser, run_out, tmp_path):
                       || t.meta.team === 'A') && !t.meta.marker).map(t => t.visible !== false)"""
         page.page.locator("#legend label[data-team='A'] input").uncheck()
         page.page.wait_for_function("(n) => !(%s)(n).some(Boolean)" % team, arg="leader")
-        assert not any(page.js(team, "leader"))           # the team's UAV and its sector
-        assert page.js("document.querySelector(\"label[data-uav='leader'] input\").checked") \
-            is False
+        assert not any(page.js(team, "leader"))  # the team's UAV and its sector
+        assert page.js("document.querySelector(\"label[data-uav='leader'] input\").checked") is False
         assert page.errors == []
     finally:
         page.close()
@@ -491,7 +506,7 @@ def test_the_demo_page_is_at_most_10_mb_and_opens(browser, tmp_path):
     from fm2plan.plan import team as pipeline
 
     m = load_mission(ROOT / "configs" / "mount_washington.yaml")
-    m = replace(m, output=replace(m.output, formats=("html",)))     # the page only
+    m = replace(m, output=replace(m.output, formats=("html",)))  # the page only
     outputs.write_outputs(m, pipeline.run(m), tmp_path, overwrite=False)
     html = tmp_path / "mission.html"
     size = html.stat().st_size

@@ -7,11 +7,11 @@ import itertools
 import numpy as np
 import pytest
 
-from fm2plan.errors import InputError
 from fm2plan.core.model import TRANSECT, TRANSIT, Grid, Zone, Zones
 from fm2plan.coverage.fit import from_gaussians, mixture_grid
-from fm2plan.coverage.zones import skeleton
 from fm2plan.coverage.patterns.zigzag import _order_exact, _order_heuristic, zigzag
+from fm2plan.coverage.zones import skeleton
+from fm2plan.errors import InputError
 from tests.checkers import polyline_length, swath_coverage, transect_segments, transects_cross
 
 CELL = 20.0
@@ -26,13 +26,23 @@ def _arc(R=1200.0, centre=(2000.0, 2600.0), a0=200.0, a1=340.0, k=8, radial=80.0
 
 CASES = {
     "ellipse": (from_gaussians([[2000, 2000]], [[500, 150]], [30], [1]), 0.9, 100.0),
-    "three": (from_gaussians([[800, 900], [3000, 1000], [1900, 3000]],
-                             [[300, 100], [250, 110], [280, 90]], [10, 60, 135], [1, 1, 1]),
-              0.8, 80.0),
-    "arc": (_arc(), 0.85, 80.0),                      # half-width / radius ≈ 0.1
-    "wide_arc": (_arc(radial=140.0), 0.85, 80.0),     # ≈ 0.17: lanes fan out on the convex side
-    "ring": (_arc(R=1000.0, centre=(2000.0, 2000.0), a0=0.0, a1=337.5, k=16, radial=90.0),
-             0.85, 80.0),                              # closed axis around a hole
+    "three": (
+        from_gaussians(
+            [[800, 900], [3000, 1000], [1900, 3000]],
+            [[300, 100], [250, 110], [280, 90]],
+            [10, 60, 135],
+            [1, 1, 1],
+        ),
+        0.8,
+        80.0,
+    ),
+    "arc": (_arc(), 0.85, 80.0),  # half-width / radius ≈ 0.1
+    "wide_arc": (_arc(radial=140.0), 0.85, 80.0),  # ≈ 0.17: lanes fan out on the convex side
+    "ring": (
+        _arc(R=1000.0, centre=(2000.0, 2000.0), a0=0.0, a1=337.5, k=16, radial=90.0),
+        0.85,
+        80.0,
+    ),  # closed axis around a hole
 }
 
 
@@ -69,8 +79,8 @@ def test_tags_and_transects_inside_their_zone():
     assert path.lane_spacing_m == sp
     _, kind, zone = _seg_kinds(path)
     assert set(np.unique(kind)) <= {TRANSECT, TRANSIT}
-    assert np.all(kind[zone == 0] == TRANSIT)                 # label 0 only between zones
-    assert np.sum(zone == 0) == len(zs.zones) - 1            # one hop between consecutive zones
+    assert np.all(kind[zone == 0] == TRANSIT)  # label 0 only between zones
+    assert np.sum(zone == 0) == len(zs.zones) - 1  # one hop between consecutive zones
     # each zone is flown in one go
     runs = [k for k, _ in itertools.groupby(zone[zone > 0])]
     assert sorted(runs) == [z.label for z in zs.zones]
@@ -96,10 +106,10 @@ def test_straight_axis_lanes_are_parallel_at_spacing_and_end_on_the_edge():
     path = zigzag(zs, lane_spacing_m=sp)
     segs = transect_segments(path)
     u = np.radians(30.0)
-    along = np.array([np.cos(u), np.sin(u)])                  # the ellipse's major axis
+    along = np.array([np.cos(u), np.sin(u)])  # the ellipse's major axis
     mids = np.array([(a + b) / 2 for a, b, _ in segs])
     dirs = np.array([(b - a) / np.linalg.norm(b - a) for a, b, _ in segs])
-    assert np.all(np.abs(dirs @ along) < np.sin(np.radians(3.0)))     # perpendicular to it
+    assert np.all(np.abs(dirs @ along) < np.sin(np.radians(3.0)))  # perpendicular to it
     pos = np.sort((mids - [2000.0, 2000.0]) @ along)
     assert np.allclose(np.diff(pos), sp, rtol=0.03)
     # the first and last lanes are within half a spacing (+ a cell) of the zone tips
@@ -134,6 +144,7 @@ def test_tight_bend_transects_are_trimmed_not_crossing():
 
 
 # ------------------------------------------------------------------------- order, brute force
+
 
 def _zone_transects_from_path(path, label):
     """Transect end pairs of one zone in flight order, from the path itself, each given on the
@@ -214,8 +225,11 @@ def test_exact_and_heuristic_orders_on_random_costs():
         c = sum(inner[z, v] for z, v in seq)
         return c + sum(hop[a, va, b, vb] for (a, va), (b, vb) in zip(seq[:-1], seq[1:]))
 
-    best = min(cost(list(zip(p, ch))) for p in itertools.permutations(range(k))
-               for ch in itertools.product(range(V), repeat=k))
+    best = min(
+        cost(list(zip(p, ch)))
+        for p in itertools.permutations(range(k))
+        for ch in itertools.product(range(V), repeat=k)
+    )
     exact = _order_exact(inner, hop, None)
     assert sorted(z for z, _ in exact) == list(range(k))
     assert abs(cost(exact) - best) < 1e-9
@@ -224,9 +238,11 @@ def test_exact_and_heuristic_orders_on_random_costs():
     assert cost(heur) >= best - 1e-9 and cost(heur) < 1.5 * best
     fixed = _order_exact(inner, hop, (3, 2))
     assert fixed[0] == (3, 2)
-    best_fixed = min(cost([(3, 2)] + list(zip(p, ch)))
-                     for p in itertools.permutations([0, 1, 2, 4])
-                     for ch in itertools.product(range(V), repeat=k - 1))
+    best_fixed = min(
+        cost([(3, 2)] + list(zip(p, ch)))
+        for p in itertools.permutations([0, 1, 2, 4])
+        for ch in itertools.product(range(V), repeat=k - 1)
+    )
     assert abs(cost(fixed) - best_fixed) < 1e-9
 
 
@@ -261,14 +277,15 @@ def test_sharp_corner_transects_trimmed_so_none_cross():
     # a hand-built L-shaped zone with a sharp-cornered axis: normals of the two legs meet
     # inside the zone, so untrimmed transects near the corner would cross
     labels = np.zeros(GRID.shape, np.int32)
-    labels[40:150, 40:70] = 1            # horizontal leg, 600 m thick
-    labels[120:150, 40:160] = 1          # vertical leg
+    labels[40:150, 40:70] = 1  # horizontal leg, 600 m thick
+    labels[120:150, 40:160] = 1  # vertical leg
     cx, cy = GRID.ij_to_xy(np.array([40, 135, 135]), np.array([55, 55, 160]))
     axis = np.column_stack([cx, cy])
     axis[0, 0] -= 0.5 * CELL
     axis[-1, 1] += 0.5 * CELL
-    zone = Zone(label=1, area_m2=float((labels == 1).sum()) * CELL ** 2, poa=1.0, axis=axis,
-                outline=np.zeros((0, 2)))
+    zone = Zone(
+        label=1, area_m2=float((labels == 1).sum()) * CELL**2, poa=1.0, axis=axis, outline=np.zeros((0, 2))
+    )
     zs = Zones(grid=GRID, labels=labels, level=1.0, zones=[zone])
     path = zigzag(zs, lane_spacing_m=80.0)
     assert transects_cross(path) == []
@@ -278,7 +295,7 @@ def test_sharp_corner_transects_trimmed_so_none_cross():
             x = p + 1.5 * CELL * (p - q) / np.linalg.norm(p - q)
             i, j = np.rint((x - [GRID.x0, GRID.y0]) / CELL).astype(int)
             trimmed += bool(labels[i, j] == 1)
-    assert trimmed >= 2                   # some transects were cut short of the zone edge
+    assert trimmed >= 2  # some transects were cut short of the zone edge
     prob = labels.astype(float)
     area_frac, _ = swath_coverage(path.xy, 80.0, GRID, labels, prob)
     assert area_frac >= 0.95
@@ -288,8 +305,12 @@ def test_chain_from_a_raster_on_a_utm_grid():
     from fm2plan.coverage.fit import fit_raster
 
     g = Grid("EPSG:32619", 310000.0, 4890000.0, 20.0, 200, 200)
-    truth = from_gaussians([[311000, 4891000], [312800, 4892900], [313100, 4891200]],
-                           [[300, 120], [250, 200], [200, 100]], [30, -20, 80], [0.5, 0.3, 0.2])
+    truth = from_gaussians(
+        [[311000, 4891000], [312800, 4892900], [313100, 4891200]],
+        [[300, 120], [250, 200], [200, 100]],
+        [30, -20, 80],
+        [0.5, 0.3, 0.2],
+    )
     raster = mixture_grid(truth, g)
     mix = fit_raster(raster, g, components=3, n_samples=6000, seed=0)
     zs = skeleton(mix, g, mass=0.8)
@@ -313,16 +334,19 @@ def test_links_are_routed_around_forbidden_cells():
     from tests.naive import dijkstra_grid
 
     g = Grid("EPSG:32619", 0.0, 0.0, 20.0, 150, 80)
-    mix = from_gaussians(np.array([[500.0, 800.0], [2500.0, 800.0]]),
-                         np.array([[250.0, 120.0], [250.0, 120.0]]), np.array([90.0, 90.0]),
-                         np.array([0.5, 0.5]))
+    mix = from_gaussians(
+        np.array([[500.0, 800.0], [2500.0, 800.0]]),
+        np.array([[250.0, 120.0], [250.0, 120.0]]),
+        np.array([90.0, 90.0]),
+        np.array([0.5, 0.5]),
+    )
     X, Y = g.mesh()
     block = (np.abs(X - 1500.0) < 200.0) & (Y > 200.0)
     zones = skeleton(mix, g, mass=0.7)
     free_path = zigzag(zones, lane_spacing_m=100.0)
     path = zigzag(zones, lane_spacing_m=100.0, forbidden=block)
     # transects unchanged
-    tr = lambda p: p.xy[:-1][p.kind[:-1] == TRANSECT]          # noqa: E731
+    tr = lambda p: p.xy[:-1][p.kind[:-1] == TRANSECT]  # noqa: E731
     np.testing.assert_allclose(tr(path), tr(free_path))
     # never in a forbidden cell
     xy = path.xy
@@ -334,7 +358,7 @@ def test_links_are_routed_around_forbidden_cells():
     # the link between the zones against grid Dijkstra around the block
     k = np.nonzero((path.kind[:-1] == TRANSIT) & (path.zone[:-1] == 0))[0]
     a, b = path.xy[k[0]], path.xy[k[-1] + 1]
-    link = float(np.linalg.norm(np.diff(path.xy[k[0]:k[-1] + 2], axis=0), axis=1).sum())
+    link = float(np.linalg.norm(np.diff(path.xy[k[0] : k[-1] + 2], axis=0), axis=1).sum())
     src = tuple(np.round(a / g.cell).astype(int))
     dst = tuple(np.round(b / g.cell).astype(int))
     D = dijkstra_grid(np.where(block, 0.0, 1.0), [src], spacing=g.cell, connectivity=8)
@@ -342,4 +366,4 @@ def test_links_are_routed_around_forbidden_cells():
     # octile distances overestimate the Euclidean shortest path by at most 8 %; FM² keeps two
     # cells of clearance from the block, which costs a little more
     assert 0.9 * ref <= link <= 1.15 * ref, (link, ref)
-    assert link > np.linalg.norm(b - a) + 50.0                # it did go around
+    assert link > np.linalg.norm(b - a) + 50.0  # it did go around

@@ -75,8 +75,9 @@ def _bounds(S, x: float, y: float):
 
 
 @njit(**JIT)
-def segments_ok(p, S, obst, has_obst: bool, forb, has_forb: bool, min_agl: float,
-                ceiling: float, qcell: float) -> bool:
+def segments_ok(
+    p, S, obst, has_obst: bool, forb, has_forb: bool, min_agl: float, ceiling: float, qcell: float
+) -> bool:
     """``safety.segments_ok`` for a polyline ``p`` (n >= 2, 3): every segment sampled at
     ``q`` fractions (a quarter of ``qcell`` apart or closer, 2..64) keeps ``min_agl`` over the
     highest surface (obstacles as ground ``min_agl`` below their top), the ceiling over the
@@ -148,8 +149,20 @@ def closest_approach(a0, a1, b0, b1):
     n = a0.shape[0]
     out = np.empty(n)
     for k in range(n):
-        out[k] = _approach(a0[k, 0], a0[k, 1], a0[k, 2], a1[k, 0], a1[k, 1], a1[k, 2],
-                           b0[k, 0], b0[k, 1], b0[k, 2], b1[k, 0], b1[k, 1], b1[k, 2])
+        out[k] = _approach(
+            a0[k, 0],
+            a0[k, 1],
+            a0[k, 2],
+            a1[k, 0],
+            a1[k, 1],
+            a1[k, 2],
+            b0[k, 0],
+            b0[k, 1],
+            b0[k, 2],
+            b1[k, 0],
+            b1[k, 1],
+            b1[k, 2],
+        )
     return out
 
 
@@ -182,7 +195,7 @@ def _next_time(ta, ia: int, tb, ib: int) -> float:
     return min(x, y)
 
 
-PAIR_WINDOW = 64        # rows of the first track per window of :func:`pair_min_distance`
+PAIR_WINDOW = 64  # rows of the first track per window of :func:`pair_min_distance`
 
 
 @njit(**JIT)
@@ -206,12 +219,12 @@ def _box(x, lo: int, hi: int, out) -> None:
 def _walk(ta, xa, tb, xb, ws: float, we: float, best: float) -> float:
     """The exact part of :func:`pair_min_distance` over the union times in ``[ws, we]``: the
     distance at each and the closest approach between consecutive ones."""
-    ja = max(np.searchsorted(ta, ws, side="right") - 1, 0)    # brackets: ta[ja] <= t
+    ja = max(np.searchsorted(ta, ws, side="right") - 1, 0)  # brackets: ta[ja] <= t
     jb = max(np.searchsorted(tb, ws, side="right") - 1, 0)
-    ia = ja + 1                           # the next samples after ws
+    ia = ja + 1  # the next samples after ws
     ib = jb + 1
     have = False
-    px = py = pz = qx = qy = qz = 0.0     # the previous time's positions
+    px = py = pz = qx = qy = qz = 0.0  # the previous time's positions
     t = ws
     while True:
         while ja + 1 < ta.shape[0] and ta[ja + 1] <= t:
@@ -261,7 +274,7 @@ def pair_min_distance(ta, xa, tb, xb, bound: float = np.inf) -> float:
     best = bound
     boxa = np.empty(6)
     boxb = np.empty(6)
-    first = np.searchsorted(ta, t0, side="right")     # ta[first - 1] <= t0 < ta[first]
+    first = np.searchsorted(ta, t0, side="right")  # ta[first - 1] <= t0 < ta[first]
     ws = t0
     k = first
     while True:
@@ -269,7 +282,7 @@ def pair_min_distance(ta, xa, tb, xb, bound: float = np.inf) -> float:
         we = min(ta[k], t1)
         if we < ws:
             we = ws
-        la = np.searchsorted(ta, ws, side="right") - 2        # rows around the window
+        la = np.searchsorted(ta, ws, side="right") - 2  # rows around the window
         ha = np.searchsorted(ta, we, side="left") + 1
         lb = np.searchsorted(tb, ws, side="right") - 2
         hb = np.searchsorted(tb, we, side="left") + 1
@@ -288,8 +301,18 @@ def pair_min_distance(ta, xa, tb, xb, bound: float = np.inf) -> float:
 
 
 @njit(**JIT)
-def admissible_all(allp, S, obst, has_obst: bool, forb, has_forb: bool, min_agl: float,
-                   ceiling: float, qcell: float, sep: float) -> bool:
+def admissible_all(
+    allp,
+    S,
+    obst,
+    has_obst: bool,
+    forb,
+    has_forb: bool,
+    min_agl: float,
+    ceiling: float,
+    qcell: float,
+    sep: float,
+) -> bool:
     """``safety.admissible_all``: every UAV's samples (u, n + 1, 3) keep the surface and the
     ceiling on every segment, and every pair stays ``sep`` apart over every segment."""
     u, m, _ = allp.shape
@@ -299,16 +322,26 @@ def admissible_all(allp, S, obst, has_obst: bool, forb, has_forb: bool, min_agl:
     for a in range(u):
         for b in range(a + 1, u):
             for k in range(m - 1):
-                d = _approach(allp[a, k, 0], allp[a, k, 1], allp[a, k, 2],
-                              allp[a, k + 1, 0], allp[a, k + 1, 1], allp[a, k + 1, 2],
-                              allp[b, k, 0], allp[b, k, 1], allp[b, k, 2],
-                              allp[b, k + 1, 0], allp[b, k + 1, 1], allp[b, k + 1, 2])
+                d = _approach(
+                    allp[a, k, 0],
+                    allp[a, k, 1],
+                    allp[a, k, 2],
+                    allp[a, k + 1, 0],
+                    allp[a, k + 1, 1],
+                    allp[a, k + 1, 2],
+                    allp[b, k, 0],
+                    allp[b, k, 1],
+                    allp[b, k, 2],
+                    allp[b, k + 1, 0],
+                    allp[b, k + 1, 1],
+                    allp[b, k + 1, 2],
+                )
                 if not (d >= sep):
                     return False
     return True
 
 
-WALL = 1.0e7        # a no-fly cell's column height (columns.WALL)
+WALL = 1.0e7  # a no-fly cell's column height (columns.WALL)
 
 
 @njit(**JIT)
@@ -371,9 +404,24 @@ def clearance(pts, C, S, min_agl: float, radius: float):
 
 
 @njit(**JIT)
-def subgoal_scales(lead, head, ks, off, scales, s_min: float, S, C, min_agl: float, sat: float,
-                   height_agl: float, z_floor: float, sep_limit: float, w_goal: float,
-                   xmax: float, ymax: float):
+def subgoal_scales(
+    lead,
+    head,
+    ks,
+    off,
+    scales,
+    s_min: float,
+    S,
+    C,
+    min_agl: float,
+    sat: float,
+    height_agl: float,
+    z_floor: float,
+    sep_limit: float,
+    w_goal: float,
+    xmax: float,
+    ymax: float,
+):
     """``geometry.subgoal_scales`` at the leader samples ``ks``: each follower's shape scale,
     shape (len(ks), m). For each sample: the candidate subgoals at every scale (clipped to the
     grid, terrain following bounded by ``height_agl``), their gray level relative to the

@@ -293,8 +293,12 @@ def _descend(D, h, start, goal, steplen, max_iter, out):
     best = _interp(D, p)
     stall = 0
     for _ in range(max_iter):
-        if (abs(p[0] - goal[0]) <= 1.0 and abs(p[1] - goal[1]) <= 1.0
-                and abs(p[2] - goal[2]) <= 1.0 and _segment_ok(D, p, goal)):
+        if (
+            abs(p[0] - goal[0]) <= 1.0
+            and abs(p[1] - goal[1]) <= 1.0
+            and abs(p[2] - goal[2]) <= 1.0
+            and _segment_ok(D, p, goal)
+        ):
             return n, ARRIVED
         moved = False
         if stall < _STALL_MAX and _direction(D, h, p, steplen, d1, g, gn):
@@ -385,8 +389,12 @@ def _descend(D, h, start, goal, steplen, max_iter, out):
             if bi == ci and bj == cj and bk == ck:
                 # a local minimum of D: a source, or an artefact of the start band next to the
                 # goal; finish on the straight segment when it stays on finite cells
-                if (abs(p[0] - goal[0]) <= _NEAR and abs(p[1] - goal[1]) <= _NEAR
-                        and abs(p[2] - goal[2]) <= _NEAR and _segment_ok(D, p, goal)):
+                if (
+                    abs(p[0] - goal[0]) <= _NEAR
+                    and abs(p[1] - goal[1]) <= _NEAR
+                    and abs(p[2] - goal[2]) <= _NEAR
+                    and _segment_ok(D, p, goal)
+                ):
                     return _append_segment(out, n, p, goal, h, steplen), ARRIVED
                 return n, STUCK
             p[0] = bi

@@ -35,8 +35,9 @@ def bilinear1(a, fi: float, fj: float) -> float:
     j1 = min(j0 + 1, ny - 1)
     u = ci - i0
     v = cj - j0
-    return ((1 - u) * (1 - v) * a[i0, j0] + u * (1 - v) * a[i1, j0]
-            + (1 - u) * v * a[i0, j1] + u * v * a[i1, j1])
+    return (
+        (1 - u) * (1 - v) * a[i0, j0] + u * (1 - v) * a[i1, j0] + (1 - u) * v * a[i0, j1] + u * v * a[i1, j1]
+    )
 
 
 @njit(**JIT)
@@ -96,12 +97,12 @@ def dilate_ellipsoids(tube, centre, rr, lo, org, h, ni, nk, rz):
                 if tj < 0 or tj >= sy:
                     continue
                 dy = j * h[1] + org[1] - cy
-                qxy = (dx ** 2 + dy ** 2) / r2
+                qxy = (dx**2 + dy**2) / r2
                 for c in range(-nk, nk + 1):
                     k = vz + c
                     tk = k - lo[2]
                     if tk < 0 or tk >= sz:
                         continue
                     dz = k * h[2] + org[2] - cz
-                    if qxy + dz ** 2 / rz2 <= 1.0:
+                    if qxy + dz**2 / rz2 <= 1.0:
                         tube[ti, tj, tk] = True

@@ -62,7 +62,7 @@ def _clear(ground, x0, y0, inv, ux, uy, uz, tx, ty, tz, gmax, step):
     """Whether the segment from the UAV to the target's ground clears the ground (0.5 m)."""
     if uz <= tz:
         return False
-    top = (gmax - tz) / (uz - tz)           # above this fraction the ray is over every ground
+    top = (gmax - tz) / (uz - tz)  # above this fraction the ray is over every ground
     if top <= 0.0:
         return True
     length = math.sqrt((ux - tx) ** 2 + (uy - ty) ** 2 + (uz - tz) ** 2)
@@ -82,13 +82,38 @@ def _clear(ground, x0, y0, inv, ux, uy, uz, tx, ty, tz, gmax, step):
 @njit(**JIT)
 def _at(sx, sy, sz, k, f):
     """The UAV's position a fraction ``f`` along segment ``k`` (samples ``k`` to ``k + 1``)."""
-    return (sx[k] + f * (sx[k + 1] - sx[k]), sy[k] + f * (sy[k + 1] - sy[k]),
-            sz[k] + f * (sz[k + 1] - sz[k]))
+    return (sx[k] + f * (sx[k + 1] - sx[k]), sy[k] + f * (sy[k + 1] - sy[k]), sz[k] + f * (sz[k + 1] - sz[k]))
 
 
 @njit(**JIT)
-def _close(c, sx, sy, sz, st, ground, x0, y0, cell, ny, law, a, b, c_, p0, gmax, los,
-           first, last, best, best_f, best_d2, ev_cell, ev_t, ev_p, counts):
+def _close(
+    c,
+    sx,
+    sy,
+    sz,
+    st,
+    ground,
+    x0,
+    y0,
+    cell,
+    ny,
+    law,
+    a,
+    b,
+    c_,
+    p0,
+    gmax,
+    los,
+    first,
+    last,
+    best,
+    best_f,
+    best_d2,
+    ev_cell,
+    ev_t,
+    ev_p,
+    counts,
+):
     i = c // ny
     j = c - i * ny
     tx = x0 + i * cell
@@ -98,15 +123,15 @@ def _close(c, sx, sy, sz, st, ground, x0, y0, cell, ny, law, a, b, c_, p0, gmax,
     p = 0.0
     ux, uy, uz = _at(sx, sy, sz, best[c], best_f[c])
     pb = law_p(law, math.sqrt(best_d2[c]), uz - tz, a, b, c_, p0)
-    if pb > 0.0 and (not los or _clear(ground, x0, y0, inv, ux, uy, uz, tx, ty, tz, gmax,
-                                        0.5 * cell)):
+    if pb > 0.0 and (not los or _clear(ground, x0, y0, inv, ux, uy, uz, tx, ty, tz, gmax, 0.5 * cell)):
         p = pb
     else:
         for k in (first[c], last[c] + 1):
             d = math.sqrt((sx[k] - tx) ** 2 + (sy[k] - ty) ** 2)
             pk = law_p(law, d, sz[k] - tz, a, b, c_, p0)
-            if pk > p and (not los or _clear(ground, x0, y0, inv, sx[k], sy[k], sz[k], tx, ty,
-                                              tz, gmax, 0.5 * cell)):
+            if pk > p and (
+                not los or _clear(ground, x0, y0, inv, sx[k], sy[k], sz[k], tx, ty, tz, gmax, 0.5 * cell)
+            ):
                 p = pk
     if p > 0.0:
         n = counts[0]
@@ -119,9 +144,38 @@ def _close(c, sx, sy, sz, st, ground, x0, y0, cell, ny, law, a, b, c_, p0, gmax,
 
 
 @njit(**JIT)
-def passes(sx, sy, sz, st, air, ground, x0, y0, cell, law, a, b, c_, p0, reach, gmin, gmax, los,
-           first, last, best, best_f, best_d2, prev_d2, risen, touched, ev_cell, ev_t, ev_p,
-           counts):
+def passes(
+    sx,
+    sy,
+    sz,
+    st,
+    air,
+    ground,
+    x0,
+    y0,
+    cell,
+    law,
+    a,
+    b,
+    c_,
+    p0,
+    reach,
+    gmin,
+    gmax,
+    los,
+    first,
+    last,
+    best,
+    best_f,
+    best_d2,
+    prev_d2,
+    risen,
+    touched,
+    ev_cell,
+    ev_t,
+    ev_p,
+    counts,
+):
     """Every pass of one track (module notes); ``reach``: horizontal radius of view, metres."""
     nx, ny = ground.shape
     inv = 1.0 / cell
@@ -171,9 +225,34 @@ def passes(sx, sy, sz, st, air, ground, x0, y0, cell, law, a, b, c_, p0, reach, 
                         risen[c] = 1
                 else:
                     if lc >= 0:
-                        _close(c, sx, sy, sz, st, ground, x0, y0, cell, ny, law, a, b, c_, p0,
-                               gmax, los, first, last, best, best_f, best_d2, ev_cell, ev_t,
-                               ev_p, counts)
+                        _close(
+                            c,
+                            sx,
+                            sy,
+                            sz,
+                            st,
+                            ground,
+                            x0,
+                            y0,
+                            cell,
+                            ny,
+                            law,
+                            a,
+                            b,
+                            c_,
+                            p0,
+                            gmax,
+                            los,
+                            first,
+                            last,
+                            best,
+                            best_f,
+                            best_d2,
+                            ev_cell,
+                            ev_t,
+                            ev_p,
+                            counts,
+                        )
                     else:
                         touched[nt] = c
                         nt += 1
@@ -187,6 +266,32 @@ def passes(sx, sy, sz, st, air, ground, x0, y0, cell, law, a, b, c_, p0, reach, 
     for q in range(nt):
         c = touched[q]
         if last[c] >= 0:
-            _close(c, sx, sy, sz, st, ground, x0, y0, cell, ny, law, a, b, c_, p0, gmax, los,
-                   first, last, best, best_f, best_d2, ev_cell, ev_t, ev_p, counts)
+            _close(
+                c,
+                sx,
+                sy,
+                sz,
+                st,
+                ground,
+                x0,
+                y0,
+                cell,
+                ny,
+                law,
+                a,
+                b,
+                c_,
+                p0,
+                gmax,
+                los,
+                first,
+                last,
+                best,
+                best_f,
+                best_d2,
+                ev_cell,
+                ev_t,
+                ev_p,
+                counts,
+            )
     counts[1] = nt

@@ -120,8 +120,26 @@ def _clear(p, i, j, floor, step, top, height, x0, y0, cell, flat, flat_h, bounde
 
 
 @njit(**JIT)
-def douglas_peucker(p, tol, check, agl, min_agl, ceiling, step, height, x0, y0, cell, flat,
-                    flat_h, bounded, h_lo, h_hi, keep, stack):
+def douglas_peucker(
+    p,
+    tol,
+    check,
+    agl,
+    min_agl,
+    ceiling,
+    step,
+    height,
+    x0,
+    y0,
+    cell,
+    flat,
+    flat_h,
+    bounded,
+    h_lo,
+    h_hi,
+    keep,
+    stack,
+):
     """Mark in ``keep`` (n,) bool the vertices Douglas–Peucker keeps at tolerance ``tol``.
 
     A chord ``i``–``j`` is accepted when every vertex between is within ``tol`` of the segment
@@ -171,10 +189,9 @@ def douglas_peucker(p, tol, check, agl, min_agl, ceiling, step, height, x0, y0, 
             for m in range(i + 1, j + 1):
                 lo = _nan_min(lo, agl[m])
                 hi = _nan_max(hi, agl[m])
-            floor = lo if lo < min_agl else min_agl          # Python's min(min_agl, lo)
-            roof = hi if hi > ceiling else ceiling            # max(ceiling, hi)
-            ok = _clear(p, i, j, floor, step, roof, height, x0, y0, cell, flat, flat_h,
-                        bounded, h_lo, h_hi)
+            floor = lo if lo < min_agl else min_agl  # Python's min(min_agl, lo)
+            roof = hi if hi > ceiling else ceiling  # max(ceiling, hi)
+            ok = _clear(p, i, j, floor, step, roof, height, x0, y0, cell, flat, flat_h, bounded, h_lo, h_hi)
             if not ok and far == 0.0:
                 k = (j - i) // 2 - 1
         if ok:

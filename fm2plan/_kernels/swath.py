@@ -34,7 +34,7 @@ from numba import njit
 
 from fm2plan._kernels.config import JIT
 
-SAFETY_M = 1e-3          # taken off every slack: rounding of distances and of the track length
+SAFETY_M = 1e-3  # taken off every slack: rounding of distances and of the track length
 
 
 @njit(**JIT)
@@ -92,7 +92,7 @@ def _run(dx2, sy, lim, y0, cell, inv, ny, lo, hi):
             b += 1
     else:
         b -= 1
-        while not _within(dx2, sy, lim, y0, cell, b):     # stops at a at the latest
+        while not _within(dx2, sy, lim, y0, cell, b):  # stops at a at the latest
             b -= 1
     return a, b
 
@@ -133,8 +133,27 @@ def _columns(sx, r, x0, inv, nx):
 
 
 @njit(**JIT)
-def _sweep(xs, ys, ts, lim_m, lim_t, x0, y0, cell, cand, mask, best, do_mask, do_times,
-           stamp, m_lo, m_hi, t_lo, t_hi, until):
+def _sweep(
+    xs,
+    ys,
+    ts,
+    lim_m,
+    lim_t,
+    x0,
+    y0,
+    cell,
+    cand,
+    mask,
+    best,
+    do_mask,
+    do_times,
+    stamp,
+    m_lo,
+    m_hi,
+    t_lo,
+    t_hi,
+    until,
+):
     """The mask (reach ``lim_m``) and the times (reach ``lim_t >= lim_m``) in one pass: each
     column keeps the run of each, which are nearly always the same rows."""
     nx = cand.shape[0]
@@ -143,12 +162,12 @@ def _sweep(xs, ys, ts, lim_m, lim_t, x0, y0, cell, cand, mask, best, do_mask, do
     r_m = math.sqrt(lim_m)
     r_t = math.sqrt(lim_t)
     inv = 1.0 / cell
-    half_r = 0.5 / r_m        # the slack bounds of _slack
+    half_r = 0.5 / r_m  # the slack bounds of _slack
     out_r = 1.0 / (2.0 * r_t + cell)
-    moved = 0.0               # track distance so far (an upper bound of any displacement)
+    moved = 0.0  # track distance so far (an upper bound of any displacement)
     px = 0.0
     py = 0.0
-    start = 0                 # runs made before this sample are not kept (times went back)
+    start = 0  # runs made before this sample are not kept (times went back)
     for k in range(xs.shape[0]):
         sx = xs[k]
         sy = ys[k]
@@ -166,7 +185,7 @@ def _sweep(xs, ys, ts, lim_m, lim_t, x0, y0, cell, cand, mask, best, do_mask, do
         for i in range(c0, c1 + 1):
             kept = stamp[i] == k - 1 and k > start
             if kept and moved < until[i]:
-                stamp[i] = k                       # the same runs: nothing new to mark
+                stamp[i] = k  # the same runs: nothing new to mark
                 continue
             a_lo, a_hi, b_lo, b_hi = 1, 0, 1, 0
             if kept:
@@ -177,12 +196,15 @@ def _sweep(xs, ys, ts, lim_m, lim_t, x0, y0, cell, cand, mask, best, do_mask, do
                 # the same runs again? (their ends, and the rows beyond)
                 d_lo = _d2(dx2, sy, y0, cell, a_lo)
                 d_hi = _d2(dx2, sy, y0, cell, a_hi)
-                d_out = min(_d2(dx2, sy, y0, cell, a_lo - 1) if a_lo > 0 else math.inf,
-                            _d2(dx2, sy, y0, cell, a_hi + 1) if a_hi < ny - 1 else math.inf)
+                d_out = min(
+                    _d2(dx2, sy, y0, cell, a_lo - 1) if a_lo > 0 else math.inf,
+                    _d2(dx2, sy, y0, cell, a_hi + 1) if a_hi < ny - 1 else math.inf,
+                )
                 if d_lo <= lim_m and d_hi <= lim_m and d_out > lim_t:
                     stamp[i] = k
-                    until[i] = moved + min((lim_m - max(d_lo, d_hi)) * half_r,
-                                           (d_out - lim_t) * out_r) - SAFETY_M
+                    until[i] = (
+                        moved + min((lim_m - max(d_lo, d_hi)) * half_r, (d_out - lim_t) * out_r) - SAFETY_M
+                    )
                     continue
             na_lo, na_hi = _run(dx2, sy, lim_m, y0, cell, inv, ny, a_lo, a_hi)
             slack = _slack(dx2, abs(dx), sy, lim_m, r_m, cell, y0, ny, na_lo, na_hi)
@@ -190,8 +212,7 @@ def _sweep(xs, ys, ts, lim_m, lim_t, x0, y0, cell, cand, mask, best, do_mask, do
                 nb_lo, nb_hi = na_lo, na_hi
             else:
                 nb_lo, nb_hi = _run(dx2, sy, lim_t, y0, cell, inv, ny, b_lo, b_hi)
-                slack = min(slack, _slack(dx2, abs(dx), sy, lim_t, r_t, cell, y0, ny,
-                                          nb_lo, nb_hi))
+                slack = min(slack, _slack(dx2, abs(dx), sy, lim_t, r_t, cell, y0, ny, nb_lo, nb_hi))
             if do_mask:
                 lo, hi = (a_lo, a_hi) if a_lo <= a_hi else (na_hi + 1, na_hi)
                 for j in range(na_lo, min(na_hi, lo - 1) + 1):
@@ -220,23 +241,80 @@ def _sweep(xs, ys, ts, lim_m, lim_t, x0, y0, cell, cand, mask, best, do_mask, do
 def swath_cells(xs, ys, lim, x0, y0, cell, cand, mask, stamp, m_lo, m_hi, t_lo, t_hi, until):
     """``mask[i, j] = True`` where ``cand[i, j]`` and some sample ``(xs[k], ys[k])`` is within
     reach ``lim`` of the cell centre."""
-    _sweep(xs, ys, xs, lim, lim, x0, y0, cell, cand, mask, until.reshape((1, -1)), True, False,
-           stamp, m_lo, m_hi, t_lo, t_hi, until)
+    _sweep(
+        xs,
+        ys,
+        xs,
+        lim,
+        lim,
+        x0,
+        y0,
+        cell,
+        cand,
+        mask,
+        until.reshape((1, -1)),
+        True,
+        False,
+        stamp,
+        m_lo,
+        m_hi,
+        t_lo,
+        t_hi,
+        until,
+    )
 
 
 @njit(**JIT)
-def first_times(xs, ys, ts, lim, x0, y0, cell, cand, best, stamp, m_lo, m_hi, t_lo, t_hi,
-                until):
+def first_times(xs, ys, ts, lim, x0, y0, cell, cand, best, stamp, m_lo, m_hi, t_lo, t_hi, until):
     """``best[i, j] = min(best[i, j], ts[k])`` over the samples within reach ``lim`` of the
     centre of each ``cand`` cell."""
-    _sweep(xs, ys, ts, lim, lim, x0, y0, cell, cand, cand, best, False, True, stamp, m_lo,
-           m_hi, t_lo, t_hi, until)
+    _sweep(
+        xs,
+        ys,
+        ts,
+        lim,
+        lim,
+        x0,
+        y0,
+        cell,
+        cand,
+        cand,
+        best,
+        False,
+        True,
+        stamp,
+        m_lo,
+        m_hi,
+        t_lo,
+        t_hi,
+        until,
+    )
 
 
 @njit(**JIT)
-def swath_and_times(xs, ys, ts, lim_m, lim_t, x0, y0, cell, cand, mask, best, stamp, m_lo,
-                    m_hi, t_lo, t_hi, until):
+def swath_and_times(
+    xs, ys, ts, lim_m, lim_t, x0, y0, cell, cand, mask, best, stamp, m_lo, m_hi, t_lo, t_hi, until
+):
     """:func:`swath_cells` (reach ``lim_m``) and :func:`first_times` (reach ``lim_t >=
     lim_m``) of the same samples in one pass."""
-    _sweep(xs, ys, ts, lim_m, lim_t, x0, y0, cell, cand, mask, best, True, True, stamp, m_lo,
-           m_hi, t_lo, t_hi, until)
+    _sweep(
+        xs,
+        ys,
+        ts,
+        lim_m,
+        lim_t,
+        x0,
+        y0,
+        cell,
+        cand,
+        mask,
+        best,
+        True,
+        True,
+        stamp,
+        m_lo,
+        m_hi,
+        t_lo,
+        t_hi,
+        until,
+    )

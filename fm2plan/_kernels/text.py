@@ -32,7 +32,7 @@ PAIRS = np.array([list(b"%02d" % i) for i in range(100)], dtype=np.uint8).ravel(
 def write_rows(kind, arg, lits, lit_off, q, neg, dec, strip, raw, raw_off, n, out, pos, ends):
     """Write ``n`` rows into ``out`` from offset ``pos``; ``ends[i]`` = offset just after row
     ``i``. Returns the offset after the last row."""
-    digits = np.empty(32, np.uint8)            # a number's digits, right-aligned
+    digits = np.empty(32, np.uint8)  # a number's digits, right-aligned
     hundred = np.uint64(100)
     for i in range(n):
         for p in range(kind.size):
@@ -46,9 +46,9 @@ def write_rows(kind, arg, lits, lit_off, q, neg, dec, strip, raw, raw_off, n, ou
                 v = np.uint64(q[a, i])
                 d = dec[a]
                 if neg[a, i]:
-                    out[pos] = 45                      # '-'
+                    out[pos] = 45  # '-'
                     pos += 1
-                m = 0                                   # digits so far, in digits[32 - m:]
+                m = 0  # digits so far, in digits[32 - m:]
                 while v >= hundred or m < d:
                     r = v % hundred
                     v = v // hundred
@@ -63,9 +63,9 @@ def write_rows(kind, arg, lits, lit_off, q, neg, dec, strip, raw, raw_off, n, ou
                     digits[31 - m] = 48 + v
                     m += 1
                 first = 32 - m
-                last_int = 31 - d                       # the units digit
+                last_int = 31 - d  # the units digit
                 while first < last_int and digits[first] == 48:
-                    first += 1                          # leading zeros (one units digit kept)
+                    first += 1  # leading zeros (one units digit kept)
                 for j in range(first, last_int + 1):
                     out[pos] = digits[j]
                     pos += 1
@@ -73,8 +73,8 @@ def write_rows(kind, arg, lits, lit_off, q, neg, dec, strip, raw, raw_off, n, ou
                     stop = 31
                     if strip[a]:
                         while stop > last_int + 1 and digits[stop] == 48:
-                            stop -= 1                   # trailing zeros (one decimal kept)
-                    out[pos] = 46                      # '.'
+                            stop -= 1  # trailing zeros (one decimal kept)
+                    out[pos] = 46  # '.'
                     pos += 1
                     for j in range(last_int + 1, stop + 1):
                         out[pos] = digits[j]

@@ -26,12 +26,12 @@ from numba import njit
 from fm2plan._kernels.config import JIT
 
 OK = 0
-INFEASIBLE_SEGMENT = 1     # lower bound above upper bound on a segment
-INFEASIBLE_PAIR = 2        # no admissible rate for the next segment (fixed-wing)
+INFEASIBLE_SEGMENT = 1  # lower bound above upper bound on a segment
+INFEASIBLE_PAIR = 2  # no admissible rate for the next segment (fixed-wing)
 
 _BISECT = 48
-RATIO = 2.0               # consecutive segment rates differ by at most this factor
-LOWER = 0.7               # a segment the forward pass cannot leave gets this share of its rate
+RATIO = 2.0  # consecutive segment rates differ by at most this factor
+LOWER = 0.7  # a segment the forward pass cannot leave gets this share of its rate
 
 
 @njit(**JIT)
@@ -112,6 +112,7 @@ def _backward_bound(d, j, y, lo, hi, amax):
     The hand-over is tested at ``min(x, y)`` (keep the speed, or slow to the next bound), which
     makes the test increasing in x, so a bisection finds the largest x. -1: none >= lo.
     """
+
     def ex(x):
         return pair_excess(d, j, x, min(x, y), amax)
 
@@ -183,8 +184,7 @@ def time_scale(d, lo, hi, amax, rest_start, rest_end, x):
     j = 0
     budget = 64 * J + 64
     while j < J - 1:
-        r = _forward_rate(d, j, x[j], max(lo[j + 1], x[j] / RATIO), min(B[j + 1], RATIO * x[j]),
-                          amax)
+        r = _forward_rate(d, j, x[j], max(lo[j + 1], x[j] / RATIO), min(B[j + 1], RATIO * x[j]), amax)
         if r >= 0.0:
             x[j + 1] = r
             j += 1

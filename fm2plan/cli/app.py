@@ -8,13 +8,13 @@ import sys
 
 import typer
 
-from fm2plan.cli.group import app
+from fm2plan.cli import run as _run  # noqa: F401
+from fm2plan.cli import stages as _stages  # noqa: F401
 
 # in the order `fm2plan --help` lists them
 from fm2plan.cli import validate as _validate  # noqa: F401,I001
-from fm2plan.cli import run as _run  # noqa: F401
-from fm2plan.cli import stages as _stages  # noqa: F401
 from fm2plan.cli import view as _view  # noqa: F401
+from fm2plan.cli.group import app
 
 __all__ = ["app", "main"]
 
@@ -23,7 +23,7 @@ def main() -> None:
     """Console-script entry point: usage errors exit 2 (click), library errors exit 1."""
     from fm2plan.runtime.threads import one_blas_thread
 
-    one_blas_thread()          # before any command imports NumPy
+    one_blas_thread()  # before any command imports NumPy
     try:
         app()
     except KeyboardInterrupt:

@@ -47,10 +47,15 @@ def write_output(text: str, output: str, overwrite: bool) -> None:
 
 def setup_logging(verbose: bool, quiet: bool) -> None:
     """fm2plan's own log at INFO with ``-v``; other libraries stay at WARNING; ``-q``: errors only."""
-    logging.basicConfig(level=logging.ERROR if quiet else logging.WARNING, stream=sys.stderr,
-                        format="%(levelname)s %(name)s: %(message)s", force=True)
+    logging.basicConfig(
+        level=logging.ERROR if quiet else logging.WARNING,
+        stream=sys.stderr,
+        format="%(levelname)s %(name)s: %(message)s",
+        force=True,
+    )
     logging.getLogger("fm2plan").setLevel(
-        logging.INFO if verbose else logging.ERROR if quiet else logging.WARNING)
+        logging.INFO if verbose else logging.ERROR if quiet else logging.WARNING
+    )
 
 
 class Progress:

@@ -10,19 +10,28 @@ import typer
 from fm2plan.cli import options as opt
 from fm2plan.cli.group import app
 
-WORKERS = typer.Option(None, "--workers", min=1,
-                       help="Processes planning teams (or missions) at once (default: the CPU "
-                            "count).")
-SCHEDULER = typer.Option(None, "--scheduler", envvar="FM2PLAN_SCHEDULER",
-                         help="Address of a Dask distributed scheduler to plan on "
-                              "(tcp://host:8786; needs pip install 'fm2plan\\[dask]').")
+WORKERS = typer.Option(
+    None, "--workers", min=1, help="Processes planning teams (or missions) at once (default: the CPU count)."
+)
+SCHEDULER = typer.Option(
+    None,
+    "--scheduler",
+    envvar="FM2PLAN_SCHEDULER",
+    help="Address of a Dask distributed scheduler to plan on "
+    "(tcp://host:8786; needs pip install 'fm2plan\\[dask]').",
+)
 
 
 @app.command()
-def run(mission: str = opt.MISSION,
-        out: Path = typer.Option(None, "--out", help="Output folder (default: output.dir)."),
-        workers: int = WORKERS, scheduler: str = SCHEDULER,
-        overwrite: bool = opt.OVERWRITE, verbose: bool = opt.VERBOSE, quiet: bool = opt.QUIET):
+def run(
+    mission: str = opt.MISSION,
+    out: Path = typer.Option(None, "--out", help="Output folder (default: output.dir)."),
+    workers: int = WORKERS,
+    scheduler: str = SCHEDULER,
+    overwrite: bool = opt.OVERWRITE,
+    verbose: bool = opt.VERBOSE,
+    quiet: bool = opt.QUIET,
+):
     """Plan the whole mission: fit, skeleton, zigzag, smooth, formation; write all outputs."""
     opt.setup_logging(verbose, quiet)
     from fm2plan.mission import load_mission
@@ -30,11 +39,11 @@ def run(mission: str = opt.MISSION,
     m = load_mission(mission)
     out_dir = Path(out) if out is not None else m.output.dir
     if m.teams:
-        written, timings = _run_teams(m, out_dir, workers=workers, scheduler=scheduler,
-                                      overwrite=overwrite, quiet=quiet)
+        written, timings = _run_teams(
+            m, out_dir, workers=workers, scheduler=scheduler, overwrite=overwrite, quiet=quiet
+        )
     else:
-        written, timings = _run_one(m, out_dir, scheduler=scheduler, overwrite=overwrite,
-                                    quiet=quiet)
+        written, timings = _run_one(m, out_dir, scheduler=scheduler, overwrite=overwrite, quiet=quiet)
     if verbose:
         for stage, seconds in timings.items():
             typer.echo(f"  {stage:<10} {seconds:7.2f} s", err=True)
@@ -44,18 +53,18 @@ def run(mission: str = opt.MISSION,
 
 
 def _run_one(m, out_dir: Path, *, scheduler, overwrite: bool, quiet: bool):
-    from fm2plan.plan import team as pipeline
     from fm2plan.io import outputs
+    from fm2plan.plan import team as pipeline
 
-    if scheduler:                 # one team: nothing to distribute, but a bad address is an error
+    if scheduler:  # one team: nothing to distribute, but a bad address is an error
         from fm2plan.runtime.dask import connect
 
         connect(scheduler).close()
     names = outputs.planned_files(m)
-    if out_dir.is_dir():      # an earlier run's sortie plans are the user's files too
+    if out_dir.is_dir():  # an earlier run's sortie plans are the user's files too
         names += [p.name for p in outputs.stale_sortie_plans(m, out_dir, names)]
     made = _new_folders(out_dir)
-    outputs.check_outputs(out_dir, names, overwrite=overwrite)      # creates the folder
+    outputs.check_outputs(out_dir, names, overwrite=overwrite)  # creates the folder
     progress = opt.Progress(pipeline.STAGES + ("outputs",), quiet=quiet)
     # the figures' process warms matplotlib up on the other core while this one plans
     figures = None
@@ -70,7 +79,7 @@ def _run_one(m, out_dir: Path, *, scheduler, overwrite: bool, quiet: bool):
     except BaseException:
         if figures is not None:
             figures.close()
-        for d in made:        # a run that failed leaves no folder it made (nothing is in them)
+        for d in made:  # a run that failed leaves no folder it made (nothing is in them)
             try:
                 d.rmdir()
             except OSError:
@@ -97,11 +106,10 @@ def _run_teams(m, out_dir: Path, *, workers, scheduler, overwrite: bool, quiet: 
     from fm2plan.plan.teams import plan_teams
     from fm2plan.runtime.dask import connect
 
-    client = connect(scheduler) if scheduler else None     # fail fast, before any planning
+    client = connect(scheduler) if scheduler else None  # fail fast, before any planning
     try:
         team_outputs.check(m, out_dir, overwrite=overwrite)
-        progress = opt.Progress(("fit", "sectors", "teams", "deconflict", "outputs"),
-                                quiet=quiet)
+        progress = opt.Progress(("fit", "sectors", "teams", "deconflict", "outputs"), quiet=quiet)
         tr = plan_teams(m, workers=workers, scheduler=client, progress=progress)
     finally:
         if client is not None:
@@ -113,22 +121,25 @@ def _run_teams(m, out_dir: Path, *, workers, scheduler, overwrite: bool, quiet: 
 
 
 @app.command()
-def batch(missions: list[str] = typer.Argument(..., help="Mission YAML files.",
-                                               metavar="MISSION..."),
-          out: Path = typer.Option(None, "--out",
-                                   help="Folder of the outputs, one sub-folder per mission "
-                                        "(default: each mission's output.dir)."),
-          workers: int = WORKERS, scheduler: str = SCHEDULER,
-          overwrite: bool = opt.OVERWRITE, quiet: bool = opt.QUIET):
+def batch(
+    missions: list[str] = typer.Argument(..., help="Mission YAML files.", metavar="MISSION..."),
+    out: Path = typer.Option(
+        None,
+        "--out",
+        help="Folder of the outputs, one sub-folder per mission (default: each mission's output.dir).",
+    ),
+    workers: int = WORKERS,
+    scheduler: str = SCHEDULER,
+    overwrite: bool = opt.OVERWRITE,
+    quiet: bool = opt.QUIET,
+):
     """Plan many missions (what-if studies) serially, in processes or on a Dask cluster, and
     print one summary line per mission; a failing mission is reported, the others go on."""
     opt.setup_logging(False, True)
     from fm2plan.plan.batch import plan_batch, summary_table
 
-    rows = plan_batch(missions, out=out, workers=workers, scheduler=scheduler,
-                      overwrite=overwrite)
+    rows = plan_batch(missions, out=out, workers=workers, scheduler=scheduler, overwrite=overwrite)
     typer.echo(summary_table(rows))
     sys.stdout.flush()
     if any(r["status"] != "ok" for r in rows):
         raise typer.Exit(1)
-

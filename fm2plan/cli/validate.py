@@ -10,8 +10,9 @@ from fm2plan.cli.group import app
 @app.command()
 def validate(
     mission: str = typer.Argument(..., help="Mission YAML file."),
-    print_output_dir: bool = typer.Option(False, "--print-output-dir",
-                                          help="Print only the resolved output folder."),
+    print_output_dir: bool = typer.Option(
+        False, "--print-output-dir", help="Print only the resolved output folder."
+    ),
 ):
     """Check a mission file and print a summary (exit 1 with the field named if it is invalid)."""
     from fm2plan.coverage.sensors import lane_spacing_of
@@ -27,7 +28,7 @@ def validate(
     if m.terrain.dem is not None:
         from fm2plan.inputs.units import dem_vertical_unit
 
-        unit = dem_vertical_unit(m.terrain.dem)        # the header only: no band is read
+        unit = dem_vertical_unit(m.terrain.dem)  # the header only: no band is read
         unit = "metres" if unit == "metre" else f"{unit} (converted to metres)"
     else:
         unit = "metres (flat)"

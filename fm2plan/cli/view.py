@@ -11,12 +11,19 @@ from fm2plan.cli.group import app
 
 
 @app.command()
-def view(outdir: Path = typer.Argument(..., help="Output folder of `fm2plan run`.",
-                                       metavar="OUTDIR"),
-         output: str = typer.Option(None, "--output", "-o", metavar="FILE",
-                                    help="Page to write (default OUTDIR/mission.html; - for "
-                                         "stdout)."),
-         overwrite: bool = opt.OVERWRITE, verbose: bool = opt.VERBOSE, quiet: bool = opt.QUIET):
+def view(
+    outdir: Path = typer.Argument(..., help="Output folder of `fm2plan run`.", metavar="OUTDIR"),
+    output: str = typer.Option(
+        None,
+        "--output",
+        "-o",
+        metavar="FILE",
+        help="Page to write (default OUTDIR/mission.html; - for stdout).",
+    ),
+    overwrite: bool = opt.OVERWRITE,
+    verbose: bool = opt.VERBOSE,
+    quiet: bool = opt.QUIET,
+):
     """Write the interactive mission page (one HTML file, works offline) from an output folder."""
     opt.setup_logging(verbose, quiet)
     from fm2plan.io import viewer

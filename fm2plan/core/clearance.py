@@ -37,8 +37,7 @@ def no_fly_margins_m(cell_m: float, offsets, tube_radius_m: float) -> tuple[floa
     """
     margin = 0.5 * math.sqrt(2.0) * cell_m
     widest = widest_offset_m(offsets)
-    return (margin + (widest + tube_radius_m + cell_m), margin,
-            margin + (widest + cell_m))
+    return (margin + (widest + tube_radius_m + cell_m), margin, margin + (widest + cell_m))
 
 
 @dataclass(frozen=True)

@@ -32,8 +32,7 @@ VEHICLES = ("multirotor", "fixed-wing")
 #: ``flight`` section (:mod:`fm2plan.mission`) read them.
 VEHICLE_DEFAULTS = {
     "multirotor": {"max_climb_mps": 3.0, "max_descent_mps": 1.5, "max_accel_mps2": 2.5},
-    "fixed-wing": {"max_climb_mps": 5.0, "max_descent_mps": 5.0, "max_accel_mps2": 2.5,
-                   "max_bank_deg": 30.0},
+    "fixed-wing": {"max_climb_mps": 5.0, "max_descent_mps": 5.0, "max_accel_mps2": 2.5, "max_bank_deg": 30.0},
 }
 #: A fixed-wing's default minimum speed, as a share of its cruise speed.
 MIN_SPEED_SHARE = 0.75
@@ -89,26 +88,35 @@ class Envelope:
         a = min(self.max_lateral_accel_mps2, self.max_accel_mps2)
         return float(speed_mps) ** 2 / a
 
-    def scaled(self, factor: float) -> "Envelope":
+    def scaled(self, factor: float) -> Envelope:
         """The same envelope with every rate and acceleration limit times ``factor`` (a planning
         margin below the hard limits); the minimum speed is divided by it."""
         f = float(factor)
         bank = self.max_bank_deg
         if bank is not None:
             bank = math.degrees(math.atan(f * math.tan(math.radians(bank))))
-        return Envelope(vehicle=self.vehicle, max_speed_mps=self.max_speed_mps * f,
-                        cruise_speed_mps=min(self.cruise_speed_mps, self.max_speed_mps * f),
-                        max_climb_mps=self.max_climb_mps * f,
-                        max_descent_mps=self.max_descent_mps * f,
-                        max_accel_mps2=self.max_accel_mps2 * f,
-                        min_speed_mps=self.min_speed_mps / f if f > 0 else self.min_speed_mps,
-                        max_bank_deg=bank, ceiling_agl_m=self.ceiling_agl_m)
+        return Envelope(
+            vehicle=self.vehicle,
+            max_speed_mps=self.max_speed_mps * f,
+            cruise_speed_mps=min(self.cruise_speed_mps, self.max_speed_mps * f),
+            max_climb_mps=self.max_climb_mps * f,
+            max_descent_mps=self.max_descent_mps * f,
+            max_accel_mps2=self.max_accel_mps2 * f,
+            min_speed_mps=self.min_speed_mps / f if f > 0 else self.min_speed_mps,
+            max_bank_deg=bank,
+            ceiling_agl_m=self.ceiling_agl_m,
+        )
 
     def as_dict(self) -> dict:
         """Plain dict for the report (the limits the plan was made for)."""
-        d = {"vehicle": self.vehicle, "max_speed_mps": self.max_speed_mps,
-             "cruise_speed_mps": self.cruise_speed_mps, "max_climb_mps": self.max_climb_mps,
-             "max_descent_mps": self.max_descent_mps, "max_accel_mps2": self.max_accel_mps2}
+        d = {
+            "vehicle": self.vehicle,
+            "max_speed_mps": self.max_speed_mps,
+            "cruise_speed_mps": self.cruise_speed_mps,
+            "max_climb_mps": self.max_climb_mps,
+            "max_descent_mps": self.max_descent_mps,
+            "max_accel_mps2": self.max_accel_mps2,
+        }
         if self.fixed_wing:
             d["min_speed_mps"] = self.min_speed_mps
             d["max_bank_deg"] = self.max_bank_deg

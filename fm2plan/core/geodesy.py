@@ -19,6 +19,5 @@ def lonlat_step(lat_deg: float, bearing_deg: float, distance_m: float) -> tuple[
     ``bearing_deg`` (counter-clockwise from east), on a sphere of :data:`METRES_PER_DEGREE`."""
     a = math.radians(bearing_deg)
     dlat = distance_m * math.sin(a) / METRES_PER_DEGREE
-    dlon = distance_m * math.cos(a) / (METRES_PER_DEGREE
-                                       * max(math.cos(math.radians(lat_deg)), 1e-6))
+    dlon = distance_m * math.cos(a) / (METRES_PER_DEGREE * max(math.cos(math.radians(lat_deg)), 1e-6))
     return dlon, dlat

@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-__all__ = ['arc_length', 'as_points', 'path_length', 'points_at', 'resample', 'ring_signed_area', 'row_norms']
+__all__ = ["arc_length", "as_points", "path_length", "points_at", "resample", "ring_signed_area", "row_norms"]
 
 
 def as_points(xyz, name: str = "xyz") -> np.ndarray:

@@ -36,17 +36,17 @@ def bilinear(a: np.ndarray, fi, fj, outside: float | None = None) -> np.ndarray:
     j1 = np.minimum(j0 + 1, ny - 1)
     u = ci - i0
     v = cj - j0
-    val = ((1 - u) * (1 - v) * a[i0, j0] + u * (1 - v) * a[i1, j0]
-           + (1 - u) * v * a[i0, j1] + u * v * a[i1, j1])
-    val = np.where(bad, np.nan, val)          # a NaN position has no height
+    val = (
+        (1 - u) * (1 - v) * a[i0, j0] + u * (1 - v) * a[i1, j0] + (1 - u) * v * a[i0, j1] + u * v * a[i1, j1]
+    )
+    val = np.where(bad, np.nan, val)  # a NaN position has no height
     if outside is None:
         return val
     out_of = (fi < -0.5) | (fi > nx - 0.5) | (fj < -0.5) | (fj > ny - 0.5)
     return np.where(out_of, outside, val)
 
 
-def march_to_edge(ind: np.ndarray, p_ij: np.ndarray, d_ij: np.ndarray,
-                  max_len: float) -> np.ndarray:
+def march_to_edge(ind: np.ndarray, p_ij: np.ndarray, d_ij: np.ndarray, max_len: float) -> np.ndarray:
     """Distance along rays to where a bilinear indicator first drops below 0.5.
 
     Parameters
@@ -72,10 +72,16 @@ def march_to_edge(ind: np.ndarray, p_ij: np.ndarray, d_ij: np.ndarray,
     from fm2plan._kernels.gridops import march
 
     h = 0.25
-    n = len(np.arange(0.0, max_len + h, h))          # the samples k h, as many as before
+    n = len(np.arange(0.0, max_len + h, h))  # the samples k h, as many as before
     out = np.zeros(len(p_ij))
-    march(np.ascontiguousarray(ind, dtype=np.float64), np.ascontiguousarray(p_ij, dtype=float),
-          np.ascontiguousarray(d_ij, dtype=float), n, h, out)
+    march(
+        np.ascontiguousarray(ind, dtype=np.float64),
+        np.ascontiguousarray(p_ij, dtype=float),
+        np.ascontiguousarray(d_ij, dtype=float),
+        n,
+        h,
+        out,
+    )
     return out
 
 
@@ -104,13 +110,13 @@ def footprint_max(h: np.ndarray, i0: int, i1: int, j0: int, j1: int) -> np.ndarr
     nx, ny = h.shape
     ii = np.clip(np.arange(i0 - 1, i1 + 1), 0, nx - 1)
     jj = np.clip(np.arange(j0 - 1, j1 + 1), 0, ny - 1)
-    p = np.asarray(h, dtype=np.float64)[np.ix_(ii, jj)]      # padded by one cell
+    p = np.asarray(h, dtype=np.float64)[np.ix_(ii, jj)]  # padded by one cell
     c = p[1:-1, 1:-1]
     m = c.copy()
     a, b = p.shape
 
     def nb(di, dj):
-        return p[1 + di:a - 1 + di, 1 + dj:b - 1 + dj]
+        return p[1 + di : a - 1 + di, 1 + dj : b - 1 + dj]
 
     for di, dj in ((-1, 0), (1, 0), (0, -1), (0, 1)):
         np.maximum(m, 0.5 * (c + nb(di, dj)), out=m)
@@ -154,4 +160,3 @@ def cone_lift(z, s, *, down: float, up: float) -> np.ndarray:
     fwd = np.maximum(np.maximum.accumulate(z + down * s) - down * s, z)
     # the maxima are exact, the shifts by ±slope·s round: never return below the input
     return np.maximum(np.maximum.accumulate((fwd - up * s)[::-1])[::-1] + up * s, fwd)
-

@@ -15,7 +15,14 @@ import numpy as np
 from fm2plan.core.geometry import as_points, resample, row_norms
 from fm2plan.core.model import Track
 
-__all__ = ['closest_approach', 'envelope_metrics', 'max_climb_deg', 'max_turn_deg_per_m', 'min_pairwise_distance', 'turn_rate_deg_per_m']
+__all__ = [
+    "closest_approach",
+    "envelope_metrics",
+    "max_climb_deg",
+    "max_turn_deg_per_m",
+    "min_pairwise_distance",
+    "turn_rate_deg_per_m",
+]
 
 
 def turn_rate_deg_per_m(xyz, resample_m: float) -> np.ndarray:
@@ -96,9 +103,18 @@ def envelope_metrics(t, xyz) -> dict:
     """
     t = np.asarray(t, dtype=np.float64)
     p = as_points(xyz)
-    out = dict.fromkeys(("max_speed_mps", "max_climb_mps", "max_descent_mps",
-                         "min_horizontal_speed_mps", "accel_p99_mps2", "accel_max_mps2",
-                         "max_curvature_per_m", "min_turn_radius_m"))
+    out = dict.fromkeys(
+        (
+            "max_speed_mps",
+            "max_climb_mps",
+            "max_descent_mps",
+            "min_horizontal_speed_mps",
+            "accel_p99_mps2",
+            "accel_max_mps2",
+            "max_curvature_per_m",
+            "min_turn_radius_m",
+        )
+    )
     if len(t) < 3:
         return out
     dt = np.diff(t)
@@ -107,10 +123,14 @@ def envelope_metrics(t, xyz) -> dict:
     vh = np.hypot(v[:, 0], v[:, 1])
     tm = 0.5 * (t[1:] + t[:-1])
     acc = row_norms(np.diff(v, axis=0)) / np.diff(tm)
-    out.update(max_speed_mps=float(speed.max()), max_climb_mps=float(max(v[:, 2].max(), 0.0)),
-               max_descent_mps=float(max(-v[:, 2].min(), 0.0)),
-               min_horizontal_speed_mps=float(vh.min()),
-               accel_p99_mps2=float(np.percentile(acc, 99)), accel_max_mps2=float(acc.max()))
+    out.update(
+        max_speed_mps=float(speed.max()),
+        max_climb_mps=float(max(v[:, 2].max(), 0.0)),
+        max_descent_mps=float(max(-v[:, 2].min(), 0.0)),
+        min_horizontal_speed_mps=float(vh.min()),
+        accel_p99_mps2=float(np.percentile(acc, 99)),
+        accel_max_mps2=float(acc.max()),
+    )
     step = np.hypot(np.diff(p[:, 0]), np.diff(p[:, 1]))
     moving = (step[1:] > 0.01) & (step[:-1] > 0.01)
     if moving.any():
@@ -151,8 +171,7 @@ def min_pairwise_distance(tracks: Sequence[Track]) -> float:
     tracks = list(tracks)
     if len(tracks) < 2:
         return math.inf
-    same = all(len(tr.t) == len(tracks[0].t) and np.array_equal(tr.t, tracks[0].t)
-               for tr in tracks)
+    same = all(len(tr.t) == len(tracks[0].t) and np.array_equal(tr.t, tracks[0].t) for tr in tracks)
     if same:
         pos = [np.asarray(tr.xyz, float) for tr in tracks]
     else:
@@ -160,8 +179,9 @@ def min_pairwise_distance(tracks: Sequence[Track]) -> float:
         t1 = min(float(tr.t[-1]) for tr in tracks)
         if t1 < t0:
             raise ValueError("tracks do not overlap in time")
-        t = np.unique(np.concatenate([tr.t[(tr.t >= t0) & (tr.t <= t1)] for tr in tracks]
-                                     + [np.array([t0, t1])]))
+        t = np.unique(
+            np.concatenate([tr.t[(tr.t >= t0) & (tr.t <= t1)] for tr in tracks] + [np.array([t0, t1])])
+        )
         pos = [_on_times(tr, t) for tr in tracks]
     best = math.inf
     for a in range(len(pos)):
@@ -170,8 +190,7 @@ def min_pairwise_distance(tracks: Sequence[Track]) -> float:
             best = min(best, float(np.linalg.norm(d, axis=1).min()))
             if len(d) < 2:
                 continue
-            best = min(best, float(closest_approach(pos[a][:-1], pos[a][1:],
-                                                    pos[b][:-1], pos[b][1:]).min()))
+            best = min(best, float(closest_approach(pos[a][:-1], pos[a][1:], pos[b][:-1], pos[b][1:]).min()))
     return best
 
 

@@ -71,8 +71,12 @@ class Grid:
     def bounds(self) -> tuple[float, float, float, float]:
         """Outer edges ``(xmin, ymin, xmax, ymax)``, metres."""
         h = 0.5 * self.cell
-        return (self.x0 - h, self.y0 - h, self.x0 + (self.nx - 1) * self.cell + h,
-                self.y0 + (self.ny - 1) * self.cell + h)
+        return (
+            self.x0 - h,
+            self.y0 - h,
+            self.x0 + (self.nx - 1) * self.cell + h,
+            self.y0 + (self.ny - 1) * self.cell + h,
+        )
 
     @property
     def cell_area(self) -> float:
@@ -80,13 +84,11 @@ class Grid:
 
     def xy_to_ij(self, x, y) -> tuple[np.ndarray, np.ndarray]:
         """Fractional cell indices of metric points (no rounding, no bounds check)."""
-        return ((np.asarray(x, float) - self.x0) / self.cell,
-                (np.asarray(y, float) - self.y0) / self.cell)
+        return ((np.asarray(x, float) - self.x0) / self.cell, (np.asarray(y, float) - self.y0) / self.cell)
 
     def ij_to_xy(self, i, j) -> tuple[np.ndarray, np.ndarray]:
         """Metric coordinates of (fractional) cell indices."""
-        return (self.x0 + np.asarray(i, float) * self.cell,
-                self.y0 + np.asarray(j, float) * self.cell)
+        return (self.x0 + np.asarray(i, float) * self.cell, self.y0 + np.asarray(j, float) * self.cell)
 
     def nearest_ij(self, x, y) -> tuple[np.ndarray, np.ndarray]:
         """Indices (intp) of the cell whose square holds each metric point: its nearest centre,
@@ -94,8 +96,10 @@ class Grid:
         from fm2plan.core.gridops import nearest
 
         fi, fj = self.xy_to_ij(x, y)
-        return (np.clip(nearest(fi), 0, self.nx - 1).astype(np.intp),
-                np.clip(nearest(fj), 0, self.ny - 1).astype(np.intp))
+        return (
+            np.clip(nearest(fi), 0, self.nx - 1).astype(np.intp),
+            np.clip(nearest(fj), 0, self.ny - 1).astype(np.intp),
+        )
 
     def contains(self, x, y) -> np.ndarray:
         """True where metric points lie inside the grid's outer edges."""

@@ -88,7 +88,7 @@ class Terrain:
         """
         fi, fj = self.grid.xy_to_ij(x, y)
         c = self.flat_height
-        if c is not None:        # a flat surface (the open sea): no interpolation to do
+        if c is not None:  # a flat surface (the open sea): no interpolation to do
             fi, fj = np.broadcast_arrays(fi, fj)
             return np.where(np.isfinite(fi) & np.isfinite(fj), c, np.nan)
         return bilinear(self.height, fi, fj)
@@ -138,8 +138,15 @@ class Terrain:
         return np.asarray(x).reshape(lon.shape), np.asarray(y).reshape(lat.shape)
 
     @classmethod
-    def from_array(cls, height: np.ndarray, grid: Grid, *, vertical_datum: str = "synthetic",
-                   source: Path | None = None, sea_level_m: float | None = None) -> "Terrain":
+    def from_array(
+        cls,
+        height: np.ndarray,
+        grid: Grid,
+        *,
+        vertical_datum: str = "synthetic",
+        source: Path | None = None,
+        sea_level_m: float | None = None,
+    ) -> Terrain:
         """Wrap an (nx, ny) height array already on ``grid`` (tests, synthetic terrain).
 
         Parameters
@@ -158,8 +165,14 @@ class Terrain:
         if h.shape != grid.shape:
             raise ValueError(f"height shape {h.shape} != grid shape {grid.shape}")
         h, n = sea_surface(h, sea_level_m)
-        return cls(grid=grid, height=h, vertical_datum=vertical_datum, source=source,
-                   sea_level_m=None if sea_level_m is None else float(sea_level_m), sea_cells=n)
+        return cls(
+            grid=grid,
+            height=h,
+            vertical_datum=vertical_datum,
+            source=source,
+            sea_level_m=None if sea_level_m is None else float(sea_level_m),
+            sea_cells=n,
+        )
 
 
 def sea_surface(height: np.ndarray, sea_level_m: float | None) -> tuple[np.ndarray, int]:

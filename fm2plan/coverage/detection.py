@@ -17,7 +17,7 @@ import numpy as np
 from fm2plan.core.geometry import as_points, row_norms
 from fm2plan.core.model import Grid
 
-__all__ = ['detection_time', 'pos_curve', 'swath_coverage', 'swath_mask']
+__all__ = ["detection_time", "pos_curve", "swath_coverage", "swath_mask"]
 
 
 def swath_mask(path_xy, width_m: float, grid: Grid, within=None) -> np.ndarray:
@@ -62,8 +62,7 @@ _SWATH_CACHE = 8
 
 
 def _candidates(within, grid: Grid) -> np.ndarray:
-    cand = np.ones(grid.shape, dtype=bool) if within is None else \
-        np.ascontiguousarray(within, dtype=bool)
+    cand = np.ones(grid.shape, dtype=bool) if within is None else np.ascontiguousarray(within, dtype=bool)
     if cand.shape != grid.shape:
         raise ValueError(f"within has shape {cand.shape}, expected {grid.shape}")
     return cand
@@ -72,8 +71,13 @@ def _candidates(within, grid: Grid) -> np.ndarray:
 def _mask_key(p: np.ndarray, width_m: float, grid: Grid, cand: np.ndarray) -> tuple:
     import hashlib
 
-    return (hashlib.blake2b(p.tobytes(), digest_size=16).digest(), p.shape, float(width_m), grid,
-            hashlib.blake2b(np.packbits(cand).tobytes(), digest_size=16).digest())
+    return (
+        hashlib.blake2b(p.tobytes(), digest_size=16).digest(),
+        p.shape,
+        float(width_m),
+        grid,
+        hashlib.blake2b(np.packbits(cand).tobytes(), digest_size=16).digest(),
+    )
 
 
 def _remember(key: tuple, mask: np.ndarray) -> None:
@@ -103,8 +107,17 @@ def _swath_mask(p: np.ndarray, width_m: float, grid: Grid, cand: np.ndarray) -> 
     h = min(width_m, grid.cell) / 20.0
     xs, ys, _ = _samples(p, h)
     lim = _root_limit(math.hypot(0.5 * width_m, 0.5 * h))
-    swath_cells(xs, ys, lim, float(grid.x0), float(grid.y0), float(grid.cell),
-                np.ascontiguousarray(cand), out, *_scratch(grid.nx))
+    swath_cells(
+        xs,
+        ys,
+        lim,
+        float(grid.x0),
+        float(grid.y0),
+        float(grid.cell),
+        np.ascontiguousarray(cand),
+        out,
+        *_scratch(grid.nx),
+    )
     return out
 
 
@@ -127,14 +140,14 @@ def _samples(p: np.ndarray, h: float, t: np.ndarray | None = None):
     if not moved.any():
         return px, py, t
     keep = np.concatenate([[True], moved])
-    s_kept = np.concatenate([[0.0], np.cumsum(seg[moved])])    # resample's arc length
+    s_kept = np.concatenate([[0.0], np.cumsum(seg[moved])])  # resample's arc length
     n = max(int(math.ceil(s_kept[-1] / h - 1e-9)), 1)
-    sq = np.linspace(0.0, s_kept[-1], n + 1)                    # the resampled points' own
+    sq = np.linspace(0.0, s_kept[-1], n + 1)  # the resampled points' own
     xs = np.concatenate([np.interp(sq, s_kept, px[keep]), px])
     ys = np.concatenate([np.interp(sq, s_kept, py[keep]), py])
     if t is None:
         return xs, ys, None
-    s = np.concatenate([[0.0], np.cumsum(seg)])        # with the hovers: ties, the same end
+    s = np.concatenate([[0.0], np.cumsum(seg)])  # with the hovers: ties, the same end
     j = np.clip(np.searchsorted(s, sq, side="right") - 1, 0, len(s) - 2)
     ds = s[j + 1] - s[j]
     frac = np.clip(np.where(ds > 0, (sq - s[j]) / np.where(ds > 0, ds, 1.0), 0.0), 0.0, 1.0)
@@ -156,8 +169,14 @@ def _root_limit(r: float) -> float:
 
 def _scratch(nx: int) -> tuple[np.ndarray, ...]:
     """The swath kernels' per-column scratch (:mod:`fm2plan._kernels.swath`)."""
-    return (np.full(nx, -2, np.int64), np.zeros(nx, np.int64), np.zeros(nx, np.int64),
-            np.zeros(nx, np.int64), np.zeros(nx, np.int64), np.zeros(nx, np.float64))
+    return (
+        np.full(nx, -2, np.int64),
+        np.zeros(nx, np.int64),
+        np.zeros(nx, np.int64),
+        np.zeros(nx, np.int64),
+        np.zeros(nx, np.int64),
+        np.zeros(nx, np.float64),
+    )
 
 
 def swath_coverage(path_xy, width_m: float, grid: Grid, prob, labels) -> dict:
@@ -193,27 +212,29 @@ def swath_coverage(path_xy, width_m: float, grid: Grid, prob, labels) -> dict:
     prob = np.asarray(prob, dtype=np.float64)
     labels = np.asarray(labels)
     if prob.shape != grid.shape or labels.shape != grid.shape:
-        raise ValueError(f"prob {prob.shape} and labels {labels.shape} must have the grid shape "
-                         f"{grid.shape}")
+        raise ValueError(f"prob {prob.shape} and labels {labels.shape} must have the grid shape {grid.shape}")
     inside = labels > 0
     poa = float(prob[inside].sum())
     area = float(inside.sum()) * grid.cell_area
-    multi = (isinstance(path_xy, (list, tuple)) and len(path_xy) > 0
-             and np.ndim(path_xy[0]) == 2)
+    multi = isinstance(path_xy, (list, tuple)) and len(path_xy) > 0 and np.ndim(path_xy[0]) == 2
     paths = list(path_xy) if multi else [path_xy]
     seen = np.zeros(grid.shape, dtype=bool)
     for one in paths:
         seen |= swath_mask(one, width_m, grid, within=inside)
     mass_seen = float(prob[seen].sum())
     pod = mass_seen / poa if poa > 0 else 0.0
-    return {"poa_area": poa, "pod": pod, "pos": poa * pod, "area_m2": area,
-            "covered_m2": float(seen.sum()) * grid.cell_area}
+    return {
+        "poa_area": poa,
+        "pod": pod,
+        "pos": poa * pod,
+        "area_m2": area,
+        "covered_m2": float(seen.sum()) * grid.cell_area,
+    }
 
 
 def _tracks(t, path_xy) -> list[tuple[np.ndarray, np.ndarray]]:
     """One timed ground track or a sequence of them as ``[(t, xy), ...]`` (validated)."""
-    multi = (isinstance(path_xy, (list, tuple)) and len(path_xy) > 0
-             and np.ndim(path_xy[0]) == 2)
+    multi = isinstance(path_xy, (list, tuple)) and len(path_xy) > 0 and np.ndim(path_xy[0]) == 2
     paths = list(path_xy) if multi else [path_xy]
     times = list(t) if multi else [t]
     if len(times) != len(paths):
@@ -280,28 +301,30 @@ def detection_time(t, path_xy, width_m: float, grid: Grid, within=None) -> np.nd
     out = np.full(grid.shape, np.inf)
     h = min(width_m, grid.cell) / 20.0
     r_mask = math.hypot(0.5 * width_m, 0.5 * h)
-    radius = r_mask + 1e-6                          # swath_mask's radius, and rounding
+    radius = r_mask + 1e-6  # swath_mask's radius, and rounding
     g = (float(grid.x0), float(grid.y0), float(grid.cell))
     for tk, p in tracks:
         p = np.ascontiguousarray(p)
         key = _mask_key(p, width_m, grid, cand)
         mask = _SWATHS.get(key)
-        xs, ys, ts = _samples(p, h, tk)              # the samples of the mask and the times
+        xs, ys, ts = _samples(p, h, tk)  # the samples of the mask and the times
         if mask is not None:
             first_times(xs, ys, ts, radius * radius, *g, cand, out, *_scratch(grid.nx))
-        else:                                          # both in one pass, the mask remembered
+        else:  # both in one pass, the mask remembered
             mask = np.zeros(grid.shape, dtype=bool)
             if len(p) and cand.any():
-                swath_and_times(xs, ys, ts, _root_limit(r_mask), radius * radius, *g, cand,
-                                mask, out, *_scratch(grid.nx))
+                swath_and_times(
+                    xs, ys, ts, _root_limit(r_mask), radius * radius, *g, cand, mask, out, *_scratch(grid.nx)
+                )
             _remember(key, mask)
         seen |= mask
     out[~seen] = np.inf
     return out
 
 
-def pos_curve(t, path_xy, width_m: float, grid: Grid, prob, labels, *, sortie_bounds=None,
-              n_points: int = 500) -> dict:
+def pos_curve(
+    t, path_xy, width_m: float, grid: Grid, prob, labels, *, sortie_bounds=None, n_points: int = 500
+) -> dict:
     """Cumulative probability of success POS(t) of one or more timed ground tracks.
 
     Parameters
@@ -348,8 +371,7 @@ def pos_curve(t, path_xy, width_m: float, grid: Grid, prob, labels, *, sortie_bo
     prob = np.asarray(prob, dtype=np.float64)
     labels = np.asarray(labels)
     if prob.shape != grid.shape or labels.shape != grid.shape:
-        raise ValueError(f"prob {prob.shape} and labels {labels.shape} must have the grid shape "
-                         f"{grid.shape}")
+        raise ValueError(f"prob {prob.shape} and labels {labels.shape} must have the grid shape {grid.shape}")
     if n_points < 2:
         raise ValueError("n_points must be >= 2")
     tracks = _tracks(t, path_xy)
@@ -376,5 +398,11 @@ def pos_curve(t, path_xy, width_m: float, grid: Grid, prob, labels, *, sortie_bo
         k = int(np.searchsorted(cum, frac * final, side="left"))
         return float(t_seen[min(k, len(t_seen) - 1)])
 
-    return {"t_s": ts, "pos": pos, "final_pos": final, "t50_s": reach(0.5),
-            "t90_s": reach(0.9), "poa_area": float(prob[inside].sum())}
+    return {
+        "t_s": ts,
+        "pos": pos,
+        "final_pos": final,
+        "t50_s": reach(0.5),
+        "t90_s": reach(0.9),
+        "poa_area": float(prob[inside].sum()),
+    }

@@ -20,8 +20,8 @@ import math
 
 import numpy as np
 
-from fm2plan.errors import InputError
 from fm2plan.core.model import Grid, Mixture
+from fm2plan.errors import InputError
 
 log = logging.getLogger(__name__)
 
@@ -35,8 +35,8 @@ _N_INIT = 1
 _INIT = "k-means++"
 _MAX_ITER = 500
 _TOL = 1e-5
-_REG_COVAR = 1e-6          # in the standardised frame (unit total std), i.e. relative
-_BIC_PATIENCE = 2          # "auto": stop after this many sizes in a row without a better BIC
+_REG_COVAR = 1e-6  # in the standardised frame (unit total std), i.e. relative
+_BIC_PATIENCE = 2  # "auto": stop after this many sizes in a row without a better BIC
 # Sizes are compared on a subsample of about this many points (every (n // 5000)-th, n >= 10000
 # only), their BIC scaled to all n: EM costs n x k per iteration and the rejected sizes took most
 # of the iterations (the demo: 34 of 48). The chosen size is then fitted on all the points from
@@ -50,8 +50,9 @@ _BIC_PATIENCE = 2          # "auto": stop after this many sizes in a row without
 _SEARCH_SAMPLES = 5000
 
 
-def fit_raster(prob, grid: Grid, *, components="auto", max_components: int = 8,
-               n_samples: int = 20000, seed: int = 0) -> Mixture:
+def fit_raster(
+    prob, grid: Grid, *, components="auto", max_components: int = 8, n_samples: int = 20000, seed: int = 0
+) -> Mixture:
     """Fit a Gaussian mixture to a probability raster on the planning grid.
 
     Parameters
@@ -106,8 +107,9 @@ def fit_raster(prob, grid: Grid, *, components="auto", max_components: int = 8,
     """
     p = np.asarray(prob, dtype=float)
     if p.shape != grid.shape:
-        raise InputError(f"probability raster has shape {p.shape}, grid is {grid.shape}",
-                         "probability.raster")
+        raise InputError(
+            f"probability raster has shape {p.shape}, grid is {grid.shape}", "probability.raster"
+        )
     p = np.where(np.isnan(p), 0.0, p)
     if not np.all(np.isfinite(p)):
         raise InputError("probability raster has infinite values", "probability.raster")
@@ -139,8 +141,9 @@ def _systematic_draw(mass: np.ndarray, n: int, rng: np.random.Generator) -> np.n
     return np.minimum(np.searchsorted(cdf, u, side="right"), cdf.size - 1)
 
 
-def fit_samples(xy, *, weights=None, components="auto", max_components: int = 8,
-                seed: int = 0, n_samples: int = 20000) -> Mixture:
+def fit_samples(
+    xy, *, weights=None, components="auto", max_components: int = 8, seed: int = 0, n_samples: int = 20000
+) -> Mixture:
     """Fit a Gaussian mixture to metric point samples.
 
     Parameters
@@ -185,8 +188,7 @@ def fit_samples(xy, *, weights=None, components="auto", max_components: int = 8,
     if weights is not None:
         w = np.asarray(weights, dtype=float)
         if w.shape != (pts.shape[0],) or not np.all(np.isfinite(w)) or np.any(w <= 0):
-            raise InputError("sample weights must be one finite number > 0 per point",
-                             "probability.samples")
+            raise InputError("sample weights must be one finite number > 0 per point", "probability.samples")
         if not np.all(w == w[0]):
             pts = pts[_systematic_draw(w, int(n_samples), np.random.default_rng(seed))]
     return _fit(pts, components, max_components, seed, "probability.samples", cell_order=False)
@@ -227,8 +229,12 @@ def from_gaussians(means_xy, sigma_m, angle_deg, weights) -> Mixture:
         w = np.broadcast_to(np.asarray(weights, dtype=float), (k,)).copy()
     except ValueError as e:
         raise InputError(f"sigma/angle/weights do not match {k} means", "probability.gaussians") from e
-    if not (np.all(np.isfinite(mu)) and np.all(np.isfinite(sig)) and np.all(np.isfinite(ang))
-            and np.all(np.isfinite(w))):
+    if not (
+        np.all(np.isfinite(mu))
+        and np.all(np.isfinite(sig))
+        and np.all(np.isfinite(ang))
+        and np.all(np.isfinite(w))
+    ):
         raise InputError("non-finite Gaussian parameters", "probability.gaussians")
     if np.any(sig <= 0):
         raise InputError("sigma must be > 0", "probability.gaussians")
@@ -236,8 +242,8 @@ def from_gaussians(means_xy, sigma_m, angle_deg, weights) -> Mixture:
         raise InputError("weights must be >= 0 with a positive sum", "probability.gaussians")
     th = np.radians(ang)
     c, s = np.cos(th), np.sin(th)
-    rot = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)      # (k, 2, 2)
-    cov = rot @ (np.einsum("ki,ij->kij", sig ** 2, np.eye(2))) @ np.transpose(rot, (0, 2, 1))
+    rot = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)  # (k, 2, 2)
+    cov = rot @ (np.einsum("ki,ij->kij", sig**2, np.eye(2))) @ np.transpose(rot, (0, 2, 1))
     cov = 0.5 * (cov + np.transpose(cov, (0, 2, 1)))
     return Mixture(weights=w / w.sum(), means=mu.copy(), covariances=cov)
 
@@ -258,17 +264,19 @@ def mixture_grid(mixture: Mixture, grid: Grid) -> np.ndarray:
     """
     out = np.empty(grid.shape)
     ys = grid.ys
-    step = max(1, 2_000_000 // max(grid.ny, 1))       # rows a block: bounded temporaries
+    step = max(1, 2_000_000 // max(grid.ny, 1))  # rows a block: bounded temporaries
     for i in range(0, grid.nx, step):
-        X, Y = np.meshgrid(grid.xs[i:i + step], ys, indexing="ij")
-        out[i:i + step] = mixture.density(X, Y) * grid.cell_area
+        X, Y = np.meshgrid(grid.xs[i : i + step], ys, indexing="ij")
+        out[i : i + step] = mixture.density(X, Y) * grid.cell_area
     return out
 
 
 # --------------------------------------------------------------------------------------------
 
-def _fit(xy: np.ndarray, components, max_components: int, seed: int, where: str, *,
-         cell_order: bool) -> Mixture:
+
+def _fit(
+    xy: np.ndarray, components, max_components: int, seed: int, where: str, *, cell_order: bool
+) -> Mixture:
     """EM on metric points in a standardised frame; returns a metric Mixture (see fit_raster).
 
     ``cell_order``: the points are a systematic draw of a raster in cell order, so every m-th
@@ -293,11 +301,13 @@ def _fit(xy: np.ndarray, components, max_components: int, seed: int, where: str,
         try:
             k = int(components)
         except (TypeError, ValueError) as e:
-            raise InputError(f"components must be 'auto' or an integer, got {components!r}",
-                             "probability.components") from e
+            raise InputError(
+                f"components must be 'auto' or an integer, got {components!r}", "probability.components"
+            ) from e
         if k < 1 or k > cap:
-            raise InputError(f"components={k} needs between 1 and {cap} for {n} samples",
-                             "probability.components")
+            raise InputError(
+                f"components={k} needs between 1 and {cap} for {n} samples", "probability.components"
+            )
         sizes = [k]
 
     stride = max(1, n // _SEARCH_SAMPLES)
@@ -310,18 +320,33 @@ def _fit(xy: np.ndarray, components, max_components: int, seed: int, where: str,
         sub = z[np.sort(pick)]
 
     def em(k, **init):
-        return GaussianMixture(n_components=k, covariance_type="full", random_state=seed,
-                               n_init=_N_INIT, init_params=_INIT, max_iter=_MAX_ITER, tol=_TOL,
-                               reg_covar=_REG_COVAR, **init)
+        return GaussianMixture(
+            n_components=k,
+            covariance_type="full",
+            random_state=seed,
+            n_init=_N_INIT,
+            init_params=_INIT,
+            max_iter=_MAX_ITER,
+            tol=_TOL,
+            reg_covar=_REG_COVAR,
+            **init,
+        )
 
     with threadpool_limits(limits=1, user_api="blas"):
         best, best_bic, best_score, since = None, np.inf, 0.0, 0
         for k in sizes:
             gm = em(k).fit(sub)
-            score = float(gm.score(sub))             # mean log-likelihood of the subsample
-            bic = _bic(score, k, n)                  # ... as a BIC of all n points
-            log.debug("fit: k=%d bic=%.1f iterations=%d converged=%s (%d of %d points)",
-                      k, bic, gm.n_iter_, gm.converged_, sub.shape[0], n)
+            score = float(gm.score(sub))  # mean log-likelihood of the subsample
+            bic = _bic(score, k, n)  # ... as a BIC of all n points
+            log.debug(
+                "fit: k=%d bic=%.1f iterations=%d converged=%s (%d of %d points)",
+                k,
+                bic,
+                gm.n_iter_,
+                gm.converged_,
+                sub.shape[0],
+                n,
+            )
             if bic < best_bic:
                 best, best_bic, best_score, since = gm, bic, score, 0
             else:
@@ -331,26 +356,32 @@ def _fit(xy: np.ndarray, components, max_components: int, seed: int, where: str,
         assert best is not None
         if stride > 1:
             k = best.n_components
-            warm = em(k, weights_init=best.weights_, means_init=best.means_,
-                      precisions_init=best.precisions_).fit(z)
+            warm = em(
+                k, weights_init=best.weights_, means_init=best.means_, precisions_init=best.precisions_
+            ).fit(z)
             cold = em(k).fit(z)
             s_warm, s_cold = float(warm.score(z)), float(cold.score(z))
             best, best_score = (warm, s_warm) if s_warm > s_cold else (cold, s_cold)
-            log.debug("fit: k=%d on all %d points: %d iterations from the subsample's solution, "
-                      "%d from k-means++; kept %s", k, n, warm.n_iter_, cold.n_iter_,
-                      "the former" if best is warm else "the latter")
+            log.debug(
+                "fit: k=%d on all %d points: %d iterations from the subsample's solution, "
+                "%d from k-means++; kept %s",
+                k,
+                n,
+                warm.n_iter_,
+                cold.n_iter_,
+                "the former" if best is warm else "the latter",
+            )
         best_bic = _bic(best_score, best.n_components, n)
 
     # back to metres: x = centre + scale * z; densities scale by 1/scale², so the log-likelihood
     # drops by n*log(scale²) and BIC = -2 logL + p log n rises by 2 n log(scale²).
     w = np.asarray(best.weights_, float)
     means = centre + scale * np.asarray(best.means_, float)
-    covs = scale ** 2 * np.asarray(best.covariances_, float)
+    covs = scale**2 * np.asarray(best.covariances_, float)
     bic_m = best_bic + 4.0 * n * np.log(scale)
     order = np.argsort(-w, kind="stable")
     log.info("fit: %d component(s), BIC %.1f", len(w), bic_m)
-    return Mixture(weights=w[order] / w.sum(), means=means[order], covariances=covs[order],
-                   bic=float(bic_m))
+    return Mixture(weights=w[order] / w.sum(), means=means[order], covariances=covs[order], bic=float(bic_m))
 
 
 def _bic(score: float, k: int, n: int) -> float:

@@ -62,7 +62,7 @@ def definite_range_limit(prob, cell_area_m2: float, effort_m2) -> np.ndarray:
     p, a = _sorted_cells(prob, cell_area_m2)
     z = np.maximum(np.asarray(effort_m2, dtype=np.float64), 0.0)
     cum = np.concatenate([[0.0], np.cumsum(p)])
-    nxt = np.concatenate([p, [0.0]])          # the cell taken in part (none beyond the last)
+    nxt = np.concatenate([p, [0.0]])  # the cell taken in part (none beyond the last)
     j = np.minimum(np.floor(z / a).astype(np.int64), len(p))
     return cum[j] + (z - j * a) / a * nxt[j]
 
@@ -98,8 +98,8 @@ def stone_limit(prob, cell_area_m2: float, effort_m2) -> np.ndarray:
     ld = np.log(p / a)
     S = np.cumsum(ld)
     j = np.arange(1, len(p) + 1)
-    Zj = a * (S - j * ld)                  # effort at which cell j (1-based) becomes active
-    k = np.searchsorted(Zj, z, side="right")          # number of active cells, >= 1
+    Zj = a * (S - j * ld)  # effort at which cell j (1-based) becomes active
+    k = np.searchsorted(Zj, z, side="right")  # number of active cells, >= 1
     k = np.clip(k, 1, len(p))
     lam = np.exp((S[k - 1] - z / a) / k)
     cum = np.cumsum(p)

@@ -22,7 +22,7 @@ from fm2plan.coverage.pod import Passes
 
 __all__ = ["SHARES", "SearchOutcome", "airborne_distance", "posterior", "search_outcome"]
 
-SHARES = (0.25, 0.5, 0.75, 1.0)        # shares of the plan's duration at which η is reported
+SHARES = (0.25, 0.5, 0.75, 1.0)  # shares of the plan's duration at which η is reported
 
 
 @dataclass(frozen=True)
@@ -92,12 +92,16 @@ class SearchOutcome:
 
     def summary(self) -> dict:
         """The figures of ``report.json``'s ``search`` section (plain floats)."""
-        r = (lambda v: None if v is None else round(float(v), 6))
+
+        def r(v):
+            return None if v is None else round(float(v), 6)
+
         return {
             "final_pos": r(self.final_pos),
             "poa_outside_grid": r(self.poa_outside_grid),
             "poa_outside_zones": r(self.poa_outside_zones),
-            "t50_s": r(self.time_to(0.5)), "t90_s": r(self.time_to(0.9)),
+            "t50_s": r(self.time_to(0.5)),
+            "t90_s": r(self.time_to(0.9)),
             "limit_t50_s": r(self.limit_time_to(0.5)),
             "expected_time_s": r(self.expected_time_s),
             "conditional_mean_s": r(self.conditional_mean_s),
@@ -134,10 +138,17 @@ def airborne_distance(tracks: Sequence[Track], times) -> np.ndarray:
     return total
 
 
-def search_outcome(passes: Passes, prob: np.ndarray, cell_area_m2: float,
-                   tracks: Sequence[Track], sweep_width_m: float, *,
-                   poa_outside_grid: float = 0.0, zone_labels: np.ndarray | None = None,
-                   n_times: int = 500) -> SearchOutcome:
+def search_outcome(
+    passes: Passes,
+    prob: np.ndarray,
+    cell_area_m2: float,
+    tracks: Sequence[Track],
+    sweep_width_m: float,
+    *,
+    poa_outside_grid: float = 0.0,
+    zone_labels: np.ndarray | None = None,
+    n_times: int = 500,
+) -> SearchOutcome:
     """POS(t) of ``passes`` on ``prob`` and the limits of the same effort.
 
     Parameters
@@ -166,14 +177,20 @@ def search_outcome(passes: Passes, prob: np.ndarray, cell_area_m2: float,
     pos = passes.pos_at(prob, t)
     effort = sweep_width_m * airborne_distance(tracks, t)
     outside_zones = 0.0 if zone_labels is None else float(prob[np.asarray(zone_labels) == 0].sum())
-    return SearchOutcome(t_s=t, pos=pos, limit_definite=definite_range_limit(prob, cell_area_m2, effort),
-                         limit_stone=stone_limit(prob, cell_area_m2, effort), effort_m2=effort,
-                         poa_outside_grid=float(poa_outside_grid),
-                         poa_outside_zones=outside_zones)
+    return SearchOutcome(
+        t_s=t,
+        pos=pos,
+        limit_definite=definite_range_limit(prob, cell_area_m2, effort),
+        limit_stone=stone_limit(prob, cell_area_m2, effort),
+        effort_m2=effort,
+        poa_outside_grid=float(poa_outside_grid),
+        poa_outside_zones=outside_zones,
+    )
 
 
-def posterior(prob: np.ndarray, pod: np.ndarray, *, poa_outside_grid: float = 0.0
-              ) -> tuple[np.ndarray, float]:
+def posterior(
+    prob: np.ndarray, pod: np.ndarray, *, poa_outside_grid: float = 0.0
+) -> tuple[np.ndarray, float]:
     """The probability map after a search that did not find the target (Bayes).
 
     ``p (1 - POD)`` renormalised over everything not found: the grid's remaining mass and the

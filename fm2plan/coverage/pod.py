@@ -22,7 +22,7 @@ from fm2plan.core.model import GROUND, Grid, Track
 
 __all__ = ["Passes", "pass_events", "samples_of"]
 
-SHARP_COS = math.cos(math.radians(30.0))      # corners sharper than this are sampled exactly
+SHARP_COS = math.cos(math.radians(30.0))  # corners sharper than this are sampled exactly
 
 
 @dataclass(frozen=True)
@@ -58,7 +58,7 @@ class Passes:
         if uavs is not None:
             keep &= np.isin(self.uav, np.asarray(uavs))
         miss = np.zeros(self.shape[0] * self.shape[1])
-        with np.errstate(divide="ignore"):             # a certain pass: log(0)
+        with np.errstate(divide="ignore"):  # a certain pass: log(0)
             np.add.at(miss, self.cell[keep], np.log1p(-np.minimum(self.p[keep], 1.0)))
         return (-np.expm1(miss)).reshape(self.shape)
 
@@ -74,17 +74,17 @@ class Passes:
         ``times`` (seconds).
         """
         flat = np.asarray(prob, np.float64).ravel()
-        order = np.lexsort((self.t, self.cell))          # by cell, then time
+        order = np.lexsort((self.t, self.cell))  # by cell, then time
         c = self.cell[order]
         p = np.minimum(self.p[order], 1.0)
-        lm = np.log1p(-np.minimum(p, 1.0 - 1e-15))      # a certain pass leaves 1e-15 of the cell
+        lm = np.log1p(-np.minimum(p, 1.0 - 1e-15))  # a certain pass leaves 1e-15 of the cell
         cs = np.cumsum(lm)
         start = np.r_[True, c[1:] != c[:-1]] if len(c) else np.zeros(0, bool)
         head = np.maximum.accumulate(np.where(start, np.arange(len(c)), 0))
-        before = cs - lm - np.where(head > 0, cs[head - 1], 0.0)   # log survival before the pass
+        before = cs - lm - np.where(head > 0, cs[head - 1], 0.0)  # log survival before the pass
         gain = np.empty(len(p))
         gain[order] = flat[c] * np.exp(before) * p
-        cum = np.cumsum(gain)                   # passes are sorted by time
+        cum = np.cumsum(gain)  # passes are sorted by time
         k = np.searchsorted(self.t, np.asarray(times, np.float64), side="right")
         return np.where(k > 0, cum[np.maximum(k - 1, 0)], 0.0)
 
@@ -130,8 +130,15 @@ def samples_of(track: Track, step_m: float) -> tuple[np.ndarray, ...]:
     return x, y, z, ts, seg_air[seg]
 
 
-def pass_events(tracks: Sequence[Track], sensor, grid: Grid, ground: np.ndarray, *,
-                step_m: float | None = None, line_of_sight: bool = True) -> Passes:
+def pass_events(
+    tracks: Sequence[Track],
+    sensor,
+    grid: Grid,
+    ground: np.ndarray,
+    *,
+    step_m: float | None = None,
+    line_of_sight: bool = True,
+) -> Passes:
     """Every detection pass of ``tracks`` over the cells of ``grid``.
 
     Parameters
@@ -183,10 +190,38 @@ def pass_events(tracks: Sequence[Track], sensor, grid: Grid, ground: np.ndarray,
             ev_p = np.empty(cap, np.float64)
             counts = np.zeros(2, np.int64)
             last[:] = -1
-            _passes(x, y, z, t, air, ground, float(grid.x0), float(grid.y0), cell, int(law),
-                    float(a), float(b), float(c), float(p0), float(reach), gmin, gmax,
-                    bool(line_of_sight), first, last, best, best_f, best_d2, prev_d2, risen, touched, ev_c, ev_t, ev_p,
-                    counts)
+            _passes(
+                x,
+                y,
+                z,
+                t,
+                air,
+                ground,
+                float(grid.x0),
+                float(grid.y0),
+                cell,
+                int(law),
+                float(a),
+                float(b),
+                float(c),
+                float(p0),
+                float(reach),
+                gmin,
+                gmax,
+                bool(line_of_sight),
+                first,
+                last,
+                best,
+                best_f,
+                best_d2,
+                prev_d2,
+                risen,
+                touched,
+                ev_c,
+                ev_t,
+                ev_p,
+                counts,
+            )
             if counts[0] <= cap:
                 break
             cap = int(counts[0])
@@ -195,8 +230,15 @@ def pass_events(tracks: Sequence[Track], sensor, grid: Grid, ground: np.ndarray,
         times.append(ev_t[:n])
         probs.append(ev_p[:n])
         uavs.append(np.full(n, u, np.int32))
-    cat = (lambda v, d: np.concatenate(v) if v else np.zeros(0, d))
-    cell_a, t_a, p_a, u_a = (cat(cells, np.int64), cat(times, np.float64), cat(probs, np.float64),
-                             cat(uavs, np.int32))
+
+    def cat(v, d):
+        return np.concatenate(v) if v else np.zeros(0, d)
+
+    cell_a, t_a, p_a, u_a = (
+        cat(cells, np.int64),
+        cat(times, np.float64),
+        cat(probs, np.float64),
+        cat(uavs, np.int32),
+    )
     order = np.argsort(t_a, kind="stable")
     return Passes((nx, ny), cell_a[order], t_a[order], p_a[order], u_a[order])

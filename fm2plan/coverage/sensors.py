@@ -39,14 +39,22 @@ from typing import Protocol
 
 import numpy as np
 
-__all__ = ["LAWS", "CameraSensor", "FootprintSensor", "Sensor", "SwathSensor", "SweepWidthSensor",
-           "lane_spacing_of", "sensor_for"]
+__all__ = [
+    "LAWS",
+    "CameraSensor",
+    "FootprintSensor",
+    "Sensor",
+    "SwathSensor",
+    "SweepWidthSensor",
+    "lane_spacing_of",
+    "sensor_for",
+]
 
 LAWS = ("definite", "inverse-cube", "exponential")
 # inverse cube: lateral ranges beyond the one where one pass detects with this probability are
 # not searched (the far lanes of a parallel sweep then add 0.01 to the exponent at most)
 INVERSE_CUBE_CUTOFF = 0.002
-_DEFINITE, _INVERSE_CUBE, _CAMERA, _EXPONENTIAL = 0, 1, 2, 3      # fm2plan._kernels.pod
+_DEFINITE, _INVERSE_CUBE, _CAMERA, _EXPONENTIAL = 0, 1, 2, 3  # fm2plan._kernels.pod
 
 
 class Sensor(Protocol):
@@ -160,8 +168,11 @@ class CameraSensor:
         """Largest slant range at which the target spans ``min_px`` pixels: the pixel footprint
         at range r is ``2 r tan(hfov/2) / image_px``, so ``r <= target image_px / (min_px 2 tan)``;
         it is also the maximum detection height."""
-        return (self.target_size_m * self.image_px
-                / (self.min_px * 2.0 * math.tan(math.radians(self.hfov_deg) / 2)))
+        return (
+            self.target_size_m
+            * self.image_px
+            / (self.min_px * 2.0 * math.tan(math.radians(self.hfov_deg) / 2))
+        )
 
     def swath_m(self, height_agl_m: float) -> float:
         h = float(height_agl_m)
@@ -180,7 +191,7 @@ class CameraSensor:
         x = np.abs(np.asarray(lateral_m, float))
         h = float(height_agl_m)
         t = math.tan(math.radians(self.hfov_deg) / 2)
-        seen = (h > 0) & (x <= h * t) & (x * x + h * h <= self.max_range_m ** 2)
+        seen = (h > 0) & (x <= h * t) & (x * x + h * h <= self.max_range_m**2)
         return np.where(seen, self.p_detect, 0.0)
 
     def kernel_law(self):

@@ -13,22 +13,28 @@ import logging
 
 import numpy as np
 
-from fm2plan.errors import InputError
-from fm2plan.core.gridops import bilinear, march_to_edge
 from fm2plan.core.geometry import arc_length, points_at, ring_signed_area
+from fm2plan.core.gridops import bilinear, march_to_edge
 from fm2plan.core.model import Grid, Mixture, Zone, Zones
+from fm2plan.errors import InputError
 
 log = logging.getLogger(__name__)
 
 __all__ = ["skeleton"]
 
-MIN_ZONE_CELLS = 4        # connected components smaller than this are specks and are dropped
-CONNECTIVITY = 8          # zones are 8-connected components of the level set
+MIN_ZONE_CELLS = 4  # connected components smaller than this are specks and are dropped
+CONNECTIVITY = 8  # zones are 8-connected components of the level set
 _SMOOTH_SIGMA_CELLS = 2.0  # Gaussian smoothing of the axis polyline, in cells of arc length
 
 
-def skeleton(mixture: Mixture, grid: Grid, *, mass: float | None = None,
-             density: float | None = None, forbidden: np.ndarray | None = None) -> Zones:
+def skeleton(
+    mixture: Mixture,
+    grid: Grid,
+    *,
+    mass: float | None = None,
+    density: float | None = None,
+    forbidden: np.ndarray | None = None,
+) -> Zones:
     """Search zones (density level set) and their medial axes.
 
     Parameters
@@ -74,13 +80,15 @@ def skeleton(mixture: Mixture, grid: Grid, *, mass: float | None = None,
        boundary ``r``), then the longest geodesic path in its 8-neighbour pixel graph (two Dijkstra
        sweeps: farthest pixel from an arbitrary one, then farthest from that) — this prunes every
        spur. Each end is trimmed while ``r`` grows faster than half the arc length over 3 cells
-       (a branch running straight to the boundary, e.g. a corner spur at a tip). The path is resampled at one cell, smoothed with a Gaussian of ``max(2, median r / 2)`` cells of arc length
+       (a branch running straight to the boundary, e.g. a corner spur at a tip). The path is resampled at
+       one cell, smoothed with a Gaussian of ``max(2, median r / 2)`` cells of arc length
        (light next to the zone's width: it removes the pixel staircase, not the bends),
        and each end is extended along its end tangent (principal direction of the last
        ``max(5, 2 r)`` cells) to the zone edge,
        found by bisection on the bilinear interpolation of the zone indicator at 0.5 (the same
        sub-cell boundary as the outline). A zone around a hole (a ring) gets its skeleton's main loop
-       instead, as a closed polyline (first point == last point), smoothed periodically. Zones too round for a skeleton curve (nothing left after
+       instead, as a closed polyline (first point == last point), smoothed periodically. Zones too round
+       for a skeleton curve (nothing left after
        trimming) get the principal axis of their cells through the centroid instead.
 
     For an isolated Gaussian the level set is an ellipse with semi-axes ``σ₁√q, σ₂√q``,
@@ -97,7 +105,7 @@ def skeleton(mixture: Mixture, grid: Grid, *, mass: float | None = None,
         raise InputError("give exactly one of mass or density", "area")
     from fm2plan.coverage.fit import mixture_grid
 
-    f = mixture_grid(mixture, grid) / grid.cell_area     # density, computed by row blocks
+    f = mixture_grid(mixture, grid) / grid.cell_area  # density, computed by row blocks
     if not np.all(np.isfinite(f)):
         raise InputError("mixture density is not finite on the grid", "probability")
     m = f * grid.cell_area
@@ -124,15 +132,15 @@ def skeleton(mixture: Mixture, grid: Grid, *, mass: float | None = None,
     if forbidden is not None:
         forbidden = np.asarray(forbidden, dtype=bool)
         if forbidden.shape != mask.shape:
-            raise InputError(f"forbidden mask shape {forbidden.shape} != grid {mask.shape}",
-                             "airspace.no_fly")
+            raise InputError(
+                f"forbidden mask shape {forbidden.shape} != grid {mask.shape}", "airspace.no_fly"
+            )
         excluded = float(mn[mask & forbidden].sum())
         if mask.any() and not (mask & ~forbidden).any():
             raise InputError("the no-fly zones cover every search zone", "airspace.no_fly")
         mask &= ~forbidden
         if excluded > 0:
-            log.info("skeleton: %.3f of the probability lies in no-fly zones (not searchable)",
-                     excluded)
+            log.info("skeleton: %.3f of the probability lies in no-fly zones (not searchable)", excluded)
 
     structure = np.ones((3, 3), bool) if CONNECTIVITY == 8 else None
     lab, n = ndimage.label(mask, structure=structure)
@@ -143,8 +151,9 @@ def skeleton(mixture: Mixture, grid: Grid, *, mass: float | None = None,
     poas = ndimage.sum_labels(mn, lab, idx)
     keep = [(float(poas[i]), int(idx[i])) for i in range(n) if sizes[i] >= MIN_ZONE_CELLS]
     if not keep:
-        raise InputError(f"only specks (< {MIN_ZONE_CELLS} cells) reach the density level "
-                         f"{level:.3g} /m²", "area")
+        raise InputError(
+            f"only specks (< {MIN_ZONE_CELLS} cells) reach the density level {level:.3g} /m²", "area"
+        )
     keep.sort(key=lambda t: (-t[0], t[1]))
     remap = np.zeros(n + 1, np.int32)
     for new, (_, old) in enumerate(keep, start=1):
@@ -162,12 +171,12 @@ def skeleton(mixture: Mixture, grid: Grid, *, mass: float | None = None,
         axis = zone_axis(zmask, grid)
         zones.append(Zone(label=new, area_m2=area, poa=poa, axis=axis, outline=outline))
         log.debug("skeleton: zone %d area %.0f m² poa %.3f axis %d pts", new, area, poa, len(axis))
-    log.info("skeleton: level %.3g /m², %d zone(s), POA %.3f", level, len(zones),
-             sum(z.poa for z in zones))
+    log.info("skeleton: level %.3g /m², %d zone(s), POA %.3f", level, len(zones), sum(z.poa for z in zones))
     return Zones(grid=grid, labels=labels, level=level, zones=zones, excluded_poa=excluded)
 
 
 # --------------------------------------------------------------------------------------------
+
 
 def _crop(zmask: np.ndarray, pad: int = 2):
     """Bounding box of a mask with ``pad`` cells of zeros around it; returns (sub, i0, j0)."""
@@ -221,8 +230,7 @@ def _graph(skel: np.ndarray):
         rows.append(index[a[ok, 0], a[ok, 1]])
         cols.append(nb[ok])
         wts.append(np.full(int(ok.sum()), np.hypot(di, dj)))
-    g = coo_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))),
-                   shape=(k, k)).tocsr()
+    g = coo_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))), shape=(k, k)).tocsr()
     return pix, g + g.T
 
 
@@ -242,7 +250,7 @@ def _longest_path(skel: np.ndarray):
     pix, g = _graph(skel)
     start = 0
     ncomp, comp = connected_components(g, directed=False)
-    if ncomp > 1:                                   # work on the largest connected piece
+    if ncomp > 1:  # work on the largest connected piece
         start = int(np.flatnonzero(comp == np.bincount(comp).argmax())[0])
     d0 = dijkstra(g, directed=False, indices=start)
     a = int(np.argmax(np.where(np.isfinite(d0), d0, -1.0)))
@@ -285,7 +293,7 @@ def _loop_path(skel: np.ndarray):
 
     cut = diags(keep.astype(float))
     h2 = (cut @ h @ cut).tocsr()
-    h2.eliminate_zeros()                            # explicit zeros would be 0-length edges
+    h2.eliminate_zeros()  # explicit zeros would be 0-length edges
     d2, pred2 = dijkstra(h2, directed=False, indices=b, return_predecessors=True)
     if not np.isfinite(d2[a]) or d2[a] < 0.5 * d1[b]:
         return None
@@ -313,10 +321,8 @@ def _principal_axis(sub: np.ndarray, ind: np.ndarray, i0: int, j0: int) -> np.nd
 
 def zone_axis(zmask: np.ndarray, grid: Grid) -> np.ndarray:
     """Medial axis of one zone as a metric polyline from edge to edge (see skeleton Notes 5)."""
-    from scipy.ndimage import gaussian_filter1d
+    from scipy.ndimage import binary_fill_holes, gaussian_filter1d
     from skimage.morphology import medial_axis
-
-    from scipy.ndimage import binary_fill_holes
 
     sub, i0, j0 = _crop(zmask)
     ind = sub.astype(float)
@@ -329,21 +335,29 @@ def zone_axis(zmask: np.ndarray, grid: Grid) -> np.ndarray:
             r = dist[loop[:, 0], loop[:, 1]]
             ring = _resample(loop.astype(float), 1.0)[:-1]
             sigma = max(_SMOOTH_SIGMA_CELLS, 0.5 * float(np.median(r)))
-            ring = np.column_stack([gaussian_filter1d(ring[:, 0], sigma, mode="wrap"),
-                                    gaussian_filter1d(ring[:, 1], sigma, mode="wrap")])
+            ring = np.column_stack(
+                [
+                    gaussian_filter1d(ring[:, 0], sigma, mode="wrap"),
+                    gaussian_filter1d(ring[:, 1], sigma, mode="wrap"),
+                ]
+            )
             ij = np.vstack([ring, ring[:1]])
             x, y = grid.ij_to_xy(ij[:, 0] + i0, ij[:, 1] + j0)
             return np.column_stack([x, y])
-    path = _longest_path(skel).astype(float)       # fractional (sub-grid) indices, cells
+    path = _longest_path(skel).astype(float)  # fractional (sub-grid) indices, cells
     if len(path) >= 3:
         r = dist[path[:, 0].astype(int), path[:, 1].astype(int)]
         lo, hi = _trim_spurs(path, r)
         if hi - lo >= 2:
-            core = _resample(path[lo:hi + 1], 1.0)
-            sigma = max(_SMOOTH_SIGMA_CELLS, 0.5 * float(np.median(r[lo:hi + 1])))
+            core = _resample(path[lo : hi + 1], 1.0)
+            sigma = max(_SMOOTH_SIGMA_CELLS, 0.5 * float(np.median(r[lo : hi + 1])))
             if len(core) >= 5:
-                core = np.column_stack([gaussian_filter1d(core[:, 0], sigma, mode="nearest"),
-                                        gaussian_filter1d(core[:, 1], sigma, mode="nearest")])
+                core = np.column_stack(
+                    [
+                        gaussian_filter1d(core[:, 0], sigma, mode="nearest"),
+                        gaussian_filter1d(core[:, 1], sigma, mode="nearest"),
+                    ]
+                )
             ij = _extend(core, ind, sub, float(r[lo]), float(r[hi]))
     if ij is None:
         ij = _principal_axis(sub, ind, i0, j0)
@@ -390,8 +404,7 @@ def _end_direction(core: np.ndarray, s: np.ndarray, back: float, at_end: bool) -
     return d / np.linalg.norm(d)
 
 
-def _extend(core: np.ndarray, ind: np.ndarray, sub: np.ndarray, r0: float,
-            r1: float) -> np.ndarray | None:
+def _extend(core: np.ndarray, ind: np.ndarray, sub: np.ndarray, r0: float, r1: float) -> np.ndarray | None:
     """Extend both ends of a polyline (fractional ij) along their end tangents to the zone edge.
 
     The tangent is the principal direction of the last ``max(5, 2 r_end)`` cells (at most a third

@@ -14,9 +14,9 @@ import logging
 
 import numpy as np
 
-from fm2plan.coverage.sensors import lane_spacing_of
 from fm2plan.core.clearance import Clearance
 from fm2plan.core.model import Path2D
+from fm2plan.coverage.sensors import lane_spacing_of
 from fm2plan.errors import InputError
 from fm2plan.flight.takeoff_landing import Sites, runway_heading, runway_lengths
 from fm2plan.flight.transit import turn_width
@@ -50,12 +50,17 @@ def place_site(at, field: str, terrain, airspace, obstacle_top) -> np.ndarray:
     if top is not None:
         i, j = g.nearest_ij(p[0], p[1])
         if np.isfinite(top[i, j]) and top[i, j] > ground:
-            raise InputError(f"({at[0]:g}, {at[1]:g}) is inside an obstacle (or within "
-                             "min_separation_m of it)", field)
+            raise InputError(
+                f"({at[0]:g}, {at[1]:g}) is inside an obstacle (or within min_separation_m of it)", field
+            )
     sea = terrain.sea_level_m
     if sea is not None and ground <= float(sea) + 1e-6:
-        log.warning("%s (%g, %g) is on the sea: the UAVs take off from and land on a "
-                    "vessel there", field, at[0], at[1])
+        log.warning(
+            "%s (%g, %g) is on the sea: the UAVs take off from and land on a vessel there",
+            field,
+            at[0],
+            at[1],
+        )
     return p
 
 
@@ -79,16 +84,28 @@ def sortie_sites(mission, terrain, airspace, zigzag: Path2D, clearance: Clearanc
     forbidden = clearance.no_fly_transit
     top = clearance.obstacle_top
     launch = place_site(mission.launch.at, "launch.at", terrain, airspace, top)
-    landing = launch if mission.landing.at is None else place_site(
-        mission.landing.at, "landing.at", terrain, airspace, top)
+    landing = (
+        launch
+        if mission.landing.at is None
+        else place_site(mission.landing.at, "landing.at", terrain, airspace, top)
+    )
     stub, glide, roll = runway_lengths(
-        mission.envelope, mission.offsets, height_agl_m=mission.flight.height_agl_m,
-        cycle_s=mission.formation.cycle_s, tube_radius_m=mission.smoothing.tube_radius_m,
-        cell_m=g.cell, cell_z_m=mission.terrain.cell_z_m)
+        mission.envelope,
+        mission.offsets,
+        height_agl_m=mission.flight.height_agl_m,
+        cycle_s=mission.formation.cycle_s,
+        tube_radius_m=mission.smoothing.tube_radius_m,
+        cell_m=g.cell,
+        cell_z_m=mission.terrain.cell_z_m,
+    )
     length = stub + glide + roll + g.cell
-    w = turn_width(mission.offsets, lane_spacing_m=lane_spacing_of(mission),
-                   tube_radius_m=mission.smoothing.tube_radius_m, cell_m=g.cell,
-                   min_separation_m=mission.formation.min_separation_m)
+    w = turn_width(
+        mission.offsets,
+        lane_spacing_m=lane_spacing_of(mission),
+        tube_radius_m=mission.smoothing.tube_radius_m,
+        cell_m=g.cell,
+        min_separation_m=mission.formation.min_separation_m,
+    )
 
     def ok(pts):
         # the run and the two lanes a U-turn may take beside it (:func:`turn_width`)

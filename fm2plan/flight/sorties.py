@@ -30,15 +30,36 @@ import math
 import numpy as np
 
 from fm2plan.core.envelope import Envelope
+from fm2plan.core.model import (
+    GROUND,
+    LANDING,
+    RETURN,
+    SURVEY,
+    TAKEOFF,
+    TRANSECT,
+    TRANSIT,
+    TRANSIT_OUT,
+    Formation,
+    Path2D,
+    Sortie,
+    Track,
+)
 from fm2plan.errors import InfeasibleError
-from fm2plan.core.model import (GROUND, LANDING, RETURN, SURVEY, TAKEOFF, TRANSECT, TRANSIT,
-                                TRANSIT_OUT, Formation, Path2D, Sortie, Track)
 from fm2plan.flight.takeoff_landing import Ends, uav_name
 
 log = logging.getLogger(__name__)
 
-__all__ = ["CHECK_LANES", "airborne_s", "endurance_budget_s", "lane_ends", "last_fit",
-           "next_lane", "single_lane_sorties", "stitch", "too_short"]
+__all__ = [
+    "CHECK_LANES",
+    "airborne_s",
+    "endurance_budget_s",
+    "lane_ends",
+    "last_fit",
+    "next_lane",
+    "single_lane_sorties",
+    "stitch",
+    "too_short",
+]
 
 
 def endurance_budget_s(flight) -> float | None:
@@ -79,8 +100,7 @@ def airborne_s(form: Formation, ends: Ends) -> float:
 CHECK_LANES = 3
 
 
-def single_lane_sorties(estimate, cuts) -> tuple[list[tuple[int, int, bool]], np.ndarray,
-                                                   np.ndarray]:
+def single_lane_sorties(estimate, cuts) -> tuple[list[tuple[int, int, bool]], np.ndarray, np.ndarray]:
     """Every sortie of one lane: ``(a, b, first)`` of each (zigzag vertices, from the launch
     site), their estimated airborne times (``estimate.airborne``), seconds, and the indices of
     the :data:`CHECK_LANES` longest estimated (to plan, :func:`too_short`)."""
@@ -91,8 +111,7 @@ def single_lane_sorties(estimate, cuts) -> tuple[list[tuple[int, int, bool]], np
     return lanes, guess, order
 
 
-def too_short(guess, order, planned_s: dict, ratio, budget_s, reserve, planned, lane
-              ) -> InfeasibleError:
+def too_short(guess, order, planned_s: dict, ratio, budget_s, reserve, planned, lane) -> InfeasibleError:
     """The error for an endurance that cannot fly one lane, with the endurance that would: the
     longest single-lane sortie, planned for the :data:`CHECK_LANES` longest estimated lanes
     (``planned_s``: index in ``guess`` -> planned airborne time, seconds) and the failing one
@@ -108,11 +127,13 @@ def too_short(guess, order, planned_s: dict, ratio, budget_s, reserve, planned, 
     rest = np.delete(guess, order)
     need = max(worst, r * float(rest.max()) if rest.size else 0.0)
     minimum = 10.0 * math.ceil(need / (1.0 - reserve) / 10.0)
-    return InfeasibleError(f"{budget_s / (1.0 - reserve):.0f} s is too short for take-off, "
-                           f"transit, one lane, return and landing (zigzag vertices {lane[0]}-"
-                           f"{lane[1]}: {planned:.0f} s airborne, over {budget_s:.0f} s with the "
-                           f"reserve); it needs at least about {minimum:.0f} s",
-                           "flight.endurance_s")
+    return InfeasibleError(
+        f"{budget_s / (1.0 - reserve):.0f} s is too short for take-off, "
+        f"transit, one lane, return and landing (zigzag vertices {lane[0]}-"
+        f"{lane[1]}: {planned:.0f} s airborne, over {budget_s:.0f} s with the "
+        f"reserve); it needs at least about {minimum:.0f} s",
+        "flight.endurance_s",
+    )
 
 
 def _phases(form: Formation, ends: Ends, marks) -> tuple[np.ndarray, tuple[int, int]]:
@@ -123,7 +144,7 @@ def _phases(form: Formation, ends: Ends, marks) -> tuple[np.ndarray, tuple[int, 
     ph = np.full((U, n), SURVEY, np.int8)
     a, b = ends.a, ends.b
     K = n - a - b
-    lead = form.tracks[0].xyz[a:a + K, :2]
+    lead = form.tracks[0].xyz[a : a + K, :2]
     s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(lead, axis=0).T))])
     s_out, s_back, pa, pb = marks
     r = s[-1]
@@ -133,13 +154,13 @@ def _phases(form: Formation, ends: Ends, marks) -> tuple[np.ndarray, tuple[int, 
     near_b = np.hypot(*(lead - pb).T) + np.where(r - s <= 1.2 * s_back + 200.0, 0.0, np.inf)
     iB = int(np.argmin(near_a))
     iC = max(int(np.argmin(near_b)), iB)
-    ph[:, a:a + iB] = TRANSIT_OUT
-    ph[:, a + iC:a + K] = RETURN
+    ph[:, a : a + iB] = TRANSIT_OUT
+    ph[:, a + iC : a + K] = RETURN
     for u in range(U):
-        ph[u, :ends.lift_off[u]] = GROUND
-        ph[u, ends.lift_off[u]:a] = TAKEOFF
-        ph[u, a + K:ends.touch_down[u] + 1] = LANDING
-        ph[u, ends.touch_down[u] + 1:] = GROUND
+        ph[u, : ends.lift_off[u]] = GROUND
+        ph[u, ends.lift_off[u] : a] = TAKEOFF
+        ph[u, a + K : ends.touch_down[u] + 1] = LANDING
+        ph[u, ends.touch_down[u] + 1 :] = GROUND
     return ph, (a + iB, a + iC)
 
 
@@ -166,11 +187,18 @@ def stitch(pieces, terrain, turnaround_s: float, env: Envelope, *, endurance_bud
         lead = form.tracks[0]
         lift = int(ends.lift_off[0])
         touch = int(ends.touch_down[0])
-        dist = float(np.linalg.norm(np.diff(lead.xyz[lift:touch + 1], axis=0), axis=1).sum())
-        sorties.append(Sortie(number=k, t_start_s=t0 + float(t[int(ends.lift_off.min())]),
-                              t_end_s=t0 + float(t[int(ends.touch_down.max())]),
-                              airborne_s=air, distance_m=dist, survey=(int(a), int(b)),
-                              survey_t_s=(t0 + float(t[iB]), t0 + float(t[iC]))))
+        dist = float(np.linalg.norm(np.diff(lead.xyz[lift : touch + 1], axis=0), axis=1).sum())
+        sorties.append(
+            Sortie(
+                number=k,
+                t_start_s=t0 + float(t[int(ends.lift_off.min())]),
+                t_end_s=t0 + float(t[int(ends.touch_down.max())]),
+                airborne_s=air,
+                distance_m=dist,
+                survey=(int(a), int(b)),
+                survey_t_s=(t0 + float(t[iB]), t0 + float(t[iC])),
+            )
+        )
         t0 += float(t[-1]) + turnaround_s
     tracks = []
     for u in range(U):
@@ -180,14 +208,24 @@ def stitch(pieces, terrain, turnaround_s: float, env: Envelope, *, endurance_bud
         vel = np.diff(xyz, axis=0) / dt[:, None]
         vel = np.concatenate([vel, vel[-1:]])
         agl = xyz[:, 2] - terrain.height_at(xyz[:, 0], xyz[:, 1])
-        tracks.append(Track(uav=uav_name(u), t=t, xyz=xyz, agl=agl,
-                            rel_speed=np.concatenate(cols["rel"][u]),
-                            speed_mps=np.linalg.norm(vel, axis=1), vz_mps=vel[:, 2].copy(),
-                            phase=np.concatenate(cols["ph"][u]),
-                            sortie=np.concatenate(cols["so"][u])))
+        tracks.append(
+            Track(
+                uav=uav_name(u),
+                t=t,
+                xyz=xyz,
+                agl=agl,
+                rel_speed=np.concatenate(cols["rel"][u]),
+                speed_mps=np.linalg.norm(vel, axis=1),
+                vz_mps=vel[:, 2].copy(),
+                phase=np.concatenate(cols["ph"][u]),
+                sortie=np.concatenate(cols["so"][u]),
+            )
+        )
     sep = min_pairwise_distance(tracks) if U > 1 else float("nan")
-    log.info("sorties: %d, mission %.0f s, min separation %.1f m", len(sorties),
-             float(tracks[0].t[-1]), sep)
-    return Formation(tracks=tracks, min_separation_m=sep,
-                     slot_error_m={k: np.concatenate(v) for k, v in slot.items()},
-                     sorties=sorties)
+    log.info("sorties: %d, mission %.0f s, min separation %.1f m", len(sorties), float(tracks[0].t[-1]), sep)
+    return Formation(
+        tracks=tracks,
+        min_separation_m=sep,
+        slot_error_m={k: np.concatenate(v) for k, v in slot.items()},
+        sorties=sorties,
+    )

@@ -21,8 +21,17 @@ import numpy as np
 from fm2plan.core.envelope import Envelope
 from fm2plan.errors import InfeasibleError
 
-__all__ = ["GLIDE_SHARE", "ROLL_SHARE", "STAGGER", "STUB_CYCLES", "Ends", "Sites",
-           "runway_heading", "runway_lengths", "uav_name"]
+__all__ = [
+    "GLIDE_SHARE",
+    "ROLL_SHARE",
+    "STAGGER",
+    "STUB_CYCLES",
+    "Ends",
+    "Sites",
+    "runway_heading",
+    "runway_lengths",
+    "uav_name",
+]
 
 #: A multirotor starts its climb (descent) when the one before it is this share of its way.
 STAGGER = 0.5
@@ -40,10 +49,10 @@ ROLL_SHARE = 1.5
 class Sites:
     """Where the UAVs take off and land, metric, and the runway heading at each."""
 
-    launch: np.ndarray      # (2,)
-    landing: np.ndarray     # (2,)
-    u_launch: np.ndarray    # (2,) unit
-    u_landing: np.ndarray   # (2,) unit
+    launch: np.ndarray  # (2,)
+    landing: np.ndarray  # (2,)
+    u_launch: np.ndarray  # (2,) unit
+    u_landing: np.ndarray  # (2,) unit
 
 
 def runway_heading(site: np.ndarray, toward: np.ndarray, *, length_m: float, ok) -> np.ndarray:
@@ -59,14 +68,24 @@ def runway_heading(site: np.ndarray, toward: np.ndarray, *, length_m: float, ok)
         pts = site[None] + (f * length_m)[:, None] * u[None]
         if ok(pts):
             return u
-    raise InfeasibleError(f"no straight run of {2 * length_m:.0f} m through the site at "
-                          f"({site[0]:.0f}, {site[1]:.0f}) stays on the map and out of the no-fly "
-                          "zones (the formation leaves and lands along it)", "launch.at")
+    raise InfeasibleError(
+        f"no straight run of {2 * length_m:.0f} m through the site at "
+        f"({site[0]:.0f}, {site[1]:.0f}) stays on the map and out of the no-fly "
+        "zones (the formation leaves and lands along it)",
+        "launch.at",
+    )
 
 
-def runway_lengths(env: Envelope, offsets, *, height_agl_m: float, cycle_s: float,
-                   tube_radius_m: float, cell_m: float, cell_z_m: float
-                   ) -> tuple[float, float, float]:
+def runway_lengths(
+    env: Envelope,
+    offsets,
+    *,
+    height_agl_m: float,
+    cycle_s: float,
+    tube_radius_m: float,
+    cell_m: float,
+    cell_z_m: float,
+) -> tuple[float, float, float]:
     """``(stub, glide, roll)``, metres: the straight stub the formation flies at each site (the
     deepest slot, :data:`STUB_CYCLES` cycles at the cruise speed, the tube's turn and a cell),
     and for a fixed-wing the climb-out (approach) and the ground roll before (after) it; a
@@ -86,7 +105,6 @@ def runway_lengths(env: Envelope, offsets, *, height_agl_m: float, cycle_s: floa
     return stub, glide, roll
 
 
-
 class Ends:
     """The take-off and landing blocks of one sortie (``formation(..., ends=)``).
 
@@ -96,9 +114,22 @@ class Ends:
     ``touch_down``) and, for a multirotor, its ground spots at each site (``spots_from``,
     ``spots_to``)."""
 
-    def __init__(self, terrain, env: Envelope, *, step_m: float, sep: float, u_from, u_to,
-                 glide_m: float, roll_m: float, obstacle_top=None, home_from=None, home_to=None,
-                 same_site: bool = False):
+    def __init__(
+        self,
+        terrain,
+        env: Envelope,
+        *,
+        step_m: float,
+        sep: float,
+        u_from,
+        u_to,
+        glide_m: float,
+        roll_m: float,
+        obstacle_top=None,
+        home_from=None,
+        home_to=None,
+        same_site: bool = False,
+    ):
         self.terrain = terrain
         self.same_site = same_site
         # a multirotor's ground spots, (U, 2), when an earlier sortie fixed them at that site
@@ -113,21 +144,19 @@ class Ends:
         self.roll = float(roll_m)
         self.obst = obstacle_top
         self.a = self.b = 0
-        self.lift_off = self.touch_down = None    # per UAV: sample index within the sortie
-        self.keys = None    # a multirotor's sites (take-off, landing), named by the caller
+        self.lift_off = self.touch_down = None  # per UAV: sample index within the sortie
+        self.keys = None  # a multirotor's sites (take-off, landing), named by the caller
 
     def __call__(self, pos: np.ndarray):
         U, K, _ = pos.shape
         if self.env.fixed_wing:
             # along each UAV's own first (last) heading: no kink where the runway meets the path
-            pre, gp, lift = self._runway(pos[:, 0], -_unit(pos[:, 1, :2] - pos[:, 0, :2]),
-                                         takeoff=True)
-            post, gq, touch = self._runway(pos[:, -1], _unit(pos[:, -1, :2] - pos[:, -2, :2]),
-                                           takeoff=False)
+            pre, gp, lift = self._runway(pos[:, 0], -_unit(pos[:, 1, :2] - pos[:, 0, :2]), takeoff=True)
+            post, gq, touch = self._runway(pos[:, -1], _unit(pos[:, -1, :2] - pos[:, -2, :2]), takeoff=False)
         else:
             pre, gp, lift = self._columns(pos[:, 0], self.home_from, takeoff=True)
             home_to = self.home_to
-            if home_to is None and self.same_site:    # land where they took off
+            if home_to is None and self.same_site:  # land where they took off
                 home_to = self.spots_from
             post, gq, touch = self._columns(pos[:, -1], home_to, takeoff=False)
         self.a, self.b = pre.shape[1], post.shape[1]
@@ -151,16 +180,20 @@ class Ends:
                         f"{uav_name(i)} and {uav_name(j)} would stand {d:.0f} m apart on the ground "
                         f"(< min_separation_m {self.sep:g}): the shape's slots must be that far "
                         "apart horizontally to take off from the ground (a larger spacing_m)",
-                        "formation")
+                        "formation",
+                    )
         if self.obst is not None:
             ii, jj = t.grid.nearest_ij(xy[:, 0], xy[:, 1])
             top = self.obst[ii, jj]
             bad = np.isfinite(top) & (top > z)
             if bad.any():
                 i = int(np.argmax(bad))
-                raise InfeasibleError(f"{uav_name(i)} would take off or land within "
-                                      f"min_separation_m of an obstacle at ({xy[i, 0]:.0f}, "
-                                      f"{xy[i, 1]:.0f}): move the site", "launch.at")
+                raise InfeasibleError(
+                    f"{uav_name(i)} would take off or land within "
+                    f"min_separation_m of an obstacle at ({xy[i, 0]:.0f}, "
+                    f"{xy[i, 1]:.0f}): move the site",
+                    "launch.at",
+                )
         return np.column_stack([xy, z])
 
     # ---- multirotor: vertical columns, one UAV after the other -----------------------------
@@ -180,31 +213,31 @@ class Ends:
         else:
             self.spots_to = xy
         t = self.terrain
-        lift = top[:, 2] - t.height_at(top[:, 0], top[:, 1])       # keep that height over it
-        above = np.column_stack([xy, np.maximum(top[:, 2], g[:, 2] + 0.5 * lift)])   # level
+        lift = top[:, 2] - t.height_at(top[:, 0], top[:, 1])  # keep that height over it
+        above = np.column_stack([xy, np.maximum(top[:, 2], g[:, 2] + 0.5 * lift)])  # level
         z0, z1 = (g[:, 2], above[:, 2]) if takeoff else (above[:, 2], g[:, 2])
-        n = np.maximum(2, np.ceil(np.abs(z1 - z0) / self.h).astype(int) + 1)   # samples a climb
+        n = np.maximum(2, np.ceil(np.abs(z1 - z0) / self.h).astype(int) + 1)  # samples a climb
         start = np.zeros(U, int)
         for u in range(1, U):
             start[u] = start[u - 1] + max(1, int(math.ceil(STAGGER * (n[u - 1] - 1))))
-        end = start + n - 1                         # the sample each UAV reaches its end point
+        end = start + n - 1  # the sample each UAV reaches its end point
         m = int(end.max()) + 1
         k = np.arange(m)[None, :]
-        f = np.clip((k - start[:, None]) / (n - 1)[:, None], 0.0, 1.0)          # (U, m)
+        f = np.clip((k - start[:, None]) / (n - 1)[:, None], 0.0, 1.0)  # (U, m)
         col = np.repeat((g if takeoff else above)[:, None, :], m, axis=1).copy()
         col[:, :, 2] = z0[:, None] + f * (z1 - z0)[:, None]
         shift = float(np.linalg.norm(above - top, axis=1).max())
         move = np.zeros((U, 0, 3))
-        if shift > 1e-6:                            # all at once, a few metres at most
+        if shift > 1e-6:  # all at once, a few metres at most
             r = max(2, math.ceil(shift / self.h) + 1)
             w = np.linspace(0.0, 1.0, r)[None, :, None]
             a_, b_ = (above, top) if takeoff else (top, above)
             move = a_[:, None, :] + w * (b_ - a_)[:, None, :]
         if takeoff:
-            out = np.concatenate([col, move[:, 1:]], axis=1)[:, :-1]   # then the formation's 0
-            mark = start           # the sample each lifts off from
+            out = np.concatenate([col, move[:, 1:]], axis=1)[:, :-1]  # then the formation's 0
+            mark = start  # the sample each lifts off from
         else:
-            out = np.concatenate([move[:, :-1], col], axis=1)[:, 1:]   # after its last sample
+            out = np.concatenate([move[:, :-1], col], axis=1)[:, 1:]  # after its last sample
             mark = max(move.shape[1] - 1, 0) + end - 1
         return out, np.zeros((U, out.shape[1]), bool), mark
 
@@ -239,27 +272,34 @@ class Ends:
                 raise InfeasibleError(
                     f"{uav_name(k)}: the ground along the fixed-wing runway is {-dz:.0f} m above "
                     f"the flight path where the {'climb-out' if takeoff else 'approach'} meets "
-                    "it: move the site", "launch.at")
+                    "it: move the site",
+                    "launch.at",
+                )
             if slope * vmin > 0.95 * rate:
                 raise InfeasibleError(
                     f"{uav_name(k)}: a fixed-wing {'climb-out' if takeoff else 'approach'} of "
                     f"{self.glide:.0f} m cannot {'climb' if takeoff else 'descend'} {dz:.0f} m "
                     f"within {'max_climb_mps' if takeoff else 'max_descent_mps'} {rate:g} "
-                    "(the ground rises along the runway): move the site", "launch.at")
+                    "(the ground rises along the runway): move the site",
+                    "launch.at",
+                )
             surf = t.height_at(glide[1:, 0], glide[1:, 1])
             if np.any(gz[1:] < surf - 1e-6):
-                raise InfeasibleError(f"{uav_name(k)}: the fixed-wing "
-                                      f"{'climb-out' if takeoff else 'approach'} along the "
-                                      "runway meets rising ground: move the site", "launch.at")
+                raise InfeasibleError(
+                    f"{uav_name(k)}: the fixed-wing "
+                    f"{'climb-out' if takeoff else 'approach'} along the "
+                    "runway meets rising ground: move the site",
+                    "launch.at",
+                )
             p = np.vstack([np.column_stack([roll, rz]), np.column_stack([glide[1:], gz[1:]])])
             out[k] = p[:-1] if takeoff else p[::-1][1:]
         nseg = out.shape[1]
         ground = np.zeros((U, nseg), bool)
         if takeoff:
-            ground[:, :nr - 1] = True
+            ground[:, : nr - 1] = True
             mark = np.zeros(U, int)
         else:
-            ground[:, nseg - (nr - 1):] = True
+            ground[:, nseg - (nr - 1) :] = True
             mark = np.full(U, nseg - 1)
         return out, ground, mark
 
@@ -272,4 +312,3 @@ def _unit(v: np.ndarray) -> np.ndarray:
 def uav_name(i: int) -> str:
     """The name of UAV ``i`` of a formation: ``"leader"``, then ``"follower-1"``, ..."""
     return "leader" if i == 0 else f"follower-{i}"
-

@@ -46,7 +46,7 @@ def lifted_times(xy: np.ndarray, terrain, env: Envelope, height_agl_m: float) ->
     keep = np.concatenate([[True], np.hypot(*np.diff(p, axis=0).T) > 0])
     if keep.sum() < 2:
         return np.zeros(len(xy))
-    idx = np.cumsum(keep) - 1                     # repeated vertices share a sample
+    idx = np.cumsum(keep) - 1  # repeated vertices share a sample
     p = p[keep]
     z = terrain.height_at(p[:, 0], p[:, 1]) + height_agl_m
     cap = np.full(len(p) - 1, env.cruise_speed_mps)
@@ -105,8 +105,18 @@ class SortieEstimate:
     grid : Grid
     """
 
-    def __init__(self, model: TimeModel, zigzag: Path2D, sites, *, stub_m: float,
-                 ends_gap_m: float, n_uav: int, room, grid):
+    def __init__(
+        self,
+        model: TimeModel,
+        zigzag: Path2D,
+        sites,
+        *,
+        stub_m: float,
+        ends_gap_m: float,
+        n_uav: int,
+        room,
+        grid,
+    ):
         env = model.envelope
         height_agl_m = model.height_agl_m
         self.model = model
@@ -139,4 +149,3 @@ class SortieEstimate:
         frm = s.launch if first else s.landing
         legs = self._leg(frm, self.xy[a]) + self._leg(self.xy[b], s.landing)
         return self.fixed + legs + float(self.t_vertex[b] - self.t_vertex[a])
-

@@ -14,27 +14,29 @@ import numpy as np
 
 from fm2plan.core.model import Path2D, Path3D
 
-__all__ = ["arrival", "departure", "joined", "path2d", "polyline_length", "route_transit",
-           "turn_width"]
+__all__ = ["arrival", "departure", "joined", "path2d", "polyline_length", "route_transit", "turn_width"]
 
 
-def turn_width(offsets, *, lane_spacing_m: float, tube_radius_m: float, cell_m: float,
-               min_separation_m: float) -> float:
+def turn_width(
+    offsets, *, lane_spacing_m: float, tube_radius_m: float, cell_m: float, min_separation_m: float
+) -> float:
     """A target behind a site's stub is reached by a U-turn onto a parallel lane this far to its
     side (as between the survey's lanes), never back along the stub itself: a lane spacing, two
     tube radii and two cells, or the shape's width and a separation."""
     off = np.asarray(offsets, float).reshape(-1, 3)
     widest = float(np.abs(off[:, 1]).max(initial=0.0)) if off.size else 0.0
-    return max(float(lane_spacing_m), 2.0 * tube_radius_m + 2.0 * float(cell_m),
-               2.0 * widest + min_separation_m)
+    return max(
+        float(lane_spacing_m), 2.0 * tube_radius_m + 2.0 * float(cell_m), 2.0 * widest + min_separation_m
+    )
 
 
 def path2d(xy: np.ndarray, kind: np.ndarray, lane_spacing_m: float) -> Path2D:
     """``xy`` (n, 2) with its segment kinds as a :class:`Path2D` to smooth, repeated vertices
     (closer than a micrometre) dropped."""
     keep = np.concatenate([[True], np.hypot(*np.diff(xy, axis=0).T) > 1e-6])
-    return Path2D(xy=xy[keep], kind=kind[keep], zone=np.zeros(int(keep.sum()), np.int32),
-                  lane_spacing_m=lane_spacing_m)
+    return Path2D(
+        xy=xy[keep], kind=kind[keep], zone=np.zeros(int(keep.sum()), np.int32), lane_spacing_m=lane_spacing_m
+    )
 
 
 def joined(paths: list[Path3D]) -> Path3D:
@@ -46,8 +48,12 @@ def joined(paths: list[Path3D]) -> Path3D:
         same = np.linalg.norm(p.xyz[0] - xyz[-1][-1]) < 1e-6
         xyz.append(p.xyz[1:] if same else p.xyz)
         agl.append(p.agl[1:] if same else p.agl)
-    return Path3D(xyz=np.vstack(xyz), agl=np.concatenate(agl),
-                  ideal=np.vstack([p.ideal for p in paths]), nz=max(p.nz for p in paths))
+    return Path3D(
+        xyz=np.vstack(xyz),
+        agl=np.concatenate(agl),
+        ideal=np.vstack([p.ideal for p in paths]),
+        nz=max(p.nz for p in paths),
+    )
 
 
 def _side(u: np.ndarray, d: np.ndarray) -> np.ndarray:
@@ -76,7 +82,6 @@ def arrival(end, u, stub, source, w) -> list[np.ndarray]:
     return [end + w * n, q + w * n, q]
 
 
-
 def polyline_length(xy: np.ndarray) -> float:
     """Length of the polyline ``xy`` (n, 2), metres (the transits' lengths the phases read)."""
     return float(np.hypot(*np.diff(xy, axis=0).T).sum())
@@ -92,4 +97,3 @@ def route_transit(xy: np.ndarray, room: np.ndarray | None, grid) -> np.ndarray:
         return xy
     kind = np.full(len(xy), 1, np.int8)
     return route_links(xy, kind, np.zeros(len(xy), np.int32), room, grid)[0]
-

@@ -25,11 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
-from fm2plan.errors import InputError
 from fm2plan.core.geometry import arc_length, points_at
+from fm2plan.errors import InputError
 
-__all__ = ["Airspace", "Obstacle", "read_airspace", "read_no_fly", "read_obstacles",
-           "DEFAULT_RADIUS_M"]
+__all__ = ["Airspace", "Obstacle", "read_airspace", "read_no_fly", "read_obstacles", "DEFAULT_RADIUS_M"]
 
 #: Radius of a Point obstacle without ``radius_m``, metres.
 DEFAULT_RADIUS_M = 30.0
@@ -125,8 +124,7 @@ class Airspace:
                 xs = g.x0 + g.cell * np.arange(i0, i1)
                 ys = g.y0 + g.cell * np.arange(j0, j1)
                 near = (xs[:, None] - x) ** 2 + (ys[None, :] - y) ** 2 <= r * r
-                out[i0:i1, j0:j1] = np.where(near, np.maximum(out[i0:i1, j0:j1], t),
-                                             out[i0:i1, j0:j1])
+                out[i0:i1, j0:j1] = np.where(near, np.maximum(out[i0:i1, j0:j1], t), out[i0:i1, j0:j1])
         return out
 
     def in_no_fly(self, x, y) -> np.ndarray:
@@ -182,8 +180,7 @@ def read_no_fly(path, terrain):
         elif kind == "MultiPolygon":
             rings_list = g.get("coordinates")
         else:
-            raise InputError(f"no-fly zones must be Polygon or MultiPolygon features, not {kind}",
-                             where)
+            raise InputError(f"no-fly zones must be Polygon or MultiPolygon features, not {kind}", where)
         if not isinstance(rings_list, list) or not rings_list:
             raise InputError("polygon without coordinates", where)
         for rings in rings_list:
@@ -194,8 +191,9 @@ def read_no_fly(path, terrain):
     if not polys:
         raise InputError("no no-fly polygon in the file", str(path))
     geom = shapely.make_valid(MultiPolygon(polys) if len(polys) > 1 else polys[0])
-    geom = shapely.unary_union([p for p in getattr(geom, "geoms", [geom])
-                                if p.geom_type in ("Polygon", "MultiPolygon")])
+    geom = shapely.unary_union(
+        [p for p in getattr(geom, "geoms", [geom]) if p.geom_type in ("Polygon", "MultiPolygon")]
+    )
     if geom.is_empty or geom.area <= 0:
         raise InputError("the no-fly polygons have no area", str(path))
     return geom
@@ -254,8 +252,7 @@ def _features(path: Path, what: str) -> list[dict]:
     except FileNotFoundError:
         raise InputError(f"{what} file not found", str(path)) from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise InputError(f"{what} file is not GeoJSON: {str(e).splitlines()[0]}",
-                         str(path)) from None
+        raise InputError(f"{what} file is not GeoJSON: {str(e).splitlines()[0]}", str(path)) from None
     if not isinstance(doc, dict):
         raise InputError(f"{what} file is not GeoJSON (no object)", str(path))
     if doc.get("type") == "Feature":

@@ -18,9 +18,20 @@ import numpy as np
 from fm2plan.core.model import Grid
 from fm2plan.core.terrain import Terrain, sea_surface
 from fm2plan.errors import InputError
-from fm2plan.inputs.raster import (area_window, checked_planning_crs, extent_in_crs,
-                                   inner_bounds, pixel_bounds, pixel_edges, planning_crs,
-                                   raster_paths, read_band, same_crs, utm_crs_for, warp_to_grid)
+from fm2plan.inputs.raster import (
+    area_window,
+    checked_planning_crs,
+    extent_in_crs,
+    inner_bounds,
+    pixel_bounds,
+    pixel_edges,
+    planning_crs,
+    raster_paths,
+    read_band,
+    same_crs,
+    utm_crs_for,
+    warp_to_grid,
+)
 from fm2plan.inputs.tiles import DemWindow, read_tiles
 from fm2plan.inputs.units import in_metres
 
@@ -119,11 +130,9 @@ def load_terrain(cfg, *, extent_lonlat=None) -> Terrain:
         raise InputError("terrain needs a DEM file or a flat altitude", "terrain")
     cell = float(cfg.cell_m)
     dem = _read_dem(paths, cfg, extent_lonlat)
-    arr, transform, src_crs, dst_crs, where = (dem.arr, dem.transform, dem.crs, dem.plan_crs,
-                                                dem.where)
+    arr, transform, src_crs, dst_crs, where = (dem.arr, dem.transform, dem.crs, dem.plan_crs, dem.where)
     if np.isnan(arr).all():
-        raise InputError("DEM holds only nodata" + (" in the mission area" if extent_lonlat
-                                                    else ""), where)
+        raise InputError("DEM holds only nodata" + (" in the mission area" if extent_lonlat else ""), where)
     same = same_crs(src_crs, dst_crs) and transform.b == 0 and transform.d == 0
     if same:
         # pixel edges of the DEM itself: an aligned copy when its pixel size is cell_m
@@ -135,7 +144,7 @@ def load_terrain(cfg, *, extent_lonlat=None) -> Terrain:
         cxmin, cymin, cxmax, cymax = area
         if cxmin >= xmax or cxmax <= xmin or cymin >= ymax or cymax <= ymin:
             raise InputError("the mission area does not overlap the DEM", where)
-        if same:   # clip on whole DEM pixels so the grid stays aligned with them
+        if same:  # clip on whole DEM pixels so the grid stays aligned with them
             px = abs(transform.a)
             xmin = xmin + max(0.0, math.floor((cxmin - xmin) / px)) * px
             ymin = ymin + max(0.0, math.floor((cymin - ymin) / px)) * px
@@ -147,10 +156,9 @@ def load_terrain(cfg, *, extent_lonlat=None) -> Terrain:
     nx = int(math.floor((xmax - xmin) / cell + 1e-6))
     ny = int(math.floor((ymax - ymin) / cell + 1e-6))
     if nx < 2 or ny < 2:
-        raise InputError(f"DEM covers fewer than 2x2 cells of {cell:g} m on the planning grid",
-                         where)
+        raise InputError(f"DEM covers fewer than 2x2 cells of {cell:g} m on the planning grid", where)
     _check_grid_size(nx, ny, cell, where)
-    if not same:   # centre the whole cells in the available rectangle
+    if not same:  # centre the whole cells in the available rectangle
         xmin += 0.5 * ((xmax - xmin) - nx * cell)
         ymin += 0.5 * ((ymax - ymin) - ny * cell)
     grid = Grid(crs=dst_crs, x0=xmin + 0.5 * cell, y0=ymin + 0.5 * cell, cell=cell, nx=nx, ny=ny)
@@ -159,24 +167,43 @@ def load_terrain(cfg, *, extent_lonlat=None) -> Terrain:
     if bad.any():
         # GDAL renormalises the bilinear weights over valid pixels, which extrapolates from one
         # side at a hole's rim; treat every cell whose support touches nodata as a hole instead
-        support = warp_to_grid((~bad).astype(np.float64), transform, src_crs, grid,
-                               resampling="bilinear", fill=0.0)
+        support = warp_to_grid(
+            (~bad).astype(np.float64), transform, src_crs, grid, resampling="bilinear", fill=0.0
+        )
         height[support < 0.999] = np.nan
     height = _fill_holes(height, grid, area, where, dem.name, tiled=len(dem.tiles) > 1)
-    log.info("terrain %s: %dx%d cells of %g m in %s, heights %.0f..%.0f m", dem.name, nx, ny,
-             cell, dst_crs, float(height.min()), float(height.max()))
+    log.info(
+        "terrain %s: %dx%d cells of %g m in %s, heights %.0f..%.0f m",
+        dem.name,
+        nx,
+        ny,
+        cell,
+        dst_crs,
+        float(height.min()),
+        float(height.max()),
+    )
     lo = hi = None
-    if dem.resampled or not (same and math.isclose(abs(transform.a), cell)
-                             and math.isclose(abs(transform.e), cell)):
+    if dem.resampled or not (
+        same and math.isclose(abs(transform.a), cell) and math.isclose(abs(transform.e), cell)
+    ):
         lo_src, hi_src = (dem.lo_src, dem.hi_src) if dem.lo_src is not None else pixel_bounds(arr)
         lo, hi = _source_bounds(lo_src, hi_src, transform, src_crs, grid, height)
     height, raised = _surface(height, cfg.sea_level_m, dem.name)
     if lo is not None:
         lo, _ = sea_surface(lo, cfg.sea_level_m)
         hi, _ = sea_surface(hi, cfg.sea_level_m)
-    return Terrain(grid=grid, height=height, vertical_datum=_vertical_datum(src_crs),
-                   source=dem.tiles[0], sea_level_m=_sea(cfg), sea_cells=raised,
-                   vertical_unit=dem.unit, height_lo=lo, height_hi=hi, tiles=dem.tiles)
+    return Terrain(
+        grid=grid,
+        height=height,
+        vertical_datum=_vertical_datum(src_crs),
+        source=dem.tiles[0],
+        sea_level_m=_sea(cfg),
+        sea_cells=raised,
+        vertical_unit=dem.unit,
+        height_lo=lo,
+        height_hi=hi,
+        tiles=dem.tiles,
+    )
 
 
 def _read_dem(paths: tuple[Path, ...], cfg, extent_lonlat) -> DemWindow:
@@ -197,9 +224,17 @@ def _read_dem(paths: tuple[Path, ...], cfg, extent_lonlat) -> DemWindow:
 
         arr, transform, crs, band_unit = read_band(path, what="DEM", window_for=window_for)
         arr, unit = in_metres(arr, band_unit, crs, path)
-        return DemWindow(arr=arr, transform=transform, crs=crs, plan_crs=plan["crs"],
-                         area=plan.get("area"), unit=unit, tiles=(path,), where=str(path),
-                         name=path.name)
+        return DemWindow(
+            arr=arr,
+            transform=transform,
+            crs=crs,
+            plan_crs=plan["crs"],
+            area=plan.get("area"),
+            unit=unit,
+            tiles=(path,),
+            where=str(path),
+            name=path.name,
+        )
 
     return read_tiles(paths, crs=cfg.crs, extent_lonlat=extent_lonlat, margin_m=margin)
 
@@ -220,8 +255,7 @@ def _source_bounds(lo_src, hi_src, transform, src_crs, grid, height):
     return np.fmin(lo, height), np.fmax(hi, height)
 
 
-def _fill_holes(height: np.ndarray, grid, area, where: str, name: str, *,
-                tiled: bool = False) -> np.ndarray:
+def _fill_holes(height: np.ndarray, grid, area, where: str, name: str, *, tiled: bool = False) -> np.ndarray:
     """Fill NaN holes harmonically; a large hole in ``area`` raises InputError naming ``where``.
 
     ``tiled``: the DEM is a mosaic, whose holes may be gaps between tiles (said in the error).
@@ -239,17 +273,19 @@ def _fill_holes(height: np.ndarray, grid, area, where: str, name: str, *,
             inside = big
         else:
             xx, yy = grid.mesh()
-            in_area = ((xx >= area[0]) & (xx <= area[2]) & (yy >= area[1]) & (yy <= area[3]))
+            in_area = (xx >= area[0]) & (xx <= area[2]) & (yy >= area[1]) & (yy <= area[3])
             inside = [k for k in big if (in_area & (labels == k)).any()]
         if inside:
             k = max(inside, key=lambda k: sizes[k])
             ii, jj = np.nonzero(labels == k)
             x, y = grid.ij_to_xy(ii.mean(), jj.mean())
             what = "DEM tiles leave a nodata hole (or gap)" if tiled else "DEM has a nodata hole"
-            raise InputError(f"{what} of {sizes[k]} cells (> {MAX_HOLE_CELLS}) around "
-                             f"x={float(x):.0f}, y={float(y):.0f} in the mission area", where)
-        log.warning("%s: filling %d large nodata hole(s) outside the mission area", name,
-                    len(big))
+            raise InputError(
+                f"{what} of {sizes[k]} cells (> {MAX_HOLE_CELLS}) around "
+                f"x={float(x):.0f}, y={float(y):.0f} in the mission area",
+                where,
+            )
+        log.warning("%s: filling %d large nodata hole(s) outside the mission area", name, len(big))
     log.info("%s: filling %d nodata cell(s) from their neighbours", name, int(hole.sum()))
     return _harmonic_fill(height, hole)
 
@@ -284,8 +320,7 @@ def _harmonic_fill(height: np.ndarray, hole: np.ndarray) -> np.ndarray:
         known = k[~unknown]
         np.add.at(rhs, known, height[ni[known], nj[known]])
     vals.insert(0, diag)
-    a = coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                   shape=(n, n)).tocsr()
+    a = coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)).tocsr()
     out = height.copy()
     out[ii, jj] = spsolve(a, rhs)
     return out
@@ -293,8 +328,7 @@ def _harmonic_fill(height: np.ndarray, hole: np.ndarray) -> np.ndarray:
 
 def _flat_terrain(cfg, extent_lonlat) -> Terrain:
     if extent_lonlat is None:
-        raise InputError("a flat surface needs the extent of the probability input",
-                         "terrain.flat")
+        raise InputError("a flat surface needs the extent of the probability input", "terrain.flat")
     lon_min, lat_min, lon_max, lat_max = (float(v) for v in extent_lonlat)
     if cfg.crs:
         crs = checked_planning_crs(cfg.crs)
@@ -313,21 +347,35 @@ def _flat_terrain(cfg, extent_lonlat) -> Terrain:
         log.warning("flat grid of %dx%d cells is large; consider a larger terrain.cell_m", nx, ny)
     height = np.full(grid.shape, float(cfg.flat), dtype=np.float64)
     height, raised = _surface(height, cfg.sea_level_m, "flat surface")
-    return Terrain(grid=grid, height=height, vertical_datum="mean sea level (flat surface)",
-                   source=None, sea_level_m=_sea(cfg), sea_cells=raised)
+    return Terrain(
+        grid=grid,
+        height=height,
+        vertical_datum="mean sea level (flat surface)",
+        source=None,
+        sea_level_m=_sea(cfg),
+        sea_cells=raised,
+    )
 
 
 def _check_grid_size(nx: int, ny: int, cell: float, where: str) -> None:
     if nx * ny > MAX_GRID_CELLS:
-        raise InputError(f"planning grid of {nx}x{ny} cells of {cell:g} m is larger than "
-                         f"{MAX_GRID_CELLS:,} cells; raise terrain.cell_m", where)
+        raise InputError(
+            f"planning grid of {nx}x{ny} cells of {cell:g} m is larger than "
+            f"{MAX_GRID_CELLS:,} cells; raise terrain.cell_m",
+            where,
+        )
 
 
 def _surface(height: np.ndarray, sea_level_m, name: str) -> tuple[np.ndarray, int]:
     height, raised = sea_surface(height, sea_level_m)
     if sea_level_m is not None:
-        log.info("%s: %d of %d planning cells raised to the sea surface (%g m)", name, raised,
-                 height.size, float(sea_level_m))
+        log.info(
+            "%s: %d of %d planning cells raised to the sea surface (%g m)",
+            name,
+            raised,
+            height.size,
+            float(sea_level_m),
+        )
     return height, raised
 
 

@@ -18,8 +18,15 @@ from pathlib import Path
 import numpy as np
 
 from fm2plan.errors import InputError
-from fm2plan.inputs.raster import (is_geographic, open_raster, outer_bounds, outline_points,
-                                   pixel_size_m, read_band, warp_to_grid)
+from fm2plan.inputs.raster import (
+    is_geographic,
+    open_raster,
+    outer_bounds,
+    outline_points,
+    pixel_size_m,
+    read_band,
+    warp_to_grid,
+)
 
 log = logging.getLogger(__name__)
 
@@ -62,8 +69,7 @@ def read_probability_raster(path, grid) -> np.ndarray:
     arr, transform, src_crs, _ = read_band(path, what="probability raster")
     valid = arr[~np.isnan(arr)]
     if valid.size and valid.min() < 0:
-        raise InputError(f"probability raster has negative values (min {float(valid.min()):g})",
-                         str(path))
+        raise InputError(f"probability raster has negative values (min {float(valid.min()):g})", str(path))
     arr = np.where(np.isfinite(arr) & (arr > 0), arr, 0.0)
     if not (arr > 0).any():
         raise InputError("probability raster has no positive value", str(path))
@@ -87,8 +93,11 @@ def read_probability_raster(path, grid) -> np.ndarray:
     src_mass = arr.sum() * px_m * px_m
     kept = total * grid.cell_area
     if src_mass > 0 and kept < 0.99 * src_mass:
-        log.warning("%s: about %.0f%% of the probability lies outside the planning grid",
-                    path.name, 100.0 * (1.0 - kept / src_mass))
+        log.warning(
+            "%s: about %.0f%% of the probability lies outside the planning grid",
+            path.name,
+            100.0 * (1.0 - kept / src_mass),
+        )
     return prob / total
 
 
@@ -132,8 +141,7 @@ def read_samples(path, crs, terrain, *, return_weights: bool = False):
         raise InputError(f"samples cannot be transformed to {terrain.grid.crs}", str(path))
     outside = int((~terrain.grid.contains(xy[:, 0], xy[:, 1])).sum())
     if outside:
-        log.warning("%s: %d of %d samples lie outside the planning grid", Path(path).name,
-                    outside, len(xy))
+        log.warning("%s: %d of %d samples lie outside the planning grid", Path(path).name, outside, len(xy))
     return (xy, w) if return_weights else xy
 
 
@@ -159,8 +167,9 @@ def probability_extent_lonlat(prob_cfg) -> tuple[float, float, float, float]:
         with open_raster(path, "probability raster") as src:
             if src.crs is None:
                 raise InputError("probability raster has no CRS", str(path))
-            lon, lat = outline_points(src.transform, (src.height, src.width), src.crs,
-                                      "EPSG:4326", centres=False)
+            lon, lat = outline_points(
+                src.transform, (src.height, src.width), src.crs, "EPSG:4326", centres=False
+            )
             if src.crs.is_geographic and src.bounds.right > 180.0:
                 lon = np.where(lon < 0.0, lon + 360.0, lon)
         return _box(lon, lat)
@@ -206,8 +215,7 @@ def _read_sample_table(path: Path):
     except (OSError, UnicodeDecodeError) as e:
         raise InputError(f"cannot read samples: {e}", str(path)) from None
     rows = [(i + 1, r) for i, r in enumerate(csv.reader(text.splitlines()))]
-    rows = [(n, r) for n, r in rows if r and any(c.strip() for c in r)
-            and not r[0].lstrip().startswith("#")]
+    rows = [(n, r) for n, r in rows if r and any(c.strip() for c in r) and not r[0].lstrip().startswith("#")]
     if not rows:
         raise InputError("samples file is empty", str(path))
     hline, header = rows[0]
@@ -217,8 +225,9 @@ def _read_sample_table(path: Path):
     elif "x" in names and "y" in names:
         kind, ka, kb = "xy", names.index("x"), names.index("y")
     else:
-        raise InputError(f"line {hline}: header needs columns lon,lat or x,y (got "
-                         f"{','.join(names)})", str(path))
+        raise InputError(
+            f"line {hline}: header needs columns lon,lat or x,y (got {','.join(names)})", str(path)
+        )
     kw = names.index("weight") if "weight" in names else None
     a, b, w = [], [], []
     for n, r in rows[1:]:
@@ -227,9 +236,11 @@ def _read_sample_table(path: Path):
             vb = float(r[kb])
             vw = float(r[kw]) if kw is not None else 1.0
         except (IndexError, ValueError):
-            raise InputError(f"line {n}: expected numbers in columns "
-                             f"{names[ka]},{names[kb]}{',weight' if kw is not None else ''}",
-                             str(path)) from None
+            raise InputError(
+                f"line {n}: expected numbers in columns "
+                f"{names[ka]},{names[kb]}{',weight' if kw is not None else ''}",
+                str(path),
+            ) from None
         if not (math.isfinite(va) and math.isfinite(vb) and math.isfinite(vw)):
             raise InputError(f"line {n}: values must be finite", str(path))
         if kind == "lonlat" and not (-90.0 <= vb <= 90.0 and -180.0 <= va <= 360.0):
@@ -256,5 +267,4 @@ def _box(lon, lat) -> tuple[float, float, float, float]:
     ok = np.isfinite(lon) & np.isfinite(lat)
     if not ok.any():
         raise InputError("probability input has no finite coordinates")
-    return (float(lon[ok].min()), float(lat[ok].min()), float(lon[ok].max()),
-            float(lat[ok].max()))
+    return (float(lon[ok].min()), float(lat[ok].min()), float(lon[ok].max()), float(lat[ok].max()))

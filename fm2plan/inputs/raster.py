@@ -22,16 +22,34 @@ import numpy as np
 from fm2plan.errors import InputError
 
 __all__ = [
-    "METRE_NAMES", "apply_affine", "area_window", "centre_lonlat", "check_crs",
-    "checked_planning_crs", "crs_string", "extent_in_crs", "inner_bounds", "is_geographic",
-    "open_raster", "outer_bounds", "outline_points", "pixel_bounds", "pixel_edges",
-    "pixel_size_m", "planning_crs", "raster_paths", "read_band", "reproject_array", "same_crs",
-    "utm_crs_for", "warp_to_grid",
+    "METRE_NAMES",
+    "apply_affine",
+    "area_window",
+    "centre_lonlat",
+    "check_crs",
+    "checked_planning_crs",
+    "crs_string",
+    "extent_in_crs",
+    "inner_bounds",
+    "is_geographic",
+    "open_raster",
+    "outer_bounds",
+    "outline_points",
+    "pixel_bounds",
+    "pixel_edges",
+    "pixel_size_m",
+    "planning_crs",
+    "raster_paths",
+    "read_band",
+    "reproject_array",
+    "same_crs",
+    "utm_crs_for",
+    "warp_to_grid",
 ]
 
 #: Linear unit names of a CRS that mean metres (lower case).
 METRE_NAMES = ("metre", "meter", "m", "metres", "meters")
-_DENSIFY = 64          # points per edge when a raster footprint is transformed to another CRS
+_DENSIFY = 64  # points per edge when a raster footprint is transformed to another CRS
 
 
 def open_raster(path: Path, what: str):
@@ -84,8 +102,7 @@ def read_band(path: Path, *, what: str, window_for=None):
 
     with open_raster(path, what) as src:
         if src.crs is None:
-            raise InputError(f"{what} has no CRS (georeference it, e.g. gdal_edit.py -a_srs)",
-                             str(path))
+            raise InputError(f"{what} has no CRS (georeference it, e.g. gdal_edit.py -a_srs)", str(path))
         window = None
         if window_for is not None:
             window = window_for(src.transform, (src.height, src.width), src.crs)
@@ -134,7 +151,7 @@ def area_window(area, area_crs, transform, shape, src_crs, where, *, required: b
     rows, cols = shape
     x, y = outline_points(from_bounds(*area, 1, 1), (1, 1), area_crs, src_crs, centres=False)
     if src_crs.is_geographic and pixel_edges(transform, shape)[2] > 180.0:
-        x = np.where(x < 0.0, x + 360.0, x)         # a 0-360 DEM
+        x = np.where(x < 0.0, x + 360.0, x)  # a 0-360 DEM
     ok = np.isfinite(x) & np.isfinite(y)
     if not ok.any():
         if not required:
@@ -160,8 +177,10 @@ def apply_affine(transform, col, row):
     """
     col = np.asarray(col, float)
     row = np.asarray(row, float)
-    return (transform.a * col + transform.b * row + transform.c,
-            transform.d * col + transform.e * row + transform.f)
+    return (
+        transform.a * col + transform.b * row + transform.c,
+        transform.d * col + transform.e * row + transform.f,
+    )
 
 
 def is_geographic(crs) -> bool:
@@ -179,7 +198,7 @@ def same_crs(a, b) -> bool:
     from rasterio.crs import CRS
 
     a, b = CRS.from_user_input(a), CRS.from_user_input(b)
-    return a == b or crs_string(a) == crs_string(b)     # compound vs its horizontal part
+    return a == b or crs_string(a) == crs_string(b)  # compound vs its horizontal part
 
 
 def crs_string(crs) -> str:
@@ -196,7 +215,7 @@ def crs_string(crs) -> str:
     wkt = crs.to_wkt()
     cut = re.search(r"VERT(?:CRS|_CS)\[", wkt)
     if cut:
-        codes = re.findall(r'(?:AUTHORITY|ID)\["EPSG",\s*"?(\d+)"?\]', wkt[:cut.start()])
+        codes = re.findall(r'(?:AUTHORITY|ID)\["EPSG",\s*"?(\d+)"?\]', wkt[: cut.start()])
         if codes:
             return f"EPSG:{codes[-1]}"
     return wkt
@@ -257,8 +276,7 @@ def checked_planning_crs(override: str) -> str:
     c = check_crs(override, "terrain.crs")
     units = (c.linear_units or "").lower()
     if not c.is_projected or units not in METRE_NAMES:
-        raise InputError(f"planning CRS must be projected in metres (got {override})",
-                         "terrain.crs")
+        raise InputError(f"planning CRS must be projected in metres (got {override})", "terrain.crs")
     return override
 
 
@@ -304,7 +322,7 @@ def inner_bounds(transform, shape, src_crs, dst_crs):
     if not (np.isfinite(x).all() and np.isfinite(y).all()):
         raise InputError(f"raster footprint cannot be transformed to {dst_crs}")
     n = _DENSIFY
-    left, right, top_or_bottom_a, top_or_bottom_b = x[:n], x[n:2 * n], y[2 * n:3 * n], y[3 * n:]
+    left, right, top_or_bottom_a, top_or_bottom_b = x[:n], x[n : 2 * n], y[2 * n : 3 * n], y[3 * n :]
     # rows r0 / r1: which is north depends on the sign of transform.e
     ya, yb = top_or_bottom_a, top_or_bottom_b
     if ya.mean() > yb.mean():
@@ -362,8 +380,12 @@ def extent_in_crs(extent_lonlat, dst_crs, margin_m: float):
     from rasterio.crs import CRS
 
     x, y = outline_points(t, (1, 1), CRS.from_epsg(4326), dst_crs, centres=False)
-    return (float(x.min()) - margin_m, float(y.min()) - margin_m, float(x.max()) + margin_m,
-            float(y.max()) + margin_m)
+    return (
+        float(x.min()) - margin_m,
+        float(y.min()) - margin_m,
+        float(x.max()) + margin_m,
+        float(y.max()) + margin_m,
+    )
 
 
 def warp_to_grid(arr, transform, src_crs, grid, *, resampling: str, fill: float) -> np.ndarray:
@@ -371,14 +393,23 @@ def warp_to_grid(arr, transform, src_crs, grid, *, resampling: str, fill: float)
     from rasterio.transform import from_origin
 
     xmin, _, _, ymax = grid.bounds
-    dst = reproject_array(arr, transform, src_crs, from_origin(xmin, ymax, grid.cell, grid.cell),
-                          (grid.ny, grid.nx), grid.crs, resampling=resampling, fill=fill)
+    dst = reproject_array(
+        arr,
+        transform,
+        src_crs,
+        from_origin(xmin, ymax, grid.cell, grid.cell),
+        (grid.ny, grid.nx),
+        grid.crs,
+        resampling=resampling,
+        fill=fill,
+    )
     # dst row 0 is the northern row: flip rows so the second axis runs north, then transpose
     return np.ascontiguousarray(dst[::-1, :].T)
 
 
-def reproject_array(arr, transform, src_crs, dst_transform, shape, dst_crs, *,
-                    resampling: str, fill: float) -> np.ndarray:
+def reproject_array(
+    arr, transform, src_crs, dst_transform, shape, dst_crs, *, resampling: str, fill: float
+) -> np.ndarray:
     """Reproject a (row, col) array onto a raster lattice; NaN in ``arr`` is nodata.
 
     Returns (rows, cols) = ``shape``, float64, ``fill`` where nothing lands."""
@@ -386,10 +417,17 @@ def reproject_array(arr, transform, src_crs, dst_transform, shape, dst_crs, *,
     from rasterio.warp import reproject
 
     dst = np.full(shape, fill, dtype=np.float64)
-    reproject(source=np.ascontiguousarray(arr, dtype=np.float64), destination=dst,
-              src_transform=transform, src_crs=src_crs, dst_transform=dst_transform,
-              dst_crs=dst_crs, src_nodata=np.nan, dst_nodata=fill if np.isnan(fill) else None,
-              resampling=getattr(Resampling, resampling))
+    reproject(
+        source=np.ascontiguousarray(arr, dtype=np.float64),
+        destination=dst,
+        src_transform=transform,
+        src_crs=src_crs,
+        dst_transform=dst_transform,
+        dst_crs=dst_crs,
+        src_nodata=np.nan,
+        dst_nodata=fill if np.isnan(fill) else None,
+        resampling=getattr(Resampling, resampling),
+    )
     return dst
 
 

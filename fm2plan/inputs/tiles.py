@@ -17,10 +17,22 @@ from pathlib import Path
 import numpy as np
 
 from fm2plan.errors import InputError
-from fm2plan.inputs.raster import (METRE_NAMES, apply_affine, area_window, checked_planning_crs,
-                                   crs_string, extent_in_crs, open_raster, outer_bounds,
-                                   pixel_bounds, pixel_edges, read_band, reproject_array, same_crs,
-                                   utm_crs_for)
+from fm2plan.inputs.raster import (
+    METRE_NAMES,
+    apply_affine,
+    area_window,
+    checked_planning_crs,
+    crs_string,
+    extent_in_crs,
+    open_raster,
+    outer_bounds,
+    pixel_bounds,
+    pixel_edges,
+    read_band,
+    reproject_array,
+    same_crs,
+    utm_crs_for,
+)
 from fm2plan.inputs.units import in_metres
 
 __all__ = ["MAX_MOSAIC_PIXELS", "DemWindow", "read_tiles"]
@@ -47,8 +59,8 @@ class DemWindow:
     area: tuple[float, float, float, float] | None
     unit: str
     tiles: tuple[Path, ...]
-    where: str                      # for errors: the file, or the tiles read
-    name: str                       # for logs
+    where: str  # for errors: the file, or the tiles read
+    name: str  # for logs
     resampled: bool = False
     lo_src: np.ndarray | None = None
     hi_src: np.ndarray | None = None
@@ -64,8 +76,7 @@ class _Tile:
     shape: tuple[int, int]
 
 
-def read_tiles(paths: tuple[Path, ...], *, crs: str | None, extent_lonlat,
-               margin_m: float) -> DemWindow:
+def read_tiles(paths: tuple[Path, ...], *, crs: str | None, extent_lonlat, margin_m: float) -> DemWindow:
     """Read the DEM tiles that intersect the mission area, mosaicked when more than one does.
 
     Parameters
@@ -97,8 +108,11 @@ def read_tiles(paths: tuple[Path, ...], *, crs: str | None, extent_lonlat,
     area = None if extent_lonlat is None else extent_in_crs(extent_lonlat, plan_crs, margin_m)
     hits = []
     for t in tiles:
-        w = None if area is None else area_window(area, plan_crs, t.transform, t.shape, t.crs,
-                                                  t.path, required=False)
+        w = (
+            None
+            if area is None
+            else area_window(area, plan_crs, t.transform, t.shape, t.crs, t.path, required=False)
+        )
         if area is None or w is not None:
             hits.append((t, w))
     if not hits:
@@ -106,22 +120,27 @@ def read_tiles(paths: tuple[Path, ...], *, crs: str | None, extent_lonlat,
     log.info("DEM: %d of %d tiles intersect the mission area", len(hits), len(tiles))
     if len(hits) == 1:
         t, w = hits[0]
-        arr, transform, src_crs, band_unit = read_band(t.path, what="DEM",
-                                                       window_for=lambda *_: w)
+        arr, transform, src_crs, band_unit = read_band(t.path, what="DEM", window_for=lambda *_: w)
         arr, unit = in_metres(arr, band_unit, src_crs, t.path)
-        return DemWindow(arr=arr, transform=transform, crs=src_crs, plan_crs=plan_crs,
-                         area=area, unit=unit, tiles=(t.path,), where=str(t.path),
-                         name=t.path.name)
+        return DemWindow(
+            arr=arr,
+            transform=transform,
+            crs=src_crs,
+            plan_crs=plan_crs,
+            area=area,
+            unit=unit,
+            tiles=(t.path,),
+            where=str(t.path),
+            name=t.path.name,
+        )
     return _mosaic([t for t, _ in hits], plan_crs, area)
 
 
 def _tile_header(path: Path) -> _Tile:
     with open_raster(path, "DEM") as src:
         if src.crs is None:
-            raise InputError("DEM has no CRS (georeference it, e.g. gdal_edit.py -a_srs)",
-                             str(path))
-        return _Tile(path=path, crs=src.crs, transform=src.transform,
-                     shape=(src.height, src.width))
+            raise InputError("DEM has no CRS (georeference it, e.g. gdal_edit.py -a_srs)", str(path))
+        return _Tile(path=path, crs=src.crs, transform=src.transform, shape=(src.height, src.width))
 
 
 def _tiles_label(paths) -> str:
@@ -179,7 +198,7 @@ def _resolution_in(t: _Tile, crs) -> tuple[float, float]:
     xs, ys = apply_affine(t.transform, cs, rs)
     x, y = _tx(t.crs, crs, xs.tolist(), ys.tolist())
     x, y = np.asarray(x, float), np.asarray(y, float)
-    if crs.is_geographic:                       # a pixel across the antimeridian
+    if crs.is_geographic:  # a pixel across the antimeridian
         x = np.where(x - x[0] > 180.0, x - 360.0, np.where(x - x[0] < -180.0, x + 360.0, x))
     res = (max(abs(x[1] - x[0]), abs(x[3] - x[2])), max(abs(y[1] - y[0]), abs(y[3] - y[2])))
     if not (np.isfinite(res).all() and min(res) > 0):
@@ -253,10 +272,13 @@ def _mosaic(tiles: list[_Tile], plan_crs: str, area) -> DemWindow:
         mt = vt * Affine.translation(w.col_off, w.row_off)
         shape = (int(w.height), int(w.width))
     if shape[0] * shape[1] > MAX_MOSAIC_PIXELS:
-        raise InputError(f"the DEM tiles around the mission area make a mosaic of "
-                         f"{shape[1]}x{shape[0]} pixels at the finest tile resolution (more than "
-                         f"{MAX_MOSAIC_PIXELS:,}); resample the finest tiles or lower "
-                         f"terrain.margin_m", label)
+        raise InputError(
+            f"the DEM tiles around the mission area make a mosaic of "
+            f"{shape[1]}x{shape[0]} pixels at the finest tile resolution (more than "
+            f"{MAX_MOSAIC_PIXELS:,}); resample the finest tiles or lower "
+            f"terrain.margin_m",
+            label,
+        )
     mosaic = np.full(shape, np.nan)
     lo_m = hi_m = rim = rim_lo = rim_hi = None
     read, units = [], []
@@ -269,19 +291,18 @@ def _mosaic(tiles: list[_Tile], plan_crs: str, area) -> DemWindow:
             if a1 <= a0 or b1 <= b0:
                 continue
             win = Window(b0 - dc, a0 - dr, b1 - b0, a1 - a0)
-            arr, _, crs, band_unit = read_band(t.path, what="DEM",
-                                               window_for=lambda *_, w=win: w)
+            arr, _, crs, band_unit = read_band(t.path, what="DEM", window_for=lambda *_, w=win: w)
             arr, unit = in_metres(arr, band_unit, crs, t.path)
             dst = mosaic[a0:a1, b0:b1]
             take = np.isnan(dst) & ~np.isnan(arr)
             dst[take] = arr[take]
         else:
-            win = area_window(pixel_edges(mt, shape), ref_crs, t.transform, t.shape, t.crs,
-                              t.path, required=False)
+            win = area_window(
+                pixel_edges(mt, shape), ref_crs, t.transform, t.shape, t.crs, t.path, required=False
+            )
             if win is None:
                 continue
-            arr, tt, crs, band_unit = read_band(t.path, what="DEM",
-                                                window_for=lambda *_, w=win: w)
+            arr, tt, crs, band_unit = read_band(t.path, what="DEM", window_for=lambda *_, w=win: w)
             arr, unit = in_metres(arr, band_unit, crs, t.path)
             vals, inner, lo_t, hi_t = _onto_lattice(arr, tt, crs, mt, shape, ref_crs)
             if lo_m is None:
@@ -302,12 +323,27 @@ def _mosaic(tiles: list[_Tile], plan_crs: str, area) -> DemWindow:
         lo_src, hi_src = pixel_bounds(mosaic)
         lo_src, hi_src = np.fmin(lo_src, lo_m), np.fmax(hi_src, hi_m)
     read = tuple(read)
-    log.info("DEM: %d tiles read and mosaicked (%s), %dx%d pixels", len(read),
-             ", ".join(p.name for p in read), shape[1], shape[0])
-    return DemWindow(arr=mosaic, transform=mt, crs=ref_crs, plan_crs=plan_crs, area=area,
-                     unit=" and ".join(dict.fromkeys(units)), tiles=read,
-                     where=_tiles_label(read), name=f"{len(read)} DEM tiles",
-                     resampled=resampled, lo_src=lo_src, hi_src=hi_src)
+    log.info(
+        "DEM: %d tiles read and mosaicked (%s), %dx%d pixels",
+        len(read),
+        ", ".join(p.name for p in read),
+        shape[1],
+        shape[0],
+    )
+    return DemWindow(
+        arr=mosaic,
+        transform=mt,
+        crs=ref_crs,
+        plan_crs=plan_crs,
+        area=area,
+        unit=" and ".join(dict.fromkeys(units)),
+        tiles=read,
+        where=_tiles_label(read),
+        name=f"{len(read)} DEM tiles",
+        resampled=resampled,
+        lo_src=lo_src,
+        hi_src=hi_src,
+    )
 
 
 def _lattice_offset(t: _Tile, crs, mt, rx: float, ry: float) -> tuple[int, int] | None:
@@ -339,8 +375,9 @@ def _onto_lattice(arr, transform, crs, dst_transform, shape, dst_crs):
     from rasterio.transform import Affine
 
     def onto(a, resampling, fill):
-        return reproject_array(a, transform, crs, dst_transform, shape, dst_crs,
-                               resampling=resampling, fill=fill)
+        return reproject_array(
+            a, transform, crs, dst_transform, shape, dst_crs, resampling=resampling, fill=fill
+        )
 
     bad = np.isnan(arr)
     vals = onto(arr, "bilinear", np.nan)
@@ -349,8 +386,19 @@ def _onto_lattice(arr, transform, crs, dst_transform, shape, dst_crs):
         vals[~(onto(ok, "bilinear", 0.0) >= 0.999)] = np.nan
     # a ring of invalid pixels around the window: support on it means the rim
     ring = np.pad(ok, 1, constant_values=0.0)
-    inner = reproject_array(ring, transform * Affine.translation(-1, -1), crs, dst_transform,
-                            shape, dst_crs, resampling="bilinear", fill=0.0) >= 0.999
+    inner = (
+        reproject_array(
+            ring,
+            transform * Affine.translation(-1, -1),
+            crs,
+            dst_transform,
+            shape,
+            dst_crs,
+            resampling="bilinear",
+            fill=0.0,
+        )
+        >= 0.999
+    )
     inner &= ~np.isnan(vals)
     lo_t, hi_t = pixel_bounds(arr)
     return vals, inner, onto(lo_t, "min", np.nan), onto(hi_t, "max", np.nan)

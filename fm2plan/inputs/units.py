@@ -25,15 +25,45 @@ log = logging.getLogger(__name__)
 #: ``.`` and brackets) -> (name, metres per unit). An empty unit means metres.
 _HEIGHT_UNITS: dict[str, tuple[str, float]] = {}
 for _name, _factor, _spellings in (
-        ("metre", 1.0, ("", "m", "metre", "meter", "metres", "meters")),
-        ("foot", 0.3048, ("ft", "foot", "feet", "internationalfoot", "internationalfeet",
-                          "intlfoot", "intlfeet", "footinternational", "ftintl", "intlft")),
-        ("US survey foot", 1200.0 / 3937.0,
-         ("ussurveyfoot", "ussurveyfeet", "surveyfoot", "surveyfeet", "usfoot", "usfeet",
-          "ftus", "usft", "footus", "feetus", "footussurvey", "ussurveyft")),
-        ("decimetre", 0.1, ("dm", "decimetre", "decimeter", "decimetres", "decimeters")),
-        ("centimetre", 0.01, ("cm", "centimetre", "centimeter", "centimetres", "centimeters")),
-        ("millimetre", 0.001, ("mm", "millimetre", "millimeter", "millimetres", "millimeters"))):
+    ("metre", 1.0, ("", "m", "metre", "meter", "metres", "meters")),
+    (
+        "foot",
+        0.3048,
+        (
+            "ft",
+            "foot",
+            "feet",
+            "internationalfoot",
+            "internationalfeet",
+            "intlfoot",
+            "intlfeet",
+            "footinternational",
+            "ftintl",
+            "intlft",
+        ),
+    ),
+    (
+        "US survey foot",
+        1200.0 / 3937.0,
+        (
+            "ussurveyfoot",
+            "ussurveyfeet",
+            "surveyfoot",
+            "surveyfeet",
+            "usfoot",
+            "usfeet",
+            "ftus",
+            "usft",
+            "footus",
+            "feetus",
+            "footussurvey",
+            "ussurveyft",
+        ),
+    ),
+    ("decimetre", 0.1, ("dm", "decimetre", "decimeter", "decimetres", "decimeters")),
+    ("centimetre", 0.01, ("cm", "centimetre", "centimeter", "centimetres", "centimeters")),
+    ("millimetre", 0.001, ("mm", "millimetre", "millimeter", "millimetres", "millimeters")),
+):
     for _s in _spellings:
         _HEIGHT_UNITS[_s] = (_name, _factor)
 del _name, _factor, _spellings, _s
@@ -93,14 +123,15 @@ def _vertical_unit(band_unit, crs, path: Path) -> tuple[str, float, str]:
     if band_unit:
         known = _HEIGHT_UNITS.get(_unit_key(band_unit))
         if known is None:
-            raise InputError(f"DEM heights are in unknown unit {band_unit!r} (expected metres, "
-                             f"feet or US survey feet)", str(path))
+            raise InputError(
+                f"DEM heights are in unknown unit {band_unit!r} (expected metres, feet or US survey feet)",
+                str(path),
+            )
         return known[0], known[1], f"band unit {band_unit!r}"
     wkt = crs.to_wkt() if crs is not None else ""
     cut = re.search(r"VERT(?:CRS|ICALCRS|_CS)\[", wkt)
     if cut:
-        m = re.search(r'(?:LENGTHUNIT|UNIT)\["([^"]*)"(?:\s*,\s*([-+0-9.eE]+))?',
-                      wkt[cut.end():])
+        m = re.search(r'(?:LENGTHUNIT|UNIT)\["([^"]*)"(?:\s*,\s*([-+0-9.eE]+))?', wkt[cut.end() :])
         if m and m.group(1).strip():
             name = m.group(1).strip()
             known = _HEIGHT_UNITS.get(_unit_key(name))
@@ -113,8 +144,7 @@ def _vertical_unit(band_unit, crs, path: Path) -> tuple[str, float, str]:
                 factor = math.nan
             if math.isfinite(factor) and factor > 0:
                 return name, factor, f"vertical CRS unit {name!r}"
-            raise InputError(f"DEM heights are in unknown unit {name!r} (vertical CRS)",
-                             str(path))
+            raise InputError(f"DEM heights are in unknown unit {name!r} (vertical CRS)", str(path))
     return "metre", 1.0, "no unit given: metres"
 
 

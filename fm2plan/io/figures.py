@@ -27,8 +27,7 @@ from pathlib import Path
 
 from fm2plan.errors import OutputError
 
-__all__ = ["BESIDE_MAX_BYTES", "FigureWorker", "data_bytes", "draw", "figure_data", "fork_draw",
-           "start"]
+__all__ = ["BESIDE_MAX_BYTES", "FigureWorker", "data_bytes", "draw", "figure_data", "fork_draw", "start"]
 
 # A plan whose figures read more than this is drawn in the planning process itself, after its
 # other files (one process, its memory bounded): a worker beside it would hold a copy of it all
@@ -96,18 +95,33 @@ def draw(data: dict, stage: Path, curve=None) -> None:
 
     stage = Path(stage)
     terrain, form, leader, title = data["terrain"], data["formation"], data["leader"], data["title"]
-    plots.plot_mission(stage / "mission.png", terrain, data["prob"], data["zones"],
-                       data["zigzag"], form, leader=leader, title=title)
+    plots.plot_mission(
+        stage / "mission.png",
+        terrain,
+        data["prob"],
+        data["zones"],
+        data["zigzag"],
+        form,
+        leader=leader,
+        title=title,
+    )
     plots.plot_3d(stage / "terrain_3d.png", terrain, form, leader=leader, title=title)
-    plots.plot_profile(stage / "profile.png", terrain, leader, min_agl_m=data["min_agl_m"],
-                       title=title)
-    plots.plot_distances(stage / "distances.png", form,
-                         min_separation_m=data["min_separation_m"], title=title)
+    plots.plot_profile(stage / "profile.png", terrain, leader, min_agl_m=data["min_agl_m"], title=title)
+    plots.plot_distances(
+        stage / "distances.png", form, min_separation_m=data["min_separation_m"], title=title
+    )
     plots.plot_speeds(stage / "speeds.png", form, envelope=data["envelope"], title=title)
     curve = _no_curve(curve() if curve is not None else data["curve"])
-    plots.plot_pos_curve(stage / "pos_curve.png", curve["t_s"], curve["pos"],
-                         t50_s=curve["t50_s"], t90_s=curve["t90_s"], poa=data["poa"],
-                         title=title, sortie_bounds=data["bounds"])
+    plots.plot_pos_curve(
+        stage / "pos_curve.png",
+        curve["t_s"],
+        curve["pos"],
+        t50_s=curve["t50_s"],
+        t90_s=curve["t90_s"],
+        poa=data["poa"],
+        title=title,
+        sortie_bounds=data["bounds"],
+    )
 
 
 def _warm_up() -> None:
@@ -159,19 +173,19 @@ def _serve(conn, parent_end) -> None:
     curve) and answer None or one line of error; exit on a None job or when the parent is
     gone."""
     parent_end.close()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)       # the parent handles ^C and closes us
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles ^C and closes us
     try:
         try:
             _warm_up()
             warm = None
-        except Exception as e:       # noqa: BLE001 - reported with the first job
+        except Exception as e:  # noqa: BLE001 - reported with the first job
             warm = _one_line(e)
         while True:
             job = _recv(conn)
             if job is None:
                 break
             data, stage, later = job
-            pending = [later]         # the POS curve still to come through the pipe
+            pending = [later]  # the POS curve still to come through the pipe
 
             def curve():
                 pending[0] = False
@@ -182,13 +196,13 @@ def _serve(conn, parent_end) -> None:
                     raise RuntimeError(warm)
                 draw(data, stage, curve if later else None)
                 conn.send(None)
-            except Exception as e:   # noqa: BLE001 - reported to the parent in one line
+            except Exception as e:  # noqa: BLE001 - reported to the parent in one line
                 if pending[0]:
-                    conn.recv()       # the curve the parent sends all the same
+                    conn.recv()  # the curve the parent sends all the same
                 conn.send(_one_line(e))
             del data, job
     except (EOFError, OSError, KeyboardInterrupt):
-        pass                         # the parent is gone or closed us: nothing to say
+        pass  # the parent is gone or closed us: nothing to say
     finally:
         conn.close()
         os._exit(0)
@@ -223,8 +237,7 @@ class FigureWorker:
         try:
             _send(self._conn, (data, str(stage), bool(curve_later)))
         except (OSError, ValueError) as e:
-            raise OutputError(f"drawing the figures failed: the worker is gone ({e})",
-                              "png") from None
+            raise OutputError(f"drawing the figures failed: the worker is gone ({e})", "png") from None
         self._busy = True
 
     def send_curve(self, curve: dict | None) -> None:
@@ -232,8 +245,7 @@ class FigureWorker:
         try:
             self._conn.send(curve)
         except (OSError, ValueError) as e:
-            raise OutputError(f"drawing the figures failed: the worker is gone ({e})",
-                              "png") from None
+            raise OutputError(f"drawing the figures failed: the worker is gone ({e})", "png") from None
 
     def wait(self) -> None:
         """Wait for the submitted figures; raises :class:`OutputError` with the worker's
@@ -265,7 +277,7 @@ class FigureWorker:
                 pass
         conn.close()
         proc.join(timeout=0.5)
-        if proc.is_alive():           # still warming up (it writes nothing then)
+        if proc.is_alive():  # still warming up (it writes nothing then)
             proc.terminate()
             proc.join(timeout=5.0)
         if proc.is_alive():
@@ -287,7 +299,7 @@ def _draw_once(conn, parent_end, data: dict, stage: str) -> None:
         try:
             draw(data, stage)
             conn.send(None)
-        except Exception as e:       # noqa: BLE001 - reported to the parent in one line
+        except Exception as e:  # noqa: BLE001 - reported to the parent in one line
             conn.send(_one_line(e))
     except (OSError, KeyboardInterrupt):
         pass
@@ -308,10 +320,11 @@ def fork_draw(data: dict, stage: Path) -> FigureWorker | None:
     ctx = mp.get_context("fork")
     try:
         here, there = ctx.Pipe(duplex=True)
-        proc = ctx.Process(target=_draw_once, args=(there, here, data, str(stage)),
-                           daemon=True, name="fm2plan-figures")
+        proc = ctx.Process(
+            target=_draw_once, args=(there, here, data, str(stage)), daemon=True, name="fm2plan-figures"
+        )
         proc.start()
-    except OSError:                  # no process to spare
+    except OSError:  # no process to spare
         draw(data, stage)
         return None
     there.close()
@@ -329,10 +342,9 @@ def start() -> FigureWorker | None:
     ctx = mp.get_context("fork")
     try:
         here, there = ctx.Pipe(duplex=True)
-        proc = ctx.Process(target=_serve, args=(there, here), daemon=True,
-                           name="fm2plan-figures")
+        proc = ctx.Process(target=_serve, args=(there, here), daemon=True, name="fm2plan-figures")
         proc.start()
-    except OSError:                  # no process to spare: the figures are drawn later
+    except OSError:  # no process to spare: the figures are drawn later
         return None
     there.close()
     return FigureWorker(proc, here)

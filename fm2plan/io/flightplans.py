@@ -30,29 +30,50 @@ import numpy as np
 
 from fm2plan.core.model import GROUND, Path3D, Track
 
-__all__ = ["MAV_CMD_NAV_LAND", "MAV_CMD_NAV_RETURN_TO_LAUNCH", "MAV_CMD_NAV_TAKEOFF",
-           "MAV_CMD_NAV_WAYPOINT", "MAV_FRAME_GLOBAL", "MAV_FRAME_MISSION",
-           "QGC_ALTITUDE_MODE_ABSOLUTE", "RTL_SAME_SITE_M", "TAKEOFF_PITCH_FIXED_WING_DEG",
-           "Thinning", "gpx", "gpx_pieces", "iso_time", "lat_lon_alt", "parse_epoch", "qgc_plan",
-           "qgc_wpl", "sortie_runs", "thin_waypoints", "vehicle_type", "write_qgc_plan",
-           "write_qgc_wpl", "write_track_gpx"]
+__all__ = [
+    "MAV_CMD_NAV_LAND",
+    "MAV_CMD_NAV_RETURN_TO_LAUNCH",
+    "MAV_CMD_NAV_TAKEOFF",
+    "MAV_CMD_NAV_WAYPOINT",
+    "MAV_FRAME_GLOBAL",
+    "MAV_FRAME_MISSION",
+    "QGC_ALTITUDE_MODE_ABSOLUTE",
+    "RTL_SAME_SITE_M",
+    "TAKEOFF_PITCH_FIXED_WING_DEG",
+    "Thinning",
+    "gpx",
+    "gpx_pieces",
+    "iso_time",
+    "lat_lon_alt",
+    "parse_epoch",
+    "qgc_plan",
+    "qgc_wpl",
+    "sortie_runs",
+    "thin_waypoints",
+    "vehicle_type",
+    "write_qgc_plan",
+    "write_qgc_wpl",
+    "write_track_gpx",
+]
 
 # MAVLink common.xml, enum MAV_CMD and MAV_FRAME
 MAV_CMD_NAV_WAYPOINT = 16
 MAV_CMD_NAV_RETURN_TO_LAUNCH = 20
 MAV_CMD_NAV_LAND = 21
 MAV_CMD_NAV_TAKEOFF = 22
-MAV_FRAME_GLOBAL = 0             # global WGS 84 lat/lon, altitude above mean sea level
-MAV_FRAME_MISSION = 2            # not a coordinate frame: the item has no position
+MAV_FRAME_GLOBAL = 0  # global WGS 84 lat/lon, altitude above mean sea level
+MAV_FRAME_MISSION = 2  # not a coordinate frame: the item has no position
 PRECISION_LAND_MODE_DISABLED = 0  # NAV_LAND param 2 (PRECISION_LAND_MODE)
 TAKEOFF_PITCH_FIXED_WING_DEG = 15.0  # QGC MavCmdInfoFixedWing.json, NAV_TAKEOFF param 1 default
-RTL_SAME_SITE_M = 1.0            # rtl: farthest a landing may be from home, metres
-QGC_ALTITUDE_MODE_ABSOLUTE = 2   # QGroundControlQmlGlobal::AltitudeModeAbsolute (MAV_FRAME_GLOBAL)
+RTL_SAME_SITE_M = 1.0  # rtl: farthest a landing may be from home, metres
+QGC_ALTITUDE_MODE_ABSOLUTE = 2  # QGroundControlQmlGlobal::AltitudeModeAbsolute (MAV_FRAME_GLOBAL)
 MAV_AUTOPILOT_PX4 = 12
 MAV_TYPE_FIXED_WING = 1
 MAV_TYPE_QUADROTOR = 2
-_FRAME_NOTE = ("altitudes are absolute: MAV_FRAME_GLOBAL (frame 0), metres above mean sea level "
-               "in the DEM's vertical datum")
+_FRAME_NOTE = (
+    "altitudes are absolute: MAV_FRAME_GLOBAL (frame 0), metres above mean sea level "
+    "in the DEM's vertical datum"
+)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -87,14 +108,30 @@ def _terrain_arrays(terrain) -> tuple:
     bounded = terrain.height_lo is not None
     lo = np.ascontiguousarray(terrain.height_lo if bounded else np.zeros((1, 1)), dtype=np.float64)
     hi = np.ascontiguousarray(terrain.height_hi if bounded else np.zeros((1, 1)), dtype=np.float64)
-    return (h, float(g.x0), float(g.y0), float(g.cell), flat is not None,
-            float(flat) if flat is not None else 0.0, bounded, lo, hi)
+    return (
+        h,
+        float(g.x0),
+        float(g.y0),
+        float(g.cell),
+        flat is not None,
+        float(flat) if flat is not None else 0.0,
+        bounded,
+        lo,
+        hi,
+    )
 
 
-def thin_waypoints(xyz, *, tolerance_m: float, max_points: int,
-                   max_tolerance_m: float | None = None, terrain=None, min_agl_m: float = 0.0,
-                   check_step_m: float | None = None,
-                   ceiling_agl_m: float | None = None) -> Thinning:
+def thin_waypoints(
+    xyz,
+    *,
+    tolerance_m: float,
+    max_points: int,
+    max_tolerance_m: float | None = None,
+    terrain=None,
+    min_agl_m: float = 0.0,
+    check_step_m: float | None = None,
+    ceiling_agl_m: float | None = None,
+) -> Thinning:
     """Keep few vertices of a 3D path so that the straight legs stay close to it.
 
     Parameters
@@ -150,8 +187,11 @@ def thin_waypoints(xyz, *, tolerance_m: float, max_points: int,
         return Thinning(np.arange(len(p), dtype=np.int64), float(tolerance_m), len(p) <= max_points)
     if terrain is not None and p.shape[1] != 3:
         raise ValueError("the terrain clearance check needs (n, 3) points")
-    step = check_step_m if check_step_m is not None else (
-        0.5 * terrain.grid.cell if terrain is not None else 1.0)
+    step = (
+        check_step_m
+        if check_step_m is not None
+        else (0.5 * terrain.grid.cell if terrain is not None else 1.0)
+    )
     agl = None
     if terrain is not None:
         agl = p[:, 2] - terrain.height_at(p[:, 0], p[:, 1])
@@ -160,16 +200,29 @@ def thin_waypoints(xyz, *, tolerance_m: float, max_points: int,
     from fm2plan._kernels.simplify import douglas_peucker
 
     q = np.zeros((len(p), 3))
-    q[:, :p.shape[1]] = p                       # a 2D path: z = 0 changes no distance
-    ground = _terrain_arrays(terrain) if terrain is not None else \
-        (np.zeros((1, 1)), 0.0, 0.0, 1.0, True, 0.0, False, np.zeros((1, 1)), np.zeros((1, 1)))
+    q[:, : p.shape[1]] = p  # a 2D path: z = 0 changes no distance
+    ground = (
+        _terrain_arrays(terrain)
+        if terrain is not None
+        else (np.zeros((1, 1)), 0.0, 0.0, 1.0, True, 0.0, False, np.zeros((1, 1)), np.zeros((1, 1)))
+    )
     agl_k = np.ascontiguousarray(agl if agl is not None else np.zeros(len(p)), dtype=np.float64)
     keep = np.zeros(len(p), dtype=bool)
     stack = np.zeros((len(p), 2), dtype=np.int64)
 
     def run(tol: float) -> np.ndarray:
-        douglas_peucker(q, float(tol), terrain is not None, agl_k, float(min_agl_m), top,
-                        float(step), *ground, keep, stack)
+        douglas_peucker(
+            q,
+            float(tol),
+            terrain is not None,
+            agl_k,
+            float(min_agl_m),
+            top,
+            float(step),
+            *ground,
+            keep,
+            stack,
+        )
         return np.flatnonzero(keep).astype(np.int64)
 
     idx = run(tolerance_m)
@@ -239,8 +292,9 @@ def _home(terrain, xyz: np.ndarray, home, below=None) -> tuple[float, float, flo
 def lat_lon_alt(terrain, xyz: np.ndarray) -> list[tuple[float, float, float]]:
     """``(lat, lon, alt)`` of each metric point (n, 3), rounded to 7, 7 and 2 decimals."""
     lon, lat = terrain.to_lonlat(xyz[:, 0], xyz[:, 1])
-    return [(round(float(b), 7), round(float(a), 7), round(float(z), 2))
-            for a, b, z in zip(lon, lat, xyz[:, 2])]
+    return [
+        (round(float(b), 7), round(float(a), 7), round(float(z), 2)) for a, b, z in zip(lon, lat, xyz[:, 2])
+    ]
 
 
 def _speed(path, fallback: float | None) -> float:
@@ -267,53 +321,93 @@ class _Item(NamedTuple):
     located: bool
 
 
-def _mission_items(terrain, xyz: np.ndarray, *, accept_radius_m: float, home, takeoff,
-                   landing, rtl: bool, takeoff_pitch_deg: float | None,
-                   vehicle_type: int) -> tuple[tuple[float, float, float], list[_Item]]:
+def _mission_items(
+    terrain,
+    xyz: np.ndarray,
+    *,
+    accept_radius_m: float,
+    home,
+    takeoff,
+    landing,
+    rtl: bool,
+    takeoff_pitch_deg: float | None,
+    vehicle_type: int,
+) -> tuple[tuple[float, float, float], list[_Item]]:
     """Home (lat, lon, alt) and the mission items: [TAKEOFF] WAYPOINT... [LAND | RTL]."""
     items = []
     below = None
     if takeoff is not None:
         x, y, z = _metric_point(takeoff, "takeoff")
         if z is None:
-            raise ValueError("takeoff must be (x, y, z): the altitude the climb ends at, metres "
-                             "in the DEM's datum")
+            raise ValueError(
+                "takeoff must be (x, y, z): the altitude the climb ends at, metres in the DEM's datum"
+            )
         below = (x, y)
         if takeoff_pitch_deg is None:
-            takeoff_pitch_deg = (TAKEOFF_PITCH_FIXED_WING_DEG if vehicle_type == MAV_TYPE_FIXED_WING
-                                 else 0.0)
+            takeoff_pitch_deg = TAKEOFF_PITCH_FIXED_WING_DEG if vehicle_type == MAV_TYPE_FIXED_WING else 0.0
         lat, lon, alt = _lat_lon(terrain, x, y, z)
-        items.append(_Item(MAV_CMD_NAV_TAKEOFF, MAV_FRAME_GLOBAL,
-                           (float(takeoff_pitch_deg), 0, 0, None, lat, lon, alt), True))
+        items.append(
+            _Item(
+                MAV_CMD_NAV_TAKEOFF,
+                MAV_FRAME_GLOBAL,
+                (float(takeoff_pitch_deg), 0, 0, None, lat, lon, alt),
+                True,
+            )
+        )
     home_lla = _home(terrain, xyz, home, below)
     for lat, lon, alt in lat_lon_alt(terrain, xyz):
-        items.append(_Item(MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL,
-                           (0, float(accept_radius_m), 0, None, lat, lon, alt), True))
+        items.append(
+            _Item(
+                MAV_CMD_NAV_WAYPOINT,
+                MAV_FRAME_GLOBAL,
+                (0, float(accept_radius_m), 0, None, lat, lon, alt),
+                True,
+            )
+        )
     if rtl:
         if home is None and takeoff is None:
             raise ValueError("rtl returns to the launch site: give home (or takeoff)")
         if landing is not None:
-            hx, hy, _ = (_metric_point(home, "home") if home is not None
-                         else (below[0], below[1], None))
+            hx, hy, _ = _metric_point(home, "home") if home is not None else (below[0], below[1], None)
             lx, ly, _ = _metric_point(landing, "landing")
             if math.hypot(lx - hx, ly - hy) > RTL_SAME_SITE_M:
-                raise ValueError(f"rtl lands at the launch site, but landing is "
-                                 f"{math.hypot(lx - hx, ly - hy):.1f} m from home: drop rtl "
-                                 "or the landing")
-        items.append(_Item(MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_FRAME_MISSION,
-                           (0, 0, 0, 0, 0, 0, 0), False))
+                raise ValueError(
+                    f"rtl lands at the launch site, but landing is "
+                    f"{math.hypot(lx - hx, ly - hy):.1f} m from home: drop rtl "
+                    "or the landing"
+                )
+        items.append(_Item(MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_FRAME_MISSION, (0, 0, 0, 0, 0, 0, 0), False))
     elif landing is not None:
         lat, lon, alt = _on_ground(terrain, landing, "landing")
-        items.append(_Item(MAV_CMD_NAV_LAND, MAV_FRAME_GLOBAL,
-                           (0, PRECISION_LAND_MODE_DISABLED, 0, None, lat, lon, alt), True))
+        items.append(
+            _Item(
+                MAV_CMD_NAV_LAND,
+                MAV_FRAME_GLOBAL,
+                (0, PRECISION_LAND_MODE_DISABLED, 0, None, lat, lon, alt),
+                True,
+            )
+        )
     return home_lla, items
 
 
-def qgc_plan(track: Track | Path3D, terrain, *, indices=None, home=None, takeoff=None,
-             landing=None, rtl: bool = False, takeoff_pitch_deg: float | None = None,
-             cruise_speed_mps: float | None = None, hover_speed_mps: float | None = None,
-             firmware_type: int = MAV_AUTOPILOT_PX4, vehicle_type: int = MAV_TYPE_QUADROTOR,
-             accept_radius_m: float = 0.0, name: str = "", sortie: int | None = None) -> dict:
+def qgc_plan(
+    track: Track | Path3D,
+    terrain,
+    *,
+    indices=None,
+    home=None,
+    takeoff=None,
+    landing=None,
+    rtl: bool = False,
+    takeoff_pitch_deg: float | None = None,
+    cruise_speed_mps: float | None = None,
+    hover_speed_mps: float | None = None,
+    firmware_type: int = MAV_AUTOPILOT_PX4,
+    vehicle_type: int = MAV_TYPE_QUADROTOR,
+    accept_radius_m: float = 0.0,
+    name: str = "",
+    sortie: int | None = None,
+) -> dict:
     """A QGroundControl plan (``.plan`` JSON) flying the track's waypoints, optionally from a
     take-off to a landing (or a return to launch).
 
@@ -417,21 +511,48 @@ def qgc_plan(track: Track | Path3D, terrain, *, indices=None, home=None, takeoff
     cruise = _speed(track, cruise_speed_mps)
     hover = _speed(track, hover_speed_mps)
     home_lla, mission_items = _mission_items(
-        terrain, xyz, accept_radius_m=accept_radius_m, home=home, takeoff=takeoff,
-        landing=landing, rtl=rtl, takeoff_pitch_deg=takeoff_pitch_deg, vehicle_type=vehicle_type)
+        terrain,
+        xyz,
+        accept_radius_m=accept_radius_m,
+        home=home,
+        takeoff=takeoff,
+        landing=landing,
+        rtl=rtl,
+        takeoff_pitch_deg=takeoff_pitch_deg,
+        vehicle_type=vehicle_type,
+    )
     items = []
     for k, it in enumerate(mission_items):
         d = {}
         if it.located:
-            d.update({"AMSLAltAboveTerrain": None, "Altitude": it.params[6],
-                      "AltitudeMode": QGC_ALTITUDE_MODE_ABSOLUTE})
-        d.update({"autoContinue": True, "command": it.command, "doJumpId": k + 1,
-                  "frame": it.frame, "params": list(it.params), "type": "SimpleItem"})
+            d.update(
+                {
+                    "AMSLAltAboveTerrain": None,
+                    "Altitude": it.params[6],
+                    "AltitudeMode": QGC_ALTITUDE_MODE_ABSOLUTE,
+                }
+            )
+        d.update(
+            {
+                "autoContinue": True,
+                "command": it.command,
+                "doJumpId": k + 1,
+                "frame": it.frame,
+                "params": list(it.params),
+                "type": "SimpleItem",
+            }
+        )
         items.append(d)
     uav = getattr(track, "uav", "leader")
-    meta = {"comment": _FRAME_NOTE, "altitude_frame": "MAV_FRAME_GLOBAL",
-            "altitudeMode": "absolute", "altitude_datum": terrain.vertical_datum,
-            "planning_crs": terrain.grid.crs, "uav": uav, "name": name}
+    meta = {
+        "comment": _FRAME_NOTE,
+        "altitude_frame": "MAV_FRAME_GLOBAL",
+        "altitudeMode": "absolute",
+        "altitude_datum": terrain.vertical_datum,
+        "planning_crs": terrain.grid.crs,
+        "uav": uav,
+        "name": name,
+    }
     if sortie is not None:
         meta["sortie"] = int(sortie)
     meta["source_indices"] = [int(i) for i in idx]
@@ -463,9 +584,18 @@ def _wpl_param(v) -> str:
     return str(int(v)) if v.is_integer() else repr(v)
 
 
-def qgc_wpl(track: Track | Path3D, terrain, *, indices=None, home=None, takeoff=None,
-            landing=None, rtl: bool = False, takeoff_pitch_deg: float | None = None,
-            vehicle_type: int = MAV_TYPE_QUADROTOR) -> str:
+def qgc_wpl(
+    track: Track | Path3D,
+    terrain,
+    *,
+    indices=None,
+    home=None,
+    takeoff=None,
+    landing=None,
+    rtl: bool = False,
+    takeoff_pitch_deg: float | None = None,
+    vehicle_type: int = MAV_TYPE_QUADROTOR,
+) -> str:
     """A ``QGC WPL 110`` waypoint file (Mission Planner / ArduPilot), ``\\n`` line ends.
 
     Line 1 is the header ``QGC WPL 110``; then tab-separated rows
@@ -499,15 +629,33 @@ def qgc_wpl(track: Track | Path3D, terrain, *, indices=None, home=None, takeoff=
     """
     xyz, _ = _selected(track, indices)
     home_lla, items = _mission_items(
-        terrain, xyz, accept_radius_m=0.0, home=home, takeoff=takeoff, landing=landing, rtl=rtl,
-        takeoff_pitch_deg=takeoff_pitch_deg, vehicle_type=vehicle_type)
+        terrain,
+        xyz,
+        accept_radius_m=0.0,
+        home=home,
+        takeoff=takeoff,
+        landing=landing,
+        rtl=rtl,
+        takeoff_pitch_deg=takeoff_pitch_deg,
+        vehicle_type=vehicle_type,
+    )
     rows = ["QGC WPL 110"]
 
     def row(seq, current, frame, command, params):
         lat, lon, alt = params[4:]
-        return "\t".join([str(seq), str(current), str(frame), str(command),
-                          *(_wpl_param(p) for p in params[:4]),
-                          f"{lat:.7f}", f"{lon:.7f}", f"{alt:.2f}", "1"])
+        return "\t".join(
+            [
+                str(seq),
+                str(current),
+                str(frame),
+                str(command),
+                *(_wpl_param(p) for p in params[:4]),
+                f"{lat:.7f}",
+                f"{lon:.7f}",
+                f"{alt:.2f}",
+                "1",
+            ]
+        )
 
     rows.append(row(0, 1, MAV_FRAME_GLOBAL, MAV_CMD_NAV_WAYPOINT, (0, 0, 0, 0, *home_lla)))
     for k, it in enumerate(items):
@@ -518,7 +666,7 @@ def qgc_wpl(track: Track | Path3D, terrain, *, indices=None, home=None, takeoff=
 def iso_time(epoch: _dt.datetime, seconds: float) -> str:
     """``epoch`` plus ``seconds`` as ISO 8601 UTC to the millisecond (``...T12:00:00.000Z``)."""
     t = epoch + _dt.timedelta(seconds=float(seconds))
-    t = t.astimezone(_dt.timezone.utc)
+    t = t.astimezone(_dt.UTC)
     return t.strftime("%Y-%m-%dT%H:%M:%S.") + f"{t.microsecond // 1000:03d}Z"
 
 
@@ -532,7 +680,7 @@ def parse_epoch(epoch: Any) -> _dt.datetime | None:
     if not isinstance(epoch, _dt.datetime):
         raise ValueError("epoch must be a datetime or an ISO 8601 string")
     if epoch.tzinfo is None:
-        epoch = epoch.replace(tzinfo=_dt.timezone.utc)
+        epoch = epoch.replace(tzinfo=_dt.UTC)
     return epoch
 
 
@@ -557,8 +705,9 @@ def sortie_runs(labels, n: int, uav: str) -> list[tuple[int, int, int]]:
     return runs
 
 
-def gpx(tracks: Sequence[Track | Path3D], terrain, *, name: str, epoch=None,
-        sorties: Sequence[Any] | None = None) -> str:
+def gpx(
+    tracks: Sequence[Track | Path3D], terrain, *, name: str, epoch=None, sorties: Sequence[Any] | None = None
+) -> str:
     """GPX 1.1 with one ``<trk>`` per UAV, or per UAV and sortie (CalTopo, IGT4SAR, QGIS).
 
     Parameters
@@ -589,25 +738,30 @@ def gpx(tracks: Sequence[Track | Path3D], terrain, *, name: str, epoch=None,
         A bad ``epoch``; ``sorties`` not one label array of the track's length per track, or a
         sortie split in two runs.
     """
-    return "".join(p if isinstance(p, str) else codecs.ascii_decode(p)[0]
-                   for p in gpx_pieces(tracks, terrain, name=name, epoch=epoch, sorties=sorties))
+    return "".join(
+        p if isinstance(p, str) else codecs.ascii_decode(p)[0]
+        for p in gpx_pieces(tracks, terrain, name=name, epoch=epoch, sorties=sorties)
+    )
 
 
-def gpx_pieces(tracks: Sequence[Track | Path3D], terrain, *, name: str, epoch=None,
-               sorties: Sequence[Any] | None = None):
+def gpx_pieces(
+    tracks: Sequence[Track | Path3D], terrain, *, name: str, epoch=None, sorties: Sequence[Any] | None = None
+):
     """:func:`gpx`'s text as a sequence of pieces, to be written in order: ``str`` (UTF-8) or
     ASCII bytes (``uint8`` arrays: the points, as they are written, not decoded)."""
     ep = parse_epoch(epoch)
     tracks = list(tracks)
     if sorties is not None and len(sorties) != len(tracks):
         raise ValueError(f"sorties: {len(sorties)} label arrays for {len(tracks)} tracks")
-    root = ET.Element("gpx", {"version": "1.1", "creator": "fm2plan",
-                              "xmlns": "http://www.topografix.com/GPX/1/1"})
+    root = ET.Element(
+        "gpx", {"version": "1.1", "creator": "fm2plan", "xmlns": "http://www.topografix.com/GPX/1/1"}
+    )
     meta = ET.SubElement(root, "metadata")
     ET.SubElement(meta, "name").text = name
-    ET.SubElement(meta, "desc").text = ("ele: altitude in the DEM's vertical datum "
-                                        f"({terrain.vertical_datum}), metres")
-    segments: list = []               # the <trkpt> text of each <trkseg>, in order
+    ET.SubElement(meta, "desc").text = (
+        f"ele: altitude in the DEM's vertical datum ({terrain.vertical_datum}), metres"
+    )
+    segments: list = []  # the <trkpt> text of each <trkseg>, in order
     for k, tr in enumerate(tracks):
         uav = getattr(tr, "uav", "leader" if k == 0 else f"path-{k}")
         xyz = np.asarray(tr.xyz, dtype=np.float64)
@@ -621,9 +775,9 @@ def gpx_pieces(tracks: Sequence[Track | Path3D], terrain, *, name: str, epoch=No
             trk = ET.SubElement(root, "trk")
             ET.SubElement(trk, "name").text = uav if s is None else f"{uav} sortie {s}"
             seg = ET.SubElement(trk, "trkseg")
-            if b > a:       # placeholder, replaced by the points after serialising
+            if b > a:  # placeholder, replaced by the points after serialising
                 seg.text = f"\0{len(segments)}\0"
-                segments.append(text[ends[a - 1] if a else 0:ends[b - 1]])
+                segments.append(text[ends[a - 1] if a else 0 : ends[b - 1]])
     ET.indent(root, space="  ")
     pieces = re.split("\0([0-9]+)\0", ET.tostring(root, encoding="unicode"))
     if [int(i) for i in pieces[1::2]] != list(range(len(segments))):
@@ -658,8 +812,15 @@ def _trkpts(terrain, xyz: np.ndarray, t, ep) -> tuple[np.ndarray | str, np.ndarr
     digits = [fixed_digits(lat, 7), fixed_digits(lon, 7), fixed_digits(xyz[:, 2], 2)]
     if any(d is None for d in digits):
         return _trkpts_plain(lat, lon, xyz[:, 2], times)
-    parts = [b'\n      <trkpt lat="', digits[0], b'" lon="', digits[1], b'">\n        <ele>',
-             digits[2], b"</ele>"]
+    parts = [
+        b'\n      <trkpt lat="',
+        digits[0],
+        b'" lon="',
+        digits[1],
+        b'">\n        <ele>',
+        digits[2],
+        b"</ele>",
+    ]
     if times is not None:
         parts += [b"\n        <time>", times, b"</time>"]
     parts.append(b"\n      </trkpt>")
@@ -670,9 +831,11 @@ def _trkpts_plain(lat, lon, alt, times) -> tuple[str, np.ndarray]:
     """:func:`_trkpts` one point at a time (non-finite values: ``nan``, ``inf``)."""
     rows = []
     for j in range(len(lat)):
-        row = (f'\n      <trkpt lat="{round(float(lat[j]), 7):.7f}" '
-               f'lon="{round(float(lon[j]), 7):.7f}">\n        '
-               f"<ele>{round(float(alt[j]), 2):.2f}</ele>")
+        row = (
+            f'\n      <trkpt lat="{round(float(lat[j]), 7):.7f}" '
+            f'lon="{round(float(lon[j]), 7):.7f}">\n        '
+            f"<ele>{round(float(alt[j]), 2):.2f}</ele>"
+        )
         if times is not None:
             row += "\n        <time>" + times[j].tobytes().rstrip(b"\0").decode() + "</time>"
         rows.append(row + "\n      </trkpt>")
@@ -690,9 +853,10 @@ def write_track_gpx(job, track: Track) -> None:
     labels = None
     if track.sortie is not None:
         labels = [np.where(track.phase == GROUND, 0, track.sortie)]
-    job.put(f"{track.uav}.gpx", *gpx_pieces([track], job.terrain,
-                                            name=f"{job.mission.name} {track.uav}",
-                                            sorties=labels))
+    job.put(
+        f"{track.uav}.gpx",
+        *gpx_pieces([track], job.terrain, name=f"{job.mission.name} {track.uav}", sorties=labels),
+    )
 
 
 def write_qgc_plan(job, track: Track, stem: str, indices, extra: dict) -> None:
@@ -702,9 +866,15 @@ def write_qgc_plan(job, track: Track, stem: str, indices, extra: dict) -> None:
     from fm2plan.io import geojson
 
     env = job.mission.envelope
-    plan = qgc_plan(track, job.terrain, indices=indices, name=job.mission.name,
-                    cruise_speed_mps=env.cruise_speed_mps, vehicle_type=vehicle_type(env),
-                    **extra)
+    plan = qgc_plan(
+        track,
+        job.terrain,
+        indices=indices,
+        name=job.mission.name,
+        cruise_speed_mps=env.cruise_speed_mps,
+        vehicle_type=vehicle_type(env),
+        **extra,
+    )
     job.put(f"{stem}.plan", geojson.dumps(plan, indent=2))
 
 
@@ -712,5 +882,7 @@ def write_qgc_wpl(job, track: Track, stem: str, indices, extra: dict) -> None:
     """The ``waypoints`` format's writer (:mod:`fm2plan.io.formats`): ``<stem>.waypoints``
     (QGC WPL 110, :func:`qgc_wpl`), as :func:`write_qgc_plan` (the sortie number aside)."""
     wpl = {k: v for k, v in extra.items() if k != "sortie"}
-    job.put(f"{stem}.waypoints", qgc_wpl(track, job.terrain, indices=indices,
-                                         vehicle_type=vehicle_type(job.mission.envelope), **wpl))
+    job.put(
+        f"{stem}.waypoints",
+        qgc_wpl(track, job.terrain, indices=indices, vehicle_type=vehicle_type(job.mission.envelope), **wpl),
+    )

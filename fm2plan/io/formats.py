@@ -36,12 +36,21 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["BY_NAME", "PLOTS", "REGISTRY", "REPORT_FILE", "SCOPES", "Format", "Job", "chosen",
-           "planned_files", "sortie_plan_names"]
+__all__ = [
+    "BY_NAME",
+    "PLOTS",
+    "REGISTRY",
+    "REPORT_FILE",
+    "SCOPES",
+    "Format",
+    "Job",
+    "chosen",
+    "planned_files",
+    "sortie_plan_names",
+]
 
-PLOTS = ("mission.png", "terrain_3d.png", "profile.png", "distances.png", "speeds.png",
-         "pos_curve.png")
-REPORT_FILE = "report.json"          # written by every run, whatever the formats
+PLOTS = ("mission.png", "terrain_3d.png", "profile.png", "distances.png", "speeds.png", "pos_curve.png")
+REPORT_FILE = "report.json"  # written by every run, whatever the formats
 SCOPES = ("features", "track", "flight_plan", "page", "figures")
 
 
@@ -94,16 +103,15 @@ class Format:
 
 
 REGISTRY: tuple[Format, ...] = (
-    Format("geojson", ("mission.geojson",), "features", "fm2plan.io.geojson:write_mission_file",
-           features=True),
+    Format(
+        "geojson", ("mission.geojson",), "features", "fm2plan.io.geojson:write_mission_file", features=True
+    ),
     Format("csv", ("{uav}.csv",), "track", "fm2plan.io.tables:write_track_csv"),
     Format("gpx", ("{uav}.gpx",), "track", "fm2plan.io.flightplans:write_track_gpx"),
     Format("plan", ("{stem}.plan",), "flight_plan", "fm2plan.io.flightplans:write_qgc_plan"),
-    Format("waypoints", ("{stem}.waypoints",), "flight_plan",
-           "fm2plan.io.flightplans:write_qgc_wpl"),
+    Format("waypoints", ("{stem}.waypoints",), "flight_plan", "fm2plan.io.flightplans:write_qgc_wpl"),
     Format("png", PLOTS, "figures", "fm2plan.io.figures:draw"),
-    Format("html", ("mission.html", "viewer.npz"), "page", "fm2plan.io.viewer:write_page",
-           features=True),
+    Format("html", ("mission.html", "viewer.npz"), "page", "fm2plan.io.viewer:write_page", features=True),
 )
 BY_NAME = {f.name: f for f in REGISTRY}
 

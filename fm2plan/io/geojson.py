@@ -33,9 +33,20 @@ import numpy as np
 from fm2plan.core import geometry
 from fm2plan.core.model import Formation, Path2D, Path3D, Zones
 
-__all__ = ["DEG_DECIMALS", "ALT_DECIMALS", "ArrayPositions", "dump", "dumps", "lonlat_positions",
-           "json_scalar", "mission_feature_collection", "polygon_ring", "ring_signed_area",
-           "trajectory_feature", "write_mission_file"]
+__all__ = [
+    "DEG_DECIMALS",
+    "ALT_DECIMALS",
+    "ArrayPositions",
+    "dump",
+    "dumps",
+    "lonlat_positions",
+    "json_scalar",
+    "mission_feature_collection",
+    "polygon_ring",
+    "ring_signed_area",
+    "trajectory_feature",
+    "write_mission_file",
+]
 
 DEG_DECIMALS = 7
 ALT_DECIMALS = 2
@@ -77,8 +88,7 @@ def _rounded_lonlat(terrain, p: np.ndarray, z, lonlat=None) -> np.ndarray:
     """(n, 2) or (n, 3) rounded lon, lat[, alt] of metric points ``p`` (n >= 1); ``lonlat``:
     their (lon, lat) when already converted."""
     lon, lat = terrain.to_lonlat(p[:, 0], p[:, 1]) if lonlat is None else lonlat
-    cols = [np.round(np.asarray(lon, float), DEG_DECIMALS),
-            np.round(np.asarray(lat, float), DEG_DECIMALS)]
+    cols = [np.round(np.asarray(lon, float), DEG_DECIMALS), np.round(np.asarray(lat, float), DEG_DECIMALS)]
     if z is not None:
         cols.append(np.round(np.asarray(z, dtype=np.float64), ALT_DECIMALS))
     return np.column_stack(cols)
@@ -90,8 +100,10 @@ def _positions_text(arr: np.ndarray, raw: bool = False) -> str | np.ndarray | No
     ``uint8`` array); None if a number needs an exponent (or is not finite)."""
     from fm2plan.io.tables import repr_digits, text_rows
 
-    digits = [repr_digits(arr[:, j], d) for j, d in
-              zip(range(arr.shape[1]), (DEG_DECIMALS, DEG_DECIMALS, ALT_DECIMALS))]
+    digits = [
+        repr_digits(arr[:, j], d)
+        for j, d in zip(range(arr.shape[1]), (DEG_DECIMALS, DEG_DECIMALS, ALT_DECIMALS))
+    ]
     if any(d is None for d in digits):
         return None
     parts: list = [b"["]
@@ -126,8 +138,7 @@ class _Positions(list):
         arr = getattr(self, "_arr", None)
         if arr is None or len(self) != len(arr) or len(arr) == 0:
             return None
-        if set(map(len, self)) != {arr.shape[1]} or \
-                set(map(type, chain.from_iterable(self))) != {float}:
+        if set(map(len, self)) != {arr.shape[1]} or set(map(type, chain.from_iterable(self))) != {float}:
             return None
         now = np.fromiter(chain.from_iterable(self), np.float64, arr.size)
         if not np.array_equal(now.view(np.int64), arr.reshape(-1).view(np.int64)):
@@ -192,16 +203,20 @@ def trajectory_feature(terrain, uav: str, xyz, *, t=None, agl=None, extra=None) 
     extra : dict, optional
         More properties.
     """
-    return _trajectory(terrain, uav, np.asarray(xyz, dtype=np.float64), t=t, agl=agl,
-                       extra=extra)
+    return _trajectory(terrain, uav, np.asarray(xyz, dtype=np.float64), t=t, agl=agl, extra=extra)
 
 
-def _trajectory(terrain, uav: str, xyz: np.ndarray, *, t=None, agl=None, extra=None,
-                lonlat=None, compact: bool = False) -> dict:
+def _trajectory(
+    terrain, uav: str, xyz: np.ndarray, *, t=None, agl=None, extra=None, lonlat=None, compact: bool = False
+) -> dict:
     """:func:`trajectory_feature`; ``lonlat``: the points' (lon, lat) when already converted,
     ``compact``: the positions as :class:`ArrayPositions`."""
-    props: dict[str, Any] = {"kind": "trajectory", "uav": uav,
-                             "altitude_datum": terrain.vertical_datum, "points": int(len(xyz))}
+    props: dict[str, Any] = {
+        "kind": "trajectory",
+        "uav": uav,
+        "altitude_datum": terrain.vertical_datum,
+        "points": int(len(xyz)),
+    }
     if t is not None and len(t):
         props["duration_s"] = json_scalar(round(float(t[-1] - t[0]), 3))
     if agl is not None and len(agl):
@@ -212,14 +227,20 @@ def _trajectory(terrain, uav: str, xyz: np.ndarray, *, t=None, agl=None, extra=N
     if len(xyz):
         arr = _rounded_lonlat(terrain, xyz, xyz[:, 2], lonlat)
         coords = ArrayPositions(arr) if compact else _Positions(arr)
-    return {"type": "Feature", "geometry": {"type": "LineString", "coordinates": coords},
-            "properties": props}
+    return {"type": "Feature", "geometry": {"type": "LineString", "coordinates": coords}, "properties": props}
 
 
-def mission_feature_collection(terrain, *, zones: Zones | None = None,
-                               zigzag: Path2D | None = None, formation: Formation | None = None,
-                               leader: Path3D | None = None, name: str = "",
-                               airspace=None, compact: bool = False) -> dict:
+def mission_feature_collection(
+    terrain,
+    *,
+    zones: Zones | None = None,
+    zigzag: Path2D | None = None,
+    formation: Formation | None = None,
+    leader: Path3D | None = None,
+    name: str = "",
+    airspace=None,
+    compact: bool = False,
+) -> dict:
     """The mission as a GeoJSON FeatureCollection (RFC 7946).
 
     Parameters
@@ -257,60 +278,103 @@ def mission_feature_collection(terrain, *, zones: Zones | None = None,
     features: list[dict] = []
     if zones is not None:
         for z in zones.zones:
-            features.append({"type": "Feature",
-                             "geometry": {"type": "Polygon",
-                                          "coordinates": [polygon_ring(terrain, z.outline)]},
-                             "properties": {"kind": "zone", "label": int(z.label),
-                                            "area_m2": json_scalar(round(float(z.area_m2), 1)),
-                                            "poa": json_scalar(float(z.poa))}})
+            features.append(
+                {
+                    "type": "Feature",
+                    "geometry": {"type": "Polygon", "coordinates": [polygon_ring(terrain, z.outline)]},
+                    "properties": {
+                        "kind": "zone",
+                        "label": int(z.label),
+                        "area_m2": json_scalar(round(float(z.area_m2), 1)),
+                        "poa": json_scalar(float(z.poa)),
+                    },
+                }
+            )
         for z in zones.zones:
             if len(z.axis) < 2:
                 continue
-            features.append({"type": "Feature",
-                             "geometry": {"type": "LineString",
-                                          "coordinates": lonlat_positions(terrain, z.axis)},
-                             "properties": {"kind": "medial_axis", "label": int(z.label)}})
+            features.append(
+                {
+                    "type": "Feature",
+                    "geometry": {"type": "LineString", "coordinates": lonlat_positions(terrain, z.axis)},
+                    "properties": {"kind": "medial_axis", "label": int(z.label)},
+                }
+            )
     if zigzag is not None and len(zigzag.xy) >= 2:
-        features.append({"type": "Feature",
-                         "geometry": {"type": "LineString",
-                                      "coordinates": lonlat_positions(terrain, zigzag.xy)},
-                         "properties": {"kind": "zigzag",
-                                        "lane_spacing_m": json_scalar(zigzag.lane_spacing_m),
-                                        "points": int(len(zigzag.xy))}})
+        features.append(
+            {
+                "type": "Feature",
+                "geometry": {"type": "LineString", "coordinates": lonlat_positions(terrain, zigzag.xy)},
+                "properties": {
+                    "kind": "zigzag",
+                    "lane_spacing_m": json_scalar(zigzag.lane_spacing_m),
+                    "points": int(len(zigzag.xy)),
+                },
+            }
+        )
     if airspace is not None and airspace.no_fly is not None:
         for poly in getattr(airspace.no_fly, "geoms", [airspace.no_fly]):
             rings = [polygon_ring(terrain, np.asarray(poly.exterior.coords))]
             rings += [polygon_ring(terrain, np.asarray(r.coords))[::-1] for r in poly.interiors]
-            features.append({"type": "Feature",
-                             "geometry": {"type": "Polygon", "coordinates": rings},
-                             "properties": {"kind": "no_fly",
-                                            "area_m2": json_scalar(round(float(poly.area), 1))}})
-    for ob in (airspace.obstacles if airspace is not None else ()):
+            features.append(
+                {
+                    "type": "Feature",
+                    "geometry": {"type": "Polygon", "coordinates": rings},
+                    "properties": {"kind": "no_fly", "area_m2": json_scalar(round(float(poly.area), 1))},
+                }
+            )
+    for ob in airspace.obstacles if airspace is not None else ():
         pos = lonlat_positions(terrain, ob.xy)
-        geom = ({"type": "Point", "coordinates": pos[0]} if ob.kind == "point"
-                else {"type": "LineString", "coordinates": pos})
-        features.append({"type": "Feature", "geometry": geom,
-                         "properties": {"kind": "obstacle", "name": ob.name,
-                                        "height_m": json_scalar(ob.height_m),
-                                        "radius_m": json_scalar(ob.radius_m)}})
+        geom = (
+            {"type": "Point", "coordinates": pos[0]}
+            if ob.kind == "point"
+            else {"type": "LineString", "coordinates": pos}
+        )
+        features.append(
+            {
+                "type": "Feature",
+                "geometry": geom,
+                "properties": {
+                    "kind": "obstacle",
+                    "name": ob.name,
+                    "height_m": json_scalar(ob.height_m),
+                    "radius_m": json_scalar(ob.radius_m),
+                },
+            }
+        )
     tracks = list(formation.tracks) if formation is not None else []
     if leader is not None and not any(tr.uav == "leader" for tr in tracks):
-        features.append(_trajectory(terrain, "leader", np.asarray(leader.xyz, np.float64),
-                                    agl=leader.agl, compact=compact))
+        features.append(
+            _trajectory(
+                terrain, "leader", np.asarray(leader.xyz, np.float64), agl=leader.agl, compact=compact
+            )
+        )
     for tr in tracks:
         xyz = np.asarray(tr.xyz, dtype=np.float64)
         if tr.sortie is None:
-            features.append(_trajectory(terrain, tr.uav, xyz, t=tr.t, agl=tr.agl,
-                                        compact=compact))
+            features.append(_trajectory(terrain, tr.uav, xyz, t=tr.t, agl=tr.agl, compact=compact))
             continue
-        lon, lat = terrain.to_lonlat(xyz[:, 0], xyz[:, 1])    # once for all its sorties
-        for k in np.unique(tr.sortie):      # one trajectory per UAV and sortie
+        lon, lat = terrain.to_lonlat(xyz[:, 0], xyz[:, 1])  # once for all its sorties
+        for k in np.unique(tr.sortie):  # one trajectory per UAV and sortie
             r = np.flatnonzero(tr.sortie == k)
-            features.append(_trajectory(terrain, tr.uav, xyz[r], t=tr.t[r], agl=tr.agl[r],
-                                        extra={"sortie": int(k)}, lonlat=(lon[r], lat[r]),
-                                        compact=compact))
-    props = {"name": name, "altitude_datum": terrain.vertical_datum,
-             "planning_crs": terrain.grid.crs, "generator": "fm2plan"}
+            features.append(
+                _trajectory(
+                    terrain,
+                    tr.uav,
+                    xyz[r],
+                    t=tr.t[r],
+                    agl=tr.agl[r],
+                    extra={"sortie": int(k)},
+                    lonlat=(lon[r], lat[r]),
+                    compact=compact,
+                )
+            )
+    props = {
+        "name": name,
+        "altitude_datum": terrain.vertical_datum,
+        "planning_crs": terrain.grid.crs,
+        "generator": "fm2plan",
+    }
     if formation is not None:
         props["min_separation_m"] = json_scalar(formation.min_separation_m)
     return {"type": "FeatureCollection", "properties": props, "features": features}
@@ -338,18 +402,17 @@ def _chunks(fc: dict, indent: int | None, raw: bool = False):
     found: list = []
     tag = f"\0fm2plan-positions-{id(found)}-"
     doc = _swap_positions(fc, found, tag) if indent is None else _listed(fc)
-    out = json.dumps(doc, indent=indent, separators=sep, ensure_ascii=False,
-                     allow_nan=False) + "\n"
+    out = json.dumps(doc, indent=indent, separators=sep, ensure_ascii=False, allow_nan=False) + "\n"
     if not found:
         yield out
         return
     # the placeholders are JSON strings: '"\u0000fm2plan-positions-<id>-<k>\u0000"'
     mark = json.dumps(tag)[:-1]
     pieces = re.split(re.escape(mark) + r"(\d+)\\u0000\"", out)
-    if len(pieces) != 2 * len(found) + 1 or \
-            [int(k) for k in pieces[1::2]] != list(range(len(found))):
-        yield json.dumps(_listed(fc), indent=indent, separators=sep, ensure_ascii=False,
-                         allow_nan=False) + "\n"
+    if len(pieces) != 2 * len(found) + 1 or [int(k) for k in pieces[1::2]] != list(range(len(found))):
+        yield (
+            json.dumps(_listed(fc), indent=indent, separators=sep, ensure_ascii=False, allow_nan=False) + "\n"
+        )
         return
     del out
     yield pieces[0]
@@ -381,8 +444,10 @@ def _writable(arr: np.ndarray) -> bool:
     """Whether :func:`_positions_text` can write these positions (no exponent, all finite)."""
     from fm2plan.io.tables import repr_digits
 
-    return all(repr_digits(arr[:, j], d) is not None for j, d in
-               zip(range(arr.shape[1]), (DEG_DECIMALS, DEG_DECIMALS, ALT_DECIMALS)))
+    return all(
+        repr_digits(arr[:, j], d) is not None
+        for j, d in zip(range(arr.shape[1]), (DEG_DECIMALS, DEG_DECIMALS, ALT_DECIMALS))
+    )
 
 
 def _listed(o: Any) -> Any:

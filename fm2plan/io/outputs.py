@@ -24,14 +24,23 @@ import numpy as np
 
 from fm2plan.coverage.sensors import lane_spacing_of
 from fm2plan.errors import OutputError
-from fm2plan.runtime.memory import give_back
-from fm2plan.mission import Mission
 from fm2plan.io import formats
 from fm2plan.io.formats import PLOTS, Job, sortie_plan_names
 from fm2plan.io.staging import commit, staged_folder
+from fm2plan.mission import Mission
+from fm2plan.runtime.memory import give_back
 
-__all__ = ["MAX_WAYPOINTS", "PLOTS", "LonLatOnce", "check_outputs", "planned_files",
-           "sortie_plan_names", "stale_sortie_plans", "uav_names", "write_outputs"]
+__all__ = [
+    "MAX_WAYPOINTS",
+    "PLOTS",
+    "LonLatOnce",
+    "check_outputs",
+    "planned_files",
+    "sortie_plan_names",
+    "stale_sortie_plans",
+    "uav_names",
+    "write_outputs",
+]
 
 MAX_WAYPOINTS = 500
 
@@ -57,8 +66,11 @@ def stale_sortie_plans(mission: Mission, out_dir: Path, names: list[str]) -> lis
     plans = [t for f in formats.REGISTRY if f.scope == "flight_plan" for t in f.files]
     for uav in uav_names(mission):
         for t in plans:
-            out += [p for p in sorted(Path(out_dir).glob(t.format(stem=f"{uav}-sortie*")))
-                    if p.name not in keep and p.is_file()]
+            out += [
+                p
+                for p in sorted(Path(out_dir).glob(t.format(stem=f"{uav}-sortie*")))
+                if p.name not in keep and p.is_file()
+            ]
     return out
 
 
@@ -83,12 +95,10 @@ def check_outputs(out_dir: Path, names: list[str], *, overwrite: bool) -> None:
         taken = [n for n in names if (out_dir / n).exists()]
         if taken:
             more = f" and {len(taken) - 1} more" if len(taken) > 1 else ""
-            raise OutputError(f"output exists: {taken[0]}{more}; use --overwrite to replace",
-                              str(out_dir))
+            raise OutputError(f"output exists: {taken[0]}{more}; use --overwrite to replace", str(out_dir))
 
 
-def write_outputs(mission: Mission, result, out_dir: Path, *, overwrite: bool,
-                  figures=None) -> list[Path]:
+def write_outputs(mission: Mission, result, out_dir: Path, *, overwrite: bool, figures=None) -> list[Path]:
     """Render every output of ``result`` and move them into ``out_dir`` together.
 
     Parameters
@@ -120,11 +130,11 @@ def write_outputs(mission: Mission, result, out_dir: Path, *, overwrite: bool,
             for d in drawing:
                 d.wait()
             written = commit(stage, out_dir, names)
-            for old in stale_sortie_plans(mission, out_dir, names):   # only with --overwrite
+            for old in stale_sortie_plans(mission, out_dir, names):  # only with --overwrite
                 old.unlink()
             return written
         except BaseException:
-            for d in drawing:        # no drawing may go on into the stage once it is removed
+            for d in drawing:  # no drawing may go on into the stage once it is removed
                 d.close()
             raise
         finally:
@@ -161,14 +171,23 @@ def _flight_plans(job: Job, writers: list) -> dict[str, int]:
                 mine = np.flatnonzero(tr.sortie == k)
                 rows = mine[~np.isin(tr.phase[mine], LOW_PHASES)]
                 home = tr.xyz[mine[0]]
-                extra = dict(home=tuple(home), takeoff=tuple(tr.xyz[rows[0]]),
-                             landing=tuple(tr.xyz[mine[-1]]), rtl=rtl, sortie=k if n > 1 else None)
+                extra = dict(
+                    home=tuple(home),
+                    takeoff=tuple(tr.xyz[rows[0]]),
+                    landing=tuple(tr.xyz[mine[-1]]),
+                    rtl=rtl,
+                    sortie=k if n > 1 else None,
+                )
                 budget = MAX_WAYPOINTS - 2
             th = flightplans.thin_waypoints(
-                tr.xyz[rows], tolerance_m=0.5 * mission.smoothing.tube_radius_m,
-                max_points=budget, max_tolerance_m=mission.smoothing.tube_radius_m,
-                terrain=terrain, min_agl_m=mission.flight.min_agl_m,
-                ceiling_agl_m=mission.airspace.ceiling_agl_m)
+                tr.xyz[rows],
+                tolerance_m=0.5 * mission.smoothing.tube_radius_m,
+                max_points=budget,
+                max_tolerance_m=mission.smoothing.tube_radius_m,
+                terrain=terrain,
+                min_agl_m=mission.flight.min_agl_m,
+                ceiling_agl_m=mission.airspace.ceiling_agl_m,
+            )
             idx = rows[np.asarray(th.indices, int)]
             counts[stem] = int(len(idx))
             for write in writers:
@@ -224,7 +243,7 @@ def _render(mission: Mission, result, stage: Path, figures, drawing: list) -> No
     from fm2plan.io import geojson, report
 
     fm = mission.output.formats
-    drawn = formats.chosen(fm, "figures")       # the PNGs (one format): drawn beside the rest
+    drawn = formats.chosen(fm, "figures")  # the PNGs (one format): drawn beside the rest
     draw = drawn[0].load() if drawn else None
     terrain = LonLatOnce(result.inputs.terrain)
     form = result.formation
@@ -232,16 +251,15 @@ def _render(mission: Mission, result, stage: Path, figures, drawing: list) -> No
     bounds = [t for s in form.sorties for t in (s.t_start_s, s.t_end_s)] or None
     here = bool(drawn) and F.data_bytes(result) > F.BESIDE_MAX_BYTES
     if here and figures is not None:
-        figures.close()                      # its memory back before this process's peak
+        figures.close()  # its memory back before this process's peak
         figures = None
     later = bool(drawn) and figures is not None
     if later:
         figures.submit(F.figure_data(mission, result, None, bounds), stage, curve_later=True)
-    curve = report.pos_curve_summary(result.zones, prob, lane_spacing_of(mission), form,
-                                     sortie_bounds=bounds)
+    curve = report.pos_curve_summary(result.zones, prob, lane_spacing_of(mission), form, sortie_bounds=bounds)
     if later:
         figures.send_curve(curve)
-    elif drawn and not here:                 # forked now, with everything
+    elif drawn and not here:  # forked now, with everything
         d = F.fork_draw(F.figure_data(mission, result, curve, bounds), stage)
         if d is not None:
             drawing.append(d)
@@ -253,16 +271,25 @@ def _render(mission: Mission, result, stage: Path, figures, drawing: list) -> No
     # from the values written here, not read back
     features = None
     if any(f.features for f in formats.chosen(fm)):
-        fc = geojson.mission_feature_collection(terrain, zones=result.zones, zigzag=result.zigzag,
-                                                formation=form, leader=result.leader,
-                                                name=mission.name,
-                                                airspace=result.inputs.airspace, compact=True)
+        fc = geojson.mission_feature_collection(
+            terrain,
+            zones=result.zones,
+            zigzag=result.zigzag,
+            formation=form,
+            leader=result.leader,
+            name=mission.name,
+            airspace=result.inputs.airspace,
+            compact=True,
+        )
         for f in formats.chosen(fm, "features"):
             f.load()(job, fc)
         # the viewer reads the trajectories' properties only (the CSVs are its tracks)
-        features = [{"type": f["type"], "properties": f["properties"]}
-                    if f["properties"].get("kind") == "trajectory" else f
-                    for f in fc["features"]]
+        features = [
+            {"type": f["type"], "properties": f["properties"]}
+            if f["properties"].get("kind") == "trajectory"
+            else f
+            for f in fc["features"]
+        ]
         del fc
     track_writers = [f.load() for f in formats.chosen(fm, "track")]
 
@@ -288,7 +315,7 @@ def _render(mission: Mission, result, stage: Path, figures, drawing: list) -> No
     try:
         _report_and_page(job, counts, curve, features)
     finally:
-        tracks.join()           # also on an error: nothing writes once the stage is removed
+        tracks.join()  # also on an error: nothing writes once the stage is removed
     tracks.result()
 
 
@@ -303,7 +330,7 @@ class _Background:
         def run():
             try:
                 fn()
-            except BaseException as e:   # noqa: BLE001 - raised again by result()
+            except BaseException as e:  # noqa: BLE001 - raised again by result()
                 self._error = e
 
         self._thread = threading.Thread(target=run, name="fm2plan-outputs", daemon=True)
@@ -328,14 +355,25 @@ def _report_and_page(job: Job, counts: dict, curve, features) -> None:
     form = result.formation
     prob = result.prob
     rep = report.mission_report(
-        crs=terrain.grid.crs, grid=terrain.grid, nz=result.leader.nz, formation=form,
-        leader=result.leader, zigzag=result.zigzag,
+        crs=terrain.grid.crs,
+        grid=terrain.grid,
+        nz=result.leader.nz,
+        formation=form,
+        leader=result.leader,
+        zigzag=result.zigzag,
         search=report.Search(result.zones, prob, lane_spacing_of(mission)),
-        limits=report.Limits(min_agl_m=mission.flight.min_agl_m,
-                             min_separation_m=mission.formation.min_separation_m,
-                             envelope=mission.envelope, endurance_s=mission.flight.endurance_s),
-        timings_s=result.timings_s, terrain=terrain, waypoints=counts, name=mission.name,
-        pos_curve=curve)
+        limits=report.Limits(
+            min_agl_m=mission.flight.min_agl_m,
+            min_separation_m=mission.formation.min_separation_m,
+            envelope=mission.envelope,
+            endurance_s=mission.flight.endurance_s,
+        ),
+        timings_s=result.timings_s,
+        terrain=terrain,
+        waypoints=counts,
+        name=mission.name,
+        pos_curve=curve,
+    )
     rep_text = geojson.dumps(rep, indent=2)
     job.put(formats.REPORT_FILE, rep_text)
     for f in formats.chosen(mission.output.formats, "page"):

@@ -21,14 +21,24 @@ from typing import Any
 import numpy as np
 
 from fm2plan.core import geometry
-
 from fm2plan.core.model import TRANSIT, Formation, Path2D, Path3D, Zones
 from fm2plan.io.staging import atomic_path
 from fm2plan.io.style import COLORS, minmax
 
-__all__ = ["DRAW_POINTS", "QUARTER_PIXELS", "drawn_points", "hours_minutes", "new_figure",
-           "plot_3d", "plot_distances", "plot_mission", "plot_pos_curve", "plot_profile",
-           "plot_speeds", "save_figure"]
+__all__ = [
+    "DRAW_POINTS",
+    "QUARTER_PIXELS",
+    "drawn_points",
+    "hours_minutes",
+    "new_figure",
+    "plot_3d",
+    "plot_distances",
+    "plot_mission",
+    "plot_pos_curve",
+    "plot_profile",
+    "plot_speeds",
+    "save_figure",
+]
 
 DPI = 110
 
@@ -59,8 +69,7 @@ def save_figure(fig, path, overwrite: bool) -> None:
         with mpl.rc_context({"figure.autolayout": False, "figure.constrained_layout.use": False}):
             fig.set_layout_engine(None)
     with atomic_path(path, overwrite=overwrite) as tmp:
-        fig.savefig(tmp, format="png", dpi=DPI, metadata={"Software": None},
-                    pil_kwargs={"compress_level": 1})
+        fig.savefig(tmp, format="png", dpi=DPI, metadata={"Software": None}, pil_kwargs={"compress_level": 1})
 
 
 # A long track is drawn from its vertices a quarter of a pixel or more off their chords (RDP, the
@@ -68,8 +77,8 @@ def save_figure(fig, path, overwrite: bool) -> None:
 # thousand points where a 236,000-sample track had them all (and all their copies in matplotlib's
 # transforms). Tracks of up to DRAW_POINTS samples are drawn whole.
 DRAW_POINTS = 20000
-_RASTER_CELLS = 1200         # rasters drawn from at most this many cells across (the map: ~800 px)
-QUARTER_PIXELS = 4000        # a quarter pixel of a 1000-pixel axis: the data's span / 4000
+_RASTER_CELLS = 1200  # rasters drawn from at most this many cells across (the map: ~800 px)
+QUARTER_PIXELS = 4000  # a quarter pixel of a 1000-pixel axis: the data's span / 4000
 
 
 def drawn_points(xyz, span_m: float, z_scale: float = 0.0) -> np.ndarray:
@@ -98,17 +107,27 @@ def _plot_zigzag(ax, zigzag: Path2D) -> None:
     segs = np.stack([xy[:-1], xy[1:]], axis=1)
     transit = np.asarray(zigzag.kind)[:-1] == TRANSIT
     if (~transit).any():
-        ax.add_collection(LineCollection(segs[~transit], colors="#ffbf00", linewidths=0.9,
-                                         label="zigzag"))
+        ax.add_collection(LineCollection(segs[~transit], colors="#ffbf00", linewidths=0.9, label="zigzag"))
     if transit.any():
-        ax.add_collection(LineCollection(segs[transit], colors="#ffbf00", linewidths=0.7,
-                                         linestyles="dashed", label="transit"))
+        ax.add_collection(
+            LineCollection(
+                segs[transit], colors="#ffbf00", linewidths=0.7, linestyles="dashed", label="transit"
+            )
+        )
 
 
-def plot_mission(path_png: str | os.PathLike, terrain, prob=None, zones: Zones | None = None,
-                 zigzag: Path2D | None = None, formation: Formation | None = None, *,
-                 leader: Path3D | None = None, title: str = "",
-                 overwrite: bool = False) -> None:
+def plot_mission(
+    path_png: str | os.PathLike,
+    terrain,
+    prob=None,
+    zones: Zones | None = None,
+    zigzag: Path2D | None = None,
+    formation: Formation | None = None,
+    *,
+    leader: Path3D | None = None,
+    title: str = "",
+    overwrite: bool = False,
+) -> None:
     """Map of the mission (paper Fig. 9): probability, zones, medial axes, zigzag, tracks.
 
     Parameters
@@ -140,8 +159,7 @@ def plot_mission(path_png: str | os.PathLike, terrain, prob=None, zones: Zones |
     k = max(1, math.ceil(max(g.nx, g.ny) / _RASTER_CELLS))
     if prob is not None:
         p = np.asarray(prob, dtype=np.float64)[::k, ::k]
-        im = ax.imshow(p.T, origin="lower", extent=extent, cmap="viridis",
-                       interpolation="nearest")
+        im = ax.imshow(p.T, origin="lower", extent=extent, cmap="viridis", interpolation="nearest")
         fig.colorbar(im, ax=ax, shrink=0.8, label="probability")
     h = np.asarray(terrain.height)[::k, ::k]
     if h.size and np.ptp(h) > 0 and min(h.shape) >= 2:
@@ -149,12 +167,17 @@ def plot_mission(path_png: str | os.PathLike, terrain, prob=None, zones: Zones |
     if zones is not None:
         for k, z in enumerate(zones.zones):
             o = np.asarray(z.outline)
-            ax.plot(_km(o[:, 0]), _km(o[:, 1]), color="k", lw=1.2,
-                    label="zone" if k == 0 else None)
+            ax.plot(_km(o[:, 0]), _km(o[:, 1]), color="k", lw=1.2, label="zone" if k == 0 else None)
             a = np.asarray(z.axis)
             if len(a) >= 2:
-                ax.plot(_km(a[:, 0]), _km(a[:, 1]), color="w", ls="--", lw=1.2,
-                        label="medial axis" if k == 0 else None)
+                ax.plot(
+                    _km(a[:, 0]),
+                    _km(a[:, 1]),
+                    color="w",
+                    ls="--",
+                    lw=1.2,
+                    label="medial axis" if k == 0 else None,
+                )
     if zigzag is not None and len(zigzag.xy) >= 2:
         _plot_zigzag(ax, zigzag)
     tracks: list[Any] = list(formation.tracks) if formation is not None else []
@@ -163,8 +186,13 @@ def plot_mission(path_png: str | os.PathLike, terrain, prob=None, zones: Zones |
     span = 1000.0 * max(extent[1] - extent[0], extent[3] - extent[2])
     for k, tr in enumerate(tracks):
         xyz = drawn_points(tr.xyz, span)
-        ax.plot(_km(xyz[:, 0]), _km(xyz[:, 1]), color=COLORS[k % len(COLORS)], lw=1.0,
-                label=getattr(tr, "uav", "leader"))
+        ax.plot(
+            _km(xyz[:, 0]),
+            _km(xyz[:, 1]),
+            color=COLORS[k % len(COLORS)],
+            lw=1.0,
+            label=getattr(tr, "uav", "leader"),
+        )
     ax.set_xlim(extent[0], extent[1])
     ax.set_ylim(extent[2], extent[3])
     ax.set_aspect("equal")
@@ -177,9 +205,16 @@ def plot_mission(path_png: str | os.PathLike, terrain, prob=None, zones: Zones |
     save_figure(fig, path_png, overwrite)
 
 
-def plot_3d(path_png: str | os.PathLike, terrain, formation: Formation | None = None, *,
-            leader: Path3D | None = None, max_mesh: int = 60, title: str = "",
-            overwrite: bool = False) -> None:
+def plot_3d(
+    path_png: str | os.PathLike,
+    terrain,
+    formation: Formation | None = None,
+    *,
+    leader: Path3D | None = None,
+    max_mesh: int = 60,
+    title: str = "",
+    overwrite: bool = False,
+) -> None:
     """Path(s) over the terrain surface in 3D (paper Fig. 12).
 
     Parameters
@@ -201,22 +236,36 @@ def plot_3d(path_png: str | os.PathLike, terrain, formation: Formation | None = 
     sx = max(1, int(np.ceil(g.nx / max_mesh)))
     sy = max(1, int(np.ceil(g.ny / max_mesh)))
     X, Y = g.mesh()
-    ax.plot_surface(_km(X[::sx, ::sy]), _km(Y[::sx, ::sy]), np.asarray(terrain.height)[::sx, ::sy],
-                    cmap="terrain", linewidth=0, antialiased=False, alpha=0.7, zorder=1)
+    ax.plot_surface(
+        _km(X[::sx, ::sy]),
+        _km(Y[::sx, ::sy]),
+        np.asarray(terrain.height)[::sx, ::sy],
+        cmap="terrain",
+        linewidth=0,
+        antialiased=False,
+        alpha=0.7,
+        zorder=1,
+    )
     tracks: list[Any] = list(formation.tracks) if formation is not None else []
     if not tracks and leader is not None:
         tracks = [leader]
         ideal = np.asarray(leader.ideal)
         if len(ideal):
-            ax.plot(_km(ideal[:, 0]), _km(ideal[:, 1]), ideal[:, 2], color="k", ls=":", lw=0.8,
-                    label="ideal")
+            ax.plot(_km(ideal[:, 0]), _km(ideal[:, 1]), ideal[:, 2], color="k", ls=":", lw=0.8, label="ideal")
     span = float(max(g.nx, g.ny) * g.cell)
     zs = [np.asarray(terrain.height)[::sx, ::sy]] + [np.asarray(tr.xyz)[:, 2] for tr in tracks]
     zspan = float(max(np.nanmax(z) for z in zs) - min(np.nanmin(z) for z in zs))
     for k, tr in enumerate(tracks):
         xyz = drawn_points(tr.xyz, span, span / zspan if zspan > 0 else 0.0)
-        ax.plot(_km(xyz[:, 0]), _km(xyz[:, 1]), xyz[:, 2], color=COLORS[k % len(COLORS)],
-                lw=1.0, label=getattr(tr, "uav", "leader"), zorder=3 + k)
+        ax.plot(
+            _km(xyz[:, 0]),
+            _km(xyz[:, 1]),
+            xyz[:, 2],
+            color=COLORS[k % len(COLORS)],
+            lw=1.0,
+            label=getattr(tr, "uav", "leader"),
+            zorder=3 + k,
+        )
     for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
         axis.get_major_formatter().set_useOffset(False)
     ax.set_xlabel("x (km)")
@@ -234,9 +283,15 @@ def _along(xyz: np.ndarray) -> np.ndarray:
     return geometry.arc_length(np.asarray(xyz)[:, :2])
 
 
-def plot_profile(path_png: str | os.PathLike, terrain, leader: Path3D, *,
-                 min_agl_m: float | None = None, title: str = "",
-                 overwrite: bool = False) -> None:
+def plot_profile(
+    path_png: str | os.PathLike,
+    terrain,
+    leader: Path3D,
+    *,
+    min_agl_m: float | None = None,
+    title: str = "",
+    overwrite: bool = False,
+) -> None:
     """Terrain, ideal and smooth heights along the path (paper Fig. 13).
 
     Parameters
@@ -257,8 +312,9 @@ def plot_profile(path_png: str | os.PathLike, terrain, leader: Path3D, *,
     ax = fig.add_subplot(1, 1, 1)
     ax.fill_between(_km(s), ground, np.nanmin(ground) - 10.0, color="#c8b48c", label="terrain")
     if min_agl_m is not None:
-        ax.plot(_km(s), ground + min_agl_m, color="#8c564b", ls="--", lw=0.8,
-                label=f"terrain + {min_agl_m:g} m")
+        ax.plot(
+            _km(s), ground + min_agl_m, color="#8c564b", ls="--", lw=0.8, label=f"terrain + {min_agl_m:g} m"
+        )
     ideal = np.asarray(leader.ideal, dtype=np.float64)
     if len(ideal):
         ax.plot(_km(_along(ideal)), ideal[:, 2], color="#1f77b4", lw=0.8, label="ideal")
@@ -270,9 +326,14 @@ def plot_profile(path_png: str | os.PathLike, terrain, leader: Path3D, *,
     save_figure(fig, path_png, overwrite)
 
 
-def plot_distances(path_png: str | os.PathLike, formation: Formation, *,
-                   min_separation_m: float | None = None, title: str = "",
-                   overwrite: bool = False) -> None:
+def plot_distances(
+    path_png: str | os.PathLike,
+    formation: Formation,
+    *,
+    min_separation_m: float | None = None,
+    title: str = "",
+    overwrite: bool = False,
+) -> None:
     """Distance between every pair of UAVs over time, with the minimum separation (Fig. 20).
 
     Tracks on different time bases are interpolated onto the first track's times.
@@ -282,18 +343,20 @@ def plot_distances(path_png: str | os.PathLike, formation: Formation, *,
     ax = fig.add_subplot(1, 1, 1)
     if tracks:
         t = np.asarray(tracks[0].t, dtype=np.float64)
-        pos = [np.stack([np.interp(t, tr.t, tr.xyz[:, k]) for k in range(3)], axis=1)
-               for tr in tracks]
+        pos = [np.stack([np.interp(t, tr.t, tr.xyz[:, k]) for k in range(3)], axis=1) for tr in tracks]
         c = 0
         for a in range(len(tracks)):
             for b in range(a + 1, len(tracks)):
                 d = np.linalg.norm(pos[a] - pos[b], axis=1)
-                ax.plot(*minmax(t, d), color=COLORS[c % len(COLORS)], lw=1.0,
-                        label=f"{tracks[a].uav} – {tracks[b].uav}")
+                ax.plot(
+                    *minmax(t, d),
+                    color=COLORS[c % len(COLORS)],
+                    lw=1.0,
+                    label=f"{tracks[a].uav} – {tracks[b].uav}",
+                )
                 c += 1
     if min_separation_m is not None:
-        ax.axhline(min_separation_m, color="k", ls="--", lw=1.0,
-                   label=f"minimum {min_separation_m:g} m")
+        ax.axhline(min_separation_m, color="k", ls="--", lw=1.0, label=f"minimum {min_separation_m:g} m")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("distance (m)")
     ax.set_ylim(bottom=0.0)
@@ -303,8 +366,14 @@ def plot_distances(path_png: str | os.PathLike, formation: Formation, *,
     save_figure(fig, path_png, overwrite)
 
 
-def plot_speeds(path_png: str | os.PathLike, formation: Formation, *, envelope=None,
-                title: str = "", overwrite: bool = False) -> None:
+def plot_speeds(
+    path_png: str | os.PathLike,
+    formation: Formation,
+    *,
+    envelope=None,
+    title: str = "",
+    overwrite: bool = False,
+) -> None:
     """Per UAV over time: relative speed (FM² gray level, Fig. 21), planned speed with its limits
     and vertical rate with the climb and descent limits."""
     fig = new_figure((9.0, 8.0))
@@ -317,18 +386,35 @@ def plot_speeds(path_png: str | os.PathLike, formation: Formation, *, envelope=N
         ax2.plot(*minmax(tr.t, tr.speed_mps), color=col, lw=0.8, label=tr.uav)
         ax3.plot(*minmax(tr.t, tr.vz_mps), color=col, lw=0.8, label=tr.uav)
     if envelope is not None:
-        ax2.axhline(envelope.max_speed_mps, color="k", ls="--", lw=1.0,
-                    label=f"max {envelope.max_speed_mps:g} m/s")
+        ax2.axhline(
+            envelope.max_speed_mps, color="k", ls="--", lw=1.0, label=f"max {envelope.max_speed_mps:g} m/s"
+        )
         if envelope.cruise_speed_mps < envelope.max_speed_mps:
-            ax2.axhline(envelope.cruise_speed_mps, color="0.4", ls=":", lw=1.0,
-                        label=f"cruise {envelope.cruise_speed_mps:g} m/s")
+            ax2.axhline(
+                envelope.cruise_speed_mps,
+                color="0.4",
+                ls=":",
+                lw=1.0,
+                label=f"cruise {envelope.cruise_speed_mps:g} m/s",
+            )
         if envelope.fixed_wing:
-            ax2.axhline(envelope.min_speed_mps, color="k", ls="-.", lw=1.0,
-                        label=f"min {envelope.min_speed_mps:g} m/s")
-        ax3.axhline(envelope.max_climb_mps, color="k", ls="--", lw=1.0,
-                    label=f"climb {envelope.max_climb_mps:g} m/s")
-        ax3.axhline(-envelope.max_descent_mps, color="k", ls="-.", lw=1.0,
-                    label=f"descent {envelope.max_descent_mps:g} m/s")
+            ax2.axhline(
+                envelope.min_speed_mps,
+                color="k",
+                ls="-.",
+                lw=1.0,
+                label=f"min {envelope.min_speed_mps:g} m/s",
+            )
+        ax3.axhline(
+            envelope.max_climb_mps, color="k", ls="--", lw=1.0, label=f"climb {envelope.max_climb_mps:g} m/s"
+        )
+        ax3.axhline(
+            -envelope.max_descent_mps,
+            color="k",
+            ls="-.",
+            lw=1.0,
+            label=f"descent {envelope.max_descent_mps:g} m/s",
+        )
     ax1.set_ylabel("relative speed")
     ax1.set_ylim(0.0, 1.05)
     ax2.set_ylabel("planned speed (m/s)")
@@ -357,9 +443,18 @@ def _time_step(span_s: float) -> float:
     return 86400.0 * max(1.0, np.ceil(span_s / 86400.0 / 10))
 
 
-def plot_pos_curve(path_png: str | os.PathLike, t, pos, *, sortie_bounds=None,
-                   t50_s: float | None = None, t90_s: float | None = None,
-                   poa: float | None = None, title: str = "", overwrite: bool = False) -> None:
+def plot_pos_curve(
+    path_png: str | os.PathLike,
+    t,
+    pos,
+    *,
+    sortie_bounds=None,
+    t50_s: float | None = None,
+    t90_s: float | None = None,
+    poa: float | None = None,
+    title: str = "",
+    overwrite: bool = False,
+) -> None:
     """Cumulative probability of success POS(t) against mission time (``pos_curve.png``).
 
     Parameters
@@ -393,8 +488,14 @@ def plot_pos_curve(path_png: str | os.PathLike, t, pos, *, sortie_bounds=None,
     ax.set_ylim(0.0, 105.0)
     if len(t):
         final = float(pos[-1])
-        ax.plot(t, 100.0 * pos, color=COLORS[1], lw=1.4, drawstyle="steps-post",
-                label=f"POS (final {100.0 * final:.1f} %)")
+        ax.plot(
+            t,
+            100.0 * pos,
+            color=COLORS[1],
+            lw=1.4,
+            drawstyle="steps-post",
+            label=f"POS (final {100.0 * final:.1f} %)",
+        )
         ax.axhline(100.0 * final, color=COLORS[1], ls=":", lw=0.8)
         if poa is not None:
             ax.axhline(100.0 * poa, color="k", ls="--", lw=0.8, label=f"POA {100.0 * poa:.1f} %")
@@ -406,16 +507,23 @@ def plot_pos_curve(path_png: str | os.PathLike, t, pos, *, sortie_bounds=None,
                 k = int(np.searchsorted(pos, frac * final, side="left"))
                 tm = float(t[min(k, len(t) - 1)])
             y = 100.0 * frac * final
-            ax.plot([t[0], tm, tm], [y, y, 0.0], color=col, ls="--", lw=0.9,
-                    label=f"{100 * frac:.0f} % of final at {hours_minutes(tm)}")
+            ax.plot(
+                [t[0], tm, tm],
+                [y, y, 0.0],
+                color=col,
+                ls="--",
+                lw=0.9,
+                label=f"{100 * frac:.0f} % of final at {hours_minutes(tm)}",
+            )
             ax.plot([tm], [y], "o", color=col, ms=4)
         span = float(t[-1] - t[0])
         ax.set_xlim(t[0], t[-1] if span > 0 else t[0] + 60.0)
         ax.xaxis.set_major_locator(MultipleLocator(_time_step(max(span, 60.0))))
     else:
         ax.text(0.5, 0.5, "no timed track", transform=ax.transAxes, ha="center", va="center")
-    for k, b in enumerate(np.asarray(sortie_bounds if sortie_bounds is not None else [],
-                                     dtype=np.float64).ravel()):
+    for k, b in enumerate(
+        np.asarray(sortie_bounds if sortie_bounds is not None else [], dtype=np.float64).ravel()
+    ):
         ax.axvline(b, color="0.4", ls=":", lw=1.0, label="sortie boundary" if k == 0 else None)
     ax.xaxis.set_major_formatter(FuncFormatter(hours_minutes))
     ax.set_xlabel("mission time (h:mm)")

@@ -1,4 +1,5 @@
-"""``report.json``: what was planned and how good it is, measured with :mod:`fm2plan.core.measures` and :mod:`fm2plan.coverage.detection`.
+"""``report.json``: what was planned and how good it is, measured with :mod:`fm2plan.core.measures` and
+:mod:`fm2plan.coverage.detection`.
 
 The numbers are recomputed from the typed values (tracks, paths, zones, probability), never taken
 from the stages' own bookkeeping, so the report is an independent check of the plan.
@@ -22,7 +23,8 @@ Keys
 ``pos_curve``: POS(t), the cumulative probability of success against mission time
 (:func:`pos_curve_summary`): ``of`` (``formation``: the union of every UAV's swath when there are
 followers, else ``leader``), ``swath_m``, ``t_s`` and ``pos`` (≤ ~500 samples), ``final_pos``
-(equal to the coverage ``pos`` of the same timed tracks: ``formation.pos``), ``t50_s`` and ``t90_s`` (first times POS
+(equal to the coverage ``pos`` of the same timed tracks: ``formation.pos``), ``t50_s`` and ``t90_s`` (first
+times POS
 reaches 50 % / 90 % of ``final_pos``); null without timed tracks;
 ``min_separation_m`` (smallest distance between two UAVs, null for one UAV);
 ``limits`` and ``checks`` (``agl_ok``, ``separation_ok``, ``envelope_ok``); ``timings_s`` per stage.
@@ -40,15 +42,20 @@ from typing import Any
 
 import numpy as np
 
-from fm2plan.core import geometry
-
-from fm2plan.core import measures
-
-from fm2plan.coverage import detection
+from fm2plan.core import geometry, measures
 from fm2plan.core.model import LOW_PHASES, SURVEY, Formation, Grid, Path2D, Path3D, Zones
+from fm2plan.coverage import detection
 
-__all__ = ["Limits", "Search", "coverage_summary", "json_clean", "mission_report",
-           "pos_curve_summary", "sortie_summary", "uav_summary"]
+__all__ = [
+    "Limits",
+    "Search",
+    "coverage_summary",
+    "json_clean",
+    "mission_report",
+    "pos_curve_summary",
+    "sortie_summary",
+    "uav_summary",
+]
 
 
 def json_clean(v: Any, nd: int | None = None) -> Any:
@@ -70,8 +77,17 @@ def json_clean(v: Any, nd: int | None = None) -> Any:
     return v
 
 
-def uav_summary(uav: str, xyz, *, t=None, agl=None, terrain=None, turn_resample_m: float = 10.0,
-                waypoints: int | None = None, slot_error=None) -> dict:
+def uav_summary(
+    uav: str,
+    xyz,
+    *,
+    t=None,
+    agl=None,
+    terrain=None,
+    turn_resample_m: float = 10.0,
+    waypoints: int | None = None,
+    slot_error=None,
+) -> dict:
     """Per-UAV metrics.
 
     Parameters
@@ -94,8 +110,13 @@ def uav_summary(uav: str, xyz, *, t=None, agl=None, terrain=None, turn_resample_
     if terrain is not None:
         agl = xyz[:, 2] - terrain.height_at(xyz[:, 0], xyz[:, 1])
     length = geometry.path_length(xyz)
-    out: dict[str, Any] = {"uav": uav, "points": int(len(xyz)), "length_m": length,
-                           "duration_s": None, "mean_speed_mps": None}
+    out: dict[str, Any] = {
+        "uav": uav,
+        "points": int(len(xyz)),
+        "length_m": length,
+        "duration_s": None,
+        "mean_speed_mps": None,
+    }
     if t is not None and len(t) > 1:
         dur = float(t[-1] - t[0])
         out["duration_s"] = dur
@@ -118,18 +139,26 @@ def uav_summary(uav: str, xyz, *, t=None, agl=None, terrain=None, turn_resample_
 def _within(u: Mapping, env) -> bool:
     """True when one UAV's measured envelope (``uav_summary``) is within the limits."""
     tol = 1.0 + 1e-6
-    ok = (u["max_speed_mps"] is None
-          or (u["max_speed_mps"] <= env.max_speed_mps * tol
-              and u["max_climb_mps"] <= env.max_climb_mps * tol
-              and u["max_descent_mps"] <= env.max_descent_mps * tol
-              and u["accel_max_mps2"] <= env.max_accel_mps2 * tol))
+    ok = u["max_speed_mps"] is None or (
+        u["max_speed_mps"] <= env.max_speed_mps * tol
+        and u["max_climb_mps"] <= env.max_climb_mps * tol
+        and u["max_descent_mps"] <= env.max_descent_mps * tol
+        and u["accel_max_mps2"] <= env.max_accel_mps2 * tol
+    )
     if ok and env.fixed_wing and u["min_horizontal_speed_mps"] is not None:
         ok = u["min_horizontal_speed_mps"] >= env.min_speed_mps / tol
     return bool(ok)
 
 
-def coverage_summary(zones: Zones, prob, swath_m: float, *, leader=None,
-                     zigzag: Path2D | None = None, formation: Formation | None = None) -> dict:
+def coverage_summary(
+    zones: Zones,
+    prob,
+    swath_m: float,
+    *,
+    leader=None,
+    zigzag: Path2D | None = None,
+    formation: Formation | None = None,
+) -> dict:
     """POA / POD / POS of the leader's ground track, the raw zigzag and the whole formation.
 
     Parameters
@@ -169,8 +198,15 @@ def coverage_summary(zones: Zones, prob, swath_m: float, *, leader=None,
     return out
 
 
-def pos_curve_summary(zones: Zones, prob, swath_m: float, formation: Formation | None, *,
-                      sortie_bounds=None, n_points: int = 500) -> dict | None:
+def pos_curve_summary(
+    zones: Zones,
+    prob,
+    swath_m: float,
+    formation: Formation | None,
+    *,
+    sortie_bounds=None,
+    n_points: int = 500,
+) -> dict | None:
     """POS(t) of the whole formation (every UAV searches), or of the leader when it flies alone.
 
     Parameters
@@ -196,18 +232,30 @@ def pos_curve_summary(zones: Zones, prob, swath_m: float, formation: Formation |
     tracks = list(formation.tracks) if formation is not None else []
     if not tracks:
         return None
-    c = detection.pos_curve([tr.t for tr in tracks], [np.asarray(tr.xyz)[:, :2] for tr in tracks],
-                          swath_m, zones.grid, prob, zones.labels, sortie_bounds=sortie_bounds,
-                          n_points=n_points)
-    return {"of": "formation" if len(tracks) > 1 else "leader",
-            "swath_m": float(swath_m),
-            "t_s": [round(float(v), 3) for v in c["t_s"]],
-            "pos": [round(float(v), 9) for v in c["pos"]],
-            "final_pos": c["final_pos"], "t50_s": c["t50_s"], "t90_s": c["t90_s"]}
+    c = detection.pos_curve(
+        [tr.t for tr in tracks],
+        [np.asarray(tr.xyz)[:, :2] for tr in tracks],
+        swath_m,
+        zones.grid,
+        prob,
+        zones.labels,
+        sortie_bounds=sortie_bounds,
+        n_points=n_points,
+    )
+    return {
+        "of": "formation" if len(tracks) > 1 else "leader",
+        "swath_m": float(swath_m),
+        "t_s": [round(float(v), 3) for v in c["t_s"]],
+        "pos": [round(float(v), 9) for v in c["pos"]],
+        "final_pos": c["final_pos"],
+        "t50_s": c["t50_s"],
+        "t90_s": c["t90_s"],
+    }
 
 
-def sortie_summary(formation: Formation, zones: Zones, prob, swath_m: float, *,
-                   endurance_s: float | None = None) -> list[dict]:
+def sortie_summary(
+    formation: Formation, zones: Zones, prob, swath_m: float, *, endurance_s: float | None = None
+) -> list[dict]:
     """One entry per sortie: ``number``, ``start_s`` / ``end_s`` (first lift-off, last
     touchdown), ``airborne_s`` (the longest of its UAVs), ``battery_used`` (airborne over the
     endurance, None without one), ``distance_m`` (the leader's), ``survey_vertices`` (the zigzag
@@ -221,12 +269,20 @@ def sortie_summary(formation: Formation, zones: Zones, prob, swath_m: float, *,
             if r.sum() >= 2:
                 xy.append(np.asarray(tr.xyz)[r, :2])
         c = detection.swath_coverage(xy, swath_m, zones.grid, prob, zones.labels) if xy else None
-        out.append({"number": s.number, "start_s": s.t_start_s, "end_s": s.t_end_s,
-                    "airborne_s": s.airborne_s,
-                    "battery_used": (s.airborne_s / endurance_s if endurance_s else None),
-                    "distance_m": s.distance_m, "survey_vertices": list(s.survey),
-                    "survey_start_s": s.survey_t_s[0], "survey_end_s": s.survey_t_s[1],
-                    "poa_searched": c["pos"] if c is not None else 0.0})
+        out.append(
+            {
+                "number": s.number,
+                "start_s": s.t_start_s,
+                "end_s": s.t_end_s,
+                "airborne_s": s.airborne_s,
+                "battery_used": (s.airborne_s / endurance_s if endurance_s else None),
+                "distance_m": s.distance_m,
+                "survey_vertices": list(s.survey),
+                "survey_start_s": s.survey_t_s[0],
+                "survey_end_s": s.survey_t_s[1],
+                "poa_searched": c["pos"] if c is not None else 0.0,
+            }
+        )
     return out
 
 
@@ -271,13 +327,25 @@ class Limits:
     endurance_s: float | None = None
 
 
-def mission_report(*, crs: str, grid: Grid, nz: int = 0, formation: Formation | None = None,
-                   leader: Path3D | None = None, zigzag: Path2D | None = None,
-                   search: Search | None = None, coverage: Mapping | None = None,
-                   limits: Limits | None = None, timings_s: Mapping[str, float] | None = None,
-                   terrain=None, waypoints: Mapping[str, int] | None = None,
-                   turn_resample_m: float | None = None, name: str = "",
-                   pos_curve: Mapping | None = None, sortie_bounds=None) -> dict:
+def mission_report(
+    *,
+    crs: str,
+    grid: Grid,
+    nz: int = 0,
+    formation: Formation | None = None,
+    leader: Path3D | None = None,
+    zigzag: Path2D | None = None,
+    search: Search | None = None,
+    coverage: Mapping | None = None,
+    limits: Limits | None = None,
+    timings_s: Mapping[str, float] | None = None,
+    terrain=None,
+    waypoints: Mapping[str, int] | None = None,
+    turn_resample_m: float | None = None,
+    name: str = "",
+    pos_curve: Mapping | None = None,
+    sortie_bounds=None,
+) -> dict:
     """The report as a JSON-ready dict (see the module docstring for the keys).
 
     Parameters
@@ -329,28 +397,45 @@ def mission_report(*, crs: str, grid: Grid, nz: int = 0, formation: Formation | 
     uavs = []
     tracks = list(formation.tracks) if formation is not None else []
     for tr in tracks:
-        u = uav_summary(tr.uav, tr.xyz, t=tr.t, agl=tr.agl, terrain=terrain,
-                        turn_resample_m=step, waypoints=wp.get(tr.uav),
-                        slot_error=formation.slot_error_m.get(tr.uav))
-        if tr.phase is not None:    # the height limit holds in the air, not on the ground
+        u = uav_summary(
+            tr.uav,
+            tr.xyz,
+            t=tr.t,
+            agl=tr.agl,
+            terrain=terrain,
+            turn_resample_m=step,
+            waypoints=wp.get(tr.uav),
+            slot_error=formation.slot_error_m.get(tr.uav),
+        )
+        if tr.phase is not None:  # the height limit holds in the air, not on the ground
             air = ~np.isin(tr.phase, LOW_PHASES)
-            agl = tr.xyz[:, 2] - terrain.height_at(tr.xyz[:, 0], tr.xyz[:, 1]) \
-                if terrain is not None else tr.agl
+            agl = (
+                tr.xyz[:, 2] - terrain.height_at(tr.xyz[:, 0], tr.xyz[:, 1])
+                if terrain is not None
+                else tr.agl
+            )
             u["min_agl_m"] = float(agl[air].min()) if air.any() else None
             if wp:
-                u["waypoints"] = {k: v for k, v in wp.items()
-                                  if k == tr.uav or k.startswith(tr.uav + "-sortie")}
+                u["waypoints"] = {
+                    k: v for k, v in wp.items() if k == tr.uav or k.startswith(tr.uav + "-sortie")
+                }
         uavs.append(u)
     if not tracks and leader is not None:
-        uavs.append(uav_summary("leader", leader.xyz, agl=leader.agl, terrain=terrain,
-                                turn_resample_m=step, waypoints=wp.get("leader")))
+        uavs.append(
+            uav_summary(
+                "leader",
+                leader.xyz,
+                agl=leader.agl,
+                terrain=terrain,
+                turn_resample_m=step,
+                waypoints=wp.get("leader"),
+            )
+        )
     sep = measures.min_pairwise_distance(tracks) if len(tracks) > 1 else None
     if coverage is None and zones is not None and prob is not None and swath_m is not None:
-        coverage = coverage_summary(zones, prob, swath_m, leader=leader, zigzag=zigzag,
-                                    formation=formation)
+        coverage = coverage_summary(zones, prob, swath_m, leader=leader, zigzag=zigzag, formation=formation)
     if pos_curve is None and zones is not None and prob is not None and swath_m is not None:
-        pos_curve = pos_curve_summary(zones, prob, swath_m, formation,
-                                      sortie_bounds=sortie_bounds)
+        pos_curve = pos_curve_summary(zones, prob, swath_m, formation, sortie_bounds=sortie_bounds)
     min_agl = [u["min_agl_m"] for u in uavs if u["min_agl_m"] is not None]
     checks: dict[str, Any] = {}
     if min_agl_m is not None and min_agl:
@@ -363,24 +448,48 @@ def mission_report(*, crs: str, grid: Grid, nz: int = 0, formation: Formation | 
         "name": name,
         "crs": crs,
         "altitude_datum": terrain.vertical_datum if terrain is not None else None,
-        "grid": {"nx": int(grid.nx), "ny": int(grid.ny), "nz": int(nz),
-                 "cells": int(grid.nx) * int(grid.ny) * max(int(nz), 1),
-                 "cell_m": float(grid.cell), "x0": float(grid.x0), "y0": float(grid.y0)},
-        "zones": ([{"label": int(z.label), "area_m2": float(z.area_m2), "poa": float(z.poa)}
-                   for z in zones.zones] if zones is not None else []),
-        "terrain": ({"vertical_unit": getattr(terrain, "vertical_unit", "metre"),
-                     "sea_level_m": getattr(terrain, "sea_level_m", None),
-                     "sea_cells": int(getattr(terrain, "sea_cells", 0))}
-                    if terrain is not None else None),
+        "grid": {
+            "nx": int(grid.nx),
+            "ny": int(grid.ny),
+            "nz": int(nz),
+            "cells": int(grid.nx) * int(grid.ny) * max(int(nz), 1),
+            "cell_m": float(grid.cell),
+            "x0": float(grid.x0),
+            "y0": float(grid.y0),
+        },
+        "zones": (
+            [{"label": int(z.label), "area_m2": float(z.area_m2), "poa": float(z.poa)} for z in zones.zones]
+            if zones is not None
+            else []
+        ),
+        "terrain": (
+            {
+                "vertical_unit": getattr(terrain, "vertical_unit", "metre"),
+                "sea_level_m": getattr(terrain, "sea_level_m", None),
+                "sea_cells": int(getattr(terrain, "sea_cells", 0)),
+            }
+            if terrain is not None
+            else None
+        ),
         "envelope": envelope.as_dict() if envelope is not None else None,
         "uavs": uavs,
-        "coverage": (dict(coverage, not_searchable_poa=float(zones.excluded_poa))
-                     if coverage is not None and zones is not None
-                     else dict(coverage) if coverage is not None else None),
+        "coverage": (
+            dict(coverage, not_searchable_poa=float(zones.excluded_poa))
+            if coverage is not None and zones is not None
+            else dict(coverage)
+            if coverage is not None
+            else None
+        ),
         "pos_curve": dict(pos_curve) if pos_curve is not None else None,
-        "sorties": (sortie_summary(formation, zones, prob, swath_m, endurance_s=endurance_s)
-                    if formation is not None and formation.sorties and zones is not None
-                    and prob is not None and swath_m is not None else []),
+        "sorties": (
+            sortie_summary(formation, zones, prob, swath_m, endurance_s=endurance_s)
+            if formation is not None
+            and formation.sorties
+            and zones is not None
+            and prob is not None
+            and swath_m is not None
+            else []
+        ),
         "min_separation_m": sep,
         "limits": {"min_agl_m": min_agl_m, "min_separation_m": min_separation_m},
         "checks": checks,

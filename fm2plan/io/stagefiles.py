@@ -26,18 +26,35 @@ from typing import Any
 
 import numpy as np
 
-from fm2plan.errors import InputError
 from fm2plan.core.model import Formation, Grid, Mixture, Path2D, Path3D, Track, Zone, Zones
+from fm2plan.errors import InputError
 from fm2plan.io import geojson as _gj
 
-__all__ = ["FORMAT", "KINDS", "dump_formation", "dump_mixture", "dump_path2d", "dump_path3d",
-           "dump_zones", "load_formation", "load_mixture", "load_path2d", "load_path3d",
-           "load_zones", "stage_kind"]
+__all__ = [
+    "FORMAT",
+    "KINDS",
+    "dump_formation",
+    "dump_mixture",
+    "dump_path2d",
+    "dump_path3d",
+    "dump_zones",
+    "load_formation",
+    "load_mixture",
+    "load_path2d",
+    "load_path3d",
+    "load_zones",
+    "stage_kind",
+]
 
 FORMAT = 1
 # the stage that writes each kind of file, for messages
-KINDS = {"mixture": "fit", "zones": "skeleton", "zigzag": "zigzag", "leader": "smooth",
-         "formation": "formation"}
+KINDS = {
+    "mixture": "fit",
+    "zones": "skeleton",
+    "zigzag": "zigzag",
+    "leader": "smooth",
+    "formation": "formation",
+}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -78,13 +95,26 @@ def _arr(a: np.ndarray) -> dict:
         flat = a.ravel().tolist()
     else:
         raise TypeError(f"cannot encode an array of dtype {a.dtype}")
-    return {"dtype": a.dtype.str.lstrip("<>|=") if a.dtype.kind != "b" else "bool",
-            "shape": list(a.shape), "data": flat}
+    return {
+        "dtype": a.dtype.str.lstrip("<>|=") if a.dtype.kind != "b" else "bool",
+        "shape": list(a.shape),
+        "data": flat,
+    }
 
 
-_DTYPES = {"f8": np.float64, "f4": np.float32, "i8": np.int64, "i4": np.int32, "i2": np.int16,
-           "i1": np.int8, "u1": np.uint8, "u2": np.uint16, "u4": np.uint32, "u8": np.uint64,
-           "bool": np.bool_}
+_DTYPES = {
+    "f8": np.float64,
+    "f4": np.float32,
+    "i8": np.int64,
+    "i4": np.int32,
+    "i2": np.int16,
+    "i1": np.int8,
+    "u1": np.uint8,
+    "u2": np.uint16,
+    "u4": np.uint32,
+    "u8": np.uint64,
+    "bool": np.bool_,
+}
 
 
 def _unarr(d: Any, where: str, *, ndim: int | None = None, cols: int | None = None) -> np.ndarray:
@@ -120,13 +150,21 @@ def _rle(labels: np.ndarray) -> dict:
     """Run-length encoding of a C-ordered integer raster: ``values`` and ``counts``."""
     flat = np.asarray(labels).ravel()
     if flat.size == 0:
-        return {"dtype": flat.dtype.str.lstrip("<>|="), "shape": list(labels.shape),
-                "values": [], "counts": []}
+        return {
+            "dtype": flat.dtype.str.lstrip("<>|="),
+            "shape": list(labels.shape),
+            "values": [],
+            "counts": [],
+        }
     edges = np.flatnonzero(flat[1:] != flat[:-1]) + 1
     starts = np.concatenate([[0], edges])
     counts = np.diff(np.concatenate([starts, [flat.size]]))
-    return {"dtype": flat.dtype.str.lstrip("<>|="), "shape": list(labels.shape),
-            "values": flat[starts].tolist(), "counts": counts.tolist()}
+    return {
+        "dtype": flat.dtype.str.lstrip("<>|="),
+        "shape": list(labels.shape),
+        "values": flat[starts].tolist(),
+        "counts": counts.tolist(),
+    }
 
 
 def _unrle(d: Any, where: str) -> np.ndarray:
@@ -136,8 +174,12 @@ def _unrle(d: Any, where: str) -> np.ndarray:
     if dt is None:
         raise ValueError(f"{where}: unknown dtype {d['dtype']!r}")
     values, counts, shape = d["values"], d["counts"], d["shape"]
-    if (not isinstance(values, list) or not isinstance(counts, list)
-            or len(values) != len(counts) or not isinstance(shape, list)):
+    if (
+        not isinstance(values, list)
+        or not isinstance(counts, list)
+        or len(values) != len(counts)
+        or not isinstance(shape, list)
+    ):
         raise ValueError(f"{where}: values and counts must be lists of equal length")
     if not all(isinstance(c, int) and c > 0 for c in counts):
         raise ValueError(f"{where}: counts must be positive integers")
@@ -147,16 +189,28 @@ def _unrle(d: Any, where: str) -> np.ndarray:
 
 
 def _grid(g: Grid) -> dict:
-    return {"crs": g.crs, "x0": float(g.x0), "y0": float(g.y0), "cell": float(g.cell),
-            "nx": int(g.nx), "ny": int(g.ny)}
+    return {
+        "crs": g.crs,
+        "x0": float(g.x0),
+        "y0": float(g.y0),
+        "cell": float(g.cell),
+        "nx": int(g.nx),
+        "ny": int(g.ny),
+    }
 
 
 def _ungrid(d: Any, where: str) -> Grid:
     if not isinstance(d, dict):
         raise ValueError(f"{where}: expected a grid object")
     try:
-        return Grid(crs=str(d["crs"]), x0=float(d["x0"]), y0=float(d["y0"]),
-                    cell=float(d["cell"]), nx=int(d["nx"]), ny=int(d["ny"]))
+        return Grid(
+            crs=str(d["crs"]),
+            x0=float(d["x0"]),
+            y0=float(d["y0"]),
+            cell=float(d["cell"]),
+            nx=int(d["nx"]),
+            ny=int(d["ny"]),
+        )
     except (KeyError, TypeError, ValueError) as e:
         raise ValueError(f"{where}: bad grid ({e})") from None
 
@@ -189,19 +243,24 @@ def _open(text: str | bytes, kind: str | None, source: str, grid: Grid | None) -
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as e:
-        raise InputError(f"expected {what}, got text that is not JSON (line {e.lineno})",
-                         where) from None
+        raise InputError(f"expected {what}, got text that is not JSON (line {e.lineno})", where) from None
     head = doc.get("fm2plan") if isinstance(doc, dict) else None
     if not isinstance(head, dict) or "type" not in head:
-        raise InputError(f"expected {what}, got JSON without an 'fm2plan' member "
-                         "(not written by an fm2plan stage)", where)
+        raise InputError(
+            f"expected {what}, got JSON without an 'fm2plan' member (not written by an fm2plan stage)", where
+        )
     got = head["type"]
     if kind is not None and got != kind:
-        raise InputError(f"expected {what}, got {got} (written by 'fm2plan {KINDS.get(got, got)}'"
-                         f", not 'fm2plan {KINDS[kind]}')", where)
+        raise InputError(
+            f"expected {what}, got {got} (written by 'fm2plan {KINDS.get(got, got)}'"
+            f", not 'fm2plan {KINDS[kind]}')",
+            where,
+        )
     if head.get("format") != FORMAT:
-        raise InputError(f"unsupported {got} file format {head.get('format')!r} "
-                         f"(this fm2plan reads format {FORMAT})", where)
+        raise InputError(
+            f"unsupported {got} file format {head.get('format')!r} (this fm2plan reads format {FORMAT})",
+            where,
+        )
     if grid is not None:
         stored = head.get("grid")
         if stored is None:
@@ -211,13 +270,15 @@ def _open(text: str | bytes, kind: str | None, source: str, grid: Grid | None) -
         except ValueError as e:
             raise InputError(f"malformed {got} file: {e}", where) from None
         if g.crs != grid.crs:
-            raise InputError(f"{got} file was planned in {g.crs}, this mission plans in "
-                             f"{grid.crs}", where)
+            raise InputError(f"{got} file was planned in {g.crs}, this mission plans in {grid.crs}", where)
         if g != grid:
-            raise InputError(f"{got} file was made on a different planning grid "
-                             f"({g.nx}x{g.ny} cells of {g.cell:g} m at {g.x0:g}, {g.y0:g}; "
-                             f"expected {grid.nx}x{grid.ny} of {grid.cell:g} m at {grid.x0:g}, "
-                             f"{grid.y0:g})", where)
+            raise InputError(
+                f"{got} file was made on a different planning grid "
+                f"({g.nx}x{g.ny} cells of {g.cell:g} m at {g.x0:g}, {g.y0:g}; "
+                f"expected {grid.nx}x{grid.ny} of {grid.cell:g} m at {grid.x0:g}, "
+                f"{grid.y0:g})",
+                where,
+            )
     return head
 
 
@@ -253,12 +314,24 @@ def dump_mixture(mixture: Mixture, terrain=None) -> str:
         pos = _gj.lonlat_positions(terrain, np.asarray(mixture.means))
         for w, cov, p in zip(mixture.weights, mixture.covariances, pos):
             ev = np.sqrt(np.clip(np.linalg.eigvalsh(cov), 0.0, None))
-            feats.append({"type": "Feature", "geometry": {"type": "Point", "coordinates": p},
-                          "properties": {"kind": "component", "weight": float(w),
-                                         "sigma_major_m": round(float(ev[-1]), 2),
-                                         "sigma_minor_m": round(float(ev[0]), 2)}})
-    payload = {"weights": _arr(mixture.weights), "means": _arr(mixture.means),
-               "covariances": _arr(mixture.covariances), "bic": _f(mixture.bic)}
+            feats.append(
+                {
+                    "type": "Feature",
+                    "geometry": {"type": "Point", "coordinates": p},
+                    "properties": {
+                        "kind": "component",
+                        "weight": float(w),
+                        "sigma_major_m": round(float(ev[-1]), 2),
+                        "sigma_minor_m": round(float(ev[0]), 2),
+                    },
+                }
+            )
+    payload = {
+        "weights": _arr(mixture.weights),
+        "means": _arr(mixture.means),
+        "covariances": _arr(mixture.covariances),
+        "bic": _f(mixture.bic),
+    }
     return _document("mixture", payload, feats, terrain)
 
 
@@ -290,12 +363,23 @@ def dump_zones(zones: Zones, terrain=None) -> str:
     With ``terrain``, the zones and medial axes are also GeoJSON features as in
     ``mission.geojson``.
     """
-    feats = (_gj.mission_feature_collection(terrain, zones=zones)["features"]
-             if terrain is not None else [])
-    payload = {"zones_grid": _grid(zones.grid), "level": _f(zones.level),
-               "excluded_poa": _f(zones.excluded_poa), "labels_rle": _rle(zones.labels),
-               "zones": [{"label": int(z.label), "area_m2": _f(z.area_m2), "poa": _f(z.poa),
-                          "axis": _arr(z.axis), "outline": _arr(z.outline)} for z in zones.zones]}
+    feats = _gj.mission_feature_collection(terrain, zones=zones)["features"] if terrain is not None else []
+    payload = {
+        "zones_grid": _grid(zones.grid),
+        "level": _f(zones.level),
+        "excluded_poa": _f(zones.excluded_poa),
+        "labels_rle": _rle(zones.labels),
+        "zones": [
+            {
+                "label": int(z.label),
+                "area_m2": _f(z.area_m2),
+                "poa": _f(z.poa),
+                "axis": _arr(z.axis),
+                "outline": _arr(z.outline),
+            }
+            for z in zones.zones
+        ],
+    }
     return _document("zones", payload, feats, terrain)
 
 
@@ -313,12 +397,22 @@ def load_zones(text: str | bytes, *, source: str = "-", grid: Grid | None = None
             raise ValueError(f"labels shape {labels.shape} != grid shape {g.shape}")
         zs = []
         for k, z in enumerate(h["zones"]):
-            zs.append(Zone(label=int(z["label"]), area_m2=_unf(z["area_m2"], f"zones[{k}]"),
-                           poa=_unf(z["poa"], f"zones[{k}]"),
-                           axis=_unarr(z["axis"], f"zones[{k}].axis", ndim=2, cols=2),
-                           outline=_unarr(z["outline"], f"zones[{k}].outline", ndim=2, cols=2)))
-        return Zones(grid=g, labels=labels, level=_unf(h["level"], "level"), zones=zs,
-                     excluded_poa=_unf(h.get("excluded_poa", 0.0), "excluded_poa") or 0.0)
+            zs.append(
+                Zone(
+                    label=int(z["label"]),
+                    area_m2=_unf(z["area_m2"], f"zones[{k}]"),
+                    poa=_unf(z["poa"], f"zones[{k}]"),
+                    axis=_unarr(z["axis"], f"zones[{k}].axis", ndim=2, cols=2),
+                    outline=_unarr(z["outline"], f"zones[{k}].outline", ndim=2, cols=2),
+                )
+            )
+        return Zones(
+            grid=g,
+            labels=labels,
+            level=_unf(h["level"], "level"),
+            zones=zs,
+            excluded_poa=_unf(h.get("excluded_poa", 0.0), "excluded_poa") or 0.0,
+        )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -327,10 +421,13 @@ def load_zones(text: str | bytes, *, source: str = "-", grid: Grid | None = None
 
 def dump_path2d(path: Path2D, terrain=None) -> str:
     """A ``zigzag`` stage file: xy (n, 2) m, kind (n,) int8, zone (n,) int32, lane_spacing_m."""
-    feats = (_gj.mission_feature_collection(terrain, zigzag=path)["features"]
-             if terrain is not None else [])
-    payload = {"xy": _arr(path.xy), "kind": _arr(path.kind), "zone": _arr(path.zone),
-               "lane_spacing_m": _f(path.lane_spacing_m)}
+    feats = _gj.mission_feature_collection(terrain, zigzag=path)["features"] if terrain is not None else []
+    payload = {
+        "xy": _arr(path.xy),
+        "kind": _arr(path.kind),
+        "zone": _arr(path.zone),
+        "lane_spacing_m": _f(path.lane_spacing_m),
+    }
     return _document("zigzag", payload, feats, terrain)
 
 
@@ -352,10 +449,8 @@ def load_path2d(text: str | bytes, *, source: str = "-", grid: Grid | None = Non
 
 def dump_path3d(path: Path3D, terrain=None) -> str:
     """A ``leader`` stage file: xyz (n, 3) m, agl (n,) m, ideal (m, 3) m, nz."""
-    feats = (_gj.mission_feature_collection(terrain, leader=path)["features"]
-             if terrain is not None else [])
-    payload = {"xyz": _arr(path.xyz), "agl": _arr(path.agl), "ideal": _arr(path.ideal),
-               "nz": int(path.nz)}
+    feats = _gj.mission_feature_collection(terrain, leader=path)["features"] if terrain is not None else []
+    payload = {"xyz": _arr(path.xyz), "agl": _arr(path.agl), "ideal": _arr(path.ideal), "nz": int(path.nz)}
     return _document("leader", payload, feats, terrain)
 
 
@@ -383,17 +478,22 @@ def dump_formation(formation: Formation, terrain=None) -> str:
     With ``terrain``, each track is also a ``kind: trajectory`` feature as in
     ``mission.geojson``, so the last stage's output opens directly in QGIS.
     """
-    feats = (_gj.mission_feature_collection(terrain, formation=formation)["features"]
-             if terrain is not None else [])
-    payload = {"min_separation_m": _f(formation.min_separation_m),
-               "slot_error_m": {k: _arr(v) for k, v in formation.slot_error_m.items()},
-               "tracks": [{"uav": tr.uav, **{k: _arr(getattr(tr, k)) for k in _TRACK_ARRAYS}}
-                          for tr in formation.tracks]}
+    feats = (
+        _gj.mission_feature_collection(terrain, formation=formation)["features"]
+        if terrain is not None
+        else []
+    )
+    payload = {
+        "min_separation_m": _f(formation.min_separation_m),
+        "slot_error_m": {k: _arr(v) for k, v in formation.slot_error_m.items()},
+        "tracks": [
+            {"uav": tr.uav, **{k: _arr(getattr(tr, k)) for k in _TRACK_ARRAYS}} for tr in formation.tracks
+        ],
+    }
     return _document("formation", payload, feats, terrain)
 
 
-def load_formation(text: str | bytes, *, source: str = "-",
-                   grid: Grid | None = None) -> Formation:
+def load_formation(text: str | bytes, *, source: str = "-", grid: Grid | None = None) -> Formation:
     """Read a ``formation`` stage file (see :func:`dump_formation`)."""
     h = _open(text, "formation", source, grid)
     with _guard("formation", source):
@@ -401,14 +501,18 @@ def load_formation(text: str | bytes, *, source: str = "-",
         for k, d in enumerate(h["tracks"]):
             arrs = {name: _unarr(d[name], f"tracks[{k}].{name}") for name in _TRACK_ARRAYS}
             n = len(arrs["t"])
-            if arrs["xyz"].shape != (n, 3) or any(arrs[a].shape != (n,) for a in
-                                                  ("agl", "rel_speed", "speed_mps", "vz_mps")):
+            if arrs["xyz"].shape != (n, 3) or any(
+                arrs[a].shape != (n,) for a in ("agl", "rel_speed", "speed_mps", "vz_mps")
+            ):
                 raise ValueError(f"tracks[{k}]: arrays disagree in length")
             if not isinstance(d["uav"], str):
                 raise ValueError(f"tracks[{k}].uav must be a string")
             tracks.append(Track(uav=d["uav"], **arrs))
-        slot = {str(k): _unarr(v, f"slot_error_m.{k}", ndim=1)
-                for k, v in (h.get("slot_error_m") or {}).items()}
-        return Formation(tracks=tracks,
-                         min_separation_m=_unf(h.get("min_separation_m"), "min_separation_m"),
-                         slot_error_m=slot)
+        slot = {
+            str(k): _unarr(v, f"slot_error_m.{k}", ndim=1) for k, v in (h.get("slot_error_m") or {}).items()
+        }
+        return Formation(
+            tracks=tracks,
+            min_separation_m=_unf(h.get("min_separation_m"), "min_separation_m"),
+            slot_error_m=slot,
+        )

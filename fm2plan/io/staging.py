@@ -22,8 +22,7 @@ from pathlib import Path
 
 from fm2plan.errors import OutputError
 
-__all__ = ["atomic_path", "check_writable", "commit", "staged_folder", "write_bytes",
-           "write_text"]
+__all__ = ["atomic_path", "check_writable", "commit", "staged_folder", "write_bytes", "write_text"]
 
 
 def _exists_error(path: Path) -> OutputError:
@@ -70,8 +69,10 @@ def check_writable(paths: Iterable[str | os.PathLike], *, overwrite: bool) -> No
         raise _exists_error(existing[0])
     if existing:
         names = ", ".join(p.name for p in existing[:5]) + (", ..." if len(existing) > 5 else "")
-        raise OutputError(f"{len(existing)} output files exist ({names}); use --overwrite to "
-                          "replace them", str(existing[0].parent))
+        raise OutputError(
+            f"{len(existing)} output files exist ({names}); use --overwrite to replace them",
+            str(existing[0].parent),
+        )
 
 
 @contextlib.contextmanager
@@ -115,11 +116,9 @@ def atomic_path(path: str | os.PathLike, *, overwrite: bool = False) -> Iterator
         raise _exists_error(target)
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp",
-                                        dir=target.parent)
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     except OSError as e:
-        raise OutputError(f"cannot write output folder: {e.strerror or e}",
-                          str(target.parent)) from None
+        raise OutputError(f"cannot write output folder: {e.strerror or e}", str(target.parent)) from None
     os.close(fd)
     tmp = Path(tmp_name)
     try:
@@ -170,8 +169,7 @@ def staged_folder(out_dir: str | os.PathLike) -> Iterator[Path]:
         shutil.rmtree(stage, ignore_errors=True)
 
 
-def commit(stage: str | os.PathLike, out_dir: str | os.PathLike,
-           names: Iterable[str]) -> list[Path]:
+def commit(stage: str | os.PathLike, out_dir: str | os.PathLike, names: Iterable[str]) -> list[Path]:
     """Move the files ``names`` from ``stage`` into ``out_dir`` (``os.replace``, atomic per
     file), once every one of them is there.
 

@@ -40,18 +40,29 @@ import numpy as np
 
 from fm2plan.core.model import PHASES, Track
 
-__all__ = ["CSV_FORMATS", "TRACK_COLUMNS", "SORTIE_COLUMNS", "Digits", "csv_bytes", "csv_values",
-           "fixed_digits", "repr_digits", "text_rows", "track_csv", "write_track_csv"]
+__all__ = [
+    "CSV_FORMATS",
+    "TRACK_COLUMNS",
+    "SORTIE_COLUMNS",
+    "Digits",
+    "csv_bytes",
+    "csv_values",
+    "fixed_digits",
+    "repr_digits",
+    "text_rows",
+    "track_csv",
+    "write_track_csv",
+]
 
-TRACK_COLUMNS = ("t_s", "x_m", "y_m", "lon", "lat", "alt_m", "agl_m", "rel_speed", "speed_mps",
-                 "vz_mps")
+TRACK_COLUMNS = ("t_s", "x_m", "y_m", "lon", "lat", "alt_m", "agl_m", "rel_speed", "speed_mps", "vz_mps")
 # the printf format of each of TRACK_COLUMNS (the CSV's decimals)
 CSV_FORMATS = ("%.3f", "%.3f", "%.3f", "%.7f", "%.7f", "%.3f", "%.2f", "%.4f", "%.3f", "%.3f")
 _DECIMALS = tuple(int(f[2:-1]) for f in CSV_FORMATS)
 SORTIE_COLUMNS = ("sortie", "phase")
 # the phase names as NUL-padded bytes, one row per phase (text_rows skips the padding)
-_PHASE_BYTES = np.array([list(p.encode().ljust(max(map(len, PHASES)), b"\0")) for p in PHASES],
-                        dtype=np.uint8)
+_PHASE_BYTES = np.array(
+    [list(p.encode().ljust(max(map(len, PHASES)), b"\0")) for p in PHASES], dtype=np.uint8
+)
 
 
 def track_csv(track: Track, terrain) -> str:
@@ -77,8 +88,18 @@ def csv_bytes(track: Track, terrain) -> np.ndarray | str:
     when a value is not finite (written one at a time)."""
     xyz = np.asarray(track.xyz, dtype=np.float64)
     lon, lat = terrain.to_lonlat(xyz[:, 0], xyz[:, 1]) if len(xyz) else (np.zeros(0), np.zeros(0))
-    cols = (track.t, xyz[:, 0], xyz[:, 1], lon, lat, xyz[:, 2], track.agl, track.rel_speed,
-            track.speed_mps, track.vz_mps)
+    cols = (
+        track.t,
+        xyz[:, 0],
+        xyz[:, 1],
+        lon,
+        lat,
+        xyz[:, 2],
+        track.agl,
+        track.rel_speed,
+        track.speed_mps,
+        track.vz_mps,
+    )
     cols = [np.asarray(c, dtype=np.float64) for c in cols]
     n = len(xyz)
     for name, c in zip(TRACK_COLUMNS, cols):
@@ -116,9 +137,23 @@ def csv_values(track: Track) -> tuple[dict, np.ndarray | None]:
     correctly rounded): the very value ``float()`` parses.
     """
     xyz = np.asarray(track.xyz, dtype=np.float64)
-    source = dict(zip(TRACK_COLUMNS, (track.t, xyz[:, 0], xyz[:, 1], None, None, xyz[:, 2],
-                                      track.agl, track.rel_speed, track.speed_mps,
-                                      track.vz_mps)))
+    source = dict(
+        zip(
+            TRACK_COLUMNS,
+            (
+                track.t,
+                xyz[:, 0],
+                xyz[:, 1],
+                None,
+                None,
+                xyz[:, 2],
+                track.agl,
+                track.rel_speed,
+                track.speed_mps,
+                track.vz_mps,
+            ),
+        )
+    )
     out = {}
     for name, f, d in zip(TRACK_COLUMNS, CSV_FORMATS, _DECIMALS):
         if source[name] is not None:
@@ -137,7 +172,7 @@ def _parsed(c: np.ndarray, fmt: str, decimals: int) -> np.ndarray:
     if d is None:
         return np.array([float(fmt % v) for v in c.tolist()], dtype=np.float64)
     v = d.q.astype(np.float64)
-    v /= 10.0 ** d.decimals
+    v /= 10.0**d.decimals
     np.negative(v, out=v, where=d.neg)
     return v
 
@@ -147,13 +182,15 @@ def _plain_csv(track: Track, cols: list[np.ndarray], n: int) -> str:
     or numbers too large for :func:`fixed_digits` (the fast writer gives the same text)."""
     if track.phase is None:
         row = ",".join(CSV_FORMATS) + "\n"
-        return ",".join(TRACK_COLUMNS) + "\n" + (row * n) % tuple(
-            np.column_stack(cols).ravel().tolist())
-    lists = [c.tolist() for c in cols] + [np.asarray(track.sortie, dtype=np.int64).tolist(),
-                                          np.array(PHASES)[np.asarray(track.phase)].tolist()]
+        return ",".join(TRACK_COLUMNS) + "\n" + (row * n) % tuple(np.column_stack(cols).ravel().tolist())
+    lists = [c.tolist() for c in cols] + [
+        np.asarray(track.sortie, dtype=np.int64).tolist(),
+        np.array(PHASES)[np.asarray(track.phase)].tolist(),
+    ]
     row = ",".join(CSV_FORMATS + ("%d", "%s")) + "\n"
-    return (",".join(TRACK_COLUMNS + SORTIE_COLUMNS) + "\n"
-            + (row * n) % tuple(chain.from_iterable(zip(*lists))))
+    return (
+        ",".join(TRACK_COLUMNS + SORTIE_COLUMNS) + "\n" + (row * n) % tuple(chain.from_iterable(zip(*lists)))
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -180,7 +217,7 @@ class Digits(NamedTuple):
     strip: bool = False
 
 
-_Q_MAX = 1e15          # magnitudes below it have at most 15 digits: exact in float64 and int64
+_Q_MAX = 1e15  # magnitudes below it have at most 15 digits: exact in float64 and int64
 
 
 def fixed_digits(values, decimals: int) -> Digits | None:
@@ -194,13 +231,13 @@ def fixed_digits(values, decimals: int) -> Digits | None:
     """
     v = np.asarray(values, dtype=np.float64)
     a = np.abs(v)
-    s = a * 10.0 ** decimals
+    s = a * 10.0**decimals
     if not np.all(s < _Q_MAX):
         return None
     r = np.rint(s)
     q = r.astype(np.int64)
     if s.size:
-        tol = float(s.max()) * 2.0 ** -51 + 2.0 ** -60
+        tol = float(s.max()) * 2.0**-51 + 2.0**-60
         for i in np.flatnonzero(np.abs(s - r) >= 0.5 - tol).tolist():
             q[i] = int(("%.*f" % (decimals, a[i])).replace(".", ""))
     return Digits(q, np.signbit(v), int(decimals))
@@ -214,7 +251,7 @@ def repr_digits(values, decimals: int) -> Digits | None:
     ``np.round(v, d)`` is ``rint(v * 10**d) / 10**d``: the float nearest to a decimal of at most
     15 digits, whose shortest text is that decimal.
     """
-    f = 10.0 ** decimals
+    f = 10.0**decimals
     r = np.rint(np.asarray(values, dtype=np.float64) * f)
     a = np.abs(r)
     if not np.all(a < _Q_MAX) or np.any((a > 0) & (a < f * 1e-4)):
@@ -264,15 +301,27 @@ def text_rows(parts, n: int, *, head: bytes = b"") -> tuple[np.ndarray, np.ndarr
     dec = np.array([d.decimals for d in nums], dtype=np.int64)
     strip = np.array([d.strip for d in nums], dtype=np.bool_)
     raw_w = [r.shape[1] for r in raws]
-    raw = (np.ascontiguousarray(np.hstack(raws)) if raws else np.zeros((n, 0), np.uint8))
+    raw = np.ascontiguousarray(np.hstack(raws)) if raws else np.zeros((n, 0), np.uint8)
     raw_off = np.cumsum([0] + raw_w).astype(np.int64)
     out = np.empty(len(head) + width * n, dtype=np.uint8)
-    out[:len(head)] = np.frombuffer(head, np.uint8)
+    out[: len(head)] = np.frombuffer(head, np.uint8)
     ends = np.empty(n, dtype=np.int64)
-    size = write_rows(np.array(kind, np.int64), np.array(arg, np.int64),
-                      np.frombuffer(b"".join(lits) or b"\0", np.uint8),
-                      np.array(lit_off, np.int64), q, neg, dec, strip, raw, raw_off, n, out,
-                      len(head), ends)
+    size = write_rows(
+        np.array(kind, np.int64),
+        np.array(arg, np.int64),
+        np.frombuffer(b"".join(lits) or b"\0", np.uint8),
+        np.array(lit_off, np.int64),
+        q,
+        neg,
+        dec,
+        strip,
+        raw,
+        raw_off,
+        n,
+        out,
+        len(head),
+        ends,
+    )
     return out[:size], ends
 
 

@@ -15,12 +15,12 @@ from pathlib import Path
 import numpy as np
 
 from fm2plan.coverage.sensors import lane_spacing_of
-from fm2plan.mission import Mission
 from fm2plan.io import formats, outputs
 from fm2plan.io.staging import commit, staged_folder
+from fm2plan.mission import Mission
 
 TOP = ("mission.geojson", "report.json", "mission.png")
-HTML = formats.BY_NAME["html"].files       # with the html format: the whole operation's page
+HTML = formats.BY_NAME["html"].files  # with the html format: the whole operation's page
 
 
 def top_files(mission: Mission) -> list[str]:
@@ -53,13 +53,15 @@ def write(mission: Mission, tr, out_dir: Path, *, overwrite: bool) -> list[Path]
         written += outputs.write_outputs(m, r, d, overwrite=overwrite)
     with staged_folder(out_dir) as stage:
         _render_top(mission, tr, stage)
-        if "html" in mission.output.formats:       # read back the team folders, as `view`
+        if "html" in mission.output.formats:  # read back the team folders, as `view`
             from fm2plan.io import viewer
 
-            viewer.save_surface(stage / viewer.SURFACE_FILE,
-                                viewer.surface_grid(tr.inputs.terrain, tr.results[0].prob))
+            viewer.save_surface(
+                stage / viewer.SURFACE_FILE, viewer.surface_grid(tr.inputs.terrain, tr.results[0].prob)
+            )
             (stage / viewer.HTML_FILE).write_text(
-                viewer.mission_html(_view_folder(stage, out_dir)), encoding="utf-8")
+                viewer.mission_html(_view_folder(stage, out_dir)), encoding="utf-8"
+            )
         written += commit(stage, out_dir, top_files(mission))
     return written
 
@@ -89,20 +91,28 @@ def feature_collection(mission: Mission, tr) -> dict:
     from fm2plan.io import geojson
 
     terrain = tr.inputs.terrain
-    fc = geojson.mission_feature_collection(terrain, zones=tr.zones, name=mission.name,
-                                            airspace=tr.inputs.airspace)
+    fc = geojson.mission_feature_collection(
+        terrain, zones=tr.zones, name=mission.name, airspace=tr.inputs.airspace
+    )
     feats = fc["features"]
     for s, team in zip(tr.sectors, mission.teams):
         for z in s.zones.zones:
-            feats.append({"type": "Feature",
-                          "geometry": {"type": "Polygon",
-                                       "coordinates": [geojson.polygon_ring(terrain, z.outline)]},
-                          "properties": {"kind": "sector", "team": team.name,
-                                         "poa": geojson.json_scalar(float(s.poa)),
-                                         "estimated_s": geojson.json_scalar(
-                                             round(float(s.estimated_s), 1)),
-                                         "area_m2": geojson.json_scalar(
-                                             round(float(s.area_m2), 1))}})
+            feats.append(
+                {
+                    "type": "Feature",
+                    "geometry": {
+                        "type": "Polygon",
+                        "coordinates": [geojson.polygon_ring(terrain, z.outline)],
+                    },
+                    "properties": {
+                        "kind": "sector",
+                        "team": team.name,
+                        "poa": geojson.json_scalar(float(s.poa)),
+                        "estimated_s": geojson.json_scalar(round(float(s.estimated_s), 1)),
+                        "area_m2": geojson.json_scalar(round(float(s.area_m2), 1)),
+                    },
+                }
+            )
     for r, team in zip(tr.results, mission.teams):
         sub = geojson.mission_feature_collection(terrain, zigzag=r.zigzag, formation=r.formation)
         for f in sub["features"]:
@@ -114,8 +124,7 @@ def feature_collection(mission: Mission, tr) -> dict:
 
 
 def _min_within(tr) -> float:
-    vals = [r.formation.min_separation_m for r in tr.results
-            if np.isfinite(r.formation.min_separation_m)]
+    vals = [r.formation.min_separation_m for r in tr.results if np.isfinite(r.formation.min_separation_m)]
     return float(min(vals)) if vals else float("nan")
 
 
@@ -133,39 +142,54 @@ def report(mission: Mission, tr) -> dict:
     for s, r, team, d in zip(tr.sectors, tr.results, mission.teams, tr.delays_s):
         tracks = r.formation.tracks
         every += [np.asarray(t.xyz)[:, :2] for t in tracks]
-        c = detection.swath_coverage([np.asarray(t.xyz)[:, :2] for t in tracks], lane_spacing_of(mission), g,
-                                   prob, tr.zones.labels)
+        c = detection.swath_coverage(
+            [np.asarray(t.xyz)[:, :2] for t in tracks], lane_spacing_of(mission), g, prob, tr.zones.labels
+        )
         t0 = float(tracks[0].t[0])
         t1 = max(float(t.t[-1]) for t in tracks)
-        teams.append({"name": team.name, "sector_area_m2": float(s.area_m2),
-                      "poa": float(s.poa), "estimated_s": float(s.estimated_s),
-                      "start_s": t0, "end_s": t1, "duration_s": t1 - t0, "delay_s": float(d),
-                      "pos": c["pos"], "sorties": len(r.formation.sorties),
-                      "min_separation_m": r.formation.min_separation_m,
-                      "uavs": len(tracks)})
+        teams.append(
+            {
+                "name": team.name,
+                "sector_area_m2": float(s.area_m2),
+                "poa": float(s.poa),
+                "estimated_s": float(s.estimated_s),
+                "start_s": t0,
+                "end_s": t1,
+                "duration_s": t1 - t0,
+                "delay_s": float(d),
+                "pos": c["pos"],
+                "sorties": len(r.formation.sorties),
+                "min_separation_m": r.formation.min_separation_m,
+                "uavs": len(tracks),
+            }
+        )
     union = detection.swath_coverage(every, lane_spacing_of(mission), g, prob, tr.zones.labels)
     dur = [t["duration_s"] for t in teams]
     est = [t["estimated_s"] for t in teams]
-    rep = {"name": mission.name, "crs": g.crs,
-           "teams": teams,
-           "makespan_s": max(t["end_s"] for t in teams),
-           "pos": union["pos"], "poa": union["poa_area"],
-           "min_separation_within_m": _min_within(tr),
-           "min_separation_across_m": tr.min_separation_across_m,
-           "balance": {"estimated": max(est) / min(est) if min(est) > 0 else None,
-                       "planned": max(dur) / min(dur) if min(dur) > 0 else None},
-           "limits": {"min_separation_m": mission.formation.min_separation_m},
-           "timings_s": {k: round(float(v), 3) for k, v in tr.timings_s.items()}}
+    rep = {
+        "name": mission.name,
+        "crs": g.crs,
+        "teams": teams,
+        "makespan_s": max(t["end_s"] for t in teams),
+        "pos": union["pos"],
+        "poa": union["poa_area"],
+        "min_separation_within_m": _min_within(tr),
+        "min_separation_across_m": tr.min_separation_across_m,
+        "balance": {
+            "estimated": max(est) / min(est) if min(est) > 0 else None,
+            "planned": max(dur) / min(dur) if min(dur) > 0 else None,
+        },
+        "limits": {"min_separation_m": mission.formation.min_separation_m},
+        "timings_s": {k: round(float(v), 3) for k, v in tr.timings_s.items()},
+    }
     return rp.json_clean(rep)
 
 
 def _render_top(mission: Mission, tr, stage: Path) -> None:
     from fm2plan.io import geojson
 
-    (stage / "mission.geojson").write_text(geojson.dumps(feature_collection(mission, tr)),
-                                           encoding="utf-8")
-    (stage / "report.json").write_text(geojson.dumps(report(mission, tr), indent=2),
-                                       encoding="utf-8")
+    (stage / "mission.geojson").write_text(geojson.dumps(feature_collection(mission, tr)), encoding="utf-8")
+    (stage / "report.json").write_text(geojson.dumps(report(mission, tr), indent=2), encoding="utf-8")
     plot_teams(stage / "mission.png", mission, tr)
 
 
@@ -179,8 +203,13 @@ def plot_teams(path_png, mission: Mission, tr) -> None:
     fig = plots.new_figure((8.0, 7.0))
     ax = fig.add_subplot(1, 1, 1)
     prob = tr.results[0].prob
-    ax.imshow(np.asarray(prob).T, origin="lower", extent=(xmin / 1e3, xmax / 1e3, ymin / 1e3,
-                                                          ymax / 1e3), cmap="Greys", alpha=0.6)
+    ax.imshow(
+        np.asarray(prob).T,
+        origin="lower",
+        extent=(xmin / 1e3, xmax / 1e3, ymin / 1e3, ymax / 1e3),
+        cmap="Greys",
+        alpha=0.6,
+    )
     import matplotlib
 
     colours = matplotlib.colormaps["tab10"]
@@ -190,8 +219,13 @@ def plot_teams(path_png, mission: Mission, tr) -> None:
             ax.fill(z.outline[:, 0] / 1e3, z.outline[:, 1] / 1e3, color=c, alpha=0.25, lw=0)
             ax.plot(z.outline[:, 0] / 1e3, z.outline[:, 1] / 1e3, color=c, lw=1.0)
         for i, t in enumerate(r.formation.tracks):
-            ax.plot(t.xyz[:, 0] / 1e3, t.xyz[:, 1] / 1e3, color=c, lw=0.6 if i else 0.9,
-                    label=f"{team.name} ({len(r.formation.tracks)} UAVs)" if i == 0 else None)
+            ax.plot(
+                t.xyz[:, 0] / 1e3,
+                t.xyz[:, 1] / 1e3,
+                color=c,
+                lw=0.6 if i else 0.9,
+                label=f"{team.name} ({len(r.formation.tracks)} UAVs)" if i == 0 else None,
+            )
     ax.set_xlabel("x (km)")
     ax.set_ylabel("y (km)")
     ax.set_aspect("equal")

@@ -15,7 +15,7 @@ import numpy as np
 
 __all__ = ["TRACK_POINTS", "thin_track", "thin_with_deviation"]
 
-TRACK_POINTS = 3000        # vertices of one UAV's track in the viewer's 3D view and map, at most
+TRACK_POINTS = 3000  # vertices of one UAV's track in the viewer's 3D view and map, at most
 
 
 def thin_track(xyz, *, max_points: int = TRACK_POINTS, tolerance_m: float = 1.0) -> np.ndarray:
@@ -57,12 +57,20 @@ def thin_with_deviation(xyz, max_points: int, tolerance_m: float) -> tuple[np.nd
     if p.ndim != 2 or p.shape[1] not in (2, 3):
         raise ValueError(f"xyz must have shape (n, 3), got {p.shape}")
     q = np.zeros((n, 3))
-    q[:, :p.shape[1]] = p                   # a 2D track: z = 0 changes no distance
+    q[:, : p.shape[1]] = p  # a 2D track: z = 0 changes no distance
     max_gap = max(2, (4 * n) // max_points)
     keep = np.zeros(n, dtype=bool)
     size = 2 * max_points + 4
-    key = best_first(q, int(max_points), float(tolerance_m) ** 2, max_gap, keep,
-                     np.zeros(size), np.zeros(size, np.int64), np.zeros(size, np.int64),
-                     np.zeros(size, np.int64))
+    key = best_first(
+        q,
+        int(max_points),
+        float(tolerance_m) ** 2,
+        max_gap,
+        keep,
+        np.zeros(size),
+        np.zeros(size, np.int64),
+        np.zeros(size, np.int64),
+        np.zeros(size, np.int64),
+    )
     worst = math.sqrt(-key) if key < 0 else float(tolerance_m)
     return np.flatnonzero(keep).astype(np.intp), worst

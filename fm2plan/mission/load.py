@@ -13,7 +13,6 @@ This module imports yaml and the standard library only (it is on the ``--help`` 
 from __future__ import annotations
 
 import logging
-
 import math
 import re
 from dataclasses import replace
@@ -22,13 +21,35 @@ from typing import Any
 
 from fm2plan.core.envelope import MIN_SPEED_SHARE, VEHICLE_DEFAULTS, VEHICLES
 from fm2plan.errors import MissionError
-from fm2plan.mission.schema import (DEFAULT_OUTPUT_DIR, DEFAULT_SEED, DEFAULT_TEAM_NAME, FORMATS,
-                                    MAX_ACCEL_MPS2, MAX_BANK_DEG, MAX_ENDURANCE_S, MAX_HEIGHT_M,
-                                    MAX_SPEED_MPS, MAX_TEAMS, SHAPES, AirspaceConfig, AreaConfig,
-                                    CoverageConfig, DemFiles, FlightConfig, FormationConfig,
-                                    GaussianSpec, LandingConfig, LaunchConfig, Mission,
-                                    OutputConfig, ProbabilityConfig, SensorConfig,
-                                    SmoothingConfig, TeamConfig, TerrainConfig)
+from fm2plan.mission.schema import (
+    DEFAULT_OUTPUT_DIR,
+    DEFAULT_SEED,
+    DEFAULT_TEAM_NAME,
+    FORMATS,
+    MAX_ACCEL_MPS2,
+    MAX_BANK_DEG,
+    MAX_ENDURANCE_S,
+    MAX_HEIGHT_M,
+    MAX_SPEED_MPS,
+    MAX_TEAMS,
+    SHAPES,
+    AirspaceConfig,
+    AreaConfig,
+    CoverageConfig,
+    DemFiles,
+    FlightConfig,
+    FormationConfig,
+    GaussianSpec,
+    LandingConfig,
+    LaunchConfig,
+    Mission,
+    OutputConfig,
+    ProbabilityConfig,
+    SensorConfig,
+    SmoothingConfig,
+    TeamConfig,
+    TerrainConfig,
+)
 
 __all__ = ["load_mission", "parse_mission"]
 
@@ -56,9 +77,17 @@ class _Section:
     def raw(self, key: str, default: Any = None) -> Any:
         return self.data.pop(key, default)
 
-    def number(self, key: str, default: Any = None, *, gt: float | None = None,
-               ge: float | None = None, lt: float | None = None, le: float | None = None,
-               required: bool = False) -> float | None:
+    def number(
+        self,
+        key: str,
+        default: Any = None,
+        *,
+        gt: float | None = None,
+        ge: float | None = None,
+        lt: float | None = None,
+        le: float | None = None,
+        required: bool = False,
+    ) -> float | None:
         if key not in self.data:
             if required:
                 raise MissionError("is required", self.path(key))
@@ -86,7 +115,7 @@ class _Section:
             raise MissionError("must be a non-empty string", self.path(key))
         return v
 
-    def section(self, key: str) -> "_Section":
+    def section(self, key: str) -> _Section:
         return _Section(self.data.pop(key, None), self.path(key))
 
     def done(self) -> None:
@@ -171,8 +200,9 @@ def _glob_files(base: Path, pattern: str, where: str) -> list[Path]:
 
     p = Path(pattern).expanduser()
     full = str(p) if p.is_absolute() else str(Path(glob.escape(str(base))) / p)
-    found = sorted({Path(_normpath(Path(m))) for m in glob.glob(full, recursive=True)
-                    if Path(m).is_file()}, key=str)
+    found = sorted(
+        {Path(_normpath(Path(m))) for m in glob.glob(full, recursive=True) if Path(m).is_file()}, key=str
+    )
     if not found:
         raise MissionError(f"no file matches {pattern!r} (in {base})", where)
     return found
@@ -215,11 +245,11 @@ def _terrain(sec: _Section, base: Path) -> TerrainConfig:
     sea = TerrainConfig.sea_level_m
     if sec.has("sea_level_m"):
         v = sec.raw("sea_level_m")
-        sea = None if v is None else _number(v, sec.path("sea_level_m"), ge=-MAX_HEIGHT_M,
-                                                le=MAX_HEIGHT_M)
+        sea = None if v is None else _number(v, sec.path("sea_level_m"), ge=-MAX_HEIGHT_M, le=MAX_HEIGHT_M)
     sec.done()
-    return TerrainConfig(dem=dem, flat=flat, cell_m=cell, cell_z_m=cell_z, crs=crs, margin_m=margin,
-                         sea_level_m=sea)
+    return TerrainConfig(
+        dem=dem, flat=flat, cell_m=cell, cell_z_m=cell_z, crs=crs, margin_m=margin, sea_level_m=sea
+    )
 
 
 def _gaussians(v: Any, where: str) -> tuple[tuple[GaussianSpec, ...], str]:
@@ -268,9 +298,16 @@ def _probability(sec: _Section, base: Path) -> ProbabilityConfig:
         raise MissionError(f"must be <= max_components ({max_comps})", sec.path("components"))
     n = sec.integer("n_samples", ProbabilityConfig.n_samples, ge=100)
     sec.done()
-    return ProbabilityConfig(raster=raster, gaussians=gaussians, gaussians_crs=gcrs,
-                             samples=samples, samples_crs=scrs, components=comps,
-                             max_components=max_comps, n_samples=n)
+    return ProbabilityConfig(
+        raster=raster,
+        gaussians=gaussians,
+        gaussians_crs=gcrs,
+        samples=samples,
+        samples_crs=scrs,
+        components=comps,
+        max_components=max_comps,
+        n_samples=n,
+    )
 
 
 def _area(sec: _Section) -> AreaConfig:
@@ -284,16 +321,17 @@ def _area(sec: _Section) -> AreaConfig:
 
 
 def _coverage(sec: _Section) -> CoverageConfig:
-    if sec.has("spacing_m"):                   # the key's name before the one vocabulary
+    if sec.has("spacing_m"):  # the key's name before the one vocabulary
         if sec.has("lane_spacing_m"):
-            raise MissionError("needs one of lane_spacing_m | spacing_m (spacing_m is its old "
-                               "name)", sec.where)
-        log.warning("%s: deprecated, use coverage.lane_spacing_m (same meaning)",
-                    sec.path("spacing_m"))
+            raise MissionError(
+                "needs one of lane_spacing_m | spacing_m (spacing_m is its old name)", sec.where
+            )
+        log.warning("%s: deprecated, use coverage.lane_spacing_m (same meaning)", sec.path("spacing_m"))
         sec.data["lane_spacing_m"] = sec.data.pop("spacing_m")
     if sec.has("lane_spacing_m") and sec.has("sensor"):
-        raise MissionError("needs exactly one of lane_spacing_m | sensor (got lane_spacing_m, "
-                           "sensor)", sec.where)
+        raise MissionError(
+            "needs exactly one of lane_spacing_m | sensor (got lane_spacing_m, sensor)", sec.where
+        )
     sensor = None
     spacing = None
     if sec.has("sensor"):
@@ -319,8 +357,7 @@ def _flight(sec: _Section) -> FlightConfig:
         raise MissionError(f"must be < flight.height_agl_m ({h:g})", sec.path("min_agl_m"))
     vehicle = sec.string("vehicle", FlightConfig.vehicle)
     if vehicle not in VEHICLES:
-        raise MissionError(f"must be one of {', '.join(VEHICLES)} (got {vehicle!r})",
-                           sec.path("vehicle"))
+        raise MissionError(f"must be one of {', '.join(VEHICLES)} (got {vehicle!r})", sec.path("vehicle"))
     fixed = vehicle == "fixed-wing"
     v = sec.number("max_speed_mps", FlightConfig.max_speed_mps, gt=0, le=MAX_SPEED_MPS)
     cruise = sec.number("cruise_speed_mps", v, gt=0, le=MAX_SPEED_MPS)
@@ -337,24 +374,33 @@ def _flight(sec: _Section) -> FlightConfig:
     if fixed:
         vmin = sec.number("min_speed_mps", MIN_SPEED_SHARE * cruise, gt=0)
         if vmin >= cruise:
-            raise MissionError(f"must be < flight.cruise_speed_mps ({cruise:g})",
-                               sec.path("min_speed_mps"))
+            raise MissionError(f"must be < flight.cruise_speed_mps ({cruise:g})", sec.path("min_speed_mps"))
         bank = sec.number("max_bank_deg", d["max_bank_deg"], gt=0, lt=MAX_BANK_DEG)
     endurance = sec.number("endurance_s", FlightConfig.endurance_s, gt=0, le=MAX_ENDURANCE_S)
     reserve = sec.number("reserve", FlightConfig.reserve, ge=0, lt=1)
     turnaround = sec.number("turnaround_s", FlightConfig.turnaround_s, ge=0, le=MAX_ENDURANCE_S)
     sec.done()
-    return FlightConfig(height_agl_m=h, min_agl_m=m, vehicle=vehicle, max_speed_mps=v,
-                        cruise_speed_mps=cruise, max_climb_mps=climb, max_descent_mps=descent,
-                        max_accel_mps2=accel, min_speed_mps=vmin, max_bank_deg=bank,
-                        endurance_s=endurance, reserve=reserve, turnaround_s=turnaround)
+    return FlightConfig(
+        height_agl_m=h,
+        min_agl_m=m,
+        vehicle=vehicle,
+        max_speed_mps=v,
+        cruise_speed_mps=cruise,
+        max_climb_mps=climb,
+        max_descent_mps=descent,
+        max_accel_mps2=accel,
+        min_speed_mps=vmin,
+        max_bank_deg=bank,
+        endurance_s=endurance,
+        reserve=reserve,
+        turnaround_s=turnaround,
+    )
 
 
 def _airspace(sec: _Section, base: Path) -> AirspaceConfig:
     ceiling = sec.number("ceiling_agl_m", AirspaceConfig.ceiling_agl_m, gt=0, le=MAX_HEIGHT_M)
     no_fly = _file(base, sec.raw("no_fly"), sec.path("no_fly")) if sec.has("no_fly") else None
-    obstacles = (_file(base, sec.raw("obstacles"), sec.path("obstacles"))
-                 if sec.has("obstacles") else None)
+    obstacles = _file(base, sec.raw("obstacles"), sec.path("obstacles")) if sec.has("obstacles") else None
     sec.done()
     return AirspaceConfig(ceiling_agl_m=ceiling, no_fly=no_fly, obstacles=obstacles)
 
@@ -379,8 +425,9 @@ def _landing(sec: _Section, launch: LaunchConfig | None) -> LandingConfig | None
     if mode not in ("land", "rtl"):
         raise MissionError(f"must be land or rtl (got {mode!r})", sec.path("return"))
     if mode == "rtl" and at is not None and at != launch.at:
-        raise MissionError("rtl returns to the launch site: drop landing.at or use return: land",
-                           sec.path("return"))
+        raise MissionError(
+            "rtl returns to the launch site: drop landing.at or use return: land", sec.path("return")
+        )
     sec.done()
     return LandingConfig(at=at, mode=mode)
 
@@ -409,8 +456,12 @@ def _formation(sec: _Section) -> FormationConfig:
         for i, o in enumerate(raw):
             if not isinstance(o, (list, tuple)) or len(o) != 3:
                 raise MissionError("must be [back, right, up] in metres", f"{where}[{i}]")
-            rows.append(tuple(_number(v, f"{where}[{i}][{j}]", ge=-MAX_HEIGHT_M, le=MAX_HEIGHT_M)
-                              for j, v in enumerate(o)))
+            rows.append(
+                tuple(
+                    _number(v, f"{where}[{i}][{j}]", ge=-MAX_HEIGHT_M, le=MAX_HEIGHT_M)
+                    for j, v in enumerate(o)
+                )
+            )
         offsets = tuple(rows)
     elif shape == "custom":
         raise MissionError("is required with shape: custom", sec.path("offsets_m"))
@@ -418,8 +469,14 @@ def _formation(sec: _Section) -> FormationConfig:
     cycle = sec.number("cycle_s", FormationConfig.cycle_s, gt=0, le=3600)
     window = sec.number("window_m", FormationConfig.window_m, gt=0)
     sec.done()
-    return FormationConfig(shape=shape, spacing_m=spacing, offsets_m=offsets, min_separation_m=sep,
-                           cycle_s=cycle, window_m=window)
+    return FormationConfig(
+        shape=shape,
+        spacing_m=spacing,
+        offsets_m=offsets,
+        min_separation_m=sep,
+        cycle_s=cycle,
+        window_m=window,
+    )
 
 
 def _output(sec: _Section, base: Path, name: str) -> OutputConfig:
@@ -434,8 +491,7 @@ def _output(sec: _Section, base: Path, name: str) -> OutputConfig:
         raise MissionError(f"must be a list drawn from {', '.join(FORMATS)}", sec.path("formats"))
     for f in formats:
         if f not in FORMATS:
-            raise MissionError(f"unknown format {f!r} (known: {', '.join(FORMATS)})",
-                               sec.path("formats"))
+            raise MissionError(f"unknown format {f!r} (known: {', '.join(FORMATS)})", sec.path("formats"))
     sec.done()
     return OutputConfig(dir=p, formats=tuple(dict.fromkeys(formats)))
 
@@ -468,12 +524,27 @@ def parse_mission(data: Any, base: Path, source: Path | None = None) -> Mission:
     teams = _teams(top.raw("teams", None) if top.has("teams") else None)
     top.done()
     if flight.endurance_s is not None and launch is None:
-        raise MissionError("needs a launch site (launch: {at: [lon, lat]}): sorties take off "
-                           "and land there", "flight.endurance_s")
-    m = Mission(name=name, seed=seed, terrain=terrain, probability=probability, area=area,
-                coverage=coverage, flight=flight, smoothing=smoothing, formation=formation,
-                output=output, airspace=airspace, launch=launch, landing=landing, teams=teams,
-                source=source)
+        raise MissionError(
+            "needs a launch site (launch: {at: [lon, lat]}): sorties take off and land there",
+            "flight.endurance_s",
+        )
+    m = Mission(
+        name=name,
+        seed=seed,
+        terrain=terrain,
+        probability=probability,
+        area=area,
+        coverage=coverage,
+        flight=flight,
+        smoothing=smoothing,
+        formation=formation,
+        output=output,
+        airspace=airspace,
+        launch=launch,
+        landing=landing,
+        teams=teams,
+        source=source,
+    )
     _check_shape_separation(m)
     for k, t in enumerate(teams):
         if t.formation is not None:
@@ -526,21 +597,26 @@ def _check_ceiling(m: Mission) -> None:
     ups = [o[2] for o in m.offsets]
     top = m.flight.height_agl_m + max([0.0, *ups])
     if top > c:
-        raise MissionError(f"flight.height_agl_m ({m.flight.height_agl_m:g}) plus the formation's "
-                           f"highest offset ({max([0.0, *ups]):g}) is {top:g} m, above the ceiling "
-                           f"({c:g} m)", "airspace.ceiling_agl_m")
+        raise MissionError(
+            f"flight.height_agl_m ({m.flight.height_agl_m:g}) plus the formation's "
+            f"highest offset ({max([0.0, *ups]):g}) is {top:g} m, above the ceiling "
+            f"({c:g} m)",
+            "airspace.ceiling_agl_m",
+        )
 
 
 def _check_shape_separation(m: Mission) -> None:
     """The undeformed shape must keep min_separation_m between every two UAVs (leader at 0)."""
     pts = [(0.0, 0.0, 0.0), *m.offsets]
     sep = m.formation.min_separation_m
-    closest = min((math.dist(a, b) for i, a in enumerate(pts) for b in pts[i + 1:]),
-                  default=math.inf)
+    closest = min((math.dist(a, b) for i, a in enumerate(pts) for b in pts[i + 1 :]), default=math.inf)
     if closest < sep:
         field = "formation.offsets_m" if m.formation.shape == "custom" else "formation.spacing_m"
-        raise MissionError(f"two UAVs of the shape are {closest:g} m apart, closer than "
-                           f"formation.min_separation_m ({sep:g} m)", field)
+        raise MissionError(
+            f"two UAVs of the shape are {closest:g} m apart, closer than "
+            f"formation.min_separation_m ({sep:g} m)",
+            field,
+        )
 
 
 def load_mission(path: str | Path) -> Mission:

@@ -20,11 +20,33 @@ from pathlib import Path
 from fm2plan.core.envelope import Envelope
 
 __all__ = [
-    "DEFAULT_OUTPUT_DIR", "DEFAULT_SEED", "DEFAULT_TEAM_NAME", "FORMATS", "MAX_ACCEL_MPS2",
-    "MAX_BANK_DEG", "MAX_ENDURANCE_S", "MAX_HEIGHT_M", "MAX_SPEED_MPS", "MAX_TEAMS", "SHAPES",
-    "AirspaceConfig", "AreaConfig", "CoverageConfig", "DemFiles", "FlightConfig",
-    "FormationConfig", "GaussianSpec", "LandingConfig", "LaunchConfig", "Mission", "OutputConfig",
-    "ProbabilityConfig", "SensorConfig", "SmoothingConfig", "TeamConfig", "TerrainConfig",
+    "DEFAULT_OUTPUT_DIR",
+    "DEFAULT_SEED",
+    "DEFAULT_TEAM_NAME",
+    "FORMATS",
+    "MAX_ACCEL_MPS2",
+    "MAX_BANK_DEG",
+    "MAX_ENDURANCE_S",
+    "MAX_HEIGHT_M",
+    "MAX_SPEED_MPS",
+    "MAX_TEAMS",
+    "SHAPES",
+    "AirspaceConfig",
+    "AreaConfig",
+    "CoverageConfig",
+    "DemFiles",
+    "FlightConfig",
+    "FormationConfig",
+    "GaussianSpec",
+    "LandingConfig",
+    "LaunchConfig",
+    "Mission",
+    "OutputConfig",
+    "ProbabilityConfig",
+    "SensorConfig",
+    "SmoothingConfig",
+    "TeamConfig",
+    "TerrainConfig",
 ]
 
 SHAPES = ("leader-only", "line", "triangle", "pyramid", "custom")
@@ -64,20 +86,20 @@ class DemFiles(tuple):
 
 @dataclass(frozen=True)
 class TerrainConfig:
-    dem: tuple[Path, ...] | None = None   # one DEM (GeoTIFF, VRT; any CRS) or its tiles: DemFiles
-    flat: float | None = None     # altitude of a flat surface (sea: 0.0), metres
-    cell_m: float = 15.0          # planning cell in x and y, metres
-    cell_z_m: float = cell_m      # vertical cell of the smoothing grid, metres (default: cell_m)
-    crs: str | None = None        # planning CRS override (default: DEM's if metric, else local UTM)
-    margin_m: float = 1000.0      # margin around the probability input (the grid box), metres
+    dem: tuple[Path, ...] | None = None  # one DEM (GeoTIFF, VRT; any CRS) or its tiles: DemFiles
+    flat: float | None = None  # altitude of a flat surface (sea: 0.0), metres
+    cell_m: float = 15.0  # planning cell in x and y, metres
+    cell_z_m: float = cell_m  # vertical cell of the smoothing grid, metres (default: cell_m)
+    crs: str | None = None  # planning CRS override (default: DEM's if metric, else local UTM)
+    margin_m: float = 1000.0  # margin around the probability input (the grid box), metres
     sea_level_m: float | None = 0.0  # heights are kept over max(DEM, sea level); None: off
 
 
 @dataclass(frozen=True)
 class GaussianSpec:
-    mean: tuple[float, float]         # in probability.gaussians.crs (lon, lat by default)
-    sigma_m: tuple[float, float]      # major, minor standard deviations, metres
-    angle_deg: float = 0.0            # major axis, degrees counter-clockwise from east
+    mean: tuple[float, float]  # in probability.gaussians.crs (lon, lat by default)
+    sigma_m: tuple[float, float]  # major, minor standard deviations, metres
+    angle_deg: float = 0.0  # major axis, degrees counter-clockwise from east
     weight: float = 1.0
 
 
@@ -88,9 +110,9 @@ class ProbabilityConfig:
     gaussians_crs: str = "EPSG:4326"
     samples: Path | None = None
     samples_crs: str = "EPSG:4326"
-    components: int | str = "auto"    # "auto" (BIC) or a fixed number
+    components: int | str = "auto"  # "auto" (BIC) or a fixed number
     max_components: int = 8
-    n_samples: int = 20000            # raster input: weighted draws fed to the EM fit
+    n_samples: int = 20000  # raster input: weighted draws fed to the EM fit
 
 
 @dataclass(frozen=True)
@@ -109,44 +131,44 @@ class SensorConfig:
 class CoverageConfig:
     lane_spacing_m: float | None = 150.0
     sensor: SensorConfig | None = None
-    start: tuple[float, float] | None = None   # lon, lat
-    turnaround_m: float | None = None          # transects extended beyond the zone edge (None: auto)
+    start: tuple[float, float] | None = None  # lon, lat
+    turnaround_m: float | None = None  # transects extended beyond the zone edge (None: auto)
 
 
 @dataclass(frozen=True)
 class FlightConfig:
     height_agl_m: float = 60.0
-    min_agl_m: float = 30.0             # when not given: at most half of height_agl_m
+    min_agl_m: float = 30.0  # when not given: at most half of height_agl_m
     # the envelope's keys: defaults from core.envelope (per vehicle: VEHICLE_DEFAULTS)
     vehicle: str = Envelope.vehicle
     max_speed_mps: float = Envelope.max_speed_mps
-    cruise_speed_mps: float = Envelope.cruise_speed_mps     # when not given: max_speed_mps
+    cruise_speed_mps: float = Envelope.cruise_speed_mps  # when not given: max_speed_mps
     max_climb_mps: float = Envelope.max_climb_mps
     max_descent_mps: float = Envelope.max_descent_mps
     max_accel_mps2: float = Envelope.max_accel_mps2
-    min_speed_mps: float = Envelope.min_speed_mps       # fixed-wing only (MIN_SPEED_SHARE × cruise)
+    min_speed_mps: float = Envelope.min_speed_mps  # fixed-wing only (MIN_SPEED_SHARE × cruise)
     max_bank_deg: float | None = Envelope.max_bank_deg  # fixed-wing only
-    endurance_s: float | None = None    # airborne time one battery allows; None: one sortie
-    reserve: float = 0.2                # share of the endurance kept in reserve
-    turnaround_s: float = 600.0         # ground time between sorties (battery swap)
+    endurance_s: float | None = None  # airborne time one battery allows; None: one sortie
+    reserve: float = 0.2  # share of the endurance kept in reserve
+    turnaround_s: float = 600.0  # ground time between sorties (battery swap)
 
 
 @dataclass(frozen=True)
 class AirspaceConfig:
     ceiling_agl_m: float | None = None
-    no_fly: Path | None = None        # GeoJSON (RFC 7946) of Polygon / MultiPolygon features
-    obstacles: Path | None = None     # GeoJSON of Point / LineString features with height_m
+    no_fly: Path | None = None  # GeoJSON (RFC 7946) of Polygon / MultiPolygon features
+    obstacles: Path | None = None  # GeoJSON of Point / LineString features with height_m
 
 
 @dataclass(frozen=True)
 class LaunchConfig:
-    at: tuple[float, float]           # lon, lat of the crew's site
+    at: tuple[float, float]  # lon, lat of the crew's site
 
 
 @dataclass(frozen=True)
 class LandingConfig:
-    at: tuple[float, float] | None = None     # lon, lat; None: the launch site
-    mode: str = "land"                        # "land" (NAV_LAND) or "rtl" (NAV_RETURN_TO_LAUNCH)
+    at: tuple[float, float] | None = None  # lon, lat; None: the launch site
+    mode: str = "land"  # "land" (NAV_LAND) or "rtl" (NAV_RETURN_TO_LAUNCH)
 
 
 @dataclass(frozen=True)
@@ -159,10 +181,10 @@ class SmoothingConfig:
 class FormationConfig:
     shape: str = "leader-only"
     spacing_m: float = 100.0
-    offsets_m: tuple[tuple[float, float, float], ...] | None = None   # [back, right, up]
+    offsets_m: tuple[tuple[float, float, float], ...] | None = None  # [back, right, up]
     min_separation_m: float = 50.0
-    cycle_s: float = 5.0              # replanning cycle, seconds of flight
-    window_m: float | None = None     # local FM² window half-width (default from spacing)
+    cycle_s: float = 5.0  # replanning cycle, seconds of flight
+    window_m: float | None = None  # local FM² window half-width (default from spacing)
 
 
 @dataclass(frozen=True)
@@ -174,8 +196,8 @@ class OutputConfig:
 @dataclass(frozen=True)
 class TeamConfig:
     name: str
-    launch: LaunchConfig | None = None          # None: the mission's launch site (if any)
-    formation: FormationConfig | None = None    # None: the mission's formation
+    launch: LaunchConfig | None = None  # None: the mission's launch site (if any)
+    formation: FormationConfig | None = None  # None: the mission's formation
 
 
 @dataclass(frozen=True)
@@ -191,12 +213,12 @@ class Mission:
     formation: FormationConfig
     output: OutputConfig
     airspace: AirspaceConfig = field(default_factory=AirspaceConfig)
-    launch: LaunchConfig | None = None     # None: the plan starts and ends in the air
-    landing: LandingConfig | None = None   # with a launch: where the UAVs land (default there)
-    teams: tuple[TeamConfig, ...] = ()     # empty: one team (the formation above)
-    source: Path | None = None        # the YAML file it was read from
+    launch: LaunchConfig | None = None  # None: the plan starts and ends in the air
+    landing: LandingConfig | None = None  # with a launch: where the UAVs land (default there)
+    teams: tuple[TeamConfig, ...] = ()  # empty: one team (the formation above)
+    source: Path | None = None  # the YAML file it was read from
 
-    def team_mission(self, k: int) -> "Mission":
+    def team_mission(self, k: int) -> Mission:
         """Team ``k`` (0-based) as a one-team mission of its own: its launch site (landing
         there) and formation, a seed derived from the mission's and ``k`` (the same whichever
         way the teams are planned), output in ``<dir>/team-<k+1>``."""
@@ -204,23 +226,38 @@ class Mission:
 
         t = self.teams[k]
         launch = t.launch or self.launch
-        landing = LandingConfig(mode=self.landing.mode if self.landing else LandingConfig.mode) \
-            if t.launch is not None else self.landing
+        landing = (
+            LandingConfig(mode=self.landing.mode if self.landing else LandingConfig.mode)
+            if t.launch is not None
+            else self.landing
+        )
         seed = int(np.random.SeedSequence([self.seed, k]).generate_state(1)[0] % 2**31)
-        return replace(self, name=f"{self.name}-{t.name}", seed=seed,
-                       formation=t.formation or self.formation, launch=launch, landing=landing,
-                       output=replace(self.output, dir=self.output.dir / f"team-{k + 1}"),
-                       teams=())
+        return replace(
+            self,
+            name=f"{self.name}-{t.name}",
+            seed=seed,
+            formation=t.formation or self.formation,
+            launch=launch,
+            landing=landing,
+            output=replace(self.output, dir=self.output.dir / f"team-{k + 1}"),
+            teams=(),
+        )
 
     @property
     def envelope(self) -> Envelope:
         """The vehicle envelope every UAV of the mission is planned within."""
         f = self.flight
-        return Envelope(vehicle=f.vehicle, max_speed_mps=f.max_speed_mps,
-                        cruise_speed_mps=f.cruise_speed_mps, max_climb_mps=f.max_climb_mps,
-                        max_descent_mps=f.max_descent_mps, max_accel_mps2=f.max_accel_mps2,
-                        min_speed_mps=f.min_speed_mps, max_bank_deg=f.max_bank_deg,
-                        ceiling_agl_m=self.airspace.ceiling_agl_m)
+        return Envelope(
+            vehicle=f.vehicle,
+            max_speed_mps=f.max_speed_mps,
+            cruise_speed_mps=f.cruise_speed_mps,
+            max_climb_mps=f.max_climb_mps,
+            max_descent_mps=f.max_descent_mps,
+            max_accel_mps2=f.max_accel_mps2,
+            min_speed_mps=f.min_speed_mps,
+            max_bank_deg=f.max_bank_deg,
+            ceiling_agl_m=self.airspace.ceiling_agl_m,
+        )
 
     @property
     def offsets(self) -> tuple[tuple[float, float, float], ...]:

@@ -36,30 +36,30 @@ def _words(a: float, b: float, d: float):
     sa, ca, sb, cb = math.sin(a), math.cos(a), math.sin(b), math.cos(b)
     cab = math.cos(a - b)
     out = []
-    p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sa - sb)                  # LSL
+    p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sa - sb)  # LSL
     if p2 >= 0.0:
         th = math.atan2(cb - ca, d + sa - sb)
         out.append(("LSL", _mod(th - a), math.sqrt(p2), _mod(b - th)))
-    p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sb - sa)                  # RSR
+    p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sb - sa)  # RSR
     if p2 >= 0.0:
         th = math.atan2(ca - cb, d - sa + sb)
         out.append(("RSR", _mod(a - th), math.sqrt(p2), _mod(th - b)))
-    p2 = -2.0 + d * d + 2.0 * cab + 2.0 * d * (sa + sb)                 # LSR
+    p2 = -2.0 + d * d + 2.0 * cab + 2.0 * d * (sa + sb)  # LSR
     if p2 >= 0.0:
         p = math.sqrt(p2)
         th = math.atan2(-ca - cb, d + sa + sb) - math.atan2(-2.0, p)
         out.append(("LSR", _mod(th - a), p, _mod(th - _mod(b))))
-    p2 = d * d - 2.0 + 2.0 * cab - 2.0 * d * (sa + sb)                  # RSL
+    p2 = d * d - 2.0 + 2.0 * cab - 2.0 * d * (sa + sb)  # RSL
     if p2 >= 0.0:
         p = math.sqrt(p2)
         th = math.atan2(ca + cb, d - sa - sb) - math.atan2(2.0, p)
         out.append(("RSL", _mod(a - th), p, _mod(b - th)))
-    c = (6.0 - d * d + 2.0 * cab + 2.0 * d * (sa - sb)) / 8.0          # RLR
+    c = (6.0 - d * d + 2.0 * cab + 2.0 * d * (sa - sb)) / 8.0  # RLR
     if abs(c) <= 1.0:
         p = _mod(_TWO_PI - math.acos(c))
         t = _mod(a - math.atan2(ca - cb, d - sa + sb) + 0.5 * p)
         out.append(("RLR", t, p, _mod(a - b - t + p)))
-    c = (6.0 - d * d + 2.0 * cab + 2.0 * d * (sb - sa)) / 8.0          # LRL
+    c = (6.0 - d * d + 2.0 * cab + 2.0 * d * (sb - sa)) / 8.0  # LRL
     if abs(c) <= 1.0:
         p = _mod(_TWO_PI - math.acos(c))
         t = _mod(-a - math.atan2(ca - cb, d + sa - sb) + 0.5 * p)
@@ -105,7 +105,7 @@ def sample(start, word: str, lengths, radius: float, step: float) -> np.ndarray:
     ends = np.cumsum(lengths)
     starts = ends - np.asarray(lengths)
     poses = []
-    for kind, length in zip(word, lengths):          # the pose at the start of each piece
+    for kind, length in zip(word, lengths):  # the pose at the start of each piece
         poses.append((x, y, h))
         x, y, h = _advance(x, y, h, kind, length, radius)
     for k, sk in enumerate(s):
@@ -120,5 +120,8 @@ def _advance(x: float, y: float, h: float, kind: str, length: float, radius: flo
         return x + length * math.cos(h), y + length * math.sin(h), h
     sign = 1.0 if kind == "L" else -1.0
     dh = sign * length / radius
-    return (x + sign * radius * (math.sin(h + dh) - math.sin(h)),
-            y - sign * radius * (math.cos(h + dh) - math.cos(h)), h + dh)
+    return (
+        x + sign * radius * (math.sin(h + dh) - math.sin(h)),
+        y - sign * radius * (math.cos(h + dh) - math.cos(h)),
+        h + dh,
+    )

@@ -32,9 +32,16 @@ __all__ = ["time_optimal", "PLAN_MARGIN"]
 PLAN_MARGIN = 0.98
 
 
-def time_optimal(positions, envelope: Envelope, *, leader_cap=None, rest_start: bool | None = None,
-                 rest_end: bool | None = None, margin: float = PLAN_MARGIN,
-                 on_ground=None) -> np.ndarray:
+def time_optimal(
+    positions,
+    envelope: Envelope,
+    *,
+    leader_cap=None,
+    rest_start: bool | None = None,
+    rest_end: bool | None = None,
+    margin: float = PLAN_MARGIN,
+    on_ground=None,
+) -> np.ndarray:
     """Sample times of a formation's common parameter within the vehicle envelope.
 
     Parameters
@@ -110,16 +117,22 @@ def _why(d: np.ndarray, seg: int, status: int, env: Envelope) -> str:
     horiz = np.hypot(d[:, seg, 0], d[:, seg, 1])
     u_slow = int(np.argmin(horiz))
     u_fast = int(np.argmax(step))
-    who = lambda u: "the leader" if u == 0 else f"follower-{u}"   # noqa: E731
+    who = lambda u: "the leader" if u == 0 else f"follower-{u}"  # noqa: E731
     if horiz[u_slow] <= 1e-9:
-        return (f"a fixed-wing cannot hold still: {who(u_slow)} stops at sample {seg} "
-                f"(min_speed_mps {env.min_speed_mps:.3g})")
+        return (
+            f"a fixed-wing cannot hold still: {who(u_slow)} stops at sample {seg} "
+            f"(min_speed_mps {env.min_speed_mps:.3g})"
+        )
     ratio = float(step[u_fast] / horiz[u_slow])
     band = env.max_speed_mps / env.min_speed_mps if env.min_speed_mps > 0 else math.inf
     if ratio > band:
-        return (f"fixed-wing formation: at sample {seg} {who(u_fast)} must fly {ratio:.2f}x as far "
-                f"as {who(u_slow)}, more than max/min speed ({band:.2f}x) allows; widen the lanes "
-                "or the turns, or use a line formation")
-    return (f"a fixed-wing cannot make the turn at sample {seg} within max_accel_mps2 "
-            f"{env.max_accel_mps2:.3g} and max_bank_deg {env.max_bank_deg} at min_speed_mps "
-            f"{env.min_speed_mps:.3g}")
+        return (
+            f"fixed-wing formation: at sample {seg} {who(u_fast)} must fly {ratio:.2f}x as far "
+            f"as {who(u_slow)}, more than max/min speed ({band:.2f}x) allows; widen the lanes "
+            "or the turns, or use a line formation"
+        )
+    return (
+        f"a fixed-wing cannot make the turn at sample {seg} within max_accel_mps2 "
+        f"{env.max_accel_mps2:.3g} and max_bank_deg {env.max_bank_deg} at min_speed_mps "
+        f"{env.min_speed_mps:.3g}"
+    )

@@ -37,19 +37,31 @@ def _task_args(args):
     return _task(*args)
 
 
-def plan_batch(paths, *, out: Path | None = None, workers: int | None = None,
-               scheduler: str | None = None, overwrite: bool = False) -> list[dict]:
+def plan_batch(
+    paths,
+    *,
+    out: Path | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    overwrite: bool = False,
+) -> list[dict]:
     """Plan and write every mission; one summary row per mission (``mission``, ``teams``,
     ``duration_s``, ``pos``, ``min_separation_m``, ``status``)."""
     import os
 
-    from fm2plan.plan import team as pipeline
     from fm2plan.mission import load_mission
+    from fm2plan.plan import team as pipeline
 
     rows, jobs = [], []
     for p in paths:
-        row = {"mission": str(p), "teams": None, "duration_s": None, "pos": None,
-               "min_separation_m": None, "status": "ok"}
+        row = {
+            "mission": str(p),
+            "teams": None,
+            "duration_s": None,
+            "pos": None,
+            "min_separation_m": None,
+            "status": "ok",
+        }
         rows.append(row)
         try:
             m = load_mission(p)
@@ -106,9 +118,14 @@ def _write(m, res, inputs, d, overwrite, row):
             r.inputs = inputs
         team_outputs.write(m, res, d, overwrite=overwrite)
         rep = team_outputs.report(m, res)
-        row.update(teams=len(m.teams), duration_s=rep["makespan_s"], pos=rep["pos"],
-                   min_separation_m=min(rep["min_separation_within_m"] or math.inf,
-                                        rep["min_separation_across_m"] or math.inf))
+        row.update(
+            teams=len(m.teams),
+            duration_s=rep["makespan_s"],
+            pos=rep["pos"],
+            min_separation_m=min(
+                rep["min_separation_within_m"] or math.inf, rep["min_separation_across_m"] or math.inf
+            ),
+        )
         return
     res.inputs = inputs
     outputs.write_outputs(m, res, d, overwrite=overwrite)
@@ -116,9 +133,12 @@ def _write(m, res, inputs, d, overwrite, row):
 
     rep = json.loads((Path(d) / "report.json").read_text())
     pc = rep.get("pos_curve") or {}
-    row.update(teams=1, duration_s=float(res.formation.tracks[0].t[-1]),
-               pos=pc.get("final_pos", rep.get("coverage", {}).get("pos")),
-               min_separation_m=res.formation.min_separation_m)
+    row.update(
+        teams=1,
+        duration_s=float(res.formation.tracks[0].t[-1]),
+        pos=pc.get("final_pos", rep.get("coverage", {}).get("pos")),
+        min_separation_m=res.formation.min_separation_m,
+    )
 
 
 def summary_table(rows: list[dict]) -> str:
@@ -128,9 +148,13 @@ def summary_table(rows: list[dict]) -> str:
     for r in rows:
         dur = "-" if r["duration_s"] is None else f"{r['duration_s'] / 3600:.2f} h"
         pos = "-" if r["pos"] is None else f"{r['pos']:.3f}"
-        sep = "-" if r["min_separation_m"] is None or not math.isfinite(r["min_separation_m"]) \
+        sep = (
+            "-"
+            if r["min_separation_m"] is None or not math.isfinite(r["min_separation_m"])
             else f"{r['min_separation_m']:.1f} m"
+        )
         teams = "-" if r["teams"] is None else str(r["teams"])
-        lines.append(f"{Path(r['mission']).name[:40]:<40} {teams:>5} {dur:>10} {pos:>7} "
-                     f"{sep:>8}  {r['status']}")
+        lines.append(
+            f"{Path(r['mission']).name[:40]:<40} {teams:>5} {dur:>10} {pos:>7} {sep:>8}  {r['status']}"
+        )
     return "\n".join(lines)

@@ -15,18 +15,32 @@ __all__ = ["formation_options", "smooth_options"]
 def smooth_options(mission, clearance: Clearance) -> dict:
     """Keywords of :func:`fm2plan.flight.smooth.smooth` for ``mission``."""
     f, s = mission.flight, mission.smoothing
-    return {"height_agl_m": f.height_agl_m, "min_agl_m": clearance.min_agl_m,
-            "cell_z_m": mission.terrain.cell_z_m, "tube_radius_m": s.tube_radius_m,
-            "saturation_m": s.saturation_m, "ceiling_agl_m": clearance.ceiling_agl_m,
-            "forbidden": clearance.no_fly_flight, "obstacle_top": clearance.obstacle_top}
+    return {
+        "height_agl_m": f.height_agl_m,
+        "min_agl_m": clearance.min_agl_m,
+        "cell_z_m": mission.terrain.cell_z_m,
+        "tube_radius_m": s.tube_radius_m,
+        "saturation_m": s.saturation_m,
+        "ceiling_agl_m": clearance.ceiling_agl_m,
+        "forbidden": clearance.no_fly_flight,
+        "obstacle_top": clearance.obstacle_top,
+    }
 
 
 def formation_options(mission, clearance: Clearance) -> dict:
     """Keywords of :func:`fm2plan.flight.formation.formation` for ``mission`` (not ``ends`` nor
     ``progress``)."""
     f, fo = mission.flight, mission.formation
-    return {"offsets": mission.offsets, "envelope": mission.envelope,
-            "min_separation_m": fo.min_separation_m, "min_agl_m": clearance.min_agl_m,
-            "height_agl_m": f.height_agl_m, "cycle_s": fo.cycle_s, "window_m": fo.window_m,
-            "cell_z_m": mission.terrain.cell_z_m, "saturation_m": mission.smoothing.saturation_m,
-            "forbidden": clearance.no_fly_flight, "obstacle_top": clearance.obstacle_top}
+    return {
+        "offsets": mission.offsets,
+        "envelope": mission.envelope,
+        "min_separation_m": fo.min_separation_m,
+        "min_agl_m": clearance.min_agl_m,
+        "height_agl_m": f.height_agl_m,
+        "cycle_s": fo.cycle_s,
+        "window_m": fo.window_m,
+        "cell_z_m": mission.terrain.cell_z_m,
+        "saturation_m": mission.smoothing.saturation_m,
+        "forbidden": clearance.no_fly_flight,
+        "obstacle_top": clearance.obstacle_top,
+    }

@@ -20,8 +20,15 @@ from fm2plan.flight import sorties as S
 from fm2plan.flight.sites import sortie_sites
 from fm2plan.flight.takeoff_landing import Ends, runway_lengths
 from fm2plan.flight.time_model import SortieEstimate, TimeModel
-from fm2plan.flight.transit import (arrival, departure, joined, path2d, polyline_length,
-                                    route_transit, turn_width)
+from fm2plan.flight.transit import (
+    arrival,
+    departure,
+    joined,
+    path2d,
+    polyline_length,
+    route_transit,
+    turn_width,
+)
 from fm2plan.plan.options import formation_options, smooth_options
 
 log = logging.getLogger(__name__)
@@ -29,8 +36,9 @@ log = logging.getLogger(__name__)
 __all__ = ["plan_sorties"]
 
 
-def plan_sorties(mission, inputs, zigzag: Path2D, clearance: Clearance,
-                 progress: Callable[[float], None] | None = None) -> Formation:
+def plan_sorties(
+    mission, inputs, zigzag: Path2D, clearance: Clearance, progress: Callable[[float], None] | None = None
+) -> Formation:
     """The whole mission, launch to last landing, as one timeline of every UAV.
 
     Parameters
@@ -78,19 +86,36 @@ def plan_sorties(mission, inputs, zigzag: Path2D, clearance: Clearance,
 
     off = np.asarray(mission.offsets, float).reshape(-1, 3)
     step = 0.5 * min(float(terrain.grid.cell), float(cell_z_m))
-    stub, glide, roll = runway_lengths(env, off, height_agl_m=f.height_agl_m,
-                                       cycle_s=mission.formation.cycle_s,
-                                       tube_radius_m=tube_radius_m, cell_m=terrain.grid.cell,
-                                       cell_z_m=cell_z_m)
+    stub, glide, roll = runway_lengths(
+        env,
+        off,
+        height_agl_m=f.height_agl_m,
+        cycle_s=mission.formation.cycle_s,
+        tube_radius_m=tube_radius_m,
+        cell_m=terrain.grid.cell,
+        cell_z_m=cell_z_m,
+    )
     ends_gap = glide + roll
-    turn_w = turn_width(off, lane_spacing_m=zigzag.lane_spacing_m, tube_radius_m=tube_radius_m,
-                        cell_m=terrain.grid.cell, min_separation_m=min_separation_m)
+    turn_w = turn_width(
+        off,
+        lane_spacing_m=zigzag.lane_spacing_m,
+        tube_radius_m=tube_radius_m,
+        cell_m=terrain.grid.cell,
+        min_separation_m=min_separation_m,
+    )
 
     V = zigzag.xy
     cuts = S.lane_ends(zigzag)
-    est = SortieEstimate(TimeModel(terrain, env, float(f.height_agl_m)), zigzag, sites,
-                         stub_m=stub, ends_gap_m=ends_gap, n_uav=1 + len(off), room=room,
-                         grid=inputs.grid)
+    est = SortieEstimate(
+        TimeModel(terrain, env, float(f.height_agl_m)),
+        zigzag,
+        sites,
+        stub_m=stub,
+        ends_gap_m=ends_gap,
+        n_uav=1 + len(off),
+        room=room,
+        grid=inputs.grid,
+    )
 
     def plan(a: int, b: int, first: bool):
         site_from = sites.launch if first else sites.landing
@@ -103,17 +128,31 @@ def plan_sorties(mission, inputs, zigzag: Path2D, clearance: Clearance,
         # three paths smoothed apart, so a transit crossing the survey's lanes keeps its whole
         # tube (where parts of one path come close the tube narrows); the survey piece is the
         # zigzag's own vertices
-        survey_kind = zigzag.kind[a:b + 1].copy()
+        survey_kind = zigzag.kind[a : b + 1].copy()
         survey_kind[-1] = TRANSIT
-        parts = [(out, np.full(len(out), TRANSIT, np.int8)), (V[a:b + 1], survey_kind),
-                 (back_leg, np.full(len(back_leg), TRANSIT, np.int8))]
-        leader = joined([smooth(path2d(xy, k, zigzag.lane_spacing_m), terrain, **smooth_kw)
-                         for xy, k in parts])
+        parts = [
+            (out, np.full(len(out), TRANSIT, np.int8)),
+            (V[a : b + 1], survey_kind),
+            (back_leg, np.full(len(back_leg), TRANSIT, np.int8)),
+        ]
+        leader = joined(
+            [smooth(path2d(xy, k, zigzag.lane_spacing_m), terrain, **smooth_kw) for xy, k in parts]
+        )
         key_from = "launch" if first and not same_site else "landing"
-        ends = Ends(terrain, env, step_m=step, sep=min_separation_m, u_from=u_from, u_to=u_to,
-                    glide_m=glide, roll_m=roll, obstacle_top=obstacle_top,
-                    home_from=homes.get(key_from), home_to=homes.get("landing"),
-                    same_site=same_site)
+        ends = Ends(
+            terrain,
+            env,
+            step_m=step,
+            sep=min_separation_m,
+            u_from=u_from,
+            u_to=u_to,
+            glide_m=glide,
+            roll_m=roll,
+            obstacle_top=obstacle_top,
+            home_from=homes.get(key_from),
+            home_to=homes.get("landing"),
+            same_site=same_site,
+        )
         form = formation(leader, terrain, ends=ends, **formation_kw)
         if not env.fixed_wing:
             ends.keys = (key_from, "landing")
@@ -127,10 +166,11 @@ def plan_sorties(mission, inputs, zigzag: Path2D, clearance: Clearance,
             if (a_, b_) == (a, b):
                 continue
             planned[int(i)] = S.airborne_s(*plan(a_, b_, f_)[:2])
-        return S.too_short(guess, order, planned, air / est.airborne(a, b, first), budget_s,
-                           f.reserve, air, (a, b))
+        return S.too_short(
+            guess, order, planned, air / est.airborne(a, b, first), budget_s, f.reserve, air, (a, b)
+        )
 
-    homes: dict = {}      # a multirotor's ground spots at each site, fixed by its first sortie
+    homes: dict = {}  # a multirotor's ground spots at each site, fixed by its first sortie
     same_site = bool(np.allclose(sites.launch, sites.landing))
     pieces = []
     a, first, ratio = 0, True, 1.0
@@ -150,8 +190,13 @@ def plan_sorties(mission, inputs, zigzag: Path2D, clearance: Clearance,
                 raise too_short(air, a, b, first)
             r = air / est.airborne(a, b, first)
             b = S.last_fit(est, a, later[later < b], first, r, budget_s)
-            log.info("sorties: %.0f s airborne is over the %.0f s budget; ending the sortie "
-                     "earlier, at zigzag vertex %d", air, budget_s, b)
+            log.info(
+                "sorties: %.0f s airborne is over the %.0f s budget; ending the sortie "
+                "earlier, at zigzag vertex %d",
+                air,
+                budget_s,
+                b,
+            )
         ratio = air / max(est.airborne(a, b, first), 1e-9)
         if not env.fixed_wing:
             homes.setdefault(ends.keys[0], ends.spots_from)

@@ -13,20 +13,20 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Callable
 
 import numpy as np
 
-from fm2plan.coverage.sensors import lane_spacing_of
-from fm2plan.errors import InfeasibleError, InputError
-from fm2plan.runtime.memory import give_back
-from fm2plan.mission import Mission
 from fm2plan.core.clearance import Clearance
 from fm2plan.core.geodesy import lonlat_step
 from fm2plan.core.model import Formation, Grid, Mixture, Path2D, Path3D, Zones
+from fm2plan.coverage.sensors import lane_spacing_of
+from fm2plan.errors import InfeasibleError, InputError
+from fm2plan.mission import Mission
 from fm2plan.plan.options import formation_options, smooth_options
+from fm2plan.runtime.memory import give_back
 
 log = logging.getLogger(__name__)
 
@@ -101,9 +101,8 @@ def load_inputs(mission: Mission) -> Inputs:
     # made that size, a DEM is read only in that window (a large DEM around a small search
     # area costs what the area costs, and its far-away nodata holes do not matter)
     extent = P.probability_extent_lonlat(p)
-    sites = [s for s in (mission.launch and mission.launch.at,
-                         mission.landing and mission.landing.at) if s]
-    if sites:     # the grid holds the crew's sites too (a valley launch beside the area)
+    sites = [s for s in (mission.launch and mission.launch.at, mission.landing and mission.landing.at) if s]
+    if sites:  # the grid holds the crew's sites too (a valley launch beside the area)
         lon = [extent[0], extent[2]] + [s[0] for s in sites]
         lat = [extent[1], extent[3]] + [s[1] for s in sites]
         extent = (min(lon), min(lat), max(lon), max(lat))
@@ -118,16 +117,19 @@ def load_inputs(mission: Mission) -> Inputs:
         from fm2plan.inputs.airspace import read_airspace
 
         airspace = read_airspace(mission.airspace, terrain)
-    return Inputs(terrain=terrain, prob=prob, samples=samples, weights=weights,
-                  airspace=airspace)
+    return Inputs(terrain=terrain, prob=prob, samples=samples, weights=weights, airspace=airspace)
 
 
 def clearance_key(mission: Mission) -> tuple:
     """The fields of ``mission`` that :func:`build_clearance` reads (with the inputs): two
     missions with the same key on the same inputs have the same clearance."""
-    return (tuple(tuple(float(v) for v in o) for o in mission.offsets),
-            mission.smoothing.tube_radius_m, mission.formation.min_separation_m,
-            mission.flight.min_agl_m, mission.airspace.ceiling_agl_m)
+    return (
+        tuple(tuple(float(v) for v in o) for o in mission.offsets),
+        mission.smoothing.tube_radius_m,
+        mission.formation.min_separation_m,
+        mission.flight.min_agl_m,
+        mission.airspace.ceiling_agl_m,
+    )
 
 
 def build_clearance(mission: Mission, inputs: Inputs) -> Clearance:
@@ -142,17 +144,24 @@ def build_clearance(mission: Mission, inputs: Inputs) -> Clearance:
     t = inputs.terrain
     zones = flight = transit = top = None
     if a is not None and a.no_fly is not None:
-        m_zones, m_flight, m_transit = no_fly_margins_m(g.cell, mission.offsets,
-                                                        mission.smoothing.tube_radius_m)
+        m_zones, m_flight, m_transit = no_fly_margins_m(
+            g.cell, mission.offsets, mission.smoothing.tube_radius_m
+        )
         zones = a.no_fly_mask(g, margin_m=m_zones)
         flight = a.no_fly_mask(g, margin_m=m_flight)
         transit = a.no_fly_mask(g, margin_m=m_transit)
     if a is not None and a.obstacles:
         top = a.obstacle_tops(t, mission.formation.min_separation_m)
-    return Clearance(min_agl_m=mission.flight.min_agl_m,
-                     ceiling_agl_m=mission.airspace.ceiling_agl_m,
-                     height_lo=t.height_lo, height_hi=t.height_hi, no_fly_zones=zones,
-                     no_fly_flight=flight, no_fly_transit=transit, obstacle_top=top)
+    return Clearance(
+        min_agl_m=mission.flight.min_agl_m,
+        ceiling_agl_m=mission.airspace.ceiling_agl_m,
+        height_lo=t.height_lo,
+        height_hi=t.height_hi,
+        no_fly_zones=zones,
+        no_fly_flight=flight,
+        no_fly_transit=transit,
+        obstacle_top=top,
+    )
 
 
 def _gaussian_params(mission: Mission, inputs: Inputs):
@@ -193,17 +202,29 @@ def fit_stage(mission: Mission, inputs: Inputs) -> Mixture:
         means, sigma, angles, weights = _gaussian_params(mission, inputs)
         return fit.from_gaussians(means, sigma, angles, weights)
     if inputs.samples is not None:
-        return fit.fit_samples(inputs.samples, weights=inputs.weights, components=p.components,
-                               max_components=p.max_components, seed=mission.seed,
-                               n_samples=p.n_samples)
+        return fit.fit_samples(
+            inputs.samples,
+            weights=inputs.weights,
+            components=p.components,
+            max_components=p.max_components,
+            seed=mission.seed,
+            n_samples=p.n_samples,
+        )
     if inputs.prob is None:
         raise InputError("no probability input", "probability")
-    return fit.fit_raster(inputs.prob, inputs.grid, components=p.components,
-                          max_components=p.max_components, n_samples=p.n_samples, seed=mission.seed)
+    return fit.fit_raster(
+        inputs.prob,
+        inputs.grid,
+        components=p.components,
+        max_components=p.max_components,
+        n_samples=p.n_samples,
+        seed=mission.seed,
+    )
 
 
-def skeleton_stage(mission: Mission, inputs: Inputs, mixture: Mixture, *,
-                   clearance: Clearance | None = None) -> Zones:
+def skeleton_stage(
+    mission: Mission, inputs: Inputs, mixture: Mixture, *, clearance: Clearance | None = None
+) -> Zones:
     """Mixture -> zones above the probability level and their medial axes (``clearance``: the
     mission's, :func:`build_clearance`, built here when not given)."""
     from fm2plan.coverage.zones import skeleton
@@ -211,8 +232,7 @@ def skeleton_stage(mission: Mission, inputs: Inputs, mixture: Mixture, *,
     if clearance is None:
         clearance = build_clearance(mission, inputs)
     a = mission.area
-    return skeleton(mixture, inputs.grid, mass=a.mass, density=a.density,
-                    forbidden=clearance.no_fly_zones)
+    return skeleton(mixture, inputs.grid, mass=a.mass, density=a.density, forbidden=clearance.no_fly_zones)
 
 
 def turnaround_m(mission: Mission, inputs: Inputs) -> float:
@@ -221,15 +241,23 @@ def turnaround_m(mission: Mission, inputs: Inputs) -> float:
 
     ta = mission.coverage.turnaround_m
     if ta is None:
-        ta = default_turnaround_m(tube_radius_m=mission.smoothing.tube_radius_m,
-                                  lane_spacing_m=lane_spacing_of(mission), cell_m=inputs.grid.cell,
-                                  envelope=mission.envelope)
+        ta = default_turnaround_m(
+            tube_radius_m=mission.smoothing.tube_radius_m,
+            lane_spacing_m=lane_spacing_of(mission),
+            cell_m=inputs.grid.cell,
+            envelope=mission.envelope,
+        )
     return ta
 
 
-def zigzag_stage(mission: Mission, inputs: Inputs, zones: Zones,
-                 others: np.ndarray | None = None, *,
-                 clearance: Clearance | None = None) -> Path2D:
+def zigzag_stage(
+    mission: Mission,
+    inputs: Inputs,
+    zones: Zones,
+    others: np.ndarray | None = None,
+    *,
+    clearance: Clearance | None = None,
+) -> Path2D:
     """Zones -> lawnmower path of least length (``others``: cells of other teams' sectors,
     which the links between this sector's pieces go around)."""
     from fm2plan.coverage.patterns.zigzag import zigzag
@@ -242,22 +270,28 @@ def zigzag_stage(mission: Mission, inputs: Inputs, zones: Zones,
         g = inputs.grid
         if not bool(g.contains(*start)):
             xmin, ymin, xmax, ymax = g.bounds
-            off = math.hypot(max(xmin - start[0], 0.0, start[0] - xmax),
-                             max(ymin - start[1], 0.0, start[1] - ymax))
-            log.warning("coverage.start is %.1f km outside the planning grid; the path still "
-                        "starts at the transect end nearest to it", off / 1000.0)
+            off = math.hypot(
+                max(xmin - start[0], 0.0, start[0] - xmax), max(ymin - start[1], 0.0, start[1] - ymax)
+            )
+            log.warning(
+                "coverage.start is %.1f km outside the planning grid; the path still "
+                "starts at the transect end nearest to it",
+                off / 1000.0,
+            )
     ta = turnaround_m(mission, inputs)
     if clearance is None:
         clearance = build_clearance(mission, inputs)
     forbidden = clearance.no_fly_zones
     if others is not None and others.any():
         forbidden = others if forbidden is None else (forbidden | others)
-    return zigzag(zones, lane_spacing_m=lane_spacing_of(mission), start_xy=start, turnaround_m=ta,
-                  forbidden=forbidden)
+    return zigzag(
+        zones, lane_spacing_m=lane_spacing_of(mission), start_xy=start, turnaround_m=ta, forbidden=forbidden
+    )
 
 
-def smooth_stage(mission: Mission, inputs: Inputs, path: Path2D, *,
-                 clearance: Clearance | None = None) -> Path3D:
+def smooth_stage(
+    mission: Mission, inputs: Inputs, path: Path2D, *, clearance: Clearance | None = None
+) -> Path3D:
     """Zigzag -> smooth, safe 3D leader path over the terrain."""
     from fm2plan.flight.smooth import smooth
 
@@ -266,10 +300,15 @@ def smooth_stage(mission: Mission, inputs: Inputs, path: Path2D, *,
     return smooth(path, inputs.terrain, **smooth_options(mission, clearance))
 
 
-def formation_stage(mission: Mission, inputs: Inputs, leader: Path3D,
-                    progress: Callable[[float], None] | None = None, *,
-                    zigzag: Path2D | None = None,
-                    clearance: Clearance | None = None) -> Formation:
+def formation_stage(
+    mission: Mission,
+    inputs: Inputs,
+    leader: Path3D,
+    progress: Callable[[float], None] | None = None,
+    *,
+    zigzag: Path2D | None = None,
+    clearance: Clearance | None = None,
+) -> Formation:
     """Leader path -> time-synchronised tracks of the whole formation.
 
     With a launch site the survey is flown as sorties from take-off to landing
@@ -283,8 +322,7 @@ def formation_stage(mission: Mission, inputs: Inputs, leader: Path3D,
     if clearance is None:
         clearance = build_clearance(mission, inputs)
     if mission.launch is None:
-        form = formation(leader, inputs.terrain, progress=progress,
-                         **formation_options(mission, clearance))
+        form = formation(leader, inputs.terrain, progress=progress, **formation_options(mission, clearance))
     else:
         if zigzag is None:
             zigzag = run(mission, until="zigzag", inputs=inputs).zigzag
@@ -310,13 +348,20 @@ def _check_airspace(form: Formation, inputs: Inputs) -> None:
         if bad.any():
             k = np.argwhere(bad)[0]
             x, y = q[k[0], k[1]]
-            raise InfeasibleError(f"{tr.uav} would enter a no-fly zone near ({x:.0f}, {y:.0f}) "
-                                  f"at t = {tr.t[k[0]]:.0f} s", "airspace.no_fly")
+            raise InfeasibleError(
+                f"{tr.uav} would enter a no-fly zone near ({x:.0f}, {y:.0f}) at t = {tr.t[k[0]]:.0f} s",
+                "airspace.no_fly",
+            )
 
 
-def run(mission: Mission, *, until: str = "formation",
-        progress: Callable[[str], None] | None = None, inputs: Inputs | None = None,
-        clearance: Clearance | None = None) -> Result:
+def run(
+    mission: Mission,
+    *,
+    until: str = "formation",
+    progress: Callable[[str], None] | None = None,
+    inputs: Inputs | None = None,
+    clearance: Clearance | None = None,
+) -> Result:
     """Run the stages in order up to and including ``until``.
 
     Parameters
@@ -341,30 +386,35 @@ def run(mission: Mission, *, until: str = "formation",
     result.timings_s["inputs"] = time.perf_counter() - t0
     built: list[Clearance] = [] if clearance is None else [clearance]
 
-    def clr() -> Clearance:          # built once, by the first stage that needs it
+    def clr() -> Clearance:  # built once, by the first stage that needs it
         if not built:
             built.append(build_clearance(mission, inputs))
         return built[0]
 
     steps = [
         ("fit", lambda: fit_stage(mission, inputs), "mixture"),
-        ("skeleton", lambda: skeleton_stage(mission, inputs, result.mixture, clearance=clr()),
-         "zones"),
-        ("zigzag", lambda: zigzag_stage(mission, inputs, result.zones, clearance=clr()),
-         "zigzag"),
-        ("smooth", lambda: smooth_stage(mission, inputs, result.zigzag, clearance=clr()),
-         "leader"),
-        ("formation", lambda: formation_stage(mission, inputs, result.leader,
-                                              getattr(progress, "fraction", None),
-                                              zigzag=result.zigzag, clearance=clr()),
-         "formation"),
+        ("skeleton", lambda: skeleton_stage(mission, inputs, result.mixture, clearance=clr()), "zones"),
+        ("zigzag", lambda: zigzag_stage(mission, inputs, result.zones, clearance=clr()), "zigzag"),
+        ("smooth", lambda: smooth_stage(mission, inputs, result.zigzag, clearance=clr()), "leader"),
+        (
+            "formation",
+            lambda: formation_stage(
+                mission,
+                inputs,
+                result.leader,
+                getattr(progress, "fraction", None),
+                zigzag=result.zigzag,
+                clearance=clr(),
+            ),
+            "formation",
+        ),
     ]
     for name, fn, attr in steps:
         if progress is not None:
             progress(name)
         t = time.perf_counter()
         setattr(result, attr, fn())
-        give_back()           # the stage's temporaries: out of the resident set
+        give_back()  # the stage's temporaries: out of the resident set
         result.timings_s[name] = time.perf_counter() - t
         log.info("%s: %.2f s", name, result.timings_s[name])
         if name == until:

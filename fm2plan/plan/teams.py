@@ -31,11 +31,11 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from fm2plan.core.clearance import widest_offset_m
+from fm2plan.core.model import Formation, Track
 from fm2plan.coverage.sensors import lane_spacing_of
 from fm2plan.errors import Fm2planError, InfeasibleError
 from fm2plan.mission import Mission
-from fm2plan.core.clearance import widest_offset_m
-from fm2plan.core.model import Formation, Track
 
 log = logging.getLogger(__name__)
 
@@ -48,13 +48,13 @@ MAX_DELAY_STEPS = 240
 class TeamsResult:
     """The plan of every team and what ties them together."""
 
-    inputs: object                       # pipeline.Inputs
+    inputs: object  # pipeline.Inputs
     mixture: object
-    zones: object                        # the whole search zones
-    sectors: list                        # fm2plan.coverage.sectors.Sector, one per team
-    missions: list[Mission]              # each team's own mission
-    results: list                        # pipeline.Result per team (inputs attached)
-    delays_s: list[float]                # start delay of each team
+    zones: object  # the whole search zones
+    sectors: list  # fm2plan.coverage.sectors.Sector, one per team
+    missions: list[Mission]  # each team's own mission
+    results: list  # pipeline.Result per team (inputs attached)
+    delays_s: list[float]  # start delay of each team
     min_separation_across_m: float = math.inf
     timings_s: dict[str, float] = field(default_factory=dict)
 
@@ -74,19 +74,19 @@ def plan_team(mission: Mission, inputs, zones, others=None, clearance=None):
 
     result = pipeline.Result(inputs=None, zones=zones)
     t = time.perf_counter()
-    if clearance is None:                 # the team's shape sets its margins
+    if clearance is None:  # the team's shape sets its margins
         clearance = pipeline.build_clearance(mission, inputs)
-    result.zigzag = pipeline.zigzag_stage(mission, inputs, zones, others=others,
-                                          clearance=clearance)
+    result.zigzag = pipeline.zigzag_stage(mission, inputs, zones, others=others, clearance=clearance)
     result.timings_s["zigzag"] = time.perf_counter() - t
     t = time.perf_counter()
     result.leader = pipeline.smooth_stage(mission, inputs, result.zigzag, clearance=clearance)
     result.timings_s["smooth"] = time.perf_counter() - t
     t = time.perf_counter()
-    result.formation = pipeline.formation_stage(mission, inputs, result.leader,
-                                                zigzag=result.zigzag, clearance=clearance)
+    result.formation = pipeline.formation_stage(
+        mission, inputs, result.leader, zigzag=result.zigzag, clearance=clearance
+    )
     result.timings_s["formation"] = time.perf_counter() - t
-    result.zones = None               # the caller has them: not sent back from a worker
+    result.zones = None  # the caller has them: not sent back from a worker
     return result
 
 
@@ -102,12 +102,13 @@ def _team_task(args):
     try:
         with threadpool_limits(limits=1), limited(1):
             return plan_team(*args)
-    except Fm2planError as e:         # carried back whole (field names, messages)
+    except Fm2planError as e:  # carried back whole (field names, messages)
         return e
 
 
-def run_tasks(tasks: Sequence[tuple], *, workers: int | None = None,
-              scheduler=None, shared=None, weights=None) -> list:
+def run_tasks(
+    tasks: Sequence[tuple], *, workers: int | None = None, scheduler=None, shared=None, weights=None
+) -> list:
     """Every team's plan (:func:`plan_team` of each ``(mission, inputs, zones, others,
     clearance)``)
     serially, on ``workers`` cores (:func:`fm2plan.runtime.pool.run_tasks`) or on a Dask cluster
@@ -123,8 +124,14 @@ def run_tasks(tasks: Sequence[tuple], *, workers: int | None = None,
     return run_local(_team_task, tasks, workers=workers, weights=weights)
 
 
-def plan_teams(mission: Mission, *, workers: int | None = None, scheduler=None,
-               progress: Callable[[str], None] | None = None, inputs=None) -> TeamsResult:
+def plan_teams(
+    mission: Mission,
+    *,
+    workers: int | None = None,
+    scheduler=None,
+    progress: Callable[[str], None] | None = None,
+    inputs=None,
+) -> TeamsResult:
     """Every team's plan, deconflicted (module notes). ``scheduler``: a Dask scheduler's address,
     or a ``dask.distributed.Client`` to plan with (kept open: a service planning many missions
     connects once).
@@ -172,12 +179,19 @@ def plan_teams(mission: Mission, *, workers: int | None = None, scheduler=None,
     f = mission.flight
     # over the terrain: vertical rates count on a mountain
     timer = TimeModel(inputs.terrain, mission.envelope, mission.flight.height_agl_m)
-    sectors = split_sectors(base.zones, base.prob, K, lane_spacing_m=lane_spacing_of(mission),
-                            cruise_mps=mission.envelope.cruise_speed_mps, gap_m=gap,
-                            launch_xy=launches, sortie_s=endurance_budget_s(f),
-                            turnaround_s=f.turnaround_s,
-                            lane_end_m=pipeline.turnaround_m(mission, inputs),
-                            path_timer=timer)
+    sectors = split_sectors(
+        base.zones,
+        base.prob,
+        K,
+        lane_spacing_m=lane_spacing_of(mission),
+        cruise_mps=mission.envelope.cruise_speed_mps,
+        gap_m=gap,
+        launch_xy=launches,
+        sortie_s=endurance_budget_s(f),
+        turnaround_s=f.turnaround_s,
+        lane_end_m=pipeline.turnaround_m(mission, inputs),
+        path_timer=timer,
+    )
     timings["sectors"] = time.perf_counter() - t
     if progress is not None:
         progress("teams")
@@ -195,11 +209,19 @@ def plan_teams(mission: Mission, *, workers: int | None = None, scheduler=None,
             if key not in built:
                 built[key] = pipeline.build_clearance(m, inputs)
             clearances[k] = built[key]
-    tasks = [(missions[k], inputs, sectors[k].zones,
-              np.logical_or.reduce([c for j, c in enumerate(cells) if j != k])
-              if K > 1 else None, clearances[k]) for k in range(K)]
-    out = run_tasks(tasks, workers=workers, scheduler=scheduler, shared=inputs,
-                    weights=[s.estimated_s for s in sectors])
+    tasks = [
+        (
+            missions[k],
+            inputs,
+            sectors[k].zones,
+            np.logical_or.reduce([c for j, c in enumerate(cells) if j != k]) if K > 1 else None,
+            clearances[k],
+        )
+        for k in range(K)
+    ]
+    out = run_tasks(
+        tasks, workers=workers, scheduler=scheduler, shared=inputs, weights=[s.estimated_s for s in sectors]
+    )
     for k, r in enumerate(out):
         if isinstance(r, Fm2planError):
             where = f"teams[{k}]" + (f".{r.where}" if getattr(r, "where", None) else "")
@@ -216,9 +238,17 @@ def plan_teams(mission: Mission, *, workers: int | None = None, scheduler=None,
         if d:
             r.formation = shifted(r.formation, d)
     timings["deconflict"] = time.perf_counter() - t
-    return TeamsResult(inputs=inputs, mixture=base.mixture, zones=base.zones, sectors=sectors,
-                       missions=missions, results=out, delays_s=delays,
-                       min_separation_across_m=sep, timings_s=timings)
+    return TeamsResult(
+        inputs=inputs,
+        mixture=base.mixture,
+        zones=base.zones,
+        sectors=sectors,
+        missions=missions,
+        results=out,
+        delays_s=delays,
+        min_separation_across_m=sep,
+        timings_s=timings,
+    )
 
 
 def _apart(missions: list[Mission], inputs) -> list[Mission]:
@@ -247,8 +277,12 @@ def _apart(missions: list[Mission], inputs) -> list[Mission]:
                 break
         lon, lat = t.to_lonlat(nx, float(y[0]))
         at = (round(float(lon[0]), 7), round(float(lat[0]), 7))
-        log.info("teams: %s stands %.0f m %s of the shared launch site", m.name, j * room,
-                 "east" if sign > 0 else "west")
+        log.info(
+            "teams: %s stands %.0f m %s of the shared launch site",
+            m.name,
+            j * room,
+            "east" if sign > 0 else "west",
+        )
         out.append(replace(m, launch=LaunchConfig(at=at)))
     return out
 
@@ -256,9 +290,15 @@ def _apart(missions: list[Mission], inputs) -> list[Mission]:
 def shifted(form: Formation, delay_s: float) -> Formation:
     """The same plan starting ``delay_s`` later (every time and sortie moved)."""
     tracks = [replace(tr, t=tr.t + delay_s) for tr in form.tracks]
-    sorties = [replace(s, t_start_s=s.t_start_s + delay_s, t_end_s=s.t_end_s + delay_s,
-                       survey_t_s=(s.survey_t_s[0] + delay_s, s.survey_t_s[1] + delay_s))
-               for s in form.sorties]
+    sorties = [
+        replace(
+            s,
+            t_start_s=s.t_start_s + delay_s,
+            t_end_s=s.t_end_s + delay_s,
+            survey_t_s=(s.survey_t_s[0] + delay_s, s.survey_t_s[1] + delay_s),
+        )
+        for s in form.sorties
+    ]
     return replace(form, tracks=tracks, sorties=sorties)
 
 
@@ -273,14 +313,20 @@ def cross_separation(a: Sequence[Track], b: Sequence[Track]) -> float:
         tp, xp = np.ascontiguousarray(p.t, np.float64), np.ascontiguousarray(p.xyz, np.float64)
         for q in b:
             if max(p.t[0], q.t[0]) <= min(p.t[-1], q.t[-1]):
-                best = min(best, pair_min_distance(tp, xp, np.ascontiguousarray(q.t, np.float64),
-                                                   np.ascontiguousarray(q.xyz, np.float64),
-                                                   best))
+                best = min(
+                    best,
+                    pair_min_distance(
+                        tp,
+                        xp,
+                        np.ascontiguousarray(q.t, np.float64),
+                        np.ascontiguousarray(q.xyz, np.float64),
+                        best,
+                    ),
+                )
     return best
 
 
-def deconflict(forms: Sequence[Formation], min_separation_m: float
-               ) -> tuple[list[float], float]:
+def deconflict(forms: Sequence[Formation], min_separation_m: float) -> tuple[list[float], float]:
     """Start delays (seconds, whole :data:`DELAY_STEP_S`) that keep every two UAVs of different
     teams ``min_separation_m`` apart, and the smallest such distance with them.
 
@@ -299,9 +345,12 @@ def deconflict(forms: Sequence[Formation], min_separation_m: float
             if sep >= min_separation_m:
                 break
         else:
-            raise InfeasibleError(f"team {k + 1} comes within {sep:.0f} m of another team's UAVs "
-                                  f"whatever its start delay (up to "
-                                  f"{MAX_DELAY_STEPS * DELAY_STEP_S:.0f} s)", "teams")
+            raise InfeasibleError(
+                f"team {k + 1} comes within {sep:.0f} m of another team's UAVs "
+                f"whatever its start delay (up to "
+                f"{MAX_DELAY_STEPS * DELAY_STEP_S:.0f} s)",
+                "teams",
+            )
         if d:
             log.info("teams: team %d starts %.0f s later (deconfliction)", k + 1, d)
         delays.append(d)

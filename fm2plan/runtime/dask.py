@@ -27,17 +27,17 @@ def connect(scheduler: str, timeout_s: float = 10.0):
     try:
         from dask.distributed import Client
     except ImportError:
-        raise InputError("Dask is not installed: pip install 'fm2plan[dask]'",
-                         "--scheduler") from None
+        raise InputError("Dask is not installed: pip install 'fm2plan[dask]'", "--scheduler") from None
     try:
         return Client(scheduler, timeout=f"{timeout_s:g}s")
     except (OSError, TimeoutError, ValueError) as e:
-        raise InputError(f"no Dask scheduler answers at {scheduler} within {timeout_s:g} s "
-                         f"({type(e).__name__})", "--scheduler") from None
+        raise InputError(
+            f"no Dask scheduler answers at {scheduler} within {timeout_s:g} s ({type(e).__name__})",
+            "--scheduler",
+        ) from None
 
 
-def run_on_dask(fn: Callable, tasks: Sequence[tuple], scheduler, shared=None,
-                weights=None) -> list:
+def run_on_dask(fn: Callable, tasks: Sequence[tuple], scheduler, shared=None, weights=None) -> list:
     """``fn(task)`` for every task on a Dask cluster; results in task order.
 
     Parameters
@@ -68,15 +68,20 @@ def run_on_dask(fn: Callable, tasks: Sequence[tuple], scheduler, shared=None,
         w = np.asarray(weights if weights is not None else np.ones(len(tasks)), float)
         rank = np.empty(len(tasks), int)
         rank[np.argsort(-w, kind="stable")] = np.arange(len(tasks))
-        futures = [client.submit(fn,
-                                 tuple(fut if a is shared and fut is not None else a for a in t),
-                                 pure=False, priority=int(len(tasks) - rank[i]))
-                   for i, t in enumerate(tasks)]
+        futures = [
+            client.submit(
+                fn,
+                tuple(fut if a is shared and fut is not None else a for a in t),
+                pure=False,
+                priority=int(len(tasks) - rank[i]),
+            )
+            for i, t in enumerate(tasks)
+        ]
         from dask.distributed import as_completed
 
         where = {f.key: i for i, f in enumerate(futures)}
         out: list = [None] * len(tasks)
-        for f in as_completed(futures):       # each fetched while the others still run
+        for f in as_completed(futures):  # each fetched while the others still run
             out[where[f.key]] = f.result()
         return out
     finally:

@@ -51,8 +51,7 @@ def deal(weights, n: int) -> list[list[int]]:
     return shares
 
 
-def run_tasks(fn: Callable, tasks: Sequence, *, workers: int | None = None,
-              weights=None) -> list:
+def run_tasks(fn: Callable, tasks: Sequence, *, workers: int | None = None, weights=None) -> list:
     """``fn(task)`` for every task, serially or on ``workers`` cores; results in task order.
 
     Parameters

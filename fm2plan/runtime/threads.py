@@ -13,8 +13,7 @@ import contextlib
 import os
 from collections.abc import Iterator
 
-__all__ = ["BLAS_THREAD_VARIABLES", "MAX_THREADS", "limited", "one_blas_thread", "over_rows",
-           "threads"]
+__all__ = ["BLAS_THREAD_VARIABLES", "MAX_THREADS", "limited", "one_blas_thread", "over_rows", "threads"]
 
 MAX_THREADS = 4
 BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")

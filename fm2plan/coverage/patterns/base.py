@@ -21,8 +21,15 @@ class Pattern(Protocol):
 
     name: str
 
-    def route(self, zones: Zones, *, lane_spacing_m: float, start_xy=None,
-              turnaround_m: float = 0.0, forbidden: np.ndarray | None = None) -> Path2D:
+    def route(
+        self,
+        zones: Zones,
+        *,
+        lane_spacing_m: float,
+        start_xy=None,
+        turnaround_m: float = 0.0,
+        forbidden: np.ndarray | None = None,
+    ) -> Path2D:
         """The route over ``zones`` with lanes ``lane_spacing_m`` apart."""
 
 
@@ -32,12 +39,24 @@ class ZigzagPattern:
 
     name: str = "paper"
 
-    def route(self, zones: Zones, *, lane_spacing_m: float, start_xy=None,
-              turnaround_m: float = 0.0, forbidden: np.ndarray | None = None) -> Path2D:
+    def route(
+        self,
+        zones: Zones,
+        *,
+        lane_spacing_m: float,
+        start_xy=None,
+        turnaround_m: float = 0.0,
+        forbidden: np.ndarray | None = None,
+    ) -> Path2D:
         from fm2plan.coverage.patterns.zigzag import zigzag
 
-        return zigzag(zones, lane_spacing_m=lane_spacing_m, start_xy=start_xy,
-                      turnaround_m=turnaround_m, forbidden=forbidden)
+        return zigzag(
+            zones,
+            lane_spacing_m=lane_spacing_m,
+            start_xy=start_xy,
+            turnaround_m=turnaround_m,
+            forbidden=forbidden,
+        )
 
 
 PATTERNS: dict[str, Pattern] = {"paper": ZigzagPattern()}

@@ -19,24 +19,23 @@ import logging
 
 import numpy as np
 
-from fm2plan.errors import InputError
-from fm2plan.core.gridops import march_to_edge
 from fm2plan.core.geometry import arc_length, path_length, points_at
+from fm2plan.core.gridops import march_to_edge
 from fm2plan.core.model import TRANSECT, TRANSIT, Path2D, Zones
 from fm2plan.coverage.routing import route_links
+from fm2plan.errors import InputError
 
 log = logging.getLogger(__name__)
 
 __all__ = ["default_turnaround_m", "zigzag"]
 
-EXACT_MAX_ZONES = 8      # exact (Held–Karp) zone order up to this many zones, greedy + 2-opt beyond
-GAP_TOLERANCE = 1.25     # insert transects where neighbours are farther apart than this × spacing
-FAN_FRACTION = 0.5       # curved axes: lane gap = spacing at this fraction of the convex-side arm
-_TRIM_MARGIN = 0.05      # crossing transects are cut this many cells short of their crossing
+EXACT_MAX_ZONES = 8  # exact (Held–Karp) zone order up to this many zones, greedy + 2-opt beyond
+GAP_TOLERANCE = 1.25  # insert transects where neighbours are farther apart than this × spacing
+FAN_FRACTION = 0.5  # curved axes: lane gap = spacing at this fraction of the convex-side arm
+_TRIM_MARGIN = 0.05  # crossing transects are cut this many cells short of their crossing
 
 
-def default_turnaround_m(*, tube_radius_m: float, lane_spacing_m: float, cell_m: float,
-                         envelope) -> float:
+def default_turnaround_m(*, tube_radius_m: float, lane_spacing_m: float, cell_m: float, envelope) -> float:
     """The turnaround that keeps the smoothed turns out of the zones (``coverage.turnaround_m``
     left automatic).
 
@@ -83,8 +82,14 @@ def default_turnaround_m(*, tube_radius_m: float, lane_spacing_m: float, cell_m:
     return ta
 
 
-def zigzag(zones: Zones, *, lane_spacing_m: float, start_xy=None, turnaround_m: float = 0.0,
-           forbidden: np.ndarray | None = None) -> Path2D:
+def zigzag(
+    zones: Zones,
+    *,
+    lane_spacing_m: float,
+    start_xy=None,
+    turnaround_m: float = 0.0,
+    forbidden: np.ndarray | None = None,
+) -> Path2D:
     """Boustrophedon coverage path over every zone, in the order of least total length.
 
     Parameters
@@ -178,11 +183,18 @@ def zigzag(zones: Zones, *, lane_spacing_m: float, start_xy=None, turnaround_m: 
             raise InputError("start must be a finite (x, y) point", "coverage.start")
 
     grid = zones.grid
-    ways = []          # per zone: list of 4 (vertices (m,2), kinds (m,)) variants
+    ways = []  # per zone: list of 4 (vertices (m,2), kinds (m,)) variants
     labels_used = []
     for z in zones.zones:
-        tr = _zone_transects(zones.labels == z.label, z.axis, grid, spacing,
-                             turnaround=turnaround, labels=zones.labels, forbidden=forbidden)
+        tr = _zone_transects(
+            zones.labels == z.label,
+            z.axis,
+            grid,
+            spacing,
+            turnaround=turnaround,
+            labels=zones.labels,
+            forbidden=forbidden,
+        )
         if len(tr) == 0:
             log.warning("zigzag: zone %d has no transect (axis outside the zone?)", z.label)
             continue
@@ -193,9 +205,9 @@ def zigzag(zones: Zones, *, lane_spacing_m: float, start_xy=None, turnaround_m: 
         raise InputError("no zone has a usable transect", "zigzag")
 
     k = len(ways)
-    entry = np.array([[w[0][0] for w in zw] for zw in ways])          # (k, 4, 2)
-    exit_ = np.array([[w[0][-1] for w in zw] for zw in ways])         # (k, 4, 2)
-    inner = np.array([[path_length(w[0]) for w in zw] for zw in ways])    # (k, 4)
+    entry = np.array([[w[0][0] for w in zw] for zw in ways])  # (k, 4, 2)
+    exit_ = np.array([[w[0][-1] for w in zw] for zw in ways])  # (k, 4, 2)
+    inner = np.array([[path_length(w[0]) for w in zw] for zw in ways])  # (k, 4)
     hop = np.linalg.norm(exit_[:, :, None, None, :] - entry[None, None, :, :, :], axis=-1)
     first = None
     if start is not None:
@@ -226,12 +238,19 @@ def zigzag(zones: Zones, *, lane_spacing_m: float, start_xy=None, turnaround_m: 
     if forbidden is not None and np.any(forbidden):
         xy, kind, zone = route_links(xy, kind, zone, np.asarray(forbidden, bool), grid)
     total = path_length(xy)
-    log.info("zigzag: %d zone(s), %d vertices, %.0f m (%.0f m of transects, turnaround %.4g m)",
-             k, len(xy), total, _length_kind(xy, kind, TRANSECT), turnaround)
+    log.info(
+        "zigzag: %d zone(s), %d vertices, %.0f m (%.0f m of transects, turnaround %.4g m)",
+        k,
+        len(xy),
+        total,
+        _length_kind(xy, kind, TRANSECT),
+        turnaround,
+    )
     return Path2D(xy=xy, kind=kind, zone=zone, lane_spacing_m=spacing)
 
 
 # ----------------------------------------------------------------------------------- geometry
+
 
 def _length_kind(xy, kind, which) -> float:
     seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
@@ -243,7 +262,7 @@ def _stations(axis: np.ndarray, s_at: np.ndarray, h: float):
     s = arc_length(axis)
 
     def at(t):
-        return points_at(axis, t, s)        # clamped at the ends
+        return points_at(axis, t, s)  # clamped at the ends
 
     c = at(s_at)
     tan = at(s_at + h) - at(s_at - h)
@@ -258,9 +277,16 @@ def _line_dist(p: np.ndarray, c: np.ndarray, n: np.ndarray) -> np.ndarray:
     return np.abs((p[:, 0] - c[:, 0]) * n[:, 1] - (p[:, 1] - c[:, 1]) * n[:, 0])
 
 
-def _zone_transects(zmask: np.ndarray, axis_xy: np.ndarray, grid, spacing: float, *,
-                    turnaround: float = 0.0, labels: np.ndarray | None = None,
-                    forbidden: np.ndarray | None = None) -> np.ndarray:
+def _zone_transects(
+    zmask: np.ndarray,
+    axis_xy: np.ndarray,
+    grid,
+    spacing: float,
+    *,
+    turnaround: float = 0.0,
+    labels: np.ndarray | None = None,
+    forbidden: np.ndarray | None = None,
+) -> np.ndarray:
     """Transects of one zone as an (n, 2, 2) array of metric end pairs (left end, right end),
     in order along the axis (Notes steps 1–5 of :func:`zigzag`).
 
@@ -294,7 +320,7 @@ def _zone_transects(zmask: np.ndarray, axis_xy: np.ndarray, grid, spacing: float
     # tangents over ±max(spacing, median half-width): the local direction at the zone's scale
     h = max(0.5, min(max(sp, 0.5 * float(np.median(af.sum(axis=1)))), L / 4.0))
     _, nf, af = build(sf)
-    theta = np.unwrap(np.arctan2(-nf[:, 0], nf[:, 1]))         # tangent = normal turned -90°
+    theta = np.unwrap(np.arctan2(-nf[:, 0], nf[:, 1]))  # tangent = normal turned -90°
     kappa = np.gradient(theta, sf) if len(sf) > 2 else np.zeros_like(sf)
     fan = 1.0 + FAN_FRACTION * np.maximum(0.0, np.maximum(kappa * af[:, 1], -kappa * af[:, 0]))
     sigma = np.concatenate([[0.0], np.cumsum(0.5 * (fan[1:] + fan[:-1]) * np.diff(sf))])
@@ -303,20 +329,29 @@ def _zone_transects(zmask: np.ndarray, axis_xy: np.ndarray, grid, spacing: float
     st = np.interp((total - (n - 1) * sp) / 2.0 + sp * np.arange(n), sigma, sf)
 
     c, nr, arms = build(st)
-    for _ in range(3):                                      # step 3: fill fan-out gaps
+    for _ in range(3):  # step 3: fill fan-out gaps
         if len(st) < 2:
             break
         a_end = c + arms[:, :1] * nr
         b_end = c - arms[:, 1:] * nr
-        g = np.max(np.column_stack([
-            _line_dist(a_end[:-1], c[1:], nr[1:]), _line_dist(b_end[:-1], c[1:], nr[1:]),
-            _line_dist(a_end[1:], c[:-1], nr[:-1]), _line_dist(b_end[1:], c[:-1], nr[:-1])]), axis=1)
+        g = np.max(
+            np.column_stack(
+                [
+                    _line_dist(a_end[:-1], c[1:], nr[1:]),
+                    _line_dist(b_end[:-1], c[1:], nr[1:]),
+                    _line_dist(a_end[1:], c[:-1], nr[:-1]),
+                    _line_dist(b_end[1:], c[:-1], nr[:-1]),
+                ]
+            ),
+            axis=1,
+        )
         extra = np.ceil(g / sp - 1e-9).astype(int) - 1
         extra[g <= GAP_TOLERANCE * sp] = 0
         if not np.any(extra > 0):
             break
-        new = [st[i] + (st[i + 1] - st[i]) * np.arange(1, e + 1) / (e + 1)
-               for i, e in enumerate(extra) if e > 0]
+        new = [
+            st[i] + (st[i + 1] - st[i]) * np.arange(1, e + 1) / (e + 1) for i, e in enumerate(extra) if e > 0
+        ]
         st = np.sort(np.concatenate([st] + new))
         c, nr, arms = build(st)
 
@@ -326,7 +361,7 @@ def _zone_transects(zmask: np.ndarray, axis_xy: np.ndarray, grid, spacing: float
     arms = _trim_crossings(c, nr, arms)
     keep = arms.sum(axis=1) > 1e-9
     c, nr, arms, raw = c[keep], nr[keep], arms[keep], raw[keep]
-    if turnaround > 0:                                      # step 5
+    if turnaround > 0:  # step 5
         lab = labels[ii[0], jj[0]]
         free = (labels == 0) | (labels == lab)
         if forbidden is not None:
@@ -335,14 +370,15 @@ def _zone_transects(zmask: np.ndarray, axis_xy: np.ndarray, grid, spacing: float
         arms = _turnaround_arms(c + [i0, j0], nr, arms, arms >= raw, turnaround / cell, free)
     a_end = c + arms[:, :1] * nr
     b_end = c - arms[:, 1:] * nr
-    ends = np.stack([a_end, b_end], axis=1)                   # (n, 2, 2) in sub-grid cells
+    ends = np.stack([a_end, b_end], axis=1)  # (n, 2, 2) in sub-grid cells
     x = grid.x0 + (ends[..., 0] + i0) * cell
     y = grid.y0 + (ends[..., 1] + j0) * cell
     return np.stack([x, y], axis=-1)
 
 
-def _turnaround_arms(c: np.ndarray, nr: np.ndarray, arms: np.ndarray, on_edge: np.ndarray,
-                     length: float, free: np.ndarray) -> np.ndarray:
+def _turnaround_arms(
+    c: np.ndarray, nr: np.ndarray, arms: np.ndarray, on_edge: np.ndarray, length: float, free: np.ndarray
+) -> np.ndarray:
     """Arms lengthened by the turnaround (Notes step 5), all in cells of the whole grid.
 
     ``c`` (n, 2) stations and ``nr`` (n, 2) unit normals in fractional grid indices, ``arms``
@@ -355,15 +391,16 @@ def _turnaround_arms(c: np.ndarray, nr: np.ndarray, arms: np.ndarray, on_edge: n
         if not go.any():
             continue
         d = sgn * nr[go]
-        ends = c[go] + arms[go, side:side + 1] * d
+        ends = c[go] + arms[go, side : side + 1] * d
         # march_to_edge stops at the grid's outer edge too (the indicator is 0 beyond it)
         room = march_to_edge(free, ends, d, float(length) + 1.0)
         ext[go, side] = np.minimum(ext[go, side], np.maximum(room - 1e-6, 0.0))
     return _trim_crossings(c, nr, arms + ext, floor=arms)
 
 
-def _trim_crossings(c: np.ndarray, nr: np.ndarray, arms: np.ndarray,
-                    floor: np.ndarray | None = None) -> np.ndarray:
+def _trim_crossings(
+    c: np.ndarray, nr: np.ndarray, arms: np.ndarray, floor: np.ndarray | None = None
+) -> np.ndarray:
     """Shorten arms until no two transects cross (Notes step 4). arms (n, 2): left, right.
 
     With ``floor`` (n, 2) (arms known not to cross: the turnaround's, Notes step 5) an arm is
@@ -424,6 +461,7 @@ def _variants(tr: np.ndarray):
 
 # -------------------------------------------------------------------------------------- order
 
+
 def _order_exact(inner: np.ndarray, hop: np.ndarray, first):
     """Held–Karp over (visited set, last zone, last way). inner (k, 4); hop (k, 4, k, 4).
 
@@ -441,7 +479,7 @@ def _order_exact(inner: np.ndarray, hop: np.ndarray, first):
         cur = dp[mask]
         if not np.isfinite(cur).any():
             continue
-        cand = cur[:, :, None, None] + hop + inner[None, None, :, :]      # (k, V, k, V)
+        cand = cur[:, :, None, None] + hop + inner[None, None, :, :]  # (k, V, k, V)
         flat = cand.reshape(k * V, k, V)
         best = flat.argmin(axis=0)
         val = flat.min(axis=0)
@@ -508,7 +546,7 @@ def _order_heuristic(inner: np.ndarray, hop: np.ndarray, first):
     while improved:
         improved = False
         for i, j in itertools.combinations(range(lo, k), 2):
-            cand = order[:i] + order[i:j + 1][::-1] + order[j + 1:]
+            cand = order[:i] + order[i : j + 1][::-1] + order[j + 1 :]
             cost, cseq = _chain(cand, inner, hop, first)
             if cost < best - 1e-9:
                 best, seq, order, improved = cost, cseq, cand, True

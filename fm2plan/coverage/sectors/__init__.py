@@ -32,10 +32,24 @@ cells' owners), :mod:`~fm2plan.coverage.sectors.partition` (the chain and its pa
 shapely and the skeleton and zigzag stages lazily).
 """
 
-from fm2plan.coverage.sectors.estimate import (PathTimer, Sector, TeamTimeModel, balance,
-                                               estimate_time_s, path_separation_m,
-                                               separation_strip_m)
+from fm2plan.coverage.sectors.estimate import (
+    PathTimer,
+    Sector,
+    TeamTimeModel,
+    balance,
+    estimate_time_s,
+    path_separation_m,
+    separation_strip_m,
+)
 from fm2plan.coverage.sectors.split import split_sectors
 
-__all__ = ["PathTimer", "Sector", "TeamTimeModel", "balance", "estimate_time_s",
-           "path_separation_m", "separation_strip_m", "split_sectors"]
+__all__ = [
+    "PathTimer",
+    "Sector",
+    "TeamTimeModel",
+    "balance",
+    "estimate_time_s",
+    "path_separation_m",
+    "separation_strip_m",
+    "split_sectors",
+]

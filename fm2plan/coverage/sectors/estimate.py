@@ -16,12 +16,21 @@ from typing import Protocol
 
 import numpy as np
 
-from fm2plan.errors import InputError
 from fm2plan.core.geometry import path_length
 from fm2plan.core.model import TRANSECT, Path2D, Zones
+from fm2plan.errors import InputError
 
-__all__ = ["PathTimer", "Sector", "TeamTimeModel", "balance", "estimate_time_s", "path_separation_m",
-           "path_time", "separation_strip_m", "survey_path"]
+__all__ = [
+    "PathTimer",
+    "Sector",
+    "TeamTimeModel",
+    "balance",
+    "estimate_time_s",
+    "path_separation_m",
+    "path_time",
+    "separation_strip_m",
+    "survey_path",
+]
 
 
 @dataclass(frozen=True)
@@ -75,8 +84,16 @@ class TeamTimeModel:
     path_timer: PathTimer | None = None
 
     @classmethod
-    def make(cls, lane_spacing_m, cruise_mps, sortie_s=None, turnaround_s=0.0, turn_s=0.0,
-             lane_end_m=0.0, path_timer=None) -> TeamTimeModel:
+    def make(
+        cls,
+        lane_spacing_m,
+        cruise_mps,
+        sortie_s=None,
+        turnaround_s=0.0,
+        turn_s=0.0,
+        lane_end_m=0.0,
+        path_timer=None,
+    ) -> TeamTimeModel:
         lane = float(lane_spacing_m)
         if not (math.isfinite(lane) and lane > 0):
             raise InputError(f"must be > 0, got {lane_spacing_m!r}", "coverage.lane_spacing_m")
@@ -87,13 +104,14 @@ class TeamTimeModel:
             sortie_s = float(sortie_s)
             if not (math.isfinite(sortie_s) and sortie_s > 0):
                 raise InputError(f"must be > 0, got {sortie_s!r}", "flight.endurance_s")
-        for name, val, where in (("turnaround_s", turnaround_s, "flight.turnaround_s"),
-                                 ("turn_s", turn_s, "turn_s"),
-                                 ("lane_end_m", lane_end_m, "coverage.turnaround_m")):
+        for name, val, where in (
+            ("turnaround_s", turnaround_s, "flight.turnaround_s"),
+            ("turn_s", turn_s, "turn_s"),
+            ("lane_end_m", lane_end_m, "coverage.turnaround_m"),
+        ):
             if not (math.isfinite(float(val)) and float(val) >= 0):
                 raise InputError(f"{name} must be >= 0, got {val!r}", where)
-        return cls(lane, v, sortie_s, float(turnaround_s), float(turn_s), float(lane_end_m),
-                   path_timer)
+        return cls(lane, v, sortie_s, float(turnaround_s), float(turn_s), float(lane_end_m), path_timer)
 
     def length_m(self, xy: np.ndarray) -> float:
         """A polyline's length, or with ``path_timer`` the distance flown at the cruise speed
@@ -105,8 +123,7 @@ class TeamTimeModel:
     def time_s(self, survey_m, lanes, transit_m):
         """Mission time, seconds (vectorised): ``survey_m`` flown over the zones (lanes, links,
         hops), ``lanes`` turns, ``transit_m`` out to the zones and back (0 without a site)."""
-        work = (np.asarray(survey_m, float) / self.cruise_mps
-                + np.asarray(lanes, float) * self.turn_s)
+        work = np.asarray(survey_m, float) / self.cruise_mps + np.asarray(lanes, float) * self.turn_s
         tr = np.asarray(transit_m, float) / self.cruise_mps
         if self.sortie_s is None:
             return work + tr
@@ -137,10 +154,18 @@ def path_time(path: Path2D, model: TeamTimeModel, launch_xy) -> float:
     return float(model.time_s(model.length_m(path.xy), lanes, transit))
 
 
-def estimate_time_s(zones: Zones, *, lane_spacing_m: float, cruise_mps: float,
-                    launch_xy: tuple[float, float] | None = None, sortie_s: float | None = None,
-                    turnaround_s: float = 0.0, turn_s: float = 0.0,
-                    lane_end_m: float = 0.0, path_timer=None) -> float:
+def estimate_time_s(
+    zones: Zones,
+    *,
+    lane_spacing_m: float,
+    cruise_mps: float,
+    launch_xy: tuple[float, float] | None = None,
+    sortie_s: float | None = None,
+    turnaround_s: float = 0.0,
+    turn_s: float = 0.0,
+    lane_end_m: float = 0.0,
+    path_timer=None,
+) -> float:
     """Estimated mission time of one team flying every zone of ``zones``.
 
     Parameters
@@ -179,7 +204,8 @@ def estimate_time_s(zones: Zones, *, lane_spacing_m: float, cruise_mps: float,
     Notes
     -----
     1. Survey: the length ``S`` of the zones' own zigzag (:func:`fm2plan.coverage.patterns.zigzag.zigzag`
-       at ``lane_spacing_m`` with ``lane_end_m``): its ``n`` lanes (about ``area / lane_spacing_m`` in all, plus
+       at ``lane_spacing_m`` with ``lane_end_m``): its ``n`` lanes (about ``area / lane_spacing_m`` in all,
+       plus
        the extensions), the links between them (about ``lane_spacing_m`` each) and the hops between
        zones, in the zigzag's order of least length. Work ``W = S / cruise + n turn_s``.
     2. Transit ``τ``: from the launch site to the zigzag's first point and back from its last,
@@ -191,8 +217,9 @@ def estimate_time_s(zones: Zones, *, lane_spacing_m: float, cruise_mps: float,
     Ground speed changes (climbs, turns slowed by the envelope) and the smoothing are not
     modelled: the estimate ranks and balances sectors, the timing stage times them.
     """
-    model = TeamTimeModel.make(lane_spacing_m, cruise_mps, sortie_s, turnaround_s, turn_s, lane_end_m,
-                            path_timer)
+    model = TeamTimeModel.make(
+        lane_spacing_m, cruise_mps, sortie_s, turnaround_s, turn_s, lane_end_m, path_timer
+    )
     return path_time(survey_path(zones, model), model, launch_xy)
 
 
@@ -237,7 +264,7 @@ def path_separation_m(paths, *, lanes_only: bool = False) -> float:
         xy = np.asarray(getattr(p, "xy", p), float)[:, :2]
         if lanes_only and isinstance(p, Path2D):
             seg = np.flatnonzero(p.kind[:-1] == TRANSECT)
-            geoms.append(shapely.MultiLineString([xy[i:i + 2] for i in seg]))
+            geoms.append(shapely.MultiLineString([xy[i : i + 2] for i in seg]))
         else:
             geoms.append(shapely.LineString(xy) if len(xy) > 1 else shapely.Point(xy[0]))
     best = math.inf

@@ -17,15 +17,26 @@ import numpy as np
 from fm2plan.coverage.sectors.estimate import TeamTimeModel
 from fm2plan.coverage.sectors.slots import ZoneSlots, nearest_order
 
-__all__ = ["MAX_BINS", "SUBSET_DP_MAX_TEAMS", "SUBSET_DP_MAX_WORK", "Chain", "better", "chain",
-           "cost_matrices", "orientations", "partition_identical", "partition_ordered",
-           "partition_teams", "zone_orders"]
+__all__ = [
+    "MAX_BINS",
+    "SUBSET_DP_MAX_TEAMS",
+    "SUBSET_DP_MAX_WORK",
+    "Chain",
+    "better",
+    "chain",
+    "cost_matrices",
+    "orientations",
+    "partition_identical",
+    "partition_ordered",
+    "partition_teams",
+    "zone_orders",
+]
 
-_EXACT_ORDERS_MAX_ZONES = 5     # every zone order up to this many zones, nearest-neighbour beyond
-SUBSET_DP_MAX_TEAMS = 8        # teams with their own launch sites: exact assignment up to this
-SUBSET_DP_MAX_WORK = 2e8       # ... and up to this many cell updates (2^k k bins²)
-MAX_BINS = 600                 # lanes are grouped beyond this many (the partition is O(bins²))
-_REL = 1e-9                     # relative tolerance on makespans
+_EXACT_ORDERS_MAX_ZONES = 5  # every zone order up to this many zones, nearest-neighbour beyond
+SUBSET_DP_MAX_TEAMS = 8  # teams with their own launch sites: exact assignment up to this
+SUBSET_DP_MAX_WORK = 2e8  # ... and up to this many cell updates (2^k k bins²)
+MAX_BINS = 600  # lanes are grouped beyond this many (the partition is O(bins²))
+_REL = 1e-9  # relative tolerance on makespans
 
 
 def zone_orders(dist: np.ndarray) -> list[tuple[int, ...]]:
@@ -41,10 +52,10 @@ def orientations(order, slots: list[ZoneSlots]) -> tuple[bool, ...]:
     """Per zone of the order: walk its lanes backwards? Chosen so that consecutive zones meet at
     their nearest end lanes (Viterbi over the two ways of each zone)."""
     ends = [np.array([s.ends[0].mean(axis=0), s.ends[-1].mean(axis=0)]) for s in slots]
-    cost = np.zeros(2)                      # way 0: forward (exit at the last lane), 1: backward
+    cost = np.zeros(2)  # way 0: forward (exit at the last lane), 1: backward
     back = []
     for a, b in itertools.pairwise(order):
-        exit_a = ends[a][::-1]                                   # exit point of a for ways 0, 1
+        exit_a = ends[a][::-1]  # exit point of a for ways 0, 1
         d = np.linalg.norm(exit_a[:, None, :] - ends[b][None, :, :], axis=-1)
         cand = cost[:, None] + d
         back.append(cand.argmin(axis=0))
@@ -60,18 +71,17 @@ class Chain:
     """The lane bins of every zone laid end to end in one order (split Notes 2)."""
 
     order: tuple[int, ...]
-    zone: np.ndarray     # (n,) zone index of each bin
-    lanes: list          # (n,) the zone's lane (slot) indices each bin holds
-    length: np.ndarray   # (n,) lanes of the bin and the links between them, metres
-    step: np.ndarray     # (n,) from bin b to bin b + 1: link within a zone, hop between zones
-    count: np.ndarray    # (n,) lanes per bin
-    area: np.ndarray     # (n,) m²
-    d_in: np.ndarray     # (sites, n) launch site to the nearer end of the bin's first lane, m
-    d_out: np.ndarray    # (sites, n) ... of its last lane
+    zone: np.ndarray  # (n,) zone index of each bin
+    lanes: list  # (n,) the zone's lane (slot) indices each bin holds
+    length: np.ndarray  # (n,) lanes of the bin and the links between them, metres
+    step: np.ndarray  # (n,) from bin b to bin b + 1: link within a zone, hop between zones
+    count: np.ndarray  # (n,) lanes per bin
+    area: np.ndarray  # (n,) m²
+    d_in: np.ndarray  # (sites, n) launch site to the nearer end of the bin's first lane, m
+    d_out: np.ndarray  # (sites, n) ... of its last lane
 
 
-def chain(order, reverse, slots: list[ZoneSlots], zdist: np.ndarray, sites,
-           group: int) -> Chain:
+def chain(order, reverse, slots: list[ZoneSlots], zdist: np.ndarray, sites, group: int) -> Chain:
     """The zones' slots in ``order`` (each walked backwards where ``reverse`` says), ``group``
     lanes to a bin, with the distances of every bin's end lanes to each of ``sites``."""
     zone, lanes, length, step, count, area, d_in, d_out = [], [], [], [], [], [], [], []
@@ -79,9 +89,9 @@ def chain(order, reverse, slots: list[ZoneSlots], zdist: np.ndarray, sites,
     for c, (zi, rev) in enumerate(zip(order, reverse)):
         s = slots[zi]
         idx = np.arange(s.n)[::-1] if rev else np.arange(s.n)
-        link = np.concatenate([s.link, [0.0]])          # link[m]: lane m -> m + 1
+        link = np.concatenate([s.link, [0.0]])  # link[m]: lane m -> m + 1
         for a in range(0, s.n, group):
-            g = idx[a:a + group]
+            g = idx[a : a + group]
             lo, hi = int(g.min()), int(g.max())
             zone.append(zi)
             lanes.append(g)
@@ -95,14 +105,21 @@ def chain(order, reverse, slots: list[ZoneSlots], zdist: np.ndarray, sites,
             d_out.append([_dist_to_lane(p, s.ends[g[-1]]) for p in pts])
         if c + 1 < len(order):
             step[-1] = float(zdist[zi, order[c + 1]])
-    return Chain(order=tuple(order), zone=np.array(zone), lanes=lanes,
-                  length=np.array(length), step=np.array(step), count=np.array(count, float),
-                  area=np.array(area), d_in=np.array(d_in, float).T.reshape(len(sites), -1),
-                  d_out=np.array(d_out, float).T.reshape(len(sites), -1))
+    return Chain(
+        order=tuple(order),
+        zone=np.array(zone),
+        lanes=lanes,
+        length=np.array(length),
+        step=np.array(step),
+        count=np.array(count, float),
+        area=np.array(area),
+        d_in=np.array(d_in, float).T.reshape(len(sites), -1),
+        d_out=np.array(d_out, float).T.reshape(len(sites), -1),
+    )
 
 
 def _dist_to_lane(p, ends: np.ndarray) -> float:
-    if p is None:                        # no launch site
+    if p is None:  # no launch site
         return 0.0
     return float(np.linalg.norm(ends - p, axis=1).min())
 
@@ -111,7 +128,7 @@ def cost_matrices(ch: Chain, model: TeamTimeModel) -> np.ndarray:
     """Time of team t flying bins ``i .. j-1`` of the chain as ``C[t, i, j]`` on (n + 1, n + 1);
     inf off the upper triangle (j <= i) and for runs without cells (split Notes 3)."""
     n = len(ch.length)
-    i, j = np.triu_indices(n)                            # runs of bins i..j inclusive
+    i, j = np.triu_indices(n)  # runs of bins i..j inclusive
     pl = np.concatenate([[0.0], np.cumsum(ch.length)])
     ps = np.concatenate([[0.0], np.cumsum(ch.step)])
     pn = np.concatenate([[0.0], np.cumsum(ch.count)])
@@ -163,7 +180,7 @@ def partition_teams(C: np.ndarray):
     K, n1, _ = C.shape
     n = n1 - 1
     full = (1 << K) - 1
-    dp = np.full((1 << K, n + 1), np.inf)               # pass 1: least makespan
+    dp = np.full((1 << K, n + 1), np.inf)  # pass 1: least makespan
     dp[0, 0] = 0.0
     for mask in range(full):
         if not np.isfinite(dp[mask]).any():
@@ -176,7 +193,7 @@ def partition_teams(C: np.ndarray):
     if not np.isfinite(best):
         return None
     D = np.where(C <= best * (1 + _REL) + 1e-9, C, -np.inf)
-    dq = np.full((1 << K, n + 1), -np.inf)              # pass 2: largest shortest run
+    dq = np.full((1 << K, n + 1), -np.inf)  # pass 2: largest shortest run
     dq[0, 0] = np.inf
     arg_i = np.zeros((1 << K, n + 1), np.int64)
     arg_t = np.full((1 << K, n + 1), -1, np.int64)

@@ -17,16 +17,28 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fm2plan.errors import InputError, MissionError
 from fm2plan.core.geometry import arc_length, path_length, points_at
 from fm2plan.core.model import TRANSECT, Zone, Zones
 from fm2plan.coverage.sectors.estimate import Sector, TeamTimeModel, survey_path
+from fm2plan.errors import InputError, MissionError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["ZoneSlots", "cell_xy", "cells_only", "check_inputs", "check_k", "check_launch",
-           "make_connected", "nearest_order", "owned_sectors", "project", "sub_axis", "zone_dist",
-           "zone_slots"]
+__all__ = [
+    "ZoneSlots",
+    "cell_xy",
+    "cells_only",
+    "check_inputs",
+    "check_k",
+    "check_launch",
+    "make_connected",
+    "nearest_order",
+    "owned_sectors",
+    "project",
+    "sub_axis",
+    "zone_dist",
+    "zone_slots",
+]
 
 
 def cell_xy(zones: Zones, mask: np.ndarray) -> np.ndarray:
@@ -73,8 +85,13 @@ def project(axis: np.ndarray, xy: np.ndarray, step_m: float) -> np.ndarray:
         reach = float(np.hypot(*np.ptp(np.vstack([xy, axis]), axis=0))) + step_m
         u0 = axis[0] - axis[1]
         u1 = axis[-1] - axis[-2]
-        axis = np.vstack([axis[0] + reach * u0 / max(np.linalg.norm(u0), 1e-12), axis,
-                          axis[-1] + reach * u1 / max(np.linalg.norm(u1), 1e-12)])
+        axis = np.vstack(
+            [
+                axis[0] + reach * u0 / max(np.linalg.norm(u0), 1e-12),
+                axis,
+                axis[-1] + reach * u1 / max(np.linalg.norm(u1), 1e-12),
+            ]
+        )
     dense = resample(axis, step_m)
     s = arc_length(dense)
     _, nearest = cKDTree(dense).query(xy, k=1)
@@ -92,18 +109,18 @@ class ZoneSlots:
     station than any other's."""
 
     zone: Zone
-    mask: np.ndarray          # (nx, ny) bool
-    ii: np.ndarray            # (c,) cell indices
+    mask: np.ndarray  # (nx, ny) bool
+    ii: np.ndarray  # (c,) cell indices
     jj: np.ndarray
-    t: np.ndarray             # (c,) arc length of each cell's projection on the axis, metres
-    slot: np.ndarray          # (c,) slot of each cell
-    bounds: np.ndarray        # (n + 1,) slot boundaries along the axis, metres
-    lane_len: np.ndarray      # (n,) lane length (with the turnaround extensions), metres
-    link: np.ndarray          # (n - 1,) link from lane m to lane m + 1, metres
-    ends: np.ndarray          # (n, 2, 2) both ends of each lane, metres
-    area: np.ndarray          # (n,) m²
-    mass: float               # probability mass of the zone's cells
-    edge_xy: np.ndarray       # centres of the zone's edge cells
+    t: np.ndarray  # (c,) arc length of each cell's projection on the axis, metres
+    slot: np.ndarray  # (c,) slot of each cell
+    bounds: np.ndarray  # (n + 1,) slot boundaries along the axis, metres
+    lane_len: np.ndarray  # (n,) lane length (with the turnaround extensions), metres
+    link: np.ndarray  # (n - 1,) link from lane m to lane m + 1, metres
+    ends: np.ndarray  # (n, 2, 2) both ends of each lane, metres
+    area: np.ndarray  # (n,) m²
+    mass: float  # probability mass of the zone's cells
+    edge_xy: np.ndarray  # centres of the zone's edge cells
 
     @property
     def n(self) -> int:
@@ -127,8 +144,8 @@ def zone_slots(zones: Zones, prob: np.ndarray, zone: Zone, model: TeamTimeModel)
     try:
         path = survey_path(one, model)
         seg = np.flatnonzero(path.kind[:-1] == TRANSECT)
-        ends = np.stack([path.xy[seg], path.xy[seg + 1]], axis=1)          # (n, 2, 2)
-    except InputError:                  # no lane at all (a sliver): one empty lane at its middle
+        ends = np.stack([path.xy[seg], path.xy[seg + 1]], axis=1)  # (n, 2, 2)
+    except InputError:  # no lane at all (a sliver): one empty lane at its middle
         c = xy.mean(axis=0)
         ends = np.array([[c, c]])
     station = project(axis, ends.mean(axis=1), 0.25 * zones.grid.cell)
@@ -142,13 +159,25 @@ def zone_slots(zones: Zones, prob: np.ndarray, zone: Zone, model: TeamTimeModel)
     slot = np.searchsorted(mid, t, side="right")
     # links: consecutive lanes are joined at their nearest ends (the zigzag's alternation)
     link = np.linalg.norm(ends[1:, :, None, :] - ends[:-1, None, :, :], axis=-1).min(axis=(1, 2))
-    return ZoneSlots(zone=zone, mask=mask, ii=ii, jj=jj, t=t, slot=slot, bounds=bounds,
-                      lane_len=(np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1)
-                                if model.path_timer is None
-                                else np.array([model.length_m(e) for e in ends])), link=link,
-                      ends=ends,
-                      area=np.bincount(slot, minlength=n).astype(float) * zones.grid.cell_area,
-                      mass=float(prob[ii, jj].sum()), edge_xy=_boundary_xy(zones, mask))
+    return ZoneSlots(
+        zone=zone,
+        mask=mask,
+        ii=ii,
+        jj=jj,
+        t=t,
+        slot=slot,
+        bounds=bounds,
+        lane_len=(
+            np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1)
+            if model.path_timer is None
+            else np.array([model.length_m(e) for e in ends])
+        ),
+        link=link,
+        ends=ends,
+        area=np.bincount(slot, minlength=n).astype(float) * zones.grid.cell_area,
+        mass=float(prob[ii, jj].sum()),
+        edge_xy=_boundary_xy(zones, mask),
+    )
 
 
 def cells_only(zones: Zones, prob: np.ndarray, zone: Zone) -> ZoneSlots:
@@ -158,11 +187,21 @@ def cells_only(zones: Zones, prob: np.ndarray, zone: Zone) -> ZoneSlots:
     xy = cell_xy(zones, mask)
     t = project(np.asarray(zone.axis, float), xy, 0.25 * zones.grid.cell)
     c = xy.mean(axis=0)
-    return ZoneSlots(zone=zone, mask=mask, ii=ii, jj=jj, t=t, slot=np.zeros(len(ii), np.intp),
-                      bounds=np.array([t.min(), t.max()]), lane_len=np.zeros(1),
-                      link=np.zeros(0), ends=np.array([[c, c]]),
-                      area=np.array([float(len(ii)) * zones.grid.cell_area]),
-                      mass=float(prob[ii, jj].sum()), edge_xy=_boundary_xy(zones, mask))
+    return ZoneSlots(
+        zone=zone,
+        mask=mask,
+        ii=ii,
+        jj=jj,
+        t=t,
+        slot=np.zeros(len(ii), np.intp),
+        bounds=np.array([t.min(), t.max()]),
+        lane_len=np.zeros(1),
+        link=np.zeros(0),
+        ends=np.array([[c, c]]),
+        area=np.array([float(len(ii)) * zones.grid.cell_area]),
+        mass=float(prob[ii, jj].sum()),
+        edge_xy=_boundary_xy(zones, mask),
+    )
 
 
 def check_k(k, n_lanes: int | None) -> int:
@@ -174,8 +213,11 @@ def check_k(k, n_lanes: int | None) -> int:
     if k < 1:
         raise MissionError(f"must be >= 1, got {k}", "teams.count")
     if n_lanes is not None and k > n_lanes:
-        raise MissionError(f"{k} teams but the zones hold only {n_lanes} lane(s) at this "
-                           "spacing: a sector needs at least one", "teams.count")
+        raise MissionError(
+            f"{k} teams but the zones hold only {n_lanes} lane(s) at this "
+            "spacing: a sector needs at least one",
+            "teams.count",
+        )
     return k
 
 
@@ -186,8 +228,11 @@ def check_launch(launch_xy, k: int) -> list:
         return [None] * k
     sites = list(launch_xy)
     if len(sites) != k:
-        raise MissionError(f"{len(sites)} launch site(s) for {k} teams: give one per team "
-                           "(None for a team that starts in the air)", "teams.launch")
+        raise MissionError(
+            f"{len(sites)} launch site(s) for {k} teams: give one per team "
+            "(None for a team that starts in the air)",
+            "teams.launch",
+        )
     out = []
     for p in sites:
         if p is None:
@@ -195,8 +240,7 @@ def check_launch(launch_xy, k: int) -> list:
             continue
         q = np.asarray(p, float).reshape(-1)
         if q.shape != (2,) or not np.all(np.isfinite(q)):
-            raise MissionError(f"a launch site must be a finite (x, y) point, got {p!r}",
-                               "teams.launch")
+            raise MissionError(f"a launch site must be a finite (x, y) point, got {p!r}", "teams.launch")
         out.append((float(q[0]), float(q[1])))
     return out
 
@@ -265,7 +309,7 @@ def make_connected(owner: np.ndarray, slots: list[ZoneSlots]) -> None:
             i0, i1 = s.ii.min(), s.ii.max() + 1
             j0, j1 = s.jj.min(), s.jj.max() + 1
             zm = s.mask[i0:i1, j0:j1]
-            own = owner[i0:i1, j0:j1]                   # a view: edits land in owner
+            own = owner[i0:i1, j0:j1]  # a view: edits land in owner
             for team in np.unique(own[zm]):
                 lab, n = ndimage.label(zm & (own == team), structure=structure)
                 if n <= 1:
@@ -288,8 +332,9 @@ def make_connected(owner: np.ndarray, slots: list[ZoneSlots]) -> None:
     log.warning("sectors: some pieces are still in several parts after 64 passes")
 
 
-def owned_sectors(zones: Zones, prob: np.ndarray, slots: list[ZoneSlots], owner: np.ndarray, k: int,
-             axis_of) -> list[Sector]:
+def owned_sectors(
+    zones: Zones, prob: np.ndarray, slots: list[ZoneSlots], owner: np.ndarray, k: int, axis_of
+) -> list[Sector]:
     """Split Notes 6: one Sector per team from the cells' owners (``estimated_s`` NaN)."""
     from fm2plan.coverage.zones import zone_outline
 
@@ -312,9 +357,23 @@ def owned_sectors(zones: Zones, prob: np.ndarray, slots: list[ZoneSlots], owner:
             share = float(prob[mask].sum()) / s.mass if s.mass > 0 else float(sel.mean())
             label = len(pieces) + 1
             labels[mask] = label
-            pieces.append(Zone(label=label, area_m2=float(sel.sum()) * grid.cell_area,
-                               poa=s.zone.poa * share, axis=axis, outline=outline))
+            pieces.append(
+                Zone(
+                    label=label,
+                    area_m2=float(sel.sum()) * grid.cell_area,
+                    poa=s.zone.poa * share,
+                    axis=axis,
+                    outline=outline,
+                )
+            )
         sz = Zones(grid=grid, labels=labels, level=zones.level, zones=pieces, excluded_poa=0.0)
-        out.append(Sector(team=team, zones=sz, area_m2=sum(p.area_m2 for p in pieces),
-                          poa=sum(p.poa for p in pieces), estimated_s=math.nan))
+        out.append(
+            Sector(
+                team=team,
+                zones=sz,
+                area_m2=sum(p.area_m2 for p in pieces),
+                poa=sum(p.poa for p in pieces),
+                estimated_s=math.nan,
+            )
+        )
     return out

@@ -1,5 +1,4 @@
-"""The split of the zones into sectors balanced on the teams' estimated times (:func:`split_sectors`).
-"""
+"""The split of the zones into sectors balanced on the teams' estimated times (:func:`split_sectors`)."""
 
 from __future__ import annotations
 
@@ -9,31 +8,63 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from fm2plan.errors import InfeasibleError, InputError, MissionError
 from fm2plan.core.geometry import path_length
 from fm2plan.core.model import TRANSECT, Path2D, Zone, Zones
-from fm2plan.coverage.sectors.estimate import (Sector, TeamTimeModel, path_time,
-                                               separation_strip_m, survey_path)
-from fm2plan.coverage.sectors.partition import (MAX_BINS, SUBSET_DP_MAX_TEAMS,
-                                                SUBSET_DP_MAX_WORK, better, chain, cost_matrices,
-                                                orientations, partition_identical,
-                                                partition_ordered, partition_teams, zone_orders)
-from fm2plan.coverage.sectors.slots import (ZoneSlots, check_inputs, check_k, check_launch,
-                                            make_connected, owned_sectors, sub_axis, zone_dist,
-                                            zone_slots)
+from fm2plan.coverage.sectors.estimate import (
+    Sector,
+    TeamTimeModel,
+    path_time,
+    separation_strip_m,
+    survey_path,
+)
+from fm2plan.coverage.sectors.partition import (
+    MAX_BINS,
+    SUBSET_DP_MAX_TEAMS,
+    SUBSET_DP_MAX_WORK,
+    better,
+    chain,
+    cost_matrices,
+    orientations,
+    partition_identical,
+    partition_ordered,
+    partition_teams,
+    zone_orders,
+)
+from fm2plan.coverage.sectors.slots import (
+    ZoneSlots,
+    check_inputs,
+    check_k,
+    check_launch,
+    make_connected,
+    owned_sectors,
+    sub_axis,
+    zone_dist,
+    zone_slots,
+)
+from fm2plan.errors import InfeasibleError, InputError, MissionError
 
 log = logging.getLogger(__name__)
 
 __all__ = ["split_sectors"]
 
-_AXIS_INSET = 0.25              # a cut piece's axis: this many lanes short at each end
+_AXIS_INSET = 0.25  # a cut piece's axis: this many lanes short at each end
 
 
-def split_sectors(zones: Zones, prob: np.ndarray, k: int, *, lane_spacing_m: float, cruise_mps: float,
-                  gap_m: float, launch_xy: Sequence[tuple[float, float] | None] | None = None,
-                  sortie_s: float | None = None, turnaround_s: float = 0.0,
-                  turn_s: float = 0.0, lane_end_m: float = 0.0,
-                  path_timer=None) -> list[Sector]:
+def split_sectors(
+    zones: Zones,
+    prob: np.ndarray,
+    k: int,
+    *,
+    lane_spacing_m: float,
+    cruise_mps: float,
+    gap_m: float,
+    launch_xy: Sequence[tuple[float, float] | None] | None = None,
+    sortie_s: float | None = None,
+    turnaround_s: float = 0.0,
+    turn_s: float = 0.0,
+    lane_end_m: float = 0.0,
+    path_timer=None,
+) -> list[Sector]:
     """Split the zones into ``k`` contiguous sectors balanced on the teams' mission times.
 
     Parameters
@@ -120,8 +151,9 @@ def split_sectors(zones: Zones, prob: np.ndarray, k: int, *, lane_spacing_m: flo
     (lanes across the medial axis).
     """
     prob = check_inputs(zones, prob)
-    model = TeamTimeModel.make(lane_spacing_m, cruise_mps, sortie_s, turnaround_s, turn_s, lane_end_m,
-                            path_timer)
+    model = TeamTimeModel.make(
+        lane_spacing_m, cruise_mps, sortie_s, turnaround_s, turn_s, lane_end_m, path_timer
+    )
     k = check_k(k, None)
     launch = check_launch(launch_xy, k)
     slots = [zone_slots(zones, prob, z, model) for z in zones.zones]
@@ -130,9 +162,14 @@ def split_sectors(zones: Zones, prob: np.ndarray, k: int, *, lane_spacing_m: flo
     gap = float(gap_m)
     strip = separation_strip_m(gap, model.lane_spacing_m)
     if strip > 0 and k > 1:
-        log.warning("sectors: neighbouring teams' lanes are %.4g m apart, %.4g m less than the "
-                    "gap of %.4g m: fly the lanes next to a cut at different times, or widen "
-                    "the lanes", model.lane_spacing_m, strip, gap)
+        log.warning(
+            "sectors: neighbouring teams' lanes are %.4g m apart, %.4g m less than the "
+            "gap of %.4g m: fly the lanes next to a cut at different times, or widen "
+            "the lanes",
+            model.lane_spacing_m,
+            strip,
+            gap,
+        )
     group = max(1, math.ceil(n_lanes / MAX_BINS))
     distinct = len(set(launch)) > 1
     sites = launch if distinct else [launch[0]]
@@ -151,14 +188,16 @@ def split_sectors(zones: Zones, prob: np.ndarray, k: int, *, lane_spacing_m: flo
             best = (ch, res)
     if best is None:
         if sortie_s is not None:
-            raise InfeasibleError(f"no split into {k} sectors lets every team reach its sector "
-                                  f"and back within a sortie of {float(sortie_s):.0f} s",
-                                  "flight.endurance_s")
+            raise InfeasibleError(
+                f"no split into {k} sectors lets every team reach its sector "
+                f"and back within a sortie of {float(sortie_s):.0f} s",
+                "flight.endurance_s",
+            )
         raise MissionError(f"the zones cannot be split into {k} sectors", "teams.count")
     ch, (makespan, shortest, cuts, teams) = best
 
     owner = np.full(zones.grid.shape, -1, np.int32)
-    ranges = {}                                     # (team, zone) -> (first slot, last slot)
+    ranges = {}  # (team, zone) -> (first slot, last slot)
     for r, team in enumerate(teams):
         for b in range(cuts[r], cuts[r + 1]):
             zi = int(ch.zone[b])
@@ -169,13 +208,18 @@ def split_sectors(zones: Zones, prob: np.ndarray, k: int, *, lane_spacing_m: flo
             plo, phi = ranges.get((team, zi), (lo, hi))
             ranges[(team, zi)] = (min(plo, lo), max(phi, hi))
     make_connected(owner, slots)
-    log.info("sectors: %d team(s), estimated makespan %.0f s, shortest %.0f s (zone order %s)",
-             k, makespan, shortest, [slots[z].zone.label for z in ch.order])
+    log.info(
+        "sectors: %d team(s), estimated makespan %.0f s, shortest %.0f s (zone order %s)",
+        k,
+        makespan,
+        shortest,
+        [slots[z].zone.label for z in ch.order],
+    )
 
     def axis_of(team, zi, s: ZoneSlots):
         lo, hi = ranges[(team, zi)]
         if lo == 0 and hi == s.n - 1:
-            return None                                     # the whole zone: its own axis
+            return None  # the whole zone: its own axis
         w = np.diff(s.bounds)
         reach = model.lane_spacing_m * _reach_lanes(s, model.lane_spacing_m)
         a = s.bounds[lo] + _AXIS_INSET * w[lo] - (reach if lo > 0 else 0.0)
@@ -185,8 +229,15 @@ def split_sectors(zones: Zones, prob: np.ndarray, k: int, *, lane_spacing_m: flo
     out = []
     for s in owned_sectors(zones, prob, slots, owner, k, axis_of):
         sz, path = _with_lanes(s.zones, model)
-        out.append(Sector(team=s.team, zones=sz, area_m2=s.area_m2, poa=s.poa,
-                          estimated_s=path_time(path, model, launch[s.team])))
+        out.append(
+            Sector(
+                team=s.team,
+                zones=sz,
+                area_m2=s.area_m2,
+                poa=s.poa,
+                estimated_s=path_time(path, model, launch[s.team]),
+            )
+        )
     return out
 
 
@@ -204,11 +255,19 @@ def _with_lanes(zones: Zones, model: TeamTimeModel) -> tuple[Zones, Path2D]:
     missing = [p for p in zones.zones if p.label not in flown]
     if not missing:
         return zones, path
-    pieces = [Zone(label=p.label, area_m2=p.area_m2, poa=p.poa, outline=p.outline,
-                   axis=zone_axis(zones.labels == p.label, zones.grid) if p in missing else p.axis)
-              for p in zones.zones]
-    fixed = Zones(grid=zones.grid, labels=zones.labels, level=zones.level, zones=pieces,
-                  excluded_poa=zones.excluded_poa)
+    pieces = [
+        Zone(
+            label=p.label,
+            area_m2=p.area_m2,
+            poa=p.poa,
+            outline=p.outline,
+            axis=zone_axis(zones.labels == p.label, zones.grid) if p in missing else p.axis,
+        )
+        for p in zones.zones
+    ]
+    fixed = Zones(
+        grid=zones.grid, labels=zones.labels, level=zones.level, zones=pieces, excluded_poa=zones.excluded_poa
+    )
     return fixed, survey_path(fixed, model)
 
 

@@ -58,27 +58,55 @@ import numpy as np
 from fm2plan.core.envelope import Envelope
 from fm2plan.core.measures import min_pairwise_distance
 from fm2plan.core.model import Formation, Path3D, Track
+from fm2plan.core.terrain import Terrain
 from fm2plan.flight.formation.columns import clearance
-from fm2plan.flight.formation.config import (LEADER_W_FLOOR, REACH, SEP_MARGIN, W_GOAL,
-                                             FormationConfig, configure, default_window_m,
-                                             leader_points)
+from fm2plan.flight.formation.config import (
+    LEADER_W_FLOOR,
+    REACH,
+    SEP_MARGIN,
+    W_GOAL,
+    FormationConfig,
+    configure,
+    default_window_m,
+    leader_points,
+)
 from fm2plan.flight.formation.fixed_wing import fixed_wing_followers
 from fm2plan.flight.formation.leader import leader_cap, leader_samples
 from fm2plan.flight.formation.multirotor import multirotor_followers
-from fm2plan.core.terrain import Terrain
 
 log = logging.getLogger(__name__)
 
-__all__ = ["LEADER_W_FLOOR", "REACH", "SEP_MARGIN", "W_GOAL", "FormationConfig", "configure",
-           "default_window_m", "formation", "formation_result"]
+__all__ = [
+    "LEADER_W_FLOOR",
+    "REACH",
+    "SEP_MARGIN",
+    "W_GOAL",
+    "FormationConfig",
+    "configure",
+    "default_window_m",
+    "formation",
+    "formation_result",
+]
 
 
-def formation(leader: Path3D, terrain: Terrain, *, offsets, envelope: Envelope,
-              min_separation_m: float, min_agl_m: float, height_agl_m: float, cycle_s: float,
-              window_m: float | None, cell_z_m: float, saturation_m: float,
-              forbidden: np.ndarray | None = None, obstacle_top: np.ndarray | None = None,
-              progress: Callable[[float], None] | None = None,
-              ends: Callable | None = None) -> Formation:
+def formation(
+    leader: Path3D,
+    terrain: Terrain,
+    *,
+    offsets,
+    envelope: Envelope,
+    min_separation_m: float,
+    min_agl_m: float,
+    height_agl_m: float,
+    cycle_s: float,
+    window_m: float | None,
+    cell_z_m: float,
+    saturation_m: float,
+    forbidden: np.ndarray | None = None,
+    obstacle_top: np.ndarray | None = None,
+    progress: Callable[[float], None] | None = None,
+    ends: Callable | None = None,
+) -> Formation:
     """Time-synchronised, flyable tracks of a leader and its followers in a deformable formation.
 
     Parameters
@@ -205,11 +233,21 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, envelope: Envelope,
     from fm2plan.numerics.timing import time_optimal
 
     pts = leader_points(leader)
-    cfg = configure(terrain, envelope=envelope, min_separation_m=min_separation_m,
-                    min_agl_m=min_agl_m, height_agl_m=height_agl_m, cycle_s=cycle_s,
-                    window_m=window_m, cell_z_m=cell_z_m, saturation_m=saturation_m,
-                    offsets=offsets, forbidden=forbidden, obstacle_top=obstacle_top,
-                    path_xy=pts[:, :2])
+    cfg = configure(
+        terrain,
+        envelope=envelope,
+        min_separation_m=min_separation_m,
+        min_agl_m=min_agl_m,
+        height_agl_m=height_agl_m,
+        cycle_s=cycle_s,
+        window_m=window_m,
+        cell_z_m=cell_z_m,
+        saturation_m=saturation_m,
+        offsets=offsets,
+        forbidden=forbidden,
+        obstacle_top=obstacle_top,
+        path_xy=pts[:, :2],
+    )
     off = cfg.offsets
     lead = leader_samples(pts, terrain, cfg)
     cap = leader_cap(lead, terrain, cfg)
@@ -226,18 +264,15 @@ def formation(leader: Path3D, terrain: Terrain, *, offsets, envelope: Envelope,
         return formation_result(t, pos, slot_err, terrain, cfg)
     pre, post, g_pre, g_post = ends(pos)
     a, b = pre.shape[1], post.shape[1]
-    ground = np.concatenate([g_pre, np.zeros((pos.shape[0], pos.shape[1] - 1), bool), g_post],
-                            axis=1)
+    ground = np.concatenate([g_pre, np.zeros((pos.shape[0], pos.shape[1] - 1), bool), g_post], axis=1)
     pos = np.concatenate([pre, pos, post], axis=1)
     cap = np.concatenate([np.full(a, np.inf), cap, np.full(b, np.inf)])
     slot_err = np.pad(slot_err, ((0, 0), (a, b)))
-    t = time_optimal(pos, cfg.env, leader_cap=cap, rest_start=True, rest_end=True,
-                     on_ground=ground)
+    t = time_optimal(pos, cfg.env, leader_cap=cap, rest_start=True, rest_end=True, on_ground=ground)
     return formation_result(t, pos, slot_err, terrain, cfg)
 
 
-def formation_result(t: np.ndarray, pos: np.ndarray, slot_err: np.ndarray, terrain,
-                     cfg) -> Formation:
+def formation_result(t: np.ndarray, pos: np.ndarray, slot_err: np.ndarray, terrain, cfg) -> Formation:
     """The formation's tracks from the timed samples: AGL, gray level, planned speeds, the
     measured minimum separation and each follower's slot error.
 
@@ -267,11 +302,29 @@ def formation_result(t: np.ndarray, pos: np.ndarray, slot_err: np.ndarray, terra
     vel = np.diff(pos, axis=1) / dt[None, :, None]
     vel = np.concatenate([vel, vel[:, -1:]], axis=1)
     names = ["leader"] + [f"follower-{i}" for i in range(1, u)]
-    tracks = [Track(uav=names[a], t=t.copy(), xyz=pos[a].copy(), agl=agl[a].copy(),
-                    rel_speed=rel[a].copy(), speed_mps=np.linalg.norm(vel[a], axis=1),
-                    vz_mps=vel[a, :, 2].copy()) for a in range(u)]
+    tracks = [
+        Track(
+            uav=names[a],
+            t=t.copy(),
+            xyz=pos[a].copy(),
+            agl=agl[a].copy(),
+            rel_speed=rel[a].copy(),
+            speed_mps=np.linalg.norm(vel[a], axis=1),
+            vz_mps=vel[a, :, 2].copy(),
+        )
+        for a in range(u)
+    ]
     min_sep = min_pairwise_distance(tracks) if u > 1 else float("nan")
-    log.info("formation: %d UAVs, %d samples (%.1f s), min separation %.1f m, min AGL %.1f m",
-             u, n, float(t[-1]), min_sep, float(agl.min()))
-    return Formation(tracks=tracks, min_separation_m=min_sep,
-                     slot_error_m={names[1 + i]: slot_err[i].copy() for i in range(u - 1)})
+    log.info(
+        "formation: %d UAVs, %d samples (%.1f s), min separation %.1f m, min AGL %.1f m",
+        u,
+        n,
+        float(t[-1]),
+        min_sep,
+        float(agl.min()),
+    )
+    return Formation(
+        tracks=tracks,
+        min_separation_m=min_sep,
+        slot_error_m={names[1 + i]: slot_err[i].copy() for i in range(u - 1)},
+    )

@@ -16,7 +16,6 @@ import numpy as np
 from fm2plan.core.gridops import footprint_max
 from fm2plan.core.terrain import Terrain
 
-
 __all__ = ["WALL", "CheckArgs", "Columns", "check_args", "clearance", "column_heights", "walls"]
 
 #: Column height of a no-fly cell, metres (an obstacle at every altitude).
@@ -30,8 +29,16 @@ class Columns:
     obstacle raised ground (its top with clearance, less ``min_agl``). Nothing map-sized is made:
     a large DEM around a small mission costs what the mission's window costs."""
 
-    def __init__(self, win: np.ndarray, i0: int, j0: int, base: np.ndarray,
-                 forbidden: np.ndarray | None, obst: np.ndarray | None, min_agl: float):
+    def __init__(
+        self,
+        win: np.ndarray,
+        i0: int,
+        j0: int,
+        base: np.ndarray,
+        forbidden: np.ndarray | None,
+        obst: np.ndarray | None,
+        min_agl: float,
+    ):
         self.win = np.ascontiguousarray(win, dtype=np.float64)
         self.i0, self.j0 = int(i0), int(j0)
         self.base = base
@@ -58,20 +65,35 @@ class Columns:
         wi1 = self.i0 + self.win.shape[0]
         wj1 = self.j0 + self.win.shape[1]
         if self.i0 <= i0 and i1 <= wi1 and self.j0 <= j0 and j1 <= wj1:
-            return self.win[i0 - self.i0:i1 - self.i0, j0 - self.j0:j1 - self.j0]
-        out = walls(np.array(self.base[i0:i1, j0:j1], dtype=np.float64), self.forbidden,
-                    self.obst, self.min_agl, i0, i1, j0, j1)
+            return self.win[i0 - self.i0 : i1 - self.i0, j0 - self.j0 : j1 - self.j0]
+        out = walls(
+            np.array(self.base[i0:i1, j0:j1], dtype=np.float64),
+            self.forbidden,
+            self.obst,
+            self.min_agl,
+            i0,
+            i1,
+            j0,
+            j1,
+        )
         a0, a1 = max(i0, self.i0), min(i1, wi1)
         b0, b1 = max(j0, self.j0), min(j1, wj1)
         if a0 < a1 and b0 < b1:
-            out[a0 - i0:a1 - i0, b0 - j0:b1 - j0] = self.win[a0 - self.i0:a1 - self.i0,
-                                                             b0 - self.j0:b1 - self.j0]
+            out[a0 - i0 : a1 - i0, b0 - j0 : b1 - j0] = self.win[
+                a0 - self.i0 : a1 - self.i0, b0 - self.j0 : b1 - self.j0
+            ]
         return out
 
 
-def column_heights(terrain: Terrain, xy: np.ndarray, reach_m: float, *,
-                   forbidden: np.ndarray | None = None, obstacle_top: np.ndarray | None = None,
-                   min_agl_m: float = 0.0) -> Columns:
+def column_heights(
+    terrain: Terrain,
+    xy: np.ndarray,
+    reach_m: float,
+    *,
+    forbidden: np.ndarray | None = None,
+    obstacle_top: np.ndarray | None = None,
+    min_agl_m: float = 0.0,
+) -> Columns:
     """Highest bilinear ground over each cell's square near a path (:class:`Columns`).
 
     Within ``reach_m`` (plus two cells) of the bounding box of ``xy`` the value is
@@ -99,8 +121,7 @@ def column_heights(terrain: Terrain, xy: np.ndarray, reach_m: float, *,
     return Columns(win, i0, j0, H, forbidden, obstacle_top, min_agl_m)
 
 
-def walls(h: np.ndarray, forbidden, obst, min_agl: float, i0: int, i1: int, j0: int,
-          j1: int) -> np.ndarray:
+def walls(h: np.ndarray, forbidden, obst, min_agl: float, i0: int, i1: int, j0: int, j1: int) -> np.ndarray:
     """Column heights ``h`` of cells [i0:i1, j0:j1] with their no-fly cells made walls
     (:data:`WALL`) and their obstacles raised ground (top less ``min_agl``); ``h`` is changed."""
     if forbidden is not None:
@@ -129,8 +150,9 @@ class CheckArgs:
     min_agl, ceiling, cell : float, metres
     """
 
-    def __init__(self, terrain: Terrain, *, hcol, obst, forbidden, min_agl: float,
-                 ceiling: float, cell: float):
+    def __init__(
+        self, terrain: Terrain, *, hcol, obst, forbidden, min_agl: float, ceiling: float, cell: float
+    ):
         g = terrain.grid
         flat = terrain.flat_height
         has_lohi = terrain.height_lo is not None
@@ -138,34 +160,51 @@ class CheckArgs:
         lo = np.ascontiguousarray(terrain.height_lo if has_lohi else h, dtype=np.float64)
         hi = np.ascontiguousarray(terrain.height_hi if has_lohi else h, dtype=np.float64)
         self.terrain = terrain
-        self.surface = (h, float("nan") if flat is None else float(flat), lo, hi, has_lohi,
-                        float(g.x0), float(g.y0), float(g.cell))
+        self.surface = (
+            h,
+            float("nan") if flat is None else float(flat),
+            lo,
+            hi,
+            has_lohi,
+            float(g.x0),
+            float(g.y0),
+            float(g.cell),
+        )
         # what these were made from (:meth:`made_for`)
         self.hcol_of, self.obst_of, self.forbidden_of = hcol, obst, forbidden
         cols = hcol
         if cols is None or isinstance(cols, np.ndarray):
-            cols = Columns.whole(np.ascontiguousarray(h if cols is None else cols,
-                                                      dtype=np.float64))
+            cols = Columns.whole(np.ascontiguousarray(h if cols is None else cols, dtype=np.float64))
         cf, co = cols.forbidden, cols.obst
-        self.hcol = (cols.win, cols.i0, cols.j0, cols.base, cf is not None,
-                     np.ascontiguousarray(np.zeros((1, 1), bool) if cf is None else cf,
-                                          dtype=np.bool_),
-                     co is not None,
-                     np.ascontiguousarray(cols.win if co is None else co, dtype=np.float64),
-                     float(cols.min_agl))
+        self.hcol = (
+            cols.win,
+            cols.i0,
+            cols.j0,
+            cols.base,
+            cf is not None,
+            np.ascontiguousarray(np.zeros((1, 1), bool) if cf is None else cf, dtype=np.bool_),
+            co is not None,
+            np.ascontiguousarray(cols.win if co is None else co, dtype=np.float64),
+            float(cols.min_agl),
+        )
         self.has_obst = obst is not None
         self.obst = np.ascontiguousarray(obst if self.has_obst else h, dtype=np.float64)
         self.has_forb = forbidden is not None
-        self.forb = np.ascontiguousarray(forbidden if self.has_forb
-                                         else np.zeros((1, 1), bool), dtype=np.bool_)
+        self.forb = np.ascontiguousarray(
+            forbidden if self.has_forb else np.zeros((1, 1), bool), dtype=np.bool_
+        )
         self.scalars = (float(min_agl), float(ceiling), float(cell))
 
     def made_for(self, terrain: Terrain, cfg) -> bool:
         """True when these are the arguments of ``cfg`` over ``terrain`` (same arrays, same
         scalars)."""
-        return (self.terrain is terrain and self.hcol_of is cfg.hcol and self.obst_of is cfg.obst
-                and self.forbidden_of is cfg.forbidden
-                and self.scalars == (float(cfg.min_agl), float(cfg.ceiling), float(cfg.cell)))
+        return (
+            self.terrain is terrain
+            and self.hcol_of is cfg.hcol
+            and self.obst_of is cfg.obst
+            and self.forbidden_of is cfg.forbidden
+            and self.scalars == (float(cfg.min_agl), float(cfg.ceiling), float(cfg.cell))
+        )
 
 
 def check_args(terrain: Terrain, cfg) -> CheckArgs:
@@ -173,13 +212,19 @@ def check_args(terrain: Terrain, cfg) -> CheckArgs:
     it and ``terrain``, else new ones (a configuration changed with :func:`dataclasses.replace`)."""
     k = cfg.checks
     if k is None or not k.made_for(terrain, cfg):
-        k = CheckArgs(terrain, hcol=cfg.hcol, obst=cfg.obst, forbidden=cfg.forbidden,
-                      min_agl=cfg.min_agl, ceiling=cfg.ceiling, cell=cfg.cell)
+        k = CheckArgs(
+            terrain,
+            hcol=cfg.hcol,
+            obst=cfg.obst,
+            forbidden=cfg.forbidden,
+            min_agl=cfg.min_agl,
+            ceiling=cfg.ceiling,
+            cell=cfg.cell,
+        )
     return k
 
 
-def clearance(terrain: Terrain, pts: np.ndarray, cfg,
-              radius: float) -> np.ndarray:
+def clearance(terrain: Terrain, pts: np.ndarray, cfg, radius: float) -> np.ndarray:
     """Distance from points to the obstacle ``z <= ground + min_agl``, capped at ``radius``.
 
     The ground is taken as voxel columns (one per grid cell, top at ``cfg.hcol`` + ``min_agl``)
@@ -200,5 +245,6 @@ def clearance(terrain: Terrain, pts: np.ndarray, cfg,
     k = check_args(terrain, cfg)
     pts = np.ascontiguousarray(pts, dtype=np.float64)
     # many points: shared by threads
-    return over_rows(lambda q: kernels.clearance(q, k.hcol, k.surface, float(cfg.min_agl),
-                                                 float(radius)), pts, 20000)
+    return over_rows(
+        lambda q: kernels.clearance(q, k.hcol, k.surface, float(cfg.min_agl), float(radius)), pts, 20000
+    )

@@ -39,13 +39,25 @@ from dataclasses import dataclass
 import numpy as np
 
 from fm2plan.core.envelope import Envelope
+from fm2plan.core.terrain import Terrain
 from fm2plan.errors import InputError
 from fm2plan.flight.formation.columns import CheckArgs, Columns, column_heights
-from fm2plan.core.terrain import Terrain
 
-__all__ = ["LEADER_W_FLOOR", "REACH", "SAMPLE_CELLS", "SEP_MARGIN", "S_STEP", "W_GOAL",
-           "FormationConfig", "configure", "default_window_m", "leader_points", "min_scale",
-           "shape_distances", "shape_offsets"]
+__all__ = [
+    "LEADER_W_FLOOR",
+    "REACH",
+    "SAMPLE_CELLS",
+    "SEP_MARGIN",
+    "S_STEP",
+    "W_GOAL",
+    "FormationConfig",
+    "configure",
+    "default_window_m",
+    "leader_points",
+    "min_scale",
+    "shape_distances",
+    "shape_offsets",
+]
 
 REACH = 1.5
 LEADER_W_FLOOR = 0.3
@@ -55,8 +67,9 @@ S_STEP = 0.05
 SAMPLE_CELLS = 0.5
 
 
-def default_window_m(*, cruise_speed_mps: float, cycle_s: float, min_separation_m: float,
-                     cell_m: float) -> float:
+def default_window_m(
+    *, cruise_speed_mps: float, cycle_s: float, min_separation_m: float, cell_m: float
+) -> float:
     """Default half-width of the local FM² window, metres.
 
     ``0.5 * REACH * cruise_speed_mps * cycle_s + min_separation_m``, at least 4 cells: the window
@@ -132,11 +145,22 @@ class FormationConfig:
     checks: CheckArgs | None = None
 
 
-def configure(terrain: Terrain, *, envelope: Envelope, min_separation_m: float, min_agl_m: float,
-              height_agl_m: float, cycle_s: float, window_m: float | None, cell_z_m: float,
-              saturation_m: float, offsets=(), forbidden: np.ndarray | None = None,
-              obstacle_top: np.ndarray | None = None,
-              path_xy: np.ndarray | None = None) -> FormationConfig:
+def configure(
+    terrain: Terrain,
+    *,
+    envelope: Envelope,
+    min_separation_m: float,
+    min_agl_m: float,
+    height_agl_m: float,
+    cycle_s: float,
+    window_m: float | None,
+    cell_z_m: float,
+    saturation_m: float,
+    offsets=(),
+    forbidden: np.ndarray | None = None,
+    obstacle_top: np.ndarray | None = None,
+    path_xy: np.ndarray | None = None,
+) -> FormationConfig:
     """The formation's configuration, validated and complete.
 
     Parameters
@@ -164,9 +188,14 @@ saturation_m, offsets, forbidden, obstacle_top
         raise InputError("terrain must be a fm2plan.core.terrain.Terrain", "formation")
     if not isinstance(envelope, Envelope):
         raise InputError("envelope must be a fm2plan.core.envelope.Envelope", "formation")
-    vals = dict(min_separation_m=min_separation_m, min_agl_m=min_agl_m,
-                height_agl_m=height_agl_m, cycle_s=cycle_s, cell_z_m=cell_z_m,
-                saturation_m=saturation_m)
+    vals = dict(
+        min_separation_m=min_separation_m,
+        min_agl_m=min_agl_m,
+        height_agl_m=height_agl_m,
+        cycle_s=cycle_s,
+        cell_z_m=cell_z_m,
+        saturation_m=saturation_m,
+    )
     for k, v in vals.items():
         try:
             ok = math.isfinite(float(v)) and float(v) > 0
@@ -175,8 +204,7 @@ saturation_m, offsets, forbidden, obstacle_top
         if not ok:
             raise InputError(f"{k} must be a finite number > 0, got {v!r}", "formation")
     if not float(min_agl_m) < float(height_agl_m):
-        raise InputError(f"min_agl_m ({min_agl_m:g}) must be < height_agl_m "
-                         f"({height_agl_m:g})", "formation")
+        raise InputError(f"min_agl_m ({min_agl_m:g}) must be < height_agl_m ({height_agl_m:g})", "formation")
     sep = float(min_separation_m)
     min_agl = float(min_agl_m)
     height_agl = float(height_agl_m)
@@ -186,18 +214,18 @@ saturation_m, offsets, forbidden, obstacle_top
     cz = float(cell_z_m)
     sat = float(saturation_m)
     if window_m is None:
-        window_m = default_window_m(cruise_speed_mps=envelope.cruise_speed_mps,
-                                    cycle_s=cycle, min_separation_m=sep, cell_m=cell)
+        window_m = default_window_m(
+            cruise_speed_mps=envelope.cruise_speed_mps, cycle_s=cycle, min_separation_m=sep, cell_m=cell
+        )
     try:
         w = float(window_m)
     except (TypeError, ValueError):
         w = float("nan")
     if not (math.isfinite(w) and w >= 2.0 * cell):
-        raise InputError(f"window_m must be >= two cells ({2 * cell:g} m), got "
-                         f"{window_m!r}", "formation")
-    h = SAMPLE_CELLS * min(cell, cz)                   # leader step per sample (at most)
+        raise InputError(f"window_m must be >= two cells ({2 * cell:g} m), got {window_m!r}", "formation")
+    h = SAMPLE_CELLS * min(cell, cz)  # leader step per sample (at most)
     n_sub = max(1, math.ceil(envelope.cruise_speed_mps * cycle / h))
-    reach = REACH * h                                  # a follower's repair move
+    reach = REACH * h  # a follower's repair move
     # subgoals and climbs stay this far above the surface: half-way between min_agl_m and
     # height_agl_m (at most half the saturation, at least half a voxel)
     half = 0.5 * min(sat, height_agl - min_agl)
@@ -207,31 +235,53 @@ saturation_m, offsets, forbidden, obstacle_top
     if forbidden is not None:
         forbidden = np.asarray(forbidden, dtype=bool)
         if forbidden.shape != terrain.grid.shape:
-            raise InputError(f"forbidden mask shape {forbidden.shape} != grid "
-                             f"{terrain.grid.shape}", "airspace.no_fly")
+            raise InputError(
+                f"forbidden mask shape {forbidden.shape} != grid {terrain.grid.shape}", "airspace.no_fly"
+            )
         forbidden = forbidden if forbidden.any() else None
     obst = None
     if obstacle_top is not None:
         obstacle_top = np.asarray(obstacle_top, dtype=np.float64)
         if obstacle_top.shape != terrain.grid.shape:
-            raise InputError(f"obstacle_top shape {obstacle_top.shape} != grid "
-                             f"{terrain.grid.shape}", "airspace.obstacles")
+            raise InputError(
+                f"obstacle_top shape {obstacle_top.shape} != grid {terrain.grid.shape}", "airspace.obstacles"
+            )
         obst = obstacle_top if np.isfinite(obstacle_top).any() else None
     hcol = None
     if path_xy is not None:
         # ground columns only where the formation can fly: cost scales with the mission, not
         # the map
-        extent = (float(np.linalg.norm(off, axis=1).max()) if off.size else 0.0) + 2.0 * w \
-            + sat + reach * n_sub
-        hcol = column_heights(terrain, path_xy, extent, forbidden=forbidden, obstacle_top=obst,
-                              min_agl_m=min_agl)
-    checks = CheckArgs(terrain, hcol=hcol, obst=obst, forbidden=forbidden, min_agl=min_agl,
-                       ceiling=ceiling, cell=cell)
-    return FormationConfig(env=envelope, sep=sep, min_agl=min_agl, height_agl=height_agl,
-                           ceiling=ceiling, cycle=cycle, cell=cell, cz=cz, sat=sat, window=w,
-                           h=h, n_sub=n_sub, reach=reach, z_floor=z_floor, offsets=off,
-                           lateral=lateral, forbidden=forbidden, obst=obst, hcol=hcol,
-                           checks=checks)
+        extent = (
+            (float(np.linalg.norm(off, axis=1).max()) if off.size else 0.0) + 2.0 * w + sat + reach * n_sub
+        )
+        hcol = column_heights(
+            terrain, path_xy, extent, forbidden=forbidden, obstacle_top=obst, min_agl_m=min_agl
+        )
+    checks = CheckArgs(
+        terrain, hcol=hcol, obst=obst, forbidden=forbidden, min_agl=min_agl, ceiling=ceiling, cell=cell
+    )
+    return FormationConfig(
+        env=envelope,
+        sep=sep,
+        min_agl=min_agl,
+        height_agl=height_agl,
+        ceiling=ceiling,
+        cycle=cycle,
+        cell=cell,
+        cz=cz,
+        sat=sat,
+        window=w,
+        h=h,
+        n_sub=n_sub,
+        reach=reach,
+        z_floor=z_floor,
+        offsets=off,
+        lateral=lateral,
+        forbidden=forbidden,
+        obst=obst,
+        hcol=hcol,
+        checks=checks,
+    )
 
 
 def shape_offsets(offsets, sep: float) -> np.ndarray:
@@ -243,17 +293,21 @@ def shape_offsets(offsets, sep: float) -> np.ndarray:
     try:
         off = np.asarray(offsets if offsets is not None else (), dtype=float)
     except (TypeError, ValueError):
-        raise InputError("offsets must be a sequence of (back, right, up) metres",
-                         "formation.offsets_m") from None
+        raise InputError(
+            "offsets must be a sequence of (back, right, up) metres", "formation.offsets_m"
+        ) from None
     if off.size == 0:
         return np.zeros((0, 3))
     if off.ndim != 2 or off.shape[1] != 3 or not np.all(np.isfinite(off)):
-        raise InputError(f"offsets must be (back, right, up) triples, got shape {off.shape}",
-                         "formation.offsets_m")
+        raise InputError(
+            f"offsets must be (back, right, up) triples, got shape {off.shape}", "formation.offsets_m"
+        )
     d = shape_distances(off)
     if d.min() < sep:
-        raise InputError(f"two UAVs of the shape are {d.min():.1f} m apart, below "
-                         f"min_separation_m ({sep:g})", "formation.offsets_m")
+        raise InputError(
+            f"two UAVs of the shape are {d.min():.1f} m apart, below min_separation_m ({sep:g})",
+            "formation.offsets_m",
+        )
     return off
 
 
@@ -279,12 +333,10 @@ def leader_points(leader) -> np.ndarray:
     except (TypeError, ValueError):
         raise InputError("leader.xyz must be an (n, 3) array", "formation") from None
     if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] < 2 or not np.all(np.isfinite(p)):
-        raise InputError(f"leader.xyz must be (n >= 2, 3) finite metres, got shape {p.shape}",
-                         "formation")
+        raise InputError(f"leader.xyz must be (n >= 2, 3) finite metres, got shape {p.shape}", "formation")
     keep = np.ones(p.shape[0], bool)
     keep[1:] = np.linalg.norm(np.diff(p, axis=0), axis=1) > 1e-9
     p = p[keep]
     if p.shape[0] < 2:
         raise InputError("leader path has zero length", "formation")
     return p
-

@@ -28,14 +28,26 @@ from fm2plan.core.geometry import arc_length, points_at
 from fm2plan.core.gridops import cone_lift
 from fm2plan.core.measures import min_pairwise_distance
 from fm2plan.core.model import Track
+from fm2plan.core.terrain import Terrain
 from fm2plan.errors import InfeasibleError
 from fm2plan.flight.formation.geometry import headings, slot_positions, slot_z
 from fm2plan.flight.formation.safety import admissible_all
-from fm2plan.core.terrain import Terrain
 
-__all__ = ["DUBINS_MARGIN", "SLOPE_MARGIN", "TURN_MARGIN", "anchors", "fixed_wing_followers",
-           "fixed_wing_track", "gaussian", "limit_slope", "moving_average", "pose", "running_max",
-           "slope_limited", "speed_band"]
+__all__ = [
+    "DUBINS_MARGIN",
+    "SLOPE_MARGIN",
+    "TURN_MARGIN",
+    "anchors",
+    "fixed_wing_followers",
+    "fixed_wing_track",
+    "gaussian",
+    "limit_slope",
+    "moving_average",
+    "pose",
+    "running_max",
+    "slope_limited",
+    "speed_band",
+]
 
 SLOPE_MARGIN = 0.9
 TURN_MARGIN = 0.8
@@ -68,7 +80,7 @@ def fixed_wing_track(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
     # the slowest the leader can fly with followers inside the band, and the outer follower's
     # larger lateral acceleration (1 + delta times the leader's at the same turn rate)
     delta = speed_band(env) if cfg.lateral else 0.0
-    kappa = TURN_MARGIN * a * (1.0 - delta) ** 2 / ((1.0 + delta) * env.min_speed_mps ** 2)
+    kappa = TURN_MARGIN * a * (1.0 - delta) ** 2 / ((1.0 + delta) * env.min_speed_mps**2)
     radius = 1.0 / (DUBINS_MARGIN * kappa)
     s = arc_length(pts)
     dense = points_at(pts, np.linspace(0.0, s[-1], max(2, math.ceil(s[-1] / cfg.h) + 1)), s)
@@ -84,8 +96,8 @@ def fixed_wing_track(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
                 f = np.linspace(0.0, 1.0, len(join) + 2)[1:-1]
                 parts.append(join)
                 agls.append(agl_d[j0] + f * (agl_d[j1] - agl_d[j0]))
-            parts.append(dense[i0:i1 + 1, :2])
-            agls.append(agl_d[i0:i1 + 1])
+            parts.append(dense[i0 : i1 + 1, :2])
+            agls.append(agl_d[i0 : i1 + 1])
         path = np.vstack(parts)
         agl_p = np.concatenate(agls)
         look = max(2.0 * cfg.h, 0.25 * radius)
@@ -113,7 +125,7 @@ def anchors(xy: np.ndarray, kappa_ok: float, h: float) -> list[tuple[int, int]]:
         return []
     d = np.diff(xy, axis=0)
     psi = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
-    k = np.abs(np.diff(psi)) / h                          # at the interior vertices 1..n-2
+    k = np.abs(np.diff(psi)) / h  # at the interior vertices 1..n-2
     k = np.concatenate([[0.0], moving_average(k, 2), [0.0]])
     ok = k <= kappa_ok
     runs, i, n = [], 0, len(ok)
@@ -163,7 +175,7 @@ def limit_slope(xyz: np.ndarray, cfg) -> np.ndarray:
     out = slope_limited(xyz, cfg)
     env = cfg.env
     a = min(env.max_accel_mps2, env.max_lateral_accel_mps2)
-    win = max(1, int(round(env.cruise_speed_mps ** 2 / a / cfg.h)))
+    win = max(1, int(round(env.cruise_speed_mps**2 / a / cfg.h)))
     out[:, 2] = moving_average(running_max(out[:, 2], win), win)
     return slope_limited(out, cfg)
 
@@ -234,16 +246,31 @@ def fixed_wing_followers(lead, off, terrain, cfg):
         q = pos.reshape(-1, 3)
         agl = q[:, 2] - terrain.height_at(q[:, 0], q[:, 1])
         if agl.max() > cfg.ceiling:
-            raise InfeasibleError(f"fixed-wing formation: a follower on the leader's offset track "
-                                  f"would fly {agl.max():.0f} m over the surface, above the "
-                                  f"ceiling ({cfg.ceiling:g} m)", "airspace.ceiling_agl_m")
-        tracks = [Track(uav=str(a), t=np.arange(K, dtype=float), xyz=pos[a], agl=np.zeros(K),
-                        rel_speed=np.zeros(K), speed_mps=np.zeros(K), vz_mps=np.zeros(K))
-                  for a in range(m + 1)]
-        raise InfeasibleError(f"fixed-wing formation: flying the leader's track offset by the "
-                              f"shape, two UAVs come {min_pairwise_distance(tracks):.1f} m apart "
-                              f"in the turns (min_separation_m {cfg.sep:g}); use a line "
-                              "formation, a larger spacing_m, or wider lanes", "formation")
+            raise InfeasibleError(
+                f"fixed-wing formation: a follower on the leader's offset track "
+                f"would fly {agl.max():.0f} m over the surface, above the "
+                f"ceiling ({cfg.ceiling:g} m)",
+                "airspace.ceiling_agl_m",
+            )
+        tracks = [
+            Track(
+                uav=str(a),
+                t=np.arange(K, dtype=float),
+                xyz=pos[a],
+                agl=np.zeros(K),
+                rel_speed=np.zeros(K),
+                speed_mps=np.zeros(K),
+                vz_mps=np.zeros(K),
+            )
+            for a in range(m + 1)
+        ]
+        raise InfeasibleError(
+            f"fixed-wing formation: flying the leader's track offset by the "
+            f"shape, two UAVs come {min_pairwise_distance(tracks):.1f} m apart "
+            f"in the turns (min_separation_m {cfg.sep:g}); use a line "
+            "formation, a larger spacing_m, or wider lanes",
+            "formation",
+        )
     rigid = slot_positions(lead, headings(lead, cfg.n_sub), np.ones((m, K)), off, terrain, cfg)
     return pos, np.linalg.norm(pos[1:] - rigid, axis=2)
 

@@ -15,8 +15,15 @@ from fm2plan.flight.formation.columns import check_args
 from fm2plan.flight.formation.config import S_STEP, SEP_MARGIN, W_GOAL
 from fm2plan.flight.formation.safety import sample_bounds
 
-__all__ = ["clip_to_grid", "frame_offsets", "headings", "shape_scales", "slot_positions", "slot_z",
-           "subgoal_scales"]
+__all__ = [
+    "clip_to_grid",
+    "frame_offsets",
+    "headings",
+    "shape_scales",
+    "slot_positions",
+    "slot_z",
+    "subgoal_scales",
+]
 
 
 def headings(lead: np.ndarray, n_sub: int) -> np.ndarray:
@@ -49,8 +56,9 @@ def frame_offsets(off: np.ndarray, head: np.ndarray) -> np.ndarray:
     return d
 
 
-def subgoal_scales(lead: np.ndarray, head: np.ndarray, ks: np.ndarray, off: np.ndarray,
-                   s_min: float, terrain, cfg) -> np.ndarray:
+def subgoal_scales(
+    lead: np.ndarray, head: np.ndarray, ks: np.ndarray, off: np.ndarray, s_min: float, terrain, cfg
+) -> np.ndarray:
     """Each follower's scale at the leader samples ``ks``, shape (len(ks), m): the deformed
     subgoal's (:func:`fm2plan._kernels.checks.subgoal_scales`; the samples are independent, so
     they are shared between :func:`fm2plan.runtime.threads.threads`).
@@ -76,15 +84,28 @@ def subgoal_scales(lead: np.ndarray, head: np.ndarray, ks: np.ndarray, off: np.n
     lead = np.ascontiguousarray(lead, dtype=np.float64)
     head = np.ascontiguousarray(head, dtype=np.float64)
     off = np.ascontiguousarray(off, dtype=np.float64)
-    args = (off, scales, float(s_min), k.surface, k.hcol, float(cfg.min_agl), float(cfg.sat),
-            float(cfg.height_agl), float(cfg.z_floor), float(SEP_MARGIN * cfg.sep), float(W_GOAL),
-            float(g.x0 + (g.nx - 1) * g.cell), float(g.y0 + (g.ny - 1) * g.cell))
+    args = (
+        off,
+        scales,
+        float(s_min),
+        k.surface,
+        k.hcol,
+        float(cfg.min_agl),
+        float(cfg.sat),
+        float(cfg.height_agl),
+        float(cfg.z_floor),
+        float(SEP_MARGIN * cfg.sep),
+        float(W_GOAL),
+        float(g.x0 + (g.nx - 1) * g.cell),
+        float(g.y0 + (g.ny - 1) * g.cell),
+    )
     ks = np.asarray(ks, dtype=np.int64)
     return over_rows(lambda part: kernels.subgoal_scales(lead, head, part, *args), ks, 256)
 
 
-def shape_scales(lead: np.ndarray, head: np.ndarray, off: np.ndarray, s_min: float, terrain,
-                 cfg) -> np.ndarray:
+def shape_scales(
+    lead: np.ndarray, head: np.ndarray, off: np.ndarray, s_min: float, terrain, cfg
+) -> np.ndarray:
     """Shape scale of every follower at every sample, shape (m, K)
     (:func:`fm2plan.flight.formation.formation` Notes 3)."""
     n = cfg.n_sub
@@ -101,8 +122,9 @@ def shape_scales(lead: np.ndarray, head: np.ndarray, off: np.ndarray, s_min: flo
     return np.clip(PchipInterpolator(ends, raw, axis=0)(k).T, s_min, 1.0)
 
 
-def slot_positions(lead: np.ndarray, head: np.ndarray, scale: np.ndarray, off: np.ndarray, terrain,
-                   cfg) -> np.ndarray:
+def slot_positions(
+    lead: np.ndarray, head: np.ndarray, scale: np.ndarray, off: np.ndarray, terrain, cfg
+) -> np.ndarray:
     """Every follower's slot at every sample, shape (m, K, 3)
     (:func:`fm2plan.flight.formation.formation` Notes 4)."""
     m, K = scale.shape

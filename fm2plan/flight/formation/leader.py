@@ -14,14 +14,14 @@ import math
 import numpy as np
 
 from fm2plan.core.geometry import arc_length, points_at
+from fm2plan.core.terrain import Terrain
 from fm2plan.errors import InfeasibleError
 from fm2plan.flight.formation.columns import clearance
 from fm2plan.flight.formation.config import LEADER_W_FLOOR
 from fm2plan.flight.formation.fixed_wing import fixed_wing_track, limit_slope
 from fm2plan.flight.formation.safety import sample_bounds
-from fm2plan.core.terrain import Terrain
 
-log = logging.getLogger(__package__)   # the stage's logger, one name for all its modules
+log = logging.getLogger(__package__)  # the stage's logger, one name for all its modules
 
 __all__ = ["leader_cap", "leader_samples"]
 
@@ -35,7 +35,7 @@ def leader_samples(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
     (:func:`~fm2plan.flight.formation.fixed_wing.limit_slope`) and cut at equal horizontal steps;
     every sample is at least ``min_agl_m`` over the surface.
     """
-    if cfg.env.fixed_wing:     # equal horizontal steps: its speed band is horizontal
+    if cfg.env.fixed_wing:  # equal horizontal steps: its speed band is horizontal
         pts = fixed_wing_track(pts, terrain, cfg)
         s = arc_length(pts[:, :2])
     else:
@@ -47,29 +47,37 @@ def leader_samples(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
     floor = np.maximum(ground, hi) + cfg.min_agl
     low = lead[:, 2] < floor
     if low.any():
-        log.info("formation: leader lifted to min_agl_m at %d of %d samples (max %.2f m)",
-                 int(low.sum()), low.size, float((floor - lead[:, 2]).max()))
+        log.info(
+            "formation: leader lifted to min_agl_m at %d of %d samples (max %.2f m)",
+            int(low.sum()),
+            low.size,
+            float((floor - lead[:, 2]).max()),
+        )
         lead[low, 2] = floor[low] + 1e-3
-    if cfg.env.fixed_wing:     # its vertical profile, smoothed upward from the floors
+    if cfg.env.fixed_wing:  # its vertical profile, smoothed upward from the floors
         lead = limit_slope(lead, cfg)
     top = np.minimum(ground, lo) + cfg.ceiling - 1e-3
     clash = floor + 1e-3 > top
     if clash.any():
         k = int(np.argmax(clash))
-        raise InfeasibleError(f"the surface changes by {hi[k] - lo[k]:.0f} m within one step of "
-                              f"the leader near ({lead[k, 0]:.0f}, {lead[k, 1]:.0f}): no height "
-                              f"keeps min_agl_m ({cfg.min_agl:g}) and the ceiling "
-                              f"({cfg.ceiling:g} m) there", "airspace.ceiling_agl_m")
+        raise InfeasibleError(
+            f"the surface changes by {hi[k] - lo[k]:.0f} m within one step of "
+            f"the leader near ({lead[k, 0]:.0f}, {lead[k, 1]:.0f}): no height "
+            f"keeps min_agl_m ({cfg.min_agl:g}) and the ceiling "
+            f"({cfg.ceiling:g} m) there",
+            "airspace.ceiling_agl_m",
+        )
     high = lead[:, 2] > top
     if high.any():
         if cfg.env.fixed_wing:
             k = int(np.argmax(lead[:, 2] - ground))
-            raise InfeasibleError(f"a fixed-wing cannot follow the terrain at ({lead[k, 0]:.0f}, "
-                                  f"{lead[k, 1]:.0f}) within its climb and descent rates under the "
-                                  f"ceiling ({cfg.ceiling:g} m over the surface)",
-                                  "airspace.ceiling_agl_m")
-        log.info("formation: leader held under the ceiling at %d of %d samples", int(high.sum()),
-                 high.size)
+            raise InfeasibleError(
+                f"a fixed-wing cannot follow the terrain at ({lead[k, 0]:.0f}, "
+                f"{lead[k, 1]:.0f}) within its climb and descent rates under the "
+                f"ceiling ({cfg.ceiling:g} m over the surface)",
+                "airspace.ceiling_agl_m",
+            )
+        log.info("formation: leader held under the ceiling at %d of %d samples", int(high.sum()), high.size)
         lead[high, 2] = top[high]
     return lead
 
@@ -79,5 +87,5 @@ def leader_cap(lead: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
     ref = min(cfg.sat, cfg.height_agl - cfg.min_agl)
     w = np.maximum(LEADER_W_FLOOR, clearance(terrain, lead, cfg, ref) / ref)
     if cfg.env.fixed_wing:
-        w = np.ones_like(w)          # a fixed-wing flies its band; the clearance is the path's
+        w = np.ones_like(w)  # a fixed-wing flies its band; the clearance is the path's
     return cfg.env.cruise_speed_mps * np.minimum(w[:-1], w[1:])

@@ -22,14 +22,28 @@ from fm2plan.core.gridops import nearest
 from fm2plan.errors import InfeasibleError
 from fm2plan.flight.formation.columns import Columns, clearance
 from fm2plan.flight.formation.config import min_scale
-from fm2plan.flight.formation.geometry import (clip_to_grid, frame_offsets, headings, shape_scales,
-                                               slot_positions)
+from fm2plan.flight.formation.geometry import (
+    clip_to_grid,
+    frame_offsets,
+    headings,
+    shape_scales,
+    slot_positions,
+)
 from fm2plan.flight.formation.safety import admissible, enforce, segments_ok
 
-log = logging.getLogger(__package__)   # the stage's logger, one name for all its modules
+log = logging.getLogger(__package__)  # the stage's logger, one name for all its modules
 
-__all__ = ["initial_positions", "multirotor_followers", "nearest_free", "open_segment",
-           "plan_cycle", "smoothstep", "uniform_shape", "walk", "window_velocity"]
+__all__ = [
+    "initial_positions",
+    "multirotor_followers",
+    "nearest_free",
+    "open_segment",
+    "plan_cycle",
+    "smoothstep",
+    "uniform_shape",
+    "walk",
+    "window_velocity",
+]
 
 
 def multirotor_followers(lead, off, terrain, cfg, progress):
@@ -39,8 +53,7 @@ def multirotor_followers(lead, off, terrain, cfg, progress):
     n = cfg.n_sub
     head = headings(lead, n)
     s_min = min_scale(off, cfg.sep)
-    slots = slot_positions(lead, head, shape_scales(lead, head, off, s_min, terrain, cfg), off,
-                           terrain, cfg)
+    slots = slot_positions(lead, head, shape_scales(lead, head, off, s_min, terrain, cfg), off, terrain, cfg)
     pos = np.empty((m + 1, K, 3))
     pos[0] = lead
     pos[1:, 0] = initial_positions(lead[0], head[0], off, s_min, slots[:, 0], terrain, cfg)
@@ -57,7 +70,7 @@ def multirotor_followers(lead, off, terrain, cfg, progress):
         for i in range(m):
             p = pos[1 + i, k0]
             dev = p - slots[i, k0]
-            seg = slots[i, k0 + 1:k1 + 1]
+            seg = slots[i, k0 + 1 : k1 + 1]
             if float(np.linalg.norm(dev)) < 1e-6:
                 planned[i] = seg
                 counts["slot"] += 1
@@ -70,9 +83,13 @@ def multirotor_followers(lead, off, terrain, cfg, progress):
             others = np.vstack([lead[k1][None], np.delete(slots[:, k1], i, axis=0)])
             planned[i] = plan_cycle(p, slots[i, k1], others, terrain, cfg)
             counts["fm2"] += 1
-        pos[1:, k0 + 1:k1 + 1] = enforce(pos[:, k0], lead[k0 + 1:k1 + 1], planned, terrain, cfg)
-    log.info("formation: follower cycles on the slot %d, returning %d, FM² %d", counts["slot"],
-             counts["return"], counts["fm2"])
+        pos[1:, k0 + 1 : k1 + 1] = enforce(pos[:, k0], lead[k0 + 1 : k1 + 1], planned, terrain, cfg)
+    log.info(
+        "formation: follower cycles on the slot %d, returning %d, FM² %d",
+        counts["slot"],
+        counts["return"],
+        counts["fm2"],
+    )
     return pos, np.linalg.norm(pos[1:] - slots, axis=2)
 
 
@@ -83,8 +100,11 @@ def smoothstep(f: np.ndarray) -> np.ndarray:
 
 def initial_positions(L, head, off, s_min, slot0, terrain, cfg) -> np.ndarray:
     """Followers' start positions: their slots, else the shape around the leader's first point."""
-    for attempt in (slot0, uniform_shape(L, head, off, s_min, terrain, cfg),
-                    uniform_shape(L, head, off, 1.0, terrain, cfg)):
+    for attempt in (
+        slot0,
+        uniform_shape(L, head, off, s_min, terrain, cfg),
+        uniform_shape(L, head, off, 1.0, terrain, cfg),
+    ):
         ok = True
         placed = [L]
         for g in attempt:
@@ -104,8 +124,11 @@ def initial_positions(L, head, off, s_min, slot0, terrain, cfg) -> np.ndarray:
         fixed = np.array(placed)
         ok = np.array([admissible(c[None], c, fixed, fixed, terrain, cfg)[0] for c in cands])
         if not ok.any():
-            raise InfeasibleError("cannot place the formation at the start of the leader path "
-                                  "with min_separation_m and min_agl_m", "formation")
+            raise InfeasibleError(
+                "cannot place the formation at the start of the leader path "
+                "with min_separation_m and min_agl_m",
+                "formation",
+            )
         placed.append(cands[int(np.argmax(ok))])
     return np.array(placed[1:])
 
@@ -141,10 +164,10 @@ def plan_cycle(p: np.ndarray, goal: np.ndarray, others: np.ndarray, terrain, cfg
     i1 = min(int(round(float(ci))) + half, g.nx - 1)
     j0 = max(int(round(float(cj))) - half, 0)
     j1 = min(int(round(float(cj))) + half, g.ny - 1)
-    Hw = H[i0:i1 + 1, j0:j1 + 1]
+    Hw = H[i0 : i1 + 1, j0 : j1 + 1]
     zmin = min(p[2], goal[2])
     zmax = max(p[2], goal[2])
-    room = cfg.sat + 2.0 * cfg.cz         # vertical: the slab, the gray-level ramp around it
+    room = cfg.sat + 2.0 * cfg.cz  # vertical: the slab, the gray-level ramp around it
     zlo = max(zmin - room, float(Hw.min()) + cfg.min_agl - cfg.cz)
     k0 = math.floor(zlo / cfg.cz)
     k1 = math.ceil((zmax + room) / cfg.cz)
@@ -169,7 +192,7 @@ def plan_cycle(p: np.ndarray, goal: np.ndarray, others: np.ndarray, terrain, cfg
     ps = np.clip(p - origin, 0.0, (shape - 1) * h)
     gs = np.clip(goal - origin, 0.0, (shape - 1) * h)
     pc = tuple(np.clip(nearest(ps / h).astype(int), 0, shape - 1))
-    free[pc] = True                        # the follower's own voxel is never an obstacle
+    free[pc] = True  # the follower's own voxel is never an obstacle
     gc = tuple(np.clip(nearest(gs / h).astype(int), 0, shape - 1))
     if not free[gc]:
         gs = nearest_free(free, pc, gs, h)

@@ -18,12 +18,24 @@ from fm2plan.core.measures import closest_approach
 from fm2plan.errors import InfeasibleError
 from fm2plan.flight.formation.columns import check_args
 
-__all__ = ["ESCAPE", "admissible", "admissible_all", "choose_move", "enforce", "in_forbidden",
-           "obstacle_at", "sample_bounds", "segment_ground", "segments_ok"]
+__all__ = [
+    "ESCAPE",
+    "admissible",
+    "admissible_all",
+    "choose_move",
+    "enforce",
+    "in_forbidden",
+    "obstacle_at",
+    "sample_bounds",
+    "segment_ground",
+    "segments_ok",
+]
 
 #: The 26 unit escape steps of a follower with no admissible planned move (:func:`choose_move`).
-ESCAPE = np.array([(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)
-                   if (a, b, c) != (0, 0, 0)], dtype=float)
+ESCAPE = np.array(
+    [(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1) if (a, b, c) != (0, 0, 0)],
+    dtype=float,
+)
 ESCAPE /= np.linalg.norm(ESCAPE, axis=1)[:, None]
 
 
@@ -37,7 +49,7 @@ def segment_ground(xy: np.ndarray, terrain, cfg) -> tuple[np.ndarray, np.ndarray
     a = xy[:-1, None, :2]
     pts = a + f[None, :, None] * (xy[1:, None, :2] - a)
     lo, hi = terrain.bounds_at(pts[..., 0], pts[..., 1])
-    if cfg.obst is not None:     # an obstacle is ground that far up (its top, with clearance)
+    if cfg.obst is not None:  # an obstacle is ground that far up (its top, with clearance)
         hi = np.maximum(hi, obstacle_at(pts, terrain, cfg) - cfg.min_agl)
     return lo, hi
 
@@ -66,8 +78,17 @@ def segments_ok(p: np.ndarray, terrain, cfg) -> bool:
     from fm2plan._kernels import checks as kernels
 
     k = check_args(terrain, cfg)
-    return bool(kernels.segments_ok(np.ascontiguousarray(p, dtype=np.float64), k.surface, k.obst,
-                                    k.has_obst, k.forb, k.has_forb, *k.scalars))
+    return bool(
+        kernels.segments_ok(
+            np.ascontiguousarray(p, dtype=np.float64),
+            k.surface,
+            k.obst,
+            k.has_obst,
+            k.forb,
+            k.has_forb,
+            *k.scalars,
+        )
+    )
 
 
 def enforce(start: np.ndarray, lead: np.ndarray, planned: np.ndarray, terrain, cfg) -> np.ndarray:
@@ -93,8 +114,8 @@ def enforce(start: np.ndarray, lead: np.ndarray, planned: np.ndarray, terrain, c
         for i in range(m):
             # the leader and the followers already moved at sample k (their actual moves), the
             # later followers holding where they are (so that holding stays admissible for them)
-            frm = np.vstack([prev_lead[None], prev[:i], prev[i + 1:]])
-            to = np.vstack([lead[k][None], out[:i, k], prev[i + 1:]])
+            frm = np.vstack([prev_lead[None], prev[:i], prev[i + 1 :]])
+            to = np.vstack([lead[k][None], out[:i, k], prev[i + 1 :]])
             out[i, k] = choose_move(prev[i], planned[i, k], frm, to, terrain, cfg)
         prev = out[:, k].copy()
         prev_lead = lead[k]
@@ -107,15 +128,25 @@ def admissible_all(allp: np.ndarray, terrain, cfg) -> bool:
     apart from the others over whole segments (closest approach of linear moves)."""
     from fm2plan._kernels import checks as kernels
 
-    if allp.shape[1] < 2:                  # one sample each: the points themselves
+    if allp.shape[1] < 2:  # one sample each: the points themselves
         p = allp[:, 0]
         d = np.linalg.norm(p[:, None] - p[None], axis=2)[np.triu_indices(p.shape[0], 1)]
-        return all(segments_ok(allp[a], terrain, cfg) for a in range(allp.shape[0])) and \
-            bool(np.all(d >= cfg.sep))
+        return all(segments_ok(allp[a], terrain, cfg) for a in range(allp.shape[0])) and bool(
+            np.all(d >= cfg.sep)
+        )
     k = check_args(terrain, cfg)
-    return bool(kernels.admissible_all(np.ascontiguousarray(allp, dtype=np.float64), k.surface,
-                                       k.obst, k.has_obst, k.forb, k.has_forb, *k.scalars,
-                                       float(cfg.sep)))
+    return bool(
+        kernels.admissible_all(
+            np.ascontiguousarray(allp, dtype=np.float64),
+            k.surface,
+            k.obst,
+            k.has_obst,
+            k.forb,
+            k.has_forb,
+            *k.scalars,
+            float(cfg.sep),
+        )
+    )
 
 
 def choose_move(prev, target, frm, to, terrain, cfg) -> np.ndarray:
@@ -125,7 +156,7 @@ def choose_move(prev, target, frm, to, terrain, cfg) -> np.ndarray:
     d = target - prev
     n = float(np.linalg.norm(d))
     first = prev + d * (step / n) if n > step else target.copy()
-    climbed = first.copy()    # climbed to min_agl_m, within the step (horizontal part shortened)
+    climbed = first.copy()  # climbed to min_agl_m, within the step (horizontal part shortened)
     climbed[2] = max(first[2], float(terrain.bounds_at(first[0], first[1])[1]) + cfg.min_agl + 1e-6)
     dz = climbed[2] - prev[2]
     if abs(dz) < step:
@@ -143,22 +174,27 @@ def choose_move(prev, target, frm, to, terrain, cfg) -> np.ndarray:
     rest = np.vstack([prev[None], prev[None] + step * ESCAPE])
     ok = admissible(rest, prev, frm, to, terrain, cfg)
     if not ok.any():
-        raise InfeasibleError(f"a follower near ({prev[0]:.0f}, {prev[1]:.0f}, {prev[2]:.0f}) m "
-                              "has no move keeping min_separation_m and min_agl_m", "formation")
+        raise InfeasibleError(
+            f"a follower near ({prev[0]:.0f}, {prev[1]:.0f}, {prev[2]:.0f}) m "
+            "has no move keeping min_separation_m and min_agl_m",
+            "formation",
+        )
     good = rest[ok]
     return good[np.argmin(((good - target) ** 2).sum(axis=1))]
 
 
-def admissible(c: np.ndarray, prev: np.ndarray, frm: np.ndarray, to: np.ndarray, terrain,
-               cfg) -> np.ndarray:
+def admissible(c: np.ndarray, prev: np.ndarray, frm: np.ndarray, to: np.ndarray, terrain, cfg) -> np.ndarray:
     """Moves ``prev -> c[j]`` that keep the surface, the ceiling and the separation from UAVs
     moving ``frm -> to`` over the same interval, shape (nc,) bool."""
     f = np.linspace(0.0, 1.0, 5)
     seg = prev[None, None, :] + f[None, :, None] * (c[:, None, :] - prev[None, None, :])
-    lo, hi = terrain.bounds_at(seg[..., 0], seg[..., 1])                     # (nc, 5)
+    lo, hi = terrain.bounds_at(seg[..., 0], seg[..., 1])  # (nc, 5)
     d = closest_approach(prev[None, None, :], c[:, None, :], frm[None], to[None]).min(axis=1)
-    ok = (((seg[..., 2] - hi).min(axis=1) >= cfg.min_agl)
-          & ((seg[..., 2] - lo).max(axis=1) <= cfg.ceiling) & (d >= cfg.sep))
+    ok = (
+        ((seg[..., 2] - hi).min(axis=1) >= cfg.min_agl)
+        & ((seg[..., 2] - lo).max(axis=1) <= cfg.ceiling)
+        & (d >= cfg.sep)
+    )
     if cfg.forbidden is not None:
         ok &= ~in_forbidden(seg, terrain, cfg).any(axis=1)
     if cfg.obst is not None:

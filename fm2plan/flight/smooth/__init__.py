@@ -83,24 +83,41 @@ import numpy as np
 
 from fm2plan.core.geometry import resample
 from fm2plan.core.model import Path2D, Path3D
+from fm2plan.core.terrain import Terrain
 from fm2plan.errors import InputError
 from fm2plan.flight.smooth.checks import check_heights, check_params, check_path
-from fm2plan.flight.smooth.lift import (CONTACT_CELLS, DENSIFY_CELLS, FootprintMax, densify,
-                                        floor_under, lifted_only, local_radius, over_obstacles,
-                                        tube_radius)
+from fm2plan.flight.smooth.lift import (
+    CONTACT_CELLS,
+    DENSIFY_CELLS,
+    FootprintMax,
+    densify,
+    floor_under,
+    lifted_only,
+    local_radius,
+    over_obstacles,
+    tube_radius,
+)
 from fm2plan.flight.smooth.lines import lock_band, onto_the_lines
 from fm2plan.flight.smooth.march import PIECE_CELLS, march_pieces, piece_breaks
-from fm2plan.core.terrain import Terrain
 
 log = logging.getLogger(__name__)
 
 __all__ = ["smooth", "smooth_with_info"]
 
 
-def smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: float,
-           cell_z_m: float, tube_radius_m: float, saturation_m: float,
-           ceiling_agl_m: float | None = None, forbidden: np.ndarray | None = None,
-           obstacle_top: np.ndarray | None = None) -> Path3D:
+def smooth(
+    path: Path2D,
+    terrain: Terrain,
+    *,
+    height_agl_m: float,
+    min_agl_m: float,
+    cell_z_m: float,
+    tube_radius_m: float,
+    saturation_m: float,
+    ceiling_agl_m: float | None = None,
+    forbidden: np.ndarray | None = None,
+    obstacle_top: np.ndarray | None = None,
+) -> Path3D:
     """Smooth, safe 3D path over the terrain from a 2D lawnmower path (FM² in a tube).
 
     Parameters
@@ -194,7 +211,8 @@ def smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: fl
     5. Concatenate; put the path back on the zigzag's lines away from the corners: its sideways
        offset is kept within ``r`` of a corner (the rounded turn), removed from ``2r + cell`` on,
        blended in between (:func:`~fm2plan.flight.smooth.lines.onto_the_lines`): on a straight
-       the smoothed path flies the transect itself, with the heights of FM². Resample every cell (3D arc length), compute
+       the smoothed path flies the transect itself, with the heights of FM². Resample every cell (3D arc
+       length), compute
        ``agl`` from the DEM and raise the rare point that descends below ``min_agl_m`` between
        voxel centres (lower any above ``ceiling_agl_m``), both logged.
 
@@ -202,18 +220,35 @@ def smooth(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: fl
     ----------
     Paper §3.1 steps 7–12; Sethian 1996 for the Fast Marching waves.
     """
-    out, _ = smooth_with_info(path, terrain, height_agl_m=height_agl_m, min_agl_m=min_agl_m,
-                              cell_z_m=cell_z_m, tube_radius_m=tube_radius_m,
-                              saturation_m=saturation_m, ceiling_agl_m=ceiling_agl_m,
-                              forbidden=forbidden, obstacle_top=obstacle_top)
+    out, _ = smooth_with_info(
+        path,
+        terrain,
+        height_agl_m=height_agl_m,
+        min_agl_m=min_agl_m,
+        cell_z_m=cell_z_m,
+        tube_radius_m=tube_radius_m,
+        saturation_m=saturation_m,
+        ceiling_agl_m=ceiling_agl_m,
+        forbidden=forbidden,
+        obstacle_top=obstacle_top,
+    )
     return out
 
 
-def smooth_with_info(path: Path2D, terrain: Terrain, *, height_agl_m: float, min_agl_m: float,
-                     cell_z_m: float, tube_radius_m: float, saturation_m: float,
-                     ceiling_agl_m: float | None = None, forbidden: np.ndarray | None = None,
-                     obstacle_top: np.ndarray | None = None,
-                     piece_cells: float = PIECE_CELLS) -> tuple[Path3D, dict]:
+def smooth_with_info(
+    path: Path2D,
+    terrain: Terrain,
+    *,
+    height_agl_m: float,
+    min_agl_m: float,
+    cell_z_m: float,
+    tube_radius_m: float,
+    saturation_m: float,
+    ceiling_agl_m: float | None = None,
+    forbidden: np.ndarray | None = None,
+    obstacle_top: np.ndarray | None = None,
+    piece_cells: float = PIECE_CELLS,
+) -> tuple[Path3D, dict]:
     """:func:`smooth` plus a dict of diagnostics (a test and benchmark hook).
 
     Parameters
@@ -254,17 +289,21 @@ ceiling_agl_m, forbidden, obstacle_top
     # 2. tube radii, saturation and the tube's centre line
     r = tube_radius(float(tube_radius_m), float(path.lane_spacing_m), cell)
     if r < min(cell, float(tube_radius_m)):
-        log.warning("smooth: lanes %.4g m apart are too close to keep apart in a tube of %.4g m "
-                    "cells (that needs spacing > 3.1 cells); the path is lifted but not smoothed",
-                    path.lane_spacing_m, cell)
+        log.warning(
+            "smooth: lanes %.4g m apart are too close to keep apart in a tube of %.4g m "
+            "cells (that needs spacing > 3.1 cells); the path is lifted but not smoothed",
+            path.lane_spacing_m,
+            cell,
+        )
         return lifted_only(xy, terrain, ideal, H=H, Hmin=Hmin, cz=cz, top=top)
     rz = max(min(r, H - Hmin), 1.5 * cz)
     sat = max(float(saturation_m), r)
     if forbidden is not None:
         forbidden = np.asarray(forbidden, dtype=bool)
         if forbidden.shape != grid.shape:
-            raise InputError(f"forbidden mask shape {forbidden.shape} != grid {grid.shape}",
-                             "airspace.no_fly")
+            raise InputError(
+                f"forbidden mask shape {forbidden.shape} != grid {grid.shape}", "airspace.no_fly"
+            )
         if not forbidden.any():
             forbidden = None
     hfoot = FootprintMax(terrain, forbidden, obstacle_top)
@@ -276,39 +315,76 @@ ceiling_agl_m, forbidden, obstacle_top
     # 3. the z lattice (every piece crops it)
     z0 = cz * math.floor((centre[:, 2].min() - rz - cz) / cz)
     nz = int(math.ceil((centre[:, 2].max() + rz + cz - z0) / cz)) + 1
-    log.info("smooth: lattice %d×%d cells of %g m, nz=%d levels of %g m from z=%g m",
-             grid.nx, grid.ny, cell, nz, cz, z0)
+    log.info(
+        "smooth: lattice %d×%d cells of %g m, nz=%d levels of %g m from z=%g m",
+        grid.nx,
+        grid.ny,
+        cell,
+        nz,
+        cz,
+        z0,
+    )
 
     # the tube is narrowed where other parts of the path come close (no short-cut between them)
     rad, contacts = local_radius(dense, s, r, cell)
     if len(contacts):
-        log.info("smooth: tube narrowed at %d of %d centre-line points; %d pairs of points of "
-                 "different parts of the path within %.3g cells", int((rad < r).sum()), len(rad),
-                 len(contacts), CONTACT_CELLS)
+        log.info(
+            "smooth: tube narrowed at %d of %d centre-line points; %d pairs of points of "
+            "different parts of the path within %.3g cells",
+            int((rad < r).sum()),
+            len(rad),
+            len(contacts),
+            CONTACT_CELLS,
+        )
 
     # 4. pieces (parts of the path that touch are put in different pieces)
     ext = r + 2.0 * max(cell, cz)
     split = [(s[i] + ext, s[j] - 2.0 * ext) for i, j in contacts]
-    breaks, unsplit = piece_breaks(s, corner_dist, piece_cells * cell, 2.0 * ext, split=split,
-                                   split_clear=ext)
+    breaks, unsplit = piece_breaks(
+        s, corner_dist, piece_cells * cell, 2.0 * ext, split=split, split_clear=ext
+    )
     if unsplit:
-        log.info("smooth: %d of them without a straight stretch between (next to a shared turn)",
-                 unsplit)
+        log.info("smooth: %d of them without a straight stretch between (next to a shared turn)", unsplit)
     lock = lock_band(r, cell)
-    info = {"smoothed": True, "saturation_m": sat, "tube_radius_m": r, "tube_radius_z_m": rz,
-            "min_local_radius_m": float(rad.min()), "contacts": len(contacts),
-            "unsplit_contacts": unsplit, "lock_m": lock, "nz": nz, "z0": z0,
-            "pieces": len(breaks) - 1, "regions": [], "tube_voxels": 0, "region_voxels": 0}
-    pieces, regions, tube_voxels = march_pieces(centre, s, breaks, rad, terrain, hfoot, ext=ext,
-                                                H=H, Hmin=Hmin, rz=rz, top=top, z0=z0, nz=nz,
-                                                cz=cz, sat=sat)
+    info = {
+        "smoothed": True,
+        "saturation_m": sat,
+        "tube_radius_m": r,
+        "tube_radius_z_m": rz,
+        "min_local_radius_m": float(rad.min()),
+        "contacts": len(contacts),
+        "unsplit_contacts": unsplit,
+        "lock_m": lock,
+        "nz": nz,
+        "z0": z0,
+        "pieces": len(breaks) - 1,
+        "regions": [],
+        "tube_voxels": 0,
+        "region_voxels": 0,
+    }
+    pieces, regions, tube_voxels = march_pieces(
+        centre,
+        s,
+        breaks,
+        rad,
+        terrain,
+        hfoot,
+        ext=ext,
+        H=H,
+        Hmin=Hmin,
+        rz=rz,
+        top=top,
+        z0=z0,
+        nz=nz,
+        cz=cz,
+        sat=sat,
+    )
     info["regions"] = regions
     info["tube_voxels"] = tube_voxels
     info["region_voxels"] = sum(reg.size for reg in regions)
 
     # 5. back on the lines, resample, AGL, safety raise
-    xyz = onto_the_lines(np.vstack(pieces), dense, s, corner_dist, *lock, reach=ext + 2.0 * r,
-                         behind=cell)
+    xyz = onto_the_lines(np.vstack(pieces), dense, s, corner_dist, *lock, reach=ext + 2.0 * r, behind=cell)
     xyz = resample(xyz, min(cell, cz))
     h = terrain.height_at(xyz[:, 0], xyz[:, 1])
     agl = xyz[:, 2] - h
@@ -316,20 +392,34 @@ ceiling_agl_m, forbidden, obstacle_top
     info["raised_points"] = int(low.sum())
     info["max_raise_m"] = float((Hmin - agl[low]).max()) if low.any() else 0.0
     if low.any():
-        log.info("smooth: raised %d of %d points to min_agl_m (at most %.2f m)",
-                 int(low.sum()), len(xyz), info["max_raise_m"])
+        log.info(
+            "smooth: raised %d of %d points to min_agl_m (at most %.2f m)",
+            int(low.sum()),
+            len(xyz),
+            info["max_raise_m"],
+        )
         xyz[low, 2] = h[low] + Hmin
         agl = xyz[:, 2] - h
     high = agl > top if top is not None else np.zeros(len(agl), bool)
     info["lowered_points"] = int(high.sum())
     info["max_lower_m"] = float((agl[high] - top).max()) if high.any() else 0.0
     if high.any():
-        log.info("smooth: lowered %d of %d points to the ceiling (at most %.2f m)",
-                 int(high.sum()), len(xyz), info["max_lower_m"])
+        log.info(
+            "smooth: lowered %d of %d points to the ceiling (at most %.2f m)",
+            int(high.sum()),
+            len(xyz),
+            info["max_lower_m"],
+        )
         xyz[high, 2] = h[high] + top
         agl = xyz[:, 2] - h
     info["seconds"] = time.perf_counter() - t0
-    log.info("smooth: %d pieces, %d tube voxels in %d region voxels (largest %s), %d points, %.2f s",
-             info["pieces"], info["tube_voxels"], info["region_voxels"],
-             max(info["regions"], key=lambda g: g.size).shape, len(xyz), info["seconds"])
+    log.info(
+        "smooth: %d pieces, %d tube voxels in %d region voxels (largest %s), %d points, %.2f s",
+        info["pieces"],
+        info["tube_voxels"],
+        info["region_voxels"],
+        max(info["regions"], key=lambda g: g.size).shape,
+        len(xyz),
+        info["seconds"],
+    )
     return Path3D(xyz=xyz, agl=agl, ideal=ideal, nz=nz), info

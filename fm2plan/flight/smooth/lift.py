@@ -17,11 +17,23 @@ from fm2plan.core.gridops import cone_lift, footprint_max
 from fm2plan.core.model import Path3D
 from fm2plan.core.terrain import Terrain
 
-log = logging.getLogger(__package__)   # the stage's logger, one name for all its modules
+log = logging.getLogger(__package__)  # the stage's logger, one name for all its modules
 
-__all__ = ["CONTACT_CELLS", "CORNER_DEG", "DENSIFY_CELLS", "MAX_RADIUS_FRACTION", "WALL_CELLS",
-           "FootprintMax", "column_point", "densify", "floor_under", "lifted_only", "local_radius",
-           "over_obstacles", "tube_radius"]
+__all__ = [
+    "CONTACT_CELLS",
+    "CORNER_DEG",
+    "DENSIFY_CELLS",
+    "MAX_RADIUS_FRACTION",
+    "WALL_CELLS",
+    "FootprintMax",
+    "column_point",
+    "densify",
+    "floor_under",
+    "lifted_only",
+    "local_radius",
+    "over_obstacles",
+    "tube_radius",
+]
 
 #: Largest tube radius, as a fraction of the track spacing, that keeps adjacent transects apart.
 MAX_RADIUS_FRACTION = 0.45
@@ -49,8 +61,13 @@ def tube_radius(radius_m: float, lane_spacing_m: float, cell: float) -> float:
         return radius_m
     r = max(cap, 0.0)
     if r >= cell:
-        log.warning("smooth: tube radius reduced from %.4g m to %.4g m so that adjacent transects "
-                    "%.4g m apart stay in separate tubes", radius_m, r, lane_spacing_m)
+        log.warning(
+            "smooth: tube radius reduced from %.4g m to %.4g m so that adjacent transects "
+            "%.4g m apart stay in separate tubes",
+            radius_m,
+            r,
+            lane_spacing_m,
+        )
     return r
 
 
@@ -74,7 +91,7 @@ def densify(xy: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray, np.nda
         parts.append(p + t * d)
     parts.append(xy[-1:])
     dense = np.vstack(parts)
-    sv = arc_length(xy)                                        # arc length at the vertices
+    sv = arc_length(xy)  # arc length at the vertices
     s = arc_length(dense)
     # corner vertices
     u = seg / seglen[:, None]
@@ -87,8 +104,7 @@ def densify(xy: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray, np.nda
     return dense, corner_dist, s
 
 
-def local_radius(pts: np.ndarray, s: np.ndarray, r: float, cell: float
-                  ) -> tuple[np.ndarray, np.ndarray]:
+def local_radius(pts: np.ndarray, s: np.ndarray, r: float, cell: float) -> tuple[np.ndarray, np.ndarray]:
     """Tube radius at every centre-line point, and the pairs of points whose chains touch.
 
     Parameters
@@ -146,8 +162,9 @@ class FootprintMax:
     (``height_hi`` / ``height_lo``) where the planning grid resamples it, and the forbidden cells
     (no-fly zones)."""
 
-    def __init__(self, terrain: Terrain, forbidden: np.ndarray | None = None,
-                 obstacle_top: np.ndarray | None = None):
+    def __init__(
+        self, terrain: Terrain, forbidden: np.ndarray | None = None, obstacle_top: np.ndarray | None = None
+    ):
         self.h = terrain.height
         self.hi = terrain.height_hi
         self.lo = terrain.height_lo
@@ -180,8 +197,15 @@ class FootprintMax:
         return float(self.crop(i, i + 1, j, j + 1)[0, 0])
 
 
-def column_point(p: np.ndarray, terrain: Terrain, hfoot: FootprintMax, H: float, Hmin: float,
-                 rz: float, top: float | None = None) -> np.ndarray:
+def column_point(
+    p: np.ndarray,
+    terrain: Terrain,
+    hfoot: FootprintMax,
+    H: float,
+    Hmin: float,
+    rz: float,
+    top: float | None = None,
+) -> np.ndarray:
     """A start/end/join point: (x, y) of ``p``, z at the middle of the free part of its tube column.
 
     The tube spans ``p[2] ± rz``; its free part starts at the footprint's highest ground plus
@@ -217,8 +241,16 @@ def over_obstacles(pts: np.ndarray, s: np.ndarray, top: np.ndarray, terrain: Ter
     return cone_lift(top[terrain.grid.nearest_ij(pts[:, 0], pts[:, 1])], s, down=1.0, up=1.0)
 
 
-def lifted_only(xy: np.ndarray, terrain: Terrain, ideal: np.ndarray, *, H: float, Hmin: float,
-                cz: float, top: float | None = None) -> tuple[Path3D, dict]:
+def lifted_only(
+    xy: np.ndarray,
+    terrain: Terrain,
+    ideal: np.ndarray,
+    *,
+    H: float,
+    Hmin: float,
+    cz: float,
+    top: float | None = None,
+) -> tuple[Path3D, dict]:
     """The lifted zigzag itself (every vertex kept), at least ``Hmin`` above its cells' footprints
     (and at most ``top`` above the surface), and the diagnostics of
     :func:`fm2plan.flight.smooth.smooth_with_info` (``smoothed`` False): what is flown where the
@@ -230,6 +262,16 @@ def lifted_only(xy: np.ndarray, terrain: Terrain, ideal: np.ndarray, *, H: float
     agl = p[:, 2] - terrain.height_at(p[:, 0], p[:, 1])
     z0 = cz * math.floor((p[:, 2].min() - H) / cz)
     nz = int(math.ceil((p[:, 2].max() + H - z0) / cz)) + 1
-    info = {"smoothed": False, "nz": nz, "z0": z0, "pieces": 0, "regions": [], "tube_voxels": 0,
-            "region_voxels": 0, "raised_points": 0, "max_raise_m": 0.0, "tube_radius_m": 0.0}
+    info = {
+        "smoothed": False,
+        "nz": nz,
+        "z0": z0,
+        "pieces": 0,
+        "regions": [],
+        "tube_voxels": 0,
+        "region_voxels": 0,
+        "raised_points": 0,
+        "max_raise_m": 0.0,
+        "tube_radius_m": 0.0,
+    }
     return Path3D(xyz=p, agl=agl, ideal=ideal, nz=nz), info

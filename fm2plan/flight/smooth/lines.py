@@ -15,8 +15,17 @@ def lock_band(r: float, cell: float) -> tuple[float, float]:
     return r, 2.0 * r + cell
 
 
-def onto_the_lines(pts: np.ndarray, dense: np.ndarray, s: np.ndarray, corner_dist: np.ndarray,
-                   a: float, b: float, *, reach: float, behind: float) -> np.ndarray:
+def onto_the_lines(
+    pts: np.ndarray,
+    dense: np.ndarray,
+    s: np.ndarray,
+    corner_dist: np.ndarray,
+    a: float,
+    b: float,
+    *,
+    reach: float,
+    behind: float,
+) -> np.ndarray:
     """The smoothed path with its sideways offset from the zigzag removed away from the corners.
 
     Parameters
@@ -64,9 +73,15 @@ def onto_the_lines(pts: np.ndarray, dense: np.ndarray, s: np.ndarray, corner_dis
     cand = cand.reshape(len(pts), kq)
     from fm2plan._kernels.matching import match_in_order
 
-    match = np.full(len(pts), -1, np.intp)            # candidates come nearest first
-    match_in_order(np.ascontiguousarray(cand, dtype=np.intp), np.ascontiguousarray(s, float),
-                   float(s[0]), float(behind), float(reach), match)
+    match = np.full(len(pts), -1, np.intp)  # candidates come nearest first
+    match_in_order(
+        np.ascontiguousarray(cand, dtype=np.intp),
+        np.ascontiguousarray(s, float),
+        float(s[0]),
+        float(behind),
+        float(reach),
+        match,
+    )
     good = match >= 0
     k = np.where(good, match, 0)
     t = dense[np.minimum(k + 1, n - 1)] - dense[np.maximum(k - 1, 0)]

@@ -20,24 +20,47 @@ from dataclasses import dataclass
 import numpy as np
 
 from fm2plan.core.gridops import nearest
+from fm2plan.core.terrain import Terrain
 from fm2plan.errors import InfeasibleError
 from fm2plan.flight.smooth.lift import FootprintMax, column_point
 from fm2plan.flight.smooth.tube import Region, holds, snap_free, tube_and_free, tube_region
-from fm2plan.core.terrain import Terrain
 
-log = logging.getLogger(__package__)   # the stage's logger, one name for all its modules
+log = logging.getLogger(__package__)  # the stage's logger, one name for all its modules
 
-__all__ = ["PIECE_CELLS", "PieceSetup", "SetupsAhead", "cut_at", "march_pieces", "piece_breaks",
-           "piece_setup", "plan_piece", "raise_cut"]
+__all__ = [
+    "PIECE_CELLS",
+    "PieceSetup",
+    "SetupsAhead",
+    "cut_at",
+    "march_pieces",
+    "piece_breaks",
+    "piece_setup",
+    "plan_piece",
+    "raise_cut",
+]
 
 #: Path length of one FM² piece, in cells (:func:`fm2plan.flight.smooth.smooth`, Pieces).
 PIECE_CELLS = 160
 
 
-def march_pieces(centre: np.ndarray, s: np.ndarray, breaks: list[int], rad: np.ndarray,
-                 terrain: Terrain, hfoot: FootprintMax, *, ext: float, H: float, Hmin: float,
-                 rz: float, top: float | None, z0: float, nz: int, cz: float,
-                 sat: float) -> tuple[list[np.ndarray], list[Region], int]:
+def march_pieces(
+    centre: np.ndarray,
+    s: np.ndarray,
+    breaks: list[int],
+    rad: np.ndarray,
+    terrain: Terrain,
+    hfoot: FootprintMax,
+    *,
+    ext: float,
+    H: float,
+    Hmin: float,
+    rz: float,
+    top: float | None,
+    z0: float,
+    nz: int,
+    cz: float,
+    sat: float,
+) -> tuple[list[np.ndarray], list[Region], int]:
     """The FM² geodesics of the pieces between consecutive ``breaks``, each from where the
     previous one ended (step 4 of :func:`fm2plan.flight.smooth.smooth`).
 
@@ -69,11 +92,16 @@ def march_pieces(centre: np.ndarray, s: np.ndarray, breaks: list[int], rad: np.n
         hi = int(np.searchsorted(s, s[gi] + ext, side="right"))
         jobs.append((b, lo, hi, column_point(centre[gi], terrain, hfoot, H, Hmin, rz, top)))
     kw = dict(z0=z0, nz=nz, cz=cz, rz=rz, min_agl_m=Hmin, saturation_m=sat, ceiling_agl_m=top)
-    with SetupsAhead(jobs, lambda job: piece_setup(centre[job[1]:job[2]], (job[3],), terrain, hfoot,
-                                                   r=rad[job[1]:job[2]], **kw)) as ahead:
+    with SetupsAhead(
+        jobs,
+        lambda job: piece_setup(
+            centre[job[1] : job[2]], (job[3],), terrain, hfoot, r=rad[job[1] : job[2]], **kw
+        ),
+    ) as ahead:
         for k, (b, lo, hi, goal) in enumerate(jobs):
-            pts, reg, ntube = plan_piece(centre[lo:hi], start, goal, terrain, hfoot,
-                                         r=rad[lo:hi], setup=ahead.get(k), **kw)
+            pts, reg, ntube = plan_piece(
+                centre[lo:hi], start, goal, terrain, hfoot, r=rad[lo:hi], setup=ahead.get(k), **kw
+            )
             if b != last:
                 pts = cut_at(pts, centre[b], centre[b + 1] - centre[b - 1], ext)
             regions.append(reg)
@@ -84,8 +112,14 @@ def march_pieces(centre: np.ndarray, s: np.ndarray, breaks: list[int], rad: np.n
     return pieces, regions, tube_voxels
 
 
-def piece_breaks(s: np.ndarray, corner_dist: np.ndarray, max_len: float, min_clear: float,
-                 split=(), split_clear: float | None = None) -> tuple[list[int], int]:
+def piece_breaks(
+    s: np.ndarray,
+    corner_dist: np.ndarray,
+    max_len: float,
+    min_clear: float,
+    split=(),
+    split_clear: float | None = None,
+) -> tuple[list[int], int]:
     """Indices of the joins between pieces (first and last point included), and how many
     ``split`` intervals could not be given one.
 
@@ -145,16 +179,15 @@ def cut_at(pts: np.ndarray, join: np.ndarray, tangent: np.ndarray, near: float) 
     proj = (pts[:, :2] - join[:2]) @ t
     k = np.flatnonzero((proj[:-1] < 0) & (proj[1:] >= 0)) + 1
     if k.size:
-        w = proj[k] / (proj[k] - proj[k - 1])            # weight of the point behind
+        w = proj[k] / (proj[k] - proj[k - 1])  # weight of the point behind
         c = w[:, None] * pts[k - 1] + (1.0 - w[:, None]) * pts[k]
         d = np.hypot(c[:, 0] - join[0], c[:, 1] - join[1])
         best = int(np.argmin(d))
         if d[best] <= near:
-            return np.vstack([pts[:k[best]], c[best]])
+            return np.vstack([pts[: k[best]], c[best]])
     q = int(np.argmin(np.hypot(pts[:, 0] - join[0], pts[:, 1] - join[1])))
-    log.debug("smooth: no crossing at the join (%.0f, %.0f) m; cut at the nearest point",
-              join[0], join[1])
-    return pts[:max(q, 1) + 1]
+    log.debug("smooth: no crossing at the join (%.0f, %.0f) m; cut at the nearest point", join[0], join[1])
+    return pts[: max(q, 1) + 1]
 
 
 @dataclass(frozen=True)
@@ -169,9 +202,21 @@ class PieceSetup:
     W: np.ndarray | None
 
 
-def piece_setup(centre: np.ndarray, ends, terrain: Terrain, hfoot: FootprintMax, *, z0: float,
-                nz: int, cz: float, r, rz: float, min_agl_m: float, saturation_m: float,
-                ceiling_agl_m: float | None = None) -> PieceSetup:
+def piece_setup(
+    centre: np.ndarray,
+    ends,
+    terrain: Terrain,
+    hfoot: FootprintMax,
+    *,
+    z0: float,
+    nz: int,
+    cz: float,
+    r,
+    rz: float,
+    min_agl_m: float,
+    saturation_m: float,
+    ceiling_agl_m: float | None = None,
+) -> PieceSetup:
     """Region around ``centre`` and the ``ends`` (the goal, and the start once known), tube, free
     voxels and ``W``: the saturated distance to the obstacles (tube wall, ground, ceiling)
     measured with the vertical spacing stretched by ``max(r) / rz``, the metric in which the
@@ -182,8 +227,18 @@ def piece_setup(centre: np.ndarray, ends, terrain: Terrain, hfoot: FootprintMax,
 
     g = terrain.grid
     reg = tube_region(np.vstack([centre, *ends]), terrain, z0=z0, nz=nz, cz=cz, r=r, rz=rz)
-    tube, free = tube_and_free(centre, terrain, hfoot, reg, z0=z0, cz=cz, r=r, rz=rz,
-                               min_agl_m=min_agl_m, ceiling_agl_m=ceiling_agl_m)
+    tube, free = tube_and_free(
+        centre,
+        terrain,
+        hfoot,
+        reg,
+        z0=z0,
+        cz=cz,
+        r=r,
+        rz=rz,
+        min_agl_m=min_agl_m,
+        ceiling_agl_m=ceiling_agl_m,
+    )
     usable = tube & free
     W = None
     if usable.any():
@@ -211,8 +266,7 @@ class SetupsAhead:
         if self.n > 1:
             from concurrent.futures import ThreadPoolExecutor
 
-            self.pool = ThreadPoolExecutor(max_workers=self.n - 1,
-                                           thread_name_prefix="fm2plan-smooth")
+            self.pool = ThreadPoolExecutor(max_workers=self.n - 1, thread_name_prefix="fm2plan-smooth")
         return self
 
     def __exit__(self, *exc) -> None:
@@ -231,10 +285,23 @@ class SetupsAhead:
         return self.futures.pop(k).result()
 
 
-def plan_piece(centre: np.ndarray, start: np.ndarray, goal: np.ndarray, terrain: Terrain,
-               hfoot: FootprintMax, *, z0: float, nz: int, cz: float, r, rz: float,
-               min_agl_m: float, saturation_m: float, ceiling_agl_m: float | None = None,
-               setup: PieceSetup | None = None) -> tuple[np.ndarray, Region, int]:
+def plan_piece(
+    centre: np.ndarray,
+    start: np.ndarray,
+    goal: np.ndarray,
+    terrain: Terrain,
+    hfoot: FootprintMax,
+    *,
+    z0: float,
+    nz: int,
+    cz: float,
+    r,
+    rz: float,
+    min_agl_m: float,
+    saturation_m: float,
+    ceiling_agl_m: float | None = None,
+    setup: PieceSetup | None = None,
+) -> tuple[np.ndarray, Region, int]:
     """FM² geodesic from ``start`` to ``goal`` inside the tube around ``centre`` (metric xyz).
 
     ``r`` is the tube radius at each centre point (or one value); ``W`` is made by
@@ -244,8 +311,16 @@ def plan_piece(centre: np.ndarray, start: np.ndarray, goal: np.ndarray, terrain:
     from fm2plan.numerics import fm2
 
     g = terrain.grid
-    kw = dict(z0=z0, nz=nz, cz=cz, r=r, rz=rz, min_agl_m=min_agl_m, saturation_m=saturation_m,
-              ceiling_agl_m=ceiling_agl_m)
+    kw = dict(
+        z0=z0,
+        nz=nz,
+        cz=cz,
+        r=r,
+        rz=rz,
+        min_agl_m=min_agl_m,
+        saturation_m=saturation_m,
+        ceiling_agl_m=ceiling_agl_m,
+    )
     # the region of the tube and the goal; the start widens it only when its voxel is outside
     # (it lies in the tube, so hardly ever): the set-up made ahead without the start is then
     # the one needed
@@ -253,8 +328,7 @@ def plan_piece(centre: np.ndarray, start: np.ndarray, goal: np.ndarray, terrain:
     ends = (goal,)
     if not holds(reg, start, terrain, z0, cz):
         ends = (start, goal)
-        reg = tube_region(np.vstack([centre, start, goal]), terrain, z0=z0, nz=nz, cz=cz, r=r,
-                          rz=rz)
+        reg = tube_region(np.vstack([centre, start, goal]), terrain, z0=z0, nz=nz, cz=cz, r=r, rz=rz)
     if setup is None or setup.reg != reg:
         setup = piece_setup(centre, ends, terrain, hfoot, **kw)
     tube, usable = setup.tube, setup.usable
@@ -267,15 +341,18 @@ def plan_piece(centre: np.ndarray, start: np.ndarray, goal: np.ndarray, terrain:
         if ceiling_agl_m is not None:
             from scipy import ndimage
 
-            _, free0 = tube_and_free(centre, terrain, hfoot, reg, z0=z0, cz=cz, r=r, rz=rz,
-                                     min_agl_m=min_agl_m)
+            _, free0 = tube_and_free(
+                centre, terrain, hfoot, reg, z0=z0, cz=cz, r=r, rz=rz, min_agl_m=min_agl_m
+            )
             ok0 = tube & free0
             if s_loc is None:
                 by_ceiling = bool(ok0.any())
             else:
                 lab, _ = ndimage.label(ok0)
-                ends = [tuple(np.clip(nearest(p / h).astype(int), 0, np.array(reg.shape) - 1))
-                        for p in (s_loc, g_loc)]
+                ends = [
+                    tuple(np.clip(nearest(p / h).astype(int), 0, np.array(reg.shape) - 1))
+                    for p in (s_loc, g_loc)
+                ]
                 by_ceiling = bool(lab[ends[0]] and lab[ends[0]] == lab[ends[1]])
         raise_cut(start, goal, by_ceiling)
 
@@ -302,7 +379,11 @@ def raise_cut(start: np.ndarray, goal: np.ndarray, by_ceiling: bool) -> None:
         raise InfeasibleError(
             f"no path under the ceiling {where}: the terrain rises faster than the band between "
             "flight.min_agl_m and the ceiling allows; raise airspace.ceiling_agl_m or lower "
-            "flight.min_agl_m", "airspace.ceiling_agl_m")
+            "flight.min_agl_m",
+            "airspace.ceiling_agl_m",
+        )
     raise InfeasibleError(
         f"the tube is cut by the terrain {where}; increase smoothing.tube_radius_m or "
-        "flight.height_agl_m, or lower flight.min_agl_m", "smooth")
+        "flight.height_agl_m, or lower flight.min_agl_m",
+        "smooth",
+    )

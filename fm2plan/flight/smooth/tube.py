@@ -14,11 +14,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from fm2plan.core.gridops import nearest
+from fm2plan.core.terrain import Terrain
 from fm2plan.errors import InfeasibleError
 from fm2plan.flight.smooth.lift import FootprintMax
-from fm2plan.core.terrain import Terrain
 
-log = logging.getLogger(__package__)   # the stage's logger, one name for all its modules
+log = logging.getLogger(__package__)  # the stage's logger, one name for all its modules
 
 __all__ = ["Region", "holds", "path_voxels", "snap_free", "tube_and_free", "tube_region"]
 
@@ -48,8 +48,13 @@ def path_voxels(centre: np.ndarray, terrain: Terrain, z0: float, cz: float) -> n
     (up first, then x, then y, then down), so a chain of them is 6-connected as the FMM needs.
     """
     g = terrain.grid
-    v = np.column_stack([nearest((centre[:, 0] - g.x0) / g.cell), nearest((centre[:, 1] - g.y0) / g.cell),
-                         nearest((centre[:, 2] - z0) / cz)]).astype(np.intp)
+    v = np.column_stack(
+        [
+            nearest((centre[:, 0] - g.x0) / g.cell),
+            nearest((centre[:, 1] - g.y0) / g.cell),
+            nearest((centre[:, 2] - z0) / cz),
+        ]
+    ).astype(np.intp)
     v[:, 0] = np.clip(v[:, 0], 0, g.nx - 1)
     v[:, 1] = np.clip(v[:, 1], 0, g.ny - 1)
     keep = np.concatenate([[True], np.any(np.diff(v, axis=0) != 0, axis=1)])
@@ -74,8 +79,9 @@ def path_voxels(centre: np.ndarray, terrain: Terrain, z0: float, cz: float) -> n
     return np.vstack([v, np.asarray(extra, dtype=np.intp).reshape(-1, 3)])
 
 
-def tube_region(centre: np.ndarray, terrain: Terrain, *, z0: float, nz: int, cz: float,
-                r, rz: float) -> Region:
+def tube_region(
+    centre: np.ndarray, terrain: Terrain, *, z0: float, nz: int, cz: float, r, rz: float
+) -> Region:
     """Bounding region of the tube around ``centre`` points (metric x, y, z), plus one voxel.
 
     Parameters
@@ -109,9 +115,19 @@ def tube_region(centre: np.ndarray, terrain: Terrain, *, z0: float, nz: int, cz:
     return Region(i0, j0, k0, (i1 - i0 + 1, j1 - j0 + 1, k1 - k0 + 1))
 
 
-def tube_and_free(centre: np.ndarray, terrain: Terrain, hfoot: FootprintMax, reg: Region, *,
-                  z0: float, cz: float, r, rz: float, min_agl_m: float,
-                  ceiling_agl_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def tube_and_free(
+    centre: np.ndarray,
+    terrain: Terrain,
+    hfoot: FootprintMax,
+    reg: Region,
+    *,
+    z0: float,
+    cz: float,
+    r,
+    rz: float,
+    min_agl_m: float,
+    ceiling_agl_m: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Boolean tube and free voxels of a region, both of shape ``reg.shape``.
 
     The tube is the union of the ellipsoids of semi-axes ``(r_i, r_i, rz)`` (``r`` one radius, or
@@ -138,9 +154,17 @@ def tube_and_free(centre: np.ndarray, terrain: Terrain, hfoot: FootprintMax, reg
 
         h = np.array([g.cell, g.cell, cz])
         org = np.array([g.x0, g.y0, z0])
-        dilate_ellipsoids(tube, np.ascontiguousarray(centre, dtype=np.float64),
-                          np.ascontiguousarray(rr, dtype=np.float64), lo.astype(np.int64),
-                          org, h, ni, nk, float(rz))
+        dilate_ellipsoids(
+            tube,
+            np.ascontiguousarray(centre, dtype=np.float64),
+            np.ascontiguousarray(rr, dtype=np.float64),
+            lo.astype(np.int64),
+            org,
+            h,
+            ni,
+            nk,
+            float(rz),
+        )
     m3 = hfoot.crop(reg.i0, reg.i0 + reg.shape[0], reg.j0, reg.j0 + reg.shape[1])
     zk = z0 + cz * (reg.k0 + np.arange(reg.shape[2]))
     free = zk[None, None, :] >= (m3 + min_agl_m)[:, :, None]

@@ -42,12 +42,38 @@ builds the page, :mod:`~fm2plan.io.viewer.writer` writes it for ``run`` (the ``h
 """
 
 from fm2plan.io.thinning import TRACK_POINTS, thin_track
-from fm2plan.io.viewer.folder import (HTML_FILE, MAX_SURFACE, SURFACE_FILE, RunFolder, Surface,
-                                      TrackTable, load_surface, read_run, run_folder, save_surface,
-                                      surface_grid)
+from fm2plan.io.viewer.folder import (
+    HTML_FILE,
+    MAX_SURFACE,
+    SURFACE_FILE,
+    RunFolder,
+    Surface,
+    TrackTable,
+    load_surface,
+    read_run,
+    run_folder,
+    save_surface,
+    surface_grid,
+)
 from fm2plan.io.viewer.page import ANIM_STEPS, mission_html, page_data
 from fm2plan.io.viewer.writer import write_page
 
-__all__ = ["ANIM_STEPS", "HTML_FILE", "MAX_SURFACE", "SURFACE_FILE", "TRACK_POINTS", "RunFolder",
-           "Surface", "TrackTable", "load_surface", "mission_html", "page_data", "read_run",
-           "run_folder", "save_surface", "surface_grid", "thin_track", "write_page"]
+__all__ = [
+    "ANIM_STEPS",
+    "HTML_FILE",
+    "MAX_SURFACE",
+    "SURFACE_FILE",
+    "TRACK_POINTS",
+    "RunFolder",
+    "Surface",
+    "TrackTable",
+    "load_surface",
+    "mission_html",
+    "page_data",
+    "read_run",
+    "run_folder",
+    "save_surface",
+    "surface_grid",
+    "thin_track",
+    "write_page",
+]

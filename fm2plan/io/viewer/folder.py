@@ -16,14 +16,25 @@ import numpy as np
 
 from fm2plan.errors import InputError
 
-__all__ = ["HTML_FILE", "MAX_SURFACE", "SURFACE_FILE", "RunFolder", "Surface", "TrackTable",
-           "load_surface", "read_run", "run_folder", "save_surface", "surface_grid"]
+__all__ = [
+    "HTML_FILE",
+    "MAX_SURFACE",
+    "SURFACE_FILE",
+    "RunFolder",
+    "Surface",
+    "TrackTable",
+    "load_surface",
+    "read_run",
+    "run_folder",
+    "save_surface",
+    "surface_grid",
+]
 
 log = logging.getLogger("fm2plan.io.viewer")
 
 HTML_FILE = "mission.html"
 SURFACE_FILE = "viewer.npz"
-MAX_SURFACE = 150          # nodes a side of the downsampled surface
+MAX_SURFACE = 150  # nodes a side of the downsampled surface
 _NUMERIC = ("t_s", "x_m", "y_m", "alt_m", "agl_m", "rel_speed", "speed_mps", "vz_mps", "sortie")
 _REQUIRED = ("t_s", "x_m", "y_m", "alt_m")
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
@@ -139,8 +150,13 @@ def surface_grid(terrain, prob=None, *, max_nodes: int = MAX_SURFACE) -> Surface
     if prob is not None:
         p = _block_sum(np.nan_to_num(np.asarray(prob, dtype=np.float64)), k)
         p = p.astype(np.float32)
-    return Surface(x_m=g.xs[::k].astype(np.float64), y_m=g.ys[::k].astype(np.float64),
-                   height_m=h[::k, ::k].astype(np.float32), prob=p, crs=str(g.crs))
+    return Surface(
+        x_m=g.xs[::k].astype(np.float64),
+        y_m=g.ys[::k].astype(np.float64),
+        height_m=h[::k, ::k].astype(np.float32),
+        prob=p,
+        crs=str(g.crs),
+    )
 
 
 def _block_sum(a: np.ndarray, k: int) -> np.ndarray:
@@ -156,9 +172,12 @@ def _block_sum(a: np.ndarray, k: int) -> np.ndarray:
 
 def save_surface(path, surface: Surface) -> None:
     """Write ``viewer.npz`` (the same bytes for the same surface: fixed zip time stamps)."""
-    arrays = {"x_m": surface.x_m.astype(np.float64), "y_m": surface.y_m.astype(np.float64),
-              "height_m": surface.height_m.astype(np.float32),
-              "crs": np.array(surface.crs)}
+    arrays = {
+        "x_m": surface.x_m.astype(np.float64),
+        "y_m": surface.y_m.astype(np.float64),
+        "height_m": surface.height_m.astype(np.float32),
+        "crs": np.array(surface.crs),
+    }
     if surface.prob is not None:
         arrays["prob"] = surface.prob.astype(np.float32)
     with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
@@ -194,8 +213,7 @@ def read_run(out_dir) -> RunFolder:
     """
     out = Path(out_dir)
     if not out.is_dir():
-        raise InputError("output folder not found" if not out.exists() else "not a folder",
-                         str(out))
+        raise InputError("output folder not found" if not out.exists() else "not a folder", str(out))
     rep_path = out / "report.json"
     if not rep_path.is_file():
         raise InputError("no report.json: not an fm2plan output folder", str(out))
@@ -234,8 +252,9 @@ def read_run(out_dir) -> RunFolder:
     return _folder(out, report, tracks, features, surface)
 
 
-def _folder(out: Path, report: dict, tracks: list[TrackTable], features: list[dict] | None,
-            surface: Surface | None) -> RunFolder:
+def _folder(
+    out: Path, report: dict, tracks: list[TrackTable], features: list[dict] | None, surface: Surface | None
+) -> RunFolder:
     """A :class:`RunFolder` from what :func:`read_run` read (``features`` None: no
     mission.geojson), or from what ``run`` wrote, in memory (:func:`run_folder`)."""
     if features is None:
@@ -252,18 +271,25 @@ def _folder(out: Path, report: dict, tracks: list[TrackTable], features: list[di
     tracks = [replace(t, team=teams.get(t.uav)) for t in tracks]
     if surface is not None:
         if surface.crs != report["crs"]:
-            raise InputError(f"{SURFACE_FILE} is in {surface.crs}, the report in {report['crs']}",
-                             str(out / SURFACE_FILE))
+            raise InputError(
+                f"{SURFACE_FILE} is in {surface.crs}, the report in {report['crs']}", str(out / SURFACE_FILE)
+            )
     else:
-        log.warning("no %s in %s: the page has no surface and no probability map",
-                    SURFACE_FILE, out)
+        log.warning("no %s in %s: the page has no surface and no probability map", SURFACE_FILE, out)
     features = _metric_features(features, report["crs"])
-    return RunFolder(name=str(report.get("name") or out.name), crs=report["crs"],
-                     report=report, tracks=tracks, features=features, surface=surface)
+    return RunFolder(
+        name=str(report.get("name") or out.name),
+        crs=report["crs"],
+        report=report,
+        tracks=tracks,
+        features=features,
+        surface=surface,
+    )
 
 
-def run_folder(out_dir, report_text: str, tables: dict, features: list[dict] | None,
-               surface: Surface | None) -> RunFolder:
+def run_folder(
+    out_dir, report_text: str, tables: dict, features: list[dict] | None, surface: Surface | None
+) -> RunFolder:
     """What :func:`read_run` reads of an output folder, from what ``run`` is writing into it
     (the folder's files need not be read back).
 
@@ -300,8 +326,7 @@ def run_folder(out_dir, report_text: str, tables: dict, features: list[dict] | N
         if uav not in tables:
             raise InputError(f"{uav}.csv not found (the viewer needs the csv format)", str(out))
         values, phase = tables[uav]
-        cols = {c: np.ascontiguousarray(values[c], dtype=np.float64) for c in _NUMERIC
-                if c in values}
+        cols = {c: np.ascontiguousarray(values[c], dtype=np.float64) for c in _NUMERIC if c in values}
         tracks.append(TrackTable(uav=uav, columns=cols, phase=phase))
     if features is not None:
         features = [_as_read(f) for f in features]
@@ -328,29 +353,44 @@ def _read_teams(out: Path, report: dict) -> RunFolder:
         tracks += [replace(t, uav=f"{name}/{t.uav}", team=name) for t in run.tracks]
     first = runs[0]
     checks: dict = {}
-    for run in runs:            # a check holds for the operation when it holds for every team
+    for run in runs:  # a check holds for the operation when it holds for every team
         for key, v in (run.report.get("checks") or {}).items():
             checks[key] = bool(checks.get(key, True) and v)
-    seps = [v for v in (report.get("min_separation_within_m"),
-                        report.get("min_separation_across_m")) if isinstance(v, (int, float))]
+    seps = [
+        v
+        for v in (report.get("min_separation_within_m"), report.get("min_separation_across_m"))
+        if isinstance(v, (int, float))
+    ]
     merged = dict(first.report)
-    merged.update(name=report.get("name") or out.name, pos_curve=None, checks=checks,
-                  coverage={"formation": {"pos": report.get("pos")}},
-                  min_separation_m=min(seps) if seps else None,
-                  uavs=[{"uav": t.uav, "team": t.team} for t in tracks])
+    merged.update(
+        name=report.get("name") or out.name,
+        pos_curve=None,
+        checks=checks,
+        coverage={"formation": {"pos": report.get("pos")}},
+        min_separation_m=min(seps) if seps else None,
+        uavs=[{"uav": t.uav, "team": t.team} for t in tracks],
+    )
     features: list[dict] = []
     gj = out / "mission.geojson"
     if gj.is_file():
         try:
             fc = json.loads(gj.read_text(encoding="utf-8"))
-            features = [f for f in fc.get("features", []) if isinstance(f, dict)
-                        and (f.get("properties") or {}).get("kind") != "trajectory"]
+            features = [
+                f
+                for f in fc.get("features", [])
+                if isinstance(f, dict) and (f.get("properties") or {}).get("kind") != "trajectory"
+            ]
         except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError) as e:
             raise InputError(f"cannot read mission.geojson: {e}", str(gj)) from None
-    surface = load_surface(out / SURFACE_FILE) if (out / SURFACE_FILE).is_file() \
-        else first.surface
-    return RunFolder(name=str(merged["name"]), crs=report["crs"], report=merged, tracks=tracks,
-                     features=_metric_features(features, report["crs"]), surface=surface)
+    surface = load_surface(out / SURFACE_FILE) if (out / SURFACE_FILE).is_file() else first.surface
+    return RunFolder(
+        name=str(merged["name"]),
+        crs=report["crs"],
+        report=merged,
+        tracks=tracks,
+        features=_metric_features(features, report["crs"]),
+        surface=surface,
+    )
 
 
 def _track_table(uav: str, text: str, where: str) -> TrackTable:
@@ -365,14 +405,18 @@ def _track_table(uav: str, text: str, where: str) -> TrackTable:
     num = [c for c in _NUMERIC if c in header]
     try:
         if rows:
-            a = np.loadtxt(rows, delimiter=",", usecols=[header.index(c) for c in num],
-                           dtype=np.float64, ndmin=2)
+            a = np.loadtxt(
+                rows, delimiter=",", usecols=[header.index(c) for c in num], dtype=np.float64, ndmin=2
+            )
         else:
             a = np.zeros((0, len(num)))
         phase = None
         if "phase" in header:
-            phase = (np.loadtxt(rows, delimiter=",", usecols=[header.index("phase")], dtype=str,
-                                ndmin=1) if rows else np.zeros(0, dtype=str))
+            phase = (
+                np.loadtxt(rows, delimiter=",", usecols=[header.index("phase")], dtype=str, ndmin=1)
+                if rows
+                else np.zeros(0, dtype=str)
+            )
     except ValueError as e:
         raise InputError(f"cannot read {uav}.csv: {e}", where) from None
     cols = {c: np.ascontiguousarray(a[:, i]) for i, c in enumerate(num)}
@@ -395,12 +439,21 @@ def _rings(geom: dict) -> list[list]:
 
 def _metric_features(features: list[dict], crs: str) -> list[dict]:
     """The map features (not trajectories) with ``parts``: a list of (n, 2) metric arrays."""
-    keep = [f for f in features
-            if (f.get("properties") or {}).get("kind") not in (None, "trajectory")
-            and isinstance(f.get("geometry"), dict)]
+    keep = [
+        f
+        for f in features
+        if (f.get("properties") or {}).get("kind") not in (None, "trajectory")
+        and isinstance(f.get("geometry"), dict)
+    ]
     try:
-        parts = [[np.asarray(r, dtype=np.float64).reshape(-1, len(r[0]))[:, :2]
-                  for r in _rings(f["geometry"]) if r] for f in keep]
+        parts = [
+            [
+                np.asarray(r, dtype=np.float64).reshape(-1, len(r[0]))[:, :2]
+                for r in _rings(f["geometry"])
+                if r
+            ]
+            for f in keep
+        ]
     except (TypeError, ValueError, IndexError):
         raise InputError("mission.geojson has a malformed geometry") from None
     flat = [p for ps in parts for p in ps]
@@ -415,8 +468,14 @@ def _metric_features(features: list[dict], crs: str) -> list[dict]:
     for f, ps in zip(keep, parts):
         metric = []
         for p in ps:
-            metric.append(xy[k:k + len(p)])
+            metric.append(xy[k : k + len(p)])
             k += len(p)
-        out.append({"kind": f["properties"]["kind"], "properties": f["properties"],
-                    "geometry_type": f["geometry"].get("type"), "parts": metric})
+        out.append(
+            {
+                "kind": f["properties"]["kind"],
+                "properties": f["properties"],
+                "geometry_type": f["geometry"].get("type"),
+                "parts": metric,
+            }
+        )
     return out

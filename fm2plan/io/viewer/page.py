@@ -20,8 +20,7 @@ from fm2plan.io.style import COLORS, minmax
 from fm2plan.io.thinning import TRACK_POINTS, thin_with_deviation
 from fm2plan.io.viewer.folder import RunFolder, TrackTable
 
-__all__ = ["ANIM_STEPS", "FLEET_BINS", "FLEET_POINTS", "SERIES_BINS", "hms", "mission_html",
-           "page_data"]
+__all__ = ["ANIM_STEPS", "FLEET_BINS", "FLEET_POINTS", "SERIES_BINS", "hms", "mission_html", "page_data"]
 
 # One UAV's track is drawn from at most fm2plan.io.thinning.TRACK_POINTS vertices and each of its
 # time series from SERIES_BINS bins (each drawn as its minimum and maximum); with more UAVs from
@@ -30,7 +29,7 @@ __all__ = ["ANIM_STEPS", "FLEET_BINS", "FLEET_POINTS", "SERIES_BINS", "hms", "mi
 SERIES_BINS = 1500
 FLEET_POINTS = 9000
 FLEET_BINS = 4500
-ANIM_STEPS = 1000          # positions of the time slider
+ANIM_STEPS = 1000  # positions of the time slider
 _PHASES = ("takeoff", "transit", "survey", "return", "landing", "ground")
 _EARTH = [[0.0, "#e6e1cf"], [0.35, "#c9b98f"], [0.7, "#9c8a68"], [1.0, "#f4f1ea"]]
 _PROB = [[0.0, "rgba(255,255,255,0)"], [0.15, "#e2e2e2"], [1.0, "#3a3a3a"]]
@@ -114,14 +113,16 @@ class _Page:
         self.toffset = 86_400_000.0 if self.date_axis else 0.0
         self.env = rep.get("envelope") if isinstance(rep.get("envelope"), dict) else {}
         self.limits = rep.get("limits") if isinstance(rep.get("limits"), dict) else {}
-        self.sorties = sorted({int(s) for t in self.tracks if t.sortie is not None
-                               for s in t.sortie.tolist()})
+        self.sorties = sorted(
+            {int(s) for t in self.tracks if t.sortie is not None for s in t.sortie.tolist()}
+        )
         self.teams = list(dict.fromkeys(t.team for t in run.tracks if t.team is not None))
         self.layers: dict[str, str] = {}
-        self.deviation = 0.0               # of the drawn tracks from the CSV rows, metres
+        self.deviation = 0.0  # of the drawn tracks from the CSV rows, metres
         s = run.surface
-        z = [np.nanmin(t.col("alt_m")) for t in self.tracks] + \
-            [np.nanmax(t.col("alt_m")) for t in self.tracks]
+        z = [np.nanmin(t.col("alt_m")) for t in self.tracks] + [
+            np.nanmax(t.col("alt_m")) for t in self.tracks
+        ]
         if s is not None:
             z += [float(np.nanmin(s.height_m)), float(np.nanmax(s.height_m))]
         ground = [np.nanmin(t.col("alt_m") - t.col("agl_m")) for t in self.tracks]
@@ -161,13 +162,15 @@ class _Page:
         # kind: (layer, legend label, line style, 2D fill)
         style = {
             "zone": ("zones", "zones", {"color": "#111111", "width": 2.5}, None),
-            "medial_axis": ("axes", "medial axes", {"color": "#555555", "width": 1.5,
-                                                    "dash": "dash"}, None),
+            "medial_axis": ("axes", "medial axes", {"color": "#555555", "width": 1.5, "dash": "dash"}, None),
             "zigzag": ("zigzag", "zigzag", {"color": "#e0a100", "width": 1.5}, None),
-            "sector": ("sectors", "sectors", {"color": "#6b6b6b", "width": 1.5, "dash": "dot"},
-                       "rgba(107,107,107,0.06)"),
-            "no_fly": ("no_fly", "no-fly zones", {"color": "#b00020", "width": 2.5},
-                       "rgba(176,0,32,0.15)"),
+            "sector": (
+                "sectors",
+                "sectors",
+                {"color": "#6b6b6b", "width": 1.5, "dash": "dot"},
+                "rgba(107,107,107,0.06)",
+            ),
+            "no_fly": ("no_fly", "no-fly zones", {"color": "#b00020", "width": 2.5}, "rgba(176,0,32,0.15)"),
         }
         d3, d2 = [], []
         for f in self.run.features:
@@ -184,19 +187,36 @@ class _Page:
             if f["kind"] == "zone":
                 poa = _num(props, "poa")
                 name = f"zone {props.get('label', '')}" + (
-                    f": POA {100 * poa:.1f} %" if poa is not None else "")
+                    f": POA {100 * poa:.1f} %" if poa is not None else ""
+                )
             if props.get("team") is not None and f["kind"] == "sector":
                 meta["team"] = str(props["team"])
                 name = f"sector of team {props['team']}"
             x, y, z = self._lines(parts, drape_step=step)
-            d3.append({"type": "scatter3d", "mode": "lines", "name": name,
-                       "x": _typed(x), "y": _typed(y), "z": _typed(z),
-                       "line": {"color": line["color"], "width": line["width"] + 1.5},
-                       "hoverinfo": "name", "meta": meta})
+            d3.append(
+                {
+                    "type": "scatter3d",
+                    "mode": "lines",
+                    "name": name,
+                    "x": _typed(x),
+                    "y": _typed(y),
+                    "z": _typed(z),
+                    "line": {"color": line["color"], "width": line["width"] + 1.5},
+                    "hoverinfo": "name",
+                    "meta": meta,
+                }
+            )
             x, y, _ = self._lines(parts)
-            tr2 = {"type": "scatter", "mode": "lines", "name": name,
-                   "x": _typed(x), "y": _typed(y), "line": dict(line),
-                   "hovertemplate": f"{_escape(name)}<extra></extra>", "meta": meta}
+            tr2 = {
+                "type": "scatter",
+                "mode": "lines",
+                "name": name,
+                "x": _typed(x),
+                "y": _typed(y),
+                "line": dict(line),
+                "hovertemplate": f"{_escape(name)}<extra></extra>",
+                "meta": meta,
+            }
             if fill:
                 tr2.update(fill="toself", fillcolor=fill)
             d2.append(tr2)
@@ -209,34 +229,63 @@ class _Page:
                 label = f"{f['properties'].get('name') or 'obstacle'} ({h:g} m)"
                 for p in f["parts"]:
                     g = self._drape(p) - self.lift
-                    if len(p) == 1:        # a mast: a vertical line to its top
+                    if len(p) == 1:  # a mast: a vertical line to its top
                         xs += [p[0, 0] / 1e3] * 2 + [np.nan]
                         ys += [p[0, 1] / 1e3] * 2 + [np.nan]
                         zs += [g[0], g[0] + h, np.nan]
                         px.append(p[0, 0] / 1e3)
                         py.append(p[0, 1] / 1e3)
                         ptext.append(label)
-                    else:                  # a power line at its height
+                    else:  # a power line at its height
                         q = _densify(p, step) if step else p
                         gq = self._drape(q) - self.lift
                         xs += list(q[:, 0] / 1e3) + [np.nan]
                         ys += list(q[:, 1] / 1e3) + [np.nan]
                         zs += list(gq + h) + [np.nan]
-                        d2.append({"type": "scatter", "mode": "lines", "name": label,
-                                   "x": _typed(p[:, 0] / 1e3), "y": _typed(p[:, 1] / 1e3),
-                                   "line": {"color": "#000000", "width": 2, "dash": "dot"},
-                                   "hoverinfo": "name", "meta": {"layer": "obstacles"}})
-            d3.append({"type": "scatter3d", "mode": "lines", "name": "obstacles",
-                       "x": _typed(xs), "y": _typed(ys), "z": _typed(zs),
-                       "line": {"color": "#000000", "width": 5}, "hoverinfo": "skip",
-                       "meta": {"layer": "obstacles"}})
+                        d2.append(
+                            {
+                                "type": "scatter",
+                                "mode": "lines",
+                                "name": label,
+                                "x": _typed(p[:, 0] / 1e3),
+                                "y": _typed(p[:, 1] / 1e3),
+                                "line": {"color": "#000000", "width": 2, "dash": "dot"},
+                                "hoverinfo": "name",
+                                "meta": {"layer": "obstacles"},
+                            }
+                        )
+            d3.append(
+                {
+                    "type": "scatter3d",
+                    "mode": "lines",
+                    "name": "obstacles",
+                    "x": _typed(xs),
+                    "y": _typed(ys),
+                    "z": _typed(zs),
+                    "line": {"color": "#000000", "width": 5},
+                    "hoverinfo": "skip",
+                    "meta": {"layer": "obstacles"},
+                }
+            )
             if px:
-                d2.append({"type": "scatter", "mode": "markers", "name": "obstacles",
-                           "x": px, "y": py, "text": ptext,
-                           "marker": {"symbol": "x-thin", "size": 11, "color": "#000000",
-                                      "line": {"width": 2, "color": "#000000"}},
-                           "hovertemplate": "%{text}<extra></extra>",
-                           "meta": {"layer": "obstacles"}})
+                d2.append(
+                    {
+                        "type": "scatter",
+                        "mode": "markers",
+                        "name": "obstacles",
+                        "x": px,
+                        "y": py,
+                        "text": ptext,
+                        "marker": {
+                            "symbol": "x-thin",
+                            "size": 11,
+                            "color": "#000000",
+                            "line": {"width": 2, "color": "#000000"},
+                        },
+                        "hovertemplate": "%{text}<extra></extra>",
+                        "meta": {"layer": "obstacles"},
+                    }
+                )
         return d3, d2
 
     def _hover_rows(self, tr: TrackTable, idx: np.ndarray) -> list:
@@ -264,20 +313,41 @@ class _Page:
                 self.deviation = max(self.deviation, dev)
                 name = tr.uav if sortie is None else f"{tr.uav} · sortie {sortie}"
                 meta = self._meta(tr.uav, sortie)
-                hover = (f"<b>{name}</b> %{{customdata[0]}}"
-                         + ("<br>%{customdata[5]}" if tr.phase is not None else "")
-                         + "<br>altitude %{customdata[1]} m · over surface %{customdata[2]} m"
-                         "<br>speed %{customdata[3]} m/s · vertical %{customdata[4]} m/s"
-                         "<extra></extra>")
+                hover = (
+                    f"<b>{name}</b> %{{customdata[0]}}"
+                    + ("<br>%{customdata[5]}" if tr.phase is not None else "")
+                    + "<br>altitude %{customdata[1]} m · over surface %{customdata[2]} m"
+                    "<br>speed %{customdata[3]} m/s · vertical %{customdata[4]} m/s"
+                    "<extra></extra>"
+                )
                 cd = self._hover_rows(tr, idx)
-                d3.append({"type": "scatter3d", "mode": "lines", "name": name,
-                           "x": _typed(xyz[idx, 0] / 1e3), "y": _typed(xyz[idx, 1] / 1e3),
-                           "z": _typed(xyz[idx, 2]), "line": {"color": col, "width": 4},
-                           "customdata": cd, "hovertemplate": hover, "meta": meta})
-                d2.append({"type": "scatter", "mode": "lines", "name": name,
-                           "x": _typed(xyz[idx, 0] / 1e3), "y": _typed(xyz[idx, 1] / 1e3),
-                           "line": {"color": col, "width": 1.6}, "customdata": cd,
-                           "hovertemplate": hover, "meta": meta})
+                d3.append(
+                    {
+                        "type": "scatter3d",
+                        "mode": "lines",
+                        "name": name,
+                        "x": _typed(xyz[idx, 0] / 1e3),
+                        "y": _typed(xyz[idx, 1] / 1e3),
+                        "z": _typed(xyz[idx, 2]),
+                        "line": {"color": col, "width": 4},
+                        "customdata": cd,
+                        "hovertemplate": hover,
+                        "meta": meta,
+                    }
+                )
+                d2.append(
+                    {
+                        "type": "scatter",
+                        "mode": "lines",
+                        "name": name,
+                        "x": _typed(xyz[idx, 0] / 1e3),
+                        "y": _typed(xyz[idx, 1] / 1e3),
+                        "line": {"color": col, "width": 1.6},
+                        "customdata": cd,
+                        "hovertemplate": hover,
+                        "meta": meta,
+                    }
+                )
         return d3, d2
 
     def markers(self):
@@ -288,17 +358,42 @@ class _Page:
             x, y, z = tr.col("x_m")[0] / 1e3, tr.col("y_m")[0] / 1e3, tr.col("alt_m")[0]
             meta = {"uav": tr.uav, "marker": True}
             hover = f"<b>{tr.uav}</b> %{{text}}<extra></extra>"
-            d3.append({"type": "scatter3d", "mode": "lines+markers", "name": tr.uav,
-                       "x": [x, x], "y": [y, y], "z": [z, z], "text": ["", ""],
-                       "marker": {"size": [9, 0], "color": self.colors[tr.uav],
-                                  "line": {"color": "#000000", "width": 2}},
-                       "line": {"color": self.colors[tr.uav], "width": 3},
-                       "hovertemplate": hover, "meta": meta})
-            d2.append({"type": "scatter", "mode": "markers", "name": tr.uav,
-                       "x": [x], "y": [y], "text": [""],
-                       "marker": {"size": 12, "color": self.colors[tr.uav],
-                                  "line": {"color": "#000000", "width": 1.5}},
-                       "hovertemplate": hover, "meta": meta})
+            d3.append(
+                {
+                    "type": "scatter3d",
+                    "mode": "lines+markers",
+                    "name": tr.uav,
+                    "x": [x, x],
+                    "y": [y, y],
+                    "z": [z, z],
+                    "text": ["", ""],
+                    "marker": {
+                        "size": [9, 0],
+                        "color": self.colors[tr.uav],
+                        "line": {"color": "#000000", "width": 2},
+                    },
+                    "line": {"color": self.colors[tr.uav], "width": 3},
+                    "hovertemplate": hover,
+                    "meta": meta,
+                }
+            )
+            d2.append(
+                {
+                    "type": "scatter",
+                    "mode": "markers",
+                    "name": tr.uav,
+                    "x": [x],
+                    "y": [y],
+                    "text": [""],
+                    "marker": {
+                        "size": 12,
+                        "color": self.colors[tr.uav],
+                        "line": {"color": "#000000", "width": 1.5},
+                    },
+                    "hovertemplate": hover,
+                    "meta": meta,
+                }
+            )
         return d3, d2
 
     def view3d(self) -> dict:
@@ -306,12 +401,20 @@ class _Page:
         data = []
         if s is not None:
             self.layers["surface"] = "surface"
-            data.append({"type": "surface", "name": "surface", "x": _typed(s.x_m / 1e3),
-                         "y": _typed(s.y_m / 1e3), "z": _typed(s.height_m.T),
-                         "colorscale": _EARTH, "showscale": False,
-                         "lighting": {"ambient": 0.75, "diffuse": 0.6, "specular": 0.05},
-                         "hovertemplate": "surface %{z:.0f} m<extra></extra>",
-                         "meta": {"layer": "surface"}})
+            data.append(
+                {
+                    "type": "surface",
+                    "name": "surface",
+                    "x": _typed(s.x_m / 1e3),
+                    "y": _typed(s.y_m / 1e3),
+                    "z": _typed(s.height_m.T),
+                    "colorscale": _EARTH,
+                    "showscale": False,
+                    "lighting": {"ambient": 0.75, "diffuse": 0.6, "specular": 0.05},
+                    "hovertemplate": "surface %{z:.0f} m<extra></extra>",
+                    "meta": {"layer": "surface"},
+                }
+            )
         f3, _ = self._features
         t3, _ = self._tracks
         m3, _ = self._markers
@@ -324,66 +427,106 @@ class _Page:
         big = max(lx, ly)
         ztitle = "altitude (m)" + (f", vertical ×{exag:g}" if exag != 1 else "")
         layout = {
-            "margin": {"l": 0, "r": 0, "t": 0, "b": 0}, "showlegend": False,
-            "uirevision": "keep", "paper_bgcolor": "#ffffff",
-            "scene": {"xaxis": {"title": {"text": "x (km)"}, "range": list(xr)},
-                      "yaxis": {"title": {"text": "y (km)"}, "range": list(yr)},
-                      "zaxis": {"title": {"text": ztitle}},
-                      "aspectmode": "manual",
-                      "aspectratio": {"x": lx / big, "y": ly / big, "z": exag * lz / big},
-                      "camera": {"eye": {"x": 0.35, "y": -1.45, "z": 1.25}}},
+            "margin": {"l": 0, "r": 0, "t": 0, "b": 0},
+            "showlegend": False,
+            "uirevision": "keep",
+            "paper_bgcolor": "#ffffff",
+            "scene": {
+                "xaxis": {"title": {"text": "x (km)"}, "range": list(xr)},
+                "yaxis": {"title": {"text": "y (km)"}, "range": list(yr)},
+                "zaxis": {"title": {"text": ztitle}},
+                "aspectmode": "manual",
+                "aspectratio": {"x": lx / big, "y": ly / big, "z": exag * lz / big},
+                "camera": {"eye": {"x": 0.35, "y": -1.45, "z": 1.25}},
+            },
         }
-        return {"data": data, "layout": layout,
-                "markers": list(range(len(data) - len(m3), len(data)))}
+        return {"data": data, "layout": layout, "markers": list(range(len(data) - len(m3), len(data)))}
 
     def _extent(self):
         s = self.run.surface
         if s is not None:
             h = 0.5 * float(s.x_m[1] - s.x_m[0]) if len(s.x_m) > 1 else 0.0
-            return ((float(s.x_m[0]) - h) / 1e3, (float(s.x_m[-1]) + h) / 1e3), \
-                   ((float(s.y_m[0]) - h) / 1e3, (float(s.y_m[-1]) + h) / 1e3)
+            return ((float(s.x_m[0]) - h) / 1e3, (float(s.x_m[-1]) + h) / 1e3), (
+                (float(s.y_m[0]) - h) / 1e3,
+                (float(s.y_m[-1]) + h) / 1e3,
+            )
         x = np.concatenate([t.col("x_m") for t in self.tracks] or [np.zeros(1)])
         y = np.concatenate([t.col("y_m") for t in self.tracks] or [np.zeros(1)])
         pad = max(100.0, 0.05 * max(np.ptp(x), np.ptp(y)))
-        return ((x.min() - pad) / 1e3, (x.max() + pad) / 1e3), \
-               ((y.min() - pad) / 1e3, (y.max() + pad) / 1e3)
+        return ((x.min() - pad) / 1e3, (x.max() + pad) / 1e3), ((y.min() - pad) / 1e3, (y.max() + pad) / 1e3)
 
     def map(self) -> dict:
         s = self.run.surface
         data = []
         if s is not None and s.prob is not None:
             self.layers["probability"] = "probability"
-            data.append({"type": "heatmap", "name": "probability", "x": _typed(s.x_m / 1e3),
-                         "y": _typed(s.y_m / 1e3), "z": _typed(s.prob.T),
-                         "colorscale": _PROB, "zsmooth": False,
-                         "colorbar": {"title": {"text": "probability<br>per cell"},
-                                      "thickness": 10, "len": 0.6, "x": 1.0, "xpad": 4},
-                         "hovertemplate": "probability %{z:.2e}<extra></extra>",
-                         "meta": {"layer": "probability"}})
+            data.append(
+                {
+                    "type": "heatmap",
+                    "name": "probability",
+                    "x": _typed(s.x_m / 1e3),
+                    "y": _typed(s.y_m / 1e3),
+                    "z": _typed(s.prob.T),
+                    "colorscale": _PROB,
+                    "zsmooth": False,
+                    "colorbar": {
+                        "title": {"text": "probability<br>per cell"},
+                        "thickness": 10,
+                        "len": 0.6,
+                        "x": 1.0,
+                        "xpad": 4,
+                    },
+                    "hovertemplate": "probability %{z:.2e}<extra></extra>",
+                    "meta": {"layer": "probability"},
+                }
+            )
         if s is not None and float(np.nanmax(s.height_m) - np.nanmin(s.height_m)) > 0:
             self.layers["surface"] = "surface"
-            data.append({"type": "contour", "name": "surface", "x": _typed(s.x_m / 1e3),
-                         "y": _typed(s.y_m / 1e3), "z": _typed(s.height_m.T),
-                         "contours": {"coloring": "none", "showlabels": False},
-                         "ncontours": 14, "line": {"color": "#a08760", "width": 0.7},
-                         "showscale": False, "hoverinfo": "skip",
-                         "meta": {"layer": "surface"}})
+            data.append(
+                {
+                    "type": "contour",
+                    "name": "surface",
+                    "x": _typed(s.x_m / 1e3),
+                    "y": _typed(s.y_m / 1e3),
+                    "z": _typed(s.height_m.T),
+                    "contours": {"coloring": "none", "showlabels": False},
+                    "ncontours": 14,
+                    "line": {"color": "#a08760", "width": 0.7},
+                    "showscale": False,
+                    "hoverinfo": "skip",
+                    "meta": {"layer": "surface"},
+                }
+            )
         _, f2 = self._features
         _, t2 = self._tracks
         _, m2 = self._markers
         data += f2 + t2 + m2
         xr, yr = self._extent()
         layout = {
-            "margin": {"l": 55, "r": 10, "t": 10, "b": 40}, "showlegend": False,
-            "uirevision": "keep", "hovermode": "closest", "plot_bgcolor": "#ffffff",
-            "xaxis": {"title": {"text": "x (km)"}, "range": list(xr), "constrain": "domain",
-                      "showgrid": False, "zeroline": False, "tickformat": ".1f"},
-            "yaxis": {"title": {"text": "y (km)"}, "range": list(yr), "scaleanchor": "x",
-                      "scaleratio": 1, "showgrid": False, "zeroline": False,
-                      "tickformat": ".1f"},
+            "margin": {"l": 55, "r": 10, "t": 10, "b": 40},
+            "showlegend": False,
+            "uirevision": "keep",
+            "hovermode": "closest",
+            "plot_bgcolor": "#ffffff",
+            "xaxis": {
+                "title": {"text": "x (km)"},
+                "range": list(xr),
+                "constrain": "domain",
+                "showgrid": False,
+                "zeroline": False,
+                "tickformat": ".1f",
+            },
+            "yaxis": {
+                "title": {"text": "y (km)"},
+                "range": list(yr),
+                "scaleanchor": "x",
+                "scaleratio": 1,
+                "showgrid": False,
+                "zeroline": False,
+                "tickformat": ".1f",
+            },
         }
-        return {"data": data, "layout": layout,
-                "markers": list(range(len(data) - len(m2), len(data)))}
+        return {"data": data, "layout": layout, "markers": list(range(len(data) - len(m2), len(data)))}
 
     # --- time panels -----------------------------------------------------------------------
 
@@ -394,37 +537,56 @@ class _Page:
             meta["sortie"] = sortie
         return meta
 
-    def _series(self, tr: TrackTable, y: np.ndarray, row: int, *, name: str,
-                **style) -> list[dict]:
+    def _series(self, tr: TrackTable, y: np.ndarray, row: int, *, name: str, **style) -> list[dict]:
         """One UAV's series in time panel ``row``, per sortie, as per-bin minima and maxima."""
         out = []
         for sortie, rows in _segments(tr):
             if not np.isfinite(y[rows]).any():
                 continue
-            t, v = minmax(tr.col("t_s")[rows], y[rows], bins=max(
-                20, int(self.bins * len(rows) / len(tr))))
+            t, v = minmax(tr.col("t_s")[rows], y[rows], bins=max(20, int(self.bins * len(rows) / len(tr))))
             meta = self._meta(tr.uav, sortie)
-            trace = {"type": "scatter", "mode": "lines", "name": name,
-                     "x": _typed(self.tx(t)), "y": _typed(v),
-                     "line": {"color": self.colors[tr.uav], "width": 1.2},
-                     "xaxis": "x" if row == 1 else f"x{row}", "yaxis": f"y{row}" if row > 1
-                     else "y", "meta": meta}
+            trace = {
+                "type": "scatter",
+                "mode": "lines",
+                "name": name,
+                "x": _typed(self.tx(t)),
+                "y": _typed(v),
+                "line": {"color": self.colors[tr.uav], "width": 1.2},
+                "xaxis": "x" if row == 1 else f"x{row}",
+                "yaxis": f"y{row}" if row > 1 else "y",
+                "meta": meta,
+            }
             trace.update(style)
             out.append(trace)
         return out
 
     def _hline(self, y: float, row: int, text: str, color="#000000", dash="dash") -> tuple:
         ref = "" if row == 1 else str(row)
-        shape = {"type": "line", "xref": f"x{ref} domain", "yref": f"y{ref}", "x0": 0, "x1": 1,
-                 "y0": y, "y1": y, "line": {"color": color, "width": 1.2, "dash": dash}}
-        ann = {"xref": f"x{ref} domain", "yref": f"y{ref}", "x": 1, "y": y, "text": text,
-               "showarrow": False, "xanchor": "right", "yanchor": "bottom",
-               "font": {"size": 10, "color": color}}
+        shape = {
+            "type": "line",
+            "xref": f"x{ref} domain",
+            "yref": f"y{ref}",
+            "x0": 0,
+            "x1": 1,
+            "y0": y,
+            "y1": y,
+            "line": {"color": color, "width": 1.2, "dash": dash},
+        }
+        ann = {
+            "xref": f"x{ref} domain",
+            "yref": f"y{ref}",
+            "x": 1,
+            "y": y,
+            "text": text,
+            "showarrow": False,
+            "xanchor": "right",
+            "yanchor": "bottom",
+            "font": {"size": 10, "color": color},
+        }
         return shape, ann
 
     def timeline(self) -> dict:
-        panels = ["altitude (m)", "over surface (m)", "distance (m)", "speed (m/s)",
-                  "vertical (m/s)"]
+        panels = ["altitude (m)", "over surface (m)", "distance (m)", "speed (m/s)", "vertical (m/s)"]
         pc = self.run.report.get("pos_curve")
         has_pos = isinstance(pc, dict) and isinstance(pc.get("t_s"), list) and pc["t_s"]
         if has_pos:
@@ -442,26 +604,38 @@ class _Page:
                 base = float(np.nanmin(ground)) - 20.0
                 for sortie, rows in _segments(lead):
                     t, v = minmax(lead.col("t_s")[rows], ground[rows], bins=self.bins)
-                    data.append({"type": "scatter", "mode": "lines", "name": "base",
-                                 "x": _typed(self.tx(t[[0, -1]])), "y": [base, base],
-                                 "line": {"width": 0}, "hoverinfo": "skip",
-                                 "showlegend": False, "meta": self._meta(lead.uav, sortie)})
-                    data.append({"type": "scatter", "mode": "lines",
-                                 "name": f"surface under {lead.uav}",
-                                 "x": _typed(self.tx(t)), "y": _typed(v),
-                                 "fill": "tonexty", "fillcolor": "rgba(201,185,143,0.55)",
-                                 "line": {"color": "#9c8a68", "width": 0.8},
-                                 "hovertemplate": "%{y:.0f} m",
-                                 "meta": self._meta(lead.uav, sortie)})
+                    data.append(
+                        {
+                            "type": "scatter",
+                            "mode": "lines",
+                            "name": "base",
+                            "x": _typed(self.tx(t[[0, -1]])),
+                            "y": [base, base],
+                            "line": {"width": 0},
+                            "hoverinfo": "skip",
+                            "showlegend": False,
+                            "meta": self._meta(lead.uav, sortie),
+                        }
+                    )
+                    data.append(
+                        {
+                            "type": "scatter",
+                            "mode": "lines",
+                            "name": f"surface under {lead.uav}",
+                            "x": _typed(self.tx(t)),
+                            "y": _typed(v),
+                            "fill": "tonexty",
+                            "fillcolor": "rgba(201,185,143,0.55)",
+                            "line": {"color": "#9c8a68", "width": 0.8},
+                            "hovertemplate": "%{y:.0f} m",
+                            "meta": self._meta(lead.uav, sortie),
+                        }
+                    )
         for tr in self.tracks:
-            data += self._series(tr, tr.col("alt_m"), 1, name=tr.uav,
-                                 hovertemplate="%{y:.0f} m")
-            data += self._series(tr, tr.col("agl_m"), 2, name=tr.uav,
-                                 hovertemplate="%{y:.0f} m")
-            data += self._series(tr, tr.col("speed_mps"), 4, name=tr.uav,
-                                 hovertemplate=hov + " m/s")
-            data += self._series(tr, tr.col("vz_mps"), 5, name=tr.uav,
-                                 hovertemplate=hov + " m/s")
+            data += self._series(tr, tr.col("alt_m"), 1, name=tr.uav, hovertemplate="%{y:.0f} m")
+            data += self._series(tr, tr.col("agl_m"), 2, name=tr.uav, hovertemplate="%{y:.0f} m")
+            data += self._series(tr, tr.col("speed_mps"), 4, name=tr.uav, hovertemplate=hov + " m/s")
+            data += self._series(tr, tr.col("vz_mps"), 5, name=tr.uav, hovertemplate=hov + " m/s")
         lim = _num(self.limits, "min_agl_m")
         if lim is not None:
             sh, an = self._hline(lim, 2, f"min {lim:g} m", "#b00020")
@@ -492,17 +666,30 @@ class _Page:
         gap = 0.035
         h = (1.0 - gap * (n - 1)) / n
         layout: dict[str, Any] = {
-            "height": 150 * n + 70, "margin": {"l": 60, "r": 20, "t": 10, "b": 45},
-            "showlegend": False, "hovermode": "x unified", "uirevision": "keep",
-            "plot_bgcolor": "#ffffff", "shapes": shapes, "annotations": anns,
+            "height": 150 * n + 70,
+            "margin": {"l": 60, "r": 20, "t": 10, "b": 45},
+            "showlegend": False,
+            "hovermode": "x unified",
+            "uirevision": "keep",
+            "plot_bgcolor": "#ffffff",
+            "shapes": shapes,
+            "annotations": anns,
         }
         rng = [float(self.tx(self.t0)), float(self.tx(self.t1))]
         for i, title in enumerate(panels, start=1):
             ref = "" if i == 1 else str(i)
             top = 1.0 - (i - 1) * (h + gap)
-            xa = {"anchor": f"y{ref}", "showticklabels": i == n, "showgrid": True,
-                  "gridcolor": "#eeeeee", "range": rng, "showspikes": True,
-                  "spikemode": "across", "spikethickness": 1, "spikecolor": "#888888"}
+            xa = {
+                "anchor": f"y{ref}",
+                "showticklabels": i == n,
+                "showgrid": True,
+                "gridcolor": "#eeeeee",
+                "range": rng,
+                "showspikes": True,
+                "spikemode": "across",
+                "spikethickness": 1,
+                "spikecolor": "#888888",
+            }
             if i > 1:
                 xa["matches"] = "x"
             if self.date_axis:
@@ -510,13 +697,16 @@ class _Page:
             else:
                 xa.update(hoverformat=".2f", ticksuffix=" h")
             if i == n:
-                xa["title"] = {"text": "mission time (h:mm)" if self.date_axis
-                               else "mission time (h)"}
+                xa["title"] = {"text": "mission time (h:mm)" if self.date_axis else "mission time (h)"}
             layout[f"xaxis{ref}"] = xa
-            layout[f"yaxis{ref}"] = {"domain": [top - h, top], "anchor": f"x{ref}",
-                                     "title": {"text": title, "font": {"size": 11}},
-                                     "gridcolor": "#eeeeee", "zeroline": False,
-                                     "fixedrange": True}          # zoom in time only
+            layout[f"yaxis{ref}"] = {
+                "domain": [top - h, top],
+                "anchor": f"x{ref}",
+                "title": {"text": title, "font": {"size": 11}},
+                "gridcolor": "#eeeeee",
+                "zeroline": False,
+                "fixedrange": True,
+            }  # zoom in time only
         layout["yaxis3"]["rangemode"] = "tozero"
         layout["yaxis4"]["rangemode"] = "tozero"
         if has_pos:
@@ -550,52 +740,109 @@ class _Page:
                 closest = np.minimum(closest, d)
                 tt, dd = minmax(t, d, bins=self.pair_bins)
                 name = f"{tracks[a].uav} – {tracks[b].uav}"
-                out.append({"type": "scatter", "mode": "lines", "name": name,
-                            "x": _typed(self.tx(tt)), "y": _typed(dd),
-                            "line": {"color": greys[c % len(greys)], "width": 1},
-                            "hovertemplate": "%{y:.0f} m", "xaxis": "x3", "yaxis": "y3",
-                            "meta": {"uavs": [tracks[a].uav, tracks[b].uav]}})
+                out.append(
+                    {
+                        "type": "scatter",
+                        "mode": "lines",
+                        "name": name,
+                        "x": _typed(self.tx(tt)),
+                        "y": _typed(dd),
+                        "line": {"color": greys[c % len(greys)], "width": 1},
+                        "hovertemplate": "%{y:.0f} m",
+                        "xaxis": "x3",
+                        "yaxis": "y3",
+                        "meta": {"uavs": [tracks[a].uav, tracks[b].uav]},
+                    }
+                )
                 c += 1
         tt, dd = minmax(t, closest, bins=SERIES_BINS)
-        out.append({"type": "scatter", "mode": "lines", "name": "closest pair",
-                    "x": _typed(self.tx(tt)), "y": _typed(dd),
-                    "line": {"color": "#000000", "width": 1.6}, "hovertemplate": "%{y:.0f} m",
-                    "xaxis": "x3", "yaxis": "y3", "meta": {"layer": "closest"}})
+        out.append(
+            {
+                "type": "scatter",
+                "mode": "lines",
+                "name": "closest pair",
+                "x": _typed(self.tx(tt)),
+                "y": _typed(dd),
+                "line": {"color": "#000000", "width": 1.6},
+                "hovertemplate": "%{y:.0f} m",
+                "xaxis": "x3",
+                "yaxis": "y3",
+                "meta": {"layer": "closest"},
+            }
+        )
         k = int(np.argmin(closest))
-        out.append({"type": "scatter", "mode": "markers+text", "name": "closest approach",
-                    "x": [float(self.tx(t[k]))], "y": [_r(closest[k], 1)],
-                    "text": [f"closest {closest[k]:.1f} m at {hms(t[k])}"],
-                    "textposition": "top right", "textfont": {"size": 10},
-                    "marker": {"color": "#000000", "size": 7, "symbol": "triangle-up"},
-                    "hoverinfo": "skip", "xaxis": "x3", "yaxis": "y3",
-                    "meta": {"layer": "closest"}})
+        out.append(
+            {
+                "type": "scatter",
+                "mode": "markers+text",
+                "name": "closest approach",
+                "x": [float(self.tx(t[k]))],
+                "y": [_r(closest[k], 1)],
+                "text": [f"closest {closest[k]:.1f} m at {hms(t[k])}"],
+                "textposition": "top right",
+                "textfont": {"size": 10},
+                "marker": {"color": "#000000", "size": 7, "symbol": "triangle-up"},
+                "hoverinfo": "skip",
+                "xaxis": "x3",
+                "yaxis": "y3",
+                "meta": {"layer": "closest"},
+            }
+        )
         self.layers["closest"] = "closest pair"
         return out
 
     def _pos(self, pc: dict, row: int, shapes, anns) -> list[dict]:
         t = np.asarray([v if isinstance(v, (int, float)) else np.nan for v in pc["t_s"]], float)
-        p = np.asarray([v if isinstance(v, (int, float)) else np.nan
-                        for v in pc.get("pos", [])], float)
+        p = np.asarray([v if isinstance(v, (int, float)) else np.nan for v in pc.get("pos", [])], float)
         if len(p) != len(t):
             return []
         ref = str(row)
-        out = [{"type": "scatter", "mode": "lines", "name": "POS",
-                "x": _typed(self.tx(t)), "y": _typed(100.0 * p),
-                "line": {"color": "#1f3a93", "width": 1.8}, "hovertemplate": "POS %{y:.1f} %",
-                "xaxis": f"x{ref}", "yaxis": f"y{ref}", "fill": "tozeroy",
-                "fillcolor": "rgba(31,58,147,0.08)", "meta": {"layer": "pos"}}]
+        out = [
+            {
+                "type": "scatter",
+                "mode": "lines",
+                "name": "POS",
+                "x": _typed(self.tx(t)),
+                "y": _typed(100.0 * p),
+                "line": {"color": "#1f3a93", "width": 1.8},
+                "hovertemplate": "POS %{y:.1f} %",
+                "xaxis": f"x{ref}",
+                "yaxis": f"y{ref}",
+                "fill": "tozeroy",
+                "fillcolor": "rgba(31,58,147,0.08)",
+                "meta": {"layer": "pos"},
+            }
+        ]
         final = _num(pc, "final_pos")
         for key, frac in (("t50_s", 0.5), ("t90_s", 0.9)):
             v = _num(pc, key)
             if v is None:
                 continue
-            shapes.append({"type": "line", "xref": f"x{ref}", "yref": f"y{ref} domain",
-                           "x0": float(self.tx(v)), "x1": float(self.tx(v)), "y0": 0, "y1": 1,
-                           "line": {"color": "#1f3a93", "width": 1, "dash": "dot"}})
-            anns.append({"xref": f"x{ref}", "yref": f"y{ref} domain", "x": float(self.tx(v)),
-                         "y": 1, "text": f"{int(frac * 100)} % of final at {hms(v)}",
-                         "showarrow": False, "xanchor": "left", "yanchor": "top",
-                         "font": {"size": 10, "color": "#1f3a93"}})
+            shapes.append(
+                {
+                    "type": "line",
+                    "xref": f"x{ref}",
+                    "yref": f"y{ref} domain",
+                    "x0": float(self.tx(v)),
+                    "x1": float(self.tx(v)),
+                    "y0": 0,
+                    "y1": 1,
+                    "line": {"color": "#1f3a93", "width": 1, "dash": "dot"},
+                }
+            )
+            anns.append(
+                {
+                    "xref": f"x{ref}",
+                    "yref": f"y{ref} domain",
+                    "x": float(self.tx(v)),
+                    "y": 1,
+                    "text": f"{int(frac * 100)} % of final at {hms(v)}",
+                    "showarrow": False,
+                    "xanchor": "left",
+                    "yanchor": "top",
+                    "font": {"size": 10, "color": "#1f3a93"},
+                }
+            )
         if final is not None:
             sh, an = self._hline(100 * final, row, f"final {100 * final:.1f} %", "#1f3a93", "dot")
             an["yanchor"] = "top"
@@ -619,19 +866,26 @@ class _Page:
             f = np.where(dt > 0, (T - t[i]) / np.where(dt > 0, dt, 1.0), 0.0)
             f = np.clip(f, 0.0, 1.0)
             s = tr.sortie
-            if s is not None:       # on the ground between two sorties: held where it landed
+            if s is not None:  # on the ground between two sorties: held where it landed
                 f = np.where(s[i] != s[j], 0.0, f)
 
             def lerp(c):
                 return c[i] + f * (c[j] - c[i])
 
-            d = {"uav": tr.uav,
-                 "x": _typed(lerp(tr.col("x_m")) / 1e3), "y": _typed(lerp(tr.col("y_m")) / 1e3),
-                 "z": _typed(lerp(tr.col("alt_m"))), "agl": _typed(lerp(tr.col("agl_m"))),
-                 "speed": _typed(tr.col("speed_mps")[i]), "vz": _typed(tr.col("vz_mps")[i])}
+            d = {
+                "uav": tr.uav,
+                "x": _typed(lerp(tr.col("x_m")) / 1e3),
+                "y": _typed(lerp(tr.col("y_m")) / 1e3),
+                "z": _typed(lerp(tr.col("alt_m"))),
+                "agl": _typed(lerp(tr.col("agl_m"))),
+                "speed": _typed(tr.col("speed_mps")[i]),
+                "vz": _typed(tr.col("vz_mps")[i]),
+            }
             if tr.phase is not None:
-                names = sorted(set(tr.phase.tolist()), key=lambda p: (
-                    _PHASES.index(p) if p in _PHASES else len(_PHASES), p))
+                names = sorted(
+                    set(tr.phase.tolist()),
+                    key=lambda p: (_PHASES.index(p) if p in _PHASES else len(_PHASES), p),
+                )
                 code = {p: k for k, p in enumerate(names)}
                 d["phases"] = names
                 d["phase"] = _typed(np.array([code[p] for p in tr.phase[i]]), "u1")
@@ -646,28 +900,51 @@ class _Page:
         self._markers = self.markers()
         view3d, mapfig, timeline = self.view3d(), self.map(), self.timeline()
         rep = self.run.report
-        order = ["surface", "probability", "zones", "axes", "zigzag", "sectors", "no_fly",
-                 "obstacles", "closest", "pos"]
+        order = [
+            "surface",
+            "probability",
+            "zones",
+            "axes",
+            "zigzag",
+            "sectors",
+            "no_fly",
+            "obstacles",
+            "closest",
+            "pos",
+        ]
         layers = [{"key": k, "label": self.layers[k]} for k in order if k in self.layers]
         checks = rep.get("checks") if isinstance(rep.get("checks"), dict) else {}
         cov = _num(rep, "pos_curve", "final_pos")
         if cov is None:
             cov = _num(rep, "coverage", "formation", "pos")
-        summary = {"uavs": len(self.run.tracks), "duration": hms(self.t1 - self.t0),
-                   "pos": None if cov is None else round(100 * cov, 1),
-                   "min_separation_m": _num(rep, "min_separation_m"),
-                   "checks": {k: bool(v) for k, v in checks.items() if isinstance(v, bool)},
-                   "crs": self.run.crs, "deviation_m": round(self.deviation, 1),
-                   "vehicle": self.env.get("vehicle") if isinstance(self.env, dict) else None}
+        summary = {
+            "uavs": len(self.run.tracks),
+            "duration": hms(self.t1 - self.t0),
+            "pos": None if cov is None else round(100 * cov, 1),
+            "min_separation_m": _num(rep, "min_separation_m"),
+            "checks": {k: bool(v) for k, v in checks.items() if isinstance(v, bool)},
+            "crs": self.run.crs,
+            "deviation_m": round(self.deviation, 1),
+            "vehicle": self.env.get("vehicle") if isinstance(self.env, dict) else None,
+        }
         return {
-            "name": self.run.name, "summary": summary,
-            "time": {"t0": self.t0, "t1": self.t1, "scale": self.tscale,
-                     "offset": self.toffset, "date": self.date_axis},
-            "uavs": [{"name": t.uav, "color": self.colors[t.uav], "team": t.team}
-                     for t in self.run.tracks],
-            "teams": self.teams, "sorties": self.sorties if len(self.sorties) > 1 else [],
-            "layers": layers, "anim": self.anim(),
-            "view3d": view3d, "map": mapfig, "timeline": timeline,
+            "name": self.run.name,
+            "summary": summary,
+            "time": {
+                "t0": self.t0,
+                "t1": self.t1,
+                "scale": self.tscale,
+                "offset": self.toffset,
+                "date": self.date_axis,
+            },
+            "uavs": [{"name": t.uav, "color": self.colors[t.uav], "team": t.team} for t in self.run.tracks],
+            "teams": self.teams,
+            "sorties": self.sorties if len(self.sorties) > 1 else [],
+            "layers": layers,
+            "anim": self.anim(),
+            "view3d": view3d,
+            "map": mapfig,
+            "timeline": timeline,
         }
 
 
@@ -696,23 +973,25 @@ def mission_html(run: RunFolder) -> str:
         raise OutputError("the html page needs plotly: pip install plotly") from None
     from fm2plan import __version__
 
-    data = json.dumps(page_data(run), separators=(",", ":"), allow_nan=False,
-                      ensure_ascii=False)
+    data = json.dumps(page_data(run), separators=(",", ":"), allow_nan=False, ensure_ascii=False)
     data = data.replace("</", "<\\/")
     title = _escape(run.name)
-    return (_static("viewer.html").replace("%TITLE%", title).replace("%VERSION%", __version__)
-            .replace("%CSS%", _static("viewer.css")).replace("%PLOTLYJS%", get_plotlyjs())
-            .replace("%APP%", _static("viewer.js")).replace("%DATA%", data))
+    return (
+        _static("viewer.html")
+        .replace("%TITLE%", title)
+        .replace("%VERSION%", __version__)
+        .replace("%CSS%", _static("viewer.css"))
+        .replace("%PLOTLYJS%", get_plotlyjs())
+        .replace("%APP%", _static("viewer.js"))
+        .replace("%DATA%", data)
+    )
 
 
 def _escape(s: str) -> str:
-    return (s.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
-            .replace('"', "&quot;"))
-
+    return s.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;").replace('"', "&quot;")
 
 
 def _static(name: str) -> str:
     """A file of the page (``static/<name>``: the template, the style or the script), as shipped
     with the package."""
-    return resources.files("fm2plan.io.viewer").joinpath("static", name).read_text(
-        encoding="utf-8")
+    return resources.files("fm2plan.io.viewer").joinpath("static", name).read_text(encoding="utf-8")

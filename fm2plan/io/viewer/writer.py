@@ -3,8 +3,7 @@ made from what ``run`` writes, not read back (:func:`~fm2plan.io.viewer.folder.r
 
 from __future__ import annotations
 
-from fm2plan.io.viewer.folder import (HTML_FILE, SURFACE_FILE, run_folder, save_surface,
-                                      surface_grid)
+from fm2plan.io.viewer.folder import HTML_FILE, SURFACE_FILE, run_folder, save_surface, surface_grid
 from fm2plan.io.viewer.page import mission_html
 
 __all__ = ["write_page"]
