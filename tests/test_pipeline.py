@@ -33,7 +33,7 @@ def _drift_mission(tmp_path, shape="leader-only", n=3000, seed=5):
         "coverage": {"lane_spacing_m": 300},
         "flight": {"height_agl_m": 80, "min_agl_m": 40, "max_speed_mps": 15},
         "smoothing": {"tube_radius_m": 100, "saturation_m": 60},
-        "formation": {"shape": shape, "lane_spacing_m": 150, "min_separation_m": 60},
+        "formation": {"shape": shape, "spacing_m": 150, "min_separation_m": 60},
     }
     p = tmp_path / "drift.yaml"
     p.write_text(yaml.safe_dump(mission))

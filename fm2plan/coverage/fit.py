@@ -38,15 +38,11 @@ _TOL = 1e-5
 _REG_COVAR = 1e-6  # in the standardised frame (unit total std), i.e. relative
 _BIC_PATIENCE = 2  # "auto": stop after this many sizes in a row without a better BIC
 # Sizes are compared on a subsample of about this many points (every (n // 5000)-th, n >= 10000
-# only), their BIC scaled to all n: EM costs n x k per iteration and the rejected sizes took most
-# of the iterations (the demo: 34 of 48). The chosen size is then fitted on all the points from
-# the subsample's solution and from k-means++ seeds as before, and the more likely kept: for the
-# same size, at least as likely as the search on all the points. The demo: 0.23 s warm instead of
-# 0.49 s (the BLAS thread limit alone: 0.34 s), the same size, L1 to the raster and zones. Over
-# 27 random rasters x 3 seeds (issue 15; tests/test_fit_speed_accuracy.py keeps 10 such, with
-# the old search as its oracle) the size differed in 11 of 81 fits, 9 of them with a lower BIC;
-# L1 at most 0.0026 higher, 0.006 lower on average (the subsample's solution is a second EM
-# start, often a better one).
+# only), their BIC scaled to all n: EM costs n x k per iteration and the rejected sizes take most
+# of the iterations. The chosen size is then fitted on all the points from the subsample's
+# solution and from k-means++ seeds, and the more likely kept: for the same size, at least as
+# likely as the search on all the points (docs/decisions.md, fm2plan.coverage.fit, has the
+# figures; tests/test_fit_speed_accuracy.py keeps the search on all points as its oracle).
 _SEARCH_SAMPLES = 5000
 
 
@@ -93,8 +89,8 @@ def fit_raster(
     3. Jitter every sample uniformly within its cell (±cell/2 in x and y), so the samples follow the
        piecewise-constant density of the raster.
     4. Fit by EM in a standardised frame (centred, divided by the overall std) for conditioning,
-       with one BLAS thread (the arrays are n x 2: more threads only spin, 1.4x slower on an
-       idle two-core machine, 7x on a busy one; and the bits cannot depend on the core count).
+       with one BLAS thread (the arrays are n x 2: more threads only spin, and the bits must not
+       depend on the core count).
     5. Choose the size on a systematic subsample (every ``n // 5000``-th sample; all of them
        when ``n < 10000``): ``"auto"`` fits 1, 2, ... components on it by EM from k-means++
        seeds and keeps the lowest BIC (``-2 n · mean log-likelihood + p ln n``, i.e. scaled to

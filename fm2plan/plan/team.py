@@ -258,9 +258,9 @@ def zigzag_stage(
     *,
     clearance: Clearance | None = None,
 ) -> Path2D:
-    """Zones -> lawnmower path of least length (``others``: cells of other teams' sectors,
-    which the links between this sector's pieces go around)."""
-    from fm2plan.coverage.patterns.zigzag import zigzag
+    """Zones -> the coverage pattern's route (the paper's zigzag of least length; ``others``:
+    cells of other teams' sectors, which the links between this sector's pieces go around)."""
+    from fm2plan.coverage.patterns import pattern_for
 
     start = None
     at = mission.coverage.start or (mission.launch.at if mission.launch else None)
@@ -284,7 +284,7 @@ def zigzag_stage(
     forbidden = clearance.no_fly_zones
     if others is not None and others.any():
         forbidden = others if forbidden is None else (forbidden | others)
-    return zigzag(
+    return pattern_for("paper").route(
         zones, lane_spacing_m=lane_spacing_of(mission), start_xy=start, turnaround_m=ta, forbidden=forbidden
     )
 

@@ -1,4 +1,4 @@
-"""Several teams at once: the search zones split into sectors balanced on flight time (issue 13).
+"""Several teams at once: the search zones split into sectors balanced on flight time.
 
 The zones of :func:`fm2plan.coverage.zones.skeleton` are split into ``K`` sectors, one per team.
 The sectors **tile** the zones (every zone cell belongs to exactly one sector); a sector holds one
