@@ -48,4 +48,4 @@ formation:
 
 output:
   dir: ../out/mh370
-  formats: [geojson, csv, plan, waypoints, gpx, png, html]
+  formats: [geojson, csv, plan, waypoints, gpx, posterior, png, html]

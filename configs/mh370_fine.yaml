@@ -50,4 +50,4 @@ formation:
 
 output:
   dir: ../out/mh370-fine
-  formats: [geojson, csv, plan, waypoints, gpx, png, html]
+  formats: [geojson, csv, plan, waypoints, gpx, posterior, png, html]

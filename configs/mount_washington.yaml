@@ -40,4 +40,4 @@ formation:
 
 output:
   dir: ../out/mount-washington
-  formats: [geojson, csv, plan, waypoints, gpx, png, html]
+  formats: [geojson, csv, plan, waypoints, gpx, posterior, png, html]

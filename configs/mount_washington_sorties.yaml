@@ -56,4 +56,4 @@ formation:
 
 output:
   dir: ../out/mount-washington-sorties
-  formats: [geojson, csv, plan, waypoints, gpx, png, html]
+  formats: [geojson, csv, plan, waypoints, gpx, posterior, png, html]

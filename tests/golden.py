@@ -47,7 +47,7 @@ coverage: {lane_spacing_m: 80, start: [-71.3012, 44.2571]}
 flight: {height_agl_m: 50, min_agl_m: 25, max_speed_mps: 10}
 smoothing: {tube_radius_m: 30, saturation_m: 20}
 formation: {shape: triangle, spacing_m: 60, min_separation_m: 30, cycle_s: 4}
-output: {dir: out, formats: [geojson, csv, plan, waypoints, gpx, png]}
+output: {dir: out, formats: [geojson, csv, plan, waypoints, gpx, posterior, png]}
 """
 
 

@@ -21,7 +21,7 @@ def test_every_format_has_a_known_scope_and_a_writer_that_loads():
         assert f.scope in formats.SCOPES, f
         w = f.load()
         assert callable(w), f
-        n = {"features": 2, "track": 2, "flight_plan": 5, "page": 3, "figures": 2}[f.scope]
+        n = {"features": 2, "track": 2, "flight_plan": 5, "search": 2, "page": 3, "figures": 2}[f.scope]
         params = [p for p in inspect.signature(w).parameters.values() if p.default is inspect.Parameter.empty]
         assert len(params) == n, (f.name, params)
     assert len(formats.chosen(FORMATS, "figures")) == 1
@@ -43,6 +43,7 @@ def test_planned_files_are_grouped_by_uav_in_the_registry_order():
                 "-sortie2.waypoints",
             )
         ]
+        + ["posterior.tif"]
         + list(formats.PLOTS)
         + ["mission.html", "viewer.npz", "report.json"]
     )

@@ -28,6 +28,7 @@ from fm2plan.cli import app
 from fm2plan.coverage.sensors import lane_spacing_of
 from fm2plan.mission import load_mission
 from tests.flight_checks import COVERAGE_RATIO, Surface, check_run, min_distance_linear
+from tests.mc_pos import evaluate
 from tests.scenarios import KINDS, SHAPES, VEHICLES, make_scenario, scenario_choice
 
 N_MISSIONS = int(os.environ.get("FM2PLAN_RANDOM_MISSIONS", "8"))
@@ -422,6 +423,10 @@ def test_random_mission_is_flyable_and_safe(tmp_path, seed):
     assert v == [], f"{len(v)} violations on {mission}:\n" + "\n".join(v[:40])
     cov = res["coverage"]
     assert cov["leader"] >= COVERAGE_RATIO * cov["zigzag"], cov
+    # the reported POS is what an independent Monte-Carlo evaluation finds on the whole input
+    rep = json.loads((out / "report.json").read_text())
+    mc = evaluate(mission, out, n=8000, seed=seed)
+    assert abs(rep["pos_curve"]["final_pos"] - mc["pos"]) <= 0.03, (rep["pos_curve"]["final_pos"], mc["pos"])
 
 
 @pytest.mark.slow

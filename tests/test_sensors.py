@@ -52,7 +52,7 @@ def test_the_missions_lane_spacing_comes_from_its_sensor(tmp_path, coverage):
     else:
         want = coverage["lane_spacing_m"]
     assert lane_spacing_of(m) == pytest.approx(want, rel=1e-12)
-    assert sensor_for(m.coverage).lane_spacing_m(80.0) == lane_spacing_of(m)
+    assert sensor_for(m).lane_spacing_m(80.0) == lane_spacing_of(m)
 
 
 def test_the_old_key_of_the_lane_spacing_is_read_with_a_warning(tmp_path, caplog):

@@ -20,7 +20,7 @@ from fm2plan.core.model import GROUND, Track
 from fm2plan.coverage.limits import definite_range_limit, stone_limit
 from fm2plan.coverage.pod import Passes
 
-__all__ = ["SHARES", "SearchOutcome", "airborne_distance", "posterior", "search_outcome"]
+__all__ = ["SHARES", "Search", "SearchOutcome", "airborne_distance", "evaluate_search", "posterior", "search_outcome"]
 
 SHARES = (0.25, 0.5, 0.75, 1.0)  # shares of the plan's duration at which η is reported
 
@@ -148,6 +148,7 @@ def search_outcome(
     poa_outside_grid: float = 0.0,
     zone_labels: np.ndarray | None = None,
     n_times: int = 500,
+    extra_times=None,
 ) -> SearchOutcome:
     """POS(t) of ``passes`` on ``prob`` and the limits of the same effort.
 
@@ -170,10 +171,14 @@ def search_outcome(
         Zone label per cell (0 outside): gives ``poa_outside_zones``.
     n_times : int
         Samples of the curves, evenly spread from the first to the last row.
+    extra_times : array_like, optional
+        Times sampled too (the sortie boundaries), seconds.
     """
     t0 = min((float(tr.t[0]) for tr in tracks if len(tr.t)), default=0.0)
     t1 = max((float(tr.t[-1]) for tr in tracks if len(tr.t)), default=0.0)
     t = np.linspace(t0, t1, max(int(n_times), 2))
+    if extra_times is not None and len(extra_times):
+        t = np.union1d(t, np.clip(np.asarray(extra_times, np.float64), t0, t1))
     pos = passes.pos_at(prob, t)
     effort = sweep_width_m * airborne_distance(tracks, t)
     outside_zones = 0.0 if zone_labels is None else float(prob[np.asarray(zone_labels) == 0].sum())
@@ -210,3 +215,68 @@ def posterior(
     if rest <= 0:
         return np.zeros_like(prob), found
     return left / rest, found
+
+
+def evaluate_search(tracks: Sequence[Track], sensor, terrain, prob: np.ndarray, *,
+                    poa_outside_grid: float = 0.0, zone_labels: np.ndarray | None = None,
+                    height_agl_m: float = 60.0, n_times: int = 500,
+                    extra_times=None) -> tuple[SearchOutcome, Passes]:
+    """The detection passes of ``tracks`` and the POS(t) they give on ``prob``.
+
+    Parameters
+    ----------
+    tracks : sequence of Track
+    sensor : Sensor
+    terrain : Terrain
+        Its surface at the cell centres is the target's height and blocks the view.
+    prob : ndarray, shape (nx, ny), float64
+        The probability input's mass per planning cell (sums to ``1 - poa_outside_grid``).
+    poa_outside_grid : float
+    zone_labels : ndarray, shape (nx, ny), int, optional
+    height_agl_m : float
+        The planned height over the ground: the sensor's sweep width there charges the effort.
+    n_times : int
+        Samples of the curves.
+    extra_times : array_like, optional
+        Times sampled too (the sortie boundaries).
+    """
+    from fm2plan.coverage.pod import pass_events
+
+    passes = pass_events(tracks, sensor, terrain.grid, terrain.height)
+    out = search_outcome(passes, prob, terrain.grid.cell_area, tracks, sensor.sweep_width_at(height_agl_m),
+                         poa_outside_grid=poa_outside_grid, zone_labels=zone_labels, n_times=n_times,
+                         extra_times=extra_times)
+    return out, passes
+
+
+@dataclass(frozen=True)
+class Search:
+    """A plan's search, everything the outputs report of it.
+
+    Parameters
+    ----------
+    outcome : SearchOutcome
+    passes : Passes
+    pod : ndarray, shape (nx, ny), float64
+        POD per planning cell.
+    posterior : ndarray, shape (nx, ny), float64
+        The probability after the search (:func:`posterior`).
+    found : float
+        The mass found, ``Σ p POD``.
+    sensor : Sensor
+    lane_spacing_m : float
+    sweep_width_m : float
+        The sensor's sweep width at the planned height (the effort per metre of track).
+    passes_per_zone_cell : float
+        Mean number of passes over the cells of the zones.
+    """
+
+    outcome: SearchOutcome
+    passes: Passes
+    pod: np.ndarray
+    posterior: np.ndarray
+    found: float
+    sensor: object
+    lane_spacing_m: float
+    sweep_width_m: float
+    passes_per_zone_cell: float

@@ -248,29 +248,46 @@ class SweepWidthSensor:
         return _INVERSE_CUBE, k, 0.0, cut, 1.0, cut
 
 
-def sensor_for(coverage) -> Sensor:
-    """The sensor a mission's ``coverage`` section describes.
+def sensor_for(mission) -> Sensor:
+    """The detection sensor of a mission.
 
     Parameters
     ----------
-    coverage : fm2plan.mission.CoverageConfig
-        ``sensor`` (field of view and overlap) when given, else ``lane_spacing_m``.
+    mission : fm2plan.mission.Mission
+        Its ``sensor`` section (``kind``: ``swath``, ``camera`` or ``sweep_width``); a ``swath``
+        is the footprint of ``coverage.sensor`` when that is given, else a definite range as wide
+        as the lanes.
 
     Returns
     -------
     Sensor
     """
-    if coverage.sensor is not None:
-        return FootprintSensor(fov_deg=coverage.sensor.fov_deg, overlap=coverage.sensor.overlap)
-    return SwathSensor(width_m=coverage.lane_spacing_m)
+    s = mission.sensor
+    if s.kind == "camera":
+        return CameraSensor(hfov_deg=s.hfov_deg, image_px=s.image_px, target_size_m=s.target_size_m,
+                            min_px=s.min_px, p_detect=s.p_detect)
+    if s.kind == "sweep_width":
+        return SweepWidthSensor(sweep_width_m=s.sweep_width_m, law=s.law)
+    c = mission.coverage
+    if c.sensor is not None:
+        return FootprintSensor(fov_deg=c.sensor.fov_deg, overlap=c.sensor.overlap)
+    return SwathSensor(width_m=lane_spacing_of(mission))
 
 
 def lane_spacing_of(mission) -> float:
-    """The mission's lane spacing, metres: ``coverage.lane_spacing_m``, or its sensor's lanes at
-    ``flight.height_agl_m`` (the footprint × (1 − overlap)).
+    """The mission's lane spacing, metres: ``coverage.lane_spacing_m`` when given, else the lanes
+    of its sensor at ``flight.height_agl_m`` (a camera's detection width, a sweep width, the
+    footprint × (1 − overlap) of ``coverage.sensor``), else the swath default.
 
     Parameters
     ----------
     mission : fm2plan.mission.Mission
     """
-    return sensor_for(mission.coverage).lane_spacing_m(mission.flight.height_agl_m)
+    from fm2plan.mission import DEFAULT_LANE_SPACING_M
+
+    c = mission.coverage
+    if c.lane_spacing_m is not None:
+        return c.lane_spacing_m
+    if mission.sensor.kind != "swath" or c.sensor is not None:
+        return sensor_for(mission).lane_spacing_m(mission.flight.height_agl_m)
+    return DEFAULT_LANE_SPACING_M

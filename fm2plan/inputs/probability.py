@@ -31,7 +31,7 @@ from fm2plan.inputs.raster import (
 log = logging.getLogger(__name__)
 
 
-def read_probability_raster(path, grid) -> np.ndarray:
+def read_probability_raster(path, grid, *, return_outside: bool = False):
     """Read a probability-of-containment raster onto the planning grid.
 
     Parameters
@@ -42,10 +42,16 @@ def read_probability_raster(path, grid) -> np.ndarray:
     grid : Grid
         The planning grid.
 
+    return_outside : bool
+        Also return the share of the raster's mass that lies outside the grid.
+
     Returns
     -------
-    ndarray, shape (nx, ny), float64
+    prob : ndarray, shape (nx, ny), float64
         Probability mass per planning cell, ``[ix, iy]``, non-negative, summing to 1.
+    outside : float
+        Only with ``return_outside``: the share of the raster's own mass (density × area) beyond
+        the grid, in [0, 1).
 
     Raises
     ------
@@ -62,8 +68,8 @@ def read_probability_raster(path, grid) -> np.ndarray:
        quantity proportional to density.
     3. Reprojection onto the grid: ``average`` when the source pixels are less than half a
        planning cell (downsampling), else ``bilinear``; outside the raster the grid gets 0.
-    4. Normalised to sum 1 on the grid (mass outside the grid is dropped; the dropped share is
-       logged when it is over 1%).
+    4. Normalised to sum 1 on the grid (the share beyond it is returned with ``return_outside``;
+       the outputs warn when more than 5 % of the probability lies beyond the grid).
     """
     path = Path(path)
     arr, transform, src_crs, _ = read_band(path, what="probability raster")
@@ -92,13 +98,8 @@ def read_probability_raster(path, grid) -> np.ndarray:
     # share of the raster's own mass that fell outside the grid (in density × area units)
     src_mass = arr.sum() * px_m * px_m
     kept = total * grid.cell_area
-    if src_mass > 0 and kept < 0.99 * src_mass:
-        log.warning(
-            "%s: about %.0f%% of the probability lies outside the planning grid",
-            path.name,
-            100.0 * (1.0 - kept / src_mass),
-        )
-    return prob / total
+    outside = min(max(1.0 - kept / src_mass, 0.0), 1.0) if src_mass > 0 else 0.0
+    return (prob / total, outside) if return_outside else prob / total
 
 
 def read_samples(path, crs, terrain, *, return_weights: bool = False):
@@ -268,3 +269,31 @@ def _box(lon, lat) -> tuple[float, float, float, float]:
     if not ok.any():
         raise InputError("probability input has no finite coordinates")
     return (float(lon[ok].min()), float(lat[ok].min()), float(lon[ok].max()), float(lat[ok].max()))
+
+
+def samples_on_grid(xy, weights, grid) -> tuple[np.ndarray, float]:
+    """Weighted samples as probability mass per cell of ``grid`` (nearest cell centre).
+
+    Parameters
+    ----------
+    xy : ndarray, shape (n, 2), float64, metres
+        Points in the grid's CRS.
+    weights : ndarray, shape (n,), float64, or None
+        Their weights (ones when None).
+    grid : Grid
+
+    Returns
+    -------
+    prob : ndarray, shape (nx, ny), float64
+        The samples' share in each cell (sums to ``1 - outside``).
+    outside : float
+        The share of the samples' weight beyond the grid.
+    """
+    xy = np.asarray(xy, np.float64)
+    w = np.ones(len(xy)) if weights is None else np.asarray(weights, np.float64)
+    inside = grid.contains(xy[:, 0], xy[:, 1])
+    i, j = grid.nearest_ij(xy[inside, 0], xy[inside, 1])
+    prob = np.zeros(grid.shape)
+    np.add.at(prob, (i, j), w[inside])
+    total = float(w.sum())
+    return prob / total, float(w[~inside].sum()) / total

@@ -119,6 +119,8 @@ def draw(data: dict, stage: Path, curve=None) -> None:
         t50_s=curve["t50_s"],
         t90_s=curve["t90_s"],
         poa=data["poa"],
+        limit_definite=curve.get("limit_definite"),
+        limit_stone=curve.get("limit_stone"),
         title=title,
         sortie_bounds=data["bounds"],
     )

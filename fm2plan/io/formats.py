@@ -16,6 +16,8 @@ features    once, with the mission's feature collection       ``writer(job, fc)`
 track       once per UAV track, in a thread beside the report ``writer(job, track)``
 flight_plan once per UAV and sortie, after the one thinning   ``writer(job, track, stem,
             of its waypoints these formats share              indices, extra)``
+search      once, with the plan's search outcome              ``writer(job, search)``
+            (:class:`fm2plan.coverage.outcome.Search`)
 page        once, after ``report.json``                       ``writer(job, report_text,
                                                               features)``
 figures     in another process (:mod:`fm2plan.io.figures`)   ``writer(data, stage)``
@@ -51,7 +53,7 @@ __all__ = [
 
 PLOTS = ("mission.png", "terrain_3d.png", "profile.png", "distances.png", "speeds.png", "pos_curve.png")
 REPORT_FILE = "report.json"  # written by every run, whatever the formats
-SCOPES = ("features", "track", "flight_plan", "page", "figures")
+SCOPES = ("features", "track", "flight_plan", "search", "page", "figures")
 
 
 @dataclass(frozen=True)
@@ -110,6 +112,7 @@ REGISTRY: tuple[Format, ...] = (
     Format("gpx", ("{uav}.gpx",), "track", "fm2plan.io.flightplans:write_track_gpx"),
     Format("plan", ("{stem}.plan",), "flight_plan", "fm2plan.io.flightplans:write_qgc_plan"),
     Format("waypoints", ("{stem}.waypoints",), "flight_plan", "fm2plan.io.flightplans:write_qgc_wpl"),
+    Format("posterior", ("posterior.tif",), "search", "fm2plan.io.rasters:write_posterior"),
     Format("png", PLOTS, "figures", "fm2plan.io.figures:draw"),
     Format("html", ("mission.html", "viewer.npz"), "page", "fm2plan.io.viewer:write_page", features=True),
 )

@@ -17,6 +17,7 @@ this module calls the writers of each scope at their place and commits the stagi
 
 from __future__ import annotations
 
+import logging
 import os
 from pathlib import Path
 
@@ -42,6 +43,10 @@ __all__ = [
     "write_outputs",
 ]
 
+log = logging.getLogger(__name__)
+
+# a warning when more than this share of the probability lies beyond the planning grid
+OUTSIDE_WARN = 0.05
 MAX_WAYPOINTS = 500
 
 
@@ -256,7 +261,8 @@ def _render(mission: Mission, result, stage: Path, figures, drawing: list) -> No
     later = bool(drawn) and figures is not None
     if later:
         figures.submit(F.figure_data(mission, result, None, bounds), stage, curve_later=True)
-    curve = report.pos_curve_summary(result.zones, prob, lane_spacing_of(mission), form, sortie_bounds=bounds)
+    search = plan_search(mission, result, bounds)
+    curve = report.search_curve(search, of="formation" if len(form.tracks) > 1 else "leader")
     if later:
         figures.send_curve(curve)
     elif drawn and not here:  # forked now, with everything
@@ -265,6 +271,8 @@ def _render(mission: Mission, result, stage: Path, figures, drawing: list) -> No
             drawing.append(d)
 
     job = Job(mission, result, stage, terrain)
+    for f in formats.chosen(fm, "search"):
+        f.load()(job, search)
     plan_writers = [f.load() for f in formats.chosen(fm, "flight_plan")]
     counts = _flight_plans(job, plan_writers) if plan_writers else {}
     # the viewer page is made of what the folder's files hold (as `fm2plan view` reads them):
@@ -317,6 +325,39 @@ def _render(mission: Mission, result, stage: Path, figures, drawing: list) -> No
     finally:
         tracks.join()  # also on an error: nothing writes once the stage is removed
     tracks.result()
+
+
+def plan_search(mission: Mission, result, sortie_bounds=None):
+    """The search the plan flies: every pass of every UAV over the probability input with the
+    mission's sensor, POS(t) beside its limits, POD and the posterior
+    (:class:`fm2plan.coverage.outcome.Search`). Warns when more than 5 % of the probability
+    lies beyond the planning grid, where no plan here can find it."""
+    from fm2plan.coverage.outcome import Search, evaluate_search, posterior
+    from fm2plan.coverage.sensors import sensor_for
+
+    prob, outside = result.input_prob
+    if outside > OUTSIDE_WARN:
+        log.warning(
+            "%.0f%% of the probability lies beyond the planning grid: it cannot be found by this "
+            "plan (poa_outside_grid in report.json); widen terrain.margin_m or give a larger DEM",
+            100.0 * outside,
+        )
+    sensor = sensor_for(mission)
+    h = mission.flight.height_agl_m
+    form = result.formation
+    labels = result.zones.labels if result.zones is not None else None
+    outcome, passes = evaluate_search(
+        form.tracks, sensor, result.inputs.terrain, prob, poa_outside_grid=outside, zone_labels=labels,
+        height_agl_m=h, extra_times=sortie_bounds,
+    )
+    pod = passes.pod()
+    post, found = posterior(prob, pod, poa_outside_grid=outside)
+    counts = passes.count()
+    in_zones = labels > 0 if labels is not None else np.ones(counts.shape, bool)
+    per_cell = float(counts[in_zones].mean()) if in_zones.any() else 0.0
+    return Search(outcome=outcome, passes=passes, pod=pod, posterior=post, found=found, sensor=sensor,
+                  lane_spacing_m=lane_spacing_of(mission), sweep_width_m=sensor.sweep_width_at(h),
+                  passes_per_zone_cell=per_cell)
 
 
 class _Background:

@@ -452,6 +452,8 @@ def plot_pos_curve(
     t50_s: float | None = None,
     t90_s: float | None = None,
     poa: float | None = None,
+    limit_definite=None,
+    limit_stone=None,
     title: str = "",
     overwrite: bool = False,
 ) -> None:
@@ -465,10 +467,12 @@ def plot_pos_curve(
     sortie_bounds : array_like, shape (k,), seconds, optional
         Drawn as vertical dotted lines (battery changes).
     t50_s, t90_s : float, optional
-        Exact times to reach 50 % and 90 % of the final POS; when not given they are read from
-        the samples (the first sample at or above the level).
+        Times POS reaches 0.5 and 0.9 (None: not reached, no mark).
     poa : float, optional
-        The zones' POA (the most the search can reach), drawn dashed.
+        The zones' POA, drawn dashed.
+    limit_definite, limit_stone : array_like, shape (m,), optional
+        The best POS any plan with the same effort could reach by each time (definite-range and
+        exponential-law limits, :mod:`fm2plan.coverage.limits`), drawn thin.
     title : str
     overwrite : bool
 
@@ -497,23 +501,24 @@ def plot_pos_curve(
             label=f"POS (final {100.0 * final:.1f} %)",
         )
         ax.axhline(100.0 * final, color=COLORS[1], ls=":", lw=0.8)
+        for lim, style, name in ((limit_definite, "-", "definite-range"), (limit_stone, "-.", "Stone")):
+            if lim is not None and len(lim) == len(t):
+                ax.plot(t, 100.0 * np.asarray(lim, float), color="0.45", ls=style, lw=0.9,
+                        label=f"limit, same effort ({name})")
         if poa is not None:
             ax.axhline(100.0 * poa, color="k", ls="--", lw=0.8, label=f"POA {100.0 * poa:.1f} %")
         marks = ((0.5, t50_s, COLORS[2]), (0.9, t90_s, COLORS[0]))
         for frac, tm, col in marks:
-            if final <= 0:
-                break
             if tm is None:
-                k = int(np.searchsorted(pos, frac * final, side="left"))
-                tm = float(t[min(k, len(t) - 1)])
-            y = 100.0 * frac * final
+                continue
+            y = 100.0 * frac
             ax.plot(
                 [t[0], tm, tm],
                 [y, y, 0.0],
                 color=col,
                 ls="--",
                 lw=0.9,
-                label=f"{100 * frac:.0f} % of final at {hours_minutes(tm)}",
+                label=f"POS {100 * frac:.0f} % at {hours_minutes(tm)}",
             )
             ax.plot([tm], [y], "o", color=col, ms=4)
         span = float(t[-1] - t[0])

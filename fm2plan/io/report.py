@@ -53,6 +53,7 @@ __all__ = [
     "json_clean",
     "mission_report",
     "pos_curve_summary",
+    "search_curve",
     "sortie_summary",
     "uav_summary",
 ]
@@ -250,6 +251,33 @@ def pos_curve_summary(
         "final_pos": c["final_pos"],
         "t50_s": c["t50_s"],
         "t90_s": c["t90_s"],
+    }
+
+
+def search_curve(search, *, of: str) -> dict:
+    """The ``pos_curve`` section from a plan's search (:class:`fm2plan.coverage.outcome.Search`).
+
+    POS(t) of the whole probability input (mass outside the zones counts where the tracks sweep
+    it, mass beyond the planning grid is never found), with the definite-range and Stone limits of
+    the same effort, the efficiency at shares of the duration, the times to POS 0.5 and 0.9, the
+    expected time to detection, and the sensor's figures: its kind, sweep width, the lanes, the
+    coverage ratio (sweep width / lane spacing) and the mean passes per zone cell.
+    """
+    o = search.outcome
+    lane = float(search.lane_spacing_m)
+    return {
+        "of": of,
+        "sensor": type(search.sensor).__name__,
+        "sweep_width_m": round(float(search.sweep_width_m), 3),
+        "lane_spacing_m": lane,
+        "coverage_ratio": round(float(search.sweep_width_m) / lane, 4) if lane > 0 else None,
+        "passes_per_zone_cell": round(float(search.passes_per_zone_cell), 3),
+        "t_s": [round(float(v), 3) for v in o.t_s],
+        "pos": [round(float(v), 9) for v in o.pos],
+        "limit_definite": [round(float(v), 9) for v in o.limit_definite],
+        "limit_stone": [round(float(v), 9) for v in o.limit_stone],
+        **o.summary(),
+        "found_mass": round(float(search.found), 9),
     }
 
 

@@ -7,9 +7,11 @@ dataclass per section; every error is a :class:`~fm2plan.errors.MissionError` na
 
 from fm2plan.mission.load import load_mission, parse_mission
 from fm2plan.mission.schema import (
+    DEFAULT_LANE_SPACING_M,
     DEFAULT_OUTPUT_DIR,
     DEFAULT_SEED,
     DEFAULT_TEAM_NAME,
+    DETECTION_LAWS,
     FORMATS,
     MAX_ACCEL_MPS2,
     MAX_BANK_DEG,
@@ -17,11 +19,13 @@ from fm2plan.mission.schema import (
     MAX_HEIGHT_M,
     MAX_SPEED_MPS,
     MAX_TEAMS,
+    SENSOR_KINDS,
     SHAPES,
     AirspaceConfig,
     AreaConfig,
     CoverageConfig,
     DemFiles,
+    DetectionSensorConfig,
     FlightConfig,
     FormationConfig,
     GaussianSpec,
@@ -37,9 +41,11 @@ from fm2plan.mission.schema import (
 )
 
 __all__ = [
+    "DEFAULT_LANE_SPACING_M",
     "DEFAULT_OUTPUT_DIR",
     "DEFAULT_SEED",
     "DEFAULT_TEAM_NAME",
+    "DETECTION_LAWS",
     "FORMATS",
     "MAX_ACCEL_MPS2",
     "MAX_BANK_DEG",
@@ -47,11 +53,13 @@ __all__ = [
     "MAX_HEIGHT_M",
     "MAX_SPEED_MPS",
     "MAX_TEAMS",
+    "SENSOR_KINDS",
     "SHAPES",
     "AirspaceConfig",
     "AreaConfig",
     "CoverageConfig",
     "DemFiles",
+    "DetectionSensorConfig",
     "FlightConfig",
     "FormationConfig",
     "GaussianSpec",

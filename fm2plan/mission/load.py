@@ -25,6 +25,7 @@ from fm2plan.mission.schema import (
     DEFAULT_OUTPUT_DIR,
     DEFAULT_SEED,
     DEFAULT_TEAM_NAME,
+    DETECTION_LAWS,
     FORMATS,
     MAX_ACCEL_MPS2,
     MAX_BANK_DEG,
@@ -32,11 +33,13 @@ from fm2plan.mission.schema import (
     MAX_HEIGHT_M,
     MAX_SPEED_MPS,
     MAX_TEAMS,
+    SENSOR_KINDS,
     SHAPES,
     AirspaceConfig,
     AreaConfig,
     CoverageConfig,
     DemFiles,
+    DetectionSensorConfig,
     FlightConfig,
     FormationConfig,
     GaussianSpec,
@@ -350,6 +353,33 @@ def _coverage(sec: _Section) -> CoverageConfig:
     return CoverageConfig(lane_spacing_m=spacing, sensor=sensor, start=start, turnaround_m=turnaround)
 
 
+def _sensor(sec: _Section, coverage: CoverageConfig) -> DetectionSensorConfig:
+    d = DetectionSensorConfig
+    kind = sec.string("kind", d.kind)
+    if kind not in SENSOR_KINDS:
+        raise MissionError(f"must be one of {', '.join(SENSOR_KINDS)}, got {kind!r}", sec.path("kind"))
+    out = {"kind": kind}
+    if kind == "camera":
+        if coverage.sensor is not None:
+            raise MissionError("give the camera once: sensor (kind camera) or coverage.sensor", "coverage.sensor")
+        out["hfov_deg"] = sec.number("hfov_deg", gt=0, lt=180, required=True)
+        n = sec.integer("image_px", ge=1)
+        if n is None:
+            raise MissionError("is required for a camera", sec.path("image_px"))
+        out["image_px"] = n
+        out["target_size_m"] = sec.number("target_size_m", d.target_size_m, gt=0, le=100)
+        out["min_px"] = sec.number("min_px", d.min_px, gt=0, le=10_000)
+        out["p_detect"] = sec.number("p_detect", d.p_detect, gt=0, le=1)
+    elif kind == "sweep_width":
+        out["sweep_width_m"] = sec.number("sweep_width_m", gt=0, le=MAX_HEIGHT_M * 10, required=True)
+        law = sec.string("law", d.law)
+        if law not in DETECTION_LAWS:
+            raise MissionError(f"must be one of {', '.join(DETECTION_LAWS)}, got {law!r}", sec.path("law"))
+        out["law"] = law
+    sec.done()
+    return DetectionSensorConfig(**out)
+
+
 def _flight(sec: _Section) -> FlightConfig:
     h = sec.number("height_agl_m", FlightConfig.height_agl_m, gt=0, le=MAX_HEIGHT_M)
     m = sec.number("min_agl_m", min(FlightConfig.min_agl_m, h / 2), gt=0)
@@ -514,6 +544,7 @@ def parse_mission(data: Any, base: Path, source: Path | None = None) -> Mission:
     probability = _probability(top.section("probability"), base)
     area = _area(top.section("area"))
     coverage = _coverage(top.section("coverage"))
+    sensor = _sensor(top.section("sensor"), coverage)
     flight = _flight(top.section("flight"))
     smoothing = _smoothing(top.section("smoothing"))
     formation = _formation(top.section("formation"))
@@ -540,6 +571,7 @@ def parse_mission(data: Any, base: Path, source: Path | None = None) -> Mission:
         formation=formation,
         output=output,
         airspace=airspace,
+        sensor=sensor,
         launch=launch,
         landing=landing,
         teams=teams,

@@ -56,7 +56,7 @@ MAX_HEIGHT_M = 10_000.0
 MAX_ACCEL_MPS2 = 50.0
 MAX_BANK_DEG = 80.0
 MAX_ENDURANCE_S = 1.0e6
-FORMATS = ("geojson", "csv", "plan", "waypoints", "gpx", "png", "html")
+FORMATS = ("geojson", "csv", "plan", "waypoints", "gpx", "posterior", "png", "html")
 MAX_TEAMS = 64
 #: Defaults of the keys that no dataclass field holds: ``seed``, ``output.dir`` (formatted with
 #: the mission's name) and a team's ``name`` (formatted with its 1-based number).
@@ -127,9 +127,28 @@ class SensorConfig:
     overlap: float = 0.2
 
 
+DEFAULT_LANE_SPACING_M = 150.0  # the swath sensor's lanes when coverage.lane_spacing_m is not given
+SENSOR_KINDS = ("swath", "camera", "sweep_width")
+DETECTION_LAWS = ("definite", "inverse-cube", "exponential")
+
+
+@dataclass(frozen=True)
+class DetectionSensorConfig:
+    """The ``sensor`` section: what a UAV detects (``fm2plan.coverage.sensors``)."""
+
+    kind: str = "swath"  # swath: definite range of the lane spacing
+    hfov_deg: float | None = None  # camera
+    image_px: int | None = None  # camera
+    target_size_m: float = 0.5  # camera: a person seen from above
+    min_px: float = 4.0  # camera: pixels to detect (NSARC UAS guidance)
+    p_detect: float = 0.8  # camera: probability of detection of one pass in view
+    sweep_width_m: float | None = None  # sweep_width
+    law: str = "inverse-cube"  # sweep_width
+
+
 @dataclass(frozen=True)
 class CoverageConfig:
-    lane_spacing_m: float | None = 150.0
+    lane_spacing_m: float | None = None  # None: from the sensor (DEFAULT_LANE_SPACING_M for a swath)
     sensor: SensorConfig | None = None
     start: tuple[float, float] | None = None  # lon, lat
     turnaround_m: float | None = None  # transects extended beyond the zone edge (None: auto)
@@ -213,6 +232,7 @@ class Mission:
     formation: FormationConfig
     output: OutputConfig
     airspace: AirspaceConfig = field(default_factory=AirspaceConfig)
+    sensor: DetectionSensorConfig = field(default_factory=DetectionSensorConfig)
     launch: LaunchConfig | None = None  # None: the plan starts and ends in the air
     landing: LandingConfig | None = None  # with a launch: where the UAVs land (default there)
     teams: tuple[TeamConfig, ...] = ()  # empty: one team (the formation above)

@@ -50,6 +50,9 @@ class Inputs:
     airspace : Airspace or None
         No-fly zones and obstacles on the planning frame (:mod:`fm2plan.inputs.airspace`), when the
         mission names them.
+    prob_outside : float
+        With a raster: the share of its mass beyond the planning grid (``prob`` is renormalised
+        to 1 on the grid for the fit and the zones).
     """
 
     terrain: object
@@ -57,6 +60,7 @@ class Inputs:
     samples: np.ndarray | None = None
     weights: np.ndarray | None = None
     airspace: object | None = None
+    prob_outside: float = 0.0
 
     @property
     def grid(self) -> Grid:
@@ -85,6 +89,24 @@ class Result:
 
         return mixture_grid(self.mixture, self.inputs.grid)
 
+    @cached_property
+    def input_prob(self) -> tuple[np.ndarray, float]:
+        """The probability INPUT as given, on the planning grid, and its share beyond the grid.
+
+        What the search is measured on (the whole distribution, not the fit nor the zones): the
+        raster's cell masses scaled to the share on the grid, the samples' weights per cell, or
+        the Gaussians' masses (the mixture is the input); ``prob.sum() + outside == 1``.
+        """
+        inp = self.inputs
+        if inp.prob is not None:
+            return inp.prob * (1.0 - inp.prob_outside), inp.prob_outside
+        if inp.samples is not None:
+            from fm2plan.inputs.probability import samples_on_grid
+
+            return samples_on_grid(inp.samples, inp.weights, inp.grid)
+        p = self.prob
+        return p, max(0.0, 1.0 - float(p.sum()))
+
 
 def load_inputs(mission: Mission) -> Inputs:
     """Read the DEM (or make the flat surface) and the probability input onto the planning grid."""
@@ -108,8 +130,9 @@ def load_inputs(mission: Mission) -> Inputs:
         extent = (min(lon), min(lat), max(lon), max(lat))
     terrain = load_terrain(mission.terrain, extent_lonlat=extent)
     prob = samples = weights = None
+    outside = 0.0
     if p.raster is not None:
-        prob = P.read_probability_raster(p.raster, terrain.grid)
+        prob, outside = P.read_probability_raster(p.raster, terrain.grid, return_outside=True)
     elif p.samples is not None:
         samples, weights = P.read_samples(p.samples, p.samples_crs, terrain, return_weights=True)
     airspace = None
@@ -117,7 +140,9 @@ def load_inputs(mission: Mission) -> Inputs:
         from fm2plan.inputs.airspace import read_airspace
 
         airspace = read_airspace(mission.airspace, terrain)
-    return Inputs(terrain=terrain, prob=prob, samples=samples, weights=weights, airspace=airspace)
+    return Inputs(
+        terrain=terrain, prob=prob, samples=samples, weights=weights, airspace=airspace, prob_outside=outside
+    )
 
 
 def clearance_key(mission: Mission) -> tuple:
