@@ -145,13 +145,45 @@ def detection_times(targets: np.ndarray, outdir: Path, width_m: float) -> np.nda
     return first
 
 
-def evaluate(mission_path: Path, outdir: Path, n: int = 20000, seed: int = 0) -> dict:
-    """Final POS and the POS at given shares of the run, from fresh targets."""
+def found_by_end(targets: np.ndarray, outdir: Path, width_m: float) -> np.ndarray:
+    """Whether each target comes within ``width_m / 2`` of an airborne segment by the end: the
+    segments densified every ``width_m / 40`` and one KD-tree query (the distance to the
+    densified points is within ``width_m / 6400`` of the distance to the segments)."""
+    from scipy.spatial import cKDTree
+
+    r = 0.5 * width_m
+    step = width_m / 40.0
+    pts = []
+    for path in sorted(Path(outdir).glob("*.csv")):
+        _, xy, air = read_rows(path)
+        a, b = xy[:-1], xy[1:]
+        ok = air[:-1] & air[1:]
+        a, b = a[ok], b[ok]
+        n = np.maximum(1, np.ceil(np.hypot(*(b - a).T) / step)).astype(int)
+        seg = np.repeat(np.arange(len(a)), n + 1)
+        start = np.repeat(np.cumsum(n + 1) - (n + 1), n + 1)
+        f = (np.arange(len(seg)) - start) / np.repeat(n, n + 1)
+        pts.append(a[seg] + f[:, None] * (b[seg] - a[seg]))
+    allp = np.vstack(pts) if pts else np.zeros((0, 2))
+    if not len(allp):
+        return np.zeros(len(targets), bool)
+    d, _ = cKDTree(allp).query(targets, k=1, distance_upper_bound=r * (1 + 1e-9))
+    return np.isfinite(d)
+
+
+def evaluate(mission_path: Path, outdir: Path, n: int = 20000, seed: int = 0, *, times: bool = True) -> dict:
+    """Final POS from fresh targets (``times``: also each target's detection time, exact but
+    slow on long plans; else the final POS only, by :func:`found_by_end`)."""
     rep = json.loads((Path(outdir) / "report.json").read_text())
     targets = draw_targets(mission_path, n, rep["crs"], seed)
-    first = detection_times(targets, outdir, swath_width_m(mission_path))
+    w = swath_width_m(mission_path)
+    if times:
+        first = detection_times(targets, outdir, w)
+        found = np.isfinite(first)
+    else:
+        found = found_by_end(targets, outdir, w)
+        first = np.where(found, 0.0, np.inf)
     end = max(read_rows(p)[0][-1] for p in Path(outdir).glob("*.csv"))
-    found = np.isfinite(first)
     return {
         "pos": float(found.mean()),
         "first": first,

@@ -72,3 +72,11 @@ def test_gaussian_targets_have_their_sigma(tmp_path):
     tg = draw_targets(m, 20000, "EPSG:32633", seed=2)
     assert np.std(tg[:, 0]) == pytest.approx(500.0, rel=0.03)
     assert np.mean(tg[:, 1]) == pytest.approx(5_002_000.0, abs=15)
+
+
+def test_the_fast_final_pos_is_the_exact_one(tmp_path):
+    xy = [(0.0, 0.0), (1000.0, 0.0), (1000.0, 800.0), (3000.0, 2500.0)]
+    m, out = _write_run(tmp_path, xy, [0.0, 100.0, 180.0, 400.0])
+    a = evaluate(m, out, n=20000, seed=4)
+    b = evaluate(m, out, n=20000, seed=4, times=False)
+    assert abs(a["pos"] - b["pos"]) <= 2.0 / 20000

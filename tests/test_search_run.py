@@ -113,3 +113,17 @@ def test_a_camera_narrower_than_the_lanes_finds_less_and_says_why(golden_run):
     # coverage ratio: sweep width over the lanes, under 1
     assert cam.sweep_width_at(50.0) / 80.0 < 0.5
     assert math.isfinite(float(passes.count().mean()))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["mount_washington", "mount_washington_sorties", "mh370"])
+def test_shipped_configs_report_the_pos_the_monte_carlo_finds(tmp_path, name):
+    from pathlib import Path
+
+    mission = Path(__file__).resolve().parents[1] / "configs" / f"{name}.yaml"
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["run", str(mission), "--out", str(out), "-q"])
+    assert r.exit_code == 0, r.output
+    rep = json.loads((out / "report.json").read_text())["pos_curve"]
+    mc = evaluate(mission, out, n=8000, seed=5, times=False)
+    assert abs(rep["final_pos"] - mc["pos"]) <= 0.03, (rep["final_pos"], mc["pos"])

@@ -291,3 +291,19 @@ def lane_spacing_of(mission) -> float:
     if mission.sensor.kind != "swath" or c.sensor is not None:
         return sensor_for(mission).lane_spacing_m(mission.flight.height_agl_m)
     return DEFAULT_LANE_SPACING_M
+
+
+def spacing_warning(mission) -> str | None:
+    """One line when ``coverage.lane_spacing_m`` is wider than the sensor sees at the flight
+    height (gaps between the lanes no pass covers), with the spacing that would cover it all."""
+    c = mission.coverage
+    if c.lane_spacing_m is None or (mission.sensor.kind == "swath" and c.sensor is None):
+        return None
+    h = mission.flight.height_agl_m
+    full = sensor_for(mission).lane_spacing_m(h)
+    if c.lane_spacing_m <= full * (1 + 1e-9):
+        return None
+    return (
+        f"coverage.lane_spacing_m {c.lane_spacing_m:g} m is wider than the sensor sees at {h:g} m "
+        f"({full:.1f} m): lanes {full:.1f} m apart would cover the ground between them"
+    )

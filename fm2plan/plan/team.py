@@ -404,6 +404,11 @@ def run(
     """
     if until not in STAGES:
         raise ValueError(f"until must be one of {STAGES}")
+    from fm2plan.coverage.sensors import spacing_warning
+
+    warn = spacing_warning(mission)
+    if warn:
+        log.warning("%s", warn)
     t0 = time.perf_counter()
     if inputs is None:
         inputs = load_inputs(mission)
