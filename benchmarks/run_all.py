@@ -41,6 +41,7 @@ SCRIPTS = (
     "bench_bigmap",
     "bench_pipeline",
     "bench_outputs",
+    "bench_search",
     "bench_teams",
     "bench_fresh",
 )

@@ -169,12 +169,15 @@ class Job:
     stage : Path
         The staging folder (:func:`fm2plan.io.staging.staged_folder`).
     terrain : fm2plan.io.outputs.LonLatOnce
+    search : fm2plan.coverage.outcome.Search, optional
+        The plan's search (POD, posterior), for the writers that show it.
     """
 
     mission: Any
     result: Any
     stage: Path
     terrain: Any
+    search: Any = None
 
     def put(self, name: str, *pieces) -> None:
         """Write the file ``name`` of pieces: str (UTF-8) or ASCII bytes (uint8 arrays)."""

@@ -270,7 +270,7 @@ def _render(mission: Mission, result, stage: Path, figures, drawing: list) -> No
         if d is not None:
             drawing.append(d)
 
-    job = Job(mission, result, stage, terrain)
+    job = Job(mission, result, stage, terrain, search)
     for f in formats.chosen(fm, "search"):
         f.load()(job, search)
     plan_writers = [f.load() for f in formats.chosen(fm, "flight_plan")]

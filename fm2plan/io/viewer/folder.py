@@ -60,6 +60,8 @@ class Surface:
         Probability mass of the coarse cell around each node.
     crs : str
         The planning CRS.
+    pod : ndarray, shape (nx, ny), float32, or None
+        The plan's probability of detection, mean over the coarse cell around each node.
     """
 
     x_m: np.ndarray
@@ -67,6 +69,7 @@ class Surface:
     height_m: np.ndarray
     prob: np.ndarray | None
     crs: str
+    pod: np.ndarray | None = None
 
     def height_at(self, x, y) -> np.ndarray:
         """Bilinear surface altitude at metric points (clamped at the edge), metres."""
@@ -124,7 +127,7 @@ class RunFolder:
     surface: Surface | None = None
 
 
-def surface_grid(terrain, prob=None, *, max_nodes: int = MAX_SURFACE) -> Surface:
+def surface_grid(terrain, prob=None, *, pod=None, max_nodes: int = MAX_SURFACE) -> Surface:
     """Downsample the planning surface and probability for the viewer.
 
     Parameters
@@ -133,6 +136,8 @@ def surface_grid(terrain, prob=None, *, max_nodes: int = MAX_SURFACE) -> Surface
         ``height`` (nx, ny) on ``grid``.
     prob : array_like, shape (nx, ny), float, optional
         Probability mass per planning cell.
+    pod : array_like, shape (nx, ny), float, optional
+        The plan's POD per planning cell (averaged over the coarse cell).
     max_nodes : int
         At most this many nodes along each axis.
 
@@ -150,12 +155,17 @@ def surface_grid(terrain, prob=None, *, max_nodes: int = MAX_SURFACE) -> Surface
     if prob is not None:
         p = _block_sum(np.nan_to_num(np.asarray(prob, dtype=np.float64)), k)
         p = p.astype(np.float32)
+    d = None
+    if pod is not None:
+        ones = _block_sum(np.ones(g.shape), k)
+        d = (_block_sum(np.nan_to_num(np.asarray(pod, dtype=np.float64)), k) / ones).astype(np.float32)
     return Surface(
         x_m=g.xs[::k].astype(np.float64),
         y_m=g.ys[::k].astype(np.float64),
         height_m=h[::k, ::k].astype(np.float32),
         prob=p,
         crs=str(g.crs),
+        pod=d,
     )
 
 
@@ -180,6 +190,8 @@ def save_surface(path, surface: Surface) -> None:
     }
     if surface.prob is not None:
         arrays["prob"] = surface.prob.astype(np.float32)
+    if surface.pod is not None:
+        arrays["pod"] = surface.pod.astype(np.float32)
     with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
         for name, a in arrays.items():
             buf = io.BytesIO()
@@ -195,12 +207,13 @@ def load_surface(path) -> Surface:
         with np.load(path, allow_pickle=False) as z:
             x, y, h = z["x_m"], z["y_m"], z["height_m"]
             prob = z["prob"] if "prob" in z.files else None
+            pod = z["pod"] if "pod" in z.files else None
             crs = str(z["crs"].reshape(-1)[0])
     except (OSError, KeyError, ValueError, zipfile.BadZipFile) as e:
         raise InputError(f"cannot read {SURFACE_FILE}: {e}", str(path)) from None
-    if h.shape != (len(x), len(y)) or (prob is not None and prob.shape != h.shape):
+    if h.shape != (len(x), len(y)) or any(a is not None and a.shape != h.shape for a in (prob, pod)):
         raise InputError(f"{SURFACE_FILE}: array shapes do not agree", str(path))
-    return Surface(x_m=x, y_m=y, height_m=h, prob=prob, crs=crs)
+    return Surface(x_m=x, y_m=y, height_m=h, prob=prob, crs=crs, pod=pod)
 
 
 def read_run(out_dir) -> RunFolder:

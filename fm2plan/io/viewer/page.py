@@ -480,6 +480,26 @@ class _Page:
                     "meta": {"layer": "probability"},
                 }
             )
+        if s is not None and s.pod is not None:
+            self.layers["pod"] = "POD"
+            data.append(
+                {
+                    "type": "heatmap",
+                    "name": "POD",
+                    "x": _typed(s.x_m / 1e3),
+                    "y": _typed(s.y_m / 1e3),
+                    "z": _typed(s.pod.T),
+                    "zmin": 0.0,
+                    "zmax": 1.0,
+                    "colorscale": "Greens",
+                    "zsmooth": False,
+                    "opacity": 0.6,
+                    "visible": False,  # the layer starts off (it hides the probability)
+                    "showscale": False,
+                    "hovertemplate": "POD %{z:.2f}<extra></extra>",
+                    "meta": {"layer": "pod"},
+                }
+            )
         if s is not None and float(np.nanmax(s.height_m) - np.nanmin(s.height_m)) > 0:
             self.layers["surface"] = "surface"
             data.append(
@@ -813,6 +833,26 @@ class _Page:
                 "meta": {"layer": "pos"},
             }
         ]
+        # the best any plan with the same effort could find by then (report's pos_curve)
+        for key, name, dash in (("limit_definite", "limit (definite range)", "solid"),
+                                ("limit_stone", "limit (Stone, exponential)", "dashdot")):
+            lim = pc.get(key)
+            if isinstance(lim, list) and len(lim) == len(t):
+                q = np.asarray([v if isinstance(v, (int, float)) else np.nan for v in lim], float)
+                out.append(
+                    {
+                        "type": "scatter",
+                        "mode": "lines",
+                        "name": name,
+                        "x": _typed(self.tx(t)),
+                        "y": _typed(100.0 * q),
+                        "line": {"color": "#7f7f7f", "width": 1.0, "dash": dash},
+                        "hovertemplate": name + " %{y:.1f} %",
+                        "xaxis": f"x{ref}",
+                        "yaxis": f"y{ref}",
+                        "meta": {"layer": "pos"},
+                    }
+                )
         final = _num(pc, "final_pos")
         for key, frac in (("t50_s", 0.5), ("t90_s", 0.9)):
             v = _num(pc, key)
@@ -836,7 +876,7 @@ class _Page:
                     "yref": f"y{ref} domain",
                     "x": float(self.tx(v)),
                     "y": 1,
-                    "text": f"{int(frac * 100)} % of final at {hms(v)}",
+                    "text": f"POS {int(frac * 100)} % at {hms(v)}",
                     "showarrow": False,
                     "xanchor": "left",
                     "yanchor": "top",
@@ -903,6 +943,7 @@ class _Page:
         order = [
             "surface",
             "probability",
+            "pod",
             "zones",
             "axes",
             "zigzag",
@@ -913,6 +954,9 @@ class _Page:
             "pos",
         ]
         layers = [{"key": k, "label": self.layers[k]} for k in order if k in self.layers]
+        for layer in layers:
+            if layer["key"] == "pod":  # off at first: it hides the probability under it
+                layer["on"] = False
         checks = rep.get("checks") if isinstance(rep.get("checks"), dict) else {}
         cov = _num(rep, "pos_curve", "final_pos")
         if cov is None:

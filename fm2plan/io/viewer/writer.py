@@ -24,7 +24,8 @@ def write_page(job, report_text: str, features: list[dict] | None) -> None:
     from fm2plan.io import tables
 
     terrain = job.result.inputs.terrain
-    surface = surface_grid(terrain, job.result.prob)
+    search = getattr(job, "search", None)
+    surface = surface_grid(terrain, job.result.prob, pod=None if search is None else search.pod)
     save_surface(job.stage / SURFACE_FILE, surface)
     tabled = {tr.uav: tables.csv_values(tr) for tr in job.result.formation.tracks}
     run = run_folder(job.stage, report_text, tabled, features, surface)

@@ -36,7 +36,7 @@
   var state = {uav: {}, sortie: {}, layer: {}, k: 0, playing: false, pending: null};
   D.uavs.forEach(function (u) { state.uav[u.name] = true; });
   D.sorties.forEach(function (s) { state.sortie[s] = true; });
-  D.layers.forEach(function (l) { state.layer[l.key] = true; });
+  D.layers.forEach(function (l) { state.layer[l.key] = l.on !== false; });
 
   var gd3 = document.getElementById("view3d"), gdm = document.getElementById("map"),
       gdt = document.getElementById("timeline");
@@ -161,7 +161,7 @@
     L.appendChild(el("h3", {}, "Layers"));
     D.layers.forEach(function (l) {
       var lab = el("label", {"data-layer": l.key});
-      lab.appendChild(box(true, function (on) { state.layer[l.key] = on; }));
+      lab.appendChild(box(state.layer[l.key], function (on) { state.layer[l.key] = on; }));
       lab.appendChild(document.createTextNode(l.label));
       L.appendChild(lab);
     });
