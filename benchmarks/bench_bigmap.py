@@ -14,18 +14,19 @@ import time
 
 import numpy as np
 
+from fm2plan.core.clearance import Clearance
 from fm2plan.core.envelope import Envelope
 from fm2plan.core.model import TRANSECT, TRANSIT, Grid, Path2D
 from fm2plan.core.terrain import Terrain
 from fm2plan.flight.formation import formation
 from fm2plan.flight.smooth import smooth
 
-SMOOTH = dict(height_agl_m=60, min_agl_m=30, cell_z_m=15, tube_radius_m=45, saturation_m=30)
+SMOOTH = dict(height_agl_m=60, cell_z_m=15, tube_radius_m=45, saturation_m=30)
+MIN_AGL_M = 30
 FORM = dict(
     offsets=((86.6, -50.0, 0.0), (86.6, 50.0, 0.0)),
     envelope=Envelope(max_speed_mps=12.0, cruise_speed_mps=12.0),
     min_separation_m=50,
-    min_agl_m=30,
     height_agl_m=60,
     cycle_s=5,
     window_m=None,
@@ -48,15 +49,16 @@ def case(n: int) -> tuple[float, float]:
         pts += [(x, ys[0]), (x, ys[1])]
         kind += [TRANSECT, TRANSIT]
     path = Path2D(np.array(pts), np.array(kind, np.int8), np.ones(len(pts), np.int32), 150.0)
-    leader = smooth(path, terrain, **SMOOTH)  # warm-up
-    formation(leader, terrain, **FORM)
+    clearance = Clearance.over(terrain, min_agl_m=MIN_AGL_M)
+    leader = smooth(path, terrain, clearance=clearance, **SMOOTH)  # warm-up
+    formation(leader, terrain, clearance=clearance, **FORM)
     ts, tf = [], []
     for _ in range(REPEATS):  # runs of ~50 ms: the best of a few, as timeit does
         t = time.perf_counter()
-        leader = smooth(path, terrain, **SMOOTH)
+        leader = smooth(path, terrain, clearance=clearance, **SMOOTH)
         ts.append(time.perf_counter() - t)
         t = time.perf_counter()
-        formation(leader, terrain, **FORM)
+        formation(leader, terrain, clearance=clearance, **FORM)
         tf.append(time.perf_counter() - t)
     return min(ts), min(tf)
 

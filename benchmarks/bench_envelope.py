@@ -21,6 +21,7 @@ ROOT = Path(__file__).resolve().parent.parent
 def bench(path: Path, repeats: int = 3) -> dict:
     """Measure one mission (warm); print its lines and return the figures."""
     from fm2plan.core import geometry, measures
+    from fm2plan.core.clearance import Clearance
     from fm2plan.flight.formation.config import configure
     from fm2plan.flight.formation.leader import leader_cap
     from fm2plan.mission import load_mission
@@ -39,12 +40,14 @@ def bench(path: Path, repeats: int = 3) -> dict:
         res.inputs.terrain,
         envelope=env,
         min_separation_m=m.formation.min_separation_m,
-        min_agl_m=m.flight.min_agl_m,
         height_agl_m=m.flight.height_agl_m,
         cycle_s=m.formation.cycle_s,
         window_m=m.formation.window_m,
         cell_z_m=m.terrain.cell_z_m,
         saturation_m=m.smoothing.saturation_m,
+        clearance=Clearance.over(
+            res.inputs.terrain, min_agl_m=m.flight.min_agl_m, ceiling_agl_m=m.airspace.ceiling_agl_m
+        ),
         path_xy=pos[0, :, :2],
     )
     cap = leader_cap(pos[0], res.inputs.terrain, cfg)

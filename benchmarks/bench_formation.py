@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 
+from fm2plan.core.clearance import Clearance
 from fm2plan.core.envelope import Envelope
 from fm2plan.core.model import Grid, Path3D
 from fm2plan.core.terrain import Terrain
@@ -71,12 +72,12 @@ def measure(km: float = 30.0, cycle: float = 5.0, window: float | None = None) -
         offsets=off,
         envelope=Envelope(max_speed_mps=12.0, cruise_speed_mps=12.0),
         min_separation_m=50.0,
-        min_agl_m=30.0,
         height_agl_m=60.0,
         cycle_s=cycle,
         window_m=window,
         cell_z_m=15.0,
         saturation_m=30.0,
+        clearance=Clearance.over(terrain, min_agl_m=30.0),
     )
     short = Path3D(xyz=leader.xyz[:60], agl=leader.agl[:60], ideal=leader.ideal[:60])
     fmod.formation(short, terrain, **kw)  # warm-up: numba cache load / compile

@@ -24,12 +24,14 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from fm2plan.core.clearance import Clearance  # noqa: E402
 from fm2plan.core.model import TRANSECT, TRANSIT, Path2D  # noqa: E402
 from fm2plan.flight.smooth import smooth_with_info  # noqa: E402
 from fm2plan.inputs.dem import load_terrain  # noqa: E402
 from fm2plan.mission import TerrainConfig  # noqa: E402
 
-PARAMS = dict(height_agl_m=60.0, min_agl_m=30.0, tube_radius_m=30.0, saturation_m=30.0)
+PARAMS = dict(height_agl_m=60.0, tube_radius_m=30.0, saturation_m=30.0)
+MIN_AGL_M = 30.0
 SPACING = 75.0
 
 
@@ -91,7 +93,7 @@ def measure(grids=((550, 15.0), (750, 11.0))) -> list[dict]:
             ),
         )
         path = dense_zigzag(terrain.grid)
-        kw = dict(PARAMS, cell_z_m=cell)
+        kw = dict(PARAMS, cell_z_m=cell, clearance=Clearance.over(terrain, min_agl_m=MIN_AGL_M))
         smooth_with_info(path, terrain, **kw)  # compile / warm up
         t0 = time.perf_counter()
         out, info = smooth_with_info(path, terrain, **kw)

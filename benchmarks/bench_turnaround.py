@@ -96,6 +96,7 @@ def random_missions(n: int) -> None:
 
 
 def configs() -> None:
+    from fm2plan.core.clearance import Clearance
     from fm2plan.coverage.patterns.zigzag import zigzag
     from fm2plan.flight.smooth import smooth
     from fm2plan.mission import load_mission
@@ -130,10 +131,10 @@ def configs() -> None:
                 path,
                 inputs.terrain,
                 height_agl_m=f.height_agl_m,
-                min_agl_m=f.min_agl_m,
                 cell_z_m=m.terrain.cell_z_m,
                 tube_radius_m=s.tube_radius_m,
                 saturation_m=s.saturation_m,
+                clearance=Clearance.over(inputs.terrain, min_agl_m=f.min_agl_m),
             )
             zz = detection.swath_coverage(path.xy, lane_spacing_of(m), zs.grid, prob, zs.labels)["pod"]
             lead = detection.swath_coverage(leader.xyz[:, :2], lane_spacing_of(m), zs.grid, prob, zs.labels)[

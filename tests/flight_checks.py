@@ -452,7 +452,7 @@ def _check_track(uav: str, tr: dict, env, surface: Surface, m, viol: list) -> di
                     f"terrain {uav}: {int(under.sum())} points between rows inside the "
                     f"terrain (worst {seg_agl[k]:.2f} m at t={seg_t[k]:.2f} s)"
                 )
-    ceiling = env.ceiling_agl_m
+    ceiling = m.airspace.ceiling_agl_m
     if ceiling is not None:
         allh = np.concatenate([agl[np.isfinite(agl)], seg_agl])
         if allh.size and allh.max() > ceiling + AGL_TOL_M:

@@ -11,6 +11,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from fm2plan.core.clearance import Clearance
 from fm2plan.core.envelope import Envelope
 from fm2plan.core.gridops import nearest
 from fm2plan.core.measures import closest_approach as np_closest_approach
@@ -110,19 +111,23 @@ def _surface(rng, kind: str):
         forbidden = np.zeros(H.shape, bool)
         forbidden[40:44, 5:12] = True
     hcol = H + rng.uniform(0.0, 10.0, H.shape)
-    env = Envelope(ceiling_agl_m=120.0 if kind != "flat" else None)
+    clearance = Clearance.over(
+        terrain,
+        min_agl_m=30.0,
+        ceiling_agl_m=120.0 if kind != "flat" else None,
+        no_fly=forbidden,
+        obstacle_top=obst,
+    )
     cfg = config.configure(
         terrain,
-        envelope=env,
+        envelope=Envelope(),
         min_separation_m=40.0,
-        min_agl_m=30.0,
         height_agl_m=60.0,
         cycle_s=4.0,
         window_m=None,
         cell_z_m=10.0,
         saturation_m=45.0,
-        forbidden=forbidden,
-        obstacle_top=obst,
+        clearance=clearance,
     )
     return terrain, dataclasses.replace(cfg, hcol=hcol)
 

@@ -16,6 +16,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from fm2plan.core.clearance import Clearance
 from fm2plan.core.envelope import Envelope
 from fm2plan.core.measures import min_pairwise_distance
 from fm2plan.core.model import Grid, Path3D, Track
@@ -31,12 +32,13 @@ ENV = Envelope(max_speed_mps=10.0, cruise_speed_mps=10.0)  # multirotor defaults
 KW = dict(
     envelope=ENV,
     min_separation_m=40.0,
-    min_agl_m=30.0,
     height_agl_m=60.0,
     cycle_s=4.0,
     window_m=None,
     cell_z_m=10.0,
     saturation_m=30.0,
+    # the test terrains have no DEM bounds, so one clearance fits every one of them
+    clearance=Clearance(min_agl_m=30.0),
 )
 
 
@@ -75,7 +77,7 @@ def check_formation(f, terrain: Terrain, kw=KW) -> None:
         assert np.array_equal(tr.t, t), "tracks must share one time base"
         assert tr.xyz.shape == (t.size, 3)
         agl = tr.xyz[:, 2] - terrain.height_at(tr.xyz[:, 0], tr.xyz[:, 1])
-        assert agl.min() >= kw["min_agl_m"] - 1e-9, f"{tr.uav} below min_agl_m: {agl.min():.2f}"
+        assert agl.min() >= kw["clearance"].min_agl_m - 1e-9, f"{tr.uav} below min_agl_m: {agl.min():.2f}"
         np.testing.assert_allclose(tr.agl, agl, atol=1e-9)
         assert np.all((tr.rel_speed >= 0) & (tr.rel_speed <= 1))
         step = np.linalg.norm(np.diff(tr.xyz, axis=0), axis=1) / np.diff(t)
@@ -227,7 +229,8 @@ def test_pyramid_followers_stay_below_leader():
     # up = -50 m puts them at 10 m AGL: floored half-way between min_agl_m and height_agl_m
     # (45 m, 15 m below the leader); the FM² path may rise at most one voxel level (10 m) above
     # the higher of its two ends within a cycle
-    floor = KW["min_agl_m"] + 0.5 * (KW["height_agl_m"] - KW["min_agl_m"])
+    min_agl = KW["clearance"].min_agl_m
+    floor = min_agl + 0.5 * (KW["height_agl_m"] - min_agl)
     zl = f.tracks[0].xyz[:, 2]
     for tr in f.tracks[1:]:
         dz = tr.xyz[:, 2] - zl
@@ -295,7 +298,7 @@ def test_rejects_bad_inputs():
     with pytest.raises(InputError, match="window_m"):
         formation(leader, terrain, offsets=_triangle(100.0), **{**KW, "window_m": 5.0})
     with pytest.raises(InputError, match="height_agl_m"):
-        formation(leader, terrain, offsets=(), **{**KW, "min_agl_m": 70.0})
+        formation(leader, terrain, offsets=(), **{**KW, "clearance": Clearance(min_agl_m=70.0)})
 
 
 def test_column_heights_bound_the_bilinear_ground():
@@ -359,7 +362,7 @@ def test_invariant_repair_when_planned_paths_cross():
     )  # (3, n + 1, 3)
     for u in range(3):
         agl = allp[u, :, 2] - terrain.height_at(allp[u, :, 0], allp[u, :, 1])
-        assert agl.min() >= KW["min_agl_m"]
+        assert agl.min() >= KW["clearance"].min_agl_m
         step = np.linalg.norm(np.diff(allp[u], axis=0), axis=1)
         assert step.max() <= cfg.reach + 1e-9
     # the separation holds between the samples too (linear motion, exact closest approach)
@@ -431,9 +434,8 @@ def test_no_fly_cells_are_never_entered_and_shrink_the_shape():
     terrain = _terrain(np.zeros((200, 80)))
     X, Y = terrain.grid.mesh()
     block = (X > 700.0) & (X < 1100.0) & (Y > 340.0)
-    f = formation(
-        _path(_line(200.0, 1700.0, 300.0), terrain), terrain, offsets=_triangle(100.0), forbidden=block, **KW
-    )
+    kw = {**KW, "clearance": Clearance.over(terrain, min_agl_m=30.0, no_fly=block)}
+    f = formation(_path(_line(200.0, 1700.0, 300.0), terrain), terrain, offsets=_triangle(100.0), **kw)
     check_formation(f, terrain)
     g = terrain.grid
     for tr in f.tracks:

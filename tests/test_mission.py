@@ -170,9 +170,10 @@ def test_vehicle_defaults_are_the_autopilots(tmp_path):
     assert e.cruise_speed_mps == e.max_speed_mps == 10.0 and e.min_speed_mps == 0.0
     data["flight"].update(vehicle="fixed-wing", max_speed_mps=16, cruise_speed_mps=12)
     data["airspace"] = {"ceiling_agl_m": 120}
-    e = load_mission(_write(tmp_path, data)).envelope
+    m = load_mission(_write(tmp_path, data))
+    e = m.envelope
     assert (e.max_climb_mps, e.max_descent_mps, e.max_accel_mps2) == (5.0, 5.0, 2.5)
-    assert e.min_speed_mps == 9.0 and e.max_bank_deg == 30.0 and e.ceiling_agl_m == 120.0
+    assert e.min_speed_mps == 9.0 and e.max_bank_deg == 30.0 and m.airspace.ceiling_agl_m == 120.0
     # the minimum turn radius at the minimum speed: v^2 / min(g tan(bank), max_accel)
     assert e.min_turn_radius_m(9.0) == pytest.approx(81.0 / 2.5)
 

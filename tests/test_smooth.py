@@ -20,6 +20,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from fm2plan.core.clearance import Clearance
 from fm2plan.core.model import TRANSECT, TRANSIT, Grid, Path2D
 from fm2plan.core.terrain import Terrain
 from fm2plan.coverage.patterns.zigzag import default_turnaround_m
@@ -173,10 +174,23 @@ def test_coverage_yardstick_agrees_with_the_shared_checker(cases):
         assert abs(coverage(track, width, t, poc, grid=t.grid) - ref) <= 1e-3
 
 
+def with_clearance(t: Terrain, **kw) -> dict:
+    """``kw`` with its ``min_agl_m``, ``ceiling_agl_m``, ``forbidden`` and ``obstacle_top`` made
+    one ``clearance`` over ``t`` (what :func:`fm2plan.flight.smooth.smooth` takes)."""
+    clearance = Clearance.over(
+        t,
+        min_agl_m=kw.pop("min_agl_m"),
+        ceiling_agl_m=kw.pop("ceiling_agl_m", None),
+        no_fly=kw.pop("forbidden", None),
+        obstacle_top=kw.pop("obstacle_top", None),
+    )
+    return dict(kw, clearance=clearance)
+
+
 def run(t: Terrain, p: Path2D, **kw):
     args = dict(PARAMS)
     args.update(kw)
-    return sm.smooth_with_info(p, t, **args)
+    return sm.smooth_with_info(p, t, **with_clearance(t, **args))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -739,7 +753,7 @@ def test_bad_paths_raise_input_errors():
     )
     for p in (one, off, same):
         with pytest.raises(InputError):
-            sm.smooth(p, t, **PARAMS)
+            sm.smooth(p, t, **with_clearance(t, **PARAMS))
 
 
 def test_heights_are_checked_where_the_path_flies_not_over_the_whole_map():
@@ -748,20 +762,22 @@ def test_heights_are_checked_where_the_path_flies_not_over_the_whole_map():
     t = terrain("valley", nx=80, ny=80)
     g = t.grid
     p = lawnmower(g.x0 + 5 * CELL, g.x0 + 25 * CELL, g.y0 + 5 * CELL, g.y0 + 25 * CELL, 150.0)
-    plain = sm.smooth(p, t, **PARAMS)
+    plain = sm.smooth(p, t, **with_clearance(t, **PARAMS))
     far = t.height.copy()
     far[70:, 70:] = np.nan
-    got = sm.smooth(p, Terrain.from_array(far, g), **PARAMS)
+    far_t = Terrain.from_array(far, g)
+    got = sm.smooth(p, far_t, **with_clearance(far_t, **PARAMS))
     assert got.xyz.tobytes() == plain.xyz.tobytes()
     under = t.height.copy()
     under[15, 15] = np.nan
     with pytest.raises(InputError, match="under the path are not all finite"):
-        sm.smooth(p, Terrain.from_array(under, g), **PARAMS)
+        under_t = Terrain.from_array(under, g)
+        sm.smooth(p, under_t, **with_clearance(under_t, **PARAMS))
 
 
 def test_public_smooth_equals_the_diagnostic_variant(cases):
     t, p, out, info = cases["valley"]
-    again = sm.smooth(p, t, **PARAMS)
+    again = sm.smooth(p, t, **with_clearance(t, **PARAMS))
     np.testing.assert_allclose(again.xyz, out.xyz)
     np.testing.assert_allclose(again.agl, out.agl)
 
@@ -782,7 +798,7 @@ def _golden_inputs():
 def test_golden_case():
     """Compared with the committed reference: same shape of path within 0.5 cell everywhere."""
     t, p = _golden_inputs()
-    out = sm.smooth(p, t, **PARAMS)
+    out = sm.smooth(p, t, **with_clearance(t, **PARAMS))
     ref = np.load(GOLDEN)
     assert out.nz == int(ref["nz"])
     from scipy.spatial import cKDTree
@@ -795,7 +811,7 @@ def test_golden_case():
 
 def _regenerate():  # pragma: no cover - run on purpose
     t, p = _golden_inputs()
-    out = sm.smooth(p, t, **PARAMS)
+    out = sm.smooth(p, t, **with_clearance(t, **PARAMS))
     GOLDEN.parent.mkdir(exist_ok=True)
     np.savez_compressed(
         GOLDEN,
@@ -834,8 +850,8 @@ def test_forbidden_cells_are_never_entered():
     )
     X, Y = g.mesh()
     block = (np.abs(X - 600.0) < 100.0) & (Y >= 320.0)  # 20 m beside the lane, above it
-    kw = dict(height_agl_m=60.0, min_agl_m=30.0, cell_z_m=10.0, tube_radius_m=40.0, saturation_m=30.0)
-    out = smooth(path, terrain, forbidden=block, **kw)
+    kw = dict(height_agl_m=60.0, cell_z_m=10.0, tube_radius_m=40.0, saturation_m=30.0)
+    out = smooth(path, terrain, clearance=Clearance.over(terrain, min_agl_m=30.0, no_fly=block), **kw)
 
     def inside(p):
         i = np.clip(np.floor(p[:, 0] / g.cell + 0.5).astype(int), 0, g.nx - 1)
@@ -850,4 +866,5 @@ def test_forbidden_cells_are_never_entered():
     assert np.abs(out.xyz[:, 1] - 300.0).max() < 20.0  # still on the lane
     # a block across the lane cuts the tube: refused, never flown through
     with pytest.raises(InfeasibleError):
-        smooth(path, terrain, forbidden=np.abs(X - 600.0) < 100.0, **kw)
+        across = Clearance.over(terrain, min_agl_m=30.0, no_fly=np.abs(X - 600.0) < 100.0)
+        smooth(path, terrain, clearance=across, **kw)

@@ -19,6 +19,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from fm2plan.core.clearance import Clearance
 from fm2plan.core.envelope import Envelope
 from fm2plan.core.model import Grid, Zone, Zones
 from fm2plan.core.terrain import Terrain
@@ -33,7 +34,8 @@ from tests.checkers import swath_coverage, transect_segments, transects_cross
 
 CELL = 20.0
 GRID = Grid("EPSG:32619", 0.0, 0.0, CELL, 120, 100)
-FLIGHT = dict(height_agl_m=60.0, min_agl_m=30.0, cell_z_m=15.0, saturation_m=30.0)
+FLIGHT = dict(height_agl_m=60.0, cell_z_m=15.0, saturation_m=30.0)
+MIN_AGL_M = 30.0
 
 
 # ----------------------------------------------------------------------------------------------
@@ -294,7 +296,10 @@ def plan(ms: SimpleNamespace, turnaround_m: float | None = None):
             envelope=ms.envelope,
         )
     path = zigzag(zs, lane_spacing_m=ms.lane_spacing_m, start_xy=(ms.grid.x0, ms.grid.y0), turnaround_m=ta)
-    leader, info = smooth_with_info(path, ms.terrain, tube_radius_m=ms.tube_radius_m, **FLIGHT)
+    clearance = Clearance.over(ms.terrain, min_agl_m=MIN_AGL_M)
+    leader, info = smooth_with_info(
+        path, ms.terrain, tube_radius_m=ms.tube_radius_m, clearance=clearance, **FLIGHT
+    )
     return zs, path, leader, info
 
 

@@ -1,8 +1,10 @@
 """What a flight keeps clear of, as one value: the surface bounds, the no-fly cells, the obstacles.
 
 A :class:`Clearance` is built once per (one-team) mission from its inputs
-(:func:`fm2plan.plan.team.clearance`) and read by every stage that shapes or checks a path, so
-the no-fly zones are rasterised once at each of their margins and the obstacles' tops once.
+(:func:`fm2plan.plan.team.build_clearance`) and passed whole to every stage that shapes or checks a
+path (:func:`fm2plan.flight.smooth.smooth`, :func:`fm2plan.flight.formation.formation`), so the
+no-fly zones are rasterised once at each of their margins and the obstacles' tops once. Callers
+without a mission (tests, benchmarks) make one with :meth:`Clearance.over`.
 """
 
 from __future__ import annotations
@@ -44,6 +46,21 @@ def no_fly_margins_m(cell_m: float, offsets, tube_radius_m: float) -> tuple[floa
 class Clearance:
     """Surface bounds, no-fly cells at their margins, obstacle tops and height limits.
 
+    The world a plan must respect, as one value: the stages take a ``clearance`` instead of
+    loose ``min_agl_m`` / ``ceiling_agl_m`` / ``forbidden`` / ``obstacle_top`` keywords, and read
+    ``min_agl_m``, ``ceiling_agl_m``, ``no_fly_flight`` and ``obstacle_top`` from it.
+
+    The ceiling lives here, not in :class:`fm2plan.core.envelope.Envelope`: it is a rule of the
+    airspace (``airspace.ceiling_agl_m``), a height over the surface like ``min_agl_m``, not
+    something the vehicle can or cannot fly, and the smooth stage, which takes no envelope,
+    needs it as much as the formation. The report still lists it in its ``envelope`` section
+    (:class:`fm2plan.io.report.Limits` carries it there), so the report's bytes did not change.
+
+    The surface bounds are the terrain's own arrays (:meth:`over` takes them from it): the
+    stages keep reading them from the :class:`~fm2plan.core.terrain.Terrain`, whose
+    ``height_at`` and ``surface_bounds`` use them, so that one array is read, not two copies
+    that could disagree.
+
     Parameters
     ----------
     min_agl_m : float, metres
@@ -72,3 +89,55 @@ class Clearance:
     no_fly_flight: np.ndarray | None = None
     no_fly_transit: np.ndarray | None = None
     obstacle_top: np.ndarray | None = None
+
+    @classmethod
+    def over(
+        cls,
+        terrain,
+        *,
+        min_agl_m: float,
+        ceiling_agl_m: float | None = None,
+        no_fly=None,
+        obstacle_top: np.ndarray | None = None,
+    ) -> Clearance:
+        """The clearance over ``terrain`` with these limits, no-fly cells and obstacle tops.
+
+        The one constructor: :func:`fm2plan.plan.team.build_clearance` calls it with the
+        mission's values, tests and benchmarks with their own.
+
+        Parameters
+        ----------
+        terrain : Terrain
+            The planning surface; its bounds (``height_lo`` / ``height_hi``) are taken as they are.
+        min_agl_m : float, metres
+            The least height over the surface.
+        ceiling_agl_m : float or None, metres
+            The greatest height over the surface; None: none.
+        no_fly : ndarray (nx, ny) bool, or tuple of three of them, or None
+            The no-fly cells: one mask used at every margin (a caller that has rasterised its
+            zones once), or ``(zones, flight, transit)`` grown at the margins of
+            :func:`no_fly_margins_m`; None: no no-fly zones. Taken as given (the stages check
+            their shape).
+        obstacle_top : ndarray (nx, ny) float64 or None, metres
+            Altitude to keep above per cell because of the obstacles (-inf where none).
+
+        Returns
+        -------
+        Clearance
+        """
+        if no_fly is None:
+            zones = flight = transit = None
+        elif isinstance(no_fly, tuple):
+            zones, flight, transit = no_fly
+        else:
+            zones = flight = transit = no_fly
+        return cls(
+            min_agl_m=min_agl_m,
+            ceiling_agl_m=ceiling_agl_m,
+            height_lo=terrain.height_lo,
+            height_hi=terrain.height_hi,
+            no_fly_zones=zones,
+            no_fly_flight=flight,
+            no_fly_transit=transit,
+            obstacle_top=obstacle_top,
+        )

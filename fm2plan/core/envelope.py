@@ -58,8 +58,12 @@ class Envelope:
         Fixed-wing: lowest horizontal speed (it never hovers); 0 for a multirotor.
     max_bank_deg : float or None, degrees
         Fixed-wing: bank limit, which sets the minimum turn radius; None for a multirotor.
-    ceiling_agl_m : float or None, metres
-        No UAV ever higher than this over the surface (``airspace.ceiling_agl_m``).
+
+    Notes
+    -----
+    The ceiling over the surface (``airspace.ceiling_agl_m``) is not here: it is a rule of the
+    airspace, kept with the other heights over the surface in
+    :class:`fm2plan.core.clearance.Clearance` (its docstring says why).
     """
 
     vehicle: str = "multirotor"
@@ -70,7 +74,6 @@ class Envelope:
     max_accel_mps2: float = _MULTIROTOR["max_accel_mps2"]
     min_speed_mps: float = 0.0
     max_bank_deg: float | None = None
-    ceiling_agl_m: float | None = None
 
     @property
     def fixed_wing(self) -> bool:
@@ -104,11 +107,11 @@ class Envelope:
             max_accel_mps2=self.max_accel_mps2 * f,
             min_speed_mps=self.min_speed_mps / f if f > 0 else self.min_speed_mps,
             max_bank_deg=bank,
-            ceiling_agl_m=self.ceiling_agl_m,
         )
 
     def as_dict(self) -> dict:
-        """Plain dict for the report (the limits the plan was made for)."""
+        """Plain dict for the report (the limits the plan was made for; the report adds the
+        ceiling, :class:`fm2plan.io.report.Limits`)."""
         d = {
             "vehicle": self.vehicle,
             "max_speed_mps": self.max_speed_mps,
@@ -121,6 +124,4 @@ class Envelope:
             d["min_speed_mps"] = self.min_speed_mps
             d["max_bank_deg"] = self.max_bank_deg
             d["min_turn_radius_m"] = self.min_turn_radius_m(self.min_speed_mps)
-        if self.ceiling_agl_m is not None:
-            d["ceiling_agl_m"] = self.ceiling_agl_m
         return d

@@ -367,6 +367,7 @@ def _report_and_page(job: Job, counts: dict, curve, features) -> None:
             min_separation_m=mission.formation.min_separation_m,
             envelope=mission.envelope,
             endurance_s=mission.flight.endurance_s,
+            ceiling_agl_m=mission.airspace.ceiling_agl_m,
         ),
         timings_s=result.timings_s,
         terrain=terrain,

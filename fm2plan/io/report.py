@@ -10,7 +10,8 @@ Keys
 ``grid``: ``nx``, ``ny``, ``nz``, ``cells`` (= nx·ny·max(nz, 1)), ``cell_m``, ``x0``, ``y0``;
 ``terrain``: ``vertical_unit`` (of the DEM file; heights are converted to metres),
 ``sea_level_m`` (null: off) and ``sea_cells`` (planning cells raised to the sea surface);
-``envelope``: the vehicle limits the plan was made for (:class:`fm2plan.core.envelope.Envelope`);
+``envelope``: the vehicle limits the plan was made for (:class:`fm2plan.core.envelope.Envelope`)
+and the ceiling (:func:`envelope_section`);
 ``uavs``: per UAV ``length_m``, ``duration_s``, ``min_agl_m``, ``max_agl_m``,
 ``max_turn_deg_per_m``, ``max_climb_deg``, ``mean_speed_mps``, the envelope it uses
 (:func:`fm2plan.core.measures.envelope_metrics`: ``max_speed_mps``, ``max_climb_mps``,
@@ -48,6 +49,7 @@ from fm2plan.coverage import detection
 
 __all__ = [
     "Limits",
+    "envelope_section",
     "Search",
     "coverage_summary",
     "json_clean",
@@ -134,6 +136,18 @@ def uav_summary(
     if waypoints is not None:
         out["waypoints"] = int(waypoints)
     return out
+
+
+def envelope_section(envelope, ceiling_agl_m: float | None) -> dict | None:
+    """The report's ``envelope`` section: the vehicle limits
+    (:meth:`fm2plan.core.envelope.Envelope.as_dict`) and, last, the ceiling when there is one;
+    None without an envelope."""
+    if envelope is None:
+        return None
+    d = envelope.as_dict()
+    if ceiling_agl_m is not None:
+        d["ceiling_agl_m"] = ceiling_agl_m
+    return d
 
 
 def _within(u: Mapping, env) -> bool:
@@ -317,6 +331,9 @@ class Limits:
         Height over the surface in the air and distance between UAVs, metres.
     envelope : Envelope, optional
         The vehicle limits; every timed UAV is checked against them.
+    ceiling_agl_m : float, optional
+        The ceiling over the surface, metres (``airspace.ceiling_agl_m``, the clearance's):
+        listed last in the ``envelope`` section, beside the vehicle limits the plan was made for.
     endurance_s : float, optional
         Flight endurance, seconds (the sorties' margins).
     """
@@ -325,6 +342,7 @@ class Limits:
     min_separation_m: float | None = None
     envelope: Any = None
     endurance_s: float | None = None
+    ceiling_agl_m: float | None = None
 
 
 def mission_report(
@@ -471,7 +489,7 @@ def mission_report(
             if terrain is not None
             else None
         ),
-        "envelope": envelope.as_dict() if envelope is not None else None,
+        "envelope": envelope_section(envelope, limits.ceiling_agl_m),
         "uavs": uavs,
         "coverage": (
             dict(coverage, not_searchable_poa=float(zones.excluded_poa))

@@ -256,7 +256,6 @@ class Mission:
             max_accel_mps2=f.max_accel_mps2,
             min_speed_mps=f.min_speed_mps,
             max_bank_deg=f.max_bank_deg,
-            ceiling_agl_m=self.airspace.ceiling_agl_m,
         )
 
     @property

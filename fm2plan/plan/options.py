@@ -2,7 +2,8 @@
 
 Written once here so that the one-team stages (:mod:`fm2plan.plan.team`) and the sorties
 (:mod:`fm2plan.plan.sorties`) give :func:`fm2plan.flight.smooth.smooth` and
-:func:`fm2plan.flight.formation.formation` the same values.
+:func:`fm2plan.flight.formation.formation` the same values; what the flights keep clear of is the
+one ``clearance`` value (:class:`fm2plan.core.clearance.Clearance`).
 """
 
 from __future__ import annotations
@@ -17,13 +18,10 @@ def smooth_options(mission, clearance: Clearance) -> dict:
     f, s = mission.flight, mission.smoothing
     return {
         "height_agl_m": f.height_agl_m,
-        "min_agl_m": clearance.min_agl_m,
         "cell_z_m": mission.terrain.cell_z_m,
         "tube_radius_m": s.tube_radius_m,
         "saturation_m": s.saturation_m,
-        "ceiling_agl_m": clearance.ceiling_agl_m,
-        "forbidden": clearance.no_fly_flight,
-        "obstacle_top": clearance.obstacle_top,
+        "clearance": clearance,
     }
 
 
@@ -35,12 +33,10 @@ def formation_options(mission, clearance: Clearance) -> dict:
         "offsets": mission.offsets,
         "envelope": mission.envelope,
         "min_separation_m": fo.min_separation_m,
-        "min_agl_m": clearance.min_agl_m,
         "height_agl_m": f.height_agl_m,
         "cycle_s": fo.cycle_s,
         "window_m": fo.window_m,
         "cell_z_m": mission.terrain.cell_z_m,
         "saturation_m": mission.smoothing.saturation_m,
-        "forbidden": clearance.no_fly_flight,
-        "obstacle_top": clearance.obstacle_top,
+        "clearance": clearance,
     }

@@ -142,24 +142,23 @@ def build_clearance(mission: Mission, inputs: Inputs) -> Clearance:
     a = inputs.airspace
     g = inputs.grid
     t = inputs.terrain
-    zones = flight = transit = top = None
+    no_fly = top = None
     if a is not None and a.no_fly is not None:
         m_zones, m_flight, m_transit = no_fly_margins_m(
             g.cell, mission.offsets, mission.smoothing.tube_radius_m
         )
-        zones = a.no_fly_mask(g, margin_m=m_zones)
-        flight = a.no_fly_mask(g, margin_m=m_flight)
-        transit = a.no_fly_mask(g, margin_m=m_transit)
+        no_fly = (
+            a.no_fly_mask(g, margin_m=m_zones),
+            a.no_fly_mask(g, margin_m=m_flight),
+            a.no_fly_mask(g, margin_m=m_transit),
+        )
     if a is not None and a.obstacles:
         top = a.obstacle_tops(t, mission.formation.min_separation_m)
-    return Clearance(
+    return Clearance.over(
+        t,
         min_agl_m=mission.flight.min_agl_m,
         ceiling_agl_m=mission.airspace.ceiling_agl_m,
-        height_lo=t.height_lo,
-        height_hi=t.height_hi,
-        no_fly_zones=zones,
-        no_fly_flight=flight,
-        no_fly_transit=transit,
+        no_fly=no_fly,
         obstacle_top=top,
     )
 

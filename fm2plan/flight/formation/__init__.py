@@ -55,11 +55,12 @@ from collections.abc import Callable
 
 import numpy as np
 
+from fm2plan.core.clearance import Clearance
 from fm2plan.core.envelope import Envelope
 from fm2plan.core.measures import min_pairwise_distance
 from fm2plan.core.model import Formation, Path3D, Track
 from fm2plan.core.terrain import Terrain
-from fm2plan.flight.formation.columns import clearance
+from fm2plan.flight.formation import columns
 from fm2plan.flight.formation.config import (
     LEADER_W_FLOOR,
     REACH,
@@ -96,14 +97,12 @@ def formation(
     offsets,
     envelope: Envelope,
     min_separation_m: float,
-    min_agl_m: float,
     height_agl_m: float,
     cycle_s: float,
     window_m: float | None,
     cell_z_m: float,
     saturation_m: float,
-    forbidden: np.ndarray | None = None,
-    obstacle_top: np.ndarray | None = None,
+    clearance: Clearance,
     progress: Callable[[float], None] | None = None,
     ends: Callable | None = None,
 ) -> Formation:
@@ -121,12 +120,10 @@ def formation(
         the heading rotated −90° in the horizontal plane, ``up`` = +z. Empty: leader only.
     envelope : Envelope
         The vehicle limits (speeds, vertical rates, acceleration, fixed-wing minimum speed and
-        bank, ceiling over the surface); every UAV's samples respect them.
+        bank); every UAV's samples respect them.
     min_separation_m : float, metres
         Minimum distance between any two UAVs at every instant (hard), also the radius of the
         obstacle ball each UAV is in the others' maps.
-    min_agl_m : float, metres
-        Minimum height above the surface of every UAV at every sample (hard).
     height_agl_m : float, metres
         Nominal flight height above the surface (the vertical reference is the leader's altitude,
         which the smooth stage put at about this height).
@@ -138,12 +135,22 @@ def formation(
         Vertical size of the local voxels (x and y: ``terrain.grid.cell``).
     saturation_m : float, metres
         Distance at which the gray level ``W`` saturates to 1 (as in the smooth stage).
-    forbidden : ndarray, shape (nx, ny), bool, optional
-        Cells no UAV enters at any altitude (no-fly zones): walls of the FM² windows and of the
-        clearance (the shape shrinks near them), and no sample or segment may touch one.
-    obstacle_top : ndarray, shape (nx, ny), float64, optional
-        Altitude to keep above in each cell because of the obstacles (with their clearance;
-        -inf elsewhere): raised ground for the FM² windows, the clearance and every check.
+    clearance : Clearance
+        What every UAV keeps clear of (:class:`fm2plan.core.clearance.Clearance`; without a
+        mission :meth:`~fm2plan.core.clearance.Clearance.over`). Read:
+
+        ``min_agl_m``
+            Minimum height above the surface of every UAV at every sample (hard).
+        ``ceiling_agl_m``
+            Highest height above the surface of every UAV (None: none).
+        ``no_fly_flight``
+            Cells no UAV enters at any altitude (no-fly zones; None: none): walls of the FM²
+            windows and of the gray level (the shape shrinks near them), and no sample or
+            segment may touch one.
+        ``obstacle_top``
+            Altitude to keep above in each cell because of the obstacles (with their clearance;
+            -inf elsewhere; None: none): raised ground for the FM² windows, the gray level and
+            every check.
     progress : callable, optional
         Called with the fraction of cycles done (0..1), about a hundred times.
     ends : callable, optional
@@ -237,15 +244,13 @@ def formation(
         terrain,
         envelope=envelope,
         min_separation_m=min_separation_m,
-        min_agl_m=min_agl_m,
         height_agl_m=height_agl_m,
         cycle_s=cycle_s,
         window_m=window_m,
         cell_z_m=cell_z_m,
         saturation_m=saturation_m,
+        clearance=clearance,
         offsets=offsets,
-        forbidden=forbidden,
-        obstacle_top=obstacle_top,
         path_xy=pts[:, :2],
     )
     off = cfg.offsets
@@ -288,7 +293,7 @@ def formation_result(t: np.ndarray, pos: np.ndarray, slot_err: np.ndarray, terra
     u, n, _ = pos.shape
     q = pos.reshape(-1, 3)
     agl = (q[:, 2] - terrain.height_at(q[:, 0], q[:, 1])).reshape(u, n)
-    dist = clearance(terrain, q, cfg, cfg.sat).reshape(u, n)
+    dist = columns.clearance(terrain, q, cfg, cfg.sat).reshape(u, n)
     if u > 1:
         pair = np.full((u, n), np.inf)
         for a in range(u):

@@ -38,6 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fm2plan.core.clearance import Clearance
 from fm2plan.core.envelope import Envelope
 from fm2plan.core.terrain import Terrain
 from fm2plan.errors import InputError
@@ -150,15 +151,13 @@ def configure(
     *,
     envelope: Envelope,
     min_separation_m: float,
-    min_agl_m: float,
     height_agl_m: float,
     cycle_s: float,
     window_m: float | None,
     cell_z_m: float,
     saturation_m: float,
+    clearance: Clearance,
     offsets=(),
-    forbidden: np.ndarray | None = None,
-    obstacle_top: np.ndarray | None = None,
     path_xy: np.ndarray | None = None,
 ) -> FormationConfig:
     """The formation's configuration, validated and complete.
@@ -166,9 +165,10 @@ def configure(
     Parameters
     ----------
     terrain : Terrain
-    envelope, min_separation_m, min_agl_m, height_agl_m, cycle_s, window_m, cell_z_m, \
-saturation_m, offsets, forbidden, obstacle_top
-        As :func:`fm2plan.flight.formation.formation` takes them.
+    envelope, min_separation_m, height_agl_m, cycle_s, window_m, cell_z_m, saturation_m, \
+clearance, offsets
+        As :func:`fm2plan.flight.formation.formation` takes them (``clearance``: its
+        ``min_agl_m``, ``ceiling_agl_m``, ``no_fly_flight`` and ``obstacle_top``).
     path_xy : ndarray, shape (n, 2), metres, optional
         The leader's path: the ground columns are made within the formation's reach of it (the
         largest offset, twice the window, the saturation and a cycle's reach). None: no columns
@@ -188,6 +188,10 @@ saturation_m, offsets, forbidden, obstacle_top
         raise InputError("terrain must be a fm2plan.core.terrain.Terrain", "formation")
     if not isinstance(envelope, Envelope):
         raise InputError("envelope must be a fm2plan.core.envelope.Envelope", "formation")
+    if not isinstance(clearance, Clearance):
+        raise InputError("clearance must be a fm2plan.core.clearance.Clearance", "formation")
+    min_agl_m = clearance.min_agl_m
+    forbidden, obstacle_top = clearance.no_fly_flight, clearance.obstacle_top
     vals = dict(
         min_separation_m=min_separation_m,
         min_agl_m=min_agl_m,
@@ -208,7 +212,7 @@ saturation_m, offsets, forbidden, obstacle_top
     sep = float(min_separation_m)
     min_agl = float(min_agl_m)
     height_agl = float(height_agl_m)
-    ceiling = math.inf if envelope.ceiling_agl_m is None else float(envelope.ceiling_agl_m)
+    ceiling = math.inf if clearance.ceiling_agl_m is None else float(clearance.ceiling_agl_m)
     cycle = float(cycle_s)
     cell = float(terrain.grid.cell)
     cz = float(cell_z_m)

@@ -81,6 +81,7 @@ import time
 
 import numpy as np
 
+from fm2plan.core.clearance import Clearance
 from fm2plan.core.geometry import resample
 from fm2plan.core.model import Path2D, Path3D
 from fm2plan.core.terrain import Terrain
@@ -110,13 +111,10 @@ def smooth(
     terrain: Terrain,
     *,
     height_agl_m: float,
-    min_agl_m: float,
     cell_z_m: float,
     tube_radius_m: float,
     saturation_m: float,
-    ceiling_agl_m: float | None = None,
-    forbidden: np.ndarray | None = None,
-    obstacle_top: np.ndarray | None = None,
+    clearance: Clearance,
 ) -> Path3D:
     """Smooth, safe 3D path over the terrain from a 2D lawnmower path (FM² in a tube).
 
@@ -133,8 +131,6 @@ def smooth(
         Surface heights on the planning grid.
     height_agl_m : float, metres
         Desired height above ground (``flight.height_agl_m``).
-    min_agl_m : float, metres
-        Minimum height above ground, ``0 < min_agl_m < height_agl_m`` (``flight.min_agl_m``).
     cell_z_m : float, metres
         Vertical cell of the smoothing grid (``terrain.cell_z_m``).
     tube_radius_m : float, metres
@@ -146,17 +142,25 @@ def smooth(
     saturation_m : float, metres
         Distance to the tube wall at which the FM² velocity saturates (``smoothing.saturation_m``);
         at least the tube radius is used (module notes, Coverage).
-    ceiling_agl_m : float, metres, optional
-        Highest allowed height above the surface (``airspace.ceiling_agl_m``), above
-        ``min_agl_m``: voxels higher than that over the lowest surface of their cell are
-        obstacles of the tube, and the path never exceeds it.
-    forbidden : ndarray, shape (nx, ny), bool, optional
-        Cells no UAV enters at any altitude (no-fly zones): their voxels are obstacles of the
-        tube (a path through them leaves its tube disconnected: InfeasibleError).
-    obstacle_top : ndarray, shape (nx, ny), float64, optional
-        Altitude to keep above in each cell because of the obstacles (masts, power lines, with
-        their clearance; -inf elsewhere: :meth:`fm2plan.inputs.airspace.Airspace.obstacle_tops`):
-        voxels at or below it are obstacles of the tube.
+    clearance : Clearance
+        What the path keeps clear of (:class:`fm2plan.core.clearance.Clearance`; without a
+        mission :meth:`~fm2plan.core.clearance.Clearance.over`). Read:
+
+        ``min_agl_m``
+            Minimum height above ground, ``0 < min_agl_m < height_agl_m`` (``flight.min_agl_m``).
+        ``ceiling_agl_m``
+            Highest allowed height above the surface (``airspace.ceiling_agl_m``; None: none),
+            above ``min_agl_m``: voxels higher than that over the lowest surface of their cell
+            are obstacles of the tube, and the path never exceeds it.
+        ``no_fly_flight``
+            Cells no UAV enters at any altitude (no-fly zones; None: none): their voxels are
+            obstacles of the tube (a path through them leaves its tube disconnected:
+            InfeasibleError).
+        ``obstacle_top``
+            Altitude to keep above in each cell because of the obstacles (masts, power lines,
+            with their clearance; -inf elsewhere:
+            :meth:`fm2plan.inputs.airspace.Airspace.obstacle_tops`; None: none): voxels at or
+            below it are obstacles of the tube.
 
     Returns
     -------
@@ -224,13 +228,10 @@ def smooth(
         path,
         terrain,
         height_agl_m=height_agl_m,
-        min_agl_m=min_agl_m,
         cell_z_m=cell_z_m,
         tube_radius_m=tube_radius_m,
         saturation_m=saturation_m,
-        ceiling_agl_m=ceiling_agl_m,
-        forbidden=forbidden,
-        obstacle_top=obstacle_top,
+        clearance=clearance,
     )
     return out
 
@@ -240,21 +241,17 @@ def smooth_with_info(
     terrain: Terrain,
     *,
     height_agl_m: float,
-    min_agl_m: float,
     cell_z_m: float,
     tube_radius_m: float,
     saturation_m: float,
-    ceiling_agl_m: float | None = None,
-    forbidden: np.ndarray | None = None,
-    obstacle_top: np.ndarray | None = None,
+    clearance: Clearance,
     piece_cells: float = PIECE_CELLS,
 ) -> tuple[Path3D, dict]:
     """:func:`smooth` plus a dict of diagnostics (a test and benchmark hook).
 
     Parameters
     ----------
-    path, terrain, height_agl_m, min_agl_m, cell_z_m, tube_radius_m, saturation_m, \
-ceiling_agl_m, forbidden, obstacle_top
+    path, terrain, height_agl_m, cell_z_m, tube_radius_m, saturation_m, clearance
         As :func:`smooth`.
     piece_cells : float
         Path length of one FM² piece, in cells (``PIECE_CELLS``; a huge value: one piece).
@@ -272,6 +269,10 @@ ceiling_agl_m, forbidden, obstacle_top
         ``lowered_points``, ``max_lower_m``, ``seconds``.
     """
     t0 = time.perf_counter()
+    if not isinstance(clearance, Clearance):
+        raise InputError("clearance must be a fm2plan.core.clearance.Clearance", "smooth")
+    min_agl_m, ceiling_agl_m = clearance.min_agl_m, clearance.ceiling_agl_m
+    forbidden, obstacle_top = clearance.no_fly_flight, clearance.obstacle_top
     check_params(height_agl_m, min_agl_m, cell_z_m, tube_radius_m, saturation_m, ceiling_agl_m)
     top = None if ceiling_agl_m is None else float(ceiling_agl_m)
     grid = terrain.grid
