@@ -102,8 +102,9 @@ class Clearance:
     ) -> Clearance:
         """The clearance over ``terrain`` with these limits, no-fly cells and obstacle tops.
 
-        The one constructor: :func:`fm2plan.plan.team.build_clearance` calls it with the
-        mission's values, tests and benchmarks with their own.
+        One code path: :func:`fm2plan.plan.team.build_clearance` calls it with the mission's
+        values (its no-fly zones rasterised at each margin, its obstacles' tops), tests and
+        benchmarks with their own.
 
         Parameters
         ----------

@@ -1,6 +1,6 @@
 """The vehicle envelope: what a UAV of the mission can fly (STYLE rule 12).
 
-One frozen value built from the mission's ``flight`` and ``airspace`` sections and passed to every
+One frozen value built from the mission's ``flight`` section and passed to every
 stage that times or shapes a path; the timing (:mod:`fm2plan.numerics.timing`) plans within it and the
 tests' checkers read the same value. Standard library only (it is on the ``--help`` path).
 
