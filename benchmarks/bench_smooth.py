@@ -67,7 +67,7 @@ def dense_zigzag(grid) -> Path2D:
         zone += [z] * len(p)
     kinds[-1] = TRANSECT
     return Path2D(
-        xy=np.array(pts), kind=np.array(kinds, np.int8), zone=np.array(zone, np.int32), spacing_m=SPACING
+        xy=np.array(pts), kind=np.array(kinds, np.int8), zone=np.array(zone, np.int32), lane_spacing_m=SPACING
     )
 
 
