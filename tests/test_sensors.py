@@ -56,7 +56,10 @@ def test_the_missions_lane_spacing_comes_from_its_sensor(tmp_path, coverage):
 
 
 def test_the_old_key_of_the_lane_spacing_is_read_with_a_warning(tmp_path, caplog):
-    m = parse_mission({**BASE, "coverage": {"spacing_m": 90.0}}, tmp_path)
+    import logging
+
+    with caplog.at_level(logging.WARNING, logger="fm2plan.mission.load"):
+        m = parse_mission({**BASE, "coverage": {"spacing_m": 90.0}}, tmp_path)
     assert lane_spacing_of(m) == 90.0
     assert "coverage.spacing_m: deprecated, use coverage.lane_spacing_m" in caplog.text
     with pytest.raises(Exception, match="lane_spacing_m | spacing_m"):

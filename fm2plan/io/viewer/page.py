@@ -3,6 +3,10 @@ a :class:`~fm2plan.io.viewer.folder.RunFolder` (:mod:`fm2plan.io.viewer` notes).
 
 The page's template, style and script are package files (``static/viewer.html``, ``viewer.css``,
 ``viewer.js``) read with :mod:`importlib.resources`; the data goes in a JSON script element.
+
+Size: one builder of one page: the 3D view, the map, the timeline panels and the slider's table
+share the run's tracks, thinning and time axis (``_Page``); split by figure they would pass
+that state around instead.
 """
 
 from __future__ import annotations
