@@ -547,9 +547,10 @@ def _reference_travel_time(speed, sources, spacing, order, mask=None, stop_at=No
 
     Cell tuples, a dict of tentative values and ``heapq`` with lazy deletion instead of the
     kernel's flat arrays and indexed 8-ary heap; the same arithmetic step for step (exact start
-    band, frozen-only ``T``, first- and second-order update and its fallbacks), so the same bits
-    wherever the order in which cells of *equal* value are frozen does not matter: one source,
-    or a random speed (many sources at one constant speed, as in ``distance``, may differ).
+    band, frozen-only ``T``, first- and second-order update and its fallbacks, the order-2
+    update of the cells two steps away and its latest-value rule), so the same bits wherever
+    the order in which cells of *equal* value are frozen does not matter: one source, or a
+    random speed (many sources at one constant speed, as in ``distance``, may differ).
     """
     import heapq
     import itertools
@@ -561,7 +562,11 @@ def _reference_travel_time(speed, sources, spacing, order, mask=None, stop_at=No
     k = [1.0 / (x * x) for x in h]
     ok = speed > 0 if mask is None else (speed > 0) & mask
     src = list(dict.fromkeys(tuple(int(v) for v in s) for s in sources))
-    radius = (12 if order == 1 else 2) if len(src) <= 64 else 1
+    full = 12 if order == 1 else 2
+    budget = max(8 * speed.size, 64 * (2 * full + 1) ** nd)
+    radius = full
+    while radius > 1 and len(src) * (2 * radius + 1) ** nd > budget:
+        radius -= 1
     stop = set() if stop_at is None else {tuple(int(v) for v in s) for s in stop_at if ok[tuple(s)]}
 
     def inside(c):
@@ -578,6 +583,7 @@ def _reference_travel_time(speed, sources, spacing, order, mask=None, stop_at=No
     tentative = {}
     for s in src:
         setup[s] = tentative[s] = 0.0
+    fixed = set(src)
     band = set()
     for s in src:
         if not any(inside(n) and ok[n] and setup[n] != 0.0
@@ -617,8 +623,13 @@ def _reference_travel_time(speed, sources, spacing, order, mask=None, stop_at=No
             left -= 1
             if left == 0:
                 break
-        for n in (shifted(c, a, by) for a in range(nd) for by in (-1, 1)):
-            if not inside(n) or not ok[n] or np.isfinite(T[n]):
+        near = [(shifted(c, a, by), None) for a in range(nd) for by in (-1, 1)]
+        if order == 2:  # the cells two steps away, behind a frozen cell
+            near += [(shifted(c, a, 2 * by), shifted(c, a, by)) for a in range(nd) for by in (-1, 1)]
+        for n, mid in near:
+            if not inside(n) or not ok[n] or np.isfinite(T[n]) or n in fixed:
+                continue
+            if mid is not None and (not np.isfinite(T[mid]) or n not in tentative or n in band):
                 continue
             second = order == 2 and n not in band
             t1, t2 = [np.inf] * 3, [np.inf] * 3
@@ -634,6 +645,10 @@ def _reference_travel_time(speed, sources, spacing, order, mask=None, stop_at=No
                     t1[a] = tm
                     if second and m > 1 and tm < np.inf:
                         t2[a] = T[shifted(n, a, -2)]
+                    if second and tp == tm < np.inf and m < shp[a] - 2:
+                        bq = T[shifted(n, a, 2)]
+                        if bq <= t1[a] and (t2[a] > t1[a] or bq > t2[a]):
+                            t2[a] = bq
             if nd == 2:
                 k2, h2 = 1.0, 1.0  # the kernel pads a third axis of spacing 1, never upwind
             else:
@@ -652,7 +667,8 @@ def _reference_travel_time(speed, sources, spacing, order, mask=None, stop_at=No
                         t = -1.0
             if t < 0.0:
                 t = _reference_solve(t1[0], kk[0], t1[1], kk[1], t1[2], kk[2], rhs)
-            if t < tentative.get(n, np.inf):
+            old = tentative.get(n, np.inf)
+            if t < old or (order == 2 and n not in band and t > old):
                 tentative[n] = t
                 heapq.heappush(heap, (t, n))
     return T

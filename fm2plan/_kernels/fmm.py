@@ -69,6 +69,7 @@ from fm2plan._kernels.heap import (
     TRIAL,
     heap_alloc,
     heap_reserve,
+    iheap_sift_down,
     iheap_sift_up,
     set_pos,
 )
@@ -340,7 +341,7 @@ def _make_march(NDIM, ORDER):
     """
 
     @njit(**JIT)
-    def _march(T, state, speed, sstride, shape, spacing, sources, radius, nstop):
+    def _march(T, state, speed, sstride, shape, spacing, sources, values, radius, nstop, tmax):
         ndim = NDIM
         n0 = shape[0]
         n1 = shape[1]
@@ -363,11 +364,15 @@ def _make_march(NDIM, ORDER):
             cap *= 2
         keys, cells = heap_alloc(cap)
         hn = 0
+        nval = values.shape[0]
         for k in range(sources.shape[0]):
             i = sources[k]
-            if T[i] != 0.0:
-                T[i] = 0.0
-                iheap_sift_up(keys, cells, state, hn, 0.0, i, (state[i] & STOP) | TRIAL)
+            if T[i] == INF:
+                # A source is fixed: FROZEN in its state word while in the heap, so that no
+                # update changes it; it only waits for its turn to be frozen.
+                v = values[k] if nval > 0 else 0.0
+                T[i] = v
+                iheap_sift_up(keys, cells, state, hn, v, i, (state[i] & STOP) | FROZEN)
                 hn += 1
         if radius > 0:
             keys, cells, hn = _start_band(sources, radius, T, state, speed, sstride, n0, n1, n2,
@@ -382,6 +387,9 @@ def _make_march(NDIM, ORDER):
         while hn > 0:
             # --- pop the smallest entry (8-ary heap, inlined) ---
             tcur = keys[0]
+            if tcur > tmax:
+                stopped = True
+                break
             top = cells[0]
             i = top ^ (top >> 31)  # ~top if complemented
             hn -= 1
@@ -510,52 +518,69 @@ def _make_march(NDIM, ORDER):
                 if hn + 6 > MAX_HEAP:
                     return -1
                 keys, cells = heap_reserve(keys, cells, hn, 6)
-            # --- recompute the face neighbours, in memory order (axis 0 -, 1 -, 2 -, 2 +, ...) ---
-            for d in range(2 * ndim):
+            # --- recompute the face neighbours, in memory order (axis 0 -, 1 -, 2 -, 2 +, ...);
+            # at order 2 then the cells two steps away whose stencil just gained this cell ---
+            for d in range(2 * ndim * ORDER):
+                if ORDER == 1 or d < 2 * ndim:
+                    dd = d
+                    q = 1
+                else:
+                    dd = d - 2 * ndim
+                    q = 2
                 m0 = c0
                 m1 = c1
                 m2 = c2
-                if d == 0:
-                    if c0 == 0:
+                if dd == 0:
+                    if c0 < q:
                         continue
-                    n = i - s0
-                    m0 = c0 - 1
-                elif d == 2 * ndim - 1:
-                    if c0 == n0 - 1:
+                    n = i - q * s0
+                    m0 = c0 - q
+                elif dd == 2 * ndim - 1:
+                    if c0 + q > n0 - 1:
                         continue
-                    n = i + s0
-                    m0 = c0 + 1
+                    n = i + q * s0
+                    m0 = c0 + q
                 elif ndim == 2:
-                    if d == 1:
-                        if c1 == 0:
+                    if dd == 1:
+                        if c1 < q:
                             continue
-                        n = i - 1
-                        m1 = c1 - 1
+                        n = i - q
+                        m1 = c1 - q
                     else:
-                        if c1 == n1 - 1:
+                        if c1 + q > n1 - 1:
                             continue
-                        n = i + 1
-                        m1 = c1 + 1
-                elif d == 1:
-                    if c1 == 0:
+                        n = i + q
+                        m1 = c1 + q
+                elif dd == 1:
+                    if c1 < q:
                         continue
-                    n = i - s1
-                    m1 = c1 - 1
-                elif d == 2:
-                    if c2 == 0:
+                    n = i - q * s1
+                    m1 = c1 - q
+                elif dd == 2:
+                    if c2 < q:
                         continue
-                    n = i - 1
-                    m2 = c2 - 1
-                elif d == 3:
-                    if c2 == n2 - 1:
+                    n = i - q
+                    m2 = c2 - q
+                elif dd == 3:
+                    if c2 + q > n2 - 1:
                         continue
-                    n = i + 1
-                    m2 = c2 + 1
+                    n = i + q
+                    m2 = c2 + q
                 else:
-                    if c1 == n1 - 1:
+                    if c1 + q > n1 - 1:
                         continue
-                    n = i + s1
-                    m1 = c1 + 1
+                    n = i + q * s1
+                    m1 = c1 + q
+                if q == 2:
+                    # Only a TRIAL cell (not of the start band) behind a frozen cell: its
+                    # second-order stencil on this axis now has both cells (scikit-fmm does the
+                    # same); without this its value would depend on which of two equal keys
+                    # left the heap first.
+                    if T[_U((i + n) >> 1)] == INF:
+                        continue
+                    st = state[_U(n)]
+                    if (st & (LOW | BAND)) != TRIAL:
+                        continue
                 st = state[_U(n)]
                 low = st & LOW
                 if low < FAR:  # FROZEN or OUT
@@ -575,6 +600,12 @@ def _make_march(NDIM, ORDER):
                     a0 = tm
                     if o2 and m0 > 1 and tm < INF:
                         b0 = T[_U(n - 2 * s0)]
+                    if o2 and tp == tm and tm < INF and m0 < n0 - 2:
+                        # A tie: the better-aligned stencil of the two (smaller extrapolated value),
+                        # whatever the side, so that mirrored inputs give mirrored answers.
+                        bq = T[_U(n + 2 * s0)]
+                        if bq <= a0 and (b0 > a0 or bq > b0):
+                            b0 = bq
                 tm = T[_U(n - s1)] if m1 > 0 else INF
                 tp = T[_U(n + s1)] if m1 < n1 - 1 else INF
                 b1 = INF
@@ -586,6 +617,12 @@ def _make_march(NDIM, ORDER):
                     a1 = tm
                     if o2 and m1 > 1 and tm < INF:
                         b1 = T[_U(n - 2 * s1)]
+                    if o2 and tp == tm and tm < INF and m1 < n1 - 2:
+                        # A tie: the better-aligned stencil of the two (smaller extrapolated value),
+                        # whatever the side, so that mirrored inputs give mirrored answers.
+                        bq = T[_U(n + 2 * s1)]
+                        if bq <= a1 and (b1 > a1 or bq > b1):
+                            b1 = bq
                 a2 = INF
                 b2 = INF
                 if ndim == 3:
@@ -599,6 +636,12 @@ def _make_march(NDIM, ORDER):
                         a2 = tm
                         if o2 and m2 > 1 and tm < INF:
                             b2 = T[_U(n - 2)]
+                        if o2 and tp == tm and tm < INF and m2 < n2 - 2:
+                            # A tie: the better-aligned stencil of the two (smaller extrapolated value),
+                            # whatever the side, so that mirrored inputs give mirrored answers.
+                            bq = T[_U(n + 2)]
+                            if bq <= a2 and (b2 > a2 or bq > b2):
+                                b2 = bq
                 if sstride == 0:
                     rhs = rhs0
                 else:
@@ -632,7 +675,16 @@ def _make_march(NDIM, ORDER):
                     t = _solve(a0, k0, a1, k1, a2, k2, rhs)
                 if low == TRIAL:
                     p = st >> POS_SHIFT
-                    if t >= keys[_U(p)]:
+                    kp = keys[_U(p)]
+                    if t >= kp:
+                        # Order 2 keeps the latest update, made from the most frozen cells
+                        # (as scikit-fmm): an earlier one from fewer cells may be lower
+                        # by a second-order stencil that the full set rejects, and
+                        # keeping it would make the result depend on the order in which
+                        # equal keys are popped. Order 1 keeps the minimum, which is the latest
+                        # (its update never rises as cells freeze); start-band values only fall.
+                        if ORDER == 2 and t > kp and (st & BAND) == 0:
+                            iheap_sift_down(keys, cells, state, p, t, hn)
                         continue
                     flags = st & 15
                 else:
@@ -671,7 +723,8 @@ def _make_march(NDIM, ORDER):
 _MARCH = {(d, o): _make_march(d, o) for d in (2, 3) for o in (1, 2)}
 
 
-def march(T, state, speed, sstride, shape, spacing, ndim, order, sources, radius, nstop):
+def march(T, state, speed, sstride, shape, spacing, ndim, order, sources, values, radius, nstop,
+          tmax):
     """Fast Marching from ``sources`` over the cells whose state is not OUT.
 
     Parameters
@@ -694,10 +747,16 @@ def march(T, state, speed, sstride, shape, spacing, ndim, order, sources, radius
         1 or 2.
     sources : ndarray, shape (k,), int64
         Flat indices of the source cells (not OUT).
+    values : ndarray, shape (k,) or (0,), float64
+        Fixed initial values of the sources (distinct cells; ``radius`` must then be 0), or
+        empty for ``T = 0`` on every source. A fixed source is never lowered by an update; it
+        is frozen when its turn comes, so values below 0 are frozen first.
     radius : int
         Chebyshev radius of the exact start band (0 for none).
     nstop : int
         Number of cells carrying the STOP bit; the march ends when all are frozen (0: never).
+    tmax : float
+        The march ends before freezing a value above ``tmax`` (``inf``: never).
 
     Returns
     -------
@@ -716,8 +775,13 @@ def march(T, state, speed, sstride, shape, spacing, ndim, order, sources, radius
        beyond it); second order uses ``v = (4 t1 - t2) / 3`` with ``9/4`` times the coefficient
        where ``t2 <= t1``, and is kept only if causal (``>= `` the value just frozen) and not
        above ``t1 + h / F`` on any axis, else the first-order update is used (:func:`_solve`).
-       Push the cell, or decrease its key, if its value dropped.
-    4. When the march stops early, the remaining TRIAL cells go back to FAR (their ``T`` is
-       still ``inf``).
+       Push the cell, or decrease its key, if its value dropped. At order 2, also recompute
+       every TRIAL cell two steps away along an axis when the cell between is frozen: its
+       stencil on that axis has just become complete (as scikit-fmm does). Without this the
+       value of such a cell would depend on which of two equal keys is popped first, and a
+       symmetric input would not give a symmetric answer.
+    4. When the march stops early (stop cells, ``tmax``), the remaining TRIAL cells go back to
+       FAR (their ``T`` is still ``inf``).
     """
-    return _MARCH[ndim, order](T, state, speed, sstride, shape, spacing, sources, radius, nstop)
+    return _MARCH[ndim, order](T, state, speed, sstride, shape, spacing, sources, values, radius,
+                               nstop, tmax)

@@ -21,14 +21,21 @@ log = logging.getLogger(__name__)
 
 __all__ = ["travel_time", "distance"]
 
-# Chebyshev radius of the exact start band per scheme order for point sources (see
-# ``_kernels.fmm._start_band``), and the number of sources above which only the face and diagonal
-# neighbours (radius 1) get it (extended sources have locally flat fronts; keeps distance() cheap).
+# Chebyshev radius of the exact start band per scheme order (see ``_kernels.fmm._start_band``).
+# travel_time() gives it to every source while the band stays within _BAND_WORK cell visits per
+# grid cell (or 64 full bands, whichever is more), else the largest radius that fits; distance()
+# gives it to at most 64 obstacle cells, radius 1 beyond (an obstacle is a region whose front is
+# locally flat; the face and diagonal neighbours get exact values).
 _BAND_RADIUS = {1: 12, 2: 2}
 _POINT_SOURCES = 64
+_BAND_WORK = 8
+# A uniform speed outside this range is marched at its mantissa (a power of two scaled out of
+# it, exactly): 1 / speed**2 would overflow or lose bits as a subnormal.
+_SPEED_RANGE = (1e-150, 1e150)
 # Cell states, the same values as in ``fm2plan._kernels.fmm`` (kept here so that importing this
 # module does not import numba).
 _OUT, _FAR, _STOP = 0, 2, 4
+_NO_VALUES = np.empty(0)
 
 
 def travel_time(
@@ -85,10 +92,14 @@ def travel_time(
        for a constant speed: the *exact start band*), which removes the diagonal bias of a front
        started from a single cell. The first-order error grows with the log of the distance
        over the band radius, so order 1 gets the wider band: 0.53 % instead of 0.82 % mean
-       error beyond 100 cells in 3D (scikit-fmm: 1.06 %). The radius shrinks to the largest ball over which the speed
-       equals the source speed (at least 1: the face and diagonal neighbours), and to 1 with
-       more than 64 sources. Band cells may only be lowered by first-order updates (the
-       second-order stencil is inaccurate at the source singularity).
+       error beyond 100 cells in 3D (scikit-fmm: 1.06 %). The radius shrinks to the largest
+       ball over which the speed equals the source speed (at least 1: the face and diagonal
+       neighbours). Every source gets the band, however many there are, as long as the bands
+       cost at most 8 cell visits per grid cell (or 64 full bands, if more); beyond that the
+       radius shrinks until they do (a source region pays for its boundary cells only: sources
+       with no computable non-source face neighbour seed no band). Band cells may only be
+       lowered by first-order updates (the second-order stencil is inaccurate at the source
+       singularity).
     3. Dijkstra-like march: freeze the smallest tentative cell (indexed 8-ary heap with
        decrease-key) and recompute its face neighbours from their frozen neighbours by the upwind
        quadratic
@@ -98,6 +109,17 @@ def travel_time(
        that is below the value just frozen (not causal) or above ``t1 + h / F`` on some axis is
        replaced by the first-order one: this keeps order 2 robust on low and sharply varying
        speeds and keeps ``T`` never above the 4-connected (6 in 3D) grid Dijkstra time.
+    4. Order 2 does not depend on ties (which of two equal keys is popped first), so a
+       symmetric input gives a symmetric answer: when a cell freezes, the TRIAL cells two steps
+       beyond it along each axis are recomputed too (their stencil on that axis has just become
+       complete, as in scikit-fmm); a TRIAL cell keeps its latest value (made from the most
+       frozen cells) rather than the smallest; and where both neighbours along an axis are
+       equal, the stencil beyond the one that gives the smaller extrapolated value is used.
+       Order 1 needs none of this (its update only falls as cells freeze).
+
+    A uniform speed below 1e-150 or above 1e150 (whose ``1 / F^2`` would overflow or lose
+    bits) is marched at its mantissa and the times scaled back by the power of two, exactly:
+    times stay finite down to the smallest positive speed.
 
     Work and memory: ``T`` and the int32 states are full-size (one pass each); with a ``mask``
     every other pass (validation, state set-up, the march) visits only the masked cells. A
@@ -132,10 +154,16 @@ def travel_time(
         )
     T = np.full(flat_speed.shape[0], np.inf)
     nstop = _mark_stops(stop_at, shape, state)
+    radius = _band_radius(order, src.size, T.size, len(shape))
     if uniform is not None:  # one speed everywhere: march with a scalar (same numbers)
-        _run(T, state, np.array([uniform]), 0, shape, h, order, src, nstop)
+        scale = 0
+        if not _SPEED_RANGE[0] < uniform < _SPEED_RANGE[1]:
+            uniform, scale = np.frexp(uniform)  # uniform = mantissa * 2**scale, exactly
+        _run(T, state, np.array([uniform]), 0, shape, h, order, src, nstop, radius)
+        if scale:
+            T = np.ldexp(T, -int(scale))  # T of the true speed, as exact as the march
     else:
-        _run(T, state, flat_speed, 1, shape, h, order, src, nstop)
+        _run(T, state, flat_speed, 1, shape, h, order, src, nstop, radius)
     return T.reshape(shape)
 
 
@@ -177,6 +205,11 @@ def distance(
     -----
     Same march as :func:`travel_time` with one constant speed (no speed array is allocated).
     Interior obstacle cells, whose face neighbours are all obstacles, do not seed a start band.
+    Obstacles are regions, not points: with more than 64 obstacle cells the start band has
+    radius 1 (a region's front is locally flat; the face and diagonal neighbours of its cells get
+    exact values). For the distance to many *points*, use :func:`travel_time` at unit speed,
+    which gives every point the full band. For the signed distance to the zero level set of a
+    function, see :func:`fm2plan.numerics.levelset.distance`.
     """
     obstacles = np.asarray(obstacles)
     if obstacles.ndim not in (2, 3):
@@ -199,21 +232,31 @@ def distance(
         src = cells[obstacles.reshape(-1)[cells]]
     T = np.full(obstacles.size, np.inf)
     if src.size:
-        _run(T, state, one, 0, shape, h, order, src, 0)
+        radius = _BAND_RADIUS[order] if src.size <= _POINT_SOURCES else 1
+        _run(T, state, one, 0, shape, h, order, src, 0, radius)
     return T.reshape(shape)
 
 
 # --- helpers ----------------------------------------------------------------------------------
 
 
-def _run(T, state, flat_speed, sstride, shape, h, order, src, nstop):
+def _band_radius(order, nsrc, ncell, ndim) -> int:
+    """Start-band radius of travel_time(): the full one while ``nsrc`` bands stay affordable."""
+    full = _BAND_RADIUS[order]
+    budget = max(_BAND_WORK * ncell, _POINT_SOURCES * (2 * full + 1) ** ndim)
+    radius = full
+    while radius > 1 and nsrc * (2 * radius + 1) ** ndim > budget:
+        radius -= 1
+    return radius
+
+
+def _run(T, state, flat_speed, sstride, shape, h, order, src, nstop, radius):
     from fm2plan._kernels import fmm as k
 
     shape3 = np.ones(3, dtype=np.int64)
     shape3[: len(shape)] = shape
     h3 = np.ones(3)
     h3[: len(shape)] = h
-    radius = _BAND_RADIUS[order] if src.size <= _POINT_SOURCES else 1
     # The heap holds at most one entry per cell; only on a grid larger than the heap limit could
     # the sources and their start band (which are put on the heap before the march checks its
     # size) overflow the heap positions kept in the int32 state word.
@@ -223,7 +266,7 @@ def _run(T, state, flat_speed, sstride, shape, h, order, src, nstop):
                          f"could exceed the front limit of {k.MAX_HEAP} cells", "sources")
     frozen = k.march(
         T, state, flat_speed, sstride, shape3, h3, len(shape), order,
-        src.astype(np.int64, copy=False), radius, nstop,
+        src.astype(np.int64, copy=False), _NO_VALUES, radius, nstop, np.inf,
     )
     if frozen < 0:
         raise InputError(f"the front outgrew {k.MAX_HEAP} cells; use a mask or a coarser grid", "speed")
