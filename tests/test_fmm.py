@@ -556,6 +556,8 @@ def _reference_travel_time(speed, sources, spacing, order, mask=None, stop_at=No
     import itertools
     import math
 
+    TIE = 1e-10  # fm2plan._kernels.fmm.TIE
+
     nd = speed.ndim
     shp = speed.shape
     h = np.broadcast_to(np.asarray(spacing, dtype=float), (nd,)).tolist()
@@ -645,10 +647,14 @@ def _reference_travel_time(speed, sources, spacing, order, mask=None, stop_at=No
                     t1[a] = tm
                     if second and m > 1 and tm < np.inf:
                         t2[a] = T[shifted(n, a, -2)]
-                    if second and tp == tm < np.inf and m < shp[a] - 2:
-                        bq = T[shifted(n, a, 2)]
-                        if bq <= t1[a] and (t2[a] > t1[a] or bq > t2[a]):
-                            t2[a] = bq
+                if second and abs(tp - tm) <= TIE * abs(t1[a]):  # a tie, to rounding
+                    if tp < tm:
+                        bq = T[shifted(n, a, -2)] if m > 1 else np.inf
+                    else:
+                        bq = T[shifted(n, a, 2)] if m < shp[a] - 2 else np.inf
+                    lim = t1[a] + TIE * abs(t1[a])
+                    if bq <= lim and (t2[a] > lim or bq > t2[a]):
+                        t2[a] = bq
             if nd == 2:
                 k2, h2 = 1.0, 1.0  # the kernel pads a third axis of spacing 1, never upwind
             else:
@@ -657,13 +663,13 @@ def _reference_travel_time(speed, sources, spacing, order, mask=None, stop_at=No
             rhs = 1.0 / (speed[n] * speed[n])
             t = -1.0
             if order == 2:
-                w = [t2[a] <= t1[a] < np.inf for a in range(3)]
+                w = [t2[a] <= t1[a] + TIE * abs(t1[a]) and t1[a] < np.inf for a in range(3)]
                 if any(w):
                     v = [(4.0 * t1[a] - t2[a]) / 3.0 if w[a] else t1[a] for a in range(3)]
                     q = [2.25 * kk[a] if w[a] else kk[a] for a in range(3)]
                     t = _reference_solve(v[0], q[0], v[1], q[1], v[2], q[2], rhs)
                     g = math.sqrt(rhs)
-                    if t < tcur or any(t > t1[a] + g * hh[a] for a in range(3)):
+                    if t < tcur - TIE * abs(tcur) or any(t > t1[a] + g * hh[a] for a in range(3)):
                         t = -1.0
             if t < 0.0:
                 t = _reference_solve(t1[0], kk[0], t1[1], kk[1], t1[2], kk[2], rhs)

@@ -86,6 +86,9 @@ POS_SHIFT = 4  # bits 4..30 of a TRIAL cell's state: its position in the heap
 MAX_HEAP = 1 << 27
 
 INF = np.inf
+# Relative difference under which two values count as equal in the second-order stencil's
+# choices (which side, whether t2 <= t1): far above rounding, far below the scheme's error.
+TIE = 1e-10
 # Indexing with an unsigned integer skips numba's negative-index wraparound (three instructions per
 # access); the hot loop's indices are all non-negative.
 _U = np.uint64
@@ -600,12 +603,17 @@ def _make_march(NDIM, ORDER):
                     a0 = tm
                     if o2 and m0 > 1 and tm < INF:
                         b0 = T[_U(n - 2 * s0)]
-                    if o2 and tp == tm and tm < INF and m0 < n0 - 2:
-                        # A tie: the better-aligned stencil of the two (smaller extrapolated value),
-                        # whatever the side, so that mirrored inputs give mirrored answers.
-                        bq = T[_U(n + 2 * s0)]
-                        if bq <= a0 and (b0 > a0 or bq > b0):
-                            b0 = bq
+                if o2 and abs(tp - tm) <= TIE * abs(a0):
+                    # A tie (to rounding): the stencil beyond the other side too, and the one of
+                    # the two with the smaller extrapolated value, so that a mirrored input gives
+                    # a mirrored answer (the side picked above depends on rounding here).
+                    if tp < tm:
+                        bq = T[_U(n - 2 * s0)] if m0 > 1 else INF
+                    else:
+                        bq = T[_U(n + 2 * s0)] if m0 < n0 - 2 else INF
+                    lim = a0 + TIE * abs(a0)
+                    if bq <= lim and (b0 > lim or bq > b0):
+                        b0 = bq
                 tm = T[_U(n - s1)] if m1 > 0 else INF
                 tp = T[_U(n + s1)] if m1 < n1 - 1 else INF
                 b1 = INF
@@ -617,12 +625,17 @@ def _make_march(NDIM, ORDER):
                     a1 = tm
                     if o2 and m1 > 1 and tm < INF:
                         b1 = T[_U(n - 2 * s1)]
-                    if o2 and tp == tm and tm < INF and m1 < n1 - 2:
-                        # A tie: the better-aligned stencil of the two (smaller extrapolated value),
-                        # whatever the side, so that mirrored inputs give mirrored answers.
-                        bq = T[_U(n + 2 * s1)]
-                        if bq <= a1 and (b1 > a1 or bq > b1):
-                            b1 = bq
+                if o2 and abs(tp - tm) <= TIE * abs(a1):
+                    # A tie (to rounding): the stencil beyond the other side too, and the one of
+                    # the two with the smaller extrapolated value, so that a mirrored input gives
+                    # a mirrored answer (the side picked above depends on rounding here).
+                    if tp < tm:
+                        bq = T[_U(n - 2 * s1)] if m1 > 1 else INF
+                    else:
+                        bq = T[_U(n + 2 * s1)] if m1 < n1 - 2 else INF
+                    lim = a1 + TIE * abs(a1)
+                    if bq <= lim and (b1 > lim or bq > b1):
+                        b1 = bq
                 a2 = INF
                 b2 = INF
                 if ndim == 3:
@@ -636,12 +649,17 @@ def _make_march(NDIM, ORDER):
                         a2 = tm
                         if o2 and m2 > 1 and tm < INF:
                             b2 = T[_U(n - 2)]
-                        if o2 and tp == tm and tm < INF and m2 < n2 - 2:
-                            # A tie: the better-aligned stencil of the two (smaller extrapolated value),
-                            # whatever the side, so that mirrored inputs give mirrored answers.
-                            bq = T[_U(n + 2)]
-                            if bq <= a2 and (b2 > a2 or bq > b2):
-                                b2 = bq
+                    if o2 and abs(tp - tm) <= TIE * abs(a2):
+                        # A tie (to rounding): the stencil beyond the other side too, and the one of
+                        # the two with the smaller extrapolated value, so that a mirrored input gives
+                        # a mirrored answer (the side picked above depends on rounding here).
+                        if tp < tm:
+                            bq = T[_U(n - 2)] if m2 > 1 else INF
+                        else:
+                            bq = T[_U(n + 2)] if m2 < n2 - 2 else INF
+                        lim = a2 + TIE * abs(a2)
+                        if bq <= lim and (b2 > lim or bq > b2):
+                            b2 = bq
                 if sstride == 0:
                     rhs = rhs0
                 else:
@@ -650,9 +668,11 @@ def _make_march(NDIM, ORDER):
                 t = -1.0
                 if ORDER == 2:
                     # Second order where two upwind cells are frozen and t2 <= t1 (< inf).
-                    w0 = b0 <= a0 and a0 < INF
-                    w1 = b1 <= a1 and a1 < INF
-                    w2 = b2 <= a2 and a2 < INF
+                    # (t2 <= t1 to rounding: t1 and t2 are often mirror images of each other,
+                    # equal but for the last bits, and the two schemes differ by much more)
+                    w0 = b0 <= a0 + TIE * abs(a0) and a0 < INF
+                    w1 = b1 <= a1 + TIE * abs(a1) and a1 < INF
+                    w2 = b2 <= a2 + TIE * abs(a2) and a2 < INF
                     if w0 or w1 or w2:
                         v0 = (4.0 * a0 - b0) / 3.0 if w0 else a0
                         q0 = 2.25 * k0 if w0 else k0
@@ -665,7 +685,9 @@ def _make_march(NDIM, ORDER):
                         # every frozen value) and not above the first-order one-sided step
                         # t1 + h/F on any axis: that keeps T below the 4-connected Dijkstra time
                         # and guards against stencils straddling a sharp change of speed.
-                        if t < tcur:
+                        # (Causal to rounding: on a front parallel to an axis, neighbours along
+                        # it are equal but for the last bits.)
+                        if t < tcur - TIE * abs(tcur):
                             t = -1.0
                         else:
                             g = g0 if sstride == 0 else np.sqrt(rhs)
