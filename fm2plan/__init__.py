@@ -11,6 +11,8 @@ __version__ = "0.1.0"
 _LAZY = {
     "travel_time": ("fm2plan.numerics.fmm", "travel_time"),
     "distance": ("fm2plan.numerics.fmm", "distance"),
+    "levelset_distance": ("fm2plan.numerics.levelset", "distance"),
+    "levelset_travel_time": ("fm2plan.numerics.levelset", "travel_time"),
     "plan": ("fm2plan.numerics.fm2", "plan"),
     "load_mission": ("fm2plan.mission", "load_mission"),
     "Fm2planError": ("fm2plan.errors", "Fm2planError"),

@@ -548,9 +548,9 @@ def _reference_travel_time(speed, sources, spacing, order, mask=None, stop_at=No
     Cell tuples, a dict of tentative values and ``heapq`` with lazy deletion instead of the
     kernel's flat arrays and indexed 8-ary heap; the same arithmetic step for step (exact start
     band, frozen-only ``T``, first- and second-order update and its fallbacks, the order-2
-    update of the cells two steps away and its latest-value rule), so the same bits wherever
-    the order in which cells of *equal* value are frozen does not matter: one source, or a
-    random speed (many sources at one constant speed, as in ``distance``, may differ).
+    update of the cells two steps away, the tie rules and batches), so the same bits wherever
+    the order in which cells of *equal* value are frozen does not matter: at order 2 the kernel
+    freezes them as one batch, at order 1 the result does not depend on it).
     """
     import heapq
     import itertools
@@ -610,21 +610,9 @@ def _reference_travel_time(speed, sources, spacing, order, mask=None, stop_at=No
                 continue
             setup[n] = tentative[n] = t
             band.add(n)
-    # The march: T holds frozen values only.
-    T = np.full(shp, np.inf)
-    heap = [(t, c) for c, t in tentative.items()]
-    heapq.heapify(heap)
-    left = len(stop)
-    while heap:
-        tcur, c = heapq.heappop(heap)
-        if tentative.get(c) != tcur or np.isfinite(T[c]):
-            continue
-        T[c] = tcur
-        del tentative[c]
-        if c in stop:
-            left -= 1
-            if left == 0:
-                break
+
+    def update(c, tcur):
+        """Recompute the neighbours of the frozen cell ``c`` (value ``tcur``)."""
         near = [(shifted(c, a, by), None) for a in range(nd) for by in (-1, 1)]
         if order == 2:  # the cells two steps away, behind a frozen cell
             near += [(shifted(c, a, 2 * by), shifted(c, a, by)) for a in range(nd) for by in (-1, 1)]
@@ -647,7 +635,7 @@ def _reference_travel_time(speed, sources, spacing, order, mask=None, stop_at=No
                     t1[a] = tm
                     if second and m > 1 and tm < np.inf:
                         t2[a] = T[shifted(n, a, -2)]
-                if second and abs(tp - tm) <= TIE * abs(t1[a]):  # a tie, to rounding
+                if second and tm < np.inf and tp < np.inf and abs(tp - tm) <= TIE * abs(t1[a]):  # a tie
                     if tp < tm:
                         bq = T[shifted(n, a, -2)] if m > 1 else np.inf
                     else:
@@ -673,10 +661,49 @@ def _reference_travel_time(speed, sources, spacing, order, mask=None, stop_at=No
                         t = -1.0
             if t < 0.0:
                 t = _reference_solve(t1[0], kk[0], t1[1], kk[1], t1[2], kk[2], rhs)
-            old = tentative.get(n, np.inf)
-            if t < old or (order == 2 and n not in band and t > old):
+            if t < tentative.get(n, np.inf):
                 tentative[n] = t
                 heapq.heappush(heap, (t, n))
+
+    # The march: T holds frozen values only.
+    T = np.full(shp, np.inf)
+    heap = [(t, c) for c, t in tentative.items()]
+    heapq.heapify(heap)
+    left = len(stop)
+    while heap:
+        # A batch: the smallest value and, at order 2, every value equal to it to rounding, all
+        # frozen before their neighbours are recomputed.
+        tfirst, c = heapq.heappop(heap)
+        if tentative.get(c) != tfirst or np.isfinite(T[c]):
+            continue
+        lim = tfirst + TIE * abs(tfirst)
+        batch = []
+        stopped = False
+        while True:
+            T[c] = tentative.pop(c)
+            batch.append(c)
+            if c in stop:
+                left -= 1
+                if left == 0:
+                    stopped = True
+                    break
+            nxt = None
+            while order == 2 and heap:
+                t, c2 = heap[0]
+                if tentative.get(c2) != t or np.isfinite(T[c2]):
+                    heapq.heappop(heap)
+                    continue
+                if t <= lim:
+                    heapq.heappop(heap)
+                    nxt = c2
+                break
+            if nxt is None:
+                break
+            c = nxt
+        if stopped:
+            break
+        for c in batch:
+            update(c, T[c])
     return T
 
 
@@ -712,3 +739,53 @@ def test_same_bits_as_a_plain_reference_from_a_point_source(order, shape, c, spa
     T = travel_time(np.full(shape, 1.7), np.array([c]), spacing=spacing, order=order)
     ref = _reference_travel_time(np.full(shape, 1.7), np.array([c]), spacing, order)
     np.testing.assert_array_equal(T, ref)
+
+
+# --- many sources, extreme speeds --------------------------------------------------------------
+
+
+def _ring_sources(n, count, radius):
+    c = (n - 1) / 2
+    ang = 2 * np.pi * np.arange(count) / count
+    pts = np.stack([np.round(c + radius * np.cos(ang)), np.round(c + radius * np.sin(ang))], axis=1)
+    return np.unique(pts.astype(int), axis=0)
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_many_sources_keep_the_start_band(order):
+    # Beyond 64 sources each point still gets its exact start band: the mean error against the
+    # exact distance stays that of 64 sources (it was 2-4x larger with a radius-1 band).
+    shape = (301, 301)
+    err = {}
+    for count in (64, 65, 650):
+        src = _ring_sources(shape[0], count, 100)
+        T = travel_time(np.ones(shape), src, order=order)
+        err[count] = float(np.mean(np.abs(T - euclidean_distance(shape, src))))
+    assert err[65] <= 1.1 * err[64]
+    assert err[650] <= 1.1 * err[64]
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_many_sources_3d_keep_the_start_band(order):
+    shape = (61, 61, 21)
+    rng = np.random.default_rng(3)
+    err = {}
+    for count in (64, 65, 200):
+        src = np.stack([rng.integers(0, s, size=count) for s in shape], axis=1)
+        T = travel_time(np.ones(shape), src, order=order)
+        err[count] = float(np.mean(np.abs(T - euclidean_distance(shape, src))))
+    assert err[65] <= 1.5 * err[64]
+    assert err[200] <= 1.5 * err[64]
+
+
+@pytest.mark.parametrize("order", [1, 2])
+@pytest.mark.parametrize("v", [1e-200, 1e-160, 1e-300, 1e160, 1e200, 1e300])
+def test_extreme_uniform_speeds_give_finite_times(order, v):
+    shape, c = (40, 33), (5, 7)
+    ref = travel_time(np.ones(shape), np.array([c]), order=order)
+    T = travel_time(np.full(shape, v), np.array([c]), order=order)
+    assert np.isfinite(T).all() and T[c] == 0.0
+    np.testing.assert_allclose(T * v, ref, rtol=1e-12)
+    T3 = travel_time(np.full((9, 8, 7), v), np.array([(4, 4, 3)]), order=order, spacing=(1.0, 2.0, 0.5))
+    assert np.isfinite(T3).all() and (T3[T3 > 0] > 0).all()
+

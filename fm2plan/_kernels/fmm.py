@@ -69,7 +69,6 @@ from fm2plan._kernels.heap import (
     TRIAL,
     heap_alloc,
     heap_reserve,
-    iheap_sift_down,
     iheap_sift_up,
     set_pos,
 )
@@ -387,118 +386,146 @@ def _make_march(NDIM, ORDER):
             T[e ^ (e >> 31)] = INF
         frozen = 0
         stopped = False
-        while hn > 0:
-            # --- pop the smallest entry (8-ary heap, inlined) ---
-            tcur = keys[0]
-            if tcur > tmax:
-                stopped = True
-                break
-            top = cells[0]
-            i = top ^ (top >> 31)  # ~top if complemented
-            hn -= 1
-            if hn > 0:
-                # Bottom-up: walk the hole down along the smallest children to a leaf, then sift
-                # the last entry up from there (it is large, so it rarely climbs far).
-                key = keys[_U(hn)]
-                cell = cells[_U(hn)]
-                p = 0
+        # Cells frozen in the current batch, waiting for their neighbours to be recomputed.
+        batch = np.empty(64, dtype=np.int64)
+        nb = 0
+        kb = 0
+        while True:
+            if kb == nb:
+                # --- pop the next batch: the smallest entry and, at order 2, every entry equal
+                # to it (to rounding), all frozen before any neighbour is recomputed, so that no
+                # update sees one of two equal cells frozen and the other not ---
+                if hn == 0:
+                    break
+                tfirst = keys[0]
+                if tfirst > tmax:
+                    stopped = True
+                    break
+                lim = tfirst + TIE * abs(tfirst)
+                nb = 0
+                kb = 0
                 while True:
-                    child = 8 * p + 1
-                    if child + 7 < hn:
-                        # Smallest of the 8 children by a tournament (depth 3 instead of a
-                        # chain of 7 dependent compares); the right one wins only if strictly
-                        # smaller, so ties go to the lowest index as in a left-to-right scan.
-                        x01, j01 = _pick(keys[_U(child)], keys[_U(child + 1)], 0, 1)
-                        x23, j23 = _pick(keys[_U(child + 2)], keys[_U(child + 3)], 2, 3)
-                        x45, j45 = _pick(keys[_U(child + 4)], keys[_U(child + 5)], 4, 5)
-                        x67, j67 = _pick(keys[_U(child + 6)], keys[_U(child + 7)], 6, 7)
-                        x03, j03 = _pick(x01, x23, j01, j23)
-                        x47, j47 = _pick(x45, x67, j45, j67)
-                        bk, j = _pick(x03, x47, j03, j47)
-                        best = child + j
-                    elif child < hn:
-                        best = child
-                        for q in range(child + 1, hn):
-                            if keys[_U(q)] < keys[_U(best)]:
-                                best = q
-                        bk = keys[_U(best)]
+                    # --- pop the smallest entry (8-ary heap, inlined) ---
+                    tcur = keys[0]
+                    top = cells[0]
+                    i = top ^ (top >> 31)  # ~top if complemented
+                    hn -= 1
+                    if hn > 0:
+                        # Bottom-up: walk the hole down along the smallest children to a leaf, then sift
+                        # the last entry up from there (it is large, so it rarely climbs far).
+                        key = keys[_U(hn)]
+                        cell = cells[_U(hn)]
+                        p = 0
+                        while True:
+                            child = 8 * p + 1
+                            if child + 7 < hn:
+                                # Smallest of the 8 children by a tournament (depth 3 instead of a
+                                # chain of 7 dependent compares); the right one wins only if strictly
+                                # smaller, so ties go to the lowest index as in a left-to-right scan.
+                                x01, j01 = _pick(keys[_U(child)], keys[_U(child + 1)], 0, 1)
+                                x23, j23 = _pick(keys[_U(child + 2)], keys[_U(child + 3)], 2, 3)
+                                x45, j45 = _pick(keys[_U(child + 4)], keys[_U(child + 5)], 4, 5)
+                                x67, j67 = _pick(keys[_U(child + 6)], keys[_U(child + 7)], 6, 7)
+                                x03, j03 = _pick(x01, x23, j01, j23)
+                                x47, j47 = _pick(x45, x67, j45, j67)
+                                bk, j = _pick(x03, x47, j03, j47)
+                                best = child + j
+                            elif child < hn:
+                                best = child
+                                for q in range(child + 1, hn):
+                                    if keys[_U(q)] < keys[_U(best)]:
+                                        best = q
+                                bk = keys[_U(best)]
+                            else:
+                                break
+                            keys[_U(p)] = bk
+                            e = cells[_U(best)]
+                            cells[_U(p)] = e
+                            if e >= 0:  # plain: write the state word without reading it
+                                state[_U(e)] = TRIAL | (p << POS_SHIFT)
+                            else:
+                                set_pos(state, e, p)
+                            p = best
+                        while p > 0:
+                            parent = (p - 1) >> 3
+                            pk = keys[_U(parent)]
+                            if pk <= key:
+                                break
+                            keys[_U(p)] = pk
+                            e = cells[_U(parent)]
+                            cells[_U(p)] = e
+                            if e >= 0:
+                                state[_U(e)] = TRIAL | (p << POS_SHIFT)
+                            else:
+                                set_pos(state, e, p)
+                            p = parent
+                        keys[_U(p)] = key
+                        cells[_U(p)] = cell
+                        if cell >= 0:
+                            state[_U(cell)] = TRIAL | (p << POS_SHIFT)
+                        else:
+                            set_pos(state, cell, p)
+                        # The next cell to freeze is now on top: start loading its neighbourhood
+                        # (rows or planes away in memory) while this one is processed. Only a hint.
+                        j = cells[0]
+                        j ^= j >> 31
+                        _prefetch(state, j)
+                        if ndim == 3:
+                            if j >= s1:
+                                _prefetch(T, j - s1)
+                                _prefetch(state, j - s1)
+                            if j + s1 < ncell:
+                                _prefetch(T, j + s1)
+                                _prefetch(state, j + s1)
+                        if j >= s0:
+                            _prefetch(T, j - s0)
+                            _prefetch(state, j - s0)
+                        if j + s0 < ncell:
+                            _prefetch(T, j + s0)
+                            _prefetch(state, j + s0)
+                        if j >= 2 * s0:
+                            _prefetch(T, j - 2 * s0)
+                        if j + 2 * s0 < ncell:
+                            _prefetch(T, j + 2 * s0)
+                        if ndim == 3:
+                            if j >= s0 + s1:
+                                _prefetch(T, j - s0 - s1)
+                                _prefetch(T, j - s0 + s1)
+                            if j + s0 + s1 < ncell:
+                                _prefetch(T, j + s0 - s1)
+                                _prefetch(T, j + s0 + s1)
+                            if j >= 2 * s1:
+                                _prefetch(T, j - 2 * s1)
+                            if j + 2 * s1 < ncell:
+                                _prefetch(T, j + 2 * s1)
+                        if sstride:
+                            _prefetch(speed, j)
+                    # --- freeze ---
+                    T[_U(i)] = tcur
+                    frozen += 1
+                    if top >= 0:  # plain TRIAL: no flags to keep
+                        state[_U(i)] = FROZEN
                     else:
+                        st = state[_U(i)]
+                        state[_U(i)] = (st & KEEP) | FROZEN
+                        if nstop > 0 and (st & STOP):
+                            nstop -= 1
+                            if nstop == 0:
+                                stopped = True
+                                break
+                    if nb == batch.shape[0]:
+                        grown = np.empty(2 * nb, dtype=np.int64)
+                        grown[:nb] = batch
+                        batch = grown
+                    batch[nb] = i
+                    nb += 1
+                    if ORDER == 1 or hn == 0 or keys[0] > lim:
                         break
-                    keys[_U(p)] = bk
-                    e = cells[_U(best)]
-                    cells[_U(p)] = e
-                    if e >= 0:  # plain: write the state word without reading it
-                        state[_U(e)] = TRIAL | (p << POS_SHIFT)
-                    else:
-                        set_pos(state, e, p)
-                    p = best
-                while p > 0:
-                    parent = (p - 1) >> 3
-                    pk = keys[_U(parent)]
-                    if pk <= key:
-                        break
-                    keys[_U(p)] = pk
-                    e = cells[_U(parent)]
-                    cells[_U(p)] = e
-                    if e >= 0:
-                        state[_U(e)] = TRIAL | (p << POS_SHIFT)
-                    else:
-                        set_pos(state, e, p)
-                    p = parent
-                keys[_U(p)] = key
-                cells[_U(p)] = cell
-                if cell >= 0:
-                    state[_U(cell)] = TRIAL | (p << POS_SHIFT)
-                else:
-                    set_pos(state, cell, p)
-                # The next cell to freeze is now on top: start loading its neighbourhood
-                # (rows or planes away in memory) while this one is processed. Only a hint.
-                j = cells[0]
-                j ^= j >> 31
-                _prefetch(state, j)
-                if ndim == 3:
-                    if j >= s1:
-                        _prefetch(T, j - s1)
-                        _prefetch(state, j - s1)
-                    if j + s1 < ncell:
-                        _prefetch(T, j + s1)
-                        _prefetch(state, j + s1)
-                if j >= s0:
-                    _prefetch(T, j - s0)
-                    _prefetch(state, j - s0)
-                if j + s0 < ncell:
-                    _prefetch(T, j + s0)
-                    _prefetch(state, j + s0)
-                if j >= 2 * s0:
-                    _prefetch(T, j - 2 * s0)
-                if j + 2 * s0 < ncell:
-                    _prefetch(T, j + 2 * s0)
-                if ndim == 3:
-                    if j >= s0 + s1:
-                        _prefetch(T, j - s0 - s1)
-                        _prefetch(T, j - s0 + s1)
-                    if j + s0 + s1 < ncell:
-                        _prefetch(T, j + s0 - s1)
-                        _prefetch(T, j + s0 + s1)
-                    if j >= 2 * s1:
-                        _prefetch(T, j - 2 * s1)
-                    if j + 2 * s1 < ncell:
-                        _prefetch(T, j + 2 * s1)
-                if sstride:
-                    _prefetch(speed, j)
-            # --- freeze ---
-            T[_U(i)] = tcur
-            frozen += 1
-            if top >= 0:  # plain TRIAL: no flags to keep
-                state[_U(i)] = FROZEN
-            else:
-                st = state[_U(i)]
-                state[_U(i)] = (st & KEEP) | FROZEN
-                if nstop > 0 and (st & STOP):
-                    nstop -= 1
-                    if nstop == 0:
-                        stopped = True
-                        break
+                if stopped:
+                    break
+            i = batch[kb]
+            kb += 1
+            tcur = T[_U(i)]
             # Coordinates by a float reciprocal (an integer division costs ~40 cycles); exact
             # after the one-step correction since i < 2**31.
             c0 = int(i * inv_s0)
@@ -697,16 +724,7 @@ def _make_march(NDIM, ORDER):
                     t = _solve(a0, k0, a1, k1, a2, k2, rhs)
                 if low == TRIAL:
                     p = st >> POS_SHIFT
-                    kp = keys[_U(p)]
-                    if t >= kp:
-                        # Order 2 keeps the latest update, made from the most frozen cells
-                        # (as scikit-fmm): an earlier one from fewer cells may be lower
-                        # by a second-order stencil that the full set rejects, and
-                        # keeping it would make the result depend on the order in which
-                        # equal keys are popped. Order 1 keeps the minimum, which is the latest
-                        # (its update never rises as cells freeze); start-band values only fall.
-                        if ORDER == 2 and t > kp and (st & BAND) == 0:
-                            iheap_sift_down(keys, cells, state, p, t, hn)
+                    if t >= keys[_U(p)]:
                         continue
                     flags = st & 15
                 else:

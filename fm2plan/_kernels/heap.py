@@ -66,34 +66,6 @@ def iheap_sift_up(keys, cells, pos, p, key, cell, flags):
 
 
 @njit(**JIT)
-def iheap_sift_down(keys, cells, pos, p, key, n):
-    """Raise the key of the entry at ``p`` to ``key`` and sift it down among ``keys[:n]``.
-
-    Ties stay above: the entry stops below no child of equal key."""
-    e = cells[p]
-    while True:
-        child = 8 * p + 1
-        if child >= n:
-            break
-        best = child
-        bk = keys[child]
-        for q in range(child + 1, min(child + 8, n)):
-            if keys[q] < bk:
-                best = q
-                bk = keys[q]
-        if bk >= key:
-            break
-        keys[p] = bk
-        ce = cells[best]
-        cells[p] = ce
-        set_pos(pos, ce, p)
-        p = best
-    keys[p] = key
-    cells[p] = e
-    set_pos(pos, e, p)
-
-
-@njit(**JIT)
 def _aligned(cap, dtype):
     """An empty array of ``cap`` items whose item 1 starts a 64-byte cache line, so that the 8
     children ``8 p + 1 .. 8 p + 8`` of every node share one line (numba aligns arrays to at least
