@@ -15,6 +15,11 @@ printed before and after.
 Goals (speed-up): >= 3x at order 1 and >= 3.5x at order 2 on the 3D constant-speed race (issue
 15), >= 1.8x and >= 1.5x on the other rows (issue 3). :func:`figures` (``run_all.py``) keeps the
 best of 3 runs of the 3D constant-speed race and of 1 of the others.
+
+The ``levelset`` columns time :func:`fm2plan.numerics.levelset.travel_time` on scikit-fmm's very
+arguments (``phi`` = the exact distance, the same speed): the drop-in for a scikit-fmm user
+(no start band, so its error is scikit-fmm's); ``|L-S|`` is the largest difference of the two
+results. No goal (issue 26 reports it).
 """
 
 from __future__ import annotations
@@ -58,6 +63,7 @@ def race(quick: bool = False, repeat: int = 1, goal_repeat: int | None = None) -
     """
     import skfmm
 
+    from fm2plan.numerics import levelset
     from fm2plan.numerics.fmm import travel_time
 
     goal_repeat = repeat if goal_repeat is None else goal_repeat
@@ -66,9 +72,15 @@ def race(quick: bool = False, repeat: int = 1, goal_repeat: int | None = None) -
     for nd in (2, 3):
         for order in (1, 2):
             travel_time(np.ones((6,) * nd), np.array([(2,) * nd]), order=order)
+            levelset.travel_time(np.arange(6.0**nd).reshape((6,) * nd) - 7.5, np.ones((6,) * nd),
+                                 order=order)
+            levelset.travel_time(np.arange(6.0**nd).reshape((6,) * nd) - 7.5,
+                                 np.arange(6.0**nd).reshape((6,) * nd) + 1, order=order)
 
     print(f"load average before: {os.getloadavg()[0]:.2f} ({os.cpu_count()} cores)")
-    header = f"{'grid':>14} {'speed':>6} {'ord':>3} | {'fm2plan s':>9} {'ns/cell':>7} {'err %':>7} | {'skfmm s':>8} {'ns/cell':>7} {'err %':>7} | {'speed-up':>8}"
+    header = (f"{'grid':>14} {'speed':>6} {'ord':>3} | {'fm2plan s':>9} {'ns/cell':>7} {'err %':>7} | "
+              f"{'skfmm s':>8} {'ns/cell':>7} {'err %':>7} | {'speed-up':>8} | {'levelset s':>10} "
+              f"{'speed-up':>8} {'|L-S|':>8}")
     print(header)
     print("-" * len(header))
     rows = []
@@ -89,17 +101,21 @@ def race(quick: bool = False, repeat: int = 1, goal_repeat: int | None = None) -
                 del T
                 t_sk, S = _best(lambda: skfmm.travel_time(r, speed, order=order), n_rep)
                 err_sk = _far_error(S, r) if kind == "const" else float("nan")
-                del S
+                t_ls, L = _best(lambda: levelset.travel_time(r, speed, order=order), n_rep)
+                ls_diff = float(np.max(np.abs(L - S)))
+                del S, L
                 n = speed.size
                 name = "x".join(map(str, shape))
                 row = dict(grid=name, speed=kind, order=order, repeat=n_rep, fm2plan_s=t_ours,
                            fm2plan_ns=1e9 * t_ours / n, fm2plan_err=100 * err_ours, skfmm_s=t_sk,
-                           skfmm_ns=1e9 * t_sk / n, skfmm_err=100 * err_sk, speed_up=t_sk / t_ours)
+                           skfmm_ns=1e9 * t_sk / n, skfmm_err=100 * err_sk, speed_up=t_sk / t_ours,
+                           levelset_s=t_ls, levelset_speed_up=t_sk / t_ls, levelset_diff=ls_diff)
                 rows.append(row)
                 print(
                     f"{name:>14} {kind:>6} {order:>3} | {t_ours:9.2f} {row['fm2plan_ns']:7.0f} "
                     f"{row['fm2plan_err']:7.3f} | {t_sk:8.2f} {row['skfmm_ns']:7.0f} "
-                    f"{row['skfmm_err']:7.3f} | {row['speed_up']:7.2f}x",
+                    f"{row['skfmm_err']:7.3f} | {row['speed_up']:7.2f}x | {t_ls:10.2f} "
+                    f"{row['levelset_speed_up']:7.2f}x {ls_diff:8.1e}",
                     flush=True,
                 )
     print(f"load average after: {os.getloadavg()[0]:.2f}")
@@ -123,6 +139,12 @@ def figures(quick: bool = False) -> list[dict]:
         out.append(figure(name, c["fm2plan_s"], "s", goal=(">=", goal), on="ratio",
                           peer=c["skfmm_s"], peer_name="scikit-fmm", ratio=c["speed_up"],
                           note=note))
+        if three_d and c["speed"] == "const":
+            out.append(figure(name.replace("FMM", "FMM level set", 1), c["levelset_s"], "s",
+                              peer=c["skfmm_s"], peer_name="scikit-fmm",
+                              ratio=c["levelset_speed_up"],
+                              note=f"levelset.travel_time on scikit-fmm's arguments; largest "
+                                   f"difference {c['levelset_diff']:.1e} s; best of {c['repeat']}"))
     return out
 
 

@@ -548,9 +548,9 @@ def _reference_travel_time(speed, sources, spacing, order, mask=None, stop_at=No
     Cell tuples, a dict of tentative values and ``heapq`` with lazy deletion instead of the
     kernel's flat arrays and indexed 8-ary heap; the same arithmetic step for step (exact start
     band, frozen-only ``T``, first- and second-order update and its fallbacks, the order-2
-    update of the cells two steps away, the tie rules and batches), so the same bits wherever
-    the order in which cells of *equal* value are frozen does not matter: at order 2 the kernel
-    freezes them as one batch, at order 1 the result does not depend on it).
+    update of the cells two steps away, the tie rules and batches), so the same bits: the order
+    in which cells of *equal* value are frozen does not matter (order 2 freezes them as one
+    batch; at order 1 the result does not depend on it).
     """
     import heapq
     import itertools

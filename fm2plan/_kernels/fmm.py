@@ -6,7 +6,8 @@ recovered once per frozen cell (by a float reciprocal, corrected to be exact); t
 its neighbours follow without division, which is all the bounds checks need.
 
 The kernels validate nothing and allocate only the heap (an indexed 8-ary heap, see
-:mod:`fm2plan._kernels.heap`, whose position index lives in the high bits of ``state``):
+:mod:`fm2plan._kernels.heap`, whose position index lives in the high bits of ``state``) and a
+small buffer of the cells frozen together:
 :mod:`fm2plan.numerics.fmm` coerces, validates and allocates ``T`` (float64, ``inf``) and ``state``
 (int32) and calls them. Flat indices must be below 2**31, the heap (the front) below 2**27
 entries.
@@ -48,7 +49,7 @@ Cell states (low two bits of ``state``) are shared with the wrapper:
 
 ``FAR``     not yet reached; may be computed.
 ``TRIAL``   in the narrow band with a tentative value (an upper bound).
-``FROZEN``  final.
+``FROZEN``  final; also a fixed source waiting in the heap (no update may change it).
 ``OUT``     never computed or read: speed 0 (obstacle) or outside the mask.
 
 Bit ``STOP`` (4) flags the cells of ``stop_at``, bit ``BAND`` (8) the cells of the exact start
@@ -548,73 +549,79 @@ def _make_march(NDIM, ORDER):
                 if hn + 6 > MAX_HEAP:
                     return -1
                 keys, cells = heap_reserve(keys, cells, hn, 6)
-            # --- recompute the face neighbours, in memory order (axis 0 -, 1 -, 2 -, 2 +, ...);
-            # at order 2 then the cells two steps away whose stencil just gained this cell ---
-            for d in range(2 * ndim * ORDER):
-                if ORDER == 1 or d < 2 * ndim:
-                    dd = d
-                    q = 1
-                else:
-                    dd = d - 2 * ndim
-                    q = 2
+            # --- recompute the face neighbours, in memory order (axis 0 -, 1 -, 2 -, 2 +, ...),
+            # and at order 2 the cell two steps away behind a frozen one ---
+            for d in range(2 * ndim):
                 m0 = c0
                 m1 = c1
                 m2 = c2
-                if dd == 0:
-                    if c0 < q:
+                if d == 0:
+                    if c0 == 0:
                         continue
-                    n = i - q * s0
-                    m0 = c0 - q
-                elif dd == 2 * ndim - 1:
-                    if c0 + q > n0 - 1:
+                    n = i - s0
+                    m0 = c0 - 1
+                elif d == 2 * ndim - 1:
+                    if c0 == n0 - 1:
                         continue
-                    n = i + q * s0
-                    m0 = c0 + q
+                    n = i + s0
+                    m0 = c0 + 1
                 elif ndim == 2:
-                    if dd == 1:
-                        if c1 < q:
+                    if d == 1:
+                        if c1 == 0:
                             continue
-                        n = i - q
-                        m1 = c1 - q
+                        n = i - 1
+                        m1 = c1 - 1
                     else:
-                        if c1 + q > n1 - 1:
+                        if c1 == n1 - 1:
                             continue
-                        n = i + q
-                        m1 = c1 + q
-                elif dd == 1:
-                    if c1 < q:
+                        n = i + 1
+                        m1 = c1 + 1
+                elif d == 1:
+                    if c1 == 0:
                         continue
-                    n = i - q * s1
-                    m1 = c1 - q
-                elif dd == 2:
-                    if c2 < q:
+                    n = i - s1
+                    m1 = c1 - 1
+                elif d == 2:
+                    if c2 == 0:
                         continue
-                    n = i - q
-                    m2 = c2 - q
-                elif dd == 3:
-                    if c2 + q > n2 - 1:
+                    n = i - 1
+                    m2 = c2 - 1
+                elif d == 3:
+                    if c2 == n2 - 1:
                         continue
-                    n = i + q
-                    m2 = c2 + q
+                    n = i + 1
+                    m2 = c2 + 1
                 else:
-                    if c1 + q > n1 - 1:
+                    if c1 == n1 - 1:
                         continue
-                    n = i + q * s1
-                    m1 = c1 + q
-                if q == 2:
-                    # Only a TRIAL cell (not of the start band) behind a frozen cell: its
-                    # second-order stencil on this axis now has both cells (scikit-fmm does the
-                    # same); without this its value would depend on which of two equal keys
-                    # left the heap first.
-                    if T[_U((i + n) >> 1)] == INF:
+                    n = i + s1
+                    m1 = c1 + 1
+                st = state[_U(n)]
+                low = st & LOW
+                if low < FAR:  # FROZEN or OUT
+                    if ORDER == 1 or low == OUT:
+                        continue
+                    # n is frozen: the TRIAL cell beyond it (not of the start band) has both
+                    # cells of its second-order stencil on this axis now (scikit-fmm updates it
+                    # too). This cell can be its t2 only if not above n (to TIE), which froze
+                    # first: only then can the update change anything, and only across a batch
+                    # boundary (equal keys are frozen together). T of a fixed source still in
+                    # the heap is inf.
+                    tmid = T[_U(n)]
+                    if tmid == INF or tmid < tcur - 2.0 * TIE * abs(tcur):
+                        continue
+                    m0 = 2 * m0 - c0
+                    m1 = 2 * m1 - c1
+                    m2 = 2 * m2 - c2
+                    if m0 < 0 or m0 >= n0 or m1 < 0 or m1 >= n1 or m2 < 0 or m2 >= n2:
+                        continue
+                    n = 2 * n - i
+                    if T[_U(n)] < INF:
                         continue
                     st = state[_U(n)]
                     if (st & (LOW | BAND)) != TRIAL:
                         continue
-                st = state[_U(n)]
-                low = st & LOW
-                if low < FAR:  # FROZEN or OUT
-                    continue
+                    low = TRIAL
                 o2 = ORDER == 2 and (st & BAND) == 0
                 # Per axis the smaller frozen face neighbour a (inf if none) and, for order 2,
                 # the frozen cell b beyond it (inf if none). T is inf off the frozen cells, so no
@@ -809,7 +816,9 @@ def march(T, state, speed, sstride, shape, spacing, ndim, order, sources, values
        become TRIAL in the heap, and ``T`` goes back to ``inf`` on them: from here on ``T``
        holds frozen values only, a TRIAL cell's tentative value being its heap key.
     2. Pop the smallest TRIAL cell and freeze it (write its ``T``); stop if it was the last
-       STOP cell.
+       STOP cell, or before freezing a value above ``tmax``. At order 2, pop and freeze with it
+       every cell of the same value (to a relative ``TIE``) before step 3 (a batch), so that no
+       update sees one of two equal cells frozen and the other not.
     3. Recompute every non-frozen computable face neighbour from its frozen neighbours: per
        axis the smaller frozen face neighbour ``t1`` (and, for order 2, the frozen cell ``t2``
        beyond it); second order uses ``v = (4 t1 - t2) / 3`` with ``9/4`` times the coefficient
@@ -817,8 +826,11 @@ def march(T, state, speed, sstride, shape, spacing, ndim, order, sources, values
        above ``t1 + h / F`` on any axis, else the first-order update is used (:func:`_solve`).
        Push the cell, or decrease its key, if its value dropped. At order 2, also recompute
        every TRIAL cell two steps away along an axis when the cell between is frozen: its
-       stencil on that axis has just become complete (as scikit-fmm does). Without this the
-       value of such a cell would depend on which of two equal keys is popped first, and a
+       stencil on that axis has just become complete (as scikit-fmm does). Where the two
+       neighbours on an axis are equal (to ``TIE``), the stencil beyond either side is used,
+       the one with the smaller extrapolated value; ``t2 <= t1`` and causality are tested to
+       ``TIE`` as well. Without these the value of a cell would depend on which of two equal
+       keys is popped first (or on the last bits of two values equal by symmetry), and a
        symmetric input would not give a symmetric answer.
     4. When the march stops early (stop cells, ``tmax``), the remaining TRIAL cells go back to
        FAR (their ``T`` is still ``inf``).

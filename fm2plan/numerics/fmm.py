@@ -110,12 +110,14 @@ def travel_time(
        replaced by the first-order one: this keeps order 2 robust on low and sharply varying
        speeds and keeps ``T`` never above the 4-connected (6 in 3D) grid Dijkstra time.
     4. Order 2 does not depend on ties (which of two equal keys is popped first), so a
-       symmetric input gives a symmetric answer: when a cell freezes, the TRIAL cells two steps
-       beyond it along each axis are recomputed too (their stencil on that axis has just become
-       complete, as in scikit-fmm); a TRIAL cell keeps its latest value (made from the most
-       frozen cells) rather than the smallest; and where both neighbours along an axis are
-       equal, the stencil beyond the one that gives the smaller extrapolated value is used.
-       Order 1 needs none of this (its update only falls as cells freeze).
+       symmetric input gives a symmetric answer: the cells of equal value (to a relative
+       1e-10) are frozen as one batch before any neighbour is recomputed; when a cell freezes,
+       the TRIAL cells two steps beyond it along each axis are recomputed too (their stencil on
+       that axis has just become complete, as in scikit-fmm); where both neighbours along an
+       axis are equal, the stencil beyond the one giving the smaller extrapolated value is
+       used; and ``t2 <= t1`` and causality are tested to the same 1e-10, so that values equal
+       but for rounding (mirror images computed in another order) take the same branch. Order
+       1 needs none of this: its update only falls as cells freeze, whatever their order.
 
     A uniform speed below 1e-150 or above 1e150 (whose ``1 / F^2`` would overflow or lose
     bits) is marched at its mantissa and the times scaled back by the power of two, exactly:

@@ -145,7 +145,8 @@ def _levelset(phi, speed, dx, order, narrow, *, signed):
     phi, ok = _as_phi(phi)
     shape_in = phi.shape
     if phi.ndim == 1:  # the 2D kernel on an (n, 1) grid
-        phi, ok = phi[:, None], ok[:, None]
+        phi = phi[:, None]
+        ok = None if ok is None else ok[:, None]
     h = _dx(dx, len(shape_in))
     h2 = np.append(h, 1.0) if len(shape_in) == 1 else h
     if order not in (1, 2) or isinstance(order, bool):
@@ -159,63 +160,80 @@ def _levelset(phi, speed, dx, order, narrow, *, signed):
     if speed is not None:
         F, fok = _as_speed(speed, shape_in)
         F = F.reshape(phi.shape)
-        ok &= fok.reshape(phi.shape)
+        fok = fok.reshape(phi.shape)
+        ok = fok if ok is None else ok & fok
 
-    zero = ok & (phi == 0.0)
-    d = _contour_distance(phi, ok, h2)  # inf off the cells next to the contour
-    border = np.isfinite(d)
-    if not (zero.any() or border.any()):
+    flat = phi.reshape(-1)
+    okf = None if ok is None else ok.reshape(-1)
+    zero = np.flatnonzero(flat == 0.0)
+    if okf is not None:
+        zero = zero[okf[zero]]
+    border, d = _contour_distance(phi, ok, h2)
+    if zero.size == 0 and border.size == 0:
         raise InputError("the array phi contains no zero contour (no zero level set)", "phi")
     if F is not None:
-        d[border] /= F[border]
+        d /= F.reshape(-1)[border]
     uniform = F is None or _uniform(F, ok)
-    flat_speed = np.ones(1) if F is None else (F[ok][:1].copy() if uniform else F.reshape(-1))
+    if F is None:
+        flat_speed = np.ones(1)
+    elif uniform:
+        flat_speed = F.reshape(-1)[border[:1] if border.size else zero[:1]].copy()
+    else:
+        flat_speed = F.reshape(-1)
     shape3 = np.ones(3, dtype=np.int64)
     shape3[: phi.ndim] = phi.shape
     h3 = np.ones(3)
     h3[: phi.ndim] = h2
     tmax = narrow if narrow > 0.0 else np.inf
 
-    out = np.zeros(phi.shape)
-    done = zero | border
-    out[border] = np.where(phi[border] < 0, -d[border], d[border]) if signed else d[border]
+    # Fixed cells: the zero cells (0) and the cells next to the contour (d).
+    fixed = np.concatenate([zero, border]).astype(np.int64)
+    positive = np.concatenate([np.zeros(zero.size, dtype=bool), flat[border] > 0.0])
+    dist = np.concatenate([np.zeros(zero.size), d])
+    out = np.full(flat.shape[0], np.inf)
     for side in (1.0, -1.0):
-        own = ok & (side * phi > 0.0)
-        inner = own & ~border
-        if not inner.any():
-            continue
-        # Fixed cells: the contour's cells, the other side's with their value negated.
-        fixed = np.flatnonzero((zero | border).reshape(-1))
-        values = np.where((side * phi).reshape(-1)[fixed] > 0, d.reshape(-1)[fixed],
-                          -d.reshape(-1)[fixed])
-        values[zero.reshape(-1)[fixed]] = 0.0
-        state = np.where((own | zero | border).reshape(-1), k.FAR, k.OUT).astype(np.int32)
-        T = np.full(phi.size, np.inf)
+        own = flat > 0.0 if side > 0 else flat < 0.0
+        if okf is not None:
+            own &= okf
+        n_border = int(np.count_nonzero(positive[zero.size:] if side > 0 else ~positive[zero.size:]))
+        if np.count_nonzero(own) == n_border:
+            continue  # no cell to compute on this side
+        state = np.zeros(flat.shape[0], dtype=np.int32)  # OUT
+        np.copyto(state, k.FAR, where=own)
+        state[fixed] = k.FAR
+        # the other side's cells take part with their value negated
+        values = np.where(positive == (side > 0), dist, -dist)
+        values[: zero.size] = 0.0
+        T = np.full(flat.shape[0], np.inf)
         frozen = k.march(T, state, flat_speed, 0 if uniform else 1, shape3, h3, phi.ndim,
-                         int(order), fixed.astype(np.int64), values, 0, 0, tmax)
+                         int(order), fixed, values, 0, 0, tmax)
         if frozen < 0:
             raise InputError(f"the front outgrew {k.MAX_HEAP} cells", "phi")
-        T = T.reshape(phi.shape)
-        got = inner & np.isfinite(T)
-        out[got] = side * T[got] if signed else T[got]
-        done |= got
+        if signed and side < 0:
+            np.negative(T, out=T)
+        np.copyto(out, T, where=own)
         log.debug("levelset: side %+d, %d of %d cells frozen (order %d)", side, frozen, T.size, order)
+    # the fixed cells keep their values (also beyond ``narrow``)
+    out[zero] = 0.0
+    out[border] = np.where(positive[zero.size:] | (not signed), d, -d)
     out = out.reshape(shape_in)
-    done = done.reshape(shape_in)
+    done = np.isfinite(out)
     if done.all():
         return out
     out[~done] = 0.0
     return np.ma.MaskedArray(out, ~done)
 
 
-def _as_phi(phi) -> tuple[np.ndarray, np.ndarray]:
-    """``phi`` as a float64 array and its usable cells (not masked)."""
+def _as_phi(phi) -> tuple[np.ndarray, np.ndarray | None]:
+    """``phi`` as a float64 array and its usable cells (not masked; None: all)."""
+    ok = None
     if isinstance(phi, np.ma.MaskedArray):
-        ok = ~np.ma.getmaskarray(phi)
+        mask = np.ma.getmaskarray(phi)
         data = np.asarray(phi.data)
+        if mask.any():
+            ok = ~mask
     else:
         data = np.asarray(phi)
-        ok = None
     if data.dtype == bool or not (np.issubdtype(data.dtype, np.floating)
                                   or np.issubdtype(data.dtype, np.integer)):
         raise InputError(f"phi must be an array of real numbers, got {data.dtype}", "phi")
@@ -224,8 +242,10 @@ def _as_phi(phi) -> tuple[np.ndarray, np.ndarray]:
     if min(data.shape) < 1:
         raise InputError(f"phi is empty (shape {data.shape})", "phi")
     data = np.ascontiguousarray(data, dtype=np.float64)
-    ok = np.ones(data.shape, dtype=bool) if ok is None else ok.copy()
-    if not np.all(np.isfinite(data[ok])):
+    bad = ~np.isfinite(data)
+    if ok is not None:
+        bad &= ok
+    if bad.any():
         raise InputError("phi must be finite (mask the cells to leave out)", "phi")
     return data, ok
 
@@ -241,19 +261,21 @@ def _as_speed(speed, shape) -> tuple[np.ndarray, np.ndarray]:
         raise InputError(f"phi and speed must have the same shape ({tuple(shape)} and {F.shape})",
                          "speed")
     F = np.ascontiguousarray(F, dtype=np.float64)
+    bad = ~np.isfinite(F)
+    if mask is not None:
+        bad &= ~mask
+    if bad.any():
+        raise InputError("speed must be finite (mask the cells to leave out)", "speed")
     ok = F >= _SPEED_EPS
     if mask is not None:
         ok &= ~mask
-    if np.isnan(F[~mask] if mask is not None else F).any():
-        raise InputError("speed must not be NaN", "speed")
-    if np.isinf(F[ok]).any():
-        raise InputError("speed must be finite", "speed")
     return F, ok
 
 
 def _uniform(F, ok) -> bool:
-    vals = F[ok]
-    return vals.size == 0 or bool(np.all(vals == vals[0]))
+    lo = F.min(where=ok, initial=np.inf)
+    hi = F.max(where=ok, initial=-np.inf)
+    return bool(lo == hi) or lo == np.inf
 
 
 def _dx(dx, ndim: int) -> np.ndarray:
@@ -267,35 +289,53 @@ def _dx(dx, ndim: int) -> np.ndarray:
     return h
 
 
-def _contour_distance(phi, ok, h) -> np.ndarray:
-    """Distance from each cell next to the zero contour to it (``inf`` elsewhere).
+def _contour_distance(phi, ok, h) -> tuple[np.ndarray, np.ndarray]:
+    """Flat indices of the cells next to the zero contour, and their distance to it.
 
     Per axis the smallest linear-interpolation distance ``h_a phi / (phi - phi_n)`` to a face
-    neighbour ``n`` of the other sign (both usable, neither zero), combined over the axes as
-    ``sqrt(1 / sum_a 1 / d_a^2)`` (scikit-fmm's ``initializeFrozen``).
+    neighbour ``n`` of the other sign (both usable; a zero never crosses), combined over the axes
+    as ``sqrt(1 / sum_a 1 / d_a^2)`` (scikit-fmm's ``initializeFrozen``). Work beyond the one
+    pass per axis and direction is in the number of such cells.
     """
     nd = phi.ndim
-    dsum = np.zeros(phi.shape)
-    live = ok & (phi != 0.0)
+    cells, inv = [], []
     for a in range(nd):
         if phi.shape[a] < 2:
             continue
-        best = np.full(phi.shape, np.inf)
         lo = [slice(None)] * nd
         hi = [slice(None)] * nd
         lo[a] = slice(None, -1)
         hi[a] = slice(1, None)
-        for c, n in ((tuple(lo), tuple(hi)), (tuple(hi), tuple(lo))):
+        idx, dist = [], []
+        for c, n, shift in ((tuple(lo), tuple(hi), 0), (tuple(hi), tuple(lo), 1)):
             pc = phi[c]
             pn = phi[n]
-            cross = live[c] & ok[n] & (pc * pn < 0.0)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                dist = np.where(cross, h[a] * pc / (pc - pn), np.inf)
-            view = best[c]
-            np.minimum(view, dist, out=view)
-        hit = np.isfinite(best)
-        dsum[hit] += 1.0 / best[hit] / best[hit]
-    out = np.full(phi.shape, np.inf)
-    hit = dsum > 0.0
-    out[hit] = np.sqrt(1.0 / dsum[hit])
-    return out
+            cross = pc * pn < 0.0
+            if ok is not None:
+                cross &= ok[c] & ok[n]
+            where = np.nonzero(cross)
+            vc = pc[where]
+            vn = pn[where]
+            coords = list(where)
+            coords[a] = coords[a] + shift
+            idx.append(np.ravel_multi_index(tuple(coords), phi.shape))
+            dist.append(h[a] * vc / (vc - vn))
+        idx = np.concatenate(idx)
+        dist = np.concatenate(dist)
+        if idx.size == 0:
+            continue
+        o = np.argsort(idx, kind="stable")
+        idx, dist = idx[o], dist[o]
+        first = np.flatnonzero(np.r_[True, idx[1:] != idx[:-1]])
+        dmin = np.minimum.reduceat(dist, first)
+        cells.append(idx[first])
+        inv.append(1.0 / dmin / dmin)
+    if not cells:
+        return np.empty(0, dtype=np.int64), np.empty(0)
+    idx = np.concatenate(cells)
+    inv = np.concatenate(inv)
+    o = np.argsort(idx, kind="stable")  # per cell the axes in order, as scikit-fmm sums them
+    idx, inv = idx[o], inv[o]
+    first = np.flatnonzero(np.r_[True, idx[1:] != idx[:-1]])
+    dsum = np.add.reduceat(inv, first)
+    return idx[first].astype(np.int64), np.sqrt(1.0 / dsum)
