@@ -657,7 +657,8 @@ def _reference_travel_time(speed, sources, spacing, order, mask=None, stop_at=No
                     q = [2.25 * kk[a] if w[a] else kk[a] for a in range(3)]
                     t = _reference_solve(v[0], q[0], v[1], q[1], v[2], q[2], rhs)
                     g = math.sqrt(rhs)
-                    if t < tcur - TIE * abs(tcur) or any(t > t1[a] + g * hh[a] for a in range(3)):
+                    tt = t - TIE * t
+                    if t < tcur - TIE * abs(tcur) or any(tt > t1[a] + g * hh[a] for a in range(3)):
                         t = -1.0
             if t < 0.0:
                 t = _reference_solve(t1[0], kk[0], t1[1], kk[1], t1[2], kk[2], rhs)

@@ -719,13 +719,15 @@ def _make_march(NDIM, ORDER):
                         # every frozen value) and not above the first-order one-sided step
                         # t1 + h/F on any axis: that keeps T below the 4-connected Dijkstra time
                         # and guards against stencils straddling a sharp change of speed.
-                        # (Causal to rounding: on a front parallel to an axis, neighbours along
-                        # it are equal but for the last bits.)
+                        # (Both to rounding, TIE: on a front parallel to an axis, neighbours
+                        # along it are equal but for the last bits, and along a straight line
+                        # the second-order value is t1 + h/F but for them.)
                         if t < tcur - TIE * abs(tcur):
                             t = -1.0
                         else:
                             g = g0 if sstride == 0 else np.sqrt(rhs)
-                            if t > a0 + g * h0 or t > a1 + g * h1 or t > a2 + g * h2:
+                            tt = t - TIE * t
+                            if tt > a0 + g * h0 or tt > a1 + g * h1 or tt > a2 + g * h2:
                                 t = -1.0
                 if t < 0.0:
                     t = _solve(a0, k0, a1, k1, a2, k2, rhs)

@@ -115,9 +115,11 @@ def travel_time(
        the TRIAL cells two steps beyond it along each axis are recomputed too (their stencil on
        that axis has just become complete, as in scikit-fmm); where both neighbours along an
        axis are equal, the stencil beyond the one giving the smaller extrapolated value is
-       used; and ``t2 <= t1`` and causality are tested to the same 1e-10, so that values equal
-       but for rounding (mirror images computed in another order) take the same branch. Order
-       1 needs none of this: its update only falls as cells freeze, whatever their order.
+       used; and ``t2 <= t1``, causality and the ``t1 + h / F`` bound are tested to the same
+       1e-10, so that values equal but for rounding (mirror images computed in another order,
+       a straight front whose second-order value is ``t1 + h / F``) take the same branch: the
+       result is then also invariant, to rounding, under a scaling of the spacing or the speed.
+       Order 1 needs none of this: its update only falls as cells freeze, whatever their order.
 
     A uniform speed below 1e-150 or above 1e150 (whose ``1 / F^2`` would overflow or lose
     bits) is marched at its mantissa and the times scaled back by the power of two, exactly:
