@@ -86,8 +86,9 @@ POS_SHIFT = 4  # bits 4..30 of a TRIAL cell's state: its position in the heap
 MAX_HEAP = 1 << 27
 
 INF = np.inf
-# Relative difference under which two values count as equal in the second-order stencil's
-# choices (which side, whether t2 <= t1): far above rounding, far below the scheme's error.
+# Relative difference under which two values count as equal at order 2 (the cells frozen as one
+# batch; the stencil's choices: which side, whether t2 <= t1; causality; the t1 + h/F bound): far
+# above rounding, far below the scheme's error.
 TIE = 1e-10
 # Indexing with an unsigned integer skips numba's negative-index wraparound (three instructions per
 # access); the hot loop's indices are all non-negative.
@@ -412,17 +413,19 @@ def _make_march(NDIM, ORDER):
                     i = top ^ (top >> 31)  # ~top if complemented
                     hn -= 1
                     if hn > 0:
-                        # Bottom-up: walk the hole down along the smallest children to a leaf, then sift
-                        # the last entry up from there (it is large, so it rarely climbs far).
+                        # Bottom-up: walk the hole down along the smallest children to a
+                        # leaf, then sift the last entry up from there (it is large, so it
+                        # rarely climbs far).
                         key = keys[_U(hn)]
                         cell = cells[_U(hn)]
                         p = 0
                         while True:
                             child = 8 * p + 1
                             if child + 7 < hn:
-                                # Smallest of the 8 children by a tournament (depth 3 instead of a
-                                # chain of 7 dependent compares); the right one wins only if strictly
-                                # smaller, so ties go to the lowest index as in a left-to-right scan.
+                                # Smallest of the 8 children by a tournament (depth 3 instead
+                                # of a chain of 7 dependent compares); the right one wins only
+                                # if strictly smaller, so ties go to the lowest index as in a
+                                # left-to-right scan.
                                 x01, j01 = _pick(keys[_U(child)], keys[_U(child + 1)], 0, 1)
                                 x23, j23 = _pick(keys[_U(child + 2)], keys[_U(child + 3)], 2, 3)
                                 x45, j45 = _pick(keys[_U(child + 4)], keys[_U(child + 5)], 4, 5)
@@ -684,9 +687,10 @@ def _make_march(NDIM, ORDER):
                         if o2 and m2 > 1 and tm < INF:
                             b2 = T[_U(n - 2)]
                     if o2 and abs(tp - tm) <= TIE * abs(a2):
-                        # A tie (to rounding): the stencil beyond the other side too, and the one of
-                        # the two with the smaller extrapolated value, so that a mirrored input gives
-                        # a mirrored answer (the side picked above depends on rounding here).
+                        # A tie (to rounding): the stencil beyond the other side too, and the
+                        # one of the two with the smaller extrapolated value, so that a mirrored
+                        # input gives a mirrored answer (the side picked above depends on
+                        # rounding here).
                         if tp < tm:
                             bq = T[_U(n - 2)] if m2 > 1 else INF
                         else:
