@@ -6,7 +6,8 @@ Bounds used against the brute-force references (``tests/naive.py``), and why the
   update of the marcher is at most ``t1 + h / F`` for the frozen face neighbour ``t1`` it comes
   from (the first-order quadratic only goes below its one-axis root when more axes join; the
   second-order update is discarded above that step; start-band cells may be lowered by it), so
-  by induction over the Dijkstra order ``T <= D4`` exactly (up to rounding).
+  by induction over the Dijkstra order ``T <= D4`` exactly (up to rounding, and the relative
+  1e-10 by which the order-2 tie rules let the second-order value pass that step).
 * **Lower bound: free-space travel time** ``|x - s| / max(F)``: no continuous path is shorter
   than the straight line, obstacles only lengthen it. The marcher may dip below the true value
   by its discretisation error only (first order never does for one point source in a constant
