@@ -6,7 +6,8 @@ Bounds used against the brute-force references (``tests/naive.py``), and why the
   update of the marcher is at most ``t1 + h / F`` for the frozen face neighbour ``t1`` it comes
   from (the first-order quadratic only goes below its one-axis root when more axes join; the
   second-order update is discarded above that step; start-band cells may be lowered by it), so
-  by induction over the Dijkstra order ``T <= D4`` exactly (up to rounding).
+  by induction over the Dijkstra order ``T <= D4`` exactly (up to rounding, and the relative
+  1e-10 by which the order-2 tie rules let the second-order value pass that step).
 * **Lower bound: free-space travel time** ``|x - s| / max(F)``: no continuous path is shorter
   than the straight line, obstacles only lengthen it. The marcher may dip below the true value
   by its discretisation error only (first order never does for one point source in a constant
@@ -547,13 +548,16 @@ def _reference_travel_time(speed, sources, spacing, order, mask=None, stop_at=No
 
     Cell tuples, a dict of tentative values and ``heapq`` with lazy deletion instead of the
     kernel's flat arrays and indexed 8-ary heap; the same arithmetic step for step (exact start
-    band, frozen-only ``T``, first- and second-order update and its fallbacks), so the same bits
-    wherever the order in which cells of *equal* value are frozen does not matter: one source,
-    or a random speed (many sources at one constant speed, as in ``distance``, may differ).
+    band, frozen-only ``T``, first- and second-order update and its fallbacks, the order-2
+    update of the cells two steps away, the tie rules and batches), so the same bits: the order
+    in which cells of *equal* value are frozen does not matter (order 2 freezes them as one
+    batch; at order 1 the result does not depend on it).
     """
     import heapq
     import itertools
     import math
+
+    TIE = 1e-10  # fm2plan._kernels.fmm.TIE
 
     nd = speed.ndim
     shp = speed.shape
@@ -561,7 +565,11 @@ def _reference_travel_time(speed, sources, spacing, order, mask=None, stop_at=No
     k = [1.0 / (x * x) for x in h]
     ok = speed > 0 if mask is None else (speed > 0) & mask
     src = list(dict.fromkeys(tuple(int(v) for v in s) for s in sources))
-    radius = (12 if order == 1 else 2) if len(src) <= 64 else 1
+    full = 12 if order == 1 else 2
+    budget = max(8 * speed.size, 64 * (2 * full + 1) ** nd)
+    radius = full
+    while radius > 1 and len(src) * (2 * radius + 1) ** nd > budget:
+        radius -= 1
     stop = set() if stop_at is None else {tuple(int(v) for v in s) for s in stop_at if ok[tuple(s)]}
 
     def inside(c):
@@ -578,6 +586,7 @@ def _reference_travel_time(speed, sources, spacing, order, mask=None, stop_at=No
     tentative = {}
     for s in src:
         setup[s] = tentative[s] = 0.0
+    fixed = set(src)
     band = set()
     for s in src:
         if not any(inside(n) and ok[n] and setup[n] != 0.0
@@ -602,23 +611,16 @@ def _reference_travel_time(speed, sources, spacing, order, mask=None, stop_at=No
                 continue
             setup[n] = tentative[n] = t
             band.add(n)
-    # The march: T holds frozen values only.
-    T = np.full(shp, np.inf)
-    heap = [(t, c) for c, t in tentative.items()]
-    heapq.heapify(heap)
-    left = len(stop)
-    while heap:
-        tcur, c = heapq.heappop(heap)
-        if tentative.get(c) != tcur or np.isfinite(T[c]):
-            continue
-        T[c] = tcur
-        del tentative[c]
-        if c in stop:
-            left -= 1
-            if left == 0:
-                break
-        for n in (shifted(c, a, by) for a in range(nd) for by in (-1, 1)):
-            if not inside(n) or not ok[n] or np.isfinite(T[n]):
+
+    def update(c, tcur):
+        """Recompute the neighbours of the frozen cell ``c`` (value ``tcur``)."""
+        near = [(shifted(c, a, by), None) for a in range(nd) for by in (-1, 1)]
+        if order == 2:  # the cells two steps away, behind a frozen cell
+            near += [(shifted(c, a, 2 * by), shifted(c, a, by)) for a in range(nd) for by in (-1, 1)]
+        for n, mid in near:
+            if not inside(n) or not ok[n] or np.isfinite(T[n]) or n in fixed:
+                continue
+            if mid is not None and (not np.isfinite(T[mid]) or n not in tentative or n in band):
                 continue
             second = order == 2 and n not in band
             t1, t2 = [np.inf] * 3, [np.inf] * 3
@@ -634,6 +636,14 @@ def _reference_travel_time(speed, sources, spacing, order, mask=None, stop_at=No
                     t1[a] = tm
                     if second and m > 1 and tm < np.inf:
                         t2[a] = T[shifted(n, a, -2)]
+                if second and tm < np.inf and tp < np.inf and abs(tp - tm) <= TIE * abs(t1[a]):  # a tie
+                    if tp < tm:
+                        bq = T[shifted(n, a, -2)] if m > 1 else np.inf
+                    else:
+                        bq = T[shifted(n, a, 2)] if m < shp[a] - 2 else np.inf
+                    lim = t1[a] + TIE * abs(t1[a])
+                    if bq <= lim and (t2[a] > lim or bq > t2[a]):
+                        t2[a] = bq
             if nd == 2:
                 k2, h2 = 1.0, 1.0  # the kernel pads a third axis of spacing 1, never upwind
             else:
@@ -642,19 +652,60 @@ def _reference_travel_time(speed, sources, spacing, order, mask=None, stop_at=No
             rhs = 1.0 / (speed[n] * speed[n])
             t = -1.0
             if order == 2:
-                w = [t2[a] <= t1[a] < np.inf for a in range(3)]
+                w = [t2[a] <= t1[a] + TIE * abs(t1[a]) and t1[a] < np.inf for a in range(3)]
                 if any(w):
                     v = [(4.0 * t1[a] - t2[a]) / 3.0 if w[a] else t1[a] for a in range(3)]
                     q = [2.25 * kk[a] if w[a] else kk[a] for a in range(3)]
                     t = _reference_solve(v[0], q[0], v[1], q[1], v[2], q[2], rhs)
                     g = math.sqrt(rhs)
-                    if t < tcur or any(t > t1[a] + g * hh[a] for a in range(3)):
+                    tt = t - TIE * t
+                    if t < tcur - TIE * abs(tcur) or any(tt > t1[a] + g * hh[a] for a in range(3)):
                         t = -1.0
             if t < 0.0:
                 t = _reference_solve(t1[0], kk[0], t1[1], kk[1], t1[2], kk[2], rhs)
             if t < tentative.get(n, np.inf):
                 tentative[n] = t
                 heapq.heappush(heap, (t, n))
+
+    # The march: T holds frozen values only.
+    T = np.full(shp, np.inf)
+    heap = [(t, c) for c, t in tentative.items()]
+    heapq.heapify(heap)
+    left = len(stop)
+    while heap:
+        # A batch: the smallest value and, at order 2, every value equal to it to rounding, all
+        # frozen before their neighbours are recomputed.
+        tfirst, c = heapq.heappop(heap)
+        if tentative.get(c) != tfirst or np.isfinite(T[c]):
+            continue
+        lim = tfirst + TIE * abs(tfirst)
+        batch = []
+        stopped = False
+        while True:
+            T[c] = tentative.pop(c)
+            batch.append(c)
+            if c in stop:
+                left -= 1
+                if left == 0:
+                    stopped = True
+                    break
+            nxt = None
+            while order == 2 and heap:
+                t, c2 = heap[0]
+                if tentative.get(c2) != t or np.isfinite(T[c2]):
+                    heapq.heappop(heap)
+                    continue
+                if t <= lim:
+                    heapq.heappop(heap)
+                    nxt = c2
+                break
+            if nxt is None:
+                break
+            c = nxt
+        if stopped:
+            break
+        for c in batch:
+            update(c, T[c])
     return T
 
 
@@ -690,3 +741,53 @@ def test_same_bits_as_a_plain_reference_from_a_point_source(order, shape, c, spa
     T = travel_time(np.full(shape, 1.7), np.array([c]), spacing=spacing, order=order)
     ref = _reference_travel_time(np.full(shape, 1.7), np.array([c]), spacing, order)
     np.testing.assert_array_equal(T, ref)
+
+
+# --- many sources, extreme speeds --------------------------------------------------------------
+
+
+def _ring_sources(n, count, radius):
+    c = (n - 1) / 2
+    ang = 2 * np.pi * np.arange(count) / count
+    pts = np.stack([np.round(c + radius * np.cos(ang)), np.round(c + radius * np.sin(ang))], axis=1)
+    return np.unique(pts.astype(int), axis=0)
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_many_sources_keep_the_start_band(order):
+    # Beyond 64 sources each point still gets its exact start band: the mean error against the
+    # exact distance stays that of 64 sources (it was 2-4x larger with a radius-1 band).
+    shape = (301, 301)
+    err = {}
+    for count in (64, 65, 650):
+        src = _ring_sources(shape[0], count, 100)
+        T = travel_time(np.ones(shape), src, order=order)
+        err[count] = float(np.mean(np.abs(T - euclidean_distance(shape, src))))
+    assert err[65] <= 1.1 * err[64]
+    assert err[650] <= 1.1 * err[64]
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_many_sources_3d_keep_the_start_band(order):
+    shape = (61, 61, 21)
+    rng = np.random.default_rng(3)
+    err = {}
+    for count in (64, 65, 200):
+        src = np.stack([rng.integers(0, s, size=count) for s in shape], axis=1)
+        T = travel_time(np.ones(shape), src, order=order)
+        err[count] = float(np.mean(np.abs(T - euclidean_distance(shape, src))))
+    assert err[65] <= 1.5 * err[64]
+    assert err[200] <= 1.5 * err[64]
+
+
+@pytest.mark.parametrize("order", [1, 2])
+@pytest.mark.parametrize("v", [1e-200, 1e-160, 1e-300, 1e160, 1e200, 1e300])
+def test_extreme_uniform_speeds_give_finite_times(order, v):
+    shape, c = (40, 33), (5, 7)
+    ref = travel_time(np.ones(shape), np.array([c]), order=order)
+    T = travel_time(np.full(shape, v), np.array([c]), order=order)
+    assert np.isfinite(T).all() and T[c] == 0.0
+    np.testing.assert_allclose(T * v, ref, rtol=1e-12)
+    T3 = travel_time(np.full((9, 8, 7), v), np.array([(4, 4, 3)]), order=order, spacing=(1.0, 2.0, 0.5))
+    assert np.isfinite(T3).all() and (T3[T3 > 0] > 0).all()
+
