@@ -72,15 +72,19 @@ def race(quick: bool = False, repeat: int = 1, goal_repeat: int | None = None) -
     for nd in (2, 3):
         for order in (1, 2):
             travel_time(np.ones((6,) * nd), np.array([(2,) * nd]), order=order)
-            levelset.travel_time(np.arange(6.0**nd).reshape((6,) * nd) - 7.5, np.ones((6,) * nd),
-                                 order=order)
-            levelset.travel_time(np.arange(6.0**nd).reshape((6,) * nd) - 7.5,
-                                 np.arange(6.0**nd).reshape((6,) * nd) + 1, order=order)
+            levelset.travel_time(np.arange(6.0**nd).reshape((6,) * nd) - 7.5, np.ones((6,) * nd), order=order)
+            levelset.travel_time(
+                np.arange(6.0**nd).reshape((6,) * nd) - 7.5,
+                np.arange(6.0**nd).reshape((6,) * nd) + 1,
+                order=order,
+            )
 
     print(f"load average before: {os.getloadavg()[0]:.2f} ({os.cpu_count()} cores)")
-    header = (f"{'grid':>14} {'speed':>6} {'ord':>3} | {'fm2plan s':>9} {'ns/cell':>7} {'err %':>7} | "
-              f"{'skfmm s':>8} {'ns/cell':>7} {'err %':>7} | {'speed-up':>8} | {'levelset s':>10} "
-              f"{'speed-up':>8} {'|L-S|':>8}")
+    header = (
+        f"{'grid':>14} {'speed':>6} {'ord':>3} | {'fm2plan s':>9} {'ns/cell':>7} {'err %':>7} | "
+        f"{'skfmm s':>8} {'ns/cell':>7} {'err %':>7} | {'speed-up':>8} | {'levelset s':>10} "
+        f"{'speed-up':>8} {'|L-S|':>8}"
+    )
     print(header)
     print("-" * len(header))
     rows = []
@@ -106,10 +110,22 @@ def race(quick: bool = False, repeat: int = 1, goal_repeat: int | None = None) -
                 del S, L
                 n = speed.size
                 name = "x".join(map(str, shape))
-                row = dict(grid=name, speed=kind, order=order, repeat=n_rep, fm2plan_s=t_ours,
-                           fm2plan_ns=1e9 * t_ours / n, fm2plan_err=100 * err_ours, skfmm_s=t_sk,
-                           skfmm_ns=1e9 * t_sk / n, skfmm_err=100 * err_sk, speed_up=t_sk / t_ours,
-                           levelset_s=t_ls, levelset_speed_up=t_sk / t_ls, levelset_diff=ls_diff)
+                row = dict(
+                    grid=name,
+                    speed=kind,
+                    order=order,
+                    repeat=n_rep,
+                    fm2plan_s=t_ours,
+                    fm2plan_ns=1e9 * t_ours / n,
+                    fm2plan_err=100 * err_ours,
+                    skfmm_s=t_sk,
+                    skfmm_ns=1e9 * t_sk / n,
+                    skfmm_err=100 * err_sk,
+                    speed_up=t_sk / t_ours,
+                    levelset_s=t_ls,
+                    levelset_speed_up=t_sk / t_ls,
+                    levelset_diff=ls_diff,
+                )
                 rows.append(row)
                 print(
                     f"{name:>14} {kind:>6} {order:>3} | {t_ours:9.2f} {row['fm2plan_ns']:7.0f} "
@@ -136,23 +152,39 @@ def figures(quick: bool = False) -> list[dict]:
             note += f"; err {c['fm2plan_err']:.3f} % (scikit-fmm {c['skfmm_err']:.3f} %)"
         note += f"; best of {c['repeat']}"
         name = f"FMM {c['grid'].replace('x', '×')} {c['speed']} speed, order {c['order']}"
-        out.append(figure(name, c["fm2plan_s"], "s", goal=(">=", goal), on="ratio",
-                          peer=c["skfmm_s"], peer_name="scikit-fmm", ratio=c["speed_up"],
-                          note=note))
+        out.append(
+            figure(
+                name,
+                c["fm2plan_s"],
+                "s",
+                goal=(">=", goal),
+                on="ratio",
+                peer=c["skfmm_s"],
+                peer_name="scikit-fmm",
+                ratio=c["speed_up"],
+                note=note,
+            )
+        )
         if three_d and c["speed"] == "const":
-            out.append(figure(name.replace("FMM", "FMM level set", 1), c["levelset_s"], "s",
-                              peer=c["skfmm_s"], peer_name="scikit-fmm",
-                              ratio=c["levelset_speed_up"],
-                              note=f"levelset.travel_time on scikit-fmm's arguments; largest "
-                                   f"difference {c['levelset_diff']:.1e} s; best of {c['repeat']}"))
+            out.append(
+                figure(
+                    name.replace("FMM", "FMM level set", 1),
+                    c["levelset_s"],
+                    "s",
+                    peer=c["skfmm_s"],
+                    peer_name="scikit-fmm",
+                    ratio=c["levelset_speed_up"],
+                    note=f"levelset.travel_time on scikit-fmm's arguments; largest "
+                    f"difference {c['levelset_diff']:.1e} s; best of {c['repeat']}",
+                )
+            )
     return out
 
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="smaller grids (seconds, not minutes)")
-    parser.add_argument("--repeat", type=int, default=1,
-                        help="runs per case, best kept (default 1)")
+    parser.add_argument("--repeat", type=int, default=1, help="runs per case, best kept (default 1)")
     args = parser.parse_args(argv)
     race(args.quick, args.repeat)
 

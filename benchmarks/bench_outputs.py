@@ -100,9 +100,9 @@ def gpx_before(tracks, terrain, *, name: str) -> str:
     )
     meta = ET.SubElement(root, "metadata")
     ET.SubElement(meta, "name").text = name
-    ET.SubElement(meta, "desc").text = (
-        f"ele: altitude in the DEM's vertical datum ({terrain.vertical_datum}), metres"
-    )
+    ET.SubElement(
+        meta, "desc"
+    ).text = f"ele: altitude in the DEM's vertical datum ({terrain.vertical_datum}), metres"
     for tr in tracks:
         trk = ET.SubElement(root, "trk")
         ET.SubElement(trk, "name").text = tr.uav

@@ -180,7 +180,9 @@ def test_uniform_speed_shortcut_gives_the_same_numbers_as_a_speed_array(order):
     sealed[31, 2, 1] = 0.7
     T_array = travel_time(sealed, np.array([[7, 20, 4]]), order=order, spacing=(1.0, 0.5, 2.0))
     open_ = sealed == 2.5
-    same = travel_time(np.where(open_, 2.5, 0.0), np.array([[7, 20, 4]]), order=order, spacing=(1.0, 0.5, 2.0))
+    same = travel_time(
+        np.where(open_, 2.5, 0.0), np.array([[7, 20, 4]]), order=order, spacing=(1.0, 0.5, 2.0)
+    )
     np.testing.assert_array_equal(T_array, same)
     assert np.isinf(T_array[31, 2, 1])
     # Away from the sealed block the fields agree exactly with the all-uniform one.
@@ -216,14 +218,16 @@ def test_layered_plane_wave_is_accurate_at_both_orders_and_exact_in_layers(order
 
 
 @pytest.mark.parametrize("order", [1, 2])
-@pytest.mark.parametrize("shape, c, spacing", [((60, 50, 20), (25, 20, 8), (1.0, 0.7, 1.9)), ((70, 45), (60, 5), (0.3, 1.0))])
+@pytest.mark.parametrize(
+    "shape, c, spacing", [((60, 50, 20), (25, 20, 8), (1.0, 0.7, 1.9)), ((70, 45), (60, 5), (0.3, 1.0))]
+)
 def test_monotone_along_every_axis_away_from_the_source(order, shape, c, spacing):
     # Constant speed: on every grid line along an axis, T grows strictly away from the cell
     # closest to the source (a variable speed can move that minimum, so it is not used here).
     T = travel_time(np.full(shape, 1.5), np.array([c]), order=order, spacing=spacing)
     for axis in range(len(shape)):
         d = np.moveaxis(np.diff(T, axis=axis), axis, 0)
-        assert np.all(d[c[axis]:] > 0)
+        assert np.all(d[c[axis] :] > 0)
         assert np.all(d[: c[axis]] < 0)
 
 
@@ -413,7 +417,10 @@ def test_property_per_axis_spacing_on_a_line(p, h1):
             dict(speed=np.ones((4, 4)), sources=np.array([[0, 1]]), mask=np.eye(4, dtype=bool)),
             "outside the mask",
         ),
-        (dict(speed=np.ones((4, 4)), sources=np.array([[1, 1]]), stop_at=np.array([[9, 9]])), "outside the grid"),
+        (
+            dict(speed=np.ones((4, 4)), sources=np.array([[1, 1]]), stop_at=np.array([[9, 9]])),
+            "outside the grid",
+        ),
     ],
 )
 def test_input_errors(kwargs, match):
@@ -451,7 +458,7 @@ def test_cluttered_map_within_the_octile_band_of_grid_dijkstra(order, seed):
     speed = np.ones((60, 50))
     for _ in range(14):
         i, j = rng.integers(0, 55), rng.integers(0, 45)
-        speed[i:i + rng.integers(2, 9), j:j + rng.integers(2, 9)] = 0.0
+        speed[i : i + rng.integers(2, 9), j : j + rng.integers(2, 9)] = 0.0
     speed[2:5, 2:5] = 1.0
     src = np.array([[3, 3]])
     T = travel_time(speed, src, spacing=0.5, order=order)
@@ -576,7 +583,7 @@ def _reference_travel_time(speed, sources, spacing, order, mask=None, stop_at=No
         return all(0 <= c[a] < shp[a] for a in range(nd))
 
     def shifted(c, a, by):
-        return c[:a] + (c[a] + by,) + c[a + 1:]
+        return c[:a] + (c[a] + by,) + c[a + 1 :]
 
     def box(lo, hi):
         return tuple(slice(max(a, 0), b + 1) for a, b in zip(lo, hi))
@@ -589,8 +596,11 @@ def _reference_travel_time(speed, sources, spacing, order, mask=None, stop_at=No
     fixed = set(src)
     band = set()
     for s in src:
-        if not any(inside(n) and ok[n] and setup[n] != 0.0
-                   for a in range(nd) for n in (shifted(s, a, -1), shifted(s, a, 1))):
+        if not any(
+            inside(n) and ok[n] and setup[n] != 0.0
+            for a in range(nd)
+            for n in (shifted(s, a, -1), shifted(s, a, 1))
+        ):
             continue  # no computable non-source face neighbour
         rad = radius
         for r in range(2, radius + 1):
@@ -734,8 +744,9 @@ def test_same_bits_as_a_plain_reference_with_a_random_speed(order, case, shape):
 
 
 @pytest.mark.parametrize("order", [1, 2])
-@pytest.mark.parametrize("shape, c, spacing", [((61, 47), (3, 40), (1.0, 0.7)),
-                                               ((25, 25, 15), (12, 12, 7), (1.0, 0.7, 1.3))])
+@pytest.mark.parametrize(
+    "shape, c, spacing", [((61, 47), (3, 40), (1.0, 0.7)), ((25, 25, 15), (12, 12, 7), (1.0, 0.7, 1.3))]
+)
 def test_same_bits_as_a_plain_reference_from_a_point_source(order, shape, c, spacing):
     # A uniform speed: the scalar-speed path and the wide order-1 start band.
     T = travel_time(np.full(shape, 1.7), np.array([c]), spacing=spacing, order=order)
@@ -790,4 +801,3 @@ def test_extreme_uniform_speeds_give_finite_times(order, v):
     np.testing.assert_allclose(T * v, ref, rtol=1e-12)
     T3 = travel_time(np.full((9, 8, 7), v), np.array([(4, 4, 3)]), order=order, spacing=(1.0, 2.0, 0.5))
     assert np.isfinite(T3).all() and (T3[T3 > 0] > 0).all()
-

@@ -76,7 +76,9 @@ def test_1d_zero_cell(dx):
 
 
 def test_1d_travel_time():
-    np.testing.assert_allclose(levelset.travel_time([0, 1, 1, 1, 1], [2, 2, 2, 2, 2]), [0, 0.5, 1.0, 1.5, 2.0])
+    np.testing.assert_allclose(
+        levelset.travel_time([0, 1, 1, 1, 1], [2, 2, 2, 2, 2]), [0, 0.5, 1.0, 1.5, 2.0]
+    )
     np.testing.assert_array_equal(levelset.travel_time([1, 0, -1], [2, 2, 2]), [0.5, 0, 0.5])
     for phi in ([1, 1, 1, -1, -1, -1], [-1, -1, -1, 1, 1, 1]):
         t = levelset.travel_time(phi, np.ones(6))
@@ -130,10 +132,18 @@ def test_pathological_trial_values_with_dx_per_axis():
 
 
 FIPY = np.array(((-1, -1, 1, 1), (-1, -1, 1, 1), (1, 1, 1, 1), (1, 1, 1, 1)), dtype=float)
-FIPY_O1 = [[-1.20710678, -0.5, 0.5, 1.5], [-0.5, -0.35355339, 0.5, 1.5],
-           [0.5, 0.5, 1.20710678, 2.04532893], [1.5, 1.5, 2.04532893, 2.75243571]]
-FIPY_O2 = [[-1.30473785, -0.5, 0.5, 1.49923009], [-0.5, -0.35355339, 0.5, 1.45118446],
-           [0.5, 0.5, 0.97140452, 1.76215286], [1.49923009, 1.45118446, 1.76215286, 2.33721352]]
+FIPY_O1 = [
+    [-1.20710678, -0.5, 0.5, 1.5],
+    [-0.5, -0.35355339, 0.5, 1.5],
+    [0.5, 0.5, 1.20710678, 2.04532893],
+    [1.5, 1.5, 2.04532893, 2.75243571],
+]
+FIPY_O2 = [
+    [-1.30473785, -0.5, 0.5, 1.49923009],
+    [-0.5, -0.35355339, 0.5, 1.45118446],
+    [0.5, 0.5, 0.97140452, 1.76215286],
+    [1.49923009, 1.45118446, 1.76215286, 2.33721352],
+]
 
 
 @pytest.mark.parametrize("order, answer", [(1, FIPY_O1), (2, FIPY_O2)])
@@ -150,10 +160,14 @@ def test_second_order_redistance_lsmlib():
     # A second distance of a distance: needs the update of the cells two steps away.
     phi = levelset.distance([[-1, -1, -1, -1], [1, 1, -1, -1], [1, 1, -1, -1], [1, 1, -1, -1]], order=2)
     phi = levelset.distance(phi, order=2)
-    answer = np.array([[-0.5, -0.58578644, -1.08578644, -1.85136395],
-                       [0.5, 0.29289322, -0.58578644, -1.54389939],
-                       [1.30473785, 0.5, -0.5, -1.5],
-                       [1.49547948, 0.5, -0.5, -1.5]])
+    answer = np.array(
+        [
+            [-0.5, -0.58578644, -1.08578644, -1.85136395],
+            [0.5, 0.29289322, -0.58578644, -1.54389939],
+            [1.30473785, 0.5, -0.5, -1.5],
+            [1.49547948, 0.5, -0.5, -1.5],
+        ]
+    )
     # Cell (3, 0): scikit-fmm's 1.4955 solves the quadratic over every frozen axis, also axis 0
     # whose extrapolated value (1.57) is above the solution; the upwind rule drops it and gives
     # 1.5, the exact distance to the contour (the vertical line 1.5 cells away).
@@ -179,8 +193,9 @@ def test_circle_11x11_order_1():
     dX = 0.5
     m1 = dX * dX / np.sqrt(2 * dX**2)
     # cells next to the contour, as stated by the example
-    np.testing.assert_allclose([ours[4, 2], ours[4, 3], ours[5, 3], ours[3, 3], ours[3, 5]],
-                               [-dX, m1, dX, -m1, dX])
+    np.testing.assert_allclose(
+        [ours[4, 2], ours[4, 3], ours[5, 3], ours[3, 3], ours[3, 5]], [-dX, m1, dX, -m1, dX]
+    )
 
 
 def test_rectangle_with_dx_per_axis_order_1():
@@ -319,8 +334,16 @@ def test_masked_travel_time_with_slow_cells():
 
 def test_slow_contour_cell_is_not_zero():
     # scikit-fmm issue 18
-    phi = np.array([[1, 1, -1, -1, -1, -1, 1], [3, 1, -1, -1, -1, -1, 1], [3, 3, 1, 1, 1, 1, 3],
-                    [3, 3, 3, 3, 3, 3, 3], [3, 3, 3, 3, 3, 3, 3]], float)
+    phi = np.array(
+        [
+            [1, 1, -1, -1, -1, -1, 1],
+            [3, 1, -1, -1, -1, -1, 1],
+            [3, 3, 1, 1, 1, 1, 3],
+            [3, 3, 3, 3, 3, 3, 3],
+            [3, 3, 3, 3, 3, 3, 3],
+        ],
+        float,
+    )
     speed = np.ones_like(phi)
     speed[0, 2:6] = [0.057, 0.128, 0.037, 0.039]
     speed[1, 2:6] = [0.199, 0.408, 0.997, 0.688]
@@ -329,12 +352,19 @@ def test_slow_contour_cell_is_not_zero():
     _same(ours, theirs, rtol=1e-2)
 
 
-@pytest.mark.parametrize("a", [
-    np.array([[[600, 399, 641], [607, 605, 796], [602, 641, 797], [602, 658, 814]],
-              [[272, -1, 398], [208, 282, 539], [209, 285, 513], [208, 298, 519]],
-              [[-19, 51, 307], [-191, 2, 403], [-171, 5, 325], [-172, 3, 318]]]),
-    np.array([[399, -1, 51, 10.0], [605, 282, 2, -3], [641, 285, 5, -100], [658, 298, 3, -3]]),
-])
+@pytest.mark.parametrize(
+    "a",
+    [
+        np.array(
+            [
+                [[600, 399, 641], [607, 605, 796], [602, 641, 797], [602, 658, 814]],
+                [[272, -1, 398], [208, 282, 539], [209, 285, 513], [208, 298, 519]],
+                [[-19, 51, 307], [-191, 2, 403], [-171, 5, 325], [-172, 3, 318]],
+            ]
+        ),
+        np.array([[399, -1, 51, 10.0], [605, 282, 2, -3], [641, 285, 5, -100], [658, 298, 3, -3]]),
+    ],
+)
 def test_no_spurious_zeros(a):
     # scikit-fmm pull request 57
     d = levelset.distance(a)
@@ -369,19 +399,22 @@ def test_narrow_band_2d():
 # --- errors -----------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("call", [
-    lambda: levelset.distance([[-1, 1], [1, 1]], dx=(1, 2, 3)),
-    lambda: levelset.distance([0, 0, 1, 0, 0], [0, 0, 1, 0, 0]),
-    lambda: levelset.distance([1, 0, 1, 1], 0),
-    lambda: levelset.distance([-1, 1], order=0),
-    lambda: levelset.distance([-1, 1], order=3),
-    lambda: levelset.distance([1, 1]),
-    lambda: levelset.distance(np.array(["a", "b"])),
-    lambda: levelset.distance([-1, 1], narrow=-1),
-    lambda: levelset.travel_time([-1, 1], [2]),
-    lambda: levelset.travel_time([-1, 1], [2, 2], [2, 2, 2, 2]),
-    lambda: levelset.distance(np.zeros((2, 2, 2, 2)) - 1),
-])
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda: levelset.distance([[-1, 1], [1, 1]], dx=(1, 2, 3)),
+        lambda: levelset.distance([0, 0, 1, 0, 0], [0, 0, 1, 0, 0]),
+        lambda: levelset.distance([1, 0, 1, 1], 0),
+        lambda: levelset.distance([-1, 1], order=0),
+        lambda: levelset.distance([-1, 1], order=3),
+        lambda: levelset.distance([1, 1]),
+        lambda: levelset.distance(np.array(["a", "b"])),
+        lambda: levelset.distance([-1, 1], narrow=-1),
+        lambda: levelset.travel_time([-1, 1], [2]),
+        lambda: levelset.travel_time([-1, 1], [2, 2], [2, 2, 2, 2]),
+        lambda: levelset.distance(np.zeros((2, 2, 2, 2)) - 1),
+    ],
+)
 def test_errors(call):
     with pytest.raises(InputError):
         call()
@@ -422,7 +455,9 @@ def _ring(n, radius, count):
 
 
 @pytest.mark.parametrize("order", [1, 2])
-@pytest.mark.parametrize("ndim, n, lo, hi", [(2, 41, 18, 23), (2, 40, 15, 25), (3, 25, 10, 15), (3, 24, 8, 16)])
+@pytest.mark.parametrize(
+    "ndim, n, lo, hi", [(2, 41, 18, 23), (2, 40, 15, 25), (3, 25, 10, 15), (3, 24, 8, 16)]
+)
 def test_symmetric_obstacle_square_and_cube(order, ndim, n, lo, hi):
     _assert_symmetric(lambda a: fmm.distance(a, order=order), _square(n, lo, hi, ndim))
 

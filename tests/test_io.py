@@ -877,9 +877,9 @@ def _reference_gpx(tracks, terrain, *, name, epoch=None, sorties=None) -> str:
     )
     meta = ET.SubElement(root, "metadata")
     ET.SubElement(meta, "name").text = name
-    ET.SubElement(meta, "desc").text = (
-        f"ele: altitude in the DEM's vertical datum ({terrain.vertical_datum}), metres"
-    )
+    ET.SubElement(
+        meta, "desc"
+    ).text = f"ele: altitude in the DEM's vertical datum ({terrain.vertical_datum}), metres"
     for k, tr in enumerate(tracks):
         uav = getattr(tr, "uav", "leader" if k == 0 else f"path-{k}")
         xyz = np.asarray(tr.xyz, dtype=np.float64)

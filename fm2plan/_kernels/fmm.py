@@ -103,8 +103,9 @@ def _prefetch(typingctx, arr, idx):
     def codegen(context, builder, signature, args):
         aryty = signature.args[0]
         ary = context.make_array(aryty)(context, builder, args[0])
-        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [args[1]],
-                                       wraparound=False, boundscheck=False)
+        ptr = cgutils.get_item_pointer(
+            context, builder, aryty, ary, [args[1]], wraparound=False, boundscheck=False
+        )
         i8p = builder.bitcast(ptr, ir.IntType(8).as_pointer())
         i32 = ir.IntType(32)
         fnty = ir.FunctionType(ir.VoidType(), [i8p.type, i32, i32, i32])
@@ -123,8 +124,7 @@ def _pick(typingctx, a, b, ia, ib):
     The heap's comparisons are coin flips: a branch mispredicts half the time, and without the
     mark LLVM turns some of these selects back into branches.
     """
-    sig = types.Tuple((types.float64, types.int64))(types.float64, types.float64, types.int64,
-                                                     types.int64)
+    sig = types.Tuple((types.float64, types.int64))(types.float64, types.float64, types.int64, types.int64)
 
     def codegen(context, builder, signature, args):
         x, y, ix, iy = args
@@ -234,8 +234,7 @@ def _solve(va, ka, vb, kb, vc, kc, rhs):
 
 
 @njit(**JIT)
-def _start_band(sources, radius, T, state, speed, sstride, n0, n1, n2, h0, h1, h2, ndim,
-                keys, cells, hn):
+def _start_band(sources, radius, T, state, speed, sstride, n0, n1, n2, h0, h1, h2, ndim, keys, cells, hn):
     """Give the cells near each source the straight-line time ``|d| (1/F_s + 1/F) / 2``.
 
     The band is the Chebyshev ball of the largest radius ``<= radius`` (at least 1) over which the
@@ -379,8 +378,9 @@ def _make_march(NDIM, ORDER):
                 iheap_sift_up(keys, cells, state, hn, v, i, (state[i] & STOP) | FROZEN)
                 hn += 1
         if radius > 0:
-            keys, cells, hn = _start_band(sources, radius, T, state, speed, sstride, n0, n1, n2,
-                                          h0, h1, h2, ndim, keys, cells, hn)
+            keys, cells, hn = _start_band(
+                sources, radius, T, state, speed, sstride, n0, n1, n2, h0, h1, h2, ndim, keys, cells, hn
+            )
         # From here on T holds frozen values only (inf elsewhere); tentative values live in the
         # heap keys. Reading a neighbour's value then needs no look at its state.
         for k in range(hn):
@@ -776,8 +776,7 @@ def _make_march(NDIM, ORDER):
 _MARCH = {(d, o): _make_march(d, o) for d in (2, 3) for o in (1, 2)}
 
 
-def march(T, state, speed, sstride, shape, spacing, ndim, order, sources, values, radius, nstop,
-          tmax):
+def march(T, state, speed, sstride, shape, spacing, ndim, order, sources, values, radius, nstop, tmax):
     """Fast Marching from ``sources`` over the cells whose state is not OUT.
 
     Parameters
@@ -841,5 +840,4 @@ def march(T, state, speed, sstride, shape, spacing, ndim, order, sources, values
     4. When the march stops early (stop cells, ``tmax``), the remaining TRIAL cells go back to
        FAR (their ``T`` is still ``inf``).
     """
-    return _MARCH[ndim, order](T, state, speed, sstride, shape, spacing, sources, values, radius,
-                               nstop, tmax)
+    return _MARCH[ndim, order](T, state, speed, sstride, shape, spacing, sources, values, radius, nstop, tmax)

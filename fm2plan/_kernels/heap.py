@@ -73,7 +73,7 @@ def _aligned(cap, dtype):
     buf = np.empty(cap + 16, dtype=dtype)
     size = buf.itemsize
     off = ((64 - size - buf.ctypes.data) & 63) // size
-    return buf[off:off + cap]
+    return buf[off : off + cap]
 
 
 @njit(**JIT)

@@ -758,9 +758,9 @@ def gpx_pieces(
     )
     meta = ET.SubElement(root, "metadata")
     ET.SubElement(meta, "name").text = name
-    ET.SubElement(meta, "desc").text = (
-        f"ele: altitude in the DEM's vertical datum ({terrain.vertical_datum}), metres"
-    )
+    ET.SubElement(
+        meta, "desc"
+    ).text = f"ele: altitude in the DEM's vertical datum ({terrain.vertical_datum}), metres"
     segments: list = []  # the <trkpt> text of each <trkseg>, in order
     for k, tr in enumerate(tracks):
         uav = getattr(tr, "uav", "leader" if k == 0 else f"path-{k}")

@@ -57,7 +57,7 @@ _CHUNK = 1 << 16  # descent steps per kernel call (bounded output buffer)
 
 
 def _spacing(spacing, ndim: int) -> np.ndarray:
-    from fm2plan.numerics.fmm import _spacing as fmm_spacing   # one rule for both waves (fmm imports no numba)
+    from fm2plan.numerics.fmm import _spacing as fmm_spacing  # one rule for both waves (fmm imports no numba)
 
     return fmm_spacing(spacing, ndim)
 
@@ -86,12 +86,14 @@ def _index_point(point, h: np.ndarray, shape, name: str) -> np.ndarray:
     """Metric point -> fractional index coordinates; InputError when malformed or off the grid."""
     p = np.asarray(point, dtype=float).reshape(-1)
     if p.shape != (len(shape),) or not np.all(np.isfinite(p)):
-        raise InputError(f"{name} must be {len(shape)} finite metric coordinates, got {point!r}",
-                         name)
+        raise InputError(f"{name} must be {len(shape)} finite metric coordinates, got {point!r}", name)
     ip = p / h
     if np.any(ip < -0.5) or np.any(ip > np.asarray(shape) - 0.5):
-        raise InputError(f"{name} {tuple(p.tolist())} m lies outside the grid "
-                         f"(extent {tuple(((np.asarray(shape) - 1) * h).tolist())} m)", name)
+        raise InputError(
+            f"{name} {tuple(p.tolist())} m lies outside the grid "
+            f"(extent {tuple(((np.asarray(shape) - 1) * h).tolist())} m)",
+            name,
+        )
     return ip
 
 
@@ -317,7 +319,7 @@ def geodesic(D, start, goal, *, spacing, step: float = 0.5) -> np.ndarray:
     while True:
         it = min(left, rows - reserve - 2)
         n, status = _descend(D3, h3, p, g3, steplen, it, out)
-        pieces.append(out[(1 if pieces else 0):n, :ndim].copy())
+        pieces.append(out[(1 if pieces else 0) : n, :ndim].copy())
         left -= it
         if status != CAP or left <= 0:
             break
@@ -333,8 +335,12 @@ def geodesic(D, start, goal, *, spacing, step: float = 0.5) -> np.ndarray:
     path[-1] = np.asarray(goal, float).reshape(-1)
     if log.isEnabledFor(logging.DEBUG):
         centres = int(np.all(pts == np.round(pts), axis=1).sum())
-        log.debug("geodesic: %d points (%d on cell centres: discrete fallback steps), cap %d",
-                  len(path), centres, max_iter)
+        log.debug(
+            "geodesic: %d points (%d on cell centres: discrete fallback steps), cap %d",
+            len(path),
+            centres,
+            max_iter,
+        )
     return path
 
 
@@ -381,6 +387,7 @@ def plan(free, start, goal, *, spacing, saturation_m: float, mask=None) -> np.nd
     W = velocity_map(free, spacing=h, saturation_m=saturation_m, mask=m)
     D = arrival_map(W, goal, spacing=h, mask=m, stop_at=start)
     if not np.isfinite(D[_nearest_cell(_index_point(start, h, free.shape, "start"), free.shape)]):
-        raise InfeasibleError(f"goal {_fmt(goal)} is unreachable from start {_fmt(start)} "
-                              "(no free connection)")
+        raise InfeasibleError(
+            f"goal {_fmt(goal)} is unreachable from start {_fmt(start)} (no free connection)"
+        )
     return geodesic(D, start, goal, spacing=h)

@@ -266,11 +266,25 @@ def _run(T, state, flat_speed, sstride, shape, h, order, src, nstop, radius):
     # size) overflow the heap positions kept in the int32 state word.
     band = src.size * (2 * radius + 1) ** len(shape)
     if T.size >= k.MAX_HEAP - 1024 and band >= k.MAX_HEAP - 1024:
-        raise InputError(f"{src.size} source cells on a grid of {T.size} cells: their start band "
-                         f"could exceed the front limit of {k.MAX_HEAP} cells", "sources")
+        raise InputError(
+            f"{src.size} source cells on a grid of {T.size} cells: their start band "
+            f"could exceed the front limit of {k.MAX_HEAP} cells",
+            "sources",
+        )
     frozen = k.march(
-        T, state, flat_speed, sstride, shape3, h3, len(shape), order,
-        src.astype(np.int64, copy=False), _NO_VALUES, radius, nstop, np.inf,
+        T,
+        state,
+        flat_speed,
+        sstride,
+        shape3,
+        h3,
+        len(shape),
+        order,
+        src.astype(np.int64, copy=False),
+        _NO_VALUES,
+        radius,
+        nstop,
+        np.inf,
     )
     if frozen < 0:
         raise InputError(f"the front outgrew {k.MAX_HEAP} cells; use a mask or a coarser grid", "speed")
@@ -343,7 +357,9 @@ def _cells(cells, shape, name: str) -> np.ndarray:
             raise InputError(f"{name} shape {cells.shape} differs from the grid shape {tuple(shape)}", name)
         return np.flatnonzero(cells)
     if not np.issubdtype(cells.dtype, np.integer):
-        raise InputError(f"{name} must be a boolean array or (n, {len(shape)}) integer indices, got {cells.dtype}", name)
+        raise InputError(
+            f"{name} must be a boolean array or (n, {len(shape)}) integer indices, got {cells.dtype}", name
+        )
     if cells.ndim == 1 and cells.size == len(shape):
         cells = cells.reshape(1, -1)
     if cells.ndim != 2 or cells.shape[1] != len(shape):
@@ -351,7 +367,9 @@ def _cells(cells, shape, name: str) -> np.ndarray:
     dims = np.asarray(shape)
     outside = np.any((cells < 0) | (cells >= dims), axis=1)
     if outside.any():
-        raise InputError(f"{name} cell {tuple(int(v) for v in cells[outside][0])} is outside the grid {tuple(shape)}", name)
+        raise InputError(
+            f"{name} cell {tuple(int(v) for v in cells[outside][0])} is outside the grid {tuple(shape)}", name
+        )
     return np.ravel_multi_index(tuple(cells.T), shape).astype(np.int64)
 
 

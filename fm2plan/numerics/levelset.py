@@ -84,8 +84,7 @@ def distance(phi, dx: float | Sequence[float] = 1.0, order: int = 2, narrow: flo
     return _levelset(phi, None, dx, order, narrow, signed=True)
 
 
-def travel_time(phi, speed, dx: float | Sequence[float] = 1.0, order: int = 2,
-                narrow: float = 0.0):
+def travel_time(phi, speed, dx: float | Sequence[float] = 1.0, order: int = 2, narrow: float = 0.0):
     """Travel time from the zero contour of ``phi`` at local ``speed`` (scikit-fmm's ``travel_time``).
 
     Parameters
@@ -195,7 +194,7 @@ def _levelset(phi, speed, dx, order, narrow, *, signed):
         own = flat > 0.0 if side > 0 else flat < 0.0
         if okf is not None:
             own &= okf
-        n_border = int(np.count_nonzero(positive[zero.size:] if side > 0 else ~positive[zero.size:]))
+        n_border = int(np.count_nonzero(positive[zero.size :] if side > 0 else ~positive[zero.size :]))
         if np.count_nonzero(own) == n_border:
             continue  # no cell to compute on this side
         state = np.zeros(flat.shape[0], dtype=np.int32)  # OUT
@@ -205,8 +204,21 @@ def _levelset(phi, speed, dx, order, narrow, *, signed):
         values = np.where(positive == (side > 0), dist, -dist)
         values[: zero.size] = 0.0
         T = np.full(flat.shape[0], np.inf)
-        frozen = k.march(T, state, flat_speed, 0 if uniform else 1, shape3, h3, phi.ndim,
-                         int(order), fixed, values, 0, 0, tmax)
+        frozen = k.march(
+            T,
+            state,
+            flat_speed,
+            0 if uniform else 1,
+            shape3,
+            h3,
+            phi.ndim,
+            int(order),
+            fixed,
+            values,
+            0,
+            0,
+            tmax,
+        )
         if frozen < 0:
             raise InputError(f"the front outgrew {k.MAX_HEAP} cells", "phi")
         if signed and side < 0:
@@ -215,7 +227,7 @@ def _levelset(phi, speed, dx, order, narrow, *, signed):
         log.debug("levelset: side %+d, %d of %d cells frozen (order %d)", side, frozen, T.size, order)
     # the fixed cells keep their values (also beyond ``narrow``)
     out[zero] = 0.0
-    out[border] = np.where(positive[zero.size:] | (not signed), d, -d)
+    out[border] = np.where(positive[zero.size :] | (not signed), d, -d)
     out = out.reshape(shape_in)
     done = np.isfinite(out)
     if done.all():
@@ -234,8 +246,9 @@ def _as_phi(phi) -> tuple[np.ndarray, np.ndarray | None]:
             ok = ~mask
     else:
         data = np.asarray(phi)
-    if data.dtype == bool or not (np.issubdtype(data.dtype, np.floating)
-                                  or np.issubdtype(data.dtype, np.integer)):
+    if data.dtype == bool or not (
+        np.issubdtype(data.dtype, np.floating) or np.issubdtype(data.dtype, np.integer)
+    ):
         raise InputError(f"phi must be an array of real numbers, got {data.dtype}", "phi")
     if data.ndim not in (1, 2, 3):
         raise InputError(f"phi must have 1 to 3 axes, got {data.ndim}", "phi")
@@ -254,12 +267,10 @@ def _as_speed(speed, shape) -> tuple[np.ndarray, np.ndarray]:
     """``speed`` as a float64 array of ``shape`` and its usable cells (>= eps, not masked)."""
     mask = np.ma.getmaskarray(speed) if isinstance(speed, np.ma.MaskedArray) else None
     F = np.asarray(speed.data if isinstance(speed, np.ma.MaskedArray) else speed)
-    if F.dtype == bool or not (np.issubdtype(F.dtype, np.floating)
-                               or np.issubdtype(F.dtype, np.integer)):
+    if F.dtype == bool or not (np.issubdtype(F.dtype, np.floating) or np.issubdtype(F.dtype, np.integer)):
         raise InputError(f"speed must be an array of real numbers, got {F.dtype}", "speed")
     if F.shape != tuple(shape):
-        raise InputError(f"phi and speed must have the same shape ({tuple(shape)} and {F.shape})",
-                         "speed")
+        raise InputError(f"phi and speed must have the same shape ({tuple(shape)} and {F.shape})", "speed")
     F = np.ascontiguousarray(F, dtype=np.float64)
     bad = ~np.isfinite(F)
     if mask is not None:
