@@ -13,7 +13,7 @@ _LAZY = {
     "distance": ("fm2plan.numerics.fmm", "distance"),
     "levelset_distance": ("fm2plan.numerics.levelset", "distance"),
     "levelset_travel_time": ("fm2plan.numerics.levelset", "travel_time"),
-    "plan": ("fm2plan.numerics.fm2", "plan"),
+    "fm2_path": ("fm2plan.numerics.fm2", "plan"),
     "load_mission": ("fm2plan.mission", "load_mission"),
     "Fm2planError": ("fm2plan.errors", "Fm2planError"),
 }

@@ -34,16 +34,7 @@ instead of reading and rewriting it (a store does not stall the pipeline on a ca
 few cells with flags are marked by a complemented heap entry, see :mod:`fm2plan._kernels.heap`),
 and unsigned indices in the hot loop (``_U``: no negative-index wraparound code).
 
-Tried and dropped (issue 15): lazy deletion instead of decrease-key
-(3 pushes and pops per cell instead of 1: 2.4x slower), writing the heap position with narrow
-stores instead of a read-modify-write of the state word (no gain), a branch-free sorting network
-in :func:`_solve` (no gain: the selects cost what the mispredictions did; again no gain, 5 %
-slower, with selects marked unpredictable). Later in issue 15, against the kernel as it is now:
-64-bit heap entries carrying the cell's flags (5 % slower: a larger heap costs more than the
-reads it saves), heap entries naming slots of a compact position array instead of cells (so
-that a move writes a small, hot array rather than a state word: 15-20 % slower, one more
-dependent load per pop and per decrease-key), and prefetching the key of a TRIAL neighbour,
-the line of heap entries of the next level or ``T`` of the next cell to freeze (no gain).
+Variants tried and dropped are in ``docs/decisions.md`` (fm2plan._kernels.fmm).
 
 Cell states (low two bits of ``state``) are shared with the wrapper:
 

@@ -111,6 +111,10 @@ def single_lane_sorties(estimate, cuts) -> tuple[list[tuple[int, int, bool]], np
     return lanes, guess, order
 
 
+# share added to the airborne time behind the minimum endurance stated when one is too short
+MINIMUM_MARGIN = 0.02
+
+
 def too_short(guess, order, planned_s: dict, ratio, budget_s, reserve, planned, lane) -> InfeasibleError:
     """The error for an endurance that cannot fly one lane, with the endurance that would: the
     longest single-lane sortie, planned for the :data:`CHECK_LANES` longest estimated lanes
@@ -126,7 +130,9 @@ def too_short(guess, order, planned_s: dict, ratio, budget_s, reserve, planned, 
         r = max(r, air / max(guess[i], 1e-9))
     rest = np.delete(guess, order)
     need = max(worst, r * float(rest.max()) if rest.size else 0.0)
-    minimum = 10.0 * math.ceil(need / (1.0 - reserve) / 10.0)
+    # the sorties of a run with that endurance are cut anew, and their smoothed legs can differ
+    # from the single-lane plans above by a second or two: the endurance stated keeps a margin
+    minimum = 10.0 * math.ceil(need * (1.0 + MINIMUM_MARGIN) / (1.0 - reserve) / 10.0)
     return InfeasibleError(
         f"{budget_s / (1.0 - reserve):.0f} s is too short for take-off, "
         f"transit, one lane, return and landing (zigzag vertices {lane[0]}-"

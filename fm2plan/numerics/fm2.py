@@ -57,9 +57,9 @@ _CHUNK = 1 << 16  # descent steps per kernel call (bounded output buffer)
 
 
 def _spacing(spacing, ndim: int) -> np.ndarray:
-    from fm2plan.numerics.fmm import _spacing as fmm_spacing  # one rule for both waves (fmm imports no numba)
+    from fm2plan.numerics.fmm import grid_spacing  # one rule for both waves (fmm imports no numba)
 
-    return fmm_spacing(spacing, ndim)
+    return grid_spacing(spacing, ndim)
 
 
 def _grid_array(a, name: str, dtype=None) -> np.ndarray:

@@ -19,7 +19,7 @@ from fm2plan.errors import InputError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["travel_time", "distance"]
+__all__ = ["distance", "grid_spacing", "travel_time"]
 
 # Chebyshev radius of the exact start band per scheme order (see ``_kernels.fmm._start_band``).
 # travel_time() gives it to every source while the band stays within _BAND_WORK cell visits per
@@ -141,7 +141,7 @@ def travel_time(
     if speed.size >= 2**31 - 1:
         raise InputError(f"grid of {speed.size} cells is too large (limit 2**31 - 2)", "speed")
     ndim = speed.ndim
-    h = _spacing(spacing, ndim)
+    h = grid_spacing(spacing, ndim)
     order = _order(order)
     flat_speed = speed.reshape(-1)
     cells = _mask_cells(mask, shape)
@@ -223,7 +223,7 @@ def distance(
     shape = obstacles.shape
     if obstacles.size >= 2**31 - 1:
         raise InputError(f"grid of {obstacles.size} cells is too large (limit 2**31 - 2)", "obstacles")
-    h = _spacing(spacing, obstacles.ndim)
+    h = grid_spacing(spacing, obstacles.ndim)
     order = _order(order)
     one = np.ones(1)
     cells = _mask_cells(mask, shape)
@@ -304,7 +304,9 @@ def _as_speed(speed) -> np.ndarray:
     return np.ascontiguousarray(speed, dtype=np.float64)
 
 
-def _spacing(spacing, ndim: int) -> np.ndarray:
+def grid_spacing(spacing, ndim: int) -> np.ndarray:
+    """The grid spacing per axis, ``(ndim,)`` float64 > 0, from a scalar or one value per axis
+    (the one rule of both Fast Marching waves, :mod:`fm2plan.numerics.fm2` included)."""
     h = np.asarray(spacing, dtype=np.float64).reshape(-1)
     if h.size == 1:
         h = np.repeat(h, ndim)
