@@ -6,7 +6,8 @@ recovered once per frozen cell (by a float reciprocal, corrected to be exact); t
 its neighbours follow without division, which is all the bounds checks need.
 
 The kernels validate nothing and allocate only the heap (an indexed 8-ary heap, see
-:mod:`fm2plan._kernels.heap`, whose position index lives in the high bits of ``state``):
+:mod:`fm2plan._kernels.heap`, whose position index lives in the high bits of ``state``) and a
+small buffer of the cells frozen together:
 :mod:`fm2plan.numerics.fmm` coerces, validates and allocates ``T`` (float64, ``inf``) and ``state``
 (int32) and calls them. Flat indices must be below 2**31, the heap (the front) below 2**27
 entries.
@@ -33,22 +34,13 @@ instead of reading and rewriting it (a store does not stall the pipeline on a ca
 few cells with flags are marked by a complemented heap entry, see :mod:`fm2plan._kernels.heap`),
 and unsigned indices in the hot loop (``_U``: no negative-index wraparound code).
 
-Tried and dropped (issue 15): lazy deletion instead of decrease-key
-(3 pushes and pops per cell instead of 1: 2.4x slower), writing the heap position with narrow
-stores instead of a read-modify-write of the state word (no gain), a branch-free sorting network
-in :func:`_solve` (no gain: the selects cost what the mispredictions did; again no gain, 5 %
-slower, with selects marked unpredictable). Later in issue 15, against the kernel as it is now:
-64-bit heap entries carrying the cell's flags (5 % slower: a larger heap costs more than the
-reads it saves), heap entries naming slots of a compact position array instead of cells (so
-that a move writes a small, hot array rather than a state word: 15-20 % slower, one more
-dependent load per pop and per decrease-key), and prefetching the key of a TRIAL neighbour,
-the line of heap entries of the next level or ``T`` of the next cell to freeze (no gain).
+Variants tried and dropped are in ``docs/decisions.md`` (fm2plan._kernels.fmm).
 
 Cell states (low two bits of ``state``) are shared with the wrapper:
 
 ``FAR``     not yet reached; may be computed.
 ``TRIAL``   in the narrow band with a tentative value (an upper bound).
-``FROZEN``  final.
+``FROZEN``  final; also a fixed source waiting in the heap (no update may change it).
 ``OUT``     never computed or read: speed 0 (obstacle) or outside the mask.
 
 Bit ``STOP`` (4) flags the cells of ``stop_at``, bit ``BAND`` (8) the cells of the exact start
@@ -85,6 +77,10 @@ POS_SHIFT = 4  # bits 4..30 of a TRIAL cell's state: its position in the heap
 MAX_HEAP = 1 << 27
 
 INF = np.inf
+# Relative difference under which two values count as equal at order 2 (the cells frozen as one
+# batch; the stencil's choices: which side, whether t2 <= t1; causality; the t1 + h/F bound): far
+# above rounding, far below the scheme's error.
+TIE = 1e-10
 # Indexing with an unsigned integer skips numba's negative-index wraparound (three instructions per
 # access); the hot loop's indices are all non-negative.
 _U = np.uint64
@@ -98,8 +94,9 @@ def _prefetch(typingctx, arr, idx):
     def codegen(context, builder, signature, args):
         aryty = signature.args[0]
         ary = context.make_array(aryty)(context, builder, args[0])
-        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [args[1]],
-                                       wraparound=False, boundscheck=False)
+        ptr = cgutils.get_item_pointer(
+            context, builder, aryty, ary, [args[1]], wraparound=False, boundscheck=False
+        )
         i8p = builder.bitcast(ptr, ir.IntType(8).as_pointer())
         i32 = ir.IntType(32)
         fnty = ir.FunctionType(ir.VoidType(), [i8p.type, i32, i32, i32])
@@ -118,8 +115,7 @@ def _pick(typingctx, a, b, ia, ib):
     The heap's comparisons are coin flips: a branch mispredicts half the time, and without the
     mark LLVM turns some of these selects back into branches.
     """
-    sig = types.Tuple((types.float64, types.int64))(types.float64, types.float64, types.int64,
-                                                     types.int64)
+    sig = types.Tuple((types.float64, types.int64))(types.float64, types.float64, types.int64, types.int64)
 
     def codegen(context, builder, signature, args):
         x, y, ix, iy = args
@@ -229,8 +225,7 @@ def _solve(va, ka, vb, kb, vc, kc, rhs):
 
 
 @njit(**JIT)
-def _start_band(sources, radius, T, state, speed, sstride, n0, n1, n2, h0, h1, h2, ndim,
-                keys, cells, hn):
+def _start_band(sources, radius, T, state, speed, sstride, n0, n1, n2, h0, h1, h2, ndim, keys, cells, hn):
     """Give the cells near each source the straight-line time ``|d| (1/F_s + 1/F) / 2``.
 
     The band is the Chebyshev ball of the largest radius ``<= radius`` (at least 1) over which the
@@ -340,7 +335,7 @@ def _make_march(NDIM, ORDER):
     """
 
     @njit(**JIT)
-    def _march(T, state, speed, sstride, shape, spacing, sources, radius, nstop):
+    def _march(T, state, speed, sstride, shape, spacing, sources, values, radius, nstop, tmax):
         ndim = NDIM
         n0 = shape[0]
         n1 = shape[1]
@@ -363,15 +358,20 @@ def _make_march(NDIM, ORDER):
             cap *= 2
         keys, cells = heap_alloc(cap)
         hn = 0
+        nval = values.shape[0]
         for k in range(sources.shape[0]):
             i = sources[k]
-            if T[i] != 0.0:
-                T[i] = 0.0
-                iheap_sift_up(keys, cells, state, hn, 0.0, i, (state[i] & STOP) | TRIAL)
+            if T[i] == INF:
+                # A source is fixed: FROZEN in its state word while in the heap, so that no
+                # update changes it; it only waits for its turn to be frozen.
+                v = values[k] if nval > 0 else 0.0
+                T[i] = v
+                iheap_sift_up(keys, cells, state, hn, v, i, (state[i] & STOP) | FROZEN)
                 hn += 1
         if radius > 0:
-            keys, cells, hn = _start_band(sources, radius, T, state, speed, sstride, n0, n1, n2,
-                                          h0, h1, h2, ndim, keys, cells, hn)
+            keys, cells, hn = _start_band(
+                sources, radius, T, state, speed, sstride, n0, n1, n2, h0, h1, h2, ndim, keys, cells, hn
+            )
         # From here on T holds frozen values only (inf elsewhere); tentative values live in the
         # heap keys. Reading a neighbour's value then needs no look at its state.
         for k in range(hn):
@@ -379,115 +379,148 @@ def _make_march(NDIM, ORDER):
             T[e ^ (e >> 31)] = INF
         frozen = 0
         stopped = False
-        while hn > 0:
-            # --- pop the smallest entry (8-ary heap, inlined) ---
-            tcur = keys[0]
-            top = cells[0]
-            i = top ^ (top >> 31)  # ~top if complemented
-            hn -= 1
-            if hn > 0:
-                # Bottom-up: walk the hole down along the smallest children to a leaf, then sift
-                # the last entry up from there (it is large, so it rarely climbs far).
-                key = keys[_U(hn)]
-                cell = cells[_U(hn)]
-                p = 0
+        # Cells frozen in the current batch, waiting for their neighbours to be recomputed.
+        batch = np.empty(64, dtype=np.int64)
+        nb = 0
+        kb = 0
+        while True:
+            if kb == nb:
+                # --- pop the next batch: the smallest entry and, at order 2, every entry equal
+                # to it (to rounding), all frozen before any neighbour is recomputed, so that no
+                # update sees one of two equal cells frozen and the other not ---
+                if hn == 0:
+                    break
+                tfirst = keys[0]
+                if tfirst > tmax:
+                    stopped = True
+                    break
+                lim = tfirst + TIE * abs(tfirst)
+                nb = 0
+                kb = 0
                 while True:
-                    child = 8 * p + 1
-                    if child + 7 < hn:
-                        # Smallest of the 8 children by a tournament (depth 3 instead of a
-                        # chain of 7 dependent compares); the right one wins only if strictly
-                        # smaller, so ties go to the lowest index as in a left-to-right scan.
-                        x01, j01 = _pick(keys[_U(child)], keys[_U(child + 1)], 0, 1)
-                        x23, j23 = _pick(keys[_U(child + 2)], keys[_U(child + 3)], 2, 3)
-                        x45, j45 = _pick(keys[_U(child + 4)], keys[_U(child + 5)], 4, 5)
-                        x67, j67 = _pick(keys[_U(child + 6)], keys[_U(child + 7)], 6, 7)
-                        x03, j03 = _pick(x01, x23, j01, j23)
-                        x47, j47 = _pick(x45, x67, j45, j67)
-                        bk, j = _pick(x03, x47, j03, j47)
-                        best = child + j
-                    elif child < hn:
-                        best = child
-                        for q in range(child + 1, hn):
-                            if keys[_U(q)] < keys[_U(best)]:
-                                best = q
-                        bk = keys[_U(best)]
+                    # --- pop the smallest entry (8-ary heap, inlined) ---
+                    tcur = keys[0]
+                    top = cells[0]
+                    i = top ^ (top >> 31)  # ~top if complemented
+                    hn -= 1
+                    if hn > 0:
+                        # Bottom-up: walk the hole down along the smallest children to a
+                        # leaf, then sift the last entry up from there (it is large, so it
+                        # rarely climbs far).
+                        key = keys[_U(hn)]
+                        cell = cells[_U(hn)]
+                        p = 0
+                        while True:
+                            child = 8 * p + 1
+                            if child + 7 < hn:
+                                # Smallest of the 8 children by a tournament (depth 3 instead
+                                # of a chain of 7 dependent compares); the right one wins only
+                                # if strictly smaller, so ties go to the lowest index as in a
+                                # left-to-right scan.
+                                x01, j01 = _pick(keys[_U(child)], keys[_U(child + 1)], 0, 1)
+                                x23, j23 = _pick(keys[_U(child + 2)], keys[_U(child + 3)], 2, 3)
+                                x45, j45 = _pick(keys[_U(child + 4)], keys[_U(child + 5)], 4, 5)
+                                x67, j67 = _pick(keys[_U(child + 6)], keys[_U(child + 7)], 6, 7)
+                                x03, j03 = _pick(x01, x23, j01, j23)
+                                x47, j47 = _pick(x45, x67, j45, j67)
+                                bk, j = _pick(x03, x47, j03, j47)
+                                best = child + j
+                            elif child < hn:
+                                best = child
+                                for q in range(child + 1, hn):
+                                    if keys[_U(q)] < keys[_U(best)]:
+                                        best = q
+                                bk = keys[_U(best)]
+                            else:
+                                break
+                            keys[_U(p)] = bk
+                            e = cells[_U(best)]
+                            cells[_U(p)] = e
+                            if e >= 0:  # plain: write the state word without reading it
+                                state[_U(e)] = TRIAL | (p << POS_SHIFT)
+                            else:
+                                set_pos(state, e, p)
+                            p = best
+                        while p > 0:
+                            parent = (p - 1) >> 3
+                            pk = keys[_U(parent)]
+                            if pk <= key:
+                                break
+                            keys[_U(p)] = pk
+                            e = cells[_U(parent)]
+                            cells[_U(p)] = e
+                            if e >= 0:
+                                state[_U(e)] = TRIAL | (p << POS_SHIFT)
+                            else:
+                                set_pos(state, e, p)
+                            p = parent
+                        keys[_U(p)] = key
+                        cells[_U(p)] = cell
+                        if cell >= 0:
+                            state[_U(cell)] = TRIAL | (p << POS_SHIFT)
+                        else:
+                            set_pos(state, cell, p)
+                        # The next cell to freeze is now on top: start loading its neighbourhood
+                        # (rows or planes away in memory) while this one is processed. Only a hint.
+                        j = cells[0]
+                        j ^= j >> 31
+                        _prefetch(state, j)
+                        if ndim == 3:
+                            if j >= s1:
+                                _prefetch(T, j - s1)
+                                _prefetch(state, j - s1)
+                            if j + s1 < ncell:
+                                _prefetch(T, j + s1)
+                                _prefetch(state, j + s1)
+                        if j >= s0:
+                            _prefetch(T, j - s0)
+                            _prefetch(state, j - s0)
+                        if j + s0 < ncell:
+                            _prefetch(T, j + s0)
+                            _prefetch(state, j + s0)
+                        if j >= 2 * s0:
+                            _prefetch(T, j - 2 * s0)
+                        if j + 2 * s0 < ncell:
+                            _prefetch(T, j + 2 * s0)
+                        if ndim == 3:
+                            if j >= s0 + s1:
+                                _prefetch(T, j - s0 - s1)
+                                _prefetch(T, j - s0 + s1)
+                            if j + s0 + s1 < ncell:
+                                _prefetch(T, j + s0 - s1)
+                                _prefetch(T, j + s0 + s1)
+                            if j >= 2 * s1:
+                                _prefetch(T, j - 2 * s1)
+                            if j + 2 * s1 < ncell:
+                                _prefetch(T, j + 2 * s1)
+                        if sstride:
+                            _prefetch(speed, j)
+                    # --- freeze ---
+                    T[_U(i)] = tcur
+                    frozen += 1
+                    if top >= 0:  # plain TRIAL: no flags to keep
+                        state[_U(i)] = FROZEN
                     else:
+                        st = state[_U(i)]
+                        state[_U(i)] = (st & KEEP) | FROZEN
+                        if nstop > 0 and (st & STOP):
+                            nstop -= 1
+                            if nstop == 0:
+                                stopped = True
+                                break
+                    if nb == batch.shape[0]:
+                        grown = np.empty(2 * nb, dtype=np.int64)
+                        grown[:nb] = batch
+                        batch = grown
+                    batch[nb] = i
+                    nb += 1
+                    if ORDER == 1 or hn == 0 or keys[0] > lim:
                         break
-                    keys[_U(p)] = bk
-                    e = cells[_U(best)]
-                    cells[_U(p)] = e
-                    if e >= 0:  # plain: write the state word without reading it
-                        state[_U(e)] = TRIAL | (p << POS_SHIFT)
-                    else:
-                        set_pos(state, e, p)
-                    p = best
-                while p > 0:
-                    parent = (p - 1) >> 3
-                    pk = keys[_U(parent)]
-                    if pk <= key:
-                        break
-                    keys[_U(p)] = pk
-                    e = cells[_U(parent)]
-                    cells[_U(p)] = e
-                    if e >= 0:
-                        state[_U(e)] = TRIAL | (p << POS_SHIFT)
-                    else:
-                        set_pos(state, e, p)
-                    p = parent
-                keys[_U(p)] = key
-                cells[_U(p)] = cell
-                if cell >= 0:
-                    state[_U(cell)] = TRIAL | (p << POS_SHIFT)
-                else:
-                    set_pos(state, cell, p)
-                # The next cell to freeze is now on top: start loading its neighbourhood
-                # (rows or planes away in memory) while this one is processed. Only a hint.
-                j = cells[0]
-                j ^= j >> 31
-                _prefetch(state, j)
-                if ndim == 3:
-                    if j >= s1:
-                        _prefetch(T, j - s1)
-                        _prefetch(state, j - s1)
-                    if j + s1 < ncell:
-                        _prefetch(T, j + s1)
-                        _prefetch(state, j + s1)
-                if j >= s0:
-                    _prefetch(T, j - s0)
-                    _prefetch(state, j - s0)
-                if j + s0 < ncell:
-                    _prefetch(T, j + s0)
-                    _prefetch(state, j + s0)
-                if j >= 2 * s0:
-                    _prefetch(T, j - 2 * s0)
-                if j + 2 * s0 < ncell:
-                    _prefetch(T, j + 2 * s0)
-                if ndim == 3:
-                    if j >= s0 + s1:
-                        _prefetch(T, j - s0 - s1)
-                        _prefetch(T, j - s0 + s1)
-                    if j + s0 + s1 < ncell:
-                        _prefetch(T, j + s0 - s1)
-                        _prefetch(T, j + s0 + s1)
-                    if j >= 2 * s1:
-                        _prefetch(T, j - 2 * s1)
-                    if j + 2 * s1 < ncell:
-                        _prefetch(T, j + 2 * s1)
-                if sstride:
-                    _prefetch(speed, j)
-            # --- freeze ---
-            T[_U(i)] = tcur
-            frozen += 1
-            if top >= 0:  # plain TRIAL: no flags to keep
-                state[_U(i)] = FROZEN
-            else:
-                st = state[_U(i)]
-                state[_U(i)] = (st & KEEP) | FROZEN
-                if nstop > 0 and (st & STOP):
-                    nstop -= 1
-                    if nstop == 0:
-                        stopped = True
-                        break
+                if stopped:
+                    break
+            i = batch[kb]
+            kb += 1
+            tcur = T[_U(i)]
             # Coordinates by a float reciprocal (an integer division costs ~40 cycles); exact
             # after the one-step correction since i < 2**31.
             c0 = int(i * inv_s0)
@@ -510,7 +543,8 @@ def _make_march(NDIM, ORDER):
                 if hn + 6 > MAX_HEAP:
                     return -1
                 keys, cells = heap_reserve(keys, cells, hn, 6)
-            # --- recompute the face neighbours, in memory order (axis 0 -, 1 -, 2 -, 2 +, ...) ---
+            # --- recompute the face neighbours, in memory order (axis 0 -, 1 -, 2 -, 2 +, ...),
+            # and at order 2 the cell two steps away behind a frozen one ---
             for d in range(2 * ndim):
                 m0 = c0
                 m1 = c1
@@ -559,7 +593,29 @@ def _make_march(NDIM, ORDER):
                 st = state[_U(n)]
                 low = st & LOW
                 if low < FAR:  # FROZEN or OUT
-                    continue
+                    if ORDER == 1 or low == OUT:
+                        continue
+                    # n is frozen: the TRIAL cell beyond it (not of the start band) has both
+                    # cells of its second-order stencil on this axis now (scikit-fmm updates it
+                    # too). This cell can be its t2 only if not above n (to TIE), which froze
+                    # first: only then can the update change anything, and only across a batch
+                    # boundary (equal keys are frozen together). T of a fixed source still in
+                    # the heap is inf.
+                    tmid = T[_U(n)]
+                    if tmid == INF or tmid < tcur - 2.0 * TIE * abs(tcur):
+                        continue
+                    m0 = 2 * m0 - c0
+                    m1 = 2 * m1 - c1
+                    m2 = 2 * m2 - c2
+                    if m0 < 0 or m0 >= n0 or m1 < 0 or m1 >= n1 or m2 < 0 or m2 >= n2:
+                        continue
+                    n = 2 * n - i
+                    if T[_U(n)] < INF:
+                        continue
+                    st = state[_U(n)]
+                    if (st & (LOW | BAND)) != TRIAL:
+                        continue
+                    low = TRIAL
                 o2 = ORDER == 2 and (st & BAND) == 0
                 # Per axis the smaller frozen face neighbour a (inf if none) and, for order 2,
                 # the frozen cell b beyond it (inf if none). T is inf off the frozen cells, so no
@@ -575,6 +631,17 @@ def _make_march(NDIM, ORDER):
                     a0 = tm
                     if o2 and m0 > 1 and tm < INF:
                         b0 = T[_U(n - 2 * s0)]
+                if o2 and abs(tp - tm) <= TIE * abs(a0):
+                    # A tie (to rounding): the stencil beyond the other side too, and the one of
+                    # the two with the smaller extrapolated value, so that a mirrored input gives
+                    # a mirrored answer (the side picked above depends on rounding here).
+                    if tp < tm:
+                        bq = T[_U(n - 2 * s0)] if m0 > 1 else INF
+                    else:
+                        bq = T[_U(n + 2 * s0)] if m0 < n0 - 2 else INF
+                    lim = a0 + TIE * abs(a0)
+                    if bq <= lim and (b0 > lim or bq > b0):
+                        b0 = bq
                 tm = T[_U(n - s1)] if m1 > 0 else INF
                 tp = T[_U(n + s1)] if m1 < n1 - 1 else INF
                 b1 = INF
@@ -586,6 +653,17 @@ def _make_march(NDIM, ORDER):
                     a1 = tm
                     if o2 and m1 > 1 and tm < INF:
                         b1 = T[_U(n - 2 * s1)]
+                if o2 and abs(tp - tm) <= TIE * abs(a1):
+                    # A tie (to rounding): the stencil beyond the other side too, and the one of
+                    # the two with the smaller extrapolated value, so that a mirrored input gives
+                    # a mirrored answer (the side picked above depends on rounding here).
+                    if tp < tm:
+                        bq = T[_U(n - 2 * s1)] if m1 > 1 else INF
+                    else:
+                        bq = T[_U(n + 2 * s1)] if m1 < n1 - 2 else INF
+                    lim = a1 + TIE * abs(a1)
+                    if bq <= lim and (b1 > lim or bq > b1):
+                        b1 = bq
                 a2 = INF
                 b2 = INF
                 if ndim == 3:
@@ -599,6 +677,18 @@ def _make_march(NDIM, ORDER):
                         a2 = tm
                         if o2 and m2 > 1 and tm < INF:
                             b2 = T[_U(n - 2)]
+                    if o2 and abs(tp - tm) <= TIE * abs(a2):
+                        # A tie (to rounding): the stencil beyond the other side too, and the
+                        # one of the two with the smaller extrapolated value, so that a mirrored
+                        # input gives a mirrored answer (the side picked above depends on
+                        # rounding here).
+                        if tp < tm:
+                            bq = T[_U(n - 2)] if m2 > 1 else INF
+                        else:
+                            bq = T[_U(n + 2)] if m2 < n2 - 2 else INF
+                        lim = a2 + TIE * abs(a2)
+                        if bq <= lim and (b2 > lim or bq > b2):
+                            b2 = bq
                 if sstride == 0:
                     rhs = rhs0
                 else:
@@ -607,9 +697,11 @@ def _make_march(NDIM, ORDER):
                 t = -1.0
                 if ORDER == 2:
                     # Second order where two upwind cells are frozen and t2 <= t1 (< inf).
-                    w0 = b0 <= a0 and a0 < INF
-                    w1 = b1 <= a1 and a1 < INF
-                    w2 = b2 <= a2 and a2 < INF
+                    # (t2 <= t1 to rounding: t1 and t2 are often mirror images of each other,
+                    # equal but for the last bits, and the two schemes differ by much more)
+                    w0 = b0 <= a0 + TIE * abs(a0) and a0 < INF
+                    w1 = b1 <= a1 + TIE * abs(a1) and a1 < INF
+                    w2 = b2 <= a2 + TIE * abs(a2) and a2 < INF
                     if w0 or w1 or w2:
                         v0 = (4.0 * a0 - b0) / 3.0 if w0 else a0
                         q0 = 2.25 * k0 if w0 else k0
@@ -622,11 +714,15 @@ def _make_march(NDIM, ORDER):
                         # every frozen value) and not above the first-order one-sided step
                         # t1 + h/F on any axis: that keeps T below the 4-connected Dijkstra time
                         # and guards against stencils straddling a sharp change of speed.
-                        if t < tcur:
+                        # (Both to rounding, TIE: on a front parallel to an axis, neighbours
+                        # along it are equal but for the last bits, and along a straight line
+                        # the second-order value is t1 + h/F but for them.)
+                        if t < tcur - TIE * abs(tcur):
                             t = -1.0
                         else:
                             g = g0 if sstride == 0 else np.sqrt(rhs)
-                            if t > a0 + g * h0 or t > a1 + g * h1 or t > a2 + g * h2:
+                            tt = t - TIE * t
+                            if tt > a0 + g * h0 or tt > a1 + g * h1 or tt > a2 + g * h2:
                                 t = -1.0
                 if t < 0.0:
                     t = _solve(a0, k0, a1, k1, a2, k2, rhs)
@@ -671,7 +767,7 @@ def _make_march(NDIM, ORDER):
 _MARCH = {(d, o): _make_march(d, o) for d in (2, 3) for o in (1, 2)}
 
 
-def march(T, state, speed, sstride, shape, spacing, ndim, order, sources, radius, nstop):
+def march(T, state, speed, sstride, shape, spacing, ndim, order, sources, values, radius, nstop, tmax):
     """Fast Marching from ``sources`` over the cells whose state is not OUT.
 
     Parameters
@@ -694,10 +790,16 @@ def march(T, state, speed, sstride, shape, spacing, ndim, order, sources, radius
         1 or 2.
     sources : ndarray, shape (k,), int64
         Flat indices of the source cells (not OUT).
+    values : ndarray, shape (k,) or (0,), float64
+        Fixed initial values of the sources (distinct cells; ``radius`` must then be 0), or
+        empty for ``T = 0`` on every source. A fixed source is never lowered by an update; it
+        is frozen when its turn comes, so values below 0 are frozen first.
     radius : int
         Chebyshev radius of the exact start band (0 for none).
     nstop : int
         Number of cells carrying the STOP bit; the march ends when all are frozen (0: never).
+    tmax : float
+        The march ends before freezing a value above ``tmax`` (``inf``: never).
 
     Returns
     -------
@@ -710,14 +812,23 @@ def march(T, state, speed, sstride, shape, spacing, ndim, order, sources, radius
        become TRIAL in the heap, and ``T`` goes back to ``inf`` on them: from here on ``T``
        holds frozen values only, a TRIAL cell's tentative value being its heap key.
     2. Pop the smallest TRIAL cell and freeze it (write its ``T``); stop if it was the last
-       STOP cell.
+       STOP cell, or before freezing a value above ``tmax``. At order 2, pop and freeze with it
+       every cell of the same value (to a relative ``TIE``) before step 3 (a batch), so that no
+       update sees one of two equal cells frozen and the other not.
     3. Recompute every non-frozen computable face neighbour from its frozen neighbours: per
        axis the smaller frozen face neighbour ``t1`` (and, for order 2, the frozen cell ``t2``
        beyond it); second order uses ``v = (4 t1 - t2) / 3`` with ``9/4`` times the coefficient
        where ``t2 <= t1``, and is kept only if causal (``>= `` the value just frozen) and not
        above ``t1 + h / F`` on any axis, else the first-order update is used (:func:`_solve`).
-       Push the cell, or decrease its key, if its value dropped.
-    4. When the march stops early, the remaining TRIAL cells go back to FAR (their ``T`` is
-       still ``inf``).
+       Push the cell, or decrease its key, if its value dropped. At order 2, also recompute
+       every TRIAL cell two steps away along an axis when the cell between is frozen: its
+       stencil on that axis has just become complete (as scikit-fmm does). Where the two
+       neighbours on an axis are equal (to ``TIE``), the stencil beyond either side is used,
+       the one with the smaller extrapolated value; ``t2 <= t1`` and causality are tested to
+       ``TIE`` as well. Without these the value of a cell would depend on which of two equal
+       keys is popped first (or on the last bits of two values equal by symmetry), and a
+       symmetric input would not give a symmetric answer.
+    4. When the march stops early (stop cells, ``tmax``), the remaining TRIAL cells go back to
+       FAR (their ``T`` is still ``inf``).
     """
-    return _MARCH[ndim, order](T, state, speed, sstride, shape, spacing, sources, radius, nstop)
+    return _MARCH[ndim, order](T, state, speed, sstride, shape, spacing, sources, values, radius, nstop, tmax)
