@@ -45,9 +45,17 @@ def bench(name: str) -> dict:
     report.pos_curve_summary(res.zones, res.prob, lane_spacing_of(m), form, sortie_bounds=bounds)
     t_old = time.perf_counter() - t0
     o = search.outcome
-    return dict(name=m.name, eta={s: o.eta(s) for s in (0.25, 0.5, 0.75)}, t50=o.time_to(0.5),
-                limit_t50=o.limit_time_to(0.5), final=o.final_pos, expected=o.expected_time_s,
-                t_new=t_new, t_old=t_old, duration=float(o.t_s[-1] - o.t_s[0]))
+    return dict(
+        name=m.name,
+        eta={s: o.eta(s) for s in (0.25, 0.5, 0.75)},
+        t50=o.time_to(0.5),
+        limit_t50=o.limit_time_to(0.5),
+        final=o.final_pos,
+        expected=o.expected_time_s,
+        t_new=t_new,
+        t_old=t_old,
+        duration=float(o.t_s[-1] - o.t_s[0]),
+    )
 
 
 def figures(quick: bool = False) -> list[dict]:
@@ -56,17 +64,36 @@ def figures(quick: bool = False) -> list[dict]:
     out = []
     for name in CASES[:1] if quick else CASES:
         r = bench(name)
-        print(f"{r['name']}: η 25/50/75 % = " + " / ".join(f"{v:.2f}" for v in r["eta"].values())
-              + f"; t50 {_hm(r['t50'])} (limit {_hm(r['limit_t50'])}); final POS {r['final']:.3f}; "
-              f"E[T] {_hm(r['expected'])} of {_hm(r['duration'])}; evaluation {r['t_new']:.2f} s "
-              f"(geometric curve {r['t_old']:.2f} s)", flush=True)
+        print(
+            f"{r['name']}: η 25/50/75 % = "
+            + " / ".join(f"{v:.2f}" for v in r["eta"].values())
+            + f"; t50 {_hm(r['t50'])} (limit {_hm(r['limit_t50'])}); final POS {r['final']:.3f}; "
+            f"E[T] {_hm(r['expected'])} of {_hm(r['duration'])}; evaluation {r['t_new']:.2f} s "
+            f"(geometric curve {r['t_old']:.2f} s)",
+            flush=True,
+        )
         for s, v in r["eta"].items():
-            out.append(figure(f"η({int(100 * s)} %) = POS / definite-range limit, {r['name']}", v, "",
-                              digits=2, note=f"t50 {_hm(r['t50'])}, limit's t50 {_hm(r['limit_t50'])}"))
-        out.append(figure(f"search evaluation, {r['name']}, warm: seconds more than the geometric curve",
-                          r["t_new"] - r["t_old"], "s", goal=("<=", 0.5), peer=r["t_old"],
-                          peer_name="geometric POS(t)", digits=2,
-                          note=f"{r['t_new']:.2f} s for every pass of every UAV on the whole input"))
+            out.append(
+                figure(
+                    f"η({int(100 * s)} %) = POS / definite-range limit, {r['name']}",
+                    v,
+                    "",
+                    digits=2,
+                    note=f"t50 {_hm(r['t50'])}, limit's t50 {_hm(r['limit_t50'])}",
+                )
+            )
+        out.append(
+            figure(
+                f"search evaluation, {r['name']}, warm: seconds more than the geometric curve",
+                r["t_new"] - r["t_old"],
+                "s",
+                goal=("<=", 0.5),
+                peer=r["t_old"],
+                peer_name="geometric POS(t)",
+                digits=2,
+                note=f"{r['t_new']:.2f} s for every pass of every UAV on the whole input",
+            )
+        )
     return out
 
 

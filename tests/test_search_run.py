@@ -65,8 +65,17 @@ def test_half_the_probability_beyond_the_grid_halves_the_pos(tmp_path):
     nx = ny = 60
     x = np.arange(nx) * 20.0
     h = 600 + 0.0 * x[None, :] + np.zeros((ny, 1))
-    with rasterio.open(tmp_path / "dem.tif", "w", driver="GTiff", width=nx, height=ny, count=1,
-                       dtype="float32", crs=crs, transform=from_origin(west, north, 20, 20)) as d:
+    with rasterio.open(
+        tmp_path / "dem.tif",
+        "w",
+        driver="GTiff",
+        width=nx,
+        height=ny,
+        count=1,
+        dtype="float32",
+        crs=crs,
+        transform=from_origin(west, north, 20, 20),
+    ) as d:
         d.write(h.astype(np.float32), 1)
     # the probability: two equal blobs, one over the DEM and one 5 km east of it
     px = 50.0
@@ -74,15 +83,29 @@ def test_half_the_probability_beyond_the_grid_halves_the_pos(tmp_path):
     xs = west - 1000 + (np.arange(w) + 0.5) * px
     ys = north - (np.arange(40) + 0.5) * px
     X, Y = np.meshgrid(xs, ys)
-    blob = lambda cx, cy: np.exp(-((X - cx) ** 2 + (Y - cy) ** 2) / (2 * 150.0 ** 2))  # noqa: E731
+    blob = lambda cx, cy: np.exp(-((X - cx) ** 2 + (Y - cy) ** 2) / (2 * 150.0**2))  # noqa: E731
     p = blob(west + 600, north - 600) + blob(west + 5600, north - 600)
-    with rasterio.open(tmp_path / "poc.tif", "w", driver="GTiff", width=w, height=40, count=1,
-                       dtype="float32", crs=crs, transform=from_origin(west - 1000, north, px, px)) as d:
+    with rasterio.open(
+        tmp_path / "poc.tif",
+        "w",
+        driver="GTiff",
+        width=w,
+        height=40,
+        count=1,
+        dtype="float32",
+        crs=crs,
+        transform=from_origin(west - 1000, north, px, px),
+    ) as d:
         d.write(p.astype(np.float32), 1)
-    mission = {"name": "half", "terrain": {"dem": "dem.tif", "cell_m": 20, "margin_m": 0},
-               "probability": {"raster": "poc.tif"}, "area": {"mass": 0.9},
-               "coverage": {"lane_spacing_m": 60}, "flight": {"height_agl_m": 50, "min_agl_m": 25},
-               "output": {"dir": "out", "formats": ["csv", "posterior"]}}
+    mission = {
+        "name": "half",
+        "terrain": {"dem": "dem.tif", "cell_m": 20, "margin_m": 0},
+        "probability": {"raster": "poc.tif"},
+        "area": {"mass": 0.9},
+        "coverage": {"lane_spacing_m": 60},
+        "flight": {"height_agl_m": 50, "min_agl_m": 25},
+        "output": {"dir": "out", "formats": ["csv", "posterior"]},
+    }
     (tmp_path / "m.yaml").write_text(yaml.safe_dump(mission))
     r = runner.invoke(app, ["run", str(tmp_path / "m.yaml"), "-q"])
     assert r.exit_code == 0, r.output
@@ -105,7 +128,7 @@ def test_a_camera_narrower_than_the_lanes_finds_less_and_says_why(golden_run):
     res = team.run(mission)
     prob, outside = res.input_prob
     swath = SwathSensor(80.0)
-    cam = CameraSensor(hfov_deg=40.0, image_px=2000)           # 36 m wide at 50 m: lanes are 80
+    cam = CameraSensor(hfov_deg=40.0, image_px=2000)  # 36 m wide at 50 m: lanes are 80
     assert cam.lane_spacing_m(50.0) < 80.0
     a, _ = evaluate_search(res.formation.tracks, swath, res.inputs.terrain, prob, poa_outside_grid=outside)
     b, passes = evaluate_search(res.formation.tracks, cam, res.inputs.terrain, prob, poa_outside_grid=outside)

@@ -82,19 +82,26 @@ def test_a_spacing_wider_than_the_camera_sees_is_warned_with_the_spacing_that_co
     from fm2plan.coverage.sensors import spacing_warning
 
     cam = {"kind": "camera", "hfov_deg": 60.0, "image_px": 4000}
-    m = parse_mission({**BASE, "sensor": cam, "coverage": {"lane_spacing_m": 150.0},
-                       "flight": {"height_agl_m": 60.0}}, tmp_path)
-    full = 2 * 60.0 * math.tan(math.radians(30.0))           # 69.3 m: the footprint at 60 m
+    m = parse_mission(
+        {**BASE, "sensor": cam, "coverage": {"lane_spacing_m": 150.0}, "flight": {"height_agl_m": 60.0}},
+        tmp_path,
+    )
+    full = 2 * 60.0 * math.tan(math.radians(30.0))  # 69.3 m: the footprint at 60 m
     w = spacing_warning(m)
     assert w is not None and "coverage.lane_spacing_m 150 m" in w and f"{full:.1f} m" in w
     m2 = parse_mission({**BASE, "sensor": cam, "flight": {"height_agl_m": 60.0}}, tmp_path)
     assert spacing_warning(m2) is None and lane_spacing_of(m2) == pytest.approx(full)
 
 
-@pytest.mark.parametrize("bad, where", [({"kind": "radar"}, "sensor.kind"),
-                                        ({"kind": "camera", "hfov_deg": 60}, "sensor.image_px"),
-                                        ({"kind": "sweep_width", "sweep_width_m": 50, "law": "cubic"}, "sensor.law"),
-                                        ({"kind": "sweep_width"}, "sensor.sweep_width_m")])
+@pytest.mark.parametrize(
+    "bad, where",
+    [
+        ({"kind": "radar"}, "sensor.kind"),
+        ({"kind": "camera", "hfov_deg": 60}, "sensor.image_px"),
+        ({"kind": "sweep_width", "sweep_width_m": 50, "law": "cubic"}, "sensor.law"),
+        ({"kind": "sweep_width"}, "sensor.sweep_width_m"),
+    ],
+)
 def test_bad_sensor_sections_name_the_field(tmp_path, bad, where):
     with pytest.raises(Exception, match=where.replace(".", r"\.")):
         parse_mission({**BASE, "sensor": bad}, tmp_path)

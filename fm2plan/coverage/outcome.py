@@ -20,7 +20,15 @@ from fm2plan.core.model import GROUND, Track
 from fm2plan.coverage.limits import definite_range_limit, stone_limit
 from fm2plan.coverage.pod import Passes
 
-__all__ = ["SHARES", "Search", "SearchOutcome", "airborne_distance", "evaluate_search", "posterior", "search_outcome"]
+__all__ = [
+    "SHARES",
+    "Search",
+    "SearchOutcome",
+    "airborne_distance",
+    "evaluate_search",
+    "posterior",
+    "search_outcome",
+]
 
 SHARES = (0.25, 0.5, 0.75, 1.0)  # shares of the plan's duration at which η is reported
 
@@ -217,10 +225,18 @@ def posterior(
     return left / rest, found
 
 
-def evaluate_search(tracks: Sequence[Track], sensor, terrain, prob: np.ndarray, *,
-                    poa_outside_grid: float = 0.0, zone_labels: np.ndarray | None = None,
-                    height_agl_m: float = 60.0, n_times: int = 500,
-                    extra_times=None) -> tuple[SearchOutcome, Passes]:
+def evaluate_search(
+    tracks: Sequence[Track],
+    sensor,
+    terrain,
+    prob: np.ndarray,
+    *,
+    poa_outside_grid: float = 0.0,
+    zone_labels: np.ndarray | None = None,
+    height_agl_m: float = 60.0,
+    n_times: int = 500,
+    extra_times=None,
+) -> tuple[SearchOutcome, Passes]:
     """The detection passes of ``tracks`` and the POS(t) they give on ``prob``.
 
     Parameters
@@ -243,9 +259,17 @@ def evaluate_search(tracks: Sequence[Track], sensor, terrain, prob: np.ndarray, 
     from fm2plan.coverage.pod import pass_events
 
     passes = pass_events(tracks, sensor, terrain.grid, terrain.height)
-    out = search_outcome(passes, prob, terrain.grid.cell_area, tracks, sensor.sweep_width_at(height_agl_m),
-                         poa_outside_grid=poa_outside_grid, zone_labels=zone_labels, n_times=n_times,
-                         extra_times=extra_times)
+    out = search_outcome(
+        passes,
+        prob,
+        terrain.grid.cell_area,
+        tracks,
+        sensor.sweep_width_at(height_agl_m),
+        poa_outside_grid=poa_outside_grid,
+        zone_labels=zone_labels,
+        n_times=n_times,
+        extra_times=extra_times,
+    )
     return out, passes
 
 

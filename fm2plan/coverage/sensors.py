@@ -264,8 +264,13 @@ def sensor_for(mission) -> Sensor:
     """
     s = mission.sensor
     if s.kind == "camera":
-        return CameraSensor(hfov_deg=s.hfov_deg, image_px=s.image_px, target_size_m=s.target_size_m,
-                            min_px=s.min_px, p_detect=s.p_detect)
+        return CameraSensor(
+            hfov_deg=s.hfov_deg,
+            image_px=s.image_px,
+            target_size_m=s.target_size_m,
+            min_px=s.min_px,
+            p_detect=s.p_detect,
+        )
     if s.kind == "sweep_width":
         return SweepWidthSensor(sweep_width_m=s.sweep_width_m, law=s.law)
     c = mission.coverage

@@ -252,7 +252,6 @@ def _render(mission: Mission, result, stage: Path, figures, drawing: list) -> No
     draw = drawn[0].load() if drawn else None
     terrain = LonLatOnce(result.inputs.terrain)
     form = result.formation
-    prob = result.prob
     bounds = [t for s in form.sorties for t in (s.t_start_s, s.t_end_s)] or None
     here = bool(drawn) and F.data_bytes(result) > F.BESIDE_MAX_BYTES
     if here and figures is not None:
@@ -347,17 +346,31 @@ def plan_search(mission: Mission, result, sortie_bounds=None):
     form = result.formation
     labels = result.zones.labels if result.zones is not None else None
     outcome, passes = evaluate_search(
-        form.tracks, sensor, result.inputs.terrain, prob, poa_outside_grid=outside, zone_labels=labels,
-        height_agl_m=h, extra_times=sortie_bounds,
+        form.tracks,
+        sensor,
+        result.inputs.terrain,
+        prob,
+        poa_outside_grid=outside,
+        zone_labels=labels,
+        height_agl_m=h,
+        extra_times=sortie_bounds,
     )
     pod = passes.pod()
     post, found = posterior(prob, pod, poa_outside_grid=outside)
     counts = passes.count()
     in_zones = labels > 0 if labels is not None else np.ones(counts.shape, bool)
     per_cell = float(counts[in_zones].mean()) if in_zones.any() else 0.0
-    return Search(outcome=outcome, passes=passes, pod=pod, posterior=post, found=found, sensor=sensor,
-                  lane_spacing_m=lane_spacing_of(mission), sweep_width_m=sensor.sweep_width_at(h),
-                  passes_per_zone_cell=per_cell)
+    return Search(
+        outcome=outcome,
+        passes=passes,
+        pod=pod,
+        posterior=post,
+        found=found,
+        sensor=sensor,
+        lane_spacing_m=lane_spacing_of(mission),
+        sweep_width_m=sensor.sweep_width_at(h),
+        passes_per_zone_cell=per_cell,
+    )
 
 
 class _Background:

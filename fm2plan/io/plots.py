@@ -503,8 +503,14 @@ def plot_pos_curve(
         ax.axhline(100.0 * final, color=COLORS[1], ls=":", lw=0.8)
         for lim, style, name in ((limit_definite, "-", "definite-range"), (limit_stone, "-.", "Stone")):
             if lim is not None and len(lim) == len(t):
-                ax.plot(t, 100.0 * np.asarray(lim, float), color="0.45", ls=style, lw=0.9,
-                        label=f"limit, same effort ({name})")
+                ax.plot(
+                    t,
+                    100.0 * np.asarray(lim, float),
+                    color="0.45",
+                    ls=style,
+                    lw=0.9,
+                    label=f"limit, same effort ({name})",
+                )
         if poa is not None:
             ax.axhline(100.0 * poa, color="k", ls="--", lw=0.8, label=f"POA {100.0 * poa:.1f} %")
         marks = ((0.5, t50_s, COLORS[2]), (0.9, t90_s, COLORS[0]))

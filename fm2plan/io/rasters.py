@@ -22,8 +22,16 @@ def write_grid_tif(path, values: np.ndarray, grid, *, description: str, unit: st
     west = grid.x0 - 0.5 * grid.cell
     north = grid.y0 + (grid.ny - 0.5) * grid.cell
     with rasterio.open(
-        path, "w", driver="GTiff", width=grid.nx, height=grid.ny, count=1, dtype="float32",
-        crs=grid.crs, transform=from_origin(west, north, grid.cell, grid.cell), compress="deflate",
+        path,
+        "w",
+        driver="GTiff",
+        width=grid.nx,
+        height=grid.ny,
+        count=1,
+        dtype="float32",
+        crs=grid.crs,
+        transform=from_origin(west, north, grid.cell, grid.cell),
+        compress="deflate",
     ) as dst:
         dst.write(a, 1)
         dst.set_band_description(1, description)
@@ -34,5 +42,6 @@ def write_posterior(job, search) -> None:
     """``posterior.tif``: the posterior probability per km² of each planning cell."""
     grid = job.result.inputs.terrain.grid
     per_km2 = search.posterior / (grid.cell_area / 1e6)
-    write_grid_tif(job.stage / "posterior.tif", per_km2, grid, description="posterior probability",
-                   unit="1/km2")
+    write_grid_tif(
+        job.stage / "posterior.tif", per_km2, grid, description="posterior probability", unit="1/km2"
+    )

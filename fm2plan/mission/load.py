@@ -361,7 +361,9 @@ def _sensor(sec: _Section, coverage: CoverageConfig) -> DetectionSensorConfig:
     out = {"kind": kind}
     if kind == "camera":
         if coverage.sensor is not None:
-            raise MissionError("give the camera once: sensor (kind camera) or coverage.sensor", "coverage.sensor")
+            raise MissionError(
+                "give the camera once: sensor (kind camera) or coverage.sensor", "coverage.sensor"
+            )
         out["hfov_deg"] = sec.number("hfov_deg", gt=0, lt=180, required=True)
         n = sec.integer("image_px", ge=1)
         if n is None:

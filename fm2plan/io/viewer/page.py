@@ -838,8 +838,10 @@ class _Page:
             }
         ]
         # the best any plan with the same effort could find by then (report's pos_curve)
-        for key, name, dash in (("limit_definite", "limit (definite range)", "solid"),
-                                ("limit_stone", "limit (Stone, exponential)", "dashdot")):
+        for key, name, dash in (
+            ("limit_definite", "limit (definite range)", "solid"),
+            ("limit_stone", "limit (Stone, exponential)", "dashdot"),
+        ):
             lim = pc.get(key)
             if isinstance(lim, list) and len(lim) == len(t):
                 q = np.asarray([v if isinstance(v, (int, float)) else np.nan for v in lim], float)
