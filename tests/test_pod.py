@@ -200,3 +200,20 @@ def test_ground_phase_does_not_search_and_pos_rises_in_time():
     half = ev.pos_at(prob, [tr.t[1] / 2])[0]
     lane = (prob * pod).sum()
     assert 0.4 * lane < half < 0.6 * lane
+
+
+def test_strips_of_rows_give_the_same_passes(monkeypatch):
+    """The state is kept for one strip of grid rows at a time (a big grid's memory): any strip
+    size gives the same passes."""
+    from fm2plan.coverage import pod as podmod
+
+    rng = np.random.default_rng(8)
+    g = _grid(40)
+    ground = rng.uniform(0, 20, g.shape)
+    tracks = [_track(rng.uniform(0, 400, (6, 2)), 60.0 + 5 * u, name=f"u{u}") for u in range(2)]
+    cam = CameraSensor(hfov_deg=70, image_px=3000, p_detect=0.7)
+    whole = pass_events(tracks, cam, g, ground)
+    monkeypatch.setattr(podmod, "STRIP_CELLS", 7 * g.nx)  # strips of 7 rows
+    strips = pass_events(tracks, cam, g, ground)
+    assert np.array_equal(whole.pod(), strips.pod()) and np.array_equal(whole.count(), strips.count())
+    assert np.array_equal(np.sort(whole.t), np.sort(strips.t))

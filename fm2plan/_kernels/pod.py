@@ -17,11 +17,11 @@ from the first or the last sample of the pass, whichever is clear and better). T
 is sampled every half cell along the ray, bilinear on ``ground``, from the target up to the
 height of the highest ground (``gmax``): above it nothing can block.
 
-Nothing is validated or allocated here. Per-cell state (``nx * ny``, flat): ``last`` (int64, the
-last segment with the cell in view, -1 when none is open), ``first`` and ``best`` (int64
-segments), ``best_f`` (float64, the fraction along ``best`` of its closest point), ``best_d2``
-and ``prev_d2`` (float64), ``risen`` (int8); ``touched`` (int64, the cells with a run, as many
-as ``counts[1]``). Events go to ``ev_cell``, ``ev_t``, ``ev_p`` up to their length;
+Nothing is validated or allocated here. Per-cell state (``nx * ny``, flat): ``last`` (int32, the
+last segment with the cell in view, -1 when none is open), ``first`` and ``best`` (int32
+segments), ``best_f`` (float32, the fraction along ``best`` of its closest point), ``best_d2``
+(float64: the law reads it at the edge of the view), ``prev_d2`` (float32), ``risen`` (int8);
+``touched`` (int32, the cells with a run, as many as ``counts[1]``). Events go to ``ev_cell`` (int32), ``ev_t``, ``ev_p`` up to their length;
 ``counts[0]`` counts them (beyond the length: the caller enlarges and calls again).
 """
 
@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from fm2plan._kernels.config import JIT
@@ -96,6 +97,8 @@ def _close(
     x0,
     y0,
     cell,
+    ns,
+    j_lo,
     ny,
     law,
     a,
@@ -114,8 +117,8 @@ def _close(
     ev_p,
     counts,
 ):
-    i = c // ny
-    j = c - i * ny
+    i = c // ns
+    j = j_lo + (c - i * ns)
     tx = x0 + i * cell
     ty = y0 + j * cell
     tz = ground[i, j]
@@ -126,7 +129,7 @@ def _close(
     if pb > 0.0 and (not los or _clear(ground, x0, y0, inv, ux, uy, uz, tx, ty, tz, gmax, 0.5 * cell)):
         p = pb
     else:
-        for k in (first[c], last[c] + 1):
+        for k in (np.int64(first[c]), np.int64(last[c]) + 1):
             d = math.sqrt((sx[k] - tx) ** 2 + (sy[k] - ty) ** 2)
             pk = law_p(law, d, sz[k] - tz, a, b, c_, p0)
             if pk > p and (
@@ -136,7 +139,7 @@ def _close(
     if p > 0.0:
         n = counts[0]
         if n < ev_cell.shape[0]:
-            ev_cell[n] = c
+            ev_cell[n] = i * ny + j
             ev_t[n] = st[first[c]]
             ev_p[n] = p
         counts[0] = n + 1
@@ -163,6 +166,8 @@ def passes(
     gmin,
     gmax,
     los,
+    j_lo,
+    j_hi,
     first,
     last,
     best,
@@ -176,8 +181,11 @@ def passes(
     ev_p,
     counts,
 ):
-    """Every pass of one track (module notes); ``reach``: horizontal radius of view, metres."""
+    """Every pass of one track over the grid rows ``j_lo <= j < j_hi`` (module notes; the state
+    arrays hold those rows' cells, ``i * (j_hi - j_lo) + j - j_lo``); ``reach``: horizontal
+    radius of view, metres."""
     nx, ny = ground.shape
+    ns = j_hi - j_lo
     inv = 1.0 / cell
     nt = 0
     for k in range(sx.shape[0] - 1):
@@ -194,10 +202,12 @@ def passes(
         if r <= 0.0:
             continue
         r2 = r * r
+        j0 = max(int(math.ceil((min(ay, ay + ey) - r - y0) * inv)), j_lo)
+        j1 = min(int(math.floor((max(ay, ay + ey) + r - y0) * inv)), j_hi - 1)
+        if j0 > j1:
+            continue
         i0 = max(int(math.ceil((min(ax, ax + ex) - r - x0) * inv)), 0)
         i1 = min(int(math.floor((max(ax, ax + ex) + r - x0) * inv)), nx - 1)
-        j0 = max(int(math.ceil((min(ay, ay + ey) - r - y0) * inv)), 0)
-        j1 = min(int(math.floor((max(ay, ay + ey) + r - y0) * inv)), ny - 1)
         for i in range(i0, i1 + 1):
             qx = (x0 + i * cell) - ax
             for j in range(j0, j1 + 1):
@@ -214,7 +224,7 @@ def passes(
                     h = sz[k] + f * (sz[k + 1] - sz[k]) - ground[i, j]
                     if h <= 0.0 or d2 > (h * b) ** 2 or d2 + h * h > c_ * c_:
                         continue
-                c = i * ny + j
+                c = i * ns + (j - j_lo)
                 lc = last[c]
                 if lc >= 0 and lc == k - 1 and not (risen[c] and d2 < prev_d2[c]):
                     if d2 < best_d2[c]:
@@ -235,6 +245,8 @@ def passes(
                             x0,
                             y0,
                             cell,
+                            ns,
+                            j_lo,
                             ny,
                             law,
                             a,
@@ -276,6 +288,8 @@ def passes(
                 x0,
                 y0,
                 cell,
+                ns,
+                j_lo,
                 ny,
                 law,
                 a,

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["definite_range_limit", "stone_limit"]
+__all__ = ["definite_range_limit", "limits", "stone_limit"]
 
 
 def _sorted_cells(prob, cell_area_m2: float) -> tuple[np.ndarray, float]:
@@ -38,7 +38,45 @@ def _sorted_cells(prob, cell_area_m2: float) -> tuple[np.ndarray, float]:
     if not a > 0:
         raise ValueError(f"cell_area_m2 must be > 0, got {cell_area_m2!r}")
     p = p[p > 0]
-    return np.sort(p)[::-1], a
+    p.sort()
+    return p[::-1], a
+
+
+def _definite(p: np.ndarray, cum: np.ndarray, a: float, z: np.ndarray) -> np.ndarray:
+    j = np.minimum(np.floor(z / a).astype(np.int64), len(p))
+    part = np.where(j < len(p), p[np.minimum(j, max(len(p) - 1, 0))] if len(p) else 0.0, 0.0)
+    return np.where(j > 0, cum[np.maximum(j - 1, 0)], 0.0) + (z - j * a) / a * part
+
+
+def _stone(p: np.ndarray, cum: np.ndarray, a: float, z: np.ndarray) -> np.ndarray:
+    if len(p) == 0:
+        return np.zeros_like(z)
+    S = np.log(p)  # then Σ_{i<=j} ln d_i, in place (a big grid's cells: few temporaries)
+    np.cumsum(S, out=S)
+    j = np.arange(1, len(p) + 1, dtype=np.float64)
+    j *= np.log(a)
+    S -= j
+    del j
+
+    def z_at(j):  # the effort at which cell j (0-based) becomes active: a (S_j - (j+1) ln d_j)
+        return a * (S[j] - (j + 1) * (np.log(p[j]) - np.log(a)))
+
+    # k = the number of active cells: the last j with Z_j <= z, by bisection (Z_j grows with j)
+    lo = np.zeros(z.shape, np.int64)  # Z_0 = 0 <= z
+    hi = np.full(z.shape, len(p) - 1, np.int64)
+    top = z_at(hi) <= z
+    lo[top] = hi[top]
+    while True:
+        open_ = hi - lo > 1
+        if not open_.any():
+            break
+        mid = (lo + hi) // 2
+        ok = z_at(mid) <= z
+        lo = np.where(open_ & ok, mid, lo)
+        hi = np.where(open_ & ~ok, mid, hi)
+    k = lo + 1
+    lam = np.exp((S[k - 1] - z / a) / k)
+    return np.where(z > 0, np.maximum(cum[k - 1] - k * a * lam, 0.0), 0.0)
 
 
 def definite_range_limit(prob, cell_area_m2: float, effort_m2) -> np.ndarray:
@@ -59,12 +97,7 @@ def definite_range_limit(prob, cell_area_m2: float, effort_m2) -> np.ndarray:
     ndarray, float64, the shape of ``effort_m2``
         The limit, in [0, sum(prob)].
     """
-    p, a = _sorted_cells(prob, cell_area_m2)
-    z = np.maximum(np.asarray(effort_m2, dtype=np.float64), 0.0)
-    cum = np.concatenate([[0.0], np.cumsum(p)])
-    nxt = np.concatenate([p, [0.0]])  # the cell taken in part (none beyond the last)
-    j = np.minimum(np.floor(z / a).astype(np.int64), len(p))
-    return cum[j] + (z - j * a) / a * nxt[j]
+    return limits(prob, cell_area_m2, effort_m2)[0]
 
 
 def stone_limit(prob, cell_area_m2: float, effort_m2) -> np.ndarray:
@@ -91,16 +124,12 @@ def stone_limit(prob, cell_area_m2: float, effort_m2) -> np.ndarray:
     densest cells are active, ``ln λ = (S_j - Z/a)/j`` with ``S_j = Σ_{i≤j} ln d_i``, and the
     POS is ``Σ_{i≤j} p_i - j a λ``.
     """
+    return limits(prob, cell_area_m2, effort_m2)[1]
+
+
+def limits(prob, cell_area_m2: float, effort_m2) -> tuple[np.ndarray, np.ndarray]:
+    """Both limits at once (one sort of the cells): ``(definite_range, stone)``."""
     p, a = _sorted_cells(prob, cell_area_m2)
     z = np.maximum(np.asarray(effort_m2, dtype=np.float64), 0.0)
-    if len(p) == 0:
-        return np.zeros_like(z)
-    ld = np.log(p / a)
-    S = np.cumsum(ld)
-    j = np.arange(1, len(p) + 1)
-    Zj = a * (S - j * ld)  # effort at which cell j (1-based) becomes active
-    k = np.searchsorted(Zj, z, side="right")  # number of active cells, >= 1
-    k = np.clip(k, 1, len(p))
-    lam = np.exp((S[k - 1] - z / a) / k)
     cum = np.cumsum(p)
-    return np.maximum(cum[k - 1] - k * a * lam, 0.0)
+    return _definite(p, cum, a, z), _stone(p, cum, a, z)

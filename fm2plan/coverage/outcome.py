@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fm2plan.core.model import GROUND, Track
-from fm2plan.coverage.limits import definite_range_limit, stone_limit
+from fm2plan.coverage.limits import limits
 from fm2plan.coverage.pod import Passes
 
 __all__ = [
@@ -190,11 +190,12 @@ def search_outcome(
     pos = passes.pos_at(prob, t)
     effort = sweep_width_m * airborne_distance(tracks, t)
     outside_zones = 0.0 if zone_labels is None else float(prob[np.asarray(zone_labels) == 0].sum())
+    lim_definite, lim_stone = limits(prob, cell_area_m2, effort)
     return SearchOutcome(
         t_s=t,
         pos=pos,
-        limit_definite=definite_range_limit(prob, cell_area_m2, effort),
-        limit_stone=stone_limit(prob, cell_area_m2, effort),
+        limit_definite=lim_definite,
+        limit_stone=lim_stone,
         effort_m2=effort,
         poa_outside_grid=float(poa_outside_grid),
         poa_outside_zones=outside_zones,
@@ -280,10 +281,9 @@ class Search:
     Parameters
     ----------
     outcome : SearchOutcome
-    passes : Passes
-    pod : ndarray, shape (nx, ny), float64
+    pod : ndarray, shape (nx, ny), float32
         POD per planning cell.
-    posterior : ndarray, shape (nx, ny), float64
+    posterior : ndarray, shape (nx, ny), float32
         The probability after the search (:func:`posterior`).
     found : float
         The mass found, ``Σ p POD``.
@@ -296,7 +296,6 @@ class Search:
     """
 
     outcome: SearchOutcome
-    passes: Passes
     pod: np.ndarray
     posterior: np.ndarray
     found: float

@@ -22,6 +22,7 @@ from fm2plan.core.model import GROUND, Grid, Track
 
 __all__ = ["Passes", "pass_events", "samples_of"]
 
+STRIP_CELLS = 500_000  # cells of per-cell state at a time (pass_events)
 SHARP_COS = math.cos(math.radians(30.0))  # corners sharper than this are sampled exactly
 
 
@@ -33,7 +34,7 @@ class Passes:
     ----------
     shape : (int, int)
         The grid's ``(nx, ny)``.
-    cell : ndarray, shape (n,), int64
+    cell : ndarray, shape (n,), int32
         Flat index ``i * ny + j`` of the cell each pass sees.
     t : ndarray, shape (n,), float64, seconds
         When the pass starts seeing the cell; sorted.
@@ -170,72 +171,80 @@ def pass_events(
     cell = float(grid.cell)
     step = float(step_m) if step_m else max(min(cell, reach) / 3.0, 1e-3)
     nx, ny = grid.shape
-    ncell = nx * ny
-    first = np.zeros(ncell, np.int64)
-    last = np.full(ncell, -1, np.int64)
-    best = np.zeros(ncell, np.int64)
-    best_f = np.zeros(ncell, np.float64)
+    # the grid's rows in strips of at most STRIP_CELLS cells: the per-cell state (33 bytes a
+    # cell, in the smallest types that hold it) is that of one strip at a time
+    ns = max(1, min(ny, STRIP_CELLS // max(nx, 1)))
+    ncell = nx * ns
+    first = np.zeros(ncell, np.int32)
+    last = np.full(ncell, -1, np.int32)
+    best = np.zeros(ncell, np.int32)
+    best_f = np.zeros(ncell, np.float32)
     best_d2 = np.zeros(ncell, np.float64)
-    prev_d2 = np.zeros(ncell, np.float64)
+    prev_d2 = np.zeros(ncell, np.float32)
     risen = np.zeros(ncell, np.int8)
-    touched = np.zeros(ncell, np.int64)
+    touched = np.zeros(ncell, np.int32)
     gmin, gmax = float(ground.min()), float(ground.max())
     cells, times, probs, uavs = [], [], [], []
     for u, tr in enumerate(tracks):
         x, y, z, t, air = samples_of(tr, step)
-        cap = max(1024, 4 * len(x))
-        while True:
-            ev_c = np.empty(cap, np.int64)
-            ev_t = np.empty(cap, np.float64)
-            ev_p = np.empty(cap, np.float64)
-            counts = np.zeros(2, np.int64)
-            last[:] = -1
-            _passes(
-                x,
-                y,
-                z,
-                t,
-                air,
-                ground,
-                float(grid.x0),
-                float(grid.y0),
-                cell,
-                int(law),
-                float(a),
-                float(b),
-                float(c),
-                float(p0),
-                float(reach),
-                gmin,
-                gmax,
-                bool(line_of_sight),
-                first,
-                last,
-                best,
-                best_f,
-                best_d2,
-                prev_d2,
-                risen,
-                touched,
-                ev_c,
-                ev_t,
-                ev_p,
-                counts,
-            )
-            if counts[0] <= cap:
-                break
-            cap = int(counts[0])
-        n = int(counts[0])
-        cells.append(ev_c[:n])
-        times.append(ev_t[:n])
-        probs.append(ev_p[:n])
-        uavs.append(np.full(n, u, np.int32))
+        for j_lo in range(0, ny, ns):
+            j_hi = min(ny, j_lo + ns)
+            cap = max(1024, 4 * len(x))
+            while True:
+                ev_c = np.empty(cap, np.int32)
+                ev_t = np.empty(cap, np.float64)
+                ev_p = np.empty(cap, np.float64)
+                counts = np.zeros(2, np.int64)
+                last[:] = -1
+                _passes(
+                    x,
+                    y,
+                    z,
+                    t,
+                    air,
+                    ground,
+                    float(grid.x0),
+                    float(grid.y0),
+                    cell,
+                    int(law),
+                    float(a),
+                    float(b),
+                    float(c),
+                    float(p0),
+                    float(reach),
+                    gmin,
+                    gmax,
+                    bool(line_of_sight),
+                    j_lo,
+                    j_hi,
+                    first,
+                    last,
+                    best,
+                    best_f,
+                    best_d2,
+                    prev_d2,
+                    risen,
+                    touched,
+                    ev_c,
+                    ev_t,
+                    ev_p,
+                    counts,
+                )
+                if counts[0] <= cap:
+                    break
+                cap = int(counts[0])
+            n = int(counts[0])
+            cells.append(ev_c[:n].copy())  # copies: the buffers (up to 4 events a sample) go
+            times.append(ev_t[:n].copy())
+            probs.append(ev_p[:n].copy())
+            del ev_c, ev_t, ev_p
+            uavs.append(np.full(n, u, np.int32))
 
     def cat(v, d):
         return np.concatenate(v) if v else np.zeros(0, d)
 
     cell_a, t_a, p_a, u_a = (
-        cat(cells, np.int64),
+        cat(cells, np.int32),
         cat(times, np.float64),
         cat(probs, np.float64),
         cat(uavs, np.int32),

@@ -356,15 +356,16 @@ def plan_search(mission: Mission, result, sortie_bounds=None):
         extra_times=sortie_bounds,
     )
     pod = passes.pod()
-    post, found = posterior(prob, pod, poa_outside_grid=outside)
     counts = passes.count()
+    del passes  # the events are not kept: the outputs hold the grids, in float32
+    post, found = posterior(prob, pod, poa_outside_grid=outside)
     in_zones = labels > 0 if labels is not None else np.ones(counts.shape, bool)
     per_cell = float(counts[in_zones].mean()) if in_zones.any() else 0.0
+    del counts, in_zones
     return Search(
         outcome=outcome,
-        passes=passes,
-        pod=pod,
-        posterior=post,
+        pod=pod.astype(np.float32),
+        posterior=post.astype(np.float32),
         found=found,
         sensor=sensor,
         lane_spacing_m=lane_spacing_of(mission),
