@@ -17,11 +17,13 @@ from the first or the last sample of the pass, whichever is clear and better). T
 is sampled every half cell along the ray, bilinear on ``ground``, from the target up to the
 height of the highest ground (``gmax``): above it nothing can block.
 
-Nothing is validated or allocated here. Per-cell state (``nx * ny``, flat): ``last`` (int32, the
-last segment with the cell in view, -1 when none is open), ``first`` and ``best`` (int32
-segments), ``best_f`` (float32, the fraction along ``best`` of its closest point), ``best_d2``
-(float64: the law reads it at the edge of the view), ``prev_d2`` (float32), ``risen`` (int8);
-``touched`` (int32, the cells with a run, as many as ``counts[1]``). Events go to ``ev_cell`` (int32), ``ev_t``, ``ev_p`` up to their length;
+Nothing is validated or allocated here. Per-cell state, for the cells of the grid rows
+``j_lo <= j < j_hi`` (flat, ``i * (j_hi - j_lo) + j - j_lo``): ``last`` (int32, the last segment
+with the cell in view, -1 when none is open), ``first`` and ``best`` (int32 segments),
+``best_f`` (float32, the fraction along ``best`` of its closest point), ``best_d2`` (float64:
+the law reads it at the edge of the view), ``prev_d2`` (float32), ``risen`` (int8); ``touched``
+(int32, the cells with a run, as many as ``counts[1]``). Events (the cell's index on the whole
+grid, int32; time; probability) go to ``ev_cell``, ``ev_t``, ``ev_p`` up to their length;
 ``counts[0]`` counts them (beyond the length: the caller enlarges and calls again).
 """
 
