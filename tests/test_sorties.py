@@ -527,49 +527,21 @@ def test_report_sorties_match_the_rows(sorties):
         assert s["distance_m"] == pytest.approx(np.linalg.norm(np.diff(p, axis=0), axis=1).sum(), rel=2e-3)
 
 
-def _weighted_cover(run_, polylines_by_part) -> list[float]:
-    """POC-weighted coverage of the zones by lane-wide swaths of each part's polylines, on our
-    own lattice of the zones (lane / 10) weighted with the mission's own probability input."""
-    import shapely
-    from shapely.geometry import LineString
-    from shapely.ops import unary_union
-
-    from tests.flight_checks import _density
-
-    lane = lane_spacing_of(run_.mission)
-    zones = sc.zone_polygons(run_.out, run_.crs)
-    x0, y0, x1, y1 = zones.bounds
-    step = lane / 10.0
-    X, Y = np.meshgrid(np.arange(x0, x1, step) + 0.5 * step, np.arange(y0, y1, step) + 0.5 * step)
-    inside = shapely.contains_xy(zones, X, Y)
-    px, py = X[inside], Y[inside]
-    w = _density(run_.mission, run_.crs, px, py, lane)
-    out = []
-    for lines in polylines_by_part:
-        sw = unary_union([LineString(ln).buffer(0.5 * lane) for ln in lines if len(ln) > 1])
-        out.append(float(w[shapely.contains_xy(sw, px, py)].sum()))
-    return out
-
-
 def test_report_poa_searched_is_each_sorties_share_of_the_final_pos(sorties):
-    """Each sortie's ``poa_searched`` over the final POS equals the POC-weighted share of the
-    zones its survey swaths (every UAV's) cover, against the whole timeline's (3 points); the
-    sum is at least the final POS (the sorties' swaths overlap where lanes converge)."""
-    parts = []
-    for k in range(1, sorties.K + 1):
-        lines = []
-        for rows in sorties.rows.values():
-            idx = sc.sorties_of(rows)[k - 1]
-            i = idx[rows["phase"][idx] == "survey"]
-            lines.append(np.column_stack([rows["x_m"][i], rows["y_m"][i]]))
-        parts.append(lines)
-    whole = [np.column_stack([r["x_m"], r["y_m"]]) for r in sorties.rows.values()]
-    cover = _weighted_cover(sorties, parts + [whole])
+    """Each sortie's ``poa_searched`` is the probability first found during it: an independent
+    Monte-Carlo evaluation (tests/mc_pos.py: targets drawn from the mission's input, found when
+    a CSV segment passes within half a lane) counts the targets found in each sortie's window;
+    the shares add up to the final POS."""
+    from tests.mc_pos import detection_times, draw_targets, swath_width_m
+
+    targets = draw_targets(sorties.path, 6000, sorties.crs, seed=2)
+    first = detection_times(targets, sorties.out, swath_width_m(sorties.path))
+    rep = sorties.report["sorties"]
+    for s in rep:
+        mc = float(((first >= s["start_s"] - 1e-6) & (first <= s["end_s"] + 1e-6)).mean())
+        assert s["poa_searched"] == pytest.approx(mc, abs=0.03), (s["number"], s["poa_searched"], mc)
     final = sorties.report["pos_curve"]["final_pos"]
-    for k, s in enumerate(sorties.report["sorties"]):
-        assert s["poa_searched"] / final == pytest.approx(cover[k] / cover[-1], abs=0.03), k
-    total = sum(s["poa_searched"] for s in sorties.report["sorties"])
-    assert final * 0.97 <= total <= final * sum(cover[:-1]) / cover[-1] * 1.03
+    assert sum(s["poa_searched"] for s in rep) == pytest.approx(final, abs=1e-6)
 
 
 def test_report_pos_curve_rises_while_surveying_and_not_on_the_ground(sorties):
@@ -577,9 +549,9 @@ def test_report_pos_curve_rises_while_surveying_and_not_on_the_ground(sorties):
     t, pos = np.asarray(pc["t_s"]), np.asarray(pc["pos"])
     end = max(rows["t_s"][-1] for rows in sorties.rows.values())
     assert np.all(np.diff(t) > 0) and np.all(np.diff(pos) >= -1e-12)
-    assert 0.0 < pc["t50_s"] <= pc["t90_s"] <= end
+    assert 0.0 < pc["t50_s"] <= end and (pc["t90_s"] is None) == (pc["final_pos"] < 0.9)
     assert pos[-1] == pytest.approx(pc["final_pos"], rel=1e-6)
-    assert np.interp(pc["t50_s"], t, pos) == pytest.approx(0.5 * pc["final_pos"], rel=0.02)
+    assert np.interp(pc["t50_s"], t, pos) == pytest.approx(0.5, rel=0.02)  # the time POS reaches 0.5
     rep = sorties.report["sorties"]
     for s, nxt in itertools.pairwise(rep):  # every UAV on the ground: POS stands still
         flat = (t >= s["end_s"]) & (t <= nxt["start_s"])

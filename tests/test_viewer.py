@@ -43,7 +43,7 @@ CHROMIUM_ARGS = [
 def _mission(folder: Path, formats: str) -> Path:
     p = golden.make_mission(folder)
     text = p.read_text()
-    old = "formats: [geojson, csv, plan, waypoints, gpx, png]"
+    old = "formats: [geojson, csv, plan, waypoints, gpx, posterior, png]"
     assert old in text
     p.write_text(text.replace(old, f"formats: [{formats}]"))
     return p

@@ -296,21 +296,38 @@ def search_curve(search, *, of: str) -> dict:
 
 
 def sortie_summary(
-    formation: Formation, zones: Zones, prob, swath_m: float, *, endurance_s: float | None = None
+    formation: Formation,
+    zones: Zones,
+    prob,
+    swath_m: float,
+    *,
+    endurance_s: float | None = None,
+    pos_curve: Mapping | None = None,
 ) -> list[dict]:
     """One entry per sortie: ``number``, ``start_s`` / ``end_s`` (first lift-off, last
     touchdown), ``airborne_s`` (the longest of its UAVs), ``battery_used`` (airborne over the
     endurance, None without one), ``distance_m`` (the leader's), ``survey_vertices`` (the zigzag
     vertices it surveys, first and last), ``survey_start_s`` / ``survey_end_s`` and
-    ``poa_searched`` (the probability its survey rows' swaths, every UAV's, sweep: POA × POD)."""
+    ``poa_searched``: with the report's ``pos_curve``, the POS the sortie adds (the curve at its
+    end less at the previous one's: the sorties' shares add up to the final POS); without, the
+    probability its survey rows' swaths, every UAV's, sweep (POA × POD)."""
     out = []
+    curve = None
+    if pos_curve is not None and pos_curve.get("t_s"):
+        curve = (np.asarray(pos_curve["t_s"], float), np.asarray(pos_curve["pos"], float))
+    before = 0.0  # nothing is searched before the first lift-off, nor on the ground between
     for s in formation.sorties:
-        xy = []
-        for tr in formation.tracks:
-            r = (tr.sortie == s.number) & (tr.phase == SURVEY)
-            if r.sum() >= 2:
-                xy.append(np.asarray(tr.xyz)[r, :2])
-        c = detection.swath_coverage(xy, swath_m, zones.grid, prob, zones.labels) if xy else None
+        if curve is not None:
+            at_end = float(np.interp(s.t_end_s, *curve))
+            searched, before = at_end - before, at_end
+        else:
+            xy = []
+            for tr in formation.tracks:
+                r = (tr.sortie == s.number) & (tr.phase == SURVEY)
+                if r.sum() >= 2:
+                    xy.append(np.asarray(tr.xyz)[r, :2])
+            c = detection.swath_coverage(xy, swath_m, zones.grid, prob, zones.labels) if xy else None
+            searched = c["pos"] if c is not None else 0.0
         out.append(
             {
                 "number": s.number,
@@ -322,7 +339,7 @@ def sortie_summary(
                 "survey_vertices": list(s.survey),
                 "survey_start_s": s.survey_t_s[0],
                 "survey_end_s": s.survey_t_s[1],
-                "poa_searched": c["pos"] if c is not None else 0.0,
+                "poa_searched": searched,
             }
         )
     return out
@@ -528,7 +545,7 @@ def mission_report(
         ),
         "pos_curve": dict(pos_curve) if pos_curve is not None else None,
         "sorties": (
-            sortie_summary(formation, zones, prob, swath_m, endurance_s=endurance_s)
+            sortie_summary(formation, zones, prob, swath_m, endurance_s=endurance_s, pos_curve=pos_curve)
             if formation is not None
             and formation.sorties
             and zones is not None
