@@ -107,8 +107,10 @@ def test_half_the_probability_beyond_the_grid_halves_the_pos(tmp_path):
         "output": {"dir": "out", "formats": ["csv", "posterior"]},
     }
     (tmp_path / "m.yaml").write_text(yaml.safe_dump(mission))
-    r = runner.invoke(app, ["run", str(tmp_path / "m.yaml"), "-q"])
+    r = runner.invoke(app, ["run", str(tmp_path / "m.yaml")])
     assert r.exit_code == 0, r.output
+    assert "of the probability lies beyond the planning grid" in r.output  # said once
+    assert r.output.count("beyond the planning grid") == 1
     rep = json.loads((tmp_path / "out" / "report.json").read_text())["pos_curve"]
     assert rep["poa_outside_grid"] == pytest.approx(0.5, abs=0.05)
     assert rep["final_pos"] <= 0.5 + 1e-9 and rep["final_pos"] > 0.3
@@ -150,3 +152,28 @@ def test_shipped_configs_report_the_pos_the_monte_carlo_finds(tmp_path, name):
     rep = json.loads((out / "report.json").read_text())["pos_curve"]
     mc = evaluate(mission, out, n=8000, seed=5, times=False)
     assert abs(rep["final_pos"] - mc["pos"]) <= 0.03, (rep["final_pos"], mc["pos"])
+
+
+@pytest.mark.slow
+def test_a_camera_on_mh370_finds_less_than_the_swath_and_the_report_says_why(tmp_path):
+    """MH370's 20 km lanes flown at 800 m with a camera that sees 1.6 km of sea: the run warns
+    that the lanes are wider than the sensor sees, reports the coverage ratio and the passes
+    per cell, and finds far less than the swath the lanes were laid for would have (the
+    Monte-Carlo evaluator on the same rows with a 20 km swath)."""
+    from pathlib import Path
+
+    configs = Path(__file__).resolve().parents[1] / "configs"
+    m = yaml.safe_load((configs / "mh370.yaml").read_text())
+    m["sensor"] = {"kind": "camera", "hfov_deg": 90.0, "image_px": 8000, "target_size_m": 2.0}
+    m["output"] = {"dir": str(tmp_path / "out"), "formats": ["csv"]}
+    for sec, key in (("terrain", "dem"), ("probability", "raster"), ("probability", "samples")):
+        if key in m.get(sec, {}):
+            m[sec][key] = str(configs / m[sec][key])
+    (tmp_path / "m.yaml").write_text(yaml.safe_dump(m))
+    r = runner.invoke(app, ["run", str(tmp_path / "m.yaml")])
+    assert r.exit_code == 0, r.output
+    assert "is wider than the sensor sees at 800 m (1600.0 m)" in r.output
+    rep = json.loads((tmp_path / "out" / "report.json").read_text())["pos_curve"]
+    assert rep["sensor"] == "CameraSensor" and rep["coverage_ratio"] < 0.1 and rep["passes_per_zone_cell"] < 1
+    swath = evaluate(tmp_path / "m.yaml", tmp_path / "out", n=8000, seed=6, times=False)
+    assert rep["final_pos"] < 0.2 * swath["pos"], (rep["final_pos"], swath["pos"])
