@@ -135,12 +135,31 @@ def test_sectors_in_the_geojson_are_disjoint_and_cover_the_zones(serial):
     assert {f["properties"]["team"] for f in trajectories} == {"team-1", "team-2"}
 
 
+def test_teams_pos_is_what_a_monte_carlo_finds_over_every_teams_rows(mission, serial, tmp_path):
+    """The top-level POS is every team's tracks on the whole input: an independent Monte-Carlo
+    evaluation (tests/mc_pos.py) over all the teams' CSV rows finds the same within 0.03."""
+    import shutil
+
+    from tests.mc_pos import evaluate
+
+    both = tmp_path / "both"
+    both.mkdir()
+    shutil.copy(serial / "report.json", both / "report.json")  # its crs
+    for k in (1, 2):
+        for f in (serial / f"team-{k}").glob("*.csv"):
+            shutil.copy(f, both / f"team{k}-{f.name}")
+    rep = json.loads((serial / "report.json").read_text())
+    mc = evaluate(mission, both, n=8000, seed=4, times=False)
+    assert abs(rep["pos"] - mc["pos"]) <= 0.03, (rep["pos"], mc["pos"])
+    assert all(0 < t["pos"] <= rep["pos"] + 1e-9 for t in rep["teams"])
+
+
 def test_union_coverage_equals_the_one_team_plan(mission, serial, tmp_path):
     one = mission.with_name("one.yaml")
     out = tmp_path / "one"
     _run(one, out)
     single = json.loads((out / "report.json").read_text())["coverage"]["formation"]["pos"]
-    union = json.loads((serial / "report.json").read_text())["pos"]
+    union = json.loads((serial / "report.json").read_text())["coverage"]["pos"]
     assert union == pytest.approx(single, rel=0.01), (union, single)
 
 

@@ -130,13 +130,33 @@ def _min_within(tr) -> float:
 
 def report(mission: Mission, tr) -> dict:
     """``teams`` (per team: sector area, POA, estimated and planned duration, delay, POS, sorties)
-    and the totals: makespan, POS of the union, minimum separation within and across teams, the
-    balance of the split (estimated and planned)."""
+    and the totals: makespan, POS of every team's tracks, minimum separation within and across
+    teams, the balance of the split (estimated and planned). The POS figures are those of the
+    teams' own reports: the whole probability input, every pass of every UAV with the mission's
+    sensor (:func:`fm2plan.coverage.outcome.evaluate_search`); ``coverage`` keeps the zones'
+    swath coverage of the union (``poa``, ``pos``)."""
     from fm2plan.coverage import detection
+    from fm2plan.coverage.outcome import evaluate_search
+    from fm2plan.coverage.sensors import sensor_for
     from fm2plan.io import report as rp
 
     g = tr.inputs.grid
     prob = tr.results[0].prob
+    prob_in, outside = tr.results[0].input_prob
+    sensor = sensor_for(mission)
+
+    def found(tracks) -> float:
+        out, _ = evaluate_search(
+            tracks,
+            sensor,
+            tr.inputs.terrain,
+            prob_in,
+            poa_outside_grid=outside,
+            height_agl_m=mission.flight.height_agl_m,
+            n_times=2,
+        )
+        return out.final_pos
+
     teams = []
     every = []
     for s, r, team, d in zip(tr.sectors, tr.results, mission.teams, tr.delays_s):
@@ -157,7 +177,8 @@ def report(mission: Mission, tr) -> dict:
                 "end_s": t1,
                 "duration_s": t1 - t0,
                 "delay_s": float(d),
-                "pos": c["pos"],
+                "pos": found(tracks),
+                "coverage_pos": c["pos"],
                 "sorties": len(r.formation.sorties),
                 "min_separation_m": r.formation.min_separation_m,
                 "uavs": len(tracks),
@@ -171,8 +192,10 @@ def report(mission: Mission, tr) -> dict:
         "crs": g.crs,
         "teams": teams,
         "makespan_s": max(t["end_s"] for t in teams),
-        "pos": union["pos"],
+        "pos": found([t for r in tr.results for t in r.formation.tracks]),
+        "poa_outside_grid": outside,
         "poa": union["poa_area"],
+        "coverage": {"poa": union["poa_area"], "pos": union["pos"]},
         "min_separation_within_m": _min_within(tr),
         "min_separation_across_m": tr.min_separation_across_m,
         "balance": {
