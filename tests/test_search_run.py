@@ -132,8 +132,12 @@ def test_a_camera_narrower_than_the_lanes_finds_less_and_says_why(golden_run):
     swath = SwathSensor(80.0)
     cam = CameraSensor(hfov_deg=40.0, image_px=2000)  # 36 m wide at 50 m: lanes are 80
     assert cam.lane_spacing_m(50.0) < 80.0
-    a, _ = evaluate_search(res.formation.tracks, swath, res.inputs.terrain, prob, poa_outside_grid=outside)
-    b, passes = evaluate_search(res.formation.tracks, cam, res.inputs.terrain, prob, poa_outside_grid=outside)
+    a, _ = evaluate_search(
+        res.formation.tracks, swath, res.inputs.terrain, prob, poa_outside_grid=outside, height_agl_m=50.0
+    )
+    b, passes = evaluate_search(
+        res.formation.tracks, cam, res.inputs.terrain, prob, poa_outside_grid=outside, height_agl_m=50.0
+    )
     assert b.final_pos < a.final_pos
     # coverage ratio: sweep width over the lanes, under 1
     assert cam.sweep_width_at(50.0) / 80.0 < 0.5

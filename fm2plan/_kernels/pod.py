@@ -22,7 +22,7 @@ Nothing is validated or allocated here. Per-cell state, for the cells of the gri
 with the cell in view, -1 when none is open), ``first`` and ``best`` (int32 segments),
 ``best_f`` (float32, the fraction along ``best`` of its closest point), ``best_d2`` (float64:
 the law reads it at the edge of the view), ``prev_d2`` (float32), ``risen`` (int8); ``touched``
-(int32, the cells with a run, as many as ``counts[1]``). Events (the cell's index on the whole
+(int32, the cells with a run). Events (the cell's index on the whole
 grid, int32; time; probability) go to ``ev_cell``, ``ev_t``, ``ev_p`` up to their length;
 ``counts[0]`` counts them (beyond the length: the caller enlarges and calls again).
 """
@@ -310,4 +310,3 @@ def passes(
                 ev_p,
                 counts,
             )
-    counts[1] = nt

@@ -22,8 +22,8 @@ from fm2plan.coverage.pod import Passes
 
 __all__ = [
     "SHARES",
-    "Search",
     "SearchOutcome",
+    "SearchResult",
     "airborne_distance",
     "evaluate_search",
     "posterior",
@@ -234,7 +234,7 @@ def evaluate_search(
     *,
     poa_outside_grid: float = 0.0,
     zone_labels: np.ndarray | None = None,
-    height_agl_m: float = 60.0,
+    height_agl_m: float,
     n_times: int = 500,
     extra_times=None,
 ) -> tuple[SearchOutcome, Passes]:
@@ -275,7 +275,7 @@ def evaluate_search(
 
 
 @dataclass(frozen=True)
-class Search:
+class SearchResult:
     """A plan's search, everything the outputs report of it.
 
     Parameters

@@ -50,17 +50,11 @@ class Passes:
     p: np.ndarray
     uav: np.ndarray
 
-    def pod(self, until_s: float | None = None, uavs=None) -> np.ndarray:
-        """POD per cell, ``(nx, ny)`` float64: ``1 - Π (1 - p)`` over the passes (by ``until_s``,
-        of the tracks ``uavs``)."""
-        keep = np.ones(len(self.p), bool)
-        if until_s is not None:
-            keep &= self.t <= until_s
-        if uavs is not None:
-            keep &= np.isin(self.uav, np.asarray(uavs))
+    def pod(self) -> np.ndarray:
+        """POD per cell, ``(nx, ny)`` float64: ``1 - Π (1 - p)`` over the passes."""
         miss = np.zeros(self.shape[0] * self.shape[1])
         with np.errstate(divide="ignore"):  # a certain pass: log(0)
-            np.add.at(miss, self.cell[keep], np.log1p(-np.minimum(self.p[keep], 1.0)))
+            np.add.at(miss, self.cell, np.log1p(-np.minimum(self.p, 1.0)))
         return (-np.expm1(miss)).reshape(self.shape)
 
     def count(self) -> np.ndarray:
@@ -194,7 +188,7 @@ def pass_events(
                 ev_c = np.empty(cap, np.int32)
                 ev_t = np.empty(cap, np.float64)
                 ev_p = np.empty(cap, np.float64)
-                counts = np.zeros(2, np.int64)
+                counts = np.zeros(1, np.int64)
                 last[:] = -1
                 _passes(
                     x,

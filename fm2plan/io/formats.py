@@ -17,7 +17,7 @@ track       once per UAV track, in a thread beside the report ``writer(job, trac
 flight_plan once per UAV and sortie, after the one thinning   ``writer(job, track, stem,
             of its waypoints these formats share              indices, extra)``
 search      once, with the plan's search outcome              ``writer(job, search)``
-            (:class:`fm2plan.coverage.outcome.Search`)
+            (:class:`fm2plan.coverage.outcome.SearchResult`)
 page        once, after ``report.json``                       ``writer(job, report_text,
                                                               features)``
 figures     in another process (:mod:`fm2plan.io.figures`)   ``writer(data, stage)``
@@ -169,7 +169,7 @@ class Job:
     stage : Path
         The staging folder (:func:`fm2plan.io.staging.staged_folder`).
     terrain : fm2plan.io.outputs.LonLatOnce
-    search : fm2plan.coverage.outcome.Search, optional
+    search : fm2plan.coverage.outcome.SearchResult, optional
         The plan's search (POD, posterior), for the writers that show it.
     """
 

@@ -329,9 +329,9 @@ def _render(mission: Mission, result, stage: Path, figures, drawing: list) -> No
 def plan_search(mission: Mission, result, sortie_bounds=None):
     """The search the plan flies: every pass of every UAV over the probability input with the
     mission's sensor, POS(t) beside its limits, POD and the posterior
-    (:class:`fm2plan.coverage.outcome.Search`). Warns when more than 5 % of the probability
+    (:class:`fm2plan.coverage.outcome.SearchResult`). Warns when more than 5 % of the probability
     lies beyond the planning grid, where no plan here can find it."""
-    from fm2plan.coverage.outcome import Search, evaluate_search, posterior
+    from fm2plan.coverage.outcome import SearchResult, evaluate_search, posterior
     from fm2plan.coverage.sensors import sensor_for
 
     prob, outside = result.input_prob
@@ -362,7 +362,7 @@ def plan_search(mission: Mission, result, sortie_bounds=None):
     in_zones = labels > 0 if labels is not None else np.ones(counts.shape, bool)
     per_cell = float(counts[in_zones].mean()) if in_zones.any() else 0.0
     del counts, in_zones
-    return Search(
+    return SearchResult(
         outcome=outcome,
         pod=pod.astype(np.float32),
         posterior=post.astype(np.float32),

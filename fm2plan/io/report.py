@@ -269,7 +269,7 @@ def pos_curve_summary(
 
 
 def search_curve(search, *, of: str) -> dict:
-    """The ``pos_curve`` section from a plan's search (:class:`fm2plan.coverage.outcome.Search`).
+    """The ``pos_curve`` section from a plan's search (:class:`fm2plan.coverage.outcome.SearchResult`).
 
     POS(t) of the whole probability input (mass outside the zones counts where the tracks sweep
     it, mass beyond the planning grid is never found), with the definite-range and Stone limits of
