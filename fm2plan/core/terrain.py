@@ -51,8 +51,10 @@ class Terrain:
     height_lo, height_hi : ndarray, shape (nx, ny), float64, or None
         Bounds of the DEM's own surface (bilinear between its pixel centres) over each planning
         cell's square, when the planning grid resamples the DEM (another CRS or cell size): the
-        lowest and highest source pixel within one pixel of the cell's footprint. None: the
-        planning surface is the DEM's own (an aligned copy, a flat surface, an array).
+        exact minimum and maximum of that bilinear surface over the square's footprint in the
+        DEM (:func:`fm2plan.inputs.dem.surface_bounds`; for a mosaic of reprojected tiles, the
+        source pixels within one pixel of it). None: the planning surface is the DEM's own (an
+        aligned copy, a flat surface, an array).
     tiles : tuple of Path
         The DEM files read, in mission order: the one file, or the tiles that intersect the
         mission area (the others are not read); empty for a flat surface or an array.

@@ -23,7 +23,6 @@ from fm2plan.inputs.raster import (
     checked_planning_crs,
     extent_in_crs,
     inner_bounds,
-    pixel_bounds,
     pixel_edges,
     planning_crs,
     raster_paths,
@@ -35,7 +34,7 @@ from fm2plan.inputs.raster import (
 from fm2plan.inputs.tiles import DemWindow, read_tiles
 from fm2plan.inputs.units import in_metres
 
-__all__ = ["MAX_GRID_CELLS", "MAX_HOLE_CELLS", "load_terrain"]
+__all__ = ["MAX_GRID_CELLS", "MAX_HOLE_CELLS", "load_terrain", "surface_bounds"]
 
 log = logging.getLogger(__name__)
 
@@ -186,8 +185,10 @@ def load_terrain(cfg, *, extent_lonlat=None) -> Terrain:
     if dem.resampled or not (
         same and math.isclose(abs(transform.a), cell) and math.isclose(abs(transform.e), cell)
     ):
-        lo_src, hi_src = (dem.lo_src, dem.hi_src) if dem.lo_src is not None else pixel_bounds(arr)
-        lo, hi = _source_bounds(lo_src, hi_src, transform, src_crs, grid, height)
+        if dem.lo_src is not None:  # a mosaic of reprojected tiles: each tile's own pixels
+            lo, hi = _source_bounds(dem.lo_src, dem.hi_src, transform, src_crs, grid, height)
+        else:
+            lo, hi = surface_bounds(arr, transform, src_crs, grid, height)
     height, raised = _surface(height, cfg.sea_level_m, dem.name)
     if lo is not None:
         lo, _ = sea_surface(lo, cfg.sea_level_m)
@@ -237,6 +238,57 @@ def _read_dem(paths: tuple[Path, ...], cfg, extent_lonlat) -> DemWindow:
         )
 
     return read_tiles(paths, crs=cfg.crs, extent_lonlat=extent_lonlat, margin_m=margin)
+
+
+def surface_bounds(arr, transform, src_crs, grid, height):
+    """Exact lowest and highest of the DEM's own bilinear surface over each planning cell.
+
+    Each cell's square (the footprint :meth:`fm2plan.core.model.Grid.nearest_ij` gives it) is
+    mapped into the DEM's pixel coordinates by its four corners (a quadrilateral there: straight
+    edges, the projection's curvature over one cell is far below a millimetre), and the
+    surface's extremes over it are found exactly (:func:`fm2plan._kernels.bounds.quad_bounds`):
+    at its corners, where its edges cross the pixel-centre lines, at the stationary points of
+    the edges' quadratics, and at the pixel centres inside it. A 30 m cell on a 90 m DEM is
+    bounded by the surface over those 30 m, not by the pixels of a 270 m window. Dual cells
+    touching nodata have no surface; there, and for the filled holes, the planning height at
+    the cell's centre (``height``) joins the bounds.
+
+    Parameters
+    ----------
+    arr : ndarray (rows, cols) float64, metres
+        The DEM window read, NaN at nodata.
+    transform : Affine
+        Its geotransform (pixel edges).
+    src_crs : CRS
+        Its CRS.
+    grid : Grid
+        The planning grid.
+    height : ndarray (nx, ny) float64
+        The planning surface at the cells' centres.
+
+    Returns
+    -------
+    lo, hi : ndarray, shape (nx, ny), float64, metres
+    """
+    from rasterio.warp import transform as warp_points
+
+    from fm2plan._kernels.bounds import quad_bounds
+
+    half = 0.5 * grid.cell
+    xs = grid.x0 - half + grid.cell * np.arange(grid.nx + 1)
+    ys = grid.y0 - half + grid.cell * np.arange(grid.ny + 1)
+    X, Y = np.meshgrid(xs, ys, indexing="ij")
+    if not same_crs(grid.crs, src_crs):
+        tx, ty = warp_points(grid.crs, src_crs, X.ravel().tolist(), Y.ravel().tolist())
+        X = np.asarray(tx, dtype=np.float64).reshape(X.shape)
+        Y = np.asarray(ty, dtype=np.float64).reshape(Y.shape)
+    col, row = ~transform * (X, Y)
+    cu = np.ascontiguousarray(np.asarray(col, dtype=np.float64) - 0.5)
+    cv = np.ascontiguousarray(np.asarray(row, dtype=np.float64) - 0.5)
+    lo = np.empty(grid.shape)
+    hi = np.empty(grid.shape)
+    quad_bounds(np.ascontiguousarray(arr, dtype=np.float64), cu, cv, lo, hi)
+    return np.fmin(lo, height), np.fmax(hi, height)
 
 
 def _source_bounds(lo_src, hi_src, transform, src_crs, grid, height):
