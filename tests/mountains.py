@@ -125,7 +125,12 @@ def make_mountain(
     if endurance_s is not None:
         flight["endurance_s"] = float(endurance_s)
     lane = 150.0 if fixed else 120.0
-    formation = {"shape": shape, "spacing_m": 80.0 if fixed else 60.0, "min_separation_m": 30.0, "cycle_s": 5.0}
+    formation = {
+        "shape": shape,
+        "spacing_m": 80.0 if fixed else 60.0,
+        "min_separation_m": 30.0,
+        "cycle_s": 5.0,
+    }
     mission = {
         "name": f"{kind}-{vehicle}-{request}-{seed}",
         "seed": int(seed),
@@ -145,6 +150,9 @@ def make_mountain(
         mission["launch"] = {"at": lonlat(1000.0 * launch_km * math.cos(a), 1000.0 * launch_km * math.sin(a))}
         mission["terrain"]["margin_m"] = 1000.0 * launch_km + 1000.0
     path = folder / "mission.yaml"
-    text = f"# rugged scenario: kind={kind}, vehicle={vehicle}, request={request}, seed={seed} (tests/mountains.py)\n"
+    text = (
+        f"# rugged scenario: kind={kind}, vehicle={vehicle}, request={request}, seed={seed} "
+        "(tests/mountains.py)\n"
+    )
     path.write_text(text + yaml.safe_dump(mission, sort_keys=False, default_flow_style=None, width=100))
     return path

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import logging
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -657,6 +658,17 @@ def test_ceiling_that_cuts_the_tube_names_the_ceiling():
     with pytest.raises(InfeasibleError) as e:
         run(t, p, ceiling_agl_m=100.0)
     assert e.value.where == "airspace.ceiling_agl_m"
+    # the message names the band needed at the cliff and a ceiling that works: it does
+    m = re.search(
+        r"near \((\d+), (\d+)\) m it needs a band of (\d+) m .*a ceiling of (\d+) m would work", str(e.value)
+    )
+    assert m, str(e.value)
+    x, band, works = float(m.group(1)), float(m.group(3)), float(m.group(4))
+    assert abs(x - 30 * CELL) <= 1.5 * CELL  # at the cliff
+    assert band == works - PARAMS["min_agl_m"]
+    run(t, p, ceiling_agl_m=works)
+    with pytest.raises(InfeasibleError):
+        run(t, p, ceiling_agl_m=works - 2 * PARAMS["cell_z_m"])
     with pytest.raises(MissionError) as e:
         run(t, p, ceiling_agl_m=PARAMS["min_agl_m"])
     assert e.value.where == "airspace.ceiling_agl_m"

@@ -277,7 +277,9 @@ def _descend(D, h, start, goal, steplen, max_iter, out):
     finite, counting a stall when the interpolated D did not decrease below the best seen;
     (4) on a plateau, a rejected step or after ``_STALL_MAX`` stalls, take a discrete step to
     the finite face neighbour with the least D of the nearest finite node (FMM guarantees one
-    lower than the node itself unless the node is a source), which makes arrival certain.
+    lower than the node itself unless the node is a source), and keep to discrete steps until
+    D is below the least seen: the least D seen falls between any two continuous phases, which
+    makes arrival certain.
     """
     shape = D.shape
     p = start.copy()
@@ -400,9 +402,11 @@ def _descend(D, h, start, goal, steplen, max_iter, out):
             p[0] = bi
             p[1] = bj
             p[2] = bk
+            # back to continuous steps only below the best D seen: otherwise they could climb
+            # back to where the stall began and cycle until the cap
             if bv < best:
                 best = bv
-            stall = 0
+                stall = 0
         for a in range(3):
             out[n, a] = p[a]
         n += 1

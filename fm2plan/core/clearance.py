@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -79,6 +80,10 @@ class Clearance:
     obstacle_top : ndarray, shape (nx, ny), float64, or None, metres
         The altitude every UAV keeps above, per cell, because of the obstacles (with
         ``min_separation_m`` to spare); None without obstacles.
+    band : fm2plan.flight.band.Band or None
+        Under a ceiling, the band of every cell, its walls (cliffs higher than the band; they
+        are in the ``no_fly_*`` masks, grown by the same margins) and the pieces they cut the
+        grid into; None without a ceiling.
     """
 
     min_agl_m: float
@@ -89,6 +94,7 @@ class Clearance:
     no_fly_flight: np.ndarray | None = None
     no_fly_transit: np.ndarray | None = None
     obstacle_top: np.ndarray | None = None
+    band: Any = None
 
     @classmethod
     def over(
@@ -99,6 +105,7 @@ class Clearance:
         ceiling_agl_m: float | None = None,
         no_fly=None,
         obstacle_top: np.ndarray | None = None,
+        band: Any = None,
     ) -> Clearance:
         """The clearance over ``terrain`` with these limits, no-fly cells and obstacle tops.
 
@@ -121,6 +128,9 @@ class Clearance:
             their shape).
         obstacle_top : ndarray (nx, ny) float64 or None, metres
             Altitude to keep above per cell because of the obstacles (-inf where none).
+        band : fm2plan.flight.band.Band or None
+            The band under the ceiling (:func:`fm2plan.flight.band.band_of`), kept as given
+            (its walls already in ``no_fly``).
 
         Returns
         -------
@@ -141,4 +151,5 @@ class Clearance:
             no_fly_flight=flight,
             no_fly_transit=transit,
             obstacle_top=obstacle_top,
+            band=band,
         )

@@ -191,6 +191,9 @@ class Zones:
     zones : list of Zone
     excluded_poa : float
         Probability of the level set that lies in no-fly zones: not searchable (0..1).
+    unreachable_poa : float
+        Probability of the level set that no legal route reaches under the ceiling (beyond
+        cliffs higher than the band): not searchable either (0..1).
     """
 
     grid: Grid
@@ -198,6 +201,7 @@ class Zones:
     level: float
     zones: list[Zone] = field(default_factory=list)
     excluded_poa: float = 0.0
+    unreachable_poa: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -34,6 +34,7 @@ def skeleton(
     mass: float | None = None,
     density: float | None = None,
     forbidden: np.ndarray | None = None,
+    unreachable: np.ndarray | None = None,
 ) -> Zones:
     """Search zones (density level set) and their medial axes.
 
@@ -51,6 +52,10 @@ def skeleton(
         Cells that cannot be searched (no-fly zones, grown by the room a UAV keeps): the level is
         that of the whole grid, the zones are the level set without them, and their share of the
         level set's probability is :attr:`Zones.excluded_poa`.
+    unreachable : ndarray, shape (nx, ny), bool, optional
+        Cells no legal route reaches (beyond cliffs higher than the band under the ceiling,
+        :mod:`fm2plan.flight.band`): cut out like ``forbidden``; their share of the level set's
+        probability is :attr:`Zones.unreachable_poa` (the cells in both count there).
 
     Returns
     -------
@@ -128,19 +133,33 @@ def skeleton(
         n_in = min(n_in, cum.size)
         level = float(f.ravel()[order[n_in - 1]])
     mask = f >= level
-    excluded = 0.0
-    if forbidden is not None:
-        forbidden = np.asarray(forbidden, dtype=bool)
-        if forbidden.shape != mask.shape:
+    excluded = unreached = 0.0
+    if forbidden is not None or unreachable is not None:
+        cut = np.zeros(mask.shape, bool)
+        for name, arr in (("forbidden", forbidden), ("unreachable", unreachable)):
+            if arr is not None and np.shape(arr) != mask.shape:
+                raise InputError(f"{name} mask shape {np.shape(arr)} != grid {mask.shape}", "airspace.no_fly")
+        if unreachable is not None:
+            unreachable = np.asarray(unreachable, dtype=bool)
+            unreached = float(mn[mask & unreachable].sum())
+            cut |= unreachable
+        if forbidden is not None:
+            forbidden = np.asarray(forbidden, dtype=bool)
+            excluded = float(mn[mask & forbidden & ~cut].sum())
+            if mask.any() and not (mask & ~(forbidden & ~cut)).any():
+                raise InputError("the no-fly zones cover every search zone", "airspace.no_fly")
+            cut |= forbidden
+        if mask.any() and not (mask & ~cut).any():
             raise InputError(
-                f"forbidden mask shape {forbidden.shape} != grid {mask.shape}", "airspace.no_fly"
+                "no search zone can be reached within the band between flight.min_agl_m and the "
+                "ceiling (cliffs higher than the band cut them off); raise airspace.ceiling_agl_m",
+                "airspace.ceiling_agl_m",
             )
-        excluded = float(mn[mask & forbidden].sum())
-        if mask.any() and not (mask & ~forbidden).any():
-            raise InputError("the no-fly zones cover every search zone", "airspace.no_fly")
-        mask &= ~forbidden
+        mask &= ~cut
         if excluded > 0:
             log.info("skeleton: %.3f of the probability lies in no-fly zones (not searchable)", excluded)
+        if unreached > 0:
+            log.info("skeleton: %.3f of the probability lies beyond cliffs (not searchable)", unreached)
 
     structure = np.ones((3, 3), bool) if CONNECTIVITY == 8 else None
     lab, n = ndimage.label(mask, structure=structure)
@@ -172,7 +191,9 @@ def skeleton(
         zones.append(Zone(label=new, area_m2=area, poa=poa, axis=axis, outline=outline))
         log.debug("skeleton: zone %d area %.0f m² poa %.3f axis %d pts", new, area, poa, len(axis))
     log.info("skeleton: level %.3g /m², %d zone(s), POA %.3f", level, len(zones), sum(z.poa for z in zones))
-    return Zones(grid=grid, labels=labels, level=level, zones=zones, excluded_poa=excluded)
+    return Zones(
+        grid=grid, labels=labels, level=level, zones=zones, excluded_poa=excluded, unreachable_poa=unreached
+    )
 
 
 # --------------------------------------------------------------------------------------------

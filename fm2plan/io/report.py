@@ -19,7 +19,9 @@ and the ceiling (:func:`envelope_section`);
 ``max_curvature_per_m``, ...), for followers ``slot_error_rms_m`` and ``slot_error_max_m``
 (distance to the deformed slot), ``waypoints`` (if given);
 ``coverage``: ``swath_m``, ``poa_area``, ``pod``, ``pos`` (leader ground track),
-``not_searchable_poa`` (the probability of the search level that lies in no-fly zones), ``zigzag``
+``not_searchable_poa`` (the probability of the search level that lies in no-fly zones, or on
+or beyond cliffs higher than the band under the ceiling: ``beyond_cliffs_poa``, given when not
+0), ``zigzag``
 (the same for the raw zigzag), ``formation`` (union of all UAVs' ground tracks);
 ``pos_curve``: POS(t), the cumulative probability of success against mission time
 (:func:`pos_curve_summary`): ``of`` (``formation``: the union of every UAV's swath when there are
@@ -537,7 +539,8 @@ def mission_report(
         "envelope": envelope_section(envelope, limits.ceiling_agl_m),
         "uavs": uavs,
         "coverage": (
-            dict(coverage, not_searchable_poa=float(zones.excluded_poa))
+            dict(coverage, not_searchable_poa=float(zones.excluded_poa + zones.unreachable_poa))
+            | ({"beyond_cliffs_poa": float(zones.unreachable_poa)} if zones.unreachable_poa else {})
             if coverage is not None and zones is not None
             else dict(coverage)
             if coverage is not None

@@ -380,6 +380,8 @@ def dump_zones(zones: Zones, terrain=None) -> str:
             for z in zones.zones
         ],
     }
+    if zones.unreachable_poa:  # under a ceiling, beyond cliffs higher than the band
+        payload["unreachable_poa"] = _f(zones.unreachable_poa)
     return _document("zones", payload, feats, terrain)
 
 
@@ -412,6 +414,7 @@ def load_zones(text: str | bytes, *, source: str = "-", grid: Grid | None = None
             level=_unf(h["level"], "level"),
             zones=zs,
             excluded_poa=_unf(h.get("excluded_poa", 0.0), "excluded_poa") or 0.0,
+            unreachable_poa=_unf(h.get("unreachable_poa", 0.0), "unreachable_poa") or 0.0,
         )
 
 

@@ -157,34 +157,66 @@ def clearance_key(mission: Mission) -> tuple:
     )
 
 
+def wall_margins_m(mission: Mission, cell_m: float) -> tuple[float, float, float]:
+    """How far the walls of the band (cliffs higher than it, :mod:`fm2plan.flight.band`) are
+    grown, metres: ``(zones, flight, transit)``.
+
+    The no-fly zones' margins (:func:`fm2plan.core.clearance.no_fly_margins_m`), except for the
+    zones and the links between them: the tube's radius and a cell besides the ``flight``
+    margin (room for the leader's tube and its turns), not the formation's widest offset. A
+    follower that would cross a wall shrinks the shape by it (the formation stage keeps it out
+    of the ``flight`` cells), so the zones between cliffs are not eaten by the shape's room (a
+    canyon's floor is often narrower than twice that).
+    """
+    from fm2plan.core.clearance import no_fly_margins_m
+
+    _, flight, transit = no_fly_margins_m(cell_m, mission.offsets, mission.smoothing.tube_radius_m)
+    return (flight + mission.smoothing.tube_radius_m + cell_m, flight, transit)
+
+
 def build_clearance(mission: Mission, inputs: Inputs) -> Clearance:
     """What ``mission``'s flights keep clear of (:class:`fm2plan.core.clearance.Clearance`),
     computed once from its inputs: the no-fly cells at each margin the stages use
     (:func:`fm2plan.core.clearance.no_fly_margins_m`; a team's shape sets its margins) and the
     obstacles' tops with ``min_separation_m`` to spare."""
     from fm2plan.core.clearance import no_fly_margins_m
+    from fm2plan.flight.band import band_of, grow
 
     a = inputs.airspace
     g = inputs.grid
     t = inputs.terrain
     no_fly = top = None
+    margins = no_fly_margins_m(g.cell, mission.offsets, mission.smoothing.tube_radius_m)
     if a is not None and a.no_fly is not None:
-        m_zones, m_flight, m_transit = no_fly_margins_m(
-            g.cell, mission.offsets, mission.smoothing.tube_radius_m
-        )
-        no_fly = (
-            a.no_fly_mask(g, margin_m=m_zones),
-            a.no_fly_mask(g, margin_m=m_flight),
-            a.no_fly_mask(g, margin_m=m_transit),
-        )
+        no_fly = tuple(a.no_fly_mask(g, margin_m=m) for m in margins)
     if a is not None and a.obstacles:
         top = a.obstacle_tops(t, mission.formation.min_separation_m)
+    wall_margins = wall_margins_m(mission, g.cell)
+    band = band_of(
+        t,
+        min_agl_m=mission.flight.min_agl_m,
+        ceiling_agl_m=mission.airspace.ceiling_agl_m,
+        cell_z_m=mission.terrain.cell_z_m,
+        obstacle_top=top,
+        margin_m=wall_margins[0],
+    )
+    if band is not None and band.wall.any():
+        # cliffs higher than the band: kept clear of as no-fly zones are
+        walls = tuple(grow(band.wall, m, g.cell) for m in wall_margins)
+        no_fly = walls if no_fly is None else tuple(n | w for n, w in zip(no_fly, walls))
+        log.info(
+            "band: %d cell(s) of cliff higher than the band between flight.min_agl_m and the "
+            "ceiling; %d piece(s) between them",
+            int(band.wall.sum()),
+            band.n_pieces,
+        )
     return Clearance.over(
         t,
         min_agl_m=mission.flight.min_agl_m,
         ceiling_agl_m=mission.airspace.ceiling_agl_m,
         no_fly=no_fly,
         obstacle_top=top,
+        band=band,
     )
 
 
@@ -256,7 +288,96 @@ def skeleton_stage(
     if clearance is None:
         clearance = build_clearance(mission, inputs)
     a = mission.area
-    return skeleton(mixture, inputs.grid, mass=a.mass, density=a.density, forbidden=clearance.no_fly_zones)
+    band = clearance.band
+    if band is None or not band.wall.any():
+        return skeleton(
+            mixture, inputs.grid, mass=a.mass, density=a.density, forbidden=clearance.no_fly_zones
+        )
+    from fm2plan.coverage.fit import mixture_grid
+
+    weight = mixture_grid(mixture, inputs.grid)
+    cut = _beyond_cliffs(mission, inputs, band, weight)
+    zones = skeleton(
+        mixture,
+        inputs.grid,
+        mass=a.mass,
+        density=a.density,
+        forbidden=clearance.no_fly_zones,
+        unreachable=cut,
+    )
+    if zones.unreachable_poa > 0:
+        _warn_beyond_cliffs(mission, inputs, band, weight, zones)
+    return zones
+
+
+def _start_cell(mission: Mission, inputs: Inputs) -> tuple[int, int] | None:
+    """The launch site's planning cell (the coverage start's without one), or None."""
+    at = mission.launch.at if mission.launch else mission.coverage.start
+    if at is None:
+        return None
+    x, y = inputs.terrain.from_lonlat(*at)
+    if not bool(inputs.grid.contains(float(x[0]), float(y[0]))):
+        return None
+    i, j = inputs.grid.nearest_ij(float(x[0]), float(y[0]))
+    return int(i), int(j)
+
+
+def _beyond_cliffs(mission: Mission, inputs: Inputs, band, weight: np.ndarray) -> np.ndarray:
+    """Cells the flight cannot reach within the band: the walls with the room kept from them,
+    and the pieces other than the one it searches (:func:`fm2plan.flight.band.reached`)."""
+    from fm2plan.flight.band import reached
+
+    return band.pieces != reached(band, weight, _start_cell(mission, inputs))
+
+
+def _warn_beyond_cliffs(mission: Mission, inputs: Inputs, band, weight: np.ndarray, zones) -> None:
+    """A warning on the zones' probability cut out by the cliffs: how much, how much of it on the
+    walls and within the room kept from them, and each piece no route reaches (where, its POA,
+    and the ceiling that would join it: :func:`fm2plan.flight.band.ceiling_to_join`)."""
+    from fm2plan.flight.band import ceiling_to_join, reached
+
+    g = inputs.grid
+    mn = weight / weight.sum()
+    level_set = weight / g.cell_area >= zones.level
+    main = reached(band, weight, _start_cell(mission, inputs))
+    inside = np.where(band.pieces == main, mn, -1.0)
+    a_ij = np.unravel_index(int(np.argmax(inside)), inside.shape)
+    on_walls = float(mn[level_set & band.wall].sum())
+    near = float(mn[level_set & (band.pieces == 0) & ~band.wall].sum())
+    parts = []
+    for p in range(1, band.n_pieces + 1):
+        cells = level_set & (band.pieces == p)
+        poa = float(mn[cells].sum())
+        if p == main or poa < 1e-3:
+            continue
+        b_ij = np.unravel_index(int(np.argmax(np.where(cells, mn, -1.0))), mn.shape)
+        lon, lat = inputs.terrain.to_lonlat(*g.ij_to_xy(*b_ij))
+        need, at = ceiling_to_join(band, a_ij, b_ij)
+        if not math.isfinite(need):
+            joins = "no ceiling joins it"
+        elif need > band.ceiling_agl_m:
+            xa, ya = g.ij_to_xy(*at)
+            joins = (
+                f"a ceiling of {need:.0f} m would join it (needed near ({float(xa):.0f}, {float(ya):.0f}) m)"
+            )
+        else:
+            joins = (
+                f"it joins the rest only through gaps between cliffs narrower than {2 * band.margin_m:.0f} m"
+            )
+        parts.append(f"{poa:.3f} around ({float(lon[0]):.5f}, {float(lat[0]):.5f}) (lon, lat): {joins}")
+    log.warning(
+        "zones: %.3f of the probability lies on or beyond cliffs higher than the band between "
+        "flight.min_agl_m (%g m) and airspace.ceiling_agl_m (%g m) over %g m cells, and is not "
+        "searchable: %.3f on them, %.3f within %.0f m of them%s",
+        zones.unreachable_poa,
+        band.min_agl_m,
+        band.ceiling_agl_m,
+        g.cell,
+        on_walls,
+        near,
+        band.margin_m,
+        "".join(f"; {p}" for p in parts) if parts else "",
+    )
 
 
 def turnaround_m(mission: Mission, inputs: Inputs) -> float:

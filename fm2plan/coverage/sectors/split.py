@@ -266,7 +266,12 @@ def _with_lanes(zones: Zones, model: TeamTimeModel) -> tuple[Zones, Path2D]:
         for p in zones.zones
     ]
     fixed = Zones(
-        grid=zones.grid, labels=zones.labels, level=zones.level, zones=pieces, excluded_poa=zones.excluded_poa
+        grid=zones.grid,
+        labels=zones.labels,
+        level=zones.level,
+        zones=pieces,
+        excluded_poa=zones.excluded_poa,
+        unreachable_poa=zones.unreachable_poa,
     )
     return fixed, survey_path(fixed, model)
 

@@ -15,6 +15,7 @@ set-ups.
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -354,7 +355,16 @@ def plan_piece(
                     for p in (s_loc, g_loc)
                 ]
                 by_ceiling = bool(lab[ends[0]] and lab[ends[0]] == lab[ends[1]])
-        raise_cut(start, goal, by_ceiling)
+        need = None
+        if by_ceiling:
+            from fm2plan.flight.band import band_of, ceiling_to_join
+
+            band = band_of(terrain, min_agl_m=min_agl_m, ceiling_agl_m=ceiling_agl_m, cell_z_m=cz)
+            ij = [tuple(int(v) for v in g.nearest_ij(p[0], p[1])) for p in (start, goal)]
+            c, at = ceiling_to_join(band, ij[0], ij[1])
+            x, y = g.ij_to_xy(*at)
+            need = (c, (float(x), float(y)))
+        raise_cut(start, goal, by_ceiling, need=need, min_agl_m=min_agl_m, ceiling_agl_m=ceiling_agl_m)
 
     if setup.W is None:
         cut()
@@ -372,14 +382,36 @@ def plan_piece(
     return pts, reg, int(usable.sum())
 
 
-def raise_cut(start: np.ndarray, goal: np.ndarray, by_ceiling: bool) -> None:
-    """InfeasibleError for a tube whose ends are not connected, naming what cut it."""
+def raise_cut(
+    start: np.ndarray,
+    goal: np.ndarray,
+    by_ceiling: bool,
+    *,
+    need: tuple[float, tuple[float, float]] | None = None,
+    min_agl_m: float = 0.0,
+    ceiling_agl_m: float | None = None,
+) -> None:
+    """InfeasibleError for a tube whose ends are not connected, naming what cut it (``need``:
+    the ceiling that would join the ends and where it is needed,
+    :func:`fm2plan.flight.band.ceiling_to_join`)."""
     where = f"between ({start[0]:.0f}, {start[1]:.0f}) m and ({goal[0]:.0f}, {goal[1]:.0f}) m"
     if by_ceiling:
+        works = ""
+        if need is not None and ceiling_agl_m is not None and need[0] <= ceiling_agl_m:
+            works = (
+                " (a legal route exists off the path's tube: widen smoothing.tube_radius_m, or "
+                "cut the zone there with airspace.no_fly)"
+            )
+        elif need is not None and math.isfinite(need[0]):
+            c, (x, y) = need
+            works = (
+                f" (near ({x:.0f}, {y:.0f}) m it needs a band of {c - min_agl_m:.0f} m over "
+                f"flight.min_agl_m: a ceiling of {c:.0f} m would work)"
+            )
         raise InfeasibleError(
             f"no path under the ceiling {where}: the terrain rises faster than the band between "
-            "flight.min_agl_m and the ceiling allows; raise airspace.ceiling_agl_m or lower "
-            "flight.min_agl_m",
+            f"flight.min_agl_m and the ceiling allows{works}; raise airspace.ceiling_agl_m or "
+            "lower flight.min_agl_m",
             "airspace.ceiling_agl_m",
         )
     raise InfeasibleError(

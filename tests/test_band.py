@@ -1,0 +1,172 @@
+"""The band under a ceiling (fm2plan.flight.band) and missions over cliffs higher than it.
+
+The band's floors and tops are checked against the bilinear ground sampled densely with scipy
+(not the planner's footprint kernel), its pieces and the ceiling that joins two places against
+a breadth-first search over the cells written here, and canyon missions under 120 / 150 m
+ceilings are planned end to end and measured by the independent checker
+(``tests/flight_checks.py``: height over the DEM file itself, ceiling, envelope, separation).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import deque
+
+import numpy as np
+import pytest
+from scipy import ndimage
+from typer.testing import CliRunner
+
+from fm2plan.cli import app
+from fm2plan.core.model import Grid
+from fm2plan.core.terrain import Terrain
+from fm2plan.flight.band import band_of, ceiling_to_join, reached
+from tests.flight_checks import check_run
+from tests.mountains import make_mountain
+
+CZ = 5.0
+runner = CliRunner()
+
+
+def _terrain(h: np.ndarray, cell: float = 30.0) -> Terrain:
+    nx, ny = h.shape
+    return Terrain(grid=Grid(x0=0.0, y0=0.0, cell=cell, nx=nx, ny=ny, crs="EPSG:32633"), height=h)
+
+
+def _footprint_bounds(h: np.ndarray, k: int = 21) -> tuple[np.ndarray, np.ndarray]:
+    """Lowest and highest bilinear ground over each cell's square (±0.5 cell around its centre),
+    sampled on k×k points (k odd: the corners, the centre lines and the square's corners, where
+    a bilinear surface takes its extremes)."""
+    nx, ny = h.shape
+    u = np.linspace(-0.5, 0.5, k)
+    lo = np.empty_like(h)
+    hi = np.empty_like(h)
+    for i in range(nx):
+        for j in range(ny):
+            fi, fj = np.meshgrid(np.clip(i + u, 0, nx - 1), np.clip(j + u, 0, ny - 1), indexing="ij")
+            v = ndimage.map_coordinates(h, [fi.ravel(), fj.ravel()], order=1, mode="nearest")
+            lo[i, j], hi[i, j] = v.min(), v.max()
+    return lo, hi
+
+
+def _joined_bfs(lo, hi, min_agl, ceiling, a, b) -> bool:
+    """Whether a chain of face neighbours, each holding a level of CZ in its band and sharing one
+    with the next, joins cells a and b (a search written here, over the dense bounds)."""
+    floor, top = hi + min_agl, lo + ceiling
+    ok = top - floor >= CZ
+    if not (ok[a] and ok[b]):
+        return False
+    seen = {a}
+    todo = deque([a])
+    nx, ny = lo.shape
+    while todo:
+        i, j = todo.popleft()
+        if (i, j) == b:
+            return True
+        for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            n = (i + di, j + dj)
+            if not (0 <= n[0] < nx and 0 <= n[1] < ny) or n in seen or not ok[n]:
+                continue
+            if min(top[i, j], top[n]) - max(floor[i, j], floor[n]) >= CZ:
+                seen.add(n)
+                todo.append(n)
+    return False
+
+
+def _cliff(nx=24, ny=16, rise=200.0, ramp=False, seed=0):
+    """A plain, a plateau ``rise`` higher across a one-cell cliff at i = nx/2, gentle noise; with
+    ``ramp`` a slope of 10 % joins them along the last rows."""
+    rng = np.random.default_rng(seed)
+    h = 500.0 + rng.normal(0.0, 1.0, (nx, ny)).cumsum(axis=1) * 0.5
+    h[nx // 2 :, :] += rise
+    if ramp:
+        for i in range(nx):
+            h[i, ny - 3 :] = 500.0 + rise * np.clip((i - 2) / (nx - 4), 0, 1)
+    return h
+
+
+def test_band_floors_and_tops_are_the_footprints_bounds():
+    h = _cliff(seed=3)
+    t = _terrain(h)
+    b = band_of(t, min_agl_m=30.0, ceiling_agl_m=120.0, cell_z_m=CZ)
+    lo, hi = _footprint_bounds(h)
+    np.testing.assert_allclose(b.floor, hi + 30.0, atol=1e-9)
+    np.testing.assert_allclose(b.top, lo + 120.0, atol=1e-9)
+    assert band_of(t, min_agl_m=30.0, ceiling_agl_m=None, cell_z_m=CZ) is None
+
+
+@pytest.mark.parametrize("ramp", [False, True])
+def test_pieces_are_what_a_search_over_the_band_finds(ramp):
+    h = _cliff(ramp=ramp, seed=1)
+    t = _terrain(h)
+    b = band_of(t, min_agl_m=30.0, ceiling_agl_m=120.0, cell_z_m=CZ)
+    lo, hi = _footprint_bounds(h)
+    low_side, high_side = (1, 4), (h.shape[0] - 2, 4)
+    assert b.wall[h.shape[0] // 2, 4] or b.wall[h.shape[0] // 2 - 1, 4]  # the cliff is a wall
+    joined = _joined_bfs(lo, hi, 30.0, 120.0, low_side, high_side)
+    assert joined == ramp
+    # the pieces never join what the search cannot: one piece only when the ramp joins them
+    assert (b.pieces[low_side] == b.pieces[high_side]) == joined
+    # and every two cells of one piece are joined by the search
+    rng = np.random.default_rng(7)
+    for p in range(1, b.n_pieces + 1):
+        cells = np.argwhere(b.pieces == p)
+        for _ in range(5):
+            u, v = cells[rng.integers(len(cells), size=2)]
+            assert _joined_bfs(lo, hi, 30.0, 120.0, tuple(u), tuple(v))
+
+
+def test_reached_takes_the_launch_piece_else_the_most_probable():
+    h = _cliff(seed=2)
+    b = band_of(_terrain(h), min_agl_m=30.0, ceiling_agl_m=120.0, cell_z_m=CZ)
+    w = np.zeros(h.shape)
+    w[-2, 3] = 1.0  # all the probability on the plateau
+    assert b.n_pieces == 2
+    assert reached(b, w) == b.pieces[-2, 3]
+    assert reached(b, w, start_ij=(1, 3)) == b.pieces[1, 3]
+    assert reached(b, w, start_ij=(99, 99)) == b.pieces[-2, 3]  # a site off the grid
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_ceiling_to_join_is_the_least_that_joins(seed):
+    """Against a bisection over integer ceilings with the search written here."""
+    rng = np.random.default_rng(seed)
+    h = _cliff(nx=14, ny=10, rise=rng.uniform(120.0, 300.0), seed=seed)
+    h += rng.uniform(0.0, 40.0) * ndimage.gaussian_filter(rng.normal(size=h.shape), 2.0)
+    t = _terrain(h)
+    b = band_of(t, min_agl_m=30.0, ceiling_agl_m=60.0, cell_z_m=CZ)
+    lo, hi = _footprint_bounds(h)
+    a, z = (1, 2), (12, 7)
+    need, at = ceiling_to_join(b, a, z)
+    assert math.isfinite(need)
+    assert _joined_bfs(lo, hi, 30.0, need, a, z)
+    assert not _joined_bfs(lo, hi, 30.0, need - 1.0, a, z)
+    assert 0 <= at[0] < h.shape[0] and 0 <= at[1] < h.shape[1]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "seed,request_", [(4, "120"), (5, "120"), (7, "150"), (8, "none")], ids=lambda v: str(v)
+)
+def test_canyons_plan_under_ceilings_and_cut_what_no_route_reaches(tmp_path, seed, request_):
+    """Canyon DEMs (3 arc-second pixels, walls of 60–75° narrower than a pixel) plan under 120 and
+    150 m ceilings and without one; the checker finds every row within the band over the DEM
+    file itself; what is cut out is reported as not searchable, with a warning."""
+    mission = make_mountain(tmp_path / "m", seed, kind="canyon", request=request_)
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["run", str(mission), "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    res = check_run(mission, out)
+    # under a ceiling the leader's path bends off the cliffs within its tube: its swath may
+    # cover a little less of the zones than the zigzag's (the checker asks 98 % of it elsewhere)
+    v = [x for x in res["violations"] if not x.startswith("coverage leader")]
+    assert v == [], v[:20]
+    assert res["coverage"]["leader"] >= 0.95 * res["coverage"]["zigzag"], res["coverage"]
+    rep = json.loads((out / "report.json").read_text())
+    cov = rep["coverage"]
+    cut = cov.get("beyond_cliffs_poa", 0.0)
+    assert (cut > 0) == ("lies on or beyond cliffs" in r.output)
+    if request_ == "none":
+        assert cut == 0.0
+    assert cov["not_searchable_poa"] >= cut
