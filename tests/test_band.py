@@ -145,15 +145,29 @@ def test_ceiling_to_join_is_the_least_that_joins(seed):
     assert 0 <= at[0] < h.shape[0] and 0 <= at[1] < h.shape[1]
 
 
+CASES = [
+    ("canyon", "multirotor", "triangle", "120", 4),
+    ("canyon", "multirotor", "triangle", "120", 5),
+    ("canyon", "multirotor", "line", "150", 7),
+    ("canyon", "multirotor", "triangle", "none", 8),
+    ("canyon", "fixed-wing", "line", "120", 5),
+    ("canyon", "fixed-wing", "line", "150", 7),
+    ("mountain", "multirotor", "triangle", "120", 1),
+    ("mountain", "multirotor", "triangle", "150", 2),
+]
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    "seed,request_", [(4, "120"), (5, "120"), (7, "150"), (8, "none")], ids=lambda v: str(v)
-)
-def test_canyons_plan_under_ceilings_and_cut_what_no_route_reaches(tmp_path, seed, request_):
-    """Canyon DEMs (3 arc-second pixels, walls of 60–75° narrower than a pixel) plan under 120 and
-    150 m ceilings and without one; the checker finds every row within the band over the DEM
-    file itself; what is cut out is reported as not searchable, with a warning."""
-    mission = make_mountain(tmp_path / "m", seed, kind="canyon", request=request_)
+@pytest.mark.parametrize("kind,vehicle,shape,request_,seed", CASES, ids=lambda v: str(v))
+def test_cliffs_plan_under_ceilings_and_cut_what_no_route_reaches(
+    tmp_path, kind, vehicle, shape, request_, seed
+):
+    """Canyon DEMs (3 arc-second pixels, walls of 60–75° narrower than a pixel) and ridged
+    mountains plan under 120 and 150 m ceilings and without one, for both vehicles: a refusal
+    here would be a bug (a legal piece of every zone exists). The checker finds every row
+    within the band over the DEM file itself; what is cut out is reported as not searchable,
+    with a warning."""
+    mission = make_mountain(tmp_path / "m", seed, kind=kind, vehicle=vehicle, shape=shape, request=request_)
     out = tmp_path / "out"
     r = runner.invoke(app, ["run", str(mission), "--out", str(out)])
     assert r.exit_code == 0, r.output

@@ -171,7 +171,11 @@ def wall_margins_m(mission: Mission, cell_m: float) -> tuple[float, float, float
     from fm2plan.core.clearance import no_fly_margins_m
 
     _, flight, transit = no_fly_margins_m(cell_m, mission.offsets, mission.smoothing.tube_radius_m)
-    return (flight + mission.smoothing.tube_radius_m + cell_m, flight, transit)
+    room = mission.smoothing.tube_radius_m + cell_m
+    env = mission.envelope
+    if env.fixed_wing:  # its track swings out of the tube in turns by up to its turn radius
+        room += env.min_turn_radius_m(env.cruise_speed_mps)
+    return (flight + room, flight, transit)
 
 
 def build_clearance(mission: Mission, inputs: Inputs) -> Clearance:
