@@ -19,19 +19,19 @@ Tuning constants (documented choices)
 
 from __future__ import annotations
 
+import logging
 import math
 
 import numpy as np
 
 from fm2plan.core.envelope import Envelope
 from fm2plan.core.geometry import arc_length, points_at
-from fm2plan.core.gridops import cone_lift
 from fm2plan.core.measures import min_pairwise_distance
 from fm2plan.core.model import Track
 from fm2plan.core.terrain import Terrain
 from fm2plan.errors import InfeasibleError
-from fm2plan.flight.formation.geometry import headings, slot_positions, slot_z
-from fm2plan.flight.formation.safety import admissible_all
+from fm2plan.flight.formation.geometry import headings, slot_positions
+from fm2plan.flight.formation.safety import admissible_all, sample_bounds
 
 __all__ = [
     "DUBINS_MARGIN",
@@ -45,11 +45,16 @@ __all__ = [
     "moving_average",
     "pose",
     "running_max",
-    "slope_limited",
+    "slope_limits",
     "speed_band",
 ]
 
+log = logging.getLogger(__package__)
+
 SLOPE_MARGIN = 0.9
+#: Rounds of closing in on the leader's track where a follower's profile breaks the ceiling
+#: (halving its lateral offset there each round, the last one onto the track).
+CLOSE_IN_STEPS = 4
 TURN_MARGIN = 0.8
 DUBINS_MARGIN = 0.8
 
@@ -160,41 +165,63 @@ def speed_band(env: Envelope) -> float:
     return 0.5 * (1.0 - math.sqrt(env.min_speed_mps / env.max_speed_mps))
 
 
-def limit_slope(xyz: np.ndarray, cfg) -> np.ndarray:
-    """A fixed-wing's vertical profile: raised where too steep, then smoothed upward.
+def slope_limits(cfg) -> tuple[float, float, float]:
+    """A fixed-wing's profile limits per metre flown: climb ``up``, descent ``down`` and slope change.
 
-    1. Two passes over the horizontal arc length: forward, no descent steeper than
-       ``max_descent_mps / min_speed_mps``; backward, no climb steeper than ``max_climb_mps /
-       min_speed_mps`` (both times ``SLOPE_MARGIN``).
-    2. A running maximum over ``±w`` then a moving average over ``±w`` (``w = cruise² / a``, the
-       distance over which the vehicle can change its vertical speed): each point is at least as
-       high as before (the average of maxima over windows that all contain it), and the slope
-       changes gently enough for the acceleration limit at any speed of the band.
-    3. Step 1 again. Only raises, so the height over the surface never decreases.
+    ``up = SLOPE_MARGIN * max_climb_mps / v`` and ``down = SLOPE_MARGIN * max_descent_mps / v``,
+    ``v`` the slowest speed a UAV can be made to fly (the minimum speed, or with followers beside
+    the leader, the minimum speed of the slowest one scaled to the fastest, :func:`speed_band`);
+    the slope swings from a full climb to a full descent over at most ``2 w``, ``w = cruise² / a``
+    the distance over which the vehicle can change its vertical speed (``a = min(max_accel_mps2,
+    g tan(max_bank_deg))``): ``curvature = (up + down) / (2 w)``.
     """
-    out = slope_limited(xyz, cfg)
     env = cfg.env
-    a = min(env.max_accel_mps2, env.max_lateral_accel_mps2)
-    win = max(1, int(round(env.cruise_speed_mps**2 / a / cfg.h)))
-    out[:, 2] = moving_average(running_max(out[:, 2], win), win)
-    return slope_limited(out, cfg)
-
-
-def slope_limited(xyz: np.ndarray, cfg) -> np.ndarray:
-    """``xyz`` with its heights raised by one forward and one backward pass so that no descent is
-    steeper than ``SLOPE_MARGIN * max_descent_mps / v`` and no climb than ``SLOPE_MARGIN *
-    max_climb_mps / v`` over the horizontal arc length (``v`` the slowest speed a UAV can be made
-    to fly, :func:`speed_band`); a copy."""
-    env = cfg.env
-    # the slowest a UAV can be made to fly: the minimum speed, or with followers inside the
-    # speed band, the minimum speed of the slowest one scaled to the fastest (1 ± delta)
     delta = speed_band(env) if cfg.lateral else 0.0
     v = env.min_speed_mps * (1.0 + delta) / (1.0 - delta)
     up = SLOPE_MARGIN * env.max_climb_mps / v
     down = SLOPE_MARGIN * env.max_descent_mps / v
+    a = min(env.max_accel_mps2, env.max_lateral_accel_mps2)
+    w = env.cruise_speed_mps**2 / a
+    return up, down, (up + down) / (2.0 * w)
+
+
+def limit_slope(xyz: np.ndarray, cfg, top=None) -> tuple[np.ndarray, bool]:
+    """A fixed-wing's vertical profile: the lowest at or above ``xyz[:, 2]`` that it can fly.
+
+    The least-area profile over the heights of ``xyz`` (its floor: the ground plus the height
+    asked, at least ``min_agl_m`` over the highest surface) within the climb and descent slopes
+    and the slope change of :func:`slope_limits` over the horizontal arc length, and under ``top``
+    when one is given (:func:`fm2plan.numerics.profile.lowest_profile`). It only raises: the
+    height over the surface never decreases.
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        ``xyz`` with the profile's heights (a copy).
+    bool
+        False when no such profile keeps under ``top``; the heights are then the lowest profile
+        without it (they exceed ``top`` somewhere).
+    """
+    from fm2plan.numerics.profile import lowest_profile
+
+    up, down, curv = slope_limits(cfg)
     out = xyz.copy()
-    out[:, 2] = cone_lift(xyz[:, 2], arc_length(xyz[:, :2]), down=down, up=up)
-    return out
+    s = arc_length(xyz[:, :2])
+    keep = np.concatenate([[True], np.diff(s) > 1e-9])
+    if keep.all():
+        z, ok = lowest_profile(xyz[:, 2], s, up=up, down=down, curvature=curv, top=top)
+    else:  # repeated points share a height (the highest floor, the lowest top)
+        grp = np.cumsum(keep) - 1
+        f = np.full(int(keep.sum()), -np.inf)
+        np.maximum.at(f, grp, xyz[:, 2])
+        t = None
+        if top is not None:
+            t = np.full(f.size, np.inf)
+            np.minimum.at(t, grp, np.asarray(top, dtype=float))
+        z, ok = lowest_profile(f, s[keep], up=up, down=down, curvature=curv, top=t)
+        z = z[grp]
+    out[:, 2] = np.maximum(z, xyz[:, 2])
+    return out, ok
 
 
 def fixed_wing_followers(lead, off, terrain, cfg):
@@ -202,9 +229,13 @@ def fixed_wing_followers(lead, off, terrain, cfg):
 
     ``back`` metres behind the leader along its track (the track extended straight before its
     start), ``right`` across it times an attenuation that keeps the offset curve's speed within
-    the band ``[min_speed, max_speed]`` of the leader's in turns, ``up`` above; altitude as the
-    slots' (:func:`slot_z`), slopes limited like the leader's. The geometry must then keep the
-    hard invariant as it is: a fixed-wing cannot hold or step aside.
+    the band ``[min_speed, max_speed]`` of the leader's in turns, ``up`` above its own ground:
+    each follower tracks ``height_agl_m + up`` over the ground below it with the lowest profile
+    its slopes allow (:func:`follower_profile`), as the leader does. Where no such profile stays
+    under the ceiling (a cliff beside the leader's track), the follower closes in toward the
+    leader's track there (shrinking its lateral offset, down to falling in behind the leader on
+    its track, where the leader's own profile is legal) and the profile is planned again. The
+    geometry must then keep the hard invariant as it is: a fixed-wing cannot hold or step aside.
     """
     env = cfg.env
     m = off.shape[0]
@@ -226,7 +257,6 @@ def fixed_wing_followers(lead, off, terrain, cfg):
     delta = speed_band(env)
     win = max(3, int(round(2.0 * float(np.abs(off[:, 1]).max() + cfg.sep) / cfg.h)))
     k_env = running_max(np.abs(kappa), 2 * win)
-    lead_agl = lead[:, 2] - terrain.height_at(lead[:, 0], lead[:, 1])
     pos = np.empty((m + 1, K, 3))
     pos[0] = lead
     for i in range(m):
@@ -234,14 +264,42 @@ def fixed_wing_followers(lead, off, terrain, cfg):
         sq = s_lead - b
         base = np.column_stack([np.interp(sq, s_track, track[:, a]) for a in range(2)])
         hd = np.column_stack([np.interp(sq, s_track, heading[:, a]) for a in range(2)])
+        normal = np.column_stack([hd[:, 1], -hd[:, 0]])
         kk = np.interp(sq, s_track, k_env)
         att = np.ones(K) if r == 0 else np.minimum(1.0, delta / np.maximum(kk * abs(r), 1e-12))
         att = gaussian(att, 0.5 * win)
-        lat = r * att
-        xy = base + lat[:, None] * np.column_stack([hd[:, 1], -hd[:, 0]])
-        rigid = np.interp(sq, s_lead, lead[:, 2]) + u
-        z = slot_z(xy[:, 0], xy[:, 1], rigid, np.interp(sq, s_lead, lead_agl) + u, terrain, cfg)
-        pos[1 + i] = limit_slope(np.column_stack([xy, z]), cfg)
+        keep = np.ones(K)  # the share of the lateral offset kept (1: the slot; 0: on the track)
+        for attempt in range(CLOSE_IN_STEPS + 1):
+            xy = base + (r * att * keep)[:, None] * normal
+            p, bad = follower_profile(xy, u, terrain, cfg)
+            if bad is None:
+                break
+            if r == 0 or attempt == CLOSE_IN_STEPS or keep[bad].max() <= 0.0:
+                k = int(bad[np.argmax(p[bad, 2] - terrain.height_at(p[bad, 0], p[bad, 1]))])
+                raise InfeasibleError(
+                    f"fixed-wing formation: follower-{i + 1} cannot track the terrain near "
+                    f"({p[k, 0]:.0f}, {p[k, 1]:.0f}) within its climb and descent slopes under the "
+                    f"ceiling ({cfg.ceiling:g} m over the surface), even closing in on the "
+                    "leader's track",
+                    "airspace.ceiling_agl_m",
+                )
+            # close in where the profile breaks the ceiling, and a turn radius either side
+            near = np.zeros(K)
+            near[bad] = 1.0
+            near = running_max(near, win)
+            step = 0.5 if attempt < CLOSE_IN_STEPS - 1 else 0.0
+            keep = keep * (1.0 - near * (1.0 - step))
+            keep = np.minimum(keep, gaussian(keep, 0.5 * win))
+        if keep.min() < 1.0:
+            log.info(
+                "formation: follower-%d closes in on the leader's track at %d of %d samples "
+                "(down to %.0f %% of its lateral offset) to stay under the ceiling",
+                i + 1,
+                int((keep < 1.0).sum()),
+                K,
+                100.0 * float(keep.min()),
+            )
+        pos[1 + i] = p
     if not admissible_all(pos, terrain, cfg):
         q = pos.reshape(-1, 3)
         agl = q[:, 2] - terrain.height_at(q[:, 0], q[:, 1])
@@ -273,6 +331,28 @@ def fixed_wing_followers(lead, off, terrain, cfg):
         )
     rigid = slot_positions(lead, headings(lead, cfg.n_sub), np.ones((m, K)), off, terrain, cfg)
     return pos, np.linalg.norm(pos[1:] - rigid, axis=2)
+
+
+def follower_profile(xy: np.ndarray, up: float, terrain: Terrain, cfg):
+    """A fixed-wing follower's samples over its own ground: ``(n, 3)`` and where they break the ceiling.
+
+    The floor is ``height_agl_m + up`` over the ground below each sample, at least ``z_floor``
+    over it and ``min_agl_m`` over the highest surface next to it (:func:`sample_bounds`); the
+    top is the ceiling over the lowest; the heights are the lowest profile over the floor within
+    the slopes (:func:`limit_slope`). Returns the samples and None, or the samples of the lowest
+    profile without the top and the indices where it is above the top.
+    """
+    ground = terrain.height_at(xy[:, 0], xy[:, 1])
+    lo, hi = sample_bounds(xy, terrain, cfg)
+    floor = np.maximum(ground + max(cfg.height_agl + up, cfg.z_floor), hi + cfg.min_agl + 1e-3)
+    top = np.minimum(ground, lo) + cfg.ceiling - 1e-3
+    p, ok = limit_slope(np.column_stack([xy, floor]), cfg, None if math.isinf(cfg.ceiling) else top)
+    if ok:
+        return p, None
+    bad = np.flatnonzero(p[:, 2] > top)
+    if bad.size == 0:  # the top is below the floor somewhere
+        bad = np.flatnonzero(floor > top)
+    return p, bad
 
 
 def running_max(a: np.ndarray, win: int) -> np.ndarray:

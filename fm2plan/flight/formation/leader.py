@@ -30,10 +30,11 @@ def leader_samples(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
     """The leader path at equal arc length, a whole number of cycles, shape (n_cycles·n_sub + 1, 3).
 
     A fixed-wing's path is flown by curvature-limited pursuit
-    (:func:`~fm2plan.flight.formation.fixed_wing.fixed_wing_track`), raised where it climbs or
-    descends more steeply than its rates allow at its minimum speed
-    (:func:`~fm2plan.flight.formation.fixed_wing.limit_slope`) and cut at equal horizontal steps;
-    every sample is at least ``min_agl_m`` over the surface.
+    (:func:`~fm2plan.flight.formation.fixed_wing.fixed_wing_track`), cut at equal horizontal
+    steps, and given the lowest vertical profile over the track's heights that its climb and
+    descent slopes allow under the ceiling
+    (:func:`~fm2plan.flight.formation.fixed_wing.limit_slope`); every sample is at least
+    ``min_agl_m`` over the surface.
     """
     if cfg.env.fixed_wing:  # equal horizontal steps: its speed band is horizontal
         pts = fixed_wing_track(pts, terrain, cfg)
@@ -54,8 +55,6 @@ def leader_samples(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
             float((floor - lead[:, 2]).max()),
         )
         lead[low, 2] = floor[low] + 1e-3
-    if cfg.env.fixed_wing:  # its vertical profile, smoothed upward from the floors
-        lead = limit_slope(lead, cfg)
     top = np.minimum(ground, lo) + cfg.ceiling - 1e-3
     clash = floor + 1e-3 > top
     if clash.any():
@@ -67,16 +66,22 @@ def leader_samples(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
             f"({cfg.ceiling:g} m) there",
             "airspace.ceiling_agl_m",
         )
-    high = lead[:, 2] > top
-    if high.any():
-        if cfg.env.fixed_wing:
-            k = int(np.argmax(lead[:, 2] - ground))
+    if cfg.env.fixed_wing:  # its vertical profile: the lowest over its floors that it can fly
+        lead[:, 2] = np.minimum(lead[:, 2], top)  # the track's heights, under the ceiling
+        lead, ok = limit_slope(lead, cfg, None if math.isinf(cfg.ceiling) else top)
+        if not ok:
+            over = lead[:, 2] - top
+            k = int(np.argmax(over))
             raise InfeasibleError(
                 f"a fixed-wing cannot follow the terrain at ({lead[k, 0]:.0f}, "
-                f"{lead[k, 1]:.0f}) within its climb and descent rates under the "
-                f"ceiling ({cfg.ceiling:g} m over the surface)",
+                f"{lead[k, 1]:.0f}) within its climb and descent slopes under the "
+                f"ceiling ({cfg.ceiling:g} m over the surface): its lowest profile there is "
+                f"{lead[k, 2] - ground[k]:.0f} m over the surface; a ceiling of about "
+                f"{cfg.ceiling + float(over.max()):.0f} m would do",
                 "airspace.ceiling_agl_m",
             )
+    high = lead[:, 2] > top
+    if high.any():
         log.info("formation: leader held under the ceiling at %d of %d samples", int(high.sum()), high.size)
         lead[high, 2] = top[high]
     return lead
