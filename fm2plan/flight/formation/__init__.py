@@ -186,8 +186,10 @@ def formation(
     -----
     1. Leader samples: the path resampled at equal arc length ``h <= 0.5 min(cell, cell_z_m)``,
        ``n_sub = ceil(cruise_speed_mps * cycle_s / h)`` per cycle (lifted to ``min_agl_m``
-       where linear resampling would dip). A fixed-wing's path is raised where it would climb or
-       descend more steeply than its rates allow at its minimum speed.
+       where linear resampling would dip). A fixed-wing's profile is the lowest over its path's
+       heights that its climb and descent slopes at its minimum speed and its vertical
+       acceleration allow (under the ceiling); its followers' are the lowest over their own
+       ground plus ``height_agl_m`` (plus their slot's ``up``).
     2. Heading: the horizontal direction from the leader's position one cycle before to one cycle
        after (a smoothed tangent, so zigzag turns rotate the shape gradually).
     3. Scale of follower i at the end of each cycle: ``s_i = clip(W(g(1)), s_min, 1)``, then

@@ -1,11 +1,21 @@
 """Fixed-wing formations: the leader's flyable track and the followers on it, offset.
 
 A fixed-wing cannot hover or fly back to a slot: the leader's path is flown by curvature-limited
-pursuit with Dubins joins at the lane ends (:func:`fixed_wing_track`), its vertical profile
-limited to the climb and descent rates at the minimum speed (:func:`limit_slope`), and the
-followers fly that track offset by their slot (:func:`fixed_wing_followers`), the lateral offset
-reduced in turns so that every UAV's speed stays within the band between the minimum and the
-maximum speed (:func:`speed_band`). A geometry that breaks the hard invariant is refused.
+pursuit with Dubins joins at the lane ends (:func:`fixed_wing_track`), its vertical profile the
+lowest over the track's heights that the climb and descent slopes at the minimum speed and the
+vertical acceleration allow (:func:`limit_slope`), and the followers fly that track offset by
+their slot (:func:`fixed_wing_followers`), the lateral offset reduced in turns so that every UAV's
+speed stays within the band between the minimum and the maximum speed (:func:`speed_band`), each
+at its own height over its own ground (:func:`follower_profile`). A geometry that breaks the hard
+invariant is refused.
+
+Why the lowest profile: a profile raised by a running maximum then a moving average over the
+acceleration distance ``w`` (the earlier design) sits ``w`` times the slope above a floor on every
+slope, and a follower given the leader's raised height over the ground and smoothed again sits
+higher still (measured on 3-arc-second mountain DEMs at 60 m asked: leader 71.8 m, followers
+79.8 m median, and refusals under a 150 m ceiling). The least-area profile within the same slope
+and slope-change limits (a linear programme, :func:`fm2plan.numerics.profile.lowest_profile`)
+only leaves the floor where the vehicle cannot follow it.
 
 Tuning constants (documented choices)
 -------------------------------------
@@ -15,6 +25,9 @@ Tuning constants (documented choices)
     Track curvature is kept within this fraction of the vehicle's limit (0.8).
 ``DUBINS_MARGIN``
     Lane-end turns are planned at this fraction of that curvature (0.8).
+``CLOSE_IN_STEPS``
+    Rounds of closing a follower in on the leader's track where its profile breaks the
+    ceiling (4: half, a quarter, an eighth of its lateral offset, then on the track).
 """
 
 from __future__ import annotations
@@ -34,12 +47,14 @@ from fm2plan.flight.formation.geometry import headings, slot_positions
 from fm2plan.flight.formation.safety import admissible_all, sample_bounds
 
 __all__ = [
+    "CLOSE_IN_STEPS",
     "DUBINS_MARGIN",
     "SLOPE_MARGIN",
     "TURN_MARGIN",
     "anchors",
     "fixed_wing_followers",
     "fixed_wing_track",
+    "follower_profile",
     "gaussian",
     "limit_slope",
     "moving_average",
