@@ -81,3 +81,50 @@ def test_every_uav_tracks_its_height_over_its_own_ground(tmp_path, case):
         assert agl.min() >= hmin - 0.5, (p.stem, float(agl.min()))
         if ceiling is not None:
             assert agl.max() <= float(ceiling) + 0.5, (p.stem, float(agl.max()))
+
+
+# --- cliffs beside the leader's track (the formation stage on synthetic terrain) --------------
+
+
+def _trench_case(rows, cols, offsets):
+    from fm2plan.core.clearance import Clearance
+    from fm2plan.flight.formation import formation
+    from tests.test_formation import FW, KW, _line, _path, _terrain
+
+    h = np.zeros((160, 60))  # 10 m cells
+    h[rows, cols] = -200.0  # a trench 200 m deep: deeper than the band under a 150 m ceiling
+    ter = _terrain(h)
+    kw = {**KW, "envelope": FW, "clearance": Clearance(min_agl_m=30.0, ceiling_agl_m=150.0)}
+    return ter, kw, lambda: formation(_path(_line(100.0, 1500.0, 300.0), ter), ter, offsets=offsets, **kw)
+
+
+def test_a_fixed_wing_follower_closes_in_over_a_trench_it_cannot_dive_into(caplog):
+    from tests.test_formation import _triangle, check_formation
+
+    # the trench lies under the right follower's lane (y 250-270; the leader flies y = 300)
+    ter, kw, run = _trench_case(slice(60, 70), slice(25, 28), _triangle(80.0))
+    with caplog.at_level("INFO", logger="fm2plan.flight.formation"):
+        f = run()
+    check_formation(f, ter, kw)  # min AGL, envelope, separation, from the tracks
+    ceiling = kw["clearance"].ceiling_agl_m
+    for tr in f.tracks:
+        lo, _ = ter.bounds_at(tr.xyz[:, 0], tr.xyz[:, 1])
+        assert (tr.xyz[:, 2] - lo).max() <= ceiling
+        assert np.median(tr.agl) == pytest.approx(60.0, abs=1.0), tr.uav
+    # follower-2 flies its slot (y = 260) away from the trench and closes in over it
+    y, x = f.tracks[2].xyz[:, 1], f.tracks[2].xyz[:, 0]
+    assert y.min() == pytest.approx(260.0, abs=0.5)
+    assert y[(x > 590.0) & (x < 700.0)].min() >= 275.0
+    np.testing.assert_allclose(f.tracks[1].xyz[:, 1], 340.0, atol=1e-6)
+    assert "follower-2 closes in" in caplog.text
+    assert "follower-1 closes in" not in caplog.text
+
+
+def test_a_follower_with_no_legal_move_is_refused_where_and_why():
+    from fm2plan.errors import InfeasibleError
+
+    # a line follower behind the leader's start meets a trench the leader never flies over
+    _, _, run = _trench_case(slice(2, 6), slice(29, 32), ((80.0, 0.0, 0.0),))
+    msg = r"follower-1 cannot track the terrain near \(\d+, 300\) on the leader's track: .* above the ceiling"
+    with pytest.raises(InfeasibleError, match=msg):
+        run()

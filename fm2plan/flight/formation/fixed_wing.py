@@ -200,14 +200,15 @@ def slope_limits(cfg) -> tuple[float, float, float]:
     return up, down, (up + down) / (2.0 * w)
 
 
-def limit_slope(xyz: np.ndarray, cfg, top=None) -> tuple[np.ndarray, bool]:
+def limit_slope(xyz: np.ndarray, cfg, top=None, hard_floor=None) -> tuple[np.ndarray, bool]:
     """A fixed-wing's vertical profile: the lowest at or above ``xyz[:, 2]`` that it can fly.
 
     The least-area profile over the heights of ``xyz`` (its floor: the ground plus the height
     asked, at least ``min_agl_m`` over the highest surface) within the climb and descent slopes
     and the slope change of :func:`slope_limits` over the horizontal arc length, and under ``top``
-    when one is given (:func:`fm2plan.numerics.profile.lowest_profile`). It only raises: the
-    height over the surface never decreases.
+    when one is given (:func:`fm2plan.numerics.profile.lowest_profile`). With ``hard_floor`` the
+    heights of ``xyz`` are a target it dips under only where the limits and ``top`` leave no
+    other way, never under ``hard_floor``; without, it only raises.
 
     Returns
     -------
@@ -223,19 +224,29 @@ def limit_slope(xyz: np.ndarray, cfg, top=None) -> tuple[np.ndarray, bool]:
     out = xyz.copy()
     s = arc_length(xyz[:, :2])
     keep = np.concatenate([[True], np.diff(s) > 1e-9])
-    if keep.all():
-        z, ok = lowest_profile(xyz[:, 2], s, up=up, down=down, curvature=curv, top=top)
-    else:  # repeated points share a height (the highest floor, the lowest top)
-        grp = np.cumsum(keep) - 1
-        f = np.full(int(keep.sum()), -np.inf)
-        np.maximum.at(f, grp, xyz[:, 2])
-        t = None
-        if top is not None:
-            t = np.full(f.size, np.inf)
-            np.minimum.at(t, grp, np.asarray(top, dtype=float))
-        z, ok = lowest_profile(f, s[keep], up=up, down=down, curvature=curv, top=t)
-        z = z[grp]
-    out[:, 2] = np.maximum(z, xyz[:, 2])
+    grp = np.cumsum(keep) - 1
+
+    def merged(v, how):  # repeated points share a value (the highest floor, the lowest top)
+        if v is None:
+            return None
+        v = np.asarray(v, dtype=float)
+        if keep.all():
+            return v
+        r = np.full(int(keep.sum()), -np.inf if how is np.maximum else np.inf)
+        how.at(r, grp, v)
+        return r
+
+    z, ok = lowest_profile(
+        merged(xyz[:, 2], np.maximum),
+        s[keep],
+        up=up,
+        down=down,
+        curvature=curv,
+        top=merged(top, np.minimum),
+        hard_floor=merged(hard_floor, np.maximum),
+    )
+    z = z[grp]
+    out[:, 2] = np.maximum(z, xyz[:, 2] if hard_floor is None else np.minimum(hard_floor, xyz[:, 2]))
     return out, ok
 
 
@@ -290,27 +301,33 @@ def fixed_wing_followers(lead, off, terrain, cfg):
             if bad is None:
                 break
             if r == 0 or attempt == CLOSE_IN_STEPS or keep[bad].max() <= 0.0:
-                k = int(bad[np.argmax(p[bad, 2] - terrain.height_at(p[bad, 0], p[bad, 1]))])
+                lo, _ = sample_bounds(p[:, :2], terrain, cfg)
+                over = p[bad, 2] - np.minimum(terrain.height_at(p[bad, 0], p[bad, 1]), lo[bad])
+                k = int(bad[np.argmax(over)])
+                where = "on the leader's track" if r == 0 else "even closed in on the leader's track"
                 raise InfeasibleError(
                     f"fixed-wing formation: follower-{i + 1} cannot track the terrain near "
-                    f"({p[k, 0]:.0f}, {p[k, 1]:.0f}) within its climb and descent slopes under the "
-                    f"ceiling ({cfg.ceiling:g} m over the surface), even closing in on the "
-                    "leader's track",
+                    f"({p[k, 0]:.0f}, {p[k, 1]:.0f}) {where}: the lowest profile keeping "
+                    f"min_agl_m ({cfg.min_agl:g} m) within its climb and descent slopes is "
+                    f"{over.max():.0f} m over the surface below there, above the ceiling "
+                    f"({cfg.ceiling:g} m)",
                     "airspace.ceiling_agl_m",
                 )
-            # close in where the profile breaks the ceiling, and a turn radius either side
+            # close in where the profile breaks the ceiling, from ``win`` samples before to
+            # ``win`` after, blending in and out over a Gaussian of ``win / 2`` samples (its
+            # ±3 sigma outside that stretch, so the stretch itself closes in in full)
             near = np.zeros(K)
             near[bad] = 1.0
-            near = running_max(near, win)
+            near = running_max(near, win + int(math.ceil(1.5 * win)))
             step = 0.5 if attempt < CLOSE_IN_STEPS - 1 else 0.0
-            keep = keep * (1.0 - near * (1.0 - step))
-            keep = np.minimum(keep, gaussian(keep, 0.5 * win))
-        if keep.min() < 1.0:
+            keep = np.minimum(keep, gaussian(keep * (1.0 - near * (1.0 - step)), 0.5 * win))
+            keep[keep > 1.0 - 1e-6] = 1.0
+        if keep.min() < 0.99:
             log.info(
                 "formation: follower-%d closes in on the leader's track at %d of %d samples "
                 "(down to %.0f %% of its lateral offset) to stay under the ceiling",
                 i + 1,
-                int((keep < 1.0).sum()),
+                int((keep < 0.99).sum()),
                 K,
                 100.0 * float(keep.min()),
             )
@@ -354,20 +371,29 @@ def follower_profile(xy: np.ndarray, up: float, terrain: Terrain, cfg):
     The floor is ``height_agl_m + up`` over the ground below each sample, at least ``z_floor``
     over it and ``min_agl_m`` over the highest surface next to it (:func:`sample_bounds`); the
     top is the ceiling over the lowest; the heights are the lowest profile over the floor within
-    the slopes (:func:`limit_slope`). Returns the samples and None, or the samples of the lowest
-    profile without the top and the indices where it is above the top.
+    the slopes (:func:`limit_slope`), dipping under the height asked (never under ``min_agl_m``)
+    where no profile over it stays under the ceiling. Returns the samples and None, or the
+    samples of the lowest profile it can fly at all (over ``min_agl_m``, without the ceiling)
+    and the indices where that is above the ceiling.
     """
     ground = terrain.height_at(xy[:, 0], xy[:, 1])
     lo, hi = sample_bounds(xy, terrain, cfg)
     floor = np.maximum(ground + max(cfg.height_agl + up, cfg.z_floor), hi + cfg.min_agl + 1e-3)
     top = np.minimum(ground, lo) + cfg.ceiling - 1e-3
-    p, ok = limit_slope(np.column_stack([xy, floor]), cfg, None if math.isinf(cfg.ceiling) else top)
+    if math.isinf(cfg.ceiling):
+        return limit_slope(np.column_stack([xy, floor]), cfg)[0], None
+    target = np.column_stack([xy, np.minimum(floor, np.maximum(top, hi + cfg.min_agl + 1e-3))])
+    p, ok = limit_slope(target, cfg, top)
+    if not ok:  # under the height asked where the slopes leave no other way under the ceiling
+        p, ok = limit_slope(target, cfg, top, hard_floor=hi + cfg.min_agl + 1e-3)
     if ok:
         return p, None
-    bad = np.flatnonzero(p[:, 2] > top)
-    if bad.size == 0:  # the top is below the floor somewhere
-        bad = np.flatnonzero(floor > top)
-    return p, bad
+    # the lowest profile it can fly at all (over min_agl_m): where it is above the ceiling
+    low = limit_slope(np.column_stack([xy, hi + cfg.min_agl + 1e-3]), cfg)[0]
+    bad = np.flatnonzero(low[:, 2] > top)
+    if bad.size == 0:  # numerically at the top: where the target profile is above it
+        bad = np.flatnonzero(p[:, 2] > top - 1e-6)
+    return low, bad
 
 
 def running_max(a: np.ndarray, win: int) -> np.ndarray:

@@ -68,15 +68,19 @@ def leader_samples(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
         )
     if cfg.env.fixed_wing:  # its vertical profile: the lowest over its floors that it can fly
         lead[:, 2] = np.minimum(lead[:, 2], top)  # the track's heights, under the ceiling
-        lead, ok = limit_slope(lead, cfg, None if math.isinf(cfg.ceiling) else top)
-        if not ok:
-            over = lead[:, 2] - top
+        target = lead
+        lead, ok = limit_slope(target, cfg, None if math.isinf(cfg.ceiling) else top)
+        if not ok:  # under the track's heights where the slopes leave no other way (min_agl_m kept)
+            lead, ok = limit_slope(target, cfg, top, hard_floor=floor + 1e-3)
+        if not ok:  # the lowest profile it can fly at all: where and by how much it is too high
+            low = np.column_stack([lead[:, :2], floor + 1e-3])
+            over = limit_slope(low, cfg)[0][:, 2] - top
             k = int(np.argmax(over))
             raise InfeasibleError(
                 f"a fixed-wing cannot follow the terrain at ({lead[k, 0]:.0f}, "
                 f"{lead[k, 1]:.0f}) within its climb and descent slopes under the "
                 f"ceiling ({cfg.ceiling:g} m over the surface): its lowest profile there is "
-                f"{lead[k, 2] - ground[k]:.0f} m over the surface; a ceiling of about "
+                f"{over[k] + cfg.ceiling:.0f} m over the surface; a ceiling of about "
                 f"{cfg.ceiling + float(over.max()):.0f} m would do",
                 "airspace.ceiling_agl_m",
             )
