@@ -1,11 +1,21 @@
 """Fixed-wing formations: the leader's flyable track and the followers on it, offset.
 
 A fixed-wing cannot hover or fly back to a slot: the leader's path is flown by curvature-limited
-pursuit with Dubins joins at the lane ends (:func:`fixed_wing_track`), its vertical profile
-limited to the climb and descent rates at the minimum speed (:func:`limit_slope`), and the
-followers fly that track offset by their slot (:func:`fixed_wing_followers`), the lateral offset
-reduced in turns so that every UAV's speed stays within the band between the minimum and the
-maximum speed (:func:`speed_band`). A geometry that breaks the hard invariant is refused.
+pursuit with Dubins joins at the lane ends (:func:`fixed_wing_track`), its vertical profile the
+lowest over the track's heights that the climb and descent slopes at the minimum speed and the
+vertical acceleration allow (:func:`limit_slope`), and the followers fly that track offset by
+their slot (:func:`fixed_wing_followers`), the lateral offset reduced in turns so that every UAV's
+speed stays within the band between the minimum and the maximum speed (:func:`speed_band`), each
+at its own height over its own ground (:func:`follower_profile`). A geometry that breaks the hard
+invariant is refused.
+
+Why the lowest profile: a profile raised by a running maximum then a moving average over the
+acceleration distance ``w`` (the earlier design) sits ``w`` times the slope above a floor on every
+slope, and a follower given the leader's raised height over the ground and smoothed again sits
+higher still (measured on 3-arc-second mountain DEMs at 60 m asked: leader 71.8 m, followers
+79.8 m median, and refusals under a 150 m ceiling). The least-area profile within the same slope
+and slope-change limits (a linear programme, :func:`fm2plan.numerics.profile.lowest_profile`)
+only leaves the floor where the vehicle cannot follow it.
 
 Tuning constants (documented choices)
 -------------------------------------
@@ -15,41 +25,51 @@ Tuning constants (documented choices)
     Track curvature is kept within this fraction of the vehicle's limit (0.8).
 ``DUBINS_MARGIN``
     Lane-end turns are planned at this fraction of that curvature (0.8).
+``CLOSE_IN_STEPS``
+    Rounds of closing a follower in on the leader's track where its profile breaks the
+    ceiling (4: half, a quarter, an eighth of its lateral offset, then on the track).
 """
 
 from __future__ import annotations
 
+import logging
 import math
 
 import numpy as np
 
 from fm2plan.core.envelope import Envelope
 from fm2plan.core.geometry import arc_length, points_at
-from fm2plan.core.gridops import cone_lift
 from fm2plan.core.measures import min_pairwise_distance
 from fm2plan.core.model import Track
 from fm2plan.core.terrain import Terrain
 from fm2plan.errors import InfeasibleError
-from fm2plan.flight.formation.geometry import headings, slot_positions, slot_z
-from fm2plan.flight.formation.safety import admissible_all
+from fm2plan.flight.formation.geometry import headings, slot_positions
+from fm2plan.flight.formation.safety import admissible_all, sample_bounds
 
 __all__ = [
+    "CLOSE_IN_STEPS",
     "DUBINS_MARGIN",
     "SLOPE_MARGIN",
     "TURN_MARGIN",
     "anchors",
     "fixed_wing_followers",
     "fixed_wing_track",
+    "follower_profile",
     "gaussian",
     "limit_slope",
     "moving_average",
     "pose",
     "running_max",
-    "slope_limited",
+    "slope_limits",
     "speed_band",
 ]
 
+log = logging.getLogger(__package__)
+
 SLOPE_MARGIN = 0.9
+#: Rounds of closing in on the leader's track where a follower's profile breaks the ceiling
+#: (halving its lateral offset there each round, the last one onto the track).
+CLOSE_IN_STEPS = 4
 TURN_MARGIN = 0.8
 DUBINS_MARGIN = 0.8
 
@@ -160,41 +180,74 @@ def speed_band(env: Envelope) -> float:
     return 0.5 * (1.0 - math.sqrt(env.min_speed_mps / env.max_speed_mps))
 
 
-def limit_slope(xyz: np.ndarray, cfg) -> np.ndarray:
-    """A fixed-wing's vertical profile: raised where too steep, then smoothed upward.
+def slope_limits(cfg) -> tuple[float, float, float]:
+    """A fixed-wing's profile limits per metre flown: climb ``up``, descent ``down`` and slope change.
 
-    1. Two passes over the horizontal arc length: forward, no descent steeper than
-       ``max_descent_mps / min_speed_mps``; backward, no climb steeper than ``max_climb_mps /
-       min_speed_mps`` (both times ``SLOPE_MARGIN``).
-    2. A running maximum over ``±w`` then a moving average over ``±w`` (``w = cruise² / a``, the
-       distance over which the vehicle can change its vertical speed): each point is at least as
-       high as before (the average of maxima over windows that all contain it), and the slope
-       changes gently enough for the acceleration limit at any speed of the band.
-    3. Step 1 again. Only raises, so the height over the surface never decreases.
+    ``up = SLOPE_MARGIN * max_climb_mps / v`` and ``down = SLOPE_MARGIN * max_descent_mps / v``,
+    ``v`` the slowest speed a UAV can be made to fly (the minimum speed, or with followers beside
+    the leader, the minimum speed of the slowest one scaled to the fastest, :func:`speed_band`);
+    the slope swings from a full climb to a full descent over at most ``2 w``, ``w = cruise² / a``
+    the distance over which the vehicle can change its vertical speed (``a = min(max_accel_mps2,
+    g tan(max_bank_deg))``): ``curvature = (up + down) / (2 w)``.
     """
-    out = slope_limited(xyz, cfg)
     env = cfg.env
-    a = min(env.max_accel_mps2, env.max_lateral_accel_mps2)
-    win = max(1, int(round(env.cruise_speed_mps**2 / a / cfg.h)))
-    out[:, 2] = moving_average(running_max(out[:, 2], win), win)
-    return slope_limited(out, cfg)
-
-
-def slope_limited(xyz: np.ndarray, cfg) -> np.ndarray:
-    """``xyz`` with its heights raised by one forward and one backward pass so that no descent is
-    steeper than ``SLOPE_MARGIN * max_descent_mps / v`` and no climb than ``SLOPE_MARGIN *
-    max_climb_mps / v`` over the horizontal arc length (``v`` the slowest speed a UAV can be made
-    to fly, :func:`speed_band`); a copy."""
-    env = cfg.env
-    # the slowest a UAV can be made to fly: the minimum speed, or with followers inside the
-    # speed band, the minimum speed of the slowest one scaled to the fastest (1 ± delta)
     delta = speed_band(env) if cfg.lateral else 0.0
     v = env.min_speed_mps * (1.0 + delta) / (1.0 - delta)
     up = SLOPE_MARGIN * env.max_climb_mps / v
     down = SLOPE_MARGIN * env.max_descent_mps / v
+    a = min(env.max_accel_mps2, env.max_lateral_accel_mps2)
+    w = env.cruise_speed_mps**2 / a
+    return up, down, (up + down) / (2.0 * w)
+
+
+def limit_slope(xyz: np.ndarray, cfg, top=None, hard_floor=None) -> tuple[np.ndarray, bool]:
+    """A fixed-wing's vertical profile: the lowest at or above ``xyz[:, 2]`` that it can fly.
+
+    The least-area profile over the heights of ``xyz`` (its floor: the ground plus the height
+    asked, at least ``min_agl_m`` over the highest surface) within the climb and descent slopes
+    and the slope change of :func:`slope_limits` over the horizontal arc length, and under ``top``
+    when one is given (:func:`fm2plan.numerics.profile.lowest_profile`). With ``hard_floor`` the
+    heights of ``xyz`` are a target it dips under only where the limits and ``top`` leave no
+    other way, never under ``hard_floor``; without, it only raises.
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        ``xyz`` with the profile's heights (a copy).
+    bool
+        False when no such profile keeps under ``top``; the heights are then the lowest profile
+        without it (they exceed ``top`` somewhere).
+    """
+    from fm2plan.numerics.profile import lowest_profile
+
+    up, down, curv = slope_limits(cfg)
     out = xyz.copy()
-    out[:, 2] = cone_lift(xyz[:, 2], arc_length(xyz[:, :2]), down=down, up=up)
-    return out
+    s = arc_length(xyz[:, :2])
+    keep = np.concatenate([[True], np.diff(s) > 1e-9])
+    grp = np.cumsum(keep) - 1
+
+    def merged(v, how):  # repeated points share a value (the highest floor, the lowest top)
+        if v is None:
+            return None
+        v = np.asarray(v, dtype=float)
+        if keep.all():
+            return v
+        r = np.full(int(keep.sum()), -np.inf if how is np.maximum else np.inf)
+        how.at(r, grp, v)
+        return r
+
+    z, ok = lowest_profile(
+        merged(xyz[:, 2], np.maximum),
+        s[keep],
+        up=up,
+        down=down,
+        curvature=curv,
+        top=merged(top, np.minimum),
+        hard_floor=merged(hard_floor, np.maximum),
+    )
+    z = z[grp]
+    out[:, 2] = np.maximum(z, xyz[:, 2] if hard_floor is None else np.minimum(hard_floor, xyz[:, 2]))
+    return out, ok
 
 
 def fixed_wing_followers(lead, off, terrain, cfg):
@@ -202,9 +255,13 @@ def fixed_wing_followers(lead, off, terrain, cfg):
 
     ``back`` metres behind the leader along its track (the track extended straight before its
     start), ``right`` across it times an attenuation that keeps the offset curve's speed within
-    the band ``[min_speed, max_speed]`` of the leader's in turns, ``up`` above; altitude as the
-    slots' (:func:`slot_z`), slopes limited like the leader's. The geometry must then keep the
-    hard invariant as it is: a fixed-wing cannot hold or step aside.
+    the band ``[min_speed, max_speed]`` of the leader's in turns, ``up`` above its own ground:
+    each follower tracks ``height_agl_m + up`` over the ground below it with the lowest profile
+    its slopes allow (:func:`follower_profile`), as the leader does. Where no such profile stays
+    under the ceiling (a cliff beside the leader's track), the follower closes in toward the
+    leader's track there (shrinking its lateral offset, down to falling in behind the leader on
+    its track, where the leader's own profile is legal) and the profile is planned again. The
+    geometry must then keep the hard invariant as it is: a fixed-wing cannot hold or step aside.
     """
     env = cfg.env
     m = off.shape[0]
@@ -226,7 +283,6 @@ def fixed_wing_followers(lead, off, terrain, cfg):
     delta = speed_band(env)
     win = max(3, int(round(2.0 * float(np.abs(off[:, 1]).max() + cfg.sep) / cfg.h)))
     k_env = running_max(np.abs(kappa), 2 * win)
-    lead_agl = lead[:, 2] - terrain.height_at(lead[:, 0], lead[:, 1])
     pos = np.empty((m + 1, K, 3))
     pos[0] = lead
     for i in range(m):
@@ -234,14 +290,48 @@ def fixed_wing_followers(lead, off, terrain, cfg):
         sq = s_lead - b
         base = np.column_stack([np.interp(sq, s_track, track[:, a]) for a in range(2)])
         hd = np.column_stack([np.interp(sq, s_track, heading[:, a]) for a in range(2)])
+        normal = np.column_stack([hd[:, 1], -hd[:, 0]])
         kk = np.interp(sq, s_track, k_env)
         att = np.ones(K) if r == 0 else np.minimum(1.0, delta / np.maximum(kk * abs(r), 1e-12))
         att = gaussian(att, 0.5 * win)
-        lat = r * att
-        xy = base + lat[:, None] * np.column_stack([hd[:, 1], -hd[:, 0]])
-        rigid = np.interp(sq, s_lead, lead[:, 2]) + u
-        z = slot_z(xy[:, 0], xy[:, 1], rigid, np.interp(sq, s_lead, lead_agl) + u, terrain, cfg)
-        pos[1 + i] = limit_slope(np.column_stack([xy, z]), cfg)
+        keep = np.ones(K)  # the share of the lateral offset kept (1: the slot; 0: on the track)
+        for attempt in range(CLOSE_IN_STEPS + 1):
+            xy = base + (r * att * keep)[:, None] * normal
+            p, bad = follower_profile(xy, u, terrain, cfg)
+            if bad is None:
+                break
+            if r == 0 or attempt == CLOSE_IN_STEPS or keep[bad].max() <= 0.0:
+                lo, _ = sample_bounds(p[:, :2], terrain, cfg)
+                over = p[bad, 2] - np.minimum(terrain.height_at(p[bad, 0], p[bad, 1]), lo[bad])
+                k = int(bad[np.argmax(over)])
+                where = "on the leader's track" if r == 0 else "even closed in on the leader's track"
+                raise InfeasibleError(
+                    f"fixed-wing formation: follower-{i + 1} cannot track the terrain near "
+                    f"({p[k, 0]:.0f}, {p[k, 1]:.0f}) {where}: the lowest profile keeping "
+                    f"min_agl_m ({cfg.min_agl:g} m) within its climb and descent slopes is "
+                    f"{over.max():.0f} m over the surface below there, above the ceiling "
+                    f"({cfg.ceiling:g} m)",
+                    "airspace.ceiling_agl_m",
+                )
+            # close in where the profile breaks the ceiling, from ``win`` samples before to
+            # ``win`` after, blending in and out over a Gaussian of ``win / 2`` samples (its
+            # ±3 sigma outside that stretch, so the stretch itself closes in in full)
+            near = np.zeros(K)
+            near[bad] = 1.0
+            near = running_max(near, win + int(math.ceil(1.5 * win)))
+            step = 0.5 if attempt < CLOSE_IN_STEPS - 1 else 0.0
+            keep = np.minimum(keep, gaussian(keep * (1.0 - near * (1.0 - step)), 0.5 * win))
+            keep[keep > 1.0 - 1e-6] = 1.0
+        if keep.min() < 0.99:
+            log.info(
+                "formation: follower-%d closes in on the leader's track at %d of %d samples "
+                "(down to %.0f %% of its lateral offset) to stay under the ceiling",
+                i + 1,
+                int((keep < 0.99).sum()),
+                K,
+                100.0 * float(keep.min()),
+            )
+        pos[1 + i] = p
     if not admissible_all(pos, terrain, cfg):
         q = pos.reshape(-1, 3)
         agl = q[:, 2] - terrain.height_at(q[:, 0], q[:, 1])
@@ -273,6 +363,37 @@ def fixed_wing_followers(lead, off, terrain, cfg):
         )
     rigid = slot_positions(lead, headings(lead, cfg.n_sub), np.ones((m, K)), off, terrain, cfg)
     return pos, np.linalg.norm(pos[1:] - rigid, axis=2)
+
+
+def follower_profile(xy: np.ndarray, up: float, terrain: Terrain, cfg):
+    """A fixed-wing follower's samples over its own ground: ``(n, 3)`` and where they break the ceiling.
+
+    The floor is ``height_agl_m + up`` over the ground below each sample, at least ``z_floor``
+    over it and ``min_agl_m`` over the highest surface next to it (:func:`sample_bounds`); the
+    top is the ceiling over the lowest; the heights are the lowest profile over the floor within
+    the slopes (:func:`limit_slope`), dipping under the height asked (never under ``min_agl_m``)
+    where no profile over it stays under the ceiling. Returns the samples and None, or the
+    samples of the lowest profile it can fly at all (over ``min_agl_m``, without the ceiling)
+    and the indices where that is above the ceiling.
+    """
+    ground = terrain.height_at(xy[:, 0], xy[:, 1])
+    lo, hi = sample_bounds(xy, terrain, cfg)
+    floor = np.maximum(ground + max(cfg.height_agl + up, cfg.z_floor), hi + cfg.min_agl + 1e-3)
+    top = np.minimum(ground, lo) + cfg.ceiling - 1e-3
+    if math.isinf(cfg.ceiling):
+        return limit_slope(np.column_stack([xy, floor]), cfg)[0], None
+    target = np.column_stack([xy, np.minimum(floor, np.maximum(top, hi + cfg.min_agl + 1e-3))])
+    p, ok = limit_slope(target, cfg, top)
+    if not ok:  # under the height asked where the slopes leave no other way under the ceiling
+        p, ok = limit_slope(target, cfg, top, hard_floor=hi + cfg.min_agl + 1e-3)
+    if ok:
+        return p, None
+    # the lowest profile it can fly at all (over min_agl_m): where it is above the ceiling
+    low = limit_slope(np.column_stack([xy, hi + cfg.min_agl + 1e-3]), cfg)[0]
+    bad = np.flatnonzero(low[:, 2] > top)
+    if bad.size == 0:  # numerically at the top: where the target profile is above it
+        bad = np.flatnonzero(p[:, 2] > top - 1e-6)
+    return low, bad
 
 
 def running_max(a: np.ndarray, win: int) -> np.ndarray:
