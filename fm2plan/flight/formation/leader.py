@@ -67,7 +67,9 @@ def leader_samples(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
             "airspace.ceiling_agl_m",
         )
     if cfg.env.fixed_wing:  # its vertical profile: the lowest over its floors that it can fly
-        lead[:, 2] = np.minimum(lead[:, 2], top)  # the track's heights, under the ceiling
+        # the track's heights, at least the height asked over the ground below (the tube's
+        # geodesic cuts across hollows), under the ceiling
+        lead[:, 2] = np.minimum(np.maximum(lead[:, 2], ground + cfg.height_agl), top)
         target = lead
         lead, ok = limit_slope(target, cfg, None if math.isinf(cfg.ceiling) else top)
         if not ok:  # under the track's heights where the slopes leave no other way (min_agl_m kept)
