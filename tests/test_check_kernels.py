@@ -234,9 +234,11 @@ def _old_subgoal_scale(L, head, off, s_min, terrain, cfg):
     follow = ground + lead_agl + scales[None, :] * d[:, None, 2]
     cand[..., 2] = rigid + np.clip(follow - rigid, -cfg.height_agl, cfg.height_agl)
     ev = np.vstack([L[None], cand.reshape(-1, 3)])
-    w_all = _old_clearance(terrain, ev, cfg, cfg.sat) / cfg.sat
-    w_ref = max(float(w_all[0]), 1e-3)
-    w = np.minimum(w_all[1:] / w_ref, 1.0).reshape(m, scales.size)
+    c_all = _old_clearance(terrain, ev, cfg, cfg.sat)
+    # relative to the gray level the slot would have over a uniform surface: the leader's
+    # clearance plus the shape's up offset at that scale
+    w_ref = np.maximum(np.minimum(c_all[0] + scales[None, :] * d[:, None, 2], cfg.sat) / cfg.sat, 1e-3)
+    w = np.minimum(c_all[1:].reshape(m, scales.size) / cfg.sat / w_ref, 1.0)
     s0 = np.clip(w[:, 0], s_min, 1.0)
     s = np.full(m, s_min)
     choice = np.full(m, scales.size - 1)
@@ -276,8 +278,9 @@ def test_subgoal_scales_are_the_numpy_ones(kind, shape, monkeypatch):
     want = np.array([_old_subgoal_scale(lead[k], head[k], off, s_min, terrain, cfg) for k in ks])
     for threads in ("1", "2"):
         monkeypatch.setenv("FM2PLAN_THREADS", threads)
-        got = geometry.subgoal_scales(lead, head, ks, off, s_min, terrain, cfg)
+        got, why = geometry.subgoal_scales(lead, head, ks, off, s_min, terrain, cfg)
         assert np.array_equal(got, want)
+        assert np.all((why == 0) == (got == 1.0))  # a reason exactly where the shape shrinks
     if kind != "flat":
         assert (want < 1.0).any() and (want == 1.0).any()  # shrunk and whole shapes
 

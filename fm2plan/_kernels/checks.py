@@ -403,6 +403,41 @@ def clearance(pts, C, S, min_agl: float, radius: float):
     return out
 
 
+#: Why a follower's shape scale is reduced (:data:`fm2plan.core.model.SHAPE_REASONS`, same order).
+WHY_NONE = 0
+WHY_TERRAIN = 1
+WHY_NO_FLY = 2
+WHY_SATURATION = 3
+WHY_GRID_EDGE = 4
+
+
+@njit(**JIT)
+def _forbidden_within(C, S, x: float, y: float, radius: float) -> float:
+    """Horizontal distance from a point to the nearest no-fly cell (its square) within
+    ``radius`` (inf when none, or no mask)."""
+    win, wi0, wj0, base, has_forb, forb, has_obst, obst, cmin = C
+    if not has_forb:
+        return np.inf
+    x0 = S[5]
+    y0 = S[6]
+    cell = S[7]
+    nx, ny = forb.shape
+    r = max(1, math.ceil(radius / cell))
+    half = 0.5 * cell
+    ci = math.floor((x - x0) / cell + 0.5)
+    cj = math.floor((y - y0) / cell + 0.5)
+    best = np.inf
+    for di in range(-r, r + 1):
+        ii = int(min(max(ci + di, 0.0), nx - 1.0))
+        dx = max(abs(x - (x0 + ii * cell)) - half, 0.0)
+        for dj in range(-r, r + 1):
+            jj = int(min(max(cj + dj, 0.0), ny - 1.0))
+            if forb[ii, jj]:
+                dy = max(abs(y - (y0 + jj * cell)) - half, 0.0)
+                best = min(best, math.sqrt(dx * dx + dy * dy))
+    return best
+
+
 @njit(**JIT)
 def subgoal_scales(
     lead,
@@ -422,20 +457,28 @@ def subgoal_scales(
     xmax: float,
     ymax: float,
 ):
-    """``geometry.subgoal_scales`` at the leader samples ``ks``: each follower's shape scale,
-    shape (len(ks), m). For each sample: the candidate subgoals at every scale (clipped to the
-    grid, terrain following bounded by ``height_agl``), their gray level relative to the
-    leader's, the first scale at or under the one the slot allows whose gray level is at least
-    ``w_goal``; the smallest for all when two chosen subgoals (lifted to ``z_floor``) come closer
-    than ``sep_limit``."""
+    """``geometry.subgoal_scales`` at the leader samples ``ks``: each follower's shape scale and
+    why it is reduced, shape (len(ks), 2, m) (``[:, 0]`` the scales, ``[:, 1]`` the ``WHY_*``
+    codes). For each sample: the candidate subgoals at every scale (clipped to the grid, terrain
+    following bounded by ``height_agl``), their gray level relative to the one the follower would
+    have over a uniform surface (the leader's clearance plus the shape's up offset, so that a
+    follower flown below the leader by design does not shrink for it), the first scale at or
+    under the one the slot allows whose gray level is at least ``w_goal``; the smallest for all
+    (with its reason) when two chosen subgoals (lifted to ``z_floor``) come closer than
+    ``sep_limit``. The reason of a reduced scale is that of the whole shape's slot: the grid's
+    edge when it was clipped, a no-fly cell when one is nearer than the clearance, the
+    saturation when the slot keeps at least ``z_floor - min_agl`` from everything, else the
+    terrain (ground and obstacles)."""
     x0 = S[5]
     y0 = S[6]
     m = off.shape[0]
     ns = scales.shape[0]
-    out = np.empty((ks.shape[0], m))
+    out = np.empty((ks.shape[0], 2, m))
     d = np.empty((m, 3))
     cand = np.empty((m, ns, 3))
     w = np.empty((m, ns))
+    c_full = np.empty(m)
+    clipped = np.empty(m, np.bool_)
     goals = np.empty((m + 1, 3))
     for q in range(ks.shape[0]):
         k = ks[q]
@@ -449,20 +492,29 @@ def subgoal_scales(
             d[i, 1] = -off[i, 0] * hy - off[i, 1] * hx
             d[i, 2] = off[i, 2]
         lead_agl = lz - _height(S, lx, ly)
-        w_ref = _clear1(lx, ly, lz, C, S, min_agl, sat) / sat
-        if not (w_ref >= 1e-3):
-            w_ref = 1e-3 if w_ref == w_ref else w_ref
+        c_lead = _clear1(lx, ly, lz, C, S, min_agl, sat)
         for i in range(m):
             for j in range(ns):
-                x = min(max(lx + scales[j] * d[i, 0], x0), xmax)
-                y = min(max(ly + scales[j] * d[i, 1], y0), ymax)
+                xr = lx + scales[j] * d[i, 0]
+                yr = ly + scales[j] * d[i, 1]
+                x = min(max(xr, x0), xmax)
+                y = min(max(yr, y0), ymax)
+                if j == 0:
+                    clipped[i] = x != xr or y != yr
                 rigid = lz + scales[j] * d[i, 2]
                 follow = _height(S, x, y) + lead_agl + scales[j] * d[i, 2]
                 z = rigid + min(max(follow - rigid, -height_agl), height_agl)
                 cand[i, j, 0] = x
                 cand[i, j, 1] = y
                 cand[i, j, 2] = z
-                w[i, j] = min(_clear1(x, y, z, C, S, min_agl, sat) / sat / w_ref, 1.0)
+                c = _clear1(x, y, z, C, S, min_agl, sat)
+                if j == 0:
+                    c_full[i] = c
+                # the gray level this slot would have over a uniform surface
+                w_ref = min(c_lead + scales[j] * d[i, 2], sat) / sat
+                if not (w_ref >= 1e-3):
+                    w_ref = 1e-3 if w_ref == w_ref else w_ref
+                w[i, j] = min(c / sat / w_ref, 1.0)
         goals[0, 0] = lx
         goals[0, 1] = ly
         goals[0, 2] = lz
@@ -475,18 +527,32 @@ def subgoal_scales(
                     choice = j
                     s = scales[j]
                     break
-            out[q, i] = s
+            out[q, 0, i] = s
+            why = WHY_NONE
+            if s < 1.0:
+                if clipped[i]:
+                    why = WHY_GRID_EDGE
+                elif _forbidden_within(C, S, cand[i, 0, 0], cand[i, 0, 1], sat) <= c_full[i] + 1e-6:
+                    why = WHY_NO_FLY
+                elif c_full[i] >= z_floor - min_agl:
+                    why = WHY_SATURATION
+                else:
+                    why = WHY_TERRAIN
+            out[q, 1, i] = why
             gx = cand[i, choice, 0]
             gy = cand[i, choice, 1]
             blo, bhi = _bounds(S, gx, gy)
             goals[i + 1, 0] = gx
             goals[i + 1, 1] = gy
             goals[i + 1, 2] = max(cand[i, choice, 2], bhi + z_floor)
-        smin = out[q, 0]
-        smax = out[q, 0]
+        smin = out[q, 0, 0]
+        smax = out[q, 0, 0]
+        imin = 0
         for i in range(m):
-            smin = min(smin, out[q, i])
-            smax = max(smax, out[q, i])
+            if out[q, 0, i] < smin:
+                smin = out[q, 0, i]
+                imin = i
+            smax = max(smax, out[q, 0, i])
         if m > 1 and smin < smax:
             closest = np.inf
             for a in range(m + 1):
@@ -496,6 +562,8 @@ def subgoal_scales(
                     ez = goals[a, 2] - goals[b, 2]
                     closest = min(closest, math.sqrt(ex * ex + ey * ey + ez * ez))
             if closest < sep_limit:
+                why = out[q, 1, imin]
                 for i in range(m):
-                    out[q, i] = smin
+                    out[q, 0, i] = smin
+                    out[q, 1, i] = why
     return out

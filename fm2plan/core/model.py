@@ -29,6 +29,23 @@ TAKEOFF, TRANSIT_OUT, SURVEY, RETURN, LANDING, GROUND = range(len(PHASES))
 #: Phases exempt from ``flight.min_agl_m`` (on or near the ground).
 LOW_PHASES = (TAKEOFF, LANDING, GROUND)
 
+#: Why a follower's shape scale is reduced (:attr:`Formation.shape_reason` holds their index; the
+#: formation kernel's ``WHY_*`` codes are the first five): ``terrain`` the ground or obstacles
+#: near the slot, ``no_fly`` a no-fly zone, ``saturation`` only the gray level's ramp
+#: (``smoothing.saturation_m``: the slot is clear in metres), ``grid_edge`` the slot clipped to
+#: the planning grid, ``turns`` a fixed-wing's offsets in turns, ``off_slot`` a follower away from
+#: its slot (repairs of the separation and the height).
+SHAPE_REASONS = ("none", "terrain", "no_fly", "saturation", "grid_edge", "turns", "off_slot")
+#: The mission key that changes each reason (:data:`SHAPE_REASONS`, ``none`` has none).
+SHAPE_REASON_KEYS = {
+    "terrain": "formation.spacing_m",
+    "no_fly": "airspace.no_fly",
+    "saturation": "smoothing.saturation_m",
+    "grid_edge": "terrain.margin_m",
+    "turns": "formation.spacing_m",
+    "off_slot": "formation.min_separation_m",
+}
+
 
 @dataclass(frozen=True)
 class Grid:
@@ -320,10 +337,16 @@ class Formation:
     ``slot_error_m`` maps each follower to its distance from its (deformed) slot at every sample,
     metres (the formation-keeping error). ``sorties`` is empty for a plan that starts and ends in
     the air, else one :class:`Sortie` per flight (the tracks then carry ``phase`` and
-    ``sortie``).
+    ``sortie``). ``offsets_m`` gives each follower's nominal (back, right, up) offset, metres;
+    ``shape_scale`` its planned shape scale at every sample (float64, 1 the whole shape, NaN on
+    the take-off and landing samples) and ``shape_reason`` why it is reduced (int8 indices into
+    :data:`SHAPE_REASONS`).
     """
 
     tracks: list[Track]
     min_separation_m: float = float("nan")
     slot_error_m: dict[str, np.ndarray] = field(default_factory=dict)
     sorties: list[Sortie] = field(default_factory=list)
+    offsets_m: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    shape_scale: dict[str, np.ndarray] = field(default_factory=dict)
+    shape_reason: dict[str, np.ndarray] = field(default_factory=dict)

@@ -176,7 +176,7 @@ def stitch(pieces, terrain, turnaround_s: float, env: Envelope, *, endurance_bud
 
     U = len(pieces[0][2].tracks)
     cols = {k: [[] for _ in range(U)] for k in ("t", "xyz", "rel", "ph", "so")}
-    slot = {}
+    slot, scale, why = {}, {}, {}
     sorties = []
     t0 = 0.0
     for k, (a, b, form, ends, marks, air) in enumerate(pieces, start=1):
@@ -190,6 +190,8 @@ def stitch(pieces, terrain, turnaround_s: float, env: Envelope, *, endurance_bud
             cols["so"][u].append(np.full(t.shape, k, np.int32))
             if u:
                 slot.setdefault(tr.uav, []).append(form.slot_error_m.get(tr.uav, np.zeros_like(t)))
+                scale.setdefault(tr.uav, []).append(form.shape_scale.get(tr.uav, np.full_like(t, np.nan)))
+                why.setdefault(tr.uav, []).append(form.shape_reason.get(tr.uav, np.zeros(t.shape, np.int8)))
         lead = form.tracks[0]
         lift = int(ends.lift_off[0])
         touch = int(ends.touch_down[0])
@@ -234,4 +236,7 @@ def stitch(pieces, terrain, turnaround_s: float, env: Envelope, *, endurance_bud
         min_separation_m=sep,
         slot_error_m={k: np.concatenate(v) for k, v in slot.items()},
         sorties=sorties,
+        offsets_m=dict(pieces[0][2].offsets_m),
+        shape_scale={k: np.concatenate(v) for k, v in scale.items()},
+        shape_reason={k: np.concatenate(v) for k, v in why.items()},
     )

@@ -430,6 +430,8 @@ def _report_and_page(job: Job, counts: dict, curve, features) -> None:
         name=mission.name,
         pos_curve=curve,
     )
+    for w in rep.get("warnings") or ():
+        log.warning("%s", w)
     rep_text = geojson.dumps(rep, indent=2)
     job.put(formats.REPORT_FILE, rep_text)
     for f in formats.chosen(mission.output.formats, "page"):

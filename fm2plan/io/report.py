@@ -12,12 +12,16 @@ Keys
 ``sea_level_m`` (null: off) and ``sea_cells`` (planning cells raised to the sea surface);
 ``envelope``: the vehicle limits the plan was made for (:class:`fm2plan.core.envelope.Envelope`)
 and the ceiling (:func:`envelope_section`);
-``uavs``: per UAV ``length_m``, ``duration_s``, ``min_agl_m``, ``max_agl_m``,
+``uavs``: per UAV ``length_m``, ``duration_s``, ``min_agl_m``, ``max_agl_m``, ``median_agl_m`` (over
+the ground below it, the surface's bilinear height; min and median over the rows in the air),
 ``max_turn_deg_per_m``, ``max_climb_deg``, ``mean_speed_mps``, the envelope it uses
 (:func:`fm2plan.core.measures.envelope_metrics`: ``max_speed_mps``, ``max_climb_mps``,
 ``max_descent_mps``, ``accel_p99_mps2``, ``accel_max_mps2``, ``min_turn_radius_m``,
 ``max_curvature_per_m``, ...), for followers ``slot_error_rms_m`` and ``slot_error_max_m``
-(distance to the deformed slot), ``waypoints`` (if given);
+(distance to the deformed slot) and ``shape_scale`` (the shape flown: :func:`shape_summary`),
+``waypoints`` (if given);
+``shape``: the formation's share of time with a follower below ``SHAPE_LOW`` of its shape, the
+main reason and the key that changes it (null without followers);
 ``coverage``: ``swath_m``, ``poa_area``, ``pod``, ``pos`` (leader ground track),
 ``not_searchable_poa`` (the probability of the search level that lies in no-fly zones), ``zigzag``
 (the same for the raw zigzag), ``formation`` (union of all UAVs' ground tracks);
@@ -28,7 +32,10 @@ followers, else ``leader``), ``swath_m``, ``t_s`` and ``pos`` (≤ ~500 samples)
 times POS
 reaches 50 % / 90 % of ``final_pos``); null without timed tracks;
 ``min_separation_m`` (smallest distance between two UAVs, null for one UAV);
-``limits`` and ``checks`` (``agl_ok``, ``separation_ok``, ``envelope_ok``); ``timings_s`` per stage.
+``limits`` and ``checks`` (``agl_ok``, ``separation_ok``, ``envelope_ok``); ``warnings``: one
+sentence each (:func:`shape_warning`: below ``SHAPE_LOW`` of the shape more than
+``SHAPE_WARN_SHARE`` of the time; :func:`height_warning`: above ``OPEN_CATEGORY_AGL_M`` with no
+ceiling), also logged by ``fm2plan run``; ``timings_s`` per stage.
 Non-finite numbers are written as null.
 
 This module imports numpy and the standard library (scipy lazily through metrics).
@@ -44,11 +51,30 @@ from typing import Any
 import numpy as np
 
 from fm2plan.core import geometry, measures
-from fm2plan.core.model import LOW_PHASES, SURVEY, Formation, Grid, Path2D, Path3D, Zones
+from fm2plan.core.model import (
+    LOW_PHASES,
+    SHAPE_REASON_KEYS,
+    SHAPE_REASONS,
+    SURVEY,
+    Formation,
+    Grid,
+    Path2D,
+    Path3D,
+    Zones,
+)
 from fm2plan.coverage import detection
 
 __all__ = [
+    "OPEN_CATEGORY_AGL_M",
+    "SHAPE_LOW",
+    "SHAPE_REDUCED",
+    "SHAPE_TOL",
+    "SHAPE_WARN_SHARE",
     "Limits",
+    "height_warning",
+    "shape_summary",
+    "shape_warning",
+    "weighted_median",
     "envelope_section",
     "Search",
     "coverage_summary",
@@ -59,6 +85,20 @@ __all__ = [
     "sortie_summary",
     "uav_summary",
 ]
+
+
+#: Without ``airspace.ceiling_agl_m``, a UAV above this height over the ground below it is warned
+#: about: the open category's limit in the EU (Regulation 2019/947) and the US (14 CFR 107.51).
+OPEN_CATEGORY_AGL_M = 120.0
+#: A follower flies "below its shape" where its shape scale is under this.
+SHAPE_LOW = 0.8
+#: The formation is warned about when it flies below its shape more than this share of the time.
+SHAPE_WARN_SHARE = 0.10
+#: A follower's shape counts as reduced (and its reason as kept) below this scale.
+SHAPE_REDUCED = 0.99
+#: "Below" a scale is below it by more than this: the planner's scales are multiples of 0.05,
+#: so a shape flown at exactly 0.8 for a while is not below 0.8 for the rounding of a distance.
+SHAPE_TOL = 1e-4
 
 
 def json_clean(v: Any, nd: int | None = None) -> Any:
@@ -126,6 +166,7 @@ def uav_summary(
         out["mean_speed_mps"] = length / dur if dur > 0 else None
     out["min_agl_m"] = float(np.min(agl)) if agl is not None and len(agl) else None
     out["max_agl_m"] = float(np.max(agl)) if agl is not None and len(agl) else None
+    out["median_agl_m"] = float(np.median(agl)) if agl is not None and len(agl) else None
     out["max_turn_deg_per_m"] = measures.max_turn_deg_per_m(xyz, turn_resample_m)
     out["max_climb_deg"] = measures.max_climb_deg(xyz)
     if t is not None:
@@ -137,6 +178,176 @@ def uav_summary(
     if waypoints is not None:
         out["waypoints"] = int(waypoints)
     return out
+
+
+def weighted_median(v, w) -> float | None:
+    """The smallest value of ``v`` at which the cumulative weight ``w`` (in the order of ``v``)
+    reaches half the total; None when the total weight is not positive."""
+    v = np.asarray(v, dtype=np.float64)
+    w = np.asarray(w, dtype=np.float64)
+    total = float(w.sum())
+    if not v.size or not total > 0.0:
+        return None
+    o = np.argsort(v, kind="stable")
+    c = np.cumsum(w[o])
+    return float(v[o][int(np.searchsorted(c, 0.5 * total))])
+
+
+def _row_times(t: np.ndarray) -> np.ndarray:
+    """Each row's time: to the next row (the last row's is 0), seconds."""
+    dt = np.zeros(len(t))
+    dt[:-1] = np.diff(t)
+    return dt
+
+
+def shape_summary(formation: Formation) -> dict:
+    """The shape flown: each follower's shape scale over time, from the rows.
+
+    The scale of a follower at a row is its horizontal distance to the leader (the leader's
+    position at the row's time) over its nominal offset's horizontal length
+    (``formation.offsets_m``): 1 the whole shape, less where the shape is shrunk (the rows'
+    heights follow each UAV's own ground, so only the horizontal shape is the shape's). It is
+    measured on the formation's rows in the air (neither take-off, landing nor on the ground);
+    each row counts for the time to the next row. A row's reason is the formation stage's
+    (``formation.shape_reason``) where its planned scale is reduced, ``off_slot`` where the
+    planned scale is whole but the row's is below ``SHAPE_REDUCED`` (the follower away from its
+    slot).
+
+    Returns
+    -------
+    dict
+        ``followers``: per follower ``nominal_m`` (the offset's horizontal length), ``min``,
+        ``median`` (time-weighted), ``share_below`` (the share of its time below ``SHAPE_LOW``,
+        by more than ``SHAPE_TOL``),
+        ``share_reduced`` and ``reduced_reasons`` (the same below ``SHAPE_REDUCED``, by reason),
+        ``reasons`` (reason -> share of its time below ``SHAPE_LOW`` for it) and ``reason``
+        (the one with the most time below, None when never below); ``low`` (``SHAPE_LOW``),
+        ``share_below`` (the share of the formation's time with some follower below: on the
+        leader's rows when the followers share its times, else the largest follower share),
+        ``reason`` (the reason with the most such time) and ``key`` (the mission key that
+        changes it, :data:`fm2plan.core.model.SHAPE_REASON_KEYS`). Empty without a follower.
+    """
+    tracks = list(formation.tracks) if formation is not None else []
+    if len(tracks) < 2 or not formation.offsets_m:
+        return {}
+    lead = tracks[0]
+    lt = np.asarray(lead.t, dtype=np.float64)
+    followers: dict[str, dict] = {}
+    low_rows = []  # per follower: (rows used, below SHAPE_LOW, reason codes)
+    for tr in tracks[1:]:
+        off = formation.offsets_m.get(tr.uav)
+        if off is None:
+            continue
+        nominal = float(math.hypot(off[0], off[1]))
+        if nominal <= 0.0:
+            continue
+        t = np.asarray(tr.t, dtype=np.float64)
+        xy = np.asarray(tr.xyz)[:, :2]
+        same = lt.shape == t.shape and bool(np.array_equal(lt, t))
+        lxy = (
+            np.asarray(lead.xyz)[:, :2]
+            if same
+            else np.column_stack([np.interp(t, lt, np.asarray(lead.xyz)[:, a]) for a in range(2)])
+        )
+        scale = np.hypot(*(xy - lxy).T) / nominal
+        planned = formation.shape_scale.get(tr.uav)
+        use = np.ones(len(t), bool) if planned is None else np.isfinite(planned)
+        if tr.phase is not None:
+            use &= ~np.isin(tr.phase, LOW_PHASES)
+        code = formation.shape_reason.get(tr.uav)
+        code = np.zeros(len(t), np.int64) if code is None else np.asarray(code, np.int64).copy()
+        code[(code == 0) & (scale < SHAPE_REDUCED - SHAPE_TOL)] = SHAPE_REASONS.index("off_slot")
+        w = _row_times(t) * use
+        total = float(w.sum())
+        if not use.any() or not total > 0.0:
+            continue
+        below = use & (scale < SHAPE_LOW - SHAPE_TOL)
+        reduced = use & (scale < SHAPE_REDUCED - SHAPE_TOL)
+
+        def shares(rows):
+            return {
+                SHAPE_REASONS[c]: float(w[rows & (code == c)].sum() / total)
+                for c in range(len(SHAPE_REASONS))
+                if (rows & (code == c)).any()
+            }
+
+        reasons = shares(below)
+        followers[tr.uav] = {
+            "nominal_m": nominal,
+            "min": float(scale[use].min()),
+            "median": weighted_median(scale[use], w[use]),
+            "share_below": float(w[below].sum() / total),
+            "share_reduced": float(w[reduced].sum() / total),
+            "reduced_reasons": shares(reduced),
+            "reasons": reasons,
+            "reason": max(reasons, key=reasons.get) if reasons else None,
+        }
+        low_rows.append((same, use, below, code))
+    if not followers:
+        return {}
+    if all(r[0] for r in low_rows):
+        use = np.logical_or.reduce([r[1] for r in low_rows])
+        below = np.logical_or.reduce([r[2] for r in low_rows])
+        w = _row_times(lt) * use
+        share = float(w[below].sum() / w.sum()) if w.sum() > 0 else 0.0
+        first = np.full(len(lt), -1)  # each row's reason: the first follower below's
+        for _, _, b, code in low_rows:
+            take = b & (first < 0)
+            first[take] = code[take]
+        times = {int(c): float(w[first == c].sum()) for c in np.unique(first[first >= 0])}
+        reason = SHAPE_REASONS[max(times, key=times.get)] if times else None
+    else:
+        share = max(f["share_below"] for f in followers.values())
+        worst = max(followers.values(), key=lambda f: f["share_below"])
+        reason = worst["reason"]
+    return {
+        "low": SHAPE_LOW,
+        "share_below": share,
+        "reason": reason,
+        "key": SHAPE_REASON_KEYS.get(reason) if reason else None,
+        "followers": followers,
+    }
+
+
+_REASON_TEXT = {
+    "terrain": "the ground or obstacles near the slots",
+    "no_fly": "a no-fly zone near the slots",
+    "saturation": "the gray level's ramp only (the slots are clear in metres)",
+    "grid_edge": "the edge of the planning grid",
+    "turns": "the fixed-wing turns",
+    "off_slot": "followers held off their slots (separation and height repairs)",
+}
+
+
+def shape_warning(shape: Mapping) -> str | None:
+    """The warning when the formation flies below ``SHAPE_LOW`` of its shape more than
+    ``SHAPE_WARN_SHARE`` of the time (:func:`shape_summary`), naming the cause and the key to
+    change; None otherwise."""
+    if not shape or not shape.get("share_below", 0.0) > SHAPE_WARN_SHARE:
+        return None
+    reason = shape.get("reason")
+    worst = min(shape["followers"].items(), key=lambda kv: kv[1]["median"])
+    return (
+        f"the formation flies below {SHAPE_LOW:g} of its shape {100.0 * shape['share_below']:.0f}% "
+        f"of the time ({worst[0]}: median scale {worst[1]['median']:.3f}, min {worst[1]['min']:.3f}); "
+        f"cause: {reason} ({_REASON_TEXT.get(reason, reason)}); change {shape.get('key')}"
+    )
+
+
+def height_warning(uavs, ceiling_agl_m: float | None) -> str | None:
+    """Without a ceiling, the warning naming every UAV whose highest row is above
+    ``OPEN_CATEGORY_AGL_M`` over the ground below it, with that maximum; None otherwise."""
+    if ceiling_agl_m is not None:
+        return None
+    high = [(u["uav"], u["max_agl_m"]) for u in uavs if (u.get("max_agl_m") or 0.0) > OPEN_CATEGORY_AGL_M]
+    if not high:
+        return None
+    names = ", ".join(f"{n} {v:.1f} m" for n, v in high)
+    return (
+        f"no airspace.ceiling_agl_m and UAVs fly above {OPEN_CATEGORY_AGL_M:g} m over the ground "
+        f"(the open-category limit): highest {names}; set airspace.ceiling_agl_m or lower "
+        "flight.height_agl_m"
+    )
 
 
 def envelope_section(envelope, ceiling_agl_m: float | None) -> dict | None:
@@ -478,6 +689,7 @@ def mission_report(
                 else tr.agl
             )
             u["min_agl_m"] = float(agl[air].min()) if air.any() else None
+            u["median_agl_m"] = float(np.median(agl[air])) if air.any() else None
             if wp:
                 u["waypoints"] = {
                     k: v for k, v in wp.items() if k == tr.uav or k.startswith(tr.uav + "-sortie")
@@ -499,6 +711,11 @@ def mission_report(
         coverage = coverage_summary(zones, prob, swath_m, leader=leader, zigzag=zigzag, formation=formation)
     if pos_curve is None and zones is not None and prob is not None and swath_m is not None:
         pos_curve = pos_curve_summary(zones, prob, swath_m, formation, sortie_bounds=sortie_bounds)
+    shape = shape_summary(formation) if formation is not None else {}
+    for u in uavs:
+        if u["uav"] in shape.get("followers", {}):
+            u["shape_scale"] = shape["followers"][u["uav"]]
+    warnings = [w for w in (shape_warning(shape), height_warning(uavs, limits.ceiling_agl_m)) if w]
     min_agl = [u["min_agl_m"] for u in uavs if u["min_agl_m"] is not None]
     checks: dict[str, Any] = {}
     if min_agl_m is not None and min_agl:
@@ -553,8 +770,10 @@ def mission_report(
             and swath_m is not None
             else []
         ),
+        "shape": {k: v for k, v in shape.items() if k != "followers"} or None,
         "min_separation_m": sep,
         "limits": {"min_agl_m": min_agl_m, "min_separation_m": min_separation_m},
+        "warnings": warnings,
         "checks": checks,
         "timings_s": {str(k): round(float(v), 3) for k, v in (timings_s or {}).items()},
     }

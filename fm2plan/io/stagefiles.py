@@ -486,6 +486,9 @@ def dump_formation(formation: Formation, terrain=None) -> str:
     payload = {
         "min_separation_m": _f(formation.min_separation_m),
         "slot_error_m": {k: _arr(v) for k, v in formation.slot_error_m.items()},
+        "offsets_m": {k: list(v) for k, v in formation.offsets_m.items()},
+        "shape_scale": {k: _arr(v) for k, v in formation.shape_scale.items()},
+        "shape_reason": {k: _arr(v) for k, v in formation.shape_reason.items()},
         "tracks": [
             {"uav": tr.uav, **{k: _arr(getattr(tr, k)) for k in _TRACK_ARRAYS}} for tr in formation.tracks
         ],
@@ -511,8 +514,20 @@ def load_formation(text: str | bytes, *, source: str = "-", grid: Grid | None = 
         slot = {
             str(k): _unarr(v, f"slot_error_m.{k}", ndim=1) for k, v in (h.get("slot_error_m") or {}).items()
         }
+        shape = {
+            key: {str(k): _unarr(v, f"{key}.{k}", ndim=1) for k, v in (h.get(key) or {}).items()}
+            for key in ("shape_scale", "shape_reason")
+        }
+        offsets = {}
+        for k, v in (h.get("offsets_m") or {}).items():
+            if not (isinstance(v, list) and len(v) == 3):
+                raise ValueError(f"offsets_m.{k} must be [back, right, up]")
+            offsets[str(k)] = tuple(float(x) for x in v)
         return Formation(
             tracks=tracks,
             min_separation_m=_unf(h.get("min_separation_m"), "min_separation_m"),
             slot_error_m=slot,
+            offsets_m=offsets,
+            shape_scale=shape["shape_scale"],
+            shape_reason={k: v.astype(np.int8) for k, v in shape["shape_reason"].items()},
         )

@@ -260,26 +260,49 @@ def formation(
     if m == 0:
         pos = lead[None]
         slot_err = np.zeros((0, lead.shape[0]))
+        shape = (np.zeros((0, lead.shape[0])), np.zeros((0, lead.shape[0]), np.int8))
     elif cfg.env.fixed_wing:
         pos, slot_err = fixed_wing_followers(lead, off, terrain, cfg)
+        shape = track_scales(pos, off)
     else:
-        pos, slot_err = multirotor_followers(lead, off, terrain, cfg, progress)
+        pos, slot_err, shape = multirotor_followers(lead, off, terrain, cfg, progress)
     if ends is None:
         t = time_optimal(pos, cfg.env, leader_cap=cap)
-        return formation_result(t, pos, slot_err, terrain, cfg)
+        return formation_result(t, pos, slot_err, terrain, cfg, shape)
     pre, post, g_pre, g_post = ends(pos)
     a, b = pre.shape[1], post.shape[1]
     ground = np.concatenate([g_pre, np.zeros((pos.shape[0], pos.shape[1] - 1), bool), g_post], axis=1)
     pos = np.concatenate([pre, pos, post], axis=1)
     cap = np.concatenate([np.full(a, np.inf), cap, np.full(b, np.inf)])
     slot_err = np.pad(slot_err, ((0, 0), (a, b)))
+    shape = (
+        np.pad(shape[0], ((0, 0), (a, b)), constant_values=np.nan),
+        np.pad(shape[1], ((0, 0), (a, b))),
+    )
     t = time_optimal(pos, cfg.env, leader_cap=cap, rest_start=True, rest_end=True, on_ground=ground)
-    return formation_result(t, pos, slot_err, terrain, cfg)
+    return formation_result(t, pos, slot_err, terrain, cfg, shape)
 
 
-def formation_result(t: np.ndarray, pos: np.ndarray, slot_err: np.ndarray, terrain, cfg) -> Formation:
+def track_scales(pos: np.ndarray, off: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A fixed-wing formation's shape scale and reason codes, both shape (m, K): each follower's
+    horizontal distance to the leader over its offset's (the offsets along the leader's track and
+    reduced across it in turns), ``turns`` where below 1 (0.1 % tolerance); 1 for an offset
+    straight up."""
+    from fm2plan.core.model import SHAPE_REASONS
+
+    nominal = np.hypot(off[:, 0], off[:, 1])
+    d = np.linalg.norm(pos[1:, :, :2] - pos[:1, :, :2], axis=2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = np.where(nominal[:, None] > 0.0, np.minimum(d / nominal[:, None], 1.0), 1.0)
+    why = np.where(scale < 1.0 - 1e-3, SHAPE_REASONS.index("turns"), 0).astype(np.int8)
+    return scale, why
+
+
+def formation_result(
+    t: np.ndarray, pos: np.ndarray, slot_err: np.ndarray, terrain, cfg, shape=None
+) -> Formation:
     """The formation's tracks from the timed samples: AGL, gray level, planned speeds, the
-    measured minimum separation and each follower's slot error.
+    measured minimum separation, each follower's slot error and shape.
 
     Parameters
     ----------
@@ -289,6 +312,9 @@ def formation_result(t: np.ndarray, pos: np.ndarray, slot_err: np.ndarray, terra
     slot_err : ndarray, shape (u - 1, n), metres
     terrain : Terrain
     cfg : FormationConfig
+    shape : (ndarray, ndarray), each shape (u - 1, n), optional
+        Each follower's planned shape scale (float64, NaN off the formation's samples) and its
+        reason codes (int8, :data:`fm2plan.core.model.SHAPE_REASONS`); None: none kept.
     """
     u, n, _ = pos.shape
     q = pos.reshape(-1, 3)
@@ -332,4 +358,7 @@ def formation_result(t: np.ndarray, pos: np.ndarray, slot_err: np.ndarray, terra
         tracks=tracks,
         min_separation_m=min_sep,
         slot_error_m={names[1 + i]: slot_err[i].copy() for i in range(u - 1)},
+        offsets_m={names[1 + i]: tuple(float(v) for v in cfg.offsets[i]) for i in range(u - 1)},
+        shape_scale={} if shape is None else {names[1 + i]: shape[0][i].copy() for i in range(u - 1)},
+        shape_reason={} if shape is None else {names[1 + i]: shape[1][i].copy() for i in range(u - 1)},
     )

@@ -58,20 +58,24 @@ def frame_offsets(off: np.ndarray, head: np.ndarray) -> np.ndarray:
 
 def subgoal_scales(
     lead: np.ndarray, head: np.ndarray, ks: np.ndarray, off: np.ndarray, s_min: float, terrain, cfg
-) -> np.ndarray:
-    """Each follower's scale at the leader samples ``ks``, shape (len(ks), m): the deformed
-    subgoal's (:func:`fm2plan._kernels.checks.subgoal_scales`; the samples are independent, so
-    they are shared between :func:`fm2plan.runtime.threads.threads`).
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each follower's scale at the leader samples ``ks`` and why it is reduced, both shape
+    (len(ks), m): the deformed subgoal's (:func:`fm2plan._kernels.checks.subgoal_scales`; the
+    samples are independent, so they are shared between :func:`fm2plan.runtime.threads.threads`)
+    and its code in :data:`fm2plan.core.model.SHAPE_REASONS` (int8).
 
     At each sample the candidate subgoals lie on the rays from the leader to the slots, at scales
     from 1 down to ``s_min`` by ``S_STEP``, clipped to the grid. A subgoal keeps the leader's
     height above its own ground (plus the shape's up offset), since each UAV's sensor footprint
     depends on its own height above ground, but strays at most ``height_agl_m`` from the rigid
     shape's altitude; where the ground rises more than that (a valley wall) the gray level there
-    is low and the shape shrinks. A follower takes the largest scale, at most its slot's gray
-    level relative to the leader's, whose gray level is at least ``W_GOAL``; when per-follower
-    scales bring two subgoals within ``SEP_MARGIN`` separations (a line: the second follower
-    shrunk onto the first), all take the smallest.
+    is low and the shape shrinks. The gray level of a subgoal is taken relative to the one it
+    would have over a uniform surface (the leader's clearance plus the shape's up offset): a
+    follower flown below the leader by design (a pyramid) keeps its shape over the open sea.
+    A follower takes the largest scale, at most that relative gray level, whose relative gray
+    level is at least ``W_GOAL``; when per-follower scales bring two subgoals within
+    ``SEP_MARGIN`` separations (a line: the second follower shrunk onto the first), all take the
+    smallest.
     """
     from fm2plan._kernels import checks as kernels
     from fm2plan.runtime.threads import over_rows
@@ -100,26 +104,42 @@ def subgoal_scales(
         float(g.y0 + (g.ny - 1) * g.cell),
     )
     ks = np.asarray(ks, dtype=np.int64)
-    return over_rows(lambda part: kernels.subgoal_scales(lead, head, part, *args), ks, 256)
+    out = over_rows(lambda part: kernels.subgoal_scales(lead, head, part, *args), ks, 256)
+    return out[:, 0], out[:, 1].astype(np.int8)
 
 
 def shape_scales(
     lead: np.ndarray, head: np.ndarray, off: np.ndarray, s_min: float, terrain, cfg
-) -> np.ndarray:
-    """Shape scale of every follower at every sample, shape (m, K)
-    (:func:`fm2plan.flight.formation.formation` Notes 3)."""
+) -> tuple[np.ndarray, np.ndarray]:
+    """Shape scale of every follower at every sample and why it is reduced, both shape (m, K)
+    (:func:`fm2plan.flight.formation.formation` Notes 3; the codes of
+    :data:`fm2plan.core.model.SHAPE_REASONS`, int8: at each sample the reason of the cycle end
+    that sets the scale there, ``none`` where the scale is 1)."""
     n = cfg.n_sub
-    ends = np.arange(0, lead.shape[0], n)
-    raw = subgoal_scales(lead, head, ends, off, s_min, terrain, cfg)
+    K = lead.shape[0]
+    ends = np.arange(0, K, n)
+    raw, why = subgoal_scales(lead, head, ends, off, s_min, terrain, cfg)
     if raw.shape[0] > 1:
+        # running minimum over the neighbouring cycles, each keeping the reason of its minimum
         pad = np.vstack([raw[:1], raw, raw[-1:]])
-        raw = np.minimum(np.minimum(pad[:-2], pad[1:-1]), pad[2:])
+        pwhy = np.vstack([why[:1], why, why[-1:]])
+        three = np.stack([pad[:-2], pad[1:-1], pad[2:]])
+        pick = np.argmin(three, axis=0)
+        raw = np.take_along_axis(three, pick[None], axis=0)[0]
+        why = np.take_along_axis(np.stack([pwhy[:-2], pwhy[1:-1], pwhy[2:]]), pick[None], axis=0)[0]
     if raw.shape[0] == 1:
-        return np.repeat(raw.T, lead.shape[0], axis=1)
+        return np.repeat(raw.T, K, axis=1), np.repeat(why.T, K, axis=1)
     from scipy.interpolate import PchipInterpolator
 
-    k = np.arange(lead.shape[0])
-    return np.clip(PchipInterpolator(ends, raw, axis=0)(k).T, s_min, 1.0)
+    k = np.arange(K)
+    scale = np.clip(PchipInterpolator(ends, raw, axis=0)(k).T, s_min, 1.0)
+    # each sample: the reason of the lower of the two cycle ends around it
+    j = np.clip(np.searchsorted(ends, k, side="right") - 1, 0, ends.size - 1)
+    j1 = np.minimum(j + 1, ends.size - 1)
+    low = np.where(raw[j1] < raw[j], j1[:, None], j[:, None])  # (K, m)
+    reason = np.take_along_axis(why, low, axis=0).T.copy()
+    reason[scale >= 1.0 - 1e-9] = 0
+    return scale, reason
 
 
 def slot_positions(
@@ -141,20 +161,30 @@ def slot_positions(
         y = np.clip(y, g.y0, g.y0 + (g.ny - 1) * g.cell)
         out[i, :, 0] = x
         out[i, :, 1] = y
-        out[i, :, 2] = slot_z(x, y, lead[:, 2] + s * u, lead_agl + s * u, terrain, cfg)
+        out[i, :, 2] = slot_z(
+            x, y, lead[:, 2] + s * u, lead_agl + s * u, terrain, cfg, below=np.maximum(-s * u, 0.0)
+        )
     return out
 
 
-def slot_z(x, y, rigid, agl, terrain, cfg) -> np.ndarray:
+def slot_z(x, y, rigid, agl, terrain, cfg, below=0.0) -> np.ndarray:
     """Altitude of a follower's slots along its samples (x, y in sample order): ``agl`` over its
     own ground, within ``height_agl_m`` of the rigid altitude, at least ``z_floor`` over the
     surface, and on the segments to the neighbouring samples at least ``min_agl_m`` over and at
-    most the ceiling above the surface (:func:`sample_bounds`; the floor wins a conflict)."""
+    most the ceiling above the surface (:func:`sample_bounds`; the floor wins a conflict).
+
+    ``below`` (metres, scalar or per sample, >= 0) is how far below the leader the shape puts
+    the follower: its floor over the surface is lowered by as much, to ``min_agl_m`` plus half a
+    voxel at least, so that a follower flown below the leader by design (a pyramid) keeps its
+    place in the shape where it is clear of the surface (``z_floor`` is a margin under the
+    leader's height, not under a lower slot's)."""
     ground = terrain.height_at(x, y)
     z = rigid + np.clip(ground + agl - rigid, -cfg.height_agl, cfg.height_agl)
     lo, hi = sample_bounds(np.column_stack([x, y]), terrain, cfg)
     z = np.minimum(z, np.minimum(ground + cfg.ceiling, lo + cfg.ceiling) - 1e-3)
-    return np.maximum(z, np.maximum(ground + cfg.z_floor, hi + cfg.min_agl + 1e-3))
+    floor = np.maximum(cfg.z_floor - np.asarray(below, dtype=np.float64), cfg.min_agl + 0.5 * cfg.cz)
+    floor = np.minimum(floor, cfg.z_floor)
+    return np.maximum(z, np.maximum(ground + floor, hi + cfg.min_agl + 1e-3))
 
 
 def clip_to_grid(p: np.ndarray, terrain) -> np.ndarray:

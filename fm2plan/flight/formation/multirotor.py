@@ -47,13 +47,15 @@ __all__ = [
 
 
 def multirotor_followers(lead, off, terrain, cfg, progress):
-    """Positions (m + 1, K, 3) of every UAV (leader first) and each follower's slot error."""
+    """Positions (m + 1, K, 3) of every UAV (leader first), each follower's slot error (m, K) and
+    its shape scale and reason code (m, K) (:func:`~fm2plan.flight.formation.geometry.shape_scales`)."""
     m = off.shape[0]
     K = lead.shape[0]
     n = cfg.n_sub
     head = headings(lead, n)
     s_min = min_scale(off, cfg.sep)
-    slots = slot_positions(lead, head, shape_scales(lead, head, off, s_min, terrain, cfg), off, terrain, cfg)
+    scale, why = shape_scales(lead, head, off, s_min, terrain, cfg)
+    slots = slot_positions(lead, head, scale, off, terrain, cfg)
     pos = np.empty((m + 1, K, 3))
     pos[0] = lead
     pos[1:, 0] = initial_positions(lead[0], head[0], off, s_min, slots[:, 0], terrain, cfg)
@@ -90,7 +92,7 @@ def multirotor_followers(lead, off, terrain, cfg, progress):
         counts["return"],
         counts["fm2"],
     )
-    return pos, np.linalg.norm(pos[1:] - slots, axis=2)
+    return pos, np.linalg.norm(pos[1:] - slots, axis=2), (scale, why)
 
 
 def smoothstep(f: np.ndarray) -> np.ndarray:

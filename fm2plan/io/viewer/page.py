@@ -976,6 +976,7 @@ class _Page:
             "crs": self.run.crs,
             "deviation_m": round(self.deviation, 1),
             "vehicle": self.env.get("vehicle") if isinstance(self.env, dict) else None,
+            "warnings": [w for w in (rep.get("warnings") or []) if isinstance(w, str)],
         }
         return {
             "name": self.run.name,

@@ -57,6 +57,9 @@
       box.appendChild(el("span", {"class": s.checks[k] ? "ok" : "bad"},
                          k.replace(/_ok$/, "") + (s.checks[k] ? " ✓" : " ✗")));
     });
+    (s.warnings || []).forEach(function (w) {
+      box.appendChild(el("span", {"class": "warn"}, "⚠ " + w));
+    });
     document.getElementById("crs").textContent = s.crs;
     document.getElementById("deviation").textContent = s.deviation_m;
   })();
