@@ -15,6 +15,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +33,10 @@ runner = CliRunner()
 def _rows(path: Path) -> dict[str, np.ndarray]:
     with open(path, newline="") as fh:
         rows = list(csv.DictReader(fh))
-    return {k: np.array([float(r[k]) for r in rows]) for k in ("t_s", "x_m", "y_m", "alt_m", "agl_m")}
+    out = {k: np.array([float(r[k]) for r in rows]) for k in ("t_s", "x_m", "y_m", "alt_m", "agl_m")}
+    # in the air: every row but take-off, landing and on the ground (all rows without a launch)
+    out["air"] = np.array([r.get("phase", "survey") not in ("takeoff", "landing", "ground") for r in rows])
+    return out
 
 
 def _run(yaml_path: Path) -> tuple[Path, dict, str]:
@@ -72,21 +76,25 @@ def _check_shape(out: Path, rep: dict, mission: dict) -> float:
     lead = _rows(out / "leader.csv")
     dt = np.append(np.diff(lead["t_s"]), 0.0)  # each row's time: to the next one
     below_any = np.zeros(len(dt), bool)
+    air_any = np.zeros(len(dt), bool)
     stats = {u["uav"]: u for u in rep["uavs"]}
     for name, nominal in _nominal(mission).items():
         f = _rows(out / f"{name}.csv")
         assert np.array_equal(f["t_s"], lead["t_s"])  # one time base
-        scale = np.hypot(f["x_m"] - lead["x_m"], f["y_m"] - lead["y_m"]) / nominal
+        air = f["air"]
+        scale = np.hypot(f["x_m"] - lead["x_m"], f["y_m"] - lead["y_m"])[air] / nominal
+        w = dt[air]
         got = stats[name]["shape_scale"]
         tol = 3e-3 / nominal  # the CSVs' millimetres
         assert got["min"] == pytest.approx(scale.min(), abs=tol)
-        assert got["median"] == pytest.approx(_time_median(scale, dt), abs=max(tol, 2e-3))
+        assert got["median"] == pytest.approx(_time_median(scale, w), abs=max(tol, 2e-3))
         below = scale < 0.8 - 1e-4  # a shape flown at 0.8 exactly (its scales step by 0.05) is not below
-        assert got["share_below"] == pytest.approx(dt[below].sum() / dt.sum(), abs=2e-3)
+        assert got["share_below"] == pytest.approx(w[below].sum() / w.sum(), abs=2e-3)
         assert sum(got["reasons"].values()) == pytest.approx(got["share_below"], abs=1e-9)
         assert (got["reason"] is None) == (not got["reasons"])
-        below_any |= below
-    share = float(dt[below_any].sum() / dt.sum())
+        below_any[np.flatnonzero(air)[below]] = True
+        air_any |= air
+    share = float(dt[below_any].sum() / dt[air_any].sum())
     assert rep["shape"]["share_below"] == pytest.approx(share, abs=2e-3)
     return share
 
@@ -96,28 +104,38 @@ def _shape_warnings(rep: dict) -> list[str]:
 
 
 def test_shape_stats_and_warning_follow_the_rows(tmp_path):
-    """A canyon (the shape shrinks between the walls) and a gentle mountain: the stats are the
-    rows', and the warning is there exactly when the rows are below 0.8 over 10 % of the time,
-    naming the cause and a mission key."""
+    """A canyon (the shape shrinks between the walls), a mountain, one flown from a launch site
+    (take-off, landing and the ground left out) and the golden mission: the stats are the rows',
+    and the warning is there exactly when the rows are below 0.8 over 10 % of the time, naming
+    the cause and a mission key."""
     shares = []
-    for k, (kind, seed) in enumerate((("canyon", 1), ("mountain", 3))):
-        y = make_mountain(tmp_path / f"m{k}", seed, kind=kind, shape="triangle", request="none")
+    cases = (("canyon", 1, None), ("mountain", 3, None), ("mountain", 2, 1.5))  # the last from a launch site
+    for k, (kind, seed, launch_km) in enumerate(cases + (("golden", 0, None),)):
+        if kind == "golden":  # the golden mission's triangle: below 0.8 less often
+            y = golden.make_mission(tmp_path / "golden")
+        else:
+            y = make_mountain(
+                tmp_path / f"m{k}", seed, kind=kind, shape="triangle", request="none", launch_km=launch_km
+            )
         m = yaml.safe_load(y.read_text())
         m["output"]["formats"] = ["csv"]
         y.write_text(yaml.safe_dump(m))
         out, rep, log = _run(y)
         share = _check_shape(out, rep, m)
         shares.append(share)
+        if launch_km is not None:  # take-off and landing rows there, and left out
+            assert not _rows(out / "leader.csv")["air"].all()
         warned = _shape_warnings(rep)
         assert len(warned) == (1 if share > 0.10 else 0), (share, warned)
         if warned:
             w = warned[0]
-            assert f"{100 * share:.0f}%" in w
+            said = float(re.search(r"of its shape ([0-9.]+)% of the time", w).group(1))
+            assert said == pytest.approx(100 * share, abs=0.3)
             cause = rep["shape"]["reason"]
             assert f"cause: {cause}" in w and rep["shape"]["key"] in w
             assert rep["shape"]["key"].split(".")[0] in {"formation", "smoothing", "airspace", "terrain"}
             assert w in log  # and logged by the run
-    assert max(shares) > 0.10  # the test sees a warned case
+    assert max(shares) > 0.10  # the test sees a warned case (the sea pyramid is one not warned)
 
 
 MH370_SMALL = """\
@@ -196,9 +214,80 @@ def test_heights_over_the_ground_and_the_120_m_warning(tmp_path, height):
         for name, top in high.items():
             assert f"{name} {top:.1f} m" in warned[0]
         assert "airspace.ceiling_agl_m" in warned[0] and warned[0] in log
+        from fm2plan.io import viewer  # the page's header lists the report's warnings
+
+        assert viewer.page_data(viewer.read_run(out))["summary"]["warnings"] == rep["warnings"]
     # with a ceiling there is no such warning
     if high:
         m["airspace"] = {"ceiling_agl_m": 180.0}
         y.write_text(yaml.safe_dump(m))
         _, rep2, _ = _run(y)
         assert not [w for w in rep2["warnings"] if "120 m" in w]
+
+
+# --- the formation stage's scale and reason, on analytic terrains --------------------------
+
+
+def _stage(H, y_lead: float, offsets, *, no_fly=None):
+    from fm2plan.core.clearance import Clearance
+    from fm2plan.core.envelope import Envelope
+    from fm2plan.core.model import SHAPE_REASONS, Grid, Path3D
+    from fm2plan.core.terrain import Terrain
+    from fm2plan.flight.formation import formation
+
+    terrain = Terrain.from_array(H, Grid("EPSG:32619", 0.0, 0.0, 10.0, H.shape[0], H.shape[1]))
+    x = np.linspace(300.0, 1200.0, 161)
+    xy = np.column_stack([x, np.full_like(x, y_lead)])
+    z = terrain.height_at(xy[:, 0], xy[:, 1]) + 60.0
+    xyz = np.column_stack([xy, z])
+    f = formation(
+        Path3D(xyz=xyz, agl=np.full(len(z), 60.0), ideal=xyz.copy()),
+        terrain,
+        offsets=offsets,
+        envelope=Envelope(max_speed_mps=10.0, cruise_speed_mps=10.0),
+        min_separation_m=40.0,
+        height_agl_m=60.0,
+        cycle_s=4.0,
+        window_m=None,
+        cell_z_m=10.0,
+        saturation_m=30.0,
+        clearance=Clearance(min_agl_m=30.0, no_fly_flight=no_fly),
+    )
+    reasons = {}
+    for name, s in f.shape_scale.items():
+        why = f.shape_reason[name]
+        assert s.shape == why.shape == f.tracks[0].t.shape
+        assert np.all(why[s < 1.0 - 1e-9] != 0)  # a reason wherever the shape is reduced
+        assert np.all((s < 1.0 - 1e-9)[(why != 0) & (why != 4)])  # and grid_edge (clipped) only at 1
+        reasons[name] = {SHAPE_REASONS[c] for c in np.unique(why)}
+    return f, reasons
+
+
+TRIANGLE = (
+    (60.0 * math.cos(math.radians(30.0)), -30.0, 0.0),
+    (60.0 * math.cos(math.radians(30.0)), 30.0, 0.0),
+)
+
+
+def test_the_stage_names_why_the_shape_shrinks():
+    flat = np.zeros((150, 60))
+    # open flat ground, a pyramid below the leader by design: whole shape, no reason
+    h = 25.0
+    pyramid = ((h, -h, -h), (h, h, -h), (50 + h, -h, -h), (50 + h, h, -h))
+    f, reasons = _stage(flat, 300.0, pyramid)
+    assert all(r == {"none"} for r in reasons.values())
+    assert all(np.nanmin(s) == 1.0 for s in f.shape_scale.values())
+    # no-fly cells 10 m beyond either follower's slot, along the middle of the line
+    no_fly = np.zeros((150, 60), bool)
+    no_fly[60:90, 35:] = True  # y >= 345 (cell edges at 345)
+    no_fly[60:90, :26] = True  # y <= 255
+    f, reasons = _stage(flat, 300.0, TRIANGLE, no_fly=no_fly)
+    assert set().union(*reasons.values()) >= {"none", "no_fly"}
+    # the line 15 m from the grid's south edge: the follower on that side is clipped to it
+    f, reasons = _stage(flat, 15.0, TRIANGLE)
+    assert "grid_edge" in set().union(*reasons.values())
+    # a wall of terrain beside the line (its foot 10 m beyond a slot): the terrain
+    wall = np.zeros((150, 60))
+    wall[60:90, 35:] = 200.0
+    f, reasons = _stage(wall, 300.0, TRIANGLE)
+    assert "terrain" in set().union(*reasons.values())

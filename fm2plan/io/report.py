@@ -312,10 +312,19 @@ def shape_summary(formation: Formation) -> dict:
 _REASON_TEXT = {
     "terrain": "the ground or obstacles near the slots",
     "no_fly": "a no-fly zone near the slots",
-    "saturation": "the gray level's ramp only (the slots are clear in metres)",
+    "saturation": "the gray level's ramp only, the slots being clear of the surface in metres",
     "grid_edge": "the edge of the planning grid",
     "turns": "the fixed-wing turns",
-    "off_slot": "followers held off their slots (separation and height repairs)",
+    "off_slot": "followers held off their slots by the separation and height repairs",
+}
+# which way to change the key of each reason
+_REASON_CHANGE = {
+    "terrain": "a smaller {key}",
+    "no_fly": "{key}",
+    "saturation": "a smaller {key}",
+    "grid_edge": "a larger {key}",
+    "turns": "a smaller {key}",
+    "off_slot": "{key}",
 }
 
 
@@ -327,10 +336,11 @@ def shape_warning(shape: Mapping) -> str | None:
         return None
     reason = shape.get("reason")
     worst = min(shape["followers"].items(), key=lambda kv: kv[1]["median"])
+    change = _REASON_CHANGE.get(reason, "{key}").format(key=shape.get("key"))
     return (
-        f"the formation flies below {SHAPE_LOW:g} of its shape {100.0 * shape['share_below']:.0f}% "
+        f"the formation flies below {SHAPE_LOW:g} of its shape {100.0 * shape['share_below']:.1f}% "
         f"of the time ({worst[0]}: median scale {worst[1]['median']:.3f}, min {worst[1]['min']:.3f}); "
-        f"cause: {reason} ({_REASON_TEXT.get(reason, reason)}); change {shape.get('key')}"
+        f"cause: {reason} ({_REASON_TEXT.get(reason, reason)}); to fly it whole, {change}"
     )
 
 

@@ -114,7 +114,8 @@ def shape_scales(
     """Shape scale of every follower at every sample and why it is reduced, both shape (m, K)
     (:func:`fm2plan.flight.formation.formation` Notes 3; the codes of
     :data:`fm2plan.core.model.SHAPE_REASONS`, int8: at each sample the reason of the cycle end
-    that sets the scale there, ``none`` where the scale is 1)."""
+    that sets the scale there, ``none`` where the scale is 1; ``grid_edge`` wherever the slot is
+    clipped to the grid, whatever its scale)."""
     n = cfg.n_sub
     K = lead.shape[0]
     ends = np.arange(0, K, n)
@@ -139,7 +140,22 @@ def shape_scales(
     low = np.where(raw[j1] < raw[j], j1[:, None], j[:, None])  # (K, m)
     reason = np.take_along_axis(why, low, axis=0).T.copy()
     reason[scale >= 1.0 - 1e-9] = 0
-    return scale, reason
+    return scale, _grid_edge(lead, head, off, scale, reason, terrain)
+
+
+def _grid_edge(lead, head, off, scale, reason, terrain) -> np.ndarray:
+    """``reason`` with ``grid_edge`` where a follower's slot at its scale lies beyond the grid
+    (:func:`slot_positions` clips it there: the shape flown is smaller than its scale)."""
+    from fm2plan._kernels.checks import WHY_GRID_EDGE
+
+    g = terrain.grid
+    hx, hy = head[:, 0], head[:, 1]
+    for i, (b, r, _) in enumerate(off):
+        x = lead[:, 0] + scale[i] * (-b * hx + r * hy)
+        y = lead[:, 1] + scale[i] * (-b * hy - r * hx)
+        out = (x < g.x0) | (x > g.x0 + (g.nx - 1) * g.cell) | (y < g.y0) | (y > g.y0 + (g.ny - 1) * g.cell)
+        reason[i, out] = WHY_GRID_EDGE
+    return reason
 
 
 def slot_positions(
