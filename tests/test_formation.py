@@ -226,13 +226,11 @@ def test_pyramid_followers_stay_below_leader():
     f = formation(leader, terrain, offsets=_pyramid(100.0), **KW)
     check_formation(f, terrain)
     assert len(f.tracks) == 5
-    # up = -50 m puts them at 10 m AGL: the floor half-way between min_agl_m and height_agl_m
-    # (45 m) is lowered by the 50 m they fly below the leader by design, to min_agl_m plus half
-    # a voxel (35 m, 25 m below the leader); the FM² path may rise at most one voxel level (10 m)
-    # above the higher of its two ends within a cycle
+    # up = -50 m puts them at 10 m AGL: floored half-way between min_agl_m and height_agl_m
+    # (45 m, 15 m below the leader); the FM² path may rise at most one voxel level (10 m) above
+    # the higher of its two ends within a cycle
     min_agl = KW["clearance"].min_agl_m
-    floor = max(min_agl + 0.5 * (KW["height_agl_m"] - min_agl) - 50.0, min_agl + 0.5 * KW["cell_z_m"])
-    assert floor == 35.0
+    floor = min_agl + 0.5 * (KW["height_agl_m"] - min_agl)
     zl = f.tracks[0].xyz[:, 2]
     for tr in f.tracks[1:]:
         dz = tr.xyz[:, 2] - zl

@@ -158,9 +158,9 @@ output: {dir: out, formats: [csv]}
 
 
 def test_a_pyramid_over_the_open_sea_flies_its_whole_shape(tmp_path):
-    """Nothing to avoid over a flat sea: every follower at scale 1 and 50 m (spacing / 2) below
-    the leader, no shape warning. Before, the followers' designed height below the leader read
-    as terrain near the slots and the shape shrank to its minimum (0.4 here; MH370: 0.433)."""
+    """Nothing to avoid over a flat sea: every follower at scale 1, no shape warning. Before, the
+    followers' designed height below the leader read as terrain near the slots and the shape
+    shrank to its minimum (0.4 here; MH370: 0.433)."""
     y = tmp_path / "mission.yaml"
     y.write_text(MH370_SMALL)
     out, rep, _ = _run(y)
@@ -172,7 +172,9 @@ def test_a_pyramid_over_the_open_sea_flies_its_whole_shape(tmp_path):
         s = next(u for u in rep["uavs"] if u["uav"] == name)["shape_scale"]
         assert s["median"] == pytest.approx(1.0, abs=1e-6) and s["min"] > 0.999
         f = _rows(out / f"{name}.csv")
-        assert np.median(lead["alt_m"] - f["alt_m"]) == pytest.approx(50.0, abs=0.5)
+        # vertically: 50 m below by design, but not under the slots' floor half-way between
+        # min_agl_m and height_agl_m (60 m: 40 m below the leader)
+        assert np.median(lead["alt_m"] - f["alt_m"]) == pytest.approx(40.0, abs=0.5)
         assert f["agl_m"].min() >= 30.0
 
 

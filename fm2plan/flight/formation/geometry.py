@@ -177,30 +177,20 @@ def slot_positions(
         y = np.clip(y, g.y0, g.y0 + (g.ny - 1) * g.cell)
         out[i, :, 0] = x
         out[i, :, 1] = y
-        out[i, :, 2] = slot_z(
-            x, y, lead[:, 2] + s * u, lead_agl + s * u, terrain, cfg, below=np.maximum(-s * u, 0.0)
-        )
+        out[i, :, 2] = slot_z(x, y, lead[:, 2] + s * u, lead_agl + s * u, terrain, cfg)
     return out
 
 
-def slot_z(x, y, rigid, agl, terrain, cfg, below=0.0) -> np.ndarray:
+def slot_z(x, y, rigid, agl, terrain, cfg) -> np.ndarray:
     """Altitude of a follower's slots along its samples (x, y in sample order): ``agl`` over its
     own ground, within ``height_agl_m`` of the rigid altitude, at least ``z_floor`` over the
     surface, and on the segments to the neighbouring samples at least ``min_agl_m`` over and at
-    most the ceiling above the surface (:func:`sample_bounds`; the floor wins a conflict).
-
-    ``below`` (metres, scalar or per sample, >= 0) is how far below the leader the shape puts
-    the follower: its floor over the surface is lowered by as much, to ``min_agl_m`` plus half a
-    voxel at least, so that a follower flown below the leader by design (a pyramid) keeps its
-    place in the shape where it is clear of the surface (``z_floor`` is a margin under the
-    leader's height, not under a lower slot's)."""
+    most the ceiling above the surface (:func:`sample_bounds`; the floor wins a conflict)."""
     ground = terrain.height_at(x, y)
     z = rigid + np.clip(ground + agl - rigid, -cfg.height_agl, cfg.height_agl)
     lo, hi = sample_bounds(np.column_stack([x, y]), terrain, cfg)
     z = np.minimum(z, np.minimum(ground + cfg.ceiling, lo + cfg.ceiling) - 1e-3)
-    floor = np.maximum(cfg.z_floor - np.asarray(below, dtype=np.float64), cfg.min_agl + 0.5 * cfg.cz)
-    floor = np.minimum(floor, cfg.z_floor)
-    return np.maximum(z, np.maximum(ground + floor, hi + cfg.min_agl + 1e-3))
+    return np.maximum(z, np.maximum(ground + cfg.z_floor, hi + cfg.min_agl + 1e-3))
 
 
 def clip_to_grid(p: np.ndarray, terrain) -> np.ndarray:
