@@ -293,3 +293,12 @@ def test_the_stage_names_why_the_shape_shrinks():
     wall[60:90, 35:] = 200.0
     f, reasons = _stage(wall, 300.0, TRIANGLE)
     assert "terrain" in set().union(*reasons.values())
+    # the formation stage file keeps them
+    from fm2plan.io.stagefiles import dump_formation, load_formation
+
+    back = load_formation(dump_formation(f))
+    assert back.offsets_m == f.offsets_m
+    for name in f.shape_scale:
+        assert np.array_equal(back.shape_scale[name], f.shape_scale[name], equal_nan=True)
+        assert np.array_equal(back.shape_reason[name], f.shape_reason[name])
+        assert back.shape_reason[name].dtype == np.int8
