@@ -44,6 +44,7 @@ SCRIPTS = (
     "bench_search",
     "bench_teams",
     "bench_fresh",
+    "bench_heights",
 )
 PACKAGES = ("numba", "scikit-fmm", "numpy", "scikit-learn", "dask", "fm2plan")
 
