@@ -168,7 +168,7 @@ def figures(quick: bool = False, repeat: int = 2) -> list[dict]:
         cases = RUGGED[:3] + RUGGED[4:5] if quick else RUGGED
         worst = {"multirotor": [], "fixed-wing": []}
         notes = {"multirotor": [], "fixed-wing": []}
-        for kind, vehicle, shape, req, seed, km, end in cases:
+        for kind, vehicle, shape, req, seed, _km, _end in cases:
             folder = tmp / f"{kind}-{vehicle}-{req}-{seed}"
             mission = make_mountain(folder, seed, kind=kind, vehicle=vehicle, shape=shape, request=req)
             r = _run(mission, folder / "out", None)
@@ -312,7 +312,9 @@ def figures(quick: bool = False, repeat: int = 2) -> list[dict]:
             )
     finally:
         if peer is not None:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(peer)], capture_output=True)
+            subprocess.run(
+                ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(peer)], capture_output=True
+            )
         shutil.rmtree(tmp, ignore_errors=True)
     return rows
 
