@@ -51,7 +51,16 @@ class InputError(Fm2planError):
 
 
 class InfeasibleError(Fm2planError):
-    """The planner cannot produce a path: goal unreachable, start inside an obstacle, ..."""
+    """The planner cannot produce a path: goal unreachable, start inside an obstacle, ...
+
+    ``at``: where, as ``(x, y)`` metres in the planning CRS, when the refusal is about one place
+    (a cliff no profile clears under the ceiling): the planner then cuts that place out of the
+    zones and plans again (:func:`fm2plan.plan.team.run`) before it gives up.
+    """
+
+    def __init__(self, message: str, where: str | None = None, at: tuple[float, float] | None = None):
+        super().__init__(message, where)
+        self.at = None if at is None else (float(at[0]), float(at[1]))
 
 
 class OutputError(Fm2planError):

@@ -184,3 +184,33 @@ def test_cliffs_plan_under_ceilings_and_cut_what_no_route_reaches(
     if request_ == "none":
         assert cut == 0.0
     assert cov["not_searchable_poa"] >= cut
+
+
+@pytest.mark.slow
+def test_a_place_no_profile_flies_under_the_ceiling_is_cut_out_and_planned_around(tmp_path):
+    """A fixed-wing line over a canyon under 120 m: its leader's slopes cannot keep the band at one
+    place (the refusal names it, ``at``); the run cuts that place out of the zones, plans again,
+    and flies within the band everywhere (checker), the place's POA reported as not searchable."""
+    from fm2plan.errors import InfeasibleError
+    from fm2plan.mission import load_mission
+    from fm2plan.plan import team
+
+    mission = make_mountain(
+        tmp_path / "m", 8, kind="canyon", vehicle="fixed-wing", shape="line", request="120"
+    )
+    m = load_mission(mission)
+    inputs = team.load_inputs(m)
+    with pytest.raises(InfeasibleError) as e:  # the mission's own clearance, no cut: refused
+        team.run(m, inputs=inputs, clearance=team.build_clearance(m, inputs))
+    assert e.value.where == "airspace.ceiling_agl_m" and e.value.at is not None
+    first = team.run(m, inputs=inputs).zones
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["run", str(mission), "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    assert "that place is cut out of the zones" in r.output
+    v = [x for x in check_run(mission, out)["violations"] if not x.startswith("coverage leader")]
+    assert v == [], v[:20]
+    cov = json.loads((out / "report.json").read_text())["coverage"]
+    assert cov["beyond_cliffs_poa"] == pytest.approx(first.unreachable_poa, abs=1e-9)
+    base = team.skeleton_stage(m, inputs, team.fit_stage(m, inputs))
+    assert first.unreachable_poa > base.unreachable_poa  # the cut place's POA is counted there

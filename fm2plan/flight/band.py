@@ -71,6 +71,7 @@ def band_of(
     cell_z_m: float,
     obstacle_top: np.ndarray | None = None,
     margin_m: float = 0.0,
+    cut: np.ndarray | None = None,
 ) -> Band | None:
     """The band of ``terrain``'s cells between ``min_agl_m`` and ``ceiling_agl_m``.
 
@@ -88,6 +89,9 @@ def band_of(
         The room kept from the walls: the pieces are the components of the cells whose centre
         lies farther than that from every wall cell's (what a route kept that far from the walls
         can join).
+    cut : ndarray (nx, ny) bool or None
+        Cells made walls besides (places where a vehicle's profile cannot keep the band, found
+        by a stage that refused them: :func:`fm2plan.plan.team.run`).
 
     Returns
     -------
@@ -116,11 +120,13 @@ def band_of(
         a[axis], b[axis] = slice(None, -1), slice(1, None)
         a, b = tuple(a), tuple(b)
         joined = np.minimum(top[a], top[b]) - np.maximum(floor[a], floor[b]) >= cz
-        cut = ~joined
+        apart = ~joined
         # the higher side of a pair that is not joined becomes wall
         a_high = floor[a] >= floor[b]
-        wall[a] |= cut & a_high
-        wall[b] |= cut & ~a_high
+        wall[a] |= apart & a_high
+        wall[b] |= apart & ~a_high
+    if cut is not None:
+        wall |= cut
     lab, n = ndimage.label(~grow(wall, margin_m, g.cell))
     if n > 1:  # the largest piece first (stable: ties by first cell)
         sizes = np.bincount(lab.ravel(), minlength=n + 1)[1:]

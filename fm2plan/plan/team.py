@@ -78,6 +78,7 @@ class Result:
     leader: Path3D | None = None
     formation: Formation | None = None
     timings_s: dict[str, float] = field(default_factory=dict)
+    cuts: list = field(default_factory=list)  # (at (x, y) m, why): places cut out under the ceiling
 
     @cached_property
     def prob(self) -> np.ndarray:
@@ -178,11 +179,12 @@ def wall_margins_m(mission: Mission, cell_m: float) -> tuple[float, float, float
     return (flight + room, flight, transit)
 
 
-def build_clearance(mission: Mission, inputs: Inputs) -> Clearance:
+def build_clearance(mission: Mission, inputs: Inputs, *, cut: np.ndarray | None = None) -> Clearance:
     """What ``mission``'s flights keep clear of (:class:`fm2plan.core.clearance.Clearance`),
     computed once from its inputs: the no-fly cells at each margin the stages use
     (:func:`fm2plan.core.clearance.no_fly_margins_m`; a team's shape sets its margins) and the
-    obstacles' tops with ``min_separation_m`` to spare."""
+    obstacles' tops with ``min_separation_m`` to spare. ``cut``: cells made walls of the band
+    besides its cliffs (places a stage could not fly under the ceiling: :func:`run`)."""
     from fm2plan.core.clearance import no_fly_margins_m
     from fm2plan.flight.band import band_of, grow
 
@@ -203,6 +205,7 @@ def build_clearance(mission: Mission, inputs: Inputs) -> Clearance:
         cell_z_m=mission.terrain.cell_z_m,
         obstacle_top=top,
         margin_m=wall_margins[0],
+        cut=cut,
     )
     if band is not None and band.wall.any():
         # cliffs higher than the band: kept clear of as no-fly zones are
@@ -563,14 +566,52 @@ def run(
             "formation",
         ),
     ]
-    for name, fn, attr in steps:
+    cut = None
+    k = 0
+    while k < len(steps):
+        name, fn, attr = steps[k]
         if progress is not None:
             progress(name)
         t = time.perf_counter()
-        setattr(result, attr, fn())
+        try:
+            setattr(result, attr, fn())
+        except InfeasibleError as e:
+            # a place no profile can fly under the ceiling: cut it out like a cliff and plan
+            # the zones again, up to CUT_TRIES places, when the mission's clearance is its own
+            if e.at is None or e.where != "airspace.ceiling_agl_m" or clearance is not None:
+                raise
+            if k < 1 or mission.airspace.ceiling_agl_m is None or len(result.cuts) >= CUT_TRIES:
+                raise
+            cut = _cut_at(mission, inputs, cut, e.at)
+            result.cuts.append((e.at, e.message))
+            log.warning(
+                "%s: %s; that place is cut out of the zones (not searchable) and the zones are planned again",
+                name,
+                e.message,
+            )
+            built[:] = [build_clearance(mission, inputs, cut=cut)]
+            k = 1  # from the skeleton
+            continue
         give_back()  # the stage's temporaries: out of the resident set
-        result.timings_s[name] = time.perf_counter() - t
+        result.timings_s[name] = result.timings_s.get(name, 0.0) + time.perf_counter() - t
         log.info("%s: %.2f s", name, result.timings_s[name])
         if name == until:
             break
+        k += 1
     return result
+
+
+CUT_TRIES = 6  # places cut out of the zones before a refusal under the ceiling stands
+
+
+def _cut_at(mission: Mission, inputs: Inputs, cut: np.ndarray | None, at: tuple[float, float]) -> np.ndarray:
+    """``cut`` (cells made walls of the band) with the disc around ``at`` a refusal named:
+    the leader's room from a wall (:func:`wall_margins_m`) and the formation's widest offset."""
+    from fm2plan.core.clearance import widest_offset_m
+
+    g = inputs.grid
+    if cut is None:
+        cut = np.zeros(g.shape, bool)
+    X, Y = g.mesh()
+    r = wall_margins_m(mission, g.cell)[0] + widest_offset_m(mission.offsets)
+    return cut | (np.hypot(X - at[0], Y - at[1]) <= r)

@@ -312,6 +312,7 @@ def fixed_wing_followers(lead, off, terrain, cfg):
                     f"{over.max():.0f} m over the surface below there, above the ceiling "
                     f"({cfg.ceiling:g} m)",
                     "airspace.ceiling_agl_m",
+                    at=(p[k, 0], p[k, 1]),
                 )
             # close in where the profile breaks the ceiling, from ``win`` samples before to
             # ``win`` after, blending in and out over a Gaussian of ``win / 2`` samples (its
@@ -336,11 +337,13 @@ def fixed_wing_followers(lead, off, terrain, cfg):
         q = pos.reshape(-1, 3)
         agl = q[:, 2] - terrain.height_at(q[:, 0], q[:, 1])
         if agl.max() > cfg.ceiling:
+            k = int(np.argmax(agl))
             raise InfeasibleError(
                 f"fixed-wing formation: a follower on the leader's offset track "
                 f"would fly {agl.max():.0f} m over the surface, above the "
                 f"ceiling ({cfg.ceiling:g} m)",
                 "airspace.ceiling_agl_m",
+                at=(q[k, 0], q[k, 1]),
             )
         tracks = [
             Track(

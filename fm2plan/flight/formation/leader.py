@@ -65,6 +65,7 @@ def leader_samples(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
             f"keeps min_agl_m ({cfg.min_agl:g}) and the ceiling "
             f"({cfg.ceiling:g} m) there",
             "airspace.ceiling_agl_m",
+            at=(lead[k, 0], lead[k, 1]),
         )
     if cfg.env.fixed_wing:  # its vertical profile: the lowest over its floors that it can fly
         # the track's heights, at least the height asked over the ground below (the tube's
@@ -85,6 +86,7 @@ def leader_samples(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
                 f"{over[k] + cfg.ceiling:.0f} m over the surface; a ceiling of about "
                 f"{cfg.ceiling + float(over.max()):.0f} m would do",
                 "airspace.ceiling_agl_m",
+                at=(lead[k, 0], lead[k, 1]),
             )
     high = lead[:, 2] > top
     if high.any():

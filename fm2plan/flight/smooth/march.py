@@ -408,11 +408,13 @@ def raise_cut(
                 f" (near ({x:.0f}, {y:.0f}) m it needs a band of {c - min_agl_m:.0f} m over "
                 f"flight.min_agl_m: a ceiling of {c:.0f} m would work)"
             )
+        at = need[1] if need is not None else (0.5 * (start[0] + goal[0]), 0.5 * (start[1] + goal[1]))
         raise InfeasibleError(
             f"no path under the ceiling {where}: the terrain rises faster than the band between "
             f"flight.min_agl_m and the ceiling allows{works}; raise airspace.ceiling_agl_m or "
             "lower flight.min_agl_m",
             "airspace.ceiling_agl_m",
+            at=at,
         )
     raise InfeasibleError(
         f"the tube is cut by the terrain {where}; increase smoothing.tube_radius_m or "
