@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Band", "band_of", "ceiling_to_join", "grow", "reached"]
+__all__ = ["Band", "JoinTree", "band_of", "ceiling_to_join", "grow", "join_tree", "reached"]
 
 
 @dataclass(frozen=True)
@@ -178,7 +178,7 @@ def reached(band: Band, weight: np.ndarray, start_ij: tuple[int, int] | None = N
 
 
 def ceiling_to_join(
-    band: Band, a_ij: tuple[int, int], b_ij: tuple[int, int]
+    band: Band, a_ij: tuple[int, int], b_ij: tuple[int, int], *, tree: JoinTree | None = None
 ) -> tuple[float, tuple[int, int]]:
     """The least ceiling under which a legal route joins cells ``a_ij`` and ``b_ij``, and where
     along that route it is needed.
@@ -195,6 +195,43 @@ def ceiling_to_join(
     at : (int, int)
         The cell where the route needs it.
     """
+    t = join_tree(band, a_ij) if tree is None or tree.source != tuple(a_ij) else tree
+    return t.ceiling(b_ij)
+
+
+@dataclass(frozen=True)
+class JoinTree:
+    """The minimax routes from one cell to every other (:func:`join_tree`): each cell's
+    predecessor towards ``source`` on a minimum spanning tree of the needs, and the need of
+    the edge to it."""
+
+    source: tuple[int, int]
+    pred: np.ndarray  # (n,) int, -9999 where unreached (scipy's convention)
+    up: np.ndarray  # (n,) float, metres: the need of the edge to the predecessor
+    own: np.ndarray  # (nx, ny) float, metres: each cell's own need
+    floor: np.ndarray  # (nx, ny) float, metres
+
+    def ceiling(self, b_ij: tuple[int, int]) -> tuple[float, tuple[int, int]]:
+        """:func:`ceiling_to_join` from ``source`` to ``b_ij``."""
+        ny = self.own.shape[1]
+        s = self.source[0] * ny + self.source[1]
+        v = int(b_ij[0]) * ny + int(b_ij[1])
+        if s != v and self.pred[v] < 0:
+            return math.inf, (int(b_ij[0]), int(b_ij[1]))
+        own, floor = self.own.ravel(), self.floor.ravel()
+        worst, at = float(own[s]), s
+        if own[v] > worst:
+            worst, at = float(own[v]), v
+        while v != s:
+            u = int(self.pred[v])
+            if self.up[v] > worst:
+                worst, at = float(self.up[v]), v if floor[v] >= floor[u] else u
+            v = u
+        return float(math.ceil(worst - 1e-9)), (int(at // ny), int(at % ny))
+
+
+def join_tree(band: Band, a_ij: tuple[int, int]) -> JoinTree:
+    """The minimax routes from ``a_ij`` (:class:`JoinTree`), made once for many targets."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import breadth_first_order, minimum_spanning_tree
 
@@ -216,21 +253,14 @@ def ceiling_to_join(
         w.append(need.ravel())
     rows, cols, w = np.concatenate(rows), np.concatenate(cols), np.concatenate(w)
     ok = np.isfinite(w)
-    base = float(w[ok].min()) - 1.0 if ok.any() else 0.0
+    base = float(w[ok].min()) - 1.0 if ok.any() else 0.0  # csgraph drops zero weights
     graph = coo_matrix((w[ok] - base, (rows[ok], cols[ok])), shape=(nx * ny, nx * ny)).tocsr()
     tree = minimum_spanning_tree(graph)
-    tree = tree + tree.T
-    s, t = int(idx[a_ij]), int(idx[b_ij])
+    tree = (tree + tree.T).tocsr()
+    s = int(idx[tuple(a_ij)])
     _, pred = breadth_first_order(tree, s, directed=False, return_predecessors=True)
-    if s != t and pred[t] < 0:
-        return math.inf, (int(b_ij[0]), int(b_ij[1]))
-    worst, at, v = float(own.flat[s]), s, t
-    if own.flat[t] > worst:
-        worst, at = float(own.flat[t]), t
-    while v != s:
-        u = int(pred[v])
-        e = float(tree[u, v]) + base
-        if e > worst:
-            worst, at = e, v if band.floor.flat[v] >= band.floor.flat[u] else u
-        v = u
-    return float(math.ceil(worst - 1e-9)), (int(at // ny), int(at % ny))
+    up = np.full(nx * ny, -np.inf)
+    has = np.flatnonzero(pred >= 0)
+    if len(has):
+        up[has] = np.asarray(tree[pred[has], has]).ravel() + base
+    return JoinTree(source=(int(a_ij[0]), int(a_ij[1])), pred=pred, up=up, own=own, floor=band.floor)

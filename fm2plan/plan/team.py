@@ -341,14 +341,15 @@ def _warn_beyond_cliffs(mission: Mission, inputs: Inputs, band, weight: np.ndarr
     """A warning on the zones' probability cut out by the cliffs: how much, how much of it on the
     walls and within the room kept from them, and each piece no route reaches (where, its POA,
     and the ceiling that would join it: :func:`fm2plan.flight.band.ceiling_to_join`)."""
-    from fm2plan.flight.band import ceiling_to_join, reached
+    from fm2plan.flight.band import ceiling_to_join, join_tree, reached
 
     g = inputs.grid
     mn = weight / weight.sum()
     level_set = weight / g.cell_area >= zones.level
     main = reached(band, weight, _start_cell(mission, inputs))
     inside = np.where(band.pieces == main, mn, -1.0)
-    a_ij = np.unravel_index(int(np.argmax(inside)), inside.shape)
+    a_ij = tuple(int(v) for v in np.unravel_index(int(np.argmax(inside)), inside.shape))
+    tree = None
     on_walls = float(mn[level_set & band.wall].sum())
     near = float(mn[level_set & (band.pieces == 0) & ~band.wall].sum())
     parts = []
@@ -359,7 +360,8 @@ def _warn_beyond_cliffs(mission: Mission, inputs: Inputs, band, weight: np.ndarr
             continue
         b_ij = np.unravel_index(int(np.argmax(np.where(cells, mn, -1.0))), mn.shape)
         lon, lat = inputs.terrain.to_lonlat(*g.ij_to_xy(*b_ij))
-        need, at = ceiling_to_join(band, a_ij, b_ij)
+        tree = tree or join_tree(band, a_ij)
+        need, at = ceiling_to_join(band, a_ij, b_ij, tree=tree)
         if not math.isfinite(need):
             joins = "no ceiling joins it"
         elif need > band.ceiling_agl_m:
