@@ -23,17 +23,20 @@ import numpy as np
 from fm2plan.core.envelope import Envelope
 from fm2plan.core.model import Path2D
 
-__all__ = ["SortieEstimate", "TimeModel", "lifted_times"]
+__all__ = [
+    "SortieEstimate",
+    "TimeModel",
+    "lifted_times",
+    "lifted_xyz",
+    "path_seconds",
+    "path_times",
+    "transit_leg",
+]
 
 
-def lifted_times(xy: np.ndarray, terrain, env: Envelope, height_agl_m: float) -> np.ndarray:
-    """Time at each vertex of the polyline ``xy`` flown ``height_agl_m`` over the surface by one
-    UAV within ``env``'s speeds, vertical rates and acceleration (stopping at every vertex: a
-    multirotor's worst case, and a fixed-wing's without its minimum speed), seconds from the
-    first vertex (:class:`TimeModel`)."""
-    from fm2plan.numerics.timing import time_optimal
-
-    env = replace(env, vehicle="multirotor", min_speed_mps=0.0)
+def lifted_xyz(xy: np.ndarray, terrain, height_agl_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """The polyline ``xy`` (n, 2) sampled every planning cell and lifted ``height_agl_m`` over
+    the surface, (m, 3) metres (repeated points dropped), and the sample of each vertex."""
     xy = np.asarray(xy, float)
     step = terrain.grid.cell
     pts, at = [xy[:1]], [0]
@@ -44,14 +47,57 @@ def lifted_times(xy: np.ndarray, terrain, env: Envelope, height_agl_m: float) ->
         at.append(at[-1] + n)
     p = np.vstack(pts)
     keep = np.concatenate([[True], np.hypot(*np.diff(p, axis=0).T) > 0])
-    if keep.sum() < 2:
-        return np.zeros(len(xy))
     idx = np.cumsum(keep) - 1  # repeated vertices share a sample
     p = p[keep]
     z = terrain.height_at(p[:, 0], p[:, 1]) + height_agl_m
-    cap = np.full(len(p) - 1, env.cruise_speed_mps)
-    t = time_optimal(np.column_stack([p, z])[None], env, leader_cap=cap)
-    return t[idx[np.asarray(at)]]
+    return np.column_stack([p, z]), idx[np.asarray(at)]
+
+
+def path_times(xyz: np.ndarray, env: Envelope) -> np.ndarray:
+    """Time at each point of the 3D path ``xyz`` (n, 3) flown by one UAV within ``env``'s
+    speeds (at most its cruise speed), vertical rates and acceleration, stopping at its ends (a
+    multirotor's worst case, and a fixed-wing's without its minimum speed), seconds."""
+    from fm2plan.numerics.timing import time_optimal
+
+    if len(xyz) < 2:
+        return np.zeros(len(xyz))
+    env = replace(env, vehicle="multirotor", min_speed_mps=0.0)
+    cap = np.full(len(xyz) - 1, env.cruise_speed_mps)
+    return time_optimal(np.asarray(xyz, float)[None], env, leader_cap=cap)
+
+
+def path_seconds(xyz: np.ndarray, env: Envelope) -> float:
+    """Time to fly the whole 3D path ``xyz`` (:func:`path_times`), seconds."""
+    return float(path_times(xyz, env)[-1])
+
+
+def lifted_times(xy: np.ndarray, terrain, env: Envelope, height_agl_m: float) -> np.ndarray:
+    """Time at each vertex of the polyline ``xy`` flown ``height_agl_m`` over the surface by one
+    UAV within ``env``'s speeds, vertical rates and acceleration (stopping at every vertex: a
+    multirotor's worst case, and a fixed-wing's without its minimum speed), seconds from the
+    first vertex (:class:`TimeModel`)."""
+    xy = np.asarray(xy, float)
+    p, at = lifted_xyz(xy, terrain, height_agl_m)
+    if len(p) < 2:
+        return np.zeros(len(xy))
+    return path_times(p, env)[at]
+
+
+def transit_leg(xyz: np.ndarray, terrain, env: Envelope, transit, *, where: str = "transit") -> np.ndarray:
+    """The altitudes a transit leg flies along ``xyz`` (n, 3) (its terrain-following path),
+    metres: ``transit.mode`` ``terrain`` keeps them, ``level`` takes the transit level's
+    (:meth:`fm2plan.flight.transit.TransitLevel.profile`), ``auto`` the fastest
+    (:func:`path_seconds`) of those two and of the fastest profile between the floors and the
+    ceiling (:meth:`fm2plan.flight.transit.TransitLevel.band`)."""
+    z = np.asarray(xyz[:, 2], float)
+    if transit is None or transit.mode == "terrain":
+        return z.copy()
+    level = transit.profile(xyz, terrain, where=where)
+    if transit.mode == "level":
+        return level
+    options = [z.copy(), level, transit.band(xyz, terrain)]
+    t = [path_seconds(np.column_stack([xyz[:, :2], o]), env) for o in options]
+    return options[int(np.argmin(t))]
 
 
 @dataclass(frozen=True)
@@ -85,9 +131,9 @@ class SortieEstimate:
 
     The survey from vertex ``a`` to ``b`` timed on the lifted zigzag (:class:`TimeModel`), the
     transit out to ``a`` and back from ``b`` as the routed legs (:func:`fm2plan.flight.transit.
-    route_transit`), and a fixed part: the stubs at the cruise speed and the take-off and
-    landing at the vertical rates (one UAV after the other for a multirotor; a fixed-wing's
-    runway at its minimum speed).
+    route_transit`) at their transit level where it is flown (:func:`transit_leg`), and a fixed
+    part: the stubs at the cruise speed and the take-off and landing at the vertical rates (one
+    UAV after the other for a multirotor; a fixed-wing's runway at its minimum speed).
 
     Parameters
     ----------
@@ -103,6 +149,9 @@ class SortieEstimate:
     room : ndarray (nx, ny) bool or None
         The cells the transits go around (None: straight).
     grid : Grid
+    transit : TransitLevel or None
+        How the legs are flown (:class:`fm2plan.flight.transit.TransitLevel`; None: over the
+        terrain).
     """
 
     def __init__(
@@ -116,6 +165,7 @@ class SortieEstimate:
         n_uav: int,
         room,
         grid,
+        transit=None,
     ):
         env = model.envelope
         height_agl_m = model.height_agl_m
@@ -131,6 +181,7 @@ class SortieEstimate:
         self.sites = sites
         self.room = room
         self.grid = grid
+        self.transit = transit
         self._legs: dict = {}
 
     def _leg(self, a, b) -> float:
@@ -139,7 +190,10 @@ class SortieEstimate:
         key = (tuple(np.round(a, 3)), tuple(np.round(b, 3)))
         if key not in self._legs:
             r = route_transit(np.vstack([a, b]), self.room, self.grid)
-            self._legs[key] = float(self.model.vertex_times(r)[-1])
+            m = self.model
+            p, _ = lifted_xyz(r, m.terrain, m.height_agl_m)
+            p[:, 2] = transit_leg(p, m.terrain, m.envelope, self.transit)
+            self._legs[key] = path_seconds(p, m.envelope)
         return self._legs[key]
 
     def airborne(self, a: int, b: int, first: bool) -> float:

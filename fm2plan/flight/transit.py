@@ -10,11 +10,24 @@ pieces are smoothed apart in 3D (:func:`fm2plan.flight.smooth.smooth`) and joine
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 
 from fm2plan.core.model import Path2D, Path3D
 
-__all__ = ["arrival", "departure", "joined", "path2d", "polyline_length", "route_transit", "turn_width"]
+__all__ = [
+    "RAMP_SHARE",
+    "TransitLevel",
+    "arrival",
+    "departure",
+    "joined",
+    "path2d",
+    "polyline_length",
+    "route_transit",
+    "turn_width",
+]
 
 
 def turn_width(
@@ -97,3 +110,212 @@ def route_transit(xy: np.ndarray, room: np.ndarray | None, grid) -> np.ndarray:
         return xy
     kind = np.full(len(xy), 1, np.int8)
     return route_links(xy, kind, np.zeros(len(xy), np.int32), room, grid)[0]
+
+
+#: A level transit climbs and descends at most this share of the vertical rates at the cruise
+#: speed (so it is flown at that speed, with room for the followers' own ground).
+RAMP_SHARE = 0.8
+
+
+@dataclass(frozen=True)
+class TransitLevel:
+    """How the sorties fly between a site and the survey: at a transit level, or over the terrain.
+
+    A level transit climbs once from where the leg starts to a level that clears the route by
+    ``min_agl_m`` (over the highest surface within the formation's reach of the route, and the
+    obstacles' tops), cruises there and descends once to where the leg ends
+    (:meth:`profile`). Under a ceiling the level is held under ``ceiling_agl_m`` over the lowest
+    surface within that reach: where the ceiling forbids it the leg keeps below the ceiling's
+    slope-limited envelope, down to the terrain-following path (a piecewise mix). ``mode``:
+    ``"level"``, ``"terrain"`` (the smoothed terrain-following leg as it is) or ``"auto"`` (the
+    faster of the two, timed by :func:`fm2plan.flight.time_model.path_seconds`).
+
+    Parameters
+    ----------
+    mode : str
+        ``transit.mode``.
+    altitude_m : float or None, metres
+        ``transit.altitude_m``: the level's altitude above the datum (None: the lowest level
+        that clears the route).
+    reach_m : float, metres
+        Horizontal reach of the formation around the leader (widest offset, a tube radius and a
+        cell): the surface within it is under some UAV.
+    below_m : float, metres
+        How far the lowest slot is below the leader (0 or more).
+    min_agl_m, ceiling_agl_m : float, float or None, metres
+    up_slope, down_slope : float
+        Largest climb and descent per metre of the level's ramps.
+    margin_m : float, metres
+        Kept over the floors and under the ceiling's tops (a vertical cell).
+    obstacle_top : ndarray (nx, ny) float64 or None, metres
+    """
+
+    mode: str
+    altitude_m: float | None
+    reach_m: float
+    below_m: float
+    min_agl_m: float
+    ceiling_agl_m: float | None
+    up_slope: float
+    down_slope: float
+    margin_m: float
+    obstacle_top: np.ndarray | None = None
+
+    @classmethod
+    def of(cls, mission, clearance, offsets, *, cell_m: float) -> TransitLevel:
+        """The mission's transit (``transit.mode``, ``transit.altitude_m``) with its vehicle's
+        ramps and its formation's reach."""
+        from fm2plan.core.clearance import widest_offset_m
+
+        env = mission.envelope
+        off = np.asarray(offsets, float).reshape(-1, 3)
+        v = env.cruise_speed_mps
+        return cls(
+            mode=mission.transit.mode,
+            altitude_m=mission.transit.altitude_m,
+            reach_m=widest_offset_m(off) + mission.smoothing.tube_radius_m + float(cell_m),
+            below_m=float(max(0.0, -off[:, 2].min(initial=0.0))) if off.size else 0.0,
+            min_agl_m=float(clearance.min_agl_m),
+            ceiling_agl_m=clearance.ceiling_agl_m,
+            up_slope=RAMP_SHARE * env.max_climb_mps / v,
+            down_slope=RAMP_SHARE * env.max_descent_mps / v,
+            margin_m=float(mission.terrain.cell_z_m),
+            obstacle_top=clearance.obstacle_top,
+        )
+
+    def bounds(self, xy: np.ndarray, terrain) -> tuple[np.ndarray, np.ndarray]:
+        """The lowest altitude a level may have over each point of ``xy`` (n, 2) (the highest
+        surface within the reach, plus ``min_agl_m``, the lowest slot and the margin; the
+        obstacles' tops), and the highest (the lowest surface within the reach plus the
+        ceiling, less the margin; +inf without one), metres."""
+        from scipy.ndimage import maximum_filter, minimum_filter
+
+        from fm2plan.flight.smooth.lift import FootprintMax
+
+        g = terrain.grid
+        k = int(math.ceil(self.reach_m / g.cell)) + 1
+        ii, jj = g.nearest_ij(xy[:, 0], xy[:, 1])
+        nx, ny = terrain.height.shape
+        i0, i1 = max(int(ii.min()) - k, 0), min(int(ii.max()) + k + 1, nx)
+        j0, j1 = max(int(jj.min()) - k, 0), min(int(jj.max()) + k + 1, ny)
+        fm = FootprintMax(terrain)
+        hi = maximum_filter(fm.crop(i0, i1, j0, j1), size=2 * k + 1, mode="nearest")
+        floor = hi[ii - i0, jj - j0] + self.min_agl_m + self.below_m + self.margin_m
+        if self.obstacle_top is not None:
+            top = maximum_filter(self.obstacle_top[i0:i1, j0:j1], size=2 * k + 1, mode="nearest")
+            floor = np.maximum(floor, top[ii - i0, jj - j0] + self.margin_m)
+        if self.ceiling_agl_m is None:
+            return floor, np.full(len(xy), np.inf)
+        lo = minimum_filter(fm.crop_min(i0, i1, j0, j1), size=2 * k + 1, mode="nearest")
+        return floor, lo[ii - i0, jj - j0] + self.ceiling_agl_m - self.margin_m
+
+    def profile(self, xyz: np.ndarray, terrain, *, where: str = "transit") -> np.ndarray:
+        """Altitudes of a level transit along the leg ``xyz`` (n, 3) (a terrain-following,
+        safe path: the smoothed leg), metres; its ends kept.
+
+        The level ``z_T`` (``altitude_m``, or the highest of the floors of :meth:`bounds` over
+        the leg) is reached from the first point and left for the last within the ramps'
+        slopes, held under the ceiling's envelope (the tops of :meth:`bounds` lowered to those
+        slopes), and never below the lower of the leg itself and the floors raised to those
+        slopes: where the ceiling forbids the level the leg flies at the ceiling's envelope,
+        down to the terrain-following leg.
+
+        Raises
+        ------
+        MissionError
+            ``transit.altitude_m`` does not clear the route by ``min_agl_m`` or is above the
+            ceiling over it.
+        """
+        from fm2plan.core.gridops import cone_lift
+        from fm2plan.errors import MissionError
+
+        z = np.asarray(xyz[:, 2], float)
+        n = len(z)
+        if n < 3:
+            return z.copy()
+        s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xyz[:, :2], axis=0).T))])
+        L = s[-1]
+        up, down = self.up_slope, self.down_slope
+        floor, top = self.bounds(xyz[:, :2], terrain)
+        z0, z1 = z[0], z[-1]
+        # the level part: where the ramps from both ends reach it
+        zt = float(floor.max()) if self.altitude_m is None else float(self.altitude_m)
+        cand = np.clip(zt, z0 - down * s, z0 + up * s)
+        cand = np.clip(cand, z1 - up * (L - s), z1 + down * (L - s))
+        if self.altitude_m is not None:
+            level = np.abs(cand - zt) < 1e-6
+            if level.any() and float((floor - zt)[level].max()) > 0.0:
+                k = int(np.argmax(np.where(level, floor - zt, -np.inf)))
+                raise MissionError(
+                    f"{zt:.0f} m does not clear the {where} by min_agl_m ({self.min_agl_m:g} m) "
+                    f"near ({xyz[k, 0]:.0f}, {xyz[k, 1]:.0f}): it needs at least {floor[level].max():.0f} m",
+                    "transit.altitude_m",
+                )
+            if level.any() and float((zt - top)[level].max()) > 0.0:
+                k = int(np.argmax(np.where(level, zt - top, -np.inf)))
+                raise MissionError(
+                    f"{zt:.0f} m is above airspace.ceiling_agl_m over the {where} near "
+                    f"({xyz[k, 0]:.0f}, {xyz[k, 1]:.0f}): at most {top[level].min():.0f} m there",
+                    "transit.altitude_m",
+                )
+        lower = np.minimum(z, cone_lift(floor, s, down=down, up=up))
+        if np.isfinite(top).any():
+            cap = -cone_lift(-top, s, down=up, up=down)
+            cand = np.minimum(cand, cap)
+        out = np.maximum(lower, cand)
+        out[0], out[-1] = z0, z1
+        return out
+
+    def band(self, xyz: np.ndarray, terrain) -> np.ndarray:
+        """Altitudes of the fastest leg along ``xyz`` (n, 3) (the smoothed terrain-following leg)
+        within the band between the floors and the ceiling of :meth:`bounds`, metres; its ends
+        kept. Where the band is empty over the formation's reach the leg keeps its own altitude.
+
+        Notes
+        -----
+        Flown at the cruise speed ``v`` and at most ``up_slope · v`` up and ``down_slope · v``
+        down, segment ``i`` (``ds_i`` long, climbing ``dz_i``) takes ``max(ds_i, dz_i / up,
+        -dz_i / down) / v``: a convex, piecewise-linear time. Its minimum over the altitudes
+        within the band is a linear programme (HiGHS, :func:`scipy.optimize.linprog`), with the
+        vertical travel ``sum |dz_i|`` added at a small weight so that among equally fast
+        profiles the straightest is flown (a level where the band allows one). Under a ceiling
+        this is what the descent rate allows: where the ground falls faster than the descent
+        slope the leg starts down early, inside the band, instead of hugging the ceiling.
+        """
+        from scipy.optimize import linprog
+        from scipy.sparse import bmat, diags, identity
+
+        z = np.asarray(xyz[:, 2], float)
+        n = len(z)
+        if n < 3:
+            return z.copy()
+        ds = np.hypot(*np.diff(xyz[:, :2], axis=0).T)
+        floor, top = self.bounds(xyz[:, :2], terrain)
+        lo = np.minimum(floor, z)
+        hi = np.maximum(top, z)
+        lo[0] = hi[0] = z[0]
+        lo[-1] = hi[-1] = z[-1]
+        m = n - 1
+        D = diags([-np.ones(m), np.ones(m)], [0, 1], shape=(m, n), format="csr")  # dz
+        eye = identity(m, format="csr")
+        A = bmat(
+            [
+                [D / self.up_slope, -eye, None],  # dz / up <= tau
+                [-D / self.down_slope, -eye, None],  # -dz / down <= tau
+                [D, None, -eye],  # |dz| <= w
+                [-D, None, -eye],
+            ],
+            format="csr",
+        )
+        weight = 1e-3
+        c = np.concatenate([np.zeros(n), np.ones(m), np.full(m, weight)])
+        free = np.full(m, np.inf)
+        bounds = np.vstack(
+            [np.column_stack([lo, hi]), np.column_stack([ds, free]), np.column_stack([np.zeros(m), free])]
+        )
+        res = linprog(c, A_ub=A, b_ub=np.zeros(4 * m), bounds=bounds, method="highs")
+        if res.status != 0:  # cannot happen: the leg itself is feasible; keep it
+            return z.copy()
+        out = np.clip(res.x[:n], lo, hi)
+        out[0], out[-1] = z[0], z[-1]
+        return out

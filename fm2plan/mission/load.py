@@ -35,6 +35,7 @@ from fm2plan.mission.schema import (
     MAX_TEAMS,
     SENSOR_KINDS,
     SHAPES,
+    TRANSIT_MODES,
     AirspaceConfig,
     AreaConfig,
     CoverageConfig,
@@ -52,6 +53,7 @@ from fm2plan.mission.schema import (
     SmoothingConfig,
     TeamConfig,
     TerrainConfig,
+    TransitConfig,
 )
 
 __all__ = ["load_mission", "parse_mission"]
@@ -464,6 +466,23 @@ def _landing(sec: _Section, launch: LaunchConfig | None) -> LandingConfig | None
     return LandingConfig(at=at, mode=mode)
 
 
+def _transit(sec: _Section, launch: LaunchConfig | None) -> TransitConfig:
+    if not sec.data:
+        return TransitConfig()
+    if launch is None:
+        raise MissionError("needs a launch site (launch: {at: [lon, lat]}): transits fly from it", sec.where)
+    mode = sec.string("mode", TransitConfig.mode)
+    if mode not in TRANSIT_MODES:
+        raise MissionError(f"must be one of {', '.join(TRANSIT_MODES)} (got {mode!r})", sec.path("mode"))
+    alt = sec.number("altitude_m", TransitConfig.altitude_m, ge=-MAX_HEIGHT_M, le=MAX_HEIGHT_M)
+    if alt is not None and mode == "terrain":
+        raise MissionError(
+            "is only used with mode: level or auto (terrain follows the ground)", sec.path("altitude_m")
+        )
+    sec.done()
+    return TransitConfig(mode=mode, altitude_m=alt)
+
+
 def _smoothing(sec: _Section) -> SmoothingConfig:
     r = sec.number("tube_radius_m", SmoothingConfig.tube_radius_m, gt=0)
     s = sec.number("saturation_m", SmoothingConfig.saturation_m, gt=0)
@@ -554,6 +573,7 @@ def parse_mission(data: Any, base: Path, source: Path | None = None) -> Mission:
     airspace = _airspace(top.section("airspace"), base)
     launch = _launch(top.section("launch"))
     landing = _landing(top.section("landing"), launch)
+    transit = _transit(top.section("transit"), launch)
     teams = _teams(top.raw("teams", None) if top.has("teams") else None)
     top.done()
     if flight.endurance_s is not None and launch is None:
@@ -576,6 +596,7 @@ def parse_mission(data: Any, base: Path, source: Path | None = None) -> Mission:
         sensor=sensor,
         launch=launch,
         landing=landing,
+        transit=transit,
         teams=teams,
         source=source,
     )

@@ -47,6 +47,8 @@ __all__ = [
     "SmoothingConfig",
     "TeamConfig",
     "TerrainConfig",
+    "TRANSIT_MODES",
+    "TransitConfig",
 ]
 
 SHAPES = ("leader-only", "line", "triangle", "pyramid", "custom")
@@ -179,6 +181,18 @@ class AirspaceConfig:
     obstacles: Path | None = None  # GeoJSON of Point / LineString features with height_m
 
 
+TRANSIT_MODES = ("auto", "level", "terrain")
+
+
+@dataclass(frozen=True)
+class TransitConfig:
+    """The ``transit`` section: how sorties fly between the site and the survey
+    (:class:`fm2plan.flight.transit.TransitLevel`)."""
+
+    mode: str = "auto"  # level: climb once, cruise level, descend once; terrain: follow it; auto: faster
+    altitude_m: float | None = None  # the level's altitude above the datum (None: lowest that clears)
+
+
 @dataclass(frozen=True)
 class LaunchConfig:
     at: tuple[float, float]  # lon, lat of the crew's site
@@ -235,6 +249,7 @@ class Mission:
     sensor: DetectionSensorConfig = field(default_factory=DetectionSensorConfig)
     launch: LaunchConfig | None = None  # None: the plan starts and ends in the air
     landing: LandingConfig | None = None  # with a launch: where the UAVs land (default there)
+    transit: TransitConfig = field(default_factory=TransitConfig)  # sorties' legs to and from the site
     teams: tuple[TeamConfig, ...] = ()  # empty: one team (the formation above)
     source: Path | None = None  # the YAML file it was read from
 

@@ -15,12 +15,13 @@ from collections.abc import Callable
 import numpy as np
 
 from fm2plan.core.clearance import Clearance
-from fm2plan.core.model import TRANSIT, Formation, Path2D
+from fm2plan.core.model import TRANSIT, Formation, Path2D, Path3D
 from fm2plan.flight import sorties as S
 from fm2plan.flight.sites import sortie_sites
 from fm2plan.flight.takeoff_landing import Ends, runway_lengths
-from fm2plan.flight.time_model import SortieEstimate, TimeModel
+from fm2plan.flight.time_model import SortieEstimate, TimeModel, transit_leg
 from fm2plan.flight.transit import (
+    TransitLevel,
     arrival,
     departure,
     joined,
@@ -104,6 +105,7 @@ def plan_sorties(
         min_separation_m=min_separation_m,
     )
 
+    transit = TransitLevel.of(mission, clearance, off, cell_m=terrain.grid.cell)
     V = zigzag.xy
     cuts = S.lane_ends(zigzag)
     est = SortieEstimate(
@@ -115,7 +117,14 @@ def plan_sorties(
         n_uav=1 + len(off),
         room=room,
         grid=inputs.grid,
+        transit=transit,
     )
+
+    def leg(p: Path3D, where: str) -> Path3D:
+        """The smoothed leg ``p`` at its transit level (``transit.mode``)."""
+        z = transit_leg(p.xyz, terrain, env, transit, where=where)
+        xyz = np.column_stack([p.xyz[:, :2], z])
+        return Path3D(xyz=xyz, agl=z - terrain.height_at(xyz[:, 0], xyz[:, 1]), ideal=p.ideal, nz=p.nz)
 
     def plan(a: int, b: int, first: bool):
         site_from = sites.launch if first else sites.landing
@@ -135,9 +144,8 @@ def plan_sorties(
             (V[a : b + 1], survey_kind),
             (back_leg, np.full(len(back_leg), TRANSIT, np.int8)),
         ]
-        leader = joined(
-            [smooth(path2d(xy, k, zigzag.lane_spacing_m), terrain, **smooth_kw) for xy, k in parts]
-        )
+        legs = [smooth(path2d(xy, k, zigzag.lane_spacing_m), terrain, **smooth_kw) for xy, k in parts]
+        leader = joined([leg(legs[0], "transit out"), legs[1], leg(legs[2], "return")])
         key_from = "launch" if first and not same_site else "landing"
         ends = Ends(
             terrain,

@@ -240,7 +240,9 @@ def fixed_wing_followers(lead, off, terrain, cfg):
         lat = r * att
         xy = base + lat[:, None] * np.column_stack([hd[:, 1], -hd[:, 0]])
         rigid = np.interp(sq, s_lead, lead[:, 2]) + u
-        z = slot_z(xy[:, 0], xy[:, 1], rigid, np.interp(sq, s_lead, lead_agl) + u, terrain, cfg)
+        agl = np.interp(sq, s_lead, lead_agl)
+        hold = np.clip(agl / cfg.height_agl - 1.0, 0.0, 1.0)  # at a transit level (slot_z)
+        z = slot_z(xy[:, 0], xy[:, 1], rigid, agl + u, terrain, cfg, hold=hold)
         pos[1 + i] = limit_slope(np.column_stack([xy, z]), cfg)
     if not admissible_all(pos, terrain, cfg):
         q = pos.reshape(-1, 3)

@@ -141,17 +141,23 @@ def slot_positions(
         y = np.clip(y, g.y0, g.y0 + (g.ny - 1) * g.cell)
         out[i, :, 0] = x
         out[i, :, 1] = y
-        out[i, :, 2] = slot_z(x, y, lead[:, 2] + s * u, lead_agl + s * u, terrain, cfg)
+        hold = np.clip(lead_agl / cfg.height_agl - 1.0, 0.0, 1.0)
+        out[i, :, 2] = slot_z(x, y, lead[:, 2] + s * u, lead_agl + s * u, terrain, cfg, hold=hold)
     return out
 
 
-def slot_z(x, y, rigid, agl, terrain, cfg) -> np.ndarray:
+def slot_z(x, y, rigid, agl, terrain, cfg, *, hold=0.0) -> np.ndarray:
     """Altitude of a follower's slots along its samples (x, y in sample order): ``agl`` over its
     own ground, within ``height_agl_m`` of the rigid altitude, at least ``z_floor`` over the
     surface, and on the segments to the neighbouring samples at least ``min_agl_m`` over and at
-    most the ceiling above the surface (:func:`sample_bounds`; the floor wins a conflict)."""
+    most the ceiling above the surface (:func:`sample_bounds`; the floor wins a conflict).
+
+    ``hold`` (0..1 per sample) blends toward the rigid altitude: where the leader flies a
+    transit level (at twice ``height_agl_m`` over its ground or more, ``hold`` 1) the followers
+    hold the shape's level instead of their own ground's ups and downs, which would set the
+    whole formation's pace by their vertical rates; the floors and the ceiling still apply."""
     ground = terrain.height_at(x, y)
-    z = rigid + np.clip(ground + agl - rigid, -cfg.height_agl, cfg.height_agl)
+    z = rigid + (1.0 - hold) * np.clip(ground + agl - rigid, -cfg.height_agl, cfg.height_agl)
     lo, hi = sample_bounds(np.column_stack([x, y]), terrain, cfg)
     z = np.minimum(z, np.minimum(ground + cfg.ceiling, lo + cfg.ceiling) - 1e-3)
     return np.maximum(z, np.maximum(ground + cfg.z_floor, hi + cfg.min_agl + 1e-3))

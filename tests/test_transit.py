@@ -1,0 +1,178 @@
+"""Transit at a transit level (issue 22): the ``transit`` keys, and the legs between a launch site
+and the survey judged against the DEM read independently (rasterio and bilinear sampling in
+:class:`tests.flight_checks.Surface`, not the planner's terrain).
+
+The fast tests build real rugged missions (:func:`tests.mountains.make_mountain`, launch sites
+5–7 km from the zones) and fly the straight leg from the site to the zones' centre as the
+sorties do (:func:`fm2plan.flight.time_model.transit_leg`); the slow one runs ``fm2plan run`` and
+checks the CSV rows.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from fm2plan.cli import app
+from fm2plan.errors import MissionError
+from fm2plan.mission import load_mission
+from tests.flight_checks import Surface
+from tests.mountains import make_mountain
+
+runner = CliRunner()
+
+
+def _leg(path: Path):
+    """The mission, its terrain, envelope, transit level and the lifted straight leg from the
+    launch site to the probability's first component (n, 3)."""
+    from fm2plan.flight.time_model import lifted_xyz
+    from fm2plan.flight.transit import TransitLevel
+    from fm2plan.plan.team import build_clearance, load_inputs
+
+    m = load_mission(path)
+    inputs = load_inputs(m)
+    t = inputs.terrain
+    clearance = build_clearance(m, inputs)
+    level = TransitLevel.of(m, clearance, m.offsets, cell_m=t.grid.cell)
+    x0, y0 = t.from_lonlat(np.array([m.launch.at[0]]), np.array([m.launch.at[1]]))
+    data = yaml.safe_load(path.read_text())
+    lon, lat = data["probability"]["gaussians"]["components"][0]["mean"]
+    x1, y1 = t.from_lonlat(np.array([lon]), np.array([lat]))
+    xy = np.array([[x0[0], y0[0]], [x1[0], y1[0]]])
+    p, _ = lifted_xyz(xy, t, m.flight.height_agl_m)
+    return m, t, level, p
+
+
+def _dense(xyz: np.ndarray, n: int = 8) -> np.ndarray:
+    """Points along the polyline, ``n`` per segment (between the vertices too)."""
+    f = np.linspace(0.0, 1.0, n, endpoint=False)
+    a, b = xyz[:-1], xyz[1:]
+    pts = (a[:, None, :] + f[None, :, None] * (b - a)[:, None, :]).reshape(-1, 3)
+    return np.vstack([pts, xyz[-1:]])
+
+
+def _budget_s(xyz: np.ndarray, max_speed_mps: float) -> float:
+    return 1.5 * float(np.hypot(*np.diff(xyz[:, :2], axis=0).T).sum()) / max_speed_mps + 120.0
+
+
+@pytest.mark.parametrize("seed,km,request_", [(5, 6.0, "none"), (6, 5.0, "120"), (7, 7.0, "none")])
+def test_level_legs_clear_the_dem_keep_the_ceiling_and_fit_the_budget(tmp_path, seed, km, request_):
+    from fm2plan.flight.time_model import path_seconds, transit_leg
+
+    path = make_mountain(tmp_path, seed, request=request_, launch_km=km, endurance_s=1800.0)
+    m, t, level, p = _leg(path)
+    env = m.envelope
+    surface = Surface(m.terrain, t.crs)
+    z = transit_leg(p, t, env, level)
+    leg = np.column_stack([p[:, :2], z])
+    q = _dense(leg)[1:-1]  # the ends are the terrain-following leg's own
+    agl = q[:, 2] - surface(q[:, 0], q[:, 1])
+    assert np.nanmin(agl) >= m.flight.min_agl_m - 1.0, np.nanmin(agl)
+    if m.airspace.ceiling_agl_m is not None:
+        assert np.nanmax(agl) <= m.airspace.ceiling_agl_m + 1.0, np.nanmax(agl)
+    # timed within the envelope (speed, vertical rates, acceleration), as fast as the budget
+    took = path_seconds(leg, env)
+    assert took <= _budget_s(leg, env.max_speed_mps), (took, _budget_s(leg, env.max_speed_mps))
+    assert took <= path_seconds(p, env) + 1e-6  # never slower than following the terrain
+
+
+def test_a_level_without_a_ceiling_is_flown_level_with_ramps_within_the_rates(tmp_path):
+    path = make_mountain(tmp_path, 5, request="none", launch_km=6.0, endurance_s=1800.0)
+    m, t, level, p = _leg(path)
+    z = level.profile(p, t)
+    ds = np.hypot(*np.diff(p[:, :2], axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(ds)])
+    top = np.isclose(z, z.max(), atol=1e-6)
+    assert s[top].max() - s[top].min() > 0.3 * s[-1]  # a level cruise over much of the leg
+    assert z.max() > p[:, 2].max()  # above the terrain-following leg's highest point
+    # the ramps (where the level leg is above the terrain-following one) keep within the rates
+    # at the cruise speed; elsewhere it is that leg itself
+    v = m.envelope.cruise_speed_mps
+    slope = np.diff(z) / np.maximum(ds, 1e-9)
+    ramp = (z[:-1] > p[:-1, 2] + 1.0) & (z[1:] > p[1:, 2] + 1.0)
+    assert slope[ramp].max() <= m.envelope.max_climb_mps / v + 1e-6
+    assert slope[ramp].min() >= -m.envelope.max_descent_mps / v - 1e-6
+    assert np.all((z >= p[:, 2] - 1e-6) | ~ramp.any())
+
+
+def _mission_file(tmp_path: Path, transit) -> Path:
+    path = make_mountain(tmp_path, 1, request="none", launch_km=5.0)
+    data = yaml.safe_load(path.read_text())
+    data["transit"] = transit
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+@pytest.mark.parametrize(
+    "transit,expected",
+    [
+        ({"mode": "fast"}, "transit.mode: must be one of auto, level, terrain (got 'fast')"),
+        ({"mode": "terrain", "altitude_m": 900}, "transit.altitude_m: is only used with mode: level"),
+        ({"altitude_m": "high"}, "transit.altitude_m: must be a number"),
+        ({"modes": "level"}, "transit.modes: unknown key"),
+    ],
+)
+def test_transit_keys_are_validated_naming_the_field(tmp_path, transit, expected):
+    path = _mission_file(tmp_path, transit)
+    with pytest.raises(MissionError) as e:
+        load_mission(path)
+    assert str(e.value).startswith(expected), str(e.value)
+    r = runner.invoke(app, ["validate", str(path)])
+    assert r.exit_code == 1, r.output
+    lines = [x for x in r.output.strip().splitlines() if x.strip()]
+    assert len(lines) == 1 and expected in lines[0], r.output
+
+
+def test_transit_needs_a_launch_site_and_defaults_to_auto(tmp_path):
+    path = _mission_file(tmp_path, {"mode": "level", "altitude_m": 2500})
+    m = load_mission(path)
+    assert (m.transit.mode, m.transit.altitude_m) == ("level", 2500.0)
+    data = yaml.safe_load(path.read_text())
+    del data["transit"]
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    assert load_mission(path).transit.mode == "auto"
+    del data["launch"]
+    data["transit"] = {"mode": "level"}
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    with pytest.raises(MissionError, match=r"^transit: needs a launch site"):
+        load_mission(path)
+
+
+def _rows(out: Path, uav: str) -> dict:
+    rows = list(csv.DictReader((out / f"{uav}.csv").open()))
+    cols = {k: np.array([float(r[k]) for r in rows]) for k in ("t_s", "x_m", "y_m", "alt_m", "sortie")}
+    cols["phase"] = np.array([r["phase"] for r in rows])
+    return cols
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("request_", ["none", "120"])
+def test_planned_transits_on_csv_rows_clear_the_dem_and_fit_the_budget(tmp_path, request_):
+    path = make_mountain(tmp_path, 5, request=request_, launch_km=6.0)
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["run", str(path), "--out", str(out), "-q"])
+    assert r.exit_code == 0, r.output
+    m = load_mission(path)
+    crs = __import__("json").loads((out / "report.json").read_text())["crs"]
+    surface = Surface(m.terrain, crs)
+    for uav in ("leader", "follower-1", "follower-2"):
+        a = _rows(out, uav)
+        fly = np.isin(a["phase"], ["transit", "return"])
+        xyz = np.column_stack([a["x_m"], a["y_m"], a["alt_m"]])
+        seg = fly[:-1] & fly[1:]
+        q = np.vstack([_dense(xyz[i : i + 2], 6) for i in np.flatnonzero(seg)])
+        agl = q[:, 2] - surface(q[:, 0], q[:, 1])
+        assert np.nanmin(agl) >= m.flight.min_agl_m - 1.0, (uav, np.nanmin(agl))
+        if m.airspace.ceiling_agl_m is not None:
+            assert np.nanmax(agl) <= m.airspace.ceiling_agl_m + 1.0, (uav, np.nanmax(agl))
+        if uav == "leader":
+            for k in np.unique(a["sortie"]):
+                s = seg & (a["sortie"][:-1] == k)
+                took = float(np.diff(a["t_s"])[s].sum())
+                length = float(np.hypot(*np.diff(xyz[:, :2], axis=0)[s].T).sum())
+                assert took <= 1.5 * length / m.envelope.max_speed_mps + 120.0, (k, took, length)
