@@ -15,6 +15,7 @@ The formation stage times the plan itself; these estimates only rank and cut.
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass, replace
 
@@ -22,6 +23,8 @@ import numpy as np
 
 from fm2plan.core.envelope import Envelope
 from fm2plan.core.model import Path2D
+
+log = logging.getLogger(__name__)
 
 __all__ = [
     "SortieEstimate",
@@ -97,7 +100,12 @@ def transit_leg(xyz: np.ndarray, terrain, env: Envelope, transit, *, where: str 
         return level
     options = [z.copy(), level, transit.band(xyz, terrain)]
     t = [path_seconds(np.column_stack([xyz[:, :2], o]), env) for o in options]
-    return options[int(np.argmin(t))]
+    k = int(np.argmin(t))
+    log.info("%s: %s (%.0f s; terrain %.0f s, level %.0f s, band %.0f s)", where, _KINDS[k], t[k], *t)
+    return options[k]
+
+
+_KINDS = ("terrain", "level", "band")
 
 
 @dataclass(frozen=True)

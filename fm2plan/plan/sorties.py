@@ -146,6 +146,9 @@ def plan_sorties(
         ]
         legs = [smooth(path2d(xy, k, zigzag.lane_spacing_m), terrain, **smooth_kw) for xy, k in parts]
         leader = joined([leg(legs[0], "transit out"), legs[1], leg(legs[2], "return")])
+        # the transits at their level are flown at the cruise speed (the survey at its clearance's)
+        k = np.arange(len(leader.xyz))
+        fast = (k < len(legs[0].xyz)) | (k >= len(leader.xyz) - (len(legs[2].xyz) - 1))
         key_from = "launch" if first and not same_site else "landing"
         ends = Ends(
             terrain,
@@ -161,7 +164,7 @@ def plan_sorties(
             home_to=homes.get("landing"),
             same_site=same_site,
         )
-        form = formation(leader, terrain, ends=ends, **formation_kw)
+        form = formation(leader, terrain, ends=ends, full_speed=fast, **formation_kw)
         if not env.fixed_wing:
             ends.keys = (key_from, "landing")
         return form, ends, (polyline_length(out), polyline_length(back_leg), V[a], V[b])

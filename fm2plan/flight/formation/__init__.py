@@ -105,6 +105,7 @@ def formation(
     clearance: Clearance,
     progress: Callable[[float], None] | None = None,
     ends: Callable | None = None,
+    full_speed: np.ndarray | None = None,
 ) -> Formation:
     """Time-synchronised, flyable tracks of a leader and its followers in a deformable formation.
 
@@ -159,6 +160,11 @@ def formation(
         b, 3), the take-off and the landing, :mod:`fm2plan.flight.sorties`) and which of their
         segments are on the ground (bool (U, a) and (U, b): no minimum speed). They are timed
         with the rest, from rest to rest, and are part of the tracks (``slot_error`` 0 there).
+    full_speed : ndarray, shape (n,), bool, optional
+        Per vertex of ``leader.xyz``: where the leader flies its cruise speed whatever its
+        clearance (a sortie's transit at its transit level, :mod:`fm2plan.plan.sorties`): the
+        clearance cap (``LEADER_W_FLOOR``, Notes 7) is the paper's recommended speed near the
+        terrain, while every sample keeps the hard checks of Notes 6 at any speed.
 
     Returns
     -------
@@ -240,6 +246,7 @@ def formation(
     from fm2plan.numerics.timing import time_optimal
 
     pts = leader_points(leader)
+    fast = _sample_mask(leader, pts, full_speed)
     cfg = configure(
         terrain,
         envelope=envelope,
@@ -256,6 +263,13 @@ def formation(
     off = cfg.offsets
     lead = leader_samples(pts, terrain, cfg)
     cap = leader_cap(lead, terrain, cfg)
+    if fast is not None and not cfg.env.fixed_wing:
+        from fm2plan.core.geometry import arc_length
+
+        s_pts = arc_length(pts)  # the samples are at equal arc length on it (leader_samples)
+        at = np.searchsorted(s_pts, np.linspace(0.0, s_pts[-1], len(lead)), side="right") - 1
+        seg = fast[np.clip(at, 0, len(fast) - 1)]
+        cap = np.where(seg[:-1] & seg[1:], cfg.env.cruise_speed_mps, cap)
     m = off.shape[0]
     if m == 0:
         pos = lead[None]
@@ -275,6 +289,17 @@ def formation(
     slot_err = np.pad(slot_err, ((0, 0), (a, b)))
     t = time_optimal(pos, cfg.env, leader_cap=cap, rest_start=True, rest_end=True, on_ground=ground)
     return formation_result(t, pos, slot_err, terrain, cfg)
+
+
+def _sample_mask(leader, pts: np.ndarray, mask) -> np.ndarray | None:
+    """``mask`` (per vertex of ``leader.xyz``) on the points :func:`leader_points` keeps."""
+    if mask is None:
+        return None
+    p = np.asarray(leader.xyz, float)
+    keep = np.ones(p.shape[0], bool)
+    keep[1:] = np.linalg.norm(np.diff(p, axis=0), axis=1) > 1e-9
+    out = np.asarray(mask, bool)[keep]
+    return out if len(out) == len(pts) else None
 
 
 def formation_result(t: np.ndarray, pos: np.ndarray, slot_err: np.ndarray, terrain, cfg) -> Formation:
