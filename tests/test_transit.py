@@ -176,3 +176,28 @@ def test_planned_transits_on_csv_rows_clear_the_dem_and_fit_the_budget(tmp_path,
                 took = float(np.diff(a["t_s"])[s].sum())
                 length = float(np.hypot(*np.diff(xyz[:, :2], axis=0)[s].T).sum())
                 assert took <= 1.5 * length / m.envelope.max_speed_mps + 120.0, (k, took, length)
+
+
+def test_the_endurance_stated_names_sortie_and_leg_and_plans_when_used(tmp_path):
+    """The too-short message names the failing sortie, the lane and the leg that set the
+    requirement, and the endurance it states plans (the round trip a user makes)."""
+    import re
+
+    path = make_mountain(tmp_path, 5, request="120", launch_km=6.0, endurance_s=1200.0)
+    r = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "a"), "-q"])
+    assert r.exit_code == 1, r.output
+    text = r.output.strip().splitlines()[-1]
+    assert re.search(r"too short for sortie \d+: ", text), text
+    assert re.search(r"transit out \d+ s, survey lanes \d+-\d+ \d+ s, return \d+ s", text), text
+    assert re.search(r"its (transit out|survey lanes \d+-\d+|return) sets the requirement", text), text
+    assert "(flight.endurance_s)" in text, text
+    need = float(re.search(r"at least about (\d+) s", text).group(1))
+    assert need > 1200.0
+    data = yaml.safe_load(path.read_text())
+    data["flight"]["endurance_s"] = need
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    r = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "b"), "-q"])
+    assert r.exit_code == 0, r.output
+    report = __import__("json").loads((tmp_path / "b" / "report.json").read_text())
+    budget = need * (1.0 - load_mission(path).flight.reserve)
+    assert all(s["airborne_s"] <= budget + 1e-6 for s in report["sorties"]), report["sorties"]

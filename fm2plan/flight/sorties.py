@@ -51,10 +51,12 @@ log = logging.getLogger(__name__)
 
 __all__ = [
     "CHECK_LANES",
+    "LEGS",
     "airborne_s",
     "endurance_budget_s",
     "lane_ends",
     "last_fit",
+    "leg_times",
     "next_lane",
     "single_lane_sorties",
     "stitch",
@@ -115,31 +117,95 @@ def single_lane_sorties(estimate, cuts) -> tuple[list[tuple[int, int, bool]], np
 MINIMUM_MARGIN = 0.02
 
 
-def too_short(guess, order, planned_s: dict, ratio, budget_s, reserve, planned, lane) -> InfeasibleError:
+#: The legs of a sortie, in order, as :func:`leg_times` names them.
+LEGS = ("take-off", "transit out", "survey", "return", "landing")
+
+
+def leg_times(form: Formation, ends: Ends, marks) -> dict[str, float]:
+    """How long each leg (:data:`LEGS`) of a planned sortie lasts, seconds: the take-off from
+    the first lift-off, the transit out and the return as the leader's phases, the landing to
+    the last touchdown."""
+    t = form.tracks[0].t
+    _, (iB, iC) = _phases(form, ends, marks)
+    a = ends.a
+    e = min(len(t) - ends.b, len(t) - 1)  # the landing's first sample
+    return dict(
+        zip(
+            LEGS,
+            (
+                float(t[a] - t[int(ends.lift_off.min())]),
+                float(t[iB] - t[a]),
+                float(t[iC] - t[iB]),
+                float(t[e] - t[iC]),
+                float(t[int(ends.touch_down.max())] - t[e]),
+            ),
+        )
+    )
+
+
+def too_short(
+    guess,
+    order,
+    planned_s: dict,
+    ratio,
+    budget_s,
+    reserve,
+    planned,
+    lane,
+    *,
+    lanes=None,
+    legs=None,
+    sortie=None,
+) -> InfeasibleError:
     """The error for an endurance that cannot fly one lane, with the endurance that would: the
     longest single-lane sortie, planned for the :data:`CHECK_LANES` longest estimated lanes
     (``planned_s``: index in ``guess`` -> planned airborne time, seconds) and the failing one
     (``lane``, ``planned`` seconds), estimated (``guess``, scaled by the largest
-    planned-to-estimated ratio, at least ``ratio``) for the rest."""
+    planned-to-estimated ratio, at least ``ratio``) for the rest.
+
+    ``lanes`` (``(a, b, first)`` of each entry of ``guess``), ``legs`` (``lane`` or an index of
+    ``guess`` -> :func:`leg_times` of its plan) and ``sortie`` (the number of the failing
+    sortie) name the sortie, the lane and the leg that set the requirement."""
     worst, r = planned, ratio
+    who = lane
     for i in order:
         if int(i) not in planned_s:
             continue
         air = planned_s[int(i)]
-        worst = max(worst, air)
+        if air > worst:
+            worst, who = air, int(i)
         r = max(r, air / max(guess[i], 1e-9))
     rest = np.delete(guess, order)
-    need = max(worst, r * float(rest.max()) if rest.size else 0.0)
+    need = worst
+    if rest.size and r * float(rest.max()) > worst:
+        need = r * float(rest.max())
+        who = int(np.delete(np.arange(len(guess)), order)[int(np.argmax(rest))])
     # the sorties of a run with that endurance are cut anew, and their smoothed legs can differ
     # from the single-lane plans above by a second or two: the endurance stated keeps a margin
     minimum = 10.0 * math.ceil(need * (1.0 + MINIMUM_MARGIN) / (1.0 - reserve) / 10.0)
-    return InfeasibleError(
-        f"{budget_s / (1.0 - reserve):.0f} s is too short for take-off, "
-        f"transit, one lane, return and landing (zigzag vertices {lane[0]}-"
-        f"{lane[1]}: {planned:.0f} s airborne, over {budget_s:.0f} s with the "
-        f"reserve); it needs at least about {minimum:.0f} s",
-        "flight.endurance_s",
+    head = f"{budget_s / (1.0 - reserve):.0f} s is too short"
+    if sortie is not None:
+        head += f" for sortie {sortie}"
+    text = (
+        f"{head}: take-off, transit, one lane, return and landing (zigzag vertices {lane[0]}-"
+        f"{lane[1]}) take {planned:.0f} s airborne, over {budget_s:.0f} s with the reserve"
     )
+    if who != lane and lanes is not None:
+        a, b = lanes[who][:2]
+        text += f"; the longest one-lane sortie is zigzag vertices {a}-{b}, {need:.0f} s airborne"
+    else:
+        a, b = lane
+    got = (legs or {}).get(who)
+    if got is not None:
+        named = dict(got)
+        survey = f"survey lanes {a}-{b}"
+        named[survey] = named.pop("survey")
+        keys = ("take-off", "transit out", survey, "return", "landing")
+        top = max(keys[1:4], key=named.get)
+        text += " (" + ", ".join(f"{k} {named[k]:.0f} s" for k in keys) + f"): its {top} sets the requirement"
+    elif who != lane:
+        text += " (estimated)"
+    return InfeasibleError(f"{text}; it needs at least about {minimum:.0f} s", "flight.endurance_s")
 
 
 def _phases(form: Formation, ends: Ends, marks) -> tuple[np.ndarray, tuple[int, int]]:

@@ -169,16 +169,46 @@ def plan_sorties(
             ends.keys = (key_from, "landing")
         return form, ends, (polyline_length(out), polyline_length(back_leg), V[a], V[b])
 
-    def too_short(air, a, b, first):
+    def too_short(air, a, b, first, failed):
         lanes, guess, order = S.single_lane_sorties(est, cuts)
-        planned = {}
-        for i in order:
+        planned, legs = {}, {(a, b): S.leg_times(*failed)}
+
+        def plan_lane(i):
             a_, b_, f_ = lanes[int(i)]
             if (a_, b_) == (a, b):
-                continue
-            planned[int(i)] = S.airborne_s(*plan(a_, b_, f_)[:2])
+                return
+            form_, ends_, marks_ = plan(a_, b_, f_)
+            planned[int(i)] = S.airborne_s(form_, ends_)
+            legs[int(i)] = S.leg_times(form_, ends_, marks_)
+
+        for i in order:
+            plan_lane(i)
+        # a lane only estimated would set the figure: plan it too (a few times at most), so the
+        # message names a planned sortie and its legs
+        for _ in range(S.CHECK_LANES):
+            seen = [int(i) for i in order] + list(planned)
+            ratio_ = max([air / est.airborne(a, b, first)] + [planned[i] / guess[i] for i in planned])
+            rest = [i for i in range(len(guess)) if i not in seen]
+            worst = max([air] + list(planned.values()))
+            if not rest:
+                break
+            i = max(rest, key=lambda j: guess[j])
+            if ratio_ * guess[i] <= worst:
+                break
+            order = np.append(order, i)
+            plan_lane(i)
         return S.too_short(
-            guess, order, planned, air / est.airborne(a, b, first), budget_s, f.reserve, air, (a, b)
+            guess,
+            order,
+            planned,
+            air / est.airborne(a, b, first),
+            budget_s,
+            f.reserve,
+            air,
+            (a, b),
+            lanes=lanes,
+            legs=legs,
+            sortie=len(pieces) + 1,
         )
 
     homes: dict = {}  # a multirotor's ground spots at each site, fixed by its first sortie
@@ -198,7 +228,7 @@ def plan_sorties(
             if budget_s is None or air <= budget_s:
                 break
             if b == later[0]:
-                raise too_short(air, a, b, first)
+                raise too_short(air, a, b, first, (form, ends, marks))
             r = air / est.airborne(a, b, first)
             b = S.last_fit(est, a, later[later < b], first, r, budget_s)
             log.info(

@@ -263,6 +263,7 @@ def formation(
     off = cfg.offsets
     lead = leader_samples(pts, terrain, cfg)
     cap = leader_cap(lead, terrain, cfg)
+    hold = None
     if fast is not None and not cfg.env.fixed_wing:
         from fm2plan.core.geometry import arc_length
 
@@ -270,6 +271,7 @@ def formation(
         at = np.searchsorted(s_pts, np.linspace(0.0, s_pts[-1], len(lead)), side="right") - 1
         seg = fast[np.clip(at, 0, len(fast) - 1)]
         cap = np.where(seg[:-1] & seg[1:], cfg.env.cruise_speed_mps, cap)
+        hold = _hold(seg, cfg)
     m = off.shape[0]
     if m == 0:
         pos = lead[None]
@@ -277,7 +279,7 @@ def formation(
     elif cfg.env.fixed_wing:
         pos, slot_err = fixed_wing_followers(lead, off, terrain, cfg)
     else:
-        pos, slot_err = multirotor_followers(lead, off, terrain, cfg, progress)
+        pos, slot_err = multirotor_followers(lead, off, terrain, cfg, progress, hold=hold)
     if ends is None:
         t = time_optimal(pos, cfg.env, leader_cap=cap)
         return formation_result(t, pos, slot_err, terrain, cfg)
@@ -289,6 +291,20 @@ def formation(
     slot_err = np.pad(slot_err, ((0, 0), (a, b)))
     t = time_optimal(pos, cfg.env, leader_cap=cap, rest_start=True, rest_end=True, on_ground=ground)
     return formation_result(t, pos, slot_err, terrain, cfg)
+
+
+def _hold(fast: np.ndarray, cfg) -> np.ndarray:
+    """Per leader sample, how far (0..1) the followers hold the shape's level instead of their
+    own ground (:func:`~fm2plan.flight.formation.geometry.slot_z`): 1 on the ``fast`` samples
+    (the transits), fading to 0 toward the survey over the distance in which a follower can
+    change its height by twice ``height_agl_m`` at its descent rate and the cruise speed."""
+    from scipy.ndimage import distance_transform_edt
+
+    if fast.all():
+        return np.ones(len(fast))
+    ramp_m = 2.0 * cfg.height_agl * cfg.env.cruise_speed_mps / cfg.env.max_descent_mps
+    d = distance_transform_edt(fast) * cfg.h
+    return np.clip(d / ramp_m, 0.0, 1.0)
 
 
 def _sample_mask(leader, pts: np.ndarray, mask) -> np.ndarray | None:

@@ -123,10 +123,11 @@ def shape_scales(
 
 
 def slot_positions(
-    lead: np.ndarray, head: np.ndarray, scale: np.ndarray, off: np.ndarray, terrain, cfg
+    lead: np.ndarray, head: np.ndarray, scale: np.ndarray, off: np.ndarray, terrain, cfg, *, hold=None
 ) -> np.ndarray:
     """Every follower's slot at every sample, shape (m, K, 3)
-    (:func:`fm2plan.flight.formation.formation` Notes 4)."""
+    (:func:`fm2plan.flight.formation.formation` Notes 4); ``hold`` (K,) 0..1, optional: how far
+    the slots hold the shape's level (:func:`slot_z`) besides where the leader flies high."""
     m, K = scale.shape
     hx, hy = head[:, 0], head[:, 1]
     out = np.empty((m, K, 3))
@@ -141,8 +142,10 @@ def slot_positions(
         y = np.clip(y, g.y0, g.y0 + (g.ny - 1) * g.cell)
         out[i, :, 0] = x
         out[i, :, 1] = y
-        hold = np.clip(lead_agl / cfg.height_agl - 1.0, 0.0, 1.0)
-        out[i, :, 2] = slot_z(x, y, lead[:, 2] + s * u, lead_agl + s * u, terrain, cfg, hold=hold)
+        held = np.clip(lead_agl / cfg.height_agl - 1.0, 0.0, 1.0)
+        if hold is not None:
+            held = np.maximum(held, hold)
+        out[i, :, 2] = slot_z(x, y, lead[:, 2] + s * u, lead_agl + s * u, terrain, cfg, hold=held)
     return out
 
 

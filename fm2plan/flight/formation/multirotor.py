@@ -46,14 +46,16 @@ __all__ = [
 ]
 
 
-def multirotor_followers(lead, off, terrain, cfg, progress):
-    """Positions (m + 1, K, 3) of every UAV (leader first) and each follower's slot error."""
+def multirotor_followers(lead, off, terrain, cfg, progress, *, hold=None):
+    """Positions (m + 1, K, 3) of every UAV (leader first) and each follower's slot error
+    (``hold``: per sample, how far the slots hold the shape's level, :func:`slot_positions`)."""
     m = off.shape[0]
     K = lead.shape[0]
     n = cfg.n_sub
     head = headings(lead, n)
     s_min = min_scale(off, cfg.sep)
-    slots = slot_positions(lead, head, shape_scales(lead, head, off, s_min, terrain, cfg), off, terrain, cfg)
+    scale = shape_scales(lead, head, off, s_min, terrain, cfg)
+    slots = slot_positions(lead, head, scale, off, terrain, cfg, hold=hold)
     pos = np.empty((m + 1, K, 3))
     pos[0] = lead
     pos[1:, 0] = initial_positions(lead[0], head[0], off, s_min, slots[:, 0], terrain, cfg)
