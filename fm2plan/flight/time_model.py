@@ -101,11 +101,16 @@ def transit_leg(xyz: np.ndarray, terrain, env: Envelope, transit, *, where: str 
     options = [z.copy(), level, transit.band(xyz, terrain)]
     t = [path_seconds(np.column_stack([xyz[:, :2], o]), env) for o in options]
     k = int(np.argmin(t))
+    if t[2] <= BAND_SHARE * t[k]:  # the band keeps the followers off their floors: fly it
+        k = 2
     log.info("%s: %s (%.0f s; terrain %.0f s, level %.0f s, band %.0f s)", where, _KINDS[k], t[k], *t)
     return options[k]
 
 
 _KINDS = ("terrain", "level", "band")
+#: ``auto`` flies the band when one UAV alone would fly it at most this much slower than the
+#: fastest option: the followers, who meet their own floors under the other two, fly it faster.
+BAND_SHARE = 1.1
 
 
 @dataclass(frozen=True)

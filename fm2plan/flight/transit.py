@@ -115,6 +115,9 @@ def route_transit(xy: np.ndarray, room: np.ndarray | None, grid) -> np.ndarray:
 #: A level transit climbs and descends at most this share of the vertical rates at the cruise
 #: speed (so it is flown at that speed, with room for the followers' own ground).
 RAMP_SHARE = 0.8
+#: The band's floors over the formation's reach are soft: metres of flight per metre of leg
+#: and metre under them (:meth:`TransitLevel.band`).
+SOFT_FLOOR = 0.05
 
 
 @dataclass(frozen=True)
@@ -296,24 +299,36 @@ class TransitLevel:
         lo[0] = hi[0] = z[0]
         lo[-1] = hi[-1] = z[-1]
         m = n - 1
+        # the floors over the whole formation's reach are soft (below them a follower meets its
+        # own floor and the formation slows to its ground's ups and downs): each metre under
+        # them costs SOFT_FLOOR metres of flight per metre of leg
+        soft = np.where(floor <= top, floor, lo)
+        around = 0.5 * (np.concatenate([ds, [0.0]]) + np.concatenate([[0.0], ds]))
         D = diags([-np.ones(m), np.ones(m)], [0, 1], shape=(m, n), format="csr")  # dz
         eye = identity(m, format="csr")
         A = bmat(
             [
-                [D / self.up_slope, -eye, None],  # dz / up <= tau
-                [-D / self.down_slope, -eye, None],  # -dz / down <= tau
-                [D, None, -eye],  # |dz| <= w
-                [-D, None, -eye],
+                [D / self.up_slope, -eye, None, None],  # dz / up <= tau
+                [-D / self.down_slope, -eye, None, None],  # -dz / down <= tau
+                [D, None, -eye, None],  # |dz| <= w
+                [-D, None, -eye, None],
+                [-identity(n), None, None, -identity(n)],  # soft - z <= slack
             ],
             format="csr",
         )
         weight = 1e-3
-        c = np.concatenate([np.zeros(n), np.ones(m), np.full(m, weight)])
+        c = np.concatenate([np.zeros(n), np.ones(m), np.full(m, weight), SOFT_FLOOR * around])
         free = np.full(m, np.inf)
         bounds = np.vstack(
-            [np.column_stack([lo, hi]), np.column_stack([ds, free]), np.column_stack([np.zeros(m), free])]
+            [
+                np.column_stack([lo, hi]),
+                np.column_stack([ds, free]),
+                np.column_stack([np.zeros(m), free]),
+                np.column_stack([np.zeros(n), np.full(n, np.inf)]),
+            ]
         )
-        res = linprog(c, A_ub=A, b_ub=np.zeros(4 * m), bounds=bounds, method="highs")
+        b = np.concatenate([np.zeros(4 * m), -soft])
+        res = linprog(c, A_ub=A, b_ub=b, bounds=bounds, method="highs")
         if res.status != 0:  # cannot happen: the leg itself is feasible; keep it
             return z.copy()
         out = np.clip(res.x[:n], lo, hi)
