@@ -14,8 +14,9 @@ once.
 Sortie boundaries fall at lane ends (:func:`lane_ends`: a zigzag vertex where a transect ends).
 The greedy split takes, from each resume point, the farthest lane end whose estimated airborne
 time fits the budget (:func:`endurance_budget_s`, :func:`last_fit`), plans that sortie and, if
-the planned airborne time (:func:`airborne_s`: the longest of its UAVs, lift-off to touchdown) is
-over the budget, steps back one lane end and plans again. Estimates
+the planned battery use (:func:`battery_s`: the longest of its UAVs, from its ground row before
+lift-off to the one after touchdown) is over the budget, steps back one lane end and plans
+again. Estimates
 (:class:`fm2plan.flight.time_model.SortieEstimate`): the lifted zigzag timed as one UAV stopping
 at every corner, the transits as their geodesic length around the no-fly zones, the take-offs
 and landings at the vertical rates, all scaled by the largest ratio of planned to estimated
@@ -51,8 +52,11 @@ log = logging.getLogger(__name__)
 
 __all__ = [
     "CHECK_LANES",
+    "ESTIMATE_DOUBT",
+    "MORE_LANES",
     "LEGS",
     "airborne_s",
+    "battery_s",
     "endurance_budget_s",
     "lane_ends",
     "last_fit",
@@ -98,8 +102,28 @@ def airborne_s(form: Formation, ends: Ends) -> float:
     return float(max(t[ends.touch_down[u]] - t[ends.lift_off[u]] for u in range(len(form.tracks))))
 
 
+def battery_s(form: Formation, ends: Ends) -> float:
+    """What a planned sortie takes of the battery budget, seconds: the longest of its UAVs, from
+    its last row on the ground before lift-off to its first row on the ground after touchdown
+    (:func:`airborne_s` widened to the rows around it, so that the rows show it within the
+    budget whatever their spacing)."""
+    t = form.tracks[0].t
+    n = len(t) - 1
+    return float(
+        max(
+            t[min(int(ends.touch_down[u]) + 1, n)] - t[max(int(ends.lift_off[u]) - 1, 0)]
+            for u in range(len(form.tracks))
+        )
+    )
+
+
 #: Single-lane sorties planned (the longest estimated) to state the minimum endurance.
 CHECK_LANES = 3
+#: With at most CHECK_LANES + MORE_LANES lanes every single-lane sortie is planned; with more, up
+#: to MORE_LANES more single-lane sorties are planned while an estimated one (scaled by the largest
+#: planned-to-estimated ratio and :data:`ESTIMATE_DOUBT`) could need more than the planned ones.
+MORE_LANES = 24
+ESTIMATE_DOUBT = 1.2
 
 
 def single_lane_sorties(estimate, cuts) -> tuple[list[tuple[int, int, bool]], np.ndarray, np.ndarray]:
@@ -245,7 +269,7 @@ def stitch(pieces, terrain, turnaround_s: float, env: Envelope, *, endurance_bud
     slot = {}
     sorties = []
     t0 = 0.0
-    for k, (a, b, form, ends, marks, air) in enumerate(pieces, start=1):
+    for k, (a, b, form, ends, marks, _battery) in enumerate(pieces, start=1):
         ph, (iB, iC) = _phases(form, ends, marks)
         t = form.tracks[0].t
         for u, tr in enumerate(form.tracks):
@@ -265,7 +289,7 @@ def stitch(pieces, terrain, turnaround_s: float, env: Envelope, *, endurance_bud
                 number=k,
                 t_start_s=t0 + float(t[int(ends.lift_off.min())]),
                 t_end_s=t0 + float(t[int(ends.touch_down.max())]),
-                airborne_s=air,
+                airborne_s=airborne_s(form, ends),
                 distance_m=dist,
                 survey=(int(a), int(b)),
                 survey_t_s=(t0 + float(t[iB]), t0 + float(t[iC])),

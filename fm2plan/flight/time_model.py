@@ -31,6 +31,7 @@ __all__ = [
     "TimeModel",
     "lifted_times",
     "lifted_xyz",
+    "formation_seconds",
     "path_seconds",
     "path_times",
     "transit_leg",
@@ -69,6 +70,19 @@ def path_times(xyz: np.ndarray, env: Envelope) -> np.ndarray:
     return time_optimal(np.asarray(xyz, float)[None], env, leader_cap=cap)
 
 
+def formation_seconds(pos: np.ndarray, env: Envelope) -> float:
+    """Time for every UAV to fly its path of ``pos`` (U, n, 3) together (one time per sample,
+    as the formation is timed), within ``env`` as :func:`path_times` does, seconds."""
+    from fm2plan.numerics.timing import time_optimal
+
+    pos = np.asarray(pos, float)
+    if pos.shape[1] < 2:
+        return 0.0
+    env = replace(env, vehicle="multirotor", min_speed_mps=0.0)
+    cap = np.full(pos.shape[1] - 1, env.cruise_speed_mps)
+    return float(time_optimal(pos, env, leader_cap=cap)[-1])
+
+
 def path_seconds(xyz: np.ndarray, env: Envelope) -> float:
     """Time to fly the whole 3D path ``xyz`` (:func:`path_times`), seconds."""
     return float(path_times(xyz, env)[-1])
@@ -89,9 +103,11 @@ def lifted_times(xy: np.ndarray, terrain, env: Envelope, height_agl_m: float) ->
 def transit_leg(xyz: np.ndarray, terrain, env: Envelope, transit, *, where: str = "transit") -> np.ndarray:
     """The altitudes a transit leg flies along ``xyz`` (n, 3) (its terrain-following path),
     metres: ``transit.mode`` ``terrain`` keeps them, ``level`` takes the transit level's
-    (:meth:`fm2plan.flight.transit.TransitLevel.profile`), ``auto`` the fastest
-    (:func:`path_seconds`) of those two and of the fastest profile between the floors and the
-    ceiling (:meth:`fm2plan.flight.transit.TransitLevel.band`)."""
+    (:meth:`fm2plan.flight.transit.TransitLevel.profile`), ``auto`` the fastest of
+    those two and of the fastest profile between the floors and the ceiling
+    (:meth:`fm2plan.flight.transit.TransitLevel.band`) for the whole formation, its followers at
+    their slots (:meth:`fm2plan.flight.transit.TransitLevel.formation_xyz`) timed with the
+    leader (:func:`formation_seconds`)."""
     z = np.asarray(xyz[:, 2], float)
     if transit is None or transit.mode == "terrain":
         return z.copy()
@@ -99,18 +115,16 @@ def transit_leg(xyz: np.ndarray, terrain, env: Envelope, transit, *, where: str 
     if transit.mode == "level":
         return level
     options = [z.copy(), level, transit.band(xyz, terrain)]
-    t = [path_seconds(np.column_stack([xyz[:, :2], o]), env) for o in options]
+    t = [
+        formation_seconds(transit.formation_xyz(np.column_stack([xyz[:, :2], o]), terrain), env)
+        for o in options
+    ]
     k = int(np.argmin(t))
-    if t[2] <= BAND_SHARE * t[k]:  # the band keeps the followers off their floors: fly it
-        k = 2
-    log.info("%s: %s (%.0f s; terrain %.0f s, level %.0f s, band %.0f s)", where, _KINDS[k], t[k], *t)
+    log.debug("%s: %s (%.0f s; terrain %.0f s, level %.0f s, band %.0f s)", where, _KINDS[k], t[k], *t)
     return options[k]
 
 
 _KINDS = ("terrain", "level", "band")
-#: ``auto`` flies the band when one UAV alone would fly it at most this much slower than the
-#: fastest option: the followers, who meet their own floors under the other two, fly it faster.
-BAND_SHARE = 1.1
 
 
 @dataclass(frozen=True)
@@ -206,7 +220,10 @@ class SortieEstimate:
             m = self.model
             p, _ = lifted_xyz(r, m.terrain, m.height_agl_m)
             p[:, 2] = transit_leg(p, m.terrain, m.envelope, self.transit)
-            self._legs[key] = path_seconds(p, m.envelope)
+            if self.transit is None:
+                self._legs[key] = path_seconds(p, m.envelope)
+            else:
+                self._legs[key] = formation_seconds(self.transit.formation_xyz(p, m.terrain), m.envelope)
         return self._legs[key]
 
     def airborne(self, a: int, b: int, first: bool) -> float:

@@ -151,6 +151,10 @@ class TransitLevel:
     margin_m : float, metres
         Kept over the floors and under the ceiling's tops (a vertical cell).
     obstacle_top : ndarray (nx, ny) float64 or None, metres
+    offsets : ndarray (m, 3) float64 or None, metres
+        The followers' slots (back, right, up) (:meth:`formation_xyz`).
+    follower_floor_m : float, metres
+        How high over its ground a follower keeps at least (the formation's ``z_floor``).
     """
 
     mode: str
@@ -163,6 +167,8 @@ class TransitLevel:
     down_slope: float
     margin_m: float
     obstacle_top: np.ndarray | None = None
+    offsets: np.ndarray | None = None
+    follower_floor_m: float = 0.0
 
     @classmethod
     def of(cls, mission, clearance, offsets, *, cell_m: float) -> TransitLevel:
@@ -184,6 +190,12 @@ class TransitLevel:
             down_slope=RAMP_SHARE * env.max_descent_mps / v,
             margin_m=float(mission.terrain.cell_z_m),
             obstacle_top=clearance.obstacle_top,
+            offsets=off,
+            follower_floor_m=float(clearance.min_agl_m)
+            + max(
+                0.5 * float(mission.terrain.cell_z_m),
+                0.5 * min(mission.smoothing.saturation_m, mission.flight.height_agl_m - clearance.min_agl_m),
+            ),
         )
 
     def bounds(self, xy: np.ndarray, terrain) -> tuple[np.ndarray, np.ndarray]:
@@ -333,4 +345,32 @@ class TransitLevel:
             return z.copy()
         out = np.clip(res.x[:n], lo, hi)
         out[0], out[-1] = z[0], z[-1]
+        return out
+
+    def formation_xyz(self, xyz: np.ndarray, terrain) -> np.ndarray:
+        """Every UAV's rough position along the leader's leg ``xyz`` (n, 3), shape (1 + m, n, 3),
+        metres: each follower at its slot in the leader's frame (heading along the leg), at the
+        shape's level (as the formation holds it on a transit) but at least
+        ``follower_floor_m`` over its own ground and under the ceiling over it: what the
+        formation's timing meets (:func:`fm2plan.flight.time_model.transit_leg`)."""
+        xyz = np.asarray(xyz, float)
+        off = np.zeros((0, 3)) if self.offsets is None else np.asarray(self.offsets, float).reshape(-1, 3)
+        out = np.empty((1 + len(off), len(xyz), 3))
+        out[0] = xyz
+        if not len(off) or len(xyz) < 2:
+            out[1:] = xyz
+            return out
+        d = np.gradient(xyz[:, :2], axis=0)
+        norm = np.hypot(d[:, 0], d[:, 1])
+        d = d / np.maximum(norm, 1e-9)[:, None]
+        hx, hy = d[:, 0], d[:, 1]
+        g = terrain.grid
+        for i, (b, r, u) in enumerate(off, start=1):
+            x = np.clip(xyz[:, 0] - b * hx + r * hy, g.x0, g.x0 + (g.nx - 1) * g.cell)
+            y = np.clip(xyz[:, 1] - b * hy - r * hx, g.y0, g.y0 + (g.ny - 1) * g.cell)
+            ground = terrain.height_at(x, y)
+            z = np.maximum(xyz[:, 2] + u, ground + self.follower_floor_m)
+            if self.ceiling_agl_m is not None:
+                z = np.minimum(z, ground + self.ceiling_agl_m)
+            out[i] = np.column_stack([x, y, z])
         return out

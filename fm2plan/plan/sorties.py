@@ -178,14 +178,16 @@ def plan_sorties(
             if (a_, b_) == (a, b):
                 return
             form_, ends_, marks_ = plan(a_, b_, f_)
-            planned[int(i)] = S.airborne_s(form_, ends_)
+            planned[int(i)] = S.battery_s(form_, ends_)
             legs[int(i)] = S.leg_times(form_, ends_, marks_)
 
+        if len(lanes) <= S.CHECK_LANES + S.MORE_LANES:  # few lanes: plan every one
+            order = np.argsort(-guess)
         for i in order:
             plan_lane(i)
-        # a lane only estimated would set the figure: plan it too (a few times at most), so the
-        # message names a planned sortie and its legs
-        for _ in range(S.CHECK_LANES):
+        # a lane only estimated could set the figure: plan it too (a few times at most), so the
+        # figure and the message are those of planned sorties
+        for _ in range(S.MORE_LANES):
             seen = [int(i) for i in order] + list(planned)
             ratio_ = max([air / est.airborne(a, b, first)] + [planned[i] / guess[i] for i in planned])
             rest = [i for i in range(len(guess)) if i not in seen]
@@ -193,7 +195,7 @@ def plan_sorties(
             if not rest:
                 break
             i = max(rest, key=lambda j: guess[j])
-            if ratio_ * guess[i] <= worst:
+            if S.ESTIMATE_DOUBT * ratio_ * guess[i] <= worst:
                 break
             order = np.append(order, i)
             plan_lane(i)
@@ -224,7 +226,7 @@ def plan_sorties(
             b = S.last_fit(est, a, later, first, ratio, budget_s)
         while True:
             form, ends, marks = plan(a, b, first)
-            air = S.airborne_s(form, ends)
+            air = S.battery_s(form, ends)
             if budget_s is None or air <= budget_s:
                 break
             if b == later[0]:
