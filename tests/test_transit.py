@@ -11,6 +11,7 @@ checks the CSV rows.
 from __future__ import annotations
 
 import csv
+import re
 from pathlib import Path
 
 import numpy as np
@@ -60,11 +61,23 @@ def _budget_s(xyz: np.ndarray, max_speed_mps: float) -> float:
     return 1.5 * float(np.hypot(*np.diff(xyz[:, :2], axis=0).T).sum()) / max_speed_mps + 120.0
 
 
-@pytest.mark.parametrize("seed,km,request_", [(5, 6.0, "none"), (6, 5.0, "120"), (7, 7.0, "none")])
-def test_level_legs_clear_the_dem_keep_the_ceiling_and_fit_the_budget(tmp_path, seed, km, request_):
+@pytest.mark.parametrize(
+    "seed,km,request_,vehicle",
+    [
+        (5, 6.0, "none", "multirotor"),
+        (6, 5.0, "120", "multirotor"),
+        (7, 7.0, "none", "multirotor"),
+        (8, 6.0, "150", "multirotor"),
+        (3, 6.0, "none", "fixed-wing"),
+    ],
+)
+def test_level_legs_clear_the_dem_keep_the_ceiling_and_fit_the_budget(tmp_path, seed, km, request_, vehicle):
     from fm2plan.flight.time_model import path_seconds, transit_leg
 
-    path = make_mountain(tmp_path, seed, request=request_, launch_km=km, endurance_s=1800.0)
+    shape = "line" if vehicle == "fixed-wing" else "triangle"
+    path = make_mountain(
+        tmp_path, seed, request=request_, vehicle=vehicle, shape=shape, launch_km=km, endurance_s=1800.0
+    )
     m, t, level, p = _leg(path)
     env = m.envelope
     surface = Surface(m.terrain, t.crs)
@@ -181,8 +194,6 @@ def test_planned_transits_on_csv_rows_clear_the_dem_and_fit_the_budget(tmp_path,
 def test_the_endurance_stated_names_sortie_and_leg_and_plans_when_used(tmp_path):
     """The too-short message names the failing sortie, the lane and the leg that set the
     requirement, and the endurance it states plans (the round trip a user makes)."""
-    import re
-
     path = make_mountain(tmp_path, 5, request="120", launch_km=6.0, endurance_s=1200.0)
     r = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "a"), "-q"])
     assert r.exit_code == 1, r.output
@@ -201,3 +212,12 @@ def test_the_endurance_stated_names_sortie_and_leg_and_plans_when_used(tmp_path)
     report = __import__("json").loads((tmp_path / "b" / "report.json").read_text())
     budget = need * (1.0 - load_mission(path).flight.reserve)
     assert all(s["airborne_s"] <= budget + 1e-6 for s in report["sorties"]), report["sorties"]
+
+
+def test_a_transit_altitude_that_does_not_clear_the_route_is_refused_naming_it(tmp_path):
+    path = _mission_file(tmp_path, {"mode": "level", "altitude_m": -100.0})
+    r = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "o"), "-q"])
+    assert r.exit_code == 1, r.output
+    line = r.output.strip().splitlines()[-1]
+    assert re.search(r"transit\.altitude_m: -100 m does not clear the (transit|return)", line), line
+    assert "it needs at least" in line, line

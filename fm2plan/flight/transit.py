@@ -259,11 +259,11 @@ class TransitLevel:
         cand = np.clip(cand, z1 - up * (L - s), z1 + down * (L - s))
         if self.altitude_m is not None:
             level = np.abs(cand - zt) < 1e-6
-            if level.any() and float((floor - zt)[level].max()) > 0.0:
-                k = int(np.argmax(np.where(level, floor - zt, -np.inf)))
+            if float(floor.max()) > zt:  # the level is the one that clears the whole route
+                k = int(np.argmax(floor))
                 raise MissionError(
                     f"{zt:.0f} m does not clear the {where} by min_agl_m ({self.min_agl_m:g} m) "
-                    f"near ({xyz[k, 0]:.0f}, {xyz[k, 1]:.0f}): it needs at least {floor[level].max():.0f} m",
+                    f"near ({xyz[k, 0]:.0f}, {xyz[k, 1]:.0f}): it needs at least {floor.max():.0f} m",
                     "transit.altitude_m",
                 )
             if level.any() and float((zt - top)[level].max()) > 0.0:
