@@ -405,10 +405,12 @@ def test_every_waypoints_file_loads_in_pymavlink(sorties):
             assert abs(land.z - rows["alt_m"][b]) < 0.011
             # every waypoint is one of the sortie's airborne rows
             fly = idx[np.isin(rows["phase"][idx], FLYING)]
+            # (a point the sortie flies over twice, the stub out and back at its transit
+            # levels, has one row per pass: any of them)
             for w in wps[2:-1]:
                 d = np.abs(rows["lat"][fly] - w.x) + np.abs(rows["lon"][fly] - w.y)
-                j = fly[np.argmin(d)]
-                assert d.min() < 4e-7 and abs(rows["alt_m"][j] - w.z) < 0.011, (u, k, w.seq)
+                near = fly[d < 4e-7]
+                assert len(near) and np.abs(rows["alt_m"][near] - w.z).min() < 0.011, (u, k, w.seq)
 
 
 def test_every_plan_file_is_a_qgc_plan_with_mavlink_commands(sorties):

@@ -72,6 +72,7 @@ from fm2plan.flight.formation.config import (
     leader_points,
 )
 from fm2plan.flight.formation.fixed_wing import fixed_wing_followers
+from fm2plan.flight.formation.geometry import smoothed_up
 from fm2plan.flight.formation.leader import leader_cap, leader_samples
 from fm2plan.flight.formation.multirotor import multirotor_followers
 
@@ -272,6 +273,7 @@ def formation(
         seg = fast[np.clip(at, 0, len(fast) - 1)]
         cap = np.where(seg[:-1] & seg[1:], cfg.env.cruise_speed_mps, cap)
         hold = _hold(seg, cfg)
+        lead[:, 2] = smoothed_up(lead, hold, terrain, cfg)  # the transits, gentle in z
     m = off.shape[0]
     if m == 0:
         pos = lead[None]

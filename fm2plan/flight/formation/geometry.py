@@ -9,6 +9,8 @@ Notes 2–4.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from fm2plan.flight.formation.columns import check_args
@@ -146,6 +148,27 @@ def slot_positions(
         if hold is not None:
             held = np.maximum(held, hold)
         out[i, :, 2] = slot_z(x, y, lead[:, 2] + s * u, lead_agl + s * u, terrain, cfg, hold=held)
+        if hold is not None:
+            out[i, :, 2] = smoothed_up(out[i], hold, terrain, cfg)
+    return out
+
+
+def smoothed_up(xyz: np.ndarray, weight: np.ndarray, terrain, cfg) -> np.ndarray:
+    """Heights of the samples ``xyz`` (K, 3) smoothed upward where ``weight`` (K,) is 1 (a
+    transit): a running maximum then a moving average over ``±w`` samples (``w = cruise² /
+    max_accel``, as a fixed-wing's profile, :func:`fm2plan.flight.formation.fixed_wing.limit_slope`),
+    so that the vertical speed changes gently enough for the acceleration limit at the cruise
+    speed; never lower than before. Under a ceiling the heights are kept (smoothed upward they
+    would meet it, and the ceiling's clip makes new bends)."""
+    from fm2plan.flight.formation.fixed_wing import moving_average, running_max
+
+    z = xyz[:, 2]
+    if not np.any(weight > 0) or math.isfinite(cfg.ceiling):
+        return z.copy()
+    env = cfg.env
+    win = max(1, int(round(env.cruise_speed_mps**2 / env.max_accel_mps2 / cfg.h)))
+    up = moving_average(running_max(z, win), win)
+    out = z + np.asarray(weight, float) * (up - z)
     return out
 
 
