@@ -160,14 +160,15 @@ def smoothed_up(xyz: np.ndarray, weight: np.ndarray, terrain, cfg) -> np.ndarray
     so that the vertical speed changes gently enough for the acceleration limit at the cruise
     speed; never lower than before. Under a ceiling the heights are kept (smoothed upward they
     would meet it, and the ceiling's clip makes new bends)."""
-    from fm2plan.flight.formation.fixed_wing import moving_average, running_max
+    from scipy.ndimage import maximum_filter1d, uniform_filter1d
 
     z = xyz[:, 2]
     if not np.any(weight > 0) or math.isfinite(cfg.ceiling):
         return z.copy()
     env = cfg.env
     win = max(1, int(round(env.cruise_speed_mps**2 / env.max_accel_mps2 / cfg.h)))
-    up = moving_average(running_max(z, win), win)
+    size = 2 * win + 1
+    up = uniform_filter1d(maximum_filter1d(z, size=size, mode="nearest"), size=size, mode="nearest")
     out = z + np.asarray(weight, float) * (up - z)
     return out
 
