@@ -30,10 +30,11 @@ def leader_samples(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
     """The leader path at equal arc length, a whole number of cycles, shape (n_cycles·n_sub + 1, 3).
 
     A fixed-wing's path is flown by curvature-limited pursuit
-    (:func:`~fm2plan.flight.formation.fixed_wing.fixed_wing_track`), raised where it climbs or
-    descends more steeply than its rates allow at its minimum speed
-    (:func:`~fm2plan.flight.formation.fixed_wing.limit_slope`) and cut at equal horizontal steps;
-    every sample is at least ``min_agl_m`` over the surface.
+    (:func:`~fm2plan.flight.formation.fixed_wing.fixed_wing_track`), cut at equal horizontal
+    steps, and given the lowest vertical profile over the track's heights that its climb and
+    descent slopes allow under the ceiling
+    (:func:`~fm2plan.flight.formation.fixed_wing.limit_slope`); every sample is at least
+    ``min_agl_m`` over the surface.
     """
     if cfg.env.fixed_wing:  # equal horizontal steps: its speed band is horizontal
         pts = fixed_wing_track(pts, terrain, cfg)
@@ -54,8 +55,6 @@ def leader_samples(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
             float((floor - lead[:, 2]).max()),
         )
         lead[low, 2] = floor[low] + 1e-3
-    if cfg.env.fixed_wing:  # its vertical profile, smoothed upward from the floors
-        lead = limit_slope(lead, cfg)
     top = np.minimum(ground, lo) + cfg.ceiling - 1e-3
     clash = floor + 1e-3 > top
     if clash.any():
@@ -66,17 +65,31 @@ def leader_samples(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
             f"keeps min_agl_m ({cfg.min_agl:g}) and the ceiling "
             f"({cfg.ceiling:g} m) there",
             "airspace.ceiling_agl_m",
+            at=(lead[k, 0], lead[k, 1]),
         )
-    high = lead[:, 2] > top
-    if high.any():
-        if cfg.env.fixed_wing:
-            k = int(np.argmax(lead[:, 2] - ground))
+    if cfg.env.fixed_wing:  # its vertical profile: the lowest over its floors that it can fly
+        # the track's heights, at least the height asked over the ground below (the tube's
+        # geodesic cuts across hollows), under the ceiling
+        lead[:, 2] = np.minimum(np.maximum(lead[:, 2], ground + cfg.height_agl), top)
+        target = lead
+        lead, ok = limit_slope(target, cfg, None if math.isinf(cfg.ceiling) else top)
+        if not ok:  # under the track's heights where the slopes leave no other way (min_agl_m kept)
+            lead, ok = limit_slope(target, cfg, top, hard_floor=floor + 1e-3)
+        if not ok:  # the lowest profile it can fly at all: where and by how much it is too high
+            low = np.column_stack([lead[:, :2], floor + 1e-3])
+            over = limit_slope(low, cfg)[0][:, 2] - top
+            k = int(np.argmax(over))
             raise InfeasibleError(
                 f"a fixed-wing cannot follow the terrain at ({lead[k, 0]:.0f}, "
-                f"{lead[k, 1]:.0f}) within its climb and descent rates under the "
-                f"ceiling ({cfg.ceiling:g} m over the surface)",
+                f"{lead[k, 1]:.0f}) within its climb and descent slopes under the "
+                f"ceiling ({cfg.ceiling:g} m over the surface): its lowest profile there is "
+                f"{over[k] + cfg.ceiling:.0f} m over the surface; a ceiling of about "
+                f"{cfg.ceiling + float(over.max()):.0f} m would do",
                 "airspace.ceiling_agl_m",
+                at=(lead[k, 0], lead[k, 1]),
             )
+    high = lead[:, 2] > top
+    if high.any():
         log.info("formation: leader held under the ceiling at %d of %d samples", int(high.sum()), high.size)
         lead[high, 2] = top[high]
     return lead
