@@ -14,8 +14,9 @@ once.
 Sortie boundaries fall at lane ends (:func:`lane_ends`: a zigzag vertex where a transect ends).
 The greedy split takes, from each resume point, the farthest lane end whose estimated airborne
 time fits the budget (:func:`endurance_budget_s`, :func:`last_fit`), plans that sortie and, if
-the planned airborne time (:func:`airborne_s`: the longest of its UAVs, lift-off to touchdown) is
-over the budget, steps back one lane end and plans again. Estimates
+the planned battery use (:func:`battery_s`: the longest of its UAVs, from its ground row before
+lift-off to the one after touchdown) is over the budget, steps back one lane end and plans
+again. Estimates
 (:class:`fm2plan.flight.time_model.SortieEstimate`): the lifted zigzag timed as one UAV stopping
 at every corner, the transits as their geodesic length around the no-fly zones, the take-offs
 and landings at the vertical rates, all scaled by the largest ratio of planned to estimated
@@ -51,10 +52,15 @@ log = logging.getLogger(__name__)
 
 __all__ = [
     "CHECK_LANES",
+    "ESTIMATE_DOUBT",
+    "MORE_LANES",
+    "LEGS",
     "airborne_s",
+    "battery_s",
     "endurance_budget_s",
     "lane_ends",
     "last_fit",
+    "leg_times",
     "next_lane",
     "single_lane_sorties",
     "stitch",
@@ -96,8 +102,28 @@ def airborne_s(form: Formation, ends: Ends) -> float:
     return float(max(t[ends.touch_down[u]] - t[ends.lift_off[u]] for u in range(len(form.tracks))))
 
 
+def battery_s(form: Formation, ends: Ends) -> float:
+    """What a planned sortie takes of the battery budget, seconds: the longest of its UAVs, from
+    its last row on the ground before lift-off to its first row on the ground after touchdown
+    (:func:`airborne_s` widened to the rows around it, so that the rows show it within the
+    budget whatever their spacing)."""
+    t = form.tracks[0].t
+    n = len(t) - 1
+    return float(
+        max(
+            t[min(int(ends.touch_down[u]) + 1, n)] - t[max(int(ends.lift_off[u]) - 1, 0)]
+            for u in range(len(form.tracks))
+        )
+    )
+
+
 #: Single-lane sorties planned (the longest estimated) to state the minimum endurance.
 CHECK_LANES = 3
+#: With at most CHECK_LANES + MORE_LANES lanes every single-lane sortie is planned; with more, up
+#: to MORE_LANES more single-lane sorties are planned while an estimated one (scaled by the largest
+#: planned-to-estimated ratio and :data:`ESTIMATE_DOUBT`) could need more than the planned ones.
+MORE_LANES = 24
+ESTIMATE_DOUBT = 1.2
 
 
 def single_lane_sorties(estimate, cuts) -> tuple[list[tuple[int, int, bool]], np.ndarray, np.ndarray]:
@@ -115,31 +141,95 @@ def single_lane_sorties(estimate, cuts) -> tuple[list[tuple[int, int, bool]], np
 MINIMUM_MARGIN = 0.02
 
 
-def too_short(guess, order, planned_s: dict, ratio, budget_s, reserve, planned, lane) -> InfeasibleError:
+#: The legs of a sortie, in order, as :func:`leg_times` names them.
+LEGS = ("take-off", "transit out", "survey", "return", "landing")
+
+
+def leg_times(form: Formation, ends: Ends, marks) -> dict[str, float]:
+    """How long each leg (:data:`LEGS`) of a planned sortie lasts, seconds: the take-off from
+    the first lift-off, the transit out and the return as the leader's phases, the landing to
+    the last touchdown."""
+    t = form.tracks[0].t
+    _, (iB, iC) = _phases(form, ends, marks)
+    a = ends.a
+    e = min(len(t) - ends.b, len(t) - 1)  # the landing's first sample
+    return dict(
+        zip(
+            LEGS,
+            (
+                float(t[a] - t[int(ends.lift_off.min())]),
+                float(t[iB] - t[a]),
+                float(t[iC] - t[iB]),
+                float(t[e] - t[iC]),
+                float(t[int(ends.touch_down.max())] - t[e]),
+            ),
+        )
+    )
+
+
+def too_short(
+    guess,
+    order,
+    planned_s: dict,
+    ratio,
+    budget_s,
+    reserve,
+    planned,
+    lane,
+    *,
+    lanes=None,
+    legs=None,
+    sortie=None,
+) -> InfeasibleError:
     """The error for an endurance that cannot fly one lane, with the endurance that would: the
     longest single-lane sortie, planned for the :data:`CHECK_LANES` longest estimated lanes
     (``planned_s``: index in ``guess`` -> planned airborne time, seconds) and the failing one
     (``lane``, ``planned`` seconds), estimated (``guess``, scaled by the largest
-    planned-to-estimated ratio, at least ``ratio``) for the rest."""
+    planned-to-estimated ratio, at least ``ratio``) for the rest.
+
+    ``lanes`` (``(a, b, first)`` of each entry of ``guess``), ``legs`` (``lane`` or an index of
+    ``guess`` -> :func:`leg_times` of its plan) and ``sortie`` (the number of the failing
+    sortie) name the sortie, the lane and the leg that set the requirement."""
     worst, r = planned, ratio
+    who = lane
     for i in order:
         if int(i) not in planned_s:
             continue
         air = planned_s[int(i)]
-        worst = max(worst, air)
+        if air > worst:
+            worst, who = air, int(i)
         r = max(r, air / max(guess[i], 1e-9))
     rest = np.delete(guess, order)
-    need = max(worst, r * float(rest.max()) if rest.size else 0.0)
+    need = worst
+    if rest.size and r * float(rest.max()) > worst:
+        need = r * float(rest.max())
+        who = int(np.delete(np.arange(len(guess)), order)[int(np.argmax(rest))])
     # the sorties of a run with that endurance are cut anew, and their smoothed legs can differ
     # from the single-lane plans above by a second or two: the endurance stated keeps a margin
     minimum = 10.0 * math.ceil(need * (1.0 + MINIMUM_MARGIN) / (1.0 - reserve) / 10.0)
-    return InfeasibleError(
-        f"{budget_s / (1.0 - reserve):.0f} s is too short for take-off, "
-        f"transit, one lane, return and landing (zigzag vertices {lane[0]}-"
-        f"{lane[1]}: {planned:.0f} s airborne, over {budget_s:.0f} s with the "
-        f"reserve); it needs at least about {minimum:.0f} s",
-        "flight.endurance_s",
+    head = f"{budget_s / (1.0 - reserve):.0f} s is too short"
+    if sortie is not None:
+        head += f" for sortie {sortie}"
+    text = (
+        f"{head}: take-off, transit, one lane, return and landing (zigzag vertices {lane[0]}-"
+        f"{lane[1]}) take {planned:.0f} s airborne, over {budget_s:.0f} s with the reserve"
     )
+    if who != lane and lanes is not None:
+        a, b = lanes[who][:2]
+        text += f"; the longest one-lane sortie is zigzag vertices {a}-{b}, {need:.0f} s airborne"
+    else:
+        a, b = lane
+    got = (legs or {}).get(who)
+    if got is not None:
+        named = dict(got)
+        survey = f"survey lanes {a}-{b}"
+        named[survey] = named.pop("survey")
+        keys = ("take-off", "transit out", survey, "return", "landing")
+        top = max(keys[1:4], key=named.get)
+        text += " (" + ", ".join(f"{k} {named[k]:.0f} s" for k in keys) + f"): its {top} sets the requirement"
+    elif who != lane:
+        text += " (estimated)"
+    return InfeasibleError(f"{text}; it needs at least about {minimum:.0f} s", "flight.endurance_s")
 
 
 def _phases(form: Formation, ends: Ends, marks) -> tuple[np.ndarray, tuple[int, int]]:
@@ -179,7 +269,7 @@ def stitch(pieces, terrain, turnaround_s: float, env: Envelope, *, endurance_bud
     slot, scale, why = {}, {}, {}
     sorties = []
     t0 = 0.0
-    for k, (a, b, form, ends, marks, air) in enumerate(pieces, start=1):
+    for k, (a, b, form, ends, marks, _battery) in enumerate(pieces, start=1):
         ph, (iB, iC) = _phases(form, ends, marks)
         t = form.tracks[0].t
         for u, tr in enumerate(form.tracks):
@@ -201,7 +291,7 @@ def stitch(pieces, terrain, turnaround_s: float, env: Envelope, *, endurance_bud
                 number=k,
                 t_start_s=t0 + float(t[int(ends.lift_off.min())]),
                 t_end_s=t0 + float(t[int(ends.touch_down.max())]),
-                airborne_s=air,
+                airborne_s=airborne_s(form, ends),
                 distance_m=dist,
                 survey=(int(a), int(b)),
                 survey_t_s=(t0 + float(t[iB]), t0 + float(t[iC])),

@@ -15,12 +15,13 @@ from collections.abc import Callable
 import numpy as np
 
 from fm2plan.core.clearance import Clearance
-from fm2plan.core.model import TRANSIT, Formation, Path2D
+from fm2plan.core.model import TRANSIT, Formation, Path2D, Path3D
 from fm2plan.flight import sorties as S
 from fm2plan.flight.sites import sortie_sites
 from fm2plan.flight.takeoff_landing import Ends, runway_lengths
-from fm2plan.flight.time_model import SortieEstimate, TimeModel
+from fm2plan.flight.time_model import SortieEstimate, TimeModel, transit_leg
 from fm2plan.flight.transit import (
+    TransitLevel,
     arrival,
     departure,
     joined,
@@ -104,6 +105,7 @@ def plan_sorties(
         min_separation_m=min_separation_m,
     )
 
+    transit = TransitLevel.of(mission, clearance, off, cell_m=terrain.grid.cell)
     V = zigzag.xy
     cuts = S.lane_ends(zigzag)
     est = SortieEstimate(
@@ -115,7 +117,14 @@ def plan_sorties(
         n_uav=1 + len(off),
         room=room,
         grid=inputs.grid,
+        transit=transit,
     )
+
+    def leg(p: Path3D, where: str) -> Path3D:
+        """The smoothed leg ``p`` at its transit level (``transit.mode``)."""
+        z = transit_leg(p.xyz, terrain, env, transit, where=where)
+        xyz = np.column_stack([p.xyz[:, :2], z])
+        return Path3D(xyz=xyz, agl=z - terrain.height_at(xyz[:, 0], xyz[:, 1]), ideal=p.ideal, nz=p.nz)
 
     def plan(a: int, b: int, first: bool):
         site_from = sites.launch if first else sites.landing
@@ -135,9 +144,11 @@ def plan_sorties(
             (V[a : b + 1], survey_kind),
             (back_leg, np.full(len(back_leg), TRANSIT, np.int8)),
         ]
-        leader = joined(
-            [smooth(path2d(xy, k, zigzag.lane_spacing_m), terrain, **smooth_kw) for xy, k in parts]
-        )
+        legs = [smooth(path2d(xy, k, zigzag.lane_spacing_m), terrain, **smooth_kw) for xy, k in parts]
+        leader = joined([leg(legs[0], "transit out"), legs[1], leg(legs[2], "return")])
+        # the transits at their level are flown at the cruise speed (the survey at its clearance's)
+        k = np.arange(len(leader.xyz))
+        fast = (k < len(legs[0].xyz)) | (k >= len(leader.xyz) - (len(legs[2].xyz) - 1))
         key_from = "launch" if first and not same_site else "landing"
         ends = Ends(
             terrain,
@@ -153,21 +164,53 @@ def plan_sorties(
             home_to=homes.get("landing"),
             same_site=same_site,
         )
-        form = formation(leader, terrain, ends=ends, **formation_kw)
+        form = formation(leader, terrain, ends=ends, full_speed=fast, **formation_kw)
         if not env.fixed_wing:
             ends.keys = (key_from, "landing")
         return form, ends, (polyline_length(out), polyline_length(back_leg), V[a], V[b])
 
-    def too_short(air, a, b, first):
+    def too_short(air, a, b, first, failed):
         lanes, guess, order = S.single_lane_sorties(est, cuts)
-        planned = {}
-        for i in order:
+        planned, legs = {}, {(a, b): S.leg_times(*failed)}
+
+        def plan_lane(i):
             a_, b_, f_ = lanes[int(i)]
             if (a_, b_) == (a, b):
-                continue
-            planned[int(i)] = S.airborne_s(*plan(a_, b_, f_)[:2])
+                return
+            form_, ends_, marks_ = plan(a_, b_, f_)
+            planned[int(i)] = S.battery_s(form_, ends_)
+            legs[int(i)] = S.leg_times(form_, ends_, marks_)
+
+        if len(lanes) <= S.CHECK_LANES + S.MORE_LANES:  # few lanes: plan every one
+            order = np.argsort(-guess)
+        for i in order:
+            plan_lane(i)
+        # a lane only estimated could set the figure: plan it too (a few times at most), so the
+        # figure and the message are those of planned sorties
+        for _ in range(S.MORE_LANES):
+            seen = [int(i) for i in order] + list(planned)
+            ratio_ = max([air / est.airborne(a, b, first)] + [planned[i] / guess[i] for i in planned])
+            rest = [i for i in range(len(guess)) if i not in seen]
+            worst = max([air] + list(planned.values()))
+            if not rest:
+                break
+            i = max(rest, key=lambda j: guess[j])
+            if S.ESTIMATE_DOUBT * ratio_ * guess[i] <= worst:
+                break
+            order = np.append(order, i)
+            plan_lane(i)
         return S.too_short(
-            guess, order, planned, air / est.airborne(a, b, first), budget_s, f.reserve, air, (a, b)
+            guess,
+            order,
+            planned,
+            air / est.airborne(a, b, first),
+            budget_s,
+            f.reserve,
+            air,
+            (a, b),
+            lanes=lanes,
+            legs=legs,
+            sortie=len(pieces) + 1,
         )
 
     homes: dict = {}  # a multirotor's ground spots at each site, fixed by its first sortie
@@ -183,11 +226,11 @@ def plan_sorties(
             b = S.last_fit(est, a, later, first, ratio, budget_s)
         while True:
             form, ends, marks = plan(a, b, first)
-            air = S.airborne_s(form, ends)
+            air = S.battery_s(form, ends)
             if budget_s is None or air <= budget_s:
                 break
             if b == later[0]:
-                raise too_short(air, a, b, first)
+                raise too_short(air, a, b, first, (form, ends, marks))
             r = air / est.airborne(a, b, first)
             b = S.last_fit(est, a, later[later < b], first, r, budget_s)
             log.info(

@@ -72,6 +72,7 @@ from fm2plan.flight.formation.config import (
     leader_points,
 )
 from fm2plan.flight.formation.fixed_wing import fixed_wing_followers
+from fm2plan.flight.formation.geometry import smoothed_up
 from fm2plan.flight.formation.leader import leader_cap, leader_samples
 from fm2plan.flight.formation.multirotor import multirotor_followers
 
@@ -105,6 +106,7 @@ def formation(
     clearance: Clearance,
     progress: Callable[[float], None] | None = None,
     ends: Callable | None = None,
+    full_speed: np.ndarray | None = None,
 ) -> Formation:
     """Time-synchronised, flyable tracks of a leader and its followers in a deformable formation.
 
@@ -159,6 +161,11 @@ def formation(
         b, 3), the take-off and the landing, :mod:`fm2plan.flight.sorties`) and which of their
         segments are on the ground (bool (U, a) and (U, b): no minimum speed). They are timed
         with the rest, from rest to rest, and are part of the tracks (``slot_error`` 0 there).
+    full_speed : ndarray, shape (n,), bool, optional
+        Per vertex of ``leader.xyz``: where the leader flies its cruise speed whatever its
+        clearance (a sortie's transit at its transit level, :mod:`fm2plan.plan.sorties`): the
+        clearance cap (``LEADER_W_FLOOR``, Notes 7) is the paper's recommended speed near the
+        terrain, while every sample keeps the hard checks of Notes 6 at any speed.
 
     Returns
     -------
@@ -242,6 +249,7 @@ def formation(
     from fm2plan.numerics.timing import time_optimal
 
     pts = leader_points(leader)
+    fast = _sample_mask(leader, pts, full_speed)
     cfg = configure(
         terrain,
         envelope=envelope,
@@ -258,6 +266,16 @@ def formation(
     off = cfg.offsets
     lead = leader_samples(pts, terrain, cfg)
     cap = leader_cap(lead, terrain, cfg)
+    hold = None
+    if fast is not None and not cfg.env.fixed_wing:
+        from fm2plan.core.geometry import arc_length
+
+        s_pts = arc_length(pts)  # the samples are at equal arc length on it (leader_samples)
+        at = np.searchsorted(s_pts, np.linspace(0.0, s_pts[-1], len(lead)), side="right") - 1
+        seg = fast[np.clip(at, 0, len(fast) - 1)]
+        cap = np.where(seg[:-1] & seg[1:], cfg.env.cruise_speed_mps, cap)
+        hold = _hold(seg, cfg)
+        lead[:, 2] = smoothed_up(lead, hold, terrain, cfg)  # the transits, gentle in z
     m = off.shape[0]
     if m == 0:
         pos = lead[None]
@@ -267,7 +285,7 @@ def formation(
         pos, slot_err = fixed_wing_followers(lead, off, terrain, cfg)
         shape = track_scales(pos, off)
     else:
-        pos, slot_err, shape = multirotor_followers(lead, off, terrain, cfg, progress)
+        pos, slot_err, shape = multirotor_followers(lead, off, terrain, cfg, progress, hold=hold)
     if ends is None:
         t = time_optimal(pos, cfg.env, leader_cap=cap)
         return formation_result(t, pos, slot_err, terrain, cfg, shape)
@@ -283,6 +301,31 @@ def formation(
     )
     t = time_optimal(pos, cfg.env, leader_cap=cap, rest_start=True, rest_end=True, on_ground=ground)
     return formation_result(t, pos, slot_err, terrain, cfg, shape)
+
+
+def _hold(fast: np.ndarray, cfg) -> np.ndarray:
+    """Per leader sample, how far (0..1) the followers hold the shape's level instead of their
+    own ground (:func:`~fm2plan.flight.formation.geometry.slot_z`): 1 on the ``fast`` samples
+    (the transits), fading to 0 toward the survey over the distance in which a follower can
+    change its height by twice ``height_agl_m`` at its descent rate and the cruise speed."""
+    from scipy.ndimage import distance_transform_edt
+
+    if fast.all():
+        return np.ones(len(fast))
+    ramp_m = 2.0 * cfg.height_agl * cfg.env.cruise_speed_mps / cfg.env.max_descent_mps
+    d = distance_transform_edt(fast) * cfg.h
+    return np.clip(d / ramp_m, 0.0, 1.0)
+
+
+def _sample_mask(leader, pts: np.ndarray, mask) -> np.ndarray | None:
+    """``mask`` (per vertex of ``leader.xyz``) on the points :func:`leader_points` keeps."""
+    if mask is None:
+        return None
+    p = np.asarray(leader.xyz, float)
+    keep = np.ones(p.shape[0], bool)
+    keep[1:] = np.linalg.norm(np.diff(p, axis=0), axis=1) > 1e-9
+    out = np.asarray(mask, bool)[keep]
+    return out if len(out) == len(pts) else None
 
 
 def track_scales(pos: np.ndarray, off: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

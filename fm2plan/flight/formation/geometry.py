@@ -9,6 +9,8 @@ Notes 2–4.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from fm2plan.flight.formation.columns import check_args
@@ -159,10 +161,11 @@ def _grid_edge(lead, head, off, scale, reason, terrain) -> np.ndarray:
 
 
 def slot_positions(
-    lead: np.ndarray, head: np.ndarray, scale: np.ndarray, off: np.ndarray, terrain, cfg
+    lead: np.ndarray, head: np.ndarray, scale: np.ndarray, off: np.ndarray, terrain, cfg, *, hold=None
 ) -> np.ndarray:
     """Every follower's slot at every sample, shape (m, K, 3)
-    (:func:`fm2plan.flight.formation.formation` Notes 4)."""
+    (:func:`fm2plan.flight.formation.formation` Notes 4); ``hold`` (K,) 0..1, optional: how far
+    the slots hold the shape's level (:func:`slot_z`) besides where the leader flies high."""
     m, K = scale.shape
     hx, hy = head[:, 0], head[:, 1]
     out = np.empty((m, K, 3))
@@ -177,17 +180,47 @@ def slot_positions(
         y = np.clip(y, g.y0, g.y0 + (g.ny - 1) * g.cell)
         out[i, :, 0] = x
         out[i, :, 1] = y
-        out[i, :, 2] = slot_z(x, y, lead[:, 2] + s * u, lead_agl + s * u, terrain, cfg)
+        held = np.clip(lead_agl / cfg.height_agl - 1.0, 0.0, 1.0)
+        if hold is not None:
+            held = np.maximum(held, hold)
+        out[i, :, 2] = slot_z(x, y, lead[:, 2] + s * u, lead_agl + s * u, terrain, cfg, hold=held)
+        if hold is not None:
+            out[i, :, 2] = smoothed_up(out[i], hold, terrain, cfg)
     return out
 
 
-def slot_z(x, y, rigid, agl, terrain, cfg) -> np.ndarray:
+def smoothed_up(xyz: np.ndarray, weight: np.ndarray, terrain, cfg) -> np.ndarray:
+    """Heights of the samples ``xyz`` (K, 3) smoothed upward where ``weight`` (K,) is 1 (a
+    transit): a running maximum then a moving average over ``±w`` samples (``w = cruise² /
+    max_accel``, as a fixed-wing's profile, :func:`fm2plan.flight.formation.fixed_wing.limit_slope`),
+    so that the vertical speed changes gently enough for the acceleration limit at the cruise
+    speed; never lower than before. Under a ceiling the heights are kept (smoothed upward they
+    would meet it, and the ceiling's clip makes new bends)."""
+    from scipy.ndimage import maximum_filter1d, uniform_filter1d
+
+    z = xyz[:, 2]
+    if not np.any(weight > 0) or math.isfinite(cfg.ceiling):
+        return z.copy()
+    env = cfg.env
+    win = max(1, int(round(env.cruise_speed_mps**2 / env.max_accel_mps2 / cfg.h)))
+    size = 2 * win + 1
+    up = uniform_filter1d(maximum_filter1d(z, size=size, mode="nearest"), size=size, mode="nearest")
+    out = z + np.asarray(weight, float) * (up - z)
+    return out
+
+
+def slot_z(x, y, rigid, agl, terrain, cfg, *, hold=0.0) -> np.ndarray:
     """Altitude of a follower's slots along its samples (x, y in sample order): ``agl`` over its
     own ground, within ``height_agl_m`` of the rigid altitude, at least ``z_floor`` over the
     surface, and on the segments to the neighbouring samples at least ``min_agl_m`` over and at
-    most the ceiling above the surface (:func:`sample_bounds`; the floor wins a conflict)."""
+    most the ceiling above the surface (:func:`sample_bounds`; the floor wins a conflict).
+
+    ``hold`` (0..1 per sample) blends toward the rigid altitude: where the leader flies a
+    transit level (at twice ``height_agl_m`` over its ground or more, ``hold`` 1) the followers
+    hold the shape's level instead of their own ground's ups and downs, which would set the
+    whole formation's pace by their vertical rates; the floors and the ceiling still apply."""
     ground = terrain.height_at(x, y)
-    z = rigid + np.clip(ground + agl - rigid, -cfg.height_agl, cfg.height_agl)
+    z = rigid + (1.0 - hold) * np.clip(ground + agl - rigid, -cfg.height_agl, cfg.height_agl)
     lo, hi = sample_bounds(np.column_stack([x, y]), terrain, cfg)
     z = np.minimum(z, np.minimum(ground + cfg.ceiling, lo + cfg.ceiling) - 1e-3)
     return np.maximum(z, np.maximum(ground + cfg.z_floor, hi + cfg.min_agl + 1e-3))

@@ -46,16 +46,17 @@ __all__ = [
 ]
 
 
-def multirotor_followers(lead, off, terrain, cfg, progress):
+def multirotor_followers(lead, off, terrain, cfg, progress, *, hold=None):
     """Positions (m + 1, K, 3) of every UAV (leader first), each follower's slot error (m, K) and
-    its shape scale and reason code (m, K) (:func:`~fm2plan.flight.formation.geometry.shape_scales`)."""
+    its shape scale and reason code (m, K) (:func:`~fm2plan.flight.formation.geometry.shape_scales`);
+    ``hold``: per sample, how far the slots hold the shape's level (:func:`slot_positions`)."""
     m = off.shape[0]
     K = lead.shape[0]
     n = cfg.n_sub
     head = headings(lead, n)
     s_min = min_scale(off, cfg.sep)
     scale, why = shape_scales(lead, head, off, s_min, terrain, cfg)
-    slots = slot_positions(lead, head, scale, off, terrain, cfg)
+    slots = slot_positions(lead, head, scale, off, terrain, cfg, hold=hold)
     pos = np.empty((m + 1, K, 3))
     pos[0] = lead
     pos[1:, 0] = initial_positions(lead[0], head[0], off, s_min, slots[:, 0], terrain, cfg)
