@@ -173,8 +173,15 @@ def test_planned_transits_on_csv_rows_clear_the_dem_and_fit_the_budget(tmp_path,
     m = load_mission(path)
     crs = __import__("json").loads((out / "report.json").read_text())["crs"]
     surface = Surface(m.terrain, crs)
+    report = {u["uav"]: u for u in __import__("json").loads((out / "report.json").read_text())["uavs"]}
     for uav in ("leader", "follower-1", "follower-2"):
         a = _rows(out, uav)
+        # the survey keeps the height asked (the sensor's); the report gives it apart from the
+        # transit legs, which fly a transit level where that is faster
+        sv = a["phase"] == "survey"
+        med = float(np.median(a["alt_m"][sv] - surface(a["x_m"][sv], a["y_m"][sv])))
+        assert abs(med / m.flight.height_agl_m - 1.0) <= 0.10, (uav, med)
+        assert report[uav]["median_agl_survey_m"] == pytest.approx(med, abs=1.5)
         fly = np.isin(a["phase"], ["transit", "return"])
         xyz = np.column_stack([a["x_m"], a["y_m"], a["alt_m"]])
         seg = fly[:-1] & fly[1:]

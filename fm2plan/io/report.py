@@ -13,7 +13,9 @@ Keys
 ``envelope``: the vehicle limits the plan was made for (:class:`fm2plan.core.envelope.Envelope`)
 and the ceiling (:func:`envelope_section`);
 ``uavs``: per UAV ``length_m``, ``duration_s``, ``min_agl_m``, ``max_agl_m``, ``median_agl_m`` (over
-the ground below it, the surface's bilinear height; min and median over the rows in the air),
+the ground below it, the surface's bilinear height; min and median over the rows in the air; with
+sorties also ``median_agl_survey_m`` and ``median_agl_transit_m``, over the survey and over the
+transit and return legs),
 ``max_turn_deg_per_m``, ``max_climb_deg``, ``mean_speed_mps``, the envelope it uses
 (:func:`fm2plan.core.measures.envelope_metrics`: ``max_speed_mps``, ``max_climb_mps``,
 ``max_descent_mps``, ``accel_p99_mps2``, ``accel_max_mps2``, ``min_turn_radius_m``,
@@ -55,9 +57,11 @@ import numpy as np
 from fm2plan.core import geometry, measures
 from fm2plan.core.model import (
     LOW_PHASES,
+    RETURN,
     SHAPE_REASON_KEYS,
     SHAPE_REASONS,
     SURVEY,
+    TRANSIT_OUT,
     Formation,
     Grid,
     Path2D,
@@ -702,6 +706,11 @@ def mission_report(
             )
             u["min_agl_m"] = float(agl[air].min()) if air.any() else None
             u["median_agl_m"] = float(np.median(agl[air])) if air.any() else None
+            # with sorties: over the survey alone (the height asked is the sensor's) and over
+            # the transit and return legs (flown at a transit level where that is faster)
+            for key, phases in (("survey", (SURVEY,)), ("transit", (TRANSIT_OUT, RETURN))):
+                sel = np.isin(tr.phase, phases)
+                u[f"median_agl_{key}_m"] = float(np.median(agl[sel])) if sel.any() else None
             if wp:
                 u["waypoints"] = {
                     k: v for k, v in wp.items() if k == tr.uav or k.startswith(tr.uav + "-sortie")
