@@ -217,3 +217,27 @@ def test_progress_lines_without_a_terminal(mission, tmp_path):
     assert lines[:5] == ["[1/6] fit", "[2/6] skeleton", "[3/6] zigzag", "[4/6] smooth", "[5/6] formation"]
     assert "[5/6] formation 50%" in lines and lines[-2] == "[6/6] outputs"
     assert lines[-1].startswith("wrote ") and lines[-1].endswith(str(tmp_path / "p"))
+
+
+def test_progress_starts_a_stage_again_at_its_number(capsys):
+    """A replan (zones cut under a ceiling, then planned again) announces the skeleton again as
+    stage 2, and the formation's fraction still names its stage (it once indexed past the end)."""
+    from fm2plan.cli.options import Progress
+
+    p = Progress(("fit", "skeleton", "zigzag", "smooth", "formation", "outputs"))
+    for name in (
+        "fit",
+        "skeleton",
+        "zigzag",
+        "smooth",
+        "formation",
+        "skeleton",
+        "zigzag",
+        "smooth",
+        "formation",
+    ):
+        p(name)
+    p.fraction(0.5)
+    err = capsys.readouterr().err.splitlines()
+    assert err[5] == "[2/6] skeleton" and err[-2] == "[5/6] formation"
+    assert err[-1] == "[5/6] formation 50%"

@@ -71,7 +71,8 @@ class Progress:
     def __call__(self, name: str) -> None:
         if self.quiet:
             return
-        self.n += 1
+        # a stage's own number: a replan (the zones cut under a ceiling) starts again at its stage
+        self.n = self.stages.index(name) + 1 if name in self.stages else self.n + 1
         self.quarter = 0
         msg = f"[{self.n}/{len(self.stages)}] {name}"
         if self.tty:
