@@ -214,3 +214,56 @@ def test_a_place_no_profile_flies_under_the_ceiling_is_cut_out_and_planned_aroun
     assert cov["beyond_cliffs_poa"] == pytest.approx(first.unreachable_poa, abs=1e-9)
     base = team.skeleton_stage(m, inputs, team.fit_stage(m, inputs))
     assert first.unreachable_poa > base.unreachable_poa  # the cut place's POA is counted there
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "vehicle,shape,request_,seed,km,endurance",
+    [("fixed-wing", "line", "150", 5, 6.0, 2400.0), ("multirotor", "triangle", "120", 6, 6.0, 2400.0)],
+    ids=lambda v: str(v),
+)
+def test_sorties_from_a_site_beyond_cliffs_route_around_them(
+    tmp_path, vehicle, shape, request_, seed, km, endurance
+):
+    """A launch site 6 km from canyon zones under a ceiling: the site's piece is the one searched
+    (the nearest when the site lies by a cliff), the transits route around the walls from the
+    lanes' ends, and the checker finds every row within the band and the battery."""
+    mission = make_mountain(
+        tmp_path / "m",
+        seed,
+        kind="canyon",
+        vehicle=vehicle,
+        shape=shape,
+        request=request_,
+        launch_km=km,
+        endurance_s=endurance,
+    )
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["run", str(mission), "--out", str(out), "-q"])
+    assert r.exit_code == 0, r.output
+    v = [x for x in check_run(mission, out)["violations"] if not x.startswith("coverage leader")]
+    assert v == [], v[:20]
+
+
+def test_a_fixed_wing_runway_on_a_hillside_lies_along_the_contour():
+    """On a 20 % slope rising east, the run square to a survey to the north would climb and fall
+    the slope; with the relief test it is laid north-south, along the contour."""
+    from fm2plan.flight.takeoff_landing import runway_heading
+
+    site = np.array([0.0, 0.0])
+
+    def relief(pts):
+        z = 0.2 * pts[:, 0]
+        return float(np.max(np.abs(z - z[len(z) // 2])))
+
+    u0 = runway_heading(site, np.array([0.0, 1000.0]), length_m=500.0, ok=lambda p: True)
+    assert abs(u0[1]) < 1e-9  # square to the survey: east-west, across the slope
+    u = runway_heading(
+        site, np.array([0.0, 1000.0]), length_m=500.0, ok=lambda p: True, relief=relief, flat_m=15.0
+    )
+    assert abs(u[0]) < 1e-9 and relief(site[None] + np.linspace(-500, 500, 41)[:, None] * u[None]) < 1e-6
+    # no heading that flat: the least relief (north-south here too)
+    u = runway_heading(
+        site, np.array([1000.0, 0.0]), length_m=500.0, ok=lambda p: True, relief=relief, flat_m=-1.0
+    )
+    assert abs(u[0]) < 1e-9

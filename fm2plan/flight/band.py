@@ -157,8 +157,9 @@ def grow(mask: np.ndarray, margin_m: float, cell_m: float) -> np.ndarray:
 
 
 def reached(band: Band, weight: np.ndarray, start_ij: tuple[int, int] | None = None) -> int:
-    """The piece a flight searches: the launch site's (``start_ij``, when it is off the walls),
-    else the one holding the most ``weight`` (the probability), ties to the largest piece.
+    """The piece a flight searches: the launch site's (``start_ij``; the nearest piece when the
+    site lies by a cliff, within the room kept from it), else, without a site on the grid, the
+    one holding the most ``weight`` (the probability), ties to the largest piece.
 
     Returns
     -------
@@ -168,8 +169,14 @@ def reached(band: Band, weight: np.ndarray, start_ij: tuple[int, int] | None = N
     p = band.pieces
     if start_ij is not None:
         i, j = start_ij
-        if 0 <= i < p.shape[0] and 0 <= j < p.shape[1] and p[i, j] > 0:
-            return int(p[i, j])
+        if 0 <= i < p.shape[0] and 0 <= j < p.shape[1]:
+            if p[i, j] > 0:
+                return int(p[i, j])
+            if p.any():  # a site by a cliff (within the room kept from it): the nearest piece
+                from scipy import ndimage
+
+                _, (ii, jj) = ndimage.distance_transform_edt(p == 0, return_indices=True)
+                return int(p[ii[i, j], jj[i, j]])
     n = band.n_pieces
     if n == 0:
         return 0

@@ -64,6 +64,11 @@ def place_site(at, field: str, terrain, airspace, obstacle_top) -> np.ndarray:
     return p
 
 
+#: A fixed-wing's run is laid square to the survey when the ground along it strays at most this
+#: share of ``flight.height_agl_m`` from the site's; else along the heading of least relief.
+FLAT_RUN_SHARE = 0.25
+
+
 def sortie_sites(mission, terrain, airspace, zigzag: Path2D, clearance: Clearance) -> Sites:
     """The mission's launch and landing points on the planning grid, checked
     (:func:`place_site`), and their runway headings, square to the direction of the survey's
@@ -119,7 +124,15 @@ def sortie_sites(mission, terrain, airspace, zigzag: Path2D, clearance: Clearanc
         i, j = g.nearest_ij(pts[:, 0], pts[:, 1])
         return not bool(forbidden[i, j].any())
 
+    relief = None
+    if mission.envelope.fixed_wing:
+
+        def relief(pts):  # how far the ground along the run strays from the site's
+            z = terrain.height_at(pts[:, 0], pts[:, 1])
+            return float(np.max(np.abs(z - z[len(z) // 2])))
+
+    kw = dict(length_m=length, ok=ok, relief=relief, flat_m=FLAT_RUN_SHARE * mission.flight.height_agl_m)
     centre = zigzag.xy.mean(axis=0)
-    u_l = runway_heading(launch, centre, length_m=length, ok=ok)
-    u_d = u_l if landing is launch else runway_heading(landing, centre, length_m=length, ok=ok)
+    u_l = runway_heading(launch, centre, **kw)
+    u_d = u_l if landing is launch else runway_heading(landing, centre, **kw)
     return Sites(launch=launch, landing=landing, u_launch=u_l, u_landing=u_d)

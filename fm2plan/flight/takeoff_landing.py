@@ -55,19 +55,35 @@ class Sites:
     u_landing: np.ndarray  # (2,) unit
 
 
-def runway_heading(site: np.ndarray, toward: np.ndarray, *, length_m: float, ok) -> np.ndarray:
+def runway_heading(
+    site: np.ndarray, toward: np.ndarray, *, length_m: float, ok, relief=None, flat_m: float = 0.0
+) -> np.ndarray:
     """Unit heading of the straight run through ``site``: square to the direction of
     ``toward`` (so the departure and the approach are on either side of the site), turned in
-    15° steps until ``ok(points)`` holds for the run's two ends and its samples."""
+    15° steps until ``ok(points)`` holds for the run's two ends and its samples.
+
+    With ``relief`` (a fixed-wing's run: ``relief(points)`` is how far the ground along it
+    strays from the site's, metres), the first such heading whose relief is at most ``flat_m``,
+    else the one of least relief: on a hillside the run lies along the contour, as a pilot
+    lays it, so the climb-out and the approach do not meet the rising ground."""
     d = np.asarray(toward, float) - site
     base = math.atan2(d[1], d[0]) + 0.5 * math.pi if np.hypot(*d) > 0 else 0.0
     f = np.linspace(-1.0, 1.0, 41)
+    best = None
     for k in range(24):
         a = base + math.radians(15.0 * ((k + 1) // 2) * (1 if k % 2 else -1)) if k else base
         u = np.array([math.cos(a), math.sin(a)])
         pts = site[None] + (f * length_m)[:, None] * u[None]
         if ok(pts):
-            return u
+            if relief is None:
+                return u
+            r = float(relief(pts))
+            if r <= flat_m:
+                return u
+            if best is None or r < best[0]:
+                best = (r, u)
+    if best is not None:
+        return best[1]
     raise InfeasibleError(
         f"no straight run of {2 * length_m:.0f} m through the site at "
         f"({site[0]:.0f}, {site[1]:.0f}) stays on the map and out of the no-fly "

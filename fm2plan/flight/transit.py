@@ -108,8 +108,31 @@ def route_transit(xy: np.ndarray, room: np.ndarray | None, grid) -> np.ndarray:
 
     if room is None:
         return xy
+    room = _open_ends(xy, room, grid)
     kind = np.full(len(xy), 1, np.int8)
     return route_links(xy, kind, np.zeros(len(xy), np.int32), room, grid)[0]
+
+
+def _open_ends(xy: np.ndarray, room: np.ndarray, grid) -> np.ndarray:
+    """``room`` opened around the polyline's two ends where they lie in it (a lane's end by a
+    cliff of the band, :mod:`fm2plan.flight.band`, whose room is narrower than the
+    formation's): the disc up to the nearest free cell and a cell more, so that the leg leaves
+    and reaches its ends as the lanes' own turns do. Unchanged where the ends are free (no-fly
+    zones keep the lanes' ends out of their room)."""
+    out = None
+    for p in (xy[0], xy[-1]):
+        i, j = (int(v) for v in grid.nearest_ij(p[0], p[1]))
+        if not (0 <= i < room.shape[0] and 0 <= j < room.shape[1]) or not room[i, j]:
+            continue
+        free = np.argwhere(~room)
+        if not len(free):
+            return room
+        d = float(np.min(np.hypot(free[:, 0] - i, free[:, 1] - j))) + 1.0
+        ii, jj = np.ogrid[: room.shape[0], : room.shape[1]]
+        if out is None:
+            out = room.copy()
+        out &= ~((ii - i) ** 2 + (jj - j) ** 2 <= d * d)
+    return room if out is None else out
 
 
 #: A level transit climbs and descends at most this share of the vertical rates at the cruise

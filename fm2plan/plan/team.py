@@ -162,21 +162,25 @@ def wall_margins_m(mission: Mission, cell_m: float) -> tuple[float, float, float
     """How far the walls of the band (cliffs higher than it, :mod:`fm2plan.flight.band`) are
     grown, metres: ``(zones, flight, transit)``.
 
-    The no-fly zones' margins (:func:`fm2plan.core.clearance.no_fly_margins_m`), except for the
-    zones and the links between them: the tube's radius and a cell besides the ``flight``
-    margin (room for the leader's tube and its turns), not the formation's widest offset. A
+    The no-fly zones' ``flight`` margin (:func:`fm2plan.core.clearance.no_fly_margins_m`) for
+    the smoothing, the formation, the transits and the runways; for the zones and the links
+    between them the tube's radius and a cell besides (room for the leader's tube and its
+    turns; a fixed-wing's turn radius too), not the formation's widest offset. A
     follower that would cross a wall shrinks the shape by it (the formation stage keeps it out
     of the ``flight`` cells), so the zones between cliffs are not eaten by the shape's room (a
     canyon's floor is often narrower than twice that).
     """
     from fm2plan.core.clearance import no_fly_margins_m
 
-    _, flight, transit = no_fly_margins_m(cell_m, mission.offsets, mission.smoothing.tube_radius_m)
+    _, flight, _ = no_fly_margins_m(cell_m, mission.offsets, mission.smoothing.tube_radius_m)
     room = mission.smoothing.tube_radius_m + cell_m
     env = mission.envelope
     if env.fixed_wing:  # its track swings out of the tube in turns by up to its turn radius
         room += env.min_turn_radius_m(env.cruise_speed_mps)
-    return (flight + room, flight, transit)
+    # the transits and the sites' runways: the flight margin and a cell, room for the tube of
+    # a leg routed along a wall (the legs open the room around their ends, which the lanes'
+    # turnarounds may bring nearer: :func:`fm2plan.flight.transit.route_transit`)
+    return (flight + room, flight, flight + cell_m)
 
 
 def build_clearance(mission: Mission, inputs: Inputs, *, cut: np.ndarray | None = None) -> Clearance:
