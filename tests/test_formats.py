@@ -30,7 +30,7 @@ def test_every_format_has_a_known_scope_and_a_writer_that_loads():
 def test_planned_files_are_grouped_by_uav_in_the_registry_order():
     names = formats.planned_files(FORMATS, ["leader", "follower-1"], 2)
     assert names == (
-        ["mission.geojson"]
+        ["mission.geojson", "mission.kml"]
         + [
             f"{u}{s}"
             for u in ("leader", "follower-1")
@@ -41,6 +41,8 @@ def test_planned_files_are_grouped_by_uav_in_the_registry_order():
                 "-sortie2.plan",
                 "-sortie1.waypoints",
                 "-sortie2.waypoints",
+                "-sortie1.kmz",
+                "-sortie2.kmz",
             )
         ]
         + ["posterior.tif"]

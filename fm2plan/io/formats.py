@@ -108,10 +108,12 @@ REGISTRY: tuple[Format, ...] = (
     Format(
         "geojson", ("mission.geojson",), "features", "fm2plan.io.geojson:write_mission_file", features=True
     ),
+    Format("kml", ("mission.kml",), "features", "fm2plan.io.kml:write_mission_kml", features=True),
     Format("csv", ("{uav}.csv",), "track", "fm2plan.io.tables:write_track_csv"),
     Format("gpx", ("{uav}.gpx",), "track", "fm2plan.io.flightplans:write_track_gpx"),
     Format("plan", ("{stem}.plan",), "flight_plan", "fm2plan.io.flightplans:write_qgc_plan"),
     Format("waypoints", ("{stem}.waypoints",), "flight_plan", "fm2plan.io.flightplans:write_qgc_wpl"),
+    Format("wpml", ("{stem}.kmz",), "flight_plan", "fm2plan.io.wpml:write_wpml_kmz"),
     Format("posterior", ("posterior.tif",), "search", "fm2plan.io.rasters:write_posterior"),
     Format("png", PLOTS, "figures", "fm2plan.io.figures:draw"),
     Format("html", ("mission.html", "viewer.npz"), "page", "fm2plan.io.viewer:write_page", features=True),

@@ -4,7 +4,8 @@
 own mission. The top level holds ``mission.geojson`` (the zones, every team's sector as
 ``kind: sector`` with ``team``, ``poa``, ``estimated_s``, and every team's zigzag and
 trajectories with a ``team`` property), ``report.json`` (``teams`` and the totals) and
-``mission.png`` (sectors and tracks coloured by team). As for one team, nothing is written when
+``mission.png`` (sectors and tracks coloured by team), with the kml format ``mission.kml``
+(:mod:`fm2plan.io.kml`: the zones, the sectors, every team's tracks). As for one team, nothing is written when
 any output exists without ``overwrite``, and each folder is written all at once.
 """
 
@@ -21,12 +22,14 @@ from fm2plan.mission import Mission
 
 TOP = ("mission.geojson", "report.json", "mission.png")
 HTML = formats.BY_NAME["html"].files  # with the html format: the whole operation's page
+KML = formats.BY_NAME["kml"].files  # with the kml format: the whole operation for Google Earth
 
 
 def top_files(mission: Mission) -> list[str]:
-    """The top-level files of a several-team run: :data:`TOP`, and the page with the html
-    format."""
-    return list(TOP) + (list(HTML) if "html" in mission.output.formats else [])
+    """The top-level files of a several-team run: :data:`TOP`, the KML with the kml format and
+    the page with the html format."""
+    fm = mission.output.formats
+    return list(TOP) + (list(KML) if "kml" in fm else []) + (list(HTML) if "html" in fm else [])
 
 
 def team_dirs(mission: Mission, out_dir: Path) -> list[Path]:
@@ -211,7 +214,15 @@ def report(mission: Mission, tr) -> dict:
 def _render_top(mission: Mission, tr, stage: Path) -> None:
     from fm2plan.io import geojson
 
-    (stage / "mission.geojson").write_text(geojson.dumps(feature_collection(mission, tr)), encoding="utf-8")
+    fc = feature_collection(mission, tr)
+    (stage / "mission.geojson").write_text(geojson.dumps(fc), encoding="utf-8")
+    if "kml" in mission.output.formats:
+        from fm2plan.io import kml
+
+        tracks = [(team.name, t) for r, team in zip(tr.results, mission.teams) for t in r.formation.tracks]
+        text = kml.mission_kml(tr.inputs.terrain, fc["features"], tracks, name=mission.name)
+        (stage / KML[0]).write_text(text, encoding="utf-8")
+    del fc
     (stage / "report.json").write_text(geojson.dumps(report(mission, tr), indent=2), encoding="utf-8")
     plot_teams(stage / "mission.png", mission, tr)
 

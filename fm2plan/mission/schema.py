@@ -56,7 +56,7 @@ MAX_HEIGHT_M = 10_000.0
 MAX_ACCEL_MPS2 = 50.0
 MAX_BANK_DEG = 80.0
 MAX_ENDURANCE_S = 1.0e6
-FORMATS = ("geojson", "csv", "plan", "waypoints", "gpx", "posterior", "png", "html")
+FORMATS = ("geojson", "csv", "plan", "waypoints", "gpx", "posterior", "png", "html", "kml", "wpml")
 MAX_TEAMS = 64
 #: Defaults of the keys that no dataclass field holds: ``seed``, ``output.dir`` (formatted with
 #: the mission's name) and a team's ``name`` (formatted with its 1-based number).
