@@ -130,7 +130,7 @@ MALFORMED = [
     ("smoothing.tube_radius_m", 0, "smoothing.tube_radius_m: must be > 0"),
     ("formation.shape", "diamond", "formation.shape: must be one of"),
     ("formation.offsets_m", [[1, 2]], "formation.offsets_m: is only used with shape: custom"),
-    ("output.formats", ["kml"], "output.formats: unknown format 'kml'"),
+    ("output.formats", ["shp"], "output.formats: unknown format 'shp'"),
     ("name", "bad name/with slash", "name: must be letters"),
     ("seed", -1, "seed: must be >= 0"),
     ("speling", 1, "speling: unknown key"),

@@ -1,7 +1,9 @@
-"""The EGM96 geoid: its height above the WGS 84 ellipsoid (the undulation N), to convert the DEM's
-altitudes (heights above the geoid, "above mean sea level") to WGS 84 ellipsoidal heights, the
-reference a GNSS receiver gives and DJI's ``executeHeightMode: WGS84`` flies
-(:mod:`fm2plan.io.wpml`): ``h = H + N``.
+"""The EGM96 geoid: the DEM's altitudes as WGS 84 ellipsoidal heights.
+
+The geoid's height above the WGS 84 ellipsoid (the undulation N) converts the DEM's altitudes
+(heights above the geoid, "above mean sea level") to ellipsoidal heights, the reference a GNSS
+receiver gives and DJI's ``executeHeightMode: WGS84`` flies (:mod:`fm2plan.io.wpml`):
+``h = H + N``.
 
 The model is the NGA/NASA EGM96 geoid on its 15' grid (``egm96_15.gtx`` as PROJ distributes it:
 721 x 1440 nodes from 90°S, 180°W; the US government's work, public domain), shipped as the
