@@ -252,6 +252,9 @@ def test_finish_action_follows_landing_return_and_the_launch_site():
     _, waylines = wpml_documents(free, terrain, indices=[0, 50, 199], cruise_speed_mps=8.0, tolerance_m=5.0)
     assert config(waylines, "finishAction") == "noAction"
     assert float(config(waylines, "takeOffSecurityHeight")) == 30.0
+    xyz = free.xyz[[0, 50, 199]]
+    low = terrain.height_at(xyz[:, 0], xyz[:, 1]).min()
+    assert float(config(waylines, "globalRTHHeight")) == pytest.approx(xyz[:, 2].max() - low, abs=0.006)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -36,8 +36,10 @@ Flight
   launch site the climb is ``flight.min_agl_m`` and the route starts at its first waypoint;
 * end: ``wpml:finishAction`` ``goHome`` with ``landing.return: rtl``, ``autoLand`` with ``land``
   (the last waypoint is above the landing site), ``noAction`` without a launch site (the plan ends
-  in the air: the pilot takes over); ``globalRTHHeight`` the highest waypoint above the launch
-  site; ``exitOnRCLost: goContinue`` (the route is the deconflicted plan).
+  in the air: the pilot takes over); ``globalRTHHeight`` (relative to the take-off point) the
+  highest waypoint above the launch site, or without one above the lowest ground under the
+  waypoints (a return home is then at least as high as the route wherever the UAV took off
+  from); ``exitOnRCLost: goContinue`` (the route is the deconflicted plan).
 
 The aircraft is declared as a DJI M30T (``droneEnumValue`` 67, sub 1, camera 53): DJI Pilot 2
 converts a route to the aircraft it is loaded on. DJI's aircraft are multirotors.
@@ -243,7 +245,10 @@ def wpml_documents(
         finish = finish_action("rtl" if rtl else "land")
     else:
         security = min(max(float(min_agl_m), lo), hi)
-        rth = security
+        # the take-off point is the pilot's: from any ground under the route, RTH flies at least
+        # as high as the highest waypoint
+        ground = float(np.min(terrain.height_at(xyz[:, 0], xyz[:, 1])))
+        rth = min(max(float(xyz[:, 2].max()) - ground, lo), hi)
         finish = finish_action(None)
     what = f"{name} {track.uav}" + (f" sortie {sortie}" if sortie is not None else "")
     comment = (
