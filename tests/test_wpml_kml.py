@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 import zipfile
 from pathlib import Path
 
@@ -29,7 +30,7 @@ from lxml import etree
 from typer.testing import CliRunner
 
 from fm2plan.cli import app
-from fm2plan.inputs.geoid import egm96_undulation_m, ellipsoid_height_m, geoid_height_m
+from fm2plan.inputs.geoid import datum_caveat, egm96_undulation_m, ellipsoid_height_m, geoid_height_m
 from fm2plan.io import formats, team_outputs
 from fm2plan.io.kml import TRACK_TOLERANCE_M, mission_kml
 from fm2plan.io.wpml import wpml_documents
@@ -69,6 +70,10 @@ def test_egm96_undulations_match_ngas_test_points():
     assert np.allclose(h - 1000.0, got) and np.allclose(geoid_height_m(lon, lat, h), 1000.0)
     with pytest.raises(ValueError, match="latitudes"):
         egm96_undulation_m([0.0], [91.0])
+    # a DEM naming another vertical CRS is told about; EGM96 or none is the datum the routes assume
+    assert datum_caveat("EGM96 height (DEM's vertical CRS)") is None
+    assert datum_caveat("DEM vertical datum") is None
+    assert "EGM2008 height" in datum_caveat("EGM2008 height (DEM's vertical CRS)")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -219,7 +224,10 @@ def test_mission_kml_is_valid_and_holds_the_zones_and_the_csv_tracks(run):
             mine = np.flatnonzero((c["sortie"] == s) & (c["phase"] != "ground"))
             rows = match_rows(c, mine, xyz[:, 0], xyz[:, 1], xyz[:, 2])
             assert rows[0] == mine[0] and rows[-1] == mine[-1]
-            assert dist_to_polyline(p[mine], p[rows]).max() <= TRACK_TOLERANCE_M + 0.01
+            tol = float(re.search(r"every one within ([0-9.]+) m", pm.description).group(1))
+            assert tol == TRACK_TOLERANCE_M  # a short track: fits at the tolerance
+            assert dist_to_polyline(p[mine], p[rows]).max() <= tol + 0.01
+            assert len(rows) < 0.7 * len(mine)  # thinned: a multirotor's climbs and lanes are straight
 
 
 # ---------------------------------------------------------------------------------------------
@@ -303,8 +311,8 @@ def test_a_teams_kml_holds_each_sector_and_each_teams_tracks(tmp_path, run):
         (uav,) = folder.features
         (pm,) = uav.features
         xyz = np.array(pm.kml_geometry.geometry.coords)
-        assert len(xyz) == len(tr.t)  # fewer samples than TRACK_POINTS: every one drawn
-        assert np.allclose(xyz[:, 2], tr.xyz[:, 2], atol=0.0051)
+        assert 2 <= len(xyz) <= len(tr.t)
+        assert np.abs(xyz[[0, -1], 2] - tr.xyz[[0, -1], 2]).max() <= 0.0051
     # with the kml format a teams run writes it at the top, beside mission.geojson
     m = run[0]
     assert team_outputs.top_files(replace(m, output=replace(m.output, formats=("kml",))))[-1] == "mission.kml"

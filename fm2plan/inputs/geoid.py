@@ -23,7 +23,14 @@ from importlib import resources
 
 import numpy as np
 
-__all__ = ["GEOID_FILE", "GEOID_MODEL", "egm96_undulation_m", "ellipsoid_height_m", "geoid_height_m"]
+__all__ = [
+    "GEOID_FILE",
+    "GEOID_MODEL",
+    "datum_caveat",
+    "egm96_undulation_m",
+    "ellipsoid_height_m",
+    "geoid_height_m",
+]
 
 GEOID_MODEL = "EGM96"
 GEOID_FILE = "egm96_15.npz"
@@ -81,3 +88,24 @@ def ellipsoid_height_m(lon, lat, height_m) -> np.ndarray:
 def geoid_height_m(lon, lat, ellipsoid_m) -> np.ndarray:
     """EGM96 heights of points given in WGS 84 ellipsoidal heights: ``H = h - N``, metres."""
     return np.asarray(ellipsoid_m, dtype=np.float64) - egm96_undulation_m(lon, lat)
+
+
+def datum_caveat(vertical_datum: str) -> str | None:
+    """What to tell the user when the DEM names a vertical CRS other than EGM96 (its heights are
+    still taken as EGM96 heights); None when it names EGM96 or none (the usual DEM).
+
+    Parameters
+    ----------
+    vertical_datum : str
+        :attr:`fm2plan.core.terrain.Terrain.vertical_datum` (``"<name> (DEM's vertical CRS)"`` for
+        a DEM with a compound CRS).
+    """
+    tag = " (DEM's vertical CRS)"
+    if not vertical_datum.endswith(tag) or GEOID_MODEL.lower() in vertical_datum.lower():
+        return None
+    name = vertical_datum[: -len(tag)]
+    return (
+        f"the DEM's heights are in {name}, taken as {GEOID_MODEL} heights for the WGS 84 ellipsoidal "
+        f"heights of the DJI routes (EGM2008 and national height datums differ from {GEOID_MODEL} by "
+        "up to a metre or two): check the heights against a known point before flying"
+    )

@@ -12,9 +12,10 @@ CSV's ``alt_m``), which Google Earth reads as heights above its EGM96 sea level
 (:mod:`fm2plan.inputs.geoid`: the DEM's datum is taken as EGM96). The document's description
 says so.
 
-A track is drawn through at most :data:`TRACK_POINTS` of its samples, every sample within
-:data:`TRACK_TOLERANCE_M` of the line (:func:`fm2plan.io.thinning.thin_with_deviation`; the
-deviation reached is in the line's description). Positions are rounded as in the CSV (7
+A track is drawn through few of its samples, every sample within :data:`TRACK_TOLERANCE_M` of
+the line (3D Douglas–Peucker, :func:`fm2plan.io.flightplans.thin_waypoints`), the tolerance
+raised up to :data:`TRACK_MAX_TOLERANCE_M` should that keep more than :data:`TRACK_POINTS`
+vertices; the tolerance used is in the line's description. Positions are rounded as in the CSV (7
 decimals of degrees; altitudes 2 decimals).
 """
 
@@ -26,10 +27,18 @@ import numpy as np
 
 from fm2plan.core.model import GROUND, Track
 
-__all__ = ["TRACK_POINTS", "TRACK_TOLERANCE_M", "mission_kml", "track_pieces", "write_mission_kml"]
+__all__ = [
+    "TRACK_MAX_TOLERANCE_M",
+    "TRACK_POINTS",
+    "TRACK_TOLERANCE_M",
+    "mission_kml",
+    "track_pieces",
+    "write_mission_kml",
+]
 
 TRACK_POINTS = 5_000  # vertices of one UAV's sortie, at most
-TRACK_TOLERANCE_M = 1.0  # no sample farther from its drawn line (unless TRACK_POINTS runs out)
+TRACK_TOLERANCE_M = 1.0  # no sample farther from its drawn line ...
+TRACK_MAX_TOLERANCE_M = 10.0  # ... unless TRACK_POINTS vertices need more, up to this
 # KML colours (aabbggrr)
 ZONE_COLOUR = "ff00a5ff"  # orange
 SECTOR_COLOURS = ("ffb4771f", "ff0e7fff", "ff2ca02c", "ff2827d6", "ffbd6794", "ff4b568c")
@@ -110,7 +119,7 @@ def mission_kml(
     from fastkml import features as kf
     from fastkml.enums import AltitudeMode
 
-    from fm2plan.io.thinning import thin_with_deviation
+    from fm2plan.io.flightplans import thin_waypoints
 
     by_kind: dict[str, list[dict]] = {}
     for f in features:
@@ -207,8 +216,13 @@ def mission_kml(
             )
             lines = []
             for sortie, a, b in track_pieces(tr):
-                keep, worst = thin_with_deviation(xyz[a:b], TRACK_POINTS, TRACK_TOLERANCE_M)
-                rows = a + np.asarray(keep, dtype=np.int64)
+                th = thin_waypoints(
+                    xyz[a:b],
+                    tolerance_m=TRACK_TOLERANCE_M,
+                    max_points=TRACK_POINTS,
+                    max_tolerance_m=TRACK_MAX_TOLERANCE_M,
+                )
+                rows = a + np.asarray(th.indices, dtype=np.int64)
                 label = tr.uav if sortie is None else f"{tr.uav} sortie {sortie}"
                 lines.append(
                     kf.Placemark(
@@ -216,7 +230,7 @@ def mission_kml(
                         description=(
                             f"{label}{'' if team is None else f' (team {team})'}: "
                             f"{_h_mm(tr.t[b - 1] - tr.t[a])} h:mm airborne, {b - a} samples drawn "
-                            f"through {len(rows)}, every one within {max(worst, 0.0):.2f} m; altitudes "
+                            f"through {len(rows)}, every one within {th.tolerance_m:.2f} m; altitudes "
                             "absolute (metres above mean sea level, the DEM's datum)"
                         ),
                         style_url=styles.StyleUrl(url=f"#track-{uavs.index(tr.uav) + 1}"),

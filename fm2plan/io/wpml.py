@@ -50,6 +50,7 @@ This module imports numpy and the standard library.
 from __future__ import annotations
 
 import io
+import logging
 import xml.etree.ElementTree as ET
 import zipfile
 from collections.abc import Sequence
@@ -83,6 +84,8 @@ HEADING_MODE = "followWayline"
 FINISH_ACTIONS = {"rtl": "goHome", "land": "autoLand", None: "noAction"}
 # a zip entry's time: fixed, so that a plan gives the same bytes every run
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
+
+log = logging.getLogger(__name__)
 
 ET.register_namespace("", KML_NS)
 ET.register_namespace("wpml", WPML_NS)
@@ -335,7 +338,12 @@ def write_wpml_kmz(job, track: Track, stem: str, indices, extra: dict) -> None:
     """The ``wpml`` format's writer (:mod:`fm2plan.io.formats`): ``<stem>.kmz`` of one UAV's
     sortie through the waypoint rows ``indices``; ``extra``: ``home``, ``takeoff``, ``landing``,
     ``rtl``, ``sortie`` of a sortie, empty for a plan without a launch site."""
+    from fm2plan.inputs.geoid import datum_caveat
+
     m = job.mission
+    caveat = datum_caveat(job.terrain.vertical_datum)
+    if caveat and stem in ("leader", "leader-sortie1"):  # once per run
+        log.warning("%s", caveat)
     template, waylines = wpml_documents(
         track,
         job.terrain,
