@@ -201,7 +201,9 @@ def test_mission_kml_is_valid_and_holds_the_zones_and_the_csv_tracks(run):
     doc = k.features[0]
     assert doc.name == mission.name and "absolute" in doc.description
     top = kml_folders(doc)
-    assert list(top) == ["Zones", "Tracks"]  # no no-fly zones, obstacles or sectors here
+    assert list(top) == ["Zones", "Sites", "Tracks"]  # no no-fly zones, obstacles or sectors here
+    (site,) = top["Sites"].features  # landing at the launch site
+    assert site.name == "launch" and site.kml_geometry.geometry.coords[0][:2] == mission.launch.at
     fc = json.loads((out / "mission.geojson").read_text())
     zones = [f for f in fc["features"] if f["properties"]["kind"] == "zone"]
     assert len(top["Zones"].features) == len(zones) >= 1

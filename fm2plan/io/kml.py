@@ -3,7 +3,8 @@
 
 Folders, in order: ``Zones`` (one polygon per search zone, its POA and area), ``Sectors`` (a
 several-team run: each team's sector), ``No-fly zones`` (polygons with their holes),
-``Obstacles`` (points and lines with their height), ``Tracks`` (a folder per team, if any, then
+``Obstacles`` (points and lines with their height), ``Sites`` (the launch and landing sites),
+``Tracks`` (a folder per team, if any, then
 per UAV, one line per sortie: the airborne samples of the CSV, ground time left out).
 
 Altitudes: the polygons and obstacles are clamped to the ground; the tracks are
@@ -32,6 +33,7 @@ __all__ = [
     "TRACK_POINTS",
     "TRACK_TOLERANCE_M",
     "mission_kml",
+    "mission_sites",
     "track_pieces",
     "write_mission_kml",
 ]
@@ -44,6 +46,7 @@ ZONE_COLOUR = "ff00a5ff"  # orange
 SECTOR_COLOURS = ("ffb4771f", "ff0e7fff", "ff2ca02c", "ff2827d6", "ffbd6794", "ff4b568c")
 NO_FLY_COLOUR = "ff0000ff"  # red
 OBSTACLE_COLOUR = "ff00ffff"  # yellow
+SITE_COLOUR = "ff00ff00"  # green
 TRACK_COLOURS = ("ff0000ff", "ffff0000", "ff00c000", "ffff00ff", "ff00ffff", "ffffff00")
 FILL_ALPHA = "50"
 
@@ -92,7 +95,12 @@ def _polygon(name: str, description: str, style: str, geom: dict):
 
 
 def mission_kml(
-    terrain, features: Sequence[dict], tracks: Sequence[tuple[str | None, Track]], *, name: str
+    terrain,
+    features: Sequence[dict],
+    tracks: Sequence[tuple[str | None, Track]],
+    *,
+    name: str,
+    sites: Sequence[tuple[str, tuple[float, float]]] = (),
 ) -> str:
     """The KML document of a run (module notes).
 
@@ -108,6 +116,8 @@ def mission_kml(
         Each UAV's track, with its team's name (None for a one-team run).
     name : str
         The document's name.
+    sites : sequence of (str, (lon, lat))
+        Named ground points (``launch``, ``landing``), degrees.
 
     Returns
     -------
@@ -199,6 +209,21 @@ def mission_kml(
                 )
             )
         folders.append(containers.Folder(name="Obstacles", features=marks))
+    if sites:
+        sheet.append(_style("site", SITE_COLOUR, 3))
+        folders.append(
+            containers.Folder(
+                name="Sites",
+                features=[
+                    kf.Placemark(
+                        name=label,
+                        style_url=styles.StyleUrl(url="#site"),
+                        kml_geometry=geometry.Point(geometry=geo.Point(float(at[0]), float(at[1]))),
+                    )
+                    for label, at in sites
+                ],
+            )
+        )
     if tracks:
         uavs = list(dict.fromkeys(tr.uav for _, tr in tracks))
         for k in range(len(uavs)):
@@ -265,13 +290,27 @@ def mission_kml(
     )
 
 
+def mission_sites(mission, team: str | None = None) -> list[tuple[str, tuple[float, float]]]:
+    """The launch and landing sites of a (one-team) mission, named for :func:`mission_kml`."""
+    out = []
+    who = "" if team is None else f" {team}"
+    if mission.launch is not None:
+        out.append((f"launch{who}", tuple(mission.launch.at)))
+        land = mission.landing.at if mission.landing is not None else None
+        if land is not None and tuple(land) != tuple(mission.launch.at):
+            out.append((f"landing{who}", tuple(land)))
+    return out
+
+
 def write_mission_kml(job, fc: dict) -> None:
     """The ``kml`` format's writer (:mod:`fm2plan.io.formats`): ``mission.kml`` of the run's
     zones, no-fly zones, obstacles and tracks into the job's staging folder."""
+    m = job.mission
     text = mission_kml(
         job.terrain,
         fc["features"],
         [(None, tr) for tr in job.result.formation.tracks],
-        name=job.mission.name,
+        name=m.name,
+        sites=mission_sites(m),
     )
     job.put("mission.kml", text)

@@ -220,7 +220,12 @@ def _render_top(mission: Mission, tr, stage: Path) -> None:
         from fm2plan.io import kml
 
         tracks = [(team.name, t) for r, team in zip(tr.results, mission.teams) for t in r.formation.tracks]
-        text = kml.mission_kml(tr.inputs.terrain, fc["features"], tracks, name=mission.name)
+        sites = [
+            s
+            for k, team in enumerate(mission.teams)
+            for s in kml.mission_sites(mission.team_mission(k), team.name)
+        ]
+        text = kml.mission_kml(tr.inputs.terrain, fc["features"], tracks, name=mission.name, sites=sites)
         (stage / KML[0]).write_text(text, encoding="utf-8")
     del fc
     (stage / "report.json").write_text(geojson.dumps(report(mission, tr), indent=2), encoding="utf-8")
