@@ -295,13 +295,33 @@ def test_a_teams_kml_holds_each_sector_and_each_teams_tracks(tmp_path, run):
                 },
             }
         )
+    outer = geojson.polygon_ring(terrain, square + [0.0, 300.0])
+    hole = geojson.polygon_ring(terrain, 0.5 * square + [g.x0 / 2 + 100, g.y0 / 2 + 350])[::-1]
+    no_fly = {
+        "type": "Feature",
+        "geometry": {"type": "Polygon", "coordinates": [outer, hole]},
+        "properties": {"kind": "no_fly", "area_m2": 1e5},
+    }
+    mast = {
+        "type": "Feature",
+        "geometry": {"type": "Point", "coordinates": outer[0][:2]},
+        "properties": {"kind": "obstacle", "name": "mast", "height_m": 80.0, "radius_m": 30.0},
+    }
     tracks = [("team-1", make_track(terrain)), ("team-2", make_track(terrain, dy=90.0, seed=1))]
-    text = mission_kml(terrain, feats, tracks, name="two teams")
+    sites = [("launch team-1", (outer[1][0], outer[1][1]))]
+    text = mission_kml(terrain, [*feats, no_fly, mast], tracks, name="two teams", sites=sites)
     path = tmp_path / "mission.kml"
     path.write_text(text, encoding="utf-8")
     doc = fkml.KML.parse(path, validate=True).features[0]
     top = kml_folders(doc)
-    assert list(top) == ["Sectors", "Tracks"]
+    assert list(top) == ["Sectors", "No-fly zones", "Obstacles", "Sites", "Tracks"]
+    (nf,) = top["No-fly zones"].features
+    (inner,) = nf.kml_geometry.geometry.interiors
+    assert np.allclose(np.array(nf.kml_geometry.geometry.exterior.coords)[:, :2], outer)
+    assert np.allclose(np.array(inner.coords)[:, :2], hole)  # the hole kept
+    (ob,) = top["Obstacles"].features
+    assert ob.name == "mast" and ob.kml_geometry.geometry.coords[0][:2] == tuple(outer[0][:2])
+    assert [pm.name for pm in top["Sites"].features] == ["launch team-1"]
     for pm, f in zip(top["Sectors"].features, feats):
         assert pm.name == f"sector {f['properties']['team']}"
         assert np.allclose(
