@@ -143,7 +143,7 @@ def test_every_kmz_waypoint_is_a_csv_row_in_both_height_references(run):
     assert sorted(p.name for p in out.iterdir()) == sorted(names)
     finish = {"land": "autoLand", "rtl": "goHome"}[mission.landing.mode if mission.landing else "land"]
     tube = mission.smoothing.tube_radius_m
-    n_kmz = 0
+    n_kmz = landing_rows = 0
     for uav in ("leader", "follower-1", "follower-2"):
         c = read_csv(out / f"{uav}.csv")
         for k in range(1, 5):
@@ -163,7 +163,13 @@ def test_every_kmz_waypoint_is_a_csv_row_in_both_height_references(run):
             w_pm = waylines.findall("kml:Document/kml:Folder/kml:Placemark", NS)
             plan = json.loads((out / f"{stem}.plan").read_text())
             n_plan = sum(1 for it in plan["mission"]["items"] if it["command"] == 16)
-            assert len(t_pm) == len(w_pm) == n_plan >= 2, stem
+            # a follower flies level to its ground spot before it descends: autoLand needs a
+            # last waypoint above it
+            spot = mine[-1]
+            off = np.hypot(c["x_m"][air[-1]] - c["x_m"][spot], c["y_m"][air[-1]] - c["y_m"][spot])
+            above = off > 1.0
+            landing_rows += int(above)
+            assert len(t_pm) == len(w_pm) == n_plan + int(above) >= 2, stem
             pos = np.array(
                 [[float(v) for v in wpml(p, "kml:Point/kml:coordinates").split(",")] for p in t_pm]
             )
@@ -174,8 +180,16 @@ def test_every_kmz_waypoint_is_a_csv_row_in_both_height_references(run):
             h = np.array([float(wpml(p, "wpml:height")) for p in t_pm])
             h_ell = np.array([float(wpml(p, "wpml:ellipsoidHeight")) for p in t_pm])
             exe = np.array([float(wpml(p, "wpml:executeHeight")) for p in w_pm])
-            rows = match_rows(c, air, pos[:, 0], pos[:, 1], h)
-            assert rows[0] == air[0] and rows[-1] == air[-1]
+            flown = np.flatnonzero(np.isin(np.arange(len(c["t_s"])), mine) & (c["phase"] != "ground"))
+            flown = flown[flown >= air[0]]
+            rows = match_rows(c, flown, pos[:, 0], pos[:, 1], h)
+            assert rows[0] == air[0] and rows[len(rows) - 1 - int(above)] == air[-1]
+            if above:  # above the ground spot, at the last airborne altitude: a landing row
+                assert c["phase"][rows[-1]] == "landing"
+                assert (
+                    np.hypot(c["x_m"][rows[-1]] - c["x_m"][spot], c["y_m"][rows[-1]] - c["y_m"][spot]) < 0.01
+                )
+                rows = rows[:-1]
             # WGS 84 ellipsoidal = EGM96 height + the geoid's undulation there
             assert np.abs(h_ell - h - egm96_undulation_m(pos[:, 0], pos[:, 1])).max() <= 0.011
             assert np.array_equal(exe, h_ell)
@@ -185,10 +199,10 @@ def test_every_kmz_waypoint_is_a_csv_row_in_both_height_references(run):
             # each leg flown in its planned time
             leg = np.linalg.norm(np.diff(p[rows], axis=0), axis=1) / np.diff(c["t_s"][rows])
             v = np.array([float(wpml(q, "wpml:waypointSpeed")) for q in w_pm])
-            assert np.abs(v[:-1] - np.clip(leg, 0.1, 15.0)).max() <= 0.02
+            assert np.abs(v[: len(leg)] - np.clip(leg, 0.1, 15.0)).max() <= 0.02
             rth = float(wpml(waylines, "kml:Document/wpml:missionConfig/wpml:globalRTHHeight"))
             assert rth == pytest.approx(h.max() - home_alt, abs=0.02)
-    assert n_kmz == 12
+    assert n_kmz == 12 and landing_rows > 0  # the followers' landings were checked
 
 
 def kml_folders(doc) -> dict:
@@ -257,6 +271,14 @@ def test_finish_action_follows_landing_return_and_the_launch_site():
             tr.xyz[air[0], 2] - home[2], abs=0.006
         )
         assert float(config(waylines, "globalTransitionalSpeed")) == 15.0  # DJI's limit, not 20
+    # a landing site off the last waypoint: one more waypoint above it (autoLand lands there)
+    spot = (launch[0] + 50.0, launch[1])
+    _, waylines = wpml_documents(tr, terrain, landing=spot, **kw)
+    pms = etree.fromstring(waylines.encode()).findall("kml:Document/kml:Folder/kml:Placemark", NS)
+    assert len(pms) == len(kw["indices"]) + 1
+    lon, lat = terrain.to_lonlat([spot[0]], [spot[1]])
+    assert wpml(pms[-1], "kml:Point/kml:coordinates") == f"{lon[0]:.7f},{lat[0]:.7f}"
+    assert wpml(pms[-1], "wpml:executeHeight") == wpml(pms[-2], "wpml:executeHeight")
     # no launch site: the plan ends in the air, the pilot takes over; the climb is min_agl_m
     free = make_track(terrain)
     _, waylines = wpml_documents(free, terrain, indices=[0, 50, 199], cruise_speed_mps=8.0, tolerance_m=5.0)

@@ -35,11 +35,13 @@ Flight
   (the first waypoint is its top, above the launch site); ``flyToWaylineMode: safely``. Without a
   launch site the climb is ``flight.min_agl_m`` and the route starts at its first waypoint;
 * end: ``wpml:finishAction`` ``goHome`` with ``landing.return: rtl``, ``autoLand`` with ``land``
-  (the last waypoint is above the landing site), ``noAction`` without a launch site (the plan ends
-  in the air: the pilot takes over); ``globalRTHHeight`` (relative to the take-off point) the
-  highest waypoint above the launch site, or without one above the lowest ground under the
-  waypoints (a return home is then at least as high as the route wherever the UAV took off
-  from); ``exitOnRCLost: goContinue`` (the route is the deconflicted plan).
+  (the last waypoint is above the landing site: one is added there, at the altitude of the last,
+  when a follower's plan flies level to its ground spot before it descends), ``noAction``
+  without a launch site (the plan ends in the air: the pilot takes over);
+* ``globalRTHHeight`` (relative to the take-off point): the highest waypoint above the launch
+  site, or without one above the lowest ground under the waypoints (a return home is then at
+  least as high as the route wherever the UAV took off from); ``exitOnRCLost: goContinue``
+  (the route is the deconflicted plan).
 
 The aircraft is declared as a DJI M30T (``droneEnumValue`` 67, sub 1, camera 53): DJI Pilot 2
 converts a route to the aircraft it is loaded on. DJI's aircraft are multirotors.
@@ -51,6 +53,7 @@ from __future__ import annotations
 
 import io
 import logging
+import math
 import xml.etree.ElementTree as ET
 import zipfile
 from collections.abc import Sequence
@@ -81,6 +84,7 @@ DRONE = (67, 1)  # M30T: wpml:droneEnumValue, wpml:droneSubEnumValue
 PAYLOAD = (53, 0)  # M30T camera: wpml:payloadEnumValue, wpml:payloadPositionIndex
 TURN_MODE = "toPointAndPassWithContinuityCurvature"
 HEADING_MODE = "followWayline"
+LANDING_SAME_SPOT_M = 1.0  # autoLand: farther than this from the last waypoint, one more above it
 FINISH_ACTIONS = {"rtl": "goHome", "land": "autoLand", None: "noAction"}
 # a zip entry's time: fixed, so that a plan gives the same bytes every run
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
@@ -175,6 +179,7 @@ def _turn(parent, damping_m: float) -> None:
 def _text(root, comment: str) -> str:
     ET.indent(root, space="  ")
     body = ET.tostring(root, encoding="unicode")
+    comment = comment.replace("--", "- -")  # no "--" in an XML comment
     return f'<?xml version="1.0" encoding="UTF-8"?>\n<!-- {comment} -->\n{body}\n'
 
 
@@ -231,6 +236,19 @@ def wpml_documents(
         raise ValueError("indices must be a non-empty 1D array")
     xyz = np.asarray(track.xyz, dtype=np.float64)[idx]
     t = np.asarray(track.t, dtype=np.float64)[idx]
+    if home is not None and landing is not None and not rtl:
+        # autoLand descends where the route ends: a last waypoint above the landing site, at the
+        # last one's altitude, as the plan's landing flies level over its ground spot first
+        off = math.hypot(float(landing[0]) - xyz[-1, 0], float(landing[1]) - xyz[-1, 1])
+        if off > LANDING_SAME_SPOT_M:
+            v = (
+                float(np.linalg.norm(xyz[-1] - xyz[-2]) / (t[-1] - t[-2]))
+                if len(t) > 1 and t[-1] > t[-2]
+                else 0.0
+            )
+            v = min(max(v, 1.0), float(cruise_speed_mps))
+            xyz = np.vstack([xyz, [float(landing[0]), float(landing[1]), xyz[-1, 2]]])
+            t = np.r_[t, t[-1] + off / v]
     lon, lat = terrain.to_lonlat(xyz[:, 0], xyz[:, 1])
     lon, lat = np.round(np.asarray(lon, float), 7), np.round(np.asarray(lat, float), 7)
     h_geoid = np.round(xyz[:, 2], 2)
@@ -255,7 +273,7 @@ def wpml_documents(
         finish = finish_action(None)
     what = f"{name} {track.uav}" + (f" sortie {sortie}" if sortie is not None else "")
     comment = (
-        f"fm2plan: {what.strip()}; {len(idx)} waypoints. Heights: template.kml wpml:height in "
+        f"fm2plan: {what.strip()}; {len(xyz)} waypoints. Heights: template.kml wpml:height in "
         f"{GEOID_MODEL} (the DEM's datum: {terrain.vertical_datum}), wpml:ellipsoidHeight and "
         f"waylines.wpml wpml:executeHeight WGS 84 ellipsoidal = height + {GEOID_MODEL} geoid "
         "undulation; metres"
@@ -288,7 +306,7 @@ def wpml_documents(
     _heading(folder, "globalWaypointHeadingParam")
     _w(folder, "globalWaypointTurnMode", TURN_MODE)
     _w(folder, "globalUseStraightLine", "1")
-    for k in range(len(idx)):
+    for k in range(len(xyz)):
         pm = _k(folder, "Placemark")
         point(pm, k)
         _w(pm, "ellipsoidHeight", float(h_ell[k]))
@@ -311,7 +329,7 @@ def wpml_documents(
     _w(folder, "executeHeightMode", "WGS84")
     _w(folder, "waylineId", "0")
     _w(folder, "autoFlightSpeed", speed)
-    for k in range(len(idx)):
+    for k in range(len(xyz)):
         pm = _k(folder, "Placemark")
         point(pm, k)
         _w(pm, "executeHeight", float(h_ell[k]))
