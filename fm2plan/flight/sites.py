@@ -16,7 +16,7 @@ import numpy as np
 
 from fm2plan.core.clearance import Clearance
 from fm2plan.core.model import Path2D
-from fm2plan.coverage.sensors import lane_spacing_of
+from fm2plan.coverage.sensors import route_spacing_of
 from fm2plan.errors import InputError
 from fm2plan.flight.takeoff_landing import Sites, runway_heading, runway_lengths
 from fm2plan.flight.transit import turn_width
@@ -101,7 +101,7 @@ def sortie_sites(mission, terrain, airspace, zigzag: Path2D, clearance: Clearanc
     length = stub + glide + roll + g.cell
     w = turn_width(
         mission.offsets,
-        lane_spacing_m=lane_spacing_of(mission),
+        lane_spacing_m=route_spacing_of(mission),
         tube_radius_m=mission.smoothing.tube_radius_m,
         cell_m=g.cell,
         min_separation_m=mission.formation.min_separation_m,

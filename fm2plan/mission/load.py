@@ -33,6 +33,7 @@ from fm2plan.mission.schema import (
     MAX_HEIGHT_M,
     MAX_SPEED_MPS,
     MAX_TEAMS,
+    PATTERN_NAMES,
     SENSOR_KINDS,
     SHAPES,
     AirspaceConfig,
@@ -349,8 +350,13 @@ def _coverage(sec: _Section) -> CoverageConfig:
     if start is not None:
         start = _lonlat(start, sec.path("start"))
     turnaround = sec.number("turnaround_m", CoverageConfig.turnaround_m, ge=0, le=MAX_HEIGHT_M)
+    pattern = sec.string("pattern", CoverageConfig.pattern)
+    if pattern not in PATTERN_NAMES:
+        raise MissionError(f"must be one of {', '.join(PATTERN_NAMES)}, got {pattern!r}", sec.path("pattern"))
     sec.done()
-    return CoverageConfig(lane_spacing_m=spacing, sensor=sensor, start=start, turnaround_m=turnaround)
+    return CoverageConfig(
+        lane_spacing_m=spacing, sensor=sensor, start=start, turnaround_m=turnaround, pattern=pattern
+    )
 
 
 def _sensor(sec: _Section, coverage: CoverageConfig) -> DetectionSensorConfig:
@@ -646,9 +652,13 @@ def _check_shape_separation(m: Mission) -> None:
     closest = min((math.dist(a, b) for i, a in enumerate(pts) for b in pts[i + 1 :]), default=math.inf)
     if closest < sep:
         field = "formation.offsets_m" if m.formation.shape == "custom" else "formation.spacing_m"
+        abreast = ""
+        if m.coverage.pattern == "pos" and m.formation.shape in ("triangle", "pyramid"):
+            field = "coverage.pattern"
+            abreast = " (coverage.pattern pos flies the followers abreast at whole lane widths)"
         raise MissionError(
             f"two UAVs of the shape are {closest:g} m apart, closer than "
-            f"formation.min_separation_m ({sep:g} m)",
+            f"formation.min_separation_m ({sep:g} m){abreast}",
             field,
         )
 

@@ -18,8 +18,10 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from fm2plan.core.envelope import Envelope
+from fm2plan.core.sensors import DEFAULT_LANE_SPACING_M
 
 __all__ = [
+    "DEFAULT_LANE_SPACING_M",
     "DEFAULT_OUTPUT_DIR",
     "DEFAULT_SEED",
     "DEFAULT_TEAM_NAME",
@@ -30,6 +32,7 @@ __all__ = [
     "MAX_HEIGHT_M",
     "MAX_SPEED_MPS",
     "MAX_TEAMS",
+    "PATTERN_NAMES",
     "SHAPES",
     "AirspaceConfig",
     "AreaConfig",
@@ -127,8 +130,10 @@ class SensorConfig:
     overlap: float = 0.2
 
 
-DEFAULT_LANE_SPACING_M = 150.0  # the swath sensor's lanes when coverage.lane_spacing_m is not given
 SENSOR_KINDS = ("swath", "camera", "sweep_width")
+#: ``coverage.pattern``: the paper's zigzag of least length, or the formation swept abreast in the
+#: order of probability found per second (:mod:`fm2plan.coverage.patterns`)
+PATTERN_NAMES = ("paper", "pos")
 DETECTION_LAWS = ("definite", "inverse-cube", "exponential")
 
 
@@ -152,6 +157,7 @@ class CoverageConfig:
     sensor: SensorConfig | None = None
     start: tuple[float, float] | None = None  # lon, lat
     turnaround_m: float | None = None  # transects extended beyond the zone edge (None: auto)
+    pattern: str = "paper"  # PATTERN_NAMES: the paper's zigzag, or the POS-rate sweep abreast
 
 
 @dataclass(frozen=True)
@@ -280,13 +286,19 @@ class Mission:
 
     @property
     def offsets(self) -> tuple[tuple[float, float, float], ...]:
-        """Follower offsets [back, right, up] in the leader's frame, metres."""
+        """Follower offsets [back, right, up] in the leader's frame, metres; under
+        ``coverage.pattern: pos`` a triangle's and a pyramid's followers fly abreast at whole
+        lane widths (:func:`fm2plan.mission.sensing.abreast_offsets`)."""
         f = self.formation
         s = f.spacing_m
         if f.shape == "custom":
             return f.offsets_m or ()
         if f.shape == "leader-only":
             return ()
+        if self.coverage.pattern == "pos" and f.shape in ("triangle", "pyramid"):
+            from fm2plan.mission.sensing import abreast_offsets, lane_spacing_of
+
+            return abreast_offsets(f.shape, s, lane_spacing_of(self))
         if f.shape == "line":
             return ((s, 0.0, 0.0), (2 * s, 0.0, 0.0))
         if f.shape == "triangle":

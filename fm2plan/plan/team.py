@@ -22,7 +22,7 @@ import numpy as np
 from fm2plan.core.clearance import Clearance
 from fm2plan.core.geodesy import lonlat_step
 from fm2plan.core.model import Formation, Grid, Mixture, Path2D, Path3D, Zones
-from fm2plan.coverage.sensors import lane_spacing_of
+from fm2plan.coverage.sensors import route_spacing_of
 from fm2plan.errors import InfeasibleError, InputError
 from fm2plan.mission import Mission
 from fm2plan.plan.options import formation_options, smooth_options
@@ -397,7 +397,7 @@ def turnaround_m(mission: Mission, inputs: Inputs) -> float:
     if ta is None:
         ta = default_turnaround_m(
             tube_radius_m=mission.smoothing.tube_radius_m,
-            lane_spacing_m=lane_spacing_of(mission),
+            lane_spacing_m=route_spacing_of(mission),
             cell_m=inputs.grid.cell,
             envelope=mission.envelope,
         )
@@ -411,9 +411,13 @@ def zigzag_stage(
     others: np.ndarray | None = None,
     *,
     clearance: Clearance | None = None,
+    prob: np.ndarray | None = None,
 ) -> Path2D:
-    """Zones -> the coverage pattern's route (the paper's zigzag of least length; ``others``:
-    cells of other teams' sectors, which the links between this sector's pieces go around)."""
+    """Zones -> the route of the mission's ``coverage.pattern`` (``paper``: the paper's zigzag of
+    least length; ``pos``: the formation's full width, in the order of probability found per
+    second; ``others``: cells of other teams' sectors, which the links between this sector's
+    pieces go around). ``prob``: the probability per planning cell (:attr:`Result.prob`), which
+    ``pos`` orders by; computed from the mission when not given."""
     from fm2plan.coverage.patterns import pattern_for
 
     start = None
@@ -438,9 +442,27 @@ def zigzag_stage(
     forbidden = clearance.no_fly_zones
     if others is not None and others.any():
         forbidden = others if forbidden is None else (forbidden | others)
-    return pattern_for("paper").route(
-        zones, lane_spacing_m=lane_spacing_of(mission), start_xy=start, turnaround_m=ta, forbidden=forbidden
+    pattern = mission.coverage.pattern
+    if pattern == "pos" and prob is None:
+        prob = zone_weight(mission, inputs)
+    return pattern_for(pattern).route(
+        zones,
+        lane_spacing_m=route_spacing_of(mission),
+        start_xy=start,
+        turnaround_m=ta,
+        forbidden=forbidden,
+        prob=prob if pattern == "pos" else None,
     )
+
+
+def zone_weight(mission: Mission, inputs: Inputs) -> np.ndarray:
+    """The probability per planning cell the zones were drawn from (:attr:`Result.prob`): the
+    raster's, else the mixture's (fitted again: the fit is seeded, so it is the run's)."""
+    if inputs.prob is not None:
+        return inputs.prob
+    from fm2plan.coverage.fit import mixture_grid
+
+    return mixture_grid(fit_stage(mission, inputs), inputs.grid)
 
 
 def smooth_stage(
@@ -553,7 +575,17 @@ def run(
     steps = [
         ("fit", lambda: fit_stage(mission, inputs), "mixture"),
         ("skeleton", lambda: skeleton_stage(mission, inputs, result.mixture, clearance=clr()), "zones"),
-        ("zigzag", lambda: zigzag_stage(mission, inputs, result.zones, clearance=clr()), "zigzag"),
+        (
+            "zigzag",
+            lambda: zigzag_stage(
+                mission,
+                inputs,
+                result.zones,
+                clearance=clr(),
+                prob=result.prob if mission.coverage.pattern == "pos" else None,
+            ),
+            "zigzag",
+        ),
         ("smooth", lambda: smooth_stage(mission, inputs, result.zigzag, clearance=clr()), "leader"),
         (
             "formation",

@@ -33,7 +33,7 @@ import numpy as np
 
 from fm2plan.core.clearance import widest_offset_m
 from fm2plan.core.model import Formation, Track
-from fm2plan.coverage.sensors import lane_spacing_of
+from fm2plan.coverage.sensors import route_spacing_of
 from fm2plan.errors import Fm2planError, InfeasibleError
 from fm2plan.mission import Mission
 
@@ -76,7 +76,10 @@ def plan_team(mission: Mission, inputs, zones, others=None, clearance=None):
     t = time.perf_counter()
     if clearance is None:  # the team's shape sets its margins
         clearance = pipeline.build_clearance(mission, inputs)
-    result.zigzag = pipeline.zigzag_stage(mission, inputs, zones, others=others, clearance=clearance)
+    prob = pipeline.zone_weight(mission, inputs) if mission.coverage.pattern == "pos" else None
+    result.zigzag = pipeline.zigzag_stage(
+        mission, inputs, zones, others=others, clearance=clearance, prob=prob
+    )
     result.timings_s["zigzag"] = time.perf_counter() - t
     t = time.perf_counter()
     result.leader = pipeline.smooth_stage(mission, inputs, result.zigzag, clearance=clearance)
@@ -183,7 +186,7 @@ def plan_teams(
         base.zones,
         base.prob,
         K,
-        lane_spacing_m=lane_spacing_of(mission),
+        lane_spacing_m=route_spacing_of(mission),
         cruise_mps=mission.envelope.cruise_speed_mps,
         gap_m=gap,
         launch_xy=launches,

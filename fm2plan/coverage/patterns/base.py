@@ -9,7 +9,7 @@ import numpy as np
 
 from fm2plan.core.model import Path2D, Zones
 
-__all__ = ["PATTERNS", "Pattern", "ZigzagPattern", "pattern_for"]
+__all__ = ["PATTERNS", "Pattern", "PosPattern", "ZigzagPattern", "pattern_for"]
 
 
 class Pattern(Protocol):
@@ -29,8 +29,10 @@ class Pattern(Protocol):
         start_xy=None,
         turnaround_m: float = 0.0,
         forbidden: np.ndarray | None = None,
+        prob: np.ndarray | None = None,
     ) -> Path2D:
-        """The route over ``zones`` with lanes ``lane_spacing_m`` apart."""
+        """The route over ``zones`` with lanes ``lane_spacing_m`` apart (``prob``: probability
+        per planning cell, for the patterns that order by it)."""
 
 
 @dataclass(frozen=True)
@@ -47,6 +49,7 @@ class ZigzagPattern:
         start_xy=None,
         turnaround_m: float = 0.0,
         forbidden: np.ndarray | None = None,
+        prob: np.ndarray | None = None,
     ) -> Path2D:
         from fm2plan.coverage.patterns.zigzag import zigzag
 
@@ -59,7 +62,38 @@ class ZigzagPattern:
         )
 
 
-PATTERNS: dict[str, Pattern] = {"paper": ZigzagPattern()}
+@dataclass(frozen=True)
+class PosPattern:
+    """The paper's transects in the order of least expected time to detection:
+    :func:`fm2plan.coverage.patterns.pos.pos_route` (``prob`` required)."""
+
+    name: str = "pos"
+
+    def route(
+        self,
+        zones: Zones,
+        *,
+        lane_spacing_m: float,
+        start_xy=None,
+        turnaround_m: float = 0.0,
+        forbidden: np.ndarray | None = None,
+        prob: np.ndarray | None = None,
+    ) -> Path2D:
+        from fm2plan.coverage.patterns.pos import pos_route
+
+        if prob is None:
+            raise ValueError("the pos pattern needs the probability per cell (prob)")
+        return pos_route(
+            zones,
+            lane_spacing_m=lane_spacing_m,
+            prob=prob,
+            start_xy=start_xy,
+            turnaround_m=turnaround_m,
+            forbidden=forbidden,
+        )
+
+
+PATTERNS: dict[str, Pattern] = {"paper": ZigzagPattern(), "pos": PosPattern()}
 
 
 def pattern_for(name: str = "paper") -> Pattern:

@@ -27,7 +27,7 @@ from fm2plan.errors import InputError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["default_turnaround_m", "zigzag"]
+__all__ = ["default_turnaround_m", "join_route", "zigzag", "zone_transects"]
 
 EXACT_MAX_ZONES = 8  # exact (Held–Karp) zone order up to this many zones, greedy + 2-opt beyond
 GAP_TOLERANCE = 1.25  # insert transects where neighbours are farther apart than this × spacing
@@ -182,27 +182,8 @@ def zigzag(
         if start.shape != (2,) or not np.all(np.isfinite(start)):
             raise InputError("start must be a finite (x, y) point", "coverage.start")
 
-    grid = zones.grid
-    ways = []  # per zone: list of 4 (vertices (m,2), kinds (m,)) variants
-    labels_used = []
-    for z in zones.zones:
-        tr = _zone_transects(
-            zones.labels == z.label,
-            z.axis,
-            grid,
-            spacing,
-            turnaround=turnaround,
-            labels=zones.labels,
-            forbidden=forbidden,
-        )
-        if len(tr) == 0:
-            log.warning("zigzag: zone %d has no transect (axis outside the zone?)", z.label)
-            continue
-        ways.append(_variants(tr))
-        labels_used.append(z.label)
-        log.debug("zigzag: zone %d, %d transects", z.label, len(tr))
-    if not ways:
-        raise InputError("no zone has a usable transect", "zigzag")
+    labels_used, trs = zone_transects(zones, spacing, turnaround_m=turnaround, forbidden=forbidden)
+    ways = [_variants(tr) for tr in trs]
 
     k = len(ways)
     entry = np.array([[w[0][0] for w in zw] for zw in ways])  # (k, 4, 2)
@@ -217,14 +198,96 @@ def zigzag(
         seq = _order_exact(inner, hop, first)
     else:
         seq = _order_heuristic(inner, hop, first)
+    return join_route(
+        [ways[zi][v] for zi, v in seq],
+        [labels_used[zi] for zi, _ in seq],
+        zones.grid,
+        spacing,
+        forbidden,
+        turnaround=turnaround,
+    )
 
+
+def zone_transects(
+    zones: Zones, lane_spacing_m: float, *, turnaround_m: float = 0.0, forbidden: np.ndarray | None = None
+) -> tuple[list[int], list[np.ndarray]]:
+    """Every zone's transects (:func:`zigzag` Notes steps 1-5).
+
+    Parameters
+    ----------
+    zones : Zones
+    lane_spacing_m, turnaround_m : float, metres
+    forbidden : ndarray, shape (nx, ny), bool, optional
+
+    Returns
+    -------
+    labels : list of int
+        The zones that have a transect, in the order of ``zones.zones``.
+    transects : list of ndarray, shape (n, 2, 2), float64, metres
+        Their transects in order along the axis, each as its (left end, right end).
+
+    Raises
+    ------
+    InputError
+        No zone has a usable transect.
+    """
+    grid = zones.grid
+    trs, labels_used = [], []
+    for z in zones.zones:
+        tr = _zone_transects(
+            zones.labels == z.label,
+            z.axis,
+            grid,
+            float(lane_spacing_m),
+            turnaround=float(turnaround_m),
+            labels=zones.labels,
+            forbidden=forbidden,
+        )
+        if len(tr) == 0:
+            log.warning("zigzag: zone %d has no transect (axis outside the zone?)", z.label)
+            continue
+        trs.append(tr)
+        labels_used.append(z.label)
+        log.debug("zigzag: zone %d, %d transects", z.label, len(tr))
+    if not trs:
+        raise InputError("no zone has a usable transect", "zigzag")
+    return labels_used, trs
+
+
+def join_route(
+    pieces: list[tuple[np.ndarray, np.ndarray]],
+    labels: list[int],
+    grid,
+    lane_spacing_m: float,
+    forbidden: np.ndarray | None = None,
+    *,
+    turnaround: float = 0.0,
+) -> Path2D:
+    """The zones' ways, in the order flown, joined into one route.
+
+    Parameters
+    ----------
+    pieces : list of (vertices (m, 2) metres, kinds (m,) int8)
+        Each zone's way (its transects and the links between them), in the order flown.
+    labels : list of int
+        Their zones' labels.
+    grid : Grid
+    lane_spacing_m : float, metres
+        The route's lane spacing (:attr:`Path2D.lane_spacing_m`).
+    forbidden : ndarray, shape (nx, ny), bool, optional
+        Links crossing these cells are routed around them (:func:`route_links`).
+    turnaround : float, metres
+        For the log line only.
+
+    Returns
+    -------
+    Path2D, tagged as :func:`zigzag` says.
+    """
     xy, kind, zone = [], [], []
-    for n, (zi, v) in enumerate(seq):
-        verts, kinds = ways[zi][v]
-        lab = labels_used[zi]
+    for n, ((verts, kinds), lab) in enumerate(zip(pieces, labels)):
         kk = kinds.copy()
         zz = np.full(len(verts), lab, np.int32)
-        if n < len(seq) - 1:
+        if n < len(pieces) - 1:
             kk[-1] = TRANSIT
             zz[-1] = 0
         else:
@@ -240,13 +303,13 @@ def zigzag(
     total = path_length(xy)
     log.info(
         "zigzag: %d zone(s), %d vertices, %.0f m (%.0f m of transects, turnaround %.4g m)",
-        k,
+        len(pieces),
         len(xy),
         total,
         _length_kind(xy, kind, TRANSECT),
         turnaround,
     )
-    return Path2D(xy=xy, kind=kind, zone=zone, lane_spacing_m=spacing)
+    return Path2D(xy=xy, kind=kind, zone=zone, lane_spacing_m=float(lane_spacing_m))
 
 
 # ----------------------------------------------------------------------------------- geometry
