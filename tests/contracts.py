@@ -204,7 +204,8 @@ Why this order:
   subclasses and never exits the process. Optional engines (Dask, plotly) are imported inside the
   function that needs them, never at a module's top.
 
-Where does X go: a new sensor goes in `fm2plan/coverage/sensors.py`; a new search pattern is a module
+Where does X go: a new sensor goes in `fm2plan/core/sensors.py` (and one line in
+`fm2plan/mission/sensing.py`); a new search pattern is a module
 of `fm2plan/coverage/patterns/`; wind belongs to `fm2plan/flight/` (the time model and the smoothing
 speeds), with its input file read in a module of `fm2plan/inputs/`; a new output format is one writer
 module in `fm2plan/io/` plus one line in `fm2plan/io/formats.py`.

@@ -146,7 +146,6 @@ def test_pos_lanes_tile_the_ground_with_every_uav(tmp_path, flat):
     per_m, leader_alone, n = new_ground_per_m(out, w)
     assert n == 3
     assert leader_alone <= 1.05 * w  # one UAV sweeps one lane width per metre (the measure's unit)
-    print("NEWGROUND", flat, per_m / w, leader_alone / w, n)
     assert per_m >= 0.9 * n * w, (per_m / w, n)
     assert check_run(m, out)["violations"] == []
 
@@ -193,9 +192,22 @@ def test_pos_order_finds_the_target_sooner_than_the_paper(tmp_path):
     T = paper["end_s"]
     for share in (0.25, 0.5):
         a, b = _pos_at(paper["first"], share * T), _pos_at(pos["first"], share * T)
-        print("POSAT", share, a, b)
         assert b >= a + 0.15, (share, a, b)
     assert pos["pos"] >= paper["pos"] - 0.02
     # the expected time to detection (the order's objective) is shorter
     et = {k: float(np.where(np.isfinite(v["first"]), v["first"], v["end_s"]).mean()) for k, v in runs.items()}
     assert et["pos"] < 0.8 * et["paper"], et
+
+
+def test_the_zigzag_stage_alone_gives_the_runs_route(tmp_path):
+    """``fm2plan zigzag`` from a skeleton file has no mixture: it fits again (seeded) and orders
+    the lanes by the same probability as ``run``."""
+    from fm2plan.plan.team import load_inputs, run, zigzag_stage
+
+    m = load_mission(_golden_pos(tmp_path, flat=True))
+    inputs = load_inputs(m)
+    whole = run(m, until="zigzag", inputs=inputs)
+    alone = zigzag_stage(m, inputs, whole.zones)
+    np.testing.assert_array_equal(alone.xy, whole.zigzag.xy)
+    np.testing.assert_array_equal(alone.kind, whole.zigzag.kind)
+    assert alone.lane_spacing_m == whole.zigzag.lane_spacing_m == 3 * lane_spacing_of(m)

@@ -22,7 +22,7 @@ import numpy as np
 from fm2plan.core.clearance import Clearance
 from fm2plan.core.geodesy import lonlat_step
 from fm2plan.core.model import Formation, Grid, Mixture, Path2D, Path3D, Zones
-from fm2plan.coverage.sensors import route_spacing_of
+from fm2plan.coverage.sensors import lane_spacing_of, route_spacing_of
 from fm2plan.errors import InfeasibleError, InputError
 from fm2plan.mission import Mission
 from fm2plan.plan.options import formation_options, smooth_options
@@ -390,17 +390,23 @@ def _warn_beyond_cliffs(mission: Mission, inputs: Inputs, band, weight: np.ndarr
 
 
 def turnaround_m(mission: Mission, inputs: Inputs) -> float:
-    """``coverage.turnaround_m``, or its default for the tube and the vehicle."""
+    """``coverage.turnaround_m``, or its default for the tube and the vehicle; with the
+    formation abreast (``coverage.pattern: pos``) the default is longer by the followers'
+    largest ``back`` offset, so that they too fly their lanes to the zone edge and beyond
+    before the turn (they are that far behind the leader)."""
     from fm2plan.coverage.patterns.zigzag import default_turnaround_m
 
     ta = mission.coverage.turnaround_m
     if ta is None:
+        route = route_spacing_of(mission)
         ta = default_turnaround_m(
             tube_radius_m=mission.smoothing.tube_radius_m,
-            lane_spacing_m=route_spacing_of(mission),
+            lane_spacing_m=route,
             cell_m=inputs.grid.cell,
             envelope=mission.envelope,
         )
+        if route > lane_spacing_of(mission) * (1 + 1e-9):
+            ta += max([0.0, *(float(o[0]) for o in mission.offsets)])
     return ta
 
 
