@@ -211,3 +211,14 @@ def test_the_zigzag_stage_alone_gives_the_runs_route(tmp_path):
     np.testing.assert_array_equal(alone.xy, whole.zigzag.xy)
     np.testing.assert_array_equal(alone.kind, whole.zigzag.kind)
     assert alone.lane_spacing_m == whole.zigzag.lane_spacing_m == 3 * lane_spacing_of(m)
+
+
+def test_a_fixed_wing_keeps_its_shape_under_pos(tmp_path):
+    """Followers a lane to the side of a fixed-wing's U-turn would fly below its minimum speed:
+    its triangle keeps the paper's slots and lanes (only the order changes)."""
+    data = _base(tmp_path)
+    data["flight"] = {"vehicle": "fixed-wing", "cruise_speed_mps": 16, "max_speed_mps": 20}
+    pos = parse_mission(data, tmp_path)
+    data["coverage"]["pattern"] = "paper"
+    paper = parse_mission(data, tmp_path)
+    assert pos.offsets == paper.offsets and route_spacing_of(pos) == lane_spacing_of(pos)

@@ -285,17 +285,24 @@ class Mission:
         )
 
     @property
+    def fixed_wing(self) -> bool:
+        """The mission's UAVs are fixed-wing."""
+        return self.flight.vehicle == "fixed-wing"
+
+    @property
     def offsets(self) -> tuple[tuple[float, float, float], ...]:
         """Follower offsets [back, right, up] in the leader's frame, metres; under
-        ``coverage.pattern: pos`` a triangle's and a pyramid's followers fly abreast at whole
-        lane widths (:func:`fm2plan.mission.sensing.abreast_offsets`)."""
+        ``coverage.pattern: pos`` a multirotor triangle's and pyramid's followers fly abreast at
+        whole lane widths (:func:`fm2plan.mission.sensing.abreast_offsets`). A fixed-wing keeps
+        its shape: followers a lane or more to the side of its U-turns between neighbouring
+        lanes would fly below its minimum speed on the inside of the turn."""
         f = self.formation
         s = f.spacing_m
         if f.shape == "custom":
             return f.offsets_m or ()
         if f.shape == "leader-only":
             return ()
-        if self.coverage.pattern == "pos" and f.shape in ("triangle", "pyramid"):
+        if self.coverage.pattern == "pos" and f.shape in ("triangle", "pyramid") and not self.fixed_wing:
             from fm2plan.mission.sensing import abreast_offsets, lane_spacing_of
 
             return abreast_offsets(f.shape, s, lane_spacing_of(self))

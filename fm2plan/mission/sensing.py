@@ -148,7 +148,7 @@ def route_spacing_of(mission) -> float:
     if mission.coverage.pattern != "pos":
         return w
     n = abreast_columns(mission.offsets, w)
-    if n == 1 and any(abs(float(o[1])) > 0 for o in mission.offsets):
+    if n == 1 and mission.formation.shape == "custom" and any(abs(float(o[1])) > 0 for o in mission.offsets):
         log.warning(
             "coverage.pattern pos: the formation's slots are not %.1f m lanes abreast, symmetric about "
             "the leader; its lanes stay %.1f m apart",

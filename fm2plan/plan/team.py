@@ -14,7 +14,7 @@ import logging
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -22,7 +22,7 @@ import numpy as np
 from fm2plan.core.clearance import Clearance
 from fm2plan.core.geodesy import lonlat_step
 from fm2plan.core.model import Formation, Grid, Mixture, Path2D, Path3D, Zones
-from fm2plan.coverage.sensors import lane_spacing_of, route_spacing_of
+from fm2plan.coverage.sensors import route_spacing_of
 from fm2plan.errors import InfeasibleError, InputError
 from fm2plan.mission import Mission
 from fm2plan.plan.options import formation_options, smooth_options
@@ -390,23 +390,18 @@ def _warn_beyond_cliffs(mission: Mission, inputs: Inputs, band, weight: np.ndarr
 
 
 def turnaround_m(mission: Mission, inputs: Inputs) -> float:
-    """``coverage.turnaround_m``, or its default for the tube and the vehicle; with the
-    formation abreast (``coverage.pattern: pos``) the default is longer by the followers'
-    largest ``back`` offset, so that they too fly their lanes to the zone edge and beyond
-    before the turn (they are that far behind the leader)."""
+    """``coverage.turnaround_m``, or its default for the tube and the vehicle (at the spacing of
+    the formation's path lanes, :func:`fm2plan.mission.sensing.route_spacing_of`)."""
     from fm2plan.coverage.patterns.zigzag import default_turnaround_m
 
     ta = mission.coverage.turnaround_m
     if ta is None:
-        route = route_spacing_of(mission)
         ta = default_turnaround_m(
             tube_radius_m=mission.smoothing.tube_radius_m,
-            lane_spacing_m=route,
+            lane_spacing_m=route_spacing_of(mission),
             cell_m=inputs.grid.cell,
             envelope=mission.envelope,
         )
-        if route > lane_spacing_of(mission) * (1 + 1e-9):
-            ta += max([0.0, *(float(o[0]) for o in mission.offsets)])
     return ta
 
 
@@ -449,15 +444,32 @@ def zigzag_stage(
     if others is not None and others.any():
         forbidden = others if forbidden is None else (forbidden | others)
     pattern = mission.coverage.pattern
-    if pattern == "pos" and prob is None:
+    if pattern != "pos":
+        return pattern_for(pattern).route(
+            zones,
+            lane_spacing_m=route_spacing_of(mission),
+            start_xy=start,
+            turnaround_m=ta,
+            forbidden=forbidden,
+        )
+    from fm2plan.flight.time_model import TimeModel
+
+    if prob is None:
         prob = zone_weight(mission, inputs)
-    return pattern_for(pattern).route(
+    route = pattern_for(pattern)
+    if mission.envelope.fixed_wing:
+        # a fixed-wing turns back onto the link from a zone's last lane to the lanes before its
+        # first one at its full turn radius, which the time model (stops at vertices) does not
+        # see: on a mountain mission it made the time to POS 0.5 7 % later; the four ways only
+        route = replace(route, start_lanes=0)
+    return route.route(
         zones,
         lane_spacing_m=route_spacing_of(mission),
         start_xy=start,
         turnaround_m=ta,
         forbidden=forbidden,
-        prob=prob if pattern == "pos" else None,
+        prob=prob,
+        path_timer=TimeModel(inputs.terrain, mission.envelope, mission.flight.height_agl_m),
     )
 
 

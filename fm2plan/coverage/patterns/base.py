@@ -30,9 +30,11 @@ class Pattern(Protocol):
         turnaround_m: float = 0.0,
         forbidden: np.ndarray | None = None,
         prob: np.ndarray | None = None,
+        path_timer=None,
     ) -> Path2D:
         """The route over ``zones`` with lanes ``lane_spacing_m`` apart (``prob``: probability
-        per planning cell, for the patterns that order by it)."""
+        per planning cell, and ``path_timer``: the flight time of a polyline, for the patterns
+        that order by probability per second)."""
 
 
 @dataclass(frozen=True)
@@ -50,6 +52,7 @@ class ZigzagPattern:
         turnaround_m: float = 0.0,
         forbidden: np.ndarray | None = None,
         prob: np.ndarray | None = None,
+        path_timer=None,
     ) -> Path2D:
         from fm2plan.coverage.patterns.zigzag import zigzag
 
@@ -65,9 +68,11 @@ class ZigzagPattern:
 @dataclass(frozen=True)
 class PosPattern:
     """The paper's transects in the order of least expected time to detection:
-    :func:`fm2plan.coverage.patterns.pos.pos_route` (``prob`` required)."""
+    :func:`fm2plan.coverage.patterns.pos.pos_route` (``prob`` required; ``start_lanes``: its
+    densest lanes tried as a zone's first, :data:`fm2plan.coverage.patterns.pos.START_LANES`)."""
 
     name: str = "pos"
+    start_lanes: int | None = None  # None: START_LANES
 
     def route(
         self,
@@ -78,6 +83,7 @@ class PosPattern:
         turnaround_m: float = 0.0,
         forbidden: np.ndarray | None = None,
         prob: np.ndarray | None = None,
+        path_timer=None,
     ) -> Path2D:
         from fm2plan.coverage.patterns.pos import pos_route
 
@@ -90,6 +96,8 @@ class PosPattern:
             start_xy=start_xy,
             turnaround_m=turnaround_m,
             forbidden=forbidden,
+            path_timer=path_timer,
+            **({} if self.start_lanes is None else {"start_lanes": self.start_lanes}),
         )
 
 

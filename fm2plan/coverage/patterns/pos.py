@@ -23,8 +23,9 @@ entered hold ``R`` costs ``ℓ R``; ``R`` depends only on the set of zones alrea
 order is exact by dynamic programming over subsets (Held–Karp with the weights of the
 deliveryman problem) for up to :data:`EXACT_MAX_ZONES` zones, greedy on Blackwell's ratio
 ``p_z / (hop + inner)`` beyond. Without transits this is Smith's (and Blackwell's) rule: zones in
-decreasing ``p q / cost``. Distances stand for flight time: the survey and the transits are flown
-at the one cruise speed.
+decreasing ``p q / cost``. The costs are seconds of flight over the terrain when a
+``path_timer`` is given (the planner's one time model: the climbs and descents of a mountain
+count), else lengths.
 
 References
 ----------
@@ -71,6 +72,8 @@ def pos_route(
     start_xy=None,
     turnaround_m: float = 0.0,
     forbidden: np.ndarray | None = None,
+    path_timer=None,
+    start_lanes: int = START_LANES,
 ) -> Path2D:
     """The zones' lanes in the order of least expected time to detection (module Notes).
 
@@ -87,6 +90,15 @@ def pos_route(
     turnaround_m : float, metres, >= 0
     forbidden : ndarray, shape (nx, ny), bool, optional
         As for :func:`fm2plan.coverage.patterns.zigzag.zigzag`.
+    path_timer : object with ``vertex_times(xy)`` and ``seconds(xy)``, optional
+        The flight time of polylines over the terrain
+        (:class:`fm2plan.flight.time_model.TimeModel`): the ways and the lanes' middles are timed
+        with it, and each transit as its straight length times the ratio of time to length of
+        the straight line between the two zones' (or the start's and the zone's) entry points.
+        Without it every cost is a length (the one cruise speed).
+    start_lanes : int, >= 0
+        How many of a zone's densest lanes are tried as its first lane (0: the paper's four
+        ways only).
 
     Returns
     -------
@@ -114,9 +126,9 @@ def pos_route(
         lane_p = [np.ones(len(tr)) for tr in trs]
         total = float(sum(len(tr) for tr in trs))
     lane_p = [p / total for p in lane_p]
-    ways = [_ways(tr, p) for tr, p in zip(trs, lane_p)]
+    ways = [_ways(tr, p, path_timer, int(start_lanes)) for tr, p in zip(trs, lane_p)]
     pz = np.array([p.sum() for p in lane_p])
-    seq = _order(ways, pz, start)
+    seq = _order(ways, pz, start, path_timer)
     log.info(
         "pos: %d zone(s) in the order %s (zone probabilities %s)",
         len(seq),
@@ -176,9 +188,9 @@ def _lane_mass(zones: Zones, label: int, tr: np.ndarray, prob: np.ndarray) -> np
     return np.bincount(np.concatenate(owner)[near], weights=prob[ii, jj], minlength=len(tr))
 
 
-def _fly(tr: np.ndarray, order: list[int], side: int, lane_p: np.ndarray) -> _Way:
+def _fly(tr: np.ndarray, order: list[int], side: int, lane_p: np.ndarray, timer=None) -> _Way:
     """The lanes ``order`` of one zone flown in turn, the first entered at end ``side``, each next
-    one at its end nearest the previous exit."""
+    one at its end nearest the previous exit; with ``timer`` its costs are seconds."""
     verts, weighted, s = [], 0.0, 0.0
     prev = None
     for m, k in enumerate(order):
@@ -197,28 +209,33 @@ def _fly(tr: np.ndarray, order: list[int], side: int, lane_p: np.ndarray) -> _Wa
         prev = b
     kinds = np.tile(np.array([TRANSECT, TRANSIT], np.int8), len(order))
     v = np.array(verts)
-    return _Way(verts=v, kinds=kinds, weighted=weighted, length=path_length(v))
+    if timer is None:
+        return _Way(verts=v, kinds=kinds, weighted=weighted, length=path_length(v))
+    t = np.asarray(timer.vertex_times(v), float)
+    mid = 0.5 * (t[0::2] + t[1::2])
+    return _Way(verts=v, kinds=kinds, weighted=float(np.dot(lane_p[order], mid)), length=float(t[-1]))
 
 
-def _ways(tr: np.ndarray, lane_p: np.ndarray) -> list[_Way]:
-    """The paper's four ways, then from each of the START_LANES densest inner lanes out to either
-    end and back to the other (module docstring)."""
+def _ways(tr: np.ndarray, lane_p: np.ndarray, timer=None, start_lanes: int = START_LANES) -> list[_Way]:
+    """The paper's four ways, then from each of the ``start_lanes`` densest inner lanes out to
+    either end and back to the other (module docstring)."""
     n = len(tr)
     fwd, rev = list(range(n)), list(range(n - 1, -1, -1))
-    out = [_fly(tr, o, side, lane_p) for o in (fwd, rev) for side in (0, 1)]
-    inner = [int(k) for k in np.argsort(-lane_p, kind="stable") if 0 < k < n - 1][:START_LANES]
+    out = [_fly(tr, o, side, lane_p, timer) for o in (fwd, rev) for side in (0, 1)]
+    inner = [int(k) for k in np.argsort(-lane_p, kind="stable") if 0 < k < n - 1][:start_lanes]
     for j in inner:
         up = list(range(j, n)) + list(range(j - 1, -1, -1))
         down = list(range(j, -1, -1)) + list(range(j + 1, n))
-        out += [_fly(tr, o, side, lane_p) for o in (up, down) for side in (0, 1)]
+        out += [_fly(tr, o, side, lane_p, timer) for o in (up, down) for side in (0, 1)]
     return out
 
 
 # ---------------------------------------------------------------------------------- order
 
 
-def _order(ways: list[list[_Way]], pz: np.ndarray, start) -> list[tuple[int, int]]:
-    """The (zone, way) sequence of least expected detection distance (module Notes)."""
+def _order(ways: list[list[_Way]], pz: np.ndarray, start, timer=None) -> list[tuple[int, int]]:
+    """The (zone, way) sequence of least expected detection distance, or time with ``timer``
+    (module Notes)."""
     k = len(ways)
     V = max(len(w) for w in ways)
     inner = np.zeros((k, V))
@@ -233,9 +250,26 @@ def _order(ways: list[list[_Way]], pz: np.ndarray, start) -> list[tuple[int, int
             exit_[z, v] = w.verts[-1]
     hop = np.linalg.norm(exit_[:, :, None, None, :] - entry[None, None, :, :, :], axis=-1)
     first = np.zeros((k, V)) if start is None else np.linalg.norm(entry - start, axis=-1)
+    if timer is not None:  # seconds per metre of each transit, from one timed line per pair
+        hop = hop * _pace(timer, exit_[:, 0], entry[:, 0])[:, None, :, None]
+        if start is not None:
+            first = first * _pace(timer, np.asarray(start, float)[None], entry[:, 0])[0][:, None]
     if k <= EXACT_MAX_ZONES:
         return _order_exact(inner, cterm, hop, first, pz)
     return _order_greedy(inner, cterm, hop, first, pz)
+
+
+def _pace(timer, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Seconds per metre of the straight line from each point of ``a`` (m, 2) to each of ``b``
+    (k, 2), timed over the terrain, shape (m, k); a pair closer than a metre at the median pace."""
+    out = np.full((len(a), len(b)), np.nan)
+    for i, p in enumerate(a):
+        for j, q in enumerate(b):
+            d = float(np.linalg.norm(q - p))
+            if d >= 1.0:
+                out[i, j] = float(timer.seconds(np.array([p, q]))) / d
+    fill = float(np.nanmedian(out)) if np.isfinite(out).any() else 1.0
+    return np.where(np.isfinite(out), out, fill)
 
 
 def _order_exact(inner, cterm, hop, first, pz) -> list[tuple[int, int]]:
