@@ -222,3 +222,12 @@ def test_a_fixed_wing_keeps_its_shape_under_pos(tmp_path):
     data["coverage"]["pattern"] = "paper"
     paper = parse_mission(data, tmp_path)
     assert pos.offsets == paper.offsets and route_spacing_of(pos) == lane_spacing_of(pos)
+
+
+def test_validate_names_the_pattern_and_the_formations_lanes(tmp_path):
+    m = _golden_pos(tmp_path, flat=False)
+    r = runner.invoke(app, ["validate", str(m)])
+    assert r.exit_code == 0, r.output
+    assert "pattern: pos, the formation's lanes 240.0 m apart" in r.stdout
+    r = runner.invoke(app, ["validate", str(golden.make_mission(tmp_path / "paper"))])
+    assert r.exit_code == 0 and "pattern" not in r.stdout

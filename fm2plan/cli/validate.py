@@ -15,7 +15,7 @@ def validate(
     ),
 ):
     """Check a mission file and print a summary (exit 1 with the field named if it is invalid)."""
-    from fm2plan.coverage.sensors import lane_spacing_of
+    from fm2plan.coverage.sensors import lane_spacing_of, route_spacing_of
     from fm2plan.mission import load_mission
 
     m = load_mission(mission)
@@ -37,4 +37,7 @@ def validate(
     typer.echo(f"  heights: {unit}, sea level {sea}")
     typer.echo(f"  lane: {lane_spacing_of(m):.1f} m, flight {m.flight.height_agl_m:g} m AGL")
     typer.echo(f"  formation: {m.formation.shape} ({len(m.offsets)} followers)")
+    if m.coverage.pattern != "paper":  # the paper's summary is the one from before the key
+        route = route_spacing_of(m)
+        typer.echo(f"  pattern: {m.coverage.pattern}, the formation's lanes {route:.1f} m apart")
     typer.echo(f"  output: {m.output.dir}")
