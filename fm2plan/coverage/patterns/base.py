@@ -9,7 +9,7 @@ import numpy as np
 
 from fm2plan.core.model import Path2D, Zones
 
-__all__ = ["PATTERNS", "Pattern", "ZigzagPattern", "pattern_for"]
+__all__ = ["PATTERNS", "Pattern", "PosPattern", "ZigzagPattern", "pattern_for"]
 
 
 class Pattern(Protocol):
@@ -29,8 +29,12 @@ class Pattern(Protocol):
         start_xy=None,
         turnaround_m: float = 0.0,
         forbidden: np.ndarray | None = None,
+        prob: np.ndarray | None = None,
+        path_timer=None,
     ) -> Path2D:
-        """The route over ``zones`` with lanes ``lane_spacing_m`` apart."""
+        """The route over ``zones`` with lanes ``lane_spacing_m`` apart (``prob``: probability
+        per planning cell, and ``path_timer``: the flight time of a polyline, for the patterns
+        that order by probability per second)."""
 
 
 @dataclass(frozen=True)
@@ -47,6 +51,8 @@ class ZigzagPattern:
         start_xy=None,
         turnaround_m: float = 0.0,
         forbidden: np.ndarray | None = None,
+        prob: np.ndarray | None = None,
+        path_timer=None,
     ) -> Path2D:
         from fm2plan.coverage.patterns.zigzag import zigzag
 
@@ -59,7 +65,43 @@ class ZigzagPattern:
         )
 
 
-PATTERNS: dict[str, Pattern] = {"paper": ZigzagPattern()}
+@dataclass(frozen=True)
+class PosPattern:
+    """The paper's transects in the order of least expected time to detection:
+    :func:`fm2plan.coverage.patterns.pos.pos_route` (``prob`` required; ``start_lanes``: its
+    densest lanes tried as a zone's first, :data:`fm2plan.coverage.patterns.pos.START_LANES`)."""
+
+    name: str = "pos"
+    start_lanes: int | None = None  # None: START_LANES
+
+    def route(
+        self,
+        zones: Zones,
+        *,
+        lane_spacing_m: float,
+        start_xy=None,
+        turnaround_m: float = 0.0,
+        forbidden: np.ndarray | None = None,
+        prob: np.ndarray | None = None,
+        path_timer=None,
+    ) -> Path2D:
+        from fm2plan.coverage.patterns.pos import pos_route
+
+        if prob is None:
+            raise ValueError("the pos pattern needs the probability per cell (prob)")
+        return pos_route(
+            zones,
+            lane_spacing_m=lane_spacing_m,
+            prob=prob,
+            start_xy=start_xy,
+            turnaround_m=turnaround_m,
+            forbidden=forbidden,
+            path_timer=path_timer,
+            **({} if self.start_lanes is None else {"start_lanes": self.start_lanes}),
+        )
+
+
+PATTERNS: dict[str, Pattern] = {"paper": ZigzagPattern(), "pos": PosPattern()}
 
 
 def pattern_for(name: str = "paper") -> Pattern:
