@@ -241,3 +241,36 @@ def test_progress_starts_a_stage_again_at_its_number(capsys):
     err = capsys.readouterr().err.splitlines()
     assert err[5] == "[2/6] skeleton" and err[-2] == "[5/6] formation"
     assert err[-1] == "[5/6] formation 50%"
+
+
+def test_debug_is_taken_after_the_subcommand_too(tmp_path):
+    """``fm2plan validate x.yaml --debug`` (issue 25): the root's option anywhere on the line; with
+    it a library error raises (a traceback), without it one line and exit 1."""
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: x\nterrain: {dem: missing.tif}\n")
+    r = CliRunner().invoke(app, ["validate", str(bad)])
+    assert r.exit_code == 1 and r.stderr.startswith("error: ")
+    r = CliRunner().invoke(app, ["validate", str(bad), "--debug"])
+    assert r.exit_code == 1 and r.exception is not None and not isinstance(r.exception, SystemExit)
+    r = CliRunner().invoke(app, ["--debug", "validate", str(bad)])
+    assert r.exception is not None and not isinstance(r.exception, SystemExit)
+
+
+def test_a_repeated_warning_is_said_once_with_its_count(capsys):
+    import logging
+
+    from fm2plan.cli import options as opt
+
+    opt.setup_logging(False, False)
+    log = logging.getLogger("fm2plan.test")
+    for _ in range(61):
+        log.warning("tube radius reduced from %g m to %g m", 45, 43.5)
+    log.warning("another")
+    opt.repeated_warnings()
+    err = capsys.readouterr().err.splitlines()
+    said = [ln for ln in err if "tube radius reduced" in ln]
+    assert said == [
+        "WARNING fm2plan.test: tube radius reduced from 45 m to 43.5 m",
+        "WARNING fm2plan.test: tube radius reduced from 45 m to 43.5 m (repeated: 61 times in all)",
+    ]
+    assert sum("another" in ln for ln in err) == 1

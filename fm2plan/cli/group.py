@@ -13,7 +13,16 @@ _state = {"debug": False}
 
 
 class _Fm2planGroup(TyperGroup):
-    """The error boundary: a library error becomes one line on stderr and exit code 1."""
+    """The error boundary: a library error becomes one line on stderr and exit code 1. The
+    root's ``--debug`` is taken anywhere on the line (``fm2plan validate m.yaml --debug``), as
+    git takes its own options, up to a ``--``."""
+
+    def parse_args(self, ctx, args):
+        end = args.index("--") if "--" in args else len(args)
+        if "--debug" in args[:end]:
+            head = [a for a in args[:end] if a != "--debug"]
+            args = ["--debug", *head, *args[end:]]
+        return super().parse_args(ctx, args)
 
     def invoke(self, ctx):
         try:
@@ -23,6 +32,10 @@ class _Fm2planGroup(TyperGroup):
                 raise
             typer.echo(f"error: {e}", err=True)
             ctx.exit(1)
+        finally:
+            from fm2plan.cli.options import repeated_warnings
+
+            repeated_warnings()  # each warning said once: the repeats' counts, at the end
 
 
 app = typer.Typer(
@@ -45,7 +58,9 @@ def _version(value: bool) -> None:
 
 @app.callback()
 def _root(
-    debug: bool = typer.Option(False, "--debug", help="Show tracebacks on errors."),
+    debug: bool = typer.Option(
+        False, "--debug", help="Show tracebacks on errors (anywhere on the line: fm2plan run m.yaml --debug)."
+    ),
     version: bool = typer.Option(
         False, "--version", callback=_version, is_eager=True, help="Print the version and exit."
     ),

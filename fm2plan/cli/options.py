@@ -45,14 +45,56 @@ def write_output(text: str, output: str, overwrite: bool) -> None:
     write_text(output, text if text.endswith("\n") else text + "\n", overwrite=overwrite)
 
 
+class _Once(logging.Filter):
+    """Each warning once: a repeat of the same message (same logger, same text) is held back
+    and counted; :meth:`summary` gives one line per repeated warning with its count."""
+
+    def __init__(self):
+        super().__init__()
+        self.counts: dict[tuple[str, str], int] = {}
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.levelno < logging.WARNING or record.levelno >= logging.ERROR:
+            return True
+        key = (record.name, record.getMessage())
+        n = self.counts.get(key, 0) + 1
+        self.counts[key] = n
+        return n == 1
+
+    def summary(self) -> list[str]:
+        return [
+            f"WARNING {name}: {msg} (repeated: {n} times in all)"
+            for (name, msg), n in self.counts.items()
+            if n > 1
+        ]
+
+
+_ONCE = _Once()
+
+
+def repeated_warnings() -> None:
+    """Write, once a command is done, each warning that was held back with its count
+    (:class:`_Once`), then forget them."""
+    lines = _ONCE.summary()
+    _ONCE.counts.clear()
+    for line in lines:
+        sys.stderr.write(line + "\n")
+
+
 def setup_logging(verbose: bool, quiet: bool) -> None:
-    """fm2plan's own log at INFO with ``-v``; other libraries stay at WARNING; ``-q``: errors only."""
+    """fm2plan's own log at INFO with ``-v``; other libraries stay at WARNING; ``-q``: errors only.
+    Each warning is said once; repeats are counted and summed up when the command ends
+    (:func:`repeated_warnings`)."""
     logging.basicConfig(
         level=logging.ERROR if quiet else logging.WARNING,
         stream=sys.stderr,
         format="%(levelname)s %(name)s: %(message)s",
         force=True,
     )
+    _ONCE.counts.clear()
+    for h in logging.getLogger().handlers:
+        if _ONCE not in h.filters:
+            h.addFilter(_ONCE)
     logging.getLogger("fm2plan").setLevel(
         logging.INFO if verbose else logging.ERROR if quiet else logging.WARNING
     )
