@@ -29,7 +29,8 @@ dev: $(VENV)/.installed-dev
 
 demo: $(VENV)/.installed
 	$(VENV)/bin/fm2plan run $(MISSION) --overwrite
-	@echo "outputs: $$($(VENV)/bin/fm2plan validate $(MISSION) --print-output-dir)"
+	@out="$$($(VENV)/bin/fm2plan validate $(MISSION) --print-output-dir)"; echo "outputs: $$out"; \
+	if [ -f "$$out/mission.html" ]; then echo "open in a browser: $$out/mission.html"; fi
 
 test: $(VENV)/.installed-dev
 	$(PY) -m pytest -q

@@ -274,3 +274,30 @@ def test_a_repeated_warning_is_said_once_with_its_count(capsys):
         "WARNING fm2plan.test: tube radius reduced from 45 m to 43.5 m (repeated: 61 times in all)",
     ]
     assert sum("another" in ln for ln in err) == 1
+
+
+def test_validate_checks_the_sites_on_the_dem_and_sums_up_a_sortie_mission(mission, tmp_path):
+    """A launch site off the DEM is refused by validate (one line naming launch.at and the DEM's
+    extent in lon/lat, read independently here with rasterio), not only after a run's
+    planning; a sortie mission's summary names the site, the battery and the transit."""
+    import rasterio
+    import yaml
+    from rasterio.warp import transform_bounds
+
+    m = yaml.safe_load(mission.read_text())
+    dem = (mission.parent / m["terrain"]["dem"]).resolve()
+    with rasterio.open(dem) as src:
+        w, s, e, n = transform_bounds(src.crs, "EPSG:4326", *src.bounds, densify_pts=21)
+    far = dict(m, launch={"at": [0.0, 0.0]}, flight=dict(m["flight"], endurance_s=1800.0))
+    bad = mission.parent / "far.yaml"
+    bad.write_text(yaml.safe_dump(far))
+    r = invoke("validate", bad)
+    assert r.exit_code == 1 and r.stderr.startswith("error: launch.at: (0, 0) (lon, lat) is outside the DEM")
+    assert f"lon {w:.5f} to {e:.5f}, lat {s:.5f} to {n:.5f}" in r.stderr
+    ok = dict(far, launch={"at": [round(0.5 * (w + e), 6), round(0.5 * (s + n), 6)]})
+    good = mission.parent / "near.yaml"
+    good.write_text(yaml.safe_dump(ok))
+    r = invoke("validate", good)
+    assert r.exit_code == 0, r.stderr
+    assert "  launch: (" in r.stdout and "  endurance: 1800 s per sortie" in r.stdout
+    assert "  transit: auto" in r.stdout

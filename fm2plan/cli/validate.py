@@ -19,6 +19,7 @@ def validate(
     from fm2plan.mission import load_mission
 
     m = load_mission(mission)
+    _check_sites(m)
     if print_output_dir:
         typer.echo(str(m.output.dir))
         return
@@ -37,7 +38,89 @@ def validate(
     typer.echo(f"  heights: {unit}, sea level {sea}")
     typer.echo(f"  lane: {lane_spacing_of(m):.1f} m, flight {m.flight.height_agl_m:g} m AGL")
     typer.echo(f"  formation: {m.formation.shape} ({len(m.offsets)} followers)")
+    for line in _sorties_and_airspace(m):
+        typer.echo(line)
     if m.coverage.pattern != "paper":  # the paper's summary is the one from before the key
         route = route_spacing_of(m)
         typer.echo(f"  pattern: {m.coverage.pattern}, the formation's lanes {route:.1f} m apart")
     typer.echo(f"  output: {m.output.dir}")
+
+
+def _dem_extents(dem) -> list[tuple[float, float, float, float]]:
+    """Each DEM file's (or tile's) extent in lon/lat ``(west, south, east, north)``, from the
+    headers only (no band is read)."""
+    import rasterio
+    from rasterio.warp import transform_bounds
+
+    files = dem if isinstance(dem, (tuple, list)) else (dem,)
+    out = []
+    for f in files:
+        with rasterio.open(f) as src:
+            out.append(transform_bounds(src.crs, "EPSG:4326", *src.bounds, densify_pts=21))
+    return out
+
+
+def _check_sites(m) -> None:
+    """The launch and landing sites (and ``coverage.start``) lie on the DEM: else one line
+    naming the field, the point and the DEM's extent in lon/lat (``run`` would refuse it only
+    after the planning)."""
+    from fm2plan.errors import MissionError
+
+    if m.terrain.dem is None:
+        return
+    points = []
+    if m.launch is not None:
+        points.append(("launch.at", m.launch.at))
+    if m.landing is not None and m.landing.at is not None:
+        points.append(("landing.at", m.landing.at))
+    if m.coverage.start is not None:
+        points.append(("coverage.start", m.coverage.start))
+    if not points:
+        return
+    boxes = _dem_extents(m.terrain.dem)
+
+    def inside(lon, lat, box):
+        w, s_, e, n = box
+        return s_ <= lat <= n and any(w <= x <= e for x in (lon, lon % 360.0, lon % 360.0 - 360.0))
+
+    for field, (lon, lat) in points:
+        if not any(inside(lon, lat, b) for b in boxes):
+            w, s_ = min(b[0] for b in boxes), min(b[1] for b in boxes)
+            e, n = max(b[2] for b in boxes), max(b[3] for b in boxes)
+            raise MissionError(
+                f"({lon:g}, {lat:g}) (lon, lat) is outside the DEM, which spans lon {w:.5f} to "
+                f"{e:.5f}, lat {s_:.5f} to {n:.5f}",
+                field,
+            )
+
+
+def _sorties_and_airspace(m) -> list[str]:
+    """Summary lines of the launch site, the battery, the landing and the airspace."""
+    out = []
+    if m.launch is not None:
+        lon, lat = m.launch.at
+        land = (
+            "at the launch site" if m.landing.at is None else f"at ({m.landing.at[0]:g}, {m.landing.at[1]:g})"
+        )
+        out.append(f"  launch: ({lon:g}, {lat:g}) (lon, lat); landing {land}, {m.landing.mode}")
+        e = m.flight.endurance_s
+        out.append(
+            "  endurance: one sortie (no flight.endurance_s)"
+            if e is None
+            else f"  endurance: {e:g} s per sortie"
+        )
+        out.append(
+            f"  transit: {m.transit.mode}"
+            + ("" if m.transit.altitude_m is None else f" at {m.transit.altitude_m:g} m")
+        )
+    a = m.airspace
+    if a.ceiling_agl_m is not None or a.no_fly is not None or a.obstacles is not None:
+        parts = []
+        if a.ceiling_agl_m is not None:
+            parts.append(f"ceiling {a.ceiling_agl_m:g} m AGL")
+        if a.no_fly is not None:
+            parts.append(f"no-fly zones {a.no_fly.name}")
+        if a.obstacles is not None:
+            parts.append(f"obstacles {a.obstacles.name}")
+        out.append("  airspace: " + ", ".join(parts))
+    return out
