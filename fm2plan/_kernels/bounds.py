@@ -72,6 +72,24 @@ def _value(arr, u: float, v: float) -> float:
 
 
 @njit(**JIT)
+def _crossings(ts, k: int, a0: float, a1: float, n: int) -> int:
+    """Append to ``ts[k:]`` the parameters in (0, 1) where ``a0 + t * (a1 - a0)`` crosses a
+    whole coordinate (a pixel-centre line) within [0, n - 1]; return the new count."""
+    da = a1 - a0
+    if da == 0.0:
+        return k
+    g = max(math.ceil(min(a0, a1)), 0.0)
+    hi = min(math.floor(max(a0, a1)), n - 1.0)
+    while g <= hi:
+        t = (g - a0) / da
+        if 0.0 < t < 1.0:
+            ts[k] = t
+            k += 1
+        g += 1.0
+    return k
+
+
+@njit(**JIT)
 def _edge(arr, u0: float, v0: float, u1: float, v1: float, lohi) -> None:
     """Fold the extremes of the surface along the segment (u0, v0)-(u1, v1) into ``lohi``."""
     nr, nc = arr.shape
@@ -84,26 +102,8 @@ def _edge(arr, u0: float, v0: float, u1: float, v1: float, lohi) -> None:
     k += 1
     du = u1 - u0
     dv = v1 - v0
-    if du != 0.0:
-        lo_u = max(math.ceil(min(u0, u1)), 0.0)
-        hi_u = min(math.floor(max(u0, u1)), nc - 1.0)
-        g = lo_u
-        while g <= hi_u:
-            t = (g - u0) / du
-            if 0.0 < t < 1.0:
-                ts[k] = t
-                k += 1
-            g += 1.0
-    if dv != 0.0:
-        lo_v = max(math.ceil(min(v0, v1)), 0.0)
-        hi_v = min(math.floor(max(v0, v1)), nr - 1.0)
-        g = lo_v
-        while g <= hi_v:
-            t = (g - v0) / dv
-            if 0.0 < t < 1.0:
-                ts[k] = t
-                k += 1
-            g += 1.0
+    k = _crossings(ts, k, u0, u1, nc)
+    k = _crossings(ts, k, v0, v1, nr)
     ts = np.sort(ts[:k])
     for m in range(k):
         _fold(lohi, _value(arr, u0 + ts[m] * du, v0 + ts[m] * dv))

@@ -28,6 +28,14 @@ import numpy as np
 __all__ = ["Band", "JoinTree", "band_of", "ceiling_to_join", "grow", "join_tree", "reached"]
 
 
+#: The face neighbours of a 2D array, as index pairs ``(a, b)``: ``x[a]`` and ``x[b]`` are the
+#: cells and their next along axis 0, then along axis 1.
+_NEIGHBOURS = (
+    ((slice(None, -1), slice(None)), (slice(1, None), slice(None))),
+    ((slice(None), slice(None, -1)), (slice(None), slice(1, None))),
+)
+
+
 @dataclass(frozen=True)
 class Band:
     """The band of every planning cell under a ceiling, its walls and pieces.
@@ -114,11 +122,7 @@ def band_of(
     top = low + float(ceiling_agl_m)
     cz = float(cell_z_m)
     wall = ~(top - floor >= cz)  # an empty band (NaN ground too)
-    for axis in (0, 1):
-        a = [slice(None), slice(None)]
-        b = [slice(None), slice(None)]
-        a[axis], b[axis] = slice(None, -1), slice(1, None)
-        a, b = tuple(a), tuple(b)
+    for a, b in _NEIGHBOURS:
         joined = np.minimum(top[a], top[b]) - np.maximum(floor[a], floor[b]) >= cz
         apart = ~joined
         # the higher side of a pair that is not joined becomes wall
@@ -248,11 +252,7 @@ def join_tree(band: Band, a_ij: tuple[int, int]) -> JoinTree:
     idx = np.arange(nx * ny).reshape(nx, ny)
     own = np.where(np.isfinite(floor0 - band.low), band.floor - band.low + cz, np.inf)
     rows, cols, w = [], [], []
-    for axis in (0, 1):
-        a = [slice(None), slice(None)]
-        b = [slice(None), slice(None)]
-        a[axis], b[axis] = slice(None, -1), slice(1, None)
-        a, b = tuple(a), tuple(b)
+    for a, b in _NEIGHBOURS:
         need = np.maximum(band.floor[a], band.floor[b]) + cz - np.minimum(band.low[a], band.low[b])
         need = np.maximum(need, np.maximum(own[a], own[b]))
         rows.append(idx[a].ravel())

@@ -307,7 +307,10 @@ def skeleton_stage(
     from fm2plan.coverage.fit import mixture_grid
 
     weight = mixture_grid(mixture, inputs.grid)
-    cut = _beyond_cliffs(mission, inputs, band, weight)
+    from fm2plan.flight.band import reached
+
+    main = reached(band, weight, _start_cell(mission, inputs))
+    cut = band.pieces != main  # the walls, the room kept from them, the pieces not searched
     zones = skeleton(
         mixture,
         inputs.grid,
@@ -317,7 +320,7 @@ def skeleton_stage(
         unreachable=cut,
     )
     if zones.unreachable_poa > 0:
-        _warn_beyond_cliffs(mission, inputs, band, weight, zones)
+        _warn_beyond_cliffs(mission, inputs, band, weight, zones, main)
     return zones
 
 
@@ -333,24 +336,16 @@ def _start_cell(mission: Mission, inputs: Inputs) -> tuple[int, int] | None:
     return int(i), int(j)
 
 
-def _beyond_cliffs(mission: Mission, inputs: Inputs, band, weight: np.ndarray) -> np.ndarray:
-    """Cells the flight cannot reach within the band: the walls with the room kept from them,
-    and the pieces other than the one it searches (:func:`fm2plan.flight.band.reached`)."""
-    from fm2plan.flight.band import reached
-
-    return band.pieces != reached(band, weight, _start_cell(mission, inputs))
-
-
-def _warn_beyond_cliffs(mission: Mission, inputs: Inputs, band, weight: np.ndarray, zones) -> None:
+def _warn_beyond_cliffs(mission: Mission, inputs: Inputs, band, weight: np.ndarray, zones, main: int) -> None:
     """A warning on the zones' probability cut out by the cliffs: how much, how much of it on the
-    walls and within the room kept from them, and each piece no route reaches (where, its POA,
-    and the ceiling that would join it: :func:`fm2plan.flight.band.ceiling_to_join`)."""
-    from fm2plan.flight.band import ceiling_to_join, join_tree, reached
+    walls and within the room kept from them, and each piece no route reaches from the searched
+    one ``main`` (where, its POA, and the ceiling that would join it:
+    :func:`fm2plan.flight.band.ceiling_to_join`)."""
+    from fm2plan.flight.band import ceiling_to_join, join_tree
 
     g = inputs.grid
     mn = weight / weight.sum()
     level_set = weight / g.cell_area >= zones.level
-    main = reached(band, weight, _start_cell(mission, inputs))
     inside = np.where(band.pieces == main, mn, -1.0)
     a_ij = tuple(int(v) for v in np.unravel_index(int(np.argmax(inside)), inside.shape))
     tree = None

@@ -43,7 +43,7 @@ from scipy.spatial import cKDTree
 
 from fm2plan.core.geometry import path_length
 from fm2plan.core.model import TRANSECT, TRANSIT, Path2D, Zones
-from fm2plan.coverage.patterns.zigzag import join_route, zone_transects
+from fm2plan.coverage.patterns.zigzag import held_karp_sequence, join_route, zone_transects
 from fm2plan.errors import InputError
 
 log = logging.getLogger(__name__)
@@ -303,16 +303,7 @@ def _order_exact(inner, cterm, hop, first, pz) -> list[tuple[int, int]]:
                 bz, bv = np.divmod(best[z2], V)
                 arg[m2, z2, better, 0] = bz[better]
                 arg[m2, z2, better, 1] = bv[better]
-    z, v = np.unravel_index(np.argmin(dp[full]), (k, V))
-    seq = [(int(z), int(v))]
-    mask = full
-    while True:
-        pz_, pv = arg[mask, seq[-1][0], seq[-1][1]]
-        if pz_ < 0:
-            break
-        mask &= ~(1 << seq[-1][0])
-        seq.append((int(pz_), int(pv)))
-    return seq[::-1]
+    return held_karp_sequence(dp, arg, full)
 
 
 def _order_greedy(inner, cterm, hop, first, pz) -> list[tuple[int, int]]:

@@ -27,7 +27,7 @@ from fm2plan.errors import InputError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["default_turnaround_m", "join_route", "zigzag", "zone_transects"]
+__all__ = ["default_turnaround_m", "held_karp_sequence", "join_route", "zigzag", "zone_transects"]
 
 EXACT_MAX_ZONES = 8  # exact (Held–Karp) zone order up to this many zones, greedy + 2-opt beyond
 GAP_TOLERANCE = 1.25  # insert transects where neighbours are farther apart than this × spacing
@@ -556,6 +556,14 @@ def _order_exact(inner: np.ndarray, hop: np.ndarray, first):
                 bz, bv = np.divmod(best[z2], V)
                 arg[m2, z2, better, 0] = bz[better]
                 arg[m2, z2, better, 1] = bv[better]
+    return held_karp_sequence(dp, arg, full)
+
+
+def held_karp_sequence(dp: np.ndarray, arg: np.ndarray, full: int) -> list[tuple[int, int]]:
+    """The ``(zone, way)`` sequence of a Held–Karp table: from the least cost of the full set
+    ``dp[full]`` (k, V), back through the predecessors ``arg[mask, zone, way]`` ((zone, way),
+    -1 at the first); in flight order. Shared by the patterns' exact orders."""
+    k, V = dp.shape[1], dp.shape[2]
     z, v = np.unravel_index(np.argmin(dp[full]), (k, V))
     seq = [(int(z), int(v))]
     mask = full
