@@ -113,6 +113,35 @@ def test_a_level_without_a_ceiling_is_flown_level_with_ramps_within_the_rates(tm
     assert np.all((z >= p[:, 2] - 1e-6) | ~ramp.any())
 
 
+@pytest.mark.parametrize("seed,km", [(5, 6.0), (7, 7.0), (9, 5.0)])
+def test_the_lowest_fast_leg_is_as_fast_and_flies_lower_than_the_level(tmp_path, seed, km):
+    """Without a ceiling the level clears the highest ridge; the lowest of the fastest legs
+    (``band(low=True)``) takes no more time in the LP's model (3 % with the accelerations), stays over the DEM
+    (read independently) by ``min_agl_m``, and flies no higher than the level anywhere and
+    lower on the whole: the height asked where the rates let it. Taking it for a level leg
+    would make it fail."""
+    from fm2plan.flight.time_model import path_seconds
+
+    path = make_mountain(tmp_path, seed, request="none", launch_km=km, endurance_s=1800.0)
+    m, t, level, p = _leg(path)
+    env = m.envelope
+    surface = Surface(m.terrain, t.crs)
+    fast, low = level.band(p, t), level.band(p, t, low=True)
+    leg = np.column_stack([p[:, :2], low])
+    # as fast in the LP's model; with the accelerations of its extra ups and downs within 3 %
+    assert path_seconds(leg, env) <= path_seconds(np.column_stack([p[:, :2], fast]), env) * 1.03
+    q = _dense(leg)[1:-1]
+    agl = q[:, 2] - surface(q[:, 0], q[:, 1])
+    assert np.nanmin(agl) >= m.flight.min_agl_m - 1.0, np.nanmin(agl)
+    ds = np.hypot(*np.diff(p[:, :2], axis=0).T)
+    mean = lambda z: float(np.sum(0.5 * (z[1:] + z[:-1]) * ds) / ds.sum())  # noqa: E731
+    assert mean(low) < mean(fast) - 5.0, (mean(low), mean(fast))
+    assert mean(low) < mean(level.profile(p, t)) - 5.0
+    # where the ground lets it, at the height asked over the formation's highest ground
+    here = surface(p[:, 0], p[:, 1])
+    assert np.nanmedian(low - here) < np.nanmedian(fast - here)
+
+
 def _mission_file(tmp_path: Path, transit) -> Path:
     path = make_mountain(tmp_path, 1, request="none", launch_km=5.0)
     data = yaml.safe_load(path.read_text())

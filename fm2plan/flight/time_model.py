@@ -104,27 +104,36 @@ def transit_leg(xyz: np.ndarray, terrain, env: Envelope, transit, *, where: str 
     """The altitudes a transit leg flies along ``xyz`` (n, 3) (its terrain-following path),
     metres: ``transit.mode`` ``terrain`` keeps them, ``level`` takes the transit level's
     (:meth:`fm2plan.flight.transit.TransitLevel.profile`), ``auto`` the fastest of
-    those two and of the fastest profile between the floors and the ceiling
-    (:meth:`fm2plan.flight.transit.TransitLevel.band`) for the whole formation, its followers at
-    their slots (:meth:`fm2plan.flight.transit.TransitLevel.formation_xyz`) timed with the
-    leader (:func:`formation_seconds`)."""
+    those two, of the fastest profile between the floors and the ceiling and of the lowest of
+    the fastest (:meth:`fm2plan.flight.transit.TransitLevel.band`) for the whole formation, its
+    followers at their slots (:meth:`fm2plan.flight.transit.TransitLevel.formation_xyz`) timed
+    with the leader (:func:`formation_seconds`); of options as fast (within :data:`TIE_SHARE`
+    or a second) the lowest: the height asked where flying it costs no time."""
     z = np.asarray(xyz[:, 2], float)
     if transit is None or transit.mode == "terrain":
         return z.copy()
     level = transit.profile(xyz, terrain, where=where)
     if transit.mode == "level":
         return level
-    options = [z.copy(), level, transit.band(xyz, terrain)]
-    t = [
-        formation_seconds(transit.formation_xyz(np.column_stack([xyz[:, :2], o]), terrain), env)
-        for o in options
-    ]
-    k = int(np.argmin(t))
-    log.debug("%s: %s (%.0f s; terrain %.0f s, level %.0f s, band %.0f s)", where, _KINDS[k], t[k], *t)
+    options = [z.copy(), level, transit.band(xyz, terrain), transit.band(xyz, terrain, low=True)]
+    t = np.array(
+        [
+            formation_seconds(transit.formation_xyz(np.column_stack([xyz[:, :2], o]), terrain), env)
+            for o in options
+        ]
+    )
+    # the fastest, and among those as fast (within TIE_SHARE or a second) the lowest
+    fast = t <= t.min() + max(1.0, TIE_SHARE * t.min())
+    k = int(np.argmin(np.where(fast, [float(np.mean(o)) for o in options], np.inf)))
+    log.debug(
+        "%s: %s (%.0f s; terrain %.0f s, level %.0f s, band %.0f s, low %.0f s)", where, _KINDS[k], t[k], *t
+    )
     return options[k]
 
 
-_KINDS = ("terrain", "level", "band")
+_KINDS = ("terrain", "level", "band", "low")
+#: Transit options within this share of the fastest are as fast (:func:`transit_leg`).
+TIE_SHARE = 0.005
 
 
 @dataclass(frozen=True)

@@ -141,6 +141,9 @@ RAMP_SHARE = 0.8
 #: The band's floors over the formation's reach are soft: metres of flight per metre of leg
 #: and metre under them (:meth:`TransitLevel.band`).
 SOFT_FLOOR = 0.05
+#: The lowest fast leg's cost of a metre above its aim, per metre of leg (:meth:`TransitLevel.band`
+#: with ``low``): a hundredth of the straightness weight, so it never trades flight time.
+LOW_WEIGHT = 1e-5
 
 
 @dataclass(frozen=True)
@@ -178,6 +181,10 @@ class TransitLevel:
         The followers' slots (back, right, up) (:meth:`formation_xyz`).
     follower_floor_m : float, metres
         How high over its ground a follower keeps at least (the formation's ``z_floor``).
+    lift_m : float, metres
+        ``height_agl_m - min_agl_m``: how far above its floors the lowest fast leg
+        (:meth:`band` with ``low=True``) aims, so that it flies the survey's height where the
+        vertical rates let it.
     """
 
     mode: str
@@ -192,6 +199,7 @@ class TransitLevel:
     obstacle_top: np.ndarray | None = None
     offsets: np.ndarray | None = None
     follower_floor_m: float = 0.0
+    lift_m: float = 0.0
 
     @classmethod
     def of(cls, mission, clearance, offsets, *, cell_m: float) -> TransitLevel:
@@ -219,6 +227,7 @@ class TransitLevel:
                 0.5 * float(mission.terrain.cell_z_m),
                 0.5 * min(mission.smoothing.saturation_m, mission.flight.height_agl_m - clearance.min_agl_m),
             ),
+            lift_m=max(0.0, float(mission.flight.height_agl_m) - float(clearance.min_agl_m)),
         )
 
     def bounds(self, xy: np.ndarray, terrain) -> tuple[np.ndarray, np.ndarray]:
@@ -304,10 +313,14 @@ class TransitLevel:
         out[0], out[-1] = z0, z1
         return out
 
-    def band(self, xyz: np.ndarray, terrain) -> np.ndarray:
+    def band(self, xyz: np.ndarray, terrain, *, low: bool = False) -> np.ndarray:
         """Altitudes of the fastest leg along ``xyz`` (n, 3) (the smoothed terrain-following leg)
         within the band between the floors and the ceiling of :meth:`bounds`, metres; its ends
         kept. Where the band is empty over the formation's reach the leg keeps its own altitude.
+        ``low``: among the fastest legs, the lowest one, no lower than ``lift_m`` over the floors
+        (the survey's height over the highest ground within the reach) where it can keep that:
+        over rolling ground as fast as the level and flown at the height asked, not a level
+        over the valleys at the height of the highest ridge.
 
         Notes
         -----
@@ -316,7 +329,9 @@ class TransitLevel:
         -dz_i / down) / v``: a convex, piecewise-linear time. Its minimum over the altitudes
         within the band is a linear programme (HiGHS, :func:`scipy.optimize.linprog`), with the
         vertical travel ``sum |dz_i|`` added at a small weight so that among equally fast
-        profiles the straightest is flown (a level where the band allows one). Under a ceiling
+        profiles the straightest is flown (a level where the band allows one); with ``low``, each
+        metre above ``floor + lift_m`` costs LOW_WEIGHT per metre of leg, small enough that no
+        time is given for it. Under a ceiling
         this is what the descent rate allows: where the ground falls faster than the descent
         slope the leg starts down early, inside the band, instead of hugging the ceiling.
         """
@@ -341,28 +356,32 @@ class TransitLevel:
         around = 0.5 * (np.concatenate([ds, [0.0]]) + np.concatenate([[0.0], ds]))
         D = diags([-np.ones(m), np.ones(m)], [0, 1], shape=(m, n), format="csr")  # dz
         eye = identity(m, format="csr")
-        A = bmat(
-            [
-                [D / self.up_slope, -eye, None, None],  # dz / up <= tau
-                [-D / self.down_slope, -eye, None, None],  # -dz / down <= tau
-                [D, None, -eye, None],  # |dz| <= w
-                [-D, None, -eye, None],
-                [-identity(n), None, None, -identity(n)],  # soft - z <= slack
-            ],
-            format="csr",
-        )
+        rows = [
+            [D / self.up_slope, -eye, None, None],  # dz / up <= tau
+            [-D / self.down_slope, -eye, None, None],  # -dz / down <= tau
+            [D, None, -eye, None],  # |dz| <= w
+            [-D, None, -eye, None],
+            [-identity(n), None, None, -identity(n)],  # soft - z <= slack
+        ]
         weight = 1e-3
-        c = np.concatenate([np.zeros(n), np.ones(m), np.full(m, weight), SOFT_FLOOR * around])
+        c = [np.zeros(n), np.ones(m), np.full(m, weight), SOFT_FLOOR * around]
         free = np.full(m, np.inf)
-        bounds = np.vstack(
-            [
-                np.column_stack([lo, hi]),
-                np.column_stack([ds, free]),
-                np.column_stack([np.zeros(m), free]),
-                np.column_stack([np.zeros(n), np.full(n, np.inf)]),
-            ]
-        )
-        b = np.concatenate([np.zeros(4 * m), -soft])
+        bounds = [
+            np.column_stack([lo, hi]),
+            np.column_stack([ds, free]),
+            np.column_stack([np.zeros(m), free]),
+            np.column_stack([np.zeros(n), np.full(n, np.inf)]),
+        ]
+        b = [np.zeros(4 * m), -soft]
+        if low:  # z - (floor + lift) <= above, each metre of it at LOW_WEIGHT per metre of leg
+            rows = [r + [None] for r in rows] + [[identity(n), None, None, None, -identity(n)]]
+            c.append(LOW_WEIGHT * around)
+            bounds.append(np.column_stack([np.zeros(n), np.full(n, np.inf)]))
+            b.append(np.maximum(floor + self.lift_m, lo))
+        A = bmat(rows, format="csr")
+        c = np.concatenate(c)
+        bounds = np.vstack(bounds)
+        b = np.concatenate(b)
         res = linprog(c, A_ub=A, b_ub=b, bounds=bounds, method="highs")
         if res.status != 0:  # cannot happen: the leg itself is feasible; keep it
             return z.copy()
