@@ -51,7 +51,10 @@ lint: $(VENV)/.installed-dev
 # one table of every figure and its goal, written to benchmarks/results.{json,md} (~7 min;
 # BENCH_ARGS=--quick for a smoke run); bench-readme copies results.json's table into README.md
 BENCH_ARGS ?=
-.PHONY: bench-readme
+.PHONY: bench-readme readme-figures
+# docs/mission.png and docs/viewer.png from a run of the demo (headless Chromium for the page)
+readme-figures: $(VENV)/.installed-dev
+	$(PY) scripts/readme_figures.py
 bench: $(VENV)/.installed-dev
 	$(PY) benchmarks/run_all.py $(BENCH_ARGS)
 
