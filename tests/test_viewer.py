@@ -127,6 +127,13 @@ def test_surface_grid_keeps_the_probability_mass_and_the_node_heights(tmp_path):
     np.testing.assert_allclose(s.x_m, g.xs[::k])
     np.testing.assert_allclose(s.height_m, terrain.height[::k, ::k], rtol=1e-6)
     np.testing.assert_allclose(s.height_at([s.x_m[5]], [s.y_m[7]]), [s.height_m[5, 7]], rtol=1e-6)
+    # per km²: a node's mass over its cells' area, the cells counted by brute force
+    dens = s.prob_per_km2()
+    for i, j in [(0, 0), (5, 7), (len(s.x_m) - 1, len(s.y_m) - 1)]:
+        near = (np.abs(X - s.x_m[i]) <= (k // 2) * g.cell + 1e-6) & (
+            np.abs(Y - s.y_m[j]) <= (k // 2) * g.cell + 1e-6
+        )
+        assert dens[i, j] == pytest.approx(prob[near].sum() / (near.sum() * g.cell**2 / 1e6), rel=1e-5)
     a, b = tmp_path / "a.npz", tmp_path / "b.npz"
     viewer.save_surface(a, s)
     time.sleep(1.1)  # a zip time stamp would differ
@@ -135,8 +142,9 @@ def test_surface_grid_keeps_the_probability_mass_and_the_node_heights(tmp_path):
     r = viewer.load_surface(a)
     assert r.crs == "EPSG:32619"
     np.testing.assert_array_equal(r.prob, s.prob)
+    np.testing.assert_array_equal(r.prob_per_km2(), dens)
     with np.load(a, allow_pickle=False) as z:  # plain numpy, no pickle
-        assert set(z.files) == {"x_m", "y_m", "height_m", "prob", "crs"}
+        assert set(z.files) == {"x_m", "y_m", "height_m", "prob", "area_km2", "crs"}
 
 
 def test_run_writes_the_page_and_view_rebuilds_the_same_bytes(run_out, tmp_path):

@@ -62,6 +62,8 @@ class Surface:
         The planning CRS.
     pod : ndarray, shape (nx, ny), float32, or None
         The plan's probability of detection, mean over the coarse cell around each node.
+    area_km2 : ndarray, shape (nx, ny), float32, or None
+        Ground area of the coarse cell around each node, km² (None: the nodes' spacing squared).
     """
 
     x_m: np.ndarray
@@ -70,6 +72,19 @@ class Surface:
     prob: np.ndarray | None
     crs: str
     pod: np.ndarray | None = None
+    area_km2: np.ndarray | None = None
+
+    def prob_per_km2(self) -> np.ndarray | None:
+        """The probability per km² at each node (mass over the coarse cell's area): the unit of
+        ``posterior.tif`` and of ``mission.png``'s colour bar."""
+        if self.prob is None:
+            return None
+        area = self.area_km2
+        if area is None:
+            dx = float(np.diff(self.x_m).mean()) if len(self.x_m) > 1 else 1.0
+            dy = float(np.diff(self.y_m).mean()) if len(self.y_m) > 1 else dx
+            area = np.full(self.prob.shape, dx * dy / 1e6)
+        return (np.asarray(self.prob, np.float64) / np.asarray(area, np.float64)).astype(np.float32)
 
     def height_at(self, x, y) -> np.ndarray:
         """Bilinear surface altitude at metric points (clamped at the edge), metres."""
@@ -151,10 +166,11 @@ def surface_grid(terrain, prob=None, *, pod=None, max_nodes: int = MAX_SURFACE) 
     g = terrain.grid
     k = max(1, math.ceil(max(g.nx, g.ny) / max_nodes))
     h = np.asarray(terrain.height, dtype=np.float64)
-    p = None
+    p = area = None
     if prob is not None:
         p = _block_sum(np.nan_to_num(np.asarray(prob, dtype=np.float64)), k)
         p = p.astype(np.float32)
+        area = (_block_sum(np.ones(g.shape), k) * (g.cell * g.cell / 1e6)).astype(np.float32)
     d = None
     if pod is not None:
         ones = _block_sum(np.ones(g.shape), k)
@@ -166,6 +182,7 @@ def surface_grid(terrain, prob=None, *, pod=None, max_nodes: int = MAX_SURFACE) 
         prob=p,
         crs=str(g.crs),
         pod=d,
+        area_km2=area,
     )
 
 
@@ -192,6 +209,8 @@ def save_surface(path, surface: Surface) -> None:
         arrays["prob"] = surface.prob.astype(np.float32)
     if surface.pod is not None:
         arrays["pod"] = surface.pod.astype(np.float32)
+    if surface.area_km2 is not None:
+        arrays["area_km2"] = surface.area_km2.astype(np.float32)
     with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
         for name, a in arrays.items():
             buf = io.BytesIO()
@@ -208,12 +227,13 @@ def load_surface(path) -> Surface:
             x, y, h = z["x_m"], z["y_m"], z["height_m"]
             prob = z["prob"] if "prob" in z.files else None
             pod = z["pod"] if "pod" in z.files else None
+            area = z["area_km2"] if "area_km2" in z.files else None
             crs = str(z["crs"].reshape(-1)[0])
     except (OSError, KeyError, ValueError, zipfile.BadZipFile) as e:
         raise InputError(f"cannot read {SURFACE_FILE}: {e}", str(path)) from None
-    if h.shape != (len(x), len(y)) or any(a is not None and a.shape != h.shape for a in (prob, pod)):
+    if h.shape != (len(x), len(y)) or any(a is not None and a.shape != h.shape for a in (prob, pod, area)):
         raise InputError(f"{SURFACE_FILE}: array shapes do not agree", str(path))
-    return Surface(x_m=x, y_m=y, height_m=h, prob=prob, crs=crs, pod=pod)
+    return Surface(x_m=x, y_m=y, height_m=h, prob=prob, crs=crs, pod=pod, area_km2=area)
 
 
 def read_run(out_dir) -> RunFolder:

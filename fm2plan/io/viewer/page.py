@@ -470,17 +470,17 @@ class _Page:
                     "name": "probability",
                     "x": _typed(s.x_m / 1e3),
                     "y": _typed(s.y_m / 1e3),
-                    "z": _typed(s.prob.T),
+                    "z": _typed(s.prob_per_km2().T),
                     "colorscale": _PROB,
                     "zsmooth": False,
                     "colorbar": {
-                        "title": {"text": "probability<br>per cell"},
+                        "title": {"text": "probability<br>per km²"},
                         "thickness": 10,
                         "len": 0.6,
                         "x": 1.0,
                         "xpad": 4,
                     },
-                    "hovertemplate": "probability %{z:.2e}<extra></extra>",
+                    "hovertemplate": "probability %{z:.3g} per km²<extra></extra>",
                     "meta": {"layer": "probability"},
                 }
             )
