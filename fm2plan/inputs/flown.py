@@ -34,7 +34,8 @@ Rules applied to every kind, after reading (so a track means the same whatever i
   message heard over two links, a logger writing one fix twice) are dropped, the first kept; in a
   ``.tlog`` a message repeated later (the same ``time_boot_ms`` and position heard late on a
   second link) is dropped too. A real step back in time (a reboot mid-log, two logs pasted
-  together, rows out of order) is refused, naming the sample.
+  together, rows out of order) is refused, naming the sample, and so is a step forward of more
+  than a day between two fixes (a damaged time: a ``.bin`` has no checksum).
 - **Truncation.** A log cut short (the battery pulled before the logger closed the file) is read
   up to its last whole record: the fixes before the cut are what was flown. A file with no
   readable record of its kind at all (random bytes, another format under the suffix, a file cut
@@ -54,7 +55,9 @@ from __future__ import annotations
 import contextlib
 import csv
 import io
+import os
 import re
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -73,6 +76,8 @@ _CSV_COLUMNS = ("t_s", "lon", "lat", "alt_m")
 _ZERO_DEG = 0.5e-7
 # absolute times before 2000-01-01 are a clock never set (a GPS week 0, a GCS clock at 1970)
 _EPOCH_MIN_S = 946_684_800.0
+# a step forward longer than this between two fixes is a damaged time, not a flight, seconds
+_MAX_STEP_S = 86_400.0
 # DataFlash GPS Status of a 3D fix (AP_GPS::GPS_OK_FIX_3D and better)
 _GPS_FIX_3D = 3
 
@@ -155,6 +160,8 @@ def read_flown(path: Path) -> FlownTrack:
         )
     if not path.is_file():
         raise InputError("flown log not found", str(path))
+    if path.stat().st_size == 0:
+        raise InputError("empty file", str(path))
     reader = {"csv": _read_csv, "gpx": _read_gpx, "tlog": _read_tlog, "bin": _read_bin, "ulg": _read_ulg}
     return reader[source](path)
 
@@ -207,12 +214,17 @@ def _track(
             f"position out of range at sample {k + 1}: lon {lon[k]:.7f}, lat {lat[k]:.7f}", where
         )
     dt = np.diff(t)
-    back = np.flatnonzero(dt < 0.0)
-    if len(back):
-        k = int(back[0]) + 1
+    odd = np.flatnonzero((dt < 0.0) | (dt > _MAX_STEP_S))
+    if len(odd):  # the first of them: a damaged time makes a jump forward, then one back
+        k = int(odd[0]) + 1
+        if dt[k - 1] < 0.0:
+            raise InputError(
+                f"time goes backwards at fix {k + 1} of {len(t)}: {t[k] - t[0]:.3f} s after "
+                f"{t[k - 1] - t[0]:.3f} s (a reboot, or two logs in one file?)",
+                where,
+            )
         raise InputError(
-            f"time goes backwards at fix {k + 1} of {len(t)}: {t[k] - t[0]:.3f} s after "
-            f"{t[k - 1] - t[0]:.3f} s (a reboot, or two logs in one file?)",
+            f"time jumps {dt[k - 1] / 3600.0:.0f} h forward at fix {k + 1} of {len(t)} (a damaged record?)",
             where,
         )
     keep = np.r_[True, dt > 0.0]
@@ -233,10 +245,26 @@ def _track(
 
 @contextlib.contextmanager
 def _quiet():
-    """Keep the log libraries' prints (pymavlink's, pyulog's warnings) off stdout, which carries
-    data (``-o -``)."""
-    with contextlib.redirect_stdout(io.StringIO()):
+    """Keep the log libraries' prints off the terminal: pyulog's warnings on stdout (which carries
+    data, ``-o -``) and DFReader's line per damaged byte on stderr (thousands for a damaged log)."""
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
         yield
+
+
+@contextlib.contextmanager
+def _quiet_fd2():
+    """:func:`_quiet` and file descriptor 2 sent to the null device: pymavlink's fast dataflash
+    indexer (C) writes a line per damaged byte with ``fprintf(stderr)``."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "wb") as null:
+            os.dup2(null.fileno(), 2)
+        with _quiet():
+            yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
 
 
 def _robust_offset(clock_s: np.ndarray, unix_s: np.ndarray) -> float | None:
@@ -353,7 +381,7 @@ def _read_tlog(path: Path) -> FlownTrack:
         from pymavlink import mavutil
     except ImportError as e:  # pragma: no cover - a runtime dependency
         raise InputError(f"reading .tlog needs pymavlink ({e})", where) from None
-    rows, n_msgs, systems = [], 0, {}
+    rows, n_msgs, n_bad, systems = [], 0, 0, {}
     try:
         with _quiet():
             log = mavutil.mavlink_connection(
@@ -366,6 +394,7 @@ def _read_tlog(path: Path) -> FlownTrack:
                         break
                     typ = m.get_type()
                     if typ == "BAD_DATA":
+                        n_bad += 1
                         continue
                     n_msgs += 1
                     if typ == "GLOBAL_POSITION_INT":
@@ -378,6 +407,10 @@ def _read_tlog(path: Path) -> FlownTrack:
         raise
     except Exception as e:  # pymavlink raises bare Exceptions on broken input
         raise InputError(f"not a readable MAVLink telemetry log: {str(e)[:120]}", where) from None
+    if not rows and n_bad > n_msgs:  # random bytes hold the odd message that passes its CRC
+        raise InputError(
+            f"not a MAVLink telemetry log: {n_bad} unreadable records, {n_msgs} MAVLink messages", where
+        )
     if n_msgs == 0:
         raise InputError("not a MAVLink telemetry log (no MAVLink message in it)", where)
     if len(systems) > 1:
@@ -411,7 +444,7 @@ def _read_bin(path: Path) -> FlownTrack:
 
     gps, pos = [], []
     try:
-        with _quiet():
+        with _quiet_fd2():
             log = DFReader.DFReader_binary(str(path), zero_time_base=False)
             try:
                 known = {f.name for f in log.formats.values()} - {"FMT"}
@@ -457,6 +490,10 @@ def _read_ulg(path: Path) -> FlownTrack:
             ulog = pyulog.ULog(str(path), topics)
     except Exception as e:  # pyulog raises ULogException, struct errors, ... on broken input
         raise InputError(f"not a readable PX4 ULog: {str(e)[:120]}", where) from None
+    if ulog.file_corruption:
+        # pyulog skips what it cannot parse and loses its place without sync markers: the rest
+        # of the file may be gone, so a damaged ULog is refused rather than read in part
+        raise InputError("corrupt PX4 ULog: pyulog found damaged records", where)
     data = {d.name: d.data for d in ulog.data_list if d.multi_id == 0}
     pos = data.get("vehicle_global_position")
     if pos is None or len(pos.get("timestamp", ())) == 0:
