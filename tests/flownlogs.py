@@ -145,6 +145,7 @@ def write_tlog(
     sysid: int = 1,
     time_boot_ms=None,
     extra: bool = True,
+    version: int = 2,
 ) -> Path:
     """A MAVLink telemetry log of ``GLOBAL_POSITION_INT`` (lat/lon 1e-7°, alt mm AMSL), packed
     by pymavlink, each record prefixed with its big-endian µs UNIX time (``epoch`` + t; without
@@ -152,9 +153,13 @@ def write_tlog(
 
     ``boot_s``: the autopilot's time since boot at the first fix (``time_boot_ms`` = boot + t,
     unless ``time_boot_ms`` gives them); ``extra``: a ``HEARTBEAT`` each second and an
-    ``ATTITUDE`` beside each fix, as real logs hold.
+    ``ATTITUDE`` beside each fix, as real logs hold; ``version``: MAVLink 2 frames (``0xFD``) or
+    MAVLink 1 (``0xFE``, older radios and firmware).
     """
-    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+    if version == 1:
+        from pymavlink.dialects.v10 import ardupilotmega as mavlink
+    else:
+        from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
     mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=1)
     base = 1_767_225_600.0 if epoch is None else float(epoch)

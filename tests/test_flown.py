@@ -87,6 +87,15 @@ def test_each_kind_reads_back_the_flight_it_was_written_from(tmp_path, flight, k
         assert abs(tr.epoch_s - EPOCH) <= EPOCH_TOL[kind]
 
 
+def test_mavlink1_tlog_reads_as_mavlink2(tmp_path, flight):
+    t, lon, lat, alt = flight
+    p = fl.write_tlog(tmp_path / "leader.tlog", t, lon, lat, alt, EPOCH, version=1)
+    assert p.read_bytes()[8] == 0xFE  # the MAVLink 1 start byte after the first time prefix
+    tr = read_flown(p)
+    _check_same(tr, t, lon, lat, alt, "tlog")
+    assert abs(tr.epoch_s - EPOCH) <= EPOCH_TOL["tlog"]
+
+
 def test_the_plan_csv_itself_is_read_column_by_column(rows):
     tr = read_flown(GOLDEN_CSV)
     assert (tr.name, tr.source, tr.epoch_s) == ("leader", "csv", None)

@@ -267,6 +267,12 @@ def _quiet_fd2():
         os.close(saved)
 
 
+def _why(e: BaseException) -> str:
+    """A library's exception as a short clause for a one-line error."""
+    lines = str(e).strip().splitlines()
+    return (lines[0] if lines else type(e).__name__)[:120]
+
+
 def _robust_offset(clock_s: np.ndarray, unix_s: np.ndarray) -> float | None:
     """The UNIX time of a clock's 0 from pairs (clock time, UNIX time) of the same instants: the
     median difference (a ground station's receive times jitter by the link's latency); None
@@ -287,7 +293,7 @@ def _read_csv(path: Path) -> FlownTrack:
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as e:
-        raise InputError(f"cannot read the CSV: {e}", where) from None
+        raise InputError(f"cannot read the CSV: {_why(e)}", where) from None
     rows = csv.reader(io.StringIO(text))
     header = next(rows, None)
     if header is None:
@@ -326,14 +332,13 @@ def _is_float(s: str) -> bool:
 def _read_gpx(path: Path) -> FlownTrack:
     """GPX ``<trk>`` points with gpxpy; fm2plan's ``<uav> sortie <k>`` tracks are one UAV's."""
     import gpxpy
-    import gpxpy.gpx
 
     where = str(path)
     try:
         with open(path, encoding="utf-8") as f:
             g = gpxpy.parse(f)
-    except (OSError, UnicodeDecodeError, gpxpy.gpx.GPXException, ValueError) as e:
-        raise InputError(f"not a readable GPX file: {str(e).splitlines()[0][:120]}", where) from None
+    except Exception as e:  # gpxpy's GPXException, the XML parser's, a decoding error, ...
+        raise InputError(f"not a readable GPX file: {_why(e)}", where) from None
     names, points = [], []
     for trk in g.tracks:
         if trk.name:
@@ -377,10 +382,8 @@ def _read_tlog(path: Path) -> FlownTrack:
     """MAVLink telemetry log: ``GLOBAL_POSITION_INT`` with pymavlink, times from ``time_boot_ms``
     and the epoch from the records' µs prefixes."""
     where = str(path)
-    try:
-        from pymavlink import mavutil
-    except ImportError as e:  # pragma: no cover - a runtime dependency
-        raise InputError(f"reading .tlog needs pymavlink ({e})", where) from None
+    from pymavlink import mavutil
+
     rows, n_msgs, n_bad, systems = [], 0, 0, {}
     try:
         with _quiet():
@@ -403,10 +406,8 @@ def _read_tlog(path: Path) -> FlownTrack:
                         rows.append((sysid, m._timestamp, m.time_boot_ms, m.lat, m.lon, m.alt))
             finally:
                 log.close()
-    except InputError:
-        raise
     except Exception as e:  # pymavlink raises bare Exceptions on broken input
-        raise InputError(f"not a readable MAVLink telemetry log: {str(e)[:120]}", where) from None
+        raise InputError(f"not a readable MAVLink telemetry log: {_why(e)}", where) from None
     if not rows and n_bad > n_msgs:  # random bytes hold the odd message that passes its CRC
         raise InputError(
             f"not a MAVLink telemetry log: {n_bad} unreadable records, {n_msgs} MAVLink messages", where
@@ -455,14 +456,14 @@ def _read_bin(path: Path) -> FlownTrack:
                     if m.get_type() == "GPS":
                         if getattr(m, "I", 0) != 0:
                             continue
-                        gps.append((m.TimeUS, m.Lat, m.Lng, m.Alt, m.Status, m._timestamp))
+                        gps.append((_time_us(m), m.Lat, m.Lng, m.Alt, m.Status))
                     else:
-                        pos.append((m.TimeUS, m.Lat, m.Lng, m.Alt, _GPS_FIX_3D, m._timestamp))
+                        pos.append((_time_us(m), m.Lat, m.Lng, m.Alt, _GPS_FIX_3D))
                 clock = log.clock
             finally:
                 log.close()
     except Exception as e:  # DFReader raises bare Exceptions on broken input
-        raise InputError(f"not a readable ArduPilot dataflash log: {str(e)[:120]}", where) from None
+        raise InputError(f"not a readable ArduPilot dataflash log: {_why(e)}", where) from None
     if not known:
         raise InputError("not an ArduPilot dataflash log (no FMT message in it)", where)
     # DFReader's clock: the UNIX time of TimeUS 0 when a GPS message gave the GPS week and time
@@ -474,9 +475,15 @@ def _read_bin(path: Path) -> FlownTrack:
         what = "GPS or POS"
         if gps:  # GPS records, none with a 3D fix
             raise InputError(f"no GPS fix: all {len(gps)} GPS records have Status < 3", where)
-    a = np.array(rows, np.float64).reshape(-1, 6)
+    a = np.array(rows, np.float64).reshape(-1, 5)
     t = a[:, 0] * 1e-6
     return _track(path, "bin", path.stem, t, a[:, 2], a[:, 1], a[:, 3], epoch_base=base, what=what)
+
+
+def _time_us(m) -> int:
+    """A dataflash record's time since boot, µs: ``TimeUS``, or ``TimeMS`` of logs before 2015."""
+    us = getattr(m, "TimeUS", None)
+    return int(us) if us is not None else 1000 * int(m.TimeMS)
 
 
 def _read_ulg(path: Path) -> FlownTrack:
@@ -489,7 +496,7 @@ def _read_ulg(path: Path) -> FlownTrack:
         with _quiet():
             ulog = pyulog.ULog(str(path), topics)
     except Exception as e:  # pyulog raises ULogException, struct errors, ... on broken input
-        raise InputError(f"not a readable PX4 ULog: {str(e)[:120]}", where) from None
+        raise InputError(f"not a readable PX4 ULog: {_why(e)}", where) from None
     if ulog.file_corruption:
         # pyulog skips what it cannot parse and loses its place without sync markers: the rest
         # of the file may be gone, so a damaged ULog is refused rather than read in part
