@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from fm2plan.errors import InputError
 from fm2plan.inputs.flown import FlownTrack, read_flown
@@ -410,3 +412,38 @@ def test_importing_the_readers_loads_no_log_library():
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert r.stdout.strip() == "[]"
+
+
+# ---------------------------------------------------------------------------------------------
+# the shared rules as invariants, on random logs
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    steps=st.lists(st.sampled_from([0.0, 0.1, 0.5, 1.0, 7.0, 45.0]), min_size=1, max_size=60),
+    lost=st.lists(st.booleans(), min_size=61, max_size=61),
+    kind=st.sampled_from(["tlog", "bin", "ulg"]),
+)
+def test_repeats_and_lost_fixes_leave_the_first_fix_of_each_time(tmp_path_factory, steps, lost, kind):
+    """Any log of non-decreasing times, some fixes at 0,0: the track is the fixes with a position,
+    the first of each time, in order, times from the first of them (or refused if none)."""
+    t = np.r_[0.0, np.cumsum(steps)]
+    n = len(t)
+    k = np.arange(n)
+    lon = -71.30 + 1e-4 * k
+    lat = 44.26 + 2e-4 * np.sin(k)
+    alt = 700.0 + 0.5 * k
+    gone = np.asarray(lost[:n])
+    lon[gone] = 0.0
+    lat[gone] = 0.0
+    path = WRITERS[kind](tmp_path_factory.mktemp("h") / f"u.{kind}", t, lon, lat, alt, EPOCH)
+    keep = ~gone
+    if not keep.any():
+        _refused(path, "no GPS fix")
+        return
+    tk = t[keep]
+    first = np.r_[True, np.diff(tk) > 0]
+    want = tuple(v[keep][first] for v in (t, lon, lat, alt))
+    tr = read_flown(path)
+    _check_same(tr, *want, kind)
+    assert abs(tr.epoch_s - (EPOCH + want[0][0])) <= EPOCH_TOL[kind]
