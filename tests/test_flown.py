@@ -358,10 +358,21 @@ def test_time_going_backwards_is_refused(tmp_path, flight, kind):
 def test_tlog_of_several_vehicles_is_refused(tmp_path, flight):
     t, lon, lat, alt = flight
     a = fl.write_tlog(tmp_path / "a.tlog", t, lon, lat, alt, EPOCH, sysid=1).read_bytes()
+    lon = np.asarray(lon) + 0.002  # the second UAV 160 m to the east
     b = fl.write_tlog(tmp_path / "b.tlog", t, lon, lat, alt, EPOCH, sysid=2).read_bytes()
     p = tmp_path / "both.tlog"
     p.write_bytes(a + b)
-    _refused(p, "several vehicles", "1 (", "2 (")
+    _refused(p, "several vehicles", "1 (", "2 (", "mavlogdump.py --source-system")
+    # split as the message says, with pymavlink's own tool: each part is one vehicle's flight
+    tool = Path(sys.executable).parent / "mavlogdump.py"
+    if not tool.exists():
+        pytest.skip("mavlogdump.py is not installed beside this Python")
+    part = tmp_path / "uav-2.tlog"
+    cmd = [sys.executable, str(tool), "--source-system", "2", "-o", str(part), str(p)]
+    subprocess.run(cmd, check=True, capture_output=True)
+    tr = read_flown(part)
+    _check_same(tr, t, lon, lat, alt, "tlog")
+    assert abs(tr.epoch_s - EPOCH) <= EPOCH_TOL["tlog"]
 
 
 def test_gpx_of_several_uavs_is_refused(tmp_path, flight):

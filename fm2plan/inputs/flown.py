@@ -416,7 +416,11 @@ def _read_tlog(path: Path) -> FlownTrack:
         raise InputError("not a MAVLink telemetry log (no MAVLink message in it)", where)
     if len(systems) > 1:
         ids = ", ".join(f"{s} ({c} positions)" for s, c in sorted(systems.items()))
-        raise InputError(f"positions of several vehicles (system ids {ids}): give one log per UAV", where)
+        raise InputError(
+            f"positions of several vehicles (system ids {ids}): give one log per UAV "
+            "(pymavlink's mavlogdump.py --source-system N -o uav-N.tlog splits it)",
+            where,
+        )
     if not rows:
         raise InputError(f"no position messages (GLOBAL_POSITION_INT) among {n_msgs} MAVLink messages", where)
     a = np.array([r[1:] for r in rows], np.float64)
