@@ -266,7 +266,16 @@ _ULOG_POS = (
     "vehicle_global_position:uint64_t timestamp;double lat;double lon;float alt;float alt_ellipsoid;"
     "bool lat_lon_valid;bool alt_valid;uint8_t[6] _padding0;"
 )
+# the GPS topic: the time only (beside a global position), PX4 >= 1.14's degrees, older integers
 _ULOG_GPS = "sensor_gps:uint64_t timestamp;uint64_t time_utc_usec;uint8_t fix_type;uint8_t[7] _padding0;"
+_ULOG_GPS_DEG = (
+    "sensor_gps:uint64_t timestamp;uint64_t time_utc_usec;double latitude_deg;double longitude_deg;"
+    "double altitude_msl_m;uint8_t fix_type;uint8_t[7] _padding0;"
+)
+_ULOG_GPS_INT = (
+    "vehicle_gps_position:uint64_t timestamp;uint64_t time_utc_usec;int32_t lat;int32_t lon;int32_t alt;"
+    "uint8_t fix_type;uint8_t[3] _padding0;"
+)
 
 
 def _ulog_msg(kind: str, payload: bytes) -> bytes:
@@ -284,30 +293,52 @@ def write_ulog(
     boot_s: float = 45.0,
     valid=None,
     gps_every: int = 5,
+    position: str = "global",
+    fix=None,
 ) -> Path:
-    """A PX4 ULog of ``vehicle_global_position`` (``lat``/``lon`` double degrees, ``alt`` float
-    AMSL, ``timestamp`` µs since boot = boot + t; ``lat_lon_valid``/``alt_valid`` True unless
-    ``valid`` gives one flag per fix) and, with an epoch, ``sensor_gps`` every ``gps_every``
-    fixes with ``time_utc_usec``; written message by message in the documented layout (a
-    message's trailing ``_padding`` field declared in its format but not logged, as PX4 does)."""
+    """A PX4 ULog written message by message in the documented layout (a message's trailing
+    ``_padding`` field declared in its format but not logged, as PX4 does).
+
+    ``position``:
+
+    - ``"global"``: ``vehicle_global_position`` (``lat``/``lon`` double degrees, ``alt`` float
+      AMSL, ``timestamp`` µs since boot = boot + t; ``lat_lon_valid``/``alt_valid`` True unless
+      ``valid`` gives one flag per fix) and, with an epoch, ``sensor_gps`` every ``gps_every``
+      fixes with ``time_utc_usec``;
+    - ``"gps_deg"``: ``sensor_gps`` alone, PX4 1.14's fields (``latitude_deg``,
+      ``longitude_deg``, ``altitude_msl_m`` doubles) at every fix;
+    - ``"gps_int"``: ``vehicle_gps_position`` alone, older PX4's fields (``lat``/``lon`` int32
+      1e-7°, ``alt`` int32 mm) at every fix.
+
+    GPS ``fix_type`` 3 (a 3D fix) unless ``fix`` gives one per fix; ``time_utc_usec`` 0 without
+    an epoch.
+    """
     out = bytearray(_ULOG_MAGIC + b"\x01" + struct.pack("<Q", round(boot_s * 1e6)))
     out += _ulog_msg("B", bytes(16) + struct.pack("<3Q", 0, 0, 0))  # flag bits: none set
     key = b"char[3] sys_name"
     out += _ulog_msg("I", bytes([len(key)]) + key + b"PX4")
+    gps_fmt = {"global": _ULOG_GPS, "gps_deg": _ULOG_GPS_DEG, "gps_int": _ULOG_GPS_INT}[position]
     out += _ulog_msg("F", _ULOG_POS.encode())
-    out += _ulog_msg("F", _ULOG_GPS.encode())
+    out += _ulog_msg("F", gps_fmt.encode())
     out += _ulog_msg("A", struct.pack("<BH", 0, 0) + b"vehicle_global_position")
-    if epoch is not None:
-        out += _ulog_msg("A", struct.pack("<BH", 0, 1) + b"sensor_gps")
+    out += _ulog_msg("A", struct.pack("<BH", 0, 1) + gps_fmt.split(":")[0].encode())
     for k in range(len(t)):
         us = round((boot_s + float(t[k])) * 1e6)
-        ok = True if valid is None else bool(valid[k])
-        rec = struct.pack(
-            "<QddffBB", us, float(lat[k]), float(lon[k]), float(alt[k]), float(alt[k]) + 28.0, ok, ok
-        )
-        out += _ulog_msg("D", struct.pack("<H", 0) + rec)
-        if epoch is not None and k % gps_every == 0:
-            utc = round((float(epoch) + float(t[k])) * 1e6)
-            out += _ulog_msg("D", struct.pack("<H", 1) + struct.pack("<QQB", us, utc, 3))
+        utc = 0 if epoch is None else round((float(epoch) + float(t[k])) * 1e6)
+        ft = 3 if fix is None else int(fix[k])
+        if position == "global":
+            ok = True if valid is None else bool(valid[k])
+            rec = struct.pack(
+                "<QddffBB", us, float(lat[k]), float(lon[k]), float(alt[k]), float(alt[k]) + 28.0, ok, ok
+            )
+            out += _ulog_msg("D", struct.pack("<H", 0) + rec)
+            if epoch is not None and k % gps_every == 0:
+                out += _ulog_msg("D", struct.pack("<H", 1) + struct.pack("<QQB", us, utc, ft))
+        elif position == "gps_deg":
+            rec = struct.pack("<QQdddB", us, utc, float(lat[k]), float(lon[k]), float(alt[k]), ft)
+            out += _ulog_msg("D", struct.pack("<H", 1) + rec)
+        else:
+            la, lo, al = round(float(lat[k]) * 1e7), round(float(lon[k]) * 1e7), round(float(alt[k]) * 1e3)
+            out += _ulog_msg("D", struct.pack("<H", 1) + struct.pack("<QQiiiB", us, utc, la, lo, al, ft))
     path.write_bytes(bytes(out))
     return path

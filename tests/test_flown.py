@@ -41,6 +41,7 @@ QUANTUM = {
     "bin": (0.5e-7, 0.5e-2, 1e-6),
     "ulg": (1e-12, 1e-3, 1e-6),
     "pos": (0.5e-7, 1e-3, 1e-6),  # a dataflash POS: 1e-7° integers, a float32 altitude
+    "ulg-int": (0.5e-7, 0.5e-3, 1e-6),  # older PX4 GPS topics: 1e-7° and mm integers
 }
 # the kinds that carry absolute time, and how closely: the tlog's prefix is the ground station's
 # receive time (the writer's 4 ms of latency); the GPS week/ms of a .bin
@@ -208,6 +209,21 @@ def test_ulog_samples_flagged_invalid_are_dropped(tmp_path, flight):
     valid[100:130] = False
     tr = read_flown(fl.write_ulog(tmp_path / "leader.ulg", t, lon, lat, alt, EPOCH, valid=valid))
     _check_same(tr, t[valid], lon[valid], lat[valid], alt[valid], "ulg")
+
+
+@pytest.mark.parametrize("position, kind", [("gps_deg", "ulg"), ("gps_int", "ulg-int")])
+def test_ulog_without_a_global_position_reads_the_gps(tmp_path, flight, position, kind):
+    """Logs whose estimator position was not logged (PX4's GPS topic: 1.14's degrees, or older
+    1e-7° / mm integers); samples without a 3D fix dropped."""
+    t, lon, lat, alt = flight
+    fix = np.full(len(t), 3)
+    fix[:20] = 0
+    fix[300:305] = 2
+    p = fl.write_ulog(tmp_path / "leader.ulg", t, lon, lat, alt, EPOCH, position=position, fix=fix)
+    tr = read_flown(p)
+    k = fix >= 3
+    _check_same(tr, *(np.asarray(v)[k] for v in (t, lon, lat, alt)), kind)
+    assert abs(tr.epoch_s - (EPOCH + t[20])) <= 1e-6
 
 
 def test_ulog_without_gps_time_has_no_epoch(tmp_path, flight):

@@ -19,17 +19,18 @@ suffix    read with, from                                          absolute time
           (instance 0, ``Status`` >= 3, a 3D fix) or, without one,   through DFReader's clock
           ``POS`` (the EKF position); ``TimeUS``
 ``.ulg``  pyulog: PX4 ``vehicle_global_position`` (``lat``, ``lon``   ``time_utc_usec`` of
-          degrees, ``alt`` AMSL, ``timestamp`` µs)                    ``sensor_gps`` (or
-                                                                   ``vehicle_gps_position``)
+          degrees, ``alt`` AMSL, ``timestamp`` µs) or, without it,   ``vehicle_gps_position`` (or
+          the GPS (``vehicle_gps_position``, else ``sensor_gps``,    ``sensor_gps``)
+          ``fix_type`` >= 3)
 ========= ======================================================== ===============================
 
 Rules applied to every kind, after reading (so a track means the same whatever its file):
 
 - **No fix.** A position at exactly 0°, 0° is a receiver without a fix (autopilots log zeros
   then), and so are non-finite values and, in a ``.bin``, ``GPS`` records with ``Status`` < 3 and,
-  in a ``.ulg``, samples flagged ``lat_lon_valid`` / ``alt_valid`` false: they are dropped. A file
-  with none left is refused (``no GPS fix``); one with some left is read, and the update says how
-  much of the plan it covers.
+  in a ``.ulg``, samples flagged ``lat_lon_valid`` / ``alt_valid`` false or GPS samples with
+  ``fix_type`` < 3: they are dropped. A file with none left is refused (``no GPS fix``); one
+  with some left is read, and the update says how much of the plan it covers.
 - **Time.** ``t_s`` runs from the first kept fix. Repeated samples (the same time twice: a
   message heard over two links, a logger writing one fix twice) are dropped, the first kept; in a
   ``.tlog`` a message repeated later (the same ``time_boot_ms`` and position heard late on a
@@ -78,7 +79,9 @@ _ZERO_DEG = 0.5e-7
 _EPOCH_MIN_S = 946_684_800.0
 # a step forward longer than this between two fixes is a damaged time, not a flight, seconds
 _MAX_STEP_S = 86_400.0
-# DataFlash GPS Status of a 3D fix (AP_GPS::GPS_OK_FIX_3D and better)
+# PX4's GPS topics, the selected (or blended) receiver first
+_ULOG_GPS_TOPICS = ("vehicle_gps_position", "sensor_gps")
+# a 3D fix: DataFlash GPS Status (AP_GPS::GPS_OK_FIX_3D and better), PX4 fix_type
 _GPS_FIX_3D = 3
 
 
@@ -491,11 +494,13 @@ def _time_us(m) -> int:
 
 
 def _read_ulg(path: Path) -> FlownTrack:
-    """PX4 ULog: ``vehicle_global_position`` with pyulog; the epoch from the GPS's UTC time."""
+    """PX4 ULog with pyulog: ``vehicle_global_position`` (the estimator's), else the GPS topic
+    (``vehicle_gps_position``, then ``sensor_gps``: samples with a 3D fix); the epoch from the
+    GPS's UTC time."""
     where = str(path)
     import pyulog
 
-    topics = ["vehicle_global_position", "sensor_gps", "vehicle_gps_position"]
+    topics = ["vehicle_global_position", *_ULOG_GPS_TOPICS]
     try:
         with _quiet():
             ulog = pyulog.ULog(str(path), topics)
@@ -505,36 +510,52 @@ def _read_ulg(path: Path) -> FlownTrack:
         # pyulog skips what it cannot parse and loses its place without sync markers: the rest
         # of the file may be gone, so a damaged ULog is refused rather than read in part
         raise InputError("corrupt PX4 ULog: pyulog found damaged records", where)
-    data = {d.name: d.data for d in ulog.data_list if d.multi_id == 0}
-    pos = data.get("vehicle_global_position")
-    if pos is None or len(pos.get("timestamp", ())) == 0:
-        raise InputError("no position messages (vehicle_global_position)", where)
-    for f in ("lat", "lon", "alt"):
-        if f not in pos:
-            raise InputError(f"vehicle_global_position has no field {f}", where)
-    t = pos["timestamp"].astype(np.float64) * 1e-6
-    valid = np.ones(len(t), bool)
-    for f in ("lat_lon_valid", "alt_valid"):
-        if f in pos:
-            valid &= pos[f].astype(bool)
+    data = {d.name: d.data for d in ulog.data_list if d.multi_id == 0 and len(d.data.get("timestamp", ()))}
     epoch = None
-    for topic in ("sensor_gps", "vehicle_gps_position"):
+    for topic in _ULOG_GPS_TOPICS:
         g = data.get(topic)
-        if g is not None and "time_utc_usec" in g and len(g["timestamp"]):
+        if g is not None and "time_utc_usec" in g:
             utc = g["time_utc_usec"].astype(np.float64)
             set_ = utc > 0
             epoch = _robust_offset(g["timestamp"][set_] * 1e-6, utc[set_] * 1e-6)
             if epoch is not None:
                 break
+    pos = data.get("vehicle_global_position")
+    if pos is not None:
+        for f in ("lat", "lon", "alt"):
+            if f not in pos:
+                raise InputError(f"vehicle_global_position has no field {f}", where)
+        valid = np.ones(len(pos["timestamp"]), bool)
+        for f in ("lat_lon_valid", "alt_valid"):
+            if f in pos:
+                valid &= pos[f].astype(bool)
+        lon, lat, alt, what = pos["lon"], pos["lat"], pos["alt"], "vehicle_global_position"
+    else:
+        topic = next((k for k in _ULOG_GPS_TOPICS if k in data), None)
+        if topic is None:
+            raise InputError(
+                f"no position messages (vehicle_global_position, {', '.join(_ULOG_GPS_TOPICS)})", where
+            )
+        pos = data[topic]
+        if "latitude_deg" in pos:  # PX4 1.14 and later: degrees and metres as doubles
+            lon, lat, alt = pos["longitude_deg"], pos["latitude_deg"], pos["altitude_msl_m"]
+        elif "lat" in pos:  # before: 1e-7 degree and millimetre integers
+            lon, lat, alt = (
+                pos[k].astype(np.float64) * f for k, f in (("lon", 1e-7), ("lat", 1e-7), ("alt", 1e-3))
+            )
+        else:
+            raise InputError(f"{topic} has no latitude field", where)
+        valid = pos["fix_type"] >= _GPS_FIX_3D if "fix_type" in pos else None
+        what = topic
     return _track(
         path,
         "ulg",
         path.stem,
-        t,
-        pos["lon"],
-        pos["lat"],
-        pos["alt"],
+        pos["timestamp"].astype(np.float64) * 1e-6,
+        lon,
+        lat,
+        alt,
         epoch_base=epoch,
-        what="vehicle_global_position",
+        what=what,
         valid=valid,
     )
