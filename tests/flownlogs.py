@@ -146,13 +146,15 @@ def write_tlog(
     time_boot_ms=None,
     extra: bool = True,
     version: int = 2,
+    received=None,
 ) -> Path:
     """A MAVLink telemetry log of ``GLOBAL_POSITION_INT`` (lat/lon 1e-7°, alt mm AMSL), packed
     by pymavlink, each record prefixed with its big-endian µs UNIX time (``epoch`` + t; without
     an epoch, the ground station's clock at 2026-01-01).
 
     ``boot_s``: the autopilot's time since boot at the first fix (``time_boot_ms`` = boot + t,
-    unless ``time_boot_ms`` gives them); ``extra``: a ``HEARTBEAT`` each second and an
+    unless ``time_boot_ms`` gives them); ``received``: each record's receive time, seconds after
+    the epoch (default t + 4 ms: the link's latency); ``extra``: a ``HEARTBEAT`` each second and an
     ``ATTITUDE`` beside each fix, as real logs hold; ``version``: MAVLink 2 frames (``0xFD``) or
     MAVLink 1 (``0xFE``, older radios and firmware).
     """
@@ -176,7 +178,7 @@ def write_tlog(
 
     last_beat = -math.inf
     for k in range(len(t)):
-        when = base + float(t[k]) + 0.004  # received a few ms after the fix
+        when = base + (float(t[k]) + 0.004 if received is None else float(received[k]))
         if extra and t[k] - last_beat >= 1.0:
             put(mav.heartbeat_encode(2, 3, 81, 4, 4), when - 0.002)
             last_beat = t[k]

@@ -245,6 +245,24 @@ def test_tlog_messages_heard_twice_are_dropped(tmp_path, flight):
     _check_same(tr, t, lon, lat, alt, "tlog")
 
 
+def test_tlog_messages_delivered_late_are_put_back_in_order(tmp_path, flight):
+    """A radio link retries: some fixes arrive up to 3 s after later ones (seen in real tlogs);
+    the log's records stay in receive order, the track in the vehicle's time order."""
+    t, lon, lat, alt = (np.asarray(v) for v in flight)
+    rng = np.random.default_rng(5)
+    recv = t + 0.004
+    late = rng.choice(len(t), 40, replace=False)
+    recv[late] += rng.uniform(0.5, 3.0, len(late))
+    order = np.argsort(recv, kind="stable")
+    boot = np.round((120.0 + t) * 1e3).astype(np.int64)
+    assert np.any(np.diff(boot[order]) < 0)  # the log is out of the vehicle's order
+    cols = [v[order] for v in (t, lon, lat, alt, boot, recv)]
+    p = fl.write_tlog(tmp_path / "leader.tlog", *cols[:4], EPOCH, time_boot_ms=cols[4], received=cols[5])
+    tr = read_flown(p)
+    _check_same(tr, t, lon, lat, alt, "tlog")
+    assert abs(tr.epoch_s - EPOCH) <= EPOCH_TOL["tlog"]  # the median receive delay: most are 4 ms
+
+
 @pytest.mark.parametrize("kind", ["tlog", "bin", "ulg"])
 def test_a_log_cut_short_is_read_up_to_its_last_whole_record(tmp_path, flight, kind):
     t, lon, lat, alt = flight

@@ -34,7 +34,9 @@ Rules applied to every kind, after reading (so a track means the same whatever i
 - **Time.** ``t_s`` runs from the first kept fix. Repeated samples (the same time twice: a
   message heard over two links, a logger writing one fix twice) are dropped, the first kept; in a
   ``.tlog`` a message repeated later (the same ``time_boot_ms`` and position heard late on a
-  second link) is dropped too. A real step back in time (a reboot mid-log, two logs pasted
+  second link) is dropped too, and a message the link delivered late (up to 5 s behind the one
+  before it, a radio's retry: seen in real telemetry logs) is put back in its place by the
+  vehicle's time. A real step back in time (a reboot mid-log, two logs pasted
   together, rows out of order) is refused, naming the sample, and so is a step forward of more
   than a day between two fixes (a damaged time: a ``.bin`` has no checksum).
 - **Truncation.** A log cut short (the battery pulled before the logger closed the file) is read
@@ -79,6 +81,8 @@ _ZERO_DEG = 0.5e-7
 _EPOCH_MIN_S = 946_684_800.0
 # a step forward longer than this between two fixes is a damaged time, not a flight, seconds
 _MAX_STEP_S = 86_400.0
+# how late a .tlog's link may deliver a message (a retry), seconds of the vehicle's clock
+_LATE_S = 5.0
 # PX4's GPS topics, the selected (or blended) receiver first
 _ULOG_GPS_TOPICS = ("vehicle_gps_position", "sensor_gps")
 # a 3D fix: DataFlash GPS Status (AP_GPS::GPS_OK_FIX_3D and better), PX4 fix_type
@@ -221,11 +225,7 @@ def _track(
     if len(odd):  # the first of them: a damaged time makes a jump forward, then one back
         k = int(odd[0]) + 1
         if dt[k - 1] < 0.0:
-            raise InputError(
-                f"time goes backwards at fix {k + 1} of {len(t)}: {t[k] - t[0]:.3f} s after "
-                f"{t[k - 1] - t[0]:.3f} s (a reboot, or two logs in one file?)",
-                where,
-            )
+            raise _backwards(where, t, k)
         raise InputError(
             f"time jumps {dt[k - 1] / 3600.0:.0f} h forward at fix {k + 1} of {len(t)} (a damaged record?)",
             where,
@@ -243,6 +243,15 @@ def _track(
         alt_m=alt,
         epoch_s=epoch,
         timed=timed,
+    )
+
+
+def _backwards(where: str, t: np.ndarray, k: int) -> InputError:
+    """The error of fix ``k`` (0-based) of ``t`` earlier than the fix before it."""
+    return InputError(
+        f"time goes backwards at fix {k + 1} of {len(t)}: {t[k] - t[0]:.3f} s after "
+        f"{t[k - 1] - t[0]:.3f} s (a reboot, or two logs in one file?)",
+        where,
     )
 
 
@@ -431,6 +440,13 @@ def _read_tlog(path: Path) -> FlownTrack:
     _, first = np.unique(a[:, 1:], axis=0, return_index=True)
     a = a[np.sort(first)]
     t = a[:, 1] * 1e-3
+    # a radio link delivers a message late now and then (a retry): put it back in its place by
+    # the vehicle's time; a longer step back is a reboot or two logs in one file
+    back = np.flatnonzero(np.diff(t) < -_LATE_S)
+    if len(back):
+        raise _backwards(where, t, int(back[0]) + 1)
+    order = np.argsort(t, kind="stable")
+    a, t = a[order], t[order]
     epoch = _robust_offset(t, a[:, 0])
     return _track(
         path,
