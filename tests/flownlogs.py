@@ -147,6 +147,9 @@ def write_tlog(
     extra: bool = True,
     version: int = 2,
     received=None,
+    message: str = "GLOBAL_POSITION_INT",
+    fix=None,
+    unix_time: bool = False,
 ) -> Path:
     """A MAVLink telemetry log of ``GLOBAL_POSITION_INT`` (lat/lon 1e-7°, alt mm AMSL), packed
     by pymavlink, each record prefixed with its big-endian µs UNIX time (``epoch`` + t; without
@@ -156,7 +159,9 @@ def write_tlog(
     unless ``time_boot_ms`` gives them); ``received``: each record's receive time, seconds after
     the epoch (default t + 4 ms: the link's latency); ``extra``: a ``HEARTBEAT`` each second and an
     ``ATTITUDE`` beside each fix, as real logs hold; ``version``: MAVLink 2 frames (``0xFD``) or
-    MAVLink 1 (``0xFE``, older radios and firmware).
+    MAVLink 1 (``0xFE``, older radios and firmware); ``message="GPS_RAW_INT"``: the raw GPS
+    instead (``time_usec`` = boot + t in µs, or the UNIX time with ``unix_time`` and an epoch;
+    ``fix_type`` 3 unless ``fix`` gives one per fix).
     """
     if version == 1:
         from pymavlink.dialects.v10 import ardupilotmega as mavlink
@@ -182,17 +187,23 @@ def write_tlog(
         if extra and t[k] - last_beat >= 1.0:
             put(mav.heartbeat_encode(2, 3, 81, 4, 4), when - 0.002)
             last_beat = t[k]
-        msg = mav.global_position_int_encode(
-            int(boot[k]),
-            round(float(lat[k]) * 1e7),
-            round(float(lon[k]) * 1e7),
-            round(float(alt[k]) * 1e3),
-            round(50.0 * 1e3),
-            0,
-            0,
-            0,
-            65535,
-        )
+        if message == "GPS_RAW_INT":
+            us = round(((float(epoch) if unix_time else boot_s) + float(t[k])) * 1e6)
+            ft = 3 if fix is None else int(fix[k])
+            la, lo, al = round(float(lat[k]) * 1e7), round(float(lon[k]) * 1e7), round(float(alt[k]) * 1e3)
+            msg = mav.gps_raw_int_encode(us, ft, la, lo, al, 80, 120, 1000, 9000, 14)
+        else:
+            msg = mav.global_position_int_encode(
+                int(boot[k]),
+                round(float(lat[k]) * 1e7),
+                round(float(lon[k]) * 1e7),
+                round(float(alt[k]) * 1e3),
+                round(50.0 * 1e3),
+                0,
+                0,
+                0,
+                65535,
+            )
         put(msg, when)
         if extra:
             put(mav.attitude_encode(int(boot[k]) + 1, 0.01, -0.02, 1.5, 0.0, 0.0, 0.0), when + 0.001)

@@ -99,6 +99,23 @@ def test_mavlink1_tlog_reads_as_mavlink2(tmp_path, flight):
     assert abs(tr.epoch_s - EPOCH) <= EPOCH_TOL["tlog"]
 
 
+@pytest.mark.parametrize("unix_time", [False, True])
+def test_tlog_without_global_position_reads_gps_raw_int(tmp_path, flight, unix_time):
+    """A link that streams only the raw GPS: ``GPS_RAW_INT`` with a 3D fix, its ``time_usec``
+    since boot (the epoch from the prefixes) or UNIX time (the epoch from it)."""
+    t, lon, lat, alt = flight
+    fix = np.full(len(t), 3)
+    fix[:15] = 1
+    fix[100:104] = 2
+    p = fl.write_tlog(
+        tmp_path / "leader.tlog", t, lon, lat, alt, EPOCH, message="GPS_RAW_INT", fix=fix, unix_time=unix_time
+    )
+    tr = read_flown(p)
+    k = fix >= 3
+    _check_same(tr, *(np.asarray(v)[k] for v in (t, lon, lat, alt)), "ulg-int")
+    assert abs(tr.epoch_s - (EPOCH + t[15])) <= (1e-6 if unix_time else EPOCH_TOL["tlog"])
+
+
 def test_the_plan_csv_itself_is_read_column_by_column(rows):
     tr = read_flown(GOLDEN_CSV)
     assert (tr.name, tr.source, tr.epoch_s) == ("leader", "csv", None)
@@ -108,14 +125,15 @@ def test_the_plan_csv_itself_is_read_column_by_column(rows):
 
 
 def test_sortie_csv_columns_are_ignored_and_repeated_rows_dropped(tmp_path, rows):
-    """A sortie mission's CSV (``sortie``, ``phase`` after the numbers) with a row written twice."""
+    """A sortie mission's CSV (``sortie``, ``phase`` after the numbers) with a row written twice,
+    saved by a spreadsheet (a UTF-8 byte-order mark first)."""
     lines = GOLDEN_CSV.read_text().splitlines()
     out = [lines[0] + ",sortie,phase"]
     for k, line in enumerate(lines[1:]):
         out.append(line + (",1,takeoff" if k < 5 else ",1,survey"))
     out.insert(50, out[49])  # row 49 twice
     p = tmp_path / "follower-1.csv"
-    p.write_text("\n".join(out) + "\n")
+    p.write_text("\n".join(out) + "\n", encoding="utf-8-sig")
     tr = read_flown(p)
     assert tr.name == "follower-1"
     np.testing.assert_array_equal(tr.lat, rows["lat"])
@@ -348,7 +366,7 @@ def test_logs_without_position_messages_are_refused(tmp_path, flight):
     )
     p = tmp_path / "hb.tlog"
     p.write_bytes(beats)
-    _refused(p, "GLOBAL_POSITION_INT")
+    _refused(p, "GLOBAL_POSITION_INT or GPS_RAW_INT")
     # a ULog whose only topic is the GPS time
     p = fl.write_ulog(tmp_path / "gps.ulg", t[:0], t[:0], t[:0], t[:0], EPOCH)
     _refused(p, "vehicle_global_position")

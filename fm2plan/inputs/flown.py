@@ -13,8 +13,8 @@ suffix    read with, from                                          absolute time
           (``<ele>``: altitude above mean sea level, as fm2plan
           writes it)
 ``.tlog`` pymavlink: ``GLOBAL_POSITION_INT`` (``lat``/``lon``       the 64-bit µs prefix of each
-          1e-7°, ``alt`` mm AMSL, ``time_boot_ms``)                  record (MAVProxy, Mission
-                                                                   Planner, QGroundControl)
+          1e-7°, ``alt`` mm AMSL, ``time_boot_ms``) or, without      record (MAVProxy, Mission
+          any, ``GPS_RAW_INT`` (``fix_type`` >= 3, ``time_usec``)    Planner, QGroundControl)
 ``.bin``  pymavlink's DFReader: ArduPilot dataflash ``GPS``           GPS week and milliseconds,
           (instance 0, ``Status`` >= 3, a 3D fix) or, without one,   through DFReader's clock
           ``POS`` (the EKF position); ``TimeUS``
@@ -27,10 +27,11 @@ suffix    read with, from                                          absolute time
 Rules applied to every kind, after reading (so a track means the same whatever its file):
 
 - **No fix.** A position at exactly 0°, 0° is a receiver without a fix (autopilots log zeros
-  then), and so are non-finite values and, in a ``.bin``, ``GPS`` records with ``Status`` < 3 and,
-  in a ``.ulg``, samples flagged ``lat_lon_valid`` / ``alt_valid`` false or GPS samples with
-  ``fix_type`` < 3: they are dropped. A file with none left is refused (``no GPS fix``); one
-  with some left is read, and the update says how much of the plan it covers.
+  then), and so are non-finite values and the samples the file marks without a 3D fix (a
+  ``.tlog`` ``GPS_RAW_INT`` or ``.ulg`` GPS ``fix_type`` < 3, a ``.bin`` ``GPS`` ``Status`` < 3,
+  a ``.ulg`` position flagged ``lat_lon_valid`` / ``alt_valid`` false): they are dropped. A file
+  with none left is refused (``no GPS fix``); one with some left is read, and the update says
+  how much of the plan it covers.
 - **Time.** ``t_s`` runs from the first kept fix. Repeated samples (the same time twice: a
   message heard over two links, a logger writing one fix twice) are dropped, the first kept; in a
   ``.tlog`` a message repeated later (the same ``time_boot_ms`` and position heard late on a
@@ -303,7 +304,7 @@ def _read_csv(path: Path) -> FlownTrack:
     """fm2plan's CSV rows: ``t_s``, ``lon``, ``lat``, ``alt_m`` by header name."""
     where = str(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as e:
         raise InputError(f"cannot read the CSV: {_why(e)}", where) from None
     rows = csv.reader(io.StringIO(text))
@@ -391,12 +392,15 @@ def _unix(t) -> float:
 
 
 def _read_tlog(path: Path) -> FlownTrack:
-    """MAVLink telemetry log: ``GLOBAL_POSITION_INT`` with pymavlink, times from ``time_boot_ms``
-    and the epoch from the records' µs prefixes."""
+    """MAVLink telemetry log with pymavlink: ``GLOBAL_POSITION_INT`` (times from
+    ``time_boot_ms``) or, without any, ``GPS_RAW_INT`` with a 3D fix (``time_usec``); the epoch
+    from the records' µs prefixes (or ``time_usec`` when it is UNIX time)."""
     where = str(path)
     from pymavlink import mavutil
 
-    rows, n_msgs, n_bad, systems = [], 0, 0, {}
+    # per message kind: (system id, receive time s, vehicle time s, lat 1e-7°, lon 1e-7°, alt mm, fix)
+    found: dict[str, list] = {"GLOBAL_POSITION_INT": [], "GPS_RAW_INT": []}
+    n_msgs, n_bad = 0, 0
     try:
         with _quiet():
             log = mavutil.mavlink_connection(
@@ -413,19 +417,34 @@ def _read_tlog(path: Path) -> FlownTrack:
                         continue
                     n_msgs += 1
                     if typ == "GLOBAL_POSITION_INT":
-                        sysid = m.get_srcSystem()
-                        systems[sysid] = systems.get(sysid, 0) + 1
-                        rows.append((sysid, m._timestamp, m.time_boot_ms, m.lat, m.lon, m.alt))
+                        row = (m.time_boot_ms * 1e-3, m.lat, m.lon, m.alt, True)
+                    elif typ == "GPS_RAW_INT":
+                        row = (m.time_usec * 1e-6, m.lat, m.lon, m.alt, m.fix_type >= _GPS_FIX_3D)
+                    else:
+                        continue
+                    found[typ].append((m.get_srcSystem(), m._timestamp, *row))
             finally:
                 log.close()
     except Exception as e:  # pymavlink raises bare Exceptions on broken input
         raise InputError(f"not a readable MAVLink telemetry log: {_why(e)}", where) from None
+    what = (
+        "GLOBAL_POSITION_INT" if found["GLOBAL_POSITION_INT"] or not found["GPS_RAW_INT"] else "GPS_RAW_INT"
+    )
+    rows = found[what]
     if not rows and n_bad > n_msgs:  # random bytes hold the odd message that passes its CRC
         raise InputError(
             f"not a MAVLink telemetry log: {n_bad} unreadable records, {n_msgs} MAVLink messages", where
         )
     if n_msgs == 0:
         raise InputError("not a MAVLink telemetry log (no MAVLink message in it)", where)
+    if not rows:
+        raise InputError(
+            f"no position messages (GLOBAL_POSITION_INT or GPS_RAW_INT) among {n_msgs} MAVLink messages",
+            where,
+        )
+    systems: dict[int, int] = {}
+    for r in rows:
+        systems[r[0]] = systems.get(r[0], 0) + 1
     if len(systems) > 1:
         ids = ", ".join(f"{s} ({c} positions)" for s, c in sorted(systems.items()))
         raise InputError(
@@ -433,13 +452,11 @@ def _read_tlog(path: Path) -> FlownTrack:
             "(pymavlink's mavlogdump.py --source-system N -o uav-N.tlog splits it)",
             where,
         )
-    if not rows:
-        raise InputError(f"no position messages (GLOBAL_POSITION_INT) among {n_msgs} MAVLink messages", where)
     a = np.array([r[1:] for r in rows], np.float64)
     # the same message heard twice (two links, a repeat): drop the later copies wherever they are
-    _, first = np.unique(a[:, 1:], axis=0, return_index=True)
+    _, first = np.unique(a[:, 1:5], axis=0, return_index=True)
     a = a[np.sort(first)]
-    t = a[:, 1] * 1e-3
+    t = a[:, 1]
     # a radio link delivers a message late now and then (a retry): put it back in its place by
     # the vehicle's time; a longer step back is a reboot or two logs in one file
     back = np.flatnonzero(np.diff(t) < -_LATE_S)
@@ -447,7 +464,8 @@ def _read_tlog(path: Path) -> FlownTrack:
         raise _backwards(where, t, int(back[0]) + 1)
     order = np.argsort(t, kind="stable")
     a, t = a[order], t[order]
-    epoch = _robust_offset(t, a[:, 0])
+    # GPS_RAW_INT's time_usec is UNIX time once the receiver has it, else time since boot
+    epoch = 0.0 if t[0] > _EPOCH_MIN_S else _robust_offset(t, a[:, 0])
     return _track(
         path,
         "tlog",
@@ -457,7 +475,8 @@ def _read_tlog(path: Path) -> FlownTrack:
         a[:, 2] * 1e-7,
         a[:, 4] * 1e-3,
         epoch_base=epoch,
-        what="GLOBAL_POSITION_INT",
+        what=what,
+        valid=a[:, 5] > 0,
     )
 
 
