@@ -15,28 +15,19 @@ from __future__ import annotations
 import logging
 import math
 import re
-from dataclasses import replace
+from dataclasses import MISSING, replace
 from pathlib import Path
 from typing import Any
 
-from fm2plan.core.envelope import MIN_SPEED_SHARE, VEHICLE_DEFAULTS, VEHICLES
+from fm2plan.core.envelope import MIN_SPEED_SHARE, VEHICLE_DEFAULTS
 from fm2plan.errors import MissionError
 from fm2plan.mission.schema import (
+    AT_MOST_ONE,
     DEFAULT_OUTPUT_DIR,
-    DEFAULT_SEED,
     DEFAULT_TEAM_NAME,
-    DETECTION_LAWS,
-    FORMATS,
-    MAX_ACCEL_MPS2,
-    MAX_BANK_DEG,
-    MAX_ENDURANCE_S,
-    MAX_HEIGHT_M,
-    MAX_SPEED_MPS,
-    MAX_TEAMS,
-    PATTERN_NAMES,
-    SENSOR_KINDS,
-    SHAPES,
-    TRANSIT_MODES,
+    EXACTLY_ONE,
+    NAME_PATTERN,
+    RENAMED,
     AirspaceConfig,
     AreaConfig,
     CoverageConfig,
@@ -55,6 +46,7 @@ from fm2plan.mission.schema import (
     TeamConfig,
     TerrainConfig,
     TransitConfig,
+    yaml_keys,
 )
 
 __all__ = ["load_mission", "parse_mission"]
@@ -63,16 +55,47 @@ __all__ = ["load_mission", "parse_mission"]
 log = logging.getLogger(__name__)
 
 
-class _Section:
-    """Pops keys from one mapping, naming the field in every error; unknown keys are errors."""
+_SCHEMA = object()  # a default "as declared in the schema"
 
-    def __init__(self, data: Any, where: str):
+
+class _Section:
+    """Pops keys from one mapping, naming the field in every error; unknown keys are errors.
+
+    ``cls`` is the section's dataclass: a key's limits, choices and default are read from its
+    declaration (:class:`fm2plan.mission.schema.Key`), never written here.
+    """
+
+    def __init__(self, data: Any, where: str, cls: type | None = None):
         if data is None:
             data = {}
         if not isinstance(data, dict):
             raise MissionError("must be a mapping", where or "mission")
         self.data = dict(data)
         self.where = where
+        self.keys = yaml_keys(cls) if cls is not None else {}
+
+    def spec(self, key: str):
+        """The key's declaration (:class:`~fm2plan.mission.schema.Key`)."""
+        return self.keys[key][1]
+
+    def _default(self, key: str, default: Any) -> Any:
+        if default is not _SCHEMA:
+            return default
+        d = self.spec(key).default
+        return None if d is MISSING else d
+
+    def used(self, key: str, sibling_value: Any) -> bool:
+        """Whether ``key`` is used given the value of the sibling its declaration's ``when``
+        names (for ``(sibling, None)``: whether the sibling is given)."""
+        when = self.spec(key).when
+        if when is None:
+            return True
+        values = when[1]
+        return sibling_value is not None if values is None else sibling_value in values
+
+    def only_with(self, sibling: str) -> list[str]:
+        """The keys used only with some values of ``sibling`` (their ``when`` names it)."""
+        return [k for k, (_, s) in self.keys.items() if s.when is not None and s.when[0] == sibling]
 
     def path(self, key: str) -> str:
         return f"{self.where}.{key}" if self.where else key
@@ -83,32 +106,36 @@ class _Section:
     def raw(self, key: str, default: Any = None) -> Any:
         return self.data.pop(key, default)
 
-    def number(
-        self,
-        key: str,
-        default: Any = None,
-        *,
-        gt: float | None = None,
-        ge: float | None = None,
-        lt: float | None = None,
-        le: float | None = None,
-        required: bool = False,
-    ) -> float | None:
+    def number(self, key: str, default: Any = _SCHEMA, *, required: bool = False) -> float | None:
+        """A number within the key's declared limits (its declared default when not given)."""
+        spec = self.spec(key)
         if key not in self.data:
             if required:
                 raise MissionError("is required", self.path(key))
-            return default
+            return self._default(key, default)
         v = self.data.pop(key)
-        return _number(v, self.path(key), gt=gt, ge=ge, lt=lt, le=le)
+        if v is None and spec.nullable:
+            return None
+        return _number(v, self.path(key), **spec.bounds)
 
-    def integer(self, key: str, default: Any = None, *, ge: int | None = None) -> int | None:
+    def integer(self, key: str, default: Any = _SCHEMA) -> int | None:
+        """An integer >= the key's declared ``ge``."""
         if key not in self.data:
-            return default
+            return self._default(key, default)
         v = self.data.pop(key)
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise MissionError("must be an integer", self.path(key))
-        if ge is not None and v < ge:
-            raise MissionError(f"must be >= {ge}", self.path(key))
+        return _integer(v, self.path(key), self.spec(key).ge)
+
+    def choice(self, key: str, message: str = "must be one of {choices}, got {value!r}") -> str:
+        """One of the key's declared choices; ``message`` may use ``{choices}`` (joined by
+        commas), ``{alternatives}`` (joined by "or") and ``{value}``."""
+        spec = self.spec(key)
+        v = self.string(key, self._default(key, _SCHEMA))
+        if v not in spec.choices:
+            choices = ", ".join(spec.choices)
+            alternatives = " or ".join(spec.choices)
+            raise MissionError(
+                message.format(choices=choices, alternatives=alternatives, value=v), self.path(key)
+            )
         return v
 
     def string(self, key: str, default: Any = None, *, required: bool = False) -> str | None:
@@ -121,13 +148,18 @@ class _Section:
             raise MissionError("must be a non-empty string", self.path(key))
         return v
 
-    def section(self, key: str) -> _Section:
-        return _Section(self.data.pop(key, None), self.path(key))
-
     def done(self) -> None:
         if self.data:
             key = sorted(map(str, self.data))[0]
             raise MissionError("unknown key", self.path(key))
+
+
+def _integer(v: Any, where: str, ge: float | None) -> int:
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise MissionError("must be an integer", where)
+    if ge is not None and v < ge:
+        raise MissionError(f"must be >= {ge:g}", where)
+    return v
 
 
 def _number(v: Any, where: str, *, gt=None, ge=None, lt=None, le=None) -> float:
@@ -147,10 +179,10 @@ def _number(v: Any, where: str, *, gt=None, ge=None, lt=None, le=None) -> float:
     return v
 
 
-def _pair(v: Any, where: str, *, gt: float | None = None) -> tuple[float, float]:
+def _pair(v: Any, where: str, **bounds: float) -> tuple[float, float]:
     if not isinstance(v, (list, tuple)) or len(v) != 2:
         raise MissionError("must be a list of two numbers", where)
-    return (_number(v[0], f"{where}[0]", gt=gt), _number(v[1], f"{where}[1]", gt=gt))
+    return (_number(v[0], f"{where}[0]", **bounds), _number(v[1], f"{where}[1]", **bounds))
 
 
 def _lonlat(v: Any, where: str) -> tuple[float, float]:
@@ -239,19 +271,16 @@ def _exactly_one(sec: _Section, keys: tuple[str, ...]) -> str:
 
 
 def _terrain(sec: _Section, base: Path) -> TerrainConfig:
-    kind = _exactly_one(sec, ("dem", "flat"))
+    kind = _exactly_one(sec, EXACTLY_ONE["terrain"])
     dem = _dem_files(base, sec.raw("dem"), sec.path("dem")) if kind == "dem" else None
     flat = sec.number("flat") if kind == "flat" else None
-    cell = sec.number("cell_m", TerrainConfig.cell_m, gt=0)
-    cell_z = sec.number("cell_z_m", cell, gt=0)
+    cell = sec.number("cell_m")
+    cell_z = sec.number("cell_z_m", cell)
     crs = sec.raw("crs")
     if crs is not None:
         crs = _crs_string(crs, sec.path("crs"))
-    margin = sec.number("margin_m", TerrainConfig.margin_m, ge=0)
-    sea = TerrainConfig.sea_level_m
-    if sec.has("sea_level_m"):
-        v = sec.raw("sea_level_m")
-        sea = None if v is None else _number(v, sec.path("sea_level_m"), ge=-MAX_HEIGHT_M, le=MAX_HEIGHT_M)
+    margin = sec.number("margin_m")
+    sea = sec.number("sea_level_m")
     sec.done()
     return TerrainConfig(
         dem=dem, flat=flat, cell_m=cell, cell_z_m=cell_z, crs=crs, margin_m=margin, sea_level_m=sea
@@ -266,19 +295,19 @@ def _gaussians(v: Any, where: str) -> tuple[tuple[GaussianSpec, ...], str]:
         raise MissionError("must be a non-empty list", sec.path("components"))
     out = []
     for i, c in enumerate(comps):
-        cs = _Section(c, f"{sec.path('components')}[{i}]")
+        cs = _Section(c, f"{sec.path('components')}[{i}]", GaussianSpec)
         if not cs.has("mean"):
             raise MissionError("is required", cs.path("mean"))
-        mean = _pair(cs.raw("mean"), cs.path("mean"))
+        mean = _pair(cs.raw("mean"), cs.path("mean"), **cs.spec("mean").bounds)
         if crs.upper() in ("EPSG:4326", "OGC:CRS84"):
             mean = _lonlat(mean, cs.path("mean"))
         if not cs.has("sigma_m"):
             raise MissionError("is required", cs.path("sigma_m"))
-        sigma = _pair(cs.raw("sigma_m"), cs.path("sigma_m"), gt=0)
+        sigma = _pair(cs.raw("sigma_m"), cs.path("sigma_m"), **cs.spec("sigma_m").bounds)
         if sigma[1] > sigma[0]:
             raise MissionError("major (first) must be >= minor (second)", cs.path("sigma_m"))
-        angle = cs.number("angle_deg", GaussianSpec.angle_deg)
-        weight = cs.number("weight", GaussianSpec.weight, gt=0)
+        angle = cs.number("angle_deg")
+        weight = cs.number("weight")
         cs.done()
         out.append(GaussianSpec(mean=mean, sigma_m=sigma, angle_deg=angle, weight=weight))
     sec.done()
@@ -286,23 +315,24 @@ def _gaussians(v: Any, where: str) -> tuple[tuple[GaussianSpec, ...], str]:
 
 
 def _probability(sec: _Section, base: Path) -> ProbabilityConfig:
-    kind = _exactly_one(sec, ("raster", "gaussians", "samples"))
+    kind = _exactly_one(sec, EXACTLY_ONE["probability"])
     raster = _file(base, sec.raw("raster"), sec.path("raster")) if kind == "raster" else None
     gaussians, gcrs = (None, ProbabilityConfig.gaussians_crs)
     if kind == "gaussians":
         gaussians, gcrs = _gaussians(sec.raw("gaussians"), sec.path("gaussians"))
     samples = _file(base, sec.raw("samples"), sec.path("samples")) if kind == "samples" else None
     scrs = ProbabilityConfig.samples_crs
-    if kind == "samples":
+    if sec.used("crs", samples):  # else an unknown key
         scrs = _crs_string(sec.raw("crs", scrs), sec.path("crs"))
     comps = sec.raw("components", ProbabilityConfig.components)
     if comps != "auto":
-        if isinstance(comps, bool) or not isinstance(comps, int) or comps < 1:
-            raise MissionError("must be 'auto' or an integer >= 1", sec.path("components"))
-    max_comps = sec.integer("max_components", ProbabilityConfig.max_components, ge=1)
+        ge = sec.spec("components").ge
+        if isinstance(comps, bool) or not isinstance(comps, int) or comps < ge:
+            raise MissionError(f"must be 'auto' or an integer >= {ge:g}", sec.path("components"))
+    max_comps = sec.integer("max_components")
     if isinstance(comps, int) and comps > max_comps:
         raise MissionError(f"must be <= max_components ({max_comps})", sec.path("components"))
-    n = sec.integer("n_samples", ProbabilityConfig.n_samples, ge=100)
+    n = sec.integer("n_samples")
     sec.done()
     return ProbabilityConfig(
         raster=raster,
@@ -319,21 +349,19 @@ def _probability(sec: _Section, base: Path) -> ProbabilityConfig:
 def _area(sec: _Section) -> AreaConfig:
     if not sec.data:
         return AreaConfig()
-    kind = _exactly_one(sec, ("mass", "density"))
-    mass = sec.number("mass", gt=0, lt=1) if kind == "mass" else None
-    density = sec.number("density", gt=0) if kind == "density" else None
+    kind = _exactly_one(sec, AT_MOST_ONE["area"])
+    mass = sec.number("mass") if kind == "mass" else None
+    density = sec.number("density") if kind == "density" else None
     sec.done()
     return AreaConfig(mass=mass, density=density)
 
 
 def _coverage(sec: _Section) -> CoverageConfig:
-    if sec.has("spacing_m"):  # the key's name before the one vocabulary
-        if sec.has("lane_spacing_m"):
-            raise MissionError(
-                "needs one of lane_spacing_m | spacing_m (spacing_m is its old name)", sec.where
-            )
-        log.warning("%s: deprecated, use coverage.lane_spacing_m (same meaning)", sec.path("spacing_m"))
-        sec.data["lane_spacing_m"] = sec.data.pop("spacing_m")
+    for old, new in _renamed(sec):
+        if sec.has(new):
+            raise MissionError(f"needs one of {new} | {old} ({old} is its old name)", sec.where)
+        log.warning("%s: deprecated, use %s (same meaning)", sec.path(old), sec.path(new))
+        sec.data[new] = sec.data.pop(old)
     if sec.has("lane_spacing_m") and sec.has("sensor"):
         raise MissionError(
             "needs exactly one of lane_spacing_m | sensor (got lane_spacing_m, sensor)", sec.where
@@ -341,84 +369,84 @@ def _coverage(sec: _Section) -> CoverageConfig:
     sensor = None
     spacing = None
     if sec.has("sensor"):
-        ss = sec.section("sensor")
-        fov = ss.number("fov_deg", gt=0, lt=180, required=True)
-        overlap = ss.number("overlap", SensorConfig.overlap, ge=0, lt=1)
+        ss = _Section(sec.raw("sensor"), sec.path("sensor"), SensorConfig)
+        fov = ss.number("fov_deg", required=ss.spec("fov_deg").required)
+        overlap = ss.number("overlap")
         ss.done()
         sensor = SensorConfig(fov_deg=fov, overlap=overlap)
     else:
-        spacing = sec.number("lane_spacing_m", CoverageConfig.lane_spacing_m, gt=0)
+        spacing = sec.number("lane_spacing_m")
     start = sec.raw("start")
     if start is not None:
         start = _lonlat(start, sec.path("start"))
-    turnaround = sec.number("turnaround_m", CoverageConfig.turnaround_m, ge=0, le=MAX_HEIGHT_M)
-    pattern = sec.string("pattern", CoverageConfig.pattern)
-    if pattern not in PATTERN_NAMES:
-        raise MissionError(f"must be one of {', '.join(PATTERN_NAMES)}, got {pattern!r}", sec.path("pattern"))
+    turnaround = sec.number("turnaround_m")
+    pattern = sec.choice("pattern")
     sec.done()
     return CoverageConfig(
         lane_spacing_m=spacing, sensor=sensor, start=start, turnaround_m=turnaround, pattern=pattern
     )
 
 
+def _renamed(sec: _Section) -> list[tuple[str, str]]:
+    """The old names given in this section: (old, new) pairs (:data:`~fm2plan.mission.schema.RENAMED`)."""
+    out = []
+    for dotted, new in RENAMED.items():
+        where, _, old = dotted.rpartition(".")
+        if where == sec.where and sec.has(old):
+            out.append((old, new))
+    return out
+
+
 def _sensor(sec: _Section, coverage: CoverageConfig) -> DetectionSensorConfig:
-    d = DetectionSensorConfig
-    kind = sec.string("kind", d.kind)
-    if kind not in SENSOR_KINDS:
-        raise MissionError(f"must be one of {', '.join(SENSOR_KINDS)}, got {kind!r}", sec.path("kind"))
+    kind = sec.choice("kind")
     out = {"kind": kind}
-    if kind == "camera":
-        if coverage.sensor is not None:
-            raise MissionError(
-                "give the camera once: sensor (kind camera) or coverage.sensor", "coverage.sensor"
-            )
-        out["hfov_deg"] = sec.number("hfov_deg", gt=0, lt=180, required=True)
-        n = sec.integer("image_px", ge=1)
-        if n is None:
-            raise MissionError("is required for a camera", sec.path("image_px"))
-        out["image_px"] = n
-        out["target_size_m"] = sec.number("target_size_m", d.target_size_m, gt=0, le=100)
-        out["min_px"] = sec.number("min_px", d.min_px, gt=0, le=10_000)
-        out["p_detect"] = sec.number("p_detect", d.p_detect, gt=0, le=1)
-    elif kind == "sweep_width":
-        out["sweep_width_m"] = sec.number("sweep_width_m", gt=0, le=MAX_HEIGHT_M * 10, required=True)
-        law = sec.string("law", d.law)
-        if law not in DETECTION_LAWS:
-            raise MissionError(f"must be one of {', '.join(DETECTION_LAWS)}, got {law!r}", sec.path("law"))
-        out["law"] = law
+    if kind == "camera" and coverage.sensor is not None:
+        raise MissionError("give the camera once: sensor (kind camera) or coverage.sensor", "coverage.sensor")
+    for key in sec.only_with("kind"):  # the keys of another kind are left: unknown keys
+        spec = sec.spec(key)
+        if not sec.used(key, kind):
+            continue
+        if spec.kind == "choice":
+            out[key] = sec.choice(key)
+        elif spec.kind == "integer":
+            n = sec.integer(key)
+            if n is None and spec.required:
+                raise MissionError("is required for a camera", sec.path(key))
+            out[key] = n
+        else:
+            out[key] = sec.number(key, required=spec.required)
     sec.done()
     return DetectionSensorConfig(**out)
 
 
 def _flight(sec: _Section) -> FlightConfig:
-    h = sec.number("height_agl_m", FlightConfig.height_agl_m, gt=0, le=MAX_HEIGHT_M)
-    m = sec.number("min_agl_m", min(FlightConfig.min_agl_m, h / 2), gt=0)
+    h = sec.number("height_agl_m")
+    m = sec.number("min_agl_m", min(FlightConfig.min_agl_m, h / 2))
     if m >= h:
         raise MissionError(f"must be < flight.height_agl_m ({h:g})", sec.path("min_agl_m"))
-    vehicle = sec.string("vehicle", FlightConfig.vehicle)
-    if vehicle not in VEHICLES:
-        raise MissionError(f"must be one of {', '.join(VEHICLES)} (got {vehicle!r})", sec.path("vehicle"))
+    vehicle = sec.choice("vehicle", "must be one of {choices} (got {value!r})")
     fixed = vehicle == "fixed-wing"
-    v = sec.number("max_speed_mps", FlightConfig.max_speed_mps, gt=0, le=MAX_SPEED_MPS)
-    cruise = sec.number("cruise_speed_mps", v, gt=0, le=MAX_SPEED_MPS)
+    v = sec.number("max_speed_mps")
+    cruise = sec.number("cruise_speed_mps", v)
     if cruise > v:
         raise MissionError(f"must be <= flight.max_speed_mps ({v:g})", sec.path("cruise_speed_mps"))
     d = VEHICLE_DEFAULTS[vehicle]
-    climb = sec.number("max_climb_mps", d["max_climb_mps"], gt=0, le=MAX_SPEED_MPS)
-    descent = sec.number("max_descent_mps", d["max_descent_mps"], gt=0, le=MAX_SPEED_MPS)
-    accel = sec.number("max_accel_mps2", d["max_accel_mps2"], gt=0, le=MAX_ACCEL_MPS2)
+    climb = sec.number("max_climb_mps", d["max_climb_mps"])
+    descent = sec.number("max_descent_mps", d["max_descent_mps"])
+    accel = sec.number("max_accel_mps2", d["max_accel_mps2"])
     vmin, bank = FlightConfig.min_speed_mps, FlightConfig.max_bank_deg
-    for key in ("min_speed_mps", "max_bank_deg"):
-        if sec.has(key) and not fixed:
-            raise MissionError("is only used with vehicle: fixed-wing", sec.path(key))
+    for key in sec.only_with("vehicle"):
+        if sec.has(key) and not sec.used(key, vehicle):
+            only = " or ".join(sec.spec(key).when[1])
+            raise MissionError(f"is only used with vehicle: {only}", sec.path(key))
     if fixed:
-        vmin = sec.number("min_speed_mps", MIN_SPEED_SHARE * cruise, gt=0)
+        vmin = sec.number("min_speed_mps", MIN_SPEED_SHARE * cruise)
         if vmin >= cruise:
             raise MissionError(f"must be < flight.cruise_speed_mps ({cruise:g})", sec.path("min_speed_mps"))
-        bank = sec.number("max_bank_deg", d["max_bank_deg"], gt=0, lt=MAX_BANK_DEG)
-    endurance = sec.number("endurance_s", FlightConfig.endurance_s, gt=0, le=MAX_ENDURANCE_S)
-    reserve = sec.number("reserve", FlightConfig.reserve, ge=0, lt=1)
-    turnaround = sec.number("turnaround_s", FlightConfig.turnaround_s, ge=0, le=MAX_ENDURANCE_S)
+        bank = sec.number("max_bank_deg", d["max_bank_deg"])
+    endurance = sec.number("endurance_s")
+    reserve = sec.number("reserve")
+    turnaround = sec.number("turnaround_s")
     sec.done()
     return FlightConfig(
         height_agl_m=h,
@@ -438,7 +466,7 @@ def _flight(sec: _Section) -> FlightConfig:
 
 
 def _airspace(sec: _Section, base: Path) -> AirspaceConfig:
-    ceiling = sec.number("ceiling_agl_m", AirspaceConfig.ceiling_agl_m, gt=0, le=MAX_HEIGHT_M)
+    ceiling = sec.number("ceiling_agl_m")
     no_fly = _file(base, sec.raw("no_fly"), sec.path("no_fly")) if sec.has("no_fly") else None
     obstacles = _file(base, sec.raw("obstacles"), sec.path("obstacles")) if sec.has("obstacles") else None
     sec.done()
@@ -461,9 +489,7 @@ def _landing(sec: _Section, launch: LaunchConfig | None) -> LandingConfig | None
     if launch is None:
         raise MissionError("needs a launch site (launch: {at: [lon, lat]})", sec.where)
     at = _lonlat(sec.raw("at"), sec.path("at")) if sec.has("at") else None
-    mode = sec.string("return", LandingConfig.mode)
-    if mode not in ("land", "rtl"):
-        raise MissionError(f"must be land or rtl (got {mode!r})", sec.path("return"))
+    mode = sec.choice("return", "must be {alternatives} (got {value!r})")
     if mode == "rtl" and at is not None and at != launch.at:
         raise MissionError(
             "rtl returns to the launch site: drop landing.at or use return: land", sec.path("return")
@@ -477,54 +503,47 @@ def _transit(sec: _Section, launch: LaunchConfig | None) -> TransitConfig:
         return TransitConfig()
     if launch is None:
         raise MissionError("needs a launch site (launch: {at: [lon, lat]}): transits fly from it", sec.where)
-    mode = sec.string("mode", TransitConfig.mode)
-    if mode not in TRANSIT_MODES:
-        raise MissionError(f"must be one of {', '.join(TRANSIT_MODES)} (got {mode!r})", sec.path("mode"))
-    alt = sec.number("altitude_m", TransitConfig.altitude_m, ge=-MAX_HEIGHT_M, le=MAX_HEIGHT_M)
-    if alt is not None and mode == "terrain":
+    mode = sec.choice("mode", "must be one of {choices} (got {value!r})")
+    alt = sec.number("altitude_m")
+    if alt is not None and not sec.used("altitude_m", mode):
+        only = " or ".join(sec.spec("altitude_m").when[1])
         raise MissionError(
-            "is only used with mode: level or auto (terrain follows the ground)", sec.path("altitude_m")
+            f"is only used with mode: {only} (terrain follows the ground)", sec.path("altitude_m")
         )
     sec.done()
     return TransitConfig(mode=mode, altitude_m=alt)
 
 
 def _smoothing(sec: _Section) -> SmoothingConfig:
-    r = sec.number("tube_radius_m", SmoothingConfig.tube_radius_m, gt=0)
-    s = sec.number("saturation_m", SmoothingConfig.saturation_m, gt=0)
+    r = sec.number("tube_radius_m")
+    s = sec.number("saturation_m")
     sec.done()
     return SmoothingConfig(tube_radius_m=r, saturation_m=s)
 
 
 def _formation(sec: _Section) -> FormationConfig:
-    shape = sec.string("shape", FormationConfig.shape)
-    if shape not in SHAPES:
-        raise MissionError(f"must be one of {', '.join(SHAPES)} (got {shape!r})", sec.path("shape"))
-    spacing = sec.number("spacing_m", FormationConfig.spacing_m, gt=0, le=MAX_HEIGHT_M)
+    shape = sec.choice("shape", "must be one of {choices} (got {value!r})")
+    spacing = sec.number("spacing_m")
     offsets = None
+    spec = sec.spec("offsets_m")
     if sec.has("offsets_m"):
         raw = sec.raw("offsets_m")
         where = sec.path("offsets_m")
-        if shape != "custom":
-            raise MissionError("is only used with shape: custom", where)
+        if not sec.used("offsets_m", shape):
+            raise MissionError(f"is only used with shape: {' or '.join(spec.when[1])}", where)
         if not isinstance(raw, list) or not raw:
             raise MissionError("must be a non-empty list of [back, right, up]", where)
         rows = []
         for i, o in enumerate(raw):
             if not isinstance(o, (list, tuple)) or len(o) != 3:
                 raise MissionError("must be [back, right, up] in metres", f"{where}[{i}]")
-            rows.append(
-                tuple(
-                    _number(v, f"{where}[{i}][{j}]", ge=-MAX_HEIGHT_M, le=MAX_HEIGHT_M)
-                    for j, v in enumerate(o)
-                )
-            )
+            rows.append(tuple(_number(v, f"{where}[{i}][{j}]", **spec.bounds) for j, v in enumerate(o)))
         offsets = tuple(rows)
-    elif shape == "custom":
-        raise MissionError("is required with shape: custom", sec.path("offsets_m"))
-    sep = sec.number("min_separation_m", FormationConfig.min_separation_m, gt=0, le=MAX_HEIGHT_M)
-    cycle = sec.number("cycle_s", FormationConfig.cycle_s, gt=0, le=3600)
-    window = sec.number("window_m", FormationConfig.window_m, gt=0)
+    elif spec.required and sec.used("offsets_m", shape):
+        raise MissionError(f"is required with shape: {shape}", sec.path("offsets_m"))
+    sep = sec.number("min_separation_m")
+    cycle = sec.number("cycle_s")
+    window = sec.number("window_m")
     sec.done()
     return FormationConfig(
         shape=shape,
@@ -543,44 +562,49 @@ def _output(sec: _Section, base: Path, name: str) -> OutputConfig:
     p = Path(d).expanduser()
     if not p.is_absolute():
         p = Path(_normpath(base / p))
+    known = sec.spec("formats").choices
     formats = sec.raw("formats", list(OutputConfig.formats))
     if not isinstance(formats, list) or not all(isinstance(f, str) for f in formats):
-        raise MissionError(f"must be a list drawn from {', '.join(FORMATS)}", sec.path("formats"))
+        raise MissionError(f"must be a list drawn from {', '.join(known)}", sec.path("formats"))
     for f in formats:
-        if f not in FORMATS:
-            raise MissionError(f"unknown format {f!r} (known: {', '.join(FORMATS)})", sec.path("formats"))
+        if f not in known:
+            raise MissionError(f"unknown format {f!r} (known: {', '.join(known)})", sec.path("formats"))
     sec.done()
     return OutputConfig(dir=p, formats=tuple(dict.fromkeys(formats)))
 
 
-_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
+_NAME = re.compile(NAME_PATTERN)
+
+
+def _section(top: _Section, key: str) -> _Section:
+    """The top-level section ``key``, with its dataclass from the mission's declaration."""
+    return _Section(top.raw(key), top.path(key), top.spec(key).section)
 
 
 def parse_mission(data: Any, base: Path, source: Path | None = None) -> Mission:
     """Validate a mission given as a mapping; relative paths resolve against ``base``."""
-    top = _Section(data, "")
-    name = top.string("name", required=True)
+    top = _Section(data, "", Mission)
+    name = top.string("name", required=top.spec("name").required)
     if not _NAME.match(name):
         raise MissionError("must be letters, digits, '.', '_' or '-' (it names output files)", "name")
-    seed = top.integer("seed", DEFAULT_SEED, ge=0)
-    if not top.has("terrain"):
-        raise MissionError("is required", "terrain")
-    if not top.has("probability"):
-        raise MissionError("is required", "probability")
-    terrain = _terrain(top.section("terrain"), base)
-    probability = _probability(top.section("probability"), base)
-    area = _area(top.section("area"))
-    coverage = _coverage(top.section("coverage"))
-    sensor = _sensor(top.section("sensor"), coverage)
-    flight = _flight(top.section("flight"))
-    smoothing = _smoothing(top.section("smoothing"))
-    formation = _formation(top.section("formation"))
-    output = _output(top.section("output"), base, name)
-    airspace = _airspace(top.section("airspace"), base)
-    launch = _launch(top.section("launch"))
-    landing = _landing(top.section("landing"), launch)
-    transit = _transit(top.section("transit"), launch)
-    teams = _teams(top.raw("teams", None) if top.has("teams") else None)
+    seed = top.integer("seed")
+    for key, (_, spec) in top.keys.items():
+        if spec.kind == "section" and spec.required and not top.has(key):
+            raise MissionError("is required", key)
+    terrain = _terrain(_section(top, "terrain"), base)
+    probability = _probability(_section(top, "probability"), base)
+    area = _area(_section(top, "area"))
+    coverage = _coverage(_section(top, "coverage"))
+    sensor = _sensor(_section(top, "sensor"), coverage)
+    flight = _flight(_section(top, "flight"))
+    smoothing = _smoothing(_section(top, "smoothing"))
+    formation = _formation(_section(top, "formation"))
+    output = _output(_section(top, "output"), base, name)
+    airspace = _airspace(_section(top, "airspace"), base)
+    launch = _launch(_section(top, "launch"))
+    landing = _landing(_section(top, "landing"), launch)
+    transit = _transit(_section(top, "transit"), launch)
+    teams = _teams(top.raw("teams", None) if top.has("teams") else None, top.spec("teams"))
     top.done()
     if flight.endurance_s is not None and launch is None:
         raise MissionError(
@@ -617,34 +641,36 @@ def parse_mission(data: Any, base: Path, source: Path | None = None) -> Mission:
     return m
 
 
-def _teams(raw) -> tuple[TeamConfig, ...]:
-    """``teams: {count: K}`` or ``teams: [{name, launch: {at}, formation: {...}}, ...]``."""
+def _teams(raw, spec) -> tuple[TeamConfig, ...]:
+    """``teams: {count: K}`` or ``teams: [{name, launch: {at}, formation: {...}}, ...]``; ``spec``
+    is the key's declaration (its ``ge``/``le`` bound the number of teams)."""
     if raw is None:
         return ()
+    most = int(spec.le)
     if isinstance(raw, dict):
         sec = _Section(raw, "teams")
         if not sec.has("count"):
             raise MissionError("is required", "teams.count")
-        k = sec.integer("count", ge=1)
-        if k > MAX_TEAMS:
-            raise MissionError(f"must be <= {MAX_TEAMS}", "teams.count")
+        k = _integer(sec.raw("count"), sec.path("count"), spec.ge)
+        if k > most:
+            raise MissionError(f"must be <= {most}", "teams.count")
         sec.done()
         return tuple(TeamConfig(name=DEFAULT_TEAM_NAME.format(k=i + 1)) for i in range(k))
     if not isinstance(raw, list) or not raw:
         raise MissionError("must be {count: K} or a non-empty list of teams", "teams")
-    if len(raw) > MAX_TEAMS:
-        raise MissionError(f"must hold at most {MAX_TEAMS} teams", "teams")
+    if len(raw) > most:
+        raise MissionError(f"must hold at most {most} teams", "teams")
     out, names = [], set()
     for i, item in enumerate(raw):
-        sec = _Section(item, f"teams[{i}]")
+        sec = _Section(item, f"teams[{i}]", TeamConfig)
         name = sec.string("name", DEFAULT_TEAM_NAME.format(k=i + 1))
         if not _NAME.match(name):
             raise MissionError("must be letters, digits, '.', '_' or '-'", sec.path("name"))
         if name in names:
             raise MissionError(f"team name {name!r} is used twice", sec.path("name"))
         names.add(name)
-        launch = _launch(sec.section("launch"))
-        formation = _formation(sec.section("formation")) if sec.has("formation") else None
+        launch = _launch(_section(sec, "launch"))
+        formation = _formation(_section(sec, "formation")) if sec.has("formation") else None
         sec.done()
         out.append(TeamConfig(name=name, launch=launch, formation=formation))
     return tuple(out)

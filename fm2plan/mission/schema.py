@@ -8,31 +8,47 @@ the keys of the vehicle envelope take theirs from :class:`fm2plan.core.envelope.
 fixed-wing's minimum speed, ``terrain.cell_z_m``, ``flight.cruise_speed_mps``) are computed by
 the loader from that key.
 
+Each field that is a YAML key is declared with :func:`key`: its meaning, unit, kind and limits
+(``gt``, ``ge``, ``lt``, ``le``, ``choices``), and when it is required or only used, all in the
+field's metadata (a :class:`Key`). That declaration is the one schema of the mission file: the
+loader reads its limits and choices from it, and :mod:`fm2plan.mission.json_schema` turns it into
+the JSON Schema that ``fm2plan schema`` prints. The rules over several keys of a section
+(exactly one of, at most one of) are the tables :data:`EXACTLY_ONE` and :data:`AT_MOST_ONE`; the
+checks that compare two values (``min_agl_m < height_agl_m``, the shape's separation) and the
+files' existence stay in the loader alone.
+
 Standard library only (it is on the ``--help`` path).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import MISSING, dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
-from fm2plan.core.envelope import Envelope
+from fm2plan.core.envelope import VEHICLE_DEFAULTS, VEHICLES, Envelope
 from fm2plan.core.sensors import DEFAULT_LANE_SPACING_M
 
 __all__ = [
+    "AT_MOST_ONE",
     "DEFAULT_LANE_SPACING_M",
     "DEFAULT_OUTPUT_DIR",
     "DEFAULT_SEED",
     "DEFAULT_TEAM_NAME",
+    "EXACTLY_ONE",
     "FORMATS",
+    "KINDS",
     "MAX_ACCEL_MPS2",
     "MAX_BANK_DEG",
     "MAX_ENDURANCE_S",
     "MAX_HEIGHT_M",
     "MAX_SPEED_MPS",
     "MAX_TEAMS",
+    "NAME_PATTERN",
     "PATTERN_NAMES",
+    "RENAMED",
     "SHAPES",
     "AirspaceConfig",
     "AreaConfig",
@@ -41,6 +57,7 @@ __all__ = [
     "FlightConfig",
     "FormationConfig",
     "GaussianSpec",
+    "Key",
     "LandingConfig",
     "LaunchConfig",
     "Mission",
@@ -52,6 +69,8 @@ __all__ = [
     "TerrainConfig",
     "TRANSIT_MODES",
     "TransitConfig",
+    "key",
+    "yaml_keys",
 ]
 
 SHAPES = ("leader-only", "line", "triangle", "pyramid", "custom")
@@ -68,6 +87,118 @@ MAX_TEAMS = 64
 DEFAULT_SEED = 0
 DEFAULT_OUTPUT_DIR = "out/{name}"
 DEFAULT_TEAM_NAME = "team-{k}"
+#: The mission's and the teams' names: they name output files.
+NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]*$"
+SENSOR_KINDS = ("swath", "camera", "sweep_width")
+#: ``coverage.pattern``: the paper's zigzag of least length, or the formation swept abreast in the
+#: order of probability found per second (:mod:`fm2plan.coverage.patterns`)
+PATTERN_NAMES = ("paper", "pos")
+DETECTION_LAWS = ("definite", "inverse-cube", "exponential")
+TRANSIT_MODES = ("auto", "level", "terrain")
+LANDING_RETURNS = ("land", "rtl")
+
+#: What a key's value is in YAML (:attr:`Key.kind`); each kind has one parser in the loader and
+#: one JSON Schema fragment (:mod:`fm2plan.mission.json_schema`).
+KINDS = (
+    "number",  # a finite number within the key's limits
+    "integer",  # an integer (not a bool) >= the key's ge
+    "choice",  # a string among the key's choices
+    "name",  # a string matching NAME_PATTERN
+    "file",  # the path of a file that exists (relative: to the YAML's folder)
+    "files",  # a file, a list of files, or a glob pattern (terrain.dem)
+    "folder",  # a folder path (need not exist)
+    "crs",  # a CRS string such as EPSG:4326, or an EPSG code
+    "lonlat",  # [lon, lat] in degrees: lon within [-180, 360], lat within [-90, 90]
+    "pair",  # two numbers (each within the key's limits)
+    "triples",  # a non-empty list of [back, right, up], metres (each within the key's limits)
+    "formats",  # a list drawn from the key's choices
+    "auto_or_integer",  # "auto" or an integer >= the key's ge
+    "section",  # a mapping: the keys of Key.section
+    "gaussians",  # {crs, components: [GaussianSpec, ...]}
+    "teams",  # {count: K} or a list of TeamConfig mappings
+)
+
+
+@dataclass(frozen=True)
+class Key:
+    """The declaration of one YAML key, held in its field's metadata (``metadata["key"]``).
+
+    Attributes
+    ----------
+    doc : str
+        What the key means (the JSON Schema's ``description``).
+    kind : str
+        One of :data:`KINDS`.
+    unit : str
+        Unit of its value (``"m"``, ``"m/s"``), empty when it has none.
+    gt, ge, lt, le : float or None
+        Limits of a number (exclusive ``gt``/``lt``, inclusive ``ge``/``le``).
+    choices : tuple of str or None
+        The allowed strings of a ``choice`` (or the items of ``formats``).
+    name : str or None
+        The YAML key when it differs from the field's name (``landing.return`` is ``mode``).
+    nullable : bool
+        ``null`` is a value of its own (``terrain.sea_level_m: null`` turns it off).
+    required : bool
+        The key must be given (under ``when``: when that condition holds).
+    when : tuple or None
+        ``(sibling, values)``: the key is only used when the sibling key of the same section is
+        one of ``values`` (its default counting when it is not given), else it is an error; or
+        ``(sibling, None)``: only used when the sibling is given.
+    needs : str or None
+        A top-level section that must be given (not empty) with this key.
+    default : Any
+        The YAML default (:func:`key` sets it to the field's default unless given; ``MISSING``
+        when the key has none).
+    default_doc : str or None
+        The default in words when it depends on another key (``"cell_m"``).
+    section : type or None
+        The dataclass of a ``section`` (and of the items of ``gaussians`` and ``teams``).
+    """
+
+    doc: str
+    kind: str
+    unit: str = ""
+    gt: float | None = None
+    ge: float | None = None
+    lt: float | None = None
+    le: float | None = None
+    choices: tuple[str, ...] | None = None
+    name: str | None = None
+    nullable: bool = False
+    required: bool = False
+    when: tuple[str, tuple[str, ...] | None] | None = None
+    needs: str | None = None
+    default: Any = None  # FIELD_DEFAULT unless given (set in key())
+    default_doc: str | None = None
+    section: type | None = None
+
+    @property
+    def bounds(self) -> dict[str, float]:
+        """The limits given, as keywords of the loader's number checks."""
+        return {k: v for k in ("gt", "ge", "lt", "le") if (v := getattr(self, k)) is not None}
+
+
+def key(value: Any = MISSING, /, **spec: Any) -> Any:
+    """A dataclass field that is a YAML key: ``value`` is the field's default, the keywords make
+    its :class:`Key` (``key(15.0, kind="number", unit="m", gt=0, doc=...)``)."""
+    if spec.get("kind") not in KINDS:
+        raise ValueError(f"unknown key kind {spec.get('kind')!r}")
+    spec.setdefault("default", value)
+    k = Key(**spec)
+    if value is MISSING:
+        return field(metadata={"key": k})
+    return field(default=value, metadata={"key": k})
+
+
+def yaml_keys(cls: type) -> dict[str, tuple[dataclasses.Field, Key]]:
+    """The YAML keys of a section's dataclass, in declaration order: key -> (field, Key)."""
+    out = {}
+    for f in dataclasses.fields(cls):
+        k = f.metadata.get("key")
+        if k is not None:
+            out[k.name or f.name] = (f, k)
+    return out
 
 
 class DemFiles(tuple):
@@ -89,105 +220,386 @@ class DemFiles(tuple):
         return f"{len(self)} DEM tiles: {names}{folder}"
 
 
+_CELL_M = 15.0
+
+
 @dataclass(frozen=True)
 class TerrainConfig:
-    dem: tuple[Path, ...] | None = None  # one DEM (GeoTIFF, VRT; any CRS) or its tiles: DemFiles
-    flat: float | None = None  # altitude of a flat surface (sea: 0.0), metres
-    cell_m: float = 15.0  # planning cell in x and y, metres
-    cell_z_m: float = cell_m  # vertical cell of the smoothing grid, metres (default: cell_m)
-    crs: str | None = None  # planning CRS override (default: DEM's if metric, else local UTM)
-    margin_m: float = 1000.0  # margin around the probability input (the grid box), metres
-    sea_level_m: float | None = 0.0  # heights are kept over max(DEM, sea level); None: off
+    """The ``terrain`` section: the surface flown over and the planning grid."""
+
+    dem: tuple[Path, ...] | None = key(
+        None,
+        kind="files",
+        unit="path, list or glob",
+        doc="DEM GeoTIFF (or VRT) in any CRS, or its tiles: a list of files or a glob pattern "
+        '("tiles/*.tif"), mosaicked on read around the area; instead of terrain.flat',
+    )
+    flat: float | None = key(
+        None,
+        kind="number",
+        unit="m",
+        doc="instead of terrain.dem: a flat surface at this altitude (sea: 0.0)",
+    )
+    cell_m: float = key(_CELL_M, kind="number", unit="m", gt=0, doc="planning cell in x and y")
+    cell_z_m: float = key(
+        _CELL_M,
+        kind="number",
+        unit="m",
+        gt=0,
+        default_doc="terrain.cell_m",
+        doc="vertical cell of the 3D smoothing grid",
+    )
+    crs: str | None = key(
+        None,
+        kind="crs",
+        default_doc="the DEM's CRS if metric, else the local UTM zone",
+        doc="planning CRS override (projected, metres), e.g. EPSG:32619",
+    )
+    margin_m: float = key(
+        1000.0,
+        kind="number",
+        unit="m",
+        ge=0,
+        doc="margin around the probability input: the planning grid's box",
+    )
+    sea_level_m: float | None = key(
+        0.0,
+        kind="number",
+        unit="m",
+        ge=-MAX_HEIGHT_M,
+        le=MAX_HEIGHT_M,
+        nullable=True,
+        doc="every height is kept over max(DEM, sea level), in the DEM's vertical datum; null turns "
+        "it off (inland depressions below sea level)",
+    )
 
 
 @dataclass(frozen=True)
 class GaussianSpec:
-    mean: tuple[float, float]  # in probability.gaussians.crs (lon, lat by default)
-    sigma_m: tuple[float, float]  # major, minor standard deviations, metres
-    angle_deg: float = 0.0  # major axis, degrees counter-clockwise from east
-    weight: float = 1.0
+    """One component of ``probability.gaussians.components``."""
+
+    mean: tuple[float, float] = key(
+        kind="pair", required=True, doc="centre, in probability.gaussians.crs (lon, lat by default)"
+    )
+    sigma_m: tuple[float, float] = key(
+        kind="pair", unit="m", gt=0, required=True, doc="major, minor standard deviations (major >= minor)"
+    )
+    angle_deg: float = key(0.0, kind="number", unit="°", doc="major axis, counter-clockwise from east")
+    weight: float = key(1.0, kind="number", gt=0, doc="relative weight of the component")
 
 
 @dataclass(frozen=True)
 class ProbabilityConfig:
-    raster: Path | None = None
-    gaussians: tuple[GaussianSpec, ...] | None = None
-    gaussians_crs: str = "EPSG:4326"
-    samples: Path | None = None
-    samples_crs: str = "EPSG:4326"
-    components: int | str = "auto"  # "auto" (BIC) or a fixed number
-    max_components: int = 8
-    n_samples: int = 20000  # raster input: weighted draws fed to the EM fit
+    """The ``probability`` section: where the lost person may be (one of three inputs)."""
+
+    raster: Path | None = key(
+        None,
+        kind="file",
+        unit="path",
+        doc="probability-of-containment GeoTIFF, any CRS, any scale (normalised)",
+    )
+    gaussians: tuple[GaussianSpec, ...] | None = key(
+        None,
+        kind="gaussians",
+        section=GaussianSpec,
+        doc="a Gaussian mixture: {crs: EPSG:4326, components: [{mean: [lon, lat], sigma_m: [major, "
+        "minor], angle_deg, weight}]}",
+    )
+    gaussians_crs: str = "EPSG:4326"  # probability.gaussians.crs
+    samples: Path | None = key(
+        None,
+        kind="file",
+        unit="path",
+        doc="CSV of points, header lon,lat or x,y (+ optional weight), e.g. drift-model particles",
+    )
+    samples_crs: str = key(
+        "EPSG:4326", kind="crs", name="crs", when=("samples", None), doc="CRS of samples given as x,y"
+    )
+    components: int | str = key(
+        "auto", kind="auto_or_integer", ge=1, doc='mixture size: "auto" (BIC) or an integer <= max_components'
+    )
+    max_components: int = key(8, kind="integer", ge=1, doc='upper bound of components for "auto"')
+    n_samples: int = key(20000, kind="integer", ge=100, doc="raster input: weighted draws fed to the EM fit")
 
 
 @dataclass(frozen=True)
 class AreaConfig:
-    mass: float | None = 0.9
-    density: float | None = None
+    """The ``area`` section: the region searched (at most one of its keys)."""
+
+    mass: float | None = key(
+        0.9,
+        kind="number",
+        unit="0..1",
+        gt=0,
+        lt=1,
+        doc="search the smallest region holding this probability mass",
+    )
+    density: float | None = key(
+        None, kind="number", unit="1/m²", gt=0, doc="instead of mass: the region above this mixture density"
+    )
 
 
 @dataclass(frozen=True)
 class SensorConfig:
-    fov_deg: float
-    overlap: float = 0.2
+    """``coverage.sensor``: a camera footprint that sets the lanes."""
 
-
-SENSOR_KINDS = ("swath", "camera", "sweep_width")
-#: ``coverage.pattern``: the paper's zigzag of least length, or the formation swept abreast in the
-#: order of probability found per second (:mod:`fm2plan.coverage.patterns`)
-PATTERN_NAMES = ("paper", "pos")
-DETECTION_LAWS = ("definite", "inverse-cube", "exponential")
+    fov_deg: float = key(
+        kind="number", unit="°", gt=0, lt=180, required=True, doc="field of view across the track"
+    )
+    overlap: float = key(
+        0.2, kind="number", unit="0..1", ge=0, lt=1, doc="share of a footprint the next lane overlaps"
+    )
 
 
 @dataclass(frozen=True)
 class DetectionSensorConfig:
     """The ``sensor`` section: what a UAV detects (``fm2plan.coverage.sensors``)."""
 
-    kind: str = "swath"  # swath: definite range of the lane spacing
-    hfov_deg: float | None = None  # camera
-    image_px: int | None = None  # camera
-    target_size_m: float = 0.5  # camera: a person seen from above
-    min_px: float = 4.0  # camera: pixels to detect (NSARC UAS guidance)
-    p_detect: float = 0.8  # camera: probability of detection of one pass in view
-    sweep_width_m: float | None = None  # sweep_width
-    law: str = "inverse-cube"  # sweep_width
+    kind: str = key(
+        "swath",
+        kind="choice",
+        choices=SENSOR_KINDS,
+        doc="what a UAV detects, for the POS of the report: swath (definite range as wide as the lanes), "
+        "camera or sweep_width",
+    )
+    hfov_deg: float | None = key(
+        None,
+        kind="number",
+        unit="°",
+        gt=0,
+        lt=180,
+        required=True,
+        when=("kind", ("camera",)),
+        doc="camera: field of view across the track",
+    )
+    image_px: int | None = key(
+        None,
+        kind="integer",
+        unit="px",
+        ge=1,
+        required=True,
+        when=("kind", ("camera",)),
+        doc="camera: pixels across the image",
+    )
+    target_size_m: float = key(
+        0.5,
+        kind="number",
+        unit="m",
+        gt=0,
+        le=100,
+        when=("kind", ("camera",)),
+        doc="camera: size of the target",
+    )
+    min_px: float = key(
+        4.0,
+        kind="number",
+        unit="px",
+        gt=0,
+        le=10_000,
+        when=("kind", ("camera",)),
+        doc="camera: pixels the target must span to be detected (NSARC UAS guidance)",
+    )
+    p_detect: float = key(
+        0.8,
+        kind="number",
+        unit="0..1",
+        gt=0,
+        le=1,
+        when=("kind", ("camera",)),
+        doc="camera: probability of detection of one pass with the target in view",
+    )
+    sweep_width_m: float | None = key(
+        None,
+        kind="number",
+        unit="m",
+        gt=0,
+        le=MAX_HEIGHT_M * 10,
+        required=True,
+        when=("kind", ("sweep_width",)),
+        doc="sweep_width: the IAMSAR sweep width W",
+    )
+    law: str = key(
+        "inverse-cube",
+        kind="choice",
+        choices=DETECTION_LAWS,
+        when=("kind", ("sweep_width",)),
+        doc="sweep_width: Koopman's detection law",
+    )
 
 
 @dataclass(frozen=True)
 class CoverageConfig:
-    lane_spacing_m: float | None = None  # None: from the sensor (DEFAULT_LANE_SPACING_M for a swath)
-    sensor: SensorConfig | None = None
-    start: tuple[float, float] | None = None  # lon, lat
-    turnaround_m: float | None = None  # transects extended beyond the zone edge (None: auto)
-    pattern: str = "paper"  # PATTERN_NAMES: the paper's zigzag, or the POS-rate sweep abreast
+    """The ``coverage`` section: the lanes and the pattern flown over the zones."""
+
+    lane_spacing_m: float | None = key(
+        None,
+        kind="number",
+        unit="m",
+        gt=0,
+        default_doc=f"from the sensor ({DEFAULT_LANE_SPACING_M:g} for a swath)",
+        doc="lane (track) spacing; instead of coverage.sensor",
+    )
+    sensor: SensorConfig | None = key(
+        None,
+        kind="section",
+        section=SensorConfig,
+        doc="instead of lane_spacing_m: {fov_deg, overlap}, lane = 2·h·tan(fov/2)·(1 − overlap)",
+    )
+    start: tuple[float, float] | None = key(
+        None,
+        kind="lonlat",
+        unit="[lon, lat]",
+        nullable=True,
+        doc="the path starts at the end nearest this point",
+    )
+    turnaround_m: float | None = key(
+        None,
+        kind="number",
+        unit="m",
+        ge=0,
+        le=MAX_HEIGHT_M,
+        default_doc="from the tube radius (and a fixed-wing's turn radius)",
+        doc="transects are extended this far beyond the zone edge, for the turn to happen outside it",
+    )
+    pattern: str = key(
+        "paper",
+        kind="choice",
+        choices=PATTERN_NAMES,
+        doc="paper: the paper's zigzag of least length; pos: the formation sweeps abreast as one wide "
+        "sensor, zones in the order of least expected time to detection",
+    )
 
 
 @dataclass(frozen=True)
 class FlightConfig:
-    height_agl_m: float = 60.0
-    min_agl_m: float = 30.0  # when not given: at most half of height_agl_m
+    """The ``flight`` section: heights, the vehicle envelope and the batteries."""
+
+    height_agl_m: float = key(
+        60.0, kind="number", unit="m", gt=0, le=MAX_HEIGHT_M, doc="flight height above the ground"
+    )
+    min_agl_m: float = key(
+        30.0,
+        kind="number",
+        unit="m",
+        gt=0,
+        default_doc="30, at most half of height_agl_m",
+        doc="never below this height above the surface (< height_agl_m)",
+    )
     # the envelope's keys: defaults from core.envelope (per vehicle: VEHICLE_DEFAULTS)
-    vehicle: str = Envelope.vehicle
-    max_speed_mps: float = Envelope.max_speed_mps
-    cruise_speed_mps: float = Envelope.cruise_speed_mps  # when not given: max_speed_mps
-    max_climb_mps: float = Envelope.max_climb_mps
-    max_descent_mps: float = Envelope.max_descent_mps
-    max_accel_mps2: float = Envelope.max_accel_mps2
-    min_speed_mps: float = Envelope.min_speed_mps  # fixed-wing only (MIN_SPEED_SHARE × cruise)
-    max_bank_deg: float | None = Envelope.max_bank_deg  # fixed-wing only
-    endurance_s: float | None = None  # airborne time one battery allows; None: one sortie
-    reserve: float = 0.2  # share of the endurance kept in reserve
-    turnaround_s: float = 600.0  # ground time between sorties (battery swap)
+    vehicle: str = key(Envelope.vehicle, kind="choice", choices=VEHICLES, doc="the UAVs' kind")
+    max_speed_mps: float = key(
+        Envelope.max_speed_mps,
+        kind="number",
+        unit="m/s",
+        gt=0,
+        le=MAX_SPEED_MPS,
+        doc="hard cap on every UAV's 3D speed at every instant",
+    )
+    cruise_speed_mps: float = key(
+        Envelope.cruise_speed_mps,
+        kind="number",
+        unit="m/s",
+        gt=0,
+        le=MAX_SPEED_MPS,
+        default_doc="flight.max_speed_mps",
+        doc="survey speed the leader aims for (<= max_speed_mps)",
+    )
+    max_climb_mps: float = key(
+        Envelope.max_climb_mps,
+        kind="number",
+        unit="m/s",
+        gt=0,
+        le=MAX_SPEED_MPS,
+        default_doc="multirotor 3, fixed-wing 5",
+        doc="climb rate limit (PX4 MPC_Z_V_AUTO_UP; ArduPlane/PX4 TECS)",
+    )
+    max_descent_mps: float = key(
+        Envelope.max_descent_mps,
+        kind="number",
+        unit="m/s",
+        gt=0,
+        le=MAX_SPEED_MPS,
+        default_doc="multirotor 1.5, fixed-wing 5",
+        doc="descent rate limit (PX4 MPC_Z_V_AUTO_DN; TECS sink)",
+    )
+    max_accel_mps2: float = key(
+        Envelope.max_accel_mps2,
+        kind="number",
+        unit="m/s²",
+        gt=0,
+        le=MAX_ACCEL_MPS2,
+        doc="limit on the magnitude of the 3D acceleration (ArduCopter WPNAV_ACCEL)",
+    )
+    min_speed_mps: float = key(
+        Envelope.min_speed_mps,
+        kind="number",
+        unit="m/s",
+        gt=0,
+        when=("vehicle", ("fixed-wing",)),
+        default_doc="0.75 × cruise_speed_mps",
+        doc="fixed-wing only: lowest horizontal speed (ArduPlane AIRSPEED_MIN), < cruise_speed_mps",
+    )
+    max_bank_deg: float | None = key(
+        Envelope.max_bank_deg,
+        kind="number",
+        unit="°",
+        gt=0,
+        lt=MAX_BANK_DEG,
+        when=("vehicle", ("fixed-wing",)),
+        default=VEHICLE_DEFAULTS["fixed-wing"]["max_bank_deg"],
+        doc="fixed-wing only: bank limit; the turn radius is at least v² / (g tan φ)",
+    )
+    endurance_s: float | None = key(
+        None,
+        kind="number",
+        unit="s",
+        gt=0,
+        le=MAX_ENDURANCE_S,
+        needs="launch",
+        default_doc="none: one flight",
+        doc="with launch: the airborne time one battery allows; the survey is cut into sorties",
+    )
+    reserve: float = key(
+        0.2, kind="number", unit="0..1", ge=0, lt=1, doc="share of the endurance kept in reserve"
+    )
+    turnaround_s: float = key(
+        600.0,
+        kind="number",
+        unit="s",
+        ge=0,
+        le=MAX_ENDURANCE_S,
+        doc="ground time between sorties (battery swap)",
+    )
 
 
 @dataclass(frozen=True)
 class AirspaceConfig:
-    ceiling_agl_m: float | None = None
-    no_fly: Path | None = None  # GeoJSON (RFC 7946) of Polygon / MultiPolygon features
-    obstacles: Path | None = None  # GeoJSON of Point / LineString features with height_m
+    """The ``airspace`` section: the ceiling, the no-fly zones and the obstacles."""
 
-
-TRANSIT_MODES = ("auto", "level", "terrain")
+    ceiling_agl_m: float | None = key(
+        None,
+        kind="number",
+        unit="m",
+        gt=0,
+        le=MAX_HEIGHT_M,
+        default_doc="none",
+        doc="no UAV ever higher than this over the surface (e.g. 120)",
+    )
+    no_fly: Path | None = key(
+        None,
+        kind="file",
+        unit="path",
+        default_doc="none",
+        doc="GeoJSON (RFC 7946, lon/lat) of Polygon / MultiPolygon features no UAV ever enters",
+    )
+    obstacles: Path | None = key(
+        None,
+        kind="file",
+        unit="path",
+        default_doc="none",
+        doc="GeoJSON of Point (masts; height_m, optional radius_m) and LineString (power lines; height_m) "
+        "features every UAV keeps min_separation_m from",
+    )
 
 
 @dataclass(frozen=True)
@@ -195,68 +607,182 @@ class TransitConfig:
     """The ``transit`` section: how sorties fly between the site and the survey
     (:class:`fm2plan.flight.transit.TransitLevel`)."""
 
-    mode: str = "auto"  # level: climb once, cruise level, descend once; terrain: follow it; auto: faster
-    altitude_m: float | None = None  # the level's altitude above the datum (None: lowest that clears)
+    mode: str = key(
+        "auto",
+        kind="choice",
+        choices=TRANSIT_MODES,
+        doc="level: climb once, cruise level, descend once; terrain: follow it at height_agl_m; auto: "
+        "per leg the fastest",
+    )
+    altitude_m: float | None = key(
+        None,
+        kind="number",
+        unit="m (DEM datum)",
+        ge=-MAX_HEIGHT_M,
+        le=MAX_HEIGHT_M,
+        when=("mode", ("level", "auto")),
+        default_doc="the lowest that clears",
+        doc="with mode level or auto: the level's altitude",
+    )
 
 
 @dataclass(frozen=True)
 class LaunchConfig:
-    at: tuple[float, float]  # lon, lat of the crew's site
+    """The ``launch`` section: the crew's site."""
+
+    at: tuple[float, float] = key(
+        kind="lonlat", unit="[lon, lat]", required=True, doc="the UAVs take off there and land there"
+    )
 
 
 @dataclass(frozen=True)
 class LandingConfig:
-    at: tuple[float, float] | None = None  # lon, lat; None: the launch site
-    mode: str = "land"  # "land" (NAV_LAND) or "rtl" (NAV_RETURN_TO_LAUNCH)
+    """The ``landing`` section (with a launch site)."""
+
+    at: tuple[float, float] | None = key(
+        None, kind="lonlat", unit="[lon, lat]", default_doc="the launch site", doc="where the UAVs land"
+    )
+    mode: str = key(
+        "land",
+        kind="choice",
+        choices=LANDING_RETURNS,
+        name="return",
+        doc="land (NAV_LAND at the landing site) or rtl (NAV_RETURN_TO_LAUNCH)",
+    )
 
 
 @dataclass(frozen=True)
 class SmoothingConfig:
-    tube_radius_m: float = 45.0
-    saturation_m: float = 30.0
+    """The ``smoothing`` section: the 3D tube and the FM² velocity map."""
+
+    tube_radius_m: float = key(
+        45.0, kind="number", unit="m", gt=0, doc="radius of the 3D tube around the lifted zigzag"
+    )
+    saturation_m: float = key(
+        30.0,
+        kind="number",
+        unit="m",
+        gt=0,
+        doc="FM² saturation distance of W (clearance beyond which speed is full)",
+    )
 
 
 @dataclass(frozen=True)
 class FormationConfig:
-    shape: str = "leader-only"
-    spacing_m: float = 100.0
-    offsets_m: tuple[tuple[float, float, float], ...] | None = None  # [back, right, up]
-    min_separation_m: float = 50.0
-    cycle_s: float = 5.0  # replanning cycle, seconds of flight
-    window_m: float | None = None  # local FM² window half-width (default from spacing)
+    """The ``formation`` section: the shape the UAVs fly."""
+
+    shape: str = key("leader-only", kind="choice", choices=SHAPES, doc="the formation's shape")
+    spacing_m: float = key(
+        100.0,
+        kind="number",
+        unit="m",
+        gt=0,
+        le=MAX_HEIGHT_M,
+        doc="leader–follower distance of the built-in shapes",
+    )
+    offsets_m: tuple[tuple[float, float, float], ...] | None = key(
+        None,
+        kind="triples",
+        unit="m",
+        ge=-MAX_HEIGHT_M,
+        le=MAX_HEIGHT_M,
+        required=True,
+        when=("shape", ("custom",)),
+        doc="custom only: [[back, right, up], ...] per follower in the leader's frame",
+    )
+    min_separation_m: float = key(
+        50.0, kind="number", unit="m", gt=0, le=MAX_HEIGHT_M, doc="minimum distance between any two UAVs"
+    )
+    cycle_s: float = key(5.0, kind="number", unit="s", gt=0, le=3600, doc="replanning cycle of the followers")
+    window_m: float | None = key(
+        None,
+        kind="number",
+        unit="m",
+        gt=0,
+        default_doc="from the speed, the cycle and the shape",
+        doc="half-width of each follower's local FM² window",
+    )
 
 
 @dataclass(frozen=True)
 class OutputConfig:
-    dir: Path
-    formats: tuple[str, ...] = FORMATS
+    """The ``output`` section."""
+
+    dir: Path = key(kind="folder", unit="path", default_doc="out/<name>", doc="output folder")
+    formats: tuple[str, ...] = key(
+        FORMATS, kind="formats", choices=FORMATS, doc="the output formats written (default: all)"
+    )
 
 
 @dataclass(frozen=True)
 class TeamConfig:
-    name: str
-    launch: LaunchConfig | None = None  # None: the mission's launch site (if any)
-    formation: FormationConfig | None = None  # None: the mission's formation
+    """One item of ``teams``."""
+
+    name: str = key(kind="name", default_doc="team-<k>", doc="the team's name (names its output folder)")
+    launch: LaunchConfig | None = key(
+        None, kind="section", section=LaunchConfig, doc="the team's site (default: the mission's)"
+    )
+    formation: FormationConfig | None = key(
+        None, kind="section", section=FormationConfig, doc="the team's formation (default: the mission's)"
+    )
 
 
 @dataclass(frozen=True)
 class Mission:
-    name: str
-    seed: int
-    terrain: TerrainConfig
-    probability: ProbabilityConfig
-    area: AreaConfig
-    coverage: CoverageConfig
-    flight: FlightConfig
-    smoothing: SmoothingConfig
-    formation: FormationConfig
-    output: OutputConfig
-    airspace: AirspaceConfig = field(default_factory=AirspaceConfig)
-    sensor: DetectionSensorConfig = field(default_factory=DetectionSensorConfig)
-    launch: LaunchConfig | None = None  # None: the plan starts and ends in the air
-    landing: LandingConfig | None = None  # with a launch: where the UAVs land (default there)
-    transit: TransitConfig = field(default_factory=TransitConfig)  # sorties' legs to and from the site
-    teams: tuple[TeamConfig, ...] = ()  # empty: one team (the formation above)
+    """A mission file: the top-level keys and sections."""
+
+    name: str = key(
+        kind="name",
+        required=True,
+        doc="mission name: letters, digits, '.', '_', '-' (names the default output folder)",
+    )
+    seed: int = key(
+        kind="integer",
+        ge=0,
+        default=DEFAULT_SEED,
+        doc="seed of every random step (same mission, same output)",
+    )
+    terrain: TerrainConfig = key(kind="section", section=TerrainConfig, required=True, doc="the surface")
+    probability: ProbabilityConfig = key(
+        kind="section", section=ProbabilityConfig, required=True, doc="the probability input"
+    )
+    area: AreaConfig = key(kind="section", section=AreaConfig, doc="the region searched")
+    coverage: CoverageConfig = key(kind="section", section=CoverageConfig, doc="the lanes and the pattern")
+    flight: FlightConfig = key(kind="section", section=FlightConfig, doc="heights, envelope, batteries")
+    smoothing: SmoothingConfig = key(kind="section", section=SmoothingConfig, doc="the 3D path's smoothing")
+    formation: FormationConfig = key(kind="section", section=FormationConfig, doc="the formation")
+    output: OutputConfig = key(kind="section", section=OutputConfig, doc="the outputs")
+    airspace: AirspaceConfig = key(
+        AirspaceConfig(), kind="section", section=AirspaceConfig, doc="ceiling, no-fly zones, obstacles"
+    )
+    sensor: DetectionSensorConfig = key(
+        DetectionSensorConfig(), kind="section", section=DetectionSensorConfig, doc="what a UAV detects"
+    )
+    launch: LaunchConfig | None = key(
+        None,
+        kind="section",
+        section=LaunchConfig,
+        doc="the crew's site; without it the plan starts and ends in the air over the area",
+    )
+    landing: LandingConfig | None = key(
+        None, kind="section", section=LandingConfig, needs="launch", doc="with launch: where the UAVs land"
+    )
+    transit: TransitConfig = key(
+        TransitConfig(),
+        kind="section",
+        section=TransitConfig,
+        needs="launch",
+        doc="with launch: the sorties' legs to and from the site",
+    )
+    teams: tuple[TeamConfig, ...] = key(
+        (),
+        kind="teams",
+        section=TeamConfig,
+        ge=1,
+        le=MAX_TEAMS,
+        default_doc="one team",
+        doc="{count: K} or a list of teams [{name, launch: {at}, formation: {...}}, ...]: one sector each",
+    )
     source: Path | None = None  # the YAML file it was read from
 
     def team_mission(self, k: int) -> Mission:
@@ -330,3 +856,12 @@ class Mission:
         # pyramid: four followers in a square behind and below the leader (paper Fig. 23)
         h = s / 2
         return ((h, -h, -h), (h, h, -h), (s + h, -h, -h), (s + h, h, -h))
+
+
+#: Per section, the keys of which a mission gives exactly one (the loader's "needs exactly one of",
+#: the JSON Schema's ``oneOf``).
+EXACTLY_ONE = {"terrain": ("dem", "flat"), "probability": ("raster", "gaussians", "samples")}
+#: Per section, the keys of which a mission gives at most one (``area``: none is the default mass).
+AT_MOST_ONE = {"area": ("mass", "density"), "coverage": ("lane_spacing_m", "spacing_m", "sensor")}
+#: Old names still read (with a warning): ``section.old`` -> the key it now is.
+RENAMED = {"coverage.spacing_m": "lane_spacing_m"}
