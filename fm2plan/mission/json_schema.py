@@ -27,6 +27,7 @@ from typing import Any
 
 from fm2plan.mission.schema import (
     AT_MOST_ONE,
+    EMPTY_IS_ABSENT,
     EXACTLY_ONE,
     NAME_PATTERN,
     RENAMED,
@@ -106,9 +107,11 @@ def _object(cls: type, where: str) -> dict:
         "additionalProperties": False,
     }
     required = [k for k, (_, s) in keys.items() if s.required and s.when is None]
-    if required:
-        out["required"] = required
     rules = []
+    if required and cls in EMPTY_IS_ABSENT:
+        rules.append({"if": {"minProperties": 1}, "then": {"required": required}})
+    elif required:
+        out["required"] = required
     one = EXACTLY_ONE.get(where)
     if one:
         rules.append({"oneOf": [{"required": [k]} for k in one]})

@@ -37,6 +37,7 @@ __all__ = [
     "DEFAULT_OUTPUT_DIR",
     "DEFAULT_SEED",
     "DEFAULT_TEAM_NAME",
+    "EMPTY_IS_ABSENT",
     "EXACTLY_ONE",
     "FORMATS",
     "KINDS",
@@ -252,6 +253,7 @@ class TerrainConfig:
     crs: str | None = key(
         None,
         kind="crs",
+        nullable=True,
         default_doc="the DEM's CRS if metric, else the local UTM zone",
         doc="planning CRS override (projected, metres), e.g. EPSG:32619",
     )
@@ -863,5 +865,8 @@ class Mission:
 EXACTLY_ONE = {"terrain": ("dem", "flat"), "probability": ("raster", "gaussians", "samples")}
 #: Per section, the keys of which a mission gives at most one (``area``: none is the default mass).
 AT_MOST_ONE = {"area": ("mass", "density"), "coverage": ("lane_spacing_m", "spacing_m", "sensor")}
+#: The sections an empty mapping leaves as not given (their keys' ``required`` holds only in a
+#: mapping that is not empty): ``launch: {}`` is no launch site.
+EMPTY_IS_ABSENT = (AreaConfig, LaunchConfig, LandingConfig, TransitConfig)
 #: Old names still read (with a warning): ``section.old`` -> the key it now is.
 RENAMED = {"coverage.spacing_m": "lane_spacing_m"}
