@@ -268,9 +268,8 @@ def test_json_schema_rejects_exactly_what_the_loader_rejects(dotted, tmp_path):
     for label, m in strict:
         loader, js = _loader_accepts(m, tmp_path), VALIDATOR.is_valid(m)
         if loader != js:
-            wrong.append(
-                f"{label}: loader {'accepts' if loader else 'rejects'}, JSON Schema {'accepts' if js else 'rejects'}: {m}"
-            )
+            verdict = {True: "accepts", False: "rejects"}
+            wrong.append(f"{label}: loader {verdict[loader]}, JSON Schema {verdict[js]}: {m}")
     accepted = [(label, m) for label, m in lenient if _loader_accepts(m, tmp_path)]
     wrong += [
         f"{label}: JSON Schema rejects what the loader accepts: {m}"

@@ -13,7 +13,11 @@ from fm2plan.cli import stages as _stages  # noqa: F401
 
 # in the order `fm2plan --help` lists them
 from fm2plan.cli import validate as _validate  # noqa: F401,I001
-from fm2plan.cli import schema as _schema  # noqa: F401,I001
+
+# isort: split
+from fm2plan.cli import schema as _schema  # noqa: F401
+
+# isort: split
 from fm2plan.cli import view as _view  # noqa: F401
 from fm2plan.cli.group import app
 
