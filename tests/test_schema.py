@@ -13,6 +13,8 @@ from pathlib import Path
 import jsonschema
 import pytest
 import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from typer.testing import CliRunner
 
 from fm2plan.cli import app
@@ -322,3 +324,71 @@ def test_readme_key_table_gives_the_schema_defaults():
         if "default" not in prop or not re.fullmatch(r"`[^`]*`", cell):
             continue
         assert yaml.safe_load(cell.strip("`")) == prop["default"], dotted
+
+
+# --- random values of every key (hypothesis) ----------------------------------------------------
+
+#: What the loader alone checks, which a JSON Schema cannot state (fm2plan.mission.json_schema's
+#: docstring): the files' existence and the rules over two keys. Where the two disagree on a
+#: random value, the loader rejects by one of these.
+LOADER_ONLY = re.compile(
+    r"file not found|no file matches|must be < flight\.|must be <= flight\.|must be <= max_components|"
+    r"two UAVs of the shape|above the ceiling|major \(first\) must be >= minor|rtl returns to the launch|"
+    r"team name .* is used twice|components\[\d+\]\.mean: (latitude|longitude) must be within"
+)
+
+
+def _random_values(spec):
+    numbers = st.one_of(
+        st.integers(-(10**7), 10**7),
+        st.floats(-1e7, 1e7, allow_nan=False, allow_infinity=False),
+        st.sampled_from([b + d for b in spec.bounds.values() for d in (-1, -1e-3, 0, 1e-3, 1)] or [0]),
+    )
+    scalars = st.one_of(
+        st.none(), st.booleans(), numbers, st.text(max_size=4), st.sampled_from(spec.choices or ["auto"])
+    )
+    return st.one_of(
+        scalars,
+        st.lists(numbers, max_size=4),
+        st.lists(st.lists(numbers, min_size=3, max_size=3), max_size=2),
+        st.dictionaries(st.sampled_from(["count", "at", "crs", "x"]), scalars, max_size=2),
+        st.sampled_from(_valid(spec, "")) if spec.kind != "section" else st.just({}),
+    )
+
+
+def _integral_float(v) -> bool:
+    """``v`` holds a float such as 1.0, which JSON Schema counts an integer and the loader not."""
+    if isinstance(v, float):
+        return v.is_integer()
+    if isinstance(v, (list, tuple)):
+        return any(map(_integral_float, v))
+    if isinstance(v, dict):
+        return any(map(_integral_float, v.values()))
+    return False
+
+
+@pytest.fixture(scope="module")
+def inputs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("inputs")
+    (d / INPUT).write_bytes(b"placeholder")
+    return d
+
+
+@pytest.mark.parametrize("dotted", sorted(k for k in KEYS if "." in k))
+def test_random_values_are_judged_alike(dotted, inputs):
+    spec = KEYS[dotted]
+
+    @settings(max_examples=40, deadline=None, derandomize=True)
+    @given(value=_random_values(spec))
+    def check(value):
+        m = _activate(_base(), dotted, value, inputs)
+        js = VALIDATOR.is_valid(m)
+        try:
+            parse_mission(copy.deepcopy(m), inputs)
+        except MissionError as e:
+            known = LOADER_ONLY.search(str(e)) or _integral_float(value)
+            assert not js or known, f"JSON Schema accepts, loader: {e}: {m}"
+        else:
+            assert js, f"loader accepts, JSON Schema rejects: {m}"
+
+    check()

@@ -11,7 +11,8 @@ that compare two values (``flight.min_agl_m < flight.height_agl_m``,
 ``probability.components <= max_components``, a Gaussian's major sigma >= its minor, the
 formation's separation and ceiling, distinct team names, ``landing.return: rtl`` without another
 ``landing.at``), the camera given twice (``sensor.kind: camera`` with ``coverage.sensor``) and
-the longitude/latitude ranges of a Gaussian's mean in EPSG:4326.
+the longitude/latitude ranges of a Gaussian's mean in EPSG:4326. JSON Schema counts a float
+such as ``1.0`` an integer; the loader asks for ``1``.
 
 Standard library only.
 """
@@ -101,12 +102,14 @@ def _object(cls: type, where: str) -> dict:
         w, _, old = dotted.rpartition(".")
         if w == where and new in keys:
             props[old] = dict(_property(_renamed_key(keys[new][1], new), dotted), deprecated=True)
+    required = [k for k, (_, s) in keys.items() if s.required and s.when is None]
+    # null is an empty mapping: no section where that needs a key
+    empty_ok = where and (not required or cls in EMPTY_IS_ABSENT)
     out: dict[str, Any] = {
-        "type": ["object", "null"] if where else "object",
+        "type": ["object", "null"] if empty_ok else "object",
         "properties": props,
         "additionalProperties": False,
     }
-    required = [k for k, (_, s) in keys.items() if s.required and s.when is None]
     rules = []
     if required and cls in EMPTY_IS_ABSENT:
         rules.append({"if": {"minProperties": 1}, "then": {"required": required}})
