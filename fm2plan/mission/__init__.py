@@ -1,5 +1,6 @@
-"""The mission file: its schema (:mod:`~fm2plan.mission.schema`) and its loading
-(:mod:`~fm2plan.mission.load`).
+"""The mission file: its schema (:mod:`~fm2plan.mission.schema`), its loading
+(:mod:`~fm2plan.mission.load`) and its JSON Schema (:mod:`~fm2plan.mission.json_schema`), both
+derived from the schema's key declarations.
 
 :func:`load_mission` reads and validates a YAML file into a frozen :class:`Mission`, one
 dataclass per section; every error is a :class:`~fm2plan.errors.MissionError` naming the field.

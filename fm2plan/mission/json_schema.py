@@ -91,7 +91,8 @@ def mission_keys() -> list[tuple[str, Key]]:
 
 
 def _renamed_key(spec: Key, new: str) -> Key:
-    return dataclasses.replace(spec, doc=f"old name of {new} (still read, with a warning)", default=MISSING)
+    doc = f"old name of {new} (still read, with a warning)"
+    return dataclasses.replace(spec, doc=doc, default=MISSING, default_doc=None)
 
 
 def _object(cls: type, where: str) -> dict:
@@ -122,20 +123,20 @@ def _object(cls: type, where: str) -> dict:
     if most:
         pairs = [{"required": [a, b]} for a, b in itertools.combinations(most, 2)]
         rules.append({"not": {"type": "object", "anyOf": pairs}})
-    dependent = {}
+    dependent, conditional = {}, {}
     for k, (_, s) in keys.items():
-        if s.when is None:
-            continue
-        sibling, values = s.when
-        if values is None:
-            dependent[k] = [sibling]
-            continue
+        if s.when is not None and s.when[1] is None:
+            dependent[k] = [s.when[0]]
+        elif s.when is not None:
+            conditional.setdefault(s.when, []).append(k)
+    for (sibling, values), used in conditional.items():  # used only when sibling is one of values
         cond: dict[str, Any] = {"properties": {sibling: {"enum": list(values)}}}
         if keys[sibling][1].default not in values:
             cond["required"] = [sibling]
-        rule = {"if": cond, "else": {"properties": {k: False}}}
-        if s.required:
-            rule["then"] = {"required": [k]}
+        rule = {"if": cond, "else": {"properties": dict.fromkeys(used, False)}}
+        needed = [k for k in used if keys[k][1].required]
+        if needed:
+            rule["then"] = {"required": needed}
         rules.append(rule)
     if dependent:
         out["dependentRequired"] = dependent

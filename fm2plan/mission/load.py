@@ -2,10 +2,11 @@
 
 Relative paths are resolved against the folder of the YAML file. Every error is a
 :class:`~fm2plan.errors.MissionError` naming the field (``flight.height_agl_m: must be > 0``), and
-unknown keys are errors, so a typo is never silently ignored. A key's default is read from its
-field in :mod:`fm2plan.mission.schema` (``FlightConfig.height_agl_m``); only the defaults that
+unknown keys are errors, so a typo is never silently ignored. A key's default, limits and choices
+are read from its declaration in :mod:`fm2plan.mission.schema` (``key(...)`` on its field, the
+one schema the JSON Schema of ``fm2plan schema`` is generated from too); only the defaults that
 depend on another key (``min_agl_m``, ``cruise_speed_mps``, ``cell_z_m``, a fixed-wing's
-``min_speed_mps``) are computed here.
+``min_speed_mps``) and the rules over two keys are written here.
 
 This module imports yaml and the standard library only (it is on the ``--help`` path).
 """

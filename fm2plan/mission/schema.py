@@ -372,7 +372,7 @@ class DetectionSensorConfig:
         lt=180,
         required=True,
         when=("kind", ("camera",)),
-        doc="camera: field of view across the track",
+        doc="with kind camera: field of view across the track",
     )
     image_px: int | None = key(
         None,
@@ -381,7 +381,7 @@ class DetectionSensorConfig:
         ge=1,
         required=True,
         when=("kind", ("camera",)),
-        doc="camera: pixels across the image",
+        doc="with kind camera: pixels across the image",
     )
     target_size_m: float = key(
         0.5,
@@ -390,7 +390,7 @@ class DetectionSensorConfig:
         gt=0,
         le=100,
         when=("kind", ("camera",)),
-        doc="camera: size of the target",
+        doc="with kind camera: size of the target",
     )
     min_px: float = key(
         4.0,
@@ -399,7 +399,7 @@ class DetectionSensorConfig:
         gt=0,
         le=10_000,
         when=("kind", ("camera",)),
-        doc="camera: pixels the target must span to be detected (NSARC UAS guidance)",
+        doc="with kind camera: pixels the target must span to be detected (NSARC UAS guidance)",
     )
     p_detect: float = key(
         0.8,
@@ -408,7 +408,7 @@ class DetectionSensorConfig:
         gt=0,
         le=1,
         when=("kind", ("camera",)),
-        doc="camera: probability of detection of one pass with the target in view",
+        doc="with kind camera: probability of detection of one pass with the target in view",
     )
     sweep_width_m: float | None = key(
         None,
@@ -418,14 +418,14 @@ class DetectionSensorConfig:
         le=MAX_HEIGHT_M * 10,
         required=True,
         when=("kind", ("sweep_width",)),
-        doc="sweep_width: the IAMSAR sweep width W",
+        doc="with kind sweep_width: the IAMSAR sweep width W",
     )
     law: str = key(
         "inverse-cube",
         kind="choice",
         choices=DETECTION_LAWS,
         when=("kind", ("sweep_width",)),
-        doc="sweep_width: Koopman's detection law",
+        doc="with kind sweep_width: Koopman's detection law",
     )
 
 
