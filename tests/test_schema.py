@@ -190,11 +190,12 @@ def _activate(data: dict, dotted: str, value, tmp_path: Path) -> dict:
         elif sec.get(sibling, keys[sibling][1].default) not in values:
             sec[sibling] = values[0]
     sec[k] = value
-    _complete(sec, keys, tmp_path)
+    _complete(sec, keys)
     return data
 
 
-def _complete(sec: dict, keys: dict, tmp_path: Path) -> None:
+def _complete(sec: dict, keys: dict) -> None:
+    """Give the keys required under a condition that holds in ``sec``."""
     for k, (_, s) in keys.items():
         if s.required and s.when is not None and k not in sec:
             sibling, values = s.when
@@ -232,12 +233,11 @@ def _mutations(dotted: str, spec, tmp_path: Path) -> tuple[list, list]:
         m = copy.deepcopy(good)
         del _place(m, dotted)[0][k]
         strict.append(("missing", m))
-    for group in (EXACTLY_ONE.get(where, ()),):
-        if k in group:  # none of the group given
-            m = copy.deepcopy(good)
-            for other in group:
-                _place(m, f"{where}.{other}")[0].pop(other, None)
-            strict.append(("none of its group", m))
+    if k in EXACTLY_ONE.get(where, ()):  # none of the group given
+        m = copy.deepcopy(good)
+        for other in EXACTLY_ONE[where]:
+            _place(m, f"{where}.{other}")[0].pop(other, None)
+        strict.append(("none of its group", m))
     for group in (EXACTLY_ONE.get(where, ()), AT_MOST_ONE.get(where, ())):
         others = [o for o in group if o != k]
         for o in others if k in group else ():  # two of the group given
