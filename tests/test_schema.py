@@ -50,6 +50,16 @@ def test_every_property_has_a_description_and_its_default():
             assert "Default:" in prop["description"] or spec.default is None, dotted
 
 
+def test_the_json_schema_has_exactly_the_declared_keys():
+    found = set()
+    for head, prop in SCHEMA["properties"].items():
+        found.add(head)
+        found |= {f"{head}.{k}" for k in prop.get("properties", {})}
+    assert found == set(KEYS)
+    assert SCHEMA["additionalProperties"] is False
+    assert all(SCHEMA["properties"][k]["additionalProperties"] is False for k in SECTIONS)
+
+
 @pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.stem)
 def test_shipped_missions_validate(path):
     errors = [
