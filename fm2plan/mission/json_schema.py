@@ -30,6 +30,8 @@ from fm2plan.mission.schema import (
     AT_MOST_ONE,
     EMPTY_IS_ABSENT,
     EXACTLY_ONE,
+    LAT_RANGE,
+    LON_RANGE,
     NAME_PATTERN,
     RENAMED,
     Key,
@@ -210,8 +212,8 @@ def _value(spec: Key, path: str) -> dict:
     elif kind == "crs":
         out = {"anyOf": [_TEXT, {"type": "integer"}]}
     elif kind == "lonlat":
-        lon = {"type": "number", "minimum": -180, "maximum": 360}
-        lat = {"type": "number", "minimum": -90, "maximum": 90}
+        lon = {"type": "number", "minimum": LON_RANGE[0], "maximum": LON_RANGE[1]}
+        lat = {"type": "number", "minimum": LAT_RANGE[0], "maximum": LAT_RANGE[1]}
         out = {"type": "array", "prefixItems": [lon, lat], "minItems": 2, "maxItems": 2}
     elif kind == "pair":
         out = {"type": "array", "items": _number(spec), "minItems": 2, "maxItems": 2}

@@ -27,6 +27,8 @@ from fm2plan.mission.schema import (
     DEFAULT_OUTPUT_DIR,
     DEFAULT_TEAM_NAME,
     EXACTLY_ONE,
+    LAT_RANGE,
+    LON_RANGE,
     NAME_PATTERN,
     RENAMED,
     AirspaceConfig,
@@ -188,10 +190,9 @@ def _pair(v: Any, where: str, **bounds: float) -> tuple[float, float]:
 
 def _lonlat(v: Any, where: str) -> tuple[float, float]:
     lon, lat = _pair(v, where)
-    if not -90.0 <= lat <= 90.0:
-        raise MissionError("latitude must be within [-90, 90]", where)
-    if not -180.0 <= lon <= 360.0:
-        raise MissionError("longitude must be within [-180, 360]", where)
+    for value, (lo, hi), name in ((lat, LAT_RANGE, "latitude"), (lon, LON_RANGE, "longitude")):
+        if not lo <= value <= hi:
+            raise MissionError(f"{name} must be within [{lo:g}, {hi:g}]", where)
     return lon, lat
 
 

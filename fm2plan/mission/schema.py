@@ -41,6 +41,8 @@ __all__ = [
     "EXACTLY_ONE",
     "FORMATS",
     "KINDS",
+    "LAT_RANGE",
+    "LON_RANGE",
     "MAX_ACCEL_MPS2",
     "MAX_BANK_DEG",
     "MAX_ENDURANCE_S",
@@ -88,6 +90,9 @@ MAX_TEAMS = 64
 DEFAULT_SEED = 0
 DEFAULT_OUTPUT_DIR = "out/{name}"
 DEFAULT_TEAM_NAME = "team-{k}"
+#: A ``lonlat`` key's ranges, degrees (longitudes 0-360 too, as some DEMs give them).
+LON_RANGE = (-180.0, 360.0)
+LAT_RANGE = (-90.0, 90.0)
 #: The mission's and the teams' names: they name output files.
 NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]*$"
 SENSOR_KINDS = ("swath", "camera", "sweep_width")
