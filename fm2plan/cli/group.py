@@ -5,14 +5,57 @@ no import cycle forms."""
 from __future__ import annotations
 
 import typer
-from typer.core import TyperGroup
+from typer.core import TyperArgument, TyperCommand, TyperGroup, TyperOption
 
 from fm2plan.errors import Fm2planError
 
 _state = {"debug": False}
 
 
-class _Fm2planGroup(TyperGroup):
+class _Option(TyperOption):
+    """An option as rio's and git's help show it: a flag alone (``--overwrite``), a value with
+    its metavar in upper case (``--out DIR``), never a type in angle brackets (``<bool>``)."""
+
+    def display_type_rich(self, ctx):
+        if self.is_flag or self.count:
+            return None
+        return self.metavar if self.metavar is not None else self.name.upper()
+
+
+class _Argument(TyperArgument):
+    """A positional as rio's help shows it: its metavar in upper case, bare when required
+    (``MISSION``), in brackets when not; no type column."""
+
+    def display_type_rich(self, ctx):
+        return None
+
+    def _usage_display_name(self) -> str:
+        name = self.display_name_raw
+        name = name if self.required else f"[{name}]"
+        return name + ("..." if self.nargs != 1 and not name.endswith("...") else "")
+
+
+class _PlainHelp:
+    """Help pages without Typer's type labels: each parameter (and the help option) shown by
+    :class:`_Option` / :class:`_Argument`; a positional's name is upper case."""
+
+    def get_params(self, ctx):
+        params = super().get_params(ctx)
+        for p in params:
+            if type(p) is TyperOption:
+                p.__class__ = _Option
+            elif type(p) is TyperArgument:
+                p.__class__ = _Argument
+                if p.metavar is None:
+                    p.metavar = p.name.upper()
+        return params
+
+
+class Command(_PlainHelp, TyperCommand):
+    """Every subcommand's class (its help as :class:`_PlainHelp` shows it)."""
+
+
+class _Fm2planGroup(_PlainHelp, TyperGroup):
     """The error boundary: a library error becomes one line on stderr and exit code 1. The
     root's ``--debug`` is taken anywhere on the line (``fm2plan validate m.yaml --debug``), as
     git takes its own options, up to a ``--``."""
@@ -38,7 +81,14 @@ class _Fm2planGroup(TyperGroup):
             repeated_warnings()  # each warning said once: the repeats' counts, at the end
 
 
-app = typer.Typer(
+class _App(typer.Typer):
+    """The application: its commands are :class:`Command` unless told otherwise."""
+
+    def command(self, *args, cls=None, **kwargs):
+        return super().command(*args, cls=cls or Command, **kwargs)
+
+
+app = _App(
     cls=_Fm2planGroup,
     name="fm2plan",
     help="Plan search-and-rescue coverage flights for UAV formations over real terrain (FM²).",

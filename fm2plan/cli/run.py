@@ -11,11 +11,16 @@ from fm2plan.cli import options as opt
 from fm2plan.cli.group import app
 
 WORKERS = typer.Option(
-    None, "--workers", min=1, help="Processes planning teams (or missions) at once (default: the CPU count)."
+    None,
+    "--workers",
+    min=1,
+    metavar="N",
+    help="Processes planning teams (or missions) at once (default: the CPU count).",
 )
 SCHEDULER = typer.Option(
     None,
     "--scheduler",
+    metavar="URL",
     envvar="FM2PLAN_SCHEDULER",
     help="Address of a Dask distributed scheduler to plan on "
     "(tcp://host:8786; needs pip install 'fm2plan\\[dask]').",
@@ -25,7 +30,7 @@ SCHEDULER = typer.Option(
 @app.command()
 def run(
     mission: str = opt.MISSION,
-    out: Path = typer.Option(None, "--out", help="Output folder (default: output.dir)."),
+    out: Path = typer.Option(None, "--out", metavar="DIR", help="Output folder (default: output.dir)."),
     workers: int = WORKERS,
     scheduler: str = SCHEDULER,
     overwrite: bool = opt.OVERWRITE,
@@ -126,6 +131,7 @@ def batch(
     out: Path = typer.Option(
         None,
         "--out",
+        metavar="DIR",
         help="Folder of the outputs, one sub-folder per mission (default: each mission's output.dir).",
     ),
     workers: int = WORKERS,

@@ -102,7 +102,7 @@ def fit(
 @app.command()
 def skeleton(
     mission: str = opt.MISSION,
-    mixture: str = typer.Option(None, "--mixture", help="Mixture JSON from `fit` (or -)."),
+    mixture: str = typer.Option(None, "--mixture", metavar="FILE", help="Mixture JSON from `fit` (or -)."),
     output: str = opt.OUTPUT,
     overwrite: bool = opt.OVERWRITE,
     verbose: bool = opt.VERBOSE,
@@ -115,7 +115,7 @@ def skeleton(
 @app.command()
 def zigzag(
     mission: str = opt.MISSION,
-    skeleton: str = typer.Option(None, "--skeleton", help="GeoJSON from `skeleton` (or -)."),
+    skeleton: str = typer.Option(None, "--skeleton", metavar="FILE", help="GeoJSON from `skeleton` (or -)."),
     output: str = opt.OUTPUT,
     overwrite: bool = opt.OVERWRITE,
     verbose: bool = opt.VERBOSE,
@@ -128,7 +128,7 @@ def zigzag(
 @app.command()
 def smooth(
     mission: str = opt.MISSION,
-    zigzag: str = typer.Option(None, "--zigzag", help="GeoJSON from `zigzag` (or -)."),
+    zigzag: str = typer.Option(None, "--zigzag", metavar="FILE", help="GeoJSON from `zigzag` (or -)."),
     output: str = opt.OUTPUT,
     overwrite: bool = opt.OVERWRITE,
     verbose: bool = opt.VERBOSE,
@@ -141,7 +141,7 @@ def smooth(
 @app.command()
 def formation(
     mission: str = opt.MISSION,
-    leader: str = typer.Option(None, "--leader", help="GeoJSON from `smooth` (or -)."),
+    leader: str = typer.Option(None, "--leader", metavar="FILE", help="GeoJSON from `smooth` (or -)."),
     output: str = opt.OUTPUT,
     overwrite: bool = opt.OVERWRITE,
     verbose: bool = opt.VERBOSE,

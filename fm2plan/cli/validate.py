@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import typer
 
+from fm2plan.cli import options as opt
 from fm2plan.cli.group import app
 
 
 @app.command()
 def validate(
-    mission: str = typer.Argument(..., help="Mission YAML file."),
+    mission: str = opt.MISSION,
     print_output_dir: bool = typer.Option(
         False, "--print-output-dir", help="Print only the resolved output folder."
     ),

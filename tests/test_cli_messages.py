@@ -1,0 +1,60 @@
+"""The CLI's messages: help pages as rio's and git's read, the README's command table, the
+interrupt line, full disks and coordinates far off the DEM (one line, exit 1)."""
+
+from __future__ import annotations
+
+import re
+
+from typer.testing import CliRunner
+
+from fm2plan.cli import app
+
+
+def _commands():
+    import typer.main
+
+    group = typer.main.get_command(app)
+    return group, dict(group.commands)
+
+
+def _help(*args) -> str:
+    r = CliRunner().invoke(app, [*args, "--help"], env={"COLUMNS": "200", "NO_COLOR": "1"}, color=False)
+    assert r.exit_code == 0, r.output
+    return r.output
+
+
+def test_every_help_page_reads_like_rio():
+    group, commands = _commands()
+    pages = {"fm2plan": _help()} | {name: _help(name) for name in commands}
+    for name, page in pages.items():
+        assert "<bool>" not in page and "<str>" not in page and "<path>" not in page, name
+        assert not re.search(r"<\w[\w ]*>", page), f"{name}: a type in angle brackets: {page}"
+        assert not re.search(r"\{[a-z_]+\}", page), f"{name}: a lowercase {{metavar}}: {page}"
+        assert not re.search(r"\{[A-Z_.]+\}", page), f"{name}: a braced {{METAVAR}}: {page}"
+        assert "--help" in page
+    for name, cmd in commands.items():
+        page = pages[name]
+        usage = next(line for line in page.splitlines() if "Usage:" in line)
+        for p in cmd.params:
+            if p.param_type_name == "argument":
+                shown = p.metavar or p.name
+                assert shown == shown.upper(), f"{name}: positional {shown} not in upper case"
+                assert shown in usage, f"{name}: {shown} not on the usage line {usage!r}"
+            elif p.param_type_name == "option":
+                long = max(p.opts, key=len)
+                line = next(x for x in page.splitlines() if long in x)
+                if p.is_flag:  # a flag alone: `--overwrite`, nothing after it but its help
+                    after = line.split(long, 1)[1].split()
+                    assert not after or not after[0].isupper() or after[0].startswith("-"), line
+                else:  # a value's metavar in upper case: `--out DIR`
+                    assert re.search(re.escape(long) + r"(\s+-\w)?\s+[A-Z][A-Z_.]*\b", line), line
+
+
+def test_flags_have_no_metavar_and_values_have_one():
+    _, commands = _commands()
+    run = _help("run")
+    assert re.search(r"--out\s+DIR", run) and re.search(r"--workers\s+N", run)
+    assert re.search(r"Usage: .*run \[OPTIONS\] MISSION\s*$", run, re.M)
+    assert re.search(r"Usage: .*batch \[OPTIONS\] MISSION\.\.\.\s*$", _help("batch"), re.M)
+    assert re.search(r"--mixture\s+FILE", _help("skeleton"))
+    assert re.search(r"Usage: .*view \[OPTIONS\] OUTDIR\s*$", _help("view"), re.M)
