@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import re
 
+import pytest
 from typer.testing import CliRunner
 
 from fm2plan.cli import app
@@ -58,3 +59,68 @@ def test_flags_have_no_metavar_and_values_have_one():
     assert re.search(r"Usage: .*batch \[OPTIONS\] MISSION\.\.\.\s*$", _help("batch"), re.M)
     assert re.search(r"--mixture\s+FILE", _help("skeleton"))
     assert re.search(r"Usage: .*view \[OPTIONS\] OUTDIR\s*$", _help("view"), re.M)
+
+
+def _interrupt_at(cmd: list[str], stage: str, cwd) -> tuple[int, str]:
+    """Run ``fm2plan *cmd`` in its own process group, send it SIGINT (as Ctrl-C sends the
+    whole group) once its progress shows ``stage`` running; its exit code and stderr."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    p = subprocess.Popen(
+        [sys.executable, "-m", "fm2plan", *cmd],
+        stderr=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
+        text=True,
+        cwd=cwd,
+        start_new_session=True,
+    )
+    seen = []
+    try:
+        for line in p.stderr:
+            seen.append(line)
+            if line.startswith(stage):
+                break
+        else:
+            raise AssertionError(f"{stage} never ran: {''.join(seen)}")
+        time.sleep(0.3)  # inside the stage, not at its first line
+        os.killpg(p.pid, signal.SIGINT)
+        rest = p.stderr.read()
+        return p.wait(timeout=120), "".join(seen) + rest
+    finally:
+        if p.poll() is None:
+            p.kill()
+
+
+@pytest.fixture(scope="module")
+def golden_mission(tmp_path_factory):
+    from tests import golden
+
+    return golden.make_mission(tmp_path_factory.mktemp("golden"))
+
+
+def test_an_interrupted_run_says_nothing_was_written_and_leaves_no_folder(golden_mission):
+    out = golden_mission.parent / "out"
+    code, err = _interrupt_at(["run", str(golden_mission)], "[4/", golden_mission.parent)
+    assert code == 130, err
+    last = err.strip().splitlines()[-1]
+    assert last == f"interrupted: nothing written ({out.resolve()} not created)", err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err
+    assert not out.exists()
+
+
+def test_an_interrupted_overwrite_leaves_the_earlier_outputs_as_they_were(golden_mission, tmp_path):
+    out = tmp_path / "earlier"
+    out.mkdir()
+    (out / "report.json").write_text('{"an": "earlier run"}\n')
+    (out / "notes.txt").write_text("the crew's notes\n")
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    cmd = ["run", str(golden_mission), "--out", str(out), "--overwrite"]
+    code, err = _interrupt_at(cmd, "[5/", golden_mission.parent)
+    assert code == 130, err
+    assert err.strip().splitlines()[-1] == f"interrupted: nothing written ({out} left as it was)", err
+    assert "Traceback" not in err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # no stage folder left either

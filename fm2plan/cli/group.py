@@ -9,7 +9,13 @@ from typer.core import TyperArgument, TyperCommand, TyperGroup, TyperOption
 
 from fm2plan.errors import Fm2planError
 
-_state = {"debug": False}
+_state = {"debug": False, "untouched": None}
+
+
+def untouched(what: str | None) -> None:
+    """Say what an interrupt (Ctrl-C) now leaves as it was, for the one line the CLI prints then:
+    ``interrupted: nothing written (<what>)``; ``None`` once the outputs are written."""
+    _state["untouched"] = what
 
 
 class _Option(TyperOption):
@@ -68,6 +74,7 @@ class _Fm2planGroup(_PlainHelp, TyperGroup):
         return super().parse_args(ctx, args)
 
     def invoke(self, ctx):
+        _state["untouched"] = "no output begun"
         try:
             return super().invoke(ctx)
         except Fm2planError as e:
@@ -75,6 +82,12 @@ class _Fm2planGroup(_PlainHelp, TyperGroup):
                 raise
             typer.echo(f"error: {e}", err=True)
             ctx.exit(1)
+        except KeyboardInterrupt:
+            if _state["debug"]:
+                raise
+            what = _state["untouched"]
+            typer.echo("interrupted" if what is None else f"interrupted: nothing written ({what})", err=True)
+            ctx.exit(130)
         finally:
             from fm2plan.cli.options import repeated_warnings
 

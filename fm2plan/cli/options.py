@@ -26,6 +26,18 @@ def special_file(output: str) -> bool:
         return False
 
 
+def left_as_it_was(target) -> str:
+    """What an interrupt leaves of ``target`` (a file or folder; ``-`` for stdout), for the
+    line ``interrupted: nothing written (...)``."""
+    import os
+
+    if str(target) == "-":
+        return "nothing printed"
+    if os.path.exists(target):
+        return f"{target} left as it was"
+    return f"{target} not created"
+
+
 def write_output(text: str, output: str, overwrite: bool) -> None:
     """Write a command's text to ``output``: stdout for ``-``, straight into a special file
     (:func:`special_file`), else atomically (:func:`fm2plan.io.staging.write_text`); a final

@@ -8,7 +8,7 @@ from pathlib import Path
 import typer
 
 from fm2plan.cli import options as opt
-from fm2plan.cli.group import app
+from fm2plan.cli.group import app, untouched
 
 WORKERS = typer.Option(
     None,
@@ -43,12 +43,14 @@ def run(
 
     m = load_mission(mission)
     out_dir = Path(out) if out is not None else m.output.dir
+    untouched(opt.left_as_it_was(out_dir))
     if m.teams:
         written, timings = _run_teams(
             m, out_dir, workers=workers, scheduler=scheduler, overwrite=overwrite, quiet=quiet
         )
     else:
         written, timings = _run_one(m, out_dir, scheduler=scheduler, overwrite=overwrite, quiet=quiet)
+    untouched(None)
     if verbose:
         for stage, seconds in timings.items():
             typer.echo(f"  {stage:<10} {seconds:7.2f} s", err=True)
@@ -143,6 +145,8 @@ def batch(
     print one summary line per mission; a failing mission is reported, the others go on."""
     opt.setup_logging(False, True)
     from fm2plan.plan.batch import plan_batch, summary_table
+
+    untouched("by the mission being planned; each mission's folder is written whole or not at all")
 
     rows = plan_batch(missions, out=out, workers=workers, scheduler=scheduler, overwrite=overwrite)
     typer.echo(summary_table(rows))

@@ -12,7 +12,7 @@ import sys
 import typer
 
 from fm2plan.cli import options as opt
-from fm2plan.cli.group import app
+from fm2plan.cli.group import app, untouched
 
 
 def _read(source: str, what: str) -> tuple[str, str]:
@@ -73,6 +73,7 @@ def _stage(
     from fm2plan.plan import team as pipeline
 
     m = load_mission(mission_path)
+    untouched(opt.left_as_it_was(output))
     if output != "-" and not opt.special_file(output):
         check_writable([output], overwrite=overwrite)
     inputs = pipeline.load_inputs(m)
@@ -85,6 +86,7 @@ def _stage(
         prev = getattr(sf, load)(text, source=src, grid=inputs.grid)
         value = getattr(pipeline, run_one)(m, inputs, prev)
     opt.write_output(getattr(sf, _DUMP[until])(value, inputs.terrain), output, overwrite)
+    untouched(None)
 
 
 @app.command()

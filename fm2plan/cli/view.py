@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 
 from fm2plan.cli import options as opt
-from fm2plan.cli.group import app
+from fm2plan.cli.group import app, untouched
 
 
 @app.command()
@@ -30,9 +30,11 @@ def view(
     from fm2plan.io.staging import check_writable
 
     target = output if output is not None else str(outdir / viewer.HTML_FILE)
+    untouched(opt.left_as_it_was(target))
     if target != "-" and not opt.special_file(target):
         check_writable([target], overwrite=overwrite)
     html = viewer.mission_html(viewer.read_run(outdir))
     opt.write_output(html, target, overwrite)
+    untouched(None)
     if not quiet and target != "-":
         typer.echo(f"wrote {target} ({len(html.encode()) / 1e6:.1f} MB)", err=True)

@@ -188,7 +188,23 @@ def commit(stage: str | os.PathLike, out_dir: str | os.PathLike, names: Iterable
     if missing:
         raise OutputError(f"internal: {missing[0]} was not rendered", str(out_dir))
     written = []
-    for n in names:
-        os.replace(stage / n, out_dir / n)
-        written.append(out_dir / n)
+    with _no_interrupt():  # all of them or none: a Ctrl-C waits until the last is in place
+        for n in names:
+            os.replace(stage / n, out_dir / n)
+            written.append(out_dir / n)
     return written
+
+
+@contextlib.contextmanager
+def _no_interrupt() -> Iterator[None]:
+    """Hold SIGINT back (POSIX, the calling thread) inside the block; it is delivered after."""
+    import signal
+
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
