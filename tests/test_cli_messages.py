@@ -124,3 +124,70 @@ def test_an_interrupted_overwrite_leaves_the_earlier_outputs_as_they_were(golden
     assert err.strip().splitlines()[-1] == f"interrupted: nothing written ({out} left as it was)", err
     assert "Traceback" not in err
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # no stage folder left either
+
+
+def _extents(text: str) -> list[tuple[float, float, float, float]]:
+    """The ``lon W to E, lat S to N`` boxes in a message, as (W, S, E, N)."""
+    num = r"(-?\d+\.\d+)"
+    pat = rf"lon {num} to {num}, lat {num} to {num}"
+    return [(float(w), float(s), float(e), float(n)) for w, e, s, n in re.findall(pat, text)]
+
+
+def _gauss_raster(path, centre_lonlat, *, px=0.0005, n=40):
+    """A probability GeoTIFF in EPSG:4326: a Gaussian blob, ``n``×``n`` pixels around a point."""
+    import numpy as np
+    import rasterio
+    from rasterio.transform import from_origin
+
+    lon0, lat0 = centre_lonlat
+    t = from_origin(lon0 - 0.5 * n * px, lat0 + 0.5 * n * px, px, px)
+    i = np.arange(n) - 0.5 * (n - 1)
+    g = np.exp(-(i[None, :] ** 2 + i[:, None] ** 2) / (2 * (n / 6) ** 2)).astype(np.float32)
+    with rasterio.open(
+        path, "w", driver="GTiff", width=n, height=n, count=1, dtype="float32", crs="EPSG:4326", transform=t
+    ) as dst:
+        dst.write(g, 1)
+    return path
+
+
+def test_a_probability_raster_off_the_dem_fails_validate_and_run_with_both_extents(golden_mission, tmp_path):
+    import rasterio
+    import yaml
+    from rasterio.warp import transform_bounds
+
+    m = yaml.safe_load(golden_mission.read_text())
+    dem = (golden_mission.parent / m["terrain"]["dem"]).resolve()
+    with rasterio.open(dem) as src:
+        dem_box = transform_bounds(src.crs, "EPSG:4326", *src.bounds, densify_pts=101)
+    centre = (0.5 * (dem_box[0] + dem_box[2]), 0.5 * (dem_box[1] + dem_box[3]))
+    on = _gauss_raster(tmp_path / "on.tif", centre)
+    off = _gauss_raster(tmp_path / "off.tif", (centre[0] + 0.5, centre[1]))
+    with rasterio.open(off) as src:
+        off_box = tuple(src.bounds)
+
+    def mission_with(raster):
+        doc = dict(m, terrain=dict(m["terrain"], dem=str(dem)), probability={"raster": str(raster)})
+        doc["coverage"] = {k: v for k, v in m["coverage"].items() if k != "start"}
+        doc["output"] = dict(m["output"], dir=str(tmp_path / f"out-{raster.stem}"))
+        p = tmp_path / f"{raster.stem}.yaml"
+        p.write_text(yaml.safe_dump(doc))
+        return p
+
+    r = CliRunner().invoke(app, ["validate", str(mission_with(on))])
+    assert r.exit_code == 0, r.output
+    bad = mission_with(off)
+    lines = []
+    for cmd in (["validate", str(bad)], ["run", str(bad), "-q"]):
+        r = CliRunner().invoke(app, cmd)
+        assert r.exit_code == 1, r.output
+        assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+        line = r.stderr.strip()
+        assert line.startswith("error: probability.raster does not overlap the DEM"), line
+        assert line.endswith(f"({off})")
+        got = _extents(line)
+        assert len(got) == 2, line
+        assert got[0] == pytest.approx(off_box, abs=1e-5)  # the raster, as rasterio reads it
+        assert got[1] == pytest.approx(dem_box, abs=1e-4)  # the DEM, in lon/lat
+        lines.append(line)
+    assert lines[0] == lines[1]  # run says what validate says
+    assert not (tmp_path / "out-off").exists()

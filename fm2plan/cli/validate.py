@@ -21,6 +21,10 @@ def validate(
 
     m = load_mission(mission)
     _check_sites(m)
+    if m.probability.raster is not None and m.terrain.dem is not None:
+        from fm2plan.inputs.probability import check_raster_on_dem
+
+        check_raster_on_dem(m.probability.raster, m.terrain.dem)
     if print_output_dir:
         typer.echo(str(m.output.dir))
         return

@@ -146,6 +146,36 @@ def read_samples(path, crs, terrain, *, return_weights: bool = False):
     return (xy, w) if return_weights else xy
 
 
+def check_raster_on_dem(raster, dem) -> None:
+    """The probability raster overlaps the DEM (or one of its tiles), from the headers only:
+    ``validate`` and ``run`` refuse it with the same line, both extents in lon/lat.
+
+    Parameters
+    ----------
+    raster : path-like
+        ``probability.raster``.
+    dem : path-like or sequence of them
+        ``terrain.dem``.
+
+    Raises
+    ------
+    InputError
+        ``probability.raster does not overlap the DEM: ...`` naming both extents.
+    """
+    from fm2plan.inputs.raster import extent_lonlat, lonlat_boxes_overlap, lonlat_extent_text, raster_paths
+
+    box = extent_lonlat(Path(raster), "probability raster")
+    dems = [extent_lonlat(p, "DEM") for p in raster_paths(dem)]
+    if not dems or any(lonlat_boxes_overlap(box, d) for d in dems):
+        return
+    d = (min(b[0] for b in dems), min(b[1] for b in dems), max(b[2] for b in dems), max(b[3] for b in dems))
+    raise InputError(
+        f"probability.raster does not overlap the DEM: the raster spans {lonlat_extent_text(box)}; "
+        f"the DEM {lonlat_extent_text(d)}",
+        str(raster),
+    )
+
+
 def probability_extent_lonlat(prob_cfg) -> tuple[float, float, float, float]:
     """Lon/lat box of a probability input (sizes a flat-surface grid).
 

@@ -115,6 +115,41 @@ def read_band(path: Path, *, what: str, window_for=None):
         return arr, transform, src.crs, (src.units[0] if src.units else None)
 
 
+def extent_lonlat(path: Path, what: str) -> tuple[float, float, float, float]:
+    """A raster's extent in lon/lat ``(west, south, east, north)``, degrees, from its header only
+    (its densified pixel-edge outline); a 0–360 geographic raster keeps its convention.
+
+    Raises
+    ------
+    InputError
+        The file cannot be opened or has no CRS.
+    """
+    path = Path(path)
+    with open_raster(path, what) as src:
+        if src.crs is None:
+            raise InputError(f"{what} has no CRS (georeference it, e.g. gdal_edit.py -a_srs)", str(path))
+        lon, lat = outline_points(src.transform, (src.height, src.width), src.crs, "EPSG:4326", centres=False)
+        if src.crs.is_geographic and src.bounds.right > 180.0:
+            lon = np.where(lon < 0.0, lon + 360.0, lon)
+    ok = np.isfinite(lon) & np.isfinite(lat)
+    if not ok.any():
+        raise InputError(f"{what} cannot be located in lon/lat", str(path))
+    return float(lon[ok].min()), float(lat[ok].min()), float(lon[ok].max()), float(lat[ok].max())
+
+
+def lonlat_boxes_overlap(a, b) -> bool:
+    """Whether two lon/lat boxes ``(west, south, east, north)`` share an area (either may use
+    0–360 longitudes)."""
+    if a[1] >= b[3] or a[3] <= b[1]:
+        return False
+    return any(a[0] + k < b[2] and a[2] + k > b[0] for k in (-360.0, 0.0, 360.0))
+
+
+def lonlat_extent_text(box) -> str:
+    """``lon W to E, lat S to N`` of a lon/lat box, five decimals (about a metre)."""
+    return f"lon {box[0]:.5f} to {box[2]:.5f}, lat {box[1]:.5f} to {box[3]:.5f}"
+
+
 def raster_paths(dem) -> tuple[Path, ...]:
     """``TerrainConfig.dem`` as a tuple of paths: None, one path, or a sequence of them."""
     import os

@@ -120,6 +120,8 @@ def load_inputs(mission: Mission) -> Inputs:
         check_crs(p.samples_crs, "probability.crs")
     if p.gaussians is not None:
         check_crs(p.gaussians_crs, "probability.gaussians.crs")
+    if p.raster is not None and mission.terrain.dem is not None:
+        P.check_raster_on_dem(p.raster, mission.terrain.dem)  # the line `validate` gives
     # the planning grid covers the probability input plus terrain.margin_m: a flat surface is
     # made that size, a DEM is read only in that window (a large DEM around a small search
     # area costs what the area costs, and its far-away nodata holes do not matter)
