@@ -191,3 +191,69 @@ def test_a_probability_raster_off_the_dem_fails_validate_and_run_with_both_exten
         lines.append(line)
     assert lines[0] == lines[1]  # run says what validate says
     assert not (tmp_path / "out-off").exists()
+
+
+_FAR = {"lon 0 lat 0": (0.0, 0.0), "5 degrees east": (-66.29, 44.2636), "lat 95": (-71.29, 95.0)}
+_FIELDS = ("launch.at", "landing.at", "coverage.start", "airspace.no_fly", "airspace.obstacles", "gaussians")
+
+
+def _far_mission(m: dict, field: str, pt, folder) -> dict:
+    """The golden mission with one user-given coordinate moved to ``pt``."""
+    import json
+
+    lon, lat = pt
+    doc = dict(m, terrain=dict(m["terrain"], dem=str(folder.parent / m["terrain"]["dem"])))
+    site = [-71.2915, 44.2636]  # on the DEM
+    if field == "launch.at":
+        doc["launch"] = {"at": [lon, lat]}
+    elif field == "landing.at":
+        doc["launch"], doc["landing"] = {"at": site}, {"at": [lon, lat]}
+    elif field == "coverage.start":
+        doc["coverage"] = dict(m["coverage"], start=[lon, lat])
+    elif field == "airspace.no_fly":
+        ring = [[lon, lat], [lon + 0.001, lat], [lon + 0.001, lat - 0.001], [lon, lat]]
+        fc = {"type": "Polygon", "coordinates": [ring]}
+        path = folder / "no_fly.geojson"
+        path.write_text(json.dumps({"type": "FeatureCollection", "features": [_feature(fc, {})]}))
+        doc["airspace"] = {"no_fly": str(path)}
+    elif field == "airspace.obstacles":
+        path = folder / "obstacles.geojson"
+        fc = {"type": "Point", "coordinates": [lon, lat]}
+        path.write_text(
+            json.dumps({"type": "FeatureCollection", "features": [_feature(fc, {"height_m": 60})]})
+        )
+        doc["airspace"] = {"obstacles": str(path)}
+    else:
+        doc["probability"] = {
+            "gaussians": {"crs": "EPSG:4326", "components": [{"mean": [lon, lat], "sigma_m": [200, 100]}]}
+        }
+    doc["output"] = dict(m["output"], dir=str(folder / "out"))
+    return doc
+
+
+def _feature(geometry, props):
+    return {"type": "Feature", "properties": props, "geometry": geometry}
+
+
+@pytest.mark.parametrize("where", list(_FAR))
+@pytest.mark.parametrize("field", _FIELDS)
+def test_a_coordinate_far_off_the_dem_is_one_line_naming_the_field(golden_mission, tmp_path, field, where):
+    import yaml
+
+    m = yaml.safe_load(golden_mission.read_text())
+    folder = tmp_path / "m"
+    folder.mkdir()
+    doc = _far_mission(m, field, _FAR[where], folder)
+    # tmp_path/m/../dem.tif: the golden DEM beside its mission
+    doc["terrain"]["dem"] = str(golden_mission.parent / m["terrain"]["dem"])
+    p = folder / "far.yaml"
+    p.write_text(yaml.safe_dump(doc))
+    key = "probability.gaussians" if field == "gaussians" else field
+    for cmd in (["validate", str(p)], ["run", str(p), "-q"]):
+        r = CliRunner().invoke(app, cmd)
+        lines = r.stderr.strip().splitlines()
+        assert r.exit_code == 1, (cmd, r.output)
+        assert len(lines) == 1 and lines[0].startswith("error: "), r.stderr
+        assert "Traceback" not in r.output
+        assert key in lines[0], lines[0]
+        assert not (folder / "out").exists()

@@ -18,13 +18,10 @@ def validate(
     """Check a mission file and print a summary (exit 1 with the field named if it is invalid)."""
     from fm2plan.coverage.sensors import lane_spacing_of, route_spacing_of
     from fm2plan.mission import load_mission
+    from fm2plan.plan.team import check_on_dem
 
     m = load_mission(mission)
-    _check_sites(m)
-    if m.probability.raster is not None and m.terrain.dem is not None:
-        from fm2plan.inputs.probability import check_raster_on_dem
-
-        check_raster_on_dem(m.probability.raster, m.terrain.dem)
+    check_on_dem(m)
     if print_output_dir:
         typer.echo(str(m.output.dir))
         return
@@ -49,54 +46,6 @@ def validate(
         route = route_spacing_of(m)
         typer.echo(f"  pattern: {m.coverage.pattern}, the formation's lanes {route:.1f} m apart")
     typer.echo(f"  output: {m.output.dir}")
-
-
-def _dem_extents(dem) -> list[tuple[float, float, float, float]]:
-    """Each DEM file's (or tile's) extent in lon/lat ``(west, south, east, north)``, from the
-    headers only (no band is read)."""
-    import rasterio
-    from rasterio.warp import transform_bounds
-
-    files = dem if isinstance(dem, (tuple, list)) else (dem,)
-    out = []
-    for f in files:
-        with rasterio.open(f) as src:
-            out.append(transform_bounds(src.crs, "EPSG:4326", *src.bounds, densify_pts=21))
-    return out
-
-
-def _check_sites(m) -> None:
-    """The launch and landing sites (and ``coverage.start``) lie on the DEM: else one line
-    naming the field, the point and the DEM's extent in lon/lat (``run`` would refuse it only
-    after the planning)."""
-    from fm2plan.errors import MissionError
-
-    if m.terrain.dem is None:
-        return
-    points = []
-    if m.launch is not None:
-        points.append(("launch.at", m.launch.at))
-    if m.landing is not None and m.landing.at is not None:
-        points.append(("landing.at", m.landing.at))
-    if m.coverage.start is not None:
-        points.append(("coverage.start", m.coverage.start))
-    if not points:
-        return
-    boxes = _dem_extents(m.terrain.dem)
-
-    def inside(lon, lat, box):
-        w, s_, e, n = box
-        return s_ <= lat <= n and any(w <= x <= e for x in (lon, lon % 360.0, lon % 360.0 - 360.0))
-
-    for field, (lon, lat) in points:
-        if not any(inside(lon, lat, b) for b in boxes):
-            w, s_ = min(b[0] for b in boxes), min(b[1] for b in boxes)
-            e, n = max(b[2] for b in boxes), max(b[3] for b in boxes)
-            raise MissionError(
-                f"({lon:g}, {lat:g}) (lon, lat) is outside the DEM, which spans lon {w:.5f} to "
-                f"{e:.5f}, lat {s_:.5f} to {n:.5f}",
-                field,
-            )
 
 
 def _sorties_and_airspace(m) -> list[str]:

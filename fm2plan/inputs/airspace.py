@@ -139,10 +139,98 @@ class Airspace:
 
 
 def read_airspace(cfg, terrain) -> Airspace:
-    """The airspace of a mission (``mission.airspace``) on the terrain's planning frame."""
+    """The airspace of a mission (``mission.airspace``) on the terrain's planning frame.
+
+    A file none of whose features lies on the planning grid is refused (a file made for
+    another place, or longitude and latitude swapped): one line naming the key and both extents
+    in lon/lat. A file of a whole region, some of its features far away, is taken."""
     no_fly = read_no_fly(cfg.no_fly, terrain) if cfg.no_fly is not None else None
     obstacles = read_obstacles(cfg.obstacles, terrain) if cfg.obstacles is not None else ()
+    g = terrain.grid
+    x0, y0, x1, y1 = g.bounds
+    if no_fly is not None:
+        import shapely
+
+        if not no_fly.intersects(shapely.box(x0, y0, x1, y1)):
+            _off_grid("airspace.no_fly", "no-fly zone", cfg.no_fly, terrain)
+    if obstacles:
+        near = [
+            ob
+            for ob in obstacles
+            if np.any(
+                (ob.xy[:, 0] >= x0 - ob.radius_m)
+                & (ob.xy[:, 0] <= x1 + ob.radius_m)
+                & (ob.xy[:, 1] >= y0 - ob.radius_m)
+                & (ob.xy[:, 1] <= y1 + ob.radius_m)
+            )
+        ]
+        if not near:
+            _off_grid("airspace.obstacles", "obstacle", cfg.obstacles, terrain)
     return Airspace(no_fly=no_fly, obstacles=obstacles, ceiling_agl_m=cfg.ceiling_agl_m)
+
+
+def file_extent_lonlat(path, what: str) -> tuple[float, float, float, float]:
+    """The lon/lat box ``(west, south, east, north)`` of every position in a GeoJSON file's
+    features (read as given, not validated: :func:`read_no_fly` / :func:`read_obstacles` do)."""
+    pts = []
+
+    def walk(c):
+        if isinstance(c, (list, tuple)) and len(c) >= 2 and all(isinstance(v, (int, float)) for v in c[:2]):
+            pts.append((float(c[0]), float(c[1])))
+        elif isinstance(c, (list, tuple)):
+            for v in c:
+                walk(v)
+
+    for f in _features(Path(path), what):
+        walk((f.get("geometry") or {}).get("coordinates"))
+    if not pts:
+        raise InputError(f"no {what} position in the file", str(path))
+    a = np.array(pts)
+    return float(a[:, 0].min()), float(a[:, 1].min()), float(a[:, 0].max()), float(a[:, 1].max())
+
+
+def check_on_dem(cfg, dem_boxes) -> None:
+    """``validate``'s check of the airspace files against the DEM's lon/lat extent (its tiles'
+    boxes): a file none of whose features lies on the DEM is refused, naming the key and both
+    extents; a position outside lon/lat ranges too."""
+    from fm2plan.inputs.raster import lonlat_boxes_overlap, lonlat_extent_text
+
+    for key, what, path in (
+        ("airspace.no_fly", "no-fly zones", cfg.no_fly),
+        ("airspace.obstacles", "obstacles", cfg.obstacles),
+    ):
+        if path is None:
+            continue
+        box = file_extent_lonlat(path, what)
+        if box[1] < -90.0 or box[3] > 90.0 or box[0] < -180.0 or box[2] > 360.0:
+            raise InputError(
+                f"{key}: coordinates must be longitude, latitude in degrees (RFC 7946)", str(path)
+            )
+        if dem_boxes and not any(lonlat_boxes_overlap(box, d) for d in dem_boxes):
+            d = tuple(f(b[i] for b in dem_boxes) for i, f in enumerate((min, min, max, max)))
+            raise InputError(
+                f"{key}: none of the {what} lies on the DEM: the file's features span "
+                f"{lonlat_extent_text(box)}; the DEM {lonlat_extent_text(d)}",
+                str(path),
+            )
+
+
+def _off_grid(key: str, what: str, path, terrain) -> None:
+    """Raise: no feature of the file at ``key`` lies on the planning grid (both extents named)."""
+    lon = np.array(file_extent_lonlat(path, what))[[0, 2]]
+    lat = np.array(file_extent_lonlat(path, what))[[1, 3]]
+    g = terrain.grid
+    x0, y0, x1, y1 = g.bounds
+    t = np.linspace(0.0, 1.0, 21)
+    gx = np.concatenate([x0 + (x1 - x0) * t, x0 + (x1 - x0) * t, x0 + 0 * t, x1 + 0 * t])
+    gy = np.concatenate([y0 + 0 * t, y1 + 0 * t, y0 + (y1 - y0) * t, y0 + (y1 - y0) * t])
+    glon, glat = terrain.to_lonlat(gx, gy)
+    raise InputError(
+        f"{key}: no {what} lies on the planning grid: the file's features span lon {lon.min():.5f} to "
+        f"{lon.max():.5f}, lat {lat.min():.5f} to {lat.max():.5f}; the grid lon {np.min(glon):.5f} to "
+        f"{np.max(glon):.5f}, lat {np.min(glat):.5f} to {np.max(glat):.5f}",
+        str(path),
+    )
 
 
 def read_no_fly(path, terrain):

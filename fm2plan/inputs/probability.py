@@ -146,33 +146,41 @@ def read_samples(path, crs, terrain, *, return_weights: bool = False):
     return (xy, w) if return_weights else xy
 
 
-def check_raster_on_dem(raster, dem) -> None:
-    """The probability raster overlaps the DEM (or one of its tiles), from the headers only:
-    ``validate`` and ``run`` refuse it with the same line, both extents in lon/lat.
+def check_on_dem(prob_cfg, dem) -> None:
+    """The probability input overlaps the DEM (or one of its tiles), from the headers (and the
+    samples' table) only: ``validate`` and ``run`` refuse it with the same line, both extents in
+    lon/lat, before any planning.
 
     Parameters
     ----------
-    raster : path-like
-        ``probability.raster``.
+    prob_cfg : fm2plan.mission.ProbabilityConfig
     dem : path-like or sequence of them
         ``terrain.dem``.
 
     Raises
     ------
     InputError
-        ``probability.raster does not overlap the DEM: ...`` naming both extents.
+        ``probability.<raster|samples|gaussians> does not overlap the DEM: ...`` naming both
+        extents (the file named for a raster or samples).
     """
     from fm2plan.inputs.raster import extent_lonlat, lonlat_boxes_overlap, lonlat_extent_text, raster_paths
 
-    box = extent_lonlat(Path(raster), "probability raster")
     dems = [extent_lonlat(p, "DEM") for p in raster_paths(dem)]
-    if not dems or any(lonlat_boxes_overlap(box, d) for d in dems):
+    if not dems:
+        return
+    box = probability_extent_lonlat(prob_cfg)
+    if any(lonlat_boxes_overlap(box, d) for d in dems):
         return
     d = (min(b[0] for b in dems), min(b[1] for b in dems), max(b[2] for b in dems), max(b[3] for b in dems))
+    if prob_cfg.raster is not None:
+        key, what, where = "probability.raster", "the raster spans", str(prob_cfg.raster)
+    elif prob_cfg.samples is not None:
+        key, what, where = "probability.samples", "the samples span", str(prob_cfg.samples)
+    else:
+        key, what, where = "probability.gaussians", "the Gaussians' 4-sigma ellipses span", None
     raise InputError(
-        f"probability.raster does not overlap the DEM: the raster spans {lonlat_extent_text(box)}; "
-        f"the DEM {lonlat_extent_text(d)}",
-        str(raster),
+        f"{key} does not overlap the DEM: {what} {lonlat_extent_text(box)}; the DEM {lonlat_extent_text(d)}",
+        where,
     )
 
 

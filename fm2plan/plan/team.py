@@ -109,6 +109,53 @@ class Result:
         return p, max(0.0, 1.0 - float(p.sum()))
 
 
+def check_on_dem(mission: Mission) -> None:
+    """Every place the mission names lies on its DEM, from the files' headers (and the airspace
+    and samples files) only, before any planning: the launch and landing sites,
+    ``coverage.start``, the probability input and the airspace files. Else one line naming the
+    field and both extents in lon/lat. ``validate`` and ``run`` both call it; a flat surface
+    (no DEM) has nothing to check.
+
+    Raises
+    ------
+    MissionError
+        A site or ``coverage.start`` off the DEM.
+    InputError
+        The probability input or an airspace file off the DEM (:func:`fm2plan.inputs.
+        probability.check_on_dem`, :func:`fm2plan.inputs.airspace.check_on_dem`).
+    """
+    from fm2plan.errors import MissionError
+    from fm2plan.inputs import airspace
+    from fm2plan.inputs import probability as P
+    from fm2plan.inputs.raster import extent_lonlat, lonlat_extent_text, raster_paths
+
+    if mission.terrain.dem is None:
+        return
+    boxes = [extent_lonlat(p, "DEM") for p in raster_paths(mission.terrain.dem)]
+    whole = tuple(f(b[i] for b in boxes) for i, f in enumerate((min, min, max, max)))
+    points = []
+    if mission.launch is not None:
+        points.append(("launch.at", mission.launch.at))
+    if mission.landing is not None and mission.landing.at is not None:
+        points.append(("landing.at", mission.landing.at))
+    if mission.coverage.start is not None:
+        points.append(("coverage.start", mission.coverage.start))
+
+    def inside(lon, lat, box):
+        w, s_, e, n = box
+        return s_ <= lat <= n and any(w <= x <= e for x in (lon, lon % 360.0, lon % 360.0 - 360.0))
+
+    for key, (lon, lat) in points:
+        if not any(inside(lon, lat, b) for b in boxes):
+            raise MissionError(
+                f"({lon:g}, {lat:g}) (lon, lat) is outside the DEM, which spans {lonlat_extent_text(whole)}",
+                key,
+            )
+    P.check_on_dem(mission.probability, mission.terrain.dem)
+    if mission.airspace.no_fly is not None or mission.airspace.obstacles is not None:
+        airspace.check_on_dem(mission.airspace, boxes)
+
+
 def load_inputs(mission: Mission) -> Inputs:
     """Read the DEM (or make the flat surface) and the probability input onto the planning grid."""
     from fm2plan.inputs import probability as P
@@ -120,8 +167,7 @@ def load_inputs(mission: Mission) -> Inputs:
         check_crs(p.samples_crs, "probability.crs")
     if p.gaussians is not None:
         check_crs(p.gaussians_crs, "probability.gaussians.crs")
-    if p.raster is not None and mission.terrain.dem is not None:
-        P.check_raster_on_dem(p.raster, mission.terrain.dem)  # the line `validate` gives
+    check_on_dem(mission)  # the lines `validate` gives, before any reading
     # the planning grid covers the probability input plus terrain.margin_m: a flat surface is
     # made that size, a DEM is read only in that window (a large DEM around a small search
     # area costs what the area costs, and its far-away nodata holes do not matter)
