@@ -257,3 +257,83 @@ def test_a_coordinate_far_off_the_dem_is_one_line_naming_the_field(golden_missio
         assert "Traceback" not in r.output
         assert key in lines[0], lines[0]
         assert not (folder / "out").exists()
+
+
+@pytest.fixture
+def full_disk(tmp_path):
+    """A 64 KiB tmpfs (a disk the outputs cannot fit on); skipped where it cannot be mounted."""
+    import shutil
+    import subprocess
+
+    d = tmp_path / "full"
+    d.mkdir()
+    if shutil.which("mount") is None:
+        pytest.skip("no mount command")
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(d)], capture_output=True)
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.decode().strip()}")
+    try:
+        yield d
+    finally:
+        subprocess.run(["umount", str(d)], capture_output=True)
+
+
+def _fm2plan(*args, cwd=None):
+    import subprocess
+    import sys
+
+    return subprocess.run(
+        [sys.executable, "-m", "fm2plan", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=600,
+    )
+
+
+def _one_error_line(r) -> str:
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 1, r.stderr
+    assert "Traceback" not in r.stderr and len(lines) == 1 and lines[0].startswith("error: "), r.stderr
+    return lines[0]
+
+
+def test_a_run_onto_a_full_disk_is_one_line_and_leaves_the_earlier_outputs(golden_mission, full_disk):
+    out = full_disk / "out"
+    out.mkdir()
+    (out / "report.json").write_text('{"an": "earlier run"}\n')
+    r = _fm2plan("run", golden_mission, "--out", out, "--overwrite", "-q")
+    line = _one_error_line(r)
+    assert line.startswith(f"error: no space left on device writing {out} ("), line
+    assert line.endswith("; nothing written)"), line
+    assert sorted(p.name for p in full_disk.rglob("*")) == ["out", "report.json"]  # no stage left
+    assert (out / "report.json").read_text() == '{"an": "earlier run"}\n'
+
+
+def test_a_batch_onto_a_full_disk_reports_the_mission_and_leaves_nothing(golden_mission, full_disk):
+    r = _fm2plan("batch", golden_mission, "--out", full_disk / "b")
+    assert r.returncode == 1 and "Traceback" not in r.stderr + r.stdout, r.stderr
+    row = next(x for x in r.stdout.splitlines() if x.startswith(golden_mission.name))
+    assert f"error: no space left on device writing {full_disk / 'b' / 'golden'} (" in row, row
+    assert list(full_disk.iterdir()) == []
+
+
+@pytest.mark.skipif(not __import__("os").path.exists("/dev/full"), reason="no /dev/full")
+def test_a_stage_file_onto_a_full_device_is_one_line(golden_mission, tmp_path):
+    """/dev/full: every write fails with ENOSPC (a real device, the seam of special files and of
+    standard output)."""
+    line = _one_error_line(_fm2plan("fit", golden_mission, "-o", "/dev/full", "-q"))
+    assert line == "error: no space left on device writing /dev/full (nothing written)"
+    with open("/dev/full", "w") as full:
+        import subprocess
+        import sys
+
+        r = subprocess.run(
+            [sys.executable, "-m", "fm2plan", "fit", str(golden_mission), "-q"],
+            stdout=full,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=600,
+        )
+    line = _one_error_line(r)
+    assert line == "error: no space left on device writing standard output (nothing written)"

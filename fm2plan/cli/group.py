@@ -82,6 +82,15 @@ class _Fm2planGroup(_PlainHelp, TyperGroup):
                 raise
             typer.echo(f"error: {e}", err=True)
             ctx.exit(1)
+        except OSError as e:  # a write no seam turned into one line: a full disk, a quota
+            import errno
+
+            if _state["debug"] or e.errno not in (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EFBIG):
+                raise
+            from fm2plan.io.staging import write_error
+
+            typer.echo(f"error: {write_error(e, 'the outputs')}", err=True)
+            ctx.exit(1)
         except KeyboardInterrupt:
             if _state["debug"]:
                 raise

@@ -42,17 +42,19 @@ def write_output(text: str, output: str, overwrite: bool) -> None:
     """Write a command's text to ``output``: stdout for ``-``, straight into a special file
     (:func:`special_file`), else atomically (:func:`fm2plan.io.staging.write_text`); a final
     newline is added when missing."""
+    from fm2plan.io.staging import write_text, writing
+
     if output == "-":
-        sys.stdout.write(text)
-        if not text.endswith("\n"):
-            sys.stdout.write("\n")
-        sys.stdout.flush()
+        with writing("standard output"):
+            sys.stdout.write(text)
+            if not text.endswith("\n"):
+                sys.stdout.write("\n")
+            sys.stdout.flush()
         return
     if special_file(output):
-        with open(output, "w", encoding="utf-8") as f:
+        with writing(output), open(output, "w", encoding="utf-8") as f:
             f.write(text if text.endswith("\n") else text + "\n")
         return
-    from fm2plan.io.staging import write_text
 
     write_text(output, text if text.endswith("\n") else text + "\n", overwrite=overwrite)
 

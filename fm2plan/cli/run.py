@@ -70,7 +70,9 @@ def _run_one(m, out_dir: Path, *, scheduler, overwrite: bool, quiet: bool):
     names = outputs.planned_files(m)
     if out_dir.is_dir():  # an earlier run's sortie plans are the user's files too
         names += [p.name for p in outputs.stale_sortie_plans(m, out_dir, names)]
-    made = _new_folders(out_dir)
+    from fm2plan.io.staging import new_folders, remove_folders
+
+    made = new_folders(out_dir)
     outputs.check_outputs(out_dir, names, overwrite=overwrite)  # creates the folder
     progress = opt.Progress(pipeline.STAGES + ("outputs",), quiet=quiet)
     # the figures' process warms matplotlib up on the other core while this one plans
@@ -86,26 +88,12 @@ def _run_one(m, out_dir: Path, *, scheduler, overwrite: bool, quiet: bool):
     except BaseException:
         if figures is not None:
             figures.close()
-        for d in made:  # a run that failed leaves no folder it made (nothing is in them)
-            try:
-                d.rmdir()
-            except OSError:
-                break
+        remove_folders(made)  # a run that failed leaves no folder it made (nothing is in them)
         raise
     if figures is not None:
         figures.close()
     progress.done()
     return written, result.timings_s
-
-
-def _new_folders(out_dir: Path) -> list[Path]:
-    """The folders that creating ``out_dir`` makes, deepest first."""
-    made = []
-    d = Path(out_dir).absolute()
-    while not d.exists() and d != d.parent:
-        made.append(d)
-        d = d.parent
-    return made
 
 
 def _run_teams(m, out_dir: Path, *, workers, scheduler, overwrite: bool, quiet: bool):

@@ -183,6 +183,11 @@ class Job:
 
     def put(self, name: str, *pieces) -> None:
         """Write the file ``name`` of pieces: str (UTF-8) or ASCII bytes (uint8 arrays)."""
-        with open(self.stage / name, "wb") as f:
-            for p in pieces:
-                f.write(p.encode("utf-8") if isinstance(p, str) else memoryview(p))
+        try:
+            with open(self.stage / name, "wb") as f:
+                for p in pieces:
+                    f.write(p.encode("utf-8") if isinstance(p, str) else memoryview(p))
+        except OSError as e:  # a full disk: the file named in the one line
+            if e.filename is None:
+                e.filename = str(self.stage / name)
+            raise

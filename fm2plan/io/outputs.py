@@ -27,7 +27,7 @@ from fm2plan.coverage.sensors import lane_spacing_of
 from fm2plan.errors import OutputError
 from fm2plan.io import formats
 from fm2plan.io.formats import PLOTS, Job, sortie_plan_names
-from fm2plan.io.staging import commit, staged_folder
+from fm2plan.io.staging import commit, staged_folder, writing
 from fm2plan.mission import Mission
 from fm2plan.runtime.memory import give_back
 
@@ -129,7 +129,7 @@ def write_outputs(mission: Mission, result, out_dir: Path, *, overwrite: bool, f
     names = planned_files(mission, len(result.formation.sorties))
     check_outputs(out_dir, names, overwrite=overwrite)
     drawing: list = [figures] if figures is not None else []
-    with staged_folder(out_dir) as stage:
+    with writing(out_dir), staged_folder(out_dir) as stage:
         try:
             _render(mission, result, stage, figures, drawing)
             for d in drawing:

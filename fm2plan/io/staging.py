@@ -22,7 +22,18 @@ from pathlib import Path
 
 from fm2plan.errors import OutputError
 
-__all__ = ["atomic_path", "check_writable", "commit", "staged_folder", "write_bytes", "write_text"]
+__all__ = [
+    "atomic_path",
+    "check_writable",
+    "commit",
+    "new_folders",
+    "remove_folders",
+    "staged_folder",
+    "write_bytes",
+    "write_error",
+    "write_text",
+    "writing",
+]
 
 
 def _exists_error(path: Path) -> OutputError:
@@ -34,6 +45,54 @@ def _file_mode() -> int:
     old = os.umask(0)
     os.umask(old)
     return 0o666 & ~old
+
+
+def write_error(e: OSError, target: str | os.PathLike) -> OutputError:
+    """The one line of an OS error while writing ``target`` (a folder or file):
+    ``no space left on device writing <target> (<file>; nothing written)``."""
+    reason = (e.strerror or str(e)).strip()
+    reason = reason[:1].lower() + reason[1:]
+    name = Path(e.filename).name if isinstance(e.filename, (str, os.PathLike)) and e.filename else None
+    if name and name.startswith(".fm2plan-"):
+        name = None  # the staging folder: not the user's
+    if name and name.startswith(".") and name.endswith(".tmp"):
+        name = name[1:].rsplit(".", 2)[0]  # an atomic write's temporary file: the target's name
+    return OutputError(
+        f"{reason} writing {target}", f"{name}; nothing written" if name else "nothing written"
+    )
+
+
+@contextlib.contextmanager
+def writing(target: str | os.PathLike) -> Iterator[None]:
+    """Turn an OS error inside the block (a full disk, a quota, a read-only file system) into
+    :func:`write_error`'s one line; the writers' own cleanup (staging folder, temporary file)
+    has run by then."""
+    try:
+        yield
+    except OutputError:
+        raise
+    except OSError as e:
+        raise write_error(e, target) from None
+
+
+def new_folders(path: str | os.PathLike) -> list[Path]:
+    """The folders that creating ``path`` (a folder) would make, deepest first: what a failed
+    run removes again (:func:`remove_folders`)."""
+    made = []
+    d = Path(path).absolute()
+    while not d.exists() and d != d.parent:
+        made.append(d)
+        d = d.parent
+    return made
+
+
+def remove_folders(made: Iterable[Path]) -> None:
+    """Remove the folders of :func:`new_folders`, deepest first, as long as they are empty."""
+    for d in made:
+        try:
+            d.rmdir()
+        except OSError:
+            break
 
 
 def check_writable(paths: Iterable[str | os.PathLike], *, overwrite: bool) -> None:
@@ -141,8 +200,9 @@ def atomic_path(path: str | os.PathLike, *, overwrite: bool = False) -> Iterator
 
 
 def write_bytes(path: str | os.PathLike, data: bytes, *, overwrite: bool = False) -> Path:
-    """Write ``data`` to ``path`` atomically (see :func:`atomic_path`); return the path."""
-    with atomic_path(path, overwrite=overwrite) as tmp:
+    """Write ``data`` to ``path`` atomically (see :func:`atomic_path`); return the path. An OS
+    error (a full disk) is one :class:`OutputError` line (:func:`writing`); ``path`` is untouched."""
+    with writing(path), atomic_path(path, overwrite=overwrite) as tmp:
         with open(tmp, "wb") as f:
             f.write(data)
             f.flush()
@@ -162,7 +222,8 @@ def staged_folder(out_dir: str | os.PathLike) -> Iterator[Path]:
 
     It is inside the output folder so that :func:`commit` renames within one file system.
     """
-    stage = Path(tempfile.mkdtemp(prefix=".fm2plan-", dir=out_dir))
+    with writing(out_dir):
+        stage = Path(tempfile.mkdtemp(prefix=".fm2plan-", dir=out_dir))
     try:
         yield stage
     finally:

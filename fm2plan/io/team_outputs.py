@@ -17,7 +17,7 @@ import numpy as np
 
 from fm2plan.coverage.sensors import lane_spacing_of
 from fm2plan.io import formats, outputs
-from fm2plan.io.staging import commit, staged_folder
+from fm2plan.io.staging import commit, staged_folder, writing
 from fm2plan.mission import Mission
 
 TOP = ("mission.geojson", "report.json", "mission.png")
@@ -54,7 +54,7 @@ def write(mission: Mission, tr, out_dir: Path, *, overwrite: bool) -> list[Path]
     written = []
     for m, r, d in zip(tr.missions, tr.results, team_dirs(mission, out_dir)):
         written += outputs.write_outputs(m, r, d, overwrite=overwrite)
-    with staged_folder(out_dir) as stage:
+    with writing(out_dir), staged_folder(out_dir) as stage:
         _render_top(mission, tr, stage)
         if "html" in mission.output.formats:  # read back the team folders, as `view`
             from fm2plan.io import viewer

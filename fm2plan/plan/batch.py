@@ -49,10 +49,11 @@ def plan_batch(
     ``duration_s``, ``pos``, ``min_separation_m``, ``status``)."""
     import os
 
+    from fm2plan.io.staging import new_folders, remove_folders
     from fm2plan.mission import load_mission
     from fm2plan.plan import team as pipeline
 
-    rows, jobs = [], []
+    rows, jobs, made = [], [], {}
     for p in paths:
         row = {
             "mission": str(p),
@@ -66,10 +67,12 @@ def plan_batch(
         try:
             m = load_mission(p)
             d = Path(out) / m.name if out is not None else m.output.dir
+            made[str(p)] = new_folders(d)
             _check(m, d, overwrite)
             jobs.append((row, m, d, pipeline.load_inputs(m)))
         except Fm2planError as e:
             row["status"] = f"error: {e}"
+            remove_folders(made.get(str(p), ()))
     tasks = [(m, inputs) for _, m, _, inputs in jobs]
     if scheduler:
         from fm2plan.runtime.dask import connect
@@ -92,11 +95,13 @@ def plan_batch(
     for (row, m, d, inputs), res in zip(jobs, results):
         if isinstance(res, Fm2planError):
             row["status"] = f"error: {res}"
+            remove_folders(made.get(row["mission"], ()))  # a failed mission leaves no folder it made
             continue
         try:
             _write(m, res, inputs, d, overwrite, row)
         except Fm2planError as e:
             row["status"] = f"error: {e}"
+            remove_folders(made.get(row["mission"], ()))
     return rows
 
 
