@@ -130,6 +130,11 @@ def load_terrain(cfg, *, extent_lonlat=None) -> Terrain:
     cell = float(cfg.cell_m)
     dem = _read_dem(paths, cfg, extent_lonlat)
     arr, transform, src_crs, dst_crs, where = (dem.arr, dem.transform, dem.crs, dem.plan_crs, dem.where)
+    if cfg.nodata == "sea":  # nodata is the sea: its surface, before resampling
+        sea_px = np.isnan(arr)
+        if sea_px.any():
+            arr = np.where(sea_px, float(cfg.sea_level_m), arr)
+            log.info("%s: %d nodata pixel(s) taken as the sea surface", dem.name, int(sea_px.sum()))
     if np.isnan(arr).all():
         raise InputError("DEM holds only nodata" + (" in the mission area" if extent_lonlat else ""), where)
     same = same_crs(src_crs, dst_crs) and transform.b == 0 and transform.d == 0
@@ -334,7 +339,8 @@ def _fill_holes(height: np.ndarray, grid, area, where: str, name: str, *, tiled:
             what = "DEM tiles leave a nodata hole (or gap)" if tiled else "DEM has a nodata hole"
             raise InputError(
                 f"{what} of {sizes[k]} cells (> {MAX_HOLE_CELLS}) around "
-                f"x={float(x):.0f}, y={float(y):.0f} in the mission area",
+                f"x={float(x):.0f}, y={float(y):.0f} in the mission area; if it is the sea, set "
+                "terrain.nodata: sea (its surface at terrain.sea_level_m)",
                 where,
             )
         log.warning("%s: filling %d large nodata hole(s) outside the mission area", name, len(big))

@@ -33,6 +33,7 @@ from fm2plan.mission.schema import (
     MAX_HEIGHT_M,
     MAX_SPEED_MPS,
     MAX_TEAMS,
+    NODATA_MODES,
     PATTERN_NAMES,
     SENSOR_KINDS,
     SHAPES,
@@ -252,9 +253,23 @@ def _terrain(sec: _Section, base: Path) -> TerrainConfig:
     if sec.has("sea_level_m"):
         v = sec.raw("sea_level_m")
         sea = None if v is None else _number(v, sec.path("sea_level_m"), ge=-MAX_HEIGHT_M, le=MAX_HEIGHT_M)
+    nodata = sec.string("nodata", TerrainConfig.nodata)
+    if nodata not in NODATA_MODES:
+        raise MissionError(f"must be one of {', '.join(NODATA_MODES)} (got {nodata!r})", sec.path("nodata"))
+    if nodata == "sea" and sea is None:
+        raise MissionError(
+            "sea needs terrain.sea_level_m (the sea surface's height), not null", sec.path("nodata")
+        )
     sec.done()
     return TerrainConfig(
-        dem=dem, flat=flat, cell_m=cell, cell_z_m=cell_z, crs=crs, margin_m=margin, sea_level_m=sea
+        dem=dem,
+        flat=flat,
+        cell_m=cell,
+        cell_z_m=cell_z,
+        crs=crs,
+        margin_m=margin,
+        sea_level_m=sea,
+        nodata=nodata,
     )
 
 

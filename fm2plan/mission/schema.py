@@ -49,6 +49,7 @@ __all__ = [
     "SensorConfig",
     "SmoothingConfig",
     "TeamConfig",
+    "NODATA_MODES",
     "TerrainConfig",
     "TRANSIT_MODES",
     "TransitConfig",
@@ -89,6 +90,9 @@ class DemFiles(tuple):
         return f"{len(self)} DEM tiles: {names}{folder}"
 
 
+NODATA_MODES = ("error", "sea")
+
+
 @dataclass(frozen=True)
 class TerrainConfig:
     dem: tuple[Path, ...] | None = None  # one DEM (GeoTIFF, VRT; any CRS) or its tiles: DemFiles
@@ -98,6 +102,7 @@ class TerrainConfig:
     crs: str | None = None  # planning CRS override (default: DEM's if metric, else local UTM)
     margin_m: float = 1000.0  # margin around the probability input (the grid box), metres
     sea_level_m: float | None = 0.0  # heights are kept over max(DEM, sea level); None: off
+    nodata: str = "error"  # NODATA_MODES: a large hole in the area is an error | the sea surface
 
 
 @dataclass(frozen=True)
