@@ -337,3 +337,58 @@ def test_a_stage_file_onto_a_full_device_is_one_line(golden_mission, tmp_path):
         )
     line = _one_error_line(r)
     assert line == "error: no space left on device writing standard output (nothing written)"
+
+
+def _readme_rows() -> dict[str, str]:
+    """The README's command table: command name -> its first cell (the synopsis)."""
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    section = text.split("## Commands", 1)[1].split("\n## ", 1)[0]
+    rows = {}
+    for line in section.splitlines():
+        m = re.match(r"\| `fm2plan (\w+)([^`]*)` \|", line)
+        if m:
+            rows[m.group(1)] = m.group(1) + m.group(2).replace("\\|", "|")
+    return rows
+
+
+def test_the_readme_command_table_lists_every_command_and_its_options():
+    group, commands = _commands()
+    rows = _readme_rows()
+    assert set(rows) == set(commands), f"README rows {sorted(rows)} vs commands {sorted(commands)}"
+    for name, cmd in commands.items():
+        synopsis = rows[name]
+        shown = set(re.findall(r"(?<![\w-])(--?[a-z][\w-]*)", synopsis))
+        real = set()
+        for p in cmd.params:
+            if p.param_type_name == "option":
+                real |= set(p.opts)
+            else:
+                assert (p.metavar or p.name.upper()) in synopsis, f"{name}: {p.metavar} not in {synopsis!r}"
+        # each option by one of its names (-o or --output), no option that does not exist
+        for p in cmd.params:
+            if p.param_type_name == "option":
+                assert set(p.opts) & shown, f"README's {name} row lacks {p.opts[0]}: {synopsis!r}"
+        assert shown <= real, f"README's {name} row names options that do not exist: {shown - real}"
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    for p in group.params:  # the root's own options are documented too
+        assert max(p.opts, key=len) in readme, p.opts
+
+
+def test_stage_commands_print_progress_as_run_does(golden_mission, tmp_path):
+    out = tmp_path / "zz.geojson"
+    r = CliRunner().invoke(app, ["zigzag", str(golden_mission), "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    lines = [x for x in r.stderr.splitlines() if x.startswith("[")]
+    assert lines == ["[1/3] fit", "[2/3] skeleton", "[3/3] zigzag"], r.stderr
+    assert out.read_text().startswith("{")
+    r = CliRunner().invoke(app, ["smooth", str(golden_mission), "--zigzag", str(out), "-q"])
+    assert r.exit_code == 0 and r.stderr == "", r.stderr
+    r = CliRunner().invoke(
+        app, ["smooth", str(golden_mission), "--zigzag", str(out), "-o", str(tmp_path / "s")]
+    )
+    assert r.exit_code == 0, r.output
+    assert [x for x in r.stderr.splitlines() if x.startswith("[")] == ["[1/1] smooth"], r.stderr

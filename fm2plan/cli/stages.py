@@ -77,14 +77,21 @@ def _stage(
     if output != "-" and not opt.special_file(output):
         check_writable([output], overwrite=overwrite)
     inputs = pipeline.load_inputs(m)
-    if upstream is None:  # compute everything up to here in memory
-        value = getattr(pipeline.run(m, until=until, inputs=inputs), _VALUE[until])
+    if upstream is None:  # compute everything up to here in memory, with run's progress lines
+        progress = opt.Progress(pipeline.STAGES[: pipeline.STAGES.index(until) + 1], quiet=quiet)
+        value = getattr(pipeline.run(m, until=until, inputs=inputs, progress=progress), _VALUE[until])
     else:
         load, what, run_one = _UPSTREAM[until]
         text, src = _read(upstream, what)
         # a stage file made for another grid or CRS is refused, not silently reused
         prev = getattr(sf, load)(text, source=src, grid=inputs.grid)
-        value = getattr(pipeline, run_one)(m, inputs, prev)
+        progress = opt.Progress((until,), quiet=quiet)
+        progress(until)
+        if until == "formation":  # the long one: its progress within the stage too
+            value = pipeline.formation_stage(m, inputs, prev, progress.fraction)
+        else:
+            value = getattr(pipeline, run_one)(m, inputs, prev)
+    progress.done()
     opt.write_output(getattr(sf, _DUMP[until])(value, inputs.terrain), output, overwrite)
     untouched(None)
 
