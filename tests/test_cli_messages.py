@@ -392,3 +392,59 @@ def test_stage_commands_print_progress_as_run_does(golden_mission, tmp_path):
     )
     assert r.exit_code == 0, r.output
     assert [x for x in r.stderr.splitlines() if x.startswith("[")] == ["[1/1] smooth"], r.stderr
+
+
+@pytest.fixture(scope="module")
+def teams_mission(tmp_path_factory):
+    """A two-team mission (tests/test_teams.py's scenario), CSV only, and a folder it was run to."""
+    import yaml
+
+    from tests.scenarios import make_scenario
+
+    folder = tmp_path_factory.mktemp("teams")
+    path = make_scenario(folder, 11, kind="ridged", vehicle="multirotor", shape="line")
+    m = yaml.safe_load(path.read_text())
+    m["output"]["formats"] = ["csv"]
+    m["teams"] = {"count": 2}
+    path.write_text(yaml.safe_dump(m, sort_keys=False))
+    ok = folder / "ok"
+    r = CliRunner().invoke(app, ["run", str(path), "--out", str(ok), "-q"])
+    assert r.exit_code == 0, r.output
+    return path, ok
+
+
+def _pages(folder) -> int:
+    """Bytes the files under ``folder`` take on a tmpfs (whole 4 KiB pages)."""
+    return sum(-(-p.stat().st_size // 4096) * 4096 for p in folder.rglob("*") if p.is_file())
+
+
+def _mount(d, size: int):
+    import subprocess
+
+    d.mkdir()
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(d)], capture_output=True)
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.decode().strip()}")
+
+
+def test_a_several_team_run_is_written_whole_or_not_at_all(teams_mission, tmp_path):
+    """A disk with room for team-1's folder, not team-2's: team-1's committed files are taken
+    back, the file of an earlier run that one of them replaced is put back, no folder is left."""
+    import subprocess
+
+    path, ok = teams_mission
+    earlier = b"t_s,an earlier run\n"
+    full = tmp_path / "full"
+    _mount(full, _pages(ok / "team-1") + 3 * 4096)
+    try:
+        out = full / "out"
+        (out / "team-1").mkdir(parents=True)
+        (out / "team-1" / "leader.csv").write_bytes(earlier)
+        r = _fm2plan("run", path, "--out", out, "--overwrite", "-q")
+        line = _one_error_line(r)
+        assert line.startswith(f"error: no space left on device writing {out / 'team-2'} ("), line
+        left = sorted(str(p.relative_to(full)) for p in full.rglob("*"))
+        assert left == ["out", "out/team-1", "out/team-1/leader.csv"], left
+        assert (out / "team-1" / "leader.csv").read_bytes() == earlier
+    finally:
+        subprocess.run(["umount", str(full)], capture_output=True)

@@ -98,19 +98,25 @@ def _run_one(m, out_dir: Path, *, scheduler, overwrite: bool, quiet: bool):
 
 def _run_teams(m, out_dir: Path, *, workers, scheduler, overwrite: bool, quiet: bool):
     from fm2plan.io import team_outputs
+    from fm2plan.io.staging import remove_folders
     from fm2plan.plan.teams import plan_teams
     from fm2plan.runtime.dask import connect
 
     client = connect(scheduler) if scheduler else None  # fail fast, before any planning
+    made = team_outputs.folders_made(m, out_dir)
     try:
-        team_outputs.check(m, out_dir, overwrite=overwrite)
-        progress = opt.Progress(("fit", "sectors", "teams", "deconflict", "outputs"), quiet=quiet)
-        tr = plan_teams(m, workers=workers, scheduler=client, progress=progress)
-    finally:
-        if client is not None:
-            client.close()
-    progress("outputs")
-    written = team_outputs.write(m, tr, out_dir, overwrite=overwrite)
+        try:
+            team_outputs.check(m, out_dir, overwrite=overwrite)
+            progress = opt.Progress(("fit", "sectors", "teams", "deconflict", "outputs"), quiet=quiet)
+            tr = plan_teams(m, workers=workers, scheduler=client, progress=progress)
+        finally:
+            if client is not None:
+                client.close()
+        progress("outputs")
+        written = team_outputs.write(m, tr, out_dir, overwrite=overwrite)
+    except BaseException:
+        remove_folders(made)  # a run that failed leaves no folder it made
+        raise
     progress.done()
     return written, tr.timings_s
 

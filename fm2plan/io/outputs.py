@@ -27,7 +27,7 @@ from fm2plan.coverage.sensors import lane_spacing_of
 from fm2plan.errors import OutputError
 from fm2plan.io import formats
 from fm2plan.io.formats import PLOTS, Job, sortie_plan_names
-from fm2plan.io.staging import commit, staged_folder, writing
+from fm2plan.io.staging import commit, remove, staged_folder, writing
 from fm2plan.mission import Mission
 from fm2plan.runtime.memory import give_back
 
@@ -103,7 +103,9 @@ def check_outputs(out_dir: Path, names: list[str], *, overwrite: bool) -> None:
             raise OutputError(f"output exists: {taken[0]}{more}; use --overwrite to replace", str(out_dir))
 
 
-def write_outputs(mission: Mission, result, out_dir: Path, *, overwrite: bool, figures=None) -> list[Path]:
+def write_outputs(
+    mission: Mission, result, out_dir: Path, *, overwrite: bool, figures=None, undo=None
+) -> list[Path]:
     """Render every output of ``result`` and move them into ``out_dir`` together.
 
     Parameters
@@ -119,6 +121,9 @@ def write_outputs(mission: Mission, result, out_dir: Path, *, overwrite: bool, f
         (:data:`fm2plan.io.figures.BESIDE_MAX_BYTES`) is drawn here after the other files, the
         worker closed first. The caller closes it (it is closed here too when writing fails:
         nothing may draw into the staging folder once it is removed).
+    undo : fm2plan.io.staging.Undo, optional
+        The operation this folder is one part of (a several-team run,
+        :func:`fm2plan.io.staging.transaction`): what it replaces is kept until the end.
 
     Returns
     -------
@@ -134,9 +139,9 @@ def write_outputs(mission: Mission, result, out_dir: Path, *, overwrite: bool, f
             _render(mission, result, stage, figures, drawing)
             for d in drawing:
                 d.wait()
-            written = commit(stage, out_dir, names)
+            written = commit(stage, out_dir, names, undo=undo)
             for old in stale_sortie_plans(mission, out_dir, names):  # only with --overwrite
-                old.unlink()
+                remove(old, undo=undo)
             return written
         except BaseException:
             for d in drawing:  # no drawing may go on into the stage once it is removed

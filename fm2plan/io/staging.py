@@ -25,7 +25,10 @@ from fm2plan.errors import OutputError
 __all__ = [
     "atomic_path",
     "check_writable",
+    "Undo",
     "commit",
+    "remove",
+    "transaction",
     "new_folders",
     "remove_folders",
     "staged_folder",
@@ -87,12 +90,10 @@ def new_folders(path: str | os.PathLike) -> list[Path]:
 
 
 def remove_folders(made: Iterable[Path]) -> None:
-    """Remove the folders of :func:`new_folders`, deepest first, as long as they are empty."""
+    """Remove the folders of :func:`new_folders`, deepest first, each if it is empty."""
     for d in made:
-        try:
+        with contextlib.suppress(OSError):
             d.rmdir()
-        except OSError:
-            break
 
 
 def check_writable(paths: Iterable[str | os.PathLike], *, overwrite: bool) -> None:
@@ -230,9 +231,17 @@ def staged_folder(out_dir: str | os.PathLike) -> Iterator[Path]:
         shutil.rmtree(stage, ignore_errors=True)
 
 
-def commit(stage: str | os.PathLike, out_dir: str | os.PathLike, names: Iterable[str]) -> list[Path]:
+def commit(
+    stage: str | os.PathLike, out_dir: str | os.PathLike, names: Iterable[str], *, undo: Undo | None = None
+) -> list[Path]:
     """Move the files ``names`` from ``stage`` into ``out_dir`` (``os.replace``, atomic per
     file), once every one of them is there.
+
+    Parameters
+    ----------
+    undo : Undo, optional
+        The operation this commit is one step of (:func:`transaction`): a file replaced is kept
+        there until the operation ends, so that a later step's failure puts it back.
 
     Returns
     -------
@@ -251,9 +260,74 @@ def commit(stage: str | os.PathLike, out_dir: str | os.PathLike, names: Iterable
     written = []
     with _no_interrupt():  # all of them or none: a Ctrl-C waits until the last is in place
         for n in names:
+            if undo is not None:
+                undo.keep(out_dir / n)
             os.replace(stage / n, out_dir / n)
             written.append(out_dir / n)
     return written
+
+
+def remove(path: Path, *, undo: Undo | None = None) -> None:
+    """Remove the file ``path`` (an older output this run replaces by none); with ``undo``, kept
+    until the operation ends (:func:`transaction`)."""
+    if undo is None:
+        path.unlink()
+    else:
+        undo.keep(path)
+
+
+class Undo:
+    """The files an operation of several commits (a several-team run: each team's folder, then
+    the top level) has put in place, and the ones it replaced, kept aside in a folder of their
+    own until the operation ends (:func:`transaction`)."""
+
+    def __init__(self, root: Path):
+        self.root = Path(root)
+        self.folder: Path | None = None
+        self.done: list[tuple[Path, Path | None]] = []  # (target, the file it replaced, kept)
+
+    def keep(self, target: Path) -> None:
+        """Note that ``target`` is about to be put in place; keep the file it replaces."""
+        target = Path(target)
+        old = None
+        if target.exists():
+            if self.folder is None:
+                self.folder = Path(tempfile.mkdtemp(prefix=".fm2plan-undo-", dir=self.root))
+            old = self.folder / str(len(self.done))
+            os.link(target, old)  # same file system (inside the output folder): no copy
+        self.done.append((target, old))
+
+    def rollback(self) -> None:
+        """Put every replaced file back and remove every new one, the last first."""
+        with _no_interrupt():
+            for target, old in reversed(self.done):
+                with contextlib.suppress(OSError):
+                    if old is not None:
+                        os.replace(old, target)
+                    else:
+                        target.unlink()
+        self.done.clear()
+
+    def close(self) -> None:
+        if self.folder is not None:
+            shutil.rmtree(self.folder, ignore_errors=True)
+            self.folder = None
+
+
+@contextlib.contextmanager
+def transaction(root: str | os.PathLike) -> Iterator[Undo]:
+    """An operation of several commits into ``root`` (a folder, existing) that is done whole
+    or not at all: on any error (or an interrupt) inside the block the files it committed are
+    removed and the ones they replaced put back; the folders it made are the caller's to
+    remove (:func:`new_folders`)."""
+    undo = Undo(Path(root))
+    try:
+        yield undo
+    except BaseException:
+        undo.rollback()
+        raise
+    finally:
+        undo.close()
 
 
 @contextlib.contextmanager

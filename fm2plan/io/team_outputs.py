@@ -17,7 +17,7 @@ import numpy as np
 
 from fm2plan.coverage.sensors import lane_spacing_of
 from fm2plan.io import formats, outputs
-from fm2plan.io.staging import commit, staged_folder, writing
+from fm2plan.io.staging import commit, new_folders, staged_folder, transaction, writing
 from fm2plan.mission import Mission
 
 TOP = ("mission.geojson", "report.json", "mission.png")
@@ -51,9 +51,21 @@ def write(mission: Mission, tr, out_dir: Path, *, overwrite: bool) -> list[Path]
     """Every team's folder, then the top-level files. Returns the files written."""
     out_dir = Path(out_dir)
     check(mission, out_dir, overwrite=overwrite)
+    with transaction(out_dir) as undo:  # the teams and the top level: whole or not at all
+        return _write(mission, tr, out_dir, overwrite=overwrite, undo=undo)
+
+
+def folders_made(mission: Mission, out_dir: Path) -> list[Path]:
+    """The folders a several-team run into ``out_dir`` would make (each team's, then the output
+    folder's own chain), deepest first: what a failed run removes (:func:`fm2plan.io.staging.
+    remove_folders`, each chain as long as its folders are empty)."""
+    return [d for t in team_dirs(mission, out_dir) for d in new_folders(t)[:1]] + new_folders(out_dir)
+
+
+def _write(mission: Mission, tr, out_dir: Path, *, overwrite: bool, undo) -> list[Path]:
     written = []
     for m, r, d in zip(tr.missions, tr.results, team_dirs(mission, out_dir)):
-        written += outputs.write_outputs(m, r, d, overwrite=overwrite)
+        written += outputs.write_outputs(m, r, d, overwrite=overwrite, undo=undo)
     with writing(out_dir), staged_folder(out_dir) as stage:
         _render_top(mission, tr, stage)
         if "html" in mission.output.formats:  # read back the team folders, as `view`
@@ -65,7 +77,7 @@ def write(mission: Mission, tr, out_dir: Path, *, overwrite: bool) -> list[Path]
             (stage / viewer.HTML_FILE).write_text(
                 viewer.mission_html(_view_folder(stage, out_dir)), encoding="utf-8"
             )
-        written += commit(stage, out_dir, top_files(mission))
+        written += commit(stage, out_dir, top_files(mission), undo=undo)
     return written
 
 

@@ -49,6 +49,7 @@ def plan_batch(
     ``duration_s``, ``pos``, ``min_separation_m``, ``status``)."""
     import os
 
+    from fm2plan.io import team_outputs
     from fm2plan.io.staging import new_folders, remove_folders
     from fm2plan.mission import load_mission
     from fm2plan.plan import team as pipeline
@@ -67,7 +68,7 @@ def plan_batch(
         try:
             m = load_mission(p)
             d = Path(out) / m.name if out is not None else m.output.dir
-            made[str(p)] = new_folders(d)
+            made[str(p)] = team_outputs.folders_made(m, d) if m.teams else new_folders(d)
             _check(m, d, overwrite)
             jobs.append((row, m, d, pipeline.load_inputs(m)))
         except Fm2planError as e:
