@@ -448,3 +448,10 @@ def test_a_several_team_run_is_written_whole_or_not_at_all(teams_mission, tmp_pa
         assert (out / "team-1" / "leader.csv").read_bytes() == earlier
     finally:
         subprocess.run(["umount", str(full)], capture_output=True)
+
+
+@pytest.mark.skipif(not __import__("os").path.exists("/dev/full"), reason="no /dev/full")
+def test_a_page_onto_a_full_device_is_one_line(teams_mission, tmp_path):
+    _, ok = teams_mission
+    line = _one_error_line(_fm2plan("view", ok / "team-1", "-o", "/dev/full", "-q"))
+    assert line == "error: no space left on device writing /dev/full (nothing written)"
