@@ -336,7 +336,7 @@ def test_a_stage_file_onto_a_full_device_is_one_line(golden_mission, tmp_path):
             timeout=600,
         )
     line = _one_error_line(r)
-    assert line == "error: no space left on device writing standard output (nothing written)"
+    assert line == "error: no space left on device writing standard output (the output is cut short)"
 
 
 def _readme_rows() -> dict[str, str]:

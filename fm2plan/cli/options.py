@@ -45,11 +45,16 @@ def write_output(text: str, output: str, overwrite: bool) -> None:
     from fm2plan.io.staging import write_text, writing
 
     if output == "-":
-        with writing("standard output"):
+        try:
             sys.stdout.write(text)
             if not text.endswith("\n"):
                 sys.stdout.write("\n")
             sys.stdout.flush()
+        except OSError as e:  # what went out before is cut short: said so, not "nothing written"
+            from fm2plan.errors import OutputError
+            from fm2plan.io.staging import write_error
+
+            raise OutputError(write_error(e, "standard output").message, "the output is cut short") from None
         return
     if special_file(output):
         with writing(output), open(output, "w", encoding="utf-8") as f:

@@ -140,7 +140,7 @@ def batch(
     opt.setup_logging(False, True)
     from fm2plan.plan.batch import plan_batch, summary_table
 
-    untouched("by the mission being planned; each mission's folder is written whole or not at all")
+    untouched("by the missions in progress; each mission's folder is written whole or not at all")
 
     rows = plan_batch(missions, out=out, workers=workers, scheduler=scheduler, overwrite=overwrite)
     typer.echo(summary_table(rows))
