@@ -1,12 +1,15 @@
 """Atomic outputs: a file written to a temporary file in the target's folder, then renamed into
 place (:func:`atomic_path`); a set of files rendered into a staging folder, then moved into the
 output folder together (:func:`staged_folder` and :func:`commit`, the one commit ``run`` makes
-of a team's folder and of a several-team run's top level).
+of a team's folder and of a several-team run's top level); the commits of a several-team run are
+one :func:`transaction` (all its folders, or none of them).
 
 An error while writing leaves neither a half-written output nor a stray temporary file, and an
 existing output is never replaced unless ``overwrite=True`` (the CLI's ``--overwrite``). The CLI
 should call :func:`check_writable` on every planned output *before* any planning work starts, so a
-long run never fails at the very end because ``mission.png`` already exists.
+long run never fails at the very end because ``mission.png`` already exists. An OS error while
+writing (a full disk) becomes one :class:`OutputError` line (:func:`writing`); a Ctrl-C during a
+commit waits until its last file is in place.
 
 This module imports the standard library only.
 """
@@ -25,13 +28,13 @@ from fm2plan.errors import OutputError
 __all__ = [
     "atomic_path",
     "check_writable",
-    "Undo",
     "commit",
-    "remove",
-    "transaction",
     "new_folders",
+    "remove",
     "remove_folders",
     "staged_folder",
+    "transaction",
+    "Undo",
     "write_bytes",
     "write_error",
     "write_text",
@@ -53,7 +56,7 @@ def _file_mode() -> int:
 def write_error(e: OSError, target: str | os.PathLike) -> OutputError:
     """The one line of an OS error while writing ``target`` (a folder or file):
     ``no space left on device writing <target> (<file>; nothing written)``."""
-    reason = (e.strerror or str(e)).strip()
+    reason = (e.strerror or str(e) or type(e).__name__).strip().splitlines()[0]
     reason = reason[:1].lower() + reason[1:]
     name = Path(e.filename).name if isinstance(e.filename, (str, os.PathLike)) and e.filename else None
     if name and name.startswith(".fm2plan-"):
