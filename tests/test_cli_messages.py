@@ -112,6 +112,14 @@ def test_an_interrupted_run_says_nothing_was_written_and_leaves_no_folder(golden
     assert not out.exists()
 
 
+def test_an_interrupted_stage_command_says_its_file_was_not_created(golden_mission, tmp_path):
+    out = tmp_path / "formation.geojson"
+    code, err = _interrupt_at(["formation", str(golden_mission), "-o", str(out)], "[4/", tmp_path)
+    assert code == 130, err
+    assert err.strip().splitlines()[-1] == f"interrupted: nothing written ({out} not created)", err
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_an_interrupted_overwrite_leaves_the_earlier_outputs_as_they_were(golden_mission, tmp_path):
     out = tmp_path / "earlier"
     out.mkdir()

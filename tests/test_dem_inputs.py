@@ -94,6 +94,8 @@ def test_coastal_dem_with_nodata_sea_fails_naming_the_key_and_plans_with_sea(coa
 
     sea_level = 2.0
     m = _mission(tmp_path, path, centre, nodata="sea", sea_level_m=sea_level)
+    r = CliRunner().invoke(app, ["validate", str(m)])
+    assert r.exit_code == 0 and "sea level 2 m, nodata cells are the sea" in r.stdout, r.output
     r = CliRunner().invoke(app, ["run", str(m), "-q"])
     assert r.exit_code == 0, r.output
     # the surface: max(DEM, sea) with the sea's nodata pixels at its level, bilinear between

@@ -37,7 +37,8 @@ def validate(
         unit = "metres (flat)"
     sea = m.terrain.sea_level_m
     sea = "off" if sea is None else f"{sea:g} m"
-    typer.echo(f"  heights: {unit}, sea level {sea}")
+    nodata = "" if m.terrain.nodata == "error" else ", nodata cells are the sea"
+    typer.echo(f"  heights: {unit}, sea level {sea}{nodata}")
     typer.echo(f"  lane: {lane_spacing_of(m):.1f} m, flight {m.flight.height_agl_m:g} m AGL")
     typer.echo(f"  formation: {m.formation.shape} ({len(m.offsets)} followers)")
     for line in _sorties_and_airspace(m):
