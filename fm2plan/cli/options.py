@@ -26,21 +26,40 @@ def special_file(output: str) -> bool:
         return False
 
 
+def left_as_it_was(target) -> str:
+    """What an interrupt leaves of ``target`` (a file or folder; ``-`` for stdout), for the
+    line ``interrupted: nothing written (...)``."""
+    import os
+
+    if str(target) == "-":
+        return "nothing printed"
+    if os.path.exists(target):
+        return f"{target} left as it was"
+    return f"{target} not created"
+
+
 def write_output(text: str, output: str, overwrite: bool) -> None:
     """Write a command's text to ``output``: stdout for ``-``, straight into a special file
     (:func:`special_file`), else atomically (:func:`fm2plan.io.staging.write_text`); a final
     newline is added when missing."""
+    from fm2plan.io.staging import write_text, writing
+
     if output == "-":
-        sys.stdout.write(text)
-        if not text.endswith("\n"):
-            sys.stdout.write("\n")
-        sys.stdout.flush()
+        try:
+            sys.stdout.write(text)
+            if not text.endswith("\n"):
+                sys.stdout.write("\n")
+            sys.stdout.flush()
+        except OSError as e:  # what went out before is cut short: said so, not "nothing written"
+            from fm2plan.errors import OutputError
+            from fm2plan.io.staging import write_error
+
+            raise OutputError(write_error(e, "standard output").message, "the output is cut short") from None
         return
     if special_file(output):
-        with open(output, "w", encoding="utf-8") as f:
+        with writing(output), open(output, "w", encoding="utf-8") as f:
             f.write(text if text.endswith("\n") else text + "\n")
         return
-    from fm2plan.io.staging import write_text
 
     write_text(output, text if text.endswith("\n") else text + "\n", overwrite=overwrite)
 

@@ -12,7 +12,7 @@ import sys
 import typer
 
 from fm2plan.cli import options as opt
-from fm2plan.cli.group import app
+from fm2plan.cli.group import app, untouched
 
 
 def _read(source: str, what: str) -> tuple[str, str]:
@@ -73,18 +73,27 @@ def _stage(
     from fm2plan.plan import team as pipeline
 
     m = load_mission(mission_path)
+    untouched(opt.left_as_it_was(output))
     if output != "-" and not opt.special_file(output):
         check_writable([output], overwrite=overwrite)
     inputs = pipeline.load_inputs(m)
-    if upstream is None:  # compute everything up to here in memory
-        value = getattr(pipeline.run(m, until=until, inputs=inputs), _VALUE[until])
+    if upstream is None:  # compute everything up to here in memory, with run's progress lines
+        progress = opt.Progress(pipeline.STAGES[: pipeline.STAGES.index(until) + 1], quiet=quiet)
+        value = getattr(pipeline.run(m, until=until, inputs=inputs, progress=progress), _VALUE[until])
     else:
         load, what, run_one = _UPSTREAM[until]
         text, src = _read(upstream, what)
         # a stage file made for another grid or CRS is refused, not silently reused
         prev = getattr(sf, load)(text, source=src, grid=inputs.grid)
-        value = getattr(pipeline, run_one)(m, inputs, prev)
+        progress = opt.Progress((until,), quiet=quiet)
+        progress(until)
+        if until == "formation":  # the long one: its progress within the stage too
+            value = pipeline.formation_stage(m, inputs, prev, progress.fraction)
+        else:
+            value = getattr(pipeline, run_one)(m, inputs, prev)
+    progress.done()
     opt.write_output(getattr(sf, _DUMP[until])(value, inputs.terrain), output, overwrite)
+    untouched(None)
 
 
 @app.command()
@@ -102,7 +111,7 @@ def fit(
 @app.command()
 def skeleton(
     mission: str = opt.MISSION,
-    mixture: str = typer.Option(None, "--mixture", help="Mixture JSON from `fit` (or -)."),
+    mixture: str = typer.Option(None, "--mixture", metavar="FILE", help="Mixture JSON from `fit` (or -)."),
     output: str = opt.OUTPUT,
     overwrite: bool = opt.OVERWRITE,
     verbose: bool = opt.VERBOSE,
@@ -115,7 +124,7 @@ def skeleton(
 @app.command()
 def zigzag(
     mission: str = opt.MISSION,
-    skeleton: str = typer.Option(None, "--skeleton", help="GeoJSON from `skeleton` (or -)."),
+    skeleton: str = typer.Option(None, "--skeleton", metavar="FILE", help="GeoJSON from `skeleton` (or -)."),
     output: str = opt.OUTPUT,
     overwrite: bool = opt.OVERWRITE,
     verbose: bool = opt.VERBOSE,
@@ -128,7 +137,7 @@ def zigzag(
 @app.command()
 def smooth(
     mission: str = opt.MISSION,
-    zigzag: str = typer.Option(None, "--zigzag", help="GeoJSON from `zigzag` (or -)."),
+    zigzag: str = typer.Option(None, "--zigzag", metavar="FILE", help="GeoJSON from `zigzag` (or -)."),
     output: str = opt.OUTPUT,
     overwrite: bool = opt.OVERWRITE,
     verbose: bool = opt.VERBOSE,
@@ -141,7 +150,7 @@ def smooth(
 @app.command()
 def formation(
     mission: str = opt.MISSION,
-    leader: str = typer.Option(None, "--leader", help="GeoJSON from `smooth` (or -)."),
+    leader: str = typer.Option(None, "--leader", metavar="FILE", help="GeoJSON from `smooth` (or -)."),
     output: str = opt.OUTPUT,
     overwrite: bool = opt.OVERWRITE,
     verbose: bool = opt.VERBOSE,

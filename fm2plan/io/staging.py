@@ -1,12 +1,15 @@
 """Atomic outputs: a file written to a temporary file in the target's folder, then renamed into
 place (:func:`atomic_path`); a set of files rendered into a staging folder, then moved into the
 output folder together (:func:`staged_folder` and :func:`commit`, the one commit ``run`` makes
-of a team's folder and of a several-team run's top level).
+of a team's folder and of a several-team run's top level); the commits of a several-team run are
+one :func:`transaction` (all its folders, or none of them).
 
 An error while writing leaves neither a half-written output nor a stray temporary file, and an
 existing output is never replaced unless ``overwrite=True`` (the CLI's ``--overwrite``). The CLI
 should call :func:`check_writable` on every planned output *before* any planning work starts, so a
-long run never fails at the very end because ``mission.png`` already exists.
+long run never fails at the very end because ``mission.png`` already exists. An OS error while
+writing (a full disk) becomes one :class:`OutputError` line (:func:`writing`); a Ctrl-C during a
+commit waits until its last file is in place.
 
 This module imports the standard library only.
 """
@@ -22,7 +25,21 @@ from pathlib import Path
 
 from fm2plan.errors import OutputError
 
-__all__ = ["atomic_path", "check_writable", "commit", "staged_folder", "write_bytes", "write_text"]
+__all__ = [
+    "atomic_path",
+    "check_writable",
+    "commit",
+    "new_folders",
+    "remove",
+    "remove_folders",
+    "staged_folder",
+    "transaction",
+    "Undo",
+    "write_bytes",
+    "write_error",
+    "write_text",
+    "writing",
+]
 
 
 def _exists_error(path: Path) -> OutputError:
@@ -34,6 +51,52 @@ def _file_mode() -> int:
     old = os.umask(0)
     os.umask(old)
     return 0o666 & ~old
+
+
+def write_error(e: OSError, target: str | os.PathLike) -> OutputError:
+    """The one line of an OS error while writing ``target`` (a folder or file):
+    ``no space left on device writing <target> (<file>; nothing written)``."""
+    reason = (e.strerror or str(e) or type(e).__name__).strip().splitlines()[0]
+    reason = reason[:1].lower() + reason[1:]
+    name = Path(e.filename).name if isinstance(e.filename, (str, os.PathLike)) and e.filename else None
+    if name and name.startswith(".fm2plan-"):
+        name = None  # the staging folder: not the user's
+    if name and name.startswith(".") and name.endswith(".tmp"):
+        name = name[1:].rsplit(".", 2)[0]  # an atomic write's temporary file: the target's name
+    return OutputError(
+        f"{reason} writing {target}", f"{name}; nothing written" if name else "nothing written"
+    )
+
+
+@contextlib.contextmanager
+def writing(target: str | os.PathLike) -> Iterator[None]:
+    """Turn an OS error inside the block (a full disk, a quota, a read-only file system) into
+    :func:`write_error`'s one line; the writers' own cleanup (staging folder, temporary file)
+    has run by then."""
+    try:
+        yield
+    except OutputError:
+        raise
+    except OSError as e:
+        raise write_error(e, target) from None
+
+
+def new_folders(path: str | os.PathLike) -> list[Path]:
+    """The folders that creating ``path`` (a folder) would make, deepest first: what a failed
+    run removes again (:func:`remove_folders`)."""
+    made = []
+    d = Path(path).absolute()
+    while not d.exists() and d != d.parent:
+        made.append(d)
+        d = d.parent
+    return made
+
+
+def remove_folders(made: Iterable[Path]) -> None:
+    """Remove the folders of :func:`new_folders`, deepest first, each if it is empty."""
+    for d in made:
+        with contextlib.suppress(OSError):
+            d.rmdir()
 
 
 def check_writable(paths: Iterable[str | os.PathLike], *, overwrite: bool) -> None:
@@ -141,8 +204,9 @@ def atomic_path(path: str | os.PathLike, *, overwrite: bool = False) -> Iterator
 
 
 def write_bytes(path: str | os.PathLike, data: bytes, *, overwrite: bool = False) -> Path:
-    """Write ``data`` to ``path`` atomically (see :func:`atomic_path`); return the path."""
-    with atomic_path(path, overwrite=overwrite) as tmp:
+    """Write ``data`` to ``path`` atomically (see :func:`atomic_path`); return the path. An OS
+    error (a full disk) is one :class:`OutputError` line (:func:`writing`); ``path`` is untouched."""
+    with writing(path), atomic_path(path, overwrite=overwrite) as tmp:
         with open(tmp, "wb") as f:
             f.write(data)
             f.flush()
@@ -162,16 +226,25 @@ def staged_folder(out_dir: str | os.PathLike) -> Iterator[Path]:
 
     It is inside the output folder so that :func:`commit` renames within one file system.
     """
-    stage = Path(tempfile.mkdtemp(prefix=".fm2plan-", dir=out_dir))
+    with writing(out_dir):
+        stage = Path(tempfile.mkdtemp(prefix=".fm2plan-", dir=out_dir))
     try:
         yield stage
     finally:
         shutil.rmtree(stage, ignore_errors=True)
 
 
-def commit(stage: str | os.PathLike, out_dir: str | os.PathLike, names: Iterable[str]) -> list[Path]:
+def commit(
+    stage: str | os.PathLike, out_dir: str | os.PathLike, names: Iterable[str], *, undo: Undo | None = None
+) -> list[Path]:
     """Move the files ``names`` from ``stage`` into ``out_dir`` (``os.replace``, atomic per
     file), once every one of them is there.
+
+    Parameters
+    ----------
+    undo : Undo, optional
+        The operation this commit is one step of (:func:`transaction`): a file replaced is kept
+        there until the operation ends, so that a later step's failure puts it back.
 
     Returns
     -------
@@ -188,7 +261,88 @@ def commit(stage: str | os.PathLike, out_dir: str | os.PathLike, names: Iterable
     if missing:
         raise OutputError(f"internal: {missing[0]} was not rendered", str(out_dir))
     written = []
-    for n in names:
-        os.replace(stage / n, out_dir / n)
-        written.append(out_dir / n)
+    with _no_interrupt():  # all of them or none: a Ctrl-C waits until the last is in place
+        for n in names:
+            if undo is not None:
+                undo.keep(out_dir / n)
+            os.replace(stage / n, out_dir / n)
+            written.append(out_dir / n)
     return written
+
+
+def remove(path: Path, *, undo: Undo | None = None) -> None:
+    """Remove the file ``path`` (an older output this run replaces by none); with ``undo``, kept
+    until the operation ends (:func:`transaction`)."""
+    if undo is None:
+        path.unlink()
+    else:
+        undo.keep(path)
+
+
+class Undo:
+    """The files an operation of several commits (a several-team run: each team's folder, then
+    the top level) has put in place, and the ones it replaced, kept aside in a folder of their
+    own until the operation ends (:func:`transaction`)."""
+
+    def __init__(self, root: Path):
+        self.root = Path(root)
+        self.folder: Path | None = None
+        self.done: list[tuple[Path, Path | None]] = []  # (target, the file it replaced, kept)
+
+    def keep(self, target: Path) -> None:
+        """Note that ``target`` is about to be put in place; keep the file it replaces."""
+        target = Path(target)
+        old = None
+        if target.exists():
+            if self.folder is None:
+                self.folder = Path(tempfile.mkdtemp(prefix=".fm2plan-undo-", dir=self.root))
+            old = self.folder / str(len(self.done))
+            os.link(target, old)  # same file system (inside the output folder): no copy
+        self.done.append((target, old))
+
+    def rollback(self) -> None:
+        """Put every replaced file back and remove every new one, the last first."""
+        with _no_interrupt():
+            for target, old in reversed(self.done):
+                with contextlib.suppress(OSError):
+                    if old is not None:
+                        os.replace(old, target)
+                    else:
+                        target.unlink()
+        self.done.clear()
+
+    def close(self) -> None:
+        if self.folder is not None:
+            shutil.rmtree(self.folder, ignore_errors=True)
+            self.folder = None
+
+
+@contextlib.contextmanager
+def transaction(root: str | os.PathLike) -> Iterator[Undo]:
+    """An operation of several commits into ``root`` (a folder, existing) that is done whole
+    or not at all: on any error (or an interrupt) inside the block the files it committed are
+    removed and the ones they replaced put back; the folders it made are the caller's to
+    remove (:func:`new_folders`)."""
+    undo = Undo(Path(root))
+    try:
+        yield undo
+    except BaseException:
+        undo.rollback()
+        raise
+    finally:
+        undo.close()
+
+
+@contextlib.contextmanager
+def _no_interrupt() -> Iterator[None]:
+    """Hold SIGINT back (POSIX, the calling thread) inside the block; it is delivered after."""
+    import signal
+
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)

@@ -283,9 +283,21 @@ def _terrain(sec: _Section, base: Path) -> TerrainConfig:
         crs = _crs_string(crs, sec.path("crs"))
     margin = sec.number("margin_m")
     sea = sec.number("sea_level_m")
+    nodata = sec.choice("nodata", "must be one of {choices} (got {value!r})")
+    if nodata == "sea" and sea is None:
+        raise MissionError(
+            "sea needs terrain.sea_level_m (the sea surface's height), not null", sec.path("nodata")
+        )
     sec.done()
     return TerrainConfig(
-        dem=dem, flat=flat, cell_m=cell, cell_z_m=cell_z, crs=crs, margin_m=margin, sea_level_m=sea
+        dem=dem,
+        flat=flat,
+        cell_m=cell,
+        cell_z_m=cell_z,
+        crs=crs,
+        margin_m=margin,
+        sea_level_m=sea,
+        nodata=nodata,
     )
 
 

@@ -69,6 +69,7 @@ __all__ = [
     "SensorConfig",
     "SmoothingConfig",
     "TeamConfig",
+    "NODATA_MODES",
     "TerrainConfig",
     "TRANSIT_MODES",
     "TransitConfig",
@@ -227,6 +228,7 @@ class DemFiles(tuple):
 
 
 _CELL_M = 15.0
+NODATA_MODES = ("error", "sea")
 
 
 @dataclass(frozen=True)
@@ -278,6 +280,13 @@ class TerrainConfig:
         nullable=True,
         doc="every height is kept over max(DEM, sea level), in the DEM's vertical datum; null turns "
         "it off (inland depressions below sea level)",
+    )
+    nodata: str = key(
+        "error",
+        kind="choice",
+        choices=NODATA_MODES,
+        doc="the DEM's nodata cells in the area: error (a hole is an error) or sea (the sea surface at "
+        "terrain.sea_level_m, which must not be null)",
     )
 
 
