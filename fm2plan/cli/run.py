@@ -135,8 +135,9 @@ def batch(
     overwrite: bool = opt.OVERWRITE,
     quiet: bool = opt.QUIET,
 ):
-    """Plan many missions (what-if studies) serially, in processes or on a Dask cluster, and
-    print one summary line per mission; a failing mission is reported, the others go on."""
+    """Plan many missions (what-if studies); one summary line each, a failing one does not stop the rest.
+
+    Serially, in processes (``--workers``) or on a Dask cluster (``--scheduler``)."""
     opt.setup_logging(False, True)
     from fm2plan.plan.batch import plan_batch, summary_table
 
