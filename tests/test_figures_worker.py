@@ -48,6 +48,7 @@ def _data() -> dict:
         name="worker",
         flight=SimpleNamespace(min_agl_m=30.0),
         formation=SimpleNamespace(min_separation_m=20.0),
+        smoothing=SimpleNamespace(tube_radius_m=20.0),
         envelope=Envelope(),
     )
     result = SimpleNamespace(

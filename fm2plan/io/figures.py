@@ -27,7 +27,16 @@ from pathlib import Path
 
 from fm2plan.errors import OutputError
 
-__all__ = ["BESIDE_MAX_BYTES", "FigureWorker", "data_bytes", "draw", "figure_data", "fork_draw", "start"]
+__all__ = [
+    "BESIDE_MAX_BYTES",
+    "FigureWorker",
+    "data_bytes",
+    "draw",
+    "figure_data",
+    "fork_draw",
+    "sites_of",
+    "start",
+]
 
 # A plan whose figures read more than this is drawn in the planning process itself, after its
 # other files (one process, its memory bounded): a worker beside it would hold a copy of it all
@@ -41,17 +50,44 @@ def _no_curve(curve: dict | None) -> dict:
 
 
 def data_bytes(result) -> int:
-    """Bytes of the arrays :func:`figure_data` would hold: the tracks' columns drawn, the
-    leader's samples and the two rasters (heights, probability)."""
-    n = sum(len(tr.t) for tr in result.formation.tracks)
+    """Bytes of the arrays :func:`figure_data` would hold: the tracks' columns drawn (and the
+    leader's phase and sortie columns), the leader's samples and the two rasters (heights,
+    probability)."""
+    tracks = result.formation.tracks
+    n = sum(len(tr.t) for tr in tracks)
+    lead = tracks[0] if tracks else None
+    cols = 0
+    if lead is not None:
+        cols = sum(a.nbytes for a in (lead.phase, lead.sortie) if a is not None)
     leader = result.leader
     cells = result.inputs.terrain.grid.nx * result.inputs.terrain.grid.ny
-    return 8 * (7 * n + (0 if leader is None else 3 * len(leader.xyz)) + 2 * cells)
+    return 8 * (7 * n + (0 if leader is None else 3 * len(leader.xyz)) + 2 * cells) + cols
+
+
+def sites_of(mission, terrain) -> dict:
+    """The mission's launch and landing sites in the planning frame, metres (empty without a
+    launch site; the landing is the launch site unless ``landing.at`` is given)."""
+    import numpy as np
+
+    launch = getattr(mission, "launch", None)
+    if launch is None or getattr(launch, "at", None) is None:
+        return {}
+
+    def xy(at):
+        x, y = terrain.from_lonlat(*at)
+        return np.array([float(x[0]), float(y[0])])
+
+    out = {"launch": xy(launch.at)}
+    landing = getattr(mission, "landing", None)
+    at = getattr(landing, "at", None) if landing is not None else None
+    out["landing"] = xy(at) if at is not None else out["launch"]
+    return out
 
 
 def figure_data(mission, result, curve: dict | None, bounds) -> dict:
     """What :func:`draw` needs of a planned mission, and nothing else (the tracks without the
-    columns the figures do not read; the zones without their label grid).
+    columns the figures do not read, the leader's with its phases and sorties for the profile;
+    the zones without their label grid).
 
     Parameters
     ----------
@@ -68,8 +104,12 @@ def figure_data(mission, result, curve: dict | None, bounds) -> dict:
     terrain = result.inputs.terrain
     form = result.formation
     empty = np.zeros(0)
-    tracks = [replace(tr, agl=empty, phase=None, sortie=None) for tr in form.tracks]
+    tracks = [
+        replace(tr, agl=empty) if k == 0 else replace(tr, agl=empty, phase=None, sortie=None)
+        for k, tr in enumerate(form.tracks)
+    ]
     leader = result.leader
+    airspace = getattr(result.inputs, "airspace", None)
     return {
         "title": mission.name,
         "terrain": replace(terrain, height_lo=None, height_hi=None),
@@ -78,7 +118,11 @@ def figure_data(mission, result, curve: dict | None, bounds) -> dict:
         "zigzag": result.zigzag,
         "formation": replace(form, tracks=tracks, slot_error_m={}, sorties=[]),
         "leader": replace(leader, agl=empty) if leader is not None else None,
+        "airspace": airspace,
+        "sites": sites_of(mission, terrain),
         "min_agl_m": mission.flight.min_agl_m,
+        "ceiling_agl_m": getattr(airspace, "ceiling_agl_m", None),
+        "tube_radius_m": float(mission.smoothing.tube_radius_m),
         "min_separation_m": mission.formation.min_separation_m,
         "envelope": mission.envelope,
         "poa": float(result.prob[result.zones.labels > 0].sum()),
@@ -103,14 +147,26 @@ def draw(data: dict, stage: Path, curve=None) -> None:
         data["zigzag"],
         form,
         leader=leader,
+        airspace=data.get("airspace"),
+        sites=data.get("sites"),
         title=title,
     )
     plots.plot_3d(stage / "terrain_3d.png", terrain, form, leader=leader, title=title)
-    plots.plot_profile(stage / "profile.png", terrain, leader, min_agl_m=data["min_agl_m"], title=title)
-    plots.plot_distances(
-        stage / "distances.png", form, min_separation_m=data["min_separation_m"], title=title
+    plots.plot_profile(
+        stage / "profile.png",
+        terrain,
+        leader,
+        track=form.tracks[0] if form.tracks else None,
+        min_agl_m=data["min_agl_m"],
+        ceiling_agl_m=data.get("ceiling_agl_m"),
+        tube_radius_m=data.get("tube_radius_m", 0.0),
+        title=title,
     )
-    plots.plot_speeds(stage / "speeds.png", form, envelope=data["envelope"], title=title)
+    bounds = data["bounds"]
+    plots.plot_distances(
+        stage / "distances.png", form, min_separation_m=data["min_separation_m"], bounds=bounds, title=title
+    )
+    plots.plot_speeds(stage / "speeds.png", form, envelope=data["envelope"], bounds=bounds, title=title)
     curve = _no_curve(curve() if curve is not None else data["curve"])
     plots.plot_pos_curve(
         stage / "pos_curve.png",

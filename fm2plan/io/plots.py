@@ -21,23 +21,53 @@ from typing import Any
 import numpy as np
 
 from fm2plan.core import geometry
-from fm2plan.core.model import TRANSIT, Formation, Path2D, Path3D, Zones
+from fm2plan.core.model import (
+    GROUND,
+    LANDING,
+    PHASES,
+    RETURN,
+    SURVEY,
+    TAKEOFF,
+    TRANSIT,
+    TRANSIT_OUT,
+    Formation,
+    Path2D,
+    Path3D,
+    Zones,
+)
 from fm2plan.io.staging import atomic_path
-from fm2plan.io.style import COLORS, minmax
+from fm2plan.io.style import COLORS, binned
 
 __all__ = [
     "DRAW_POINTS",
+    "PROFILE_POINTS",
     "QUARTER_PIXELS",
+    "base_map",
+    "contour_levels",
+    "crs_label",
+    "degrees_minutes",
+    "distances_figure",
     "drawn_points",
+    "graticule",
     "hours_minutes",
+    "ideal_on_track",
+    "map_legend",
+    "map_size",
+    "mission_figure",
     "new_figure",
+    "per_km2",
     "plot_3d",
     "plot_distances",
     "plot_mission",
     "plot_pos_curve",
     "plot_profile",
     "plot_speeds",
+    "pos_curve_figure",
+    "profile_figure",
     "save_figure",
+    "sortie_lines",
+    "speeds_figure",
+    "time_axis",
 ]
 
 DPI = 110
@@ -116,6 +146,397 @@ def _plot_zigzag(ax, zigzag: Path2D) -> None:
         )
 
 
+def crs_label(crs: str) -> str:
+    """The planning CRS as axis labels name it: ``EPSG:32619 WGS 84 / UTM zone 19N``; a CRS
+    without an EPSG code (given as WKT only) by its WKT name, else ``planning CRS``."""
+    import re
+
+    from rasterio.crs import CRS
+
+    try:
+        c = CRS.from_user_input(crs)
+    except Exception:  # noqa: BLE001 - a label, never an error
+        return "planning CRS"
+    m = re.match(r'\s*[A-Z_]+\["([^"]+)"', c.to_wkt())
+    name = m.group(1) if m else ""
+    epsg = c.to_epsg()
+    code = f"EPSG:{epsg}" if epsg else ""
+    return " ".join(p for p in (code, name) if p) or "planning CRS"
+
+
+def per_km2(prob, cell_m: float) -> np.ndarray:
+    """Probability mass per cell as probability per km² (what the viewer and
+    ``posterior.tif`` show): ``prob / cell area in km²``."""
+    return np.asarray(prob, dtype=np.float64) / (cell_m * cell_m / 1e6)
+
+
+#: Graticule steps tried, arc minutes: the first giving at most :data:`_GRATICULE_LINES` lines.
+_GRATICULE_MINUTES = (0.25, 0.5, 1, 2, 5, 10, 15, 30, 60, 120, 300, 600, 1200, 1800)
+_GRATICULE_LINES = 6
+
+
+def _graticule_step(span_deg: float) -> float:
+    """A round graticule step in degrees: at most :data:`_GRATICULE_LINES` lines over ``span_deg``."""
+    for m in _GRATICULE_MINUTES:
+        if span_deg * 60.0 / m <= _GRATICULE_LINES:
+            return m / 60.0
+    return 30.0
+
+
+def degrees_minutes(value: float, hemispheres: str) -> str:
+    """A longitude or latitude as ``71°18′W`` (``hemispheres``: ``"EW"`` or ``"NS"``), minutes
+    with decimals when the value is not on a whole minute."""
+    h = hemispheres[0] if value >= 0 else hemispheres[1]
+    total = round(abs(value) * 60.0, 4)
+    d = int(total // 60)
+    m = total - 60 * d
+    mm = (
+        f"{m:02.0f}"
+        if abs(m - round(m)) < 1e-6
+        else f"{m:04.1f}"
+        if abs(m * 10 - round(m * 10)) < 1e-4
+        else f"{m:05.2f}"
+    )
+    return f"{d}°{mm}′{h}"
+
+
+def graticule(terrain, n: int = 64) -> tuple[list, list]:
+    """Meridians and parallels over the planning grid, in the planning frame.
+
+    Returns
+    -------
+    meridians, parallels : list of (float, ndarray (n, 2) metres)
+        Each line's longitude (latitude) in degrees and its points, from the planning CRS's own
+        transform (:meth:`Terrain.from_lonlat`, PROJ through rasterio), ``n`` points across the
+        grid's lon/lat extent (the extent of its edges, sampled).
+    """
+    xmin, ymin, xmax, ymax = terrain.grid.bounds
+    f = np.linspace(0.0, 1.0, n)
+    ex = np.concatenate(
+        [xmin + (xmax - xmin) * f, np.full(n, xmax), xmax - (xmax - xmin) * f, np.full(n, xmin)]
+    )
+    ey = np.concatenate(
+        [np.full(n, ymin), ymin + (ymax - ymin) * f, np.full(n, ymax), ymax - (ymax - ymin) * f]
+    )
+    lon, lat = terrain.to_lonlat(ex, ey)
+    ok = np.isfinite(lon) & np.isfinite(lat)
+    if not ok.any():
+        return [], []
+    lon0, lon1 = float(lon[ok].min()), float(lon[ok].max())
+    lat0, lat1 = float(lat[ok].min()), float(lat[ok].max())
+    out = []
+    for a0, a1, b0, b1, is_lon in ((lon0, lon1, lat0, lat1, True), (lat0, lat1, lon0, lon1, False)):
+        step = _graticule_step(a1 - a0)
+        vals = step * np.arange(np.ceil(a0 / step - 1e-9), np.floor(a1 / step + 1e-9) + 1)
+        lines = []
+        b = np.linspace(b0, b1, n)
+        for v in vals:
+            lo, la = (np.full(n, v), b) if is_lon else (b, np.full(n, v))
+            x, y = terrain.from_lonlat(lo, la)
+            lines.append((float(v), np.column_stack([x, y])))
+        out.append(lines)
+    return out[0], out[1]
+
+
+def _edge_crossing(line: np.ndarray, axis: int, at: float) -> float | None:
+    """Where a graticule line crosses ``coordinate[axis] == at`` (the other coordinate), or None."""
+    c = line[:, axis]
+    d = c - at
+    k = np.flatnonzero(np.sign(d[:-1]) * np.sign(d[1:]) <= 0)
+    if not len(k):
+        return None
+    i = int(k[0])
+    w = 0.0 if d[i] == d[i + 1] else d[i] / (d[i] - d[i + 1])
+    return float(line[i, 1 - axis] + w * (line[i + 1, 1 - axis] - line[i, 1 - axis]))
+
+
+def _draw_graticule(ax, terrain, color: str = "0.9") -> None:
+    """Meridians and parallels (dotted), their values as ticks on the top and right axes."""
+    xmin, ymin, xmax, ymax = terrain.grid.bounds
+    meridians, parallels = graticule(terrain)
+    ticks = {"top": ([], []), "right": ([], [])}
+    for lines, side, axis, at, hem in (
+        (meridians, "top", 1, ymax, "EW"),
+        (parallels, "right", 0, xmax, "NS"),
+    ):
+        for v, line in lines:
+            (ln,) = ax.plot(_km(line[:, 0]), _km(line[:, 1]), color=color, ls=(0, (1, 3)), lw=0.7, zorder=1.5)
+            ln.set_gid(f"graticule {'lon' if hem == 'EW' else 'lat'} {v!r}")
+            c = _edge_crossing(line, axis, at)
+            lo, hi = (xmin, xmax) if side == "top" else (ymin, ymax)
+            if c is not None and lo <= c <= hi:
+                ticks[side][0].append(c / 1e3)
+                ticks[side][1].append(degrees_minutes(v, hem))
+    top = ax.secondary_xaxis("top")
+    top.set_xticks(ticks["top"][0], labels=ticks["top"][1], fontsize=7)
+    top.set_xlabel("longitude (WGS 84)", fontsize=8)
+    right = ax.secondary_yaxis("right")
+    right.set_yticks(ticks["right"][0], labels=ticks["right"][1], fontsize=7)
+    right.set_ylabel("latitude (WGS 84)", fontsize=8)
+
+
+def contour_levels(height) -> np.ndarray:
+    """Round contour heights (metres) strictly inside the range of ``height``: 5–10 of them."""
+    from matplotlib.ticker import MaxNLocator
+
+    h = np.asarray(height, dtype=np.float64)
+    lo, hi = float(np.nanmin(h)), float(np.nanmax(h))
+    lv = MaxNLocator(nbins=9, steps=[1, 2, 2.5, 5, 10]).tick_values(lo, hi)
+    return lv[(lv > lo) & (lv < hi)]
+
+
+def _ring_path(poly):
+    """A shapely polygon as one matplotlib path in km: exterior counter-clockwise, holes
+    clockwise (holes stay empty under the nonzero fill rule)."""
+    from matplotlib.path import Path as MPath
+    from shapely.geometry.polygon import orient
+
+    p = orient(poly, 1.0)
+    rings = [p.exterior, *p.interiors]
+    return MPath.make_compound_path(*(MPath(_km(np.asarray(r.coords)[:, :2]), closed=True) for r in rings))
+
+
+def _polygons(geom) -> list:
+    if geom is None or geom.is_empty:
+        return []
+    if geom.geom_type == "Polygon":
+        return [geom]
+    return [p for g in getattr(geom, "geoms", []) for p in _polygons(g)]
+
+
+def _draw_airspace(ax, airspace) -> None:
+    """No-fly zones (hatched red, holes open) and obstacles (masts as a marker in their radius,
+    lines as their wires)."""
+    from matplotlib.patches import Circle, PathPatch
+
+    if airspace is None:
+        return
+    for k, poly in enumerate(_polygons(airspace.no_fly)):
+        patch = PathPatch(
+            _ring_path(poly),
+            facecolor=(0.84, 0.15, 0.16, 0.22),
+            edgecolor="#b2182b",
+            hatch="///",
+            lw=1.2,
+            zorder=2.5,
+            label="no-fly zone" if k == 0 else None,
+        )
+        patch.set_gid("no-fly")
+        ax.add_patch(patch)
+    for k, ob in enumerate(airspace.obstacles):
+        xy = _km(ob.xy)
+        label = "obstacle" if k == 0 else None
+        if ob.kind == "line" and len(xy) > 1:
+            (a,) = ax.plot(xy[:, 0], xy[:, 1], color="k", lw=1.6, ls="-", marker="|", zorder=4, label=label)
+        else:
+            if ob.radius_m > 0:
+                ax.add_patch(
+                    Circle(tuple(xy[0]), ob.radius_m / 1e3, facecolor="none", edgecolor="k", lw=0.8, zorder=4)
+                )
+            (a,) = ax.plot(
+                xy[:1, 0],
+                xy[:1, 1],
+                ls="none",
+                marker="^",
+                ms=7,
+                mfc="#ffd92f",
+                mec="k",
+                zorder=4,
+                label=label,
+            )
+        a.set_gid(f"obstacle {ob.name}")
+
+
+def _draw_sites(ax, sites: dict | None) -> None:
+    """The launch and landing sites (one marker when they are one place)."""
+    if not sites:
+        return
+    launch, landing = sites.get("launch"), sites.get("landing")
+    same = launch is not None and landing is not None and np.allclose(launch, landing)
+    marks = []
+    if launch is not None:
+        marks.append(("launch", launch, "launch and landing" if same else "launch", "P"))
+    if landing is not None and not same:
+        marks.append(("landing", landing, "landing", "X"))
+    for gid, p, label, marker in marks:
+        (a,) = ax.plot(
+            [p[0] / 1e3],
+            [p[1] / 1e3],
+            ls="none",
+            marker=marker,
+            ms=10,
+            mfc="#ff7f00",
+            mec="k",
+            mew=1.0,
+            zorder=6,
+            label=label,
+        )
+        a.set_gid(gid)
+
+
+def map_size(grid) -> tuple[float, float]:
+    """Figure size (inches) of a map of ``grid``: 8 wide, as tall as the equal-aspect map with
+    its titles, lon/lat ticks and the legend under it need."""
+    h = 5.4 * grid.ny / max(grid.nx, 1) + 2.2
+    return (8.0, float(min(max(h, 4.5), 10.5)))
+
+
+def map_legend(fig, ax) -> None:
+    """The map's legend under it, across the figure (the map keeps every pixel)."""
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:
+        fig.legend(
+            handles,
+            labels,
+            loc="outside lower center",
+            ncol=min(5, len(handles)),
+            fontsize=7,
+            facecolor="0.88",
+        )
+
+
+def base_map(
+    fig,
+    ax,
+    terrain,
+    *,
+    airspace=None,
+    sites: dict | None = None,
+    contour_color: str = "0.8",
+    graticule_color: str = "0.9",
+) -> None:
+    """What every map of a mission shows under its own layers: the terrain's contours labelled
+    in metres, the no-fly zones and obstacles, the launch and landing sites, a lon/lat graticule
+    with its values on the top and right axes, and the planning CRS named in the axis labels."""
+    g = terrain.grid
+    xmin, ymin, xmax, ymax = g.bounds
+    k = max(1, math.ceil(max(g.nx, g.ny) / _RASTER_CELLS))
+    h = np.asarray(terrain.height)[::k, ::k]
+    if h.size and min(h.shape) >= 2 and np.isfinite(h).any() and np.nanmax(h) > np.nanmin(h):
+        levels = contour_levels(h)
+        if len(levels):
+            cs = ax.contour(
+                _km(g.xs[::k]),
+                _km(g.ys[::k]),
+                h.T,
+                levels=levels,
+                colors=contour_color,
+                linewidths=0.5,
+                zorder=1.2,
+            )
+            cs.set_gid("contours")
+            ax.clabel(cs, levels=levels, fmt=lambda v: f"{v:.0f} m", fontsize=6.5, inline=True)
+    _draw_airspace(ax, airspace)
+    _draw_sites(ax, sites)
+    ax.set_xlim(xmin / 1e3, xmax / 1e3)
+    ax.set_ylim(ymin / 1e3, ymax / 1e3)
+    ax.set_aspect("equal")
+    ax.ticklabel_format(useOffset=False, style="plain")
+    name = crs_label(g.crs)
+    ax.set_xlabel(f"x east (km, {name})")
+    ax.set_ylabel(f"y north (km, {name.split(' ')[0]})")
+    _draw_graticule(ax, terrain, graticule_color)
+
+
+def mission_figure(
+    terrain,
+    prob=None,
+    zones: Zones | None = None,
+    zigzag: Path2D | None = None,
+    formation: Formation | None = None,
+    *,
+    leader: Path3D | None = None,
+    airspace=None,
+    sites: dict | None = None,
+    title: str = "",
+):
+    """The mission map (paper Fig. 9) as a :class:`~matplotlib.figure.Figure`: probability per
+    km², the labelled contours, zones, medial axes, zigzag, tracks, no-fly zones, obstacles,
+    launch and landing sites, graticule (:func:`base_map`).
+
+    Parameters
+    ----------
+    terrain : Terrain
+        Planning grid; its heights are drawn as contours labelled in metres.
+    prob : array_like, shape (nx, ny), optional
+        Probability mass per planning cell, drawn as probability per km² (:func:`per_km2`), the
+        unit of the viewer page and ``posterior.tif``.
+    zones : Zones, optional
+        Outlines (black) and medial axes (dashed).
+    zigzag : Path2D, optional
+    formation : Formation, optional
+        One coloured ground track per UAV.
+    leader : Path3D, optional
+        The smoothed path, drawn when there is no formation.
+    airspace : Airspace, optional
+        No-fly zones (holes open) and obstacles.
+    sites : dict, optional
+        ``{"launch": (x, y), "landing": (x, y)}``, metres in the planning frame.
+    title : str
+    """
+    g = terrain.grid
+    xmin, ymin, xmax, ymax = g.bounds
+    extent = (xmin / 1e3, xmax / 1e3, ymin / 1e3, ymax / 1e3)
+    fig = new_figure(map_size(g))
+    ax = fig.add_subplot(1, 1, 1)
+    # a raster larger than the figure has pixels is drawn from every k-th cell (what nearest
+    # resampling shows anyway), not copied whole through matplotlib's image and contour stages;
+    # the colour scale is the whole raster's
+    k = max(1, math.ceil(max(g.nx, g.ny) / _RASTER_CELLS))
+    if prob is not None:
+        d = per_km2(prob, g.cell)
+        top = float(np.nanmax(d)) if d.size and np.isfinite(d).any() else 1.0
+        im = ax.imshow(
+            d[::k, ::k].T,
+            origin="lower",
+            extent=extent,
+            cmap="viridis",
+            interpolation="nearest",
+            vmin=0.0,
+            vmax=top if top > 0 else 1.0,
+            zorder=0,
+        )
+        im.set_gid("probability")
+        # beside the map itself (an inset follows the equal-aspect box), past the lat ticks
+        cax = ax.inset_axes([1.2, 0.0, 0.035, 1.0])
+        fig.colorbar(im, cax=cax, label="probability per km²")
+    base_map(fig, ax, terrain, airspace=airspace, sites=sites)
+    if zones is not None:
+        for j, z in enumerate(zones.zones):
+            o = np.asarray(z.outline)
+            ax.plot(_km(o[:, 0]), _km(o[:, 1]), color="k", lw=1.2, label="zone" if j == 0 else None, zorder=3)
+            a = np.asarray(z.axis)
+            if len(a) >= 2:
+                ax.plot(
+                    _km(a[:, 0]),
+                    _km(a[:, 1]),
+                    color="w",
+                    ls="--",
+                    lw=1.2,
+                    label="medial axis" if j == 0 else None,
+                    zorder=3,
+                )
+    if zigzag is not None and len(zigzag.xy) >= 2:
+        _plot_zigzag(ax, zigzag)
+    tracks: list[Any] = list(formation.tracks) if formation is not None else []
+    if not tracks and leader is not None:
+        tracks = [leader]
+    span = 1000.0 * max(extent[1] - extent[0], extent[3] - extent[2])
+    for j, tr in enumerate(tracks):
+        xyz = drawn_points(tr.xyz, span)
+        ax.plot(
+            _km(xyz[:, 0]),
+            _km(xyz[:, 1]),
+            color=COLORS[j % len(COLORS)],
+            lw=1.0,
+            label=getattr(tr, "uav", "leader"),
+            zorder=5,
+        )
+    ax.set_title(title or "mission")
+    map_legend(fig, ax)
+    return fig
+
+
 def plot_mission(
     path_png: str | os.PathLike,
     terrain,
@@ -125,83 +546,15 @@ def plot_mission(
     formation: Formation | None = None,
     *,
     leader: Path3D | None = None,
+    airspace=None,
+    sites: dict | None = None,
     title: str = "",
     overwrite: bool = False,
 ) -> None:
-    """Map of the mission (paper Fig. 9): probability, zones, medial axes, zigzag, tracks.
-
-    Parameters
-    ----------
-    path_png : path-like
-        Output PNG (``mission.png``).
-    terrain : Terrain
-        Planning grid; its heights are drawn as grey contours.
-    prob : array_like, shape (nx, ny), optional
-        Probability (mass or density) on the planning grid, drawn as a colour map.
-    zones : Zones, optional
-        Outlines (black) and medial axes (dashed).
-    zigzag : Path2D, optional
-        The lawnmower path (thin white-edged line).
-    formation : Formation, optional
-        One coloured ground track per UAV.
-    leader : Path3D, optional
-        The smoothed path, drawn when there is no formation.
-    title : str
-    overwrite : bool
-    """
-    g = terrain.grid
-    xmin, ymin, xmax, ymax = g.bounds
-    extent = (xmin / 1e3, xmax / 1e3, ymin / 1e3, ymax / 1e3)
-    fig = new_figure((8.0, 7.0))
-    ax = fig.add_subplot(1, 1, 1)
-    # a raster larger than the figure has pixels is drawn from every k-th cell (what nearest
-    # resampling shows anyway), not copied whole through matplotlib's image and contour stages
-    k = max(1, math.ceil(max(g.nx, g.ny) / _RASTER_CELLS))
-    if prob is not None:
-        p = np.asarray(prob, dtype=np.float64)[::k, ::k]
-        im = ax.imshow(p.T, origin="lower", extent=extent, cmap="viridis", interpolation="nearest")
-        fig.colorbar(im, ax=ax, shrink=0.8, label="probability")
-    h = np.asarray(terrain.height)[::k, ::k]
-    if h.size and np.ptp(h) > 0 and min(h.shape) >= 2:
-        ax.contour(_km(g.xs[::k]), _km(g.ys[::k]), h.T, levels=10, colors="0.5", linewidths=0.5)
-    if zones is not None:
-        for k, z in enumerate(zones.zones):
-            o = np.asarray(z.outline)
-            ax.plot(_km(o[:, 0]), _km(o[:, 1]), color="k", lw=1.2, label="zone" if k == 0 else None)
-            a = np.asarray(z.axis)
-            if len(a) >= 2:
-                ax.plot(
-                    _km(a[:, 0]),
-                    _km(a[:, 1]),
-                    color="w",
-                    ls="--",
-                    lw=1.2,
-                    label="medial axis" if k == 0 else None,
-                )
-    if zigzag is not None and len(zigzag.xy) >= 2:
-        _plot_zigzag(ax, zigzag)
-    tracks: list[Any] = list(formation.tracks) if formation is not None else []
-    if not tracks and leader is not None:
-        tracks = [leader]
-    span = 1000.0 * max(extent[1] - extent[0], extent[3] - extent[2])
-    for k, tr in enumerate(tracks):
-        xyz = drawn_points(tr.xyz, span)
-        ax.plot(
-            _km(xyz[:, 0]),
-            _km(xyz[:, 1]),
-            color=COLORS[k % len(COLORS)],
-            lw=1.0,
-            label=getattr(tr, "uav", "leader"),
-        )
-    ax.set_xlim(extent[0], extent[1])
-    ax.set_ylim(extent[2], extent[3])
-    ax.set_aspect("equal")
-    ax.ticklabel_format(useOffset=False, style="plain")
-    ax.set_xlabel("x (km, planning CRS)")
-    ax.set_ylabel("y (km)")
-    ax.set_title(title or "mission")
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(loc="upper right", fontsize=8, framealpha=0.8)
+    """``mission.png``: :func:`mission_figure` written to ``path_png``."""
+    fig = mission_figure(
+        terrain, prob, zones, zigzag, formation, leader=leader, airspace=airspace, sites=sites, title=title
+    )
     save_figure(fig, path_png, overwrite)
 
 
@@ -278,52 +631,296 @@ def plot_3d(
     save_figure(fig, path_png, overwrite)
 
 
-def _along(xyz: np.ndarray) -> np.ndarray:
-    """Horizontal distance along a path, metres."""
-    return geometry.arc_length(np.asarray(xyz)[:, :2])
+#: A profile of more samples than this is drawn from each bin's extremes (shared by its curves).
+PROFILE_POINTS = 20000
+_PROFILE_BINS = 2500
+
+# the phases shaded on the profile (the survey is left clear)
+_PHASE_SHADES = {
+    TAKEOFF: "0.82",
+    TRANSIT_OUT: "#cfe0f1",
+    RETURN: "#f7dcc0",
+    LANDING: "0.82",
+    GROUND: "0.92",
+}
+
+
+def _profile_index(z: np.ndarray, ground: np.ndarray) -> np.ndarray:
+    """The samples a long profile is drawn from, one index set for all its curves: each bin's
+    first sample and the extremes of the flown altitude and of the ground in it, and the last
+    sample (so the axis ends at the track's length)."""
+    n = len(z)
+    if n <= PROFILE_POINTS:
+        return np.arange(n)
+    edges = np.linspace(0, n, _PROFILE_BINS + 1).astype(int)
+    starts = edges[:-1]
+    keep = [starts, np.array([n - 1])]
+    for v in (z, ground):
+        w = np.where(np.isfinite(v), v, np.nan)
+        # each bin's arg-extremes: the samples sorted by (bin, value), each bin's first
+        b_of = np.repeat(np.arange(len(starts)), np.diff(edges))
+        order = np.lexsort((np.nan_to_num(w, nan=np.inf), b_of))
+        keep.append(order[starts])
+        order = np.lexsort((-np.nan_to_num(w, nan=-np.inf), b_of))
+        keep.append(order[starts])
+    return np.unique(np.concatenate(keep))
+
+
+def _runs(v: np.ndarray) -> list[tuple[int, int, int]]:
+    """Runs of equal values: (value, first index, last index)."""
+    v = np.asarray(v)
+    if not len(v):
+        return []
+    cut = np.flatnonzero(v[1:] != v[:-1]) + 1
+    a = np.concatenate([[0], cut])
+    b = np.concatenate([cut - 1, [len(v) - 1]])
+    return [(int(v[i]), int(i), int(j)) for i, j in zip(a, b)]
+
+
+def ideal_on_track(xy: np.ndarray, ideal: np.ndarray, tol_m: float) -> np.ndarray:
+    """The ideal path's altitude (the lifted zigzag: ground + height AGL under it) at each point
+    of a flown track: that of the nearest ideal sample, NaN where none lies within ``tol_m``.
+
+    The ideal's altitude is a function of its horizontal position only, so the nearest sample
+    gives it where the track crosses the ideal path twice.
+    """
+    from scipy.spatial import cKDTree
+
+    ideal = np.asarray(ideal, dtype=np.float64)
+    if not len(ideal) or not len(xy):
+        return np.full(len(xy), np.nan)
+    d, j = cKDTree(ideal[:, :2]).query(np.asarray(xy, dtype=np.float64)[:, :2])
+    return np.where(d <= tol_m, ideal[j, 2], np.nan)
+
+
+def profile_figure(
+    terrain,
+    track=None,
+    leader: Path3D | None = None,
+    *,
+    min_agl_m: float | None = None,
+    ceiling_agl_m: float | None = None,
+    tube_radius_m: float = 0.0,
+    title: str = "",
+):
+    """Ground, flown altitude and the ideal altitude along the leader's track (paper Fig. 13),
+    every curve against one axis: the horizontal distance flown along the track.
+
+    Parameters
+    ----------
+    terrain : Terrain
+        Ground height under the track (bilinear).
+    track : Track, optional
+        The leader's timed track (the CSV's rows); with ``phase`` (a mission from a launch
+        site) the whole flight is drawn, take-off, transit, return and landing shaded and the
+        sorties marked. Without it the smoothed ``leader`` path is the track.
+    leader : Path3D, optional
+        Its ``ideal`` (the lifted zigzag) is drawn on the track's axis where the track surveys:
+        :func:`ideal_on_track` within ``tube_radius_m`` plus two cells.
+    min_agl_m, ceiling_agl_m : float, optional
+        The floor (ground + min AGL, dashed) and the airspace ceiling (ground + ceiling, dotted).
+    tube_radius_m : float
+    title : str
+    """
+    if track is not None:
+        xyz = np.asarray(track.xyz, dtype=np.float64)
+        phase = None if track.phase is None else np.asarray(track.phase)
+        sortie = None if track.sortie is None else np.asarray(track.sortie)
+    elif leader is not None:
+        xyz = np.asarray(leader.xyz, dtype=np.float64)
+        phase = sortie = None
+    else:
+        raise ValueError("a profile needs a track or a leader path")
+    s = geometry.arc_length(xyz[:, :2]) if len(xyz) else np.zeros(0)
+    ground = terrain.height_at(xyz[:, 0], xyz[:, 1])
+    ideal = None
+    if leader is not None and len(np.asarray(leader.ideal)):
+        ideal = ideal_on_track(xyz, leader.ideal, tube_radius_m + 2.0 * terrain.grid.cell)
+        if phase is not None:
+            ideal = np.where(phase == SURVEY, ideal, np.nan)
+    idx = _profile_index(xyz[:, 2], ground)
+    x = _km(s[idx])
+    fig = new_figure((10.0, 4.8))
+    ax = fig.add_subplot(1, 1, 1)
+    g = ground[idx]
+    low = float(np.nanmin(g)) - 10.0 if len(g) and np.isfinite(g).any() else 0.0
+    fill = ax.fill_between(x, g, low, color="#c8b48c", label="terrain", zorder=1)
+    fill.set_gid("terrain")
+    (a,) = ax.plot(x, g, color="#8c6d3f", lw=0.6, zorder=1.5)
+    a.set_gid("ground")
+    if min_agl_m is not None:
+        (a,) = ax.plot(
+            x, g + min_agl_m, color="#8c564b", ls="--", lw=0.8, label=f"floor: terrain + {min_agl_m:g} m"
+        )
+        a.set_gid("floor")
+    if ceiling_agl_m is not None:
+        (a,) = ax.plot(
+            x, g + ceiling_agl_m, color="k", ls=":", lw=0.9, label=f"ceiling: terrain + {ceiling_agl_m:g} m"
+        )
+        a.set_gid("ceiling")
+    if ideal is not None and np.isfinite(ideal).any():
+        (a,) = ax.plot(x, ideal[idx], color="#1f77b4", lw=0.8, label="ideal (lifted zigzag)", zorder=3)
+        a.set_gid("ideal")
+    (a,) = ax.plot(x, xyz[idx, 2], color="#d62728", lw=1.1, label="flown (leader)", zorder=4)
+    a.set_gid("flown")
+    if phase is not None and len(s):
+        seen = set()
+        for p, i, j in _runs(phase):
+            if p not in _PHASE_SHADES or s[j] <= s[i]:
+                continue
+            name = PHASES[p] if PHASES[p] != "transit" else "transit out"
+            ax.axvspan(
+                s[i] / 1e3,
+                s[j] / 1e3,
+                color=_PHASE_SHADES[p],
+                lw=0,
+                zorder=0.5,
+                label=name if name not in seen else None,
+            )
+            seen.add(name)
+        if seen:
+            ax.axvspan(0.0, 0.0, facecolor="white", edgecolor="0.6", lw=0.6, label="survey (unshaded)")
+    n_sorties = 0
+    if sortie is not None and len(s):
+        runs = _runs(sortie)
+        n_sorties = len(runs)
+        for k, (num, i, _j) in enumerate(runs):
+            if k:
+                ln = ax.axvline(
+                    s[i] / 1e3, color="0.3", ls="-.", lw=0.9, label="sortie start" if k == 1 else None
+                )
+                ln.set_gid(f"sortie {num}")
+            ax.text(
+                s[i] / 1e3,
+                1.0,
+                f" sortie {num}",
+                transform=ax.get_xaxis_transform(),
+                fontsize=7,
+                va="top",
+                ha="left",
+                color="0.25",
+            )
+    if len(x):
+        ax.set_xlim(0.0, max(float(x[-1]), 1e-3))
+    ax.set_ylim(bottom=low)
+    ax.set_xlabel("horizontal distance flown along the leader's track (km)")
+    ax.set_ylabel("altitude (m)")
+    what = (
+        f"the leader's whole flight ({n_sorties} sortie{'s' if n_sorties != 1 else ''}: take-off, transit, "
+        "survey, return, landing)"
+        if phase is not None
+        else "the leader's height along its track"
+    )
+    ax.set_title(f"{title}: {what}" if title else f"height profile: {what}", fontsize=10)
+    ax.legend(loc="upper right", fontsize=7, ncol=2, framealpha=0.85)
+    return fig
 
 
 def plot_profile(
     path_png: str | os.PathLike,
     terrain,
-    leader: Path3D,
+    leader: Path3D | None = None,
     *,
+    track=None,
     min_agl_m: float | None = None,
+    ceiling_agl_m: float | None = None,
+    tube_radius_m: float = 0.0,
     title: str = "",
     overwrite: bool = False,
 ) -> None:
-    """Terrain, ideal and smooth heights along the path (paper Fig. 13).
-
-    Parameters
-    ----------
-    path_png : path-like
-    terrain : Terrain
-        Ground height under the smooth path (bilinear).
-    leader : Path3D
-        ``xyz`` (smooth path) and ``ideal`` (the lifted zigzag), each against its own horizontal
-        distance flown, km.
-    min_agl_m : float, optional
-        Draws terrain + min_agl_m dashed.
-    """
-    xyz = np.asarray(leader.xyz, dtype=np.float64)
-    s = _along(xyz)
-    ground = terrain.height_at(xyz[:, 0], xyz[:, 1])
-    fig = new_figure((10.0, 4.5))
-    ax = fig.add_subplot(1, 1, 1)
-    ax.fill_between(_km(s), ground, np.nanmin(ground) - 10.0, color="#c8b48c", label="terrain")
-    if min_agl_m is not None:
-        ax.plot(
-            _km(s), ground + min_agl_m, color="#8c564b", ls="--", lw=0.8, label=f"terrain + {min_agl_m:g} m"
-        )
-    ideal = np.asarray(leader.ideal, dtype=np.float64)
-    if len(ideal):
-        ax.plot(_km(_along(ideal)), ideal[:, 2], color="#1f77b4", lw=0.8, label="ideal")
-    ax.plot(_km(s), xyz[:, 2], color="#d62728", lw=1.2, label="smooth")
-    ax.set_xlabel("distance along the path (km)")
-    ax.set_ylabel("altitude (m)")
-    ax.set_title(title or "height profile")
-    ax.legend(loc="upper right", fontsize=8)
+    """``profile.png``: :func:`profile_figure` written to ``path_png``."""
+    fig = profile_figure(
+        terrain,
+        track,
+        leader,
+        min_agl_m=min_agl_m,
+        ceiling_agl_m=ceiling_agl_m,
+        tube_radius_m=tube_radius_m,
+        title=title,
+    )
     save_figure(fig, path_png, overwrite)
+
+
+def time_axis(ax, t0: float, t1: float) -> None:
+    """An axis of mission time in ``h:mm`` (:func:`hours_minutes`) with round steps
+    (:func:`_time_step`), from ``t0`` to ``t1`` seconds."""
+    from matplotlib.ticker import FuncFormatter, MultipleLocator
+
+    span = float(t1 - t0)
+    ax.set_xlim(t0, t1 if span > 0 else t0 + 60.0)
+    ax.xaxis.set_major_locator(MultipleLocator(_time_step(max(span, 60.0))))
+    ax.xaxis.set_major_formatter(FuncFormatter(hours_minutes))
+    ax.set_xlabel("mission time (h:mm)")
+
+
+def sortie_lines(ax, bounds, *, label: bool = True) -> None:
+    """Vertical dotted lines at the sortie boundaries (seconds), the first one labelled."""
+    for k, b in enumerate(np.asarray(bounds if bounds is not None else [], dtype=np.float64).ravel()):
+        ln = ax.axvline(
+            b, color="0.4", ls=":", lw=1.0, label="sortie boundary" if (k == 0 and label) else None
+        )
+        ln.set_gid("sortie boundary")
+
+
+_BAND_BINS = 400  # time bins of the speed and distance figures (a bin: ~2 pixels)
+
+
+def _band(ax, t, y, color, label, gid: str) -> None:
+    """Each time bin's minimum to maximum (filled) and its median (a line)."""
+    tc, lo, med, hi = binned(t, y, _BAND_BINS)
+    band = ax.fill_between(tc, lo, hi, color=color, alpha=0.25, lw=0)
+    band.set_gid(f"range {gid}")
+    (ln,) = ax.plot(tc, med, color=color, lw=0.9, label=label)
+    ln.set_gid(f"median {gid}")
+
+
+def _series_span(tracks) -> tuple[float, float]:
+    ts = [np.asarray(tr.t, dtype=np.float64) for tr in tracks if len(tr.t)]
+    if not ts:
+        return 0.0, 60.0
+    return min(float(t[0]) for t in ts), max(float(t[-1]) for t in ts)
+
+
+def distances_figure(
+    formation: Formation,
+    *,
+    min_separation_m: float | None = None,
+    bounds=None,
+    title: str = "",
+):
+    """Distance between every pair of UAVs over mission time (Fig. 20): per time bin its range
+    (filled) and median (line), the minimum separation, the sortie boundaries; time in h:mm.
+
+    Tracks on different time bases are interpolated onto the first track's times.
+    """
+    tracks = list(formation.tracks)
+    fig = new_figure((9.0, 4.5))
+    ax = fig.add_subplot(1, 1, 1)
+    if len(tracks) > 1:
+        # positions are linear between samples: the distances are evaluated at every sample of
+        # the first track and on a regular grid (a wait on the ground is sampled at its ends)
+        t = np.asarray(tracks[0].t, dtype=np.float64)
+        t = np.union1d(t, np.linspace(t[0], t[-1], 4 * _BAND_BINS)) if len(t) > 1 else t
+        pos = [np.stack([np.interp(t, tr.t, tr.xyz[:, k]) for k in range(3)], axis=1) for tr in tracks]
+        c = 0
+        for a in range(len(tracks)):
+            for b in range(a + 1, len(tracks)):
+                d = np.linalg.norm(pos[a] - pos[b], axis=1)
+                name = f"{tracks[a].uav} – {tracks[b].uav}"
+                _band(ax, t, d, COLORS[c % len(COLORS)], f"{name} (median, range shaded)", name)
+                c += 1
+    else:
+        ax.text(0.5, 0.5, "one UAV: no distances", transform=ax.transAxes, ha="center", va="center")
+    if min_separation_m is not None:
+        ax.axhline(min_separation_m, color="k", ls="--", lw=1.0, label=f"minimum {min_separation_m:g} m")
+    sortie_lines(ax, bounds)
+    time_axis(ax, *_series_span(tracks))
+    ax.set_ylabel("distance (m)")
+    ax.set_ylim(bottom=0.0)
+    ax.set_title(title or "distances between UAVs")
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper right", fontsize=7)
+    return fig
 
 
 def plot_distances(
@@ -331,60 +928,28 @@ def plot_distances(
     formation: Formation,
     *,
     min_separation_m: float | None = None,
+    bounds=None,
     title: str = "",
     overwrite: bool = False,
 ) -> None:
-    """Distance between every pair of UAVs over time, with the minimum separation (Fig. 20).
-
-    Tracks on different time bases are interpolated onto the first track's times.
-    """
-    tracks = list(formation.tracks)
-    fig = new_figure((9.0, 4.5))
-    ax = fig.add_subplot(1, 1, 1)
-    if tracks:
-        t = np.asarray(tracks[0].t, dtype=np.float64)
-        pos = [np.stack([np.interp(t, tr.t, tr.xyz[:, k]) for k in range(3)], axis=1) for tr in tracks]
-        c = 0
-        for a in range(len(tracks)):
-            for b in range(a + 1, len(tracks)):
-                d = np.linalg.norm(pos[a] - pos[b], axis=1)
-                ax.plot(
-                    *minmax(t, d),
-                    color=COLORS[c % len(COLORS)],
-                    lw=1.0,
-                    label=f"{tracks[a].uav} – {tracks[b].uav}",
-                )
-                c += 1
-    if min_separation_m is not None:
-        ax.axhline(min_separation_m, color="k", ls="--", lw=1.0, label=f"minimum {min_separation_m:g} m")
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("distance (m)")
-    ax.set_ylim(bottom=0.0)
-    ax.set_title(title or "distances between UAVs")
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(loc="upper right", fontsize=8)
+    """``distances.png``: :func:`distances_figure` written to ``path_png``."""
+    fig = distances_figure(formation, min_separation_m=min_separation_m, bounds=bounds, title=title)
     save_figure(fig, path_png, overwrite)
 
 
-def plot_speeds(
-    path_png: str | os.PathLike,
-    formation: Formation,
-    *,
-    envelope=None,
-    title: str = "",
-    overwrite: bool = False,
-) -> None:
-    """Per UAV over time: relative speed (FM² gray level, Fig. 21), planned speed with its limits
-    and vertical rate with the climb and descent limits."""
+def speeds_figure(formation: Formation, *, envelope=None, bounds=None, title: str = ""):
+    """Per UAV over mission time: relative speed (FM² gray level, Fig. 21), planned speed with
+    its limits and vertical rate with the climb and descent limits; per time bin the range
+    (filled) and the median (line), the sortie boundaries; time in h:mm."""
     fig = new_figure((9.0, 8.0))
     ax1 = fig.add_subplot(3, 1, 1)
     ax2 = fig.add_subplot(3, 1, 2, sharex=ax1)
     ax3 = fig.add_subplot(3, 1, 3, sharex=ax1)
     for k, tr in enumerate(formation.tracks):
         col = COLORS[k % len(COLORS)]
-        ax1.plot(*minmax(tr.t, tr.rel_speed), color=col, lw=0.8, label=tr.uav)
-        ax2.plot(*minmax(tr.t, tr.speed_mps), color=col, lw=0.8, label=tr.uav)
-        ax3.plot(*minmax(tr.t, tr.vz_mps), color=col, lw=0.8, label=tr.uav)
+        _band(ax1, tr.t, tr.rel_speed, col, tr.uav, f"rel_speed {tr.uav}")
+        _band(ax2, tr.t, tr.speed_mps, col, tr.uav, f"speed_mps {tr.uav}")
+        _band(ax3, tr.t, tr.vz_mps, col, tr.uav, f"vz_mps {tr.uav}")
     if envelope is not None:
         ax2.axhline(
             envelope.max_speed_mps, color="k", ls="--", lw=1.0, label=f"max {envelope.max_speed_mps:g} m/s"
@@ -415,17 +980,33 @@ def plot_speeds(
             lw=1.0,
             label=f"descent {envelope.max_descent_mps:g} m/s",
         )
+    for ax in (ax1, ax2, ax3):
+        sortie_lines(ax, bounds, label=ax is ax1)
+    time_axis(ax3, *_series_span(formation.tracks))
     ax1.set_ylabel("relative speed")
     ax1.set_ylim(0.0, 1.05)
     ax2.set_ylabel("planned speed (m/s)")
     ax2.set_ylim(bottom=0.0)
     ax3.set_ylabel("vertical rate (m/s)")
-    ax3.set_xlabel("time (s)")
-    ax1.set_title(title or "relative speed, planned speed and vertical rate")
+    what = "relative speed, planned speed and vertical rate (median per time bin, range shaded)"
+    ax1.set_title(f"{title}: {what}" if title else what, fontsize=10)
     for ax in (ax1, ax2, ax3):
         if ax.get_legend_handles_labels()[0]:
-            ax.legend(loc="lower right", fontsize=7, ncol=2)
-    save_figure(fig, path_png, overwrite)
+            ax.legend(loc="lower right", fontsize=7, ncol=3)
+    return fig
+
+
+def plot_speeds(
+    path_png: str | os.PathLike,
+    formation: Formation,
+    *,
+    envelope=None,
+    bounds=None,
+    title: str = "",
+    overwrite: bool = False,
+) -> None:
+    """``speeds.png``: :func:`speeds_figure` written to ``path_png``."""
+    save_figure(speeds_figure(formation, envelope=envelope, bounds=bounds, title=title), path_png, overwrite)
 
 
 def hours_minutes(seconds: float, _pos=None) -> str:
@@ -443,8 +1024,7 @@ def _time_step(span_s: float) -> float:
     return 86400.0 * max(1.0, np.ceil(span_s / 86400.0 / 10))
 
 
-def plot_pos_curve(
-    path_png: str | os.PathLike,
+def pos_curve_figure(
     t,
     pos,
     *,
@@ -455,13 +1035,12 @@ def plot_pos_curve(
     limit_definite=None,
     limit_stone=None,
     title: str = "",
-    overwrite: bool = False,
-) -> None:
-    """Cumulative probability of success POS(t) against mission time (``pos_curve.png``).
+):
+    """Cumulative probability of success POS(t) against mission time (``pos_curve.png``), as
+    a :class:`~matplotlib.figure.Figure`.
 
     Parameters
     ----------
-    path_png : path-like
     t : array_like, shape (m,), seconds since launch, increasing
     pos : array_like, shape (m,), POS (0..1) at ``t`` (:func:`fm2plan.core.detection.pos_curve`)
     sortie_bounds : array_like, shape (k,), seconds, optional
@@ -474,15 +1053,12 @@ def plot_pos_curve(
         The best POS any plan with the same effort could reach by each time (definite-range and
         exponential-law limits, :mod:`fm2plan.coverage.limits`), drawn thin.
     title : str
-    overwrite : bool
 
     Notes
     -----
     POS is drawn in percent as a step function (it only grows when a new cell is seen), with the
     final POS and the 50 %/90 % marks; the time axis is in h:mm.
     """
-    from matplotlib.ticker import FuncFormatter, MultipleLocator
-
     t = np.asarray(t, dtype=np.float64).ravel()
     pos = np.asarray(pos, dtype=np.float64).ravel()
     if t.shape != pos.shape:
@@ -527,20 +1103,26 @@ def plot_pos_curve(
                 label=f"POS {100 * frac:.0f} % at {hours_minutes(tm)}",
             )
             ax.plot([tm], [y], "o", color=col, ms=4)
-        span = float(t[-1] - t[0])
-        ax.set_xlim(t[0], t[-1] if span > 0 else t[0] + 60.0)
-        ax.xaxis.set_major_locator(MultipleLocator(_time_step(max(span, 60.0))))
+        time_axis(ax, float(t[0]), float(t[-1]))
     else:
         ax.text(0.5, 0.5, "no timed track", transform=ax.transAxes, ha="center", va="center")
-    for k, b in enumerate(
-        np.asarray(sortie_bounds if sortie_bounds is not None else [], dtype=np.float64).ravel()
-    ):
-        ax.axvline(b, color="0.4", ls=":", lw=1.0, label="sortie boundary" if k == 0 else None)
-    ax.xaxis.set_major_formatter(FuncFormatter(hours_minutes))
-    ax.set_xlabel("mission time (h:mm)")
+        time_axis(ax, 0.0, 60.0)
+    sortie_lines(ax, sortie_bounds)
     ax.set_ylabel("POS (%)")
     ax.grid(True, color="0.9", lw=0.6)
     ax.set_title(title or "probability of success over time")
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="lower right", fontsize=8)
-    save_figure(fig, path_png, overwrite)
+    return fig
+
+
+def plot_pos_curve(
+    path_png: str | os.PathLike,
+    t,
+    pos,
+    *,
+    overwrite: bool = False,
+    **kw,
+) -> None:
+    """``pos_curve.png``: :func:`pos_curve_figure` (same keywords) written to ``path_png``."""
+    save_figure(pos_curve_figure(t, pos, **kw), path_png, overwrite)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["COLORS", "minmax"]
+__all__ = ["COLORS", "binned", "minmax"]
 
 COLORS = ("#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf")
 
@@ -30,3 +30,41 @@ def minmax(t: np.ndarray, y: np.ndarray, bins: int = 1500) -> tuple[np.ndarray, 
     hi = np.maximum.reduceat(y, edges[:-1])
     tt = t[(edges[:-1] + edges[1:]) // 2]
     return np.repeat(tt, 2), np.column_stack([lo, hi]).ravel()
+
+
+def binned(t, y, bins: int = 400) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A long series summarised per time bin: each bin's middle time, minimum, median and
+    maximum (what a band plot of a five-hour series draws instead of a solid band of lines).
+
+    Parameters
+    ----------
+    t : array_like, shape (n,), seconds, increasing
+    y : array_like, shape (n,)
+        A value that holds from its sample to the next (a segment's speed, a rate): a bin
+        without a sample (a UAV on the ground between sorties is sampled at the ends of its
+        wait only) gets the last value before it.
+    bins : int
+        Equal time bins over ``t[0]..t[-1]``.
+
+    Returns
+    -------
+    tc, lo, med, hi : ndarray, shape (bins,), float64 (shape (n,) and the samples themselves when
+    ``n <= 1``)
+    """
+    t = np.asarray(t, dtype=np.float64).ravel()
+    y = np.asarray(y, dtype=np.float64).ravel()
+    n = len(t)
+    if n <= 1 or not t[-1] > t[0]:
+        return t, y, y, y
+    edges = np.linspace(t[0], t[-1], bins + 1)
+    cut = np.searchsorted(t, edges, side="left")
+    cut[0], cut[-1] = 0, n
+    lo, med, hi = np.empty(bins), np.empty(bins), np.empty(bins)
+    for b in range(bins):
+        a, e = cut[b], cut[b + 1]
+        if e > a:
+            v = y[a:e]
+            lo[b], med[b], hi[b] = v.min(), np.median(v), v.max()
+        else:
+            lo[b] = med[b] = hi[b] = y[max(a - 1, 0)]
+    return 0.5 * (edges[:-1] + edges[1:]), lo, med, hi

@@ -233,30 +233,63 @@ def _render_top(mission: Mission, tr, stage: Path) -> None:
 
 
 def plot_teams(path_png, mission: Mission, tr) -> None:
-    """Sectors filled and tracks drawn in each team's colour over the probability."""
+    """``mission.png`` of the whole operation: :func:`teams_figure` written to ``path_png``."""
     from fm2plan.io import plots
+
+    plots.save_figure(teams_figure(mission, tr), path_png, True)
+
+
+def teams_figure(mission: Mission, tr):
+    """Sectors filled and tracks drawn in each team's colour over the probability per km², on
+    the mission map's base (:func:`fm2plan.io.plots.base_map`: labelled contours, no-fly zones,
+    obstacles, graticule, the CRS named), each team's launch site marked in its colour."""
+    import matplotlib
+
+    from fm2plan.io import plots
+    from fm2plan.io.figures import sites_of
 
     terrain = tr.inputs.terrain
     g = terrain.grid
     xmin, ymin, xmax, ymax = g.bounds
-    fig = plots.new_figure((8.0, 7.0))
+    fig = plots.new_figure(plots.map_size(g))
     ax = fig.add_subplot(1, 1, 1)
-    prob = tr.results[0].prob
-    ax.imshow(
-        np.asarray(prob).T,
+    d = plots.per_km2(tr.results[0].prob, g.cell)
+    top = float(np.nanmax(d)) if d.size and np.isfinite(d).any() else 1.0
+    im = ax.imshow(
+        d.T,
         origin="lower",
         extent=(xmin / 1e3, xmax / 1e3, ymin / 1e3, ymax / 1e3),
         cmap="Greys",
         alpha=0.6,
+        vmin=0.0,
+        vmax=top if top > 0 else 1.0,
+        zorder=0,
     )
-    import matplotlib
-
+    im.set_gid("probability")
+    fig.colorbar(im, cax=ax.inset_axes([1.2, 0.0, 0.035, 1.0]), label="probability per km²")
+    plots.base_map(
+        fig,
+        ax,
+        terrain,
+        airspace=getattr(tr.inputs, "airspace", None),
+        contour_color="0.55",
+        graticule_color="0.35",
+    )
     colours = matplotlib.colormaps["tab10"]
     for k, (s, r, team) in enumerate(zip(tr.sectors, tr.results, mission.teams)):
         c = colours(k % 10)
-        for z in s.zones.zones:
-            ax.fill(z.outline[:, 0] / 1e3, z.outline[:, 1] / 1e3, color=c, alpha=0.25, lw=0)
-            ax.plot(z.outline[:, 0] / 1e3, z.outline[:, 1] / 1e3, color=c, lw=1.0)
+        for j, z in enumerate(s.zones.zones):
+            (patch,) = ax.fill(
+                z.outline[:, 0] / 1e3,
+                z.outline[:, 1] / 1e3,
+                color=c,
+                alpha=0.25,
+                lw=0,
+                label=f"{team.name} sector" if j == 0 else None,
+                zorder=2,
+            )
+            patch.set_gid(f"sector {team.name}")
+            ax.plot(z.outline[:, 0] / 1e3, z.outline[:, 1] / 1e3, color=c, lw=1.0, zorder=2)
         for i, t in enumerate(r.formation.tracks):
             ax.plot(
                 t.xyz[:, 0] / 1e3,
@@ -264,10 +297,22 @@ def plot_teams(path_png, mission: Mission, tr) -> None:
                 color=c,
                 lw=0.6 if i else 0.9,
                 label=f"{team.name} ({len(r.formation.tracks)} UAVs)" if i == 0 else None,
+                zorder=5,
             )
-    ax.set_xlabel("x (km)")
-    ax.set_ylabel("y (km)")
-    ax.set_aspect("equal")
-    ax.legend(loc="best", fontsize=8)
+        site = sites_of(mission.team_mission(k), terrain).get("launch")
+        if site is not None:
+            (a,) = ax.plot(
+                [site[0] / 1e3],
+                [site[1] / 1e3],
+                ls="none",
+                marker="P",
+                ms=10,
+                mfc=c,
+                mec="k",
+                zorder=6,
+                label=f"{team.name} launch",
+            )
+            a.set_gid(f"launch {team.name}")
     ax.set_title(f"{mission.name}: {len(mission.teams)} teams")
-    plots.save_figure(fig, path_png, True)
+    plots.map_legend(fig, ax)
+    return fig
