@@ -327,11 +327,13 @@ def _draw_airspace(ax, airspace) -> None:
         xy = _km(ob.xy)
         label = "obstacle" if k == 0 else None
         if ob.kind == "line" and len(xy) > 1:
-            (a,) = ax.plot(xy[:, 0], xy[:, 1], color="k", lw=1.6, ls="-", marker="|", zorder=4, label=label)
+            (a,) = ax.plot(xy[:, 0], xy[:, 1], color="k", lw=1.6, ls="-", marker="|", zorder=6.5, label=label)
         else:
             if ob.radius_m > 0:
                 ax.add_patch(
-                    Circle(tuple(xy[0]), ob.radius_m / 1e3, facecolor="none", edgecolor="k", lw=0.8, zorder=4)
+                    Circle(
+                        tuple(xy[0]), ob.radius_m / 1e3, facecolor="none", edgecolor="k", lw=0.8, zorder=6.5
+                    )
                 )
             (a,) = ax.plot(
                 xy[:1, 0],
@@ -341,7 +343,7 @@ def _draw_airspace(ax, airspace) -> None:
                 ms=7,
                 mfc="#ffd92f",
                 mec="k",
-                zorder=4,
+                zorder=6.5,
                 label=label,
             )
         a.set_gid(f"obstacle {ob.name}")
@@ -740,7 +742,7 @@ def profile_figure(
             ideal = np.where(phase == SURVEY, ideal, np.nan)
     idx = _profile_index(xyz[:, 2], ground)
     x = _km(s[idx])
-    fig = new_figure((10.0, 4.8))
+    fig = new_figure((10.0, 5.2))
     ax = fig.add_subplot(1, 1, 1)
     g = ground[idx]
     low = float(np.nanmin(g)) - 10.0 if len(g) and np.isfinite(g).any() else 0.0
@@ -812,7 +814,8 @@ def profile_figure(
         else "the leader's height along its track"
     )
     ax.set_title(f"{title}: {what}" if title else f"height profile: {what}", fontsize=10)
-    ax.legend(loc="upper right", fontsize=7, ncol=2, framealpha=0.85)
+    handles, labels = ax.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=min(5, len(handles)), fontsize=7)
     return fig
 
 
@@ -894,7 +897,7 @@ def distances_figure(
     Tracks on different time bases are interpolated onto the first track's times.
     """
     tracks = list(formation.tracks)
-    fig = new_figure((9.0, 4.5))
+    fig = new_figure((10.0, 4.5))
     ax = fig.add_subplot(1, 1, 1)
     if len(tracks) > 1:
         # positions are linear between samples: the distances are evaluated at every sample of
@@ -919,7 +922,7 @@ def distances_figure(
     ax.set_ylim(bottom=0.0)
     ax.set_title(title or "distances between UAVs")
     if ax.get_legend_handles_labels()[0]:
-        ax.legend(loc="upper right", fontsize=7)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
     return fig
 
 
@@ -941,7 +944,7 @@ def speeds_figure(formation: Formation, *, envelope=None, bounds=None, title: st
     """Per UAV over mission time: relative speed (FM² gray level, Fig. 21), planned speed with
     its limits and vertical rate with the climb and descent limits; per time bin the range
     (filled) and the median (line), the sortie boundaries; time in h:mm."""
-    fig = new_figure((9.0, 8.0))
+    fig = new_figure((10.0, 8.0))
     ax1 = fig.add_subplot(3, 1, 1)
     ax2 = fig.add_subplot(3, 1, 2, sharex=ax1)
     ax3 = fig.add_subplot(3, 1, 3, sharex=ax1)
@@ -992,7 +995,7 @@ def speeds_figure(formation: Formation, *, envelope=None, bounds=None, title: st
     ax1.set_title(f"{title}: {what}" if title else what, fontsize=10)
     for ax in (ax1, ax2, ax3):
         if ax.get_legend_handles_labels()[0]:
-            ax.legend(loc="lower right", fontsize=7, ncol=3)
+            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
     return fig
 
 

@@ -464,23 +464,27 @@ class _Page:
         data = []
         if s is not None and s.prob is not None:
             self.layers["probability"] = "probability"
+            # per km², as mission.png and posterior.tif: each node holds its block's probability
+            dx = float(s.x_m[1] - s.x_m[0]) if len(s.x_m) > 1 else 1.0
+            dy = float(s.y_m[1] - s.y_m[0]) if len(s.y_m) > 1 else dx
+            density = s.prob / np.float32(abs(dx * dy) / 1e6)
             data.append(
                 {
                     "type": "heatmap",
                     "name": "probability",
                     "x": _typed(s.x_m / 1e3),
                     "y": _typed(s.y_m / 1e3),
-                    "z": _typed(s.prob.T),
+                    "z": _typed(density.T),
                     "colorscale": _PROB,
                     "zsmooth": False,
                     "colorbar": {
-                        "title": {"text": "probability<br>per cell"},
+                        "title": {"text": "probability<br>per km²"},
                         "thickness": 10,
                         "len": 0.6,
                         "x": 1.0,
                         "xpad": 4,
                     },
-                    "hovertemplate": "probability %{z:.2e}<extra></extra>",
+                    "hovertemplate": "probability %{z:.3g} per km²<extra></extra>",
                     "meta": {"layer": "probability"},
                 }
             )
