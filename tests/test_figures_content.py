@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 import yaml
 
-from fm2plan.io import figures, outputs, plots
+from fm2plan.io import figures, maps, outputs, plots
 from tests import golden
 
 # the golden DEM's planning frame (tests/golden.py: UTM 19N, 316.0-318.2 km E, 4902.8-4904.6 km N)
@@ -136,7 +136,7 @@ def _lines(ax, prefix: str) -> list:
 
 def _mission_fig(p: Planned):
     d = p.data
-    return plots.mission_figure(
+    return maps.mission_figure(
         d["terrain"],
         d["prob"],
         d["zones"],

@@ -582,7 +582,7 @@ PNG = b"\x89PNG\r\n\x1a\n"
 
 
 def test_plots_are_valid_and_deterministic(tmp_path, scene):
-    from fm2plan.io import plots
+    from fm2plan.io import maps, plots
 
     g, terr, form = scene
     zones = make_zones(g)
@@ -590,7 +590,7 @@ def test_plots_are_valid_and_deterministic(tmp_path, scene):
     tr = form.tracks[0]
     leader = Path3D(xyz=tr.xyz, agl=tr.agl, ideal=tr.xyz + [0, 0, 5.0], nz=4)
     for k in (1, 2):
-        plots.plot_mission(tmp_path / f"m{k}.png", terr, prob, zones, make_zigzag(g), form)
+        maps.plot_mission(tmp_path / f"m{k}.png", terr, prob, zones, make_zigzag(g), form)
         plots.plot_3d(tmp_path / f"d{k}.png", terr, form)
         plots.plot_profile(tmp_path / f"p{k}.png", terr, leader, min_agl_m=30.0)
         plots.plot_distances(tmp_path / f"s{k}.png", form, min_separation_m=20.0)

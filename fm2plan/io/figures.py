@@ -135,11 +135,11 @@ def draw(data: dict, stage: Path, curve=None) -> None:
     """The figures of :func:`figure_data` into the folder ``stage`` (:data:`PLOTS` names);
     ``curve`` (a callable giving the POS curve section, e.g. waiting for it) replaces
     ``data["curve"]``, asked for only when the other figures are drawn."""
-    from fm2plan.io import plots
+    from fm2plan.io import maps, plots
 
     stage = Path(stage)
     terrain, form, leader, title = data["terrain"], data["formation"], data["leader"], data["title"]
-    plots.plot_mission(
+    maps.plot_mission(
         stage / "mission.png",
         terrain,
         data["prob"],

@@ -1,5 +1,6 @@
 """What the PNG figures (:mod:`fm2plan.io.plots`) and the viewer page (:mod:`fm2plan.io.viewer`)
-draw alike: the UAVs' colours and the decimation of a long time series.
+draw alike: the UAVs' colours and the decimation of a long time series (:func:`minmax`, the
+page's), and its summary per time bin (:func:`binned`, the figures' median and range bands).
 
 Both the figures and the page colour UAV ``k`` with ``COLORS[k % len(COLORS)]``, so a crew sees
 the same colour for a UAV on paper and on screen.

@@ -241,19 +241,19 @@ def plot_teams(path_png, mission: Mission, tr) -> None:
 
 def teams_figure(mission: Mission, tr):
     """Sectors filled and tracks drawn in each team's colour over the probability per km², on
-    the mission map's base (:func:`fm2plan.io.plots.base_map`: labelled contours, no-fly zones,
+    the mission map's base (:func:`fm2plan.io.maps.base_map`: labelled contours, no-fly zones,
     obstacles, graticule, the CRS named), each team's launch site marked in its colour."""
     import matplotlib
 
-    from fm2plan.io import plots
+    from fm2plan.io import maps, plots
     from fm2plan.io.figures import sites_of
 
     terrain = tr.inputs.terrain
     g = terrain.grid
     xmin, ymin, xmax, ymax = g.bounds
-    fig = plots.new_figure(plots.map_size(g))
+    fig = plots.new_figure(maps.map_size(g))
     ax = fig.add_subplot(1, 1, 1)
-    d = plots.per_km2(tr.results[0].prob, g.cell)
+    d = maps.per_km2(tr.results[0].prob, g.cell)
     top = float(np.nanmax(d)) if d.size and np.isfinite(d).any() else 1.0
     im = ax.imshow(
         d.T,
@@ -267,7 +267,7 @@ def teams_figure(mission: Mission, tr):
     )
     im.set_gid("probability")
     fig.colorbar(im, cax=ax.inset_axes([1.2, 0.0, 0.035, 1.0]), label="probability per km²")
-    plots.base_map(
+    maps.base_map(
         fig,
         ax,
         terrain,
@@ -314,5 +314,5 @@ def teams_figure(mission: Mission, tr):
             )
             a.set_gid(f"launch {team.name}")
     ax.set_title(f"{mission.name}: {len(mission.teams)} teams")
-    plots.map_legend(fig, ax)
+    maps.map_legend(fig, ax)
     return fig
