@@ -293,7 +293,7 @@ def _draw_sites(ax, sites: dict | None) -> None:
 def map_size(grid) -> tuple[float, float]:
     """Figure size (inches) of a map of ``grid``: 8 wide, as tall as the equal-aspect map with
     its titles, lon/lat ticks and the legend under it need."""
-    h = 5.4 * grid.ny / max(grid.nx, 1) + 2.2
+    h = 5.4 * grid.ny / max(grid.nx, 1) + 2.0
     return (8.0, float(min(max(h, 4.5), 10.5)))
 
 

@@ -322,7 +322,9 @@ def profile_figure(
         )
         a.set_gid("ceiling")
     if ideal is not None and np.isfinite(ideal).any():
-        (a,) = ax.plot(x, ideal[idx], color="#1f77b4", lw=0.8, label="ideal (lifted zigzag)", zorder=3)
+        (a,) = ax.plot(
+            x, ideal[idx], color="#1f77b4", lw=0.8, ls=(0, (4, 2)), label="ideal (lifted zigzag)", zorder=5
+        )
         a.set_gid("ideal")
     (a,) = ax.plot(x, xyz[idx, 2], color="#d62728", lw=1.1, label="flown (leader)", zorder=4)
     a.set_gid("flown")
@@ -471,7 +473,7 @@ def distances_figure(
             for b in range(a + 1, len(tracks)):
                 d = np.linalg.norm(pos[a] - pos[b], axis=1)
                 name = f"{tracks[a].uav} – {tracks[b].uav}"
-                _band(ax, t, d, COLORS[c % len(COLORS)], f"{name} (median, range shaded)", name)
+                _band(ax, t, d, COLORS[c % len(COLORS)], name, name)
                 c += 1
     else:
         ax.text(0.5, 0.5, "one UAV: no distances", transform=ax.transAxes, ha="center", va="center")
@@ -481,9 +483,11 @@ def distances_figure(
     time_axis(ax, *_series_span(tracks))
     ax.set_ylabel("distance (m)")
     ax.set_ylim(bottom=0.0)
-    ax.set_title(title or "distances between UAVs")
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
+    what = "distances between UAVs (median per time bin, range shaded)"
+    ax.set_title(f"{title}: {what}" if title else what, fontsize=10)
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:
+        fig.legend(handles, labels, loc="outside lower center", ncol=min(5, len(handles)), fontsize=7)
     return fig
 
 
