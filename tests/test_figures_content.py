@@ -481,3 +481,26 @@ def test_the_teams_map_fills_each_sector_and_marks_each_teams_site(teams):
     assert im.colorbar.ax.get_ylabel() == "probability per km²"
     (cs,) = _by_gid(ax, "contours")
     assert all(re.fullmatch(r"\d+ m", t.get_text()) for t in cs.labelTexts) and cs.labelTexts
+
+
+def test_the_bins_are_each_bins_min_median_max_or_the_value_held_into_an_empty_one():
+    """``style.binned`` (vectorised) against a loop over the bins, on random series with gaps."""
+    from fm2plan.io.style import binned
+
+    rng = np.random.default_rng(5)
+    for trial in range(100):
+        t = np.sort(rng.uniform(0.0, 1000.0, int(rng.integers(2, 300))))
+        if trial % 3 == 0:  # a wait with no sample in it (a battery swap)
+            t = np.concatenate([t[: len(t) // 2], t[len(t) // 2 :] + 5000.0])
+        y = rng.normal(size=len(t))
+        bins = int(rng.integers(1, 80))
+        tc, lo, med, hi = binned(t, y, bins)
+        edges = np.linspace(t[0], t[-1], bins + 1)
+        assert np.allclose(tc, 0.5 * (edges[:-1] + edges[1:]))
+        for k in range(bins):
+            inside = (t >= edges[k]) & ((t < edges[k + 1]) | (k == bins - 1))
+            if inside.any():
+                v = y[inside]
+                assert (lo[k], hi[k]) == (v.min(), v.max()) and math.isclose(med[k], np.median(v)), (trial, k)
+            else:
+                assert lo[k] == med[k] == hi[k] == y[t < edges[k]][-1], (trial, k)

@@ -58,14 +58,19 @@ def binned(t, y, bins: int = 400) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
     if n <= 1 or not t[-1] > t[0]:
         return t, y, y, y
     edges = np.linspace(t[0], t[-1], bins + 1)
-    cut = np.searchsorted(t, edges, side="left")
-    cut[0], cut[-1] = 0, n
+    b = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, bins - 1)
+    ys = y[np.lexsort((y, b))]  # by bin, then by value: each bin's values sorted, in place
+    count = np.bincount(b, minlength=bins)
+    first = np.cumsum(count) - count
+    full = count > 0
     lo, med, hi = np.empty(bins), np.empty(bins), np.empty(bins)
-    for b in range(bins):
-        a, e = cut[b], cut[b + 1]
-        if e > a:
-            v = y[a:e]
-            lo[b], med[b], hi[b] = v.min(), np.median(v), v.max()
-        else:
-            lo[b] = med[b] = hi[b] = y[max(a - 1, 0)]
+    f, c = first[full], count[full]
+    lo[full], hi[full] = ys[f], ys[f + c - 1]
+    med[full] = 0.5 * (ys[f + (c - 1) // 2] + ys[f + c // 2])
+    # an empty bin holds the last value before it (the last sample of the bins before)
+    last = np.maximum.accumulate(np.where(full, np.arange(bins), -1))
+    prev = np.maximum(np.cumsum(count) - 1, 0)  # each bin's last sample in time order
+    held = y[prev[np.maximum(last, 0)]]
+    for a in (lo, med, hi):
+        a[~full] = held[~full]
     return 0.5 * (edges[:-1] + edges[1:]), lo, med, hi
