@@ -218,12 +218,13 @@ def test_the_map_names_the_epsg_code_and_has_a_lon_lat_graticule(sortie, mission
     # the longitudes as ticks on the top axis, where each meridian crosses the map's top edge
     top = [c for c in ax.child_axes if c.get_xlabel().startswith("longitude")][0]
     labels = [t.get_text() for t in top.get_xticklabels()]
-    assert labels and all(re.fullmatch(r"\d+°\d\d(\.\d+)?′W", t) for t in labels), labels
+    form = re.compile(r"(\d+)°(?:(\d\d(?:\.\d+)?)′)?W")
+    assert labels and all(form.fullmatch(t) for t in labels), labels
     ymax = ax.get_ylim()[1] * 1000.0
     for x_km, text in zip(top.get_xticks(), labels):
         lon, _ = transform(CRS, "EPSG:4326", [x_km * 1000.0], [ymax])
-        d, rest = text[:-2].split("°")
-        assert abs(-(int(d) + float(rest) / 60.0) - lon[0]) < 1e-6, text
+        d, minutes = form.fullmatch(text).groups()
+        assert abs(-(int(d) + float(minutes or 0) / 60.0) - lon[0]) < 1e-6, text
 
 
 def test_the_contours_are_labelled_in_metres_within_the_dem(sortie, mission_fig):
@@ -504,3 +505,21 @@ def test_the_bins_are_each_bins_min_median_max_or_the_value_held_into_an_empty_o
                 assert (lo[k], hi[k]) == (v.min(), v.max()) and math.isclose(med[k], np.median(v)), (trial, k)
             else:
                 assert lo[k] == med[k] == hi[k] == y[t < edges[k]][-1], (trial, k)
+
+
+def test_degrees_and_minutes():
+    assert maps.degrees_minutes(-71.3, "EW") == "71°18′W"
+    assert maps.degrees_minutes(88.0, "EW") == "88°E"
+    assert maps.degrees_minutes(44.2625, "NS") == "44°15.75′N"
+    assert maps.degrees_minutes(-35.5, "NS") == "35°30′S"
+
+
+def test_a_crs_without_an_epsg_code_is_named_by_its_wkt():
+    from rasterio.crs import CRS
+
+    tm = "+proj=tmerc +lat_0=0 +lon_0=-71.37 +k=0.99985 +x_0=300000 +y_0=0 +datum=WGS84 +units=m"
+    wkt = CRS.from_proj4(tm).to_wkt()
+    named = re.sub(r'^PROJCS\["[^"]*"', 'PROJCS["Mount Washington grid"', wkt)
+    assert maps.crs_label(named) == "Mount Washington grid, no EPSG code"
+    assert maps.crs_label(wkt) == "planning CRS, no EPSG code"
+    assert maps.crs_label(CRS.from_epsg(32619).to_wkt()) == "EPSG:32619 WGS 84 / UTM zone 19N"

@@ -62,7 +62,8 @@ def _plot_zigzag(ax, zigzag: Path2D) -> None:
 
 def crs_label(crs: str) -> str:
     """The planning CRS as axis labels name it: ``EPSG:32619 WGS 84 / UTM zone 19N``; a CRS
-    without an EPSG code (given as WKT only) by its WKT name, else ``planning CRS``."""
+    without an EPSG code (a national grid given as WKT only) by its WKT name and ``no EPSG
+    code``."""
     import re
 
     from rasterio.crs import CRS
@@ -72,10 +73,9 @@ def crs_label(crs: str) -> str:
     except Exception:  # noqa: BLE001 - a label, never an error
         return "planning CRS"
     m = re.match(r'\s*[A-Z_]+\["([^"]+)"', c.to_wkt())
-    name = m.group(1) if m else ""
+    name = m.group(1) if m and m.group(1).lower() not in ("unknown", "unnamed", "") else "planning CRS"
     epsg = c.to_epsg()
-    code = f"EPSG:{epsg}" if epsg else ""
-    return " ".join(p for p in (code, name) if p) or "planning CRS"
+    return f"EPSG:{epsg} {name}" if epsg else f"{name}, no EPSG code"
 
 
 def per_km2(prob, cell_m: float) -> np.ndarray:
@@ -99,7 +99,7 @@ def _graticule_step(span_deg: float) -> float:
 
 def degrees_minutes(value: float, hemispheres: str) -> str:
     """A longitude or latitude as ``71°18′W`` (``hemispheres``: ``"EW"`` or ``"NS"``), minutes
-    with decimals when the value is not on a whole minute."""
+    with decimals when the value is not on a whole minute, none on a whole degree (``88°E``)."""
     h = hemispheres[0] if value >= 0 else hemispheres[1]
     total = round(abs(value) * 60.0, 4)
     d = int(total // 60)
@@ -111,7 +111,7 @@ def degrees_minutes(value: float, hemispheres: str) -> str:
         if abs(m * 10 - round(m * 10)) < 1e-4
         else f"{m:05.2f}"
     )
-    return f"{d}°{mm}′{h}"
+    return f"{d}°{h}" if mm == "00" else f"{d}°{mm}′{h}"
 
 
 def graticule(terrain, n: int = 64) -> tuple[list, list]:
@@ -350,7 +350,7 @@ def base_map(
     ax.ticklabel_format(useOffset=False, style="plain")
     name = crs_label(g.crs)
     ax.set_xlabel(f"x east (km, {name})")
-    ax.set_ylabel(f"y north (km, {name.split(' ')[0]})")
+    ax.set_ylabel(f"y north (km, {name.split(' ')[0] if name.startswith('EPSG:') else 'same CRS'})")
     _draw_graticule(ax, terrain, graticule_color)
 
 
