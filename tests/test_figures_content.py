@@ -523,3 +523,18 @@ def test_a_crs_without_an_epsg_code_is_named_by_its_wkt():
     assert maps.crs_label(named) == "Mount Washington grid, no EPSG code"
     assert maps.crs_label(wkt) == "planning CRS, no EPSG code"
     assert maps.crs_label(CRS.from_epsg(32619).to_wkt()) == "EPSG:32619 WGS 84 / UTM zone 19N"
+
+
+def test_a_landing_site_apart_from_the_launch_has_its_own_marker(sortie):
+    d = dict(sortie.data, sites={"launch": np.array(LAUNCH_M), "landing": np.array(MAST_M) - 300.0})
+    ax = _mission_fig(_with(sortie, d)).axes[0]
+    (launch,) = _lines(ax, "launch")
+    (landing,) = _lines(ax, "landing")
+    assert launch.get_label() == "launch" and landing.get_label() == "landing"
+    assert np.allclose([landing.get_xdata()[0], landing.get_ydata()[0]], (np.array(MAST_M) - 300.0) / 1000.0)
+
+
+def _with(p: Planned, data: dict) -> Planned:
+    q = Planned.__new__(Planned)
+    q.__dict__.update(p.__dict__, data=data)
+    return q
