@@ -22,13 +22,6 @@ from fm2plan.core.model import TRANSIT, Formation, Path2D, Path3D, Zones
 from fm2plan.io.plots import drawn_points, new_figure, save_figure
 from fm2plan.io.style import COLORS
 
-_RASTER_CELLS = 1200  # rasters drawn from at most this many cells across (the map: ~800 px)
-
-
-def _km(v):
-    return np.asarray(v, dtype=np.float64) / 1000.0
-
-
 __all__ = [
     "base_map",
     "contour_levels",
@@ -41,6 +34,12 @@ __all__ = [
     "per_km2",
     "plot_mission",
 ]
+
+_RASTER_CELLS = 1200  # rasters drawn from at most this many cells across (the map: ~800 px)
+
+
+def _km(v):
+    return np.asarray(v, dtype=np.float64) / 1000.0
 
 
 def _plot_zigzag(ax, zigzag: Path2D) -> None:
