@@ -464,6 +464,7 @@ class _Page:
         data = []
         if s is not None and s.prob is not None:
             self.layers["probability"] = "probability"
+            # per km², as mission.png and posterior.tif (Surface.prob_per_km2)
             data.append(
                 {
                     "type": "heatmap",
