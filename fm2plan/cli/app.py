@@ -10,6 +10,7 @@ import typer
 
 from fm2plan.cli import run as _run  # noqa: F401
 from fm2plan.cli import stages as _stages  # noqa: F401
+from fm2plan.cli import update as _update  # noqa: F401
 
 # in the order `fm2plan --help` lists them
 from fm2plan.cli import validate as _validate  # noqa: F401,I001
