@@ -25,16 +25,53 @@ import numpy as np
 from fm2plan.core.model import GROUND, SURVEY, Track
 from fm2plan.errors import InputError
 
-__all__ = ["GROUND_AGL_M", "Debrief", "debrief", "flown_track", "gaps", "track_share_near"]
+__all__ = ["GROUND_AGL_M", "Debrief", "debrief", "flown_track", "flown_tracks", "gaps", "track_share_near"]
 
 GROUND_AGL_M = 2.0  # a flown sample lower than this over the ground is on the ground (not searching)
 GAP_RATIO = 0.5  # a planned cell is a gap when its flown POD is below this share of the planned one
 GAP_MIN_POD = 0.2  # ... and the plan expected at least this POD there
 GAP_MIN_M = 100.0  # shorter stretches of a planned track are not reported
+GAP_S = 5.0  # a log with no fix for longer than this (and 10 median intervals) has a gap there
+
+
+def flown_tracks(flown, terrain, uav: str) -> list[Track]:
+    """A flown log as :class:`Track` pieces on the planning frame, cut where the log has a gap.
+
+    A gap (no fix for longer than :data:`GAP_S` and ten times the log's median interval: a lost
+    link, a logger stopped) is not searched: the UAV's path there is not known, and a straight
+    chord across it would credit cells nobody saw.
+    """
+    tr = flown_track(flown, terrain, uav)
+    t = np.asarray(tr.t)
+    if len(t) < 3:
+        return [tr]
+    dt = np.diff(t)
+    pos = dt[dt > 0]
+    limit = max(GAP_S, 10.0 * float(np.median(pos))) if len(pos) else GAP_S
+    cuts = np.flatnonzero(dt > limit) + 1
+    if not len(cuts):
+        return [tr]
+    out = []
+    for a, b in zip(np.r_[0, cuts], np.r_[cuts, len(t)]):
+        sl = slice(int(a), int(b))
+        out.append(
+            Track(
+                uav=uav,
+                t=tr.t[sl],
+                xyz=tr.xyz[sl],
+                agl=tr.agl[sl],
+                rel_speed=tr.rel_speed[sl],
+                speed_mps=tr.speed_mps[sl],
+                vz_mps=tr.vz_mps[sl],
+                phase=tr.phase[sl],
+            )
+        )
+    return out
 
 
 def flown_track(flown, terrain, uav: str) -> Track:
-    """A flown log as a :class:`Track` on the planning frame.
+    """A flown log as a :class:`Track` on the planning frame (gaps bridged by a chord; see
+    :func:`flown_tracks`).
 
     Parameters
     ----------
@@ -106,8 +143,8 @@ class Debrief:
         included): the next search's probability.
     found : float
         The mass found, ``Σ prob POD``: the POS of the flights on the whole input.
-    found_per_track : tuple of float
-        The mass each track alone would have found.
+    found_per_uav : dict of str to float
+        The mass each UAV's tracks alone would have found.
     zones : tuple of dict
         Per zone label: ``label``, ``poa`` (input mass in it), ``pos`` (mass found in it) and
         ``pod`` (``pos / poa``).
@@ -121,7 +158,7 @@ class Debrief:
     pod: np.ndarray
     posterior: np.ndarray
     found: float
-    found_per_track: tuple[float, ...]
+    found_per_uav: dict
     zones: tuple[dict, ...]
     poa_outside_grid: float
     posterior_outside_grid: float
@@ -166,11 +203,12 @@ def debrief(
     post, found = posterior(prob, pod, poa_outside_grid=poa_outside_grid)
     rest = float((prob * (1.0 - pod)).sum()) + float(poa_outside_grid)
     post_out = float(poa_outside_grid) / rest if rest > 0 else 0.0
-    per = []
-    for u in range(len(tracks)):
-        k = passes.uav == u
+    per = {}
+    names = np.array([tr.uav for tr in tracks], dtype=object)
+    for name in dict.fromkeys(tr.uav for tr in tracks):
+        k = np.isin(passes.uav, np.flatnonzero(names == name))
         pu = Passes(passes.shape, passes.cell[k], passes.t[k], passes.p[k], passes.uav[k]).pod()
-        per.append(float((prob * pu).sum()))
+        per[name] = float((prob * pu).sum())
     zones = []
     if zone_labels is not None:
         lab = np.asarray(zone_labels)
@@ -188,7 +226,7 @@ def debrief(
         pod=pod,
         posterior=post,
         found=found,
-        found_per_track=tuple(per),
+        found_per_uav=per,
         zones=tuple(zones),
         poa_outside_grid=float(poa_outside_grid),
         posterior_outside_grid=post_out,

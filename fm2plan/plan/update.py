@@ -44,6 +44,7 @@ __all__ = [
 UPDATE_FILE = "update.json"
 FILES = ("posterior.tif", "pod.tif", UPDATE_FILE, "mission.yaml")
 PARTIAL_SHARE = 0.95  # a log covering less of its planned track than this is partial
+MAX_SPREAD_S = 86_400.0  # logs of one update start within a day of each other
 NEXT_OUTPUT_DIR = "next"  # the next mission's output.dir, relative to the update's folder
 
 
@@ -150,8 +151,8 @@ def read_run_info(folder) -> RunInfo:
 
 def match_uavs(flown, names, uavs) -> list[str]:
     """The UAV of each flown log: its ``--as`` name when given (``names[k]`` not None), else its
-    own name (the file's stem). Raises MissionError naming the log and the plan's UAVs when a name
-    matches none, or when two logs claim one UAV."""
+    own name (the file's stem); a UAV may have several logs (several sorties). Raises InputError
+    naming the log and the plan's UAVs when a name matches none."""
     out = []
     for k, f in enumerate(flown):
         want = names[k] if k < len(names) and names[k] is not None else f.name
@@ -166,8 +167,6 @@ def match_uavs(flown, names, uavs) -> list[str]:
                 "one or give --as",
                 str(f.path),
             )
-        if want in out:
-            raise InputError(f"two flown logs are matched to {want}", str(f.path))
         out.append(want)
     return out
 
@@ -212,6 +211,43 @@ def _input_probability(mission: Mission, inputs) -> tuple[np.ndarray, float]:
     if mission.probability.gaussians is not None:
         res.mixture = fit_stage(mission, inputs)
     return res.input_prob
+
+
+def _check_days(logs) -> None:
+    """Logs that say when they were flown must be of one search: none more than
+    :data:`MAX_SPREAD_S` from the median start of them (the plan itself has no date)."""
+    ep = [(f, f.epoch_s) for f in logs if f.epoch_s is not None]
+    if len(ep) < 2:
+        return
+    mid = float(np.median([e for _, e in ep]))
+    for f, e in ep:
+        if abs(e - mid) > MAX_SPREAD_S:
+            import datetime as dt
+
+            day = dt.datetime.fromtimestamp(e, dt.UTC).strftime("%Y-%m-%d %H:%M")
+            other = dt.datetime.fromtimestamp(mid, dt.UTC).strftime("%Y-%m-%d %H:%M")
+            raise InputError(
+                f"the log starts {day} UTC, the other logs around {other} UTC: a log from another day "
+                "(debrief each day's flights in an update of its own)",
+                str(f.path),
+            )
+
+
+def _carried_outside(mission: Mission) -> float | None:
+    """When the mission's probability raster is an update's ``posterior.tif``: the share of the
+    probability beyond the grid that update left (``update.json``'s ``posterior_outside_grid``;
+    a raster on the grid cannot hold it), else None."""
+    r = mission.probability.raster
+    if r is None:
+        return None
+    upd = Path(r).parent / UPDATE_FILE
+    if Path(r).name != "posterior.tif" or not upd.is_file():
+        return None
+    try:
+        v = json.loads(upd.read_text(encoding="utf-8")).get("posterior_outside_grid")
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError):
+        return None
+    return float(v) if isinstance(v, (int, float)) and 0.0 <= v < 1.0 else None
 
 
 @dataclass(frozen=True)
@@ -271,8 +307,12 @@ def update(mission: Mission, rundir, flown_paths, as_names=None) -> Update:
     if str(run.crs) != str(grid.crs):
         raise MissionError(f"the run was planned in {run.crs}, this mission plans in {grid.crs}", "terrain")
     prob, outside = _input_probability(mission, inputs)
+    carried = _carried_outside(mission)
+    if carried is not None:  # the posterior of an update: the mass beyond the grid it still holds
+        prob, outside = inputs.prob * (1.0 - carried), carried
     sensor = sensor_for(mission)
-    tracks = [D.flown_track(f, terrain, u) for f, u in zip(logs, uav_of)]
+    _check_days(logs)
+    tracks = [tr for f, u in zip(logs, uav_of) for tr in D.flown_tracks(f, terrain, u)]
     labels = _zone_labels(run.zones, grid)
     res = D.debrief(tracks, sensor, terrain, prob, poa_outside_grid=outside, zone_labels=labels)
     planned = [run.planned[u] for u in run.uavs]
@@ -287,36 +327,41 @@ def update(mission: Mission, rundir, flown_paths, as_names=None) -> Update:
     lead = run.planned.get("leader", planned[0])
     holes = D.gaps(lead, res.pod, pod_planned, grid, fxy, fagl, lane)
     per_uav = []
-    for f, tr, u, got in zip(logs, tracks, uav_of, res.found_per_track):
-        a = np.asarray(tr.phase) != GROUND
-        share = D.track_share_near(run.planned[u], np.asarray(tr.xyz)[a, :2], 0.5 * lane)
-        plan_t = np.asarray(run.planned[u].t)
-        per_uav.append(
-            {
-                "uav": u,
-                "file": str(f.path),
-                "source": f.source,
-                "rows": int(len(f.t_s)),
-                "rows_on_grid": int(a.sum()),
-                "duration_s": float(f.t_s[-1] - f.t_s[0]) if len(f.t_s) else 0.0,
-                "planned_duration_s": float(plan_t[-1] - plan_t[0]) if len(plan_t) else 0.0,
-                "planned_share_flown": share,
-                "partial": bool(share < PARTIAL_SHARE),
-                "median_agl_m": float(np.median(np.asarray(tr.agl)[a])) if a.any() else None,
-                "epoch_s": f.epoch_s,
-                "pos": got,
-            }
-        )
-        if share < PARTIAL_SHARE:
-            log.warning(
-                "%s covers %.0f%% of %s's planned track: a partial log (update.json says so)",
-                f.path.name,
-                100 * share,
-                u,
-            )
     for u in run.uavs:
-        if u not in uav_of:
-            per_uav.append({"uav": u, "file": None, "pos": 0.0, "partial": True, "planned_share_flown": 0.0})
+        mine = [k for k, v in enumerate(uav_of) if v == u]
+        plan_t = np.asarray(run.planned[u].t)
+        entry = {
+            "uav": u,
+            "files": [str(logs[k].path) for k in mine],
+            "planned_duration_s": float(plan_t[-1] - plan_t[0]) if len(plan_t) else 0.0,
+        }
+        if not mine:
+            per_uav.append(dict(entry, flown=False, pos=0.0, planned_share_flown=0.0, partial=True))
+            continue
+        pieces = [tr for tr in tracks if tr.uav == u]
+        on = [np.asarray(tr.phase) != GROUND for tr in pieces]
+        xy = np.concatenate([np.asarray(tr.xyz)[m, :2] for tr, m in zip(pieces, on)])
+        agl = np.concatenate([np.asarray(tr.agl)[m] for tr, m in zip(pieces, on)])
+        share = D.track_share_near(run.planned[u], xy, 0.5 * lane)
+        entry.update(
+            flown=True,
+            sources=sorted({logs[k].source for k in mine}),
+            rows=int(sum(len(logs[k].t_s) for k in mine)),
+            rows_searching=int(len(xy)),
+            pieces=len(pieces),
+            duration_s=float(sum(logs[k].t_s[-1] - logs[k].t_s[0] for k in mine)),
+            planned_share_flown=share,
+            partial=bool(share < PARTIAL_SHARE),
+            median_agl_m=float(np.median(agl)) if len(agl) else None,
+            epoch_s=[logs[k].epoch_s for k in mine],
+            pos=res.found_per_uav.get(u, 0.0),
+        )
+        per_uav.append(entry)
+    short = [f"{p['uav']} {100 * p['planned_share_flown']:.0f}%" for p in per_uav if p["partial"]]
+    if short:
+        log.warning(
+            "partial logs (share of the planned track flown): %s; update.json says so", ", ".join(short)
+        )
     zones = (
         [
             dict(z, planned_pos=float((prob[labels == z["label"]] * pod_planned[labels == z["label"]]).sum()))
