@@ -31,7 +31,7 @@ GROUND_AGL_M = 2.0  # a flown sample lower than this over the ground is on the g
 GAP_RATIO = 0.5  # a planned cell is a gap when its flown POD is below this share of the planned one
 GAP_MIN_POD = 0.2  # ... and the plan expected at least this POD there
 GAP_MIN_M = 100.0  # shorter stretches of a planned track are not reported
-GAP_S = 5.0  # a log with no fix for longer than this (and 10 median intervals) has a gap there
+GAP_S = 30.0  # a log with no fix for longer than this (and 10 median intervals) has a gap there
 
 
 def flown_tracks(flown, terrain, uav: str) -> list[Track]:

@@ -171,7 +171,7 @@ def match_uavs(flown, names, uavs) -> list[str]:
     return out
 
 
-def _zone_labels(zones: list, grid) -> np.ndarray | None:
+def zone_labels(zones: list, grid) -> np.ndarray | None:
     """The run's zones (metric features of :func:`fm2plan.io.viewer.folder.read_run`) on ``grid``:
     a cell is in a zone when its centre is inside an odd number of the zone's rings (exterior
     rings and holes alike, of a Polygon or a MultiPolygon), or None without zones."""
@@ -313,7 +313,7 @@ def update(mission: Mission, rundir, flown_paths, as_names=None) -> Update:
     sensor = sensor_for(mission)
     _check_days(logs)
     tracks = [tr for f, u in zip(logs, uav_of) for tr in D.flown_tracks(f, terrain, u)]
-    labels = _zone_labels(run.zones, grid)
+    labels = zone_labels(run.zones, grid)
     res = D.debrief(tracks, sensor, terrain, prob, poa_outside_grid=outside, zone_labels=labels)
     planned = [run.planned[u] for u in run.uavs]
     from fm2plan.coverage.pod import pass_events

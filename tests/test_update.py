@@ -1,0 +1,330 @@
+"""``fm2plan update``: the posterior from what was flown, checked against references that share
+no code with the planner.
+
+The mission is small and real: a tilted plane (nothing blocks the view), a probability raster on
+the DEM's own pixels (so the prior mass of each planning cell is known exactly: the raster's
+value over its sum), the definite-range swath sensor. The flights are the plan's own rows: the
+first half, with GPS noise, a lost link and an early stop. References:
+
+- a Monte-Carlo over targets drawn from the raster (:mod:`tests.mc_pos`), a target found when a
+  flown segment passes within half the swath;
+- the distance of each cell centre from the flown segments (a KD-tree over the densified
+  segments): cells well inside a swath are emptied, cells well outside every swath keep
+  ``prior / (1 - found)``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rasterio
+import yaml
+from rasterio.transform import from_origin
+from scipy.spatial import cKDTree
+from typer.testing import CliRunner
+
+from fm2plan.cli import app
+from tests.mc_pos import draw_targets, found_by_end
+from tests.rasters import write_geotiff
+
+runner = CliRunner()
+
+CRS = "EPSG:32619"
+WEST, NORTH, CELL, NX, NY = 316_000.0, 4_904_600.0, 20.0, 100, 80
+LANE = 80.0
+UAVS = ("leader", "follower-1", "follower-2")
+
+MISSION = {
+    "name": "debrief",
+    "seed": 5,
+    "terrain": {"dem": "dem.tif", "cell_m": CELL, "cell_z_m": 10},
+    "probability": {"raster": "prior.tif", "components": "auto"},
+    "area": {"mass": 0.8},
+    "coverage": {"lane_spacing_m": LANE, "start": None},
+    "flight": {"height_agl_m": 50, "min_agl_m": 25, "max_speed_mps": 10},
+    "smoothing": {"tube_radius_m": 30, "saturation_m": 20},
+    "formation": {"shape": "triangle", "spacing_m": 60, "min_separation_m": 30, "cycle_s": 4},
+    "output": {"dir": "out", "formats": ["geojson", "csv", "posterior"]},
+}
+
+
+def _xy_to_lonlat(x, y):
+    from rasterio.warp import transform
+
+    lon, lat = transform(CRS, "EPSG:4326", list(map(float, x)), list(map(float, y)))
+    return np.asarray(lon), np.asarray(lat)
+
+
+def _lonlat_to_xy(lon, lat):
+    from rasterio.warp import transform
+
+    x, y = transform("EPSG:4326", CRS, list(map(float, lon)), list(map(float, lat)))
+    return np.asarray(x), np.asarray(y)
+
+
+def make_mission(folder: Path) -> Path:
+    """The plane DEM, the two-blob prior on the DEM's pixels and the mission YAML."""
+    folder.mkdir(parents=True, exist_ok=True)
+    t = from_origin(WEST, NORTH, CELL, CELL)
+    x = WEST + CELL * (np.arange(NX) + 0.5)
+    y = NORTH - CELL * (np.arange(NY) + 0.5)
+    X, Y = np.meshgrid(x, y)
+    write_geotiff(
+        folder / "dem.tif", (700.0 + 0.04 * (X - WEST) - 0.02 * (NORTH - Y)).astype(np.float32), CRS, t
+    )
+    u, v = (X - WEST) / (NX * CELL), (NORTH - Y) / (NY * CELL)
+    p = np.exp(-((u - 0.35) ** 2 / 0.012 + (v - 0.4) ** 2 / 0.03)) + 0.7 * np.exp(
+        -((u - 0.7) ** 2 / 0.01 + (v - 0.6) ** 2 / 0.02)
+    )
+    write_geotiff(folder / "prior.tif", p.astype(np.float32), CRS, t)
+    lon, lat = _xy_to_lonlat([WEST + 150.0], [NORTH - NY * CELL + 150.0])
+    m = dict(MISSION, coverage={"lane_spacing_m": LANE, "start": [float(lon[0]), float(lat[0])]})
+    path = folder / "mission.yaml"
+    path.write_text(yaml.safe_dump(m, sort_keys=False))
+    return path
+
+
+def read_rows(path: Path) -> dict[str, np.ndarray]:
+    a = np.genfromtxt(path, delimiter=",", names=True, dtype=None, encoding="utf-8")
+    return {n: np.asarray(a[n], np.float64) for n in a.dtype.names if a[n].dtype.kind in "fiu"}
+
+
+def write_flown(path: Path, t, x, y, alt) -> Path:
+    """fm2plan's CSV columns (x, y and lon, lat of the same points)."""
+    lon, lat = _xy_to_lonlat(x, y)
+    lines = ["t_s,x_m,y_m,lon,lat,alt_m"]
+    lines += ["%.3f,%.3f,%.3f,%.9f,%.9f,%.3f" % r for r in zip(t, x, y, lon, lat, alt)]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def fly(out: Path, folder: Path, *, seed: int, share=(0.0, 0.5), gap=(0.2, 0.25), noise_m: float = 2.0):
+    """Each UAV's rows between ``share`` of its rows, with noise, a lost link over ``gap`` (shares
+    of the rows), as a flown CSV per UAV (named after it) in ``folder``; also each continuous
+    piece as its own CSV under ``folder/pieces`` (the Monte-Carlo's segments)."""
+    rng = np.random.default_rng(seed)
+    files = []
+    for uav in UAVS:
+        r = read_rows(out / f"{uav}.csv")
+        n = len(r["t_s"])
+        a, b = int(share[0] * n), int(share[1] * n)
+        keep = np.zeros(n, bool)
+        keep[a:b] = True
+        g0, g1 = int(gap[0] * n), int(gap[1] * n)
+        cut = a < g0 < b
+        if cut:
+            keep[g0:g1] = False
+        idx = np.flatnonzero(keep)
+        t = r["t_s"][idx]
+        x = r["x_m"][idx] + rng.normal(0, noise_m, len(idx))
+        y = r["y_m"][idx] + rng.normal(0, noise_m, len(idx))
+        z = r["alt_m"][idx] + rng.normal(0, 1.0, len(idx))
+        files.append(write_flown(folder / f"{uav}.csv", t, x, y, z))
+        pieces = np.split(np.arange(len(idx)), np.flatnonzero(np.diff(idx) > 1) + 1)
+        for k, p in enumerate(pieces):
+            write_flown(folder / "pieces" / f"{uav}-{k}.csv", t[p], x[p], y[p], z[p])
+    return files
+
+
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("debrief")
+    m = make_mission(folder)
+    r = runner.invoke(app, ["run", str(m), "-q"])
+    assert r.exit_code == 0, r.output
+    return folder, m, folder / "out"
+
+
+@pytest.fixture(scope="module")
+def first(planned):
+    folder, m, out = planned
+    files = fly(out, folder / "flown1", seed=1)
+    r = runner.invoke(app, ["update", str(m), str(out), "--flown", *map(str, files), "-q"])
+    assert r.exit_code == 0, r.output
+    return out / "update", files
+
+
+def _grid_masses(path: Path) -> np.ndarray:
+    """A GeoTIFF per km² on the 20 m lattice as masses per cell, raster order."""
+    with rasterio.open(path) as src:
+        assert src.crs.to_string() == CRS and src.transform.a == CELL
+        return src.read(1).astype(np.float64) * CELL * CELL / 1e6
+
+
+def _distance_to_flights(pieces: Path) -> np.ndarray:
+    """Distance of each DEM pixel centre (raster order) from the flown segments, metres."""
+    pts = []
+    for p in sorted(pieces.glob("*.csv")):
+        r = read_rows(p)
+        xy = np.column_stack([np.atleast_1d(r["x_m"]), np.atleast_1d(r["y_m"])])
+        for a, b in zip(xy[:-1], xy[1:]):
+            n = max(1, int(np.ceil(np.hypot(*(b - a)) / 1.0)))
+            pts.append(a + np.linspace(0, 1, n + 1)[:, None] * (b - a))
+        pts.append(xy)
+    tree = cKDTree(np.vstack(pts))
+    x = WEST + CELL * (np.arange(NX) + 0.5)
+    y = NORTH - CELL * (np.arange(NY) + 0.5)
+    X, Y = np.meshgrid(x, y)
+    d, _ = tree.query(np.column_stack([X.ravel(), Y.ravel()]))
+    return d.reshape(X.shape)
+
+
+def test_the_mass_found_agrees_with_a_monte_carlo_and_the_posterior_holds_the_rest(planned, first):
+    folder, m, _ = planned
+    upd, _ = first
+    s = json.loads((upd / "update.json").read_text())
+    targets = draw_targets(m, 40_000, CRS, seed=9)
+    mc = found_by_end(targets, folder / "flown1" / "pieces", LANE).mean()
+    assert 0.1 < s["pos"] < 0.9  # half the plan, a gap: some but not all
+    assert s["pos"] == pytest.approx(mc, abs=0.02), (s["pos"], mc)
+    post = _grid_masses(upd / "posterior.tif")
+    assert post.sum() + s["posterior_outside_grid"] == pytest.approx(1.0, abs=1e-5)
+    # a search only takes mass away: before renormalising, no cell holds more than before
+    prior = rasterio.open(folder / "prior.tif").read(1).astype(np.float64)
+    prior /= prior.sum()
+    assert np.all(post * (1.0 - s["pos"]) <= prior * (1 + 1e-6) + 1e-12)
+    assert s["partial"] and all(u["partial"] for u in s["per_uav"])
+    assert all(0.4 < u["planned_share_flown"] < 0.75 for u in s["per_uav"])
+    assert all(u["pieces"] == 2 for u in s["per_uav"])  # the lost link cut each log
+
+
+def test_the_reduction_is_under_the_swaths_and_nothing_changes_far_away(planned, first):
+    folder, _, _ = planned
+    upd, _ = first
+    s = json.loads((upd / "update.json").read_text())
+    prior = rasterio.open(folder / "prior.tif").read(1).astype(np.float64)
+    prior /= prior.sum()
+    post = _grid_masses(upd / "posterior.tif")
+    d = _distance_to_flights(folder / "flown1" / "pieces")
+    half = 0.5 * LANE
+    under = d < half - 1.0
+    far = d > half + 1.0
+    assert under.sum() > 500 and far.sum() > 500
+    assert np.abs(post[under]).max() <= 1e-6 * post.max()
+    np.testing.assert_allclose(post[far], prior[far] / (1.0 - s["pos"]), rtol=2e-6, atol=1e-12)
+    # the found mass is the prior under the swaths (the rim's cells are shared)
+    rim = ~under & ~far
+    assert prior[under].sum() <= s["pos"] <= prior[under].sum() + prior[rim].sum()
+
+
+def test_two_debriefs_compose_into_one(planned, first):
+    folder, m, out = planned
+    upd1, files1 = first
+    files2 = fly(out, folder / "flown2", seed=2, share=(0.5, 0.8), gap=(0.0, 0.0))
+    r = runner.invoke(
+        app, ["update", str(upd1 / "mission.yaml"), str(upd1), "--flown", *map(str, files2), "-q"]
+    )
+    assert r.exit_code == 0, r.output
+    both = folder / "both"
+    args = ["update", str(m), str(out), "--out", str(both), "--flown", *map(str, files1 + files2)]
+    r = runner.invoke(app, [*args, "-q"])
+    assert r.exit_code == 0, r.output
+    chained = upd1 / "update"
+    a = _grid_masses(chained / "posterior.tif")
+    b = _grid_masses(both / "posterior.tif")
+    np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-7 * b.max())
+    s2 = json.loads((chained / "update.json").read_text())
+    s12 = json.loads((both / "update.json").read_text())
+    assert s2["pos_total"] == pytest.approx(s12["pos"], abs=1e-6)
+    assert s12["pos"] > json.loads((upd1 / "update.json").read_text())["pos"]
+    # the next mission is the same mission on the posterior, its paths valid from its folder
+    nxt = yaml.safe_load((upd1 / "mission.yaml").read_text())
+    assert nxt["probability"]["raster"] == "posterior.tif"
+    assert (upd1 / nxt["terrain"]["dem"]).resolve() == (folder / "dem.tif").resolve()
+    assert nxt["formation"] == MISSION["formation"] and nxt["flight"] == MISSION["flight"]
+
+
+def test_the_next_plan_skips_what_was_searched_and_pos_continues(planned, first):
+    folder, m, out = planned
+    upd, files = first
+    r = runner.invoke(app, ["run", str(upd / "mission.yaml"), "-q"])
+    assert r.exit_code == 0, r.output
+    nxt = upd / "next"
+    pod = rasterio.open(upd / "pod.tif").read(1)
+
+    def zone_share_searched(run_dir):
+        from fm2plan.mission import load_mission
+        from fm2plan.plan.team import load_inputs
+        from fm2plan.plan.update import read_run_info, zone_labels
+
+        grid = load_inputs(load_mission(m)).terrain.grid
+        lab = zone_labels(read_run_info(run_dir).zones, grid)[:, ::-1].T  # raster order
+        return float((pod[lab > 0] >= 0.9).mean())
+
+    assert zone_share_searched(out) > 0.3
+    assert zone_share_searched(nxt) < 0.05
+    # the second plan flown in full after the first flights: the POS on the prior is the first's
+    # plus (1 - first) times the second plan's on the posterior
+    f1 = json.loads((upd / "update.json").read_text())["pos"]
+    f2 = json.loads((nxt / "report.json").read_text())["pos_curve"]["final_pos"]
+    plan2 = [str(nxt / f"{u}.csv") for u in UAVS]
+    args = ["update", str(m), str(out), "--out", str(folder / "loop"), "--flown", *map(str, files), *plan2]
+    args += [a for u in UAVS * 2 for a in ("--as", u)]
+    r = runner.invoke(app, [*args, "-q"])
+    assert r.exit_code == 0, r.output
+    combined = json.loads((folder / "loop" / "update.json").read_text())["pos"]
+    assert combined == pytest.approx(f1 + (1.0 - f1) * f2, abs=0.01), (combined, f1, f2)
+
+
+@pytest.mark.parametrize("case", ["unknown-name", "bad-as", "not-a-run", "other-area", "exists"])
+def test_bad_input_is_one_line_and_writes_nothing(planned, first, tmp_path, case):
+    folder, m, out = planned
+    _, files = first
+    r = read_rows(files[0])
+    dest = tmp_path / "u"
+    args = ["update", str(m), str(out), "--out", str(dest), "--flown"]
+    if case == "unknown-name":
+        f = write_flown(tmp_path / "drone7.csv", r["t_s"], r["x_m"], r["y_m"], r["alt_m"])
+        args += [str(f)]
+        want = "leader, follower-1, follower-2"
+    elif case == "bad-as":
+        args += [str(files[0]), "--as", "wingman"]
+        want = "wingman"
+    elif case == "not-a-run":
+        args[2] = str(tmp_path)
+        args += [str(files[0])]
+        want = "not a run"
+    elif case == "other-area":
+        lon, lat = _xy_to_lonlat(r["x_m"], r["y_m"])
+        x, y = _lonlat_to_xy(lon + 1.0, lat)
+        f = write_flown(tmp_path / "leader.csv", r["t_s"], x, y, r["alt_m"])
+        args += [str(f)]
+        want = "another area"
+    else:
+        dest.mkdir()
+        (dest / "update.json").write_text("{}")
+        args += [str(files[0])]
+        want = "--overwrite"
+    res = runner.invoke(app, args)
+    assert res.exit_code == 1, res.output
+    lines = [ln for ln in res.output.splitlines() if ln.startswith("error:")]
+    assert len(lines) == 1 and want in lines[0], res.output
+    if case == "exists":
+        assert sorted(p.name for p in dest.iterdir()) == ["update.json"]
+        assert (dest / "update.json").read_text() == "{}"
+    else:
+        assert not dest.exists()
+
+
+def test_the_same_flight_as_csv_and_as_tlog_gives_the_same_posterior(planned, first, tmp_path):
+    pytest.importorskip("pymavlink")
+    flownlogs = pytest.importorskip("tests.flownlogs")
+    folder, m, out = planned
+    _, files = first
+    tlogs = []
+    for f in files:
+        r = read_rows(f)
+        tlogs.append(
+            flownlogs.write_tlog(tmp_path / f"{f.stem}.tlog", r["t_s"], r["lon"], r["lat"], r["alt_m"])
+        )
+    r = runner.invoke(
+        app, ["update", str(m), str(out), "--out", str(tmp_path / "t"), "--flown", *map(str, tlogs)]
+    )
+    assert r.exit_code == 0, r.output
+    a = _grid_masses(out / "update" / "posterior.tif")
+    b = _grid_masses(tmp_path / "t" / "posterior.tif")
+    assert np.abs(a - b).sum() <= 0.01 * a.sum()
