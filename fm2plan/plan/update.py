@@ -202,7 +202,7 @@ def zone_labels(zones: list, grid) -> np.ndarray | None:
     return np.ascontiguousarray(labels[::-1].T)
 
 
-def _input_probability(mission: Mission, inputs) -> tuple[np.ndarray, float]:
+def input_probability(mission: Mission, inputs) -> tuple[np.ndarray, float]:
     """The probability input on the planning grid as the run measured its search on
     (:attr:`fm2plan.plan.team.Result.input_prob`)."""
     from fm2plan.plan.team import Result, fit_stage
@@ -306,7 +306,7 @@ def update(mission: Mission, rundir, flown_paths, as_names=None) -> Update:
     grid = terrain.grid
     if str(run.crs) != str(grid.crs):
         raise MissionError(f"the run was planned in {run.crs}, this mission plans in {grid.crs}", "terrain")
-    prob, outside = _input_probability(mission, inputs)
+    prob, outside = input_probability(mission, inputs)
     carried = _carried_outside(mission)
     if carried is not None:  # the posterior of an update: the mass beyond the grid it still holds
         prob, outside = inputs.prob * (1.0 - carried), carried
