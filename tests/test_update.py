@@ -328,3 +328,35 @@ def test_the_same_flight_as_csv_and_as_tlog_gives_the_same_posterior(planned, fi
     a = _grid_masses(out / "update" / "posterior.tif")
     b = _grid_masses(tmp_path / "t" / "posterior.tif")
     assert np.abs(a - b).sum() <= 0.01 * a.sum()
+
+
+def test_gaps_say_not_flown_and_not_detected():
+    """A straight planned lane over a row of cells: its first third flown and found, its middle
+    flown over but not detected (too high: the flights' POD there is 0), its last third not flown."""
+    from fm2plan.core.model import Grid, Track
+    from fm2plan.coverage.debrief import gaps
+
+    g = Grid(crs=CRS, x0=5.0, y0=5.0, cell=10.0, nx=90, ny=3)
+    x = np.linspace(5.0, 895.0, 300)
+    n = len(x)
+    lane = Track(
+        "leader",
+        np.arange(n, dtype=float),
+        np.column_stack([x, np.full(n, 15.0), np.full(n, 60.0)]),
+        np.full(n, 60.0),
+        np.ones(n),
+        np.ones(n),
+        np.zeros(n),
+    )
+    want = np.zeros(g.shape)
+    want[:, 1] = 1.0
+    got = np.zeros(g.shape)
+    got[:30, 1] = 1.0
+    fx = np.linspace(5.0, 595.0, 200)  # flown over the first two thirds, 400 m above the ground
+    out = gaps(
+        lane, got, want, g, np.column_stack([fx, np.full(len(fx), 16.0)]), np.full(len(fx), 400.0), 20.0
+    )
+    assert [o["reason"] for o in out] == ["not detected", "not flown"]
+    assert out[0]["xy_start"][0] == pytest.approx(300.0, abs=10) and out[0]["flown_agl_m"] == 400.0
+    assert out[1]["xy_end"][0] == pytest.approx(895.0) and "flown_agl_m" not in out[1]
+    assert sum(o["length_m"] for o in out) == pytest.approx(600.0, abs=15)

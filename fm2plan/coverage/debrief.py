@@ -287,13 +287,15 @@ def gaps(
     list of dict
         Per stretch, in the planned order: ``t_start_s``, ``t_end_s``, ``length_m``,
         ``xy_start``, ``xy_end`` (metres), ``planned_pod`` and ``flown_pod`` (means over its cells),
-        ``reason`` (``not flown`` or ``not detected``) and, when flown, ``flown_agl_m`` (the median
-        height over the ground of the flown samples within half a lane).
+        ``reason`` (``not flown`` or ``not detected``), when flown ``flown_agl_m`` (the median
+        height over the ground of the flown samples within half a lane), and with sorties the
+        ``sortie`` it belongs to.
 
     Notes
     -----
     A planned row is a gap when the plan expected at least :data:`GAP_MIN_POD` in its cell and the
-    flights got less than :data:`GAP_RATIO` of it; consecutive gap rows form a stretch.
+    flights got less than :data:`GAP_RATIO` of it; it is *not detected* when a flown sample came
+    within half a lane of it, else *not flown*; consecutive gap rows of one reason form a stretch.
     """
     from scipy.spatial import cKDTree
 
@@ -313,24 +315,22 @@ def gaps(
         return []
     half = 0.5 * float(lane_spacing_m)
     tree = cKDTree(np.asarray(flown_xy, np.float64)) if len(flown_xy) else None
+    near = np.zeros(len(p), bool)
+    if tree is not None:
+        d, _ = tree.query(p[:, :2], distance_upper_bound=half)
+        near = np.isfinite(d)
+    # 0: fine, 1: not flown, 2: flown over but not detected; a stretch is a run of one code
+    code = np.where(bad, np.where(near, 2, 1), 0)
+    brk = np.flatnonzero(np.diff(code) != 0) + 1
     seg = np.r_[0.0, np.hypot(*np.diff(p[:, :2], axis=0).T)]
-    edges = np.diff(np.r_[0, bad.astype(np.int8), 0])
-    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)  # [a, b)
     out = []
-    for a, b in zip(starts, ends):
+    for a, b in zip(np.r_[0, brk], np.r_[brk, len(p)]):
+        if code[a] == 0:
+            continue
         length = float(seg[a + 1 : b].sum())
         if length < min_length_m:
             continue
         rows = p[a:b, :2]
-        near_agl = np.zeros(0)
-        if tree is not None:
-            hits = tree.query_ball_point(rows, half)
-            idx = np.unique(np.concatenate([np.asarray(h, np.int64) for h in hits])) if len(hits) else []
-            near_agl = np.asarray(flown_agl)[idx] if len(idx) else near_agl
-        flown_share = 0.0
-        if tree is not None:
-            d, _ = tree.query(rows, distance_upper_bound=half)
-            flown_share = float(np.isfinite(d).mean())
         g = {
             "t_start_s": float(t[a]),
             "t_end_s": float(t[b - 1]),
@@ -339,9 +339,13 @@ def gaps(
             "xy_end": [float(rows[-1, 0]), float(rows[-1, 1])],
             "planned_pod": float(want[a:b].mean()),
             "flown_pod": float(got[a:b].mean()),
-            "reason": "not detected" if flown_share >= 0.5 else "not flown",
+            "reason": "not detected" if code[a] == 2 else "not flown",
         }
-        if len(near_agl):
-            g["flown_agl_m"] = float(np.median(near_agl))
+        if code[a] == 2:
+            hits = tree.query_ball_point(rows, half)
+            idx = np.unique(np.concatenate([np.asarray(h, np.int64) for h in hits]))
+            g["flown_agl_m"] = float(np.median(np.asarray(flown_agl)[idx]))
+        if planned.sortie is not None:
+            g["sortie"] = int(np.asarray(planned.sortie)[a])
         out.append(g)
     return out

@@ -99,6 +99,7 @@ def _planned_track(table) -> Track:
         speed_mps=table.col("speed_mps"),
         vz_mps=table.col("vz_mps"),
         phase=phase,
+        sortie=None if table.sortie is None else table.sortie.astype(np.int32),
     )
 
 
