@@ -248,7 +248,12 @@ def track_share_near(planned: Track, xy: np.ndarray, radius_m: float) -> float:
     seg = seg * (on[:-1] & on[1:])
     if seg.sum() <= 0:
         return 0.0
-    d, _ = cKDTree(np.asarray(xy, np.float64)).query(p, distance_upper_bound=radius_m)
+    q = np.asarray(xy, np.float64)
+    # the flown points a step of radius / 8 apart along their path: a tree of fewer points,
+    # the radius widened by that step
+    s = np.r_[0.0, np.cumsum(np.hypot(*np.diff(q, axis=0).T))]
+    keep = np.r_[True, np.diff(np.floor(s / (0.125 * radius_m))) > 0]
+    d, _ = cKDTree(q[keep]).query(p, distance_upper_bound=1.125 * radius_m)
     near = np.isfinite(d)
     return float((seg * (near[:-1] & near[1:])).sum() / seg.sum())
 

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fm2plan.core.model import GROUND, PHASES, SURVEY, Track
+from fm2plan.core.model import GROUND
 from fm2plan.errors import InputError, MissionError, OutputError
 from fm2plan.mission import Mission
 
@@ -81,28 +81,6 @@ class RunInfo:
     previous: dict | None = None
 
 
-def _planned_track(table) -> Track:
-    c = table.columns
-    t = c["t_s"]
-    xyz = np.column_stack([c["x_m"], c["y_m"], c["alt_m"]])
-    phase = None
-    if table.phase is not None:
-        idx = {p: k for k, p in enumerate(PHASES)}
-        phase = np.array([idx.get(str(p), SURVEY) for p in table.phase], np.int8)
-    n = len(t)
-    return Track(
-        uav=table.uav,
-        t=t,
-        xyz=xyz,
-        agl=table.col("agl_m"),
-        rel_speed=np.ones(n),
-        speed_mps=table.col("speed_mps"),
-        vz_mps=table.col("vz_mps"),
-        phase=phase,
-        sortie=None if table.sortie is None else table.sortie.astype(np.int32),
-    )
-
-
 def read_run_info(folder) -> RunInfo:
     """Read a run's (or an earlier update's) folder.
 
@@ -111,7 +89,7 @@ def read_run_info(folder) -> RunInfo:
     InputError
         Not a folder, neither ``report.json`` nor ``update.json`` in it, or a UAV's CSV missing.
     """
-    from fm2plan.io.viewer.folder import read_run
+    from fm2plan.io.planned import read_planned
 
     folder = Path(folder)
     if not folder.is_dir():
@@ -129,23 +107,16 @@ def read_run_info(folder) -> RunInfo:
         raise InputError(
             "not a run's output folder (no report.json) nor an update's (no update.json)", str(folder)
         )
-    viewer_log = logging.getLogger("fm2plan.io.viewer")
-    level = viewer_log.level
-    viewer_log.setLevel(logging.ERROR)  # the page's missing parts are not the update's business
-    try:
-        run = read_run(run_dir)
-    finally:
-        viewer_log.setLevel(level)
-    zones = [f for f in run.features if f.get("kind") == "zone"]
-    planned = {t.uav: _planned_track(t) for t in run.tracks}
+    run = read_planned(run_dir)
+    planned = run.tracks
     return RunInfo(
         folder=folder,
         run_dir=run_dir.resolve(),
         uavs=tuple(planned),
         planned=planned,
         crs=run.crs,
-        name=str(run.report.get("name") or run.name),
-        zones=zones,
+        name=run.name,
+        zones=run.zones,
         previous=previous,
     )
 
@@ -173,7 +144,7 @@ def match_uavs(flown, names, uavs) -> list[str]:
 
 
 def zone_labels(zones: list, grid) -> np.ndarray | None:
-    """The run's zones (metric features of :func:`fm2plan.io.viewer.folder.read_run`) on ``grid``:
+    """The run's zones (metric rings, :func:`fm2plan.io.planned.read_planned`) on ``grid``:
     a cell is in a zone when its centre is inside an odd number of the zone's rings (exterior
     rings and holes alike, of a Polygon or a MultiPolygon), or None without zones."""
     if not zones:
