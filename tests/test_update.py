@@ -180,6 +180,10 @@ def test_the_mass_found_agrees_with_a_monte_carlo_and_the_posterior_holds_the_re
     targets = draw_targets(m, 40_000, CRS, seed=9)
     mc = found_by_end(targets, folder / "flown1" / "pieces", LANE).mean()
     assert 0.1 < s["pos"] < 0.9  # half the plan, a gap: some but not all
+    # the grid, the terrain, the probability and the sensor rebuilt as the run had them: the
+    # planned rows give the run's own POS
+    rep = json.loads((planned[2] / "report.json").read_text())["pos_curve"]
+    assert s["pos_planned"] == pytest.approx(rep["final_pos"], abs=2e-6)
     assert s["pos"] == pytest.approx(mc, abs=0.02), (s["pos"], mc)
     post = _grid_masses(upd / "posterior.tif")
     assert post.sum() + s["posterior_outside_grid"] == pytest.approx(1.0, abs=1e-5)
@@ -360,3 +364,25 @@ def test_gaps_say_not_flown_and_not_detected():
     assert out[0]["xy_start"][0] == pytest.approx(300.0, abs=10) and out[0]["flown_agl_m"] == 400.0
     assert out[1]["xy_end"][0] == pytest.approx(895.0) and "flown_agl_m" not in out[1]
     assert sum(o["length_m"] for o in out) == pytest.approx(600.0, abs=15)
+
+
+def test_a_several_team_run_is_debriefed_by_team_and_uav(planned, tmp_path):
+    folder, m, _ = planned
+    text = yaml.safe_load(m.read_text())
+    text["teams"] = {"count": 2}
+    text["output"]["dir"] = str(tmp_path / "out")
+    tm = folder / "teams.yaml"
+    tm.write_text(yaml.safe_dump(text, sort_keys=False))
+    r = runner.invoke(app, ["run", str(tm), "-q"])
+    assert r.exit_code == 0, r.output
+    out = tmp_path / "out"
+    flown = str(out / "team-1" / "leader.csv")
+    r = runner.invoke(app, ["update", str(tm), str(out), "--flown", flown, "-q"])
+    assert r.exit_code == 1 and "team-1/leader" in r.output  # a bare "leader" is not enough
+    r = runner.invoke(app, ["update", str(tm), str(out), "--flown", flown, "--as", "team-1/leader", "-q"])
+    assert r.exit_code == 0, r.output
+    s = json.loads((out / "update" / "update.json").read_text())
+    assert s["pos_planned"] == pytest.approx(json.loads((out / "report.json").read_text())["pos"], abs=2e-6)
+    assert [u["uav"] for u in s["per_uav"] if u["flown"]] == ["team-1/leader"]
+    assert {g["uav"] for g in s["gaps"]} == {"team-2/leader"}  # team 2 flew nothing
+    assert yaml.safe_load((out / "update" / "mission.yaml").read_text())["teams"] == {"count": 2}

@@ -296,8 +296,13 @@ def update(mission: Mission, rundir, flown_paths, as_names=None) -> Update:
     air = [np.asarray(tr.phase) != GROUND for tr in tracks]
     fxy = np.concatenate([np.asarray(tr.xyz)[a, :2] for tr, a in zip(tracks, air)] or [np.zeros((0, 2))])
     fagl = np.concatenate([np.asarray(tr.agl)[a] for tr, a in zip(tracks, air)] or [np.zeros(0)])
-    lead = run.planned.get("leader", planned[0])
-    holes = D.gaps(lead, res.pod, pod_planned, grid, fxy, fagl, lane)
+    # the leaders fly the lanes (one per team): their planned rows are where the gaps are looked for
+    leaders = [u for u in run.uavs if u == "leader" or u.endswith("/leader")] or [run.uavs[0]]
+    holes = [
+        dict(uav=u, **g)
+        for u in leaders
+        for g in D.gaps(run.planned[u], res.pod, pod_planned, grid, fxy, fagl, lane)
+    ]
     per_uav = []
     for u in run.uavs:
         mine = [k for k, v in enumerate(uav_of) if v == u]
