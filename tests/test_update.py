@@ -386,3 +386,49 @@ def test_a_several_team_run_is_debriefed_by_team_and_uav(planned, tmp_path):
     assert [u["uav"] for u in s["per_uav"] if u["flown"]] == ["team-1/leader"]
     assert {g["uav"] for g in s["gaps"]} == {"team-2/leader"}  # team 2 flew nothing
     assert yaml.safe_load((out / "update" / "mission.yaml").read_text())["teams"] == {"count": 2}
+
+
+def test_a_lane_flown_too_high_is_a_gap_not_detected(planned, tmp_path):
+    """A camera mission (the target must span 10 pixels: a slant range of ~170 m): the first
+    quarter of the plan flown 250 m higher than planned sees nothing there, and update.json says
+    so, with the height flown; the second quarter at the planned height is found as planned."""
+    folder, _, _ = planned
+    text = yaml.safe_load((folder / "mission.yaml").read_text())
+    text["coverage"].pop("lane_spacing_m")
+    text["sensor"] = {"kind": "camera", "hfov_deg": 60, "image_px": 4000, "target_size_m": 0.5, "min_px": 10}
+    text["output"]["dir"] = str(tmp_path / "out")
+    cm = folder / "camera.yaml"
+    cm.write_text(yaml.safe_dump(text, sort_keys=False))
+    r = runner.invoke(app, ["run", str(cm), "-q"])
+    assert r.exit_code == 0, r.output
+    out = tmp_path / "out"
+    logs = {}
+    for up in (0.0, 250.0):
+        files = []
+        for uav in UAVS:
+            rows = read_rows(out / f"{uav}.csv")
+            n = len(rows["t_s"]) // 2
+            alt = rows["alt_m"][:n] + np.where(np.arange(n) < n // 2, up, 0.0)
+            files.append(
+                write_flown(
+                    tmp_path / f"up{up:g}" / f"{uav}.csv",
+                    rows["t_s"][:n],
+                    rows["x_m"][:n],
+                    rows["y_m"][:n],
+                    alt,
+                )
+            )
+        dest = tmp_path / f"u{up:g}"
+        r = runner.invoke(
+            app, ["update", str(cm), str(out), "--out", str(dest), "--flown", *map(str, files), "-q"]
+        )
+        assert r.exit_code == 0, r.output
+        logs[up] = json.loads((dest / "update.json").read_text())
+    low, high = logs[0.0], logs[250.0]
+    assert high["pos"] < 0.8 * low["pos"]
+    reasons = [g["reason"] for g in high["gaps"]]
+    assert "not detected" in reasons and "not flown" in reasons
+    seen = [g for g in high["gaps"] if g["reason"] == "not detected"]
+    assert all(g["flown_agl_m"] > 250.0 for g in seen)
+    assert not [g for g in low["gaps"] if g["reason"] == "not detected"]
+    assert sum(g["length_m"] for g in seen) > 500.0
