@@ -16,6 +16,7 @@ the posterior of all the flights (:mod:`fm2plan.coverage.debrief`).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import os
@@ -284,6 +285,10 @@ def update(mission: Mission, rundir, flown_paths, as_names=None) -> Update:
         prob, outside = inputs.prob * (1.0 - carried), carried
     sensor = sensor_for(mission)
     _check_days(logs)
+    epochs = [f.epoch_s for f in logs]
+    if len(logs) > 1 and all(e is not None for e in epochs):  # one clock: the logs' times since the first
+        first = min(epochs)
+        logs = [dataclasses.replace(f, t_s=f.t_s + (e - first)) for f, e in zip(logs, epochs)]
     tracks = [tr for f, u in zip(logs, uav_of) for tr in D.flown_tracks(f, terrain, u)]
     labels = zone_labels(run.zones, grid)
     res = D.debrief(tracks, sensor, terrain, prob, poa_outside_grid=outside, zone_labels=labels)
