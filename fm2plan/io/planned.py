@@ -19,7 +19,7 @@ import numpy as np
 from fm2plan.core.model import PHASES, SURVEY, Track
 from fm2plan.errors import InputError
 
-__all__ = ["PlannedRun", "read_planned"]
+__all__ = ["PlannedRun", "planned_track", "read_planned"]
 
 _COLUMNS = ("t_s", "x_m", "y_m", "alt_m")
 _ZONE = re.compile(r'"kind"\s*:\s*"zone"')
@@ -49,7 +49,45 @@ class PlannedRun:
     zones: list
 
 
-def _rows(path: Path, uav: str) -> Track:
+def _phase_codes() -> dict[int, int]:
+    """The first two bytes of each phase name (all different) -> its index in PHASES."""
+    return {b[0] * 256 + b[1]: k for k, b in enumerate(p.encode() for p in PHASES)}
+
+
+def _columns(path: Path, header: list[str], cols: list[str], text: str | None):
+    """The ``cols`` of a CSV as float64 columns, and the ``text`` column's phase indexes (or
+    None), by the kernel (:func:`fm2plan._kernels.csvread.read_columns`); None when the text is
+    not fm2plan's plain decimals (then ``numpy.loadtxt`` reads it)."""
+    from fm2plan._kernels.csvread import SKIP, TEXT, read_columns
+
+    buf = np.fromfile(path, dtype=np.uint8)
+    nl = np.flatnonzero(buf == 10)
+    if not len(nl):
+        return None
+    take = np.full(len(header), SKIP, np.int64)
+    for k, c in enumerate(cols):
+        take[header.index(c)] = k
+    if text is not None:
+        take[header.index(text)] = TEXT
+    out = np.empty((len(nl) + 1, len(cols)))
+    codes = np.zeros(len(nl) + 1, np.int32)
+    n = read_columns(buf, int(nl[0]) + 1, take, out, codes)
+    if n < 0:
+        return None
+    phase = None
+    if text is not None:
+        known = _phase_codes()
+        seen, inv = np.unique(codes[:n], return_inverse=True)
+        idx = np.array([known.get(int(c), -1) for c in seen], np.int64)
+        if (idx < 0).any():
+            return None
+        phase = idx[inv].astype(np.int8)
+    return out[:n], phase
+
+
+def planned_track(path: Path, uav: str) -> Track:
+    """One UAV's planned rows from its CSV (``t_s``, ``x_m``, ``y_m``, ``alt_m``, with a launch
+    site ``sortie`` and ``phase``) as a Track; InputError when a column is missing or unreadable."""
     try:
         with open(path, encoding="utf-8") as f:
             header = [h.strip() for h in f.readline().split(",")]
@@ -59,24 +97,22 @@ def _rows(path: Path, uav: str) -> Track:
     if missing:
         raise InputError(f"{path.name} has no column {missing[0]}", str(path))
     cols = list(_COLUMNS) + (["sortie"] if "sortie" in header else [])
-    try:
-        a = np.loadtxt(
-            path,
-            delimiter=",",
-            skiprows=1,
-            usecols=[header.index(c) for c in cols],
-            dtype=np.float64,
-            ndmin=2,
-        )
-        phase = None
-        if "phase" in header:
-            names = np.loadtxt(
-                path, delimiter=",", skiprows=1, usecols=[header.index("phase")], dtype=str, ndmin=1
-            )
-            idx = {p: k for k, p in enumerate(PHASES)}
-            phase = np.array([idx.get(str(p), SURVEY) for p in names], np.int8)
-    except ValueError as e:
-        raise InputError(f"cannot read {path.name}: {e}", str(path)) from None
+    text = "phase" if "phase" in header else None
+    got = _columns(path, header, cols, text)
+    if got is not None:
+        a, phase = got
+    else:
+        try:
+            use = [header.index(c) for c in cols]
+            a = np.loadtxt(path, delimiter=",", skiprows=1, usecols=use, dtype=np.float64, ndmin=2)
+            phase = None
+            if text is not None:
+                k = header.index(text)
+                names = np.loadtxt(path, delimiter=",", skiprows=1, usecols=[k], dtype=str, ndmin=1)
+                idx = {p: k for k, p in enumerate(PHASES)}
+                phase = np.array([idx.get(str(p), SURVEY) for p in names], np.int8)
+        except ValueError as e:
+            raise InputError(f"cannot read {path.name}: {e}", str(path)) from None
     n = len(a)
     nan = np.full(n, np.nan)
     return Track(
@@ -166,7 +202,7 @@ def read_planned(folder) -> PlannedRun:
         p = out / f"{u}.csv"
         if not p.is_file():
             raise InputError(f"{u}.csv not found (the update needs the run's csv format)", str(out))
-        tracks[u] = _rows(p, u)
+        tracks[u] = planned_track(p, u)
     gj = out / "mission.geojson"
     zones = _metric(_zone_features(gj), crs) if gj.is_file() else []
     return PlannedRun(name=name, crs=crs, tracks=tracks, zones=zones)
