@@ -432,3 +432,28 @@ def test_a_lane_flown_too_high_is_a_gap_not_detected(planned, tmp_path):
     assert all(g["flown_agl_m"] > 250.0 for g in seen)
     assert not [g for g in low["gaps"] if g["reason"] == "not detected"]
     assert sum(g["length_m"] for g in seen) > 500.0
+
+
+def test_the_share_of_a_planned_track_flown():
+    from fm2plan.core.model import GROUND, SURVEY, Track
+    from fm2plan.coverage.debrief import track_share_near
+
+    x = np.r_[0.0, 0.0, np.linspace(0.0, 1000.0, 51), 1000.0]
+    n = len(x)
+    phase = np.full(n, SURVEY, np.int8)
+    phase[[0, -1]] = GROUND  # ground time at both ends does not count
+    xyz = np.column_stack([x, np.zeros(n), np.full(n, 50.0)])
+    lane = Track(
+        "leader",
+        np.arange(n, dtype=float),
+        xyz,
+        np.full(n, 50.0),
+        np.ones(n),
+        np.ones(n),
+        np.zeros(n),
+        phase=phase,
+    )
+    flown = np.column_stack([np.linspace(0.0, 300.0, 400), np.full(400, 5.0)])
+    # 0..300 m flown, and the planned points within 20 m of its end: (300 + 20) / 1000
+    assert track_share_near(lane, flown, 20.0) == pytest.approx(0.32, abs=0.005)
+    assert track_share_near(lane, flown + [0.0, 40.0], 20.0) == 0.0  # beside the lane, not on it

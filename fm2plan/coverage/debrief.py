@@ -237,25 +237,32 @@ def debrief(
 
 def track_share_near(planned: Track, xy: np.ndarray, radius_m: float) -> float:
     """Share of ``planned``'s airborne length within ``radius_m`` of any of the points ``xy``
-    (``(n, 2)`` metres): how much of a planned track a flown log covers."""
+    (``(n, 2)`` metres): how much of a planned track a flown log covers.
+
+    Both are thinned to a step of ``radius_m / 8`` along their paths first (a tree of fewer
+    points, fewer queries; the radius widened by the step): a share, not a survey."""
     from scipy.spatial import cKDTree
 
     p = np.asarray(planned.xyz, np.float64)[:, :2]
     if len(p) < 2 or not len(xy):
         return 0.0
-    seg = np.hypot(*np.diff(p, axis=0).T)
+    step = 0.125 * float(radius_m)
     on = np.ones(len(p), bool) if planned.phase is None else np.asarray(planned.phase) != GROUND
-    seg = seg * (on[:-1] & on[1:])
-    if seg.sum() <= 0:
+    seg = np.hypot(*np.diff(p, axis=0).T) * (on[:-1] & on[1:])
+    total = float(seg.sum())
+    if total <= 0:
         return 0.0
+    # the planned airborne length as points every step (each standing for one step of it)
+    s = np.r_[0.0, np.cumsum(seg)]
+    at = np.arange(0.5 * step, total, step) if total > step else np.array([0.5 * total])
+    k = np.clip(np.searchsorted(s, at, side="right") - 1, 0, len(seg) - 1)
+    f = np.where(seg[k] > 0, (at - s[k]) / np.where(seg[k] > 0, seg[k], 1.0), 0.0)
+    pts = p[k] + f[:, None] * (p[k + 1] - p[k])
     q = np.asarray(xy, np.float64)
-    # the flown points a step of radius / 8 apart along their path: a tree of fewer points,
-    # the radius widened by that step
-    s = np.r_[0.0, np.cumsum(np.hypot(*np.diff(q, axis=0).T))]
-    keep = np.r_[True, np.diff(np.floor(s / (0.125 * radius_m))) > 0]
-    d, _ = cKDTree(q[keep]).query(p, distance_upper_bound=1.125 * radius_m)
-    near = np.isfinite(d)
-    return float((seg * (near[:-1] & near[1:])).sum() / seg.sum())
+    sq = np.r_[0.0, np.cumsum(np.hypot(*np.diff(q, axis=0).T))]
+    keep = np.r_[True, np.diff(np.floor(sq / step)) > 0]
+    d, _ = cKDTree(q[keep]).query(pts, distance_upper_bound=radius_m + step)
+    return float(np.isfinite(d).mean())
 
 
 def gaps(
