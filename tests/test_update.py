@@ -274,7 +274,9 @@ def test_the_next_plan_skips_what_was_searched_and_pos_continues(planned, first)
     assert combined == pytest.approx(f1 + (1.0 - f1) * f2, abs=0.01), (combined, f1, f2)
 
 
-@pytest.mark.parametrize("case", ["unknown-name", "bad-as", "not-a-run", "other-area", "exists"])
+@pytest.mark.parametrize(
+    "case", ["unknown-name", "bad-as", "not-a-run", "other-area", "exists", "prior-on-update"]
+)
 def test_bad_input_is_one_line_and_writes_nothing(planned, first, tmp_path, case):
     folder, m, out = planned
     _, files = first
@@ -298,6 +300,10 @@ def test_bad_input_is_one_line_and_writes_nothing(planned, first, tmp_path, case
         f = write_flown(tmp_path / "leader.csv", r["t_s"], x, y, r["alt_m"])
         args += [str(f)]
         want = "another area"
+    elif case == "prior-on-update":
+        args[2] = str(first[0])  # an update's folder, with the mission before it
+        args += [str(files[0])]
+        want = "mission.yaml"
     else:
         dest.mkdir()
         (dest / "update.json").write_text("{}")

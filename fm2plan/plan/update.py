@@ -206,20 +206,22 @@ def _check_days(logs) -> None:
             )
 
 
-def _carried_outside(mission: Mission) -> float | None:
-    """When the mission's probability raster is an update's ``posterior.tif``: the share of the
-    probability beyond the grid that update left (``update.json``'s ``posterior_outside_grid``;
-    a raster on the grid cannot hold it), else None."""
+def _source_update(mission: Mission) -> dict | None:
+    """When the mission's probability raster is an update's ``posterior.tif``: that update's
+    ``update.json`` (its ``posterior_outside_grid``, the share beyond the grid a raster cannot
+    hold, and its ``pos_total``, the chain's POS so far), else None."""
     r = mission.probability.raster
-    if r is None:
+    if r is None or Path(r).name != "posterior.tif":
         return None
     upd = Path(r).parent / UPDATE_FILE
-    if Path(r).name != "posterior.tif" or not upd.is_file():
-        return None
     try:
-        v = json.loads(upd.read_text(encoding="utf-8")).get("posterior_outside_grid")
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError):
+        d = json.loads(upd.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
         return None
+    return d if isinstance(d, dict) else None
+
+
+def _fraction(v) -> float | None:
     return float(v) if isinstance(v, (int, float)) and 0.0 <= v < 1.0 else None
 
 
@@ -280,7 +282,14 @@ def update(mission: Mission, rundir, flown_paths, as_names=None) -> Update:
     if str(run.crs) != str(grid.crs):
         raise MissionError(f"the run was planned in {run.crs}, this mission plans in {grid.crs}", "terrain")
     prob, outside = input_probability(mission, inputs)
-    carried = _carried_outside(mission)
+    source = _source_update(mission)
+    if run.previous is not None and source is None:
+        raise MissionError(
+            f"{run.folder} is an update's folder: debrief against its mission.yaml (the posterior), "
+            "not the mission before it",
+            "probability.raster",
+        )
+    carried = None if source is None else _fraction(source.get("posterior_outside_grid"))
     if carried is not None:  # the posterior of an update: the mass beyond the grid it still holds
         prob, outside = inputs.prob * (1.0 - carried), carried
     sensor = sensor_for(mission)
@@ -352,7 +361,7 @@ def update(mission: Mission, rundir, flown_paths, as_names=None) -> Update:
         if labels is not None
         else []
     )
-    prev_total = None if run.previous is None else run.previous.get("pos_total")
+    prev_total = None if source is None else _fraction(source.get("pos_total"))
     total = res.found if prev_total is None else 1.0 - (1.0 - float(prev_total)) * (1.0 - res.found)
     cell_km2 = grid.cell_area / 1e6
     summary = {
@@ -380,7 +389,7 @@ def update(mission: Mission, rundir, flown_paths, as_names=None) -> Update:
         "gaps": [dict(g, **_lonlat_ends(terrain, g)) for g in holes],
         "partial": any(p.get("partial") for p in per_uav),
         "pos_curve": {"t_s": [round(float(t), 3) for t in res.pos_t_s], "pos": [float(p) for p in res.pos]},
-        "previous": run.previous and {k: run.previous.get(k) for k in ("from", "pos", "pos_total")},
+        "previous": source and {k: source.get(k) for k in ("from", "pos", "pos_total")},
     }
     return Update(mission=mission, run=run, terrain=terrain, result=res, summary=summary)
 
