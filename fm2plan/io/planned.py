@@ -55,34 +55,23 @@ def _phase_codes() -> dict[int, int]:
 
 
 def _columns(path: Path, header: list[str], cols: list[str], text: str | None):
-    """The ``cols`` of a CSV as float64 columns, and the ``text`` column's phase indexes (or
-    None), by the kernel (:func:`fm2plan._kernels.csvread.read_columns`); None when the text is
-    not fm2plan's plain decimals (then ``numpy.loadtxt`` reads it)."""
-    from fm2plan._kernels.csvread import SKIP, TEXT, read_columns
+    """The ``cols`` as float64 columns and the ``text`` column's phase indexes (or None), by
+    :func:`fm2plan.inputs.csvtable.csv_columns`; None when ``numpy.loadtxt`` must read them."""
+    from fm2plan.inputs.csvtable import csv_columns
 
-    buf = np.fromfile(path, dtype=np.uint8)
-    nl = np.flatnonzero(buf == 10)
-    if not len(nl):
+    got = csv_columns(path, header, cols, text)
+    if got is None:
         return None
-    take = np.full(len(header), SKIP, np.int64)
-    for k, c in enumerate(cols):
-        take[header.index(c)] = k
-    if text is not None:
-        take[header.index(text)] = TEXT
-    out = np.empty((len(nl) + 1, len(cols)))
-    codes = np.zeros(len(nl) + 1, np.int32)
-    n = read_columns(buf, int(nl[0]) + 1, take, out, codes)
-    if n < 0:
-        return None
+    values, codes = got
     phase = None
-    if text is not None:
+    if codes is not None:
         known = _phase_codes()
-        seen, inv = np.unique(codes[:n], return_inverse=True)
+        seen, inv = np.unique(codes, return_inverse=True)
         idx = np.array([known.get(int(c), -1) for c in seen], np.int64)
         if (idx < 0).any():
             return None
         phase = idx[inv].astype(np.int8)
-    return out[:n], phase
+    return values, phase
 
 
 def planned_track(path: Path, uav: str) -> Track:
