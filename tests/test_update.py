@@ -463,3 +463,19 @@ def test_the_share_of_a_planned_track_flown():
     # 0..300 m flown, and the planned points within 20 m of its end: (300 + 20) / 1000
     assert track_share_near(lane, flown, 20.0) == pytest.approx(0.32, abs=0.005)
     assert track_share_near(lane, flown + [0.0, 40.0], 20.0) == 0.0  # beside the lane, not on it
+
+
+def test_the_whole_plan_flown_is_credited_what_the_run_reported(planned, tmp_path):
+    """The plan's own rows as the flown logs (lon/lat to 1e-7°, altitudes to the mm): the grid,
+    terrain, probability and sensor rebuilt as the run had them give its reported POS."""
+    _, m, out = planned
+    files = [str(out / f"{u}.csv") for u in UAVS]
+    r = runner.invoke(
+        app, ["update", str(m), str(out), "--out", str(tmp_path / "u"), "--flown", *files, "-q"]
+    )
+    assert r.exit_code == 0, r.output
+    s = json.loads((tmp_path / "u" / "update.json").read_text())
+    rep = json.loads((out / "report.json").read_text())["pos_curve"]
+    assert s["pos"] == pytest.approx(rep["final_pos"], abs=2e-3)
+    assert not s["gaps"] and not s["partial"]
+    assert all(z["pos"] == pytest.approx(z["planned_pos"], abs=2e-3) for z in s["zones"])

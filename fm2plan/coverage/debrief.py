@@ -25,7 +25,16 @@ import numpy as np
 from fm2plan.core.model import GROUND, SURVEY, Track
 from fm2plan.errors import InputError
 
-__all__ = ["GROUND_AGL_M", "Debrief", "debrief", "flown_track", "flown_tracks", "gaps", "track_share_near"]
+__all__ = [
+    "GROUND_AGL_M",
+    "Debrief",
+    "debrief",
+    "flown_track",
+    "flown_tracks",
+    "gaps",
+    "pod_from_posterior",
+    "track_share_near",
+]
 
 GROUND_AGL_M = 2.0  # a flown sample lower than this over the ground is on the ground (not searching)
 GAP_RATIO = 0.5  # a planned cell is a gap when its flown POD is below this share of the planned one
@@ -361,3 +370,27 @@ def gaps(
             g["sortie"] = int(np.asarray(planned.sortie)[a])
         out.append(g)
     return out
+
+
+def pod_from_posterior(prob: np.ndarray, posterior: np.ndarray, found: float) -> np.ndarray:
+    """The POD a search had per cell, from its posterior (Bayes backwards).
+
+    ``posterior = prob (1 - POD) / (1 - found)``, so ``POD = 1 - posterior (1 - found) / prob``;
+    0 where ``prob`` is under 1e-12 of its maximum (no mass to say anything by, and no search
+    finds anything there), clipped to 0..1 (the posterior's float32 rounding).
+
+    Parameters
+    ----------
+    prob : ndarray, shape (nx, ny), float64
+        The probability the search was measured on (cell masses).
+    posterior : ndarray, shape (nx, ny)
+        Its posterior (cell masses).
+    found : float
+        The mass the search found.
+    """
+    prob = np.asarray(prob, np.float64)
+    post = np.asarray(posterior, np.float64)
+    some = prob > 1e-12 * float(prob.max()) if prob.size else np.zeros(prob.shape, bool)
+    pod = np.zeros(prob.shape)
+    pod[some] = 1.0 - post[some] * (1.0 - float(found)) / prob[some]
+    return np.clip(pod, 0.0, 1.0)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -221,6 +222,38 @@ def _source_update(mission: Mission) -> dict | None:
     return d if isinstance(d, dict) else None
 
 
+def _reported_pod(run_dir: Path, grid, prob_run: np.ndarray) -> np.ndarray | None:
+    """The POD the run reported per cell, from its own ``posterior.tif`` and found mass
+    (:func:`fm2plan.coverage.debrief.pod_from_posterior`; ``prob_run``: the probability the run
+    measured its plan on), or None when the run wrote no posterior on this very grid."""
+    from fm2plan.coverage.debrief import pod_from_posterior
+    from fm2plan.inputs.raster import read_band
+
+    tif = run_dir / "posterior.tif"
+    try:
+        rep = json.loads((run_dir / "report.json").read_text(encoding="utf-8"))
+        found = float(rep["pos_curve"]["found_mass"])
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, ValueError):
+        return None
+    if not tif.is_file():
+        return None
+    arr, t, crs, _ = read_band(tif, what="the run's posterior.tif")
+    west = grid.x0 - 0.5 * grid.cell
+    north = grid.y0 + (grid.ny - 0.5) * grid.cell
+    same = (
+        arr.shape == (grid.ny, grid.nx)
+        and math.isclose(t.a, grid.cell)
+        and math.isclose(-t.e, grid.cell)
+        and abs(t.c - west) < 1e-6 * grid.cell
+        and abs(t.f - north) < 1e-6 * grid.cell
+        and crs == grid.crs
+    )
+    if not same:
+        return None
+    post = np.nan_to_num(arr[::-1].T) * (grid.cell_area / 1e6)
+    return pod_from_posterior(prob_run, post, found)
+
+
 def _fraction(v) -> float | None:
     return float(v) if isinstance(v, (int, float)) and 0.0 <= v < 1.0 else None
 
@@ -302,9 +335,11 @@ def update(mission: Mission, rundir, flown_paths, as_names=None) -> Update:
     labels = zone_labels(run.zones, grid)
     res = D.debrief(tracks, sensor, terrain, prob, poa_outside_grid=outside, zone_labels=labels)
     planned = [run.planned[u] for u in run.uavs]
-    from fm2plan.coverage.pod import pass_events
+    pod_planned = _reported_pod(run.run_dir, grid, input_probability(mission, inputs)[0] if carried else prob)
+    if pod_planned is None:  # no posterior.tif of the run on this grid: measure the planned rows
+        from fm2plan.coverage.pod import pass_events
 
-    pod_planned = pass_events(planned, sensor, grid, terrain.height).pod()
+        pod_planned = pass_events(planned, sensor, grid, terrain.height).pod()
     found_planned = float((prob * pod_planned).sum())
     lane = lane_spacing_of(mission)
     air = [np.asarray(tr.phase) != GROUND for tr in tracks]
