@@ -31,7 +31,9 @@ def _plan(name: str, folder: Path):
     from fm2plan.plan import team
 
     m = load_mission(CONFIGS / f"{name}.yaml")
-    m = dataclasses.replace(m, output=dataclasses.replace(m.output, dir=folder, formats=("geojson", "csv")))
+    m = dataclasses.replace(
+        m, output=dataclasses.replace(m.output, dir=folder, formats=("geojson", "csv", "posterior"))
+    )
     res = team.run(m)
     (folder / "run").mkdir()
     outputs.write_outputs(m, res, folder / "run", overwrite=True)

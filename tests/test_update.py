@@ -275,7 +275,8 @@ def test_the_next_plan_skips_what_was_searched_and_pos_continues(planned, first)
 
 
 @pytest.mark.parametrize(
-    "case", ["unknown-name", "bad-as", "not-a-run", "other-area", "exists", "prior-on-update"]
+    "case",
+    ["unknown-name", "bad-as", "not-a-run", "other-area", "exists", "prior-on-update", "backwards", "no-lat"],
 )
 def test_bad_input_is_one_line_and_writes_nothing(planned, first, tmp_path, case):
     folder, m, out = planned
@@ -300,6 +301,16 @@ def test_bad_input_is_one_line_and_writes_nothing(planned, first, tmp_path, case
         f = write_flown(tmp_path / "leader.csv", r["t_s"], x, y, r["alt_m"])
         args += [str(f)]
         want = "another area"
+    elif case == "backwards":
+        t = r["t_s"].copy()
+        t[100:] -= 30.0
+        args += [str(write_flown(tmp_path / "leader.csv", t, r["x_m"], r["y_m"], r["alt_m"]))]
+        want = "backwards"
+    elif case == "no-lat":
+        f = tmp_path / "leader.csv"
+        f.write_text("t_s,lon,alt_m\n0,1,2\n")
+        args += [str(f)]
+        want = "no column lat"
     elif case == "prior-on-update":
         args[2] = str(first[0])  # an update's folder, with the mission before it
         args += [str(files[0])]

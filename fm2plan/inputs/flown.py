@@ -68,25 +68,32 @@ def read_flown(path: Path) -> FlownTrack:
         raise InputError("flown file not found", str(path))
     if path.suffix.lower() != ".csv":
         raise InputError(f"unknown flown-log format {path.suffix!r} (this build reads .csv)", str(path))
+    from fm2plan.inputs.csvtable import csv_columns
+
     try:
-        lines = path.read_text(encoding="utf-8").splitlines()
+        with open(path, encoding="utf-8") as f:
+            first = f.readline()
     except (OSError, UnicodeDecodeError) as e:
         raise InputError(f"cannot read flown file: {e}", str(path)) from None
-    if not lines:
+    if not first.strip():
         raise InputError("flown file is empty", str(path))
-    header = [h.strip() for h in lines[0].split(",")]
+    header = [h.strip() for h in first.split(",")]
     missing = [c for c in _CSV_COLUMNS if c not in header]
     if missing:
         raise InputError(f"flown CSV has no column {missing[0]}", str(path))
-    rows = [ln for ln in lines[1:] if ln.strip() and not ln.lstrip().startswith("#")]
-    if not rows:
+    got = csv_columns(path, header, list(_CSV_COLUMNS))  # plain decimals: the fast path
+    if got is not None:
+        a = got[0]
+    else:
+        try:
+            lines = path.read_text(encoding="utf-8").splitlines()
+            rows = [ln for ln in lines[1:] if ln.strip() and not ln.lstrip().startswith("#")]
+            use = [header.index(c) for c in _CSV_COLUMNS]
+            a = np.loadtxt(rows, delimiter=",", usecols=use, dtype=np.float64, ndmin=2) if rows else None
+        except (OSError, UnicodeDecodeError, ValueError) as e:
+            raise InputError(f"cannot read flown CSV: {e}", str(path)) from None
+    if a is None or not len(a):
         raise InputError("flown CSV has no row", str(path))
-    try:
-        a = np.loadtxt(
-            rows, delimiter=",", usecols=[header.index(c) for c in _CSV_COLUMNS], dtype=np.float64, ndmin=2
-        )
-    except ValueError as e:
-        raise InputError(f"cannot read flown CSV: {e}", str(path)) from None
     if not np.isfinite(a).all():
         raise InputError("flown CSV has a value that is not a finite number", str(path))
     t = a[:, 0]
