@@ -1,11 +1,12 @@
 """``fm2plan update``'s cost: the debrief of half a plan on the demo and on ``mh370_fine``.
 
-For each mission the plan is made in process and its rows written (``csv`` and ``geojson``, what
-``update`` reads) into a temporary folder; the flights are the first half of each UAV's rows. The
-figure is the warm time of :func:`fm2plan.plan.update.update` (rebuilding the grid, terrain and
-probability input, reading the logs and the run, the passes of the flown AND of the planned tracks,
-zones, gaps) plus :func:`~fm2plan.plan.update.write_update` (``posterior.tif``, ``pod.tif``,
-``update.json``, ``mission.yaml``), best of 3 after one run that loads the kernels. Goal: 2 s each.
+For each mission the plan is made in process and its outputs written (``csv``, ``geojson`` and
+``posterior``: what ``update`` reads) into a temporary folder; the flights are the first half of
+each UAV's rows. The figure is the warm time of :func:`fm2plan.plan.update.update` (rebuilding the
+grid, terrain and probability input, reading the logs and the run, the passes of the flown tracks,
+the plan's POD read back from its posterior, zones, gaps) plus
+:func:`~fm2plan.plan.update.write_update` (``posterior.tif``, ``pod.tif``, ``update.json``,
+``mission.yaml``), best of 3 after one run that loads the kernels. Goal: 2 s each.
 
 Run: ``python benchmarks/bench_update.py`` (or through ``run_all.py``; ``--quick``: ``mh370``
 stands in for ``mh370_fine``).
