@@ -235,6 +235,14 @@ def test_two_debriefs_compose_into_one(planned, first):
     s12 = json.loads((both / "update.json").read_text())
     assert s2["pos_total"] == pytest.approx(s12["pos"], abs=1e-6)
     assert s12["pos"] > json.loads((upd1 / "update.json").read_text())["pos"]
+    # what the plan would find of the posterior: the plan's POD (Bayes backwards from the run's
+    # own posterior, computed here) over the first update's posterior
+    prior = rasterio.open(folder / "prior.tif").read(1).astype(np.float64)
+    prior /= prior.sum()
+    found = json.loads((out / "report.json").read_text())["pos_curve"]["found_mass"]
+    pod_plan = np.clip(1.0 - _grid_masses(out / "posterior.tif") * (1.0 - found) / prior, 0.0, 1.0)
+    post1 = _grid_masses(upd1 / "posterior.tif")
+    assert s2["pos_planned"] == pytest.approx(float((post1 * pod_plan).sum()), abs=1e-5)
     # the next mission is the same mission on the posterior, its paths valid from its folder
     nxt = yaml.safe_load((upd1 / "mission.yaml").read_text())
     assert nxt["probability"]["raster"] == "posterior.tif"

@@ -335,8 +335,15 @@ def update(mission: Mission, rundir, flown_paths, as_names=None) -> Update:
     labels = zone_labels(run.zones, grid)
     res = D.debrief(tracks, sensor, terrain, prob, poa_outside_grid=outside, zone_labels=labels)
     planned = [run.planned[u] for u in run.uavs]
-    pod_planned = _reported_pod(run.run_dir, grid, input_probability(mission, inputs)[0] if carried else prob)
-    if pod_planned is None:  # no posterior.tif of the run on this grid: measure the planned rows
+    # the plan's POD as the run reported it, from its posterior and the probability it measured
+    # its plan on: this mission's input as read (without the mass an update carried beyond the
+    # grid); not through an update's folder, whose run was measured on an earlier map
+    pod_planned = None
+    if run.previous is None:
+        pod_planned = _reported_pod(
+            run.run_dir, grid, input_probability(mission, inputs)[0] if carried else prob
+        )
+    if pod_planned is None:  # no posterior.tif of the run on this map and grid: measure the planned rows
         from fm2plan.coverage.pod import pass_events
 
         pod_planned = pass_events(planned, sensor, grid, terrain.height).pod()
