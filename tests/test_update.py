@@ -498,3 +498,30 @@ def test_the_whole_plan_flown_is_credited_what_the_run_reported(planned, tmp_pat
     assert s["pos"] == pytest.approx(rep["final_pos"], abs=2e-3)
     assert not s["gaps"] and not s["partial"]
     assert all(z["pos"] == pytest.approx(z["planned_pos"], abs=2e-3) for z in s["zones"])
+
+
+def test_a_log_from_another_day_is_refused(planned, first, tmp_path):
+    pytest.importorskip("pymavlink")
+    flownlogs = pytest.importorskip("tests.flownlogs")
+    _, m, out = planned
+    _, files = first
+    day = 1_767_225_600.0
+    tlogs = []
+    for f, epoch in zip(files, (day, day + 3600.0, day + 3 * 86_400.0)):
+        r = read_rows(f)
+        tlogs.append(
+            flownlogs.write_tlog(tmp_path / f"{f.stem}.tlog", r["t_s"], r["lon"], r["lat"], r["alt_m"], epoch)
+        )
+    dest = tmp_path / "u"
+    res = runner.invoke(app, ["update", str(m), str(out), "--out", str(dest), "--flown", *map(str, tlogs)])
+    assert res.exit_code == 1
+    lines = [ln for ln in res.output.splitlines() if ln.startswith("error:")]
+    assert len(lines) == 1 and "another day" in lines[0] and "follower-2.tlog" in lines[0], res.output
+    assert not dest.exists()
+    # the first two, an hour apart, are one search: their times on one clock
+    res = runner.invoke(
+        app, ["update", str(m), str(out), "--out", str(dest), "--flown", *map(str, tlogs[:2]), "-q"]
+    )
+    assert res.exit_code == 0, res.output
+    s = json.loads((dest / "update.json").read_text())
+    assert s["pos_curve"]["t_s"][-1] == pytest.approx(3600.0 + read_rows(files[1])["t_s"][-1], abs=1.0)
