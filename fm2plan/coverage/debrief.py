@@ -95,7 +95,8 @@ def flown_track(flown, terrain, uav: str) -> Track:
     -------
     Track
         ``xyz`` in the planning CRS; ``agl`` over the surface; samples below
-        :data:`GROUND_AGL_M` in the ``ground`` phase (they do not search), the others ``survey``.
+        :data:`GROUND_AGL_M` or off the planning grid (a fix at 0, 0) in the ``ground`` phase
+        (they, and the segments that touch them, do not search), the others ``survey``.
 
     Raises
     ------
