@@ -18,7 +18,10 @@ def update(
     ),
     more: list[Path] = typer.Argument(None, help="More flown logs (after --flown).", metavar="[FILE...]"),
     flown: list[Path] = typer.Option(
-        None, "--flown", help="A flown log, one per UAV (fm2plan CSV rows); more may follow.", metavar="FILE"
+        None,
+        "--flown",
+        help="A flown log (a CSV of rows, GPX, .tlog, .bin, .ulg), one per UAV or sortie; more may follow.",
+        metavar="FILE",
     ),
     as_: list[str] = typer.Option(
         None, "--as", help="The UAV of each flown log, in order (default: the file's name).", metavar="UAV"
