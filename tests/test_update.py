@@ -525,3 +525,22 @@ def test_a_log_from_another_day_is_refused(planned, first, tmp_path):
     assert res.exit_code == 0, res.output
     s = json.loads((dest / "update.json").read_text())
     assert s["pos_curve"]["t_s"][-1] == pytest.approx(3600.0 + read_rows(files[1])["t_s"][-1], abs=1.0)
+
+
+def test_a_lost_uav_leaves_the_next_mission_the_others(planned, first, tmp_path):
+    from fm2plan.mission import load_mission
+
+    _, m, out = planned
+    _, files = first
+    dest = tmp_path / "u"
+    args = ["update", str(m), str(out), "--out", str(dest), "--flown", *map(str, files), "-q"]
+    r = runner.invoke(app, [*args, "--uavs", "3"])
+    assert r.exit_code == 1 and "--uavs" in r.output and not dest.exists()
+    r = runner.invoke(app, [*args, "--uavs", "2"])
+    assert r.exit_code == 0, r.output
+    before, after = load_mission(m), load_mission(dest / "mission.yaml")
+    assert after.formation.shape == "custom" and after.offsets == before.offsets[:1]
+    assert after.flight == before.flight and after.probability.raster == (dest / "posterior.tif").resolve()
+    r = runner.invoke(app, [*args, "--uavs", "1", "--overwrite"])
+    assert r.exit_code == 0, r.output
+    assert load_mission(dest / "mission.yaml").offsets == ()

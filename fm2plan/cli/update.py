@@ -27,6 +27,12 @@ def update(
         None, "--as", help="The UAV of each flown log, in order (default: the file's name).", metavar="UAV"
     ),
     out: Path = typer.Option(None, "--out", help="Output folder (default: RUNDIR/update)."),
+    uavs: int = typer.Option(
+        None,
+        "--uavs",
+        min=1,
+        help="UAVs left for the next mission: the leader and the first N-1 followers' slots.",
+    ),
     overwrite: bool = opt.OVERWRITE,
     verbose: bool = opt.VERBOSE,
     quiet: bool = opt.QUIET,
@@ -43,13 +49,17 @@ def update(
         raise typer.BadParameter("give at least one flown log", param_hint="--flown")
     m = load_mission(mission)
     out_dir = Path(out) if out is not None else default_out(rundir)
+    if uavs is not None:  # a bad --uavs before any work
+        from fm2plan.plan.update import next_mission
+
+        next_mission(m, out_dir, uavs=uavs)
     if not overwrite:  # fail before any work when the outputs exist
         from fm2plan.io.staging import check_writable
         from fm2plan.plan.update import FILES
 
         check_writable([out_dir / n for n in FILES], overwrite=False)
     upd = debrief(m, rundir, files, list(as_ or []))
-    write_update(upd, out_dir, overwrite=overwrite)
+    write_update(upd, out_dir, overwrite=overwrite, uavs=uavs)
     s = upd.summary
     if not quiet:
         typer.echo(

@@ -446,11 +446,12 @@ def _lonlat_ends(terrain, g: dict) -> dict:
     }
 
 
-def next_mission(mission: Mission, out_dir: Path) -> str:
+def next_mission(mission: Mission, out_dir: Path, *, uavs: int | None = None) -> str:
     """The next mission's YAML: the mission's own file with ``probability.raster: posterior.tif``
     (its other probability keys but the input's kind kept), every file path rewritten relative to
     ``out_dir`` (where the YAML goes) and ``output.dir: next``; launch, teams and the rest as they
-    were."""
+    were. ``uavs``: the UAVs left (a lost UAV, a battery short): the formation keeps the leader and
+    the first ``uavs - 1`` followers' slots (``shape: custom``, or ``leader-only`` for one)."""
     import yaml
 
     if mission.source is None:
@@ -480,6 +481,20 @@ def next_mission(mission: Mission, out_dir: Path) -> str:
     out = dict(raw.get("output") or {})
     out["dir"] = NEXT_OUTPUT_DIR
     raw["output"] = out
+    if uavs is not None:
+        have = 1 + len(mission.offsets)
+        if not 1 <= uavs < have:
+            raise MissionError(
+                f"--uavs {uavs}: the formation has {have} UAVs; give 1 to {have - 1}", "--uavs"
+            )
+        form = dict(raw.get("formation") or {})
+        if uavs == 1:
+            form["shape"] = "leader-only"
+            form.pop("offsets_m", None)
+        else:
+            form["shape"] = "custom"
+            form["offsets_m"] = [[float(v) for v in o] for o in mission.offsets[: uavs - 1]]
+        raw["formation"] = form
     head = (
         f"# The next search of {mission.name}: written by `fm2plan update` from {src.name}, its probability\n"
         "# the posterior after the flights debriefed in update.json. `fm2plan run mission.yaml` plans it.\n"
@@ -492,17 +507,17 @@ def default_out(rundir) -> Path:
     return Path(rundir) / "update"
 
 
-def write_update(upd: Update, out_dir, *, overwrite: bool = False) -> list[Path]:
+def write_update(upd: Update, out_dir, *, overwrite: bool = False, uavs: int | None = None) -> list[Path]:
     """Write ``posterior.tif``, ``pod.tif``, ``update.json`` and ``mission.yaml`` into ``out_dir``
     together (nothing is written when any of them fails; an existing file is replaced only with
-    ``overwrite``)."""
+    ``overwrite``); ``uavs``: the next mission's formation size (:func:`next_mission`)."""
     from fm2plan.io import geojson
     from fm2plan.io.rasters import write_grid_tif
     from fm2plan.io.staging import check_writable, commit, staged_folder
 
     out_dir = Path(out_dir)
     check_writable([out_dir / n for n in FILES], overwrite=overwrite)
-    text = next_mission(upd.mission, out_dir)
+    text = next_mission(upd.mission, out_dir, uavs=uavs)
     made = []
     d = out_dir.absolute()
     while not d.exists() and d != d.parent:
