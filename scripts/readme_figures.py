@@ -1,8 +1,11 @@
-"""Make the README's figures from a run: ``docs/mission.png`` and ``docs/viewer.png``.
+"""Make the README's figures from a run: ``docs/mission.png``, ``docs/viewer.png`` and
+``docs/update_loop.png``.
 
 Runs ``fm2plan run`` on the demo (``configs/mount_washington.yaml``) into a scratch folder,
-copies its ``mission.png`` and takes a screenshot of its ``mission.html`` in headless Chromium
-(playwright, the ``dev`` extra; Debian's ``chromium``) at :data:`VIEWER_AT_S` into the mission.
+copies its ``mission.png``, takes a screenshot of its ``mission.html`` in headless Chromium
+(playwright, the ``dev`` extra; Debian's ``chromium``) at :data:`VIEWER_AT_S` into the mission,
+and runs the search loop (``scripts/update_loop.py``: fly half, ``fm2plan update``, plan again)
+for its figure of prior, POD and posterior.
 ``make readme-figures`` runs it; ``tests/test_readme.py`` checks that every image the README
 shows is one this script makes.
 
@@ -20,8 +23,13 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-#: README image → how it is made: ``copy`` a file of the run, or ``viewer`` a screenshot.
-FIGURES = {"docs/mission.png": ("copy", "mission.png"), "docs/viewer.png": ("viewer", "mission.html")}
+#: README image → how it is made: ``copy`` a file of the run, ``viewer`` a screenshot of its page,
+#: ``loop`` the search loop's figure (``scripts/update_loop.py --figure``).
+FIGURES = {
+    "docs/mission.png": ("copy", "mission.png"),
+    "docs/viewer.png": ("viewer", "mission.html"),
+    "docs/update_loop.png": ("loop", "update_loop.py"),
+}
 VIEWER_AT_S = 2 * 3600 + 17 * 60  # the README's caption: "at 2:17 into the mission"
 VIEWPORT = {"width": 1400, "height": 950}
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader"]
@@ -76,8 +84,11 @@ def make(mission: Path, docs: Path) -> list[Path]:
             dest = docs / Path(target).name
             if how == "copy":
                 shutil.copyfile(out / source, dest)
-            else:
+            elif how == "viewer":
                 screenshot(out / source, dest)
+            else:
+                loop = [sys.executable, str(ROOT / "scripts" / source), str(mission)]
+                subprocess.run([*loop, "--out", str(Path(tmp) / "loop"), "--figure", str(dest)], check=True)
             written.append(dest)
     return written
 

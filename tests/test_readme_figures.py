@@ -35,7 +35,8 @@ def test_the_committed_figures_are_the_scripts_output_kind():
     mod = _script()
     for target, (how, _) in mod.FIGURES.items():
         w, h = _png_size(ROOT / target)
+        assert how in ("copy", "viewer", "loop")
         if how == "viewer":
             assert (w, h) == (mod.VIEWPORT["width"], mod.VIEWPORT["height"])
         else:
-            assert w >= 800 and h >= 600
+            assert w >= 800 and h >= 400

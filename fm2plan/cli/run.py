@@ -137,7 +137,7 @@ def batch(
 ):
     """Plan many missions (what-if studies); one summary line each, a failing one does not stop the rest.
 
-    Serially, in processes (--workers) or on a Dask cluster (--scheduler)."""
+    Serially, in worker processes or on a Dask cluster."""
     opt.setup_logging(False, True)
     from fm2plan.plan.batch import plan_batch, summary_table
 

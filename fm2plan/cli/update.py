@@ -16,7 +16,7 @@ def update(
     rundir: Path = typer.Argument(
         ..., help="The run's output folder (or an earlier update's).", metavar="RUNDIR"
     ),
-    more: list[Path] = typer.Argument(None, help="More flown logs (after --flown).", metavar="[FILE...]"),
+    more: list[Path] = typer.Argument(None, help="More flown logs, given after the first.", metavar="FILE"),
     flown: list[Path] = typer.Option(
         None,
         "--flown",
@@ -26,12 +26,13 @@ def update(
     as_: list[str] = typer.Option(
         None, "--as", help="The UAV of each flown log, in order (default: the file's name).", metavar="UAV"
     ),
-    out: Path = typer.Option(None, "--out", help="Output folder (default: RUNDIR/update)."),
+    out: Path = typer.Option(None, "--out", help="Output folder (default: RUNDIR/update).", metavar="DIR"),
     uavs: int = typer.Option(
         None,
         "--uavs",
         min=1,
         help="UAVs left for the next mission: the leader and the first N-1 followers' slots.",
+        metavar="N",
     ),
     overwrite: bool = opt.OVERWRITE,
     verbose: bool = opt.VERBOSE,
