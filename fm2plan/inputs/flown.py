@@ -317,6 +317,12 @@ def _read_csv(path: Path) -> FlownTrack:
         raise InputError(
             f"not fm2plan CSV rows: no column {', '.join(missing)} (header: {','.join(header)[:80]})", where
         )
+    from fm2plan.inputs.csvtable import csv_columns
+
+    fast = csv_columns(path, header, list(_CSV_COLUMNS))  # plain decimals: a numba kernel
+    if fast is not None:
+        a = fast[0]
+        return _track(path, "csv", path.stem, a[:, 0], a[:, 1], a[:, 2], a[:, 3], what="CSV rows")
     cols = [header.index(c) for c in _CSV_COLUMNS]
     need = max(cols) + 1
     values = []
