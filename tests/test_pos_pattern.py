@@ -21,6 +21,7 @@ from fm2plan.cli import app
 from fm2plan.coverage.sensors import lane_spacing_of, route_spacing_of
 from fm2plan.errors import MissionError
 from fm2plan.mission import load_mission, parse_mission
+from fm2plan.mission.sensing import ABREAST_SPACING
 from tests import golden
 from tests.flight_checks import check_run
 from tests.mc_pos import evaluate
@@ -89,7 +90,8 @@ def test_the_formation_flies_its_lanes_abreast(tmp_path, shape, offsets, abreast
     pos = parse_mission(data, tmp_path)
     w = lane_spacing_of(pos)
     assert w == 80.0
-    assert route_spacing_of(pos) == pytest.approx(abreast * w)
+    # the formation's lanes overlap a little (the followers' slots shrink over terrain)
+    assert route_spacing_of(pos) == pytest.approx(abreast * w * (ABREAST_SPACING if abreast > 1 else 1.0))
     rights = sorted(round(o[1], 6) for o in pos.offsets)
     if shape == "triangle":
         assert rights == [-w, w]
@@ -137,7 +139,12 @@ def _golden_pos(folder: Path, *, flat: bool) -> Path:
 
 
 @pytest.mark.parametrize("flat", [True, False], ids=["flat", "hilly"])
-def test_pos_lanes_tile_the_ground_with_every_uav(tmp_path, flat):
+def test_pos_lanes_tile_the_ground_with_every_uav(tmp_path, flat, monkeypatch):
+    """Each zone flown whole (no density levels: the cuts add links), every metre of the
+    formation's path sweeps nearly its lanes' spacing of new ground."""
+    from fm2plan.coverage.patterns import base
+
+    monkeypatch.setitem(base.PATTERNS, "pos", base.PosPattern(levels=()))
     m = _golden_pos(tmp_path, flat=flat)
     r = runner.invoke(app, ["run", str(m), "-q", "--overwrite"])
     assert r.exit_code == 0, r.output
@@ -146,7 +153,7 @@ def test_pos_lanes_tile_the_ground_with_every_uav(tmp_path, flat):
     per_m, leader_alone, n = new_ground_per_m(out, w)
     assert n == 3
     assert leader_alone <= 1.05 * w  # one UAV sweeps one lane width per metre (the measure's unit)
-    assert per_m >= 0.9 * n * w, (per_m / w, n)
+    assert per_m >= 0.9 * route_spacing_of(load_mission(m)) >= 0.8 * n * w, (per_m / w, n)
     assert check_run(m, out)["violations"] == []
 
 
@@ -210,7 +217,11 @@ def test_the_zigzag_stage_alone_gives_the_runs_route(tmp_path):
     alone = zigzag_stage(m, inputs, whole.zones)
     np.testing.assert_array_equal(alone.xy, whole.zigzag.xy)
     np.testing.assert_array_equal(alone.kind, whole.zigzag.kind)
-    assert alone.lane_spacing_m == whole.zigzag.lane_spacing_m == 3 * lane_spacing_of(m)
+    assert (
+        alone.lane_spacing_m
+        == whole.zigzag.lane_spacing_m
+        == pytest.approx(3 * ABREAST_SPACING * lane_spacing_of(m))
+    )
 
 
 def test_a_fixed_wing_keeps_its_shape_under_pos(tmp_path):
@@ -228,6 +239,6 @@ def test_validate_names_the_pattern_and_the_formations_lanes(tmp_path):
     m = _golden_pos(tmp_path, flat=False)
     r = runner.invoke(app, ["validate", str(m)])
     assert r.exit_code == 0, r.output
-    assert "pattern: pos, the formation's lanes 240.0 m apart" in r.stdout
+    assert f"pattern: pos, the formation's lanes {3 * ABREAST_SPACING * 80:.1f} m apart" in r.stdout
     r = runner.invoke(app, ["validate", str(golden.make_mission(tmp_path / "paper"))])
     assert r.exit_code == 0 and "pattern" not in r.stdout

@@ -27,6 +27,12 @@ log = logging.getLogger(__name__)
 __all__ = ["abreast_columns", "abreast_offsets", "lane_spacing_of", "route_spacing_of", "sensor_for"]
 
 _COLUMN_TOL = 1e-6  # relative: two lateral offsets this close are one column
+#: The formation's lanes under ``coverage.pattern: pos`` are this share of ``N w`` apart: over
+#: terrain the followers fly their slots shrunk toward the leader (the paper's deformable shape,
+#: Fig. 14c-d); on the demo at 0.9 of their offset at the median, which left slivers between
+#: the outer swaths of two lanes (4 % of the zones' probability never seen). 0.9 keeps the new
+#: ground per km of path at 0.9 N w.
+ABREAST_SPACING = 0.9
 
 
 def sensor_for(mission) -> Sensor:
@@ -155,4 +161,4 @@ def route_spacing_of(mission) -> float:
             w,
             w,
         )
-    return n * w
+    return n * w if n == 1 else ABREAST_SPACING * n * w

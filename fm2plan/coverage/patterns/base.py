@@ -67,12 +67,15 @@ class ZigzagPattern:
 
 @dataclass(frozen=True)
 class PosPattern:
-    """The paper's transects in the order of least expected time to detection:
-    :func:`fm2plan.coverage.patterns.pos.pos_route` (``prob`` required; ``start_lanes``: its
-    densest lanes tried as a zone's first, :data:`fm2plan.coverage.patterns.pos.START_LANES`)."""
+    """The zones' densest ground first, in the order of least expected time to detection:
+    :func:`fm2plan.coverage.patterns.pos.pos_route` (``prob`` required; ``start_lanes``: a
+    piece's densest lanes tried as its first, :data:`fm2plan.coverage.patterns.pos.START_LANES`;
+    ``levels``: the density levels the lanes are cut at, :data:`~fm2plan.coverage.patterns.pos.LEVELS`,
+    ``()`` flies every zone whole)."""
 
     name: str = "pos"
     start_lanes: int | None = None  # None: START_LANES
+    levels: tuple[float, ...] | None = None  # None: LEVELS
 
     def route(
         self,
@@ -98,6 +101,7 @@ class PosPattern:
             forbidden=forbidden,
             path_timer=path_timer,
             **({} if self.start_lanes is None else {"start_lanes": self.start_lanes}),
+            **({} if self.levels is None else {"levels": tuple(self.levels)}),
         )
 
 

@@ -1,31 +1,40 @@
-"""The ``pos`` pattern: the zones' lanes flown in the order that finds the target soonest.
+"""The ``pos`` pattern: the densest ground of all zones first, in the order that finds the target soonest.
 
 The lanes are the paper's transects (:func:`fm2plan.coverage.patterns.zigzag.zone_transects`),
 at the spacing the caller gives (under ``coverage.pattern: pos`` the formation's whole width,
-:func:`fm2plan.mission.sensing.route_spacing_of`). What changes is the order: the zones, the way
-each one is flown and where in it the flight starts are chosen for the least **expected time to
-detection** (the area under 1 - POS(t)), the transit from the launch point and between the
-zones included, instead of the least length.
+:func:`fm2plan.mission.sensing.route_spacing_of`). Two things change:
 
-Each lane carries the probability of the cells nearest to it in its zone (``prob``). A zone can
-be flown in ``4 + 4 J`` ways: the paper's four (from either end of the axis, entered on either
-side), and for each of ``J`` start lanes (the zone's densest lanes) a sweep from there to one end
-of the zone and back from the lane before it to the other end (its density peak found first, for
-one more link across the part already flown).
+* **Density levels.** The lanes are cut where they leave the ground above a few density levels
+  (:data:`LEVELS`, each the level above which the zones' cells hold a given share of their
+  probability: the highest-density region at that share, the ground the definite-range limit
+  searches first). A zone becomes pieces: its lanes' parts above the first level (its core), then
+  per further level the parts on either side of the level before (two pieces, the lanes with no
+  ground above the level before going to the nearer side). The pieces partition every lane, so
+  together they fly what the whole zones fly; a cut inside a lane is overrun by the turnaround on
+  both pieces, so that the formation's turns there leave no gap.
+* **Order.** The pieces, the way each is flown and where in it the flight starts are chosen for
+  the least **expected time to detection** (the area under 1 - POS(t)), the transit from the
+  launch point and between the pieces included, instead of the least length. The cores of all
+  zones come first when their links are worth it, and the periphery later.
+
+Each segment carries the probability of the cells nearest to it in its zone (``p``). A piece can
+be flown in ``4 + 4 J`` ways: the paper's four (from either end, entered on either side), and for
+each of ``J`` start lanes (the piece's densest lanes) a sweep from there to one end and back from
+the lane before it to the other end.
 
 Notes
 -----
-With ``p_z`` the probability of zone ``z``, the expected time to detection of an order is
-``E = Σ_z p_z T_z + c_z``, with ``T_z`` the flight distance at which zone ``z`` is entered and
-``c_z = Σ_lanes p_lane d_lane`` (``d_lane``: distance from the zone's entry to the lane's middle)
-for the way it is flown. Written leg by leg, a leg of length ``ℓ`` flown while the zones not yet
-entered hold ``R`` costs ``ℓ R``; ``R`` depends only on the set of zones already visited, so the
+With ``p_z`` the probability of piece ``z``, the expected time to detection of an order is
+``E = Σ_z p_z T_z + c_z``, with ``T_z`` the flight distance at which piece ``z`` is entered and
+``c_z = Σ_lanes p_lane d_lane`` (``d_lane``: distance from the piece's entry to the lane's middle)
+for the way it is flown. Written leg by leg, a leg of length ``ℓ`` flown while the pieces not yet
+entered hold ``R`` costs ``ℓ R``; ``R`` depends only on the set of pieces already visited, so the
 order is exact by dynamic programming over subsets (Held–Karp with the weights of the
-deliveryman problem) for up to :data:`EXACT_MAX_ZONES` zones, greedy on Blackwell's ratio
-``p_z / (hop + inner)`` beyond. Without transits this is Smith's (and Blackwell's) rule: zones in
-decreasing ``p q / cost``. The costs are seconds of flight over the terrain when a
-``path_timer`` is given (the planner's one time model: the climbs and descents of a mountain
-count), else lengths.
+deliveryman problem) for up to :data:`EXACT_MAX_PIECES` pieces; beyond, level by level (densest
+first), each exact or greedy on Blackwell's ratio ``p_z / (hop + inner)``. Without transits this
+is Smith's (and Blackwell's) rule: pieces in decreasing ``p q / cost``. The costs are seconds of
+flight over the terrain when a ``path_timer`` is given (the planner's one time model: the climbs
+and descents of a mountain count), else lengths.
 
 References
 ----------
@@ -48,10 +57,19 @@ from fm2plan.errors import InputError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["EXACT_MAX_ZONES", "START_LANES", "expected_detection_m", "pos_route"]
+__all__ = [
+    "EXACT_MAX_PIECES",
+    "LEVELS",
+    "START_LANES",
+    "band_lanes",
+    "expected_detection_m",
+    "level_pieces",
+    "pos_route",
+]
 
-EXACT_MAX_ZONES = 8  # exact order up to this many zones, greedy on Blackwell's ratio beyond
-START_LANES = 2  # J: the densest lanes tried as a zone's first lane (besides its two ends)
+EXACT_MAX_PIECES = 10  # exact order up to this many pieces (per level beyond), greedy beyond
+START_LANES = 2  # J: the densest lanes tried as a piece's first lane (besides its two ends)
+LEVELS = (0.5,)  # the density levels the lanes are cut at: shares of the zones' probability above
 
 
 @dataclass(frozen=True)
@@ -74,8 +92,10 @@ def pos_route(
     forbidden: np.ndarray | None = None,
     path_timer=None,
     start_lanes: int = START_LANES,
+    levels: tuple[float, ...] = LEVELS,
 ) -> Path2D:
-    """The zones' lanes in the order of least expected time to detection (module Notes).
+    """The zones' lanes, cut at density levels, in the order of least expected time to detection
+    (module Notes).
 
     Parameters
     ----------
@@ -88,22 +108,27 @@ def pos_route(
     start_xy : array_like, shape (2,), metres, optional
         Launch point: the transit from it counts as flight before the first lane.
     turnaround_m : float, metres, >= 0
+        Also how far a lane's piece runs on past a cut into the next level's ground.
     forbidden : ndarray, shape (nx, ny), bool, optional
         As for :func:`fm2plan.coverage.patterns.zigzag.zigzag`.
     path_timer : object with ``vertex_times(xy)`` and ``seconds(xy)``, optional
         The flight time of polylines over the terrain
         (:class:`fm2plan.flight.time_model.TimeModel`): the ways and the lanes' middles are timed
         with it, and each transit as its straight length times the ratio of time to length of
-        the straight line between the two zones' (or the start's and the zone's) entry points.
+        the straight line between the two pieces' (or the start's and the piece's) entry points.
         Without it every cost is a length (the one cruise speed).
     start_lanes : int, >= 0
-        How many of a zone's densest lanes are tried as its first lane (0: the paper's four
+        How many of a piece's densest lanes are tried as its first lane (0: the paper's four
         ways only).
+    levels : tuple of float in (0, 1), increasing
+        The density levels the lanes are cut at, as the share of the zones' probability held by
+        the cells above each level (:data:`LEVELS`; ``()``: every zone flown whole).
 
     Returns
     -------
     Path2D
-        Tagged as :func:`~fm2plan.coverage.patterns.zigzag.zigzag` tags its path.
+        Tagged as :func:`~fm2plan.coverage.patterns.zigzag.zigzag` tags its path; a zone's
+        pieces carry its label.
     """
     spacing = float(lane_spacing_m)
     if not (np.isfinite(spacing) and spacing > 0):
@@ -120,25 +145,313 @@ def pos_route(
     if prob.shape != zones.labels.shape:
         raise InputError(f"probability grid {prob.shape} is not the zones' {zones.labels.shape}", "prob")
     labels, trs = zone_transects(zones, spacing, turnaround_m=turnaround, forbidden=forbidden)
-    lane_p = [_lane_mass(zones, lab, tr, prob) for lab, tr in zip(labels, trs)]
-    total = float(sum(p.sum() for p in lane_p))
+    trs = [
+        band_lanes(zones, lab, tr, width_m=spacing, turnaround_m=turnaround, forbidden=forbidden)
+        for lab, tr in zip(labels, trs)
+    ]
+    pieces = level_pieces(
+        zones,
+        labels,
+        trs,
+        prob,
+        levels=levels,
+        overrun_m=turnaround,
+        pass_width_m=spacing,
+        forbidden=forbidden,
+    )
+    total = float(sum(pc.p.sum() for pc in pieces))
     if not total > 0:  # nothing to find: every lane weighs the same
-        lane_p = [np.ones(len(tr)) for tr in trs]
-        total = float(sum(len(tr) for tr in trs))
-    lane_p = [p / total for p in lane_p]
-    ways = [_ways(tr, p, path_timer, int(start_lanes)) for tr, p in zip(trs, lane_p)]
-    pz = np.array([p.sum() for p in lane_p])
-    seq = _order(ways, pz, start, path_timer)
+        pieces = [_Piece(pc.label, pc.level, pc.units, np.ones(len(pc.units))) for pc in pieces]
+        total = float(sum(len(pc.units) for pc in pieces))
+    pieces = [_Piece(pc.label, pc.level, pc.units, pc.p / total) for pc in pieces]
+    ways = [_ways(pc.units, pc.p, path_timer, int(start_lanes)) for pc in pieces]
+    pz = np.array([pc.p.sum() for pc in pieces])
+    seq = _order(ways, pz, np.array([pc.level for pc in pieces]), start, path_timer)
     log.info(
-        "pos: %d zone(s) in the order %s (zone probabilities %s)",
+        "pos: %d piece(s) of %d zone(s) in the order %s (probabilities %s)",
         len(seq),
-        [labels[z] for z, _ in seq],
+        len(labels),
+        [f"{pieces[z].label}.{pieces[z].level}" for z, _ in seq],
         ", ".join(f"{pz[z]:.3f}" for z, _ in seq),
     )
-    pieces = [(ways[z][v].verts, ways[z][v].kinds) for z, v in seq]
+    flown = [(ways[z][v].verts, ways[z][v].kinds) for z, v in seq]
     return join_route(
-        pieces, [labels[z] for z, _ in seq], zones.grid, spacing, forbidden, turnaround=turnaround
+        flown, [pieces[z].label for z, _ in seq], zones.grid, spacing, forbidden, turnaround=turnaround
     )
+
+
+def band_lanes(
+    zones: Zones,
+    label: int,
+    tr: np.ndarray,
+    *,
+    width_m: float,
+    turnaround_m: float = 0.0,
+    forbidden: np.ndarray | None = None,
+) -> np.ndarray:
+    """A zone's transects lengthened to the zone's ground their whole sweep crosses.
+
+    The paper's transects end where their centre line leaves the zone (plus the turnaround). A
+    sweep as wide as the lanes are apart also crosses the zone beside that line, where the
+    zone's edge runs obliquely (at its rounded ends most): each transect is lengthened, never
+    shortened, to the farthest cell of the zone nearer its line than any other transect's and
+    within half ``width_m`` of it, plus ``turnaround_m``; a lengthening stops a cell short of a
+    ``forbidden`` cell or the grid's edge.
+
+    Parameters
+    ----------
+    zones : Zones
+    label : int
+    tr : ndarray, shape (n, 2, 2), metres
+        The zone's transects (:func:`~fm2plan.coverage.patterns.zigzag.zone_transects`).
+    width_m, turnaround_m : float, metres
+    forbidden : ndarray, shape (nx, ny), bool, optional
+
+    Returns
+    -------
+    ndarray, shape (n, 2, 2), metres
+    """
+    g = zones.grid
+    tr = np.asarray(tr, float)
+    ii, jj = np.nonzero(zones.labels == label)
+    if len(tr) == 0 or len(ii) == 0:
+        return tr
+    P = np.column_stack(g.ij_to_xy(ii, jj))
+    a, b = tr[:, 0], tr[:, 1]
+    L = np.linalg.norm(b - a, axis=1)
+    u = (b - a) / np.maximum(L, 1e-9)[:, None]
+    rel = P[None, :, :] - a[:, None, :]  # (n, m, 2)
+    t = np.einsum("nmk,nk->nm", rel, u)
+    d = np.abs(rel[..., 0] * u[:, None, 1] - rel[..., 1] * u[:, None, 0])
+    near = np.argmin(d, axis=0)
+    out = tr.copy()
+    half = 0.5 * float(width_m) + 0.5 * g.cell
+    for k in range(len(tr)):
+        mine = (near == k) & (d[k] <= half)
+        if not mine.any() or L[k] <= 0:
+            continue
+        lo = min(0.0, float(t[k, mine].min()) - turnaround_m)
+        hi = max(float(L[k]), float(t[k, mine].max()) + turnaround_m)
+        lo = -_free_run(a[k], -u[k], -lo, g, forbidden)
+        hi = L[k] + _free_run(b[k], u[k], hi - L[k], g, forbidden)
+        out[k] = [a[k] + lo * u[k], a[k] + hi * u[k]]
+    return out
+
+
+def _free_run(p: np.ndarray, u: np.ndarray, length: float, grid, forbidden) -> float:
+    """How far from ``p`` along ``u`` (at most ``length``) the line stays on the grid and off
+    ``forbidden`` cells, a cell short of the first one that is not."""
+    if length <= 0:
+        return 0.0
+    s = np.arange(0.5 * grid.cell, length + 0.5 * grid.cell, 0.5 * grid.cell)
+    s = np.minimum(s, length)
+    q = p[None, :] + s[:, None] * u[None, :]
+    bad = ~grid.contains(q[:, 0], q[:, 1])
+    if forbidden is not None and np.any(forbidden):
+        i, j = grid.nearest_ij(q[:, 0], q[:, 1])
+        bad |= np.asarray(forbidden, bool)[i, j]
+    if not bad.any():
+        return float(length)
+    return float(max(0.0, s[int(np.argmax(bad))] - grid.cell))
+
+
+@dataclass(frozen=True)
+class _Piece:
+    """The ground of one zone between two density levels, flown as one boustrophedon of units."""
+
+    label: int
+    level: int  # 0: the densest ground
+    units: list[np.ndarray]  # (m, 2) metres each, in lane order: a lane's segment, or a strip's pass
+    p: np.ndarray  # (n,) probability of each unit's ground
+
+
+def level_pieces(
+    zones: Zones,
+    labels: list[int],
+    trs: list[np.ndarray],
+    prob: np.ndarray,
+    *,
+    levels: tuple[float, ...] = LEVELS,
+    overrun_m: float = 0.0,
+    pass_width_m: float | None = None,
+    forbidden: np.ndarray | None = None,
+) -> list[_Piece]:
+    """The zones' lanes cut at density levels into pieces (module Notes, "Density levels").
+
+    Parameters
+    ----------
+    zones : Zones
+    labels : list of int
+    trs : list of ndarray, shape (n, 2, 2), metres
+        Each zone's transects (:func:`~fm2plan.coverage.patterns.zigzag.zone_transects`).
+    prob : ndarray, shape (nx, ny), float64
+    levels : tuple of float in (0, 1)
+        Shares of the zones' probability held by the cells above each density level.
+    overrun_m : float, metres, >= 0
+        A segment cut inside its lane runs on this far past the cut.
+    pass_width_m : float, metres, optional
+        The width one pass sweeps (the lane spacing): consecutive cut segments of a side no
+        longer than it (and two overruns) are one strip, flown in one pass along it, run on
+        half the width past the first and last, instead of one lane each. The pass runs half
+        the width out from the cut, where the segment is that long (its sweep reaching past
+        the zone's edge by what the segment is shorter than the width), else at the lane's end.
+        None: no strips.
+    forbidden : ndarray, shape (nx, ny), bool, optional
+        A strip whose pass would cross these cells is flown lane by lane.
+
+    Returns
+    -------
+    list of _Piece
+        Per zone, the piece of its densest level first, then per further level the ground on
+        the lanes' first side of the level before and on their second side; the segments'
+        sample points partition every lane, so all pieces together fly every lane once (each
+        cut overrun twice).
+    """
+    g = zones.grid
+    levels = tuple(float(x) for x in levels)
+    if any(not (0.0 < x < 1.0) for x in levels) or list(levels) != sorted(set(levels)):
+        raise InputError(f"levels must increase inside (0, 1), got {levels!r}", "levels")
+    inside = np.isin(zones.labels, labels) & (prob > 0)
+    d = np.sort(prob[inside])[::-1]
+    thr = []
+    if d.size and levels:
+        cum = np.cumsum(d) / d.sum()
+        thr = [float(d[min(int(np.searchsorted(cum, x)), d.size - 1)]) for x in levels]
+    nlev = len(thr) + 1
+    out: list[_Piece] = []
+    for lab, tr in zip(labels, trs):
+        samples = [_samples(a, b, g.cell) for a, b in tr]
+        pts = np.vstack(samples)
+        first = np.concatenate([[0], np.cumsum([len(q) for q in samples])])
+        ii, jj = np.nonzero(zones.labels == lab)
+        X, Y = g.ij_to_xy(ii, jj)
+        _, near = cKDTree(pts).query(np.column_stack([X, Y]))
+        mass = np.bincount(near, weights=prob[ii, jj], minlength=len(pts))
+        peak = np.zeros(len(pts))
+        np.maximum.at(peak, near, prob[ii, jj])
+        # per lane and level: the hull [lo, hi] of its samples at or above the level (nested)
+        hull = np.full((len(tr), nlev, 2), -1, np.int64)
+        for k in range(len(tr)):
+            pk = peak[first[k] : first[k + 1]]
+            m = len(pk)
+            prev = None
+            for lv in range(nlev):
+                if lv < len(thr):
+                    on = np.flatnonzero(pk >= thr[lv])
+                    h = (int(on[0]), int(on[-1])) if on.size else None
+                else:
+                    h = (0, m - 1)
+                if prev is not None:
+                    h = prev if h is None else (min(h[0], prev[0]), max(h[1], prev[1]))
+                if h is not None:
+                    hull[k, lv] = h
+                prev = h
+        for lv in range(nlev):
+            inner_lanes = np.flatnonzero(hull[:, lv - 1, 0] >= 0) if lv else np.array([], int)
+            mid = float(inner_lanes.mean()) if inner_lanes.size else np.inf
+            sides: list[list[tuple[int, int, int]]] = [[], []]  # (lane, lo, hi) samples
+            for k in range(len(tr)):
+                lo, hi = hull[k, lv]
+                if lo < 0:
+                    continue
+                if lv == 0 or hull[k, lv - 1, 0] < 0:
+                    sides[0 if k < mid else 1].append((k, int(lo), int(hi)))
+                    continue
+                plo, phi = hull[k, lv - 1]
+                if lo < plo:
+                    sides[0].append((k, int(lo), int(plo) - 1))
+                if phi < hi:
+                    sides[1].append((k, int(phi) + 1, int(hi)))
+            for si, side in enumerate(sides):
+                if not side:
+                    continue
+                segs, p, cut = [], [], []
+                for k, lo, hi in side:
+                    segs.append(_cut(tr[k], samples[k], lo, hi, overrun_m))
+                    p.append(float(mass[first[k] + lo : first[k] + hi + 1].sum()))
+                    cut.append(lv > 0 and hull[k, lv - 1, 0] >= 0)
+                units, up = _strips(
+                    segs, p, [k for k, _, _ in side], cut, si, pass_width_m, overrun_m, g, forbidden
+                )
+                out.append(_Piece(int(lab), lv, units, np.array(up)))
+    return out
+
+
+def _strips(segs, p, lanes, cut, side, width, overrun, grid, forbidden):
+    """Runs of two or more consecutive lanes' cut segments no longer than ``width`` (besides
+    their overrun past the cut and the turnaround past the zone, ``overrun`` each) as one pass
+    each (:func:`level_pieces`); the other segments as they are. ``side`` 0: the segments end at
+    their cut, 1: they start there."""
+    units, up = [], []
+    n = len(segs)
+    short = [
+        width is not None and c and float(np.linalg.norm(s[1] - s[0])) <= width + 2.0 * overrun
+        for s, c in zip(segs, cut)
+    ]
+    k = 0
+    while k < n:
+        e = k
+        while e + 1 < n and short[k] and short[e + 1] and lanes[e + 1] == lanes[e] + 1:
+            e += 1
+        strip = None
+        if e > k:
+            strip = _strip_pass([segs[j] for j in range(k, e + 1)], side, float(width), overrun)
+            if forbidden is not None and _crosses(strip, grid, forbidden):
+                strip = None
+        if strip is not None:
+            units.append(strip)
+            up.append(float(sum(p[k : e + 1])))
+        else:
+            for j in range(k, e + 1):
+                units.append(np.asarray(segs[j], float))
+                up.append(float(p[j]))
+        k = e + 1
+    return units, up
+
+
+def _strip_pass(segs, side: int, width: float, overrun: float) -> np.ndarray:
+    """The pass along a strip of cut segments: through the point half ``width`` out from each
+    cut (at most the segment's outer end), run on half ``width`` past the first and last."""
+    mids = []
+    for sg in segs:
+        a, b = np.asarray(sg, float)
+        inner, outer = (b, a) if side == 0 else (a, b)
+        L = float(np.linalg.norm(outer - inner))
+        u = (outer - inner) / max(L, 1e-9)
+        c = inner + min(overrun, L) * u  # the cut itself
+        mids.append(c + min(0.5 * width, max(L - min(overrun, L), 0.0)) * u)
+    mids = np.array(mids)
+    h = 0.5 * width
+    d0 = mids[0] - mids[1]
+    d1 = mids[-1] - mids[-2]
+    head = mids[0] + h * d0 / max(float(np.linalg.norm(d0)), 1e-9)
+    tail = mids[-1] + h * d1 / max(float(np.linalg.norm(d1)), 1e-9)
+    return np.vstack([head, mids, tail])
+
+
+def _crosses(line: np.ndarray, grid, forbidden: np.ndarray) -> bool:
+    """Whether the polyline passes over a ``forbidden`` cell (or off the grid)."""
+    pts = np.vstack([_samples(a, b, grid.cell) for a, b in zip(line[:-1], line[1:])])
+    if not np.all(grid.contains(pts[:, 0], pts[:, 1])):
+        return True
+    i, j = grid.nearest_ij(pts[:, 0], pts[:, 1])
+    return bool(np.asarray(forbidden, bool)[i, j].any())
+
+
+def _cut(lane: np.ndarray, q: np.ndarray, lo: int, hi: int, overrun: float) -> np.ndarray:
+    """The part of ``lane`` (2, 2) its samples ``q`` ``lo..hi`` stand for: from half-way to the
+    sample before ``lo`` to half-way to the one after ``hi`` (the lane's ends at its first and
+    last sample), run on ``overrun`` past a cut inside the lane; shape (2, 2)."""
+    a, b = lane
+    L = float(np.linalg.norm(b - a))
+    if L <= 0:
+        return lane.copy()
+    s = np.linalg.norm(q - a, axis=1)
+    m = len(q)
+    s0 = 0.0 if lo == 0 else max(0.0, 0.5 * (s[lo - 1] + s[lo]) - overrun)
+    s1 = L if hi == m - 1 else min(L, 0.5 * (s[hi] + s[hi + 1]) + overrun)
+    u = (b - a) / L
+    return np.array([a + s0 * u, a + s1 * u])
 
 
 def expected_detection_m(path: Path2D, prob: np.ndarray, grid, start_xy=None) -> float:
@@ -173,77 +486,85 @@ def _samples(a: np.ndarray, b: np.ndarray, step: float) -> np.ndarray:
     return a[None, :] + f * (b - a)[None, :]
 
 
-def _lane_mass(zones: Zones, label: int, tr: np.ndarray, prob: np.ndarray) -> np.ndarray:
-    """Probability of each transect's lane: the zone's cells nearest to it, shape (n,)."""
-    g = zones.grid
-    ii, jj = np.nonzero(zones.labels == label)
-    pts, owner = [], []
-    for k, (a, b) in enumerate(tr):
-        q = _samples(a, b, g.cell)
-        pts.append(q)
-        owner.append(np.full(len(q), k))
-    tree = cKDTree(np.vstack(pts))
-    X, Y = g.ij_to_xy(ii, jj)
-    _, near = tree.query(np.column_stack([X, Y]))
-    return np.bincount(np.concatenate(owner)[near], weights=prob[ii, jj], minlength=len(tr))
-
-
-def _fly(tr: np.ndarray, order: list[int], side: int, lane_p: np.ndarray, timer=None) -> _Way:
-    """The lanes ``order`` of one zone flown in turn, the first entered at end ``side``, each next
-    one at its end nearest the previous exit; with ``timer`` its costs are seconds."""
-    verts, weighted, s = [], 0.0, 0.0
+def _fly(units: list[np.ndarray], order: list[int], side: int, lane_p: np.ndarray, timer=None) -> _Way:
+    """The units ``order`` of one piece flown in turn, the first entered at end ``side``, each
+    next one at its end nearest the previous exit; with ``timer`` its costs are seconds."""
+    verts, kinds, weighted, s = [], [], 0.0, 0.0
     prev = None
+    ends = []
     for m, k in enumerate(order):
-        a, b = tr[k]
+        u = units[k]
         if m == 0:
             if side:
-                a, b = b, a
-        elif np.linalg.norm(b - prev) < np.linalg.norm(a - prev):
-            a, b = b, a
+                u = u[::-1]
+        elif np.linalg.norm(u[-1] - prev) < np.linalg.norm(u[0] - prev):
+            u = u[::-1]
         if prev is not None:
-            s += float(np.linalg.norm(a - prev))
-        lane = float(np.linalg.norm(b - a))
+            s += float(np.linalg.norm(u[0] - prev))
+        lane = path_length(u)
         weighted += lane_p[k] * (s + 0.5 * lane)
         s += lane
-        verts += [a, b]
-        prev = b
-    kinds = np.tile(np.array([TRANSECT, TRANSIT], np.int8), len(order))
+        ends.append((len(verts), len(verts) + len(u) - 1))
+        verts += list(u)
+        kinds += [TRANSECT] * (len(u) - 1) + [TRANSIT]
+        prev = u[-1]
     v = np.array(verts)
+    kinds = np.array(kinds, np.int8)
     if timer is None:
         return _Way(verts=v, kinds=kinds, weighted=weighted, length=path_length(v))
     t = np.asarray(timer.vertex_times(v), float)
-    mid = 0.5 * (t[0::2] + t[1::2])
+    mid = np.array([0.5 * (t[i] + t[j]) for i, j in ends])
     return _Way(verts=v, kinds=kinds, weighted=float(np.dot(lane_p[order], mid)), length=float(t[-1]))
 
 
-def _ways(tr: np.ndarray, lane_p: np.ndarray, timer=None, start_lanes: int = START_LANES) -> list[_Way]:
-    """The paper's four ways, then from each of the ``start_lanes`` densest inner lanes out to
+def _ways(
+    units: list[np.ndarray], lane_p: np.ndarray, timer=None, start_lanes: int = START_LANES
+) -> list[_Way]:
+    """The paper's four ways, then from each of the ``start_lanes`` densest inner units out to
     either end and back to the other (module docstring)."""
-    n = len(tr)
+    n = len(units)
     fwd, rev = list(range(n)), list(range(n - 1, -1, -1))
-    out = [_fly(tr, o, side, lane_p, timer) for o in (fwd, rev) for side in (0, 1)]
+    out = [_fly(units, o, side, lane_p, timer) for o in (fwd, rev) for side in (0, 1)]
     inner = [int(k) for k in np.argsort(-lane_p, kind="stable") if 0 < k < n - 1][:start_lanes]
     for j in inner:
         up = list(range(j, n)) + list(range(j - 1, -1, -1))
         down = list(range(j, -1, -1)) + list(range(j + 1, n))
-        out += [_fly(tr, o, side, lane_p, timer) for o in (up, down) for side in (0, 1)]
+        out += [_fly(units, o, side, lane_p, timer) for o in (up, down) for side in (0, 1)]
     return out
 
 
 # ---------------------------------------------------------------------------------- order
 
 
-def _order(ways: list[list[_Way]], pz: np.ndarray, start, timer=None) -> list[tuple[int, int]]:
-    """The (zone, way) sequence of least expected detection distance, or time with ``timer``
-    (module Notes)."""
-    k = len(ways)
-    V = max(len(w) for w in ways)
+def _order(
+    ways: list[list[_Way]], pz: np.ndarray, level: np.ndarray, start, timer=None
+) -> list[tuple[int, int]]:
+    """The (piece, way) sequence: level by level, densest first, each level's pieces in the order
+    of least expected detection distance (or time with ``timer``, module Notes) from where the
+    level before ended."""
+    seq: list[tuple[int, int]] = []
+    at = start
+    for lv in np.unique(level):
+        idx = np.flatnonzero(level == lv)
+        later = float(pz[level > lv].sum())
+        part = _order_set(ways, idx, pz, later, at, timer)
+        seq += part
+        z, v = part[-1]
+        at = ways[z][v].verts[-1]
+    return seq
+
+
+def _order_set(ways, idx: np.ndarray, pz: np.ndarray, later: float, start, timer):
+    """:func:`_order` of the pieces ``idx`` alone, ``later``: the probability of the pieces
+    flown after them (it weighs every leg the same)."""
+    k = len(idx)
+    V = max(len(ways[i]) for i in idx)
     inner = np.zeros((k, V))
-    cterm = np.full((k, V), np.inf)  # a zone with fewer ways: the missing ones never chosen
+    cterm = np.full((k, V), np.inf)  # a piece with fewer ways: the missing ones never chosen
     entry = np.zeros((k, V, 2))
     exit_ = np.zeros((k, V, 2))
-    for z, zw in enumerate(ways):
-        for v, w in enumerate(zw):
+    for z, i in enumerate(idx):
+        for v, w in enumerate(ways[i]):
             inner[z, v] = w.length
             cterm[z, v] = w.weighted
             entry[z, v] = w.verts[0]
@@ -254,9 +575,12 @@ def _order(ways: list[list[_Way]], pz: np.ndarray, start, timer=None) -> list[tu
         hop = hop * _pace(timer, exit_[:, 0], entry[:, 0])[:, None, :, None]
         if start is not None:
             first = first * _pace(timer, np.asarray(start, float)[None], entry[:, 0])[0][:, None]
-    if k <= EXACT_MAX_ZONES:
-        return _order_exact(inner, cterm, hop, first, pz)
-    return _order_greedy(inner, cterm, hop, first, pz)
+    p = pz[idx]
+    if k <= EXACT_MAX_PIECES:
+        seq = _order_exact(inner, cterm, hop, first, p, later)
+    else:
+        seq = _order_greedy(inner, cterm, hop, first, p)
+    return [(int(idx[z]), v) for z, v in seq]
 
 
 def _pace(timer, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -272,18 +596,18 @@ def _pace(timer, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(out), out, fill)
 
 
-def _order_exact(inner, cterm, hop, first, pz) -> list[tuple[int, int]]:
-    """Held–Karp over (visited set, last zone, last way) of ``Σ legs ℓ R(visited) + c``."""
+def _order_exact(inner, cterm, hop, first, pz, later: float = 0.0) -> list[tuple[int, int]]:
+    """Held–Karp over (visited set, last piece, last way) of ``Σ legs ℓ R(visited) + c``."""
     k, V = inner.shape
     full = (1 << k) - 1
     masks = np.arange(1 << k)
     bits = (masks[:, None] >> np.arange(k)[None, :]) & 1
-    rest = 1.0 - bits @ pz  # R(mask): the probability of the zones not yet entered
+    rest = later + float(pz.sum()) - bits @ pz  # R(mask): the probability not yet entered
     rest = np.maximum(rest, 0.0)
     dp = np.full((1 << k, k, V), np.inf)
     arg = np.full((1 << k, k, V, 2), -1, np.int64)
     for z in range(k):
-        dp[1 << z, z] = first[z] * 1.0 + inner[z] * rest[1 << z] + cterm[z]
+        dp[1 << z, z] = first[z] * (later + float(pz.sum())) + inner[z] * rest[1 << z] + cterm[z]
     for mask in range(1, full + 1):
         cur = dp[mask]
         if not np.isfinite(cur).any():

@@ -1,0 +1,123 @@
+"""``coverage.pattern: pos`` flies the zones' dense cores first and their periphery later.
+
+Two measures that do not use the planner's own probability bookkeeping: the ground the lanes'
+sweeps cover (a shapely union of the 2D route's lanes buffered by half their spacing, against the
+zone cells' probability), and the independent Monte-Carlo POS of tests/mc_pos.py on the runs'
+CSV rows.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from fm2plan.cli import app
+from fm2plan.core.model import TRANSECT
+from fm2plan.coverage.patterns import base
+from fm2plan.coverage.patterns.pos import LEVELS, level_pieces, pos_route
+from fm2plan.coverage.patterns.zigzag import zone_transects
+from fm2plan.mission import load_mission
+from tests.flight_checks import check_run
+from tests.mc_pos import evaluate
+
+runner = CliRunner()
+
+# one wide zone of two unequal bumps, the launch point off its low end
+MISSION = """\
+name: levels
+seed: 3
+terrain: {{flat: 0.0, cell_m: 20, margin_m: 400}}
+probability:
+  gaussians:
+    components:
+      - {{mean: [-71.300, 44.270], sigma_m: [700, 450], angle_deg: 20, weight: 0.6}}
+      - {{mean: [-71.284, 44.274], sigma_m: [450, 350], weight: 0.4}}
+area: {{mass: 0.9}}
+coverage: {{lane_spacing_m: 100, start: [-71.322, 44.262], pattern: pos}}
+flight: {{height_agl_m: 50, min_agl_m: 25, max_speed_mps: 12}}
+smoothing: {{tube_radius_m: 30, saturation_m: 20}}
+formation: {{shape: leader-only}}
+output: {{dir: {out}, formats: [geojson, csv]}}
+"""
+
+
+def _mission(tmp_path, out="out"):
+    p = tmp_path / f"{out}.yaml"
+    p.write_text(MISSION.format(out=out))
+    return p
+
+
+def _swept(path, width):
+    from shapely.geometry import LineString
+    from shapely.ops import unary_union
+
+    xy, k = path.xy, path.kind
+    lanes = [LineString(xy[i : i + 2]) for i in np.flatnonzero(k[:-1] == TRANSECT)]
+    return unary_union([ln.buffer(width / 2, cap_style="flat") for ln in lanes])
+
+
+def _covered(area, zones, prob) -> float:
+    from shapely import contains_xy
+
+    ii, jj = np.nonzero(zones.labels > 0)
+    x, y = zones.grid.ij_to_xy(ii, jj)
+    inside = contains_xy(area, x, y)
+    return float(prob[ii, jj][inside].sum() / prob[ii, jj].sum())
+
+
+@pytest.fixture(scope="module")
+def staged(tmp_path_factory):
+    from fm2plan.plan.team import load_inputs, run
+
+    tmp = tmp_path_factory.mktemp("levels")
+    m = load_mission(_mission(tmp))
+    whole = run(m, until="zigzag", inputs=load_inputs(m))
+    return m, whole
+
+
+def test_the_pieces_sweep_what_the_whole_zones_sweep(staged):
+    """Cut at the density levels, the lanes' sweeps still cover the zones' probability (the
+    strips' passes included), and the first level's pieces hold the densest ground."""
+    m, whole = staged
+    zones, prob = whole.zones, whole.prob
+    w = whole.zigzag.lane_spacing_m
+    cut = pos_route(zones, lane_spacing_m=w, prob=prob, levels=LEVELS)
+    flat = pos_route(zones, lane_spacing_m=w, prob=prob, levels=())
+    c_cut = _covered(_swept(cut, w), zones, prob)
+    c_flat = _covered(_swept(flat, w), zones, prob)
+    assert c_flat > 0.97, c_flat
+    assert c_cut >= c_flat - 0.005, (c_cut, c_flat)
+    # the first level: the cells above its density hold LEVELS[0] of the zones' mass; its pieces'
+    # sweeps, a smaller area than the zones', hold at least that much
+    labels, trs = zone_transects(zones, w)
+    pieces = level_pieces(zones, labels, trs, prob, levels=LEVELS, pass_width_m=w)
+    core = [pc for pc in pieces if pc.level == 0]
+    assert core and all(pc.level in (0, 1) for pc in pieces)
+    from shapely.geometry import LineString
+    from shapely.ops import unary_union
+
+    area = unary_union([LineString(u).buffer(w / 2, cap_style="flat") for pc in core for u in pc.units])
+    assert _covered(area, zones, prob) >= LEVELS[0] - 0.02
+    zone_area = float((zones.labels > 0).sum()) * zones.grid.cell_area
+    assert area.area < 0.75 * zone_area
+
+
+def test_the_densest_first_finds_more_at_a_quarter_of_the_time(tmp_path, monkeypatch):
+    """The independent Monte-Carlo POS: at a quarter and half of the whole-zone plan's duration
+    the density-first plan has found more, and its final POS is the same within 0.02."""
+    runs = {}
+    for name, pattern in (("cut", base.PosPattern()), ("whole", base.PosPattern(levels=()))):
+        monkeypatch.setitem(base.PATTERNS, "pos", pattern)
+        m = _mission(tmp_path, out=f"out-{name}")
+        r = runner.invoke(app, ["run", str(m), "-q", "--overwrite", "--workers", "1"])
+        assert r.exit_code == 0, r.output
+        out = tmp_path / f"out-{name}"
+        assert check_run(m, out)["violations"] == []
+        runs[name] = evaluate(m, out, n=6000, seed=4)
+    T = runs["whole"]["end_s"]
+    for share in (0.25, 0.5):
+        a = float((runs["whole"]["first"] <= share * T).mean())
+        b = float((runs["cut"]["first"] <= share * T).mean())
+        assert b >= a + 0.05, (share, a, b)
+    assert runs["cut"]["pos"] >= runs["whole"]["pos"] - 0.02
