@@ -8,6 +8,8 @@ CSV rows.
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from typer.testing import CliRunner
@@ -115,9 +117,31 @@ def test_the_densest_first_finds_more_at_a_quarter_of_the_time(tmp_path, monkeyp
         out = tmp_path / f"out-{name}"
         assert check_run(m, out)["violations"] == []
         runs[name] = evaluate(m, out, n=6000, seed=4)
+        _check_allocation(json.loads((out / "report.json").read_text()))
     T = runs["whole"]["end_s"]
     for share in (0.25, 0.5):
         a = float((runs["whole"]["first"] <= share * T).mean())
         b = float((runs["cut"]["first"] <= share * T).mean())
         assert b >= a + 0.05, (share, a, b)
     assert runs["cut"]["pos"] >= runs["whole"]["pos"] - 0.02
+
+
+def _check_allocation(rep: dict) -> None:
+    """The report names the pattern, and its zones' POS add up to the formation's coverage POS
+    (computed apart, over the union of the UAVs' swaths); effort is the swath times the track."""
+    assert rep["coverage"]["pattern"] == "pos"
+    al = rep["allocation"]
+    assert al["pattern"] == "pos" and al["lane_spacing_m"] > 0
+    zs = al["zones"]
+    assert [z["label"] for z in zs] == [z["label"] for z in rep["zones"]]
+    # one UAV: the coverage scores the smoothed path, the allocation the timed track's rows
+    cov = rep["coverage"].get("formation") or rep["coverage"]
+    exact = "formation" in rep["coverage"]
+    assert sum(z["pos"] for z in zs) == pytest.approx(cov["pos"], abs=1e-9 if exact else 1e-3)
+    for z, zone in zip(zs, rep["zones"]):
+        assert z["poa"] == pytest.approx(zone["poa"], rel=1e-4)
+        assert 0.0 <= z["pod"] <= 1.0 and z["pos"] == pytest.approx(z["poa"] * z["pod"])
+        assert z["coverage"] == pytest.approx(z["effort_m2"] / zone["area_m2"])
+    # one UAV: its effort over all zones is at most its track length times the swath
+    length = sum(u["length_m"] for u in rep["uavs"])
+    assert 0 < sum(z["effort_m2"] for z in zs) <= rep["coverage"]["swath_m"] * length + 1e-6

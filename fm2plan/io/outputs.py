@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fm2plan.coverage.sensors import lane_spacing_of
+from fm2plan.coverage.sensors import lane_spacing_of, route_spacing_of
 from fm2plan.errors import OutputError
 from fm2plan.io import formats
 from fm2plan.io.formats import PLOTS, Job, sortie_plan_names
@@ -429,6 +429,18 @@ def _report_and_page(job: Job, counts: dict, curve, features) -> None:
         waypoints=counts,
         name=mission.name,
         pos_curve=curve,
+        allocation=(
+            report.allocation_summary(
+                result.zones,
+                prob,
+                lane_spacing_of(mission),
+                form,
+                pattern=mission.coverage.pattern,
+                spacing_m=route_spacing_of(mission),
+            )
+            if mission.coverage.pattern != "paper" and form is not None and prob is not None
+            else None
+        ),
     )
     for w in rep.get("warnings") or ():
         log.warning("%s", w)

@@ -29,6 +29,8 @@ main reason and the key that changes it (null without followers);
 or beyond cliffs higher than the band under the ceiling: ``beyond_cliffs_poa``, given when not
 0), ``zigzag``
 (the same for the raw zigzag), ``formation`` (union of all UAVs' ground tracks);
+``allocation`` (``coverage.pattern`` other than ``paper``, which also names it in ``coverage``
+as ``pattern``): the effort, lane spacing, POD and POS found per zone (:func:`allocation_summary`);
 ``pos_curve``: POS(t), the cumulative probability of success against mission time
 (:func:`pos_curve_summary`): ``of`` (``formation``: the union of every UAV's swath when there are
 followers, else ``leader``), ``swath_m``, ``t_s`` and ``pos`` (≤ ~500 samples), ``final_pos``
@@ -77,6 +79,7 @@ __all__ = [
     "SHAPE_TOL",
     "SHAPE_WARN_SHARE",
     "Limits",
+    "allocation_summary",
     "height_warning",
     "shape_summary",
     "shape_warning",
@@ -617,6 +620,82 @@ class Limits:
     ceiling_agl_m: float | None = None
 
 
+def allocation_summary(
+    zones: Zones,
+    prob,
+    swath_m: float,
+    formation: Formation,
+    *,
+    pattern: str,
+    spacing_m: float,
+) -> dict:
+    """``allocation``: where the search effort went, zone by zone.
+
+    Parameters
+    ----------
+    zones : Zones
+    prob : array_like, shape (nx, ny), float
+        Probability mass per cell (density × cell area).
+    swath_m : float, metres
+        One UAV's swath (the lane spacing of one UAV).
+    formation : Formation
+        Its airborne rows (``phase`` not on the ground) are scored, every UAV's.
+    pattern : str
+        ``coverage.pattern``.
+    spacing_m : float, metres
+        Spacing of the formation's lanes.
+
+    Returns
+    -------
+    dict
+        ``pattern``, ``lane_spacing_m`` and ``zones``: per zone ``label``, ``poa``, ``effort_m2``
+        (the swath times every UAV's airborne ground track over the zone's cells: the effort
+        ``Z = W L`` of search theory), ``coverage`` (effort over the zone's area), ``spacing_m``
+        (of its lanes), ``pod`` (the share of its probability within half a swath of a UAV's
+        track) and ``pos`` (the probability found there: ``poa × pod``).
+    """
+    g = zones.grid
+    prob = np.asarray(prob, float)
+    labels = np.asarray(zones.labels)
+    inside = labels > 0
+    seen = np.zeros(g.shape, bool)
+    length = {int(z.label): 0.0 for z in zones.zones}
+    for tr in formation.tracks:
+        xy = np.asarray(tr.xyz, float)[:, :2]
+        air = np.ones(len(xy), bool) if tr.phase is None else ~np.isin(tr.phase, LOW_PHASES)
+        seg_air = air[:-1] & air[1:]
+        # the track's airborne runs, swept apart (a ground leg between two sorties is no swath)
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], seg_air.astype(np.int8), [0]])))
+        for a, b in zip(edges[0::2], edges[1::2]):
+            seen |= detection.swath_mask(xy[a : b + 1], swath_m, g, within=inside)
+        if len(xy) < 2:
+            continue
+        mid = 0.5 * (xy[1:] + xy[:-1])
+        seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
+        i, j = g.nearest_ij(mid[:, 0], mid[:, 1])
+        lab = np.where(g.contains(mid[:, 0], mid[:, 1]) & seg_air, labels[i, j], 0)
+        for z in length:
+            length[z] += float(seg[lab == z].sum())
+    out = []
+    for z in zones.zones:
+        cells = labels == z.label
+        poa = float(prob[cells].sum())
+        found = float(prob[cells & seen].sum())
+        effort = float(swath_m) * length[int(z.label)]
+        out.append(
+            {
+                "label": int(z.label),
+                "poa": poa,
+                "effort_m2": effort,
+                "coverage": effort / float(z.area_m2) if z.area_m2 > 0 else None,
+                "spacing_m": float(spacing_m),
+                "pod": found / poa if poa > 0 else None,
+                "pos": found,
+            }
+        )
+    return {"pattern": str(pattern), "lane_spacing_m": float(spacing_m), "zones": out}
+
+
 def mission_report(
     *,
     crs: str,
@@ -635,6 +714,7 @@ def mission_report(
     name: str = "",
     pos_curve: Mapping | None = None,
     sortie_bounds=None,
+    allocation: Mapping | None = None,
 ) -> dict:
     """The report as a JSON-ready dict (see the module docstring for the keys).
 
@@ -675,6 +755,10 @@ def mission_report(
         ``formation`` is timed.
     sortie_bounds : array_like, shape (k,), seconds, optional
         Sortie boundary times, sampled exactly on the computed ``pos_curve``.
+    allocation : mapping, optional
+        The ``allocation`` section (:func:`allocation_summary`), also naming the pattern in
+        ``coverage``; None (the paper's pattern) writes neither, so that the paper's runs keep
+        their bytes.
     """
     zones = search.zones if search is not None else None
     prob = search.prob if search is not None else None
@@ -783,6 +867,7 @@ def mission_report(
             else None
         ),
         "pos_curve": dict(pos_curve) if pos_curve is not None else None,
+        **({"allocation": dict(allocation)} if allocation is not None else {}),
         "sorties": (
             sortie_summary(formation, zones, prob, swath_m, endurance_s=endurance_s, pos_curve=pos_curve)
             if formation is not None
@@ -799,4 +884,6 @@ def mission_report(
         "checks": checks,
         "timings_s": {str(k): round(float(v), 3) for k, v in (timings_s or {}).items()},
     }
+    if allocation is not None and rep["coverage"] is not None:
+        rep["coverage"]["pattern"] = allocation["pattern"]
     return json_clean(rep)
