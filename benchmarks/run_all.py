@@ -42,6 +42,7 @@ SCRIPTS = (
     "bench_pipeline",
     "bench_outputs",
     "bench_search",
+    "bench_pattern",
     "bench_teams",
     "bench_fresh",
     "bench_heights",

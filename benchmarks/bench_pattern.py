@@ -1,0 +1,268 @@
+"""What each coverage pattern finds over time: ``paper``, ``pos`` and a straight-lane lawnmower.
+
+For the demo and the sorties demo, the mission is planned in process under
+``coverage.pattern: paper`` and ``pos`` and its search evaluated as ``fm2plan run`` does
+(:func:`fm2plan.io.outputs.plan_search`: every pass of every UAV over the whole probability
+input): the efficiency η = POS / definite-range limit at 25, 50 and 75 % of the plan's duration,
+the time to POS 0.5 (t50) and the expected time to detection E[T] = ∫ (1 − POS) dt over the
+``pos`` plan's duration (a plan that ends earlier holds its final POS).
+
+Beside them, QGroundControl's survey pattern flown by the same formation for the same time:
+parallel straight lanes over the zones' bounding polygon (the convex hull of their cells), one
+formation width apart (the ``pos`` formation abreast: N lanes of one UAV's swath, at the
+``pos`` lanes' spacing), joined end to end, entered at the lane end nearest the launch point or
+``coverage.start``, at the angle of 0..165° in 15° steps with the least E[T]. **A simple model,
+not a plan:** the formation is rigid (each UAV at its abreast offset across the local heading),
+flies the 2D polyline at the ``pos`` leader's mean ground speed at the planned height over the
+DEM (``flight.height_agl_m`` over the surface under each sample), with no smoothing, turns,
+separation or airspace checks, and without sorties (no transit or battery swap: it flies the
+``pos`` plan's airborne time at once, to its advantage). Its POS is the project's own detection
+evaluation (:func:`fm2plan.coverage.outcome.evaluate_search`) on those tracks.
+
+Run: ``python benchmarks/bench_pattern.py`` (or through ``run_all.py``).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+CONFIGS = HERE.parent / "configs"
+CASES = ("mount_washington", "mount_washington_sorties")
+ANGLES_DEG = tuple(range(0, 180, 15))
+
+
+def _hm(s):
+    return "—" if s is None else f"{int(s // 3600)}:{int(s % 3600 // 60):02d}"
+
+
+def _mission(name: str, pattern: str):
+    import yaml
+
+    from fm2plan.mission import parse_mission
+
+    data = yaml.safe_load((CONFIGS / f"{name}.yaml").read_text())
+    data.setdefault("coverage", {})["pattern"] = pattern
+    return parse_mission(data, CONFIGS, CONFIGS / f"{name}.yaml")
+
+
+def _expected(outcome, horizon: float) -> float:
+    """∫ (1 − POS) dt from the first row over ``horizon`` seconds (the final POS held after)."""
+    t = outcome.t_s - outcome.t_s[0]
+    tt = np.linspace(0.0, horizon, 2001)
+    return float(np.trapezoid(1.0 - np.interp(tt, t, outcome.pos), tt))
+
+
+def _figures_of(outcome, horizon: float) -> dict:
+    return dict(
+        eta={s: outcome.eta(s) for s in (0.25, 0.5, 0.75)},
+        t50=outcome.time_to(0.5),
+        final=outcome.final_pos,
+        expected=_expected(outcome, horizon),
+        duration=float(outcome.t_s[-1] - outcome.t_s[0]),
+    )
+
+
+def lawnmower_lanes(hull_xy: np.ndarray, spacing: float, angle_deg: float, start=None) -> np.ndarray:
+    """QGroundControl's survey: lanes ``spacing`` apart across the convex polygon ``hull_xy``
+    (m, 2) at ``angle_deg`` (of the lanes, counter-clockwise from x), the first half a spacing in
+    from its edge, joined as a boustrophedon from the end nearest ``start``; (n, 2) metres."""
+    a = np.radians(angle_deg)
+    u = np.array([np.cos(a), np.sin(a)])
+    n = np.array([-u[1], u[0]])
+    along, across = hull_xy @ u, hull_xy @ n
+    lo, hi = across.min(), across.max()
+    k = max(1, int(np.ceil((hi - lo) / spacing)))
+    first = lo + 0.5 * ((hi - lo) - (k - 1) * spacing)
+    poly = np.column_stack([along, across])
+    lanes = []
+    for c in first + spacing * np.arange(k):
+        xs = []
+        for p, q in zip(poly, np.roll(poly, -1, axis=0)):
+            if (p[1] - c) * (q[1] - c) <= 0 and p[1] != q[1]:
+                xs.append(p[0] + (c - p[1]) * (q[0] - p[0]) / (q[1] - p[1]))
+        if len(xs) >= 2:
+            lanes.append((min(xs), max(xs), c))
+    pts = []
+    for i, (x0, x1, c) in enumerate(lanes):
+        ends = [(x0, c), (x1, c)] if i % 2 == 0 else [(x1, c), (x0, c)]
+        pts += ends
+    xy = np.array([[x * u[0] + y * n[0], x * u[1] + y * n[1]] for x, y in pts])
+    if start is not None and len(xy):
+        s = np.asarray(start, float)
+        cands = [xy, xy[::-1]]
+        # the other two ways: each lane flown the other way round
+        if len(xy) >= 2:
+            sw = xy.reshape(-1, 2, 2)[:, ::-1].reshape(-1, 2)
+            cands += [sw, sw[::-1]]
+        xy = min(cands, key=lambda c: float(np.linalg.norm(c[0] - s)))
+        xy = np.vstack([s, xy])
+    return xy
+
+
+def lawnmower_tracks(xy: np.ndarray, terrain, *, speed: float, height: float, rights, duration: float, step):
+    """The rigid formation abreast along ``xy`` at ``speed``, each UAV ``right`` metres across the
+    local heading, ``height`` over the surface, cut at ``duration`` seconds: Tracks."""
+    from fm2plan.core.geometry import path_length
+    from fm2plan.core.model import Track
+
+    seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
+    keep = np.concatenate([[True], seg > 1e-9])
+    xy = xy[keep]
+    L = path_length(xy)
+    s = np.arange(0.0, min(L, speed * duration) + step, step)
+    s = np.minimum(s, min(L, speed * duration))
+    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
+    p = np.column_stack([np.interp(s, cum, xy[:, 0]), np.interp(s, cum, xy[:, 1])])
+    d = np.gradient(p, axis=0)
+    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+    right = np.column_stack([d[:, 1], -d[:, 0]])
+    t = s / speed
+    out = []
+    for i, r in enumerate(rights):
+        q = p + r * right
+        z = terrain.height_at(q[:, 0], q[:, 1]) + height
+        vz = np.concatenate([np.diff(z) / np.maximum(np.diff(t), 1e-9), [0.0]])
+        out.append(
+            Track(
+                uav="leader" if i == 0 else f"follower-{i}",
+                t=t,
+                xyz=np.column_stack([q, z]),
+                agl=np.full(len(t), height),
+                rel_speed=np.ones(len(t)),
+                speed_mps=np.full(len(t), speed),
+                vz_mps=vz,
+            )
+        )
+    return out
+
+
+def lawnmower(m, res, outcome_pos, track_pos) -> tuple[dict, float]:
+    """The best-angle lawnmower of the module docstring, its figures and its angle."""
+    from scipy.spatial import ConvexHull
+
+    from fm2plan.coverage.outcome import evaluate_search
+    from fm2plan.coverage.sensors import lane_spacing_of, route_spacing_of, sensor_for
+    from fm2plan.mission.sensing import abreast_columns
+
+    terrain = res.inputs.terrain
+    g = terrain.grid
+    ii, jj = np.nonzero(res.zones.labels > 0)
+    pts = np.column_stack(g.ij_to_xy(ii, jj))
+    hull = pts[ConvexHull(pts).vertices]
+    w = lane_spacing_of(m)
+    n = abreast_columns(m.offsets, w)
+    rights = [0.0] + [float(o[1]) for o in m.offsets] if n > 1 else [0.0]
+    spacing = route_spacing_of(m)
+    air = np.ones(len(track_pos.t), bool)
+    if track_pos.phase is not None:
+        from fm2plan.core.model import LOW_PHASES
+
+        air = ~np.isin(track_pos.phase, LOW_PHASES)
+    xy = track_pos.xyz[:, :2]
+    seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)[air[:-1] & air[1:]]
+    airtime = float(np.diff(track_pos.t)[air[:-1] & air[1:]].sum())
+    speed = float(seg.sum()) / max(airtime, 1e-9)
+    at = m.coverage.start or (m.launch.at if m.launch else None)
+    start = None
+    if at is not None:
+        x, y = terrain.from_lonlat(*at)
+        start = (float(x[0]), float(y[0]))
+    prob, outside = res.input_prob
+    horizon = float(outcome_pos.t_s[-1] - outcome_pos.t_s[0])
+    best = None
+    for ang in ANGLES_DEG:
+        tracks = lawnmower_tracks(
+            lawnmower_lanes(hull, spacing, ang, start),
+            terrain,
+            speed=speed,
+            height=m.flight.height_agl_m,
+            rights=rights,
+            duration=airtime,
+            step=0.5 * g.cell,
+        )
+        o, _ = evaluate_search(
+            tracks,
+            sensor_for(m),
+            terrain,
+            prob,
+            poa_outside_grid=outside,
+            zone_labels=res.zones.labels,
+            height_agl_m=m.flight.height_agl_m,
+        )
+        f = _figures_of(o, horizon)
+        if best is None or f["expected"] < best[0]["expected"]:
+            best = (f, ang)
+    return best
+
+
+def bench(name: str) -> dict:
+    from fm2plan.io.outputs import plan_search
+    from fm2plan.plan import team
+
+    rows = {}
+    keep = None
+    for pattern in ("pos", "paper"):
+        m = _mission(name, pattern)
+        res = team.run(m)
+        form = res.formation
+        bounds = [t for s in form.sorties for t in (s.t_start_s, s.t_end_s)] or None
+        o = plan_search(m, res, bounds).outcome
+        if pattern == "pos":
+            keep = (m, res, o)
+        rows[pattern] = _figures_of(o, float(keep[2].t_s[-1] - keep[2].t_s[0]))
+    m, res, o = keep
+    rows["lawnmower"], angle = lawnmower(m, res, o, res.formation.tracks[0])
+    return {"name": name, "rows": rows, "angle": angle}
+
+
+def figures(quick: bool = False) -> list[dict]:
+    from _figures import figure
+
+    out = []
+    for name in CASES[:1] if quick else CASES:
+        r = bench(name)
+        for pattern, f in r["rows"].items():
+            label = pattern if pattern != "lawnmower" else f"lawnmower at {r['angle']}°"
+            print(
+                f"{name}, {label}: η 25/50/75 % = "
+                + " / ".join("—" if v is None else f"{v:.2f}" for v in f["eta"].values())
+                + f"; t50 {_hm(f['t50'])}; E[T] {_hm(f['expected'])}; final POS {f['final']:.3f}"
+                f" of {_hm(f['duration'])}",
+                flush=True,
+            )
+        pos, paper, lm = (r["rows"][k] for k in ("pos", "paper", "lawnmower"))
+        for s in (0.25, 0.5, 0.75):
+            out.append(
+                figure(
+                    f"η({int(100 * s)} %) of pos, {name}",
+                    pos["eta"][s],
+                    "",
+                    goal=(">=", 0.6 if s == 0.25 else 0.8),
+                    peer=paper["eta"][s],
+                    peer_name="paper",
+                    digits=2,
+                    note=f"lawnmower {lm['eta'][s]:.2f}" if lm["eta"][s] is not None else "",
+                )
+            )
+        out.append(
+            figure(
+                f"expected time to detection of pos, {name}",
+                pos["expected"] / 60.0,
+                "min",
+                peer=paper["expected"] / 60.0,
+                peer_name="paper",
+                digits=0,
+                note=f"lawnmower {lm['expected'] / 60.0:.0f} min at {r['angle']}° (simple model); "
+                f"t50 pos {_hm(pos['t50'])}, paper {_hm(paper['t50'])}, lawnmower {_hm(lm['t50'])}",
+            )
+        )
+    return out
+
+
+if __name__ == "__main__":
+    figures("--quick" in sys.argv)
