@@ -12,6 +12,8 @@ at the spacing the caller gives (under ``coverage.pattern: pos`` the formation's
   ground above the level before going to the nearer side). The pieces partition every lane, so
   together they fly what the whole zones fly; a cut inside a lane is overrun by the turnaround on
   both pieces, so that the formation's turns there leave no gap.
+* **Slivers.** A zone holding less than :data:`MIN_ZONE_SHARE` of the probability is left out
+  (on the sorties demo a 39-cell zone of 0.0002 cost a sortie of its own).
 * **Order.** The pieces, the way each is flown and where in it the flight starts are chosen for
   the least **expected time to detection** (the area under 1 - POS(t)), the transit from the
   launch point and between the pieces included, instead of the least length. The cores of all
@@ -60,6 +62,7 @@ log = logging.getLogger(__name__)
 __all__ = [
     "EXACT_MAX_PIECES",
     "LEVELS",
+    "MIN_ZONE_SHARE",
     "START_LANES",
     "band_lanes",
     "expected_detection_m",
@@ -69,6 +72,7 @@ __all__ = [
 
 EXACT_MAX_PIECES = 10  # exact order up to this many pieces (per level beyond), greedy beyond
 START_LANES = 2  # J: the densest lanes tried as a piece's first lane (besides its two ends)
+MIN_ZONE_SHARE = 1e-3  # a zone holding less of the lanes' probability is not flown (a sliver)
 LEVELS = (0.5,)  # the density levels the lanes are cut at: shares of the zones' probability above
 
 
@@ -164,6 +168,16 @@ def pos_route(
         pieces = [_Piece(pc.label, pc.level, pc.units, np.ones(len(pc.units))) for pc in pieces]
         total = float(sum(len(pc.units) for pc in pieces))
     pieces = [_Piece(pc.label, pc.level, pc.units, pc.p / total) for pc in pieces]
+    share = {lab: sum(float(pc.p.sum()) for pc in pieces if pc.label == lab) for lab in labels}
+    skip = {lab for lab, v in share.items() if v < MIN_ZONE_SHARE}
+    if skip and len(skip) < len(share):
+        log.info(
+            "pos: zone(s) %s not flown: %.2g of the probability (under %.2g each)",
+            sorted(skip),
+            sum(share[lab] for lab in skip),
+            MIN_ZONE_SHARE,
+        )
+        pieces = [pc for pc in pieces if pc.label not in skip]
     ways = [_ways(pc.units, pc.p, path_timer, int(start_lanes)) for pc in pieces]
     pz = np.array([pc.p.sum() for pc in pieces])
     seq = _order(ways, pz, np.array([pc.level for pc in pieces]), start, path_timer)
