@@ -145,3 +145,16 @@ def _check_allocation(rep: dict) -> None:
     # one UAV: its effort over all zones is at most its track length times the swath
     length = sum(u["length_m"] for u in rep["uavs"])
     assert 0 < sum(z["effort_m2"] for z in zs) <= rep["coverage"]["swath_m"] * length + 1e-6
+
+
+def test_a_sortie_may_end_inside_a_strip_but_not_on_a_link():
+    """Sorties end where a transect ends or runs on into the next (a strip's inner vertices),
+    never on a link's inner vertex."""
+    from fm2plan.core.model import TRANSIT, Path2D
+    from fm2plan.flight.sorties import lane_ends
+
+    xy = np.array([[0, 0], [100, 0], [100, 50], [150, 60], [200, 80], [300, 80], [300, 150], [0, 150]], float)
+    kind = np.array([TRANSECT, TRANSIT, TRANSECT, TRANSECT, TRANSECT, TRANSIT, TRANSIT, TRANSECT], np.int8)
+    p = Path2D(xy=xy, kind=kind, zone=np.ones(len(xy), np.int32), lane_spacing_m=50.0)
+    ends = lane_ends(p).tolist()
+    assert ends == [1, 3, 4, 5, 7]  # 3, 4: inside the strip 2-5; 6: a link's corner

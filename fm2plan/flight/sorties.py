@@ -38,7 +38,6 @@ from fm2plan.core.model import (
     SURVEY,
     TAKEOFF,
     TRANSECT,
-    TRANSIT,
     TRANSIT_OUT,
     Formation,
     Path2D,
@@ -75,11 +74,13 @@ def endurance_budget_s(flight) -> float | None:
 
 
 def lane_ends(path: Path2D) -> np.ndarray:
-    """Zigzag vertices where a transect ends (and the last vertex): where sorties may end."""
+    """Zigzag vertices where a transect ends, or where one transect runs on into the next (a
+    polyline lane's inner vertices, the ``pos`` pattern's strips), and the last vertex: where
+    sorties may end (the next one resumes there)."""
     k = path.kind
     n = len(k)
     i = np.arange(1, n)
-    ends = i[(k[:-1] == TRANSECT) & ((i == n - 1) | (k[1:] == TRANSIT))]
+    ends = i[k[:-1] == TRANSECT]
     return np.unique(np.concatenate([ends, [n - 1]])).astype(int)
 
 
