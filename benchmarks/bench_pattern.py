@@ -15,9 +15,10 @@ formation width apart (the ``pos`` formation abreast: N lanes of one UAV's swath
 not a plan:** the formation is rigid (each UAV at its abreast offset across the local heading),
 flies the 2D polyline at the ``pos`` leader's mean ground speed at the planned height over the
 DEM (``flight.height_agl_m`` over the surface under each sample), with no smoothing, turns,
-separation or airspace checks, and without sorties (no transit or battery swap: it flies the
-``pos`` plan's airborne time at once, to its advantage). Its POS is the project's own detection
-evaluation (:func:`fm2plan.coverage.outcome.evaluate_search`) on those tracks.
+separation or airspace checks, and only in the ``pos`` plan's survey windows (with sorties: its
+transits, returns and battery swaps are free, to its advantage; the same survey time). Its POS
+is the project's own detection evaluation (:func:`fm2plan.coverage.outcome.evaluate_search`) on
+those tracks.
 
 Run: ``python benchmarks/bench_pattern.py`` (or through ``run_all.py``).
 """
@@ -104,9 +105,12 @@ def lawnmower_lanes(hull_xy: np.ndarray, spacing: float, angle_deg: float, start
     return xy
 
 
-def lawnmower_tracks(xy: np.ndarray, terrain, *, speed: float, height: float, rights, duration: float, step):
+def lawnmower_tracks(
+    xy: np.ndarray, terrain, *, speed: float, height: float, rights, duration: float, step, clock=None
+):
     """The rigid formation abreast along ``xy`` at ``speed``, each UAV ``right`` metres across the
-    local heading, ``height`` over the surface, cut at ``duration`` seconds: Tracks."""
+    local heading, ``height`` over the surface, cut at ``duration`` seconds of flight: Tracks;
+    ``clock`` maps seconds of flight to the timeline's (the plan's survey windows)."""
     from fm2plan.core.geometry import path_length
     from fm2plan.core.model import Track
 
@@ -122,6 +126,8 @@ def lawnmower_tracks(xy: np.ndarray, terrain, *, speed: float, height: float, ri
     d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
     right = np.column_stack([d[:, 1], -d[:, 0]])
     t = s / speed
+    if clock is not None:
+        t = clock(t)
     out = []
     for i, r in enumerate(rights):
         q = p + r * right
@@ -158,15 +164,26 @@ def lawnmower(m, res, outcome_pos, track_pos) -> tuple[dict, float]:
     n = abreast_columns(m.offsets, w)
     rights = [0.0] + [float(o[1]) for o in m.offsets] if n > 1 else [0.0]
     spacing = route_spacing_of(m)
-    air = np.ones(len(track_pos.t), bool)
+    # the survey windows of the pos plan (all of it without sorties): the lawnmower flies then
+    survey = np.ones(len(track_pos.t), bool)
     if track_pos.phase is not None:
-        from fm2plan.core.model import LOW_PHASES
+        from fm2plan.core.model import SURVEY
 
-        air = ~np.isin(track_pos.phase, LOW_PHASES)
+        survey = track_pos.phase == SURVEY
+    on = survey[:-1] & survey[1:]
     xy = track_pos.xyz[:, :2]
-    seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)[air[:-1] & air[1:]]
-    airtime = float(np.diff(track_pos.t)[air[:-1] & air[1:]].sum())
+    seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)[on]
+    dt = np.diff(track_pos.t)
+    airtime = float(dt[on].sum())
     speed = float(seg.sum()) / max(airtime, 1e-9)
+    flown = np.concatenate([[0.0], np.cumsum(np.where(on, dt, 0.0))])
+    keep = np.concatenate([[True], np.diff(flown) > 0])
+    t_wall = track_pos.t[keep]
+    flown = flown[keep]
+
+    def clock(tau):
+        return np.interp(tau, flown, t_wall)
+
     at = m.coverage.start or (m.launch.at if m.launch else None)
     start = None
     if at is not None:
@@ -184,6 +201,7 @@ def lawnmower(m, res, outcome_pos, track_pos) -> tuple[dict, float]:
             rights=rights,
             duration=airtime,
             step=0.5 * g.cell,
+            clock=clock,
         )
         o, _ = evaluate_search(
             tracks,
