@@ -158,3 +158,51 @@ def test_a_sortie_may_end_inside_a_strip_but_not_on_a_link():
     p = Path2D(xy=xy, kind=kind, zone=np.ones(len(xy), np.int32), lane_spacing_m=50.0)
     ends = lane_ends(p).tolist()
     assert ends == [1, 3, 4, 5, 7]  # 3, 4: inside the strip 2-5; 6: a link's corner
+
+
+def test_band_lanes_only_lengthen_and_stop_short_of_forbidden_cells(staged):
+    """Each lane keeps its line and its old ends inside its new ones; with the cells just past
+    the old ends forbidden, no lane reaches a forbidden cell; the sweeps then cover at least the
+    zone probability the paper's lanes covered."""
+    from fm2plan.coverage.patterns.pos import band_lanes
+
+    m, whole = staged
+    zones, prob = whole.zones, whole.prob
+    w = whole.zigzag.lane_spacing_m
+    labels, trs = zone_transects(zones, w)
+    g = zones.grid
+    for lab, tr in zip(labels, trs):
+        out = band_lanes(zones, lab, tr, width_m=w, turnaround_m=30.0)
+        assert out.shape == tr.shape
+        for (a, b), (a2, b2) in zip(tr, out):
+            u = (b - a) / np.linalg.norm(b - a)
+            for p in (a2, b2):  # on the old line
+                assert abs((p - a) @ np.array([-u[1], u[0]])) < 1e-6
+            s = sorted([(a2 - a) @ u, (b2 - a) @ u])
+            assert s[0] <= 1e-9 and s[1] >= np.linalg.norm(b - a) - 1e-9
+        # forbid a ring of cells two to four cells outside the zone: the added parts keep off it
+        from scipy.ndimage import binary_dilation
+
+        zone = zones.labels == lab
+        ring = binary_dilation(zone, iterations=4) & ~binary_dilation(zone, iterations=2)
+        fenced = band_lanes(zones, lab, tr, width_m=w, turnaround_m=300.0, forbidden=ring)
+        longer = 0
+        for (a, b), (a2, b2) in zip(tr, fenced):
+            for p, q in ((a, a2), (b, b2)):
+                if np.linalg.norm(q - p) < 1e-9:
+                    continue
+                longer += 1
+                pts = p[None] + np.linspace(0, 1, 200)[:, None] * (q - p)[None]
+                i, j = g.nearest_ij(pts[:, 0], pts[:, 1])
+                assert not ring[i, j].any()
+        assert longer > 0
+        wide = _covered(_swept_lanes(out, w), zones, prob)
+        narrow = _covered(_swept_lanes(tr, w), zones, prob)
+        assert wide >= narrow - 1e-9
+
+
+def _swept_lanes(tr, width):
+    from shapely.geometry import LineString
+    from shapely.ops import unary_union
+
+    return unary_union([LineString(s).buffer(width / 2, cap_style="flat") for s in tr])

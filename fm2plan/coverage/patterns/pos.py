@@ -209,8 +209,8 @@ def band_lanes(
     sweep as wide as the lanes are apart also crosses the zone beside that line, where the
     zone's edge runs obliquely (at its rounded ends most): each transect is lengthened, never
     shortened, to the farthest cell of the zone nearer its line than any other transect's and
-    within half ``width_m`` of it, plus ``turnaround_m``; a lengthening stops a cell short of a
-    ``forbidden`` cell or the grid's edge.
+    within half ``width_m`` of it, plus ``turnaround_m``; a lengthening stops a cell short of the
+    cells next to a ``forbidden`` cell, and of the grid's edge.
 
     Parameters
     ----------
@@ -240,14 +240,20 @@ def band_lanes(
     near = np.argmin(d, axis=0)
     out = tr.copy()
     half = 0.5 * float(width_m) + 0.5 * g.cell
+    near_forbidden = None
+    if forbidden is not None and np.any(forbidden):
+        from scipy.ndimage import binary_dilation
+
+        # sampled lines can skip a cell they clip at its corner: keep off its neighbours too
+        near_forbidden = binary_dilation(np.asarray(forbidden, bool))
     for k in range(len(tr)):
         mine = (near == k) & (d[k] <= half)
         if not mine.any() or L[k] <= 0:
             continue
         lo = min(0.0, float(t[k, mine].min()) - turnaround_m)
         hi = max(float(L[k]), float(t[k, mine].max()) + turnaround_m)
-        lo = -_free_run(a[k], -u[k], -lo, g, forbidden)
-        hi = L[k] + _free_run(b[k], u[k], hi - L[k], g, forbidden)
+        lo = -_free_run(a[k], -u[k], -lo, g, near_forbidden)
+        hi = L[k] + _free_run(b[k], u[k], hi - L[k], g, near_forbidden)
         out[k] = [a[k] + lo * u[k], a[k] + hi * u[k]]
     return out
 
@@ -257,7 +263,7 @@ def _free_run(p: np.ndarray, u: np.ndarray, length: float, grid, forbidden) -> f
     ``forbidden`` cells, a cell short of the first one that is not."""
     if length <= 0:
         return 0.0
-    s = np.arange(0.5 * grid.cell, length + 0.5 * grid.cell, 0.5 * grid.cell)
+    s = np.arange(0.25 * grid.cell, length + 0.25 * grid.cell, 0.25 * grid.cell)
     s = np.minimum(s, length)
     q = p[None, :] + s[:, None] * u[None, :]
     bad = ~grid.contains(q[:, 0], q[:, 1])
@@ -311,7 +317,7 @@ def level_pieces(
         the zone's edge by what the segment is shorter than the width), else at the lane's end.
         None: no strips.
     forbidden : ndarray, shape (nx, ny), bool, optional
-        A strip whose pass would cross these cells is flown lane by lane.
+        A strip whose pass would cross these cells or their neighbours is flown lane by lane.
 
     Returns
     -------
@@ -332,6 +338,12 @@ def level_pieces(
         cum = np.cumsum(d) / d.sum()
         thr = [float(d[min(int(np.searchsorted(cum, x)), d.size - 1)]) for x in levels]
     nlev = len(thr) + 1
+    near_forbidden = None
+    if forbidden is not None and np.any(forbidden):
+        from scipy.ndimage import binary_dilation
+
+        # a strip's sampled pass can skip a cell it clips at its corner: its neighbours count too
+        near_forbidden = binary_dilation(np.asarray(forbidden, bool))
     out: list[_Piece] = []
     for lab, tr in zip(labels, trs):
         samples = [_samples(a, b, g.cell) for a, b in tr]
@@ -385,7 +397,7 @@ def level_pieces(
                     p.append(float(mass[first[k] + lo : first[k] + hi + 1].sum()))
                     cut.append(lv > 0 and hull[k, lv - 1, 0] >= 0)
                 units, up = _strips(
-                    segs, p, [k for k, _, _ in side], cut, si, pass_width_m, overrun_m, g, forbidden
+                    segs, p, [k for k, _, _ in side], cut, si, pass_width_m, overrun_m, g, near_forbidden
                 )
                 out.append(_Piece(int(lab), lv, units, np.array(up)))
     return out
