@@ -206,3 +206,23 @@ def _swept_lanes(tr, width):
     from shapely.ops import unary_union
 
     return unary_union([LineString(s).buffer(width / 2, cap_style="flat") for s in tr])
+
+
+def test_the_order_counts_a_transit_across_a_no_fly_zone_as_a_detour():
+    """Two pieces of equal probability: the nearer one lies beyond a wall of forbidden cells;
+    costed straight it comes first, costed as a detour the other one does."""
+    from fm2plan.core.model import Grid
+    from fm2plan.coverage.patterns.pos import DETOUR, _order_set, _ways
+
+    g = Grid(crs="EPSG:32619", x0=-3000.0, y0=-1000.0, nx=301, ny=101, cell=20.0)
+    wall = np.zeros(g.shape, bool)
+    wall[175:180, :] = True  # x from 500 to 580 m
+    near = [np.array([[1000.0, -200.0], [1000.0, 200.0]]), np.array([[1100.0, 200.0], [1100.0, -200.0]])]
+    far = [np.array([[-1500.0, -200.0], [-1500.0, 200.0]]), np.array([[-1600.0, 200.0], [-1600.0, -200.0]])]
+    p = np.array([0.25, 0.25])
+    ways = [_ways(near, p), _ways(far, p)]
+    pz = np.array([0.5, 0.5])
+    start = np.array([0.0, 0.0])
+    assert DETOUR * 1000.0 > 1500.0
+    assert [z for z, _ in _order_set(ways, np.arange(2), pz, 0.0, start, None)] == [0, 1]
+    assert [z for z, _ in _order_set(ways, np.arange(2), pz, 0.0, start, None, (g, wall))] == [1, 0]

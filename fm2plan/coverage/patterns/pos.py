@@ -60,6 +60,7 @@ from fm2plan.errors import InputError
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "DETOUR",
     "EXACT_MAX_PIECES",
     "LEVELS",
     "MIN_ZONE_SHARE",
@@ -72,6 +73,7 @@ __all__ = [
 
 EXACT_MAX_PIECES = 10  # exact order up to this many pieces (per level beyond), greedy beyond
 START_LANES = 2  # J: the densest lanes tried as a piece's first lane (besides its two ends)
+DETOUR = 3.0  # a transit across a no-fly zone is costed this many times its straight length
 MIN_ZONE_SHARE = 1e-3  # a zone holding less of the lanes' probability is not flown (a sliver)
 LEVELS = (0.5,)  # the density levels the lanes are cut at: shares of the zones' probability above
 
@@ -119,7 +121,8 @@ def pos_route(
         The flight time of polylines over the terrain
         (:class:`fm2plan.flight.time_model.TimeModel`): the ways and the lanes' middles are timed
         with it, and each transit as its straight length times the ratio of time to length of
-        the straight line between the two pieces' (or the start's and the piece's) entry points.
+        the straight line between the two pieces' (or the start's and the piece's) entry points,
+        times :data:`DETOUR` when that line crosses a ``forbidden`` cell (flown around it).
         Without it every cost is a length (the one cruise speed).
     start_lanes : int, >= 0
         How many of a piece's densest lanes are tried as its first lane (0: the paper's four
@@ -180,7 +183,13 @@ def pos_route(
         pieces = [pc for pc in pieces if pc.label not in skip]
     ways = [_ways(pc.units, pc.p, path_timer, int(start_lanes)) for pc in pieces]
     pz = np.array([pc.p.sum() for pc in pieces])
-    seq = _order(ways, pz, np.array([pc.level for pc in pieces]), start, path_timer)
+    blocked = None
+    if forbidden is not None and np.any(forbidden):
+        from scipy.ndimage import binary_erosion
+
+        # the cells route_links flies around (not the forbidden edge, where lanes may end)
+        blocked = (zones.grid, binary_erosion(np.asarray(forbidden, bool), iterations=1, border_value=0))
+    seq = _order(ways, pz, np.array([pc.level for pc in pieces]), start, path_timer, blocked)
     log.info(
         "pos: %d piece(s) of %d zone(s) in the order %s (probabilities %s)",
         len(seq),
@@ -563,7 +572,7 @@ def _ways(
 
 
 def _order(
-    ways: list[list[_Way]], pz: np.ndarray, level: np.ndarray, start, timer=None
+    ways: list[list[_Way]], pz: np.ndarray, level: np.ndarray, start, timer=None, blocked=None
 ) -> list[tuple[int, int]]:
     """The (piece, way) sequence: level by level, densest first, each level's pieces in the order
     of least expected detection distance (or time with ``timer``, module Notes) from where the
@@ -573,14 +582,14 @@ def _order(
     for lv in np.unique(level):
         idx = np.flatnonzero(level == lv)
         later = float(pz[level > lv].sum())
-        part = _order_set(ways, idx, pz, later, at, timer)
+        part = _order_set(ways, idx, pz, later, at, timer, blocked)
         seq += part
         z, v = part[-1]
         at = ways[z][v].verts[-1]
     return seq
 
 
-def _order_set(ways, idx: np.ndarray, pz: np.ndarray, later: float, start, timer):
+def _order_set(ways, idx: np.ndarray, pz: np.ndarray, later: float, start, timer, blocked=None):
     """:func:`_order` of the pieces ``idx`` alone, ``later``: the probability of the pieces
     flown after them (it weighs every leg the same)."""
     k = len(idx)
@@ -601,6 +610,13 @@ def _order_set(ways, idx: np.ndarray, pz: np.ndarray, later: float, start, timer
         hop = hop * _pace(timer, exit_[:, 0], entry[:, 0])[:, None, :, None]
         if start is not None:
             first = first * _pace(timer, np.asarray(start, float)[None], entry[:, 0])[0][:, None]
+    if blocked is not None:  # a transit across a no-fly zone is flown around it
+        for z in range(k):
+            if start is not None and _crosses(np.array([np.asarray(start, float), entry[z, 0]]), *blocked):
+                first[z] *= DETOUR
+            for z2 in range(k):
+                if z != z2 and _crosses(np.array([exit_[z, 0], entry[z2, 0]]), *blocked):
+                    hop[z, :, z2, :] *= DETOUR
     p = pz[idx]
     if k <= EXACT_MAX_PIECES:
         seq = _order_exact(inner, cterm, hop, first, p, later)
