@@ -1,0 +1,228 @@
+"""``coverage.pattern: pos`` flies the zones' dense cores first and their periphery later.
+
+Two measures that do not use the planner's own probability bookkeeping: the ground the lanes'
+sweeps cover (a shapely union of the 2D route's lanes buffered by half their spacing, against the
+zone cells' probability), and the independent Monte-Carlo POS of tests/mc_pos.py on the runs'
+CSV rows.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from fm2plan.cli import app
+from fm2plan.core.model import TRANSECT
+from fm2plan.coverage.patterns import base
+from fm2plan.coverage.patterns.pos import LEVELS, level_pieces, pos_route
+from fm2plan.coverage.patterns.zigzag import zone_transects
+from fm2plan.mission import load_mission
+from tests.flight_checks import check_run
+from tests.mc_pos import evaluate
+
+runner = CliRunner()
+
+# one wide zone of two unequal bumps, the launch point off its low end
+MISSION = """\
+name: levels
+seed: 3
+terrain: {{flat: 0.0, cell_m: 20, margin_m: 400}}
+probability:
+  gaussians:
+    components:
+      - {{mean: [-71.300, 44.270], sigma_m: [700, 450], angle_deg: 20, weight: 0.6}}
+      - {{mean: [-71.284, 44.274], sigma_m: [450, 350], weight: 0.4}}
+area: {{mass: 0.9}}
+coverage: {{lane_spacing_m: 100, start: [-71.322, 44.262], pattern: pos}}
+flight: {{height_agl_m: 50, min_agl_m: 25, max_speed_mps: 12}}
+smoothing: {{tube_radius_m: 30, saturation_m: 20}}
+formation: {{shape: leader-only}}
+output: {{dir: {out}, formats: [geojson, csv]}}
+"""
+
+
+def _mission(tmp_path, out="out"):
+    p = tmp_path / f"{out}.yaml"
+    p.write_text(MISSION.format(out=out))
+    return p
+
+
+def _swept(path, width):
+    from shapely.geometry import LineString
+    from shapely.ops import unary_union
+
+    xy, k = path.xy, path.kind
+    lanes = [LineString(xy[i : i + 2]) for i in np.flatnonzero(k[:-1] == TRANSECT)]
+    return unary_union([ln.buffer(width / 2, cap_style="flat") for ln in lanes])
+
+
+def _covered(area, zones, prob) -> float:
+    from shapely import contains_xy
+
+    ii, jj = np.nonzero(zones.labels > 0)
+    x, y = zones.grid.ij_to_xy(ii, jj)
+    inside = contains_xy(area, x, y)
+    return float(prob[ii, jj][inside].sum() / prob[ii, jj].sum())
+
+
+@pytest.fixture(scope="module")
+def staged(tmp_path_factory):
+    from fm2plan.plan.team import load_inputs, run
+
+    tmp = tmp_path_factory.mktemp("levels")
+    m = load_mission(_mission(tmp))
+    whole = run(m, until="zigzag", inputs=load_inputs(m))
+    return m, whole
+
+
+def test_the_pieces_sweep_what_the_whole_zones_sweep(staged):
+    """Cut at the density levels, the lanes' sweeps still cover the zones' probability (the
+    strips' passes included), and the first level's pieces hold the densest ground."""
+    m, whole = staged
+    zones, prob = whole.zones, whole.prob
+    w = whole.zigzag.lane_spacing_m
+    cut = pos_route(zones, lane_spacing_m=w, prob=prob, levels=LEVELS)
+    flat = pos_route(zones, lane_spacing_m=w, prob=prob, levels=())
+    c_cut = _covered(_swept(cut, w), zones, prob)
+    c_flat = _covered(_swept(flat, w), zones, prob)
+    assert c_flat > 0.97, c_flat
+    assert c_cut >= c_flat - 0.005, (c_cut, c_flat)
+    # the first level: the cells above its density hold LEVELS[0] of the zones' mass; its pieces'
+    # sweeps, a smaller area than the zones', hold at least that much
+    labels, trs = zone_transects(zones, w)
+    pieces = level_pieces(zones, labels, trs, prob, levels=LEVELS, pass_width_m=w)
+    core = [pc for pc in pieces if pc.level == 0]
+    assert core and all(pc.level in (0, 1) for pc in pieces)
+    from shapely.geometry import LineString
+    from shapely.ops import unary_union
+
+    area = unary_union([LineString(u).buffer(w / 2, cap_style="flat") for pc in core for u in pc.units])
+    assert _covered(area, zones, prob) >= LEVELS[0] - 0.02
+    zone_area = float((zones.labels > 0).sum()) * zones.grid.cell_area
+    assert area.area < 0.75 * zone_area
+
+
+def test_the_densest_first_finds_more_at_a_quarter_of_the_time(tmp_path, monkeypatch):
+    """The independent Monte-Carlo POS: at a quarter and half of the whole-zone plan's duration
+    the density-first plan has found more, and its final POS is the same within 0.02."""
+    runs = {}
+    for name, pattern in (("cut", base.PosPattern()), ("whole", base.PosPattern(levels=()))):
+        monkeypatch.setitem(base.PATTERNS, "pos", pattern)
+        m = _mission(tmp_path, out=f"out-{name}")
+        r = runner.invoke(app, ["run", str(m), "-q", "--overwrite", "--workers", "1"])
+        assert r.exit_code == 0, r.output
+        out = tmp_path / f"out-{name}"
+        assert check_run(m, out)["violations"] == []
+        runs[name] = evaluate(m, out, n=6000, seed=4)
+        _check_allocation(json.loads((out / "report.json").read_text()))
+    T = runs["whole"]["end_s"]
+    for share in (0.25, 0.5):
+        a = float((runs["whole"]["first"] <= share * T).mean())
+        b = float((runs["cut"]["first"] <= share * T).mean())
+        assert b >= a + 0.05, (share, a, b)
+    assert runs["cut"]["pos"] >= runs["whole"]["pos"] - 0.02
+
+
+def _check_allocation(rep: dict) -> None:
+    """The report names the pattern, and its zones' POS add up to the formation's coverage POS
+    (computed apart, over the union of the UAVs' swaths); effort is the swath times the track."""
+    assert rep["coverage"]["pattern"] == "pos"
+    al = rep["allocation"]
+    assert al["pattern"] == "pos" and al["lane_spacing_m"] > 0
+    zs = al["zones"]
+    assert [z["label"] for z in zs] == [z["label"] for z in rep["zones"]]
+    # one UAV: the coverage scores the smoothed path, the allocation the timed track's rows
+    cov = rep["coverage"].get("formation") or rep["coverage"]
+    exact = "formation" in rep["coverage"]
+    assert sum(z["pos"] for z in zs) == pytest.approx(cov["pos"], abs=1e-9 if exact else 1e-3)
+    for z, zone in zip(zs, rep["zones"]):
+        assert z["poa"] == pytest.approx(zone["poa"], rel=1e-4)
+        assert 0.0 <= z["pod"] <= 1.0 and z["pos"] == pytest.approx(z["poa"] * z["pod"])
+        assert z["coverage"] == pytest.approx(z["effort_m2"] / zone["area_m2"])
+    # one UAV: its effort over all zones is at most its track length times the swath
+    length = sum(u["length_m"] for u in rep["uavs"])
+    assert 0 < sum(z["effort_m2"] for z in zs) <= rep["coverage"]["swath_m"] * length + 1e-6
+
+
+def test_a_sortie_may_end_inside_a_strip_but_not_on_a_link():
+    """Sorties end where a transect ends or runs on into the next (a strip's inner vertices),
+    never on a link's inner vertex."""
+    from fm2plan.core.model import TRANSIT, Path2D
+    from fm2plan.flight.sorties import lane_ends
+
+    xy = np.array([[0, 0], [100, 0], [100, 50], [150, 60], [200, 80], [300, 80], [300, 150], [0, 150]], float)
+    kind = np.array([TRANSECT, TRANSIT, TRANSECT, TRANSECT, TRANSECT, TRANSIT, TRANSIT, TRANSECT], np.int8)
+    p = Path2D(xy=xy, kind=kind, zone=np.ones(len(xy), np.int32), lane_spacing_m=50.0)
+    ends = lane_ends(p).tolist()
+    assert ends == [1, 3, 4, 5, 7]  # 3, 4: inside the strip 2-5; 6: a link's corner
+
+
+def test_band_lanes_only_lengthen_and_stop_short_of_forbidden_cells(staged):
+    """Each lane keeps its line and its old ends inside its new ones; with the cells just past
+    the old ends forbidden, no lane reaches a forbidden cell; the sweeps then cover at least the
+    zone probability the paper's lanes covered."""
+    from fm2plan.coverage.patterns.pos import band_lanes
+
+    m, whole = staged
+    zones, prob = whole.zones, whole.prob
+    w = whole.zigzag.lane_spacing_m
+    labels, trs = zone_transects(zones, w)
+    g = zones.grid
+    for lab, tr in zip(labels, trs):
+        out = band_lanes(zones, lab, tr, width_m=w, turnaround_m=30.0)
+        assert out.shape == tr.shape
+        for (a, b), (a2, b2) in zip(tr, out):
+            u = (b - a) / np.linalg.norm(b - a)
+            for p in (a2, b2):  # on the old line
+                assert abs((p - a) @ np.array([-u[1], u[0]])) < 1e-6
+            s = sorted([(a2 - a) @ u, (b2 - a) @ u])
+            assert s[0] <= 1e-9 and s[1] >= np.linalg.norm(b - a) - 1e-9
+        # forbid a ring of cells two to four cells outside the zone: the added parts keep off it
+        from scipy.ndimage import binary_dilation
+
+        zone = zones.labels == lab
+        ring = binary_dilation(zone, iterations=4) & ~binary_dilation(zone, iterations=2)
+        fenced = band_lanes(zones, lab, tr, width_m=w, turnaround_m=300.0, forbidden=ring)
+        longer = 0
+        for (a, b), (a2, b2) in zip(tr, fenced):
+            for p, q in ((a, a2), (b, b2)):
+                if np.linalg.norm(q - p) < 1e-9:
+                    continue
+                longer += 1
+                pts = p[None] + np.linspace(0, 1, 200)[:, None] * (q - p)[None]
+                i, j = g.nearest_ij(pts[:, 0], pts[:, 1])
+                assert not ring[i, j].any()
+        assert longer > 0
+        wide = _covered(_swept_lanes(out, w), zones, prob)
+        narrow = _covered(_swept_lanes(tr, w), zones, prob)
+        assert wide >= narrow - 1e-9
+
+
+def _swept_lanes(tr, width):
+    from shapely.geometry import LineString
+    from shapely.ops import unary_union
+
+    return unary_union([LineString(s).buffer(width / 2, cap_style="flat") for s in tr])
+
+
+def test_the_order_counts_a_transit_across_a_no_fly_zone_as_a_detour():
+    """Two pieces of equal probability: the nearer one lies beyond a wall of forbidden cells;
+    costed straight it comes first, costed as a detour the other one does."""
+    from fm2plan.core.model import Grid
+    from fm2plan.coverage.patterns.pos import DETOUR, _order_set, _ways
+
+    g = Grid(crs="EPSG:32619", x0=-3000.0, y0=-1000.0, nx=301, ny=101, cell=20.0)
+    wall = np.zeros(g.shape, bool)
+    wall[175:180, :] = True  # x from 500 to 580 m
+    near = [np.array([[1000.0, -200.0], [1000.0, 200.0]]), np.array([[1100.0, 200.0], [1100.0, -200.0]])]
+    far = [np.array([[-1500.0, -200.0], [-1500.0, 200.0]]), np.array([[-1600.0, 200.0], [-1600.0, -200.0]])]
+    p = np.array([0.25, 0.25])
+    ways = [_ways(near, p), _ways(far, p)]
+    pz = np.array([0.5, 0.5])
+    start = np.array([0.0, 0.0])
+    assert DETOUR * 1000.0 > 1500.0
+    assert [z for z, _ in _order_set(ways, np.arange(2), pz, 0.0, start, None)] == [0, 1]
+    assert [z for z, _ in _order_set(ways, np.arange(2), pz, 0.0, start, None, (g, wall))] == [1, 0]
