@@ -45,6 +45,9 @@ TEST_HOOKS: dict[str, str] = {
     "fm2plan.coverage.patterns.zigzag._order_exact": "Held-Karp zone order; tested against brute force",
     "fm2plan.coverage.patterns.zigzag._order_heuristic": "greedy + 2-opt zone order; tested against the "
     "exact one",
+    "fm2plan.coverage.patterns.pos._ways": "the ways of flying one piece; a test builds two pieces by hand",
+    "fm2plan.coverage.patterns.pos._order_set": "the expected-time order of a set of pieces; a test checks "
+    "that a transit across a no-fly wall is costed as a detour",
 }
 
 _INDEPENDENT = "|"
