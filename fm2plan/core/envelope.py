@@ -12,6 +12,11 @@ vehicle       climb m/s  descent m/s  accel m/s²  source
 multirotor    3          1.5          2.5        PX4 ``MPC_Z_V_AUTO_UP`` / ``MPC_Z_V_AUTO_DN``,
                                                  ArduCopter ``WPNAV_ACCEL``
 fixed-wing    5          5            2.5        ArduPlane / PX4 TECS climb and sink limits
+surface       --         --           0.5        a small survey vessel (ArduRover boat); it
+                                                 keeps to the sea surface and turns no
+                                                 tighter than ``flight.turn_radius_m``
+underwater    0.5        0.5          0.5        a mini-submarine / ROV (ArduSub); speed
+                                                 about 2-4 m/s (``formation.followers``)
 ============  =========  ===========  =========  ===========================================
 
 A fixed-wing also has a minimum speed (default 0.75 × cruise, cf. ArduPlane ``AIRSPEED_MIN`` 9 of
@@ -23,16 +28,27 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["Envelope", "VEHICLES", "VEHICLE_DEFAULTS", "MIN_SPEED_SHARE", "G"]
+__all__ = ["Envelope", "FOLLOWER_VEHICLES", "VEHICLES", "VEHICLE_DEFAULTS", "MIN_SPEED_SHARE", "G"]
 
 G = 9.80665
-VEHICLES = ("multirotor", "fixed-wing")
+VEHICLES = ("multirotor", "fixed-wing", "surface")
+#: The vehicles a follower of ``formation.followers`` may be (a surface leader's followers).
+FOLLOWER_VEHICLES = ("underwater",)
 #: Per vehicle kind, the defaults of the limits that depend on it (the table above), m/s, m/s²
 #: and degrees. The only place they are written: :class:`Envelope`'s fields and the mission's
 #: ``flight`` section (:mod:`fm2plan.mission`) read them.
 VEHICLE_DEFAULTS = {
     "multirotor": {"max_climb_mps": 3.0, "max_descent_mps": 1.5, "max_accel_mps2": 2.5},
     "fixed-wing": {"max_climb_mps": 5.0, "max_descent_mps": 5.0, "max_accel_mps2": 2.5, "max_bank_deg": 30.0},
+    # a vessel keeps to the surface: its climb and descent are the formation's (its followers')
+    "surface": {
+        "max_climb_mps": 0.5,
+        "max_descent_mps": 0.5,
+        "max_accel_mps2": 0.5,
+        "max_speed_mps": 5.0,
+        "turn_radius_m": 30.0,
+    },
+    "underwater": {"max_climb_mps": 0.5, "max_descent_mps": 0.5, "max_accel_mps2": 0.5, "max_speed_mps": 3.0},
 }
 #: A fixed-wing's default minimum speed, as a share of its cruise speed.
 MIN_SPEED_SHARE = 0.75
@@ -45,7 +61,10 @@ class Envelope:
 
     Parameters
     ----------
-    vehicle : {"multirotor", "fixed-wing"}
+    vehicle : {"multirotor", "fixed-wing", "surface", "underwater"}
+        A surface vessel and an underwater vehicle are timed as a multirotor is (they can
+        slow down and turn); a vessel's turn radius enters as a lateral acceleration
+        (:meth:`fm2plan.mission.schema.Mission.envelope`).
     max_speed_mps : float, m/s
         Hard cap on the 3D speed of every UAV at every instant.
     cruise_speed_mps : float, m/s

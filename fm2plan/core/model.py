@@ -291,6 +291,11 @@ class Track:
         starts and ends in the air).
     sortie : ndarray, shape (n,), int32, or None
         Sortie number (1, 2, ...) per sample, with a launch site.
+    vehicle : str or None
+        The vehicle of a surface leader's formation (``surface``, ``underwater``); None: the
+        mission's aircraft (``flight.vehicle``).
+    depth_m : ndarray, shape (n,), float64, or None
+        An underwater vehicle's depth below the sea surface, metres (positive down); else None.
     """
 
     uav: str
@@ -302,6 +307,8 @@ class Track:
     vz_mps: np.ndarray
     phase: np.ndarray | None = None
     sortie: np.ndarray | None = None
+    vehicle: str | None = None
+    depth_m: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

@@ -58,6 +58,13 @@ class Terrain:
     tiles : tuple of Path
         The DEM files read, in mission order: the one file, or the tiles that intersect the
         mission area (the others are not read); empty for a flat surface or an array.
+    seabed : ndarray, shape (nx, ny), float64, or None
+        The DEM itself at cell centres (the seabed under the sea surface, the ground on land),
+        metres, when kept for a surface leader's planning (``load_terrain(keep_seabed=True)``);
+        None otherwise.
+    seabed_hi : ndarray, shape (nx, ny), float64, or None
+        The highest the DEM's own surface is over each cell's square (``height_hi`` before the
+        sea raised it), with ``seabed`` when the grid resamples the DEM; None otherwise.
     """
 
     grid: Grid
@@ -70,6 +77,8 @@ class Terrain:
     height_lo: np.ndarray | None = None
     height_hi: np.ndarray | None = None
     tiles: tuple[Path, ...] = ()
+    seabed: np.ndarray | None = None
+    seabed_hi: np.ndarray | None = None
 
     @property
     def crs(self) -> str:

@@ -46,7 +46,7 @@ MAX_HOLE_CELLS = 64
 MAX_GRID_CELLS = 30_000_000
 
 
-def load_terrain(cfg, *, extent_lonlat=None) -> Terrain:
+def load_terrain(cfg, *, extent_lonlat=None, keep_seabed: bool = False) -> Terrain:
     """Read the mission's terrain onto its metric planning grid.
 
     Parameters
@@ -61,6 +61,9 @@ def load_terrain(cfg, *, extent_lonlat=None) -> Terrain:
         With a DEM only the window covering this extent plus ``cfg.margin_m`` is read (tiles
         outside it are not read at all), the planning grid is clipped to it (never beyond the
         DEM), and only holes inside that area are errors.
+    keep_seabed : bool, default False
+        Keep the DEM's heights before the sea surface raised them (``Terrain.seabed``,
+        ``Terrain.seabed_hi``): a surface leader's planning reads the coast and the seabed.
 
     Returns
     -------
@@ -189,6 +192,8 @@ def load_terrain(cfg, *, extent_lonlat=None) -> Terrain:
             lo, hi = _source_bounds(dem.lo_src, dem.hi_src, transform, src_crs, grid, height)
         else:
             lo, hi = surface_bounds(arr, transform, src_crs, grid, height)
+    seabed = height.copy() if keep_seabed else None
+    seabed_hi = hi.copy() if keep_seabed and hi is not None else None
     height, raised = _surface(height, cfg.sea_level_m, dem.name)
     if lo is not None:
         lo, _ = sea_surface(lo, cfg.sea_level_m)
@@ -204,6 +209,8 @@ def load_terrain(cfg, *, extent_lonlat=None) -> Terrain:
         height_lo=lo,
         height_hi=hi,
         tiles=dem.tiles,
+        seabed=seabed,
+        seabed_hi=seabed_hi,
     )
 
 

@@ -345,8 +345,13 @@ def plan_search(mission: Mission, result, sortie_bounds=None):
     h = mission.flight.height_agl_m
     form = result.formation
     labels = result.zones.labels if result.zones is not None else None
+    tracks = form.tracks
+    if mission.maritime:  # the swaths as planned over the surface (the sonar's range is not modelled)
+        from fm2plan.flight.maritime import search_tracks
+
+        tracks = search_tracks(tracks, result.inputs.terrain, h)
     outcome, passes = evaluate_search(
-        form.tracks,
+        tracks,
         sensor,
         result.inputs.terrain,
         prob,

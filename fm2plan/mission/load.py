@@ -19,7 +19,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from fm2plan.core.envelope import MIN_SPEED_SHARE, VEHICLE_DEFAULTS, VEHICLES
+from fm2plan.core.envelope import FOLLOWER_VEHICLES, MIN_SPEED_SHARE, VEHICLE_DEFAULTS, VEHICLES
 from fm2plan.errors import MissionError
 from fm2plan.mission.schema import (
     DEFAULT_OUTPUT_DIR,
@@ -43,6 +43,7 @@ from fm2plan.mission.schema import (
     DemFiles,
     DetectionSensorConfig,
     FlightConfig,
+    FollowerConfig,
     FormationConfig,
     GaussianSpec,
     LandingConfig,
@@ -52,6 +53,7 @@ from fm2plan.mission.schema import (
     ProbabilityConfig,
     SensorConfig,
     SmoothingConfig,
+    SurfaceConfig,
     TeamConfig,
     TerrainConfig,
     TransitConfig,
@@ -399,11 +401,11 @@ def _flight(sec: _Section) -> FlightConfig:
     if vehicle not in VEHICLES:
         raise MissionError(f"must be one of {', '.join(VEHICLES)} (got {vehicle!r})", sec.path("vehicle"))
     fixed = vehicle == "fixed-wing"
-    v = sec.number("max_speed_mps", FlightConfig.max_speed_mps, gt=0, le=MAX_SPEED_MPS)
+    d = VEHICLE_DEFAULTS[vehicle]
+    v = sec.number("max_speed_mps", d.get("max_speed_mps", FlightConfig.max_speed_mps), gt=0, le=MAX_SPEED_MPS)
     cruise = sec.number("cruise_speed_mps", v, gt=0, le=MAX_SPEED_MPS)
     if cruise > v:
         raise MissionError(f"must be <= flight.max_speed_mps ({v:g})", sec.path("cruise_speed_mps"))
-    d = VEHICLE_DEFAULTS[vehicle]
     climb = sec.number("max_climb_mps", d["max_climb_mps"], gt=0, le=MAX_SPEED_MPS)
     descent = sec.number("max_descent_mps", d["max_descent_mps"], gt=0, le=MAX_SPEED_MPS)
     accel = sec.number("max_accel_mps2", d["max_accel_mps2"], gt=0, le=MAX_ACCEL_MPS2)
@@ -416,6 +418,11 @@ def _flight(sec: _Section) -> FlightConfig:
         if vmin >= cruise:
             raise MissionError(f"must be < flight.cruise_speed_mps ({cruise:g})", sec.path("min_speed_mps"))
         bank = sec.number("max_bank_deg", d["max_bank_deg"], gt=0, lt=MAX_BANK_DEG)
+    turn = FlightConfig.turn_radius_m
+    if sec.has("turn_radius_m") and vehicle != "surface":
+        raise MissionError("is only used with vehicle: surface", sec.path("turn_radius_m"))
+    if vehicle == "surface":
+        turn = sec.number("turn_radius_m", d["turn_radius_m"], gt=0, le=MAX_HEIGHT_M)
     endurance = sec.number("endurance_s", FlightConfig.endurance_s, gt=0, le=MAX_ENDURANCE_S)
     reserve = sec.number("reserve", FlightConfig.reserve, ge=0, lt=1)
     turnaround = sec.number("turnaround_s", FlightConfig.turnaround_s, ge=0, le=MAX_ENDURANCE_S)
@@ -431,6 +438,7 @@ def _flight(sec: _Section) -> FlightConfig:
         max_accel_mps2=accel,
         min_speed_mps=vmin,
         max_bank_deg=bank,
+        turn_radius_m=turn,
         endurance_s=endurance,
         reserve=reserve,
         turnaround_s=turnaround,
@@ -525,6 +533,7 @@ def _formation(sec: _Section) -> FormationConfig:
     sep = sec.number("min_separation_m", FormationConfig.min_separation_m, gt=0, le=MAX_HEIGHT_M)
     cycle = sec.number("cycle_s", FormationConfig.cycle_s, gt=0, le=3600)
     window = sec.number("window_m", FormationConfig.window_m, gt=0)
+    followers = _followers(sec) if sec.has("followers") else None
     sec.done()
     return FormationConfig(
         shape=shape,
@@ -533,7 +542,117 @@ def _formation(sec: _Section) -> FormationConfig:
         min_separation_m=sep,
         cycle_s=cycle,
         window_m=window,
+        followers=followers,
     )
+
+
+def _followers(sec: _Section) -> tuple[FollowerConfig, ...]:
+    """``formation.followers``: one mapping (every follower) or a list of them, one per follower
+    in the order of the shape's slots (:func:`_check_followers` checks the count)."""
+    raw = sec.raw("followers")
+    where = sec.path("followers")
+    items = [(where, raw)] if isinstance(raw, dict) else None
+    if items is None:
+        if not isinstance(raw, list) or not raw:
+            raise MissionError("must be a mapping (every follower) or a non-empty list, one per follower", where)
+        items = [(f"{where}[{i}]", x) for i, x in enumerate(raw)]
+    out = []
+    d = FollowerConfig
+    for w, x in items:
+        fs = _Section(x, w)
+        vehicle = fs.string("vehicle", d.vehicle)
+        if vehicle not in FOLLOWER_VEHICLES:
+            raise MissionError(
+                f"must be one of {', '.join(FOLLOWER_VEHICLES)} (got {vehicle!r})", fs.path("vehicle")
+            )
+        v = fs.number("max_speed_mps", d.max_speed_mps, gt=0, le=MAX_SPEED_MPS)
+        climb = fs.number("max_climb_mps", d.max_climb_mps, gt=0, le=MAX_SPEED_MPS)
+        descent = fs.number("max_descent_mps", d.max_descent_mps, gt=0, le=MAX_SPEED_MPS)
+        if max(climb, descent) >= v:
+            raise MissionError(
+                f"the vertical rates must be below max_speed_mps ({v:g})",
+                fs.path("max_climb_mps" if climb >= v else "max_descent_mps"),
+            )
+        accel = fs.number("max_accel_mps2", d.max_accel_mps2, gt=0, le=MAX_ACCEL_MPS2)
+        depth = fs.number("min_depth_m", d.min_depth_m, ge=0, le=MAX_HEIGHT_M)
+        clear = fs.number("seabed_clearance_m", d.seabed_clearance_m, gt=0, le=MAX_HEIGHT_M)
+        fs.done()
+        out.append(
+            FollowerConfig(
+                vehicle=vehicle,
+                max_speed_mps=v,
+                max_climb_mps=climb,
+                max_descent_mps=descent,
+                max_accel_mps2=accel,
+                min_depth_m=depth,
+                seabed_clearance_m=clear,
+            )
+        )
+    return tuple(out) if isinstance(raw, list) else (out[0],)
+
+
+def _surface(sec: _Section, flight: FlightConfig) -> SurfaceConfig | None:
+    if flight.vehicle != "surface":
+        if sec.data:
+            raise MissionError("is only used with flight.vehicle: surface", sec.where)
+        return None
+    c = sec.number("coast_clearance_m", SurfaceConfig.coast_clearance_m, ge=0, le=MAX_HEIGHT_M * 10)
+    sec.done()
+    return SurfaceConfig(coast_clearance_m=c)
+
+
+def _check_maritime(m: Mission) -> None:
+    """What a surface leader's mission needs that a DEM is not read for (the checks on the water
+    itself: :func:`fm2plan.flight.maritime.check_water`)."""
+    if m.terrain.sea_level_m is None:
+        raise MissionError("a surface leader needs the sea level (got null)", "terrain.sea_level_m")
+    if m.follower_vehicles and m.terrain.dem is None:
+        raise MissionError(
+            "an underwater follower needs a topobathy DEM (terrain.dem): terrain.flat has no seabed",
+            "formation.followers",
+        )
+    if m.teams:
+        raise MissionError("teams of a surface leader are not planned yet: plan one formation", "teams")
+    if m.flight.endurance_s is not None:
+        raise MissionError("sorties of a surface leader are not planned yet", "flight.endurance_s")
+    if m.landing is not None and m.landing.at is not None:
+        raise MissionError("a surface leader's plan ends at sea: drop landing.at", "landing.at")
+    for k, fv in enumerate(m.follower_vehicles):
+        depth = -float(m.offsets[k][2])
+        if depth < fv.min_depth_m:
+            log.warning(
+                "formation.followers[%d]: the shape puts it %g m deep, above min_depth_m (%g): it is "
+                "kept at %g m",
+                k,
+                depth,
+                fv.min_depth_m,
+                fv.min_depth_m,
+            )
+
+
+def _check_followers(m: Mission, where: str = "formation") -> Mission:
+    """``formation.followers`` against the shape and the leader: one entry (for every follower)
+    or one per follower; only under a surface leader, which needs them when it has followers.
+    Returns the mission with one entry per follower."""
+    fo = m.formation
+    n = len(m.offsets)
+    if fo.followers is None:
+        if m.maritime and n:
+            raise MissionError(
+                "is required with flight.vehicle: surface (the vehicles below the ship, e.g. "
+                "[{vehicle: underwater}])",
+                f"{where}.followers",
+            )
+        return m
+    if not m.maritime:
+        raise MissionError("is only used with flight.vehicle: surface", f"{where}.followers")
+    if len(fo.followers) == 1 and n != 1:
+        fo = replace(fo, followers=fo.followers * n)
+    if len(fo.followers) != n:
+        raise MissionError(
+            f"has {len(fo.followers)} entries, the shape has {n} follower(s)", f"{where}.followers"
+        )
+    return replace(m, formation=fo)
 
 
 def _output(sec: _Section, base: Path, name: str) -> OutputConfig:
@@ -581,6 +700,7 @@ def parse_mission(data: Any, base: Path, source: Path | None = None) -> Mission:
     landing = _landing(top.section("landing"), launch)
     transit = _transit(top.section("transit"), launch)
     teams = _teams(top.raw("teams", None) if top.has("teams") else None)
+    surface = _surface(top.section("surface"), flight)
     top.done()
     if flight.endurance_s is not None and launch is None:
         raise MissionError(
@@ -605,7 +725,11 @@ def parse_mission(data: Any, base: Path, source: Path | None = None) -> Mission:
         transit=transit,
         teams=teams,
         source=source,
+        surface=surface,
     )
+    m = _check_followers(m)
+    if m.maritime:
+        _check_maritime(m)
     _check_shape_separation(m)
     for k, t in enumerate(teams):
         if t.formation is not None:
@@ -668,7 +792,7 @@ def _check_ceiling(m: Mission) -> None:
 
 def _check_shape_separation(m: Mission) -> None:
     """The undeformed shape must keep min_separation_m between every two UAVs (leader at 0)."""
-    pts = [(0.0, 0.0, 0.0), *m.offsets]
+    pts = [(0.0, 0.0, 0.0), *m.planning_offsets]
     sep = m.formation.min_separation_m
     closest = min((math.dist(a, b) for i, a in enumerate(pts) for b in pts[i + 1 :]), default=math.inf)
     if closest < sep:

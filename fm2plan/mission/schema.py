@@ -17,7 +17,7 @@ import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from fm2plan.core.envelope import Envelope
+from fm2plan.core.envelope import VEHICLE_DEFAULTS, Envelope
 from fm2plan.core.sensors import DEFAULT_LANE_SPACING_M
 
 __all__ = [
@@ -39,6 +39,7 @@ __all__ = [
     "CoverageConfig",
     "DemFiles",
     "FlightConfig",
+    "FollowerConfig",
     "FormationConfig",
     "GaussianSpec",
     "LandingConfig",
@@ -48,6 +49,7 @@ __all__ = [
     "ProbabilityConfig",
     "SensorConfig",
     "SmoothingConfig",
+    "SurfaceConfig",
     "TeamConfig",
     "TerrainConfig",
     "TRANSIT_MODES",
@@ -175,6 +177,7 @@ class FlightConfig:
     max_accel_mps2: float = Envelope.max_accel_mps2
     min_speed_mps: float = Envelope.min_speed_mps  # fixed-wing only (MIN_SPEED_SHARE × cruise)
     max_bank_deg: float | None = Envelope.max_bank_deg  # fixed-wing only
+    turn_radius_m: float | None = None  # surface only (VEHICLE_DEFAULTS["surface"])
     endurance_s: float | None = None  # airborne time one battery allows; None: one sortie
     reserve: float = 0.2  # share of the endurance kept in reserve
     turnaround_s: float = 600.0  # ground time between sorties (battery swap)
@@ -217,6 +220,39 @@ class SmoothingConfig:
 
 
 @dataclass(frozen=True)
+class SurfaceConfig:
+    """The ``surface`` section: a surface leader's (``flight.vehicle: surface``) room from the coast."""
+
+    coast_clearance_m: float = 100.0  # least distance from land (DEM at or above sea level), metres
+
+
+@dataclass(frozen=True)
+class FollowerConfig:
+    """One follower's vehicle (``formation.followers[i]``): an underwater vehicle below a
+    surface leader, with its own limits and its depth band."""
+
+    vehicle: str = "underwater"
+    max_speed_mps: float = VEHICLE_DEFAULTS["underwater"]["max_speed_mps"]
+    max_climb_mps: float = VEHICLE_DEFAULTS["underwater"]["max_climb_mps"]
+    max_descent_mps: float = VEHICLE_DEFAULTS["underwater"]["max_descent_mps"]
+    max_accel_mps2: float = VEHICLE_DEFAULTS["underwater"]["max_accel_mps2"]
+    min_depth_m: float = 5.0  # least depth below the sea surface, metres
+    seabed_clearance_m: float = 10.0  # least height above the seabed, metres
+
+    @property
+    def envelope(self) -> Envelope:
+        """This follower's own limits."""
+        return Envelope(
+            vehicle=self.vehicle,
+            max_speed_mps=self.max_speed_mps,
+            cruise_speed_mps=self.max_speed_mps,
+            max_climb_mps=self.max_climb_mps,
+            max_descent_mps=self.max_descent_mps,
+            max_accel_mps2=self.max_accel_mps2,
+        )
+
+
+@dataclass(frozen=True)
 class FormationConfig:
     shape: str = "leader-only"
     spacing_m: float = 100.0
@@ -224,6 +260,7 @@ class FormationConfig:
     min_separation_m: float = 50.0
     cycle_s: float = 5.0  # replanning cycle, seconds of flight
     window_m: float | None = None  # local FM² window half-width (default from spacing)
+    followers: tuple[FollowerConfig, ...] | None = None  # per follower; None: the leader's vehicle
 
 
 @dataclass(frozen=True)
@@ -258,6 +295,7 @@ class Mission:
     transit: TransitConfig = field(default_factory=TransitConfig)  # sorties' legs to and from the site
     teams: tuple[TeamConfig, ...] = ()  # empty: one team (the formation above)
     source: Path | None = None  # the YAML file it was read from
+    surface: SurfaceConfig | None = None  # with flight.vehicle: surface
 
     def team_mission(self, k: int) -> Mission:
         """Team ``k`` (0-based) as a one-team mission of its own: its launch site (landing
@@ -286,8 +324,33 @@ class Mission:
 
     @property
     def envelope(self) -> Envelope:
-        """The vehicle envelope every UAV of the mission is planned within."""
+        """The vehicle envelope every UAV of the mission is planned within.
+
+        A surface leader's formation moves at what every member can keep: the least of the
+        vessel's and its followers' speeds (each follower's horizontal speed leaves room for
+        its vertical rate within its 3D speed: ``sqrt(v² - vz²)``) and accelerations; the
+        vessel's turn radius ``R`` caps the lateral acceleration at cruise speed, ``v² / R``.
+        """
         f = self.flight
+        if self.maritime:
+            v, cruise, acc = f.max_speed_mps, f.cruise_speed_mps, f.max_accel_mps2
+            climb, descent = f.max_climb_mps, f.max_descent_mps
+            for fv in self.follower_vehicles:
+                vz = max(fv.max_climb_mps, fv.max_descent_mps)
+                vh = math.sqrt(max(fv.max_speed_mps**2 - vz**2, 0.0))
+                v, cruise = min(v, vh), min(cruise, vh)
+                acc = min(acc, fv.max_accel_mps2)
+                climb, descent = min(climb, fv.max_climb_mps), min(descent, fv.max_descent_mps)
+            if f.turn_radius_m:
+                acc = min(acc, cruise**2 / f.turn_radius_m)
+            return Envelope(
+                vehicle=f.vehicle,
+                max_speed_mps=v,
+                cruise_speed_mps=cruise,
+                max_climb_mps=climb,
+                max_descent_mps=descent,
+                max_accel_mps2=acc,
+            )
         return Envelope(
             vehicle=f.vehicle,
             max_speed_mps=f.max_speed_mps,
@@ -303,6 +366,27 @@ class Mission:
     def fixed_wing(self) -> bool:
         """The mission's UAVs are fixed-wing."""
         return self.flight.vehicle == "fixed-wing"
+
+    @property
+    def maritime(self) -> bool:
+        """The leader is a surface vessel (``flight.vehicle: surface``)."""
+        return self.flight.vehicle == "surface"
+
+    @property
+    def follower_vehicles(self) -> tuple[FollowerConfig, ...]:
+        """Each follower's vehicle (``formation.followers``), in the order of :attr:`offsets`;
+        empty when the followers are the leader's kind."""
+        return self.formation.followers or ()
+
+    @property
+    def planning_offsets(self) -> tuple[tuple[float, float, float], ...]:
+        """The offsets the formation is planned with: :attr:`offsets`, but level with the
+        leader under a surface leader (the followers' depths are set after the plan over the
+        sea surface, :func:`fm2plan.flight.maritime.submerge`, so the horizontal separation
+        the planner keeps is a 3D one below)."""
+        if not self.maritime:
+            return self.offsets
+        return tuple((o[0], o[1], 0.0) for o in self.offsets)
 
     @property
     def offsets(self) -> tuple[tuple[float, float, float], ...]:

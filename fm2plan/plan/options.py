@@ -30,7 +30,7 @@ def formation_options(mission, clearance: Clearance) -> dict:
     ``progress``)."""
     f, fo = mission.flight, mission.formation
     return {
-        "offsets": mission.offsets,
+        "offsets": mission.planning_offsets,
         "envelope": mission.envelope,
         "min_separation_m": fo.min_separation_m,
         "height_agl_m": f.height_agl_m,

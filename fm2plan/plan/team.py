@@ -129,7 +129,11 @@ def load_inputs(mission: Mission) -> Inputs:
         lon = [extent[0], extent[2]] + [s[0] for s in sites]
         lat = [extent[1], extent[3]] + [s[1] for s in sites]
         extent = (min(lon), min(lat), max(lon), max(lat))
-    terrain = load_terrain(mission.terrain, extent_lonlat=extent)
+    terrain = load_terrain(mission.terrain, extent_lonlat=extent, keep_seabed=mission.maritime)
+    if mission.maritime:
+        from fm2plan.flight.maritime import check_water
+
+        check_water(terrain, mission)
     prob = samples = weights = None
     outside = 0.0
     if p.raster is not None:
@@ -201,6 +205,20 @@ def build_clearance(mission: Mission, inputs: Inputs, *, cut: np.ndarray | None 
         no_fly = tuple(a.no_fly_mask(g, margin_m=m) for m in margins)
     if a is not None and a.obstacles:
         top = a.obstacle_tops(t, mission.formation.min_separation_m)
+    if mission.maritime:  # land and shallow water: kept clear of as no-fly zones are
+        from fm2plan.flight.maritime import blocked_cells
+
+        need = max((f.min_depth_m + f.seabed_clearance_m for f in mission.follower_vehicles), default=0.0)
+        sea = blocked_cells(
+            t,
+            sea_level_m=t.sea_level_m,
+            coast_clearance_m=mission.surface.coast_clearance_m,
+            depth_needed_m=need,
+        )
+        if sea.any():
+            grown = tuple(grow(sea, m, g.cell) for m in margins)
+            no_fly = grown if no_fly is None else tuple(n | w for n, w in zip(no_fly, grown))
+            log.info("surface: %d cell(s) of land or shallow water kept clear of", int(sea.sum()))
     wall_margins = wall_margins_m(mission, g.cell)
     band = band_of(
         t,
@@ -514,13 +532,17 @@ def formation_stage(
 
     if clearance is None:
         clearance = build_clearance(mission, inputs)
-    if mission.launch is None:
+    if mission.launch is None or mission.maritime:
         form = formation(leader, inputs.terrain, progress=progress, **formation_options(mission, clearance))
     else:
         if zigzag is None:
             zigzag = run(mission, until="zigzag", inputs=inputs).zigzag
         form = plan_sorties(mission, inputs, zigzag, clearance, progress)
     _check_airspace(form, inputs)
+    if mission.maritime:
+        from fm2plan.flight.maritime import submerge
+
+        form = submerge(form, inputs.terrain, mission)
     return form
 
 

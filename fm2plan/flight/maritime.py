@@ -1,0 +1,313 @@
+"""A surface leader with underwater followers (paper Fig. 23: a ship and mini-submarines).
+
+The formation is planned as every other one, over the sea surface, with two changes:
+
+1. **Where the ship and the submarines may go** (:func:`blocked_cells`): land (the DEM at or
+   above the sea level) grown by ``surface.coast_clearance_m``, and water too shallow for the
+   followers' depth bands, become no-fly cells of the 2D planning (the zones, the zigzag, the
+   FM² smoothing and the followers' local planning all keep out of them, as they keep out of
+   no-fly zones and cliffs: :func:`fm2plan.plan.team.build_clearance`).
+2. **Heights** (:func:`submerge`): the plan over the flat sea surface has every member level
+   with the leader (:attr:`fm2plan.mission.schema.Mission.planning_offsets`, so the horizontal
+   separation the planner keeps is a 3D one below); then the leader is put on the surface and
+   each follower at its nominal depth (the shape's vertical offset), raised where the seabed
+   rises into its band and never above ``min_depth_m`` -- the shape deforms as it does over
+   terrain -- within its own vertical rates.
+
+Standard library, numpy and scipy (on first use).
+
+References
+----------
+Garrido, S., Muñoz, J., López, B., Quevedo, F., Monje, C. A., Moreno, L. (2022). FM²-based
+formation path planning of UAVs for search and rescue (the paper, Fig. 23).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from fm2plan.core.model import Formation, Track
+from fm2plan.errors import InfeasibleError, InputError, MissionError
+
+__all__ = [
+    "VERTICAL_MARGIN",
+    "blocked_cells",
+    "check_water",
+    "depth_profile",
+    "seabed_top",
+    "search_tracks",
+    "segment_seabed",
+    "submerge",
+]
+
+#: Share of a follower's vertical rates its depth profile uses (room for the rounding of the rows).
+VERTICAL_MARGIN = 0.95
+
+
+def seabed_top(terrain) -> np.ndarray:
+    """The highest the DEM can be near each planning cell, metres, (nx, ny) float64.
+
+    The bilinear DEM at a point is at most its four surrounding cell centres, the nearest of which
+    is the point's cell: the largest value over the 3 x 3 cells around a cell (of the DEM's own
+    bounds where the grid resamples it, ``Terrain.seabed_hi``) bounds the DEM anywhere the
+    nearest cell is that one.
+    """
+    from scipy.ndimage import maximum_filter
+
+    g = terrain.seabed_hi if terrain.seabed_hi is not None else terrain.seabed
+    if g is None:
+        raise ValueError("terrain has no seabed: load it with load_terrain(keep_seabed=True)")
+    return maximum_filter(np.asarray(g, dtype=np.float64), size=3, mode="nearest")
+
+
+def blocked_cells(
+    terrain, *, sea_level_m: float, coast_clearance_m: float, depth_needed_m: float = 0.0
+) -> np.ndarray:
+    """Cells the formation keeps out of, (nx, ny) bool.
+
+    Land (any cell whose DEM may reach the sea level, :func:`seabed_top`) grown by
+    ``coast_clearance_m`` and two cells (the continuous coast lies within a cell diagonal of a
+    land cell centre), and water shallower than ``depth_needed_m`` (the deepest of the followers'
+    ``min_depth_m + seabed_clearance_m``) grown by two cells.
+    """
+    from fm2plan.flight.band import grow
+
+    cell = float(terrain.grid.cell)
+    if terrain.seabed is None:  # a flat surface: the open sea (the loader checked it lies below)
+        return np.zeros(terrain.grid.shape, bool)
+    top = seabed_top(terrain)
+    land = top >= sea_level_m
+    out = grow(land, coast_clearance_m + 2.0 * cell, cell)
+    if depth_needed_m > 0:
+        out |= grow(top > sea_level_m - depth_needed_m, 2.0 * cell, cell)
+    return out
+
+
+def check_water(terrain, mission) -> None:
+    """The checks a surface mission's DEM must pass before planning, one line naming the field.
+
+    Raises
+    ------
+    MissionError
+        A launch site on land (or within the coast clearance), or a depth band that does not fit
+        the water column anywhere on the grid.
+    InputError
+        Underwater followers over a DEM with nothing below the sea level (no bathymetry).
+    """
+    sea = terrain.sea_level_m
+    followers = mission.follower_vehicles
+    if terrain.seabed is None:
+        return
+    top = seabed_top(terrain)
+    deepest = float(sea - np.min(terrain.seabed))
+    if followers and deepest <= 0:
+        raise InputError(
+            f"has no bathymetry: no height below the sea level ({sea:g} m) on the planning grid; "
+            "underwater followers need a topobathy DEM",
+            "terrain.dem",
+        )
+    for k, fv in enumerate(followers):
+        need = fv.min_depth_m + fv.seabed_clearance_m
+        if need >= deepest:
+            raise MissionError(
+                f"min_depth_m ({fv.min_depth_m:g}) plus seabed_clearance_m ({fv.seabed_clearance_m:g}) "
+                f"is {need:g} m: the depth band does not fit the water column (deepest {deepest:.1f} m)",
+                f"formation.followers[{k}]",
+            )
+    if mission.launch is not None:
+        lon, lat = mission.launch.at
+        x, y = terrain.from_lonlat(lon, lat)
+        x, y = float(x[0]), float(y[0])
+        g = terrain.grid
+        if g.contains(x, y):
+            i, j = g.nearest_ij(x, y)
+            blocked = blocked_cells(
+                terrain, sea_level_m=sea, coast_clearance_m=mission.surface.coast_clearance_m
+            )
+            if top[int(i), int(j)] >= sea:
+                raise MissionError(
+                    f"({lon:g}, {lat:g}) is on land: a surface leader launches on the water", "launch.at"
+                )
+            if blocked[int(i), int(j)]:
+                raise MissionError(
+                    f"({lon:g}, {lat:g}) is within surface.coast_clearance_m "
+                    f"({mission.surface.coast_clearance_m:g} m) of the coast",
+                    "launch.at",
+                )
+
+
+def segment_seabed(terrain, xy: np.ndarray, top: np.ndarray | None = None) -> np.ndarray:
+    """The highest the seabed can be along each segment between consecutive points, metres.
+
+    Parameters
+    ----------
+    terrain : Terrain
+        With ``seabed`` kept.
+    xy : ndarray, shape (n, 2), float64, metres
+        A track's points.
+    top : ndarray (nx, ny), optional
+        :func:`seabed_top` (computed when not given).
+
+    Returns
+    -------
+    ndarray, shape (n - 1,), float64
+        Over samples every half cell along each segment, the largest :func:`seabed_top` at their
+        nearest cells: a bound of the bilinear DEM anywhere on the segment.
+    """
+    if top is None:
+        top = seabed_top(terrain)
+    g = terrain.grid
+    xy = np.asarray(xy, dtype=np.float64)
+    if len(xy) < 2:
+        return np.zeros(0)
+    d = np.hypot(*np.diff(xy, axis=0).T)
+    n = int(min(64, max(2, math.ceil(float(d.max(initial=0.0)) / (0.5 * g.cell)) + 1)))
+    f = np.linspace(0.0, 1.0, n)
+    q = xy[:-1, None, :] + f[None, :, None] * (xy[1:, None, :] - xy[:-1, None, :])
+    i, j = g.nearest_ij(q[..., 0], q[..., 1])
+    i = np.clip(np.asarray(i, int), 0, g.nx - 1)
+    j = np.clip(np.asarray(j, int), 0, g.ny - 1)
+    return top[i, j].max(axis=1)
+
+
+def depth_profile(
+    t: np.ndarray, lo: np.ndarray, nominal: float, hi: float, *, climb_mps: float, descent_mps: float
+) -> np.ndarray:
+    """A follower's altitudes: ``nominal``, raised over ``lo`` within its vertical rates.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,), seconds, increasing
+    lo : ndarray, shape (n,), metres
+        The least altitude at each row (seabed plus clearance).
+    nominal : float, metres
+        The altitude of the follower's slot (the shape's depth).
+    hi : float, metres
+        The greatest altitude (``min_depth_m`` below the surface); ``lo <= hi`` everywhere.
+    climb_mps, descent_mps : float, m/s
+
+    Returns
+    -------
+    ndarray, shape (n,), float64
+        ``max(min(nominal, hi), c)`` with ``c`` the least function above ``lo`` that rises at
+        most ``climb_mps`` and falls at most ``descent_mps``; since ``c <= max(lo) <= hi`` it
+        stays in ``[lo, hi]`` and within the rates.
+
+    Notes
+    -----
+    ``c_i = max_j lo_j - rate · |t_i - t_j|`` (descent for ``j < i``, climb for ``j > i``), by one
+    forward and one backward pass (:func:`fm2plan._kernels.depth.rate_envelope`).
+    """
+    from fm2plan._kernels.depth import rate_envelope
+
+    t = np.ascontiguousarray(t, dtype=np.float64)
+    out = np.ascontiguousarray(lo, dtype=np.float64).copy()
+    rate_envelope(t, out, float(climb_mps), float(descent_mps))
+    return np.maximum(out, min(float(nominal), float(hi)))
+
+
+def submerge(form: Formation, terrain, mission) -> Formation:
+    """The formation planned over the sea surface, with the leader on it and the followers at
+    their depths (the module's docstring).
+
+    Parameters
+    ----------
+    form : Formation
+        Planned with :attr:`~fm2plan.mission.schema.Mission.planning_offsets` (every member level).
+    terrain : Terrain
+        With ``seabed`` kept (or a flat sea).
+    mission : Mission
+        ``flight.vehicle: surface``; ``formation.followers`` give each follower's band and rates.
+
+    Returns
+    -------
+    Formation
+        Tracks with ``vehicle`` set, ``depth_m`` for the followers, speeds and vertical rates of
+        the new rows, the 3D minimum separation and the nominal offsets.
+
+    Raises
+    ------
+    InfeasibleError
+        A follower over water too shallow for its band (the planning keeps out of it; this is
+        the last check).
+    """
+    from fm2plan.core.measures import min_pairwise_distance
+
+    sea = float(terrain.sea_level_m)
+    offsets = mission.offsets
+    followers = mission.follower_vehicles
+    top = seabed_top(terrain) if terrain.seabed is not None else None
+    tracks = []
+    for k, tr in enumerate(form.tracks):
+        xyz = np.array(tr.xyz, dtype=np.float64)
+        if k == 0:
+            xyz[:, 2] = sea
+            tracks.append(_retimed(tr, xyz, "surface", None, sea))
+            continue
+        fv = followers[k - 1]
+        hi = sea - fv.min_depth_m
+        if top is None:
+            lo = np.full(len(xyz), -np.inf)
+        else:
+            seg = segment_seabed(terrain, xyz[:, :2], top) + fv.seabed_clearance_m
+            lo = np.maximum(np.r_[seg[:1], seg], np.r_[seg, seg[-1:]]) if len(seg) else np.full(len(xyz), -np.inf)
+        bad = np.flatnonzero(lo > hi)
+        if bad.size:
+            b = int(bad[0])
+            raise InfeasibleError(
+                f"{tr.uav} would pass over water {sea - lo[b] + fv.seabed_clearance_m:.1f} m deep near "
+                f"({xyz[b, 0]:.0f}, {xyz[b, 1]:.0f}) at t = {tr.t[b]:.0f} s, shallower than its band "
+                f"(min_depth_m {fv.min_depth_m:g} + seabed_clearance_m {fv.seabed_clearance_m:g})",
+                f"formation.followers[{k - 1}]",
+            )
+        nominal = sea + float(offsets[k - 1][2])
+        xyz[:, 2] = depth_profile(
+            tr.t,
+            np.maximum(lo, -1e9),
+            nominal,
+            hi,
+            climb_mps=VERTICAL_MARGIN * fv.max_climb_mps,
+            descent_mps=VERTICAL_MARGIN * fv.max_descent_mps,
+        )
+        tracks.append(_retimed(tr, xyz, fv.vehicle, sea - xyz[:, 2], sea))
+    names = [t.uav for t in tracks[1:]]
+    return replace(
+        form,
+        tracks=tracks,
+        min_separation_m=min_pairwise_distance(tracks) if len(tracks) > 1 else float("nan"),
+        offsets_m={n: tuple(float(v) for v in o) for n, o in zip(names, offsets)},
+    )
+
+
+def _retimed(tr: Track, xyz: np.ndarray, vehicle: str, depth, sea: float) -> Track:
+    """``tr`` with new altitudes: its speeds and vertical rates from the new rows."""
+    t = np.asarray(tr.t, dtype=np.float64)
+    if len(t) > 1:
+        vel = np.diff(xyz, axis=0) / np.diff(t)[:, None]
+        vel = np.vstack([vel, vel[-1:]])
+    else:
+        vel = np.zeros((len(t), 3))
+    return replace(
+        tr,
+        xyz=xyz,
+        agl=xyz[:, 2] - sea,
+        speed_mps=np.linalg.norm(vel, axis=1),
+        vz_mps=vel[:, 2].copy(),
+        vehicle=vehicle,
+        depth_m=None if depth is None else np.asarray(depth, dtype=np.float64),
+    )
+
+
+def search_tracks(tracks, terrain, height_agl_m: float) -> list[Track]:
+    """The tracks as the search is measured on them: each member's horizontal path at the
+    planning height over the sea surface (the swath of ``coverage.lane_spacing_m`` or the
+    mission's sensor, as for the aircraft: an underwater sensor's own range is not modelled)."""
+    out = []
+    for tr in tracks:
+        xyz = np.array(tr.xyz, dtype=np.float64)
+        xyz[:, 2] = terrain.height_at(xyz[:, 0], xyz[:, 1]) + float(height_agl_m)
+        out.append(replace(tr, xyz=xyz, agl=np.full(len(xyz), float(height_agl_m))))
+    return out
