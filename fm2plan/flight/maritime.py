@@ -253,7 +253,9 @@ def submerge(form: Formation, terrain, mission) -> Formation:
             lo = np.full(len(xyz), -np.inf)
         else:
             seg = segment_seabed(terrain, xyz[:, :2], top) + fv.seabed_clearance_m
-            lo = np.maximum(np.r_[seg[:1], seg], np.r_[seg, seg[-1:]]) if len(seg) else np.full(len(xyz), -np.inf)
+            lo = np.full(len(xyz), -np.inf)
+            if len(seg):  # a row bounds both segments it ends
+                lo = np.maximum(np.r_[seg[:1], seg], np.r_[seg, seg[-1:]])
         bad = np.flatnonzero(lo > hi)
         if bad.size:
             b = int(bad[0])

@@ -402,7 +402,8 @@ def _flight(sec: _Section) -> FlightConfig:
         raise MissionError(f"must be one of {', '.join(VEHICLES)} (got {vehicle!r})", sec.path("vehicle"))
     fixed = vehicle == "fixed-wing"
     d = VEHICLE_DEFAULTS[vehicle]
-    v = sec.number("max_speed_mps", d.get("max_speed_mps", FlightConfig.max_speed_mps), gt=0, le=MAX_SPEED_MPS)
+    v_default = d.get("max_speed_mps", FlightConfig.max_speed_mps)
+    v = sec.number("max_speed_mps", v_default, gt=0, le=MAX_SPEED_MPS)
     cruise = sec.number("cruise_speed_mps", v, gt=0, le=MAX_SPEED_MPS)
     if cruise > v:
         raise MissionError(f"must be <= flight.max_speed_mps ({v:g})", sec.path("cruise_speed_mps"))
@@ -554,7 +555,9 @@ def _followers(sec: _Section) -> tuple[FollowerConfig, ...]:
     items = [(where, raw)] if isinstance(raw, dict) else None
     if items is None:
         if not isinstance(raw, list) or not raw:
-            raise MissionError("must be a mapping (every follower) or a non-empty list, one per follower", where)
+            raise MissionError(
+                "must be a mapping (every follower) or a non-empty list, one per follower", where
+            )
         items = [(f"{where}[{i}]", x) for i, x in enumerate(raw)]
     out = []
     d = FollowerConfig
