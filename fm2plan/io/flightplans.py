@@ -63,16 +63,25 @@ MAV_CMD_NAV_LAND = 21
 MAV_CMD_NAV_TAKEOFF = 22
 MAV_FRAME_GLOBAL = 0  # global WGS 84 lat/lon, altitude above mean sea level
 MAV_FRAME_MISSION = 2  # not a coordinate frame: the item has no position
+MAV_FRAME_GLOBAL_RELATIVE_ALT = 3  # altitude relative to home (ArduSub / a boat: to the sea surface)
 PRECISION_LAND_MODE_DISABLED = 0  # NAV_LAND param 2 (PRECISION_LAND_MODE)
 TAKEOFF_PITCH_FIXED_WING_DEG = 15.0  # QGC MavCmdInfoFixedWing.json, NAV_TAKEOFF param 1 default
 RTL_SAME_SITE_M = 1.0  # rtl: farthest a landing may be from home, metres
 QGC_ALTITUDE_MODE_ABSOLUTE = 2  # QGroundControlQmlGlobal::AltitudeModeAbsolute (MAV_FRAME_GLOBAL)
+QGC_ALTITUDE_MODE_RELATIVE = 1  # QGroundControlQmlGlobal::AltitudeModeRelative (GLOBAL_RELATIVE_ALT)
+MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 MAV_AUTOPILOT_PX4 = 12
 MAV_TYPE_FIXED_WING = 1
 MAV_TYPE_QUADROTOR = 2
+MAV_TYPE_SURFACE_BOAT = 11
+MAV_TYPE_SUBMARINE = 12
 _FRAME_NOTE = (
     "altitudes are absolute: MAV_FRAME_GLOBAL (frame 0), metres above mean sea level "
     "in the DEM's vertical datum"
+)
+_SURFACE_NOTE = (
+    "altitudes are relative to the sea surface: MAV_FRAME_GLOBAL_RELATIVE_ALT (frame 3), metres, "
+    "negative below it (ArduSub's depths); home is on the surface"
 )
 
 
@@ -332,8 +341,10 @@ def _mission_items(
     rtl: bool,
     takeoff_pitch_deg: float | None,
     vehicle_type: int,
+    surface_m: float | None = None,
 ) -> tuple[tuple[float, float, float], list[_Item]]:
-    """Home (lat, lon, alt) and the mission items: [TAKEOFF] WAYPOINT... [LAND | RTL]."""
+    """Home (lat, lon, alt) and the mission items: [TAKEOFF] WAYPOINT... [LAND | RTL];
+    ``surface_m``: the waypoints relative to that altitude (frame 3), home on it."""
     items = []
     below = None
     if takeoff is not None:
@@ -355,11 +366,16 @@ def _mission_items(
             )
         )
     home_lla = _home(terrain, xyz, home, below)
+    frame = MAV_FRAME_GLOBAL
+    if surface_m is not None:
+        frame = MAV_FRAME_GLOBAL_RELATIVE_ALT
+        xyz = np.column_stack([xyz[:, 0], xyz[:, 1], xyz[:, 2] - float(surface_m)])
+        home_lla = (home_lla[0], home_lla[1], round(float(surface_m), 2))
     for lat, lon, alt in lat_lon_alt(terrain, xyz):
         items.append(
             _Item(
                 MAV_CMD_NAV_WAYPOINT,
-                MAV_FRAME_GLOBAL,
+                frame,
                 (0, float(accept_radius_m), 0, None, lat, lon, alt),
                 True,
             )
@@ -407,6 +423,7 @@ def qgc_plan(
     accept_radius_m: float = 0.0,
     name: str = "",
     sortie: int | None = None,
+    surface_m: float | None = None,
 ) -> dict:
     """A QGroundControl plan (``.plan`` JSON) flying the track's waypoints, optionally from a
     take-off to a landing (or a return to launch).
@@ -520,16 +537,18 @@ def qgc_plan(
         rtl=rtl,
         takeoff_pitch_deg=takeoff_pitch_deg,
         vehicle_type=vehicle_type,
+        surface_m=surface_m,
     )
     items = []
     for k, it in enumerate(mission_items):
         d = {}
         if it.located:
+            mode = QGC_ALTITUDE_MODE_RELATIVE if it.frame == MAV_FRAME_GLOBAL_RELATIVE_ALT else None
             d.update(
                 {
                     "AMSLAltAboveTerrain": None,
                     "Altitude": it.params[6],
-                    "AltitudeMode": QGC_ALTITUDE_MODE_ABSOLUTE,
+                    "AltitudeMode": mode or QGC_ALTITUDE_MODE_ABSOLUTE,
                 }
             )
         d.update(
@@ -549,6 +568,15 @@ def qgc_plan(
         "altitude_frame": "MAV_FRAME_GLOBAL",
         "altitudeMode": "absolute",
         "altitude_datum": terrain.vertical_datum,
+    }
+    if surface_m is not None:
+        meta = {
+            "comment": _SURFACE_NOTE,
+            "altitude_frame": "MAV_FRAME_GLOBAL_RELATIVE_ALT",
+            "altitudeMode": "relative",
+            "altitude_datum": f"sea surface ({float(surface_m):g} m in {terrain.vertical_datum})",
+        }
+    meta |= {
         "planning_crs": terrain.grid.crs,
         "uav": uav,
         "name": name,
@@ -563,7 +591,9 @@ def qgc_plan(
         "mission": {
             "cruiseSpeed": cruise,
             "firmwareType": int(firmware_type),
-            "globalPlanAltitudeMode": QGC_ALTITUDE_MODE_ABSOLUTE,
+            "globalPlanAltitudeMode": (
+                QGC_ALTITUDE_MODE_ABSOLUTE if surface_m is None else QGC_ALTITUDE_MODE_RELATIVE
+            ),
             "hoverSpeed": hover,
             "items": items,
             "plannedHomePosition": list(home_lla),
@@ -595,6 +625,7 @@ def qgc_wpl(
     rtl: bool = False,
     takeoff_pitch_deg: float | None = None,
     vehicle_type: int = MAV_TYPE_QUADROTOR,
+    surface_m: float | None = None,
 ) -> str:
     """A ``QGC WPL 110`` waypoint file (Mission Planner / ArduPilot), ``\\n`` line ends.
 
@@ -619,7 +650,7 @@ def qgc_wpl(
     terrain : Terrain
     indices : array_like of int, optional
         Vertices to fly (from :func:`thin_waypoints`); default all.
-    home, takeoff, landing, rtl, takeoff_pitch_deg, vehicle_type
+    home, takeoff, landing, rtl, takeoff_pitch_deg, vehicle_type, surface_m
         As in :func:`qgc_plan` (``vehicle_type`` only picks the default take-off pitch).
 
     References
@@ -638,6 +669,7 @@ def qgc_wpl(
         rtl=rtl,
         takeoff_pitch_deg=takeoff_pitch_deg,
         vehicle_type=vehicle_type,
+        surface_m=surface_m,
     )
     rows = ["QGC WPL 110"]
 
@@ -842,9 +874,23 @@ def _trkpts_plain(lat, lon, alt, times) -> tuple[str, np.ndarray]:
     return "".join(rows), np.cumsum([len(r) for r in rows]).astype(np.int64)
 
 
-def vehicle_type(envelope) -> int:
-    """The MAVLink vehicle type of the flight plans: fixed wing or quadrotor."""
+def vehicle_type(envelope, track: Track | None = None) -> int:
+    """The MAVLink vehicle type of the flight plans: fixed wing or quadrotor; a surface leader's
+    formation: a boat (the ship) or a submarine (ArduSub)."""
+    kind = getattr(track, "vehicle", None)
+    if kind == "surface":
+        return MAV_TYPE_SURFACE_BOAT
+    if kind == "underwater":
+        return MAV_TYPE_SUBMARINE
     return MAV_TYPE_FIXED_WING if envelope.fixed_wing else MAV_TYPE_QUADROTOR
+
+
+def _marine(job, track: Track) -> dict:
+    """The keywords of a ship's or a submarine's plan: altitudes relative to the sea surface,
+    ArduPilot (ArduRover boat, ArduSub) firmware."""
+    if getattr(track, "vehicle", None) not in ("surface", "underwater"):
+        return {}
+    return {"surface_m": float(job.terrain.sea_level_m)}
 
 
 def write_track_gpx(job, track: Track) -> None:
@@ -866,14 +912,18 @@ def write_qgc_plan(job, track: Track, stem: str, indices, extra: dict) -> None:
     from fm2plan.io import geojson
 
     env = job.mission.envelope
+    marine = _marine(job, track)
+    if marine:
+        marine["firmware_type"] = MAV_AUTOPILOT_ARDUPILOTMEGA
     plan = qgc_plan(
         track,
         job.terrain,
         indices=indices,
         name=job.mission.name,
         cruise_speed_mps=env.cruise_speed_mps,
-        vehicle_type=vehicle_type(env),
+        vehicle_type=vehicle_type(env, track),
         **extra,
+        **marine,
     )
     job.put(f"{stem}.plan", geojson.dumps(plan, indent=2))
 
@@ -884,5 +934,12 @@ def write_qgc_wpl(job, track: Track, stem: str, indices, extra: dict) -> None:
     wpl = {k: v for k, v in extra.items() if k != "sortie"}
     job.put(
         f"{stem}.waypoints",
-        qgc_wpl(track, job.terrain, indices=indices, vehicle_type=vehicle_type(job.mission.envelope), **wpl),
+        qgc_wpl(
+            track,
+            job.terrain,
+            indices=indices,
+            vehicle_type=vehicle_type(job.mission.envelope, track),
+            **wpl,
+            **_marine(job, track),
+        ),
     )

@@ -184,15 +184,19 @@ def _flight_plans(job: Job, writers: list) -> dict[str, int]:
                     sortie=k if n > 1 else None,
                 )
                 budget = MAX_WAYPOINTS - 2
-            th = flightplans.thin_waypoints(
-                tr.xyz[rows],
+            thin = dict(
                 tolerance_m=0.5 * mission.smoothing.tube_radius_m,
-                max_points=budget,
                 max_tolerance_m=mission.smoothing.tube_radius_m,
                 terrain=terrain,
                 min_agl_m=mission.flight.min_agl_m,
                 ceiling_agl_m=mission.airspace.ceiling_agl_m,
             )
+            if tr.vehicle is not None:  # a ship or a submarine: no height over the surface to keep
+                thin = dict(tolerance_m=0.5 * mission.smoothing.tube_radius_m)
+                if tr.depth_m is not None:  # the legs stay within a quarter of its seabed clearance
+                    c = mission.follower_vehicles[int(tr.uav.split("-")[-1]) - 1].seabed_clearance_m
+                    thin = dict(tolerance_m=min(thin["tolerance_m"], 0.25 * c), max_tolerance_m=0.5 * c)
+            th = flightplans.thin_waypoints(tr.xyz[rows], max_points=budget, **thin)
             idx = rows[np.asarray(th.indices, int)]
             counts[stem] = int(len(idx))
             for write in writers:

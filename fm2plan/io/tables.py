@@ -13,6 +13,8 @@ agl_m      height above the surface (max of the DEM and the sea), metres        
 rel_speed  recommended relative speed (FM² velocity at the UAV), 0..1            4
 speed_mps  planned 3D speed from this row to the next, metres per second         3
 vz_mps     planned vertical rate from this row to the next, metres per second    3
+depth_m    an underwater vehicle's depth below the sea surface (positive down),  3
+           metres; only in its own table (``formation.followers``)
 sortie     with a launch site: the sortie of the row, 1, 2, ...                  -
 phase      with a launch site: takeoff, transit, survey, return, landing or       -
            ground (``flight.min_agl_m`` holds on every row but takeoff, landing
@@ -58,6 +60,7 @@ TRACK_COLUMNS = ("t_s", "x_m", "y_m", "lon", "lat", "alt_m", "agl_m", "rel_speed
 # the printf format of each of TRACK_COLUMNS (the CSV's decimals)
 CSV_FORMATS = ("%.3f", "%.3f", "%.3f", "%.7f", "%.7f", "%.3f", "%.2f", "%.4f", "%.3f", "%.3f")
 _DECIMALS = tuple(int(f[2:-1]) for f in CSV_FORMATS)
+DEPTH_COLUMN, DEPTH_FORMAT = "depth_m", "%.3f"  # an underwater vehicle's table only
 SORTIE_COLUMNS = ("sortie", "phase")
 # the phase names as NUL-padded bytes, one row per phase (text_rows skips the padding)
 _PHASE_BYTES = np.array(
@@ -100,9 +103,13 @@ def csv_bytes(track: Track, terrain) -> np.ndarray | str:
         track.speed_mps,
         track.vz_mps,
     )
+    names, formats = TRACK_COLUMNS, CSV_FORMATS
+    if track.depth_m is not None:
+        cols += (track.depth_m,)
+        names, formats = names + (DEPTH_COLUMN,), formats + (DEPTH_FORMAT,)
     cols = [np.asarray(c, dtype=np.float64) for c in cols]
     n = len(xyz)
-    for name, c in zip(TRACK_COLUMNS, cols):
+    for name, c in zip(names, cols):
         if c.shape != (n,):
             raise ValueError(f"track {track.uav}: column {name} has shape {c.shape}, expected ({n},)")
     if track.phase is not None:
@@ -111,14 +118,14 @@ def csv_bytes(track: Track, terrain) -> np.ndarray | str:
         if sortie.shape != (n,) or phase.shape != (n,):
             raise ValueError(f"track {track.uav}: sortie/phase must have shape ({n},)")
     if n == 0:
-        return ",".join(TRACK_COLUMNS + (SORTIE_COLUMNS if track.phase is not None else ())) + "\n"
-    digits = [fixed_digits(c, d) for c, d in zip(cols, _DECIMALS)]
+        return ",".join(names + (SORTIE_COLUMNS if track.phase is not None else ())) + "\n"
+    digits = [fixed_digits(c, int(f[2:-1])) for c, f in zip(cols, formats)]
     if any(d is None for d in digits):
-        return _plain_csv(track, cols, n)
+        return _plain_csv(track, cols, n, names, formats)
     parts: list = []
     for d in digits:
         parts += [d, b","]
-    header = TRACK_COLUMNS
+    header = names
     if track.phase is None:
         parts[-1] = b"\n"
     else:
@@ -158,6 +165,8 @@ def csv_values(track: Track) -> tuple[dict, np.ndarray | None]:
     for name, f, d in zip(TRACK_COLUMNS, CSV_FORMATS, _DECIMALS):
         if source[name] is not None:
             out[name] = _parsed(np.asarray(source[name], dtype=np.float64), f, d)
+    if track.depth_m is not None:
+        out[DEPTH_COLUMN] = _parsed(np.asarray(track.depth_m, dtype=np.float64), DEPTH_FORMAT, 3)
     phase = None
     if track.phase is not None:
         out["sortie"] = np.asarray(track.sortie, dtype=np.int64).astype(np.float64)
@@ -177,20 +186,18 @@ def _parsed(c: np.ndarray, fmt: str, decimals: int) -> np.ndarray:
     return v
 
 
-def _plain_csv(track: Track, cols: list[np.ndarray], n: int) -> str:
+def _plain_csv(track: Track, cols: list[np.ndarray], n: int, names=TRACK_COLUMNS, formats=CSV_FORMATS) -> str:
     """The table by one %-format of every value: the reference text, used for non-finite values
     or numbers too large for :func:`fixed_digits` (the fast writer gives the same text)."""
     if track.phase is None:
-        row = ",".join(CSV_FORMATS) + "\n"
-        return ",".join(TRACK_COLUMNS) + "\n" + (row * n) % tuple(np.column_stack(cols).ravel().tolist())
+        row = ",".join(formats) + "\n"
+        return ",".join(names) + "\n" + (row * n) % tuple(np.column_stack(cols).ravel().tolist())
     lists = [c.tolist() for c in cols] + [
         np.asarray(track.sortie, dtype=np.int64).tolist(),
         np.array(PHASES)[np.asarray(track.phase)].tolist(),
     ]
-    row = ",".join(CSV_FORMATS + ("%d", "%s")) + "\n"
-    return (
-        ",".join(TRACK_COLUMNS + SORTIE_COLUMNS) + "\n" + (row * n) % tuple(chain.from_iterable(zip(*lists)))
-    )
+    row = ",".join(formats + ("%d", "%s")) + "\n"
+    return ",".join(names + SORTIE_COLUMNS) + "\n" + (row * n) % tuple(chain.from_iterable(zip(*lists)))
 
 
 # ---------------------------------------------------------------------------------------------
