@@ -7,12 +7,13 @@ The formation is planned as every other one, over the sea surface, with two chan
    followers' depth bands, become no-fly cells of the 2D planning (the zones, the zigzag, the
    FM² smoothing and the followers' local planning all keep out of them, as they keep out of
    no-fly zones and cliffs: :func:`fm2plan.plan.team.build_clearance`).
-2. **Heights** (:func:`submerge`): the plan over the flat sea surface has every member level
-   with the leader (:attr:`fm2plan.mission.schema.Mission.planning_offsets`, so the horizontal
-   separation the planner keeps is a 3D one below); then the leader is put on the surface and
-   each follower at its nominal depth (the shape's vertical offset), raised where the seabed
-   rises into its band and never above ``min_depth_m`` -- the shape deforms as it does over
-   terrain -- within its own vertical rates.
+2. **Heights** (:func:`submerge`): the formation is planned in the air over the flat sea, its
+   followers as high above the leader as they are deep below it
+   (:attr:`fm2plan.mission.schema.Mission.planning_offsets`); the plan is then mirrored down
+   (a mirror keeps every distance, so the separation kept is the one below), the leader put on
+   the surface, and each follower raised where the seabed rises into its band and never above
+   ``min_depth_m`` -- the shape deforms as it does over terrain -- within its own vertical
+   rates.
 
 Standard library, numpy and scipy (on first use).
 
@@ -37,6 +38,7 @@ __all__ = [
     "blocked_cells",
     "check_water",
     "depth_profile",
+    "maritime_summary",
     "seabed_top",
     "search_tracks",
     "segment_seabed",
@@ -174,7 +176,7 @@ def segment_seabed(terrain, xy: np.ndarray, top: np.ndarray | None = None) -> np
 
 
 def depth_profile(
-    t: np.ndarray, lo: np.ndarray, nominal: float, hi: float, *, climb_mps: float, descent_mps: float
+    t: np.ndarray, lo: np.ndarray, nominal, hi: float, *, climb_mps: float, descent_mps: float
 ) -> np.ndarray:
     """A follower's altitudes: ``nominal``, raised over ``lo`` within its vertical rates.
 
@@ -183,8 +185,8 @@ def depth_profile(
     t : ndarray, shape (n,), seconds, increasing
     lo : ndarray, shape (n,), metres
         The least altitude at each row (seabed plus clearance).
-    nominal : float, metres
-        The altitude of the follower's slot (the shape's depth).
+    nominal : float or ndarray (n,), metres
+        The altitude of the follower's slot (the shape's depth, as planned), within the rates.
     hi : float, metres
         The greatest altitude (``min_depth_m`` below the surface); ``lo <= hi`` everywhere.
     climb_mps, descent_mps : float, m/s
@@ -206,7 +208,7 @@ def depth_profile(
     t = np.ascontiguousarray(t, dtype=np.float64)
     out = np.ascontiguousarray(lo, dtype=np.float64).copy()
     rate_envelope(t, out, float(climb_mps), float(descent_mps))
-    return np.maximum(out, min(float(nominal), float(hi)))
+    return np.maximum(out, np.minimum(np.asarray(nominal, dtype=np.float64), float(hi)))
 
 
 def submerge(form: Formation, terrain, mission) -> Formation:
@@ -244,6 +246,7 @@ def submerge(form: Formation, terrain, mission) -> Formation:
     for k, tr in enumerate(form.tracks):
         xyz = np.array(tr.xyz, dtype=np.float64)
         if k == 0:
+            lead_z = xyz[:, 2].copy()
             xyz[:, 2] = sea
             tracks.append(_retimed(tr, xyz, "surface", None, sea))
             continue
@@ -265,7 +268,8 @@ def submerge(form: Formation, terrain, mission) -> Formation:
                 f"(min_depth_m {fv.min_depth_m:g} + seabed_clearance_m {fv.seabed_clearance_m:g})",
                 f"formation.followers[{k - 1}]",
             )
-        nominal = sea + float(offsets[k - 1][2])
+        # mirrored down (Mission.planning_offsets): as deep below the ship as it flew above it
+        nominal = sea - (xyz[:, 2] - lead_z)
         xyz[:, 2] = depth_profile(
             tr.t,
             np.maximum(lo, -1e9),
@@ -312,4 +316,79 @@ def search_tracks(tracks, terrain, height_agl_m: float) -> list[Track]:
         xyz = np.array(tr.xyz, dtype=np.float64)
         xyz[:, 2] = terrain.height_at(xyz[:, 0], xyz[:, 1]) + float(height_agl_m)
         out.append(replace(tr, xyz=xyz, agl=np.full(len(xyz), float(height_agl_m))))
+    return out
+
+
+def maritime_summary(form: Formation, terrain, mission) -> dict:
+    """What the report says of a surface leader's formation: the ship's least distance from the
+    coast, each submarine's depth band kept (least and greatest depth, least clearance over the
+    seabed) and each vehicle's own speeds and vertical rates, measured from the rows; with the
+    checks against the mission's limits.
+
+    The seabed under a row is the bilinear DEM there (``Terrain.seabed``); the coast distance is
+    to the nearest planning cell whose DEM is at or above the sea level (an approximation of a
+    cell at most).
+    """
+    from fm2plan.core.gridops import bilinear
+
+    sea = float(terrain.sea_level_m)
+    g = terrain.grid
+    out: dict = {"sea_level_m": sea, "vehicles": {}}
+    checks = {}
+    coast = None
+    if terrain.seabed is not None:
+        land = terrain.seabed >= sea
+        if land.any():
+            from scipy.ndimage import distance_transform_edt
+
+            coast = distance_transform_edt(~land, sampling=g.cell)
+    for k, tr in enumerate(form.tracks):
+        xyz = np.asarray(tr.xyz, dtype=np.float64)
+        t = np.asarray(tr.t, dtype=np.float64)
+        dt = np.diff(t)
+        ok = dt > 0
+        vel = np.diff(xyz, axis=0)[ok] / dt[ok, None]
+        v = {
+            "vehicle": tr.vehicle,
+            "max_speed_mps": float(np.linalg.norm(vel, axis=1).max(initial=0.0)),
+            "max_climb_mps": float(vel[:, 2].max(initial=0.0)),
+            "max_descent_mps": float(-vel[:, 2].min(initial=0.0)),
+        }
+        if k == 0:
+            env = mission.flight
+            v["limits"] = {"max_speed_mps": env.max_speed_mps, "turn_radius_m": env.turn_radius_m}
+            v["max_abs_altitude_from_surface_m"] = float(np.abs(xyz[:, 2] - sea).max(initial=0.0))
+            if coast is not None:
+                fi, fj = g.xy_to_ij(xyz[:, 0], xyz[:, 1])
+                v["min_coast_distance_m"] = float(bilinear(coast, fi, fj).min())
+                v["coast_clearance_m"] = mission.surface.coast_clearance_m
+                checks["coast_ok"] = bool(v["min_coast_distance_m"] >= mission.surface.coast_clearance_m)
+            ok_env = v["max_speed_mps"] <= env.max_speed_mps + 1e-6
+        else:
+            fv = mission.follower_vehicles[k - 1]
+            depth = sea - xyz[:, 2]
+            v["min_depth_m"] = float(depth.min())
+            v["max_depth_m"] = float(depth.max())
+            v["band"] = {"min_depth_m": fv.min_depth_m, "seabed_clearance_m": fv.seabed_clearance_m}
+            v["limits"] = {
+                "max_speed_mps": fv.max_speed_mps,
+                "max_climb_mps": fv.max_climb_mps,
+                "max_descent_mps": fv.max_descent_mps,
+            }
+            band_ok = v["min_depth_m"] >= fv.min_depth_m - 1e-6
+            if terrain.seabed is not None:
+                fi, fj = g.xy_to_ij(xyz[:, 0], xyz[:, 1])
+                v["min_seabed_clearance_m"] = float((xyz[:, 2] - bilinear(terrain.seabed, fi, fj)).min())
+                band_ok &= v["min_seabed_clearance_m"] >= fv.seabed_clearance_m - 1e-6
+            checks.setdefault("depth_band_ok", True)
+            checks["depth_band_ok"] &= bool(band_ok)
+            ok_env = (
+                v["max_speed_mps"] <= fv.max_speed_mps + 1e-6
+                and v["max_climb_mps"] <= fv.max_climb_mps + 1e-6
+                and v["max_descent_mps"] <= fv.max_descent_mps + 1e-6
+            )
+        checks.setdefault("vehicles_envelope_ok", True)
+        checks["vehicles_envelope_ok"] &= bool(ok_env)
+        out["vehicles"][tr.uav] = v
+    out["checks"] = checks
     return out

@@ -439,6 +439,17 @@ def _report_and_page(job: Job, counts: dict, curve, features) -> None:
         name=mission.name,
         pos_curve=curve,
     )
+    if mission.maritime:  # heights are the ship's surface and the submarines' depth bands
+        from fm2plan.flight.maritime import maritime_summary
+
+        sea = maritime_summary(form, terrain, mission)
+        checks = sea.pop("checks")
+        # the heights over the surface and the formation's one envelope do not apply: each
+        # vehicle is checked in its own band and envelope
+        rep["checks"].pop("agl_ok", None)
+        rep["checks"]["envelope_ok"] = checks.pop("vehicles_envelope_ok")
+        rep["checks"] |= checks
+        rep["maritime"] = report.json_clean(sea)
     for w in rep.get("warnings") or ():
         log.warning("%s", w)
     rep_text = geojson.dumps(rep, indent=2)

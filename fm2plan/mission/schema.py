@@ -340,7 +340,9 @@ class Mission:
                 vh = math.sqrt(max(fv.max_speed_mps**2 - vz**2, 0.0))
                 v, cruise = min(v, vh), min(cruise, vh)
                 acc = min(acc, fv.max_accel_mps2)
-                climb, descent = min(climb, fv.max_climb_mps), min(descent, fv.max_descent_mps)
+                # planned mirrored (planning_offsets): a climb there is a descent below
+                vz_min = min(fv.max_climb_mps, fv.max_descent_mps)
+                climb, descent = min(climb, vz_min), min(descent, vz_min)
             if f.turn_radius_m:
                 acc = min(acc, cruise**2 / f.turn_radius_m)
             return Envelope(
@@ -380,13 +382,15 @@ class Mission:
 
     @property
     def planning_offsets(self) -> tuple[tuple[float, float, float], ...]:
-        """The offsets the formation is planned with: :attr:`offsets`, but level with the
-        leader under a surface leader (the followers' depths are set after the plan over the
-        sea surface, :func:`fm2plan.flight.maritime.submerge`, so the horizontal separation
-        the planner keeps is a 3D one below)."""
+        """The offsets the formation is planned with: :attr:`offsets`, but mirrored above the
+        sea surface under a surface leader: the formation is planned in the air over the flat
+        sea with the followers as high above the leader as they are deep below it, then
+        mirrored down (:func:`fm2plan.flight.maritime.submerge`). A mirror keeps every
+        distance, so the separation the planner keeps (also by moving a follower up or down in
+        a turn) is the one below the surface."""
         if not self.maritime:
             return self.offsets
-        return tuple((o[0], o[1], 0.0) for o in self.offsets)
+        return tuple((o[0], o[1], -o[2]) for o in self.offsets)
 
     @property
     def offsets(self) -> tuple[tuple[float, float, float], ...]:
