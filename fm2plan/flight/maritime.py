@@ -7,13 +7,15 @@ The formation is planned as every other one, over the sea surface, with two chan
    followers' depth bands, become no-fly cells of the 2D planning (the zones, the zigzag, the
    FM² smoothing and the followers' local planning all keep out of them, as they keep out of
    no-fly zones and cliffs: :func:`fm2plan.plan.team.build_clearance`).
-2. **Heights** (:func:`submerge`): the formation is planned in the air over the flat sea, its
-   followers as high above the leader as they are deep below it
-   (:attr:`fm2plan.mission.schema.Mission.planning_offsets`); the plan is then mirrored down
-   (a mirror keeps every distance, so the separation kept is the one below), the leader put on
-   the surface, and each follower raised where the seabed rises into its band and never above
-   ``min_depth_m`` -- the shape deforms as it does over terrain -- within its own vertical
-   rates.
+2. **Heights**: the formation is planned in the air over the flat sea, lifted by
+   :attr:`fm2plan.mission.schema.Mission.planning_height_m` (the leader that high, its
+   followers at their nominal depth below it), with the seabed lifted as much as a floor every
+   member keeps above (:func:`seabed_floor`, as an obstacle's top is kept above): the
+   followers rise over a shoal and avoid each other in 3D as they do over terrain. The plan is
+   then lowered by that height (:func:`submerge`; a translation keeps every distance and
+   rate), the leader put on the surface, and each follower kept in its band: never above
+   ``min_depth_m`` and, between the rows too, over the seabed plus ``seabed_clearance_m``
+   (:func:`depth_profile`, within its own vertical rates).
 
 Standard library, numpy and scipy (on first use).
 
@@ -38,9 +40,11 @@ __all__ = [
     "blocked_cells",
     "check_water",
     "depth_profile",
+    "level_leader",
     "maritime_summary",
     "seabed_top",
     "search_tracks",
+    "seabed_floor",
     "segment_seabed",
     "submerge",
 ]
@@ -86,6 +90,35 @@ def blocked_cells(
     if depth_needed_m > 0:
         out |= grow(top > sea_level_m - depth_needed_m, 2.0 * cell, cell)
     return out
+
+
+def seabed_floor(terrain, mission) -> np.ndarray:
+    """The lifted seabed the formation is planned above, per cell, metres (an obstacle top,
+    :class:`fm2plan.core.clearance.Clearance`): :func:`seabed_top` (its largest over the 3 x 3
+    cells around) plus the largest
+    ``seabed_clearance_m`` of the followers plus
+    :attr:`~fm2plan.mission.schema.Mission.planning_height_m`; -inf on land (kept clear of as a
+    no-fly zone)."""
+    from scipy.ndimage import maximum_filter
+
+    sea = float(terrain.sea_level_m)
+    top = seabed_top(terrain)
+    # one cell more around: the rows' bound between them (segment_seabed) reads the cells next
+    # to a row's, so the planned rows already keep it and lowering the plan changes no row
+    floor = maximum_filter(top, size=3, mode="nearest")
+    clear = max(f.seabed_clearance_m for f in mission.follower_vehicles)
+    return np.where(top < sea, floor + clear + mission.planning_height_m, -np.inf)
+
+
+def level_leader(leader, terrain, lift_m: float):
+    """The smoothed ship's path level at ``lift_m`` over the sea (the height the formation is
+    planned at, :attr:`~fm2plan.mission.schema.Mission.planning_height_m`): the smoothing's
+    lattice and the seabed floor near the shallows move it up and down, a ship keeps to the
+    surface. The floor lies below it wherever the ship may go (:func:`blocked_cells` keeps it a
+    band's depth and two cells from water shallower than the followers' bands)."""
+    xyz = np.array(leader.xyz, dtype=np.float64)
+    xyz[:, 2] = float(terrain.sea_level_m) + float(lift_m)
+    return replace(leader, xyz=xyz, agl=np.full(len(xyz), float(lift_m)))
 
 
 def check_water(terrain, mission) -> None:
@@ -268,8 +301,9 @@ def submerge(form: Formation, terrain, mission) -> Formation:
                 f"(min_depth_m {fv.min_depth_m:g} + seabed_clearance_m {fv.seabed_clearance_m:g})",
                 f"formation.followers[{k - 1}]",
             )
-        # mirrored down (Mission.planning_offsets): as deep below the ship as it flew above it
-        nominal = sea - (xyz[:, 2] - lead_z)
+        # lowered with the ship to the surface (it was planned level at Mission.planning_height_m:
+        # level_leader), row by row, so every distance at a row is kept
+        nominal = xyz[:, 2] - (lead_z - sea)
         xyz[:, 2] = depth_profile(
             tr.t,
             np.maximum(lo, -1e9),

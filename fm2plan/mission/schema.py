@@ -340,9 +340,7 @@ class Mission:
                 vh = math.sqrt(max(fv.max_speed_mps**2 - vz**2, 0.0))
                 v, cruise = min(v, vh), min(cruise, vh)
                 acc = min(acc, fv.max_accel_mps2)
-                # planned mirrored (planning_offsets): a climb there is a descent below
-                vz_min = min(fv.max_climb_mps, fv.max_descent_mps)
-                climb, descent = min(climb, vz_min), min(descent, vz_min)
+                climb, descent = min(climb, fv.max_climb_mps), min(descent, fv.max_descent_mps)
             if f.turn_radius_m:
                 acc = min(acc, cruise**2 / f.turn_radius_m)
             return Envelope(
@@ -382,15 +380,21 @@ class Mission:
 
     @property
     def planning_offsets(self) -> tuple[tuple[float, float, float], ...]:
-        """The offsets the formation is planned with: :attr:`offsets`, but mirrored above the
-        sea surface under a surface leader: the formation is planned in the air over the flat
-        sea with the followers as high above the leader as they are deep below it, then
-        mirrored down (:func:`fm2plan.flight.maritime.submerge`). A mirror keeps every
-        distance, so the separation the planner keeps (also by moving a follower up or down in
-        a turn) is the one below the surface."""
+        """The offsets the formation is planned with (:attr:`offsets`)."""
+        return self.offsets
+
+    @property
+    def planning_height_m(self) -> float:
+        """The leader's planned height over the surface: ``flight.height_agl_m``; under a surface
+        leader the formation is planned in the air, lifted by this height above the sea, with
+        its followers ``flight.height_agl_m`` above the sea at their nominal depth and the
+        seabed lifted with them as a floor (:func:`fm2plan.flight.maritime.seabed_floor`); the
+        plan is then lowered by it (:func:`fm2plan.flight.maritime.submerge`). A translation
+        keeps every distance and rate."""
+        h = self.flight.height_agl_m
         if not self.maritime:
-            return self.offsets
-        return tuple((o[0], o[1], -o[2]) for o in self.offsets)
+            return h
+        return h + max([0.0, *(-float(o[2]) for o in self.offsets)])
 
     @property
     def offsets(self) -> tuple[tuple[float, float, float], ...]:

@@ -15,9 +15,9 @@ __all__ = ["formation_options", "smooth_options"]
 
 def smooth_options(mission, clearance: Clearance) -> dict:
     """Keywords of :func:`fm2plan.flight.smooth.smooth` for ``mission``."""
-    f, s = mission.flight, mission.smoothing
+    s = mission.smoothing
     return {
-        "height_agl_m": f.height_agl_m,
+        "height_agl_m": mission.planning_height_m,
         "cell_z_m": mission.terrain.cell_z_m,
         "tube_radius_m": s.tube_radius_m,
         "saturation_m": s.saturation_m,
@@ -28,15 +28,15 @@ def smooth_options(mission, clearance: Clearance) -> dict:
 def formation_options(mission, clearance: Clearance) -> dict:
     """Keywords of :func:`fm2plan.flight.formation.formation` for ``mission`` (not ``ends`` nor
     ``progress``)."""
-    f, fo = mission.flight, mission.formation
+    fo = mission.formation
     return {
         "offsets": mission.planning_offsets,
         "envelope": mission.envelope,
         "min_separation_m": fo.min_separation_m,
-        "height_agl_m": f.height_agl_m,
+        "height_agl_m": mission.planning_height_m,
         "cycle_s": fo.cycle_s,
         "window_m": fo.window_m,
         "cell_z_m": mission.terrain.cell_z_m,
         "saturation_m": mission.smoothing.saturation_m,
         "clearance": clearance,
-    }
+    } | ({"keep_depth": True} if mission.maritime else {})

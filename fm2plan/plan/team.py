@@ -219,6 +219,11 @@ def build_clearance(mission: Mission, inputs: Inputs, *, cut: np.ndarray | None 
             grown = tuple(grow(sea, m, g.cell) for m in margins)
             no_fly = grown if no_fly is None else tuple(n | w for n, w in zip(no_fly, grown))
             log.info("surface: %d cell(s) of land or shallow water kept clear of", int(sea.sum()))
+        if mission.follower_vehicles and t.seabed is not None:
+            from fm2plan.flight.maritime import seabed_floor
+
+            floor = seabed_floor(t, mission)
+            top = floor if top is None else np.maximum(top, floor)
     wall_margins = wall_margins_m(mission, g.cell)
     band = band_of(
         t,
@@ -508,7 +513,12 @@ def smooth_stage(
 
     if clearance is None:
         clearance = build_clearance(mission, inputs)
-    return smooth(path, inputs.terrain, **smooth_options(mission, clearance))
+    leader = smooth(path, inputs.terrain, **smooth_options(mission, clearance))
+    if mission.maritime:  # a ship: level on the water (the plan's lift above it, flight.maritime)
+        from fm2plan.flight.maritime import level_leader
+
+        leader = level_leader(leader, inputs.terrain, mission.planning_height_m)
+    return leader
 
 
 def formation_stage(

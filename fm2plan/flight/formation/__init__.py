@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
@@ -107,6 +108,7 @@ def formation(
     progress: Callable[[float], None] | None = None,
     ends: Callable | None = None,
     full_speed: np.ndarray | None = None,
+    keep_depth: bool = False,
 ) -> Formation:
     """Time-synchronised, flyable tracks of a leader and its followers in a deformable formation.
 
@@ -166,6 +168,10 @@ def formation(
         clearance (a sortie's transit at its transit level, :mod:`fm2plan.plan.sorties`): the
         clearance cap (``LEADER_W_FLOOR``, Notes 7) is the paper's recommended speed near the
         terrain, while every sample keeps the hard checks of Notes 6 at any speed.
+    keep_depth : bool, default False
+        The slots keep their whole ``up`` offset as the shape shrinks (Notes 4 with ``up_i`` for
+        ``s up_i``): a surface leader's submarines keep their depth below it
+        (:mod:`fm2plan.flight.maritime`) while the shape narrows.
 
     Returns
     -------
@@ -263,6 +269,8 @@ def formation(
         offsets=offsets,
         path_xy=pts[:, :2],
     )
+    if keep_depth:
+        cfg = replace(cfg, keep_up=True)
     off = cfg.offsets
     lead = leader_samples(pts, terrain, cfg)
     cap = leader_cap(lead, terrain, cfg)

@@ -144,6 +144,7 @@ class FormationConfig:
     obst: np.ndarray | None = None
     hcol: Columns | np.ndarray | None = None
     checks: CheckArgs | None = None
+    keep_up: bool = False  # the slots keep their whole up offset as the shape shrinks
 
 
 def configure(

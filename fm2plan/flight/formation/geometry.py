@@ -183,7 +183,8 @@ def slot_positions(
         held = np.clip(lead_agl / cfg.height_agl - 1.0, 0.0, 1.0)
         if hold is not None:
             held = np.maximum(held, hold)
-        out[i, :, 2] = slot_z(x, y, lead[:, 2] + s * u, lead_agl + s * u, terrain, cfg, hold=held)
+        su = u if cfg.keep_up else s * u
+        out[i, :, 2] = slot_z(x, y, lead[:, 2] + su, lead_agl + su, terrain, cfg, hold=held)
         if hold is not None:
             out[i, :, 2] = smoothed_up(out[i], hold, terrain, cfg)
     return out
