@@ -456,6 +456,7 @@ def subgoal_scales(
     w_goal: float,
     xmax: float,
     ymax: float,
+    keep_up: bool = False,
 ):
     """``geometry.subgoal_scales`` at the leader samples ``ks``: each follower's shape scale and
     why it is reduced, shape (len(ks), 2, m) (``[:, 0]`` the scales, ``[:, 1]`` the ``WHY_*``
@@ -501,8 +502,9 @@ def subgoal_scales(
                 y = min(max(yr, y0), ymax)
                 if j == 0:
                     clipped[i] = x != xr or y != yr
-                rigid = lz + scales[j] * d[i, 2]
-                follow = _height(S, x, y) + lead_agl + scales[j] * d[i, 2]
+                su = d[i, 2] if keep_up else scales[j] * d[i, 2]
+                rigid = lz + su
+                follow = _height(S, x, y) + lead_agl + su
                 z = rigid + min(max(follow - rigid, -height_agl), height_agl)
                 cand[i, j, 0] = x
                 cand[i, j, 1] = y
@@ -511,7 +513,7 @@ def subgoal_scales(
                 if j == 0:
                     c_full[i] = c
                 # the gray level this slot would have over a uniform surface
-                w_ref = min(c_lead + scales[j] * d[i, 2], sat) / sat
+                w_ref = min(c_lead + su, sat) / sat
                 if not (w_ref >= 1e-3):
                     w_ref = 1e-3 if w_ref == w_ref else w_ref
                 w[i, j] = min(c / sat / w_ref, 1.0)

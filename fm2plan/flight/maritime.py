@@ -1,4 +1,4 @@
-"""A surface leader with underwater followers (paper Fig. 23: a ship and mini-submarines).
+"""A surface leader with underwater followers: a ship and mini-submarines (the paper's Fig. 23).
 
 The formation is planned as every other one, over the sea surface, with two changes:
 
@@ -27,6 +27,7 @@ formation path planning of UAVs for search and rescue (the paper, Fig. 23).
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import replace
 
@@ -48,6 +49,8 @@ __all__ = [
     "segment_seabed",
     "submerge",
 ]
+
+log = logging.getLogger(__name__)
 
 #: Share of a follower's vertical rates its depth profile uses (room for the rounding of the rows).
 VERTICAL_MARGIN = 0.95
@@ -275,7 +278,7 @@ def submerge(form: Formation, terrain, mission) -> Formation:
     offsets = mission.offsets
     followers = mission.follower_vehicles
     top = seabed_top(terrain) if terrain.seabed is not None else None
-    tracks = []
+    tracks, members = [], []
     for k, tr in enumerate(form.tracks):
         xyz = np.array(tr.xyz, dtype=np.float64)
         if k == 0:
@@ -304,22 +307,99 @@ def submerge(form: Formation, terrain, mission) -> Formation:
         # lowered with the ship to the surface (it was planned level at Mission.planning_height_m:
         # level_leader), row by row, so every distance at a row is kept
         nominal = xyz[:, 2] - (lead_z - sea)
-        xyz[:, 2] = depth_profile(
-            tr.t,
-            np.maximum(lo, -1e9),
-            nominal,
-            hi,
-            climb_mps=VERTICAL_MARGIN * fv.max_climb_mps,
-            descent_mps=VERTICAL_MARGIN * fv.max_descent_mps,
+        rates = dict(
+            climb_mps=VERTICAL_MARGIN * fv.max_climb_mps, descent_mps=VERTICAL_MARGIN * fv.max_descent_mps
         )
+        lo = np.maximum(lo, -1e9)
+        xyz[:, 2] = depth_profile(tr.t, lo, nominal, hi, **rates)
+        members.append((tr, fv, xyz, lo, rates | {"top": hi}))
+    sep = mission.formation.min_separation_m
+    _keep_apart(tracks[0].xyz, members, sep)
+    for tr, fv, xyz, _, _ in members:
         tracks.append(_retimed(tr, xyz, fv.vehicle, sea - xyz[:, 2], sea))
     names = [t.uav for t in tracks[1:]]
+    closest = min_pairwise_distance(tracks) if len(tracks) > 1 else float("nan")
+    if closest < sep - 1e-6:
+        log.warning(
+            "formation: two vehicles come %.1f m apart, closer than formation.min_separation_m (%g m): "
+            "a submarine's band (min_depth_m to the seabed) left no room to part them where the "
+            "plan moved one up or down; a larger formation.spacing_m or coverage.lane_spacing_m helps",
+            closest,
+            sep,
+        )
     return replace(
         form,
         tracks=tracks,
-        min_separation_m=min_pairwise_distance(tracks) if len(tracks) > 1 else float("nan"),
+        min_separation_m=closest,
         offsets_m={n: tuple(float(v) for v in o) for n, o in zip(names, offsets)},
     )
+
+
+#: Rounds of :func:`_keep_apart`, and the room it keeps beyond ``min_separation_m`` at the rows.
+APART_ROUNDS, APART_ROOM_M = 40, 0.5
+
+
+def _keep_apart(ship: np.ndarray, members: list, sep: float) -> None:
+    """Where the band (its top ``min_depth_m``, its floor over the seabed) brought a submarine
+    closer to another (or to the ship) than ``sep``, on the rows or between them, the deeper of
+    the two goes down by what the distance needs, or, with no room above its floor, the other
+    goes up; within their vertical rates (a cone around each such row) and their bands; in
+    place, a few rounds (a move may bring it near a third)."""
+    from fm2plan._kernels.depth import rate_envelope
+
+    if not members:
+        return
+    t = np.ascontiguousarray(members[0][0].t, dtype=np.float64)
+    target = sep + APART_ROOM_M
+    floors, tops = [], []
+    for _tr, _fv, _xyz, lo, rates in members:
+        f = np.ascontiguousarray(lo, dtype=np.float64).copy()
+        rate_envelope(t, f, rates["climb_mps"], rates["descent_mps"])
+        floors.append(f)
+        tops.append(rates["top"])
+    for _ in range(APART_ROUNDS):
+        pos = [ship] + [m[2] for m in members]
+        caps = [np.full(len(t), np.inf) for _ in members]
+        lifts = [np.full(len(t), -np.inf) for _ in members]
+        moved = False
+        for a in range(len(pos)):
+            for b in range(a + 1, len(pos)):
+                d = pos[a] - pos[b]
+                # the closest approach on each segment between rows (both move linearly)
+                d0, v = d[:-1], d[1:] - d[:-1]
+                vv = (v * v).sum(1)
+                tau = np.clip(-(d0 * v).sum(1) / np.where(vv > 0, vv, 1.0), 0.0, 1.0)
+                near = d0 + tau[:, None] * v
+                seg = np.flatnonzero(np.linalg.norm(near, axis=1) < target)
+                if not seg.size:
+                    continue
+                # both rows of such a segment: apart vertically by what the closest point needs
+                rows = np.r_[seg, seg + 1]
+                dh = np.tile(np.hypot(near[seg, 0], near[seg, 1]), 2)
+                dz = np.sqrt(np.maximum(target**2 - dh**2, 0.0))
+                for r, need in zip(rows.tolist(), dz.tolist()):
+                    za, zb = pos[a][r, 2], pos[b][r, 2]
+                    lw, up = (a, b) if (a > 0 and za < zb) else (b, a)
+                    z_up = pos[up][r, 2]
+                    if floors[lw - 1][r] <= z_up - need or up == 0:
+                        caps[lw - 1][r] = min(caps[lw - 1][r], max(z_up - need, floors[lw - 1][r]))
+                    else:  # no room below: the upper one goes up
+                        lifts[up - 1][r] = max(lifts[up - 1][r], min(pos[lw][r, 2] + need, tops[up - 1]))
+                    moved = True
+        if not moved:
+            return
+        for k, ((_tr, _fv, xyz, _lo, rates), cap, lift) in enumerate(zip(members, caps, lifts)):
+            z = xyz[:, 2]
+            if np.isfinite(cap).any():
+                c = np.ascontiguousarray(-np.minimum(cap, 1e9), dtype=np.float64)
+                # the least function above -cap falling at most the climb rate, rising at most the descent
+                rate_envelope(t, c, rates["descent_mps"], rates["climb_mps"])
+                z = np.minimum(z, -c)
+            if np.isfinite(lift).any():
+                up = np.ascontiguousarray(np.maximum(lift, -1e9), dtype=np.float64)
+                rate_envelope(t, up, rates["climb_mps"], rates["descent_mps"])
+                z = np.maximum(z, up)
+            xyz[:, 2] = np.minimum(np.maximum(z, floors[k]), tops[k])
 
 
 def _retimed(tr: Track, xyz: np.ndarray, vehicle: str, depth, sea: float) -> Track:

@@ -13,7 +13,16 @@ PX4 and QGC more), so trajectories are thinned first with :func:`thin_waypoints`
 Douglas–Peucker) at a tolerance no larger than the smoothing tube radius: the straight legs
 between the kept waypoints stay within that distance of the planned path.
 
+A surface leader's formation (``flight.vehicle: surface``, :mod:`fm2plan.flight.maritime`) is
+written for ArduPilot's boat (the ship, ``MAV_TYPE_SURFACE_BOAT``) and ArduSub (the submarines,
+``MAV_TYPE_SUBMARINE``): its waypoints are in ``MAV_FRAME_GLOBAL_RELATIVE_ALT`` (3), metres relative
+to home on the sea surface, negative below it (QGroundControl drives ArduSub with negative
+altitudes), QGC ``AltitudeMode`` 1 (relative).
+
 This module imports numpy and the standard library.
+
+Size: the three formats share one list of mission items (``_mission_items``) and its altitude
+frames; split by format, each would import the others' helpers.
 """
 
 from __future__ import annotations

@@ -65,6 +65,8 @@ MAX_BANK_DEG = 80.0
 MAX_ENDURANCE_S = 1.0e6
 FORMATS = ("geojson", "csv", "plan", "waypoints", "gpx", "posterior", "png", "html", "kml", "wpml")
 MAX_TEAMS = 64
+#: Share of an underwater follower's vertical rates its formation is planned with (Mission.envelope).
+PLAN_VERTICAL_SHARE = 0.5
 #: Defaults of the keys that no dataclass field holds: ``seed``, ``output.dir`` (formatted with
 #: the mission's name) and a team's ``name`` (formatted with its 1-based number).
 DEFAULT_SEED = 0
@@ -340,7 +342,11 @@ class Mission:
                 vh = math.sqrt(max(fv.max_speed_mps**2 - vz**2, 0.0))
                 v, cruise = min(v, vh), min(cruise, vh)
                 acc = min(acc, fv.max_accel_mps2)
-                climb, descent = min(climb, fv.max_climb_mps), min(descent, fv.max_descent_mps)
+                # half its vertical rates: the rest is room for the band's corrections after the
+                # plan (flight.maritime.submerge); it also makes the planner part two submarines
+                # sideways rather than by a long climb toward the surface
+                climb = min(climb, PLAN_VERTICAL_SHARE * fv.max_climb_mps)
+                descent = min(descent, PLAN_VERTICAL_SHARE * fv.max_descent_mps)
             if f.turn_radius_m:
                 acc = min(acc, cruise**2 / f.turn_radius_m)
             return Envelope(

@@ -104,6 +104,7 @@ def subgoal_scales(
         float(W_GOAL),
         float(g.x0 + (g.nx - 1) * g.cell),
         float(g.y0 + (g.ny - 1) * g.cell),
+        bool(cfg.keep_up),
     )
     ks = np.asarray(ks, dtype=np.int64)
     out = over_rows(lambda part: kernels.subgoal_scales(lead, head, part, *args), ks, 256)
