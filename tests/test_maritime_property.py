@@ -112,7 +112,12 @@ def plan(
     return dem, folder / "out"
 
 
-def check_plan(dem_path: Path, out: Path) -> dict:
+LIMITS = dict(
+    ship_v=SHIP_V, sub_v=SUB_V, sub_vz=SUB_VZ, min_depth=MIN_DEPTH, clearance=CLEARANCE, coast=COAST, sep=SEP
+)
+
+
+def check_plan(dem_path: Path, out: Path, lim: dict = LIMITS) -> dict:
     """Every invariant of the module docstring, from the CSV rows and the DEM alone."""
     dem = mc.Dem(dem_path)
     names = ["leader"] + [f"follower-{k}" for k in range(1, 5)]
@@ -125,18 +130,19 @@ def check_plan(dem_path: Path, out: Path) -> dict:
         if n == "leader":
             dist, off = mc.ship_coast_distance(p, dem, 0.0)
             assert off <= 1e-3, f"the ship leaves the surface by {off} m"
-            assert dist >= COAST - 0.05, f"the ship comes {dist:.1f} m from land"
-            assert v <= SHIP_V * 1.001 + 0.01
+            assert dist >= lim["coast"] - 0.05, f"the ship comes {dist:.1f} m from land"
+            assert v <= lim["ship_v"] * 1.001 + 0.01
         else:
             assert "depth_m" in rows
             np.testing.assert_allclose(rows["depth_m"], -rows["alt_m"], atol=2e-3)
             depth, clear = mc.depth_band(p, dem, 0.0)
-            assert depth >= MIN_DEPTH - 2e-3, f"{n} at {depth:.3f} m deep"
-            assert clear >= CLEARANCE - 2e-3, f"{n} {clear:.3f} m above the seabed"
-            assert v <= SUB_V * 1.001 + 0.01, f"{n} at {v:.3f} m/s"
-            assert up <= SUB_VZ * 1.001 + 2e-3 and down <= SUB_VZ * 1.001 + 2e-3, (n, up, down)
+            assert depth >= lim["min_depth"] - 2e-3, f"{n} at {depth:.3f} m deep"
+            assert clear >= lim["clearance"] - 2e-3, f"{n} {clear:.3f} m above the seabed"
+            assert v <= lim["sub_v"] * 1.001 + 0.01, f"{n} at {v:.3f} m/s"
+            vz = lim["sub_vz"] * 1.001 + 2e-3
+            assert up <= vz and down <= vz, (n, up, down)
     sep = mc.min_separation_3d(list(tracks.values()))
-    assert sep >= SEP - 0.02, f"two vehicles {sep:.2f} m apart"
+    assert sep >= lim["sep"] - 0.02, f"two vehicles {sep:.2f} m apart"
     return {n: tracks[n] for n in names}
 
 
@@ -204,3 +210,21 @@ def test_known_case_where_the_band_leaves_no_room_to_part_two_submarines(tmp_pat
     two come 27.4 m apart (``min_separation_m`` 30). Strict: it fails loudly once fixed."""
     dem, out = plan(tmp_path, 1683, 0.3, 79.68425467844125, -38.038069750929004, 0.0)
     check_plan(dem, out)
+
+
+def test_the_shipped_coast_mission_plans_and_holds(tmp_path):
+    """configs/coast_ship.yaml (paper Fig. 23) plans with ``fm2plan run`` and every row holds on
+    its committed topobathy DEM, with the limits the config states."""
+    root = Path(__file__).resolve().parents[1]
+    r = CliRunner().invoke(
+        app,
+        ["run", str(root / "configs" / "coast_ship.yaml"), "-q", "--workers", "1", "--out", str(tmp_path)],
+    )
+    assert r.exit_code == 0, r.output
+    lim = dict(ship_v=4.0, sub_v=2.5, sub_vz=0.5, min_depth=8.0, clearance=10.0, coast=150.0, sep=40.0)
+    tracks = check_plan(root / "configs" / "coast_topobathy.tif", tmp_path, lim)
+    # the submarines rise over the shoal (~-28 m) and fly the pyramid's 45 m where it is deep
+    d = np.concatenate([-tracks[f"follower-{k}"][1][:, 2] for k in range(1, 5)])
+    assert d.min() < 25.0 and d.max() >= 45.0 - 1e-3
+    rep = json.loads((tmp_path / "report.json").read_text())
+    assert all(rep["checks"].values()), rep["checks"]
