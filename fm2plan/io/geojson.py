@@ -352,7 +352,17 @@ def mission_feature_collection(
     for tr in tracks:
         xyz = np.asarray(tr.xyz, dtype=np.float64)
         if tr.sortie is None:
-            features.append(_trajectory(terrain, tr.uav, xyz, t=tr.t, agl=tr.agl, compact=compact))
+            extra = None
+            if tr.vehicle is not None:  # a ship or a submarine: its vehicle, a submarine's depths
+                extra = {"vehicle": tr.vehicle}
+                if tr.depth_m is not None and len(tr.depth_m):
+                    extra |= {
+                        "min_depth_m": round(float(np.min(tr.depth_m)), 2),
+                        "max_depth_m": round(float(np.max(tr.depth_m)), 2),
+                    }
+            features.append(
+                _trajectory(terrain, tr.uav, xyz, t=tr.t, agl=tr.agl, extra=extra, compact=compact)
+            )
             continue
         lon, lat = terrain.to_lonlat(xyz[:, 0], xyz[:, 1])  # once for all its sorties
         for k in np.unique(tr.sortie):  # one trajectory per UAV and sortie
