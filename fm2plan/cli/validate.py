@@ -36,8 +36,20 @@ def validate(
     sea = m.terrain.sea_level_m
     sea = "off" if sea is None else f"{sea:g} m"
     typer.echo(f"  heights: {unit}, sea level {sea}")
-    typer.echo(f"  lane: {lane_spacing_of(m):.1f} m, flight {m.flight.height_agl_m:g} m AGL")
-    typer.echo(f"  formation: {m.formation.shape} ({len(m.offsets)} followers)")
+    if m.maritime:
+        typer.echo(
+            f"  lane: {lane_spacing_of(m):.1f} m, a ship on the surface "
+            f"({m.surface.coast_clearance_m:g} m from the coast, turn radius {m.flight.turn_radius_m:g} m)"
+        )
+        bands = sorted({(f.min_depth_m, f.seabed_clearance_m) for f in m.follower_vehicles})
+        typer.echo(
+            f"  formation: {m.formation.shape} ({len(m.offsets)} underwater followers, depth band: "
+            + "; ".join(f"{d:g} m below the surface, {c:g} m over the seabed" for d, c in bands)
+            + f"), {m.envelope.max_speed_mps:.2f} m/s"
+        )
+    else:
+        typer.echo(f"  lane: {lane_spacing_of(m):.1f} m, flight {m.flight.height_agl_m:g} m AGL")
+        typer.echo(f"  formation: {m.formation.shape} ({len(m.offsets)} followers)")
     for line in _sorties_and_airspace(m):
         typer.echo(line)
     if m.coverage.pattern != "paper":  # the paper's summary is the one from before the key

@@ -62,6 +62,9 @@ class Surface:
         The planning CRS.
     pod : ndarray, shape (nx, ny), float32, or None
         The plan's probability of detection, mean over the coarse cell around each node.
+    seabed_m : ndarray, shape (nx, ny), float32, or None
+        A surface leader's mission: the DEM itself at the nodes (the seabed under the sea
+        surface ``height_m``), drawn below it; None otherwise.
     """
 
     x_m: np.ndarray
@@ -70,6 +73,7 @@ class Surface:
     prob: np.ndarray | None
     crs: str
     pod: np.ndarray | None = None
+    seabed_m: np.ndarray | None = None
 
     def height_at(self, x, y) -> np.ndarray:
         """Bilinear surface altitude at metric points (clamped at the edge), metres."""
@@ -159,6 +163,7 @@ def surface_grid(terrain, prob=None, *, pod=None, max_nodes: int = MAX_SURFACE) 
     if pod is not None:
         ones = _block_sum(np.ones(g.shape), k)
         d = (_block_sum(np.nan_to_num(np.asarray(pod, dtype=np.float64)), k) / ones).astype(np.float32)
+    seabed = getattr(terrain, "seabed", None)
     return Surface(
         x_m=g.xs[::k].astype(np.float64),
         y_m=g.ys[::k].astype(np.float64),
@@ -166,6 +171,7 @@ def surface_grid(terrain, prob=None, *, pod=None, max_nodes: int = MAX_SURFACE) 
         prob=p,
         crs=str(g.crs),
         pod=d,
+        seabed_m=None if seabed is None else np.asarray(seabed)[::k, ::k].astype(np.float32),
     )
 
 
@@ -192,6 +198,8 @@ def save_surface(path, surface: Surface) -> None:
         arrays["prob"] = surface.prob.astype(np.float32)
     if surface.pod is not None:
         arrays["pod"] = surface.pod.astype(np.float32)
+    if surface.seabed_m is not None:
+        arrays["seabed_m"] = surface.seabed_m.astype(np.float32)
     with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
         for name, a in arrays.items():
             buf = io.BytesIO()
@@ -208,12 +216,13 @@ def load_surface(path) -> Surface:
             x, y, h = z["x_m"], z["y_m"], z["height_m"]
             prob = z["prob"] if "prob" in z.files else None
             pod = z["pod"] if "pod" in z.files else None
+            seabed = z["seabed_m"] if "seabed_m" in z.files else None
             crs = str(z["crs"].reshape(-1)[0])
     except (OSError, KeyError, ValueError, zipfile.BadZipFile) as e:
         raise InputError(f"cannot read {SURFACE_FILE}: {e}", str(path)) from None
-    if h.shape != (len(x), len(y)) or any(a is not None and a.shape != h.shape for a in (prob, pod)):
+    if h.shape != (len(x), len(y)) or any(a is not None and a.shape != h.shape for a in (prob, pod, seabed)):
         raise InputError(f"{SURFACE_FILE}: array shapes do not agree", str(path))
-    return Surface(x_m=x, y_m=y, height_m=h, prob=prob, crs=crs, pod=pod)
+    return Surface(x_m=x, y_m=y, height_m=h, prob=prob, crs=crs, pod=pod, seabed_m=seabed)
 
 
 def read_run(out_dir) -> RunFolder:

@@ -129,6 +129,8 @@ class _Page:
         ]
         if s is not None:
             z += [float(np.nanmin(s.height_m)), float(np.nanmax(s.height_m))]
+            if s.seabed_m is not None:
+                z.append(float(np.nanmin(s.seabed_m)))
         ground = [np.nanmin(t.col("alt_m") - t.col("agl_m")) for t in self.tracks]
         ground = [g for g in ground if np.isfinite(g)]
         self.floor = float(min(ground)) if ground else float(min(z, default=0.0))
@@ -419,6 +421,24 @@ class _Page:
                     "meta": {"layer": "surface"},
                 }
             )
+            if s.seabed_m is not None:  # a ship and submarines: the sea surface seen through
+                data[-1] |= {"opacity": 0.35, "name": "sea surface and land"}
+                self.layers["seabed"] = "seabed"
+                data.insert(
+                    0,
+                    {
+                        "type": "surface",
+                        "name": "seabed",
+                        "x": _typed(s.x_m / 1e3),
+                        "y": _typed(s.y_m / 1e3),
+                        "z": _typed(s.seabed_m.T),
+                        "colorscale": "Blues",
+                        "reversescale": True,
+                        "showscale": False,
+                        "hovertemplate": "seabed %{z:.0f} m<extra></extra>",
+                        "meta": {"layer": "seabed"},
+                    },
+                )
         f3, _ = self._features
         t3, _ = self._tracks
         m3, _ = self._markers
@@ -948,6 +968,7 @@ class _Page:
         rep = self.run.report
         order = [
             "surface",
+            "seabed",
             "probability",
             "pod",
             "zones",
