@@ -66,8 +66,11 @@ def test_config_loads_and_resolves(path):
         assert g.contains(sx, sy).all(), "the launch point lies on the planning grid"
     # the lanes are at least two cells apart, and the followers stay above min_agl
     assert lane_spacing_of(m) >= 2 * g.cell
-    for _, _, up in m.offsets:
-        assert m.flight.height_agl_m + up > m.flight.min_agl_m
+    for k, (_, _, up) in enumerate(m.offsets):
+        if m.maritime:  # a submarine: its slot's depth inside its band
+            assert -up >= m.follower_vehicles[k].min_depth_m
+        else:
+            assert m.flight.height_agl_m + up > m.flight.min_agl_m
 
 
 def test_mount_washington_uses_every_contract_key():

@@ -200,14 +200,11 @@ def test_the_plan_files_are_relative_to_the_surface(tmp_path, seed):
     assert rows[0] == "QGC WPL 110" and all(r.split("\t")[2] == "3" for r in rows[2:])
 
 
-@pytest.mark.xfail(
-    strict=True, reason="known gap (issue 28): a U-turn's vertical escape meets the band's top"
-)
-def test_known_case_where_the_band_leaves_no_room_to_part_two_submarines(tmp_path):
-    """Found by a 12-example run of the property above: the formation planner parts two
-    submarines in a U-turn by a long climb that the band's top (``min_depth_m``) cuts; the
-    repair after the plan (``flight.maritime._keep_apart``) finds no room in the band and the
-    two come 27.4 m apart (``min_separation_m`` 30). Strict: it fails loudly once fixed."""
+def test_a_coast_where_a_u_turn_climb_met_the_band_top(tmp_path):
+    """Found by a 12-example run of the property above: the formation planner parted two
+    submarines in a U-turn by a long climb, above the ship, that the band's top (``min_depth_m``)
+    cut, and no room was left in the band to part them (27.4 m apart for 30). The plan's ceiling
+    at the ship's level (``plan.team.build_clearance``) keeps the climbs below it."""
     dem, out = plan(tmp_path, 1683, 0.3, 79.68425467844125, -38.038069750929004, 0.0)
     check_plan(dem, out)
 

@@ -335,7 +335,7 @@ def submerge(form: Formation, terrain, mission) -> Formation:
     )
 
 
-#: Rounds of :func:`_keep_apart`, and the room it keeps beyond ``min_separation_m`` at the rows.
+#: Rounds of :func:`_keep_apart`, and the room it parts two vehicles by beyond ``min_separation_m``.
 APART_ROUNDS, APART_ROOM_M = 40, 0.5
 
 
@@ -370,7 +370,7 @@ def _keep_apart(ship: np.ndarray, members: list, sep: float) -> None:
                 vv = (v * v).sum(1)
                 tau = np.clip(-(d0 * v).sum(1) / np.where(vv > 0, vv, 1.0), 0.0, 1.0)
                 near = d0 + tau[:, None] * v
-                seg = np.flatnonzero(np.linalg.norm(near, axis=1) < target)
+                seg = np.flatnonzero(np.linalg.norm(near, axis=1) < sep - 1e-6)  # closer than sep
                 if not seg.size:
                     continue
                 # both rows of such a segment: apart vertically by what the closest point needs

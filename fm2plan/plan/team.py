@@ -244,10 +244,14 @@ def build_clearance(mission: Mission, inputs: Inputs, *, cut: np.ndarray | None 
             int(band.wall.sum()),
             band.n_pieces,
         )
+    ceiling = mission.airspace.ceiling_agl_m
+    if mission.maritime and mission.follower_vehicles:
+        # no submarine above the ship (planned level at the lift): the sea surface, lifted
+        ceiling = mission.planning_height_m + 0.5 * mission.terrain.cell_z_m
     return Clearance.over(
         t,
         min_agl_m=mission.flight.min_agl_m,
-        ceiling_agl_m=mission.airspace.ceiling_agl_m,
+        ceiling_agl_m=ceiling,
         no_fly=no_fly,
         obstacle_top=top,
         band=band,
