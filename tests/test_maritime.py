@@ -164,3 +164,31 @@ def test_a_launch_on_land_is_refused(tmp_path):
     (lon,), (lat,) = transform("EPSG:32630", "EPSG:4326", [680_100.0], [4_166_200.0])
     code, out = _run(_yaml(tmp_path, extra=f"launch: {{at: [{lon:.6f}, {lat:.6f}]}}\n"))
     assert code == 1 and len(out.splitlines()) == 1 and "launch.at" in out and "on land" in out, out
+
+
+def test_a_submarine_track_keeps_its_vehicle_and_depths_through_a_stage_file():
+    from fm2plan.core.model import Formation, Track
+    from fm2plan.io.stagefiles import dump_formation, load_formation
+
+    rng = np.random.default_rng(1)
+    n = 7
+    tr = Track(
+        uav="follower-1",
+        t=np.cumsum(rng.uniform(1, 2, n)),
+        xyz=rng.normal(size=(n, 3)),
+        agl=rng.normal(size=n),
+        rel_speed=rng.uniform(0, 1, n),
+        speed_mps=rng.uniform(0, 2, n),
+        vz_mps=rng.normal(size=n),
+        vehicle="underwater",
+        depth_m=rng.uniform(5, 50, n),
+    )
+    back = load_formation(dump_formation(Formation(tracks=[tr]))).tracks[0]
+    assert back.vehicle == "underwater"
+    np.testing.assert_array_equal(back.depth_m, tr.depth_m)
+    # an aircraft's track has neither (its stage file is as before)
+    plain = load_formation(
+        dump_formation(Formation(tracks=[Track(**{**tr.__dict__, "vehicle": None, "depth_m": None})]))
+    )
+    assert plain.tracks[0].vehicle is None and plain.tracks[0].depth_m is None
+    assert "depth_m" not in dump_formation(Formation(tracks=[plain.tracks[0]]))

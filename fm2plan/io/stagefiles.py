@@ -493,7 +493,14 @@ def dump_formation(formation: Formation, terrain=None) -> str:
         "shape_scale": {k: _arr(v) for k, v in formation.shape_scale.items()},
         "shape_reason": {k: _arr(v) for k, v in formation.shape_reason.items()},
         "tracks": [
-            {"uav": tr.uav, **{k: _arr(getattr(tr, k)) for k in _TRACK_ARRAYS}} for tr in formation.tracks
+            {
+                "uav": tr.uav,
+                **{k: _arr(getattr(tr, k)) for k in _TRACK_ARRAYS},
+                # a ship's or a submarine's (flight.vehicle: surface): its vehicle and depths
+                **({"vehicle": tr.vehicle} if tr.vehicle is not None else {}),
+                **({"depth_m": _arr(tr.depth_m)} if tr.depth_m is not None else {}),
+            }
+            for tr in formation.tracks
         ],
     }
     return _document("formation", payload, feats, terrain)
@@ -513,7 +520,13 @@ def load_formation(text: str | bytes, *, source: str = "-", grid: Grid | None = 
                 raise ValueError(f"tracks[{k}]: arrays disagree in length")
             if not isinstance(d["uav"], str):
                 raise ValueError(f"tracks[{k}].uav must be a string")
-            tracks.append(Track(uav=d["uav"], **arrs))
+            vehicle = d.get("vehicle")
+            if vehicle is not None and not isinstance(vehicle, str):
+                raise ValueError(f"tracks[{k}].vehicle must be a string")
+            depth = _unarr(d["depth_m"], f"tracks[{k}].depth_m", ndim=1) if "depth_m" in d else None
+            if depth is not None and depth.shape != (n,):
+                raise ValueError(f"tracks[{k}]: arrays disagree in length")
+            tracks.append(Track(uav=d["uav"], **arrs, vehicle=vehicle, depth_m=depth))
         slot = {
             str(k): _unarr(v, f"slot_error_m.{k}", ndim=1) for k, v in (h.get("slot_error_m") or {}).items()
         }
