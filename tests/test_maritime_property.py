@@ -225,3 +225,8 @@ def test_the_shipped_coast_mission_plans_and_holds(tmp_path):
     assert d.min() < 25.0 and d.max() >= 45.0 - 1e-3
     rep = json.loads((tmp_path / "report.json").read_text())
     assert all(rep["checks"].values()), rep["checks"]
+    # the viewer draws the seabed (its own layer) under the sea surface
+    import re
+
+    page = (tmp_path / "mission.html").read_text()
+    assert re.search(r'"name":\s*"seabed"', page) and re.search(r'"key":\s*"seabed"', page)
