@@ -11,7 +11,8 @@ Checks (each returns the worst value found, the caller compares with the limit):
   the sea level, supersampled every quarter pixel) and its largest distance from the sea surface;
 - :func:`depth_band`: a submarine's least depth below the surface and least height above the seabed;
 - :func:`min_separation_3d`: the least 3D distance between any two vehicles, exact between rows;
-- :func:`rates`: a vehicle's largest 3D speed, climb and descent rates between rows.
+- :func:`rates`: a vehicle's largest 3D speed, climb and descent rates between rows;
+- :func:`max_accel`: its largest 3D acceleration, from the velocities of consecutive segments.
 """
 
 from __future__ import annotations
@@ -133,3 +134,16 @@ def rates(t: np.ndarray, p: np.ndarray) -> tuple[float, float, float]:
     ok = dt > 0
     d = np.diff(p, axis=0)[ok] / dt[ok, None]
     return float(np.linalg.norm(d, axis=1).max()), float(d[:, 2].max()), float(-d[:, 2].min())
+
+
+def max_accel(t: np.ndarray, p: np.ndarray) -> float:
+    """The largest 3D acceleration, m/s²: the change of velocity between consecutive segments over
+    the time between their midpoints."""
+    dt = np.diff(t)
+    ok = dt > 0
+    t, p = np.r_[t[:1], t[1:][ok]], np.vstack([p[:1], p[1:][ok]])
+    v = np.diff(p, axis=0) / np.diff(t)[:, None]
+    mid = 0.5 * (t[1:] + t[:-1])
+    if len(v) < 2:
+        return 0.0
+    return float((np.linalg.norm(np.diff(v, axis=0), axis=1) / np.diff(mid)).max())

@@ -8,7 +8,7 @@ independent checker :mod:`tests.maritime_checks`, which reads only the CSV rows 
 - every submarine inside its depth band (``min_depth_m`` below the surface, ``seabed_clearance_m``
   above the seabed), rows and between;
 - 3D separation between every two vehicles, exact between rows;
-- each vehicle within its own speed and vertical rates.
+- each vehicle within its own speed, vertical rates and acceleration.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ CRS = "EPSG:32630"
 WEST, NORTH, CELL = 680_000.0, 4_167_000.0, 25.0
 NX, NY = 76, 64  # columns, rows
 SHIP_V, SUB_V, SUB_VZ = 3.0, 2.2, 0.4
+SHIP_A, SUB_A = 0.4, 0.5  # the ship's max_accel_mps2, the submarines' default
 MIN_DEPTH, CLEARANCE, COAST, SEP = 5.0, 8.0, 100.0, 30.0
 
 
@@ -113,7 +114,15 @@ def plan(
 
 
 LIMITS = dict(
-    ship_v=SHIP_V, sub_v=SUB_V, sub_vz=SUB_VZ, min_depth=MIN_DEPTH, clearance=CLEARANCE, coast=COAST, sep=SEP
+    ship_v=SHIP_V,
+    sub_v=SUB_V,
+    sub_vz=SUB_VZ,
+    ship_a=SHIP_A,
+    sub_a=SUB_A,
+    min_depth=MIN_DEPTH,
+    clearance=CLEARANCE,
+    coast=COAST,
+    sep=SEP,
 )
 
 
@@ -132,6 +141,7 @@ def check_plan(dem_path: Path, out: Path, lim: dict = LIMITS) -> dict:
             assert off <= 1e-3, f"the ship leaves the surface by {off} m"
             assert dist >= lim["coast"] - 0.05, f"the ship comes {dist:.1f} m from land"
             assert v <= lim["ship_v"] * 1.001 + 0.01
+            assert mc.max_accel(t, p) <= lim["ship_a"] * 1.01 + 0.01
         else:
             assert "depth_m" in rows
             np.testing.assert_allclose(rows["depth_m"], -rows["alt_m"], atol=2e-3)
@@ -141,6 +151,7 @@ def check_plan(dem_path: Path, out: Path, lim: dict = LIMITS) -> dict:
             assert v <= lim["sub_v"] * 1.001 + 0.01, f"{n} at {v:.3f} m/s"
             vz = lim["sub_vz"] * 1.001 + 2e-3
             assert up <= vz and down <= vz, (n, up, down)
+            assert mc.max_accel(t, p) <= lim["sub_a"] * 1.01 + 0.01, n
     sep = mc.min_separation_3d(list(tracks.values()))
     assert sep >= lim["sep"] - 0.02, f"two vehicles {sep:.2f} m apart"
     return {n: tracks[n] for n in names}
@@ -218,7 +229,17 @@ def test_the_shipped_coast_mission_plans_and_holds(tmp_path):
         ["run", str(root / "configs" / "coast_ship.yaml"), "-q", "--workers", "1", "--out", str(tmp_path)],
     )
     assert r.exit_code == 0, r.output
-    lim = dict(ship_v=4.0, sub_v=2.5, sub_vz=0.5, min_depth=8.0, clearance=10.0, coast=150.0, sep=40.0)
+    lim = dict(
+        ship_v=4.0,
+        sub_v=2.5,
+        sub_vz=0.5,
+        ship_a=0.4,
+        sub_a=0.3,
+        min_depth=8.0,
+        clearance=10.0,
+        coast=150.0,
+        sep=40.0,
+    )
     tracks = check_plan(root / "configs" / "coast_topobathy.tif", tmp_path, lim)
     # the submarines rise over the shoal (~-28 m) and fly the pyramid's 45 m where it is deep
     d = np.concatenate([-tracks[f"follower-{k}"][1][:, 2] for k in range(1, 5)])
