@@ -60,7 +60,14 @@ def coastal_dem(
     return z.astype(np.float32)
 
 
-def mission_yaml(dem: Path, lon: float, lat: float, angle: float) -> str:
+def mission_yaml(
+    dem: Path,
+    lon: float,
+    lat: float,
+    angle: float,
+    min_depth: float = MIN_DEPTH,
+    clearance: float = CLEARANCE,
+) -> str:
     return f"""
 name: sea
 seed: 5
@@ -80,7 +87,7 @@ formation:
   min_separation_m: {SEP}
   cycle_s: 20
   followers: {{vehicle: underwater, max_speed_mps: {SUB_V}, max_climb_mps: {SUB_VZ},
-              max_descent_mps: {SUB_VZ}, min_depth_m: {MIN_DEPTH}, seabed_clearance_m: {CLEARANCE}}}
+              max_descent_mps: {SUB_VZ}, min_depth_m: {min_depth}, seabed_clearance_m: {clearance}}}
 output: {{dir: out, formats: [csv, geojson, plan, waypoints]}}
 """
 
@@ -93,6 +100,7 @@ def plan(
     shoal_top_m: float,
     angle: float,
     shoal_at=None,
+    band: tuple[float, float] = (MIN_DEPTH, CLEARANCE),
 ):
     from rasterio.transform import from_origin
     from rasterio.warp import transform
@@ -107,7 +115,7 @@ def plan(
     cx = WEST + (coast_frac + 1.0) / 2 * NX * CELL
     cy = NORTH - 0.5 * NY * CELL
     (lon,), (lat,) = transform(CRS, "EPSG:4326", [cx], [cy])
-    (folder / "m.yaml").write_text(mission_yaml(dem, lon, lat, angle))
+    (folder / "m.yaml").write_text(mission_yaml(dem, lon, lat, angle, *band))
     r = CliRunner().invoke(app, ["run", str(folder / "m.yaml"), "-q", "--workers", "1"])
     assert r.exit_code == 0, r.output
     return dem, folder / "out"
@@ -158,7 +166,7 @@ def check_plan(dem_path: Path, out: Path, lim: dict = LIMITS) -> dict:
 
 
 _SETTINGS = settings(
-    max_examples=3,
+    max_examples=10,
     derandomize=True,
     deadline=None,
     phases=[Phase.explicit, Phase.generate],  # no shrinking: a failure is printed as it is found
@@ -173,11 +181,15 @@ _SETTINGS = settings(
     shelf_m=st.floats(60.0, 110.0),
     shoal_top_m=st.floats(-40.0, -14.0),
     angle=st.floats(-80.0, 80.0),
+    min_depth=st.floats(2.0, 10.0),
+    clearance=st.floats(4.0, 12.0),
 )
-def test_ship_and_submarines_keep_their_bands_on_random_coasts(seed, coast_frac, shelf_m, shoal_top_m, angle):
+def test_ship_and_submarines_keep_their_bands_on_random_coasts(
+    seed, coast_frac, shelf_m, shoal_top_m, angle, min_depth, clearance
+):
     with tempfile.TemporaryDirectory() as d:
-        dem, out = plan(Path(d), seed, coast_frac, shelf_m, shoal_top_m, angle)
-        tracks = check_plan(dem, out)
+        dem, out = plan(Path(d), seed, coast_frac, shelf_m, shoal_top_m, angle, band=(min_depth, clearance))
+        tracks = check_plan(dem, out, LIMITS | {"min_depth": min_depth, "clearance": clearance})
         rep = json.loads((out / "report.json").read_text())
         assert rep["checks"]["depth_band_ok"] and rep["checks"]["coast_ok"] and rep["checks"]["envelope_ok"]
         # the nominal depth (the pyramid's 30 m) is flown where the water is deep enough
