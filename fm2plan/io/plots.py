@@ -236,6 +236,18 @@ def plot_3d(
     sx = max(1, int(np.ceil(g.nx / max_mesh)))
     sy = max(1, int(np.ceil(g.ny / max_mesh)))
     X, Y = g.mesh()
+    seabed = getattr(terrain, "seabed", None)
+    if seabed is not None:  # a ship and submarines (paper Fig. 23): the seabed under the sea
+        ax.plot_surface(
+            _km(X[::sx, ::sy]),
+            _km(Y[::sx, ::sy]),
+            np.asarray(seabed)[::sx, ::sy],
+            cmap="Blues_r",
+            linewidth=0,
+            antialiased=False,
+            alpha=0.8,
+            zorder=0,
+        )
     ax.plot_surface(
         _km(X[::sx, ::sy]),
         _km(Y[::sx, ::sy]),
@@ -243,7 +255,7 @@ def plot_3d(
         cmap="terrain",
         linewidth=0,
         antialiased=False,
-        alpha=0.7,
+        alpha=0.7 if seabed is None else 0.25,
         zorder=1,
     )
     tracks: list[Any] = list(formation.tracks) if formation is not None else []
@@ -254,6 +266,8 @@ def plot_3d(
             ax.plot(_km(ideal[:, 0]), _km(ideal[:, 1]), ideal[:, 2], color="k", ls=":", lw=0.8, label="ideal")
     span = float(max(g.nx, g.ny) * g.cell)
     zs = [np.asarray(terrain.height)[::sx, ::sy]] + [np.asarray(tr.xyz)[:, 2] for tr in tracks]
+    if seabed is not None:
+        zs.append(np.asarray(seabed)[::sx, ::sy])
     zspan = float(max(np.nanmax(z) for z in zs) - min(np.nanmin(z) for z in zs))
     for k, tr in enumerate(tracks):
         xyz = drawn_points(tr.xyz, span, span / zspan if zspan > 0 else 0.0)
