@@ -465,8 +465,8 @@ def maritime_summary(form: Formation, terrain, mission) -> dict:
         v = {
             "vehicle": tr.vehicle,
             "max_speed_mps": float(np.linalg.norm(vel, axis=1).max(initial=0.0)),
-            "max_climb_mps": float(vel[:, 2].max(initial=0.0)),
-            "max_descent_mps": float(-vel[:, 2].min(initial=0.0)),
+            "max_climb_mps": max(0.0, float(vel[:, 2].max(initial=0.0))),
+            "max_descent_mps": max(0.0, float(-vel[:, 2].min(initial=0.0))),
         }
         if k == 0:
             env = mission.flight
