@@ -12,7 +12,8 @@ Checks (each returns the worst value found, the caller compares with the limit):
 - :func:`depth_band`: a submarine's least depth below the surface and least height above the seabed;
 - :func:`min_separation_3d`: the least 3D distance between any two vehicles, exact between rows;
 - :func:`rates`: a vehicle's largest 3D speed, climb and descent rates between rows;
-- :func:`max_accel`: its largest 3D acceleration, from the velocities of consecutive segments.
+- :func:`max_accel`: its largest 3D acceleration, from the velocities of consecutive segments;
+- :func:`min_turn_radius`: the ship's tightest turn, circles through points along its track.
 """
 
 from __future__ import annotations
@@ -147,3 +148,17 @@ def max_accel(t: np.ndarray, p: np.ndarray) -> float:
     if len(v) < 2:
         return 0.0
     return float((np.linalg.norm(np.diff(v, axis=0), axis=1) / np.diff(mid)).max())
+
+
+def min_turn_radius(p: np.ndarray, step: float = 5.0) -> float:
+    """The smallest radius of the circles through three consecutive points ``step`` metres apart
+    along the horizontal track (linear between rows), metres."""
+    xy = p[:, :2]
+    d = np.r_[0.0, np.cumsum(np.hypot(*np.diff(xy, axis=0).T))]
+    s = np.arange(0.0, d[-1], step)
+    q = np.column_stack([np.interp(s, d, xy[:, 0]), np.interp(s, d, xy[:, 1])])
+    a, b, c = q[:-2], q[1:-1], q[2:]
+    ab, bc, ca = (np.linalg.norm(u, axis=1) for u in (b - a, c - b, a - c))
+    cross = np.abs((b - a)[:, 0] * (c - a)[:, 1] - (b - a)[:, 1] * (c - a)[:, 0])
+    r = ab * bc * ca / np.maximum(2.0 * cross, 1e-12)
+    return float(r.min()) if len(r) else float("inf")

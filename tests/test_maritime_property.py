@@ -8,7 +8,8 @@ independent checker :mod:`tests.maritime_checks`, which reads only the CSV rows 
 - every submarine inside its depth band (``min_depth_m`` below the surface, ``seabed_clearance_m``
   above the seabed), rows and between;
 - 3D separation between every two vehicles, exact between rows;
-- each vehicle within its own speed, vertical rates and acceleration.
+- each vehicle within its own speed, vertical rates and acceleration, the ship within its turn
+  radius.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ WEST, NORTH, CELL = 680_000.0, 4_167_000.0, 25.0
 NX, NY = 76, 64  # columns, rows
 SHIP_V, SUB_V, SUB_VZ = 3.0, 2.2, 0.4
 SHIP_A, SUB_A = 0.4, 0.5  # the ship's max_accel_mps2, the submarines' default
+TURN_R = 30.0  # the ship's turn_radius_m
 MIN_DEPTH, CLEARANCE, COAST, SEP = 5.0, 8.0, 100.0, 30.0
 
 
@@ -77,7 +79,7 @@ probability:
     components: [{{mean: [{lon:.6f}, {lat:.6f}], sigma_m: [220, 130], angle_deg: {angle:.1f}}}]
 area: {{mass: 0.5}}
 coverage: {{lane_spacing_m: 100}}
-flight: {{vehicle: surface, max_speed_mps: {SHIP_V}, max_accel_mps2: 0.4, turn_radius_m: 30,
+flight: {{vehicle: surface, max_speed_mps: {SHIP_V}, max_accel_mps2: {SHIP_A}, turn_radius_m: {TURN_R},
           height_agl_m: 60, min_agl_m: 30}}
 surface: {{coast_clearance_m: {COAST}}}
 smoothing: {{tube_radius_m: 40, saturation_m: 40}}
@@ -127,6 +129,7 @@ LIMITS = dict(
     sub_vz=SUB_VZ,
     ship_a=SHIP_A,
     sub_a=SUB_A,
+    turn_r=TURN_R,
     min_depth=MIN_DEPTH,
     clearance=CLEARANCE,
     coast=COAST,
@@ -150,6 +153,8 @@ def check_plan(dem_path: Path, out: Path, lim: dict = LIMITS) -> dict:
             assert dist >= lim["coast"] - 0.05, f"the ship comes {dist:.1f} m from land"
             assert v <= lim["ship_v"] * 1.001 + 0.01
             assert mc.max_accel(t, p) <= lim["ship_a"] * 1.01 + 0.01
+            # its turns no tighter than its radius (5 % for the rows' corners)
+            assert mc.min_turn_radius(p) >= 0.95 * lim["turn_r"], mc.min_turn_radius(p)
         else:
             assert "depth_m" in rows
             np.testing.assert_allclose(rows["depth_m"], -rows["alt_m"], atol=2e-3)
@@ -247,6 +252,7 @@ def test_the_shipped_coast_mission_plans_and_holds(tmp_path):
         sub_vz=0.5,
         ship_a=0.4,
         sub_a=0.3,
+        turn_r=40.0,
         min_depth=8.0,
         clearance=10.0,
         coast=150.0,

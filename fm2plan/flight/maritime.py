@@ -42,6 +42,7 @@ __all__ = [
     "check_water",
     "depth_profile",
     "level_leader",
+    "turn_limited",
     "maritime_summary",
     "seabed_top",
     "search_tracks",
@@ -51,6 +52,9 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
+
+#: Share of ``1 / flight.turn_radius_m`` the ship's track curves at most (:func:`turn_limited`).
+TURN_SHARE = 0.8
 
 #: Share of a follower's vertical rates its depth profile uses (room for the rounding of the rows).
 VERTICAL_MARGIN = 0.95
@@ -122,6 +126,50 @@ def level_leader(leader, terrain, lift_m: float):
     xyz = np.array(leader.xyz, dtype=np.float64)
     xyz[:, 2] = float(terrain.sea_level_m) + float(lift_m)
     return replace(leader, xyz=xyz, agl=np.full(len(xyz), float(lift_m)))
+
+
+def turn_limited(xy: np.ndarray, radius_m: float, step_m: float) -> np.ndarray:
+    """A ship's track through ``xy`` (n, 2) turning no tighter than ``radius_m``, metres.
+
+    As a fixed-wing's track is made (:func:`fm2plan.flight.formation.fixed_wing.fixed_wing_track`):
+    the runs gentler than half the turn's curvature are kept, consecutive runs joined by the
+    shortest Dubins path of a radius ``radius_m / DUBINS_MARGIN``, and that path followed by a
+    curvature-limited pure pursuit (curvature at most ``TURN_SHARE / radius_m``, changing
+    continuously: room for the resampling of the formation's samples).
+    Returns the track sampled every ``step_m``, (m, 2).
+    """
+    from fm2plan._kernels.pursuit import pursue
+    from fm2plan.core.geometry import arc_length, points_at
+    from fm2plan.flight.formation.fixed_wing import DUBINS_MARGIN, anchors, pose
+    from fm2plan.numerics import dubins
+
+    h = float(step_m)
+    kappa = TURN_SHARE / float(radius_m)
+    radius = float(radius_m) / DUBINS_MARGIN
+    s = arc_length(xy)
+    dense = points_at(xy, np.linspace(0.0, s[-1], max(2, math.ceil(s[-1] / h) + 1)), s)
+    runs = anchors(dense, 0.5 / radius, h)
+    path, look = dense, max(2.0 * h, 1.0 / kappa)
+    if runs:
+        parts = []
+        for k, (i0, i1) in enumerate(runs):
+            if k:
+                j0, j1 = runs[k - 1][1], i0
+                word, lengths = dubins.shortest(pose(dense, j0, -1), pose(dense, j1, +1), radius)
+                parts.append(dubins.sample(pose(dense, j0, -1), word, lengths, radius, h)[1:-1, :2])
+            parts.append(dense[i0 : i1 + 1])
+        path, look = np.vstack(parts), max(2.0 * h, 0.25 * radius)
+    keep = np.concatenate([[True], np.hypot(*np.diff(path, axis=0).T) > 1e-9])
+    path = path[keep]
+    sp = arc_length(path)
+    path = np.ascontiguousarray(
+        points_at(path, np.linspace(0.0, sp[-1], max(2, math.ceil(sp[-1] / h) + 1)), sp)
+    )
+    n = path.shape[0]
+    out = np.empty((3 * n + 8, 2))
+    idx = np.empty(3 * n + 8, dtype=np.int64)
+    k = pursue(path, h, look, kappa, kappa / (0.5 * look), out, idx)
+    return out[:k]
 
 
 def check_water(terrain, mission) -> None:
@@ -402,6 +450,25 @@ def _keep_apart(ship: np.ndarray, members: list, sep: float) -> None:
             xyz[:, 2] = np.minimum(np.maximum(z, floors[k]), tops[k])
 
 
+#: Spacing of the points along the ship's track its turn radius is measured through, metres.
+TURN_STEP_M = 5.0
+
+
+def _turn_radius(xy: np.ndarray, step_m: float) -> float:
+    """The smallest radius of the circles through three consecutive points ``step_m`` apart
+    along a track (linear between its rows), metres (inf when straight)."""
+    from fm2plan.core.geometry import arc_length, points_at
+
+    s = arc_length(xy)
+    if s[-1] < 2 * step_m:
+        return float("inf")
+    q = points_at(xy, np.arange(0.0, s[-1], step_m), s)
+    a, b, c = q[:-2], q[1:-1], q[2:]
+    ab, bc, ca = (np.linalg.norm(u, axis=1) for u in (b - a, c - b, a - c))
+    cross = np.abs((b - a)[:, 0] * (c - a)[:, 1] - (b - a)[:, 1] * (c - a)[:, 0])
+    return float((ab * bc * ca / np.maximum(2.0 * cross, 1e-12)).min())
+
+
 def _retimed(tr: Track, xyz: np.ndarray, vehicle: str, depth, sea: float) -> Track:
     """``tr`` with new altitudes: its speeds and vertical rates from the new rows."""
     t = np.asarray(tr.t, dtype=np.float64)
@@ -472,6 +539,7 @@ def maritime_summary(form: Formation, terrain, mission) -> dict:
             env = mission.flight
             v["limits"] = {"max_speed_mps": env.max_speed_mps, "turn_radius_m": env.turn_radius_m}
             v["max_abs_altitude_from_surface_m"] = float(np.abs(xyz[:, 2] - sea).max(initial=0.0))
+            v["min_turn_radius_m"] = _turn_radius(xyz[:, :2], TURN_STEP_M)
             if coast is not None:
                 fi, fj = g.xy_to_ij(xyz[:, 0], xyz[:, 1])
                 v["min_coast_distance_m"] = float(bilinear(coast, fi, fj).min())

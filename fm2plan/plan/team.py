@@ -519,8 +519,24 @@ def smooth_stage(
         clearance = build_clearance(mission, inputs)
     leader = smooth(path, inputs.terrain, **smooth_options(mission, clearance))
     if mission.maritime:  # a ship: level on the water (the plan's lift above it, flight.maritime)
-        from fm2plan.flight.maritime import level_leader
+        from fm2plan.flight.maritime import level_leader, turn_limited
 
+        r = mission.flight.turn_radius_m
+        if r:  # its turns no tighter than its radius, where that keeps clear of land and shallows
+            g = inputs.grid
+            xy = turn_limited(leader.xyz[:, :2], r, 0.25 * g.cell)
+            mask = clearance.no_fly_flight
+            i, j = g.nearest_ij(xy[:, 0], xy[:, 1])
+            inside = bool(g.contains(xy[:, 0], xy[:, 1]).all())
+            if inside and (mask is None or not mask[np.asarray(i, int), np.asarray(j, int)].any()):
+                z = np.full((len(xy), 1), float(leader.xyz[0, 2]))
+                leader = replace(leader, xyz=np.hstack([xy, z]), agl=np.zeros(len(xy)))
+            else:
+                log.warning(
+                    "smooth: the ship's turns widened to flight.turn_radius_m (%g m) would reach land, "
+                    "shallow water or the grid's edge: it turns as the smoothing made it",
+                    r,
+                )
         leader = level_leader(leader, inputs.terrain, mission.planning_height_m)
     return leader
 
