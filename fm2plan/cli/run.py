@@ -8,14 +8,19 @@ from pathlib import Path
 import typer
 
 from fm2plan.cli import options as opt
-from fm2plan.cli.group import app
+from fm2plan.cli.group import app, untouched
 
 WORKERS = typer.Option(
-    None, "--workers", min=1, help="Processes planning teams (or missions) at once (default: the CPU count)."
+    None,
+    "--workers",
+    min=1,
+    metavar="N",
+    help="Processes planning teams (or missions) at once (default: the CPU count).",
 )
 SCHEDULER = typer.Option(
     None,
     "--scheduler",
+    metavar="URL",
     envvar="FM2PLAN_SCHEDULER",
     help="Address of a Dask distributed scheduler to plan on "
     "(tcp://host:8786; needs pip install 'fm2plan\\[dask]').",
@@ -25,7 +30,7 @@ SCHEDULER = typer.Option(
 @app.command()
 def run(
     mission: str = opt.MISSION,
-    out: Path = typer.Option(None, "--out", help="Output folder (default: output.dir)."),
+    out: Path = typer.Option(None, "--out", metavar="DIR", help="Output folder (default: output.dir)."),
     workers: int = WORKERS,
     scheduler: str = SCHEDULER,
     overwrite: bool = opt.OVERWRITE,
@@ -38,12 +43,14 @@ def run(
 
     m = load_mission(mission)
     out_dir = Path(out) if out is not None else m.output.dir
+    untouched(opt.left_as_it_was(out_dir))
     if m.teams:
         written, timings = _run_teams(
             m, out_dir, workers=workers, scheduler=scheduler, overwrite=overwrite, quiet=quiet
         )
     else:
         written, timings = _run_one(m, out_dir, scheduler=scheduler, overwrite=overwrite, quiet=quiet)
+    untouched(None)
     if verbose:
         for stage, seconds in timings.items():
             typer.echo(f"  {stage:<10} {seconds:7.2f} s", err=True)
@@ -63,7 +70,9 @@ def _run_one(m, out_dir: Path, *, scheduler, overwrite: bool, quiet: bool):
     names = outputs.planned_files(m)
     if out_dir.is_dir():  # an earlier run's sortie plans are the user's files too
         names += [p.name for p in outputs.stale_sortie_plans(m, out_dir, names)]
-    made = _new_folders(out_dir)
+    from fm2plan.io.staging import new_folders, remove_folders
+
+    made = new_folders(out_dir)
     outputs.check_outputs(out_dir, names, overwrite=overwrite)  # creates the folder
     progress = opt.Progress(pipeline.STAGES + ("outputs",), quiet=quiet)
     # the figures' process warms matplotlib up on the other core while this one plans
@@ -79,11 +88,7 @@ def _run_one(m, out_dir: Path, *, scheduler, overwrite: bool, quiet: bool):
     except BaseException:
         if figures is not None:
             figures.close()
-        for d in made:  # a run that failed leaves no folder it made (nothing is in them)
-            try:
-                d.rmdir()
-            except OSError:
-                break
+        remove_folders(made)  # a run that failed leaves no folder it made (nothing is in them)
         raise
     if figures is not None:
         figures.close()
@@ -91,31 +96,27 @@ def _run_one(m, out_dir: Path, *, scheduler, overwrite: bool, quiet: bool):
     return written, result.timings_s
 
 
-def _new_folders(out_dir: Path) -> list[Path]:
-    """The folders that creating ``out_dir`` makes, deepest first."""
-    made = []
-    d = Path(out_dir).absolute()
-    while not d.exists() and d != d.parent:
-        made.append(d)
-        d = d.parent
-    return made
-
-
 def _run_teams(m, out_dir: Path, *, workers, scheduler, overwrite: bool, quiet: bool):
     from fm2plan.io import team_outputs
+    from fm2plan.io.staging import remove_folders
     from fm2plan.plan.teams import plan_teams
     from fm2plan.runtime.dask import connect
 
     client = connect(scheduler) if scheduler else None  # fail fast, before any planning
+    made = team_outputs.folders_made(m, out_dir)
     try:
-        team_outputs.check(m, out_dir, overwrite=overwrite)
-        progress = opt.Progress(("fit", "sectors", "teams", "deconflict", "outputs"), quiet=quiet)
-        tr = plan_teams(m, workers=workers, scheduler=client, progress=progress)
-    finally:
-        if client is not None:
-            client.close()
-    progress("outputs")
-    written = team_outputs.write(m, tr, out_dir, overwrite=overwrite)
+        try:
+            team_outputs.check(m, out_dir, overwrite=overwrite)
+            progress = opt.Progress(("fit", "sectors", "teams", "deconflict", "outputs"), quiet=quiet)
+            tr = plan_teams(m, workers=workers, scheduler=client, progress=progress)
+        finally:
+            if client is not None:
+                client.close()
+        progress("outputs")
+        written = team_outputs.write(m, tr, out_dir, overwrite=overwrite)
+    except BaseException:
+        remove_folders(made)  # a run that failed leaves no folder it made
+        raise
     progress.done()
     return written, tr.timings_s
 
@@ -126,6 +127,7 @@ def batch(
     out: Path = typer.Option(
         None,
         "--out",
+        metavar="DIR",
         help="Folder of the outputs, one sub-folder per mission (default: each mission's output.dir).",
     ),
     workers: int = WORKERS,
@@ -133,10 +135,13 @@ def batch(
     overwrite: bool = opt.OVERWRITE,
     quiet: bool = opt.QUIET,
 ):
-    """Plan many missions (what-if studies) serially, in processes or on a Dask cluster, and
-    print one summary line per mission; a failing mission is reported, the others go on."""
+    """Plan many missions (what-if studies); one summary line each, a failing one does not stop the rest.
+
+    Serially, in worker processes or on a Dask cluster."""
     opt.setup_logging(False, True)
     from fm2plan.plan.batch import plan_batch, summary_table
+
+    untouched("by the missions in progress; each mission's folder is written whole or not at all")
 
     rows = plan_batch(missions, out=out, workers=workers, scheduler=scheduler, overwrite=overwrite)
     typer.echo(summary_table(rows))

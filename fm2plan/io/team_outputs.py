@@ -17,7 +17,7 @@ import numpy as np
 
 from fm2plan.coverage.sensors import lane_spacing_of
 from fm2plan.io import formats, outputs
-from fm2plan.io.staging import commit, staged_folder
+from fm2plan.io.staging import commit, new_folders, staged_folder, transaction, writing
 from fm2plan.mission import Mission
 
 TOP = ("mission.geojson", "report.json", "mission.png")
@@ -51,10 +51,22 @@ def write(mission: Mission, tr, out_dir: Path, *, overwrite: bool) -> list[Path]
     """Every team's folder, then the top-level files. Returns the files written."""
     out_dir = Path(out_dir)
     check(mission, out_dir, overwrite=overwrite)
+    with transaction(out_dir) as undo:  # the teams and the top level: whole or not at all
+        return _write(mission, tr, out_dir, overwrite=overwrite, undo=undo)
+
+
+def folders_made(mission: Mission, out_dir: Path) -> list[Path]:
+    """The folders a several-team run into ``out_dir`` would make (each team's, then the output
+    folder's own chain), deepest first: what a failed run removes (:func:`fm2plan.io.staging.
+    remove_folders`, each chain as long as its folders are empty)."""
+    return [d for t in team_dirs(mission, out_dir) for d in new_folders(t)[:1]] + new_folders(out_dir)
+
+
+def _write(mission: Mission, tr, out_dir: Path, *, overwrite: bool, undo) -> list[Path]:
     written = []
     for m, r, d in zip(tr.missions, tr.results, team_dirs(mission, out_dir)):
-        written += outputs.write_outputs(m, r, d, overwrite=overwrite)
-    with staged_folder(out_dir) as stage:
+        written += outputs.write_outputs(m, r, d, overwrite=overwrite, undo=undo)
+    with writing(out_dir), staged_folder(out_dir) as stage:
         _render_top(mission, tr, stage)
         if "html" in mission.output.formats:  # read back the team folders, as `view`
             from fm2plan.io import viewer
@@ -65,7 +77,7 @@ def write(mission: Mission, tr, out_dir: Path, *, overwrite: bool) -> list[Path]
             (stage / viewer.HTML_FILE).write_text(
                 viewer.mission_html(_view_folder(stage, out_dir)), encoding="utf-8"
             )
-        written += commit(stage, out_dir, top_files(mission))
+        written += commit(stage, out_dir, top_files(mission), undo=undo)
     return written
 
 
@@ -233,30 +245,63 @@ def _render_top(mission: Mission, tr, stage: Path) -> None:
 
 
 def plot_teams(path_png, mission: Mission, tr) -> None:
-    """Sectors filled and tracks drawn in each team's colour over the probability."""
+    """``mission.png`` of the whole operation: :func:`teams_figure` written to ``path_png``."""
     from fm2plan.io import plots
+
+    plots.save_figure(teams_figure(mission, tr), path_png, True)
+
+
+def teams_figure(mission: Mission, tr):
+    """Sectors filled and tracks drawn in each team's colour over the probability per km², on
+    the mission map's base (:func:`fm2plan.io.maps.base_map`: labelled contours, no-fly zones,
+    obstacles, graticule, the CRS named), each team's launch site marked in its colour."""
+    import matplotlib
+
+    from fm2plan.io import maps, plots
+    from fm2plan.io.figures import sites_of
 
     terrain = tr.inputs.terrain
     g = terrain.grid
     xmin, ymin, xmax, ymax = g.bounds
-    fig = plots.new_figure((8.0, 7.0))
+    fig = plots.new_figure(maps.map_size(g))
     ax = fig.add_subplot(1, 1, 1)
-    prob = tr.results[0].prob
-    ax.imshow(
-        np.asarray(prob).T,
+    d = maps.per_km2(tr.results[0].prob, g.cell)
+    top = float(np.nanmax(d)) if d.size and np.isfinite(d).any() else 1.0
+    im = ax.imshow(
+        d.T,
         origin="lower",
         extent=(xmin / 1e3, xmax / 1e3, ymin / 1e3, ymax / 1e3),
         cmap="Greys",
         alpha=0.6,
+        vmin=0.0,
+        vmax=top if top > 0 else 1.0,
+        zorder=0,
     )
-    import matplotlib
-
+    im.set_gid("probability")
+    fig.colorbar(im, cax=ax.inset_axes([1.2, 0.0, 0.035, 1.0]), label="probability per km²")
+    maps.base_map(
+        fig,
+        ax,
+        terrain,
+        airspace=getattr(tr.inputs, "airspace", None),
+        contour_color="0.55",
+        graticule_color="0.35",
+    )
     colours = matplotlib.colormaps["tab10"]
     for k, (s, r, team) in enumerate(zip(tr.sectors, tr.results, mission.teams)):
         c = colours(k % 10)
-        for z in s.zones.zones:
-            ax.fill(z.outline[:, 0] / 1e3, z.outline[:, 1] / 1e3, color=c, alpha=0.25, lw=0)
-            ax.plot(z.outline[:, 0] / 1e3, z.outline[:, 1] / 1e3, color=c, lw=1.0)
+        for j, z in enumerate(s.zones.zones):
+            (patch,) = ax.fill(
+                z.outline[:, 0] / 1e3,
+                z.outline[:, 1] / 1e3,
+                color=c,
+                alpha=0.25,
+                lw=0,
+                label=f"{team.name} sector" if j == 0 else None,
+                zorder=2,
+            )
+            patch.set_gid(f"sector {team.name}")
+            ax.plot(z.outline[:, 0] / 1e3, z.outline[:, 1] / 1e3, color=c, lw=1.0, zorder=2)
         for i, t in enumerate(r.formation.tracks):
             ax.plot(
                 t.xyz[:, 0] / 1e3,
@@ -264,10 +309,22 @@ def plot_teams(path_png, mission: Mission, tr) -> None:
                 color=c,
                 lw=0.6 if i else 0.9,
                 label=f"{team.name} ({len(r.formation.tracks)} UAVs)" if i == 0 else None,
+                zorder=5,
             )
-    ax.set_xlabel("x (km)")
-    ax.set_ylabel("y (km)")
-    ax.set_aspect("equal")
-    ax.legend(loc="best", fontsize=8)
+        site = sites_of(mission.team_mission(k), terrain).get("launch")
+        if site is not None:
+            (a,) = ax.plot(
+                [site[0] / 1e3],
+                [site[1] / 1e3],
+                ls="none",
+                marker="P",
+                ms=10,
+                mfc=c,
+                mec="k",
+                zorder=6,
+                label=f"{team.name} launch",
+            )
+            a.set_gid(f"launch {team.name}")
     ax.set_title(f"{mission.name}: {len(mission.teams)} teams")
-    plots.save_figure(fig, path_png, True)
+    maps.map_legend(fig, ax)
+    return fig
