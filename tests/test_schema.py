@@ -133,6 +133,7 @@ def _valid(spec, dotted: str) -> list:
         "auto_or_integer": ["auto", 1],
         "gaussians": [{"crs": "EPSG:4326", "components": [{"mean": [-71.3, 44.27], "sigma_m": [20, 10]}]}],
         "teams": [{"count": 2}, [{"name": "a"}, {}], None],
+        "followers": [{"vehicle": "underwater", "min_depth_m": 8}, [{}], {}],
     }[k]
 
 
@@ -167,6 +168,7 @@ def _invalid(spec) -> list:
         "section": ["x", 5, [1], {"no_such_key": 1}],
         "gaussians": ["x", {}, {"components": []}, {"components": [{}]}, {"components": [{"mean": [0, 0]}]}],
         "teams": ["x", {"count": 0}, {"count": 65}, {}, [], [{"name": "bad name"}], [{"nope": 1}], [5]],
+        "followers": ["x", 5, None, [], [5], [None], {"vehicle": "rov"}, [{"nope": 1}], {"max_speed_mps": 0}],
     }[k]
 
 
@@ -193,21 +195,46 @@ def _activate(data: dict, dotted: str, value, tmp_path: Path) -> dict:
                 if other != k:
                     sec.pop(other, None)
     spec = keys[new][1] if new in keys else KEYS[dotted]
+    if where and KEYS[where].when is not None:  # the section itself is used only under a condition
+        _meet(data, data, KEYS[where].when, yaml_keys(Mission))
     if spec.when is not None:
         sibling, values = spec.when
         if values is None:
             _activate(data, f"{where}.{sibling}", _valid(keys[sibling][1], f"{where}.{sibling}")[0], tmp_path)
-        elif sec.get(sibling, keys[sibling][1].default) not in values:
-            sec[sibling] = values[0]
+        else:
+            _meet(data, sec, spec.when, keys)
     sec[k] = value
     _complete(sec, keys)
     return data
 
 
+def _sibling(when: tuple, keys: dict) -> tuple[str, object]:
+    """The declaration of the sibling a ``when`` names: in the same section, or (dotted) a key of
+    another top-level section."""
+    head, _, tail = when[0].partition(".")
+    if tail:
+        return tail, yaml_keys(SECTIONS[head])[tail][1]
+    return head, keys[head][1]
+
+
+def _holder(data: dict, sec: dict, when: tuple) -> dict:
+    """The mapping that holds the sibling a ``when`` names (made when missing)."""
+    head, _, tail = when[0].partition(".")
+    return _place(data, when[0])[0] if tail else sec
+
+
+def _meet(data: dict, sec: dict, when: tuple, keys: dict) -> None:
+    """Set the sibling a ``when`` names to its first value, unless it holds already."""
+    name, spec = _sibling(when, keys)
+    holder = _holder(data, sec, when)
+    if holder.get(name, spec.default) not in when[1]:
+        holder[name] = when[1][0]
+
+
 def _complete(sec: dict, keys: dict) -> None:
     """Give the keys required under a condition that holds in ``sec``."""
     for k, (_, s) in keys.items():
-        if s.required and s.when is not None and k not in sec:
+        if s.required and s.when is not None and "." not in s.when[0] and k not in sec:
             sibling, values = s.when
             if values is not None and sec.get(sibling, keys[sibling][1].default) in values:
                 sec[k] = _valid(s, k)[0]
@@ -261,8 +288,12 @@ def _mutations(dotted: str, spec, tmp_path: Path) -> tuple[list, list]:
         if values is None:
             s.pop(sibling, None)
         else:
-            keys = yaml_keys(SECTIONS[where])
-            s[sibling] = next(c for c in keys[sibling][1].choices if c not in values)
+            keys = yaml_keys(SECTIONS[where]) if where else yaml_keys(Mission)
+            name, sib = _sibling(spec.when, keys)
+            _holder(m, s, spec.when)[name] = next(c for c in sib.choices if c not in values)
+            if spec.kind == "section":  # given empty, a section is not given: give it a key
+                first, (_, fs) = next(iter(yaml_keys(spec.section).items()))
+                s[k] = {first: _valid(fs, f"{dotted}.{first}")[0]}
         strict.append((f"without {spec.when}", m))
     if spec.needs is not None:  # without the section it needs
         m = copy.deepcopy(good)
@@ -344,7 +375,8 @@ def test_readme_key_table_gives_the_schema_defaults():
 LOADER_ONLY = re.compile(
     r"file not found|no file matches|must be < flight\.|must be <= flight\.|must be <= max_components|"
     r"two UAVs of the shape|above the ceiling|major \(first\) must be >= minor|rtl returns to the launch|"
-    r"team name .* is used twice|components\[\d+\]\.mean: (latitude|longitude) must be within"
+    r"team name .* is used twice|components\[\d+\]\.mean: (latitude|longitude) must be within|"
+    r"entries, the shape has \d+ follower|vertical rates must be below max_speed_mps"
 )
 
 

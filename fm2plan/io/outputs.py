@@ -189,15 +189,19 @@ def _flight_plans(job: Job, writers: list) -> dict[str, int]:
                     sortie=k if n > 1 else None,
                 )
                 budget = MAX_WAYPOINTS - 2
-            th = flightplans.thin_waypoints(
-                tr.xyz[rows],
+            thin = dict(
                 tolerance_m=0.5 * mission.smoothing.tube_radius_m,
-                max_points=budget,
                 max_tolerance_m=mission.smoothing.tube_radius_m,
                 terrain=terrain,
                 min_agl_m=mission.flight.min_agl_m,
                 ceiling_agl_m=mission.airspace.ceiling_agl_m,
             )
+            if tr.vehicle is not None:  # a ship or a submarine: no height over the surface to keep
+                thin = dict(tolerance_m=0.5 * mission.smoothing.tube_radius_m)
+                if tr.depth_m is not None:  # the legs stay within a quarter of its seabed clearance
+                    c = mission.follower_vehicles[int(tr.uav.split("-")[-1]) - 1].seabed_clearance_m
+                    thin = dict(tolerance_m=min(thin["tolerance_m"], 0.25 * c), max_tolerance_m=0.5 * c)
+            th = flightplans.thin_waypoints(tr.xyz[rows], max_points=budget, **thin)
             idx = rows[np.asarray(th.indices, int)]
             counts[stem] = int(len(idx))
             for write in writers:
@@ -350,8 +354,13 @@ def plan_search(mission: Mission, result, sortie_bounds=None):
     h = mission.flight.height_agl_m
     form = result.formation
     labels = result.zones.labels if result.zones is not None else None
+    tracks = form.tracks
+    if mission.maritime:  # the swaths as planned over the surface (the sonar's range is not modelled)
+        from fm2plan.flight.maritime import search_tracks
+
+        tracks = search_tracks(tracks, result.inputs.terrain, h)
     outcome, passes = evaluate_search(
-        form.tracks,
+        tracks,
         sensor,
         result.inputs.terrain,
         prob,
@@ -447,6 +456,17 @@ def _report_and_page(job: Job, counts: dict, curve, features) -> None:
             else None
         ),
     )
+    if mission.maritime:  # heights are the ship's surface and the submarines' depth bands
+        from fm2plan.flight.maritime import maritime_summary
+
+        sea = maritime_summary(form, terrain, mission)
+        checks = sea.pop("checks")
+        # the heights over the surface and the formation's one envelope do not apply: each
+        # vehicle is checked in its own band and envelope
+        rep["checks"].pop("agl_ok", None)
+        rep["checks"]["envelope_ok"] = checks.pop("vehicles_envelope_ok")
+        rep["checks"] |= checks
+        rep["maritime"] = report.json_clean(sea)
     for w in rep.get("warnings") or ():
         log.warning("%s", w)
     rep_text = geojson.dumps(rep, indent=2)

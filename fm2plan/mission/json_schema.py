@@ -10,9 +10,11 @@ What the JSON Schema cannot say is checked by the loader alone: that files exist
 that compare two values (``flight.min_agl_m < flight.height_agl_m``,
 ``probability.components <= max_components``, a Gaussian's major sigma >= its minor, the
 formation's separation and ceiling, distinct team names, ``landing.return: rtl`` without another
-``landing.at``), the camera given twice (``sensor.kind: camera`` with ``coverage.sensor``) and
-the longitude/latitude ranges of a Gaussian's mean in EPSG:4326. JSON Schema counts a float
-such as ``1.0`` an integer; the loader asks for ``1``.
+``landing.at``), the camera given twice (``sensor.kind: camera`` with ``coverage.sensor``), the
+longitude/latitude ranges of a Gaussian's mean in EPSG:4326, and a surface leader's rules (its
+``formation.followers`` one entry or one per follower of the shape, each with vertical rates
+below its speed; a sea level and, below underwater followers, a DEM; no teams, sorties or
+``landing.at``). JSON Schema counts a float such as ``1.0`` an integer; the loader asks for ``1``.
 
 Standard library only.
 """
@@ -65,6 +67,7 @@ def mission_json_schema() -> dict:
             ]
     if needs:
         out["allOf"] = out.get("allOf", []) + needs
+    out["allOf"] = out.get("allOf", []) + _cross_section_rules()
     return out
 
 
@@ -127,6 +130,8 @@ def _object(cls: type, where: str) -> dict:
         rules.append({"not": {"type": "object", "anyOf": pairs}})
     dependent, conditional = {}, {}
     for k, (_, s) in keys.items():
+        if s.when is not None and "." in s.when[0]:
+            continue  # a key of another section: a rule at the root (_cross_section_rules)
         if s.when is not None and s.when[1] is None:
             dependent[k] = [s.when[0]]
         elif s.when is not None:
@@ -248,9 +253,70 @@ def _value(spec: Key, path: str) -> dict:
             "items": _object(spec.section, f"{path}[]"),
         }
         out = {"anyOf": [count, listed, {"type": "null"}]}
+    elif kind == "followers":
+        item = _object(spec.section, f"{path}[]")
+        item["type"] = "object"
+        out = {"anyOf": [item, {"type": "array", "minItems": 1, "items": item}]}
     else:
         raise ValueError(f"no JSON Schema for key kind {kind!r}")
     return _nullable(out, spec)
+
+
+def _cross_keys(cls: type, path: tuple[str, ...] = ()) -> list[tuple[tuple[str, ...], Key]]:
+    """The keys whose ``when`` names a key of another section (``"flight.vehicle"``), with their
+    place in the mission: a tuple of keys, ``"[]"`` standing for the items of ``teams``."""
+    out = []
+    for k, (_, s) in yaml_keys(cls).items():
+        p = (*path, k)
+        if s.when is not None and "." in s.when[0]:
+            out.append((p, s))
+        if s.kind == "section":
+            out += _cross_keys(s.section, p)
+        elif s.kind == "teams":
+            out += _cross_keys(s.section, (*p, "[]"))
+    return out
+
+
+def _cross_section_rules() -> list[dict]:
+    """A key used only when a key of another section is one of some values (``formation.followers``
+    and the ``surface`` section with ``flight.vehicle: surface``): else it is not given (a section:
+    given empty, as the loader reads it)."""
+    groups: dict[tuple, list[tuple[tuple[str, ...], Key]]] = {}
+    for p, s in _cross_keys(Mission):
+        groups.setdefault((s.when[0], tuple(s.when[1])), []).append((p, s))
+    rules = []
+    for (sibling, values), found in groups.items():
+        head, _, tail = sibling.partition(".")
+        default = yaml_keys(yaml_keys(Mission)[head][1].section)[tail][1].default
+        given = {"type": "object", "properties": {tail: {"not": {"enum": list(values)}}}}
+        if default in values:  # the condition fails only where the sibling is given otherwise
+            given["required"] = [tail]
+            cond = {"not": {"properties": {head: given}, "required": [head]}}
+        else:
+            cond = {"properties": {head: {"type": "object", "properties": {tail: {"enum": list(values)}}}}}
+            cond["properties"][head]["required"] = [tail]
+            cond["required"] = [head]
+        forbidden: dict[str, Any] = {}
+        for p, s in found:
+            empty = {"type": ["object", "null"], "maxProperties": 0} if s.kind == "section" else False
+            _merge(forbidden, _at(p, empty))
+        rules.append({"if": cond, "else": forbidden})
+    return rules
+
+
+def _at(path: tuple[str, ...], fragment: Any) -> dict:
+    """``fragment`` as the schema of the value at ``path`` (``"[]"``: every item of an array)."""
+    for k in reversed(path):
+        fragment = {"items": fragment} if k == "[]" else {"properties": {k: fragment}}
+    return fragment
+
+
+def _merge(into: dict, other: dict) -> None:
+    for k, v in other.items():
+        if isinstance(v, dict) and isinstance(into.get(k), dict):
+            _merge(into[k], v)
+        else:
+            into[k] = v
 
 
 def _needs(dotted: str, needed: str) -> dict:

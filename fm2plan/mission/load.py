@@ -6,7 +6,7 @@ unknown keys are errors, so a typo is never silently ignored. A key's default, l
 are read from its declaration in :mod:`fm2plan.mission.schema` (``key(...)`` on its field, the
 one schema the JSON Schema of ``fm2plan schema`` is generated from too); only the defaults that
 depend on another key (``min_agl_m``, ``cruise_speed_mps``, ``cell_z_m``, a fixed-wing's
-``min_speed_mps``) and the rules over two keys are written here.
+``min_speed_mps``, a surface vessel's limits) and the rules over two keys are written here.
 
 This module imports yaml and the standard library only (it is on the ``--help`` path).
 """
@@ -37,6 +37,7 @@ from fm2plan.mission.schema import (
     DemFiles,
     DetectionSensorConfig,
     FlightConfig,
+    FollowerConfig,
     FormationConfig,
     GaussianSpec,
     LandingConfig,
@@ -46,6 +47,7 @@ from fm2plan.mission.schema import (
     ProbabilityConfig,
     SensorConfig,
     SmoothingConfig,
+    SurfaceConfig,
     TeamConfig,
     TerrainConfig,
     TransitConfig,
@@ -440,11 +442,11 @@ def _flight(sec: _Section) -> FlightConfig:
         raise MissionError(f"must be < flight.height_agl_m ({h:g})", sec.path("min_agl_m"))
     vehicle = sec.choice("vehicle", "must be one of {choices} (got {value!r})")
     fixed = vehicle == "fixed-wing"
-    v = sec.number("max_speed_mps")
+    d = VEHICLE_DEFAULTS[vehicle]
+    v = sec.number("max_speed_mps", d.get("max_speed_mps", _SCHEMA))
     cruise = sec.number("cruise_speed_mps", v)
     if cruise > v:
         raise MissionError(f"must be <= flight.max_speed_mps ({v:g})", sec.path("cruise_speed_mps"))
-    d = VEHICLE_DEFAULTS[vehicle]
     climb = sec.number("max_climb_mps", d["max_climb_mps"])
     descent = sec.number("max_descent_mps", d["max_descent_mps"])
     accel = sec.number("max_accel_mps2", d["max_accel_mps2"])
@@ -458,6 +460,7 @@ def _flight(sec: _Section) -> FlightConfig:
         if vmin >= cruise:
             raise MissionError(f"must be < flight.cruise_speed_mps ({cruise:g})", sec.path("min_speed_mps"))
         bank = sec.number("max_bank_deg", d["max_bank_deg"])
+    turn = sec.number("turn_radius_m") if sec.used("turn_radius_m", vehicle) else None
     endurance = sec.number("endurance_s")
     reserve = sec.number("reserve")
     turnaround = sec.number("turnaround_s")
@@ -473,6 +476,7 @@ def _flight(sec: _Section) -> FlightConfig:
         max_accel_mps2=accel,
         min_speed_mps=vmin,
         max_bank_deg=bank,
+        turn_radius_m=turn,
         endurance_s=endurance,
         reserve=reserve,
         turnaround_s=turnaround,
@@ -558,6 +562,7 @@ def _formation(sec: _Section) -> FormationConfig:
     sep = sec.number("min_separation_m")
     cycle = sec.number("cycle_s")
     window = sec.number("window_m")
+    followers = _followers(sec) if sec.has("followers") else None
     sec.done()
     return FormationConfig(
         shape=shape,
@@ -566,7 +571,128 @@ def _formation(sec: _Section) -> FormationConfig:
         min_separation_m=sep,
         cycle_s=cycle,
         window_m=window,
+        followers=followers,
     )
+
+
+def _followers(sec: _Section) -> tuple[FollowerConfig, ...]:
+    """``formation.followers``: one mapping (every follower) or a list of them, one per follower
+    in the order of the shape's slots (:func:`_check_followers` checks the count); each item's
+    keys as :class:`~fm2plan.mission.schema.FollowerConfig` declares them."""
+    cls = sec.spec("followers").section
+    raw = sec.raw("followers")
+    where = sec.path("followers")
+    items = [(where, raw)] if isinstance(raw, dict) else None
+    if items is None:
+        if not isinstance(raw, list) or not raw:
+            raise MissionError(
+                "must be a mapping (every follower) or a non-empty list, one per follower", where
+            )
+        items = [(f"{where}[{i}]", x) for i, x in enumerate(raw)]
+    out = []
+    for w, x in items:
+        if not isinstance(x, dict):
+            raise MissionError("must be a mapping of the follower's keys", w)
+        fs = _Section(x, w, cls)
+        vehicle = fs.choice("vehicle", "must be one of {choices} (got {value!r})")
+        v = fs.number("max_speed_mps")
+        climb = fs.number("max_climb_mps")
+        descent = fs.number("max_descent_mps")
+        if max(climb, descent) >= v:
+            raise MissionError(
+                f"the vertical rates must be below max_speed_mps ({v:g})",
+                fs.path("max_climb_mps" if climb >= v else "max_descent_mps"),
+            )
+        accel = fs.number("max_accel_mps2")
+        depth = fs.number("min_depth_m")
+        clear = fs.number("seabed_clearance_m")
+        fs.done()
+        out.append(
+            cls(
+                vehicle=vehicle,
+                max_speed_mps=v,
+                max_climb_mps=climb,
+                max_descent_mps=descent,
+                max_accel_mps2=accel,
+                min_depth_m=depth,
+                seabed_clearance_m=clear,
+            )
+        )
+    return tuple(out)
+
+
+def _only_with(spec) -> str:
+    """ "is only used with flight.vehicle: surface": a key's ``when`` in words."""
+    sibling, values = spec.when
+    return f"is only used with {sibling}: {' or '.join(values)}"
+
+
+def _surface(sec: _Section, flight: FlightConfig, spec) -> SurfaceConfig | None:
+    """The ``surface`` section; ``spec`` is its declaration (used only with a surface leader)."""
+    if flight.vehicle not in spec.when[1]:
+        if sec.data:
+            raise MissionError(_only_with(spec), sec.where)
+        return None
+    c = sec.number("coast_clearance_m")
+    sec.done()
+    return SurfaceConfig(coast_clearance_m=c)
+
+
+def _check_maritime(m: Mission) -> None:
+    """What a surface leader's mission needs that a DEM is not read for (the checks on the water
+    itself: :func:`fm2plan.flight.maritime.check_water`)."""
+    if m.terrain.sea_level_m is None:
+        raise MissionError("a surface leader needs the sea level (got null)", "terrain.sea_level_m")
+    if m.follower_vehicles and m.terrain.dem is None:
+        raise MissionError(
+            "an underwater follower needs a topobathy DEM (terrain.dem): terrain.flat has no seabed",
+            "formation.followers",
+        )
+    if m.teams:
+        raise MissionError("teams of a surface leader are not planned yet: plan one formation", "teams")
+    if m.flight.endurance_s is not None:
+        raise MissionError("sorties of a surface leader are not planned yet", "flight.endurance_s")
+    if m.landing is not None and m.landing.at is not None:
+        raise MissionError("a surface leader's plan ends at sea: drop landing.at", "landing.at")
+    for k, fv in enumerate(m.follower_vehicles):
+        depth = -float(m.offsets[k][2])
+        if depth < fv.min_depth_m:
+            log.warning(
+                "formation.followers[%d]: the shape puts it %g m deep, above min_depth_m (%g): it is "
+                "kept at %g m",
+                k,
+                depth,
+                fv.min_depth_m,
+                fv.min_depth_m,
+            )
+
+
+_FOLLOWERS = yaml_keys(FormationConfig)["followers"][1]
+
+
+def _check_followers(m: Mission, where: str = "formation") -> Mission:
+    """``formation.followers`` against the shape and the leader: one entry (for every follower)
+    or one per follower; only under a surface leader, which needs them when it has followers.
+    Returns the mission with one entry per follower."""
+    fo = m.formation
+    n = len(m.offsets)
+    if fo.followers is None:
+        if m.maritime and n:
+            raise MissionError(
+                "is required with flight.vehicle: surface (the vehicles below the ship, e.g. "
+                "[{vehicle: underwater}])",
+                f"{where}.followers",
+            )
+        return m
+    if not m.maritime:
+        raise MissionError(_only_with(_FOLLOWERS), f"{where}.followers")
+    if len(fo.followers) == 1 and n != 1:
+        fo = replace(fo, followers=fo.followers * n)
+    if len(fo.followers) != n:
+        raise MissionError(
+            f"has {len(fo.followers)} entries, the shape has {n} follower(s)", f"{where}.followers"
+        )
+    return replace(m, formation=fo)
 
 
 def _output(sec: _Section, base: Path, name: str) -> OutputConfig:
@@ -619,6 +745,7 @@ def parse_mission(data: Any, base: Path, source: Path | None = None) -> Mission:
     landing = _landing(_section(top, "landing"), launch)
     transit = _transit(_section(top, "transit"), launch)
     teams = _teams(top.raw("teams", None) if top.has("teams") else None, top.spec("teams"))
+    surface = _surface(_section(top, "surface"), flight, top.spec("surface"))
     top.done()
     if flight.endurance_s is not None and launch is None:
         raise MissionError(
@@ -643,10 +770,15 @@ def parse_mission(data: Any, base: Path, source: Path | None = None) -> Mission:
         transit=transit,
         teams=teams,
         source=source,
+        surface=surface,
     )
+    m = _check_followers(m)
+    if m.maritime:
+        _check_maritime(m)
     _check_shape_separation(m)
     for k, t in enumerate(teams):
         if t.formation is not None:
+            _check_followers(replace(m, formation=t.formation, teams=()), f"teams[{k}].formation")
             try:
                 _check_shape_separation(replace(m, formation=t.formation))
             except MissionError as e:
@@ -708,7 +840,7 @@ def _check_ceiling(m: Mission) -> None:
 
 def _check_shape_separation(m: Mission) -> None:
     """The undeformed shape must keep min_separation_m between every two UAVs (leader at 0)."""
-    pts = [(0.0, 0.0, 0.0), *m.offsets]
+    pts = [(0.0, 0.0, 0.0), *m.planning_offsets]
     sep = m.formation.min_separation_m
     closest = min((math.dist(a, b) for i, a in enumerate(pts) for b in pts[i + 1 :]), default=math.inf)
     if closest < sep:

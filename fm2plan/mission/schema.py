@@ -17,6 +17,10 @@ the JSON Schema that ``fm2plan schema`` prints. The rules over several keys of a
 checks that compare two values (``min_agl_m < height_agl_m``, the shape's separation) and the
 files' existence stay in the loader alone.
 
+Size: the one schema of the mission file -- a declaration of every key with its meaning, unit,
+limits and condition (about a hundred keys, most of ten lines); split across modules, the
+sections would no longer be read, nor the JSON Schema generated, from one place.
+
 Standard library only (it is on the ``--help`` path).
 """
 
@@ -28,7 +32,7 @@ from dataclasses import MISSING, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from fm2plan.core.envelope import VEHICLE_DEFAULTS, VEHICLES, Envelope
+from fm2plan.core.envelope import FOLLOWER_VEHICLES, VEHICLE_DEFAULTS, VEHICLES, Envelope
 from fm2plan.core.sensors import DEFAULT_LANE_SPACING_M
 
 __all__ = [
@@ -58,6 +62,7 @@ __all__ = [
     "CoverageConfig",
     "DemFiles",
     "FlightConfig",
+    "FollowerConfig",
     "FormationConfig",
     "GaussianSpec",
     "Key",
@@ -68,6 +73,7 @@ __all__ = [
     "ProbabilityConfig",
     "SensorConfig",
     "SmoothingConfig",
+    "SurfaceConfig",
     "TeamConfig",
     "NODATA_MODES",
     "TerrainConfig",
@@ -86,6 +92,8 @@ MAX_BANK_DEG = 80.0
 MAX_ENDURANCE_S = 1.0e6
 FORMATS = ("geojson", "csv", "plan", "waypoints", "gpx", "posterior", "png", "html", "kml", "wpml")
 MAX_TEAMS = 64
+#: Share of an underwater follower's vertical rates its formation is planned with (Mission.envelope).
+PLAN_VERTICAL_SHARE = 0.5
 #: Defaults of the keys that no dataclass field holds: ``seed``, ``output.dir`` (formatted with
 #: the mission's name) and a team's ``name`` (formatted with its 1-based number).
 DEFAULT_SEED = 0
@@ -123,6 +131,7 @@ KINDS = (
     "section",  # a mapping: the keys of Key.section
     "gaussians",  # {crs, components: [GaussianSpec, ...]}
     "teams",  # {count: K} or a list of TeamConfig mappings
+    "followers",  # one mapping of Key.section or a non-empty list of them (formation.followers)
 )
 
 
@@ -151,7 +160,9 @@ class Key:
     when : tuple or None
         ``(sibling, values)``: the key is only used when the sibling key of the same section is
         one of ``values`` (its default counting when it is not given), else it is an error; or
-        ``(sibling, None)``: only used when the sibling is given.
+        ``(sibling, None)``: only used when the sibling is given. A dotted sibling
+        (``"flight.vehicle"``) is a key of another top-level section (a section given empty
+        counts as not given).
     needs : str or None
         A top-level section that must be given (not empty) with this key.
     default : Any
@@ -160,7 +171,8 @@ class Key:
     default_doc : str or None
         The default in words when it depends on another key (``"cell_m"``).
     section : type or None
-        The dataclass of a ``section`` (and of the items of ``gaussians`` and ``teams``).
+        The dataclass of a ``section`` (and of the items of ``gaussians``, ``teams`` and
+        ``followers``).
     """
 
     doc: str
@@ -502,13 +514,20 @@ class FlightConfig:
         doc="never below this height above the surface (< height_agl_m)",
     )
     # the envelope's keys: defaults from core.envelope (per vehicle: VEHICLE_DEFAULTS)
-    vehicle: str = key(Envelope.vehicle, kind="choice", choices=VEHICLES, doc="the UAVs' kind")
+    vehicle: str = key(
+        Envelope.vehicle,
+        kind="choice",
+        choices=VEHICLES,
+        doc="the UAVs' kind; surface: the leader is a vessel on the sea surface, its followers are "
+        "formation.followers",
+    )
     max_speed_mps: float = key(
         Envelope.max_speed_mps,
         kind="number",
         unit="m/s",
         gt=0,
         le=MAX_SPEED_MPS,
+        default_doc=f"{Envelope.max_speed_mps:g}, surface {VEHICLE_DEFAULTS['surface']['max_speed_mps']:g}",
         doc="hard cap on every UAV's 3D speed at every instant",
     )
     cruise_speed_mps: float = key(
@@ -526,7 +545,7 @@ class FlightConfig:
         unit="m/s",
         gt=0,
         le=MAX_SPEED_MPS,
-        default_doc="multirotor 3, fixed-wing 5",
+        default_doc="multirotor 3, fixed-wing 5, surface 0.5",
         doc="climb rate limit (PX4 MPC_Z_V_AUTO_UP; ArduPlane/PX4 TECS)",
     )
     max_descent_mps: float = key(
@@ -535,7 +554,7 @@ class FlightConfig:
         unit="m/s",
         gt=0,
         le=MAX_SPEED_MPS,
-        default_doc="multirotor 1.5, fixed-wing 5",
+        default_doc="multirotor 1.5, fixed-wing 5, surface 0.5",
         doc="descent rate limit (PX4 MPC_Z_V_AUTO_DN; TECS sink)",
     )
     max_accel_mps2: float = key(
@@ -544,6 +563,7 @@ class FlightConfig:
         unit="m/s²",
         gt=0,
         le=MAX_ACCEL_MPS2,
+        default_doc=f"{Envelope.max_accel_mps2:g}, surface {VEHICLE_DEFAULTS['surface']['max_accel_mps2']:g}",
         doc="limit on the magnitude of the 3D acceleration (ArduCopter WPNAV_ACCEL)",
     )
     min_speed_mps: float = key(
@@ -564,6 +584,16 @@ class FlightConfig:
         when=("vehicle", ("fixed-wing",)),
         default=VEHICLE_DEFAULTS["fixed-wing"]["max_bank_deg"],
         doc="fixed-wing only: bank limit; the turn radius is at least v² / (g tan φ)",
+    )
+    turn_radius_m: float | None = key(
+        None,
+        kind="number",
+        unit="m",
+        gt=0,
+        le=MAX_HEIGHT_M,
+        when=("vehicle", ("surface",)),
+        default=VEHICLE_DEFAULTS["surface"]["turn_radius_m"],
+        doc="surface only: the vessel's tightest turn; its track is remade to turn no tighter",
     )
     endurance_s: float | None = key(
         None,
@@ -684,6 +714,83 @@ class SmoothingConfig:
 
 
 @dataclass(frozen=True)
+class SurfaceConfig:
+    """The ``surface`` section: a surface leader's (``flight.vehicle: surface``) room from the coast."""
+
+    coast_clearance_m: float = key(
+        100.0,
+        kind="number",
+        unit="m",
+        ge=0,
+        le=MAX_HEIGHT_M * 10,
+        doc="the vessel's least distance from land (the DEM at or above terrain.sea_level_m)",
+    )
+
+
+_UNDERWATER = VEHICLE_DEFAULTS["underwater"]
+
+
+@dataclass(frozen=True)
+class FollowerConfig:
+    """One follower's vehicle (``formation.followers[i]``): an underwater vehicle below a
+    surface leader, with its own limits and its depth band."""
+
+    vehicle: str = key(
+        FOLLOWER_VEHICLES[0], kind="choice", choices=FOLLOWER_VEHICLES, doc="the follower's kind"
+    )
+    max_speed_mps: float = key(
+        _UNDERWATER["max_speed_mps"],
+        kind="number",
+        unit="m/s",
+        gt=0,
+        le=MAX_SPEED_MPS,
+        doc="cap on its 3D speed (> its vertical rates)",
+    )
+    max_climb_mps: float = key(
+        _UNDERWATER["max_climb_mps"],
+        kind="number",
+        unit="m/s",
+        gt=0,
+        le=MAX_SPEED_MPS,
+        doc="climb rate limit",
+    )
+    max_descent_mps: float = key(
+        _UNDERWATER["max_descent_mps"],
+        kind="number",
+        unit="m/s",
+        gt=0,
+        le=MAX_SPEED_MPS,
+        doc="descent (dive) rate limit",
+    )
+    max_accel_mps2: float = key(
+        _UNDERWATER["max_accel_mps2"],
+        kind="number",
+        unit="m/s²",
+        gt=0,
+        le=MAX_ACCEL_MPS2,
+        doc="limit on the magnitude of its 3D acceleration",
+    )
+    min_depth_m: float = key(
+        5.0, kind="number", unit="m", ge=0, le=MAX_HEIGHT_M, doc="least depth below the sea surface"
+    )
+    seabed_clearance_m: float = key(
+        10.0, kind="number", unit="m", gt=0, le=MAX_HEIGHT_M, doc="least height above the seabed"
+    )
+
+    @property
+    def envelope(self) -> Envelope:
+        """This follower's own limits."""
+        return Envelope(
+            vehicle=self.vehicle,
+            max_speed_mps=self.max_speed_mps,
+            cruise_speed_mps=self.max_speed_mps,
+            max_climb_mps=self.max_climb_mps,
+            max_descent_mps=self.max_descent_mps,
+            max_accel_mps2=self.max_accel_mps2,
+        )
+
+
+@dataclass(frozen=True)
 class FormationConfig:
     """The ``formation`` section: the shape the UAVs fly."""
 
@@ -717,6 +824,16 @@ class FormationConfig:
         gt=0,
         default_doc="from the speed, the cycle and the shape",
         doc="half-width of each follower's local FM² window",
+    )
+    followers: tuple[FollowerConfig, ...] | None = key(
+        None,
+        kind="followers",
+        section=FollowerConfig,
+        when=("flight.vehicle", ("surface",)),
+        doc="with flight.vehicle surface (required when the shape has followers): the vehicles below "
+        "the vessel, one mapping (every follower) or a list of "
+        "them, one per follower in the shape's order: {vehicle: underwater, max_speed_mps, max_climb_mps, "
+        "max_descent_mps, max_accel_mps2, min_depth_m, seabed_clearance_m}",
     )
 
 
@@ -799,6 +916,13 @@ class Mission:
         default_doc="one team",
         doc="{count: K} or a list of teams [{name, launch: {at}, formation: {...}}, ...]: one sector each",
     )
+    surface: SurfaceConfig | None = key(
+        None,
+        kind="section",
+        section=SurfaceConfig,
+        when=("flight.vehicle", ("surface",)),
+        doc="with flight.vehicle surface: the vessel's room from the coast",
+    )
     source: Path | None = None  # the YAML file it was read from
 
     def team_mission(self, k: int) -> Mission:
@@ -828,8 +952,37 @@ class Mission:
 
     @property
     def envelope(self) -> Envelope:
-        """The vehicle envelope every UAV of the mission is planned within."""
+        """The vehicle envelope every UAV of the mission is planned within.
+
+        A surface leader's formation moves at what every member can keep: the least of the
+        vessel's and its followers' speeds (each follower's horizontal speed leaves room for
+        its vertical rate within its 3D speed: ``sqrt(v² - vz²)``) and accelerations; the
+        vessel's turn radius ``R`` caps the lateral acceleration at cruise speed, ``v² / R``.
+        """
         f = self.flight
+        if self.maritime:
+            v, cruise, acc = f.max_speed_mps, f.cruise_speed_mps, f.max_accel_mps2
+            climb, descent = f.max_climb_mps, f.max_descent_mps
+            for fv in self.follower_vehicles:
+                vz = max(fv.max_climb_mps, fv.max_descent_mps)
+                vh = math.sqrt(max(fv.max_speed_mps**2 - vz**2, 0.0))
+                v, cruise = min(v, vh), min(cruise, vh)
+                acc = min(acc, fv.max_accel_mps2)
+                # half its vertical rates: the rest is room for the band's corrections after the
+                # plan (flight.maritime.submerge); it also makes the planner part two submarines
+                # sideways rather than by a long climb toward the surface
+                climb = min(climb, PLAN_VERTICAL_SHARE * fv.max_climb_mps)
+                descent = min(descent, PLAN_VERTICAL_SHARE * fv.max_descent_mps)
+            if f.turn_radius_m:
+                acc = min(acc, cruise**2 / f.turn_radius_m)
+            return Envelope(
+                vehicle=f.vehicle,
+                max_speed_mps=v,
+                cruise_speed_mps=cruise,
+                max_climb_mps=climb,
+                max_descent_mps=descent,
+                max_accel_mps2=acc,
+            )
         return Envelope(
             vehicle=f.vehicle,
             max_speed_mps=f.max_speed_mps,
@@ -845,6 +998,35 @@ class Mission:
     def fixed_wing(self) -> bool:
         """The mission's UAVs are fixed-wing."""
         return self.flight.vehicle == "fixed-wing"
+
+    @property
+    def maritime(self) -> bool:
+        """The leader is a surface vessel (``flight.vehicle: surface``)."""
+        return self.flight.vehicle == "surface"
+
+    @property
+    def follower_vehicles(self) -> tuple[FollowerConfig, ...]:
+        """Each follower's vehicle (``formation.followers``), in the order of :attr:`offsets`;
+        empty when the followers are the leader's kind."""
+        return self.formation.followers or ()
+
+    @property
+    def planning_offsets(self) -> tuple[tuple[float, float, float], ...]:
+        """The offsets the formation is planned with (:attr:`offsets`)."""
+        return self.offsets
+
+    @property
+    def planning_height_m(self) -> float:
+        """The leader's planned height over the surface: ``flight.height_agl_m``; under a surface
+        leader the formation is planned in the air, lifted by this height above the sea, with
+        its followers ``flight.height_agl_m`` above the sea at their nominal depth and the
+        seabed lifted with them as a floor (:func:`fm2plan.flight.maritime.seabed_floor`); the
+        plan is then lowered by it (:func:`fm2plan.flight.maritime.submerge`). A translation
+        keeps every distance and rate."""
+        h = self.flight.height_agl_m
+        if not self.maritime:
+            return h
+        return h + max([0.0, *(-float(o[2]) for o in self.offsets)])
 
     @property
     def offsets(self) -> tuple[tuple[float, float, float], ...]:

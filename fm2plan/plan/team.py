@@ -177,7 +177,11 @@ def load_inputs(mission: Mission) -> Inputs:
         lon = [extent[0], extent[2]] + [s[0] for s in sites]
         lat = [extent[1], extent[3]] + [s[1] for s in sites]
         extent = (min(lon), min(lat), max(lon), max(lat))
-    terrain = load_terrain(mission.terrain, extent_lonlat=extent)
+    terrain = load_terrain(mission.terrain, extent_lonlat=extent, keep_seabed=mission.maritime)
+    if mission.maritime:
+        from fm2plan.flight.maritime import check_water
+
+        check_water(terrain, mission)
     prob = samples = weights = None
     outside = 0.0
     if p.raster is not None:
@@ -249,6 +253,25 @@ def build_clearance(mission: Mission, inputs: Inputs, *, cut: np.ndarray | None 
         no_fly = tuple(a.no_fly_mask(g, margin_m=m) for m in margins)
     if a is not None and a.obstacles:
         top = a.obstacle_tops(t, mission.formation.min_separation_m)
+    if mission.maritime:  # land and shallow water: kept clear of as no-fly zones are
+        from fm2plan.flight.maritime import blocked_cells
+
+        need = max((f.min_depth_m + f.seabed_clearance_m for f in mission.follower_vehicles), default=0.0)
+        sea = blocked_cells(
+            t,
+            sea_level_m=t.sea_level_m,
+            coast_clearance_m=mission.surface.coast_clearance_m,
+            depth_needed_m=need,
+        )
+        if sea.any():
+            grown = tuple(grow(sea, m, g.cell) for m in margins)
+            no_fly = grown if no_fly is None else tuple(n | w for n, w in zip(no_fly, grown))
+            log.info("surface: %d cell(s) of land or shallow water kept clear of", int(sea.sum()))
+        if mission.follower_vehicles and t.seabed is not None:
+            from fm2plan.flight.maritime import seabed_floor
+
+            floor = seabed_floor(t, mission)
+            top = floor if top is None else np.maximum(top, floor)
     wall_margins = wall_margins_m(mission, g.cell)
     band = band_of(
         t,
@@ -269,10 +292,14 @@ def build_clearance(mission: Mission, inputs: Inputs, *, cut: np.ndarray | None 
             int(band.wall.sum()),
             band.n_pieces,
         )
+    ceiling = mission.airspace.ceiling_agl_m
+    if mission.maritime and mission.follower_vehicles:
+        # no submarine above the ship (planned level at the lift): the sea surface, lifted
+        ceiling = mission.planning_height_m + 0.5 * mission.terrain.cell_z_m
     return Clearance.over(
         t,
         min_agl_m=mission.flight.min_agl_m,
-        ceiling_agl_m=mission.airspace.ceiling_agl_m,
+        ceiling_agl_m=ceiling,
         no_fly=no_fly,
         obstacle_top=top,
         band=band,
@@ -538,7 +565,28 @@ def smooth_stage(
 
     if clearance is None:
         clearance = build_clearance(mission, inputs)
-    return smooth(path, inputs.terrain, **smooth_options(mission, clearance))
+    leader = smooth(path, inputs.terrain, **smooth_options(mission, clearance))
+    if mission.maritime:  # a ship: level on the water (the plan's lift above it, flight.maritime)
+        from fm2plan.flight.maritime import level_leader, turn_limited
+
+        r = mission.flight.turn_radius_m
+        if r:  # its turns no tighter than its radius, where that keeps clear of land and shallows
+            g = inputs.grid
+            xy = turn_limited(leader.xyz[:, :2], r, 0.25 * g.cell)
+            mask = clearance.no_fly_flight
+            i, j = g.nearest_ij(xy[:, 0], xy[:, 1])
+            inside = bool(g.contains(xy[:, 0], xy[:, 1]).all())
+            if inside and (mask is None or not mask[np.asarray(i, int), np.asarray(j, int)].any()):
+                z = np.full((len(xy), 1), float(leader.xyz[0, 2]))
+                leader = replace(leader, xyz=np.hstack([xy, z]), agl=np.zeros(len(xy)))
+            else:
+                log.warning(
+                    "smooth: the ship's turns widened to flight.turn_radius_m (%g m) would reach land, "
+                    "shallow water or the grid's edge: it turns as the smoothing made it",
+                    r,
+                )
+        leader = level_leader(leader, inputs.terrain, mission.planning_height_m)
+    return leader
 
 
 def formation_stage(
@@ -562,13 +610,17 @@ def formation_stage(
 
     if clearance is None:
         clearance = build_clearance(mission, inputs)
-    if mission.launch is None:
+    if mission.launch is None or mission.maritime:
         form = formation(leader, inputs.terrain, progress=progress, **formation_options(mission, clearance))
     else:
         if zigzag is None:
             zigzag = run(mission, until="zigzag", inputs=inputs).zigzag
         form = plan_sorties(mission, inputs, zigzag, clearance, progress)
     _check_airspace(form, inputs)
+    if mission.maritime:
+        from fm2plan.flight.maritime import submerge
+
+        form = submerge(form, inputs.terrain, mission)
     return form
 
 

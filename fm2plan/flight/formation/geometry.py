@@ -104,6 +104,7 @@ def subgoal_scales(
         float(W_GOAL),
         float(g.x0 + (g.nx - 1) * g.cell),
         float(g.y0 + (g.ny - 1) * g.cell),
+        bool(cfg.keep_up),
     )
     ks = np.asarray(ks, dtype=np.int64)
     out = over_rows(lambda part: kernels.subgoal_scales(lead, head, part, *args), ks, 256)
@@ -183,7 +184,8 @@ def slot_positions(
         held = np.clip(lead_agl / cfg.height_agl - 1.0, 0.0, 1.0)
         if hold is not None:
             held = np.maximum(held, hold)
-        out[i, :, 2] = slot_z(x, y, lead[:, 2] + s * u, lead_agl + s * u, terrain, cfg, hold=held)
+        su = u if cfg.keep_up else s * u
+        out[i, :, 2] = slot_z(x, y, lead[:, 2] + su, lead_agl + su, terrain, cfg, hold=held)
         if hold is not None:
             out[i, :, 2] = smoothed_up(out[i], hold, terrain, cfg)
     return out
