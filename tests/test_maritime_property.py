@@ -269,3 +269,20 @@ def test_the_shipped_coast_mission_plans_and_holds(tmp_path):
 
     page = (tmp_path / "mission.html").read_text()
     assert re.search(r'"name":\s*"seabed"', page) and re.search(r'"key":\s*"seabed"', page)
+    # its timeline draws the seabed under the ship (not the sea surface it sails on), below every
+    # submarine's depth there; and no min_agl_m line
+    import base64
+
+    start = page.index('<script id="fm2plan-data" type="application/json">')
+    start = page.index(">", start) + 1
+    data = json.loads(page[start : page.index("</script>", start)])
+    trace = next(t for t in data["timeline"]["data"] if t.get("name") == "seabed under leader")
+    bed = np.frombuffer(base64.b64decode(trace["y"]["bdata"]), "<f4")
+    import rasterio
+
+    with rasterio.open(root / "configs" / "coast_topobathy.tif") as ds:
+        dem = ds.read(1)
+    assert float(bed.max()) < 0.0 and float(bed.min()) >= float(dem.min()) - 1.0
+    deepest_sub = min(float(tracks[f"follower-{k}"][1][:, 2].min()) for k in range(1, 5))
+    assert float(bed.min()) < deepest_sub
+    assert not any("min 30 m" in a.get("text", "") for a in data["timeline"]["layout"].get("annotations", []))

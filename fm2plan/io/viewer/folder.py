@@ -90,13 +90,15 @@ class Surface:
             area = np.full(self.prob.shape, dx * dy / 1e6)
         return (np.asarray(self.prob, np.float64) / np.asarray(area, np.float64)).astype(np.float32)
 
-    def height_at(self, x, y) -> np.ndarray:
-        """Bilinear surface altitude at metric points (clamped at the edge), metres."""
+    def height_at(self, x, y, *, seabed: bool = False) -> np.ndarray:
+        """Bilinear surface altitude at metric points (clamped at the edge), metres; with
+        ``seabed`` the seabed's (the DEM below the sea; requires :attr:`seabed_m`)."""
         from fm2plan.core.gridops import bilinear
 
         fi = np.interp(np.asarray(x, float), self.x_m, np.arange(len(self.x_m)))
         fj = np.interp(np.asarray(y, float), self.y_m, np.arange(len(self.y_m)))
-        return bilinear(np.asarray(self.height_m, np.float64), fi, fj)
+        grid = self.seabed_m if seabed else self.height_m
+        return bilinear(np.asarray(grid, np.float64), fi, fj)
 
 
 @dataclass(frozen=True)

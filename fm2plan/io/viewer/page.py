@@ -642,9 +642,13 @@ class _Page:
         anns: list[dict] = []
         hov = "%{y:.1f}"
         # 1 altitude, and the surface under the first UAV
+        surf = self.run.surface
+        sea = surf is not None and surf.seabed_m is not None  # a ship and submarines
         if self.tracks:
             lead = self.tracks[0]
             ground = lead.col("alt_m") - lead.col("agl_m")
+            if sea:  # the seabed under the ship, not the sea surface it sails on
+                ground = surf.height_at(lead.col("x_m"), lead.col("y_m"), seabed=True)
             if np.isfinite(ground).any():
                 base = float(np.nanmin(ground)) - 20.0
                 for sortie, rows in _segments(lead):
@@ -666,12 +670,12 @@ class _Page:
                         {
                             "type": "scatter",
                             "mode": "lines",
-                            "name": f"surface under {lead.uav}",
+                            "name": f"{'seabed' if sea else 'surface'} under {lead.uav}",
                             "x": _typed(self.tx(t)),
                             "y": _typed(v),
                             "fill": "tonexty",
-                            "fillcolor": "rgba(201,185,143,0.55)",
-                            "line": {"color": "#9c8a68", "width": 0.8},
+                            "fillcolor": "rgba(120,140,160,0.55)" if sea else "rgba(201,185,143,0.55)",
+                            "line": {"color": "#5f7387" if sea else "#9c8a68", "width": 0.8},
                             "hovertemplate": "%{y:.0f} m",
                             "meta": self._meta(lead.uav, sortie),
                         }
@@ -681,7 +685,7 @@ class _Page:
             data += self._series(tr, tr.col("agl_m"), 2, name=tr.uav, hovertemplate="%{y:.0f} m")
             data += self._series(tr, tr.col("speed_mps"), 4, name=tr.uav, hovertemplate=hov + " m/s")
             data += self._series(tr, tr.col("vz_mps"), 5, name=tr.uav, hovertemplate=hov + " m/s")
-        lim = _num(self.limits, "min_agl_m")
+        lim = None if sea else _num(self.limits, "min_agl_m")  # a vessel's depths have their own bands
         if lim is not None:
             sh, an = self._hline(lim, 2, f"min {lim:g} m", "#b00020")
             shapes.append(sh)
