@@ -4,6 +4,7 @@ interrupt line, full disks and coordinates far off the DEM (one line, exit 1).""
 from __future__ import annotations
 
 import re
+import shutil
 
 import pytest
 from typer.testing import CliRunner
@@ -61,7 +62,23 @@ def test_flags_have_no_metavar_and_values_have_one():
     assert re.search(r"Usage: .*view \[OPTIONS\] OUTDIR\s*$", _help("view"), re.M)
 
 
-def _interrupt_at(cmd: list[str], stage: str, cwd) -> tuple[int, str]:
+def _interrupt_at(cmd: list[str], stage: str, cwd, clean=None) -> tuple[int, str]:
+    """:func:`_interrupt_once`, again (up to 3 times, ``clean()`` between) when the signal came
+    too late: on a loaded machine this process may read the progress lines only after the
+    command has finished, and a SIGINT during the interpreter's teardown (its handlers already
+    restored to the default) kills it with -SIGINT, after its outputs were written whole."""
+    import signal
+
+    for _ in range(3):
+        code, err = _interrupt_once(cmd, stage, cwd)
+        if code != -signal.SIGINT:
+            break
+        if clean is not None:
+            clean()
+    return code, err
+
+
+def _interrupt_once(cmd: list[str], stage: str, cwd) -> tuple[int, str]:
     """Run ``fm2plan *cmd`` in its own process group, send it SIGINT (as Ctrl-C sends the
     whole group) once its progress shows ``stage`` running; its exit code and stderr."""
     import os
@@ -104,7 +121,9 @@ def golden_mission(tmp_path_factory):
 
 def test_an_interrupted_run_says_nothing_was_written_and_leaves_no_folder(golden_mission):
     out = golden_mission.parent / "out"
-    code, err = _interrupt_at(["run", str(golden_mission)], "[4/", golden_mission.parent)
+    code, err = _interrupt_at(
+        ["run", str(golden_mission)], "[4/", golden_mission.parent, clean=lambda: shutil.rmtree(out, True)
+    )
     assert code == 130, err
     last = err.strip().splitlines()[-1]
     assert last == f"interrupted: nothing written ({out.resolve()} not created)", err
@@ -114,7 +133,9 @@ def test_an_interrupted_run_says_nothing_was_written_and_leaves_no_folder(golden
 
 def test_an_interrupted_stage_command_says_its_file_was_not_created(golden_mission, tmp_path):
     out = tmp_path / "formation.geojson"
-    code, err = _interrupt_at(["formation", str(golden_mission), "-o", str(out)], "[4/", tmp_path)
+    code, err = _interrupt_at(
+        ["formation", str(golden_mission), "-o", str(out)], "[4/", tmp_path, clean=lambda: out.unlink(True)
+    )
     assert code == 130, err
     assert err.strip().splitlines()[-1] == f"interrupted: nothing written ({out} not created)", err
     assert list(tmp_path.iterdir()) == []
@@ -127,7 +148,14 @@ def test_an_interrupted_overwrite_leaves_the_earlier_outputs_as_they_were(golden
     (out / "notes.txt").write_text("the crew's notes\n")
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     cmd = ["run", str(golden_mission), "--out", str(out), "--overwrite"]
-    code, err = _interrupt_at(cmd, "[5/", golden_mission.parent)
+
+    def restore():  # the run finished before the signal: the earlier outputs back
+        shutil.rmtree(out)
+        out.mkdir()
+        for name, data in before.items():
+            (out / name).write_bytes(data)
+
+    code, err = _interrupt_at(cmd, "[5/", golden_mission.parent, clean=restore)
     assert code == 130, err
     assert err.strip().splitlines()[-1] == f"interrupted: nothing written ({out} left as it was)", err
     assert "Traceback" not in err
