@@ -70,12 +70,13 @@ class PosPattern:
     """The zones' densest ground first, in the order of least expected time to detection:
     :func:`fm2plan.coverage.patterns.pos.pos_route` (``prob`` required; ``start_lanes``: a
     piece's densest lanes tried as its first, :data:`fm2plan.coverage.patterns.pos.START_LANES`;
-    ``levels``: the density levels the lanes are cut at, :data:`~fm2plan.coverage.patterns.pos.LEVELS`,
+    ``levels``: the density levels the lanes are cut at, None: the best of
+    :data:`~fm2plan.coverage.patterns.pos.LEVEL_CHOICES`,
     ``()`` flies every zone whole)."""
 
     name: str = "pos"
     start_lanes: int | None = None  # None: START_LANES
-    levels: tuple[float, ...] | None = None  # None: LEVELS
+    levels: tuple[float, ...] | None = None  # None: the best of LEVEL_CHOICES
 
     def route(
         self,

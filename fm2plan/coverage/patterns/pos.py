@@ -63,10 +63,12 @@ __all__ = [
     "DETOUR",
     "EXACT_MAX_PIECES",
     "LEVELS",
+    "LEVEL_CHOICES",
     "MIN_ZONE_SHARE",
     "START_LANES",
     "band_lanes",
     "expected_detection_m",
+    "expected_detection_s",
     "level_pieces",
     "pos_route",
 ]
@@ -76,6 +78,8 @@ START_LANES = 2  # J: the densest lanes tried as a piece's first lane (besides i
 DETOUR = 3.0  # a transit across a no-fly zone is costed this many times its straight length
 MIN_ZONE_SHARE = 1e-3  # a zone holding less of the lanes' probability is not flown (a sliver)
 LEVELS = (0.5,)  # the density levels the lanes are cut at: shares of the zones' probability above
+# the cuts pos_route tries when not told one, keeping the route of least expected_detection_s
+LEVEL_CHOICES: tuple[tuple[float, ...], ...] = ((0.5,), (0.6,), (0.7,))
 
 
 @dataclass(frozen=True)
@@ -98,7 +102,7 @@ def pos_route(
     forbidden: np.ndarray | None = None,
     path_timer=None,
     start_lanes: int = START_LANES,
-    levels: tuple[float, ...] = LEVELS,
+    levels: tuple[float, ...] | None = None,
 ) -> Path2D:
     """The zones' lanes, cut at density levels, in the order of least expected time to detection
     (module Notes).
@@ -127,9 +131,12 @@ def pos_route(
     start_lanes : int, >= 0
         How many of a piece's densest lanes are tried as its first lane (0: the paper's four
         ways only).
-    levels : tuple of float in (0, 1), increasing
+    levels : tuple of float in (0, 1), increasing, optional
         The density levels the lanes are cut at, as the share of the zones' probability held by
-        the cells above each level (:data:`LEVELS`; ``()``: every zone flown whole).
+        the cells above each level (``()``: every zone flown whole). None: each cut of
+        :data:`LEVEL_CHOICES` is planned and the route of least :func:`expected_detection_s`
+        kept (the cores' best size depends on the zones' shapes and the transits: 0.5 on the
+        demo's three zones, 0.7 on the sorties demo, decisions.md).
 
     Returns
     -------
@@ -151,6 +158,22 @@ def pos_route(
     prob = np.asarray(prob, float)
     if prob.shape != zones.labels.shape:
         raise InputError(f"probability grid {prob.shape} is not the zones' {zones.labels.shape}", "prob")
+    if levels is not None:
+        return _route_at(
+            zones, tuple(levels), spacing, prob, start, turnaround, forbidden, path_timer, int(start_lanes)
+        )
+    best, best_e = None, np.inf
+    for lv in LEVEL_CHOICES:
+        path = _route_at(zones, lv, spacing, prob, start, turnaround, forbidden, path_timer, int(start_lanes))
+        e = expected_detection_s(path, np.where(zones.labels > 0, prob, 0.0), zones.grid, start, path_timer)
+        log.info("pos: levels %s: expected detection %.0f %s", lv, e, "m" if path_timer is None else "s")
+        if e < best_e:
+            best, best_e = path, e
+    return best
+
+
+def _route_at(zones, levels, spacing, prob, start, turnaround, forbidden, path_timer, start_lanes) -> Path2D:
+    """:func:`pos_route` at the density ``levels`` (inputs checked)."""
     labels, trs = zone_transects(zones, spacing, turnaround_m=turnaround, forbidden=forbidden)
     trs = [
         band_lanes(zones, lab, tr, width_m=spacing, turnaround_m=turnaround, forbidden=forbidden)
@@ -510,6 +533,51 @@ def expected_detection_m(path: Path2D, prob: np.ndarray, grid, start_xy=None) ->
     _, k = tree.query(np.column_stack([X, Y]))
     p = prob[ii, jj]
     return float((p * when[k]).sum() / p.sum())
+
+
+def expected_detection_s(path: Path2D, prob: np.ndarray, grid, start_xy=None, path_timer=None) -> float:
+    """Flight time until detection, expected over the probability of the cells ``prob`` > 0 (what
+    :func:`pos_route` compares its cuts by): each cell is found when the formation passes the
+    point of a transect nearest to it, the time along a transect interpolated between its ends'.
+    Seconds over the terrain with ``path_timer`` (the transit from ``start_xy`` included), else
+    metres.
+
+    Parameters
+    ----------
+    path : Path2D
+    prob : ndarray, shape (nx, ny), float64
+    grid : Grid
+    start_xy : array_like, shape (2,), metres, optional
+    path_timer : object with ``vertex_times(xy)`` and ``seconds(xy)``, optional
+
+    Returns
+    -------
+    float
+        Seconds (metres without ``path_timer``); inf if the path has no transect or ``prob`` no mass.
+    """
+    xy = np.asarray(path.xy, float)
+    lanes = np.flatnonzero(path.kind[:-1] == TRANSECT)
+    ii, jj = np.nonzero(prob > 0)
+    if len(lanes) == 0 or len(ii) == 0:
+        return float("inf")
+    if path_timer is None:
+        t = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
+        t0 = 0.0 if start_xy is None else float(np.linalg.norm(xy[0] - np.asarray(start_xy, float)))
+    else:
+        t = np.asarray(path_timer.vertex_times(xy), float)
+        t0 = 0.0
+        if start_xy is not None and np.linalg.norm(xy[0] - np.asarray(start_xy, float)) >= 1.0:
+            t0 = float(path_timer.seconds(np.array([np.asarray(start_xy, float), xy[0]])))
+    pts, at = [], []
+    for i in lanes:
+        q = _samples(xy[i], xy[i + 1], grid.cell)
+        f = np.linspace(0.0, 1.0, len(q))
+        pts.append(q)
+        at.append(t0 + t[i] + f * (t[i + 1] - t[i]))
+    X, Y = grid.ij_to_xy(ii, jj)
+    _, k = cKDTree(np.vstack(pts)).query(np.column_stack([X, Y]))
+    p = prob[ii, jj]
+    return float((p * np.concatenate(at)[k]).sum() / p.sum())
 
 
 # ---------------------------------------------------------------------------------- lanes
