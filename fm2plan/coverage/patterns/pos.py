@@ -64,6 +64,7 @@ __all__ = [
     "EXACT_MAX_PIECES",
     "LEVELS",
     "LEVEL_CHOICES",
+    "LEVEL_MARGIN",
     "MIN_ZONE_SHARE",
     "START_LANES",
     "band_lanes",
@@ -80,6 +81,7 @@ MIN_ZONE_SHARE = 1e-3  # a zone holding less of the lanes' probability is not fl
 LEVELS = (0.5,)  # the density levels the lanes are cut at: shares of the zones' probability above
 # the cuts pos_route tries when not told one, keeping the route of least expected_detection_s
 LEVEL_CHOICES: tuple[tuple[float, ...], ...] = ((0.5,), (0.6,), (0.7,))
+LEVEL_MARGIN = 0.05  # a cut other than the first must beat the first's expected detection by this share
 
 
 @dataclass(frozen=True)
@@ -135,8 +137,8 @@ def pos_route(
         The density levels the lanes are cut at, as the share of the zones' probability held by
         the cells above each level (``()``: every zone flown whole). None: each cut of
         :data:`LEVEL_CHOICES` is planned and the route of least :func:`expected_detection_s`
-        kept (the cores' best size depends on the zones' shapes and the transits: 0.5 on the
-        demo's three zones, 0.7 on the sorties demo, decisions.md).
+        kept, the first cut unless another's is less by :data:`LEVEL_MARGIN` of it (within
+        that, the model's error: decisions.md).
 
     Returns
     -------
@@ -162,12 +164,15 @@ def pos_route(
         return _route_at(
             zones, tuple(levels), spacing, prob, start, turnaround, forbidden, path_timer, int(start_lanes)
         )
-    best, best_e = None, np.inf
+    in_zones = np.where(zones.labels > 0, prob, 0.0)
+    best, best_e, ref = None, np.inf, None
     for lv in LEVEL_CHOICES:
         path = _route_at(zones, lv, spacing, prob, start, turnaround, forbidden, path_timer, int(start_lanes))
-        e = expected_detection_s(path, np.where(zones.labels > 0, prob, 0.0), zones.grid, start, path_timer)
+        e = expected_detection_s(path, in_zones, zones.grid, start, path_timer)
         log.info("pos: levels %s: expected detection %.0f %s", lv, e, "m" if path_timer is None else "s")
-        if e < best_e:
+        if ref is None:
+            ref = e
+        if best is None or (e < best_e and e < (1.0 - LEVEL_MARGIN) * ref):
             best, best_e = path, e
     return best
 
