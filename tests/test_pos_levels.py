@@ -17,7 +17,7 @@ from typer.testing import CliRunner
 from fm2plan.cli import app
 from fm2plan.core.model import TRANSECT
 from fm2plan.coverage.patterns import base
-from fm2plan.coverage.patterns.pos import LEVELS, level_pieces, pos_route
+from fm2plan.coverage.patterns.pos import LEVEL_CHOICES, LEVELS, level_pieces, pos_route
 from fm2plan.coverage.patterns.zigzag import zone_transects
 from fm2plan.mission import load_mission
 from tests.flight_checks import check_run
@@ -107,9 +107,17 @@ def test_the_pieces_sweep_what_the_whole_zones_sweep(staged):
 
 def test_the_densest_first_finds_more_at_a_quarter_of_the_time(tmp_path, monkeypatch):
     """The independent Monte-Carlo POS: at a quarter and half of the whole-zone plan's duration
-    the density-first plan has found more, and its final POS is the same within 0.02."""
+    the density-first plan (one cut, at :data:`LEVELS`) has found more, and its final POS is the
+    same within 0.02. The default plan (the cut of :data:`LEVEL_CHOICES` of least modelled
+    expected detection time) finds the target no later on average, over the same targets, than
+    the one cut or the whole zones."""
+    assert LEVEL_CHOICES[0] == LEVELS  # the reference cut the others must beat
     runs = {}
-    for name, pattern in (("cut", base.PosPattern()), ("whole", base.PosPattern(levels=()))):
+    for name, pattern in (
+        ("cut", base.PosPattern(levels=LEVELS)),
+        ("whole", base.PosPattern(levels=())),
+        ("auto", base.PosPattern()),
+    ):
         monkeypatch.setitem(base.PATTERNS, "pos", pattern)
         m = _mission(tmp_path, out=f"out-{name}")
         r = runner.invoke(app, ["run", str(m), "-q", "--overwrite", "--workers", "1"])
@@ -124,6 +132,11 @@ def test_the_densest_first_finds_more_at_a_quarter_of_the_time(tmp_path, monkeyp
         b = float((runs["cut"]["first"] <= share * T).mean())
         assert b >= a + 0.05, (share, a, b)
     assert runs["cut"]["pos"] >= runs["whole"]["pos"] - 0.02
+    assert runs["auto"]["pos"] >= runs["whole"]["pos"] - 0.02
+    # expected time to detection up to the whole-zone plan's end (a target not found by then
+    # counts that long): the same targets for all three plans, so the comparison is paired
+    e = {k: float(np.minimum(np.asarray(r["first"], float), T).mean()) for k, r in runs.items()}
+    assert e["auto"] <= e["cut"] + 0.005 * T and e["cut"] < e["whole"], e
 
 
 def _check_allocation(rep: dict) -> None:
@@ -226,3 +239,27 @@ def test_the_order_counts_a_transit_across_a_no_fly_zone_as_a_detour():
     assert DETOUR * 1000.0 > 1500.0
     assert [z for z, _ in _order_set(ways, np.arange(2), pz, 0.0, start, None)] == [0, 1]
     assert [z for z, _ in _order_set(ways, np.arange(2), pz, 0.0, start, None, (g, wall))] == [1, 0]
+
+
+def test_expected_detection_is_the_time_a_cell_is_passed():
+    """Each cell is found when the route passes the transect point nearest to it: with the mass
+    on two cells, the expectation is their passing distances (launch transit, first lane,
+    link, second lane up to the cell) weighed by their mass."""
+    from fm2plan.core.model import TRANSIT, Grid, Path2D
+    from fm2plan.coverage.patterns.pos import expected_detection_s
+
+    g = Grid(crs="EPSG:32619", x0=0.0, y0=0.0, cell=10.0, nx=10, ny=3)
+    xy = np.array([[0.0, 0.0], [90.0, 0.0], [90.0, 20.0], [0.0, 20.0]])
+    path = Path2D(
+        xy=xy,
+        kind=np.array([TRANSECT, TRANSIT, TRANSECT, TRANSIT], np.int8),
+        zone=np.ones(4, np.int32),
+        lane_spacing_m=20.0,
+    )
+    prob = np.zeros(g.shape)
+    prob[3, 2] = 3.0  # x = 30 on the second lane: 90 + 20 + 60 m into the route
+    prob[7, 0] = 1.0  # x = 70 on the first lane
+    start = (-10.0, 0.0)  # 10 m before the route
+    want = (3.0 * (10 + 170) + 1.0 * (10 + 70)) / 4.0
+    assert expected_detection_s(path, prob, g, start) == pytest.approx(want, abs=1.0)
+    assert expected_detection_s(path, prob, g) == pytest.approx(want - 10.0, abs=1.0)
