@@ -160,14 +160,18 @@ def pos_route(
     prob = np.asarray(prob, float)
     if prob.shape != zones.labels.shape:
         raise InputError(f"probability grid {prob.shape} is not the zones' {zones.labels.shape}", "prob")
+    labels, trs = zone_transects(zones, spacing, turnaround_m=turnaround, forbidden=forbidden)
+    trs = [
+        band_lanes(zones, lab, tr, width_m=spacing, turnaround_m=turnaround, forbidden=forbidden)
+        for lab, tr in zip(labels, trs)
+    ]
+    args = (zones, labels, trs, spacing, prob, start, turnaround, forbidden, path_timer, int(start_lanes))
     if levels is not None:
-        return _route_at(
-            zones, tuple(levels), spacing, prob, start, turnaround, forbidden, path_timer, int(start_lanes)
-        )
+        return _route_at(tuple(levels), *args)
     in_zones = np.where(zones.labels > 0, prob, 0.0)
     best, best_e, ref = None, np.inf, None
     for lv in LEVEL_CHOICES:
-        path = _route_at(zones, lv, spacing, prob, start, turnaround, forbidden, path_timer, int(start_lanes))
+        path = _route_at(lv, *args)
         e = expected_detection_s(path, in_zones, zones.grid, start, path_timer)
         log.info("pos: levels %s: expected detection %.0f %s", lv, e, "m" if path_timer is None else "s")
         if ref is None:
@@ -177,13 +181,10 @@ def pos_route(
     return best
 
 
-def _route_at(zones, levels, spacing, prob, start, turnaround, forbidden, path_timer, start_lanes) -> Path2D:
-    """:func:`pos_route` at the density ``levels`` (inputs checked)."""
-    labels, trs = zone_transects(zones, spacing, turnaround_m=turnaround, forbidden=forbidden)
-    trs = [
-        band_lanes(zones, lab, tr, width_m=spacing, turnaround_m=turnaround, forbidden=forbidden)
-        for lab, tr in zip(labels, trs)
-    ]
+def _route_at(
+    levels, zones, labels, trs, spacing, prob, start, turnaround, forbidden, path_timer, start_lanes
+) -> Path2D:
+    """:func:`pos_route` at the density ``levels``, over the zones' lanes ``trs`` (inputs checked)."""
     pieces = level_pieces(
         zones,
         labels,
