@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fm2plan.core.model import TRANSECT
 from fm2plan.coverage.sensors import lane_spacing_of, route_spacing_of
 from fm2plan.errors import OutputError
 from fm2plan.io import formats
@@ -442,6 +443,7 @@ def _report_and_page(job: Job, counts: dict, curve, features) -> None:
                 form,
                 pattern=mission.coverage.pattern,
                 spacing_m=route_spacing_of(mission),
+                **_budget_of(mission, result, prob),
             )
             if mission.coverage.pattern != "paper" and form is not None and prob is not None
             else None
@@ -453,3 +455,17 @@ def _report_and_page(job: Job, counts: dict, curve, features) -> None:
     job.put(formats.REPORT_FILE, rep_text)
     for f in formats.chosen(mission.output.formats, "page"):
         f.load()(job, rep_text, features)
+
+
+def _budget_of(mission, result, prob) -> dict:
+    """``allocation_summary``'s ``budget`` and ``survey_s`` under ``coverage.budget_s`` (the
+    allocation the zigzag stage flew: the same pure function of the mission and the zones)."""
+    if mission.coverage.budget_s is None or result.zones is None or result.zigzag is None:
+        return {}
+    from fm2plan.coverage.budget import mission_allocation
+
+    al = mission_allocation(mission, result.zones, prob, result.zones.grid.cell)
+    z = result.zigzag
+    seg = np.linalg.norm(np.diff(np.asarray(z.xy, float), axis=0), axis=1)
+    lanes = float(seg[np.asarray(z.kind)[:-1] == TRANSECT].sum())
+    return {"budget": al, "survey_s": lanes / mission.envelope.cruise_speed_mps}

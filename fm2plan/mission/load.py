@@ -395,9 +395,17 @@ def _coverage(sec: _Section) -> CoverageConfig:
         start = _lonlat(start, sec.path("start"))
     turnaround = sec.number("turnaround_m")
     pattern = sec.choice("pattern")
+    budget = sec.number("budget_s")
+    if budget is not None and pattern != "pos":
+        raise MissionError("is only used with coverage.pattern: pos", sec.path("budget_s"))
     sec.done()
     return CoverageConfig(
-        lane_spacing_m=spacing, sensor=sensor, start=start, turnaround_m=turnaround, pattern=pattern
+        lane_spacing_m=spacing,
+        sensor=sensor,
+        start=start,
+        turnaround_m=turnaround,
+        pattern=pattern,
+        budget_s=budget,
     )
 
 

@@ -484,6 +484,15 @@ class CoverageConfig:
         doc="paper: the paper's zigzag of least length; pos: the formation sweeps abreast as one wide "
         "sensor, zones in the order of least expected time to detection",
     )
+    budget_s: float | None = key(
+        None,
+        kind="number",
+        unit="s",
+        gt=0,
+        when=("pattern", ("pos",)),
+        default_doc="none: every zone at the formation's width",
+        doc="survey time available (the lanes' flight): shared among the zones by Stone's allocation",
+    )
 
 
 @dataclass(frozen=True)

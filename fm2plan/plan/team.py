@@ -509,6 +509,18 @@ def zigzag_stage(
         # first one at its full turn radius, which the time model (stops at vertices) does not
         # see: on a mountain mission it made the time to POS 0.5 7 % later; the four ways only
         route = replace(route, start_lanes=0)
+    if mission.coverage.budget_s is not None:
+        from fm2plan.coverage.budget import mission_allocation
+
+        al = mission_allocation(mission, zones, prob, inputs.grid.cell)
+        log.info(
+            "coverage.budget_s %.0f s: Stone's allocation (lambda %.3g), zones %s at spacings %s m",
+            al.budget_s,
+            al.lam,
+            sorted(al.spacing()),
+            ", ".join(f"{s:.0f}" for _, s in sorted(al.spacing().items())),
+        )
+        route = replace(route, zone_spacing=tuple(sorted(al.spacing().items())))
     return route.route(
         zones,
         lane_spacing_m=route_spacing_of(mission),

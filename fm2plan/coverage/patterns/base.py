@@ -71,11 +71,13 @@ class PosPattern:
     :func:`fm2plan.coverage.patterns.pos.pos_route` (``prob`` required; ``start_lanes``: a
     piece's densest lanes tried as its first, :data:`fm2plan.coverage.patterns.pos.START_LANES`;
     ``levels``: the density levels the lanes are cut at, :data:`~fm2plan.coverage.patterns.pos.LEVELS`,
-    ``()`` flies every zone whole)."""
+    ``()`` flies every zone whole; ``zone_spacing``: each zone's own lane spacing, the zones not
+    in it not flown, :func:`fm2plan.coverage.budget.stone_allocation`)."""
 
     name: str = "pos"
     start_lanes: int | None = None  # None: START_LANES
     levels: tuple[float, ...] | None = None  # None: LEVELS
+    zone_spacing: tuple[tuple[int, float], ...] | None = None  # (label, spacing): coverage.budget_s
 
     def route(
         self,
@@ -102,6 +104,7 @@ class PosPattern:
             path_timer=path_timer,
             **({} if self.start_lanes is None else {"start_lanes": self.start_lanes}),
             **({} if self.levels is None else {"levels": tuple(self.levels)}),
+            **({} if self.zone_spacing is None else {"zone_spacing": dict(self.zone_spacing)}),
         )
 
 

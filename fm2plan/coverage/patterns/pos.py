@@ -99,6 +99,7 @@ def pos_route(
     path_timer=None,
     start_lanes: int = START_LANES,
     levels: tuple[float, ...] = LEVELS,
+    zone_spacing: dict[int, float] | None = None,
 ) -> Path2D:
     """The zones' lanes, cut at density levels, in the order of least expected time to detection
     (module Notes).
@@ -151,10 +152,17 @@ def pos_route(
     prob = np.asarray(prob, float)
     if prob.shape != zones.labels.shape:
         raise InputError(f"probability grid {prob.shape} is not the zones' {zones.labels.shape}", "prob")
-    labels, trs = zone_transects(zones, spacing, turnaround_m=turnaround, forbidden=forbidden)
+    if zone_spacing is None:
+        labels, trs = zone_transects(zones, spacing, turnaround_m=turnaround, forbidden=forbidden)
+        widths = [spacing] * len(labels)
+    else:
+        from fm2plan.coverage.budget import zone_lanes
+
+        labels, trs = zone_lanes(zones, zone_spacing, turnaround_m=turnaround, forbidden=forbidden)
+        widths = [min(spacing, float(zone_spacing[lab])) for lab in labels]
     trs = [
-        band_lanes(zones, lab, tr, width_m=spacing, turnaround_m=turnaround, forbidden=forbidden)
-        for lab, tr in zip(labels, trs)
+        band_lanes(zones, lab, tr, width_m=w, turnaround_m=turnaround, forbidden=forbidden)
+        for lab, tr, w in zip(labels, trs, widths)
     ]
     pieces = level_pieces(
         zones,
