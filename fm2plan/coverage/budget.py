@@ -16,6 +16,12 @@ mean density (its probability over its area ``A_z``):
 
 A zone whose mean density is at or under ``λ`` gets no effort (it is not flown). The spacing is
 kept at or above ``min_spacing_m`` (lanes closer than the grid's cells sample nothing new).
+
+The rule follows the mission's detection law (:func:`detection_law`): under the inverse-cube law
+``c_z = √((4/π) ln(p_z/λ))⁺``; under definite range (the ``swath`` sensor, a footprint, a
+camera: POD ``min(c, 1)``) the densest zones are covered whole, lanes ``W`` apart, down to the
+zone the budget runs out in (:func:`stone_allocation`). The budget is the survey time per
+team: the lanes' flight at cruise speed (transits, climbs and sorties' swaps not counted).
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ from fm2plan.errors import InputError
 __all__ = [
     "Allocation",
     "ZoneEffort",
+    "detection_law",
     "fit_budget",
     "lanes_length_m",
     "mission_allocation",
@@ -88,8 +95,27 @@ class Allocation:
         return float(sum(z.time_s for z in self.zones))
 
 
-def stone_lambda(area_m2, poa, effort_m2: float) -> float:
-    """The ``λ`` at which ``Σ A_z ln(p_z/λ)⁺ = effort_m2``, ``p_z = poa_z / A_z``.
+def _coverage(logratio, law: str):
+    """The optimal coverage at ``ln(p/λ)`` (clipped at 0) under ``law`` (module docstring)."""
+    r = np.maximum(logratio, 0.0)
+    if law == "exponential":
+        return r
+    if law == "inverse-cube":
+        return np.sqrt(4.0 / math.pi * r)
+    raise ValueError(f"no closed-form coverage for law {law!r}")
+
+
+def _pod(c: float, law: str) -> float:
+    if law == "exponential":
+        return 1.0 - math.exp(-c)
+    if law == "inverse-cube":
+        return math.erf(0.5 * math.sqrt(math.pi) * c)
+    return min(c, 1.0)
+
+
+def stone_lambda(area_m2, poa, effort_m2: float, law: str = "exponential") -> float:
+    """The ``λ`` at which ``Σ A_z c(p_z/λ) = effort_m2``, ``p_z = poa_z / A_z``, with
+    ``c = ln(p/λ)⁺`` (exponential law) or ``√((4/π) ln(p/λ)⁺)`` (inverse cube).
 
     Parameters
     ----------
@@ -112,7 +138,7 @@ def stone_lambda(area_m2, poa, effort_m2: float) -> float:
     ld = np.log(d)
 
     def effort(loglam: float) -> float:
-        return float(np.sum(a * np.maximum(ld - loglam, 0.0)))
+        return float(np.sum(a * _coverage(ld - loglam, law)))
 
     hi = float(ld.max())  # effort 0
     lo = hi - 1.0
@@ -138,6 +164,7 @@ def stone_allocation(
     budget_s: float,
     min_spacing_m: float = 0.0,
     min_coverage: float = 0.0,
+    law: str = "exponential",
 ) -> Allocation:
     """Stone's allocation of ``budget_s`` of survey among ``zones`` (module docstring).
 
@@ -157,6 +184,11 @@ def stone_allocation(
     min_coverage : float, >= 0
         A zone whose coverage comes out under this is not flown (whole lanes: a lane or two
         over a zone cost more than the coverage they stand for).
+    law : {'exponential', 'inverse-cube', 'definite'}
+        The detection law: under ``definite`` range the POD is ``min(c, 1)``, and the optimum
+        covers the densest zones whole (``c = 1``, the lanes ``W`` apart) down to the zone the
+        budget runs out in, which gets the rest (``c < 1``, its lanes wider apart); ``λ`` is
+        that zone's density.
 
     Returns
     -------
@@ -176,12 +208,19 @@ def stone_allocation(
     mass = np.bincount(labels[inside].ravel(), weights=prob[inside].ravel(), minlength=labels.max() + 1)
     area = np.array([float(z.area_m2) for z in zones.zones])
     poa = np.array([float(mass[z.label]) / total for z in zones.zones])
-    lam = stone_lambda(area, poa, W * v * B)
     cmax = W / float(min_spacing_m) if min_spacing_m > 0 else math.inf
+    if law == "definite":
+        cov, lam = _definite(area, poa, W * v * B)
+    else:
+        lam = stone_lambda(area, poa, W * v * B, law)
+        with np.errstate(divide="ignore"):
+            cov = _coverage(
+                np.log(np.where((area > 0) & (poa > 0), poa / np.maximum(area, 1e-300), 0.0)) - math.log(lam),
+                law,
+            )
     out = []
-    for z, a, p in zip(zones.zones, area, poa):
-        c = math.log(p / a / lam) if (a > 0 and p > 0) else 0.0
-        c = min(max(c, 0.0), cmax)
+    for z, a, p, c in zip(zones.zones, area, poa, cov):
+        c = min(max(float(c), 0.0), cmax)
         if c < min_coverage:
             c = 0.0
         out.append(
@@ -192,10 +231,26 @@ def stone_allocation(
                 coverage=c,
                 spacing_m=W / c if c > 0 else None,
                 time_s=a * c / (W * v),
-                pod=1.0 - math.exp(-c),
+                pod=_pod(c, law),
             )
         )
     return Allocation(budget_s=B, lam=lam, width_m=W, speed_mps=v, zones=tuple(out))
+
+
+def _definite(area: np.ndarray, poa: np.ndarray, effort: float) -> tuple[np.ndarray, float]:
+    """Definite range: the densest zones covered whole in turn, the last one partly; the
+    coverage per zone and ``λ`` (the density of the zone the budget ends in)."""
+    d = np.where(area > 0, poa / np.maximum(area, 1e-300), 0.0)
+    cov = np.zeros(len(d))
+    left = float(effort)
+    lam = float(d.max()) if len(d) else 0.0
+    for k in np.argsort(-d, kind="stable"):
+        if left <= 0 or d[k] <= 0:
+            break
+        cov[k] = min(1.0, left / area[k])
+        left -= cov[k] * area[k]
+        lam = float(d[k])
+    return cov, lam
 
 
 def zone_lanes(
@@ -245,6 +300,7 @@ def fit_budget(
     budget_s: float,
     turnaround_m: float = 0.0,
     min_spacing_m: float = 0.0,
+    law: str = "exponential",
 ) -> Allocation:
     """:func:`stone_allocation` whose lanes take ``budget_s`` to fly.
 
@@ -277,6 +333,7 @@ def fit_budget(
             budget_s=eff,
             min_spacing_m=min_spacing_m,
             min_coverage=MIN_COVERAGE,
+            law=law,
         )
         if not al.spacing():
             raise InputError(f"{B:g} s is too short to fly any zone's lanes", "coverage.budget_s")
@@ -325,7 +382,15 @@ def mission_allocation(mission, zones: Zones, prob, cell_m: float) -> Allocation
         budget_s=mission.coverage.budget_s,
         turnaround_m=ta,
         min_spacing_m=cell_m,
+        law=detection_law(mission),
     )
+
+
+def detection_law(mission) -> str:
+    """The law the allocation optimises for: a ``sweep_width`` sensor's own, else ``definite``
+    (the swath, a footprint and a camera see everything within their width)."""
+    s = mission.sensor
+    return s.law if s.kind == "sweep_width" else "definite"
 
 
 def survey_length_m(
