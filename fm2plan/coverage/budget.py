@@ -44,7 +44,6 @@ __all__ = [
     "stone_allocation",
     "stone_lambda",
     "survey_length_m",
-    "zone_lanes",
 ]
 
 _BISECT_STEPS = 200
@@ -93,6 +92,29 @@ class Allocation:
     @property
     def time_s(self) -> float:
         return float(sum(z.time_s for z in self.zones))
+
+    def report(self, rows: list[dict], survey_s: float | None = None) -> dict:
+        """``report.json`` ``allocation``'s figures of the budget: each zone's row of ``rows``
+        (``label`` keyed) gets its ``spacing_m`` (None: not flown), ``planned_coverage``,
+        ``expected_pod`` and ``expected_pos``; returns the ``budget`` section."""
+        by = {z.label: z for z in self.zones}
+        for row in rows:
+            ze = by.get(row["label"])
+            if ze is not None:
+                row.update(
+                    spacing_m=ze.spacing_m,
+                    planned_coverage=ze.coverage,
+                    expected_pod=ze.pod,
+                    expected_pos=ze.pos,
+                )
+        return {
+            "budget_s": float(self.budget_s),
+            "lambda_per_m2": float(self.lam),
+            "effort_budget_s": float(self.effort_budget_s or self.budget_s),
+            "lanes_s": None if self.lanes_s is None else float(self.lanes_s),
+            "survey_s": None if survey_s is None else float(survey_s),
+            "expected_pos": float(sum(z.pos for z in self.zones)),
+        }
 
 
 def _coverage(logratio, law: str):
@@ -253,39 +275,6 @@ def _definite(area: np.ndarray, poa: np.ndarray, effort: float) -> tuple[np.ndar
     return cov, lam
 
 
-def zone_lanes(
-    zones: Zones,
-    spacing: dict[int, float],
-    *,
-    turnaround_m: float = 0.0,
-    forbidden: np.ndarray | None = None,
-) -> tuple[list[int], list[np.ndarray]]:
-    """The transects of the zones in ``spacing``, each at its own spacing
-    (:func:`~fm2plan.coverage.patterns.zigzag.zone_transects` zone by zone); the other zones
-    have none. Same returns as ``zone_transects``."""
-    from dataclasses import replace
-
-    from fm2plan.coverage.patterns.zigzag import zone_transects
-
-    labels: list[int] = []
-    trs: list[np.ndarray] = []
-    for z in zones.zones:
-        s = spacing.get(int(z.label))
-        if s is None:
-            continue
-        try:
-            lab, tr = zone_transects(
-                replace(zones, zones=[z]), float(s), turnaround_m=turnaround_m, forbidden=forbidden
-            )
-        except InputError:  # no usable transect at this spacing
-            continue
-        labels += lab
-        trs += tr
-    if not labels:
-        raise InputError("no zone with effort under the budget has a usable transect", "coverage.budget_s")
-    return labels, trs
-
-
 def lanes_length_m(trs) -> float:
     """Total length of transects (``zone_transects``' second return), metres."""
     return float(sum(np.linalg.norm(t[:, 1] - t[:, 0], axis=1).sum() for t in trs if len(t)))
@@ -403,11 +392,13 @@ def survey_length_m(
     levels: tuple[float, ...] | None = None,
 ) -> float:
     """Length of the lanes the pos pattern flies over ``zones`` at the zones' ``spacing``
-    (:func:`zone_lanes`, lengthened by :func:`~fm2plan.coverage.patterns.pos.band_lanes` and
-    cut into :func:`~fm2plan.coverage.patterns.pos.level_pieces`, their overruns and strip
-    passes included), metres; no-fly zones left out (a model of the survey time: the same
+    (:func:`~fm2plan.coverage.patterns.lanes.zone_lanes`, lengthened by
+    :func:`~fm2plan.coverage.patterns.pos.band_lanes` and cut into
+    :func:`~fm2plan.coverage.patterns.pos.level_pieces`, their overruns and strip passes
+    included), metres; no-fly zones left out (a model of the survey time: the same
     function of its arguments wherever it is called)."""
     from fm2plan.core.geometry import path_length
+    from fm2plan.coverage.patterns.lanes import zone_lanes
     from fm2plan.coverage.patterns.pos import LEVELS, band_lanes, level_pieces
 
     labels, trs = zone_lanes(zones, spacing, turnaround_m=turnaround_m)

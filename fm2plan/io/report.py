@@ -647,11 +647,8 @@ def allocation_summary(
     spacing_m : float, metres
         Spacing of the formation's lanes.
     budget : fm2plan.coverage.budget.Allocation, optional
-        Stone's allocation of ``coverage.budget_s``: each zone's ``spacing_m`` is its own (None:
-        not flown), with its ``planned_coverage`` (``ln(p/λ)⁺``), ``expected_pod``
-        (``1 - exp(-c)``) and ``expected_pos``; and a ``budget`` section: ``budget_s``,
-        ``lambda_per_m2``, ``effort_budget_s`` (what Stone's rule was given), ``lanes_s`` (the
-        transects' time at those spacings) and ``survey_s``.
+        Stone's allocation of ``coverage.budget_s``: its per-zone figures and a ``budget``
+        section (:meth:`~fm2plan.coverage.budget.Allocation.report`).
     survey_s : float, seconds, optional
         The planned survey time: the route's lanes at cruise speed.
 
@@ -705,23 +702,7 @@ def allocation_summary(
         )
     rep = {"pattern": str(pattern), "lane_spacing_m": float(spacing_m), "zones": out}
     if budget is not None:
-        by = {z.label: z for z in budget.zones}
-        for row in out:
-            ze = by.get(row["label"])
-            if ze is None:
-                continue
-            row["spacing_m"] = ze.spacing_m
-            row["planned_coverage"] = ze.coverage
-            row["expected_pod"] = ze.pod
-            row["expected_pos"] = ze.pos
-        rep["budget"] = {
-            "budget_s": float(budget.budget_s),
-            "lambda_per_m2": float(budget.lam),
-            "effort_budget_s": float(budget.effort_budget_s or budget.budget_s),
-            "lanes_s": None if budget.lanes_s is None else float(budget.lanes_s),
-            "survey_s": None if survey_s is None else float(survey_s),
-            "expected_pos": float(sum(z.pos for z in budget.zones)),
-        }
+        rep["budget"] = budget.report(out, survey_s)
     return rep
 
 

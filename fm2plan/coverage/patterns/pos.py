@@ -156,7 +156,7 @@ def pos_route(
         labels, trs = zone_transects(zones, spacing, turnaround_m=turnaround, forbidden=forbidden)
         widths = [spacing] * len(labels)
     else:
-        from fm2plan.coverage.budget import zone_lanes
+        from fm2plan.coverage.patterns.lanes import zone_lanes
 
         labels, trs = zone_lanes(zones, zone_spacing, turnaround_m=turnaround, forbidden=forbidden)
         widths = [min(spacing, float(zone_spacing[lab])) for lab in labels]
