@@ -21,6 +21,7 @@ from fm2plan.io.staging import commit, new_folders, staged_folder, transaction, 
 from fm2plan.mission import Mission
 
 TOP = ("mission.geojson", "report.json", "mission.png")
+ETA_TIMES = 200  # samples of the teams' POS(t) for their η in the operation's report
 HTML = formats.BY_NAME["html"].files  # with the html format: the whole operation's page
 KML = formats.BY_NAME["kml"].files  # with the kml format: the whole operation for Google Earth
 
@@ -149,7 +150,10 @@ def report(mission: Mission, tr) -> dict:
     teams, the balance of the split (estimated and planned). The POS figures are those of the
     teams' own reports: the whole probability input, every pass of every UAV with the mission's
     sensor (:func:`fm2plan.coverage.outcome.evaluate_search`); ``coverage`` keeps the zones'
-    swath coverage of the union (``poa``, ``pos``)."""
+    swath coverage of the union (``poa``, ``pos``). Under ``coverage.pattern: pos`` each team
+    and the operation also get ``search``: η(t) (POS over the definite-range limit of the same
+    effort at 25/50/75/100 % of the duration), ``t_half_s`` (to half the final POS), ``t50_s``
+    and ``final_pos``, and the operation the spread of the teams' ``t_half_s``."""
     from fm2plan.coverage import detection
     from fm2plan.coverage.outcome import evaluate_search
     from fm2plan.coverage.sensors import sensor_for
@@ -160,7 +164,7 @@ def report(mission: Mission, tr) -> dict:
     prob_in, outside = tr.results[0].input_prob
     sensor = sensor_for(mission)
 
-    def found(tracks) -> float:
+    def found(tracks, n_times: int = 2):
         out, _ = evaluate_search(
             tracks,
             sensor,
@@ -168,9 +172,16 @@ def report(mission: Mission, tr) -> dict:
             prob_in,
             poa_outside_grid=outside,
             height_agl_m=mission.flight.height_agl_m,
-            n_times=2,
+            n_times=n_times,
         )
-        return out.final_pos
+        return out if n_times > 2 else out.final_pos
+
+    def rate(tracks) -> dict:
+        """η(t) at the shares of the duration, the time to half the final POS, the final POS."""
+        out = found(tracks, ETA_TIMES)
+        o = out.summary()
+        half = out.time_to(0.5 * out.final_pos) if out.final_pos > 0 else None
+        return {"eta": o["eta"], "t_half_s": half, "t50_s": o["t50_s"], "final_pos": o["final_pos"]}
 
     teams = []
     every = []
@@ -193,12 +204,14 @@ def report(mission: Mission, tr) -> dict:
                 "duration_s": t1 - t0,
                 "delay_s": float(d),
                 "pos": found(tracks),
+                **({"search": rate(tracks)} if mission.coverage.pattern == "pos" else {}),
                 "coverage_pos": c["pos"],
                 "sorties": len(r.formation.sorties),
                 "min_separation_m": r.formation.min_separation_m,
                 "uavs": len(tracks),
             }
         )
+    alltracks = [t for r in tr.results for t in r.formation.tracks]
     union = detection.swath_coverage(every, lane_spacing_of(mission), g, prob, tr.zones.labels)
     dur = [t["duration_s"] for t in teams]
     est = [t["estimated_s"] for t in teams]
@@ -207,7 +220,7 @@ def report(mission: Mission, tr) -> dict:
         "crs": g.crs,
         "teams": teams,
         "makespan_s": max(t["end_s"] for t in teams),
-        "pos": found([t for r in tr.results for t in r.formation.tracks]),
+        "pos": found(alltracks),
         "poa_outside_grid": outside,
         "poa": union["poa_area"],
         "coverage": {"poa": union["poa_area"], "pos": union["pos"]},
@@ -218,9 +231,19 @@ def report(mission: Mission, tr) -> dict:
             "planned": max(dur) / min(dur) if min(dur) > 0 else None,
         },
         "limits": {"min_separation_m": mission.formation.min_separation_m},
+        **({"search": _operation_rate(teams, rate(alltracks))} if mission.coverage.pattern == "pos" else {}),
         "timings_s": {k: round(float(v), 3) for k, v in tr.timings_s.items()},
     }
     return rp.json_clean(rep)
+
+
+def _operation_rate(teams: list[dict], whole: dict) -> dict:
+    """The operation's ``search``: η(t), t50 and final POS of every team's tracks together, and
+    the spread of the teams' times to half their own final POS (latest over earliest)."""
+    t50 = [t["search"]["t_half_s"] for t in teams]
+    ok = [v for v in t50 if v is not None]
+    spread = max(ok) / min(ok) if len(ok) == len(t50) and min(ok) > 0 else None
+    return {**whole, "teams_t_half_spread": spread}
 
 
 def _render_top(mission: Mission, tr, stage: Path) -> None:

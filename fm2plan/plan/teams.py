@@ -194,6 +194,7 @@ def plan_teams(
         turnaround_s=f.turnaround_s,
         lane_end_m=pipeline.turnaround_m(mission, inputs),
         path_timer=timer,
+        balance="rate" if mission.coverage.pattern == "pos" else "time",
     )
     timings["sectors"] = time.perf_counter() - t
     if progress is not None:

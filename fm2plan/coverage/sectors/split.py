@@ -64,6 +64,7 @@ def split_sectors(
     turn_s: float = 0.0,
     lane_end_m: float = 0.0,
     path_timer=None,
+    balance: str = "time",
 ) -> list[Sector]:
     """Split the zones into ``k`` contiguous sectors balanced on the teams' mission times.
 
@@ -87,6 +88,11 @@ def split_sectors(
         Each team's launch site in the planning frame (None: that team starts in the air).
     sortie_s, turnaround_s, turn_s, lane_end_m, path_timer
         As in :func:`estimate_time_s`.
+    balance : {'time', 'rate'}
+        ``time``: the least makespan (Notes 4); ``rate``: then, among the splits no run of
+        which is over :data:`~fm2plan.coverage.sectors.rate.RATE_SLACK` longer than that
+        makespan, the one whose teams' probability per second is the most even
+        (:mod:`fm2plan.coverage.sectors.rate`).
 
     Returns
     -------
@@ -174,18 +180,24 @@ def split_sectors(
     distinct = len(set(launch)) > 1
     sites = launch if distinct else [launch[0]]
     zdist = zone_dist(slots)
-    best = None
-    for order in zone_orders(zdist):
-        ch = chain(order, orientations(order, slots), slots, zdist, sites, group)
-        C = cost_matrices(ch, model)
+
+    def split(C, ch):
         if not distinct:
-            res = partition_identical(C, k)
-        elif k <= SUBSET_DP_MAX_TEAMS and (1 << k) * k * C.shape[1] ** 2 <= SUBSET_DP_MAX_WORK:
-            res = partition_teams(C)
-        else:
-            res = partition_ordered(C, ch)
+            return partition_identical(C, k)
+        if k <= SUBSET_DP_MAX_TEAMS and (1 << k) * k * C.shape[1] ** 2 <= SUBSET_DP_MAX_WORK:
+            return partition_teams(C)
+        return partition_ordered(C, ch)
+
+    best = None
+    chains = [
+        chain(order, orientations(order, slots), slots, zdist, sites, group) for order in zone_orders(zdist)
+    ]
+    for ch in chains:
+        res = split(cost_matrices(ch, model), ch)
         if res is not None and (best is None or better(res, best[1])):
             best = (ch, res)
+    if balance == "rate" and best is not None and k > 1:
+        best = _rate_split(best, chains, split, model, slots, prob, k)
     if best is None:
         if sortie_s is not None:
             raise InfeasibleError(
@@ -239,6 +251,34 @@ def split_sectors(
             )
         )
     return out
+
+
+def _rate_split(best, chains, split, model, slots, prob, k):
+    """The split of least largest time per fair share of probability among the chains, its runs
+    within :data:`~fm2plan.coverage.sectors.rate.RATE_SLACK` of the time-balanced makespan
+    ``best``'s; ``best`` (makespan first) when none is found. Same returns, the makespan and
+    shortest time of the chosen runs."""
+    from fm2plan.coverage.sectors.rate import RATE_SLACK, bin_mass, rate_costs
+
+    cap = float(best[1][0]) * (1.0 + RATE_SLACK)
+    found = None
+    for ch in chains:
+        C = cost_matrices(ch, model)
+        res = split(rate_costs(C, bin_mass(ch, slots, prob), k, cap), ch)
+        if res is not None and (found is None or better(res, found[2])):
+            found = (ch, C, res)
+    if found is None:
+        return best
+    ch, C, (worst, _, cuts, teams) = found
+    times = [float(C[t if C.shape[0] > 1 else 0, cuts[r], cuts[r + 1]]) for r, t in enumerate(teams)]
+    log.info(
+        "sectors: balanced on probability rate: largest time per fair share %.0f s "
+        "(time-balanced makespan %.0f s, now %.0f s)",
+        worst,
+        best[1][0],
+        max(times),
+    )
+    return ch, (max(times), min(times), cuts, teams)
 
 
 def _with_lanes(zones: Zones, model: TeamTimeModel) -> tuple[Zones, Path2D]:

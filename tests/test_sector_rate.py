@@ -1,0 +1,84 @@
+"""Sectors balanced on the probability rate (``balance="rate"``, ``coverage.pattern: pos`` with
+teams): checked on the sectors' own POA and estimated times (each sector's own zigzag timed),
+against the time-balanced split of the same zones."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fm2plan.coverage.sectors import split_sectors
+from fm2plan.coverage.sectors.rate import RATE_SLACK, bin_mass, rate_costs
+from tests.test_sectors import _mission, check_tiling
+
+
+@pytest.fixture(scope="module")
+def lopsided(tmp_path_factory):
+    """One long zone, its probability piled at the west end: a narrow heavy Gaussian inside a
+    broad light one."""
+    comps = [
+        ((-2500.0, 0.0), (700.0, 450.0), 0.0, 0.7),
+        ((0.0, 0.0), (3200.0, 600.0), 0.0, 0.3),
+    ]
+    z = _mission(tmp_path_factory.mktemp("lopsided"), "lopsided", comps, cell_m=40, lane_spacing_m=200)
+    assert len(z[0].zones) == 1
+    return z
+
+
+def _rates(sectors):
+    return np.array([s.poa / s.estimated_s for s in sectors])
+
+
+@pytest.mark.parametrize("k", [2, 3])
+def test_rate_balance_evens_the_teams_probability_per_second(lopsided, k):
+    zones, prob, lane = lopsided
+    kw = {"lane_spacing_m": lane, "cruise_mps": 12.0, "gap_m": 0.5 * lane}
+    by_time = split_sectors(zones, prob, k, **kw)
+    by_rate = split_sectors(zones, prob, k, balance="rate", **kw)
+    check_tiling(zones, by_time, k)
+    check_tiling(zones, by_rate, k)
+    rt, rr = _rates(by_time), _rates(by_rate)
+    spread_t, spread_r = rt.max() / rt.min(), rr.max() / rr.min()
+    assert spread_t > 1.5  # the time split leaves one team far slower at finding
+    assert spread_r < 0.9 * spread_t, (spread_t, spread_r)
+    # not bought with a much later end
+    mt = max(s.estimated_s for s in by_time)
+    mr = max(s.estimated_s for s in by_rate)
+    assert mr <= mt * (1 + RATE_SLACK) * 1.05
+    # the POA is the zones', however split
+    assert sum(s.poa for s in by_rate) == pytest.approx(sum(s.poa for s in by_time))
+
+
+def test_rate_costs_are_time_per_fair_share_within_the_cap():
+    rng = np.random.default_rng(4)
+    n = 7
+    mass = rng.random(n)
+    C = np.full((1, n + 1, n + 1), np.inf)
+    for i in range(n):
+        for j in range(i + 1, n + 1):
+            C[0, i, j] = 100.0 * (j - i) + rng.random()
+    cap = 350.0
+    R = rate_costs(C, mass, 2, cap)
+    fair = mass.sum() / 2
+    for i in range(n):
+        for j in range(n + 1):
+            if j > i and C[0, i, j] <= cap:
+                assert R[0, i, j] == pytest.approx(C[0, i, j] * fair / mass[i:j].sum())
+            else:
+                assert R[0, i, j] == np.inf
+
+
+def test_bin_mass_sums_to_the_zones_probability(lopsided):
+    from fm2plan.coverage.sectors.estimate import TeamTimeModel
+    from fm2plan.coverage.sectors.partition import chain, orientations, zone_orders
+    from fm2plan.coverage.sectors.slots import zone_dist, zone_slots
+
+    zones, prob, lane = lopsided
+    model = TeamTimeModel.make(lane, 12.0, None, 0.0, 0.0, 0.0, None)
+    slots = [zone_slots(zones, prob, z, model) for z in zones.zones]
+    zd = zone_dist(slots)
+    order = zone_orders(zd)[0]
+    ch = chain(order, orientations(order, slots), slots, zd, [None], 1)
+    m = bin_mass(ch, slots, prob)
+    assert m.sum() == pytest.approx(prob[zones.labels > 0].sum())
+    assert (m >= 0).all() and m.max() > 3 * np.median(m)  # the heavy end
