@@ -40,7 +40,16 @@ def test_rate_balance_evens_the_teams_probability_per_second(lopsided, k):
     rt, rr = _rates(by_time), _rates(by_rate)
     spread_t, spread_r = rt.max() / rt.min(), rr.max() / rr.min()
     assert spread_t > 1.5  # the time split leaves one team far slower at finding
-    assert spread_r < 0.9 * spread_t, (spread_t, spread_r)
+    # kept only when the teams' Σ POA × time (the expected time to detection of even rises,
+    # here from each sector's own zigzag timed) is not worse; else the time split is kept
+    cost_t = sum(s.poa * s.estimated_s for s in by_time)
+    cost_r = sum(s.poa * s.estimated_s for s in by_rate)
+    assert cost_r <= cost_t * 1.02, (cost_t, cost_r)
+    same = all(np.array_equal(a.zones.labels > 0, b.zones.labels > 0) for a, b in zip(by_time, by_rate))
+    if k == 2:  # here the rate split is taken, and evens the rates
+        assert not same
+    if not same:
+        assert spread_r < 0.9 * spread_t, (spread_t, spread_r)
     # not bought with a much later end
     mt = max(s.estimated_s for s in by_time)
     mr = max(s.estimated_s for s in by_rate)

@@ -96,16 +96,21 @@ class Allocation:
     def report(self, rows: list[dict], survey_s: float | None = None) -> dict:
         """``report.json`` ``allocation``'s figures of the budget: each zone's row of ``rows``
         (``label`` keyed) gets its ``spacing_m`` (None: not flown), ``planned_coverage``,
-        ``expected_pod`` and ``expected_pos``; returns the ``budget`` section."""
+        ``expected_pod`` and ``expected_pos`` (the row's ``poa`` times that POD); returns the
+        ``budget`` section (``lanes_s`` under ``budget_s`` when the budget is more than every
+        zone's lanes need: definite range never covers a zone twice)."""
         by = {z.label: z for z in self.zones}
+        expected = 0.0
         for row in rows:
             ze = by.get(row["label"])
             if ze is not None:
+                pos = float(row["poa"]) * ze.pod  # the row's POA: of the whole probability
+                expected += pos
                 row.update(
                     spacing_m=ze.spacing_m,
                     planned_coverage=ze.coverage,
                     expected_pod=ze.pod,
-                    expected_pos=ze.pos,
+                    expected_pos=pos,
                 )
         return {
             "budget_s": float(self.budget_s),
@@ -113,7 +118,7 @@ class Allocation:
             "effort_budget_s": float(self.effort_budget_s or self.budget_s),
             "lanes_s": None if self.lanes_s is None else float(self.lanes_s),
             "survey_s": None if survey_s is None else float(survey_s),
-            "expected_pos": float(sum(z.pos for z in self.zones)),
+            "expected_pos": expected,
         }
 
 

@@ -8,13 +8,19 @@ estimated time, ``p`` its probability, ``P`` all of it, ``k`` teams): the least 
 makes the teams' probability per second (``p / T``) as equal as the chain allows. Runs longer
 than :data:`RATE_SLACK` over the time-balanced makespan are not allowed, so that the rate is
 not bought with a much later end.
+
+Even rates are not the operation's goal by themselves: on the demo with two teams they made
+its POS(t) slower (t50 1,711 → 2,251 s) while on the sorties-teams demo much faster (2,287 →
+729 s). The rate split is kept only when it does not raise :func:`expected_cost`, the sum over
+the teams of their POA times their time (each team's share of the expected time to detection
+when its POS rises evenly over its flight), which told the two apart.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["RATE_SLACK", "bin_mass", "rate_costs"]
+__all__ = ["RATE_SLACK", "bin_mass", "expected_cost", "rate_costs"]
 
 #: a rate-balanced sector may take this share longer than the time-balanced makespan
 RATE_SLACK = 0.15
@@ -56,3 +62,14 @@ def rate_costs(C: np.ndarray, mass: np.ndarray, k: int, cap_s: float) -> np.ndar
     with np.errstate(invalid="ignore"):
         R = np.where(np.isfinite(C) & (C <= cap_s), C / share[None], np.inf)
     return R
+
+
+def expected_cost(C: np.ndarray, mass: np.ndarray, cuts, teams) -> float:
+    """``Σ_r p_r T_r`` of the runs ``cuts[r] .. cuts[r + 1]`` flown by ``teams[r]`` (``C`` as
+    in :func:`rate_costs`, one cost matrix for interchangeable teams), seconds × probability."""
+    pm = np.concatenate([[0.0], np.cumsum(np.asarray(mass, float))])
+    out = 0.0
+    for r, t in enumerate(teams):
+        a, b = int(cuts[r]), int(cuts[r + 1])
+        out += float(pm[b] - pm[a]) * float(C[t if C.shape[0] > 1 else 0, a, b])
+    return out

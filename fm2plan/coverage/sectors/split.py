@@ -256,9 +256,10 @@ def split_sectors(
 def _rate_split(best, chains, split, model, slots, prob, k):
     """The split of least largest time per fair share of probability among the chains, its runs
     within :data:`~fm2plan.coverage.sectors.rate.RATE_SLACK` of the time-balanced makespan
-    ``best``'s; ``best`` (makespan first) when none is found. Same returns, the makespan and
+    ``best``'s; ``best`` (makespan first) when none is found or when it finds the target later
+    by :func:`~fm2plan.coverage.sectors.rate.expected_cost`. Same returns, the makespan and
     shortest time of the chosen runs."""
-    from fm2plan.coverage.sectors.rate import RATE_SLACK, bin_mass, rate_costs
+    from fm2plan.coverage.sectors.rate import RATE_SLACK, bin_mass, expected_cost, rate_costs
 
     cap = float(best[1][0]) * (1.0 + RATE_SLACK)
     found = None
@@ -271,13 +272,21 @@ def _rate_split(best, chains, split, model, slots, prob, k):
         return best
     ch, C, (worst, _, cuts, teams) = found
     times = [float(C[t if C.shape[0] > 1 else 0, cuts[r], cuts[r + 1]]) for r, t in enumerate(teams)]
+    mine = expected_cost(C, bin_mass(ch, slots, prob), cuts, teams)
+    bch, bres = best
+    theirs = expected_cost(cost_matrices(bch, model), bin_mass(bch, slots, prob), bres[2], bres[3])
     log.info(
-        "sectors: balanced on probability rate: largest time per fair share %.0f s "
-        "(time-balanced makespan %.0f s, now %.0f s)",
+        "sectors: balanced on probability rate: largest time per fair share %.0f s, makespan "
+        "%.0f s (time-balanced %.0f s), sum of POA x time %.4g s (time-balanced %.4g s)%s",
         worst,
-        best[1][0],
         max(times),
+        bres[0],
+        mine,
+        theirs,
+        "" if mine <= theirs else ": the time-balanced split kept",
     )
+    if mine > theirs:
+        return best
     return ch, (max(times), min(times), cuts, teams)
 
 
