@@ -11,9 +11,8 @@ not bought with a much later end.
 
 Even rates are not the operation's goal by themselves: on the demo with two teams they made
 its POS(t) slower (t50 1,711 → 2,251 s) while on the sorties-teams demo much faster (2,287 →
-729 s). The rate split is kept only when it does not raise :func:`expected_cost`, the sum over
-the teams of their POA times their time (each team's share of the expected time to detection
-when its POS rises evenly over its flight), which told the two apart.
+729 s). The rate split is kept only when it does not raise :func:`expected_cost`, the teams'
+expected times to detection summed, each team flying its densest bins first.
 """
 
 from __future__ import annotations
@@ -64,12 +63,34 @@ def rate_costs(C: np.ndarray, mass: np.ndarray, k: int, cap_s: float) -> np.ndar
     return R
 
 
-def expected_cost(C: np.ndarray, mass: np.ndarray, cuts, teams) -> float:
-    """``Σ_r p_r T_r`` of the runs ``cuts[r] .. cuts[r + 1]`` flown by ``teams[r]`` (``C`` as
-    in :func:`rate_costs`, one cost matrix for interchangeable teams), seconds × probability."""
-    pm = np.concatenate([[0.0], np.cumsum(np.asarray(mass, float))])
+def expected_cost(ch, model, C: np.ndarray, mass: np.ndarray, cuts, teams) -> float:
+    """The teams' expected time to detection, summed (seconds × probability), of the runs
+    ``cuts[r] .. cuts[r + 1]`` flown by ``teams[r]``, each flown densest bin first as the pos
+    pattern does: a bin of probability ``q`` is found half-way through it, after the transit
+    out and the denser bins, the time stretched to the run's estimate ``C`` (its sorties'
+    transits and swaps).
+
+    Parameters
+    ----------
+    ch : Chain
+    model : TeamTimeModel
+    C : ndarray, shape (sites, n + 1, n + 1)
+        As in :func:`rate_costs` (one matrix for interchangeable teams).
+    mass : ndarray, shape (n,)
+    cuts, teams : the partition's runs and the team of each.
+    """
+    v = float(model.cruise_mps)
+    tau = np.asarray(ch.length, float) / v + np.asarray(ch.count, float) * float(model.turn_s)
+    q = np.asarray(mass, float)
     out = 0.0
     for r, t in enumerate(teams):
         a, b = int(cuts[r]), int(cuts[r + 1])
-        out += float(pm[b] - pm[a]) * float(C[t if C.shape[0] > 1 else 0, a, b])
+        site = t if C.shape[0] > 1 else 0
+        run_q, run_t = q[a:b], tau[a:b]
+        transit = float(ch.d_in[site, a]) / v
+        flown = transit + float(run_t.sum())
+        stretch = float(C[site, a, b]) / flown if flown > 0 and np.isfinite(C[site, a, b]) else 1.0
+        order = np.argsort(-run_q / np.maximum(run_t, 1e-9), kind="stable")
+        before = np.concatenate([[0.0], np.cumsum(run_t[order])[:-1]])
+        out += float(np.sum(run_q[order] * stretch * (transit + before + 0.5 * run_t[order])))
     return out

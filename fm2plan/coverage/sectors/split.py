@@ -272,12 +272,14 @@ def _rate_split(best, chains, split, model, slots, prob, k):
         return best
     ch, C, (worst, _, cuts, teams) = found
     times = [float(C[t if C.shape[0] > 1 else 0, cuts[r], cuts[r + 1]]) for r, t in enumerate(teams)]
-    mine = expected_cost(C, bin_mass(ch, slots, prob), cuts, teams)
+    mine = expected_cost(ch, model, C, bin_mass(ch, slots, prob), cuts, teams)
     bch, bres = best
-    theirs = expected_cost(cost_matrices(bch, model), bin_mass(bch, slots, prob), bres[2], bres[3])
+    theirs = expected_cost(
+        bch, model, cost_matrices(bch, model), bin_mass(bch, slots, prob), bres[2], bres[3]
+    )
     log.info(
         "sectors: balanced on probability rate: largest time per fair share %.0f s, makespan "
-        "%.0f s (time-balanced %.0f s), sum of POA x time %.4g s (time-balanced %.4g s)%s",
+        "%.0f s (time-balanced %.0f s), expected time to detection %.4g s (time-balanced %.4g s)%s",
         worst,
         max(times),
         bres[0],
