@@ -91,3 +91,43 @@ def test_bin_mass_sums_to_the_zones_probability(lopsided):
     m = bin_mass(ch, slots, prob)
     assert m.sum() == pytest.approx(prob[zones.labels > 0].sum())
     assert (m >= 0).all() and m.max() > 3 * np.median(m)  # the heavy end
+
+
+def test_the_operations_report_gives_each_teams_rate_as_the_rows_show(tmp_path):
+    """``pattern: pos`` with two teams: the operation's ``search`` per team (η at four shares,
+    the time to half its final POS) and the spread of those times; each team's time to half
+    its POS agrees with the independent Monte-Carlo of its own CSV rows (tests/mc_pos.py)."""
+    import json
+
+    import yaml
+    from typer.testing import CliRunner
+
+    from fm2plan.cli import app
+    from tests.mc_pos import detection_times, draw_targets, swath_width_m
+    from tests.scenarios import make_scenario
+
+    path = make_scenario(tmp_path, 11, kind="ridged", vehicle="multirotor", shape="leader-only")
+    m = yaml.safe_load(path.read_text())
+    m["output"]["formats"] = ["geojson", "csv"]
+    m.setdefault("coverage", {})["pattern"] = "pos"
+    m["teams"] = {"count": 2}
+    path.write_text(yaml.safe_dump(m, sort_keys=False))
+    out = tmp_path / "out"
+    r = CliRunner().invoke(app, ["run", str(path), "--out", str(out), "-q", "--workers", "1"])
+    assert r.exit_code == 0, r.output
+    rep = json.loads((out / "report.json").read_text())
+    op = rep["search"]
+    assert set(op["eta"]) == {"25%", "50%", "75%", "100%"}
+    assert all(v is None or 0 < v <= 1.0 + 1e-6 for v in op["eta"].values())
+    targets = draw_targets(path, 8000, rep["crs"], seed=5)
+    w = swath_width_m(path)
+    halves = []
+    for k, team in enumerate(rep["teams"], start=1):
+        s = team["search"]
+        assert set(s["eta"]) == set(op["eta"]) and s["final_pos"] <= op["final_pos"] + 1e-9
+        first = detection_times(targets, out / f"team-{k}", w)
+        found = np.sort(first[np.isfinite(first)])
+        mc_half = float(found[len(found) // 2])  # half of what the team finds
+        assert s["t_half_s"] == pytest.approx(mc_half, rel=0.15, abs=0.03 * team["duration_s"])
+        halves.append(s["t_half_s"])
+    assert op["teams_t_half_spread"] == pytest.approx(max(halves) / min(halves))
