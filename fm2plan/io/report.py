@@ -628,6 +628,8 @@ def allocation_summary(
     *,
     pattern: str,
     spacing_m: float,
+    budget=None,
+    survey_s: float | None = None,
 ) -> dict:
     """``allocation``: where the search effort went, zone by zone.
 
@@ -644,6 +646,11 @@ def allocation_summary(
         ``coverage.pattern``.
     spacing_m : float, metres
         Spacing of the formation's lanes.
+    budget : fm2plan.coverage.budget.Allocation, optional
+        Stone's allocation of ``coverage.budget_s``: its per-zone figures and a ``budget``
+        section (:meth:`~fm2plan.coverage.budget.Allocation.report`).
+    survey_s : float, seconds, optional
+        The planned survey time: the route's lanes at cruise speed.
 
     Returns
     -------
@@ -693,7 +700,10 @@ def allocation_summary(
                 "pos": found,
             }
         )
-    return {"pattern": str(pattern), "lane_spacing_m": float(spacing_m), "zones": out}
+    rep = {"pattern": str(pattern), "lane_spacing_m": float(spacing_m), "zones": out}
+    if budget is not None:
+        rep["budget"] = budget.report(out, survey_s)
+    return rep
 
 
 def mission_report(
