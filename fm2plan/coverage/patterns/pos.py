@@ -139,7 +139,7 @@ def pos_route(
         the cells above each level (``()``: every zone flown whole). None: each cut of
         :data:`LEVEL_CHOICES` is planned and the route of least :func:`expected_detection_s`
         kept, the first cut unless another's is less by :data:`LEVEL_MARGIN` of it (within
-        that, the model's error: decisions.md).
+        that, the model's error: decisions.md); with ``zone_spacing``, :data:`LEVELS`.
 
     Returns
     -------
@@ -174,6 +174,10 @@ def pos_route(
         for lab, tr, w in zip(labels, trs, widths)
     ]
     args = (zones, labels, trs, spacing, prob, start, turnaround, forbidden, path_timer, int(start_lanes))
+    if levels is None and zone_spacing is not None:
+        # under a budget (coverage.budget_s) the allocation's lane times are the cut at LEVELS'
+        # (within 5 %); a deeper cut's strips would fly another length than the one allocated
+        levels = LEVELS
     if levels is not None:
         return _route_at(tuple(levels), *args)
     in_zones = np.where(zones.labels > 0, prob, 0.0)
