@@ -115,13 +115,21 @@ def transit_leg(xyz: np.ndarray, terrain, env: Envelope, transit, *, where: str 
     level = transit.profile(xyz, terrain, where=where)
     if transit.mode == "level":
         return level
-    options = [z.copy(), level, transit.band(xyz, terrain), transit.band(xyz, terrain, low=True)]
-    t = np.array(
-        [
-            formation_seconds(transit.formation_xyz(np.column_stack([xyz[:, :2], o]), terrain), env)
-            for o in options
-        ]
-    )
+
+    def timed(o):
+        return formation_seconds(transit.formation_xyz(np.column_stack([xyz[:, :2], o]), terrain), env)
+
+    options = [z.copy(), level, transit.band(xyz, terrain)]
+    t = [timed(o) for o in options]
+    # the lowest of the fastest legs is as fast as the fastest one for the leader: worth its LP
+    # only when that one is as fast as the best for the whole formation
+    if t[2] <= min(t) + max(1.0, TIE_SHARE * min(t)):
+        options.append(transit.band(xyz, terrain, low=True))
+        t.append(timed(options[-1]))
+    else:
+        options.append(options[2])
+        t.append(np.inf)
+    t = np.array(t)
     # the fastest, and among those as fast (within TIE_SHARE or a second) the lowest
     fast = t <= t.min() + max(1.0, TIE_SHARE * t.min())
     k = int(np.argmin(np.where(fast, [float(np.mean(o)) for o in options], np.inf)))
