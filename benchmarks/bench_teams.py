@@ -65,7 +65,9 @@ def measure(path: Path, k: int = 4, lane_spacing_m: float | None = None, repeats
     m = load_mission(path)
     m = dataclasses.replace(m, teams=tuple(TeamConfig(name=f"team-{i + 1}") for i in range(k)))
     if lane_spacing_m is not None:  # a heavier variant: narrower lanes (more work per team)
-        m = dataclasses.replace(m, coverage=dataclasses.replace(m.coverage, lane_spacing_m=float(lane_spacing_m)))
+        m = dataclasses.replace(
+            m, coverage=dataclasses.replace(m.coverage, lane_spacing_m=float(lane_spacing_m))
+        )
     inputs = pipeline.load_inputs(m)
     plan_teams(m, workers=1, inputs=inputs)  # warm-up: kernels compiled and cached
     runs: dict = {}
