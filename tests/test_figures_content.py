@@ -538,3 +538,22 @@ def _with(p: Planned, data: dict) -> Planned:
     q = Planned.__new__(Planned)
     q.__dict__.update(p.__dict__, data=data)
     return q
+
+
+def test_a_plan_in_sorties_does_not_draw_the_zigzags_unflown_links(sortie, mission_fig):
+    """The zigzag's links between zones are flown only by a plan in one flight; in sorties the
+    formation flies to and from its site instead (its tracks), so the map leaves them out."""
+    from fm2plan.core.model import TRANSIT
+
+    d = sortie.data
+    assert (np.asarray(d["zigzag"].kind)[:-1] == TRANSIT).any()  # the zigzag has links
+    assert int(np.max(d["formation"].tracks[0].sortie)) > 1  # the leader keeps its sorties
+    ax = mission_fig.axes[0]
+    assert _by_gid(ax, "zigzag") and not _by_gid(ax, "zigzag-link")
+    assert "transit" not in [t.get_text() for t in mission_fig.legends[0].get_texts()]
+    # the same zigzag without the sorties' tracks: its links drawn, dashed, on the zigzag's vertices
+    fig = maps.mission_figure(d["terrain"], d["prob"], d["zones"], d["zigzag"], None, title=d["title"])
+    (links,) = _by_gid(fig.axes[0], "zigzag-link")
+    xy = np.asarray(d["zigzag"].xy) / 1000.0
+    segs = np.stack([xy[:-1], xy[1:]], axis=1)[np.asarray(d["zigzag"].kind)[:-1] == TRANSIT]
+    assert np.allclose(np.asarray(links.get_segments()), segs)

@@ -42,19 +42,28 @@ def _km(v):
     return np.asarray(v, dtype=np.float64) / 1000.0
 
 
-def _plot_zigzag(ax, zigzag: Path2D) -> None:
-    """Transects solid, transits (kind TRANSIT at the segment's first vertex) dashed."""
+def _plot_zigzag(ax, zigzag: Path2D, *, links: bool = True) -> None:
+    """Transects solid, transits (kind TRANSIT at the segment's first vertex) dashed; without
+    ``links`` the transits are not drawn (a plan in sorties flies other ones: to and from its
+    site, drawn by the tracks)."""
     from matplotlib.collections import LineCollection
 
     xy = _km(zigzag.xy)
     segs = np.stack([xy[:-1], xy[1:]], axis=1)
     transit = np.asarray(zigzag.kind)[:-1] == TRANSIT
     if (~transit).any():
-        ax.add_collection(LineCollection(segs[~transit], colors="#ffbf00", linewidths=0.9, label="zigzag"))
-    if transit.any():
+        ax.add_collection(
+            LineCollection(segs[~transit], colors="#ffbf00", linewidths=0.9, label="zigzag", gid="zigzag")
+        )
+    if transit.any() and links:
         ax.add_collection(
             LineCollection(
-                segs[transit], colors="#ffbf00", linewidths=0.7, linestyles="dashed", label="transit"
+                segs[transit],
+                colors="#ffbf00",
+                linewidths=0.7,
+                linestyles="dashed",
+                label="transit",
+                gid="zigzag-link",
             )
         )
 
@@ -431,9 +440,11 @@ def mission_figure(
                     label="medial axis" if j == 0 else None,
                     zorder=3,
                 )
-    if zigzag is not None and len(zigzag.xy) >= 2:
-        _plot_zigzag(ax, zigzag)
     tracks: list[Any] = list(formation.tracks) if formation is not None else []
+    if zigzag is not None and len(zigzag.xy) >= 2:
+        sorties = [tr.sortie for tr in tracks if getattr(tr, "sortie", None) is not None]
+        several = bool(sorties) and int(np.max(sorties[0])) > 1
+        _plot_zigzag(ax, zigzag, links=not several)
     if not tracks and leader is not None:
         tracks = [leader]
     span = 1000.0 * max(extent[1] - extent[0], extent[3] - extent[2])
