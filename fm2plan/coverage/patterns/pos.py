@@ -54,7 +54,7 @@ from scipy.spatial import cKDTree
 
 from fm2plan.core.geometry import path_length
 from fm2plan.core.model import TRANSECT, TRANSIT, Path2D, Zones
-from fm2plan.coverage.patterns.zigzag import held_karp_sequence, join_route, zone_transects
+from fm2plan.coverage.patterns.zigzag import held_karp_sequence, join_route, route_inputs, zone_transects
 from fm2plan.errors import InputError
 
 log = logging.getLogger(__name__)
@@ -147,17 +147,7 @@ def pos_route(
         Tagged as :func:`~fm2plan.coverage.patterns.zigzag.zigzag` tags its path; a zone's
         pieces carry its label.
     """
-    spacing = float(lane_spacing_m)
-    if not (np.isfinite(spacing) and spacing > 0):
-        raise InputError("spacing must be > 0", "coverage.lane_spacing_m")
-    turnaround = float(turnaround_m)
-    if not (np.isfinite(turnaround) and turnaround >= 0):
-        raise InputError(f"must be a number >= 0, got {turnaround_m!r}", "coverage.turnaround_m")
-    start = None
-    if start_xy is not None:
-        start = np.asarray(start_xy, dtype=float).reshape(-1)
-        if start.shape != (2,) or not np.all(np.isfinite(start)):
-            raise InputError("start must be a finite (x, y) point", "coverage.start")
+    spacing, turnaround, start = route_inputs(lane_spacing_m, turnaround_m, start_xy)
     prob = np.asarray(prob, float)
     if prob.shape != zones.labels.shape:
         raise InputError(f"probability grid {prob.shape} is not the zones' {zones.labels.shape}", "prob")

@@ -27,7 +27,14 @@ from fm2plan.errors import InputError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["default_turnaround_m", "held_karp_sequence", "join_route", "zigzag", "zone_transects"]
+__all__ = [
+    "default_turnaround_m",
+    "held_karp_sequence",
+    "join_route",
+    "route_inputs",
+    "zigzag",
+    "zone_transects",
+]
 
 EXACT_MAX_ZONES = 8  # exact (Held–Karp) zone order up to this many zones, greedy + 2-opt beyond
 GAP_TOLERANCE = 1.25  # insert transects where neighbours are farther apart than this × spacing
@@ -80,6 +87,30 @@ def default_turnaround_m(*, tube_radius_m: float, lane_spacing_m: float, cell_m:
     if envelope is not None and envelope.fixed_wing:
         ta = max(ta, float(envelope.min_turn_radius_m(envelope.cruise_speed_mps)))
     return ta
+
+
+def route_inputs(lane_spacing_m, turnaround_m, start_xy) -> tuple[float, float, np.ndarray | None]:
+    """A route's lane spacing, turnaround and start checked (:func:`zigzag` and the ``pos``
+    pattern's :func:`~fm2plan.coverage.patterns.pos.pos_route`): floats and a finite (2,) point
+    or None.
+
+    Raises
+    ------
+    InputError
+        A spacing not > 0, a turnaround not >= 0, or a start that is not a finite point.
+    """
+    spacing = float(lane_spacing_m)
+    if not (np.isfinite(spacing) and spacing > 0):
+        raise InputError("spacing must be > 0", "coverage.lane_spacing_m")
+    turnaround = float(turnaround_m)
+    if not (np.isfinite(turnaround) and turnaround >= 0):
+        raise InputError(f"must be a number >= 0, got {turnaround_m!r}", "coverage.turnaround_m")
+    start = None
+    if start_xy is not None:
+        start = np.asarray(start_xy, dtype=float).reshape(-1)
+        if start.shape != (2,) or not np.all(np.isfinite(start)):
+            raise InputError("start must be a finite (x, y) point", "coverage.start")
+    return spacing, turnaround, start
 
 
 def zigzag(
@@ -170,17 +201,7 @@ def zigzag(
     ----------
     Paper §3.1 steps 4–6.
     """
-    spacing = float(lane_spacing_m)
-    if not (np.isfinite(spacing) and spacing > 0):
-        raise InputError("spacing must be > 0", "coverage.lane_spacing_m")
-    turnaround = float(turnaround_m)
-    if not (np.isfinite(turnaround) and turnaround >= 0):
-        raise InputError(f"must be a number >= 0, got {turnaround_m!r}", "coverage.turnaround_m")
-    start = None
-    if start_xy is not None:
-        start = np.asarray(start_xy, dtype=float).reshape(-1)
-        if start.shape != (2,) or not np.all(np.isfinite(start)):
-            raise InputError("start must be a finite (x, y) point", "coverage.start")
+    spacing, turnaround, start = route_inputs(lane_spacing_m, turnaround_m, start_xy)
 
     labels_used, trs = zone_transects(zones, spacing, turnaround_m=turnaround, forbidden=forbidden)
     ways = [_variants(tr) for tr in trs]
