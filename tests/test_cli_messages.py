@@ -132,6 +132,24 @@ def test_an_interrupted_run_says_nothing_was_written_and_leaves_no_folder(golden
 
 
 def test_an_interrupted_stage_command_says_its_file_was_not_created(golden_mission, tmp_path):
+    # the kernels compiled and cached first: a SIGINT while LLVM compiles meets LLVM's own
+    # handler, which kills the process (-2) without Python's (see the closing note of issue 25)
+    import subprocess
+    import sys
+
+    warm = golden_mission.parent / "warm.geojson"
+    cmd = [
+        sys.executable,
+        "-m",
+        "fm2plan",
+        "formation",
+        str(golden_mission),
+        "-q",
+        "--overwrite",
+        "-o",
+        str(warm),
+    ]
+    subprocess.run(cmd, check=True, capture_output=True)
     out = tmp_path / "formation.geojson"
     code, err = _interrupt_at(
         ["formation", str(golden_mission), "-o", str(out)], "[4/", tmp_path, clean=lambda: out.unlink(True)
