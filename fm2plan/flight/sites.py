@@ -17,7 +17,7 @@ import numpy as np
 from fm2plan.core.clearance import Clearance
 from fm2plan.core.model import Path2D
 from fm2plan.coverage.sensors import route_spacing_of
-from fm2plan.errors import InputError
+from fm2plan.errors import InfeasibleError, InputError
 from fm2plan.flight.takeoff_landing import Sites, runway_heading, runway_lengths
 from fm2plan.flight.transit import turn_width
 
@@ -112,11 +112,12 @@ def sortie_sites(mission, terrain, airspace, zigzag: Path2D, clearance: Clearanc
         min_separation_m=mission.formation.min_separation_m,
     )
 
-    def ok(pts):
-        # the run and the two lanes a U-turn may take beside it (:func:`turn_width`)
+    def clear(pts, sides) -> bool:
+        # the run and the lanes a U-turn may take beside it (:func:`turn_width`) on ``sides``
+        # (+1: left of the run's heading, -1: right)
         u = pts[-1] - pts[0]
         n = np.array([-u[1], u[0]]) / max(float(np.hypot(*u)), 1e-9)
-        pts = np.vstack([pts, pts + w * n, pts - w * n])
+        pts = np.vstack([pts, *(pts + s * w * n for s in sides)])
         if not bool(np.all(g.contains(pts[:, 0], pts[:, 1]))):
             return False
         if forbidden is None:
@@ -131,8 +132,24 @@ def sortie_sites(mission, terrain, airspace, zigzag: Path2D, clearance: Clearanc
             z = terrain.height_at(pts[:, 0], pts[:, 1])
             return float(np.max(np.abs(z - z[len(z) // 2])))
 
-    kw = dict(length_m=length, ok=ok, relief=relief, flat_m=FLAT_RUN_SHARE * mission.flight.height_agl_m)
+    kw = dict(length_m=length, relief=relief, flat_m=FLAT_RUN_SHARE * mission.flight.height_agl_m)
     centre = zigzag.xy.mean(axis=0)
-    u_l = runway_heading(launch, centre, **kw)
-    u_d = u_l if landing is launch else runway_heading(landing, centre, **kw)
-    return Sites(launch=launch, landing=landing, u_launch=u_l, u_landing=u_d)
+
+    def heading(site):
+        """The run's heading at ``site`` and the side its U-turns take (None: the target's)."""
+        try:
+            return runway_heading(site, centre, ok=lambda pts: clear(pts, (1, -1)), **kw), None
+        except InfeasibleError as both:
+            # a wide formation's lanes beside the run may not fit on both sides (a site by a
+            # no-fly zone): one clear side, which every U-turn at this site then takes
+            for s in (1, -1):
+                try:
+                    u = runway_heading(site, centre, ok=lambda pts, s=s: clear(pts, (s,)), **kw)
+                except InfeasibleError:
+                    continue
+                return u, s * np.array([-u[1], u[0]])
+            raise both
+
+    u_l, n_l = heading(launch)
+    u_d, n_d = (u_l, n_l) if landing is launch else heading(landing)
+    return Sites(launch=launch, landing=landing, u_launch=u_l, u_landing=u_d, n_launch=n_l, n_landing=n_d)

@@ -53,6 +53,9 @@ class Sites:
     landing: np.ndarray  # (2,)
     u_launch: np.ndarray  # (2,) unit
     u_landing: np.ndarray  # (2,) unit
+    # the side of the run every U-turn there takes, (2,) unit normal; None: the target's side
+    n_launch: np.ndarray | None = None
+    n_landing: np.ndarray | None = None
 
 
 def runway_heading(

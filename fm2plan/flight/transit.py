@@ -75,23 +75,26 @@ def _side(u: np.ndarray, d: np.ndarray) -> np.ndarray:
     return n if float(n @ d) >= 0 else -n
 
 
-def departure(start, u, stub, target, w) -> list[np.ndarray]:
+def departure(start, u, stub, target, w, side=None) -> list[np.ndarray]:
     """Vertices after ``start``: the stub's end, then, if ``target`` is behind it, a U-turn
-    onto the lane ``w`` to the target's side, flown back to abreast of the start."""
+    onto the lane ``w`` to the target's side (or to ``side``, a unit normal of ``u``, where
+    only that side is clear: :func:`fm2plan.flight.sites.sortie_sites`), flown back to abreast
+    of the start."""
     e = start + stub * u
     if float((target - e) @ u) >= 0.0:
         return [e]
-    n = _side(u, target - start)
+    n = _side(u, target - start) if side is None else np.asarray(side, float)
     return [e, e + w * n, start + w * n]
 
 
-def arrival(end, u, stub, source, w) -> list[np.ndarray]:
+def arrival(end, u, stub, source, w, side=None) -> list[np.ndarray]:
     """Vertices before ``end``: the approach's start, preceded, if ``source`` is ahead of it,
-    by the lane ``w`` to the source's side flown from abreast of the end back to it."""
+    by the lane ``w`` to the source's side (or to ``side``, as for :func:`departure`) flown
+    from abreast of the end back to it."""
     q = end - stub * u
     if float((source - q) @ u) <= 0.0:
         return [q]
-    n = _side(u, source - end)
+    n = _side(u, source - end) if side is None else np.asarray(side, float)
     return [end + w * n, q + w * n, q]
 
 

@@ -129,11 +129,12 @@ def plan_sorties(
     def plan(a: int, b: int, first: bool):
         site_from = sites.launch if first else sites.landing
         u_from = sites.u_launch if first else sites.u_landing
+        n_from = sites.n_launch if first else sites.n_landing
         site_to, u_to = sites.landing, sites.u_landing
         start = site_from + ends_gap * u_from
         end = site_to - ends_gap * u_to
-        out = route(np.vstack([start, *departure(start, u_from, stub, V[a], turn_w), V[a]]))
-        back_leg = route(np.vstack([V[b], *arrival(end, u_to, stub, V[b], turn_w), end]))
+        out = route(np.vstack([start, *departure(start, u_from, stub, V[a], turn_w, n_from), V[a]]))
+        back_leg = route(np.vstack([V[b], *arrival(end, u_to, stub, V[b], turn_w, sites.n_landing), end]))
         # three paths smoothed apart, so a transit crossing the survey's lanes keeps its whole
         # tube (where parts of one path come close the tube narrows); the survey piece is the
         # zigzag's own vertices
