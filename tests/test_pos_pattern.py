@@ -102,8 +102,11 @@ def test_the_formation_flies_its_lanes_abreast(tmp_path, shape, offsets, abreast
     assert route_spacing_of(paper) == w
     if shape in ("line", "leader-only", "custom"):
         assert pos.offsets == paper.offsets
-    else:  # back and up offsets are the shape's own
-        assert [(o[0], o[2]) for o in pos.offsets] == [(o[0], o[2]) for o in paper.offsets]
+    else:  # back offsets are the shape's own; every UAV at the flight height (its lane's width)
+        assert [o[0] for o in pos.offsets] == [o[0] for o in paper.offsets]
+        assert all(o[2] == 0.0 for o in pos.offsets)
+        if shape == "pyramid":  # the paper's pyramid flies its followers below the leader
+            assert all(o[2] < 0.0 for o in paper.offsets)
 
 
 # ------------------------------------------------------------------------------- the lanes tile

@@ -1041,7 +1041,8 @@ class Mission:
     def offsets(self) -> tuple[tuple[float, float, float], ...]:
         """Follower offsets [back, right, up] in the leader's frame, metres; under
         ``coverage.pattern: pos`` a multirotor triangle's and pyramid's followers fly abreast at
-        whole lane widths (:func:`fm2plan.mission.sensing.abreast_offsets`). A fixed-wing keeps
+        whole lane widths, at the flight height (below a surface leader at their depths:
+        :func:`fm2plan.mission.sensing.abreast_offsets`). A fixed-wing keeps
         its shape: followers a lane or more to the side of its U-turns between neighbouring
         lanes would fly below its minimum speed on the inside of the turn."""
         f = self.formation
@@ -1053,7 +1054,7 @@ class Mission:
         if self.coverage.pattern == "pos" and f.shape in ("triangle", "pyramid") and not self.fixed_wing:
             from fm2plan.mission.sensing import abreast_offsets, lane_spacing_of
 
-            return abreast_offsets(f.shape, s, lane_spacing_of(self))
+            return abreast_offsets(f.shape, s, lane_spacing_of(self), level=not self.maritime)
         if f.shape == "line":
             return ((s, 0.0, 0.0), (2 * s, 0.0, 0.0))
         if f.shape == "triangle":

@@ -83,10 +83,18 @@ def lane_spacing_of(mission) -> float:
     return DEFAULT_LANE_SPACING_M
 
 
-def abreast_offsets(shape: str, spacing_m: float, lane_m: float) -> tuple[tuple[float, float, float], ...]:
-    """The built-in shapes' followers under ``coverage.pattern: pos``: their ``back`` and ``up``
-    kept, their ``right`` offset moved to a whole number of lane widths, so that every UAV flies
-    its own lane of the formation's sweep.
+def abreast_offsets(
+    shape: str, spacing_m: float, lane_m: float, *, level: bool = True
+) -> tuple[tuple[float, float, float], ...]:
+    """The built-in shapes' followers under ``coverage.pattern: pos``: their ``back`` kept, their
+    ``right`` offset moved to a whole number of lane widths, so that every UAV flies its own lane
+    of the formation's sweep, and (``level``) all of them at the flight height: each UAV's lane
+    is as wide as the spacing assumes only at that height over its ground (a camera's footprint
+    shrinks with its height), and a pyramid's followers flown ``spacing_m / 2`` below the leader
+    would sit at the minimum height over rough ground, where the shape collapses (rugged
+    mountain missions: the pyramid at 0.30 of its shape 99 % of the time, a final POS of 0.58
+    against 0.89 level). ``level`` False (a surface leader: the pyramid's ``up`` offsets are its
+    submarines' depths) keeps the ``up`` offsets.
 
     Parameters
     ----------
@@ -97,6 +105,8 @@ def abreast_offsets(shape: str, spacing_m: float, lane_m: float) -> tuple[tuple[
         ``formation.spacing_m`` (the ``back`` and ``up`` offsets).
     lane_m : float, metres
         One UAV's lane width (:func:`lane_spacing_of`).
+    level : bool
+        The followers' ``up`` offsets 0 (aerial formations), else the shape's.
 
     Returns
     -------
@@ -109,7 +119,8 @@ def abreast_offsets(shape: str, spacing_m: float, lane_m: float) -> tuple[tuple[
         return ((back, -w, 0.0), (back, w, 0.0))
     if shape == "pyramid":
         h = s / 2
-        return ((h, -w, -h), (h, w, -h), (s + h, -2 * w, -h), (s + h, 2 * w, -h))
+        u = 0.0 if level else -h
+        return ((h, -w, u), (h, w, u), (s + h, -2 * w, u), (s + h, 2 * w, u))
     return ()
 
 
