@@ -49,6 +49,7 @@ from fm2plan.flight.formation.safety import admissible_all, sample_bounds
 __all__ = [
     "CLOSE_IN_STEPS",
     "DUBINS_MARGIN",
+    "LOOP_EXCESS",
     "SLOPE_MARGIN",
     "TURN_MARGIN",
     "anchors",
@@ -105,7 +106,7 @@ def fixed_wing_track(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
     s = arc_length(pts)
     dense = points_at(pts, np.linspace(0.0, s[-1], max(2, math.ceil(s[-1] / cfg.h) + 1)), s)
     agl_d = dense[:, 2] - terrain.height_at(dense[:, 0], dense[:, 1])
-    runs = anchors(dense[:, :2], 0.5 / radius, cfg.h)
+    runs = _reachable(anchors(dense[:, :2], 0.5 / radius, cfg.h), dense, radius, terrain, cfg)
     if runs:
         parts, agls = [], []
         for k, (i0, i1) in enumerate(runs):
@@ -135,6 +136,68 @@ def fixed_wing_track(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
     xy, idx = xy[:k], idx[:k]
     z = terrain.height_at(xy[:, 0], xy[:, 1]) + np.maximum(agl_p[idx], cfg.z_floor)
     return np.column_stack([xy, z])
+
+
+#: A Dubins join that turns this much more than the path it replaces (radians) loops around
+#: (:func:`_reachable`); the tightest lane-to-lane bulb turn (two lanes on one line) turns 4π/3
+#: more than the U-turn's π.
+LOOP_EXCESS = 1.4 * math.pi
+
+
+def _turning(word: str, lengths, radius: float) -> float:
+    """The total turning (radians) of a Dubins word of piece ``lengths`` (metres)."""
+    return sum(abs(float(v)) for c, v in zip(word, lengths) if c != "S") / radius
+
+
+def _reachable(runs, dense: np.ndarray, radius: float, terrain: Terrain, cfg) -> list[tuple[int, int]]:
+    """The anchors :func:`fixed_wing_track` joins: ``runs`` without an anchor shorter than
+    ``2 radius`` that the join from the anchor before reaches only by looping around (a Dubins
+    join turning :data:`LOOP_EXCESS` more than the path between them) over a forbidden cell or
+    off the grid.
+
+    Such an anchor is the short straight piece of a link between two lanes less than ``2
+    radius`` apart (a U-turn whose two corners the smoothing rounded apart), which a fixed-wing
+    cannot enter by a quarter turn at its first corner: the join circles once more, hundreds
+    of metres beyond the lane's end, and where that circle crosses a no-fly zone (a cliff the
+    band cuts out) no UAV may fly it. The lane before is then joined to the anchor after it by
+    one bulb turn, as any U-turn narrower than ``2 radius`` is. A loop that stays clear is
+    kept (it is flyable; the plans that have one are unchanged). The first and last anchors
+    are kept."""
+    from fm2plan.numerics import dubins
+
+    if len(runs) < 3:
+        return list(runs)
+    kept = [runs[0]]
+    for k in range(1, len(runs)):
+        i0, i1 = runs[k]
+        if k < len(runs) - 1 and (i1 - i0) * cfg.h < 2.0 * radius:
+            a, b = pose(dense, kept[-1][1], -1), pose(dense, i0, +1)
+            word, lengths = dubins.shortest(a, b, radius)
+            net = abs(math.remainder(b[2] - a[2], 2.0 * math.pi))
+            if _turning(word, lengths, radius) - net >= LOOP_EXCESS and _off_limits(
+                dubins.sample(a, word, lengths, radius, cfg.h)[:, :2], terrain, cfg
+            ):
+                log.info(
+                    "formation: fixed-wing: the short straight at (%.0f, %.0f) m is flown through "
+                    "by one bulb turn (the join to it loops over a no-fly cell)",
+                    dense[i0, 0],
+                    dense[i0, 1],
+                )
+                continue
+        kept.append(runs[k])
+    return kept
+
+
+def _off_limits(xy: np.ndarray, terrain: Terrain, cfg) -> bool:
+    """Whether points (n, 2) leave the grid or lie in a forbidden cell (``cfg.forbidden``)."""
+    g = terrain.grid
+    if not np.all(g.contains(xy[:, 0], xy[:, 1])):
+        return True
+    if cfg.forbidden is None:
+        return False
+    from fm2plan.flight.formation.safety import in_forbidden
+
+    return bool(in_forbidden(xy, terrain, cfg).any())
 
 
 def anchors(xy: np.ndarray, kappa_ok: float, h: float) -> list[tuple[int, int]]:

@@ -24,6 +24,7 @@ __all__ = [
     "admissible_all",
     "choose_move",
     "enforce",
+    "give_way",
     "in_forbidden",
     "obstacle_at",
     "sample_bounds",
@@ -111,15 +112,87 @@ def enforce(start: np.ndarray, lead: np.ndarray, planned: np.ndarray, terrain, c
     prev = start[1:].copy()
     prev_lead = start[0]
     for k in range(n):
-        for i in range(m):
-            # the leader and the followers already moved at sample k (their actual moves), the
-            # later followers holding where they are (so that holding stays admissible for them)
-            frm = np.vstack([prev_lead[None], prev[:i], prev[i + 1 :]])
-            to = np.vstack([lead[k][None], out[:i, k], prev[i + 1 :]])
-            out[i, k] = choose_move(prev[i], planned[i, k], frm, to, terrain, cfg)
+        out[:, k] = _sample_moves(prev, prev_lead, lead[k], planned[:, k], terrain, cfg)
         prev = out[:, k].copy()
         prev_lead = lead[k]
     return out
+
+
+def _sample_moves(prev, prev_lead, lead_k, target, terrain, cfg) -> np.ndarray:
+    """The followers' moves from ``prev`` (m, 3) toward ``target`` (m, 3) for one sample, the
+    leader moving ``prev_lead -> lead_k``.
+
+    Each follower in turn takes :func:`choose_move` against the leader's and the earlier
+    followers' actual moves, the later followers holding where they are (so that holding stays
+    admissible for them). Where a follower has no move so, another one first *gives way*
+    (:func:`give_way`: its admissible step farthest from the follower with no move), then the
+    others move in their order: a follower pressed by the leader against the one behind it (the
+    leader flying back through its line, in a hairpin) has no move while that one holds. Only a
+    sample with no move in the first pass is replanned, so a formation that plans without it
+    is unchanged.
+    """
+    m = prev.shape[0]
+    try:
+        return _in_turn(prev, prev_lead, lead_k, target, range(m), None, terrain, cfg)
+    except _NoMove as e:
+        stuck, error = e.follower, e.error
+    others = [j for j in range(m) if j != stuck]
+    others.sort(key=lambda j: float(np.linalg.norm(prev[j] - prev[stuck])))
+    for j in others:
+        try:
+            return _in_turn(prev, prev_lead, lead_k, target, range(m), (j, prev[stuck]), terrain, cfg)
+        except _NoMove:
+            continue
+    raise error
+
+
+class _NoMove(Exception):
+    """Follower ``follower`` has no admissible move (:func:`_in_turn`)."""
+
+    def __init__(self, follower: int, error: InfeasibleError):
+        super().__init__(str(error))
+        self.follower, self.error = follower, error
+
+
+def _in_turn(prev, prev_lead, lead_k, target, order, first, terrain, cfg) -> np.ndarray:
+    """One sample's moves (:func:`_sample_moves`): ``first = (j, point)``: follower ``j`` moves
+    first, giving way to ``point`` (:func:`give_way`), then the others in ``order``."""
+    m = prev.shape[0]
+    out = prev.copy()
+    moved = np.zeros(m, bool)
+    seq = list(order)
+    if first is not None:
+        seq.remove(first[0])
+        seq.insert(0, first[0])
+    for i in seq:
+        rest = np.flatnonzero(np.arange(m) != i)
+        frm = np.vstack([prev_lead[None], prev[rest]])
+        to = np.vstack([lead_k[None], np.where(moved[rest, None], out[rest], prev[rest])])
+        try:
+            if first is not None and i == first[0]:
+                out[i] = give_way(prev[i], first[1], frm, to, terrain, cfg)
+            else:
+                out[i] = choose_move(prev[i], target[i], frm, to, terrain, cfg)
+        except InfeasibleError as e:
+            raise _NoMove(i, e) from None
+        moved[i] = True
+    return out
+
+
+def give_way(prev, away, frm, to, terrain, cfg) -> np.ndarray:
+    """Of holding and the 26 escape steps (:data:`ESCAPE`, one reach long), the admissible move
+    of one follower farthest from ``away`` (the UAVs moving ``frm -> to``); InfeasibleError if
+    none is admissible."""
+    rest = np.vstack([prev[None], prev[None] + cfg.reach * ESCAPE])
+    ok = admissible(rest, prev, frm, to, terrain, cfg)
+    if not ok.any():
+        raise InfeasibleError(
+            f"a follower near ({prev[0]:.0f}, {prev[1]:.0f}, {prev[2]:.0f}) m "
+            "has no move keeping min_separation_m and min_agl_m",
+            "formation",
+        )
+    good = rest[ok]
+    return good[np.argmax(((good - away) ** 2).sum(axis=1))]
 
 
 def admissible_all(allp: np.ndarray, terrain, cfg) -> bool:
