@@ -209,8 +209,10 @@ def test_a_fixed_wing_line_under_pos_turns_clear_of_the_cliffs(tmp_path):
     lanes 150 m apart the other way round from the paper's zigzag; the straight middle of the
     link, shorter than the turn's diameter, was joined from the lane by a Dubins loop of about
     700 m out over the cliffs the band forbids, and the plan was refused ("two UAVs come 77.4 m
-    apart in the turns", min_separation_m 30). Now the lane is joined to the next by one bulb
-    turn there: the plan keeps the band, the separation and the height on every row."""
+    apart in the turns", min_separation_m 30). A fixed-wing's zones are now flown whole under
+    pos (as the paper's lanes), and a loop over a no-fly cell is one bulb turn
+    (:func:`test_a_fixed_wing_u_turn_by_a_no_fly_zone_is_one_bulb_turn`): the plan keeps the
+    band, the separation and the height on every row."""
     from tests.mountains import make_mountain
 
     mission = make_mountain(
@@ -221,3 +223,102 @@ def test_a_fixed_wing_line_under_pos_turns_clear_of_the_cliffs(tmp_path):
     r = _run(mission, out)
     assert r.exit_code == 0, r.output
     _judge(mission, out)
+
+
+def _rounded(pts: np.ndarray, r: float, step: float = 5.0) -> np.ndarray:
+    """The polyline ``pts`` with each corner rounded (a quadratic Bézier from ``r`` before the
+    corner to ``r`` after it, as the smooth stage rounds them), resampled every ``step``."""
+    out = [pts[0]]
+    for a, b, c in zip(pts[:-2], pts[1:-1], pts[2:]):
+        p = b + r * (a - b) / np.linalg.norm(a - b)
+        q = b + r * (c - b) / np.linalg.norm(c - b)
+        t = np.linspace(0.0, 1.0, 12)[:, None]
+        out += list((1 - t) ** 2 * p + 2 * (1 - t) * t * b + t**2 * q)
+    out.append(pts[-1])
+    out = np.array(out)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(out, axis=0), axis=1))])
+    u = np.linspace(0.0, s[-1], int(s[-1] / step) + 1)
+    return np.column_stack([np.interp(u, s, out[:, 0]), np.interp(u, s, out[:, 1])])
+
+
+def test_a_fixed_wing_u_turn_by_a_no_fly_zone_is_one_bulb_turn():
+    """Two lanes 150 m apart ending 60 m short of a no-fly zone, joined by a 150 m link whose
+    corners are rounded: the link's straight middle, shorter than the fixed-wing's turn
+    diameter, was joined from each lane by a Dubins loop reaching 110 m beyond the lanes' ends,
+    into the no-fly zone, and the plan was refused (the message blamed the separation). Now
+    the lanes are joined by one bulb turn: every sample of every UAV keeps off the zone, the
+    separation holds over every segment and the fixed-wing never flies below its minimum
+    speed."""
+    from fm2plan.core.clearance import Clearance
+    from fm2plan.core.envelope import Envelope
+    from fm2plan.core.model import Grid, Path3D
+    from fm2plan.core.terrain import Terrain
+    from fm2plan.flight.formation import formation
+
+    H = np.zeros((260, 160))
+    terrain = Terrain.from_array(H, Grid("EPSG:32619", 0.0, 0.0, 10.0, H.shape[0], H.shape[1]))
+    xy = _rounded(np.array([[2200.0, 1050.0], [900.0, 1050.0], [900.0, 900.0], [2200.0, 900.0]]), 45.0)
+    no_fly = np.zeros(H.shape, bool)
+    no_fly[:84, :] = True  # x < 840 m: 60 m beyond the lanes' ends at x = 900 m
+    env = Envelope(
+        vehicle="fixed-wing",
+        max_speed_mps=16.0,
+        cruise_speed_mps=14.0,
+        max_climb_mps=5.0,
+        max_descent_mps=5.0,
+        max_accel_mps2=2.5,
+        min_speed_mps=10.5,
+        max_bank_deg=30.0,
+    )
+    xyz = np.column_stack([xy, np.full(len(xy), 60.0)])
+    f = formation(
+        Path3D(xyz=xyz, agl=np.full(len(xy), 60.0), ideal=xyz.copy()),
+        terrain,
+        offsets=((100.0, 0.0, 0.0),),
+        envelope=env,
+        min_separation_m=40.0,
+        height_agl_m=60.0,
+        cycle_s=4.0,
+        window_m=None,
+        cell_z_m=10.0,
+        saturation_m=30.0,
+        clearance=Clearance(min_agl_m=30.0, no_fly_flight=no_fly),
+    )
+    P = np.stack([tr.xyz for tr in f.tracks])
+    assert P[..., 0].min() >= 840.0 + 5.0  # off the no-fly cells (their centres from 845 m)
+    d = P[0] - P[1]
+    assert min_distance_linear(d[:-1], d[1:]).min() >= 40.0 - 1e-6
+    for tr in f.tracks:
+        v = np.linalg.norm(np.diff(tr.xyz, axis=0), axis=1) / np.diff(tr.t)
+        assert v.min() >= env.min_speed_mps * (1.0 - 1e-6)
+    # the turn is flown: both lanes' ends are reached (within the turn's rounding)
+    assert P[0, :, 0].min() < 900.0
+
+
+@pytest.mark.slow
+def test_fixed_wing_sorties_under_pos_from_a_site_beyond_cliffs_plan(tmp_path):
+    """A fixed-wing line launched 6 km from canyon zones under a 150 m ceiling, under pos: the
+    zones' lanes cut at density levels ended at a cut beside the band's cliffs, where a bulb
+    turn over a cliff broke the ceiling; the place cut out then severed the site's piece, and
+    the mission was refused ("no search zone can be reached"). A fixed-wing's zones are flown
+    whole (its turns need the lanes' turnaround), in the pos order: it plans, every sortie
+    within the battery, the band, the separation and the height on every row."""
+    from tests.mountains import make_mountain
+
+    mission = make_mountain(
+        tmp_path / "m",
+        5,
+        kind="canyon",
+        vehicle="fixed-wing",
+        shape="line",
+        request="150",
+        launch_km=6.0,
+        endurance_s=2400.0,
+    )
+    m = _set_pos(mission)
+    out = tmp_path / "out"
+    r = _run(mission, out)
+    assert r.exit_code == 0, r.output
+    rep = _judge(mission, out)
+    budget = float(m["flight"]["endurance_s"]) * (1.0 - float(m["flight"].get("reserve", 0.2)))
+    assert max(x["airborne_s"] for x in rep["sorties"]) <= budget + 1e-3

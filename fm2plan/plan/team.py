@@ -534,8 +534,16 @@ def zigzag_stage(
     if mission.envelope.fixed_wing:
         # a fixed-wing turns back onto the link from a zone's last lane to the lanes before its
         # first one at its full turn radius, which the time model (stops at vertices) does not
-        # see: on a mountain mission it made the time to POS 0.5 7 % later; the four ways only
-        route = replace(route, start_lanes=0)
+        # see: on a mountain mission it made the time to POS 0.5 7 % later; the four ways only.
+        # And its zones flown whole (no density levels): its turns are Dubins joins of its turn
+        # radius between lanes that end beyond the zone by at least that radius, a bulb where
+        # two lanes are closer than its diameter; the pieces' cut lanes end inside the zone and
+        # their links and strips' passes turn onto lanes of the same line or at a cut within a
+        # turn radius of the band's cliffs, which it cannot fly there (on a canyon under a 150 m
+        # ceiling from a site 6 km away, a bulb turn over a cliff cut the site's piece off and
+        # the mission was refused). Its shape keeps one lane, so the pos order of the zones and
+        # of their ways is what pos changes for it.
+        route = replace(route, start_lanes=0, levels=())
     if mission.coverage.budget_s is not None:
         from fm2plan.coverage.budget import mission_allocation
 

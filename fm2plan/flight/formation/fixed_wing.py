@@ -152,8 +152,7 @@ def _turning(word: str, lengths, radius: float) -> float:
 def _reachable(runs, dense: np.ndarray, radius: float, terrain: Terrain, cfg) -> list[tuple[int, int]]:
     """The anchors :func:`fixed_wing_track` joins: ``runs`` without an anchor shorter than
     ``2 radius`` that the join from the anchor before reaches only by looping around (a Dubins
-    join turning :data:`LOOP_EXCESS` more than the path between them) over a forbidden cell or
-    off the grid.
+    join turning :data:`LOOP_EXCESS` more than the path between them) over a forbidden cell.
 
     Such an anchor is the short straight piece of a link between two lanes less than ``2
     radius`` apart (a U-turn whose two corners the smoothing rounded apart), which a fixed-wing
@@ -189,10 +188,9 @@ def _reachable(runs, dense: np.ndarray, radius: float, terrain: Terrain, cfg) ->
 
 
 def _off_limits(xy: np.ndarray, terrain: Terrain, cfg) -> bool:
-    """Whether points (n, 2) leave the grid or lie in a forbidden cell (``cfg.forbidden``)."""
-    g = terrain.grid
-    if not np.all(g.contains(xy[:, 0], xy[:, 1])):
-        return True
+    """Whether any of the points (n, 2) lies in a forbidden cell (``cfg.forbidden``: the no-fly
+    zones and the band's cliffs), where no UAV may fly: a track through one is refused, so
+    avoiding it changes no plan that was made."""
     if cfg.forbidden is None:
         return False
     from fm2plan.flight.formation.safety import in_forbidden
