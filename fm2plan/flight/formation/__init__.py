@@ -238,8 +238,12 @@ def formation(
        samples are replayed one by one; each follower in turn takes the first admissible move
        (against the leader's and the earlier followers' actual moves and the later followers
        holding) of: the planned point (shortened to the reach), the same point climbed to
-       ``min_agl_m``, or, of holding and 26 escape steps, the one nearest the planned point. No
-       admissible move raises InfeasibleError.
+       ``min_agl_m``, or, of holding and 26 escape steps, the one nearest the planned point.
+       Where a follower has none (pressed by the leader, flying back along its own track in a
+       hairpin, against the follower behind it, which holds), the sample is replayed with another
+       follower moving first to give way (of holding and the escape steps, the admissible one
+       farthest from it; :func:`~fm2plan.flight.formation.safety.give_way`). No admissible move
+       then raises InfeasibleError.
     7. Timing: :func:`fm2plan.numerics.timing.time_optimal` over every UAV's samples, with the leader's
        clearance cap (``LEADER_W_FLOOR``); a multirotor starts and ends at rest.
 

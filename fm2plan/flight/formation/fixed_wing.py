@@ -86,7 +86,10 @@ def fixed_wing_track(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
     2. Consecutive anchors are joined by the shortest Dubins path of radius ``R``
        (:mod:`fm2plan.numerics.dubins`) from the end pose of one to the start pose of the next: a lane-end
        U-turn narrower than ``2 R`` becomes a bulb turn that enters the next lane on its line,
-       outside the zone when the turnaround leaves room for it.
+       outside the zone when the turnaround leaves room for it. An anchor shorter than ``2 R``
+       that the join to it reaches only by a loop over a forbidden cell (the straight middle of
+       such a U-turn's link) is flown through by one join from the anchor before to the one
+       after (:func:`_reachable`).
     3. Curvature-limited pure pursuit (:func:`fm2plan._kernels.pursuit.pursue`) of that path with a
        short look-ahead and a rate limit on the curvature, so the curvature is continuous.
     Each point keeps the height over the surface of the path where it comes from (interpolated
