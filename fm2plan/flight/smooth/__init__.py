@@ -41,7 +41,10 @@ smoothed path on the transects (each checked on random missions by
   the path comes closer (converging lanes of a curved zone, a transit passing or crossing a zone, a
   ring's seam: :func:`~fm2plan.flight.smooth.lift.local_radius`); where two parts are so close
   that their chains of voxels touch, a join puts them in different pieces. Without this the
-  geodesic jumps between touching parts and skips the lanes in between.
+  geodesic jumps between touching parts and skips the lanes in between. A piece whose tube so
+  narrowed is cut (the bare chain of voxels beside a contact, over a mast or a slope) is planned
+  again narrowed only for its own parts of the path: the others are in other pieces' tubes
+  (:meth:`~fm2plan.flight.smooth.lift.CloseParts.radius`).
 * *No sideways drift on the straights.* ``W`` is measured in the metric where the tube's ellipsoids
   are balls (a tube flatter than wide has a flat-topped ``W``), the saturation is at least the
   radius (a smaller one flattens it too), and the residual drift of the geodesic off the line
@@ -90,11 +93,11 @@ from fm2plan.flight.smooth.checks import check_heights, check_params, check_path
 from fm2plan.flight.smooth.lift import (
     CONTACT_CELLS,
     DENSIFY_CELLS,
+    CloseParts,
     FootprintMax,
     densify,
     floor_under,
     lifted_only,
-    local_radius,
     over_obstacles,
     tube_radius,
 )
@@ -327,7 +330,8 @@ def smooth_with_info(
     )
 
     # the tube is narrowed where other parts of the path come close (no short-cut between them)
-    rad, contacts = local_radius(dense, s, r, cell)
+    near = CloseParts.of(dense, s, r, cell)
+    rad, contacts = near.radius(), near.contacts
     if len(contacts):
         log.info(
             "smooth: tube narrowed at %d of %d centre-line points; %d pairs of points of "
@@ -367,7 +371,7 @@ def smooth_with_info(
         centre,
         s,
         breaks,
-        rad,
+        near,
         terrain,
         hfoot,
         ext=ext,

@@ -22,6 +22,7 @@ log = logging.getLogger(__package__)  # the stage's logger, one name for all its
 __all__ = [
     "CONTACT_CELLS",
     "CORNER_DEG",
+    "CloseParts",
     "DENSIFY_CELLS",
     "MAX_RADIUS_FRACTION",
     "WALL_CELLS",
@@ -126,34 +127,96 @@ def local_radius(pts: np.ndarray, s: np.ndarray, r: float, cell: float) -> tuple
         :func:`tube_radius` keeps two parallel lanes apart, wherever they come close: converging
         lanes of a curved zone, a transit passing a zone, a ring's seam. ``K`` is the arc length
         within which a 90° corner's two legs stay within ``2r + 1.1 cell`` of each other, so a
-        corner alone never narrows the tube (an acute one does, near its vertex).
+        corner alone never narrows the tube (an acute one does, near its vertex). This is the
+        radius of one tube around the whole path (:meth:`CloseParts.radius`; a piece whose tube
+        it cuts is narrowed for the parts of the path in the piece only).
     contacts : (m, 2) intp
         Pairs ``(i, j)``, ``i < j``, of such other parts closer than 3.1 cells: their chains of
         path voxels alone touch, so no radius keeps them apart; they must be planned in
         different pieces (:func:`piece_breaks`).
     """
-    from scipy.spatial import cKDTree
+    near = CloseParts.of(pts, s, r, cell)
+    return near.radius(), near.contacts
 
-    n = len(pts)
-    radius = np.full(n, float(r))
-    reach = 2.0 * r + WALL_CELLS * cell
-    near_arc = math.sqrt(2.0) * reach
-    none = np.zeros((0, 2), np.intp)
-    if n < 2 or reach <= 0:
-        return radius, none
-    pairs = cKDTree(pts).query_pairs(reach * (1.0 - 1e-9), output_type="ndarray")
-    if not len(pairs):
-        return radius, none
-    pairs = pairs[np.abs(s[pairs[:, 0]] - s[pairs[:, 1]]) > near_arc]
-    if not len(pairs):
-        return radius, none
-    d = np.hypot(*(pts[pairs[:, 0]] - pts[pairs[:, 1]]).T)
-    clear = np.full(n, np.inf)
-    np.minimum.at(clear, pairs[:, 0], d)
-    np.minimum.at(clear, pairs[:, 1], d)
-    radius = np.minimum(radius, np.maximum(0.5 * (clear - WALL_CELLS * cell), 0.0))
-    contacts = np.sort(pairs[d < CONTACT_CELLS * cell], axis=1)
-    return radius, contacts
+
+class CloseParts:
+    """The pairs of points of different parts of a centre line that come close, and the tube
+    radius they leave (:func:`local_radius`), for the whole line or the part of it one piece's
+    tube is made of.
+
+    Attributes
+    ----------
+    n : int
+        Points of the centre line.
+    r, cell : float, metres
+        The tube radius and the cell.
+    pairs : (m, 2) intp
+        Pairs ``(i, j)``, ``i < j``, of points more than ``√2 (2r + 1.1 cell)`` apart along the
+        path and less than ``2r + 1.1 cell`` apart.
+    dist : (m,) float64, metres
+        Their distances.
+    """
+
+    def __init__(self, n: int, r: float, cell: float, pairs: np.ndarray, dist: np.ndarray):
+        self.n, self.r, self.cell = int(n), float(r), float(cell)
+        self.pairs = pairs
+        self.dist = dist
+        self._whole: np.ndarray | None = None
+
+    @classmethod
+    def of(cls, pts: np.ndarray, s: np.ndarray, r: float, cell: float) -> CloseParts:
+        """The close parts of the centre line ``pts`` (n, 2) metres of arc length ``s``."""
+        from scipy.spatial import cKDTree
+
+        n = len(pts)
+        reach = 2.0 * r + WALL_CELLS * cell
+        pairs = np.zeros((0, 2), np.intp)
+        if n >= 2 and reach > 0:
+            found = cKDTree(pts).query_pairs(reach * (1.0 - 1e-9), output_type="ndarray")
+            if len(found):
+                pairs = np.sort(found, axis=1).astype(np.intp)
+                pairs = pairs[np.abs(s[pairs[:, 0]] - s[pairs[:, 1]]) > math.sqrt(2.0) * reach]
+        dist = np.hypot(*(pts[pairs[:, 0]] - pts[pairs[:, 1]]).T) if len(pairs) else np.zeros(0)
+        return cls(n, r, cell, pairs, dist)
+
+    @property
+    def contacts(self) -> np.ndarray:
+        """(m, 2) intp: the pairs closer than ``CONTACT_CELLS`` cells (chains that touch)."""
+        return self.pairs[self.dist < CONTACT_CELLS * self.cell]
+
+    def radius(self, lo: int = 0, hi: int | None = None, *, alone: bool = False) -> np.ndarray:
+        """Tube radius at points ``lo..hi-1``, (hi-lo,) metres.
+
+        Parameters
+        ----------
+        lo, hi : int
+            The points of one piece's tube (default: all).
+        alone : bool
+            False: the radius of one tube around the whole path (:func:`local_radius`), every
+            close part of the path narrowing it, in the piece or not. True: the radius of a tube
+            made of points ``lo..hi-1`` alone: only the pairs with both points in the range
+            narrow it; a part of the path outside it is planned in another piece, in a tube of
+            its own, and cannot be short-cut to (the narrowing it brings, down to the bare chain
+            of voxels next to a contact, is for nothing there: a mast or the ground beside that
+            chain cuts the tube).
+        """
+        hi = self.n if hi is None else int(hi)
+        if not alone:
+            if self._whole is None:
+                self._whole = self._narrowed(self.pairs, self.dist, self.n)
+            return self._whole[lo:hi].copy()
+        inside = np.all((self.pairs >= lo) & (self.pairs < hi), axis=1)
+        return self._narrowed(self.pairs[inside] - lo, self.dist[inside], hi - lo)
+
+    def _narrowed(self, pairs: np.ndarray, dist: np.ndarray, n: int) -> np.ndarray:
+        """``min(r, (c - 1.1 cell) / 2)`` at n points, ``c`` each one's least distance in ``pairs``."""
+        radius = np.full(n, self.r)
+        if not len(pairs):
+            return radius
+        clear = np.full(n, np.inf)
+        np.minimum.at(clear, pairs[:, 0], dist)
+        np.minimum.at(clear, pairs[:, 1], dist)
+        return np.minimum(radius, np.maximum(0.5 * (clear - WALL_CELLS * self.cell), 0.0))
 
 
 class FootprintMax:

@@ -23,7 +23,7 @@ import numpy as np
 from fm2plan.core.gridops import nearest
 from fm2plan.core.terrain import Terrain
 from fm2plan.errors import InfeasibleError
-from fm2plan.flight.smooth.lift import FootprintMax, column_point
+from fm2plan.flight.smooth.lift import CloseParts, FootprintMax, column_point
 from fm2plan.flight.smooth.tube import Region, holds, snap_free, tube_and_free, tube_region
 
 log = logging.getLogger(__package__)  # the stage's logger, one name for all its modules
@@ -48,7 +48,7 @@ def march_pieces(
     centre: np.ndarray,
     s: np.ndarray,
     breaks: list[int],
-    rad: np.ndarray,
+    near: CloseParts,
     terrain: Terrain,
     hfoot: FootprintMax,
     *,
@@ -66,9 +66,16 @@ def march_pieces(
     previous one ended (step 4 of :func:`fm2plan.flight.smooth.smooth`).
 
     Each piece is planned in the tube around ``centre[lo:hi]`` (its part of the centre line plus
-    ``ext`` on both sides, radii ``rad``) to a goal ``ext`` past its join and cut where it
-    crosses the plane through the join normal to the path (:func:`cut_at`); the start-independent
-    set-ups are made ahead in threads (:class:`SetupsAhead`).
+    ``ext`` on both sides, radii ``near.radius(lo, hi)``: narrowed wherever another part of the
+    path comes close, :meth:`~fm2plan.flight.smooth.lift.CloseParts.radius`) to a goal ``ext``
+    past its join and cut where it crosses the plane through the join normal to the path
+    (:func:`cut_at`); the start-independent set-ups are made ahead in threads
+    (:class:`SetupsAhead`). A piece whose tube that cuts (InfeasibleError) is planned again
+    narrowed only where two of its own points come close (``alone``): the other parts of the
+    path are in other pieces, in tubes of their own, and cannot be short-cut to, while their
+    narrowing can leave the bare chain of voxels next to a contact, which a mast or a slope
+    beside it cuts (a pos route's transit passing through the start of a lane flown over a
+    mast); the pieces that plan narrowed for the whole path keep their bytes.
 
     Returns
     -------
@@ -91,18 +98,33 @@ def march_pieces(
         gi = last if b == last else min(int(np.searchsorted(s, s[b] + ext)), last)
         lo = int(np.searchsorted(s, s[a] - ext, side="left"))
         hi = int(np.searchsorted(s, s[gi] + ext, side="right"))
-        jobs.append((b, lo, hi, column_point(centre[gi], terrain, hfoot, H, Hmin, rz, top)))
+        goal = column_point(centre[gi], terrain, hfoot, H, Hmin, rz, top)
+        jobs.append((b, lo, hi, goal, near.radius(lo, hi)))
     kw = dict(z0=z0, nz=nz, cz=cz, rz=rz, min_agl_m=Hmin, saturation_m=sat, ceiling_agl_m=top)
     with SetupsAhead(
         jobs,
-        lambda job: piece_setup(
-            centre[job[1] : job[2]], (job[3],), terrain, hfoot, r=rad[job[1] : job[2]], **kw
-        ),
+        lambda job: piece_setup(centre[job[1] : job[2]], (job[3],), terrain, hfoot, r=job[4], **kw),
     ) as ahead:
-        for k, (b, lo, hi, goal) in enumerate(jobs):
-            pts, reg, ntube = plan_piece(
-                centre[lo:hi], start, goal, terrain, hfoot, r=rad[lo:hi], setup=ahead.get(k), **kw
-            )
+        for k, (b, lo, hi, goal, rad) in enumerate(jobs):
+            setup = ahead.get(k)
+            try:
+                pts, reg, ntube = plan_piece(
+                    centre[lo:hi], start, goal, terrain, hfoot, r=rad, setup=setup, **kw
+                )
+            except InfeasibleError:
+                alone = near.radius(lo, hi, alone=True)
+                if np.array_equal(alone, rad):
+                    raise
+                # narrowed for parts of the path planned in other pieces, the tube was cut
+                # (a bare chain of voxels beside a mast or a slope): narrowed for its own only
+                log.info(
+                    "smooth: the piece from (%.0f, %.0f) m is narrowed only for its own parts of the path "
+                    "(%d points wider)",
+                    start[0],
+                    start[1],
+                    int((alone > rad).sum()),
+                )
+                pts, reg, ntube = plan_piece(centre[lo:hi], start, goal, terrain, hfoot, r=alone, **kw)
             if b != last:
                 pts = cut_at(pts, centre[b], centre[b + 1] - centre[b - 1], ext)
             regions.append(reg)
