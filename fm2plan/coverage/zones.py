@@ -35,6 +35,7 @@ def skeleton(
     density: float | None = None,
     forbidden: np.ndarray | None = None,
     unreachable: np.ndarray | None = None,
+    support: np.ndarray | None = None,
 ) -> Zones:
     """Search zones (density level set) and their medial axes.
 
@@ -56,6 +57,13 @@ def skeleton(
         Cells no legal route reaches (beyond cliffs higher than the band under the ceiling,
         :mod:`fm2plan.flight.band`): cut out like ``forbidden``; their share of the level set's
         probability is :attr:`Zones.unreachable_poa` (the cells in both count there).
+    support : ndarray, shape (nx, ny), bool, optional
+        Cells where the target can be: those of a probability raster that hold some of it. The
+        mixture's density is taken as zero on the others before anything else (the level, the
+        zones, their POA), so no zone covers ground where the input holds nothing: the ground a
+        posterior has emptied (searched by a definite-range sensor, ``fm2plan update``), which a
+        mixture fitted to it spreads over (its Gaussians cannot have holes), or land in a sea
+        search. None: every cell.
 
     Returns
     -------
@@ -72,8 +80,9 @@ def skeleton(
 
     Notes
     -----
-    1. Density ``f`` at the cell centres; cell masses ``m = f * cell²`` renormalised to sum 1 over
-       the grid (so ``mass`` is relative to the part of the mixture the grid holds).
+    1. Density ``f`` at the cell centres (zero off ``support``); cell masses ``m = f * cell²``
+       renormalised to sum 1 over the grid (so ``mass`` is relative to the part of the mixture
+       the grid holds).
     2. Level: ``density`` as given, or for ``mass`` the highest-density region — sort the cell
        masses in decreasing order, cumulate, and take the density of the first cell at which the
        cumulative mass reaches ``mass``.
@@ -113,6 +122,10 @@ def skeleton(
     f = mixture_grid(mixture, grid) / grid.cell_area  # density, computed by row blocks
     if not np.all(np.isfinite(f)):
         raise InputError("mixture density is not finite on the grid", "probability")
+    if support is not None:
+        if np.shape(support) != f.shape:
+            raise InputError(f"support mask shape {np.shape(support)} != grid {f.shape}", "probability")
+        f = np.where(np.asarray(support, dtype=bool), f, 0.0)
     m = f * grid.cell_area
     total = m.sum()
     if not total > 0:

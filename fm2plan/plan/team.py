@@ -368,16 +368,29 @@ def skeleton_stage(
     mission: Mission, inputs: Inputs, mixture: Mixture, *, clearance: Clearance | None = None
 ) -> Zones:
     """Mixture -> zones above the probability level and their medial axes (``clearance``: the
-    mission's, :func:`build_clearance`, built here when not given)."""
+    mission's, :func:`build_clearance`, built here when not given); under ``coverage.pattern:
+    pos`` only over the cells where a probability raster holds some (``support`` of
+    :func:`fm2plan.coverage.zones.skeleton`)."""
     from fm2plan.coverage.zones import skeleton
 
     if clearance is None:
         clearance = build_clearance(mission, inputs)
     a = mission.area
+    # pos sweeps the ground a raster gives probability to (it weighs its lanes by it): the cells
+    # that hold nothing (a posterior's searched ground, which the mixture fitted to it spreads
+    # over) hold no zone; paper keeps the mixture's level set (its outputs of before the key)
+    support = None
+    if inputs.prob is not None and mission.coverage.pattern == "pos":
+        support = np.asarray(inputs.prob) > 0
     band = clearance.band
     if band is None or not band.wall.any():
         return skeleton(
-            mixture, inputs.grid, mass=a.mass, density=a.density, forbidden=clearance.no_fly_zones
+            mixture,
+            inputs.grid,
+            mass=a.mass,
+            density=a.density,
+            forbidden=clearance.no_fly_zones,
+            support=support,
         )
     from fm2plan.coverage.fit import mixture_grid
 
@@ -393,6 +406,7 @@ def skeleton_stage(
         density=a.density,
         forbidden=clearance.no_fly_zones,
         unreachable=cut,
+        support=support,
     )
     if zones.unreachable_poa > 0:
         _warn_beyond_cliffs(mission, inputs, band, weight, zones, main)
