@@ -6,7 +6,9 @@ core runs through the start of its first lane, which climbs over the mast. The s
 was narrowed there for that transit although it is planned in another piece, down to the bare
 chain of voxels, which the climb over the mast cut ("the tube is cut by the terrain"); a piece
 whose tube is so cut is now narrowed for its own parts of the path only
-(:meth:`fm2plan.flight.smooth.lift.CloseParts.radius`).
+(:meth:`fm2plan.flight.smooth.lift.CloseParts.radius`). And where a piece's last lane folds back
+to the next piece at an acute angle, the smoothing cut inside the corner, leaving lane ground
+unswept: such folds are squared (:func:`fm2plan.coverage.patterns.pos.square_folds`).
 """
 
 from __future__ import annotations
@@ -122,15 +124,51 @@ def test_every_uav_keeps_clear_of_the_mast(pos_run):
         assert d.min() >= SEP - 0.5, (f.name, d.min())
 
 
-def test_the_independent_checker_finds_the_tracks_flyable_and_apart(pos_run):
+def test_the_independent_checker_finds_the_tracks_flyable_apart_and_on_the_lanes(pos_run):
     """tests/flight_checks.py: heights over the DEM and between rows, the envelope, the
-    separation. Its coverage check (the leader's own swath against the zigzag's) is left out
-    here: where a pos route turns back at an acute angle (a lane's end into a transit to the next
-    strip) the smoothed turn cuts inside it, a known gap of the pattern, not of this fix."""
+    separation, and the leader's swath against the zigzag's (>= 98 % of its coverage: the
+    route's folds are squared, :func:`fm2plan.coverage.patterns.pos.square_folds`; with the
+    acute corners the smoothing cut inside them, 95.9 %)."""
     mission, out = pos_run
     res = check_run(mission, out)
-    assert [v for v in res["violations"] if not v.startswith("coverage")] == []
+    assert res["violations"] == []
     assert res["separation"]["min_m"] >= SEP - 1e-6
+
+
+def test_a_fold_between_pieces_is_squared_off_the_forbidden_cells():
+    """A lane, then a link folding back at 20° to the next piece: a step at right angles
+    toward it (two corners of at most 90°), none where the step would cross a forbidden cell."""
+    from fm2plan.core.model import TRANSECT, TRANSIT, Grid
+    from fm2plan.coverage.patterns.pos import square_folds
+
+    g = Grid("EPSG:32619", 0.0, 0.0, 20.0, 60, 60)
+    lane = np.array([[200.0, 300.0], [800.0, 300.0]])
+    back = lane[1] + 400.0 * np.array([-math.cos(math.radians(20)), math.sin(math.radians(20))])
+    first = (lane, np.array([TRANSECT, TRANSIT], np.int8))
+    second = (np.array([back, back + [0.0, 200.0]]), np.array([TRANSECT, TRANSIT], np.int8))
+    (verts, kinds), nxt = square_folds([first, second], g, None, 100.0)
+    assert nxt is second and len(verts) == 3 and kinds.tolist() == [TRANSECT, TRANSIT, TRANSIT]
+    step = verts[2] - verts[1]
+    assert np.linalg.norm(step) == pytest.approx(100.0)
+    assert abs(np.dot(step, lane[1] - lane[0])) < 1e-9 and step[1] > 0  # toward the next piece
+
+    def turn(a, b, c):
+        u, w = b - a, c - b
+        return math.degrees(math.acos(np.dot(u, w) / np.linalg.norm(u) / np.linalg.norm(w)))
+
+    assert turn(lane[0], lane[1], back) > 150.0  # the fold
+    assert turn(lane[0], verts[1], verts[2]) == pytest.approx(90.0)
+    assert turn(verts[1], verts[2], back) <= 90.0
+    # a forbidden cell under the step: left as it was
+    forbidden = np.zeros(g.shape, bool)
+    i, j = g.nearest_ij(800.0, 350.0)
+    forbidden[i, j] = True
+    (verts2, _), _ = square_folds([first, second], g, forbidden, 100.0)
+    np.testing.assert_array_equal(verts2, lane)
+    # a link that does not fold back is left as it is
+    ahead = (np.array([lane[1] + [100.0, 150.0], lane[1] + [300.0, 150.0]]), second[1])
+    (verts3, _), _ = square_folds([first, ahead], g, None, 100.0)
+    np.testing.assert_array_equal(verts3, lane)
 
 
 # ------------------------------------------------------------------------------------------

@@ -12,6 +12,8 @@ at the spacing the caller gives (under ``coverage.pattern: pos`` the formation's
   ground above the level before going to the nearer side). The pieces partition every lane, so
   together they fly what the whole zones fly; a cut inside a lane is overrun by the turnaround on
   both pieces, so that the formation's turns there leave no gap.
+* **Folds.** Where a piece's last lane folds back to the next piece at an acute angle, a
+  sideways step squares the corner (:func:`square_folds`), which the smoothing would cut inside.
 * **Slivers.** A zone holding less than :data:`MIN_ZONE_SHARE` of the probability is left out
   (on the sorties demo a 39-cell zone of 0.0002 cost a sortie of its own).
 * **Order.** The pieces, the way each is flown and where in it the flight starts are chosen for
@@ -72,6 +74,7 @@ __all__ = [
     "expected_detection_s",
     "level_pieces",
     "pos_route",
+    "square_folds",
 ]
 
 EXACT_MAX_PIECES = 10  # exact order up to this many pieces (per level beyond), greedy beyond
@@ -229,9 +232,67 @@ def _route_at(
         ", ".join(f"{pz[z]:.3f}" for z, _ in seq),
     )
     flown = [(ways[z][v].verts, ways[z][v].kinds) for z, v in seq]
+    flown = square_folds(flown, zones.grid, forbidden, 2.0 * turnaround)
     return join_route(
         flown, [pieces[z].label for z, _ in seq], zones.grid, spacing, forbidden, turnaround=turnaround
     )
+
+
+def square_folds(
+    flown: list[tuple[np.ndarray, np.ndarray]], grid, forbidden: np.ndarray | None, step_m: float
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The pieces' ways with a sideways step added where the link to the next piece folds back.
+
+    A piece that ends on a lane whose link to the next piece turns back by more than 90° (the
+    core's last lane to a side piece's strip behind it, a strip's end to a zone behind) makes an
+    acute corner, which the smoothing rounds far inside the corner (its tube's two legs overlap
+    over their last ``r / sin(angle / 2)``): the leader leaves the lane a hundred metres before
+    its end, the corner's zone ground unswept (on the airspace mission of the tests, 61 m off
+    the lane at most, and 81 m off a strip's last pass). A step of ``step_m`` at right angles
+    to the lane, toward the next piece's side, makes it two corners of 90° (or less acute),
+    each rounded within ``r`` of its vertex; none where the step would leave the grid or cross
+    a ``forbidden`` cell.
+
+    Parameters
+    ----------
+    flown : list of (vertices (m, 2) metres, kinds (m,) int8)
+        The pieces' ways in the order flown (:func:`~fm2plan.coverage.patterns.zigzag.join_route`).
+    grid : Grid
+    forbidden : ndarray, shape (nx, ny), bool, optional
+    step_m : float, metres
+        The step (twice the turnaround: two corners, each rounded within the turnaround); 0:
+        none.
+
+    Returns
+    -------
+    list of (vertices, kinds)
+        ``flown`` with one ``TRANSIT`` vertex added at the end of each such piece.
+    """
+    out = list(flown)
+    if not step_m > 0:
+        return out
+    for n in range(len(out) - 1):
+        verts, kinds = out[n]
+        if len(verts) < 2 or kinds[-2] != TRANSECT:
+            continue
+        e = np.asarray(verts[-1], float)
+        u = e - verts[-2]
+        length = float(np.linalg.norm(u))
+        w = np.asarray(out[n + 1][0][0], float) - e
+        if length <= 0 or not float(np.dot(u, w)) < 0.0:
+            continue
+        u = u / length
+        side = np.array([-u[1], u[0]])
+        if float(np.dot(w, side)) < 0.0:
+            side = -side
+        step = e + float(step_m) * side
+        line = np.array([e, step])
+        if not grid.contains(step[0], step[1]) or (
+            forbidden is not None and np.any(forbidden) and _crosses(line, grid, forbidden)
+        ):
+            continue
+        out[n] = (np.vstack([verts, step]), np.append(kinds, np.int8(TRANSIT)).astype(kinds.dtype))
+    return out
 
 
 def band_lanes(
