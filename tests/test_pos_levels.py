@@ -130,9 +130,7 @@ def test_the_densest_first_finds_more_at_a_quarter_of_the_time(tmp_path, monkeyp
     for share in (0.25, 0.5):
         a = float((runs["whole"]["first"] <= share * T).mean())
         b = float((runs["cut"]["first"] <= share * T).mean())
-        # (the whole-zone plan's order also counts what each lane newly sweeps, so it is near:
-        # at half its time 0.58, the cut 0.61; before that order 0.49 and 0.60)
-        assert b >= a + 0.02, (share, a, b)
+        assert b >= a + 0.05, (share, a, b)
     assert runs["cut"]["pos"] >= runs["whole"]["pos"] - 0.02
     assert runs["auto"]["pos"] >= runs["whole"]["pos"] - 0.02
     # expected time to detection up to the whole-zone plan's end (a target not found by then

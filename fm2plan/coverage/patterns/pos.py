@@ -84,11 +84,6 @@ MIN_ZONE_SHARE = 1e-3  # a zone holding less of the lanes' probability is not fl
 LEVELS = (0.5,)  # the density levels the lanes are cut at: shares of the zones' probability above
 # the cuts pos_route tries when not told one, keeping the route of least expected_detection_s
 LEVEL_CHOICES: tuple[tuple[float, ...], ...] = ((0.5,), (0.6,), (0.7,))
-# what a pass surely sweeps to either side, as a share of the route's lane spacing (the lanes are
-# that far apart: half of it each side; the followers' slots shrink over rough ground)
-SWEPT_HALF = 0.5
-# once nothing is left to find, the order's legs still cost this share of their time (their length)
-LENGTH_WEIGHT = 1e-3
 LEVEL_MARGIN = 0.05  # a cut other than the first must beat the first's expected detection by this share
 
 
@@ -205,7 +200,6 @@ def _route_at(
         pass_width_m=spacing,
         forbidden=forbidden,
     )
-    pieces = _swept(pieces, zones, prob, SWEPT_HALF * spacing)
     total = float(sum(pc.p.sum() for pc in pieces))
     if not total > 0:  # nothing to find: every lane weighs the same
         pieces = [_Piece(pc.label, pc.level, pc.units, np.ones(len(pc.units))) for pc in pieces]
@@ -242,42 +236,6 @@ def _route_at(
     return join_route(
         flown, [pieces[z].label for z, _ in seq], zones.grid, spacing, forbidden, turnaround=turnaround
     )
-
-
-def _swept(pieces: list[_Piece], zones: Zones, prob: np.ndarray, half: float) -> list[_Piece]:
-    """Each unit's probability as what its sweep (``half`` to either side) finds on the whole
-    grid that the cores' flights (their lanes and the turns between them) have not: the cut
-    ends beside a core are swept in part by the core's turns, and a pass along a zone's edge
-    sweeps the ground beyond it too."""
-    g = zones.grid
-    ii, jj = np.nonzero(prob > 0)
-    X, Y = g.ij_to_xy(ii, jj)
-    tree = cKDTree(np.column_stack([X, Y]))
-    w = prob[ii, jj]
-
-    def near(line):
-        pts = np.vstack([_samples(a, b, g.cell) for a, b in zip(line[:-1], line[1:])])
-        m = np.zeros(len(ii), bool)
-        for hits in tree.query_ball_point(pts, half):
-            m[hits] = True
-        return m
-
-    core_swept = np.zeros(len(ii), bool)
-    out = []
-    for pc in pieces:
-        if pc.level == 0:
-            p = []
-            for u in pc.units:
-                m = near(u) & ~core_swept
-                p.append(float(w[m].sum()))
-                core_swept |= m
-            out.append(_Piece(pc.label, pc.level, pc.units, np.array(p)))
-    for pc in pieces:
-        if pc.level == 0:
-            continue
-        p = [float(w[near(u) & ~core_swept].sum()) for u in pc.units]
-        out.append(_Piece(pc.label, pc.level, pc.units, np.array(p)))
-    return out
 
 
 def square_folds(
@@ -824,7 +782,7 @@ def _order_exact(inner, cterm, hop, first, pz, later: float = 0.0) -> list[tuple
     masks = np.arange(1 << k)
     bits = (masks[:, None] >> np.arange(k)[None, :]) & 1
     rest = later + float(pz.sum()) - bits @ pz  # R(mask): the probability not yet entered
-    rest = np.maximum(rest, 0.0) + LENGTH_WEIGHT * (later + float(pz.sum()))
+    rest = np.maximum(rest, 0.0)
     dp = np.full((1 << k, k, V), np.inf)
     arg = np.full((1 << k, k, V, 2), -1, np.int64)
     for z in range(k):
