@@ -43,7 +43,7 @@ probability:
       - {mean: [-71.2844, 44.2597], sigma_m: [170, 80], angle_deg: -50, weight: 0.4}
   components: auto
 area: {mass: 0.8}
-coverage: {lane_spacing_m: 80, start: [-71.3012, 44.2571]}
+coverage: {lane_spacing_m: 80, start: [-71.3012, 44.2571], pattern: paper}
 flight: {height_agl_m: 50, min_agl_m: 25, max_speed_mps: 10}
 smoothing: {tube_radius_m: 30, saturation_m: 20}
 formation: {shape: triangle, spacing_m: 60, min_separation_m: 30, cycle_s: 4}

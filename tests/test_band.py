@@ -15,6 +15,7 @@ from collections import deque
 
 import numpy as np
 import pytest
+import yaml
 from scipy import ndimage
 from typer.testing import CliRunner
 
@@ -198,6 +199,11 @@ def test_a_place_no_profile_flies_under_the_ceiling_is_cut_out_and_planned_aroun
     mission = make_mountain(
         tmp_path / "m", 8, kind="canyon", vehicle="fixed-wing", shape="line", request="120"
     )
+    # the paper's zigzag meets that place (the pos pattern's route, cut and ordered otherwise,
+    # does not: it plans the mission as it is); the cut-and-replan is the same for both
+    data = yaml.safe_load(mission.read_text())
+    data["coverage"]["pattern"] = "paper"
+    mission.write_text(yaml.safe_dump(data, sort_keys=False))
     m = load_mission(mission)
     inputs = team.load_inputs(m)
     with pytest.raises(InfeasibleError) as e:  # the mission's own clearance, no cut: refused

@@ -187,7 +187,9 @@ def test_the_budget_is_read_only_with_the_pos_pattern(tmp_path):
         "coverage": {"pattern": "pos", "budget_s": 1200},
     }
     assert parse_mission(data, tmp_path).coverage.budget_s == 1200.0
-    bads = ({"pattern": "paper", "budget_s": 1200}, {"budget_s": 1200}, {"pattern": "pos", "budget_s": 0})
+    # pos is the default pattern: a budget alone is read
+    assert parse_mission({**data, "coverage": {"budget_s": 900}}, tmp_path).coverage.budget_s == 900.0
+    bads = ({"pattern": "paper", "budget_s": 1200}, {"pattern": "pos", "budget_s": 0})
     for bad in bads:
         with pytest.raises(MissionError) as e:
             parse_mission({**data, "coverage": bad}, tmp_path)

@@ -87,10 +87,19 @@ def test_sensor_lane_is_footprint_times_one_minus_overlap(tmp_path):
 
 def test_shapes_give_offsets_with_the_declared_spacing(tmp_path):
     data = _base(tmp_path)
+    data["coverage"]["pattern"] = "paper"
     m = parse_mission(data, tmp_path)
     (b1, r1, u1), (b2, r2, u2) = m.offsets
     assert math.hypot(b1, r1) == pytest.approx(90.0)  # leader-follower distance
     assert abs(r1 - r2) == pytest.approx(90.0)  # equilateral triangle
+    # under the default pattern (pos) the same triangle flies abreast: each follower one lane
+    # (coverage.lane_spacing_m) to a side, as far back as in the paper's shape
+    del data["coverage"]["pattern"]
+    m = parse_mission(data, tmp_path)
+    assert m.coverage.pattern == "pos"
+    (p1, q1, _), (p2, q2, _) = m.offsets
+    assert sorted([q1, q2]) == [pytest.approx(-120.0), pytest.approx(120.0)]
+    assert (p1, p2) == (pytest.approx(b1), pytest.approx(b2))
     data["formation"] = {"shape": "pyramid", "spacing_m": 100}
     m = parse_mission(data, tmp_path)
     assert len(m.offsets) == 4 and all(up < 0 for _, _, up in m.offsets)
@@ -197,6 +206,9 @@ def test_fixed_wing_keys_are_validated(tmp_path, key, value, expected):
 @pytest.mark.parametrize("field,value,expected", MALFORMED, ids=[m[0] for m in MALFORMED])
 def test_malformed_missions_name_the_field(tmp_path, field, value, expected):
     data = _base(tmp_path)
+    if field == "formation.spacing_m":
+        # the paper's triangle, 30 m a side; under pos its followers fly abreast a lane (120 m) out
+        data["coverage"]["pattern"] = "paper"
     _set(data, field, value)
     with pytest.raises(MissionError) as e:
         load_mission(_write(tmp_path, data))

@@ -44,11 +44,12 @@ def _base(tmp_path: Path, **formation) -> dict:
 # ------------------------------------------------------------------------------------ the key
 
 
-def test_the_pattern_defaults_to_paper_and_reads_pos(tmp_path):
+def test_the_pattern_defaults_to_pos_and_reads_paper(tmp_path):
     data = _base(tmp_path)
-    assert parse_mission(data, tmp_path).coverage.pattern == "pos"
-    del data["coverage"]["pattern"]
+    data["coverage"]["pattern"] = "paper"
     assert parse_mission(data, tmp_path).coverage.pattern == "paper"
+    del data["coverage"]["pattern"]
+    assert parse_mission(data, tmp_path).coverage.pattern == "pos"
 
 
 @pytest.mark.parametrize("bad", ["POS", "lawnmower", 3, "", None, ["pos"]])

@@ -47,15 +47,26 @@ def _run(yaml_path: Path) -> tuple[Path, dict, str]:
 
 
 def _nominal(mission: dict) -> dict[str, float]:
-    """The followers' nominal horizontal distances to the leader, from the shape's definition."""
+    """The followers' nominal horizontal distances to the leader: the paper's shapes from their
+    definition (README), and under ``coverage.pattern: pos`` (the default) a triangle's and a
+    pyramid's slots moved abreast, one lane (two for a pyramid's outer pair) to a side, as far
+    back as before."""
     f = mission["formation"]
     s = float(f["spacing_m"])
+    pos = (mission.get("coverage") or {}).get("pattern", "pos") == "pos"
+    lane = float((mission.get("coverage") or {}).get("lane_spacing_m", 150.0))
     if f["shape"] == "triangle":
+        if pos:
+            d = math.hypot(s * math.cos(math.radians(30.0)), lane)
+            return {"follower-1": d, "follower-2": d}
         return {"follower-1": s, "follower-2": s}  # 30° either side, s from the leader
     if f["shape"] == "line":
         return {"follower-1": s, "follower-2": 2 * s}
     if f["shape"] == "pyramid":
-        near, far = math.hypot(s / 2, s / 2), math.hypot(1.5 * s, s / 2)
+        if pos:
+            near, far = math.hypot(s / 2, lane), math.hypot(1.5 * s, 2 * lane)
+        else:
+            near, far = math.hypot(s / 2, s / 2), math.hypot(1.5 * s, s / 2)
         return {"follower-1": near, "follower-2": near, "follower-3": far, "follower-4": far}
     raise AssertionError(f["shape"])
 

@@ -88,9 +88,14 @@ def _load(path: Path, out: Path) -> SimpleNamespace:
 
 @pytest.fixture(scope="module")
 def scenario(tmp_path_factory):
-    return sc.sortie_scenario(
+    s = sc.sortie_scenario(
         tmp_path_factory.mktemp("sorties"), SEED, kind=KIND, vehicle="multirotor", shape=SHAPE
     )
+    # the paper's zigzag: these tests read each sortie against the lanes it owns, one lane apart
+    # (under pos a sortie may end inside a strip's pass: tests/test_pos_levels.py; and the
+    # random missions' sorties fly pos: tests/test_random_missions.py)
+    s["mission"].setdefault("coverage", {})["pattern"] = "paper"
+    return s
 
 
 @pytest.fixture(scope="module")

@@ -107,6 +107,13 @@ def run(tmp_path_factory):
     return load_mission(path), out
 
 
+def _sorties(out: Path) -> int:
+    """How many sorties the run flies: its report's, and the leader's CSV rows' highest."""
+    n = len(json.loads((out / "report.json").read_text())["sorties"])
+    assert int(read_csv(out / "leader.csv")["sortie"].max()) == n
+    return n
+
+
 def kmz_documents(path: Path):
     with zipfile.ZipFile(path) as z:
         assert z.testzip() is None
@@ -139,14 +146,16 @@ def match_rows(c: dict, rows: np.ndarray, lon, lat, alt) -> np.ndarray:
 
 def test_every_kmz_waypoint_is_a_csv_row_in_both_height_references(run):
     mission, out = run
-    names = formats.planned_files(mission.output.formats, ["leader", "follower-1", "follower-2"], 4)
+    n = _sorties(out)
+    assert n >= 2
+    names = formats.planned_files(mission.output.formats, ["leader", "follower-1", "follower-2"], n)
     assert sorted(p.name for p in out.iterdir()) == sorted(names)
     finish = {"land": "autoLand", "rtl": "goHome"}[mission.landing.mode if mission.landing else "land"]
     tube = mission.smoothing.tube_radius_m
     n_kmz = landing_rows = 0
     for uav in ("leader", "follower-1", "follower-2"):
         c = read_csv(out / f"{uav}.csv")
-        for k in range(1, 5):
+        for k in range(1, n + 1):
             stem = f"{uav}-sortie{k}"
             template, waylines = kmz_documents(out / f"{stem}.kmz")
             n_kmz += 1
@@ -202,7 +211,7 @@ def test_every_kmz_waypoint_is_a_csv_row_in_both_height_references(run):
             assert np.abs(v[: len(leg)] - np.clip(leg, 0.1, 15.0)).max() <= 0.02
             rth = float(wpml(waylines, "kml:Document/wpml:missionConfig/wpml:globalRTHHeight"))
             assert rth == pytest.approx(h.max() - home_alt, abs=0.02)
-    assert n_kmz == 12 and landing_rows > 0  # the followers' landings were checked
+    assert n_kmz == 3 * n and landing_rows > 0  # every UAV's sorties; the followers' landings checked
 
 
 def kml_folders(doc) -> dict:
@@ -232,7 +241,7 @@ def test_mission_kml_is_valid_and_holds_the_zones_and_the_csv_tracks(run):
     for uav, folder in uavs.items():
         c = read_csv(out / f"{uav}.csv")
         p = np.column_stack([c["x_m"], c["y_m"], c["alt_m"]])
-        assert [pm.name for pm in folder.features] == [f"{uav} sortie {s}" for s in range(1, 5)]
+        assert [pm.name for pm in folder.features] == [f"{uav} sortie {s}" for s in range(1, _sorties(out) + 1)]
         for s, pm in enumerate(folder.features, start=1):
             line = pm.kml_geometry
             assert line.altitude_mode.value == "absolute"

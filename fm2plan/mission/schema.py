@@ -490,11 +490,11 @@ class CoverageConfig:
         doc="transects are extended this far beyond the zone edge, for the turn to happen outside it",
     )
     pattern: str = key(
-        "paper",
+        "pos",
         kind="choice",
         choices=PATTERN_NAMES,
-        doc="paper: the paper's zigzag of least length; pos: the formation sweeps abreast as one wide "
-        "sensor, zones in the order of least expected time to detection",
+        doc="pos: the formation sweeps abreast as one wide sensor, the densest ground first, in the order "
+        "of least expected time to detection; paper: the paper's zigzag of least length",
     )
     budget_s: float | None = key(
         None,
