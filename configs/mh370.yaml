@@ -31,6 +31,7 @@ probability:
 area: {mass: 0.85}
 
 coverage:
+  pattern: paper                         # the paper's scenario: its pyramid, followers below the leader; pos flies them abreast at the flight height
   lane_spacing_m: 20000                   # 20 km lanes: a first sweep of the arc at this scale (~2,000 km)
   start: [92.0, -35.0]               # arrival point of the search group (north of the arc)
 

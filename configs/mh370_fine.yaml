@@ -33,6 +33,7 @@ probability:
 area: {mass: 0.85}
 
 coverage:
+  pattern: paper                         # the paper's scenario: its pyramid, followers below the leader; pos flies them abreast at the flight height
   lane_spacing_m: 5000                    # 5 km lanes: the fine sweep of the arc (~8,500 km of leader path)
   start: [92.0, -35.0]               # arrival point of the search group (north of the arc)
 

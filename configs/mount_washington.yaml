@@ -25,7 +25,7 @@ area: {mass: 0.9}                    # smallest region holding 90% of the probab
 coverage:
   lane_spacing_m: 150                     # track spacing; or sensor: {fov_deg: 60, overlap: 0.2}
   start: [-71.2578, 44.2442]         # launch point in the valley south-east of the summit
-  pattern: paper                     # paper (zigzag, least length) | pos (the formation abreast, POS-rate order)
+  pattern: paper                     # the paper's zigzag (the README's figures and durations); the default, pos: the formation abreast, densest ground first
 
 flight: {height_agl_m: 60, min_agl_m: 30, max_speed_mps: 12}
 

@@ -101,6 +101,7 @@ def test_shapes_give_offsets_with_the_declared_spacing(tmp_path):
     assert sorted([q1, q2]) == [pytest.approx(-120.0), pytest.approx(120.0)]
     assert (p1, p2) == (pytest.approx(b1), pytest.approx(b2))
     data["formation"] = {"shape": "pyramid", "spacing_m": 100}
+    data["coverage"]["pattern"] = "paper"
     m = parse_mission(data, tmp_path)
     assert len(m.offsets) == 4 and all(up < 0 for _, _, up in m.offsets)
     data["formation"] = {"shape": "custom", "offsets_m": [[-100, -80, 0], [-100, 80, 0]]}

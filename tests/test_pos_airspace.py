@@ -54,7 +54,8 @@ def pos_run(tmp_path_factory):
     )
     text = mission.read_text()
     assert "coverage: {lane_spacing_m: 80," in text
-    text = text.replace("coverage: {lane_spacing_m: 80,", "coverage: {pattern: pos, lane_spacing_m: 80,")
+    text = text.replace("pattern: paper}", "pattern: pos}")  # the golden mission names paper
+    assert "pattern: pos}" in text
     formats = "formats: [geojson, csv, plan, waypoints, gpx, posterior, png]"
     assert formats in text
     text = text.replace(formats, "formats: [geojson, csv, plan]")  # what check_run reads

@@ -183,9 +183,12 @@ def test_a_pyramid_over_the_open_sea_flies_its_whole_shape(tmp_path):
         s = next(u for u in rep["uavs"] if u["uav"] == name)["shape_scale"]
         assert s["median"] == pytest.approx(1.0, abs=1e-6) and s["min"] > 0.999
         f = _rows(out / f"{name}.csv")
-        # vertically: 50 m below by design, but not under the slots' floor half-way between
-        # min_agl_m and height_agl_m (60 m: 40 m below the leader)
-        assert np.median(lead["alt_m"] - f["alt_m"]) == pytest.approx(40.0, abs=0.5)
+        # vertically: the paper's pyramid 50 m below by design, but not under the slots' floor
+        # half-way between min_agl_m and height_agl_m (60 m: 40 m below the leader); abreast
+        # (pos, the default) every UAV at the flight height
+        pos = (m.get("coverage") or {}).get("pattern", "pos") == "pos"
+        want = 0.0 if pos else 40.0
+        assert np.median(lead["alt_m"] - f["alt_m"]) == pytest.approx(want, abs=0.5)
         assert f["agl_m"].min() >= 30.0
 
 
