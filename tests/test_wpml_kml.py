@@ -241,7 +241,9 @@ def test_mission_kml_is_valid_and_holds_the_zones_and_the_csv_tracks(run):
     for uav, folder in uavs.items():
         c = read_csv(out / f"{uav}.csv")
         p = np.column_stack([c["x_m"], c["y_m"], c["alt_m"]])
-        assert [pm.name for pm in folder.features] == [f"{uav} sortie {s}" for s in range(1, _sorties(out) + 1)]
+        assert [pm.name for pm in folder.features] == [
+            f"{uav} sortie {s}" for s in range(1, _sorties(out) + 1)
+        ]
         for s, pm in enumerate(folder.features, start=1):
             line = pm.kml_geometry
             assert line.altitude_mode.value == "absolute"
