@@ -132,8 +132,7 @@ def test_an_interrupted_run_says_nothing_was_written_and_leaves_no_folder(golden
 
 
 def test_an_interrupted_stage_command_says_its_file_was_not_created(golden_mission, tmp_path):
-    # the kernels compiled and cached first: a SIGINT while LLVM compiles meets LLVM's own
-    # handler, which kills the process (-2) without Python's (see the closing note of issue 25)
+    # the kernels compiled and cached first, so that the stage's timing is the cached one
     import subprocess
     import sys
 
@@ -151,8 +150,11 @@ def test_an_interrupted_stage_command_says_its_file_was_not_created(golden_missi
     ]
     subprocess.run(cmd, check=True, capture_output=True)
     out = tmp_path / "formation.geojson"
+    # the signal in the skeleton stage (0.7 s here): the golden mission's smoothing and formation
+    # take 0.3 s together on a warm cache, so a signal 0.3 s into the smoothing met the
+    # interpreter's teardown (its handlers back to the default: -SIGINT) on every retry
     code, err = _interrupt_at(
-        ["formation", str(golden_mission), "-o", str(out)], "[4/", tmp_path, clean=lambda: out.unlink(True)
+        ["formation", str(golden_mission), "-o", str(out)], "[2/", tmp_path, clean=lambda: out.unlink(True)
     )
     assert code == 130, err
     assert err.strip().splitlines()[-1] == f"interrupted: nothing written ({out} not created)", err
