@@ -183,7 +183,14 @@ def give_way(prev, away, frm, to, terrain, cfg) -> np.ndarray:
     """Of holding and the 26 escape steps (:data:`ESCAPE`, one reach long), the admissible move
     of one follower farthest from ``away`` (the UAVs moving ``frm -> to``); InfeasibleError if
     none is admissible."""
-    rest = np.vstack([prev[None], prev[None] + cfg.reach * ESCAPE])
+    good = _escapes(prev, cfg.reach, frm, to, terrain, cfg)
+    return good[np.argmax(((good - away) ** 2).sum(axis=1))]
+
+
+def _escapes(prev, step, frm, to, terrain, cfg) -> np.ndarray:
+    """Of holding at ``prev`` and the 26 escape steps of length ``step`` (:data:`ESCAPE`), the
+    admissible ones, shape (k, 3); InfeasibleError if none is."""
+    rest = np.vstack([prev[None], prev[None] + step * ESCAPE])
     ok = admissible(rest, prev, frm, to, terrain, cfg)
     if not ok.any():
         raise InfeasibleError(
@@ -191,8 +198,7 @@ def give_way(prev, away, frm, to, terrain, cfg) -> np.ndarray:
             "has no move keeping min_separation_m and min_agl_m",
             "formation",
         )
-    good = rest[ok]
-    return good[np.argmax(((good - away) ** 2).sum(axis=1))]
+    return rest[ok]
 
 
 def admissible_all(allp: np.ndarray, terrain, cfg) -> bool:
@@ -244,15 +250,7 @@ def choose_move(prev, target, frm, to, terrain, cfg) -> np.ndarray:
         return first
     if ok[1]:
         return climbed
-    rest = np.vstack([prev[None], prev[None] + step * ESCAPE])
-    ok = admissible(rest, prev, frm, to, terrain, cfg)
-    if not ok.any():
-        raise InfeasibleError(
-            f"a follower near ({prev[0]:.0f}, {prev[1]:.0f}, {prev[2]:.0f}) m "
-            "has no move keeping min_separation_m and min_agl_m",
-            "formation",
-        )
-    good = rest[ok]
+    good = _escapes(prev, step, frm, to, terrain, cfg)
     return good[np.argmin(((good - target) ** 2).sum(axis=1))]
 
 
