@@ -63,15 +63,18 @@ def test_flags_have_no_metavar_and_values_have_one():
 
 
 def _interrupt_at(cmd: list[str], stage: str, cwd, clean=None) -> tuple[int, str]:
-    """:func:`_interrupt_once`, again (up to 3 times, ``clean()`` between) when the signal came
+    """:func:`_interrupt_once`, again (up to 5 times, ``clean()`` between) when the signal came
     too late: on a loaded machine this process may read the progress lines only after the
-    command has finished, and a SIGINT during the interpreter's teardown (its handlers already
-    restored to the default) kills it with -SIGINT, after its outputs were written whole."""
+    command has finished (exit 0), and a SIGINT during the interpreter's teardown (its handlers
+    already restored to the default) kills it with -SIGINT, after its outputs were written
+    whole."""
     import signal
 
-    for _ in range(3):
+    for _ in range(5):
         code, err = _interrupt_once(cmd, stage, cwd)
-        if code != -signal.SIGINT:
+        # 0: the command had finished before the signal came (this process read its progress
+        # late, the machine busy); -SIGINT: it came in the interpreter's teardown
+        if code not in (0, -signal.SIGINT):
             break
         if clean is not None:
             clean()
@@ -119,7 +122,21 @@ def golden_mission(tmp_path_factory):
     return golden.make_mission(tmp_path_factory.mktemp("golden"))
 
 
+def _warm(golden_mission) -> None:
+    """The command's kernels compiled and cached first (a fresh clone has none): a SIGINT while
+    numba's LLVM compiles one meets LLVM's own signal handler, which ends the process (-2)
+    before Python sees it; the stage timings are then the cached ones the tests count on."""
+    import subprocess
+    import sys
+
+    warm = golden_mission.parent / "warm"
+    cmd = [sys.executable, "-m", "fm2plan", "run", str(golden_mission), "-q", "--overwrite"]
+    subprocess.run([*cmd, "--out", str(warm)], check=True, capture_output=True)
+    shutil.rmtree(warm, True)
+
+
 def test_an_interrupted_run_says_nothing_was_written_and_leaves_no_folder(golden_mission):
+    _warm(golden_mission)
     out = golden_mission.parent / "out"
     code, err = _interrupt_at(
         ["run", str(golden_mission)], "[4/", golden_mission.parent, clean=lambda: shutil.rmtree(out, True)
@@ -132,23 +149,7 @@ def test_an_interrupted_run_says_nothing_was_written_and_leaves_no_folder(golden
 
 
 def test_an_interrupted_stage_command_says_its_file_was_not_created(golden_mission, tmp_path):
-    # the kernels compiled and cached first, so that the stage's timing is the cached one
-    import subprocess
-    import sys
-
-    warm = golden_mission.parent / "warm.geojson"
-    cmd = [
-        sys.executable,
-        "-m",
-        "fm2plan",
-        "formation",
-        str(golden_mission),
-        "-q",
-        "--overwrite",
-        "-o",
-        str(warm),
-    ]
-    subprocess.run(cmd, check=True, capture_output=True)
+    _warm(golden_mission)
     out = tmp_path / "formation.geojson"
     # the signal in the skeleton stage (0.7 s here): the golden mission's smoothing and formation
     # take 0.3 s together on a warm cache, so a signal 0.3 s into the smoothing met the
