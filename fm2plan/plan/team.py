@@ -383,22 +383,14 @@ def skeleton_stage(
     if inputs.prob is not None and mission.coverage.pattern == "pos":
         support = np.asarray(inputs.prob) > 0
     band = clearance.band
-    if band is None or not band.wall.any():
-        return skeleton(
-            mixture,
-            inputs.grid,
-            mass=a.mass,
-            density=a.density,
-            forbidden=clearance.no_fly_zones,
-            support=support,
-        )
-    from fm2plan.coverage.fit import mixture_grid
+    cut = weight = main = None
+    if band is not None and band.wall.any():
+        from fm2plan.coverage.fit import mixture_grid
+        from fm2plan.flight.band import reached
 
-    weight = mixture_grid(mixture, inputs.grid)
-    from fm2plan.flight.band import reached
-
-    main = reached(band, weight, _start_cell(mission, inputs))
-    cut = band.pieces != main  # the walls, the room kept from them, the pieces not searched
+        weight = mixture_grid(mixture, inputs.grid)
+        main = reached(band, weight, _start_cell(mission, inputs))
+        cut = band.pieces != main  # the walls, the room kept from them, the pieces not searched
     zones = skeleton(
         mixture,
         inputs.grid,
@@ -408,7 +400,7 @@ def skeleton_stage(
         unreachable=cut,
         support=support,
     )
-    if zones.unreachable_poa > 0:
+    if cut is not None and zones.unreachable_poa > 0:
         _warn_beyond_cliffs(mission, inputs, band, weight, zones, main)
     return zones
 
