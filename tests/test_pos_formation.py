@@ -28,6 +28,7 @@ from typer.testing import CliRunner
 from fm2plan.cli import app
 from tests import sortie_checks as sc
 from tests.flight_checks import Surface, check_run, min_distance_linear
+from tests.test_formation import FW
 
 runner = CliRunner()
 
@@ -250,7 +251,6 @@ def test_a_fixed_wing_u_turn_by_a_no_fly_zone_is_one_bulb_turn():
     separation holds over every segment and the fixed-wing never flies below its minimum
     speed."""
     from fm2plan.core.clearance import Clearance
-    from fm2plan.core.envelope import Envelope
     from fm2plan.core.model import Grid, Path3D
     from fm2plan.core.terrain import Terrain
     from fm2plan.flight.formation import formation
@@ -260,16 +260,7 @@ def test_a_fixed_wing_u_turn_by_a_no_fly_zone_is_one_bulb_turn():
     xy = _rounded(np.array([[2200.0, 1050.0], [900.0, 1050.0], [900.0, 900.0], [2200.0, 900.0]]), 45.0)
     no_fly = np.zeros(H.shape, bool)
     no_fly[:84, :] = True  # x < 840 m: 60 m beyond the lanes' ends at x = 900 m
-    env = Envelope(
-        vehicle="fixed-wing",
-        max_speed_mps=16.0,
-        cruise_speed_mps=14.0,
-        max_climb_mps=5.0,
-        max_descent_mps=5.0,
-        max_accel_mps2=2.5,
-        min_speed_mps=10.5,
-        max_bank_deg=30.0,
-    )
+    env = FW  # tests/test_formation.py's fixed-wing
     xyz = np.column_stack([xy, np.full(len(xy), 60.0)])
     f = formation(
         Path3D(xyz=xyz, agl=np.full(len(xy), 60.0), ideal=xyz.copy()),
