@@ -457,6 +457,7 @@ def subgoal_scales(
     xmax: float,
     ymax: float,
     keep_up: bool = False,
+    tiling: bool = False,
 ):
     """``geometry.subgoal_scales`` at the leader samples ``ks``: each follower's shape scale and
     why it is reduced, shape (len(ks), 2, m) (``[:, 0]`` the scales, ``[:, 1]`` the ``WHY_*``
@@ -469,7 +470,9 @@ def subgoal_scales(
     ``sep_limit``. The reason of a reduced scale is that of the whole shape's slot: the grid's
     edge when it was clipped, a no-fly cell when one is nearer than the clearance, the
     saturation when the slot keeps at least ``z_floor - min_agl`` from everything, else the
-    terrain (ground and obstacles)."""
+    terrain (ground and obstacles). With ``tiling`` (``formation(tiling=True)``) the candidates
+    follow their own ground whatever the rigid altitude, and a safe whole slot (clearance at
+    least ``z_floor - min_agl``) keeps scale 1."""
     x0 = S[5]
     y0 = S[6]
     m = off.shape[0]
@@ -505,7 +508,7 @@ def subgoal_scales(
                 su = d[i, 2] if keep_up else scales[j] * d[i, 2]
                 rigid = lz + su
                 follow = _height(S, x, y) + lead_agl + su
-                z = rigid + min(max(follow - rigid, -height_agl), height_agl)
+                z = follow if tiling else rigid + min(max(follow - rigid, -height_agl), height_agl)
                 cand[i, j, 0] = x
                 cand[i, j, 1] = y
                 cand[i, j, 2] = z
@@ -522,6 +525,8 @@ def subgoal_scales(
         goals[0, 2] = lz
         for i in range(m):
             s0 = min(max(w[i, 0], s_min), 1.0)
+            if tiling and c_full[i] >= z_floor - min_agl:
+                s0 = 1.0  # a safe whole slot: shrunk, it would leave a gap between the swaths
             choice = ns - 1
             s = s_min
             for j in range(ns):

@@ -39,4 +39,13 @@ def formation_options(mission, clearance: Clearance) -> dict:
         "cell_z_m": mission.terrain.cell_z_m,
         "saturation_m": mission.smoothing.saturation_m,
         "clearance": clearance,
-    } | ({"keep_depth": True} if mission.maritime else {})
+    } | ({"keep_depth": True} if mission.maritime else {}) | ({"tiling": True} if tiles(mission) else {})
+
+
+def tiles(mission) -> bool:
+    """The followers' swaths tile the ground beside the leader's: ``coverage.pattern: pos`` with
+    a multirotor formation flown abreast over land (:func:`fm2plan.mission.sensing.abreast_offsets`;
+    :func:`fm2plan.flight.formation.formation` ``tiling``)."""
+    offsets = mission.planning_offsets
+    lateral = any(float(o[1]) != 0.0 for o in offsets)
+    return mission.coverage.pattern == "pos" and lateral and not mission.maritime and not mission.fixed_wing

@@ -109,6 +109,7 @@ def formation(
     ends: Callable | None = None,
     full_speed: np.ndarray | None = None,
     keep_depth: bool = False,
+    tiling: bool = False,
 ) -> Formation:
     """Time-synchronised, flyable tracks of a leader and its followers in a deformable formation.
 
@@ -172,6 +173,14 @@ def formation(
         The slots keep their whole ``up`` offset as the shape shrinks (Notes 4 with ``up_i`` for
         ``s up_i``): a surface leader's submarines keep their depth below it
         (:mod:`fm2plan.flight.maritime`) while the shape narrows.
+    tiling : bool, default False
+        The followers' swaths tile the ground beside the leader's (``coverage.pattern: pos``,
+        :func:`fm2plan.mission.sensing.abreast_offsets`): a shrunk slot leaves a gap between
+        the lanes, so a follower keeps its whole slot wherever that slot is safe (Notes 3: its
+        clearance at least ``z_floor - min_agl_m``, the ``saturation`` case), and its slot
+        follows its own ground however far that is from the rigid shape's altitude (Notes 4),
+        as every UAV's sensor footprint depends on its own height over its ground. The hard
+        invariant of Notes 6 is the same.
 
     Returns
     -------
@@ -273,8 +282,8 @@ def formation(
         offsets=offsets,
         path_xy=pts[:, :2],
     )
-    if keep_depth:
-        cfg = replace(cfg, keep_up=True)
+    if keep_depth or tiling:
+        cfg = replace(cfg, keep_up=keep_depth, tiling=tiling)
     off = cfg.offsets
     lead = leader_samples(pts, terrain, cfg)
     cap = leader_cap(lead, terrain, cfg)

@@ -145,6 +145,7 @@ class FormationConfig:
     hcol: Columns | np.ndarray | None = None
     checks: CheckArgs | None = None
     keep_up: bool = False  # the slots keep their whole up offset as the shape shrinks
+    tiling: bool = False  # the swaths tile the ground: whole slots where safe, over their own ground
 
 
 def configure(

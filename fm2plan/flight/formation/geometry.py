@@ -105,6 +105,7 @@ def subgoal_scales(
         float(g.x0 + (g.nx - 1) * g.cell),
         float(g.y0 + (g.ny - 1) * g.cell),
         bool(cfg.keep_up),
+        bool(cfg.tiling),
     )
     ks = np.asarray(ks, dtype=np.int64)
     out = over_rows(lambda part: kernels.subgoal_scales(lead, head, part, *args), ks, 256)
@@ -222,7 +223,8 @@ def slot_z(x, y, rigid, agl, terrain, cfg, *, hold=0.0) -> np.ndarray:
     hold the shape's level instead of their own ground's ups and downs, which would set the
     whole formation's pace by their vertical rates; the floors and the ceiling still apply."""
     ground = terrain.height_at(x, y)
-    z = rigid + (1.0 - hold) * np.clip(ground + agl - rigid, -cfg.height_agl, cfg.height_agl)
+    stray = math.inf if cfg.tiling else cfg.height_agl
+    z = rigid + (1.0 - hold) * np.clip(ground + agl - rigid, -stray, stray)
     lo, hi = sample_bounds(np.column_stack([x, y]), terrain, cfg)
     z = np.minimum(z, np.minimum(ground + cfg.ceiling, lo + cfg.ceiling) - 1e-3)
     return np.maximum(z, np.maximum(ground + cfg.z_floor, hi + cfg.min_agl + 1e-3))
