@@ -525,12 +525,11 @@ def subgoal_scales(
         goals[0, 2] = lz
         for i in range(m):
             s0 = min(max(w[i, 0], s_min), 1.0)
-            if tiling and c_full[i] >= z_floor - min_agl:
-                s0 = 1.0  # a safe whole slot: shrunk, it would leave a gap between the swaths
+            whole = tiling and c_full[i] > 0.0
             choice = ns - 1
             s = s_min
             for j in range(ns):
-                if scales[j] <= s0 + 1e-9 and w[i, j] >= w_goal:
+                if whole or (scales[j] <= s0 + 1e-9 and w[i, j] >= w_goal):
                     choice = j
                     s = scales[j]
                     break
