@@ -9,7 +9,8 @@ pass (:func:`fm2plan.numerics.timing.time_optimal`, from rest to rest), so every
 phase keeps the envelope. Between sorties the UAVs stand ``turnaround_s`` on the ground
 (battery swap). The next sortie takes off from the landing site and resumes at the zigzag
 vertex where the last one ended, so the union of the sorties' surveys is the zigzag, each lane
-once.
+once. Under ``coverage.pattern: pos``, when every sortie starts and ends at the same site, they
+are then flown in decreasing probability found per second of their turn (:func:`blackwell_order`).
 
 Sortie boundaries fall at lane ends (:func:`lane_ends`: a zigzag vertex where a transect ends).
 The greedy split takes, from each resume point, the farthest lane end whose estimated airborne
@@ -49,14 +50,21 @@ from fm2plan.flight.takeoff_landing import Ends, uav_name
 
 log = logging.getLogger(__name__)
 
+#: a sortie is flown before one planned ahead of it when its probability per second is more
+#: than ``1 + RATE_TOL`` times that one's (:func:`blackwell_order`)
+RATE_TOL = 0.1
+
 __all__ = [
     "CHECK_LANES",
     "ESTIMATE_DOUBT",
     "MORE_LANES",
     "LEGS",
+    "RATE_TOL",
     "airborne_s",
     "battery_s",
+    "blackwell_order",
     "endurance_budget_s",
+    "swept_mass",
     "lane_ends",
     "last_fit",
     "leg_times",
@@ -259,6 +267,65 @@ def _phases(form: Formation, ends: Ends, marks) -> tuple[np.ndarray, tuple[int, 
         ph[u, a + K : ends.touch_down[u] + 1] = LANDING
         ph[u, ends.touch_down[u] + 1 :] = GROUND
     return ph, (a + iB, a + iC)
+
+
+def swept_mass(path: Path2D, spans, width_m: float, prob: np.ndarray, grid) -> np.ndarray:
+    """The probability under each span's transects, shape (len(spans),) float64: ``spans`` are
+    ``(a, b)`` vertex ranges of ``path``; a cell counts for the first span (in the given order)
+    one of whose transect segments (``kind`` ``TRANSECT``) passes within ``width_m / 2`` of its
+    centre, so the masses add up to the probability the whole survey sweeps once."""
+    prob = np.asarray(prob, float)
+    taken = np.zeros(prob.shape, bool)
+    out = np.zeros(len(spans))
+    half = 0.5 * float(width_m)
+    cell = float(grid.cell)
+    for k, (a, b) in enumerate(spans):
+        for s in range(int(a), int(b)):
+            if path.kind[s] != TRANSECT:
+                continue
+            p, q = path.xy[s], path.xy[s + 1]
+            lo = np.minimum(p, q) - half
+            hi = np.maximum(p, q) + half
+            i0 = max(int(math.floor((lo[0] - grid.x0) / cell)), 0)
+            i1 = min(int(math.ceil((hi[0] - grid.x0) / cell)), grid.nx - 1)
+            j0 = max(int(math.floor((lo[1] - grid.y0) / cell)), 0)
+            j1 = min(int(math.ceil((hi[1] - grid.y0) / cell)), grid.ny - 1)
+            if i1 < i0 or j1 < j0:
+                continue
+            x = grid.x0 + np.arange(i0, i1 + 1) * cell
+            y = grid.y0 + np.arange(j0, j1 + 1) * cell
+            d = q - p
+            L2 = float(d @ d)
+            px = x[:, None] - p[0]
+            py = y[None, :] - p[1]
+            f = np.clip((px * d[0] + py * d[1]) / L2, 0.0, 1.0) if L2 > 0.0 else np.zeros((x.size, y.size))
+            near = (px - f * d[0]) ** 2 + (py - f * d[1]) ** 2 <= half * half
+            win = taken[i0 : i1 + 1, j0 : j1 + 1]
+            new = near & ~win
+            out[k] += float(prob[i0 : i1 + 1, j0 : j1 + 1][new].sum())
+            win |= near
+    return out
+
+
+def blackwell_order(mass, airborne_s, turnaround_s: float, tol: float = RATE_TOL) -> np.ndarray:
+    """The order of independent sorties (each from the site back to it) by Blackwell's rule:
+    decreasing probability found per second of the sortie's turn (``airborne`` plus the
+    ``turnaround_s`` on the ground after it), which for jobs flown one after the other gives the
+    least expected time to detection (Smith's rule, by the exchange of two neighbours). A sortie
+    goes before the one planned ahead of it only when its rate is more than ``1 + tol`` times
+    that one's (the masses are the lanes' geometric sweep, not the detection model: within that
+    error the planned order, which keeps the survey's own order, stays)."""
+    cost = np.asarray(airborne_s, float) + float(turnaround_s)
+    rate = np.asarray(mass, float) / np.maximum(cost, 1e-9)
+    order = list(range(len(rate)))
+    moved = True
+    while moved:  # adjacent exchanges: each one raises a later sortie's rate by over 1 + tol
+        moved = False
+        for k in range(len(order) - 1):
+            if rate[order[k + 1]] > (1.0 + tol) * rate[order[k]]:
+                order[k], order[k + 1] = order[k + 1], order[k]
+                moved = True
+    return np.asarray(order, dtype=np.int64)
 
 
 def stitch(pieces, terrain, turnaround_s: float, env: Envelope, *, endurance_budget) -> Formation:

@@ -38,7 +38,13 @@ __all__ = ["plan_sorties"]
 
 
 def plan_sorties(
-    mission, inputs, zigzag: Path2D, clearance: Clearance, progress: Callable[[float], None] | None = None
+    mission,
+    inputs,
+    zigzag: Path2D,
+    clearance: Clearance,
+    progress: Callable[[float], None] | None = None,
+    *,
+    prob: np.ndarray | None = None,
 ) -> Formation:
     """The whole mission, launch to last landing, as one timeline of every UAV.
 
@@ -54,6 +60,11 @@ def plan_sorties(
         Its clearance (:func:`fm2plan.plan.team.clearance`).
     progress : callable, optional
         Called with the share of the zigzag planned (0..1) after each sortie.
+    prob : ndarray, shape (nx, ny), optional
+        The probability per planning cell the zones were drawn from
+        (:func:`fm2plan.plan.team.zone_weight`, computed when not given): under
+        ``coverage.pattern: pos`` the sorties, when each starts and ends at the same site, are
+        flown in decreasing probability per second (:func:`fm2plan.flight.sorties.blackwell_order`).
 
     Returns
     -------
@@ -251,4 +262,29 @@ def plan_sorties(
             progress(b / n_last)
         # the next sortie resumes where the next lane starts: the link to it is its transit
         a, first = S.next_lane(zigzag, b), False
+    if mission.coverage.pattern == "pos" and len(pieces) > 1 and _interchangeable(sites, same_site):
+        if prob is None:
+            from fm2plan.plan.team import zone_weight
+
+            prob = zone_weight(mission, inputs)
+        spans = [(p[0], p[1]) for p in pieces]
+        mass = S.swept_mass(zigzag, spans, zigzag.lane_spacing_m, prob, inputs.grid)
+        order = S.blackwell_order(mass, [p[5] for p in pieces], f.turnaround_s)
+        if np.any(order != np.arange(len(pieces))):
+            log.info(
+                "sorties: flown in the order %s of probability per second (%s)",
+                [int(k) + 1 for k in order],
+                ", ".join(f"{mass[k] / (pieces[k][5] + f.turnaround_s) * 3600.0:.3f}/h" for k in order),
+            )
+            pieces = [pieces[int(k)] for k in order]
     return S.stitch(pieces, terrain, f.turnaround_s, env, endurance_budget=budget_s)
+
+
+def _interchangeable(sites, same_site: bool) -> bool:
+    """Every sortie planned from the site back to it the same way, whichever it is flown: one
+    site for launch and landing, with the same runway and U-turn side."""
+
+    def same(a, b) -> bool:
+        return (a is None and b is None) or (a is not None and b is not None and bool(np.allclose(a, b)))
+
+    return same_site and same(sites.u_launch, sites.u_landing) and same(sites.n_launch, sites.n_landing)

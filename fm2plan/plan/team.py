@@ -623,6 +623,7 @@ def formation_stage(
     *,
     zigzag: Path2D | None = None,
     clearance: Clearance | None = None,
+    prob: np.ndarray | None = None,
 ) -> Formation:
     """Leader path -> time-synchronised tracks of the whole formation.
 
@@ -641,7 +642,7 @@ def formation_stage(
     else:
         if zigzag is None:
             zigzag = run(mission, until="zigzag", inputs=inputs).zigzag
-        form = plan_sorties(mission, inputs, zigzag, clearance, progress)
+        form = plan_sorties(mission, inputs, zigzag, clearance, progress, prob=prob)
     _check_airspace(form, inputs)
     if mission.maritime:
         from fm2plan.flight.maritime import submerge
@@ -739,6 +740,7 @@ def run(
                 getattr(progress, "fraction", None),
                 zigzag=result.zigzag,
                 clearance=clr(),
+                prob=result.prob if mission.coverage.pattern == "pos" else None,
             ),
             "formation",
         ),

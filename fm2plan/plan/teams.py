@@ -86,7 +86,7 @@ def plan_team(mission: Mission, inputs, zones, others=None, clearance=None):
     result.timings_s["smooth"] = time.perf_counter() - t
     t = time.perf_counter()
     result.formation = pipeline.formation_stage(
-        mission, inputs, result.leader, zigzag=result.zigzag, clearance=clearance
+        mission, inputs, result.leader, zigzag=result.zigzag, clearance=clearance, prob=prob
     )
     result.timings_s["formation"] = time.perf_counter() - t
     result.zones = None  # the caller has them: not sent back from a worker
