@@ -471,8 +471,8 @@ def subgoal_scales(
     edge when it was clipped, a no-fly cell when one is nearer than the clearance, the
     saturation when the slot keeps at least ``z_floor - min_agl`` from everything, else the
     terrain (ground and obstacles). With ``tiling`` (``formation(tiling=True)``) the candidates
-    follow their own ground whatever the rigid altitude, and a safe whole slot (clearance at
-    least ``z_floor - min_agl``) keeps scale 1."""
+    follow their own ground whatever the rigid altitude, and the scale is the largest whose
+    subgoal's relative gray level is at least ``w_goal`` (not capped by the whole slot's)."""
     x0 = S[5]
     y0 = S[6]
     m = off.shape[0]
@@ -524,12 +524,13 @@ def subgoal_scales(
         goals[0, 1] = ly
         goals[0, 2] = lz
         for i in range(m):
-            s0 = min(max(w[i, 0], s_min), 1.0)
-            whole = tiling and c_full[i] > 0.0
+            # the paper's deformation: at most the gray level of the whole slot; tiling: the
+            # largest scale whose subgoal is acceptable (a shrunk slot leaves a gap in the swaths)
+            s0 = 1.0 if tiling else min(max(w[i, 0], s_min), 1.0)
             choice = ns - 1
             s = s_min
             for j in range(ns):
-                if whole or (scales[j] <= s0 + 1e-9 and w[i, j] >= w_goal):
+                if scales[j] <= s0 + 1e-9 and w[i, j] >= w_goal:
                     choice = j
                     s = scales[j]
                     break

@@ -92,7 +92,11 @@ class Airspace:
 
         A cell whose centre lies within ``radius_m + clearance_m`` (plus half a cell diagonal)
         of an obstacle's axis (the point, or the wires sampled every half cell) gets
-        ``base + height_m + clearance_m``, ``base`` the surface at the obstacle; others -inf.
+        ``base + height_m + clearance_m``, ``base`` the highest the ground can be read at the
+        obstacle: the bilinear surface there (and the DEM's own over the cell,
+        :meth:`~fm2plan.core.terrain.Terrain.bounds_at`) or the value of the cell that holds it
+        (the DEM pixel's, where the grid is the DEM's), which differ by up to a metre on a
+        slope; others -inf.
         Planning treats it as raised ground: a UAV flies over the obstacle with
         ``clearance_m`` to spare, or around it. None without obstacles.
 
@@ -112,7 +116,8 @@ class Airspace:
                 q = np.linspace(0.0, s[-1], max(2, int(math.ceil(s[-1] / (0.5 * g.cell))) + 1))
                 pts = points_at(pts, q, s)
             r = ob.radius_m + clearance_m + half_diag
-            base = terrain.height_at(pts[:, 0], pts[:, 1])
+            ci, cj = g.nearest_ij(pts[:, 0], pts[:, 1])
+            base = np.maximum(terrain.bounds_at(pts[:, 0], pts[:, 1])[1], terrain.height[ci, cj])
             top = base + ob.height_m + clearance_m
             k = int(math.ceil(r / g.cell))
             for (x, y), t in zip(pts, top):
