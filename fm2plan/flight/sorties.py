@@ -64,7 +64,6 @@ __all__ = [
     "battery_s",
     "blackwell_order",
     "endurance_budget_s",
-    "swept_mass",
     "lane_ends",
     "last_fit",
     "leg_times",
@@ -269,62 +268,41 @@ def _phases(form: Formation, ends: Ends, marks) -> tuple[np.ndarray, tuple[int, 
     return ph, (a + iB, a + iC)
 
 
-def swept_mass(path: Path2D, spans, width_m: float, prob: np.ndarray, grid) -> np.ndarray:
-    """The probability under each span's transects, shape (len(spans),) float64: ``spans`` are
-    ``(a, b)`` vertex ranges of ``path``; a cell counts for the first span (in the given order)
-    one of whose transect segments (``kind`` ``TRANSECT``) passes within ``width_m / 2`` of its
-    centre, so the masses add up to the probability the whole survey sweeps once."""
-    prob = np.asarray(prob, float)
-    taken = np.zeros(prob.shape, bool)
-    out = np.zeros(len(spans))
-    half = 0.5 * float(width_m)
-    cell = float(grid.cell)
-    for k, (a, b) in enumerate(spans):
-        for s in range(int(a), int(b)):
-            if path.kind[s] != TRANSECT:
-                continue
-            p, q = path.xy[s], path.xy[s + 1]
-            lo = np.minimum(p, q) - half
-            hi = np.maximum(p, q) + half
-            i0 = max(int(math.floor((lo[0] - grid.x0) / cell)), 0)
-            i1 = min(int(math.ceil((hi[0] - grid.x0) / cell)), grid.nx - 1)
-            j0 = max(int(math.floor((lo[1] - grid.y0) / cell)), 0)
-            j1 = min(int(math.ceil((hi[1] - grid.y0) / cell)), grid.ny - 1)
-            if i1 < i0 or j1 < j0:
-                continue
-            x = grid.x0 + np.arange(i0, i1 + 1) * cell
-            y = grid.y0 + np.arange(j0, j1 + 1) * cell
-            d = q - p
-            L2 = float(d @ d)
-            px = x[:, None] - p[0]
-            py = y[None, :] - p[1]
-            f = np.clip((px * d[0] + py * d[1]) / L2, 0.0, 1.0) if L2 > 0.0 else np.zeros((x.size, y.size))
-            near = (px - f * d[0]) ** 2 + (py - f * d[1]) ** 2 <= half * half
-            win = taken[i0 : i1 + 1, j0 : j1 + 1]
-            new = near & ~win
-            out[k] += float(prob[i0 : i1 + 1, j0 : j1 + 1][new].sum())
-            win |= near
-    return out
-
-
-def blackwell_order(mass, airborne_s, turnaround_s: float, tol: float = RATE_TOL) -> np.ndarray:
+def blackwell_order(pods, prob: np.ndarray, airborne_s, turnaround_s: float, tol: float = RATE_TOL) -> np.ndarray:
     """The order of independent sorties (each from the site back to it) by Blackwell's rule:
-    decreasing probability found per second of the sortie's turn (``airborne`` plus the
+    decreasing probability found per second of the sortie's turn (``airborne_s`` plus the
     ``turnaround_s`` on the ground after it), which for jobs flown one after the other gives the
-    least expected time to detection (Smith's rule, by the exchange of two neighbours). A sortie
-    goes before the one planned ahead of it only when its rate is more than ``1 + tol`` times
-    that one's (the masses are the lanes' geometric sweep, not the detection model: within that
-    error the planned order, which keeps the survey's own order, stays)."""
+    least expected time to detection (Smith's rule, by the exchange of two neighbours).
+
+    Greedy on the posterior: each next sortie is the one that finds the most of what the sorties
+    before it left (``prob (1 - POD so far) pod_k``, the passes independent) per second; it goes
+    before the first one left in the planned order only when its rate is more than ``1 + tol``
+    times that one's (near ties keep the survey's own order).
+
+    Parameters
+    ----------
+    pods : sequence of ndarray, each shape (nx, ny)
+        Each sortie's POD per cell, alone.
+    prob : ndarray, shape (nx, ny)
+    airborne_s : sequence of float
+    turnaround_s : float
+    tol : float
+
+    Returns
+    -------
+    ndarray of int64, a permutation of ``range(len(pods))``.
+    """
     cost = np.asarray(airborne_s, float) + float(turnaround_s)
-    rate = np.asarray(mass, float) / np.maximum(cost, 1e-9)
-    order = list(range(len(rate)))
-    moved = True
-    while moved:  # adjacent exchanges: each one raises a later sortie's rate by over 1 + tol
-        moved = False
-        for k in range(len(order) - 1):
-            if rate[order[k + 1]] > (1.0 + tol) * rate[order[k]]:
-                order[k], order[k + 1] = order[k + 1], order[k]
-                moved = True
+    left = np.asarray(prob, float).copy()  # the probability not yet found
+    rest = list(range(len(pods)))
+    order = []
+    while rest:
+        rate = {k: float((left * pods[k]).sum()) / max(float(cost[k]), 1e-9) for k in rest}
+        best = max(rest, key=lambda k: rate[k])
+        k = best if rate[best] > (1.0 + tol) * rate[rest[0]] else rest[0]
+        order.append(k)
+        rest.remove(k)
+        left *= 1.0 - pods[k]
     return np.asarray(order, dtype=np.int64)
 
 

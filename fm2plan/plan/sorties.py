@@ -64,7 +64,8 @@ def plan_sorties(
         The probability per planning cell the zones were drawn from
         (:func:`fm2plan.plan.team.zone_weight`, computed when not given): under
         ``coverage.pattern: pos`` the sorties, when each starts and ends at the same site, are
-        flown in decreasing probability per second (:func:`fm2plan.flight.sorties.blackwell_order`).
+        flown in decreasing probability found per second, each sortie's passes measured with the
+        mission's sensor as the report measures them (:func:`fm2plan.flight.sorties.blackwell_order`).
 
     Returns
     -------
@@ -267,15 +268,14 @@ def plan_sorties(
             from fm2plan.plan.team import zone_weight
 
             prob = zone_weight(mission, inputs)
-        spans = [(p[0], p[1]) for p in pieces]
-        mass = S.swept_mass(zigzag, spans, zigzag.lane_spacing_m, prob, inputs.grid)
-        order = S.blackwell_order(mass, [p[5] for p in pieces], f.turnaround_s)
+        from fm2plan.coverage.pod import pass_events
+        from fm2plan.coverage.sensors import sensor_for
+
+        sensor = sensor_for(mission)
+        pods = [pass_events(p[2].tracks, sensor, inputs.grid, terrain.height).pod() for p in pieces]
+        order = S.blackwell_order(pods, prob, [p[5] for p in pieces], f.turnaround_s)
         if np.any(order != np.arange(len(pieces))):
-            log.info(
-                "sorties: flown in the order %s of probability per second (%s)",
-                [int(k) + 1 for k in order],
-                ", ".join(f"{mass[k] / (pieces[k][5] + f.turnaround_s) * 3600.0:.3f}/h" for k in order),
-            )
+            log.info("sorties: flown in the order %s of probability found per second", [int(k) + 1 for k in order])
             pieces = [pieces[int(k)] for k in order]
     return S.stitch(pieces, terrain, f.turnaround_s, env, endurance_budget=budget_s)
 
