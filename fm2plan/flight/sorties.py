@@ -268,7 +268,9 @@ def _phases(form: Formation, ends: Ends, marks) -> tuple[np.ndarray, tuple[int, 
     return ph, (a + iB, a + iC)
 
 
-def blackwell_order(pods, prob: np.ndarray, airborne_s, turnaround_s: float, tol: float = RATE_TOL) -> np.ndarray:
+def blackwell_order(
+    pods, prob: np.ndarray, airborne_s, turnaround_s: float, tol: float = RATE_TOL
+) -> np.ndarray:
     """The order of independent sorties (each from the site back to it) by Blackwell's rule:
     decreasing probability found per second of the sortie's turn (``airborne_s`` plus the
     ``turnaround_s`` on the ground after it), which for jobs flown one after the other gives the

@@ -29,17 +29,21 @@ def formation_options(mission, clearance: Clearance) -> dict:
     """Keywords of :func:`fm2plan.flight.formation.formation` for ``mission`` (not ``ends`` nor
     ``progress``)."""
     fo = mission.formation
-    return {
-        "offsets": mission.planning_offsets,
-        "envelope": mission.envelope,
-        "min_separation_m": fo.min_separation_m,
-        "height_agl_m": mission.planning_height_m,
-        "cycle_s": fo.cycle_s,
-        "window_m": fo.window_m,
-        "cell_z_m": mission.terrain.cell_z_m,
-        "saturation_m": mission.smoothing.saturation_m,
-        "clearance": clearance,
-    } | ({"keep_depth": True} if mission.maritime else {}) | ({"tiling": True} if tiles(mission) else {})
+    return (
+        {
+            "offsets": mission.planning_offsets,
+            "envelope": mission.envelope,
+            "min_separation_m": fo.min_separation_m,
+            "height_agl_m": mission.planning_height_m,
+            "cycle_s": fo.cycle_s,
+            "window_m": fo.window_m,
+            "cell_z_m": mission.terrain.cell_z_m,
+            "saturation_m": mission.smoothing.saturation_m,
+            "clearance": clearance,
+        }
+        | ({"keep_depth": True} if mission.maritime else {})
+        | ({"tiling": True} if tiles(mission) else {})
+    )
 
 
 def tiles(mission) -> bool:

@@ -275,7 +275,9 @@ def plan_sorties(
         pods = [pass_events(p[2].tracks, sensor, inputs.grid, terrain.height).pod() for p in pieces]
         order = S.blackwell_order(pods, prob, [p[5] for p in pieces], f.turnaround_s)
         if np.any(order != np.arange(len(pieces))):
-            log.info("sorties: flown in the order %s of probability found per second", [int(k) + 1 for k in order])
+            log.info(
+                "sorties: flown in the order %s of probability found per second", [int(k) + 1 for k in order]
+            )
             pieces = [pieces[int(k)] for k in order]
     return S.stitch(pieces, terrain, f.turnaround_s, env, endurance_budget=budget_s)
 
