@@ -62,7 +62,7 @@ def plan_sorties(
         Called with the share of the zigzag planned (0..1) after each sortie.
     prob : ndarray, shape (nx, ny), optional
         The probability per planning cell the zones were drawn from
-        (:func:`fm2plan.plan.team.zone_weight`, computed when not given): under
+        (:func:`fm2plan.plan.team.zone_weight`): with it, under
         ``coverage.pattern: pos`` the sorties, when each starts and ends at the same site, are
         flown in decreasing probability found per second, each sortie's passes measured with the
         mission's sensor as the report measures them (:func:`fm2plan.flight.sorties.blackwell_order`).
@@ -263,11 +263,8 @@ def plan_sorties(
             progress(b / n_last)
         # the next sortie resumes where the next lane starts: the link to it is its transit
         a, first = S.next_lane(zigzag, b), False
-    if mission.coverage.pattern == "pos" and len(pieces) > 1 and _interchangeable(sites, same_site):
-        if prob is None:
-            from fm2plan.plan.team import zone_weight
-
-            prob = zone_weight(mission, inputs)
+    pos = mission.coverage.pattern == "pos" and prob is not None
+    if pos and len(pieces) > 1 and _interchangeable(sites, same_site):
         from fm2plan.coverage.pod import pass_events
         from fm2plan.coverage.sensors import sensor_for
 

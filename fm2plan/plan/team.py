@@ -642,6 +642,8 @@ def formation_stage(
     else:
         if zigzag is None:
             zigzag = run(mission, until="zigzag", inputs=inputs).zigzag
+        if prob is None and mission.coverage.pattern == "pos":
+            prob = zone_weight(mission, inputs)  # the sorties' order (the stage run alone)
         form = plan_sorties(mission, inputs, zigzag, clearance, progress, prob=prob)
     _check_airspace(form, inputs)
     if mission.maritime:
