@@ -32,6 +32,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = ROOT / "configs"
@@ -151,6 +152,35 @@ def _peer(tmp: Path) -> Path | None:
         ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(dest), BASELINE], capture_output=True
     )
     return dest if r.returncode == 0 else None
+
+
+def _pattern(mission: Path) -> str:
+    m = yaml.safe_load(mission.read_text())
+    return str((m.get("coverage") or {}).get("pattern", "pos"))
+
+
+def _with_pattern(mission: Path, dest: Path, pattern: str | None) -> Path:
+    """``mission`` written to ``dest`` with ``coverage.pattern`` set (None: the key removed),
+    its relative file names made absolute (they are read from the mission's folder)."""
+    base = mission.parent.resolve()
+
+    def absolute(v):
+        if isinstance(v, dict):
+            return {k: absolute(x) for k, x in v.items()}
+        if isinstance(v, list):
+            return [absolute(x) for x in v]
+        if isinstance(v, str) and not Path(v).is_absolute() and (base / v).exists():
+            return str((base / v).resolve())
+        return v
+
+    m = absolute(yaml.safe_load(mission.read_text()))
+    cov = m.setdefault("coverage", {})
+    cov.pop("pattern", None)
+    if pattern is not None:
+        cov["pattern"] = pattern
+    m.setdefault("output", {})["dir"] = str(dest.with_suffix(""))
+    dest.write_text(yaml.safe_dump(m, sort_keys=False))
+    return dest
 
 
 def figures(quick: bool = False, repeat: int = 2) -> list[dict]:
@@ -280,8 +310,13 @@ def figures(quick: bool = False, repeat: int = 2) -> list[dict]:
             if not mission.exists():
                 continue
             n = 1 if quick else repeat
+            # like for like: the peer knew one pattern, the paper's (no coverage.pattern key);
+            # the code now runs it as coverage.pattern: paper, and its default beside it
+            paper = _with_pattern(mission, tmp / f"{name.replace(' ', '_')}_paper.yaml", "paper")
+            alone = _with_pattern(mission, tmp / f"{name.replace(' ', '_')}_peer.yaml", None)
             r = _run(mission, tmp / f"t_{name}", None, n)
-            rp = _run(mission, tmp / f"t_{name}_peer", peer, n) if peer is not None else None
+            rpa = _run(paper, tmp / f"t_{name}_paper", None, n)
+            rp = _run(alone, tmp / f"t_{name}_peer", peer, n) if peer is not None else None
             peer_ok = rp is not None and rp["ok"]
             if r["ok"] and name != "mountain 150 m ceiling":
                 d = duration(r["out"])
@@ -293,23 +328,33 @@ def figures(quick: bool = False, repeat: int = 2) -> list[dict]:
                         "s",
                         peer=pd,
                         peer_name="before issue 22",
-                        note="" if pd is None else f"{d / pd:.3f} of before",
+                        note=("" if pd is None else f"{d / pd:.3f} of before")
+                        + f"; the mission's pattern ({_pattern(mission)})",
                     )
                 )
             rows.append(
                 figure(
-                    f"planning time (fm2plan run, fresh process), {name}",
-                    r["wall_s"] if r["ok"] else None,
+                    f"planning time (fm2plan run, fresh process), {name}, the paper's pattern",
+                    rpa["wall_s"] if rpa["ok"] else None,
                     "s",
                     goal=(">=", 1 / 1.2) if peer_ok else None,
                     on="ratio",
                     peer=rp["wall_s"] if peer_ok else None,
                     peer_name="before issue 22",
-                    ratio=(rp["wall_s"] / r["wall_s"]) if peer_ok and r["ok"] else None,
-                    note=f"best of {n}"
+                    ratio=(rp["wall_s"] / rpa["wall_s"]) if peer_ok and rpa["ok"] else None,
+                    note=f"best of {n}; the same search as before issue 22 (its one pattern)"
                     + ("" if peer_ok or rp is None else f"; before: refused ({rp['error'][:60]})"),
                 )
             )
+            if _pattern(mission) != "paper":
+                rows.append(
+                    figure(
+                        f"planning time (fm2plan run, fresh process), {name}, {_pattern(mission)}",
+                        r["wall_s"] if r["ok"] else None,
+                        "s",
+                        note=f"best of {n}; the mission as given (issue 24's pattern: bench_pattern's goal)",
+                    )
+                )
     finally:
         if peer is not None:
             subprocess.run(

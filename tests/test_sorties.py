@@ -764,3 +764,34 @@ def test_too_short_an_endurance_states_a_minimum_that_plans(scenario):
     assert r.exit_code == 0, (minimum, r.output)
     rep = json.loads((out / "report.json").read_text())
     assert max(s["airborne_s"] for s in rep["sorties"]) <= minimum * 0.8 + 1e-3
+
+
+def test_last_fit_with_a_lower_bound_is_the_brute_force_answer():
+    """``last_fit`` skips candidates by the estimate's lower bound and tries them from the last
+    one back: over random estimates (times not monotone in the lane end, bounds anywhere below
+    them) it returns what checking every candidate returns, and estimates fewer of them."""
+    from fm2plan.flight import sorties as S
+
+    rng = np.random.default_rng(22)
+    saved = 0
+    for _ in range(300):
+        n = int(rng.integers(1, 30))
+        cands = np.sort(rng.choice(np.arange(1, 200), n, replace=False))
+        t = np.cumsum(rng.uniform(0.0, 100.0, 200)) + rng.uniform(-50.0, 50.0, 200)
+        low = t - rng.uniform(0.0, 300.0, 200)
+        calls = []
+
+        class Est:
+            def airborne(self, a, b, first):
+                calls.append(b)
+                return float(t[b])
+
+            def airborne_at_least(self, a, b, first):
+                return float(low[b])
+
+        ratio, budget = float(rng.uniform(0.8, 1.3)), float(rng.uniform(0.0, t[-1]))
+        fits = [c for c in cands if ratio * t[c] <= budget]
+        want = fits[-1] if fits else cands[0]
+        assert S.last_fit(Est(), 0, cands, True, ratio, budget) == want
+        saved += n - len(calls)
+    assert saved > 0

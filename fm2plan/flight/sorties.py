@@ -93,9 +93,17 @@ def lane_ends(path: Path2D) -> np.ndarray:
 
 def last_fit(estimate, a: int, candidates, first: bool, ratio: float, budget_s: float) -> int:
     """The last of the lane ends ``candidates`` (ascending, after ``a``) whose estimated airborne
-    time from ``a``, scaled by ``ratio``, fits ``budget_s``; the first candidate if none does."""
-    fits = [c for c in candidates if ratio * estimate.airborne(a, c, first) <= budget_s]
-    return fits[-1] if fits else candidates[0]
+    time from ``a``, scaled by ``ratio``, fits ``budget_s``; the first candidate if none does.
+    The candidates are tried from the last one back, and one whose lower bound
+    (``estimate.airborne_at_least``, where the estimate has one) is over the budget is not
+    estimated: the same answer without routing every return leg."""
+    at_least = getattr(estimate, "airborne_at_least", None)
+    for c in reversed(list(candidates)):
+        if at_least is not None and ratio * at_least(a, c, first) > budget_s:
+            continue
+        if ratio * estimate.airborne(a, c, first) <= budget_s:
+            return c
+    return candidates[0]
 
 
 def next_lane(path: Path2D, i: int) -> int:

@@ -250,3 +250,13 @@ class SortieEstimate:
         frm = s.launch if first else s.landing
         legs = self._leg(frm, self.xy[a]) + self._leg(self.xy[b], s.landing)
         return self.fixed + legs + float(self.t_vertex[b] - self.t_vertex[a])
+
+    def airborne_at_least(self, a: int, b: int, first: bool) -> float:
+        """A lower bound of :meth:`airborne` that routes no return leg: that leg at least its
+        straight length at the envelope's maximum speed, seconds (what :func:`fm2plan.flight.
+        sorties.last_fit` skips candidates by)."""
+        s = self.sites
+        frm = s.launch if first else s.landing
+        back = float(np.hypot(*(np.asarray(s.landing, float) - self.xy[b])))
+        back /= self.model.envelope.max_speed_mps * (1.0 + 1e-9)
+        return self.fixed + self._leg(frm, self.xy[a]) + back + float(self.t_vertex[b] - self.t_vertex[a])
