@@ -48,3 +48,25 @@ def test_analytic_lengths(radius):
     assert word == "RLR"
     ang = math.acos(0.75)
     assert length == pytest.approx(radius * (math.pi + 4 * ang), rel=1e-9)
+
+
+def test_every_word_reaches_the_goal_and_the_first_is_the_shortest():
+    """``words`` lists the ways round a forbidden patch: each one reaches the goal pose exactly
+    within the radius, they come shortest first, and there are at least the four CSC words when
+    the poses are more than 4 R apart (Shkel & Lumelsky: all four exist then)."""
+    rng = np.random.default_rng(22)
+    for _ in range(200):
+        start = (*rng.uniform(-400, 400, 2), rng.uniform(-4, 4))
+        goal = (*rng.uniform(-400, 400, 2), rng.uniform(-4, 4))
+        radius = float(rng.uniform(10.0, 80.0))
+        ways = dubins.words(start, goal, radius)
+        assert ways[0] == dubins.shortest(start, goal, radius)
+        total = [sum(lengths) for _, lengths in ways]
+        assert total == sorted(total)
+        if math.hypot(goal[0] - start[0], goal[1] - start[1]) > 4.0 * radius:
+            assert {"LSL", "RSR", "LSR", "RSL"} <= {w for w, _ in ways}
+        for word, lengths in ways:
+            p = dubins.sample(start, word, lengths, radius, 0.5)
+            assert math.hypot(p[-1, 0] - goal[0], p[-1, 1] - goal[1]) < 1e-6, word
+            assert abs((p[-1, 2] - goal[2] + math.pi) % (2 * math.pi) - math.pi) < 1e-9, word
+            assert np.abs(np.diff(np.unwrap(p[:, 2]))).max() <= 0.5 / radius + 1e-9

@@ -31,6 +31,9 @@ CASES = [
     ("mountain", "fixed-wing", "triangle", "150", 2),
     ("mountain", "multirotor", "triangle", "none", 1),
     ("mountain", "multirotor", "triangle", "150", 2),
+    # the fixed-wing's lane-end turns beside a cliff the band cuts out: the shortest Dubins join
+    # crossed the cut (refused as "two UAVs come 25 m apart"); another word goes round it
+    ("canyon", "fixed-wing", "triangle", "150", 1),
 ]
 
 

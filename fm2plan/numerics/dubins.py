@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-__all__ = ["shortest", "sample"]
+__all__ = ["shortest", "words", "sample"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -82,6 +82,13 @@ def shortest(start, goal, radius: float) -> tuple[str, tuple[float, float, float
     lengths : (float, float, float)
         Lengths of its three pieces, metres.
     """
+    return words(start, goal, radius)[0]
+
+
+def words(start, goal, radius: float) -> list[tuple[str, tuple[float, float, float]]]:
+    """Every admissible Dubins word from ``start`` to ``goal``, shortest first (ties in the
+    order LSL, RSR, LSR, RSL, RLR, LRL), as :func:`shortest` gives the first: the others are
+    the ways round when the shortest one crosses ground the vehicle may not fly over."""
     x0, y0, h0 = (float(v) for v in start)
     x1, y1, h1 = (float(v) for v in goal)
     if not radius > 0:
@@ -89,9 +96,9 @@ def shortest(start, goal, radius: float) -> tuple[str, tuple[float, float, float
     dx, dy = x1 - x0, y1 - y0
     d = math.hypot(dx, dy) / radius
     phi = math.atan2(dy, dx) if d > 0 else 0.0
-    words = _words(_mod(h0 - phi), _mod(h1 - phi), d)
-    word, t, p, q = min(words, key=lambda w: w[1] + w[2] + w[3])
-    return word, (t * radius, p * radius, q * radius)
+    out = _words(_mod(h0 - phi), _mod(h1 - phi), d)
+    order = sorted(range(len(out)), key=lambda k: (out[k][1] + out[k][2] + out[k][3], k))
+    return [(out[k][0], (out[k][1] * radius, out[k][2] * radius, out[k][3] * radius)) for k in order]
 
 
 def sample(start, word: str, lengths, radius: float, step: float) -> np.ndarray:

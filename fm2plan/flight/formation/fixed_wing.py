@@ -96,7 +96,6 @@ def fixed_wing_track(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
     along a Dubins join). A path with no anchor is pursued as it is.
     """
     from fm2plan._kernels.pursuit import pursue
-    from fm2plan.numerics import dubins
     from fm2plan.numerics.timing import PLAN_MARGIN
 
     env = cfg.env.scaled(PLAN_MARGIN)
@@ -115,8 +114,7 @@ def fixed_wing_track(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
         for k, (i0, i1) in enumerate(runs):
             if k:
                 j0, j1 = runs[k - 1][1], i0
-                word, lengths = dubins.shortest(pose(dense, j0, -1), pose(dense, j1, +1), radius)
-                join = dubins.sample(pose(dense, j0, -1), word, lengths, radius, cfg.h)[1:-1, :2]
+                join = _join(pose(dense, j0, -1), pose(dense, j1, +1), radius, terrain, cfg)
                 f = np.linspace(0.0, 1.0, len(join) + 2)[1:-1]
                 parts.append(join)
                 agls.append(agl_d[j0] + f * (agl_d[j1] - agl_d[j0]))
@@ -145,6 +143,31 @@ def fixed_wing_track(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
 #: (:func:`_reachable`); the tightest lane-to-lane bulb turn (two lanes on one line) turns 4π/3
 #: more than the U-turn's π.
 LOOP_EXCESS = 1.4 * math.pi
+
+
+def _join(a, b, radius: float, terrain: Terrain, cfg) -> np.ndarray:
+    """The inner points (every ``cfg.h``) of the Dubins join from pose ``a`` to ``b``: the
+    shortest word whose points keep out of the forbidden cells (:func:`_off_limits`: the no-fly
+    zones and the band's cliffs), the shortest one if every word crosses them (the formation's
+    check then names the place). Where the shortest is clear it is the join, as before."""
+    from fm2plan.numerics import dubins
+
+    ways = dubins.words(a, b, radius)
+    for k, (word, lengths) in enumerate(ways):
+        join = dubins.sample(a, word, lengths, radius, cfg.h)[1:-1, :2]
+        if not _off_limits(join, terrain, cfg):
+            if k:
+                log.info(
+                    "formation: fixed-wing: the turn at (%.0f, %.0f) m is flown %s (%.0f m), the "
+                    "shorter ones crossing a no-fly cell",
+                    a[0],
+                    a[1],
+                    word,
+                    sum(lengths),
+                )
+            return join
+    word, lengths = ways[0]
+    return dubins.sample(a, word, lengths, radius, cfg.h)[1:-1, :2]
 
 
 def _turning(word: str, lengths, radius: float) -> float:
