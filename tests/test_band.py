@@ -210,21 +210,18 @@ def test_cliffs_plan_under_ceilings_and_cut_what_no_route_reaches(
 
 @pytest.mark.slow
 def test_a_place_no_profile_flies_under_the_ceiling_is_cut_out_and_planned_around(tmp_path):
-    """A fixed-wing line over a canyon under 120 m: its leader's slopes cannot keep the band at one
+    """A fixed-wing line over a canyon under 150 m: its leader's slopes cannot keep the band at one
     place (the refusal names it, ``at``); the run cuts that place out of the zones, plans again,
     and flies within the band everywhere (checker), the place's POA reported as not searchable."""
     from fm2plan.errors import InfeasibleError
     from fm2plan.mission import load_mission
     from fm2plan.plan import team
 
+    # (canyon 8 under 120 m was refused at a lane-end turn over a cut cliff until the turns took
+    # the Dubins word that keeps clear of it; this one is refused by the slopes themselves)
     mission = make_mountain(
-        tmp_path / "m", 8, kind="canyon", vehicle="fixed-wing", shape="line", request="120"
+        tmp_path / "m", 4, kind="canyon", vehicle="fixed-wing", shape="line", request="150"
     )
-    # the paper's zigzag meets that place (the pos pattern's route, cut and ordered otherwise,
-    # does not: it plans the mission as it is); the cut-and-replan is the same for both
-    data = yaml.safe_load(mission.read_text())
-    data["coverage"]["pattern"] = "paper"
-    mission.write_text(yaml.safe_dump(data, sort_keys=False))
     m = load_mission(mission)
     inputs = team.load_inputs(m)
     with pytest.raises(InfeasibleError) as e:  # the mission's own clearance, no cut: refused

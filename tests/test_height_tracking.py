@@ -34,6 +34,11 @@ CASES = [
     # the fixed-wing's lane-end turns beside a cliff the band cuts out: the shortest Dubins join
     # crossed the cut (refused as "two UAVs come 25 m apart"); another word goes round it
     ("canyon", "fixed-wing", "triangle", "150", 1),
+    # a triangle's follower closing in beside the other in a turn (they came 25 m apart): it
+    # falls in behind where it closes in
+    ("mountain", "fixed-wing", "triangle", "150", 3),
+    # a follower's slot over a cliff the band cuts out (refused as crossing it): it closes in there
+    ("canyon", "fixed-wing", "triangle", "150", 5),
 ]
 
 

@@ -213,6 +213,29 @@ def _reachable(runs, dense: np.ndarray, radius: float, terrain: Terrain, cfg) ->
     return kept
 
 
+def _in_forbidden(xy: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
+    """Which of the points (n, 2) lie in a forbidden cell (all False without any)."""
+    if cfg.forbidden is None:
+        return np.zeros(len(xy), bool)
+    from fm2plan.flight.formation.safety import in_forbidden
+
+    return np.asarray(in_forbidden(xy, terrain, cfg), bool)
+
+
+def _segments_forbidden(xy: np.ndarray, terrain: Terrain, cfg, n: int = 8) -> np.ndarray:
+    """Which of the points (n, 2) have a forbidden cell on themselves or on the segments to
+    their neighbours (``n`` points along each, as the checks sample them)."""
+    bad = _in_forbidden(xy, terrain, cfg)
+    if len(xy) < 2 or cfg.forbidden is None:
+        return bad
+    f = np.linspace(0.0, 1.0, n + 1)[1:-1]
+    q = xy[:-1, None, :] + f[None, :, None] * (xy[1:] - xy[:-1])[:, None, :]
+    seg = _in_forbidden(q.reshape(-1, 2), terrain, cfg).reshape(len(xy) - 1, len(f)).any(axis=1)
+    bad[:-1] |= seg
+    bad[1:] |= seg
+    return bad
+
+
 def _off_limits(xy: np.ndarray, terrain: Terrain, cfg) -> bool:
     """Whether any of the points (n, 2) lies in a forbidden cell (``cfg.forbidden``: the no-fly
     zones and the band's cliffs), where no UAV may fly: a track through one is refused, so
@@ -349,13 +372,17 @@ def fixed_wing_followers(lead, off, terrain, cfg):
     leader's track there (shrinking its lateral offset, down to falling in behind the leader on
     its track, where the leader's own profile is legal) and the profile is planned again. The
     geometry must then keep the hard invariant as it is: a fixed-wing cannot hold or step aside.
+    Where two followers of one rank (a triangle's) close in at the same place they would meet
+    on the track: the later ones then fall in behind, :data:`TRAIL_SEP` min separations further
+    back each where they close in, easing back within half the speed band (:func:`_trail`).
     """
     env = cfg.env
     m = off.shape[0]
     K = lead.shape[0]
     s_lead = arc_length(lead[:, :2])
+    trail = TRAIL_SEP * float(cfg.sep) * max(m - 1, 0)
     # the track extended straight before its start (followers start behind the leader)
-    ext = float(np.abs(off[:, 0]).max()) + cfg.h
+    ext = float(np.abs(off[:, 0]).max()) + trail + cfg.h
     d0 = lead[1, :2] - lead[0, :2]
     d0 /= max(float(np.linalg.norm(d0)), 1e-12)
     pre = lead[0, :2][None] - np.linspace(ext, 0.0, 33)[:-1, None] * d0[None]
@@ -370,89 +397,183 @@ def fixed_wing_followers(lead, off, terrain, cfg):
     delta = speed_band(env)
     win = max(3, int(round(2.0 * float(np.abs(off[:, 1]).max() + cfg.sep) / cfg.h)))
     k_env = running_max(np.abs(kappa), 2 * win)
+    geo = (s_lead, s_track, track, heading, k_env, delta, win)
     pos = np.empty((m + 1, K, 3))
     pos[0] = lead
+    keeps = []
     for i in range(m):
-        b, r, u = off[i]
-        sq = s_lead - b
-        base = np.column_stack([np.interp(sq, s_track, track[:, a]) for a in range(2)])
-        hd = np.column_stack([np.interp(sq, s_track, heading[:, a]) for a in range(2)])
-        normal = np.column_stack([hd[:, 1], -hd[:, 0]])
-        kk = np.interp(sq, s_track, k_env)
-        att = np.ones(K) if r == 0 else np.minimum(1.0, delta / np.maximum(kk * abs(r), 1e-12))
-        att = gaussian(att, 0.5 * win)
-        keep = np.ones(K)  # the share of the lateral offset kept (1: the slot; 0: on the track)
-        for attempt in range(CLOSE_IN_STEPS + 1):
-            xy = base + (r * att * keep)[:, None] * normal
-            p, bad = follower_profile(xy, u, terrain, cfg)
-            if bad is None:
-                break
-            if r == 0 or attempt == CLOSE_IN_STEPS or keep[bad].max() <= 0.0:
-                lo, _ = sample_bounds(p[:, :2], terrain, cfg)
-                over = p[bad, 2] - np.minimum(terrain.height_at(p[bad, 0], p[bad, 1]), lo[bad])
-                k = int(bad[np.argmax(over)])
-                where = "on the leader's track" if r == 0 else "even closed in on the leader's track"
-                raise InfeasibleError(
-                    f"fixed-wing formation: follower-{i + 1} cannot track the terrain near "
-                    f"({p[k, 0]:.0f}, {p[k, 1]:.0f}) {where}: the lowest profile keeping "
-                    f"min_agl_m ({cfg.min_agl:g} m) within its climb and descent slopes is "
-                    f"{over.max():.0f} m over the surface below there, above the ceiling "
-                    f"({cfg.ceiling:g} m)",
-                    "airspace.ceiling_agl_m",
-                    at=(p[k, 0], p[k, 1]),
-                )
-            # close in where the profile breaks the ceiling, from ``win`` samples before to
-            # ``win`` after, blending in and out over a Gaussian of ``win / 2`` samples (its
-            # ±3 sigma outside that stretch, so the stretch itself closes in in full)
-            near = np.zeros(K)
-            near[bad] = 1.0
-            near = running_max(near, win + int(math.ceil(1.5 * win)))
-            step = 0.5 if attempt < CLOSE_IN_STEPS - 1 else 0.0
-            keep = np.minimum(keep, gaussian(keep * (1.0 - near * (1.0 - step)), 0.5 * win))
-            keep[keep > 1.0 - 1e-6] = 1.0
-        if keep.min() < 0.99:
-            log.info(
-                "formation: follower-%d closes in on the leader's track at %d of %d samples "
-                "(down to %.0f %% of its lateral offset) to stay under the ceiling",
-                i + 1,
-                int((keep < 0.99).sum()),
-                K,
-                100.0 * float(keep.min()),
-            )
-        pos[1 + i] = p
+        pos[1 + i], keep = _follower(i, off[i], geo, terrain, cfg)
+        keeps.append(keep)
     if not admissible_all(pos, terrain, cfg):
-        q = pos.reshape(-1, 3)
-        agl = q[:, 2] - terrain.height_at(q[:, 0], q[:, 1])
-        if agl.max() > cfg.ceiling:
-            k = int(np.argmax(agl))
-            raise InfeasibleError(
-                f"fixed-wing formation: a follower on the leader's offset track "
-                f"would fly {agl.max():.0f} m over the surface, above the "
-                f"ceiling ({cfg.ceiling:g} m)",
-                "airspace.ceiling_agl_m",
-                at=(q[k, 0], q[k, 1]),
-            )
-        tracks = [
-            Track(
-                uav=str(a),
-                t=np.arange(K, dtype=float),
-                xyz=pos[a],
-                agl=np.zeros(K),
-                rel_speed=np.zeros(K),
-                speed_mps=np.zeros(K),
-                vz_mps=np.zeros(K),
-            )
-            for a in range(m + 1)
-        ]
-        raise InfeasibleError(
-            f"fixed-wing formation: flying the leader's track offset by the "
-            f"shape, two UAVs come {min_pairwise_distance(tracks):.1f} m apart "
-            f"in the turns (min_separation_m {cfg.sep:g}); use a line "
-            "formation, a larger spacing_m, or wider lanes",
-            "formation",
-        )
+        moved = _trail(pos, off, keeps, geo, terrain, cfg)
+        if moved is not None and admissible_all(moved, terrain, cfg):
+            pos = moved
+        else:
+            raise InfeasibleError(*_why(pos, terrain, cfg), "formation")
     rigid = slot_positions(lead, headings(lead, cfg.n_sub), np.ones((m, K)), off, terrain, cfg)
     return pos, np.linalg.norm(pos[1:] - rigid, axis=2)
+
+
+#: How far behind one another (in min separations) followers of one rank fall in on the
+#: leader's track where they close in at the same place (:func:`fixed_wing_followers`).
+TRAIL_SEP = 1.5
+
+
+def _follower(i: int, slot, geo, terrain: Terrain, cfg, keep=None, extra=None):
+    """Follower ``i``'s positions (K, 3) at its ``slot`` (back, right, up) and the share of its
+    lateral offset kept (K,) (:func:`fixed_wing_followers`). ``keep``: that share, given (no
+    closing in planned again); ``extra`` (K,): metres further back along the track."""
+    s_lead, s_track, track, heading, k_env, delta, win = geo
+    K = len(s_lead)
+    b, r, u = (float(v) for v in slot)
+    sq = s_lead - b - (0.0 if extra is None else extra)
+    base = np.column_stack([np.interp(sq, s_track, track[:, a]) for a in range(2)])
+    hd = np.column_stack([np.interp(sq, s_track, heading[:, a]) for a in range(2)])
+    normal = np.column_stack([hd[:, 1], -hd[:, 0]])
+    kk = np.interp(sq, s_track, k_env)
+    att = np.ones(K) if r == 0 else np.minimum(1.0, delta / np.maximum(kk * abs(r), 1e-12))
+    att = gaussian(att, 0.5 * win)
+    if keep is not None:
+        p, _ = follower_profile(base + (r * att * keep)[:, None] * normal, u, terrain, cfg)
+        return p, keep
+    keep = np.ones(K)  # the share of the lateral offset kept (1: the slot; 0: on the track)
+    for attempt in range(CLOSE_IN_STEPS + 1):
+        xy = base + (r * att * keep)[:, None] * normal
+        p, bad = follower_profile(xy, u, terrain, cfg)
+        # a slot over a forbidden cell (a cliff the band cuts out, a no-fly zone) closes in as
+        # one over the ceiling does: the leader's track behind it keeps out of them
+        nofly = np.flatnonzero(_segments_forbidden(xy, terrain, cfg))
+        if bad is None and not len(nofly):
+            break
+        where_bad = nofly if bad is None else np.union1d(bad, nofly)
+        if bad is None and (r == 0 or attempt == CLOSE_IN_STEPS or keep[where_bad].max() <= 0.0):
+            k = int(nofly[0])
+            raise InfeasibleError(
+                f"fixed-wing formation: follower-{i + 1} near ({xy[k, 0]:.0f}, {xy[k, 1]:.0f}) "
+                "crosses a no-fly cell (a no-fly zone or a cliff the band cuts out) even closed "
+                "in on the leader's track; use a line formation or a smaller spacing_m",
+                "formation",
+                at=(xy[k, 0], xy[k, 1]),
+            )
+        if r == 0 or attempt == CLOSE_IN_STEPS or keep[where_bad].max() <= 0.0:
+            lo, _ = sample_bounds(p[:, :2], terrain, cfg)
+            over = p[bad, 2] - np.minimum(terrain.height_at(p[bad, 0], p[bad, 1]), lo[bad])
+            k = int(bad[np.argmax(over)])
+            where = "on the leader's track" if r == 0 else "even closed in on the leader's track"
+            raise InfeasibleError(
+                f"fixed-wing formation: follower-{i + 1} cannot track the terrain near "
+                f"({p[k, 0]:.0f}, {p[k, 1]:.0f}) {where}: the lowest profile keeping "
+                f"min_agl_m ({cfg.min_agl:g} m) within its climb and descent slopes is "
+                f"{over.max():.0f} m over the surface below there, above the ceiling "
+                f"({cfg.ceiling:g} m)",
+                "airspace.ceiling_agl_m",
+                at=(p[k, 0], p[k, 1]),
+            )
+        # close in where the profile breaks the ceiling, from ``win`` samples before to
+        # ``win`` after, blending in and out over a Gaussian of ``win / 2`` samples (its
+        # ±3 sigma outside that stretch, so the stretch itself closes in in full)
+        near = np.zeros(K)
+        near[where_bad] = 1.0
+        near = running_max(near, win + int(math.ceil(1.5 * win)))
+        step = 0.5 if attempt < CLOSE_IN_STEPS - 1 else 0.0
+        keep = np.minimum(keep, gaussian(keep * (1.0 - near * (1.0 - step)), 0.5 * win))
+        keep[keep > 1.0 - 1e-6] = 1.0
+    if keep.min() < 0.99:
+        log.info(
+            "formation: follower-%d closes in on the leader's track at %d of %d samples "
+            "(down to %.0f %% of its lateral offset) to stay under the ceiling",
+            i + 1,
+            int((keep < 0.99).sum()),
+            K,
+            100.0 * float(keep.min()),
+        )
+    return p, keep
+
+
+def _trail(pos, off, keeps, geo, terrain: Terrain, cfg):
+    """The formation with the followers that close in beside another of their rank (equal
+    ``back``, a triangle's two) falling in behind on the track where they close in: ``n``
+    ``TRAIL_SEP`` min separations further back for the ``n``-th of that rank to close in,
+    blended with the share of the offset given up and eased over a Gaussian long enough that
+    the along-track rate stays within half the speed band. None when no follower moves."""
+    s_lead, s_track, track, heading, k_env, delta, win = geo
+    out, changed = pos.copy(), False
+    ds = max(float(s_lead[-1]) / max(len(s_lead) - 1, 1), 1e-9)
+    for rank in np.unique(off[:, 0]):
+        members = [i for i in range(len(off)) if off[i, 0] == rank]
+        closing = [i for i in members if keeps[i].min() < 0.99]
+        if len(members) < 2:
+            continue
+        for n, i in enumerate(closing, start=1):
+            extra_m = TRAIL_SEP * float(cfg.sep) * n
+            # a step eased by a Gaussian of sigma rises at most 1 / (sigma sqrt(2 pi)) per metre
+            sigma_m = extra_m / (math.sqrt(2.0 * math.pi) * 0.5 * delta)
+            given_up = gaussian(running_max(1.0 - keeps[i], 2 * win), sigma_m / ds)
+            out[1 + i], _ = _follower(i, off[i], geo, terrain, cfg, keep=keeps[i], extra=extra_m * given_up)
+            changed = True
+            log.info(
+                "formation: follower-%d falls in %.0f m behind where it closes in beside another",
+                i + 1,
+                extra_m,
+            )
+    return out if changed else None
+
+
+def _why(pos, terrain: Terrain, cfg) -> tuple[str]:
+    """The message of a formation that breaks the hard invariant: which UAV, where and why
+    (the surface, the ceiling, a no-fly cell, or two UAVs too close)."""
+    from fm2plan.flight.formation.safety import segments_ok
+
+    names = ["leader"] + [f"follower-{i}" for i in range(1, pos.shape[0])]
+    for a in range(pos.shape[0]):
+        p = pos[a]
+        if segments_ok(p, terrain, cfg):
+            continue
+        lo_k, hi_k = 0, len(p) - 1  # bisect to the first segment that fails
+        while hi_k - lo_k > 1:
+            mid = (lo_k + hi_k) // 2
+            if segments_ok(p[: mid + 1], terrain, cfg):
+                lo_k = mid
+            else:
+                hi_k = mid
+        # the worst point of that segment (the kernel samples it a quarter cell apart or closer)
+        f = np.linspace(0.0, 1.0, 65)[:, None]
+        q = p[hi_k - 1] + f * (p[hi_k] - p[hi_k - 1])
+        lo, hi = terrain.bounds_at(q[:, 0], q[:, 1])
+        nofly = _in_forbidden(q[:, :2], terrain, cfg)
+        if nofly.any():
+            k = int(np.argmax(nofly))
+            why = "crosses a no-fly cell (a no-fly zone or a cliff the band cuts out)"
+        elif float((q[:, 2] - lo).max()) > cfg.ceiling:
+            k = int(np.argmax(q[:, 2] - lo))
+            why = f"would fly {q[k, 2] - lo[k]:.0f} m over the surface, above the ceiling"
+            why += f" ({cfg.ceiling:g} m)"
+        else:
+            k = int(np.argmin(q[:, 2] - hi))
+            why = f"would fly {q[k, 2] - hi[k]:.0f} m over the surface (or an obstacle), under"
+            why += f" min_agl_m ({cfg.min_agl:g} m)"
+        x, y = q[k, 0], q[k, 1]
+        return (
+            f"fixed-wing formation: on the leader's track offset by the shape, {names[a]} near "
+            f"({x:.0f}, {y:.0f}) {why}; use a line formation or a smaller spacing_m",
+        )
+    tracks = [
+        Track(
+            uav=str(a),
+            t=np.arange(pos.shape[1], dtype=float),
+            xyz=pos[a],
+            agl=np.zeros(pos.shape[1]),
+            rel_speed=np.zeros(pos.shape[1]),
+            speed_mps=np.zeros(pos.shape[1]),
+            vz_mps=np.zeros(pos.shape[1]),
+        )
+        for a in range(pos.shape[0])
+    ]
+    return (
+        f"fixed-wing formation: flying the leader's track offset by the shape, two UAVs come "
+        f"{min_pairwise_distance(tracks):.1f} m apart (min_separation_m {cfg.sep:g}); use a line "
+        "formation, a larger spacing_m, or wider lanes",
+    )
 
 
 def follower_profile(xy: np.ndarray, up: float, terrain: Terrain, cfg):
