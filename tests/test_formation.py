@@ -21,7 +21,7 @@ from fm2plan.core.envelope import Envelope
 from fm2plan.core.measures import min_pairwise_distance
 from fm2plan.core.model import Grid, Path3D, Track
 from fm2plan.core.terrain import Terrain
-from fm2plan.errors import InfeasibleError, InputError
+from fm2plan.errors import InputError
 from fm2plan.flight.formation import config, formation, multirotor, safety
 from fm2plan.flight.formation.columns import column_heights
 
@@ -420,12 +420,27 @@ def test_fixed_wing_line_flies_the_leader_track_within_its_envelope():
         assert point_polyline_distance(tr.xyz[late, :2], f.tracks[0].xyz[:, :2]).max() < 1.0
 
 
-def test_fixed_wing_triangle_in_tight_turns_is_refused():
-    # lanes 120 m apart: a rigid triangle 100 m wide cannot turn there as fixed-wings
+def test_fixed_wing_triangle_in_tight_turns_falls_in_behind():
+    # lanes 120 m apart: a rigid triangle 100 m wide cannot turn there as fixed-wings (the speed
+    # band draws both followers in toward the leader's track, where they met: it was refused);
+    # the second follower falls in behind the first through the turn
+    from fm2plan.core.measures import min_pairwise_distance
+
     terrain = _terrain(np.zeros((160, 100)))
     xy = np.vstack([_line(200.0, 1200.0, 300.0), _line(1200.0, 200.0, 420.0)])
-    with pytest.raises(InfeasibleError, match="fixed-wing formation"):
-        formation(_path(xy, terrain), terrain, offsets=_triangle(100.0), **{**KW, "envelope": FW})
+    kw = {**KW, "envelope": FW}
+    f = formation(_path(xy, terrain), terrain, offsets=_triangle(100.0), **kw)
+    check_formation(f, terrain, kw)  # min AGL, envelope, separation, from the tracks
+    assert min_pairwise_distance(f.tracks) >= KW["min_separation_m"]
+    for tr in f.tracks:  # within the fixed-wing's speed band throughout
+        v = np.linalg.norm(np.diff(tr.xyz, axis=0), axis=1) / np.diff(tr.t)
+        assert v.min() >= FW.min_speed_mps - 1e-6 and v.max() <= FW.max_speed_mps + 1e-6, tr.uav
+    # in the turn (x > 1200) follower-2 is further behind the leader than follower-1
+    lead, f1, f2 = (tr.xyz for tr in f.tracks)
+    turn = lead[:, 0] > 1150.0
+    d1 = np.linalg.norm(f1[turn, :2] - lead[turn, :2], axis=1)
+    d2 = np.linalg.norm(f2[turn, :2] - lead[turn, :2], axis=1)
+    assert d2.max() > d1.max() + KW["min_separation_m"]
 
 
 def test_no_fly_cells_are_never_entered_and_shrink_the_shape():

@@ -400,12 +400,13 @@ def fixed_wing_followers(lead, off, terrain, cfg):
     geo = (s_lead, s_track, track, heading, k_env, delta, win)
     pos = np.empty((m + 1, K, 3))
     pos[0] = lead
-    keeps = []
+    keeps, shares = [], []
     for i in range(m):
-        pos[1 + i], keep = _follower(i, off[i], geo, terrain, cfg)
+        pos[1 + i], keep, share = _follower(i, off[i], geo, terrain, cfg)
         keeps.append(keep)
+        shares.append(share)
     if not admissible_all(pos, terrain, cfg):
-        moved = _trail(pos, off, keeps, geo, terrain, cfg)
+        moved = _trail(pos, off, keeps, shares, geo, terrain, cfg)
         if moved is not None and admissible_all(moved, terrain, cfg):
             pos = moved
         else:
@@ -435,7 +436,7 @@ def _follower(i: int, slot, geo, terrain: Terrain, cfg, keep=None, extra=None):
     att = gaussian(att, 0.5 * win)
     if keep is not None:
         p, _ = follower_profile(base + (r * att * keep)[:, None] * normal, u, terrain, cfg)
-        return p, keep
+        return p, keep, att * keep
     keep = np.ones(K)  # the share of the lateral offset kept (1: the slot; 0: on the track)
     for attempt in range(CLOSE_IN_STEPS + 1):
         xy = base + (r * att * keep)[:, None] * normal
@@ -487,32 +488,34 @@ def _follower(i: int, slot, geo, terrain: Terrain, cfg, keep=None, extra=None):
             K,
             100.0 * float(keep.min()),
         )
-    return p, keep
+    return p, keep, att * keep
 
 
-def _trail(pos, off, keeps, geo, terrain: Terrain, cfg):
-    """The formation with the followers that close in beside another of their rank (equal
-    ``back``, a triangle's two) falling in behind on the track where they close in: ``n``
-    ``TRAIL_SEP`` min separations further back for the ``n``-th of that rank to close in,
-    blended with the share of the offset given up and eased over a Gaussian long enough that
-    the along-track rate stays within half the speed band. None when no follower moves."""
+def _trail(pos, off, keeps, shares, geo, terrain: Terrain, cfg):
+    """The formation with followers of one rank (equal ``back``, a triangle's two) that would
+    meet beside each other falling in behind on the track where any of them gives up lateral
+    offset: closing in (``keeps``) or drawn in by the turns' speed band (``shares``, the share
+    of the offset flown). The ``k``-th of the rank (from 0) trails ``k`` ``TRAIL_SEP`` min
+    separations further back, times the most offset any of the rank gives up there, eased
+    over a Gaussian long enough that the along-track rate stays within half the speed band.
+    None when no follower moves."""
     s_lead, s_track, track, heading, k_env, delta, win = geo
     out, changed = pos.copy(), False
     ds = max(float(s_lead[-1]) / max(len(s_lead) - 1, 1), 1e-9)
     for rank in np.unique(off[:, 0]):
         members = [i for i in range(len(off)) if off[i, 0] == rank]
-        closing = [i for i in members if keeps[i].min() < 0.99]
-        if len(members) < 2:
+        if len(members) < 2 or min(float(shares[i].min()) for i in members) >= 0.99:
             continue
-        for n, i in enumerate(closing, start=1):
-            extra_m = TRAIL_SEP * float(cfg.sep) * n
+        given = np.max([1.0 - shares[i] for i in members], axis=0)
+        for k, i in enumerate(members[1:], start=1):
+            extra_m = TRAIL_SEP * float(cfg.sep) * k
             # a step eased by a Gaussian of sigma rises at most 1 / (sigma sqrt(2 pi)) per metre
             sigma_m = extra_m / (math.sqrt(2.0 * math.pi) * 0.5 * delta)
-            given_up = gaussian(running_max(1.0 - keeps[i], 2 * win), sigma_m / ds)
-            out[1 + i], _ = _follower(i, off[i], geo, terrain, cfg, keep=keeps[i], extra=extra_m * given_up)
+            ramp = gaussian(running_max(given, 2 * win), sigma_m / ds)
+            out[1 + i], _, _ = _follower(i, off[i], geo, terrain, cfg, keep=keeps[i], extra=extra_m * ramp)
             changed = True
             log.info(
-                "formation: follower-%d falls in %.0f m behind where it closes in beside another",
+                "formation: follower-%d falls in %.0f m behind where its rank gives up its lateral offset",
                 i + 1,
                 extra_m,
             )
