@@ -263,3 +263,34 @@ def test_expected_detection_is_the_time_a_cell_is_passed():
     want = (3.0 * (10 + 170) + 1.0 * (10 + 70)) / 4.0
     assert expected_detection_s(path, prob, g, start) == pytest.approx(want, abs=1.0)
     assert expected_detection_s(path, prob, g) == pytest.approx(want - 10.0, abs=1.0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [9, 11])
+def test_the_chosen_cut_finds_sooner_than_every_other_over_mountains(tmp_path, monkeypatch, seed):
+    """Rugged triangles (tests/mountains.py; the zones' lanes three lanes apart, a swept margin
+    beyond each zone) where the zones' own model (each zone cell at its nearest lane's pass)
+    chose the 0.5 cut: the default's choice, made on the whole probability the formation's
+    sweep reaches, has the least expected time to detection of all the cuts by the independent
+    Monte-Carlo evaluator (the same targets, a common horizon, within 1 %)."""
+    import yaml
+
+    from tests.mountains import make_mountain
+
+    y = make_mountain(tmp_path / "m", seed, request="120")
+    m = yaml.safe_load(y.read_text())
+    m["output"]["formats"] = ["geojson", "csv"]
+    y.write_text(yaml.safe_dump(m, sort_keys=False))
+    runs = {}
+    for name, pattern in [(str(lv), base.PosPattern(levels=lv)) for lv in LEVEL_CHOICES] + [
+        ("auto", base.PosPattern())
+    ]:
+        monkeypatch.setitem(base.PATTERNS, "pos", pattern)
+        out = tmp_path / f"out-{name}"
+        r = runner.invoke(app, ["run", str(y), "--out", str(out), "-q", "--workers", "1"])
+        assert r.exit_code == 0, r.output
+        runs[name] = evaluate(y, out, n=4000, seed=1)
+    H = max(r["end_s"] for r in runs.values())
+    e = {k: float(np.minimum(np.asarray(r["first"], float), H).mean()) for k, r in runs.items()}
+    assert e["auto"] <= 1.01 * min(v for k, v in e.items() if k != "auto"), e
+    assert e["auto"] < 0.99 * e[str(LEVEL_CHOICES[0])], e  # the first cut was not the best here

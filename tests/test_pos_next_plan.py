@@ -48,7 +48,17 @@ def next_plan(tmp_path_factory):
     data = yaml.safe_load(m.read_text())
     data["coverage"]["pattern"] = "pos"
     m.write_text(yaml.safe_dump(data, sort_keys=False))
-    r = runner.invoke(app, ["run", str(m), "-q"])
+    # the first plan's cut pinned at 0.7, the one the chooser took when this test was written:
+    # what the first flights leave is this test's input (with the 0.6 cut, which the chooser
+    # takes now, the posterior's mixture at area.mass 0.8 puts the next zones on 0.52 of it)
+    from fm2plan.coverage.patterns import base
+
+    saved = base.PATTERNS["pos"]
+    base.PATTERNS["pos"] = base.PosPattern(levels=(0.7,))
+    try:
+        r = runner.invoke(app, ["run", str(m), "-q"])
+    finally:
+        base.PATTERNS["pos"] = saved
     assert r.exit_code == 0, r.output
     out = folder / "out"
     files = fly(out, folder / "flown1", seed=1)

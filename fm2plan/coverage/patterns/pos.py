@@ -56,6 +56,14 @@ from scipy.spatial import cKDTree
 
 from fm2plan.core.geometry import path_length
 from fm2plan.core.model import TRANSECT, TRANSIT, Path2D, Zones
+from fm2plan.coverage.patterns.detection import (
+    expected_detection_m,
+    expected_detection_s,
+    lane_samples,
+    route_times,
+    swept_detection_s,
+    swept_eta,
+)
 from fm2plan.coverage.patterns.zigzag import held_karp_sequence, join_route, route_inputs, zone_transects
 from fm2plan.errors import InputError
 
@@ -67,12 +75,14 @@ __all__ = [
     "LEVELS",
     "LEVEL_CHOICES",
     "LEVEL_MARGIN",
+    "EARLY_SHARE",
     "MIN_ZONE_SHARE",
     "START_LANES",
     "band_lanes",
     "expected_detection_m",
     "expected_detection_s",
     "level_pieces",
+    "swept_detection_s",
     "pos_route",
     "square_folds",
 ]
@@ -82,9 +92,10 @@ START_LANES = 2  # J: the densest lanes tried as a piece's first lane (besides i
 DETOUR = 3.0  # a transit across a no-fly zone is costed this many times its straight length
 MIN_ZONE_SHARE = 1e-3  # a zone holding less of the lanes' probability is not flown (a sliver)
 LEVELS = (0.5,)  # the density levels the lanes are cut at: shares of the zones' probability above
-# the cuts pos_route tries when not told one, keeping the route of least expected_detection_s
-LEVEL_CHOICES: tuple[tuple[float, ...], ...] = ((0.5,), (0.6,), (0.7,))
-LEVEL_MARGIN = 0.05  # a cut other than the first must beat the first's expected detection by this share
+# the cuts pos_route tries when not told one, keeping the route of least swept_detection_s
+LEVEL_CHOICES: tuple[tuple[float, ...], ...] = ((0.5,), (0.6,), (0.7,), (0.8,))
+LEVEL_MARGIN = 0.0  # a cut other than the first must beat the first's expected detection by this share
+EARLY_SHARE = 0.8  # nor give up the first quarter: its model eta there at least this share of the best
 
 
 @dataclass(frozen=True)
@@ -173,17 +184,41 @@ def pos_route(
         levels = LEVELS
     if levels is not None:
         return _route_at(tuple(levels), *args)
-    in_zones = np.where(zones.labels > 0, prob, 0.0)
-    best, best_e, ref = None, np.inf, None
-    for lv in LEVEL_CHOICES:
-        path = _route_at(lv, *args)
-        e = expected_detection_s(path, in_zones, zones.grid, start, path_timer)
-        log.info("pos: levels %s: expected detection %.0f %s", lv, e, "m" if path_timer is None else "s")
-        if ref is None:
-            ref = e
-        if best is None or (e < best_e and e < (1.0 - LEVEL_MARGIN) * ref):
-            best, best_e = path, e
-    return best
+    paths = [_route_at(lv, *args) for lv in LEVEL_CHOICES]
+    times = [route_times(path, start, path_timer) for path in paths]
+    horizon = max(float(t[-1]) for t in times)
+    # the probability the routes can sweep: the zones and a sweep and a turnaround around them
+    # (a team's zones: not the other teams' ground, which no cut of these zones finds)
+    from scipy.ndimage import binary_dilation
+
+    reach = int(np.ceil((spacing + turnaround) / zones.grid.cell))
+    p_near = np.where(binary_dilation(zones.labels > 0, iterations=max(reach, 1)), prob, 0.0)
+    e = [swept_detection_s(path, p_near, zones.grid, spacing, t, horizon) for path, t in zip(paths, times)]
+    early = [
+        swept_eta(path, p_near, zones.grid, spacing, t, shares=(0.25,))[0] for path, t in zip(paths, times)
+    ]
+    for lv, ek, ak, t in zip(LEVEL_CHOICES, e, early, times):
+        log.info(
+            "pos: levels %s: expected detection %.1f %s to %.0f, model eta at 25 %% %.3f, duration %.0f",
+            lv,
+            ek,
+            "m" if path_timer is None else "s",
+            horizon,
+            ak,
+            t[-1],
+        )
+    # a cut that gives up the first quarter (its eta there under EARLY_SHARE of the best) is not
+    # taken for a better expectation later; of the others the least expectation, the first cut
+    # unless another's is less by LEVEL_MARGIN of it
+    # (a cut whose route leaves the planning grid, its strips' passes half a sweep beyond a zone
+    # at the grid's edge, is not flyable there: not taken)
+    on_grid = [bool(zones.grid.contains(*np.asarray(path.xy, float).T).all()) for path in paths]
+    best = 0
+    for k in range(1, len(paths)):
+        better = e[k] < e[best] and e[k] < (1.0 - LEVEL_MARGIN) * e[0]
+        if on_grid[k] and early[k] >= EARLY_SHARE * max(early) and (better or not on_grid[best]):
+            best = k
+    return paths[best]
 
 
 def _route_at(
@@ -447,7 +482,7 @@ def level_pieces(
         near_forbidden = binary_dilation(np.asarray(forbidden, bool))
     out: list[_Piece] = []
     for lab, tr in zip(labels, trs):
-        samples = [_samples(a, b, g.cell) for a, b in tr]
+        samples = [lane_samples(a, b, g.cell) for a, b in tr]
         pts = np.vstack(samples)
         first = np.concatenate([[0], np.cumsum([len(q) for q in samples])])
         ii, jj = np.nonzero(zones.labels == lab)
@@ -558,7 +593,7 @@ def _strip_pass(segs, side: int, width: float, overrun: float) -> np.ndarray:
 
 def _crosses(line: np.ndarray, grid, forbidden: np.ndarray) -> bool:
     """Whether the polyline passes over a ``forbidden`` cell (or off the grid)."""
-    pts = np.vstack([_samples(a, b, grid.cell) for a, b in zip(line[:-1], line[1:])])
+    pts = np.vstack([lane_samples(a, b, grid.cell) for a, b in zip(line[:-1], line[1:])])
     if not np.all(grid.contains(pts[:, 0], pts[:, 1])):
         return True
     i, j = grid.nearest_ij(pts[:, 0], pts[:, 1])
@@ -579,83 +614,6 @@ def _cut(lane: np.ndarray, q: np.ndarray, lo: int, hi: int, overrun: float) -> n
     s1 = L if hi == m - 1 else min(L, 0.5 * (s[hi] + s[hi + 1]) + overrun)
     u = (b - a) / L
     return np.array([a + s0 * u, a + s1 * u])
-
-
-def expected_detection_m(path: Path2D, prob: np.ndarray, grid, start_xy=None) -> float:
-    """Distance flown until detection, expected over the zones' probability (what the order
-    minimises; a test hook): each zone cell is found when the transect nearest to it (its lane)
-    is flown half-way. Metres, the probability normalised over the cells the lanes reach."""
-    xy = np.asarray(path.xy, float)
-    seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
-    s0 = np.concatenate([[0.0], np.cumsum(seg)])
-    lanes = np.flatnonzero(path.kind[:-1] == TRANSECT)
-    if start_xy is not None:
-        s0 = s0 + float(np.linalg.norm(xy[0] - np.asarray(start_xy, float)))
-    mids, at = [], []
-    for i in lanes:
-        mids.append(_samples(xy[i], xy[i + 1], grid.cell))
-        at.append(np.full(len(mids[-1]), s0[i] + 0.5 * seg[i]))
-    tree = cKDTree(np.vstack(mids))
-    when = np.concatenate(at)
-    ii, jj = np.nonzero(prob > 0)
-    X, Y = grid.ij_to_xy(ii, jj)
-    _, k = tree.query(np.column_stack([X, Y]))
-    p = prob[ii, jj]
-    return float((p * when[k]).sum() / p.sum())
-
-
-def expected_detection_s(path: Path2D, prob: np.ndarray, grid, start_xy=None, path_timer=None) -> float:
-    """Flight time until detection, expected over the probability of the cells ``prob`` > 0 (what
-    :func:`pos_route` compares its cuts by): each cell is found when the formation passes the
-    point of a transect nearest to it, the time along a transect interpolated between its ends'.
-    Seconds over the terrain with ``path_timer`` (the transit from ``start_xy`` included), else
-    metres.
-
-    Parameters
-    ----------
-    path : Path2D
-    prob : ndarray, shape (nx, ny), float64
-    grid : Grid
-    start_xy : array_like, shape (2,), metres, optional
-    path_timer : object with ``vertex_times(xy)`` and ``seconds(xy)``, optional
-
-    Returns
-    -------
-    float
-        Seconds (metres without ``path_timer``); inf if the path has no transect or ``prob`` no mass.
-    """
-    xy = np.asarray(path.xy, float)
-    lanes = np.flatnonzero(path.kind[:-1] == TRANSECT)
-    ii, jj = np.nonzero(prob > 0)
-    if len(lanes) == 0 or len(ii) == 0:
-        return float("inf")
-    if path_timer is None:
-        t = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
-        t0 = 0.0 if start_xy is None else float(np.linalg.norm(xy[0] - np.asarray(start_xy, float)))
-    else:
-        t = np.asarray(path_timer.vertex_times(xy), float)
-        t0 = 0.0
-        if start_xy is not None and np.linalg.norm(xy[0] - np.asarray(start_xy, float)) >= 1.0:
-            t0 = float(path_timer.seconds(np.array([np.asarray(start_xy, float), xy[0]])))
-    pts, at = [], []
-    for i in lanes:
-        q = _samples(xy[i], xy[i + 1], grid.cell)
-        f = np.linspace(0.0, 1.0, len(q))
-        pts.append(q)
-        at.append(t0 + t[i] + f * (t[i + 1] - t[i]))
-    X, Y = grid.ij_to_xy(ii, jj)
-    _, k = cKDTree(np.vstack(pts)).query(np.column_stack([X, Y]))
-    p = prob[ii, jj]
-    return float((p * np.concatenate(at)[k]).sum() / p.sum())
-
-
-# ---------------------------------------------------------------------------------- lanes
-
-
-def _samples(a: np.ndarray, b: np.ndarray, step: float) -> np.ndarray:
-    n = max(2, int(np.ceil(np.linalg.norm(b - a) / (0.5 * step))) + 1)
-    f = np.linspace(0.0, 1.0, n)[:, None]
-    return a[None, :] + f * (b - a)[None, :]
 
 
 def _fly(units: list[np.ndarray], order: list[int], side: int, lane_p: np.ndarray, timer=None) -> _Way:
