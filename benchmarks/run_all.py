@@ -46,6 +46,7 @@ SCRIPTS = (
     "bench_teams",
     "bench_fresh",
     "bench_heights",
+    "bench_plantime",
     "bench_update",
 )
 PACKAGES = ("numba", "scikit-fmm", "numpy", "scikit-learn", "dask", "fm2plan")
