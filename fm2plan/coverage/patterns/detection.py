@@ -18,6 +18,7 @@ __all__ = [
     "route_times",
     "swept_detection_s",
     "swept_eta",
+    "swept_first",
 ]
 
 
@@ -42,7 +43,7 @@ def route_times(path: Path2D, start, path_timer) -> np.ndarray:
 
 
 def swept_detection_s(
-    path: Path2D, prob: np.ndarray, grid, width_m: float, times: np.ndarray, horizon: float
+    path: Path2D, prob: np.ndarray, grid, width_m: float, times: np.ndarray, horizon: float, first=None
 ) -> float:
     """Expected time to detection up to ``horizon``, over the whole probability ``prob`` (every
     cell of the grid, in the zones or not): a cell is found the first time the route passes
@@ -62,6 +63,8 @@ def swept_detection_s(
         Time at each vertex (:func:`_route_times`).
     horizon : float
         Same unit as ``times``.
+    first : ndarray, shape (nx, ny), optional
+        :func:`swept_first` of the route, when already made.
 
     Returns
     -------
@@ -72,13 +75,20 @@ def swept_detection_s(
     total = float(p[p > 0].sum())
     if not total > 0:
         return float(horizon)
-    first = _first_swept(path, grid, width_m, times, p.shape)
     m = p > 0
+    if first is None:
+        first = swept_first(path, grid, width_m, times, within=m)
     return float((p[m] * np.minimum(first[m], horizon)).sum() / total)
 
 
 def swept_eta(
-    path: Path2D, prob: np.ndarray, grid, width_m: float, times: np.ndarray, shares=(0.25, 0.5, 0.75)
+    path: Path2D,
+    prob: np.ndarray,
+    grid,
+    width_m: float,
+    times: np.ndarray,
+    shares=(0.25, 0.5, 0.75),
+    first=None,
 ):
     """The model's POS over the definite-range limit at ``shares`` of the route's own duration:
     POS as :func:`swept_detection_s` finds it, the limit the probability of the densest cells
@@ -88,7 +98,9 @@ def swept_eta(
     total = float(p[m].sum())
     if not total > 0:
         return [1.0 for _ in shares]
-    first = _first_swept(path, grid, width_m, times, p.shape)[m]
+    if first is None:
+        first = swept_first(path, grid, width_m, times, within=m)
+    first = first[m]
     w = p[m] / total
     dense = np.cumsum(np.sort(w)[::-1])
     xy = np.asarray(path.xy, float)
@@ -103,40 +115,16 @@ def swept_eta(
     return out
 
 
-def _first_swept(path: Path2D, grid, width_m: float, times: np.ndarray, shape) -> np.ndarray:
+def swept_first(path: Path2D, grid, width_m: float, times: np.ndarray, within=None) -> np.ndarray:
     """Per cell, the first time the route passes within ``width_m / 2`` of its centre (inf if
-    never), the route sampled every half cell with times interpolated from ``times``."""
-    xy = np.asarray(path.xy, float)
-    cell = float(grid.cell)
-    # the route every half cell, each sample with its time
-    seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
-    k = np.maximum(1, np.ceil(seg / (0.5 * cell)).astype(int))
-    f = np.concatenate([np.arange(n) / n for n in k] + [[1.0]])
-    i0 = np.concatenate([np.full(n, i) for i, n in enumerate(k)] + [[len(seg) - 1]])
-    pts = xy[i0] + f[:, None] * (xy[i0 + 1] - xy[i0])
-    ts = times[i0] + f * (times[i0 + 1] - times[i0])
-    r = 0.5 * float(width_m)
-    rc = int(np.ceil(r / cell))
-    di, dj = np.mgrid[-rc : rc + 1, -rc : rc + 1]
-    keep = (di * cell) ** 2 + (dj * cell) ** 2 <= (r + 0.5 * cell) ** 2
-    di, dj = di[keep], dj[keep]
-    nx, ny = shape
-    first = np.full(shape, np.inf)
-    ci, cj = grid.nearest_ij(pts[:, 0], pts[:, 1])
-    for a in range(0, len(pts), 4096):  # in chunks: samples × disc cells
-        ii = ci[a : a + 4096, None] + di[None]
-        jj = cj[a : a + 4096, None] + dj[None]
-        X, Y = grid.ij_to_xy(np.clip(ii, 0, nx - 1), np.clip(jj, 0, ny - 1))
-        near = (
-            (ii >= 0)
-            & (ii < nx)
-            & (jj >= 0)
-            & (jj < ny)
-            & ((X - pts[a : a + 4096, 0, None]) ** 2 + (Y - pts[a : a + 4096, 1, None]) ** 2 <= r * r)
-        )
-        tt = np.broadcast_to(ts[a : a + 4096, None], ii.shape)
-        np.minimum.at(first, (ii[near], jj[near]), tt[near])
-    return first
+    never; only the cells ``within``, when given):
+    :func:`fm2plan.coverage.detection.detection_time` on the route and its vertex times."""
+    from fm2plan.coverage.detection import detection_time
+
+    first = detection_time(
+        np.asarray(times, float), np.asarray(path.xy, float), float(width_m), grid, within=within
+    )
+    return np.asarray(first, float)
 
 
 def expected_detection_m(path: Path2D, prob: np.ndarray, grid, start_xy=None) -> float:

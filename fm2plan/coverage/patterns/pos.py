@@ -63,6 +63,7 @@ from fm2plan.coverage.patterns.detection import (
     route_times,
     swept_detection_s,
     swept_eta,
+    swept_first,
 )
 from fm2plan.coverage.patterns.zigzag import held_karp_sequence, join_route, route_inputs, zone_transects
 from fm2plan.errors import InputError
@@ -76,6 +77,7 @@ __all__ = [
     "LEVEL_CHOICES",
     "LEVEL_MARGIN",
     "EARLY_SHARE",
+    "LEVEL_TIE",
     "MIN_ZONE_SHARE",
     "START_LANES",
     "band_lanes",
@@ -95,6 +97,7 @@ LEVELS = (0.5,)  # the density levels the lanes are cut at: shares of the zones'
 # the cuts pos_route tries when not told one, keeping the route of least swept_detection_s
 LEVEL_CHOICES: tuple[tuple[float, ...], ...] = ((0.5,), (0.6,), (0.7,), (0.8,))
 LEVEL_MARGIN = 0.0  # a cut other than the first must beat the first's expected detection by this share
+LEVEL_TIE = 1e-3  # expectations within this share of each other are a tie: the lower cut is kept
 EARLY_SHARE = 0.8  # nor give up the first quarter: its model eta there at least this share of the best
 
 
@@ -193,9 +196,14 @@ def pos_route(
 
     reach = int(np.ceil((spacing + turnaround) / zones.grid.cell))
     p_near = np.where(binary_dilation(zones.labels > 0, iterations=max(reach, 1)), prob, 0.0)
-    e = [swept_detection_s(path, p_near, zones.grid, spacing, t, horizon) for path, t in zip(paths, times)]
+    seen = [swept_first(path, zones.grid, spacing, t, within=p_near > 0) for path, t in zip(paths, times)]
+    e = [
+        swept_detection_s(path, p_near, zones.grid, spacing, t, horizon, first=f)
+        for path, t, f in zip(paths, times, seen)
+    ]
     early = [
-        swept_eta(path, p_near, zones.grid, spacing, t, shares=(0.25,))[0] for path, t in zip(paths, times)
+        swept_eta(path, p_near, zones.grid, spacing, t, shares=(0.25,), first=f)[0]
+        for path, t, f in zip(paths, times, seen)
     ]
     for lv, ek, ak, t in zip(LEVEL_CHOICES, e, early, times):
         log.info(
@@ -215,7 +223,7 @@ def pos_route(
     on_grid = [bool(zones.grid.contains(*np.asarray(path.xy, float).T).all()) for path in paths]
     best = 0
     for k in range(1, len(paths)):
-        better = e[k] < e[best] and e[k] < (1.0 - LEVEL_MARGIN) * e[0]
+        better = e[k] < (1.0 - LEVEL_TIE) * e[best] and e[k] < (1.0 - LEVEL_MARGIN) * e[0]
         if on_grid[k] and early[k] >= EARLY_SHARE * max(early) and (better or not on_grid[best]):
             best = k
     return paths[best]
