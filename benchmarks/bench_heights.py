@@ -145,13 +145,22 @@ def duration(out: Path) -> float:
     return max(float(v["duration_s"]) for v in vals)
 
 
-def _peer(tmp: Path) -> Path | None:
-    """A checkout of ``BASELINE`` in ``tmp`` (None without git or the commit)."""
+def _peer(tmp: Path, commit: str = BASELINE) -> Path | None:
+    """A checkout of ``commit`` in ``tmp`` (None without git or the commit)."""
     dest = tmp / "baseline"
     r = subprocess.run(
-        ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(dest), BASELINE], capture_output=True
+        ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(dest), commit], capture_output=True
     )
     return dest if r.returncode == 0 else None
+
+
+def _drop(peer: Path | None, tmp: Path) -> None:
+    """Remove the checkout :func:`_peer` made and the temporary folder."""
+    if peer is not None:
+        subprocess.run(
+            ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(peer)], capture_output=True
+        )
+    shutil.rmtree(tmp, ignore_errors=True)
 
 
 def _pattern(mission: Path) -> str:
@@ -356,23 +365,21 @@ def figures(quick: bool = False, repeat: int = 2) -> list[dict]:
                     )
                 )
     finally:
-        if peer is not None:
-            subprocess.run(
-                ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(peer)], capture_output=True
-            )
-        shutil.rmtree(tmp, ignore_errors=True)
+        _drop(peer, tmp)
     return rows
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(figures_of=None, doc: str | None = None) -> None:
+    """``--quick`` / ``--repeat N``: print ``figures_of(quick, repeat)``'s table (this module's
+    :func:`figures` by default)."""
+    ap = argparse.ArgumentParser(description=(doc or __doc__).splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--repeat", type=int, default=2)
     a = ap.parse_args()
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from _figures import text_table
 
-    print(text_table(figures(a.quick, a.repeat)))
+    print(text_table((figures_of or figures)(a.quick, a.repeat)))
 
 
 if __name__ == "__main__":

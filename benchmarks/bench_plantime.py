@@ -14,8 +14,6 @@ Run: ``.venv/bin/python benchmarks/bench_plantime.py [--quick] [--repeat N]``.
 
 from __future__ import annotations
 
-import argparse
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -25,14 +23,6 @@ ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = ROOT / "configs"
 BASELINE = "88dbccf"  # main before issue 24's coverage seams (the paper's zigzag the one pattern)
 GOAL = 1.5
-
-
-def _peer(tmp: Path) -> Path | None:
-    dest = tmp / "baseline"
-    r = subprocess.run(
-        ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(dest), BASELINE], capture_output=True
-    )
-    return dest if r.returncode == 0 else None
 
 
 def _peak_rss_mb(mission: Path, out: Path) -> float | None:
@@ -57,11 +47,11 @@ def _peak_rss_mb(mission: Path, out: Path) -> float | None:
 def figures(quick: bool = False, repeat: int = 2) -> list[dict]:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from _figures import figure
-    from bench_heights import _run, _with_pattern
+    from bench_heights import _drop, _peer, _run, _with_pattern
 
     rows = []
     tmp = Path(tempfile.mkdtemp(prefix="fm2plan-plantime-"))
-    peer = _peer(tmp)
+    peer = _peer(tmp, BASELINE)
     try:
         cases = [("demo", CONFIGS / "mount_washington.yaml"), ("mh370_fine", CONFIGS / "mh370_fine.yaml")]
         for name, mission in cases[:1] if quick else cases:
@@ -106,24 +96,12 @@ def figures(quick: bool = False, repeat: int = 2) -> list[dict]:
                     )
                 )
     finally:
-        if peer is not None:
-            subprocess.run(
-                ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(peer)], capture_output=True
-            )
-        shutil.rmtree(tmp, ignore_errors=True)
+        _drop(peer, tmp)
     return rows
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--repeat", type=int, default=2)
-    a = ap.parse_args()
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from _figures import text_table
-
-    print(text_table(figures(a.quick, a.repeat)))
-
-
 if __name__ == "__main__":
-    main()
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_heights import main
+
+    main(figures, __doc__)
