@@ -241,14 +241,15 @@ def test_the_order_counts_a_transit_across_a_no_fly_zone_as_a_detour():
     assert [z for z, _ in _order_set(ways, np.arange(2), pz, 0.0, start, None, (g, wall))] == [1, 0]
 
 
-def test_expected_detection_is_the_time_a_cell_is_passed():
-    """Each cell is found when the route passes the transect point nearest to it: with the mass
-    on two cells, the expectation is their passing distances (launch transit, first lane,
-    link, second lane up to the cell) weighed by their mass."""
+def test_expected_detection_is_the_time_a_cell_is_first_swept():
+    """Each cell is found the first time the route passes within half the sweep of it: with the
+    mass on two cells of the two lanes, the expectation is the route's distance to the point
+    half a sweep before each (launch transit, first lane, link, second lane) weighed by their
+    mass, and a cell the route never sweeps counts the horizon."""
     from fm2plan.core.model import TRANSIT, Grid, Path2D
-    from fm2plan.coverage.patterns.pos import expected_detection_s
+    from fm2plan.coverage.patterns.detection import route_times, swept_detection_s
 
-    g = Grid(crs="EPSG:32619", x0=0.0, y0=0.0, cell=10.0, nx=10, ny=3)
+    g = Grid(crs="EPSG:32619", x0=0.0, y0=0.0, cell=10.0, nx=10, ny=12)
     xy = np.array([[0.0, 0.0], [90.0, 0.0], [90.0, 20.0], [0.0, 20.0]])
     path = Path2D(
         xy=xy,
@@ -257,12 +258,16 @@ def test_expected_detection_is_the_time_a_cell_is_passed():
         lane_spacing_m=20.0,
     )
     prob = np.zeros(g.shape)
-    prob[3, 2] = 3.0  # x = 30 on the second lane: 90 + 20 + 60 m into the route
-    prob[7, 0] = 1.0  # x = 70 on the first lane
+    prob[3, 2] = 3.0  # x = 30 on the second lane: swept from x = 35, 90 + 20 + 55 m into the route
+    prob[7, 0] = 1.0  # x = 70 on the first lane: swept from x = 65
     start = (-10.0, 0.0)  # 10 m before the route
-    want = (3.0 * (10 + 170) + 1.0 * (10 + 70)) / 4.0
-    assert expected_detection_s(path, prob, g, start) == pytest.approx(want, abs=1.0)
-    assert expected_detection_s(path, prob, g) == pytest.approx(want - 10.0, abs=1.0)
+    t = route_times(path, start, None)
+    want = (3.0 * (10 + 165) + 1.0 * (10 + 65)) / 4.0
+    assert swept_detection_s(path, prob, g, 10.0, t, 1000.0) == pytest.approx(want, abs=1.0)
+    assert swept_detection_s(path, prob, g, 10.0, t - 10.0, 1000.0) == pytest.approx(want - 10.0, abs=1.0)
+    prob[5, 11] = 4.0  # y = 110: never swept, found at the horizon
+    want = (3.0 * 175 + 1.0 * 75 + 4.0 * 1000.0) / 8.0
+    assert swept_detection_s(path, prob, g, 10.0, t, 1000.0) == pytest.approx(want, abs=1.0)
 
 
 @pytest.mark.slow

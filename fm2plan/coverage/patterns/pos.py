@@ -57,9 +57,6 @@ from scipy.spatial import cKDTree
 from fm2plan.core.geometry import path_length
 from fm2plan.core.model import TRANSECT, TRANSIT, Path2D, Zones
 from fm2plan.coverage.patterns.detection import (
-    expected_detection_m,
-    expected_detection_s,
-    lane_samples,
     route_times,
     swept_detection_s,
     swept_eta,
@@ -81,10 +78,7 @@ __all__ = [
     "MIN_ZONE_SHARE",
     "START_LANES",
     "band_lanes",
-    "expected_detection_m",
-    "expected_detection_s",
     "level_pieces",
-    "swept_detection_s",
     "pos_route",
     "square_folds",
 ]
@@ -154,9 +148,14 @@ def pos_route(
     levels : tuple of float in (0, 1), increasing, optional
         The density levels the lanes are cut at, as the share of the zones' probability held by
         the cells above each level (``()``: every zone flown whole). None: each cut of
-        :data:`LEVEL_CHOICES` is planned and the route of least :func:`expected_detection_s`
-        kept, the first cut unless another's is less by :data:`LEVEL_MARGIN` of it (within
-        that, the model's error: decisions.md); with ``zone_spacing``, :data:`LEVELS`.
+        :data:`LEVEL_CHOICES` is planned and the route of least expected time to detection on
+        the probability within reach of the zones kept
+        (:func:`~fm2plan.coverage.patterns.detection.swept_detection_s`, to the longest route's
+        end), of the cuts whose modelled POS over the limit at a quarter of their duration is
+        at least :data:`EARLY_SHARE` of the best one's and whose route stays on the grid; the
+        first cut unless another's is less by :data:`LEVEL_MARGIN` of it, and of two within
+        :data:`LEVEL_TIE` of each other the lower one (decisions.md); with ``zone_spacing``,
+        :data:`LEVELS`.
 
     Returns
     -------
@@ -490,7 +489,7 @@ def level_pieces(
         near_forbidden = binary_dilation(np.asarray(forbidden, bool))
     out: list[_Piece] = []
     for lab, tr in zip(labels, trs):
-        samples = [lane_samples(a, b, g.cell) for a, b in tr]
+        samples = [_samples(a, b, g.cell) for a, b in tr]
         pts = np.vstack(samples)
         first = np.concatenate([[0], np.cumsum([len(q) for q in samples])])
         ii, jj = np.nonzero(zones.labels == lab)
@@ -601,7 +600,7 @@ def _strip_pass(segs, side: int, width: float, overrun: float) -> np.ndarray:
 
 def _crosses(line: np.ndarray, grid, forbidden: np.ndarray) -> bool:
     """Whether the polyline passes over a ``forbidden`` cell (or off the grid)."""
-    pts = np.vstack([lane_samples(a, b, grid.cell) for a, b in zip(line[:-1], line[1:])])
+    pts = np.vstack([_samples(a, b, grid.cell) for a, b in zip(line[:-1], line[1:])])
     if not np.all(grid.contains(pts[:, 0], pts[:, 1])):
         return True
     i, j = grid.nearest_ij(pts[:, 0], pts[:, 1])
@@ -622,6 +621,12 @@ def _cut(lane: np.ndarray, q: np.ndarray, lo: int, hi: int, overrun: float) -> n
     s1 = L if hi == m - 1 else min(L, 0.5 * (s[hi] + s[hi + 1]) + overrun)
     u = (b - a) / L
     return np.array([a + s0 * u, a + s1 * u])
+
+
+def _samples(a: np.ndarray, b: np.ndarray, step: float) -> np.ndarray:
+    n = max(2, int(np.ceil(np.linalg.norm(b - a) / (0.5 * step))) + 1)
+    f = np.linspace(0.0, 1.0, n)[:, None]
+    return a[None, :] + f * (b - a)[None, :]
 
 
 def _fly(units: list[np.ndarray], order: list[int], side: int, lane_p: np.ndarray, timer=None) -> _Way:

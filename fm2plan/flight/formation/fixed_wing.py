@@ -240,11 +240,7 @@ def _off_limits(xy: np.ndarray, terrain: Terrain, cfg) -> bool:
     """Whether any of the points (n, 2) lies in a forbidden cell (``cfg.forbidden``: the no-fly
     zones and the band's cliffs), where no UAV may fly: a track through one is refused, so
     avoiding it changes no plan that was made."""
-    if cfg.forbidden is None:
-        return False
-    from fm2plan.flight.formation.safety import in_forbidden
-
-    return bool(in_forbidden(xy, terrain, cfg).any())
+    return bool(_in_forbidden(xy, terrain, cfg).any())
 
 
 def anchors(xy: np.ndarray, kappa_ok: float, h: float) -> list[tuple[int, int]]:
