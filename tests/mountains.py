@@ -156,3 +156,32 @@ def make_mountain(
     )
     path.write_text(text + yaml.safe_dump(mission, sort_keys=False, default_flow_style=None, width=100))
     return path
+
+
+def plan_mountain(
+    folder: Path,
+    seed: int,
+    pattern: str,
+    *,
+    shape: str = "triangle",
+    request: str = "120",
+    formats: tuple[str, ...] = ("geojson", "csv"),
+) -> tuple[Path, Path]:
+    """:func:`make_mountain` under ``coverage.pattern: pattern``, planned by ``fm2plan run`` in
+    process (``--workers 1``) into ``folder / out-<pattern>``; the mission written as
+    ``<pattern>.yaml``. Returns the mission's path and the output folder."""
+    import yaml
+    from typer.testing import CliRunner
+
+    from fm2plan.cli import app
+
+    y = make_mountain(folder, seed, shape=shape, request=request)
+    m = yaml.safe_load(y.read_text())
+    m["coverage"]["pattern"] = pattern
+    m["output"]["formats"] = list(formats)
+    path = Path(folder) / f"{pattern}.yaml"
+    path.write_text(yaml.safe_dump(m, sort_keys=False))
+    out = Path(folder) / f"out-{pattern}"
+    r = CliRunner().invoke(app, ["run", str(path), "--out", str(out), "-q", "--workers", "1"])
+    assert r.exit_code == 0, r.output
+    return path, out

@@ -17,33 +17,18 @@ import json
 import numpy as np
 import pytest
 import yaml
-from typer.testing import CliRunner
 
-from fm2plan.cli import app
 from tests.flight_checks import check_run
 from tests.mc_pos import evaluate
-from tests.mountains import make_mountain
+from tests.mountains import plan_mountain
 
-runner = CliRunner()
-
-
-def _plan(folder, seed, shape, request, pattern):
-    y = make_mountain(folder, seed, shape=shape, request=request)
-    m = yaml.safe_load(y.read_text())
-    m["coverage"]["pattern"] = pattern
-    m["output"]["formats"] = ["geojson", "csv", "plan"]
-    path = folder / f"{pattern}.yaml"
-    path.write_text(yaml.safe_dump(m, sort_keys=False))
-    out = folder / f"out-{pattern}"
-    r = runner.invoke(app, ["run", str(path), "--out", str(out), "-q", "--workers", "1"])
-    assert r.exit_code == 0, r.output
-    return path, out
+FORMATS = ("geojson", "csv", "plan")
 
 
 def test_a_pyramid_abreast_over_mountains_flies_its_shape_at_the_flight_height(tmp_path):
     got = {}
     for pattern in ("pos", "paper"):
-        path, out = _plan(tmp_path, 28, "pyramid", "none", pattern)
+        path, out = plan_mountain(tmp_path, 28, pattern, shape="pyramid", request="none", formats=FORMATS)
         assert check_run(path, out)["violations"] == []
         got[pattern] = evaluate(path, out, n=6000, seed=5, times=False)["pos"]
         if pattern == "pos":
@@ -60,7 +45,7 @@ def test_a_pyramid_abreast_over_mountains_flies_its_shape_at_the_flight_height(t
 def test_over_mountains_pos_finds_sooner_and_as_much_as_the_paper(tmp_path, seed):
     runs = {}
     for pattern in ("pos", "paper"):
-        path, out = _plan(tmp_path, seed, "triangle", "120", pattern)
+        path, out = plan_mountain(tmp_path, seed, pattern, formats=FORMATS)
         runs[pattern] = evaluate(path, out, n=6000, seed=seed)
     T = max(r["end_s"] for r in runs.values())
     e = {k: float(np.minimum(np.asarray(r["first"], float), T).mean()) for k, r in runs.items()}

@@ -20,27 +20,10 @@ import json
 import numpy as np
 import pytest
 import yaml
-from typer.testing import CliRunner
 
-from fm2plan.cli import app
 from tests.flight_checks import check_run, read_track
 from tests.mc_pos import evaluate
-from tests.mountains import make_mountain
-
-runner = CliRunner()
-
-
-def _plan(folder, seed, pattern):
-    y = make_mountain(folder, seed, shape="triangle", request="120")
-    m = yaml.safe_load(y.read_text())
-    m["coverage"]["pattern"] = pattern
-    m["output"]["formats"] = ["geojson", "csv"]
-    path = folder / f"{pattern}.yaml"
-    path.write_text(yaml.safe_dump(m, sort_keys=False))
-    out = folder / f"out-{pattern}"
-    r = runner.invoke(app, ["run", str(path), "--out", str(out), "-q", "--workers", "1"])
-    assert r.exit_code == 0, r.output
-    return path, out
+from tests.mountains import plan_mountain
 
 
 def _flown_scale_share(out, low=0.8) -> dict:
@@ -64,7 +47,7 @@ def _flown_scale_share(out, low=0.8) -> dict:
 
 @pytest.mark.parametrize("seed", [3, 9])
 def test_followers_abreast_keep_their_whole_slots_over_mountains(tmp_path, seed):
-    path, out = _plan(tmp_path, seed, "pos")
+    path, out = plan_mountain(tmp_path, seed, "pos")
     res = check_run(path, out)
     assert res["violations"] == []  # height over the DEM, envelope, separation, ceiling
     share = _flown_scale_share(out)
@@ -73,6 +56,6 @@ def test_followers_abreast_keep_their_whole_slots_over_mountains(tmp_path, seed)
     med = {u: f["median_agl_m"] for u, f in res["uavs"].items()}
     assert all(abs(v - h) <= 0.1 * h for v in med.values()), med
     got = evaluate(path, out, n=6000, seed=seed, times=False)["pos"]
-    p_path, p_out = _plan(tmp_path, seed, "paper")
+    p_path, p_out = plan_mountain(tmp_path, seed, "paper")
     ref = evaluate(p_path, p_out, n=6000, seed=seed, times=False)["pos"]
     assert got >= ref - 0.02, (got, ref)  # the whole plan finds as much as the paper's
