@@ -147,6 +147,53 @@ def lawnmower_tracks(
     return out
 
 
+def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from each point ``p`` (n, 2) to each segment ``a``-``b`` (k, 2): (n, k)."""
+    d = b - a
+    t = ((p[:, None, :] - a[None]) * d[None]).sum(-1) / np.maximum((d * d).sum(-1), 1e-12)[None]
+    q = a[None] + np.clip(t, 0.0, 1.0)[..., None] * d[None]
+    return np.linalg.norm(p[:, None, :] - q, axis=-1)
+
+
+def new_ground(m, res) -> dict:
+    """New ground per metre of the formation's path, ÷ N w (N UAVs, w one UAV's lane width).
+
+    The area of the union of every UAV's swath (its rows' ground track buffered by w / 2, flat
+    ends; shapely, no planner code) per metre of the leader's ground track, over the survey rows
+    (``whole``: links between pieces included) and over the lanes alone (``lanes``: the rows whose
+    nearest segment of the route is a lane, ``TRANSECT``, not a link)."""
+    from shapely.geometry import LineString
+    from shapely.ops import unary_union
+
+    from fm2plan.core.model import SURVEY, TRANSECT
+    from fm2plan.coverage.sensors import lane_spacing_of
+
+    w = lane_spacing_of(m)
+    tracks = res.formation.tracks
+    lead = tracks[0]
+    xy = lead.xyz[:, :2]
+    survey = np.ones(len(xy), bool) if lead.phase is None else lead.phase == SURVEY
+    z = res.zigzag
+    lane = np.empty(len(xy), bool)
+    for i in range(0, len(xy), 2000):
+        d = _segment_distance(xy[i : i + 2000], z.xy[:-1], z.xy[1:])
+        lane[i : i + 2000] = z.kind[:-1][np.argmin(d, axis=1)] == TRANSECT
+
+    def share(mask: np.ndarray) -> float:
+        swaths, length = [], 0.0
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(int), [0]])))
+        for a, b in zip(edges[::2], edges[1::2]):
+            if b - a < 2:
+                continue
+            for k, t in enumerate(tracks):
+                line = LineString(t.xyz[a:b, :2])
+                swaths.append(line.buffer(w / 2, cap_style="flat"))
+                length += line.length if k == 0 else 0.0
+        return unary_union(swaths).area / max(length, 1e-9) / (len(tracks) * w)
+
+    return {"whole": share(survey), "lanes": share(survey & lane), "n": len(tracks), "w": w}
+
+
 def lawnmower(m, res, outcome_pos, track_pos) -> tuple[dict, float]:
     """The best-angle lawnmower of the module docstring, its figures and its angle."""
     from scipy.spatial import ConvexHull
@@ -224,9 +271,11 @@ def bench(name: str) -> dict:
 
     rows = {}
     keep = None
+    ground = {}
     for pattern in ("pos", "paper"):
         m = _mission(name, pattern)
         res = team.run(m)
+        ground[pattern] = new_ground(m, res)
         form = res.formation
         bounds = [t for s in form.sorties for t in (s.t_start_s, s.t_end_s)] or None
         o = plan_search(m, res, bounds).outcome
@@ -235,7 +284,7 @@ def bench(name: str) -> dict:
         rows[pattern] = _figures_of(o, float(keep[2].t_s[-1] - keep[2].t_s[0]))
     m, res, o = keep
     rows["lawnmower"], angle = lawnmower(m, res, o, res.formation.tracks[0])
-    return {"name": name, "rows": rows, "angle": angle}
+    return {"name": name, "rows": rows, "angle": angle, "ground": ground}
 
 
 def figures(quick: bool = False) -> list[dict]:
@@ -267,6 +316,26 @@ def figures(quick: bool = False) -> list[dict]:
                     note=f"lawnmower {lm['eta'][s]:.2f}" if lm["eta"][s] is not None else "",
                 )
             )
+        g = r["ground"]
+        print(
+            f"{name}: new ground per metre of path ÷ N w, lanes / whole: pos "
+            f"{g['pos']['lanes']:.2f} / {g['pos']['whole']:.2f}, paper {g['paper']['lanes']:.2f} / "
+            f"{g['paper']['whole']:.2f} (N {g['pos']['n']}, w {g['pos']['w']:.0f} m)",
+            flush=True,
+        )
+        out.append(
+            figure(
+                f"new ground per metre of the formation's lanes ÷ N w, pos, {name}",
+                g["pos"]["lanes"],
+                "",
+                goal=(">=", 0.9),
+                peer=g["paper"]["lanes"],
+                peer_name="paper",
+                digits=2,
+                note=f"the whole survey, links between pieces included: pos {g['pos']['whole']:.2f}, "
+                f"paper {g['paper']['whole']:.2f}",
+            )
+        )
         out.append(
             figure(
                 f"expected time to detection of pos, {name}",

@@ -299,3 +299,32 @@ def test_the_chosen_cut_finds_sooner_than_every_other_over_mountains(tmp_path, m
     e = {k: float(np.minimum(np.asarray(r["first"], float), H).mean()) for k, r in runs.items()}
     assert e["auto"] <= 1.01 * min(v for k, v in e.items() if k != "auto"), e
     assert e["auto"] < 0.99 * e[str(LEVEL_CHOICES[0])], e  # the first cut was not the best here
+
+
+def test_the_models_eta_counts_the_transit_as_the_limit_does():
+    """POS over the definite-range limit, as the independent evaluator counts it from take-off:
+    a straight lane over uniform probability, reached after a transit as long as half of it.
+    At a quarter of the whole time the formation is still in transit (nothing found, the limit
+    has its effort): 0. At half, it has flown a quarter of the lane, the limit counts the
+    transit too. Without the start both clocks run from the lane: every cell swept is the
+    densest there is (the sweep half its width ahead of the formation: a little over 1)."""
+    from fm2plan.core.model import Grid, Path2D
+    from fm2plan.coverage.patterns.detection import route_times, swept_eta
+
+    g = Grid(crs="EPSG:32619", x0=0.0, y0=0.0, cell=10.0, nx=200, ny=3)
+    xy = np.array([[500.0, 10.0], [1500.0, 10.0]])
+    path = Path2D(
+        xy=xy, kind=np.array([TRANSECT, TRANSECT], np.int8), zone=np.ones(2, np.int32), lane_spacing_m=30.0
+    )
+    prob = np.zeros(g.shape)
+    prob[50:150, :] = 1.0  # the lane's cells, three across: the lane sweeps them all
+    start = (0.0, 10.0)
+    t = route_times(path, start, None)  # metres: 500 of transit, then the lane
+    assert t[0] == pytest.approx(500.0) and t[-1] == pytest.approx(1500.0)
+    q25, q50 = swept_eta(path, prob, g, 30.0, t, shares=(0.25, 0.5), start=start)
+    assert q25 == pytest.approx(0.0, abs=1e-9)
+    found = (250.0 + 15.0) / 1000.0  # the lane's first 250 m of 1000 and half a sweep ahead
+    limit = min(1.0, 750.0 * 30.0 / (1000.0 * 30.0))  # the densest 750 m × 30 m of the lane's
+    assert q50 == pytest.approx(found / limit, abs=0.015)  # a cell: 0.013
+    alone = swept_eta(path, prob, g, 30.0, t - t[0], shares=(0.25, 0.5))  # half a sweep ahead
+    assert alone == pytest.approx([265.0 / 250.0, 515.0 / 500.0], abs=0.03)

@@ -77,10 +77,14 @@ def swept_eta(
     times: np.ndarray,
     shares=(0.25, 0.5, 0.75),
     first=None,
+    start=None,
 ):
     """The model's POS over the definite-range limit at ``shares`` of the route's own duration:
     POS as :func:`swept_detection_s` finds it, the limit the probability of the densest cells
-    of the area the route sweeps by then (``width_m`` × its length so far)."""
+    of the area the route sweeps by then (``width_m`` × its length so far). With ``start`` the
+    clock and the length run from it, as the independent evaluator's do from take-off: the
+    transit to the route's first vertex (``times[0]`` long, :func:`route_times`) is effort whose
+    sweep the model does not count."""
     p = np.asarray(prob, float)
     m = p > 0
     total = float(p[m].sum())
@@ -93,11 +97,14 @@ def swept_eta(
     dense = np.cumsum(np.sort(w)[::-1])
     xy = np.asarray(path.xy, float)
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
+    t0 = float(times[0])  # the transit from ``start``, 0 without one
+    lead = 0.0 if start is None else float(np.linalg.norm(xy[0] - np.asarray(start, float)))
     out = []
     for q in shares:
-        t = times[0] + q * (times[-1] - times[0])
+        t = q * float(times[-1])
         found = float(w[first <= t].sum())
-        area = float(width_m) * float(np.interp(t, times, s))
+        flown = lead * t / t0 if t < t0 else lead + float(np.interp(t, times, s))
+        area = float(width_m) * flown
         k = int(min(len(dense), max(1, round(area / grid.cell_area))))
         out.append(found / max(float(dense[k - 1]), 1e-12))
     return out

@@ -201,7 +201,7 @@ def pos_route(
         for path, t, f in zip(paths, times, seen)
     ]
     early = [
-        swept_eta(path, p_near, zones.grid, spacing, t, shares=(0.25,), first=f)[0]
+        swept_eta(path, p_near, zones.grid, spacing, t, shares=(0.25,), first=f, start=start)[0]
         for path, t, f in zip(paths, times, seen)
     ]
     for lv, ek, ak, t in zip(LEVEL_CHOICES, e, early, times):
