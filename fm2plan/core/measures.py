@@ -20,6 +20,7 @@ __all__ = [
     "envelope_metrics",
     "max_climb_deg",
     "max_turn_deg_per_m",
+    "min_distance_of",
     "min_pairwise_distance",
     "turn_rate_deg_per_m",
 ]
@@ -183,6 +184,21 @@ def min_pairwise_distance(tracks: Sequence[Track]) -> float:
             np.concatenate([tr.t[(tr.t >= t0) & (tr.t <= t1)] for tr in tracks] + [np.array([t0, t1])])
         )
         pos = [_on_times(tr, t) for tr in tracks]
+    return min_distance_of(pos)
+
+
+def min_distance_of(pos) -> float:
+    """Smallest distance between any two UAVs of positions on one time base, each moving
+    linearly between its samples (:func:`min_pairwise_distance`, Notes 2).
+
+    Parameters
+    ----------
+    pos : sequence of ndarray, each shape (n, d), or ndarray (U, n, d), metres
+
+    Returns
+    -------
+    float, metres; ``inf`` for fewer than two UAVs.
+    """
     best = math.inf
     for a in range(len(pos)):
         for b in range(a + 1, len(pos)):

@@ -39,8 +39,7 @@ import numpy as np
 
 from fm2plan.core.envelope import Envelope
 from fm2plan.core.geometry import arc_length, points_at
-from fm2plan.core.measures import min_pairwise_distance
-from fm2plan.core.model import Track
+from fm2plan.core.measures import min_distance_of
 from fm2plan.core.terrain import Terrain
 from fm2plan.errors import InfeasibleError
 from fm2plan.flight.formation.geometry import headings, slot_positions
@@ -556,21 +555,9 @@ def _why(pos, terrain: Terrain, cfg) -> tuple[str]:
             f"fixed-wing formation: on the leader's track offset by the shape, {names[a]} near "
             f"({x:.0f}, {y:.0f}) {why}; use a line formation or a smaller spacing_m",
         )
-    tracks = [
-        Track(
-            uav=str(a),
-            t=np.arange(pos.shape[1], dtype=float),
-            xyz=pos[a],
-            agl=np.zeros(pos.shape[1]),
-            rel_speed=np.zeros(pos.shape[1]),
-            speed_mps=np.zeros(pos.shape[1]),
-            vz_mps=np.zeros(pos.shape[1]),
-        )
-        for a in range(pos.shape[0])
-    ]
     return (
         f"fixed-wing formation: flying the leader's track offset by the shape, two UAVs come "
-        f"{min_pairwise_distance(tracks):.1f} m apart (min_separation_m {cfg.sep:g}); use a line "
+        f"{min_distance_of(pos):.1f} m apart (min_separation_m {cfg.sep:g}); use a line "
         "formation, a larger spacing_m, or wider lanes",
     )
 
