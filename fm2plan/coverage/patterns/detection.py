@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from fm2plan.core.geometry import arc_length
 from fm2plan.core.model import Path2D
 
 __all__ = [
@@ -23,8 +24,9 @@ def route_times(path: Path2D, start, path_timer) -> np.ndarray:
     included), seconds over the terrain with ``path_timer``, else metres."""
     xy = np.asarray(path.xy, float)
     if path_timer is None:
-        t = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
-        return t + (0.0 if start is None else float(np.linalg.norm(xy[0] - np.asarray(start, float))))
+        return arc_length(xy) + (
+            0.0 if start is None else float(np.linalg.norm(xy[0] - np.asarray(start, float)))
+        )
     t = np.asarray(path_timer.vertex_times(xy), float)
     if start is not None and np.linalg.norm(xy[0] - np.asarray(start, float)) >= 1.0:
         t = t + float(path_timer.seconds(np.array([np.asarray(start, float), xy[0]])))
@@ -60,10 +62,10 @@ def swept_detection_s(
         In the unit of ``times``; ``horizon`` when ``prob`` holds nothing.
     """
     p = np.asarray(prob, float)
-    total = float(p[p > 0].sum())
+    m = p > 0
+    total = float(p[m].sum())
     if not total > 0:
         return float(horizon)
-    m = p > 0
     if first is None:
         first = swept_first(path, grid, width_m, times, within=m)
     return float((p[m] * np.minimum(first[m], horizon)).sum() / total)
@@ -96,7 +98,7 @@ def swept_eta(
     w = p[m] / total
     dense = np.cumsum(np.sort(w)[::-1])
     xy = np.asarray(path.xy, float)
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
+    s = arc_length(xy)
     t0 = float(times[0])  # the transit from ``start``, 0 without one
     lead = 0.0 if start is None else float(np.linalg.norm(xy[0] - np.asarray(start, float)))
     out = []
