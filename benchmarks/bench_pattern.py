@@ -147,14 +147,6 @@ def lawnmower_tracks(
     return out
 
 
-def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance from each point ``p`` (n, 2) to each segment ``a``-``b`` (k, 2): (n, k)."""
-    d = b - a
-    t = ((p[:, None, :] - a[None]) * d[None]).sum(-1) / np.maximum((d * d).sum(-1), 1e-12)[None]
-    q = a[None] + np.clip(t, 0.0, 1.0)[..., None] * d[None]
-    return np.linalg.norm(p[:, None, :] - q, axis=-1)
-
-
 def new_ground(m, res) -> dict:
     """New ground per metre of the formation's path, ÷ N w (N UAVs, w one UAV's lane width).
 
@@ -162,6 +154,7 @@ def new_ground(m, res) -> dict:
     ends; shapely, no planner code) per metre of the leader's ground track, over the survey rows
     (``whole``: links between pieces included) and over the lanes alone (``lanes``: the rows whose
     nearest segment of the route is a lane, ``TRANSECT``, not a link)."""
+    import shapely
     from shapely.geometry import LineString
     from shapely.ops import unary_union
 
@@ -174,10 +167,10 @@ def new_ground(m, res) -> dict:
     xy = lead.xyz[:, :2]
     survey = np.ones(len(xy), bool) if lead.phase is None else lead.phase == SURVEY
     z = res.zigzag
-    lane = np.empty(len(xy), bool)
-    for i in range(0, len(xy), 2000):
-        d = _segment_distance(xy[i : i + 2000], z.xy[:-1], z.xy[1:])
-        lane[i : i + 2000] = z.kind[:-1][np.argmin(d, axis=1)] == TRANSECT
+    segments = shapely.linestrings(np.stack([z.xy[:-1], z.xy[1:]], axis=1))
+    rows, nearest = shapely.STRtree(segments).query_nearest(shapely.points(xy), all_matches=False)
+    lane = np.zeros(len(xy), bool)
+    lane[rows] = z.kind[:-1][nearest] == TRANSECT
 
     def share(mask: np.ndarray) -> float:
         swaths, length = [], 0.0
