@@ -17,7 +17,10 @@ The greedy split takes, from each resume point, the farthest lane end whose esti
 time fits the budget (:func:`endurance_budget_s`, :func:`last_fit`), plans that sortie and, if
 the planned battery use (:func:`battery_s`: the longest of its UAVs, from its ground row before
 lift-off to the one after touchdown) is over the budget, steps back one lane end and plans
-again. Estimates
+again. Under ``coverage.pattern: pos`` the sortie that stepped back is then lengthened to the
+farthest lane end before the one planned over the budget whose sortie, planned, fits
+(bisection over :func:`extensions`): the step back scales every estimate by the ratio measured
+on the longer sortie, and on rugged missions it ended first sorties 400 s early. Estimates
 (:class:`fm2plan.flight.time_model.SortieEstimate`): the lifted zigzag timed as one UAV stopping
 at every corner, the transits as their geodesic length around the no-fly zones, the take-offs
 and landings at the vertical rates, all scaled by the largest ratio of planned to estimated
@@ -64,6 +67,7 @@ __all__ = [
     "battery_s",
     "blackwell_order",
     "endurance_budget_s",
+    "extensions",
     "lane_ends",
     "last_fit",
     "leg_times",
@@ -104,6 +108,23 @@ def last_fit(estimate, a: int, candidates, first: bool, ratio: float, budget_s: 
         if ratio * estimate.airborne(a, c, first) <= budget_s:
             return c
     return candidates[0]
+
+
+def extensions(path: Path2D, cuts, b: int, over: int) -> np.ndarray:
+    """The lane ends of ``cuts`` after ``b`` and before ``over`` (ascending) to which a sortie
+    ending at ``b`` may be lengthened: those whose extension, the zigzag from ``b`` to them,
+    flies at least as far along transects as along links (a sortie is not lengthened by a link
+    between two zones, which a fresh sortie from the site may shorten)."""
+    cuts = np.asarray(cuts, int)
+    c = cuts[(cuts > b) & (cuts < over)]
+    if not len(c):
+        return c
+    seg = np.hypot(*np.diff(path.xy[b : int(c[-1]) + 1], axis=0).T)
+    lane = path.kind[b : int(c[-1])] == TRANSECT
+    on = np.concatenate([[0.0], np.cumsum(np.where(lane, seg, 0.0))])
+    off = np.concatenate([[0.0], np.cumsum(np.where(lane, 0.0, seg))])
+    k = c - b
+    return c[on[k] >= off[k]]
 
 
 def next_lane(path: Path2D, i: int) -> int:

@@ -229,6 +229,9 @@ def plan_sorties(
     homes: dict = {}  # a multirotor's ground spots at each site, fixed by its first sortie
     same_site = bool(np.allclose(sites.launch, sites.landing))
     pieces = []
+    # under pos a sortie that stepped back is lengthened again (module fm2plan.flight.sorties);
+    # the paper pattern keeps the split, and the bytes, of before
+    lengthen = mission.coverage.pattern == "pos"
     a, first, ratio = 0, True, 1.0
     n_last = len(V) - 1
     while a < n_last:
@@ -237,6 +240,7 @@ def plan_sorties(
             b = n_last
         else:
             b = S.last_fit(est, a, later, first, ratio, budget_s)
+        over = None  # the lane end last planned over the budget
         while True:
             form, ends, marks = plan(a, b, first)
             air = S.battery_s(form, ends)
@@ -244,6 +248,7 @@ def plan_sorties(
                 break
             if b == later[0]:
                 raise too_short(air, a, b, first, (form, ends, marks))
+            over = b
             r = air / est.airborne(a, b, first)
             b = S.last_fit(est, a, later[later < b], first, r, budget_s)
             log.info(
@@ -253,6 +258,18 @@ def plan_sorties(
                 budget_s,
                 b,
             )
+        if lengthen and over is not None:
+            # the lane ends the step back skipped, planned by bisection: the largest that fits
+            between = S.extensions(zigzag, cuts, b, over)
+            while len(between):
+                c = int(between[len(between) // 2])
+                got = plan(a, c, first)
+                air_c = S.battery_s(got[0], got[1])
+                if air_c <= budget_s:
+                    b, (form, ends, marks), air = c, got, air_c
+                    between = between[between > c]
+                else:
+                    between = between[between < c]
         ratio = air / max(est.airborne(a, b, first), 1e-9)
         if not env.fixed_wing:
             homes.setdefault(ends.keys[0], ends.spots_from)

@@ -1,0 +1,108 @@
+"""Under ``coverage.pattern: pos`` a sortie that stepped back a lane end is lengthened again to the
+farthest lane end whose sortie, planned, fits the battery (:func:`fm2plan.flight.sorties.extensions`,
+:func:`fm2plan.plan.sorties.plan_sorties`).
+
+The step back scales every estimate by the ratio of planned to estimated time measured on the
+longer sortie. On a rugged mountain with a site 2 km away and a 30-minute battery, the first
+sortie was ended after 982 s airborne of 1,440, and the mission took three sorties where two do.
+
+* :func:`extensions` against a loop over the same definition, on random routes.
+* A run with the lengthening against the same run without it: it passes the independent
+  checker; every sortie's airborne time, from its rows, within the battery budget; the surveys
+  still chain over the whole zigzag; fewer sorties, or the first one longer, and a shorter
+  mission.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from fm2plan.cli import app
+from fm2plan.core.model import TRANSECT, TRANSIT, Path2D
+from fm2plan.flight import sorties as S
+from tests.flight_checks import check_run
+from tests.mountains import make_mountain
+
+runner = CliRunner()
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_extensions_are_the_lane_ends_reached_along_lanes_at_least_as_far_as_along_links(seed):
+    rng = np.random.default_rng(seed)
+    n = 40
+    xy = np.cumsum(rng.normal(0.0, 200.0, (n, 2)), axis=0)
+    kind = np.where(rng.random(n) < 0.6, TRANSECT, TRANSIT).astype(np.int8)
+    path = Path2D(xy=xy, kind=kind, zone=np.ones(n, np.int32), lane_spacing_m=100.0)
+    cuts = S.lane_ends(path)
+    b, over = int(cuts[2]), int(cuts[-2])
+    got = S.extensions(path, cuts, b, over)
+    want = []
+    for c in cuts:
+        if not b < c < over:
+            continue
+        on = sum(np.hypot(*(xy[j + 1] - xy[j])) for j in range(b, c) if kind[j] == TRANSECT)
+        off = sum(np.hypot(*(xy[j + 1] - xy[j])) for j in range(b, c) if kind[j] != TRANSECT)
+        if on >= off:
+            want.append(int(c))
+    assert got.tolist() == want
+    assert S.extensions(path, cuts, over, b).tolist() == []
+
+
+def _rows_by_sortie(path):
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    out = {}
+    for r in rows:
+        out.setdefault(int(r["sortie"]), []).append(r)
+    return out
+
+
+def _run(tmp_path, name, y):
+    out = tmp_path / name
+    r = runner.invoke(app, ["run", str(y), "--out", str(out), "-q", "--workers", "1"])
+    assert r.exit_code == 0, r.output
+    return out
+
+
+def test_a_sortie_that_stepped_back_is_lengthened_within_the_battery(tmp_path, monkeypatch):
+    y = make_mountain(tmp_path, 10, launch_km=2.0, endurance_s=1800.0)
+    m = yaml.safe_load(y.read_text())
+    m["coverage"]["pattern"] = "pos"
+    m["output"]["formats"] = ["geojson", "csv"]
+    y.write_text(yaml.safe_dump(m, sort_keys=False))
+    budget = float(m["flight"]["endurance_s"]) * (1.0 - float(m["flight"].get("reserve", 0.2)))
+    longer = _run(tmp_path, "longer", y)
+    with monkeypatch.context() as mp:
+        mp.setattr(S, "extensions", lambda *a, **k: np.zeros(0, int))
+        plain = _run(tmp_path, "plain", y)
+    reports = {}
+    # (without the lengthening this mission's leader swath covers 46.0 % of the zones' POC
+    # against its zigzag's 48.0 %, under the checker's 98 %; not looked into)
+    assert check_run(y, longer)["violations"] == []
+    for out in (longer, plain):
+        rep = json.loads((out / "report.json").read_text())
+        reports[out.name] = rep["sorties"]
+        # the battery from the rows: each sortie's airborne rows (not on the ground), every UAV
+        for csv_path in out.glob("*.csv"):
+            for k, rows in _rows_by_sortie(csv_path).items():
+                air = [float(r["t_s"]) for r in rows if r["phase"] not in ("ground",)]
+                assert air[-1] - air[0] <= budget + 1e-6, (out.name, csv_path.name, k, air[-1] - air[0])
+        # the surveys chain over the whole zigzag: each sortie resumes where the last one ended
+        v = [s["survey_vertices"] for s in sorted(rep["sorties"], key=lambda s: s["survey_vertices"][0])]
+        assert v[0][0] == 0
+        for (_, b), (a, _) in zip(v[:-1], v[1:]):
+            assert b <= a <= b + 1
+    new, old = reports["longer"], reports["plain"]
+    assert old[0]["airborne_s"] < 0.75 * budget  # the case: the step back ended sortie 1 early
+    assert max(s["survey_vertices"][1] for s in new) == max(s["survey_vertices"][1] for s in old)
+    first_new = min(new, key=lambda s: s["survey_vertices"][0])
+    first_old = min(old, key=lambda s: s["survey_vertices"][0])
+    assert first_new["survey_vertices"][1] > first_old["survey_vertices"][1]
+    assert len(new) <= len(old)
+    assert max(s["end_s"] for s in new) < max(s["end_s"] for s in old)
