@@ -27,7 +27,10 @@ Checks (each violation is a string that starts with the check's name)
 ``turn_radius``     fixed-wing: circumradius of three consecutive rows < v² / (1.02 g tan(bank)).
 ``separation``      two UAVs closer than ``min_separation_m`` at some instant (both tracks linear
                     between their rows, minimum over every interval of the union of their times).
-``coverage``        the leader's swath keeps < 98 % of the zigzag's POC-weighted coverage.
+``coverage``        the leader's swath keeps < 98 % of the zigzag's POC-weighted coverage; under
+                    ``coverage.pattern: pos`` (the formation sweeps as one wide sensor) the union
+                    of every UAV's swath keeps < 98 % of the zigzag's swept as wide as its
+                    lanes are apart (the ``lane_spacing_m`` of its GeoJSON feature).
 ``lonlat``          the ``lon``/``lat`` columns are > 1 m from ``x_m``/``y_m`` in the report's CRS.
 ``agl_column``      the ``agl_m`` column differs from the height over the surface by > 10 m at the
                     90th percentile (the planner samples its own resampled grid; a seabed or a
@@ -701,8 +704,10 @@ def _density(m, crs: str, x: np.ndarray, y: np.ndarray, lane: float) -> np.ndarr
     return hist[((x - x0) // lane).astype(int), ((y - y0) // lane).astype(int)]
 
 
-def _coverage(m, crs: str, outdir: Path, leader: dict | None, viol: list) -> dict:
-    """POC-weighted share of the zones within lane/2 of the leader's track and of the zigzag."""
+def _coverage(m, crs: str, outdir: Path, leader: dict | None, viol: list, tracks=None) -> dict:
+    """POC-weighted share of the zones within lane/2 of the leader's track and of the zigzag;
+    under ``coverage.pattern: pos``, within lane/2 of any UAV's track (``tracks``) and within
+    half the zigzag's own lane spacing of it."""
     from rasterio.features import rasterize
     from rasterio.transform import from_origin
 
@@ -716,7 +721,9 @@ def _coverage(m, crs: str, outdir: Path, leader: dict | None, viol: list) -> dic
                 rings.append(np.column_stack([X, Y]))
             zones.append(rings)
     zig = []
+    zig_spacing = []  # the formation's lane spacing the zigzag declares
     for f in _features(outdir, "zigzag"):
+        zig_spacing.append(float(f.get("properties", {}).get("lane_spacing_m", lane)))
         for ln in _lines_of(f["geometry"]):
             X, Y = _warp("EPSG:4326", crs, ln[:, 0], ln[:, 1])
             zig.append(np.column_stack([X, Y]))
@@ -745,10 +752,18 @@ def _coverage(m, crs: str, outdir: Path, leader: dict | None, viol: list) -> dic
     w = _density(m, crs, px, py, lane)
     if not np.isfinite(w).all() or w.sum() <= 0:
         w = np.ones_like(px)
-    lead_xy = np.column_stack([leader["x_m"], leader["y_m"]])
-    cov_lead = swath_mask([lead_xy], x_min, y_max, cell, shape, 0.5 * lane)[r, c]
-    cov_zig = swath_mask(zig, x_min, y_max, cell, shape, 0.5 * lane)[r, c]
+    flown = [leader]
+    half = 0.5 * lane
+    whole = getattr(m.coverage, "pattern", "paper") == "pos" and tracks
+    if whole:
+        flown = list(tracks.values())
+        half = 0.5 * max(zig_spacing + [lane])
+    cov_lead = swath_mask(
+        [np.column_stack([t["x_m"], t["y_m"]]) for t in flown], x_min, y_max, cell, shape, 0.5 * lane
+    )[r, c]
+    cov_zig = swath_mask(zig, x_min, y_max, cell, shape, half)[r, c]
     out = {
+        "formation": bool(whole),
         "swath_m": lane,
         "cell_m": cell,
         "zone_km2": float(inside.sum() * cell * cell / 1e6),
@@ -759,8 +774,9 @@ def _coverage(m, crs: str, outdir: Path, leader: dict | None, viol: list) -> dic
     }
     out["ratio"] = out["leader"] / out["zigzag"] if out["zigzag"] > 0 else math.nan
     if out["leader"] < COVERAGE_RATIO * out["zigzag"]:
+        who = "formation: its UAVs' swaths cover" if whole else "leader: its swath covers"
         viol.append(
-            f"coverage leader: its swath covers {out['leader']:.1%} of the zones' POC vs "
+            f"coverage {who} {out['leader']:.1%} of the zones' POC vs "
             f"the zigzag's {out['zigzag']:.1%} (< {COVERAGE_RATIO:.0%} of it)"
         )
     return out
@@ -820,7 +836,7 @@ def check_run(mission_path: Path, outdir: Path) -> dict:
             continue
         facts[u] = _check_track(u, tracks[u], env, surface, m, viol)
     sep = _separation(tracks, m.formation.min_separation_m, viol) if len(tracks) > 1 else {}
-    cov = _coverage(m, crs, outdir, tracks.get("leader"), viol)
+    cov = _coverage(m, crs, outdir, tracks.get("leader"), viol, tracks=tracks)
     return {
         "violations": viol,
         "uavs": facts,

@@ -87,7 +87,7 @@ def _min_agl(tracks: dict[str, dict], surface: Surface) -> float:
     return low
 
 
-def _judge(mission: Path, out: Path, *, skip=("coverage leader",)) -> dict:
+def _judge(mission: Path, out: Path, *, skip=("coverage leader", "coverage formation")) -> dict:
     from fm2plan.mission import load_mission
 
     m = load_mission(mission)

@@ -12,8 +12,9 @@ at the spacing the caller gives (under ``coverage.pattern: pos`` the formation's
   ground above the level before going to the nearer side). The pieces partition every lane, so
   together they fly what the whole zones fly; a cut inside a lane is overrun by the turnaround on
   both pieces, so that the formation's turns there leave no gap.
-* **Folds.** Where a piece's last lane folds back to the next piece at an acute angle, a
-  sideways step squares the corner (:func:`square_folds`), which the smoothing would cut inside.
+* **Folds.** Where a piece's last lane folds back to the next piece at an acute angle, or the
+  link into a piece folds back onto its first lane, a sideways step squares the corner
+  (:func:`square_folds`), which the smoothing would cut inside.
 * **Slivers.** A zone holding less than :data:`MIN_ZONE_SHARE` of the probability is left out
   (on the sorties demo a 39-cell zone of 0.0002 cost a sortie of its own).
 * **Order.** The pieces, the way each is flown and where in it the flight starts are chosen for
@@ -49,6 +50,7 @@ Optimal Search*, 1975, ch. 2 and 4.
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -92,6 +94,7 @@ LEVELS = (0.5,)  # the density levels the lanes are cut at: shares of the zones'
 LEVEL_CHOICES: tuple[tuple[float, ...], ...] = ((0.5,), (0.6,), (0.7,), (0.8,))
 LEVEL_MARGIN = 0.0  # a cut other than the first must beat the first's expected detection by this share
 LEVEL_TIE = 1e-3  # expectations within this share of each other are a tie: the lower cut is kept
+START_FOLD_COS = math.cos(math.radians(30.0))  # a link into a piece folds back: turns over 150°
 EARLY_SHARE = 0.8  # nor give up the first quarter: its model eta there at least this share of the best
 
 
@@ -308,7 +311,14 @@ def square_folds(
     Returns
     -------
     list of (vertices, kinds)
-        ``flown`` with one ``TRANSIT`` vertex added at the end of each such piece.
+        ``flown`` with one ``TRANSIT`` vertex added at the end of each such piece, and one
+        before the first vertex of each piece whose first lane the link into it turns back
+        onto by more than 150° (:data:`START_FOLD_COS`; the link arrives heading against the
+        lane: at 1.0 N w the sea pyramid of the tests flew back along its own track there for
+        40 m, its followers off their slots for a minute), at right angles to the lane on the
+        side the link comes from. Not at 90° as at a lane's end: over the coast and the budget
+        missions of the tests, steps at 131–145° made a follower's move infeasible and cut the
+        leader's swath under 98 % of the zigzag's.
     """
     out = list(flown)
     if not step_m > 0:
@@ -334,6 +344,28 @@ def square_folds(
         ):
             continue
         out[n] = (np.vstack([verts, step]), np.append(kinds, np.int8(TRANSIT)).astype(kinds.dtype))
+    for n in range(1, len(out)):
+        verts, kinds = out[n]
+        if len(verts) < 2 or kinds[0] != TRANSECT:
+            continue
+        s = np.asarray(verts[0], float)
+        u = np.asarray(verts[1], float) - s
+        length = float(np.linalg.norm(u))
+        came = np.asarray(out[n - 1][0][-1], float)
+        into = s - came
+        if length <= 0 or not float(np.dot(u, into)) < -START_FOLD_COS * length * float(np.linalg.norm(into)):
+            continue
+        u = u / length
+        side = np.array([-u[1], u[0]])
+        if float(np.dot(came - s, side)) < 0.0:
+            side = -side
+        step = s + float(step_m) * side
+        line = np.array([step, s])
+        if not grid.contains(step[0], step[1]) or (
+            forbidden is not None and np.any(forbidden) and _crosses(line, grid, forbidden)
+        ):
+            continue
+        out[n] = (np.vstack([step, verts]), np.insert(kinds, 0, np.int8(TRANSIT)).astype(kinds.dtype))
     return out
 
 
