@@ -27,12 +27,13 @@ log = logging.getLogger(__name__)
 __all__ = ["abreast_columns", "abreast_offsets", "lane_spacing_of", "route_spacing_of", "sensor_for"]
 
 _COLUMN_TOL = 1e-6  # relative: two lateral offsets this close are one column
-#: The formation's lanes under ``coverage.pattern: pos`` are this share of ``N w`` apart: over
-#: terrain the followers fly their slots shrunk toward the leader (the paper's deformable shape,
-#: Fig. 14c-d); on the demo at 0.9 of their offset at the median, which left slivers between
-#: the outer swaths of two lanes (4 % of the zones' probability never seen). 0.9 keeps the new
-#: ground per km of path at 0.9 N w.
-ABREAST_SPACING = 0.9
+#: The formation's lanes under ``coverage.pattern: pos`` are this share of ``N w`` apart: the
+#: UAVs' swaths tile the ground with the sensor's own overlap (``w``, the lane width, already
+#: holds it). It was 0.9 while the followers flew their slots shrunk toward the leader over
+#: terrain (0.9 of their offset at the median on the demo); they now hold the whole offset on the
+#: straight parts, and at 0.9 the new ground per metre of the demo's lanes was 0.89 N w
+#: (decisions.md).
+ABREAST_SPACING = 1.0
 
 
 def sensor_for(mission) -> Sensor:
