@@ -333,15 +333,8 @@ def square_folds(
         w = np.asarray(out[n + 1][0][0], float) - e
         if length <= 0 or not float(np.dot(u, w)) < 0.0:
             continue
-        u = u / length
-        side = np.array([-u[1], u[0]])
-        if float(np.dot(w, side)) < 0.0:
-            side = -side
-        step = e + float(step_m) * side
-        line = np.array([e, step])
-        if not grid.contains(step[0], step[1]) or (
-            forbidden is not None and np.any(forbidden) and _crosses(line, grid, forbidden)
-        ):
+        step = _side_step(e, u / length, w, step_m, grid, forbidden)
+        if step is None:
             continue
         out[n] = (np.vstack([verts, step]), np.append(kinds, np.int8(TRANSIT)).astype(kinds.dtype))
     for n in range(1, len(out)):
@@ -355,18 +348,25 @@ def square_folds(
         into = s - came
         if length <= 0 or not float(np.dot(u, into)) < -START_FOLD_COS * length * float(np.linalg.norm(into)):
             continue
-        u = u / length
-        side = np.array([-u[1], u[0]])
-        if float(np.dot(came - s, side)) < 0.0:
-            side = -side
-        step = s + float(step_m) * side
-        line = np.array([step, s])
-        if not grid.contains(step[0], step[1]) or (
-            forbidden is not None and np.any(forbidden) and _crosses(line, grid, forbidden)
-        ):
+        step = _side_step(s, u / length, came - s, step_m, grid, forbidden)
+        if step is None:
             continue
         out[n] = (np.vstack([step, verts]), np.insert(kinds, 0, np.int8(TRANSIT)).astype(kinds.dtype))
     return out
+
+
+def _side_step(at: np.ndarray, u: np.ndarray, toward: np.ndarray, step_m: float, grid, forbidden):
+    """The point ``step_m`` from ``at`` at right angles to the unit direction ``u``, on the side
+    of ``toward``; None where it leaves the grid or the step crosses a ``forbidden`` cell."""
+    side = np.array([-u[1], u[0]])
+    if float(np.dot(toward, side)) < 0.0:
+        side = -side
+    step = at + float(step_m) * side
+    if not grid.contains(step[0], step[1]) or (
+        forbidden is not None and np.any(forbidden) and _crosses(np.array([at, step]), grid, forbidden)
+    ):
+        return None
+    return step
 
 
 def band_lanes(
