@@ -133,8 +133,8 @@ def test_the_independent_checker_finds_the_tracks_flyable_apart_and_on_the_lanes
     acute corners the smoothing cut inside them the leader's swath kept 95.9 % of the zigzag's).
     Known gaps, not under 95 %: the union of the three UAVs' swaths covers 95.4 % of the
     zones' POC the zigzag sweeps at its 240 m (97.7 % at 0.9 N w): slivers at two zone tips by
-    the no-fly zones, where the outer slots close in, and one of 3,200 m² between two lanes of
-    the south-east zone, where the followers swing at the turns (the checker asks 98 %)."""
+    the no-fly zones, where the outer slots close in, and one of 3,200 m² beside the 90 m mast
+    in the south-east zone, which the follower there flies around (the checker asks 98 %)."""
     mission, out = pos_run
     res = check_run(mission, out)
     assert [v for v in res["violations"] if not v.startswith("coverage formation")] == []
