@@ -20,6 +20,11 @@ transits, returns and battery swaps are free, to its advantage; the same survey 
 is the project's own detection evaluation (:func:`fm2plan.coverage.outcome.evaluate_search`) on
 those tracks.
 
+Over random rugged missions (``tests/mountains.py``: 3-arc-second DEMs, triangles at 60 m under
+a 120 m ceiling, two Gaussians), planned under ``pos`` and evaluated the same way: how many meet
+the issue's η ≥ 0.6 / 0.8 / 0.8 at 25 / 50 / 75 %, with no launch site (:data:`RUGGED_SEEDS`)
+and from a site 2 km away with a 30-minute battery (:data:`SORTIE_SEEDS`).
+
 Run: ``python benchmarks/bench_pattern.py`` (or through ``run_all.py``).
 """
 
@@ -34,6 +39,9 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 CONFIGS = HERE.parent / "configs"
 CASES = ("mount_washington", "mount_washington_sorties")
+RUGGED_SEEDS = tuple(range(1, 29))  # tests/mountains.py seeds, no launch site
+SORTIE_SEEDS = tuple(range(1, 13))  # the same with a site 2 km away and a 30-minute battery
+ETA_GOALS = {0.25: 0.6, 0.5: 0.8, 0.75: 0.8}
 ANGLES_DEG = tuple(range(0, 180, 15))
 
 
@@ -280,6 +288,64 @@ def bench(name: str) -> dict:
     return {"name": name, "rows": rows, "angle": angle, "ground": ground}
 
 
+def rugged(seeds, launch_km=None, endurance_s=None) -> dict:
+    """η at 25 / 50 / 75 % of each rugged mission's pos plan (module docstring); a mission the
+    planner refuses counts as not meeting them, its error kept."""
+    import tempfile
+
+    import yaml
+
+    from fm2plan.errors import Fm2planError
+    from fm2plan.io.outputs import plan_search
+    from fm2plan.mission import parse_mission
+    from fm2plan.plan import team
+    from tests.mountains import make_mountain
+
+    etas, refused = {}, {}
+    with tempfile.TemporaryDirectory(prefix="fm2plan-bench-rugged-") as tmp:
+        for seed in seeds:
+            y = make_mountain(Path(tmp) / f"m{seed}", seed, launch_km=launch_km, endurance_s=endurance_s)
+            data = yaml.safe_load(y.read_text())
+            data["coverage"]["pattern"] = "pos"
+            m = parse_mission(data, y.parent, y)
+            try:
+                res = team.run(m)
+            except Fm2planError as e:
+                refused[seed] = str(e).splitlines()[0][:80]
+                continue
+            bounds = [t for so in res.formation.sorties for t in (so.t_start_s, so.t_end_s)] or None
+            o = plan_search(m, res, bounds).outcome
+            etas[seed] = [o.eta(q) for q in ETA_GOALS]
+    met = [k for k, v in etas.items() if all(e is not None and e >= g for e, g in zip(v, ETA_GOALS.values()))]
+    return {"etas": etas, "refused": refused, "met": met, "n": len(seeds)}
+
+
+def _rugged_figure(label: str, r: dict) -> dict:
+    from _figures import figure
+
+    missed = [k for k in r["etas"] if k not in r["met"]]
+    worst = {
+        q: min((v[i] for v in r["etas"].values() if v[i] is not None), default=None)
+        for i, q in enumerate(ETA_GOALS)
+    }
+    print(
+        f"{label}: {len(r['met'])} of {r['n']} meet η ≥ 0.6/0.8/0.8; missed {missed}, refused "
+        f"{sorted(r['refused'])}; worst η "
+        + " / ".join("—" if v is None else f"{v:.2f}" for v in worst.values()),
+        flush=True,
+    )
+    return figure(
+        f"rugged missions meeting η ≥ 0.6 / 0.8 / 0.8 under pos, {label}",
+        len(r["met"]) / r["n"],
+        "",
+        goal=(">=", 1.0),
+        digits=2,
+        note=f"{len(r['met'])} of {r['n']}; missed {missed or '—'}, refused "
+        f"{sorted(r['refused']) or '—'}; worst η "
+        + " / ".join("—" if v is None else f"{v:.2f}" for v in worst.values()),
+    )
+
+
 def figures(quick: bool = False) -> list[dict]:
     from _figures import figure
 
@@ -341,6 +407,17 @@ def figures(quick: bool = False) -> list[dict]:
                 f"t50 pos {_hm(pos['t50'])}, paper {_hm(paper['t50'])}, lawnmower {_hm(lm['t50'])}",
             )
         )
+    out.append(
+        _rugged_figure(
+            "triangles, 120 m ceiling, no launch site", rugged(RUGGED_SEEDS[:4] if quick else RUGGED_SEEDS)
+        )
+    )
+    out.append(
+        _rugged_figure(
+            "the same from a site 2 km away, 30-min battery",
+            rugged(SORTIE_SEEDS[:2] if quick else SORTIE_SEEDS, launch_km=2.0, endurance_s=1800.0),
+        )
+    )
     return out
 
 
