@@ -277,9 +277,7 @@ def bench(name: str) -> dict:
         m = _mission(name, pattern)
         res = team.run(m)
         ground[pattern] = new_ground(m, res)
-        form = res.formation
-        bounds = [t for s in form.sorties for t in (s.t_start_s, s.t_end_s)] or None
-        o = plan_search(m, res, bounds).outcome
+        o = plan_search(m, res, res.formation.sortie_bounds).outcome
         if pattern == "pos":
             keep = (m, res, o)
         rows[pattern] = _figures_of(o, float(keep[2].t_s[-1] - keep[2].t_s[0]))
@@ -313,8 +311,7 @@ def rugged(seeds, launch_km=None, endurance_s=None) -> dict:
             except Fm2planError as e:
                 refused[seed] = str(e).splitlines()[0][:80]
                 continue
-            bounds = [t for so in res.formation.sorties for t in (so.t_start_s, so.t_end_s)] or None
-            o = plan_search(m, res, bounds).outcome
+            o = plan_search(m, res, res.formation.sortie_bounds).outcome
             etas[seed] = [o.eta(q) for q in ETA_GOALS]
     met = [k for k, v in etas.items() if all(e is not None and e >= g for e, g in zip(v, ETA_GOALS.values()))]
     return {"etas": etas, "refused": refused, "met": met, "n": len(seeds)}

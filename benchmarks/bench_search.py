@@ -36,7 +36,7 @@ def bench(name: str) -> dict:
     m = load_mission(CONFIGS / f"{name}.yaml")
     res = team.run(m)
     form = res.formation
-    bounds = [t for s in form.sorties for t in (s.t_start_s, s.t_end_s)] or None
+    bounds = form.sortie_bounds
     plan_search(m, res, bounds)  # kernels loaded
     t0 = time.perf_counter()
     search = plan_search(m, res, bounds)

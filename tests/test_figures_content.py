@@ -99,7 +99,7 @@ class Planned:
         self.mission = load_mission(path)
         self.result = pipeline.run(self.mission)
         form = self.result.formation
-        bounds = [t for s in form.sorties for t in (s.t_start_s, s.t_end_s)] or None
+        bounds = form.sortie_bounds
         self.bounds = bounds
         self.out = folder / "out"
         outputs.write_outputs(self.mission, self.result, self.out, overwrite=True)

@@ -361,3 +361,9 @@ class Formation:
     offsets_m: dict[str, tuple[float, float, float]] = field(default_factory=dict)
     shape_scale: dict[str, np.ndarray] = field(default_factory=dict)
     shape_reason: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @property
+    def sortie_bounds(self) -> list[float] | None:
+        """Each sortie's start and end times, flattened (``[t0, t1, t0, t1, ...]``, seconds),
+        as :func:`fm2plan.io.outputs.plan_search` takes them; None without sorties."""
+        return [t for s in self.sorties for t in (s.t_start_s, s.t_end_s)] or None

@@ -262,7 +262,7 @@ def _render(mission: Mission, result, stage: Path, figures, drawing: list) -> No
     draw = drawn[0].load() if drawn else None
     terrain = LonLatOnce(result.inputs.terrain)
     form = result.formation
-    bounds = [t for s in form.sorties for t in (s.t_start_s, s.t_end_s)] or None
+    bounds = form.sortie_bounds
     here = bool(drawn) and F.data_bytes(result) > F.BESIDE_MAX_BYTES
     if here and figures is not None:
         figures.close()  # its memory back before this process's peak
