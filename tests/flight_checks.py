@@ -81,6 +81,8 @@ SPEED_TOL = 1.005
 ACCEL_TOL = 1.02
 MIN_SPEED_TOL = 0.995
 COVERAGE_RATIO = 0.98
+#: how the coverage violations start: the leader's, and under pos the formation's
+COVERAGE_ITEMS = ("coverage leader", "coverage formation")
 LONLAT_TOL_M = 1.0
 AGL_COLUMN_TOL_M = 10.0  # on the 90th percentile: the planner samples its own resampled grid
 PRECISION_SHARE = 0.5  # median rounding allowance > this share of max_accel: unverified
@@ -752,18 +754,15 @@ def _coverage(m, crs: str, outdir: Path, leader: dict | None, viol: list, tracks
     w = _density(m, crs, px, py, lane)
     if not np.isfinite(w).all() or w.sum() <= 0:
         w = np.ones_like(px)
-    flown = [leader]
-    half = 0.5 * lane
-    whole = getattr(m.coverage, "pattern", "paper") == "pos" and tracks
-    if whole:
-        flown = list(tracks.values())
-        half = 0.5 * max(zig_spacing + [lane])
+    whole = bool(tracks) and m.coverage.pattern == "pos"
+    flown = list(tracks.values()) if whole else [leader]
+    half = 0.5 * (max(zig_spacing + [lane]) if whole else lane)
     cov_lead = swath_mask(
         [np.column_stack([t["x_m"], t["y_m"]]) for t in flown], x_min, y_max, cell, shape, 0.5 * lane
     )[r, c]
     cov_zig = swath_mask(zig, x_min, y_max, cell, shape, half)[r, c]
     out = {
-        "formation": bool(whole),
+        "formation": whole,
         "swath_m": lane,
         "cell_m": cell,
         "zone_km2": float(inside.sum() * cell * cell / 1e6),
@@ -774,9 +773,13 @@ def _coverage(m, crs: str, outdir: Path, leader: dict | None, viol: list, tracks
     }
     out["ratio"] = out["leader"] / out["zigzag"] if out["zigzag"] > 0 else math.nan
     if out["leader"] < COVERAGE_RATIO * out["zigzag"]:
-        who = "formation: its UAVs' swaths cover" if whole else "leader: its swath covers"
+        who = (
+            f"{COVERAGE_ITEMS[1]}: its UAVs' swaths cover"
+            if whole
+            else f"{COVERAGE_ITEMS[0]}: its swath covers"
+        )
         viol.append(
-            f"coverage {who} {out['leader']:.1%} of the zones' POC vs "
+            f"{who} {out['leader']:.1%} of the zones' POC vs "
             f"the zigzag's {out['zigzag']:.1%} (< {COVERAGE_RATIO:.0%} of it)"
         )
     return out

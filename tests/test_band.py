@@ -23,7 +23,7 @@ from fm2plan.cli import app
 from fm2plan.core.model import Grid
 from fm2plan.core.terrain import Terrain
 from fm2plan.flight.band import band_of, ceiling_to_join, reached
-from tests.flight_checks import check_run
+from tests.flight_checks import COVERAGE_ITEMS, check_run
 from tests.mountains import make_mountain
 
 CZ = 5.0
@@ -146,8 +146,6 @@ def test_ceiling_to_join_is_the_least_that_joins(seed):
     assert 0 <= at[0] < h.shape[0] and 0 <= at[1] < h.shape[1]
 
 
-COVERAGE = ("coverage leader", "coverage formation")  # the checker's coverage items
-
 CASES = [
     ("canyon", "multirotor", "triangle", "120", 4),
     ("canyon", "multirotor", "triangle", "120-paper", 4),
@@ -185,7 +183,7 @@ def test_cliffs_plan_under_ceilings_and_cut_what_no_route_reaches(
     res = check_run(mission, out)
     # under a ceiling the leader's path bends off the cliffs within its tube: its swath may
     # cover a little less of the zones than the zigzag's (the checker asks 98 % of it elsewhere)
-    v = [x for x in res["violations"] if not x.startswith(COVERAGE)]
+    v = [x for x in res["violations"] if not x.startswith(COVERAGE_ITEMS)]
     assert v == [], v[:20]
     assert res["coverage"]["leader"] >= 0.95 * res["coverage"]["zigzag"], res["coverage"]
     rep = json.loads((out / "report.json").read_text())
@@ -221,7 +219,7 @@ def test_a_place_no_profile_flies_under_the_ceiling_is_cut_out_and_planned_aroun
     r = runner.invoke(app, ["run", str(mission), "--out", str(out)])
     assert r.exit_code == 0, r.output
     assert "that place is cut out of the zones" in r.output
-    v = [x for x in check_run(mission, out)["violations"] if not x.startswith(COVERAGE)]
+    v = [x for x in check_run(mission, out)["violations"] if not x.startswith(COVERAGE_ITEMS)]
     assert v == [], v[:20]
     cov = json.loads((out / "report.json").read_text())["coverage"]
     assert cov["beyond_cliffs_poa"] == pytest.approx(first.unreachable_poa, abs=1e-9)
@@ -254,7 +252,7 @@ def test_sorties_from_a_site_beyond_cliffs_route_around_them(
     out = tmp_path / "out"
     r = runner.invoke(app, ["run", str(mission), "--out", str(out), "-q"])
     assert r.exit_code == 0, r.output
-    v = [x for x in check_run(mission, out)["violations"] if not x.startswith(COVERAGE)]
+    v = [x for x in check_run(mission, out)["violations"] if not x.startswith(COVERAGE_ITEMS)]
     assert v == [], v[:20]
 
 

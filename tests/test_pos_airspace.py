@@ -23,7 +23,7 @@ from typer.testing import CliRunner
 
 from fm2plan.cli import app
 from tests import golden
-from tests.flight_checks import check_run
+from tests.flight_checks import COVERAGE_ITEMS, check_run
 from tests.test_airspace_run import MAST, NO_FLY
 
 runner = CliRunner()
@@ -137,7 +137,7 @@ def test_the_independent_checker_finds_the_tracks_flyable_apart_and_on_the_lanes
     in the south-east zone, which the follower there flies around (the checker asks 98 %)."""
     mission, out = pos_run
     res = check_run(mission, out)
-    assert [v for v in res["violations"] if not v.startswith("coverage formation")] == []
+    assert [v for v in res["violations"] if not v.startswith(COVERAGE_ITEMS[1])] == []
     assert res["coverage"]["formation"]
     assert res["coverage"]["leader"] >= 0.95 * res["coverage"]["zigzag"], res["coverage"]
     assert res["separation"]["min_m"] >= SEP - 1e-6

@@ -27,7 +27,7 @@ from typer.testing import CliRunner
 
 from fm2plan.cli import app
 from tests import sortie_checks as sc
-from tests.flight_checks import Surface, check_run, min_distance_linear
+from tests.flight_checks import COVERAGE_ITEMS, Surface, check_run, min_distance_linear
 from tests.test_formation import FW
 
 runner = CliRunner()
@@ -87,7 +87,7 @@ def _min_agl(tracks: dict[str, dict], surface: Surface) -> float:
     return low
 
 
-def _judge(mission: Path, out: Path, *, skip=("coverage leader", "coverage formation")) -> dict:
+def _judge(mission: Path, out: Path, *, skip=COVERAGE_ITEMS) -> dict:
     from fm2plan.mission import load_mission
 
     m = load_mission(mission)
