@@ -211,6 +211,29 @@ def test_a_link_folding_back_onto_the_next_lane_is_squared_before_it():
         np.testing.assert_array_equal(verts[1:], second[0])
 
 
+def test_a_route_vertex_off_the_grid_is_pulled_one_cell_inside_and_no_other():
+    from fm2plan.core.model import TRANSECT, TRANSIT, Grid, Path2D
+    from fm2plan.coverage.patterns.pos import onto_grid
+
+    g = Grid("EPSG:32619", 0.0, 0.0, 20.0, 60, 60)  # edges -10 .. 1190 m
+    xy = np.array([[100.0, 100.0], [1250.0, 300.0], [600.0, -40.0], [600.0, 600.0]])
+    path = Path2D(
+        xy=xy,
+        kind=np.array([TRANSECT, TRANSIT, TRANSECT, TRANSIT], np.int8),
+        zone=np.ones(4, np.int32),
+        lane_spacing_m=100.0,
+    )
+    got = onto_grid(path, g)
+    xmin, ymin, xmax, ymax = g.bounds
+    assert g.contains(got.xy[:, 0], got.xy[:, 1]).all()
+    np.testing.assert_array_equal(got.xy[[0, 3]], xy[[0, 3]])  # on the grid: left as they were
+    np.testing.assert_allclose(got.xy[1], [xmax - g.cell, 300.0])
+    np.testing.assert_allclose(got.xy[2], [600.0, ymin + g.cell])
+    np.testing.assert_array_equal(got.kind, path.kind)
+    inside = Path2D(xy=xy[[0, 3]], kind=path.kind[:2], zone=path.zone[:2], lane_spacing_m=100.0)
+    assert onto_grid(inside, g) is inside
+
+
 # ------------------------------------------------------------------------------------------
 # the narrowing rule, against a brute-force reference
 

@@ -32,7 +32,9 @@ from tests.mc_pos import evaluate
 from tests.scenarios import KINDS, SHAPES, VEHICLES, make_scenario, scenario_choice
 
 N_MISSIONS = int(os.environ.get("FM2PLAN_RANDOM_MISSIONS", "8"))
-SEEDS = list(range(N_MISSIONS))
+# and always seed 17 (a depression, multirotor pyramid): every density cut of its pos route put
+# a vertex off the planning grid, and the run was refused (pos.onto_grid)
+SEEDS = sorted(set(range(N_MISSIONS)) | {17})
 runner = CliRunner()
 
 

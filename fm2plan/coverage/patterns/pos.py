@@ -51,7 +51,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -81,6 +81,7 @@ __all__ = [
     "START_LANES",
     "band_lanes",
     "level_pieces",
+    "onto_grid",
     "pos_route",
     "square_folds",
 ]
@@ -188,7 +189,7 @@ def pos_route(
         # (within 5 %); a deeper cut's strips would fly another length than the one allocated
         levels = LEVELS
     if levels is not None:
-        return _route_at(tuple(levels), *args)
+        return onto_grid(_route_at(tuple(levels), *args), zones.grid)
     paths = [_route_at(lv, *args) for lv in LEVEL_CHOICES]
     times = [route_times(path, start, path_timer) for path in paths]
     horizon = max(float(t[-1]) for t in times)
@@ -228,7 +229,28 @@ def pos_route(
         better = e[k] < (1.0 - LEVEL_TIE) * e[best] and e[k] < (1.0 - LEVEL_MARGIN) * e[0]
         if on_grid[k] and early[k] >= EARLY_SHARE * max(early) and (better or not on_grid[best]):
             best = k
-    return paths[best]
+    return onto_grid(paths[best], zones.grid)
+
+
+def onto_grid(path: Path2D, grid) -> Path2D:
+    """``path`` with each vertex off the planning grid moved to the nearest point one cell inside
+    its edges (the same path when every vertex is on it).
+
+    A strip's pass half a sweep beyond a zone at the grid's edge, or a lane run on past the zone
+    by the turnaround, can leave the grid, where nothing can be smoothed: the chooser of
+    :func:`pos_route` avoids such a cut, and when every cut leaves it (a random depression
+    mission of the tests: one vertex on each) the route is pulled in there instead of refused."""
+    xy = np.asarray(path.xy, float)
+    inside = grid.contains(xy[:, 0], xy[:, 1])
+    if inside.all():
+        return path
+    xmin, ymin, xmax, ymax = grid.bounds
+    c = float(grid.cell)
+    moved = xy.copy()
+    moved[~inside, 0] = np.clip(xy[~inside, 0], xmin + c, xmax - c)
+    moved[~inside, 1] = np.clip(xy[~inside, 1], ymin + c, ymax - c)
+    log.info("pos: %d route vertex(es) off the planning grid moved one cell inside it", int((~inside).sum()))
+    return replace(path, xy=moved)
 
 
 def _route_at(
