@@ -154,6 +154,9 @@ CASES = [
     ("canyon", "multirotor", "triangle", "none", 8),
     ("canyon", "fixed-wing", "line", "120", 5),
     ("canyon", "fixed-wing", "line", "150", 7),
+    # refused as "the tube is cut by the terrain" until the tube's chain went round a wall cell
+    # between two diagonal cells on the canyon floor (tests/test_smooth.py)
+    ("canyon", "fixed-wing", "line", "150-paper", 4),
     ("mountain", "multirotor", "triangle", "120", 1),
     ("mountain", "multirotor", "triangle", "150", 2),
 ]

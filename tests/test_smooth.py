@@ -349,6 +349,50 @@ def test_tube_matches_an_exact_ellipsoid_dilation():
         assert np.all(z[inside] - dem_height(t, x[inside], y[inside]) >= 30.0 - 1e-6)
 
 
+@pytest.mark.parametrize("walls", [[(5, 4)], [(5, 4), (4, 5)]], ids=["one-corner", "both-corners"])
+def test_the_centre_chain_goes_round_or_over_a_wall_between_diagonal_cells(walls):
+    """Two consecutive centre points in diagonal cells beside a wall one cell wide (a cliff
+    narrower than a cell): the face-connected chain of the tube must not step through the wall
+    cell below its floor, where the FMM has no way. It takes the other corner when that one is
+    free, else climbs over the wall; every chain voxel is then free of the ground (the bilinear
+    surface sampled here, not the planner's footprint kernel) and the chain joins its ends."""
+    from scipy import ndimage
+
+    from fm2plan.flight.smooth.tube import path_voxels
+
+    h = np.zeros((10, 10))
+    for w in walls:
+        h[w] = 200.0
+    t = Terrain(grid=Grid(x0=0.0, y0=0.0, cell=30.0, nx=10, ny=10, crs="EPSG:32633"), height=h)
+    cz = 15.0
+    centre = np.array([[4 * 30.0, 4 * 30.0, 150.0], [5 * 30.0, 5 * 30.0, 150.0]])
+    z0, nz = 0.0, 30
+    # a region tall enough to hold the level over the wall (the ellipsoids are left out: r = 0)
+    reg = tube_region(centre, t, z0=z0, nz=nz, cz=cz, r=0.0, rz=120.0)
+    hm = lift.FootprintMax(t)
+    _, free = tube_and_free(centre, t, hm, reg, z0=z0, cz=cz, r=0.0, rz=120.0, min_agl_m=30.0)
+    lo = np.array([reg.i0, reg.j0, reg.k0])
+    chain = path_voxels(centre, t, z0, cz, free=free, lo=lo)
+    # the ground the chain's voxels stand over, sampled densely on each cell's footprint
+    for i, j, k in chain:
+        f = np.linspace(-0.5, 0.5, 21)
+        x, y = np.meshgrid((i + f) * 30.0, (j + f) * 30.0)
+        ok = t.grid.contains(x.ravel(), y.ravel())
+        ground = dem_height(t, x.ravel()[ok], y.ravel()[ok]).max()
+        assert z0 + k * cz >= ground + 30.0 - 1e-6, ((i, j, k), ground)
+    box = np.zeros(reg.shape, bool)
+    box[tuple((chain - lo).T)] = True
+    lab, _ = ndimage.label(box)  # 6-connected
+    ends = [tuple(int(v) for v in c) for c in chain[:2] - lo]
+    assert lab[ends[0]] and lab[ends[0]] == lab[ends[1]]
+    over = [tuple(w) for w in walls]
+    through = {(int(i), int(j)) for i, j, _ in chain} & set(over)
+    assert bool(through) == (len(walls) == 2)  # round the wall when a corner is free
+    # without the free voxels the chain steps straight through the wall cell below its floor
+    bare = path_voxels(centre, t, z0, cz)
+    assert any((int(i), int(j)) == (5, 4) and z0 + k * cz < 230.0 for i, j, k in bare)
+
+
 def test_region_follows_the_path_not_the_map(caplog):
     """A 2,000×2,000-cell DEM with a small zigzag allocates only the tube's neighbourhood."""
     n = 2000

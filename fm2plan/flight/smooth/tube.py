@@ -41,11 +41,17 @@ class Region:
         return int(np.prod(self.shape))
 
 
-def path_voxels(centre: np.ndarray, terrain: Terrain, z0: float, cz: float) -> np.ndarray:
+def path_voxels(centre: np.ndarray, terrain: Terrain, z0: float, cz: float, free=None, lo=None) -> np.ndarray:
     """Lattice voxels (i, j, k) nearest to the points, made face-connected in path order.
 
     Where two consecutive voxels differ along several axes, the voxels in between are added
     (up first, then x, then y, then down), so a chain of them is 6-connected as the FMM needs.
+    With ``free`` (a region's free voxels, the region starting at lattice voxel ``lo``), a step
+    that the default order would take through a voxel that is not free is taken the other way
+    round (y, then x) when that corner is free, or else over the blocked voxel: up in the column
+    it leaves to the lowest free level of the column it enters. Beside a cliff narrower than a
+    cell, the corner cell between two diagonal neighbours can hold the wall (its floor far
+    above both points): the chain then goes round it or over it, as the aircraft would.
     """
     g = terrain.grid
     v = np.column_stack(
@@ -62,6 +68,7 @@ def path_voxels(centre: np.ndarray, terrain: Terrain, z0: float, cz: float) -> n
     jumps = np.flatnonzero(np.abs(np.diff(v, axis=0)).sum(axis=1) > 1)
     if not jumps.size:
         return v
+    ok = _free_lookup(free, lo)
     extra = []
     for q in jumps:
         a = v[q].copy()
@@ -69,14 +76,56 @@ def path_voxels(centre: np.ndarray, terrain: Terrain, z0: float, cz: float) -> n
         while a[2] < b[2]:
             a[2] += 1
             extra.append(a.copy())
-        for ax in (0, 1):
+        axes = (0, 1)
+        if ok is not None and a[0] != b[0] and a[1] != b[1]:
+            sx = np.sign(b[:2] - a[:2]).astype(np.intp)
+            by_x = (a[0] + sx[0], a[1], a[2])
+            by_y = (a[0], a[1] + sx[1], a[2])
+            if ok(by_x) is False and ok(by_y) is True:
+                axes = (1, 0)
+        for ax in axes:
             while a[ax] != b[ax]:
-                a[ax] += 1 if b[ax] > a[ax] else -1
+                nxt = a.copy()
+                nxt[ax] += 1 if b[ax] > a[ax] else -1
+                if ok is not None and ok(tuple(nxt)) is False:
+                    k = _lowest_free(free, lo, nxt)
+                    while k is not None and a[2] < k:  # over it: climb where it stands
+                        a[2] += 1
+                        extra.append(a.copy())
+                    nxt[2] = a[2]
+                a = nxt
                 extra.append(a.copy())
         while a[2] > b[2]:
             a[2] -= 1
             extra.append(a.copy())
     return np.vstack([v, np.asarray(extra, dtype=np.intp).reshape(-1, 3)])
+
+
+def _free_lookup(free, lo):
+    """``ok(ijk)``: True / False for a lattice voxel inside the region of ``free``, None outside
+    it (or None without ``free``)."""
+    if free is None:
+        return None
+    lo = np.asarray(lo, dtype=np.intp)
+    shape = np.asarray(free.shape)
+
+    def ok(ijk):
+        c = np.asarray(ijk, dtype=np.intp) - lo
+        if np.any(c < 0) or np.any(c >= shape):
+            return None
+        return bool(free[tuple(c)])
+
+    return ok
+
+
+def _lowest_free(free, lo, ijk) -> int | None:
+    """The lowest lattice level above voxel ``ijk`` whose voxel in that column is free, or None."""
+    c = np.asarray(ijk, dtype=np.intp) - np.asarray(lo, dtype=np.intp)
+    if np.any(c[:2] < 0) or np.any(c[:2] >= np.asarray(free.shape[:2])):
+        return None
+    col = free[c[0], c[1], max(int(c[2]), 0) :]
+    hit = np.flatnonzero(col)
+    return None if not hit.size else int(lo[2]) + max(int(c[2]), 0) + int(hit[0])
 
 
 def tube_region(
@@ -140,8 +189,9 @@ def tube_and_free(
     g = terrain.grid
     lo = np.array([reg.i0, reg.j0, reg.k0])
     shape = np.array(reg.shape)
+    free = _free(terrain, hfoot, reg, z0=z0, cz=cz, min_agl_m=min_agl_m, ceiling_agl_m=ceiling_agl_m)
     tube = np.zeros(reg.shape, dtype=bool)
-    chain = path_voxels(centre, terrain, z0, cz) - lo
+    chain = path_voxels(centre, terrain, z0, cz, free=free, lo=lo) - lo
     ok = np.all((chain >= 0) & (chain < shape), axis=1)
     tube[tuple(chain[ok].T)] = True
     rr = np.broadcast_to(np.asarray(r, dtype=float), (len(centre),))
@@ -165,6 +215,11 @@ def tube_and_free(
             nk,
             float(rz),
         )
+    return tube, free
+
+
+def _free(terrain, hfoot, reg, *, z0, cz, min_agl_m, ceiling_agl_m):
+    """The region's free voxels (:func:`tube_and_free`)."""
     m3 = hfoot.crop(reg.i0, reg.i0 + reg.shape[0], reg.j0, reg.j0 + reg.shape[1])
     zk = z0 + cz * (reg.k0 + np.arange(reg.shape[2]))
     free = zk[None, None, :] >= (m3 + min_agl_m)[:, :, None]
@@ -177,7 +232,7 @@ def tube_and_free(
     tops = hfoot.obstacles(reg.i0, reg.i0 + reg.shape[0], reg.j0, reg.j0 + reg.shape[1])
     if tops is not None:
         free &= zk[None, None, :] > tops[:, :, None]
-    return tube, free
+    return free
 
 
 def holds(reg: Region, p: np.ndarray, terrain: Terrain, z0: float, cz: float) -> bool:
