@@ -39,6 +39,10 @@ CASES = [
     ("mountain", "fixed-wing", "triangle", "150", 3),
     # a follower's slot over a cliff the band cuts out (refused as crossing it): it closes in there
     ("canyon", "fixed-wing", "triangle", "150", 5),
+    # a zone across a canyon 230 m deep that a fixed-wing cannot dive into between its walls: the
+    # medial axis's transects flew the median 114 m over the ground for 60 m asked; its lanes
+    # now run along the canyon (fm2plan.coverage.patterns.contours)
+    ("canyon", "fixed-wing", "line", "none", 2),
 ]
 
 

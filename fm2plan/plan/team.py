@@ -550,6 +550,22 @@ def zigzag_stage(
         # the mission was refused). Its shape keeps one lane, so the pos order of the zones and
         # of their ways is what pos changes for it.
         route = replace(route, start_lanes=0, levels=())
+        # and where it cannot follow the ground across a zone's transects (a canyon's walls
+        # steeper than its slopes), that zone's lanes along the contours
+        from fm2plan.coverage.patterns.contours import contour_angles
+
+        env = mission.envelope
+        angles = contour_angles(
+            zones,
+            inputs.terrain,
+            spacing=route_spacing_of(mission),
+            height_agl_m=mission.flight.height_agl_m,
+            up=env.max_climb_mps / env.cruise_speed_mps,
+            down=env.max_descent_mps / env.cruise_speed_mps,
+            forbidden=forbidden,
+        )
+        if angles:
+            route = replace(route, lane_angles=tuple(sorted(angles.items())))
     if mission.coverage.budget_s is not None:
         from fm2plan.coverage.budget import mission_allocation
 

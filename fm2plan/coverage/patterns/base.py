@@ -73,12 +73,14 @@ class PosPattern:
     ``levels``: the density levels the lanes are cut at, None: the best of
     :data:`~fm2plan.coverage.patterns.pos.LEVEL_CHOICES`, ``()`` flies every zone whole;
     ``zone_spacing``: each zone's own lane spacing, the zones not in it not flown,
-    :func:`fm2plan.coverage.budget.stone_allocation`)."""
+    :func:`fm2plan.coverage.budget.stone_allocation`; ``lane_angles``: zones flown in straight
+    lanes at a heading, :func:`fm2plan.coverage.patterns.contours.contour_angles`)."""
 
     name: str = "pos"
     start_lanes: int | None = None  # None: START_LANES
     levels: tuple[float, ...] | None = None  # None: the best of LEVEL_CHOICES
     zone_spacing: tuple[tuple[int, float], ...] | None = None  # (label, spacing): coverage.budget_s
+    lane_angles: tuple[tuple[int, float], ...] = ()  # (label, heading in degrees): contours.contour_angles
 
     def route(
         self,
@@ -106,6 +108,7 @@ class PosPattern:
             **({} if self.start_lanes is None else {"start_lanes": self.start_lanes}),
             **({} if self.levels is None else {"levels": tuple(self.levels)}),
             **({} if self.zone_spacing is None else {"zone_spacing": dict(self.zone_spacing)}),
+            **({"lane_angles": dict(self.lane_angles)} if self.lane_angles else {}),
         )
 
 

@@ -121,6 +121,7 @@ def pos_route(
     start_lanes: int = START_LANES,
     levels: tuple[float, ...] | None = None,
     zone_spacing: dict[int, float] | None = None,
+    lane_angles: dict[int, float] | None = None,
 ) -> Path2D:
     """The zones' lanes, cut at density levels, in the order of least expected time to detection
     (module Notes).
@@ -160,6 +161,10 @@ def pos_route(
         first cut unless another's is less by :data:`LEVEL_MARGIN` of it, and of two within
         :data:`LEVEL_TIE` of each other the lower one (decisions.md); with ``zone_spacing``,
         :data:`LEVELS`.
+    lane_angles : dict of int to float, optional
+        Zones flown in straight lanes at these headings (degrees) instead of the transects
+        across their medial axes (:func:`~fm2plan.coverage.patterns.contours.contour_angles`:
+        a fixed-wing's lanes along a canyon).
 
     Returns
     -------
@@ -179,6 +184,23 @@ def pos_route(
 
         labels, trs = zone_lanes(zones, zone_spacing, turnaround_m=turnaround, forbidden=forbidden)
         widths = [min(spacing, float(zone_spacing[lab])) for lab in labels]
+    if lane_angles:
+        from fm2plan.coverage.patterns.contours import straight_transects
+
+        trs = [
+            tr
+            if lab not in lane_angles
+            else straight_transects(
+                zones.labels == lab,
+                zones.grid,
+                w,
+                float(lane_angles[lab]),
+                turnaround=turnaround,
+                labels=zones.labels,
+                forbidden=forbidden,
+            )
+            for lab, tr, w in zip(labels, trs, widths)
+        ]
     trs = [
         band_lanes(zones, lab, tr, width_m=w, turnaround_m=turnaround, forbidden=forbidden)
         for lab, tr, w in zip(labels, trs, widths)

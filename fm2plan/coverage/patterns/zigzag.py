@@ -32,6 +32,7 @@ __all__ = [
     "held_karp_sequence",
     "join_route",
     "route_inputs",
+    "turnaround_arms",
     "zigzag",
     "zone_transects",
 ]
@@ -451,7 +452,7 @@ def _zone_transects(
         if forbidden is not None:
             free &= ~forbidden
         free = free.astype(float)
-        arms = _turnaround_arms(c + [i0, j0], nr, arms, arms >= raw, turnaround / cell, free)
+        arms = turnaround_arms(c + [i0, j0], nr, arms, arms >= raw, turnaround / cell, free)
     a_end = c + arms[:, :1] * nr
     b_end = c - arms[:, 1:] * nr
     ends = np.stack([a_end, b_end], axis=1)  # (n, 2, 2) in sub-grid cells
@@ -460,7 +461,7 @@ def _zone_transects(
     return np.stack([x, y], axis=-1)
 
 
-def _turnaround_arms(
+def turnaround_arms(
     c: np.ndarray, nr: np.ndarray, arms: np.ndarray, on_edge: np.ndarray, length: float, free: np.ndarray
 ) -> np.ndarray:
     """Arms lengthened by the turnaround (Notes step 5), all in cells of the whole grid.
