@@ -288,3 +288,92 @@ def test_a_fixed_wing_runway_on_a_hillside_lies_along_the_contour():
         site, np.array([1000.0, 0.0]), length_m=500.0, ok=lambda p: True, relief=relief, flat_m=-1.0
     )
     assert abs(u[0]) < 1e-9
+
+
+def test_a_heading_whose_runway_fits_comes_before_a_flatter_one_that_does_not():
+    """``fits``: the flat heading the rule takes first is passed over when its runway does not
+    fit, for the first flat one that does; with none flat, the fitting one of least relief; with
+    none fitting, the rule's own choice (the planner then refuses the run where it is flown)."""
+    from fm2plan.flight.takeoff_landing import runway_heading
+
+    site, toward = np.array([0.0, 0.0]), np.array([0.0, 1000.0])
+
+    def relief(pts):  # the slope rises east: north-south is flat
+        z = 0.2 * pts[:, 0]
+        return float(np.max(np.abs(z - z[len(z) // 2])))
+
+    kw = dict(length_m=500.0, ok=lambda p: True, relief=relief, flat_m=15.0)
+    deg = lambda u: round(math.degrees(math.atan2(u[1], u[0])) % 360.0, 6)  # noqa: E731
+    assert deg(runway_heading(site, toward, **kw)) in (90.0, 270.0)  # the flat one first
+    # its runway does not fit north-south either way: the flat heading that fits is passed over
+    # for the least relief among those that do
+    fit = lambda u: abs(u[1]) < 0.99  # noqa: E731
+    u = runway_heading(site, toward, fits=fit, **kw)
+    assert fit(u)
+    tried = [np.array([math.cos(math.radians(a)), math.sin(math.radians(a))]) for a in range(0, 360, 15)]
+    line = np.linspace(-500.0, 500.0, 41)[:, None]
+    least = min(relief(site[None] + line * v[None]) for v in tried if fit(v))
+    assert relief(site[None] + line * u[None]) == pytest.approx(least)
+    # nothing fits: as without ``fits``
+    assert deg(runway_heading(site, toward, fits=lambda u: False, **kw)) == deg(
+        runway_heading(site, toward, **kw)
+    )
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [6, 9])
+def test_a_fixed_wing_site_whose_ruled_run_is_refused_flies_a_run_that_fits(tmp_path, seed):
+    """A fixed-wing line from a site 6 km from canyon zones under 150 m with a 30-minute battery:
+    the run laid by the rule (square to the survey, else the flattest) was refused ("the approach
+    along the runway meets rising ground"); the planner lays it again along a heading whose
+    runway passes its checks, and the mission plans, every row within the band over the DEM
+    file (the independent checker) and every sortie within the battery."""
+    from fm2plan.mission import load_mission
+
+    mission = make_mountain(
+        tmp_path / "m",
+        seed,
+        kind="canyon",
+        vehicle="fixed-wing",
+        shape="line",
+        request="150",
+        launch_km=6.0,
+        endurance_s=1800.0,
+    )
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["run", str(mission), "--out", str(out), "-v"])
+    assert r.exit_code == 0, r.output
+    assert "the run is laid again where the runway fits" in r.output
+    v = [x for x in check_run(mission, out)["violations"] if not x.startswith(COVERAGE_ITEMS)]
+    assert v == [], v[:20]
+    rep = json.loads((out / "report.json").read_text())
+    m = load_mission(mission)
+    assert all(
+        s["airborne_s"] <= m.flight.endurance_s * (1.0 - m.flight.reserve) + 1e-6 for s in rep["sorties"]
+    )
+
+
+def test_a_fixed_wing_site_where_no_run_fits_is_refused_saying_so(tmp_path):
+    """A fixed-wing site on a mountain slope 6 km from the zones: no run heading through it lets
+    the runway clear the ground. One line, exit 1, naming the field and the run it needs; no
+    output written."""
+    mission = make_mountain(
+        tmp_path / "m",
+        1,
+        vehicle="fixed-wing",
+        shape="line",
+        request="none",
+        launch_km=6.0,
+        endurance_s=1800.0,
+    )
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["run", str(mission), "--out", str(out), "-q"])
+    assert r.exit_code == 1, r.output
+    lines = [x for x in r.output.strip().splitlines() if x.strip()]
+    assert len(lines) == 1, r.output
+    assert (
+        "no run heading through the site (15° apart) lets the fixed-wing's runway clear the ground"
+        in lines[0]
+    )
+    assert "it needs a straight run of" in lines[0] and lines[0].endswith("(launch.at)"), lines[0]
+    assert not out.exists() or not any(out.iterdir())

@@ -9,6 +9,7 @@ returned times (``tests/checkers.envelope_violations``).
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -154,5 +155,12 @@ def test_fixed_wing_band_and_errors():
     th = np.linspace(0.0, math.pi, 200)
     p = np.zeros((1, th.size, 3))
     p[0, :, 0], p[0, :, 1] = 10.0 * np.cos(th), 10.0 * np.sin(th)
-    with pytest.raises(InfeasibleError, match="turn"):
+    with pytest.raises(InfeasibleError, match="turn") as e:
         time_optimal(p, fw)
+    # it names the UAV, where it is (a point of the hairpin) and the radius the limits allow
+    m = re.search(r"turn of the leader at \((-?\d+), (-?\d+)\) m \(sample \d+\)", str(e.value))
+    assert m, str(e.value)
+    assert math.hypot(float(m.group(1)), float(m.group(2))) == pytest.approx(10.0, abs=1.0)
+    r = re.search(r"tighter than the (\d+) m radius", str(e.value))
+    assert r and float(r.group(1)) >= fw.min_speed_mps**2 / fw.max_lateral_accel_mps2 - 0.5, str(e.value)
+    assert "max_bank_deg 30 " in str(e.value) and "min_speed_mps 10 " in str(e.value), str(e.value)

@@ -11,6 +11,7 @@ turn_width`).
 from __future__ import annotations
 
 import logging
+import math
 
 import numpy as np
 
@@ -23,7 +24,14 @@ from fm2plan.flight.transit import turn_width
 
 log = logging.getLogger(__name__)
 
-__all__ = ["place_site", "sortie_sites"]
+__all__ = [
+    "place_site",
+    "run_check",
+    "runway_checker",
+    "runway_fits",
+    "runway_headings_that_fit",
+    "sortie_sites",
+]
 
 
 def place_site(at, field: str, terrain, airspace, obstacle_top) -> np.ndarray:
@@ -69,31 +77,14 @@ def place_site(at, field: str, terrain, airspace, obstacle_top) -> np.ndarray:
 FLAT_RUN_SHARE = 0.25
 
 
-def sortie_sites(mission, terrain, airspace, zigzag: Path2D, clearance: Clearance) -> Sites:
-    """The mission's launch and landing points on the planning grid, checked
-    (:func:`place_site`), and their runway headings, square to the direction of the survey's
-    centre (:class:`fm2plan.flight.takeoff_landing.Sites`).
-
-    Parameters
-    ----------
-    mission : Mission
-        With ``launch`` (``landing.at`` None: land at the launch site).
-    terrain : Terrain
-    airspace : Airspace or None
-    zigzag : Path2D
-        The survey (its centre sets the runways' first heading).
-    clearance : Clearance
-        The no-fly cells at the transits' margin and the obstacle tops.
-    """
+def run_check(mission, terrain, clearance: Clearance):
+    """``(length, clear)``: how far a site's straight run reaches on either side of it, metres
+    (the stub, a fixed-wing's climb-out and roll, and a cell), and ``clear(points, sides=(1, -1))``:
+    True when the run's ``points`` (n, 2) and the lanes a U-turn may take beside it on ``sides``
+    (+1 left of its heading, -1 right, :func:`turn_width` away) are on the map and out of the
+    transits' no-fly cells."""
     g = terrain.grid
     forbidden = clearance.no_fly_transit
-    top = clearance.obstacle_top
-    launch = place_site(mission.launch.at, "launch.at", terrain, airspace, top)
-    landing = (
-        launch
-        if mission.landing.at is None
-        else place_site(mission.landing.at, "landing.at", terrain, airspace, top)
-    )
     stub, glide, roll = runway_lengths(
         mission.envelope,
         mission.offsets,
@@ -112,7 +103,7 @@ def sortie_sites(mission, terrain, airspace, zigzag: Path2D, clearance: Clearanc
         min_separation_m=mission.formation.min_separation_m,
     )
 
-    def clear(pts, sides) -> bool:
+    def clear(pts, sides=(1, -1)) -> bool:
         # the run and the lanes a U-turn may take beside it (:func:`turn_width`) on ``sides``
         # (+1: left of the run's heading, -1: right)
         u = pts[-1] - pts[0]
@@ -125,6 +116,39 @@ def sortie_sites(mission, terrain, airspace, zigzag: Path2D, clearance: Clearanc
         i, j = g.nearest_ij(pts[:, 0], pts[:, 1])
         return not bool(forbidden[i, j].any())
 
+    return length, clear
+
+
+def sortie_sites(
+    mission, terrain, airspace, zigzag: Path2D, clearance: Clearance, *, fit_runway: bool = False
+) -> Sites:
+    """The mission's launch and landing points on the planning grid, checked
+    (:func:`place_site`), and their runway headings, square to the direction of the survey's
+    centre (:class:`fm2plan.flight.takeoff_landing.Sites`).
+
+    Parameters
+    ----------
+    mission : Mission
+        With ``launch`` (``landing.at`` None: land at the launch site).
+    terrain : Terrain
+    airspace : Airspace or None
+    zigzag : Path2D
+        The survey (its centre sets the runways' first heading).
+    clearance : Clearance
+        The no-fly cells at the transits' margin and the obstacle tops.
+    fit_runway : bool
+        A fixed-wing's run laid where its runway fits (:func:`runway_checker`; the planner asks
+        for it when the run laid by the rule was refused), not only the flattest one.
+    """
+    top = clearance.obstacle_top
+    launch = place_site(mission.launch.at, "launch.at", terrain, airspace, top)
+    landing = (
+        launch
+        if mission.landing.at is None
+        else place_site(mission.landing.at, "landing.at", terrain, airspace, top)
+    )
+    length, clear = run_check(mission, terrain, clearance)
+
     relief = None
     if mission.envelope.fixed_wing:
 
@@ -134,17 +158,28 @@ def sortie_sites(mission, terrain, airspace, zigzag: Path2D, clearance: Clearanc
 
     kw = dict(length_m=length, relief=relief, flat_m=FLAT_RUN_SHARE * mission.flight.height_agl_m)
     centre = zigzag.xy.mean(axis=0)
+    fits = runway_checker(mission, terrain, clearance) if fit_runway and mission.envelope.fixed_wing else None
 
     def heading(site):
-        """The run's heading at ``site`` and the side its U-turns take (None: the target's)."""
+        """The run's heading at ``site`` and the side its U-turns take (None: the target's): a
+        fixed-wing's first one whose runway fits all headings near it (:func:`runway_checker`),
+        else its first one whose runway fits its own heading, else the flattest."""
+        if fits is None:
+            return _heading(site, None)
+        got = _heading(site, lambda u: fits(site, u))
+        if fits(site, got[0]):
+            return got
+        return _heading(site, lambda u: fits(site, u, spread=False))
+
+    def _heading(site, fit):
         try:
-            return runway_heading(site, centre, ok=lambda pts: clear(pts, (1, -1)), **kw), None
+            return runway_heading(site, centre, ok=lambda pts: clear(pts, (1, -1)), fits=fit, **kw), None
         except InfeasibleError as both:
             # a wide formation's lanes beside the run may not fit on both sides (a site by a
             # no-fly zone): one clear side, which every U-turn at this site then takes
             for s in (1, -1):
                 try:
-                    u = runway_heading(site, centre, ok=lambda pts, s=s: clear(pts, (s,)), **kw)
+                    u = runway_heading(site, centre, ok=lambda pts, s=s: clear(pts, (s,)), fits=fit, **kw)
                 except InfeasibleError:
                     continue
                 return u, s * np.array([-u[1], u[0]])
@@ -153,3 +188,115 @@ def sortie_sites(mission, terrain, airspace, zigzag: Path2D, clearance: Clearanc
     u_l, n_l = heading(launch)
     u_d, n_d = (u_l, n_l) if landing is launch else heading(landing)
     return Sites(launch=launch, landing=landing, u_launch=u_l, u_landing=u_d, n_launch=n_l, n_landing=n_d)
+
+
+#: A runway fits a heading when it fits that heading turned this far either way (degrees): the
+#: planner lays each UAV's run along its first heading, which the smoothing bends toward the survey.
+FIT_SPREAD_DEG = 15.0
+FIT_SPREAD_STEPS = 2
+
+
+def runway_checker(mission, terrain, clearance: Clearance):
+    """``fits(site, u)``: :func:`runway_fits` for the mission's fixed-wing formation, its runway's
+    climb-out and roll (:func:`~fm2plan.flight.takeoff_landing.runway_lengths`) and the checks of
+    :class:`~fm2plan.flight.takeoff_landing.Ends` the planner runs."""
+    from fm2plan.flight.takeoff_landing import Ends
+
+    env = mission.envelope
+    g = terrain.grid
+    _, glide, roll = runway_lengths(
+        env,
+        mission.offsets,
+        height_agl_m=mission.flight.height_agl_m,
+        cycle_s=mission.formation.cycle_s,
+        tube_radius_m=mission.smoothing.tube_radius_m,
+        cell_m=g.cell,
+        cell_z_m=mission.terrain.cell_z_m,
+    )
+    step = 0.5 * min(float(g.cell), float(mission.terrain.cell_z_m))
+
+    def factory(u):
+        return Ends(
+            terrain,
+            env,
+            step_m=step,
+            sep=mission.formation.min_separation_m,
+            u_from=u,
+            u_to=u,
+            glide_m=glide,
+            roll_m=roll,
+            obstacle_top=clearance.obstacle_top,
+        )
+
+    def fits_one(site, u) -> bool:
+        return runway_fits(
+            site, u, factory, mission.offsets, terrain, mission.flight.height_agl_m, step, glide + roll
+        )
+
+    def fits(site, u, spread: bool = True) -> bool:
+        # the smoothed path leaves the stub turning toward the survey, and each UAV's runway is
+        # laid along its own first (last) heading: with ``spread`` the run must fit every
+        # heading within FIT_SPREAD_DEG of ``u`` (FIT_SPREAD_STEPS steps either way), and ``u``
+        # a cell to either side
+        if not spread:
+            return fits_one(site, u)
+        side = np.array([-u[1], u[0]]) * g.cell
+        for k in [0, *(s * j for j in range(1, FIT_SPREAD_STEPS + 1) for s in (1, -1))]:
+            a = math.radians(FIT_SPREAD_DEG * k / FIT_SPREAD_STEPS)
+            v = np.array([math.cos(a) * u[0] - math.sin(a) * u[1], math.sin(a) * u[0] + math.cos(a) * u[1]])
+            if not fits_one(site, v):
+                return False
+        # and a cell to either side (the smoothed rows there stray that far from the run's line)
+        return fits_one(site + side, u) and fits_one(site - side, u)
+
+    return fits
+
+
+def runway_fits(
+    site, u, ends_factory, offsets, terrain, height_agl_m: float, step_m: float, gap_m: float
+) -> bool:
+    """True when the formation takes off from and lands at ``site`` (2,) along heading ``u``
+    (unit (2,)) without a refusal of its runway. The runway is flown as the planner flies it: the
+    roll from the site, the climb-out to the survey's first rows ``gap_m`` (the climb-out and the
+    roll) ahead along ``u``, and the approach from as far behind. The formation's rows there
+    (the leader on the run, each follower at its offset (back, right, up), all at
+    ``height_agl_m`` over their ground or the leader's height and their ``up``, the higher) are
+    given to the same checks the planner runs (``ends_factory(u)``: a
+    :class:`~fm2plan.flight.takeoff_landing.Ends` for that heading)."""
+    off = np.asarray(offsets, float).reshape(-1, 3)
+    u = np.asarray(u, float)
+    right = np.array([u[1], -u[0]])
+    g = terrain.grid
+
+    def rows(at):
+        xy = np.vstack([at[None, :], at[None, :] - off[:, :1] * u[None, :] + off[:, 1:2] * right[None, :]])
+        if not bool(np.all(g.contains(xy[:, 0], xy[:, 1]))):
+            return None
+        z = terrain.height_at(xy[:, 0], xy[:, 1]) + float(height_agl_m)
+        z[1:] = np.maximum(z[1:], z[0] + off[:, 2])
+        return np.column_stack([xy, z])
+
+    step = np.append(step_m * u, 0.0)[None, :]
+    first, last = rows(site + gap_m * u), rows(site - gap_m * u)
+    if first is None or last is None:
+        return False
+    pos = np.stack([first, first + step, last - step, last], axis=1)  # (U, 4, 3), along u
+    try:
+        ends_factory(u)(pos)
+    except InfeasibleError:
+        return False
+    return True
+
+
+def runway_headings_that_fit(mission, terrain, clearance: Clearance, site) -> int:
+    """How many of the 24 run headings through ``site`` (15° apart) are clear and let the
+    fixed-wing's runway pass the planner's checks along them (:func:`runway_checker`)."""
+    length, clear = run_check(mission, terrain, clearance)
+    fits = runway_checker(mission, terrain, clearance)
+    f = np.linspace(-1.0, 1.0, 41)
+    n = 0
+    for a in np.radians(np.arange(0.0, 360.0, 15.0)):
+        u = np.array([math.cos(a), math.sin(a)])
+        if clear(site[None] + (f * length)[:, None] * u[None]) and fits(site, u, spread=False):
+            n += 1
+    return n

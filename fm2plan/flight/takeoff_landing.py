@@ -59,7 +59,7 @@ class Sites:
 
 
 def runway_heading(
-    site: np.ndarray, toward: np.ndarray, *, length_m: float, ok, relief=None, flat_m: float = 0.0
+    site: np.ndarray, toward: np.ndarray, *, length_m: float, ok, relief=None, flat_m: float = 0.0, fits=None
 ) -> np.ndarray:
     """Unit heading of the straight run through ``site``: square to the direction of
     ``toward`` (so the departure and the approach are on either side of the site), turned in
@@ -68,11 +68,15 @@ def runway_heading(
     With ``relief`` (a fixed-wing's run: ``relief(points)`` is how far the ground along it
     strays from the site's, metres), the first such heading whose relief is at most ``flat_m``,
     else the one of least relief: on a hillside the run lies along the contour, as a pilot
-    lays it, so the climb-out and the approach do not meet the rising ground."""
+    lays it, so the climb-out and the approach do not meet the rising ground. With ``fits``
+    (``fits(u)``: the formation's runway along ``u`` passes the checks of :class:`Ends`,
+    :func:`fm2plan.flight.sites.runway_fits`) a heading that fits comes first: the first flat one
+    that fits, else the fitting one of least relief, else as without it (the run is then refused
+    where it is flown)."""
     d = np.asarray(toward, float) - site
     base = math.atan2(d[1], d[0]) + 0.5 * math.pi if np.hypot(*d) > 0 else 0.0
     f = np.linspace(-1.0, 1.0, 41)
-    best = None
+    best = fit_best = flat = None
     for k in range(24):
         a = base + math.radians(15.0 * ((k + 1) // 2) * (1 if k % 2 else -1)) if k else base
         u = np.array([math.cos(a), math.sin(a)])
@@ -81,10 +85,19 @@ def runway_heading(
             if relief is None:
                 return u
             r = float(relief(pts))
-            if r <= flat_m:
+            good = fits is None or bool(fits(u))
+            if r <= flat_m and good:
                 return u
+            if r <= flat_m and flat is None:
+                flat = u
             if best is None or r < best[0]:
                 best = (r, u)
+            if good and fits is not None and (fit_best is None or r < fit_best[0]):
+                fit_best = (r, u)
+    if fit_best is not None:
+        return fit_best[1]
+    if flat is not None:
+        return flat
     if best is not None:
         return best[1]
     raise InfeasibleError(

@@ -106,33 +106,43 @@ def time_optimal(
     x = np.empty(J)
     status, seg = K.time_scale(d, lo, hi, float(amax), bool(rest_start), bool(rest_end), x)
     if status != K.OK:
-        raise InfeasibleError(_why(d, seg, status, env), "flight")
+        raise InfeasibleError(_why(p, d, seg, status, env, envelope), "flight")
     dt = 1.0 / x
     return np.concatenate([[0.0], np.cumsum(dt)])
 
 
-def _why(d: np.ndarray, seg: int, status: int, env: Envelope) -> str:
-    """A one-line reason for a fixed-wing timing failure at segment ``seg``."""
+def _why(p: np.ndarray, d: np.ndarray, seg: int, status: int, env: Envelope, given: Envelope) -> str:
+    """A one-line reason for a fixed-wing timing failure at segment ``seg`` of the positions
+    ``p`` (U, K, 3), naming the UAV and where it is (metres in the planning CRS); ``env`` the
+    envelope planned within (the margin taken), ``given`` the mission's, whose keys it names."""
     step = np.linalg.norm(d[:, seg], axis=1)
     horiz = np.hypot(d[:, seg, 0], d[:, seg, 1])
     u_slow = int(np.argmin(horiz))
     u_fast = int(np.argmax(step))
     who = lambda u: "the leader" if u == 0 else f"follower-{u}"  # noqa: E731
+    at = lambda u: f"({p[u, seg, 0]:.0f}, {p[u, seg, 1]:.0f}) m"  # noqa: E731
     if horiz[u_slow] <= 1e-9:
         return (
-            f"a fixed-wing cannot hold still: {who(u_slow)} stops at sample {seg} "
-            f"(min_speed_mps {env.min_speed_mps:.3g})"
+            f"a fixed-wing cannot hold still: {who(u_slow)} stops at {at(u_slow)} (sample {seg}; "
+            f"min_speed_mps {given.min_speed_mps:.3g})"
         )
     ratio = float(step[u_fast] / horiz[u_slow])
     band = env.max_speed_mps / env.min_speed_mps if env.min_speed_mps > 0 else math.inf
     if ratio > band:
         return (
-            f"fixed-wing formation: at sample {seg} {who(u_fast)} must fly {ratio:.2f}x as far "
-            f"as {who(u_slow)}, more than max/min speed ({band:.2f}x) allows; widen the lanes "
+            f"fixed-wing formation: near {at(0)} (sample {seg}) {who(u_fast)} must fly {ratio:.2f}x "
+            f"as far as {who(u_slow)}, more than max/min speed ({band:.2f}x) allows; widen the lanes "
             "or the turns, or use a line formation"
         )
+    # the tightest turn of the UAVs there: the largest change of heading per metre
+    a, b = d[:, max(seg - 1, 0)], d[:, min(seg + 1, d.shape[1] - 1)]
+    ha, hb = np.arctan2(a[:, 1], a[:, 0]), np.arctan2(b[:, 1], b[:, 0])
+    turn = np.abs((hb - ha + math.pi) % (2.0 * math.pi) - math.pi) / np.maximum(horiz, 1e-9)
+    u_turn = int(np.argmax(turn))
+    radius = env.min_speed_mps**2 / max(env.max_lateral_accel_mps2, 1e-9)
     return (
-        f"a fixed-wing cannot make the turn at sample {seg} within max_accel_mps2 "
-        f"{env.max_accel_mps2:.3g} and max_bank_deg {env.max_bank_deg} at min_speed_mps "
-        f"{env.min_speed_mps:.3g}"
+        f"a fixed-wing cannot make the turn of {who(u_turn)} at {at(u_turn)} (sample {seg}): it "
+        f"is tighter than the {radius:.0f} m radius that max_accel_mps2 {given.max_accel_mps2:.3g} "
+        f"and max_bank_deg {given.max_bank_deg:.3g} allow at min_speed_mps "
+        f"{given.min_speed_mps:.3g} (with the planning margin)"
     )

@@ -16,6 +16,7 @@ import numpy as np
 
 from fm2plan.core.clearance import Clearance
 from fm2plan.core.model import TRANSIT, Formation, Path2D, Path3D
+from fm2plan.errors import InfeasibleError
 from fm2plan.flight import sorties as S
 from fm2plan.flight.sites import sortie_sites
 from fm2plan.flight.takeoff_landing import Ends, runway_lengths
@@ -78,6 +79,42 @@ def plan_sorties(
         The endurance is too short for one lane (naming ``flight.endurance_s`` and the minimum
         endurance that would do), or a take-off or landing cannot be flown.
     """
+    try:
+        return _plan_sorties(mission, inputs, zigzag, clearance, progress, prob=prob, fit_runway=False)
+    except InfeasibleError as e:
+        if not (mission.envelope.fixed_wing and _runway_refusal(e)):
+            raise
+        first = e
+    # the run the rule laid at the site (square to the survey, else the flattest) cannot take the
+    # runway's climb-out or approach: lay it along a heading where the runway fits
+    log.info("sorties: %s; the run is laid again where the runway fits", first.message)
+    try:
+        return _plan_sorties(mission, inputs, zigzag, clearance, progress, prob=prob, fit_runway=True)
+    except InfeasibleError as again:
+        from fm2plan.flight.sites import place_site, run_check, runway_headings_that_fit
+
+        site = place_site(
+            mission.launch.at, "launch.at", inputs.terrain, inputs.airspace, clearance.obstacle_top
+        )
+        if runway_headings_that_fit(mission, inputs.terrain, clearance, site):
+            raise again from None  # laid where its runway fits, the plan is refused further on
+        length, _ = run_check(mission, inputs.terrain, clearance)
+        raise InfeasibleError(
+            f"{first.message}: no run heading through the site (15° apart) lets the fixed-wing's "
+            f"runway clear the ground; it needs a straight run of {2 * length:.0f} m on even ground "
+            "(or a multirotor)",
+            first.where,
+        ) from None
+
+
+def _runway_refusal(e: InfeasibleError) -> bool:
+    """A refusal of a fixed-wing's runway at its site (its climb-out or approach)."""
+    return e.where == "launch.at" and e.at is None and "runway" in e.message
+
+
+def _plan_sorties(mission, inputs, zigzag, clearance, progress, *, prob, fit_runway: bool) -> Formation:
+    """:func:`plan_sorties`, the sites' runs laid as ``fit_runway`` says
+    (:func:`fm2plan.flight.sites.sortie_sites`)."""
     from fm2plan.flight.formation import formation
     from fm2plan.flight.smooth import smooth
 
@@ -92,7 +129,7 @@ def plan_sorties(
     obstacle_top = clearance.obstacle_top
     smooth_kw = smooth_options(mission, clearance)
     formation_kw = formation_options(mission, clearance)
-    sites = sortie_sites(mission, terrain, inputs.airspace, zigzag, clearance)
+    sites = sortie_sites(mission, terrain, inputs.airspace, zigzag, clearance, fit_runway=fit_runway)
 
     def route(xy):
         return route_transit(xy, room, inputs.grid)
