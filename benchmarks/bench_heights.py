@@ -47,6 +47,8 @@ RUGGED = [
     ("mountain", "fixed-wing", "line", "none", 1, None, None),
     ("mountain", "fixed-wing", "line", "150", 2, None, None),
     ("canyon", "fixed-wing", "line", "150", 7, None, None),
+    # a zone across a canyon the fixed-wing cannot dive into: its lanes along the contours
+    ("canyon", "fixed-wing", "line", "none", 2, None, None),
 ]
 FAR = ("mountain", "multirotor", "triangle", "none", 5, 6.0, 1800.0)
 
