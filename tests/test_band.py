@@ -320,6 +320,23 @@ def test_a_heading_whose_runway_fits_comes_before_a_flatter_one_that_does_not():
     )
 
 
+def _fixed_wing_from_a_site(tmp_path, seed: int, kind: str, request: str, verbosity: str):
+    """A fixed-wing line 6 km from rugged zones with a 30-minute battery, run by ``fm2plan run``:
+    (mission path, output folder, CLI result)."""
+    mission = make_mountain(
+        tmp_path / "m",
+        seed,
+        kind=kind,
+        vehicle="fixed-wing",
+        shape="line",
+        request=request,
+        launch_km=6.0,
+        endurance_s=1800.0,
+    )
+    out = tmp_path / "out"
+    return mission, out, runner.invoke(app, ["run", str(mission), "--out", str(out), verbosity])
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [6, 9])
 def test_a_fixed_wing_site_whose_ruled_run_is_refused_flies_a_run_that_fits(tmp_path, seed):
@@ -330,18 +347,7 @@ def test_a_fixed_wing_site_whose_ruled_run_is_refused_flies_a_run_that_fits(tmp_
     file (the independent checker) and every sortie within the battery."""
     from fm2plan.mission import load_mission
 
-    mission = make_mountain(
-        tmp_path / "m",
-        seed,
-        kind="canyon",
-        vehicle="fixed-wing",
-        shape="line",
-        request="150",
-        launch_km=6.0,
-        endurance_s=1800.0,
-    )
-    out = tmp_path / "out"
-    r = runner.invoke(app, ["run", str(mission), "--out", str(out), "-v"])
+    mission, out, r = _fixed_wing_from_a_site(tmp_path, seed, "canyon", "150", "-v")
     assert r.exit_code == 0, r.output
     assert "the run is laid again where the runway fits" in r.output
     v = [x for x in check_run(mission, out)["violations"] if not x.startswith(COVERAGE_ITEMS)]
@@ -357,17 +363,7 @@ def test_a_fixed_wing_site_where_no_run_fits_is_refused_saying_so(tmp_path):
     """A fixed-wing site on a mountain slope 6 km from the zones: no run heading through it lets
     the runway clear the ground. One line, exit 1, naming the field and the run it needs; no
     output written."""
-    mission = make_mountain(
-        tmp_path / "m",
-        1,
-        vehicle="fixed-wing",
-        shape="line",
-        request="none",
-        launch_km=6.0,
-        endurance_s=1800.0,
-    )
-    out = tmp_path / "out"
-    r = runner.invoke(app, ["run", str(mission), "--out", str(out), "-q"])
+    _, out, r = _fixed_wing_from_a_site(tmp_path, 1, "mountain", "none", "-q")
     assert r.exit_code == 1, r.output
     lines = [x for x in r.output.strip().splitlines() if x.strip()]
     assert len(lines) == 1, r.output

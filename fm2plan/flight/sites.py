@@ -77,6 +77,19 @@ def place_site(at, field: str, terrain, airspace, obstacle_top) -> np.ndarray:
 FLAT_RUN_SHARE = 0.25
 
 
+def _runway_lengths(mission, cell_m: float) -> tuple[float, float, float]:
+    """The mission's ``(stub, glide, roll)`` at its sites (:func:`runway_lengths`), metres."""
+    return runway_lengths(
+        mission.envelope,
+        mission.offsets,
+        height_agl_m=mission.flight.height_agl_m,
+        cycle_s=mission.formation.cycle_s,
+        tube_radius_m=mission.smoothing.tube_radius_m,
+        cell_m=cell_m,
+        cell_z_m=mission.terrain.cell_z_m,
+    )
+
+
 def run_check(mission, terrain, clearance: Clearance):
     """``(length, clear)``: how far a site's straight run reaches on either side of it, metres
     (the stub, a fixed-wing's climb-out and roll, and a cell), and ``clear(points, sides=(1, -1))``:
@@ -85,15 +98,7 @@ def run_check(mission, terrain, clearance: Clearance):
     transits' no-fly cells."""
     g = terrain.grid
     forbidden = clearance.no_fly_transit
-    stub, glide, roll = runway_lengths(
-        mission.envelope,
-        mission.offsets,
-        height_agl_m=mission.flight.height_agl_m,
-        cycle_s=mission.formation.cycle_s,
-        tube_radius_m=mission.smoothing.tube_radius_m,
-        cell_m=g.cell,
-        cell_z_m=mission.terrain.cell_z_m,
-    )
+    stub, glide, roll = _runway_lengths(mission, g.cell)
     length = stub + glide + roll + g.cell
     w = turn_width(
         mission.offsets,
@@ -204,15 +209,7 @@ def runway_checker(mission, terrain, clearance: Clearance):
 
     env = mission.envelope
     g = terrain.grid
-    _, glide, roll = runway_lengths(
-        env,
-        mission.offsets,
-        height_agl_m=mission.flight.height_agl_m,
-        cycle_s=mission.formation.cycle_s,
-        tube_radius_m=mission.smoothing.tube_radius_m,
-        cell_m=g.cell,
-        cell_z_m=mission.terrain.cell_z_m,
-    )
+    _, glide, roll = _runway_lengths(mission, g.cell)
     step = 0.5 * min(float(g.cell), float(mission.terrain.cell_z_m))
 
     def factory(u):
