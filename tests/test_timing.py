@@ -164,3 +164,38 @@ def test_fixed_wing_band_and_errors():
     r = re.search(r"tighter than the (\d+) m radius", str(e.value))
     assert r and float(r.group(1)) >= fw.min_speed_mps**2 / fw.max_lateral_accel_mps2 - 0.5, str(e.value)
     assert "max_bank_deg 30 " in str(e.value) and "min_speed_mps 10 " in str(e.value), str(e.value)
+
+
+@pytest.mark.parametrize("roll_share", [1.15, 1.3, 1.5, 1.6, 1.8, 2.0, 2.5, 3.0])
+def test_a_take_off_roll_long_enough_for_the_minimum_speed_is_flown(roll_share):
+    """A fixed-wing rolls from rest on the ground and lifts off at its minimum speed onto
+    airborne steps a little longer than the roll's (its climb-out's samples): feasible whenever
+    the roll is longer than the distance full acceleration needs, v_min² / (2 a). The rates of
+    one step were taken for the same speed on the next, longer one, so a roll of 1.5 times that
+    distance (the planner's) was refused at lift-off, where 1.3 and 1.6 times it were not."""
+    fw = Envelope(
+        vehicle="fixed-wing",
+        max_speed_mps=22.0,
+        cruise_speed_mps=16.0,
+        max_climb_mps=5.0,
+        max_descent_mps=5.0,
+        max_accel_mps2=2.5,
+        min_speed_mps=12.0,
+        max_bank_deg=30.0,
+    )
+    m = fw.scaled(PLAN_MARGIN)
+    need = m.min_speed_mps**2 / (2.0 * m.max_accel_mps2)
+    roll = roll_share * need
+    n_roll = max(1, round(roll / 6.86))
+    steps = np.concatenate([np.full(n_roll, roll / n_roll), np.full(40, 7.44)])
+    p = np.zeros((1, len(steps) + 1, 3))
+    p[0, 1:, 0] = np.cumsum(steps)
+    ground = np.zeros((1, len(steps)), bool)
+    ground[0, :n_roll] = True
+    t = time_optimal(p, fw, on_ground=ground, rest_start=True, rest_end=False)
+    v = steps / np.diff(t)
+    assert v[n_roll:].min() >= m.min_speed_mps * (1 - 1e-9)  # airborne at the minimum speed
+    assert np.all(np.diff(v[: n_roll + 3]) >= -1e-9)  # no slowing down before lift-off
+    # speed, acceleration (the minimum speed is checked above: on the ground there is none)
+    bad = [x for x in envelope_violations(t, p[0], fw) if not x.startswith("horizontal speed")]
+    assert bad == []

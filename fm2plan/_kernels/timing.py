@@ -135,7 +135,10 @@ def _backward_bound(d, j, y, lo, hi, amax):
 def _forward_rate(d, j, x, lo, hi, amax):
     """Largest admissible rate of segment j+1 in [lo, hi] after segment j at rate x; -1: none.
 
-    ``min(x, hi)`` is admissible whenever x came from the backward bounds; bisect above it.
+    ``min(x, hi)`` is admissible whenever x came from the backward bounds and the steps are of
+    one length; bisect above it. Where it is not (a longer next step at full acceleration), the
+    rate that keeps the leader's speed is tried, and the largest admissible one below the failed
+    rate found by bisection above it.
     """
     if pair_excess(d, j, x, hi, amax) <= 0.0:
         return hi
@@ -143,7 +146,25 @@ def _forward_rate(d, j, x, lo, hi, amax):
     if a < lo:
         a = lo
     if pair_excess(d, j, x, a, amax) > 0.0:
-        return -1.0
+        # the same rate is the same speed only on steps of one length: on a longer step it is a
+        # faster one (a fixed-wing's first step off its take-off roll). The leader's speed kept
+        # is then tried, and the largest admissible rate between it and the failed one taken.
+        n0 = np.sqrt(d[0, j, 0] ** 2 + d[0, j, 1] ** 2 + d[0, j, 2] ** 2)
+        n1 = np.sqrt(d[0, j + 1, 0] ** 2 + d[0, j + 1, 1] ** 2 + d[0, j + 1, 2] ** 2)
+        if n1 <= 0.0:
+            return -1.0
+        k = x * n0 / n1
+        if k >= a or k < lo or k > hi or pair_excess(d, j, x, k, amax) > 0.0:
+            return -1.0
+        b = a
+        a = k
+        for _ in range(_BISECT):
+            m = 0.5 * (a + b)
+            if pair_excess(d, j, x, m, amax) <= 0.0:
+                a = m
+            else:
+                b = m
+        return a
     b = hi
     for _ in range(_BISECT):
         m = 0.5 * (a + b)
