@@ -156,16 +156,14 @@ def _forward_rate(d, j, x, lo, hi, amax):
         k = x * n0 / n1
         if k >= a or k < lo or k > hi or pair_excess(d, j, x, k, amax) > 0.0:
             return -1.0
-        b = a
-        a = k
-        for _ in range(_BISECT):
-            m = 0.5 * (a + b)
-            if pair_excess(d, j, x, m, amax) <= 0.0:
-                a = m
-            else:
-                b = m
-        return a
-    b = hi
+        return _last_admissible(d, j, x, k, a, amax)
+    return _last_admissible(d, j, x, a, hi, amax)
+
+
+@njit(**JIT)
+def _last_admissible(d, j, x, a, b, amax):
+    """Bisection for the largest rate of segment j+1 in [a, b] after segment j at rate x, ``a``
+    admissible."""
     for _ in range(_BISECT):
         m = 0.5 * (a + b)
         if pair_excess(d, j, x, m, amax) <= 0.0:
