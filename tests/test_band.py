@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from collections import deque
 
 import numpy as np
@@ -320,8 +321,8 @@ def test_a_heading_whose_runway_fits_comes_before_a_flatter_one_that_does_not():
     )
 
 
-def _fixed_wing_from_a_site(tmp_path, seed: int, kind: str, request: str, verbosity: str):
-    """A fixed-wing line 6 km from rugged zones with a 30-minute battery, run by ``fm2plan run``:
+def _fixed_wing_from_a_site(tmp_path, seed: int, kind: str, request: str, verbosity: str, km: float = 6.0):
+    """A fixed-wing line ``km`` from rugged zones with a 30-minute battery, run by ``fm2plan run``:
     (mission path, output folder, CLI result)."""
     mission = make_mountain(
         tmp_path / "m",
@@ -330,7 +331,7 @@ def _fixed_wing_from_a_site(tmp_path, seed: int, kind: str, request: str, verbos
         vehicle="fixed-wing",
         shape="line",
         request=request,
-        launch_km=6.0,
+        launch_km=km,
         endurance_s=1800.0,
     )
     out = tmp_path / "out"
@@ -338,18 +339,27 @@ def _fixed_wing_from_a_site(tmp_path, seed: int, kind: str, request: str, verbos
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [6, 9])
-def test_a_fixed_wing_site_whose_ruled_run_is_refused_flies_a_run_that_fits(tmp_path, seed):
-    """A fixed-wing line from a site 6 km from canyon zones under 150 m with a 30-minute battery:
+@pytest.mark.parametrize(
+    "seed,request_,km,refused",
+    [(6, "150", 6.0, 0), (9, "150", 6.0, 0), (22, "none", 3.0, 3)],
+    ids=["canyon-6-150", "canyon-9-150", "canyon-22-none-3km"],
+)
+def test_a_fixed_wing_site_whose_ruled_run_is_refused_flies_a_run_that_fits(
+    tmp_path, seed, request_, km, refused
+):
+    """A fixed-wing line from a site 3–6 km from canyon zones with a 30-minute battery:
     the run laid by the rule (square to the survey, else the flattest) was refused ("the approach
     along the runway meets rising ground"); the planner lays it again along a heading whose
     runway passes its checks, and the mission plans, every row within the band over the DEM
     file (the independent checker) and every sortie within the battery."""
     from fm2plan.mission import load_mission
 
-    mission, out, r = _fixed_wing_from_a_site(tmp_path, seed, "canyon", "150", "-v")
+    mission, out, r = _fixed_wing_from_a_site(tmp_path, seed, "canyon", request_, "-v", km=km)
     assert r.exit_code == 0, r.output
     assert "the run is laid again where the runway fits" in r.output
+    # canyon 22: three headings whose runway passes the checks are refused where they are flown
+    # (the rows there are not the ones checked) before a fourth plans
+    assert len(re.findall(r"sorties: along \d+°: ", r.output)) == refused, r.output
     v = [x for x in check_run(mission, out)["violations"] if not x.startswith(COVERAGE_ITEMS)]
     assert v == [], v[:20]
     rep = json.loads((out / "report.json").read_text())

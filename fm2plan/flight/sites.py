@@ -29,7 +29,6 @@ __all__ = [
     "run_check",
     "runway_checker",
     "runway_fits",
-    "runway_headings_that_fit",
     "sortie_sites",
 ]
 
@@ -125,7 +124,14 @@ def run_check(mission, terrain, clearance: Clearance):
 
 
 def sortie_sites(
-    mission, terrain, airspace, zigzag: Path2D, clearance: Clearance, *, fit_runway: bool = False
+    mission,
+    terrain,
+    airspace,
+    zigzag: Path2D,
+    clearance: Clearance,
+    *,
+    fit_runway: bool = False,
+    exclude: tuple = (),
 ) -> Sites:
     """The mission's launch and landing points on the planning grid, checked
     (:func:`place_site`), and their runway headings, square to the direction of the survey's
@@ -144,6 +150,8 @@ def sortie_sites(
     fit_runway : bool
         A fixed-wing's run laid where its runway fits (:func:`runway_checker`; the planner asks
         for it when the run laid by the rule was refused), not only the flattest one.
+    exclude : tuple of unit (2,) arrays
+        With ``fit_runway``, headings not to take (tried and refused further on).
     """
     top = clearance.obstacle_top
     launch = place_site(mission.launch.at, "launch.at", terrain, airspace, top)
@@ -163,7 +171,16 @@ def sortie_sites(
 
     kw = dict(length_m=length, relief=relief, flat_m=FLAT_RUN_SHARE * mission.flight.height_agl_m)
     centre = zigzag.xy.mean(axis=0)
-    fits = runway_checker(mission, terrain, clearance) if fit_runway and mission.envelope.fixed_wing else None
+    checker = (
+        runway_checker(mission, terrain, clearance) if fit_runway and mission.envelope.fixed_wing else None
+    )
+    fits = None
+    if checker is not None:
+
+        def fits(p, u, spread: bool = True) -> bool:
+            if any(float(np.dot(u, v)) > math.cos(math.radians(1.0)) for v in exclude):
+                return False
+            return checker(p, u, spread=spread)
 
     def heading(site):
         """The run's heading at ``site`` and the side its U-turns take (None: the target's): a
@@ -283,17 +300,3 @@ def runway_fits(
     except InfeasibleError:
         return False
     return True
-
-
-def runway_headings_that_fit(mission, terrain, clearance: Clearance, site) -> int:
-    """How many of the 24 run headings through ``site`` (15° apart) are clear and let the
-    fixed-wing's runway pass the planner's checks along them (:func:`runway_checker`)."""
-    length, clear = run_check(mission, terrain, clearance)
-    fits = runway_checker(mission, terrain, clearance)
-    f = np.linspace(-1.0, 1.0, 41)
-    n = 0
-    for a in np.radians(np.arange(0.0, 360.0, 15.0)):
-        u = np.array([math.cos(a), math.sin(a)])
-        if clear(site[None] + (f * length)[:, None] * u[None]) and fits(site, u, spread=False):
-            n += 1
-    return n

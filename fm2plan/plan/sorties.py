@@ -10,6 +10,7 @@ and planned as one flight of the whole formation with its take-off and landing
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -86,25 +87,49 @@ def plan_sorties(
             raise
         first = e
     # the run the rule laid at the site (square to the survey, else the flattest) cannot take the
-    # runway's climb-out or approach: lay it along a heading where the runway fits
-    log.info("sorties: %s; the run is laid again where the runway fits", first.message)
-    try:
-        return _plan_sorties(mission, inputs, zigzag, clearance, progress, prob=prob, fit_runway=True)
-    except InfeasibleError as again:
-        from fm2plan.flight.sites import place_site, run_check, runway_headings_that_fit
+    # runway's climb-out or approach: lay it along a heading where the runway fits, and if that
+    # plan is refused too, along the next such heading (RUNWAY_TRIES at most)
+    from fm2plan.flight.sites import place_site, run_check, runway_checker
 
-        site = place_site(
-            mission.launch.at, "launch.at", inputs.terrain, inputs.airspace, clearance.obstacle_top
-        )
-        if runway_headings_that_fit(mission, inputs.terrain, clearance, site):
-            raise again from None  # laid where its runway fits, the plan is refused further on
-        length, _ = run_check(mission, inputs.terrain, clearance)
-        raise InfeasibleError(
-            f"{first.message}: no run heading through the site (15° apart) lets the fixed-wing's "
-            f"runway clear the ground; it needs a straight run of {2 * length:.0f} m on even ground "
-            "(or a multirotor)",
-            first.where,
-        ) from None
+    log.info("sorties: %s; the run is laid again where the runway fits", first.message)
+    terrain = inputs.terrain
+    site = place_site(mission.launch.at, "launch.at", terrain, inputs.airspace, clearance.obstacle_top)
+    fits = runway_checker(mission, terrain, clearance)
+    tried: list[np.ndarray] = []
+    last = None
+    for _ in range(RUNWAY_TRIES):
+        u = sortie_sites(
+            mission, terrain, inputs.airspace, zigzag, clearance, fit_runway=True, exclude=tuple(tried)
+        ).u_launch
+        if any(float(np.dot(u, v)) > math.cos(math.radians(1.0)) for v in tried) or not (
+            fits(site, u) or fits(site, u, spread=False)
+        ):
+            break  # no heading left whose runway fits
+        try:
+            return _plan_sorties(
+                mission, inputs, zigzag, clearance, progress, prob=prob, fit_runway=True, exclude=tuple(tried)
+            )
+        except InfeasibleError as again:
+            last = again
+            tried.append(u)
+            log.info(
+                "sorties: along %.0f°: %s",
+                (90.0 - math.degrees(math.atan2(u[1], u[0]))) % 360.0,
+                again.message,
+            )
+    if last is not None:
+        raise last  # laid where its runway fits, the plan is refused further on
+    length, _ = run_check(mission, terrain, clearance)
+    raise InfeasibleError(
+        f"{first.message}: no run heading through the site (15° apart) lets the fixed-wing's "
+        f"runway clear the ground; it needs a straight run of {2 * length:.0f} m on even ground "
+        "(or a multirotor)",
+        first.where,
+    ) from None
+
+
+#: Headings whose runway fits tried at a fixed-wing's site after the rule's run is refused.
+RUNWAY_TRIES = 4
 
 
 def _runway_refusal(e: InfeasibleError) -> bool:
@@ -112,8 +137,10 @@ def _runway_refusal(e: InfeasibleError) -> bool:
     return e.where == "launch.at" and e.at is None and "runway" in e.message
 
 
-def _plan_sorties(mission, inputs, zigzag, clearance, progress, *, prob, fit_runway: bool) -> Formation:
-    """:func:`plan_sorties`, the sites' runs laid as ``fit_runway`` says
+def _plan_sorties(
+    mission, inputs, zigzag, clearance, progress, *, prob, fit_runway: bool, exclude: tuple = ()
+) -> Formation:
+    """:func:`plan_sorties`, the sites' runs laid as ``fit_runway`` and ``exclude`` say
     (:func:`fm2plan.flight.sites.sortie_sites`)."""
     from fm2plan.flight.formation import formation
     from fm2plan.flight.smooth import smooth
@@ -129,7 +156,9 @@ def _plan_sorties(mission, inputs, zigzag, clearance, progress, *, prob, fit_run
     obstacle_top = clearance.obstacle_top
     smooth_kw = smooth_options(mission, clearance)
     formation_kw = formation_options(mission, clearance)
-    sites = sortie_sites(mission, terrain, inputs.airspace, zigzag, clearance, fit_runway=fit_runway)
+    sites = sortie_sites(
+        mission, terrain, inputs.airspace, zigzag, clearance, fit_runway=fit_runway, exclude=exclude
+    )
 
     def route(xy):
         return route_transit(xy, room, inputs.grid)
