@@ -25,6 +25,7 @@ from fm2plan.flight.transit import turn_width
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "among",
     "place_site",
     "run_check",
     "runway_checker",
@@ -178,9 +179,7 @@ def sortie_sites(
     if checker is not None:
 
         def fits(p, u, spread: bool = True) -> bool:
-            if any(float(np.dot(u, v)) > math.cos(math.radians(1.0)) for v in exclude):
-                return False
-            return checker(p, u, spread=spread)
+            return not among(u, exclude) and checker(p, u, spread=spread)
 
     def heading(site):
         """The run's heading at ``site`` and the side its U-turns take (None: the target's): a
@@ -210,6 +209,11 @@ def sortie_sites(
     u_l, n_l = heading(launch)
     u_d, n_d = (u_l, n_l) if landing is launch else heading(landing)
     return Sites(launch=launch, landing=landing, u_launch=u_l, u_landing=u_d, n_launch=n_l, n_landing=n_d)
+
+
+def among(u, headings) -> bool:
+    """True when the unit heading ``u`` is within a degree of one of ``headings``."""
+    return any(float(np.dot(u, v)) > math.cos(math.radians(1.0)) for v in headings)
 
 
 #: A runway fits a heading when it fits that heading turned this far either way (degrees): the

@@ -139,7 +139,7 @@ def _why(p: np.ndarray, d: np.ndarray, seg: int, status: int, env: Envelope, giv
     ha, hb = np.arctan2(a[:, 1], a[:, 0]), np.arctan2(b[:, 1], b[:, 0])
     turn = np.abs((hb - ha + math.pi) % (2.0 * math.pi) - math.pi) / np.maximum(horiz, 1e-9)
     u_turn = int(np.argmax(turn))
-    radius = env.min_speed_mps**2 / max(env.max_lateral_accel_mps2, 1e-9)
+    radius = env.min_turn_radius_m(env.min_speed_mps)
     return (
         f"a fixed-wing cannot make the turn of {who(u_turn)} at {at(u_turn)} (sample {seg}): it "
         f"is tighter than the {radius:.0f} m radius that max_accel_mps2 {given.max_accel_mps2:.3g} "

@@ -80,8 +80,13 @@ def plan_sorties(
         The endurance is too short for one lane (naming ``flight.endurance_s`` and the minimum
         endurance that would do), or a take-off or landing cannot be flown.
     """
+    terrain = inputs.terrain
+
+    def sites_of(**kw):
+        return sortie_sites(mission, terrain, inputs.airspace, zigzag, clearance, **kw)
+
     try:
-        return _plan_sorties(mission, inputs, zigzag, clearance, progress, prob=prob, fit_runway=False)
+        return _plan_sorties(mission, inputs, zigzag, clearance, progress, prob=prob, sites=sites_of())
     except InfeasibleError as e:
         if not (mission.envelope.fixed_wing and _runway_refusal(e)):
             raise
@@ -89,26 +94,19 @@ def plan_sorties(
     # the run the rule laid at the site (square to the survey, else the flattest) cannot take the
     # runway's climb-out or approach: lay it along a heading where the runway fits, and if that
     # plan is refused too, along the next such heading (RUNWAY_TRIES at most)
-    from fm2plan.flight.sites import place_site, run_check, runway_checker
+    from fm2plan.flight.sites import among, run_check, runway_checker
 
     log.info("sorties: %s; the run is laid again where the runway fits", first.message)
-    terrain = inputs.terrain
-    site = place_site(mission.launch.at, "launch.at", terrain, inputs.airspace, clearance.obstacle_top)
     fits = runway_checker(mission, terrain, clearance)
     tried: list[np.ndarray] = []
     last = None
     for _ in range(RUNWAY_TRIES):
-        u = sortie_sites(
-            mission, terrain, inputs.airspace, zigzag, clearance, fit_runway=True, exclude=tuple(tried)
-        ).u_launch
-        if any(float(np.dot(u, v)) > math.cos(math.radians(1.0)) for v in tried) or not (
-            fits(site, u) or fits(site, u, spread=False)
-        ):
+        sites = sites_of(fit_runway=True, exclude=tuple(tried))
+        u = sites.u_launch
+        if among(u, tried) or not (fits(sites.launch, u) or fits(sites.launch, u, spread=False)):
             break  # no heading left whose runway fits
         try:
-            return _plan_sorties(
-                mission, inputs, zigzag, clearance, progress, prob=prob, fit_runway=True, exclude=tuple(tried)
-            )
+            return _plan_sorties(mission, inputs, zigzag, clearance, progress, prob=prob, sites=sites)
         except InfeasibleError as again:
             last = again
             tried.append(u)
@@ -137,11 +135,9 @@ def _runway_refusal(e: InfeasibleError) -> bool:
     return e.where == "launch.at" and e.at is None and "runway" in e.message
 
 
-def _plan_sorties(
-    mission, inputs, zigzag, clearance, progress, *, prob, fit_runway: bool, exclude: tuple = ()
-) -> Formation:
-    """:func:`plan_sorties`, the sites' runs laid as ``fit_runway`` and ``exclude`` say
-    (:func:`fm2plan.flight.sites.sortie_sites`)."""
+def _plan_sorties(mission, inputs, zigzag, clearance, progress, *, prob, sites) -> Formation:
+    """:func:`plan_sorties` from the launch and landing ``sites``
+    (:func:`fm2plan.flight.sites.sortie_sites`: where their runs are laid)."""
     from fm2plan.flight.formation import formation
     from fm2plan.flight.smooth import smooth
 
@@ -156,9 +152,6 @@ def _plan_sorties(
     obstacle_top = clearance.obstacle_top
     smooth_kw = smooth_options(mission, clearance)
     formation_kw = formation_options(mission, clearance)
-    sites = sortie_sites(
-        mission, terrain, inputs.airspace, zigzag, clearance, fit_runway=fit_runway, exclude=exclude
-    )
 
     def route(xy):
         return route_transit(xy, room, inputs.grid)
