@@ -151,22 +151,14 @@ def predicted_agl(
 
 
 def _swept(zmask: np.ndarray, transects: np.ndarray, grid, spacing: float) -> int:
-    """The zone's cells within half a spacing (and half a cell) of a lane."""
-    from scipy.spatial import cKDTree
+    """The zone's cells within half a spacing (and half a cell) of a lane
+    (:func:`fm2plan.coverage.detection.swath_mask` of each lane)."""
+    from fm2plan.coverage.detection import swath_mask
 
-    tr = np.asarray(transects, float).reshape(-1, 2, 2)
-    if not len(tr):
-        return 0
-    step = 0.5 * grid.cell
-    pts = []
-    for a, b in tr:
-        k = max(2, int(math.ceil(float(np.hypot(*(b - a))) / step)) + 1)
-        f = np.linspace(0.0, 1.0, k)
-        pts.append(a[None, :] + f[:, None] * (b - a)[None, :])
-    ii, jj = np.nonzero(zmask)
-    cells = np.column_stack([grid.x0 + ii * grid.cell, grid.y0 + jj * grid.cell])
-    d, _ = cKDTree(np.vstack(pts)).query(cells)
-    return int(np.sum(d <= 0.5 * spacing + 0.5 * grid.cell + 0.5 * step))
+    seen = np.zeros(zmask.shape, bool)
+    for lane in np.asarray(transects, float).reshape(-1, 2, 2):
+        seen |= swath_mask(lane, float(spacing) + grid.cell, grid, within=zmask)
+    return int(seen.sum())
 
 
 def contour_angles(
