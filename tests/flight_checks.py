@@ -732,6 +732,16 @@ def _coverage(m, crs: str, outdir: Path, leader: dict | None, viol: list, tracks
     if not zones or not zig or leader is None:
         viol.append("missing coverage: no zone, zigzag or leader track to measure it")
         return {}
+    if m.launch is None:  # no sorties: the leader flies the zigzag from its start to its end
+        reach = float(m.smoothing.tube_radius_m) + 2.0 * float(m.terrain.cell_m or 0.0)
+        lead = np.column_stack([leader["x_m"], leader["y_m"]])
+        for name, a, b in (("starts", lead[0], zig[0][0]), ("ends", lead[-1], zig[-1][-1])):
+            gap = float(np.hypot(*(a - b)))
+            if gap > reach:
+                viol.append(
+                    f"ends leader: it {name} {gap:.0f} m from where the zigzag {name} "
+                    f"(more than the tube radius and two cells, {reach:.0f} m)"
+                )
     allxy = np.vstack([r for z in zones for r in z])
     x_min, y_min = allxy.min(axis=0)
     x_max, y_max = allxy.max(axis=0)

@@ -11,6 +11,7 @@ below ``min_agl_m`` and none above the ceiling.
 from __future__ import annotations
 
 import csv
+import os
 
 import numpy as np
 import pytest
@@ -18,6 +19,7 @@ import yaml
 from typer.testing import CliRunner
 
 from fm2plan.cli import app
+from tests.flight_checks import COVERAGE_ITEMS, check_run
 from tests.mountains import make_mountain
 
 runner = CliRunner()
@@ -68,10 +70,53 @@ def _surface(dem_path, lon, lat):
     return map_coordinates(dem, [np.asarray(row) - 0.5, np.asarray(col) - 0.5], order=1, mode="nearest")
 
 
+def _random_cases(n: int) -> list[tuple]:
+    """``n`` rugged missions on seeds no case above uses (100 + i): mountains and canyons in
+    turn, both vehicles, the three requests (no ceiling, 120 m, 150 m) and the shapes rotating."""
+    shapes = {
+        "multirotor": ("triangle", "pyramid", "line", "leader-only"),
+        "fixed-wing": ("line", "triangle", "leader-only"),
+    }
+    out = []
+    for i in range(n):
+        vehicle = ("multirotor", "fixed-wing")[(i // 2) % 2]
+        pick = shapes[vehicle]
+        out.append(
+            (
+                "mountain" if i % 2 == 0 else "canyon",
+                vehicle,
+                pick[(i // 4) % len(pick)],
+                ("none", "120", "150")[i % 3],
+                100 + i,
+            )
+        )
+    return out
+
+
+#: Random rugged missions beside the cases above (``FM2PLAN_RANDOM_MISSIONS`` widens the set).
+RANDOM_CASES = _random_cases(max(12, int(os.environ.get("FM2PLAN_RANDOM_MISSIONS", "12"))))
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("case", CASES, ids=lambda c: "-".join(map(str, c)))
 def test_every_uav_tracks_its_height_over_its_own_ground(tmp_path, case):
-    kind, vehicle, shape, request, seed = case
+    _plan_and_measure(tmp_path, *case)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", RANDOM_CASES, ids=lambda c: "-".join(map(str, c)))
+def test_random_rugged_missions_track_their_height_within_the_envelope(tmp_path, case):
+    """The same measures on missions the planner was not tuned to, and the independent checker
+    on every row: height over the DEM file (between rows too), the envelope, separation, the
+    ceiling."""
+    mission, out = _plan_and_measure(tmp_path, *case)
+    v = [x for x in check_run(mission, out)["violations"] if not x.startswith(COVERAGE_ITEMS)]
+    assert v == [], v[:20]
+
+
+def _plan_and_measure(tmp_path, kind, vehicle, shape, request, seed):
+    """``fm2plan run`` on the rugged mission; each UAV's median height over the DEM within the
+    tolerance, none under ``min_agl_m`` nor over the ceiling. Returns (mission, output folder)."""
     mission = make_mountain(tmp_path, seed, kind=kind, vehicle=vehicle, shape=shape, request=request)
     out = tmp_path / "out"
     r = runner.invoke(app, ["run", str(mission), "--out", str(out), "-q"])
@@ -80,8 +125,8 @@ def test_every_uav_tracks_its_height_over_its_own_ground(tmp_path, case):
     h, hmin = float(m["flight"]["height_agl_m"]), float(m["flight"]["min_agl_m"])
     ceiling = (m.get("airspace") or {}).get("ceiling_agl_m")
     csvs = sorted(out.glob("*.csv"))
-    expected = {"leader"} | ({"follower-1", "follower-2"} if shape != "leader-only" else set())
-    assert {p.stem for p in csvs} == expected
+    n_followers = {"leader-only": 0, "pyramid": 4}.get(shape, 2)
+    assert {p.stem for p in csvs} == {"leader"} | {f"follower-{k}" for k in range(1, n_followers + 1)}
     for p in csvs:
         a = _rows(p)
         agl = a["alt_m"] - _surface(tmp_path / "dem.tif", a["lon"], a["lat"])
@@ -93,6 +138,7 @@ def test_every_uav_tracks_its_height_over_its_own_ground(tmp_path, case):
         assert agl.min() >= hmin - 0.5, (p.stem, float(agl.min()))
         if ceiling is not None:
             assert agl.max() <= float(ceiling) + 0.5, (p.stem, float(agl.max()))
+    return mission, out
 
 
 # --- cliffs beside the leader's track (the formation stage on synthetic terrain) --------------

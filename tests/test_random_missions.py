@@ -196,6 +196,19 @@ def test_checker_reports_speed_accel_agl_and_phase_exemption(tmp_path):
     assert "agl" not in _checks(res) and "descent" not in _checks(res), res["violations"]
 
 
+def test_checker_reports_a_leader_that_stops_short_of_the_zigzag(tmp_path):
+    """A leader whose track ends before the zigzag's last lane does (a formation stage that drops
+    the path's end) is reported; the flyable run is not (:func:`test_checker_passes_a_flyable_run`)."""
+    tracks = _good_tracks()
+    t, x, y, z = tracks["leader"]
+    k = int(0.7 * len(t))
+    tracks["leader"] = (t[:k], x[:k], y[:k], z[:k])
+    tracks["follower-1"] = tuple(a[: k - 8] for a in tracks["follower-1"])
+    mission, out = _write_run(tmp_path, tracks)
+    ends = [v for v in check_run(mission, out)["violations"] if v.startswith("ends")]
+    assert len(ends) == 1 and ends[0].startswith("ends leader: it ends"), ends
+
+
 def test_checker_reports_climb_descent_and_ceiling(tmp_path):
     tracks = _good_tracks()
     t, x, y, z = (a.copy() for a in tracks["leader"])
@@ -244,7 +257,8 @@ def test_checker_reports_lost_coverage(tmp_path):
     mission, out = _write_run(tmp_path, tracks, formation={"shape": "leader-only"})
     res = check_run(mission, out)
     assert res["coverage"]["leader"] < 0.6 < 0.99 < res["coverage"]["zigzag"]
-    assert _checks(res) == {"coverage"}, res["violations"]
+    # and it ends two lanes short of where the zigzag does
+    assert _checks(res) == {"coverage", "ends"}, res["violations"]
 
 
 def test_checker_fixed_wing_turns_and_stall(tmp_path):

@@ -92,7 +92,8 @@ def fixed_wing_track(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
     3. Curvature-limited pure pursuit (:func:`fm2plan._kernels.pursuit.pursue`) of that path with a
        short look-ahead and a rate limit on the curvature, so the curvature is continuous.
     Each point keeps the height over the surface of the path where it comes from (interpolated
-    along a Dubins join). A path with no anchor is pursued as it is.
+    along a Dubins join). A path with no anchor is pursued as it is, and so are its parts before
+    the first anchor and after the last.
     """
     from fm2plan._kernels.pursuit import pursue
     from fm2plan.numerics.timing import PLAN_MARGIN
@@ -109,7 +110,11 @@ def fixed_wing_track(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
     agl_d = dense[:, 2] - terrain.height_at(dense[:, 0], dense[:, 1])
     runs = _reachable(anchors(dense[:, :2], 0.5 / radius, cfg.h), dense, radius, terrain, cfg)
     if runs:
-        parts, agls = [], []
+        # before the first anchor and after the last the path is pursued as it is (a path
+        # that bends from its start, a small zone's U-turns, has its first anchor inside it:
+        # dropping that lead-in left the leader a few metres of track)
+        first, last = runs[0][0], runs[-1][1]
+        parts, agls = [dense[:first, :2]], [agl_d[:first]]
         for k, (i0, i1) in enumerate(runs):
             if k:
                 j0, j1 = runs[k - 1][1], i0
@@ -119,6 +124,8 @@ def fixed_wing_track(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
                 agls.append(agl_d[j0] + f * (agl_d[j1] - agl_d[j0]))
             parts.append(dense[i0 : i1 + 1, :2])
             agls.append(agl_d[i0 : i1 + 1])
+        parts.append(dense[last + 1 :, :2])
+        agls.append(agl_d[last + 1 :])
         path = np.vstack(parts)
         agl_p = np.concatenate(agls)
         look = max(2.0 * cfg.h, 0.25 * radius)
