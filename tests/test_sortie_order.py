@@ -95,7 +95,7 @@ def test_the_sorties_of_a_mountain_run_find_less_per_second_one_after_the_other(
     assert check_run(y, out)["violations"] == []
     lead = read_track(out / "leader.csv")
     so = np.array([int(s) for s in _column(out / "leader.csv", "sortie")])
-    assert so.max() >= 4  # the case: several sorties from one site
+    assert so.max() >= 3  # the case: several sorties from one site (4 before the stub-turn rule)
     res = evaluate(y, out, n=8000, seed=2)
     first = np.asarray(res["first"], float)
     ta = float(m["flight"].get("turnaround_s", 0.0))

@@ -73,6 +73,7 @@ __all__ = [
     "leg_times",
     "next_lane",
     "single_lane_sorties",
+    "sortie_ends",
     "stitch",
     "too_short",
 ]
@@ -117,14 +118,38 @@ def extensions(path: Path2D, cuts, b: int, over: int) -> np.ndarray:
     between two zones, which a fresh sortie from the site may shorten)."""
     cuts = np.asarray(cuts, int)
     c = cuts[(cuts > b) & (cuts < over)]
+    return c[_along_lanes(path, c, b)]
+
+
+def sortie_ends(path: Path2D, cuts, site) -> np.ndarray:
+    """The lane ends of ``cuts`` (ascending) a sortie may end at, under ``pos``: the first one,
+    and those it reaches before a link (from a lane end to the next lane's start) longer than
+    the straight way from ``site`` (2,) to that lane. A fresh sortie from the site reaches the
+    lanes beyond such a link at less cost, with all of them, instead of one sortie crossing
+    it for a lane or two and the next one resuming behind it."""
+    cuts = np.asarray(cuts, int)
+    site = np.asarray(site, float)
+    keep = 1
+    for prev in cuts[:-1]:
+        n = next_lane(path, int(prev))
+        link = float(np.hypot(*np.diff(path.xy[int(prev) : n + 1], axis=0).T).sum()) if n > prev else 0.0
+        if link > float(np.hypot(*(path.xy[n] - site))):
+            break
+        keep += 1
+    return cuts[:keep]
+
+
+def _along_lanes(path: Path2D, c: np.ndarray, b: int) -> np.ndarray:
+    """For each vertex of ``c`` (ascending, after ``b``): whether the zigzag from ``b`` to it
+    flies at least as far along transects as along links."""
     if not len(c):
-        return c
+        return np.zeros(0, bool)
     seg = np.hypot(*np.diff(path.xy[b : int(c[-1]) + 1], axis=0).T)
     lane = path.kind[b : int(c[-1])] == TRANSECT
     on = np.concatenate([[0.0], np.cumsum(np.where(lane, seg, 0.0))])
     off = np.concatenate([[0.0], np.cumsum(np.where(lane, 0.0, seg))])
     k = c - b
-    return c[on[k] >= off[k]]
+    return on[k] >= off[k]
 
 
 def next_lane(path: Path2D, i: int) -> int:

@@ -19,6 +19,7 @@ from fm2plan.core.model import Path2D, Path3D
 
 __all__ = [
     "RAMP_SHARE",
+    "STUB_TURN_DEG",
     "TransitLevel",
     "arrival",
     "departure",
@@ -28,6 +29,12 @@ __all__ = [
     "route_transit",
     "turn_width",
 ]
+
+
+#: Under ``pos`` a multirotor flies from a site's stub straight toward its target, or into the
+#: stub from its source, when the turn there is at most this (degrees); beyond it, and for a
+#: fixed-wing at 90°, the U-turn lane of :func:`departure` / :func:`arrival`.
+STUB_TURN_DEG = 135.0
 
 
 def turn_width(
@@ -75,27 +82,39 @@ def _side(u: np.ndarray, d: np.ndarray) -> np.ndarray:
     return n if float(n @ d) >= 0 else -n
 
 
-def departure(start, u, stub, target, w, side=None) -> list[np.ndarray]:
-    """Vertices after ``start``: the stub's end, then, if ``target`` is behind it, a U-turn
-    onto the lane ``w`` to the target's side (or to ``side``, a unit normal of ``u``, where
-    only that side is clear: :func:`fm2plan.flight.sites.sortie_sites`), flown back to abreast
-    of the start."""
+def departure(start, u, stub, target, w, side=None, max_turn_deg: float = 90.0) -> list[np.ndarray]:
+    """Vertices after ``start``: the stub's end, then, if ``target`` is behind it (the turn
+    there toward it over ``max_turn_deg``), a U-turn onto the lane ``w`` to the target's side
+    (or to ``side``, a unit normal of ``u``, where only that side is clear:
+    :func:`fm2plan.flight.sites.sortie_sites`), flown back to abreast of the start."""
     e = start + stub * u
-    if float((target - e) @ u) >= 0.0:
+    if _turn_ok(target - e, u, max_turn_deg, side):
         return [e]
     n = _side(u, target - start) if side is None else np.asarray(side, float)
     return [e, e + w * n, start + w * n]
 
 
-def arrival(end, u, stub, source, w, side=None) -> list[np.ndarray]:
-    """Vertices before ``end``: the approach's start, preceded, if ``source`` is ahead of it,
-    by the lane ``w`` to the source's side (or to ``side``, as for :func:`departure`) flown
-    from abreast of the end back to it."""
+def arrival(end, u, stub, source, w, side=None, max_turn_deg: float = 90.0) -> list[np.ndarray]:
+    """Vertices before ``end``: the approach's start, preceded, if ``source`` is ahead of it
+    (the turn there onto the approach over ``max_turn_deg``), by the lane ``w`` to the source's
+    side (or to ``side``, as for :func:`departure`) flown from abreast of the end back to it."""
     q = end - stub * u
-    if float((source - q) @ u) <= 0.0:
+    if _turn_ok(q - source, u, max_turn_deg, side):
         return [q]
     n = _side(u, source - end) if side is None else np.asarray(side, float)
     return [end + w * n, q + w * n, q]
+
+
+def _turn_ok(d: np.ndarray, u: np.ndarray, max_turn_deg: float, side) -> bool:
+    """True when flying along ``d`` straight after (or before) the stub's heading ``u`` turns
+    at most ``max_turn_deg`` (at 90°: ``d`` not against ``u``); with only one clear ``side``
+    (a unit normal of ``u``), the square rule."""
+    n = float(np.hypot(*d))
+    if n <= 1e-9:
+        return True
+    if max_turn_deg <= 90.0 or side is not None:
+        return float(d @ u) >= 0.0
+    return float(d @ u) / n >= math.cos(math.radians(max_turn_deg))
 
 
 def polyline_length(xy: np.ndarray) -> float:

@@ -23,6 +23,7 @@ from fm2plan.flight.sites import sortie_sites
 from fm2plan.flight.takeoff_landing import Ends, runway_lengths
 from fm2plan.flight.time_model import SortieEstimate, TimeModel, transit_leg
 from fm2plan.flight.transit import (
+    STUB_TURN_DEG,
     TransitLevel,
     arrival,
     departure,
@@ -177,6 +178,9 @@ def _plan_sorties(mission, inputs, zigzag, clearance, progress, *, prob, sites) 
     )
 
     transit = TransitLevel.of(mission, clearance, off, cell_m=terrain.grid.cell)
+    # under pos a multirotor turns at a stub's end toward a target up to STUB_TURN_DEG without
+    # the U-turn lane (a fixed-wing, and the paper pattern's bytes, keep the square rule)
+    turn_deg = STUB_TURN_DEG if mission.coverage.pattern == "pos" and not env.fixed_wing else 90.0
     V = zigzag.xy
     cuts = S.lane_ends(zigzag)
     est = SortieEstimate(
@@ -204,8 +208,10 @@ def _plan_sorties(mission, inputs, zigzag, clearance, progress, *, prob, sites) 
         site_to, u_to = sites.landing, sites.u_landing
         start = site_from + ends_gap * u_from
         end = site_to - ends_gap * u_to
-        out = route(np.vstack([start, *departure(start, u_from, stub, V[a], turn_w, n_from), V[a]]))
-        back_leg = route(np.vstack([V[b], *arrival(end, u_to, stub, V[b], turn_w, sites.n_landing), end]))
+        out = route(np.vstack([start, *departure(start, u_from, stub, V[a], turn_w, n_from, turn_deg), V[a]]))
+        back_leg = route(
+            np.vstack([V[b], *arrival(end, u_to, stub, V[b], turn_w, sites.n_landing, turn_deg), end])
+        )
         # three paths smoothed apart, so a transit crossing the survey's lanes keeps its whole
         # tube (where parts of one path come close the tube narrows); the survey piece is the
         # zigzag's own vertices
@@ -298,6 +304,10 @@ def _plan_sorties(mission, inputs, zigzag, clearance, progress, *, prob, sites) 
         if budget_s is None:
             b = n_last
         else:
+            if lengthen:
+                # under pos a sortie does not cross a link a fresh sortie from the site would
+                # fly more cheaply (S.sortie_ends)
+                later = S.sortie_ends(zigzag, later, sites.landing)
             b = S.last_fit(est, a, later, first, ratio, budget_s)
         over = None  # the lane end last planned over the budget
         while True:

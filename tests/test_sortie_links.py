@@ -1,0 +1,157 @@
+"""Under ``coverage.pattern: pos`` a multirotor's sorties waste less of their battery on the
+way: the turn at a site's stub toward the survey is flown as it is up to
+:data:`fm2plan.flight.transit.STUB_TURN_DEG` (the square rule took a U-turn lane beside the
+run for any turn over 90°), and a sortie does not cross a link between zones that a fresh sortie
+from the site reaches more cheaply (:func:`fm2plan.flight.sorties.sortie_ends`).
+
+* :func:`departure` / :func:`arrival` against the turn angle measured on their vertices, on
+  random stubs and targets.
+* :func:`sortie_ends` against a loop over the segments, on random routes.
+* A rugged mountain mission from a site 2 km away with a 30-minute battery, planned with the
+  rules and with the square rule and no link rule. Both pass the independent checker, with
+  every sortie within the battery from the rows. With the rules the mission is over 10 %
+  shorter, its expected time to detection is not later and its final POS within 0.02 (the
+  independent Monte-Carlo evaluator on the same targets).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from fm2plan.cli import app
+from fm2plan.core.model import TRANSECT, TRANSIT, Path2D
+from fm2plan.flight import sorties as S
+from fm2plan.flight.transit import arrival, departure
+from tests import mc_pos
+from tests.flight_checks import check_run
+from tests.mountains import make_mountain
+
+runner = CliRunner()
+
+
+def _angle_deg(a, b) -> float:
+    """The turn from heading ``a`` onto heading ``b``, degrees (0 straight on, 180 back)."""
+    c = float(np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b)))
+    return math.degrees(math.acos(max(-1.0, min(1.0, c))))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_turn_at_the_stub_is_flown_direct_up_to_the_limit_and_as_a_u_turn_beyond(seed):
+    rng = np.random.default_rng(seed)
+    for _ in range(200):
+        start = rng.normal(0.0, 100.0, 2)
+        h = rng.uniform(0.0, 2.0 * math.pi)
+        u = np.array([math.cos(h), math.sin(h)])
+        stub, w = rng.uniform(50.0, 300.0), rng.uniform(100.0, 250.0)
+        target = start + rng.normal(0.0, 3000.0, 2)
+        limit = float(rng.choice([90.0, 120.0, 135.0, 150.0]))
+        e = start + stub * u
+        turn = _angle_deg(u, target - e)
+        legs = departure(start, u, stub, target, w, max_turn_deg=limit)
+        assert np.allclose(legs[0], e)
+        if turn <= limit - 1e-6:
+            assert len(legs) == 1, (turn, limit)
+        elif turn > limit + 1e-6:
+            # the lane beside the run, w to the target's side, back to abreast of the start
+            assert len(legs) == 3, (turn, limit)
+            assert np.isclose(np.linalg.norm(legs[1] - e), w)
+            assert np.allclose(legs[2] - legs[1], start - e)
+        # given a clear side the square rule holds, whatever the limit
+        side = np.array([-u[1], u[0]])
+        square = departure(start, u, stub, target, w, side, max_turn_deg=limit)
+        assert len(square) == (1 if float(np.dot(target - e, u)) >= 0.0 else 3)
+        # the arrival is the departure flown backwards: from the source onto the run's heading
+        q = start - stub * u
+        back = arrival(start, u, stub, target, w, max_turn_deg=limit)
+        assert np.allclose(back[-1], q)
+        into = _angle_deg(q - target, u)
+        if into <= limit - 1e-6:
+            assert len(back) == 1, (into, limit)
+        elif into > limit + 1e-6:
+            assert len(back) == 3, (into, limit)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_sortie_ends_stop_before_the_first_link_longer_than_the_way_from_the_site(seed):
+    rng = np.random.default_rng(100 + seed)
+    n = 60
+    xy = np.cumsum(rng.normal(0.0, 400.0, (n, 2)), axis=0)
+    kind = np.where(rng.random(n) < 0.55, TRANSECT, TRANSIT).astype(np.int8)
+    path = Path2D(xy=xy, kind=kind, zone=np.ones(n, np.int32), lane_spacing_m=100.0)
+    site = rng.normal(0.0, 2000.0, 2)
+    cuts = S.lane_ends(path)
+    a = int(rng.integers(0, 5))
+    later = cuts[cuts > a]
+    got = S.sortie_ends(path, later, site).tolist()
+    # the reference: walk the segments from each candidate to the next; the links (runs of
+    # TRANSIT segments) met on the way, each against the straight way from the site to the
+    # vertex where the next transect starts
+    want = [int(later[0])]
+    for prev, c in zip(later[:-1], later[1:]):
+        j, link = int(prev), 0.0
+        while j < n - 1 and kind[j] != TRANSECT:
+            link += float(np.hypot(*(xy[j + 1] - xy[j])))
+            j += 1
+        if link > float(np.hypot(*(xy[j] - site))):
+            break
+        want.append(int(c))
+    assert got == want
+    # a site beside every lane start: no link is worth crossing, one lane end is left
+    if any(kind[int(p)] != TRANSECT for p in later[:-1]):
+        assert len(S.sortie_ends(path, later, xy[S.next_lane(path, int(later[0]))])) >= 1
+
+
+def _air_by_sortie(csv_path):
+    out = {}
+    with open(csv_path, newline="") as fh:
+        for r in csv.DictReader(fh):
+            if r["phase"] != "ground":
+                out.setdefault(int(r["sortie"]), []).append(float(r["t_s"]))
+    return {k: v[-1] - v[0] for k, v in out.items()}
+
+
+def test_a_far_site_mission_is_shorter_with_the_turn_and_link_rules(tmp_path, monkeypatch):
+    import fm2plan.plan.sorties as P
+
+    y = make_mountain(tmp_path, 4, launch_km=2.0, endurance_s=1800.0)
+    m = yaml.safe_load(y.read_text())
+    m["coverage"]["pattern"] = "pos"
+    m["output"]["formats"] = ["geojson", "csv"]
+    y.write_text(yaml.safe_dump(m, sort_keys=False))
+    budget = float(m["flight"]["endurance_s"]) * (1.0 - float(m["flight"].get("reserve", 0.2)))
+    runs = {}
+    for name in ("rules", "square"):
+        with monkeypatch.context() as mp:
+            if name == "square":
+                mp.setattr(P, "STUB_TURN_DEG", 90.0)
+                mp.setattr(S, "sortie_ends", lambda path, cuts, site: np.asarray(cuts, int))
+            out = tmp_path / name
+            r = runner.invoke(app, ["run", str(y), "--out", str(out), "-q", "--workers", "1"])
+            assert r.exit_code == 0, r.output
+        assert check_run(y, out)["violations"] == [], name
+        for p in out.glob("*.csv"):
+            if p.stem in ("pos_curve",):
+                continue
+            for k, air in _air_by_sortie(p).items():
+                assert air <= budget + 1e-6, (name, p.name, k, air)
+        rep = json.loads((out / "report.json").read_text())
+        # each target's detection time by the independent Monte-Carlo evaluator (the same
+        # targets for both plans)
+        runs[name] = (max(s["end_s"] for s in rep["sorties"]), mc_pos.evaluate(y, out, n=3000, seed=4))
+    (end_rules, mc_rules), (end_square, mc_square) = runs["rules"], runs["square"]
+    assert end_rules < 0.9 * end_square, (end_rules, end_square)
+    # E[T] to the longer plan's end (a target not found counts that end): not later
+    horizon = max(mc_rules["end_s"], mc_square["end_s"])
+    et = {
+        k: float(np.minimum(v["first"], horizon).mean())
+        for k, v in (("rules", mc_rules), ("square", mc_square))
+    }
+    assert et["rules"] <= et["square"], et
+    assert mc_rules["pos"] >= mc_square["pos"] - 0.02, (mc_rules["pos"], mc_square["pos"])
