@@ -9,8 +9,8 @@ from the site reaches more cheaply (:func:`fm2plan.flight.sorties.sortie_ends`).
 * :func:`sortie_ends` against a loop over the segments, on random routes.
 * A rugged mountain mission from a site 2 km away with a 30-minute battery, planned with the
   rules and with the square rule and no link rule. Both pass the independent checker, with
-  every sortie within the battery from the rows. With the rules the mission is over 10 %
-  shorter, its expected time to detection is not later and its final POS within 0.02 (the
+  every sortie within the battery from the rows. With the rules the mission ends over a minute
+  sooner, its expected time to detection is not later and its final POS within 0.02 (the
   independent Monte-Carlo evaluator on the same targets).
 """
 
@@ -117,6 +117,53 @@ def _air_by_sortie(csv_path):
     return {k: v[-1] - v[0] for k, v in out.items()}
 
 
+def _blocks(csv_path):
+    """Per sortie: (lift-off time, end of the take-off block, climb, start of the landing block,
+    touchdown time, descent), from one UAV's rows: the lift-off is the last row at the ground
+    altitude before it rises, the touchdown the first back on the ground."""
+    with open(csv_path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    out = {}
+    for k in sorted({int(r["sortie"]) for r in rows}):
+        rr = [r for r in rows if int(r["sortie"]) == k]
+        t = np.array([float(r["t_s"]) for r in rr])
+        z = np.array([float(r["alt_m"]) for r in rr])
+        ph = np.array([r["phase"] for r in rr])
+        up = np.flatnonzero(z > z[0] + 0.01)
+        down = np.flatnonzero(z > z[-1] + 0.01)
+        lift, touch = up[0] - 1, down[-1] + 1
+        to = np.flatnonzero(ph == "takeoff")
+        la = np.flatnonzero(ph == "landing")
+        out[k] = (t[lift], t[to[-1]], z[to].max() - z[lift], t[la[0]], t[touch], z[la].max() - z[touch])
+    return out
+
+
+def test_a_pos_multirotor_formation_climbs_and_descends_at_the_site_all_at_once(tmp_path):
+    """Each UAV stands on its own spot (min_separation_m apart) and climbs straight up: under
+    pos they lift off together, so a sortie's take-off lasts about its highest climb at the
+    climb rate, not one UAV after the other (half as long again at least); the landing likewise,
+    all starting down together."""
+    y = make_mountain(tmp_path, 4, launch_km=2.0, endurance_s=3600.0)
+    m = yaml.safe_load(y.read_text())
+    m["coverage"]["pattern"] = "pos"
+    m["output"]["formats"] = ["geojson", "csv"]
+    y.write_text(yaml.safe_dump(m, sort_keys=False))
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["run", str(y), "--out", str(out), "-q", "--workers", "1"])
+    assert r.exit_code == 0, r.output
+    assert check_run(y, out)["violations"] == []
+    climb, descent = 3.0, 1.5  # the multirotor's defaults (tests/mountains.py sets none)
+    uavs = ("leader", "follower-1", "follower-2")
+    blocks = {u: _blocks(out / f"{u}.csv") for u in uavs}
+    for k in blocks["leader"]:
+        lift, up_end, climbs, down_start, touch, drops = ([blocks[u][k][i] for u in uavs] for i in range(6))
+        assert max(lift) - min(lift) <= 1.0, (k, lift)
+        # the highest climb at the climb rate, and its acceleration and a short level move
+        assert max(up_end) - min(lift) <= max(climbs) / climb + 6.0, (k, up_end, lift, climbs)
+        assert max(down_start) - min(down_start) <= 1.0, (k, down_start)
+        assert max(touch) - min(down_start) <= max(drops) / descent + 10.0, (k, touch, down_start, drops)
+
+
 def test_a_far_site_mission_is_shorter_with_the_turn_and_link_rules(tmp_path, monkeypatch):
     import fm2plan.plan.sorties as P
 
@@ -146,7 +193,7 @@ def test_a_far_site_mission_is_shorter_with_the_turn_and_link_rules(tmp_path, mo
         # targets for both plans)
         runs[name] = (max(s["end_s"] for s in rep["sorties"]), mc_pos.evaluate(y, out, n=3000, seed=4))
     (end_rules, mc_rules), (end_square, mc_square) = runs["rules"], runs["square"]
-    assert end_rules < 0.9 * end_square, (end_rules, end_square)
+    assert end_rules < end_square - 60.0, (end_rules, end_square)
     # E[T] to the longer plan's end (a target not found counts that end): not later
     horizon = max(mc_rules["end_s"], mc_square["end_s"])
     et = {

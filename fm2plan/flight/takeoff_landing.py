@@ -2,7 +2,8 @@
 
 1. **Take-off.** The UAVs stand at the ground footprints of their slots at the start of the
    formation (every two at least ``min_separation_m`` apart). A multirotor climbs vertically, one
-   UAV after the other (leader first), within ``max_climb_mps``; a fixed-wing rolls from rest
+   UAV after the other (leader first; under ``pos`` all at once: ``Ends(stagger=0)``), within
+   ``max_climb_mps``; a fixed-wing rolls from rest
    along the site's runway heading and climbs out along it, all UAVs at once on parallel lines.
 2. **Landing**: the take-off reversed (multirotors one after the other, in the take-off order,
    so every UAV is airborne for about the same time).
@@ -161,8 +162,10 @@ class Ends:
         home_from=None,
         home_to=None,
         same_site: bool = False,
+        stagger: float = STAGGER,
     ):
         self.terrain = terrain
+        self.stagger = float(stagger)
         self.same_site = same_site
         # a multirotor's ground spots, (U, 2), when an earlier sortie fixed them at that site
         self.home_from = home_from
@@ -233,7 +236,8 @@ class Ends:
     def _columns(self, top: np.ndarray, home, *, takeoff: bool):
         """Samples of the UAVs climbing (or descending) between their ground spots and ``top``
         (U, 3), staggered: leader first, each next one starting when the one before is
-        :data:`STAGGER` of its way. The spots are ``home`` (U, 2) when given, and a short move
+        ``stagger`` (:data:`STAGGER`) of its way (0: all at once). The spots
+        are ``home`` (U, 2) when given, and a short move
         at altitude joins the top of each column to ``top`` (so every sortie takes off and lands
         at the same spots); else the footprints of ``top``. Returns (samples (U, n, 3),
         on_ground (U, n), per UAV the block index of its lift-off or touchdown sample)."""
@@ -251,7 +255,8 @@ class Ends:
         n = np.maximum(2, np.ceil(np.abs(z1 - z0) / self.h).astype(int) + 1)  # samples a climb
         start = np.zeros(U, int)
         for u in range(1, U):
-            start[u] = start[u - 1] + max(1, int(math.ceil(STAGGER * (n[u - 1] - 1))))
+            lag = int(math.ceil(self.stagger * (n[u - 1] - 1)))
+            start[u] = start[u - 1] + (max(1, lag) if self.stagger > 0.0 else 0)
         end = start + n - 1  # the sample each UAV reaches its end point
         m = int(end.max()) + 1
         k = np.arange(m)[None, :]

@@ -196,6 +196,9 @@ class SortieEstimate:
     transit : TransitLevel or None
         How the legs are flown (:class:`fm2plan.flight.transit.TransitLevel`; None: over the
         terrain).
+    together : bool
+        A multirotor formation climbs and descends at the sites all at once (``pos``), not one
+        UAV after the other.
     """
 
     def __init__(
@@ -210,6 +213,7 @@ class SortieEstimate:
         room,
         grid,
         transit=None,
+        together: bool = False,
     ):
         env = model.envelope
         height_agl_m = model.height_agl_m
@@ -218,7 +222,9 @@ class SortieEstimate:
         self.path = zigzag
         self.t_vertex = model.vertex_times(self.xy)
         v = env.cruise_speed_mps
-        vertical = height_agl_m * n_uav * (1.0 / env.max_climb_mps + 1.0 / env.max_descent_mps)
+        # a multirotor's climbs and descents one after the other, or all at once (``together``)
+        ups = 1 if together else n_uav
+        vertical = height_agl_m * ups * (1.0 / env.max_climb_mps + 1.0 / env.max_descent_mps)
         if env.fixed_wing:
             vertical = 2.0 * ends_gap_m / env.min_speed_mps
         self.fixed = vertical + 2.0 * stub_m / v

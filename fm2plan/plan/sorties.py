@@ -20,7 +20,7 @@ from fm2plan.core.model import TRANSIT, Formation, Path2D, Path3D
 from fm2plan.errors import InfeasibleError
 from fm2plan.flight import sorties as S
 from fm2plan.flight.sites import sortie_sites
-from fm2plan.flight.takeoff_landing import Ends, runway_lengths
+from fm2plan.flight.takeoff_landing import STAGGER, Ends, runway_lengths
 from fm2plan.flight.time_model import SortieEstimate, TimeModel, transit_leg
 from fm2plan.flight.transit import (
     STUB_TURN_DEG,
@@ -181,6 +181,9 @@ def _plan_sorties(mission, inputs, zigzag, clearance, progress, *, prob, sites) 
     # under pos a multirotor turns at a stub's end toward a target up to STUB_TURN_DEG without
     # the U-turn lane (a fixed-wing, and the paper pattern's bytes, keep the square rule)
     turn_deg = STUB_TURN_DEG if mission.coverage.pattern == "pos" and not env.fixed_wing else 90.0
+    # and its UAVs climb and descend at the sites all at once, from their own spots (the paper
+    # pattern's bytes keep one after the other)
+    together = mission.coverage.pattern == "pos" and not env.fixed_wing
     V = zigzag.xy
     cuts = S.lane_ends(zigzag)
     est = SortieEstimate(
@@ -193,6 +196,7 @@ def _plan_sorties(mission, inputs, zigzag, clearance, progress, *, prob, sites) 
         room=room,
         grid=inputs.grid,
         transit=transit,
+        together=together,
     )
 
     def leg(p: Path3D, where: str) -> Path3D:
@@ -241,6 +245,7 @@ def _plan_sorties(mission, inputs, zigzag, clearance, progress, *, prob, sites) 
             home_from=homes.get(key_from),
             home_to=homes.get("landing"),
             same_site=same_site,
+            stagger=0.0 if together else STAGGER,
         )
         form = formation(leader, terrain, ends=ends, full_speed=fast, **formation_kw)
         if not env.fixed_wing:
