@@ -70,11 +70,15 @@ def make_mountain(
     request: str = "120",
     launch_km: float | None = None,
     endurance_s: float | None = None,
+    pattern: str | None = None,
+    formats: tuple[str, ...] | None = None,
 ) -> Path:
     """Write a rugged mission into ``folder``; return the mission YAML path.
 
     ``request``: ``"120"`` (60 m over 30 m, ceiling 120 m), ``"150"`` (80/40, ceiling 150 m) or
     ``"none"`` (60/30, no ceiling). ``launch_km``: a launch site that far from the zones' centre.
+    ``pattern``, ``formats``: ``coverage.pattern`` and ``output.formats`` (None: the pattern's
+    default, and GeoJSON, CSV and plans).
     """
     import yaml
     from rasterio.transform import from_origin
@@ -143,6 +147,10 @@ def make_mountain(
         "formation": formation,
         "output": {"dir": "out", "formats": ["geojson", "csv", "plan"]},
     }
+    if pattern is not None:
+        mission["coverage"]["pattern"] = pattern
+    if formats is not None:
+        mission["output"]["formats"] = list(formats)
     if ceiling is not None:
         mission["airspace"] = {"ceiling_agl_m": ceiling}
     if launch_km is not None:

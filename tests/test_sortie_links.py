@@ -143,11 +143,9 @@ def test_a_pos_multirotor_formation_climbs_and_descends_at_the_site_all_at_once(
     pos they lift off together, so a sortie's take-off lasts about its highest climb at the
     climb rate, not one UAV after the other (half as long again at least); the landing likewise,
     all starting down together."""
-    y = make_mountain(tmp_path, 4, launch_km=2.0, endurance_s=3600.0)
-    m = yaml.safe_load(y.read_text())
-    m["coverage"]["pattern"] = "pos"
-    m["output"]["formats"] = ["geojson", "csv"]
-    y.write_text(yaml.safe_dump(m, sort_keys=False))
+    y = make_mountain(
+        tmp_path, 4, launch_km=2.0, endurance_s=3600.0, pattern="pos", formats=("geojson", "csv")
+    )
     out = tmp_path / "out"
     r = runner.invoke(app, ["run", str(y), "--out", str(out), "-q", "--workers", "1"])
     assert r.exit_code == 0, r.output
@@ -167,12 +165,11 @@ def test_a_pos_multirotor_formation_climbs_and_descends_at_the_site_all_at_once(
 def test_a_far_site_mission_is_shorter_with_the_turn_and_link_rules(tmp_path, monkeypatch):
     import fm2plan.plan.sorties as P
 
-    y = make_mountain(tmp_path, 4, launch_km=2.0, endurance_s=1800.0)
-    m = yaml.safe_load(y.read_text())
-    m["coverage"]["pattern"] = "pos"
-    m["output"]["formats"] = ["geojson", "csv"]
-    y.write_text(yaml.safe_dump(m, sort_keys=False))
-    budget = float(m["flight"]["endurance_s"]) * (1.0 - float(m["flight"].get("reserve", 0.2)))
+    y = make_mountain(
+        tmp_path, 4, launch_km=2.0, endurance_s=1800.0, pattern="pos", formats=("geojson", "csv")
+    )
+    flight = yaml.safe_load(y.read_text())["flight"]
+    budget = float(flight["endurance_s"]) * (1.0 - float(flight.get("reserve", 0.2)))
     runs = {}
     for name in ("rules", "square"):
         with monkeypatch.context() as mp:

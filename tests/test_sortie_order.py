@@ -84,11 +84,10 @@ def test_overlapping_sorties_count_what_is_left():
 
 
 def test_the_sorties_of_a_mountain_run_find_less_per_second_one_after_the_other(tmp_path):
-    y = make_mountain(tmp_path, 2, launch_km=2.0, endurance_s=1500.0)
+    y = make_mountain(
+        tmp_path, 2, launch_km=2.0, endurance_s=1500.0, pattern="pos", formats=("geojson", "csv")
+    )
     m = yaml.safe_load(y.read_text())
-    m["coverage"]["pattern"] = "pos"
-    m["output"]["formats"] = ["geojson", "csv"]
-    y.write_text(yaml.safe_dump(m, sort_keys=False))
     out = tmp_path / "out"
     r = runner.invoke(app, ["run", str(y), "--out", str(out), "-q", "--workers", "1"])
     assert r.exit_code == 0, r.output
