@@ -201,6 +201,16 @@ def read_rows(path: Path) -> dict:
     return out
 
 
+def lift_touch(rows: dict, idx: np.ndarray) -> tuple[int, int]:
+    """Row indices of lift-off and touchdown measured on the altitudes alone: the last row at
+    the sortie's first (ground) altitude before the UAV rises, the first row back at its last
+    (ground) altitude after it comes down (1 cm)."""
+    z = rows["alt_m"][idx]
+    up = np.flatnonzero(z > z[0] + 0.01)
+    down = np.flatnonzero(z > z[-1] + 0.01)
+    return int(idx[up[0] - 1]), int(idx[down[-1] + 1])
+
+
 def sorties_of(rows: dict) -> list[np.ndarray]:
     """Row indices of each sortie, in order (the ``sortie`` column's values 1..K)."""
     s = rows["sortie"]

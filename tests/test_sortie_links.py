@@ -16,7 +16,6 @@ from the site reaches more cheaply (:func:`fm2plan.flight.sorties.sortie_ends`).
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 
@@ -30,6 +29,7 @@ from fm2plan.core.model import TRANSECT, TRANSIT, Path2D
 from fm2plan.flight import sorties as S
 from fm2plan.flight.transit import arrival, departure
 from tests import mc_pos
+from tests import sortie_checks as sc
 from tests.flight_checks import check_run
 from tests.mountains import make_mountain
 
@@ -108,32 +108,26 @@ def test_sortie_ends_stop_before_the_first_link_longer_than_the_way_from_the_sit
         assert len(S.sortie_ends(path, later, xy[S.next_lane(path, int(later[0]))])) >= 1
 
 
-def _air_by_sortie(csv_path):
+def _air_by_sortie(csv_path) -> dict:
+    """Per sortie: one UAV's airborne time, its first to last row not on the ground."""
+    rows = sc.read_rows(csv_path)
     out = {}
-    with open(csv_path, newline="") as fh:
-        for r in csv.DictReader(fh):
-            if r["phase"] != "ground":
-                out.setdefault(int(r["sortie"]), []).append(float(r["t_s"]))
-    return {k: v[-1] - v[0] for k, v in out.items()}
+    for k, idx in enumerate(sc.sorties_of(rows), start=1):
+        t = rows["t_s"][idx][rows["phase"][idx] != "ground"]
+        out[k] = float(t[-1] - t[0])
+    return out
 
 
-def _blocks(csv_path):
+def _blocks(csv_path) -> dict:
     """Per sortie: (lift-off time, end of the take-off block, climb, start of the landing block,
-    touchdown time, descent), from one UAV's rows: the lift-off is the last row at the ground
-    altitude before it rises, the touchdown the first back on the ground."""
-    with open(csv_path, newline="") as fh:
-        rows = list(csv.DictReader(fh))
+    touchdown time, descent), from one UAV's rows (:func:`tests.sortie_checks.lift_touch`)."""
+    rows = sc.read_rows(csv_path)
     out = {}
-    for k in sorted({int(r["sortie"]) for r in rows}):
-        rr = [r for r in rows if int(r["sortie"]) == k]
-        t = np.array([float(r["t_s"]) for r in rr])
-        z = np.array([float(r["alt_m"]) for r in rr])
-        ph = np.array([r["phase"] for r in rr])
-        up = np.flatnonzero(z > z[0] + 0.01)
-        down = np.flatnonzero(z > z[-1] + 0.01)
-        lift, touch = up[0] - 1, down[-1] + 1
-        to = np.flatnonzero(ph == "takeoff")
-        la = np.flatnonzero(ph == "landing")
+    for k, idx in enumerate(sc.sorties_of(rows), start=1):
+        lift, touch = sc.lift_touch(rows, idx)
+        t, z = rows["t_s"], rows["alt_m"]
+        to = idx[rows["phase"][idx] == "takeoff"]
+        la = idx[rows["phase"][idx] == "landing"]
         out[k] = (t[lift], t[to[-1]], z[to].max() - z[lift], t[la[0]], t[touch], z[la].max() - z[touch])
     return out
 

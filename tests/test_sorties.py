@@ -139,16 +139,6 @@ def _per_sortie(run_, fn):
     }
 
 
-def _lift_touch(rows: dict, idx: np.ndarray) -> tuple[int, int]:
-    """Row indices of lift-off and touchdown measured on the altitudes alone: the last row at
-    the sortie's first (ground) altitude before the UAV rises, the first row back at its last
-    (ground) altitude after it comes down (1 cm)."""
-    z = rows["alt_m"][idx]
-    up = np.flatnonzero(z > z[0] + 0.01)
-    down = np.flatnonzero(z > z[-1] + 0.01)
-    return int(idx[up[0] - 1]), int(idx[down[-1] + 1])
-
-
 # ---------------------------------------------------------------------------------------------
 # 1. the multirotor sorties: battery, ground time, airspace, heights, phases
 
@@ -189,7 +179,7 @@ def test_every_uav_is_airborne_within_the_battery_budget(sorties):
     landing); both within endurance × (1 − reserve)."""
 
     def measure(u, k, rows, idx):
-        a, b = _lift_touch(rows, idx)
+        a, b = sc.lift_touch(rows, idx)
         ph = rows["phase"][idx]
         first = np.flatnonzero(ph == "takeoff")[0]
         last = np.flatnonzero(ph == "landing")[-1]
@@ -211,8 +201,8 @@ def test_the_uavs_stand_turnaround_s_on_the_ground_between_sorties(sorties):
         per = sc.sorties_of(rows)
         t = rows["t_s"]
         for k in range(len(per) - 1):
-            _, down = _lift_touch(rows, per[k])
-            up, _ = _lift_touch(rows, per[k + 1])
+            _, down = sc.lift_touch(rows, per[k])
+            up, _ = sc.lift_touch(rows, per[k + 1])
             assert t[up] - t[down] >= TURNAROUND_S - 1e-3, (u, k + 1, t[up] - t[down])
             # on the ground, at rest, in between (the rows of one sortie)
             for a, b in ((down, per[k][-1]), (per[k + 1][0], up)):
@@ -287,7 +277,7 @@ def test_multirotors_climb_vertically_leader_first_from_separate_spots(sorties):
                     assert np.hypot(*(xy[level] - spot).T).max() < 30.0, (u, k, phase)
                     top = z[col].max() if phase == "takeoff" else z[col].max()
                     assert abs(z[level].mean() - top) < 0.05 + 1e-3, (u, k, phase)
-            a, b = _lift_touch(rows, idx)
+            a, b = sc.lift_touch(rows, idx)
             lift.append(rows["t_s"][a])
             touch.append(rows["t_s"][b])
             spots.append((rows["x_m"][a], rows["y_m"][a]))
@@ -513,7 +503,7 @@ def test_report_sorties_match_the_rows(sorties):
     for k, s in enumerate(rep, start=1):
         lifts, touches = [], []
         for rows in sorties.rows.values():
-            a, b = _lift_touch(rows, sc.sorties_of(rows)[k - 1])
+            a, b = sc.lift_touch(rows, sc.sorties_of(rows)[k - 1])
             lifts.append(rows["t_s"][a])
             touches.append(rows["t_s"][b])
         air = max(b - a for a, b in zip(lifts, touches))
@@ -529,7 +519,7 @@ def test_report_sorties_match_the_rows(sorties):
         # a row's phase is that of the segment it starts: the survey ends at the row after its
         # last one (the first return row, at the sortie's last zigzag vertex)
         assert s["survey_end_s"] == pytest.approx(lead["t_s"][i[-1] + 1], abs=0.01)
-        a, b = _lift_touch(lead, idx)
+        a, b = sc.lift_touch(lead, idx)
         p = np.column_stack([lead["x_m"], lead["y_m"], lead["alt_m"]])[a : b + 1]
         assert s["distance_m"] == pytest.approx(np.linalg.norm(np.diff(p, axis=0), axis=1).sum(), rel=2e-3)
 
@@ -625,7 +615,7 @@ def test_fixed_wing_rolls_on_the_surface_along_a_straight_runway(fixed_wing):
 
 def _first_steps(rows: dict, idx: np.ndarray):
     """(distance, duration) of the first step off the ground and the last step onto it."""
-    a, b = _lift_touch(rows, idx) if (rows["phase"][idx] == "ground").any() else (idx[0], idx[-1])
+    a, b = sc.lift_touch(rows, idx) if (rows["phase"][idx] == "ground").any() else (idx[0], idx[-1])
     p = np.column_stack([rows["x_m"], rows["y_m"], rows["alt_m"]])
     t = rows["t_s"]
     return [

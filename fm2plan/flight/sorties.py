@@ -50,6 +50,7 @@ from fm2plan.core.model import (
 )
 from fm2plan.errors import InfeasibleError
 from fm2plan.flight.takeoff_landing import Ends, uav_name
+from fm2plan.flight.transit import polyline_length
 
 log = logging.getLogger(__name__)
 
@@ -132,8 +133,7 @@ def sortie_ends(path: Path2D, cuts, site) -> np.ndarray:
     keep = 1
     for prev in cuts[:-1]:
         n = next_lane(path, int(prev))
-        link = float(np.hypot(*np.diff(path.xy[int(prev) : n + 1], axis=0).T).sum()) if n > prev else 0.0
-        if link > float(np.hypot(*(path.xy[n] - site))):
+        if polyline_length(path.xy[int(prev) : n + 1]) > float(np.hypot(*(path.xy[n] - site))):
             break
         keep += 1
     return cuts[:keep]

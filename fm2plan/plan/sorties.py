@@ -178,12 +178,12 @@ def _plan_sorties(mission, inputs, zigzag, clearance, progress, *, prob, sites) 
     )
 
     transit = TransitLevel.of(mission, clearance, off, cell_m=terrain.grid.cell)
-    # under pos a multirotor turns at a stub's end toward a target up to STUB_TURN_DEG without
-    # the U-turn lane (a fixed-wing, and the paper pattern's bytes, keep the square rule)
-    turn_deg = STUB_TURN_DEG if mission.coverage.pattern == "pos" and not env.fixed_wing else 90.0
-    # and its UAVs climb and descend at the sites all at once, from their own spots (the paper
-    # pattern's bytes keep one after the other)
+    # under pos a multirotor's UAVs climb and descend at the sites all at once, from their own
+    # spots, and it turns at a stub's end toward a target up to STUB_TURN_DEG without the U-turn
+    # lane (a fixed-wing, and the paper pattern's bytes, keep one after the other and the square
+    # rule)
     together = mission.coverage.pattern == "pos" and not env.fixed_wing
+    turn_deg = STUB_TURN_DEG if together else 90.0
     V = zigzag.xy
     cuts = S.lane_ends(zigzag)
     est = SortieEstimate(
