@@ -36,7 +36,16 @@ def _rows(path: Path) -> dict[str, np.ndarray]:
     out = {k: np.array([float(r[k]) for r in rows]) for k in ("t_s", "x_m", "y_m", "alt_m", "agl_m")}
     # in the air: every row but take-off, landing and on the ground (all rows without a launch)
     out["air"] = np.array([r.get("phase", "survey") not in ("takeoff", "landing", "ground") for r in rows])
+    out["transit"] = np.array([r.get("phase", "survey") in ("transit", "return") for r in rows])
     return out
+
+
+def _closes_on_transit(mission: dict) -> bool:
+    """Under ``coverage.pattern: pos`` (the default) a multirotor from a launch site closes its
+    shape on the transits: the shape is measured on the other rows (README, sorties)."""
+    pos = (mission.get("coverage") or {}).get("pattern", "pos") == "pos"
+    fixed = (mission.get("flight") or {}).get("vehicle") == "fixed-wing"
+    return pos and not fixed and bool(mission.get("launch"))
 
 
 def _run(yaml_path: Path) -> tuple[Path, dict, str]:
@@ -92,7 +101,7 @@ def _check_shape(out: Path, rep: dict, mission: dict) -> float:
     for name, nominal in _nominal(mission).items():
         f = _rows(out / f"{name}.csv")
         assert np.array_equal(f["t_s"], lead["t_s"])  # one time base
-        air = f["air"]
+        air = f["air"] & ~f["transit"] if _closes_on_transit(mission) else f["air"]
         scale = np.hypot(f["x_m"] - lead["x_m"], f["y_m"] - lead["y_m"])[air] / nominal
         w = dt[air]
         got = stats[name]["shape_scale"]
@@ -107,6 +116,12 @@ def _check_shape(out: Path, rep: dict, mission: dict) -> float:
         air_any |= air
     share = float(dt[below_any].sum() / dt[air_any].sum())
     assert rep["shape"]["share_below"] == pytest.approx(share, abs=2e-3)
+    if _closes_on_transit(mission):  # the rows left out: the transits, flown closed
+        for name in _nominal(mission):
+            f = _rows(out / f"{name}.csv")
+            shut = f["air"] & f["transit"]
+            got = next(u for u in rep["uavs"] if u["uav"] == name)["shape_scale"]
+            assert got["share_transit"] == pytest.approx(dt[shut].sum() / dt[f["air"]].sum(), abs=2e-3)
     return share
 
 

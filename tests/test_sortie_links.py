@@ -184,7 +184,8 @@ def test_a_far_site_mission_is_shorter_with_the_turn_and_link_rules(tmp_path, mo
         # targets for both plans)
         runs[name] = (max(s["end_s"] for s in rep["sorties"]), mc_pos.evaluate(y, out, n=3000, seed=4))
     (end_rules, mc_rules), (end_square, mc_square) = runs["rules"], runs["square"]
-    assert end_rules < end_square - 60.0, (end_rules, end_square)
+    # (the closed transits of the issue-22 round made both about 100 s shorter: 47 s apart now)
+    assert end_rules < end_square - 30.0, (end_rules, end_square)
     # E[T] to the longer plan's end (a target not found counts that end): not later
     horizon = max(mc_rules["end_s"], mc_square["end_s"])
     et = {

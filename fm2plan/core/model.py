@@ -34,9 +34,12 @@ LOW_PHASES = (TAKEOFF, LANDING, GROUND)
 #: near the slot, ``no_fly`` a no-fly zone, ``saturation`` only the gray level's ramp
 #: (``smoothing.saturation_m``: the slot is clear in metres), ``grid_edge`` the slot clipped to
 #: the planning grid, ``turns`` a fixed-wing's offsets in turns, ``off_slot`` a follower away from
-#: its slot (repairs of the separation and the height).
-SHAPE_REASONS = ("none", "terrain", "no_fly", "saturation", "grid_edge", "turns", "off_slot")
-#: The mission key that changes each reason (:data:`SHAPE_REASONS`, ``none`` has none).
+#: its slot (repairs of the separation and the height), ``transit`` a multirotor's shape closed
+#: on purpose for a sortie's transit (``coverage.pattern: pos``: nothing to change, and not
+#: counted as the shape flown, :func:`fm2plan.io.report.shape_summary`).
+SHAPE_REASONS = ("none", "terrain", "no_fly", "saturation", "grid_edge", "turns", "off_slot", "transit")
+#: The mission key that changes each reason (:data:`SHAPE_REASONS`, ``none`` and ``transit``
+#: have none).
 SHAPE_REASON_KEYS = {
     "terrain": "formation.spacing_m",
     "no_fly": "airspace.no_fly",

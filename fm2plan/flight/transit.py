@@ -166,6 +166,10 @@ SOFT_FLOOR = 0.05
 #: The lowest fast leg's cost of a metre above its aim, per metre of leg (:meth:`TransitLevel.band`
 #: with ``low``): a hundredth of the straightness weight, so it never trades flight time.
 LOW_WEIGHT = 1e-5
+#: Kept over each UAV's own floor and under its ceiling by :meth:`TransitLevel.slot_bounds`,
+#: metres: the bounds are those of the cells the UAV and its segments are over, exact, and the
+#: formation's hard checks hold every sample and segment whatever the profile.
+SLOT_MARGIN_M = 1.0
 
 
 @dataclass(frozen=True)
@@ -203,6 +207,12 @@ class TransitLevel:
         The followers' slots (back, right, up) (:meth:`formation_xyz`).
     follower_floor_m : float, metres
         How high over its ground a follower keeps at least (the formation's ``z_floor``).
+    per_slot_m : float or None, metres
+        None: the floors and ceilings of :meth:`bounds` are over a disc of ``reach_m`` around
+        the leader. A length (``coverage.pattern: pos``, a multirotor: the formation's cycle at
+        the cruise speed): over each UAV's own slot along the leg instead (its heading the leg's
+        direction from this far behind to this far ahead, as the formation's frame turns), a
+        cell around it, each UAV at the shape's level (:meth:`slot_bounds`).
     lift_m : float, metres
         ``height_agl_m - min_agl_m``: how far above its floors the lowest fast leg
         (:meth:`band` with ``low=True``) aims, so that it flies the survey's height where the
@@ -222,11 +232,13 @@ class TransitLevel:
     offsets: np.ndarray | None = None
     follower_floor_m: float = 0.0
     lift_m: float = 0.0
+    per_slot_m: float | None = None
 
     @classmethod
-    def of(cls, mission, clearance, offsets, *, cell_m: float) -> TransitLevel:
+    def of(cls, mission, clearance, offsets, *, cell_m: float, per_slot: bool = False) -> TransitLevel:
         """The mission's transit (``transit.mode``, ``transit.altitude_m``) with its vehicle's
-        ramps and its formation's reach."""
+        ramps and its formation's reach; ``per_slot``: its bounds over each UAV's own slot
+        (``per_slot_m``, the formation's cycle at the cruise speed)."""
         from fm2plan.core.clearance import widest_offset_m
 
         env = mission.envelope
@@ -250,6 +262,7 @@ class TransitLevel:
                 0.5 * min(mission.smoothing.saturation_m, mission.flight.height_agl_m - clearance.min_agl_m),
             ),
             lift_m=max(0.0, float(mission.flight.height_agl_m) - float(clearance.min_agl_m)),
+            per_slot_m=float(mission.formation.cycle_s) * v if per_slot else None,
         )
 
     def bounds(self, xy: np.ndarray, terrain) -> tuple[np.ndarray, np.ndarray]:
@@ -261,6 +274,8 @@ class TransitLevel:
 
         from fm2plan.flight.smooth.lift import FootprintMax
 
+        if self.per_slot_m is not None:
+            return self.slot_bounds(xy, terrain)
         g = terrain.grid
         k = int(math.ceil(self.reach_m / g.cell)) + 1
         ii, jj = g.nearest_ij(xy[:, 0], xy[:, 1])
@@ -277,6 +292,75 @@ class TransitLevel:
             return floor, np.full(len(xy), np.inf)
         lo = minimum_filter(fm.crop_min(i0, i1, j0, j1), size=2 * k + 1, mode="nearest")
         return floor, lo[ii - i0, jj - j0] + self.ceiling_agl_m - self.margin_m
+
+    def slot_bounds(self, xy: np.ndarray, terrain) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`bounds` over each UAV's own slot: the lowest altitude the leader may fly over
+        each point of ``xy`` (n, 2) with every UAV at the shape's level (the leader at ``z``,
+        follower ``i`` at ``z + up_i``), and the highest, metres.
+
+        Each UAV's floor is the highest surface over the cells around its position (the cell
+        it is in and its eight neighbours), plus its own clearance (``min_agl_m`` for the
+        leader, ``follower_floor_m`` for a follower, which is what it keeps over its ground),
+        the margin and the obstacles' tops; its top the lowest surface there plus the ceiling,
+        less the margin. A follower's position is its slot in the leader's frame, heading along
+        the leg from ``per_slot_m`` behind to ``per_slot_m`` ahead (the formation's headings,
+        :func:`fm2plan.flight.formation.geometry.headings`), or along the local direction
+        where that differs by more than a few degrees (both are taken: the frame turns
+        between them). The leader's floor and top are the maximum and the minimum over the UAVs.
+        """
+        from scipy.ndimage import maximum_filter1d, minimum_filter1d
+
+        from fm2plan.flight.smooth.lift import FootprintMax
+
+        xy = np.asarray(xy, float)
+        g = terrain.grid
+        off = np.zeros((0, 3)) if self.offsets is None else np.asarray(self.offsets, float).reshape(-1, 3)
+        pts = [(xy, self.min_agl_m, 0.0)]
+        if len(off) and len(xy) >= 2:
+            s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+            ahead = np.interp(np.minimum(s + self.per_slot_m, s[-1]), s, np.arange(len(s)))
+            behind = np.interp(np.maximum(s - self.per_slot_m, 0.0), s, np.arange(len(s)))
+
+            def at(f):
+                i = np.clip(np.floor(f).astype(int), 0, len(xy) - 2)
+                w = (f - i)[:, None]
+                return xy[i] * (1.0 - w) + xy[i + 1] * w
+
+            heads = []
+            for d in (at(ahead) - at(behind), np.gradient(xy, axis=0)):
+                n = np.hypot(d[:, 0], d[:, 1])
+                ok = n > 1e-9
+                d = np.where(ok[:, None], d / np.maximum(n, 1e-12)[:, None], np.array([1.0, 0.0]))
+                heads.append(d)
+            for hx, hy in ((h[:, 0], h[:, 1]) for h in heads):
+                for b, r, u in off:
+                    p = np.column_stack([xy[:, 0] - b * hx + r * hy, xy[:, 1] - b * hy - r * hx])
+                    pts.append((p, self.follower_floor_m, float(u)))
+        allp = np.vstack([p for p, _, _ in pts])
+        ii, jj = g.nearest_ij(allp[:, 0], allp[:, 1])
+        nx, ny = terrain.height.shape
+        i0, i1 = int(ii.min()), int(ii.max()) + 1
+        j0, j1 = int(jj.min()), int(jj.max()) + 1
+        fm = FootprintMax(terrain)
+        hi = fm.crop(i0, i1, j0, j1)
+        tops = None if self.obstacle_top is None else self.obstacle_top[i0:i1, j0:j1]
+        lo = None if self.ceiling_agl_m is None else fm.crop_min(i0, i1, j0, j1)
+        n = len(xy)
+        floor = np.full(n, -np.inf)
+        ceil = np.full(n, np.inf)
+        at0 = 0
+        for p, clear, u in pts:
+            a, b = ii[at0 : at0 + len(p)] - i0, jj[at0 : at0 + len(p)] - j0
+            at0 += len(p)
+            f = hi[a, b] + clear + SLOT_MARGIN_M - u
+            if tops is not None:
+                f = np.maximum(f, tops[a, b] + SLOT_MARGIN_M - u)
+            # the segments to the neighbouring points cross their cells too
+            floor = np.maximum(floor, maximum_filter1d(f, size=3, mode="nearest"))
+            if lo is not None:
+                c = lo[a, b] + self.ceiling_agl_m - SLOT_MARGIN_M - u
+                ceil = np.minimum(ceil, minimum_filter1d(c, size=3, mode="nearest"))
+        return floor, ceil
 
     def profile(self, xyz: np.ndarray, terrain, *, where: str = "transit") -> np.ndarray:
         """Altitudes of a level transit along the leg ``xyz`` (n, 3) (a terrain-following,

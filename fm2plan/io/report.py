@@ -27,16 +27,14 @@ main reason and the key that changes it (null without followers);
 ``coverage``: ``swath_m``, ``poa_area``, ``pod``, ``pos`` (leader ground track),
 ``not_searchable_poa`` (the probability of the search level that lies in no-fly zones, or on
 or beyond cliffs higher than the band under the ceiling: ``beyond_cliffs_poa``, given when not
-0), ``zigzag``
-(the same for the raw zigzag), ``formation`` (union of all UAVs' ground tracks);
+0), ``zigzag`` (the same for the raw zigzag), ``formation`` (union of all UAVs' ground tracks);
 ``allocation`` (``coverage.pattern`` other than ``paper``, which also names it in ``coverage``
 as ``pattern``): the effort, lane spacing, POD and POS found per zone (:func:`allocation_summary`);
 ``pos_curve``: POS(t), the cumulative probability of success against mission time
 (:func:`pos_curve_summary`): ``of`` (``formation``: the union of every UAV's swath when there are
 followers, else ``leader``), ``swath_m``, ``t_s`` and ``pos`` (≤ ~500 samples), ``final_pos``
-(equal to the coverage ``pos`` of the same timed tracks: ``formation.pos``), ``t50_s`` and ``t90_s`` (first
-times POS
-reaches 50 % / 90 % of ``final_pos``); null without timed tracks;
+(equal to the coverage ``pos`` of the same timed tracks: ``formation.pos``), ``t50_s`` and
+``t90_s`` (first times POS reaches 50 % / 90 % of ``final_pos``); null without timed tracks;
 ``min_separation_m`` (smallest distance between two UAVs, null for one UAV);
 ``limits`` and ``checks`` (``agl_ok``, ``separation_ok``, ``envelope_ok``); ``warnings``: one
 sentence each (:func:`shape_warning`: below ``SHAPE_LOW`` of the shape more than
@@ -45,6 +43,9 @@ ceiling), also logged by ``fm2plan run``; ``timings_s`` per stage.
 Non-finite numbers are written as null.
 
 This module imports numpy and the standard library (scipy lazily through metrics).
+
+Size: one document's keys, each computed where it is described above; the shape stats
+(:func:`shape_summary`, next to be moved out when the module grows) are read from the same rows.
 """
 
 from __future__ import annotations
@@ -216,8 +217,10 @@ def shape_summary(formation: Formation) -> dict:
     position at the row's time) over its nominal offset's horizontal length
     (``formation.offsets_m``): 1 the whole shape, less where the shape is shrunk (the rows'
     heights follow each UAV's own ground, so only the horizontal shape is the shape's). It is
-    measured on the formation's rows in the air (neither take-off, landing nor on the ground);
-    each row counts for the time to the next row. A row's reason is the formation stage's
+    measured on the formation's rows in the air (neither take-off, landing nor on the ground)
+    and, where it closes its shape on the transits on purpose (reason ``transit``), outside its
+    transit and return rows (their time share is ``share_transit``); each row counts for the
+    time to the next row. A row's reason is the formation stage's
     (``formation.shape_reason``) where its planned scale is reduced, ``off_slot`` where the
     planned scale is whole but the row's is below ``SHAPE_REDUCED`` (the follower away from its
     slot).
@@ -229,6 +232,7 @@ def shape_summary(formation: Formation) -> dict:
         ``median`` (time-weighted), ``share_below`` (the share of its time below ``SHAPE_LOW``,
         by more than ``SHAPE_TOL``),
         ``share_reduced`` and ``reduced_reasons`` (the same below ``SHAPE_REDUCED``, by reason),
+        ``share_transit`` (where closed for the transits: the share of its time in the air so),
         ``reasons`` (reason -> share of its time below ``SHAPE_LOW`` for it) and ``reason``
         (the one with the most time below, None when never below); ``low`` (``SHAPE_LOW``),
         ``share_below`` (the share of the formation's time with some follower below: on the
@@ -266,6 +270,11 @@ def shape_summary(formation: Formation) -> dict:
         code = formation.shape_reason.get(tr.uav)
         code = np.zeros(len(t), np.int64) if code is None else np.asarray(code, np.int64).copy()
         code[(code == 0) & (scale < SHAPE_REDUCED - SHAPE_TOL)] = SHAPE_REASONS.index("off_slot")
+        # a shape closed on purpose for the transits (reason ``transit``): measured on the rest
+        shut = tr.phase is not None and bool((code == SHAPE_REASONS.index("transit")).any())
+        closed = use & np.isin(tr.phase, (TRANSIT_OUT, RETURN)) if shut else np.zeros(len(t), bool)
+        closed_s = float((_row_times(t) * closed).sum())
+        use &= ~closed
         w = _row_times(t) * use
         total = float(w.sum())
         if not use.any() or not total > 0.0:
@@ -290,7 +299,7 @@ def shape_summary(formation: Formation) -> dict:
             "reduced_reasons": shares(reduced),
             "reasons": reasons,
             "reason": max(reasons, key=reasons.get) if reasons else None,
-        }
+        } | ({"share_transit": closed_s / (closed_s + total)} if shut else {})
         low_rows.append((same, use, below, code))
     if not followers:
         return {}

@@ -19,6 +19,7 @@ from fm2plan.core.clearance import Clearance
 from fm2plan.core.model import TRANSIT, Formation, Path2D, Path3D
 from fm2plan.errors import InfeasibleError
 from fm2plan.flight import sorties as S
+from fm2plan.flight.formation.config import transit_scale
 from fm2plan.flight.sites import sortie_sites
 from fm2plan.flight.takeoff_landing import STAGGER, Ends, runway_lengths
 from fm2plan.flight.time_model import SortieEstimate, TimeModel, transit_leg
@@ -177,12 +178,14 @@ def _plan_sorties(mission, inputs, zigzag, clearance, progress, *, prob, sites) 
         min_separation_m=min_separation_m,
     )
 
-    transit = TransitLevel.of(mission, clearance, off, cell_m=terrain.grid.cell)
     # under pos a multirotor's UAVs climb and descend at the sites all at once, from their own
-    # spots, and it turns at a stub's end toward a target up to STUB_TURN_DEG without the U-turn
-    # lane (a fixed-wing, and the paper pattern's bytes, keep one after the other and the square
-    # rule)
+    # spots, it turns at a stub's end toward a target up to STUB_TURN_DEG without the U-turn
+    # lane, and it flies its transits with its shape closed, their bounds those of each UAV's
+    # own slot (a fixed-wing, and the paper pattern's bytes, keep one after the other, the
+    # square rule, the whole shape and the formation's reach)
     together = mission.coverage.pattern == "pos" and not env.fixed_wing
+    closed = off * transit_scale(off, min_separation_m) if together else off
+    transit = TransitLevel.of(mission, clearance, closed, cell_m=terrain.grid.cell, per_slot=together)
     turn_deg = STUB_TURN_DEG if together else 90.0
     V = zigzag.xy
     cuts = S.lane_ends(zigzag)
@@ -247,7 +250,9 @@ def _plan_sorties(mission, inputs, zigzag, clearance, progress, *, prob, sites) 
             same_site=same_site,
             stagger=0.0 if together else STAGGER,
         )
-        form = formation(leader, terrain, ends=ends, full_speed=fast, **formation_kw)
+        form = formation(
+            leader, terrain, ends=ends, full_speed=fast, compact_transit=together, **formation_kw
+        )
         if not env.fixed_wing:
             ends.keys = (key_from, "landing")
         return form, ends, (polyline_length(out), polyline_length(back_leg), V[a], V[b])

@@ -110,6 +110,7 @@ def formation(
     full_speed: np.ndarray | None = None,
     keep_depth: bool = False,
     tiling: bool = False,
+    compact_transit: bool = False,
 ) -> Formation:
     """Time-synchronised, flyable tracks of a leader and its followers in a deformable formation.
 
@@ -181,6 +182,15 @@ def formation(
         follows its own ground however far that is from the rigid shape's altitude (Notes 4),
         as every UAV's sensor footprint depends on its own height over its ground. The hard
         invariant of Notes 6 is the same.
+    compact_transit : bool, default False
+        A multirotor formation closes its shape on the ``full_speed`` samples (the sortie's
+        transits, ``coverage.pattern: pos``): every follower's scale goes down to
+        :func:`~fm2plan.flight.formation.config.transit_scale` (the smallest that keeps
+        ``SEP_MARGIN`` separations) as the followers hold the shape's level there, and back
+        to the survey's over the same fade (:func:`_hold`), its reason ``transit``
+        (:data:`fm2plan.core.model.SHAPE_REASONS`). Close together the UAVs fly over nearly the
+        same ground: no follower meets its floor or the ceiling over a side slope the leader's
+        level clears, and none flies the outside of a turn.
 
     Returns
     -------
@@ -282,8 +292,8 @@ def formation(
         offsets=offsets,
         path_xy=pts[:, :2],
     )
-    if keep_depth or tiling:
-        cfg = replace(cfg, keep_up=keep_depth, tiling=tiling)
+    if keep_depth or tiling or compact_transit:
+        cfg = replace(cfg, keep_up=keep_depth, tiling=tiling, compact=compact_transit)
     off = cfg.offsets
     lead = leader_samples(pts, terrain, cfg)
     cap = leader_cap(lead, terrain, cfg)

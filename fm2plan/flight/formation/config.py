@@ -146,6 +146,7 @@ class FormationConfig:
     checks: CheckArgs | None = None
     keep_up: bool = False  # the slots keep their whole up offset as the shape shrinks
     tiling: bool = False  # the swaths tile the ground: whole slots where safe, over their own ground
+    compact: bool = False  # on the transits (``hold``) the shape closes to its smallest scale
 
 
 def configure(
@@ -322,6 +323,13 @@ def shape_distances(off: np.ndarray) -> np.ndarray:
     p = np.vstack([np.zeros((1, 3)), off])
     d = np.linalg.norm(p[:, None] - p[None], axis=2)
     return d[np.triu_indices(p.shape[0], 1)]
+
+
+def transit_scale(off: np.ndarray, sep: float) -> float:
+    """The shape's scale on a compact transit (:func:`fm2plan.flight.formation.formation`
+    ``compact_transit``): its smallest, :func:`min_scale` (1 without a follower)."""
+    off = np.asarray(off, float).reshape(-1, 3)
+    return min_scale(off, sep) if len(off) else 1.0
 
 
 def min_scale(off: np.ndarray, sep: float) -> float:

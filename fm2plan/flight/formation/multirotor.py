@@ -34,6 +34,7 @@ from fm2plan.flight.formation.safety import admissible, enforce, segments_ok
 log = logging.getLogger(__package__)  # the stage's logger, one name for all its modules
 
 __all__ = [
+    "compact_scales",
     "initial_positions",
     "multirotor_followers",
     "nearest_free",
@@ -56,6 +57,8 @@ def multirotor_followers(lead, off, terrain, cfg, progress, *, hold=None):
     head = headings(lead, n)
     s_min = min_scale(off, cfg.sep)
     scale, why = shape_scales(lead, head, off, s_min, terrain, cfg)
+    if cfg.compact and hold is not None:
+        scale, why = compact_scales(scale, why, hold, s_min)
     slots = slot_positions(lead, head, scale, off, terrain, cfg, hold=hold)
     pos = np.empty((m + 1, K, 3))
     pos[0] = lead
@@ -94,6 +97,19 @@ def multirotor_followers(lead, off, terrain, cfg, progress, *, hold=None):
         counts["fm2"],
     )
     return pos, np.linalg.norm(pos[1:] - slots, axis=2), (scale, why)
+
+
+def compact_scales(scale, why, hold, s_min: float):
+    """The shape's scales (m, K) and reasons closed on a transit: at most ``1 - hold (1 -
+    s_min)`` per sample (``hold`` (K,) 0..1, :func:`fm2plan.flight.formation._hold`), the reason
+    ``transit`` where that lowers them (:func:`fm2plan.flight.formation.formation`
+    ``compact_transit``)."""
+    from fm2plan.core.model import SHAPE_REASONS
+
+    cap = 1.0 - np.asarray(hold, float)[None, :] * (1.0 - s_min)
+    lower = cap < scale - 1e-9
+    why = np.where(lower, np.int8(SHAPE_REASONS.index("transit")), why).astype(np.int8)
+    return np.minimum(scale, cap), why
 
 
 def smoothstep(f: np.ndarray) -> np.ndarray:

@@ -1,0 +1,213 @@
+"""A multirotor's transits under ``coverage.pattern: pos`` (issue 22): each UAV's own bounds, and
+the shape closed.
+
+- :meth:`fm2plan.flight.transit.TransitLevel.slot_bounds` against the mission's DEM read
+  independently (:class:`tests.flight_checks.Surface`), sampled densely around every UAV's slot:
+  no UAV at the shape's level under the leader's floor is below its own clearance, none at the
+  leader's top is above the ceiling over its own ground, and the band is wider than the disc of
+  the formation's whole reach it replaced.
+- A rugged mission flown from a site: on the transit rows the followers fly the closed shape
+  (``transit_scale`` of their offsets), the shape stats leave those rows out, and the transits
+  are shorter than the same mission flown with the whole shape; the independent checker passes
+  both.
+- A 30-minute sortie mission 6 km from its site over mountains plans (the whole shape could not:
+  every one-lane sortie was over the battery), within the transit budget on the rows.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from fm2plan.cli import app
+from fm2plan.mission import load_mission
+from tests.flight_checks import Surface, check_run
+from tests.mountains import make_mountain
+
+runner = CliRunner()
+
+
+def _level(path: Path, *, per_slot: bool):
+    from fm2plan.flight.formation.config import transit_scale
+    from fm2plan.flight.transit import TransitLevel
+    from fm2plan.plan.team import build_clearance, load_inputs
+
+    m = load_mission(path)
+    inputs = load_inputs(m)
+    clearance = build_clearance(m, inputs)
+    off = np.asarray(m.offsets, float).reshape(-1, 3)
+    closed = off * transit_scale(off, m.formation.min_separation_m)
+    level = TransitLevel.of(m, clearance, closed, cell_m=inputs.terrain.grid.cell, per_slot=per_slot)
+    return m, inputs.terrain, level, closed
+
+
+def _bent_leg(t, m, path: Path) -> np.ndarray:
+    """From the launch site to the first component's mean with a 40° bend half way, every 7 m
+    (as densely as the smoothed legs)."""
+    x0, y0 = t.from_lonlat(np.array([m.launch.at[0]]), np.array([m.launch.at[1]]))
+    lon, lat = yaml.safe_load(path.read_text())["probability"]["gaussians"]["components"][0]["mean"]
+    x1, y1 = t.from_lonlat(np.array([lon]), np.array([lat]))
+    a, b = np.array([x0[0], y0[0]]), np.array([x1[0], y1[0]])
+    d = b - a
+    c = np.cos(np.radians(20.0)), np.sin(np.radians(20.0))
+    mid = a + 0.5 * np.array([c[0] * d[0] - c[1] * d[1], c[1] * d[0] + c[0] * d[1]]) / c[0]
+    pts = []
+    for p, q in ((a, mid), (mid, b)):
+        n = int(np.hypot(*(q - p)) // 7.0) + 1
+        pts.append(p + np.linspace(0.0, 1.0, n, endpoint=False)[:, None] * (q - p))
+    return np.vstack(pts + [b[None]])
+
+
+@pytest.mark.parametrize("seed,request_", [(2, "120"), (5, "150"), (8, "120"), (11, "none")])
+def test_each_uav_keeps_its_own_clearance_and_ceiling_within_the_slot_bounds(tmp_path, seed, request_):
+    path = make_mountain(tmp_path, seed, request=request_, launch_km=6.0, endurance_s=1800.0, pattern="pos")
+    m, t, level, closed = _level(path, per_slot=True)
+    xy = _bent_leg(t, m, path)
+    floor, top = level.slot_bounds(xy, t)
+    surface = Surface(m.terrain, t.crs)
+    # every UAV's position: its slot in the frame of the leg's local direction (the frame the
+    # bounds take beside the one a cycle around), a point of the leg's every 7 m
+    d = np.gradient(xy, axis=0)
+    d /= np.hypot(d[:, 0], d[:, 1])[:, None]
+    hx, hy = d[:, 0], d[:, 1]
+    # a follower keeps half-way to the height asked over its ground at least (the formation's floor)
+    lift = min(m.smoothing.saturation_m, m.flight.height_agl_m - m.flight.min_agl_m)
+    floor_at = m.flight.min_agl_m + 0.5 * max(m.terrain.cell_z_m, lift)
+    uavs = [(0.0, 0.0, 0.0, m.flight.min_agl_m)] + [(b, r, u, floor_at) for b, r, u in closed]
+    ceiling = m.airspace.ceiling_agl_m
+    for b, r, u, clear in uavs:
+        x = xy[:, 0] - b * hx + r * hy
+        y = xy[:, 1] - b * hy - r * hx
+        # the ground under the UAV and under its way to the next point (8 samples between)
+        f = np.linspace(0.0, 1.0, 8)
+        gx = x[:-1, None] + f[None] * np.diff(x)[:, None]
+        gy = y[:-1, None] + f[None] * np.diff(y)[:, None]
+        g = surface(gx.ravel(), gy.ravel()).reshape(gx.shape)
+        high = np.maximum(
+            np.concatenate([g.max(axis=1), [g[-1, -1]]]), np.concatenate([[g[0, 0]], g.max(axis=1)])
+        )
+        low = np.minimum(
+            np.concatenate([g.min(axis=1), [g[-1, -1]]]), np.concatenate([[g[0, 0]], g.min(axis=1)])
+        )
+        # the UAV at the shape's level over the leader's floor keeps its clearance over its ground
+        assert np.all(floor + u >= high + clear - 1e-6), (b, r, float(np.max(high + clear - floor - u)))
+        if ceiling is not None:  # and at the leader's top, the ceiling over its ground
+            assert np.all(top + u <= low + ceiling + 1e-6), (b, r, float(np.max(top + u - low - ceiling)))
+    # no narrower than the disc of the whole reach (TransitLevel.bounds without per_slot)
+    _, _, disc, _ = _level(path, per_slot=False)
+    f0, t0 = disc.bounds(xy, t)
+    assert np.median(f0 - floor) >= 5.0, np.median(f0 - floor)
+    if ceiling is not None:
+        width, width0 = np.median(top - floor), np.median(t0 - f0)
+        assert width >= width0 + 10.0, (width, width0)
+
+
+def _rows(path: Path) -> dict:
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    out = {k: np.array([float(r[k]) for r in rows]) for k in ("t_s", "x_m", "y_m", "agl_m")}
+    out["phase"] = np.array([r["phase"] for r in rows])
+    out["sortie"] = np.array([int(r["sortie"]) for r in rows])
+    return out
+
+
+def _transit_s(lead: dict) -> float:
+    """The time of the transit and return rows (to the next row of the same phase)."""
+    keep = np.isin(lead["phase"], ("transit", "return"))
+    same = keep[:-1] & keep[1:] & (lead["phase"][:-1] == lead["phase"][1:])
+    return float(np.diff(lead["t_s"])[same].sum())
+
+
+def test_the_formation_flies_its_transits_closed_and_sooner(tmp_path, monkeypatch):
+    import fm2plan.flight.formation.multirotor as MR
+    import fm2plan.plan.sorties as P
+    from fm2plan.flight.formation.config import transit_scale
+
+    y = make_mountain(
+        tmp_path, 4, launch_km=2.0, endurance_s=1800.0, pattern="pos", formats=("geojson", "csv")
+    )
+    m = yaml.safe_load(y.read_text())
+    runs = {}
+    for name in ("closed", "whole"):
+        with monkeypatch.context() as mp:
+            if name == "whole":  # the whole shape on the transits, its bounds over the shape's reach
+                mp.setattr(P, "transit_scale", lambda off, sep: 1.0)
+                mp.setattr(MR, "compact_scales", lambda scale, why, hold, s_min: (scale, why))
+            out = tmp_path / name
+            r = runner.invoke(app, ["run", str(y), "--out", str(out), "-q", "--workers", "1"])
+            assert r.exit_code == 0, r.output
+        assert check_run(y, out)["violations"] == [], name
+        runs[name] = (out, json.loads((out / "report.json").read_text()))
+    out, rep = runs["closed"]
+    lead = _rows(out / "leader.csv")
+    mission = load_mission(y)
+    off = np.asarray(mission.offsets, float).reshape(-1, 3)
+    s = transit_scale(off, mission.formation.min_separation_m)
+    assert s < 0.5
+    assert _transit_s(lead) < _transit_s(_rows(runs["whole"][0] / "leader.csv")) - 20.0
+    # the transit rows a fade (the followers' ramp to their own ground) away from the survey
+    ramp_m = 2.0 * m["flight"]["height_agl_m"] * 12.0 / 1.5
+    for i, (b, r, _) in enumerate(off, start=1):
+        f = _rows(out / f"follower-{i}.csv")
+        d = np.hypot(f["x_m"] - lead["x_m"], f["y_m"] - lead["y_m"])
+        mid = np.zeros(len(d), bool)
+        for k in np.unique(lead["sortie"]):
+            for ph in ("transit", "return"):
+                rows = np.flatnonzero((lead["sortie"] == k) & (lead["phase"] == ph))
+                if len(rows) < 3:
+                    continue
+                xy = np.column_stack([lead["x_m"][rows], lead["y_m"][rows]])
+                arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+                # away from the survey's end of the leg by the ramp, and from the site's by a cycle
+                far = (arc <= arc[-1] - ramp_m) if ph == "transit" else (arc >= ramp_m)
+                far &= (arc >= 100.0) if ph == "transit" else (arc <= arc[-1] - 100.0)
+                mid[rows[far]] = True
+        assert mid.sum() > 50
+        nominal = float(np.hypot(b, r))
+        assert np.median(d[mid] / nominal) == pytest.approx(s, abs=0.03)
+        assert np.median(d[lead["phase"] == "survey"] / nominal) > 0.95
+        stats = next(u for u in rep["uavs"] if u["uav"] == f"follower-{i}")["shape_scale"]
+        assert stats["share_transit"] > 0.2 and stats["median"] > 0.95
+    assert not [w for w in rep["warnings"] if "of its shape" in w]
+
+
+def test_a_sortie_mission_six_km_from_its_site_plans_within_the_transit_budget(tmp_path, monkeypatch):
+    import fm2plan.flight.formation.multirotor as MR
+    import fm2plan.plan.sorties as P
+
+    y = make_mountain(
+        tmp_path, 12, launch_km=6.0, endurance_s=1800.0, pattern="pos", formats=("geojson", "csv")
+    )
+    with monkeypatch.context() as mp:  # the whole shape: every one-lane sortie over the battery
+        mp.setattr(P, "transit_scale", lambda off, sep: 1.0)
+        mp.setattr(MR, "compact_scales", lambda scale, why, hold, s_min: (scale, why))
+        r = runner.invoke(app, ["run", str(y), "--out", str(tmp_path / "whole"), "-q", "--workers", "1"])
+        assert r.exit_code == 1 and "flight.endurance_s" in r.output, r.output
+    out = tmp_path / "closed"
+    r = runner.invoke(app, ["run", str(y), "--out", str(out), "-q", "--workers", "1"])
+    assert r.exit_code == 0, r.output
+    assert check_run(y, out)["violations"] == []
+    flight = yaml.safe_load(y.read_text())["flight"]
+    budget = float(flight["endurance_s"]) * (1.0 - float(flight.get("reserve", 0.2)))
+    for name in ("leader", "follower-1", "follower-2"):
+        rows = _rows(out / f"{name}.csv")
+        for k in np.unique(rows["sortie"]):
+            at = rows["sortie"] == k
+            air = at & ~np.isin(rows["phase"], ("ground",))
+            t = rows["t_s"][air]
+            assert t[-1] - t[0] <= budget + 1e-6, (name, k, t[-1] - t[0])
+            if name != "leader":
+                continue
+            # transit + return within 1.5 x their ground length / max speed + 120 s
+            one = {key: v[at] for key, v in rows.items()}
+            keep = np.isin(one["phase"], ("transit", "return"))
+            same = keep[:-1] & keep[1:]
+            length = float(np.hypot(np.diff(one["x_m"]), np.diff(one["y_m"]))[same].sum())
+            assert length > 9000.0
+            assert _transit_s(one) <= 1.5 * length / float(flight["max_speed_mps"]) + 120.0
