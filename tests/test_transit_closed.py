@@ -211,3 +211,29 @@ def test_a_sortie_mission_six_km_from_its_site_plans_within_the_transit_budget(t
             length = float(np.hypot(np.diff(one["x_m"]), np.diff(one["y_m"]))[same].sum())
             assert length > 9000.0
             assert _transit_s(one) <= 1.5 * length / float(flight["max_speed_mps"]) + 120.0
+
+
+@pytest.mark.parametrize("seed,km", [(3, 6.0), (8, 6.0), (10, 5.0), (11, 6.0)])
+def test_the_fastest_leg_within_the_band_bends_as_the_formation_can_fly(tmp_path, seed, km, monkeypatch):
+    """The band's LP counts no acceleration: without its bend term it flew steps (flat, then a
+    near-vertical drop) that the formation flies 20-50 % slower than the LP counts. With it the
+    fastest and the lowest fast legs, timed as the formation flies them, are never slower, and
+    faster on some legs."""
+    import dataclasses
+
+    from fm2plan.flight.time_model import formation_seconds, lifted_xyz
+
+    path = make_mountain(tmp_path, seed, request="120", launch_km=km, endurance_s=1800.0, pattern="pos")
+    m, t, level, _ = _level(path, per_slot=True)
+    assert level.curve_m == pytest.approx(m.envelope.cruise_speed_mps**2 / m.envelope.max_accel_mps2)
+    steps = dataclasses.replace(level, curve_m=None)
+    p, _ = lifted_xyz(_bent_leg(t, m, path), t, m.flight.height_agl_m)
+    gain = []
+    for low in (False, True):
+        took = {}
+        for name, lv in (("bends", level), ("steps", steps)):
+            z = lv.band(p, t, low=low)
+            took[name] = formation_seconds(lv.formation_xyz(np.column_stack([p[:, :2], z]), t), m.envelope)
+        assert took["bends"] <= took["steps"] + 1.0, (low, took)
+        gain.append(took["steps"] / took["bends"])
+    assert max(gain) >= 1.01, gain  # 1.02-1.41 on these legs

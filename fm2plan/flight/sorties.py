@@ -272,9 +272,12 @@ def too_short(
     head = f"{budget_s / (1.0 - reserve):.0f} s is too short"
     if sortie is not None:
         head += f" for sortie {sortie}"
+    # a sortie over by less than a second reads over in as many decimals as it takes (not
+    # "1440 s airborne, over 1440 s")
+    digits = next((d for d in range(3) if round(planned, d) > round(budget_s, d)), 3)
     text = (
         f"{head}: take-off, transit, one lane, return and landing (zigzag vertices {lane[0]}-"
-        f"{lane[1]}) take {planned:.0f} s airborne, over {budget_s:.0f} s with the reserve"
+        f"{lane[1]}) take {planned:.{digits}f} s airborne, over {budget_s:.{digits}f} s with the reserve"
     )
     if who != lane and lanes is not None:
         a, b = lanes[who][:2]

@@ -170,6 +170,13 @@ LOW_WEIGHT = 1e-5
 #: metres: the bounds are those of the cells the UAV and its segments are over, exact, and the
 #: formation's hard checks hold every sample and segment whatever the profile.
 SLOT_MARGIN_M = 1.0
+#: The fastest leg's vertical bends (:meth:`TransitLevel.band` with ``curve_m``): a change of
+#: slope over a metre of leg beyond this share of ``1 / curve_m`` (the vertical acceleration
+#: at the cruise speed) costs CURVE_WEIGHT metres of flight per unit of slope. Without it the
+#: LP, blind to the acceleration, takes among equally fast legs one with near-vertical steps,
+#: which the formation flies 20-50 % slower than the LP counts.
+CURVE_SHARE = 0.5
+CURVE_WEIGHT = 20.0
 
 
 @dataclass(frozen=True)
@@ -213,6 +220,11 @@ class TransitLevel:
         the cruise speed): over each UAV's own slot along the leg instead (its heading the leg's
         direction from this far behind to this far ahead, as the formation's frame turns), a
         cell around it, each UAV at the shape's level (:meth:`slot_bounds`).
+    curve_m : float or None, metres
+        None: :meth:`band` counts no acceleration. A length (with ``per_slot_m``: the cruise
+        speed squared over ``max_accel_mps2``): :meth:`band` prices the leg's vertical bends
+        beyond ``CURVE_SHARE / curve_m`` per metre (``CURVE_WEIGHT``), so that of equally fast
+        legs it flies a smooth one, not steps the formation would fly slower.
     lift_m : float, metres
         ``height_agl_m - min_agl_m``: how far above its floors the lowest fast leg
         (:meth:`band` with ``low=True``) aims, so that it flies the survey's height where the
@@ -233,6 +245,7 @@ class TransitLevel:
     follower_floor_m: float = 0.0
     lift_m: float = 0.0
     per_slot_m: float | None = None
+    curve_m: float | None = None
 
     @classmethod
     def of(cls, mission, clearance, offsets, *, cell_m: float, per_slot: bool = False) -> TransitLevel:
@@ -263,6 +276,7 @@ class TransitLevel:
             ),
             lift_m=max(0.0, float(mission.flight.height_agl_m) - float(clearance.min_agl_m)),
             per_slot_m=float(mission.formation.cycle_s) * v if per_slot else None,
+            curve_m=v * v / float(env.max_accel_mps2) if per_slot else None,
         )
 
     def bounds(self, xy: np.ndarray, terrain) -> tuple[np.ndarray, np.ndarray]:
@@ -437,7 +451,9 @@ class TransitLevel:
         vertical travel ``sum |dz_i|`` added at a small weight so that among equally fast
         profiles the straightest is flown (a level where the band allows one); with ``low``, each
         metre above ``floor + lift_m`` costs LOW_WEIGHT per metre of leg, small enough that no
-        time is given for it. Under a ceiling
+        time is given for it. With ``curve_m`` each change of slope between two segments beyond
+        ``CURVE_SHARE`` times their mean length over ``curve_m`` costs CURVE_WEIGHT metres per
+        unit (the formation's vertical acceleration, which the LP does not count). Under a ceiling
         this is what the descent rate allows: where the ground falls faster than the descent
         slope the leg starts down early, inside the band, instead of hugging the ceiling.
         """
@@ -484,6 +500,20 @@ class TransitLevel:
             c.append(LOW_WEIGHT * around)
             bounds.append(np.column_stack([np.zeros(n), np.full(n, np.inf)]))
             b.append(np.maximum(floor + self.lift_m, lo))
+        if self.curve_m is not None and n >= 3:
+            # |slope change| <= CURVE_SHARE ds / curve_m + bend, each unit of bend at CURVE_WEIGHT
+            G = (diags(1.0 / np.maximum(ds, 1e-9)) @ D).tocsr()
+            G = (G[1:] - G[:-1]).tocsr()  # (m - 1, n)
+            width = len(rows[0])
+            rows = [r + [None] for r in rows]
+            rows += [
+                [G] + [None] * (width - 1) + [-identity(m - 1)],
+                [-G] + [None] * (width - 1) + [-identity(m - 1)],
+            ]
+            c.append(np.full(m - 1, CURVE_WEIGHT))
+            bounds.append(np.column_stack([np.zeros(m - 1), np.full(m - 1, np.inf)]))
+            bend = CURVE_SHARE * 0.5 * (ds[1:] + ds[:-1]) / self.curve_m
+            b += [bend, bend]
         A = bmat(rows, format="csr")
         c = np.concatenate(c)
         bounds = np.vstack(bounds)
