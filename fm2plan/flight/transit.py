@@ -312,15 +312,17 @@ class TransitLevel:
         each point of ``xy`` (n, 2) with every UAV at the shape's level (the leader at ``z``,
         follower ``i`` at ``z + up_i``), and the highest, metres.
 
-        Each UAV's floor is the highest surface over the cells around its position (the cell
-        it is in and its eight neighbours), plus its own clearance (``min_agl_m`` for the
-        leader, ``follower_floor_m`` for a follower, which is what it keeps over its ground),
-        the margin and the obstacles' tops; its top the lowest surface there plus the ceiling,
-        less the margin. A follower's position is its slot in the leader's frame, heading along
-        the leg from ``per_slot_m`` behind to ``per_slot_m`` ahead (the formation's headings,
-        :func:`fm2plan.flight.formation.geometry.headings`), or along the local direction
-        where that differs by more than a few degrees (both are taken: the frame turns
-        between them). The leader's floor and top are the maximum and the minimum over the UAVs.
+        Each UAV's floor is the highest surface (:class:`~fm2plan.flight.smooth.lift.FootprintMax`:
+        the DEM's own bilinear surface) over the cell it is in at this point and at the two
+        neighbouring points (its segments to them cross those cells), plus its own clearance
+        (``min_agl_m`` for the leader, ``follower_floor_m`` for a follower, which is what it
+        keeps over its ground), ``SLOT_MARGIN_M`` and the obstacles' tops; its top the lowest
+        surface there plus the ceiling, less the margin. A follower's position is its slot in
+        the leader's frame in two frames, both taken as the frame turns between them: heading
+        along the leg from ``per_slot_m`` behind to ``per_slot_m`` ahead (the formation's
+        headings, :func:`fm2plan.flight.formation.geometry.headings`), and along the leg's
+        local direction. The leader's floor and top are the maximum and the minimum over the
+        UAVs.
         """
         from scipy.ndimage import maximum_filter1d, minimum_filter1d
 
@@ -352,7 +354,6 @@ class TransitLevel:
                     pts.append((p, self.follower_floor_m, float(u)))
         allp = np.vstack([p for p, _, _ in pts])
         ii, jj = g.nearest_ij(allp[:, 0], allp[:, 1])
-        nx, ny = terrain.height.shape
         i0, i1 = int(ii.min()), int(ii.max()) + 1
         j0, j1 = int(jj.min()), int(jj.max()) + 1
         fm = FootprintMax(terrain)
