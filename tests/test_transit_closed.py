@@ -237,3 +237,42 @@ def test_the_fastest_leg_within_the_band_bends_as_the_formation_can_fly(tmp_path
         assert took["bends"] <= took["steps"] + 1.0, (low, took)
         gain.append(took["steps"] / took["bends"])
     assert max(gain) >= 1.01, gain  # 1.02-1.41 on these legs
+
+
+def test_the_lowest_fast_leg_aims_at_the_height_asked_over_each_uav(tmp_path, monkeypatch):
+    """The lowest of the fastest legs aims at the height asked over the highest ground under
+    each UAV. It used to aim at each UAV's floor plus ``height_agl_m - min_agl_m``, which for a
+    follower (kept at the formation's floor, above ``min_agl_m``) is that much higher. Now, on
+    four rugged legs, it is as fast, its followers fly no higher over their own ground, and
+    lower on some."""
+    from fm2plan.flight.time_model import formation_seconds, lifted_xyz
+    from fm2plan.flight.transit import TransitLevel
+
+    levels = TransitLevel.slot_levels
+
+    def old(self, xy, terrain):  # the aim of before: each UAV's floor plus the lift
+        floor, top, _ = levels(self, xy, terrain)
+        return floor, top, floor + self.lift_m
+
+    gains = []
+    for seed, km, request_ in ((4, 6.0, "120"), (12, 6.0, "120"), (5, 6.0, "150"), (9, 2.0, "120")):
+        path = make_mountain(
+            tmp_path / str(seed), seed, request=request_, launch_km=km, endurance_s=1800.0, pattern="pos"
+        )
+        m, t, level, _ = _level(path, per_slot=True)
+        surface = Surface(m.terrain, t.crs)
+        p, _ = lifted_xyz(_bent_leg(t, m, path), t, m.flight.height_agl_m)
+        runs = {}
+        for name in ("asked", "floor"):
+            with monkeypatch.context() as mp:
+                if name == "floor":
+                    mp.setattr(TransitLevel, "slot_levels", old)
+                z = level.band(p, t, low=True)
+            pos = level.formation_xyz(np.column_stack([p[:, :2], z]), t)
+            agl = [np.median(u[:, 2] - surface(u[:, 0], u[:, 1])) for u in pos[1:]]
+            runs[name] = (formation_seconds(pos, m.envelope), agl)
+        (t_new, agl_new), (t_old, agl_old) = runs["asked"], runs["floor"]
+        assert t_new <= t_old * 1.005 + 1.0, (seed, t_new, t_old)
+        assert all(a <= b + 1.0 for a, b in zip(agl_new, agl_old)), (seed, agl_new, agl_old)
+        gains.append(max(b - a for a, b in zip(agl_new, agl_old)))
+    assert max(gains) >= 3.0, gains  # 0-13 m on these legs

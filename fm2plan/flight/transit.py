@@ -308,9 +308,16 @@ class TransitLevel:
         return floor, lo[ii - i0, jj - j0] + self.ceiling_agl_m - self.margin_m
 
     def slot_bounds(self, xy: np.ndarray, terrain) -> tuple[np.ndarray, np.ndarray]:
+        """The floor and top of :meth:`slot_levels`."""
+        floor, top, _ = self.slot_levels(xy, terrain)
+        return floor, top
+
+    def slot_levels(self, xy: np.ndarray, terrain) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`bounds` over each UAV's own slot: the lowest altitude the leader may fly over
         each point of ``xy`` (n, 2) with every UAV at the shape's level (the leader at ``z``,
-        follower ``i`` at ``z + up_i``), and the highest, metres.
+        follower ``i`` at ``z + up_i``), the highest, and the altitude that puts every UAV at
+        least at the height asked (``min_agl_m + lift_m``) over the highest ground under it (the
+        lowest fast leg's aim, :meth:`band` with ``low``), metres.
 
         Each UAV's floor is the highest surface (:class:`~fm2plan.flight.smooth.lift.FootprintMax`:
         the DEM's own bilinear surface) over the cell it is in at this point and at the two
@@ -363,6 +370,7 @@ class TransitLevel:
         n = len(xy)
         floor = np.full(n, -np.inf)
         ceil = np.full(n, np.inf)
+        aim = np.full(n, -np.inf)
         at0 = 0
         for p, clear, u in pts:
             a, b = ii[at0 : at0 + len(p)] - i0, jj[at0 : at0 + len(p)] - j0
@@ -372,10 +380,13 @@ class TransitLevel:
                 f = np.maximum(f, tops[a, b] + SLOT_MARGIN_M - u)
             # the segments to the neighbouring points cross their cells too
             floor = np.maximum(floor, maximum_filter1d(f, size=3, mode="nearest"))
+            # the height asked over the highest ground under each UAV (the lowest fast leg's aim)
+            asked = hi[a, b] + self.min_agl_m + self.lift_m + SLOT_MARGIN_M - u
+            aim = np.maximum(aim, maximum_filter1d(asked, size=3, mode="nearest"))
             if lo is not None:
                 c = lo[a, b] + self.ceiling_agl_m - SLOT_MARGIN_M - u
                 ceil = np.minimum(ceil, minimum_filter1d(c, size=3, mode="nearest"))
-        return floor, ceil
+        return floor, ceil, aim
 
     def profile(self, xyz: np.ndarray, terrain, *, where: str = "transit") -> np.ndarray:
         """Altitudes of a level transit along the leg ``xyz`` (n, 3) (a terrain-following,
@@ -439,7 +450,8 @@ class TransitLevel:
         within the band between the floors and the ceiling of :meth:`bounds`, metres; its ends
         kept. Where the band is empty over the formation's reach the leg keeps its own altitude.
         ``low``: among the fastest legs, the lowest one, no lower than ``lift_m`` over the floors
-        (the survey's height over the highest ground within the reach) where it can keep that:
+        (the survey's height over the highest ground within the reach; with ``per_slot_m`` the
+        height asked over the highest ground under each UAV) where it can keep that:
         over rolling ground as fast as the level and flown at the height asked, not a level
         over the valleys at the height of the highest ridge.
 
@@ -466,7 +478,11 @@ class TransitLevel:
         if n < 3:
             return z.copy()
         ds = np.hypot(*np.diff(xyz[:, :2], axis=0).T)
-        floor, top = self.bounds(xyz[:, :2], terrain)
+        if self.per_slot_m is not None:
+            floor, top, aim = self.slot_levels(xyz[:, :2], terrain)
+        else:
+            floor, top = self.bounds(xyz[:, :2], terrain)
+            aim = floor + self.lift_m
         lo = np.minimum(floor, z)
         hi = np.maximum(top, z)
         lo[0] = hi[0] = z[0]
@@ -500,7 +516,7 @@ class TransitLevel:
             rows = [r + [None] for r in rows] + [[identity(n), None, None, None, -identity(n)]]
             c.append(LOW_WEIGHT * around)
             bounds.append(np.column_stack([np.zeros(n), np.full(n, np.inf)]))
-            b.append(np.maximum(floor + self.lift_m, lo))
+            b.append(np.maximum(np.maximum(aim, floor), lo))
         if self.curve_m is not None and n >= 3:
             # |slope change| <= CURVE_SHARE ds / curve_m + bend, each unit of bend at CURVE_WEIGHT
             G = (diags(1.0 / np.maximum(ds, 1e-9)) @ D).tocsr()
