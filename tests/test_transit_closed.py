@@ -136,7 +136,7 @@ def test_the_formation_flies_its_transits_closed_and_sooner(tmp_path, monkeypatc
     runs = {}
     for name in ("closed", "whole"):
         with monkeypatch.context() as mp:
-            if name == "whole":  # the whole shape on the transits, its bounds over the shape's reach
+            if name == "whole":  # the whole shape on the transits (each UAV's own band kept)
                 mp.setattr(P, "transit_scale", lambda off, sep: 1.0)
                 mp.setattr(MR, "compact_scales", lambda scale, why, hold, s_min: (scale, why))
             out = tmp_path / name
@@ -151,7 +151,8 @@ def test_the_formation_flies_its_transits_closed_and_sooner(tmp_path, monkeypatc
     s = transit_scale(off, mission.formation.min_separation_m)
     assert s < 0.5
     assert _transit_s(lead) < _transit_s(_rows(runs["whole"][0] / "leader.csv")) - 20.0
-    # the transit rows a fade (the followers' ramp to their own ground) away from the survey
+    # the transit rows a fade (the followers' ramp to their own ground: 12 m/s, a 1.5 m/s
+    # descent, tests/mountains.py) away from the survey
     ramp_m = 2.0 * m["flight"]["height_agl_m"] * 12.0 / 1.5
     for i, (b, r, _) in enumerate(off, start=1):
         f = _rows(out / f"follower-{i}.csv")
@@ -164,7 +165,7 @@ def test_the_formation_flies_its_transits_closed_and_sooner(tmp_path, monkeypatc
                     continue
                 xy = np.column_stack([lead["x_m"][rows], lead["y_m"][rows]])
                 arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
-                # away from the survey's end of the leg by the ramp, and from the site's by a cycle
+                # away from the survey's end of the leg by the ramp, and from the site's by 100 m
                 far = (arc <= arc[-1] - ramp_m) if ph == "transit" else (arc >= ramp_m)
                 far &= (arc >= 100.0) if ph == "transit" else (arc <= arc[-1] - 100.0)
                 mid[rows[far]] = True
