@@ -333,6 +333,7 @@ class TransitLevel:
         """
         from scipy.ndimage import maximum_filter1d, minimum_filter1d
 
+        from fm2plan.core.geometry import arc_length, points_at
         from fm2plan.flight.smooth.lift import FootprintMax
 
         xy = np.asarray(xy, float)
@@ -340,25 +341,12 @@ class TransitLevel:
         off = np.zeros((0, 3)) if self.offsets is None else np.asarray(self.offsets, float).reshape(-1, 3)
         pts = [(xy, self.min_agl_m, 0.0)]
         if len(off) and len(xy) >= 2:
-            s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
-            ahead = np.interp(np.minimum(s + self.per_slot_m, s[-1]), s, np.arange(len(s)))
-            behind = np.interp(np.maximum(s - self.per_slot_m, 0.0), s, np.arange(len(s)))
-
-            def at(f):
-                i = np.clip(np.floor(f).astype(int), 0, len(xy) - 2)
-                w = (f - i)[:, None]
-                return xy[i] * (1.0 - w) + xy[i + 1] * w
-
-            heads = []
-            for d in (at(ahead) - at(behind), np.gradient(xy, axis=0)):
+            s = arc_length(xy)
+            cycle = points_at(xy, s + self.per_slot_m, s) - points_at(xy, s - self.per_slot_m, s)
+            for d in (cycle, np.gradient(xy, axis=0)):
                 n = np.hypot(d[:, 0], d[:, 1])
-                ok = n > 1e-9
-                d = np.where(ok[:, None], d / np.maximum(n, 1e-12)[:, None], np.array([1.0, 0.0]))
-                heads.append(d)
-            for hx, hy in ((h[:, 0], h[:, 1]) for h in heads):
-                for b, r, u in off:
-                    p = np.column_stack([xy[:, 0] - b * hx + r * hy, xy[:, 1] - b * hy - r * hx])
-                    pts.append((p, self.follower_floor_m, float(u)))
+                head = np.where((n > 1e-9)[:, None], d / np.maximum(n, 1e-12)[:, None], np.array([1.0, 0.0]))
+                pts += [(_slot_xy(xy, head, b, r), self.follower_floor_m, float(u)) for b, r, u in off]
         allp = np.vstack([p for p, _, _ in pts])
         ii, jj = g.nearest_ij(allp[:, 0], allp[:, 1])
         i0, i1 = int(ii.min()), int(ii.max()) + 1
@@ -558,14 +546,21 @@ class TransitLevel:
         d = np.gradient(xyz[:, :2], axis=0)
         norm = np.hypot(d[:, 0], d[:, 1])
         d = d / np.maximum(norm, 1e-9)[:, None]
-        hx, hy = d[:, 0], d[:, 1]
         g = terrain.grid
         for i, (b, r, u) in enumerate(off, start=1):
-            x = np.clip(xyz[:, 0] - b * hx + r * hy, g.x0, g.x0 + (g.nx - 1) * g.cell)
-            y = np.clip(xyz[:, 1] - b * hy - r * hx, g.y0, g.y0 + (g.ny - 1) * g.cell)
+            q = _slot_xy(xyz[:, :2], d, b, r)
+            x = np.clip(q[:, 0], g.x0, g.x0 + (g.nx - 1) * g.cell)
+            y = np.clip(q[:, 1], g.y0, g.y0 + (g.ny - 1) * g.cell)
             ground = terrain.height_at(x, y)
             z = np.maximum(xyz[:, 2] + u, ground + self.follower_floor_m)
             if self.ceiling_agl_m is not None:
                 z = np.minimum(z, ground + self.ceiling_agl_m)
             out[i] = np.column_stack([x, y, z])
         return out
+
+
+def _slot_xy(xy: np.ndarray, head: np.ndarray, back: float, right: float) -> np.ndarray:
+    """Where a slot ``back`` behind and ``right`` of the leader's points ``xy`` (n, 2) is, its
+    frame heading along ``head`` (n, 2) unit vectors, metres (n, 2)."""
+    hx, hy = head[:, 0], head[:, 1]
+    return np.column_stack([xy[:, 0] - back * hx + right * hy, xy[:, 1] - back * hy - right * hx])
