@@ -16,7 +16,6 @@ the shape closed.
 
 from __future__ import annotations
 
-import csv
 import json
 from pathlib import Path
 
@@ -29,6 +28,7 @@ from fm2plan.cli import app
 from fm2plan.mission import load_mission
 from tests.flight_checks import Surface, check_run
 from tests.mountains import make_mountain
+from tests.sortie_checks import lift_touch, read_rows, sorties_of
 
 runner = CliRunner()
 
@@ -108,15 +108,6 @@ def test_each_uav_keeps_its_own_clearance_and_ceiling_within_the_slot_bounds(tmp
         assert width >= width0 + 10.0, (width, width0)
 
 
-def _rows(path: Path) -> dict:
-    with open(path, newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    out = {k: np.array([float(r[k]) for r in rows]) for k in ("t_s", "x_m", "y_m", "agl_m")}
-    out["phase"] = np.array([r["phase"] for r in rows])
-    out["sortie"] = np.array([int(r["sortie"]) for r in rows])
-    return out
-
-
 def _transit_s(lead: dict) -> float:
     """The time of the transit and return rows (to the next row of the same phase)."""
     keep = np.isin(lead["phase"], ("transit", "return"))
@@ -145,17 +136,17 @@ def test_the_formation_flies_its_transits_closed_and_sooner(tmp_path, monkeypatc
         assert check_run(y, out)["violations"] == [], name
         runs[name] = (out, json.loads((out / "report.json").read_text()))
     out, rep = runs["closed"]
-    lead = _rows(out / "leader.csv")
+    lead = read_rows(out / "leader.csv")
     mission = load_mission(y)
     off = np.asarray(mission.offsets, float).reshape(-1, 3)
     s = transit_scale(off, mission.formation.min_separation_m)
     assert s < 0.5
-    assert _transit_s(lead) < _transit_s(_rows(runs["whole"][0] / "leader.csv")) - 20.0
+    assert _transit_s(lead) < _transit_s(read_rows(runs["whole"][0] / "leader.csv")) - 20.0
     # the transit rows a fade (the followers' ramp to their own ground: 12 m/s, a 1.5 m/s
     # descent, tests/mountains.py) away from the survey
     ramp_m = 2.0 * m["flight"]["height_agl_m"] * 12.0 / 1.5
     for i, (b, r, _) in enumerate(off, start=1):
-        f = _rows(out / f"follower-{i}.csv")
+        f = read_rows(out / f"follower-{i}.csv")
         d = np.hypot(f["x_m"] - lead["x_m"], f["y_m"] - lead["y_m"])
         mid = np.zeros(len(d), bool)
         for k in np.unique(lead["sortie"]):
@@ -197,16 +188,15 @@ def test_a_sortie_mission_six_km_from_its_site_plans_within_the_transit_budget(t
     flight = yaml.safe_load(y.read_text())["flight"]
     budget = float(flight["endurance_s"]) * (1.0 - float(flight.get("reserve", 0.2)))
     for name in ("leader", "follower-1", "follower-2"):
-        rows = _rows(out / f"{name}.csv")
-        for k in np.unique(rows["sortie"]):
-            at = rows["sortie"] == k
-            air = at & ~np.isin(rows["phase"], ("ground",))
-            t = rows["t_s"][air]
-            assert t[-1] - t[0] <= budget + 1e-6, (name, k, t[-1] - t[0])
+        rows = read_rows(out / f"{name}.csv")
+        for k, idx in enumerate(sorties_of(rows), start=1):
+            lift, touch = lift_touch(rows, idx)  # the battery's count: lift-off to touchdown
+            air = rows["t_s"][touch] - rows["t_s"][lift]
+            assert air <= budget + 1e-6, (name, k, air)
             if name != "leader":
                 continue
             # transit + return within 1.5 x their ground length / max speed + 120 s
-            one = {key: v[at] for key, v in rows.items()}
+            one = {key: v[idx] for key, v in rows.items()}
             keep = np.isin(one["phase"], ("transit", "return"))
             same = keep[:-1] & keep[1:]
             length = float(np.hypot(np.diff(one["x_m"]), np.diff(one["y_m"]))[same].sum())
