@@ -383,3 +383,52 @@ def test_a_fixed_wing_site_where_no_run_fits_is_refused_saying_so(tmp_path):
     )
     assert "it needs a straight run of" in lines[0] and lines[0].endswith("(launch.at)"), lines[0]
     assert not out.exists() or not any(out.iterdir())
+
+
+def _cut_off_refusal(tmp_path, ceiling: float) -> str:
+    """The one line of a canyon pyramid mission 2 km from its site (seed 37: every zone on or
+    beyond cliffs from the site's piece under a 120 m ceiling) refused under ``ceiling``."""
+    mission = make_mountain(
+        tmp_path / f"m{ceiling:g}",
+        37,
+        kind="canyon",
+        shape="pyramid",
+        request="120",
+        launch_km=2.0,
+        endurance_s=1800.0,
+        pattern="pos",
+    )
+    data = yaml.safe_load(mission.read_text())
+    data["airspace"]["ceiling_agl_m"] = float(ceiling)
+    mission.write_text(yaml.safe_dump(data, sort_keys=False))
+    out = tmp_path / f"out{ceiling:g}"
+    r = runner.invoke(app, ["run", str(mission), "--out", str(out), "-q"])
+    assert r.exit_code == 1, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), r.stderr
+    assert not out.exists() or not any(out.iterdir())
+    return lines[0]
+
+
+def test_zones_all_cut_off_by_cliffs_are_refused_naming_the_place_and_the_ceiling_that_joins(tmp_path):
+    """Every zone beyond cliffs higher than the band from the site: the refusal gives their POA,
+    where the most probable part is, and the ceiling that would join it. Under that ceiling the
+    band joins it (the refusal is then the gaps' between the cliffs, naming launch.at), and a
+    little under it the same ceiling is stated again."""
+    line = _cut_off_refusal(tmp_path, 70.0)
+    found = re.search(
+        r"^error: no search zone can be reached within the band between flight\.min_agl_m \(30 m\) and the "
+        r"ceiling \(70 m\): (0\.\d+) of the probability lies on or beyond cliffs higher than the band; the "
+        r"most probable part is around \((-?\d+\.\d+), (-?\d+\.\d+)\) \(lon, lat\); a ceiling of (\d+) m "
+        r"\(a band of (\d+) m\) would join it, needed near \((-?\d+\.\d+), (-?\d+\.\d+)\) \(lon, lat\) "
+        r"\(airspace\.ceiling_agl_m\)$",
+        line,
+    )
+    assert found, line
+    poa, need, band = float(found.group(1)), float(found.group(4)), float(found.group(5))
+    assert 0.0 < poa <= 1.0 and need > 70.0 and band == need - 30.0
+    at_need = _cut_off_refusal(tmp_path, need)
+    assert "would join it" not in at_need, at_need
+    assert "gaps between cliffs narrower than" in at_need and at_need.endswith("(launch.at)"), at_need
+    under = _cut_off_refusal(tmp_path, need - 5.0)
+    assert f"a ceiling of {need:.0f} m" in under, under

@@ -372,6 +372,7 @@ def skeleton_stage(
     pos`` only over the cells where a probability raster holds some (``support`` of
     :func:`fm2plan.coverage.zones.skeleton`)."""
     from fm2plan.coverage.zones import skeleton
+    from fm2plan.plan.cliffs import cut_off, warn_beyond_cliffs
 
     if clearance is None:
         clearance = build_clearance(mission, inputs)
@@ -391,17 +392,38 @@ def skeleton_stage(
         weight = mixture_grid(mixture, inputs.grid)
         main = reached(band, weight, _start_cell(mission, inputs))
         cut = band.pieces != main  # the walls, the room kept from them, the pieces not searched
-    zones = skeleton(
-        mixture,
-        inputs.grid,
-        mass=a.mass,
-        density=a.density,
-        forbidden=clearance.no_fly_zones,
-        unreachable=cut,
-        support=support,
-    )
+    try:
+        zones = skeleton(
+            mixture,
+            inputs.grid,
+            mass=a.mass,
+            density=a.density,
+            forbidden=clearance.no_fly_zones,
+            unreachable=cut,
+            support=support,
+        )
+    except InputError as e:
+        if cut is None or e.where not in ("airspace.ceiling_agl_m", "area"):
+            raise
+        # nothing the cliffs leave to search (no zone, or only specks, on the searched piece):
+        # say where the zones are and the ceiling that would join them, when the zones without
+        # the cliffs' cut are searchable at all
+        try:
+            whole = skeleton(
+                mixture,
+                inputs.grid,
+                mass=a.mass,
+                density=a.density,
+                forbidden=clearance.no_fly_zones,
+                support=support,
+            )
+        except InputError:
+            raise e from None
+        raise cut_off(
+            mission, inputs, band, weight, whole, main, clearance.no_fly_zones, _start_cell(mission, inputs)
+        ) from None
     if cut is not None and zones.unreachable_poa > 0:
-        _warn_beyond_cliffs(mission, inputs, band, weight, zones, main)
+        warn_beyond_cliffs(mission, inputs, band, weight, zones, main)
     return zones
 
 
@@ -415,58 +437,6 @@ def _start_cell(mission: Mission, inputs: Inputs) -> tuple[int, int] | None:
         return None
     i, j = inputs.grid.nearest_ij(float(x[0]), float(y[0]))
     return int(i), int(j)
-
-
-def _warn_beyond_cliffs(mission: Mission, inputs: Inputs, band, weight: np.ndarray, zones, main: int) -> None:
-    """A warning on the zones' probability cut out by the cliffs: how much, how much of it on the
-    walls and within the room kept from them, and each piece no route reaches from the searched
-    one ``main`` (where, its POA, and the ceiling that would join it:
-    :func:`fm2plan.flight.band.ceiling_to_join`)."""
-    from fm2plan.flight.band import ceiling_to_join, join_tree
-
-    g = inputs.grid
-    mn = weight / weight.sum()
-    level_set = weight / g.cell_area >= zones.level
-    inside = np.where(band.pieces == main, mn, -1.0)
-    a_ij = tuple(int(v) for v in np.unravel_index(int(np.argmax(inside)), inside.shape))
-    tree = None
-    on_walls = float(mn[level_set & band.wall].sum())
-    near = float(mn[level_set & (band.pieces == 0) & ~band.wall].sum())
-    parts = []
-    for p in range(1, band.n_pieces + 1):
-        cells = level_set & (band.pieces == p)
-        poa = float(mn[cells].sum())
-        if p == main or poa < 1e-3:
-            continue
-        b_ij = np.unravel_index(int(np.argmax(np.where(cells, mn, -1.0))), mn.shape)
-        lon, lat = inputs.terrain.to_lonlat(*g.ij_to_xy(*b_ij))
-        tree = tree or join_tree(band, a_ij)
-        need, at = ceiling_to_join(band, a_ij, b_ij, tree=tree)
-        if not math.isfinite(need):
-            joins = "no ceiling joins it"
-        elif need > band.ceiling_agl_m:
-            xa, ya = g.ij_to_xy(*at)
-            joins = (
-                f"a ceiling of {need:.0f} m would join it (needed near ({float(xa):.0f}, {float(ya):.0f}) m)"
-            )
-        else:
-            joins = (
-                f"it joins the rest only through gaps between cliffs narrower than {2 * band.margin_m:.0f} m"
-            )
-        parts.append(f"{poa:.3f} around ({float(lon[0]):.5f}, {float(lat[0]):.5f}) (lon, lat): {joins}")
-    log.warning(
-        "zones: %.3f of the probability lies on or beyond cliffs higher than the band between "
-        "flight.min_agl_m (%g m) and airspace.ceiling_agl_m (%g m) over %g m cells, and is not "
-        "searchable: %.3f on them, %.3f within %.0f m of them%s",
-        zones.unreachable_poa,
-        band.min_agl_m,
-        band.ceiling_agl_m,
-        g.cell,
-        on_walls,
-        near,
-        band.margin_m,
-        "".join(f"; {p}" for p in parts) if parts else "",
-    )
 
 
 def turnaround_m(mission: Mission, inputs: Inputs) -> float:
