@@ -76,7 +76,7 @@ def cut_off(
         return InfeasibleError(
             head + where + f"; it joins {key} only through gaps between cliffs narrower than "
             f"{2 * band.margin_m:.0f} m (the room the lanes keep from them: the leader's tube, "
-            f"smoothing.tube_radius_m, and a cell); from beyond the gaps it can be searched",
+            "smoothing.tube_radius_m, and a cell)",
             key,
         )
     alon, alat = inputs.terrain.to_lonlat(*g.ij_to_xy(*at))
