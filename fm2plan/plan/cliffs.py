@@ -4,22 +4,18 @@ Under a ceiling the band's walls (:mod:`fm2plan.flight.band`) split the ground i
 zones on pieces no legal route joins to the searched one are not searchable
 (:func:`fm2plan.plan.team.skeleton_stage`). :func:`warn_beyond_cliffs` warns where they are, with
 their POA and the ceiling that would join each; :func:`cut_off` is the refusal when nothing is
-left to search.
+left to search. Both take the mission's ``inputs`` (:class:`fm2plan.plan.team.Inputs`).
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from fm2plan.errors import InfeasibleError
 from fm2plan.mission import Mission
-
-if TYPE_CHECKING:
-    from fm2plan.plan.team import Inputs
 
 log = logging.getLogger(__name__)
 
@@ -28,7 +24,7 @@ __all__ = ["cut_off", "warn_beyond_cliffs"]
 
 def cut_off(
     mission: Mission,
-    inputs: Inputs,
+    inputs,
     band,
     weight: np.ndarray,
     zones,
@@ -89,7 +85,7 @@ def cut_off(
     )
 
 
-def warn_beyond_cliffs(mission: Mission, inputs: Inputs, band, weight: np.ndarray, zones, main: int) -> None:
+def warn_beyond_cliffs(mission: Mission, inputs, band, weight: np.ndarray, zones, main: int) -> None:
     """A warning on the zones' probability cut out by the cliffs: how much, how much of it on the
     walls and within the room kept from them, and each piece no route reaches from the searched
     one ``main`` (where, its POA, and the ceiling that would join it:
