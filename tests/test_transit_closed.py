@@ -12,6 +12,9 @@ the shape closed.
   both.
 - A 30-minute sortie mission 6 km from its site over mountains plans (the whole shape could not:
   every one-lane sortie was over the battery), within the transit budget on the rows.
+- The closed shape's slots over a transit are smoothed upward only by what they rise over the
+  leader's profile (:func:`fm2plan.flight.formation.geometry.smoothed_up` with ``base``), so the
+  followers fly its climbs and descents, not a running maximum ahead of every rise.
 """
 
 from __future__ import annotations
@@ -267,3 +270,36 @@ def test_the_lowest_fast_leg_aims_at_the_height_asked_over_each_uav(tmp_path, mo
         assert all(a <= b + 1.0 for a, b in zip(agl_new, agl_old)), (seed, agl_new, agl_old)
         gains.append(max(b - a for a, b in zip(agl_new, agl_old)))
     assert max(gains) >= 3.0, gains  # 0-13 m on these legs
+
+
+def test_a_closed_shape_smooths_only_what_its_slots_rise_over_the_leaders_profile():
+    """A follower's slots on a transit: the leader's climb (its profile, ``base``) and a 30 m rise
+    of the follower's own floor over it. Only that rise is smoothed: away from it (farther than
+    the window) the follower flies the leader's climb exactly, where the running maximum of
+    the heights themselves lifts it ahead of the climb; it is never lower than its slots, and
+    the rise it smooths bends no more than a box filter of the window's size allows."""
+    import math
+    from types import SimpleNamespace
+
+    from fm2plan.flight.formation.geometry import smoothed_up
+
+    cfg = SimpleNamespace(
+        env=SimpleNamespace(cruise_speed_mps=20.0, max_accel_mps2=2.0), h=5.0, ceiling=math.inf
+    )
+    s = np.arange(0.0, 4000.0, cfg.h)
+    base = 800.0 + 0.3 * np.clip(s - 1000.0, 0.0, 1000.0)  # the leader's climb, 30 %
+    excess = np.where(np.abs(s - 3000.0) < 100.0, 30.0, 0.0)  # the follower's floor over it
+    xyz = np.column_stack([s, np.zeros_like(s), base + excess])
+    weight = np.ones_like(s)
+    out = smoothed_up(xyz, weight, None, cfg, base=base)
+    w = round(cfg.env.cruise_speed_mps**2 / cfg.env.max_accel_mps2 / cfg.h)
+    size = 2 * w + 1
+    assert np.all(out >= xyz[:, 2] - 1e-9)
+    far = np.abs(s - 3000.0) > 100.0 + 2 * size * cfg.h
+    np.testing.assert_allclose(out[far], base[far], atol=1e-9)
+    bend = np.abs(np.diff(out - base, 2))
+    assert bend.max() <= 1.01 * 30.0 / size, (bend.max(), 30.0 / size)
+    # the heights' own running maximum (no base) lifts the follower ahead of the climb
+    plain = smoothed_up(xyz, weight, None, cfg)
+    climb = (s > 1000.0 - w * cfg.h) & (s < 1000.0)
+    assert np.all(plain[climb] > base[climb] + 1.0)

@@ -186,19 +186,29 @@ def slot_positions(
         if hold is not None:
             held = np.maximum(held, hold)
         su = u if cfg.keep_up else s * u
-        out[i, :, 2] = slot_z(x, y, lead[:, 2] + su, lead_agl + su, terrain, cfg, hold=held)
+        rigid = lead[:, 2] + su
+        out[i, :, 2] = slot_z(x, y, rigid, lead_agl + su, terrain, cfg, hold=held)
         if hold is not None:
-            out[i, :, 2] = smoothed_up(out[i], hold, terrain, cfg)
+            # a closed shape (cfg.compact) smooths only what its slots rise over the shape's
+            # level, the leader's profile (gentle already) kept; otherwise the slots' heights
+            base = rigid if cfg.compact else None
+            out[i, :, 2] = smoothed_up(out[i], hold, terrain, cfg, base=base)
     return out
 
 
-def smoothed_up(xyz: np.ndarray, weight: np.ndarray, terrain, cfg) -> np.ndarray:
+def smoothed_up(xyz: np.ndarray, weight: np.ndarray, terrain, cfg, *, base=None) -> np.ndarray:
     """Heights of the samples ``xyz`` (K, 3) smoothed upward where ``weight`` (K,) is 1 (a
     transit): a running maximum then a moving average over ``±w`` samples (``w = cruise² /
     max_accel``, as a fixed-wing's profile, :func:`fm2plan.flight.formation.fixed_wing.limit_slope`),
     so that the vertical speed changes gently enough for the acceleration limit at the cruise
     speed; never lower than before. Under a ceiling the heights are kept (smoothed upward they
-    would meet it, and the ceiling's clip makes new bends)."""
+    would meet it, and the ceiling's clip makes new bends).
+
+    ``base`` (K,), optional: a profile gentle already (a follower's shape level, the leader's
+    smoothed heights and its offset): only the heights' excess over it is smoothed, so that a
+    follower flies the leader's climbs and descents where its own ground allows, instead of
+    the running maximum's ``w`` ahead of every rise (on the sorties demo's transits 40–100 m
+    higher than the leader on the mountain's flanks)."""
     from scipy.ndimage import maximum_filter1d, uniform_filter1d
 
     z = xyz[:, 2]
@@ -207,8 +217,9 @@ def smoothed_up(xyz: np.ndarray, weight: np.ndarray, terrain, cfg) -> np.ndarray
     env = cfg.env
     win = max(1, int(round(env.cruise_speed_mps**2 / env.max_accel_mps2 / cfg.h)))
     size = 2 * win + 1
-    up = uniform_filter1d(maximum_filter1d(z, size=size, mode="nearest"), size=size, mode="nearest")
-    out = z + np.asarray(weight, float) * (up - z)
+    e = z if base is None else z - np.asarray(base, float)
+    up = uniform_filter1d(maximum_filter1d(e, size=size, mode="nearest"), size=size, mode="nearest")
+    out = z + np.asarray(weight, float) * (up - e)
     return out
 
 
