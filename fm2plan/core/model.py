@@ -36,7 +36,7 @@ LOW_PHASES = (TAKEOFF, LANDING, GROUND)
 #: the planning grid, ``turns`` a fixed-wing's offsets in turns, ``off_slot`` a follower away from
 #: its slot (repairs of the separation and the height), ``transit`` a multirotor's shape closed
 #: on purpose for a sortie's transit (``coverage.pattern: pos``: nothing to change, and not
-#: counted as the shape flown, :func:`fm2plan.io.report.shape_summary`).
+#: counted as the shape flown, :func:`fm2plan.io.shape_stats.shape_summary`).
 SHAPE_REASONS = ("none", "terrain", "no_fly", "saturation", "grid_edge", "turns", "off_slot", "transit")
 #: The mission key that changes each reason (:data:`SHAPE_REASONS`, ``none`` and ``transit``
 #: have none).
