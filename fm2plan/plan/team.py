@@ -392,16 +392,20 @@ def skeleton_stage(
         weight = mixture_grid(mixture, inputs.grid)
         main = reached(band, weight, _start_cell(mission, inputs))
         cut = band.pieces != main  # the walls, the room kept from them, the pieces not searched
-    try:
-        zones = skeleton(
+
+    def zones_of(unreachable):
+        return skeleton(
             mixture,
             inputs.grid,
             mass=a.mass,
             density=a.density,
             forbidden=clearance.no_fly_zones,
-            unreachable=cut,
+            unreachable=unreachable,
             support=support,
         )
+
+    try:
+        zones = zones_of(cut)
     except InputError as e:
         if cut is None or e.where not in ("airspace.ceiling_agl_m", "area"):
             raise
@@ -409,14 +413,7 @@ def skeleton_stage(
         # say where the zones are and the ceiling that would join them, when the zones without
         # the cliffs' cut are searchable at all
         try:
-            whole = skeleton(
-                mixture,
-                inputs.grid,
-                mass=a.mass,
-                density=a.density,
-                forbidden=clearance.no_fly_zones,
-                support=support,
-            )
+            whole = zones_of(None)
         except InputError:
             raise e from None
         raise cut_off(
