@@ -147,6 +147,32 @@ def test_ceiling_to_join_is_the_least_that_joins(seed):
     assert 0 <= at[0] < h.shape[0] and 0 <= at[1] < h.shape[1]
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_ceiling_that_reaches_is_the_least_whose_piece_holds_the_zone(seed):
+    """Against the search written here: the least whole ceiling under which four cells of a zone
+    on the plateau are joined to the site on the plain, one ceiling less not."""
+    from fm2plan.plan.cliffs import ceiling_that_reaches
+
+    rng = np.random.default_rng(seed)
+    h = _cliff(nx=14, ny=10, rise=rng.uniform(120.0, 300.0), seed=seed)
+    h += rng.uniform(0.0, 40.0) * ndimage.gaussian_filter(rng.normal(size=h.shape), 2.0)
+    t = _terrain(h)
+    lo, hi = _footprint_bounds(h)
+    zone = np.zeros(h.shape, bool)
+    zone[10:13, 3:6] = True
+    site = (1, 2)
+
+    def band_at(c):
+        return band_of(t, min_agl_m=30.0, ceiling_agl_m=c, cell_z_m=CZ)
+
+    def reaches(c) -> bool:
+        return sum(_joined_bfs(lo, hi, 30.0, c, site, tuple(z)) for z in np.argwhere(zone)) >= 4
+
+    works = ceiling_that_reaches(band_at(60.0), band_at, zone.astype(float), zone, site)
+    assert works is not None and works > 60.0
+    assert reaches(works) and not reaches(works - 1.0)
+
+
 CASES = [
     ("canyon", "multirotor", "triangle", "120", 4),
     ("canyon", "multirotor", "triangle", "120-paper", 4),
@@ -385,9 +411,10 @@ def test_a_fixed_wing_site_where_no_run_fits_is_refused_saying_so(tmp_path):
     assert not out.exists() or not any(out.iterdir())
 
 
-def _cut_off_refusal(tmp_path, ceiling: float) -> str:
-    """The one line of a canyon pyramid mission 2 km from its site (seed 37: every zone on or
-    beyond cliffs from the site's piece under a 120 m ceiling) refused under ``ceiling``."""
+def _canyon_run(tmp_path, ceiling: float):
+    """A canyon pyramid mission 2 km from its site (seed 37: under a 120 m ceiling every zone lies
+    on or beyond cliffs from the site's piece) run under ``ceiling``: the CLI's result and the
+    output folder."""
     mission = make_mountain(
         tmp_path / f"m{ceiling:g}",
         37,
@@ -402,7 +429,10 @@ def _cut_off_refusal(tmp_path, ceiling: float) -> str:
     data["airspace"]["ceiling_agl_m"] = float(ceiling)
     mission.write_text(yaml.safe_dump(data, sort_keys=False))
     out = tmp_path / f"out{ceiling:g}"
-    r = runner.invoke(app, ["run", str(mission), "--out", str(out), "-q"])
+    return runner.invoke(app, ["run", str(mission), "--out", str(out), "-q"]), out
+
+
+def _one_line(r, out) -> str:
     assert r.exit_code == 1, r.output
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: "), r.stderr
@@ -410,25 +440,35 @@ def _cut_off_refusal(tmp_path, ceiling: float) -> str:
     return lines[0]
 
 
-def test_zones_all_cut_off_by_cliffs_are_refused_naming_the_place_and_the_ceiling_that_joins(tmp_path):
+CUT_OFF = re.compile(
+    r"^error: no search zone can be reached within the band between flight\.min_agl_m \(30 m\) and the "
+    r"ceiling \((\d+) m\): (0\.\d+) of the probability lies on or beyond cliffs higher than the band; the "
+    r"most probable part is around \((-?\d+\.\d+), (-?\d+\.\d+)\) \(lon, lat\); (.*); a ceiling of "
+    r"(\d+) m \(a band of (\d+) m\) reaches it \(airspace\.ceiling_agl_m\)$"
+)
+
+
+def test_zones_all_cut_off_by_cliffs_are_refused_naming_the_place_and_the_ceiling_that_works(tmp_path):
     """Every zone beyond cliffs higher than the band from the site: the refusal gives their POA,
-    where the most probable part is, and the ceiling that would join it. Under that ceiling the
-    band joins it (the refusal is then the gaps' between the cliffs, naming launch.at), and a
-    little under it the same ceiling is stated again."""
-    line = _cut_off_refusal(tmp_path, 70.0)
-    found = re.search(
-        r"^error: no search zone can be reached within the band between flight\.min_agl_m \(30 m\) and the "
-        r"ceiling \(70 m\): (0\.\d+) of the probability lies on or beyond cliffs higher than the band; the "
-        r"most probable part is around \((-?\d+\.\d+), (-?\d+\.\d+)\) \(lon, lat\); a ceiling of (\d+) m "
-        r"\(a band of (\d+) m\) would join it, needed near \((-?\d+\.\d+), (-?\d+\.\d+)\) \(lon, lat\) "
-        r"\(airspace\.ceiling_agl_m\)$",
-        line,
-    )
+    where the most probable part is, where the route needs more ceiling, and the ceiling that
+    works. Under that ceiling the zones are reached (the run goes on: here it is refused later,
+    for the battery, naming flight.endurance_s); 5 m under it, the same ceiling is stated."""
+    line = _one_line(*_canyon_run(tmp_path, 70.0))
+    found = CUT_OFF.match(line)
     assert found, line
-    poa, need, band = float(found.group(1)), float(found.group(4)), float(found.group(5))
-    assert 0.0 < poa <= 1.0 and need > 70.0 and band == need - 30.0
-    at_need = _cut_off_refusal(tmp_path, need)
-    assert "would join it" not in at_need, at_need
-    assert "gaps between cliffs narrower than" in at_need and at_need.endswith("(launch.at)"), at_need
-    under = _cut_off_refusal(tmp_path, need - 5.0)
-    assert f"a ceiling of {need:.0f} m" in under, under
+    poa, why = float(found.group(2)), found.group(5)
+    works, band = float(found.group(6)), float(found.group(7))
+    assert 0.0 < poa <= 1.0 and band == works - 30.0
+    joins = re.fullmatch(
+        r"the band joins it from a ceiling of (\d+) m, needed near \(-?\d+\.\d+, -?\d+\.\d+\) \(lon, lat\)",
+        why,
+    )
+    assert joins, why
+    assert 70.0 < float(joins.group(1)) <= works
+    r, out = _canyon_run(tmp_path, works)
+    assert r.exit_code == 0 or "no search zone can be reached" not in r.output, r.output
+    under = _one_line(*_canyon_run(tmp_path, works - 5.0))
+    again = CUT_OFF.match(under)
+    assert again and float(again.group(6)) == works, under
+    if float(joins.group(1)) <= works - 5.0:  # the band joins it there, through gaps too narrow
+        assert again.group(5).startswith("it joins launch.at only through gaps between cliffs narrower than")

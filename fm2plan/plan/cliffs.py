@@ -19,7 +19,7 @@ from fm2plan.mission import Mission
 
 log = logging.getLogger(__name__)
 
-__all__ = ["cut_off", "warn_beyond_cliffs"]
+__all__ = ["ceiling_that_reaches", "cut_off", "warn_beyond_cliffs"]
 
 
 def cut_off(
@@ -31,58 +31,91 @@ def cut_off(
     main: int,
     forbidden,
     start_ij: tuple[int, int] | None,
+    band_at,
 ) -> InfeasibleError:
     """The refusal of a mission whose zones (``zones``, drawn without the cliffs' cut) all lie on
     or beyond cliffs higher than the band from the searched piece ``main``: their probability,
-    the most probable cell beyond them, and the ceiling under which a legal route joins it to
-    the launch site (the searched piece without one) and where along that route it is needed
-    (:func:`fm2plan.flight.band.ceiling_to_join`), or, where the band joins them under the
-    ceiling already, the gaps narrower than the room kept from the walls. ``forbidden``: the
-    no-fly zones' cells, or None; ``start_ij``: the launch site's cell, or None."""
+    the most probable cell beyond them, where a legal route to it needs more ceiling
+    (:func:`fm2plan.flight.band.ceiling_to_join`; or the gaps narrower than the room kept from
+    the walls, where the band joins it under the ceiling already), and the ceiling that would
+    work (:func:`ceiling_that_reaches`). ``forbidden``: the no-fly zones' cells, or None;
+    ``start_ij``: the launch site's cell, or None; ``band_at``: the mission's band under another
+    ceiling (ceiling -> :class:`fm2plan.flight.band.Band`)."""
     from fm2plan.flight.band import ceiling_to_join
 
     g = inputs.grid
     mn = weight / weight.sum()
-    beyond = (weight / g.cell_area >= zones.level) & (band.pieces != main)
+    level_set = weight / g.cell_area >= zones.level
     if forbidden is not None:
-        beyond &= ~np.asarray(forbidden, bool)
+        level_set &= ~np.asarray(forbidden, bool)
+    beyond = level_set & (band.pieces != main)
     poa = float(mn[beyond].sum())
 
     def most(where) -> tuple[int, int]:  # the most probable cell of ``where``
         k = np.unravel_index(int(np.argmax(np.where(where, mn, -1.0))), mn.shape)
         return int(k[0]), int(k[1])
 
+    def lonlat(ij) -> str:
+        lon, lat = inputs.terrain.to_lonlat(*g.ij_to_xy(*ij))
+        return f"({float(lon[0]):.5f}, {float(lat[0]):.5f}) (lon, lat)"
+
     a_ij = start_ij
     if a_ij is None or band.pieces[a_ij] != main:
         a_ij = most(band.pieces == main)
     b_ij = most(beyond)
-    lon, lat = inputs.terrain.to_lonlat(*g.ij_to_xy(*b_ij))
     need, at = ceiling_to_join(band, a_ij, b_ij)
-    head = (
+    text = (
         f"no search zone can be reached within the band between flight.min_agl_m ({band.min_agl_m:g} m) "
         f"and the ceiling ({band.ceiling_agl_m:g} m): {poa:.3f} of the probability lies on or beyond "
-        f"cliffs higher than the band"
+        f"cliffs higher than the band; the most probable part is around {lonlat(b_ij)}"
     )
-    where = f"; the most probable part is around ({float(lon[0]):.5f}, {float(lat[0]):.5f}) (lon, lat)"
     if not math.isfinite(need):
-        return InfeasibleError(head + where + ", and no ceiling joins it", "airspace.ceiling_agl_m")
+        return InfeasibleError(text + ", and no ceiling joins it", "airspace.ceiling_agl_m")
+    key = "launch.at" if mission.launch is not None else "coverage.start"
     if need <= band.ceiling_agl_m:
-        # the band joins them, through gaps narrower than the room the lanes keep from the walls
-        key = "launch.at" if mission.launch is not None else "coverage.start"
-        return InfeasibleError(
-            head + where + f"; it joins {key} only through gaps between cliffs narrower than "
-            f"{2 * band.margin_m:.0f} m (the room the lanes keep from them: the leader's tube, "
-            "smoothing.tube_radius_m, and a cell)",
-            key,
+        text += (
+            f"; it joins {key} only through gaps between cliffs narrower than {2 * band.margin_m:.0f} m "
+            "(the room the lanes keep from them: the leader's tube, smoothing.tube_radius_m, and a cell)"
         )
-    alon, alat = inputs.terrain.to_lonlat(*g.ij_to_xy(*at))
+    else:
+        text += f"; the band joins it from a ceiling of {need:.0f} m, needed near {lonlat(at)}"
+    works = ceiling_that_reaches(band, band_at, weight, level_set, start_ij)
+    if works is None:
+        return InfeasibleError(text, key if need <= band.ceiling_agl_m else "airspace.ceiling_agl_m")
     return InfeasibleError(
-        head
-        + where
-        + f"; a ceiling of {need:.0f} m (a band of {need - band.min_agl_m:.0f} m) would join it, needed near "
-        f"({float(alon[0]):.5f}, {float(alat[0]):.5f}) (lon, lat)",
+        text + f"; a ceiling of {works:.0f} m (a band of {works - band.min_agl_m:.0f} m) reaches it",
         "airspace.ceiling_agl_m",
     )
+
+
+def ceiling_that_reaches(band, band_at, weight: np.ndarray, level_set: np.ndarray, start_ij) -> float | None:
+    """The least whole ceiling, metres, under which the piece searched from ``start_ij``
+    (:func:`fm2plan.flight.band.reached`, with the room kept from the walls) holds at least
+    :data:`fm2plan.coverage.zones.MIN_ZONE_CELLS` cells of ``level_set``: a bisection over
+    ``band_at`` (the band under a ceiling; its walls only shrink as the ceiling rises), between
+    ``band``'s ceiling and one over the whole relief (where no cell is a wall). None when even
+    that one does not reach them."""
+    from fm2plan.coverage.zones import MIN_ZONE_CELLS
+    from fm2plan.flight.band import reached
+
+    def reaches(c: float) -> bool:
+        b = band_at(c)
+        return int((level_set & (b.pieces == reached(b, weight, start_ij))).sum()) >= MIN_ZONE_CELLS
+
+    lo = int(math.floor(band.ceiling_agl_m))
+    relief = float(np.nanmax(band.floor) - np.nanmin(band.low))
+    if not math.isfinite(relief):
+        return None
+    hi = max(lo + 1, int(math.ceil(relief + band.cell_z_m)) + 1)
+    if not reaches(float(hi)):
+        return None
+    while hi - lo > 1:  # reaches(hi), not reaches(lo)
+        mid = (lo + hi) // 2
+        if reaches(float(mid)):
+            hi = mid
+        else:
+            lo = mid
+    return float(hi)
 
 
 def warn_beyond_cliffs(mission: Mission, inputs, band, weight: np.ndarray, zones, main: int) -> None:

@@ -416,8 +416,21 @@ def skeleton_stage(
             whole = zones_of(None)
         except InputError:
             raise e from None
+        from fm2plan.flight.band import band_of
+
+        def band_at(ceiling: float):  # the mission's band under another ceiling
+            return band_of(
+                inputs.terrain,
+                min_agl_m=mission.flight.min_agl_m,
+                ceiling_agl_m=ceiling,
+                cell_z_m=mission.terrain.cell_z_m,
+                obstacle_top=clearance.obstacle_top,
+                margin_m=band.margin_m,
+            )
+
+        start = _start_cell(mission, inputs)
         raise cut_off(
-            mission, inputs, band, weight, whole, main, clearance.no_fly_zones, _start_cell(mission, inputs)
+            mission, inputs, band, weight, whole, main, clearance.no_fly_zones, start, band_at
         ) from None
     if cut is not None and zones.unreachable_poa > 0:
         warn_beyond_cliffs(mission, inputs, band, weight, zones, main)
