@@ -418,7 +418,9 @@ def skeleton_stage(
             raise e from None
         from fm2plan.flight.band import band_of
 
-        def band_at(ceiling: float):  # the mission's band under another ceiling
+        def band_at(ceiling: float):
+            # the mission's band under another ceiling (without the places a stage cut out
+            # under this one: a higher ceiling may fly them)
             return band_of(
                 inputs.terrain,
                 min_agl_m=mission.flight.min_agl_m,
