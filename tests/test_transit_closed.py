@@ -303,3 +303,56 @@ def test_a_closed_shape_smooths_only_what_its_slots_rise_over_the_leaders_profil
     plain = smoothed_up(xyz, weight, None, cfg)
     climb = (s > 1000.0 - w * cfg.h) & (s < 1000.0)
     assert np.all(plain[climb] > base[climb] + 1.0)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_lowest_gentle_profile_is_over_the_heights_gentle_and_lowest(seed):
+    """A transit's heights over rough ground (random climbs and descents of up to 40 % and
+    steps): the profile is never under them, and its knots are gentle (every second difference
+    within the bend allowed) and the lowest such: every knot is held up by a sample its line
+    rests on or by a second difference at its bound (no knot can come down alone), which the
+    program's optimum must satisfy. The running maximum it replaces lifts
+    the heights more."""
+    from types import SimpleNamespace
+
+    from fm2plan.flight.formation.geometry import KNOT_M, gentle_knots, lowest_gentle, smoothed_up
+
+    rng = np.random.default_rng(seed)
+    h = 2.5
+    s = np.arange(0.0, 6000.0, h)
+    slope = np.repeat(rng.uniform(-0.4, 0.4, 30), int(np.ceil(len(s) / 30)))[: len(s)]
+    z = 1000.0 + np.cumsum(slope) * h + np.where(rng.random(len(s)) < 0.002, 40.0, 0.0)
+    on = (s > 300.0) & (s < 5700.0)
+    bend = 0.5 * 2.0 / 20.0**2
+    out = lowest_gentle(z, on, h, bend)
+    assert np.all(out >= z - 1e-9)
+    np.testing.assert_array_equal(out[~on], z[~on])
+    seg = z[on]
+    u, y = gentle_knots(seg, h, bend)
+    n, m = len(seg), len(u)
+    H = (n - 1) * h / (m - 1)
+    assert H <= KNOT_M + 1e-9 and np.allclose(np.diff(u), (n - 1) / (m - 1))
+    np.testing.assert_allclose(out[on], np.maximum(seg, np.interp(np.arange(n), u, y)))
+    bound = bend * H * H
+    d2 = np.diff(y, 2)
+    assert np.all(np.abs(d2) <= bound + 1e-6)
+    # the line between two knots is over every sample between them
+    line = np.interp(np.arange(n), u, y)
+    assert np.all(line >= seg - 1e-6)
+    touch = line <= seg + 1e-5  # the samples the line rests on
+    for j in range(1, m - 1):
+        # lowering knot j alone lowers the line on the samples between its neighbours, raises the
+        # second difference centred on it and lowers its neighbours': one of them must be at a
+        # bound (a sample it rests on, or a second difference at its limit)
+        near = (np.arange(n) > u[j - 1]) & (np.arange(n) < u[j + 1])
+        held = (
+            bool(touch[near].any())
+            or d2[j - 1] >= bound - 1e-6
+            or (j >= 2 and d2[j - 2] <= -bound + 1e-6)
+            or (j <= m - 3 and d2[j] <= -bound + 1e-6)
+        )
+        assert held, (j, y[j])
+    cfg = SimpleNamespace(env=SimpleNamespace(cruise_speed_mps=20.0, max_accel_mps2=2.0), h=h, ceiling=np.inf)
+    xyz = np.column_stack([s, np.zeros_like(s), z])
+    plain = smoothed_up(xyz, on.astype(float), None, cfg)
+    assert np.mean((out - z)[on]) < 0.5 * np.mean((plain - z)[on])

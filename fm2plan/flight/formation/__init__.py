@@ -306,7 +306,8 @@ def formation(
         seg = fast[np.clip(at, 0, len(fast) - 1)]
         cap = np.where(seg[:-1] & seg[1:], cfg.env.cruise_speed_mps, cap)
         hold = _hold(seg, cfg)
-        lead[:, 2] = smoothed_up(lead, hold, terrain, cfg)  # the transits, gentle in z
+        # the transits, gentle in z (a closed shape's leader: the lowest gentle profile)
+        lead[:, 2] = smoothed_up(lead, hold, terrain, cfg, lowest=cfg.compact)
     m = off.shape[0]
     if m == 0:
         pos = lead[None]

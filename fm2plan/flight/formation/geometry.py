@@ -18,12 +18,17 @@ from fm2plan.flight.formation.config import S_STEP, SEP_MARGIN, W_GOAL
 from fm2plan.flight.formation.safety import sample_bounds
 
 __all__ = [
+    "KNOT_M",
+    "VERTICAL_ACCEL_SHARE",
     "clip_to_grid",
     "frame_offsets",
+    "gentle_knots",
     "headings",
+    "lowest_gentle",
     "shape_scales",
     "slot_positions",
     "slot_z",
+    "smoothed_up",
     "subgoal_scales",
 ]
 
@@ -196,7 +201,9 @@ def slot_positions(
     return out
 
 
-def smoothed_up(xyz: np.ndarray, weight: np.ndarray, terrain, cfg, *, base=None) -> np.ndarray:
+def smoothed_up(
+    xyz: np.ndarray, weight: np.ndarray, terrain, cfg, *, base=None, lowest: bool = False
+) -> np.ndarray:
     """Heights of the samples ``xyz`` (K, 3) smoothed upward where ``weight`` (K,) is 1 (a
     transit): a running maximum then a moving average over ``±w`` samples (``w = cruise² /
     max_accel``, as a fixed-wing's profile, :func:`fm2plan.flight.formation.fixed_wing.limit_slope`),
@@ -208,7 +215,13 @@ def smoothed_up(xyz: np.ndarray, weight: np.ndarray, terrain, cfg, *, base=None)
     smoothed heights and its offset): only the heights' excess over it is smoothed, so that a
     follower flies the leader's climbs and descents where its own ground allows, instead of
     the running maximum's ``w`` ahead of every rise (on the sorties demo's transits 40–100 m
-    higher than the leader on the mountain's flanks)."""
+    higher than the leader on the mountain's flanks).
+
+    ``lowest``: instead of the running maximum, the lowest profile over the heights whose
+    vertical acceleration at the cruise speed stays within :data:`VERTICAL_ACCEL_SHARE` of
+    ``max_accel_mps2`` (:func:`lowest_gentle`): the running maximum lifts every climb and
+    descent by its slope times ``w`` (the sorties demo's leader by 36–63 m, median, over its
+    transits)."""
     from scipy.ndimage import maximum_filter1d, uniform_filter1d
 
     z = xyz[:, 2]
@@ -217,10 +230,74 @@ def smoothed_up(xyz: np.ndarray, weight: np.ndarray, terrain, cfg, *, base=None)
     env = cfg.env
     win = max(1, int(round(env.cruise_speed_mps**2 / env.max_accel_mps2 / cfg.h)))
     size = 2 * win + 1
+    weight = np.asarray(weight, float)
+    if lowest and base is None:
+        bend = VERTICAL_ACCEL_SHARE * env.max_accel_mps2 / env.cruise_speed_mps**2
+        return z + weight * (lowest_gentle(z, weight > 0, cfg.h, bend) - z)
     e = z if base is None else z - np.asarray(base, float)
     up = uniform_filter1d(maximum_filter1d(e, size=size, mode="nearest"), size=size, mode="nearest")
-    out = z + np.asarray(weight, float) * (up - e)
+    out = z + weight * (up - e)
     return out
+
+
+#: The share of ``max_accel_mps2`` a transit's profile may take vertically at the cruise speed
+#: (:func:`smoothed_up` with ``lowest``); on the sorties demo 0.3 to 0.8 give the same times
+#: within 3 s and the same heights within 1 m.
+VERTICAL_ACCEL_SHARE = 0.5
+#: The knots' spacing of :func:`lowest_gentle`'s profile, metres.
+KNOT_M = 10.0
+
+
+def lowest_gentle(z: np.ndarray, on: np.ndarray, h: float, bend: float, knot_m: float = KNOT_M) -> np.ndarray:
+    """The lowest profile at or over the heights ``z`` (K,), samples ``h`` metres apart, on each
+    run of ``on`` (K,) bool, whose slope changes by at most ``bend`` per metre (a vertical
+    acceleration of ``bend * v²`` at speed ``v``); ``z`` elsewhere. Each run's profile is
+    :func:`gentle_knots`' broken line; the samples take it or ``z``, whichever is higher. A run
+    whose program fails keeps ``z`` (the timing then slows where it must)."""
+    out = np.array(z, dtype=float)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], np.asarray(on, np.int8), [0]])))
+    for a, b in zip(edges[::2], edges[1::2]):
+        got = gentle_knots(out[a:b], h, bend, knot_m)
+        if got is not None:
+            u, y = got
+            out[a:b] = np.maximum(out[a:b], np.interp(np.arange(b - a), u, y))
+    return out
+
+
+def gentle_knots(seg: np.ndarray, h: float, bend: float, knot_m: float = KNOT_M):
+    """The knots of the lowest broken line over the heights ``seg`` (n,), samples ``h`` metres
+    apart, whose slope changes by at most ``bend`` per metre: ``(u, y)``, the knots' places in
+    samples (evenly spaced, at most ``knot_m`` apart) and heights; None for fewer than three
+    knots or when the program fails.
+
+    A linear program (scipy's HiGHS) minimises the sum of the knots' heights with the line over
+    every sample (each sample's interpolation between its two knots at least its height) and
+    every knot's second difference within ``bend * H²`` (``H`` the knots' spacing)."""
+    from scipy.optimize import linprog
+    from scipy.sparse import coo_matrix, diags, vstack
+
+    n = len(seg)
+    m = int(math.ceil((n - 1) * h / knot_m)) + 1 if n > 1 else 1
+    if m < 3:
+        return None
+    u = np.linspace(0.0, n - 1.0, m)
+    t = np.arange(n, dtype=float)
+    k = np.minimum(np.searchsorted(u, t, side="right") - 1, m - 2)  # each sample's first knot
+    lam = (t - u[k]) / (u[k + 1] - u[k])
+    rows = np.concatenate([np.arange(n), np.arange(n)])
+    over = coo_matrix((np.concatenate([lam - 1.0, -lam]), (rows, np.concatenate([k, k + 1]))), shape=(n, m))
+    spacing = (n - 1) * h / (m - 1)
+    d2 = diags([np.ones(m - 2), -2.0 * np.ones(m - 2), np.ones(m - 2)], [0, 1, 2], shape=(m - 2, m))
+    res = linprog(
+        np.ones(m),
+        A_ub=vstack([over, d2, -d2]).tocsr(),
+        b_ub=np.concatenate([-np.asarray(seg, float), np.full(2 * (m - 2), bend * spacing * spacing)]),
+        bounds=[(None, None)] * m,
+        method="highs",
+    )
+    if res.status != 0:
+        return None
+    return u, np.asarray(res.x, float)
 
 
 def slot_z(x, y, rigid, agl, terrain, cfg, *, hold=0.0) -> np.ndarray:
