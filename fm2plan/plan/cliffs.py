@@ -51,23 +51,15 @@ def cut_off(
     beyond = level_set & (band.pieces != main)
     poa = float(mn[beyond].sum())
 
-    def most(where) -> tuple[int, int]:  # the most probable cell of ``where``
-        k = np.unravel_index(int(np.argmax(np.where(where, mn, -1.0))), mn.shape)
-        return int(k[0]), int(k[1])
-
-    def lonlat(ij) -> str:
-        lon, lat = inputs.terrain.to_lonlat(*g.ij_to_xy(*ij))
-        return f"({float(lon[0]):.5f}, {float(lat[0]):.5f}) (lon, lat)"
-
     a_ij = start_ij
     if a_ij is None or band.pieces[a_ij] != main:
-        a_ij = most(band.pieces == main)
-    b_ij = most(beyond)
+        a_ij = _most_probable(mn, band.pieces == main)
+    b_ij = _most_probable(mn, beyond)
     need, at = ceiling_to_join(band, a_ij, b_ij)
     text = (
         f"no search zone can be reached within the band between flight.min_agl_m ({band.min_agl_m:g} m) "
         f"and the ceiling ({band.ceiling_agl_m:g} m): {poa:.3f} of the probability lies on or beyond "
-        f"cliffs higher than the band; the most probable part is around {lonlat(b_ij)}"
+        f"cliffs higher than the band; the most probable part is around {_lonlat(inputs, b_ij)}"
     )
     if not math.isfinite(need):
         return InfeasibleError(text + ", and no ceiling joins it", "airspace.ceiling_agl_m")
@@ -78,7 +70,7 @@ def cut_off(
             "(the room the lanes keep from them: the leader's tube, smoothing.tube_radius_m, and a cell)"
         )
     else:
-        text += f"; the band joins it from a ceiling of {need:.0f} m, needed near {lonlat(at)}"
+        text += f"; the band joins it from a ceiling of {need:.0f} m, needed near {_lonlat(inputs, at)}"
     works = ceiling_that_reaches(band, band_at, weight, level_set, start_ij)
     if works is None:
         return InfeasibleError(text, key if need <= band.ceiling_agl_m else "airspace.ceiling_agl_m")
@@ -128,8 +120,7 @@ def warn_beyond_cliffs(mission: Mission, inputs, band, weight: np.ndarray, zones
     g = inputs.grid
     mn = weight / weight.sum()
     level_set = weight / g.cell_area >= zones.level
-    inside = np.where(band.pieces == main, mn, -1.0)
-    a_ij = tuple(int(v) for v in np.unravel_index(int(np.argmax(inside)), inside.shape))
+    a_ij = _most_probable(mn, band.pieces == main)
     tree = None
     on_walls = float(mn[level_set & band.wall].sum())
     near = float(mn[level_set & (band.pieces == 0) & ~band.wall].sum())
@@ -139,8 +130,7 @@ def warn_beyond_cliffs(mission: Mission, inputs, band, weight: np.ndarray, zones
         poa = float(mn[cells].sum())
         if p == main or poa < 1e-3:
             continue
-        b_ij = np.unravel_index(int(np.argmax(np.where(cells, mn, -1.0))), mn.shape)
-        lon, lat = inputs.terrain.to_lonlat(*g.ij_to_xy(*b_ij))
+        b_ij = _most_probable(mn, cells)
         tree = tree or join_tree(band, a_ij)
         need, at = ceiling_to_join(band, a_ij, b_ij, tree=tree)
         if not math.isfinite(need):
@@ -154,7 +144,7 @@ def warn_beyond_cliffs(mission: Mission, inputs, band, weight: np.ndarray, zones
             joins = (
                 f"it joins the rest only through gaps between cliffs narrower than {2 * band.margin_m:.0f} m"
             )
-        parts.append(f"{poa:.3f} around ({float(lon[0]):.5f}, {float(lat[0]):.5f}) (lon, lat): {joins}")
+        parts.append(f"{poa:.3f} around {_lonlat(inputs, b_ij)}: {joins}")
     log.warning(
         "zones: %.3f of the probability lies on or beyond cliffs higher than the band between "
         "flight.min_agl_m (%g m) and airspace.ceiling_agl_m (%g m) over %g m cells, and is not "
@@ -168,3 +158,15 @@ def warn_beyond_cliffs(mission: Mission, inputs, band, weight: np.ndarray, zones
         band.margin_m,
         "".join(f"; {p}" for p in parts) if parts else "",
     )
+
+
+def _most_probable(mn: np.ndarray, where: np.ndarray) -> tuple[int, int]:
+    """The cell of ``where`` (bool, the grid's shape) where ``mn`` (the probability) is highest."""
+    k = np.unravel_index(int(np.argmax(np.where(where, mn, -1.0))), mn.shape)
+    return int(k[0]), int(k[1])
+
+
+def _lonlat(inputs, ij) -> str:
+    """A planning cell's centre as the messages give it: ``(lon, lat) (lon, lat)``, 5 decimals."""
+    lon, lat = inputs.terrain.to_lonlat(*inputs.grid.ij_to_xy(*ij))
+    return f"({float(lon[0]):.5f}, {float(lat[0]):.5f}) (lon, lat)"
