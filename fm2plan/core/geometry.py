@@ -9,7 +9,16 @@ import math
 
 import numpy as np
 
-__all__ = ["arc_length", "as_points", "path_length", "points_at", "resample", "ring_signed_area", "row_norms"]
+__all__ = [
+    "arc_length",
+    "as_points",
+    "in_frame",
+    "path_length",
+    "points_at",
+    "resample",
+    "ring_signed_area",
+    "row_norms",
+]
 
 
 def as_points(xyz, name: str = "xyz") -> np.ndarray:
@@ -130,3 +139,11 @@ def resample(xyz, step_m: float) -> np.ndarray:
     s = np.concatenate([[0.0], np.cumsum(seg[moved])])
     n = max(int(math.ceil(s[-1] / step_m - 1e-9)), 1)
     return points_at(p, np.linspace(0.0, s[-1], n + 1), s)
+
+
+def in_frame(xy: np.ndarray, head: np.ndarray, back, right, scale=1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Where a point ``back`` behind and ``right`` of each point of ``xy`` (n, 2) lies, the frame
+    heading along the unit vectors ``head`` (n, 2) and the offset scaled by ``scale`` (a number
+    or (n,)): ``(x, y)``, metres, each (n,). A formation's slots in its leader's frame."""
+    hx, hy = head[:, 0], head[:, 1]
+    return xy[:, 0] + scale * (-back * hx + right * hy), xy[:, 1] + scale * (-back * hy - right * hx)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fm2plan.core.geometry import in_frame
 from fm2plan.core.model import Path2D, Path3D
 
 __all__ = [
@@ -346,7 +347,10 @@ class TransitLevel:
             for d in (cycle, np.gradient(xy, axis=0)):
                 n = np.hypot(d[:, 0], d[:, 1])
                 head = np.where((n > 1e-9)[:, None], d / np.maximum(n, 1e-12)[:, None], np.array([1.0, 0.0]))
-                pts += [(_slot_xy(xy, head, b, r), self.follower_floor_m, float(u)) for b, r, u in off]
+                pts += [
+                    (np.column_stack(in_frame(xy, head, b, r)), self.follower_floor_m, float(u))
+                    for b, r, u in off
+                ]
         allp = np.vstack([p for p, _, _ in pts])
         ii, jj = g.nearest_ij(allp[:, 0], allp[:, 1])
         i0, i1 = int(ii.min()), int(ii.max()) + 1
@@ -548,19 +552,12 @@ class TransitLevel:
         d = d / np.maximum(norm, 1e-9)[:, None]
         g = terrain.grid
         for i, (b, r, u) in enumerate(off, start=1):
-            q = _slot_xy(xyz[:, :2], d, b, r)
-            x = np.clip(q[:, 0], g.x0, g.x0 + (g.nx - 1) * g.cell)
-            y = np.clip(q[:, 1], g.y0, g.y0 + (g.ny - 1) * g.cell)
+            x, y = in_frame(xyz[:, :2], d, b, r)
+            x = np.clip(x, g.x0, g.x0 + (g.nx - 1) * g.cell)
+            y = np.clip(y, g.y0, g.y0 + (g.ny - 1) * g.cell)
             ground = terrain.height_at(x, y)
             z = np.maximum(xyz[:, 2] + u, ground + self.follower_floor_m)
             if self.ceiling_agl_m is not None:
                 z = np.minimum(z, ground + self.ceiling_agl_m)
             out[i] = np.column_stack([x, y, z])
         return out
-
-
-def _slot_xy(xy: np.ndarray, head: np.ndarray, back: float, right: float) -> np.ndarray:
-    """Where a slot ``back`` behind and ``right`` of the leader's points ``xy`` (n, 2) is, its
-    frame heading along ``head`` (n, 2) unit vectors, metres (n, 2)."""
-    hx, hy = head[:, 0], head[:, 1]
-    return np.column_stack([xy[:, 0] - back * hx + right * hy, xy[:, 1] - back * hy - right * hx])

@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from fm2plan.core.geometry import in_frame
 from fm2plan.flight.formation.columns import check_args
 from fm2plan.flight.formation.config import S_STEP, SEP_MARGIN, W_GOAL
 from fm2plan.flight.formation.safety import sample_bounds
@@ -158,10 +159,8 @@ def _grid_edge(lead, head, off, scale, reason, terrain) -> np.ndarray:
     from fm2plan._kernels.checks import WHY_GRID_EDGE
 
     g = terrain.grid
-    hx, hy = head[:, 0], head[:, 1]
     for i, (b, r, _) in enumerate(off):
-        x = lead[:, 0] + scale[i] * (-b * hx + r * hy)
-        y = lead[:, 1] + scale[i] * (-b * hy - r * hx)
+        x, y = in_frame(lead, head, b, r, scale[i])
         out = (x < g.x0) | (x > g.x0 + (g.nx - 1) * g.cell) | (y < g.y0) | (y > g.y0 + (g.ny - 1) * g.cell)
         reason[i, out] = WHY_GRID_EDGE
     return reason
@@ -174,15 +173,13 @@ def slot_positions(
     (:func:`fm2plan.flight.formation.formation` Notes 4); ``hold`` (K,) 0..1, optional: how far
     the slots hold the shape's level (:func:`slot_z`) besides where the leader flies high."""
     m, K = scale.shape
-    hx, hy = head[:, 0], head[:, 1]
     out = np.empty((m, K, 3))
     g = terrain.grid
     lead_agl = lead[:, 2] - terrain.height_at(lead[:, 0], lead[:, 1])
     for i in range(m):
         b, r, u = off[i]
         s = scale[i]
-        x = lead[:, 0] + s * (-b * hx + r * hy)
-        y = lead[:, 1] + s * (-b * hy - r * hx)
+        x, y = in_frame(lead, head, b, r, s)
         x = np.clip(x, g.x0, g.x0 + (g.nx - 1) * g.cell)
         y = np.clip(y, g.y0, g.y0 + (g.ny - 1) * g.cell)
         out[i, :, 0] = x
