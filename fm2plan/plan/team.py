@@ -384,13 +384,14 @@ def skeleton_stage(
     if inputs.prob is not None and mission.coverage.pattern == "pos":
         support = np.asarray(inputs.prob) > 0
     band = clearance.band
-    cut = weight = main = None
+    cut = weight = main = start = None
     if band is not None and band.wall.any():
         from fm2plan.coverage.fit import mixture_grid
         from fm2plan.flight.band import reached
 
         weight = mixture_grid(mixture, inputs.grid)
-        main = reached(band, weight, _start_cell(mission, inputs))
+        start = _start_cell(mission, inputs)
+        main = reached(band, weight, start)
         cut = band.pieces != main  # the walls, the room kept from them, the pieces not searched
 
     def zones_of(unreachable):
@@ -430,7 +431,6 @@ def skeleton_stage(
                 margin_m=band.margin_m,
             )
 
-        start = _start_cell(mission, inputs)
         raise cut_off(
             mission, inputs, band, weight, whole, main, clearance.no_fly_zones, start, band_at
         ) from None
