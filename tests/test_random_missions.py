@@ -4,7 +4,8 @@ Each scenario of ``tests/scenarios.py`` (seeded: the same missions in CI every r
 ``fm2plan run`` through Typer's CliRunner and its output folder measured by the independent checker
 ``tests/flight_checks.py``: height over the surface from the raster itself, the vehicle envelope
 from the CSV rows, separation measured continuously, the leader's swath coverage against the
-zigzag's, no point inside the terrain. ``FM2PLAN_RANDOM_MISSIONS=40 make test`` widens the set (the
+zigzag's, no point inside the terrain, and each UAV's median height over the DEM against the height
+asked. ``FM2PLAN_RANDOM_MISSIONS=40 make test`` widens the set (the
 default eight cover every terrain kind, both vehicles and every shape).
 
 The checker itself is tested first on hand-made output folders with known violations: a checker
@@ -426,6 +427,52 @@ def _run_output(r) -> str:
     return text
 
 
+def _lowest_slope_profile(floor: np.ndarray, d: np.ndarray, up: float, down: float) -> np.ndarray:
+    """The lowest heights over ``floor`` (n,) that climb at most ``up`` and descend at most
+    ``down`` per metre between points ``d`` (n - 1,) metres apart: a descent pass forward, a climb
+    pass backward (no bound on the slope's change, so any flyable profile is at or over it)."""
+    z = np.array(floor, float)
+    for i in range(1, len(z)):
+        z[i] = max(z[i], z[i - 1] - down * d[i - 1])
+    for i in range(len(z) - 2, -1, -1):
+        z[i] = max(z[i], z[i + 1] - up * d[i])
+    return z
+
+
+def _heights_tracked(mission: Path, out: Path, phase: str | None = None) -> None:
+    """Every UAV's median height over the DEM (:class:`tests.flight_checks.Surface`, the raster
+    itself and the sea) on its airborne rows (``phase``: on that phase's rows only) is its own height asked,
+    ``flight.height_agl_m`` plus its slot's up offset: within ±10 % for a multirotor; for a
+    fixed-wing at most 25 % over it, or where its climb and descent at its minimum speed force
+    more, within 10 % of the height asked over the lowest profile they allow over its rows."""
+    import csv
+
+    m = load_mission(mission)
+    H = m.flight.height_agl_m
+    ups = [0.0] + [float(o[2]) for o in m.planning_offsets]
+    names = ["leader"] + [f"follower-{i}" for i in range(1, len(ups))]
+    surf = Surface(m.terrain, json.loads((out / "report.json").read_text())["crs"])
+    env = m.envelope
+    for name, up in zip(names, ups):
+        rows = list(csv.DictReader(open(out / f"{name}.csv")))
+        ph = np.array([r.get("phase") or "survey" for r in rows])
+        x, y, z = (np.array([float(r[k]) for r in rows]) for k in ("x_m", "y_m", "alt_m"))
+        g = surf(x, y)  # the surface: the ground or the sea over it
+        keep = (ph == phase) if phase else ~np.isin(ph, ["takeoff", "landing", "ground"])
+        med, asked = float(np.median((z - g)[keep])), H + up
+        if not env.fixed_wing:
+            assert abs(med - asked) <= 0.1 * asked, (name, med, asked)
+            continue
+        low = _lowest_slope_profile(
+            g + asked,
+            np.hypot(np.diff(x), np.diff(y)),
+            env.max_climb_mps / env.min_speed_mps,
+            env.max_descent_mps / env.min_speed_mps,
+        )
+        lowest = float(np.median((low - g)[keep]))
+        assert 0.98 * asked <= med <= max(1.25 * asked, lowest + 0.1 * asked), (name, med, asked, lowest)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", SEEDS, ids=lambda s: f"{s}-" + "-".join(scenario_choice(s)))
 def test_random_mission_is_flyable_and_safe(tmp_path, seed):
@@ -439,6 +486,7 @@ def test_random_mission_is_flyable_and_safe(tmp_path, seed):
     assert v == [], f"{len(v)} violations on {mission}:\n" + "\n".join(v[:40])
     cov = res["coverage"]
     assert cov["leader"] >= COVERAGE_RATIO * cov["zigzag"], cov
+    _heights_tracked(mission, out)
     # the reported POS is what an independent Monte-Carlo evaluation finds on the whole input
     rep = json.loads((out / "report.json").read_text())
     mc = evaluate(mission, out, n=8000, seed=seed)
@@ -527,6 +575,7 @@ def test_random_sorties_fly_within_the_battery(tmp_path, seed, kind, vehicle, sh
     assert r.exit_code == 0, _run_output(r)
     res = check_run(mission, out)
     assert res["violations"] == [], res["violations"][:20]
+    _heights_tracked(mission, out, phase="survey")  # the transits fly a level where it is faster
     rep = json.loads((out / "report.json").read_text())
     budget = endurance * 0.8
     for uav in rep["uavs"]:

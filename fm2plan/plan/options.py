@@ -43,6 +43,7 @@ def formation_options(mission, clearance: Clearance) -> dict:
         }
         | ({"keep_depth": True} if mission.maritime else {})
         | ({"tiling": True} if tiles(mission) else {})
+        | ({"track_height": True} if mission.coverage.pattern == "pos" and not mission.maritime else {})
     )
 
 

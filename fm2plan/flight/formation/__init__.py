@@ -74,7 +74,7 @@ from fm2plan.flight.formation.config import (
 )
 from fm2plan.flight.formation.fixed_wing import fixed_wing_followers
 from fm2plan.flight.formation.geometry import smoothed_up
-from fm2plan.flight.formation.leader import leader_cap, leader_samples
+from fm2plan.flight.formation.leader import leader_cap, leader_samples, tracked_survey
 from fm2plan.flight.formation.multirotor import multirotor_followers
 
 log = logging.getLogger(__name__)
@@ -111,6 +111,7 @@ def formation(
     keep_depth: bool = False,
     tiling: bool = False,
     compact_transit: bool = False,
+    track_height: bool = False,
 ) -> Formation:
     """Time-synchronised, flyable tracks of a leader and its followers in a deformable formation.
 
@@ -191,6 +192,18 @@ def formation(
         (:data:`fm2plan.core.model.SHAPE_REASONS`). Close together the UAVs fly over nearly the
         same ground: no follower meets its floor or the ceiling over a side slope the leader's
         level clears, and none flies the outside of a turn.
+    track_height : bool, default False
+        The leader's survey heights track ``height_agl_m`` over its ground (``coverage.pattern:
+        pos``): a multirotor's are the nearest to it that keep the floors and the ceiling on the
+        segments and a vertical acceleration at the cruise speed within
+        :data:`~fm2plan.flight.formation.geometry.VERTICAL_ACCEL_SHARE` of ``max_accel_mps2``
+        (:func:`~fm2plan.flight.formation.leader.tracked_survey`; its speed cap stays the
+        tube's, the clearance where FM² found the path); a fixed-wing's survey points are set
+        to the height asked before its lowest flyable profile is taken over them
+        (:func:`~fm2plan.flight.formation.leader.leader_samples`), where they were the tube's.
+        The tube's geodesic is centred in the free part of its tube, whose floor over rough
+        ground is the highest ground of a cell plus ``min_agl_m``: on random ridged DEMs it flew
+        10–35 % over the height asked (median). Without: the tube's heights (the paper's).
 
     Returns
     -------
@@ -292,18 +305,26 @@ def formation(
         offsets=offsets,
         path_xy=pts[:, :2],
     )
-    if keep_depth or tiling or compact_transit:
-        cfg = replace(cfg, keep_up=keep_depth, tiling=tiling, compact=compact_transit)
+    if keep_depth or tiling or compact_transit or track_height:
+        cfg = replace(cfg, keep_up=keep_depth, tiling=tiling, compact=compact_transit, track=track_height)
     off = cfg.offsets
+    if cfg.track and cfg.env.fixed_wing:  # its survey's heights: the height asked, as low as it can fly
+        pts = pts.copy()
+        survey = slice(None) if fast is None else ~fast
+        pts[survey, 2] = terrain.height_at(pts[survey, 0], pts[survey, 1]) + cfg.height_agl
     lead = leader_samples(pts, terrain, cfg)
-    cap = leader_cap(lead, terrain, cfg)
-    hold = None
+    seg = None
     if fast is not None and not cfg.env.fixed_wing:
         from fm2plan.core.geometry import arc_length
 
         s_pts = arc_length(pts)  # the samples are at equal arc length on it (leader_samples)
         at = np.searchsorted(s_pts, np.linspace(0.0, s_pts[-1], len(lead)), side="right") - 1
         seg = fast[np.clip(at, 0, len(fast) - 1)]
+    cap = leader_cap(lead, terrain, cfg)  # the tube's: its clearance where FM² found the path
+    if cfg.track and not cfg.env.fixed_wing:
+        lead[:, 2] = tracked_survey(lead, None if seg is None else ~seg, terrain, cfg)
+    hold = None
+    if seg is not None:
         cap = np.where(seg[:-1] & seg[1:], cfg.env.cruise_speed_mps, cap)
         hold = _hold(seg, cfg)
         # the transits, gentle in z (a closed shape's leader: the lowest gentle profile)

@@ -147,6 +147,7 @@ class FormationConfig:
     keep_up: bool = False  # the slots keep their whole up offset as the shape shrinks
     tiling: bool = False  # the swaths tile the ground: whole slots where safe, over their own ground
     compact: bool = False  # on the transits (``hold``) the shape closes to its smallest scale
+    track: bool = False  # the leader's survey heights track height_agl_m over its ground
 
 
 def configure(

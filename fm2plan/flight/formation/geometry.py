@@ -31,6 +31,7 @@ __all__ = [
     "slot_z",
     "smoothed_up",
     "subgoal_scales",
+    "tracking_gentle",
 ]
 
 
@@ -295,6 +296,62 @@ def gentle_knots(seg: np.ndarray, h: float, bend: float, knot_m: float = KNOT_M)
     if res.status != 0:
         return None
     return u, np.asarray(res.x, float)
+
+
+#: Samples per linear program of :func:`tracking_gentle` (each program is pinned to the last one's
+#: two final heights): HiGHS takes about 0.2 s for 5,000 samples, and its time grows faster than
+#: the samples do.
+TRACK_CHUNK = 4000
+
+
+def tracking_gentle(
+    target: np.ndarray, floor: np.ndarray, top: np.ndarray, h: float, bend: float, chunk: int = TRACK_CHUNK
+) -> np.ndarray | None:
+    """Heights (K,) at samples ``h`` metres apart that stay within ``[floor, top]`` (K,), whose
+    slope changes by at most ``bend`` per metre (a vertical acceleration of ``bend * v²`` at speed
+    ``v``), and that are as close to ``target`` (K,) as those allow: the least sum of absolute
+    differences, so that over a run where the bounds do not bind the heights are the target and
+    their median is the target's. None when a program fails (the bounds cross, or a ceiling
+    leaves no gentle way: the caller keeps its heights).
+
+    A linear program per ``chunk`` samples (scipy's HiGHS): the heights and one slack per sample
+    (``|z - target| <= e``), the second differences within ``bend * h²``; each chunk after the
+    first starts at the previous one's last two heights (its value and slope)."""
+    from scipy.optimize import linprog
+    from scipy.sparse import csr_matrix, diags, hstack, identity, vstack
+
+    target = np.asarray(target, float)
+    floor = np.asarray(floor, float)
+    top = np.asarray(top, float)
+    n = len(target)
+    if n < 3 or bool((floor > top).any()):
+        return None
+    out = np.empty(n)
+    a = 0
+    while a < n:
+        b = min(n, a + chunk)
+        if n - b < 3:  # no stub of a chunk at the end
+            b = n
+        lo, hi = floor[a:b].copy(), top[a:b].copy()
+        if a:  # pinned to the previous chunk: its value and slope carry on
+            lo[:2] = hi[:2] = out[a : a + 2]
+        k = b - a
+        eye = identity(k, format="csr")
+        d2 = diags([np.ones(k - 2), -2.0 * np.ones(k - 2), np.ones(k - 2)], [0, 1, 2], shape=(k - 2, k))
+        zero = csr_matrix((k - 2, k))
+        rows = [hstack([eye, -eye]), hstack([-eye, -eye]), hstack([d2, zero]), hstack([-d2, zero])]
+        res = linprog(
+            np.concatenate([np.zeros(k), np.ones(k)]),
+            A_ub=vstack(rows).tocsr(),
+            b_ub=np.concatenate([target[a:b], -target[a:b], np.full(2 * (k - 2), bend * h * h)]),
+            bounds=np.column_stack([np.r_[lo, np.zeros(k)], np.r_[hi, np.full(k, np.inf)]]),
+            method="highs",
+        )
+        if res.status != 0:
+            return None
+        out[a:b] = np.clip(res.x[:k], lo, hi)
+        a = b if b == n else b - 2
+    return out
 
 
 def slot_z(x, y, rigid, agl, terrain, cfg, *, hold=0.0) -> np.ndarray:

@@ -19,11 +19,12 @@ from fm2plan.errors import InfeasibleError
 from fm2plan.flight.formation.columns import clearance
 from fm2plan.flight.formation.config import LEADER_W_FLOOR
 from fm2plan.flight.formation.fixed_wing import fixed_wing_track, limit_slope
+from fm2plan.flight.formation.geometry import VERTICAL_ACCEL_SHARE, tracking_gentle
 from fm2plan.flight.formation.safety import sample_bounds
 
 log = logging.getLogger(__package__)  # the stage's logger, one name for all its modules
 
-__all__ = ["leader_cap", "leader_samples"]
+__all__ = ["leader_cap", "leader_samples", "tracked_survey"]
 
 
 def leader_samples(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
@@ -102,3 +103,44 @@ def leader_cap(lead: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
     if cfg.env.fixed_wing:
         w = np.ones_like(w)  # a fixed-wing flies its band; the clearance is the path's
     return cfg.env.cruise_speed_mps * np.minimum(w[:-1], w[1:])
+
+
+def tracked_survey(lead: np.ndarray, on: np.ndarray | None, terrain: Terrain, cfg) -> np.ndarray:
+    """A multirotor leader's heights (K,) that track ``height_agl_m`` over the ground below it
+    on each run of ``on`` (K,) bool (its survey samples; None: all), its other samples kept.
+
+    The tube's geodesic is centred on the free part of the tube, whose floor is the highest
+    ground of each cell plus ``min_agl_m``, one lattice level up: over rough ground it rides
+    the bumps (on random ridged DEMs 10–25 % over the height asked, median). Here each run's
+    heights are the closest to ``ground + height_agl_m`` (:func:`tracking_gentle`, least
+    absolute difference) within the same floors and ceiling as :func:`leader_samples` (the
+    highest and lowest surface on the segments to the neighbouring samples), whose vertical
+    acceleration at the cruise speed stays within :data:`VERTICAL_ACCEL_SHARE` of
+    ``max_accel_mps2``. A run that borders other samples starts and ends at their heights.
+    A run whose program fails keeps its heights."""
+    z = lead[:, 2].copy()
+    n = len(z)
+    ground = terrain.height_at(lead[:, 0], lead[:, 1])
+    lo, hi = sample_bounds(lead, terrain, cfg)
+    floor = np.maximum(ground, hi) + cfg.min_agl + 1e-3
+    top = np.minimum(ground, lo) + cfg.ceiling - 1e-3
+    target = np.minimum(np.maximum(ground + cfg.height_agl, floor), top)
+    env = cfg.env
+    bend = VERTICAL_ACCEL_SHARE * env.max_accel_mps2 / env.cruise_speed_mps**2
+    on = np.ones(n, bool) if on is None else np.asarray(on, bool)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(np.int8), [0]])))
+    failed = 0
+    for a, b in zip(edges[::2], edges[1::2]):
+        fl, tp = floor[a:b].copy(), top[a:b].copy()
+        if a > 0:
+            fl[0] = tp[0] = z[a]
+        if b < n:
+            fl[-1] = tp[-1] = z[b - 1]
+        got = tracking_gentle(target[a:b], np.minimum(fl, tp), tp, cfg.h, bend)
+        if got is None:
+            failed += 1
+            continue
+        z[a:b] = got
+    if failed:
+        log.info("formation: %d survey runs keep the tube's heights (no gentle profile tracks it)", failed)
+    return z
