@@ -3,9 +3,10 @@
 :func:`fm2plan.flight.formation.geometry.tracking_gentle` is checked against its definition: a
 profile within its floors and tops whose slope changes by at most ``bend`` per metre, and, of
 those, the one nearest the target in the sum of absolute differences. The optimum is compared with
-a second linear program written another way (the heights as the target plus an excess minus a
-shortfall, solved by the interior-point method instead of the simplex), so that a wrong row in the
-planner's program shows as a different optimum. The whole pipeline's medians are checked on the
+a second linear program written another way (in the heights themselves and one slack per
+sample, where the planner's is in the excess and shortfall over the target; solved by the
+interior-point method instead of the simplex), so that a wrong row in the planner's program
+shows as a different optimum. The whole pipeline's medians are checked on the
 random missions (``tests/test_random_missions.py``) and the rugged ones
 (``tests/test_height_tracking.py``).
 """
@@ -19,31 +20,27 @@ from fm2plan.flight.formation.geometry import tracking_gentle
 
 
 def _reference(target, floor, top, h, bend):
-    """The least sum of ``|z - target|`` over gentle profiles within the bounds, written as
-    ``z = target + p - q`` (p, q >= 0, minimise the sum of p + q), by HiGHS's interior point."""
+    """The least sum of ``|z - target|`` over gentle profiles within the bounds, written in the
+    heights themselves and one slack per sample (``|z - target| <= e``, minimise the sum of e),
+    by HiGHS's interior point."""
     from scipy.optimize import linprog
-    from scipy.sparse import diags, hstack, identity, vstack
+    from scipy.sparse import csr_matrix, diags, hstack, identity, vstack
 
     n = len(target)
+    eye = identity(n, format="csr")
     d2 = diags([np.ones(n - 2), -2.0 * np.ones(n - 2), np.ones(n - 2)], [0, 1, 2], shape=(n - 2, n))
-    base = d2 @ target
-    pq = hstack([d2, -d2])
-    eye = identity(n)
-    rows = [pq, -pq, hstack([-eye, eye])]
-    rhs = [bend * h * h - base, bend * h * h + base, target - floor]
-    finite = np.isfinite(top)
-    if finite.any():
-        rows.append(hstack([eye, -eye]).tocsr()[np.flatnonzero(finite)])
-        rhs.append((top - target)[finite])
+    zero = csr_matrix((n - 2, n))
     res = linprog(
-        np.ones(2 * n),
-        A_ub=vstack(rows).tocsr(),
-        b_ub=np.concatenate(rhs),
-        bounds=[(0, None)] * (2 * n),
+        np.concatenate([np.zeros(n), np.ones(n)]),
+        A_ub=vstack(
+            [hstack([eye, -eye]), hstack([-eye, -eye]), hstack([d2, zero]), hstack([-d2, zero])]
+        ).tocsr(),
+        b_ub=np.concatenate([target, -target, np.full(2 * (n - 2), bend * h * h)]),
+        bounds=[(lo, None if np.isinf(hi) else hi) for lo, hi in zip(floor, top)] + [(0, None)] * n,
         method="highs-ipm",
     )
     assert res.status == 0, res.message
-    return target + res.x[:n] - res.x[n:]
+    return res.x[:n]
 
 
 def _rough(rng, n, h):

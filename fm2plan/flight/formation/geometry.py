@@ -299,9 +299,9 @@ def gentle_knots(seg: np.ndarray, h: float, bend: float, knot_m: float = KNOT_M)
 
 
 #: Samples per linear program of :func:`tracking_gentle` (each program is pinned to the last one's
-#: two final heights): HiGHS takes about 0.2 s for 5,000 samples, and its time grows faster than
+#: two final heights): HiGHS takes about 0.05 s for 2,000 samples, and its time grows faster than
 #: the samples do.
-TRACK_CHUNK = 4000
+TRACK_CHUNK = 2000
 
 
 def tracking_gentle(
@@ -314,11 +314,15 @@ def tracking_gentle(
     their median is the target's. None when a program fails (the bounds cross, or a ceiling
     leaves no gentle way: the caller keeps its heights).
 
-    A linear program per ``chunk`` samples (scipy's HiGHS): the heights and one slack per sample
-    (``|z - target| <= e``), the second differences within ``bend * h²``; each chunk after the
-    first starts at the previous one's last two heights (its value and slope)."""
+    A linear program per ``chunk`` samples (scipy's HiGHS) in the heights' excess ``p`` and
+    shortfall ``q`` (both >= 0) over the target clipped into the bounds, ``t``: ``z = t + p - q``,
+    the least sum of ``p + q``, the second differences of ``z`` within ``bend * h²``, and
+    ``p <= top - t``, ``q <= t - floor`` (at an optimum one of the two is 0, so these are the
+    bounds on ``z``; clipping the target moves every feasible ``z``'s sum by the same amount).
+    Each chunk after the first starts at the previous one's last two heights (its value and
+    slope)."""
     from scipy.optimize import linprog
-    from scipy.sparse import csr_matrix, diags, hstack, identity, vstack
+    from scipy.sparse import diags, hstack, vstack
 
     target = np.asarray(target, float)
     floor = np.asarray(floor, float)
@@ -335,21 +339,21 @@ def tracking_gentle(
         lo, hi = floor[a:b].copy(), top[a:b].copy()
         if a:  # pinned to the previous chunk: its value and slope carry on
             lo[:2] = hi[:2] = out[a : a + 2]
+        t = np.minimum(np.maximum(target[a:b], lo), hi)
         k = b - a
-        eye = identity(k, format="csr")
         d2 = diags([np.ones(k - 2), -2.0 * np.ones(k - 2), np.ones(k - 2)], [0, 1, 2], shape=(k - 2, k))
-        zero = csr_matrix((k - 2, k))
-        rows = [hstack([eye, -eye]), hstack([-eye, -eye]), hstack([d2, zero]), hstack([-d2, zero])]
+        pq = hstack([d2, -d2])
+        base = d2 @ t
         res = linprog(
-            np.concatenate([np.zeros(k), np.ones(k)]),
-            A_ub=vstack(rows).tocsr(),
-            b_ub=np.concatenate([target[a:b], -target[a:b], np.full(2 * (k - 2), bend * h * h)]),
-            bounds=np.column_stack([np.r_[lo, np.zeros(k)], np.r_[hi, np.full(k, np.inf)]]),
+            np.ones(2 * k),
+            A_ub=vstack([pq, -pq]).tocsr(),
+            b_ub=np.concatenate([bend * h * h - base, bend * h * h + base]),
+            bounds=np.column_stack([np.zeros(2 * k), np.concatenate([hi - t, t - lo])]),
             method="highs",
         )
         if res.status != 0:
             return None
-        out[a:b] = np.clip(res.x[:k], lo, hi)
+        out[a:b] = np.clip(t + res.x[:k] - res.x[k:], lo, hi)
         a = b if b == n else b - 2
     return out
 
