@@ -61,6 +61,7 @@ from fm2plan.core.envelope import Envelope
 from fm2plan.core.measures import min_pairwise_distance
 from fm2plan.core.model import Formation, Path3D, Track
 from fm2plan.core.terrain import Terrain
+from fm2plan.errors import InfeasibleError
 from fm2plan.flight.formation import columns
 from fm2plan.flight.formation.config import (
     LEADER_W_FLOOR,
@@ -203,7 +204,9 @@ def formation(
         (:func:`~fm2plan.flight.formation.leader.leader_samples`), where they were the tube's.
         The tube's geodesic is centred in the free part of its tube, whose floor over rough
         ground is the highest ground of a cell plus ``min_agl_m``: on random ridged DEMs it flew
-        10–35 % over the height asked (median). Without: the tube's heights (the paper's).
+        10–35 % over the height asked (median). Where the tracked heights leave a follower no
+        move (InfeasibleError), the formation is planned again on the tube's heights. Without:
+        the tube's heights (the paper's).
 
     Returns
     -------
@@ -288,6 +291,39 @@ def formation(
     .. [3] H. Pham, Q.-C. Pham, "A New Approach to Time-Optimal Path Parameterization Based on
        Reachability Analysis", IEEE Trans. Robotics 34(3), 2018.
     """
+    given = dict(locals())
+    if track_height:
+        try:
+            return _formation(**given)
+        except InfeasibleError as e:  # the tube's heights, the plan of before, where these fail
+            log.info("formation: tracking the ground, %s; the survey flies the tube's heights", e.message)
+            given["track_height"] = False
+    return _formation(**given)
+
+
+def _formation(
+    leader: Path3D,
+    terrain: Terrain,
+    *,
+    offsets,
+    envelope: Envelope,
+    min_separation_m: float,
+    height_agl_m: float,
+    cycle_s: float,
+    window_m: float | None,
+    cell_z_m: float,
+    saturation_m: float,
+    clearance: Clearance,
+    progress: Callable[[float], None] | None = None,
+    ends: Callable | None = None,
+    full_speed: np.ndarray | None = None,
+    keep_depth: bool = False,
+    tiling: bool = False,
+    compact_transit: bool = False,
+    track_height: bool = False,
+) -> Formation:
+    """:func:`formation` with every argument given (its body; :func:`formation` falls back
+    to the tube's survey heights when the tracked ones leave a follower no move)."""
     from fm2plan.numerics.timing import time_optimal
 
     pts = leader_points(leader)
