@@ -291,41 +291,6 @@ def formation(
     .. [3] H. Pham, Q.-C. Pham, "A New Approach to Time-Optimal Path Parameterization Based on
        Reachability Analysis", IEEE Trans. Robotics 34(3), 2018.
     """
-    given = dict(locals())
-    if track_height:
-        try:
-            return _formation(**given)
-        except InfeasibleError as e:  # the tube's heights, the plan of before, where these fail
-            log.info("formation: tracking the ground, %s; the survey flies the tube's heights", e.message)
-            given["track_height"] = False
-    return _formation(**given)
-
-
-def _formation(
-    leader: Path3D,
-    terrain: Terrain,
-    *,
-    offsets,
-    envelope: Envelope,
-    min_separation_m: float,
-    height_agl_m: float,
-    cycle_s: float,
-    window_m: float | None,
-    cell_z_m: float,
-    saturation_m: float,
-    clearance: Clearance,
-    progress: Callable[[float], None] | None = None,
-    ends: Callable | None = None,
-    full_speed: np.ndarray | None = None,
-    keep_depth: bool = False,
-    tiling: bool = False,
-    compact_transit: bool = False,
-    track_height: bool = False,
-) -> Formation:
-    """:func:`formation` with every argument given (its body; :func:`formation` falls back
-    to the tube's survey heights when the tracked ones leave a follower no move)."""
-    from fm2plan.numerics.timing import time_optimal
-
     pts = leader_points(leader)
     fast = _sample_mask(leader, pts, full_speed)
     cfg = configure(
@@ -343,6 +308,21 @@ def _formation(
     )
     if keep_depth or tiling or compact_transit or track_height:
         cfg = replace(cfg, keep_up=keep_depth, tiling=tiling, compact=compact_transit, track=track_height)
+    try:
+        return _planned(pts, fast, terrain, cfg, progress, ends)
+    except InfeasibleError as e:
+        if not cfg.track:
+            raise
+        # the tube's heights, the plan of before, where the tracked ones leave no move
+        log.info("formation: tracking the ground, %s; the survey flies the tube's heights", e.message)
+        return _planned(pts, fast, terrain, replace(cfg, track=False), progress, ends)
+
+
+def _planned(pts: np.ndarray, fast: np.ndarray | None, terrain: Terrain, cfg, progress, ends) -> Formation:
+    """The body of :func:`formation` once configured: the leader's samples (``pts``, its
+    points; ``fast``, its transit points or None), the followers and the timing."""
+    from fm2plan.numerics.timing import time_optimal
+
     off = cfg.offsets
     if cfg.track and cfg.env.fixed_wing:  # its survey's heights: the height asked, as low as it can fly
         pts = pts.copy()
