@@ -205,7 +205,8 @@ def formation(
         The tube's geodesic is centred in the free part of its tube, whose floor over rough
         ground is the highest ground of a cell plus ``min_agl_m``: on random ridged DEMs it flew
         10–35 % over the height asked (median). Where the tracked heights leave a follower no
-        move (InfeasibleError), the formation is planned again on the tube's heights. Without:
+        move (the followers' InfeasibleError, ``where`` "formation"), the formation is planned
+        again on the tube's heights. Without:
         the tube's heights (the paper's).
 
     Returns
@@ -311,7 +312,7 @@ def formation(
     try:
         return _planned(pts, fast, terrain, cfg, progress, ends)
     except InfeasibleError as e:
-        if not cfg.track:
+        if not cfg.track or e.where != "formation":  # not the followers' own refusal
             raise
         # the tube's heights, the plan of before, where the tracked ones leave no move
         log.info("formation: tracking the ground, %s; the survey flies the tube's heights", e.message)
