@@ -43,7 +43,7 @@ def _reference(target, floor, top, h, bend):
     return res.x[:n]
 
 
-def _rough(rng, n, h):
+def _rough(rng, n):
     """A rough ground profile (a random walk with its trend removed), metres."""
     g = np.cumsum(rng.normal(0.0, 4.0, n))
     return g - np.convolve(g, np.ones(60) / 60.0, "same")
@@ -66,7 +66,7 @@ def test_the_target_itself_where_it_is_gentle_and_free():
 def test_the_nearest_gentle_profile_within_the_bounds(seed):
     rng = np.random.default_rng(seed)
     n, h, bend, H = 400, 10.0, 0.016, 60.0
-    g = _rough(rng, n, h)
+    g = _rough(rng, n)
     target = g + H
     floor = g + 28.0 + rng.uniform(0.0, 16.0, n)  # the highest ground on the segments, + min_agl
     top = g + 120.0 if seed == 2 else np.full(n, np.inf)
@@ -84,7 +84,7 @@ def test_the_nearest_gentle_profile_within_the_bounds(seed):
 def test_chunks_keep_the_bounds_and_nearly_the_optimum():
     rng = np.random.default_rng(7)
     n, h, bend, H = 600, 10.0, 0.016, 60.0
-    g = _rough(rng, n, h)
+    g = _rough(rng, n)
     target, floor, top = g + H, g + 30.0, np.full(n, np.inf)
     whole = tracking_gentle(target, floor, top, h, bend)
     parts = tracking_gentle(target, floor, top, h, bend, chunk=120)

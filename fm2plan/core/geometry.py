@@ -18,6 +18,7 @@ __all__ = [
     "resample",
     "ring_signed_area",
     "row_norms",
+    "true_runs",
 ]
 
 
@@ -147,3 +148,9 @@ def in_frame(xy: np.ndarray, head: np.ndarray, back, right, scale=1.0) -> tuple[
     or (n,)): ``(x, y)``, metres, each (n,). A formation's slots in its leader's frame."""
     hx, hy = head[:, 0], head[:, 1]
     return xy[:, 0] + scale * (-back * hx + right * hy), xy[:, 1] + scale * (-back * hy - right * hx)
+
+
+def true_runs(mask) -> list[tuple[int, int]]:
+    """The runs of True in a 1D ``mask``: ``(a, b)`` each, the run ``mask[a:b]``, in order."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], np.asarray(mask, bool).astype(np.int8), [0]])))
+    return [(int(a), int(b)) for a, b in zip(edges[0::2], edges[1::2])]

@@ -508,8 +508,7 @@ def allocation_summary(
         air = np.ones(len(xy), bool) if tr.phase is None else ~np.isin(tr.phase, LOW_PHASES)
         seg_air = air[:-1] & air[1:]
         # the track's airborne runs, swept apart (a ground leg between two sorties is no swath)
-        edges = np.flatnonzero(np.diff(np.concatenate([[0], seg_air.astype(np.int8), [0]])))
-        for a, b in zip(edges[0::2], edges[1::2]):
+        for a, b in geometry.true_runs(seg_air):
             seen |= detection.swath_mask(xy[a : b + 1], swath_m, g, within=inside)
         if len(xy) < 2:
             continue

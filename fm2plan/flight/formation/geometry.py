@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from fm2plan.core.geometry import in_frame
+from fm2plan.core.geometry import in_frame, true_runs
 from fm2plan.flight.formation.columns import check_args
 from fm2plan.flight.formation.config import S_STEP, SEP_MARGIN, W_GOAL
 from fm2plan.flight.formation.safety import sample_bounds
@@ -32,6 +32,7 @@ __all__ = [
     "smoothed_up",
     "subgoal_scales",
     "tracking_gentle",
+    "vertical_bend",
 ]
 
 
@@ -230,8 +231,7 @@ def smoothed_up(
     size = 2 * win + 1
     weight = np.asarray(weight, float)
     if lowest and base is None:
-        bend = VERTICAL_ACCEL_SHARE * env.max_accel_mps2 / env.cruise_speed_mps**2
-        return z + weight * (lowest_gentle(z, weight > 0, cfg.h, bend) - z)
+        return z + weight * (lowest_gentle(z, weight > 0, cfg.h, vertical_bend(env)) - z)
     e = z if base is None else z - np.asarray(base, float)
     up = uniform_filter1d(maximum_filter1d(e, size=size, mode="nearest"), size=size, mode="nearest")
     out = z + weight * (up - e)
@@ -246,6 +246,13 @@ VERTICAL_ACCEL_SHARE = 0.5
 KNOT_M = 10.0
 
 
+def vertical_bend(env) -> float:
+    """The slope change per metre a profile flown at the cruise speed may take: a vertical
+    acceleration of :data:`VERTICAL_ACCEL_SHARE` of ``max_accel_mps2`` (``bend`` of
+    :func:`lowest_gentle` and :func:`tracking_gentle`)."""
+    return VERTICAL_ACCEL_SHARE * env.max_accel_mps2 / env.cruise_speed_mps**2
+
+
 def lowest_gentle(z: np.ndarray, on: np.ndarray, h: float, bend: float, knot_m: float = KNOT_M) -> np.ndarray:
     """The lowest profile at or over the heights ``z`` (K,), samples ``h`` metres apart, on each
     run of ``on`` (K,) bool, whose slope changes by at most ``bend`` per metre (a vertical
@@ -253,8 +260,7 @@ def lowest_gentle(z: np.ndarray, on: np.ndarray, h: float, bend: float, knot_m: 
     :func:`gentle_knots`' broken line; the samples take it or ``z``, whichever is higher. A run
     whose program fails keeps ``z`` (the timing then slows where it must)."""
     out = np.array(z, dtype=float)
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], np.asarray(on, np.int8), [0]])))
-    for a, b in zip(edges[::2], edges[1::2]):
+    for a, b in true_runs(on):
         got = gentle_knots(out[a:b], h, bend, knot_m)
         if got is not None:
             u, y = got

@@ -13,18 +13,18 @@ import math
 
 import numpy as np
 
-from fm2plan.core.geometry import arc_length, points_at
+from fm2plan.core.geometry import arc_length, points_at, true_runs
 from fm2plan.core.terrain import Terrain
 from fm2plan.errors import InfeasibleError
 from fm2plan.flight.formation.columns import clearance
 from fm2plan.flight.formation.config import LEADER_W_FLOOR
 from fm2plan.flight.formation.fixed_wing import fixed_wing_track, limit_slope
-from fm2plan.flight.formation.geometry import VERTICAL_ACCEL_SHARE, tracking_gentle
+from fm2plan.flight.formation.geometry import tracking_gentle, vertical_bend
 from fm2plan.flight.formation.safety import sample_bounds
 
 log = logging.getLogger(__package__)  # the stage's logger, one name for all its modules
 
-__all__ = ["leader_cap", "leader_samples", "tracked_survey"]
+__all__ = ["leader_band", "leader_cap", "leader_samples", "tracked_survey"]
 
 
 def leader_samples(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
@@ -44,9 +44,7 @@ def leader_samples(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
         s = arc_length(pts)
     n_cycles = max(1, math.ceil(s[-1] / (cfg.n_sub * cfg.h) - 1e-9))
     lead = points_at(pts, np.linspace(0.0, s[-1], n_cycles * cfg.n_sub + 1), s)
-    ground = terrain.height_at(lead[:, 0], lead[:, 1])
-    lo, hi = sample_bounds(lead, terrain, cfg)
-    floor = np.maximum(ground, hi) + cfg.min_agl
+    ground, lo, hi, floor, top = leader_band(lead, terrain, cfg)
     low = lead[:, 2] < floor
     if low.any():
         log.info(
@@ -56,7 +54,6 @@ def leader_samples(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
             float((floor - lead[:, 2]).max()),
         )
         lead[low, 2] = floor[low] + 1e-3
-    top = np.minimum(ground, lo) + cfg.ceiling - 1e-3
     clash = floor + 1e-3 > top
     if clash.any():
         k = int(np.argmax(clash))
@@ -96,6 +93,18 @@ def leader_samples(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
     return lead
 
 
+def leader_band(lead: np.ndarray, terrain: Terrain, cfg):
+    """The leader's band at its samples (K, 3): ``ground`` below each, the lowest and highest
+    surface on the segments to its neighbours (``lo``, ``hi``: :func:`sample_bounds`), the
+    ``floor`` ``min_agl_m`` over the highest and the ``top`` (1 mm under) the ceiling over the
+    lowest; each (K,). A sample within it keeps both on the segments when its neighbours do."""
+    ground = terrain.height_at(lead[:, 0], lead[:, 1])
+    lo, hi = sample_bounds(lead, terrain, cfg)
+    floor = np.maximum(ground, hi) + cfg.min_agl
+    top = np.minimum(ground, lo) + cfg.ceiling - 1e-3
+    return ground, lo, hi, floor, top
+
+
 def leader_cap(lead: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
     """Leader speed cap per segment, m/s: cruise × max(LEADER_W_FLOOR, clearance / c_ref)."""
     ref = min(cfg.sat, cfg.height_agl - cfg.min_agl)
@@ -113,24 +122,21 @@ def tracked_survey(lead: np.ndarray, on: np.ndarray | None, terrain: Terrain, cf
     ground of each cell plus ``min_agl_m``, one lattice level up: over rough ground it rides
     the bumps (on random ridged DEMs 10–25 % over the height asked, median). Here each run's
     heights are the closest to ``ground + height_agl_m`` (:func:`tracking_gentle`, least
-    absolute difference) within the same floors and ceiling as :func:`leader_samples` (the
-    highest and lowest surface on the segments to the neighbouring samples), whose vertical
-    acceleration at the cruise speed stays within :data:`VERTICAL_ACCEL_SHARE` of
-    ``max_accel_mps2``. A run that borders other samples starts and ends at their heights.
+    absolute difference) within the floors and ceiling of :func:`leader_samples`
+    (:func:`leader_band`: the highest and lowest surface on the segments to the neighbouring
+    samples), whose vertical acceleration at the cruise speed stays within
+    :data:`~fm2plan.flight.formation.geometry.VERTICAL_ACCEL_SHARE` of ``max_accel_mps2``
+    (:func:`~fm2plan.flight.formation.geometry.vertical_bend`). A run that borders other
+    samples starts and ends at their heights.
     A run whose program fails keeps its heights."""
     z = lead[:, 2].copy()
     n = len(z)
-    ground = terrain.height_at(lead[:, 0], lead[:, 1])
-    lo, hi = sample_bounds(lead, terrain, cfg)
-    floor = np.maximum(ground, hi) + cfg.min_agl + 1e-3
-    top = np.minimum(ground, lo) + cfg.ceiling - 1e-3
+    ground, _, _, floor, top = leader_band(lead, terrain, cfg)
+    floor = floor + 1e-3
     target = np.minimum(np.maximum(ground + cfg.height_agl, floor), top)
-    env = cfg.env
-    bend = VERTICAL_ACCEL_SHARE * env.max_accel_mps2 / env.cruise_speed_mps**2
-    on = np.ones(n, bool) if on is None else np.asarray(on, bool)
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(np.int8), [0]])))
+    bend = vertical_bend(cfg.env)
     failed = 0
-    for a, b in zip(edges[::2], edges[1::2]):
+    for a, b in true_runs(np.ones(n, bool) if on is None else on):
         fl, tp = floor[a:b].copy(), top[a:b].copy()
         if a > 0:
             fl[0] = tp[0] = z[a]
