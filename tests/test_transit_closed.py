@@ -15,6 +15,10 @@ the shape closed.
 - The closed shape's slots over a transit are smoothed upward only by what they rise over the
   leader's profile (:func:`fm2plan.flight.formation.geometry.smoothed_up` with ``base``), so the
   followers fly its climbs and descents, not a running maximum ahead of every rise.
+- A transit that comes down a canyon onto the survey holds the shape closed until the leader
+  is within twice ``height_agl_m`` of the survey's height (``transit_hold`` against a brute force over
+  the samples ahead), and a follower does not come down a wall to climb back with the leader
+  (``no_dips_to_top``: over its heights, without a dip, the lowest such profile).
 """
 
 from __future__ import annotations
@@ -356,3 +360,89 @@ def test_the_lowest_gentle_profile_is_over_the_heights_gentle_and_lowest(seed):
     xyz = np.column_stack([s, np.zeros_like(s), z])
     plain = smoothed_up(xyz, on.astype(float), None, cfg)
     assert np.mean((out - z)[on]) < 0.5 * np.mean((plain - z)[on])
+
+
+def _valley_transit():
+    """A transit between two surveys (True samples, ``cfg.h`` apart): from a survey at 1,000 m
+    a 40 m climb to a level at 1,040 m, then down into a canyon to a survey at 760 m."""
+    fast = np.concatenate([np.zeros(20, bool), np.ones(600, bool), np.zeros(20, bool)])
+    z = np.concatenate(
+        [
+            np.full(20, 1000.0),
+            np.linspace(1000.0, 1040.0, 60),
+            np.full(400, 1040.0),
+            np.linspace(1040.0, 760.0, 140),
+            np.full(20, 760.0),
+        ]
+    )
+    return fast, z
+
+
+def test_a_closed_shape_goes_down_a_canyon_closed_and_opens_over_its_last_height():
+    """``transit_hold`` with the leader's heights: the shape is held (1) on every transit sample from
+    which the leader still has more than twice ``height_agl_m`` to come down to the survey's
+    height (brute force over the samples ahead), never less held than the distance fade
+    alone, and opens only as the leader comes from twice ``height_agl_m`` over the survey's
+    height to ``height_agl_m``; a climb under that at the other end (40 m) keeps the distance
+    fade alone."""
+    from types import SimpleNamespace
+
+    from fm2plan.flight.formation import transit_hold
+
+    cfg = SimpleNamespace(
+        height_agl=60.0, h=5.0, env=SimpleNamespace(cruise_speed_mps=12.0, max_descent_mps=1.5)
+    )
+    fast, z = _valley_transit()
+    plain, hold = transit_hold(fast, cfg), transit_hold(fast, cfg, z)
+    assert np.all(hold >= plain - 1e-12) and np.all(hold[~fast] == 0.0)
+    a, b = 20, 620
+    mid = (a + b) // 2
+    for k in range(mid, b):
+        ahead = max(abs(z[j] - z[b]) for j in range(k, b))
+        if ahead >= 2.0 * cfg.height_agl:
+            assert hold[k] == 1.0, k
+        else:
+            assert hold[k] == pytest.approx(max(plain[k], max(0.0, ahead / cfg.height_agl - 1.0))), k
+    opened = np.flatnonzero(hold[mid:b] < 1.0) + mid
+    assert len(opened) and z[opened].max() - z[b] <= 2.0 * cfg.height_agl + 1e-9
+    # the distance fade alone opened the shape over 960 m of the way down (2 · 60 m · 12 / 1.5)
+    assert (plain[mid:b] < 1.0).sum() * cfg.h == pytest.approx(2 * 60.0 * 12.0 / 1.5, abs=2 * cfg.h)
+    assert (hold[mid:b] < 1.0).sum() * cfg.h < 400.0
+    np.testing.assert_array_equal(hold[a:mid], plain[a:mid])
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_follower_does_not_come_down_a_wall_to_climb_back_with_the_leader(seed):
+    """``no_dips_to_top`` on random follower heights over a transit between two surveys: never
+    lower than the heights; on the run's half nearer each survey, between it and the leader's
+    highest point there, without a dip (rising, then falling: what it climbs it does not lose
+    to climb again); every sample it raises is under a higher one on each side (the lowest such
+    profile); the rest of the samples as they were."""
+    from fm2plan.core.geometry import true_runs
+    from fm2plan.flight.formation.geometry import no_dips_to_top
+
+    rng = np.random.default_rng(seed)
+    k = 400
+    on = np.zeros(k, bool)
+    on[30:370] = True
+    if seed % 2:
+        on[370:] = True  # a return: the run goes on to the end (the landing)
+    lead = np.cumsum(rng.normal(0.0, 3.0, k)) + 1000.0
+    z = lead + rng.gamma(1.0, 40.0, k) * (rng.random(k) < 0.3)
+    out = no_dips_to_top(z, lead, on)
+    assert np.all(out >= z)
+    ((a, b),) = true_runs(on)
+    mid = (a + b) // 2 if b < k else b
+    spans = [(a, a + int(np.argmax(lead[a:mid])) + 1)]
+    if b < k:
+        spans.append((mid + int(np.argmax(lead[mid:b])), b))
+    touched = np.zeros(k, bool)
+    for lo, hi in spans:
+        touched[lo:hi] = True
+        w = out[lo:hi]
+        top = int(np.argmax(w))
+        assert np.all(np.diff(w[: top + 1]) >= 0.0) and np.all(np.diff(w[top:]) <= 0.0)
+        for j in range(lo, hi):
+            if out[j] > z[j]:
+                assert z[lo:j].max() >= out[j] and z[j + 1 : hi].max() >= out[j]
+    np.testing.assert_array_equal(out[~touched], z[~touched])

@@ -90,6 +90,7 @@ __all__ = [
     "default_window_m",
     "formation",
     "formation_result",
+    "transit_hold",
 ]
 
 
@@ -189,7 +190,7 @@ def formation(
         transits, ``coverage.pattern: pos``): every follower's scale goes down to
         :func:`~fm2plan.flight.formation.config.transit_scale` (the smallest that keeps
         ``SEP_MARGIN`` separations) as the followers hold the shape's level there, and back
-        to the survey's over the same fade (:func:`_hold`), its reason ``transit``
+        to the survey's over the same fade (:func:`transit_hold`), its reason ``transit``
         (:data:`fm2plan.core.model.SHAPE_REASONS`). Close together the UAVs fly over nearly the
         same ground: no follower meets its floor or the ceiling over a side slope the leader's
         level clears, and none flies the outside of a turn.
@@ -343,7 +344,7 @@ def _planned(pts: np.ndarray, fast: np.ndarray | None, terrain: Terrain, cfg, pr
     hold = None
     if seg is not None:
         cap = np.where(seg[:-1] & seg[1:], cfg.env.cruise_speed_mps, cap)
-        hold = _hold(seg, cfg)
+        hold = transit_hold(seg, cfg, lead[:, 2] if cfg.compact else None)
         # the transits, gentle in z (a closed shape's leader: the lowest gentle profile)
         lead[:, 2] = smoothed_up(lead, hold, terrain, cfg, lowest=cfg.compact)
     m = off.shape[0]
@@ -373,18 +374,46 @@ def _planned(pts: np.ndarray, fast: np.ndarray | None, terrain: Terrain, cfg, pr
     return formation_result(t, pos, slot_err, terrain, cfg, shape)
 
 
-def _hold(fast: np.ndarray, cfg) -> np.ndarray:
+def transit_hold(fast: np.ndarray, cfg, z: np.ndarray | None = None) -> np.ndarray:
     """Per leader sample, how far (0..1) the followers hold the shape's level instead of their
     own ground (:func:`~fm2plan.flight.formation.geometry.slot_z`): 1 on the ``fast`` samples
     (the transits), fading to 0 toward the survey over the distance in which a follower can
-    change its height by twice ``height_agl_m`` at its descent rate and the cruise speed."""
+    change its height by twice ``height_agl_m`` at its descent rate and the cruise speed.
+
+    ``z`` (K,), optional (a closed shape's transits, ``cfg.compact``): the leader's heights. A
+    transit that comes down (or climbs) more than twice ``height_agl_m`` at its survey's end
+    is then held closed, on the shape's level, until the leader is within twice
+    ``height_agl_m`` of its height at the survey's end; it opens (or closes) as the leader
+    comes from twice ``height_agl_m`` to ``height_agl_m`` over it, and the distance fade has
+    the rest. Opened on the way down a canyon, its outer slots followed
+    their own ground down the wall while the leader waited for them (a canyon's transit at
+    1.8 × its budget); a shallower descent keeps the distance fade alone, whose open shape
+    sweeps the zone it comes down onto.
+    """
     from scipy.ndimage import distance_transform_edt
 
     if fast.all():
         return np.ones(len(fast))
     ramp_m = 2.0 * cfg.height_agl * cfg.env.cruise_speed_mps / cfg.env.max_descent_mps
     d = distance_transform_edt(fast) * cfg.h
-    return np.clip(d / ramp_m, 0.0, 1.0)
+    hold = np.clip(d / ramp_m, 0.0, 1.0)
+    if z is None:
+        return hold
+    from fm2plan.core.geometry import true_runs
+
+    z = np.asarray(z, float)
+    for a, b in true_runs(fast):
+        # each sample fades toward the nearer of the run's ends that border the survey
+        starts, ends = a > 0, b < len(fast)
+        mid = (a + b) // 2 if starts and ends else (b if starts else a)
+        if starts:  # the survey before it: the samples a..mid, the nearest to a first
+            far = np.abs(z[a:mid] - z[a - 1]) / cfg.height_agl - 1.0
+            hold[a:mid] = np.maximum(hold[a:mid], np.clip(np.maximum.accumulate(far), 0.0, 1.0))
+        if ends:  # the survey after it: the samples mid..b, the nearest to b last
+            far = np.abs(z[mid:b] - z[b]) / cfg.height_agl - 1.0
+            far = np.maximum.accumulate(far[::-1])[::-1]
+            hold[mid:b] = np.maximum(hold[mid:b], np.clip(far, 0.0, 1.0))
+    return hold
 
 
 def _sample_mask(leader, pts: np.ndarray, mask) -> np.ndarray | None:

@@ -26,6 +26,7 @@ __all__ = [
     "gentle_knots",
     "headings",
     "lowest_gentle",
+    "no_dips_to_top",
     "shape_scales",
     "slot_positions",
     "slot_z",
@@ -197,6 +198,31 @@ def slot_positions(
             # level, the leader's profile (gentle already) kept; otherwise the slots' heights
             base = rigid if cfg.compact else None
             out[i, :, 2] = smoothed_up(out[i], hold, terrain, cfg, base=base)
+            if cfg.compact and not math.isfinite(cfg.ceiling):
+                out[i, :, 2] = no_dips_to_top(out[i, :, 2], lead[:, 2], hold > 0)
+    return out
+
+
+def no_dips_to_top(z: np.ndarray, lead_z: np.ndarray, on: np.ndarray) -> np.ndarray:
+    """A follower's heights ``z`` (K,) on each run of ``on`` (a transit), without the dips it
+    would climb out of again between the survey and the leader's highest point on the run's
+    half nearer to it: there ``z`` is raised to the lower of its highest before and its highest
+    after (the profile's dips filled). Out of a canyon a follower whose slot ended the survey on
+    the rim holds its height until the shape's level has climbed to it, where it would go
+    down the wall to the leader's level and climb back with it (the formation waits for it
+    on the way down); into one, it comes down once, to its slot on the wall."""
+    out = np.array(z, dtype=float)
+    k = len(out)
+    for a, b in true_runs(on):
+        mid = (a + b) // 2 if a > 0 and b < k else (b if a > 0 else a)
+        spans = []
+        if a > 0 and mid > a:  # from the survey before to the leader's top
+            spans.append((a, a + int(np.argmax(lead_z[a:mid])) + 1))
+        if b < k and b > mid:  # from the leader's top to the survey after
+            spans.append((mid + int(np.argmax(lead_z[mid:b])), b))
+        for lo, hi in spans:
+            w = out[lo:hi]
+            out[lo:hi] = np.minimum(np.maximum.accumulate(w), np.maximum.accumulate(w[::-1])[::-1])
     return out
 
 

@@ -101,7 +101,7 @@ def multirotor_followers(lead, off, terrain, cfg, progress, *, hold=None):
 
 def compact_scales(scale, why, hold, s_min: float):
     """The shape's scales (m, K) and reasons closed on a transit: at most ``1 - hold (1 -
-    s_min)`` per sample (``hold`` (K,) 0..1, :func:`fm2plan.flight.formation._hold`), the reason
+    s_min)`` per sample (``hold`` (K,) 0..1, :func:`fm2plan.flight.formation.transit_hold`), the reason
     ``transit`` where that lowers them (:func:`fm2plan.flight.formation.formation`
     ``compact_transit``)."""
     from fm2plan.core.model import SHAPE_REASONS
