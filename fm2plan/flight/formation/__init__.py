@@ -74,7 +74,7 @@ from fm2plan.flight.formation.config import (
     leader_points,
 )
 from fm2plan.flight.formation.fixed_wing import fixed_wing_followers
-from fm2plan.flight.formation.geometry import smoothed_up
+from fm2plan.flight.formation.geometry import run_middle, smoothed_up
 from fm2plan.flight.formation.leader import leader_cap, leader_samples, tracked_survey
 from fm2plan.flight.formation.multirotor import multirotor_followers
 
@@ -385,10 +385,10 @@ def transit_hold(fast: np.ndarray, cfg, z: np.ndarray | None = None) -> np.ndarr
     is then held closed, on the shape's level, until the leader is within twice
     ``height_agl_m`` of its height at the survey's end; it opens (or closes) as the leader
     comes from twice ``height_agl_m`` to ``height_agl_m`` over it, and the distance fade has
-    the rest. Opened on the way down a canyon, its outer slots followed
-    their own ground down the wall while the leader waited for them (a canyon's transit at
-    1.8 × its budget); a shallower descent keeps the distance fade alone, whose open shape
-    sweeps the zone it comes down onto.
+    the rest. Opened on the way down a canyon, its outer slots followed their own ground down
+    the wall while the leader waited for them (a canyon's transit at 1.8 × its budget); a
+    shallower descent keeps the distance fade alone, whose open shape sweeps the zone it comes
+    down onto.
     """
     from scipy.ndimage import distance_transform_edt
 
@@ -405,7 +405,7 @@ def transit_hold(fast: np.ndarray, cfg, z: np.ndarray | None = None) -> np.ndarr
     for a, b in true_runs(fast):
         # each sample fades toward the nearer of the run's ends that border the survey
         starts, ends = a > 0, b < len(fast)
-        mid = (a + b) // 2 if starts and ends else (b if starts else a)
+        mid = run_middle(a, b, len(fast))
         if starts:  # the survey before it: the samples a..mid, the nearest to a first
             far = np.abs(z[a:mid] - z[a - 1]) / cfg.height_agl - 1.0
             hold[a:mid] = np.maximum(hold[a:mid], np.clip(np.maximum.accumulate(far), 0.0, 1.0))

@@ -27,6 +27,7 @@ __all__ = [
     "headings",
     "lowest_gentle",
     "no_dips_to_top",
+    "run_middle",
     "shape_scales",
     "slot_positions",
     "slot_z",
@@ -203,6 +204,15 @@ def slot_positions(
     return out
 
 
+def run_middle(a: int, b: int, k: int) -> int:
+    """Where a transit run ``[a, b)`` of ``k`` samples is split between the surveys at its ends:
+    the samples before it go toward the survey before (``a > 0``), those from it toward the
+    survey after (``b < k``); a run with only one survey goes toward it whole."""
+    if a > 0 and b < k:
+        return (a + b) // 2
+    return b if a > 0 else a
+
+
 def no_dips_to_top(z: np.ndarray, lead_z: np.ndarray, on: np.ndarray) -> np.ndarray:
     """A follower's heights ``z`` (K,) on each run of ``on`` (a transit), without the dips it
     would climb out of again between the survey and the leader's highest point on the run's
@@ -214,7 +224,7 @@ def no_dips_to_top(z: np.ndarray, lead_z: np.ndarray, on: np.ndarray) -> np.ndar
     out = np.array(z, dtype=float)
     k = len(out)
     for a, b in true_runs(on):
-        mid = (a + b) // 2 if a > 0 and b < k else (b if a > 0 else a)
+        mid = run_middle(a, b, k)
         spans = []
         if a > 0 and mid > a:  # from the survey before to the leader's top
             spans.append((a, a + int(np.argmax(lead_z[a:mid])) + 1))
