@@ -12,6 +12,9 @@ budget, where a farther one fits, and the mission took three sorties where two d
   checker; every sortie's airborne time, from its rows, within the battery budget; the surveys
   still chain over the whole zigzag; fewer sorties, or the first one longer, and a shorter
   mission.
+* A sortie that fits with time left is grown on its own ratio of planned to estimated time
+  (:func:`fm2plan.flight.sorties.grown_end`): the same checks against the run without it, one
+  sortie fewer, a shorter mission and the final POS within 0.01.
 """
 
 from __future__ import annotations
@@ -107,3 +110,41 @@ def test_a_sortie_that_stepped_back_is_lengthened_within_the_battery(tmp_path, m
     assert first_new["survey_vertices"][1] > first_old["survey_vertices"][1]
     assert len(new) <= len(old)
     assert max(s["end_s"] for s in new) < max(s["end_s"] for s in old)
+
+
+def test_a_sortie_with_time_left_is_grown_on_its_own_ratio(tmp_path, monkeypatch):
+    """A rugged mission whose first sortie ran 22 % over its estimate: the second sortie, its
+    lane ends chosen on that ratio, had time left and left its last lane to a third sortie
+    (684 s airborne for 75 s of survey). Grown on its own ratio (:func:`S.grown_end`) it
+    takes that lane: the same checks as above against the run without the growth, the final
+    POS within 0.01, fewer sorties, a shorter mission."""
+    y = make_mountain(tmp_path, 9, launch_km=2.0, endurance_s=1800.0)
+    m = yaml.safe_load(y.read_text())
+    m["coverage"]["pattern"] = "pos"
+    m["output"]["formats"] = ["geojson", "csv"]
+    y.write_text(yaml.safe_dump(m, sort_keys=False))
+    budget = float(m["flight"]["endurance_s"]) * (1.0 - float(m["flight"].get("reserve", 0.2)))
+    grown = _run(tmp_path, "grown", y)
+    with monkeypatch.context() as mp:
+        mp.setattr(S, "grown_end", lambda *a, **k: None)
+        plain = _run(tmp_path, "plain", y)
+    assert check_run(y, grown)["violations"] == []
+    reports = {}
+    for out in (grown, plain):
+        rep = json.loads((out / "report.json").read_text())
+        reports[out.name] = rep
+        for csv_path in out.glob("*.csv"):
+            for k, rows in _rows_by_sortie(csv_path).items():
+                air = [float(r["t_s"]) for r in rows if r["phase"] not in ("ground",)]
+                assert air[-1] - air[0] <= budget + 1e-6, (out.name, csv_path.name, k, air[-1] - air[0])
+        v = [s["survey_vertices"] for s in sorted(rep["sorties"], key=lambda s: s["survey_vertices"][0])]
+        assert v[0][0] == 0
+        for (_, b), (a, _) in zip(v[:-1], v[1:]):
+            assert b <= a
+    new, old = reports["grown"], reports["plain"]
+    assert max(s["survey_vertices"][1] for s in new["sorties"]) == max(
+        s["survey_vertices"][1] for s in old["sorties"]
+    )
+    assert len(new["sorties"]) < len(old["sorties"])
+    assert max(s["end_s"] for s in new["sorties"]) < max(s["end_s"] for s in old["sorties"])
+    assert new["pos_curve"]["final_pos"] >= old["pos_curve"]["final_pos"] - 0.01

@@ -69,6 +69,7 @@ __all__ = [
     "blackwell_order",
     "endurance_budget_s",
     "extensions",
+    "grown_end",
     "lane_ends",
     "last_fit",
     "leg_times",
@@ -110,6 +111,22 @@ def last_fit(estimate, a: int, candidates, first: bool, ratio: float, budget_s: 
         if ratio * estimate.airborne(a, c, first) <= budget_s:
             return c
     return candidates[0]
+
+
+def grown_end(estimate, a: int, b: int, candidates, first: bool, air_s: float, budget_s: float) -> int | None:
+    """The farthest lane end of ``candidates`` after ``b`` that a sortie from ``a`` planned to
+    ``b`` in ``air_s`` seconds airborne may be grown to, scaled by its own ratio of planned to
+    estimated time, within ``budget_s``; None if none is. ``b`` was chosen on the previous
+    sortie's ratio (:func:`last_fit`), which may overstate this one's: a rugged mission's first
+    sortie ran 22 % over its estimate and the second, scaled by that, left its last lane to a
+    sortie of its own (684 s airborne for 75 s of survey)."""
+    more = np.asarray(candidates, int)
+    more = more[more > b]
+    if not len(more):
+        return None
+    own = air_s / max(estimate.airborne(a, b, first), 1e-9)
+    c = last_fit(estimate, a, more, first, own, budget_s)
+    return int(c) if own * estimate.airborne(a, c, first) <= budget_s else None
 
 
 def extensions(path: Path2D, cuts, b: int, over: int) -> np.ndarray:

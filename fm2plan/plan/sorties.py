@@ -337,6 +337,17 @@ def _plan_sorties(mission, inputs, zigzag, clearance, progress, *, prob, sites) 
                 budget_s,
                 b,
             )
+        if lengthen and over is None and budget_s is not None and b < n_last:
+            # grown on its own ratio of planned to estimated time: the previous sortie's, which
+            # chose b, may overstate this one's (a last lane left for a sortie of its own)
+            c = S.grown_end(est, a, b, later, first, air, budget_s)
+            if c is not None:
+                got = plan(a, c, first)
+                air_c = S.battery_s(got[0], got[1])
+                if air_c <= budget_s:
+                    b, (form, ends, marks), air = c, got, air_c
+                else:
+                    over = c
         if lengthen and over is not None:
             # the lane ends the step back skipped, planned by bisection: the largest that fits
             between = S.extensions(zigzag, cuts, b, over)
