@@ -18,7 +18,9 @@ the shape closed.
 - A transit that comes down a canyon onto the survey holds the shape closed until the leader
   is within twice ``height_agl_m`` of the survey's height (``transit_hold`` against a brute force over
   the samples ahead), and a follower does not come down a wall to climb back with the leader
-  (``no_dips_to_top``: over its heights, without a dip, the lowest such profile).
+  (``no_dips_to_top``: over its heights, without a dip, the lowest such profile), and its
+  climb and descent there are spread evenly (``even_rates`` against a loop over its
+  definition).
 """
 
 from __future__ import annotations
@@ -419,7 +421,7 @@ def test_a_follower_does_not_come_down_a_wall_to_climb_back_with_the_leader(seed
     to climb again); every sample it raises is under a higher one on each side (the lowest such
     profile); the rest of the samples as they were."""
     from fm2plan.core.geometry import true_runs
-    from fm2plan.flight.formation.geometry import no_dips_to_top
+    from fm2plan.flight.formation.geometry import even_rates, no_dips_to_top
 
     rng = np.random.default_rng(seed)
     k = 400
@@ -429,7 +431,7 @@ def test_a_follower_does_not_come_down_a_wall_to_climb_back_with_the_leader(seed
         on[370:] = True  # a return: the run goes on to the end (the landing)
     lead = np.cumsum(rng.normal(0.0, 3.0, k)) + 1000.0
     z = lead + rng.gamma(1.0, 40.0, k) * (rng.random(k) < 0.3)
-    out = no_dips_to_top(z, lead, on)
+    out = no_dips_to_top(z, lead, on, even=False)
     assert np.all(out >= z)
     ((a, b),) = true_runs(on)
     mid = (a + b) // 2 if b < k else b
@@ -446,3 +448,39 @@ def test_a_follower_does_not_come_down_a_wall_to_climb_back_with_the_leader(seed
             if out[j] > z[j]:
                 assert z[lo:j].max() >= out[j] and z[j + 1 : hi].max() >= out[j]
     np.testing.assert_array_equal(out[~touched], z[~touched])
+    # as flown, each span's climb and descent evened (test below)
+    flown = no_dips_to_top(z, lead, on)
+    for lo, hi in spans:
+        np.testing.assert_array_equal(flown[lo:hi], even_rates(out[lo:hi]))
+    np.testing.assert_array_equal(flown[~touched], z[~touched])
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_a_followers_climb_and_descent_on_a_fade_are_spread_evenly(seed):
+    """``even_rates`` on random dip-free profiles against a loop over its definition: the
+    same ends, never lower; the descent after the top falls at most the least rate that
+    reaches the last sample from every sample without going under the profile (brute force
+    over the samples), and the climb before it rises at most its mirror; each raised sample
+    is its neighbour less that rate (the lowest such profile)."""
+    from fm2plan.flight.formation.geometry import even_rates
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(20, 200))
+    top = int(rng.integers(0, n))
+    up = 1000.0 + np.cumsum(rng.gamma(0.5, 8.0, top + 1))  # rising to the top (sample `top`)
+    down = up[-1] - np.cumsum(rng.gamma(0.5, 8.0, n - top - 1))  # then falling
+    w = np.concatenate([up, down])
+    out = even_rates(w)
+    assert out[0] == w[0] and out[-1] == w[-1] and np.all(out >= w)
+    t = int(np.argmax(w))
+    for lo, hi, sign in ((t, n, 1.0), (0, t + 1, -1.0)):
+        seg = w[lo:hi] if sign > 0 else w[lo:hi][::-1]
+        got = out[lo:hi] if sign > 0 else out[lo:hi][::-1]
+        if len(seg) < 2:
+            continue
+        rate = max((seg[i] - seg[-1]) / (len(seg) - 1 - i) for i in range(len(seg) - 1))
+        ref = seg.copy()
+        for i in range(1, len(seg)):
+            ref[i] = max(seg[i], ref[i - 1] - rate)
+        np.testing.assert_allclose(got, ref, atol=1e-9)
+        assert np.all(np.diff(got) >= -rate - 1e-9)

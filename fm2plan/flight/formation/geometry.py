@@ -28,6 +28,7 @@ __all__ = [
     "lowest_gentle",
     "no_dips_to_top",
     "run_middle",
+    "even_rates",
     "shape_scales",
     "slot_positions",
     "slot_z",
@@ -213,14 +214,15 @@ def run_middle(a: int, b: int, k: int) -> int:
     return b if a > 0 else a
 
 
-def no_dips_to_top(z: np.ndarray, lead_z: np.ndarray, on: np.ndarray) -> np.ndarray:
+def no_dips_to_top(z: np.ndarray, lead_z: np.ndarray, on: np.ndarray, *, even: bool = True) -> np.ndarray:
     """A follower's heights ``z`` (K,) on each run of ``on`` (a transit), without the dips it
     would climb out of again between the survey and the leader's highest point on the run's
     half nearer to it: there ``z`` is raised to the lower of its highest before and its highest
     after (the profile's dips filled). Out of a canyon a follower whose slot ended the survey on
     the rim holds its height until the shape's level has climbed to it, where it would go
     down the wall to the leader's level and climb back with it (the formation waits for it
-    on the way down); into one, it comes down once, to its slot on the wall."""
+    on the way down); into one, it comes down once, to its slot on the wall. ``even``: each
+    span's climb and descent are then spread evenly over its samples (:func:`even_rates`)."""
     out = np.array(z, dtype=float)
     k = len(out)
     for a, b in true_runs(on):
@@ -233,6 +235,43 @@ def no_dips_to_top(z: np.ndarray, lead_z: np.ndarray, on: np.ndarray) -> np.ndar
         for lo, hi in spans:
             w = out[lo:hi]
             out[lo:hi] = np.minimum(np.maximum.accumulate(w), np.maximum.accumulate(w[::-1])[::-1])
+            if even:
+                out[lo:hi] = even_rates(out[lo:hi])
+    return out
+
+
+def even_rates(w: np.ndarray) -> np.ndarray:
+    """A dip-free profile ``w`` (n,) (rising to its highest sample, then falling) with its climb
+    and its descent each spread evenly over the samples: the lowest profile over ``w``, with
+    the same ends, whose climb (descent) per sample is at most the least rate that reaches the
+    top from the first sample (the last sample from the top) without going under ``w``.
+
+    The formation is timed on one parameter for all its UAVs, so the vertical moves of two
+    followers add up when they fall on different samples: on a canyon's transit one follower
+    came down 34 m in one sample while the others waited, and another one 13 m in an earlier
+    sample while the first waited.
+    Spread evenly, each follower's descent takes about its own time at its rate, flown at the
+    same time as the others'."""
+    w = np.asarray(w, dtype=float)
+    n = len(w)
+    out = w.copy()
+    if n < 3:
+        return out
+    top = int(np.argmax(w))
+    for seg, flip in ((w[top:], False), (w[: top + 1][::-1], True)):
+        m = len(seg)
+        if m < 2:
+            continue
+        k = np.arange(m, dtype=float)
+        rate = float(np.max((seg[:-1] - seg[-1]) / (m - 1 - k[:-1])))
+        # the lowest profile over seg falling at most `rate` per sample: max over i <= k of
+        # seg[i] - rate (k - i)
+        even = np.maximum(np.maximum.accumulate(seg + rate * k) - rate * k, seg)
+        even[-1] = seg[-1]  # reached by the rate's choice; kept exact against rounding
+        if flip:
+            out[: top + 1] = even[::-1]
+        else:
+            out[top:] = even
     return out
 
 
