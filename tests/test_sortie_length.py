@@ -75,12 +75,7 @@ def _run(tmp_path, name, y):
 
 
 def test_a_sortie_that_stepped_back_is_lengthened_within_the_battery(tmp_path, monkeypatch):
-    y = make_mountain(tmp_path, 10, launch_km=2.0, endurance_s=1800.0)
-    m = yaml.safe_load(y.read_text())
-    m["coverage"]["pattern"] = "pos"
-    m["output"]["formats"] = ["geojson", "csv"]
-    y.write_text(yaml.safe_dump(m, sort_keys=False))
-    budget = float(m["flight"]["endurance_s"]) * (1.0 - float(m["flight"].get("reserve", 0.2)))
+    y, budget = _rugged_sorties(tmp_path, 10)
     longer = _run(tmp_path, "longer", y)
     with monkeypatch.context() as mp:
         mp.setattr(S, "extensions", lambda *a, **k: np.zeros(0, int))
@@ -90,19 +85,7 @@ def test_a_sortie_that_stepped_back_is_lengthened_within_the_battery(tmp_path, m
     # against its zigzag's 48.0 %, under the checker's 98 %; not looked into)
     assert check_run(y, longer)["violations"] == []
     for out in (longer, plain):
-        rep = json.loads((out / "report.json").read_text())
-        reports[out.name] = rep["sorties"]
-        # the battery from the rows: each sortie's airborne rows (not on the ground), every UAV
-        for csv_path in out.glob("*.csv"):
-            for k, rows in _rows_by_sortie(csv_path).items():
-                air = [float(r["t_s"]) for r in rows if r["phase"] not in ("ground",)]
-                assert air[-1] - air[0] <= budget + 1e-6, (out.name, csv_path.name, k, air[-1] - air[0])
-        # the surveys chain over the zigzag, each sortie resuming after the last one's end (no
-        # lane skipped: the checker's coverage above)
-        v = [s["survey_vertices"] for s in sorted(rep["sorties"], key=lambda s: s["survey_vertices"][0])]
-        assert v[0][0] == 0
-        for (_, b), (a, _) in zip(v[:-1], v[1:]):
-            assert b <= a
+        reports[out.name] = _within_battery_and_chained(out, budget)["sorties"]
     new, old = reports["longer"], reports["plain"]
     assert max(s["survey_vertices"][1] for s in new) == max(s["survey_vertices"][1] for s in old)
     first_new = min(new, key=lambda s: s["survey_vertices"][0])
@@ -118,12 +101,7 @@ def test_a_sortie_with_time_left_is_grown_on_its_own_ratio(tmp_path, monkeypatch
     (684 s airborne for 75 s of survey). Grown on its own ratio (:func:`S.grown_end`) it
     takes that lane: the same checks as above against the run without the growth, the final
     POS within 0.01, fewer sorties, a shorter mission."""
-    y = make_mountain(tmp_path, 9, launch_km=2.0, endurance_s=1800.0)
-    m = yaml.safe_load(y.read_text())
-    m["coverage"]["pattern"] = "pos"
-    m["output"]["formats"] = ["geojson", "csv"]
-    y.write_text(yaml.safe_dump(m, sort_keys=False))
-    budget = float(m["flight"]["endurance_s"]) * (1.0 - float(m["flight"].get("reserve", 0.2)))
+    y, budget = _rugged_sorties(tmp_path, 9)
     grown = _run(tmp_path, "grown", y)
     with monkeypatch.context() as mp:
         mp.setattr(S, "grown_end", lambda *a, **k: None)
@@ -131,16 +109,7 @@ def test_a_sortie_with_time_left_is_grown_on_its_own_ratio(tmp_path, monkeypatch
     assert check_run(y, grown)["violations"] == []
     reports = {}
     for out in (grown, plain):
-        rep = json.loads((out / "report.json").read_text())
-        reports[out.name] = rep
-        for csv_path in out.glob("*.csv"):
-            for k, rows in _rows_by_sortie(csv_path).items():
-                air = [float(r["t_s"]) for r in rows if r["phase"] not in ("ground",)]
-                assert air[-1] - air[0] <= budget + 1e-6, (out.name, csv_path.name, k, air[-1] - air[0])
-        v = [s["survey_vertices"] for s in sorted(rep["sorties"], key=lambda s: s["survey_vertices"][0])]
-        assert v[0][0] == 0
-        for (_, b), (a, _) in zip(v[:-1], v[1:]):
-            assert b <= a
+        reports[out.name] = _within_battery_and_chained(out, budget)
     new, old = reports["grown"], reports["plain"]
     assert max(s["survey_vertices"][1] for s in new["sorties"]) == max(
         s["survey_vertices"][1] for s in old["sorties"]
@@ -148,3 +117,31 @@ def test_a_sortie_with_time_left_is_grown_on_its_own_ratio(tmp_path, monkeypatch
     assert len(new["sorties"]) < len(old["sorties"])
     assert max(s["end_s"] for s in new["sorties"]) < max(s["end_s"] for s in old["sorties"])
     assert new["pos_curve"]["final_pos"] >= old["pos_curve"]["final_pos"] - 0.01
+
+
+def _within_battery_and_chained(out, budget: float) -> dict:
+    """The run's report, once checked: the battery from the rows (each sortie's airborne rows,
+    not on the ground, every UAV, within ``budget``), and the surveys chained over the zigzag,
+    each sortie resuming after the last one's end (no lane skipped: the checker's coverage)."""
+    rep = json.loads((out / "report.json").read_text())
+    for csv_path in out.glob("*.csv"):
+        for k, rows in _rows_by_sortie(csv_path).items():
+            air = [float(r["t_s"]) for r in rows if r["phase"] not in ("ground",)]
+            assert air[-1] - air[0] <= budget + 1e-6, (out.name, csv_path.name, k, air[-1] - air[0])
+    v = [s["survey_vertices"] for s in sorted(rep["sorties"], key=lambda s: s["survey_vertices"][0])]
+    assert v[0][0] == 0
+    for (_, b), (a, _) in zip(v[:-1], v[1:]):
+        assert b <= a
+    return rep
+
+
+def _rugged_sorties(tmp_path, seed: int):
+    """A rugged mission (``tests/mountains.py``) from a site 2 km away with a 30-minute battery,
+    under ``pos``, and its airborne budget per sortie, seconds."""
+    y = make_mountain(tmp_path, seed, launch_km=2.0, endurance_s=1800.0)
+    m = yaml.safe_load(y.read_text())
+    m["coverage"]["pattern"] = "pos"
+    m["output"]["formats"] = ["geojson", "csv"]
+    y.write_text(yaml.safe_dump(m, sort_keys=False))
+    budget = float(m["flight"]["endurance_s"]) * (1.0 - float(m["flight"].get("reserve", 0.2)))
+    return y, budget
