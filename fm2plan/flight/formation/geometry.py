@@ -22,13 +22,13 @@ __all__ = [
     "KNOT_M",
     "VERTICAL_ACCEL_SHARE",
     "clip_to_grid",
+    "even_rates",
     "frame_offsets",
     "gentle_knots",
     "headings",
     "lowest_gentle",
     "no_dips_to_top",
     "run_middle",
-    "even_rates",
     "shape_scales",
     "slot_positions",
     "slot_z",
@@ -249,9 +249,8 @@ def even_rates(w: np.ndarray) -> np.ndarray:
     The formation is timed on one parameter for all its UAVs, so the vertical moves of two
     followers add up when they fall on different samples: on a canyon's transit one follower
     came down 34 m in one sample while the others waited, and another one 13 m in an earlier
-    sample while the first waited.
-    Spread evenly, each follower's descent takes about its own time at its rate, flown at the
-    same time as the others'."""
+    sample while the first waited. Spread evenly, each follower's descent takes about its own
+    time at its rate, flown at the same time as the others'."""
     w = np.asarray(w, dtype=float)
     n = len(w)
     out = w.copy()
