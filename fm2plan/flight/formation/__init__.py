@@ -74,7 +74,7 @@ from fm2plan.flight.formation.config import (
     leader_points,
 )
 from fm2plan.flight.formation.fixed_wing import fixed_wing_followers
-from fm2plan.flight.formation.geometry import run_middle, smoothed_up
+from fm2plan.flight.formation.geometry import smoothed_up, transit_halves
 from fm2plan.flight.formation.leader import leader_cap, leader_samples, tracked_survey
 from fm2plan.flight.formation.multirotor import multirotor_followers
 
@@ -399,20 +399,13 @@ def transit_hold(fast: np.ndarray, cfg, z: np.ndarray | None = None) -> np.ndarr
     hold = np.clip(d / ramp_m, 0.0, 1.0)
     if z is None:
         return hold
-    from fm2plan.core.geometry import true_runs
-
     z = np.asarray(z, float)
-    for a, b in true_runs(fast):
-        # each sample fades toward the nearer of the run's ends that border the survey
-        starts, ends = a > 0, b < len(fast)
-        mid = run_middle(a, b, len(fast))
-        if starts:  # the survey before it: the samples a..mid, the nearest to a first
-            far = np.abs(z[a:mid] - z[a - 1]) / cfg.height_agl - 1.0
-            hold[a:mid] = np.maximum(hold[a:mid], np.clip(np.maximum.accumulate(far), 0.0, 1.0))
-        if ends:  # the survey after it: the samples mid..b, the nearest to b last
-            far = np.abs(z[mid:b] - z[b]) / cfg.height_agl - 1.0
-            far = np.maximum.accumulate(far[::-1])[::-1]
-            hold[mid:b] = np.maximum(hold[mid:b], np.clip(far, 0.0, 1.0))
+    for a, b, at in transit_halves(fast):
+        # held while the leader is still far from its height at the survey's end of the half:
+        # from that end, the farthest so far
+        far = np.abs(z[a:b] - z[at]) / cfg.height_agl - 1.0
+        far = np.maximum.accumulate(far) if at < a else np.maximum.accumulate(far[::-1])[::-1]
+        hold[a:b] = np.maximum(hold[a:b], np.clip(far, 0.0, 1.0))
     return hold
 
 

@@ -28,13 +28,13 @@ __all__ = [
     "headings",
     "lowest_gentle",
     "no_dips_to_top",
-    "run_middle",
     "shape_scales",
     "slot_positions",
     "slot_z",
     "smoothed_up",
     "subgoal_scales",
     "tracking_gentle",
+    "transit_halves",
     "vertical_bend",
 ]
 
@@ -205,13 +205,20 @@ def slot_positions(
     return out
 
 
-def run_middle(a: int, b: int, k: int) -> int:
-    """Where a transit run ``[a, b)`` of ``k`` samples is split between the surveys at its ends:
-    the samples before it go toward the survey before (``a > 0``), those from it toward the
-    survey after (``b < k``); a run with only one survey goes toward it whole."""
-    if a > 0 and b < k:
-        return (a + b) // 2
-    return b if a > 0 else a
+def transit_halves(on: np.ndarray) -> list[tuple[int, int, int]]:
+    """Each run of ``on`` (K,) bool (a transit) split between the surveys at its ends, as
+    ``(lo, hi, at)``: the samples ``lo:hi`` nearer the survey sample ``at`` (``lo - 1`` before
+    the run, ``hi`` after it). A run with a survey at one end only goes toward it whole; one
+    with none (the whole track) is left out."""
+    k = len(on)
+    halves = []
+    for a, b in true_runs(on):
+        mid = (a + b) // 2 if a > 0 and b < k else (b if a > 0 else a)
+        if a > 0 and mid > a:
+            halves.append((a, mid, a - 1))
+        if b < k and b > mid:
+            halves.append((mid, b, b))
+    return halves
 
 
 def no_dips_to_top(z: np.ndarray, lead_z: np.ndarray, on: np.ndarray, *, even: bool = True) -> np.ndarray:
@@ -224,19 +231,14 @@ def no_dips_to_top(z: np.ndarray, lead_z: np.ndarray, on: np.ndarray, *, even: b
     on the way down); into one, it comes down once, to its slot on the wall. ``even``: each
     span's climb and descent are then spread evenly over its samples (:func:`even_rates`)."""
     out = np.array(z, dtype=float)
-    k = len(out)
-    for a, b in true_runs(on):
-        mid = run_middle(a, b, k)
-        spans = []
-        if a > 0 and mid > a:  # from the survey before to the leader's top
-            spans.append((a, a + int(np.argmax(lead_z[a:mid])) + 1))
-        if b < k and b > mid:  # from the leader's top to the survey after
-            spans.append((mid + int(np.argmax(lead_z[mid:b])), b))
-        for lo, hi in spans:
-            w = out[lo:hi]
-            out[lo:hi] = np.minimum(np.maximum.accumulate(w), np.maximum.accumulate(w[::-1])[::-1])
-            if even:
-                out[lo:hi] = even_rates(out[lo:hi])
+    for a, b, at in transit_halves(on):
+        top = a + int(np.argmax(lead_z[a:b]))
+        # from the survey before to the leader's top, or from the top to the survey after
+        lo, hi = (a, top + 1) if at < a else (top, b)
+        w = out[lo:hi]
+        out[lo:hi] = np.minimum(np.maximum.accumulate(w), np.maximum.accumulate(w[::-1])[::-1])
+        if even:
+            out[lo:hi] = even_rates(out[lo:hi])
     return out
 
 
