@@ -451,17 +451,63 @@ def test_a_follower_does_not_come_down_a_wall_to_climb_back_with_the_leader(seed
     # as flown, each span's climb and descent evened (test below)
     flown = no_dips_to_top(z, lead, on)
     for lo, hi in spans:
-        np.testing.assert_array_equal(flown[lo:hi], even_rates(out[lo:hi]))
+        np.testing.assert_array_equal(flown[lo:hi], even_rates(out[lo:hi], lead[lo:hi]))
     np.testing.assert_array_equal(flown[~touched], z[~touched])
 
 
-@pytest.mark.parametrize("seed", range(6))
+def test_out_of_a_canyon_a_follower_on_the_rim_waits_there_for_the_leader(tmp_path):
+    """A pyramid flown from a site 2 km from canyon zones (no ceiling): on every transit and
+    return row, from the survey to the leader's highest row (the return) or from it to the
+    survey (the transit), no follower comes down more than half ``height_agl_m`` that it then
+    climbs again. The survey ends with the leader already climbing out, a follower's slot on
+    the rim: it waits there (the transit's samples with the survey's next to them where the
+    leader flies over the height asked), where it once came down the wall 166 m at its descent
+    rate while the formation waited, then climbed back with the leader; the independent
+    checker passes."""
+    y = make_mountain(
+        tmp_path,
+        41,
+        kind="canyon",
+        request="none",
+        shape="pyramid",
+        launch_km=2.0,
+        endurance_s=1800.0,
+        pattern="pos",
+        formats=("geojson", "csv"),
+    )
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["run", str(y), "--out", str(out), "-q", "--workers", "1"])
+    assert r.exit_code == 0, r.output
+    assert check_run(y, out)["violations"] == []
+    h = yaml.safe_load(y.read_text())["flight"]["height_agl_m"]
+    lead = read_rows(out / "leader.csv")
+    followers = sorted(out.glob("follower-*.csv"))
+    assert len(followers) == 4
+    legs = 0
+    for f in followers:
+        z = read_rows(f)["alt_m"]
+        for k in np.unique(lead["sortie"]):
+            for ph in ("transit", "return"):
+                rows = np.flatnonzero((lead["sortie"] == k) & (lead["phase"] == ph))
+                if len(rows) < 3:
+                    continue
+                top = int(np.argmax(lead["alt_m"][rows]))
+                w = z[rows[: top + 1]] if ph == "return" else z[rows[top:]]
+                filled = np.minimum(np.maximum.accumulate(w), np.maximum.accumulate(w[::-1])[::-1])
+                assert np.max(filled - w) <= 0.5 * h, (f.name, k, ph)
+                legs += 1
+    assert legs >= 8 * len(followers)
+
+
+@pytest.mark.parametrize("seed", range(8))
 def test_a_followers_climb_and_descent_on_a_fade_are_spread_evenly(seed):
     """``even_rates`` on random dip-free profiles against a loop over its definition: the
-    same ends, never lower; the descent after the top falls at most the least rate that
-    reaches the last sample from every sample without going under the profile (brute force
-    over the samples), and the climb before it rises at most its mirror; each raised sample
-    is its neighbour less that rate (the lowest such profile)."""
+    same ends, never lower; after the top each sample falls at most the larger of a rate and
+    the leader's own descent into it (before the top: the mirror, its climb), the rate the
+    least with which the loop reaches the last sample without going under the profile (found
+    by bisection over the loop); each raised sample is its neighbour less that allowance (the
+    lowest such profile). Odd seeds give no leader (the rate alone, brute force over the
+    samples); even ones a leader that comes down a wall, level before and after it."""
     from fm2plan.flight.formation.geometry import even_rates
 
     rng = np.random.default_rng(seed)
@@ -470,17 +516,39 @@ def test_a_followers_climb_and_descent_on_a_fade_are_spread_evenly(seed):
     up = 1000.0 + np.cumsum(rng.gamma(0.5, 8.0, top + 1))  # rising to the top (sample `top`)
     down = up[-1] - np.cumsum(rng.gamma(0.5, 8.0, n - top - 1))  # then falling
     w = np.concatenate([up, down])
-    out = even_rates(w)
+    lead = None
+    if seed % 2 == 0:
+        steps = np.zeros(n)
+        wall = rng.integers(0, n, size=2)
+        steps[min(wall) : max(wall) + 1] = rng.gamma(2.0, 6.0, max(wall) - min(wall) + 1)
+        lead = 900.0 - np.cumsum(steps) * rng.choice([-1.0, 1.0])
+    out = even_rates(w, lead)
     assert out[0] == w[0] and out[-1] == w[-1] and np.all(out >= w)
     t = int(np.argmax(w))
+    lz = np.zeros(n) if lead is None else lead
     for lo, hi, sign in ((t, n, 1.0), (0, t + 1, -1.0)):
         seg = w[lo:hi] if sign > 0 else w[lo:hi][::-1]
+        lseg = lz[lo:hi] if sign > 0 else lz[lo:hi][::-1]
         got = out[lo:hi] if sign > 0 else out[lo:hi][::-1]
         if len(seg) < 2:
             continue
+        free = [max(lseg[i - 1] - lseg[i], 0.0) for i in range(1, len(seg))]
+
+        def loop(rate, seg=seg, free=free):
+            ref = seg.copy()
+            for i in range(1, len(seg)):
+                ref[i] = max(seg[i], ref[i - 1] - max(rate, free[i - 1]))
+            return ref
+
         rate = max((seg[i] - seg[-1]) / (len(seg) - 1 - i) for i in range(len(seg) - 1))
-        ref = seg.copy()
-        for i in range(1, len(seg)):
-            ref[i] = max(seg[i], ref[i - 1] - rate)
-        np.testing.assert_allclose(got, ref, atol=1e-9)
-        assert np.all(np.diff(got) >= -rate - 1e-9)
+        if lead is not None:
+            lo_r, hi_r = 0.0, rate
+            for _ in range(80):
+                mid = 0.5 * (lo_r + hi_r)
+                lo_r, hi_r = (lo_r, mid) if loop(mid)[-1] <= seg[-1] + 1e-9 else (mid, hi_r)
+            rate = hi_r
+        ref = loop(rate)
+        ref[-1] = seg[-1]
+        np.testing.assert_allclose(got, ref, atol=1e-6)
+        allowed = -np.maximum(rate, np.asarray(free)) - 1e-6
+        assert np.all(np.diff(got)[:-1] >= allowed[:-1])

@@ -181,6 +181,13 @@ def slot_positions(
     out = np.empty((m, K, 3))
     g = terrain.grid
     lead_agl = lead[:, 2] - terrain.height_at(lead[:, 0], lead[:, 1])
+    transits = None
+    if hold is not None:
+        from scipy.ndimage import binary_propagation
+
+        # each transit with the survey samples next to it where the leader already flies
+        # over the height asked (climbing out, or still coming down)
+        transits = binary_propagation(hold > 0, mask=(hold > 0) | (lead_agl > cfg.height_agl))
     for i in range(m):
         b, r, u = off[i]
         s = scale[i]
@@ -201,7 +208,7 @@ def slot_positions(
             base = rigid if cfg.compact else None
             out[i, :, 2] = smoothed_up(out[i], hold, terrain, cfg, base=base)
             if cfg.compact and not math.isfinite(cfg.ceiling):
-                out[i, :, 2] = no_dips_to_top(out[i, :, 2], lead[:, 2], hold > 0)
+                out[i, :, 2] = no_dips_to_top(out[i, :, 2], lead[:, 2], transits)
     return out
 
 
@@ -238,36 +245,53 @@ def no_dips_to_top(z: np.ndarray, lead_z: np.ndarray, on: np.ndarray, *, even: b
         w = out[lo:hi]
         out[lo:hi] = np.minimum(np.maximum.accumulate(w), np.maximum.accumulate(w[::-1])[::-1])
         if even:
-            out[lo:hi] = even_rates(out[lo:hi])
+            out[lo:hi] = even_rates(out[lo:hi], lead_z[lo:hi])
     return out
 
 
-def even_rates(w: np.ndarray) -> np.ndarray:
+def even_rates(w: np.ndarray, lead: np.ndarray | None = None) -> np.ndarray:
     """A dip-free profile ``w`` (n,) (rising to its highest sample, then falling) with its climb
     and its descent each spread evenly over the samples: the lowest profile over ``w``, with
-    the same ends, whose climb (descent) per sample is at most the least rate that reaches the
-    top from the first sample (the last sample from the top) without going under ``w``.
+    the same ends, whose descent at each sample after the top is at most the larger of a rate
+    and the leader's own descent there (its climb before the top: its mirror), the rate the
+    least that reaches the last sample from the top (the first from it) without going under
+    ``w``. ``lead`` (n,), optional: the leader's heights on the same samples (none: the rate
+    alone).
 
     The formation is timed on one parameter for all its UAVs, so the vertical moves of two
     followers add up when they fall on different samples: on a canyon's transit one follower
     came down 34 m in one sample while the others waited, and another one 13 m in an earlier
     sample while the first waited. Spread evenly, each follower's descent takes about its own
-    time at its rate, flown at the same time as the others'."""
+    time at its rate, flown at the same time as the others'. Where the leader comes down a
+    wall, that sample's time is the leader's descent already: a follower coming down as much
+    costs nothing, where at the even rate alone it was left 80 m over the leader at the
+    canyon's floor, the formation waiting there for it."""
     w = np.asarray(w, dtype=float)
     n = len(w)
     out = w.copy()
     if n < 3:
         return out
     top = int(np.argmax(w))
-    for seg, flip in ((w[top:], False), (w[: top + 1][::-1], True)):
+    lz = np.zeros(n) if lead is None else np.asarray(lead, dtype=float)
+    for seg, lseg, flip in ((w[top:], lz[top:], False), (w[: top + 1][::-1], lz[: top + 1][::-1], True)):
         m = len(seg)
         if m < 2:
             continue
         k = np.arange(m, dtype=float)
-        rate = float(np.max((seg[:-1] - seg[-1]) / (m - 1 - k[:-1])))
-        # the lowest profile over seg falling at most `rate` per sample: max over i <= k of
-        # seg[i] - rate (k - i)
-        even = np.maximum(np.maximum.accumulate(seg + rate * k) - rate * k, seg)
+        free = np.maximum(-np.diff(lseg), 0.0)  # the leader's descent into each sample
+
+        def lowest(rate, seg=seg, free=free):
+            # the lowest profile over seg falling at most max(rate, free) into each sample
+            c = np.concatenate([[0.0], np.cumsum(np.maximum(rate, free))])
+            return np.maximum(np.maximum.accumulate(seg + c) - c, seg)
+
+        hi = float(np.max((seg[:-1] - seg[-1]) / (m - 1 - k[:-1])))  # enough with no leader
+        lo = 0.0
+        if free.any():
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (lo, mid) if lowest(mid)[-1] <= seg[-1] + 1e-9 else (mid, hi)
+        even = lowest(hi)
         even[-1] = seg[-1]  # reached by the rate's choice; kept exact against rounding
         if flip:
             out[: top + 1] = even[::-1]
