@@ -469,6 +469,12 @@ def _report_and_page(job: Job, counts: dict, curve, features) -> None:
         rep["checks"]["envelope_ok"] = checks.pop("vehicles_envelope_ok")
         rep["checks"] |= checks
         rep["maritime"] = report.json_clean(sea)
+    cov = rep.get("coverage") or {}
+    reach = report.reach_warning(
+        rep.get("pos_curve"), rep.get("zones") or [], mission.area, cov.get("not_searchable_poa") or 0.0
+    )
+    if reach:
+        rep["warnings"].append(reach)
     for w in rep.get("warnings") or ():
         log.warning("%s", w)
     rep_text = geojson.dumps(rep, indent=2)

@@ -83,6 +83,7 @@ from fm2plan.io.shape_stats import (
 
 __all__ = [
     "OPEN_CATEGORY_AGL_M",
+    "REACH_SHORT",
     "SHAPE_LOW",
     "SHAPE_REDUCED",
     "SHAPE_TOL",
@@ -90,6 +91,7 @@ __all__ = [
     "Limits",
     "allocation_summary",
     "height_warning",
+    "reach_warning",
     "shape_summary",
     "shape_warning",
     "weighted_median",
@@ -202,6 +204,40 @@ def height_warning(uavs, ceiling_agl_m: float | None) -> str | None:
         f"no airspace.ceiling_agl_m and UAVs fly above {OPEN_CATEGORY_AGL_M:g} m over the ground "
         f"(the open-category limit): highest {names}; set airspace.ceiling_agl_m or lower "
         "flight.height_agl_m"
+    )
+
+
+#: A warning when the plan's final POS is short of the definite-range limit at its end (what
+#: the same flight time could find over the densest ground) by more than this, and the zones
+#: hold less than that limit less this: the region asked for is what caps the search.
+REACH_SHORT = 0.1
+
+
+def reach_warning(pos_curve: dict | None, zones: list[dict], area, not_searchable: float = 0.0) -> str | None:
+    """The warning that the region asked for, not the flight time, caps the plan's POS: the
+    zones (``zones``, the report's, with their ``poa``) hold less of the probability than the
+    same flight time could find (``pos_curve``'s last ``limit_definite``), and the plan ends
+    short of that limit, both by more than :data:`REACH_SHORT`; it names ``area.mass``. None
+    otherwise, and for zones that are not the whole region ``area.mass`` asked for (with
+    ``not_searchable``, the POA cut out of them, within :data:`REACH_SHORT` of it: a team's
+    sector holds part of it) or an ``area.density`` region. On a rugged mission with
+    ``area.mass`` 0.6 the plan found 0.76 by its end where its flight time could have found
+    0.99, and nothing said why."""
+    if not pos_curve or not pos_curve.get("limit_definite") or not zones or area is None:
+        return None
+    if area.density is not None or area.mass is None:
+        return None
+    held = sum(float(z["poa"]) for z in zones)
+    if held + not_searchable < area.mass - REACH_SHORT:
+        return None
+    limit = float(pos_curve["limit_definite"][-1])
+    final = float(pos_curve["pos"][-1])
+    if held >= limit - REACH_SHORT or final >= limit - REACH_SHORT:
+        return None
+    return (
+        f"the zones hold {held:.2f} of the probability (area.mass {area.mass:g}) and the plan "
+        f"finds {final:.2f} by its end, where its flight time could find {limit:.2f} over the "
+        "densest ground (the definite-range limit): raise area.mass to search more of it"
     )
 
 
