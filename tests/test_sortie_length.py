@@ -15,12 +15,17 @@ budget, where a farther one fits, and the mission took three sorties where two d
 * A sortie that fits with time left is grown on its own ratio of planned to estimated time
   (:func:`fm2plan.flight.sorties.grown_end`): the same checks against the run without it, one
   sortie fewer, a shorter mission and the final POS within 0.01.
+* Long lanes are cut in pieces where a sortie may end (:func:`fm2plan.flight.sorties.split_lanes`
+  against a loop over its definition); on a canyon's long lanes a sortie ends within one and
+  the next resumes there: the same checks against the run with whole lanes, fewer sorties, a
+  shorter mission, POS 0.5 sooner and the final POS within 0.01.
 """
 
 from __future__ import annotations
 
 import csv
 import json
+import math
 
 import numpy as np
 import pytest
@@ -145,3 +150,77 @@ def _rugged_sorties(tmp_path, seed: int):
     y.write_text(yaml.safe_dump(m, sort_keys=False))
     budget = float(m["flight"]["endurance_s"]) * (1.0 - float(m["flight"].get("reserve", 0.2)))
     return y, budget
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_split_lanes_cuts_each_long_transect_into_equal_pieces(seed):
+    """:func:`S.split_lanes` on random routes and vertex times against a loop over its
+    definition: every vertex kept, in order; each transect flown in ``dt`` seconds cut into
+    ``ceil(dt / piece_s)`` pieces of equal length on it, of its kind and zone; links whole; the
+    same polyline; every old lane end still a lane end, and every cut one too."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(5, 40))
+    xy = np.cumsum(rng.normal(0.0, 300.0, (n, 2)), axis=0)
+    kind = np.where(rng.random(n) < 0.6, TRANSECT, TRANSIT).astype(np.int8)
+    zone = rng.integers(0, 4, n).astype(np.int32)
+    path = Path2D(xy=xy, kind=kind, zone=zone, lane_spacing_m=100.0)
+    t = np.concatenate([[0.0], np.cumsum(rng.gamma(1.0, 100.0, n - 1))])
+    piece = 60.0
+    got = S.split_lanes(path, t, piece)
+    want_xy, want_kind, want_zone, old_at = [], [], [], []
+    for i in range(n - 1):
+        old_at.append(len(want_xy))
+        k = math.ceil((t[i + 1] - t[i]) / piece) if kind[i] == TRANSECT else 1
+        for j in range(k):
+            want_xy.append(xy[i] + (j / k) * (xy[i + 1] - xy[i]))
+            want_kind.append(kind[i])
+            want_zone.append(zone[i])
+    old_at.append(len(want_xy))
+    want_xy.append(xy[-1])
+    want_kind.append(kind[-1])
+    want_zone.append(zone[-1])
+    np.testing.assert_allclose(got.xy, np.array(want_xy), atol=1e-9)
+    assert got.kind.tolist() == want_kind and got.zone.tolist() == want_zone
+    assert got.kind.dtype == kind.dtype and got.lane_spacing_m == path.lane_spacing_m
+    seg = lambda p: np.hypot(*np.diff(p, axis=0).T).sum()  # noqa: E731
+    assert seg(got.xy) == pytest.approx(seg(xy))
+    new_ends = set(S.lane_ends(got).tolist())
+    assert {old_at[int(c)] for c in S.lane_ends(path)} <= new_ends
+    cut = {i for i in range(1, len(want_xy) - 1) if i not in old_at and want_kind[i - 1] == TRANSECT}
+    assert cut <= new_ends
+
+
+def test_a_sortie_may_end_within_a_long_lane(tmp_path, monkeypatch):
+    """A pyramid over a canyon from a site 2 km away with a 30-minute battery: its lanes take up
+    to 660 s of survey, so ending sorties at lane ends only left a first sortie of one lane in
+    986 s of the 1,440 s budget. With the lanes cut in pieces (:data:`S.RESUME_PIECE_S`) a
+    sortie ends within a lane and the next one resumes at that vertex; against the same mission
+    with whole lanes: the independent checker passes, every sortie within the battery on its
+    rows, the surveys chained, fewer sorties, a shorter mission, POS 0.5 sooner, and the final
+    POS within 0.01."""
+    y = make_mountain(
+        tmp_path,
+        41,
+        kind="canyon",
+        request="none",
+        shape="pyramid",
+        launch_km=2.0,
+        endurance_s=1800.0,
+        pattern="pos",
+        formats=("geojson", "csv"),
+    )
+    m = yaml.safe_load(y.read_text())
+    budget = float(m["flight"]["endurance_s"]) * (1.0 - float(m["flight"].get("reserve", 0.2)))
+    pieces = _run(tmp_path, "pieces", y)
+    with monkeypatch.context() as mp:
+        mp.setattr(S, "RESUME_PIECE_S", math.inf)
+        whole = _run(tmp_path, "whole", y)
+    assert check_run(y, pieces)["violations"] == []
+    new, old = (_within_battery_and_chained(out, budget) for out in (pieces, whole))
+    ranges = [tuple(s["survey_vertices"]) for s in new["sorties"]]
+    # a sortie ends where another resumes: within a lane
+    assert {b for _, b in ranges} & {a for a, _ in ranges}, ranges
+    assert len(new["sorties"]) < len(old["sorties"])
+    assert max(s["end_s"] for s in new["sorties"]) < max(s["end_s"] for s in old["sorties"])
+    assert new["pos_curve"]["t50_s"] < old["pos_curve"]["t50_s"]
+    assert new["pos_curve"]["final_pos"] >= old["pos_curve"]["final_pos"] - 0.01

@@ -13,6 +13,8 @@ once. Under ``coverage.pattern: pos``, when every sortie starts and ends at the 
 are then flown in decreasing probability found per second of their turn (:func:`blackwell_order`).
 
 Sortie boundaries fall at lane ends (:func:`lane_ends`: a zigzag vertex where a transect ends).
+Under ``coverage.pattern: pos`` a long transect is cut in pieces first (:func:`split_lanes`,
+:data:`RESUME_PIECE_S`), so a sortie may end within a lane and the next one resume there.
 The greedy split takes, from each resume point, the farthest lane end whose estimated airborne
 time fits the budget (:func:`endurance_budget_s`, :func:`last_fit`), plans that sortie and, if
 the planned battery use (:func:`battery_s`: the longest of its UAVs, from its ground row before
@@ -74,8 +76,10 @@ __all__ = [
     "last_fit",
     "leg_times",
     "next_lane",
+    "RESUME_PIECE_S",
     "single_lane_sorties",
     "sortie_ends",
+    "split_lanes",
     "stitch",
     "too_short",
 ]
@@ -96,6 +100,41 @@ def lane_ends(path: Path2D) -> np.ndarray:
     i = np.arange(1, n)
     ends = i[k[:-1] == TRANSECT]
     return np.unique(np.concatenate([ends, [n - 1]])).astype(int)
+
+
+#: under ``coverage.pattern: pos`` a transect flown in more than this, seconds (one UAV over
+#: the terrain, :class:`fm2plan.flight.time_model.TimeModel`), is cut into pieces
+#: (:func:`split_lanes`) where a sortie may end and the next resume: a twelfth of a 30-minute
+#: battery's budget. It does not depend on the endurance, so the endurance a too-short
+#: message states plans the same pieces (a share of the budget did not: 650 s was refused
+#: where 640 s had been stated)
+RESUME_PIECE_S = 120.0
+
+
+def split_lanes(path: Path2D, t_vertex: np.ndarray, piece_s: float) -> Path2D:
+    """``path`` with each transect (a ``TRANSECT`` segment) flown in more than ``piece_s``
+    seconds (``t_vertex``: the time at each vertex, :class:`fm2plan.flight.time_model.
+    TimeModel`) cut into the fewest pieces of equal length, each flown in no more: vertices on
+    the lane, of its kind and zone, where a sortie may end and the next resume
+    (:func:`lane_ends`). A sortie that ended at lane ends only left room for a lane unused:
+    on a canyon's long lanes its first sortie flew one lane in 986 s of a 1,440 s budget,
+    the next lane alone needing 662 s of survey."""
+    t = np.asarray(t_vertex, float)
+    kind = np.asarray(path.kind)
+    n = np.ones(len(kind) - 1, int)
+    lane = kind[:-1] == TRANSECT
+    n[lane] = np.maximum(1, np.ceil(np.diff(t)[lane] / piece_s - 1e-9)).astype(int)
+    if np.all(n == 1):
+        return path
+    seg = np.repeat(np.arange(len(n)), n)  # the segment of each new vertex (all but the last)
+    f = (np.arange(len(seg)) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n, n)
+    xy = path.xy[seg] + f[:, None] * (path.xy[seg + 1] - path.xy[seg])
+    return Path2D(
+        xy=np.vstack([xy, path.xy[-1:]]),
+        kind=np.concatenate([kind[seg], kind[-1:]]).astype(kind.dtype),
+        zone=np.concatenate([np.asarray(path.zone)[seg], np.asarray(path.zone)[-1:]]),
+        lane_spacing_m=path.lane_spacing_m,
+    )
 
 
 def last_fit(estimate, a: int, candidates, first: bool, ratio: float, budget_s: float) -> int:

@@ -514,6 +514,7 @@ def zigzag_stage(
             turnaround_m=ta,
             forbidden=forbidden,
         )
+    from fm2plan.flight.sorties import RESUME_PIECE_S, split_lanes
     from fm2plan.flight.time_model import TimeModel
 
     if prob is None:
@@ -560,15 +561,20 @@ def zigzag_stage(
             ", ".join(f"{s:.0f}" for _, s in sorted(al.spacing().items())),
         )
         route = replace(route, zone_spacing=tuple(sorted(al.spacing().items())))
-    return route.route(
+    timer = TimeModel(inputs.terrain, mission.envelope, mission.flight.height_agl_m)
+    path = route.route(
         zones,
         lane_spacing_m=route_spacing_of(mission),
         start_xy=start,
         turnaround_m=ta,
         forbidden=forbidden,
         prob=prob,
-        path_timer=TimeModel(inputs.terrain, mission.envelope, mission.flight.height_agl_m),
+        path_timer=timer,
     )
+    if mission.launch is not None and mission.flight.endurance_s is not None and not mission.maritime:
+        # the sorties may end within a long lane, and the next one resume there
+        path = split_lanes(path, timer.vertex_times(path.xy), RESUME_PIECE_S)
+    return path
 
 
 def zone_weight(mission: Mission, inputs: Inputs) -> np.ndarray:
