@@ -23,7 +23,8 @@ those tracks.
 Over random rugged missions (``tests/mountains.py``: 3-arc-second DEMs, triangles at 60 m under
 a 120 m ceiling, two Gaussians), planned under ``pos`` and evaluated the same way: how many meet
 the issue's η ≥ 0.6 / 0.8 / 0.8 at 25 / 50 / 75 %, with no launch site (:data:`RUGGED_SEEDS`)
-and from a site 2 km away with a 30-minute battery (:data:`SORTIE_SEEDS`).
+and from a site 2 km away with a 30-minute battery (:data:`SORTIE_SEEDS`); each set under the
+generator's ``area.mass`` 0.6 and at the default 0.9.
 
 Run: ``python benchmarks/bench_pattern.py`` (or through ``run_all.py``).
 """
@@ -42,6 +43,7 @@ CASES = ("mount_washington", "mount_washington_sorties")
 RUGGED_SEEDS = tuple(range(1, 29))  # tests/mountains.py seeds, no launch site
 SORTIE_SEEDS = tuple(range(1, 13))  # the same with a site 2 km away and a 30-minute battery
 ETA_GOALS = {0.25: 0.6, 0.5: 0.8, 0.75: 0.8}
+DEFAULT_MASS = 0.9  # area.mass's default (fm2plan.mission.schema.AreaConfig)
 ANGLES_DEG = tuple(range(0, 180, 15))
 
 
@@ -286,9 +288,10 @@ def bench(name: str) -> dict:
     return {"name": name, "rows": rows, "angle": angle, "ground": ground}
 
 
-def rugged(seeds, launch_km=None, endurance_s=None) -> dict:
+def rugged(seeds, launch_km=None, endurance_s=None, mass=None) -> dict:
     """η at 25 / 50 / 75 % of each rugged mission's pos plan (module docstring); a mission the
-    planner refuses counts as not meeting them, its error kept."""
+    planner refuses counts as not meeting them, its error kept. ``mass``: its ``area.mass``
+    (None: the generator's 0.6)."""
     import tempfile
 
     import yaml
@@ -305,6 +308,8 @@ def rugged(seeds, launch_km=None, endurance_s=None) -> dict:
             y = make_mountain(Path(tmp) / f"m{seed}", seed, launch_km=launch_km, endurance_s=endurance_s)
             data = yaml.safe_load(y.read_text())
             data["coverage"]["pattern"] = "pos"
+            if mass is not None:
+                data["area"] = {"mass": mass}
             m = parse_mission(data, y.parent, y)
             try:
                 res = team.run(m)
@@ -413,6 +418,26 @@ def figures(quick: bool = False) -> list[dict]:
         _rugged_figure(
             "the same from a site 2 km away, 30-min battery",
             rugged(SORTIE_SEEDS[:2] if quick else SORTIE_SEEDS, launch_km=2.0, endurance_s=1800.0),
+        )
+    )
+    # the same missions at the default area.mass: under the generator's 0.6 the zones hold less
+    # than the plans' flight time could find, which caps η below the goals on some of them
+    # (report.json warns: fm2plan.io.report.reach_warning)
+    out.append(
+        _rugged_figure(
+            f"no launch site, area.mass {DEFAULT_MASS:g} (the default)",
+            rugged(RUGGED_SEEDS[:4] if quick else RUGGED_SEEDS, mass=DEFAULT_MASS),
+        )
+    )
+    out.append(
+        _rugged_figure(
+            f"from a site 2 km away, 30-min battery, area.mass {DEFAULT_MASS:g} (the default)",
+            rugged(
+                SORTIE_SEEDS[:2] if quick else SORTIE_SEEDS,
+                launch_km=2.0,
+                endurance_s=1800.0,
+                mass=DEFAULT_MASS,
+            ),
         )
     )
     return out
