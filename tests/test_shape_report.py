@@ -98,10 +98,14 @@ def _check_shape(out: Path, rep: dict, mission: dict) -> float:
     below_any = np.zeros(len(dt), bool)
     air_any = np.zeros(len(dt), bool)
     stats = {u["uav"]: u for u in rep["uavs"]}
+    # without a site, the long links between zones flown closed (report: shape.links)
+    links = np.zeros(len(dt), bool)
+    for a, b in (rep.get("shape") or {}).get("links", []):
+        links |= (lead["t_s"] >= a - 5e-4) & (lead["t_s"] <= b + 5e-4)  # the CSV's ms
     for name, nominal in _nominal(mission).items():
         f = _rows(out / f"{name}.csv")
         assert np.array_equal(f["t_s"], lead["t_s"])  # one time base
-        air = f["air"] & ~f["transit"] if _closes_on_transit(mission) else f["air"]
+        air = f["air"] & ~f["transit"] if _closes_on_transit(mission) else f["air"] & ~links
         scale = np.hypot(f["x_m"] - lead["x_m"], f["y_m"] - lead["y_m"])[air] / nominal
         w = dt[air]
         got = stats[name]["shape_scale"]
@@ -116,10 +120,10 @@ def _check_shape(out: Path, rep: dict, mission: dict) -> float:
         air_any |= air
     share = float(dt[below_any].sum() / dt[air_any].sum())
     assert rep["shape"]["share_below"] == pytest.approx(share, abs=2e-3)
-    if _closes_on_transit(mission):  # the rows left out: the transits, flown closed
+    if _closes_on_transit(mission) or links.any():  # the rows left out: the transits, flown closed
         for name in _nominal(mission):
             f = _rows(out / f"{name}.csv")
-            shut = f["air"] & f["transit"]
+            shut = f["air"] & (f["transit"] if _closes_on_transit(mission) else links)
             got = next(u for u in rep["uavs"] if u["uav"] == name)["shape_scale"]
             assert got["share_transit"] == pytest.approx(dt[shut].sum() / dt[f["air"]].sum(), abs=2e-3)
     return share

@@ -260,12 +260,16 @@ class Path3D:
         The lifted zigzag before smoothing (for profiles and comparison).
     nz : int
         Vertical levels of the smoothing grid.
+    fast : ndarray, shape (n,), bool, or None
+        Per point: on a long link between zones, flown at its transit level and the cruise
+        speed, the shape closed (:func:`fm2plan.plan.links.linked_leader`); None: none.
     """
 
     xyz: np.ndarray
     agl: np.ndarray
     ideal: np.ndarray
     nz: int = 0
+    fast: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

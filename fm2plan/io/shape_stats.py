@@ -94,6 +94,7 @@ def shape_summary(formation: Formation) -> dict:
     lt = np.asarray(lead.t, dtype=np.float64)
     followers: dict[str, dict] = {}
     low_rows = []  # per follower: (rows used, below SHAPE_LOW, reason codes)
+    link_rows = _link_rows(tracks, formation)
     for tr in tracks[1:]:
         off = formation.offsets_m.get(tr.uav)
         if off is None:
@@ -118,8 +119,12 @@ def shape_summary(formation: Formation) -> dict:
         code = np.zeros(len(t), np.int64) if code is None else np.asarray(code, np.int64).copy()
         code[(code == 0) & (scale < SHAPE_REDUCED - SHAPE_TOL)] = SHAPE_REASONS.index("off_slot")
         # a shape closed on purpose for the transits (reason ``transit``): measured on the rest
-        shut = tr.phase is not None and bool((code == SHAPE_REASONS.index("transit")).any())
-        closed = use & np.isin(tr.phase, (TRANSIT_OUT, RETURN)) if shut else np.zeros(len(t), bool)
+        if tr.phase is None:  # without sorties: the links between zones (:func:`_link_rows`)
+            legs = link_rows if same and link_rows is not None else np.zeros(len(t), bool)
+        else:  # the transit and return rows
+            legs = np.isin(tr.phase, (TRANSIT_OUT, RETURN))
+        shut = bool((code == SHAPE_REASONS.index("transit")).any()) and bool(legs.any())
+        closed = use & legs if shut else np.zeros(len(t), bool)
         closed_s = float((_row_times(t) * closed).sum())
         use &= ~closed
         w = _row_times(t) * use
@@ -171,7 +176,30 @@ def shape_summary(formation: Formation) -> dict:
         "reason": reason,
         "key": SHAPE_REASON_KEYS.get(reason) if reason else None,
         "followers": followers,
-    }
+    } | ({"links": _runs_s(lt, link_rows)} if link_rows is not None and link_rows.any() else {})
+
+
+def _link_rows(tracks, formation) -> np.ndarray | None:
+    """Without sorties (no phases), the leader's rows on the links flown closed as transits
+    (:mod:`fm2plan.plan.links`): where some follower's reason is ``transit`` (its followers
+    share its time base); None with sorties."""
+    lead = tracks[0]
+    if lead.phase is not None:
+        return None
+    n = len(lead.t)
+    shut = np.zeros(n, bool)
+    for tr in tracks[1:]:
+        code = formation.shape_reason.get(tr.uav)
+        if code is not None and len(code) == n:
+            shut |= np.asarray(code) == SHAPE_REASONS.index("transit")
+    return shut
+
+
+def _runs_s(t: np.ndarray, rows: np.ndarray) -> list[list[float]]:
+    """The runs of ``rows`` as ``[first row's time, last row's time]``, seconds (to the ms, as the CSVs)."""
+    from fm2plan.core.geometry import true_runs
+
+    return [[round(float(t[a]), 3), round(float(t[b - 1]), 3)] for a, b in true_runs(rows)]
 
 
 _REASON_TEXT = {

@@ -595,7 +595,15 @@ def smooth_stage(
 
     if clearance is None:
         clearance = build_clearance(mission, inputs)
-    leader = smooth(path, inputs.terrain, **smooth_options(mission, clearance))
+    leader = None
+    if mission.coverage.pattern == "pos" and mission.launch is None and not mission.maritime:
+        if not mission.envelope.fixed_wing:
+            from fm2plan.plan.links import linked_leader
+
+            # its long links between zones flown as transits (fm2plan.plan.links)
+            leader = linked_leader(mission, inputs, path, clearance)
+    if leader is None:
+        leader = smooth(path, inputs.terrain, **smooth_options(mission, clearance))
     if mission.maritime:  # a ship: level on the water (the plan's lift above it, flight.maritime)
         from fm2plan.flight.maritime import level_leader, turn_limited
 
@@ -642,7 +650,15 @@ def formation_stage(
     if clearance is None:
         clearance = build_clearance(mission, inputs)
     if mission.launch is None or mission.maritime:
-        form = formation(leader, inputs.terrain, progress=progress, **formation_options(mission, clearance))
+        fast = leader.fast
+        form = formation(
+            leader,
+            inputs.terrain,
+            progress=progress,
+            full_speed=fast,
+            compact_transit=fast is not None,
+            **formation_options(mission, clearance),
+        )
     else:
         if zigzag is None:
             zigzag = run(mission, until="zigzag", inputs=inputs).zigzag

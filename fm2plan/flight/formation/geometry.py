@@ -188,6 +188,11 @@ def slot_positions(
         # each transit with the survey samples next to it where the leader already flies
         # over the height asked (climbing out, or still coming down)
         transits = binary_propagation(hold > 0, mask=(hold > 0) | (lead_agl > cfg.height_agl))
+        # the sorties' legs from and to the sites (runs at the track's ends), not the links
+        # between zones within it
+        for a, b in true_runs(transits):
+            if a > 0 and b < K:
+                transits[a:b] = False
     for i in range(m):
         b, r, u = off[i]
         s = scale[i]
