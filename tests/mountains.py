@@ -193,3 +193,20 @@ def plan_mountain(
     r = CliRunner().invoke(app, ["run", str(path), "--out", str(out), "-q", "--workers", "1"])
     assert r.exit_code == 0, r.output
     return path, out
+
+
+def canyon_from_site(folder: Path) -> Path:
+    """The canyon pyramid of the 2 km set (seed 41, no ceiling) from a site 2 km away with a
+    30-minute battery, under ``pos``, writing GeoJSON and CSV: a wide shape down and out of a
+    230 m canyon whose lanes take up to 660 s of survey (issues 22 and 24)."""
+    return make_mountain(
+        folder,
+        41,
+        kind="canyon",
+        request="none",
+        shape="pyramid",
+        launch_km=2.0,
+        endurance_s=1800.0,
+        pattern="pos",
+        formats=("geojson", "csv"),
+    )

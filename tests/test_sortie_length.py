@@ -36,7 +36,7 @@ from fm2plan.cli import app
 from fm2plan.core.model import TRANSECT, TRANSIT, Path2D
 from fm2plan.flight import sorties as S
 from tests.flight_checks import check_run
-from tests.mountains import make_mountain
+from tests.mountains import canyon_from_site, make_mountain
 
 runner = CliRunner()
 
@@ -198,17 +198,7 @@ def test_a_sortie_may_end_within_a_long_lane(tmp_path, monkeypatch):
     with whole lanes: the independent checker passes, every sortie within the battery on its
     rows, the surveys chained, fewer sorties, a shorter mission, POS 0.5 sooner, and the final
     POS within 0.01."""
-    y = make_mountain(
-        tmp_path,
-        41,
-        kind="canyon",
-        request="none",
-        shape="pyramid",
-        launch_km=2.0,
-        endurance_s=1800.0,
-        pattern="pos",
-        formats=("geojson", "csv"),
-    )
+    y = canyon_from_site(tmp_path)
     m = yaml.safe_load(y.read_text())
     budget = float(m["flight"]["endurance_s"]) * (1.0 - float(m["flight"].get("reserve", 0.2)))
     pieces = _run(tmp_path, "pieces", y)

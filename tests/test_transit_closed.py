@@ -36,7 +36,7 @@ from typer.testing import CliRunner
 from fm2plan.cli import app
 from fm2plan.mission import load_mission
 from tests.flight_checks import Surface, check_run
-from tests.mountains import make_mountain
+from tests.mountains import canyon_from_site, make_mountain
 from tests.sortie_checks import lift_touch, read_rows, sorties_of
 
 runner = CliRunner()
@@ -464,17 +464,7 @@ def test_out_of_a_canyon_a_follower_on_the_rim_waits_there_for_the_leader(tmp_pa
     leader flies over the height asked), where it once came down the wall 166 m at its descent
     rate while the formation waited, then climbed back with the leader; the independent
     checker passes."""
-    y = make_mountain(
-        tmp_path,
-        41,
-        kind="canyon",
-        request="none",
-        shape="pyramid",
-        launch_km=2.0,
-        endurance_s=1800.0,
-        pattern="pos",
-        formats=("geojson", "csv"),
-    )
+    y = canyon_from_site(tmp_path)
     out = tmp_path / "out"
     r = runner.invoke(app, ["run", str(y), "--out", str(out), "-q", "--workers", "1"])
     assert r.exit_code == 0, r.output

@@ -6,10 +6,11 @@ kilometres: on the demo 20 km of its 62, flown over the terrain at the survey's 
 7 m/s for a 12 m/s vehicle (one UAV by the time model). Here the zigzag is smoothed in pieces
 (:func:`fm2plan.flight.smooth.smooth`): the survey between two long links, and each long link
 on its own, lifted to its transit level (:func:`fm2plan.flight.time_model.transit_leg`:
-``transit.mode``, the faster of a level and the terrain by default), and joined
-(:func:`fm2plan.flight.transit.joined`). The formation flies the links at the cruise speed with
-its shape closed (:func:`fm2plan.flight.formation.formation` ``full_speed``, as the sorties'
-transits).
+``transit.mode``, by default the fastest profile for the whole formation), and joined
+(:func:`fm2plan.flight.transit.joined`). Without ``airspace.ceiling_agl_m`` a link keeps under
+the open category's 120 m over the ground (where the survey flies under it). The formation
+flies the links at the cruise speed with its shape closed
+(:func:`fm2plan.flight.formation.formation` ``full_speed``, as the sorties' transits).
 """
 
 from __future__ import annotations
