@@ -13,6 +13,7 @@ pos``, a multirotor, no launch site).
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -26,6 +27,7 @@ from tests.flight_checks import check_run
 from tests.mountains import make_mountain
 
 runner = CliRunner()
+OPEN_CATEGORY_M = 120.0  # the EU's and the US's limit of open flight over the ground
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -77,3 +79,26 @@ def test_a_rugged_mission_flies_its_long_links_as_transits(tmp_path, monkeypatch
     assert end < 0.97 * old["uavs"][0]["duration_s"]
     assert rep["pos_curve"]["expected_time_s"] < old["pos_curve"]["expected_time_s"]
     assert rep["pos_curve"]["final_pos"] >= old["pos_curve"]["final_pos"] - 0.01
+
+
+def test_without_a_ceiling_the_links_keep_under_120_m(tmp_path):
+    """The Mount Washington demo under ``pos`` (no ceiling): its long links flown as transits keep
+    every UAV at or under the open category's 120 m over the DEM (the independent checker's
+    surface), with no warning. Levelled over its valleys they flew 317–351 m, and a follower
+    that began a link on a ridge and held that height (the sorties' rim fill) 225 m."""
+    configs = Path(__file__).resolve().parent.parent / "configs"
+    m = yaml.safe_load((configs / "mount_washington.yaml").read_text())
+    m["terrain"]["dem"] = str((configs / m["terrain"]["dem"]).resolve())
+    m["probability"]["raster"] = str((configs / m["probability"]["raster"]).resolve())
+    m["coverage"]["pattern"] = "pos"
+    m["output"] = {"formats": ["geojson", "csv"]}
+    y = tmp_path / "mission.yaml"
+    y.write_text(yaml.safe_dump(m, sort_keys=False))
+    out, rep = _run(tmp_path, "out", y)
+    assert "airspace" not in m and rep["envelope"].get("ceiling_agl_m") is None
+    assert len(rep["shape"]["links"]) >= 5
+    res = check_run(y, out)
+    assert res["violations"] == []
+    for uav, facts in res["uavs"].items():
+        assert facts["max_agl_m"] <= OPEN_CATEGORY_M + 0.5, (uav, facts["max_agl_m"])
+    assert rep["warnings"] == []
