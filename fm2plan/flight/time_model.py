@@ -22,7 +22,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from fm2plan.core.envelope import Envelope
-from fm2plan.core.model import Path2D
+from fm2plan.core.model import Path2D, Path3D
 
 log = logging.getLogger(__name__)
 
@@ -35,6 +35,7 @@ __all__ = [
     "path_seconds",
     "path_times",
     "transit_leg",
+    "transit_path",
 ]
 
 
@@ -98,6 +99,14 @@ def lifted_times(xy: np.ndarray, terrain, env: Envelope, height_agl_m: float) ->
     if len(p) < 2:
         return np.zeros(len(xy))
     return path_times(p, env)[at]
+
+
+def transit_path(p: Path3D, terrain, env: Envelope, transit, *, where: str = "transit") -> Path3D:
+    """The smoothed leg ``p`` at the altitudes :func:`transit_leg` gives it, its heights over
+    ``terrain`` with them (a sortie's transit and return, a link between zones)."""
+    z = transit_leg(p.xyz, terrain, env, transit, where=where)
+    xyz = np.column_stack([p.xyz[:, :2], z])
+    return Path3D(xyz=xyz, agl=z - terrain.height_at(xyz[:, 0], xyz[:, 1]), ideal=p.ideal, nz=p.nz)
 
 
 def transit_leg(xyz: np.ndarray, terrain, env: Envelope, transit, *, where: str = "transit") -> np.ndarray:

@@ -60,20 +60,26 @@ def path2d(xy: np.ndarray, kind: np.ndarray, lane_spacing_m: float) -> Path2D:
     )
 
 
-def joined(paths: list[Path3D]) -> Path3D:
+def joined(paths: list[Path3D], fast: list[bool] | None = None) -> Path3D:
     """One path from smoothed pieces that end where the next starts (the junction kept once;
-    where two ends differ in height the climb or descent between them is the join)."""
+    where two ends differ in height the climb or descent between them is the join). ``fast``,
+    optional: per piece, whether it is flown as a transit; the path's ``fast`` mask is then its
+    pieces' (a junction kept once is the piece's before it)."""
     xyz = [paths[0].xyz]
     agl = [paths[0].agl]
-    for p in paths[1:]:
+    mask = [np.full(len(paths[0].xyz), bool(fast[0]))] if fast is not None else []
+    for i, p in enumerate(paths[1:], start=1):
         same = np.linalg.norm(p.xyz[0] - xyz[-1][-1]) < 1e-6
         xyz.append(p.xyz[1:] if same else p.xyz)
         agl.append(p.agl[1:] if same else p.agl)
+        if fast is not None:
+            mask.append(np.full(len(xyz[-1]), bool(fast[i])))
     return Path3D(
         xyz=np.vstack(xyz),
         agl=np.concatenate(agl),
         ideal=np.vstack([p.ideal for p in paths]),
         nz=max(p.nz for p in paths),
+        fast=np.concatenate(mask) if fast is not None else None,
     )
 
 

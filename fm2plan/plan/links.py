@@ -50,7 +50,7 @@ def linked_leader(mission, inputs, path: Path2D, clearance: Clearance) -> Path3D
     ``fast`` mask on them; None when it has none."""
     from fm2plan.flight.formation.config import transit_scale
     from fm2plan.flight.smooth import smooth
-    from fm2plan.flight.time_model import transit_leg
+    from fm2plan.flight.time_model import transit_path
     from fm2plan.flight.transit import TransitLevel, joined, path2d
     from fm2plan.io.report import OPEN_CATEGORY_AGL_M
     from fm2plan.plan.options import smooth_options
@@ -87,11 +87,7 @@ def linked_leader(mission, inputs, path: Path2D, clearance: Clearance) -> Path3D
         if b is None:
             break
         p = smooth(path2d(V[a : b + 1], np.full(b - a + 1, TRANSIT, np.int8), lane), terrain, **kw)
-        z = transit_leg(p.xyz, terrain, env, transit, where="link")
-        xyz = np.column_stack([p.xyz[:, :2], z])
-        pieces.append(
-            Path3D(xyz=xyz, agl=z - terrain.height_at(xyz[:, 0], xyz[:, 1]), ideal=p.ideal, nz=p.nz)
-        )
+        pieces.append(transit_path(p, terrain, env, transit, where="link"))
         fast.append(True)
         ends.append((V[a], V[b]))
         start = b
@@ -105,12 +101,4 @@ def linked_leader(mission, inputs, path: Path2D, clearance: Clearance) -> Path3D
         # its links flown as survey
         log.info("links: a piece smoothed short of its ends; the links are flown as survey")
         return None
-    leader = joined(pieces)
-    # each piece's points as joined keeps them (a junction once where the two ends meet, the
-    # piece's before it, as the sorties' transits)
-    mask = [np.full(len(pieces[0].xyz), fast[0])]
-    for prev, p, f in zip(pieces[:-1], pieces[1:], fast[1:]):
-        same = np.linalg.norm(p.xyz[0] - prev.xyz[-1]) < 1e-6
-        mask.append(np.full(len(p.xyz) - (1 if same else 0), f))
-    mask = np.concatenate(mask)
-    return Path3D(xyz=leader.xyz, agl=leader.agl, ideal=leader.ideal, nz=leader.nz, fast=mask)
+    return joined(pieces, fast)

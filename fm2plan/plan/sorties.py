@@ -22,7 +22,7 @@ from fm2plan.flight import sorties as S
 from fm2plan.flight.formation.config import transit_scale
 from fm2plan.flight.sites import sortie_sites
 from fm2plan.flight.takeoff_landing import STAGGER, Ends, runway_lengths
-from fm2plan.flight.time_model import SortieEstimate, TimeModel, transit_leg
+from fm2plan.flight.time_model import SortieEstimate, TimeModel, transit_path
 from fm2plan.flight.transit import (
     STUB_TURN_DEG,
     TransitLevel,
@@ -204,9 +204,7 @@ def _plan_sorties(mission, inputs, zigzag, clearance, progress, *, prob, sites) 
 
     def leg(p: Path3D, where: str) -> Path3D:
         """The smoothed leg ``p`` at its transit level (``transit.mode``)."""
-        z = transit_leg(p.xyz, terrain, env, transit, where=where)
-        xyz = np.column_stack([p.xyz[:, :2], z])
-        return Path3D(xyz=xyz, agl=z - terrain.height_at(xyz[:, 0], xyz[:, 1]), ideal=p.ideal, nz=p.nz)
+        return transit_path(p, terrain, env, transit, where=where)
 
     def plan(a: int, b: int, first: bool):
         site_from = sites.launch if first else sites.landing
@@ -230,10 +228,9 @@ def _plan_sorties(mission, inputs, zigzag, clearance, progress, *, prob, sites) 
             (back_leg, np.full(len(back_leg), TRANSIT, np.int8)),
         ]
         legs = [smooth(path2d(xy, k, zigzag.lane_spacing_m), terrain, **smooth_kw) for xy, k in parts]
-        leader = joined([leg(legs[0], "transit out"), legs[1], leg(legs[2], "return")])
         # the transits at their level are flown at the cruise speed (the survey at its clearance's)
-        k = np.arange(len(leader.xyz))
-        fast = (k < len(legs[0].xyz)) | (k >= len(leader.xyz) - (len(legs[2].xyz) - 1))
+        leader = joined([leg(legs[0], "transit out"), legs[1], leg(legs[2], "return")], [True, False, True])
+        fast = leader.fast
         key_from = "launch" if first and not same_site else "landing"
         ends = Ends(
             terrain,

@@ -596,12 +596,12 @@ def smooth_stage(
     if clearance is None:
         clearance = build_clearance(mission, inputs)
     leader = None
-    if mission.coverage.pattern == "pos" and mission.launch is None and not mission.maritime:
-        if not mission.envelope.fixed_wing:
-            from fm2plan.plan.links import linked_leader
+    pos = mission.coverage.pattern == "pos"
+    if pos and mission.launch is None and not mission.maritime and not mission.envelope.fixed_wing:
+        from fm2plan.plan.links import linked_leader
 
-            # its long links between zones flown as transits (fm2plan.plan.links)
-            leader = linked_leader(mission, inputs, path, clearance)
+        # its long links between zones flown as transits (fm2plan.plan.links)
+        leader = linked_leader(mission, inputs, path, clearance)
     if leader is None:
         leader = smooth(path, inputs.terrain, **smooth_options(mission, clearance))
     if mission.maritime:  # a ship: level on the water (the plan's lift above it, flight.maritime)
