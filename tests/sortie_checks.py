@@ -38,7 +38,7 @@ __all__ = [
 
 #: A sortie's phases in the order they are flown (``ground`` may also open and close it).
 PHASE_ORDER = ("takeoff", "transit", "survey", "return", "landing")
-_SORTIE_RE = re.compile(r"^(ground,)*takeoff,transit,survey,return,landing(,ground)*$")
+_SORTIE_RE = re.compile(r"^(ground,)*takeoff,transit,survey(,transit,survey)*,return,landing(,ground)*$")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -227,7 +227,8 @@ def phase_runs(phases) -> list[str]:
 
 
 def phases_in_order(phases) -> bool:
-    """ground*, takeoff, transit, survey, return, landing, ground* — each once, in that order."""
+    """ground*, takeoff, transit, survey, return, landing, ground* — each once, in that order,
+    but for the links between zones a survey flies as transits (survey, transit, survey)."""
     return bool(_SORTIE_RE.match(",".join(phase_runs(phases))))
 
 

@@ -12,6 +12,9 @@ from the site reaches more cheaply (:func:`fm2plan.flight.sorties.sortie_ends`).
   every sortie within the battery from the rows. With the rules the mission ends over a minute
   sooner, its expected time to detection is not later and its final POS within 0.02 (the
   independent Monte-Carlo evaluator on the same targets).
+* The same kind of mission whose sortie's survey joins two zones by a long link, against the
+  same with its links flown as survey: the link's rows say ``transit``, it is flown faster than
+  the survey beside it, and the mission ends sooner with its expected time not later.
 """
 
 from __future__ import annotations
@@ -194,3 +197,67 @@ def test_a_far_site_mission_is_shorter_with_the_turn_and_link_rules(tmp_path, mo
     }
     assert et["rules"] <= et["square"], et
     assert mc_rules["pos"] >= mc_square["pos"] - 0.02, (mc_rules["pos"], mc_square["pos"])
+
+
+def _runs_with_speeds(rows: dict, idx: np.ndarray) -> list[tuple[str, float]]:
+    """One sortie's phases in order, each run's with its mean ground speed (m/s) from the rows."""
+    ph, t, x, y = (rows[k][idx] for k in ("phase", "t_s", "x_m", "y_m"))
+    out, a = [], 0
+    for i in range(1, len(ph) + 1):
+        if i == len(ph) or ph[i] != ph[a]:
+            d = float(np.hypot(np.diff(x[a:i]), np.diff(y[a:i])).sum())
+            out.append((str(ph[a]), d / max(float(t[i - 1] - t[a]), 1e-9)))
+            a = i
+    return out
+
+
+def test_a_sortie_flies_the_long_links_of_its_survey_as_transits(tmp_path, monkeypatch):
+    """A rugged mission from a site 2 km away whose first sortie's survey joins two zones by a
+    1 km link, against the same mission with its links flown as survey (``LINK_LANES``
+    infinite, :mod:`fm2plan.plan.links`): the independent checker passes and every sortie keeps
+    within the battery on its rows; the link's rows say ``transit`` (survey, transit, survey),
+    flown faster than that sortie's survey; the mission ends sooner, the expected time to
+    detection (the independent Monte-Carlo evaluator, the same targets) is not later and the
+    final POS within 0.01."""
+    from fm2plan.plan import links as L
+
+    y = make_mountain(
+        tmp_path, 7, launch_km=2.0, endurance_s=1800.0, pattern="pos", formats=("geojson", "csv")
+    )
+    flight = yaml.safe_load(y.read_text())["flight"]
+    budget = float(flight["endurance_s"]) * (1.0 - float(flight.get("reserve", 0.2)))
+    runs = {}
+    for name in ("links", "survey"):
+        with monkeypatch.context() as mp:
+            if name == "survey":
+                mp.setattr(L, "LINK_LANES", np.inf)
+            out = tmp_path / name
+            r = runner.invoke(app, ["run", str(y), "--out", str(out), "-q", "--workers", "1"])
+            assert r.exit_code == 0, r.output
+        assert check_run(y, out)["violations"] == [], name
+        for p in out.glob("*.csv"):
+            if p.stem in ("pos_curve",):
+                continue
+            for k, air in _air_by_sortie(p).items():
+                assert air <= budget + 1e-6, (name, p.name, k, air)
+            rows = sc.read_rows(p)
+            for k, idx in enumerate(sc.sorties_of(rows), start=1):
+                assert sc.phases_in_order(rows["phase"][idx]), (name, p.name, k)
+        rows = sc.read_rows(out / "leader.csv")
+        sorties = [_runs_with_speeds(rows, idx) for idx in sc.sorties_of(rows)]
+        links = [
+            (s[i - 1][1], v, s[i + 1][1])
+            for s in sorties
+            for i, (ph, v) in enumerate(s)
+            if ph == "transit" and 0 < i < len(s) - 1 and s[i - 1][0] == s[i + 1][0] == "survey"
+        ]
+        rep = json.loads((out / "report.json").read_text())
+        runs[name] = (links, max(s["end_s"] for s in rep["sorties"]), mc_pos.evaluate(y, out, n=3000, seed=7))
+    (links, end, mc), (plain, end_plain, mc_plain) = runs["links"], runs["survey"]
+    assert links and not plain
+    assert all(v > max(before, after) for before, v, after in links), links
+    assert end < end_plain - 20.0, (end, end_plain)
+    horizon = max(mc["end_s"], mc_plain["end_s"])
+    et = [float(np.minimum(v["first"], horizon).mean()) for v in (mc, mc_plain)]
+    assert et[0] <= et[1], et
+    assert mc["pos"] >= mc_plain["pos"] - 0.01, (mc["pos"], mc_plain["pos"])

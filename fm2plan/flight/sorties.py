@@ -37,6 +37,7 @@ import math
 import numpy as np
 
 from fm2plan.core.envelope import Envelope
+from fm2plan.core.geometry import true_runs
 from fm2plan.core.model import (
     GROUND,
     LANDING,
@@ -354,8 +355,9 @@ def too_short(
 
 
 def _phases(form: Formation, ends: Ends, marks) -> tuple[np.ndarray, tuple[int, int]]:
-    """Phase of every sample of every UAV of one sortie, shape (U, n), and the samples where
-    the leader starts and ends the survey."""
+    """Phase of every sample of every UAV of one sortie, shape (U, n) (``transit`` also on the
+    links its survey flies as transits), and the samples where the leader starts and ends the
+    survey."""
     U = len(form.tracks)
     n = form.tracks[0].t.shape[0]
     ph = np.full((U, n), SURVEY, np.int8)
@@ -363,7 +365,7 @@ def _phases(form: Formation, ends: Ends, marks) -> tuple[np.ndarray, tuple[int, 
     K = n - a - b
     lead = form.tracks[0].xyz[a : a + K, :2]
     s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(lead, axis=0).T))])
-    s_out, s_back, pa, pb = marks
+    s_out, s_back, pa, pb, links = marks
     r = s[-1]
     # the survey starts at the sample nearest its first vertex within the transit's reach, and
     # ends at the one nearest its last vertex within the return's reach (from the end)
@@ -373,6 +375,12 @@ def _phases(form: Formation, ends: Ends, marks) -> tuple[np.ndarray, tuple[int, 
     iC = max(int(np.argmin(near_b)), iB)
     ph[:, a : a + iB] = TRANSIT_OUT
     ph[:, a + iC : a + K] = RETURN
+    if links is not None and len(links) == K:
+        # the links between zones its survey flies as transits (fm2plan.plan.links): the runs
+        # of the leader's fast samples between the transit out and the return
+        for i, j in true_runs(links):
+            if i > iB and j < iC:
+                ph[:, a + i : a + j] = TRANSIT_OUT
     for u in range(U):
         ph[u, : ends.lift_off[u]] = GROUND
         ph[u, ends.lift_off[u] : a] = TAKEOFF

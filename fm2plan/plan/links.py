@@ -1,5 +1,4 @@
-"""Long links between zones flown as transits (``coverage.pattern: pos``, a multirotor, no
-launch site).
+"""Long links between zones flown as transits (``coverage.pattern: pos``, a multirotor).
 
 A ``pos`` zigzag links its zones, and the density levels within them, by links of up to a few
 kilometres: on the demo 20 km of its 62, flown over the terrain at the survey's height, at
@@ -11,6 +10,10 @@ on its own, lifted to its transit level (:func:`fm2plan.flight.time_model.transi
 the open category's 120 m over the ground (where the survey flies under it). The formation
 flies the links at the cruise speed with its shape closed
 (:func:`fm2plan.flight.formation.formation` ``full_speed``, as the sorties' transits).
+
+With a launch site each sortie's survey is pieced so (:func:`linked_pieces`,
+:func:`fm2plan.plan.sorties.plan_sorties`) between its transit out and its return, and the
+rows of its links say ``transit``.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from fm2plan.core.model import TRANSIT, Path2D, Path3D
 
 log = logging.getLogger(__name__)
 
-__all__ = ["LINK_LANES", "link_runs", "linked_leader"]
+__all__ = ["LINK_LANES", "link_runs", "linked_leader", "linked_pieces"]
 
 #: a run of links between transects longer than this many lane spacings is flown as a transit
 LINK_LANES = 3.0
@@ -48,10 +51,23 @@ def linked_leader(mission, inputs, path: Path2D, clearance: Clearance) -> Path3D
     """The leader's path over ``path`` with its long links (:func:`link_runs`, over
     :data:`LINK_LANES` lane spacings) smoothed apart and lifted to their transit level, its
     ``fast`` mask on them; None when it has none."""
+    from fm2plan.flight.transit import joined
+
+    got = linked_pieces(mission, inputs, path, clearance)
+    return None if got is None else joined(*got)
+
+
+def linked_pieces(
+    mission, inputs, path: Path2D, clearance: Clearance
+) -> tuple[list[Path3D], list[bool]] | None:
+    """The smoothed pieces of :func:`linked_leader`, in order, and whether each is a link
+    flown as a transit; None when ``path`` has no long link (or a piece did not reach its
+    ends). A sortie's survey (:func:`fm2plan.plan.sorties.plan_sorties`) joins them between
+    its transit and its return."""
     from fm2plan.flight.formation.config import transit_scale
     from fm2plan.flight.smooth import smooth
     from fm2plan.flight.time_model import transit_path
-    from fm2plan.flight.transit import TransitLevel, joined, path2d
+    from fm2plan.flight.transit import TransitLevel, path2d
     from fm2plan.io.report import OPEN_CATEGORY_AGL_M
     from fm2plan.plan.options import smooth_options
 
@@ -101,4 +117,4 @@ def linked_leader(mission, inputs, path: Path2D, clearance: Clearance) -> Path3D
         # its links flown as survey
         log.info("links: a piece smoothed short of its ends; the links are flown as survey")
         return None
-    return joined(pieces, fast)
+    return pieces, fast

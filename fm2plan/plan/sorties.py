@@ -34,6 +34,7 @@ from fm2plan.flight.transit import (
     route_transit,
     turn_width,
 )
+from fm2plan.plan.links import linked_pieces
 from fm2plan.plan.options import formation_options, smooth_options
 
 log = logging.getLogger(__name__)
@@ -140,7 +141,7 @@ def _runway_refusal(e: InfeasibleError) -> bool:
 def _plan_sorties(mission, inputs, zigzag, clearance, progress, *, prob, sites) -> Formation:
     """:func:`plan_sorties` from the launch and landing ``sites``
     (:func:`fm2plan.flight.sites.sortie_sites`: where their runs are laid)."""
-    from fm2plan.flight.formation import formation
+    from fm2plan.flight.formation import formation, sample_mask
     from fm2plan.flight.smooth import smooth
 
     terrain = inputs.terrain
@@ -227,9 +228,18 @@ def _plan_sorties(mission, inputs, zigzag, clearance, progress, *, prob, sites) 
             (V[a : b + 1], survey_kind),
             (back_leg, np.full(len(back_leg), TRANSIT, np.int8)),
         ]
-        legs = [smooth(path2d(xy, k, zigzag.lane_spacing_m), terrain, **smooth_kw) for xy, k in parts]
+        survey = None
+        if together:  # its long links between zones flown as transits (fm2plan.plan.links)
+            survey = linked_pieces(mission, inputs, path2d(*parts[1], zigzag.lane_spacing_m), clearance)
+        if survey is None:
+            survey = [smooth(path2d(*parts[1], zigzag.lane_spacing_m), terrain, **smooth_kw)], [False]
+        out_leg, back = (
+            smooth(path2d(xy, k, zigzag.lane_spacing_m), terrain, **smooth_kw) for xy, k in parts[::2]
+        )
         # the transits at their level are flown at the cruise speed (the survey at its clearance's)
-        leader = joined([leg(legs[0], "transit out"), legs[1], leg(legs[2], "return")], [True, False, True])
+        leader = joined(
+            [leg(out_leg, "transit out"), *survey[0], leg(back, "return")], [True, *survey[1], True]
+        )
         fast = leader.fast
         key_from = "launch" if first and not same_site else "landing"
         ends = Ends(
@@ -252,7 +262,11 @@ def _plan_sorties(mission, inputs, zigzag, clearance, progress, *, prob, sites) 
         )
         if not env.fixed_wing:
             ends.keys = (key_from, "landing")
-        return form, ends, (polyline_length(out), polyline_length(back_leg), V[a], V[b])
+        links = None
+        if len(survey[0]) > 1:  # its survey's links flown as transits, on the leader's samples
+            K = len(form.tracks[0].t) - ends.a - ends.b
+            links = sample_mask(leader, fast, K)
+        return form, ends, (polyline_length(out), polyline_length(back_leg), V[a], V[b], links)
 
     def too_short(air, a, b, first, failed):
         lanes, guess, order = S.single_lane_sorties(est, cuts)

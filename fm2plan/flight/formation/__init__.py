@@ -90,6 +90,7 @@ __all__ = [
     "default_window_m",
     "formation",
     "formation_result",
+    "sample_mask",
     "transit_hold",
 ]
 
@@ -333,11 +334,7 @@ def _planned(pts: np.ndarray, fast: np.ndarray | None, terrain: Terrain, cfg, pr
     lead = leader_samples(pts, terrain, cfg)
     seg = None
     if fast is not None and not cfg.env.fixed_wing:
-        from fm2plan.core.geometry import arc_length
-
-        s_pts = arc_length(pts)  # the samples are at equal arc length on it (leader_samples)
-        at = np.searchsorted(s_pts, np.linspace(0.0, s_pts[-1], len(lead)), side="right") - 1
-        seg = fast[np.clip(at, 0, len(fast) - 1)]
+        seg = _on_samples(pts, fast, len(lead))
     cap = leader_cap(lead, terrain, cfg)  # the tube's: its clearance where FM² found the path
     if cfg.track and not cfg.env.fixed_wing:
         lead[:, 2] = tracked_survey(lead, None if seg is None else ~seg, terrain, cfg)
@@ -407,6 +404,25 @@ def transit_hold(fast: np.ndarray, cfg, z: np.ndarray | None = None) -> np.ndarr
         far = np.maximum.accumulate(far) if at < a else np.maximum.accumulate(far[::-1])[::-1]
         hold[a:b] = np.maximum(hold[a:b], np.clip(far, 0.0, 1.0))
     return hold
+
+
+def sample_mask(leader, mask, n: int) -> np.ndarray | None:
+    """``mask`` (per vertex of ``leader.xyz``, as ``full_speed``) on the ``n`` leader samples of
+    a multirotor's :func:`formation` without its ends: each sample takes the mask of the vertex
+    its segment starts at; None when the mask does not fit the path."""
+    pts = leader_points(leader)
+    on = _sample_mask(leader, pts, mask)
+    return None if on is None else _on_samples(pts, on, n)
+
+
+def _on_samples(pts: np.ndarray, on: np.ndarray, n: int) -> np.ndarray:
+    """``on`` (per point of ``pts``) on ``n`` samples at equal arc length along them
+    (:func:`~fm2plan.flight.formation.leader.leader_samples`, a multirotor's)."""
+    from fm2plan.core.geometry import arc_length
+
+    s_pts = arc_length(pts)
+    at = np.searchsorted(s_pts, np.linspace(0.0, s_pts[-1], n), side="right") - 1
+    return on[np.clip(at, 0, len(on) - 1)]
 
 
 def _sample_mask(leader, pts: np.ndarray, mask) -> np.ndarray | None:
