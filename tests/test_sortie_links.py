@@ -199,6 +199,37 @@ def test_a_far_site_mission_is_shorter_with_the_turn_and_link_rules(tmp_path, mo
     assert mc_rules["pos"] >= mc_square["pos"] - 0.02, (mc_rules["pos"], mc_square["pos"])
 
 
+@pytest.mark.parametrize("seed", range(8))
+def test_sample_mask_is_the_mask_of_the_vertex_each_sample_flies_from(seed):
+    """:func:`fm2plan.flight.formation.sample_mask` against a loop: a leader path with repeated
+    vertices, each of ``n`` samples at equal 3D arc length takes the mask of the last vertex at
+    or before it (a repeated vertex is one)."""
+    from fm2plan.core.model import Path3D
+    from fm2plan.flight.formation import sample_mask
+
+    rng = np.random.default_rng(seed)
+    m = int(rng.integers(3, 30))
+    xyz = np.cumsum(rng.normal(0.0, 50.0, (m, 3)), axis=0)
+    rep = rng.random(m) < 0.2
+    rep[0] = False
+    for k in np.flatnonzero(rep):  # a vertex repeated (where joined pieces meet), in order
+        xyz[k] = xyz[k - 1]
+    mask = rng.random(m) < 0.5
+    leader = Path3D(xyz=xyz, agl=np.zeros(m), ideal=xyz.copy(), nz=1, fast=mask)
+    n = int(rng.integers(2, 200))
+    got = sample_mask(leader, mask, n)
+    keep = [0] + [i for i in range(1, m) if np.linalg.norm(xyz[i] - xyz[i - 1]) > 1e-9]
+    s = [0.0]
+    for a, b in zip(keep[:-1], keep[1:]):
+        s.append(s[-1] + float(np.linalg.norm(xyz[b] - xyz[a])))
+    want = []
+    for k in range(n):
+        at = s[-1] * k / (n - 1)
+        j = max(i for i in range(len(keep)) if s[i] <= at)
+        want.append(bool(mask[keep[j]]))
+    assert got is not None and got.tolist() == want
+
+
 def _runs_with_speeds(rows: dict, idx: np.ndarray) -> list[tuple[str, float]]:
     """One sortie's phases in order, each run's with its mean ground speed (m/s) from the rows."""
     ph, t, x, y = (rows[k][idx] for k in ("phase", "t_s", "x_m", "y_m"))
