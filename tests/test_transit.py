@@ -227,6 +227,33 @@ def test_planned_transits_on_csv_rows_clear_the_dem_and_fit_the_budget(tmp_path,
                 assert took <= 1.5 * length / m.envelope.max_speed_mps + 120.0, (k, took, length)
 
 
+def test_a_rugged_site_missions_sorties_fit_the_transit_budget_on_the_rows(tmp_path):
+    """A rugged mountain mission under a 120 m ceiling from a site 2 km away, with a 30-minute
+    battery, under ``pos`` (the generator's seed 3: four sorties down a 360 m slope at the
+    multirotor's 1.5 m/s): on the leader's CSV rows every sortie's transit and return take at
+    most 1.5 × their ground length / max_speed_mps + 120 s (issue 22). Its fourth sortie took
+    1.03 of it while the lowest fast leg held its level over dips up to 400 m long
+    (:data:`fm2plan.flight.transit.LOW_WEIGHT` 1e-5)."""
+    path = make_mountain(
+        tmp_path, 3, launch_km=2.0, endurance_s=1800.0, pattern="pos", formats=("geojson", "csv")
+    )
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["run", str(path), "--out", str(out), "-q", "--workers", "1"])
+    assert r.exit_code == 0, r.output
+    m = load_mission(path)
+    a = _rows(out, "leader")
+    fly = np.isin(a["phase"], ["transit", "return"])
+    seg = fly[:-1] & fly[1:]
+    xy = np.column_stack([a["x_m"], a["y_m"]])
+    sorties = np.unique(a["sortie"])
+    assert len(sorties) >= 3
+    for k in sorties:
+        s = seg & (a["sortie"][:-1] == k)
+        took = float(np.diff(a["t_s"])[s].sum())
+        length = float(np.hypot(*np.diff(xy, axis=0)[s].T).sum())
+        assert took <= 1.5 * length / m.envelope.max_speed_mps + 120.0, (k, took, length)
+
+
 def test_the_endurance_stated_names_sortie_and_leg_and_plans_when_used(tmp_path):
     """The too-short message names the failing sortie, the lane and the leg that set the
     requirement, and the endurance it states plans (the round trip a user makes)."""

@@ -171,8 +171,13 @@ RAMP_SHARE = 0.8
 #: and metre under them (:meth:`TransitLevel.band`).
 SOFT_FLOOR = 0.05
 #: The lowest fast leg's cost of a metre above its aim, per metre of leg (:meth:`TransitLevel.band`
-#: with ``low``): a hundredth of the straightness weight, so it never trades flight time.
-LOW_WEIGHT = 1e-5
+#: with ``low``): a tenth of the straightness weight, so that the leg follows a dip in the ground
+#: longer than about 40 m (its vertical travel ``2 D`` at 1e-3 against ``D W / 2`` metres held
+#: over it), where at a hundredth it held its level over dips up to about 400 m long; and far
+#: below a metre of flight, so that it never trades flight time. On the
+#: rugged site missions the leader's median height over all rows came down by up to 1.7 m,
+#: and two sorties from 1.03 to 0.98 and 1.00 of the transit budget (issue 22).
+LOW_WEIGHT = 1e-4
 #: Kept over each UAV's own floor and under its ceiling by :meth:`TransitLevel.slot_bounds`,
 #: metres: the bounds are those of the cells the UAV and its segments are over, exact, and the
 #: formation's hard checks hold every sample and segment whatever the profile.
