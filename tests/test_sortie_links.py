@@ -159,29 +159,42 @@ def test_a_pos_multirotor_formation_climbs_and_descends_at_the_site_all_at_once(
         assert max(touch) - min(down_start) <= max(drops) / descent + 10.0, (k, touch, down_start, drops)
 
 
+def _far_site(tmp_path, seed: int):
+    """A rugged mission from a site 2 km away with a 30-minute battery under pos, and the
+    airborne seconds a sortie may take (its endurance less the reserve)."""
+    y = make_mountain(
+        tmp_path, seed, launch_km=2.0, endurance_s=1800.0, pattern="pos", formats=("geojson", "csv")
+    )
+    flight = yaml.safe_load(y.read_text())["flight"]
+    return y, float(flight["endurance_s"]) * (1.0 - float(flight.get("reserve", 0.2)))
+
+
+def _checked_run(tmp_path, y, name: str, budget: float):
+    """``fm2plan run`` of ``y`` into ``tmp_path / name``: the independent checker passes and
+    every UAV's sorties keep within ``budget`` airborne on its rows."""
+    out = tmp_path / name
+    r = runner.invoke(app, ["run", str(y), "--out", str(out), "-q", "--workers", "1"])
+    assert r.exit_code == 0, r.output
+    assert check_run(y, out)["violations"] == [], name
+    for p in out.glob("*.csv"):
+        if p.stem in ("pos_curve",):
+            continue
+        for k, air in _air_by_sortie(p).items():
+            assert air <= budget + 1e-6, (name, p.name, k, air)
+    return out
+
+
 def test_a_far_site_mission_is_shorter_with_the_turn_and_link_rules(tmp_path, monkeypatch):
     import fm2plan.plan.sorties as P
 
-    y = make_mountain(
-        tmp_path, 4, launch_km=2.0, endurance_s=1800.0, pattern="pos", formats=("geojson", "csv")
-    )
-    flight = yaml.safe_load(y.read_text())["flight"]
-    budget = float(flight["endurance_s"]) * (1.0 - float(flight.get("reserve", 0.2)))
+    y, budget = _far_site(tmp_path, 4)
     runs = {}
     for name in ("rules", "square"):
         with monkeypatch.context() as mp:
             if name == "square":
                 mp.setattr(P, "STUB_TURN_DEG", 90.0)
                 mp.setattr(S, "sortie_ends", lambda path, cuts, site: np.asarray(cuts, int))
-            out = tmp_path / name
-            r = runner.invoke(app, ["run", str(y), "--out", str(out), "-q", "--workers", "1"])
-            assert r.exit_code == 0, r.output
-        assert check_run(y, out)["violations"] == [], name
-        for p in out.glob("*.csv"):
-            if p.stem in ("pos_curve",):
-                continue
-            for k, air in _air_by_sortie(p).items():
-                assert air <= budget + 1e-6, (name, p.name, k, air)
+            out = _checked_run(tmp_path, y, name, budget)
         rep = json.loads((out / "report.json").read_text())
         # each target's detection time by the independent Monte-Carlo evaluator (the same
         # targets for both plans)
@@ -252,25 +265,16 @@ def test_a_sortie_flies_the_long_links_of_its_survey_as_transits(tmp_path, monke
     final POS within 0.01."""
     from fm2plan.plan import links as L
 
-    y = make_mountain(
-        tmp_path, 7, launch_km=2.0, endurance_s=1800.0, pattern="pos", formats=("geojson", "csv")
-    )
-    flight = yaml.safe_load(y.read_text())["flight"]
-    budget = float(flight["endurance_s"]) * (1.0 - float(flight.get("reserve", 0.2)))
+    y, budget = _far_site(tmp_path, 7)
     runs = {}
     for name in ("links", "survey"):
         with monkeypatch.context() as mp:
             if name == "survey":
                 mp.setattr(L, "LINK_LANES", np.inf)
-            out = tmp_path / name
-            r = runner.invoke(app, ["run", str(y), "--out", str(out), "-q", "--workers", "1"])
-            assert r.exit_code == 0, r.output
-        assert check_run(y, out)["violations"] == [], name
+            out = _checked_run(tmp_path, y, name, budget)
         for p in out.glob("*.csv"):
             if p.stem in ("pos_curve",):
                 continue
-            for k, air in _air_by_sortie(p).items():
-                assert air <= budget + 1e-6, (name, p.name, k, air)
             rows = sc.read_rows(p)
             for k, idx in enumerate(sc.sorties_of(rows), start=1):
                 assert sc.phases_in_order(rows["phase"][idx]), (name, p.name, k)
