@@ -185,6 +185,19 @@ def test_transit_needs_a_launch_site_and_defaults_to_auto(tmp_path):
         load_mission(path)
 
 
+def _assert_transit_budget(a: dict, max_speed_mps: float) -> None:
+    """On one UAV's CSV rows (:func:`_rows`) every sortie's transit and return (the segments
+    between two such rows) take at most 1.5 × their ground length / ``max_speed_mps`` + 120 s."""
+    fly = np.isin(a["phase"], ["transit", "return"])
+    seg = fly[:-1] & fly[1:]
+    xy = np.column_stack([a["x_m"], a["y_m"]])
+    for k in np.unique(a["sortie"]):
+        s = seg & (a["sortie"][:-1] == k)
+        took = float(np.diff(a["t_s"])[s].sum())
+        length = float(np.hypot(*np.diff(xy, axis=0)[s].T).sum())
+        assert took <= 1.5 * length / max_speed_mps + 120.0, (k, took, length)
+
+
 def _rows(out: Path, uav: str) -> dict:
     rows = list(csv.DictReader((out / f"{uav}.csv").open()))
     cols = {k: np.array([float(r[k]) for r in rows]) for k in ("t_s", "x_m", "y_m", "alt_m", "sortie")}
@@ -220,11 +233,7 @@ def test_planned_transits_on_csv_rows_clear_the_dem_and_fit_the_budget(tmp_path,
         if m.airspace.ceiling_agl_m is not None:
             assert np.nanmax(agl) <= m.airspace.ceiling_agl_m + 1.0, (uav, np.nanmax(agl))
         if uav == "leader":
-            for k in np.unique(a["sortie"]):
-                s = seg & (a["sortie"][:-1] == k)
-                took = float(np.diff(a["t_s"])[s].sum())
-                length = float(np.hypot(*np.diff(xyz[:, :2], axis=0)[s].T).sum())
-                assert took <= 1.5 * length / m.envelope.max_speed_mps + 120.0, (k, took, length)
+            _assert_transit_budget(a, m.envelope.max_speed_mps)
 
 
 def test_a_rugged_site_missions_sorties_fit_the_transit_budget_on_the_rows(tmp_path):
@@ -242,16 +251,8 @@ def test_a_rugged_site_missions_sorties_fit_the_transit_budget_on_the_rows(tmp_p
     assert r.exit_code == 0, r.output
     m = load_mission(path)
     a = _rows(out, "leader")
-    fly = np.isin(a["phase"], ["transit", "return"])
-    seg = fly[:-1] & fly[1:]
-    xy = np.column_stack([a["x_m"], a["y_m"]])
-    sorties = np.unique(a["sortie"])
-    assert len(sorties) >= 3
-    for k in sorties:
-        s = seg & (a["sortie"][:-1] == k)
-        took = float(np.diff(a["t_s"])[s].sum())
-        length = float(np.hypot(*np.diff(xy, axis=0)[s].T).sum())
-        assert took <= 1.5 * length / m.envelope.max_speed_mps + 120.0, (k, took, length)
+    assert len(np.unique(a["sortie"])) >= 3
+    _assert_transit_budget(a, m.envelope.max_speed_mps)
 
 
 def test_the_endurance_stated_names_sortie_and_leg_and_plans_when_used(tmp_path):
