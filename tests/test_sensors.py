@@ -62,7 +62,7 @@ def test_the_old_key_of_the_lane_spacing_is_read_with_a_warning(tmp_path, caplog
         m = parse_mission({**BASE, "coverage": {"spacing_m": 90.0}}, tmp_path)
     assert lane_spacing_of(m) == 90.0
     assert "coverage.spacing_m: deprecated, use coverage.lane_spacing_m" in caplog.text
-    with pytest.raises(Exception, match="lane_spacing_m | spacing_m"):
+    with pytest.raises(Exception, match=r"exactly one of lane_spacing_m \| spacing_m \(got both"):
         parse_mission({**BASE, "coverage": {"spacing_m": 90.0, "lane_spacing_m": 80.0}}, tmp_path)
 
 

@@ -375,7 +375,9 @@ def _area(sec: _Section) -> AreaConfig:
 def _coverage(sec: _Section) -> CoverageConfig:
     for old, new in _renamed(sec):
         if sec.has(new):
-            raise MissionError(f"needs one of {new} | {old} ({old} is its old name)", sec.where)
+            raise MissionError(
+                f"needs exactly one of {new} | {old} (got both; {old} is its old name)", sec.where
+            )
         log.warning("%s: deprecated, use %s (same meaning)", sec.path(old), sec.path(new))
         sec.data[new] = sec.data.pop(old)
     if sec.has("lane_spacing_m") and sec.has("sensor"):
