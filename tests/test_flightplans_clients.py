@@ -376,6 +376,99 @@ def test_plan_and_waypoints_hold_the_same_items(terrain, launch, case):
         assert np.allclose([float(v) for v in r[4:11]], want, atol=1e-9)
 
 
+def _fly(xy, legs):
+    """Arrival time at each waypoint ``xy`` (n, 2) from the first, every straight horizontal leg
+    flown at the speed in force: ``legs`` (n,) the speed commanded before each waypoint (NaN:
+    none), as an autopilot runs a DO_CHANGE_SPEED before navigating to the next waypoint."""
+    out, v = [0.0], None
+    for k in range(1, len(xy)):
+        if np.isfinite(legs[k]):
+            v = float(legs[k])
+        out.append(out[-1] + float(np.hypot(*(xy[k] - xy[k - 1]))) / v)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_leg_speeds_reach_every_waypoint_within_the_tolerance(seed):
+    """On random routes whose planned speeds drift slowly (where a rule on the speed's change
+    alone, each leg's speed kept while within 5 % of the one in force, lets the arrivals drift by
+    12-37 s on these routes) or jump between 1 and 20 m/s, every waypoint flown at the
+    commanded speeds is reached within ARRIVAL_TOLERANCE_S of its planned time."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(50, 400))
+    xy = np.cumsum(rng.normal(0.0, 60.0, (n, 2)), axis=0)
+    d = np.hypot(*np.diff(xy, axis=0).T)
+    if seed % 2:
+        v = 7.0 + 4.0 * np.sin(np.linspace(0.0, rng.uniform(2.0, 12.0), n - 1) + rng.uniform(0.0, 6.0))
+    else:
+        v = rng.uniform(1.0, 20.0, n - 1)
+    dt = d / v
+    t = np.concatenate([[0.0], np.cumsum(dt)])
+    legs = flightplans.leg_speeds(xy, t)
+    assert np.isnan(legs[0]) and np.isfinite(legs[1:]).all()
+    assert legs[1:].min() >= flightplans.MIN_COMMANDED_SPEED_MPS
+    assert legs[1:].max() <= (d / dt).max() + 0.006  # never faster than the plan's fastest leg
+    err = _fly(xy, legs) - t
+    assert np.abs(err).max() <= flightplans.ARRIVAL_TOLERANCE_S + 0.05, np.abs(err).max()
+    if seed % 2:  # a slow drift needs a command every few legs only
+        assert np.sum(np.diff(legs[1:]) != 0) < 0.5 * (n - 1)
+
+
+def test_timed_sortie_plans_load_in_pymavlink_and_reach_each_waypoint_on_time(
+    tmp_path, terrain, launch, case
+):
+    """With ``speeds`` the .waypoints (pymavlink) and the .plan hold a DO_CHANGE_SPEED (pymavlink's
+    MAV_CMD 178, frame MISSION, the speed type of the vehicle, throttle -1) before each waypoint
+    where the speed changes, the waypoints as without, each packed as an upload sends it; flown
+    at those speeds the waypoints are reached within ARRIVAL_TOLERANCE_S of the timeline."""
+    ending, vtype, tr, sortie, phase, land = case
+    kw = sortie_plan_args(tr, sortie, phase, 1, launch=launch, landing=land, rtl=ending == "rtl")
+    idx = kw["indices"]
+    legs = flightplans.leg_speeds(tr.xyz[idx, :2], tr.t[idx])
+    f = atomic.write_text(
+        tmp_path / "timed.waypoints", flightplans.qgc_wpl(tr, terrain, vehicle_type=vtype, speeds=legs, **kw)
+    )
+    loader = mavwp.MAVWPLoader()
+    n = loader.load(str(f))
+    wps = [loader.wp(i) for i in range(n)]
+    speed_type = (
+        MAV.SPEED_TYPE_AIRSPEED if vtype == flightplans.MAV_TYPE_FIXED_WING else MAV.SPEED_TYPE_GROUNDSPEED
+    )
+    changes = [w for w in wps if w.command == MAV.MAV_CMD_DO_CHANGE_SPEED]
+    assert changes, "no speed commanded"
+    for w in changes:
+        assert w.frame == MAV.MAV_FRAME_MISSION and not loader.is_location_wp(w)
+        assert (w.param1, w.param3) == (speed_type, -1) and w.param2 > 0
+        as_mission_item_int(w)
+    # the located rows are those of the plan without speeds
+    plain = mavwp.MAVWPLoader()
+    f0 = atomic.write_text(
+        tmp_path / "plain.waypoints", flightplans.qgc_wpl(tr, terrain, vehicle_type=vtype, **kw)
+    )
+    m = plain.load(str(f0))
+    assert [(w.command, w.x, w.y, w.z) for w in wps if w.command != MAV.MAV_CMD_DO_CHANGE_SPEED] == [
+        (w.command, w.x, w.y, w.z) for w in (plain.wp(i) for i in range(m))
+    ]
+    # fly the waypoint rows (after the take-off) at the speed in force before each
+    commanded, speed = [], np.nan
+    for w in wps[2:]:
+        if w.command == MAV.MAV_CMD_DO_CHANGE_SPEED:
+            speed = w.param2
+        elif w.command == MAV.MAV_CMD_NAV_WAYPOINT:
+            commanded.append(speed)
+            speed = np.nan
+    assert len(commanded) == len(idx)
+    err = _fly(tr.xyz[idx, :2], np.array(commanded)) - (tr.t[idx] - tr.t[idx[0]])
+    assert np.abs(err).max() <= flightplans.ARRIVAL_TOLERANCE_S + 0.05, np.abs(err).max()
+    # the .plan: the same items, as QGC loads them
+    doc = flightplans.qgc_plan(tr, terrain, vehicle_type=vtype, speeds=legs, **kw)
+    items = check_plan_document(doc, vehicle_type=vtype)["items"]
+    assert [it["command"] for it in items] == [w.command for w in wps[1:]]
+    for it in items:
+        if it["command"] == MAV.MAV_CMD_DO_CHANGE_SPEED:
+            assert it["frame"] == MAV.MAV_FRAME_MISSION and "Altitude" not in it
+
+
 def test_sortie_gpx_reads_in_gpxpy(tmp_path, terrain, launch):
     lead, s1, ph1 = sortie_track(terrain, "leader", launch=launch)
     g = terrain.grid

@@ -15,6 +15,9 @@ from the site reaches more cheaply (:func:`fm2plan.flight.sorties.sortie_ends`).
 * The same kind of mission whose sortie's survey joins two zones by a long link, against the
   same with its links flown as survey: the link's rows say ``transit``, it is flown faster than
   the survey beside it, and the mission ends sooner with its expected time not later.
+* Its flight plans command the legs' speeds: every UAV's ``.waypoints`` (pymavlink) flown at
+  them reaches each waypoint within a second of its CSV row's time, where at one speed it
+  would be minutes off.
 """
 
 from __future__ import annotations
@@ -296,3 +299,59 @@ def test_a_sortie_flies_the_long_links_of_its_survey_as_transits(tmp_path, monke
     et = [float(np.minimum(v["first"], horizon).mean()) for v in (mc, mc_plain)]
     assert et[0] <= et[1], et
     assert mc["pos"] >= mc_plain["pos"] - 0.01, (mc["pos"], mc_plain["pos"])
+
+
+def test_a_pos_sorties_flight_plans_fly_each_uav_on_its_timeline(tmp_path):
+    """Under pos every UAV's sortie plans carry DO_CHANGE_SPEED items (pymavlink's MAV_CMD):
+    loaded with pymavlink and flown leg by leg at the speed in force (straight horizontal legs),
+    each waypoint is reached within ``ARRIVAL_TOLERANCE_S`` of the time of its CSV row, so the
+    formation keeps the shape the checker passed. Flown at the mission's cruise speed alone, as
+    the plans without them are, the same waypoints are reached over a minute early. The
+    ``.plan`` holds the same items, within the autopilots' item budget."""
+    from pymavlink import mavutil, mavwp
+
+    from fm2plan.io import flightplans
+    from fm2plan.io.outputs import MAX_WAYPOINTS
+
+    MAV = mavutil.mavlink
+    y = make_mountain(
+        tmp_path,
+        4,
+        launch_km=2.0,
+        endurance_s=1800.0,
+        pattern="pos",
+        formats=("geojson", "csv", "plan", "waypoints"),
+    )
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["run", str(y), "--out", str(out), "-q", "--workers", "1"])
+    assert r.exit_code == 0, r.output
+    assert check_run(y, out)["violations"] == []
+    cruise = float(yaml.safe_load(y.read_text())["flight"].get("cruise_speed_mps", 12.0))
+    plans = sorted(out.glob("*.plan"))
+    assert len(plans) >= 3
+    for p in plans:
+        uav = p.stem.split("-sortie")[0]
+        rows = sc.read_rows(out / f"{uav}.csv")
+        doc = json.loads(p.read_text())
+        idx = np.asarray(doc["fm2plan"]["source_indices"], int)
+        loader = mavwp.MAVWPLoader()
+        n = loader.load(str(p.with_suffix(".waypoints")))
+        wps = [loader.wp(i) for i in range(1, n)]  # the home row aside
+        assert len(wps) <= MAX_WAYPOINTS, p.name
+        assert [w.command for w in wps] == [it["command"] for it in doc["mission"]["items"]], p.name
+        speeds, v = [], np.nan
+        for w in wps:
+            if w.command == MAV.MAV_CMD_DO_CHANGE_SPEED:
+                assert (w.param1, w.param3) == (MAV.SPEED_TYPE_GROUNDSPEED, -1), p.name
+                v = w.param2
+            elif w.command == MAV.MAV_CMD_NAV_WAYPOINT:
+                speeds.append(v)  # the speed in force on the leg into it
+        assert len(speeds) == len(idx) and np.isfinite(speeds[1:]).all(), p.name
+        xy = np.column_stack([rows["x_m"][idx], rows["y_m"][idx]])
+        legs = np.hypot(*np.diff(xy, axis=0).T)
+        at = np.concatenate([[0.0], np.cumsum(legs / np.asarray(speeds[1:]))])
+        planned = rows["t_s"][idx] - rows["t_s"][idx[0]]
+        assert np.abs(at - planned).max() <= flightplans.ARRIVAL_TOLERANCE_S + 0.05, p.name
+        # at one speed (the cruise speed, as the autopilot's own)
+        one = np.concatenate([[0.0], np.cumsum(legs / cruise)])
+        assert np.abs(one - planned).max() > 60.0, p.name

@@ -7,6 +7,9 @@ is what autopilots mean by AMSL). Given a launch site (``home``), a ``takeoff`` 
 ``landing`` (or ``rtl``), a plan is one sortie as the autopilot flies it: ``NAV_TAKEOFF`` (22),
 the ``NAV_WAYPOINT`` (16) items, then ``NAV_LAND`` (21) or ``NAV_RETURN_TO_LAUNCH`` (20); without
 them it is the waypoints only, and the operator adds take-off and landing in the ground station.
+Under ``coverage.pattern: pos`` a ``DO_CHANGE_SPEED`` (178) precedes the waypoints where the leg's
+speed changes (:func:`leg_speeds`), so that each UAV reaches its waypoints when its timeline does
+and the formation keeps the shape that was checked.
 
 An autopilot mission holds a bounded number of items (ArduPilot on small boards: a few hundred;
 PX4 and QGC more), so trajectories are thinned first with :func:`thin_waypoints` (3D
@@ -40,6 +43,7 @@ import numpy as np
 from fm2plan.core.model import GROUND, Path3D, Track
 
 __all__ = [
+    "MAV_CMD_DO_CHANGE_SPEED",
     "MAV_CMD_NAV_LAND",
     "MAV_CMD_NAV_RETURN_TO_LAUNCH",
     "MAV_CMD_NAV_TAKEOFF",
@@ -54,11 +58,13 @@ __all__ = [
     "gpx_pieces",
     "iso_time",
     "lat_lon_alt",
+    "leg_speeds",
     "parse_epoch",
     "qgc_plan",
     "qgc_wpl",
     "sortie_runs",
     "thin_waypoints",
+    "timed_plans",
     "vehicle_type",
     "write_qgc_plan",
     "write_qgc_wpl",
@@ -70,6 +76,15 @@ MAV_CMD_NAV_WAYPOINT = 16
 MAV_CMD_NAV_RETURN_TO_LAUNCH = 20
 MAV_CMD_NAV_LAND = 21
 MAV_CMD_NAV_TAKEOFF = 22
+MAV_CMD_DO_CHANGE_SPEED = 178  # p1 speed type, p2 speed (m/s), p3 throttle (-1: no change)
+SPEED_TYPE_AIRSPEED = 0  # DO_CHANGE_SPEED p1 (SPEED_TYPE): a fixed-wing's
+SPEED_TYPE_GROUNDSPEED = 1  # a multirotor's
+#: A new speed is commanded (``DO_CHANGE_SPEED`` before a waypoint) when the speed in force
+#: would reach that waypoint more than this far from its planned time, seconds
+#: (:func:`leg_speeds`): every waypoint within it, with few items.
+ARRIVAL_TOLERANCE_S = 1.0
+#: The slowest speed commanded, m/s (a leg planned slower, a hover in the plan, flies at this).
+MIN_COMMANDED_SPEED_MPS = 0.5
 MAV_FRAME_GLOBAL = 0  # global WGS 84 lat/lon, altitude above mean sea level
 MAV_FRAME_MISSION = 2  # not a coordinate frame: the item has no position
 MAV_FRAME_GLOBAL_RELATIVE_ALT = 3  # altitude relative to home (ArduSub / a boat: to the sea surface)
@@ -324,6 +339,54 @@ def _speed(path, fallback: float | None) -> float:
     return 5.0
 
 
+def leg_speeds(xy: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """The speed to command on each leg into the waypoints ``xy`` (n, 2) so that each is reached
+    at its planned time ``times`` (n,), m/s (NaN for the first waypoint).
+
+    A leg is its straight horizontal length (what an autopilot's waypoint speed means; the
+    climbs and descents at their own rates). The speed in force is kept while it reaches the
+    leg's waypoint within :data:`ARRIVAL_TOLERANCE_S` of its planned time, from the arrival at
+    the waypoint before as these speeds fly it; else the leg is commanded the speed that reaches
+    it on time, within ``[MIN_COMMANDED_SPEED_MPS, the fastest planned leg's]``. So the
+    arrivals do not drift from the plan: every one is within the tolerance (and rounding) where
+    the plan's legs are within those speeds."""
+    xy = np.asarray(xy, dtype=np.float64)
+    t = np.asarray(times, dtype=np.float64)
+    n = len(t)
+    out = np.full(n, np.nan)
+    if n < 2:
+        return out
+    d = np.hypot(*np.diff(xy, axis=0).T)
+    dt = np.diff(t)
+    planned = np.where(dt > 0, d / np.where(dt > 0, dt, 1.0), 0.0)
+    top = max(float(planned.max()), MIN_COMMANDED_SPEED_MPS)
+    now, at = None, float(t[0])  # the speed in force, the arrival at the waypoint before
+    for k in range(1, n):
+        if now is None or abs(at + d[k - 1] / now - t[k]) > ARRIVAL_TOLERANCE_S:
+            left = float(t[k]) - at
+            want = top if left <= 1e-9 else d[k - 1] / left
+            now = round(float(np.clip(want, MIN_COMMANDED_SPEED_MPS, top)), 2)
+        out[k] = now
+        at += d[k - 1] / now
+    return out
+
+
+def _speed_items(speeds, speed_type: int) -> dict[int, _Item]:
+    """The ``DO_CHANGE_SPEED`` item before each waypoint where ``speeds`` (per waypoint, from
+    :func:`leg_speeds`; NaN: none) changes."""
+    out = {}
+    if speeds is None:
+        return out
+    now = None
+    for k, v in enumerate(np.asarray(speeds, dtype=np.float64)):
+        if math.isfinite(v) and v != now:
+            out[k] = _Item(
+                MAV_CMD_DO_CHANGE_SPEED, MAV_FRAME_MISSION, (speed_type, float(v), -1, 0, 0, 0, 0), False
+            )
+            now = float(v)
+    return out
+
+
 class _Item(NamedTuple):
     """One mission item, the same for the ``.plan`` and the ``.waypoints`` writer.
 
@@ -351,10 +414,15 @@ def _mission_items(
     takeoff_pitch_deg: float | None,
     vehicle_type: int,
     surface_m: float | None = None,
+    speeds=None,
 ) -> tuple[tuple[float, float, float], list[_Item]]:
     """Home (lat, lon, alt) and the mission items: [TAKEOFF] WAYPOINT... [LAND | RTL];
-    ``surface_m``: the waypoints relative to that altitude (frame 3), home on it."""
+    ``surface_m``: the waypoints relative to that altitude (frame 3), home on it; ``speeds``:
+    each waypoint's leg speed, a ``DO_CHANGE_SPEED`` before the waypoints where it changes
+    (:func:`_speed_items`)."""
     items = []
+    speed_type = SPEED_TYPE_AIRSPEED if vehicle_type == MAV_TYPE_FIXED_WING else SPEED_TYPE_GROUNDSPEED
+    change = _speed_items(speeds, speed_type)
     below = None
     if takeoff is not None:
         x, y, z = _metric_point(takeoff, "takeoff")
@@ -380,7 +448,9 @@ def _mission_items(
         frame = MAV_FRAME_GLOBAL_RELATIVE_ALT
         xyz = np.column_stack([xyz[:, 0], xyz[:, 1], xyz[:, 2] - float(surface_m)])
         home_lla = (home_lla[0], home_lla[1], round(float(surface_m), 2))
-    for lat, lon, alt in lat_lon_alt(terrain, xyz):
+    for k, (lat, lon, alt) in enumerate(lat_lon_alt(terrain, xyz)):
+        if k in change:
+            items.append(change[k])
         items.append(
             _Item(
                 MAV_CMD_NAV_WAYPOINT,
@@ -433,6 +503,7 @@ def qgc_plan(
     name: str = "",
     sortie: int | None = None,
     surface_m: float | None = None,
+    speeds=None,
 ) -> dict:
     """A QGroundControl plan (``.plan`` JSON) flying the track's waypoints, optionally from a
     take-off to a landing (or a return to launch).
@@ -497,6 +568,15 @@ def qgc_plan(
         Mission name, kept in the ``fm2plan`` foreign member.
     sortie : int, optional
         Sortie number, kept in the ``fm2plan`` foreign member when given.
+    speeds : array_like of float, optional
+        Per waypoint (of ``indices``), the speed to fly the leg into it, m/s (NaN: none; from
+        :func:`leg_speeds`): a ``MAV_CMD_DO_CHANGE_SPEED`` (178, frame 2; p1 the speed type,
+        ground speed for a multirotor and airspeed for a fixed-wing, p2 the speed, p3 -1: the
+        throttle unchanged) precedes each waypoint where it changes (the first leg with a speed
+        always). ArduPilot and PX4 run a DO command once the waypoint before it is
+        reached, so it sets the speed of the leg it precedes: each UAV then reaches its
+        waypoints about when the plan does, and the formation keeps its shape. None: the
+        waypoints only.
 
     Returns
     -------
@@ -547,6 +627,7 @@ def qgc_plan(
         takeoff_pitch_deg=takeoff_pitch_deg,
         vehicle_type=vehicle_type,
         surface_m=surface_m,
+        speeds=speeds,
     )
     items = []
     for k, it in enumerate(mission_items):
@@ -635,6 +716,7 @@ def qgc_wpl(
     takeoff_pitch_deg: float | None = None,
     vehicle_type: int = MAV_TYPE_QUADROTOR,
     surface_m: float | None = None,
+    speeds=None,
 ) -> str:
     """A ``QGC WPL 110`` waypoint file (Mission Planner / ArduPilot), ``\\n`` line ends.
 
@@ -659,8 +741,9 @@ def qgc_wpl(
     terrain : Terrain
     indices : array_like of int, optional
         Vertices to fly (from :func:`thin_waypoints`); default all.
-    home, takeoff, landing, rtl, takeoff_pitch_deg, vehicle_type, surface_m
-        As in :func:`qgc_plan` (``vehicle_type`` only picks the default take-off pitch).
+    home, takeoff, landing, rtl, takeoff_pitch_deg, vehicle_type, surface_m, speeds
+        As in :func:`qgc_plan` (``vehicle_type`` picks the default take-off pitch and the
+        speed type).
 
     References
     ----------
@@ -679,6 +762,7 @@ def qgc_wpl(
         takeoff_pitch_deg=takeoff_pitch_deg,
         vehicle_type=vehicle_type,
         surface_m=surface_m,
+        speeds=speeds,
     )
     rows = ["QGC WPL 110"]
 
@@ -914,6 +998,28 @@ def write_track_gpx(job, track: Track) -> None:
     )
 
 
+def timed_plans(mission, track) -> bool:
+    """Whether a UAV's ``.plan`` and ``.waypoints`` command its legs' planned speeds
+    (:func:`qgc_plan` ``speeds``): under ``coverage.pattern: pos``, so that each UAV flies its
+    legs when the plan does (the paper pattern keeps the waypoints only, the bytes of before; a
+    ship's and its submarines' plans keep theirs). Such a plan holds up to one
+    ``DO_CHANGE_SPEED`` per waypoint: the writer (``fm2plan.io.outputs``) keeps half the
+    waypoints."""
+    return mission.coverage.pattern == "pos" and getattr(track, "vehicle", None) not in (
+        "surface",
+        "underwater",
+    )
+
+
+def _timed(job, track: Track, indices):
+    """The leg speeds ``track``'s plan commands (:func:`leg_speeds`), None where it commands none
+    (:func:`timed_plans`)."""
+    if not timed_plans(job.mission, track) or getattr(track, "t", None) is None:
+        return None
+    xyz, idx = _selected(track, indices)
+    return leg_speeds(xyz[:, :2], np.asarray(track.t, dtype=np.float64)[idx])
+
+
 def write_qgc_plan(job, track: Track, stem: str, indices, extra: dict) -> None:
     """The ``plan`` format's writer (:mod:`fm2plan.io.formats`): ``<stem>.plan`` (QGC JSON,
     :func:`qgc_plan`) of one UAV's sortie through the waypoint rows ``indices``; ``extra``:
@@ -931,6 +1037,7 @@ def write_qgc_plan(job, track: Track, stem: str, indices, extra: dict) -> None:
         name=job.mission.name,
         cruise_speed_mps=env.cruise_speed_mps,
         vehicle_type=vehicle_type(env, track),
+        speeds=_timed(job, track, indices),
         **extra,
         **marine,
     )
@@ -948,6 +1055,7 @@ def write_qgc_wpl(job, track: Track, stem: str, indices, extra: dict) -> None:
             job.terrain,
             indices=indices,
             vehicle_type=vehicle_type(job.mission.envelope, track),
+            speeds=_timed(job, track, indices),
             **wpl,
             **_marine(job, track),
         ),

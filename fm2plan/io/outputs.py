@@ -197,6 +197,8 @@ def _flight_plans(job: Job, writers: list) -> dict[str, int]:
                 min_agl_m=mission.flight.min_agl_m,
                 ceiling_agl_m=mission.airspace.ceiling_agl_m,
             )
+            if flightplans.timed_plans(mission, tr):  # up to one speed item per waypoint
+                budget = (budget + 1) // 2
             if tr.vehicle is not None:  # a ship or a submarine: no height over the surface to keep
                 thin = dict(tolerance_m=0.5 * mission.smoothing.tube_radius_m)
                 if tr.depth_m is not None:  # the legs stay within a quarter of its seabed clearance
