@@ -416,7 +416,8 @@ def _mission_items(
     surface_m: float | None = None,
     speeds=None,
 ) -> tuple[tuple[float, float, float], list[_Item]]:
-    """Home (lat, lon, alt) and the mission items: [TAKEOFF] WAYPOINT... [LAND | RTL];
+    """Home (lat, lon, alt) and the mission items: [TAKEOFF] ([DO_CHANGE_SPEED] WAYPOINT)...
+    [LAND | RTL];
     ``surface_m``: the waypoints relative to that altitude (frame 3), home on it; ``speeds``:
     each waypoint's leg speed, a ``DO_CHANGE_SPEED`` before the waypoints where it changes
     (:func:`_speed_items`)."""
