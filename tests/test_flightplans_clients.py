@@ -414,6 +414,25 @@ def test_leg_speeds_reach_every_waypoint_within_the_tolerance(seed):
         assert np.sum(np.diff(legs[1:]) != 0) < 0.5 * (n - 1)
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_a_fixed_wings_leg_speeds_are_along_its_path_and_never_under_its_minimum(seed):
+    """A fixed-wing's airspeed is along its path: with 3D points the legs are their 3D lengths
+    (climbing legs reach their waypoints on time at those speeds), and no command is under
+    ``slowest`` (its minimum speed) even where the plan's leg is slower."""
+    rng = np.random.default_rng(50 + seed)
+    n = 200
+    p = np.cumsum(np.column_stack([rng.normal(0.0, 150.0, (n, 2)), rng.normal(0.0, 15.0, n)]), axis=0)
+    d = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    v = rng.uniform(12.0, 22.0, n - 1)
+    v[rng.random(n - 1) < 0.05] = 10.0  # a leg slower than the minimum
+    t = np.concatenate([[0.0], np.cumsum(d / v)])
+    legs = flightplans.leg_speeds(p, t, slowest=12.0)
+    assert legs[1:].min() >= 12.0
+    arrive = np.concatenate([[0.0], np.cumsum(d / legs[1:])])
+    fine = np.cumsum(v < 12.0) == 0  # up to the first leg it cannot fly as slow
+    assert np.abs(arrive - t)[np.r_[True, fine]].max() <= flightplans.ARRIVAL_TOLERANCE_S + 0.05
+
+
 def test_timed_sortie_plans_load_in_pymavlink_and_reach_each_waypoint_on_time(
     tmp_path, terrain, launch, case
 ):

@@ -83,7 +83,8 @@ SPEED_TYPE_GROUNDSPEED = 1  # a multirotor's
 #: would reach that waypoint more than this far from its planned time, seconds
 #: (:func:`leg_speeds`): every waypoint within it, with few items.
 ARRIVAL_TOLERANCE_S = 1.0
-#: The slowest speed commanded, m/s (a leg planned slower, a hover in the plan, flies at this).
+#: The slowest speed commanded, m/s (a leg planned slower, a hover in the plan, flies at this; a
+#: fixed-wing's slowest is its minimum speed).
 MIN_COMMANDED_SPEED_MPS = 0.5
 MAV_FRAME_GLOBAL = 0  # global WGS 84 lat/lon, altitude above mean sea level
 MAV_FRAME_MISSION = 2  # not a coordinate frame: the item has no position
@@ -339,33 +340,37 @@ def _speed(path, fallback: float | None) -> float:
     return 5.0
 
 
-def leg_speeds(xy: np.ndarray, times: np.ndarray) -> np.ndarray:
-    """The speed to command on each leg into the waypoints ``xy`` (n, 2) so that each is reached
-    at its planned time ``times`` (n,), m/s (NaN for the first waypoint).
+def leg_speeds(
+    points: np.ndarray, times: np.ndarray, *, slowest: float = MIN_COMMANDED_SPEED_MPS
+) -> np.ndarray:
+    """The speed to command on each leg into the waypoints ``points`` so that each is reached at
+    its planned time ``times`` (n,), m/s (NaN for the first waypoint).
 
-    A leg is its straight horizontal length (what an autopilot's waypoint speed means; the
-    climbs and descents at their own rates). The speed in force is kept while it reaches the
-    leg's waypoint within :data:`ARRIVAL_TOLERANCE_S` of its planned time, from the arrival at
-    the waypoint before as these speeds fly it; else the leg is commanded the speed that reaches
-    it on time, within ``[MIN_COMMANDED_SPEED_MPS, the fastest planned leg's]``. So the
-    arrivals do not drift from the plan: every one is within the tolerance (and rounding) where
-    the plan's legs are within those speeds."""
-    xy = np.asarray(xy, dtype=np.float64)
+    A leg is the straight line between its waypoints: ``points`` (n, 2) for a multirotor, whose
+    waypoint speed is horizontal (the climbs and descents at their own rates), (n, 3) for a
+    fixed-wing, whose airspeed is along its path. The speed in force is kept while it reaches
+    the leg's waypoint within :data:`ARRIVAL_TOLERANCE_S` of its planned time, from the arrival
+    at the waypoint before as these speeds fly it; else the leg is commanded the speed that
+    reaches it on time, within ``[slowest, the fastest planned leg's]`` (``slowest``: a
+    fixed-wing's minimum speed). So the arrivals do not drift from the plan: every one is within
+    the tolerance (and rounding) where the plan's legs are within those speeds."""
+    p = np.asarray(points, dtype=np.float64)
     t = np.asarray(times, dtype=np.float64)
     n = len(t)
     out = np.full(n, np.nan)
     if n < 2:
         return out
-    d = np.hypot(*np.diff(xy, axis=0).T)
+    d = np.linalg.norm(np.diff(p, axis=0), axis=1)
     dt = np.diff(t)
     planned = np.where(dt > 0, d / np.where(dt > 0, dt, 1.0), 0.0)
-    top = max(float(planned.max()), MIN_COMMANDED_SPEED_MPS)
+    slowest = max(float(slowest), MIN_COMMANDED_SPEED_MPS)
+    top = max(float(planned.max()), slowest)
     now, at = None, float(t[0])  # the speed in force, the arrival at the waypoint before
     for k in range(1, n):
         if now is None or abs(at + d[k - 1] / now - t[k]) > ARRIVAL_TOLERANCE_S:
             left = float(t[k]) - at
             want = top if left <= 1e-9 else d[k - 1] / left
-            now = round(float(np.clip(want, MIN_COMMANDED_SPEED_MPS, top)), 2)
+            now = round(float(np.clip(want, slowest, top)), 2)
         out[k] = now
         at += d[k - 1] / now
     return out
@@ -1018,7 +1023,11 @@ def _timed(job, track: Track, indices):
     if not timed_plans(job.mission, track) or getattr(track, "t", None) is None:
         return None
     xyz, idx = _selected(track, indices)
-    return leg_speeds(xyz[:, :2], np.asarray(track.t, dtype=np.float64)[idx])
+    t = np.asarray(track.t, dtype=np.float64)[idx]
+    env = job.mission.envelope
+    if env.fixed_wing:  # its airspeed: along the path, never under its minimum
+        return leg_speeds(xyz, t, slowest=env.min_speed_mps)
+    return leg_speeds(xyz[:, :2], t)
 
 
 def write_qgc_plan(job, track: Track, stem: str, indices, extra: dict) -> None:
