@@ -285,3 +285,48 @@ def test_a_transit_altitude_that_does_not_clear_the_route_is_refused_naming_it(t
     line = r.output.strip().splitlines()[-1]
     assert re.search(r"transit\.altitude_m: -100 m does not clear the (transit|return)", line), line
     assert "it needs at least" in line, line
+
+
+def test_a_closed_shapes_transits_are_flown_at_the_maximum_speed_and_its_survey_at_the_cruise(tmp_path):
+    """Issue 22: "cruise at max speed". A rugged mission from a site 2 km away under ``pos``
+    (a multirotor's closed shape) whose ``cruise_speed_mps`` is 8 m/s of a 12 m/s maximum:
+    on every UAV's CSV rows, speeds taken from the rows' positions and times, the transit and
+    return are flown faster than the cruise speed for at least half their time and never over
+    the maximum, the leader's survey never over the cruise speed; the independent checker
+    passes; the flight plans command those speeds (a DO_CHANGE_SPEED over the cruise speed on
+    the way out). At the cruise speed (the transits of before) no transit row was over 8 m/s."""
+    from tests.flight_checks import check_run
+
+    path = make_mountain(
+        tmp_path, 4, launch_km=2.0, endurance_s=3600.0, pattern="pos", formats=("geojson", "csv", "plan")
+    )
+    doc = yaml.safe_load(path.read_text())
+    doc["flight"]["cruise_speed_mps"] = 8.0
+    path.write_text(yaml.safe_dump(doc))
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["run", str(path), "--out", str(out), "-q", "--workers", "1"])
+    assert r.exit_code == 0, r.output
+    assert check_run(path, out)["violations"] == []
+    m = load_mission(path)
+    vmax, cruise = m.envelope.max_speed_mps, m.envelope.cruise_speed_mps
+    assert cruise == pytest.approx(8.0) and vmax > 1.4 * cruise
+    for uav in ("leader", "follower-1", "follower-2"):
+        a = _rows(out, uav)
+        d = np.diff(np.column_stack([a["x_m"], a["y_m"], a["alt_m"]]), axis=0)
+        dt = np.diff(a["t_s"])
+        v = np.linalg.norm(d, axis=1) / dt
+        fly = np.isin(a["phase"], ["transit", "return"])
+        seg = fly[:-1] & fly[1:]
+        assert float(dt[seg & (v > 1.05 * cruise)].sum()) >= 0.5 * float(dt[seg].sum()), uav
+        assert float(v[seg].max()) <= vmax * 1.02, uav
+        if uav == "leader":  # the followers speed up and slow down about their slots
+            # (the segment from a transit's last row into the survey still slows down)
+            on = a["phase"] == "survey"
+            sv = on[:-1] & on[1:] & np.concatenate([[True], on[:-2]])
+            assert float(v[sv].max()) <= cruise * 1.02, uav
+        plans = sorted(out.glob(f"{uav}*.plan"))
+        assert plans
+        for p in plans:
+            items = __import__("json").loads(p.read_text())["mission"]["items"]
+            speeds = [it["params"][1] for it in items if it["command"] == 178]
+            assert max(speeds) > 1.1 * cruise, (p.name, max(speeds))

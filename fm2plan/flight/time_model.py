@@ -125,8 +125,10 @@ def transit_leg(xyz: np.ndarray, terrain, env: Envelope, transit, *, where: str 
     if transit.mode == "level":
         return level
 
+    fly = transit.envelope(env)  # at the legs' speed
+
     def timed(o):
-        return formation_seconds(transit.formation_xyz(np.column_stack([xyz[:, :2], o]), terrain), env)
+        return formation_seconds(transit.formation_xyz(np.column_stack([xyz[:, :2], o]), terrain), fly)
 
     options = [z.copy(), level, transit.band(xyz, terrain)]
     t = [timed(o) for o in options]
@@ -255,7 +257,8 @@ class SortieEstimate:
             if self.transit is None:
                 self._legs[key] = path_seconds(p, m.envelope)
             else:
-                self._legs[key] = formation_seconds(self.transit.formation_xyz(p, m.terrain), m.envelope)
+                fly = self.transit.envelope(m.envelope)  # at the legs' speed
+                self._legs[key] = formation_seconds(self.transit.formation_xyz(p, m.terrain), fly)
         return self._legs[key]
 
     def airborne(self, a: int, b: int, first: bool) -> float:

@@ -11,7 +11,7 @@ pieces are smoothed apart in 3D (:func:`fm2plan.flight.smooth.smooth`) and joine
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -241,6 +241,9 @@ class TransitLevel:
         ``height_agl_m - min_agl_m``: how far above its floors the lowest fast leg
         (:meth:`band` with ``low=True``) aims, so that it flies the survey's height where the
         vertical rates let it.
+    speed_mps : float or None, m/s
+        The legs' speed: with ``per_slot_m`` (a closed shape's transits) the envelope's maximum,
+        "cruise at max speed" (issue 22), else its cruise speed (:meth:`envelope`).
     """
 
     mode: str
@@ -258,6 +261,7 @@ class TransitLevel:
     lift_m: float = 0.0
     per_slot_m: float | None = None
     curve_m: float | None = None
+    speed_mps: float | None = None
 
     @classmethod
     def of(cls, mission, clearance, offsets, *, cell_m: float, per_slot: bool = False) -> TransitLevel:
@@ -268,7 +272,10 @@ class TransitLevel:
 
         env = mission.envelope
         off = np.asarray(offsets, float).reshape(-1, 3)
-        v = env.cruise_speed_mps
+        # a closed shape's transits at the envelope's maximum speed ("cruise at max speed",
+        # issue 22; its flight plans command it), the others (a fixed-wing, the paper pattern's
+        # bytes) at the cruise speed
+        v = env.max_speed_mps if per_slot else env.cruise_speed_mps
         return cls(
             mode=mission.transit.mode,
             altitude_m=mission.transit.altitude_m,
@@ -289,7 +296,15 @@ class TransitLevel:
             lift_m=max(0.0, float(mission.flight.height_agl_m) - float(clearance.min_agl_m)),
             per_slot_m=float(mission.formation.cycle_s) * v if per_slot else None,
             curve_m=v * v / float(env.max_accel_mps2) if per_slot else None,
+            speed_mps=float(v),
         )
+
+    def envelope(self, env):
+        """``env`` with the legs' speed (:attr:`speed_mps`) as its cruise speed: what they are
+        timed at."""
+        if self.speed_mps is None or self.speed_mps == env.cruise_speed_mps:
+            return env
+        return replace(env, cruise_speed_mps=min(float(self.speed_mps), env.max_speed_mps))
 
     def bounds(self, xy: np.ndarray, terrain) -> tuple[np.ndarray, np.ndarray]:
         """The lowest altitude a level may have over each point of ``xy`` (n, 2) (the highest

@@ -170,7 +170,8 @@ def formation(
         segments are on the ground (bool (U, a) and (U, b): no minimum speed). They are timed
         with the rest, from rest to rest, and are part of the tracks (``slot_error`` 0 there).
     full_speed : ndarray, shape (n,), bool, optional
-        Per vertex of ``leader.xyz``: where the leader flies its cruise speed whatever its
+        Per vertex of ``leader.xyz``: where the leader flies its cruise speed (with
+        ``compact_transit``, the envelope's maximum: a closed shape's transits) whatever its
         clearance (a sortie's transit at its transit level, :mod:`fm2plan.plan.sorties`): the
         clearance cap (``LEADER_W_FLOOR``, Notes 7) is the paper's recommended speed near the
         terrain, while every sample keeps the hard checks of Notes 6 at any speed.
@@ -340,7 +341,10 @@ def _planned(pts: np.ndarray, fast: np.ndarray | None, terrain: Terrain, cfg, pr
         lead[:, 2] = tracked_survey(lead, None if seg is None else ~seg, terrain, cfg)
     hold = None
     if seg is not None:
-        cap = np.where(seg[:-1] & seg[1:], cfg.env.cruise_speed_mps, cap)
+        # a closed shape's transits at the envelope's maximum (TransitLevel.speed_mps), the
+        # others at the cruise speed
+        fly = cfg.env.max_speed_mps if cfg.compact else cfg.env.cruise_speed_mps
+        cap = np.where(seg[:-1] & seg[1:], fly, cap)
         hold = transit_hold(seg, cfg, lead[:, 2] if cfg.compact else None)
         # the transits, gentle in z (a closed shape's leader: the lowest gentle profile)
         lead[:, 2] = smoothed_up(lead, hold, terrain, cfg, lowest=cfg.compact)
