@@ -10,6 +10,7 @@ ground); lon/lat are checked against ``rasterio.warp.transform`` called directly
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 import itertools
 import json
@@ -431,6 +432,50 @@ def test_a_fixed_wings_leg_speeds_are_along_its_path_and_never_under_its_minimum
     arrive = np.concatenate([[0.0], np.cumsum(d / legs[1:])])
     fine = np.cumsum(v < 12.0) == 0  # up to the first leg it cannot fly as slow
     assert np.abs(arrive - t)[np.r_[True, fine]].max() <= flightplans.ARRIVAL_TOLERANCE_S + 0.05
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_leg_planned_under_the_slowest_speed_is_waited_out_at_its_waypoint(tmp_path, terrain, seed):
+    """A multirotor's leg planned slower than MIN_COMMANDED_SPEED_MPS (a follower waiting for the
+    formation) is flown at that speed and its waypoint reached early: the time left is held
+    there (``NAV_WAYPOINT`` param 1, read back with pymavlink), so every departure is within
+    ARRIVAL_TOLERANCE_S of the plan; a hold is only where the plan's leg is that slow. Without
+    holds the arrival after such a leg is early by up to its wait."""
+    rng = np.random.default_rng(70 + seed)
+    n = 150
+    g = terrain.grid
+    xy = np.column_stack(
+        [
+            g.x0 + g.cell * (0.3 * g.nx + np.cumsum(rng.uniform(-1.0, 1.0, n))),
+            g.y0 + g.cell * (0.3 * g.ny + np.cumsum(rng.uniform(-1.0, 1.0, n))),
+        ]
+    )
+    d = np.hypot(*np.diff(xy, axis=0).T)
+    v = rng.uniform(2.0, 12.0, n - 1)
+    slow = rng.random(n - 1) < 0.08
+    v[slow] = 0.1
+    t = np.concatenate([[0.0], np.cumsum(d / v)])
+    speeds, holds = flightplans.leg_commands(xy, t)
+    assert (holds >= 0).all() and holds[0] == 0
+    assert (holds[1:][~slow] == 0).all()  # only after a leg the plan flies that slowly
+    assert (holds > 0).any()
+    depart = [0.0]
+    for k in range(1, n):
+        depart.append(depart[-1] + d[k - 1] / speeds[k] + holds[k])
+    assert np.abs(np.array(depart) - t).max() <= flightplans.ARRIVAL_TOLERANCE_S + 0.1
+    plain = flightplans.leg_speeds(xy, t)
+    assert np.abs(_fly(xy, plain) - t).max() > 10.0
+    # written and read back: each waypoint row's param 1 is its hold
+    z = terrain.height_at(xy[:, 0], xy[:, 1]) + AGL
+    tr = dataclasses.replace(make_track(terrain, n=n), t=t, xyz=np.column_stack([xy, z]))
+    f = atomic.write_text(
+        tmp_path / "hold.waypoints", flightplans.qgc_wpl(tr, terrain, speeds=speeds, holds=holds)
+    )
+    loader = mavwp.MAVWPLoader()
+    m = loader.load(str(f))
+    rows = [loader.wp(i) for i in range(1, m) if loader.wp(i).command == MAV.MAV_CMD_NAV_WAYPOINT]
+    assert len(rows) == n
+    assert np.allclose([w.param1 for w in rows], holds, atol=1e-6)
 
 
 def test_timed_sortie_plans_load_in_pymavlink_and_reach_each_waypoint_on_time(

@@ -339,17 +339,19 @@ def test_a_pos_sorties_flight_plans_fly_each_uav_on_its_timeline(tmp_path):
         wps = [loader.wp(i) for i in range(1, n)]  # the home row aside
         assert len(wps) <= MAX_WAYPOINTS, p.name
         assert [w.command for w in wps] == [it["command"] for it in doc["mission"]["items"]], p.name
-        speeds, v = [], np.nan
+        speeds, holds, v = [], [], np.nan
         for w in wps:
             if w.command == MAV.MAV_CMD_DO_CHANGE_SPEED:
                 assert (w.param1, w.param3) == (MAV.SPEED_TYPE_GROUNDSPEED, -1), p.name
                 v = w.param2
             elif w.command == MAV.MAV_CMD_NAV_WAYPOINT:
                 speeds.append(v)  # the speed in force on the leg into it
+                holds.append(w.param1)  # and the time held there
         assert len(speeds) == len(idx) and np.isfinite(speeds[1:]).all(), p.name
         xy = np.column_stack([rows["x_m"][idx], rows["y_m"][idx]])
         legs = np.hypot(*np.diff(xy, axis=0).T)
-        at = np.concatenate([[0.0], np.cumsum(legs / np.asarray(speeds[1:]))])
+        # the departure from each waypoint (its arrival and its hold) against its row's time
+        at = np.cumsum(np.concatenate([[0.0], legs / np.asarray(speeds[1:])]) + np.asarray(holds))
         planned = rows["t_s"][idx] - rows["t_s"][idx[0]]
         assert np.abs(at - planned).max() <= flightplans.ARRIVAL_TOLERANCE_S + 0.05, p.name
         # at one speed (the cruise speed, as the autopilot's own)

@@ -58,6 +58,7 @@ __all__ = [
     "gpx_pieces",
     "iso_time",
     "lat_lon_alt",
+    "leg_commands",
     "leg_speeds",
     "parse_epoch",
     "qgc_plan",
@@ -343,29 +344,42 @@ def _speed(path, fallback: float | None) -> float:
 def leg_speeds(
     points: np.ndarray, times: np.ndarray, *, slowest: float = MIN_COMMANDED_SPEED_MPS
 ) -> np.ndarray:
+    """The speeds of :func:`leg_commands` without holds (a fixed-wing's: it cannot hold), m/s."""
+    return leg_commands(points, times, slowest=slowest, hold=False)[0]
+
+
+def leg_commands(
+    points: np.ndarray, times: np.ndarray, *, slowest: float = MIN_COMMANDED_SPEED_MPS, hold: bool = True
+) -> tuple[np.ndarray, np.ndarray]:
     """The speed to command on each leg into the waypoints ``points`` so that each is reached at
-    its planned time ``times`` (n,), m/s (NaN for the first waypoint).
+    its planned time ``times`` (n,), m/s (NaN for the first waypoint), and with ``hold`` the time
+    to hold at each waypoint, s.
 
     A leg is the straight line between its waypoints: ``points`` (n, 2) for a multirotor, whose
     waypoint speed is horizontal (the climbs and descents at their own rates), (n, 3) for a
     fixed-wing, whose airspeed is along its path. The speed in force is kept while it reaches
-    the leg's waypoint within :data:`ARRIVAL_TOLERANCE_S` of its planned time, from the arrival
-    at the waypoint before as these speeds fly it; else the leg is commanded the speed that
-    reaches it on time, within ``[slowest, the fastest planned leg's]`` (``slowest``: a
-    fixed-wing's minimum speed). So the arrivals do not drift from the plan: every one is within
-    the tolerance (and rounding) where the plan's legs are within those speeds."""
+    the leg's waypoint within :data:`ARRIVAL_TOLERANCE_S` of its planned time, from the
+    departure from the waypoint before as these commands fly it; else the leg is commanded the
+    speed that reaches it on time, within ``[slowest, the fastest planned leg's]`` (``slowest``:
+    a fixed-wing's minimum speed). A leg planned slower than ``slowest`` (a follower waiting for
+    the formation) is reached early: with ``hold`` the UAV then holds there until its planned
+    time (``NAV_WAYPOINT`` param 1, which ArduCopter and PX4 honour on a multirotor), else the
+    next legs are slowed to the plan. So the arrivals do not drift from the plan: every one is
+    within the tolerance (and rounding), with ``hold`` or where the plan's legs are within those
+    speeds."""
     p = np.asarray(points, dtype=np.float64)
     t = np.asarray(times, dtype=np.float64)
     n = len(t)
     out = np.full(n, np.nan)
+    holds = np.zeros(n)
     if n < 2:
-        return out
+        return out, holds
     d = np.linalg.norm(np.diff(p, axis=0), axis=1)
     dt = np.diff(t)
     planned = np.where(dt > 0, d / np.where(dt > 0, dt, 1.0), 0.0)
     slowest = max(float(slowest), MIN_COMMANDED_SPEED_MPS)
     top = max(float(planned.max()), slowest)
-    now, at = None, float(t[0])  # the speed in force, the arrival at the waypoint before
+    now, at = None, float(t[0])  # the speed in force, the departure from the waypoint before
     for k in range(1, n):
         if now is None or abs(at + d[k - 1] / now - t[k]) > ARRIVAL_TOLERANCE_S:
             left = float(t[k]) - at
@@ -373,7 +387,10 @@ def leg_speeds(
             now = round(float(np.clip(want, slowest, top)), 2)
         out[k] = now
         at += d[k - 1] / now
-    return out
+        if hold and at < t[k] - ARRIVAL_TOLERANCE_S:
+            holds[k] = round(float(t[k]) - at, 1)
+            at += holds[k]
+    return out, holds
 
 
 def _speed_items(speeds, speed_type: int) -> dict[int, _Item]:
@@ -420,12 +437,13 @@ def _mission_items(
     vehicle_type: int,
     surface_m: float | None = None,
     speeds=None,
+    holds=None,
 ) -> tuple[tuple[float, float, float], list[_Item]]:
     """Home (lat, lon, alt) and the mission items: [TAKEOFF] ([DO_CHANGE_SPEED] WAYPOINT)...
     [LAND | RTL];
     ``surface_m``: the waypoints relative to that altitude (frame 3), home on it; ``speeds``:
     each waypoint's leg speed, a ``DO_CHANGE_SPEED`` before the waypoints where it changes
-    (:func:`_speed_items`)."""
+    (:func:`_speed_items`); ``holds``: each waypoint's hold time (``NAV_WAYPOINT`` param 1), s."""
     items = []
     speed_type = SPEED_TYPE_AIRSPEED if vehicle_type == MAV_TYPE_FIXED_WING else SPEED_TYPE_GROUNDSPEED
     change = _speed_items(speeds, speed_type)
@@ -457,11 +475,12 @@ def _mission_items(
     for k, (lat, lon, alt) in enumerate(lat_lon_alt(terrain, xyz)):
         if k in change:
             items.append(change[k])
+        wait = 0 if holds is None or not holds[k] > 0 else float(holds[k])
         items.append(
             _Item(
                 MAV_CMD_NAV_WAYPOINT,
                 frame,
-                (0, float(accept_radius_m), 0, None, lat, lon, alt),
+                (wait, float(accept_radius_m), 0, None, lat, lon, alt),
                 True,
             )
         )
@@ -510,6 +529,7 @@ def qgc_plan(
     sortie: int | None = None,
     surface_m: float | None = None,
     speeds=None,
+    holds=None,
 ) -> dict:
     """A QGroundControl plan (``.plan`` JSON) flying the track's waypoints, optionally from a
     take-off to a landing (or a return to launch).
@@ -583,6 +603,9 @@ def qgc_plan(
         reached, so it sets the speed of the leg it precedes: each UAV then reaches its
         waypoints about when the plan does, and the formation keeps its shape. None: the
         waypoints only.
+    holds : array_like of float, optional
+        Per waypoint, the time to hold there, s (``NAV_WAYPOINT`` param 1; from
+        :func:`leg_commands`; 0 or None: none).
 
     Returns
     -------
@@ -634,6 +657,7 @@ def qgc_plan(
         vehicle_type=vehicle_type,
         surface_m=surface_m,
         speeds=speeds,
+        holds=holds,
     )
     items = []
     for k, it in enumerate(mission_items):
@@ -723,6 +747,7 @@ def qgc_wpl(
     vehicle_type: int = MAV_TYPE_QUADROTOR,
     surface_m: float | None = None,
     speeds=None,
+    holds=None,
 ) -> str:
     """A ``QGC WPL 110`` waypoint file (Mission Planner / ArduPilot), ``\\n`` line ends.
 
@@ -747,7 +772,7 @@ def qgc_wpl(
     terrain : Terrain
     indices : array_like of int, optional
         Vertices to fly (from :func:`thin_waypoints`); default all.
-    home, takeoff, landing, rtl, takeoff_pitch_deg, vehicle_type, surface_m, speeds
+    home, takeoff, landing, rtl, takeoff_pitch_deg, vehicle_type, surface_m, speeds, holds
         As in :func:`qgc_plan` (``vehicle_type`` picks the default take-off pitch and the
         speed type).
 
@@ -769,6 +794,7 @@ def qgc_wpl(
         vehicle_type=vehicle_type,
         surface_m=surface_m,
         speeds=speeds,
+        holds=holds,
     )
     rows = ["QGC WPL 110"]
 
@@ -1017,17 +1043,18 @@ def timed_plans(mission, track) -> bool:
     )
 
 
-def _timed(job, track: Track, indices):
-    """The leg speeds ``track``'s plan commands (:func:`leg_speeds`), None where it commands none
-    (:func:`timed_plans`)."""
+def _timed(job, track: Track, indices) -> dict:
+    """The leg speeds and the hold times ``track``'s plan commands (:func:`leg_commands`), as
+    the writers' keywords; none where it commands none (:func:`timed_plans`)."""
     if not timed_plans(job.mission, track) or getattr(track, "t", None) is None:
-        return None
+        return {}
     xyz, idx = _selected(track, indices)
     t = np.asarray(track.t, dtype=np.float64)[idx]
     env = job.mission.envelope
-    if env.fixed_wing:  # its airspeed: along the path, never under its minimum
-        return leg_speeds(xyz, t, slowest=env.min_speed_mps)
-    return leg_speeds(xyz[:, :2], t)
+    if env.fixed_wing:  # its airspeed: along the path, never under its minimum; it cannot hold
+        return {"speeds": leg_speeds(xyz, t, slowest=env.min_speed_mps)}
+    speeds, holds = leg_commands(xyz[:, :2], t)
+    return {"speeds": speeds, "holds": holds}
 
 
 def write_qgc_plan(job, track: Track, stem: str, indices, extra: dict) -> None:
@@ -1047,7 +1074,7 @@ def write_qgc_plan(job, track: Track, stem: str, indices, extra: dict) -> None:
         name=job.mission.name,
         cruise_speed_mps=env.cruise_speed_mps,
         vehicle_type=vehicle_type(env, track),
-        speeds=_timed(job, track, indices),
+        **_timed(job, track, indices),
         **extra,
         **marine,
     )
@@ -1065,7 +1092,7 @@ def write_qgc_wpl(job, track: Track, stem: str, indices, extra: dict) -> None:
             job.terrain,
             indices=indices,
             vehicle_type=vehicle_type(job.mission.envelope, track),
-            speeds=_timed(job, track, indices),
+            **_timed(job, track, indices),
             **wpl,
             **_marine(job, track),
         ),
