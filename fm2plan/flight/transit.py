@@ -229,7 +229,7 @@ class TransitLevel:
     per_slot_m : float or None, metres
         None: the floors and ceilings of :meth:`bounds` are over a disc of ``reach_m`` around
         the leader. A length (``coverage.pattern: pos``, a multirotor: the formation's cycle at
-        the cruise speed): over each UAV's own slot along the leg instead (its heading the leg's
+        the legs' speed): over each UAV's own slot along the leg instead (its heading the leg's
         direction from this far behind to this far ahead, as the formation's frame turns), a
         cell around it, each UAV at the shape's level (:meth:`slot_bounds`).
     curve_m : float or None, metres
@@ -267,7 +267,7 @@ class TransitLevel:
     def of(cls, mission, clearance, offsets, *, cell_m: float, per_slot: bool = False) -> TransitLevel:
         """The mission's transit (``transit.mode``, ``transit.altitude_m``) with its vehicle's
         ramps and its formation's reach; ``per_slot``: its bounds over each UAV's own slot
-        (``per_slot_m``, the formation's cycle at the cruise speed)."""
+        (``per_slot_m``, the formation's cycle at the legs' speed, the envelope's maximum)."""
         from fm2plan.core.clearance import widest_offset_m
 
         env = mission.envelope
@@ -475,10 +475,10 @@ class TransitLevel:
 
         Notes
         -----
-        Flown at the cruise speed ``v`` and at most ``up_slope · v`` up and ``down_slope · v``
-        down, segment ``i`` (``ds_i`` long, climbing ``dz_i``) takes ``max(ds_i, dz_i / up,
-        -dz_i / down) / v``: a convex, piecewise-linear time. Its minimum over the altitudes
-        within the band is a linear programme (HiGHS, :func:`scipy.optimize.linprog`), with the
+        Flown at the legs' speed ``v`` (:attr:`speed_mps`) and at most ``up_slope · v`` up and
+        ``down_slope · v`` down, segment ``i`` (``ds_i`` long, climbing ``dz_i``) takes
+        ``max(ds_i, dz_i / up, -dz_i / down) / v``: a convex, piecewise-linear time. Its minimum
+        over the altitudes within the band is a linear programme (HiGHS, :func:`scipy.optimize.linprog`), with the
         vertical travel ``sum |dz_i|`` added at a small weight so that among equally fast
         profiles the straightest is flown (a level where the band allows one); with ``low``, each
         metre above ``floor + lift_m`` costs LOW_WEIGHT per metre of leg, small enough that no

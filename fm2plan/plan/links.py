@@ -8,7 +8,7 @@ on its own, lifted to its transit level (:func:`fm2plan.flight.time_model.transi
 ``transit.mode``, by default the fastest profile for the whole formation), and joined
 (:func:`fm2plan.flight.transit.joined`). Without ``airspace.ceiling_agl_m`` a link keeps under
 the open category's 120 m over the ground (where the survey flies under it). The formation
-flies the links at the cruise speed with its shape closed
+flies the links at the envelope's maximum speed with its shape closed
 (:func:`fm2plan.flight.formation.formation` ``full_speed``, as the sorties' transits).
 
 With a launch site each sortie's survey is pieced so (:func:`linked_pieces`,

@@ -236,7 +236,8 @@ def _plan_sorties(mission, inputs, zigzag, clearance, progress, *, prob, sites) 
         out_leg, back = (
             smooth(path2d(xy, k, zigzag.lane_spacing_m), terrain, **smooth_kw) for xy, k in parts[::2]
         )
-        # the transits at their level are flown at the cruise speed (the survey at its clearance's)
+        # the transits at their level are flown at their speed (TransitLevel.speed_mps: under pos
+        # a multirotor's the envelope's maximum, else the cruise speed; the survey at its clearance's)
         leader = joined(
             [leg(out_leg, "transit out"), *survey[0], leg(back, "return")], [True, *survey[1], True]
         )
