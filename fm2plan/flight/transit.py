@@ -476,17 +476,17 @@ class TransitLevel:
         Notes
         -----
         Flown at the legs' speed ``v`` (:attr:`speed_mps`) and at most ``up_slope · v`` up and
-        ``down_slope · v`` down, segment ``i`` (``ds_i`` long, climbing ``dz_i``) takes
-        ``max(ds_i, dz_i / up, -dz_i / down) / v``: a convex, piecewise-linear time. Its minimum
-        over the altitudes within the band is a linear programme (HiGHS, :func:`scipy.optimize.linprog`), with the
-        vertical travel ``sum |dz_i|`` added at a small weight so that among equally fast
-        profiles the straightest is flown (a level where the band allows one); with ``low``, each
-        metre above ``floor + lift_m`` costs LOW_WEIGHT per metre of leg, small enough that no
-        time is given for it. With ``curve_m`` each change of slope between two segments beyond
-        ``CURVE_SHARE`` times their mean length over ``curve_m`` costs CURVE_WEIGHT metres per
-        unit (the formation's vertical acceleration, which the LP does not count). Under a ceiling
-        this is what the descent rate allows: where the ground falls faster than the descent
-        slope the leg starts down early, inside the band, instead of hugging the ceiling.
+        ``down_slope · v`` down, segment ``i`` (``ds_i`` long, climbing ``dz_i``) takes ``max(ds_i,
+        dz_i / up, -dz_i / down) / v``: a convex, piecewise-linear time. Its minimum over the
+        altitudes within the band is a linear programme (HiGHS, :func:`scipy.optimize.linprog`), with
+        the vertical travel ``sum |dz_i|`` added at a small weight so that among equally fast profiles
+        the straightest is flown (a level where the band allows one); with ``low``, each metre above
+        ``floor + lift_m`` costs LOW_WEIGHT per metre of leg, small enough that no time is given for
+        it. With ``curve_m`` each change of slope between two segments beyond ``CURVE_SHARE`` times
+        their mean length over ``curve_m`` costs CURVE_WEIGHT metres per unit (the formation's
+        vertical acceleration, which the LP does not count). Under a ceiling this is what the descent
+        rate allows: where the ground falls faster than the descent slope the leg starts down early,
+        inside the band, instead of hugging the ceiling.
         """
         from scipy.optimize import linprog
         from scipy.sparse import bmat, diags, identity
