@@ -542,3 +542,95 @@ def test_a_followers_climb_and_descent_on_a_fade_are_spread_evenly(seed):
         np.testing.assert_allclose(got, ref, atol=1e-6)
         allowed = -np.maximum(rate, np.asarray(free)) - 1e-6
         assert np.all(np.diff(got)[:-1] >= allowed[:-1])
+
+
+def test_without_a_ceiling_the_lowest_fast_leg_aims_over_the_ground_below_each_uav(tmp_path, monkeypatch):
+    """Without a ceiling the lowest of the fastest legs aims at the height asked over the ground
+    right below each UAV, where it aimed over the highest ground of the cells its segments
+    cross, a margin above (as its floor, and as it still does under a ceiling): on four rugged
+    legs from a site 6 km away it is as fast, every UAV flies no higher over its own ground, and
+    some lower (up to 2 m on these legs, a point every 7 m; the planner's legs have fewer, and a
+    mission's transits come down by more: the test below)."""
+    from dataclasses import replace
+
+    from fm2plan.flight.time_model import formation_seconds, lifted_xyz
+    from fm2plan.flight.transit import TransitLevel
+
+    levels = TransitLevel.slot_levels
+
+    def cells(self, xy, terrain):  # the aim of before: over the cells' highest ground
+        floor, top, _ = levels(self, xy, terrain)
+        return floor, top, levels(replace(self, ceiling_agl_m=1e9), xy, terrain)[2]
+
+    gains = []
+    for seed in (3, 5, 11, 14):
+        path = make_mountain(
+            tmp_path / str(seed), seed, request="none", launch_km=6.0, endurance_s=1800.0, pattern="pos"
+        )
+        m, t, level, _ = _level(path, per_slot=True)
+        assert level.ceiling_agl_m is None
+        surface = Surface(m.terrain, t.crs)
+        p, _ = lifted_xyz(_bent_leg(t, m, path), t, m.flight.height_agl_m)
+        runs = {}
+        for name in ("below", "cells"):
+            with monkeypatch.context() as mp:
+                if name == "cells":
+                    mp.setattr(TransitLevel, "slot_levels", cells)
+                z = level.band(p, t, low=True)
+            pos = level.formation_xyz(np.column_stack([p[:, :2], z]), t)
+            agl = [np.median(u[:, 2] - surface(u[:, 0], u[:, 1])) for u in pos]
+            runs[name] = (formation_seconds(pos, m.envelope), agl)
+        (t_new, agl_new), (t_old, agl_old) = runs["below"], runs["cells"]
+        assert t_new <= t_old * 1.005 + 1.0, (seed, t_new, t_old)
+        assert all(a <= b + 0.5 for a, b in zip(agl_new, agl_old)), (seed, agl_new, agl_old)
+        gains.append(max(b - a for a, b in zip(agl_new, agl_old)))
+    assert max(gains) >= 1.5, gains
+
+
+def _old_aim(monkeypatch):
+    """TransitLevel.slot_levels with the aim of before: over the cells' highest ground."""
+    from dataclasses import replace
+
+    from fm2plan.flight.transit import TransitLevel
+
+    levels = TransitLevel.slot_levels
+
+    def cells(self, xy, terrain):
+        floor, top, _ = levels(self, xy, terrain)
+        return floor, top, levels(replace(self, ceiling_agl_m=1e9), xy, terrain)[2]
+
+    monkeypatch.setattr(TransitLevel, "slot_levels", cells)
+
+
+def test_a_site_missions_transits_fly_nearer_the_height_asked_as_fast(tmp_path, monkeypatch):
+    """A mountain mission 6 km from its site with no ceiling, planned with the aim over the
+    ground below each UAV and with the aim of before (over the cells' highest ground): the
+    independent checker passes; on the leader's rows the transits and returns take no longer
+    (within 1 %) and fly lower over the ground (median over their rows, at least 3 m: 72.6 m
+    before, 67.8 m now, for 60 m asked; the transits out 82.5 and 70.8 m)."""
+    y = make_mountain(
+        tmp_path,
+        5,
+        request="none",
+        launch_km=6.0,
+        endurance_s=1800.0,
+        pattern="pos",
+        formats=("geojson", "csv"),
+    )
+    runs = {}
+    for name in ("below", "cells"):
+        with monkeypatch.context() as mp:
+            if name == "cells":
+                _old_aim(mp)
+            out = tmp_path / name
+            r = runner.invoke(app, ["run", str(y), "--out", str(out), "-q", "--workers", "1"])
+            assert r.exit_code == 0, r.output
+        lead = read_rows(out / "leader.csv")
+        crs = json.loads((out / "report.json").read_text())["crs"]
+        agl = lead["alt_m"] - Surface(load_mission(y).terrain, crs)(lead["x_m"], lead["y_m"])
+        legs = np.isin(lead["phase"], ("transit", "return"))
+        runs[name] = (_transit_s(lead), float(np.median(agl[legs])))
+    assert check_run(y, tmp_path / "below")["violations"] == []
+    (t_new, agl_new), (t_old, agl_old) = runs["below"], runs["cells"]
+    assert t_new <= 1.01 * t_old, (t_new, t_old)
+    assert agl_new <= agl_old - 3.0, (agl_new, agl_old)

@@ -343,8 +343,15 @@ class TransitLevel:
         """:meth:`bounds` over each UAV's own slot: the lowest altitude the leader may fly over
         each point of ``xy`` (n, 2) with every UAV at the shape's level (the leader at ``z``,
         follower ``i`` at ``z + up_i``), the highest, and the altitude that puts every UAV at
-        least at the height asked (``min_agl_m + lift_m``) over the highest ground under it (the
-        lowest fast leg's aim, :meth:`band` with ``low``), metres.
+        least at the height asked (``min_agl_m + lift_m``) over the ground right below it (the
+        lowest fast leg's aim, :meth:`band` with ``low``: soft, the floors hold), metres. Under
+        a ceiling the aim is over the highest ground of the cells its segments cross, as the
+        floor: there, a leg aimed lower follows more of the dips within the band, which the
+        formation flies slower than the programme counts (a rugged site mission's sortie at
+        1.03 of the transit budget, where it is at 0.97); without one, over the ground below:
+        on a mountain mission 6 km from its site the leader's median height over its transits
+        out came down from 82.5 to 70.8 m for 60 m asked (over all its rows from 63.8 to
+        61.3 m), in the same times.
 
         Each UAV's floor is the highest surface (:class:`~fm2plan.flight.smooth.lift.FootprintMax`:
         the DEM's own bilinear surface) over the cell it is in at this point and at the two
@@ -398,9 +405,17 @@ class TransitLevel:
                 f = np.maximum(f, tops[a, b] + SLOT_MARGIN_M - u)
             # the segments to the neighbouring points cross their cells too
             floor = np.maximum(floor, maximum_filter1d(f, size=3, mode="nearest"))
-            # the height asked over the highest ground under each UAV (the lowest fast leg's aim)
-            asked = hi[a, b] + self.min_agl_m + self.lift_m + SLOT_MARGIN_M - u
-            aim = np.maximum(aim, maximum_filter1d(asked, size=3, mode="nearest"))
+            # the height asked (the lowest fast leg's aim; soft: the floors hold) over the
+            # ground right below each UAV; under a ceiling over the highest ground of the cells
+            # its segments cross, as its floor
+            if lo is None:
+                px = np.clip(p[:, 0], g.x0, g.x0 + (g.nx - 1) * g.cell)
+                py = np.clip(p[:, 1], g.y0, g.y0 + (g.ny - 1) * g.cell)
+                asked = terrain.height_at(px, py) + self.min_agl_m + self.lift_m - u
+            else:
+                asked = hi[a, b] + self.min_agl_m + self.lift_m + SLOT_MARGIN_M - u
+                asked = maximum_filter1d(asked, size=3, mode="nearest")
+            aim = np.maximum(aim, asked)
             if lo is not None:
                 c = lo[a, b] + self.ceiling_agl_m - SLOT_MARGIN_M - u
                 ceil = np.minimum(ceil, minimum_filter1d(c, size=3, mode="nearest"))
@@ -469,7 +484,7 @@ class TransitLevel:
         kept. Where the band is empty over the formation's reach the leg keeps its own altitude.
         ``low``: among the fastest legs, the lowest one, no lower than ``lift_m`` over the floors
         (the survey's height over the highest ground within the reach; with ``per_slot_m`` the
-        height asked over the highest ground under each UAV) where it can keep that:
+        height asked over the ground right below each UAV) where it can keep that:
         over rolling ground as fast as the level and flown at the height asked, not a level
         over the valleys at the height of the highest ridge.
 
