@@ -413,14 +413,54 @@ def test_a_closed_shape_goes_down_a_canyon_closed_and_opens_over_its_last_height
     np.testing.assert_array_equal(hold[a:mid], plain[a:mid])
 
 
-@pytest.mark.parametrize("seed", range(4))
+def _spans(lead, on, k):
+    from fm2plan.core.geometry import true_runs
+
+    ((a, b),) = true_runs(on)
+    mid = (a + b) // 2 if b < k else b
+    spans = [(a, a + int(np.argmax(lead[a:mid])) + 1)]
+    if b < k:
+        spans.append((mid + int(np.argmax(lead[mid:b])), b))
+    return spans
+
+
+def _fill(w):
+    """Each sample raised to the lower of the highest before and the highest after it (a loop)."""
+    return np.array([min(w[: j + 1].max(), w[j:].max()) for j in range(len(w))])
+
+
+def _copied(z, lead, f, min_dip):
+    """The leader's dips (the filled profile less its own, a loop) that a follower with the
+    filled heights ``f`` flies whole: deeper than ``min_dip``, its heights ``z`` nowhere over
+    ``f`` less the dip; the others zero."""
+    dip = _fill(lead) - lead
+    out = np.zeros_like(dip)
+    j = 0
+    while j < len(dip):
+        if dip[j] <= 1e-9:
+            j += 1
+            continue
+        e = j
+        while e < len(dip) and dip[e] > 1e-9:
+            e += 1
+        if dip[j:e].max() > min_dip and all(z[i] <= f[i] - dip[i] + 1e-6 for i in range(j, e)):
+            out[j:e] = dip[j:e]
+        j = e
+    return out
+
+
+@pytest.mark.parametrize("seed", range(6))
 def test_a_follower_does_not_come_down_a_wall_to_climb_back_with_the_leader(seed):
     """``no_dips_to_top`` on random follower heights over a transit between two surveys: never
-    lower than the heights; on the run's half nearer each survey, between it and the leader's
-    highest point there, without a dip (rising, then falling: what it climbs it does not lose
-    to climb again); every sample it raises is under a higher one on each side (the lowest such
-    profile); the rest of the samples as they were."""
-    from fm2plan.core.geometry import true_runs
+    lower than the heights, never over them with their dips filled; on the run's half nearer
+    each survey, between it and the leader's highest point there, the heights with their dips
+    filled (each sample under a higher one on each side: what it climbs it does not lose to
+    climb again), less the leader's own dips that the follower can fly whole with it (deeper
+    than ``min_dip_m``, none of its own heights in the way: a loop over the definition); the
+    rest of the samples as they were. With the leader climbing steadily out of a canyon the
+    profile is without a dip; with the follower at the shape's level (the leader's heights
+    and an offset) through a valley the leader comes down into and climbs out of, its heights
+    are kept; a dip no deeper than ``min_dip_m`` is held over."""
     from fm2plan.flight.formation.geometry import even_rates, no_dips_to_top
 
     rng = np.random.default_rng(seed)
@@ -431,39 +471,62 @@ def test_a_follower_does_not_come_down_a_wall_to_climb_back_with_the_leader(seed
         on[370:] = True  # a return: the run goes on to the end (the landing)
     lead = np.cumsum(rng.normal(0.0, 3.0, k)) + 1000.0
     z = lead + rng.gamma(1.0, 40.0, k) * (rng.random(k) < 0.3)
-    out = no_dips_to_top(z, lead, on, even=False)
+    if seed >= 4:  # the follower at the shape's level, lifted by its own floors in places
+        z = lead + 5.0 + rng.gamma(1.0, 40.0, k) * (rng.random(k) < 0.005)
+    min_dip = 10.0 if seed % 3 else 0.0
+    out = no_dips_to_top(z, lead, on, even=False, min_dip_m=min_dip)
     assert np.all(out >= z)
-    ((a, b),) = true_runs(on)
-    mid = (a + b) // 2 if b < k else b
-    spans = [(a, a + int(np.argmax(lead[a:mid])) + 1)]
-    if b < k:
-        spans.append((mid + int(np.argmax(lead[mid:b])), b))
+    spans = _spans(lead, on, k)
     touched = np.zeros(k, bool)
+    copied = 0
     for lo, hi in spans:
         touched[lo:hi] = True
-        w = out[lo:hi]
+        f = _fill(z[lo:hi])
+        dip = _copied(z[lo:hi], lead[lo:hi], f, min_dip)
+        copied += int((dip > 0).sum())
+        np.testing.assert_allclose(out[lo:hi], f - dip, rtol=0, atol=1e-9)
+        assert np.all(out[lo:hi] <= f + 1e-9)
+    np.testing.assert_array_equal(out[~touched], z[~touched])
+    # as flown, each span's filled climb and descent evened (test below), then the leader's
+    # dips the follower flies whole taken off
+    flown = no_dips_to_top(z, lead, on, min_dip_m=min_dip)
+    for lo, hi in spans:
+        evened = even_rates(_fill(z[lo:hi]), lead[lo:hi])
+        dip = _copied(z[lo:hi], lead[lo:hi], evened, min_dip)
+        np.testing.assert_allclose(flown[lo:hi], np.maximum(z[lo:hi], evened - dip), rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(flown[~touched], z[~touched])
+    if seed >= 4:
+        assert copied > 0  # the leader's valleys flown with it
+
+    # out of a canyon: the leader climbing steadily to its top on each half, the follower's
+    # heights over it with dips of its own (a rim, then the wall)
+    steady = np.concatenate([np.linspace(1000.0, 1400.0, k // 2), np.linspace(1400.0, 1000.0, k - k // 2)])
+    zc = steady + rng.gamma(1.0, 60.0, k) * (rng.random(k) < 0.3)
+    oc = no_dips_to_top(zc, steady, on, even=False)
+    for lo, hi in _spans(steady, on, k):
+        w = oc[lo:hi]
         top = int(np.argmax(w))
         assert np.all(np.diff(w[: top + 1]) >= 0.0) and np.all(np.diff(w[top:]) <= 0.0)
-        for j in range(lo, hi):
-            if out[j] > z[j]:
-                assert z[lo:j].max() >= out[j] and z[j + 1 : hi].max() >= out[j]
-    np.testing.assert_array_equal(out[~touched], z[~touched])
-    # as flown, each span's climb and descent evened (test below)
-    flown = no_dips_to_top(z, lead, on)
+        np.testing.assert_array_equal(w, _fill(zc[lo:hi]))
+    # a valley on a site's transit: the follower at the shape's level flies it with the leader,
+    # unless the valley is no deeper than min_dip_m
+    level = lead + 12.5
+    np.testing.assert_allclose(no_dips_to_top(level, lead, on, even=False), level, rtol=0, atol=1e-9)
+    held = no_dips_to_top(level, lead, on, even=False, min_dip_m=1e6)
     for lo, hi in spans:
-        np.testing.assert_array_equal(flown[lo:hi], even_rates(out[lo:hi], lead[lo:hi]))
-    np.testing.assert_array_equal(flown[~touched], z[~touched])
+        np.testing.assert_allclose(held[lo:hi], _fill(level[lo:hi]), rtol=0, atol=1e-9)
 
 
 def test_out_of_a_canyon_a_follower_on_the_rim_waits_there_for_the_leader(tmp_path):
     """A pyramid flown from a site 2 km from canyon zones (no ceiling): on every transit and
     return row, from the survey to the leader's highest row (the return) or from it to the
     survey (the transit), no follower comes down more than half ``height_agl_m`` that it then
-    climbs again. The survey ends with the leader already climbing out, a follower's slot on
-    the rim: it waits there (the transit's samples with the survey's next to them where the
-    leader flies over the height asked), where it once came down the wall 166 m at its descent
-    rate while the formation waited, then climbed back with the leader; the independent
-    checker passes."""
+    climbs again, beyond what the leader itself comes down there to climb again (a valley on
+    the leg, which the followers fly with it). The survey ends with the leader already
+    climbing out, a follower's slot on the rim: it waits there (the transit's samples with the
+    survey's next to them where the leader flies over the height asked), where it once came
+    down the wall 166 m at its descent rate while the formation waited, then climbed back with
+    the leader; the independent checker passes."""
     y = canyon_from_site(tmp_path)
     out = tmp_path / "out"
     r = runner.invoke(app, ["run", str(y), "--out", str(out), "-q", "--workers", "1"])
@@ -482,9 +545,10 @@ def test_out_of_a_canyon_a_follower_on_the_rim_waits_there_for_the_leader(tmp_pa
                 if len(rows) < 3:
                     continue
                 top = int(np.argmax(lead["alt_m"][rows]))
-                w = z[rows[: top + 1]] if ph == "return" else z[rows[top:]]
-                filled = np.minimum(np.maximum.accumulate(w), np.maximum.accumulate(w[::-1])[::-1])
-                assert np.max(filled - w) <= 0.5 * h, (f.name, k, ph)
+                span = rows[: top + 1] if ph == "return" else rows[top:]
+                w, lw = z[span], lead["alt_m"][span]
+                # what it comes down to climb again, beyond the leader's own dip there
+                assert np.max((_fill(w) - w) - (_fill(lw) - lw)) <= 0.5 * h, (f.name, k, ph)
                 legs += 1
     assert legs >= 8 * len(followers)
 
@@ -605,9 +669,10 @@ def _old_aim(monkeypatch):
 def test_a_site_missions_transits_fly_nearer_the_height_asked_as_fast(tmp_path, monkeypatch):
     """A mountain mission 6 km from its site with no ceiling, planned with the aim over the
     ground below each UAV and with the aim of before (over the cells' highest ground): the
-    independent checker passes; on the leader's rows the transits and returns take no longer
-    (within 1 %) and fly lower over the ground (median over their rows, at least 3 m: 72.6 m
-    before, 67.8 m now, for 60 m asked; the transits out 82.5 and 70.8 m)."""
+    independent checker passes, and every UAV's median height over its ground on all its
+    airborne rows is within 10 % of the height asked; on the leader's rows the transits and
+    returns take no longer (within 1 %) and fly lower over the ground (median over their rows,
+    at least 3 m: 72.6 m before, 67.8 m now, for 60 m asked; the transits out 82.5 and 70.8 m)."""
     y = make_mountain(
         tmp_path,
         5,
@@ -631,6 +696,18 @@ def test_a_site_missions_transits_fly_nearer_the_height_asked_as_fast(tmp_path, 
         legs = np.isin(lead["phase"], ("transit", "return"))
         runs[name] = (_transit_s(lead), float(np.median(agl[legs])))
     assert check_run(y, tmp_path / "below")["violations"] == []
+    # every UAV's median height over its ground on all its airborne rows within 10 % of the
+    # height asked (the followers were at 77-79 m while they held their height over the
+    # leader's valleys: no_dips_to_top)
+    out = tmp_path / "below"
+    crs = json.loads((out / "report.json").read_text())["crs"]
+    surface = Surface(load_mission(y).terrain, crs)
+    h = load_mission(y).flight.height_agl_m
+    for f in sorted(out.glob("*.csv")):
+        u = read_rows(f)
+        air = ~np.isin(u["phase"], ("takeoff", "landing", "ground"))
+        med = float(np.median((u["alt_m"] - surface(u["x_m"], u["y_m"]))[air]))
+        assert abs(med / h - 1.0) <= 0.1, (f.name, med)
     (t_new, agl_new), (t_old, agl_old) = runs["below"], runs["cells"]
     assert t_new <= 1.01 * t_old, (t_new, t_old)
     assert agl_new <= agl_old - 3.0, (agl_new, agl_old)

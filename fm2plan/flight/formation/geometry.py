@@ -23,6 +23,7 @@ __all__ = [
     "VERTICAL_ACCEL_SHARE",
     "clip_to_grid",
     "even_rates",
+    "filled_dips",
     "frame_offsets",
     "gentle_knots",
     "headings",
@@ -213,7 +214,9 @@ def slot_positions(
             base = rigid if cfg.compact else None
             out[i, :, 2] = smoothed_up(out[i], hold, terrain, cfg, base=base)
             if cfg.compact and not math.isfinite(cfg.ceiling):
-                out[i, :, 2] = no_dips_to_top(out[i, :, 2], lead[:, 2], transits)
+                out[i, :, 2] = no_dips_to_top(
+                    out[i, :, 2], lead[:, 2], transits, min_dip_m=0.5 * cfg.height_agl
+                )
     return out
 
 
@@ -233,25 +236,57 @@ def transit_halves(on: np.ndarray) -> list[tuple[int, int, int]]:
     return halves
 
 
-def no_dips_to_top(z: np.ndarray, lead_z: np.ndarray, on: np.ndarray, *, even: bool = True) -> np.ndarray:
+def no_dips_to_top(
+    z: np.ndarray, lead_z: np.ndarray, on: np.ndarray, *, even: bool = True, min_dip_m: float = 0.0
+) -> np.ndarray:
     """A follower's heights ``z`` (K,) on each run of ``on`` (a transit), without the dips it
-    would climb out of again between the survey and the leader's highest point on the run's
-    half nearer to it: there ``z`` is raised to the lower of its highest before and its highest
-    after (the profile's dips filled). Out of a canyon a follower whose slot ended the survey on
-    the rim holds its height until the shape's level has climbed to it, where it would go
-    down the wall to the leader's level and climb back with it (the formation waits for it
-    on the way down); into one, it comes down once, to its slot on the wall. ``even``: each
-    span's climb and descent are then spread evenly over its samples (:func:`even_rates`)."""
+    would climb out of again, beyond the leader's own, between the survey and the leader's
+    highest point on the run's half nearer to it: there ``z`` is raised to the lower of its
+    highest before and its highest after (the profile's dips filled), less each dip of the
+    leader's own (:func:`filled_dips` of ``lead_z`` less ``lead_z``) deeper than ``min_dip_m``
+    that the follower flies whole with it (its heights ``z`` nowhere over the filled profile
+    less the dip; where its own floors are in the way the dip is held over, as before).
+
+    Out of a canyon a follower whose slot ended the survey on the rim holds its height until the
+    shape's level has climbed to it, where it would go down the wall to the leader's level and
+    climb back with it (the formation waits for it on the way down); into one, it comes down
+    once, to its slot on the wall. Where the leader's level itself dips (a valley on a site's
+    transit the leader comes down into and climbs out of at its own rates), the follower flies
+    the dip with it: it once held the height before the valley, 130-200 m over its ground on a
+    mountain site's legs (the followers' median height over all their rows 77-79 m for 60 m
+    asked, 61-64 m now, in the same times). A dip copied where a follower's floor rises into
+    it makes climbs and descents of its own, which the formation waits for (on a canyon's
+    return, a sortie over the battery); ``min_dip_m`` leaves the leader's small ups and downs
+    to the filled profile. ``even``: each span's filled climb and descent are spread evenly over
+    its samples (:func:`even_rates`) before the leader's dips are taken off."""
     out = np.array(z, dtype=float)
+    lead_z = np.asarray(lead_z, dtype=float)
     for a, b, at in transit_halves(on):
         top = a + int(np.argmax(lead_z[a:b]))
         # from the survey before to the leader's top, or from the top to the survey after
         lo, hi = (a, top + 1) if at < a else (top, b)
         w = out[lo:hi]
-        out[lo:hi] = np.minimum(np.maximum.accumulate(w), np.maximum.accumulate(w[::-1])[::-1])
+        lw = lead_z[lo:hi]
+        f = filled_dips(w)
         if even:
-            out[lo:hi] = even_rates(out[lo:hi], lead_z[lo:hi])
+            f = even_rates(f, lw)
+        dip = filled_dips(lw) - lw
+        for c, d in true_runs(dip > 1e-9):
+            # a dip the follower flies whole with the leader, none of its own floors in the way
+            if dip[c:d].max() <= min_dip_m or np.any(w[c:d] > f[c:d] - dip[c:d] + 1e-6):
+                dip[c:d] = 0.0
+        out[lo:hi] = np.maximum(w, f - dip)
     return out
+
+
+def filled_dips(w: np.ndarray) -> np.ndarray:
+    """The profile ``w`` (n,) with its dips filled: each sample raised to the lower of the
+    highest sample before it and the highest after it (the lowest profile over ``w`` that
+    rises to its highest sample, then falls)."""
+    w = np.asarray(w, dtype=float)
+    if not len(w):
+        return w.copy()
+    return np.minimum(np.maximum.accumulate(w), np.maximum.accumulate(w[::-1])[::-1])
 
 
 def even_rates(w: np.ndarray, lead: np.ndarray | None = None) -> np.ndarray:
