@@ -431,8 +431,8 @@ def _fill(w):
 
 def _copied(z, lead, f, min_dip):
     """The leader's dips (the filled profile less its own, a loop) that a follower with the
-    filled heights ``f`` flies whole: deeper than ``min_dip``, its heights ``z`` nowhere over
-    ``f`` less the dip; the others zero."""
+    filled heights ``f`` flies: deeper than ``min_dip``, its heights ``z`` nowhere over ``f``
+    less the dip by more than ``min_dip``; the others zero."""
     dip = _fill(lead) - lead
     out = np.zeros_like(dip)
     j = 0
@@ -443,7 +443,7 @@ def _copied(z, lead, f, min_dip):
         e = j
         while e < len(dip) and dip[e] > 1e-9:
             e += 1
-        if dip[j:e].max() > min_dip and all(z[i] <= f[i] - dip[i] + 1e-6 for i in range(j, e)):
+        if dip[j:e].max() > min_dip and all(z[i] <= f[i] - dip[i] + min_dip + 1e-6 for i in range(j, e)):
             out[j:e] = dip[j:e]
         j = e
     return out
@@ -455,8 +455,9 @@ def test_a_follower_does_not_come_down_a_wall_to_climb_back_with_the_leader(seed
     lower than the heights, never over them with their dips filled; on the run's half nearer
     each survey, between it and the leader's highest point there, the heights with their dips
     filled (each sample under a higher one on each side: what it climbs it does not lose to
-    climb again), less the leader's own dips that the follower can fly whole with it (deeper
-    than ``min_dip_m``, none of its own heights in the way: a loop over the definition); the
+    climb again), less the leader's own dips that the follower can fly with it (deeper than
+    ``min_dip_m``, its own heights over the filled profile less the dip by at most that: a
+    loop over the definition), never under its heights; the
     rest of the samples as they were. With the leader climbing steadily out of a canyon the
     profile is without a dip; with the follower at the shape's level (the leader's heights
     and an offset) through a valley the leader comes down into and climbs out of, its heights
@@ -484,7 +485,7 @@ def test_a_follower_does_not_come_down_a_wall_to_climb_back_with_the_leader(seed
         f = _fill(z[lo:hi])
         dip = _copied(z[lo:hi], lead[lo:hi], f, min_dip)
         copied += int((dip > 0).sum())
-        np.testing.assert_allclose(out[lo:hi], f - dip, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(out[lo:hi], np.maximum(z[lo:hi], f - dip), rtol=0, atol=1e-9)
         assert np.all(out[lo:hi] <= f + 1e-9)
     np.testing.assert_array_equal(out[~touched], z[~touched])
     # as flown, each span's filled climb and descent evened (test below), then the leader's

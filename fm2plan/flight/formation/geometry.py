@@ -245,7 +245,8 @@ def no_dips_to_top(
     highest before and its highest after (the profile's dips filled), less each dip of the
     leader's own (:func:`filled_dips` of ``lead_z`` less ``lead_z``) deeper than ``min_dip_m``
     that the follower flies whole with it (its heights ``z`` nowhere over the filled profile
-    less the dip; where its own floors are in the way the dip is held over, as before).
+    less the dip by more than ``min_dip_m``; where its own floors rise higher into the dip it
+    is held over, as before).
 
     Out of a canyon a follower whose slot ended the survey on the rim holds its height until the
     shape's level has climbed to it, where it would go down the wall to the leader's level and
@@ -254,11 +255,15 @@ def no_dips_to_top(
     transit the leader comes down into and climbs out of at its own rates), the follower flies
     the dip with it: it once held the height before the valley, 130-200 m over its ground on a
     mountain site's legs (the followers' median height over all their rows 77-79 m for 60 m
-    asked, 61-64 m now, in the same times). A dip copied where a follower's floor rises into
-    it makes climbs and descents of its own, which the formation waits for (on a canyon's
-    return, a sortie over the battery); ``min_dip_m`` leaves the leader's small ups and downs
-    to the filled profile. ``even``: each span's filled climb and descent are spread evenly over
-    its samples (:func:`even_rates`) before the leader's dips are taken off."""
+    asked, 61-64 m now, in the same times). A dip copied where a follower's floor rises far
+    into it makes climbs and descents of its own, which the formation waits for (on a canyon's
+    return, a sortie over the battery); ``min_dip_m`` (half ``height_agl_m``, the rim's bound
+    of what a follower comes down to climb again) leaves the leader's small ups and downs to
+    the filled profile and bounds those of the follower's own. Held over whole where a floor
+    rose a metre into the dip, another mountain site's followers flew 110 / 119 m over their
+    ground (median, all rows; 95 / 92 m with the bound, the leader's own 89 m). ``even``: each
+    span's filled climb and descent are spread evenly over its samples (:func:`even_rates`)
+    before the leader's dips are taken off."""
     out = np.array(z, dtype=float)
     lead_z = np.asarray(lead_z, dtype=float)
     for a, b, at in transit_halves(on):
@@ -272,8 +277,9 @@ def no_dips_to_top(
             f = even_rates(f, lw)
         dip = filled_dips(lw) - lw
         for c, d in true_runs(dip > 1e-9):
-            # a dip the follower flies whole with the leader, none of its own floors in the way
-            if dip[c:d].max() <= min_dip_m or np.any(w[c:d] > f[c:d] - dip[c:d] + 1e-6):
+            # a dip the follower flies with the leader, its own floors rising into it by no
+            # more than min_dip_m (a climb and descent of its own of at most that)
+            if dip[c:d].max() <= min_dip_m or np.any(w[c:d] > f[c:d] - dip[c:d] + min_dip_m + 1e-6):
                 dip[c:d] = 0.0
         out[lo:hi] = np.maximum(w, f - dip)
     return out
