@@ -11,7 +11,9 @@ temporary folder and put first on ``PYTHONPATH``; same interpreter and libraries
   multirotor, 0–25 % above it for a fixed-wing;
 - with a launch site, each sortie's transit and return time against 1.5 × ground length / max
   speed + 120 s, and the share of the sortie's airborne time they take, on the sorties demo and
-  on a mountain mission whose zones lie 6 km from the site under a 30-minute battery;
+  on a mountain mission whose zones lie 6 km from the site under a 30-minute battery, and there
+  each UAV's median height over all its airborne rows, the transits included (the shared
+  checker's rule; on the far site's legs they are most of the rows);
 - the mission's duration (the longest UAV's) on the demo and on the sorties demo, with the peer's;
 - the planning time (the fresh process's wall time), at most 1.2 × the peer's.
 
@@ -280,19 +282,39 @@ def figures(quick: bool = False, repeat: int = 2) -> list[dict]:
                 continue
             from fm2plan.mission import load_mission
 
-            vmax = load_mission(mission).envelope.max_speed_mps
+            mm = load_mission(mission)
+            vmax = mm.envelope.max_speed_mps
             legs = transits(r["out"], vmax)
             worst_leg = max(legs, key=lambda d: d["transit_s"] / d["budget_s"])
             note = f"{len(legs)} sorties; sortie {worst_leg['sortie']}: {worst_leg['transit_s']:.0f} s"
             note += f" for a budget of {worst_leg['budget_s']:.0f} s"
+            meds = median_agl(mission, r["out"])
+            agl_note = "/".join(f"{v:.1f}" for v in meds.values())
+            rp = None
             if peer is not None:
                 rp = _run(mission, tmp / (name.replace(" ", "_") + "_peer"), peer)
                 if rp["ok"]:
                     pl = transits(rp["out"], vmax)
                     pw = max(d["transit_s"] / d["budget_s"] for d in pl)
                     note += f"; before: worst {pw:.2f} of its budget"
+                    before = median_agl(mission, rp["out"]).values()
+                    agl_note += " (before " + "/".join(f"{v:.0f}" for v in before) + ")"
                 else:
                     note += f"; before: refused ({rp['error'][:80]})"
+                    agl_note += " (before: refused)"
+            # every UAV's median over all its airborne rows, the transits included (the shared
+            # checker's rule): on a far site's legs they are most of the rows
+            asked = float(mm.flight.height_agl_m)
+            rows.append(
+                figure(
+                    f"median AGL of every UAV over all its airborne rows, {name}: worst |median/asked − 1|",
+                    max(abs(v / asked - 1.0) for v in meds.values()),
+                    "",
+                    goal=("<=", 0.10),
+                    digits=3,
+                    note=f"{agl_note} m for {asked:g} m",
+                )
+            )
             rows.append(
                 figure(
                     f"transit + return time / budget (1.5 × length / max speed + 120 s), {name}",

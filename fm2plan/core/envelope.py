@@ -110,6 +110,14 @@ class Envelope:
         a = min(self.max_lateral_accel_mps2, self.max_accel_mps2)
         return float(speed_mps) ** 2 / a
 
+    def transit_speed_mps(self, closed: bool) -> float:
+        """The speed a formation's transits are flown at: a closed shape's (a multirotor's under
+        ``coverage.pattern: pos``) the maximum, "cruise at max speed" (issue 22; its flight
+        plans command it), the others (a fixed-wing, the paper pattern's bytes) the cruise
+        speed. :class:`fm2plan.flight.transit.TransitLevel` times its legs at it and the
+        formation flies its fast samples at it."""
+        return self.max_speed_mps if closed else self.cruise_speed_mps
+
     def scaled(self, factor: float) -> Envelope:
         """The same envelope with every rate and acceleration limit times ``factor`` (a planning
         margin below the hard limits); the minimum speed is divided by it."""

@@ -272,10 +272,7 @@ class TransitLevel:
 
         env = mission.envelope
         off = np.asarray(offsets, float).reshape(-1, 3)
-        # a closed shape's transits at the envelope's maximum speed ("cruise at max speed",
-        # issue 22; its flight plans command it), the others (a fixed-wing, the paper pattern's
-        # bytes) at the cruise speed
-        v = env.max_speed_mps if per_slot else env.cruise_speed_mps
+        v = env.transit_speed_mps(per_slot)
         return cls(
             mode=mission.transit.mode,
             altitude_m=mission.transit.altitude_m,

@@ -341,10 +341,7 @@ def _planned(pts: np.ndarray, fast: np.ndarray | None, terrain: Terrain, cfg, pr
         lead[:, 2] = tracked_survey(lead, None if seg is None else ~seg, terrain, cfg)
     hold = None
     if seg is not None:
-        # a closed shape's transits at the envelope's maximum (TransitLevel.speed_mps), the
-        # others at the cruise speed
-        fly = cfg.env.max_speed_mps if cfg.compact else cfg.env.cruise_speed_mps
-        cap = np.where(seg[:-1] & seg[1:], fly, cap)
+        cap = np.where(seg[:-1] & seg[1:], cfg.env.transit_speed_mps(cfg.compact), cap)
         hold = transit_hold(seg, cfg, lead[:, 2] if cfg.compact else None)
         # the transits, gentle in z (a closed shape's leader: the lowest gentle profile)
         lead[:, 2] = smoothed_up(lead, hold, terrain, cfg, lowest=cfg.compact)
