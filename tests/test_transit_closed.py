@@ -239,13 +239,38 @@ def test_the_fastest_leg_within_the_band_bends_as_the_formation_can_fly(tmp_path
     assert max(gain) >= 1.01, gain  # 1.02-1.41 on these legs
 
 
-def test_the_lowest_fast_leg_aims_at_the_height_asked_over_each_uav(tmp_path, monkeypatch):
-    """The lowest of the fastest legs aims at the height asked over the highest ground under
-    each UAV. It used to aim at each UAV's floor plus ``height_agl_m - min_agl_m``, which for a
-    follower (kept at the formation's floor, above ``min_agl_m``) is that much higher. Now, on
-    four rugged legs, it is as fast, its followers fly no higher over their own ground, and
-    lower on some."""
+def _both_aims(tmp_path, monkeypatch, seed, request_, km, before):
+    """A rugged leg from the launch site (:func:`_bent_leg`) flown as the lowest of the fastest
+    legs with the aim of now and with ``before`` (a stand-in for
+    ``TransitLevel.slot_levels``): for each, the formation's time and every UAV's median height
+    over its own ground (the independent surface), leader first."""
     from fm2plan.flight.time_model import formation_seconds, lifted_xyz
+    from fm2plan.flight.transit import TransitLevel
+
+    path = make_mountain(
+        tmp_path / str(seed), seed, request=request_, launch_km=km, endurance_s=1800.0, pattern="pos"
+    )
+    m, t, level, _ = _level(path, per_slot=True)
+    surface = Surface(m.terrain, t.crs)
+    p, _ = lifted_xyz(_bent_leg(t, m, path), t, m.flight.height_agl_m)
+    runs = []
+    for old in (False, True):
+        with monkeypatch.context() as mp:
+            if old:
+                mp.setattr(TransitLevel, "slot_levels", before)
+            z = level.band(p, t, low=True)
+        pos = level.formation_xyz(np.column_stack([p[:, :2], z]), t)
+        agl = [float(np.median(u[:, 2] - surface(u[:, 0], u[:, 1]))) for u in pos]
+        runs.append((formation_seconds(pos, m.envelope), agl))
+    return runs, level
+
+
+def test_the_lowest_fast_leg_aims_at_the_height_asked_over_each_uav(tmp_path, monkeypatch):
+    """Under a ceiling the lowest of the fastest legs aims at the height asked over the highest
+    ground under each UAV. It used to aim at each UAV's floor plus ``height_agl_m - min_agl_m``,
+    which for a follower (kept at the formation's floor, above ``min_agl_m``) is that much
+    higher. Now, on four rugged legs, it is as fast, its followers fly no higher over their own
+    ground, and lower on some."""
     from fm2plan.flight.transit import TransitLevel
 
     levels = TransitLevel.slot_levels
@@ -256,22 +281,8 @@ def test_the_lowest_fast_leg_aims_at_the_height_asked_over_each_uav(tmp_path, mo
 
     gains = []
     for seed, km, request_ in ((4, 6.0, "120"), (12, 6.0, "120"), (5, 6.0, "150"), (9, 2.0, "120")):
-        path = make_mountain(
-            tmp_path / str(seed), seed, request=request_, launch_km=km, endurance_s=1800.0, pattern="pos"
-        )
-        m, t, level, _ = _level(path, per_slot=True)
-        surface = Surface(m.terrain, t.crs)
-        p, _ = lifted_xyz(_bent_leg(t, m, path), t, m.flight.height_agl_m)
-        runs = {}
-        for name in ("asked", "floor"):
-            with monkeypatch.context() as mp:
-                if name == "floor":
-                    mp.setattr(TransitLevel, "slot_levels", old)
-                z = level.band(p, t, low=True)
-            pos = level.formation_xyz(np.column_stack([p[:, :2], z]), t)
-            agl = [np.median(u[:, 2] - surface(u[:, 0], u[:, 1])) for u in pos[1:]]
-            runs[name] = (formation_seconds(pos, m.envelope), agl)
-        (t_new, agl_new), (t_old, agl_old) = runs["asked"], runs["floor"]
+        ((t_new, agl_new), (t_old, agl_old)), _ = _both_aims(tmp_path, monkeypatch, seed, request_, km, old)
+        agl_new, agl_old = agl_new[1:], agl_old[1:]  # the followers
         assert t_new <= t_old * 1.005 + 1.0, (seed, t_new, t_old)
         assert all(a <= b + 1.0 for a, b in zip(agl_new, agl_old)), (seed, agl_new, agl_old)
         gains.append(max(b - a for a, b in zip(agl_new, agl_old)))
@@ -614,46 +625,22 @@ def test_without_a_ceiling_the_lowest_fast_leg_aims_over_the_ground_below_each_u
     right below each UAV, where it aimed over the highest ground of the cells its segments
     cross, a margin above (as its floor, and as it still does under a ceiling): on four rugged
     legs from a site 6 km away it is as fast, every UAV flies no higher over its own ground, and
-    some lower (up to 2 m on these legs, a point every 7 m; the planner's legs have fewer, and a
-    mission's transits come down by more: the test below)."""
-    from dataclasses import replace
-
-    from fm2plan.flight.time_model import formation_seconds, lifted_xyz
-    from fm2plan.flight.transit import TransitLevel
-
-    levels = TransitLevel.slot_levels
-
-    def cells(self, xy, terrain):  # the aim of before: over the cells' highest ground
-        floor, top, _ = levels(self, xy, terrain)
-        return floor, top, levels(replace(self, ceiling_agl_m=1e9), xy, terrain)[2]
-
+    some lower (up to 2 m on these legs, a point every 7 m; the planner's legs have one a cell,
+    and a mission's transits come down by more: the test below)."""
     gains = []
     for seed in (3, 5, 11, 14):
-        path = make_mountain(
-            tmp_path / str(seed), seed, request="none", launch_km=6.0, endurance_s=1800.0, pattern="pos"
-        )
-        m, t, level, _ = _level(path, per_slot=True)
+        runs, level = _both_aims(tmp_path, monkeypatch, seed, "none", 6.0, _cells_aim())
         assert level.ceiling_agl_m is None
-        surface = Surface(m.terrain, t.crs)
-        p, _ = lifted_xyz(_bent_leg(t, m, path), t, m.flight.height_agl_m)
-        runs = {}
-        for name in ("below", "cells"):
-            with monkeypatch.context() as mp:
-                if name == "cells":
-                    mp.setattr(TransitLevel, "slot_levels", cells)
-                z = level.band(p, t, low=True)
-            pos = level.formation_xyz(np.column_stack([p[:, :2], z]), t)
-            agl = [np.median(u[:, 2] - surface(u[:, 0], u[:, 1])) for u in pos]
-            runs[name] = (formation_seconds(pos, m.envelope), agl)
-        (t_new, agl_new), (t_old, agl_old) = runs["below"], runs["cells"]
+        (t_new, agl_new), (t_old, agl_old) = runs
         assert t_new <= t_old * 1.005 + 1.0, (seed, t_new, t_old)
         assert all(a <= b + 0.5 for a, b in zip(agl_new, agl_old)), (seed, agl_new, agl_old)
         gains.append(max(b - a for a, b in zip(agl_new, agl_old)))
     assert max(gains) >= 1.5, gains
 
 
-def _old_aim(monkeypatch):
-    """TransitLevel.slot_levels with the aim of before: over the cells' highest ground."""
+def _cells_aim():
+    """A stand-in for TransitLevel.slot_levels with the aim of before: over the cells' highest
+    ground (what it still is under a ceiling)."""
     from dataclasses import replace
 
     from fm2plan.flight.transit import TransitLevel
@@ -664,7 +651,7 @@ def _old_aim(monkeypatch):
         floor, top, _ = levels(self, xy, terrain)
         return floor, top, levels(replace(self, ceiling_agl_m=1e9), xy, terrain)[2]
 
-    monkeypatch.setattr(TransitLevel, "slot_levels", cells)
+    return cells
 
 
 def test_a_site_missions_transits_fly_nearer_the_height_asked_as_fast(tmp_path, monkeypatch):
@@ -674,6 +661,8 @@ def test_a_site_missions_transits_fly_nearer_the_height_asked_as_fast(tmp_path, 
     airborne rows is within 10 % of the height asked; on the leader's rows the transits and
     returns take no longer (within 1 %) and fly lower over the ground (median over their rows,
     at least 3 m: 72.6 m before, 67.8 m now, for 60 m asked; the transits out 82.5 and 70.8 m)."""
+    from fm2plan.flight.transit import TransitLevel
+
     y = make_mountain(
         tmp_path,
         5,
@@ -687,7 +676,7 @@ def test_a_site_missions_transits_fly_nearer_the_height_asked_as_fast(tmp_path, 
     for name in ("below", "cells"):
         with monkeypatch.context() as mp:
             if name == "cells":
-                _old_aim(mp)
+                mp.setattr(TransitLevel, "slot_levels", _cells_aim())
             out = tmp_path / name
             r = runner.invoke(app, ["run", str(y), "--out", str(out), "-q", "--workers", "1"])
             assert r.exit_code == 0, r.output
