@@ -656,11 +656,13 @@ def _cells_aim():
 
 def test_a_site_missions_transits_fly_nearer_the_height_asked_as_fast(tmp_path, monkeypatch):
     """A mountain mission 6 km from its site with no ceiling, planned with the aim over the
-    ground below each UAV and with the aim of before (over the cells' highest ground): the
+    ground below each UAV and with the aim of before (over the cells' highest ground, and of
+    the legs as fast as the fastest the lowest within 0.5 %, where now within 1 %): the
     independent checker passes, and every UAV's median height over its ground on all its
     airborne rows is within 10 % of the height asked; on the leader's rows the transits and
     returns take no longer (within 1 %) and fly lower over the ground (median over their rows,
     at least 3 m: 72.6 m before, 67.8 m now, for 60 m asked; the transits out 82.5 and 70.8 m)."""
+    import fm2plan.flight.time_model as TM
     from fm2plan.flight.transit import TransitLevel
 
     y = make_mountain(
@@ -675,8 +677,9 @@ def test_a_site_missions_transits_fly_nearer_the_height_asked_as_fast(tmp_path, 
     runs = {}
     for name in ("below", "cells"):
         with monkeypatch.context() as mp:
-            if name == "cells":
+            if name == "cells":  # and of the legs as fast, the lowest within 0.5 %
                 mp.setattr(TransitLevel, "slot_levels", _cells_aim())
+                mp.setattr(TM, "TIE_SHARE", 0.005)
             out = tmp_path / name
             r = runner.invoke(app, ["run", str(y), "--out", str(out), "-q", "--workers", "1"])
             assert r.exit_code == 0, r.output
