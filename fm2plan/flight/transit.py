@@ -481,7 +481,8 @@ class TransitLevel:
         kept. Where the band is empty over the formation's reach the leg keeps its own altitude.
         ``low``: among the fastest legs, the lowest one, no lower than ``lift_m`` over the floors
         (the survey's height over the highest ground within the reach; with ``per_slot_m`` the
-        height asked over the ground right below each UAV) where it can keep that:
+        height asked over the ground right below each UAV, under a ceiling over the highest
+        ground of its cells: :meth:`slot_levels`) where it can keep that:
         over rolling ground as fast as the level and flown at the height asked, not a level
         over the valleys at the height of the highest ridge.
 
