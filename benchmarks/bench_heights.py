@@ -290,7 +290,6 @@ def figures(quick: bool = False, repeat: int = 2) -> list[dict]:
             note += f" for a budget of {worst_leg['budget_s']:.0f} s"
             meds = median_agl(mission, r["out"])
             agl_note = "/".join(f"{v:.1f}" for v in meds.values())
-            rp = None
             if peer is not None:
                 rp = _run(mission, tmp / (name.replace(" ", "_") + "_peer"), peer)
                 if rp["ok"]:

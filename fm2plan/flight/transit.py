@@ -365,6 +365,7 @@ class TransitLevel:
         from scipy.ndimage import maximum_filter1d, minimum_filter1d
 
         from fm2plan.core.geometry import arc_length, points_at
+        from fm2plan.flight.formation.geometry import clip_to_grid
         from fm2plan.flight.smooth.lift import FootprintMax
 
         xy = np.asarray(xy, float)
@@ -406,9 +407,8 @@ class TransitLevel:
             # ground right below each UAV; under a ceiling over the highest ground of the cells
             # its segments cross, as its floor
             if lo is None:
-                px = np.clip(p[:, 0], g.x0, g.x0 + (g.nx - 1) * g.cell)
-                py = np.clip(p[:, 1], g.y0, g.y0 + (g.ny - 1) * g.cell)
-                asked = terrain.height_at(px, py) + self.min_agl_m + self.lift_m - u
+                q = clip_to_grid(p, terrain)
+                asked = terrain.height_at(q[:, 0], q[:, 1]) + self.min_agl_m + self.lift_m - u
             else:
                 asked = hi[a, b] + self.min_agl_m + self.lift_m + SLOT_MARGIN_M - u
                 asked = maximum_filter1d(asked, size=3, mode="nearest")
