@@ -275,7 +275,7 @@ def test_the_lowest_fast_leg_aims_at_the_height_asked_over_each_uav(tmp_path, mo
 
     levels = TransitLevel.slot_levels
 
-    def old(self, xy, terrain):  # the aim of before: each UAV's floor plus the lift
+    def old(self, xy, terrain, below=False):  # the aim of before: each UAV's floor plus the lift
         floor, top, _ = levels(self, xy, terrain)
         return floor, top, floor + self.lift_m
 
@@ -647,7 +647,7 @@ def _cells_aim():
 
     levels = TransitLevel.slot_levels
 
-    def cells(self, xy, terrain):
+    def cells(self, xy, terrain, below=False):
         floor, top, _ = levels(self, xy, terrain)
         return floor, top, levels(replace(self, ceiling_agl_m=1e9), xy, terrain)[2]
 
@@ -704,3 +704,59 @@ def test_a_site_missions_transits_fly_nearer_the_height_asked_as_fast(tmp_path, 
     (t_new, agl_new), (t_old, agl_old) = runs["below"], runs["cells"]
     assert t_new <= 1.01 * t_old, (t_new, t_old)
     assert agl_new <= agl_old - 3.0, (agl_new, agl_old)
+
+
+def test_under_a_ceiling_the_legs_take_the_aim_over_the_ground_below_where_it_is_as_fast(
+    tmp_path, monkeypatch
+):
+    """A rugged mission 2 km from its site under a 120 m ceiling (the generator's seed 3),
+    planned with both aims offered to the lowest fast leg under a ceiling (over the cells'
+    highest ground, and over the ground right below each UAV, each timed with the formation)
+    and with the first one only, as before: the independent checker passes; every UAV's median
+    height over its ground on all its airborne rows is within 10 % of the height asked (the
+    leader's was 66.1 m for 60 m asked, the checker's limit 66; now 65.4 m); the transits and
+    returns take no longer (within 1 %: 2,642 s against 2,643 s) and the leader flies them
+    lower (median over their rows: 72.4 m against 73.0 m)."""
+    from fm2plan.flight.transit import TransitLevel
+
+    levels = TransitLevel.slot_levels
+
+    def cells_only(self, xy, terrain, below=False):  # the one aim of before under a ceiling
+        return levels(self, xy, terrain)
+
+    y = make_mountain(
+        tmp_path,
+        3,
+        request="120",
+        launch_km=2.0,
+        endurance_s=1800.0,
+        pattern="pos",
+        formats=("geojson", "csv"),
+    )
+    mission = load_mission(y)
+    h = mission.flight.height_agl_m
+    runs = {}
+    for name in ("both", "cells"):
+        with monkeypatch.context() as mp:
+            if name == "cells":
+                mp.setattr(TransitLevel, "slot_levels", cells_only)
+            out = tmp_path / name
+            r = runner.invoke(app, ["run", str(y), "--out", str(out), "-q", "--workers", "1"])
+            assert r.exit_code == 0, r.output
+        crs = json.loads((out / "report.json").read_text())["crs"]
+        surface = Surface(mission.terrain, crs)
+        meds = {}
+        for f in sorted(out.glob("*.csv")):
+            u = read_rows(f)
+            air = ~np.isin(u["phase"], ("takeoff", "landing", "ground"))
+            meds[f.stem] = float(np.median((u["alt_m"] - surface(u["x_m"], u["y_m"]))[air]))
+        lead = read_rows(out / "leader.csv")
+        legs = np.isin(lead["phase"], ("transit", "return"))
+        agl = lead["alt_m"] - surface(lead["x_m"], lead["y_m"])
+        runs[name] = (_transit_s(lead), float(np.median(agl[legs])), meds)
+    assert check_run(y, tmp_path / "both")["violations"] == []
+    (t_new, agl_new, meds), (t_old, agl_old, meds_old) = runs["both"], runs["cells"]
+    assert all(abs(v / h - 1.0) <= 0.1 for v in meds.values()), meds
+    assert max(meds_old.values()) > 1.1 * h, meds_old  # the case: the leader over the limit before
+    assert t_new <= 1.01 * t_old, (t_new, t_old)
+    assert agl_new < agl_old, (agl_new, agl_old)

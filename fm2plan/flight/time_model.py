@@ -117,7 +117,11 @@ def transit_leg(xyz: np.ndarray, terrain, env: Envelope, transit, *, where: str 
     the fastest (:meth:`fm2plan.flight.transit.TransitLevel.band`) for the whole formation, its
     followers at their slots (:meth:`fm2plan.flight.transit.TransitLevel.formation_xyz`) timed
     with the leader (:func:`formation_seconds`); of options as fast (within :data:`TIE_SHARE`
-    or a second) the lowest: the height asked where flying it costs no time."""
+    or a second) the lowest: the height asked where flying it costs no time. Under a ceiling the
+    lowest fast leg is offered with both of its aims (``below``), over the cells' highest ground
+    and over the ground right below each UAV: on a rugged mission 2 km from its site under a
+    120 m ceiling the leader's median height over all its rows went from 66.1 to 65.4 m for 60 m
+    asked, its transits as fast."""
     z = np.asarray(xyz[:, 2], float)
     if transit is None or transit.mode == "terrain":
         return z.copy()
@@ -137,6 +141,9 @@ def transit_leg(xyz: np.ndarray, terrain, env: Envelope, transit, *, where: str 
     if t[2] <= min(t) + max(1.0, TIE_SHARE * min(t)):
         options.append(transit.band(xyz, terrain, low=True))
         t.append(timed(options[-1]))
+        if transit.ceiling_agl_m is not None and transit.per_slot_m is not None:
+            options.append(transit.band(xyz, terrain, low=True, below=True))
+            t.append(timed(options[-1]))
     else:
         options.append(options[2])
         t.append(np.inf)
@@ -145,12 +152,16 @@ def transit_leg(xyz: np.ndarray, terrain, env: Envelope, transit, *, where: str 
     fast = t <= t.min() + max(1.0, TIE_SHARE * t.min())
     k = int(np.argmin(np.where(fast, [float(np.mean(o)) for o in options], np.inf)))
     log.debug(
-        "%s: %s (%.0f s; terrain %.0f s, level %.0f s, band %.0f s, low %.0f s)", where, _KINDS[k], t[k], *t
+        "%s: %s (%.0f s; %s)",
+        where,
+        _KINDS[k],
+        t[k],
+        ", ".join(f"{name} {s:.0f} s" for name, s in zip(_KINDS, t)),
     )
     return options[k]
 
 
-_KINDS = ("terrain", "level", "band", "low")
+_KINDS = ("terrain", "level", "band", "low", "below")
 #: Transit options within this share of the fastest are as fast (:func:`transit_leg`): the lowest
 #: of them is flown. The lowest fast leg is often 2-3 s over the fastest on a 450 s leg (the
 #: formation's real time, which its programme does not count); at 0.5 % the higher one won those,

@@ -336,16 +336,20 @@ class TransitLevel:
         floor, top, _ = self.slot_levels(xy, terrain)
         return floor, top
 
-    def slot_levels(self, xy: np.ndarray, terrain) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def slot_levels(
+        self, xy: np.ndarray, terrain, *, below: bool = False
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`bounds` over each UAV's own slot: the lowest altitude the leader may fly over
         each point of ``xy`` (n, 2) with every UAV at the shape's level (the leader at ``z``,
         follower ``i`` at ``z + up_i``), the highest, and the altitude that puts every UAV at
         least at the height asked (``min_agl_m + lift_m``) over the ground right below it (the
         lowest fast leg's aim, :meth:`band` with ``low``: soft, the floors hold), metres. Under
         a ceiling the aim is over the highest ground of the cells its segments cross, as the
-        floor: there, a leg aimed lower follows more of the dips within the band, which the
-        formation flies slower than the programme counts (a rugged site mission's sortie at
-        1.03 of the transit budget, where it is at 0.97); without one, over the ground below:
+        floor, unless ``below``: there, a leg aimed lower follows more of the dips within the
+        band, which the formation flies slower than the programme counts (a rugged site
+        mission's sortie at 1.03 of the transit budget, where it is at 0.97), so both are
+        offered and timed with the formation
+        (:func:`~fm2plan.flight.time_model.transit_leg`); without one, over the ground below:
         on a mountain mission 6 km from its site the leader's median height over its transits
         out came down from 82.5 to 70.8 m for 60 m asked (over all its rows from 63.8 to
         61.3 m), in the same times.
@@ -406,7 +410,7 @@ class TransitLevel:
             # the height asked (the lowest fast leg's aim; soft: the floors hold) over the
             # ground right below each UAV; under a ceiling over the highest ground of the cells
             # its segments cross, as its floor
-            if lo is None:
+            if lo is None or below:
                 q = clip_to_grid(p, terrain)
                 asked = terrain.height_at(q[:, 0], q[:, 1]) + self.min_agl_m + self.lift_m - u
             else:
@@ -475,14 +479,14 @@ class TransitLevel:
         out[0], out[-1] = z0, z1
         return out
 
-    def band(self, xyz: np.ndarray, terrain, *, low: bool = False) -> np.ndarray:
+    def band(self, xyz: np.ndarray, terrain, *, low: bool = False, below: bool = False) -> np.ndarray:
         """Altitudes of the fastest leg along ``xyz`` (n, 3) (the smoothed terrain-following leg)
         within the band between the floors and the ceiling of :meth:`bounds`, metres; its ends
         kept. Where the band is empty over the formation's reach the leg keeps its own altitude.
         ``low``: among the fastest legs, the lowest one, no lower than ``lift_m`` over the floors
         (the survey's height over the highest ground within the reach; with ``per_slot_m`` the
         height asked over the ground right below each UAV, under a ceiling over the highest
-        ground of its cells: :meth:`slot_levels`) where it can keep that:
+        ground of its cells unless ``below``: :meth:`slot_levels`) where it can keep that:
         over rolling ground as fast as the level and flown at the height asked, not a level
         over the valleys at the height of the highest ridge.
 
@@ -510,7 +514,7 @@ class TransitLevel:
             return z.copy()
         ds = np.hypot(*np.diff(xyz[:, :2], axis=0).T)
         if self.per_slot_m is not None:
-            floor, top, aim = self.slot_levels(xyz[:, :2], terrain)
+            floor, top, aim = self.slot_levels(xyz[:, :2], terrain, below=below)
         else:
             floor, top = self.bounds(xyz[:, :2], terrain)
             aim = floor + self.lift_m
