@@ -1,6 +1,7 @@
 """What each coverage pattern finds over time: ``paper``, ``pos`` and a straight-lane lawnmower.
 
-For the demo and the sorties demo, the mission is planned in process under
+For the demo, the sorties demo and the drift-particle sea mission
+(:func:`tests.scenarios.drift_mission`, a triangle), the mission is planned in process under
 ``coverage.pattern: paper`` and ``pos`` and its search evaluated as ``fm2plan run`` does
 (:func:`fm2plan.io.outputs.plan_search`: every pass of every UAV over the whole probability
 input): the efficiency η = POS / definite-range limit at 25, 50 and 75 % of the plan's duration,
@@ -19,6 +20,11 @@ separation or airspace checks, and only in the ``pos`` plan's survey windows (wi
 transits, returns and battery swaps are free, to its advantage; the same survey time). Its POS
 is the project's own detection evaluation (:func:`fm2plan.coverage.outcome.evaluate_search`) on
 those tracks.
+
+The several-team demo (``configs/mount_washington_teams.yaml``: two teams from their own
+sites) is planned under both patterns as ``fm2plan run`` plans it (:func:`fm2plan.plan.teams.
+plan_teams`) and evaluated on every team's tracks together: η, t50, final POS and E[T], without
+the lawnmower (one per sector would fly the teams' split, not QGroundControl's survey).
 
 Over random rugged missions (``tests/mountains.py``: 3-arc-second DEMs, triangles at 60 m under
 a 120 m ceiling, two Gaussians), planned under ``pos`` and evaluated the same way: how many meet
@@ -39,7 +45,8 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 CONFIGS = HERE.parent / "configs"
-CASES = ("mount_washington", "mount_washington_sorties")
+CASES = ("mount_washington", "mount_washington_sorties", "drift")  # one formation each
+TEAMS_CASE = "mount_washington_teams"  # the several-team mission (its η over every team's tracks)
 RUGGED_SEEDS = tuple(range(1, 29))  # tests/mountains.py seeds, no launch site
 SORTIE_SEEDS = tuple(range(1, 13))  # the same with a site 2 km away and a 30-minute battery
 ETA_GOALS = {0.25: 0.6, 0.5: 0.8, 0.75: 0.8}
@@ -52,13 +59,30 @@ def _hm(s):
 
 
 def _mission(name: str, pattern: str):
+    """A case of :data:`CASES` (or the teams demo) under ``pattern``: a demo's config, or the
+    drift-particle sea mission (``drift``: :func:`tests.scenarios.drift_mission`, a triangle,
+    written to a temporary folder that lives as long as the process)."""
     import yaml
 
     from fm2plan.mission import parse_mission
 
-    data = yaml.safe_load((CONFIGS / f"{name}.yaml").read_text())
+    if name == "drift":
+        import tempfile
+
+        from tests.scenarios import drift_mission
+
+        global _DRIFT_DIR
+        if _DRIFT_DIR is None:
+            _DRIFT_DIR = tempfile.TemporaryDirectory(prefix="fm2plan-bench-drift-")
+        path = drift_mission(Path(_DRIFT_DIR.name), shape="triangle")
+    else:
+        path = CONFIGS / f"{name}.yaml"
+    data = yaml.safe_load(path.read_text())
     data.setdefault("coverage", {})["pattern"] = pattern
-    return parse_mission(data, CONFIGS, CONFIGS / f"{name}.yaml")
+    return parse_mission(data, path.parent, path)
+
+
+_DRIFT_DIR = None
 
 
 def _expected(outcome, horizon: float) -> float:
@@ -288,6 +312,33 @@ def bench(name: str) -> dict:
     return {"name": name, "rows": rows, "angle": angle, "ground": ground}
 
 
+def teams(name: str = TEAMS_CASE) -> dict:
+    """η at 25 / 50 / 75 %, t50, final POS and expected time (to the longer plan's end) of a
+    several-team mission under ``pos`` and ``paper``: every team's tracks together, evaluated as
+    the single-formation cases are (the operation's POS(t) from the first take-off)."""
+    from fm2plan.coverage.outcome import evaluate_search
+    from fm2plan.coverage.sensors import sensor_for
+    from fm2plan.plan.teams import plan_teams
+
+    outcomes = {}
+    for pattern in ("pos", "paper"):
+        m = _mission(name, pattern)
+        tr = plan_teams(m, workers=1)
+        prob, outside = tr.results[0].input_prob
+        tracks = [t for r in tr.results for t in r.formation.tracks]
+        outcomes[pattern], _ = evaluate_search(
+            tracks,
+            sensor_for(m),
+            tr.inputs.terrain,
+            prob,
+            poa_outside_grid=outside,
+            zone_labels=tr.zones.labels,
+            height_agl_m=m.flight.height_agl_m,
+        )
+    horizon = max(float(o.t_s[-1] - o.t_s[0]) for o in outcomes.values())
+    return {"name": name, "rows": {k: _figures_of(o, horizon) for k, o in outcomes.items()}}
+
+
 def rugged(seeds, launch_km=None, endurance_s=None, mass=None) -> dict:
     """η at 25 / 50 / 75 % of each rugged mission's pos plan (module docstring); a mission the
     planner refuses counts as not meeting them, its error kept. ``mass``: its ``area.mass``
@@ -409,6 +460,45 @@ def figures(quick: bool = False) -> list[dict]:
                 f"t50 pos {_hm(pos['t50'])}, paper {_hm(paper['t50'])}, lawnmower {_hm(lm['t50'])}",
             )
         )
+    r = teams() if not quick else {"name": TEAMS_CASE, "rows": {}}
+    for pattern, f in r["rows"].items():
+        print(
+            f"{r['name']}, {pattern}: η 25/50/75 % = "
+            + " / ".join("—" if v is None else f"{v:.2f}" for v in f["eta"].values())
+            + f"; t50 {_hm(f['t50'])}; E[T] {_hm(f['expected'])}; final POS {f['final']:.3f}"
+            f" of {_hm(f['duration'])}",
+            flush=True,
+        )
+    pos, paper = r["rows"].get("pos"), r["rows"].get("paper")
+    for s in (0.25, 0.5, 0.75) if pos else ():
+        out.append(
+            figure(
+                f"η({int(100 * s)} %) of pos, {r['name']} (every team's tracks)",
+                pos["eta"][s],
+                "",
+                goal=(">=", 0.6 if s == 0.25 else 0.8),
+                peer=paper["eta"][s],
+                peer_name="paper",
+                digits=2,
+                note="no lawnmower: one per sector would be the teams' split, not QGC's survey",
+            )
+        )
+    out += (
+        []
+        if not pos
+        else [
+            figure(
+                f"expected time to detection of pos, {r['name']}",
+                pos["expected"] / 60.0,
+                "min",
+                peer=paper["expected"] / 60.0,
+                peer_name="paper",
+                digits=0,
+                note=f"t50 pos {_hm(pos['t50'])}, paper {_hm(paper['t50'])}; final POS pos "
+                f"{pos['final']:.3f}, paper {paper['final']:.3f}",
+            )
+        ]
+    )
     out.append(
         _rugged_figure(
             "triangles, 120 m ceiling, no launch site", rugged(RUGGED_SEEDS[:4] if quick else RUGGED_SEEDS)

@@ -49,7 +49,16 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["KINDS", "VEHICLES", "SHAPES", "FIXED_WING_SHAPES", "make_scenario", "scenario_choice"]
+__all__ = [
+    "KINDS",
+    "VEHICLES",
+    "SHAPES",
+    "FIXED_WING_SHAPES",
+    "DRIFT_ORIGIN",
+    "drift_mission",
+    "make_scenario",
+    "scenario_choice",
+]
 
 KINDS = ("ridged", "coast", "depression", "flat_sea", "feet")
 VEHICLES = ("multirotor", "fixed-wing")
@@ -654,3 +663,47 @@ def add_launch(
     m["output"]["formats"] = list(formats)
     Path(mission_path).write_text(yaml.safe_dump(m, sort_keys=False))
     return site
+
+
+def drift_mission(
+    folder: Path, *, shape: str = "leader-only", n: int = 3000, seed: int = 5, pattern: str | None = None
+) -> Path:
+    """A drift model's particles (lon, lat; ``n`` of them, drawn with ``seed``) in two clouds
+    6 km apart off the Galician coast, on a flat sea, written as ``drift.csv`` with a mission
+    (``drift.yaml``, its path returned) that fits a mixture to them: 80 m over the sea, lanes
+    300 m apart, a formation of ``shape`` 150 m wide; ``pattern``: its ``coverage.pattern``
+    (None: the key left out). The drift-particle maritime mission of issue 24's list."""
+    import yaml
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+    lat0, lon0 = DRIFT_ORIGIN[1], DRIFT_ORIGIN[0]
+    m_per_deg_lon = _M_PER_DEG * math.cos(math.radians(lat0))
+    a = rng.normal([0.0, 0.0], [900.0, 350.0], size=(2 * n // 3, 2))
+    b = rng.normal([6000.0, 1500.0], [600.0, 300.0], size=(n // 3, 2))
+    xy = np.vstack([a, b])
+    lon = lon0 + xy[:, 0] / m_per_deg_lon
+    lat = lat0 + xy[:, 1] / _M_PER_DEG
+    lines = ["lon,lat"] + [f"{x:.6f},{y:.6f}" for x, y in zip(lon, lat)]
+    (folder / "drift.csv").write_text("\n".join(lines) + "\n")
+    mission = {
+        "name": "drift",
+        "seed": 3,
+        "terrain": {"flat": 0.0, "cell_m": 50, "cell_z_m": 20, "margin_m": 1500},
+        "probability": {"samples": "drift.csv", "components": "auto", "max_components": 4},
+        "area": {"mass": 0.8},
+        "coverage": {"lane_spacing_m": 300},
+        "flight": {"height_agl_m": 80, "min_agl_m": 40, "max_speed_mps": 15},
+        "smoothing": {"tube_radius_m": 100, "saturation_m": 60},
+        "formation": {"shape": shape, "spacing_m": 150, "min_separation_m": 60},
+    }
+    if pattern is not None:
+        mission["coverage"]["pattern"] = pattern
+    path = folder / "drift.yaml"
+    path.write_text(yaml.safe_dump(mission))
+    return path
+
+
+#: Where :func:`drift_mission`'s first cloud is centred (lon, lat).
+DRIFT_ORIGIN = (-9.5, 43.5)

@@ -9,35 +9,12 @@ import yaml
 from fm2plan.core.measures import min_pairwise_distance
 from fm2plan.mission import load_mission
 from fm2plan.plan import team as pipeline
+from tests.scenarios import DRIFT_ORIGIN, drift_mission
 
 
 def _drift_mission(tmp_path, shape="leader-only", n=3000, seed=5):
     """Drift-model particles (lon, lat) from two clouds 6 km apart off the coast, on a flat sea."""
-    rng = np.random.default_rng(seed)
-    lat0, lon0 = 43.5, -9.5
-    m_per_deg_lat = 111_320.0
-    m_per_deg_lon = m_per_deg_lat * np.cos(np.radians(lat0))
-    a = rng.normal([0.0, 0.0], [900.0, 350.0], size=(2 * n // 3, 2))
-    b = rng.normal([6000.0, 1500.0], [600.0, 300.0], size=(n // 3, 2))
-    xy = np.vstack([a, b])
-    lon = lon0 + xy[:, 0] / m_per_deg_lon
-    lat = lat0 + xy[:, 1] / m_per_deg_lat
-    lines = ["lon,lat"] + [f"{x:.6f},{y:.6f}" for x, y in zip(lon, lat)]
-    (tmp_path / "drift.csv").write_text("\n".join(lines) + "\n")
-    mission = {
-        "name": "drift",
-        "seed": 3,
-        "terrain": {"flat": 0.0, "cell_m": 50, "cell_z_m": 20, "margin_m": 1500},
-        "probability": {"samples": "drift.csv", "components": "auto", "max_components": 4},
-        "area": {"mass": 0.8},
-        "coverage": {"lane_spacing_m": 300},
-        "flight": {"height_agl_m": 80, "min_agl_m": 40, "max_speed_mps": 15},
-        "smoothing": {"tube_radius_m": 100, "saturation_m": 60},
-        "formation": {"shape": shape, "spacing_m": 150, "min_separation_m": 60},
-    }
-    p = tmp_path / "drift.yaml"
-    p.write_text(yaml.safe_dump(mission))
-    return load_mission(p), (lon0, lat0)
+    return load_mission(drift_mission(tmp_path, shape=shape, n=n, seed=seed)), DRIFT_ORIGIN
 
 
 def test_drift_samples_over_a_flat_sea_leader_only(tmp_path):
