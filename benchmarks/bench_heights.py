@@ -196,7 +196,7 @@ def _with_pattern(mission: Path, dest: Path, pattern: str | None) -> Path:
     return dest
 
 
-def figures(quick: bool = False, repeat: int = 2) -> list[dict]:
+def figures(quick: bool = False, repeat: int = 3) -> list[dict]:
     """Heights, transits, durations and planning times as rows of the common table."""
     sys.path.insert(0, str(ROOT))
     from _figures import figure
@@ -397,7 +397,7 @@ def main(figures_of=None, doc: str | None = None) -> None:
     :func:`figures` by default)."""
     ap = argparse.ArgumentParser(description=(doc or __doc__).splitlines()[0])
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--repeat", type=int, default=3)
     a = ap.parse_args()
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from _figures import text_table
