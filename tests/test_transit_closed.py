@@ -760,3 +760,50 @@ def test_under_a_ceiling_the_legs_take_the_aim_over_the_ground_below_where_it_is
     assert max(meds_old.values()) > 1.1 * h, meds_old  # the case: the leader over the limit before
     assert t_new <= 1.01 * t_old, (t_new, t_old)
     assert agl_new < agl_old, (agl_new, agl_old)
+
+
+@pytest.mark.parametrize(
+    "seed,request_,km,endurance",
+    [(52, "none", 5.6, 2400.0), (1, "150", 4.7, 1800.0)],
+    ids=["no-ceiling", "150m"],
+)
+def test_a_leader_alone_from_a_far_site_flies_its_legs_at_the_height_asked(
+    tmp_path, seed, request_, km, endurance
+):
+    """A multirotor alone from a site 5-6 km across a canyon's plateau (the random far-site
+    missions that found it): of the transit options as fast as the fastest, the one nearest
+    the height asked over the ground is flown. The lowest was, before: a level at the
+    plateau's highest ground plus ``min_agl_m`` and the margin, 45 m over it for 60 m asked,
+    and the leader's median over all its airborne rows was 47.8 m (68.6 m for 80 m under a
+    150 m ceiling); now within 10 % of the height asked, the independent checker clean and
+    every sortie's transit and return within the issue's budget."""
+    y = make_mountain(
+        tmp_path,
+        seed,
+        kind="canyon",
+        shape="leader-only",
+        request=request_,
+        launch_km=km,
+        endurance_s=endurance,
+        pattern="pos",
+        formats=("geojson", "csv"),
+    )
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["run", str(y), "--out", str(out), "-q", "--workers", "1"])
+    assert r.exit_code == 0, r.output
+    assert check_run(y, out)["violations"] == []
+    mission = load_mission(y)
+    crs = json.loads((out / "report.json").read_text())["crs"]
+    lead = read_rows(out / "leader.csv")
+    air = ~np.isin(lead["phase"], ("takeoff", "landing", "ground"))
+    agl = lead["alt_m"] - Surface(mission.terrain, crs)(lead["x_m"], lead["y_m"])
+    h = mission.flight.height_agl_m
+    assert abs(float(np.median(agl[air])) / h - 1.0) <= 0.1, float(np.median(agl[air]))
+    v = mission.envelope.max_speed_mps
+    for k in np.unique(lead["sortie"]):
+        rows = {key: val[lead["sortie"] == k] for key, val in lead.items()}
+        legs = np.isin(rows["phase"], ("transit", "return"))
+        same = legs[:-1] & legs[1:] & (rows["phase"][:-1] == rows["phase"][1:])
+        length = float(np.hypot(np.diff(rows["x_m"]), np.diff(rows["y_m"]))[same].sum())
+        took = float(np.diff(rows["t_s"])[same].sum())
+        assert took <= 1.5 * length / v + 120.0, (k, took, length)

@@ -117,7 +117,11 @@ def transit_leg(xyz: np.ndarray, terrain, env: Envelope, transit, *, where: str 
     the fastest (:meth:`fm2plan.flight.transit.TransitLevel.band`) for the whole formation, its
     followers at their slots (:meth:`fm2plan.flight.transit.TransitLevel.formation_xyz`) timed
     with the leader (:func:`formation_seconds`); of options as fast (within :data:`TIE_SHARE`
-    or a second) the lowest: the height asked where flying it costs no time. Under a ceiling the
+    or a second) the one nearest the height asked (the mean of every UAV's distance from it over
+    its own ground, over the leg's samples): the height asked where flying it costs no time. The
+    lowest was flown before, which took legs under the height asked too: a leader alone from a
+    far site over a plateau flew a level at 45 m over it for 60 m asked (47.8 m over all its
+    rows), and 57.5 m now. Under a ceiling the
     lowest fast leg is offered with both of its aims (``below``), over the cells' highest ground
     and over the ground right below each UAV: on a rugged mission 2 km from its site under a
     120 m ceiling the leader's median height over all its rows went from 66.1 to 65.4 m for 60 m
@@ -131,8 +135,15 @@ def transit_leg(xyz: np.ndarray, terrain, env: Envelope, transit, *, where: str 
 
     fly = transit.envelope(env)  # at the legs' speed
 
+    asked = transit.min_agl_m + transit.lift_m
+    off_asked = []
+
     def timed(o):
-        return formation_seconds(transit.formation_xyz(np.column_stack([xyz[:, :2], o]), terrain), fly)
+        pos = transit.formation_xyz(np.column_stack([xyz[:, :2], o]), terrain)
+        q = pos.reshape(-1, 3)
+        agl = q[:, 2] - terrain.height_at(q[:, 0], q[:, 1])
+        off_asked.append(float(np.mean(np.abs(agl - asked))))
+        return formation_seconds(pos, fly)
 
     options = [z.copy(), level, transit.band(xyz, terrain)]
     t = [timed(o) for o in options]
@@ -147,24 +158,27 @@ def transit_leg(xyz: np.ndarray, terrain, env: Envelope, transit, *, where: str 
     else:
         options.append(options[2])
         t.append(np.inf)
+        off_asked.append(np.inf)
     t = np.array(t)
-    # the fastest, and among those as fast (within TIE_SHARE or a second) the lowest
+    # the fastest, and among those as fast (within TIE_SHARE or a second) the nearest the
+    # height asked (mean over every UAV's samples)
     fast = t <= t.min() + max(1.0, TIE_SHARE * t.min())
-    k = int(np.argmin(np.where(fast, [float(np.mean(o)) for o in options], np.inf)))
+    k = int(np.argmin(np.where(fast, off_asked, np.inf)))
     log.debug(
         "%s: %s (%.0f s; %s)",
         where,
         _KINDS[k],
         t[k],
-        ", ".join(f"{name} {s:.0f} s" for name, s in zip(_KINDS, t)),
+        ", ".join(f"{name} {s:.0f} s {d:.1f} m" for name, s, d in zip(_KINDS, t, off_asked)),
     )
     return options[k]
 
 
 _KINDS = ("terrain", "level", "band", "low", "below")
-#: Transit options within this share of the fastest are as fast (:func:`transit_leg`): the lowest
-#: of them is flown. The lowest fast leg is often 2-3 s over the fastest on a 450 s leg (the
-#: formation's real time, which its programme does not count); at 0.5 % the higher one won those,
+#: Transit options within this share of the fastest are as fast (:func:`transit_leg`): the one
+#: nearest the height asked is flown. The lowest fast leg is often 2-3 s over the fastest on a
+#: 450 s leg (the formation's real time, which its programme does not count); at 0.5 % the higher
+#: one won those,
 #: and on mountain missions 6 km from their sites the leader flew 83-89 m over its ground
 #: (median, all rows) for 60 m asked, 75-83 m at 1 %, its transits at most 8 s longer (0.6 %).
 TIE_SHARE = 0.01
