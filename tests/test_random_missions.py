@@ -31,6 +31,7 @@ from fm2plan.mission import load_mission
 from tests.flight_checks import COVERAGE_RATIO, Surface, check_run, min_distance_linear
 from tests.mc_pos import evaluate
 from tests.scenarios import KINDS, SHAPES, VEHICLES, make_scenario, scenario_choice
+from tests.sortie_checks import read_rows
 
 N_MISSIONS = int(os.environ.get("FM2PLAN_RANDOM_MISSIONS", "8"))
 # and always seed 17 (a depression, multirotor pyramid): every density cut of its pos route put
@@ -584,3 +585,104 @@ def test_random_sorties_fly_within_the_battery(tmp_path, seed, kind, vehicle, sh
         assert max(per.values()) <= budget + 1e-3, (uav["uav"], per, budget)
     if attempt == 0:
         assert len(rep["sorties"]) >= 2
+
+
+#: The far-site missions every run plans (kind, vehicle, shape, request, site km, endurance s,
+#: seed of tests/mountains.py): a triangle over mountains, a multirotor alone across a canyon's
+#: plateau, a fixed-wing alone under 120 m; FM2PLAN_RANDOM_MISSIONS widens the set with draws.
+FAR_TABLE = (
+    ("mountain", "multirotor", "triangle", "120", 5.0, 1800.0, 51),
+    ("canyon", "multirotor", "leader-only", "none", 5.6, 2400.0, 52),
+    ("mountain", "fixed-wing", "leader-only", "120", 6.2, 2400.0, 33),
+)
+N_FAR = max(len(FAR_TABLE), N_MISSIONS // 4)
+
+
+def far_choice(i: int) -> tuple:
+    """The i-th far-site mission: :data:`FAR_TABLE`, then seeded draws over both terrain kinds,
+    both vehicles, their shapes, the three requests, sites 3-7 km away and 30-60 min batteries."""
+    if i < len(FAR_TABLE):
+        return FAR_TABLE[i]
+    rng = np.random.default_rng([777, i])
+    kind = ("mountain", "canyon")[int(rng.integers(2))]
+    vehicle = ("multirotor", "fixed-wing")[int(rng.integers(2))]
+    shapes = ("line", "leader-only")
+    if vehicle == "multirotor":
+        shapes = ("triangle", "line", "leader-only", "pyramid")
+    shape = shapes[int(rng.integers(len(shapes)))]
+    request_ = ("120", "150", "none")[int(rng.integers(3))]
+    km = round(float(rng.uniform(3.0, 7.0)), 1)
+    endurance = (1800.0, 2400.0, 3600.0)[int(rng.integers(3))]
+    return kind, vehicle, shape, request_, km, endurance, int(rng.integers(1, 60))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("i", range(N_FAR), ids=lambda i: str(far_choice(i)[:6]))
+def test_random_far_sites_fly_within_every_invariant_or_are_refused_in_one_line(tmp_path, i):
+    """A rugged mission (tests/mountains.py: coarse 3″ DEMs, mountains or canyons with cliffs)
+    from a launch site 3-7 km from its zones. Refused, it exits 1 with one line naming a key
+    and writes nothing; refused on the battery, the endurance that line states plans. Planned,
+    every invariant of the independent checker holds on every row, every UAV flies its survey
+    at the height asked, every UAV's lift-off to touchdown fits the battery less its reserve, and
+    over mountains each sortie's transit and return take at most 1.5 × their ground length /
+    max speed + 120 s (issue 22)."""
+    import re
+
+    import yaml
+
+    from tests.mountains import make_mountain
+
+    kind, vehicle, shape, request_, km, endurance, seed = far_choice(i)
+    y = make_mountain(
+        tmp_path / "m",
+        seed,
+        kind=kind,
+        vehicle=vehicle,
+        shape=shape,
+        request=request_,
+        launch_km=km,
+        endurance_s=endurance,
+        pattern="pos",
+        formats=("geojson", "csv", "plan"),
+    )
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["run", str(y), "--out", str(out), "-q", "--workers", "1"])
+    line = r.output.strip().splitlines()[-1] if r.output.strip() else ""
+    stated = re.search(r"at least about (\d+) s", line)
+    if r.exit_code == 1 and stated and line.endswith("(flight.endurance_s)"):
+        # the endurance the line states plans (its sorties cut anew)
+        m = yaml.safe_load(y.read_text())
+        m["flight"]["endurance_s"] = endurance = float(stated.group(1))
+        y.write_text(yaml.safe_dump(m, sort_keys=False))
+        r = runner.invoke(app, ["run", str(y), "--out", str(out), "-q", "--workers", "1"])
+        assert r.exit_code == 0, _run_output(r)
+    if r.exit_code != 0:
+        assert r.exit_code == 1, _run_output(r)
+        # the key named at its end, "(airspace.ceiling_agl_m)", or first, "launch.at: ... is
+        # outside the DEM" (the generator's map is not widened for a site that far at every
+        # latitude)
+        key = r"[a-z_]+(\.[a-z_]+)*"
+        assert re.fullmatch(rf"error: ({key}: .*|.*\({key}\))", line), line
+        assert not out.exists() or not any(out.iterdir())  # nothing half-written
+        return
+    res = check_run(y, out)
+    assert res["violations"] == [], res["violations"][:20]
+    _heights_tracked(y, out, phase="survey")
+    rep = json.loads((out / "report.json").read_text())
+    mission = load_mission(y)
+    budget = endurance * (1.0 - mission.flight.reserve)
+    for uav in rep["uavs"]:
+        per = _airborne_by_sortie(out / f"{uav['uav']}.csv")
+        assert max(per.values()) <= budget + 1e-3, (uav["uav"], per, budget)
+    if kind != "mountain":
+        return
+    lead = read_rows(out / "leader.csv")
+    v = mission.envelope.max_speed_mps
+    for k in np.unique(lead["sortie"]):
+        at = lead["sortie"] == k
+        ph = lead["phase"][at]
+        legs = np.isin(ph, ("transit", "return"))
+        same = legs[:-1] & legs[1:] & (ph[:-1] == ph[1:])
+        length = float(np.hypot(np.diff(lead["x_m"][at]), np.diff(lead["y_m"][at]))[same].sum())
+        took = float(np.diff(lead["t_s"][at])[same].sum())
+        assert took <= 1.5 * length / v + 120.0, (k, took, length)
