@@ -6,7 +6,9 @@ Each scenario of ``tests/scenarios.py`` (seeded: the same missions in CI every r
 from the CSV rows, separation measured continuously, the leader's swath coverage against the
 zigzag's, no point inside the terrain, and each UAV's median height over the DEM against the height
 asked. ``FM2PLAN_RANDOM_MISSIONS=40 make test`` widens the set (the
-default eight cover every terrain kind, both vehicles and every shape).
+default eight cover every terrain kind, both vehicles and every shape). Rugged missions from
+launch sites 3-7 km away (``tests/mountains.py``) are planned too: three every run, a quarter of
+``FM2PLAN_RANDOM_MISSIONS`` with it.
 
 The checker itself is tested first on hand-made output folders with known violations: a checker
 that cannot fail proves nothing.
