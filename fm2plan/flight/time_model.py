@@ -177,10 +177,10 @@ def transit_leg(xyz: np.ndarray, terrain, env: Envelope, transit, *, where: str 
 _KINDS = ("terrain", "level", "band", "low", "below")
 #: Transit options within this share of the fastest are as fast (:func:`transit_leg`): the one
 #: nearest the height asked is flown. The lowest fast leg is often 2-3 s over the fastest on a
-#: 450 s leg (the formation's real time, which its programme does not count); at 0.5 % the higher
-#: one won those,
-#: and on mountain missions 6 km from their sites the leader flew 83-89 m over its ground
-#: (median, all rows) for 60 m asked, 75-83 m at 1 %, its transits at most 8 s longer (0.6 %).
+#: 450 s leg (the formation's real time, which its programme does not count); at 0.5 % the
+#: higher one won those, and on mountain missions 6 km from their sites the leader flew 83-89 m
+#: over its ground (median, all rows) for 60 m asked, 75-83 m at 1 %, its transits at most 8 s
+#: longer (0.6 %).
 TIE_SHARE = 0.01
 
 
