@@ -399,6 +399,37 @@ def _rugged_figure(label: str, r: dict) -> dict:
     )
 
 
+def _print_case(label: str, f: dict) -> None:
+    """One case's line of η at 25 / 50 / 75 %, t50, E[T] and final POS (``_figures_of``)."""
+    print(
+        f"{label}: η 25/50/75 % = "
+        + " / ".join("—" if v is None else f"{v:.2f}" for v in f["eta"].values())
+        + f"; t50 {_hm(f['t50'])}; E[T] {_hm(f['expected'])}; final POS {f['final']:.3f}"
+        f" of {_hm(f['duration'])}",
+        flush=True,
+    )
+
+
+def _eta_figures(label: str, pos: dict, paper: dict, note) -> list[dict]:
+    """The η(25 / 50 / 75 %) figures of ``pos`` beside ``paper`` (goals 0.6 / 0.8 / 0.8),
+    ``note(share)`` in each."""
+    from _figures import figure
+
+    return [
+        figure(
+            f"η({int(100 * s)} %) of pos, {label}",
+            pos["eta"][s],
+            "",
+            goal=(">=", 0.6 if s == 0.25 else 0.8),
+            peer=paper["eta"][s],
+            peer_name="paper",
+            digits=2,
+            note=note(s),
+        )
+        for s in (0.25, 0.5, 0.75)
+    ]
+
+
 def figures(quick: bool = False) -> list[dict]:
     from _figures import figure
 
@@ -407,27 +438,11 @@ def figures(quick: bool = False) -> list[dict]:
         r = bench(name)
         for pattern, f in r["rows"].items():
             label = pattern if pattern != "lawnmower" else f"lawnmower at {r['angle']}°"
-            print(
-                f"{name}, {label}: η 25/50/75 % = "
-                + " / ".join("—" if v is None else f"{v:.2f}" for v in f["eta"].values())
-                + f"; t50 {_hm(f['t50'])}; E[T] {_hm(f['expected'])}; final POS {f['final']:.3f}"
-                f" of {_hm(f['duration'])}",
-                flush=True,
-            )
+            _print_case(f"{name}, {label}", f)
         pos, paper, lm = (r["rows"][k] for k in ("pos", "paper", "lawnmower"))
-        for s in (0.25, 0.5, 0.75):
-            out.append(
-                figure(
-                    f"η({int(100 * s)} %) of pos, {name}",
-                    pos["eta"][s],
-                    "",
-                    goal=(">=", 0.6 if s == 0.25 else 0.8),
-                    peer=paper["eta"][s],
-                    peer_name="paper",
-                    digits=2,
-                    note=f"lawnmower {lm['eta'][s]:.2f}" if lm["eta"][s] is not None else "",
-                )
-            )
+        out += _eta_figures(
+            name, pos, paper, lambda s: f"lawnmower {lm['eta'][s]:.2f}" if lm["eta"][s] is not None else ""
+        )
         g = r["ground"]
         print(
             f"{name}: new ground per metre of path ÷ N w, lanes / whole: pos "
@@ -462,26 +477,14 @@ def figures(quick: bool = False) -> list[dict]:
         )
     r = teams() if not quick else {"name": TEAMS_CASE, "rows": {}}
     for pattern, f in r["rows"].items():
-        print(
-            f"{r['name']}, {pattern}: η 25/50/75 % = "
-            + " / ".join("—" if v is None else f"{v:.2f}" for v in f["eta"].values())
-            + f"; t50 {_hm(f['t50'])}; E[T] {_hm(f['expected'])}; final POS {f['final']:.3f}"
-            f" of {_hm(f['duration'])}",
-            flush=True,
-        )
+        _print_case(f"{r['name']}, {pattern}", f)
     pos, paper = r["rows"].get("pos"), r["rows"].get("paper")
-    for s in (0.25, 0.5, 0.75) if pos else ():
-        out.append(
-            figure(
-                f"η({int(100 * s)} %) of pos, {r['name']} (every team's tracks)",
-                pos["eta"][s],
-                "",
-                goal=(">=", 0.6 if s == 0.25 else 0.8),
-                peer=paper["eta"][s],
-                peer_name="paper",
-                digits=2,
-                note="no lawnmower: one per sector would be the teams' split, not QGC's survey",
-            )
+    if pos:
+        out += _eta_figures(
+            f"{r['name']} (every team's tracks)",
+            pos,
+            paper,
+            lambda s: "no lawnmower: one per sector would be the teams' split, not QGC's survey",
         )
     out += (
         []

@@ -117,6 +117,19 @@ def test_each_uav_keeps_its_own_clearance_and_ceiling_within_the_slot_bounds(tmp
         assert width >= width0 + 10.0, (width, width0)
 
 
+def _all_row_medians(mission_path: Path, out: Path) -> dict[str, float]:
+    """Every UAV's median height over its ground (the independent surface) on all its airborne
+    rows (take-off, landing and ground rows left out), by CSV name."""
+    crs = json.loads((out / "report.json").read_text())["crs"]
+    surface = Surface(load_mission(mission_path).terrain, crs)
+    meds = {}
+    for f in sorted(out.glob("*.csv")):
+        u = read_rows(f)
+        air = ~np.isin(u["phase"], ("takeoff", "landing", "ground"))
+        meds[f.stem] = float(np.median((u["alt_m"] - surface(u["x_m"], u["y_m"]))[air]))
+    return meds
+
+
 def _transit_s(lead: dict) -> float:
     """The time of the transit and return rows (to the next row of the same phase)."""
     keep = np.isin(lead["phase"], ("transit", "return"))
@@ -692,15 +705,9 @@ def test_a_site_missions_transits_fly_nearer_the_height_asked_as_fast(tmp_path, 
     # every UAV's median height over its ground on all its airborne rows within 10 % of the
     # height asked (the followers were at 77-79 m while they held their height over the
     # leader's valleys: no_dips_to_top)
-    out = tmp_path / "below"
-    crs = json.loads((out / "report.json").read_text())["crs"]
-    surface = Surface(load_mission(y).terrain, crs)
     h = load_mission(y).flight.height_agl_m
-    for f in sorted(out.glob("*.csv")):
-        u = read_rows(f)
-        air = ~np.isin(u["phase"], ("takeoff", "landing", "ground"))
-        med = float(np.median((u["alt_m"] - surface(u["x_m"], u["y_m"]))[air]))
-        assert abs(med / h - 1.0) <= 0.1, (f.name, med)
+    for name, med in _all_row_medians(y, tmp_path / "below").items():
+        assert abs(med / h - 1.0) <= 0.1, (name, med)
     (t_new, agl_new), (t_old, agl_old) = runs["below"], runs["cells"]
     assert t_new <= 1.01 * t_old, (t_new, t_old)
     assert agl_new <= agl_old - 3.0, (agl_new, agl_old)
@@ -744,16 +751,10 @@ def test_under_a_ceiling_the_legs_take_the_aim_over_the_ground_below_where_it_is
             r = runner.invoke(app, ["run", str(y), "--out", str(out), "-q", "--workers", "1"])
             assert r.exit_code == 0, r.output
         crs = json.loads((out / "report.json").read_text())["crs"]
-        surface = Surface(mission.terrain, crs)
-        meds = {}
-        for f in sorted(out.glob("*.csv")):
-            u = read_rows(f)
-            air = ~np.isin(u["phase"], ("takeoff", "landing", "ground"))
-            meds[f.stem] = float(np.median((u["alt_m"] - surface(u["x_m"], u["y_m"]))[air]))
         lead = read_rows(out / "leader.csv")
         legs = np.isin(lead["phase"], ("transit", "return"))
-        agl = lead["alt_m"] - surface(lead["x_m"], lead["y_m"])
-        runs[name] = (_transit_s(lead), float(np.median(agl[legs])), meds)
+        agl = lead["alt_m"] - Surface(mission.terrain, crs)(lead["x_m"], lead["y_m"])
+        runs[name] = (_transit_s(lead), float(np.median(agl[legs])), _all_row_medians(y, out))
     assert check_run(y, tmp_path / "both")["violations"] == []
     (t_new, agl_new, meds), (t_old, agl_old, meds_old) = runs["both"], runs["cells"]
     assert all(abs(v / h - 1.0) <= 0.1 for v in meds.values()), meds
@@ -793,12 +794,9 @@ def test_a_leader_alone_from_a_far_site_flies_its_legs_at_the_height_asked(
     assert r.exit_code == 0, r.output
     assert check_run(y, out)["violations"] == []
     mission = load_mission(y)
-    crs = json.loads((out / "report.json").read_text())["crs"]
     lead = read_rows(out / "leader.csv")
-    air = ~np.isin(lead["phase"], ("takeoff", "landing", "ground"))
-    agl = lead["alt_m"] - Surface(mission.terrain, crs)(lead["x_m"], lead["y_m"])
-    h = mission.flight.height_agl_m
-    assert abs(float(np.median(agl[air])) / h - 1.0) <= 0.1, float(np.median(agl[air]))
+    med = _all_row_medians(y, out)["leader"]
+    assert abs(med / mission.flight.height_agl_m - 1.0) <= 0.1, med
     v = mission.envelope.max_speed_mps
     for k in np.unique(lead["sortie"]):
         rows = {key: val[lead["sortie"] == k] for key, val in lead.items()}
