@@ -430,6 +430,21 @@ def _eta_figures(label: str, pos: dict, paper: dict, note) -> list[dict]:
     ]
 
 
+def _expected_figure(name: str, pos: dict, paper: dict, note: str) -> dict:
+    """The expected time to detection of ``pos`` beside ``paper``, minutes."""
+    from _figures import figure
+
+    return figure(
+        f"expected time to detection of pos, {name}",
+        pos["expected"] / 60.0,
+        "min",
+        peer=paper["expected"] / 60.0,
+        peer_name="paper",
+        digits=0,
+        note=note,
+    )
+
+
 def figures(quick: bool = False) -> list[dict]:
     from _figures import figure
 
@@ -464,14 +479,11 @@ def figures(quick: bool = False) -> list[dict]:
             )
         )
         out.append(
-            figure(
-                f"expected time to detection of pos, {name}",
-                pos["expected"] / 60.0,
-                "min",
-                peer=paper["expected"] / 60.0,
-                peer_name="paper",
-                digits=0,
-                note=f"lawnmower {lm['expected'] / 60.0:.0f} min at {r['angle']}° (simple model); "
+            _expected_figure(
+                name,
+                pos,
+                paper,
+                f"lawnmower {lm['expected'] / 60.0:.0f} min at {r['angle']}° (simple model); "
                 f"t50 pos {_hm(pos['t50'])}, paper {_hm(paper['t50'])}, lawnmower {_hm(lm['t50'])}",
             )
         )
@@ -486,22 +498,15 @@ def figures(quick: bool = False) -> list[dict]:
             paper,
             lambda s: "no lawnmower: one per sector would be the teams' split, not QGC's survey",
         )
-    out += (
-        []
-        if not pos
-        else [
-            figure(
-                f"expected time to detection of pos, {r['name']}",
-                pos["expected"] / 60.0,
-                "min",
-                peer=paper["expected"] / 60.0,
-                peer_name="paper",
-                digits=0,
-                note=f"t50 pos {_hm(pos['t50'])}, paper {_hm(paper['t50'])}; final POS pos "
+        out.append(
+            _expected_figure(
+                r["name"],
+                pos,
+                paper,
+                f"t50 pos {_hm(pos['t50'])}, paper {_hm(paper['t50'])}; final POS pos "
                 f"{pos['final']:.3f}, paper {paper['final']:.3f}",
             )
-        ]
-    )
+        )
     out.append(
         _rugged_figure(
             "triangles, 120 m ceiling, no launch site", rugged(RUGGED_SEEDS[:4] if quick else RUGGED_SEEDS)
