@@ -136,30 +136,30 @@ def transit_leg(xyz: np.ndarray, terrain, env: Envelope, transit, *, where: str 
     fly = transit.envelope(env)  # at the legs' speed
 
     asked = transit.min_agl_m + transit.lift_m
-    off_asked = []
 
-    def timed(o):
+    def judged(o) -> tuple[float, float]:
+        """The formation's time on the leg at altitudes ``o``, and every UAV's mean distance
+        from the height asked over its own ground."""
         pos = transit.formation_xyz(np.column_stack([xyz[:, :2], o]), terrain)
         q = pos.reshape(-1, 3)
-        agl = q[:, 2] - terrain.height_at(q[:, 0], q[:, 1])
-        off_asked.append(float(np.mean(np.abs(agl - asked))))
-        return formation_seconds(pos, fly)
+        off = float(np.mean(np.abs(q[:, 2] - terrain.height_at(q[:, 0], q[:, 1]) - asked)))
+        return formation_seconds(pos, fly), off
 
     options = [z.copy(), level, transit.band(xyz, terrain)]
-    t = [timed(o) for o in options]
+    scores = [judged(o) for o in options]
     # the lowest of the fastest legs is as fast as the fastest one for the leader: worth its LP
     # only when that one is as fast as the best for the whole formation
-    if t[2] <= min(t) + max(1.0, TIE_SHARE * min(t)):
-        options.append(transit.band(xyz, terrain, low=True))
-        t.append(timed(options[-1]))
+    best = min(sc[0] for sc in scores)
+    if scores[2][0] <= best + max(1.0, TIE_SHARE * best):
+        low = [transit.band(xyz, terrain, low=True)]
         if transit.ceiling_agl_m is not None and transit.per_slot_m is not None:
-            options.append(transit.band(xyz, terrain, low=True, below=True))
-            t.append(timed(options[-1]))
+            low.append(transit.band(xyz, terrain, low=True, below=True))
+        options += low
+        scores += [judged(o) for o in low]
     else:
         options.append(options[2])
-        t.append(np.inf)
-        off_asked.append(np.inf)
-    t = np.array(t)
+        scores.append((np.inf, np.inf))
+    t, off_asked = (np.array(v) for v in zip(*scores))
     # the fastest, and among those as fast (within TIE_SHARE or a second) the nearest the
     # height asked (mean over every UAV's samples)
     fast = t <= t.min() + max(1.0, TIE_SHARE * t.min())
