@@ -21,6 +21,7 @@ import yaml
 
 __all__ = [
     "PHASE_ORDER",
+    "assert_transit_budget",
     "cylinder_distance",
     "features",
     "lonlat_polygon",
@@ -184,6 +185,20 @@ def _points(X, Y):
 
 # ---------------------------------------------------------------------------------------------
 # reading a run back
+
+
+def assert_transit_budget(a: dict, max_speed_mps: float) -> None:
+    """On one UAV's CSV rows (:func:`read_rows`) every sortie's transit and return (the segments
+    between two such rows) take at most 1.5 × their ground length / ``max_speed_mps`` + 120 s
+    (issue 22's budget, the shared checker's rule)."""
+    fly = np.isin(a["phase"], ["transit", "return"])
+    seg = fly[:-1] & fly[1:]
+    xy = np.column_stack([a["x_m"], a["y_m"]])
+    for k in np.unique(a["sortie"]):
+        s = seg & (a["sortie"][:-1] == k)
+        took = float(np.diff(a["t_s"])[s].sum())
+        length = float(np.hypot(*np.diff(xy, axis=0)[s].T).sum())
+        assert took <= 1.5 * length / max_speed_mps + 120.0, (k, took, length)
 
 
 def read_rows(path: Path) -> dict:

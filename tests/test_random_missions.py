@@ -33,7 +33,7 @@ from fm2plan.mission import load_mission
 from tests.flight_checks import COVERAGE_RATIO, Surface, check_run, min_distance_linear
 from tests.mc_pos import evaluate
 from tests.scenarios import KINDS, SHAPES, VEHICLES, make_scenario, scenario_choice
-from tests.sortie_checks import read_rows
+from tests.sortie_checks import assert_transit_budget, read_rows
 
 N_MISSIONS = int(os.environ.get("FM2PLAN_RANDOM_MISSIONS", "8"))
 # and always seed 17 (a depression, multirotor pyramid): every density cut of its pos route put
@@ -678,13 +678,4 @@ def test_random_far_sites_fly_within_every_invariant_or_are_refused_in_one_line(
         assert max(per.values()) <= budget + 1e-3, (uav["uav"], per, budget)
     if kind != "mountain":
         return
-    lead = read_rows(out / "leader.csv")
-    v = mission.envelope.max_speed_mps
-    for k in np.unique(lead["sortie"]):
-        at = lead["sortie"] == k
-        ph = lead["phase"][at]
-        legs = np.isin(ph, ("transit", "return"))
-        same = legs[:-1] & legs[1:] & (ph[:-1] == ph[1:])
-        length = float(np.hypot(np.diff(lead["x_m"][at]), np.diff(lead["y_m"][at]))[same].sum())
-        took = float(np.diff(lead["t_s"][at])[same].sum())
-        assert took <= 1.5 * length / v + 120.0, (k, took, length)
+    assert_transit_budget(read_rows(out / "leader.csv"), mission.envelope.max_speed_mps)

@@ -24,6 +24,7 @@ from fm2plan.errors import MissionError
 from fm2plan.mission import load_mission
 from tests.flight_checks import Surface
 from tests.mountains import make_mountain
+from tests.sortie_checks import assert_transit_budget
 
 runner = CliRunner()
 
@@ -185,19 +186,6 @@ def test_transit_needs_a_launch_site_and_defaults_to_auto(tmp_path):
         load_mission(path)
 
 
-def _assert_transit_budget(a: dict, max_speed_mps: float) -> None:
-    """On one UAV's CSV rows (:func:`_rows`) every sortie's transit and return (the segments
-    between two such rows) take at most 1.5 × their ground length / ``max_speed_mps`` + 120 s."""
-    fly = np.isin(a["phase"], ["transit", "return"])
-    seg = fly[:-1] & fly[1:]
-    xy = np.column_stack([a["x_m"], a["y_m"]])
-    for k in np.unique(a["sortie"]):
-        s = seg & (a["sortie"][:-1] == k)
-        took = float(np.diff(a["t_s"])[s].sum())
-        length = float(np.hypot(*np.diff(xy, axis=0)[s].T).sum())
-        assert took <= 1.5 * length / max_speed_mps + 120.0, (k, took, length)
-
-
 def _rows(out: Path, uav: str) -> dict:
     rows = list(csv.DictReader((out / f"{uav}.csv").open()))
     cols = {k: np.array([float(r[k]) for r in rows]) for k in ("t_s", "x_m", "y_m", "alt_m", "sortie")}
@@ -233,7 +221,7 @@ def test_planned_transits_on_csv_rows_clear_the_dem_and_fit_the_budget(tmp_path,
         if m.airspace.ceiling_agl_m is not None:
             assert np.nanmax(agl) <= m.airspace.ceiling_agl_m + 1.0, (uav, np.nanmax(agl))
         if uav == "leader":
-            _assert_transit_budget(a, m.envelope.max_speed_mps)
+            assert_transit_budget(a, m.envelope.max_speed_mps)
 
 
 def test_a_rugged_site_missions_sorties_fit_the_transit_budget_on_the_rows(tmp_path):
@@ -252,7 +240,7 @@ def test_a_rugged_site_missions_sorties_fit_the_transit_budget_on_the_rows(tmp_p
     m = load_mission(path)
     a = _rows(out, "leader")
     assert len(np.unique(a["sortie"])) >= 3
-    _assert_transit_budget(a, m.envelope.max_speed_mps)
+    assert_transit_budget(a, m.envelope.max_speed_mps)
 
 
 def test_the_endurance_stated_names_sortie_and_leg_and_plans_when_used(tmp_path):

@@ -37,7 +37,7 @@ from fm2plan.cli import app
 from fm2plan.mission import load_mission
 from tests.flight_checks import Surface, check_run
 from tests.mountains import canyon_from_site, make_mountain
-from tests.sortie_checks import lift_touch, read_rows, sorties_of
+from tests.sortie_checks import assert_transit_budget, lift_touch, read_rows, sorties_of
 
 runner = CliRunner()
 
@@ -794,14 +794,6 @@ def test_a_leader_alone_from_a_far_site_flies_its_legs_at_the_height_asked(
     assert r.exit_code == 0, r.output
     assert check_run(y, out)["violations"] == []
     mission = load_mission(y)
-    lead = read_rows(out / "leader.csv")
     med = _all_row_medians(y, out)["leader"]
     assert abs(med / mission.flight.height_agl_m - 1.0) <= 0.1, med
-    v = mission.envelope.max_speed_mps
-    for k in np.unique(lead["sortie"]):
-        rows = {key: val[lead["sortie"] == k] for key, val in lead.items()}
-        legs = np.isin(rows["phase"], ("transit", "return"))
-        same = legs[:-1] & legs[1:] & (rows["phase"][:-1] == rows["phase"][1:])
-        length = float(np.hypot(np.diff(rows["x_m"]), np.diff(rows["y_m"]))[same].sum())
-        took = float(np.diff(rows["t_s"])[same].sum())
-        assert took <= 1.5 * length / v + 120.0, (k, took, length)
+    assert_transit_budget(read_rows(out / "leader.csv"), mission.envelope.max_speed_mps)
