@@ -173,35 +173,6 @@ def test_a_sortie_may_end_inside_a_strip_but_not_on_a_link():
     assert ends == [1, 3, 4, 5, 7]  # 3, 4: inside the strip 2-5; 6: a link's corner
 
 
-def test_a_strips_pass_sweeps_beyond_the_cut_not_the_core_again(tmp_path):
-    """The drift mission's periphery stubs are shorter than half the formation's sweep (about
-    260 m of 900 m): each strip's pass sweeps the ground beyond the cut, where the core's lanes
-    stop, and not the core again. Measured with shapely on the pieces' units: the share of a
-    strip's swath that a core lane's swath already holds is what its run-on past the first and
-    last stub clips at the corners (under 0.12; a pass at the stubs' ends held 0.26-0.35)."""
-    from shapely.geometry import LineString
-    from shapely.ops import unary_union
-
-    from fm2plan.mission.sensing import route_spacing_of
-    from fm2plan.plan.team import load_inputs, run
-    from tests.scenarios import drift_mission
-
-    m = load_mission(drift_mission(tmp_path, shape="triangle", pattern="pos"))
-    staged = run(m, until="zigzag", inputs=load_inputs(m))
-    w = route_spacing_of(m)
-    labels, trs = zone_transects(staged.zones, w)
-    pieces = level_pieces(staged.zones, labels, trs, staged.prob, levels=LEVELS, overrun_m=50.0, pass_width_m=w)
-
-    def swath(u):
-        return LineString(u).buffer(w / 2, cap_style="flat")
-
-    core = unary_union([swath(u) for pc in pieces if pc.level == 0 for u in pc.units])
-    strips = [u for pc in pieces if pc.level > 0 for u in pc.units if len(u) > 2]
-    assert len(strips) >= 2
-    shares = [swath(u).intersection(core).area / swath(u).area for u in strips]
-    assert max(shares) < 0.12, shares
-
-
 def test_band_lanes_only_lengthen_and_stop_short_of_forbidden_cells(staged):
     """Each lane keeps its line and its old ends inside its new ones; with the cells just past
     the old ends forbidden, no lane reaches a forbidden cell; the sweeps then cover at least the

@@ -532,14 +532,11 @@ def level_pieces(
         The width one pass sweeps (the lane spacing): consecutive cut segments of a side no
         longer than it (and two overruns) are one strip, flown in one pass along it, run on
         half the width past the first and last, instead of one lane each. The pass runs half
-        the width out from the cut, so that its sweep starts where the sweep of the ground
-        inside the cut ends (reaching past the zone's edge by what a segment is shorter than
-        the width); where that pass would leave the grid (or cross ``forbidden``), it runs at
-        most at the lanes' ends, as it did before.
+        the width out from the cut, where the segment is that long (its sweep reaching past
+        the zone's edge by what the segment is shorter than the width), else at the lane's end.
         None: no strips.
     forbidden : ndarray, shape (nx, ny), bool, optional
-        A strip whose pass would cross these cells or their neighbours runs at most at the
-        lanes' ends; if that one crosses them too, the strip is flown lane by lane.
+        A strip whose pass would cross these cells or their neighbours is flown lane by lane.
 
     Returns
     -------
@@ -643,12 +640,9 @@ def _strips(segs, p, lanes, cut, side, width, overrun, grid, forbidden):
             e += 1
         strip = None
         if e > k:
-            run = [segs[j] for j in range(k, e + 1)]
-            strip = _strip_pass(run, side, float(width), overrun)
-            if _crosses(strip, grid, forbidden):
-                strip = _strip_pass(run, side, float(width), overrun, outward=False)
-                if forbidden is not None and _crosses(strip, grid, forbidden):
-                    strip = None
+            strip = _strip_pass([segs[j] for j in range(k, e + 1)], side, float(width), overrun)
+            if forbidden is not None and _crosses(strip, grid, forbidden):
+                strip = None
         if strip is not None:
             units.append(strip)
             up.append(float(sum(p[k : e + 1])))
@@ -660,15 +654,9 @@ def _strips(segs, p, lanes, cut, side, width, overrun, grid, forbidden):
     return units, up
 
 
-def _strip_pass(segs, side: int, width: float, overrun: float, *, outward: bool = True) -> np.ndarray:
+def _strip_pass(segs, side: int, width: float, overrun: float) -> np.ndarray:
     """The pass along a strip of cut segments: through the point half ``width`` out from each
-    cut (``outward`` False: at most the segment's outer end), run on half ``width`` past the
-    first and last.
-
-    Half a width out, the pass's sweep starts at the cut, where the sweep of the lanes inside it
-    ends; at the segments' ends (the old pass, kept where the outward one leaves the grid) a
-    segment shorter than half the width has the pass sweep the inner ground again by the
-    difference (the drift mission's strips: 187 m of a 900 m sweep, decisions.md)."""
+    cut (at most the segment's outer end), run on half ``width`` past the first and last."""
     mids = []
     for sg in segs:
         a, b = np.asarray(sg, float)
@@ -676,8 +664,7 @@ def _strip_pass(segs, side: int, width: float, overrun: float, *, outward: bool 
         L = float(np.linalg.norm(outer - inner))
         u = (outer - inner) / max(L, 1e-9)
         c = inner + min(overrun, L) * u  # the cut itself
-        out = 0.5 * width if outward else min(0.5 * width, max(L - min(overrun, L), 0.0))
-        mids.append(c + out * u)
+        mids.append(c + min(0.5 * width, max(L - min(overrun, L), 0.0)) * u)
     mids = np.array(mids)
     h = 0.5 * width
     d0 = mids[0] - mids[1]
@@ -687,13 +674,11 @@ def _strip_pass(segs, side: int, width: float, overrun: float, *, outward: bool 
     return np.vstack([head, mids, tail])
 
 
-def _crosses(line: np.ndarray, grid, forbidden: np.ndarray | None) -> bool:
-    """Whether the polyline passes off the grid or over a ``forbidden`` cell (None: none)."""
+def _crosses(line: np.ndarray, grid, forbidden: np.ndarray) -> bool:
+    """Whether the polyline passes over a ``forbidden`` cell (or off the grid)."""
     pts = np.vstack([_samples(a, b, grid.cell) for a, b in zip(line[:-1], line[1:])])
     if not np.all(grid.contains(pts[:, 0], pts[:, 1])):
         return True
-    if forbidden is None:
-        return False
     i, j = grid.nearest_ij(pts[:, 0], pts[:, 1])
     return bool(np.asarray(forbidden, bool)[i, j].any())
 
