@@ -30,7 +30,9 @@ Over random rugged missions (``tests/mountains.py``: 3-arc-second DEMs, triangle
 a 120 m ceiling, two Gaussians), planned under ``pos`` and evaluated the same way: how many meet
 the issue's η ≥ 0.6 / 0.8 / 0.8 at 25 / 50 / 75 %, with no launch site (:data:`RUGGED_SEEDS`)
 and from a site 2 km away with a 30-minute battery (:data:`SORTIE_SEEDS`); each set under the
-generator's ``area.mass`` 0.6 and at the default 0.9.
+generator's ``area.mass`` 0.6 and at the default 0.9. Each miss is given with the ceilings on its
+η that no order of the same lanes lifts (:func:`miss_bounds`: transits that find nothing, the
+probability within the zones' reach).
 
 Run: ``python benchmarks/bench_pattern.py`` (or through ``run_all.py``).
 """
@@ -353,7 +355,7 @@ def rugged(seeds, launch_km=None, endurance_s=None, mass=None) -> dict:
     from fm2plan.plan import team
     from tests.mountains import make_mountain
 
-    etas, refused = {}, {}
+    etas, refused, bounds = {}, {}, {}
     with tempfile.TemporaryDirectory(prefix="fm2plan-bench-rugged-") as tmp:
         for seed in seeds:
             y = make_mountain(Path(tmp) / f"m{seed}", seed, launch_km=launch_km, endurance_s=endurance_s)
@@ -369,21 +371,71 @@ def rugged(seeds, launch_km=None, endurance_s=None, mass=None) -> dict:
                 continue
             o = plan_search(m, res, res.formation.sortie_bounds).outcome
             etas[seed] = [o.eta(q) for q in ETA_GOALS]
+            if not all(e is not None and e >= g for e, g in zip(etas[seed], ETA_GOALS.values())):
+                bounds[seed] = miss_bounds(m, res, o)
     met = [k for k, v in etas.items() if all(e is not None and e >= g for e, g in zip(v, ETA_GOALS.values()))]
-    return {"etas": etas, "refused": refused, "met": met, "n": len(seeds)}
+    return {"etas": etas, "refused": refused, "met": met, "n": len(seeds), "bounds": bounds}
+
+
+def miss_bounds(m, res, outcome) -> list[float | None]:
+    """What bounds a mission's η at each share of :data:`ETA_GOALS`, for reading its misses: the
+    smaller of two ceilings on ``POS ÷ limit``, both against the definite-range limit of the
+    plan's whole effort (the limit counts every airborne metre as search effort).
+
+    * Transits that find nothing: the limit of the survey's effort alone (the rows whose phase
+      is ``survey`` at both ends, every UAV) over the limit of the whole effort.
+    * The zones' reach: the probability within half the formation's lane spacing of the zones
+      (where lanes ending at the zones' edges sweep), over the limit.
+
+    Neither is a proof (a turnaround sweeps beyond the zones, a transit over the zones finds
+    some); together they show a miss that no order of the same lanes can mend."""
+    from scipy.ndimage import distance_transform_edt
+
+    from fm2plan.core.model import SURVEY
+    from fm2plan.coverage.limits import limits
+    from fm2plan.coverage.outcome import airborne_distance
+    from fm2plan.mission.sensing import route_spacing_of
+
+    prob, _ = res.input_prob
+    g = res.inputs.grid
+    off_zones = distance_transform_edt(res.zones.labels == 0) * g.cell
+    near = float(prob[off_zones <= 0.5 * route_spacing_of(m)].sum())
+    T = float(outcome.t_s[-1] - outcome.t_s[0])
+    times = outcome.t_s[0] + T * np.array(list(ETA_GOALS))
+    survey = np.zeros(len(times))
+    for tr in res.formation.tracks:
+        seg = np.hypot(*np.diff(np.asarray(tr.xyz)[:, :2], axis=0).T)
+        if tr.phase is not None:
+            on = np.asarray(tr.phase) == SURVEY
+            seg = seg * (on[:-1] & on[1:])
+        survey += np.interp(times, tr.t, np.r_[0.0, np.cumsum(seg)])
+    airborne = airborne_distance(res.formation.tracks, times)
+    effort = np.interp(times, outcome.t_s, outcome.effort_m2)
+    whole = np.interp(times, outcome.t_s, outcome.limit_definite)
+    lanes_only = limits(prob, g.cell_area, effort * survey / np.maximum(airborne, 1e-9))[0]
+    out = []
+    for w, lo in zip(whole, lanes_only):
+        out.append(None if not w > 0 else float(min(1.0, lo / w, near / w)))
+    return out
 
 
 def _rugged_figure(label: str, r: dict) -> dict:
     from _figures import figure
 
     missed = [k for k in r["etas"] if k not in r["met"]]
+    # each miss with the ceilings on its η (miss_bounds): "3 (≤ 0.60 / 0.84 / 0.96)"
+    read = [
+        f"{k} (≤ " + " / ".join("—" if b is None else f"{b:.2f}" for b in r["bounds"][k]) + ")"
+        for k in missed
+        if k in r.get("bounds", {})
+    ]
     worst = {
         q: min((v[i] for v in r["etas"].values() if v[i] is not None), default=None)
         for i, q in enumerate(ETA_GOALS)
     }
     print(
-        f"{label}: {len(r['met'])} of {r['n']} meet η ≥ 0.6/0.8/0.8; missed {missed}, refused "
-        f"{sorted(r['refused'])}; worst η "
+        f"{label}: {len(r['met'])} of {r['n']} meet η ≥ 0.6/0.8/0.8; missed "
+        f"{', '.join(read) or '—'}, refused {sorted(r['refused'])}; worst η "
         + " / ".join("—" if v is None else f"{v:.2f}" for v in worst.values()),
         flush=True,
     )
@@ -393,7 +445,7 @@ def _rugged_figure(label: str, r: dict) -> dict:
         "",
         goal=(">=", 1.0),
         digits=2,
-        note=f"{len(r['met'])} of {r['n']}; missed {missed or '—'}, refused "
+        note=f"{len(r['met'])} of {r['n']}; missed {', '.join(read) or '—'}, refused "
         f"{sorted(r['refused']) or '—'}; worst η "
         + " / ".join("—" if v is None else f"{v:.2f}" for v in worst.values()),
     )
