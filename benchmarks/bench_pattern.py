@@ -371,10 +371,15 @@ def rugged(seeds, launch_km=None, endurance_s=None, mass=None) -> dict:
                 continue
             o = plan_search(m, res, res.formation.sortie_bounds).outcome
             etas[seed] = [o.eta(q) for q in ETA_GOALS]
-            if not all(e is not None and e >= g for e, g in zip(etas[seed], ETA_GOALS.values())):
+            if not _meets(etas[seed]):
                 bounds[seed] = miss_bounds(m, res, o)
-    met = [k for k, v in etas.items() if all(e is not None and e >= g for e, g in zip(v, ETA_GOALS.values()))]
+    met = [k for k, v in etas.items() if _meets(v)]
     return {"etas": etas, "refused": refused, "met": met, "n": len(seeds), "bounds": bounds}
+
+
+def _meets(etas) -> bool:
+    """Whether η at 25 / 50 / 75 % meets :data:`ETA_GOALS`."""
+    return all(e is not None and e >= g for e, g in zip(etas, ETA_GOALS.values()))
 
 
 def miss_bounds(m, res, outcome) -> list[float | None]:
@@ -424,10 +429,12 @@ def _rugged_figure(label: str, r: dict) -> dict:
 
     missed = [k for k in r["etas"] if k not in r["met"]]
     # each miss with the ceilings on its η (miss_bounds): "3 (≤ 0.60 / 0.84 / 0.96)"
+    bounds = r.get("bounds", {})
     read = [
-        f"{k} (≤ " + " / ".join("—" if b is None else f"{b:.2f}" for b in r["bounds"][k]) + ")"
+        f"{k} (≤ " + " / ".join("—" if b is None else f"{b:.2f}" for b in bounds[k]) + ")"
+        if k in bounds
+        else str(k)
         for k in missed
-        if k in r.get("bounds", {})
     ]
     worst = {
         q: min((v[i] for v in r["etas"].values() if v[i] is not None), default=None)
