@@ -117,17 +117,10 @@ def test_each_uav_keeps_its_own_clearance_and_ceiling_within_the_slot_bounds(tmp
         assert width >= width0 + 10.0, (width, width0)
 
 
-def _all_row_medians(mission_path: Path, out: Path) -> dict[str, float]:
-    """Every UAV's median height over its ground (the independent surface) on all its airborne
-    rows (take-off, landing and ground rows left out), by CSV name."""
-    crs = json.loads((out / "report.json").read_text())["crs"]
-    surface = Surface(load_mission(mission_path).terrain, crs)
-    meds = {}
-    for f in sorted(out.glob("*.csv")):
-        u = read_rows(f)
-        air = ~np.isin(u["phase"], ("takeoff", "landing", "ground"))
-        meds[f.stem] = float(np.median((u["alt_m"] - surface(u["x_m"], u["y_m"]))[air]))
-    return meds
+def _medians(checked: dict) -> dict[str, float]:
+    """Every UAV's median height over its ground on all its airborne rows (take-off, landing
+    and ground rows left out), by CSV name: the independent checker's ``median_agl_m``."""
+    return {uav: facts["median_agl_m"] for uav, facts in checked["uavs"].items()}
 
 
 def _transit_s(lead: dict) -> float:
@@ -701,12 +694,13 @@ def test_a_site_missions_transits_fly_nearer_the_height_asked_as_fast(tmp_path, 
         agl = lead["alt_m"] - Surface(load_mission(y).terrain, crs)(lead["x_m"], lead["y_m"])
         legs = np.isin(lead["phase"], ("transit", "return"))
         runs[name] = (_transit_s(lead), float(np.median(agl[legs])))
-    assert check_run(y, tmp_path / "below")["violations"] == []
+    checked = check_run(y, tmp_path / "below")
+    assert checked["violations"] == []
     # every UAV's median height over its ground on all its airborne rows within 10 % of the
     # height asked (the followers were at 77-79 m while they held their height over the
     # leader's valleys: no_dips_to_top)
     h = load_mission(y).flight.height_agl_m
-    for name, med in _all_row_medians(y, tmp_path / "below").items():
+    for name, med in _medians(checked).items():
         assert abs(med / h - 1.0) <= 0.1, (name, med)
     (t_new, agl_new), (t_old, agl_old) = runs["below"], runs["cells"]
     assert t_new <= 1.01 * t_old, (t_new, t_old)
@@ -754,9 +748,11 @@ def test_under_a_ceiling_the_legs_take_the_aim_over_the_ground_below_where_it_is
         lead = read_rows(out / "leader.csv")
         legs = np.isin(lead["phase"], ("transit", "return"))
         agl = lead["alt_m"] - Surface(mission.terrain, crs)(lead["x_m"], lead["y_m"])
-        runs[name] = (_transit_s(lead), float(np.median(agl[legs])), _all_row_medians(y, out))
-    assert check_run(y, tmp_path / "both")["violations"] == []
-    (t_new, agl_new, meds), (t_old, agl_old, meds_old) = runs["both"], runs["cells"]
+        runs[name] = (_transit_s(lead), float(np.median(agl[legs])), check_run(y, out))
+    assert runs["both"][2]["violations"] == []
+    (t_new, agl_new, meds), (t_old, agl_old, meds_old) = (
+        (t, a, _medians(checked)) for t, a, checked in (runs["both"], runs["cells"])
+    )
     assert all(abs(v / h - 1.0) <= 0.1 for v in meds.values()), meds
     assert max(meds_old.values()) > 1.1 * h, meds_old  # the case: the leader over the limit before
     assert t_new <= 1.01 * t_old, (t_new, t_old)
@@ -792,8 +788,9 @@ def test_a_leader_alone_from_a_far_site_flies_its_legs_at_the_height_asked(
     out = tmp_path / "out"
     r = runner.invoke(app, ["run", str(y), "--out", str(out), "-q", "--workers", "1"])
     assert r.exit_code == 0, r.output
-    assert check_run(y, out)["violations"] == []
+    checked = check_run(y, out)
+    assert checked["violations"] == []
     mission = load_mission(y)
-    med = _all_row_medians(y, out)["leader"]
+    med = _medians(checked)["leader"]
     assert abs(med / mission.flight.height_agl_m - 1.0) <= 0.1, med
     assert_transit_budget(read_rows(out / "leader.csv"), mission.envelope.max_speed_mps)
