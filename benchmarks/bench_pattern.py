@@ -394,9 +394,11 @@ def miss_bounds(m, res, outcome) -> list[float | None]:
 
     Neither is a proof (a turnaround sweeps beyond the zones, a transit over the zones finds
     some); together they show a miss that no order of the same lanes can mend."""
+    from dataclasses import replace
+
     from scipy.ndimage import distance_transform_edt
 
-    from fm2plan.core.model import SURVEY
+    from fm2plan.core.model import GROUND, SURVEY
     from fm2plan.coverage.limits import limits
     from fm2plan.coverage.outcome import airborne_distance
     from fm2plan.mission.sensing import route_spacing_of
@@ -407,14 +409,16 @@ def miss_bounds(m, res, outcome) -> list[float | None]:
     near = float(prob[off_zones <= 0.5 * route_spacing_of(m)].sum())
     T = float(outcome.t_s[-1] - outcome.t_s[0])
     times = outcome.t_s[0] + T * np.array(list(ETA_GOALS))
-    survey = np.zeros(len(times))
-    for tr in res.formation.tracks:
-        seg = np.hypot(*np.diff(np.asarray(tr.xyz)[:, :2], axis=0).T)
-        if tr.phase is not None:
-            on = np.asarray(tr.phase) == SURVEY
-            seg = seg * (on[:-1] & on[1:])
-        survey += np.interp(times, tr.t, np.r_[0.0, np.cumsum(seg)])
-    airborne = airborne_distance(res.formation.tracks, times)
+    tracks = res.formation.tracks
+    airborne = airborne_distance(tracks, times)
+    # the survey's ground track: every other row counted as on the ground
+    survey = airborne_distance(
+        [
+            tr if tr.phase is None else replace(tr, phase=np.where(tr.phase == SURVEY, SURVEY, GROUND))
+            for tr in tracks
+        ],
+        times,
+    )
     effort = np.interp(times, outcome.t_s, outcome.effort_m2)
     whole = np.interp(times, outcome.t_s, outcome.limit_definite)
     lanes_only = limits(prob, g.cell_area, effort * survey / np.maximum(airborne, 1e-9))[0]
