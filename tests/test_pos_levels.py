@@ -330,3 +330,33 @@ def test_the_models_eta_counts_the_transit_as_the_limit_does():
     assert q50 == pytest.approx(found / limit, abs=0.015)  # a cell: 0.013
     alone = swept_eta(path, prob, g, 30.0, t - t[0], shares=(0.25, 0.5))  # half a sweep ahead
     assert alone == pytest.approx([265.0 / 250.0, 515.0 / 500.0], abs=0.03)
+
+
+def test_of_cuts_as_good_on_the_expectation_the_one_meeting_the_marks_is_flown(tmp_path, monkeypatch):
+    """Rugged seed 28 (tests/mountains.py, a triangle under 120 m): the 0.5 cut has the least
+    modelled expected detection, the 0.8 cut is within 0.25 % of it, and flown the 0.5 cut
+    misses 0.8 of the definite-range limit at half its duration (by the project's evaluator
+    0.794). Of cuts within NEAR_SHARE on the expectation the default takes the one whose
+    modelled POS over the limit best meets ETA_GOALS at ETA_MARKS. Judged by the independent
+    Monte-Carlo evaluator's detection times over the report's limit at each plan's own marks:
+    the default meets every goal, where the choice by the expectation alone does not, and its
+    final POS is no lower (within 0.02)."""
+    from fm2plan.coverage.patterns import pos as pos_module
+    from tests.mountains import plan_mountain
+
+    def marks(path, out):
+        curve = json.loads((out / "report.json").read_text())["pos_curve"]
+        t, lim = np.asarray(curve["t_s"], float), np.asarray(curve["limit_definite"], float)
+        mc = evaluate(path, out, n=4000, seed=2)
+        first = np.asarray(mc["first"], float)
+        at = [t[0] + q * (t[-1] - t[0]) for q in pos_module.ETA_MARKS]
+        return [float((first <= x).mean()) / float(np.interp(x, t, lim)) for x in at], mc["pos"]
+
+    got = {}
+    for name, near in (("expectation", 0.0), ("default", pos_module.NEAR_SHARE)):
+        monkeypatch.setattr(pos_module, "NEAR_SHARE", near)
+        path, out = plan_mountain(tmp_path / name, 28, "pos")
+        got[name] = marks(path, out)
+    assert pos_module.goal_ratio(got["expectation"][0]) < 1.0, got  # the situation
+    assert pos_module.goal_ratio(got["default"][0]) >= 1.0, got
+    assert got["default"][1] >= got["expectation"][1] - 0.02, got
