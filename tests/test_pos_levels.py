@@ -341,7 +341,7 @@ def test_of_cuts_as_good_on_the_expectation_the_one_meeting_the_marks_is_flown(t
     Monte-Carlo evaluator's detection times over the report's limit at each plan's own marks:
     the default meets every goal, where the choice by the expectation alone does not, and its
     final POS is no lower (within 0.02)."""
-    from fm2plan.coverage.patterns import pos as pos_module
+    from fm2plan.coverage.patterns import detection
     from tests.mountains import plan_mountain
 
     def marks(path, out):
@@ -349,14 +349,14 @@ def test_of_cuts_as_good_on_the_expectation_the_one_meeting_the_marks_is_flown(t
         t, lim = np.asarray(curve["t_s"], float), np.asarray(curve["limit_definite"], float)
         mc = evaluate(path, out, n=4000, seed=2)
         first = np.asarray(mc["first"], float)
-        at = [t[0] + q * (t[-1] - t[0]) for q in pos_module.ETA_MARKS]
+        at = [t[0] + q * (t[-1] - t[0]) for q in detection.ETA_MARKS]
         return [float((first <= x).mean()) / float(np.interp(x, t, lim)) for x in at], mc["pos"]
 
     got = {}
-    for name, near in (("expectation", 0.0), ("default", pos_module.NEAR_SHARE)):
-        monkeypatch.setattr(pos_module, "NEAR_SHARE", near)
+    for name, near in (("expectation", 0.0), ("default", detection.NEAR_SHARE)):
+        monkeypatch.setattr(detection, "NEAR_SHARE", near)
         path, out = plan_mountain(tmp_path / name, 28, "pos")
         got[name] = marks(path, out)
-    assert pos_module.goal_ratio(got["expectation"][0]) < 1.0, got  # the situation
-    assert pos_module.goal_ratio(got["default"][0]) >= 1.0, got
+    assert detection.goal_ratio(got["expectation"][0]) < 1.0, got  # the situation
+    assert detection.goal_ratio(got["default"][0]) >= 1.0, got
     assert got["default"][1] >= got["expectation"][1] - 0.02, got

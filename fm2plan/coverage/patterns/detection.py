@@ -1,7 +1,9 @@
 """The model :func:`fm2plan.coverage.patterns.pos.pos_route` chooses its density cut by: the
 expected time to detection of a 2D route on the whole probability the formation's sweep reaches
 (:func:`swept_detection_s`) and its POS over the definite-range limit early on (:func:`swept_eta`),
-from each cell's first pass (:func:`swept_first`) on the route's vertex times (:func:`route_times`).
+from each cell's first pass (:func:`swept_first`) on the route's vertex times (:func:`route_times`);
+of cuts as good on the expectation, the one whose η at the marks best meets their goals
+(:func:`nearest_goals`).
 """
 
 from __future__ import annotations
@@ -12,11 +14,42 @@ from fm2plan.core.geometry import arc_length
 from fm2plan.core.model import Path2D
 
 __all__ = [
+    "ETA_GOALS",
+    "ETA_MARKS",
+    "GOAL_GAIN",
+    "NEAR_SHARE",
+    "goal_ratio",
+    "nearest_goals",
     "route_times",
     "swept_detection_s",
     "swept_eta",
     "swept_first",
 ]
+
+ETA_MARKS = (0.25, 0.5, 0.75)  # the shares of a route's duration its POS over the limit is read at
+ETA_GOALS = (0.6, 0.8, 0.8)  # what a search should reach there (issue 24's goals, `make bench`)
+NEAR_SHARE = 0.01  # routes whose expectation is within this share of the one taken are as good on it
+GOAL_GAIN = 0.01  # of those, one whose goal_ratio is higher by more than this is taken instead
+
+
+def goal_ratio(etas) -> float:
+    """How well POS over the definite-range limit at :data:`ETA_MARKS` of a route's duration
+    (``etas``) meets :data:`ETA_GOALS`: the worst of their ratios (1: every goal just met)."""
+    return float(min(v / g for v, g in zip(etas, ETA_GOALS)))
+
+
+def nearest_goals(best: int, expected, marks, eligible) -> int:
+    """Of the routes ``eligible`` (indices) whose expected detection (``expected``) is within
+    :data:`NEAR_SHARE` of route ``best``'s, the one whose modelled η at :data:`ETA_MARKS`
+    (``marks``, one list per route, :func:`swept_eta`) best meets :data:`ETA_GOALS`
+    (:func:`goal_ratio`; of equals the first), when it does by more than :data:`GOAL_GAIN`;
+    else ``best``. The expectation weighs the whole curve, a coordinator reads it at the marks."""
+    ok = [k for k in eligible if expected[k] <= (1.0 + NEAR_SHARE) * expected[best]]
+    if not ok:
+        return best
+    meets = {k: goal_ratio(marks[k]) for k in [*ok, best]}
+    pick = max(ok, key=lambda k: (meets[k], -k))
+    return pick if meets[pick] > meets[best] + GOAL_GAIN else best
 
 
 def route_times(path: Path2D, start, path_timer) -> np.ndarray:

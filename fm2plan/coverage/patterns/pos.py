@@ -59,6 +59,8 @@ from scipy.spatial import cKDTree
 from fm2plan.core.geometry import path_length
 from fm2plan.core.model import TRANSECT, TRANSIT, Path2D, Zones
 from fm2plan.coverage.patterns.detection import (
+    ETA_MARKS,
+    nearest_goals,
     route_times,
     swept_detection_s,
     swept_eta,
@@ -76,15 +78,10 @@ __all__ = [
     "LEVEL_CHOICES",
     "LEVEL_MARGIN",
     "EARLY_SHARE",
-    "ETA_GOALS",
-    "ETA_MARKS",
-    "GOAL_GAIN",
     "LEVEL_TIE",
     "MIN_ZONE_SHARE",
-    "NEAR_SHARE",
     "START_LANES",
     "band_lanes",
-    "goal_ratio",
     "level_pieces",
     "onto_grid",
     "pos_route",
@@ -102,10 +99,6 @@ LEVEL_MARGIN = 0.0  # a cut other than the first must beat the first's expected 
 LEVEL_TIE = 1e-3  # expectations within this share of each other are a tie: the lower cut is kept
 START_FOLD_COS = math.cos(math.radians(30.0))  # a link into a piece folds back: turns over 150°
 EARLY_SHARE = 0.8  # nor give up the first quarter: its model eta there at least this share of the best
-ETA_MARKS = (0.25, 0.5, 0.75)  # the shares of a route's duration its POS over the limit is read at
-ETA_GOALS = (0.6, 0.8, 0.8)  # what a search should reach there (issue 24's goals, `make bench`)
-NEAR_SHARE = 0.01  # cuts whose expectation is within this share of the cut taken are as good on it
-GOAL_GAIN = 0.01  # of those, one whose goal_ratio is higher by more than this is taken instead
 
 
 @dataclass(frozen=True)
@@ -168,10 +161,11 @@ def pos_route(
         end), of the cuts whose modelled POS over the limit at a quarter of their duration is
         at least :data:`EARLY_SHARE` of the best one's and whose route stays on the grid; the
         first cut unless another's is less by :data:`LEVEL_MARGIN` of it, and of two within
-        :data:`LEVEL_TIE` of each other the lower one; then, of the cuts within
-        :data:`NEAR_SHARE` of that one's expectation, the one whose modelled POS over the limit
-        at :data:`ETA_MARKS` best meets :data:`ETA_GOALS` (:func:`goal_ratio`) when it does by
-        more than :data:`GOAL_GAIN` (decisions.md); with ``zone_spacing``, :data:`LEVELS`.
+        :data:`LEVEL_TIE` of each other the lower one; then, without ``start_xy``, of the
+        cuts within ``NEAR_SHARE`` of that one's expectation, the one whose modelled POS over
+        the limit best meets the marks' goals
+        (:func:`~fm2plan.coverage.patterns.detection.nearest_goals`; decisions.md); with
+        ``zone_spacing``, :data:`LEVELS`.
     lane_angles : dict of int to float, optional
         Zones flown in straight lanes at these headings (degrees) instead of the transects
         across their medial axes (:func:`~fm2plan.coverage.patterns.contours.contour_angles`:
@@ -263,27 +257,13 @@ def pos_route(
         better = e[k] < (1.0 - LEVEL_TIE) * e[best] and e[k] < (1.0 - LEVEL_MARGIN) * e[0]
         if on_grid[k] and early[k] >= EARLY_SHARE * max(early) and (better or not on_grid[best]):
             best = k
-    # of the cuts as good on the expectation (within NEAR_SHARE of the one taken, the same rules
-    # otherwise), the one whose modelled eta best meets ETA_GOALS at every mark (its worst ratio),
-    # when it does by more than GOAL_GAIN: the expectation weighs the whole curve, a coordinator
-    # reads the plan at its marks
-    ok = [
-        k
-        for k in range(len(paths))
-        if on_grid[k] and early[k] >= EARLY_SHARE * max(early) and e[k] <= (1.0 + NEAR_SHARE) * e[best]
-    ]
-    if ok:
-        meets = {k: goal_ratio(marks[k]) for k in ok + [best]}
-        pick = max(ok, key=lambda k: (meets[k], -k))
-        if meets[pick] > meets[best] + GOAL_GAIN:
-            best = pick
+    # then the one of those as good on the expectation that best meets the marks, where the
+    # route's times are the flight's: from a launch site the sorties' returns and battery swaps
+    # come later, and the model's marks are not the flight's (decisions.md)
+    if start is None:
+        eligible = [k for k in range(len(paths)) if on_grid[k] and early[k] >= EARLY_SHARE * max(early)]
+        best = nearest_goals(best, e, marks, eligible)
     return onto_grid(paths[best], zones.grid)
-
-
-def goal_ratio(etas) -> float:
-    """How well POS over the definite-range limit at :data:`ETA_MARKS` of a route's duration
-    (``etas``) meets :data:`ETA_GOALS`: the worst of their ratios (1: every goal just met)."""
-    return float(min(v / g for v, g in zip(etas, ETA_GOALS)))
 
 
 def onto_grid(path: Path2D, grid) -> Path2D:
