@@ -252,16 +252,16 @@ def pos_route(
     # (a cut whose route leaves the planning grid, its strips' passes half a sweep beyond a zone
     # at the grid's edge, is not flyable there: not taken)
     on_grid = [bool(zones.grid.contains(*np.asarray(path.xy, float).T).all()) for path in paths]
+    eligible = [k for k in range(len(paths)) if on_grid[k] and early[k] >= EARLY_SHARE * max(early)]
     best = 0
-    for k in range(1, len(paths)):
+    for k in eligible:
         better = e[k] < (1.0 - LEVEL_TIE) * e[best] and e[k] < (1.0 - LEVEL_MARGIN) * e[0]
-        if on_grid[k] and early[k] >= EARLY_SHARE * max(early) and (better or not on_grid[best]):
+        if k > 0 and (better or not on_grid[best]):
             best = k
     # then the one of those as good on the expectation that best meets the marks, where the
     # route's times are the flight's: from a launch site the sorties' returns and battery swaps
     # come later, and the model's marks are not the flight's (decisions.md)
     if start is None:
-        eligible = [k for k in range(len(paths)) if on_grid[k] and early[k] >= EARLY_SHARE * max(early)]
         best = nearest_goals(best, e, marks, eligible)
     return onto_grid(paths[best], zones.grid)
 
