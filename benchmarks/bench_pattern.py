@@ -46,12 +46,14 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
+from fm2plan.coverage.patterns import detection as _detection  # noqa: E402  (the marks and their goals)
+
 CONFIGS = HERE.parent / "configs"
 CASES = ("mount_washington", "mount_washington_sorties", "drift")  # one formation each
 TEAMS_CASE = "mount_washington_teams"  # the several-team mission (its η over every team's tracks)
 RUGGED_SEEDS = tuple(range(1, 29))  # tests/mountains.py seeds, no launch site
 SORTIE_SEEDS = tuple(range(1, 13))  # the same with a site 2 km away and a 30-minute battery
-ETA_GOALS = {0.25: 0.6, 0.5: 0.8, 0.75: 0.8}
+ETA_GOALS = dict(zip(_detection.ETA_MARKS, _detection.ETA_GOALS))  # {0.25: 0.6, 0.5: 0.8, 0.75: 0.8}
 DEFAULT_MASS = 0.9  # area.mass's default (fm2plan.mission.schema.AreaConfig)
 ANGLES_DEG = tuple(range(0, 180, 15))
 
@@ -379,7 +381,7 @@ def rugged(seeds, launch_km=None, endurance_s=None, mass=None) -> dict:
 
 def _meets(etas) -> bool:
     """Whether η at 25 / 50 / 75 % meets :data:`ETA_GOALS`."""
-    return all(e is not None and e >= g for e, g in zip(etas, ETA_GOALS.values()))
+    return all(e is not None for e in etas) and _detection.goal_ratio(etas) >= 1.0
 
 
 def miss_bounds(m, res, outcome) -> list[float | None]:
