@@ -490,10 +490,16 @@ def test_random_mission_is_flyable_and_safe(tmp_path, seed):
     cov = res["coverage"]
     assert cov["leader"] >= COVERAGE_RATIO * cov["zigzag"], cov
     _heights_tracked(mission, out)
-    # the reported POS is what an independent Monte-Carlo evaluation finds on the whole input
+    # the reported POS, with what the terrain hides added back, is what an independent
+    # Monte-Carlo evaluation finds on the whole input (it has no line of sight: every target
+    # within half the swath of a row is found); the shadow is the report's own and is never
+    # negative (seed 72: 0.742 found and 0.051 hidden, where the evaluator finds 0.789)
     rep = json.loads((out / "report.json").read_text())
     mc = evaluate(mission, out, n=8000, seed=seed)
-    assert abs(rep["pos_curve"]["final_pos"] - mc["pos"]) <= 0.03, (rep["pos_curve"]["final_pos"], mc["pos"])
+    curve = rep["pos_curve"]
+    assert curve["hidden_by_terrain"] >= 0.0
+    seen = curve["final_pos"] + curve["hidden_by_terrain"]
+    assert abs(seen - mc["pos"]) <= 0.03, (curve["final_pos"], curve["hidden_by_terrain"], mc["pos"])
 
 
 @pytest.mark.slow

@@ -28,6 +28,7 @@ __all__ = [
     "evaluate_search",
     "posterior",
     "search_outcome",
+    "terrain_shadow",
 ]
 
 SHARES = (0.25, 0.5, 0.75, 1.0)  # shares of the plan's duration at which η is reported
@@ -293,6 +294,9 @@ class SearchResult:
         The sensor's sweep width at the planned height (the effort per metre of track).
     passes_per_zone_cell : float
         Mean number of passes over the cells of the zones.
+    hidden_by_terrain : float
+        The probability the swaths cross that the terrain hides from the sensor
+        (:func:`terrain_shadow`).
     """
 
     outcome: SearchOutcome
@@ -303,3 +307,19 @@ class SearchResult:
     lane_spacing_m: float
     sweep_width_m: float
     passes_per_zone_cell: float
+    hidden_by_terrain: float = 0.0
+
+
+def terrain_shadow(tracks: Sequence[Track], sensor, terrain, prob: np.ndarray, pod: np.ndarray) -> float:
+    """The probability the swaths cross that the terrain hides from the sensor: ``Σ p (POD' -
+    POD)``, with ``POD'`` the detection of the same passes without the line of sight
+    (:func:`fm2plan.coverage.pod.pass_events` ``line_of_sight=False``) and ``pod`` (nx, ny) the
+    one with it. The walls of valleys and the far sides of ridges hide ground that the swath's
+    width crosses: a camera does not see it, and the POS does not count it. 0 over flat ground.
+    """
+    from fm2plan.coverage.pod import pass_events
+
+    if float(np.ptp(terrain.height)) == 0.0:  # a plane hides nothing from above it
+        return 0.0
+    open_pod = pass_events(tracks, sensor, terrain.grid, terrain.height, line_of_sight=False).pod()
+    return max(0.0, float(np.sum(np.asarray(prob, float) * (open_pod - np.asarray(pod, float)))))

@@ -343,7 +343,7 @@ def plan_search(mission: Mission, result, sortie_bounds=None):
     mission's sensor, POS(t) beside its limits, POD and the posterior
     (:class:`fm2plan.coverage.outcome.SearchResult`). Warns when more than 5 % of the probability
     lies beyond the planning grid, where no plan here can find it."""
-    from fm2plan.coverage.outcome import SearchResult, evaluate_search, posterior
+    from fm2plan.coverage.outcome import SearchResult, evaluate_search, posterior, terrain_shadow
     from fm2plan.coverage.sensors import sensor_for
 
     prob, outside = result.input_prob
@@ -375,6 +375,7 @@ def plan_search(mission: Mission, result, sortie_bounds=None):
     pod = passes.pod()
     counts = passes.count()
     del passes  # the events are not kept: the outputs hold the grids, in float32
+    hidden = 0.0 if mission.maritime else terrain_shadow(tracks, sensor, result.inputs.terrain, prob, pod)
     post, found = posterior(prob, pod, poa_outside_grid=outside)
     in_zones = labels > 0 if labels is not None else np.ones(counts.shape, bool)
     per_cell = float(counts[in_zones].mean()) if in_zones.any() else 0.0
@@ -388,6 +389,7 @@ def plan_search(mission: Mission, result, sortie_bounds=None):
         lane_spacing_m=lane_spacing_of(mission),
         sweep_width_m=sensor.sweep_width_at(h),
         passes_per_zone_cell=per_cell,
+        hidden_by_terrain=hidden,
     )
 
 
@@ -477,6 +479,9 @@ def _report_and_page(job: Job, counts: dict, curve, features) -> None:
     )
     if reach:
         rep["warnings"].append(reach)
+    shadow = report.shadow_warning(rep.get("pos_curve"))
+    if shadow:
+        rep["warnings"].append(shadow)
     for w in rep.get("warnings") or ():
         log.warning("%s", w)
     rep_text = geojson.dumps(rep, indent=2)

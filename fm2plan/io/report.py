@@ -92,6 +92,7 @@ __all__ = [
     "allocation_summary",
     "height_warning",
     "reach_warning",
+    "shadow_warning",
     "shape_summary",
     "shape_warning",
     "weighted_median",
@@ -204,6 +205,30 @@ def height_warning(uavs, ceiling_agl_m: float | None) -> str | None:
         f"no airspace.ceiling_agl_m and UAVs fly above {OPEN_CATEGORY_AGL_M:g} m over the ground "
         f"(the open-category limit): highest {names}; set airspace.ceiling_agl_m or lower "
         "flight.height_agl_m"
+    )
+
+
+#: A warning when the terrain hides more than this share of the probability the swaths cross
+#: from the sensor (:func:`shadow_warning`).
+SHADOW_SHARE = 0.05
+
+
+def shadow_warning(pos_curve: dict | None) -> str | None:
+    """The warning that the terrain hides from the sensor more than :data:`SHADOW_SHARE` of the
+    probability the swaths cross (``pos_curve``'s ``hidden_by_terrain`` over it and
+    ``found_mass``): valley walls and the far sides of ridges, which a camera does not see and the
+    POS does not count. It names the keys that narrow the view's angle: the lanes closer
+    (``coverage.lane_spacing_m``) or the flight higher (``flight.height_agl_m``). None otherwise."""
+    if not pos_curve:
+        return None
+    hidden = float(pos_curve.get("hidden_by_terrain") or 0.0)
+    crossed = hidden + float(pos_curve.get("found_mass") or 0.0)
+    if crossed <= 0.0 or hidden <= SHADOW_SHARE * crossed:
+        return None
+    return (
+        f"the terrain hides {100.0 * hidden / crossed:.0f}% of the probability the swaths cross "
+        f"from the sensor ({hidden:.3f} of the whole, behind valley walls and ridges; the POS does "
+        "not count it): fly the lanes closer (coverage.lane_spacing_m) or higher (flight.height_agl_m)"
     )
 
 
@@ -377,7 +402,8 @@ def search_curve(search, *, of: str) -> dict:
     it, mass beyond the planning grid is never found), with the definite-range and Stone limits of
     the same effort, the efficiency at shares of the duration, the times to POS 0.5 and 0.9, the
     expected time to detection, and the sensor's figures: its kind, sweep width, the lanes, the
-    coverage ratio (sweep width / lane spacing) and the mean passes per zone cell.
+    coverage ratio (sweep width / lane spacing) and the mean passes per zone cell; the mass found
+    and the mass the swaths cross that the terrain hides from the sensor (``hidden_by_terrain``).
     """
     o = search.outcome
     lane = float(search.lane_spacing_m)
@@ -394,6 +420,7 @@ def search_curve(search, *, of: str) -> dict:
         "limit_stone": [round(float(v), 9) for v in o.limit_stone],
         **o.summary(),
         "found_mass": round(float(search.found), 9),
+        "hidden_by_terrain": round(float(search.hidden_by_terrain), 9),
     }
 
 
