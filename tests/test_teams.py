@@ -150,7 +150,10 @@ def test_teams_pos_is_what_a_monte_carlo_finds_over_every_teams_rows(mission, se
             shutil.copy(f, both / f"team{k}-{f.name}")
     rep = json.loads((serial / "report.json").read_text())
     mc = evaluate(mission, both, n=8000, seed=4, times=False)
-    assert abs(rep["pos"] - mc["pos"]) <= 0.03, (rep["pos"], mc["pos"])
+    # the evaluator has no line of sight: it sees what the report finds and what the terrain hides
+    seen = rep["pos"] + rep["hidden_by_terrain"]
+    assert rep["hidden_by_terrain"] >= 0.0
+    assert abs(seen - mc["pos"]) <= 0.03, (rep["pos"], rep["hidden_by_terrain"], mc["pos"])
     assert all(0 < t["pos"] <= rep["pos"] + 1e-9 for t in rep["teams"])
 
 

@@ -149,13 +149,15 @@ def report(mission: Mission, tr) -> dict:
     and the totals: makespan, POS of every team's tracks, minimum separation within and across
     teams, the balance of the split (estimated and planned). The POS figures are those of the
     teams' own reports: the whole probability input, every pass of every UAV with the mission's
-    sensor (:func:`fm2plan.coverage.outcome.evaluate_search`); ``coverage`` keeps the zones'
-    swath coverage of the union (``poa``, ``pos``). Under ``coverage.pattern: pos`` each team
+    sensor (:func:`fm2plan.coverage.outcome.evaluate_search`), and ``hidden_by_terrain`` what the
+    terrain hides of the probability every swath crosses
+    (:func:`fm2plan.coverage.outcome.terrain_shadow`); ``coverage`` keeps the zones' swath
+    coverage of the union (``poa``, ``pos``). Under ``coverage.pattern: pos`` each team
     and the operation also get ``search``: η(t) (POS over the definite-range limit of the same
     effort at 25/50/75/100 % of the duration), ``t_half_s`` (to half the final POS), ``t50_s``
     and ``final_pos``, and the operation the spread of the teams' ``t_half_s``."""
     from fm2plan.coverage import detection
-    from fm2plan.coverage.outcome import evaluate_search
+    from fm2plan.coverage.outcome import evaluate_search, terrain_shadow
     from fm2plan.coverage.sensors import sensor_for
     from fm2plan.io import report as rp
 
@@ -212,6 +214,17 @@ def report(mission: Mission, tr) -> dict:
             }
         )
     alltracks = [t for r in tr.results for t in r.formation.tracks]
+    whole, passes = evaluate_search(
+        alltracks,
+        sensor,
+        tr.inputs.terrain,
+        prob_in,
+        poa_outside_grid=outside,
+        height_agl_m=mission.flight.height_agl_m,
+        n_times=2,
+    )
+    hidden = terrain_shadow(alltracks, sensor, tr.inputs.terrain, prob_in, passes.pod())
+    del passes
     union = detection.swath_coverage(every, lane_spacing_of(mission), g, prob, tr.zones.labels)
     dur = [t["duration_s"] for t in teams]
     est = [t["estimated_s"] for t in teams]
@@ -220,7 +233,8 @@ def report(mission: Mission, tr) -> dict:
         "crs": g.crs,
         "teams": teams,
         "makespan_s": max(t["end_s"] for t in teams),
-        "pos": found(alltracks),
+        "pos": whole.final_pos,
+        "hidden_by_terrain": hidden,
         "poa_outside_grid": outside,
         "poa": union["poa_area"],
         "coverage": {"poa": union["poa_area"], "pos": union["pos"]},
