@@ -195,13 +195,14 @@ def plan_mountain(
     return path, out
 
 
-def canyon_from_site(folder: Path) -> Path:
+def canyon_from_site(folder: Path, seed: int = 41) -> Path:
     """The canyon pyramid of the 2 km set (seed 41, no ceiling) from a site 2 km away with a
     30-minute battery, under ``pos``, writing GeoJSON and CSV: a wide shape down and out of a
-    230 m canyon whose lanes take up to 660 s of survey (issues 22 and 24)."""
+    230 m canyon whose lanes take up to 660 s of survey (issues 22 and 24); ``seed``: another
+    canyon of the set, the same way."""
     return make_mountain(
         folder,
-        41,
+        seed,
         kind="canyon",
         request="none",
         shape="pyramid",

@@ -503,6 +503,23 @@ def test_random_mission_is_flyable_and_safe(tmp_path, seed):
 
 
 @pytest.mark.slow
+def test_on_120_percent_slopes_every_uav_flies_the_height_asked_over_its_own_ground(tmp_path):
+    """The generator's seed 174 (a `feet` DEM, 120 % slopes, a multirotor triangle): the leader's
+    survey runs that miss the height asked are bent again as at lower speeds, and each follower
+    tracks the height asked over its own ground. Before, its UAVs flew 1.12, 1.19 and 1.08 times
+    the height asked (median over the DEM); the independent checker passes the rows."""
+    seed = 174
+    kind, vehicle, shape = scenario_choice(seed)
+    mission = make_scenario(tmp_path / "scenario", seed, kind=kind, vehicle=vehicle, shape=shape)
+    assert (kind, vehicle) == ("feet", "multirotor")
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["run", str(mission), "--out", str(out), "-q"])
+    assert r.exit_code == 0, _run_output(r)
+    assert check_run(mission, out)["violations"] == []
+    _heights_tracked(mission, out)
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("seed,kind,shape", [(101, "ridged", "triangle"), (102, "flat_sea", "pyramid")])
 def test_fixed_wing_side_by_side_shapes_fly_or_are_refused(tmp_path, seed, kind, shape):
     """A fixed-wing triangle or pyramid cannot keep its shape through a U-turn narrower than the

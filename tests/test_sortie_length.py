@@ -80,14 +80,14 @@ def _run(tmp_path, name, y):
 
 
 def test_a_sortie_that_stepped_back_is_lengthened_within_the_battery(tmp_path, monkeypatch):
-    y, budget = _rugged_sorties(tmp_path, 10)
+    # seed 11: seed 10's first sortie no longer stepped back once the followers tracked the
+    # height asked over their own ground (session 23); seed 11's does (13 → 14 lane ends)
+    y, budget = _rugged_sorties(tmp_path, 11)
     longer = _run(tmp_path, "longer", y)
     with monkeypatch.context() as mp:
         mp.setattr(S, "extensions", lambda *a, **k: np.zeros(0, int))
         plain = _run(tmp_path, "plain", y)
     reports = {}
-    # (without the lengthening this mission's leader swath covers 46.0 % of the zones' POC
-    # against its zigzag's 48.0 %, under the checker's 98 %; not looked into)
     assert check_run(y, longer)["violations"] == []
     for out in (longer, plain):
         reports[out.name] = _within_battery_and_chained(out, budget)["sorties"]
@@ -191,14 +191,17 @@ def test_split_lanes_cuts_each_long_transect_into_equal_pieces(seed):
 
 
 def test_a_sortie_may_end_within_a_long_lane(tmp_path, monkeypatch):
-    """A pyramid over a canyon from a site 2 km away with a 30-minute battery: its lanes take up
-    to 660 s of survey, so ending sorties at lane ends only left a first sortie of one lane in
-    986 s of the 1,440 s budget. With the lanes cut in pieces (:data:`S.RESUME_PIECE_S`) a
-    sortie ends within a lane and the next one resumes at that vertex; against the same mission
+    """A pyramid over a canyon from a site 2 km away with a 30-minute battery: canyon 41's lanes
+    took up to 660 s of survey, so ending sorties at lane ends only left a first sortie of one
+    lane in 986 s of the 1,440 s budget (this test now flies canyon 58). With the lanes cut in
+    pieces (:data:`S.RESUME_PIECE_S`) a sortie ends within a lane and the next one resumes at
+    that vertex; against the same mission
     with whole lanes: the independent checker passes, every sortie within the battery on its
     rows, the surveys chained, fewer sorties, a shorter mission, POS 0.5 sooner, and the final
     POS within 0.01."""
-    y = canyon_from_site(tmp_path)
+    # canyon 58: canyon 41's sorties all end at lane ends since the followers track the height
+    # asked over their own ground (session 23; pieces still save it a sortie, 5 against 6)
+    y = canyon_from_site(tmp_path, seed=58)
     m = yaml.safe_load(y.read_text())
     budget = float(m["flight"]["endurance_s"]) * (1.0 - float(m["flight"].get("reserve", 0.2)))
     pieces = _run(tmp_path, "pieces", y)

@@ -202,12 +202,21 @@ def slot_positions(
         y = np.clip(y, g.y0, g.y0 + (g.ny - 1) * g.cell)
         out[i, :, 0] = x
         out[i, :, 1] = y
-        held = np.clip(lead_agl / cfg.height_agl - 1.0, 0.0, 1.0)
-        if hold is not None:
-            held = np.maximum(held, hold)
         su = u if cfg.keep_up else s * u
         rigid = lead[:, 2] + su
-        out[i, :, 2] = slot_z(x, y, rigid, lead_agl + su, terrain, cfg, hold=held)
+        if cfg.track:
+            # a survey tracking the height asked: each follower tracks it over its own ground,
+            # holding the shape's level only on the transits (on 120 % slopes a follower at the
+            # leader's height over its ground, blended toward that level where the leader rode
+            # high, flew 1.1-1.7 times the height asked)
+            held = np.zeros(K) if hold is None else np.asarray(hold, float)
+            agl = cfg.height_agl + su
+        else:
+            held = np.clip(lead_agl / cfg.height_agl - 1.0, 0.0, 1.0)
+            if hold is not None:
+                held = np.maximum(held, hold)
+            agl = lead_agl + su
+        out[i, :, 2] = slot_z(x, y, rigid, agl, terrain, cfg, hold=held)
         if hold is not None:
             # a closed shape (cfg.compact) smooths only what its slots rise over the shape's
             # level, the leader's profile (gentle already) kept; otherwise the slots' heights

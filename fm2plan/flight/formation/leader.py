@@ -24,7 +24,7 @@ from fm2plan.flight.formation.safety import sample_bounds
 
 log = logging.getLogger(__package__)  # the stage's logger, one name for all its modules
 
-__all__ = ["leader_band", "leader_cap", "leader_samples", "tracked_survey"]
+__all__ = ["TRACK_SLOWER", "TRACK_TOL", "leader_band", "leader_cap", "leader_samples", "tracked_survey"]
 
 
 def leader_samples(pts: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
@@ -126,8 +126,11 @@ def tracked_survey(lead: np.ndarray, on: np.ndarray | None, terrain: Terrain, cf
     (:func:`leader_band`: the highest and lowest surface on the segments to the neighbouring
     samples), whose vertical acceleration at the cruise speed stays within
     :data:`~fm2plan.flight.formation.geometry.VERTICAL_ACCEL_SHARE` of ``max_accel_mps2``
-    (:func:`~fm2plan.flight.formation.geometry.vertical_bend`). A run that borders other
-    samples starts and ends at their heights.
+    (:func:`~fm2plan.flight.formation.geometry.vertical_bend`). A run whose heights' median
+    is still more than :data:`TRACK_TOL` off the height asked (the cliffs and 120 % slopes of
+    random ridged DEMs: 1.2-1.4 times it) is bent again as at lower speeds
+    (:data:`TRACK_SLOWER`, :func:`_tracked`), where the timing then slows. A run that borders
+    other samples starts and ends at their heights.
     A run whose program fails keeps its heights."""
     z = lead[:, 2].copy()
     n = len(z)
@@ -142,7 +145,7 @@ def tracked_survey(lead: np.ndarray, on: np.ndarray | None, terrain: Terrain, cf
             fl[0] = tp[0] = z[a]
         if b < n:
             fl[-1] = tp[-1] = z[b - 1]
-        got = tracking_gentle(target[a:b], np.minimum(fl, tp), tp, cfg.h, bend)
+        got = _tracked(target[a:b], np.minimum(fl, tp), tp, ground[a:b], cfg, bend)
         if got is None:
             failed += 1
             continue
@@ -150,3 +153,27 @@ def tracked_survey(lead: np.ndarray, on: np.ndarray | None, terrain: Terrain, cf
     if failed:
         log.info("formation: %d survey runs keep the tube's heights (no gentle profile tracks it)", failed)
     return z
+
+
+#: A survey run whose heights' median over its ground is more than this share off
+#: ``height_agl_m`` is planned again bent as at a lower speed (:data:`TRACK_SLOWER`).
+TRACK_TOL = 0.08
+#: The speeds, shares of the cruise speed, at which :func:`_tracked` bends a run's profile in
+#: turn (a bend four times the cruise speed's at most: the timing slows where it is taken).
+TRACK_SLOWER = (0.7, 0.5)
+
+
+def _tracked(target, floor, top, ground, cfg, bend) -> np.ndarray | None:
+    """:func:`tracking_gentle` of one survey run at the cruise speed's ``bend``, and again at
+    each of :data:`TRACK_SLOWER`'s speeds while the heights' median over ``ground`` is more than
+    :data:`TRACK_TOL` off the height asked; None when the first program fails (a later one
+    that fails keeps the heights before it)."""
+    got = tracking_gentle(target, floor, top, cfg.h, bend)
+    for share in TRACK_SLOWER:
+        if got is None or abs(float(np.median(got - ground)) / cfg.height_agl - 1.0) <= TRACK_TOL:
+            break
+        again = tracking_gentle(target, floor, top, cfg.h, bend / share**2)
+        if again is None:
+            break
+        got = again
+    return got
