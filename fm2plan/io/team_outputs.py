@@ -166,8 +166,8 @@ def report(mission: Mission, tr) -> dict:
     prob_in, outside = tr.results[0].input_prob
     sensor = sensor_for(mission)
 
-    def found(tracks, n_times: int = 2):
-        out, _ = evaluate_search(
+    def searched(tracks, n_times: int = 2):
+        return evaluate_search(
             tracks,
             sensor,
             tr.inputs.terrain,
@@ -176,6 +176,9 @@ def report(mission: Mission, tr) -> dict:
             height_agl_m=mission.flight.height_agl_m,
             n_times=n_times,
         )
+
+    def found(tracks, n_times: int = 2):
+        out, _ = searched(tracks, n_times)
         return out if n_times > 2 else out.final_pos
 
     def rate(tracks) -> dict:
@@ -214,15 +217,7 @@ def report(mission: Mission, tr) -> dict:
             }
         )
     alltracks = [t for r in tr.results for t in r.formation.tracks]
-    whole, passes = evaluate_search(
-        alltracks,
-        sensor,
-        tr.inputs.terrain,
-        prob_in,
-        poa_outside_grid=outside,
-        height_agl_m=mission.flight.height_agl_m,
-        n_times=2,
-    )
+    whole, passes = searched(alltracks)
     hidden = terrain_shadow(alltracks, sensor, tr.inputs.terrain, prob_in, passes.pod())
     del passes
     union = detection.swath_coverage(every, lane_spacing_of(mission), g, prob, tr.zones.labels)
