@@ -493,7 +493,7 @@ def test_random_mission_is_flyable_and_safe(tmp_path, seed):
     # the reported POS, with what the terrain hides added back, is what an independent
     # Monte-Carlo evaluation finds on the whole input (it has no line of sight: every target
     # within half the swath of a row is found); the shadow is the report's own and is never
-    # negative (seed 72: 0.742 found and 0.051 hidden, where the evaluator finds 0.789)
+    # negative (seed 72: 0.742 found and 0.051 hidden, where the evaluator finds 0.797)
     rep = json.loads((out / "report.json").read_text())
     mc = evaluate(mission, out, n=8000, seed=seed)
     curve = rep["pos_curve"]

@@ -2,8 +2,8 @@
 
 A straight track at a constant height beside a wall taller than it: every cell on the wall (its
 top above the flight) or behind it within the sensor's reach of the track is hidden, and nothing
-in front of it. The reference is
-the cells' own distances to the track (shapely's), not the detection kernel's.
+in front of it. The reference is the cells' own distances to the track (shapely's), not the
+detection kernel's.
 """
 
 from __future__ import annotations
@@ -72,7 +72,7 @@ def test_the_warning_names_the_share_and_the_keys_past_its_threshold():
 
 
 def test_a_run_over_steep_valleys_reports_what_the_walls_hide(tmp_path):
-    """A random ridged mission (the suite's generator, seed 72): the report's shadow is what the
+    """A random depression mission (the suite's generator, seed 72): the report's shadow is what the
     independent Monte-Carlo evaluator (no line of sight) finds beyond the reported POS, and the
     run warns about it."""
     from tests.mc_pos import evaluate

@@ -114,6 +114,14 @@ def leader_cap(lead: np.ndarray, terrain: Terrain, cfg) -> np.ndarray:
     return cfg.env.cruise_speed_mps * np.minimum(w[:-1], w[1:])
 
 
+#: A survey run whose heights' median over its ground is more than this share off
+#: ``height_agl_m`` is planned again bent as at a lower speed (:data:`TRACK_SLOWER`).
+TRACK_TOL = 0.08
+#: The speeds, shares of the cruise speed, at which :func:`_tracked` bends a run's profile in
+#: turn (a bend four times the cruise speed's at most: the timing slows where it is taken).
+TRACK_SLOWER = (0.7, 0.5)
+
+
 def tracked_survey(lead: np.ndarray, on: np.ndarray | None, terrain: Terrain, cfg) -> np.ndarray:
     """A multirotor leader's heights (K,) that track ``height_agl_m`` over the ground below it
     on each run of ``on`` (K,) bool (its survey samples; None: all), its other samples kept.
@@ -153,14 +161,6 @@ def tracked_survey(lead: np.ndarray, on: np.ndarray | None, terrain: Terrain, cf
     if failed:
         log.info("formation: %d survey runs keep the tube's heights (no gentle profile tracks it)", failed)
     return z
-
-
-#: A survey run whose heights' median over its ground is more than this share off
-#: ``height_agl_m`` is planned again bent as at a lower speed (:data:`TRACK_SLOWER`).
-TRACK_TOL = 0.08
-#: The speeds, shares of the cruise speed, at which :func:`_tracked` bends a run's profile in
-#: turn (a bend four times the cruise speed's at most: the timing slows where it is taken).
-TRACK_SLOWER = (0.7, 0.5)
 
 
 def _tracked(target, floor, top, ground, cfg, bend) -> np.ndarray | None:
